@@ -1,0 +1,33 @@
+"""Bottom-following autopilot core for flight-style AUVs (Yu, Xiang, Wilson, Zhang).
+
+The core is pure: nothing here imports socket, pymavlink or python-can. See :mod:`autopilot.core`.
+"""
+
+from .core import (
+    CONTROLLERS,
+    CoreConfig,
+    CoreState,
+    Measurement,
+    StepOutput,
+    controller_id,
+    initial_state,
+    make_config,
+    step,
+)
+from .params import PARAM_TABLE, ParamError, Params
+
+__all__ = [
+    "CONTROLLERS",
+    "CoreConfig",
+    "CoreState",
+    "Measurement",
+    "PARAM_TABLE",
+    "ParamError",
+    "Params",
+    "StepOutput",
+    "controller_id",
+    "initial_state",
+    "make_config",
+    "step",
+]
+__version__ = "0.1.0"

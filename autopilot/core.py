@@ -1,0 +1,317 @@
+"""The autopilot core: one pure, fixed-step function per control period.
+
+``step(cfg, state, meas) -> (state', out)``: no I/O, no clock, no globals. ``cfg`` is built once
+by :func:`make_config` from a :class:`~autopilot.params.Params`, a path and (for the model-based
+benchmark) a vehicle model. The three controllers of the paper, chosen by ``CTRL_TYPE``:
+
+* 0 ``backstepping``: the model-based law (9). It evaluates the true model f_q, g_q of (3)
+  (disturbance (39) included, "measured online" as the paper assumes) and, as the paper does,
+  obtains q_ddot, f_q_dot and q_d_dot by backward differences over the control period.
+  alpha_dot and U_dot in (11) come from the model's f_w (u constant, Assumption 2).
+* 1 ``unsaturated``: the model-free law (21) with the adaptive laws (22).
+* 2 ``saturated``: the model-free law (30)-(33) with the truncation compensator and (34).
+
+The model-free controllers get alpha_dot, U_dot for (11) by backward differences of the
+measured u, w (``GUID_ACC_EST = 0``) or take them as zero (``1``). Adaptive laws are integrated
+with explicit Euler at the control period h; s with (10) likewise. Estimates are updated after
+the command is computed (the command at step k uses the estimates of step k).
+
+Numerical guards (beyond the paper): a measurement with any non-finite field is rejected (state
+unchanged, the last command held, ``status`` says so); estimates are committed only when all are
+finite, and a command is always finite.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from .fuzzy import FuzzyBasis
+from .guidance import Guidance, guidance
+from .params import Params
+from .path import Path, SinusoidPath
+from .vehicle import Vehicle, load_vehicle
+
+__all__ = [
+    "CONTROLLERS",
+    "CoreConfig",
+    "CoreState",
+    "Diagnostics",
+    "Measurement",
+    "StepOutput",
+    "STATUS_OK",
+    "STATUS_REJECTED_INPUT",
+    "STATUS_NONFINITE_UPDATE",
+    "controller_id",
+    "initial_state",
+    "make_config",
+    "step",
+]
+
+#: Controller names, index = CTRL_TYPE.
+CONTROLLERS = ("backstepping", "unsaturated", "saturated")
+
+STATUS_OK = 0
+#: The measurement had a non-finite field: nothing updated, previous command held.
+STATUS_REJECTED_INPUT = 1
+#: The update produced a non-finite estimate or command: not committed, previous command held.
+STATUS_NONFINITE_UPDATE = 2
+
+
+def controller_id(name: str) -> int:
+    """CTRL_TYPE value of a controller name. Raises ValueError on an unknown name."""
+    try:
+        return CONTROLLERS.index(name)
+    except ValueError:
+        raise ValueError(
+            f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}"
+        ) from None
+
+
+class Measurement(NamedTuple):
+    """Navigation data at one control instant: t [s], x, z [m] (z down), theta [rad],
+    u, w [m/s] (body), q [rad/s]."""
+
+    t: float
+    x: float
+    z: float
+    theta: float
+    u: float
+    w: float
+    q: float
+
+
+@dataclass(frozen=True)
+class CoreConfig:
+    """Everything constant during a run: parameters, path, fuzzy basis, model, period."""
+
+    params: Params
+    path: Path
+    vehicle: Vehicle
+    basis: FuzzyBasis
+    h: float  # s, control period
+    ctrl: int
+    dc_max: float  # rad
+    disturbance_scale: float  # scale of (39) in the backstepping model
+
+
+class CoreState(NamedTuple):
+    """State carried between steps (all SI, rad)."""
+
+    s: float  # path parameter of the virtual target
+    W: np.ndarray  # (3, n_rules): rows w0_hat, w1_hat, w2_hat
+    E_hat: float  # estimate of the approximation-error bound E
+    hist: tuple[float, ...]  # (u, w, q, q one step earlier, q_d, f_q, n_past<=2) of the last
+    # accepted step; empty before the first step
+    delta_c: float  # rad, last command sent
+    steps: int  # steps taken (accepted measurements)
+    rejected: int  # measurements rejected as non-finite
+    nonfinite: int  # updates refused as non-finite
+
+
+class Diagnostics(NamedTuple):
+    """Every term of the control law at one step (rad, rad/s, m)."""
+
+    g: Guidance
+    A: float  # -k3 q_e - v_e + v_v, (18)
+    delta_0: float  # w0^T xi0 (21) / model delta_0 (18) for backstepping
+    delta_1A: float  # (w1^T xi1) A (21) / A / g_q for backstepping
+    E_sgn: float  # E_hat sgn(q_e)
+    comp: float  # -w2^T xi2 (33), 0 for the other controllers
+    delta_ca: float  # unsaturated command (31)
+    saturated: bool  # |delta_ca| > delta_c,max and the saturated controller clipped it
+    E_hat: float
+    W: np.ndarray | None  # (3, n_rules) estimates used at this step, None for backstepping
+
+    @property
+    def w_norms(self) -> tuple[float, float, float]:
+        """Euclidean norms of w0_hat, w1_hat, w2_hat (zeros for backstepping)."""
+        if self.W is None:
+            return (0.0, 0.0, 0.0)
+        n = np.sqrt((self.W * self.W).sum(axis=1))
+        return float(n[0]), float(n[1]), float(n[2])
+
+
+class StepOutput(NamedTuple):
+    delta_c: float  # rad, fin command to send
+    status: int
+    diag: Diagnostics | None  # None when the measurement was rejected
+
+
+def make_config(
+    params: Params | None = None,
+    path: Path | None = None,
+    vehicle: Vehicle | None = None,
+    disturbance_scale: float = 1.0,
+) -> CoreConfig:
+    """Build the constant configuration. Defaults: Section IV parameters, path (40), Table I."""
+    p = params or Params()
+    basis = FuzzyBasis(
+        mask=int(p.fz_in_mask),
+        n_mf=int(p.fz_n_mf),
+        ranges=(p.fz_r_ze, p.fz_r_ve, p.fz_r_qe, p.fz_r_ze, p.fz_r_qe, p.fz_r_qe),
+    )
+    return CoreConfig(
+        params=p,
+        path=path or SinusoidPath(),
+        vehicle=vehicle or load_vehicle(),
+        basis=basis,
+        h=1.0 / p.ctrl_rate_hz,
+        ctrl=int(p.ctrl_type),
+        dc_max=math.radians(p.fin_dc_max_deg),
+        disturbance_scale=disturbance_scale,
+    )
+
+
+def initial_state(cfg: CoreConfig, s0: float = 0.0) -> CoreState:
+    """Zero estimates, s = s0 (the paper: s(0) = 0), neutral fin."""
+    return CoreState(
+        s=s0,
+        W=np.zeros((3, cfg.basis.n_rules)),
+        E_hat=0.0,
+        hist=(),
+        delta_c=0.0,
+        steps=0,
+        rejected=0,
+        nonfinite=0,
+    )
+
+
+def _finite_meas(m: Measurement) -> bool:
+    for v in m:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+def step(cfg: CoreConfig, st: CoreState, m: Measurement) -> tuple[CoreState, StepOutput]:
+    """One control period: guidance, the selected fin law, the adaptive updates.
+
+    Never raises on bad data: a measurement with a non-finite field returns ``st`` with only
+    ``rejected`` incremented and the previous command (status STATUS_REJECTED_INPUT); a
+    non-finite result is not committed (STATUS_NONFINITE_UPDATE).
+    """
+    if not _finite_meas(m):
+        return st._replace(rejected=st.rejected + 1), StepOutput(
+            st.delta_c, STATUS_REJECTED_INPUT, None
+        )
+    p = cfg.params
+    h = cfg.h
+    veh = cfg.vehicle
+    ctrl = cfg.ctrl
+    hist = st.hist
+    u, w, q = m.u, m.w, m.q
+
+    if ctrl == 0:
+        # Model-based: accelerations from the model (u constant).
+        dist_w, dist_q = veh.disturbance(m.t, cfg.disturbance_scale)
+        u_dot = 0.0
+        w_dot = veh.f_w(u, w, q, m.theta, dist_w)
+    elif p.guid_acc_est == 0 and hist:
+        u_dot = (u - hist[0]) / h
+        w_dot = (w - hist[1]) / h
+    else:
+        u_dot = 0.0
+        w_dot = 0.0
+
+    g = guidance(
+        cfg.path, st.s, m.x, m.z, m.theta, u, w, q, u_dot, w_dot,
+        p.guid_k1, p.guid_k2, p.guid_k_los, p.guid_u_min,
+    )
+    q_e = g.q_e
+    A = -p.ctrl_k3 * q_e - g.v_e + g.v_v  # (18)
+    W = st.W
+    E_hat = st.E_hat
+    comp = 0.0
+    saturated = False
+    f_q = 0.0
+
+    if ctrl == 0:
+        # (9): delta_c = (lambda q_ddot - lambda f_q_dot - f_q + q_d_dot)/g_q + A/g_q
+        g_q = veh.g_q(u)
+        f_q = veh.f_q(u, w, q, m.theta, dist_q)
+        lam = p.fin_lambda_s
+        # Backward differences over h (zero until enough history exists).
+        q_ddot = f_q_dot = q_d_dot = 0.0
+        if hist:
+            f_q_dot = (f_q - hist[5]) / h
+            q_d_dot = (g.q_d - hist[4]) / h
+            if hist[6] >= 2.0:
+                q_ddot = (q - 2.0 * hist[2] + hist[3]) / (h * h)
+        delta_0 = (lam * q_ddot - lam * f_q_dot - f_q + q_d_dot) / g_q
+        delta_1A = A / g_q
+        E_sgn = 0.0
+        delta_ca = delta_0 + delta_1A
+        delta_c = delta_ca
+        W_new, E_new = W, E_hat
+        xi = None
+    else:
+        xi = cfg.basis((g.z_e, g.v_e - g.v_v, q_e, g.x_e, w, q))
+        y = W @ xi  # (w0.xi, w1.xi, w2.xi)
+        delta_0 = float(y[0])
+        delta_1A = float(y[1]) * A
+        phi = p.rob_sgn_bl
+        if phi > 0.0:
+            sg = max(-1.0, min(1.0, q_e / phi))
+        else:
+            sg = (q_e > 0.0) - (q_e < 0.0)
+        E_sgn = E_hat * sg
+        if ctrl == 2:
+            comp = -float(y[2])
+            delta_ca = delta_0 + delta_1A + E_sgn + comp  # argument of sat in (33)
+            dmax = cfg.dc_max
+            if delta_ca > dmax:  # (30)
+                delta_c, saturated = dmax, True
+            elif delta_ca < -dmax:
+                delta_c, saturated = -dmax, True
+            else:
+                delta_c = delta_ca
+        else:
+            delta_ca = delta_0 + delta_1A + E_sgn  # (21)
+            delta_c = delta_ca
+        # Adaptive laws (22) / (34), explicit Euler over h, optional leakage and projection.
+        rates = np.array(
+            (q_e / p.adap_eta0, q_e * A / p.adap_eta1, -q_e / p.adap_eta3 if ctrl == 2 else 0.0)
+        )
+        W_new = W + h * np.multiply.outer(rates, xi)
+        E_new = E_hat + h * abs(q_e) / p.adap_eta2
+        sigma = p.rob_leak
+        if sigma > 0.0:
+            W_new = W_new - (h * sigma) * W
+            E_new = E_new - h * sigma * E_hat
+        if p.rob_proj_w > 0.0:
+            W_new = np.clip(W_new, -p.rob_proj_w, p.rob_proj_w)
+        if p.rob_proj_e > 0.0:
+            E_new = min(max(E_new, 0.0), p.rob_proj_e)
+
+    s_new = st.s + h * g.s_dot
+    # hist = (u, w, q, q of the step before, q_d, f_q, number of past steps, at most 2)
+    if hist:
+        hist_new = (u, w, q, hist[2], g.q_d, f_q, 2.0)
+    else:
+        hist_new = (u, w, q, q, g.q_d, f_q, 1.0)
+
+    ok = (
+        math.isfinite(delta_c)
+        and math.isfinite(s_new)
+        and math.isfinite(E_new)
+        and (xi is None or bool(np.isfinite(W_new).all()))
+    )
+    if not ok:
+        return st._replace(nonfinite=st.nonfinite + 1), StepOutput(
+            st.delta_c, STATUS_NONFINITE_UPDATE, None
+        )
+    diag = Diagnostics(
+        g=g, A=A, delta_0=delta_0, delta_1A=delta_1A, E_sgn=E_sgn, comp=comp,
+        delta_ca=delta_ca, saturated=saturated, E_hat=E_hat,
+        W=W if xi is not None else None,
+    )
+    new = CoreState(
+        s=s_new, W=W_new, E_hat=E_new, hist=hist_new, delta_c=delta_c,
+        steps=st.steps + 1, rejected=st.rejected, nonfinite=st.nonfinite,
+    )
+    return new, StepOutput(delta_c, STATUS_OK, diag)
+

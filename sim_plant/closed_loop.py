@@ -1,0 +1,164 @@
+"""In-process closed loop: the autopilot core and the simulated plant, stepped in lockstep.
+
+At each control instant t_k = k h the plant state is measured (exactly, or through an encoding
+such as the float32 fields of a link), the core computes the fin command, and the plant is
+integrated over [t_k, t_k + h] with the command held. One log row per control step.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path as FsPath
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+from autopilot import core
+from autopilot.params import Params
+from autopilot.path import Path, SinusoidPath
+from autopilot.vehicle import Vehicle, load_vehicle
+
+from .plant import Plant, PlantState
+
+__all__ = ["Scenario", "RunResult", "run", "LOG_COLUMNS", "summarise", "write_outputs"]
+
+#: Columns of log.csv (SI units, rad). The first 13 are the ones the issue names.
+LOG_COLUMNS = (
+    "t", "x", "z", "theta", "w", "q", "delta", "delta_c", "x_e", "z_e", "v_e", "q_e", "s",
+    "u", "v_v", "q_d", "s_dot", "A", "delta_0", "delta_1A", "E_sgn", "comp", "delta_ca",
+    "saturated", "E_hat", "w0_norm", "w1_norm", "w2_norm", "status",
+)
+
+SETTLE_Z_M = 0.05
+SETTLE_V_RAD = math.radians(1.0)
+
+
+@dataclass
+class Scenario:
+    """One closed-loop run. Units: m, rad, s, Hz."""
+
+    controller: str = "saturated"
+    initial: tuple[float, float, float] = (-4.0, 15.0, 0.0)  # x, z, theta of Case I
+    duration_s: float = 60.0
+    params: Mapping[str, float] = field(default_factory=dict)
+    vehicle: Vehicle | None = None
+    disturbance: float = 1.0
+    fin_limit: bool = True
+    path: Path = field(default_factory=SinusoidPath)
+    #: applied to every measurement before the core sees it (e.g. float32 rounding of a link)
+    encode: Callable[[core.Measurement], core.Measurement] | None = None
+
+
+@dataclass
+class RunResult:
+    scenario: Scenario
+    columns: tuple[str, ...]
+    data: np.ndarray  # (steps, len(columns))
+    summary: dict
+
+
+def _params_for(sc: Scenario) -> Params:
+    over = dict(sc.params)
+    over["CTRL_TYPE"] = core.controller_id(sc.controller)
+    return Params(over)
+
+
+def run(sc: Scenario) -> RunResult:
+    """Fly the scenario. Raises ValueError (ParamError, PlantError, VehicleError) on bad input."""
+    params = _params_for(sc)
+    vehicle = sc.vehicle or load_vehicle()
+    if not (math.isfinite(sc.duration_s) and 0 < sc.duration_s <= 86400.0):
+        raise ValueError(f"duration {sc.duration_s} s is not in (0, 86400]")
+    cfg = core.make_config(params, sc.path, vehicle, disturbance_scale=sc.disturbance)
+    plant = Plant(vehicle, disturbance_scale=sc.disturbance, fin_limit=sc.fin_limit)
+    x0, z0, th0 = sc.initial
+    ps: PlantState = plant.initial(x0, z0, th0)
+    st = core.initial_state(cfg)
+    h = cfg.h
+    n = int(round(sc.duration_s / h))
+    rows = np.empty((n, len(LOG_COLUMNS)))
+    enc = sc.encode
+    last_diag = None
+    for k in range(n):
+        t = k * h
+        m = core.Measurement(t, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q)
+        if enc is not None:
+            m = enc(m)
+        s_logged = st.s  # path parameter used at this step
+        st, out = core.step(cfg, st, m)
+        d = out.diag if out.diag is not None else last_diag
+        last_diag = d
+        if d is None:
+            g_vals = (math.nan,) * 4
+            rest = (math.nan,) * 14
+        else:
+            g = d.g
+            g_vals = (g.x_e, g.z_e, g.v_e, g.q_e)
+            rest = (
+                ps.u, g.v_v, g.q_d, g.s_dot, d.A, d.delta_0, d.delta_1A, d.E_sgn, d.comp,
+                d.delta_ca, float(d.saturated), d.E_hat, *d.w_norms,
+            )
+        rows[k] = (
+            t, ps.x, ps.z, ps.theta, ps.w, ps.q, ps.delta, out.delta_c, *g_vals, s_logged,
+            *rest, float(out.status),
+        )
+        ps = plant.advance(t, ps, out.delta_c, h)
+    return RunResult(sc, LOG_COLUMNS, rows, summarise(LOG_COLUMNS, rows, h, st))
+
+
+def summarise(columns: Sequence[str], rows: np.ndarray, h: float, st=None) -> dict:
+    """The summary.json figures of a log (see README for their definitions)."""
+    col = {c: i for i, c in enumerate(columns)}
+    t = rows[:, col["t"]]
+    z_e = rows[:, col["z_e"]]
+    v_e = rows[:, col["v_e"]]
+    dc = rows[:, col["delta_c"]]
+    finite = bool(np.isfinite(rows).all())
+    inside = (np.abs(z_e) < SETTLE_Z_M) & (np.abs(v_e) < SETTLE_V_RAD)
+    settle = None
+    if len(inside) and inside[-1]:
+        bad = np.nonzero(~inside)[0]
+        idx = 0 if len(bad) == 0 else int(bad[-1]) + 1
+        settle = float(t[idx])
+    out = {
+        "steps": int(len(rows)),
+        "duration_s": float(len(rows) * h),
+        "rate_hz": float(1.0 / h),
+        "settle_time_s": settle,
+        "settle_tolerance": {"z_e_m": SETTLE_Z_M, "v_e_deg": 1.0},
+        "max_abs_delta_c_deg": float(np.degrees(np.nanmax(np.abs(dc)))) if len(dc) else 0.0,
+        "max_abs_delta_deg": float(np.degrees(np.nanmax(np.abs(rows[:, col["delta"]])))),
+        "iae_z_e": float(np.nansum(np.abs(z_e)) * h),
+        "final_z_e": float(z_e[-1]),
+        "final_v_e": float(v_e[-1]),
+        "finite": finite,
+    }
+    if st is not None:
+        out["rejected_inputs"] = int(st.rejected)
+        out["nonfinite_updates"] = int(st.nonfinite)
+    return out
+
+
+def write_outputs(res: RunResult, out_dir: str | FsPath) -> FsPath:
+    """Write ``log.csv`` (repr floats, byte-reproducible) and ``summary.json`` into out_dir."""
+    d = FsPath(out_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    with open(d / "log.csv", "w", newline="\n") as f:
+        f.write(",".join(res.columns) + "\n")
+        for r in res.data.tolist():
+            f.write(",".join(map(repr, r)) + "\n")
+    summ = dict(res.summary)
+    sc = res.scenario
+    summ["scenario"] = {
+        "controller": sc.controller,
+        "initial": list(sc.initial),
+        "duration_s": sc.duration_s,
+        "disturbance": sc.disturbance,
+        "fin_limit": sc.fin_limit,
+        "params": dict(sc.params),
+        "vehicle": (sc.vehicle or load_vehicle()).name,
+    }
+    (d / "summary.json").write_text(json.dumps(summ, indent=2, sort_keys=True) + "\n")
+    return d
