@@ -86,10 +86,11 @@ class FuzzyBasis:
 
     def __call__(self, signals: tuple[float, ...]) -> np.ndarray:
         """xi for the 6 candidate signals (only the selected ones are read). Shape (n_rules,)."""
-        xi = [1.0]
+        xi: list[float] | None = None
         for i, cs, sig, lo, hi in self._tables:  # type: ignore[attr-defined]
             m = _memberships(cs, sig, lo, hi, signals[i])
-            xi = [a * b for a in xi for b in m]  # Kronecker product, first input slowest
+            # Kronecker product, first input slowest (1.0 * m for the first input: exact)
+            xi = m if xi is None else [a * b for a in xi for b in m]
         return np.array(xi)
 
 
@@ -99,6 +100,20 @@ def _memberships(cs: tuple[float, ...], sig: float, lo: float, hi: float, x: flo
         x = lo
     elif x > hi:
         x = hi
+    if len(cs) == 3:  # the default, unrolled: the same operations as the general branch
+        c0, c1, c2 = cs
+        d0 = (x - c0) / sig
+        d1 = (x - c1) / sig
+        d2 = (x - c2) / sig
+        a0 = -0.5 * (d0 * d0)
+        a1 = -0.5 * (d1 * d1)
+        a2 = -0.5 * (d2 * d2)
+        amax = max(a0, a1, a2)
+        e0 = math.exp(a0 - amax)
+        e1 = math.exp(a1 - amax)
+        e2 = math.exp(a2 - amax)
+        tot = e0 + e1 + e2
+        return [e0 / tot, e1 / tot, e2 / tot]
     a = [(x - c) / sig for c in cs]
     a = [-0.5 * (d * d) for d in a]
     amax = max(a)

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from importlib import resources
-from typing import Iterable, Mapping
 
 __all__ = ["ParamDef", "ParamError", "PARAM_TABLE", "Params", "parse_assignment"]
 
@@ -107,7 +107,7 @@ class Params:
     def __setattr__(self, name: str, value: object) -> None:
         raise AttributeError("Params is immutable; use replace()")
 
-    def replace(self, **changes: float) -> "Params":
+    def replace(self, **changes: float) -> Params:
         """A copy with ``changes`` applied (names in any case). Raises ParamError."""
         merged = dict(self._values)
         merged.update({k.upper(): v for k, v in changes.items()})

@@ -110,7 +110,7 @@ class Vehicle:
         d = scale * self.d(t)
         return self.a_w * d, self.a_q * d
 
-    def scaled(self, factors: dict[str, float]) -> "Vehicle":
+    def scaled(self, factors: dict[str, float]) -> Vehicle:
         """A copy with named coefficients multiplied by the given factors."""
         return replace(self, **{k: getattr(self, k) * v for k, v in factors.items()})
 

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
-from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -49,6 +49,11 @@ class Scenario:
     path: Path = field(default_factory=SinusoidPath)
     #: applied to every measurement before the core sees it (e.g. float32 rounding of a link)
     encode: Callable[[core.Measurement], core.Measurement] | None = None
+    #: factory: CoreConfig -> step callable with the signature of autopilot.core.step
+    #: (None: the Python core). Used to fly the C core (autopilot.ccore.make_c_step).
+    step_fn: Callable[[core.CoreConfig], Callable] | None = None
+    #: applied to every fin command before the plant sees it (e.g. a link's quantisation)
+    encode_cmd: Callable[[float], float] | None = None
 
 
 @dataclass
@@ -78,16 +83,19 @@ def run(sc: Scenario) -> RunResult:
     st = core.initial_state(cfg)
     h = cfg.h
     n = int(round(sc.duration_s / h))
-    rows = np.empty((n, len(LOG_COLUMNS)))
+    out_rows: list[tuple] = []
     enc = sc.encode
+    enc_cmd = sc.encode_cmd
+    step_fn = core.step if sc.step_fn is None else sc.step_fn(cfg)
     last_diag = None
+    w_used: dict[int, np.ndarray] = {}  # estimates of each step; norms computed after the loop
     for k in range(n):
         t = k * h
         m = core.Measurement(t, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q)
         if enc is not None:
             m = enc(m)
         s_logged = st.s  # path parameter used at this step
-        st, out = core.step(cfg, st, m)
+        st, out = step_fn(cfg, st, m)
         d = out.diag if out.diag is not None else last_diag
         last_diag = d
         if d is None:
@@ -98,13 +106,22 @@ def run(sc: Scenario) -> RunResult:
             g_vals = (g.x_e, g.z_e, g.v_e, g.q_e)
             rest = (
                 ps.u, g.v_v, g.q_d, g.s_dot, d.A, d.delta_0, d.delta_1A, d.E_sgn, d.comp,
-                d.delta_ca, float(d.saturated), d.E_hat, *d.w_norms,
+                d.delta_ca, float(d.saturated), d.E_hat, 0.0, 0.0, 0.0,
             )
-        rows[k] = (
+            if d.W is not None:
+                w_used[k] = d.W
+        out_rows.append((
             t, ps.x, ps.z, ps.theta, ps.w, ps.q, ps.delta, out.delta_c, *g_vals, s_logged,
             *rest, float(out.status),
-        )
-        ps = plant.advance(t, ps, out.delta_c, h)
+        ))
+        cmd = out.delta_c if enc_cmd is None else enc_cmd(out.delta_c)
+        ps = plant.advance(t, ps, cmd, h)
+    rows = np.array(out_rows, dtype=float).reshape(n, len(LOG_COLUMNS))
+    if w_used:
+        ks = np.fromiter(w_used.keys(), dtype=np.intp, count=len(w_used))
+        Ws = np.stack(list(w_used.values()))
+        i0 = LOG_COLUMNS.index("w0_norm")
+        rows[ks, i0 : i0 + 3] = np.sqrt((Ws * Ws).sum(axis=2))
     return RunResult(sc, LOG_COLUMNS, rows, summarise(LOG_COLUMNS, rows, h, st))
 
 

@@ -80,17 +80,15 @@ class Plant:
 
     def deriv(self, t: float, s: PlantState | tuple, delta_cmd: float) -> tuple:
         """Time derivative of the state: (1), (3) and the fin lag of (3)."""
-        veh = self.vehicle
-        x, z, th, u, w, q, de = s
-        dw, dq = veh.disturbance(t, self.disturbance_scale)
-        ct, st = math.cos(th), math.sin(th)
-        x_dot = u * ct + w * st  # (1)
-        z_dot = -u * st + w * ct  # (1)
-        w_dot = veh.f_w(u, w, q, th, dw)  # (3)
-        q_dot = veh.f_q(u, w, q, th, dq) + veh.g_q(u) * de  # (3)
-        lam = veh.lambda_s
-        de_dot = (delta_cmd - de) / lam if lam > 0 else 0.0  # delta_c = lambda delta_dot + delta
-        return (x_dot, z_dot, q, 0.0, w_dot, q_dot, de_dot)  # u_dot = 0, Assumption 2
+        return self._rhs(t, s, delta_cmd)
+
+    @property
+    def _rhs(self):
+        rhs = self.__dict__.get("_rhs_fn")
+        if rhs is None:
+            rhs = _make_rhs(self.vehicle, self.disturbance_scale)
+            object.__setattr__(self, "_rhs_fn", rhs)
+        return rhs
 
     def clamp_command(self, delta_c: float) -> float:
         """The command the fin actually receives [rad] (limited when ``fin_limit``)."""
@@ -107,21 +105,68 @@ class Plant:
         if self.vehicle.lambda_s <= 0:
             s = s._replace(delta=cmd)
         n = max(1, math.ceil(dt / self.max_substep - 1e-9))
+        rhs = self._rhs
         hs = dt / n
-        y = tuple(s)
+        y0, y1, y2, y3, y4, y5, y6 = s
+        hh = 0.5 * hs
+        h6 = hs / 6.0
         for i in range(n):
             ti = t + i * hs
-            k1 = self.deriv(ti, y, cmd)
-            y2 = tuple(a + 0.5 * hs * b for a, b in zip(y, k1))
-            k2 = self.deriv(ti + 0.5 * hs, y2, cmd)
-            y3 = tuple(a + 0.5 * hs * b for a, b in zip(y, k2))
-            k3 = self.deriv(ti + 0.5 * hs, y3, cmd)
-            y4 = tuple(a + hs * b for a, b in zip(y, k3))
-            k4 = self.deriv(ti + hs, y4, cmd)
-            y = tuple(
-                a + hs / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4)
-            )
+            a0, a1, a2, a3, a4, a5, a6 = rhs(ti, (y0, y1, y2, y3, y4, y5, y6), cmd)
+            b0, b1, b2, b3, b4, b5, b6 = rhs(ti + hh, (
+                y0 + hh * a0, y1 + hh * a1, y2 + hh * a2, y3 + hh * a3, y4 + hh * a4,
+                y5 + hh * a5, y6 + hh * a6), cmd)
+            c0, c1, c2, c3, c4, c5, c6 = rhs(ti + hh, (
+                y0 + hh * b0, y1 + hh * b1, y2 + hh * b2, y3 + hh * b3, y4 + hh * b4,
+                y5 + hh * b5, y6 + hh * b6), cmd)
+            d0, d1, d2, d3, d4, d5, d6 = rhs(ti + hs, (
+                y0 + hs * c0, y1 + hs * c1, y2 + hs * c2, y3 + hs * c3, y4 + hs * c4,
+                y5 + hs * c5, y6 + hs * c6), cmd)
+            y0 += h6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+            y1 += h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+            y2 += h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+            y3 += h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+            y4 += h6 * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
+            y5 += h6 * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
+            y6 += h6 * (a6 + 2.0 * b6 + 2.0 * c6 + d6)
+        y = (y0, y1, y2, y3, y4, y5, y6)
         if self.vehicle.lambda_s <= 0:
             y = y[:6] + (cmd,)
         return PlantState(*y)
+
+
+def _make_rhs(veh: Vehicle, scale: float):
+    """A fast closure evaluating the same equations as Vehicle.f_w / f_q / g_q (3), the
+    kinematics (1), the fin lag and the disturbances (39); tests check it against them."""
+    m = veh.m
+    inv_w = 1.0 / (m - veh.Z_wdot)
+    inv_q = 1.0 / (veh.I_yy - veh.M_qdot)
+    mzg = m * veh.z_G
+    mxg = m * veh.x_G
+    Zuq, Zuw, Zww, Zqq, WB = veh.Z_uq, veh.Z_uw, veh.Z_ww, veh.Z_qq, veh.W - veh.B
+    Muq, Muw, Mww, Mqq = veh.M_uq, veh.M_uw, veh.M_ww, veh.M_qq
+    xGW, zGW = veh.x_G * veh.W, veh.z_G * veh.W
+    Mud = veh.M_uudelta
+    aw, aq = veh.a_w * scale, veh.a_q * scale
+    damp, dom = veh.d_amp, veh.d_omega
+    lam = veh.lambda_s
+    cos, sin = math.cos, math.sin
+
+    def rhs(t: float, s, cmd: float) -> tuple:
+        x, z, th, u, w, q, de = s
+        d = 1.0 + damp * sin(dom * t)
+        ct, st = cos(th), sin(th)
+        aw_ = abs(w)
+        aq_ = abs(q)
+        w_dot = (
+            mzg * q * q + m * u * q + Zuq * u * q + Zuw * u * w + Zww * w * aw_
+            + Zqq * q * aq_ + WB * ct
+        ) * inv_w + aw * d
+        q_dot = (
+            -mxg * u * q - mzg * w * q + Muq * u * q + Muw * u * w + Mww * w * aw_
+            + Mqq * q * aq_ - xGW * ct - zGW * st
+        ) * inv_q + aq * d + Mud * u * u * inv_q * de
+        de_dot = (cmd - de) / lam if lam > 0 else 0.0
+        return (u * ct + w * st, -u * st + w * ct, q, 0.0, w_dot, q_dot, de_dot)
+
+    return rhs

@@ -1,0 +1,369 @@
+"""MAVLink 2 on UDP, shared by the autopilot runtime and the simulated plant (``sim_plant``).
+
+Message choices of the plant link (the SIL "simulator interface"):
+
+* plant -> autopilot, once per control period, in one datagram:
+
+  - ``ACTUATOR_OUTPUT_STATUS``: ``time_usec`` = the sample time, ``active`` = 1,
+    ``actuator[0]`` = the actual fin angle delta [rad] (the fin's position feedback; float32).
+  - ``ODOMETRY`` (the lockstep trigger, packed last): ``frame_id`` MAV_FRAME_LOCAL_NED,
+    ``child_frame_id`` MAV_FRAME_BODY_FRD, ``x``, ``z`` the earth-frame position (``y`` = 0: the
+    vertical plane is the NED x-z plane, heading north), ``q`` = [cos(theta/2), 0,
+    sin(theta/2), 0] (w, x, y, z: a pure pitch), ``vx`` = u and ``vz`` = w the body velocities
+    (BODY_FRD child frame), ``pitchspeed`` = q, covariances unknown (first element NaN, as the
+    message definition says). ``time_usec`` = the simulation time in integer microseconds.
+
+  ODOMETRY is used because it is the one common message that carries a complete, time-stamped
+  navigation sample in a single packet: position, attitude, *body-frame* velocities (what the
+  controller needs: u, w) and body rates, all float32. The alternatives split the sample
+  (ATTITUDE + LOCAL_POSITION_NED: two packets, Euler angles, earth-frame velocities) or quantise
+  it (HIL_STATE_QUATERNION: int32 lat/lon in 1e-7 deg, velocities in cm/s). PX4 takes
+  external-navigation and mocap data through ODOMETRY as well.
+
+* autopilot -> plant: ``HIL_ACTUATOR_CONTROLS`` as PX4's simulator interface carries actuator
+  values: ``controls[0]`` = delta_c [rad] (float32), ``time_usec`` echoes the sample it answers
+  (lockstep: the plant integrates only once the answer to its sample is in), ``mode`` has
+  MAV_MODE_FLAG_SAFETY_ARMED when armed, ``flags`` HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP in lockstep.
+
+* plant -> autopilot: ``HEARTBEAT`` at start (MAV_STATE_ACTIVE) and at the end of the scenario
+  (MAV_STATE_POWEROFF), so a runtime started without ``--duration`` knows the run is over.
+
+Every datagram is decoded on its own (:class:`DatagramDecoder`), never as a byte stream: a
+truncated packet cannot swallow the next datagram. Bad input is counted by kind and dropped.
+
+The float32 rounding of the link is exposed as :func:`float32_measurement` and
+:func:`float32_command`, so the in-process closed loop can fly through exactly the encoding the
+processes use (``sim_plant.link`` re-exports them).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+import struct
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from autopilot.core import Measurement
+
+__all__ = [
+    "mavlink",
+    "AUTOPILOT_SYSID", "AUTOPILOT_COMPID", "PLANT_SYSID", "PLANT_COMPID",
+    "BadInput", "DatagramDecoder", "Tlog", "UdpEndpoint", "Sample",
+    "f32", "float32_measurement", "float32_command", "theta_to_quat", "quat_to_theta",
+    "odometry_message", "fin_status_message", "sample_from_odometry", "actuator_message",
+    "command_from_actuator", "parse_hostport", "time_usec_of",
+]
+
+AUTOPILOT_SYSID = 1
+AUTOPILOT_COMPID = mavlink.MAV_COMP_ID_AUTOPILOT1
+#: The simulated plant speaks as a separate system (a "simulator" peer, as PX4's gazebo bridge).
+PLANT_SYSID = 1
+PLANT_COMPID = mavlink.MAV_COMP_ID_USER1
+
+_F32 = struct.Struct("<f")
+_NAN = float("nan")
+#: Largest finite float32; values beyond are sent as +-inf (and then refused by the receiver).
+F32_MAX = 3.4028234663852886e38
+
+
+def f32(x: float) -> float:
+    """``x`` rounded to the nearest float32 (as packed by pymavlink), returned as a float."""
+    try:
+        return _F32.unpack(_F32.pack(x))[0]
+    except OverflowError:
+        return math.copysign(math.inf, x)
+
+
+def theta_to_quat(theta: float) -> list[float]:
+    """Quaternion [w, x, y, z] of a pure pitch ``theta`` [rad] (float64)."""
+    return [math.cos(0.5 * theta), 0.0, math.sin(0.5 * theta), 0.0]
+
+
+def quat_to_theta(q) -> float:
+    """Pitch [rad] of a quaternion [w, x, y, z]: the Euler (ZYX) pitch, asin(2(wy - xz)/|q|^2)."""
+    w, x, y, z = q
+    n2 = w * w + x * x + y * y + z * z
+    s = 2.0 * (w * y - x * z) / n2
+    return math.asin(1.0 if s > 1.0 else (-1.0 if s < -1.0 else s))
+
+
+def float32_measurement(m: Measurement) -> Measurement:
+    """The measurement as the autopilot receives it through ODOMETRY (t is carried exactly,
+    in integer microseconds, and rebuilt as k h by the runtime)."""
+    q = [f32(v) for v in theta_to_quat(m.theta)]
+    return Measurement(
+        m.t, f32(m.x), f32(m.z), quat_to_theta(q), f32(m.u), f32(m.w), f32(m.q)
+    )
+
+
+def float32_command(delta_c: float) -> float:
+    """The fin command as the plant receives it through HIL_ACTUATOR_CONTROLS.controls[0]."""
+    return f32(delta_c)
+
+
+def time_usec_of(k: int, h: float) -> int:
+    """Integer microseconds of control instant k (t = k h)."""
+    return int(round(k * h * 1e6))
+
+
+def odometry_message(time_usec: int, x: float, z: float, theta: float, u: float, w: float,
+                     q: float):
+    cov = [_NAN] + [0.0] * 20
+    return mavlink.MAVLink_odometry_message(
+        time_usec, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD,
+        x, 0.0, z, theta_to_quat(theta), u, 0.0, w, 0.0, q, 0.0, cov, cov, 0,
+        mavlink.MAV_ESTIMATOR_TYPE_NAIVE, 100,
+    )
+
+
+def fin_status_message(time_usec: int, delta: float):
+    return mavlink.MAVLink_actuator_output_status_message(time_usec, 1, [delta] + [0.0] * 31)
+
+
+def actuator_message(time_usec: int, delta_c: float, armed: bool, lockstep: bool):
+    mode = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    if armed:
+        mode |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    flags = mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP if lockstep else 0
+    return mavlink.MAVLink_hil_actuator_controls_message(
+        time_usec, [delta_c] + [0.0] * 15, mode, flags
+    )
+
+
+class Sample(NamedTuple):
+    """A decoded, validated navigation sample."""
+
+    time_usec: int
+    x: float
+    z: float
+    theta: float
+    u: float
+    w: float
+    q: float
+
+
+#: Limits beyond which a field is refused as implausible (a sensor gone mad).
+_LIMITS = {"pos": 1e7, "vel": 100.0, "rate": 100.0}
+
+
+def sample_from_odometry(msg) -> tuple[Sample | None, str]:
+    """Validate an ODOMETRY message; return (sample, "") or (None, reason)."""
+    if msg.frame_id != mavlink.MAV_FRAME_LOCAL_NED or msg.child_frame_id != mavlink.MAV_FRAME_BODY_FRD:
+        return None, f"frames {msg.frame_id}/{msg.child_frame_id} not LOCAL_NED/BODY_FRD"
+    vals = (msg.x, msg.y, msg.z, *msg.q, msg.vx, msg.vy, msg.vz,
+            msg.rollspeed, msg.pitchspeed, msg.yawspeed)
+    for v in vals:
+        if not math.isfinite(v):
+            return None, "non-finite field"
+    if abs(msg.x) > _LIMITS["pos"] or abs(msg.z) > _LIMITS["pos"]:
+        return None, "position out of range"
+    if max(abs(msg.vx), abs(msg.vz)) > _LIMITS["vel"] or abs(msg.pitchspeed) > _LIMITS["rate"]:
+        return None, "velocity or rate out of range"
+    n2 = sum(c * c for c in msg.q)
+    if abs(n2 - 1.0) > 1e-3:
+        return None, f"quaternion norm^2 {n2:.4g} is not 1"
+    th = quat_to_theta(msg.q)
+    return Sample(int(msg.time_usec), msg.x, msg.z, th, msg.vx, msg.vz, msg.pitchspeed), ""
+
+
+def command_from_actuator(msg) -> tuple[float | None, str]:
+    """Validate a HIL_ACTUATOR_CONTROLS message; return (delta_c, "") or (None, reason)."""
+    v = msg.controls[0]
+    if not math.isfinite(v):
+        return None, "non-finite fin command"
+    if abs(v) > math.pi:
+        return None, "fin command out of range"
+    return v, ""
+
+
+class BadInput:
+    """Kinds of bad input counted on a port (keys of :attr:`DatagramDecoder.counts`)."""
+
+    GARBAGE = "garbage"  # bytes that are not a MAVLink frame
+    TRUNCATED = "truncated"  # a frame cut short
+    BAD_CRC = "bad_crc"
+    BAD_SIGNATURE = "bad_signature"  # missing/invalid signature on a signed link
+    UNKNOWN_ID = "unknown_id"  # message id not in the common dialect
+    INVALID = "invalid"  # a known message whose fields are non-finite / out of range
+    TIME = "time"  # time going backwards or repeated
+    UNEXPECTED = "unexpected"  # a valid message that this port does not take, or foreign sysid
+
+    ALL = (GARBAGE, TRUNCATED, BAD_CRC, BAD_SIGNATURE, UNKNOWN_ID, INVALID, TIME, UNEXPECTED)
+
+
+class DatagramDecoder:
+    """Decode every MAVLink frame of one UDP datagram, counting and dropping bad ones.
+
+    Each datagram is parsed on its own. Bytes before a frame start are garbage (counted once per
+    run of bytes); a frame longer than the rest of the datagram is truncated (the rest dropped);
+    a bad CRC or signature drops the rest of the datagram; an unknown message id is skipped.
+    """
+
+    def __init__(self, mav: mavlink.MAVLink) -> None:
+        self.mav = mav
+        self.counts: dict[str, int] = {k: 0 for k in BadInput.ALL}
+        self.packets = 0  # good frames
+        self.datagrams = 0
+        self.last_error = ""
+
+    def bad(self, kind: str, detail: str = "") -> None:
+        self.counts[kind] += 1
+        self.last_error = f"{kind}: {detail}" if detail else kind
+
+    @property
+    def bad_total(self) -> int:
+        return sum(self.counts.values())
+
+    def decode(self, data: bytes) -> list:
+        self.datagrams += 1
+        out = []
+        n = len(data)
+        i = 0
+        while i < n:
+            b = data[i]
+            if b == 0xFD:
+                if n - i < 10:
+                    self.bad(BadInput.TRUNCATED, f"{n - i} bytes of a v2 header")
+                    break
+                length = 12 + data[i + 1] + (13 if data[i + 2] & 1 else 0)
+            elif b == 0xFE:
+                if n - i < 6:
+                    self.bad(BadInput.TRUNCATED, f"{n - i} bytes of a v1 header")
+                    break
+                length = 8 + data[i + 1]
+            else:
+                j = i + 1
+                while j < n and data[j] not in (0xFD, 0xFE):
+                    j += 1
+                self.bad(BadInput.GARBAGE, f"{j - i} bytes")
+                i = j
+                continue
+            if n - i < length:
+                self.bad(BadInput.TRUNCATED, f"{n - i} of {length} bytes")
+                break
+            buf = bytearray(data[i:i + length])
+            try:
+                msg = self.mav.decode(buf)
+            except mavlink.MAVError as exc:
+                text = str(exc)
+                self.bad(BadInput.BAD_SIGNATURE if "signature" in text else BadInput.BAD_CRC,
+                         text[:60])
+                break
+            except Exception as exc:  # noqa: BLE001 - a decoder bug must not kill the loop
+                self.bad(BadInput.BAD_CRC, f"decode error {exc!r}"[:60])
+                break
+            i += length
+            if isinstance(msg, mavlink.MAVLink_unknown):
+                self.bad(BadInput.UNKNOWN_ID, f"id {msg.get_msgId()}")
+                continue
+            self.packets += 1
+            out.append(msg)
+        return out
+
+
+class Tlog:
+    """A pymavlink-format telemetry log: an 8-byte big-endian microsecond timestamp before each
+    raw packet (readable by ``mavutil.mavlink_connection('x.tlog')``)."""
+
+    def __init__(self, path: str | os.PathLike | None) -> None:
+        self._f = open(path, "wb", buffering=1 << 16) if path else None  # noqa: SIM115
+        self._q = struct.Struct(">Q")
+        self.count = 0
+
+    def write(self, t_usec: int, raw: bytes) -> None:
+        if self._f is not None:
+            self._f.write(self._q.pack(max(0, int(t_usec))) + raw)
+            self.count += 1
+
+    def close(self) -> None:
+        if self._f is not None:
+            self._f.close()
+            self._f = None
+
+
+def parse_hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
+    """``HOST:PORT`` or ``PORT`` -> (host, port). Raises ValueError."""
+    host, sep, port = text.rpartition(":")
+    if not sep:
+        host, port = default_host, text
+    try:
+        p = int(port)
+    except ValueError:
+        raise ValueError(f"bad address {text!r}: port is not an integer") from None
+    if not 0 <= p <= 65535:
+        raise ValueError(f"bad address {text!r}: port out of range")
+    return host or default_host, p
+
+
+@dataclass
+class UdpEndpoint:
+    """A non-blocking UDP socket with a MAVLink encoder/decoder and a tlog tap."""
+
+    host: str
+    port: int
+    sysid: int
+    compid: int
+    tlog: Tlog
+    clock: object = None  # callable -> tlog timestamp [us]
+    sock: socket.socket = field(init=False)
+    mav: mavlink.MAVLink = field(init=False)
+    decoder: DatagramDecoder = field(init=False)
+    sent: int = 0
+    send_errors: int = 0
+
+    def __post_init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.bind((self.host, self.port))
+        self.sock.setblocking(False)
+        self.port = self.sock.getsockname()[1]
+        self.mav = mavlink.MAVLink(None, self.sysid, self.compid)
+        self.mav.robust_parsing = True
+        self.decoder = DatagramDecoder(self.mav)
+
+    def now_usec(self) -> int:
+        return int(self.clock()) if self.clock is not None else 0
+
+    def pack(self, msg) -> bytes:
+        buf = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.tlog.write(self.now_usec(), buf)
+        return buf
+
+    def sendto(self, data: bytes, addr) -> bool:
+        try:
+            self.sock.sendto(data, addr)
+            self.sent += 1
+            return True
+        except OSError:  # peer gone (ECONNREFUSED on loopback), buffer full: counted, not fatal
+            self.send_errors += 1
+            return False
+
+    def send(self, msgs, addr) -> bool:
+        """Pack ``msgs`` (one message or a list) into one datagram and send it to ``addr``."""
+        if not isinstance(msgs, (list, tuple)):
+            msgs = (msgs,)
+        return self.sendto(b"".join(self.pack(m) for m in msgs), addr)
+
+    def recv(self, max_datagrams: int = 64):
+        """Yield (messages, addr) for the datagrams waiting (at most max_datagrams)."""
+        for _ in range(max_datagrams):
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # ICMP port unreachable reported on a later recv: ignore
+                continue
+            msgs = self.decoder.decode(data)
+            if msgs:
+                t = self.now_usec()
+                for m in msgs:
+                    self.tlog.write(t, m.get_msgbuf())
+            yield msgs, addr
+
+    def close(self) -> None:
+        self.sock.close()

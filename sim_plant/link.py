@@ -1,0 +1,41 @@
+"""The MAVLink/UDP link of the software-in-the-loop simulation, as seen from ``sim_plant``.
+
+The wire format (message choices, float32 fields, datagram decoding, tlog) lives in
+:mod:`autopilot.runtime.wire`, shared by both ends; this module re-exports what the plant and the
+in-process closed loop need. ``float32_measurement`` / ``float32_command`` are the ``encode`` /
+``encode_cmd`` hooks of :class:`sim_plant.closed_loop.Scenario` that reproduce the link exactly.
+"""
+
+from __future__ import annotations
+
+from autopilot.runtime.wire import (
+    PLANT_COMPID,
+    PLANT_SYSID,
+    BadInput,
+    DatagramDecoder,
+    Tlog,
+    UdpEndpoint,
+    command_from_actuator,
+    f32,
+    fin_status_message,
+    float32_command,
+    float32_measurement,
+    mavlink,
+    odometry_message,
+    parse_hostport,
+    time_usec_of,
+)
+
+__all__ = [
+    "PLANT_COMPID", "PLANT_SYSID", "BadInput", "DatagramDecoder", "Tlog", "UdpEndpoint",
+    "command_from_actuator", "f32", "fin_status_message", "float32_command",
+    "float32_measurement", "mavlink", "odometry_message", "parse_hostport", "time_usec_of",
+    "link_scenario",
+]
+
+
+def link_scenario(sc):
+    """``sc`` with the link's encoders set (the in-process reference of a SIL run)."""
+    sc.encode = float32_measurement
+    sc.encode_cmd = float32_command
+    return sc

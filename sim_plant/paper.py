@@ -1,0 +1,372 @@
+"""Reproduction of the paper's Section IV (Case I and Case II): runs, figures, report.md.
+
+Every claim of Section IV is checked by a computed criterion stated in the report, and the
+numbers are the ones this project measures; where they differ from the paper's the report says
+by how much and why.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path as FsPath
+
+import numpy as np
+
+from autopilot.params import Params
+from autopilot.path import SinusoidPath
+
+from .closed_loop import RunResult, Scenario, run, write_outputs
+
+__all__ = ["reproduce", "CASE_II_STATES", "BOUNDED", "reversals", "fin_time_constant_s", "excursions"]
+
+#: Table II of the paper, [x(0) m, z(0) m, theta(0) rad].
+CASE_II_STATES = ((-4.0, 15.0, 0.0), (-12.0, 16.0, 0.15), (8.0, 17.0, 0.0), (6.0, 18.0, -0.15))
+#: The bounded-adaptation variant shown beside the paper's law (beyond the paper).
+BOUNDED = {"ROB_PROJ_W": 1.0, "ROB_PROJ_E": 0.5, "ROB_SGN_BL": 0.05}
+PAPER_SETTLE_S = 14.8
+DC_MAX_DEG = 30.0
+
+
+@dataclass
+class Run:
+    key: str
+    label: str
+    res: RunResult
+
+    def col(self, name: str) -> np.ndarray:
+        return self.res.data[:, self.res.columns.index(name)]
+
+
+def reversals(y: np.ndarray, min_swing: float) -> int:
+    """Direction reversals of ``y`` whose swing from the last extremum exceeds ``min_swing``."""
+    n = 0
+    direction = 0  # +1 rising, -1 falling, 0 not yet known
+    hi = lo = float(y[0]) if len(y) else 0.0
+    for v in map(float, y[1:]):
+        if direction >= 0:
+            hi = max(hi, v)
+            if v < hi - min_swing:
+                n += direction == 1
+                direction, lo = -1, v
+                continue
+        if direction <= 0:
+            lo = min(lo, v)
+            if v > lo + min_swing:
+                n += direction == -1
+                direction, hi = 1, v
+    return n
+
+
+def excursions(t: np.ndarray, y_deg: np.ndarray, limit: float, t_end: float) -> int:
+    """Separate intervals within t < t_end where |y| exceeds limit."""
+    m = (np.abs(y_deg) > limit) & (t < t_end)
+    return int(np.sum(m[1:] & ~m[:-1]) + (1 if len(m) and m[0] else 0))
+
+
+def fin_time_constant_s(t: np.ndarray, delta_c: np.ndarray, delta: np.ndarray,
+                        limit: float, min_gap: float = math.radians(1.0)) -> float:
+    """Median time constant [s] of the fin lag seen in a log.
+
+    Over each period the applied command c (delta_c clipped at the fin limit) is held, so a
+    first-order lag gives delta_{k+1} - c = (delta_k - c) exp(-h / lambda); this inverts it on
+    every step where |delta_k - c| > min_gap [rad]. NaN when no step qualifies.
+    """
+    h = t[1] - t[0]
+    c = np.clip(delta_c[:-1], -limit, limit)
+    g0 = delta[:-1] - c
+    g1 = delta[1:] - c
+    ok = (np.abs(g0) > min_gap) & (g1 / np.where(g0 == 0, 1, g0) > 0)
+    if not ok.any():
+        return math.nan
+    return float(np.median(-h / np.log(g1[ok] / g0[ok])))
+
+
+def _settle(r: Run, z_tol: float, v_tol_deg: float) -> float | None:
+    t, z, v = r.col("t"), r.col("z_e"), r.col("v_e")
+    inside = (np.abs(z) < z_tol) & (np.abs(v) < math.radians(v_tol_deg))
+    if not inside[-1]:
+        return None
+    bad = np.nonzero(~inside)[0]
+    return float(t[0 if len(bad) == 0 else bad[-1] + 1])
+
+
+def _tail_chatter(r: Run, t0: float = 30.0) -> float:
+    """Reversals of delta_c larger than 5 deg per second after t0: 0 when the command is smooth."""
+    t, dc = r.col("t"), np.degrees(r.col("delta_c"))
+    m = t >= t0
+    return reversals(dc[m], 5.0) / max(float(t[-1] - t0), 1e-9)
+
+
+def _fmt(v: float | None, nd: int = 2) -> str:
+    if v is None:
+        return "never"
+    if isinstance(v, bool):
+        return str(v)
+    if abs(v) >= 1e5:
+        return f"{v:.3g}"
+    return f"{v:.{nd}f}"
+
+
+def reproduce(out: FsPath, rate_hz: float | None = None) -> FsPath:
+    """Run Case I and Case II, write per-run logs, figures and ``out/report.md``."""
+    out.mkdir(parents=True, exist_ok=True)
+    base = {} if rate_hz is None else {"CTRL_RATE_HZ": rate_hz}
+    rate = Params(base).ctrl_rate_hz
+    runs: dict[str, Run] = {}
+
+    def fly(key: str, label: str, **kw) -> Run:
+        params = dict(base)
+        params.update(kw.pop("params", {}))
+        res = run(Scenario(params=params, duration_s=60.0, **kw))
+        write_outputs(res, out / "runs" / key)
+        runs[key] = Run(key, label, res)
+        return runs[key]
+
+    for c in ("backstepping", "unsaturated", "saturated"):
+        fly(f"case1_{c}", f"Case I {c}", controller=c)
+        fly(f"case1_{c}_idealfin", f"Case I {c}, ideal fin", controller=c, fin_limit=False)
+    for i, s in enumerate(CASE_II_STATES, 1):
+        fly(f"case2_state{i}", f"Case II state {i}", controller="saturated", initial=s)
+        fly(f"case2_state{i}_bounded", f"Case II state {i}, bounded adaptation",
+            controller="saturated", initial=s, params=BOUNDED)
+
+    figs = _figures(out, runs)
+    return _report(out, runs, figs, rate)
+
+
+# --------------------------------------------------------------------------------- figures
+_COL = {"backstepping": "tab:red", "unsaturated": "tab:blue", "saturated": "tab:green"}
+
+
+def _figures(out: FsPath, runs: dict[str, Run]) -> dict[str, str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = SinusoidPath()
+    figs: dict[str, str] = {}
+
+    def save(fig, name: str, key: str) -> None:
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        figs[key] = name
+
+    ctrls = ("backstepping", "unsaturated", "saturated")
+    for suffix, title in (("", "mechanical fin limit +-30 deg"), ("_idealfin", "ideal fin")):
+        # Fig. 6: paths
+        fig, ax = plt.subplots(figsize=(8, 3.6))
+        sx = np.linspace(-1, 60, 400)
+        ax.plot(path.a * sx, [path.derivs(s)[1] for s in sx], "k--", label="desired path (40)")
+        for c in ctrls:
+            r = runs[f"case1_{c}{suffix}"]
+            ax.plot(r.col("x"), r.col("z"), color=_COL[c], label=c)
+        ax.invert_yaxis()
+        ax.set(xlabel="x [m]", ylabel="z [m] (down)", title=f"Fig. 6 - Case I paths ({title})")
+        ax.legend(fontsize=8)
+        save(fig, f"fig06_case1_paths{suffix}.png", f"fig6{suffix}")
+        # Fig. 7: errors
+        fig, axs = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+        for c in ctrls:
+            r = runs[f"case1_{c}{suffix}"]
+            axs[0].plot(r.col("t"), r.col("z_e"), color=_COL[c], label=c)
+            axs[1].plot(r.col("t"), np.degrees(r.col("v_e")), color=_COL[c], label=c)
+        axs[0].set(ylabel="z_e [m]", title=f"Fig. 7 - Case I errors ({title})")
+        axs[1].set(ylabel="v_e [deg]", xlabel="t [s]")
+        axs[0].legend(fontsize=8)
+        save(fig, f"fig07_case1_errors{suffix}.png", f"fig7{suffix}")
+        # Fig. 8: pitch rate
+        fig, ax = plt.subplots(figsize=(8, 3.4))
+        for c in ctrls:
+            r = runs[f"case1_{c}{suffix}"]
+            ax.plot(r.col("t"), r.col("q"), color=_COL[c], label=c, lw=0.8)
+        ax.set(xlabel="t [s]", ylabel="q [rad/s]", title=f"Fig. 8 - Case I pitch rate ({title})")
+        ax.legend(fontsize=8)
+        save(fig, f"fig08_case1_pitch_rate{suffix}.png", f"fig8{suffix}")
+        # Fig. 9: fin commands (symlog: the benchmarks reach thousands of degrees)
+        fig, axs = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+        for c in ctrls:
+            r = runs[f"case1_{c}{suffix}"]
+            dc = np.degrees(r.col("delta_c"))
+            axs[0].plot(r.col("t"), dc, color=_COL[c], label=c, lw=0.8)
+            axs[1].plot(r.col("t"), dc, color=_COL[c], label=c, lw=0.8)
+        axs[0].set_yscale("symlog", linthresh=30)
+        axs[0].set(ylabel="delta_c [deg] (symlog)", title=f"Fig. 9 - Case I fin commands ({title})")
+        for a in axs:
+            a.axhline(DC_MAX_DEG, color="k", ls=":", lw=0.8)
+            a.axhline(-DC_MAX_DEG, color="k", ls=":", lw=0.8)
+        axs[1].set(ylim=(-60, 60), ylabel="delta_c [deg] (zoom)", xlabel="t [s]")
+        axs[0].legend(fontsize=8)
+        save(fig, f"fig09_case1_fin_commands{suffix}.png", f"fig9{suffix}")
+
+    for suffix, title in (("", "paper's law"), ("_bounded", "bounded adaptation")):
+        fig, ax = plt.subplots(figsize=(8, 3.6))
+        sx = np.linspace(-10, 60, 400)
+        ax.plot(path.a * sx, [path.derivs(s)[1] for s in sx], "r--", label="desired path (40)")
+        for i in range(1, 5):
+            r = runs[f"case2_state{i}{suffix}"]
+            ax.plot(r.col("x"), r.col("z"), label=f"state {i}")
+        ax.invert_yaxis()
+        ax.set(xlabel="x [m]", ylabel="z [m] (down)", title=f"Fig. 10 - Case II paths ({title})")
+        ax.legend(fontsize=8)
+        save(fig, f"fig10_case2_paths{suffix}.png", f"fig10{suffix}")
+        fig, axs = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
+        for i in range(1, 5):
+            r = runs[f"case2_state{i}{suffix}"]
+            axs[0].plot(r.col("t"), r.col("x_e"), label=f"state {i}")
+            axs[1].plot(r.col("t"), r.col("z_e"))
+            axs[2].plot(r.col("t"), np.degrees(r.col("v_e")))
+        axs[0].set(ylabel="x_e [m]", title=f"Fig. 11 - Case II errors ({title})")
+        axs[1].set(ylabel="z_e [m]")
+        axs[2].set(ylabel="v_e [deg]", xlabel="t [s]")
+        axs[0].legend(fontsize=8)
+        save(fig, f"fig11_case2_errors{suffix}.png", f"fig11{suffix}")
+        fig, axs = plt.subplots(2, 1, figsize=(8, 5.5))
+        for i in range(1, 5):
+            r = runs[f"case2_state{i}{suffix}"]
+            (ln,) = axs[0].plot(r.col("t"), np.degrees(r.col("delta_c")), lw=0.7, alpha=0.6,
+                                label=f"state {i} delta_c")
+            axs[0].plot(r.col("t"), np.degrees(r.col("delta")), lw=1.2, color=ln.get_color(),
+                        ls="--", label=f"state {i} delta")
+        r = runs[f"case2_state1{suffix}"]
+        m = r.col("t") <= 20.0
+        axs[1].plot(r.col("t")[m], np.degrees(r.col("delta_c"))[m], label="delta_c (state 1)")
+        axs[1].plot(r.col("t")[m], np.degrees(r.col("delta"))[m], label="delta (state 1)")
+        axs[0].set(ylabel="[deg]", title=f"Fig. 12 - fin angle vs command ({title})")
+        axs[1].set(ylabel="[deg]", xlabel="t [s] (first 20 s, state 1)")
+        axs[0].legend(fontsize=6, ncol=4)
+        axs[1].legend(fontsize=8)
+        save(fig, f"fig12_case2_fin{suffix}.png", f"fig12{suffix}")
+    return figs
+
+
+# ---------------------------------------------------------------------------------- report
+def _report(out: FsPath, runs: dict[str, Run], figs: dict[str, str], rate: float) -> FsPath:
+    lines = ["# Section IV reproduction", ""]
+    lines += [
+        f"Control rate {rate:g} Hz, plant RK4 with the command held over each period, "
+        "disturbances (39) on, Table I coefficients, path (40), s(0) = 0, u = 1.25 m/s. "
+        "Settle time: first time after which |z_e| < 0.05 m and |v_e| < 1 deg hold to the "
+        "end of the 60 s run. 'mechanical limit' runs clip the command at the fin to +-30 deg "
+        "(a real fin); 'ideal fin' runs apply the benchmarks' commands as computed, as the "
+        "paper's figures imply. 'bounded adaptation' adds, beyond the paper, "
+        f"{', '.join(f'{k} = {v:g}' for k, v in BOUNDED.items())}.",
+        "",
+    ]
+    # ---- claims first (the readable part)
+    cl: list[tuple[str, bool, str, str]] = []
+    sat = [runs["case1_saturated"]] + [runs[f"case2_state{i}"] for i in range(1, 5)]
+    mx = max(r.res.summary["max_abs_delta_c_deg"] for r in sat)
+    cl.append(("The saturated command stays within +-30 deg (Case I and all four Case II states)",
+               mx <= DC_MAX_DEG + 1e-9, f"largest |delta_c| {mx:.6f} deg", "fig9, fig12"))
+    st = [runs[f"case2_state{i}"].res.summary["settle_time_s"] for i in range(1, 5)]
+    cl.append(("The saturated controller converges from all four states of Table II",
+               all(s is not None for s in st),
+               "settle times " + ", ".join(_fmt(s) + " s" for s in st), "fig10, fig11"))
+    for suffix, what in (("", "mechanical limit"), ("_idealfin", "ideal fin")):
+        r = runs[f"case1_unsaturated{suffix}"]
+        t, dc = r.col("t"), np.degrees(r.col("delta_c"))
+        n_ex = excursions(t, dc, DC_MAX_DEG, 10.0)
+        m10 = float(np.max(np.abs(dc[t < 10.0])))
+        cl.append((f"The unsaturated command leaves +-30 deg in the first 10 s ({what})",
+                   n_ex >= 1,
+                   f"{n_ex} excursion(s), peak {m10:.3g} deg (paper: twice, modestly)", "fig9"))
+    for suffix, what in (("", "mechanical limit"), ("_idealfin", "ideal fin")):
+        r = runs[f"case1_backstepping{suffix}"]
+        t, dc = r.col("t"), np.degrees(r.col("delta_c"))
+        m5 = t < 5.0
+        nrev = reversals(dc[m5], 5.0)
+        peak = float(np.max(np.abs(dc)))
+        shakes = nrev >= 6
+        cl.append((f"The backstepping command shakes in the first 5 s and far exceeds +-30 deg "
+                   f"({what})", shakes and peak > 10 * DC_MAX_DEG,
+                   f"{nrev} reversals > 5 deg in 0-5 s (criterion >= 6), peak {peak:.4g} deg "
+                   f"(criterion > 300)", "fig9, fig8"))
+        rev_tail = reversals(dc[t >= 20.0], 5.0)
+        cl.append((f"... and the shaking is confined to the first seconds ({what})",
+                   rev_tail < 6, f"{rev_tail} reversals > 5 deg after 20 s", "fig9"))
+    r = runs["case2_state1"]
+    lam_fit = fin_time_constant_s(r.col("t"), r.col("delta_c"), r.col("delta"), math.radians(30))
+    gap = float(np.max(np.abs(np.degrees(r.col("delta_c") - r.col("delta")))))
+    lam = r.res.scenario.vehicle.lambda_s if r.res.scenario.vehicle else 0.1
+    cl.append(("delta lags delta_c (Fig. 12)", abs(lam_fit - lam) < 0.01 and gap > 1.0,
+               f"time constant seen in the log {lam_fit:.4f} s (lambda = {lam} s), largest "
+               f"|delta_c - delta| {gap:.2f} deg", "fig12"))
+    conv = {c: runs[f"case1_{c}"].res.summary for c in ("backstepping", "unsaturated", "saturated")}
+    cl.append(("All three controllers bring the vehicle to the path in Case I (mechanical limit)",
+               all(abs(s["final_z_e"]) < 0.05 for s in conv.values()),
+               ", ".join(f"{c} final z_e {s['final_z_e']:.2e} m" for c, s in conv.items()),
+               "fig6, fig7"))
+    ch = _tail_chatter(runs["case1_saturated"])
+    chb = _tail_chatter(runs["case2_state1_bounded"])
+    cl.append(("The saturated command settles without shaking (paper's law as specified)",
+               ch < 0.1, f"{ch:.2f} reversals > 5 deg per second after 30 s "
+               f"(bounded adaptation: {chb:.2f}/s)", "fig12, fig12_bounded"))
+    s1 = runs["case2_state1"].res.summary["settle_time_s"]
+    cl.append(("State 1 settles at 14.8 s (paper)", s1 is not None and abs(s1 - PAPER_SETTLE_S)
+               <= 1.0, f"{_fmt(s1)} s here, {(s1 or math.nan) - PAPER_SETTLE_S:+.2f} s from the "
+               "paper (met if within 1 s)", "fig11"))
+
+    lines += ["## Claims of Section IV", "",
+              "| claim | met | measured | figures |", "|---|---|---|---|"]
+    for text, ok, meas, fig in cl:
+        files = ", ".join(
+            f"[{f.strip()}]({figs[f.strip()]})"
+            for f in fig.split(",") if f.strip() in figs
+        )
+        lines.append(f"| {text} | {'met' if ok else '**not met**'} | {meas} | {files} |")
+    lines.append("")
+
+    # ---- metrics of every run
+    lines += ["## Metrics of every run", "",
+              "| run | settle [s] | max abs delta_c [deg] | max abs delta [deg] | IAE z_e [m s] | "
+              "final z_e [m] | final v_e [rad] | reversals/s after 30 s | finite |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for r in runs.values():
+        s = r.res.summary
+        lines.append(
+            f"| {r.label} | {_fmt(s['settle_time_s'])} | {_fmt(s['max_abs_delta_c_deg'])} | "
+            f"{_fmt(s['max_abs_delta_deg'])} | {_fmt(s['iae_z_e'])} | {s['final_z_e']:.2e} | "
+            f"{s['final_v_e']:.2e} | {_tail_chatter(r):.2f} | {s['finite']} |"
+        )
+    lines.append("")
+
+    # ---- differences, honestly
+    r1 = runs["case2_state1"]
+    loose = {tol: _settle(r1, *tol) for tol in ((0.05, 1.0), (0.1, 2.0), (0.25, 5.0), (0.5, 5.0))}
+    lines += [
+        "## Where this differs from the paper, and why", "",
+        f"- **Settle time, state 1**: {_fmt(s1)} s here against 14.8 s in the paper "
+        f"({(s1 or math.nan) - PAPER_SETTLE_S:+.2f} s). The paper states no tolerance. With "
+        "looser tolerances the same run gives "
+        + ", ".join(f"{_fmt(v)} s (|z_e| < {z} m, |v_e| < {d} deg)" for (z, d), v in loose.items())
+        + ". With the REMUS pitch damping (M_q|q| = -188) and g_q = -1.15 1/s^2, a +-30 deg fin "
+        "gives at most about 0.15 rad/s of pitch rate, so the approach from 5 m above the path "
+        "is limited by the fin, not by the law: all three controllers, fin-limited, settle within "
+        "a few tenths of a second of each other.",
+        "- **Magnitude of the benchmarks' commands**: the unsaturated law's w1 adapts with "
+        "1/eta1 = 100 on q_e A, and A = -k3 q_e - v_e + v_v is large (about -24 rad/s at t = 0: "
+        "q_d of (11) asks for about -1.9 rad/s). Its command therefore reaches thousands of "
+        "degrees, not the modest excursions of the paper's Fig. 9; the paper's fuzzy design "
+        "(inputs, membership functions, initial weights) is not given, and the magnitude depends "
+        "on it. With the ideal fin the unsaturated loop is stable only at control rates of "
+        "about 200 Hz and above (it diverges at 100 Hz), which fixed the default rate.",
+        "- **Backstepping shaking**: (9) uses q_ddot from a backward second difference of q; "
+        "with the fin lag this closes a lightly damped loop (about 45 rad/s, damping ~0.1 at "
+        "200 Hz). With the ideal fin it shakes from the start and keeps shaking (it does not "
+        "die out after 5 s as in the paper); with the mechanical limit the saturated fin opens "
+        "that loop and the command decreases smoothly while far beyond +-30 deg.",
+        "- **Saturated command after convergence**: with the paper's law, w1 keeps growing "
+        "while the fin is saturated (the laws have no leakage or projection), so after "
+        "convergence the effective gain on q_e is huge and the command switches between the "
+        "limits every few steps; the fin lag filters it and the errors still go to zero. The "
+        "bounded-adaptation variant keeps every estimate in a box and removes it (see the "
+        "table) at a cost of a few tenths of a second of settle time.",
+        "",
+    ]
+    lines += ["## Figures", ""] + [f"- `{v}`" for v in figs.values()] + [""]
+    p = out / "report.md"
+    p.write_text("\n".join(lines))
+    return p
