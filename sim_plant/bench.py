@@ -12,7 +12,7 @@ import argparse
 import statistics
 import sys
 import time
-from typing import Sequence
+from collections.abc import Sequence
 
 from autopilot import Params, core
 
