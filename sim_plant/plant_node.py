@@ -37,8 +37,8 @@ import select
 import signal
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path as FsPath
-from typing import Sequence
 
 from autopilot.params import ParamError, Params
 from autopilot.vehicle import VehicleError, load_vehicle
