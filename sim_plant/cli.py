@@ -22,6 +22,7 @@ from autopilot.vehicle import VehicleError, load_vehicle
 
 from .closed_loop import Scenario, run, write_outputs
 from .plant import PlantError
+from .sensors import SensorModel
 
 __all__ = ["main", "add_scenario_args", "scenario_from_args", "parse_initial", "UsageError"]
 
@@ -58,6 +59,11 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
         help="set a parameter of the table (repeatable), e.g. --param GUID_K1=2.0",
     )
     p.add_argument("--disturbance", type=float, default=1.0, help="scale of (39); 0 = off")
+    p.add_argument("--sensor-noise", type=float, default=0.0,
+                   help="scale of the typical navigation noise (sim_plant.sensors); 0 = exact")
+    p.add_argument("--sensor-seed", type=int, default=0, help="seed of the sensor noise")
+    p.add_argument("--fin-rate-limit", type=float, default=math.inf,
+                   help="servo slew limit [deg/s] (default: none)")
     p.add_argument(
         "--no-fin-limit", action="store_true",
         help="apply commands beyond the mechanical fin limit (ideal fin, as the paper's benchmarks)",
@@ -78,6 +84,11 @@ def scenario_from_args(a: argparse.Namespace) -> Scenario:
     if not math.isfinite(a.disturbance) or not 0 <= a.disturbance <= 100:
         raise UsageError(f"--disturbance must be in [0, 100], got {a.disturbance}")
     vehicle = load_vehicle(a.vehicle) if a.vehicle else None
+    if not (a.fin_rate_limit > 0):
+        raise UsageError(f"--fin-rate-limit must be positive, got {a.fin_rate_limit}")
+    sensors = None
+    if a.sensor_noise != 0.0 or a.sensor_seed != 0:
+        sensors = SensorModel(noise_scale=a.sensor_noise, seed=a.sensor_seed)
     sc = Scenario(
         controller=a.controller,
         initial=parse_initial(a.initial),
@@ -86,6 +97,8 @@ def scenario_from_args(a: argparse.Namespace) -> Scenario:
         vehicle=vehicle,
         disturbance=a.disturbance,
         fin_limit=not a.no_fin_limit,
+        sensors=sensors,
+        fin_rate_limit=math.radians(a.fin_rate_limit),
     )
     # Validate the initial state and parameters now, for a clean one-line error.
     from autopilot.params import Params

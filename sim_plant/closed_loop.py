@@ -21,6 +21,7 @@ from autopilot.path import Path, SinusoidPath
 from autopilot.vehicle import Vehicle, load_vehicle
 
 from .plant import Plant, PlantState
+from .sensors import SensorModel
 
 __all__ = ["Scenario", "RunResult", "run", "LOG_COLUMNS", "summarise", "write_outputs"]
 
@@ -49,6 +50,10 @@ class Scenario:
     path: Path = field(default_factory=SinusoidPath)
     #: applied to every measurement before the core sees it (e.g. float32 rounding of a link)
     encode: Callable[[core.Measurement], core.Measurement] | None = None
+    #: sensor noise / bias / freeze model (None: exact measurements)
+    sensors: SensorModel | None = None
+    #: fin slew limit of the servo [rad/s]
+    fin_rate_limit: float = math.inf
     #: factory: CoreConfig -> step callable with the signature of autopilot.core.step
     #: (None: the Python core). Used to fly the C core (autopilot.ccore.make_c_step).
     step_fn: Callable[[core.CoreConfig], Callable] | None = None
@@ -77,7 +82,9 @@ def run(sc: Scenario) -> RunResult:
     if not (math.isfinite(sc.duration_s) and 0 < sc.duration_s <= 86400.0):
         raise ValueError(f"duration {sc.duration_s} s is not in (0, 86400]")
     cfg = core.make_config(params, sc.path, vehicle, disturbance_scale=sc.disturbance)
-    plant = Plant(vehicle, disturbance_scale=sc.disturbance, fin_limit=sc.fin_limit)
+    plant = Plant(vehicle, disturbance_scale=sc.disturbance, fin_limit=sc.fin_limit,
+                  fin_rate_limit=sc.fin_rate_limit)
+    sense = sc.sensors.stream() if sc.sensors is not None else None
     x0, z0, th0 = sc.initial
     ps: PlantState = plant.initial(x0, z0, th0)
     st = core.initial_state(cfg)
@@ -92,6 +99,8 @@ def run(sc: Scenario) -> RunResult:
     for k in range(n):
         t = k * h
         m = core.Measurement(t, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q)
+        if sense is not None:
+            m = sense(m)
         if enc is not None:
             m = enc(m)
         s_logged = st.s  # path parameter used at this step

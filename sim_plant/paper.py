@@ -25,6 +25,9 @@ CASE_II_STATES = ((-4.0, 15.0, 0.0), (-12.0, 16.0, 0.15), (8.0, 17.0, 0.0), (6.0
 #: The bounded-adaptation variant shown beside the paper's law (beyond the paper).
 BOUNDED = {"ROB_PROJ_W": 1.0, "ROB_PROJ_E": 0.5, "ROB_SGN_BL": 0.05}
 PAPER_SETTLE_S = 14.8
+#: Rate of the ideal-fin variants: the unsaturated law with an unlimited fin diverges at 200 Hz
+#: (from states 1 and 3) and flies every state at 400 Hz.
+IDEAL_FIN_RATE_HZ = 400.0
 DC_MAX_DEG = 30.0
 
 
@@ -113,6 +116,7 @@ def reproduce(out: FsPath, rate_hz: float | None = None) -> FsPath:
     out.mkdir(parents=True, exist_ok=True)
     base = {} if rate_hz is None else {"CTRL_RATE_HZ": rate_hz}
     rate = Params(base).ctrl_rate_hz
+    base["CTRL_RATE_HZ"] = rate
     runs: dict[str, Run] = {}
 
     def fly(key: str, label: str, **kw) -> Run:
@@ -125,7 +129,9 @@ def reproduce(out: FsPath, rate_hz: float | None = None) -> FsPath:
 
     for c in ("backstepping", "unsaturated", "saturated"):
         fly(f"case1_{c}", f"Case I {c}", controller=c)
-        fly(f"case1_{c}_idealfin", f"Case I {c}, ideal fin", controller=c, fin_limit=False)
+        fly(f"case1_{c}_idealfin", f"Case I {c}, ideal fin, {IDEAL_FIN_RATE_HZ:g} Hz",
+            controller=c, fin_limit=False,
+            params={"CTRL_RATE_HZ": max(rate, IDEAL_FIN_RATE_HZ)})
     for i, s in enumerate(CASE_II_STATES, 1):
         fly(f"case2_state{i}", f"Case II state {i}", controller="saturated", initial=s)
         fly(f"case2_state{i}_bounded", f"Case II state {i}, bounded adaptation",
@@ -251,7 +257,8 @@ def _report(out: FsPath, runs: dict[str, Run], figs: dict[str, str], rate: float
         "Settle time: first time after which |z_e| < 0.05 m and |v_e| < 1 deg hold to the "
         "end of the 60 s run. 'mechanical limit' runs clip the command at the fin to +-30 deg "
         "(a real fin); 'ideal fin' runs apply the benchmarks' commands as computed, as the "
-        "paper's figures imply. 'bounded adaptation' adds, beyond the paper, "
+        f"paper's figures imply, at {IDEAL_FIN_RATE_HZ:g} Hz (the unsaturated law with an "
+        "unlimited fin diverges at 200 Hz). 'bounded adaptation' adds, beyond the paper, "
         f"{', '.join(f'{k} = {v:g}' for k, v in BOUNDED.items())}.",
         "",
     ]
@@ -351,11 +358,11 @@ def _report(out: FsPath, runs: dict[str, Run], figs: dict[str, str], rate: float
         "q_d of (11) asks for about -1.9 rad/s). Its command therefore reaches thousands of "
         "degrees, not the modest excursions of the paper's Fig. 9; the paper's fuzzy design "
         "(inputs, membership functions, initial weights) is not given, and the magnitude depends "
-        "on it. With the ideal fin the unsaturated loop is stable only at control rates of "
-        "about 200 Hz and above (it diverges at 100 Hz), which fixed the default rate.",
+        "on it. With the ideal fin the unsaturated loop flies Case I only at 400 Hz and above "
+        "(at 200 Hz it diverges after about 20 s from states 1 and 3).",
         "- **Backstepping shaking**: (9) uses q_ddot from a backward second difference of q; "
-        "with the fin lag this closes a lightly damped loop (about 45 rad/s, damping ~0.1 at "
-        "200 Hz). With the ideal fin it shakes from the start and keeps shaking (it does not "
+        "with the fin lag this closes a lightly damped loop (natural frequency "
+        "1/sqrt(lambda h), damping sqrt(h/lambda)/2: about 0.1 at 200 Hz). With the ideal fin it shakes from the start and keeps shaking (it does not "
         "die out after 5 s as in the paper); with the mechanical limit the saturated fin opens "
         "that loop and the command decreases smoothly while far beyond +-30 deg.",
         "- **Saturated command after convergence**: with the paper's law, w1 keeps growing "

@@ -49,14 +49,18 @@ class Plant:
         disturbance_scale: multiplies (39); 0 turns the disturbances off.
         fin_limit: apply the mechanical fin limit +-fin_max to the command (a real fin).
         max_substep: the control period is split into RK4 steps of at most this [s].
+        fin_rate_limit: largest fin rate [rad/s] (a servo's slew limit); inf = none.
     """
 
     vehicle: Vehicle
     disturbance_scale: float = 1.0
     fin_limit: bool = True
     max_substep: float = 0.01
+    fin_rate_limit: float = math.inf
 
     def __post_init__(self) -> None:
+        if not self.fin_rate_limit > 0:
+            raise PlantError(f"fin rate limit {self.fin_rate_limit} must be positive")
         if not math.isfinite(self.disturbance_scale) or not 0.0 <= self.disturbance_scale <= 100:
             raise PlantError(f"disturbance scale {self.disturbance_scale} not in [0, 100]")
         if not (self.max_substep > 0 and math.isfinite(self.max_substep)):
@@ -86,7 +90,7 @@ class Plant:
     def _rhs(self):
         rhs = self.__dict__.get("_rhs_fn")
         if rhs is None:
-            rhs = _make_rhs(self.vehicle, self.disturbance_scale)
+            rhs = _make_rhs(self.vehicle, self.disturbance_scale, self.fin_rate_limit)
             object.__setattr__(self, "_rhs_fn", rhs)
         return rhs
 
@@ -135,7 +139,7 @@ class Plant:
         return PlantState(*y)
 
 
-def _make_rhs(veh: Vehicle, scale: float):
+def _make_rhs(veh: Vehicle, scale: float, rate_limit: float = math.inf):
     """A fast closure evaluating the same equations as Vehicle.f_w / f_q / g_q (3), the
     kinematics (1), the fin lag and the disturbances (39); tests check it against them."""
     m = veh.m
@@ -167,6 +171,10 @@ def _make_rhs(veh: Vehicle, scale: float):
             + Mqq * q * aq_ - xGW * ct - zGW * st
         ) * inv_q + aq * d + Mud * u * u * inv_q * de
         de_dot = (cmd - de) / lam if lam > 0 else 0.0
+        if de_dot > rate_limit:
+            de_dot = rate_limit
+        elif de_dot < -rate_limit:
+            de_dot = -rate_limit
         return (u * ct + w * st, -u * st + w * ct, q, 0.0, w_dot, q_dot, de_dot)
 
     return rhs
