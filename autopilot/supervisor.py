@@ -1,0 +1,195 @@
+"""Failsafe supervisor: a small pure state machine beside the control law (beyond the paper).
+
+``supervise(params, state, inp) -> (state', decision)``. It watches the inputs the runtime gathers
+(sensor freshness and validity, servo status, core health, the envelope, the ground-station
+link), raises triggers after their timeouts, picks the most severe action of the active
+triggers, and reports every transition as an event text (for STATUSTEXT and the logs).
+
+| trigger | condition | parameter(s) | default action | recovery |
+|---|---|---|---|---|
+| SENSOR | no valid navigation sample for FS_SENS_TMO_S | FS_SENS_TMO_S | FS_ACT_SENS = neutral | auto, after FS_RECOVER_S of valid data |
+| SERVO_SILENT | no valid servo status for FS_SRV_TMO_S | FS_SRV_TMO_S | FS_ACT_SRV = surface | auto, after FS_RECOVER_S of status |
+| SERVO_FOLLOW | abs(cmd - measured) > FS_SRV_ERR_DEG for FS_SRV_ERR_S | FS_SRV_ERR_DEG, FS_SRV_ERR_S | FS_ACT_SRV | latched: operator clear |
+| SERVO_FAULT | the servo reports a fault bit | - | FS_ACT_SRV | latched |
+| CORE | non-finite update, or an estimate beyond FS_EST_MAX | FS_EST_MAX | FS_ACT_CORE = neutral | latched |
+| PITCH | abs(theta) > FS_PITCH_DEG | FS_PITCH_DEG | FS_ACT_ENV = surface | latched |
+| DEPTH | z > FS_DEPTH_MAX_M | FS_DEPTH_MAX_M | FS_ACT_ENV | latched |
+| HEIGHT | -z_e > FS_HEIGHT_M (too far above the path) | FS_HEIGHT_M | FS_ACT_ENV | latched |
+| GCS | armed, no GCS heartbeat for FS_GCS_TMO_S (0 = off) | FS_GCS_TMO_S | FS_ACT_GCS = surface | auto |
+
+Actions by severity: NONE (report only) < NEUTRAL (fin 0) < SURFACE (fin FS_SURF_FIN_DEG)
+< DISARM (fin 0, the runtime disarms; re-arm needed). Times are the runtime's clock in s
+(simulation time in lockstep, monotonic time in real time); nothing here reads a clock.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+from .params import Params
+
+__all__ = ["Trigger", "Action", "SupervisorInput", "SupervisorState", "Decision", "supervise",
+           "clear_latched", "RECOVERABLE"]
+
+
+class Trigger(IntEnum):
+    SENSOR = 0
+    SERVO_SILENT = 1
+    SERVO_FOLLOW = 2
+    SERVO_FAULT = 3
+    CORE = 4
+    PITCH = 5
+    DEPTH = 6
+    HEIGHT = 7
+    GCS = 8
+
+
+class Action(IntEnum):
+    NONE = 0
+    NEUTRAL = 1
+    SURFACE = 2
+    DISARM = 3
+
+
+#: Triggers that clear by themselves once their condition is gone for FS_RECOVER_S.
+RECOVERABLE = frozenset({Trigger.SENSOR, Trigger.SERVO_SILENT, Trigger.GCS})
+
+
+@dataclass(frozen=True)
+class SupervisorInput:
+    """What the runtime knows at time t [s]. ``None`` times mean 'never received'; a servo or GCS
+    time of None with ``servo_link``/``gcs_link`` False disables those triggers."""
+
+    t: float
+    armed: bool
+    sensor_t: float | None  # time of the last valid navigation sample
+    theta: float = 0.0  # rad, from the last valid sample
+    z: float = 0.0  # m, depth
+    z_e: float = 0.0  # m, cross-path error (negative: above the path)
+    core_status: int = 0  # autopilot.core STATUS_* of the last step
+    est_max: float = 0.0  # largest |estimate| in the core
+    servo_link: bool = False
+    servo_t: float | None = None  # time of the last valid servo status
+    servo_cmd: float = 0.0  # rad, command the servo is asked to track
+    servo_meas: float = 0.0  # rad, angle it reports
+    servo_fault: bool = False
+    gcs_link: bool = False
+    gcs_t: float | None = None
+
+
+@dataclass(frozen=True)
+class SupervisorState:
+    active: frozenset[Trigger] = frozenset()
+    cond_since: dict[Trigger, float] = field(default_factory=dict)  # debounce start per trigger
+    clear_since: dict[Trigger, float] = field(default_factory=dict)  # recovery timer per trigger
+    start_t: float | None = None  # first call: ages of never-received data count from here
+    transitions: int = 0
+
+
+@dataclass(frozen=True)
+class Decision:
+    action: Action
+    fin_override: float | None  # rad; None: the core's command goes through
+    events: tuple[str, ...]
+    active: frozenset[Trigger]
+
+
+_ACTION_PARAM = {
+    Trigger.SENSOR: "fs_act_sens",
+    Trigger.SERVO_SILENT: "fs_act_srv",
+    Trigger.SERVO_FOLLOW: "fs_act_srv",
+    Trigger.SERVO_FAULT: "fs_act_srv",
+    Trigger.CORE: "fs_act_core",
+    Trigger.PITCH: "fs_act_env",
+    Trigger.DEPTH: "fs_act_env",
+    Trigger.HEIGHT: "fs_act_env",
+    Trigger.GCS: "fs_act_gcs",
+}
+
+
+def action_of(p: Params, trig: Trigger) -> Action:
+    return Action(int(getattr(p, _ACTION_PARAM[trig])))
+
+
+def _age(t: float, since: float | None, start: float) -> float:
+    return t - (start if since is None else since)
+
+
+def _conditions(p: Params, s: SupervisorState, i: SupervisorInput, start: float) -> dict:
+    """Raw condition of each trigger now, and the time it must have held (debounce) [s]."""
+    c: dict[Trigger, tuple[bool, float]] = {}
+    c[Trigger.SENSOR] = (_age(i.t, i.sensor_t, start) > p.fs_sens_tmo_s, 0.0)
+    if i.servo_link:
+        c[Trigger.SERVO_SILENT] = (_age(i.t, i.servo_t, start) > p.fs_srv_tmo_s, 0.0)
+        err = abs(i.servo_cmd - i.servo_meas)
+        c[Trigger.SERVO_FOLLOW] = (
+            not math.isfinite(err) or err > math.radians(p.fs_srv_err_deg), p.fs_srv_err_s
+        )
+        c[Trigger.SERVO_FAULT] = (bool(i.servo_fault), 0.0)
+    c[Trigger.CORE] = (
+        i.core_status == 2 or not math.isfinite(i.est_max) or i.est_max > p.fs_est_max, 0.0
+    )
+    fresh = i.sensor_t is not None and _age(i.t, i.sensor_t, start) <= p.fs_sens_tmo_s
+    c[Trigger.PITCH] = (fresh and abs(i.theta) > math.radians(p.fs_pitch_deg), 0.0)
+    c[Trigger.DEPTH] = (fresh and i.z > p.fs_depth_max_m, 0.0)
+    c[Trigger.HEIGHT] = (fresh and -i.z_e > p.fs_height_m, 0.0)
+    if i.gcs_link and p.fs_gcs_tmo_s > 0:
+        c[Trigger.GCS] = (i.armed and _age(i.t, i.gcs_t, start) > p.fs_gcs_tmo_s, 0.0)
+    return c
+
+
+def supervise(
+    p: Params, s: SupervisorState, i: SupervisorInput
+) -> tuple[SupervisorState, Decision]:
+    """One supervisor step at time i.t [s]. Pure; never raises on odd inputs."""
+    start = i.t if s.start_t is None else s.start_t
+    cond = _conditions(p, s, i, start)
+    active = set(s.active)
+    cond_since = dict(s.cond_since)
+    clear_since = dict(s.clear_since)
+    events: list[str] = []
+    for trig, (on, debounce) in cond.items():
+        if on:
+            clear_since.pop(trig, None)
+            t0 = cond_since.setdefault(trig, i.t)
+            if trig not in active and i.t - t0 >= debounce:
+                active.add(trig)
+                act = action_of(p, trig)
+                events.append(f"FAILSAFE {trig.name} at t={i.t:.3f}s: action {act.name}")
+        else:
+            cond_since.pop(trig, None)
+            if trig in active and trig in RECOVERABLE:
+                c0 = clear_since.setdefault(trig, i.t)
+                if i.t - c0 >= p.fs_recover_s:
+                    active.discard(trig)
+                    clear_since.pop(trig, None)
+                    events.append(f"RECOVERED {trig.name} at t={i.t:.3f}s")
+    # triggers whose source went away entirely (e.g. servo link closed) keep their state
+    act = Action.NONE
+    for trig in active:
+        act = max(act, action_of(p, trig))
+    if not i.armed:
+        fin = 0.0
+    elif act == Action.SURFACE:
+        fin = math.radians(p.fs_surf_fin_deg)
+    elif act in (Action.NEUTRAL, Action.DISARM):
+        fin = 0.0
+    else:
+        fin = None
+    fa = frozenset(active)
+    new = SupervisorState(fa, cond_since, clear_since, start, s.transitions + len(events))
+    return new, Decision(act, fin, tuple(events), fa)
+
+
+def clear_latched(s: SupervisorState, t: float) -> tuple[SupervisorState, tuple[str, ...]]:
+    """Operator recovery: drop the latched triggers (they re-assert at once if still true)."""
+    latched = [tr for tr in s.active if tr not in RECOVERABLE]
+    if not latched:
+        return s, ()
+    ev = tuple(f"CLEARED {tr.name} by operator at t={t:.3f}s" for tr in sorted(latched))
+    keep = frozenset(tr for tr in s.active if tr in RECOVERABLE)
+    cs = {k: v for k, v in s.cond_since.items() if k in keep}
+    return SupervisorState(keep, cs, dict(s.clear_since), s.start_t,
+                           s.transitions + len(ev)), ev

@@ -1,0 +1,127 @@
+"""The failsafe supervisor: each trigger, its timing, its action, its recovery."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from autopilot.params import Params
+from autopilot.supervisor import (
+    Action,
+    SupervisorInput,
+    SupervisorState,
+    Trigger,
+    clear_latched,
+    supervise,
+)
+
+P = Params()
+H = 0.005
+
+
+def fly(inputs, p=P, s=None):
+    """Run the supervisor over (t, SupervisorInput) and return every decision."""
+    s = s or SupervisorState()
+    out = []
+    for inp in inputs:
+        s, d = supervise(p, s, inp)
+        out.append((inp.t, d))
+    return s, out
+
+
+def first(out, trig):
+    return next((t for t, d in out if trig in d.active), None)
+
+
+def nominal(t, **kw):
+    base = dict(t=t, armed=True, sensor_t=t, servo_link=True, servo_t=t)
+    base.update(kw)
+    return SupervisorInput(**base)
+
+
+def test_nominal_run_raises_nothing() -> None:
+    _, out = fly(nominal(k * H) for k in range(2000))
+    assert all(d.action == Action.NONE and d.fin_override is None and not d.events
+               for _, d in out)
+
+
+def test_sensor_missing_neutral_within_timeout_and_recovers() -> None:
+    ins = [nominal(k * H, sensor_t=min(k * H, 1.0) if k * H < 3 else k * H) for k in range(1600)]
+    _, out = fly(ins)
+    t_fs = first(out, Trigger.SENSOR)
+    assert t_fs == pytest.approx(1.0 + P.fs_sens_tmo_s, abs=2 * H)
+    d = dict(out)[t_fs]
+    assert d.action == Action.NEUTRAL and d.fin_override == 0.0
+    assert any("FAILSAFE SENSOR" in e for e in d.events)
+    rec = [t for t, d in out if any("RECOVERED SENSOR" in e for e in d.events)]
+    assert rec and rec[0] == pytest.approx(3.0 + P.fs_recover_s, abs=2 * H)
+    assert out[-1][1].action == Action.NONE
+
+
+def test_sensor_never_received_counts_from_start() -> None:
+    _, out = fly(nominal(k * H, sensor_t=None) for k in range(200))
+    assert first(out, Trigger.SENSOR) == pytest.approx(P.fs_sens_tmo_s, abs=2 * H)
+
+
+def test_servo_silent_surfaces() -> None:
+    _, out = fly(nominal(k * H, servo_t=min(k * H, 0.5)) for k in range(400))
+    t = first(out, Trigger.SERVO_SILENT)
+    assert t == pytest.approx(0.5 + P.fs_srv_tmo_s, abs=2 * H)
+    d = dict(out)[t]
+    assert d.action == Action.SURFACE
+    assert d.fin_override == pytest.approx(math.radians(P.fs_surf_fin_deg))
+
+
+def test_servo_not_following_after_its_time_and_latches() -> None:
+    err = math.radians(P.fs_srv_err_deg) * 1.5
+    ins = [nominal(k * H, servo_cmd=0.2, servo_meas=0.2 - (err if 1.0 <= k * H < 2.5 else 0))
+           for k in range(1000)]
+    s, out = fly(ins)
+    t = first(out, Trigger.SERVO_FOLLOW)
+    assert t == pytest.approx(1.0 + P.fs_srv_err_s, abs=2 * H)
+    assert Trigger.SERVO_FOLLOW in out[-1][1].active  # latched after the fault cleared
+    s2, ev = clear_latched(s, 5.0)
+    assert ev and "CLEARED SERVO_FOLLOW" in ev[0] and Trigger.SERVO_FOLLOW not in s2.active
+    # a short excursion (below FS_SRV_ERR_S) does not trigger
+    _, out = fly(nominal(k * H, servo_cmd=0.2, servo_meas=0.2 - (err if 1.0 <= k * H < 1.5 else 0))
+                 for k in range(1000))
+    assert first(out, Trigger.SERVO_FOLLOW) is None
+
+
+@pytest.mark.parametrize(
+    "kw,trig,act",
+    [
+        ({"servo_fault": True}, Trigger.SERVO_FAULT, Action.SURFACE),
+        ({"core_status": 2}, Trigger.CORE, Action.NEUTRAL),
+        ({"est_max": 1e7}, Trigger.CORE, Action.NEUTRAL),
+        ({"est_max": math.nan}, Trigger.CORE, Action.NEUTRAL),
+        ({"theta": math.radians(50)}, Trigger.PITCH, Action.SURFACE),
+        ({"z": 101.0}, Trigger.DEPTH, Action.SURFACE),
+        ({"z_e": -11.0}, Trigger.HEIGHT, Action.SURFACE),
+    ],
+)
+def test_immediate_triggers(kw, trig, act) -> None:
+    ins = [nominal(k * H, **(kw if k >= 100 else {})) for k in range(200)]
+    _, out = fly(ins)
+    assert first(out, trig) == pytest.approx(100 * H, abs=1e-12)
+    assert out[-1][1].action == act
+
+
+def test_gcs_lost_only_when_enabled_and_armed() -> None:
+    ins = [nominal(k * H, gcs_link=True, gcs_t=min(k * H, 1.0)) for k in range(1000)]
+    _, out = fly(ins)
+    assert first(out, Trigger.GCS) is None  # FS_GCS_TMO_S = 0: off by default
+    p = P.replace(fs_gcs_tmo_s=2.0)
+    _, out = fly(ins, p=p)
+    assert first(out, Trigger.GCS) == pytest.approx(3.0, abs=2 * H)
+    _, out = fly([nominal(k * H, armed=False, gcs_link=True, gcs_t=0.0) for k in range(1000)], p=p)
+    assert first(out, Trigger.GCS) is None
+
+
+def test_most_severe_action_wins_and_disarmed_holds_neutral() -> None:
+    p = P.replace(fs_act_sens=3)
+    _, out = fly([nominal(k * H, sensor_t=0.0, servo_fault=True) for k in range(300)], p=p)
+    assert out[-1][1].action == Action.DISARM and out[-1][1].fin_override == 0.0
+    _, out = fly([nominal(k * H, armed=False) for k in range(10)])
+    assert out[-1][1].fin_override == 0.0
