@@ -18,6 +18,7 @@ import numpy as np
 from autopilot import core
 from autopilot.params import Params
 from autopilot.path import Path, SinusoidPath
+from autopilot.supervisor import SupervisorInput, SupervisorState, supervise
 from autopilot.vehicle import Vehicle, load_vehicle
 
 from .plant import Plant, PlantState
@@ -57,6 +58,9 @@ class Scenario:
     #: factory: CoreConfig -> step callable with the signature of autopilot.core.step
     #: (None: the Python core). Used to fly the C core (autopilot.ccore.make_c_step).
     step_fn: Callable[[core.CoreConfig], Callable] | None = None
+    #: run the failsafe supervisor (autopilot.supervisor) in the loop: its fin override goes to
+    #: the plant and its events to summary["failsafe_events"]
+    supervise: bool = False
     #: applied to every fin command before the plant sees it (e.g. a link's quantisation)
     encode_cmd: Callable[[float], float] | None = None
 
@@ -95,6 +99,9 @@ def run(sc: Scenario) -> RunResult:
     enc_cmd = sc.encode_cmd
     step_fn = core.step if sc.step_fn is None else sc.step_fn(cfg)
     last_diag = None
+    sup_state = SupervisorState() if sc.supervise else None
+    fs_events: list[str] = []
+    last_valid_t: float | None = None
     w_used: dict[int, np.ndarray] = {}  # estimates of each step; norms computed after the loop
     for k in range(n):
         t = k * h
@@ -123,7 +130,20 @@ def run(sc: Scenario) -> RunResult:
             t, ps.x, ps.z, ps.theta, ps.w, ps.q, ps.delta, out.delta_c, *g_vals, s_logged,
             *rest, float(out.status),
         ))
-        cmd = out.delta_c if enc_cmd is None else enc_cmd(out.delta_c)
+        cmd = out.delta_c
+        if out.status != core.STATUS_REJECTED_INPUT:
+            last_valid_t = t
+        if sup_state is not None:
+            est = float(np.abs(st.W).max()) if st.W.size else 0.0
+            sup_state, dec = supervise(params, sup_state, SupervisorInput(
+                t=t, armed=True, sensor_t=last_valid_t,
+                theta=m.theta, z=m.z, z_e=d.g.z_e if d is not None else 0.0,
+                core_status=out.status, est_max=max(est, abs(st.E_hat))))
+            fs_events.extend(dec.events)
+            if dec.fin_override is not None:
+                cmd = dec.fin_override
+        if enc_cmd is not None:
+            cmd = enc_cmd(cmd)
         ps = plant.advance(t, ps, cmd, h)
     rows = np.array(out_rows, dtype=float).reshape(n, len(LOG_COLUMNS))
     if w_used:
@@ -131,7 +151,10 @@ def run(sc: Scenario) -> RunResult:
         Ws = np.stack(list(w_used.values()))
         i0 = LOG_COLUMNS.index("w0_norm")
         rows[ks, i0 : i0 + 3] = np.sqrt((Ws * Ws).sum(axis=2))
-    return RunResult(sc, LOG_COLUMNS, rows, summarise(LOG_COLUMNS, rows, h, st))
+    summ = summarise(LOG_COLUMNS, rows, h, st)
+    if sup_state is not None:
+        summ["failsafe_events"] = fs_events
+    return RunResult(sc, LOG_COLUMNS, rows, summ)
 
 
 def summarise(columns: Sequence[str], rows: np.ndarray, h: float, st=None) -> dict:
