@@ -232,6 +232,10 @@ def step(cfg: CoreConfig, st: CoreState, m: Measurement) -> tuple[CoreState, Ste
     if ctrl == 0:
         # (9): delta_c = (lambda q_ddot - lambda f_q_dot - f_q + q_d_dot)/g_q + A/g_q
         g_q = veh.g_q(u)
+        if g_q == 0.0:  # u = 0 (or |u| < 1e-154): (9) is undefined; nothing is committed
+            return st._replace(nonfinite=st.nonfinite + 1), StepOutput(
+                st.delta_c, STATUS_NONFINITE_UPDATE, None
+            )
         f_q = veh.f_q(u, w, q, m.theta, dist_q)
         lam = p.fin_lambda_s
         # Backward differences over h (zero until enough history exists).
@@ -250,7 +254,9 @@ def step(cfg: CoreConfig, st: CoreState, m: Measurement) -> tuple[CoreState, Ste
         xi = None
     else:
         xi = cfg.basis((g.z_e, g.v_e - g.v_v, q_e, g.x_e, w, q))
-        y = W @ xi  # (w0.xi, w1.xi, w2.xi)
+        # (w0.xi, w1.xi, w2.xi), summed left to right (cumsum is sequential): the same
+        # rounding as a plain C loop, whatever BLAS numpy has (W @ xi is not reproducible).
+        y = np.cumsum(W * xi, axis=1)[:, -1]
         delta_0 = float(y[0])
         delta_1A = float(y[1]) * A
         phi = p.rob_sgn_bl
@@ -273,9 +279,12 @@ def step(cfg: CoreConfig, st: CoreState, m: Measurement) -> tuple[CoreState, Ste
             delta_ca = delta_0 + delta_1A + E_sgn  # (21)
             delta_c = delta_ca
         # Adaptive laws (22) / (34), explicit Euler over h, optional leakage and projection.
-        rates = np.array(
-            (q_e / p.adap_eta0, q_e * A / p.adap_eta1, -q_e / p.adap_eta3 if ctrl == 2 else 0.0)
-        )
+        r1 = q_e * A / p.adap_eta1
+        if not math.isfinite(r1):  # q_e A overflowed: refuse before numpy warns about inf * 0
+            return st._replace(nonfinite=st.nonfinite + 1), StepOutput(
+                st.delta_c, STATUS_NONFINITE_UPDATE, None
+            )
+        rates = np.array((q_e / p.adap_eta0, r1, -q_e / p.adap_eta3 if ctrl == 2 else 0.0))
         W_new = W + h * np.multiply.outer(rates, xi)
         E_new = E_hat + h * abs(q_e) / p.adap_eta2
         sigma = p.rob_leak

@@ -1,0 +1,170 @@
+# C99 reference of the autopilot core. Targets (all write under build/):
+#   make / make all   static + shared libraries, double and float
+#   make static       build/libauvcore_double.a, build/libauvcore_float.a
+#   make shared       build/libauvcore_double.so, build/libauvcore_float.so (ctypes binding)
+#   make test         cmocka unit tests + committed step vectors, double and float builds
+#   make sanitize     the same tests built with -fsanitize=address,undefined
+#   make bench        build/bench_double, build/bench_float (host timing / callgrind)
+#   make m4-report    Cortex-M4F float object: arm-none-eabi-size and -fstack-usage figures
+#   make fuzz         libFuzzer target (clang) run for FUZZ_SECONDS (default 20)
+#   make gen-check    the generated parameter header is up to date with params.toml
+#   make clean
+# Targets whose tool is missing print why and exit 0 (SKIP), they never fail silently.
+
+CC      ?= cc
+ifeq ($(origin CC),default)
+CC := gcc
+endif
+PYTHON  ?= $(shell [ -x ../.venv/bin/python ] && echo ../.venv/bin/python || echo python3)
+ARM_CC  ?= arm-none-eabi-gcc
+ARM_SIZE ?= arm-none-eabi-size
+CLANG   ?= clang
+FUZZ_SECONDS ?= 20
+
+B := build
+SRCS := src/auv_params.c src/auv_vehicle.c src/auv_guidance.c src/auv_fuzzy.c src/auv_core.c
+HDRS := include/auv_core.h include/auv_params_gen.h src/auv_internal.h
+VECTORS := ../tests/vectors
+
+WARN   := -std=c99 -Wall -Wextra -Werror -pedantic -Wconversion -Wdouble-promotion \
+          -Wfloat-equal -Wshadow -Wstrict-prototypes -Wmissing-prototypes
+# -ffp-contract=off: no fused multiply-add, every operation rounded as in Python.
+# sin/cos are not merged into sincos so that the same libm entry points as CPython are used.
+FPFLAGS := -ffp-contract=off -fno-builtin-sin -fno-builtin-cos -fno-builtin-sinf \
+           -fno-builtin-cosf
+CFLAGS ?= -O2
+ALLCFLAGS := $(WARN) $(FPFLAGS) $(CFLAGS) -Iinclude -Isrc
+LDLIBS := -lm
+
+HAVE_CMOCKA := $(shell { pkg-config --exists cmocka 2>/dev/null || test -f /usr/include/cmocka.h; } && echo yes)
+HAVE_ARM := $(shell command -v $(ARM_CC) >/dev/null 2>&1 && echo yes)
+HAVE_CLANG := $(shell echo 'int LLVMFuzzerTestOneInput(const char *d, unsigned long n) { (void)d; (void)n; return 0; }' | $(CLANG) -fsanitize=fuzzer -x c - -o /dev/null >/dev/null 2>&1 && echo yes)
+
+.PHONY: all static shared test sanitize bench m4 m4-report fuzz gen-check clean
+
+all: static shared
+
+# ---- libraries --------------------------------------------------------------------------
+$(B)/double/%.o: src/%.c $(HDRS)
+	@mkdir -p $(@D)
+	$(CC) $(ALLCFLAGS) -c $< -o $@
+$(B)/float/%.o: src/%.c $(HDRS)
+	@mkdir -p $(@D)
+	$(CC) $(ALLCFLAGS) -DAUV_REAL_FLOAT -c $< -o $@
+
+OBJ_D := $(patsubst src/%.c,$(B)/double/%.o,$(SRCS))
+OBJ_F := $(patsubst src/%.c,$(B)/float/%.o,$(SRCS))
+
+$(B)/libauvcore_double.a: $(OBJ_D)
+	$(AR) rcs $@ $^
+$(B)/libauvcore_float.a: $(OBJ_F)
+	$(AR) rcs $@ $^
+
+$(B)/libauvcore_double.so: $(SRCS) $(HDRS)
+	@mkdir -p $(B)
+	$(CC) $(ALLCFLAGS) -fPIC -shared $(SRCS) -o $@ $(LDLIBS)
+$(B)/libauvcore_float.so: $(SRCS) $(HDRS)
+	@mkdir -p $(B)
+	$(CC) $(ALLCFLAGS) -DAUV_REAL_FLOAT -fPIC -shared $(SRCS) -o $@ $(LDLIBS)
+
+static: $(B)/libauvcore_double.a $(B)/libauvcore_float.a
+shared: $(B)/libauvcore_double.so $(B)/libauvcore_float.so
+
+# ---- unit tests (cmocka) ----------------------------------------------------------------
+TEST_SRCS := tests/test_core.c tests/vectors.c
+TEST_HDRS := tests/vectors.h
+
+$(B)/test_double: $(TEST_SRCS) $(TEST_HDRS) $(B)/libauvcore_double.a
+	$(CC) $(ALLCFLAGS) -Wno-missing-prototypes $(TEST_SRCS) $(B)/libauvcore_double.a -o $@ -lcmocka $(LDLIBS)
+$(B)/test_float: $(TEST_SRCS) $(TEST_HDRS) $(B)/libauvcore_float.a
+	$(CC) $(ALLCFLAGS) -Wno-missing-prototypes -DAUV_REAL_FLOAT $(TEST_SRCS) $(B)/libauvcore_float.a -o $@ -lcmocka $(LDLIBS)
+
+test:
+ifeq ($(HAVE_CMOCKA),yes)
+	$(MAKE) $(B)/test_double $(B)/test_float
+	AUV_VECTORS=$(VECTORS) ./$(B)/test_double
+	AUV_VECTORS=$(VECTORS) ./$(B)/test_float
+else
+	@echo "SKIP make test: cmocka not found (apt-get install -y --no-install-recommends libcmocka-dev, or run ./setup.sh)"
+endif
+
+SAN := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer -g -O1
+$(B)/test_san_double: $(TEST_SRCS) $(TEST_HDRS) $(SRCS) $(HDRS)
+	@mkdir -p $(B)
+	$(CC) $(WARN) -Wno-missing-prototypes $(FPFLAGS) $(SAN) -Iinclude -Isrc $(TEST_SRCS) $(SRCS) -o $@ -lcmocka $(LDLIBS)
+$(B)/test_san_float: $(TEST_SRCS) $(TEST_HDRS) $(SRCS) $(HDRS)
+	@mkdir -p $(B)
+	$(CC) $(WARN) -Wno-missing-prototypes $(FPFLAGS) $(SAN) -DAUV_REAL_FLOAT -Iinclude -Isrc $(TEST_SRCS) $(SRCS) -o $@ -lcmocka $(LDLIBS)
+
+sanitize:
+ifeq ($(HAVE_CMOCKA),yes)
+	$(MAKE) $(B)/test_san_double $(B)/test_san_float
+	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 AUV_VECTORS=$(VECTORS) ./$(B)/test_san_double
+	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 AUV_VECTORS=$(VECTORS) ./$(B)/test_san_float
+else
+	@echo "SKIP make sanitize: cmocka not found (run ./setup.sh)"
+endif
+
+# ---- host benchmark ---------------------------------------------------------------------
+$(B)/bench_double: tests/bench.c $(B)/libauvcore_double.a
+	$(CC) $(ALLCFLAGS) -Wno-missing-prototypes -D_POSIX_C_SOURCE=199309L tests/bench.c $(B)/libauvcore_double.a -o $@ $(LDLIBS)
+$(B)/bench_float: tests/bench.c $(B)/libauvcore_float.a
+	$(CC) $(ALLCFLAGS) -Wno-missing-prototypes -D_POSIX_C_SOURCE=199309L -DAUV_REAL_FLOAT tests/bench.c $(B)/libauvcore_float.a -o $@ $(LDLIBS)
+bench: $(B)/bench_double $(B)/bench_float
+
+# ---- Cortex-M4F -------------------------------------------------------------------------
+M4FLAGS := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os -DAUV_MAX_RULES=64 -ffunction-sections \
+           -fdata-sections -fstack-usage -DAUV_REAL_FLOAT
+M4OBJ := $(patsubst src/%.c,$(B)/m4/%.o,$(SRCS))
+$(B)/m4/%.o: src/%.c $(HDRS)
+	@mkdir -p $(@D)
+	$(ARM_CC) $(WARN) $(FPFLAGS) $(M4FLAGS) -Iinclude -Isrc -c $< -o $@
+$(B)/m4/auvcore_m4.o: $(M4OBJ)
+	$(ARM_CC) $(M4FLAGS) -r -nostdlib $^ -o $@
+
+m4: 
+ifeq ($(HAVE_ARM),yes)
+	$(MAKE) $(B)/m4/auvcore_m4.o
+else
+	@echo "SKIP make m4: $(ARM_CC) not found (apt-get install -y --no-install-recommends gcc-arm-none-eabi libnewlib-arm-none-eabi, or run ./setup.sh)"
+endif
+
+m4-report:
+ifeq ($(HAVE_ARM),yes)
+	$(MAKE) $(B)/m4/auvcore_m4.o
+	@echo "== Cortex-M4F ($(M4FLAGS)) =="
+	@$(ARM_SIZE) -t $(M4OBJ)
+	@echo "== core object (relocatable, libm not linked) =="
+	@$(ARM_SIZE) $(B)/m4/auvcore_m4.o
+	@echo "== stack usage per function (bytes, -fstack-usage) =="
+	@cat $(B)/m4/*.su | sed 's/^.*src\///' | sort -t'	' -k2 -n -r
+	@printf 'max frame: '; cat $(B)/m4/*.su | awk -F'\t' '{ if ($$2+0 > m) { m = $$2+0; f = $$1 } } END { print m " bytes (" f ")" }'
+	@echo "worst call chain auv_step -> auv_guidance_eval -> auv_path_frame -> derivs (+ libm):"
+	@cat $(B)/m4/*.su | awk -F'\t' '/:auv_step\t/ {a=$$2} /:auv_guidance_eval\t/ {b=$$2} /:auv_path_frame\t/ {c=$$2} /:auv_sinusoid_derivs\t/ {d=$$2} /:auv_basis_memberships\t/ {e=$$2} END { g = a+b+c+d; f = a+e; printf "  guidance chain %d bytes, fuzzy chain %d bytes, worst %d bytes (excluding libm)\n", g, f, (g>f?g:f) }'
+	@$(ARM_CC) $(WARN) $(FPFLAGS) $(M4FLAGS) -Iinclude -Isrc tests/m4_main.c $(SRCS) -specs=nano.specs -specs=nosys.specs -nostartfiles -Wl,--gc-sections -Wl,-e,main -o $(B)/m4/auv_m4.elf -lm
+	@echo "== linked image: core + newlib libm + a minimal main (config + state in .bss) =="
+	@$(ARM_SIZE) $(B)/m4/auv_m4.elf
+	@echo "  flash = text + data; static RAM = data + bss (the core itself has none: the .bss is main's config and state)"
+	@echo "sizeof on the target (float):"
+	@$(ARM_CC) $(WARN) $(M4FLAGS) -Iinclude -Isrc -S tests/m4_sizes.c -o $(B)/m4/m4_sizes.s && grep -E 'auv_sizeof_[a-z]+:|\.word' $(B)/m4/m4_sizes.s | paste - - | awk '{print "  " $$1 " " $$3 " bytes"}'
+else
+	@echo "SKIP make m4-report: $(ARM_CC) not found (apt-get install -y --no-install-recommends gcc-arm-none-eabi libnewlib-arm-none-eabi, or run ./setup.sh)"
+endif
+
+# ---- libFuzzer --------------------------------------------------------------------------
+$(B)/fuzz_step: tests/fuzz_step.c $(SRCS) $(HDRS)
+	@mkdir -p $(B)
+	$(CLANG) -std=c99 -g -O1 $(FPFLAGS) -fsanitize=fuzzer,address,undefined -Iinclude -Isrc tests/fuzz_step.c $(SRCS) -o $@ -lm
+fuzz:
+ifeq ($(HAVE_CLANG),yes)
+	$(MAKE) CLANG=$(CLANG) $(B)/fuzz_step
+	./$(B)/fuzz_step -max_total_time=$(FUZZ_SECONDS) -max_len=512
+else
+	@echo "SKIP make fuzz: $(CLANG) with the libFuzzer runtime not found (AUV_SETUP_CLANG=1 ./setup.sh: clang libclang-rt-dev)"
+endif
+
+gen-check:
+	$(PYTHON) ../tools/gen_c_params.py --check
+
+clean:
+	rm -rf $(B)

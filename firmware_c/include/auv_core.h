@@ -1,0 +1,315 @@
+/*
+ * auv_core.h - C99 reference of the AUV bottom-following autopilot core.
+ *
+ * A statement-by-statement mirror of the Python reference (autopilot/core.py, guidance.py,
+ * fuzzy.py, path.py, vehicle.py, params.py): line-of-sight guidance (5)-(13), the fuzzy basis
+ * of Lemma 1, the three fin controllers (backstepping (9), unsaturated (21)-(22), saturated
+ * (30)-(34)) with their adaptive laws, the vehicle model f_w, f_q, g_q of (3) and the
+ * disturbance (39) of Yu, Xiang, Wilson, Zhang.
+ *
+ * Contract
+ * --------
+ * - Plain C99 + libm. No heap, no static mutable state, no OS calls: every object is owned by the
+ *   caller (auv_config: constant during a run; auv_state: carried between steps; auv_output:
+ *   written by each step). Functions are re-entrant; distinct states may be stepped from
+ *   distinct threads.
+ * - Units: SI throughout, angles in rad (z positive down, as in the paper), except the
+ *   parameter FIN_DC_MAX_DEG which is in degrees as in the parameter table.
+ * - Real type: auv_real is double, or float when built with -DAUV_REAL_FLOAT (the f-suffixed
+ *   libm functions are then used). The double build reproduces the Python core to the last bit
+ *   except for the fuzzy dot products w_i^T xi (numpy/BLAS sums in another order).
+ * - Fixed sizes: at most AUV_MAX_RULES (256) fuzzy rules, AUV_MAX_MF membership functions per
+ *   input, 6 candidate fuzzy inputs. sizeof(auv_state) is fixed at compile time.
+ * - Failure reporting:
+ *     * configuration (auv_params_*, auv_config_init, auv_vehicle_check): an auv_err code, the
+ *       object written is left unchanged on error (auv_params_set) or must not be used
+ *       (auv_config_init);
+ *     * a control step never fails hard: auv_step returns a status (AUV_STATUS_*), and the
+ *       command in out->delta_c is always finite provided the state was (it is the previous
+ *       command when the step is refused). See auv_step.
+ */
+#ifndef AUV_CORE_H
+#define AUV_CORE_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* ---- real type ------------------------------------------------------------------------- */
+#ifdef AUV_REAL_FLOAT
+typedef float auv_real;
+/** A literal of type auv_real (the argument must contain '.' or an exponent). */
+#define AUV_R(x) x##f
+#define AUV_REAL_IS_FLOAT 1
+#else
+typedef double auv_real;
+#define AUV_R(x) x
+#define AUV_REAL_IS_FLOAT 0
+#endif
+
+#include "auv_params_gen.h"
+
+/* ---- fixed sizes ------------------------------------------------------------------------ */
+/** Maximum number of fuzzy rules FZ_N_MF ** popcount(FZ_IN_MASK). The host default is
+ *  autopilot.params.MAX_RULES (256); a firmware build may size it down to its configuration
+ *  with -DAUV_MAX_RULES=N (the Cortex-M4F build uses 64 >= the default 27 rules): a
+ *  configuration with more rules is then refused with AUV_E_TOO_MANY_RULES. */
+#ifndef AUV_MAX_RULES
+#define AUV_MAX_RULES 256
+#endif
+/** Candidate fuzzy inputs: z_e, v_e - v_v, q_e, x_e, w, q (bits 0..5 of FZ_IN_MASK). */
+#define AUV_N_FUZZY_INPUTS 6
+/** Maximum membership functions per input (the upper bound of FZ_N_MF in the table). */
+#define AUV_MAX_MF AUV_PARAM_FZ_N_MF_MAX
+/** Length of the backstepping history (u, w, q, q one step earlier, q_d, f_q, n_past). */
+#define AUV_HIST_LEN 7
+/** Number of estimate rows: w0_hat, w1_hat, w2_hat. */
+#define AUV_N_W 3
+/** Inputs are clipped this many sigmas beyond the outer centres (fuzzy.CLIP_SIGMAS). */
+#define AUV_CLIP_SIGMAS AUV_R(1000.0)
+/** |p_d'| is floored at this value where it divides (path.PATH_EPS) [m per unit s]. */
+#define AUV_PATH_EPS AUV_R(1e-9)
+
+/* ---- status and error codes ------------------------------------------------------------- */
+/** Step status (the values of autopilot.core.STATUS_*). */
+typedef enum {
+    AUV_STATUS_OK = 0,               /**< state updated, new command */
+    AUV_STATUS_REJECTED_INPUT = 1,   /**< a measurement field is non-finite: only st->rejected
+                                          incremented, previous command held */
+    AUV_STATUS_NONFINITE_UPDATE = 2, /**< the update produced a non-finite command or estimate:
+                                          nothing committed but st->nonfinite, previous command */
+    AUV_STATUS_BAD_ARG = 3           /**< C only: a NULL pointer was passed; nothing touched */
+} auv_status;
+
+/** Configuration errors (parameters, vehicle, path). 0 means success. */
+typedef enum {
+    AUV_OK = 0,
+    AUV_E_UNKNOWN_PARAM = 1,  /**< no parameter of that name / index */
+    AUV_E_NONFINITE = 2,      /**< value is NaN or +-Inf */
+    AUV_E_NOT_INTEGER = 3,    /**< an "int" parameter got a non-integral value */
+    AUV_E_OUT_OF_RANGE = 4,   /**< outside the table's inclusive [min, max] */
+    AUV_E_TOO_MANY_RULES = 5, /**< FZ_N_MF ** popcount(FZ_IN_MASK) > AUV_MAX_RULES */
+    AUV_E_VEHICLE = 6,        /**< vehicle coefficients invalid (see auv_vehicle_check) */
+    AUV_E_PATH = 7,           /**< path without a derivs function */
+    AUV_E_ARG = 8,            /**< NULL pointer or non-finite disturbance scale */
+    AUV_E_BASIS = 9           /**< fuzzy mask / n_mf / ranges invalid */
+} auv_err;
+
+/* ---- parameters ------------------------------------------------------------------------- */
+/** A set of parameter values, indexed by enum auv_param_id (table order of params.toml).
+ *  Integer parameters are stored as integral reals, as in Python. */
+typedef struct {
+    auv_real v[AUV_N_PARAMS];
+} auv_params;
+
+/** One row of the parameter table (generated from params.toml). */
+typedef struct {
+    const char *name;  /**< upper case, at most 16 characters */
+    int is_int;        /**< 1 for "int" parameters */
+    auv_real def, min, max; /**< default, inclusive bounds */
+    const char *unit;
+    int reset;         /**< structural: changing it re-initialises the estimates */
+} auv_param_def;
+
+/** The table row of parameter idx, NULL when idx is out of range. */
+const auv_param_def *auv_param_def_get(int idx);
+/** Index of a parameter by name (ASCII case-insensitive), -1 when unknown. */
+int auv_param_index(const char *name);
+/** ParamDef.check: value converted to the row's type in *out (may be NULL).
+ *  AUV_E_UNKNOWN_PARAM, AUV_E_NONFINITE, AUV_E_NOT_INTEGER or AUV_E_OUT_OF_RANGE, checked in
+ *  that order; *out untouched on error. */
+auv_err auv_param_check(int idx, auv_real value, auv_real *out);
+/** All defaults. */
+void auv_params_default(auv_params *p);
+/** Params.replace(name=value) for one value: check, then the structural (rule count) check of
+ *  the resulting set; p unchanged on error. */
+auv_err auv_params_set(auv_params *p, int idx, auv_real value);
+/** Check a whole set (every value as auv_param_check, then the structure) as Params(...) does.
+ *  On error the offending index goes to *bad_idx (may be NULL; -1 for a structural error). */
+auv_err auv_params_validate(const auv_params *p, int *bad_idx);
+/** Number of rules FZ_N_MF ** popcount(FZ_IN_MASK) of a set (values assumed in bounds). */
+long auv_params_n_rules(const auv_params *p);
+
+/* ---- vehicle model (3), (39) ------------------------------------------------------------ */
+/** Coefficients of (3) in SI units, names of Table I (autopilot.vehicle.Vehicle). */
+typedef struct {
+    auv_real m, W, B, I_yy, x_G, z_G, M_qdot, M_wdot, M_ww, M_qq, M_uq, M_uw, M_uudelta,
+        Z_wdot, Z_ww, Z_qq, Z_uw, Z_uq;
+    auv_real fin_max_rad, lambda_s, u0, a_w, a_q, d_amp, d_omega;
+} auv_vehicle;
+
+/** The REMUS 100 of Table I (generated from remus100.toml). */
+void auv_vehicle_default(auv_vehicle *v);
+/** Vehicle.__post_init__: AUV_OK or AUV_E_VEHICLE (non-finite coefficient, m - Z_wdot <= 0,
+ *  I_yy - M_qdot <= 0, fin_max <= 0, lambda_s < 0, u0 <= 0, g_q(u0) >= 0). */
+auv_err auv_vehicle_check(const auv_vehicle *v);
+/** d(t) of (39) [-]. */
+auv_real auv_vehicle_d(const auv_vehicle *v, auv_real t);
+/** f_w of (3) [m/s^2]; dist = tau_Ew / (m - Z_wdot) [m/s^2]. */
+auv_real auv_vehicle_f_w(const auv_vehicle *v, auv_real u, auv_real w, auv_real q,
+                         auv_real theta, auv_real dist);
+/** f_q of (3) [rad/s^2]; dist = tau_Eq / (I_yy - M_qdot) [rad/s^2]. */
+auv_real auv_vehicle_f_q(const auv_vehicle *v, auv_real u, auv_real w, auv_real q,
+                         auv_real theta, auv_real dist);
+/** g_q = M_uudelta u^2 / (I_yy - M_qdot) [1/s^2] (negative). */
+auv_real auv_vehicle_g_q(const auv_vehicle *v, auv_real u);
+/** (39) divided by the inertias, scaled: heave [m/s^2] and pitch [rad/s^2] accelerations. */
+void auv_vehicle_disturbance(const auv_vehicle *v, auv_real t, auv_real scale,
+                             auv_real *dist_w, auv_real *dist_q);
+
+/* ---- paths ------------------------------------------------------------------------------ */
+#define AUV_PATH_NPRM 4
+struct auv_path;
+/** d = (x_d, z_d, x_d', z_d', x_d'', z_d'') at s [m, m/unit s, m/unit s^2]. */
+typedef void (*auv_path_derivs_fn)(const struct auv_path *path, auv_real s, auv_real d[6]);
+/** A path p_d(s): a derivs function, parameters of the built-in paths, a user context. */
+typedef struct auv_path {
+    auv_path_derivs_fn derivs;
+    auv_real prm[AUV_PATH_NPRM];
+    const void *user;
+} auv_path;
+
+/** The paper's path (40): x_d = a s, z_d = z0 + b sin(omega s). */
+void auv_path_sinusoid(auv_path *p, auv_real a, auv_real z0, auv_real b, auv_real omega);
+/** (40) with the paper's values a = 1.5, z0 = 20, b = 1.5, omega = 0.1 (SinusoidPath()). */
+void auv_path_sinusoid_default(auv_path *p);
+/** Straight line through (x0, z0), direction (cos gamma, -sin gamma); gamma > 0 climbs. */
+void auv_path_straight(auv_path *p, auv_real x0, auv_real z0, auv_real gamma);
+
+/** path.PathPoint: point [m], tangent angle (5) [rad], curvature (6) [1/m], |p_d'|. */
+typedef struct {
+    auv_real x_d, z_d, v_d, kappa, norm_dp;
+} auv_path_point;
+/** path_frame: (5), (6) and |p_d'| (floored at AUV_PATH_EPS) at s. */
+void auv_path_frame(const auv_path *path, auv_real s, auv_path_point *pp);
+
+/* ---- guidance (7)-(13) ------------------------------------------------------------------ */
+/** autopilot.guidance.Guidance, same fields in the same order (SI, rad). */
+typedef struct {
+    auv_real x_d, z_d, v_d, kappa, norm_dp, U, alpha, x_e, z_e, v_e, s_dot, v_v, z_e_dot,
+        v_v_dot, alpha_dot, sinc_term, q_d, q_e;
+} auv_guidance;
+
+/** Wrap an angle to [-pi, pi) [rad] (Python's float % semantics). */
+auv_real auv_wrap_pi(auv_real a);
+/** sin(x)/x, 1 - x^2/6 below |x| < 1e-4. */
+auv_real auv_sinc(auv_real x);
+/** sqrt(x^2 + y^2) as CPython's math.hypot (double build: the same bits; float: hypotf). */
+auv_real auv_hypot(auv_real x, auv_real y);
+/** guidance(): (5)-(13) for the vehicle state and path parameter s; never fails (non-finite
+ *  results propagate). u_dot, w_dot [m/s^2] feed alpha_dot and U_dot; U floored at u_min. */
+void auv_guidance_eval(const auv_path *path, auv_real s, auv_real x, auv_real z,
+                       auv_real theta, auv_real u, auv_real w, auv_real q, auv_real u_dot,
+                       auv_real w_dot, auv_real k1, auv_real k2, auv_real k_los,
+                       auv_real u_min, auv_guidance *g);
+
+/* ---- fuzzy basis (Lemma 1) -------------------------------------------------------------- */
+/** Normalised Gaussian grid basis (autopilot.fuzzy.FuzzyBasis). */
+typedef struct {
+    int n_in;                            /**< selected inputs (popcount of the mask) */
+    int n_mf;                            /**< membership functions per input */
+    int n_rules;                         /**< n_mf ** n_in <= AUV_MAX_RULES */
+    int input[AUV_N_FUZZY_INPUTS];       /**< candidate index of each selected input */
+    auv_real centre[AUV_N_FUZZY_INPUTS][AUV_MAX_MF];
+    auv_real sigma[AUV_N_FUZZY_INPUTS];
+    auv_real lo[AUV_N_FUZZY_INPUTS], hi[AUV_N_FUZZY_INPUTS]; /**< clip bounds */
+} auv_basis;
+
+/** Build the basis. AUV_E_BASIS on mask outside [1, 63], n_mf outside [1, AUV_MAX_MF], a
+ *  non-positive or non-finite range; AUV_E_TOO_MANY_RULES above AUV_MAX_RULES. */
+auv_err auv_basis_init(auv_basis *b, int mask, int n_mf, const auv_real ranges[6]);
+/** Normalised memberships (sum 1) of selected input k (0 <= k < n_in) at x. */
+void auv_basis_memberships(const auv_basis *b, int k, auv_real x, auv_real m[AUV_MAX_MF]);
+/** xi for the 6 candidate signals, n_rules values (kron, first input slowest). */
+void auv_basis_eval(const auv_basis *b, const auv_real signals[6], auv_real xi[AUV_MAX_RULES]);
+
+/* ---- the core --------------------------------------------------------------------------- */
+/** Everything constant during a run (autopilot.core.CoreConfig). Build with auv_config_init. */
+typedef struct {
+    auv_params params;
+    auv_path path;
+    auv_vehicle vehicle;
+    auv_basis basis;
+    auv_real h;                 /**< s, control period 1 / CTRL_RATE_HZ */
+    auv_real dc_max;            /**< rad, radians(FIN_DC_MAX_DEG) */
+    auv_real disturbance_scale; /**< scale of (39) in the backstepping model */
+    int ctrl;                   /**< CTRL_TYPE: 0 backstepping, 1 unsaturated, 2 saturated */
+    int acc_est;                /**< GUID_ACC_EST */
+} auv_config;
+
+/** Navigation data at one control instant (autopilot.core.Measurement). */
+typedef struct {
+    auv_real t;     /**< s */
+    auv_real x, z;  /**< m, earth frame, z down */
+    auv_real theta; /**< rad */
+    auv_real u, w;  /**< m/s, body */
+    auv_real q;     /**< rad/s */
+} auv_measurement;
+
+/** State carried between steps (autopilot.core.CoreState). Counters wrap modulo 2^32. */
+typedef struct {
+    auv_real s;      /**< path parameter of the virtual target */
+    auv_real E_hat;  /**< estimate of the approximation-error bound */
+    auv_real delta_c;/**< rad, last command sent */
+    auv_real hist[AUV_HIST_LEN]; /**< (u, w, q, q earlier, q_d, f_q, n_past) of the last step */
+    uint32_t has_hist;  /**< 0 before the first accepted step (Python: hist == ()) */
+    uint32_t steps;     /**< accepted measurements */
+    uint32_t rejected;  /**< measurements rejected as non-finite */
+    uint32_t nonfinite; /**< updates refused as non-finite */
+    auv_real W[AUV_N_W][AUV_MAX_RULES]; /**< rows w0, w1, w2; the first n_rules are used */
+} auv_state;
+
+/** Every term of the law at one step (autopilot.core.Diagnostics, without W). */
+typedef struct {
+    auv_guidance g;
+    auv_real A;        /**< -k3 q_e - v_e + v_v (18) */
+    auv_real delta_0;  /**< w0^T xi (21) / model delta_0 for backstepping */
+    auv_real delta_1A; /**< (w1^T xi) A / A / g_q for backstepping */
+    auv_real E_sgn;    /**< E_hat sgn(q_e) (or sat(q_e / phi)) */
+    auv_real comp;     /**< -w2^T xi (33), 0 for the other controllers */
+    auv_real delta_ca; /**< unsaturated command */
+    int saturated;     /**< the saturated controller clipped the command */
+    auv_real E_hat;    /**< estimate used at this step */
+    auv_real w_norm[AUV_N_W]; /**< Euclidean norms of the estimates used (0 for backstepping) */
+} auv_diag;
+
+/** Result of one step. diag is written only when status is OK or NONFINITE_UPDATE (then it
+ *  holds the refused, possibly non-finite, terms); it is meaningful only when status == OK. */
+typedef struct {
+    auv_real delta_c; /**< rad, fin command to send (always the held one when not OK) */
+    int status;       /**< auv_status */
+    auv_diag diag;
+} auv_output;
+
+/** make_config: validate params (as Params does), the vehicle (Vehicle.__post_init__) and the
+ *  path, build the basis, h and dc_max. A NULL path means (40) with the paper's values; a NULL
+ *  vehicle means Table I. Errors: the auv_err of the first failing check (*cfg unusable then).
+ *  Beyond Python: a non-finite disturbance_scale is refused (AUV_E_ARG). */
+auv_err auv_config_init(auv_config *cfg, const auv_params *params, const auv_path *path,
+                        const auv_vehicle *vehicle, auv_real disturbance_scale);
+/** initial_state: zero estimates, s = s0, no history, neutral fin, counters 0. */
+void auv_state_init(const auv_config *cfg, auv_state *st, auv_real s0);
+/**
+ * One control period (autopilot.core.step), updating *st in place:
+ * - a measurement with a non-finite field: only st->rejected += 1; out->delta_c = st->delta_c;
+ *   status AUV_STATUS_REJECTED_INPUT;
+ * - a non-finite command, s, E_hat or estimate: only st->nonfinite += 1; previous command;
+ *   status AUV_STATUS_NONFINITE_UPDATE;
+ * - otherwise the command, the estimates (explicit Euler, leakage, projection) and s are
+ *   committed; status AUV_STATUS_OK.
+ * Returns out->status. Cost: O(n_rules); stack use is independent of AUV_MAX_RULES.
+ */
+auv_status auv_step(const auv_config *cfg, auv_state *st, const auv_measurement *m,
+                    auv_output *out);
+
+/** sizeof of the public structs for binding checks: config, state, measurement, output,
+ *  params, path; returns the number of entries written (at most n). */
+int auv_abi_sizes(size_t *out, int n);
+
+#ifdef __cplusplus
+}
+#endif
+#endif /* AUV_CORE_H */

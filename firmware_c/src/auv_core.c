@@ -1,0 +1,374 @@
+/* The autopilot core (autopilot/core.py): configuration, initial state and the step function,
+ * statement by statement in the order of operations of the Python reference. */
+#include "auv_internal.h"
+
+AUV_STATIC_ASSERT(AUV_HIST_LEN == 7, hist_len);
+AUV_STATIC_ASSERT(AUV_N_W == 3, three_estimate_rows);
+
+auv_err auv_config_init(auv_config *cfg, const auv_params *params, const auv_path *path,
+                        const auv_vehicle *vehicle, auv_real disturbance_scale)
+{
+    auv_real ranges[6];
+    const auv_real *v;
+    auv_err e;
+    if (cfg == NULL || params == NULL) {
+        return AUV_E_ARG;
+    }
+    e = auv_params_validate(params, NULL);
+    if (e != AUV_OK) {
+        return e;
+    }
+    if (!auv_isfinite(disturbance_scale)) {
+        return AUV_E_ARG;
+    }
+    cfg->params = *params;
+    v = cfg->params.v;
+    if (path == NULL) {
+        auv_path_sinusoid_default(&cfg->path);
+    } else {
+        if (path->derivs == NULL) {
+            return AUV_E_PATH;
+        }
+        cfg->path = *path;
+    }
+    if (vehicle == NULL) {
+        auv_vehicle_default(&cfg->vehicle);
+    } else {
+        cfg->vehicle = *vehicle;
+    }
+    e = auv_vehicle_check(&cfg->vehicle);
+    if (e != AUV_OK) {
+        return e;
+    }
+    /* ranges = (R_ZE, R_VE, R_QE, R_ZE, R_QE, R_QE) for (z_e, dv, q_e, x_e, w, q) */
+    ranges[0] = v[AUV_P_FZ_R_ZE];
+    ranges[1] = v[AUV_P_FZ_R_VE];
+    ranges[2] = v[AUV_P_FZ_R_QE];
+    ranges[3] = v[AUV_P_FZ_R_ZE];
+    ranges[4] = v[AUV_P_FZ_R_QE];
+    ranges[5] = v[AUV_P_FZ_R_QE];
+    e = auv_basis_init(&cfg->basis, (int)v[AUV_P_FZ_IN_MASK], (int)v[AUV_P_FZ_N_MF], ranges);
+    if (e != AUV_OK) {
+        return e;
+    }
+    cfg->h = AUV_R(1.0) / v[AUV_P_CTRL_RATE_HZ];
+    /* math.radians: x * (pi / 180) */
+    cfg->dc_max = v[AUV_P_FIN_DC_MAX_DEG] * (AUV_PI / AUV_R(180.0));
+    cfg->disturbance_scale = disturbance_scale;
+    cfg->ctrl = (int)v[AUV_P_CTRL_TYPE];
+    cfg->acc_est = (int)v[AUV_P_GUID_ACC_EST];
+    return AUV_OK;
+}
+
+void auv_state_init(const auv_config *cfg, auv_state *st, auv_real s0)
+{
+    int i, r;
+    (void)cfg;
+    if (st == NULL) {
+        return;
+    }
+    st->s = s0;
+    st->E_hat = AUV_R(0.0);
+    st->delta_c = AUV_R(0.0);
+    for (i = 0; i < AUV_HIST_LEN; i++) {
+        st->hist[i] = AUV_R(0.0);
+    }
+    st->has_hist = 0u;
+    st->steps = 0u;
+    st->rejected = 0u;
+    st->nonfinite = 0u;
+    for (i = 0; i < AUV_N_W; i++) {
+        for (r = 0; r < AUV_MAX_RULES; r++) {
+            st->W[i][r] = AUV_R(0.0);
+        }
+    }
+}
+
+/* Rule-by-rule generation of xi without storing it: an odometer over the membership indices
+ * (last input fastest) with prefix products p[k+1] = p[k] * m[k][d[k]], p[0] = 1.0, which
+ * gives every xi_r with exactly the operations of fuzzy.py's Kronecker loop. */
+typedef struct {
+    int n_in, n_mf;
+    int d[AUV_N_FUZZY_INPUTS];
+    auv_real p[AUV_N_FUZZY_INPUTS + 1];
+} auv_rule_iter;
+
+static void auv_rule_first(auv_rule_iter *it, const auv_basis *b,
+                           const auv_real m[AUV_N_FUZZY_INPUTS][AUV_MAX_MF])
+{
+    int k;
+    it->n_in = b->n_in;
+    it->n_mf = b->n_mf;
+    it->p[0] = AUV_R(1.0);
+    for (k = 0; k < it->n_in; k++) {
+        it->d[k] = 0;
+        it->p[k + 1] = it->p[k] * m[k][0];
+    }
+}
+
+static void auv_rule_next(auv_rule_iter *it, const auv_real m[AUV_N_FUZZY_INPUTS][AUV_MAX_MF])
+{
+    int k = it->n_in - 1;
+    while (k > 0 && it->d[k] == it->n_mf - 1) {
+        it->d[k] = 0;
+        k--;
+    }
+    it->d[k]++; /* past the last rule only d[0] overflows; never read then */
+    for (; k < it->n_in; k++) {
+        it->p[k + 1] = it->p[k] * m[k][it->d[k] < it->n_mf ? it->d[k] : 0];
+    }
+}
+
+static int auv_finite_meas(const auv_measurement *m)
+{
+    return auv_isfinite(m->t) && auv_isfinite(m->x) && auv_isfinite(m->z)
+        && auv_isfinite(m->theta) && auv_isfinite(m->u) && auv_isfinite(m->w)
+        && auv_isfinite(m->q);
+}
+
+/* One element of the adaptive update: W + h (rate xi), leakage, projection. */
+static auv_real auv_w_update(auv_real w_old, auv_real h, auv_real rate, auv_real xi,
+                             auv_real hs, int leak, auv_real proj)
+{
+    auv_real wn = w_old + h * (rate * xi);
+    if (leak) {
+        wn = wn - hs * w_old;
+    }
+    if (proj > AUV_R(0.0)) {
+        /* np.clip(w, -proj, proj) (NaN stays NaN) */
+        if (wn < -proj) {
+            wn = -proj;
+        } else if (wn > proj) {
+            wn = proj;
+        }
+    }
+    return wn;
+}
+
+auv_status auv_step(const auv_config *cfg, auv_state *st, const auv_measurement *m,
+                    auv_output *out)
+{
+    const auv_real *p;
+    const auv_vehicle *veh;
+    auv_real h, u, w, q, u_dot, w_dot, dist_w = AUV_R(0.0), dist_q = AUV_R(0.0);
+    auv_real q_e, A, E_hat, comp, f_q, delta_0, delta_1A, E_sgn, delta_ca, delta_c;
+    auv_real E_new, s_new;
+    auv_guidance g;
+    int ctrl, saturated, has_hist, ok, fuzzy;
+    auv_diag *dg;
+
+    if (cfg == NULL || st == NULL || m == NULL || out == NULL) {
+        return AUV_STATUS_BAD_ARG;
+    }
+    if (!auv_finite_meas(m)) {
+        st->rejected++;
+        out->delta_c = st->delta_c;
+        out->status = AUV_STATUS_REJECTED_INPUT;
+        return AUV_STATUS_REJECTED_INPUT;
+    }
+    p = cfg->params.v;
+    h = cfg->h;
+    veh = &cfg->vehicle;
+    ctrl = cfg->ctrl;
+    has_hist = st->has_hist != 0u;
+    u = m->u;
+    w = m->w;
+    q = m->q;
+
+    if (ctrl == 0) {
+        /* model-based: accelerations from the model (u constant) */
+        auv_vehicle_disturbance(veh, m->t, cfg->disturbance_scale, &dist_w, &dist_q);
+        u_dot = AUV_R(0.0);
+        w_dot = auv_vehicle_f_w(veh, u, w, q, m->theta, dist_w);
+    } else if (cfg->acc_est == 0 && has_hist) {
+        u_dot = (u - st->hist[0]) / h;
+        w_dot = (w - st->hist[1]) / h;
+    } else {
+        u_dot = AUV_R(0.0);
+        w_dot = AUV_R(0.0);
+    }
+
+    auv_guidance_eval(&cfg->path, st->s, m->x, m->z, m->theta, u, w, q, u_dot, w_dot,
+                      p[AUV_P_GUID_K1], p[AUV_P_GUID_K2], p[AUV_P_GUID_K_LOS],
+                      p[AUV_P_GUID_U_MIN], &g);
+    q_e = g.q_e;
+    A = -p[AUV_P_CTRL_K3] * q_e - g.v_e + g.v_v; /* (18) */
+    E_hat = st->E_hat;
+    comp = AUV_R(0.0);
+    saturated = 0;
+    f_q = AUV_R(0.0);
+    dg = &out->diag;
+    fuzzy = ctrl != 0;
+
+    if (!fuzzy) {
+        /* (9): delta_c = (lambda q_ddot - lambda f_q_dot - f_q + q_d_dot)/g_q + A/g_q */
+        const auv_real g_q = auv_vehicle_g_q(veh, u);
+        const auv_real lam = p[AUV_P_FIN_LAMBDA_S];
+        auv_real q_ddot = AUV_R(0.0), f_q_dot = AUV_R(0.0), q_d_dot = AUV_R(0.0);
+        f_q = auv_vehicle_f_q(veh, u, w, q, m->theta, dist_q);
+        if (has_hist) {
+            f_q_dot = (f_q - st->hist[5]) / h;
+            q_d_dot = (g.q_d - st->hist[4]) / h;
+            if (st->hist[6] >= AUV_R(2.0)) {
+                q_ddot = (q - AUV_R(2.0) * st->hist[2] + st->hist[3]) / (h * h);
+            }
+        }
+        delta_0 = (lam * q_ddot - lam * f_q_dot - f_q + q_d_dot) / g_q;
+        delta_1A = A / g_q;
+        E_sgn = AUV_R(0.0);
+        delta_ca = delta_0 + delta_1A;
+        delta_c = delta_ca;
+        E_new = E_hat;
+        ok = 1;
+        dg->w_norm[0] = dg->w_norm[1] = dg->w_norm[2] = AUV_R(0.0);
+    } else {
+        const auv_basis *b = &cfg->basis;
+        auv_real sig[6];
+        auv_real mf[AUV_N_FUZZY_INPUTS][AUV_MAX_MF];
+        auv_real y0 = AUV_R(0.0), y1 = AUV_R(0.0), y2 = AUV_R(0.0);
+        auv_real n0 = AUV_R(0.0), n1 = AUV_R(0.0), n2 = AUV_R(0.0);
+        auv_real rate0, rate1, rate2, sg, hs, proj_w, phi, sigma;
+        auv_rule_iter it;
+        int k, r, leak;
+        const int nr = b->n_rules;
+
+        sig[0] = g.z_e;
+        sig[1] = g.v_e - g.v_v;
+        sig[2] = q_e;
+        sig[3] = g.x_e;
+        sig[4] = w;
+        sig[5] = q;
+        for (k = 0; k < b->n_in; k++) {
+            auv_basis_memberships(b, k, sig[b->input[k]], mf[k]);
+        }
+        /* rates of the adaptive laws (22) / (34); they do not depend on y */
+        rate0 = q_e / p[AUV_P_ADAP_ETA0];
+        rate1 = q_e * A / p[AUV_P_ADAP_ETA1];
+        rate2 = ctrl == 2 ? -q_e / p[AUV_P_ADAP_ETA3] : AUV_R(0.0);
+        sigma = p[AUV_P_ROB_LEAK];
+        leak = sigma > AUV_R(0.0);
+        hs = h * sigma;
+        proj_w = p[AUV_P_ROB_PROJ_W];
+
+        /* pass 1: y = W xi, the norms of W, and whether every updated estimate is finite */
+        ok = 1;
+        auv_rule_first(&it, b, (const auv_real(*)[AUV_MAX_MF])mf);
+        for (r = 0; r < nr; r++) {
+            const auv_real xr = it.p[it.n_in];
+            const auv_real w0 = st->W[0][r], w1 = st->W[1][r], w2 = st->W[2][r];
+            y0 += w0 * xr;
+            y1 += w1 * xr;
+            y2 += w2 * xr;
+            n0 += w0 * w0;
+            n1 += w1 * w1;
+            n2 += w2 * w2;
+            if (!auv_isfinite(auv_w_update(w0, h, rate0, xr, hs, leak, proj_w))
+                || !auv_isfinite(auv_w_update(w1, h, rate1, xr, hs, leak, proj_w))
+                || !auv_isfinite(auv_w_update(w2, h, rate2, xr, hs, leak, proj_w))) {
+                ok = 0;
+            }
+            auv_rule_next(&it, (const auv_real(*)[AUV_MAX_MF])mf);
+        }
+        dg->w_norm[0] = R_SQRT(n0);
+        dg->w_norm[1] = R_SQRT(n1);
+        dg->w_norm[2] = R_SQRT(n2);
+
+        delta_0 = y0;
+        delta_1A = y1 * A;
+        phi = p[AUV_P_ROB_SGN_BL];
+        if (phi > AUV_R(0.0)) {
+            const auv_real t = q_e / phi;
+            const auv_real mn = t < AUV_R(1.0) ? t : AUV_R(1.0);  /* min(1.0, t) */
+            sg = mn > AUV_R(-1.0) ? mn : AUV_R(-1.0);              /* max(-1.0, .) */
+        } else {
+            sg = (auv_real)((q_e > AUV_R(0.0)) - (q_e < AUV_R(0.0)));
+        }
+        E_sgn = E_hat * sg;
+        if (ctrl == 2) {
+            const auv_real dmax = cfg->dc_max;
+            comp = -y2;
+            delta_ca = delta_0 + delta_1A + E_sgn + comp; /* argument of sat in (33) */
+            if (delta_ca > dmax) {                        /* (30) */
+                delta_c = dmax;
+                saturated = 1;
+            } else if (delta_ca < -dmax) {
+                delta_c = -dmax;
+                saturated = 1;
+            } else {
+                delta_c = delta_ca;
+            }
+        } else {
+            delta_ca = delta_0 + delta_1A + E_sgn; /* (21) */
+            delta_c = delta_ca;
+        }
+        E_new = E_hat + h * R_FABS(q_e) / p[AUV_P_ADAP_ETA2];
+        if (leak) {
+            E_new = E_new - h * sigma * E_hat;
+        }
+        if (p[AUV_P_ROB_PROJ_E] > AUV_R(0.0)) {
+            const auv_real pe = p[AUV_P_ROB_PROJ_E];
+            const auv_real mx = AUV_R(0.0) > E_new ? AUV_R(0.0) : E_new; /* max(E_new, 0.0) */
+            E_new = pe < mx ? pe : mx;                                    /* min(., pe) */
+        }
+        s_new = st->s + h * g.s_dot;
+        ok = ok && auv_isfinite(delta_c) && auv_isfinite(s_new) && auv_isfinite(E_new);
+        if (ok) {
+            /* pass 2: commit the estimates (same operations as pass 1) */
+            auv_rule_first(&it, b, (const auv_real(*)[AUV_MAX_MF])mf);
+            for (r = 0; r < nr; r++) {
+                const auv_real xr = it.p[it.n_in];
+                st->W[0][r] = auv_w_update(st->W[0][r], h, rate0, xr, hs, leak, proj_w);
+                st->W[1][r] = auv_w_update(st->W[1][r], h, rate1, xr, hs, leak, proj_w);
+                st->W[2][r] = auv_w_update(st->W[2][r], h, rate2, xr, hs, leak, proj_w);
+                auv_rule_next(&it, (const auv_real(*)[AUV_MAX_MF])mf);
+            }
+        }
+    }
+    if (!fuzzy) {
+        s_new = st->s + h * g.s_dot;
+        ok = auv_isfinite(delta_c) && auv_isfinite(s_new) && auv_isfinite(E_new);
+    }
+
+    dg->g = g;
+    dg->A = A;
+    dg->delta_0 = delta_0;
+    dg->delta_1A = delta_1A;
+    dg->E_sgn = E_sgn;
+    dg->comp = comp;
+    dg->delta_ca = delta_ca;
+    dg->saturated = saturated;
+    dg->E_hat = E_hat;
+    if (!ok) {
+        st->nonfinite++;
+        out->delta_c = st->delta_c;
+        out->status = AUV_STATUS_NONFINITE_UPDATE;
+        return AUV_STATUS_NONFINITE_UPDATE;
+    }
+    /* hist = (u, w, q, q of the step before, q_d, f_q, number of past steps, at most 2) */
+    st->hist[3] = has_hist ? st->hist[2] : q;
+    st->hist[0] = u;
+    st->hist[1] = w;
+    st->hist[2] = q;
+    st->hist[4] = g.q_d;
+    st->hist[5] = f_q;
+    st->hist[6] = has_hist ? AUV_R(2.0) : AUV_R(1.0);
+    st->has_hist = 1u;
+    st->s = s_new;
+    st->E_hat = E_new;
+    st->delta_c = delta_c;
+    st->steps++;
+    out->delta_c = delta_c;
+    out->status = AUV_STATUS_OK;
+    return AUV_STATUS_OK;
+}
+
+int auv_abi_sizes(size_t *out, int n)
+{
+    const size_t sz[6] = {sizeof(auv_config), sizeof(auv_state), sizeof(auv_measurement),
+                          sizeof(auv_output), sizeof(auv_params), sizeof(auv_path)};
+    int i;
+    for (i = 0; i < n && i < 6; i++) {
+        out[i] = sz[i];
+    }
+    return i;
+}

@@ -1,0 +1,85 @@
+/* Vehicle model (3) and disturbance (39): autopilot/vehicle.py, same operation order. */
+#include "auv_internal.h"
+
+void auv_vehicle_default(auv_vehicle *v)
+{
+#define AUV_VFIELD(F, VAL) v->F = VAL;
+    if (v == NULL) {
+        return;
+    }
+    AUV_VEHICLE_DEFAULT(AUV_VFIELD)
+#undef AUV_VFIELD
+}
+
+auv_err auv_vehicle_check(const auv_vehicle *v)
+{
+    const auv_real *f;
+    size_t i;
+    if (v == NULL) {
+        return AUV_E_ARG;
+    }
+    f = &v->m;
+    for (i = 0; i < sizeof(*v) / sizeof(auv_real); i++) {
+        if (!auv_isfinite(f[i])) {
+            return AUV_E_VEHICLE;
+        }
+    }
+    if (v->m - v->Z_wdot <= AUV_R(0.0) || v->I_yy - v->M_qdot <= AUV_R(0.0)) {
+        return AUV_E_VEHICLE;
+    }
+    if (v->fin_max_rad <= AUV_R(0.0) || v->lambda_s < AUV_R(0.0) || v->u0 <= AUV_R(0.0)) {
+        return AUV_E_VEHICLE;
+    }
+    if (auv_vehicle_g_q(v, v->u0) >= AUV_R(0.0)) {
+        return AUV_E_VEHICLE;
+    }
+    return AUV_OK;
+}
+AUV_STATIC_ASSERT(sizeof(auv_vehicle) == 25 * sizeof(auv_real), vehicle_all_reals);
+
+auv_real auv_vehicle_d(const auv_vehicle *v, auv_real t)
+{
+    return AUV_R(1.0) + v->d_amp * R_SIN(v->d_omega * t);
+}
+
+auv_real auv_vehicle_f_w(const auv_vehicle *v, auv_real u, auv_real w, auv_real q,
+                         auv_real theta, auv_real dist)
+{
+    const auv_real m = v->m;
+    const auv_real num = m * v->z_G * q * q
+        + m * u * q
+        + v->Z_uq * u * q
+        + v->Z_uw * u * w
+        + v->Z_ww * w * R_FABS(w)
+        + v->Z_qq * q * R_FABS(q)
+        + (v->W - v->B) * R_COS(theta);
+    return num / (m - v->Z_wdot) + dist;
+}
+
+auv_real auv_vehicle_f_q(const auv_vehicle *v, auv_real u, auv_real w, auv_real q,
+                         auv_real theta, auv_real dist)
+{
+    const auv_real m = v->m;
+    const auv_real num = -m * v->x_G * u * q
+        - m * v->z_G * w * q
+        + v->M_uq * u * q
+        + v->M_uw * u * w
+        + v->M_ww * w * R_FABS(w)
+        + v->M_qq * q * R_FABS(q)
+        - v->x_G * v->W * R_COS(theta)
+        - v->z_G * v->W * R_SIN(theta);
+    return num / (v->I_yy - v->M_qdot) + dist;
+}
+
+auv_real auv_vehicle_g_q(const auv_vehicle *v, auv_real u)
+{
+    return v->M_uudelta * u * u / (v->I_yy - v->M_qdot);
+}
+
+void auv_vehicle_disturbance(const auv_vehicle *v, auv_real t, auv_real scale,
+                             auv_real *dist_w, auv_real *dist_q)
+{
+    const auv_real d = scale * auv_vehicle_d(v, t);
+    *dist_w = v->a_w * d;
+    *dist_q = v->a_q * d;
+}

@@ -1,0 +1,283 @@
+/* cmocka unit tests of the C core, plus the committed step vectors (AUV_VECTORS=dir).
+ * Double build: vectors within 1e-15 + 1e-12 |expected|; float build: the status of every
+ * finite-input vector and sane outputs (the float build is judged in closed loop in pytest). */
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <setjmp.h>
+#include <cmocka.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "auv_core.h"
+#include "vectors.h"
+
+#define R(x) AUV_R(x)
+
+static void test_params_defaults_valid(void **unused)
+{
+    auv_params p;
+    int bad = 99;
+    (void)unused;
+    auv_params_default(&p);
+    assert_int_equal(auv_params_validate(&p, &bad), AUV_OK);
+    assert_int_equal(bad, -1);
+    assert_int_equal(auv_params_n_rules(&p), 27);
+    assert_int_equal(auv_param_index("ctrl_type"), AUV_P_CTRL_TYPE);
+    assert_int_equal(auv_param_index("Rob_Leak"), AUV_P_ROB_LEAK);
+    assert_int_equal(auv_param_index("NOPE"), -1);
+    assert_int_equal(auv_param_index("CTRL_TYPEX"), -1);
+    assert_null(auv_param_def_get(-1));
+    assert_null(auv_param_def_get(AUV_N_PARAMS));
+}
+
+static void test_param_check(void **unused)
+{
+    auv_real out = R(0.0);
+    auv_params p, q;
+    (void)unused;
+    assert_int_equal(auv_param_check(AUV_P_GUID_K1, (auv_real)NAN, &out), AUV_E_NONFINITE);
+    assert_int_equal(auv_param_check(AUV_P_GUID_K1, (auv_real)INFINITY, &out), AUV_E_NONFINITE);
+    assert_int_equal(auv_param_check(AUV_P_GUID_K1, R(0.0), &out), AUV_E_OUT_OF_RANGE);
+    assert_int_equal(auv_param_check(AUV_P_GUID_K1, R(100.0), &out), AUV_OK);
+    assert_int_equal(auv_param_check(AUV_P_CTRL_TYPE, R(1.5), &out), AUV_E_NOT_INTEGER);
+    assert_int_equal(auv_param_check(AUV_P_CTRL_TYPE, R(3.0), &out), AUV_E_OUT_OF_RANGE);
+    assert_int_equal(auv_param_check(AUV_P_CTRL_TYPE, -R(0.0), &out), AUV_OK);
+    assert_false(signbit(out)); /* float(int(-0.0)) == 0.0 */
+    assert_int_equal(auv_param_check(-1, R(1.0), &out), AUV_E_UNKNOWN_PARAM);
+    auv_params_default(&p);
+    q = p;
+    /* 7 ** 3 = 343 rules > 256: refused, p unchanged */
+    assert_int_equal(auv_params_set(&p, AUV_P_FZ_N_MF, R(7.0)), AUV_E_TOO_MANY_RULES);
+    assert_memory_equal(&p, &q, sizeof p);
+    assert_int_equal(auv_params_set(&p, AUV_P_FZ_N_MF, R(6.0)), AUV_OK); /* 216 */
+    assert_int_equal(auv_params_set(&p, AUV_P_FZ_IN_MASK, R(15.0)), AUV_E_TOO_MANY_RULES);
+    assert_int_equal(auv_params_set(&p, AUV_P_FZ_N_MF, R(4.0)), AUV_OK);
+    assert_int_equal(auv_params_set(&p, AUV_P_FZ_IN_MASK, R(15.0)), AUV_OK); /* 256 */
+}
+
+static void test_primitives(void **unused)
+{
+    (void)unused;
+    assert_true(auv_wrap_pi(R(0.5)) > R(0.49) && auv_wrap_pi(R(0.5)) < R(0.51));
+    assert_true(fabs((double)(auv_wrap_pi(R(7.0)) - (R(7.0) - R(2.0) * AUV_R(3.141592653589793)))) < 1e-6);
+    assert_true(auv_wrap_pi(AUV_R(3.141592653589793)) < R(0.0)); /* [-pi, pi) */
+    assert_true(isnan(auv_wrap_pi((auv_real)NAN)));
+    assert_true(isnan(auv_wrap_pi((auv_real)INFINITY)));
+    assert_true(auv_sinc(R(0.0)) >= R(1.0) && auv_sinc(R(0.0)) <= R(1.0));
+    assert_true(fabs((double)auv_sinc(R(1.0)) - sin(1.0)) < 1e-6);
+    assert_true(fabs((double)auv_hypot(R(3.0), R(4.0)) - 5.0) < 1e-6);
+    assert_true(isinf(auv_hypot((auv_real)INFINITY, (auv_real)NAN)));
+    assert_true(isnan(auv_hypot((auv_real)NAN, R(1.0))));
+}
+
+static void test_basis_sums_to_one(void **unused)
+{
+    auv_basis b;
+    const auv_real ranges[6] = {R(5.0), R(0.5), R(0.5), R(5.0), R(0.5), R(0.5)};
+    auv_real xi[AUV_MAX_RULES];
+    const auv_real big[] = {R(0.0), R(1e30), -R(1e30), (auv_real)INFINITY, -(auv_real)INFINITY, R(3.3)};
+    size_t i;
+    int r;
+    (void)unused;
+    assert_int_equal(auv_basis_init(&b, 7, 3, ranges), AUV_OK);
+    assert_int_equal(b.n_rules, 27);
+    assert_int_equal(auv_basis_init(&b, 0, 3, ranges), AUV_E_BASIS);
+    assert_int_equal(auv_basis_init(&b, 63, 3, ranges), AUV_E_TOO_MANY_RULES);
+    assert_int_equal(auv_basis_init(&b, 15, 4, ranges), AUV_OK);
+    for (i = 0; i < sizeof big / sizeof big[0]; i++) {
+        auv_real sig[6];
+        double tot = 0.0;
+        int k;
+        for (k = 0; k < 6; k++) sig[k] = big[i];
+        auv_basis_eval(&b, sig, xi);
+        for (r = 0; r < b.n_rules; r++) {
+            assert_true(xi[r] >= R(0.0) && xi[r] <= R(1.0));
+            tot += (double)xi[r];
+        }
+        assert_true(fabs(tot - 1.0) < 1e-5);
+    }
+}
+
+static void default_cfg(auv_config *cfg, int ctrl)
+{
+    auv_params p;
+    auv_params_default(&p);
+    assert_int_equal(auv_params_set(&p, AUV_P_CTRL_TYPE, (auv_real)ctrl), AUV_OK);
+    assert_int_equal(auv_config_init(cfg, &p, NULL, NULL, R(1.0)), AUV_OK);
+}
+
+static void test_step_rejects_nonfinite(void **unused)
+{
+    static auv_config cfg;
+    static auv_state st;
+    auv_output out;
+    auv_measurement m = {R(0.0), -R(4.0), R(15.0), R(0.0), R(1.25), R(0.0), R(0.0)};
+    int ctrl, k;
+    (void)unused;
+    for (ctrl = 0; ctrl < 3; ctrl++) {
+        default_cfg(&cfg, ctrl);
+        auv_state_init(&cfg, &st, R(0.0));
+        assert_int_equal(auv_step(&cfg, &st, &m, &out), AUV_STATUS_OK);
+        assert_true(isfinite(out.delta_c));
+        for (k = 0; k < 7; k++) {
+            auv_measurement bad = m;
+            auv_state before = st;
+            (&bad.t)[k] = (auv_real)NAN;
+            assert_int_equal(auv_step(&cfg, &st, &bad, &out), AUV_STATUS_REJECTED_INPUT);
+            assert_true(out.delta_c >= before.delta_c && out.delta_c <= before.delta_c);
+            assert_int_equal(st.rejected, before.rejected + 1);
+            st.rejected = before.rejected;
+            assert_memory_equal(&st, &before, sizeof st);
+        }
+        assert_int_equal(auv_step(NULL, &st, &m, &out), AUV_STATUS_BAD_ARG);
+    }
+}
+
+static void test_step_saturates_and_refuses_overflow(void **unused)
+{
+    static auv_config cfg;
+    static auv_state st;
+    auv_output out;
+    auv_measurement m = {R(0.0), -R(4.0), R(15.0), R(0.0), R(1.25), R(0.0), R(0.0)};
+    int k;
+    (void)unused;
+    default_cfg(&cfg, 2);
+    auv_state_init(&cfg, &st, R(0.0));
+    for (k = 0; k < 50; k++) {
+        m.t = (auv_real)k * cfg.h;
+        assert_int_equal(auv_step(&cfg, &st, &m, &out), AUV_STATUS_OK);
+        assert_true(fabs((double)out.delta_c) <= (double)cfg.dc_max);
+    }
+    assert_true(out.diag.saturated == 0 || out.diag.saturated == 1);
+    /* an estimate at the edge of the range: the update overflows and is refused */
+    {
+        auv_state before;
+        /* q_e * A overflows: the w1 rate is infinite */
+        before = st;
+        m.q = (auv_real)(AUV_REAL_IS_FLOAT ? 1e20 : 1e160);
+        assert_int_equal(auv_step(&cfg, &st, &m, &out), AUV_STATUS_NONFINITE_UPDATE);
+        assert_int_equal(st.nonfinite, before.nonfinite + 1);
+        assert_true(out.delta_c >= before.delta_c && out.delta_c <= before.delta_c);
+        st.nonfinite = before.nonfinite;
+        assert_memory_equal(&st, &before, sizeof st);
+    }
+}
+
+static void test_backstepping_zero_speed(void **unused)
+{
+    /* u = 0 gives g_q = 0: the Python core raises ZeroDivisionError, the C core refuses */
+    static auv_config cfg;
+    static auv_state st;
+    auv_output out;
+    auv_measurement m = {R(0.0), -R(4.0), R(15.0), R(0.0), R(0.0), R(0.0), R(0.0)};
+    (void)unused;
+    default_cfg(&cfg, 0);
+    auv_state_init(&cfg, &st, R(0.0));
+    assert_int_equal(auv_step(&cfg, &st, &m, &out), AUV_STATUS_NONFINITE_UPDATE);
+    assert_true(out.delta_c >= R(0.0) && out.delta_c <= R(0.0));
+}
+
+static int close_enough(double a, double b)
+{
+    if (isnan(a) && isnan(b)) return 1;
+    if (a >= b && a <= b) return 1;
+    return fabs(a - b) <= 1e-15 + 1e-12 * fabs(b);
+}
+
+static void test_vectors(void **unused)
+{
+    const char *dir = getenv("AUV_VECTORS");
+    char path[512];
+    static char line[1 << 16];
+    static auv_vec_case c;
+    static auv_state st;
+    FILE *fp;
+    int n = 0, rc;
+    double worst = 0.0;
+    (void)unused;
+    if (dir == NULL) {
+        print_message("AUV_VECTORS not set: vectors skipped\n");
+        skip();
+    }
+    snprintf(path, sizeof path, "%s/step.txt", dir);
+    fp = fopen(path, "r");
+    assert_non_null(fp);
+    while (fgets(line, sizeof line, fp) != NULL) {
+        auv_output out;
+        int i, r, nr;
+        rc = auv_vec_parse(line, &c);
+        if (rc == 0) continue;
+        assert_int_equal(rc, 1);
+        st = c.in;
+        auv_step(&c.cfg, &st, &c.m, &out);
+        n++;
+        if (c.status < 0) {
+            assert_int_equal(out.status, AUV_STATUS_NONFINITE_UPDATE);
+            continue;
+        }
+        if (AUV_REAL_IS_FLOAT) {
+            /* float: only check the refusals and the finiteness of an accepted step */
+            if (c.status == 1) assert_int_equal(out.status, 1);
+            if (out.status == 0) assert_true(isfinite(out.delta_c) && isfinite(st.s));
+            assert_true(isfinite(out.delta_c));
+            continue;
+        }
+        if (out.status != c.status) fail_msg("%s: status %d, expected %d", c.name, out.status, c.status);
+        if (!close_enough((double)out.delta_c, c.delta_c))
+            fail_msg("%s: delta_c %a expected %a", c.name, (double)out.delta_c, c.delta_c);
+        nr = c.n_rules;
+        {
+            double got[3 + 7];
+            got[0] = (double)st.s; got[1] = (double)st.E_hat; got[2] = (double)st.delta_c;
+            for (i = 0; i < 7; i++) got[3 + i] = (double)st.hist[i];
+            for (i = 0; i < 3; i++) if (!close_enough(got[i], c.exp_state[i])) fail_msg("%s: state[%d] %a vs %a", c.name, i, got[i], c.exp_state[i]);
+            for (i = 0; i < 7; i++) if (!close_enough(got[3 + i], c.exp_state[7 + i])) fail_msg("%s: hist[%d]", c.name, i);
+        }
+        assert_int_equal(st.steps, c.out.steps);
+        assert_int_equal(st.rejected, c.out.rejected);
+        assert_int_equal(st.nonfinite, c.out.nonfinite);
+        for (i = 0; i < 3; i++) {
+            for (r = 0; r < nr; r++) {
+                double e = c.exp_state[14 + i * nr + r];
+                if (!close_enough((double)st.W[i][r], e)) fail_msg("%s: W[%d][%d] %a vs %a", c.name, i, r, (double)st.W[i][r], e);
+            }
+        }
+        if (c.has_diag && out.status == 0) {
+            const auv_real *g = &out.diag.g.x_d;
+            double d[29];
+            for (i = 0; i < 18; i++) d[i] = (double)g[i];
+            d[18] = out.diag.A; d[19] = out.diag.delta_0; d[20] = out.diag.delta_1A;
+            d[21] = out.diag.E_sgn; d[22] = out.diag.comp; d[23] = out.diag.delta_ca;
+            d[24] = out.diag.saturated; d[25] = out.diag.E_hat;
+            for (i = 0; i < 3; i++) d[26 + i] = out.diag.w_norm[i];
+            for (i = 0; i < 29; i++) {
+                if (!close_enough(d[i], c.diag[i])) fail_msg("%s: diag[%d] %a vs %a", c.name, i, d[i], c.diag[i]);
+                if (fabs(c.diag[i]) > 0.0 && isfinite(c.diag[i])) {
+                    double rel = fabs(d[i] - c.diag[i]) / fabs(c.diag[i]);
+                    if (rel > worst) worst = rel;
+                }
+            }
+        }
+    }
+    fclose(fp);
+    print_message("%d step vectors (%s build), worst relative diag error %.3e\n", n,
+                  AUV_REAL_IS_FLOAT ? "float" : "double", worst);
+    assert_true(n > 100);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_params_defaults_valid),
+        cmocka_unit_test(test_param_check),
+        cmocka_unit_test(test_primitives),
+        cmocka_unit_test(test_basis_sums_to_one),
+        cmocka_unit_test(test_step_rejects_nonfinite),
+        cmocka_unit_test(test_step_saturates_and_refuses_overflow),
+        cmocka_unit_test(test_backstepping_zero_speed),
+        cmocka_unit_test(test_vectors),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}

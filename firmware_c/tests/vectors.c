@@ -1,0 +1,92 @@
+#include "vectors.h"
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct { const char *p; int err; } tk_t;
+
+static const char *tok(tk_t *t, char *buf, size_t n)
+{
+    size_t k = 0;
+    while (*t->p == ' ') t->p++;
+    if (*t->p == '\0' || *t->p == '\n') { t->err = 1; buf[0] = '\0'; return buf; }
+    while (*t->p != ' ' && *t->p != '\0' && *t->p != '\n' && k + 1 < n) buf[k++] = *t->p++;
+    buf[k] = '\0';
+    return buf;
+}
+static double f(tk_t *t) { char b[64]; return strtod(tok(t, b, sizeof b), NULL); }
+static long n(tk_t *t) { char b[64]; return strtol(tok(t, b, sizeof b), NULL, 10); }
+
+static int state(tk_t *t, auv_state *st, double *flat, int *nr)
+{
+    int i, r;
+    double v;
+    st->s = (auv_real)(flat[0] = f(t));
+    st->E_hat = (auv_real)(flat[1] = f(t));
+    st->delta_c = (auv_real)(flat[2] = f(t));
+    st->has_hist = (uint32_t)n(t);
+    st->steps = (uint32_t)n(t);
+    st->rejected = (uint32_t)n(t);
+    st->nonfinite = (uint32_t)n(t);
+    flat[3] = st->has_hist; flat[4] = st->steps; flat[5] = st->rejected; flat[6] = st->nonfinite;
+    for (i = 0; i < 7; i++) st->hist[i] = (auv_real)(flat[7 + i] = f(t));
+    *nr = (int)n(t);
+    if (*nr < 1 || *nr > AUV_MAX_RULES) return -1;
+    for (i = 0; i < 3; i++) {
+        for (r = 0; r < AUV_MAX_RULES; r++) st->W[i][r] = (auv_real)0;
+        for (r = 0; r < *nr; r++) {
+            v = f(t);
+            st->W[i][r] = (auv_real)v;
+            flat[14 + i * *nr + r] = v;
+        }
+    }
+    return 0;
+}
+
+int auv_vec_parse(const char *line, auv_vec_case *c)
+{
+    tk_t t;
+    char b[64];
+    auv_params p;
+    auv_path path;
+    double prm[4], dist;
+    int npar, i, nr;
+    t.p = line;
+    t.err = 0;
+    if (line[0] == '\0' || line[0] == '\n') return 0;
+    memset(c, 0, sizeof *c);
+    tok(&t, c->name, sizeof c->name);
+    auv_params_default(&p);
+    npar = (int)n(&t);
+    for (i = 0; i < npar; i++) {
+        int idx = auv_param_index(tok(&t, b, sizeof b));
+        double v = f(&t);
+        if (idx < 0 || auv_params_set(&p, idx, (auv_real)v) != AUV_OK) {
+            /* structural pairs may need the raw write first (e.g. N_MF before the mask) */
+            if (idx < 0) return -1;
+            p.v[idx] = (auv_real)v;
+        }
+    }
+    tok(&t, b, sizeof b);
+    for (i = 0; i < 4; i++) prm[i] = f(&t);
+    if (strcmp(b, "sin") == 0) {
+        auv_path_sinusoid(&path, (auv_real)prm[0], (auv_real)prm[1], (auv_real)prm[2], (auv_real)prm[3]);
+    } else {
+        auv_path_straight(&path, (auv_real)prm[0], (auv_real)prm[1], (auv_real)prm[2]);
+    }
+    dist = f(&t);
+    if (auv_config_init(&c->cfg, &p, &path, NULL, (auv_real)dist) != AUV_OK) return -1;
+    if (state(&t, &c->in, c->exp_state, &nr) != 0) return -1;
+    c->m.t = (auv_real)f(&t); c->m.x = (auv_real)f(&t); c->m.z = (auv_real)f(&t);
+    c->m.theta = (auv_real)f(&t); c->m.u = (auv_real)f(&t); c->m.w = (auv_real)f(&t);
+    c->m.q = (auv_real)f(&t);
+    tok(&t, b, sizeof b);
+    c->status = strcmp(b, "raise") == 0 ? -1 : atoi(b);
+    c->delta_c = f(&t);
+    if (state(&t, &c->out, c->exp_state, &nr) != 0) return -1;
+    c->n_rules = nr;
+    c->has_diag = (int)n(&t);
+    if (c->has_diag) {
+        for (i = 0; i < 29; i++) c->diag[i] = f(&t);
+    }
+    return t.err ? -1 : 1;
+}

@@ -1,0 +1,21 @@
+/* Reader of tests/vectors/step.txt for the C tests (see tools/gen_vectors.py for the format). */
+#ifndef AUV_TEST_VECTORS_H
+#define AUV_TEST_VECTORS_H
+#include "auv_core.h"
+
+typedef struct {
+    char name[64];
+    auv_config cfg;
+    auv_state in, out;
+    auv_measurement m;
+    int status;          /* -1: the Python core raised */
+    double delta_c;
+    int has_diag;
+    double diag[29];
+    int n_rules;
+    double exp_state[3 + 4 + 7 + 3 * AUV_MAX_RULES]; /* the expected state in double */
+} auv_vec_case;
+
+/* Parse one line; 1 on success, 0 at end, -1 on a malformed line. */
+int auv_vec_parse(const char *line, auv_vec_case *c);
+#endif

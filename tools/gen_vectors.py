@@ -1,0 +1,254 @@
+#!/usr/bin/env python3
+"""Generate the C-equivalence vectors tests/vectors/*.txt from the Python core.
+
+    python tools/gen_vectors.py           # rewrite tests/vectors/
+    python tools/gen_vectors.py --check   # exit 1 if the committed vectors differ
+
+step.txt: one step of autopilot.core.step per line, every float as float.hex():
+    name npar (PNAME value)*npar path p0 p1 p2 p3 dist
+    STATE_IN meas(7) status delta_c STATE_OUT has_diag [DIAG]
+  STATE = s E_hat delta_c has_hist steps rejected nonfinite hist(7) n_rules W(3*n_rules)
+  DIAG  = Guidance(18) A delta_0 delta_1A E_sgn comp delta_ca saturated E_hat w_norms(3)
+  path is "sin" (a z0 b omega) or "line" (x0 z0 gamma 0).
+prims.txt: "fn args... -> result" lines for wrap_pi, sinc, hypot, memberships.
+
+Cases: the three controllers, saturation on and off, the robustness options, several fuzzy
+grids and paths, sampled along closed-loop runs (plant of sim_plant), plus crafted edge cases:
+z_e = 1e3, v_e near +-pi, v_e == v_v exactly (0/0 in the sinc), U < u_min and U = 0, huge
+inputs (1e300) and non-finite measurement fields.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from autopilot import core  # noqa: E402
+from autopilot.fuzzy import FuzzyBasis  # noqa: E402
+from autopilot.guidance import sinc, wrap_pi  # noqa: E402
+from autopilot.params import Params  # noqa: E402
+from autopilot.path import SinusoidPath, StraightPath, path_frame  # noqa: E402
+from autopilot.vehicle import load_vehicle  # noqa: E402
+from sim_plant.plant import Plant  # noqa: E402
+
+OUT = ROOT / "tests" / "vectors"
+
+
+def hx(v: float) -> str:
+    return float(v).hex()
+
+
+def state_tokens(st: core.CoreState) -> list[str]:
+    hist = st.hist if st.hist else (0.0,) * 7
+    toks = [hx(st.s), hx(st.E_hat), hx(st.delta_c), "1" if st.hist else "0", str(st.steps),
+            str(st.rejected), str(st.nonfinite)]
+    toks += [hx(v) for v in hist]
+    W = st.W
+    toks.append(str(W.shape[1]))
+    toks += [hx(v) for v in W.reshape(-1)]
+    return toks
+
+
+def diag_tokens(d: core.Diagnostics | None) -> list[str]:
+    if d is None:
+        return ["0"]
+    toks = ["1"] + [hx(v) for v in d.g]
+    toks += [hx(d.A), hx(d.delta_0), hx(d.delta_1A), hx(d.E_sgn), hx(d.comp), hx(d.delta_ca),
+             "1" if d.saturated else "0", hx(d.E_hat)]
+    toks += [hx(v) for v in d.w_norms]
+    return toks
+
+
+def path_tokens(path) -> list[str]:
+    if isinstance(path, SinusoidPath):
+        return ["sin", hx(path.a), hx(path.z0), hx(path.b), hx(path.omega)]
+    return ["line", hx(path.x0), hx(path.z0), hx(path.gamma), hx(0.0)]
+
+
+def line(name: str, over: dict, path, dist: float, cfg, st, m) -> str:
+    try:
+        st2, out = core.step(cfg, st, m)
+    except ZeroDivisionError:
+        # Python core bug (see firmware_c/README.md): backstepping divides by g_q = 0 when
+        # u = 0. Recorded as status "raise"; the C core must refuse the update (status 2).
+        st2 = st._replace(nonfinite=st.nonfinite + 1)
+        out = core.StepOutput(st.delta_c, -1, None)
+    toks = [name, str(len(over))]
+    for k, v in over.items():
+        toks += [k, hx(v)]
+    toks += path_tokens(path) + [hx(dist)]
+    toks += state_tokens(st) + [hx(v) for v in m]
+    toks += ["raise" if out.status == -1 else str(out.status), hx(out.delta_c)] + state_tokens(st2) + diag_tokens(out.diag)
+    return " ".join(toks)
+
+
+CONFIGS = [
+    # name, overrides, path, disturbance, initial (x, z, theta), steps to fly, samples
+    ("sat", {"CTRL_TYPE": 2}, SinusoidPath(), 1.0, (-4.0, 15.0, 0.0), 2400, 14),
+    ("unsat", {"CTRL_TYPE": 1}, SinusoidPath(), 1.0, (-4.0, 15.0, 0.0), 1600, 12),
+    ("bs", {"CTRL_TYPE": 0}, SinusoidPath(), 1.0, (-4.0, 15.0, 0.0), 1600, 12),
+    ("sat_rob", {"CTRL_TYPE": 2, "ROB_SGN_BL": 0.05, "ROB_PROJ_W": 0.5, "ROB_PROJ_E": 0.004,
+                 "ROB_LEAK": 0.5}, SinusoidPath(), 1.0, (-12.0, 16.0, 0.15), 2400, 12),
+    ("unsat_rob", {"CTRL_TYPE": 1, "GUID_ACC_EST": 1, "ROB_LEAK": 2.0, "ROB_SGN_BL": 0.2,
+                   "ROB_PROJ_W": 20.0}, SinusoidPath(), 1.0, (8.0, 17.0, 0.0), 1600, 10),
+    ("sat_line", {"CTRL_TYPE": 2, "CTRL_RATE_HZ": 100.0, "FIN_DC_MAX_DEG": 10.0},
+     StraightPath(0.0, 20.0, 0.1), 0.5, (6.0, 18.0, -0.15), 1200, 10),
+    ("sat_256", {"CTRL_TYPE": 2, "FZ_N_MF": 4, "FZ_IN_MASK": 15}, SinusoidPath(), 1.0,
+     (-4.0, 15.0, 0.0), 800, 4),
+    ("sat_1", {"CTRL_TYPE": 2, "FZ_N_MF": 1, "FZ_IN_MASK": 1}, SinusoidPath(), 1.0,
+     (-4.0, 15.0, 0.0), 800, 6),
+    ("sat_64", {"CTRL_TYPE": 2, "FZ_N_MF": 2, "FZ_IN_MASK": 63, "FZ_R_ZE": 2.0},
+     SinusoidPath(1.2, 25.0, 2.0, 0.15), 1.0, (-4.0, 30.0, 0.1), 800, 6),
+    ("bs_line", {"CTRL_TYPE": 0, "FIN_LAMBDA_S": 0.0}, StraightPath(0.0, 20.0, -0.2), 0.0,
+     (-4.0, 15.0, 0.0), 800, 6),
+]
+
+
+def fly(over, path, dist, initial, n):
+    """Python closed loop; returns the list of (state, measurement) at every step."""
+    cfg = core.make_config(Params(over), path, load_vehicle(), disturbance_scale=dist)
+    plant = Plant(cfg.vehicle, disturbance_scale=dist)
+    ps = plant.initial(*initial)
+    st = core.initial_state(cfg)
+    seq = []
+    for k in range(n):
+        t = k * cfg.h
+        m = core.Measurement(t, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q)
+        seq.append((st, m))
+        st, out = core.step(cfg, st, m)
+        ps = plant.advance(t, ps, out.delta_c, cfg.h)
+    return cfg, seq
+
+
+def edge_measurements(cfg, st, m):
+    """Crafted measurements around a state: large errors, delicate points, bad values."""
+    pp = path_frame(cfg.path, st.s)
+    out = []
+    out.append(("ze1e3", m._replace(z=pp.z_d + 1e3, x=pp.x_d)))
+    out.append(("ze-1e3", m._replace(z=pp.z_d - 1e3, x=pp.x_d)))
+    alpha = math.atan2(m.w, m.u)
+    for tag, dv in (("vepi-", math.pi - 1e-9), ("vepi+", -math.pi + 1e-9), ("vepi", math.pi),
+                    ("ve3pi", 3 * math.pi + 0.3)):
+        out.append((tag, m._replace(theta=pp.v_d + alpha + dv)))
+    # v_e == v_v == 0 exactly: on the path, aligned with the tangent, w = 0
+    out.append(("vev0", m._replace(x=pp.x_d, z=pp.z_d, theta=pp.v_d, w=0.0)))
+    # v_e == v_v != 0 exactly: search a z offset that makes them equal to the last bit
+    found = 0
+    for j in range(1, 4000):
+        zo = 0.37 * j / 4000.0 * 5.0
+        g0 = _g(cfg, st, m._replace(x=pp.x_d, z=pp.z_d + zo, w=0.0, theta=0.0))
+        th = g0.v_v + pp.v_d
+        mm = m._replace(x=pp.x_d, z=pp.z_d + zo, w=0.0, theta=th)
+        g1 = _g(cfg, st, mm)
+        if g1.v_e == g1.v_v and g1.v_e != 0.0:
+            out.append((f"vevv{found}", mm))
+            found += 1
+            if found == 2:
+                break
+    if found == 0:
+        raise RuntimeError("no exact v_e == v_v case found")
+    out.append(("Ulow", m._replace(u=0.01, w=-0.02)))
+    out.append(("U0", m._replace(u=0.0, w=0.0)))
+    out.append(("Uneg0", m._replace(u=-0.0, w=-0.0)))
+    out.append(("q1e300", m._replace(q=1e300)))
+    out.append(("q-1e300", m._replace(q=-1e300)))
+    out.append(("z1e300", m._replace(z=1e300)))
+    out.append(("x1e300", m._replace(x=-1e300)))
+    out.append(("w1e300", m._replace(w=1e300)))
+    out.append(("th1e300", m._replace(theta=1e300)))
+    out.append(("t1e300", m._replace(t=1e300)))
+    out.append(("max", m._replace(u=1.7976931348623157e308, w=1.7976931348623157e308)))
+    out.append(("tiny", m._replace(u=5e-324, w=-5e-324, q=5e-324)))
+    for fld in ("t", "x", "z", "theta", "u", "w", "q"):
+        for tag, v in (("nan", math.nan), ("inf", math.inf), ("-inf", -math.inf)):
+            if fld in ("x", "q", "theta") or tag == "nan":
+                out.append((f"{fld}{tag}", m._replace(**{fld: v})))
+    return out
+
+
+def _g(cfg, st, m):
+    """Guidance of a step (any controller)."""
+    _, out = core.step(cfg, st, m)
+    return out.diag.g
+
+
+def gen_step() -> list[str]:
+    lines = []
+    for name, over, path, dist, initial, n, samples in CONFIGS:
+        cfg, seq = fly(over, path, dist, initial, n)
+        idx = sorted(set([0, 1, 2, 3] + [int(i * (n - 1) / (samples - 1)) for i in range(samples)]))
+        for k in idx:
+            st, m = seq[k]
+            lines.append(line(f"{name}@{k}", over, path, dist, cfg, st, m))
+        if name in ("sat", "unsat", "bs", "sat_rob", "sat_1"):
+            st, m = seq[n // 2]
+            for tag, mm in edge_measurements(cfg, st, m):
+                lines.append(line(f"{name}:{tag}", over, path, dist, cfg, st, mm))
+            # a huge estimate in the state: the update overflows -> NONFINITE_UPDATE
+            if cfg.ctrl != 0:
+                W = st.W.copy()
+                W[1, :] = 1.7e308
+                lines.append(line(f"{name}:Wmax", over, path, dist, cfg, st._replace(W=W), m))
+                lines.append(line(f"{name}:Einf", over, path, dist, cfg,
+                                  st._replace(E_hat=1.7e308), m._replace(q=1e10)))
+            lines.append(line(f"{name}:s1e300", over, path, dist, cfg, st._replace(s=1e300), m))
+    return lines
+
+
+def gen_prims() -> list[str]:
+    lines = []
+    vals = [0.0, -0.0, 1e-300, 5e-324, 1e-5, -1e-5, 9.99e-5, 1e-4, 0.5, -1.0, 3.0, math.pi,
+            -math.pi, math.pi - 1e-16, 2 * math.pi, -3 * math.pi, 7.5, -1e3, 1e10, 1e300,
+            -1e300, math.nan, math.inf, -math.inf]
+    for v in vals:
+        lines.append(f"wrap_pi {hx(v)} {hx(wrap_pi(v))}")
+        if math.isfinite(v) or math.isnan(v):
+            lines.append(f"sinc {hx(v)} {hx(sinc(v)) if math.isfinite(v) else hx(math.nan)}")
+    pairs = [(3.0, 4.0), (1.25, 0.0), (0.0, 0.0), (-0.0, 0.0), (1e-320, 3e-321), (1e300, 1e300),
+             (1.7e308, 1.7e308), (math.inf, math.nan), (math.nan, 1.0), (1.25, 0.03),
+             (1.2499999, -0.1), (5e-324, 5e-324)]
+    import random
+
+    rng = random.Random(17)
+    for _ in range(200):
+        pairs.append((rng.uniform(-3, 3) * 10 ** rng.randint(-8, 8), rng.gauss(0, 1)))
+    for a, b in pairs:
+        lines.append(f"hypot {hx(a)} {hx(b)} {hx(math.hypot(a, b))}")
+    for mask, n_mf in ((7, 3), (1, 1), (63, 2), (15, 4), (1, 7)):
+        basis = FuzzyBasis(mask=mask, n_mf=n_mf, ranges=(5.0, 0.5, 0.5, 5.0, 0.5, 0.5))
+        for k, i in enumerate(basis.inputs):
+            for x in (0.0, 0.1, -2.3, 1e3, 1e300, -1e300, 1.7976931348623157e308, 4.99, 5e-324):
+                ms = basis.memberships(i, x)
+                lines.append(f"mf {mask} {n_mf} {k} {hx(x)} " + " ".join(hx(v) for v in ms))
+    return lines
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="generate tests/vectors from the Python core")
+    ap.add_argument("--check", action="store_true")
+    a = ap.parse_args(argv)
+    files = {
+        "step.txt": "\n".join(gen_step()) + "\n",
+        "prims.txt": "\n".join(gen_prims()) + "\n",
+    }
+    if a.check:
+        bad = [n for n, t in files.items() if not (OUT / n).exists() or (OUT / n).read_text() != t]
+        if bad:
+            print("out of date:", ", ".join(bad), file=sys.stderr)
+            return 1
+        print("vectors up to date")
+        return 0
+    OUT.mkdir(parents=True, exist_ok=True)
+    for n, t in files.items():
+        (OUT / n).write_text(t)
+        print(f"wrote {OUT / n}: {t.count(chr(10))} lines, {len(t)} bytes")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
