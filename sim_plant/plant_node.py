@@ -154,7 +154,8 @@ class PlantNode:
         self.resends = 0
         self.dup_answers = 0
         self.late_answers = 0
-        self.timing = {"pack_send": 0.0, "wait": 0.0, "decode": 0.0, "integrate": 0.0}
+        self.timing = {"pack_send": 0.0, "decode": 0.0, "integrate": 0.0, "cpu_other": 0.0,
+                       "step_wall": 0.0}
         self.max_wait = 0.0
         self.cmd = 0.0
         self.cmd_usec = -1
@@ -215,7 +216,8 @@ class PlantNode:
         ep = self.ep
         sock = ep.sock
         h = self.h
-        pc = time.perf_counter
+        pc = time.thread_time  # CPU time of this process: excludes time preempted by the peer
+        wc = time.perf_counter
         tm = self.timing
         ep.send(self.heartbeat(mavlink.MAV_STATE_ACTIVE), self.target)
         t0 = time.monotonic()
@@ -228,6 +230,7 @@ class PlantNode:
                 delay = t0 + t / a.speed - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
+            w0 = wc()
             c0 = pc()
             dgram = self.sample_datagram(tu)
             ep.sendto(dgram, self.target)
@@ -259,14 +262,16 @@ class PlantNode:
                             got = True
                     dec_t += pc() - d0
             c2 = pc()
-            tm["wait"] += c2 - c1 - dec_t
             tm["decode"] += dec_t
-            self.max_wait = max(self.max_wait, c2 - c1)
+            self.max_wait = max(self.max_wait, wc() - w0)
             ps = self.ps
             self.rows.append((t, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q, ps.delta,
                               self.plant.clamp_command(self.cmd), float(self.cmd_usec)))
             self.ps = self.plant.advance(t, ps, self.cmd, h)
-            tm["integrate"] += pc() - c2
+            c3 = pc()
+            tm["integrate"] += c3 - c2
+            tm["step_wall"] += wc() - w0
+            tm["cpu_other"] += (c3 - c0) - (c1 - c0) - dec_t - (c3 - c2)
         self.k = self.n
         self.t_usec = time_usec_of(self.n, h)
         ep.send(self.heartbeat(mavlink.MAV_STATE_POWEROFF), self.target)
@@ -340,7 +345,7 @@ class PlantNode:
         }
         if self.lockstep and steps:
             out["timing_us_per_step"] = {k: v / steps * 1e6 for k, v in self.timing.items()}
-            out["timing_us_per_step"]["max_wait"] = self.max_wait * 1e6
+            out["timing_us_per_step"]["max_step_wall"] = self.max_wait * 1e6
         if not self.lockstep and getattr(self, "late", None):
             import numpy as np
 

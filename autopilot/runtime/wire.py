@@ -38,6 +38,7 @@ processes use (``sim_plant.link`` re-exports them).
 
 from __future__ import annotations
 
+import binascii
 import math
 import os
 import socket
@@ -63,6 +64,37 @@ AUTOPILOT_COMPID = mavlink.MAV_COMP_ID_AUTOPILOT1
 #: The simulated plant speaks as a separate system (a "simulator" peer, as PX4's gazebo bridge).
 PLANT_SYSID = 1
 PLANT_COMPID = mavlink.MAV_COMP_ID_USER1
+
+_REV8 = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
+
+
+def _rev16(x: int) -> int:
+    return (_REV8[x & 0xFF] << 8) | _REV8[x >> 8]
+
+
+class _X25Crc:
+    """CRC-16/MCRF4XX (MAVLink's X.25 CRC) at C speed without the optional ``fastcrc``
+    package: the reflected CRC equals the bit-reversed CRC-CCITT (``binascii.crc_hqx``) of the
+    bit-reversed bytes. pymavlink's pure-Python fallback costs ~35 us per ODOMETRY frame, this
+    ~1 us; the results are identical (tests/test_sil_link.py checks it)."""
+
+    __slots__ = ("crc",)
+
+    def __init__(self, buf=None) -> None:
+        self.crc = 0xFFFF
+        if buf is not None:
+            self.accumulate(buf)
+
+    def accumulate(self, buf) -> None:
+        if isinstance(buf, str):
+            buf = buf.encode()
+        self.crc = _rev16(binascii.crc_hqx(bytes(buf).translate(_REV8), _rev16(self.crc)))
+
+    accumulate_str = accumulate
+
+
+if getattr(mavlink, "mcrf4xx", None) is None:  # pymavlink fell back to its slow CRC
+    mavlink.x25crc = _X25Crc
 
 _F32 = struct.Struct("<f")
 _NAN = float("nan")
@@ -171,12 +203,12 @@ def sample_from_odometry(msg) -> tuple[Sample | None, str]:
 
 
 def command_from_actuator(msg) -> tuple[float | None, str]:
-    """Validate a HIL_ACTUATOR_CONTROLS message; return (delta_c, "") or (None, reason)."""
+    """Validate a HIL_ACTUATOR_CONTROLS message; return (delta_c, "") or (None, reason).
+
+    Any finite command is taken (the plant's fin limit clamps it, as in the in-process loop)."""
     v = msg.controls[0]
     if not math.isfinite(v):
         return None, "non-finite fin command"
-    if abs(v) > math.pi:
-        return None, "fin command out of range"
     return v, ""
 
 

@@ -1,0 +1,431 @@
+"""``auv-sil``: software in the loop: ``auv-autopilot`` and ``auv-plant`` as two processes on
+MAVLink/UDP (127.0.0.1), run to the end of the scenario, then merged logs, a summary and plots.
+
+    auv-sil --controller saturated --initial=-4,15,0 --duration 60 --out DIR
+
+The children run in their own process groups; their stderr goes to ``DIR/autopilot.log`` and
+``DIR/plant.log``. Ports are chosen by the autopilot binding port 0 (``--plant-port`` /
+``--gcs-port`` to fix them) and written to ``DIR/ports.json`` together with the children's pids.
+If a child dies or stalls, the other is stopped (SIGTERM, then SIGKILL after 3 s) and auv-sil
+exits 1 with the reason; a bad scenario exits 2; SIGINT/SIGTERM stops both children.
+
+In ``DIR``: ``log.csv`` (the columns of ``auv-sim run``: the plant's true state from
+``plant/plant.csv``, everything else from the autopilot's ``autopilot/log.csv``; in lockstep it
+equals the in-process run flown through the link's float32 encoding), ``summary.json`` (the
+figures of ``auv-sim run`` plus the link counters of both processes, timing, real-time loop
+statistics, the reason of the end), ``path.png``, ``errors.png``, ``fin.png``, and the children's
+own outputs and .tlog files in ``autopilot/`` and ``plant/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path as FsPath
+
+import numpy as np
+
+from autopilot.params import ParamError, Params
+from autopilot.vehicle import VehicleError
+
+from .cli import UsageError, add_scenario_args, scenario_from_args
+from .closed_loop import LOG_COLUMNS, RunResult, summarise, write_outputs
+from .plant import PlantError
+from .plant_node import add_scenario_file_arg, apply_scenario_file
+
+__all__ = ["main", "build_parser", "merge_logs", "read_csv", "plot_run"]
+
+TRUTH_COLUMNS = ("x", "z", "theta", "w", "q", "delta")
+
+
+class SilError(RuntimeError):
+    """A child died, stalled or could not start."""
+
+
+class Stop(Exception):
+    pass
+
+
+def _on_signal(signum, _frame):
+    raise Stop(signal.Signals(signum).name)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="auv-sil", description=__doc__.split("\n\n")[0])
+    add_scenario_args(p)
+    add_scenario_file_arg(p)
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--speed", type=float, default=0.0,
+                   help="lockstep: pace the plant at this many simulated s per wall s (0: max)")
+    p.add_argument("--no-arm", action="store_true", help="start disarmed (arm from a GCS)")
+    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--plant-port", type=int, default=0, help="autopilot's plant port (0: free)")
+    p.add_argument("--gcs-port", type=int, default=0, help="autopilot's GCS port (0: free)")
+    p.add_argument("--gcs-target", action="append", default=[], metavar="HOST:PORT",
+                   help="push the autopilot's telemetry here too (e.g. 127.0.0.1:14550)")
+    p.add_argument("--timeout", type=float, default=5.0,
+                   help="s a child may wait for its peer before giving up")
+    p.add_argument("--sensor-timeout", type=float, default=0.5)
+    p.add_argument("--telemetry-hz", type=float, default=10.0)
+    p.add_argument("--signing-key", default=None, metavar="FILE")
+    p.add_argument("--wall-timeout", type=float, default=None,
+                   help="abort after this many wall seconds (default: from duration and speed)")
+    p.add_argument("--quiet", action="store_true", help="print only the one-line summary")
+    return p
+
+
+def _scenario_argv(a: argparse.Namespace) -> list[str]:
+    out = [f"--controller={a.controller}", f"--initial={a.initial}", f"--duration={a.duration!r}",
+           f"--disturbance={a.disturbance!r}"]
+    if a.rate is not None:
+        out.append(f"--rate={a.rate!r}")
+    if a.vehicle:
+        out.append(f"--vehicle={os.path.abspath(a.vehicle)}")
+    if a.no_fin_limit:
+        out.append("--no-fin-limit")
+    out += [f"--param={p}" for p in a.param]
+    return out
+
+
+def read_csv(path: FsPath) -> tuple[list[str], np.ndarray]:
+    with open(path) as f:
+        header = f.readline().strip().split(",")
+        rows = [[float(v) for v in line.split(",")] for line in f if line.strip()]
+    return header, np.array(rows, dtype=float).reshape(-1, len(header))
+
+
+def merge_logs(ap_csv: FsPath, plant_csv: FsPath) -> np.ndarray:
+    """LOG_COLUMNS rows: the autopilot's rows with the plant's true state at the same t."""
+    ah, arows = read_csv(ap_csv)
+    ph, prows = read_csv(plant_csv)
+    if tuple(ah) != LOG_COLUMNS:
+        raise SilError(f"{ap_csv}: unexpected columns")
+    pi = {c: i for i, c in enumerate(ph)}
+    ai = {c: i for i, c in enumerate(ah)}
+    by_t = {r[pi["t"]]: r for r in prows}
+    out = arows.copy()
+    keep = np.ones(len(out), dtype=bool)
+    for j, r in enumerate(out):
+        p = by_t.get(r[ai["t"]])
+        if p is None:
+            keep[j] = False
+            continue
+        for c in TRUTH_COLUMNS:
+            r[ai[c]] = p[pi[c]]
+        if not math.isnan(r[ai["u"]]):
+            r[ai["u"]] = p[pi["u"]]
+    return out[keep]
+
+
+class Child:
+    def __init__(self, name: str, argv: list[str], log: FsPath) -> None:
+        self.name = name
+        self.log_path = log
+        self._log = open(log, "w")  # noqa: SIM115
+        self.proc = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT,
+                                     start_new_session=True)
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def poll(self):
+        return self.proc.poll()
+
+    def tail(self) -> str:
+        try:
+            lines = [ln for ln in self.log_path.read_text().splitlines() if ln.strip()]
+        except OSError:
+            return ""
+        return lines[-1] if lines else ""
+
+    def describe_exit(self) -> str:
+        rc = self.proc.returncode
+        how = f"was killed by {signal.Signals(-rc).name}" if rc < 0 else f"exited with status {rc}"
+        t = self.tail()
+        return f"{self.name} {how}" + (f": {t}" if t else "")
+
+    def stop(self, grace: float = 3.0) -> None:
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+            try:
+                self.proc.wait(grace)
+            except subprocess.TimeoutExpired:
+                try:
+                    os.killpg(self.proc.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                self.proc.wait(5)
+        self._log.close()
+
+
+def plot_run(rows: np.ndarray, out: FsPath, path=None, title: str = "") -> list[FsPath]:
+    """path.png (path vs desired path), errors.png (z_e, v_e), fin.png (delta_c, delta)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from autopilot.path import SinusoidPath
+
+    path = path or SinusoidPath()
+    c = {n: i for i, n in enumerate(LOG_COLUMNS)}
+    t = rows[:, c["t"]]
+    s = rows[:, c["s"]]
+    xd = np.array([path.derivs(v)[0] for v in s])
+    zd = np.array([path.derivs(v)[1] for v in s])
+    files = []
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(xd, zd, "k--", label="desired path p_d(s)")
+    ax.plot(rows[:, c["x"]], rows[:, c["z"]], "b", label="vehicle")
+    ax.invert_yaxis()
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("z (depth) [m]")
+    ax.set_title(f"{title} path")
+    ax.legend()
+    ax.grid(True)
+    files.append(out / "path.png")
+    fig.tight_layout()
+    fig.savefig(files[-1], dpi=110)
+    plt.close(fig)
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    a1.plot(t, rows[:, c["z_e"]])
+    a1.set_ylabel("z_e [m]")
+    a1.grid(True)
+    a2.plot(t, np.degrees(rows[:, c["v_e"]]))
+    a2.set_ylabel("v_e [deg]")
+    a2.set_xlabel("t [s]")
+    a2.grid(True)
+    a1.set_title(f"{title} guidance errors")
+    files.append(out / "errors.png")
+    fig.tight_layout()
+    fig.savefig(files[-1], dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    ax.plot(t, np.degrees(rows[:, c["delta_c"]]), label="command delta_c")
+    ax.plot(t, np.degrees(rows[:, c["delta"]]), label="fin angle delta")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("[deg]")
+    ax.set_title(f"{title} fin")
+    ax.legend()
+    ax.grid(True)
+    files.append(out / "fin.png")
+    fig.tight_layout()
+    fig.savefig(files[-1], dpi=110)
+    plt.close(fig)
+    return files
+
+
+def _load_json(p: FsPath) -> dict:
+    try:
+        return json.loads(p.read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def run_sil(a: argparse.Namespace, sc) -> tuple[int, dict]:
+    out = FsPath(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ap_dir, pl_dir = out / "autopilot", out / "plant"
+    ready = out / "ports.json"
+    for f in (ready, out / "log.csv", out / "summary.json"):
+        f.unlink(missing_ok=True)
+    scen = _scenario_argv(a)
+    py = sys.executable
+    ap_argv = [py, "-m", "autopilot.runtime.main", *scen, f"--clock={a.clock}",
+               f"--plant-port={a.plant_port}", f"--gcs-port={a.gcs_port}",
+               f"--timeout={a.timeout!r}", f"--sensor-timeout={a.sensor_timeout!r}",
+               f"--telemetry-hz={a.telemetry_hz!r}", f"--out={ap_dir}",
+               f"--ready-file={out / 'autopilot_ready.json'}"]
+    ap_argv += [f"--gcs-target={t}" for t in a.gcs_target]
+    if not a.no_arm:
+        ap_argv.append("--arm")
+    if a.signing_key:
+        ap_argv.append(f"--signing-key={os.path.abspath(a.signing_key)}")
+    (out / "autopilot_ready.json").unlink(missing_ok=True)
+    children: list[Child] = []
+    t0 = time.monotonic()
+    status, reason = 0, "done"
+    ports: dict = {}
+    try:
+        ap = Child("auv-autopilot", ap_argv, out / "autopilot.log")
+        children.append(ap)
+        deadline = time.monotonic() + 15.0
+        while not (out / "autopilot_ready.json").exists():
+            if ap.poll() is not None:
+                raise SilError(ap.describe_exit())
+            if time.monotonic() > deadline:
+                raise SilError("auv-autopilot did not bind its ports within 15 s")
+            time.sleep(0.01)
+        ports = _load_json(out / "autopilot_ready.json")
+        pl_argv = [py, "-m", "sim_plant.plant_node", *scen, f"--clock={a.clock}",
+                   f"--autopilot=127.0.0.1:{ports['plant_port']}", f"--speed={a.speed!r}",
+                   f"--timeout={a.timeout!r}", f"--out={pl_dir}"]
+        pl = Child("auv-plant", pl_argv, out / "plant.log")
+        children.append(pl)
+        ports.update({"autopilot_pid": ap.pid, "plant_pid": pl.pid, "sil_pid": os.getpid()})
+        ready.write_text(json.dumps(ports) + "\n")
+        if a.wall_timeout is not None:
+            wall_limit = a.wall_timeout
+        else:
+            pace = a.duration / a.speed if a.speed > 0 else 0.0
+            real = a.duration if a.clock == "realtime" else 0.0
+            wall_limit = 30.0 + 2.0 * max(pace, real) + a.duration
+        finished_at = {}
+        while True:
+            now = time.monotonic()
+            for c in children:
+                rc = c.poll()
+                if rc is not None and c.name not in finished_at:
+                    finished_at[c.name] = now
+                    if rc != 0:
+                        raise SilError(c.describe_exit())
+            if len(finished_at) == 2:
+                break
+            if finished_at and now - min(finished_at.values()) > a.timeout + 3.0:
+                alive = [c.name for c in children if c.poll() is None]
+                raise SilError(f"{', '.join(alive)} did not finish {a.timeout + 3.0:g} s after "
+                               "its peer did (stalled)")
+            if now - t0 > wall_limit:
+                raise SilError(f"run did not finish within {wall_limit:g} wall seconds")
+            time.sleep(0.01)
+    except SilError as exc:
+        status, reason = 1, str(exc)
+    except Stop as exc:
+        status, reason = 1, f"auv-sil stopped by {exc}"
+    finally:
+        for c in reversed(children):
+            c.stop()
+    wall = time.monotonic() - t0
+    info = {"ok": status == 0, "reason": reason, "wall_s": wall, "clock": a.clock,
+            "ports": ports}
+    return status, info
+
+
+def finish(a, sc, info: dict) -> tuple[dict | None, list]:
+    out = FsPath(a.out)
+    ap_sum = _load_json(out / "autopilot" / "summary.json")
+    pl_sum = _load_json(out / "plant" / "plant_summary.json")
+    apc, plc = out / "autopilot" / "log.csv", out / "plant" / "plant.csv"
+    if not (apc.exists() and plc.exists()):
+        (out / "summary.json").write_text(json.dumps({"sil": info}, indent=2) + "\n")
+        return None, []
+    rows = merge_logs(apc, plc)
+    params = Params(dict(sc.params))
+    h = 1.0 / params.ctrl_rate_hz
+    if len(rows):
+        summ = summarise(LOG_COLUMNS, rows, h)
+    else:
+        summ = {"steps": 0}
+    for k in ("rejected_inputs", "nonfinite_updates"):
+        if k in ap_sum:
+            summ[k] = ap_sum[k]
+    sim_s = len(rows) * h
+    info["rtf"] = sim_s / info["wall_s"] if info["wall_s"] > 0 else None
+    ap_link, pl_link = ap_sum.get("link", {}), pl_sum.get("link", {})
+    summ["sil"] = info
+    summ["link"] = {"autopilot": ap_link, "plant": pl_link}
+    summ["bad_input"] = {
+        "autopilot_plant_port": ap_link.get("plant", {}).get("bad", {}),
+        "autopilot_gcs_port": ap_link.get("gcs", {}).get("bad", {}),
+        "plant_port": pl_link.get("bad", {}),
+        "total": sum(ap_link.get(p, {}).get("bad_total", 0) for p in ("plant", "gcs"))
+        + pl_link.get("bad_total", 0),
+    }
+    summ["runtime"] = ap_sum.get("runtime", {})
+    summ["timing_us_per_step"] = {"autopilot": ap_sum.get("timing_us_per_step", {}),
+                                  "plant": pl_sum.get("timing_us_per_step", {})}
+    if "realtime" in ap_sum:
+        summ["realtime"] = ap_sum["realtime"]
+    if "tick_lateness_us" in pl_sum:
+        summ["plant_tick_lateness_us"] = pl_sum["tick_lateness_us"]
+    summ["events"] = ap_sum.get("events", [])
+    write_outputs(RunResult(sc, LOG_COLUMNS, rows, summ), out)
+    files = []
+    if not a.no_plots and len(rows):
+        files = plot_run(rows, out, sc.path, title=f"{sc.controller} SIL:")
+    return summ, files
+
+
+def _print_summary(a, sc, summ: dict, files, info) -> None:
+    st = summ.get("settle_time_s")
+    settle = "never" if st is None else f"{st:.2f} s"
+    bad = summ["bad_input"]
+    line = (
+        f"{sc.controller} SIL ({info['clock']}): {summ['steps']} steps at {summ['rate_hz']:g} Hz "
+        f"in {info['wall_s']:.2f} s wall (x{info.get('rtf') or 0:.1f} real time), settle {settle}, "
+        f"max |delta_c| {summ['max_abs_delta_c_deg']:.4g} deg, IAE(z_e) {summ['iae_z_e']:.3f} m s, "
+        f"final z_e {summ['final_z_e']:.2e} m, bad input {bad['total']} -> {a.out}"
+    )
+    print(line)
+    if a.quiet:
+        return
+    rt = summ.get("runtime", {})
+    print(f"  autopilot: {rt.get('exit_reason', '?')}; failsafe events "
+          f"{rt.get('failsafe_events', 0)}, armed at end {rt.get('armed_at_end')}")
+    for port, counts in (("autopilot plant port", bad["autopilot_plant_port"]),
+                         ("autopilot GCS port", bad["autopilot_gcs_port"]),
+                         ("plant port", bad["plant_port"])):
+        nz = {k: v for k, v in counts.items() if v}
+        print(f"  bad input on {port}: {nz or 'none'}")
+    tm = summ.get("timing_us_per_step", {})
+    if tm.get("plant"):
+        print("  per step [us]: plant " + ", ".join(f"{k} {v:.1f}" for k, v in tm["plant"].items())
+              + "; autopilot " + ", ".join(f"{k} {v:.1f}" for k, v in tm["autopilot"].items()))
+    if "realtime" in summ:
+        r = summ["realtime"]
+        print(f"  real-time loop: {r['ticks']} ticks, overruns {r['overruns']}, wake lateness "
+              f"p50/p99/max {r['wake_lateness_us'].get('p50', 0):.0f}/"
+              f"{r['wake_lateness_us'].get('p99', 0):.0f}/{r['wake_lateness_us'].get('max', 0):.0f}"
+              " us")
+    if files:
+        print("  plots: " + ", ".join(f.name for f in files))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    a = build_parser().parse_args(argv)
+    try:
+        apply_scenario_file(a, argv)
+        sc = scenario_from_args(a)
+        for name in ("timeout", "sensor_timeout", "telemetry_hz"):
+            v = getattr(a, name)
+            if not (math.isfinite(v) and v > 0):
+                raise UsageError(f"--{name.replace('_', '-')} must be positive")
+        if not (math.isfinite(a.speed) and a.speed >= 0):
+            raise UsageError("--speed must be >= 0")
+    except (UsageError, ParamError, VehicleError, PlantError, ValueError, OSError) as exc:
+        print(f"auv-sil: error: {exc}", file=sys.stderr)
+        return 2
+    old = (signal.signal(signal.SIGTERM, _on_signal), signal.signal(signal.SIGINT, _on_signal))
+    try:
+        status, info = run_sil(a, sc)
+    finally:
+        signal.signal(signal.SIGTERM, old[0])
+        signal.signal(signal.SIGINT, old[1])
+    summ, files = finish(a, sc, info)
+    if status != 0:
+        print(f"auv-sil: error: {info['reason']}", file=sys.stderr)
+        if summ is not None:
+            print(f"auv-sil: partial logs in {a.out}", file=sys.stderr)
+        return status
+    if summ is None:
+        print("auv-sil: error: the children wrote no logs", file=sys.stderr)
+        return 1
+    _print_summary(a, sc, summ, files, info)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

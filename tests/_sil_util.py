@@ -1,0 +1,117 @@
+"""Helpers of the SIL tests: child processes that are always cleaned up, a fake peer socket."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from autopilot.runtime import wire
+
+PY = sys.executable
+CASE_I = ["--controller=saturated", "--initial=-4,15,0"]
+
+
+class Procs:
+    """Start processes in their own process groups; kill them all on close()."""
+
+    def __init__(self) -> None:
+        self.procs: list[subprocess.Popen] = []
+
+    def start(self, argv, **kw) -> subprocess.Popen:
+        kw.setdefault("stdout", subprocess.PIPE)
+        kw.setdefault("stderr", subprocess.PIPE)
+        p = subprocess.Popen(argv, start_new_session=True, text=True, **kw)
+        self.procs.append(p)
+        return p
+
+    def close(self) -> None:
+        for p in self.procs:
+            if p.poll() is None:
+                try:
+                    os.killpg(p.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+            try:
+                p.communicate(timeout=5)
+            except (subprocess.TimeoutExpired, ValueError):
+                pass
+
+
+def wait_file(path: Path, timeout: float = 15.0, proc=None) -> dict:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if path.exists():
+            try:
+                return json.loads(path.read_text())
+            except ValueError:
+                pass
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"process exited early: {proc.communicate()}")
+        time.sleep(0.02)
+    raise AssertionError(f"{path} did not appear within {timeout} s")
+
+
+def autopilot_argv(out: Path, *extra) -> list[str]:
+    return [PY, "-m", "autopilot.runtime.main", *CASE_I, "--plant-port=0", "--gcs-port=0",
+            f"--ready-file={out / 'ready.json'}", f"--out={out}", *extra]
+
+
+class Peer:
+    """A UDP socket speaking MAVLink (a fake plant, autopilot or GCS)."""
+
+    def __init__(self, sysid: int = 1, compid: int = wire.PLANT_COMPID) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.05)
+        self.port = self.sock.getsockname()[1]
+        self.mav = wire.mavlink.MAVLink(None, sysid, compid)
+        self.dec = wire.DatagramDecoder(wire.mavlink.MAVLink(None, 250, 1))
+        self.last_addr = None
+
+    def pack(self, msg) -> bytes:
+        b = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return b
+
+    def send(self, msgs, addr) -> None:
+        if not isinstance(msgs, (list, tuple)):
+            msgs = [msgs]
+        self.sock.sendto(b"".join(self.pack(m) for m in msgs), addr)
+
+    def raw(self, data: bytes, addr) -> None:
+        self.sock.sendto(data, addr)
+
+    def recv(self, timeout: float = 0.05):
+        """Messages of every datagram that arrives within ``timeout``."""
+        out = []
+        end = time.monotonic() + timeout
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+                self.last_addr = addr
+                out.extend(self.dec.decode(data))
+                continue
+            except (TimeoutError, BlockingIOError):
+                pass
+            if time.monotonic() >= end:
+                return out
+
+    def wait_for(self, pred, timeout: float):
+        """All messages received until ``pred(msg)`` holds for one (returned last) or timeout."""
+        seen = []
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for m in self.recv(0.02):
+                seen.append(m)
+                if pred(m):
+                    return m, seen
+        return None, seen
+
+    def close(self) -> None:
+        self.sock.close()

@@ -1,0 +1,153 @@
+"""Benchmark of the SIL link: lockstep real-time factor, time per hop, the UDP floor, and a
+real-time run's overruns and jitter.
+
+    python tools/bench_sil.py [--rate 100] [--duration 60] [--realtime 60] [--out DIR]
+
+1. a lockstep ``auv-sil`` run (Case I, saturated) at ``--rate`` Hz: real-time factor of the
+   plant's loop (and of the whole run with process start-up), CPU time per step of each hop
+   (``time.thread_time``: excludes the time a process is preempted by its peer), the wall
+   time per step, and what is left for the kernel's UDP transport and the context switches;
+2. the floor: a raw UDP round trip between two Python processes on 127.0.0.1 (one lockstep
+   step needs exactly one round trip: sample -> command), and the in-process step (core +
+   plant + float32 encoding, ``closed_loop.run``);
+3. a real-time run of ``--realtime`` s at the default rate: overruns and the wake-up lateness /
+   period jitter percentiles of the autopilot's loop (0 skips it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+PY = sys.executable
+CASE_I = ["--controller=saturated", "--initial=-4,15,0"]
+
+_ECHO = """
+import socket
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.bind(("127.0.0.1", 0))
+print(s.getsockname()[1], flush=True)
+while True:
+    d, a = s.recvfrom(2048)
+    if d == b"q":
+        break
+    s.sendto(d[:93], a)
+"""
+
+
+def udp_floor(n: int = 5000) -> dict:
+    """Round trips of a 245-byte datagram (ODOMETRY-sized) answered with 93 bytes (the
+    HIL_ACTUATOR_CONTROLS size) between two processes."""
+    srv = subprocess.Popen([PY, "-c", _ECHO], stdout=subprocess.PIPE, text=True)
+    try:
+        port = int(srv.stdout.readline())
+        c = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        c.bind(("127.0.0.1", 0))
+        c.settimeout(2.0)
+        msg = b"x" * 245
+        ts = []
+        for _ in range(n):
+            t = time.perf_counter()
+            c.sendto(msg, ("127.0.0.1", port))
+            c.recvfrom(2048)
+            ts.append(time.perf_counter() - t)
+        c.sendto(b"q", ("127.0.0.1", port))
+    finally:
+        srv.wait(5)
+    ts.sort()
+    return {"median_us": ts[n // 2] * 1e6, "mean_us": statistics.fmean(ts) * 1e6,
+            "p99_us": ts[int(0.99 * n)] * 1e6}
+
+
+def in_process(rate: float, duration: float) -> float:
+    from sim_plant.closed_loop import Scenario, run
+    from sim_plant.link import link_scenario
+
+    sc = link_scenario(Scenario(controller="saturated", initial=(-4.0, 15.0, 0.0),
+                                duration_s=duration, params={"CTRL_RATE_HZ": rate}))
+    t = time.perf_counter()
+    res = run(sc)
+    return (time.perf_counter() - t) / res.summary["steps"] * 1e6
+
+
+def sil(out: Path, *extra) -> tuple[dict, float]:
+    t = time.perf_counter()
+    r = subprocess.run([PY, "-m", "sim_plant.sil", *CASE_I, "--no-plots", "--quiet",
+                        f"--out={out}", *extra], capture_output=True, text=True, timeout=900)
+    wall = time.perf_counter() - t
+    if r.returncode != 0:
+        sys.exit(f"bench: auv-sil failed: {r.stderr.strip()}")
+    return json.loads((out / "summary.json").read_text()), wall
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--rate", type=float, default=100.0)
+    p.add_argument("--duration", type=float, default=60.0)
+    p.add_argument("--realtime", type=float, default=60.0, help="s of real-time run (0: skip)")
+    p.add_argument("--out", default=None)
+    a = p.parse_args(argv)
+    base = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="bench_sil_"))
+    base.mkdir(parents=True, exist_ok=True)
+
+    s, wall = sil(base / "lockstep", f"--duration={a.duration}",
+                  f"--param=CTRL_RATE_HZ={a.rate:g}")
+    pl = json.loads((base / "lockstep" / "plant" / "plant_summary.json").read_text())
+    floor = udp_floor()
+    inproc = in_process(a.rate, min(a.duration, 20.0))
+    steps = s["steps"]
+    tp = s["timing_us_per_step"]["plant"]
+    ta = s["timing_us_per_step"]["autopilot"]
+    step_wall = tp["step_wall"]
+    cpu_p = tp["pack_send"] + tp["decode"] + tp["integrate"] + tp["cpu_other"]
+    cpu_a = ta["decode"] + ta["core"] + ta["send"] + ta["log_telemetry"]
+    transport = step_wall - cpu_p - cpu_a
+    print(f"lockstep SIL, Case I saturated, {steps} steps at {a.rate:g} Hz "
+          f"({a.duration:g} s simulated)")
+    print(f"  real-time factor: x{pl['rtf']:.1f} (plant loop, {pl['wall_s']:.2f} s wall); "
+          f"x{steps / a.rate / wall:.1f} with process start-up ({wall:.2f} s)")
+    print(f"  wall time per step: {step_wall:.1f} us (max {tp['max_step_wall']:.0f} us)")
+    print("  CPU time per step and hop [us]:")
+    print(f"    plant:     pack+send sample {tp['pack_send']:.1f}, receive+decode command "
+          f"{tp['decode']:.1f}, RK4 integrate+log {tp['integrate']:.1f}, loop {tp['cpu_other']:.1f}"
+          f"  (sum {cpu_p:.1f})")
+    print(f"    autopilot: receive+decode+check sample {ta['decode']:.1f}, core step "
+          f"{ta['core']:.1f}, pack+send command {ta['send']:.1f}, log+telemetry "
+          f"{ta['log_telemetry']:.1f}  (sum {cpu_a:.1f})")
+    print(f"    left for UDP transport, wake-ups, context switches: {transport:.1f}")
+    print(f"  floor: raw UDP round trip between two processes: median {floor['median_us']:.1f} us, "
+          f"mean {floor['mean_us']:.1f} us, p99 {floor['p99_us']:.1f} us (1 round trip per step)")
+    print(f"  in-process step (core + plant + float32 encoding): {inproc:.1f} us")
+    print(f"  step / (round trip + in-process step) = "
+          f"{step_wall / (floor['mean_us'] + inproc):.2f}; transport share / round trip = "
+          f"{transport / floor['mean_us']:.2f}")
+    result = {"lockstep": {"rate_hz": a.rate, "steps": steps, "rtf_loop": pl["rtf"],
+                           "rtf_with_startup": steps / a.rate / wall, "step_wall_us": step_wall,
+                           "plant_cpu_us": tp, "autopilot_cpu_us": ta,
+                           "transport_us": transport},
+              "udp_floor": floor, "in_process_step_us": inproc}
+    if a.realtime > 0:
+        r, _ = sil(base / "realtime", f"--duration={a.realtime}", "--clock=realtime")
+        rt = r["realtime"]
+        lat, jit = rt["wake_lateness_us"], rt["period_jitter_us"]
+        print(f"real-time SIL, {a.realtime:g} s at {r['rate_hz']:g} Hz: {rt['ticks']} ticks, "
+              f"overruns {rt['overruns']} (ticks skipped {rt['ticks_skipped']}), ticks without "
+              f"a new sample {rt['ticks_without_new_sample']}")
+        print(f"  wake-up lateness p50/p99/max: {lat['p50']:.0f}/{lat['p99']:.0f}/{lat['max']:.0f}"
+              f" us; period jitter p50/p99/max: {jit['p50']:.0f}/{jit['p99']:.0f}/"
+              f"{jit['max']:.0f} us")
+        result["realtime"] = rt
+    (base / "bench.json").write_text(json.dumps(result, indent=2) + "\n")
+    print(f"details: {base / 'bench.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
