@@ -29,10 +29,7 @@ from functools import partial
 import numpy as np
 import pytest
 
-from autopilot import core
-from autopilot.params import Params
 from sim_plant.closed_loop import Scenario, run
-from sim_plant.plant import Plant
 
 if shutil.which("make") is None or (shutil.which("cc") is None and shutil.which("gcc") is None):
     pytest.skip("no C compiler / make: the C core cannot be built", allow_module_level=True)
