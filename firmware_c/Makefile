@@ -22,8 +22,9 @@ CLANG   ?= clang
 FUZZ_SECONDS ?= 20
 
 B := build
-SRCS := src/auv_params.c src/auv_vehicle.c src/auv_guidance.c src/auv_fuzzy.c src/auv_core.c
-HDRS := include/auv_core.h include/auv_params_gen.h src/auv_internal.h
+SRCS := src/auv_params.c src/auv_vehicle.c src/auv_guidance.c src/auv_fuzzy.c src/auv_core.c \
+        src/servo_codec.c
+HDRS := include/auv_core.h include/auv_params_gen.h src/auv_internal.h include/servo_codec.h
 VECTORS := ../tests/vectors
 
 WARN   := -std=c99 -Wall -Wextra -Werror -pedantic -Wconversion -Wdouble-promotion \

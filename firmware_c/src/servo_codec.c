@@ -1,0 +1,274 @@
+/* Fin-servo CAN protocol codec: see include/servo_codec.h. C99, no heap, no globals. */
+#include "servo_codec.h"
+
+#include <math.h>
+
+#define RES_ANGLE 0.01
+#define RES_CURRENT 0.05
+#define RES_VOLTAGE 0.1
+#define RAW_ANGLE_MAX 18000L
+
+uint8_t servo_crc8(const uint8_t *data, size_t len)
+{
+    uint8_t crc = 0xFFu;
+    size_t i;
+    for (i = 0; i < len; ++i) {
+        int b;
+        crc = (uint8_t)(crc ^ data[i]);
+        for (b = 0; b < 8; ++b) {
+            if (crc & 0x80u) {
+                crc = (uint8_t)((uint8_t)(crc << 1) ^ 0x1Du);
+            } else {
+                crc = (uint8_t)(crc << 1);
+            }
+        }
+    }
+    return (uint8_t)(crc ^ 0xFFu);
+}
+
+uint8_t servo_frame_crc(uint32_t id, const uint8_t data[8])
+{
+    uint8_t buf[9];
+    size_t i;
+    buf[0] = (uint8_t)(id & 0xFFu);
+    buf[1] = (uint8_t)((id >> 8) & 0xFFu);
+    for (i = 0; i < 7; ++i) {
+        buf[2 + i] = data[i];
+    }
+    return servo_crc8(buf, sizeof buf);
+}
+
+/* value / res rounded to nearest, ties to even; range-checked on the physical value. */
+static int scaled(double v, double lo, double hi, double res, long *raw)
+{
+    if (!isfinite(v)) {
+        return SERVO_E_NONFINITE;
+    }
+    if (v < lo || v > hi) {
+        return SERVO_E_RANGE;
+    }
+    *raw = (long)nearbyint(v / res);
+    return SERVO_OK;
+}
+
+static void put_i16(uint8_t *p, long raw)
+{
+    uint16_t u = (uint16_t)(int16_t)raw;
+    p[0] = (uint8_t)(u & 0xFFu);
+    p[1] = (uint8_t)(u >> 8);
+}
+
+static long get_i16(const uint8_t *p)
+{
+    uint16_t u = (uint16_t)((uint16_t)p[0] | (uint16_t)((uint16_t)p[1] << 8));
+    return (long)(int16_t)u;
+}
+
+static void zero8(uint8_t out[8])
+{
+    size_t i;
+    for (i = 0; i < 8; ++i) {
+        out[i] = 0;
+    }
+}
+
+int servo_encode_cmd(const servo_cmd_t *cmd, uint8_t out[8])
+{
+    long raw;
+    int r = scaled(cmd->angle_deg, -SERVO_ANGLE_MAX_DEG, SERVO_ANGLE_MAX_DEG, RES_ANGLE, &raw);
+    if (r != SERVO_OK) {
+        return r;
+    }
+    if (cmd->enable > 1u || cmd->lockstep > 1u || cmd->counter > 15u) {
+        return SERVO_E_RANGE;
+    }
+    zero8(out);
+    put_i16(out, raw);
+    out[2] = (uint8_t)(cmd->enable | (uint8_t)(cmd->lockstep << 1) |
+                       (uint8_t)(cmd->counter << 4));
+    out[3] = (uint8_t)(cmd->step & 0xFFu);
+    out[4] = (uint8_t)((cmd->step >> 8) & 0xFFu);
+    out[5] = (uint8_t)((cmd->step >> 16) & 0xFFu);
+    out[6] = (uint8_t)((cmd->step >> 24) & 0xFFu);
+    out[7] = servo_frame_crc(SERVO_CMD_ID, out);
+    return SERVO_OK;
+}
+
+int servo_encode_status(const servo_status_t *st, uint8_t out[8])
+{
+    long meas;
+    long trk;
+    uint8_t faults = st->faults;
+    int r = scaled(st->meas_deg, -SERVO_ANGLE_MAX_DEG, SERVO_ANGLE_MAX_DEG, RES_ANGLE, &meas);
+    if (r != SERVO_OK) {
+        return r;
+    }
+    r = scaled(st->tracked_deg, -SERVO_ANGLE_MAX_DEG, SERVO_ANGLE_MAX_DEG, RES_ANGLE, &trk);
+    if (r != SERVO_OK) {
+        return r;
+    }
+    if (st->state > 3u || st->counter > 15u || (faults & 0x70u) != 0u) {
+        return SERVO_E_RANGE;
+    }
+    if ((faults & 0x0Fu) != 0u) {
+        faults = (uint8_t)(faults | SERVO_FAULT_ANY);
+    }
+    zero8(out);
+    put_i16(out, meas);
+    put_i16(out + 2, trk);
+    out[4] = (uint8_t)(st->state | (uint8_t)(st->counter << 4));
+    out[5] = faults;
+    out[6] = st->step_lsb;
+    out[7] = servo_frame_crc(SERVO_STATUS_ID, out);
+    return SERVO_OK;
+}
+
+int servo_encode_heartbeat(const servo_heartbeat_t *hb, uint8_t out[8])
+{
+    long cur;
+    long volt;
+    int r = scaled(hb->current_a, 0.0, 12.75, RES_CURRENT, &cur);
+    if (r != SERVO_OK) {
+        return r;
+    }
+    r = scaled(hb->voltage_v, 0.0, 25.5, RES_VOLTAGE, &volt);
+    if (r != SERVO_OK) {
+        return r;
+    }
+    if (hb->temperature_c < -40 || hb->temperature_c > 125 || hb->counter > 15u) {
+        return SERVO_E_RANGE;
+    }
+    zero8(out);
+    out[0] = (uint8_t)(hb->uptime_s & 0xFFu);
+    out[1] = (uint8_t)(hb->uptime_s >> 8);
+    out[2] = (uint8_t)cur;
+    out[3] = (uint8_t)hb->temperature_c;
+    out[4] = (uint8_t)volt;
+    out[5] = hb->fw_version;
+    out[6] = (uint8_t)(hb->counter << 4);
+    out[7] = servo_frame_crc(SERVO_HEARTBEAT_ID, out);
+    return SERVO_OK;
+}
+
+static int check_frame(uint32_t want, uint32_t id, int extended, const uint8_t *data, size_t len,
+                       uint8_t res_mask_b2, uint8_t res_mask_b4, uint8_t res_mask_b5,
+                       uint8_t res_mask_b6)
+{
+    if (extended) {
+        return SERVO_E_EXTENDED;
+    }
+    if (id != want) {
+        return SERVO_E_ID;
+    }
+    if (len != SERVO_DLC) {
+        return SERVO_E_LENGTH;
+    }
+    if (data[7] != servo_frame_crc(id, data)) {
+        return SERVO_E_CRC;
+    }
+    if ((data[2] & res_mask_b2) || (data[4] & res_mask_b4) || (data[5] & res_mask_b5) ||
+        (data[6] & res_mask_b6)) {
+        return SERVO_E_RESERVED;
+    }
+    return SERVO_OK;
+}
+
+int servo_decode_cmd(uint32_t id, int extended, const uint8_t *data, size_t len,
+                     servo_cmd_t *out)
+{
+    long raw;
+    int r = check_frame(SERVO_CMD_ID, id, extended, data, len, 0x0Cu, 0u, 0u, 0u);
+    if (r != SERVO_OK) {
+        return r;
+    }
+    raw = get_i16(data);
+    if (raw < -RAW_ANGLE_MAX || raw > RAW_ANGLE_MAX) {
+        return SERVO_E_RANGE;
+    }
+    out->angle_deg = (double)raw * RES_ANGLE;
+    out->enable = (uint8_t)(data[2] & 1u);
+    out->lockstep = (uint8_t)((data[2] >> 1) & 1u);
+    out->counter = (uint8_t)(data[2] >> 4);
+    out->step = (uint32_t)data[3] | ((uint32_t)data[4] << 8) | ((uint32_t)data[5] << 16) |
+                ((uint32_t)data[6] << 24);
+    return SERVO_OK;
+}
+
+int servo_decode_status(uint32_t id, int extended, const uint8_t *data, size_t len,
+                        servo_status_t *out)
+{
+    long meas;
+    long trk;
+    int r = check_frame(SERVO_STATUS_ID, id, extended, data, len, 0u, 0x0Cu, 0x70u, 0u);
+    if (r != SERVO_OK) {
+        return r;
+    }
+    meas = get_i16(data);
+    trk = get_i16(data + 2);
+    if (meas < -RAW_ANGLE_MAX || meas > RAW_ANGLE_MAX || trk < -RAW_ANGLE_MAX ||
+        trk > RAW_ANGLE_MAX) {
+        return SERVO_E_RANGE;
+    }
+    out->meas_deg = (double)meas * RES_ANGLE;
+    out->tracked_deg = (double)trk * RES_ANGLE;
+    out->state = (uint8_t)(data[4] & 3u);
+    out->counter = (uint8_t)(data[4] >> 4);
+    out->faults = data[5];
+    out->step_lsb = data[6];
+    return SERVO_OK;
+}
+
+int servo_decode_heartbeat(uint32_t id, int extended, const uint8_t *data, size_t len,
+                           servo_heartbeat_t *out)
+{
+    int8_t temp;
+    int r = check_frame(SERVO_HEARTBEAT_ID, id, extended, data, len, 0u, 0u, 0u, 0x0Fu);
+    if (r != SERVO_OK) {
+        return r;
+    }
+    temp = (int8_t)data[3];
+    if (temp < -40 || temp > 125) {
+        return SERVO_E_RANGE;
+    }
+    out->uptime_s = (uint16_t)((uint16_t)data[0] | (uint16_t)((uint16_t)data[1] << 8));
+    out->current_a = (double)data[2] * RES_CURRENT;
+    out->temperature_c = temp;
+    out->voltage_v = (double)data[4] * RES_VOLTAGE;
+    out->fw_version = data[5];
+    out->counter = (uint8_t)(data[6] >> 4);
+    return SERVO_OK;
+}
+
+void servo_counter_reset(servo_counter_t *t)
+{
+    t->valid = 0;
+    t->last = 0;
+    t->stale_run = 0;
+}
+
+int servo_counter_check(servo_counter_t *t, uint8_t counter)
+{
+    uint8_t d;
+    counter = (uint8_t)(counter & 0x0Fu);
+    if (!t->valid) {
+        t->valid = 1;
+        t->last = counter;
+        t->stale_run = 0;
+        return SERVO_OK;
+    }
+    d = (uint8_t)((uint8_t)(counter - t->last) & 0x0Fu);
+    if (d == 0u) {
+        return SERVO_E_REPEATED;
+    }
+    if (d > 7u) {
+        t->stale_run = (uint8_t)(t->stale_run + 1u);
+        if (t->stale_run <= 3u) {
+            return SERVO_E_STALE;
+        }
+    } else {
+        t->lost += (uint32_t)(d - 1u);
+    }
+    t->stale_run = 0;
+    t->last = counter;
+    return SERVO_OK;
+}

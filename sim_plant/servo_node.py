@@ -1,0 +1,530 @@
+"""``auv-servo``: the simulated fin servo as a CAN node (protocol: autopilot/data/fin_servo.dbc).
+
+    auv-servo [--interface socketcan] [--channel vcan0] [--clock realtime|lockstep]
+              [--period 0.005] [--lambda 0.1] [--limit 30] [--rate-limit DEG_PER_S]
+              [--timeout 0.2] [--safe-angle 0] [--fault KIND[=VALUE][@T]]... [--report-faults]
+              [--log FILE.log] [--summary FILE.json] [--ready-file FILE] [--duration S]
+              [--stall-timeout 5]
+
+The fin: delta_dot = clip((c - delta) / lambda, -R, R), c the command clipped to +-limit, R the
+rate limit (none by default, as the plant's fin), integrated exactly (a linear ramp at R, then the
+exponential). States (FIN_STATUS.STATE): DISABLED until the first command with ENABLE = 1 and
+after ENABLE = 0 (drive off: the fin stays where it is); ENABLED (tracking); TIMEOUT when no
+valid command came for ``--timeout`` s while enabled: the fin goes to ``--safe-angle``, and the
+next valid command resumes tracking; SAFE (only with ``--report-faults``): an overcurrent (the fin
+stuck while driven more than 1 deg away) lasting 0.5 s latches the drive off until a command with
+ENABLE = 0 and then 1.
+
+Faults (``--fault``, repeatable; T is the servo's time, default 0):
+``stuck`` the fin freezes; ``offset=DEG`` (default 5) it settles at command + DEG (a slipped
+coupling: the sensor reads the fin); ``slow=DEG_PER_S`` (default 5) the rate limit drops to that;
+``silent`` it stops transmitting (status and heartbeat) but still acts on commands. Without
+``--report-faults`` a fault is hidden (a servo without diagnostics: the autopilot's monitor has
+to find it); with it the FAULT_* bits say which.
+
+Clocks:
+
+* ``realtime``: a monotonic-clock loop; FIN_STATUS every ``--period`` s, FIN_HEARTBEAT at 1 Hz;
+  the model is advanced to the arrival time of each command. The servo's time T counts from the
+  first valid command (so ``--fault stuck@1`` means one second into the commanding).
+* ``lockstep``: the servo has no clock of its own; it steps on the simulation time carried by the
+  command: FIN_CMD with LOCKSTEP = 1 and STEP = k means "the command of control step k, at
+  t_k = k * period". The servo advances its model to t_k with the command it held (a gap in the
+  steps is integrated too, with the command timeout applied in simulated time), takes the new
+  command, integrates over [t_k, t_k + period] and answers one FIN_STATUS with STEP_LSB =
+  (k + 1) mod 256 and the angle at t_{k+1}; FIN_HEARTBEAT when a simulated second is crossed. The
+  output is a function of the command sequence only, whatever the wall-clock timing, so the chain
+  plant -> MAVLink -> autopilot -> CAN -> servo -> CAN -> plant is deterministic when the
+  autopilot sends the command of step k and the plant waits for the status of step k + 1 before
+  integrating [t_k, t_{k+1}] (ServoLink.wait_step). A repeated frame (same counter, same bytes)
+  is a retransmission and re-sends the last status. With no frame for ``--stall-timeout`` s of
+  wall time the node exits with status 3 instead of hanging. Fault times T are simulated times.
+
+``--log FILE`` records every frame sent and received (python-can Logger; ``.log`` is candump's
+format through can.CanutilsLogWriter; lockstep stamps frames with the simulated time, so a run
+gives the same log every time). The bus is chosen the python-can way: ``--interface`` /
+``--channel`` / ``--bitrate``, else python-can's environment variables (CAN_INTERFACE,
+CAN_CHANNEL, ...) and configuration files, else socketcan on vcan0. Exit status: 0 done
+(``--duration`` reached or SIGTERM/SIGINT), 2 bad usage, 3 stalled (lockstep), 1 other.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import sys
+import time
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+__all__ = ["Fault", "ServoConfig", "ServoModel", "parse_fault", "main", "build_parser"]
+
+STATE_DISABLED, STATE_ENABLED, STATE_SAFE, STATE_TIMEOUT = 0, 1, 2, 3
+FAULT_KINDS = {"stuck": None, "offset": 5.0, "slow": 5.0, "silent": None}
+_BITS = {"stuck": 0x01, "offset": 0x02, "slow": 0x08}
+OVERCURRENT_BIT = 0x04
+PROTECT_TIME_S = 0.5
+HEARTBEAT_PERIOD_S = 1.0
+
+
+@dataclass(frozen=True)
+class Fault:
+    kind: str
+    value: float | None = None
+    t_on: float = 0.0
+
+
+def parse_fault(text: str) -> Fault:
+    """``KIND[=VALUE][@T]`` -> Fault. Raises ValueError."""
+    spec, _, at = text.partition("@")
+    kind, _, val = spec.partition("=")
+    kind = kind.strip().lower()
+    if kind not in FAULT_KINDS:
+        raise ValueError(f"unknown fault {kind!r} (stuck, offset[=DEG], slow[=DEG_PER_S], silent)")
+    value = FAULT_KINDS[kind]
+    if val:
+        if value is None:
+            raise ValueError(f"fault {kind} takes no value")
+        value = float(val)
+    t_on = float(at) if at else 0.0
+    for name, v in (("value", value), ("time", t_on)):
+        if v is not None and not math.isfinite(v):
+            raise ValueError(f"fault {kind}: {name} {v} is not finite")
+    if t_on < 0:
+        raise ValueError(f"fault {kind}: time {t_on} is negative")
+    if kind == "slow" and not value > 0:  # type: ignore[operator]
+        raise ValueError("fault slow: the rate must be positive")
+    return Fault(kind, value, t_on)
+
+
+@dataclass(frozen=True)
+class ServoConfig:
+    lambda_s: float = 0.1
+    limit_deg: float = 30.0
+    rate_limit_dps: float = math.inf
+    cmd_timeout_s: float = 0.2
+    safe_angle_deg: float = 0.0
+    report_faults: bool = False
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.lambda_s) and self.lambda_s >= 0):
+            raise ValueError("lambda must be finite and >= 0")
+        if not (math.isfinite(self.limit_deg) and 0 < self.limit_deg <= 180):
+            raise ValueError("limit must be in (0, 180] deg")
+        if not self.rate_limit_dps > 0:
+            raise ValueError("rate limit must be positive")
+        if not (math.isfinite(self.cmd_timeout_s) and self.cmd_timeout_s > 0):
+            raise ValueError("command timeout must be positive")
+        if not (math.isfinite(self.safe_angle_deg) and abs(self.safe_angle_deg) <= self.limit_deg):
+            raise ValueError("safe angle must be within the limit")
+
+
+def _move(x: float, c: float, dt: float, lam: float, rate: float) -> float:
+    """Exact solution of x_dot = clip((c - x) / lam, -rate, rate) over dt from x."""
+    e = c - x
+    if e == 0.0 or dt <= 0.0:
+        return x
+    s = 1.0 if e > 0 else -1.0
+    if lam <= 0.0:
+        if math.isinf(rate):
+            return c
+        return c if abs(e) <= rate * dt else x + s * rate * dt
+    if not math.isinf(rate) and abs(e) > rate * lam:
+        t1 = (abs(e) - rate * lam) / rate
+        if dt <= t1:
+            return x + s * rate * dt
+        dt -= t1
+        e = s * rate * lam
+    return c - e * math.exp(-dt / lam)
+
+
+@dataclass
+class ServoModel:
+    """The servo's fin and state machine, advanced on the time it is given (pure)."""
+
+    cfg: ServoConfig = field(default_factory=ServoConfig)
+    faults: tuple[Fault, ...] = ()
+
+    def __post_init__(self) -> None:
+        self.t = 0.0
+        self.x = 0.0  # fin angle [deg]
+        self.state = STATE_DISABLED
+        self.cmd = 0.0  # last valid command, clipped [deg]
+        self.t_cmd: float | None = None
+        self.disabled_since_safe = False
+        self.oc_since: float | None = None
+        self.speed = 0.0  # |mean rate| over the last segment [deg/s]
+
+    def shift_faults(self, dt: float) -> None:
+        self.faults = tuple(Fault(f.kind, f.value, f.t_on + dt) for f in self.faults)
+
+    def fault(self, kind: str, t: float | None = None) -> Fault | None:
+        t = self.t if t is None else t
+        for f in self.faults:
+            if f.kind == kind and f.t_on <= t + 1e-12:
+                return f
+        return None
+
+    def _clip(self, v: float) -> float:
+        lim = self.cfg.limit_deg
+        return lim if v > lim else (-lim if v < -lim else v)
+
+    def target(self) -> float | None:
+        """The angle the drive is steering to (None: drive off)."""
+        if self.state == STATE_ENABLED:
+            base = self.cmd
+        elif self.state == STATE_TIMEOUT:
+            base = self.cfg.safe_angle_deg
+        else:
+            return None
+        off = self.fault("offset")
+        return self._clip(base + (off.value if off else 0.0))  # type: ignore[operator]
+
+    def tracked(self) -> float:
+        """TRACKED_CMD: what the servo believes it tracks (its offset fault is unknown to it)."""
+        if self.state == STATE_ENABLED:
+            return self._clip(self.cmd)
+        if self.state == STATE_TIMEOUT:
+            return self.cfg.safe_angle_deg
+        return self.x
+
+    def overcurrent(self) -> bool:
+        c = self.target()
+        return self.fault("stuck") is not None and c is not None and abs(c - self.x) > 1.0
+
+    def fault_bits(self) -> int:
+        if not self.cfg.report_faults:
+            return 0
+        bits = 0
+        for kind, bit in _BITS.items():
+            if self.fault(kind):
+                bits |= bit
+        if self.overcurrent():
+            bits |= OVERCURRENT_BIT
+        return bits | (0x80 if bits else 0)
+
+    def current_a(self) -> float:
+        if self.overcurrent():
+            return 8.0
+        return min(12.75, 0.3 + 0.02 * self.speed)
+
+    def _segment(self, t_to: float) -> None:
+        dt = t_to - self.t
+        c = self.target()
+        if c is not None and self.fault("stuck") is None:
+            rate = self.cfg.rate_limit_dps
+            slow = self.fault("slow")
+            if slow is not None:
+                rate = min(rate, slow.value)  # type: ignore[type-var]
+            x1 = _move(self.x, c, dt, self.cfg.lambda_s, rate)
+            self.speed = abs(x1 - self.x) / dt if dt > 0 else 0.0
+            self.x = x1
+        else:
+            self.speed = 0.0
+        self.t = t_to
+
+    def _events(self) -> None:
+        if (self.state == STATE_ENABLED and self.t_cmd is not None
+                and self.t >= self.t_cmd + self.cfg.cmd_timeout_s - 1e-12):
+            self.state = STATE_TIMEOUT
+        if self.cfg.report_faults and self.state in (STATE_ENABLED, STATE_TIMEOUT):
+            if self.overcurrent():
+                if self.oc_since is None:
+                    self.oc_since = self.t
+                elif self.t - self.oc_since >= PROTECT_TIME_S - 1e-12:
+                    self.state = STATE_SAFE
+                    self.disabled_since_safe = False
+                    self.oc_since = None
+            else:
+                self.oc_since = None
+
+    def advance(self, t_to: float) -> None:
+        """Integrate to t_to, splitting at the command timeout and at fault onsets."""
+        while self.t < t_to - 1e-12:
+            t_next = t_to
+            if self.state == STATE_ENABLED and self.t_cmd is not None:
+                te = self.t_cmd + self.cfg.cmd_timeout_s
+                if self.t < te < t_next:
+                    t_next = te
+            for f in self.faults:
+                if self.t < f.t_on < t_next:
+                    t_next = f.t_on
+            self._segment(t_next)
+            self._events()
+        self._events()
+
+    def command(self, t: float, angle_deg: float, enable: bool) -> None:
+        """A valid command received at time t (>= self.t)."""
+        self.advance(t)
+        if not enable:
+            self.state = STATE_DISABLED
+            self.disabled_since_safe = True
+        elif self.state != STATE_SAFE or self.disabled_since_safe:
+            self.state = STATE_ENABLED
+        self.cmd = self._clip(angle_deg)
+        self.t_cmd = t
+        self.oc_since = None if self.state != STATE_ENABLED else self.oc_since
+
+
+# --- the node --------------------------------------------------------------------------------
+
+
+class _Stop(Exception):
+    pass
+
+
+def _on_signal(signum, _frame):
+    raise _Stop(signal.Signals(signum).name)
+
+
+class ServoNode:
+    """The servo model on a python-can bus (see the module docstring for both clocks)."""
+
+    def __init__(self, bus, model: ServoModel, *, period_s: float, lockstep: bool,
+                 log=None) -> None:
+        from autopilot.runtime import servo_codec as sc
+
+        self.sc = sc
+        self.bus = bus
+        self.model = model
+        self.period = period_s
+        self.lockstep = lockstep
+        self.log = log
+        self.decoder = sc.Decoder(accept=(sc.CMD_ID,))
+        self.status_counter = 0
+        self.hb_counter = 0
+        self.stats: Counter[str] = Counter()
+        self.last_cmd_data: bytes | None = None
+        self.last_status: bytes | None = None
+        self.t_hb_next = 0.0
+        self.t_first: float | None = None  # real time: monotonic of the first valid command
+        self.t_origin = time.monotonic()
+
+    # frames
+    def _send(self, fid: int, data: bytes, stamp: float) -> None:
+        import can
+
+        msg = can.Message(arbitration_id=fid, data=data, is_extended_id=False, timestamp=stamp)
+        try:
+            self.bus.send(msg)
+            self.stats["tx"] += 1
+        except can.CanError:
+            self.stats["tx_errors"] += 1
+        if self.log is not None:
+            msg.is_rx = False
+            self.log(msg)
+
+    def _publish_status(self, stamp: float, step_lsb: int = 0) -> None:
+        m = self.model
+        st = self.sc.Status(round(max(-180.0, min(180.0, m.x)), 2), round(m.tracked(), 2),
+                            m.state, m.fault_bits(), self.status_counter, step_lsb & 0xFF)
+        data = self.sc.encode_status(st)
+        self.last_status = data
+        if m.fault("silent") is not None:
+            self.stats["tx_suppressed"] += 1
+            return
+        self.status_counter = (self.status_counter + 1) & 0x0F
+        self._send(self.sc.STATUS_ID, data, stamp)
+
+    def _publish_heartbeat(self, stamp: float) -> None:
+        m = self.model
+        if m.fault("silent") is not None:
+            return
+        hb = self.sc.Heartbeat(min(65535, int(m.t)), round(m.current_a(), 2), 25, 24.0, 1,
+                               self.hb_counter)
+        self.hb_counter = (self.hb_counter + 1) & 0x0F
+        self._send(self.sc.HEARTBEAT_ID, self.sc.encode_heartbeat(hb), stamp)
+
+    def _receive(self, msg, stamp: float):
+        """Decode a received frame, log it; the Command or None."""
+        if self.log is not None:
+            msg.timestamp = stamp
+            self.log(msg)
+        self.stats["rx"] += 1
+        return self.decoder.decode(msg)
+
+    # clocks
+    def run_lockstep(self, duration: float | None, stall_timeout: float) -> int:
+        sc = self.sc
+        h = self.period
+        last_frame_wall = time.monotonic()
+        while True:
+            msg = self.bus.recv(timeout=0.1)
+            now_w = time.monotonic()
+            if msg is None:
+                if now_w - last_frame_wall > stall_timeout:
+                    print(f"auv-servo: no frame for {stall_timeout:g} s in lockstep: stalled",
+                          file=sys.stderr)
+                    return 3
+                continue
+            last_frame_wall = now_w
+            cmd = self._receive(msg, self.model.t)
+            if cmd is None:
+                if (self.decoder.last_reason == "repeated_counter"
+                        and bytes(msg.data) == self.last_cmd_data
+                        and self.last_status is not None
+                        and self.model.fault("silent") is None):
+                    self.stats["retransmissions"] += 1
+                    self._send(sc.STATUS_ID, self.last_status, self.model.t)
+                continue
+            if not cmd.lockstep:
+                self.stats["not_lockstep"] += 1
+                continue
+            t_k = cmd.step * h
+            if t_k < self.model.t - 1e-9:
+                self.stats["old_step"] += 1
+                continue
+            self.last_cmd_data = bytes(msg.data)
+            self.model.command(t_k, cmd.angle_deg, cmd.enable)
+            self.model.advance((cmd.step + 1) * h)
+            self.stats["steps"] += 1
+            self._publish_status(self.model.t, cmd.step + 1)
+            if self.model.t >= self.t_hb_next - 1e-9:
+                self._publish_heartbeat(self.model.t)
+                self.t_hb_next = (math.floor(self.model.t / HEARTBEAT_PERIOD_S + 1e-9) + 1) \
+                    * HEARTBEAT_PERIOD_S
+            if duration is not None and self.model.t >= duration - 1e-9:
+                return 0
+
+    def _model_time(self, mono: float) -> float:
+        return mono - self.t_origin
+
+    def run_realtime(self, duration: float | None) -> int:
+        h = self.period
+        t_next = time.monotonic()
+        hb_next = t_next
+        t_end = None if duration is None else t_next + duration
+        while True:
+            now = time.monotonic()
+            if t_end is not None and now >= t_end:
+                return 0
+            if now >= t_next:
+                self.model.advance(self._model_time(now))
+                self._publish_status(time.time())
+                if now >= hb_next:
+                    self._publish_heartbeat(time.time())
+                    hb_next += HEARTBEAT_PERIOD_S
+                t_next += h
+                if t_next < now:  # fell behind: skip the missed periods
+                    self.stats["overruns"] += 1
+                    t_next = now + h
+                continue
+            msg = self.bus.recv(timeout=min(0.1, t_next - now))
+            if msg is None:
+                continue
+            now = time.monotonic()
+            cmd = self._receive(msg, msg.timestamp or time.time())
+            if cmd is None:
+                continue
+            if cmd.lockstep:
+                self.stats["lockstep_in_realtime"] += 1
+            tm = self._model_time(now)
+            if self.t_first is None:
+                self.t_first = now
+                self.model.shift_faults(tm)
+            self.model.command(tm, cmd.angle_deg, cmd.enable)
+
+    def summary(self) -> dict:
+        m = self.model
+        return {
+            "state": m.state, "angle_deg": m.x, "t": m.t,
+            "rx_counters": dict(self.decoder.counters), "stats": dict(self.stats),
+        }
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="auv-servo", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--interface", default=None, help="python-can interface (default socketcan)")
+    p.add_argument("--channel", default=None, help="python-can channel (default vcan0)")
+    p.add_argument("--bitrate", type=int, default=None)
+    p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime")
+    p.add_argument("--period", type=float, default=0.005,
+                   help="status period in real time; the control period h in lockstep [s]")
+    p.add_argument("--lambda", dest="lambda_s", type=float, default=0.1, help="fin lag [s]")
+    p.add_argument("--limit", type=float, default=30.0, help="mechanical limit [deg]")
+    p.add_argument("--rate-limit", type=float, default=math.inf, help="[deg/s] (default none)")
+    p.add_argument("--timeout", type=float, default=0.2, help="command timeout [s]")
+    p.add_argument("--safe-angle", type=float, default=0.0, help="[deg]")
+    p.add_argument("--fault", action="append", default=[], metavar="KIND[=VALUE][@T]",
+                   help="stuck, offset[=DEG], slow[=DEG_PER_S], silent; repeatable")
+    p.add_argument("--report-faults", action="store_true",
+                   help="set the FAULT_* bits (and allow the SAFE self-protection)")
+    p.add_argument("--log", default=None, help="log every frame (.log: candump format)")
+    p.add_argument("--summary", default=None, help="write counters as JSON on exit")
+    p.add_argument("--ready-file", default=None, help="written with {pid} once on the bus")
+    p.add_argument("--duration", type=float, default=None,
+                   help="stop after this time [s] (simulated in lockstep)")
+    p.add_argument("--stall-timeout", type=float, default=5.0,
+                   help="lockstep: exit 3 after this long without a frame [s, wall]")
+    return p
+
+
+def _open_log(path: str, channel: str | None):
+    import can
+
+    if path.endswith(".log"):
+        return can.CanutilsLogWriter(path, channel=channel or "vcan0")
+    return can.Logger(path)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    try:
+        faults = tuple(parse_fault(f) for f in args.fault)
+        cfg = ServoConfig(args.lambda_s, args.limit, args.rate_limit, args.timeout,
+                          args.safe_angle, args.report_faults)
+        if not (math.isfinite(args.period) and 1e-4 <= args.period <= 1.0):
+            raise ValueError("period must be in [0.0001, 1] s")
+        if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+            raise ValueError("duration must be positive")
+    except ValueError as exc:
+        print(f"auv-servo: error: {exc}", file=sys.stderr)
+        return 2
+
+    from autopilot.runtime.servo_link import open_bus
+
+    try:
+        bus = open_bus(args.interface, args.channel, bitrate=args.bitrate)
+    except Exception as exc:  # python-can raises many kinds (OSError, CanError, ImportError)
+        print(f"auv-servo: error: cannot open the CAN bus: {exc}", file=sys.stderr)
+        return 1
+    log = _open_log(args.log, args.channel) if args.log else None
+    node = ServoNode(bus, ServoModel(cfg, faults), period_s=args.period,
+                     lockstep=args.clock == "lockstep", log=log)
+    old = {s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+    if args.ready_file:
+        tmp = args.ready_file + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump({"pid": os.getpid(), "clock": args.clock}, f)
+        os.replace(tmp, args.ready_file)
+    rc = 1
+    try:
+        if node.lockstep:
+            rc = node.run_lockstep(args.duration, args.stall_timeout)
+        else:
+            rc = node.run_realtime(args.duration)
+    except _Stop:
+        rc = 0
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        if log is not None:
+            log.stop()
+        if args.summary:
+            with open(args.summary, "w") as f:
+                json.dump(node.summary(), f, indent=2, sort_keys=True)
+        bus.shutdown()
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())
