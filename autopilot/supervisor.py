@@ -9,13 +9,18 @@ triggers, and reports every transition as an event text (for STATUSTEXT and the 
 |---|---|---|---|---|
 | SENSOR | no valid navigation sample for FS_SENS_TMO_S | FS_SENS_TMO_S | FS_ACT_SENS = neutral | auto, after FS_RECOVER_S of valid data |
 | SERVO_SILENT | no valid servo status for FS_SRV_TMO_S | FS_SRV_TMO_S | FS_ACT_SRV = surface | auto, after FS_RECOVER_S of status |
-| SERVO_FOLLOW | abs(cmd - measured) > FS_SRV_ERR_DEG for FS_SRV_ERR_S | FS_SRV_ERR_DEG, FS_SRV_ERR_S | FS_ACT_SRV | latched: operator clear |
+| SERVO_FOLLOW | abs(expected - measured fin angle) > FS_SRV_ERR_DEG for FS_SRV_ERR_S | FS_SRV_ERR_DEG, FS_SRV_ERR_S | FS_ACT_SRV | latched: operator clear |
 | SERVO_FAULT | the servo reports a fault bit | - | FS_ACT_SRV | latched |
 | CORE | non-finite update, or an estimate beyond FS_EST_MAX | FS_EST_MAX | FS_ACT_CORE = neutral | latched |
 | PITCH | abs(theta) > FS_PITCH_DEG | FS_PITCH_DEG | FS_ACT_ENV = surface | latched |
 | DEPTH | z > FS_DEPTH_MAX_M | FS_DEPTH_MAX_M | FS_ACT_ENV | latched |
 | HEIGHT | -z_e > FS_HEIGHT_M (too far above the path) | FS_HEIGHT_M | FS_ACT_ENV | latched |
 | GCS | armed, no GCS heartbeat for FS_GCS_TMO_S (0 = off) | FS_GCS_TMO_S | FS_ACT_GCS = surface | auto |
+
+"Expected" is the fin angle a healthy servo would have: the commands passed through the nominal
+lag FIN_LAMBDA_S and limit FIN_DC_MAX_DEG (:func:`fin_reference`). Comparing the measured angle
+with the raw command instead would flag a healthy servo whenever the command moves faster than
+the lag allows (the paper's saturated law switches between the limits after convergence).
 
 Actions by severity: NONE (report only) < NEUTRAL (fin 0) < SURFACE (fin FS_SURF_FIN_DEG)
 < DISARM (fin 0, the runtime disarms; re-arm needed). Times are the runtime's clock in s
@@ -31,7 +36,7 @@ from enum import IntEnum
 from .params import Params
 
 __all__ = ["Trigger", "Action", "SupervisorInput", "SupervisorState", "Decision", "supervise",
-           "clear_latched", "RECOVERABLE"]
+           "clear_latched", "RECOVERABLE", "fin_reference"]
 
 
 class Trigger(IntEnum):
@@ -72,7 +77,7 @@ class SupervisorInput:
     est_max: float = 0.0  # largest |estimate| in the core
     servo_link: bool = False
     servo_t: float | None = None  # time of the last valid servo status
-    servo_cmd: float = 0.0  # rad, command the servo is asked to track
+    servo_cmd: float = 0.0  # rad, expected fin angle (fin_reference of the commands)
     servo_meas: float = 0.0  # rad, angle it reports
     servo_fault: bool = False
     gcs_link: bool = False
@@ -107,6 +112,17 @@ _ACTION_PARAM = {
     Trigger.HEIGHT: "fs_act_env",
     Trigger.GCS: "fs_act_gcs",
 }
+
+
+def fin_reference(x: float, cmd: float, dt: float, lam: float, limit: float) -> float:
+    """Expected fin angle [rad] after dt [s] from x, the command cmd [rad] held: the exact
+    solution of lam x_dot + x = clip(cmd, +-limit) (3)."""
+    c = limit if cmd > limit else (-limit if cmd < -limit else cmd)
+    if not math.isfinite(c):
+        return x
+    if lam <= 0.0:
+        return c
+    return c + (x - c) * math.exp(-dt / lam)
 
 
 def action_of(p: Params, trig: Trigger) -> Action:

@@ -18,11 +18,12 @@ import numpy as np
 from autopilot import core
 from autopilot.params import Params
 from autopilot.path import Path, SinusoidPath
-from autopilot.supervisor import SupervisorInput, SupervisorState, supervise
+from autopilot.supervisor import SupervisorInput, SupervisorState, fin_reference, supervise
 from autopilot.vehicle import Vehicle, load_vehicle
 
 from .plant import Plant, PlantState
 from .sensors import SensorModel
+from .servo_node import ServoConfig
 
 __all__ = ["Scenario", "RunResult", "run", "LOG_COLUMNS", "summarise", "write_outputs"]
 
@@ -58,6 +59,10 @@ class Scenario:
     #: factory: CoreConfig -> step callable with the signature of autopilot.core.step
     #: (None: the Python core). Used to fly the C core (autopilot.ccore.make_c_step).
     step_fn: Callable[[core.CoreConfig], Callable] | None = None
+    #: the fin is a CAN servo (sim_plant.servo_chain): its model and the protocol's 0.01 deg
+    #: quantisation replace the plant's own lag; None: the plant's lag model
+    servo: ServoConfig | None = None
+    servo_faults: tuple = ()
     #: run the failsafe supervisor (autopilot.supervisor) in the loop: its fin override goes to
     #: the plant and its events to summary["failsafe_events"]
     supervise: bool = False
@@ -89,6 +94,11 @@ def run(sc: Scenario) -> RunResult:
     plant = Plant(vehicle, disturbance_scale=sc.disturbance, fin_limit=sc.fin_limit,
                   fin_rate_limit=sc.fin_rate_limit)
     sense = sc.sensors.stream() if sc.sensors is not None else None
+    chain = None
+    if sc.servo is not None:
+        from .servo_chain import ServoChain
+
+        chain = ServoChain(sc.servo, cfg.h, tuple(sc.servo_faults))
     x0, z0, th0 = sc.initial
     ps: PlantState = plant.initial(x0, z0, th0)
     st = core.initial_state(cfg)
@@ -102,6 +112,7 @@ def run(sc: Scenario) -> RunResult:
     sup_state = SupervisorState() if sc.supervise else None
     fs_events: list[str] = []
     last_valid_t: float | None = None
+    fin_ref = 0.0  # expected fin angle for the servo monitor [rad]
     w_used: dict[int, np.ndarray] = {}  # estimates of each step; norms computed after the loop
     for k in range(n):
         t = k * h
@@ -135,16 +146,29 @@ def run(sc: Scenario) -> RunResult:
             last_valid_t = t
         if sup_state is not None:
             est = float(np.abs(st.W).max()) if st.W.size else 0.0
+            srv = {}
+            if chain is not None:
+                lk = chain.autopilot
+                srv = dict(servo_link=True, servo_t=lk.t_status, servo_cmd=fin_ref,
+                           servo_meas=lk.fin_angle_rad or 0.0,
+                           servo_fault=bool(lk.status is not None and lk.status.faults))
             sup_state, dec = supervise(params, sup_state, SupervisorInput(
                 t=t, armed=True, sensor_t=last_valid_t,
                 theta=m.theta, z=m.z, z_e=d.g.z_e if d is not None else 0.0,
-                core_status=out.status, est_max=max(est, abs(st.E_hat))))
+                core_status=out.status, est_max=max(est, abs(st.E_hat)), **srv))
             fs_events.extend(dec.events)
             if dec.fin_override is not None:
                 cmd = dec.fin_override
+            # the angle a healthy servo reaches at t_{k+1} under this command
+            fin_ref = fin_reference(fin_ref, cmd, h, params.fin_lambda_s, cfg.dc_max)
+        fin_end = None
+        if chain is not None:
+            fin_end = chain.step(k, cmd)
+            if fin_end is None:  # no status from the servo: the plant keeps the last angle
+                fin_end = ps.delta
         if enc_cmd is not None:
             cmd = enc_cmd(cmd)
-        ps = plant.advance(t, ps, cmd, h)
+        ps = plant.advance(t, ps, cmd, h, fin_end)
     rows = np.array(out_rows, dtype=float).reshape(n, len(LOG_COLUMNS))
     if w_used:
         ks = np.fromiter(w_used.keys(), dtype=np.intp, count=len(w_used))

@@ -103,13 +103,27 @@ class Plant:
             return lim if delta_c > lim else (-lim if delta_c < -lim else delta_c)
         return delta_c
 
-    def advance(self, t: float, s: PlantState, delta_c: float, dt: float) -> PlantState:
-        """Integrate from t over dt [s] with the command held (RK4, substeps <= max_substep)."""
+    def advance(self, t: float, s: PlantState, delta_c: float, dt: float,
+                fin_end: float | None = None) -> PlantState:
+        """Integrate from t over dt [s] with the command held (RK4, substeps <= max_substep).
+
+        ``fin_end`` [rad]: the fin is driven by an external servo (CAN) that reported this
+        angle at t + dt: the fin then goes linearly from s.delta to it, and delta_c, the lag
+        and the limit of this model are not used.
+        """
         cmd = self.clamp_command(delta_c)
-        if self.vehicle.lambda_s <= 0:
+        rhs = self._rhs
+        if fin_end is not None:
+            rate = (fin_end - s.delta) / dt
+            base = rhs
+
+            def fin_rhs(t_, y, c_):  # the fin follows the servo's line
+                return base(t_, y, c_)[:6] + (rate,)
+
+            rhs = fin_rhs
+        elif self.vehicle.lambda_s <= 0:
             s = s._replace(delta=cmd)
         n = max(1, math.ceil(dt / self.max_substep - 1e-9))
-        rhs = self._rhs
         hs = dt / n
         y0, y1, y2, y3, y4, y5, y6 = s
         hh = 0.5 * hs
@@ -134,7 +148,9 @@ class Plant:
             y5 += h6 * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
             y6 += h6 * (a6 + 2.0 * b6 + 2.0 * c6 + d6)
         y = (y0, y1, y2, y3, y4, y5, y6)
-        if self.vehicle.lambda_s <= 0:
+        if fin_end is not None:
+            y = y[:6] + (fin_end,)
+        elif self.vehicle.lambda_s <= 0:
             y = y[:6] + (cmd,)
         return PlantState(*y)
 

@@ -61,7 +61,7 @@ from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-__all__ = ["Fault", "ServoConfig", "ServoModel", "parse_fault", "main", "build_parser"]
+__all__ = ["Fault", "ServoConfig", "ServoModel", "parse_fault", "main", "build_parser", "status_of"]
 
 STATE_DISABLED, STATE_ENABLED, STATE_SAFE, STATE_TIMEOUT = 0, 1, 2, 3
 FAULT_KINDS = {"stuck": None, "offset": 5.0, "slow": 5.0, "silent": None}
@@ -270,6 +270,14 @@ class ServoModel:
         self.oc_since = None if self.state != STATE_ENABLED else self.oc_since
 
 
+def status_of(m: ServoModel, counter: int, step_lsb: int):
+    """The FIN_STATUS the servo reports for its model state (angles on the 0.01 deg grid)."""
+    from autopilot.runtime import servo_codec as sc
+
+    return sc.Status(round(max(-180.0, min(180.0, m.x)), 2), round(m.tracked(), 2),
+                     m.state, m.fault_bits(), counter & 0x0F, step_lsb & 0xFF)
+
+
 # --- the node --------------------------------------------------------------------------------
 
 
@@ -320,9 +328,7 @@ class ServoNode:
 
     def _publish_status(self, stamp: float, step_lsb: int = 0) -> None:
         m = self.model
-        st = self.sc.Status(round(max(-180.0, min(180.0, m.x)), 2), round(m.tracked(), 2),
-                            m.state, m.fault_bits(), self.status_counter, step_lsb & 0xFF)
-        data = self.sc.encode_status(st)
+        data = self.sc.encode_status(status_of(m, self.status_counter, step_lsb))
         self.last_status = data
         if m.fault("silent") is not None:
             self.stats["tx_suppressed"] += 1
