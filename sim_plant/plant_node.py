@@ -51,9 +51,7 @@ from .link import (
     Tlog,
     UdpEndpoint,
     command_from_actuator,
-    fin_status_message,
     mavlink,
-    odometry_message,
     parse_hostport,
     time_usec_of,
 )
@@ -168,11 +166,12 @@ class PlantNode:
         )
 
     def sample_datagram(self, tu: int) -> bytes:
+        """ACTUATOR_OUTPUT_STATUS + ODOMETRY (the fast codec: the bytes of
+        ``fin_status_message`` / ``odometry_message`` packed by pymavlink)."""
         ps = self.ps
-        return b"".join((
-            self.ep.pack(fin_status_message(tu, ps.delta)),
-            self.ep.pack(odometry_message(tu, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q)),
-        ))
+        ep = self.ep
+        return (ep.pack_fin_status(tu, ps.delta)
+                + ep.pack_odometry(tu, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q))
 
     def _take(self, msgs, want_usec: int | None) -> bool:
         """Handle received messages; True when the answer to ``want_usec`` (lockstep) came."""
@@ -214,67 +213,78 @@ class PlantNode:
     def run_lockstep(self) -> None:
         a = self.a
         ep = self.ep
-        sock = ep.sock
         h = self.h
         pc = time.thread_time  # CPU time of this process: excludes time preempted by the peer
         wc = time.perf_counter
+        mono = time.monotonic
         tm = self.timing
-        ep.send(self.heartbeat(mavlink.MAV_STATE_ACTIVE), self.target)
-        t0 = time.monotonic()
+        target = self.target
+        take = self._take
+        sendto = ep.sendto
+        # Blocking recvfrom with SO_RCVTIMEO (no select); the resend and stall deadlines are
+        # checked whenever it returns without the answer.
+        ep.set_recv_timeout(min(0.02, a.resend, a.timeout))
+        recv_wait = ep.recv_wait
+        advance = self.plant.advance
+        clamp = self.plant.clamp_command
+        rows_append = self.rows.append
+        ep.send(self.heartbeat(mavlink.MAV_STATE_ACTIVE), target)
+        t0 = mono()
         for k in range(self.n):
             self.k = k
             t = k * h
             tu = time_usec_of(k, h)
             self.t_usec = tu
             if a.speed > 0:
-                delay = t0 + t / a.speed - time.monotonic()
+                delay = t0 + t / a.speed - mono()
                 if delay > 0:
                     time.sleep(delay)
             w0 = wc()
             c0 = pc()
             dgram = self.sample_datagram(tu)
-            ep.sendto(dgram, self.target)
+            sendto(dgram, target)
             c1 = pc()
             tm["pack_send"] += c1 - c0
-            waited_from = time.monotonic()
+            waited_from = mono()
             next_resend = waited_from + a.resend
             stall_at = waited_from + a.timeout
-            got = False
             dec_t = 0.0
-            while not got:
-                now = time.monotonic()
+            while True:
+                d0 = pc()
+                got = recv_wait()
+                if got is not None and take(got[0], tu):
+                    dec_t += pc() - d0
+                    break
+                dec_t += pc() - d0
+                now = mono()
                 if now >= stall_at:
                     raise Stalled(
-                        f"no answer from the autopilot at {self.target[0]}:{self.target[1]} "
+                        f"no answer from the autopilot at {target[0]}:{target[1]} "
                         f"for {a.timeout:g} s (t = {t:.3f} s, step {k}/{self.n}); "
                         "is auv-autopilot running?"
                     )
                 if now >= next_resend:
                     self.resends += 1
                     ep.tlog.write(tu, dgram)
-                    ep.sendto(dgram, self.target)
+                    sendto(dgram, target)
                     next_resend = now + a.resend
-                r, _, _ = select.select([sock], [], [], max(0.0, min(next_resend, stall_at) - now))
-                if r:
-                    d0 = pc()
-                    for msgs, _addr in ep.recv():
-                        if self._take(msgs, tu):
-                            got = True
-                    dec_t += pc() - d0
             c2 = pc()
             tm["decode"] += dec_t
-            self.max_wait = max(self.max_wait, wc() - w0)
+            w = wc() - w0
+            if w > self.max_wait:
+                self.max_wait = w
             ps = self.ps
-            self.rows.append((t, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q, ps.delta,
-                              self.plant.clamp_command(self.cmd), float(self.cmd_usec)))
-            self.ps = self.plant.advance(t, ps, self.cmd, h)
+            cmd = self.cmd
+            rows_append((t, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q, ps.delta, clamp(cmd),
+                         float(self.cmd_usec)))
+            self.ps = advance(t, ps, cmd, h)
             c3 = pc()
             tm["integrate"] += c3 - c2
             tm["step_wall"] += wc() - w0
             tm["cpu_other"] += (c3 - c0) - (c1 - c0) - dec_t - (c3 - c2)
         self.k = self.n
         self.t_usec = time_usec_of(self.n, h)
-        ep.send(self.heartbeat(mavlink.MAV_STATE_POWEROFF), self.target)
+        ep.send(self.heartbeat(mavlink.MAV_STATE_POWEROFF), target)
 
     # --- real time ---------------------------------------------------------------------
     def run_realtime(self) -> None:

@@ -1,12 +1,14 @@
 """Benchmark of the SIL link: lockstep real-time factor, time per hop, the UDP floor, and a
 real-time run's overruns and jitter.
 
-    python tools/bench_sil.py [--rate 100] [--duration 60] [--realtime 60] [--out DIR]
+    python tools/bench_sil.py [--rate 100] [--duration 60] [--runs 3] [--realtime 60] [--out DIR]
 
 1. a lockstep ``auv-sil`` run (Case I, saturated) at ``--rate`` Hz: real-time factor of the
    plant's loop (and of the whole run with process start-up), CPU time per step of each hop
    (``time.thread_time``: excludes the time a process is preempted by its peer), the wall
-   time per step, and what is left for the kernel's UDP transport and the context switches;
+   time per step, and what is left for the kernel's UDP transport and the context switches
+   (``--runs`` runs: the run of median real-time factor is detailed, min/median/max printed;
+   plus the CPU time of the hot-path codec against pymavlink's pack/decode);
 2. the floor: a raw UDP round trip between two Python processes on 127.0.0.1 (one lockstep
    step needs exactly one round trip: sample -> command), and the in-process step (core +
    plant + float32 encoding, ``closed_loop.run``);
@@ -77,6 +79,30 @@ def in_process(rate: float, duration: float) -> float:
     return (time.perf_counter() - t) / res.summary["steps"] * 1e6
 
 
+def codec_us(n: int = 20000) -> dict:
+    """CPU time of the hot-path codec per call [us]: the fast codec and pymavlink's."""
+    from autopilot.runtime import wire
+
+    mav = wire.mavlink.MAVLink(None, 1, 1)
+    dec = wire.DatagramDecoder(wire.mavlink.MAVLink(None, 2, 1))
+    slow = wire.DatagramDecoder(wire.mavlink.MAVLink(None, 2, 1), fast=False)
+    args = (1_000_000, -4.0, 15.0, 0.01, 1.5, 0.01, 0.001)
+    dgram = wire.encode_fin_status(0, 1, 1, 10, 0.01) + wire.encode_odometry(1, 1, 1, *args)
+
+    def t(f):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            f()
+        return (time.perf_counter() - t0) / n * 1e6
+
+    return {"pack_sample_fast": t(lambda: wire.encode_fin_status(0, 1, 1, 10, 0.01)
+                                  + wire.encode_odometry(1, 1, 1, *args)),
+            "pack_sample_pymavlink": t(lambda: wire.fin_status_message(10, 0.01).pack(mav)
+                                       + wire.odometry_message(*args).pack(mav)),
+            "decode_sample_fast": t(lambda: dec.decode(dgram)),
+            "decode_sample_pymavlink": t(lambda: slow.decode(dgram))}
+
+
 def sil(out: Path, *extra) -> tuple[dict, float]:
     t = time.perf_counter()
     r = subprocess.run([PY, "-m", "sim_plant.sil", *CASE_I, "--no-plots", "--quiet",
@@ -92,14 +118,21 @@ def main(argv=None) -> int:
     p.add_argument("--rate", type=float, default=100.0)
     p.add_argument("--duration", type=float, default=60.0)
     p.add_argument("--realtime", type=float, default=60.0, help="s of real-time run (0: skip)")
+    p.add_argument("--runs", type=int, default=3,
+                   help="lockstep runs; the run of median real-time factor is detailed")
     p.add_argument("--out", default=None)
     a = p.parse_args(argv)
     base = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="bench_sil_"))
     base.mkdir(parents=True, exist_ok=True)
 
-    s, wall = sil(base / "lockstep", f"--duration={a.duration}",
-                  f"--param=CTRL_RATE_HZ={a.rate:g}")
-    pl = json.loads((base / "lockstep" / "plant" / "plant_summary.json").read_text())
+    runs = []
+    for i in range(max(1, a.runs)):
+        d = base / ("lockstep" if i == 0 else f"lockstep{i}")
+        s_i, wall_i = sil(d, f"--duration={a.duration}", f"--param=CTRL_RATE_HZ={a.rate:g}")
+        pl_i = json.loads((d / "plant" / "plant_summary.json").read_text())
+        runs.append((pl_i["rtf"], s_i, wall_i, pl_i))
+    ranked = sorted(runs, key=lambda r: r[0])
+    _, s, wall, pl = ranked[len(ranked) // 2]
     floor = udp_floor()
     inproc = in_process(a.rate, min(a.duration, 20.0))
     steps = s["steps"]
@@ -125,6 +158,15 @@ def main(argv=None) -> int:
     print(f"  floor: raw UDP round trip between two processes: median {floor['median_us']:.1f} us, "
           f"mean {floor['mean_us']:.1f} us, p99 {floor['p99_us']:.1f} us (1 round trip per step)")
     print(f"  in-process step (core + plant + float32 encoding): {inproc:.1f} us")
+    print(f"  runs: {len(runs)}, real-time factor of the plant loop min/median/max: "
+          f"x{ranked[0][0]:.1f}/x{pl['rtf']:.1f}/x{ranked[-1][0]:.1f}; wall per step "
+          f"min/median/max: {min(r[1]['timing_us_per_step']['plant']['step_wall'] for r in runs):.1f}"
+          f"/{step_wall:.1f}/"
+          f"{max(r[1]['timing_us_per_step']['plant']['step_wall'] for r in runs):.1f} us")
+    cod = codec_us()
+    print(f"  codec per sample datagram (ACTUATOR_OUTPUT_STATUS + ODOMETRY) [us]: pack "
+          f"{cod['pack_sample_fast']:.1f} (pymavlink {cod['pack_sample_pymavlink']:.1f}), decode "
+          f"{cod['decode_sample_fast']:.1f} (pymavlink {cod['decode_sample_pymavlink']:.1f})")
     print(f"  step / (round trip + in-process step) = "
           f"{step_wall / (floor['mean_us'] + inproc):.2f}; transport share / round trip = "
           f"{transport / floor['mean_us']:.2f}")
@@ -132,7 +174,9 @@ def main(argv=None) -> int:
                            "rtf_with_startup": steps / a.rate / wall, "step_wall_us": step_wall,
                            "plant_cpu_us": tp, "autopilot_cpu_us": ta,
                            "transport_us": transport},
-              "udp_floor": floor, "in_process_step_us": inproc}
+              "udp_floor": floor, "in_process_step_us": inproc, "codec_us": cod,
+              "runs": [{"rtf_loop": r[0], "step_wall_us": r[1]["timing_us_per_step"]["plant"]
+                        ["step_wall"]} for r in runs]}
     if a.realtime > 0:
         r, _ = sil(base / "realtime", f"--duration={a.realtime}", "--clock=realtime")
         rt = r["realtime"]

@@ -108,6 +108,7 @@ class GroundLink:
         for k in ("ATTITUDE", "LOCAL_POSITION_NED", "FIN", "GUID"):
             self.rates[k] = fast_hz
         self.due: dict[str, int] = {}
+        self._next_due = -(1 << 62)  # earliest due time in self.due (telemetry's fast exit)
         self.sent_counts: dict[str, int] = {}
         self.received = 0
         self._text_last: dict[str, float] = {}
@@ -233,6 +234,9 @@ class GroundLink:
     def telemetry(self, now_us: int, schedule: dict[str, int] | None = None,
                   keys=None) -> None:
         """Send what is due at ``now_us`` on the caller's clock (``schedule``: due times)."""
+        own = schedule is None and keys is None
+        if own and (now_us < self._next_due or not (self.targets or self.peers)):
+            return  # nothing due yet / nobody to send to: what the full pass would conclude
         dests = self.destinations()
         if not dests:
             return
@@ -251,6 +255,8 @@ class GroundLink:
                 out.append(self.sys_status())
             else:
                 out.extend(self.fast(key, ms))
+        if own:  # every key has a due time now: the earliest one gates the next call
+            self._next_due = min(due.values())
         if out:
             self.send(out, dests)
 

@@ -56,7 +56,6 @@ from .wire import (
     Sample,
     Tlog,
     UdpEndpoint,
-    actuator_message,
     mavlink,
     sample_from_odometry,
 )
@@ -68,6 +67,9 @@ STATUS_DISARMED = 10
 STATUS_FAILSAFE = 11
 EXIT_STALL = 3
 _NAN = float("nan")
+#: lockstep: longest block on the plant port [s]; GCS port / sensor checks at least this often
+LOCKSTEP_WAIT_S = 0.005
+LOCKSTEP_POLL_S = 0.001
 
 
 class Stalled(RuntimeError):
@@ -289,8 +291,8 @@ class Autopilot:
 
     def _answer(self, tu: int, cmd: float) -> None:
         if self.plant_addr is not None:
-            self.plant_ep.send(actuator_message(tu, cmd, self.armed, self.lockstep),
-                               self.plant_addr)
+            ep = self.plant_ep  # HIL_ACTUATOR_CONTROLS by the fast codec (== actuator_message)
+            ep.sendto(ep.pack_actuator(tu, cmd, self.armed, self.lockstep), self.plant_addr)
 
     # --- one control step ------------------------------------------------------------------
     def step(self, smp: Sample) -> None:
@@ -338,7 +340,7 @@ class Autopilot:
         d = self.last_diag
         if d is None:
             g_vals = (_NAN,) * 4
-            rest = (_NAN,) * 14
+            rest = (_NAN,) * 15  # u .. w2_norm (was 14: rows one short, summary crashed)
         else:
             g = d.g
             g_vals = (g.x_e, g.z_e, g.v_e, g.q_e)
@@ -391,13 +393,17 @@ class Autopilot:
                 self.timing["decode"] += own
                 self.busy += own
             else:
-                for msgs, addr in self.gcs_ep.recv():
-                    if msgs:
-                        self.gcs.handle(msgs, addr)
-                    elif self.gcs_ep.decoder.last_error:
-                        self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING,
-                                            f"GCS link: {self.gcs_ep.decoder.last_error}"[:100],
-                                            key="gcs", min_interval=1.0)
+                self._service_gcs()
+
+    def _service_gcs(self) -> None:
+        """Handle what waits on the GCS port (non-blocking)."""
+        for msgs, addr in self.gcs_ep.recv():
+            if msgs:
+                self.gcs.handle(msgs, addr)
+            elif self.gcs_ep.decoder.last_error:
+                self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING,
+                                    f"GCS link: {self.gcs_ep.decoder.last_error}"[:100],
+                                    key="gcs", min_interval=1.0)
 
     def _steps_done(self) -> bool:
         if self.rc.duration_s > 0:
@@ -407,15 +413,38 @@ class Autopilot:
 
     # --- loops -----------------------------------------------------------------------------
     def run_lockstep(self) -> None:
-        self.last_valid_wall = time.monotonic()
+        """Block on the plant port (one recvfrom per sample, SO_RCVTIMEO, no select); the GCS
+        port and the sensor/stall checks are serviced every ``LOCKSTEP_POLL_S`` of wall time and
+        whenever the plant is silent for the receive timeout."""
+        mono = time.monotonic
+        pc = time.thread_time
+        self.last_valid_wall = mono()
         tick = min(0.1, self.rc.sensor_timeout / 4)
+        ep = self.plant_ep
+        ep.set_recv_timeout(min(tick, LOCKSTEP_WAIT_S))
+        recv_wait = ep.recv_wait
+        handle = self.handle_plant
+        timing = self.timing
+        n_steps = int(round(self.rc.duration_s / self.h)) if self.rc.duration_s > 0 else None
+        next_poll = 0.0
         while not self.done:
-            self._service(tick)
-            if self._steps_done():
+            c0 = pc()
+            b0 = self.busy
+            got = recv_wait()
+            if got is not None:
+                handle(got[0], got[1])
+                own = (pc() - c0) - (self.busy - b0)  # receive + decode + checks, not the step
+                timing["decode"] += own
+                self.busy += own
+            if n_steps is not None and self.timed_steps >= n_steps:
                 self.done = True
                 self.done_reason = "scenario duration reached"
                 break
-            self.check_sensors()
+            now = mono()
+            if got is None or now >= next_poll:
+                next_poll = now + LOCKSTEP_POLL_S
+                self._service_gcs()
+                self.check_sensors()
         self._linger()
 
     def _linger(self, seconds: float = 1.0) -> None:

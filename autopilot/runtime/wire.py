@@ -41,6 +41,7 @@ from __future__ import annotations
 import binascii
 import math
 import os
+import select
 import socket
 import struct
 from dataclasses import dataclass, field
@@ -57,6 +58,8 @@ __all__ = [
     "f32", "float32_measurement", "float32_command", "theta_to_quat", "quat_to_theta",
     "odometry_message", "fin_status_message", "sample_from_odometry", "actuator_message",
     "command_from_actuator", "parse_hostport", "time_usec_of",
+    "FastCodec", "FAST_CODECS", "x25crc16", "encode_message", "encode_odometry",
+    "encode_fin_status", "encode_actuator",
 ]
 
 AUTOPILOT_SYSID = 1
@@ -96,10 +99,28 @@ class _X25Crc:
 if getattr(mavlink, "mcrf4xx", None) is None:  # pymavlink fell back to its slow CRC
     mavlink.x25crc = _X25Crc
 
+
+def _x25crc16_binascii(buf: bytes) -> int:
+    """MAVLink's X.25 CRC (CRC-16/MCRF4XX, initial 0xFFFF) of ``buf`` in one call: the
+    bit-reversed CRC-CCITT of the bit-reversed bytes (see :class:`_X25Crc`), ~1 us/240 B."""
+    c = binascii.crc_hqx(buf.translate(_REV8), 0xFFFF)
+    return (_REV8[c & 0xFF] << 8) | _REV8[c >> 8]
+
+
+_mcrf4xx = getattr(mavlink, "mcrf4xx", None)  # fastcrc's, when pymavlink found it (~0.1 us)
+if _mcrf4xx is not None:
+    def x25crc16(buf: bytes) -> int:
+        """MAVLink's X.25 CRC of ``buf`` (fastcrc's CRC-16/MCRF4XX, initial 0xFFFF)."""
+        return _mcrf4xx(buf, 0xFFFF)
+else:
+    x25crc16 = _x25crc16_binascii
+
 _F32 = struct.Struct("<f")
 _NAN = float("nan")
 #: Largest finite float32; values beyond are sent as +-inf (and then refused by the receiver).
 F32_MAX = 3.4028234663852886e38
+#: per-call non-blocking flag (0 where the platform has none: then sockets are non-blocking)
+_DONTWAIT = getattr(socket, "MSG_DONTWAIT", 0)
 
 
 def f32(x: float) -> float:
@@ -166,6 +187,169 @@ def actuator_message(time_usec: int, delta_c: float, armed: bool, lockstep: bool
     )
 
 
+# --- the hot-path codec ------------------------------------------------------------------
+#
+# The three messages of every lockstep step (ODOMETRY, ACTUATOR_OUTPUT_STATUS,
+# HIL_ACTUATOR_CONTROLS) are framed and parsed here instead of by pymavlink's generic code:
+# precompiled struct.Struct payloads, the message's CRC_EXTRA taken from pymavlink's dialect class
+# at import time, MAVLink 2 framing with sequence numbers and payload zero-truncation, and the
+# X.25 CRC in one C call (:func:`x25crc16`). The bytes are those of ``msg.pack(mav)`` and the
+# decoded messages are instances of pymavlink's classes with the attributes its ``decode`` sets
+# (tests/test_wire_fast.py checks both). Everything else (HEARTBEAT, the GCS link, signed
+# frames) stays on pymavlink.
+
+_V2_HEADER = struct.Struct("<BBBBBBBHB")
+_Header = mavlink.MAVLink_header
+_new = object.__new__
+_CRC16 = struct.Struct("<H")
+
+
+class FastCodec:
+    """MAVLink 2 encoder/decoder of one message type of the common dialect (unsigned frames)."""
+
+    __slots__ = ("cls", "msgid", "name", "crc_extra", "payload", "size", "_extra", "_id_lo",
+                 "_id_hi", "_build", "_pack_order", "_fieldnames")
+
+    def __init__(self, cls) -> None:
+        fmt = cls.unpacker.format
+        if "s" in fmt or "c" in fmt or cls.instance_field is not None:
+            raise ValueError(f"{cls.msgname}: char fields / instances are not supported")
+        self.cls = cls
+        self.msgid = cls.id
+        self.name = cls.msgname
+        self.crc_extra = cls.crc_extra
+        self.payload = struct.Struct(fmt)
+        self.size = self.payload.size
+        self._extra = bytes((cls.crc_extra,))
+        self._id_lo, self._id_hi = cls.id & 0xFFFF, cls.id >> 16
+        self._fieldnames = cls.fieldnames
+        lens = cls.lengths
+        items = []
+        for i, name in enumerate(cls.fieldnames):  # as pymavlink's decode maps the tuple
+            order = cls.orders[i]
+            n, tip = lens[order], sum(lens[:order])
+            items.append(f"{name!r}: " + (f"t[{tip}]" if n == 1 else f"list(t[{tip}:{tip + n}])"))
+        # the attributes pymavlink's decode leaves on a message, in one generated dict display
+        items += ["'_header': hdr", "'_payload': buf[6:-2]", "'_msgbuf': buf", "'_crc': crc",
+                  "'_fieldnames': fieldnames", f"'_type': {cls.msgname!r}", "'_signed': False",
+                  "'_link_id': None", "'_instances': None", "'_instance_field': None",
+                  f"'_instance_offset': {cls.instance_offset!r}"]
+        self._build = eval(  # noqa: S307 - generated from the dialect's metadata only
+            "lambda t, hdr, buf, crc, fieldnames=fieldnames: {" + ", ".join(items) + "}",
+            {"fieldnames": cls.fieldnames})
+        self._pack_order = [(name, cls.array_lengths[j])
+                            for j, name in enumerate(cls.ordered_fieldnames)]
+
+    def frame(self, payload: bytes, seq: int, sysid: int, compid: int) -> bytes:
+        """The MAVLink 2 frame of a full-size ``payload`` (trailing zero bytes removed, at
+        least one byte kept, as pymavlink does)."""
+        p = payload.rstrip(b"\0") or payload[:1]
+        body = _V2_HEADER.pack(0xFD, len(p), 0, 0, seq, sysid, compid, self._id_lo,
+                               self._id_hi) + p
+        return body + _CRC16.pack(x25crc16(body[1:] + self._extra))
+
+    def pack_fields(self, msg) -> bytes:
+        """The full-size payload of a pymavlink message object of this type."""
+        args = []
+        for name, n in self._pack_order:
+            v = getattr(msg, name)
+            if n:
+                args.extend(v[k] for k in range(n))
+            else:
+                args.append(v)
+        return self.payload.pack(*args)
+
+    def decode(self, buf):
+        """Decode one unsigned frame (exactly its bytes); return (message, "") or (None, why)
+        with pymavlink's error text for a bad CRC."""
+        crc = buf[-2] | (buf[-1] << 8)
+        crc2 = x25crc16(buf[1:-2] + self._extra)
+        if crc != crc2:
+            return None, (f"invalid MAVLink CRC in msgID {self.msgid} 0x{crc:04x} should be "
+                          f"0x{crc2:04x}")  # pymavlink's text
+        mlen = buf[1]
+        size = self.size
+        pl = buf[10:-2]
+        if mlen < size:  # MAVLink 2 zero-truncation: restore the trailing zero bytes
+            pl = bytes(pl) + bytes(size - mlen)
+        elif mlen > size:
+            pl = pl[:size]
+        buf = bytearray(buf)
+        m = _new(self.cls)
+        m.__dict__ = self._build(self.payload.unpack(pl), _Header(
+            self.msgid, buf[2], buf[3], mlen, buf[4], buf[5], buf[6]), buf, crc)
+        return m, ""
+
+
+ODOMETRY_CODEC = FastCodec(mavlink.MAVLink_odometry_message)
+FIN_STATUS_CODEC = FastCodec(mavlink.MAVLink_actuator_output_status_message)
+ACTUATOR_CODEC = FastCodec(mavlink.MAVLink_hil_actuator_controls_message)
+#: message id -> codec of the hot-path messages (decoded without pymavlink)
+FAST_CODECS = {c.msgid: c for c in (ODOMETRY_CODEC, FIN_STATUS_CODEC, ACTUATOR_CODEC)}
+
+# The hand-written packers below list the fields in pymavlink's wire order: check it.
+assert [n for n, _ in ODOMETRY_CODEC._pack_order] == [
+    "time_usec", "x", "y", "z", "q", "vx", "vy", "vz", "rollspeed", "pitchspeed", "yawspeed",
+    "pose_covariance", "velocity_covariance", "frame_id", "child_frame_id", "reset_counter",
+    "estimator_type", "quality"]
+assert ODOMETRY_CODEC._pack_order[4][1] == 4 and ODOMETRY_CODEC._pack_order[11][1] == 21
+assert FIN_STATUS_CODEC._pack_order == [("time_usec", 0), ("active", 0), ("actuator", 32)]
+assert ACTUATOR_CODEC._pack_order == [("time_usec", 0), ("flags", 0), ("controls", 16),
+                                      ("mode", 0)]
+
+_ODO_PACK = ODOMETRY_CODEC.payload.pack
+_ODO_TAIL = ((_NAN,) + (0.0,) * 20) * 2 + (
+    mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD, 0, mavlink.MAV_ESTIMATOR_TYPE_NAIVE,
+    100)
+_FIN_PACK = FIN_STATUS_CODEC.payload.pack
+_ZEROS31 = (0.0,) * 31
+_ACT_PACK = ACTUATOR_CODEC.payload.pack
+_ZEROS15 = (0.0,) * 15
+_MODE_DISARMED = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+_MODE_ARMED = _MODE_DISARMED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+_FLAG_LOCKSTEP = mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
+_cos, _sin = math.cos, math.sin
+
+
+def odometry_payload(time_usec: int, x: float, z: float, theta: float, u: float, w: float,
+                     q: float) -> bytes:
+    """The payload of :func:`odometry_message` (full size)."""
+    ht = 0.5 * theta
+    return _ODO_PACK(time_usec, x, 0.0, z, _cos(ht), 0.0, _sin(ht), 0.0, u, 0.0, w, 0.0, q, 0.0,
+                     *_ODO_TAIL)
+
+
+def fin_status_payload(time_usec: int, delta: float) -> bytes:
+    """The payload of :func:`fin_status_message` (full size)."""
+    return _FIN_PACK(time_usec, 1, delta, *_ZEROS31)
+
+
+def actuator_payload(time_usec: int, delta_c: float, armed: bool, lockstep: bool) -> bytes:
+    """The payload of :func:`actuator_message` (full size)."""
+    return _ACT_PACK(time_usec, _FLAG_LOCKSTEP if lockstep else 0, delta_c, *_ZEROS15,
+                     _MODE_ARMED if armed else _MODE_DISARMED)
+
+
+def encode_odometry(seq: int, sysid: int, compid: int, *args) -> bytes:
+    """``odometry_message(*args).pack(mav)`` for a MAVLink with this seq/sysid/compid."""
+    return ODOMETRY_CODEC.frame(odometry_payload(*args), seq, sysid, compid)
+
+
+def encode_fin_status(seq: int, sysid: int, compid: int, *args) -> bytes:
+    return FIN_STATUS_CODEC.frame(fin_status_payload(*args), seq, sysid, compid)
+
+
+def encode_actuator(seq: int, sysid: int, compid: int, *args) -> bytes:
+    return ACTUATOR_CODEC.frame(actuator_payload(*args), seq, sysid, compid)
+
+
+def encode_message(msg, seq: int, sysid: int, compid: int) -> bytes:
+    """Any message of a hot-path type (every field as set on ``msg``), framed by the fast
+    codec: equals ``msg.pack(mav)`` (unsigned MAVLink 2)."""
+    c = FAST_CODECS[msg.id]
+    return c.frame(c.pack_fields(msg), seq, sysid, compid)
+
+
 class Sample(NamedTuple):
     """A decoded, validated navigation sample."""
 
@@ -184,22 +368,34 @@ _LIMITS = {"pos": 1e7, "vel": 100.0, "rate": 100.0}
 
 def sample_from_odometry(msg) -> tuple[Sample | None, str]:
     """Validate an ODOMETRY message; return (sample, "") or (None, reason)."""
-    if msg.frame_id != mavlink.MAV_FRAME_LOCAL_NED or msg.child_frame_id != mavlink.MAV_FRAME_BODY_FRD:
+    if msg.frame_id != _LOCAL_NED or msg.child_frame_id != _BODY_FRD:
         return None, f"frames {msg.frame_id}/{msg.child_frame_id} not LOCAL_NED/BODY_FRD"
-    vals = (msg.x, msg.y, msg.z, *msg.q, msg.vx, msg.vy, msg.vz,
-            msg.rollspeed, msg.pitchspeed, msg.yawspeed)
-    for v in vals:
-        if not math.isfinite(v):
-            return None, "non-finite field"
-    if abs(msg.x) > _LIMITS["pos"] or abs(msg.z) > _LIMITS["pos"]:
+    x, z, vx, vz, qr = msg.x, msg.z, msg.vx, msg.vz, msg.pitchspeed
+    qw, qx, qy, qz = msg.q
+    # One sum is finite iff every term is (a float32 field cannot overflow it; if a sum of
+    # huge float64 values does, the terms are checked one by one).
+    if not _isfinite(x + msg.y + z + qw + qx + qy + qz + vx + msg.vy + vz + msg.rollspeed + qr
+                     + msg.yawspeed):
+        for v in (x, msg.y, z, qw, qx, qy, qz, vx, msg.vy, vz, msg.rollspeed, qr, msg.yawspeed):
+            if not _isfinite(v):
+                return None, "non-finite field"
+    if abs(x) > _POS_LIMIT or abs(z) > _POS_LIMIT:
         return None, "position out of range"
-    if max(abs(msg.vx), abs(msg.vz)) > _LIMITS["vel"] or abs(msg.pitchspeed) > _LIMITS["rate"]:
+    if max(abs(vx), abs(vz)) > _VEL_LIMIT or abs(qr) > _RATE_LIMIT:
         return None, "velocity or rate out of range"
-    n2 = sum(c * c for c in msg.q)
+    n2 = qw * qw + qx * qx + qy * qy + qz * qz
     if abs(n2 - 1.0) > 1e-3:
         return None, f"quaternion norm^2 {n2:.4g} is not 1"
-    th = quat_to_theta(msg.q)
-    return Sample(int(msg.time_usec), msg.x, msg.z, th, msg.vx, msg.vz, msg.pitchspeed), ""
+    # quat_to_theta(msg.q), inlined
+    s = 2.0 * (qw * qy - qx * qz) / n2
+    th = math.asin(1.0 if s > 1.0 else (-1.0 if s < -1.0 else s))
+    return Sample(int(msg.time_usec), x, z, th, vx, vz, qr), ""
+
+
+_LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED
+_BODY_FRD = mavlink.MAV_FRAME_BODY_FRD
+_POS_LIMIT, _VEL_LIMIT, _RATE_LIMIT = _LIMITS["pos"], _LIMITS["vel"], _LIMITS["rate"]
+_isfinite = math.isfinite
 
 
 def command_from_actuator(msg) -> tuple[float | None, str]:
@@ -235,8 +431,11 @@ class DatagramDecoder:
     a bad CRC or signature drops the rest of the datagram; an unknown message id is skipped.
     """
 
-    def __init__(self, mav: mavlink.MAVLink) -> None:
+    def __init__(self, mav: mavlink.MAVLink, fast: bool = True) -> None:
         self.mav = mav
+        #: hot-path message ids decoded by :class:`FastCodec` (unsigned frames, while the
+        #: MAVLink object has no signing key); everything else goes to pymavlink
+        self.fast = FAST_CODECS if fast else {}
         self.counts: dict[str, int] = {k: 0 for k in BadInput.ALL}
         self.packets = 0  # good frames
         self.datagrams = 0
@@ -255,6 +454,7 @@ class DatagramDecoder:
         out = []
         n = len(data)
         i = 0
+        fast = self.fast
         while i < n:
             b = data[i]
             if b == 0xFD:
@@ -277,6 +477,17 @@ class DatagramDecoder:
             if n - i < length:
                 self.bad(BadInput.TRUNCATED, f"{n - i} of {length} bytes")
                 break
+            if b == 0xFD and not data[i + 2] & 1:
+                codec = fast.get(data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16))
+                if codec is not None and self.mav.signing.secret_key is None:
+                    msg, why = codec.decode(data[i:i + length])
+                    if msg is None:
+                        self.bad(BadInput.BAD_CRC, why[:60])
+                        break
+                    i += length
+                    self.packets += 1
+                    out.append(msg)
+                    continue
             buf = bytearray(data[i:i + length])
             try:
                 msg = self.mav.decode(buf)
@@ -351,7 +562,12 @@ class UdpEndpoint:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.sock.bind((self.host, self.port))
-        self.sock.setblocking(False)
+        # Blocking in the kernel with a receive timeout (SO_RCVTIMEO, :meth:`recv_wait`: one
+        # system call per datagram in lockstep, no select), every other call non-blocking by
+        # MSG_DONTWAIT. Without MSG_DONTWAIT (not Linux/BSD): a plain non-blocking socket.
+        self._nb = _DONTWAIT
+        self.sock.setblocking(bool(_DONTWAIT))
+        self._rcvtimeo = None
         self.port = self.sock.getsockname()[1]
         self.mav = mavlink.MAVLink(None, self.sysid, self.compid)
         self.mav.robust_parsing = True
@@ -366,14 +582,69 @@ class UdpEndpoint:
         self.tlog.write(self.now_usec(), buf)
         return buf
 
+    def pack_fast(self, codec: FastCodec, payload: bytes) -> bytes:
+        """Frame a full-size payload with the fast codec: the bytes :meth:`pack` gives for
+        the same message (same sequence number, tlog entry)."""
+        mav = self.mav
+        seq = mav.seq
+        buf = codec.frame(payload, seq, mav.srcSystem, mav.srcComponent)
+        mav.seq = (seq + 1) % 256
+        self.tlog.write(self.now_usec(), buf)
+        return buf
+
+    def pack_odometry(self, time_usec: int, x, z, theta, u, w, q) -> bytes:
+        if self.mav.signing.sign_outgoing:
+            return self.pack(odometry_message(time_usec, x, z, theta, u, w, q))
+        return self.pack_fast(ODOMETRY_CODEC, odometry_payload(time_usec, x, z, theta, u, w, q))
+
+    def pack_fin_status(self, time_usec: int, delta: float) -> bytes:
+        if self.mav.signing.sign_outgoing:
+            return self.pack(fin_status_message(time_usec, delta))
+        return self.pack_fast(FIN_STATUS_CODEC, fin_status_payload(time_usec, delta))
+
+    def pack_actuator(self, time_usec: int, delta_c: float, armed: bool, lockstep: bool) -> bytes:
+        if self.mav.signing.sign_outgoing:
+            return self.pack(actuator_message(time_usec, delta_c, armed, lockstep))
+        return self.pack_fast(ACTUATOR_CODEC, actuator_payload(time_usec, delta_c, armed, lockstep))
+
     def sendto(self, data: bytes, addr) -> bool:
         try:
-            self.sock.sendto(data, addr)
+            self.sock.sendto(data, self._nb, addr)
             self.sent += 1
             return True
         except OSError:  # peer gone (ECONNREFUSED on loopback), buffer full: counted, not fatal
             self.send_errors += 1
             return False
+
+    def set_recv_timeout(self, seconds: float) -> None:
+        """Timeout of :meth:`recv_wait` (SO_RCVTIMEO; set only when it changes)."""
+        if seconds != self._rcvtimeo:
+            self._rcvtimeo = seconds
+            if self._nb:
+                us = max(1, int(seconds * 1e6))
+                self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO,
+                                     struct.pack("@ll", us // 1_000_000, us % 1_000_000))
+
+    def recv_wait(self):
+        """Wait (up to the :meth:`set_recv_timeout` timeout) for one datagram; return
+        (messages, addr) as :meth:`recv` yields them, or None."""
+        try:
+            if self._nb:
+                data, addr = self.sock.recvfrom(65535)
+            else:
+                r, _, _ = select.select([self.sock], [], [], self._rcvtimeo or 0.0)
+                if not r:
+                    return None
+                data, addr = self.sock.recvfrom(65535)
+        except OSError:  # timeout (EAGAIN), ICMP port unreachable of an earlier send
+            return None
+        msgs = self.decoder.decode(data)
+        if msgs:
+            t = self.now_usec()
+            w = self.tlog.write
+            for m in msgs:
+                w(t, m._msgbuf)
+        return msgs, addr
 
     def send(self, msgs, addr) -> bool:
         """Pack ``msgs`` (one message or a list) into one datagram and send it to ``addr``."""
@@ -385,7 +656,7 @@ class UdpEndpoint:
         """Yield (messages, addr) for the datagrams waiting (at most max_datagrams)."""
         for _ in range(max_datagrams):
             try:
-                data, addr = self.sock.recvfrom(65535)
+                data, addr = self.sock.recvfrom(65535, self._nb)
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:  # ICMP port unreachable reported on a later recv: ignore
