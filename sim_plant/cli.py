@@ -64,6 +64,9 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sensor-seed", type=int, default=0, help="seed of the sensor noise")
     p.add_argument("--fin-rate-limit", type=float, default=math.inf,
                    help="servo slew limit [deg/s] (default: none)")
+    p.add_argument("--servo", action="store_true",
+                   help="the fin is the CAN servo: its model and the protocol's 0.01 deg grid "
+                   "(in process for auv-sim; auv-servo on CAN for auv-sil)")
     p.add_argument(
         "--no-fin-limit", action="store_true",
         help="apply commands beyond the mechanical fin limit (ideal fin, as the paper's benchmarks)",
@@ -100,6 +103,12 @@ def scenario_from_args(a: argparse.Namespace) -> Scenario:
         sensors=sensors,
         fin_rate_limit=math.radians(a.fin_rate_limit),
     )
+    if getattr(a, "servo", False):
+        from .servo_node import ServoConfig
+
+        veh = vehicle or load_vehicle()
+        sc.servo = ServoConfig(lambda_s=veh.lambda_s, limit_deg=math.degrees(veh.fin_max_rad),
+                               rate_limit_dps=a.fin_rate_limit)
     # Validate the initial state and parameters now, for a clean one-line error.
     from autopilot.params import Params
 
