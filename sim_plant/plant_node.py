@@ -40,6 +40,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path as FsPath
 
+from autopilot.core import Measurement
 from autopilot.params import ParamError, Params
 from autopilot.vehicle import VehicleError, load_vehicle
 
@@ -123,6 +124,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resend", type=float, default=0.25,
                    help="lockstep: re-send an unanswered sample after this many seconds")
     p.add_argument("--out", default=None, help="output folder (plant.csv, plant.tlog, summary)")
+    p.add_argument("--can-interface", default=None,
+                   help="with --servo: python-can interface (default: python-can's config, "
+                   "else socketcan)")
+    p.add_argument("--can-channel", default=None,
+                   help="with --servo: python-can channel (default: python-can's config, else vcan0)")
+    p.add_argument("--servo-wait", type=float, default=0.5,
+                   help="with --servo, lockstep: wall s to wait for the servo's status of a step")
     return p
 
 
@@ -133,8 +141,21 @@ class PlantNode:
         self.h = 1.0 / self.params.ctrl_rate_hz
         self.n = int(round(sc.duration_s / self.h))
         vehicle = sc.vehicle or load_vehicle()
-        self.plant = Plant(vehicle, disturbance_scale=sc.disturbance, fin_limit=sc.fin_limit)
+        self.plant = Plant(vehicle, disturbance_scale=sc.disturbance, fin_limit=sc.fin_limit,
+                           fin_rate_limit=sc.fin_rate_limit)
         self.ps = self.plant.initial(*sc.initial)
+        self.sense = sc.sensors.stream() if sc.sensors is not None else None
+        # --servo: the fin angle comes from the CAN servo's FIN_STATUS frames (a real servo can
+        # stand in): in lockstep the plant waits for the status of step k + 1 and moves the fin
+        # linearly to it over [t_k, t_k+1]; in real time it moves it to the newest status.
+        self.servo = None
+        self.servo_missed = 0
+        self.servo_waiting = True
+        if getattr(a, "servo", False):
+            from autopilot.runtime.servo_link import ServoLink, open_bus
+
+            self.servo = ServoLink(open_bus(a.can_interface, a.can_channel),
+                                   lockstep=a.clock == "lockstep")
         self.sc = sc
         self.a = a
         self.target = parse_hostport(a.autopilot)
@@ -165,10 +186,31 @@ class PlantNode:
             mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, state, 3
         )
 
+    def _fin_end(self, k: int, t_next: float) -> float | None:
+        """The servo's angle for the end of step k [rad] (None: no servo; the last angle if
+        its status did not come: the fin stays)."""
+        sv = self.servo
+        if sv is None:
+            return None
+        if self.lockstep:
+            st = sv.wait_step(k + 1, t_next, self.a.servo_wait if self.servo_waiting else 0.0)
+            self.servo_waiting = st is not None  # do not wait step after step for a dead servo
+            if st is None:
+                self.servo_missed += 1
+                return self.ps.delta
+            return math.radians(st.meas_deg)
+        sv.poll(t_next)
+        ang = sv.fin_angle_rad
+        return self.ps.delta if ang is None else ang
+
     def sample_datagram(self, tu: int) -> bytes:
         """ACTUATOR_OUTPUT_STATUS + ODOMETRY (the fast codec: the bytes of
-        ``fin_status_message`` / ``odometry_message`` packed by pymavlink)."""
+        ``fin_status_message`` / ``odometry_message`` packed by pymavlink); the navigation
+        fields through the scenario's sensor model."""
         ps = self.ps
+        if self.sense is not None:
+            m = self.sense(Measurement(self.k * self.h, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q))
+            ps = ps._replace(x=m.x, z=m.z, theta=m.theta, u=m.u, w=m.w, q=m.q)
         ep = self.ep
         return (ep.pack_fin_status(tu, ps.delta)
                 + ep.pack_odometry(tu, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q))
@@ -277,7 +319,7 @@ class PlantNode:
             cmd = self.cmd
             rows_append((t, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q, ps.delta, clamp(cmd),
                          float(self.cmd_usec)))
-            self.ps = advance(t, ps, cmd, h)
+            self.ps = advance(t, ps, cmd, h, self._fin_end(k, t + h))
             c3 = pc()
             tm["integrate"] += c3 - c2
             tm["step_wall"] += wc() - w0
@@ -322,7 +364,7 @@ class PlantNode:
             self.rows.append((t, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q, ps.delta,
                               self.plant.clamp_command(self.cmd), float(self.cmd_usec)))
             ep.sendto(self.sample_datagram(tu), self.target)
-            self.ps = self.plant.advance(t, ps, self.cmd, h)
+            self.ps = self.plant.advance(t, ps, self.cmd, h, self._fin_end(k, t + h))
         self.t_usec = time_usec_of(self.n, h)
         ep.send(self.heartbeat(mavlink.MAV_STATE_POWEROFF), self.target)
 
@@ -353,6 +395,8 @@ class PlantNode:
             },
             "exit_reason": self.reason,
         }
+        if self.servo is not None:
+            out["servo"] = dict(self.servo.stats(), missed_status=self.servo_missed)
         if self.lockstep and steps:
             out["timing_us_per_step"] = {k: v / steps * 1e6 for k, v in self.timing.items()}
             out["timing_us_per_step"]["max_step_wall"] = self.max_wait * 1e6
@@ -418,6 +462,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         signal.signal(signal.SIGINT, signal.SIG_DFL)
         node.write(time.monotonic() - w0)
         node.ep.close()
+        if node.servo is not None:
+            node.servo.close()
     return status
 
 

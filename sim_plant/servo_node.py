@@ -358,16 +358,18 @@ class ServoNode:
         sc = self.sc
         h = self.period
         last_frame_wall = time.monotonic()
+        first = True  # before the first frame the peers may still be starting: wait longer
         while True:
             msg = self.bus.recv(timeout=0.1)
             now_w = time.monotonic()
             if msg is None:
-                if now_w - last_frame_wall > stall_timeout:
+                if now_w - last_frame_wall > (max(60.0, stall_timeout) if first else stall_timeout):
                     print(f"auv-servo: no frame for {stall_timeout:g} s in lockstep: stalled",
                           file=sys.stderr)
                     return 3
                 continue
             last_frame_wall = now_w
+            first = False
             cmd = self._receive(msg, self.model.t)
             if cmd is None:
                 if (self.decoder.last_reason == "repeated_counter"
@@ -388,11 +390,13 @@ class ServoNode:
             self.model.command(t_k, cmd.angle_deg, cmd.enable)
             self.model.advance((cmd.step + 1) * h)
             self.stats["steps"] += 1
-            self._publish_status(self.model.t, cmd.step + 1)
+            # heartbeat first: when a peer has the status of step k + 1 it has this frame too,
+            # so every node sees the same frames at the same step (deterministic logs)
             if self.model.t >= self.t_hb_next - 1e-9:
                 self._publish_heartbeat(self.model.t)
                 self.t_hb_next = (math.floor(self.model.t / HEARTBEAT_PERIOD_S + 1e-9) + 1) \
                     * HEARTBEAT_PERIOD_S
+            self._publish_status(self.model.t, cmd.step + 1)
             if duration is not None and self.model.t >= duration - 1e-9:
                 return 0
 

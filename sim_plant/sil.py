@@ -33,7 +33,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from autopilot.params import ParamError, Params
-from autopilot.vehicle import VehicleError
+from autopilot.vehicle import VehicleError, load_vehicle
 
 from .cli import UsageError, add_scenario_args, scenario_from_args
 from .closed_loop import LOG_COLUMNS, RunResult, summarise, write_outputs
@@ -79,6 +79,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wall-timeout", type=float, default=None,
                    help="abort after this many wall seconds (default: from duration and speed)")
     p.add_argument("--quiet", action="store_true", help="print only the one-line summary")
+    p.add_argument("--can-interface", default=None,
+                   help="with --servo: python-can interface for all three nodes")
+    p.add_argument("--can-channel", default=None,
+                   help="with --servo: python-can channel (default vcan0)")
+    p.add_argument("--servo-fault", action="append", default=[], metavar="KIND[=VALUE][@T]",
+                   help="with --servo: inject a servo fault (auv-servo --fault), e.g. stuck@20")
+    p.add_argument("--servo-timeout", type=float, default=0.2,
+                   help="with --servo: the servo's own command timeout [s] (then its safe angle)")
     return p
 
 
@@ -91,7 +99,22 @@ def _scenario_argv(a: argparse.Namespace) -> list[str]:
         out.append(f"--vehicle={os.path.abspath(a.vehicle)}")
     if a.no_fin_limit:
         out.append("--no-fin-limit")
+    if a.sensor_noise or a.sensor_seed:
+        out += [f"--sensor-noise={a.sensor_noise!r}", f"--sensor-seed={a.sensor_seed}"]
+    if math.isfinite(a.fin_rate_limit):
+        out.append(f"--fin-rate-limit={a.fin_rate_limit!r}")
+    if a.servo:
+        out.append("--servo")
     out += [f"--param={p}" for p in a.param]
+    return out
+
+
+def _can_argv(a: argparse.Namespace, prefix: str = "--can-") -> list[str]:
+    out = []
+    if a.can_interface:
+        out.append(f"{prefix}interface={a.can_interface}")
+    if a.can_channel:
+        out.append(f"{prefix}channel={a.can_channel}")
     return out
 
 
@@ -254,11 +277,35 @@ def run_sil(a: argparse.Namespace, sc) -> tuple[int, dict]:
     if a.signing_key:
         ap_argv.append(f"--signing-key={os.path.abspath(a.signing_key)}")
     (out / "autopilot_ready.json").unlink(missing_ok=True)
+    ap_argv += _can_argv(a)
     children: list[Child] = []
     t0 = time.monotonic()
     status, reason = 0, "done"
     ports: dict = {}
     try:
+        if a.servo:  # the fin servo on CAN, first, so it listens before the first command
+            h = 1.0 / Params(dict(sc.params)).ctrl_rate_hz
+            veh = sc.vehicle or load_vehicle()
+            sv_dir = out / "servo"
+            sv_dir.mkdir(exist_ok=True)
+            (sv_dir / "ready.json").unlink(missing_ok=True)
+            sv_argv = [py, "-m", "sim_plant.servo_node", f"--clock={a.clock}",
+                       f"--period={h!r}", f"--lambda={veh.lambda_s!r}",
+                       f"--limit={math.degrees(veh.fin_max_rad)!r}",
+                       f"--rate-limit={a.fin_rate_limit!r}", f"--timeout={a.servo_timeout!r}",
+                       f"--duration={a.duration!r}", f"--stall-timeout={a.timeout!r}",
+                       f"--log={sv_dir / 'can.log'}", f"--summary={sv_dir / 'summary.json'}",
+                       f"--ready-file={sv_dir / 'ready.json'}", *_can_argv(a, "--")]
+            sv_argv += [f"--fault={f}" for f in a.servo_fault]
+            sv = Child("auv-servo", sv_argv, out / "servo.log")
+            children.append(sv)
+            deadline = time.monotonic() + 15.0
+            while not (sv_dir / "ready.json").exists():
+                if sv.poll() is not None:
+                    raise SilError(sv.describe_exit())
+                if time.monotonic() > deadline:
+                    raise SilError("auv-servo did not come up on the bus within 15 s")
+                time.sleep(0.01)
         ap = Child("auv-autopilot", ap_argv, out / "autopilot.log")
         children.append(ap)
         deadline = time.monotonic() + 15.0
@@ -271,7 +318,7 @@ def run_sil(a: argparse.Namespace, sc) -> tuple[int, dict]:
         ports = _load_json(out / "autopilot_ready.json")
         pl_argv = [py, "-m", "sim_plant.plant_node", *scen, f"--clock={a.clock}",
                    f"--autopilot=127.0.0.1:{ports['plant_port']}", f"--speed={a.speed!r}",
-                   f"--timeout={a.timeout!r}", f"--out={pl_dir}"]
+                   f"--timeout={a.timeout!r}", f"--out={pl_dir}", *_can_argv(a)]
         pl = Child("auv-plant", pl_argv, out / "plant.log")
         children.append(pl)
         ports.update({"autopilot_pid": ap.pid, "plant_pid": pl.pid, "sil_pid": os.getpid()})
@@ -291,7 +338,7 @@ def run_sil(a: argparse.Namespace, sc) -> tuple[int, dict]:
                     finished_at[c.name] = now
                     if rc != 0:
                         raise SilError(c.describe_exit())
-            if len(finished_at) == 2:
+            if len(finished_at) == len(children):
                 break
             if finished_at and now - min(finished_at.values()) > a.timeout + 3.0:
                 alive = [c.name for c in children if c.poll() is None]
@@ -351,6 +398,11 @@ def finish(a, sc, info: dict) -> tuple[dict | None, list]:
     if "tick_lateness_us" in pl_sum:
         summ["plant_tick_lateness_us"] = pl_sum["tick_lateness_us"]
     summ["events"] = ap_sum.get("events", [])
+    summ["failsafe"] = ap_sum.get("failsafe", {})
+    if a.servo:
+        summ["servo"] = {"autopilot_link": ap_sum.get("servo", {}),
+                         "plant_link": pl_sum.get("servo", {}),
+                         "node": _load_json(out / "servo" / "summary.json")}
     write_outputs(RunResult(sc, LOG_COLUMNS, rows, summ), out)
     files = []
     if not a.no_plots and len(rows):
@@ -372,8 +424,16 @@ def _print_summary(a, sc, summ: dict, files, info) -> None:
     if a.quiet:
         return
     rt = summ.get("runtime", {})
-    print(f"  autopilot: {rt.get('exit_reason', '?')}; failsafe events "
-          f"{rt.get('failsafe_events', 0)}, armed at end {rt.get('armed_at_end')}")
+    fs = summ.get("failsafe", {})
+    print(f"  autopilot: {rt.get('exit_reason', '?')}; sensor-loss failsafes "
+          f"{rt.get('failsafe_events', 0)}, supervisor events {len(fs.get('events', []))}"
+          f"{' ' + str(fs['events'][:3]) if fs.get('events') else ''}, armed at end "
+          f"{rt.get('armed_at_end')}")
+    if "servo" in summ:
+        sv = summ["servo"]["autopilot_link"]
+        print(f"  CAN servo: {sv.get('sent', 0)} commands sent, {sv.get('rx_ok', 0)} frames "
+              f"accepted, {sum(v for k, v in sv.items() if k.startswith('rx_') and k not in ('rx_ok', 'rx_lost'))}"
+              " refused; logs autopilot/can.log, servo/can.log")
     for port, counts in (("autopilot plant port", bad["autopilot_plant_port"]),
                          ("autopilot GCS port", bad["autopilot_gcs_port"]),
                          ("plant port", bad["plant_port"])):

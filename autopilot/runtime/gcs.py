@@ -123,6 +123,10 @@ class GroundLink:
             s.timestamp = int((time.time() - 1420070400) * 1e5)
             s.allow_unsigned_callback = lambda _mav, _msgid: False
 
+    def targets_known(self) -> bool:
+        """A ground station is configured or has spoken (the GCS-lost failsafe applies)."""
+        return bool(self.targets) or self.ap.gcs_t is not None
+
     # --- sending -----------------------------------------------------------------------
     def destinations(self) -> list:
         now = time.monotonic()
@@ -168,7 +172,7 @@ class GroundLink:
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_AUTO_ENABLED
         if ap.armed:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        if ap.failsafe:
+        if ap.failsafe or ap.sup_active:
             status = mavlink.MAV_STATE_CRITICAL
         elif ap.armed:
             status = mavlink.MAV_STATE_ACTIVE
@@ -289,6 +293,8 @@ class GroundLink:
         mid = m.get_msgId()
         M = mavlink
         if mid == M.MAVLINK_MSG_ID_HEARTBEAT:
+            if m.type == M.MAV_TYPE_GCS:  # a ground station is there (FS_GCS_TMO_S)
+                self.ap.gcs_t = self.ap._now()
             return
         if mid == M.MAVLINK_MSG_ID_PARAM_REQUEST_LIST:
             if self._for_us(m):

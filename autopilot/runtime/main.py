@@ -63,6 +63,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rate of ATTITUDE, LOCAL_POSITION_NED, FIN_*, guidance errors")
     p.add_argument("--signing-key", default=None, metavar="FILE",
                    help="MAVLink 2 signing on the GCS link (unsigned commands refused)")
+    p.add_argument("--can-interface", default=None,
+                   help="python-can interface (default: python-can's environment/config, "
+                   "else socketcan)")
+    p.add_argument("--can-channel", default=None,
+                   help="python-can channel (default: python-can's environment/config, else vcan0)")
     p.add_argument("--ready-file", default=None, help="write the bound ports here (JSON)")
     p.add_argument("--out", default=None, help="output folder")
     return p
@@ -95,6 +100,7 @@ def config_from_args(a: argparse.Namespace, argv: Sequence[str]):
         gcs_targets=tuple(parse_hostport(t) for t in a.gcs_target), arm=a.arm,
         sensor_timeout=a.sensor_timeout, stall_timeout=a.timeout, telemetry_hz=a.telemetry_hz,
         out=a.out, ready_file=a.ready_file, signing_key=key, controller_name=sc.controller,
+        servo=bool(a.servo), can_interface=a.can_interface, can_channel=a.can_channel,
         scenario_info={
             "controller": sc.controller, "duration_s": dur, "disturbance": sc.disturbance,
             "params": dict(sc.params), "vehicle": sc.vehicle.name if sc.vehicle else "REMUS 100",

@@ -46,6 +46,14 @@ import numpy as np
 
 from autopilot import core
 from autopilot.params import PARAM_TABLE, ParamError, Params
+from autopilot.supervisor import (
+    Action,
+    SupervisorInput,
+    SupervisorState,
+    clear_latched,
+    fin_reference,
+    supervise,
+)
 from autopilot.vehicle import Vehicle
 
 from .gcs import GroundLink
@@ -61,10 +69,12 @@ from .wire import (
 )
 
 __all__ = ["Autopilot", "RuntimeConfig", "Stalled", "STATUS_DISARMED", "STATUS_FAILSAFE",
-           "EXIT_STALL"]
+           "STATUS_SUPERVISOR", "EXIT_STALL"]
 
 STATUS_DISARMED = 10
 STATUS_FAILSAFE = 11
+#: the failsafe supervisor overrides the fin command (its action: neutral or surface)
+STATUS_SUPERVISOR = 12
 EXIT_STALL = 3
 _NAN = float("nan")
 #: lockstep: longest block on the plant port [s]; GCS port / sensor checks at least this often
@@ -96,6 +106,9 @@ class RuntimeConfig:
     signing_key: bytes | None = None
     controller_name: str = ""
     scenario_info: dict = field(default_factory=dict)
+    servo: bool = False  # the fin is a CAN servo (autopilot.runtime.servo_link)
+    can_interface: str | None = None  # python-can interface (None: python-can's config, else socketcan)
+    can_channel: str | None = None  # (None: python-can's config, else vcan0)
 
 
 class Autopilot:
@@ -148,6 +161,27 @@ class Autopilot:
         self.rt: dict = {}
         self._fs_sched: dict[str, int] = {}
         self.pending: Sample | None = None
+        # failsafe supervisor (autopilot.supervisor), evaluated on the control clock
+        self.sup = SupervisorState()
+        self.sup_active: frozenset = frozenset()
+        self.sup_action = Action.NONE
+        self.sup_events: list[str] = []
+        self.sensor_valid_t: float | None = None  # control time of the last fresh valid sample
+        self.prev_vals: tuple | None = None
+        self.fin_ref = 0.0  # expected fin angle of a healthy servo [rad]
+        self.gcs_t: float | None = None
+        self.step_k = 0
+        self.servo = None
+        self.can_log = None
+        if rc.servo:
+            import can
+
+            from .servo_link import ServoLink, open_bus
+
+            if self.out:
+                self.can_log = can.Logger(str(self.out / "can.log"))
+            self.servo = ServoLink(open_bus(rc.can_interface, rc.can_channel),
+                                   lockstep=self.lockstep, log=self.can_log)
         if rc.arm:
             self.armed = True
             self.event(mavlink.MAV_SEVERITY_INFO, "armed at start (--arm)")
@@ -193,6 +227,9 @@ class Autopilot:
             return False, "no fresh sensor data"
         self.armed = True
         self.say(mavlink.MAV_SEVERITY_NOTICE, "armed")
+        self.sup, evs = clear_latched(self.sup, self._now())
+        for e in evs:  # re-arming is the operator's explicit recovery of latched failsafes
+            self._sup_event(e)
         return True, ""
 
     def disarm(self, why: str) -> None:
@@ -268,7 +305,8 @@ class Autopilot:
             if self.lockstep and self.plant_addr is not None and tu > self.last_time_usec:
                 # The plant itself sent it: answer with the held command (no deadlock).
                 self.answered_invalid += 1
-                self._answer(tu, self.cmd)
+                k = int(round(tu / (self.h * 1e6)))
+                self._answer(tu, self._supervised(k * self.h, k, None, self.cmd, None)[0])
             return
         if tu <= self.last_time_usec:
             if tu == self.last_time_usec:
@@ -321,6 +359,14 @@ class Autopilot:
         if not math.isfinite(cmd):  # the core guarantees it; the runtime checks again
             self.nan_guard += 1
             cmd = 0.0
+        vals = (smp.x, smp.z, smp.theta, smp.u, smp.w, smp.q)
+        if vals != self.prev_vals:  # bit-identical to the last sample: a frozen sensor
+            self.sensor_valid_t = t
+        self.prev_vals = vals
+        k = int(round(t / h)) if self.lockstep else self.step_k
+        cmd, over = self._supervised(t, k, m, cmd, out if self.armed and not self.failsafe else None)
+        if over:
+            status = STATUS_SUPERVISOR
         c1 = pc()
         self.cmd = cmd
         self.last_answer = cmd
@@ -335,6 +381,57 @@ class Autopilot:
         tm["log_telemetry"] += c3 - c2
         self.timed_steps += 1
         self.busy += c3 - c0
+
+    def _now(self) -> float:
+        return self.t_usec * 1e-6 if self.lockstep else time.monotonic() - self.wall0
+
+    def _sup_event(self, text: str) -> None:
+        self.sup_events.append(text)
+        sev = (mavlink.MAV_SEVERITY_CRITICAL if text.startswith("FAILSAFE")
+               else mavlink.MAV_SEVERITY_NOTICE)
+        self.say(sev, text[:100])
+
+    def _supervised(self, t: float, k: int, m, cmd: float, out) -> tuple[float, bool]:
+        """Run the failsafe supervisor at control time t, apply its action to ``cmd``, send the
+        command to the CAN servo (when there is one); (command, overridden)."""
+        servo = self.servo
+        srv = {}
+        if servo is not None:
+            servo.poll(t)
+            stt = servo.status
+            srv = dict(servo_link=True, servo_t=servo.t_status, servo_cmd=self.fin_ref,
+                       servo_meas=servo.fin_angle_rad or 0.0,
+                       servo_fault=bool(stt is not None and stt.faults))
+        st = self.st
+        est = float(np.abs(st.W).max()) if st.W.size else 0.0
+        d = self.last_diag
+        inp = SupervisorInput(
+            t=t, armed=self.armed, sensor_t=self.sensor_valid_t,
+            theta=m.theta if m is not None else 0.0, z=m.z if m is not None else 0.0,
+            z_e=d.g.z_e if d is not None else 0.0,
+            core_status=out.status if out is not None else 0,
+            est_max=max(est, abs(st.E_hat)), gcs_link=self.gcs.targets_known(),
+            gcs_t=self.gcs_t, **srv)
+        self.sup, dec = supervise(self.params, self.sup, inp)
+        for e in dec.events:
+            self._sup_event(e)
+        if dec.active != self.sup_active:
+            self.sup_active = dec.active
+            self.gcs.send(self.gcs.heartbeat())
+        self.sup_action = dec.action
+        over = False
+        if dec.action == Action.DISARM and self.armed:
+            self.disarm("failsafe: " + ", ".join(sorted(tr.name for tr in dec.active)))
+        if self.armed and dec.fin_override is not None:
+            cmd, over = dec.fin_override, True
+        elif not self.armed:
+            cmd = 0.0
+        self.fin_ref = fin_reference(self.fin_ref, cmd, self.h, self.params.fin_lambda_s,
+                                     self.cfg.dc_max)
+        if servo is not None:
+            servo.send_command(cmd, t, step=k, enable=True)
+        self.step_k = k + 1
+        return cmd, over
 
     def _log_row(self, m, cmd, s_logged, status) -> None:
         d = self.last_diag
@@ -556,6 +653,11 @@ class Autopilot:
                     "sent": dict(sorted(self.gcs.sent_counts.items())),
                     "send_errors": self.gcs_ep.send_errors, "last_error": dg.last_error},
         }
+        out["failsafe"] = {"events": self.sup_events[-200:],
+                           "active_at_end": sorted(tr.name for tr in self.sup_active),
+                           "transitions": self.sup.transitions}
+        if self.servo is not None:
+            out["servo"] = self.servo.stats()
         out["events"] = self.events[-200:]
         out["tlog_messages"] = self.tlog.count
         return out
@@ -577,4 +679,8 @@ class Autopilot:
     def close(self) -> None:
         self.plant_ep.close()
         self.gcs_ep.close()
+        if self.servo is not None:
+            self.servo.close()
+        if self.can_log is not None:
+            self.can_log.stop()
 

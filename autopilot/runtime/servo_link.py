@@ -267,6 +267,8 @@ class ServoLink:
     def handle(self, msg: can.Message, now: float) -> sc.Status | sc.Heartbeat | None:
         """Decode one received frame and feed the monitor (for a caller that reads the bus)."""
         if self.log is not None:
+            if self.lockstep:  # stamp with the simulation time: a run logs the same every time
+                msg.timestamp = now
             self.log(msg)
         obj = self.decoder.decode(msg)
         if isinstance(obj, sc.Status):
