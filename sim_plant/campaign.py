@@ -171,6 +171,27 @@ def write_table(rows: list[dict], path: FsPath) -> None:
             wr.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
 
 
+def read_table(path: FsPath) -> list[dict]:
+    """The rows of a runs.csv written by write_table, with their types back."""
+    out = []
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            row: dict = {}
+            for k, v in r.items():
+                if v in ("True", "False"):
+                    row[k] = v == "True"
+                elif v == "":
+                    row[k] = None
+                elif k in ("index", "seed"):
+                    row[k] = int(v)
+                elif k == "variant":
+                    row[k] = v
+                else:
+                    row[k] = float(v)
+            out.append(row)
+    return out
+
+
 def write_report(rows: list[dict], out: FsPath, seed: int, n: int) -> FsPath:
     import matplotlib
 
@@ -231,6 +252,26 @@ def write_report(rows: list[dict], out: FsPath, seed: int, n: int) -> FsPath:
             cells.append(f"{sum(r['success'] for r in rs)}/{len(rs)}" if rs else "-")
         lines.append(f"| [{lo}, {hi}) | {cells[0]} | {cells[1]} |")
     lines.append("")
+    lines += ["## What makes it fail", "",
+              "Success rate by quartile of each drawn factor (paper's law / bounded adaptation):",
+              "", "| factor | Q1 | Q2 | Q3 | Q4 |", "|---|---|---|---|---|"]
+    factors = ["disturbance", "noise", "lag_s", "rate_dps", "theta0", "x0"] + [
+        f"f_{c}" for c in COEFFS]
+    for k in factors:
+        vals = np.array([r[k] for r in by["paper"]], dtype=float)
+        if not len(vals):
+            continue
+        qs = np.quantile(vals, [0, 0.25, 0.5, 0.75, 1])
+        cells = []
+        for i in range(4):
+            lo, hi = qs[i], qs[i + 1]
+            parts = []
+            for v in VARIANTS:
+                rs = [r for r in by[v] if lo <= r[k] <= hi]
+                parts.append(f"{100 * sum(r['success'] for r in rs) / max(1, len(rs)):.0f} %")
+            cells.append(f"[{lo:.3g}, {hi:.3g}]: {' / '.join(parts)}")
+        lines.append(f"| {k} | " + " | ".join(cells) + " |")
+    lines.append("")
     fails = [r for r in rows if not r["success"]]
     lines += [f"Failures: {len(fails)}. Worst cases (failures first, then the slowest):", "",
               "| index | variant | x0 | z0 | theta0 | dist | noise | lag [s] | slew [deg/s] | "
@@ -261,6 +302,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     r.add_argument("--scheduler", default=None, help="Dask scheduler address tcp://HOST:PORT")
     r.add_argument("--dask-local", action="store_true", help="start a local Dask cluster")
     r.add_argument("--duration", type=float, default=DURATION_S)
+    rp = sub.add_parser("report", help="rebuild report.md and the plots from DIR/runs.csv")
+    rp.add_argument("--out", required=True)
     q = sub.add_parser("replay", help="fly one scenario of a study alone and write its logs")
     q.add_argument("--seed", type=int, required=True)
     q.add_argument("--index", type=int, required=True)
@@ -269,6 +312,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     q.add_argument("--out", required=True)
     a = ap.parse_args(argv)
     try:
+        if a.cmd == "report":
+            out = FsPath(a.out)
+            rows = read_table(out / "runs.csv")
+            seed = rows[0]["seed"] if rows else 0
+            n = len({r["index"] for r in rows})
+            old = (out / "report.md").read_text() if (out / "report.md").exists() else ""
+            rep = write_report(rows, out, seed, n)
+            wall = [ln for ln in old.splitlines() if ln.startswith("Wall time")]
+            if wall:
+                with open(rep, "a") as f:
+                    f.write(wall[-1] + "\n")
+            print(rep.read_text())
+            return 0
         if a.cmd == "replay":
             if a.index < 0 or a.seed < 0:
                 raise ValueError("--seed and --index must be non-negative")
