@@ -8,6 +8,11 @@
 2. servo: the autopilot's ServoLink against an ``auv-servo --clock lockstep`` process: one
    FIN_CMD out, the FIN_STATUS of the next step back (encode, CRC, send, the servo's decode,
    model step, encode, send, decode): what a lockstep control step pays for the CAN leg.
+3. SIL with CAN in the loop (``--sil-duration`` s, 0 skips): ``auv-sil --servo`` at 100 Hz,
+   its real-time factor and wall time per step, beside the floor set by the hops one step needs
+   (at least three one-way hops: plant -> autopilot on UDP, autopilot -> servo and servo ->
+   plant on CAN), each measured in this same run as half a raw round trip between two
+   processes, plus the in-process compute of a step (core + plant + codecs).
 """
 
 from __future__ import annotations
@@ -110,6 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--channel", default="vcan0")
     ap.add_argument("-n", type=int, default=2000)
     ap.add_argument("--echo", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--sil-duration", type=float, default=20.0,
+                    help="simulated s of the SIL run with CAN (0: skip)")
     a = ap.parse_args(argv)
     if a.echo:
         return echo(a.channel)
@@ -118,12 +125,52 @@ def main(argv: list[str] | None = None) -> int:
           f"python-can socketcan, {a.n} round trips after 50 warm-up)")
     us = 1e6
     r = raw(a.channel, a.n)
+    raw_rtt = r
     print(f"  raw ping-pong:   round trip median {statistics.median(r) * us:7.0f} us, "
           f"p99 {pct(r, 99) * us:7.0f} us; hop (half) median "
           f"{statistics.median(r) * us / 2:6.0f} us, p99 {pct(r, 99) * us / 2:6.0f} us")
     s = servo(a.channel, max(200, a.n // 4))
     print(f"  servo lockstep:  FIN_CMD -> FIN_STATUS median {statistics.median(s) * us:7.0f} us,"
           f" p99 {pct(s, 99) * us:7.0f} us (codec + servo model + two hops)")
+    if a.sil_duration > 0:
+        sys.path.insert(0, str(ROOT / "tools"))
+        import json
+        import tempfile
+
+        from bench_sil import udp_floor
+
+        from sim_plant.closed_loop import Scenario, run
+        from sim_plant.link import link_scenario
+        from sim_plant.servo_node import ServoConfig
+
+        u = udp_floor(2000)
+        sc = link_scenario(Scenario(duration_s=a.sil_duration, servo=ServoConfig(),
+                                    params={"CTRL_RATE_HZ": 100.0}))
+        t0 = time.perf_counter()
+        res = run(sc)
+        comp = (time.perf_counter() - t0) / res.summary["steps"] * us
+        with tempfile.TemporaryDirectory() as d:
+            out = pathlib.Path(d)
+            w0 = time.perf_counter()
+            r = subprocess.run([sys.executable, "-m", "sim_plant.sil", "--servo", "--quiet",
+                                "--no-plots", "--param=CTRL_RATE_HZ=100",
+                                f"--duration={a.sil_duration}", f"--out={out}"],
+                               capture_output=True, text=True, timeout=600)
+            wall = time.perf_counter() - w0
+            if r.returncode != 0:
+                print(f"  SIL with CAN: failed: {r.stderr.strip()}")
+                return 1
+            s = json.loads((out / "summary.json").read_text())
+        plant = s["timing_us_per_step"]["plant"]
+        step = plant["step_wall"]
+        floor = u["median_us"] / 2 + statistics.median(raw_rtt) * us + comp
+        print(f"  SIL with CAN in the loop, 100 Hz, {a.sil_duration:g} s: real-time factor "
+              f"x{s['sil']['rtf']:.1f} (whole run incl. start-up x{a.sil_duration / wall:.1f}); "
+              f"wall per step {step:.0f} us")
+        print(f"  floor: UDP hop {u['median_us'] / 2:.0f} us + 2 CAN hops "
+              f"{statistics.median(raw_rtt) * us:.0f} us + in-process compute {comp:.0f} us "
+              f"= {floor:.0f} us; step / floor = {step / floor:.2f} (goal <= 2; >= 20x real time "
+              "on a host with native vcan)")
     print("  notes: a 1 Mbit/s CAN bus adds ~130 us of wire time per 8-byte frame (111-135 bits);"
           " vcan has none. Inside User-Mode Linux every system call is a ptrace round trip, so"
           " the figures are several times those of a native vcan0.")
