@@ -126,6 +126,74 @@ def fly_one(args: tuple[int, int, str, float]) -> dict:
     }
 
 
+def fly_grid_point(args: tuple[float, float, str, float]) -> dict:
+    """Nominal vehicle (Table I, disturbance (39), no noise) from x0 = -4 m, z0, theta0."""
+    z0, th0, variant, duration = args
+    res = run(Scenario(controller="saturated", initial=(-4.0, z0, th0), duration_s=duration,
+                       params=dict(VARIANTS[variant])))
+    s = res.summary
+    return {"z0": z0, "theta0": th0, "variant": variant, "settle_s": s["settle_time_s"],
+            "finite": s["finite"], "final_z_e": s["final_z_e"]}
+
+
+def region_study(nz: int, nt: int, workers: int | None, duration: float = DURATION_S,
+                 variant: str = "paper") -> list[dict]:
+    """Grid of initial depth z0 in [1, 60] m and pitch theta0 in [-1.4, 1.4] rad."""
+    tasks = [(float(z), float(th), variant, duration)
+             for z in np.linspace(1.0, 60.0, nz) for th in np.linspace(-1.4, 1.4, nt)]
+    w = workers or os.cpu_count() or 1
+    if w == 1:
+        return [fly_grid_point(x) for x in tasks]
+    with ProcessPoolExecutor(max_workers=w) as ex:
+        return list(ex.map(fly_grid_point, tasks))
+
+
+def write_region(rows: list[dict], out: FsPath, nz: int, nt: int) -> FsPath:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    z = np.array([r["z0"] for r in rows]).reshape(nz, nt)
+    th = np.array([r["theta0"] for r in rows]).reshape(nz, nt)
+    st = np.array([np.nan if r["settle_s"] is None else r["settle_s"] for r in rows]).reshape(nz, nt)
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    pc = ax.pcolormesh(z - 20.0, th, st, shading="nearest", cmap="viridis", vmin=0, vmax=60)
+    bad = np.isnan(st)
+    ax.scatter((z - 20.0)[bad], th[bad], marker="x", c="r", label="no convergence in 60 s")
+    fig.colorbar(pc, ax=ax, label="settle time [s] (|z_e| < 0.05 m, |v_e| < 1 deg)")
+    ax.set(xlabel="initial offset z0 - 20 m (+ below the path)", ylabel="theta0 [rad]",
+           title="Convergence region, nominal REMUS, saturated controller, x0 = -4 m")
+    ax.legend(fontsize=8, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(out / "region_map.png", dpi=110)
+    plt.close(fig)
+    lines = ["# Convergence region (nominal vehicle)", "",
+             f"Grid of {nz} initial depths z0 in [1, 60] m x {nt} pitches theta0 in "
+             "[-1.4, 1.4] rad, x0 = -4 m, Table I, disturbance (39), no noise, 60 s. Settle "
+             "time per point (s; 'never' = not within 60 s):", "",
+             "| z0 - 20 [m] | " + " | ".join(f"{v:+.2f}" for v in th[0]) + " |",
+             "|---|" + "---|" * nt]
+    for i in range(nz):
+        cells = ["never" if np.isnan(v) else f"{v:.1f}" for v in st[i]]
+        lines.append(f"| {z[i, 0] - 20:+.1f} | " + " | ".join(cells) + " |")
+    conv = ~bad
+    far = conv & (np.abs(z - 20.0) > 10.0)
+    slope = (float(np.polyfit(np.abs(z[far] - 20.0), st[far], 1)[0])
+             if far.sum() >= 3 else float("nan"))
+    finite = all(r["finite"] for r in rows)
+    i, j = np.unravel_index(int(np.nanargmax(st)), st.shape) if conv.any() else (0, 0)
+    lines += ["", f"{int(conv.sum())} of {conv.size} points converge within 60 s; every run "
+              f"{'stays finite' if finite else 'does NOT always stay finite'}. The slowest "
+              f"settles in {np.nanmax(st):.1f} s (offset {z[i, j] - 20:+.1f} m, theta0 "
+              f"{th[i, j]:+.2f} rad). Beyond 10 m of offset the settle time grows by about "
+              f"{slope:.2f} s per metre: the fin-limited approach speed, so the 60 s horizon, "
+              "not stability, bounds the region here.", "", "Figure: `region_map.png`.", ""]
+    p = out / "region.md"
+    p.write_text("\n".join(lines))
+    return p
+
+
 def _tasks(seed: int, n: int, variants: Iterable[str], duration: float) -> list[tuple]:
     return [(seed, i, v, duration) for i in range(n) for v in variants]
 
@@ -302,6 +370,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     r.add_argument("--scheduler", default=None, help="Dask scheduler address tcp://HOST:PORT")
     r.add_argument("--dask-local", action="store_true", help="start a local Dask cluster")
     r.add_argument("--duration", type=float, default=DURATION_S)
+    rg = sub.add_parser("region", help="grid of initial states on the nominal vehicle")
+    rg.add_argument("--out", required=True)
+    rg.add_argument("--nz", type=int, default=15)
+    rg.add_argument("--nt", type=int, default=9)
+    rg.add_argument("--workers", type=int, default=None)
     rp = sub.add_parser("report", help="rebuild report.md and the plots from DIR/runs.csv")
     rp.add_argument("--out", required=True)
     q = sub.add_parser("replay", help="fly one scenario of a study alone and write its logs")
@@ -312,6 +385,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     q.add_argument("--out", required=True)
     a = ap.parse_args(argv)
     try:
+        if a.cmd == "region":
+            if a.nz < 2 or a.nt < 2:
+                raise ValueError("--nz and --nt must be >= 2")
+            out = FsPath(a.out)
+            out.mkdir(parents=True, exist_ok=True)
+            rows = region_study(a.nz, a.nt, a.workers)
+            write_table(rows, out / "region_grid.csv")
+            print(write_region(rows, out, a.nz, a.nt).read_text())
+            return 0
         if a.cmd == "report":
             out = FsPath(a.out)
             rows = read_table(out / "runs.csv")

@@ -47,3 +47,12 @@ def test_dask_local_cluster_gives_the_same_rows() -> None:
     pytest.importorskip("dask.distributed", reason="dask[distributed] not installed")
     rows = run_study(3, 2, variants=("paper",), workers=2, dask_local=True, duration=10.0)
     assert rows == run_study(3, 2, variants=("paper",), workers=1, duration=10.0)
+
+
+def test_region_grid_and_report(tmp_path) -> None:
+    from sim_plant.campaign import region_study, write_region
+
+    rows = region_study(2, 2, workers=2, duration=15.0)
+    assert len(rows) == 4 and all(r["finite"] for r in rows)
+    text = write_region(rows, tmp_path, 2, 2).read_text()
+    assert "points converge within 60 s" in text and (tmp_path / "region_map.png").exists()
