@@ -33,10 +33,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import select
 import signal
+import struct
 import sys
 import time
+import zlib
 from collections.abc import Sequence
 from pathlib import Path as FsPath
 
@@ -56,7 +59,7 @@ from .link import (
     parse_hostport,
     time_usec_of,
 )
-from .plant import Plant, PlantError
+from .plant import Plant, PlantError, PlantState
 
 __all__ = ["main", "build_parser", "PLANT_COLUMNS"]
 
@@ -107,6 +110,42 @@ def apply_scenario_file(a: argparse.Namespace, argv: Sequence[str]) -> None:
         a.no_fin_limit = not bool(raw["fin_limit"])
     params = [f"{k}={v}" for k, v in raw.get("params", {}).items()]
     a.param = params + list(a.param)
+    if "faults" in raw:
+        apply_fault_table(a, raw["faults"], given)
+
+
+#: keys of a scenario file's [faults] table (docs/faults.md); each sets the option of the same
+#: name (``_`` for ``-``) of the processes that have it, unless given on the command line
+FAULT_KEYS = ("udp_drop", "udp_dup", "udp_corrupt", "udp_delay_ms", "udp_delay_share",
+              "udp_window", "can_drop", "can_dup", "can_corrupt", "can_window", "fault_seed",
+              "seed", "resend", "sensor_freeze", "nan_window", "servo_fault",
+              "servo_report_faults", "kill")
+
+
+def apply_fault_table(a: argparse.Namespace, faults: dict, given: set) -> None:
+    if not isinstance(faults, dict):
+        raise UsageError("scenario file: [faults] must be a table")
+    for key, val in faults.items():
+        if key not in FAULT_KEYS:
+            raise UsageError(f"scenario file: unknown key faults.{key} (one of "
+                             f"{', '.join(FAULT_KEYS)})")
+        dest = "fault_seed" if key == "seed" else key
+        if not hasattr(a, dest) or f"--{dest.replace('_', '-')}" in given:
+            continue  # not an option of this process, or given explicitly
+        if dest in ("udp_window", "can_window", "nan_window", "sensor_freeze"):
+            vals = val if isinstance(val, (list, tuple)) else [val]
+            val = ",".join(repr(float(v)) for v in vals)
+        elif dest == "servo_fault":
+            val = list(getattr(a, dest)) + ([val] if isinstance(val, str) else list(val))
+        elif dest == "kill":
+            val = list(getattr(a, dest)) + (list(val) if isinstance(val, list) else [val])
+        elif dest == "servo_report_faults":
+            val = bool(val)
+        elif dest == "fault_seed":
+            val = int(val)
+        else:
+            val = float(val)
+        setattr(a, dest, val)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -131,7 +170,50 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --servo: python-can channel (default: python-can's config, else vcan0)")
     p.add_argument("--servo-wait", type=float, default=0.5,
                    help="with --servo, lockstep: wall s to wait for the servo's status of a step")
+    add_plant_fault_args(p)
     return p
+
+
+def add_plant_fault_args(p: argparse.ArgumentParser) -> None:
+    """Fault injection of the plant (docs/faults.md): link faults at its sender, sensor faults,
+    and the state file that lets a killed plant be restarted."""
+    from autopilot.runtime.faults import add_link_fault_args
+
+    add_link_fault_args(p, can_faults=False)
+    g = p.add_argument_group("plant faults")
+    g.add_argument("--sensor-freeze", default=None, metavar="T0[,T1]",
+                   help="navigation fields frozen from T0 [s] (to T1: then live again)")
+    g.add_argument("--nan-window", default=None, metavar="T0,T1",
+                   help="navigation fields sent as NaN for T0 <= t < T1 [s]")
+    g.add_argument("--state-file", default=None, metavar="FILE",
+                   help="lockstep: write (step, state) here before each sample (for --resume)")
+    g.add_argument("--resume", default=None, metavar="FILE",
+                   help="lockstep: start from the state in this --state-file ...")
+    g.add_argument("--start-at", type=float, default=None, metavar="S",
+                   help="... at simulated time S (> the saved step; the gap is integrated with "
+                   "the fin command at neutral)")
+    g.add_argument("--kill-at", type=float, default=None, metavar="S",
+                   help="lockstep: SIGKILL this process when the simulated time reaches S")
+
+
+_STATE = struct.Struct("<q7dI")
+
+
+def write_state(fd: int, k: int, ps) -> None:
+    body = _STATE.pack(k, *ps, 0)[:-4]
+    os.pwrite(fd, body + struct.pack("<I", zlib.crc32(body)), 0)
+
+
+def read_state(path: str):
+    """(step, PlantState) from a --state-file. Raises UsageError if missing or torn."""
+    try:
+        raw = FsPath(path).read_bytes()[:_STATE.size]
+    except OSError as exc:
+        raise UsageError(f"cannot read state file {path}: {exc}") from exc
+    if len(raw) != _STATE.size or zlib.crc32(raw[:-4]) != struct.unpack("<I", raw[-4:])[0]:
+        raise UsageError(f"state file {path} is empty or torn")
+    k, *vals, _crc = _STATE.unpack(raw)
+    return k, PlantState(*vals)
 
 
 class PlantNode:
@@ -179,6 +261,48 @@ class PlantNode:
         self.cmd = 0.0
         self.cmd_usec = -1
         self.reason = ""
+        self._init_faults(a)
+
+    # --- fault injection (docs/faults.md) ---------------------------------------------------
+    def _init_faults(self, a) -> None:
+        from autopilot.runtime.faults import install_udp_faults, parse_window, udp_config_from_args
+
+        self.udp_faults = install_udp_faults(self.ep, udp_config_from_args(a),
+                                             lambda: self.k * self.h)
+        self.freeze = self.nan = None
+        self.frozen = None
+        if a.sensor_freeze:
+            parts = [float(v) for v in str(a.sensor_freeze).split(",")]
+            self.freeze = parse_window(parts if len(parts) == 2 else [parts[0], math.inf])
+        if a.nan_window:
+            self.nan = parse_window(a.nan_window)
+        self.k0 = 0
+        self.state_fd = None
+        if a.resume:
+            kc, ps = read_state(a.resume)
+            k0 = kc + 1
+            if a.start_at is not None:
+                k0 = max(k0, int(round(a.start_at / self.h)))
+            for j in range(kc, k0):  # the world goes on while the plant is down: fin neutral
+                ps = self.plant.advance(j * self.h, ps, 0.0, self.h, None)
+            self.ps, self.k0, self.k = ps, k0, k0
+            self.resumed_from = kc
+        if a.state_file:
+            self.state_fd = os.open(a.state_file, os.O_WRONLY | os.O_CREAT, 0o644)
+
+    def _sensor_faults(self, t: float, ps):
+        """The frozen-window and NaN-window faults on the navigation fields."""
+        fr = self.freeze
+        if fr is not None and fr[0] <= t < fr[1]:
+            if self.frozen is None:
+                self.frozen = ps
+            f = self.frozen
+            ps = ps._replace(x=f.x, z=f.z, theta=f.theta, u=f.u, w=f.w, q=f.q)
+        nw = self.nan
+        if nw is not None and nw[0] <= t < nw[1]:
+            nan = math.nan
+            ps = ps._replace(x=nan, z=nan, theta=nan, u=nan, w=nan, q=nan)
+        return ps
 
     # --- messages ----------------------------------------------------------------------
     def heartbeat(self, state: int):
@@ -211,6 +335,8 @@ class PlantNode:
         if self.sense is not None:
             m = self.sense(Measurement(self.k * self.h, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q))
             ps = ps._replace(x=m.x, z=m.z, theta=m.theta, u=m.u, w=m.w, q=m.q)
+        if self.freeze is not None or self.nan is not None:
+            ps = self._sensor_faults(self.k * self.h, ps)
         ep = self.ep
         return (ep.pack_fin_status(tu, ps.delta)
                 + ep.pack_odometry(tu, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q))
@@ -272,13 +398,21 @@ class PlantNode:
         rows_append = self.rows.append
         ep.send(self.heartbeat(mavlink.MAV_STATE_ACTIVE), target)
         t0 = mono()
-        for k in range(self.n):
+        k0 = self.k0
+        pump = self.udp_faults.pump if self.udp_faults is not None else None
+        state_fd = self.state_fd
+        kill_k = (int(math.ceil(a.kill_at / h - 1e-9)) if a.kill_at is not None else None)
+        for k in range(k0, self.n):
             self.k = k
             t = k * h
             tu = time_usec_of(k, h)
             self.t_usec = tu
+            if state_fd is not None:
+                write_state(state_fd, k, self.ps)
+            if k == kill_k:
+                os.kill(os.getpid(), signal.SIGKILL)  # fault injection: a crash, no clean-up
             if a.speed > 0:
-                delay = t0 + t / a.speed - mono()
+                delay = t0 + (t - k0 * h) / a.speed - mono()
                 if delay > 0:
                     time.sleep(delay)
             w0 = wc()
@@ -297,6 +431,8 @@ class PlantNode:
                 if got is not None and take(got[0], tu):
                     dec_t += pc() - d0
                     break
+                if pump is not None:
+                    pump()
                 dec_t += pc() - d0
                 now = mono()
                 if now >= stall_at:
@@ -338,9 +474,11 @@ class PlantNode:
         start = time.monotonic()
         last_cmd_wall = start
         self.late = []
-        for k in range(self.n):
+        k0 = self.k0
+        pump = self.udp_faults.pump if self.udp_faults is not None else None
+        for k in range(k0, self.n):
             self.k = k
-            deadline = start + k * h
+            deadline = start + (k - k0) * h
             while True:
                 now = time.monotonic()
                 r, _, _ = select.select([sock], [], [], max(0.0, deadline - now))
@@ -348,6 +486,8 @@ class PlantNode:
                     for msgs, _addr in ep.recv():
                         if self._take(msgs, None):
                             last_cmd_wall = time.monotonic()
+                if pump is not None:
+                    pump()
                 if time.monotonic() >= deadline:
                     break
             now = time.monotonic()
@@ -395,6 +535,10 @@ class PlantNode:
             },
             "exit_reason": self.reason,
         }
+        if self.udp_faults is not None:
+            out["faults"] = {"udp_sent": dict(self.udp_faults.counts)}
+        if self.k0:
+            out["resumed"] = {"from_step": self.resumed_from, "at_step": self.k0}
         if self.servo is not None:
             out["servo"] = dict(self.servo.stats(), missed_status=self.servo_missed)
         if self.lockstep and steps:
@@ -423,6 +567,22 @@ class PlantNode:
         )
 
 
+def _with_sensor_freeze(a, sc):
+    """``--sensor-freeze T0`` (no end) is SensorModel.freeze_after_s (sim_plant.sensors); a
+    window T0,T1 is applied by the node itself (:meth:`PlantNode._sensor_faults`)."""
+    if a.sensor_freeze and "," not in str(a.sensor_freeze):
+        import dataclasses
+
+        from .sensors import SensorModel
+
+        t0 = float(a.sensor_freeze)
+        if not (math.isfinite(t0) and t0 >= 0):
+            raise UsageError(f"--sensor-freeze must be >= 0, got {t0}")
+        sc.sensors = dataclasses.replace(sc.sensors or SensorModel(), freeze_after_s=t0)
+        a.sensor_freeze = None
+    return sc
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     a = build_parser().parse_args(argv)
@@ -435,6 +595,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise UsageError("--resend must be positive")
         if not (a.speed >= 0 and math.isfinite(a.speed)):
             raise UsageError("--speed must be >= 0")
+        sc = _with_sensor_freeze(a, sc)
         node = PlantNode(a, sc)
     except (UsageError, ParamError, VehicleError, PlantError, ValueError, OSError) as exc:
         print(f"auv-plant: error: {exc}", file=sys.stderr)

@@ -15,6 +15,38 @@ equals the in-process run flown through the link's float32 encoding), ``summary.
 figures of ``auv-sim run`` plus the link counters of both processes, timing, real-time loop
 statistics, the reason of the end), ``path.png``, ``errors.png``, ``fin.png``, and the children's
 own outputs and .tlog files in ``autopilot/`` and ``plant/``.
+
+Fault injection (all off by default; details and measured failsafe times in docs/faults.md),
+as options or as a ``[faults]`` table of the ``--scenario`` file (same names, ``_`` for ``-``)::
+
+    [faults]
+    seed = 1                 # --fault-seed: random.Random(seed) decides every fault
+    udp_drop = 0.1           # share of the datagrams each side sends that are dropped,
+    udp_dup = 0.01           #   duplicated,
+    udp_corrupt = 0.01       #   corrupted (one bit flipped: refused by the CRC),
+    udp_delay_ms = 20        #   delayed by this many wall ms ...
+    udp_delay_share = 0.05   #   ... this share of them
+    udp_window = [2.0, 5.0]  # only in this window of simulated time [s] (default: always)
+    resend = 0.002           # the plant's lockstep resend interval (default 0.002 s with UDP
+                             #   faults: a lost datagram costs one resend, not 0.25 s)
+    can_drop = 0.1           # with --servo: share of the autopilot's FIN_CMD frames dropped,
+    can_dup = 0.0            #   duplicated,
+    can_corrupt = 0.0        #   corrupted (refused by the servo's CRC); can_window = [t0, t1]
+    sensor_freeze = [3.0, 4.5]  # navigation fields frozen from 3 s (to 4.5 s; one number: for
+                                #   good, through SensorModel.freeze_after_s)
+    nan_window = [3.0, 4.0]  # the plant sends NaN navigation fields in [3, 4) s
+    servo_fault = ["stuck@14"]   # with --servo: auv-servo --fault (also --servo-fault)
+    servo_report_faults = true   # auv-servo --report-faults (the FAULT_* bits)
+    kill = [{process = "plant", at_s = 5.0, restart_after_s = 1.0}]  # or at_wall_s; --kill
+
+A killed plant (SIGKILL; at ``at_s`` of simulated time the plant kills itself just before
+sending that sample, at ``at_wall_s`` auv-sil kills it) is restarted ``restart_after_s`` wall
+seconds later (more than ``--sensor-timeout``: the autopilot takes a new plant only after its
+sensor failsafe released the lock). The restarted plant resumes the state it saved in
+``DIR/plant_state.bin`` before its last sample (step k), integrates the downtime with the fin
+command at neutral, and goes on at simulated time k h + restart_after_s, so the autopilot's
+time checks (strictly increasing time) stay valid. Its outputs go to ``DIR/plant_r1/``; the
+merged log keeps the autopilot's measured state for the rows of the killed life.
 """
 
 from __future__ import annotations
@@ -87,7 +119,79 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --servo: inject a servo fault (auv-servo --fault), e.g. stuck@20")
     p.add_argument("--servo-timeout", type=float, default=0.2,
                    help="with --servo: the servo's own command timeout [s] (then its safe angle)")
+    p.add_argument("--servo-report-faults", action="store_true",
+                   help="with --servo: the servo reports its faults (auv-servo --report-faults)")
+    from autopilot.runtime.faults import add_link_fault_args
+
+    add_link_fault_args(p)
+    g = p.add_argument_group("more faults (docs/faults.md)")
+    g.add_argument("--resend", type=float, default=None,
+                   help="the plant's lockstep resend interval [s] (default 0.25; 0.002 with "
+                   "UDP faults)")
+    g.add_argument("--sensor-freeze", default=None, metavar="T0[,T1]",
+                   help="the plant's navigation fields frozen from T0 (to T1) [s]")
+    g.add_argument("--nan-window", default=None, metavar="T0,T1",
+                   help="the plant sends NaN navigation fields for T0 <= t < T1 [s]")
+    g.add_argument("--kill", action="append", default=[], metavar="plant@T[+R]",
+                   help="SIGKILL the plant at simulated time T (plant@wT: T wall s after start), "
+                   "restart it R wall s later (resuming its state at time T + R)")
     return p
+
+
+def parse_kill(spec) -> dict:
+    """``plant@5.0+1.0`` / ``plant@w2+1`` or a scenario-file table -> {process, at_s | at_wall_s,
+    restart_after_s (None: no restart)}. Raises UsageError."""
+    if isinstance(spec, dict):
+        d = dict(spec)
+    else:
+        proc, _, rest = str(spec).partition("@")
+        at, _, rs = rest.partition("+")
+        d = {"process": proc}
+        if at.startswith("w"):
+            d["at_wall_s"] = at[1:]
+        else:
+            d["at_s"] = at
+        if rs:
+            d["restart_after_s"] = rs
+    unknown = set(d) - {"process", "at_s", "at_wall_s", "restart_after_s"}
+    if unknown:
+        raise UsageError(f"kill: unknown keys {sorted(unknown)}")
+    if d.get("process") != "plant":
+        raise UsageError(f"kill: only process = \"plant\" can be killed and restarted, got "
+                         f"{d.get('process')!r}")
+    try:
+        out = {"process": "plant",
+               "at_s": float(d["at_s"]) if "at_s" in d else None,
+               "at_wall_s": float(d["at_wall_s"]) if "at_wall_s" in d else None,
+               "restart_after_s": (float(d["restart_after_s"]) if d.get("restart_after_s")
+                                   is not None else None)}
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"kill: bad number in {spec!r}") from exc
+    if (out["at_s"] is None) == (out["at_wall_s"] is None):
+        raise UsageError(f"kill: give exactly one of at_s, at_wall_s in {spec!r}")
+    for k in ("at_s", "at_wall_s", "restart_after_s"):
+        if out[k] is not None and not (math.isfinite(out[k]) and out[k] >= 0):
+            raise UsageError(f"kill: {k} must be >= 0 in {spec!r}")
+    return out
+
+
+def _udp_fault_argv(a: argparse.Namespace) -> list[str]:
+    out = [f"--{n.replace('_', '-')}={getattr(a, n)!r}" for n in
+           ("udp_drop", "udp_dup", "udp_corrupt", "udp_delay_ms", "udp_delay_share")
+           if getattr(a, n)]
+    if a.udp_window:
+        out.append(f"--udp-window={a.udp_window}")
+    if out or a.fault_seed:
+        out.append(f"--fault-seed={a.fault_seed}")
+    return out
+
+
+def _can_fault_argv(a: argparse.Namespace) -> list[str]:
+    out = [f"--{n.replace('_', '-')}={getattr(a, n)!r}" for n in
+           ("can_drop", "can_dup", "can_corrupt") if getattr(a, n)]
+    if out and a.can_window:
+        out.append(f"--can-window={a.can_window}")
+    return out
 
 
 def _scenario_argv(a: argparse.Namespace) -> list[str]:
@@ -125,21 +229,32 @@ def read_csv(path: FsPath) -> tuple[list[str], np.ndarray]:
     return header, np.array(rows, dtype=float).reshape(-1, len(header))
 
 
-def merge_logs(ap_csv: FsPath, plant_csv: FsPath) -> np.ndarray:
-    """LOG_COLUMNS rows: the autopilot's rows with the plant's true state at the same t."""
+def merge_logs(ap_csv: FsPath, plant_csv, keep_unmatched: bool = False) -> np.ndarray:
+    """LOG_COLUMNS rows: the autopilot's rows with the plant's true state at the same t.
+
+    ``plant_csv``: one plant.csv or a list (a killed and restarted plant: one per life). Rows
+    without a plant row are dropped, or with ``keep_unmatched`` kept with the autopilot's
+    measured state (the rows of a killed plant's life: it had no time to write its log)."""
     ah, arows = read_csv(ap_csv)
-    ph, prows = read_csv(plant_csv)
+    if isinstance(plant_csv, (list, tuple)):
+        parts = [read_csv(p) for p in plant_csv]
+        ph = parts[0][0]
+        prows = np.vstack([r for _, r in parts])
+    else:
+        ph, prows = read_csv(plant_csv)
     if tuple(ah) != LOG_COLUMNS:
         raise SilError(f"{ap_csv}: unexpected columns")
     pi = {c: i for i, c in enumerate(ph)}
     ai = {c: i for i, c in enumerate(ah)}
-    by_t = {r[pi["t"]]: r for r in prows}
+    # matched on the integer microsecond of the sample (time_usec): in real time the autopilot's
+    # t = time_usec * 1e-6 and the plant's t = k * h differ in the last bit
+    by_t = {round(r[pi["t"]] * 1e6): r for r in prows}
     out = arows.copy()
     keep = np.ones(len(out), dtype=bool)
     for j, r in enumerate(out):
-        p = by_t.get(r[ai["t"]])
+        p = by_t.get(round(r[ai["t"]] * 1e6))
         if p is None:
-            keep[j] = False
+            keep[j] = keep_unmatched
             continue
         for c in TRUTH_COLUMNS:
             r[ai[c]] = p[pi[c]]
@@ -278,7 +393,30 @@ def run_sil(a: argparse.Namespace, sc) -> tuple[int, dict]:
         ap_argv.append(f"--signing-key={os.path.abspath(a.signing_key)}")
     (out / "autopilot_ready.json").unlink(missing_ok=True)
     ap_argv += _can_argv(a)
+    udp_f, can_f = _udp_fault_argv(a), _can_fault_argv(a)
+    ap_argv += udp_f + can_f
+    if can_f and "--fault-seed" not in " ".join(udp_f):
+        ap_argv.append(f"--fault-seed={a.fault_seed}")
+    kills = [parse_kill(k) for k in a.kill]
+    pl_extra = list(udp_f)
+    resend = a.resend if a.resend is not None else (0.002 if udp_f else None)
+    if resend is not None:
+        pl_extra.append(f"--resend={resend!r}")
+    if can_f:  # a dropped command gets no status: do not wait 0.5 s for it
+        pl_extra.append("--servo-wait=0.02")
+    if a.sensor_freeze:
+        pl_extra.append(f"--sensor-freeze={a.sensor_freeze}")
+    if a.nan_window:
+        pl_extra.append(f"--nan-window={a.nan_window}")
+    state_file = out / "plant_state.bin"
+    if kills:
+        state_file.unlink(missing_ok=True)
+        pl_extra.append(f"--state-file={state_file}")
+        if kills[0]["at_s"] is not None:
+            pl_extra.append(f"--kill-at={kills[0]['at_s']!r}")
     children: list[Child] = []
+    dead: list[Child] = []  # plants killed by the fault injection
+    kill_log: list[dict] = []
     t0 = time.monotonic()
     status, reason = 0, "done"
     ports: dict = {}
@@ -297,6 +435,8 @@ def run_sil(a: argparse.Namespace, sc) -> tuple[int, dict]:
                        f"--log={sv_dir / 'can.log'}", f"--summary={sv_dir / 'summary.json'}",
                        f"--ready-file={sv_dir / 'ready.json'}", *_can_argv(a, "--")]
             sv_argv += [f"--fault={f}" for f in a.servo_fault]
+            if a.servo_report_faults:
+                sv_argv.append("--report-faults")
             sv = Child("auv-servo", sv_argv, out / "servo.log")
             children.append(sv)
             deadline = time.monotonic() + 15.0
@@ -319,7 +459,7 @@ def run_sil(a: argparse.Namespace, sc) -> tuple[int, dict]:
         pl_argv = [py, "-m", "sim_plant.plant_node", *scen, f"--clock={a.clock}",
                    f"--autopilot=127.0.0.1:{ports['plant_port']}", f"--speed={a.speed!r}",
                    f"--timeout={a.timeout!r}", f"--out={pl_dir}", *_can_argv(a)]
-        pl = Child("auv-plant", pl_argv, out / "plant.log")
+        pl = Child("auv-plant", pl_argv + pl_extra, out / "plant.log")
         children.append(pl)
         ports.update({"autopilot_pid": ap.pid, "plant_pid": pl.pid, "sil_pid": os.getpid()})
         ready.write_text(json.dumps(ports) + "\n")
@@ -330,15 +470,51 @@ def run_sil(a: argparse.Namespace, sc) -> tuple[int, dict]:
             real = a.duration if a.clock == "realtime" else 0.0
             wall_limit = 30.0 + 2.0 * max(pace, real) + a.duration
         finished_at = {}
+        restart_at = None
+        pl_t0 = time.monotonic()
         while True:
             now = time.monotonic()
-            for c in children:
+            if kills and kills[0]["at_wall_s"] is not None and now - pl_t0 >= kills[0]["at_wall_s"]:
+                if pl.poll() is None:
+                    os.killpg(pl.pid, signal.SIGKILL)
+                    pl.proc.wait(5)
+            for c in list(children):
                 rc = c.poll()
                 if rc is not None and c.name not in finished_at:
+                    if c is pl and kills and rc == -signal.SIGKILL:  # the injected kill
+                        k = kills.pop(0)
+                        kill_log.append(dict(k, wall_s=round(now - t0, 3)))
+                        children.remove(c)
+                        dead.append(c)
+                        if k["restart_after_s"] is not None:
+                            restart_at = (now + k["restart_after_s"], k["restart_after_s"])
+                        continue
                     finished_at[c.name] = now
                     if rc != 0:
                         raise SilError(c.describe_exit())
-            if len(finished_at) == len(children):
+            if restart_at is not None and now >= restart_at[0]:
+                # the restarted plant resumes the state it saved at the step of the kill, at
+                # that time + the downtime (time keeps increasing for the autopilot)
+                from .plant_node import read_state
+
+                kc, _ = read_state(str(state_file))
+                h = 1.0 / Params(dict(sc.params)).ctrl_rate_hz
+                n_r = len(kill_log)
+                argv_r = [x for x in pl_argv + pl_extra if not x.startswith(("--out=",
+                                                                             "--kill-at="))]
+                argv_r += [f"--out={out / f'plant_r{n_r}'}", f"--resume={state_file}",
+                           f"--start-at={kc * h + restart_at[1]!r}"]
+                if kills and kills[0]["at_s"] is not None:
+                    argv_r.append(f"--kill-at={kills[0]['at_s']!r}")
+                pl = Child(f"auv-plant (restart {n_r})", argv_r, out / f"plant_r{n_r}.log")
+                children.append(pl)
+                pl_t0 = time.monotonic()
+                kill_log[-1]["restarted_at_sim_s"] = kc * h + restart_at[1]
+                restart_at = None
+                ports[f"plant_r{n_r}_pid"] = pl.pid
+                ready.write_text(json.dumps(ports) + "\n")
+                continue
+            if len(finished_at) == len(children) and restart_at is None:
                 break
             if finished_at and now - min(finished_at.values()) > a.timeout + 3.0:
                 alive = [c.name for c in children if c.poll() is None]
@@ -352,23 +528,31 @@ def run_sil(a: argparse.Namespace, sc) -> tuple[int, dict]:
     except Stop as exc:
         status, reason = 1, f"auv-sil stopped by {exc}"
     finally:
-        for c in reversed(children):
+        for c in reversed(children + dead):
             c.stop()
     wall = time.monotonic() - t0
     info = {"ok": status == 0, "reason": reason, "wall_s": wall, "clock": a.clock,
             "ports": ports}
+    if a.kill:
+        info["kills"] = kill_log
     return status, info
 
 
 def finish(a, sc, info: dict) -> tuple[dict | None, list]:
     out = FsPath(a.out)
     ap_sum = _load_json(out / "autopilot" / "summary.json")
-    pl_sum = _load_json(out / "plant" / "plant_summary.json")
-    apc, plc = out / "autopilot" / "log.csv", out / "plant" / "plant.csv"
-    if not (apc.exists() and plc.exists()):
+    pl_dirs = [out / "plant"] + sorted((d for d in out.glob("plant_r*") if d.is_dir()),
+                                     key=lambda d: int(d.name[7:]))
+    pl_dirs = [d for d in pl_dirs if (d / "plant.csv").exists()]
+    pl_sum = _load_json((pl_dirs[-1] if pl_dirs else out / "plant") / "plant_summary.json")
+    apc = out / "autopilot" / "log.csv"
+    if not (apc.exists() and pl_dirs):
         (out / "summary.json").write_text(json.dumps({"sil": info}, indent=2) + "\n")
         return None, []
-    rows = merge_logs(apc, plc)
+    if a.kill:
+        rows = merge_logs(apc, [d / "plant.csv" for d in pl_dirs], keep_unmatched=True)
+    else:
+        rows = merge_logs(apc, pl_dirs[0] / "plant.csv")
     params = Params(dict(sc.params))
     h = 1.0 / params.ctrl_rate_hz
     if len(rows):
@@ -399,6 +583,8 @@ def finish(a, sc, info: dict) -> tuple[dict | None, list]:
         summ["plant_tick_lateness_us"] = pl_sum["tick_lateness_us"]
     summ["events"] = ap_sum.get("events", [])
     summ["failsafe"] = ap_sum.get("failsafe", {})
+    if "faults" in ap_sum or "faults" in pl_sum:
+        summ["faults"] = {"autopilot": ap_sum.get("faults"), "plant": pl_sum.get("faults")}
     if a.servo:
         summ["servo"] = {"autopilot_link": ap_sum.get("servo", {}),
                          "plant_link": pl_sum.get("servo", {}),
@@ -465,6 +651,25 @@ def main(argv: Sequence[str] | None = None) -> int:
                 raise UsageError(f"--{name.replace('_', '-')} must be positive")
         if not (math.isfinite(a.speed) and a.speed >= 0):
             raise UsageError("--speed must be >= 0")
+        from autopilot.runtime.faults import (
+            can_config_from_args,
+            parse_window,
+            udp_config_from_args,
+        )
+
+        udp_config_from_args(a)
+        can_config_from_args(a)
+        for w in (a.nan_window, a.sensor_freeze if a.sensor_freeze and "," in a.sensor_freeze
+                  else None):
+            if w:
+                parse_window(w)
+        kills = [parse_kill(k) for k in a.kill]
+        if len(kills) > 1 and any(k["at_s"] is None for k in kills):
+            raise UsageError("kill: several kills need simulated times (at_s)")
+        for k in kills:
+            if k["restart_after_s"] is not None and k["restart_after_s"] <= a.sensor_timeout:
+                raise UsageError("kill: restart_after_s must exceed --sensor-timeout (the "
+                                 "autopilot takes a new plant only after its sensor failsafe)")
     except (UsageError, ParamError, VehicleError, PlantError, ValueError, OSError) as exc:
         print(f"auv-sil: error: {exc}", file=sys.stderr)
         return 2

@@ -129,3 +129,32 @@ def test_killing_the_servo_raises_servo_silent(tmp_path) -> None:
     # the status stopped at some step: the failsafe came FS_SRV_TMO_S (0.2 s) of sim time later
     rows = read(ap_dir / "log.csv")
     assert rows[-1, 0] > t  # the run went on after it
+
+
+def test_servo_reporting_its_fault_raises_servo_fault(tmp_path) -> None:
+    """auv-servo --report-faults: the stuck fin sets FAULT_STUCK in FIN_STATUS from t = 2 s; the
+    SERVO_FAULT trigger is due on the first status after the onset (measured: the step at 2.0 s
+    itself; at most two steps), action surface, latched."""
+    s = sil(tmp_path, "--servo-fault=stuck@2", "--servo-report-faults", duration=4.0)
+    t = _first(s["failsafe"]["events"], "SERVO_FAULT")
+    assert t is not None, s["failsafe"]
+    assert 2.0 - 1e-9 <= t <= 2.0 + 2 * H + 1e-9
+    assert "SERVO_FAULT" in s["failsafe"]["active_at_end"]
+    data = read(tmp_path / "log.csv")
+    k = int(round(t / H))
+    assert np.allclose(np.degrees(data[k:, 7]), -15.0, atol=1e-9)
+    assert (data[k:, -1] == 12).all()
+
+
+def test_ten_percent_of_can_commands_dropped_in_lockstep(tmp_path) -> None:
+    """10 % of the autopilot's FIN_CMD frames dropped (seeded): the servo answers no status for
+    a dropped step, the plant waits only --servo-wait (0.02 s with CAN faults) for it and keeps
+    the fin where it was; the run completes, no servo failsafe (a one-step gap is far below
+    FS_SRV_TMO_S)."""
+    s = sil(tmp_path, "--can-drop=0.1", "--fault-seed=1", duration=4.0)
+    c = s["faults"]["autopilot"]["can_sent"]
+    assert c["seen"] == 800 and 40 < c["dropped"] < 130, c
+    assert s["steps"] == 800 and s["finite"]
+    assert s["servo"]["plant_link"]["missed_status"] >= c["dropped"] * 0.9
+    print("CAN drop 10 %:", c, s["failsafe"]["events"])
+    assert not any(e.startswith("FAILSAFE SERVO_SILENT") for e in s["failsafe"]["events"])

@@ -69,6 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--can-channel", default=None,
                    help="python-can channel (default: python-can's environment/config, else vcan0)")
     p.add_argument("--ready-file", default=None, help="write the bound ports here (JSON)")
+    from .faults import add_link_fault_args
+
+    add_link_fault_args(p)
     p.add_argument("--out", default=None, help="output folder")
     return p
 
@@ -94,6 +97,10 @@ def config_from_args(a: argparse.Namespace, argv: Sequence[str]):
     params = dict(sc.params)
     params["CTRL_TYPE"] = core.controller_id(sc.controller)
     key = load_signing_key(a.signing_key) if a.signing_key else None
+    from .faults import can_config_from_args, udp_config_from_args
+
+    udp_faults = udp_config_from_args(a, seed_offset=1)  # not the plant's draws
+    can_faults = can_config_from_args(a)
     return RuntimeConfig(
         params=params, vehicle=sc.vehicle, disturbance=sc.disturbance, duration_s=dur,
         clock=a.clock, plant_port=a.plant_port, gcs_port=a.gcs_port,
@@ -101,6 +108,8 @@ def config_from_args(a: argparse.Namespace, argv: Sequence[str]):
         sensor_timeout=a.sensor_timeout, stall_timeout=a.timeout, telemetry_hz=a.telemetry_hz,
         out=a.out, ready_file=a.ready_file, signing_key=key, controller_name=sc.controller,
         servo=bool(a.servo), can_interface=a.can_interface, can_channel=a.can_channel,
+        udp_faults=udp_faults if udp_faults.active else None,
+        can_faults=can_faults if can_faults.active else None,
         scenario_info={
             "controller": sc.controller, "duration_s": dur, "disturbance": sc.disturbance,
             "params": dict(sc.params), "vehicle": sc.vehicle.name if sc.vehicle else "REMUS 100",

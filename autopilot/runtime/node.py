@@ -109,6 +109,8 @@ class RuntimeConfig:
     servo: bool = False  # the fin is a CAN servo (autopilot.runtime.servo_link)
     can_interface: str | None = None  # python-can interface (None: python-can's config, else socketcan)
     can_channel: str | None = None  # (None: python-can's config, else vcan0)
+    udp_faults: object = None  # autopilot.runtime.faults.UdpFaultConfig (docs/faults.md)
+    can_faults: object = None  # autopilot.runtime.faults.CanFaultConfig
 
 
 class Autopilot:
@@ -182,6 +184,16 @@ class Autopilot:
                 self.can_log = can.Logger(str(self.out / "can.log"))
             self.servo = ServoLink(open_bus(rc.can_interface, rc.can_channel),
                                    lockstep=self.lockstep, log=self.can_log)
+        self.udp_faults = self.can_faults = None
+        if rc.udp_faults is not None or rc.can_faults is not None:
+            from .faults import CanFaults, install_udp_faults
+
+            if rc.udp_faults is not None:
+                self.udp_faults = install_udp_faults(self.plant_ep, rc.udp_faults,
+                                                     lambda: self.t_usec * 1e-6)
+            if rc.can_faults is not None and self.servo is not None:
+                self.can_faults = CanFaults(rc.can_faults, self.servo.bus.send)
+                self.servo.send_hook = self.can_faults.send
         if rc.arm:
             self.armed = True
             self.event(mavlink.MAV_SEVERITY_INFO, "armed at start (--arm)")
@@ -302,18 +314,20 @@ class Autopilot:
             return
         if smp is None:
             self._drop(BadInput.INVALID, why)
-            if self.lockstep and self.plant_addr is not None and tu > self.last_time_usec:
+            plant = self.plant_addr is not None or (addr == self.last_plant_addr and self.failsafe)
+            if self.lockstep and plant and tu > self.last_time_usec:
                 # The plant itself sent it: answer with the held command (no deadlock).
                 self.answered_invalid += 1
                 k = int(round(tu / (self.h * 1e6)))
-                self._answer(tu, self._supervised(k * self.h, k, None, self.cmd, None)[0])
+                self._answer(tu, self._supervised(k * self.h, k, None, self.cmd, None)[0], addr)
             return
         if tu <= self.last_time_usec:
             if tu == self.last_time_usec:
                 self.repeats += 1
                 self._drop(BadInput.TIME, f"repeated time {tu} us")
-                if self.lockstep:
-                    self._answer(tu, self.last_answer)
+                if self.lockstep:  # (also after a failsafe released the lock: same plant)
+                    self._answer(tu, self.last_answer,
+                                 addr if addr == self.last_plant_addr else None)
             else:
                 self._drop(BadInput.TIME, f"time back to {tu} us from {self.last_time_usec} us")
             return
@@ -327,10 +341,11 @@ class Autopilot:
         if self.lockstep:
             self.step(smp)
 
-    def _answer(self, tu: int, cmd: float) -> None:
-        if self.plant_addr is not None:
+    def _answer(self, tu: int, cmd: float, addr=None) -> None:
+        to = self.plant_addr if self.plant_addr is not None else addr
+        if to is not None:
             ep = self.plant_ep  # HIL_ACTUATOR_CONTROLS by the fast codec (== actuator_message)
-            ep.sendto(ep.pack_actuator(tu, cmd, self.armed, self.lockstep), self.plant_addr)
+            ep.sendto(ep.pack_actuator(tu, cmd, self.armed, self.lockstep), to)
 
     # --- one control step ------------------------------------------------------------------
     def step(self, smp: Sample) -> None:
@@ -524,9 +539,12 @@ class Autopilot:
         timing = self.timing
         n_steps = int(round(self.rc.duration_s / self.h)) if self.rc.duration_s > 0 else None
         next_poll = 0.0
+        pump = self.udp_faults.pump if self.udp_faults is not None else None
         while not self.done:
             c0 = pc()
             b0 = self.busy
+            if pump is not None:
+                pump()
             got = recv_wait()
             if got is not None:
                 handle(got[0], got[1])
@@ -575,6 +593,8 @@ class Autopilot:
                     break
                 self._service(nxt - now)
             wake = time.monotonic()
+            if self.udp_faults is not None:
+                self.udp_faults.pump()
             lateness.append(wake - nxt)
             if last_wake is not None:
                 periods.append(wake - last_wake)
@@ -658,6 +678,10 @@ class Autopilot:
                            "transitions": self.sup.transitions}
         if self.servo is not None:
             out["servo"] = self.servo.stats()
+        if self.udp_faults is not None or self.can_faults is not None:
+            out["faults"] = {
+                "udp_sent": dict(self.udp_faults.counts) if self.udp_faults else None,
+                "can_sent": dict(self.can_faults.counts) if self.can_faults else None}
         out["events"] = self.events[-200:]
         out["tlog_messages"] = self.tlog.count
         return out

@@ -224,6 +224,8 @@ class ServoLink:
         self.status: sc.Status | None = None
         self.heartbeat: sc.Heartbeat | None = None
         self.t_status: float | None = None
+        #: fault injection hook (autopilot.runtime.faults.CanFaults.send): replaces bus.send
+        self.send_hook = None
 
     @property
     def fin_angle_rad(self) -> float | None:
@@ -253,7 +255,7 @@ class ServoLink:
         self.last_frame = msg
         if self.bus is not None:
             try:
-                self.bus.send(msg)
+                (self.send_hook or self.bus.send)(msg)
             except can.CanError:
                 self.send_errors += 1
         if self.log is not None:
