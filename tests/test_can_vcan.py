@@ -223,8 +223,7 @@ def test_reported_stuck_fault_and_self_protection(servos, bus) -> None:
 
 def test_silent_fault_is_found_by_the_monitor(servos, bus) -> None:
     servos("--period", "0.005", "--fault", "silent@0.4")
-    # silent only after 0.5 s without status: a loaded machine may pause a process for 0.1 s
-    link = ServoLink(bus, ServoMonitor(MonitorConfig(silent_timeout_s=0.5)))
+    link = ServoLink(bus, ServoMonitor(MonitorConfig(silent_timeout_s=0.1)))
     got, first = drive(link, 0.8, lambda t: 10.0)
     assert got and max(t for t, _ in got) < 0.4 + SLACK
     assert 0.4 + 0.1 - 0.01 <= first["silent"] <= 0.4 + 0.1 + SLACK, first
@@ -232,8 +231,7 @@ def test_silent_fault_is_found_by_the_monitor(servos, bus) -> None:
 
 def test_killing_the_servo_raises_the_silent_failsafe(servos, bus) -> None:
     srv = servos("--period", "0.005")
-    # silent only after 0.5 s without status: a loaded machine may pause a process for 0.1 s
-    link = ServoLink(bus, ServoMonitor(MonitorConfig(silent_timeout_s=0.5)))
+    link = ServoLink(bus, ServoMonitor(MonitorConfig(silent_timeout_s=0.1)))
     killed: list[float] = []
 
     def hook(now: float) -> None:
