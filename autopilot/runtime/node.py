@@ -78,6 +78,8 @@ STATUS_SUPERVISOR = 12
 EXIT_STALL = 3
 _NAN = float("nan")
 #: lockstep: longest block on the plant port [s]; GCS port / sensor checks at least this often
+#: wall seconds without any sample yet before the sensor failsafe (the peer may be starting)
+STARTUP_GRACE_S = 3.0
 LOCKSTEP_WAIT_S = 0.005
 LOCKSTEP_POLL_S = 0.001
 
@@ -467,7 +469,13 @@ class Autopilot:
     # --- failsafe / stall ------------------------------------------------------------------
     def check_sensors(self) -> None:
         age = time.monotonic() - self.last_valid_wall
-        if not self.failsafe and age > self.rc.sensor_timeout:
+        # Before the first sample the peer may still be starting (a process start takes a
+        # second or more on a loaded host or in the UML guest): the first failsafe waits
+        # STARTUP_GRACE_S; once data has flowed, sensor_timeout applies.
+        limit = self.rc.sensor_timeout
+        if self.last_sample is None:
+            limit = max(limit, STARTUP_GRACE_S)
+        if not self.failsafe and age > limit:
             self.failsafe = True
             self.failsafe_events += 1
             self.cmd = 0.0
