@@ -125,3 +125,16 @@ def test_most_severe_action_wins_and_disarmed_holds_neutral() -> None:
     assert out[-1][1].action == Action.DISARM and out[-1][1].fin_override == 0.0
     _, out = fly([nominal(k * H, armed=False) for k in range(10)])
     assert out[-1][1].fin_override == 0.0
+
+
+def test_docs_table_names_every_failsafe_parameter_and_trigger() -> None:
+    import pathlib
+
+    from autopilot.params import PARAM_TABLE
+
+    doc = (pathlib.Path(__file__).resolve().parents[1] / "docs" / "failsafes.md").read_text()
+    for name, d in PARAM_TABLE.items():
+        if name.startswith("FS_"):
+            assert f"`{name}`" in doc and f"{d.default:g}" in doc, name
+    for trig in Trigger:
+        assert f"| {trig.name} |" in doc, trig
