@@ -51,7 +51,7 @@ def run(n: int, seed: int = 1) -> dict:
     model = ServoModel(ServoConfig(rate_limit_dps=120.0))
     accepted = 0
     t = 0.0
-    for i in range(n):
+    for _ in range(n):
         t += 0.005
         m = frame(rnd)
         obj = link.handle(m, t)
