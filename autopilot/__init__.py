@@ -1,6 +1,8 @@
 """Bottom-following autopilot core for flight-style AUVs (Yu, Xiang, Wilson, Zhang).
 
-The core is pure: nothing here imports socket, pymavlink or python-can. See :mod:`autopilot.core`.
+The core (every module here but the I/O edge ``autopilot.runtime`` and the C binding
+``autopilot.ccore``) is pure: it imports no socket, pymavlink or python-can (tests/test_purity.py
+checks). See :mod:`autopilot.core`.
 """
 
 from .core import (
