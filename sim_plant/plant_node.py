@@ -45,6 +45,7 @@ from pathlib import Path as FsPath
 
 from autopilot.core import Measurement
 from autopilot.params import ParamError, Params
+from autopilot.runtime.wire import command_from_value
 from autopilot.vehicle import VehicleError, load_vehicle
 
 from .cli import UsageError, add_scenario_args, scenario_from_args
@@ -54,7 +55,6 @@ from .link import (
     BadInput,
     Tlog,
     UdpEndpoint,
-    command_from_actuator,
     mavlink,
     parse_hostport,
     time_usec_of,
@@ -348,34 +348,51 @@ class PlantNode:
         for m in msgs:
             mid = m.get_msgId()
             if mid == mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
-                v, why = command_from_actuator(m)
-                if v is None:
-                    dec.bad(BadInput.INVALID, why)
-                    continue
-                tu = int(m.time_usec)
-                if want_usec is not None:  # lockstep: only the answer to this sample
-                    if tu == want_usec:
-                        if not got:
-                            self.cmd, self.cmd_usec, got = v, tu, True
-                        else:
-                            self.dup_answers += 1
-                    elif tu < want_usec and tu == self.cmd_usec:
-                        self.dup_answers += 1  # answer to a re-sent sample, already used
-                    else:
-                        dec.bad(BadInput.TIME, f"answer for {tu} us while at {want_usec} us")
-                else:  # real time: newest command that answers a sample already sent
-                    if tu <= self.cmd_usec or tu > self.t_usec:
-                        dec.bad(BadInput.TIME, f"command for {tu} us (last {self.cmd_usec})")
-                    else:
-                        if tu < self.t_usec:
-                            self.late_answers += 1
-                        self.cmd, self.cmd_usec = v, tu
-                        got = True
+                got = self._command(m.controls[0], m.time_usec, want_usec, got)
             elif mid in (mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_STATUSTEXT):
                 pass
             else:
                 dec.bad(BadInput.UNEXPECTED, m.get_type())
         return got
+
+    def _command(self, v: float, tu: int, want_usec: int | None, got: bool) -> bool:
+        """One HIL_ACTUATOR_CONTROLS (controls[0] = v, time_usec = tu); ``got`` as
+        :meth:`_take` keeps it."""
+        v, why = command_from_value(v)
+        if v is None:
+            self.ep.decoder.bad(BadInput.INVALID, why)
+            return got
+        tu = int(tu)
+        if want_usec is not None:  # lockstep: only the answer to this sample
+            if tu == want_usec:
+                if not got:
+                    self.cmd, self.cmd_usec, got = v, tu, True
+                else:
+                    self.dup_answers += 1
+            elif tu < want_usec and tu == self.cmd_usec:
+                self.dup_answers += 1  # answer to a re-sent sample, already used
+            else:
+                self.ep.decoder.bad(BadInput.TIME, f"answer for {tu} us while at {want_usec} us")
+        else:  # real time: newest command that answers a sample already sent
+            if tu <= self.cmd_usec or tu > self.t_usec:
+                self.ep.decoder.bad(BadInput.TIME, f"command for {tu} us (last {self.cmd_usec})")
+            else:
+                if tu < self.t_usec:
+                    self.late_answers += 1
+                self.cmd, self.cmd_usec = v, tu
+                got = True
+        return got
+
+    def _take_datagram(self, data: bytes, want_usec: int | None) -> bool:
+        """:meth:`_take` of one received datagram (decoded, logged): the command datagram by
+        the decoder's fast path (no message object)."""
+        ep = self.ep
+        hot = ep.decoder.decode_command(data)
+        if hot is None:
+            return self._take(ep.decode_logged(data), want_usec)
+        frame, tu, v = hot
+        ep.tlog.write(ep.now_usec(), frame)
+        return self._command(v, tu, want_usec, False)
 
     # --- lockstep ----------------------------------------------------------------------
     def run_lockstep(self) -> None:
@@ -387,12 +404,12 @@ class PlantNode:
         mono = time.monotonic
         tm = self.timing
         target = self.target
-        take = self._take
+        take = self._take_datagram
         sendto = ep.sendto
         # Blocking recvfrom with SO_RCVTIMEO (no select); the resend and stall deadlines are
         # checked whenever it returns without the answer.
         ep.set_recv_timeout(min(0.02, a.resend, a.timeout))
-        recv_wait = ep.recv_wait
+        recv_wait = ep.recv_wait_raw
         advance = self.plant.advance
         clamp = self.plant.clamp_command
         rows_append = self.rows.append

@@ -65,6 +65,7 @@ from .wire import (
     Tlog,
     UdpEndpoint,
     mavlink,
+    sample_from_fields,
     sample_from_odometry,
 )
 
@@ -289,13 +290,7 @@ class Autopilot:
             if mid == mavlink.MAVLINK_MSG_ID_ODOMETRY:
                 self._odometry(m, addr)
             elif mid == mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS:
-                v = m.actuator[0]
-                if addr != self.plant_addr and self.plant_addr is not None:
-                    self._drop(BadInput.UNEXPECTED, "fin status from a foreign source")
-                elif not math.isfinite(v) or abs(v) > math.pi:
-                    self._drop(BadInput.INVALID, "fin angle non-finite or out of range")
-                elif m.time_usec >= self.fin_usec:
-                    self.fin_angle, self.fin_usec = v, int(m.time_usec)
+                self._fin_status(m.actuator[0], m.time_usec, addr)
             elif mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
                 if m.system_status == mavlink.MAV_STATE_POWEROFF and addr == self.last_plant_addr:
                     self.done = True
@@ -307,9 +302,37 @@ class Autopilot:
             self.say(mavlink.MAV_SEVERITY_WARNING, f"plant link: {dec.last_error}"[:100],
                      key="decode", interval=1.0)
 
+    def plant_datagram(self, data: bytes, addr) -> None:
+        """Decode, log and handle one datagram of the plant port: the sample datagram by the
+        decoder's fast path (no message objects), anything else as :meth:`handle_plant`."""
+        ep = self.plant_ep
+        hot = ep.decoder.decode_sample(data)
+        if hot is None:
+            self.handle_plant(ep.decode_logged(data), addr)
+            return
+        fin_frame, ftu, v, odo_frame, o = hot
+        t = ep.now_usec()
+        w = ep.tlog.write
+        w(t, fin_frame)
+        w(t, odo_frame)
+        self._fin_status(v, ftu, addr)
+        smp, why = sample_from_fields(*o)
+        self._sample(smp, why, o[0], addr)
+
+    def _fin_status(self, v: float, time_usec: int, addr) -> None:
+        if addr != self.plant_addr and self.plant_addr is not None:
+            self._drop(BadInput.UNEXPECTED, "fin status from a foreign source")
+        elif not math.isfinite(v) or abs(v) > math.pi:
+            self._drop(BadInput.INVALID, "fin angle non-finite or out of range")
+        elif time_usec >= self.fin_usec:
+            self.fin_angle, self.fin_usec = v, int(time_usec)
+
     def _odometry(self, m, addr) -> None:
         smp, why = sample_from_odometry(m)
-        tu = int(m.time_usec)
+        self._sample(smp, why, m.time_usec, addr)
+
+    def _sample(self, smp: Sample | None, why: str, tu: int, addr) -> None:
+        tu = int(tu)
         if self.plant_addr is not None and addr != self.plant_addr:
             self._drop(BadInput.UNEXPECTED if smp else BadInput.INVALID,
                        f"sample from foreign source {addr[0]}:{addr[1]}" if smp else why)
@@ -542,8 +565,8 @@ class Autopilot:
         tick = min(0.1, self.rc.sensor_timeout / 4)
         ep = self.plant_ep
         ep.set_recv_timeout(min(tick, LOCKSTEP_WAIT_S))
-        recv_wait = ep.recv_wait
-        handle = self.handle_plant
+        recv_wait = ep.recv_wait_raw
+        handle = self.plant_datagram
         timing = self.timing
         n_steps = int(round(self.rc.duration_s / self.h)) if self.rc.duration_s > 0 else None
         next_poll = 0.0

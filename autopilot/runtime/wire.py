@@ -56,8 +56,8 @@ __all__ = [
     "AUTOPILOT_SYSID", "AUTOPILOT_COMPID", "PLANT_SYSID", "PLANT_COMPID",
     "BadInput", "DatagramDecoder", "Tlog", "UdpEndpoint", "Sample",
     "f32", "float32_measurement", "float32_command", "theta_to_quat", "quat_to_theta",
-    "odometry_message", "fin_status_message", "sample_from_odometry", "actuator_message",
-    "command_from_actuator", "parse_hostport", "time_usec_of",
+    "odometry_message", "fin_status_message", "sample_from_odometry", "sample_from_fields",
+    "actuator_message", "command_from_actuator", "command_from_value", "parse_hostport", "time_usec_of",
     "FastCodec", "FAST_CODECS", "x25crc16", "encode_message", "encode_odometry",
     "encode_fin_status", "encode_actuator",
 ]
@@ -368,15 +368,21 @@ _LIMITS = {"pos": 1e7, "vel": 100.0, "rate": 100.0}
 
 def sample_from_odometry(msg) -> tuple[Sample | None, str]:
     """Validate an ODOMETRY message; return (sample, "") or (None, reason)."""
-    if msg.frame_id != _LOCAL_NED or msg.child_frame_id != _BODY_FRD:
-        return None, f"frames {msg.frame_id}/{msg.child_frame_id} not LOCAL_NED/BODY_FRD"
-    x, z, vx, vz, qr = msg.x, msg.z, msg.vx, msg.vz, msg.pitchspeed
-    qw, qx, qy, qz = msg.q
+    q = msg.q
+    return sample_from_fields(msg.time_usec, msg.x, msg.y, msg.z, q[0], q[1], q[2], q[3],
+                              msg.vx, msg.vy, msg.vz, msg.rollspeed, msg.pitchspeed,
+                              msg.yawspeed, msg.frame_id, msg.child_frame_id)
+
+
+def sample_from_fields(time_usec, x, y, z, qw, qx, qy, qz, vx, vy, vz, rs, qr, ys, frame_id,
+                       child_frame_id) -> tuple[Sample | None, str]:
+    """:func:`sample_from_odometry` of the ODOMETRY fields (the decoder's fast path)."""
+    if frame_id != _LOCAL_NED or child_frame_id != _BODY_FRD:
+        return None, f"frames {frame_id}/{child_frame_id} not LOCAL_NED/BODY_FRD"
     # One sum is finite iff every term is (a float32 field cannot overflow it; if a sum of
     # huge float64 values does, the terms are checked one by one).
-    if not _isfinite(x + msg.y + z + qw + qx + qy + qz + vx + msg.vy + vz + msg.rollspeed + qr
-                     + msg.yawspeed):
-        for v in (x, msg.y, z, qw, qx, qy, qz, vx, msg.vy, vz, msg.rollspeed, qr, msg.yawspeed):
+    if not _isfinite(x + y + z + qw + qx + qy + qz + vx + vy + vz + rs + qr + ys):
+        for v in (x, y, z, qw, qx, qy, qz, vx, vy, vz, rs, qr, ys):
             if not _isfinite(v):
                 return None, "non-finite field"
     if abs(x) > _POS_LIMIT or abs(z) > _POS_LIMIT:
@@ -389,7 +395,7 @@ def sample_from_odometry(msg) -> tuple[Sample | None, str]:
     # quat_to_theta(msg.q), inlined
     s = 2.0 * (qw * qy - qx * qz) / n2
     th = math.asin(1.0 if s > 1.0 else (-1.0 if s < -1.0 else s))
-    return Sample(int(msg.time_usec), x, z, th, vx, vz, qr), ""
+    return Sample(int(time_usec), x, z, th, vx, vz, qr), ""
 
 
 _LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED
@@ -402,10 +408,31 @@ def command_from_actuator(msg) -> tuple[float | None, str]:
     """Validate a HIL_ACTUATOR_CONTROLS message; return (delta_c, "") or (None, reason).
 
     Any finite command is taken (the plant's fin limit clamps it, as in the in-process loop)."""
-    v = msg.controls[0]
+    return command_from_value(msg.controls[0])
+
+
+def command_from_value(v: float) -> tuple[float | None, str]:
+    """:func:`command_from_actuator` of the value of ``controls[0]``."""
     if not math.isfinite(v):
         return None, "non-finite fin command"
     return v, ""
+
+
+def _id3(msgid: int) -> bytes:
+    return bytes((msgid & 0xFF, (msgid >> 8) & 0xFF, msgid >> 16))
+
+
+_FIN_ID3, _ODO_ID3, _ACT_ID3 = (_id3(c.msgid) for c in (FIN_STATUS_CODEC, ODOMETRY_CODEC,
+                                                         ACTUATOR_CODEC))
+_FIN_EXTRA, _ODO_EXTRA, _ACT_EXTRA = (c._extra for c in (FIN_STATUS_CODEC, ODOMETRY_CODEC,
+                                                         ACTUATOR_CODEC))
+#: leading fields of the payloads (pymavlink's wire order, checked above)
+_FIN_HEAD = struct.Struct("<QIf")  # time_usec, active, actuator[0]
+_ODO_HEAD = struct.Struct("<Q13f")  # time_usec, x y z, q[4], vx vy vz, roll/pitch/yawspeed
+_ODO_FRAMES = struct.Struct("<BB")  # frame_id, child_frame_id (offset 228)
+_ACT_HEAD = struct.Struct("<QQf")  # time_usec, flags, controls[0]
+assert ODOMETRY_CODEC.payload.format.startswith("<Qfff4fffffff21f21fBB")
+_ZERO16, _ZERO20, _ZERO230 = bytes(16), bytes(20), bytes(230)
 
 
 class BadInput:
@@ -448,6 +475,55 @@ class DatagramDecoder:
     @property
     def bad_total(self) -> int:
         return sum(self.counts.values())
+
+    def decode_sample(self, data: bytes):
+        """The plant's sample datagram (ACTUATOR_OUTPUT_STATUS + ODOMETRY, unsigned, valid
+        CRCs) without message objects: (fin frame, time_usec, actuator[0], ODOMETRY frame,
+        ODOMETRY fields for :func:`sample_from_fields`), counted as :meth:`decode` counts it.
+        None for anything else, nothing counted: then :meth:`decode` it."""
+        n = len(data)
+        if n < 22 or data[0] != 0xFD or data[2] & 1 or data[7:10] != _FIN_ID3:
+            return None
+        la = 12 + data[1]
+        if n < la + 12 or data[la] != 0xFD or data[la + 2] & 1 or \
+                data[la + 7:la + 10] != _ODO_ID3 or la + 12 + data[la + 1] != n or \
+                self.mav.signing.secret_key is not None:
+            return None
+        if (data[la - 2] | (data[la - 1] << 8)) != x25crc16(data[1:la - 2] + _FIN_EXTRA) or \
+                (data[n - 2] | (data[n - 1] << 8)) != x25crc16(data[la + 1:n - 2] + _ODO_EXTRA):
+            return None
+        fl = data[1]
+        if fl >= 16:
+            ftu, _active, v = _FIN_HEAD.unpack_from(data, 10)
+        else:
+            ftu, _active, v = _FIN_HEAD.unpack_from(data[10:10 + fl] + _ZERO16[fl:])
+        ol = data[la + 1]
+        if ol >= 230:
+            o = _ODO_HEAD.unpack_from(data, la + 10) + _ODO_FRAMES.unpack_from(data, la + 238)
+        else:
+            pl = data[la + 10:la + 10 + ol] + _ZERO230[ol:]
+            o = _ODO_HEAD.unpack_from(pl) + _ODO_FRAMES.unpack_from(pl, 228)
+        self.datagrams += 1
+        self.packets += 2
+        return data[:la], ftu, v, data[la:], o
+
+    def decode_command(self, data: bytes):
+        """The autopilot's HIL_ACTUATOR_CONTROLS datagram (one unsigned frame, valid CRC)
+        without a message object: (frame, time_usec, controls[0]), counted as :meth:`decode`
+        counts it. None for anything else, nothing counted: then :meth:`decode` it."""
+        n = len(data)
+        if n < 12 or data[0] != 0xFD or data[2] & 1 or data[7:10] != _ACT_ID3 or \
+                12 + data[1] != n or self.mav.signing.secret_key is not None or \
+                (data[n - 2] | (data[n - 1] << 8)) != x25crc16(data[1:n - 2] + _ACT_EXTRA):
+            return None
+        ml = data[1]
+        if ml >= 20:
+            tu, _flags, v = _ACT_HEAD.unpack_from(data, 10)
+        else:
+            tu, _flags, v = _ACT_HEAD.unpack_from(data[10:10 + ml] + _ZERO20[ml:])
+        self.datagrams += 1
+        self.packets += 1
+        return data, tu, v
 
     def decode(self, data: bytes) -> list:
         self.datagrams += 1
@@ -628,6 +704,23 @@ class UdpEndpoint:
     def recv_wait(self):
         """Wait (up to the :meth:`set_recv_timeout` timeout) for one datagram; return
         (messages, addr) as :meth:`recv` yields them, or None."""
+        got = self.recv_wait_raw()
+        if got is None:
+            return None
+        return self.decode_logged(got[0]), got[1]
+
+    def decode_logged(self, data: bytes) -> list:
+        """The messages of a received datagram, each written to the tlog."""
+        msgs = self.decoder.decode(data)
+        if msgs:
+            t = self.now_usec()
+            w = self.tlog.write
+            for m in msgs:
+                w(t, m._msgbuf)
+        return msgs
+
+    def recv_wait_raw(self):
+        """:meth:`recv_wait` without the decoding: (datagram, addr) or None."""
         try:
             if self._nb:
                 data, addr = self.sock.recvfrom(65535)
@@ -638,13 +731,7 @@ class UdpEndpoint:
                 data, addr = self.sock.recvfrom(65535)
         except OSError:  # timeout (EAGAIN), ICMP port unreachable of an earlier send
             return None
-        msgs = self.decoder.decode(data)
-        if msgs:
-            t = self.now_usec()
-            w = self.tlog.write
-            for m in msgs:
-                w(t, m._msgbuf)
-        return msgs, addr
+        return data, addr
 
     def send(self, msgs, addr) -> bool:
         """Pack ``msgs`` (one message or a list) into one datagram and send it to ``addr``."""
