@@ -195,8 +195,25 @@ def supervise(
     else:
         fin = None
     fa = frozenset(active)
-    new = SupervisorState(fa, cond_since, clear_since, start, s.transitions + len(events))
-    return new, Decision(act, fin, tuple(events), fa)
+    # (the frozen dataclasses' __init__, without its per-field object.__setattr__ calls)
+    new = _frozen(SupervisorState, {"active": fa, "cond_since": cond_since,
+                                    "clear_since": clear_since, "start_t": start,
+                                    "transitions": s.transitions + len(events)})
+    return new, _frozen(Decision, {"action": act, "fin_override": fin, "events": tuple(events),
+                                   "active": fa})
+
+
+_new = object.__new__
+_setattr = object.__setattr__
+
+
+def _frozen(cls, fields: dict):
+    """An instance of the frozen dataclass ``cls`` with ``fields`` (every field, in the
+    declaration order): what ``cls(**fields)`` builds (no __post_init__), at a fraction of
+    the cost."""
+    o = _new(cls)
+    _setattr(o, "__dict__", fields)
+    return o
 
 
 def clear_latched(s: SupervisorState, t: float) -> tuple[SupervisorState, tuple[str, ...]]:

@@ -50,6 +50,7 @@ from autopilot.supervisor import (
     Action,
     SupervisorInput,
     SupervisorState,
+    _frozen,
     clear_latched,
     fin_reference,
     supervise,
@@ -78,6 +79,9 @@ STATUS_FAILSAFE = 11
 STATUS_SUPERVISOR = 12
 EXIT_STALL = 3
 _NAN = float("nan")
+_NAN4, _NAN15 = (_NAN,) * 4, (_NAN,) * 15
+#: SupervisorInput's servo fields without a servo (its defaults)
+_NO_SERVO = (False, None, 0.0, 0.0, False)
 #: lockstep: longest block on the plant port [s]; GCS port / sensor checks at least this often
 #: wall seconds without any sample yet before the sensor failsafe (the peer may be starting)
 STARTUP_GRACE_S = 3.0
@@ -151,7 +155,10 @@ class Autopilot:
         self.fin_usec = -1
         self.cmd = 0.0
         self.last_diag = None
-        self.rows: list[tuple] = []
+        self._rows: list[tuple] = []
+        #: log rows not yet in _rows: (row head, diagnostics or None, status); the W norms of a
+        #: row are computed when the rows are read (the core's W arrays are never modified)
+        self._log: list[tuple] = []
         self.events: list[dict] = []
         self.plant_dropped = 0
         self.repeats = 0
@@ -435,23 +442,25 @@ class Autopilot:
         """Run the failsafe supervisor at control time t, apply its action to ``cmd``, send the
         command to the CAN servo (when there is one); (command, overridden)."""
         servo = self.servo
-        srv = {}
         if servo is not None:
             servo.poll(t)
             stt = servo.status
-            srv = dict(servo_link=True, servo_t=servo.t_status, servo_cmd=self.fin_ref,
-                       servo_meas=servo.fin_angle_rad or 0.0,
-                       servo_fault=bool(stt is not None and stt.faults))
+            srv = (True, servo.t_status, self.fin_ref, servo.fin_angle_rad or 0.0,
+                   bool(stt is not None and stt.faults))
+        else:
+            srv = _NO_SERVO
         st = self.st
         est = float(np.abs(st.W).max()) if st.W.size else 0.0
         d = self.last_diag
-        inp = SupervisorInput(
-            t=t, armed=self.armed, sensor_t=self.sensor_valid_t,
-            theta=m.theta if m is not None else 0.0, z=m.z if m is not None else 0.0,
-            z_e=d.g.z_e if d is not None else 0.0,
-            core_status=out.status if out is not None else 0,
-            est_max=max(est, abs(st.E_hat)), gcs_link=self.gcs.targets_known(),
-            gcs_t=self.gcs_t, **srv)
+        # SupervisorInput(...) with every field, built as supervisor._frozen does
+        inp = _frozen(SupervisorInput, {
+            "t": t, "armed": self.armed, "sensor_t": self.sensor_valid_t,
+            "theta": m.theta if m is not None else 0.0, "z": m.z if m is not None else 0.0,
+            "z_e": d.g.z_e if d is not None else 0.0,
+            "core_status": out.status if out is not None else 0,
+            "est_max": max(est, abs(st.E_hat)), "servo_link": srv[0], "servo_t": srv[1],
+            "servo_cmd": srv[2], "servo_meas": srv[3], "servo_fault": srv[4],
+            "gcs_link": self.gcs.targets_known(), "gcs_t": self.gcs_t})
         self.sup, dec = supervise(self.params, self.sup, inp)
         for e in dec.events:
             self._sup_event(e)
@@ -476,15 +485,26 @@ class Autopilot:
     def _log_row(self, m, cmd, s_logged, status) -> None:
         d = self.last_diag
         if d is None:
-            g_vals = (_NAN,) * 4
-            rest = (_NAN,) * 15  # u .. w2_norm (was 14: rows one short, summary crashed)
+            # u .. w2_norm: 15 (was 14: rows one short, summary crashed)
+            self._log.append(((m.t, m.x, m.z, m.theta, m.w, m.q, self.fin_angle, cmd,
+                               *_NAN4, s_logged, *_NAN15, float(status)), None, None))
         else:
             g = d.g
-            g_vals = (g.x_e, g.z_e, g.v_e, g.q_e)
-            rest = (m.u, g.v_v, g.q_d, g.s_dot, d.A, d.delta_0, d.delta_1A, d.E_sgn, d.comp,
-                    d.delta_ca, float(d.saturated), d.E_hat, *d.w_norms)
-        self.rows.append((m.t, m.x, m.z, m.theta, m.w, m.q, self.fin_angle, cmd, *g_vals,
-                          s_logged, *rest, float(status)))
+            self._log.append(((m.t, m.x, m.z, m.theta, m.w, m.q, self.fin_angle, cmd,
+                               g.x_e, g.z_e, g.v_e, g.q_e, s_logged, m.u, g.v_v, g.q_d, g.s_dot,
+                               d.A, d.delta_0, d.delta_1A, d.E_sgn, d.comp, d.delta_ca,
+                               float(d.saturated), d.E_hat), d, float(status)))
+
+    @property
+    def rows(self) -> list[tuple]:
+        """The log rows (``log.csv``), one per step."""
+        log = self._log
+        if log:
+            rows = self._rows
+            for head, d, status in log:
+                rows.append(head if d is None else (*head, *d.w_norms, status))
+            log.clear()
+        return self._rows
 
     def _wall_us(self) -> int:
         return int((time.monotonic() - self.wall0) * 1e6)
