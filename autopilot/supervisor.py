@@ -133,26 +133,34 @@ def _age(t: float, since: float | None, start: float) -> float:
     return t - (start if since is None else since)
 
 
+# the members as module constants (an enum class attribute lookup costs ~0.1 us)
+_SENSOR, _SERVO_SILENT, _SERVO_FOLLOW, _SERVO_FAULT, _CORE, _PITCH, _DEPTH, _HEIGHT, _GCS = (
+    Trigger.SENSOR, Trigger.SERVO_SILENT, Trigger.SERVO_FOLLOW, Trigger.SERVO_FAULT, Trigger.CORE,
+    Trigger.PITCH, Trigger.DEPTH, Trigger.HEIGHT, Trigger.GCS)
+_NONE, _NEUTRAL, _SURFACE, _DISARM = Action.NONE, Action.NEUTRAL, Action.SURFACE, Action.DISARM
+
+
 def _conditions(p: Params, s: SupervisorState, i: SupervisorInput, start: float) -> dict:
     """Raw condition of each trigger now, and the time it must have held (debounce) [s]."""
     c: dict[Trigger, tuple[bool, float]] = {}
-    c[Trigger.SENSOR] = (_age(i.t, i.sensor_t, start) > p.fs_sens_tmo_s, 0.0)
+    t = i.t
+    c[_SENSOR] = (_age(t, i.sensor_t, start) > p.fs_sens_tmo_s, 0.0)
     if i.servo_link:
-        c[Trigger.SERVO_SILENT] = (_age(i.t, i.servo_t, start) > p.fs_srv_tmo_s, 0.0)
+        c[_SERVO_SILENT] = (_age(t, i.servo_t, start) > p.fs_srv_tmo_s, 0.0)
         err = abs(i.servo_cmd - i.servo_meas)
-        c[Trigger.SERVO_FOLLOW] = (
+        c[_SERVO_FOLLOW] = (
             not math.isfinite(err) or err > math.radians(p.fs_srv_err_deg), p.fs_srv_err_s
         )
-        c[Trigger.SERVO_FAULT] = (bool(i.servo_fault), 0.0)
-    c[Trigger.CORE] = (
+        c[_SERVO_FAULT] = (bool(i.servo_fault), 0.0)
+    c[_CORE] = (
         i.core_status == 2 or not math.isfinite(i.est_max) or i.est_max > p.fs_est_max, 0.0
     )
-    fresh = i.sensor_t is not None and _age(i.t, i.sensor_t, start) <= p.fs_sens_tmo_s
-    c[Trigger.PITCH] = (fresh and abs(i.theta) > math.radians(p.fs_pitch_deg), 0.0)
-    c[Trigger.DEPTH] = (fresh and i.z > p.fs_depth_max_m, 0.0)
-    c[Trigger.HEIGHT] = (fresh and -i.z_e > p.fs_height_m, 0.0)
+    fresh = i.sensor_t is not None and _age(t, i.sensor_t, start) <= p.fs_sens_tmo_s
+    c[_PITCH] = (fresh and abs(i.theta) > math.radians(p.fs_pitch_deg), 0.0)
+    c[_DEPTH] = (fresh and i.z > p.fs_depth_max_m, 0.0)
+    c[_HEIGHT] = (fresh and -i.z_e > p.fs_height_m, 0.0)
     if i.gcs_link and p.fs_gcs_tmo_s > 0:
-        c[Trigger.GCS] = (i.armed and _age(i.t, i.gcs_t, start) > p.fs_gcs_tmo_s, 0.0)
+        c[_GCS] = (i.armed and _age(t, i.gcs_t, start) > p.fs_gcs_tmo_s, 0.0)
     return c
 
 
@@ -183,14 +191,14 @@ def supervise(
                     clear_since.pop(trig, None)
                     events.append(f"RECOVERED {trig.name} at t={i.t:.3f}s")
     # triggers whose source went away entirely (e.g. servo link closed) keep their state
-    act = Action.NONE
+    act = _NONE
     for trig in active:
         act = max(act, action_of(p, trig))
     if not i.armed:
         fin = 0.0
-    elif act == Action.SURFACE:
+    elif act == _SURFACE:
         fin = math.radians(p.fs_surf_fin_deg)
-    elif act in (Action.NEUTRAL, Action.DISARM):
+    elif act in (_NEUTRAL, _DISARM):
         fin = 0.0
     else:
         fin = None
