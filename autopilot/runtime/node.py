@@ -84,7 +84,7 @@ _NAN4, _NAN15 = (_NAN,) * 4, (_NAN,) * 15
 _NO_SERVO = (False, None, 0.0, 0.0, False)
 #: lockstep: longest block on the plant port [s]; GCS port / sensor checks at least this often
 #: wall seconds without any sample yet before the sensor failsafe (the peer may be starting)
-STARTUP_GRACE_S = 3.0
+STARTUP_GRACE_S = 10.0
 LOCKSTEP_WAIT_S = 0.005
 LOCKSTEP_POLL_S = 0.001
 
