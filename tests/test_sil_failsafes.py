@@ -234,9 +234,10 @@ def test_gcs_lost_and_back(tmp_path, procs):
             hb.append(m._timestamp)
     hb = np.array(hb)
     last = hb[hb < t].max()
-    assert 1.0 < t - last <= 1.0 + H + 1e-6, (t, last)  # FS_GCS_TMO_S = 1
+    # FS_GCS_TMO_S = 1 (event times are printed to the ms: allow that rounding)
+    assert 1.0 - 1e-3 <= t - last <= 1.0 + H + 1e-3, (t, last)
     back = hb[hb > t].min()
-    assert back + P.fs_recover_s - 1e-6 <= tr <= back + P.fs_recover_s + 2 * H + 1e-6
+    assert back + P.fs_recover_s - 1e-3 <= tr <= back + P.fs_recover_s + 2 * H + 1e-3
     assert_action(between(rows(tmp_path), t, tr), SURF)
     assert (between(rows(tmp_path), tr + H)[:, C["status"]] < 10).all()
 
