@@ -30,8 +30,10 @@ Actions by severity: NONE (report only) < NEUTRAL (fin 0) < SURFACE (fin FS_SURF
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections.abc import Mapping
 from enum import IntEnum
+from types import MappingProxyType
+from typing import NamedTuple
 
 from .params import Params
 
@@ -62,8 +64,7 @@ class Action(IntEnum):
 RECOVERABLE = frozenset({Trigger.SENSOR, Trigger.SERVO_SILENT, Trigger.GCS})
 
 
-@dataclass(frozen=True)
-class SupervisorInput:
+class SupervisorInput(NamedTuple):
     """What the runtime knows at time t [s]. ``None`` times mean 'never received'; a servo or GCS
     time of None with ``servo_link``/``gcs_link`` False disables those triggers."""
 
@@ -84,17 +85,16 @@ class SupervisorInput:
     gcs_t: float | None = None
 
 
-@dataclass(frozen=True)
-class SupervisorState:
+class SupervisorState(NamedTuple):
     active: frozenset[Trigger] = frozenset()
-    cond_since: dict[Trigger, float] = field(default_factory=dict)  # debounce start per trigger
-    clear_since: dict[Trigger, float] = field(default_factory=dict)  # recovery timer per trigger
+    # debounce start / recovery timer per trigger (read-only: supervise() builds new dicts)
+    cond_since: Mapping[Trigger, float] = MappingProxyType({})
+    clear_since: Mapping[Trigger, float] = MappingProxyType({})
     start_t: float | None = None  # first call: ages of never-received data count from here
     transitions: int = 0
 
 
-@dataclass(frozen=True)
-class Decision:
+class Decision(NamedTuple):
     action: Action
     fin_override: float | None  # rad; None: the core's command goes through
     events: tuple[str, ...]
@@ -203,25 +203,8 @@ def supervise(
     else:
         fin = None
     fa = frozenset(active)
-    # (the frozen dataclasses' __init__, without its per-field object.__setattr__ calls)
-    new = _frozen(SupervisorState, {"active": fa, "cond_since": cond_since,
-                                    "clear_since": clear_since, "start_t": start,
-                                    "transitions": s.transitions + len(events)})
-    return new, _frozen(Decision, {"action": act, "fin_override": fin, "events": tuple(events),
-                                   "active": fa})
-
-
-_new = object.__new__
-_setattr = object.__setattr__
-
-
-def _frozen(cls, fields: dict):
-    """An instance of the frozen dataclass ``cls`` with ``fields`` (every field, in the
-    declaration order): what ``cls(**fields)`` builds (no __post_init__), at a fraction of
-    the cost."""
-    o = _new(cls)
-    _setattr(o, "__dict__", fields)
-    return o
+    new = SupervisorState(fa, cond_since, clear_since, start, s.transitions + len(events))
+    return new, Decision(act, fin, tuple(events), fa)
 
 
 def clear_latched(s: SupervisorState, t: float) -> tuple[SupervisorState, tuple[str, ...]]:

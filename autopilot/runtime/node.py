@@ -50,7 +50,6 @@ from autopilot.supervisor import (
     Action,
     SupervisorInput,
     SupervisorState,
-    _frozen,
     clear_latched,
     fin_reference,
     supervise,
@@ -452,15 +451,11 @@ class Autopilot:
         st = self.st
         est = float(np.abs(st.W).max()) if st.W.size else 0.0
         d = self.last_diag
-        # SupervisorInput(...) with every field, built as supervisor._frozen does
-        inp = _frozen(SupervisorInput, {
-            "t": t, "armed": self.armed, "sensor_t": self.sensor_valid_t,
-            "theta": m.theta if m is not None else 0.0, "z": m.z if m is not None else 0.0,
-            "z_e": d.g.z_e if d is not None else 0.0,
-            "core_status": out.status if out is not None else 0,
-            "est_max": max(est, abs(st.E_hat)), "servo_link": srv[0], "servo_t": srv[1],
-            "servo_cmd": srv[2], "servo_meas": srv[3], "servo_fault": srv[4],
-            "gcs_link": self.gcs.targets_known(), "gcs_t": self.gcs_t})
+        inp = SupervisorInput(
+            t, self.armed, self.sensor_valid_t,
+            m.theta if m is not None else 0.0, m.z if m is not None else 0.0,
+            d.g.z_e if d is not None else 0.0, out.status if out is not None else 0,
+            max(est, abs(st.E_hat)), *srv, self.gcs.targets_known(), self.gcs_t)
         self.sup, dec = supervise(self.params, self.sup, inp)
         for e in dec.events:
             self._sup_event(e)
