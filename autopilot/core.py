@@ -187,8 +187,13 @@ def _finite_meas(m: Measurement) -> bool:
     return True
 
 
-def step(cfg: CoreConfig, st: CoreState, m: Measurement) -> tuple[CoreState, StepOutput]:
+def step(
+    cfg: CoreConfig, st: CoreState, m: Measurement, dt: float | None = None
+) -> tuple[CoreState, StepOutput]:
     """One control period: guidance, the selected fin law, the adaptive updates.
+
+    ``dt`` [s] is the period to integrate over (the real-time runtime passes the measured
+    period, clamped to [0.5 h, 2 h]); None: the nominal ``cfg.h`` (lockstep, in-process).
 
     Never raises on bad data: a measurement with a non-finite field returns ``st`` with only
     ``rejected`` incremented and the previous command (status STATUS_REJECTED_INPUT); a
@@ -199,7 +204,7 @@ def step(cfg: CoreConfig, st: CoreState, m: Measurement) -> tuple[CoreState, Ste
             st.delta_c, STATUS_REJECTED_INPUT, None
         )
     p = cfg.params
-    h = cfg.h
+    h = cfg.h if dt is None else dt
     veh = cfg.vehicle
     ctrl = cfg.ctrl
     hist = st.hist
