@@ -1,20 +1,19 @@
 """The MAVLink/UDP link of the software-in-the-loop simulation, as seen from ``sim_plant``.
 
 The wire format (message choices, float32 fields, datagram decoding, tlog) lives in
-:mod:`autopilot.runtime.wire`, shared by both ends; this module re-exports what the plant and the
+:mod:`autopilot.runtime.mavlink_codec` (the socket in :mod:`autopilot.runtime.udp`, the tlog in
+:mod:`autopilot.runtime.tlog`), shared by both ends; this module re-exports what the plant and the
 in-process closed loop need. ``float32_measurement`` / ``float32_command`` are the ``encode`` /
 ``encode_cmd`` hooks of :class:`sim_plant.closed_loop.Scenario` that reproduce the link exactly.
 """
 
 from __future__ import annotations
 
-from autopilot.runtime.wire import (
+from autopilot.runtime.mavlink_codec import (
     PLANT_COMPID,
     PLANT_SYSID,
     BadInput,
     DatagramDecoder,
-    Tlog,
-    UdpEndpoint,
     command_from_actuator,
     f32,
     fin_status_message,
@@ -22,9 +21,10 @@ from autopilot.runtime.wire import (
     float32_measurement,
     mavlink,
     odometry_message,
-    parse_hostport,
     time_usec_of,
 )
+from autopilot.runtime.tlog import Tlog
+from autopilot.runtime.udp import UdpEndpoint, parse_hostport
 
 __all__ = [
     "PLANT_COMPID", "PLANT_SYSID", "BadInput", "DatagramDecoder", "Tlog", "UdpEndpoint",

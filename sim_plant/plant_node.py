@@ -7,7 +7,7 @@ ACTUATOR_OUTPUT_STATUS (actuator[0] = the actual fin angle delta [rad]) and ODOM
 MAV_FRAME_LOCAL_NED, child MAV_FRAME_BODY_FRD: x, z; quaternion of theta; body velocities u, w;
 pitch rate q) to the autopilot, and takes the fin command from HIL_ACTUATOR_CONTROLS
 (controls[0] = delta_c [rad]) whose ``time_usec`` echoes the sample it answers. See
-:mod:`autopilot.runtime.wire` for why these messages.
+:mod:`autopilot.runtime.mavlink_codec` for why these messages.
 
 Clocks:
 
@@ -45,7 +45,7 @@ from pathlib import Path as FsPath
 
 from autopilot.core import Measurement
 from autopilot.params import ParamError, Params
-from autopilot.runtime.wire import command_from_value
+from autopilot.runtime.mavlink_codec import command_from_value
 from autopilot.vehicle import VehicleError, load_vehicle
 
 from .cli import UsageError, add_scenario_args, scenario_from_args

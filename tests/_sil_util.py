@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from autopilot.runtime import wire
+from autopilot.runtime import mavlink_codec as codec
 
 PY = sys.executable
 CASE_I = ["--controller=saturated", "--initial=-4,15,0"]
@@ -65,13 +65,13 @@ def autopilot_argv(out: Path, *extra) -> list[str]:
 class Peer:
     """A UDP socket speaking MAVLink (a fake plant, autopilot or GCS)."""
 
-    def __init__(self, sysid: int = 1, compid: int = wire.PLANT_COMPID) -> None:
+    def __init__(self, sysid: int = 1, compid: int = codec.PLANT_COMPID) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(0.05)
         self.port = self.sock.getsockname()[1]
-        self.mav = wire.mavlink.MAVLink(None, sysid, compid)
-        self.dec = wire.DatagramDecoder(wire.mavlink.MAVLink(None, 250, 1))
+        self.mav = codec.mavlink.MAVLink(None, sysid, compid)
+        self.dec = codec.DatagramDecoder(codec.mavlink.MAVLink(None, 250, 1))
         self.last_addr = None
 
     def pack(self, msg) -> bytes:

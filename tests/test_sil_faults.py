@@ -15,8 +15,8 @@ import pytest
 from _sil_util import CASE_I, PY, Peer, Procs, autopilot_argv, wait_file
 from pymavlink import mavutil
 
-from autopilot.runtime import wire
-from autopilot.runtime.wire import mavlink as M
+from autopilot.runtime import mavlink_codec as codec
+from autopilot.runtime.mavlink_codec import mavlink as M
 from sim_plant.closed_loop import Scenario, run
 from sim_plant.link import link_scenario
 from sim_plant.sil import read_csv
@@ -33,7 +33,7 @@ def procs():
 
 def _junk(mav):
     """Bad datagrams of every kind (as byte strings)."""
-    good = wire.odometry_message(10**9, 1.0, 2.0, 0.0, 1.5, 0.0, 0.0).pack(mav)
+    good = codec.odometry_message(10**9, 1.0, 2.0, 0.0, 1.5, 0.0, 0.0).pack(mav)
     bad_crc = bytearray(good)
     bad_crc[15] ^= 0x55
     unknown = bytearray(good)
@@ -61,8 +61,8 @@ def test_bad_input_on_autopilot_ports_counted_and_dropped(tmp_path, procs):
     def sample(k, **kw):
         vals = dict(x=-4.0 + 1.5 * k * H, z=15.0, theta=0.0, u=1.5, w=0.0, q=0.0)
         vals.update(kw)
-        tu = wire.time_usec_of(k, H)
-        plant.send([wire.fin_status_message(tu, 0.0), wire.odometry_message(tu, **vals)],
+        tu = codec.time_usec_of(k, H)
+        plant.send([codec.fin_status_message(tu, 0.0), codec.odometry_message(tu, **vals)],
                    plant_addr)
         return tu
 
@@ -91,7 +91,7 @@ def test_bad_input_on_autopilot_ports_counted_and_dropped(tmp_path, procs):
         cmds.append(a.controls[0])
     # a foreign source with a perfectly valid sample: dropped
     intruder = Peer()
-    intruder.send(wire.odometry_message(wire.time_usec_of(500, H), 0, 0, 0, 1.5, 0, 0),
+    intruder.send(codec.odometry_message(codec.time_usec_of(500, H), 0, 0, 0, 1.5, 0, 0),
                   plant_addr)
     # GCS: a NaN PARAM_SET is refused
     gcs.send(M.MAVLink_param_set_message(1, 1, b"GUID_K2", math.nan, M.MAV_PARAM_TYPE_REAL32),
@@ -129,9 +129,9 @@ def test_bad_input_on_plant_port(tmp_path, procs):
         addr = auto.last_addr
         for j in _junk(auto.mav):
             auto.raw(j, addr)
-        auto.send(wire.actuator_message(m.time_usec, math.nan, True, True), addr)  # refused
-        auto.send(wire.actuator_message(m.time_usec + 5000, 0.1, True, True), addr)  # wrong time
-        auto.send(wire.actuator_message(m.time_usec, 0.05, True, True), addr)
+        auto.send(codec.actuator_message(m.time_usec, math.nan, True, True), addr)  # refused
+        auto.send(codec.actuator_message(m.time_usec + 5000, 0.1, True, True), addr)  # wrong time
+        auto.send(codec.actuator_message(m.time_usec, 0.05, True, True), addr)
         k += 1
     assert pl.wait(10) == 0, pl.communicate()
     s = json.loads((tmp_path / "plant_summary.json").read_text())
@@ -160,8 +160,8 @@ def test_fuzzed_sil_still_reproduces_the_reference(tmp_path, procs):
         rnd = random.Random(1)
         targets = [("127.0.0.1", ports["plant_port"]), ("127.0.0.1", ports["gcs_port"])]
         junk = _junk(fuzz.mav)
-        nan_odo = fuzz.pack(wire.odometry_message(5000, math.nan, 0, 0, 1.5, 0, 0))
-        back = fuzz.pack(wire.odometry_message(0, 0, 0, 0, 1.5, 0, 0))
+        nan_odo = fuzz.pack(codec.odometry_message(5000, math.nan, 0, 0, 1.5, 0, 0))
+        back = fuzz.pack(codec.odometry_message(0, 0, 0, 0, 1.5, 0, 0))
         while not stop.is_set():
             for t in targets:
                 fuzz.raw(rnd.choice(junk + [nan_odo, back]), t)

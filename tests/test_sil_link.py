@@ -10,8 +10,9 @@ from pymavlink import mavutil
 from pymavlink.generator.mavcrc import x25crc_slow
 
 from autopilot.core import Measurement
-from autopilot.runtime import wire
-from autopilot.runtime.wire import BadInput, DatagramDecoder, mavlink
+from autopilot.runtime import mavlink_codec as codec
+from autopilot.runtime.mavlink_codec import BadInput, DatagramDecoder, mavlink
+from autopilot.runtime.tlog import Tlog
 
 
 def _mav(sysid=1):
@@ -21,7 +22,7 @@ def _mav(sysid=1):
 def test_fast_crc_equals_reference():
     for n in range(0, 300, 3):
         data = os.urandom(n)
-        c = wire._X25Crc(data)
+        c = codec._X25Crc(data)
         assert c.crc == x25crc_slow(data).crc
         c.accumulate(b"\x2a")
         ref = x25crc_slow(data)
@@ -31,30 +32,30 @@ def test_fast_crc_equals_reference():
 
 def test_float32_measurement_is_the_odometry_path():
     m = Measurement(1.25, 12.3456789, 15.000001, 0.123456789, 1.5123, -0.0345, 0.0123456)
-    enc = wire.float32_measurement(m)
-    msg = _mav().decode(bytearray(wire.odometry_message(1250000, m.x, m.z, m.theta, m.u, m.w,
+    enc = codec.float32_measurement(m)
+    msg = _mav().decode(bytearray(codec.odometry_message(1250000, m.x, m.z, m.theta, m.u, m.w,
                                                          m.q).pack(_mav())))
-    smp, why = wire.sample_from_odometry(msg)
+    smp, why = codec.sample_from_odometry(msg)
     assert why == ""
     assert (enc.x, enc.z, enc.theta, enc.u, enc.w, enc.q) == (smp.x, smp.z, smp.theta, smp.u,
                                                               smp.w, smp.q)
     assert enc.t == m.t and abs(enc.theta - m.theta) < 1e-6
-    assert wire.float32_command(0.1) == mavlink.MAVLink(None).decode(bytearray(
-        wire.actuator_message(0, 0.1, True, True).pack(_mav()))).controls[0]
+    assert codec.float32_command(0.1) == mavlink.MAVLink(None).decode(bytearray(
+        codec.actuator_message(0, 0.1, True, True).pack(_mav()))).controls[0]
 
 
 def test_time_usec_grid():
     for rate in (100.0, 200.0, 137.0):
         h = 1.0 / rate
         for k in (0, 1, 999, 12345):
-            tu = wire.time_usec_of(k, h)
+            tu = codec.time_usec_of(k, h)
             assert int(round(tu / (h * 1e6))) == k
 
 
 def _odo(tu=1000, **kw):
     vals = dict(x=1.0, z=2.0, theta=0.1, u=1.5, w=0.0, q=0.0)
     vals.update(kw)
-    return wire.odometry_message(tu, **vals)
+    return codec.odometry_message(tu, **vals)
 
 
 def test_decoder_counts_and_drops_bad_frames():
@@ -85,22 +86,22 @@ def test_decoder_counts_and_drops_bad_frames():
                                          ("q", math.nan), ("theta", math.nan)])
 def test_nonfinite_samples_are_refused(field, value):
     msg = _mav().decode(bytearray(_odo(**{field: value}).pack(_mav())))
-    smp, why = wire.sample_from_odometry(msg)
+    smp, why = codec.sample_from_odometry(msg)
     assert smp is None and why
 
 
 def test_nonfinite_command_refused():
-    msg = _mav().decode(bytearray(wire.actuator_message(5, math.nan, True, True).pack(_mav())))
-    v, why = wire.command_from_actuator(msg)
+    msg = _mav().decode(bytearray(codec.actuator_message(5, math.nan, True, True).pack(_mav())))
+    v, why = codec.command_from_actuator(msg)
     assert v is None and why
 
 
 def test_tlog_readable_by_pymavlink(tmp_path):
-    log = wire.Tlog(tmp_path / "x.tlog")
+    log = Tlog(tmp_path / "x.tlog")
     mav = _mav()
     for k in range(5):
         log.write(k * 5000, _odo(tu=k * 5000).pack(mav))
-        log.write(k * 5000, wire.actuator_message(k * 5000, 0.01 * k, True, True).pack(mav))
+        log.write(k * 5000, codec.actuator_message(k * 5000, 0.01 * k, True, True).pack(mav))
     log.close()
     conn = mavutil.mavlink_connection(str(tmp_path / "x.tlog"))
     types = []

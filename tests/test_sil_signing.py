@@ -14,9 +14,9 @@ import time
 import pytest
 from _sil_util import Peer, Procs, autopilot_argv, wait_file
 
-from autopilot.runtime import wire
+from autopilot.runtime import mavlink_codec as codec
 
-M = wire.mavlink
+M = codec.mavlink
 KEY = bytes(range(32))
 H = 1.0 / 200.0
 
@@ -69,9 +69,9 @@ def test_signed_gcs_link(tmp_path, procs):
     def feed():
         k = 0
         while not stop.is_set():
-            tu = wire.time_usec_of(k, H)
-            plant.send([wire.fin_status_message(tu, 0.0),
-                        wire.odometry_message(tu, -4.0 + 1.5 * k * H, 15.0, 0.0, 1.5, 0.0, 0.0)],
+            tu = codec.time_usec_of(k, H)
+            plant.send([codec.fin_status_message(tu, 0.0),
+                        codec.odometry_message(tu, -4.0 + 1.5 * k * H, 15.0, 0.0, 1.5, 0.0, 0.0)],
                        plant_addr)
             plant.recv(0.0)  # drain the answers (not checked here)
             k += 1

@@ -81,13 +81,13 @@ def in_process(rate: float, duration: float) -> float:
 
 def codec_us(n: int = 20000) -> dict:
     """CPU time of the hot-path codec per call [us]: the fast codec and pymavlink's."""
-    from autopilot.runtime import wire
+    from autopilot.runtime import mavlink_codec as codec
 
-    mav = wire.mavlink.MAVLink(None, 1, 1)
-    dec = wire.DatagramDecoder(wire.mavlink.MAVLink(None, 2, 1))
-    slow = wire.DatagramDecoder(wire.mavlink.MAVLink(None, 2, 1), fast=False)
+    mav = codec.mavlink.MAVLink(None, 1, 1)
+    dec = codec.DatagramDecoder(codec.mavlink.MAVLink(None, 2, 1))
+    slow = codec.DatagramDecoder(codec.mavlink.MAVLink(None, 2, 1), fast=False)
     args = (1_000_000, -4.0, 15.0, 0.01, 1.5, 0.01, 0.001)
-    dgram = wire.encode_fin_status(0, 1, 1, 10, 0.01) + wire.encode_odometry(1, 1, 1, *args)
+    dgram = codec.encode_fin_status(0, 1, 1, 10, 0.01) + codec.encode_odometry(1, 1, 1, *args)
 
     def t(f):
         t0 = time.perf_counter()
@@ -95,10 +95,10 @@ def codec_us(n: int = 20000) -> dict:
             f()
         return (time.perf_counter() - t0) / n * 1e6
 
-    return {"pack_sample_fast": t(lambda: wire.encode_fin_status(0, 1, 1, 10, 0.01)
-                                  + wire.encode_odometry(1, 1, 1, *args)),
-            "pack_sample_pymavlink": t(lambda: wire.fin_status_message(10, 0.01).pack(mav)
-                                       + wire.odometry_message(*args).pack(mav)),
+    return {"pack_sample_fast": t(lambda: codec.encode_fin_status(0, 1, 1, 10, 0.01)
+                                  + codec.encode_odometry(1, 1, 1, *args)),
+            "pack_sample_pymavlink": t(lambda: codec.fin_status_message(10, 0.01).pack(mav)
+                                       + codec.odometry_message(*args).pack(mav)),
             "decode_sample_fast": t(lambda: dec.decode(dgram)),
             "decode_sample_pymavlink": t(lambda: slow.decode(dgram))}
 

@@ -26,8 +26,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from autopilot.runtime import wire
-from autopilot.runtime.wire import mavlink as M
+from autopilot.runtime import mavlink_codec as codec
+from autopilot.runtime.mavlink_codec import mavlink as M
 
 H = 1.0 / 200.0
 _FLOATS = (0.0, -0.0, 1.0, -1.0, 1e38, -3.4e38, math.nan, math.inf, -math.inf, 1e-45)
@@ -110,16 +110,16 @@ def run(n: int, seed: int = 1, out: Path | None = None, per_sample: int = 5) -> 
         ports = json.loads((tmp / "ready.json").read_text())
         paddr = ("127.0.0.1", ports["plant_port"])
         gaddr = ("127.0.0.1", ports["gcs_port"])
-        mav = M.MAVLink(None, 1, wire.PLANT_COMPID)
-        fmav = M.MAVLink(None, 1, wire.PLANT_COMPID)
-        dec = wire.DatagramDecoder(M.MAVLink(None, 250, 1))
+        mav = M.MAVLink(None, 1, codec.PLANT_COMPID)
+        fmav = M.MAVLink(None, 1, codec.PLANT_COMPID)
+        dec = codec.DatagramDecoder(M.MAVLink(None, 250, 1))
         sent = answers = 0
         k = 0
         worst = 0.0
         while sent < n or k == 0:
-            tu = wire.time_usec_of(k, H)
-            msgs = [wire.fin_status_message(tu, 0.0),
-                    wire.odometry_message(tu, -4.0 + 1.25 * k * H, 15.0, 0.0, 1.25, 0.0, 0.0)]
+            tu = codec.time_usec_of(k, H)
+            msgs = [codec.fin_status_message(tu, 0.0),
+                    codec.odometry_message(tu, -4.0 + 1.25 * k * H, 15.0, 0.0, 1.25, 0.0, 0.0)]
             data = b""
             for m in msgs:
                 data += m.pack(mav)

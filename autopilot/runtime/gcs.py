@@ -60,7 +60,8 @@ import numpy as np
 
 from autopilot.params import PARAM_TABLE
 
-from .wire import AUTOPILOT_SYSID, BadInput, UdpEndpoint, mavlink
+from .mavlink_codec import AUTOPILOT_SYSID, BadInput, mavlink
+from .udp import UdpEndpoint
 
 __all__ = ["GroundLink", "load_signing_key", "TELEMETRY"]
 

@@ -82,7 +82,7 @@ def config_from_args(a: argparse.Namespace, argv: Sequence[str]):
 
     from .gcs import load_signing_key
     from .node import RuntimeConfig
-    from .wire import parse_hostport
+    from .udp import parse_hostport
 
     apply_scenario_file(a, argv)
     dur = a.duration

@@ -57,17 +57,17 @@ from autopilot.supervisor import (
 from autopilot.vehicle import Vehicle
 
 from .gcs import GroundLink
-from .wire import (
+from .mavlink_codec import (
     AUTOPILOT_COMPID,
     AUTOPILOT_SYSID,
     BadInput,
     Sample,
-    Tlog,
-    UdpEndpoint,
     mavlink,
     sample_from_fields,
     sample_from_odometry,
 )
+from .tlog import Tlog
+from .udp import UdpEndpoint
 
 __all__ = ["Autopilot", "RuntimeConfig", "Stalled", "STATUS_DISARMED", "STATUS_FAILSAFE",
            "STATUS_SUPERVISOR", "EXIT_STALL"]

@@ -1,5 +1,6 @@
-"""The hand-written hot-path codec (autopilot.runtime.wire.FastCodec) against pymavlink: the same
-bytes for the same message and sequence number, the same decoded fields, the same rejections."""
+"""The hand-written hot-path codec (autopilot.runtime.mavlink_codec.FastCodec) against pymavlink:
+the same bytes for the same message and sequence number, the same decoded fields, the same
+rejections."""
 
 from __future__ import annotations
 
@@ -12,8 +13,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.generator.mavcrc import x25crc_slow
 
-from autopilot.runtime import wire
-from autopilot.runtime.wire import BadInput, DatagramDecoder, mavlink
+from autopilot.runtime import mavlink_codec as codec
+from autopilot.runtime.mavlink_codec import BadInput, DatagramDecoder, mavlink
+from autopilot.runtime.tlog import Tlog
+from autopilot.runtime.udp import UdpEndpoint
 
 SETTINGS = settings(max_examples=300, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
@@ -70,18 +73,18 @@ def _ref_decode(frame: bytes):
 @SETTINGS
 def test_crc_functions_equal_the_reference(data):
     ref = x25crc_slow(data).crc
-    assert wire.x25crc16(data) == ref
-    assert wire._x25crc16_binascii(data) == ref
-    assert wire._X25Crc(data).crc == ref
+    assert codec.x25crc16(data) == ref
+    assert codec._x25crc16_binascii(data) == ref
+    assert codec._X25Crc(data).crc == ref
 
 
 def test_crc_extra_is_pymavlinks():
     for cls in (mavlink.MAVLink_odometry_message, mavlink.MAVLink_actuator_output_status_message,
                 mavlink.MAVLink_hil_actuator_controls_message):
-        c = wire.FAST_CODECS[cls.id]
+        c = codec.FAST_CODECS[cls.id]
         assert c.crc_extra == cls.crc_extra and c.cls is cls
         assert c.payload.format == cls.unpacker.format and c.size == cls.unpacker.size
-    assert set(wire.FAST_CODECS) == {mavlink.MAVLINK_MSG_ID_ODOMETRY,
+    assert set(codec.FAST_CODECS) == {mavlink.MAVLINK_MSG_ID_ODOMETRY,
                                      mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
                                      mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS}
 
@@ -92,33 +95,33 @@ def test_crc_extra_is_pymavlinks():
 @SETTINGS
 def test_odometry_encoder_bytes(seq, sysid, compid, tu, x, z, theta, u, w, q):
     ref, fast = _both(
-        lambda: wire.odometry_message(tu, x, z, theta, u, w, q).pack(_mav(seq, sysid, compid)),
-        lambda: wire.encode_odometry(seq, sysid, compid, tu, x, z, theta, u, w, q))
+        lambda: codec.odometry_message(tu, x, z, theta, u, w, q).pack(_mav(seq, sysid, compid)),
+        lambda: codec.encode_odometry(seq, sysid, compid, tu, x, z, theta, u, w, q))
     assert ref == fast
     if isinstance(ref, bytes):
-        _same_fields(wire.ODOMETRY_CODEC.decode(fast)[0], _ref_decode(ref))
+        _same_fields(codec.ODOMETRY_CODEC.decode(fast)[0], _ref_decode(ref))
 
 
 @given(u8, u8, u8, u64, zf)
 @SETTINGS
 def test_fin_status_encoder_bytes(seq, sysid, compid, tu, delta):
     ref, fast = _both(
-        lambda: wire.fin_status_message(tu, delta).pack(_mav(seq, sysid, compid)),
-        lambda: wire.encode_fin_status(seq, sysid, compid, tu, delta))
+        lambda: codec.fin_status_message(tu, delta).pack(_mav(seq, sysid, compid)),
+        lambda: codec.encode_fin_status(seq, sysid, compid, tu, delta))
     assert ref == fast
     if isinstance(ref, bytes):
-        _same_fields(wire.FIN_STATUS_CODEC.decode(fast)[0], _ref_decode(ref))
+        _same_fields(codec.FIN_STATUS_CODEC.decode(fast)[0], _ref_decode(ref))
 
 
 @given(u8, u8, u8, u64, zf, st.booleans(), st.booleans())
 @SETTINGS
 def test_actuator_encoder_bytes(seq, sysid, compid, tu, cmd, armed, lockstep):
     ref, fast = _both(
-        lambda: wire.actuator_message(tu, cmd, armed, lockstep).pack(_mav(seq, sysid, compid)),
-        lambda: wire.encode_actuator(seq, sysid, compid, tu, cmd, armed, lockstep))
+        lambda: codec.actuator_message(tu, cmd, armed, lockstep).pack(_mav(seq, sysid, compid)),
+        lambda: codec.encode_actuator(seq, sysid, compid, tu, cmd, armed, lockstep))
     assert ref == fast
     if isinstance(ref, bytes):
-        _same_fields(wire.ACTUATOR_CODEC.decode(fast)[0], _ref_decode(ref))
+        _same_fields(codec.ACTUATOR_CODEC.decode(fast)[0], _ref_decode(ref))
 
 
 # --- every field free (encode_message) ---------------------------------------------------------
@@ -149,11 +152,11 @@ def _actuator(d):
 def test_any_field_values_encode_and_decode_as_pymavlink(make, data, seq, sysid, compid):
     msg = make(data.draw)
     ref, fast = _both(lambda: msg.pack(_mav(seq, sysid, compid)),
-                      lambda: wire.encode_message(msg, seq, sysid, compid))
+                      lambda: codec.encode_message(msg, seq, sysid, compid))
     assert ref == fast
     if isinstance(ref, bytes):
         assert ref[1] == len(ref) - 12 >= 1  # truncated payload length, at least one byte
-        ours, why = wire.FAST_CODECS[msg.id].decode(fast)
+        ours, why = codec.FAST_CODECS[msg.id].decode(fast)
         assert why == ""
         _same_fields(ours, _ref_decode(ref))
         got = DatagramDecoder(mavlink.MAVLink(None, 250, 1)).decode(fast)
@@ -166,38 +169,38 @@ def test_zero_truncation_edge_cases():
     # all-zero payload: one zero byte is kept
     m = mavlink.MAVLink_actuator_output_status_message(0, 0, [0.0] * 32)
     b = m.pack(mav)
-    assert b[1] == 1 and wire.encode_message(m, 3, 1, 1) == b
-    _same_fields(wire.FIN_STATUS_CODEC.decode(b)[0], _ref_decode(b))
+    assert b[1] == 1 and codec.encode_message(m, 3, 1, 1) == b
+    _same_fields(codec.FIN_STATUS_CODEC.decode(b)[0], _ref_decode(b))
     # -0.0 is not a zero byte pattern at the end (0x80 in the last byte)
     m = mavlink.MAVLink_actuator_output_status_message(5, 1, [0.0] * 31 + [-0.0])
     b = m.pack(mav)
-    assert b[1] == 140 and wire.encode_message(m, 3, 1, 1) == b
+    assert b[1] == 140 and codec.encode_message(m, 3, 1, 1) == b
     # zeros inside the payload are kept, only the tail goes
     m = mavlink.MAVLink_hil_actuator_controls_message(0, [0.0] * 16, 0, 1)
     b = m.pack(mav)
-    assert b[1] == 9 and wire.encode_message(m, 3, 1, 1) == b
-    _same_fields(wire.ACTUATOR_CODEC.decode(b)[0], _ref_decode(b))
+    assert b[1] == 9 and codec.encode_message(m, 3, 1, 1) == b
+    _same_fields(codec.ACTUATOR_CODEC.decode(b)[0], _ref_decode(b))
     # the plant's fin status with delta = 0: time + active only
-    b = wire.encode_fin_status(0, 1, 1, 10, 0.0)
-    assert b[1] == 9 and b == wire.fin_status_message(10, 0.0).pack(_mav(0, 1, 1))
+    b = codec.encode_fin_status(0, 1, 1, 10, 0.0)
+    assert b[1] == 9 and b == codec.fin_status_message(10, 0.0).pack(_mav(0, 1, 1))
     # a sender that does not truncate (MAVLink 2 allows it) and one that sends a longer payload
     # (a newer dialect's extension fields): decoded as pymavlink does
     for extra in (b"", b"\x00\x00\x07"):
         m = mavlink.MAVLink_hil_actuator_controls_message(7, [0.5] + [0.0] * 15, 0, 0)
-        full = wire.ACTUATOR_CODEC.pack_fields(m) + extra
+        full = codec.ACTUATOR_CODEC.pack_fields(m) + extra
         hdr = bytes([0xFD, len(full), 0, 0, 9, 1, 1]) + m.id.to_bytes(3, "little")
-        crc = wire.x25crc16(hdr[1:] + full + bytes([m.crc_extra]))
+        crc = codec.x25crc16(hdr[1:] + full + bytes([m.crc_extra]))
         frame = hdr + full + crc.to_bytes(2, "little")
-        _same_fields(wire.ACTUATOR_CODEC.decode(frame)[0], _ref_decode(frame))
+        _same_fields(codec.ACTUATOR_CODEC.decode(frame)[0], _ref_decode(frame))
 
 
 # --- rejection: the fast decoder counts exactly as the pymavlink path --------------------------
 
 def _frames():
     mav = _mav(0, 1, 191)
-    return [wire.odometry_message(10**6, 1.0, 2.0, 0.1, 1.5, 0.0, 0.0).pack(mav),
-            wire.fin_status_message(10**6, 0.0).pack(mav),
-            wire.actuator_message(10**6, 0.02, True, True).pack(mav),
+    return [codec.odometry_message(10**6, 1.0, 2.0, 0.1, 1.5, 0.0, 0.0).pack(mav),
+            codec.fin_status_message(10**6, 0.0).pack(mav),
+            codec.actuator_message(10**6, 0.02, True, True).pack(mav),
             mavlink.MAVLink_heartbeat_message(12, 0, 0, 0, 4, 3).pack(mav)]
 
 
@@ -255,7 +258,7 @@ def test_signed_hot_frames_go_to_pymavlink():
     signer = _mav(4, 1, 191)
     signer.signing.secret_key = b"k" * 32
     signer.signing.sign_outgoing = True
-    b = wire.odometry_message(10**6, 1.0, 2.0, 0.1, 1.5, 0.0, 0.0).pack(signer)
+    b = codec.odometry_message(10**6, 1.0, 2.0, 0.1, 1.5, 0.0, 0.0).pack(signer)
     assert b[2] & 1
     _compare([b])
     keyed = mavlink.MAVLink(None, 250, 1)
@@ -270,19 +273,19 @@ def test_signed_hot_frames_go_to_pymavlink():
 # --- the endpoint: sequence numbers and the tlog ------------------------------------------------
 
 def test_endpoint_fast_pack_equals_pymavlink_pack(tmp_path):
-    a = wire.UdpEndpoint("127.0.0.1", 0, 1, wire.PLANT_COMPID, wire.Tlog(tmp_path / "a.tlog"),
+    a = UdpEndpoint("127.0.0.1", 0, 1, codec.PLANT_COMPID, Tlog(tmp_path / "a.tlog"),
                          lambda: 123)
-    b = wire.UdpEndpoint("127.0.0.1", 0, 1, wire.PLANT_COMPID, wire.Tlog(tmp_path / "b.tlog"),
+    b = UdpEndpoint("127.0.0.1", 0, 1, codec.PLANT_COMPID, Tlog(tmp_path / "b.tlog"),
                          lambda: 123)
     try:
         for k in range(300):  # wraps the sequence number
             tu = k * 5000
             d = 0.01 * (k % 7) if k % 3 else 0.0
-            assert a.pack_fin_status(tu, d) == b.pack(wire.fin_status_message(tu, d))
+            assert a.pack_fin_status(tu, d) == b.pack(codec.fin_status_message(tu, d))
             assert a.pack_odometry(tu, k, 2.0, 0.1, 1.5, d, 0.0) == \
-                b.pack(wire.odometry_message(tu, k, 2.0, 0.1, 1.5, d, 0.0))
+                b.pack(codec.odometry_message(tu, k, 2.0, 0.1, 1.5, d, 0.0))
             assert a.pack_actuator(tu, d, k % 2 == 0, k % 5 == 0) == \
-                b.pack(wire.actuator_message(tu, d, k % 2 == 0, k % 5 == 0))
+                b.pack(codec.actuator_message(tu, d, k % 2 == 0, k % 5 == 0))
             if k % 50 == 0:  # pymavlink's own messages keep the shared sequence number
                 hb = mavlink.MAVLink_heartbeat_message(12, 0, 0, 0, 4, 3)
                 assert a.pack(hb) == b.pack(hb)
@@ -296,8 +299,8 @@ def test_endpoint_fast_pack_equals_pymavlink_pack(tmp_path):
 
 
 def test_recv_wait_times_out_and_receives():
-    ep = wire.UdpEndpoint("127.0.0.1", 0, 1, 1, wire.Tlog(None))
-    tx = wire.UdpEndpoint("127.0.0.1", 0, 1, wire.PLANT_COMPID, wire.Tlog(None))
+    ep = UdpEndpoint("127.0.0.1", 0, 1, 1, Tlog(None))
+    tx = UdpEndpoint("127.0.0.1", 0, 1, codec.PLANT_COMPID, Tlog(None))
     try:
         ep.set_recv_timeout(0.01)
         assert ep.recv_wait() is None
@@ -319,19 +322,19 @@ def test_nonfinite_fields_refused_by_the_fast_path(value):
     for field in ("x", "z", "u", "w", "q") + (("theta",) if math.isnan(value) else ()):
         vals = dict(x=1.0, z=2.0, theta=0.1, u=1.5, w=0.0, q=0.0)
         vals[field] = value
-        b = wire.encode_odometry(0, 1, 1, 1000, *vals.values())
+        b = codec.encode_odometry(0, 1, 1, 1000, *vals.values())
         m = DatagramDecoder(mavlink.MAVLink(None, 250, 1)).decode(b)[0]
-        smp, why = wire.sample_from_odometry(m)
+        smp, why = codec.sample_from_odometry(m)
         assert smp is None and why
     huge = dict(x=1e38, z=2.0, theta=0.1, u=1.5, w=0.0, q=0.0)
-    m = _ref_decode(wire.encode_odometry(0, 1, 1, 1000, *huge.values()))
-    assert wire.sample_from_odometry(m) == (None, "position out of range")
+    m = _ref_decode(codec.encode_odometry(0, 1, 1, 1000, *huge.values()))
+    assert codec.sample_from_odometry(m) == (None, "position out of range")
 
 
 def test_sample_from_odometry_overflowing_sum_of_finite_fields():
     """Finite float64 fields whose sum overflows: checked one by one, not called non-finite."""
-    m = wire.odometry_message(1000, 1.0, 2.0, 0.1, 1.5, 0.0, 0.0)
+    m = codec.odometry_message(1000, 1.0, 2.0, 0.1, 1.5, 0.0, 0.0)
     m.y = m.vy = 1.7e308
     assert not math.isfinite(m.y + m.vy)
-    smp, why = wire.sample_from_odometry(m)
+    smp, why = codec.sample_from_odometry(m)
     assert smp is not None and why == ""

@@ -1,0 +1,185 @@
+"""The UDP socket of a MAVLink port: a non-blocking endpoint with its encoder/decoder and tlog tap
+(the message side is :mod:`autopilot.runtime.mavlink_codec`)."""
+
+from __future__ import annotations
+
+import select
+import socket
+import struct
+from dataclasses import dataclass, field
+
+from .mavlink_codec import (
+    ACTUATOR_CODEC,
+    FIN_STATUS_CODEC,
+    ODOMETRY_CODEC,
+    DatagramDecoder,
+    FastCodec,
+    actuator_message,
+    actuator_payload,
+    fin_status_message,
+    fin_status_payload,
+    mavlink,
+    odometry_message,
+    odometry_payload,
+)
+from .tlog import Tlog
+
+__all__ = ["UdpEndpoint", "parse_hostport"]
+
+#: per-call non-blocking flag (0 where the platform has none: then sockets are non-blocking)
+_DONTWAIT = getattr(socket, "MSG_DONTWAIT", 0)
+
+
+def parse_hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
+    """``HOST:PORT`` or ``PORT`` -> (host, port). Raises ValueError."""
+    host, sep, port = text.rpartition(":")
+    if not sep:
+        host, port = default_host, text
+    try:
+        p = int(port)
+    except ValueError:
+        raise ValueError(f"bad address {text!r}: port is not an integer") from None
+    if not 0 <= p <= 65535:
+        raise ValueError(f"bad address {text!r}: port out of range")
+    return host or default_host, p
+
+
+@dataclass
+class UdpEndpoint:
+    """A non-blocking UDP socket with a MAVLink encoder/decoder and a tlog tap."""
+
+    host: str
+    port: int
+    sysid: int
+    compid: int
+    tlog: Tlog
+    clock: object = None  # callable -> tlog timestamp [us]
+    sock: socket.socket = field(init=False)
+    mav: mavlink.MAVLink = field(init=False)
+    decoder: DatagramDecoder = field(init=False)
+    sent: int = 0
+    send_errors: int = 0
+
+    def __post_init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.bind((self.host, self.port))
+        # Blocking in the kernel with a receive timeout (SO_RCVTIMEO, :meth:`recv_wait`: one
+        # system call per datagram in lockstep, no select), every other call non-blocking by
+        # MSG_DONTWAIT. Without MSG_DONTWAIT (not Linux/BSD): a plain non-blocking socket.
+        self._nb = _DONTWAIT
+        self.sock.setblocking(bool(_DONTWAIT))
+        self._rcvtimeo = None
+        self.port = self.sock.getsockname()[1]
+        self.mav = mavlink.MAVLink(None, self.sysid, self.compid)
+        self.mav.robust_parsing = True
+        self.decoder = DatagramDecoder(self.mav)
+
+    def now_usec(self) -> int:
+        return int(self.clock()) if self.clock is not None else 0
+
+    def pack(self, msg) -> bytes:
+        buf = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.tlog.write(self.now_usec(), buf)
+        return buf
+
+    def pack_fast(self, codec: FastCodec, payload: bytes) -> bytes:
+        """Frame a full-size payload with the fast codec: the bytes :meth:`pack` gives for
+        the same message (same sequence number, tlog entry)."""
+        mav = self.mav
+        seq = mav.seq
+        buf = codec.frame(payload, seq, mav.srcSystem, mav.srcComponent)
+        mav.seq = (seq + 1) % 256
+        self.tlog.write(self.now_usec(), buf)
+        return buf
+
+    def pack_odometry(self, time_usec: int, x, z, theta, u, w, q) -> bytes:
+        if self.mav.signing.sign_outgoing:
+            return self.pack(odometry_message(time_usec, x, z, theta, u, w, q))
+        return self.pack_fast(ODOMETRY_CODEC, odometry_payload(time_usec, x, z, theta, u, w, q))
+
+    def pack_fin_status(self, time_usec: int, delta: float) -> bytes:
+        if self.mav.signing.sign_outgoing:
+            return self.pack(fin_status_message(time_usec, delta))
+        return self.pack_fast(FIN_STATUS_CODEC, fin_status_payload(time_usec, delta))
+
+    def pack_actuator(self, time_usec: int, delta_c: float, armed: bool, lockstep: bool) -> bytes:
+        if self.mav.signing.sign_outgoing:
+            return self.pack(actuator_message(time_usec, delta_c, armed, lockstep))
+        return self.pack_fast(ACTUATOR_CODEC, actuator_payload(time_usec, delta_c, armed, lockstep))
+
+    def sendto(self, data: bytes, addr) -> bool:
+        try:
+            self.sock.sendto(data, self._nb, addr)
+            self.sent += 1
+            return True
+        except OSError:  # peer gone (ECONNREFUSED on loopback), buffer full: counted, not fatal
+            self.send_errors += 1
+            return False
+
+    def set_recv_timeout(self, seconds: float) -> None:
+        """Timeout of :meth:`recv_wait` (SO_RCVTIMEO; set only when it changes)."""
+        if seconds != self._rcvtimeo:
+            self._rcvtimeo = seconds
+            if self._nb:
+                us = max(1, int(seconds * 1e6))
+                self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO,
+                                     struct.pack("@ll", us // 1_000_000, us % 1_000_000))
+
+    def recv_wait(self):
+        """Wait (up to the :meth:`set_recv_timeout` timeout) for one datagram; return
+        (messages, addr) as :meth:`recv` yields them, or None."""
+        got = self.recv_wait_raw()
+        if got is None:
+            return None
+        return self.decode_logged(got[0]), got[1]
+
+    def decode_logged(self, data: bytes) -> list:
+        """The messages of a received datagram, each written to the tlog."""
+        msgs = self.decoder.decode(data)
+        if msgs:
+            t = self.now_usec()
+            w = self.tlog.write
+            for m in msgs:
+                w(t, m._msgbuf)
+        return msgs
+
+    def recv_wait_raw(self):
+        """:meth:`recv_wait` without the decoding: (datagram, addr) or None."""
+        try:
+            if self._nb:
+                data, addr = self.sock.recvfrom(65535)
+            else:
+                r, _, _ = select.select([self.sock], [], [], self._rcvtimeo or 0.0)
+                if not r:
+                    return None
+                data, addr = self.sock.recvfrom(65535)
+        except OSError:  # timeout (EAGAIN), ICMP port unreachable of an earlier send
+            return None
+        return data, addr
+
+    def send(self, msgs, addr) -> bool:
+        """Pack ``msgs`` (one message or a list) into one datagram and send it to ``addr``."""
+        if not isinstance(msgs, (list, tuple)):
+            msgs = (msgs,)
+        return self.sendto(b"".join(self.pack(m) for m in msgs), addr)
+
+    def recv(self, max_datagrams: int = 64):
+        """Yield (messages, addr) for the datagrams waiting (at most max_datagrams)."""
+        for _ in range(max_datagrams):
+            try:
+                data, addr = self.sock.recvfrom(65535, self._nb)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # ICMP port unreachable reported on a later recv: ignore
+                continue
+            msgs = self.decoder.decode(data)
+            if msgs:
+                t = self.now_usec()
+                for m in msgs:
+                    self.tlog.write(t, m.get_msgbuf())
+            yield msgs, addr
+
+    def close(self) -> None:
+        self.sock.close()
