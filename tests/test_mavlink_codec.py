@@ -7,6 +7,8 @@ from __future__ import annotations
 import math
 import os
 import struct
+import subprocess
+import sys
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -74,8 +76,24 @@ def _ref_decode(frame: bytes):
 def test_crc_functions_equal_the_reference(data):
     ref = x25crc_slow(data).crc
     assert codec.x25crc16(data) == ref
-    assert codec._x25crc16_binascii(data) == ref
-    assert codec._X25Crc(data).crc == ref
+    assert mavlink.x25crc(data).crc == ref  # pymavlink's own (fastcrc) path
+
+
+def test_x25crc16_is_pymavlinks_crc_function():
+    assert mavlink.x25crc is mavlink._x25crc_fast
+    for n in (0, 1, 9, 57, 240, 280):
+        data = os.urandom(n)
+        assert codec.x25crc16(data) == mavlink.x25crc(data).crc == mavlink.mcrf4xx(data, 0xFFFF)
+
+
+def test_missing_fastcrc_is_an_import_error():
+    """Without fastcrc the codec refuses to load instead of running pymavlink's slow CRC."""
+    code = ("import sys; sys.modules['fastcrc'] = None; sys.modules['fastcrc.crc16'] = None\n"
+            "try:\n    import autopilot.runtime.mavlink_codec\n"
+            "except ImportError as e:\n    print('ImportError:', e)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.startswith("ImportError:") and "fastcrc" in out
 
 
 def test_crc_extra_is_pymavlinks():

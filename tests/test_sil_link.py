@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 
+import fastcrc.crc16
 import pytest
 from pymavlink import mavutil
 from pymavlink.generator.mavcrc import x25crc_slow
@@ -19,11 +20,15 @@ def _mav(sysid=1):
     return mavlink.MAVLink(None, sysid, 1)
 
 
-def test_fast_crc_equals_reference():
+def test_pymavlink_crc_is_fastcrc():
+    """pymavlink's own CRC (every frame it packs or decodes) runs on fastcrc, not on its
+    pure-Python fallback; no class of ours replaces it."""
+    assert mavlink.mcrf4xx is fastcrc.crc16.mcrf4xx
+    assert mavlink.x25crc is mavlink._x25crc_fast
     for n in range(0, 300, 3):
         data = os.urandom(n)
-        c = codec._X25Crc(data)
-        assert c.crc == x25crc_slow(data).crc
+        c = mavlink.x25crc(data)
+        assert c.crc == x25crc_slow(data).crc == codec.x25crc16(data)
         c.accumulate(b"\x2a")
         ref = x25crc_slow(data)
         ref.accumulate(b"\x2a")

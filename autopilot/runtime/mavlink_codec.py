@@ -40,7 +40,6 @@ processes use (``sim_plant.link`` re-exports them).
 
 from __future__ import annotations
 
-import binascii
 import math
 import struct
 from typing import NamedTuple
@@ -67,52 +66,27 @@ AUTOPILOT_COMPID = mavlink.MAV_COMP_ID_AUTOPILOT1
 PLANT_SYSID = 1
 PLANT_COMPID = mavlink.MAV_COMP_ID_USER1
 
-_REV8 = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
+# MAVLink's X.25 CRC (CRC-16/MCRF4XX) at C speed: the ``fastcrc`` package, which pymavlink uses
+# for its own CRC when it is installed (``mavlink.mcrf4xx``, class ``mavlink.x25crc``). Without it
+# pymavlink silently falls back to a pure-Python CRC (~35 us per ODOMETRY frame instead of
+# ~0.1 us): refuse to run that slowly.
+try:
+    from fastcrc.crc16 import mcrf4xx as _mcrf4xx
+except ImportError as exc:
+    raise ImportError(
+        "autopilot.runtime needs the 'fastcrc' package (MAVLink's CRC at C speed, also used by "
+        "pymavlink): pip install 'fastcrc>=0.5'") from exc
+if getattr(mavlink, "mcrf4xx", None) is not _mcrf4xx:
+    raise ImportError(
+        "pymavlink does not use fastcrc for its CRC (mavlink.mcrf4xx is "
+        f"{getattr(mavlink, 'mcrf4xx', None)!r}): install fastcrc where pymavlink can import it, "
+        "or upgrade pymavlink (2.4.50 uses it)")
 
 
-def _rev16(x: int) -> int:
-    return (_REV8[x & 0xFF] << 8) | _REV8[x >> 8]
+def x25crc16(buf: bytes) -> int:
+    """MAVLink's X.25 CRC of ``buf`` (fastcrc's CRC-16/MCRF4XX, initial 0xFFFF: pymavlink's)."""
+    return _mcrf4xx(buf, 0xFFFF)
 
-
-class _X25Crc:
-    """CRC-16/MCRF4XX (MAVLink's X.25 CRC) at C speed without the optional ``fastcrc``
-    package: the reflected CRC equals the bit-reversed CRC-CCITT (``binascii.crc_hqx``) of the
-    bit-reversed bytes. pymavlink's pure-Python fallback costs ~35 us per ODOMETRY frame, this
-    ~1 us; the results are identical (tests/test_sil_link.py checks it)."""
-
-    __slots__ = ("crc",)
-
-    def __init__(self, buf=None) -> None:
-        self.crc = 0xFFFF
-        if buf is not None:
-            self.accumulate(buf)
-
-    def accumulate(self, buf) -> None:
-        if isinstance(buf, str):
-            buf = buf.encode()
-        self.crc = _rev16(binascii.crc_hqx(bytes(buf).translate(_REV8), _rev16(self.crc)))
-
-    accumulate_str = accumulate
-
-
-if getattr(mavlink, "mcrf4xx", None) is None:  # pymavlink fell back to its slow CRC
-    mavlink.x25crc = _X25Crc
-
-
-def _x25crc16_binascii(buf: bytes) -> int:
-    """MAVLink's X.25 CRC (CRC-16/MCRF4XX, initial 0xFFFF) of ``buf`` in one call: the
-    bit-reversed CRC-CCITT of the bit-reversed bytes (see :class:`_X25Crc`), ~1 us/240 B."""
-    c = binascii.crc_hqx(buf.translate(_REV8), 0xFFFF)
-    return (_REV8[c & 0xFF] << 8) | _REV8[c >> 8]
-
-
-_mcrf4xx = getattr(mavlink, "mcrf4xx", None)  # fastcrc's, when pymavlink found it (~0.1 us)
-if _mcrf4xx is not None:
-    def x25crc16(buf: bytes) -> int:
-        """MAVLink's X.25 CRC of ``buf`` (fastcrc's CRC-16/MCRF4XX, initial 0xFFFF)."""
-        return _mcrf4xx(buf, 0xFFFF)
-else:
-    x25crc16 = _x25crc16_binascii
 
 _F32 = struct.Struct("<f")
 _NAN = float("nan")
