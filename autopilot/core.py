@@ -31,7 +31,7 @@ import numpy as np
 
 from .fuzzy import FuzzyBasis
 from .guidance import Guidance, guidance
-from .params import Params
+from .params import SHARED, Params
 from .path import Path, SinusoidPath
 from .vehicle import Vehicle, load_vehicle
 
@@ -54,11 +54,12 @@ __all__ = [
 #: Controller names, index = CTRL_TYPE.
 CONTROLLERS = ("backstepping", "unsaturated", "saturated")
 
-STATUS_OK = 0
+#: Step status codes, from autopilot/data/shared.toml (the C enum auv_status is generated from it).
+STATUS_OK = SHARED.status["OK"]
 #: The measurement had a non-finite field: nothing updated, previous command held.
-STATUS_REJECTED_INPUT = 1
+STATUS_REJECTED_INPUT = SHARED.status["REJECTED_INPUT"]
 #: The update produced a non-finite estimate or command: not committed, previous command held.
-STATUS_NONFINITE_UPDATE = 2
+STATUS_NONFINITE_UPDATE = SHARED.status["NONFINITE_UPDATE"]
 
 
 def controller_id(name: str) -> int:

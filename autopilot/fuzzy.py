@@ -26,12 +26,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .params import SHARED
+
 __all__ = ["FuzzyBasis", "INPUT_NAMES", "CLIP_SIGMAS"]
 
 #: Names of the candidate inputs, bit i of FZ_IN_MASK selects INPUT_NAMES[i].
 INPUT_NAMES = ("z_e", "dv", "q_e", "x_e", "w", "q")
-#: Inputs are clipped this many sigmas beyond the outermost centres.
-CLIP_SIGMAS = 1000.0
+#: Inputs are clipped this many sigmas beyond the outermost centres (shared.toml const.CLIP_SIGMAS).
+CLIP_SIGMAS: float = SHARED.consts["CLIP_SIGMAS"]
 
 
 @dataclass(frozen=True)

@@ -1,18 +1,32 @@
-"""The core's parameter table, loaded from ``autopilot/data/params.toml`` (the single source).
+"""The core's parameter table, loaded from ``autopilot/data/params.toml`` (the single source), and
+the constants the Python and C cores share, loaded from ``autopilot/data/shared.toml``.
 
-The table gives every parameter's name, type, unit, default and inclusive bounds. It is what the
-Python core, the generated C header and the MAVLink parameter protocol all use.
+The parameter table gives every parameter's name, type, unit, default and inclusive bounds. It is
+what the Python core, the generated C header and the MAVLink parameter protocol all use.
+
+The shared table (:data:`SHARED`) holds what both cores must agree on: the step status codes, the
+error codes of the C library and of the servo decoder's rejection reasons, the fixed sizes (e.g.
+:data:`MAX_RULES`), two numerical guards, the defaults of the paper's path (40) and the field
+order of the vehicle model. ``tools/gen_c_params.py`` writes the C header
+``firmware_c/include/auv_shared_gen.h`` from the same file (``--check`` in the tests).
 """
 
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from importlib import resources
+from types import MappingProxyType
+from typing import Any, NamedTuple
 
-__all__ = ["ParamDef", "ParamError", "PARAM_TABLE", "Params", "parse_assignment"]
+__all__ = [
+    "ParamDef", "ParamError", "PARAM_TABLE", "Params", "parse_assignment",
+    "ErrorDef", "VehicleField", "SharedTable", "SHARED", "parse_shared", "MAX_RULES",
+    "N_FUZZY_INPUTS",
+]
 
 _MAX_NAME = 16  # MAVLink param_id length
 
@@ -130,8 +144,132 @@ class Params:
         return f"Params({changed})"
 
 
-MAX_RULES = 256
-N_FUZZY_INPUTS = 6
+class ErrorDef(NamedTuple):
+    """One error code of the C library (``AUV_E_<name>``, returned as ``-code``)."""
+
+    name: str
+    code: int  # positive, < 128
+    message: str  # what the Python binding reports
+    desc: str
+
+
+class VehicleField(NamedTuple):
+    """One field of the vehicle model (``Vehicle`` and ``auv_vehicle``), in struct order."""
+
+    name: str
+    unit: str
+    section: str  # where a vehicle file gives it: [section] key.value
+    key: str
+    convert: str | None  # "radians": the file gives degrees
+    desc: str
+
+
+@dataclass(frozen=True)
+class SharedTable:
+    """``shared.toml``, validated: what the Python and C cores share (see the file for units)."""
+
+    status: Mapping[str, int]  # step status name -> value (>= 0)
+    errors: Mapping[str, ErrorDef]  # error name -> definition, in table order
+    can_reject: Mapping[str, int]  # servo decoder reason -> error code, in check order
+    limits: Mapping[str, int]  # fixed sizes
+    limit_override: frozenset[str]  # limits a C build may lower with -D
+    consts: Mapping[str, float]  # numerical guards
+    sinusoid: Mapping[str, float]  # defaults of the path (40): a, z0, b, omega
+    vehicle_fields: tuple[VehicleField, ...]
+    units: Mapping[str, str]  # "section.NAME" -> unit, for documentation
+    descs: Mapping[str, str]  # "section.NAME" -> description
+
+
+_C_NAME = re.compile(r"^[A-Z][A-Z0-9_]*$")
+_FIELD_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_SINUSOID_KEYS = ("a", "z0", "b", "omega")
+
+
+def _num(where: str, v: Any, kind: type) -> Any:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise RuntimeError(f"shared.toml: {where} must be a number, not {v!r}")
+    if kind is int:
+        if not isinstance(v, int):
+            raise RuntimeError(f"shared.toml: {where} must be an integer, not {v!r}")
+        return v
+    v = float(v)
+    if not math.isfinite(v):
+        raise RuntimeError(f"shared.toml: {where} is not finite")
+    return v
+
+
+def parse_shared(raw: Mapping[str, Any]) -> SharedTable:
+    """Validate the parsed ``shared.toml`` (names, unique codes, types) into a SharedTable.
+
+    Raises:
+        RuntimeError: a missing section or key, a bad name, a duplicate code or value.
+    """
+    try:
+        units: dict[str, str] = {}
+        descs: dict[str, str] = {}
+
+        def named(section: str) -> dict[str, Mapping[str, Any]]:
+            rows = dict(raw[section])
+            for name, row in rows.items():
+                if not _C_NAME.match(name):
+                    raise RuntimeError(f"shared.toml: [{section}.{name}]: not an upper-case C name")
+                units[f"{section}.{name}"] = str(row.get("unit", ""))
+                descs[f"{section}.{name}"] = str(row["desc"])
+            return rows
+
+        status = {n: _num(f"status.{n}", r["value"], int) for n, r in named("status").items()}
+        if len(set(status.values())) != len(status) or min(status.values()) < 0:
+            raise RuntimeError("shared.toml: status values must be unique and >= 0")
+        errors = {
+            n: ErrorDef(n, _num(f"error.{n}", r["code"], int), str(r["message"]), str(r["desc"]))
+            for n, r in named("error").items()
+        }
+        codes = [e.code for e in errors.values()]
+        if len(set(codes)) != len(codes) or not all(0 < c < 128 for c in codes):
+            raise RuntimeError("shared.toml: error codes must be unique and in [1, 127]")
+        can_reject = {}
+        for reason, ename in dict(raw["can_reject"]).items():
+            if ename not in errors:
+                raise RuntimeError(f"shared.toml: can_reject.{reason}: no error {ename!r}")
+            can_reject[str(reason)] = errors[ename].code
+        lim_rows = named("limit")
+        limits = {n: _num(f"limit.{n}", r["value"], int) for n, r in lim_rows.items()}
+        if min(limits.values()) < 1:
+            raise RuntimeError("shared.toml: limits must be positive")
+        override = frozenset(n for n, r in lim_rows.items() if r.get("override", False))
+        consts = {n: _num(f"const.{n}", r["value"], float) for n, r in named("const").items()}
+        sin_rows = dict(raw["path"]["sinusoid"])
+        if tuple(sin_rows) != _SINUSOID_KEYS:
+            raise RuntimeError(f"shared.toml: [path.sinusoid] must give {_SINUSOID_KEYS} in order")
+        sinusoid = {k: _num(f"path.sinusoid.{k}", r["value"], float) for k, r in sin_rows.items()}
+        for k, r in sin_rows.items():
+            units[f"path.sinusoid.{k}"] = str(r["unit"])
+            descs[f"path.sinusoid.{k}"] = str(r["desc"])
+        vf = []
+        for name, r in dict(raw["vehicle"]).items():
+            section, dot, key = str(r["from"]).partition(".")
+            convert = r.get("convert")
+            if not _FIELD_NAME.match(name) or not dot or convert not in (None, "radians"):
+                raise RuntimeError(f"shared.toml: [vehicle] {name}: bad name, from or convert")
+            vf.append(VehicleField(name, str(r["unit"]), section, key, convert, str(r["desc"])))
+    except (KeyError, TypeError) as exc:
+        raise RuntimeError(f"shared.toml: missing or malformed entry: {exc!r}") from exc
+    ro = MappingProxyType
+    return SharedTable(
+        status=ro(status), errors=ro(errors), can_reject=ro(can_reject), limits=ro(limits),
+        limit_override=override, consts=ro(consts), sinusoid=ro(sinusoid),
+        vehicle_fields=tuple(vf), units=ro(units), descs=ro(descs),
+    )
+
+
+#: The shared table (autopilot/data/shared.toml), read once at import.
+SHARED: SharedTable = parse_shared(
+    tomllib.loads(resources.files("autopilot").joinpath("data/shared.toml").read_text())
+)
+#: Maximum number of fuzzy rules FZ_N_MF ** popcount(FZ_IN_MASK) (shared.toml limit.MAX_RULES).
+MAX_RULES: int = SHARED.limits["MAX_RULES"]
+#: Candidate fuzzy inputs (bits of FZ_IN_MASK; shared.toml limit.N_FUZZY_INPUTS).
+N_FUZZY_INPUTS: int = SHARED.limits["N_FUZZY_INPUTS"]
 
 
 def _check_structure(values: Mapping[str, float]) -> None:

@@ -11,10 +11,13 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
+from .params import SHARED
+
 __all__ = ["Path", "PathPoint", "SinusoidPath", "StraightPath", "path_frame", "PATH_EPS"]
 
-#: |p_d'| is floored at this value where it divides (m per unit of s).
-PATH_EPS = 1e-9
+#: |p_d'| is floored at this value where it divides (m per unit of s; shared.toml const.PATH_EPS).
+PATH_EPS: float = SHARED.consts["PATH_EPS"]
+_P40 = SHARED.sinusoid  # the defaults of (40), shared.toml [path.sinusoid]
 
 
 class PathPoint(NamedTuple):
@@ -38,12 +41,13 @@ class Path(Protocol):
 
 @dataclass(frozen=True)
 class SinusoidPath:
-    """The paper's path (40): x_d = a s, z_d = z0 + b sin(omega s)."""
+    """The paper's path (40): x_d = a s, z_d = z0 + b sin(omega s). The defaults are the paper's
+    values (a = 1.5, z0 = 20, b = 1.5, omega = 0.1), from autopilot/data/shared.toml."""
 
-    a: float = 1.5  # m per unit s
-    z0: float = 20.0  # m
-    b: float = 1.5  # m
-    omega: float = 0.1  # rad per unit s
+    a: float = _P40["a"]  # m per unit s
+    z0: float = _P40["z0"]  # m
+    b: float = _P40["b"]  # m
+    omega: float = _P40["omega"]  # rad per unit s
 
     def derivs(self, s: float) -> tuple[float, float, float, float, float, float]:
         sn = math.sin(self.omega * s)

@@ -14,6 +14,8 @@ from dataclasses import dataclass, fields, replace
 from importlib import resources
 from pathlib import Path as FsPath
 
+from .params import SHARED
+
 __all__ = ["Vehicle", "VehicleError", "load_vehicle", "DEFAULT_VEHICLE_FILE"]
 
 DEFAULT_VEHICLE_FILE = "remus100.toml"
@@ -115,6 +117,16 @@ class Vehicle:
         return replace(self, **{k: getattr(self, k) * v for k, v in factors.items()})
 
 
+# The field order (after `name`) is the C struct auv_vehicle's, from shared.toml [vehicle]: the
+# generated header lays the struct out from the same list. Refuse to import on a mismatch.
+_FIELD_ORDER = tuple(f.name for f in SHARED.vehicle_fields)
+if tuple(f.name for f in fields(Vehicle))[1:] != _FIELD_ORDER:
+    raise RuntimeError(
+        "autopilot.vehicle.Vehicle fields differ from autopilot/data/shared.toml [vehicle]: "
+        f"{tuple(f.name for f in fields(Vehicle))[1:]} != {_FIELD_ORDER}"
+    )
+
+
 def load_vehicle(path: str | FsPath | None = None) -> Vehicle:
     """Load a coefficient file (TOML, the layout of ``data/remus100.toml``).
 
@@ -148,16 +160,9 @@ def load_vehicle(path: str | FsPath | None = None) -> Vehicle:
             raise VehicleError(f"vehicle file {where}: [{section}] {key} is not a number")
         return float(v)
 
-    coef_names = [
-        f.name
-        for f in fields(Vehicle)
-        if f.name
-        not in ("name", "fin_max_rad", "lambda_s", "u0", "a_w", "a_q", "d_amp", "d_omega")
-    ]
-    kw = {n: val("coefficients", n) for n in coef_names}
-    kw["fin_max_rad"] = math.radians(val("actuator", "fin_max_deg"))
-    kw["lambda_s"] = val("actuator", "lambda_s")
-    kw["u0"] = val("surge", "u0")
-    for n in ("a_w", "a_q", "d_amp", "d_omega"):
-        kw[n] = val("disturbance", n)
+    # where each field is in the file, and its conversion: shared.toml [vehicle]
+    kw = {}
+    for f in SHARED.vehicle_fields:
+        v = val(f.section, f.key)
+        kw[f.name] = math.radians(v) if f.convert == "radians" else v
     return Vehicle(name=str(raw.get("name", where)), **kw)

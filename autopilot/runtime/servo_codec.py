@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
@@ -41,13 +42,15 @@ from typing import Any
 
 import cantools
 
+from ..params import SHARED
+
 __all__ = [
     "CMD_ID", "STATUS_ID", "HEARTBEAT_ID", "DLC", "ANGLE_RES_DEG", "ANGLE_MAX_DEG",
     "STATE_DISABLED", "STATE_ENABLED", "STATE_SAFE", "STATE_TIMEOUT", "STATE_NAMES",
     "FAULT_STUCK", "FAULT_OFFSET", "FAULT_OVERCURRENT", "FAULT_SLOW", "FAULT_ANY",
     "Command", "Status", "Heartbeat", "crc8", "database", "dbc_path",
     "encode_command", "encode_status", "encode_heartbeat", "encode",
-    "CounterTracker", "Decoder", "REJECT_REASONS",
+    "CounterTracker", "Decoder", "REJECT_REASONS", "REASON_CODES",
 ]
 
 CMD_ID = 0x201
@@ -72,11 +75,11 @@ _FAULT_SIGNALS = (
     ("FAULT_ANY", FAULT_ANY),
 )
 
+#: Error code of every reason a frame can be refused for, in the order the decoder checks
+#: (autopilot/data/shared.toml [can_reject]; the C decoder returns -code, servo_codec.h).
+REASON_CODES: Mapping[str, int] = SHARED.can_reject
 #: Every reason a frame can be refused for (keys of Decoder.counters, plus "ok" and "lost").
-REJECT_REASONS = (
-    "error_frame", "remote_frame", "fd_frame", "extended_id", "unknown_id", "wrong_length",
-    "bad_crc", "reserved_bits", "out_of_range", "repeated_counter", "stale_counter",
-)
+REJECT_REASONS: tuple[str, ...] = tuple(REASON_CODES)
 
 #: Reserved bits per id (mask over the 7 payload bytes, byte 0 = least significant).
 _RESERVED = {
