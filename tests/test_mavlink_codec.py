@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import os
+import random
 import struct
 import subprocess
 import sys
@@ -210,6 +211,23 @@ def test_zero_truncation_edge_cases():
         crc = codec.x25crc16(hdr[1:] + full + bytes([m.crc_extra]))
         frame = hdr + full + crc.to_bytes(2, "little")
         _same_fields(codec.ACTUATOR_CODEC.decode(frame)[0], _ref_decode(frame))
+
+
+def test_codec_of_any_plain_message_decodes_as_pymavlink():
+    """FastCodec builds a message's attributes from the dialect's metadata alone: any message
+    without char fields (one scalar field or many, arrays anywhere) decodes as pymavlink's."""
+    rng = random.Random(9)
+    kinds = set()
+    for cls in mavlink.mavlink_map.values():
+        try:
+            c = codec.FastCodec(cls)
+        except ValueError:
+            continue
+        kinds.add(min(len(c._scalar_names), 2))
+        for _ in range(3):
+            frame = c.frame(rng.randbytes(c.size), 3, 1, 1)
+            _same_fields(c.decode(frame)[0], _ref_decode(frame))
+    assert kinds == {1, 2}
 
 
 # --- rejection: the fast decoder counts exactly as the pymavlink path --------------------------

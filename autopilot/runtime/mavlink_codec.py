@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 import struct
+from operator import itemgetter
 from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -179,7 +180,8 @@ class FastCodec:
     """MAVLink 2 encoder/decoder of one message type of the common dialect (unsigned frames)."""
 
     __slots__ = ("cls", "msgid", "name", "crc_extra", "payload", "size", "_extra", "_id_lo",
-                 "_id_hi", "_build", "_pack_order", "_fieldnames")
+                 "_id_hi", "_scalar_names", "_scalars", "_arrays", "_const", "_pack_order",
+                 "_fieldnames")
 
     def __init__(self, cls) -> None:
         fmt = cls.unpacker.format
@@ -194,20 +196,28 @@ class FastCodec:
         self._extra = bytes((cls.crc_extra,))
         self._id_lo, self._id_hi = cls.id & 0xFFFF, cls.id >> 16
         self._fieldnames = cls.fieldnames
+        # Where pymavlink's decode takes each field from the unpacked tuple (wire order):
+        # scalars by index, arrays as lists of a slice; in the order of cls.fieldnames.
         lens = cls.lengths
-        items = []
-        for i, name in enumerate(cls.fieldnames):  # as pymavlink's decode maps the tuple
+        scalars, arrays = [], []
+        for i, name in enumerate(cls.fieldnames):
             order = cls.orders[i]
             n, tip = lens[order], sum(lens[:order])
-            items.append(f"{name!r}: " + (f"t[{tip}]" if n == 1 else f"list(t[{tip}:{tip + n}])"))
-        # the attributes pymavlink's decode leaves on a message, in one generated dict display
-        items += ["'_header': hdr", "'_payload': buf[6:-2]", "'_msgbuf': buf", "'_crc': crc",
-                  "'_fieldnames': fieldnames", f"'_type': {cls.msgname!r}", "'_signed': False",
-                  "'_link_id': None", "'_instances': None", "'_instance_field': None",
-                  f"'_instance_offset': {cls.instance_offset!r}"]
-        self._build = eval(  # noqa: S307 - generated from the dialect's metadata only
-            "lambda t, hdr, buf, crc, fieldnames=fieldnames: {" + ", ".join(items) + "}",
-            {"fieldnames": cls.fieldnames})
+            if n == 1:
+                scalars.append((name, tip))
+            else:
+                arrays.append((name, slice(tip, tip + n)))
+        self._scalar_names = tuple(name for name, _ in scalars)
+        idx = [tip for _, tip in scalars]
+        #: t -> the tuple of the scalar fields (itemgetter returns a bare value for one index)
+        self._scalars = (itemgetter(*idx) if len(idx) > 1 else
+                         (lambda t, i=idx[0]: (t[i],)) if idx else (lambda t: ()))
+        self._arrays = tuple(arrays)
+        # the other attributes pymavlink's decode leaves on a message (besides _header,
+        # _payload, _msgbuf and _crc, which are per frame)
+        self._const = {"_fieldnames": cls.fieldnames, "_type": cls.msgname, "_signed": False,
+                       "_link_id": None, "_instances": None, "_instance_field": None,
+                       "_instance_offset": cls.instance_offset}
         self._pack_order = [(name, cls.array_lengths[j])
                             for j, name in enumerate(cls.ordered_fieldnames)]
 
@@ -246,9 +256,17 @@ class FastCodec:
         elif mlen > size:
             pl = pl[:size]
         buf = bytearray(buf)
+        t = self.payload.unpack(pl)
+        d = self._const.copy()
+        d.update(zip(self._scalar_names, self._scalars(t)))  # noqa: B905 - equal lengths
+        for name, part in self._arrays:
+            d[name] = list(t[part])
+        d["_header"] = _Header(self.msgid, buf[2], buf[3], mlen, buf[4], buf[5], buf[6])
+        d["_payload"] = buf[6:-2]
+        d["_msgbuf"] = buf
+        d["_crc"] = crc
         m = _new(self.cls)
-        m.__dict__ = self._build(self.payload.unpack(pl), _Header(
-            self.msgid, buf[2], buf[3], mlen, buf[4], buf[5], buf[6]), buf, crc)
+        m.__dict__ = d
         return m, ""
 
 
