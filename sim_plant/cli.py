@@ -16,15 +16,16 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path as FsPath
 
-from autopilot.core import CONTROLLERS
-from autopilot.params import ParamError, parse_assignment
+from autopilot import scenario
+from autopilot.params import ParamError
+from autopilot.scenario import Scenario, add_scenario_args
 from autopilot.vehicle import VehicleError, load_vehicle
 
-from .closed_loop import Scenario, run, write_outputs
+from .closed_loop import RunSpec, run, write_outputs
 from .plant import PlantError
 from .sensors import SensorModel
 
-__all__ = ["main", "add_scenario_args", "scenario_from_args", "parse_initial", "UsageError"]
+__all__ = ["main", "scenario_from_args", "spec_from_scenario", "UsageError"]
 
 log = logging.getLogger("auv-sim")
 
@@ -33,90 +34,43 @@ class UsageError(ValueError):
     """A command-line value is invalid."""
 
 
-def parse_initial(text: str) -> tuple[float, float, float]:
-    """Parse ``x,z,theta`` [m, m, rad]. Raises UsageError on anything but three finite numbers."""
-    parts = [p.strip() for p in text.split(",")]
-    if len(parts) != 3:
-        raise UsageError(f"--initial expects x,z,theta (3 numbers), got {text!r}")
-    try:
-        vals = tuple(float(p) for p in parts)
-    except ValueError:
-        raise UsageError(f"--initial expects numbers, got {text!r}") from None
-    if not all(math.isfinite(v) for v in vals):
-        raise UsageError(f"--initial values must be finite, got {text!r}")
-    return vals  # type: ignore[return-value]
-
-
-def add_scenario_args(p: argparse.ArgumentParser) -> None:
-    """The options that define a scenario (shared by auv-sim, auv-plant, auv-sil)."""
-    p.add_argument("--controller", default="saturated", help=f"one of {', '.join(CONTROLLERS)}")
-    p.add_argument("--initial", default="-4,15,0", help="x,z,theta [m,m,rad]; Case I: -4,15,0")
-    p.add_argument("--duration", type=float, default=60.0, help="simulated seconds")
-    p.add_argument("--rate", type=float, default=None, help="control rate [Hz] (CTRL_RATE_HZ)")
-    p.add_argument("--vehicle", default=None, help="vehicle coefficient file (TOML)")
-    p.add_argument(
-        "--param", action="append", default=[], metavar="NAME=VALUE",
-        help="set a parameter of the table (repeatable), e.g. --param GUID_K1=2.0",
-    )
-    p.add_argument("--disturbance", type=float, default=1.0, help="scale of (39); 0 = off")
-    p.add_argument("--sensor-noise", type=float, default=0.0,
-                   help="scale of the typical navigation noise (sim_plant.sensors); 0 = exact")
-    p.add_argument("--sensor-seed", type=int, default=0, help="seed of the sensor noise")
-    p.add_argument("--fin-rate-limit", type=float, default=math.inf,
-                   help="servo slew limit [deg/s] (default: none)")
-    p.add_argument("--servo", action="store_true",
-                   help="the fin is the CAN servo: its model and the protocol's 0.01 deg grid "
-                   "(in process for auv-sim; auv-servo on CAN for auv-sil)")
-    p.add_argument(
-        "--no-fin-limit", action="store_true",
-        help="apply commands beyond the mechanical fin limit (ideal fin, as the paper's benchmarks)",
-    )
-
-
-def scenario_from_args(a: argparse.Namespace) -> Scenario:
-    """Build and validate a Scenario. Raises UsageError, ParamError, VehicleError, PlantError."""
-    if a.controller not in CONTROLLERS:
-        raise UsageError(
-            f"unknown controller {a.controller!r}; choose one of {', '.join(CONTROLLERS)}"
-        )
-    params = parse_assignment(a.param)
-    if a.rate is not None:
-        params.update(parse_assignment([f"CTRL_RATE_HZ={a.rate}"]))
-    if not math.isfinite(a.duration) or not 0 < a.duration <= 86400:
-        raise UsageError(f"--duration must be in (0, 86400] s, got {a.duration}")
-    if not math.isfinite(a.disturbance) or not 0 <= a.disturbance <= 100:
-        raise UsageError(f"--disturbance must be in [0, 100], got {a.disturbance}")
-    vehicle = load_vehicle(a.vehicle) if a.vehicle else None
-    if not (a.fin_rate_limit > 0):
-        raise UsageError(f"--fin-rate-limit must be positive, got {a.fin_rate_limit}")
+def spec_from_scenario(sc: Scenario) -> RunSpec:
+    """The in-process run of a scenario (sensor model, servo model, the vehicle loaded), with
+    the initial state checked against the plant's bounds. Raises ScenarioError, ParamError,
+    VehicleError, PlantError."""
+    vehicle = sc.load_vehicle() if sc.vehicle else None
     sensors = None
-    if a.sensor_noise != 0.0 or a.sensor_seed != 0:
-        sensors = SensorModel(noise_scale=a.sensor_noise, seed=a.sensor_seed)
-    sc = Scenario(
-        controller=a.controller,
-        initial=parse_initial(a.initial),
-        duration_s=a.duration,
-        params=params,
+    if sc.sensor_noise != 0.0 or sc.sensor_seed != 0:
+        sensors = SensorModel(noise_scale=sc.sensor_noise, seed=sc.sensor_seed)
+    spec = RunSpec(
+        controller=sc.controller,
+        initial=sc.initial,
+        duration_s=sc.duration_s,
+        params=dict(sc.params),
         vehicle=vehicle,
-        disturbance=a.disturbance,
-        fin_limit=not a.no_fin_limit,
+        disturbance=sc.disturbance,
+        fin_limit=sc.fin_limit,
         sensors=sensors,
-        fin_rate_limit=math.radians(a.fin_rate_limit),
+        fin_rate_limit=math.radians(sc.fin_rate_limit_deg_s),
     )
-    if getattr(a, "servo", False):
+    if sc.servo:
         from .servo_node import ServoConfig
 
         veh = vehicle or load_vehicle()
-        sc.servo = ServoConfig(lambda_s=veh.lambda_s, limit_deg=math.degrees(veh.fin_max_rad),
-                               rate_limit_dps=a.fin_rate_limit)
-    # Validate the initial state and parameters now, for a clean one-line error.
-    from autopilot.params import Params
-
+        spec.servo = ServoConfig(lambda_s=veh.lambda_s, limit_deg=math.degrees(veh.fin_max_rad),
+                                 rate_limit_dps=sc.fin_rate_limit_deg_s)
     from .plant import Plant
 
-    Params(params)
-    Plant(vehicle or load_vehicle(), disturbance_scale=a.disturbance).initial(*sc.initial)
-    return sc
+    Plant(vehicle or load_vehicle(), disturbance_scale=sc.disturbance).initial(*sc.initial)
+    return spec
+
+
+def scenario_from_args(a: argparse.Namespace) -> RunSpec:
+    """The in-process run of the command line's scenario (see :func:`spec_from_scenario`)."""
+    sc = scenario.scenario_from_args(a)
+    if sc.duration_s <= 0:
+        raise UsageError(f"--duration must be in (0, 86400] s, got {sc.duration_s}")
+    return spec_from_scenario(sc)
 
 
 def _cmd_run(a: argparse.Namespace) -> int:

@@ -65,17 +65,16 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from autopilot.params import ParamError, Params
-from autopilot.vehicle import VehicleError, load_vehicle
+from autopilot.record import LOG_COLUMNS, LogRow, read_log_csv, rows_array, summarise, with_truth
+from autopilot.scenario import Scenario, add_scenario_args, scenario_from_args
+from autopilot.vehicle import VehicleError
 
-from .cli import UsageError, add_scenario_args, scenario_from_args
-from .closed_loop import LOG_COLUMNS, RunResult, summarise, write_outputs
+from .cli import UsageError, spec_from_scenario
+from .closed_loop import RunResult, write_outputs
 from .plant import PlantError
-from .plant_node import add_scenario_file_arg, apply_scenario_file
+from .plant_node import apply_scenario_file
 
-__all__ = ["main", "build_parser", "merge_logs", "read_csv", "plot_run"]
-
-TRUTH_COLUMNS = ("x", "z", "theta", "w", "q", "delta")
-
+__all__ = ["main", "build_parser", "merge_logs", "plot_run"]
 
 class SilError(RuntimeError):
     """A child died, stalled or could not start."""
@@ -92,8 +91,9 @@ def _on_signal(signum, _frame):
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="auv-sil", description=__doc__.split("\n\n")[0])
     add_scenario_args(p)
-    add_scenario_file_arg(p)
     p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--core", choices=("python", "c"), default="python",
+                   help="the core auv-autopilot flies (python, or the C99 mirror)")
     p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
     p.add_argument("--speed", type=float, default=0.0,
                    help="lockstep: pace the plant at this many simulated s per wall s (0: max)")
@@ -121,7 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --servo: the servo's own command timeout [s] (then its safe angle)")
     p.add_argument("--servo-report-faults", action="store_true",
                    help="with --servo: the servo reports its faults (auv-servo --report-faults)")
-    from autopilot.runtime.faults import add_link_fault_args
+    from .harness.faults import add_link_fault_args
 
     add_link_fault_args(p)
     g = p.add_argument_group("more faults (docs/faults.md)")
@@ -175,42 +175,29 @@ def parse_kill(spec) -> dict:
     return out
 
 
-def _udp_fault_argv(a: argparse.Namespace) -> list[str]:
-    out = [f"--{n.replace('_', '-')}={getattr(a, n)!r}" for n in
-           ("udp_drop", "udp_dup", "udp_corrupt", "udp_delay_ms", "udp_delay_share")
-           if getattr(a, n)]
-    if a.udp_window:
-        out.append(f"--udp-window={a.udp_window}")
-    if out or a.fault_seed:
-        out.append(f"--fault-seed={a.fault_seed}")
-    return out
+#: link fault options of auv-sil that make the SIL put the autopilot's links in fault wrappers
+UDP_FAULTS = ("udp_drop", "udp_dup", "udp_corrupt", "udp_delay_ms", "udp_delay_share")
+CAN_FAULTS = ("can_drop", "can_dup", "can_corrupt")
 
 
-def _can_fault_argv(a: argparse.Namespace) -> list[str]:
-    out = [f"--{n.replace('_', '-')}={getattr(a, n)!r}" for n in
-           ("can_drop", "can_dup", "can_corrupt") if getattr(a, n)]
-    if out and a.can_window:
-        out.append(f"--can-window={a.can_window}")
-    return out
-
-
-def _scenario_argv(a: argparse.Namespace) -> list[str]:
-    out = [f"--controller={a.controller}", f"--initial={a.initial}", f"--duration={a.duration!r}",
-           f"--disturbance={a.disturbance!r}"]
-    if a.rate is not None:
-        out.append(f"--rate={a.rate!r}")
-    if a.vehicle:
-        out.append(f"--vehicle={os.path.abspath(a.vehicle)}")
-    if a.no_fin_limit:
-        out.append("--no-fin-limit")
-    if a.sensor_noise or a.sensor_seed:
-        out += [f"--sensor-noise={a.sensor_noise!r}", f"--sensor-seed={a.sensor_seed}"]
-    if math.isfinite(a.fin_rate_limit):
-        out.append(f"--fin-rate-limit={a.fin_rate_limit!r}")
-    if a.servo:
-        out.append("--servo")
-    out += [f"--param={p}" for p in a.param]
-    return out
+def faults_table(a: argparse.Namespace) -> dict:
+    """The ``[faults]`` table of the run's scenario file from auv-sil's fault options (after
+    the ``--scenario`` file's own table was applied to them): what the children read."""
+    t: dict = {}
+    for n in (*UDP_FAULTS, *CAN_FAULTS):
+        if getattr(a, n):
+            t[n] = float(getattr(a, n))
+    for n in ("udp_window", "can_window", "nan_window", "sensor_freeze"):
+        v = getattr(a, n, None)
+        if v:
+            t[n] = [float(x) for x in str(v).split(",")]
+    if a.fault_seed:
+        t["fault_seed"] = int(a.fault_seed)
+    if a.servo_fault:
+        t["servo_fault"] = list(a.servo_fault)
+    if a.servo_report_faults:
+        t["servo_report_faults"] = True
+    return t
 
 
 def _can_argv(a: argparse.Namespace, prefix: str = "--can-") -> list[str]:
@@ -222,45 +209,37 @@ def _can_argv(a: argparse.Namespace, prefix: str = "--can-") -> list[str]:
     return out
 
 
-def read_csv(path: FsPath) -> tuple[list[str], np.ndarray]:
-    with open(path) as f:
-        header = f.readline().strip().split(",")
-        rows = [[float(v) for v in line.split(",")] for line in f if line.strip()]
-    return header, np.array(rows, dtype=float).reshape(-1, len(header))
-
-
 def merge_logs(ap_csv: FsPath, plant_csv, keep_unmatched: bool = False) -> np.ndarray:
-    """LOG_COLUMNS rows: the autopilot's rows with the plant's true state at the same t.
+    """LOG_COLUMNS rows: the autopilot's rows with the plant's true state at the same t
+    (:func:`autopilot.record.with_truth`, as the in-process loop makes its rows).
 
     ``plant_csv``: one plant.csv or a list (a killed and restarted plant: one per life). Rows
     without a plant row are dropped, or with ``keep_unmatched`` kept with the autopilot's
     measured state (the rows of a killed plant's life: it had no time to write its log)."""
-    ah, arows = read_csv(ap_csv)
+    ah, arows = read_log_csv(ap_csv)
     if isinstance(plant_csv, (list, tuple)):
-        parts = [read_csv(p) for p in plant_csv]
+        parts = [read_log_csv(p) for p in plant_csv]
         ph = parts[0][0]
         prows = np.vstack([r for _, r in parts])
     else:
-        ph, prows = read_csv(plant_csv)
+        ph, prows = read_log_csv(plant_csv)
     if tuple(ah) != LOG_COLUMNS:
         raise SilError(f"{ap_csv}: unexpected columns")
-    pi = {c: i for i, c in enumerate(ph)}
-    ai = {c: i for i, c in enumerate(ah)}
+    pi = [ph.index(c) for c in ("x", "z", "theta", "u", "w", "q", "delta")]
     # matched on the integer microsecond of the sample (time_usec): in real time the autopilot's
     # t = time_usec * 1e-6 and the plant's t = k * h differ in the last bit
-    by_t = {round(r[pi["t"]] * 1e6): r for r in prows}
-    out = arows.copy()
-    keep = np.ones(len(out), dtype=bool)
-    for j, r in enumerate(out):
-        p = by_t.get(round(r[ai["t"]] * 1e6))
+    it = ph.index("t")
+    by_t = {round(r[it] * 1e6): r for r in prows.tolist()}
+    out = []
+    for r in arows.tolist():
+        row = LogRow._make(r)
+        p = by_t.get(round(row.t * 1e6))
         if p is None:
-            keep[j] = keep_unmatched
+            if keep_unmatched:
+                out.append(row)
             continue
-        for c in TRUTH_COLUMNS:
-            r[ai[c]] = p[pi[c]]
-        if not math.isnan(r[ai["u"]]):
-            r[ai["u"]] = p[pi["u"]]
-    return out[keep]
+        out.append(with_truth(row, *(p[i] for i in pi)))
+    return rows_array(out)
 
 
 class Child:
@@ -372,20 +351,78 @@ def _load_json(p: FsPath) -> dict:
         return {}
 
 
-def run_sil(a: argparse.Namespace, sc) -> tuple[int, dict]:
+#: a child must say it is ready (its ready file) within this many wall seconds while it is
+#: alive (imports take seconds in the User-Mode Linux guest); a dead child fails at once
+STARTUP_S = 120.0
+
+
+def _wait_ready(child: Child, path: FsPath, what: str) -> None:
+    """The start-up handshake: wait for ``path`` while the child is alive."""
+    deadline = time.monotonic() + STARTUP_S
+    while not path.exists():
+        if child.poll() is not None:
+            raise SilError(child.describe_exit())
+        if time.monotonic() > deadline:
+            raise SilError(f"{child.name} did not {what} within {STARTUP_S:g} s")
+        time.sleep(0.01)
+
+
+def _say(a, text: str) -> None:
+    if not a.quiet:
+        print(f"auv-sil: {text}", file=sys.stderr, flush=True)
+
+
+class Progress:
+    """``t = 12.3 / 60 s, x41 real time`` on one terminal line, from the autopilot's progress
+    file (nothing when stderr is not a terminal)."""
+
+    def __init__(self, a, path: FsPath, duration: float) -> None:
+        self.on = not a.quiet and sys.stderr.isatty()
+        self.path, self.duration = path, duration
+        self.next = 0.0
+        self.shown = False
+
+    def update(self) -> None:
+        now = time.monotonic()
+        if not self.on or now < self.next:
+            return
+        self.next = now + 0.5
+        p = _load_json(self.path)
+        if "t" in p and p.get("wall"):
+            sys.stderr.write(f"\r  t = {p['t']:.1f} / {self.duration:g} s simulated, "
+                             f"x{p['t'] / p['wall']:.1f} real time  ")
+            sys.stderr.flush()
+            self.shown = True
+
+    def end(self) -> None:
+        if self.shown:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def run_sil(a: argparse.Namespace, scen: Scenario, spec) -> tuple[int, dict]:
     out = FsPath(a.out)
     out.mkdir(parents=True, exist_ok=True)
     ap_dir, pl_dir = out / "autopilot", out / "plant"
     ready = out / "ports.json"
     for f in (ready, out / "log.csv", out / "summary.json"):
         f.unlink(missing_ok=True)
-    scen = _scenario_argv(a)
+    # the scenario goes to every child as one file, not re-encoded into argv
+    scen_file = scen.save(out / "scenario.toml")
     py = sys.executable
-    ap_argv = [py, "-m", "autopilot.runtime.main", *scen, f"--clock={a.clock}",
+    dur = scen.duration_s
+    udp_faults = any(getattr(a, n) for n in UDP_FAULTS)
+    can_faults = bool(scen.servo) and any(getattr(a, n) for n in CAN_FAULTS)
+    ap_mod = "sim_plant.harness.autopilot_node" if (udp_faults or can_faults) else \
+        "autopilot.runtime.main"
+    progress_file = out / "autopilot_progress.json"
+    progress_file.unlink(missing_ok=True)
+    ap_argv = [py, "-m", ap_mod, f"--scenario={scen_file}", f"--clock={a.clock}",
                f"--plant-port={a.plant_port}", f"--gcs-port={a.gcs_port}",
                f"--timeout={a.timeout!r}", f"--sensor-timeout={a.sensor_timeout!r}",
                f"--telemetry-hz={a.telemetry_hz!r}", f"--out={ap_dir}",
-               f"--ready-file={out / 'autopilot_ready.json'}"]
+               f"--ready-file={out / 'autopilot_ready.json'}",
+               f"--progress-file={progress_file}", f"--core={a.core}"]
     ap_argv += [f"--gcs-target={t}" for t in a.gcs_target]
     if not a.no_arm:
         ap_argv.append("--arm")
@@ -393,21 +430,13 @@ def run_sil(a: argparse.Namespace, sc) -> tuple[int, dict]:
         ap_argv.append(f"--signing-key={os.path.abspath(a.signing_key)}")
     (out / "autopilot_ready.json").unlink(missing_ok=True)
     ap_argv += _can_argv(a)
-    udp_f, can_f = _udp_fault_argv(a), _can_fault_argv(a)
-    ap_argv += udp_f + can_f
-    if can_f and "--fault-seed" not in " ".join(udp_f):
-        ap_argv.append(f"--fault-seed={a.fault_seed}")
     kills = [parse_kill(k) for k in a.kill]
-    pl_extra = list(udp_f)
-    resend = a.resend if a.resend is not None else (0.002 if udp_f else None)
+    pl_extra = []
+    resend = a.resend if a.resend is not None else (0.002 if udp_faults else None)
     if resend is not None:
         pl_extra.append(f"--resend={resend!r}")
-    if can_f:  # a dropped command gets no status: do not wait 0.5 s for it
+    if can_faults:  # a dropped command gets no status: do not wait 0.5 s for it
         pl_extra.append("--servo-wait=0.02")
-    if a.sensor_freeze:
-        pl_extra.append(f"--sensor-freeze={a.sensor_freeze}")
-    if a.nan_window:
-        pl_extra.append(f"--nan-window={a.nan_window}")
     state_file = out / "plant_state.bin"
     if kills:
         state_file.unlink(missing_ok=True)
@@ -420,18 +449,20 @@ def run_sil(a: argparse.Namespace, sc) -> tuple[int, dict]:
     t0 = time.monotonic()
     status, reason = 0, "done"
     ports: dict = {}
+    progress = None
     try:
-        if a.servo:  # the fin servo on CAN, first, so it listens before the first command
-            h = 1.0 / Params(dict(sc.params)).ctrl_rate_hz
-            veh = sc.vehicle or load_vehicle()
+        if scen.servo:  # the fin servo on CAN, first, so it listens before the first command
+            h = 1.0 / scen.rate_hz()
+            veh = scen.load_vehicle()
             sv_dir = out / "servo"
             sv_dir.mkdir(exist_ok=True)
             (sv_dir / "ready.json").unlink(missing_ok=True)
             sv_argv = [py, "-m", "sim_plant.servo_node", f"--clock={a.clock}",
                        f"--period={h!r}", f"--lambda={veh.lambda_s!r}",
                        f"--limit={math.degrees(veh.fin_max_rad)!r}",
-                       f"--rate-limit={a.fin_rate_limit!r}", f"--timeout={a.servo_timeout!r}",
-                       f"--duration={a.duration!r}", f"--stall-timeout={a.timeout!r}",
+                       f"--rate-limit={scen.fin_rate_limit_deg_s!r}",
+                       f"--timeout={a.servo_timeout!r}",
+                       f"--duration={dur!r}", f"--stall-timeout={a.timeout!r}",
                        f"--log={sv_dir / 'can.log'}", f"--summary={sv_dir / 'summary.json'}",
                        f"--ready-file={sv_dir / 'ready.json'}", *_can_argv(a, "--")]
             sv_argv += [f"--fault={f}" for f in a.servo_fault]
@@ -439,36 +470,33 @@ def run_sil(a: argparse.Namespace, sc) -> tuple[int, dict]:
                 sv_argv.append("--report-faults")
             sv = Child("auv-servo", sv_argv, out / "servo.log")
             children.append(sv)
-            deadline = time.monotonic() + 15.0
-            while not (sv_dir / "ready.json").exists():
-                if sv.poll() is not None:
-                    raise SilError(sv.describe_exit())
-                if time.monotonic() > deadline:
-                    raise SilError("auv-servo did not come up on the bus within 15 s")
-                time.sleep(0.01)
+            _say(a, f"started auv-servo (pid {sv.pid}) on CAN")
+            _wait_ready(sv, sv_dir / "ready.json", "come up on the bus")
+            _say(a, "auv-servo ready")
         ap = Child("auv-autopilot", ap_argv, out / "autopilot.log")
         children.append(ap)
-        deadline = time.monotonic() + 15.0
-        while not (out / "autopilot_ready.json").exists():
-            if ap.poll() is not None:
-                raise SilError(ap.describe_exit())
-            if time.monotonic() > deadline:
-                raise SilError("auv-autopilot did not bind its ports within 15 s")
-            time.sleep(0.01)
+        _say(a, f"started auv-autopilot (pid {ap.pid})")
+        _wait_ready(ap, out / "autopilot_ready.json", "bind its ports")
         ports = _load_json(out / "autopilot_ready.json")
-        pl_argv = [py, "-m", "sim_plant.plant_node", *scen, f"--clock={a.clock}",
-                   f"--autopilot=127.0.0.1:{ports['plant_port']}", f"--speed={a.speed!r}",
-                   f"--timeout={a.timeout!r}", f"--out={pl_dir}", *_can_argv(a)]
+        _say(a, f"auv-autopilot ready: plant UDP port {ports.get('plant_port')}, GCS UDP port "
+                f"{ports.get('gcs_port')} (a GCS can connect: udpout:127.0.0.1:"
+                f"{ports.get('gcs_port')})")
+        pl_argv = [py, "-m", "sim_plant.plant_node", f"--scenario={scen_file}",
+                   f"--clock={a.clock}", f"--autopilot=127.0.0.1:{ports['plant_port']}",
+                   f"--speed={a.speed!r}", f"--timeout={a.timeout!r}", f"--out={pl_dir}",
+                   *_can_argv(a)]
         pl = Child("auv-plant", pl_argv + pl_extra, out / "plant.log")
         children.append(pl)
+        _say(a, f"started auv-plant (pid {pl.pid}): {dur:g} s of simulated time, {a.clock}")
+        progress = Progress(a, progress_file, dur)
         ports.update({"autopilot_pid": ap.pid, "plant_pid": pl.pid, "sil_pid": os.getpid()})
         ready.write_text(json.dumps(ports) + "\n")
         if a.wall_timeout is not None:
             wall_limit = a.wall_timeout
         else:
-            pace = a.duration / a.speed if a.speed > 0 else 0.0
-            real = a.duration if a.clock == "realtime" else 0.0
-            wall_limit = 30.0 + 2.0 * max(pace, real) + a.duration
+            pace = dur / a.speed if a.speed > 0 else 0.0
+            real = dur if a.clock == "realtime" else 0.0
+            wall_limit = STARTUP_S + 2.0 * max(pace, real) + dur
         finished_at = {}
         restart_at = None
         pl_t0 = time.monotonic()
@@ -498,7 +526,7 @@ def run_sil(a: argparse.Namespace, sc) -> tuple[int, dict]:
                 from .plant_node import read_state
 
                 kc, _ = read_state(str(state_file))
-                h = 1.0 / Params(dict(sc.params)).ctrl_rate_hz
+                h = 1.0 / scen.rate_hz()
                 n_r = len(kill_log)
                 argv_r = [x for x in pl_argv + pl_extra if not x.startswith(("--out=",
                                                                              "--kill-at="))]
@@ -522,12 +550,15 @@ def run_sil(a: argparse.Namespace, sc) -> tuple[int, dict]:
                                "its peer did (stalled)")
             if now - t0 > wall_limit:
                 raise SilError(f"run did not finish within {wall_limit:g} wall seconds")
+            progress.update()
             time.sleep(0.01)
     except SilError as exc:
         status, reason = 1, str(exc)
     except Stop as exc:
         status, reason = 1, f"auv-sil stopped by {exc}"
     finally:
+        if progress is not None:
+            progress.end()
         for c in reversed(children + dead):
             c.stop()
     wall = time.monotonic() - t0
@@ -553,10 +584,9 @@ def finish(a, sc, info: dict) -> tuple[dict | None, list]:
         rows = merge_logs(apc, [d / "plant.csv" for d in pl_dirs], keep_unmatched=True)
     else:
         rows = merge_logs(apc, pl_dirs[0] / "plant.csv")
-    params = Params(dict(sc.params))
-    h = 1.0 / params.ctrl_rate_hz
+    h = 1.0 / Params(dict(sc.params)).ctrl_rate_hz
     if len(rows):
-        summ = summarise(LOG_COLUMNS, rows, h)
+        summ = summarise(rows, h)
     else:
         summ = {"steps": 0}
     for k in ("rejected_inputs", "nonfinite_updates"):
@@ -583,9 +613,10 @@ def finish(a, sc, info: dict) -> tuple[dict | None, list]:
         summ["plant_tick_lateness_us"] = pl_sum["tick_lateness_us"]
     summ["events"] = ap_sum.get("events", [])
     summ["failsafe"] = ap_sum.get("failsafe", {})
-    if "faults" in ap_sum or "faults" in pl_sum:
-        summ["faults"] = {"autopilot": ap_sum.get("faults"), "plant": pl_sum.get("faults")}
-    if a.servo:
+    ap_faults = _load_json(out / "autopilot" / "faults.json")  # the harness's wrappers
+    if ap_faults or "faults" in pl_sum:
+        summ["faults"] = {"autopilot": ap_faults or None, "plant": pl_sum.get("faults")}
+    if sc.servo is not None:
         summ["servo"] = {"autopilot_link": ap_sum.get("servo", {}),
                          "plant_link": pl_sum.get("servo", {}),
                          "node": _load_json(out / "servo" / "summary.json")}
@@ -643,19 +674,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     a = build_parser().parse_args(argv)
     try:
-        apply_scenario_file(a, argv)
-        sc = scenario_from_args(a)
+        apply_scenario_file(a, argv)  # the file's [faults] table onto the fault options
+        scen = scenario_from_args(a)
+        scen = scen.replace(faults=faults_table(a))
+        if scen.duration_s <= 0:
+            raise UsageError(f"--duration must be in (0, 86400] s, got {scen.duration_s}")
+        sc = spec_from_scenario(scen)
         for name in ("timeout", "sensor_timeout", "telemetry_hz"):
             v = getattr(a, name)
             if not (math.isfinite(v) and v > 0):
                 raise UsageError(f"--{name.replace('_', '-')} must be positive")
         if not (math.isfinite(a.speed) and a.speed >= 0):
             raise UsageError("--speed must be >= 0")
-        from autopilot.runtime.faults import (
-            can_config_from_args,
-            parse_window,
-            udp_config_from_args,
-        )
+        from .harness.faults import can_config_from_args, parse_window, udp_config_from_args
 
         udp_config_from_args(a)
         can_config_from_args(a)
@@ -675,7 +706,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     old = (signal.signal(signal.SIGTERM, _on_signal), signal.signal(signal.SIGINT, _on_signal))
     try:
-        status, info = run_sil(a, sc)
+        status, info = run_sil(a, scen, sc)
     finally:
         signal.signal(signal.SIGTERM, old[0])
         signal.signal(signal.SIGINT, old[1])

@@ -23,7 +23,7 @@ from pymavlink import mavutil
 from autopilot.params import Params
 from sim_plant.closed_loop import LOG_COLUMNS, Scenario, run
 from sim_plant.link import link_scenario
-from sim_plant.sil import read_csv
+from autopilot.record import read_log_csv as read_csv
 
 M = mavutil.mavlink
 H = 1.0 / 200.0

@@ -13,7 +13,7 @@ from pymavlink import mavutil
 
 from sim_plant.closed_loop import LOG_COLUMNS, Scenario, run
 from sim_plant.link import link_scenario
-from sim_plant.sil import read_csv
+from autopilot.record import read_log_csv as read_csv
 
 SIL = [PY, "-m", "sim_plant.sil", *CASE_I, "--duration=60"]
 

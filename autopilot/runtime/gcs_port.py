@@ -54,7 +54,9 @@ from __future__ import annotations
 import hashlib
 import math
 import time
+from collections.abc import Callable, Mapping
 from pathlib import Path as FsPath
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -63,7 +65,7 @@ from autopilot.params import PARAM_TABLE
 from .mavlink_codec import AUTOPILOT_SYSID, BadInput, mavlink
 from .udp import UdpEndpoint
 
-__all__ = ["GroundLink", "load_signing_key", "TELEMETRY"]
+__all__ = ["GcsPort", "GcsStatus", "GcsCommands", "load_signing_key", "TELEMETRY"]
 
 PEER_TIMEOUT_S = 30.0
 MAX_PEERS = 4
@@ -98,10 +100,44 @@ def _f32_shortest(v: float) -> float:
     return float(np.format_float_scientific(np.float32(v), unique=True))
 
 
-class GroundLink:
-    def __init__(self, ap, ep: UdpEndpoint, targets=(), fast_hz: float = 10.0,
-                 signing_key: bytes | None = None) -> None:
-        self.ap = ap
+class GcsStatus(NamedTuple):
+    """What the ground station is told: a snapshot the loop builds when telemetry is due."""
+
+    armed: bool
+    nav_lost: bool  # the runtime's sensor failsafe (no valid navigation)
+    critical: bool  # nav_lost or a supervisor trigger active
+    ctrl_type: int  # CTRL_TYPE (custom mode)
+    plant_bad: Mapping[str, int]  # bad input on the plant port by kind (BadInput)
+    plant_datagrams: int
+    plant_dropped: int  # datagrams or samples dropped on the plant port
+    load: float | None  # busy fraction of the control loop; None in lockstep (tlog reproducible)
+    sample: Any  # the last valid navigation sample (mavlink_codec.Sample) or None
+    cmd: float  # rad, fin command sent
+    fin_angle: float  # rad, fin angle reported
+    diag: Any  # autopilot.core.Diagnostics of the last step or None
+    s: float  # path parameter
+
+
+class GcsCommands(NamedTuple):
+    """What a ground station may do, as callbacks into the runtime."""
+
+    arm: Callable[[bool], tuple[bool, str]]  # (force) -> (ok, why not)
+    disarm: Callable[[str], None]  # (reason)
+    set_param: Callable[[str, float], tuple[bool, str]]  # (name, value) -> (ok, text)
+    get_param: Callable[[str], float]
+    heard: Callable[[], None]  # a GCS HEARTBEAT arrived (the GCS-lost failsafe's clock)
+    event: Callable[[int, str], None]  # (severity, text): every STATUSTEXT is also logged
+
+
+class GcsPort:
+    """The ground-station port: telemetry from :class:`GcsStatus` snapshots, the parameter and
+    command protocols through :class:`GcsCommands`. It knows nothing else of the runtime."""
+
+    def __init__(self, ep: UdpEndpoint, status: Callable[[], GcsStatus], commands: GcsCommands,
+                 targets=(), fast_hz: float = 10.0, signing_key: bytes | None = None) -> None:
+        self.status = status
+        self.cmd = commands
+        self.heard_any = False
         self.ep = ep
         self.targets = list(targets)
         self.peers: dict[tuple, float] = {}
@@ -126,7 +162,7 @@ class GroundLink:
 
     def targets_known(self) -> bool:
         """A ground station is configured or has spoken (the GCS-lost failsafe applies)."""
-        return bool(self.targets) or self.ap.gcs_t is not None
+        return bool(self.targets) or self.heard_any
 
     # --- sending -----------------------------------------------------------------------
     def destinations(self) -> list:
@@ -156,7 +192,7 @@ class GroundLink:
             if now - self._text_last.get(key, -1e9) < min_interval:
                 return
             self._text_last[key] = now
-        self.ap.event(severity, text)
+        self.cmd.event(severity, text)
         if len(text) <= 50:
             self.send(mavlink.MAVLink_statustext_message(severity, text.encode(), 0, 0))
             return
@@ -168,12 +204,12 @@ class GroundLink:
         ])
 
     # --- telemetry ---------------------------------------------------------------------
-    def heartbeat(self):
-        ap = self.ap
+    def heartbeat(self, ap: GcsStatus | None = None):
+        ap = ap or self.status()
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_AUTO_ENABLED
         if ap.armed:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        if ap.failsafe or ap.sup_active:
+        if ap.critical:
             status = mavlink.MAV_STATE_CRITICAL
         elif ap.armed:
             status = mavlink.MAV_STATE_ACTIVE
@@ -181,12 +217,12 @@ class GroundLink:
             status = mavlink.MAV_STATE_STANDBY
         return mavlink.MAVLink_heartbeat_message(
             mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_GENERIC, base,
-            int(ap.params.ctrl_type), status, 3,
+            int(ap.ctrl_type), status, 3,
         )
 
-    def sys_status(self):
-        ap = self.ap
-        c = ap.plant_counts()
+    def sys_status(self, ap: GcsStatus | None = None):
+        ap = ap or self.status()
+        c = ap.plant_bad
         e1 = c[BadInput.GARBAGE] + c[BadInput.TRUNCATED] + c[BadInput.BAD_CRC] + \
             c[BadInput.UNKNOWN_ID] + c[BadInput.BAD_SIGNATURE]
         e2 = c[BadInput.INVALID] + c[BadInput.UNEXPECTED]
@@ -195,20 +231,20 @@ class GroundLink:
         sensors = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_AHRS
                    | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
         health = sensors
-        if ap.failsafe:
+        if ap.nav_lost:
             health &= ~(mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_AHRS)
         enabled = sensors if ap.armed else (sensors & ~mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
-        dg = max(1, ap.plant_ep.decoder.datagrams)
+        dg = max(1, ap.plant_datagrams)
         drop = min(10000, int(10000 * ap.plant_dropped / dg))
         sat = lambda v: min(int(v), 65535)  # noqa: E731
         return mavlink.MAVLink_sys_status_message(
-            sensors, enabled, health, 0 if ap.lockstep else min(1000, int(1000 * ap.load())), 65535, -1, -1,
+            sensors, enabled, health, 0 if ap.load is None else min(1000, int(1000 * ap.load)),
+            65535, -1, -1,
             drop, sat(e1 + e2 + e3 + e4), sat(e1), sat(e2), sat(e3), sat(e4), 0, 0, 0,
         )
 
-    def fast(self, key: str, ms: int):
-        ap = self.ap
-        smp = ap.last_sample
+    def fast(self, key: str, ms: int, ap: GcsStatus):
+        smp = ap.sample
         if key == "ATTITUDE":
             if smp is None:
                 return []
@@ -223,11 +259,11 @@ class GroundLink:
             return [mavlink.MAVLink_named_value_float_message(ms, b"FIN_CMD", ap.cmd),
                     mavlink.MAVLink_named_value_float_message(ms, b"FIN_ANG", ap.fin_angle)]
         if key == "GUID":
-            d = ap.last_diag
+            d = ap.diag
             if d is None:
                 return []
             g = d.g
-            data = [g.x_e, g.z_e, g.v_e, g.q_e, ap.st.s, g.v_v, g.q_d, d.E_hat]
+            data = [g.x_e, g.z_e, g.v_e, g.q_e, ap.s, g.v_v, g.q_d, d.E_hat]
             return [
                 mavlink.MAVLink_named_value_float_message(ms, b"Z_E", g.z_e),
                 mavlink.MAVLink_named_value_float_message(ms, b"V_E", g.v_e),
@@ -248,18 +284,21 @@ class GroundLink:
         due = self.due if schedule is None else schedule
         ms = int(now_us // 1000) & 0xFFFFFFFF
         out = []
+        snap = None
         for key in keys or self.rates:
             nxt = due.get(key)
             if nxt is not None and now_us < nxt:
                 continue
             period = int(round(1e6 / self.rates[key]))
             due[key] = now_us + period if nxt is None or now_us - nxt >= period else nxt + period
+            if snap is None:
+                snap = self.status()
             if key == "HEARTBEAT":
-                out.append(self.heartbeat())
+                out.append(self.heartbeat(snap))
             elif key == "SYS_STATUS":
-                out.append(self.sys_status())
+                out.append(self.sys_status(snap))
             else:
-                out.extend(self.fast(key, ms))
+                out.extend(self.fast(key, ms, snap))
         if own:  # every key has a due time now: the earliest one gates the next call
             self._next_due = min(due.values())
         if out:
@@ -275,7 +314,7 @@ class GroundLink:
         d = PARAM_TABLE[name]
         ptype = mavlink.MAV_PARAM_TYPE_INT32 if d.type == "int" else mavlink.MAV_PARAM_TYPE_REAL32
         return mavlink.MAVLink_param_value_message(
-            name.encode(), float(self.ap.params[name]), ptype, len(_NAMES), _INDEX[name])
+            name.encode(), float(self.cmd.get_param(name)), ptype, len(_NAMES), _INDEX[name])
 
     def handle(self, msgs, addr) -> None:
         if addr not in self.targets:
@@ -295,7 +334,8 @@ class GroundLink:
         M = mavlink
         if mid == M.MAVLINK_MSG_ID_HEARTBEAT:
             if m.type == M.MAV_TYPE_GCS:  # a ground station is there (FS_GCS_TMO_S)
-                self.ap.gcs_t = self.ap._now()
+                self.heard_any = True
+                self.cmd.heard()
             return
         if mid == M.MAVLINK_MSG_ID_PARAM_REQUEST_LIST:
             if self._for_us(m):
@@ -320,7 +360,7 @@ class GroundLink:
             if name not in PARAM_TABLE:
                 self.statustext(M.MAV_SEVERITY_WARNING, f"PARAM_SET: unknown parameter {name!r}")
                 return
-            ok, text = self.ap.set_param(name, _f32_shortest(m.param_value))
+            ok, text = self.cmd.set_param(name, _f32_shortest(m.param_value))
             if not ok:
                 self.statustext(M.MAV_SEVERITY_WARNING, f"PARAM_SET refused: {text}")
             elif text:
@@ -350,7 +390,7 @@ class GroundLink:
         if not int(base_mode) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             self.statustext(M.MAV_SEVERITY_WARNING, "set mode: only custom modes 0/1/2")
             return M.MAV_RESULT_DENIED
-        ok, text = self.ap.set_param("CTRL_TYPE", custom)
+        ok, text = self.cmd.set_param("CTRL_TYPE", custom)
         if not ok:
             self.statustext(M.MAV_SEVERITY_WARNING, f"set mode refused: {text}")
             return M.MAV_RESULT_DENIED
@@ -361,13 +401,13 @@ class GroundLink:
         M = mavlink
         if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
             if p[0] == 1.0:
-                ok, text = self.ap.arm(force=p[1] == 21196.0)
+                ok, text = self.cmd.arm(p[1] == 21196.0)
                 if not ok:
                     self.statustext(M.MAV_SEVERITY_WARNING, f"arming denied: {text}")
                     return M.MAV_RESULT_DENIED
                 return M.MAV_RESULT_ACCEPTED
             if p[0] == 0.0:
-                self.ap.disarm("GCS command")
+                self.cmd.disarm("GCS command")
                 return M.MAV_RESULT_ACCEPTED
             return M.MAV_RESULT_DENIED
         if cmd == M.MAV_CMD_DO_SET_MODE:

@@ -1,0 +1,198 @@
+"""ONE control cycle, shared by every runner: measurement in; command, supervisor decision and a
+typed log row out. Pure: no I/O, no clock.
+
+``cycle(cc, state, inp) -> (state', CycleOutput)``. The in-process simulator (``auv-sim run``,
+``sim_plant.closed_loop``), the autopilot process (``auv-autopilot``, lockstep and real time)
+and the firmware's reports all go through it, so they cannot drift apart. One cycle:
+
+1. the core's step (guidance (5)-(13) and the selected fin law; ``autopilot.core.step``), when
+   the vehicle is armed and navigation is valid; otherwise the fin is neutral (0 rad) and the
+   row's status says why (``STATUS_DISARMED``, ``STATUS_NAV_LOST``);
+2. the failsafe supervisor (``autopilot.supervisor``) on what the autopilot knows: the
+   freshness of navigation (a sample bit-identical to the previous one is a frozen sensor, not
+   a fresh one), the servo's report, the core's health, the envelope, the ground-station link;
+   its override replaces the command (status ``STATUS_SUPERVISOR``);
+3. the expected fin angle of a healthy servo under this command (:func:`fin_reference`, for
+   the servo monitor of the next cycle);
+4. the log row (:class:`autopilot.record.LogRow`): the measured state, the fin angle the fin
+   reports, the command actually sent, every term of the law, the status.
+
+With no valid sample at a tick (``inp.meas`` None: an invalid sample the lockstep protocol must
+still answer) the supervisor runs on the held command and no row is written.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from . import core
+from .record import LogRow
+from .supervisor import (
+    Action,
+    Decision,
+    SupervisorInput,
+    SupervisorState,
+    fin_reference,
+    supervise,
+)
+
+__all__ = ["CycleConfig", "CycleState", "CycleInput", "CycleOutput", "ServoReport", "cycle",
+           "initial_cycle_state", "STATUS_DISARMED", "STATUS_NAV_LOST", "STATUS_SUPERVISOR"]
+
+#: Runtime states in the log's ``status`` column (the core's own are 0-2).
+STATUS_DISARMED = 10  # not armed: fin neutral, the core not stepped
+STATUS_NAV_LOST = 11  # the runtime's sensor failsafe (no valid sample): fin neutral
+STATUS_SUPERVISOR = 12  # the failsafe supervisor overrides the command (neutral or surface)
+
+_NAN = math.nan
+_NAN4 = (_NAN,) * 4
+_NAN15 = (_NAN,) * 15
+_NO_DECISION = Decision(Action.NONE, None, (), frozenset())
+
+
+@dataclass(frozen=True)
+class CycleConfig:
+    """What is constant between parameter changes: the core's configuration, the step function
+    (``autopilot.core.step`` or the C core's, same signature) and whether the failsafe supervisor
+    runs (off for the paper's open-loop-of-safety reproduction)."""
+
+    core: core.CoreConfig
+    step: Callable = core.step
+    supervise: bool = True
+
+
+class ServoReport(NamedTuple):
+    """The servo link's view for the supervisor: time [s] of its last valid status (None:
+    never), the angle it reports [rad], and whether it reports a fault."""
+
+    t_status: float | None
+    angle_rad: float
+    fault: bool
+
+
+class CycleInput(NamedTuple):
+    """One tick's inputs. ``meas``: the navigation sample at control time meas.t [s] (None: no
+    valid sample, see the module doc); ``fin_meas``: the fin angle the fin reports [rad] (for the
+    log); ``dt``: the measured period [s] (real time) or None (the nominal h); ``t``: the
+    control time [s] when ``meas`` is None."""
+
+    meas: core.Measurement | None
+    fin_meas: float = 0.0
+    armed: bool = True
+    nav_ok: bool = True
+    dt: float | None = None
+    servo: ServoReport | None = None
+    gcs_link: bool = False
+    gcs_t: float | None = None
+    held_cmd: float = 0.0  # rad, the command held when meas is None
+    t: float = 0.0
+
+
+class CycleState(NamedTuple):
+    core: core.CoreState
+    sup: SupervisorState
+    last_diag: core.Diagnostics | None  # the law's terms of the last step taken
+    sensor_t: float | None  # control time of the last fresh valid sample [s]
+    prev_vals: tuple | None  # (x, z, theta, u, w, q) of the last sample (frozen-sensor check)
+    fin_ref: float  # expected fin angle of a healthy servo [rad]
+
+
+class CycleOutput(NamedTuple):
+    command: float  # rad, what goes to the fin (always finite)
+    status: int  # the row's status
+    decision: Decision  # the supervisor's (events, active triggers, action)
+    row: LogRow | None  # None when inp.meas is None
+    core_out: core.StepOutput | None  # the core's own output (None: not stepped)
+    disarm: bool  # the supervisor's action is DISARM: the runtime disarms
+    nan_blocked: bool  # the command was non-finite and was replaced by 0 (never expected)
+
+
+def initial_cycle_state(cfg: core.CoreConfig, s0: float = 0.0) -> CycleState:
+    """Zero estimates, s = s0, a fresh supervisor, neutral expected fin."""
+    return CycleState(core.initial_state(cfg, s0), SupervisorState(), None, None, None, 0.0)
+
+
+def _finite(vals: tuple) -> bool:
+    for v in vals:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState, CycleOutput]:
+    """One control cycle (see the module doc). Never raises on odd inputs; the command is
+    always finite."""
+    cfg = cc.core
+    m = inp.meas
+    st = cs.core
+    s_logged = st.s
+    out = None
+    last_diag = cs.last_diag
+    sensor_t, prev_vals = cs.sensor_t, cs.prev_vals
+    if m is None:
+        t = inp.t
+        cmd = inp.held_cmd
+        status = core.STATUS_OK
+    else:
+        t = m.t
+        if inp.armed and inp.nav_ok:
+            if inp.dt is None:
+                st, out = cc.step(cfg, st, m)
+            else:
+                st, out = cc.step(cfg, st, m, inp.dt)
+            cmd, status = out.delta_c, out.status
+            if out.diag is not None:
+                last_diag = out.diag
+        else:
+            cmd, status = 0.0, STATUS_DISARMED if not inp.armed else STATUS_NAV_LOST
+        vals = (m.x, m.z, m.theta, m.u, m.w, m.q)
+        if vals != prev_vals and _finite(vals):  # bit-identical to the last: a frozen sensor
+            sensor_t = t
+        prev_vals = vals
+    nan_blocked = not math.isfinite(cmd)
+    if nan_blocked:  # the core guarantees a finite command; checked again here
+        cmd = 0.0
+    sup = cs.sup
+    dec = _NO_DECISION
+    disarm = False
+    if cc.supervise:
+        est = float(abs(st.W).max()) if st.W.size else 0.0
+        srv = inp.servo
+        sup, dec = supervise(cfg.params, sup, SupervisorInput(
+            t, inp.armed, sensor_t,
+            m.theta if m is not None else 0.0, m.z if m is not None else 0.0,
+            last_diag.g.z_e if last_diag is not None else 0.0,
+            out.status if out is not None else 0,
+            max(est, abs(st.E_hat)),
+            srv is not None,
+            srv.t_status if srv is not None else None,
+            cs.fin_ref,
+            srv.angle_rad if srv is not None else 0.0,
+            srv.fault if srv is not None else False,
+            inp.gcs_link, inp.gcs_t))
+        if dec.action == Action.DISARM and inp.armed:
+            disarm = True
+            cmd = 0.0
+        elif inp.armed and dec.fin_override is not None:
+            cmd = dec.fin_override
+            status = STATUS_SUPERVISOR
+        elif not inp.armed:
+            cmd = 0.0
+    fin_ref = fin_reference(cs.fin_ref, cmd, cfg.h, cfg.params.fin_lambda_s, cfg.dc_max)
+    row = None
+    if m is not None:
+        d = last_diag
+        if d is None:
+            row = LogRow(m.t, m.x, m.z, m.theta, m.w, m.q, inp.fin_meas, cmd, *_NAN4, s_logged,
+                         *_NAN15, float(status))
+        else:
+            g = d.g
+            row = LogRow(m.t, m.x, m.z, m.theta, m.w, m.q, inp.fin_meas, cmd,
+                         g.x_e, g.z_e, g.v_e, g.q_e, s_logged, m.u, g.v_v, g.q_d, g.s_dot,
+                         d.A, d.delta_0, d.delta_1A, d.E_sgn, d.comp, d.delta_ca,
+                         float(d.saturated), d.E_hat, *d.w_norms, float(status))
+    new = CycleState(st, sup, last_diag, sensor_t, prev_vals, fin_ref)
+    return new, CycleOutput(cmd, status, dec, row, out, disarm, nan_blocked)

@@ -1,0 +1,154 @@
+"""The record of a run: the log row, the summary figures and the files, written once.
+
+:class:`LogRow` is one row of ``log.csv`` per control step; its fields *are* the columns (SI
+units, rad). Every runner (the in-process loop ``auv-sim run``, the autopilot process, the SIL
+merge) gets its rows from :func:`autopilot.cycle.cycle` and writes them with
+:func:`write_log_csv`; :func:`summarise` computes the ``summary.json`` figures from them.
+
+What a row holds is what the autopilot knows: the measured state, the fin angle the fin reports,
+the command sent to the fin (after the supervisor) and every term of the law. Where the truth is
+known (the simulator), :func:`with_truth` replaces the state columns by the true state: that is
+how ``auv-sim run`` and the SIL's merged log are made, in one place.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path as FsPath
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = ["LogRow", "LOG_COLUMNS", "TRUTH_COLUMNS", "SETTLE_Z_M", "SETTLE_V_RAD", "with_truth",
+           "rows_array", "summarise", "write_log_csv", "read_log_csv", "write_summary"]
+
+
+class LogRow(NamedTuple):
+    """One control step. The first 13 fields are the state and the guidance errors (5)-(8)."""
+
+    t: float  # s, control time of the step
+    x: float  # m
+    z: float  # m, depth (positive down)
+    theta: float  # rad, pitch
+    w: float  # m/s, heave (body)
+    q: float  # rad/s, pitch rate
+    delta: float  # rad, fin angle (reported by the fin; the true one where known)
+    delta_c: float  # rad, fin command sent (after the supervisor)
+    x_e: float  # m, along-path error (5)
+    z_e: float  # m, cross-path error (5)
+    v_e: float  # rad, (6)
+    q_e: float  # rad/s, (8)
+    s: float  # path parameter used at this step
+    u: float  # m/s, surge (body)
+    v_v: float  # rad, LOS angle (7)
+    q_d: float  # rad/s, virtual control (11)
+    s_dot: float  # (10)
+    A: float  # (18)
+    delta_0: float  # (21) / (9)
+    delta_1A: float  # (21) / (9)
+    E_sgn: float  # E_hat sgn(q_e) (21), (33)
+    comp: float  # truncation compensator (33)
+    delta_ca: float  # unsaturated command (31)
+    saturated: float  # 1.0 when (30) clipped the command
+    E_hat: float  # estimate of the bound E (22), (34)
+    w0_norm: float  # |w0_hat|
+    w1_norm: float  # |w1_hat|
+    w2_norm: float  # |w2_hat|
+    status: float  # autopilot.core STATUS_* (0-2), or a runtime state (autopilot.cycle, >= 10)
+
+
+#: Columns of log.csv, in order.
+LOG_COLUMNS: tuple[str, ...] = LogRow._fields
+#: The state columns that :func:`with_truth` replaces (plus ``u`` where the row has a law).
+TRUTH_COLUMNS = ("x", "z", "theta", "w", "q", "delta")
+
+#: Settle band: |z_e| < SETTLE_Z_M and |v_e| < SETTLE_V_RAD to the end of the run.
+SETTLE_Z_M = 0.05
+SETTLE_V_RAD = math.radians(1.0)
+
+
+def with_truth(row: LogRow, x: float, z: float, theta: float, u: float, w: float, q: float,
+               delta: float) -> LogRow:
+    """The row with the true state [m, rad, m/s, rad/s] in place of the measured one. ``u`` is
+    replaced only in a row with the law's terms (before the first step it stays NaN)."""
+    has_law = row[14] == row[14]  # v_v is NaN only in a row without a law term
+    return tuple.__new__(LogRow, (row[0], x, z, theta, w, q, delta, *row[7:13],
+                                  u if has_law else row[13], *row[14:]))
+
+
+def rows_array(rows: Sequence[Sequence[float]]) -> np.ndarray:
+    """(steps, len(LOG_COLUMNS)) float array of the rows."""
+    return np.array(rows, dtype=float).reshape(-1, len(LOG_COLUMNS))
+
+
+def summarise(rows: np.ndarray, h: float, rejected: int | None = None,
+              nonfinite: int | None = None) -> dict:
+    """The ``summary.json`` figures of a log (rows as :func:`rows_array`; h [s] the period).
+
+    settle_time_s: the first time after which |z_e| < 0.05 m and |v_e| < 1 deg hold to the end
+    (None if never); iae_z_e [m s]; max_abs_delta_c_deg, max_abs_delta_deg; final errors;
+    finite (no NaN or Inf anywhere). ``rejected`` / ``nonfinite``: the core's counters."""
+    col = {c: i for i, c in enumerate(LOG_COLUMNS)}
+    if len(rows) == 0:
+        return {"steps": 0, "duration_s": 0.0, "rate_hz": float(1.0 / h), "settle_time_s": None,
+                "finite": True}
+    t = rows[:, col["t"]]
+    z_e = rows[:, col["z_e"]]
+    v_e = rows[:, col["v_e"]]
+    dc = rows[:, col["delta_c"]]
+    finite = bool(np.isfinite(rows).all())
+    inside = (np.abs(z_e) < SETTLE_Z_M) & (np.abs(v_e) < SETTLE_V_RAD)
+    settle = None
+    if len(inside) and inside[-1]:
+        bad = np.nonzero(~inside)[0]
+        idx = 0 if len(bad) == 0 else int(bad[-1]) + 1
+        settle = float(t[idx])
+    out = {
+        "steps": int(len(rows)),
+        "duration_s": float(len(rows) * h),
+        "rate_hz": float(1.0 / h),
+        "settle_time_s": settle,
+        "settle_tolerance": {"z_e_m": SETTLE_Z_M, "v_e_deg": 1.0},
+        "max_abs_delta_c_deg": float(np.degrees(np.nanmax(np.abs(dc)))) if len(dc) else 0.0,
+        "max_abs_delta_deg": float(np.degrees(np.nanmax(np.abs(rows[:, col["delta"]])))),
+        "iae_z_e": float(np.nansum(np.abs(z_e)) * h),
+        "final_z_e": float(z_e[-1]),
+        "final_v_e": float(v_e[-1]),
+        "finite": finite,
+    }
+    if rejected is not None:
+        out["rejected_inputs"] = int(rejected)
+    if nonfinite is not None:
+        out["nonfinite_updates"] = int(nonfinite)
+    return out
+
+
+def write_log_csv(path: str | FsPath, rows: Iterable[Sequence[float]]) -> None:
+    """``log.csv``: the header, then one line per row, floats by ``repr`` (shortest round trip),
+    so the same run gives a byte-identical file. Written to ``path.tmp`` then renamed: a crash
+    mid-write never leaves a truncated log in place of the last good one."""
+    p = FsPath(path)
+    tmp = p.with_name(p.name + ".tmp")
+    with open(tmp, "w", newline="\n") as f:
+        f.write(",".join(LOG_COLUMNS) + "\n")
+        for r in rows:
+            f.write(",".join(map(repr, map(float, r))) + "\n")
+    tmp.replace(p)
+
+
+def read_log_csv(path: str | FsPath) -> tuple[list[str], np.ndarray]:
+    """(header, rows) of a CSV log of floats. Raises OSError, ValueError on a malformed file."""
+    with open(path) as f:
+        header = f.readline().strip().split(",")
+        rows = [[float(v) for v in line.split(",")] for line in f if line.strip()]
+    return header, np.array(rows, dtype=float).reshape(-1, len(header))
+
+
+def write_summary(path: str | FsPath, summary: Mapping) -> None:
+    """``summary.json`` (sorted keys, 2-space indent), written atomically as the log."""
+    p = FsPath(path)
+    tmp = p.with_name(p.name + ".tmp")
+    tmp.write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    tmp.replace(p)

@@ -1,0 +1,659 @@
+"""The autopilot process's loop: it gathers inputs, calls the control cycle, publishes outputs.
+
+:class:`Autopilot` puts together the plant port (:mod:`.plant_port`), the ground-station port
+(:mod:`.gcs_port`), the CAN servo link (:mod:`.servo_link`, optional), the recorder
+(:mod:`.recorder`) and the one control cycle (:func:`autopilot.cycle.cycle`). Two clocks:
+
+* **lockstep** (:meth:`Autopilot.run_lockstep`, the SIL default, as PX4's lockstep): one cycle
+  per plant sample, on the sample's time t = k h (k = round(time_usec / (h 1e6)), so t is
+  computed exactly as the in-process loop does), answered at once with HIL_ACTUATOR_CONTROLS
+  echoing the sample's time_usec. Deterministic and as fast as the round trip allows.
+* **real time** (:meth:`Autopilot.run_realtime`): a monotonic-clock loop at CTRL_RATE_HZ that
+  runs the cycle on the newest sample received since the last tick (none new: the command is
+  held). The core integrates over the **measured** period since its last step, clamped to
+  [0.5 h, 2 h] (as PX4's rate controllers do; clamps are counted), so a skipped tick does not
+  slow the adaptation down. Overruns (work that ends after the next deadline, or ticks
+  skipped), the wake-up lateness and the period are reported as percentiles (p50, p99, max).
+  The wait sleeps until ``SPIN_S`` before the deadline and spins the rest, and the cyclic
+  garbage collector is off during the loop (the heap is frozen at start): both keep the period
+  jitter well under a millisecond on a loaded 2-core machine.
+
+Start-up handshake: before anything has arrived from a plant, the autopilot waits for it without
+a timeout (fin neutral, no failsafe, an event says it waits): a peer that is still starting (a
+slow import in a User-Mode Linux guest) cannot make it give up. From the first datagram on,
+the sensor failsafe (no valid sample for ``sensor_timeout`` wall seconds: fin neutral,
+STATUSTEXT, HEARTBEAT CRITICAL) and, in lockstep, the stall exit (none for ``stall_timeout``:
+:class:`Stalled`, exit status 3 with a one-line reason) apply. The harness (``auv-sil``) bounds
+the start-up of its children itself.
+
+Arming: the fin is held at neutral (0 rad) until armed (``--arm`` or the GCS), and whenever the
+sensor failsafe is on. ``status`` >= 10 in the log are runtime states (:mod:`autopilot.cycle`).
+"""
+
+from __future__ import annotations
+
+import gc
+import json
+import os
+import select
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from autopilot import core
+from autopilot.cycle import CycleConfig, CycleInput, ServoReport, cycle, initial_cycle_state
+from autopilot.params import PARAM_TABLE, ParamError, Params
+from autopilot.supervisor import Action, clear_latched
+from autopilot.vehicle import Vehicle
+
+from .gcs_port import GcsCommands, GcsPort, GcsStatus
+from .mavlink_codec import AUTOPILOT_COMPID, AUTOPILOT_SYSID, Sample, mavlink
+from .plant_port import PlantPort
+from .recorder import Recorder
+from .tlog import Tlog
+from .udp import UdpEndpoint
+
+__all__ = ["Autopilot", "RuntimeConfig", "Stalled", "EXIT_STALL", "LinkWrapper"]
+
+EXIT_STALL = 3
+#: lockstep: longest block on the plant port [s]; GCS port / sensor checks at least this often
+LOCKSTEP_WAIT_S = 0.005
+LOCKSTEP_POLL_S = 0.001
+#: real time: the last part of each wait is spun, not slept [s]
+SPIN_S = 0.0015
+#: the measured period given to the core is clamped to [DT_MIN, DT_MAX] x h
+DT_MIN, DT_MAX = 0.5, 2.0
+
+#: ``wrap_links(plant_endpoint, can_bus_or_None, clock) -> (endpoint, bus)``: composition hook
+#: of a harness (fault injection in the SIL); ``clock()`` is the autopilot's time [s].
+LinkWrapper = Callable[[UdpEndpoint, object, Callable[[], float]], tuple]
+
+
+class Stalled(RuntimeError):
+    """No plant data for longer than the stall timeout."""
+
+
+@dataclass
+class RuntimeConfig:
+    params: Mapping[str, float] = field(default_factory=dict)  # includes CTRL_TYPE
+    vehicle: Vehicle | None = None
+    disturbance: float = 1.0
+    duration_s: float = 0.0  # 0: until the plant says it is done (or a signal)
+    clock: str = "lockstep"
+    host: str = "127.0.0.1"
+    plant_port: int = 14560
+    gcs_port: int = 14550
+    gcs_targets: tuple = ()
+    arm: bool = False
+    sensor_timeout: float = 0.5  # s of wall time without a valid sample -> failsafe
+    stall_timeout: float = 5.0  # s (lockstep): exit 3; 0 = never
+    telemetry_hz: float = 10.0
+    out: str | None = None
+    ready_file: str | None = None
+    progress_file: str | None = None  # {t, steps, wall} rewritten twice a second (auv-sil)
+    signing_key: bytes | None = None
+    scenario_info: dict = field(default_factory=dict)
+    servo: bool = False  # the fin is a CAN servo (autopilot.runtime.servo_link)
+    can_interface: str | None = None  # python-can interface (None: its config, else socketcan)
+    can_channel: str | None = None  # (None: python-can's config, else vcan0)
+    core_impl: str = "python"  # "python" or "c" (the C core through autopilot.ccore)
+
+
+class Autopilot:
+    def __init__(self, rc: RuntimeConfig, wrap_links: LinkWrapper | None = None) -> None:
+        self.rc = rc
+        self.params = Params(dict(rc.params))
+        self.vehicle = rc.vehicle
+        self.lockstep = rc.clock == "lockstep"
+        self._make_step = None
+        if rc.core_impl == "c":
+            from autopilot.ccore import make_c_step  # raises OSError without the C library
+
+            self._make_step = make_c_step
+        elif rc.core_impl != "python":
+            raise ValueError(f"unknown core {rc.core_impl!r}: python or c")
+        self._configure(self.params)
+        self.cs = initial_cycle_state(self.cfg)
+        self.h = self.cfg.h
+        self.rec = Recorder(rc.out)
+        self.out = self.rec.out
+        self.t_usec = 0  # tlog / telemetry clock in lockstep: time of the last sample
+        self.wall0 = time.monotonic()
+        self.tlog = Tlog(self.out / "autopilot.tlog" if self.out else None)
+        clock = self._tlog_clock
+        plant_ep = UdpEndpoint(rc.host, rc.plant_port, AUTOPILOT_SYSID, AUTOPILOT_COMPID,
+                               self.tlog, clock)
+        self.gcs_ep = UdpEndpoint(rc.host, rc.gcs_port, AUTOPILOT_SYSID, AUTOPILOT_COMPID,
+                                  self.tlog, clock)
+        bus = None
+        self.can_log = None
+        if rc.servo:
+            import can
+
+            from .servo_link import open_bus
+
+            if self.out:
+                self.can_log = can.Logger(str(self.out / "can.log"))
+            bus = open_bus(rc.can_interface, rc.can_channel)
+        if wrap_links is not None:
+            plant_ep, bus = wrap_links(plant_ep, bus, lambda: self.t_usec * 1e-6)
+        self.plant_ep = plant_ep
+        self.servo = None
+        if rc.servo:
+            from .servo_link import ServoLink
+
+            self.servo = ServoLink(bus, lockstep=self.lockstep, log=self.can_log)
+        self.plant = PlantPort(plant_ep, lockstep=self.lockstep, on_sample=self._on_sample,
+                               on_invalid=self._on_invalid, on_repeat=self._on_repeat,
+                               warn=self._warn)
+        self.gcs = GcsPort(self.gcs_ep, self._gcs_status, GcsCommands(
+            arm=self.arm, disarm=self.disarm, set_param=self.set_param,
+            get_param=lambda n: self.params[n], heard=self._gcs_heard,
+            event=lambda sev, text: self.rec.event(self.t_usec * 1e-6, sev, text)),
+            rc.gcs_targets, rc.telemetry_hz, rc.signing_key)
+        self.armed = False
+        self.nav_lost = False  # the runtime's sensor failsafe
+        self.failsafe_events = 0
+        self.last_sample: Sample | None = None
+        self.last_valid_wall = time.monotonic()
+        self.contact_wall: float | None = None  # wall time the plant was first heard
+        self.last_answer = 0.0
+        self.cmd = 0.0
+        self.answered_invalid = 0
+        self.nan_guard = 0
+        self.gaps = 0
+        self.done = False
+        self.done_reason = ""
+        self.busy = 0.0
+        self.timing = {"decode": 0.0, "core": 0.0, "send": 0.0, "log_telemetry": 0.0}
+        self.timed_steps = 0
+        self.rt: dict = {}
+        self._fs_sched: dict[str, int] = {}
+        self.pending: Sample | None = None
+        self.sup_active: frozenset = frozenset()
+        self.sup_action = Action.NONE
+        self.sup_events: list[str] = []
+        self.gcs_t: float | None = None
+        self.step_k = 0
+        self.dt: float | None = None  # real time: the measured period of the next step [s]
+        self.dt_clamped = 0
+        self._progress_next = 0.0
+        if rc.arm:
+            self.armed = True
+            self.event(mavlink.MAV_SEVERITY_INFO, "armed at start (--arm)")
+        self.event(mavlink.MAV_SEVERITY_INFO,
+                   f"autopilot up: {core.CONTROLLERS[self.cfg.ctrl]} at "
+                   f"{self.params.ctrl_rate_hz:g} Hz, {rc.clock}, {rc.core_impl} core")
+
+    def _configure(self, params: Params) -> None:
+        self.cfg = core.make_config(params, None, self.vehicle, self.rc.disturbance)
+        step = core.step if self._make_step is None else self._make_step(self.cfg)
+        self.cc = CycleConfig(self.cfg, step, supervise=True)
+
+    # --- bookkeeping -------------------------------------------------------------------
+    def _tlog_clock(self) -> int:
+        if self.lockstep:
+            return self.t_usec
+        return int(time.time() * 1e6)
+
+    def event(self, severity: int, text: str) -> None:
+        self.rec.event(self.t_usec * 1e-6, severity, text)
+
+    def say(self, severity: int, text: str, key: str | None = None, interval: float = 0.0):
+        self.gcs.statustext(severity, text, key, interval)
+
+    def _warn(self, kind: str, text: str) -> None:
+        self.say(mavlink.MAV_SEVERITY_WARNING, text, key=kind, interval=1.0)
+
+    def load(self) -> float:
+        el = time.monotonic() - self.wall0
+        return self.busy / el if el > 0 else 0.0
+
+    def _gcs_heard(self) -> None:
+        self.gcs_t = self._now()
+
+    def _gcs_status(self) -> GcsStatus:
+        d = self.cs.last_diag
+        return GcsStatus(self.armed, self.nav_lost, self.nav_lost or bool(self.sup_active),
+                         int(self.params.ctrl_type), self.plant.decoder.counts,
+                         self.plant.decoder.datagrams, self.plant.dropped,
+                         None if self.lockstep else self.load(), self.last_sample, self.cmd,
+                         self.plant.fin_angle, d, self.cs.core.s)
+
+    def write_ready(self) -> None:
+        """The ready file (``{plant_port, gcs_port, pid}``), once both ports are bound."""
+        if not self.rc.ready_file:
+            return
+        info = {"plant_port": self.plant_ep.port, "gcs_port": self.gcs_ep.port,
+                "pid": os.getpid()}
+        tmp = self.rc.ready_file + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump(info, f)
+        os.replace(tmp, self.rc.ready_file)
+
+    def _progress(self) -> None:
+        now = time.monotonic()
+        if now < self._progress_next or not self.rc.progress_file:
+            return
+        self._progress_next = now + 0.5
+        tmp = self.rc.progress_file + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump({"t": self.t_usec * 1e-6, "steps": self.timed_steps,
+                       "wall": now - self.wall0}, f)
+        os.replace(tmp, self.rc.progress_file)
+
+    # --- arming, parameters --------------------------------------------------------------
+    def arm(self, force: bool = False) -> tuple[bool, str]:
+        if self.armed:
+            return True, ""
+        if not force and (self.nav_lost or self.last_sample is None):
+            return False, "no fresh sensor data"
+        self.armed = True
+        self.say(mavlink.MAV_SEVERITY_NOTICE, "armed")
+        sup, evs = clear_latched(self.cs.sup, self._now())
+        self.cs = self.cs._replace(sup=sup)
+        for e in evs:  # re-arming is the operator's explicit recovery of latched failsafes
+            self._sup_event(e)
+        return True, ""
+
+    def disarm(self, why: str) -> None:
+        if self.armed:
+            self.armed = False
+            self.say(mavlink.MAV_SEVERITY_NOTICE, f"disarmed ({why}): fin neutral")
+
+    def set_param(self, name: str, value: float) -> tuple[bool, str]:
+        d = PARAM_TABLE.get(name)
+        if d is None:
+            return False, f"unknown parameter {name!r}"
+        try:
+            v = d.check(value)
+            old = self.params[name]
+            if name == "CTRL_RATE_HZ" and v != old:
+                return False, "CTRL_RATE_HZ is set at start only (the plant shares the period)"
+            new = self.params.replace(**{name: v})
+        except ParamError as exc:
+            return False, str(exc)
+        text = ""
+        self.params = new
+        self._configure(new)
+        if d.reset and v != old:
+            self.cs = self.cs._replace(core=core.initial_state(self.cfg, s0=self.cs.core.s),
+                                       last_diag=None)
+            text = f"{name} = {v:g}: adaptive estimates reset"
+            if name == "CTRL_TYPE":
+                text = f"controller {core.CONTROLLERS[int(v)]}: estimates reset"
+        return True, text
+
+    # --- the plant port's callbacks ------------------------------------------------------
+    def _on_sample(self, smp: Sample) -> None:
+        self.last_valid_wall = time.monotonic()
+        if self.nav_lost:
+            self.nav_lost = False
+            self.say(mavlink.MAV_SEVERITY_NOTICE, "sensor data back: failsafe cleared")
+        self.pending = smp
+        if self.lockstep:
+            self.step(smp)
+
+    def _on_invalid(self, tu: int, addr) -> None:
+        """An invalid sample from the plant itself (lockstep): the cycle runs without a sample
+        (the supervisor on the held command) and the answer keeps the protocol going."""
+        self.answered_invalid += 1
+        k = int(round(tu / (self.h * 1e6)))
+        o = self._cycle(CycleInput(None, armed=self.armed, nav_ok=not self.nav_lost,
+                                   servo=self._servo_report(k * self.h),
+                                   gcs_link=self.gcs.targets_known(), gcs_t=self.gcs_t,
+                                   held_cmd=self.cmd, t=k * self.h), k * self.h, k)
+        self.plant.answer(tu, o.command, self.armed, addr)
+
+    def _on_repeat(self, tu: int, addr) -> None:
+        self.plant.answer(tu, self.last_answer, self.armed, addr)
+
+    # --- one control step ------------------------------------------------------------------
+    def _servo_report(self, t: float) -> ServoReport | None:
+        servo = self.servo
+        if servo is None:
+            return None
+        servo.poll(t)
+        stt = servo.status
+        return ServoReport(servo.t_status, servo.fin_angle_rad or 0.0,
+                           bool(stt is not None and stt.faults))
+
+    def _cycle(self, inp: CycleInput, t: float, k: int):
+        """Run the cycle and publish what it decided (events, disarm, the servo command)."""
+        self.cs, o = cycle(self.cc, self.cs, inp)
+        dec = o.decision
+        for e in dec.events:
+            self._sup_event(e)
+        if dec.active != self.sup_active:
+            self.sup_active = dec.active
+            self.gcs.send(self.gcs.heartbeat())
+        self.sup_action = dec.action
+        if o.disarm:
+            self.disarm("failsafe: " + ", ".join(sorted(tr.name for tr in dec.active)))
+        if o.nan_blocked:
+            self.nan_guard += 1
+        if self.servo is not None:
+            self.servo.send_command(o.command, t, step=k, enable=True)
+        self.step_k = k + 1
+        return o
+
+    def step(self, smp: Sample) -> None:
+        pc = time.thread_time  # CPU time: excludes the time the peer preempts this process
+        c0 = pc()
+        h = self.h
+        tu = smp.time_usec
+        port = self.plant
+        if self.lockstep:
+            k = int(round(tu / (h * 1e6)))
+            t = k * h
+            if port.last_time_usec >= 0 and tu - port.last_time_usec > 1.5 * h * 1e6:
+                self.gaps += 1
+        else:
+            t = tu * 1e-6
+            k = self.step_k
+        port.last_time_usec = tu
+        self.t_usec = tu
+        self.last_sample = smp
+        m = core.Measurement(t, smp.x, smp.z, smp.theta, smp.u, smp.w, smp.q)
+        o = self._cycle(CycleInput(m, port.fin_angle, self.armed, not self.nav_lost, self.dt,
+                                   self._servo_report(t), self.gcs.targets_known(), self.gcs_t),
+                        t, k)
+        c1 = pc()
+        cmd = o.command
+        self.cmd = cmd
+        self.last_answer = cmd
+        port.answer(tu, cmd, self.armed)
+        c2 = pc()
+        self.rec.row(o.row)
+        self.gcs.telemetry(self.t_usec if self.lockstep else self._wall_us())
+        c3 = pc()
+        tm = self.timing
+        tm["core"] += c1 - c0
+        tm["send"] += c2 - c1
+        tm["log_telemetry"] += c3 - c2
+        self.timed_steps += 1
+        self.busy += c3 - c0
+
+    def _now(self) -> float:
+        return self.t_usec * 1e-6 if self.lockstep else time.monotonic() - self.wall0
+
+    def _sup_event(self, text: str) -> None:
+        self.sup_events.append(text)
+        sev = (mavlink.MAV_SEVERITY_CRITICAL if text.startswith("FAILSAFE")
+               else mavlink.MAV_SEVERITY_NOTICE)
+        self.say(sev, text[:100])
+
+    def _wall_us(self) -> int:
+        return int((time.monotonic() - self.wall0) * 1e6)
+
+    # --- failsafe / stall ------------------------------------------------------------------
+    def check_sensors(self) -> None:
+        if self.contact_wall is None:
+            if not self.plant.heard:
+                return  # waiting for the plant: no failsafe and no stall before first contact
+            self.contact_wall = time.monotonic()
+            if self.last_sample is None:
+                self.last_valid_wall = self.contact_wall
+        age = time.monotonic() - self.last_valid_wall
+        if not self.nav_lost and age > self.rc.sensor_timeout:
+            self.nav_lost = True
+            self.failsafe_events += 1
+            self.cmd = 0.0
+            self.plant.release()  # a restarted plant may lock on again
+            what = "no valid sensor data" if self.last_sample is not None else "no sensor data yet"
+            self.say(mavlink.MAV_SEVERITY_CRITICAL,
+                     f"sensor failsafe: {what} for {age:.2f} s; fin neutral")
+            self.gcs.send(self.gcs.heartbeat())
+        if self.nav_lost:
+            # wall-clock telemetry while the plant (and so the simulation time) is gone
+            self.gcs.telemetry(self._wall_us(), self._fs_sched, ("HEARTBEAT", "SYS_STATUS", "FIN"))
+        st = self.rc.stall_timeout
+        if self.lockstep and st > 0 and age > st:
+            lt = self.plant.last_time_usec
+            last = f"last sample t = {lt * 1e-6:.3f} s" if lt >= 0 else "no sample ever received"
+            raise Stalled(
+                f"no valid data from the plant on UDP port {self.plant_ep.port} for {age:.1f} s "
+                f"({last}); is auv-plant running?"
+            )
+
+    def _service(self, timeout: float) -> None:
+        """Wait up to ``timeout`` s for input on either port and handle what came."""
+        socks = (self.plant_ep.sock, self.gcs_ep.sock)
+        r, _, _ = select.select(socks, [], [], max(0.0, timeout))
+        if not r:
+            return
+        pc = time.thread_time
+        for s in r:
+            if s is self.plant_ep.sock:
+                c0 = pc()
+                b0 = self.busy
+                for msgs, addr in self.plant_ep.recv():
+                    self.plant.messages(msgs, addr)
+                own = (pc() - c0) - (self.busy - b0)  # receive + decode + checks, not the step
+                self.timing["decode"] += own
+                self.busy += own
+            else:
+                self._service_gcs()
+
+    def _service_gcs(self) -> None:
+        """Handle what waits on the GCS port (non-blocking)."""
+        for msgs, addr in self.gcs_ep.recv():
+            if msgs:
+                self.gcs.handle(msgs, addr)
+            elif self.gcs_ep.decoder.last_error:
+                self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING,
+                                    f"GCS link: {self.gcs_ep.decoder.last_error}"[:100],
+                                    key="gcs", min_interval=1.0)
+
+    def _announce_wait(self) -> None:
+        self.event(mavlink.MAV_SEVERITY_INFO,
+                   f"waiting for the plant on UDP port {self.plant_ep.port}")
+
+    # --- loops -----------------------------------------------------------------------------
+    def run_lockstep(self) -> None:
+        """Block on the plant port (one recvfrom per sample, SO_RCVTIMEO, no select); the GCS
+        port and the sensor/stall checks are serviced every ``LOCKSTEP_POLL_S`` of wall time and
+        whenever the plant is silent for the receive timeout."""
+        mono = time.monotonic
+        pc = time.thread_time
+        self._announce_wait()
+        self.last_valid_wall = mono()
+        tick = min(0.1, self.rc.sensor_timeout / 4)
+        ep = self.plant_ep
+        ep.set_recv_timeout(min(tick, LOCKSTEP_WAIT_S))
+        recv_wait = ep.recv_wait_raw
+        handle = self.plant.datagram
+        port = self.plant
+        timing = self.timing
+        n_steps = int(round(self.rc.duration_s / self.h)) if self.rc.duration_s > 0 else None
+        next_poll = 0.0
+        while not self.done:
+            c0 = pc()
+            b0 = self.busy
+            got = recv_wait()
+            if got is not None:
+                handle(got[0], got[1])
+                own = (pc() - c0) - (self.busy - b0)  # receive + decode + checks, not the step
+                timing["decode"] += own
+                self.busy += own
+                if port.done:
+                    self.done = True
+                    self.done_reason = "plant finished the scenario"
+            if n_steps is not None and self.timed_steps >= n_steps:
+                self.done = True
+                self.done_reason = "scenario duration reached"
+                break
+            now = mono()
+            if got is None or now >= next_poll:
+                next_poll = now + LOCKSTEP_POLL_S
+                self._service_gcs()
+                self.check_sensors()
+                self._progress()
+        self._linger()
+
+    def _linger(self, seconds: float = 1.0) -> None:
+        """After the last step, answer re-sent samples until the plant's end-of-run heartbeat
+        (at most ``seconds``), so a lost last answer cannot stall the plant."""
+        end = time.monotonic() + seconds
+        self.plant.done = False
+        while not self.plant.done and time.monotonic() < end:
+            self._service(0.02)
+        self.done = True
+
+    def _wait_until(self, deadline: float) -> None:
+        """Service the ports until ``deadline`` (monotonic s): select() until SPIN_S before it,
+        then spin (a select timeout wakes up to a scheduler tick late)."""
+        mono = time.monotonic
+        while True:
+            left = deadline - mono()
+            if left <= 0:
+                return
+            if left > SPIN_S:
+                self._service(left - SPIN_S)
+            else:
+                self._service(0.0)
+
+    def run_realtime(self) -> None:
+        h = self.h
+        self.pending = None
+        last_used = -1
+        lateness: list[float] = []
+        periods: list[float] = []
+        overruns = 0
+        skipped = 0
+        held = 0
+        n_limit = int(round(self.rc.duration_s / h)) if self.rc.duration_s > 0 else None
+        self._announce_wait()
+        gc.collect()
+        gc.freeze()  # what exists now is never scanned again
+        gc_was = gc.isenabled()
+        gc.disable()  # no collector pause inside the loop (the loop makes no reference cycles)
+        start = time.monotonic()
+        self.last_valid_wall = start
+        nxt = start + h
+        last_wake = None
+        last_step_wake = None
+        ticks = 0
+        try:
+            while not self.done and (n_limit is None or ticks < n_limit):
+                self._wait_until(nxt)
+                wake = time.monotonic()
+                lateness.append(wake - nxt)
+                if last_wake is not None:
+                    periods.append(wake - last_wake)
+                last_wake = wake
+                ticks += 1
+                self.check_sensors()
+                smp = self.pending
+                if smp is not None and smp.time_usec != last_used and not self.nav_lost:
+                    last_used = smp.time_usec
+                    if last_step_wake is None:
+                        self.dt = None
+                    else:
+                        dt = wake - last_step_wake
+                        lo, hi = DT_MIN * h, DT_MAX * h
+                        if dt < lo or dt > hi:
+                            self.dt_clamped += 1
+                            dt = lo if dt < lo else hi
+                        self.dt = dt
+                    last_step_wake = wake
+                    self.step(smp)
+                else:
+                    held += 1
+                    if self.nav_lost:
+                        self.cmd = 0.0
+                    self.gcs.telemetry(self._wall_us())
+                if self.plant.done:
+                    self.done = True
+                    self.done_reason = "plant finished the scenario"
+                self._progress()
+                nxt += h
+                end = time.monotonic()
+                if end > nxt:  # the work of this tick ran past the next deadline
+                    missed = int((end - nxt) / h) + 1
+                    overruns += 1
+                    skipped += missed - 1
+                    nxt += (missed - 1) * h
+        finally:
+            if gc_was:
+                gc.enable()
+            gc.unfreeze()
+        lat = np.array(lateness) * 1e6
+        per = np.array(periods) * 1e6
+        pct = lambda a: ({"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),  # noqa: E731
+                          "max": float(a.max())} if len(a) else {})
+        self.rt = {
+            "ticks": ticks,
+            "overruns": overruns,
+            "ticks_skipped": skipped,
+            "ticks_without_new_sample": held,
+            "dt_clamped": self.dt_clamped,
+            "wake_lateness_us": pct(lat),
+            "period_us": pct(per),
+            "period_jitter_us": pct(np.abs(per - h * 1e6)) if len(per) else {},
+            "wall_s": time.monotonic() - start,
+        }
+
+    # --- outputs ---------------------------------------------------------------------------
+    def summary(self, wall: float, exit_reason: str) -> dict:
+        st = self.cs.core
+        out = self.rec.summary(self.h, st.rejected, st.nonfinite)
+        n = self.timed_steps
+        out["runtime"] = {
+            "clock": self.rc.clock,
+            "core": self.rc.core_impl,
+            "wall_s": wall,
+            "rtf": (n * self.h / wall) if (wall > 0 and self.lockstep) else None,
+            "armed_at_end": self.armed,
+            "failsafe_events": self.failsafe_events,
+            "failsafe_at_end": self.nav_lost,
+            "nan_commands_blocked": self.nan_guard,
+            "exit_reason": exit_reason,
+            "plant_port": self.plant_ep.port,
+            "gcs_port": self.gcs_ep.port,
+            "signing": self.gcs.signing,
+        }
+        if n:
+            out["timing_us_per_step"] = {k: v / n * 1e6 for k, v in self.timing.items()}
+        if self.rt:
+            out["realtime"] = self.rt
+        dg = self.gcs_ep.decoder
+        plant = self.plant.stats()
+        plant.update(invalid_samples_answered=self.answered_invalid, time_gaps=self.gaps)
+        out["link"] = {
+            "plant": plant,
+            "gcs": {"datagrams": dg.datagrams, "packets": dg.packets, "bad": dict(dg.counts),
+                    "bad_total": dg.bad_total, "received_messages": self.gcs.received,
+                    "sent": dict(sorted(self.gcs.sent_counts.items())),
+                    "send_errors": self.gcs_ep.send_errors, "last_error": dg.last_error},
+        }
+        out["failsafe"] = {"events": self.sup_events[-200:],
+                           "active_at_end": sorted(tr.name for tr in self.sup_active),
+                           "transitions": self.cs.sup.transitions}
+        if self.servo is not None:
+            out["servo"] = self.servo.stats()
+        out["tlog_messages"] = self.tlog.count
+        return out
+
+    def write(self, wall: float, exit_reason: str) -> None:
+        """Close the tlog, write log.csv and summary.json (the log first: a failure while
+        summarising loses no row)."""
+        self.tlog.close()
+        if not self.out:
+            return
+        try:
+            summ = self.summary(wall, exit_reason)
+        except Exception as exc:  # noqa: BLE001 - the log must be written whatever happens
+            summ = {"summary_error": repr(exc)}
+        summ["scenario"] = dict(self.rc.scenario_info)
+        self.rec.write(summ)
+
+    def close(self) -> None:
+        self.plant_ep.close()
+        self.gcs_ep.close()
+        if self.servo is not None:
+            self.servo.close()
+        if self.can_log is not None:
+            self.can_log.stop()
