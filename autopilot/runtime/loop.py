@@ -55,7 +55,8 @@ from .recorder import Recorder
 from .tlog import Tlog
 from .udp import UdpEndpoint
 
-__all__ = ["Autopilot", "RuntimeConfig", "Stalled", "EXIT_STALL", "LinkWrapper"]
+__all__ = ["Autopilot", "RuntimeConfig", "Stalled", "EXIT_STALL", "LinkWrapper",
+           "measured_period"]
 
 EXIT_STALL = 3
 #: lockstep: longest block on the plant port [s]; GCS port / sensor checks at least this often
@@ -69,6 +70,21 @@ DT_MIN, DT_MAX = 0.5, 2.0
 #: ``wrap_links(plant_endpoint, can_bus_or_None, clock) -> (endpoint, bus)``: composition hook
 #: of a harness (fault injection in the SIL); ``clock()`` is the autopilot's time [s].
 LinkWrapper = Callable[[UdpEndpoint, object, Callable[[], float]], tuple]
+
+
+def measured_period(now: float, last: float | None, h: float) -> tuple[float | None, bool]:
+    """The period [s] the core integrates over in real time: the time since its last step,
+    clamped to [DT_MIN h, DT_MAX h] (None at the first step: the nominal h); and whether it
+    was clamped."""
+    if last is None:
+        return None, False
+    dt = now - last
+    lo, hi = DT_MIN * h, DT_MAX * h
+    if dt < lo:
+        return lo, True
+    if dt > hi:
+        return hi, True
+    return dt, False
 
 
 class Stalled(RuntimeError):
@@ -549,15 +565,8 @@ class Autopilot:
                 smp = self.pending
                 if smp is not None and smp.time_usec != last_used and not self.nav_lost:
                     last_used = smp.time_usec
-                    if last_step_wake is None:
-                        self.dt = None
-                    else:
-                        dt = wake - last_step_wake
-                        lo, hi = DT_MIN * h, DT_MAX * h
-                        if dt < lo or dt > hi:
-                            self.dt_clamped += 1
-                            dt = lo if dt < lo else hi
-                        self.dt = dt
+                    self.dt, clamped = measured_period(wake, last_step_wake, h)
+                    self.dt_clamped += clamped
                     last_step_wake = wake
                     self.step(smp)
                 else:
