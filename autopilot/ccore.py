@@ -1,8 +1,13 @@
 """ctypes binding of the C99 reference core (``firmware_c``).
 
 :func:`make_c_step` returns a callable with the signature and return types of
-:func:`autopilot.core.step` (``(cfg, state, meas) -> (CoreState, StepOutput)``) that runs the C
-core, so the in-process simulator can fly either (``Scenario(step_fn=make_c_step)``).
+:func:`autopilot.core.step` (``(cfg, state, meas, dt=None) -> (CoreState, StepOutput)``) that
+runs the C core, so the in-process simulator can fly either (``Scenario(step_fn=make_c_step)``).
+
+What both sides share comes from ``autopilot/data/shared.toml`` (:data:`autopilot.params.SHARED`):
+the fixed sizes mirrored here, the vehicle field order, the error codes (:data:`ERRORS`; a C
+function returns ``-code``). Every ctypes mirror is checked field by field against the C
+library's ``offsetof`` table (``auv_abi_layout``) when a build is loaded (:func:`abi_mismatches`).
 
 The shared libraries ``firmware_c/build/libauvcore_{double,float}.so`` are built on demand with
 ``make -C firmware_c shared`` (:func:`ensure_built`). The double build reproduces the Python core
@@ -15,14 +20,14 @@ from __future__ import annotations
 import ctypes as ct
 import subprocess
 import threading
-from collections.abc import Callable
 from pathlib import Path as FsPath
+from typing import Protocol
 
 import numpy as np
 
 from .core import CoreConfig, CoreState, Diagnostics, Measurement, StepOutput
 from .guidance import Guidance
-from .params import PARAM_TABLE, Params
+from .params import PARAM_TABLE, SHARED, Params
 from .path import SinusoidPath, StraightPath
 from .vehicle import Vehicle
 
@@ -30,7 +35,11 @@ __all__ = [
     "FIRMWARE_DIR",
     "AUV_MAX_RULES",
     "ERRORS",
+    "ERROR_CODES",
+    "C_STRUCT_NAMES",
     "CLib",
+    "StepFn",
+    "abi_mismatches",
     "ensure_built",
     "lib_path",
     "load",
@@ -38,32 +47,47 @@ __all__ = [
 ]
 
 FIRMWARE_DIR = FsPath(__file__).resolve().parent.parent / "firmware_c"
-AUV_MAX_RULES = 256
-N_FUZZY_INPUTS = 6
-HIST_LEN = 7
+#: Sizes of the host build (shared.toml [limit]; the C side gets them from auv_shared_gen.h).
+AUV_MAX_RULES: int = SHARED.limits["MAX_RULES"]
+N_FUZZY_INPUTS: int = SHARED.limits["N_FUZZY_INPUTS"]
+HIST_LEN: int = SHARED.limits["HIST_LEN"]
+N_W: int = SHARED.limits["N_W"]
 N_PARAMS = len(PARAM_TABLE)
 MAX_MF = int(PARAM_TABLE["FZ_N_MF"].max)
 
-#: auv_err codes of the C core.
-ERRORS = {
-    0: "ok",
-    1: "unknown parameter",
-    2: "not finite",
-    3: "not an integer",
-    4: "out of range",
-    5: "too many rules",
-    6: "invalid vehicle",
-    7: "invalid path",
-    8: "invalid argument",
-    9: "invalid fuzzy basis",
+#: Error code -> message (shared.toml [error]); a failing C function returns -code, >= 0 is
+#: success (0 for the configuration functions, the step status for auv_step).
+ERRORS: dict[int, str] = {0: "ok"} | {e.code: e.message for e in SHARED.errors.values()}
+#: Error name (AUV_E_<name>) -> code.
+ERROR_CODES: dict[str, int] = {e.name: e.code for e in SHARED.errors.values()}
+
+#: Fields of auv_vehicle, in struct order (shared.toml [vehicle]).
+VEHICLE_FIELDS: tuple[str, ...] = tuple(f.name for f in SHARED.vehicle_fields)
+GUIDANCE_FIELDS = Guidance._fields
+
+#: The C name of every struct mirrored here (keys of CLib.S).
+C_STRUCT_NAMES = {
+    "Params": "auv_params", "Path": "auv_path", "Vehicle": "auv_vehicle", "Basis": "auv_basis",
+    "Config": "auv_config", "Meas": "auv_measurement", "State": "auv_state",
+    "Guid": "auv_guidance", "Diag": "auv_diag", "Output": "auv_output",
+    "PathPoint": "auv_path_point", "ServoCmd": "servo_cmd_t", "ServoStatus": "servo_status_t",
+    "ServoHeartbeat": "servo_heartbeat_t", "ServoCounter": "servo_counter_t",
 }
 
-VEHICLE_FIELDS = (
-    "m", "W", "B", "I_yy", "x_G", "z_G", "M_qdot", "M_wdot", "M_ww", "M_qq", "M_uq", "M_uw",
-    "M_uudelta", "Z_wdot", "Z_ww", "Z_qq", "Z_uw", "Z_uq", "fin_max_rad", "lambda_s", "u0",
-    "a_w", "a_q", "d_amp", "d_omega",
-)
-GUIDANCE_FIELDS = Guidance._fields
+
+class AbiEntry(ct.Structure):
+    """auv_abi_entry: one member (or, with field "", the struct itself) of a public struct."""
+
+    _fields_ = [("type", ct.c_char_p), ("field", ct.c_char_p), ("offset", ct.c_size_t),
+                ("size", ct.c_size_t)]
+
+
+class StepFn(Protocol):
+    """The signature of :func:`autopilot.core.step` (dt: the period of this step [s], None for
+    the configuration's h)."""
+
+    def __call__(self, cfg: CoreConfig, st: CoreState, m: Measurement,
+                 dt: float | None = None) -> tuple[CoreState, StepOutput]: ...
 
 
 def lib_path(real: str = "double") -> FsPath:
@@ -85,22 +109,24 @@ _build_lock = threading.Lock()
 
 
 def _check_generated_header() -> None:
-    """The generated parameter header must match params.toml (else the ABI differs)."""
+    """The generated headers must match params.toml and shared.toml (else the ABI differs)."""
     import importlib.util
 
     gen = FIRMWARE_DIR.parent / "tools" / "gen_c_params.py"
-    header = FIRMWARE_DIR / "include" / "auv_params_gen.h"
     if not gen.exists():
         return
     spec = importlib.util.spec_from_file_location("_auv_gen_c_params", gen)
     mod = importlib.util.module_from_spec(spec)
     assert spec.loader is not None
     spec.loader.exec_module(mod)
-    if not header.exists() or header.read_text() != mod.generate():
-        raise RuntimeError(
-            f"{header} is out of date with autopilot/data/params.toml: "
-            "run python tools/gen_c_params.py"
-        )
+    for name, text, src in (("auv_params_gen.h", mod.generate(), "params.toml"),
+                            ("auv_shared_gen.h", mod.generate_shared(), "shared.toml")):
+        header = FIRMWARE_DIR / "include" / name
+        if not header.exists() or header.read_text() != text:
+            raise RuntimeError(
+                f"{header} is out of date with autopilot/data/{src}: "
+                "run python tools/gen_c_params.py"
+            )
 
 
 def ensure_built(real: str = "double") -> FsPath:
@@ -141,7 +167,7 @@ def _structs(real_t):
         _fields_ = [("derivs", ct.c_void_p), ("prm", real_t * 4), ("user", ct.c_void_p)]
 
     class Vehicle_(ct.Structure):
-        _fields_ = [(n, real_t) for n in VEHICLE_FIELDS]
+        _fields_ = [(n, real_t) for n in VEHICLE_FIELDS]  # shared.toml [vehicle] order
 
     class Basis_(ct.Structure):
         _fields_ = [
@@ -168,7 +194,7 @@ def _structs(real_t):
             ("hist", real_t * HIST_LEN),
             ("has_hist", ct.c_uint32), ("steps", ct.c_uint32), ("rejected", ct.c_uint32),
             ("nonfinite", ct.c_uint32),
-            ("W", (real_t * AUV_MAX_RULES) * 3),
+            ("W", (real_t * AUV_MAX_RULES) * N_W),
         ]
 
     class Guid_(ct.Structure):
@@ -178,7 +204,7 @@ def _structs(real_t):
         _fields_ = [
             ("g", Guid_), ("A", real_t), ("delta_0", real_t), ("delta_1A", real_t),
             ("E_sgn", real_t), ("comp", real_t), ("delta_ca", real_t), ("saturated", ct.c_int),
-            ("E_hat", real_t), ("w_norm", real_t * 3),
+            ("E_hat", real_t), ("w_norm", real_t * N_W),
         ]
 
     class Output_(ct.Structure):
@@ -190,7 +216,86 @@ def _structs(real_t):
     return dict(
         Params=Params_, Path=Path_, Vehicle=Vehicle_, Basis=Basis_, Config=Config_,
         Meas=Meas_, State=State_, Guid=Guid_, Diag=Diag_, Output=Output_, PathPoint=PathPoint_,
+        **SERVO_STRUCTS,
     )
+
+
+class ServoCmd(ct.Structure):
+    """servo_cmd_t (FIN_CMD)."""
+
+    _fields_ = [("angle_deg", ct.c_double), ("enable", ct.c_uint8), ("lockstep", ct.c_uint8),
+                ("counter", ct.c_uint8), ("step", ct.c_uint32)]
+
+
+class ServoStatus(ct.Structure):
+    """servo_status_t (FIN_STATUS)."""
+
+    _fields_ = [("meas_deg", ct.c_double), ("tracked_deg", ct.c_double),
+                ("state", ct.c_uint8), ("faults", ct.c_uint8), ("counter", ct.c_uint8),
+                ("step_lsb", ct.c_uint8)]
+
+
+class ServoHeartbeat(ct.Structure):
+    """servo_heartbeat_t (FIN_HEARTBEAT)."""
+
+    _fields_ = [("uptime_s", ct.c_uint16), ("current_a", ct.c_double),
+                ("temperature_c", ct.c_int8), ("voltage_v", ct.c_double),
+                ("fw_version", ct.c_uint8), ("counter", ct.c_uint8)]
+
+
+class ServoCounter(ct.Structure):
+    """servo_counter_t: the 4-bit rolling counter check."""
+
+    _fields_ = [("valid", ct.c_uint8), ("last", ct.c_uint8), ("stale_run", ct.c_uint8),
+                ("lost", ct.c_uint32)]
+
+
+#: ctypes mirrors of the servo codec's structs (servo_codec.h; the same in both builds).
+SERVO_STRUCTS = dict(ServoCmd=ServoCmd, ServoStatus=ServoStatus, ServoHeartbeat=ServoHeartbeat,
+                     ServoCounter=ServoCounter)
+
+
+def c_layout(lib: ct.CDLL) -> dict[str, dict[str, tuple[int, int]]]:
+    """The C library's layout table: struct -> {field: (offset, size)}, "" -> (0, sizeof)."""
+    n = ct.c_size_t()
+    f = lib.auv_abi_layout
+    f.restype = ct.POINTER(AbiEntry)
+    f.argtypes = [ct.POINTER(ct.c_size_t)]
+    rows = f(ct.byref(n))
+    out: dict[str, dict[str, tuple[int, int]]] = {}
+    for i in range(n.value):
+        e = rows[i]
+        out.setdefault(e.type.decode(), {})[e.field.decode()] = (int(e.offset), int(e.size))
+    return out
+
+
+def abi_mismatches(structs: dict[str, type[ct.Structure]],
+                   layout: dict[str, dict[str, tuple[int, int]]]) -> list[str]:
+    """Every difference between ctypes mirrors (CLib.S) and the C layout (:func:`c_layout`):
+    struct sizes, each field's offset and size, fields on one side only. Empty when they
+    agree."""
+    bad: list[str] = []
+    for key, cls in structs.items():
+        cname = C_STRUCT_NAMES[key]
+        c = layout.get(cname)
+        if c is None:
+            bad.append(f"{cname}: not in the C layout table")
+            continue
+        if c[""][1] != ct.sizeof(cls):
+            bad.append(f"sizeof({cname}): C {c[''][1]}, ctypes {ct.sizeof(cls)}")
+        py_fields = [name for name, *_ in cls._fields_]
+        for name in py_fields:
+            if name not in c:
+                bad.append(f"{cname}.{name}: not a C member")
+                continue
+            desc = getattr(cls, name)
+            if (desc.offset, desc.size) != c[name]:
+                bad.append(f"{cname}.{name}: C offset/size {c[name]}, ctypes "
+                           f"{(desc.offset, desc.size)}")
+        for name in c:
+            if name and name not in py_fields:
+                bad.append(f"{cname}.{name}: C member missing in the ctypes mirror")
+    return bad
 
 
 class CLib:
@@ -215,14 +320,15 @@ class CLib:
             f.restype = res
             f.argtypes = list(args)
 
+        i8 = ct.c_int8  # the library's result type: >= 0 success, -AUV_E_* failure
         sig("auv_param_index", ct.c_int, ct.c_char_p)
-        sig("auv_param_check", ct.c_int, ct.c_int, r, P(r))
+        sig("auv_param_check", i8, ct.c_int, r, P(r))
         sig("auv_params_default", None, P(S["Params"]))
-        sig("auv_params_set", ct.c_int, P(S["Params"]), ct.c_int, r)
-        sig("auv_params_validate", ct.c_int, P(S["Params"]), P(ct.c_int))
+        sig("auv_params_set", i8, P(S["Params"]), ct.c_int, r)
+        sig("auv_params_validate", i8, P(S["Params"]), P(ct.c_int))
         sig("auv_params_n_rules", ct.c_long, P(S["Params"]))
         sig("auv_vehicle_default", None, P(S["Vehicle"]))
-        sig("auv_vehicle_check", ct.c_int, P(S["Vehicle"]))
+        sig("auv_vehicle_check", i8, P(S["Vehicle"]))
         sig("auv_vehicle_d", r, P(S["Vehicle"]), r)
         for n in ("auv_vehicle_f_w", "auv_vehicle_f_q"):
             sig(n, r, P(S["Vehicle"]), r, r, r, r, r)
@@ -236,24 +342,23 @@ class CLib:
         sig("auv_sinc", r, r)
         sig("auv_hypot", r, r, r)
         sig("auv_guidance_eval", None, P(S["Path"]), *([r] * 13), P(S["Guid"]))
-        sig("auv_basis_init", ct.c_int, P(S["Basis"]), ct.c_int, ct.c_int, P(r))
+        sig("auv_basis_init", i8, P(S["Basis"]), ct.c_int, ct.c_int, P(r))
         sig("auv_basis_memberships", None, P(S["Basis"]), ct.c_int, r, P(r))
         sig("auv_basis_eval", None, P(S["Basis"]), P(r), P(r))
-        sig("auv_config_init", ct.c_int, P(S["Config"]), P(S["Params"]), P(S["Path"]),
+        sig("auv_config_init", i8, P(S["Config"]), P(S["Params"]), P(S["Path"]),
             P(S["Vehicle"]), r)
         sig("auv_state_init", None, P(S["Config"]), P(S["State"]), r)
-        sig("auv_step", ct.c_int, P(S["Config"]), P(S["State"]), P(S["Meas"]), P(S["Output"]))
-        sig("auv_abi_sizes", ct.c_int, P(ct.c_size_t), ct.c_int)
+        sig("auv_step", i8, P(S["Config"]), P(S["State"]), P(S["Meas"]), P(S["Output"]))
+        sig("auv_step_dt", i8, P(S["Config"]), P(S["State"]), P(S["Meas"]), r, P(S["Output"]))
 
     def _check_abi(self) -> None:
-        S = self.S
-        sizes = (ct.c_size_t * 6)()
-        n = self.lib.auv_abi_sizes(sizes, 6)
-        want = [ct.sizeof(S[k]) for k in ("Config", "State", "Meas", "Output", "Params", "Path")]
-        if n != 6 or list(sizes) != want:
+        """Every mirrored struct: sizeof and each field's offset and size as in C."""
+        self.layout = c_layout(self.lib)
+        bad = abi_mismatches(self.S, self.layout)
+        if bad:
             raise RuntimeError(
-                f"C core ABI mismatch ({self.so}): C sizes {list(sizes)}, ctypes {want}; "
-                "rebuild firmware_c or update autopilot/ccore.py"
+                f"C core ABI mismatch ({self.so}): " + "; ".join(bad)
+                + "; rebuild firmware_c or update autopilot/ccore.py"
             )
 
     # --- conversions -------------------------------------------------------------------
@@ -296,8 +401,8 @@ class CLib:
         cv = self.vehicle(cfg.vehicle)
         e = self.lib.auv_config_init(ct.byref(cc), ct.byref(cp), ct.byref(cpath), ct.byref(cv),
                                      cfg.disturbance_scale)
-        if e != 0:
-            raise ValueError(f"C core refused the configuration: {ERRORS.get(e, e)} ({e})")
+        if e < 0:
+            raise ValueError(f"C core refused the configuration: {ERRORS.get(-e, e)} ({e})")
         if cc.ctrl != cfg.ctrl or cc.basis.n_rules != cfg.basis.n_rules:
             raise ValueError("CoreConfig is inconsistent with its params (ctrl / rules)")
         if self.real == "double" and (cc.h != cfg.h or cc.dc_max != cfg.dc_max):
@@ -317,14 +422,14 @@ def load(real: str = "double") -> CLib:
     return lib
 
 
-def make_c_step(
-    cfg: CoreConfig, real: str = "double"
-) -> Callable[[CoreConfig, CoreState, Measurement], tuple[CoreState, StepOutput]]:
+def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
     """A drop-in replacement of :func:`autopilot.core.step` for ``cfg`` running the C core.
 
-    The returned callable takes ``(cfg, state, meas)`` like the Python one (``cfg`` must be the
-    configuration given here) and returns ``(CoreState, StepOutput)`` with every field filled
-    from the C state and diagnostics (W as a (3, n_rules) float64 array).
+    The returned callable takes ``(cfg, state, meas, dt=None)`` like the Python one (``cfg``
+    must be the configuration given here; ``dt`` [s] the measured period of this step, None for
+    ``cfg.h``: ``auv_step`` or ``auv_step_dt``) and returns ``(CoreState, StepOutput)`` with
+    every field filled from the C state and diagnostics (W as a (3, n_rules) float64 array). The
+    callable raises ValueError when C refuses dt (not finite and positive).
 
     Raises:
         NotImplementedError: a path type other than SinusoidPath / StraightPath.
@@ -343,10 +448,13 @@ def make_c_step(
     hist_arr = cst.hist
     p_cfg, p_st, p_m, p_o = ct.byref(cc), ct.byref(cst), ct.byref(cm), ct.byref(co)
     c_step = lib.auv_step
+    c_step_dt = lib.auv_step_dt
     mask32 = 0xFFFFFFFF
     is_double = L.real == "double"
+    s_ok, s_rejected, s_nonfinite = (SHARED.status[k] for k in ("OK", "REJECTED_INPUT",
+                                                                 "NONFINITE_UPDATE"))
 
-    def c_step_fn(cfg_: CoreConfig, st: CoreState, m: Measurement):
+    def c_step_fn(cfg_: CoreConfig, st: CoreState, m: Measurement, dt: float | None = None):
         if cfg_ is not cfg and cfg_ != cfg:
             raise ValueError("this C step was made for another CoreConfig")
         W_in = np.asarray(st.W, dtype=np.float64)
@@ -371,15 +479,20 @@ def make_c_step(
             W_used = W_in if is_double else W_in.astype(np.float32).astype(np.float64)
         else:
             W_used = None
-        status = c_step(p_cfg, p_st, p_m, p_o)
-        if status == 1:
+        if dt is None:
+            status = c_step(p_cfg, p_st, p_m, p_o)
+        else:
+            status = c_step_dt(p_cfg, p_st, p_m, dt, p_o)
+        if status < 0:
+            raise ValueError(f"C core refused the step (dt = {dt!r}): {ERRORS.get(-status)}")
+        if status == s_rejected:
             return st._replace(rejected=st.rejected + ((cst.rejected - r0) & mask32)), StepOutput(
                 float(co.delta_c), status, None)
-        if status == 2:
+        if status == s_nonfinite:
             return st._replace(
                 nonfinite=st.nonfinite + ((cst.nonfinite - n0) & mask32)
             ), StepOutput(float(co.delta_c), status, None)
-        if status != 0:
+        if status != s_ok:
             raise RuntimeError(f"C core step returned status {status}")
         d = co.diag
         gd = d.g
@@ -394,7 +507,7 @@ def make_c_step(
             steps=st.steps + ((cst.steps - s0) & mask32), rejected=st.rejected,
             nonfinite=st.nonfinite,
         )
-        return new, StepOutput(float(co.delta_c), 0, diag)
+        return new, StepOutput(float(co.delta_c), s_ok, diag)
 
     c_step_fn.real = real  # type: ignore[attr-defined]
     c_step_fn.cconfig = cc  # type: ignore[attr-defined]

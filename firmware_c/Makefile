@@ -7,7 +7,7 @@
 #   make bench        build/bench_double, build/bench_float (host timing / callgrind)
 #   make m4-report    Cortex-M4F float object: arm-none-eabi-size and -fstack-usage figures
 #   make fuzz         libFuzzer target (clang) run for FUZZ_SECONDS (default 20)
-#   make gen-check    the generated parameter header is up to date with params.toml
+#   make gen-check    the generated headers are up to date with params.toml / shared.toml
 #   make clean
 # Targets whose tool is missing print why and exit 0 (SKIP), they never fail silently.
 
@@ -23,8 +23,9 @@ FUZZ_SECONDS ?= 20
 
 B := build
 SRCS := src/auv_params.c src/auv_vehicle.c src/auv_guidance.c src/auv_fuzzy.c src/auv_core.c \
-        src/servo_codec.c
-HDRS := include/auv_core.h include/auv_params_gen.h src/auv_internal.h include/servo_codec.h
+        src/servo_codec.c src/auv_abi.c
+HDRS := include/auv_core.h include/auv_params_gen.h include/auv_shared_gen.h src/auv_internal.h \
+        include/servo_codec.h
 VECTORS := ../tests/vectors
 
 WARN   := -std=c99 -Wall -Wextra -Werror -pedantic -Wconversion -Wdouble-promotion \
@@ -116,7 +117,9 @@ bench: $(B)/bench_double $(B)/bench_float
 # ---- Cortex-M4F -------------------------------------------------------------------------
 M4FLAGS := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os -DAUV_MAX_RULES=64 -ffunction-sections \
            -fdata-sections -fstack-usage -DAUV_REAL_FLOAT
-M4OBJ := $(patsubst src/%.c,$(B)/m4/%.o,$(SRCS))
+# The ABI table (src/auv_abi.c) is for the host binding only: not in the firmware image.
+M4SRCS := $(filter-out src/auv_abi.c,$(SRCS))
+M4OBJ := $(patsubst src/%.c,$(B)/m4/%.o,$(M4SRCS))
 $(B)/m4/%.o: src/%.c $(HDRS)
 	@mkdir -p $(@D)
 	$(ARM_CC) $(WARN) $(FPFLAGS) $(M4FLAGS) -Iinclude -Isrc -c $< -o $@
@@ -142,7 +145,7 @@ ifeq ($(HAVE_ARM),yes)
 	@printf 'max frame: '; cat $(B)/m4/*.su | awk -F'\t' '{ if ($$2+0 > m) { m = $$2+0; f = $$1 } } END { print m " bytes (" f ")" }'
 	@echo "worst call chain auv_step -> auv_guidance_eval -> auv_path_frame -> derivs (+ libm):"
 	@cat $(B)/m4/*.su | awk -F'\t' '/:auv_step\t/ {a=$$2} /:auv_guidance_eval\t/ {b=$$2} /:auv_path_frame\t/ {c=$$2} /:auv_sinusoid_derivs\t/ {d=$$2} /:auv_basis_memberships\t/ {e=$$2} END { g = a+b+c+d; f = a+e; printf "  guidance chain %d bytes, fuzzy chain %d bytes, worst %d bytes (excluding libm)\n", g, f, (g>f?g:f) }'
-	@$(ARM_CC) $(WARN) $(FPFLAGS) $(M4FLAGS) -Iinclude -Isrc tests/m4_main.c $(SRCS) -specs=nano.specs -specs=nosys.specs -nostartfiles -Wl,--gc-sections -Wl,-e,main -o $(B)/m4/auv_m4.elf -lm
+	@$(ARM_CC) $(WARN) $(FPFLAGS) $(M4FLAGS) -Iinclude -Isrc tests/m4_main.c $(M4SRCS) -specs=nano.specs -specs=nosys.specs -nostartfiles -Wl,--gc-sections -Wl,-e,main -o $(B)/m4/auv_m4.elf -lm
 	@echo "== linked image: core + newlib libm + a minimal main (config + state in .bss) =="
 	@$(ARM_SIZE) $(B)/m4/auv_m4.elf
 	@echo "  flash = text + data; static RAM = data + bss (the core itself has none: the .bss is main's config and state)"

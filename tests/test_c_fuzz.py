@@ -118,9 +118,9 @@ def test_parameters_refused_like_python(real):
             e = lib.auv_params_validate(p, bad)
             assert (e == 0) == ok_py, (over, e)
             if not ok_py:
-                assert e == 5
+                assert e == -ccore.ERROR_CODES["TOO_MANY_RULES"]
             checked += 1
-    assert lib.auv_param_index(b"NO_SUCH_PARAM") == -1
+    assert lib.auv_param_index(b"NO_SUCH_PARAM") == -ccore.ERROR_CODES["UNKNOWN_PARAM"]
     assert checked > 300
 
 
@@ -140,11 +140,13 @@ def test_config_refuses_like_make_config():
         p.v[lib.auv_param_index(name.encode())] = v
         cc = L.S["Config"]()
         e = lib.auv_config_init(cc, p, None, None, 1.0)
-        assert e in (2, 3, 4), (name, v, e)
+        assert -e in [ccore.ERROR_CODES[k] for k in ("NONFINITE", "NOT_INTEGER",
+                                                     "OUT_OF_RANGE")], (name, v, e)
         with pytest.raises(ParamError):
             Params({name: v})
     p = L.params(None)
-    assert lib.auv_config_init(L.S["Config"](), p, None, None, math.nan) == 8
+    assert lib.auv_config_init(L.S["Config"](), p, None, None, math.nan) == -ccore.ERROR_CODES[
+        "ARG"]
     assert lib.auv_config_init(L.S["Config"](), p, None, None, 1.0) == 0
 
 

@@ -13,6 +13,7 @@ import subprocess
 
 import pytest
 
+from autopilot.params import SHARED
 from autopilot.runtime import servo_codec as sc
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -22,9 +23,10 @@ C_INC = ROOT / "firmware_c" / "include"
 CFLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wconversion",
           "-Wsign-conversion", "-Wshadow"]
 
-REASON_CODE = {"range": -1, "nonfinite": -2, "unknown_id": -3, "extended_id": -4,
-               "wrong_length": -5, "bad_crc": -6, "reserved_bits": -7, "out_of_range": -1,
-               "repeated_counter": -8, "stale_counter": -9}
+#: What the C codec returns for each refusal: -code, the codes of autopilot/data/shared.toml.
+E_RANGE = -SHARED.errors["OUT_OF_RANGE"].code
+E_NONFINITE = -SHARED.errors["NONFINITE"].code
+REASON_CODE = {reason: -code for reason, code in sc.REASON_CODES.items()}
 
 
 class Cmd(ctypes.Structure):
@@ -127,9 +129,9 @@ def test_c_codec_encodes_every_frame_byte_for_byte(lib) -> None:
             assert r == 0, (what, kv)
             assert bytes(buf).hex().upper() == kv["data"], (what, kv)
         else:
-            assert r in (-1, -2), (what, kv, r)
+            assert r in (E_RANGE, E_NONFINITE), (what, kv, r)
             if any(v in ("nan", "inf", "-inf") for v in kv.values()):
-                assert r == -2
+                assert r == E_NONFINITE
         checked[kind] += 1
     assert checked["encode"] >= 25 and checked["refuse"] >= 15
 
@@ -171,7 +173,8 @@ def test_c_counter_matches_python(lib) -> None:
     lib.servo_counter_reset(ctypes.byref(t))
     py = sc.CounterTracker()
     for c in seq:
-        want = {"ok": 0, "repeated_counter": -8, "stale_counter": -9}[py.check(c)]
+        verdict = py.check(c)
+        want = 0 if verdict == "ok" else REASON_CODE[verdict]
         assert lib.servo_counter_check(ctypes.byref(t), ctypes.c_uint8(c)) == want, c
     assert t.lost == py.lost
 

@@ -20,13 +20,19 @@
  *   except for the fuzzy dot products w_i^T xi (numpy/BLAS sums in another order).
  * - Fixed sizes: at most AUV_MAX_RULES (256) fuzzy rules, AUV_MAX_MF membership functions per
  *   input, 6 candidate fuzzy inputs. sizeof(auv_state) is fixed at compile time.
- * - Failure reporting:
- *     * configuration (auv_params_*, auv_config_init, auv_vehicle_check): an auv_err code, the
- *       object written is left unchanged on error (auv_params_set) or must not be used
- *       (auv_config_init);
- *     * a control step never fails hard: auv_step returns a status (AUV_STATUS_*), and the
+ * - Shared with Python: the status and error codes, the fixed sizes, the numerical guards, the
+ *   defaults of the path (40) and the vehicle field order come from autopilot/data/shared.toml
+ *   through the generated auv_shared_gen.h (the parameter table: params.toml, auv_params_gen.h).
+ * - Failure reporting, one convention for the whole library (libcanard's): a function that can
+ *   fail returns int8_t, >= 0 on success and -AUV_E_<NAME> on failure; the positive codes
+ *   AUV_E_* are listed in auv_shared_gen.h and are unique across auv_core and servo_codec.
+ *     * configuration (auv_params_*, auv_config_init, auv_vehicle_check, auv_basis_init):
+ *       0 or -AUV_E_*; the object written is left unchanged on error (auv_params_set) or must
+ *       not be used (auv_config_init);
+ *     * a control step never fails hard: auv_step returns a status >= 0 (AUV_STATUS_*), and the
  *       command in out->delta_c is always finite provided the state was (it is the previous
- *       command when the step is refused). See auv_step.
+ *       command when the step is refused); only invalid arguments (NULL, a bad dt) give
+ *       -AUV_E_ARG, with nothing touched. See auv_step.
  */
 #ifndef AUV_CORE_H
 #define AUV_CORE_H
@@ -50,53 +56,18 @@ typedef double auv_real;
 #define AUV_REAL_IS_FLOAT 0
 #endif
 
+/* Generated: the parameter table (params.toml) and the shared constants (shared.toml): status
+ * and error codes AUV_STATUS_* / AUV_E_*, AUV_MAX_RULES (a firmware build may lower it with
+ * -DAUV_MAX_RULES=N: the Cortex-M4F build uses 64 >= the default 27 rules; a configuration
+ * with more rules is then refused with -AUV_E_TOO_MANY_RULES), AUV_N_FUZZY_INPUTS,
+ * AUV_HIST_LEN, AUV_N_W, AUV_CLIP_SIGMAS, AUV_PATH_EPS, AUV_PATH_SINUSOID_*,
+ * AUV_VEHICLE_FIELDS. */
 #include "auv_params_gen.h"
+#include "auv_shared_gen.h"
 
 /* ---- fixed sizes ------------------------------------------------------------------------ */
-/** Maximum number of fuzzy rules FZ_N_MF ** popcount(FZ_IN_MASK). The host default is
- *  autopilot.params.MAX_RULES (256); a firmware build may size it down to its configuration
- *  with -DAUV_MAX_RULES=N (the Cortex-M4F build uses 64 >= the default 27 rules): a
- *  configuration with more rules is then refused with AUV_E_TOO_MANY_RULES. */
-#ifndef AUV_MAX_RULES
-#define AUV_MAX_RULES 256
-#endif
-/** Candidate fuzzy inputs: z_e, v_e - v_v, q_e, x_e, w, q (bits 0..5 of FZ_IN_MASK). */
-#define AUV_N_FUZZY_INPUTS 6
 /** Maximum membership functions per input (the upper bound of FZ_N_MF in the table). */
 #define AUV_MAX_MF AUV_PARAM_FZ_N_MF_MAX
-/** Length of the backstepping history (u, w, q, q one step earlier, q_d, f_q, n_past). */
-#define AUV_HIST_LEN 7
-/** Number of estimate rows: w0_hat, w1_hat, w2_hat. */
-#define AUV_N_W 3
-/** Inputs are clipped this many sigmas beyond the outer centres (fuzzy.CLIP_SIGMAS). */
-#define AUV_CLIP_SIGMAS AUV_R(1000.0)
-/** |p_d'| is floored at this value where it divides (path.PATH_EPS) [m per unit s]. */
-#define AUV_PATH_EPS AUV_R(1e-9)
-
-/* ---- status and error codes ------------------------------------------------------------- */
-/** Step status (the values of autopilot.core.STATUS_*). */
-typedef enum {
-    AUV_STATUS_OK = 0,               /**< state updated, new command */
-    AUV_STATUS_REJECTED_INPUT = 1,   /**< a measurement field is non-finite: only st->rejected
-                                          incremented, previous command held */
-    AUV_STATUS_NONFINITE_UPDATE = 2, /**< the update produced a non-finite command or estimate:
-                                          nothing committed but st->nonfinite, previous command */
-    AUV_STATUS_BAD_ARG = 3           /**< C only: a NULL pointer was passed; nothing touched */
-} auv_status;
-
-/** Configuration errors (parameters, vehicle, path). 0 means success. */
-typedef enum {
-    AUV_OK = 0,
-    AUV_E_UNKNOWN_PARAM = 1,  /**< no parameter of that name / index */
-    AUV_E_NONFINITE = 2,      /**< value is NaN or +-Inf */
-    AUV_E_NOT_INTEGER = 3,    /**< an "int" parameter got a non-integral value */
-    AUV_E_OUT_OF_RANGE = 4,   /**< outside the table's inclusive [min, max] */
-    AUV_E_TOO_MANY_RULES = 5, /**< FZ_N_MF ** popcount(FZ_IN_MASK) > AUV_MAX_RULES */
-    AUV_E_VEHICLE = 6,        /**< vehicle coefficients invalid (see auv_vehicle_check) */
-    AUV_E_PATH = 7,           /**< path without a derivs function */
-    AUV_E_ARG = 8,            /**< NULL pointer or non-finite disturbance scale */
-    AUV_E_BASIS = 9           /**< fuzzy mask / n_mf / ranges invalid */
-} auv_err;
 
 /* ---- parameters ------------------------------------------------------------------------- */
 /** A set of parameter values, indexed by enum auv_param_id (table order of params.toml).
@@ -116,36 +87,42 @@ typedef struct {
 
 /** The table row of parameter idx, NULL when idx is out of range. */
 const auv_param_def *auv_param_def_get(int idx);
-/** Index of a parameter by name (ASCII case-insensitive), -1 when unknown. */
+/** Index (>= 0) of a parameter by name (ASCII case-insensitive), -AUV_E_UNKNOWN_PARAM when
+ *  unknown. */
 int auv_param_index(const char *name);
-/** ParamDef.check: value converted to the row's type in *out (may be NULL).
- *  AUV_E_UNKNOWN_PARAM, AUV_E_NONFINITE, AUV_E_NOT_INTEGER or AUV_E_OUT_OF_RANGE, checked in
- *  that order; *out untouched on error. */
-auv_err auv_param_check(int idx, auv_real value, auv_real *out);
+/** ParamDef.check: value converted to the row's type in *out (may be NULL). 0, or
+ *  -AUV_E_UNKNOWN_PARAM, -AUV_E_NONFINITE, -AUV_E_NOT_INTEGER or -AUV_E_OUT_OF_RANGE, checked
+ *  in that order; *out untouched on error. */
+int8_t auv_param_check(int idx, auv_real value, auv_real *out);
 /** All defaults. */
 void auv_params_default(auv_params *p);
 /** Params.replace(name=value) for one value: check, then the structural (rule count) check of
- *  the resulting set; p unchanged on error. */
-auv_err auv_params_set(auv_params *p, int idx, auv_real value);
-/** Check a whole set (every value as auv_param_check, then the structure) as Params(...) does.
- *  On error the offending index goes to *bad_idx (may be NULL; -1 for a structural error). */
-auv_err auv_params_validate(const auv_params *p, int *bad_idx);
+ *  the resulting set (-AUV_E_TOO_MANY_RULES); p unchanged on error. -AUV_E_ARG for NULL. */
+int8_t auv_params_set(auv_params *p, int idx, auv_real value);
+/** Check a whole set (every value as auv_param_check, then the structure) as Params(...) does:
+ *  0 or -AUV_E_*. On error the offending index goes to *bad_idx (may be NULL; -1 for a
+ *  structural error). */
+int8_t auv_params_validate(const auv_params *p, int *bad_idx);
 /** Number of rules FZ_N_MF ** popcount(FZ_IN_MASK) of a set (values assumed in bounds). */
 long auv_params_n_rules(const auv_params *p);
 
 /* ---- vehicle model (3), (39) ------------------------------------------------------------ */
-/** Coefficients of (3) in SI units, names of Table I (autopilot.vehicle.Vehicle). */
+/** Coefficients of (3) in SI units, names of Table I (autopilot.vehicle.Vehicle), in the order
+ *  of shared.toml [vehicle] (AUV_VEHICLE_FIELDS): m, W, B, I_yy, x_G, z_G, M_qdot, M_wdot,
+ *  M_ww, M_qq, M_uq, M_uw, M_uudelta, Z_wdot, Z_ww, Z_qq, Z_uw, Z_uq, fin_max_rad, lambda_s,
+ *  u0, a_w, a_q, d_amp, d_omega. */
 typedef struct {
-    auv_real m, W, B, I_yy, x_G, z_G, M_qdot, M_wdot, M_ww, M_qq, M_uq, M_uw, M_uudelta,
-        Z_wdot, Z_ww, Z_qq, Z_uw, Z_uq;
-    auv_real fin_max_rad, lambda_s, u0, a_w, a_q, d_amp, d_omega;
+#define AUV_VEHICLE_MEMBER(F) auv_real F;
+    AUV_VEHICLE_FIELDS(AUV_VEHICLE_MEMBER)
+#undef AUV_VEHICLE_MEMBER
 } auv_vehicle;
 
 /** The REMUS 100 of Table I (generated from remus100.toml). */
 void auv_vehicle_default(auv_vehicle *v);
-/** Vehicle.__post_init__: AUV_OK or AUV_E_VEHICLE (non-finite coefficient, m - Z_wdot <= 0,
- *  I_yy - M_qdot <= 0, fin_max <= 0, lambda_s < 0, u0 <= 0, g_q(u0) >= 0). */
-auv_err auv_vehicle_check(const auv_vehicle *v);
+/** Vehicle.__post_init__: 0 or -AUV_E_VEHICLE (non-finite coefficient, m - Z_wdot <= 0,
+ *  I_yy - M_qdot <= 0, fin_max <= 0, lambda_s < 0, u0 <= 0, g_q(u0) >= 0); -AUV_E_ARG for
+ *  NULL. */
+int8_t auv_vehicle_check(const auv_vehicle *v);
 /** d(t) of (39) [-]. */
 auv_real auv_vehicle_d(const auv_vehicle *v, auv_real t);
 /** f_w of (3) [m/s^2]; dist = tau_Ew / (m - Z_wdot) [m/s^2]. */
@@ -174,7 +151,8 @@ typedef struct auv_path {
 
 /** The paper's path (40): x_d = a s, z_d = z0 + b sin(omega s). */
 void auv_path_sinusoid(auv_path *p, auv_real a, auv_real z0, auv_real b, auv_real omega);
-/** (40) with the paper's values a = 1.5, z0 = 20, b = 1.5, omega = 0.1 (SinusoidPath()). */
+/** (40) with the paper's values a = 1.5, z0 = 20, b = 1.5, omega = 0.1 (SinusoidPath(); both
+ *  from shared.toml [path.sinusoid], AUV_PATH_SINUSOID_*). */
 void auv_path_sinusoid_default(auv_path *p);
 /** Straight line through (x0, z0), direction (cos gamma, -sin gamma); gamma > 0 climbs. */
 void auv_path_straight(auv_path *p, auv_real x0, auv_real z0, auv_real gamma);
@@ -218,9 +196,10 @@ typedef struct {
     auv_real lo[AUV_N_FUZZY_INPUTS], hi[AUV_N_FUZZY_INPUTS]; /**< clip bounds */
 } auv_basis;
 
-/** Build the basis. AUV_E_BASIS on mask outside [1, 63], n_mf outside [1, AUV_MAX_MF], a
- *  non-positive or non-finite range; AUV_E_TOO_MANY_RULES above AUV_MAX_RULES. */
-auv_err auv_basis_init(auv_basis *b, int mask, int n_mf, const auv_real ranges[6]);
+/** Build the basis: 0, or -AUV_E_BASIS on mask outside [1, 63], n_mf outside [1, AUV_MAX_MF], a
+ *  non-positive or non-finite range; -AUV_E_TOO_MANY_RULES above AUV_MAX_RULES; -AUV_E_ARG for
+ *  NULL. */
+int8_t auv_basis_init(auv_basis *b, int mask, int n_mf, const auv_real ranges[6]);
 /** Normalised memberships (sum 1) of selected input k (0 <= k < n_in) at x. */
 void auv_basis_memberships(const auv_basis *b, int k, auv_real x, auv_real m[AUV_MAX_MF]);
 /** xi for the 6 candidate signals, n_rules values (kron, first input slowest). */
@@ -280,34 +259,56 @@ typedef struct {
  *  holds the refused, possibly non-finite, terms); it is meaningful only when status == OK. */
 typedef struct {
     auv_real delta_c; /**< rad, fin command to send (always the held one when not OK) */
-    int status;       /**< auv_status */
+    int status;       /**< auv_status (>= 0) */
     auv_diag diag;
 } auv_output;
 
 /** make_config: validate params (as Params does), the vehicle (Vehicle.__post_init__) and the
  *  path, build the basis, h and dc_max. A NULL path means (40) with the paper's values; a NULL
- *  vehicle means Table I. Errors: the auv_err of the first failing check (*cfg unusable then).
- *  Beyond Python: a non-finite disturbance_scale is refused (AUV_E_ARG). */
-auv_err auv_config_init(auv_config *cfg, const auv_params *params, const auv_path *path,
-                        const auv_vehicle *vehicle, auv_real disturbance_scale);
+ *  vehicle means Table I. Returns 0, or -AUV_E_* of the first failing check (*cfg unusable
+ *  then). Beyond Python: a non-finite disturbance_scale is refused (-AUV_E_ARG). */
+int8_t auv_config_init(auv_config *cfg, const auv_params *params, const auv_path *path,
+                       const auv_vehicle *vehicle, auv_real disturbance_scale);
 /** initial_state: zero estimates, s = s0, no history, neutral fin, counters 0. */
 void auv_state_init(const auv_config *cfg, auv_state *st, auv_real s0);
 /**
- * One control period (autopilot.core.step), updating *st in place:
+ * One control period of the nominal length cfg->h (autopilot.core.step), updating *st in place:
  * - a measurement with a non-finite field: only st->rejected += 1; out->delta_c = st->delta_c;
  *   status AUV_STATUS_REJECTED_INPUT;
  * - a non-finite command, s, E_hat or estimate: only st->nonfinite += 1; previous command;
  *   status AUV_STATUS_NONFINITE_UPDATE;
  * - otherwise the command, the estimates (explicit Euler, leakage, projection) and s are
  *   committed; status AUV_STATUS_OK.
- * Returns out->status. Cost: O(n_rules); stack use is independent of AUV_MAX_RULES.
+ * Returns out->status (>= 0), or -AUV_E_ARG for a NULL pointer (nothing touched).
+ * Cost: O(n_rules); stack use is independent of AUV_MAX_RULES. Same as auv_step_dt(cfg, st,
+ * m, cfg->h, out), bit for bit.
  */
-auv_status auv_step(const auv_config *cfg, auv_state *st, const auv_measurement *m,
-                    auv_output *out);
+int8_t auv_step(const auv_config *cfg, auv_state *st, const auv_measurement *m,
+                auv_output *out);
+/**
+ * auv_step over a measured period dt [s] instead of cfg->h (autopilot.core.step(..., dt)):
+ * dt replaces h in every place the step uses it, the explicit Euler updates of the adaptive
+ * laws (22) / (34) and of the virtual target (10), and the backward differences (u_dot, w_dot
+ * for (11); f_q_dot, q_d_dot and q_ddot of (9)). The real-time runtime clamps the measured
+ * period to [0.5 h, 2 h]; the core takes any finite dt > 0. -AUV_E_ARG (nothing touched) for a
+ * NULL pointer or a dt that is not finite and positive.
+ */
+int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *m, auv_real dt,
+                   auv_output *out);
 
-/** sizeof of the public structs for binding checks: config, state, measurement, output,
- *  params, path; returns the number of entries written (at most n). */
-int auv_abi_sizes(size_t *out, int n);
+/* ---- ABI of the public structs (for bindings) ----------------------------------------- */
+/** One row of the layout table: a member of a struct, or the struct itself (field ""). */
+typedef struct {
+    const char *type;  /**< struct name, e.g. "auv_state", "servo_cmd_t" */
+    const char *field; /**< member name; "" for the struct itself */
+    size_t offset;     /**< offsetof(type, field); 0 for the struct itself */
+    size_t size;       /**< sizeof the member (a whole array member); sizeof(type) for "" */
+} auv_abi_entry;
+/** offsetof and sizeof of every member of every public struct of auv_core.h and
+ *  servo_codec.h in this build (double or float), and sizeof each struct: the table autopilot/
+ *  ccore.py checks its ctypes mirrors against. *n (not NULL) gets the number of rows. Not part
+ *  of the firmware image (src/auv_abi.c is left out of the Cortex-M4F build). */
+const auv_abi_entry *auv_abi_layout(size_t *n);
 
 #ifdef __cplusplus
 }

@@ -99,7 +99,8 @@ enum auv_param_id {
 
 /* Default vehicle: REMUS 100 (Yu et al., Table I) */
 #define AUV_VEHICLE_DEFAULT_NAME "REMUS 100 (Yu et al., Table I)"
-/* X(field, value) in auv_vehicle order; fin_max_rad = math.radians(fin_max_deg). */
+/* X(field, value) in auv_vehicle order (shared.toml [vehicle]); a value the file gives in
+ * degrees is converted with math.radians. */
 #define AUV_VEHICLE_DEFAULT(X) \
     X(m, AUV_R(30.48)) \
     X(W, AUV_R(299.0)) \

@@ -35,17 +35,17 @@ extern "C" {
 #define SERVO_FAULT_SLOW 0x08u
 #define SERVO_FAULT_ANY 0x80u
 
-/* Results (0 = ok; the negative values are the Python codec's rejection reasons). */
-#define SERVO_OK 0
-#define SERVO_E_RANGE (-1)     /* encode: value outside the DBC range / decode: out_of_range */
-#define SERVO_E_NONFINITE (-2) /* encode: NaN or Inf */
-#define SERVO_E_ID (-3)        /* unknown_id */
-#define SERVO_E_EXTENDED (-4)  /* extended_id */
-#define SERVO_E_LENGTH (-5)    /* wrong_length */
-#define SERVO_E_CRC (-6)       /* bad_crc */
-#define SERVO_E_RESERVED (-7)  /* reserved_bits */
-#define SERVO_E_REPEATED (-8)  /* repeated_counter */
-#define SERVO_E_STALE (-9)     /* stale_counter */
+/* Results: the library's one convention (auv_shared_gen.h, from autopilot/data/shared.toml):
+ * functions return int8_t, AUV_OK (0) on success, -AUV_E_<NAME> on failure:
+ *   -AUV_E_OUT_OF_RANGE       encode: a value outside the DBC range / decode: out_of_range
+ *   -AUV_E_NONFINITE          encode: NaN or Inf
+ *   -AUV_E_CAN_UNKNOWN_ID     unknown_id        -AUV_E_CAN_EXTENDED_ID     extended_id
+ *   -AUV_E_CAN_WRONG_LENGTH   wrong_length      -AUV_E_CAN_BAD_CRC         bad_crc
+ *   -AUV_E_CAN_RESERVED_BITS  reserved_bits     -AUV_E_CAN_REPEATED_COUNTER repeated_counter
+ *   -AUV_E_CAN_STALE_COUNTER  stale_counter
+ * (the Python decoder's reasons, autopilot.runtime.servo_codec.REASON_CODES, have the same
+ * codes). */
+#include "auv_shared_gen.h"
 
 typedef struct {
     double angle_deg; /* fin command delta_c [deg], [-180, 180] */
@@ -84,20 +84,20 @@ typedef struct {
 uint8_t servo_crc8(const uint8_t *data, size_t len);
 uint8_t servo_frame_crc(uint32_t id, const uint8_t data[8]);
 
-int servo_encode_cmd(const servo_cmd_t *cmd, uint8_t out[8]);
-int servo_encode_status(const servo_status_t *st, uint8_t out[8]);
-int servo_encode_heartbeat(const servo_heartbeat_t *hb, uint8_t out[8]);
+int8_t servo_encode_cmd(const servo_cmd_t *cmd, uint8_t out[8]);
+int8_t servo_encode_status(const servo_status_t *st, uint8_t out[8]);
+int8_t servo_encode_heartbeat(const servo_heartbeat_t *hb, uint8_t out[8]);
 
 /* Decode with validation (extended id, length, CRC, reserved bits, ranges; no counter check). */
-int servo_decode_cmd(uint32_t id, int extended, const uint8_t *data, size_t len,
-                     servo_cmd_t *out);
-int servo_decode_status(uint32_t id, int extended, const uint8_t *data, size_t len,
-                        servo_status_t *out);
-int servo_decode_heartbeat(uint32_t id, int extended, const uint8_t *data, size_t len,
-                           servo_heartbeat_t *out);
+int8_t servo_decode_cmd(uint32_t id, int extended, const uint8_t *data, size_t len,
+                        servo_cmd_t *out);
+int8_t servo_decode_status(uint32_t id, int extended, const uint8_t *data, size_t len,
+                           servo_status_t *out);
+int8_t servo_decode_heartbeat(uint32_t id, int extended, const uint8_t *data, size_t len,
+                              servo_heartbeat_t *out);
 
 void servo_counter_reset(servo_counter_t *t);
-int servo_counter_check(servo_counter_t *t, uint8_t counter);
+int8_t servo_counter_check(servo_counter_t *t, uint8_t counter);
 
 #ifdef __cplusplus
 }

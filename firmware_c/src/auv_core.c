@@ -5,21 +5,21 @@
 AUV_STATIC_ASSERT(AUV_HIST_LEN == 7, hist_len);
 AUV_STATIC_ASSERT(AUV_N_W == 3, three_estimate_rows);
 
-auv_err auv_config_init(auv_config *cfg, const auv_params *params, const auv_path *path,
+int8_t auv_config_init(auv_config *cfg, const auv_params *params, const auv_path *path,
                         const auv_vehicle *vehicle, auv_real disturbance_scale)
 {
     auv_real ranges[6];
     const auv_real *v;
-    auv_err e;
+    int8_t e;
     if (cfg == NULL || params == NULL) {
-        return AUV_E_ARG;
+        return -AUV_E_ARG;
     }
     e = auv_params_validate(params, NULL);
     if (e != AUV_OK) {
         return e;
     }
     if (!auv_isfinite(disturbance_scale)) {
-        return AUV_E_ARG;
+        return -AUV_E_ARG;
     }
     cfg->params = *params;
     v = cfg->params.v;
@@ -27,7 +27,7 @@ auv_err auv_config_init(auv_config *cfg, const auv_params *params, const auv_pat
         auv_path_sinusoid_default(&cfg->path);
     } else {
         if (path->derivs == NULL) {
-            return AUV_E_PATH;
+            return -AUV_E_PATH;
         }
         cfg->path = *path;
     }
@@ -126,7 +126,8 @@ static int auv_finite_meas(const auv_measurement *m)
         && auv_isfinite(m->q);
 }
 
-/* One element of the adaptive update: W + h (rate xi), leakage, projection. */
+/* One element of the adaptive update (22) / (34): W + h (rate xi), leakage, projection; h is
+ * the period of the step (cfg->h or the measured dt). */
 static auv_real auv_w_update(auv_real w_old, auv_real h, auv_real rate, auv_real xi,
                              auv_real hs, int leak, auv_real proj)
 {
@@ -145,8 +146,18 @@ static auv_real auv_w_update(auv_real w_old, auv_real h, auv_real rate, auv_real
     return wn;
 }
 
-auv_status auv_step(const auv_config *cfg, auv_state *st, const auv_measurement *m,
-                    auv_output *out)
+int8_t auv_step(const auv_config *cfg, auv_state *st, const auv_measurement *m,
+                auv_output *out)
+{
+    if (cfg == NULL) {
+        return -AUV_E_ARG;
+    }
+    return auv_step_dt(cfg, st, m, cfg->h, out);
+}
+
+/* The step with the period h = dt: every h of the nominal step is this argument. */
+int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *m, auv_real dt,
+                   auv_output *out)
 {
     const auv_real *p;
     const auv_vehicle *veh;
@@ -157,8 +168,9 @@ auv_status auv_step(const auv_config *cfg, auv_state *st, const auv_measurement 
     int ctrl, saturated, has_hist, ok, fuzzy;
     auv_diag *dg;
 
-    if (cfg == NULL || st == NULL || m == NULL || out == NULL) {
-        return AUV_STATUS_BAD_ARG;
+    if (cfg == NULL || st == NULL || m == NULL || out == NULL || !(dt > AUV_R(0.0))
+        || !auv_isfinite(dt)) {
+        return -AUV_E_ARG;
     }
     if (!auv_finite_meas(m)) {
         st->rejected++;
@@ -167,7 +179,7 @@ auv_status auv_step(const auv_config *cfg, auv_state *st, const auv_measurement 
         return AUV_STATUS_REJECTED_INPUT;
     }
     p = cfg->params.v;
-    h = cfg->h;
+    h = dt; /* the period of this step: cfg->h (auv_step) or the measured one */
     veh = &cfg->vehicle;
     ctrl = cfg->ctrl;
     has_hist = st->has_hist != 0u;
@@ -301,7 +313,7 @@ auv_status auv_step(const auv_config *cfg, auv_state *st, const auv_measurement 
             delta_ca = delta_0 + delta_1A + E_sgn; /* (21) */
             delta_c = delta_ca;
         }
-        E_new = E_hat + h * R_FABS(q_e) / p[AUV_P_ADAP_ETA2];
+        E_new = E_hat + h * R_FABS(q_e) / p[AUV_P_ADAP_ETA2]; /* (22) / (34), Euler */
         if (leak) {
             E_new = E_new - h * sigma * E_hat;
         }
@@ -310,7 +322,7 @@ auv_status auv_step(const auv_config *cfg, auv_state *st, const auv_measurement 
             const auv_real mx = AUV_R(0.0) > E_new ? AUV_R(0.0) : E_new; /* max(E_new, 0.0) */
             E_new = pe < mx ? pe : mx;                                    /* min(., pe) */
         }
-        s_new = st->s + h * g.s_dot;
+        s_new = st->s + h * g.s_dot; /* explicit Euler of (10) over the period */
         ok = ok && auv_isfinite(delta_c) && auv_isfinite(s_new) && auv_isfinite(E_new);
         if (ok) {
             /* pass 2: commit the estimates (same operations as pass 1) */
@@ -325,7 +337,7 @@ auv_status auv_step(const auv_config *cfg, auv_state *st, const auv_measurement 
         }
     }
     if (!fuzzy) {
-        s_new = st->s + h * g.s_dot;
+        s_new = st->s + h * g.s_dot; /* explicit Euler of (10) over the period */
         ok = auv_isfinite(delta_c) && auv_isfinite(s_new) && auv_isfinite(E_new);
     }
 
@@ -360,15 +372,4 @@ auv_status auv_step(const auv_config *cfg, auv_state *st, const auv_measurement 
     out->delta_c = delta_c;
     out->status = AUV_STATUS_OK;
     return AUV_STATUS_OK;
-}
-
-int auv_abi_sizes(size_t *out, int n)
-{
-    const size_t sz[6] = {sizeof(auv_config), sizeof(auv_state), sizeof(auv_measurement),
-                          sizeof(auv_output), sizeof(auv_params), sizeof(auv_path)};
-    int i;
-    for (i = 0; i < n && i < 6; i++) {
-        out[i] = sz[i];
-    }
-    return i;
 }

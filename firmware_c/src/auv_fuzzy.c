@@ -5,19 +5,19 @@
 
 AUV_STATIC_ASSERT(AUV_N_FUZZY_INPUTS == 6, six_candidate_inputs);
 
-auv_err auv_basis_init(auv_basis *b, int mask, int n_mf, const auv_real ranges[6])
+int8_t auv_basis_init(auv_basis *b, int mask, int n_mf, const auv_real ranges[6])
 {
     int i, j, k = 0;
     long rules = 1;
     if (b == NULL || ranges == NULL) {
-        return AUV_E_ARG;
+        return -AUV_E_ARG;
     }
     if (!(1 <= mask && mask < (1 << AUV_N_FUZZY_INPUTS)) || n_mf < 1 || n_mf > AUV_MAX_MF) {
-        return AUV_E_BASIS;
+        return -AUV_E_BASIS;
     }
     for (i = 0; i < AUV_N_FUZZY_INPUTS; i++) {
         if (!(ranges[i] > AUV_R(0.0)) || !auv_isfinite(ranges[i])) {
-            return AUV_E_BASIS;
+            return -AUV_E_BASIS;
         }
     }
     for (i = 0; i < AUV_N_FUZZY_INPUTS; i++) {
@@ -26,7 +26,7 @@ auv_err auv_basis_init(auv_basis *b, int mask, int n_mf, const auv_real ranges[6
         }
     }
     if (rules > AUV_MAX_RULES) {
-        return AUV_E_TOO_MANY_RULES;
+        return -AUV_E_TOO_MANY_RULES;
     }
     b->n_mf = n_mf;
     b->n_rules = (int)rules;

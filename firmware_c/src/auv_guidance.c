@@ -155,7 +155,8 @@ void auv_path_sinusoid(auv_path *p, auv_real a, auv_real z0, auv_real b, auv_rea
 
 void auv_path_sinusoid_default(auv_path *p)
 {
-    auv_path_sinusoid(p, AUV_R(1.5), AUV_R(20.0), AUV_R(1.5), AUV_R(0.1));
+    auv_path_sinusoid(p, AUV_PATH_SINUSOID_A, AUV_PATH_SINUSOID_Z0, AUV_PATH_SINUSOID_B,
+                      AUV_PATH_SINUSOID_OMEGA);
 }
 
 void auv_path_straight(auv_path *p, auv_real x0, auv_real z0, auv_real gamma)

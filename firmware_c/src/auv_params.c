@@ -10,8 +10,10 @@ static const auv_param_def auv_table[AUV_N_PARAMS] = {AUV_PARAM_TABLE(AUV_ROW)};
 AUV_STATIC_ASSERT((0 AUV_PARAM_TABLE(AUV_ONE)) == AUV_N_PARAMS, table_size);
 #undef AUV_ONE
 AUV_STATIC_ASSERT(AUV_P__COUNT == AUV_N_PARAMS, enum_size);
-/* At most Python's MAX_RULES; at least the default configuration (3 MF ** 3 inputs). */
-AUV_STATIC_ASSERT(AUV_MAX_RULES <= 256 && AUV_MAX_RULES >= 27, max_rules_within_python_max_rules);
+/* At most Python's MAX_RULES (shared.toml, also checked by auv_shared_gen.h); at least the
+ * default configuration (3 MF ** 3 inputs). */
+AUV_STATIC_ASSERT(AUV_MAX_RULES <= AUV_MAX_RULES_TABLE && AUV_MAX_RULES >= 27,
+                  max_rules_within_python_max_rules);
 AUV_STATIC_ASSERT(AUV_MAX_MF >= 1 && AUV_MAX_MF <= AUV_MAX_RULES, max_mf);
 
 const auv_param_def *auv_param_def_get(int idx)
@@ -28,7 +30,7 @@ int auv_param_index(const char *name)
 {
     int i;
     if (name == NULL) {
-        return -1;
+        return -AUV_E_UNKNOWN_PARAM;
     }
     for (i = 0; i < AUV_N_PARAMS; i++) {
         const char *a = auv_table[i].name;
@@ -41,24 +43,24 @@ int auv_param_index(const char *name)
             return i;
         }
     }
-    return -1;
+    return -AUV_E_UNKNOWN_PARAM;
 }
 
-auv_err auv_param_check(int idx, auv_real value, auv_real *out)
+int8_t auv_param_check(int idx, auv_real value, auv_real *out)
 {
     const auv_param_def *d = auv_param_def_get(idx);
     auv_real v = value;
     if (d == NULL) {
-        return AUV_E_UNKNOWN_PARAM;
+        return -AUV_E_UNKNOWN_PARAM;
     }
     if (!auv_isfinite(v)) {
-        return AUV_E_NONFINITE;
+        return -AUV_E_NONFINITE;
     }
     if (d->is_int && v > R_FLOOR(v)) { /* v != floor(v) for a finite v */
-        return AUV_E_NOT_INTEGER;
+        return -AUV_E_NOT_INTEGER;
     }
     if (!(d->min <= v && v <= d->max)) {
-        return AUV_E_OUT_OF_RANGE;
+        return -AUV_E_OUT_OF_RANGE;
     }
     if (out != NULL) {
         /* float(int(v)): integral values (and -0.0 -> 0.0) for int rows */
@@ -101,18 +103,21 @@ long auv_params_n_rules(const auv_params *p)
 }
 
 /* _check_structure */
-static auv_err auv_check_structure(const auv_params *p)
+static int8_t auv_check_structure(const auv_params *p)
 {
-    return auv_params_n_rules(p) > AUV_MAX_RULES ? AUV_E_TOO_MANY_RULES : AUV_OK;
+    if (auv_params_n_rules(p) > AUV_MAX_RULES) {
+        return -AUV_E_TOO_MANY_RULES;
+    }
+    return AUV_OK;
 }
 
-auv_err auv_params_set(auv_params *p, int idx, auv_real value)
+int8_t auv_params_set(auv_params *p, int idx, auv_real value)
 {
     auv_params tmp;
     auv_real v;
-    auv_err e;
+    int8_t e;
     if (p == NULL) {
-        return AUV_E_ARG;
+        return -AUV_E_ARG;
     }
     e = auv_param_check(idx, value, &v);
     if (e != AUV_OK) {
@@ -128,15 +133,15 @@ auv_err auv_params_set(auv_params *p, int idx, auv_real value)
     return AUV_OK;
 }
 
-auv_err auv_params_validate(const auv_params *p, int *bad_idx)
+int8_t auv_params_validate(const auv_params *p, int *bad_idx)
 {
     int i;
-    auv_err e;
+    int8_t e;
     if (bad_idx != NULL) {
         *bad_idx = -1;
     }
     if (p == NULL) {
-        return AUV_E_ARG;
+        return -AUV_E_ARG;
     }
     for (i = 0; i < AUV_N_PARAMS; i++) {
         e = auv_param_check(i, p->v[i], NULL);

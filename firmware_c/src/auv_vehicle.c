@@ -11,31 +11,32 @@ void auv_vehicle_default(auv_vehicle *v)
 #undef AUV_VFIELD
 }
 
-auv_err auv_vehicle_check(const auv_vehicle *v)
+int8_t auv_vehicle_check(const auv_vehicle *v)
 {
-    const auv_real *f;
-    size_t i;
+    int finite = 1;
     if (v == NULL) {
-        return AUV_E_ARG;
+        return -AUV_E_ARG;
     }
-    f = &v->m;
-    for (i = 0; i < sizeof(*v) / sizeof(auv_real); i++) {
-        if (!auv_isfinite(f[i])) {
-            return AUV_E_VEHICLE;
-        }
+    /* every field, in the order of shared.toml [vehicle] */
+#define AUV_VFINITE(F) finite = finite && auv_isfinite(v->F);
+    AUV_VEHICLE_FIELDS(AUV_VFINITE)
+#undef AUV_VFINITE
+    if (!finite) {
+        return -AUV_E_VEHICLE;
     }
     if (v->m - v->Z_wdot <= AUV_R(0.0) || v->I_yy - v->M_qdot <= AUV_R(0.0)) {
-        return AUV_E_VEHICLE;
+        return -AUV_E_VEHICLE;
     }
     if (v->fin_max_rad <= AUV_R(0.0) || v->lambda_s < AUV_R(0.0) || v->u0 <= AUV_R(0.0)) {
-        return AUV_E_VEHICLE;
+        return -AUV_E_VEHICLE;
     }
     if (auv_vehicle_g_q(v, v->u0) >= AUV_R(0.0)) {
-        return AUV_E_VEHICLE;
+        return -AUV_E_VEHICLE;
     }
     return AUV_OK;
 }
-AUV_STATIC_ASSERT(sizeof(auv_vehicle) == 25 * sizeof(auv_real), vehicle_all_reals);
+AUV_STATIC_ASSERT(sizeof(auv_vehicle) == AUV_N_VEHICLE_FIELDS * sizeof(auv_real),
+                  vehicle_all_reals);
 
 auv_real auv_vehicle_d(const auv_vehicle *v, auv_real t)
 {

@@ -39,16 +39,16 @@ uint8_t servo_frame_crc(uint32_t id, const uint8_t data[8])
 }
 
 /* value / res rounded to nearest, ties to even; range-checked on the physical value. */
-static int scaled(double v, double lo, double hi, double res, long *raw)
+static int8_t scaled(double v, double lo, double hi, double res, long *raw)
 {
     if (!isfinite(v)) {
-        return SERVO_E_NONFINITE;
+        return -AUV_E_NONFINITE;
     }
     if (v < lo || v > hi) {
-        return SERVO_E_RANGE;
+        return -AUV_E_OUT_OF_RANGE;
     }
     *raw = (long)nearbyint(v / res);
-    return SERVO_OK;
+    return AUV_OK;
 }
 
 static void put_i16(uint8_t *p, long raw)
@@ -72,15 +72,15 @@ static void zero8(uint8_t out[8])
     }
 }
 
-int servo_encode_cmd(const servo_cmd_t *cmd, uint8_t out[8])
+int8_t servo_encode_cmd(const servo_cmd_t *cmd, uint8_t out[8])
 {
     long raw;
-    int r = scaled(cmd->angle_deg, -SERVO_ANGLE_MAX_DEG, SERVO_ANGLE_MAX_DEG, RES_ANGLE, &raw);
-    if (r != SERVO_OK) {
+    int8_t r = scaled(cmd->angle_deg, -SERVO_ANGLE_MAX_DEG, SERVO_ANGLE_MAX_DEG, RES_ANGLE, &raw);
+    if (r != AUV_OK) {
         return r;
     }
     if (cmd->enable > 1u || cmd->lockstep > 1u || cmd->counter > 15u) {
-        return SERVO_E_RANGE;
+        return -AUV_E_OUT_OF_RANGE;
     }
     zero8(out);
     put_i16(out, raw);
@@ -91,24 +91,24 @@ int servo_encode_cmd(const servo_cmd_t *cmd, uint8_t out[8])
     out[5] = (uint8_t)((cmd->step >> 16) & 0xFFu);
     out[6] = (uint8_t)((cmd->step >> 24) & 0xFFu);
     out[7] = servo_frame_crc(SERVO_CMD_ID, out);
-    return SERVO_OK;
+    return AUV_OK;
 }
 
-int servo_encode_status(const servo_status_t *st, uint8_t out[8])
+int8_t servo_encode_status(const servo_status_t *st, uint8_t out[8])
 {
     long meas;
     long trk;
     uint8_t faults = st->faults;
-    int r = scaled(st->meas_deg, -SERVO_ANGLE_MAX_DEG, SERVO_ANGLE_MAX_DEG, RES_ANGLE, &meas);
-    if (r != SERVO_OK) {
+    int8_t r = scaled(st->meas_deg, -SERVO_ANGLE_MAX_DEG, SERVO_ANGLE_MAX_DEG, RES_ANGLE, &meas);
+    if (r != AUV_OK) {
         return r;
     }
     r = scaled(st->tracked_deg, -SERVO_ANGLE_MAX_DEG, SERVO_ANGLE_MAX_DEG, RES_ANGLE, &trk);
-    if (r != SERVO_OK) {
+    if (r != AUV_OK) {
         return r;
     }
     if (st->state > 3u || st->counter > 15u || (faults & 0x70u) != 0u) {
-        return SERVO_E_RANGE;
+        return -AUV_E_OUT_OF_RANGE;
     }
     if ((faults & 0x0Fu) != 0u) {
         faults = (uint8_t)(faults | SERVO_FAULT_ANY);
@@ -120,23 +120,23 @@ int servo_encode_status(const servo_status_t *st, uint8_t out[8])
     out[5] = faults;
     out[6] = st->step_lsb;
     out[7] = servo_frame_crc(SERVO_STATUS_ID, out);
-    return SERVO_OK;
+    return AUV_OK;
 }
 
-int servo_encode_heartbeat(const servo_heartbeat_t *hb, uint8_t out[8])
+int8_t servo_encode_heartbeat(const servo_heartbeat_t *hb, uint8_t out[8])
 {
     long cur;
     long volt;
-    int r = scaled(hb->current_a, 0.0, 12.75, RES_CURRENT, &cur);
-    if (r != SERVO_OK) {
+    int8_t r = scaled(hb->current_a, 0.0, 12.75, RES_CURRENT, &cur);
+    if (r != AUV_OK) {
         return r;
     }
     r = scaled(hb->voltage_v, 0.0, 25.5, RES_VOLTAGE, &volt);
-    if (r != SERVO_OK) {
+    if (r != AUV_OK) {
         return r;
     }
     if (hb->temperature_c < -40 || hb->temperature_c > 125 || hb->counter > 15u) {
-        return SERVO_E_RANGE;
+        return -AUV_E_OUT_OF_RANGE;
     }
     zero8(out);
     out[0] = (uint8_t)(hb->uptime_s & 0xFFu);
@@ -147,43 +147,43 @@ int servo_encode_heartbeat(const servo_heartbeat_t *hb, uint8_t out[8])
     out[5] = hb->fw_version;
     out[6] = (uint8_t)(hb->counter << 4);
     out[7] = servo_frame_crc(SERVO_HEARTBEAT_ID, out);
-    return SERVO_OK;
+    return AUV_OK;
 }
 
-static int check_frame(uint32_t want, uint32_t id, int extended, const uint8_t *data, size_t len,
-                       uint8_t res_mask_b2, uint8_t res_mask_b4, uint8_t res_mask_b5,
-                       uint8_t res_mask_b6)
+static int8_t check_frame(uint32_t want, uint32_t id, int extended, const uint8_t *data,
+                          size_t len, uint8_t res_mask_b2, uint8_t res_mask_b4,
+                          uint8_t res_mask_b5, uint8_t res_mask_b6)
 {
     if (extended) {
-        return SERVO_E_EXTENDED;
+        return -AUV_E_CAN_EXTENDED_ID;
     }
     if (id != want) {
-        return SERVO_E_ID;
+        return -AUV_E_CAN_UNKNOWN_ID;
     }
     if (len != SERVO_DLC) {
-        return SERVO_E_LENGTH;
+        return -AUV_E_CAN_WRONG_LENGTH;
     }
     if (data[7] != servo_frame_crc(id, data)) {
-        return SERVO_E_CRC;
+        return -AUV_E_CAN_BAD_CRC;
     }
     if ((data[2] & res_mask_b2) || (data[4] & res_mask_b4) || (data[5] & res_mask_b5) ||
         (data[6] & res_mask_b6)) {
-        return SERVO_E_RESERVED;
+        return -AUV_E_CAN_RESERVED_BITS;
     }
-    return SERVO_OK;
+    return AUV_OK;
 }
 
-int servo_decode_cmd(uint32_t id, int extended, const uint8_t *data, size_t len,
-                     servo_cmd_t *out)
+int8_t servo_decode_cmd(uint32_t id, int extended, const uint8_t *data, size_t len,
+                        servo_cmd_t *out)
 {
     long raw;
-    int r = check_frame(SERVO_CMD_ID, id, extended, data, len, 0x0Cu, 0u, 0u, 0u);
-    if (r != SERVO_OK) {
+    int8_t r = check_frame(SERVO_CMD_ID, id, extended, data, len, 0x0Cu, 0u, 0u, 0u);
+    if (r != AUV_OK) {
         return r;
     }
     raw = get_i16(data);
     if (raw < -RAW_ANGLE_MAX || raw > RAW_ANGLE_MAX) {
-        return SERVO_E_RANGE;
+        return -AUV_E_OUT_OF_RANGE;
     }
     out->angle_deg = (double)raw * RES_ANGLE;
     out->enable = (uint8_t)(data[2] & 1u);
@@ -191,23 +191,23 @@ int servo_decode_cmd(uint32_t id, int extended, const uint8_t *data, size_t len,
     out->counter = (uint8_t)(data[2] >> 4);
     out->step = (uint32_t)data[3] | ((uint32_t)data[4] << 8) | ((uint32_t)data[5] << 16) |
                 ((uint32_t)data[6] << 24);
-    return SERVO_OK;
+    return AUV_OK;
 }
 
-int servo_decode_status(uint32_t id, int extended, const uint8_t *data, size_t len,
-                        servo_status_t *out)
+int8_t servo_decode_status(uint32_t id, int extended, const uint8_t *data, size_t len,
+                           servo_status_t *out)
 {
     long meas;
     long trk;
-    int r = check_frame(SERVO_STATUS_ID, id, extended, data, len, 0u, 0x0Cu, 0x70u, 0u);
-    if (r != SERVO_OK) {
+    int8_t r = check_frame(SERVO_STATUS_ID, id, extended, data, len, 0u, 0x0Cu, 0x70u, 0u);
+    if (r != AUV_OK) {
         return r;
     }
     meas = get_i16(data);
     trk = get_i16(data + 2);
     if (meas < -RAW_ANGLE_MAX || meas > RAW_ANGLE_MAX || trk < -RAW_ANGLE_MAX ||
         trk > RAW_ANGLE_MAX) {
-        return SERVO_E_RANGE;
+        return -AUV_E_OUT_OF_RANGE;
     }
     out->meas_deg = (double)meas * RES_ANGLE;
     out->tracked_deg = (double)trk * RES_ANGLE;
@@ -215,20 +215,20 @@ int servo_decode_status(uint32_t id, int extended, const uint8_t *data, size_t l
     out->counter = (uint8_t)(data[4] >> 4);
     out->faults = data[5];
     out->step_lsb = data[6];
-    return SERVO_OK;
+    return AUV_OK;
 }
 
-int servo_decode_heartbeat(uint32_t id, int extended, const uint8_t *data, size_t len,
-                           servo_heartbeat_t *out)
+int8_t servo_decode_heartbeat(uint32_t id, int extended, const uint8_t *data, size_t len,
+                              servo_heartbeat_t *out)
 {
     int8_t temp;
-    int r = check_frame(SERVO_HEARTBEAT_ID, id, extended, data, len, 0u, 0u, 0u, 0x0Fu);
-    if (r != SERVO_OK) {
+    int8_t r = check_frame(SERVO_HEARTBEAT_ID, id, extended, data, len, 0u, 0u, 0u, 0x0Fu);
+    if (r != AUV_OK) {
         return r;
     }
     temp = (int8_t)data[3];
     if (temp < -40 || temp > 125) {
-        return SERVO_E_RANGE;
+        return -AUV_E_OUT_OF_RANGE;
     }
     out->uptime_s = (uint16_t)((uint16_t)data[0] | (uint16_t)((uint16_t)data[1] << 8));
     out->current_a = (double)data[2] * RES_CURRENT;
@@ -236,7 +236,7 @@ int servo_decode_heartbeat(uint32_t id, int extended, const uint8_t *data, size_
     out->voltage_v = (double)data[4] * RES_VOLTAGE;
     out->fw_version = data[5];
     out->counter = (uint8_t)(data[6] >> 4);
-    return SERVO_OK;
+    return AUV_OK;
 }
 
 void servo_counter_reset(servo_counter_t *t)
@@ -246,7 +246,7 @@ void servo_counter_reset(servo_counter_t *t)
     t->stale_run = 0;
 }
 
-int servo_counter_check(servo_counter_t *t, uint8_t counter)
+int8_t servo_counter_check(servo_counter_t *t, uint8_t counter)
 {
     uint8_t d;
     counter = (uint8_t)(counter & 0x0Fu);
@@ -254,21 +254,21 @@ int servo_counter_check(servo_counter_t *t, uint8_t counter)
         t->valid = 1;
         t->last = counter;
         t->stale_run = 0;
-        return SERVO_OK;
+        return AUV_OK;
     }
     d = (uint8_t)((uint8_t)(counter - t->last) & 0x0Fu);
     if (d == 0u) {
-        return SERVO_E_REPEATED;
+        return -AUV_E_CAN_REPEATED_COUNTER;
     }
     if (d > 7u) {
         t->stale_run = (uint8_t)(t->stale_run + 1u);
         if (t->stale_run <= 3u) {
-            return SERVO_E_STALE;
+            return -AUV_E_CAN_STALE_COUNTER;
         }
     } else {
         t->lost += (uint32_t)(d - 1u);
     }
     t->stale_run = 0;
     t->last = counter;
-    return SERVO_OK;
+    return AUV_OK;
 }

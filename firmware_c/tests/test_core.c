@@ -26,8 +26,8 @@ static void test_params_defaults_valid(void **unused)
     assert_int_equal(auv_params_n_rules(&p), 27);
     assert_int_equal(auv_param_index("ctrl_type"), AUV_P_CTRL_TYPE);
     assert_int_equal(auv_param_index("Rob_Leak"), AUV_P_ROB_LEAK);
-    assert_int_equal(auv_param_index("NOPE"), -1);
-    assert_int_equal(auv_param_index("CTRL_TYPEX"), -1);
+    assert_int_equal(auv_param_index("NOPE"), -AUV_E_UNKNOWN_PARAM);
+    assert_int_equal(auv_param_index("CTRL_TYPEX"), -AUV_E_UNKNOWN_PARAM);
     assert_null(auv_param_def_get(-1));
     assert_null(auv_param_def_get(AUV_N_PARAMS));
 }
@@ -37,22 +37,22 @@ static void test_param_check(void **unused)
     auv_real out = R(0.0);
     auv_params p, q;
     (void)unused;
-    assert_int_equal(auv_param_check(AUV_P_GUID_K1, (auv_real)NAN, &out), AUV_E_NONFINITE);
-    assert_int_equal(auv_param_check(AUV_P_GUID_K1, (auv_real)INFINITY, &out), AUV_E_NONFINITE);
-    assert_int_equal(auv_param_check(AUV_P_GUID_K1, R(0.0), &out), AUV_E_OUT_OF_RANGE);
+    assert_int_equal(auv_param_check(AUV_P_GUID_K1, (auv_real)NAN, &out), -AUV_E_NONFINITE);
+    assert_int_equal(auv_param_check(AUV_P_GUID_K1, (auv_real)INFINITY, &out), -AUV_E_NONFINITE);
+    assert_int_equal(auv_param_check(AUV_P_GUID_K1, R(0.0), &out), -AUV_E_OUT_OF_RANGE);
     assert_int_equal(auv_param_check(AUV_P_GUID_K1, R(100.0), &out), AUV_OK);
-    assert_int_equal(auv_param_check(AUV_P_CTRL_TYPE, R(1.5), &out), AUV_E_NOT_INTEGER);
-    assert_int_equal(auv_param_check(AUV_P_CTRL_TYPE, R(3.0), &out), AUV_E_OUT_OF_RANGE);
+    assert_int_equal(auv_param_check(AUV_P_CTRL_TYPE, R(1.5), &out), -AUV_E_NOT_INTEGER);
+    assert_int_equal(auv_param_check(AUV_P_CTRL_TYPE, R(3.0), &out), -AUV_E_OUT_OF_RANGE);
     assert_int_equal(auv_param_check(AUV_P_CTRL_TYPE, -R(0.0), &out), AUV_OK);
     assert_false(signbit(out)); /* float(int(-0.0)) == 0.0 */
-    assert_int_equal(auv_param_check(-1, R(1.0), &out), AUV_E_UNKNOWN_PARAM);
+    assert_int_equal(auv_param_check(-1, R(1.0), &out), -AUV_E_UNKNOWN_PARAM);
     auv_params_default(&p);
     q = p;
     /* 7 ** 3 = 343 rules > 256: refused, p unchanged */
-    assert_int_equal(auv_params_set(&p, AUV_P_FZ_N_MF, R(7.0)), AUV_E_TOO_MANY_RULES);
+    assert_int_equal(auv_params_set(&p, AUV_P_FZ_N_MF, R(7.0)), -AUV_E_TOO_MANY_RULES);
     assert_memory_equal(&p, &q, sizeof p);
     assert_int_equal(auv_params_set(&p, AUV_P_FZ_N_MF, R(6.0)), AUV_OK); /* 216 */
-    assert_int_equal(auv_params_set(&p, AUV_P_FZ_IN_MASK, R(15.0)), AUV_E_TOO_MANY_RULES);
+    assert_int_equal(auv_params_set(&p, AUV_P_FZ_IN_MASK, R(15.0)), -AUV_E_TOO_MANY_RULES);
     assert_int_equal(auv_params_set(&p, AUV_P_FZ_N_MF, R(4.0)), AUV_OK);
     assert_int_equal(auv_params_set(&p, AUV_P_FZ_IN_MASK, R(15.0)), AUV_OK); /* 256 */
 }
@@ -83,8 +83,8 @@ static void test_basis_sums_to_one(void **unused)
     (void)unused;
     assert_int_equal(auv_basis_init(&b, 7, 3, ranges), AUV_OK);
     assert_int_equal(b.n_rules, 27);
-    assert_int_equal(auv_basis_init(&b, 0, 3, ranges), AUV_E_BASIS);
-    assert_int_equal(auv_basis_init(&b, 63, 3, ranges), AUV_E_TOO_MANY_RULES);
+    assert_int_equal(auv_basis_init(&b, 0, 3, ranges), -AUV_E_BASIS);
+    assert_int_equal(auv_basis_init(&b, 63, 3, ranges), -AUV_E_TOO_MANY_RULES);
     assert_int_equal(auv_basis_init(&b, 15, 4, ranges), AUV_OK);
     for (i = 0; i < sizeof big / sizeof big[0]; i++) {
         auv_real sig[6];
@@ -131,7 +131,10 @@ static void test_step_rejects_nonfinite(void **unused)
             st.rejected = before.rejected;
             assert_memory_equal(&st, &before, sizeof st);
         }
-        assert_int_equal(auv_step(NULL, &st, &m, &out), AUV_STATUS_BAD_ARG);
+        assert_int_equal(auv_step(NULL, &st, &m, &out), -AUV_E_ARG);
+        assert_int_equal(auv_step(&cfg, NULL, &m, &out), -AUV_E_ARG);
+        assert_int_equal(auv_step(&cfg, &st, NULL, &out), -AUV_E_ARG);
+        assert_int_equal(auv_step(&cfg, &st, &m, NULL), -AUV_E_ARG);
     }
 }
 
@@ -177,6 +180,164 @@ static void test_backstepping_zero_speed(void **unused)
     auv_state_init(&cfg, &st, R(0.0));
     assert_int_equal(auv_step(&cfg, &st, &m, &out), AUV_STATUS_NONFINITE_UPDATE);
     assert_true(out.delta_c >= R(0.0) && out.delta_c <= R(0.0));
+}
+
+/* One trajectory of measurements for the dt tests: the vehicle below the path, pitching. */
+static void dt_meas(int k, auv_real t, auv_measurement *m)
+{
+    m->t = t;
+    m->x = -R(4.0) + R(1.25) * t;
+    m->z = R(15.0) + R(0.01) * (auv_real)k;
+    m->theta = R(0.05) * (auv_real)(k % 7) - R(0.1);
+    m->u = R(1.25) + R(0.001) * (auv_real)(k % 3);
+    m->w = R(0.02) * (auv_real)(k % 5) - R(0.04);
+    m->q = R(0.01) * (auv_real)(k % 4) - R(0.015);
+}
+
+/* The same bits in every diagnostic (field by field: the struct has padding). */
+static void assert_same_diag(const auv_diag *a, const auv_diag *b)
+{
+    assert_memory_equal(&a->g, &b->g, sizeof a->g);
+    assert_memory_equal(&a->A, &b->A, sizeof a->A);
+    assert_memory_equal(&a->delta_0, &b->delta_0, sizeof a->delta_0);
+    assert_memory_equal(&a->delta_1A, &b->delta_1A, sizeof a->delta_1A);
+    assert_memory_equal(&a->E_sgn, &b->E_sgn, sizeof a->E_sgn);
+    assert_memory_equal(&a->comp, &b->comp, sizeof a->comp);
+    assert_memory_equal(&a->delta_ca, &b->delta_ca, sizeof a->delta_ca);
+    assert_int_equal(a->saturated, b->saturated);
+    assert_memory_equal(&a->E_hat, &b->E_hat, sizeof a->E_hat);
+    assert_memory_equal(a->w_norm, b->w_norm, sizeof a->w_norm);
+}
+
+static void test_step_dt_equals_h_is_auv_step(void **unused)
+{
+    /* auv_step_dt(dt = cfg->h) is auv_step, bit for bit, for the three controllers */
+    static auv_config cfg;
+    static auv_state a, b;
+    auv_output oa, ob;
+    auv_measurement m;
+    int ctrl, k;
+    (void)unused;
+    for (ctrl = 0; ctrl < 3; ctrl++) {
+        default_cfg(&cfg, ctrl);
+        auv_state_init(&cfg, &a, R(0.0));
+        auv_state_init(&cfg, &b, R(0.0));
+        for (k = 0; k < 200; k++) {
+            dt_meas(k, (auv_real)k * cfg.h, &m);
+            assert_int_equal(auv_step(&cfg, &a, &m, &oa), AUV_STATUS_OK);
+            assert_int_equal(auv_step_dt(&cfg, &b, &m, cfg.h, &ob), AUV_STATUS_OK);
+            assert_memory_equal(&oa.delta_c, &ob.delta_c, sizeof oa.delta_c);
+            assert_same_diag(&oa.diag, &ob.diag);
+        }
+        assert_memory_equal(&a, &b, sizeof a);
+    }
+}
+
+static void test_step_dt_is_a_config_of_that_period(void **unused)
+{
+    /* a step of dt = 2 h is the step of a configuration whose period is 2 h (CTRL_RATE_HZ / 2),
+     * bit for bit: dt is used wherever h is; and the states differ from steps of h */
+    static auv_config cfg, cfg2;
+    static auv_state a, b, c;
+    auv_output oa, ob, oc;
+    auv_measurement m;
+    auv_params p;
+    int ctrl, k, differ;
+    (void)unused;
+    for (ctrl = 0; ctrl < 3; ctrl++) {
+        default_cfg(&cfg, ctrl);
+        p = cfg.params;
+        assert_int_equal(auv_params_set(&p, AUV_P_CTRL_RATE_HZ, p.v[AUV_P_CTRL_RATE_HZ] / R(2.0)),
+                         AUV_OK);
+        assert_int_equal(auv_config_init(&cfg2, &p, NULL, NULL, R(1.0)), AUV_OK);
+        assert_true(cfg2.h >= R(2.0) * cfg.h && cfg2.h <= R(2.0) * cfg.h);
+        auv_state_init(&cfg, &a, R(0.0));
+        auv_state_init(&cfg2, &b, R(0.0));
+        auv_state_init(&cfg, &c, R(0.0));
+        differ = 0;
+        for (k = 0; k < 200; k++) {
+            dt_meas(k, (auv_real)k * cfg2.h, &m);
+            assert_int_equal(auv_step_dt(&cfg, &a, &m, R(2.0) * cfg.h, &oa), AUV_STATUS_OK);
+            assert_int_equal(auv_step(&cfg2, &b, &m, &ob), AUV_STATUS_OK);
+            assert_int_equal(auv_step(&cfg, &c, &m, &oc), AUV_STATUS_OK);
+            assert_memory_equal(&oa.delta_c, &ob.delta_c, sizeof oa.delta_c);
+            assert_same_diag(&oa.diag, &ob.diag);
+            differ = differ || memcmp(&a.s, &c.s, sizeof a.s) != 0;
+        }
+        assert_memory_equal(&a, &b, sizeof a);
+        assert_true(differ); /* dt is really used */
+    }
+}
+
+static void test_step_dt_refuses_bad_periods(void **unused)
+{
+    static auv_config cfg;
+    static auv_state st, before;
+    auv_output out;
+    auv_measurement m;
+    const auv_real bad[] = {R(0.0), -R(0.0), -R(0.005), (auv_real)NAN, (auv_real)INFINITY,
+                            -(auv_real)INFINITY};
+    size_t i;
+    (void)unused;
+    default_cfg(&cfg, 2);
+    auv_state_init(&cfg, &st, R(0.0));
+    dt_meas(0, R(0.0), &m);
+    assert_int_equal(auv_step(&cfg, &st, &m, &out), AUV_STATUS_OK);
+    for (i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        before = st;
+        out.status = 99;
+        assert_int_equal(auv_step_dt(&cfg, &st, &m, bad[i], &out), -AUV_E_ARG);
+        assert_memory_equal(&st, &before, sizeof st);
+        assert_int_equal(out.status, 99); /* nothing touched */
+    }
+    assert_int_equal(auv_step_dt(&cfg, &st, &m, R(0.5) * cfg.h, &out), AUV_STATUS_OK);
+}
+
+static void test_error_codes_unique(void **unused)
+{
+    /* the generated codes: positive, distinct, <= AUV_E__MAX, and -code fits an int8_t */
+    const int codes[] = {AUV_E_UNKNOWN_PARAM, AUV_E_NONFINITE, AUV_E_NOT_INTEGER,
+                         AUV_E_OUT_OF_RANGE, AUV_E_TOO_MANY_RULES, AUV_E_VEHICLE, AUV_E_PATH,
+                         AUV_E_ARG, AUV_E_BASIS, AUV_E_CAN_EXTENDED_ID, AUV_E_CAN_UNKNOWN_ID,
+                         AUV_E_CAN_WRONG_LENGTH, AUV_E_CAN_BAD_CRC, AUV_E_CAN_RESERVED_BITS,
+                         AUV_E_CAN_REPEATED_COUNTER, AUV_E_CAN_STALE_COUNTER};
+    size_t i, j;
+    (void)unused;
+    for (i = 0; i < sizeof codes / sizeof codes[0]; i++) {
+        assert_true(codes[i] > 0 && codes[i] <= AUV_E__MAX && -codes[i] >= INT8_MIN);
+        for (j = 0; j < i; j++) {
+            assert_int_not_equal(codes[i], codes[j]);
+        }
+    }
+    assert_int_equal(AUV_STATUS_OK, 0);
+    assert_true(AUV_STATUS_REJECTED_INPUT > 0 && AUV_STATUS_NONFINITE_UPDATE > 0);
+}
+
+static void test_abi_layout(void **unused)
+{
+    /* the layout table: every struct row first, members inside it, in increasing order */
+    size_t n = 0, i, size = 0, end = 0;
+    const auv_abi_entry *t = auv_abi_layout(&n);
+    const char *type = "";
+    int structs = 0;
+    (void)unused;
+    assert_non_null(t);
+    assert_true(n > 100);
+    for (i = 0; i < n; i++) {
+        if (t[i].field[0] == '\0') {
+            type = t[i].type;
+            size = t[i].size;
+            end = 0;
+            structs++;
+            continue;
+        }
+        assert_string_equal(t[i].type, type);
+        assert_true(t[i].offset >= end);
+        assert_true(t[i].offset + t[i].size <= size);
+        end = t[i].offset + t[i].size;
+    }
+    assert_true(structs >= 15);
+    assert_int_equal(t[0].size, sizeof(auv_params));
 }
 
 static int close_enough(double a, double b)
@@ -277,6 +438,11 @@ int main(void)
         cmocka_unit_test(test_step_rejects_nonfinite),
         cmocka_unit_test(test_step_saturates_and_refuses_overflow),
         cmocka_unit_test(test_backstepping_zero_speed),
+        cmocka_unit_test(test_step_dt_equals_h_is_auv_step),
+        cmocka_unit_test(test_step_dt_is_a_config_of_that_period),
+        cmocka_unit_test(test_step_dt_refuses_bad_periods),
+        cmocka_unit_test(test_error_codes_unique),
+        cmocka_unit_test(test_abi_layout),
         cmocka_unit_test(test_vectors),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
