@@ -11,9 +11,9 @@ import pytest
 from _sil_util import CASE_I, PY
 from pymavlink import mavutil
 
+from autopilot.record import read_log_csv as read_csv
 from sim_plant.closed_loop import LOG_COLUMNS, Scenario, run
 from sim_plant.link import link_scenario
-from autopilot.record import read_log_csv as read_csv
 
 SIL = [PY, "-m", "sim_plant.sil", *CASE_I, "--duration=60"]
 
@@ -75,3 +75,27 @@ def test_tlog_read_back(two_runs):
     assert 59 <= counts["HEARTBEAT"] <= 63  # 1 Hz to the GCS target + the plant's two
     assert 595 <= counts["ATTITUDE"] <= 601  # 10 Hz of simulation time
     assert abs(last_t - 60.0) < 0.01
+
+
+def test_sil_with_the_c_core_equals_the_in_process_c_run(tmp_path):
+    """auv-autopilot --core c flies the C core in the process: the SIL equals auv-sim run
+    --core c through the link's encoding, bit for bit, and the scenario file handed to the
+    children is the run's."""
+    from autopilot.ccore import make_c_step
+    from autopilot.scenario import Scenario as ScenarioFile
+
+    out = tmp_path / "c"
+    r = subprocess.run([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=5", "--core=c",
+                        "--no-plots", "--quiet", f"--out={out}"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    sc = link_scenario(Scenario(controller="saturated", initial=(-4.0, 15.0, 0.0),
+                                duration_s=5.0))
+    sc.step_fn = make_c_step
+    ref = run(sc)
+    _, data = read_csv(out / "log.csv")
+    assert np.array_equal(data, ref.data, equal_nan=True)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["runtime"]["core"] == "c"
+    f = ScenarioFile.load(out / "scenario.toml")
+    assert f.controller == "saturated" and f.initial == (-4.0, 15.0, 0.0) and f.duration_s == 5.0
