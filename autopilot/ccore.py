@@ -221,25 +221,26 @@ def _structs(real_t):
 
 
 class ServoCmd(ct.Structure):
-    """servo_cmd_t (FIN_CMD)."""
+    """servo_cmd_t (FIN_CMD), raw units: angle_cdeg [0.01 deg]."""
 
-    _fields_ = [("angle_deg", ct.c_double), ("enable", ct.c_uint8), ("lockstep", ct.c_uint8),
+    _fields_ = [("angle_cdeg", ct.c_int16), ("enable", ct.c_uint8), ("lockstep", ct.c_uint8),
                 ("counter", ct.c_uint8), ("step", ct.c_uint32)]
 
 
 class ServoStatus(ct.Structure):
-    """servo_status_t (FIN_STATUS)."""
+    """servo_status_t (FIN_STATUS), raw units: meas_cdeg, tracked_cdeg [0.01 deg]."""
 
-    _fields_ = [("meas_deg", ct.c_double), ("tracked_deg", ct.c_double),
+    _fields_ = [("meas_cdeg", ct.c_int16), ("tracked_cdeg", ct.c_int16),
                 ("state", ct.c_uint8), ("faults", ct.c_uint8), ("counter", ct.c_uint8),
                 ("step_lsb", ct.c_uint8)]
 
 
 class ServoHeartbeat(ct.Structure):
-    """servo_heartbeat_t (FIN_HEARTBEAT)."""
+    """servo_heartbeat_t (FIN_HEARTBEAT), raw units: current_raw [0.05 A], voltage_raw
+    [0.1 V]."""
 
-    _fields_ = [("uptime_s", ct.c_uint16), ("current_a", ct.c_double),
-                ("temperature_c", ct.c_int8), ("voltage_v", ct.c_double),
+    _fields_ = [("uptime_s", ct.c_uint16), ("current_raw", ct.c_uint8),
+                ("temperature_c", ct.c_int8), ("voltage_raw", ct.c_uint8),
                 ("fw_version", ct.c_uint8), ("counter", ct.c_uint8)]
 
 

@@ -6,6 +6,7 @@
 #   make sanitize     the same tests built with -fsanitize=address,undefined
 #   make bench        build/bench_double, build/bench_float (host timing / callgrind)
 #   make m4-report    Cortex-M4F float object: arm-none-eabi-size and -fstack-usage figures
+#   make m4-nodouble  the Cortex-M4F servo codec / units objects call no soft-double (__aeabi_d*)
 #   make fuzz         libFuzzer target (clang) run for FUZZ_SECONDS (default 20)
 #   make gen-check    the generated headers are up to date with params.toml / shared.toml
 #   make clean
@@ -18,14 +19,15 @@ endif
 PYTHON  ?= $(shell [ -x ../.venv/bin/python ] && echo ../.venv/bin/python || echo python3)
 ARM_CC  ?= arm-none-eabi-gcc
 ARM_SIZE ?= arm-none-eabi-size
+ARM_NM  ?= arm-none-eabi-nm
 CLANG   ?= clang
 FUZZ_SECONDS ?= 20
 
 B := build
 SRCS := src/auv_params.c src/auv_vehicle.c src/auv_guidance.c src/auv_fuzzy.c src/auv_core.c \
-        src/servo_codec.c src/auv_abi.c
+        src/servo_codec.c src/servo_units.c src/auv_abi.c
 HDRS := include/auv_core.h include/auv_params_gen.h include/auv_shared_gen.h src/auv_internal.h \
-        include/servo_codec.h
+        include/servo_codec.h include/servo_units.h
 VECTORS := ../tests/vectors
 
 WARN   := -std=c99 -Wall -Wextra -Werror -pedantic -Wconversion -Wdouble-promotion \
@@ -42,7 +44,7 @@ HAVE_CMOCKA := $(shell { pkg-config --exists cmocka 2>/dev/null || test -f /usr/
 HAVE_ARM := $(shell command -v $(ARM_CC) >/dev/null 2>&1 && echo yes)
 HAVE_CLANG := $(shell echo 'int LLVMFuzzerTestOneInput(const char *d, unsigned long n) { (void)d; (void)n; return 0; }' | $(CLANG) -fsanitize=fuzzer -x c - -o /dev/null >/dev/null 2>&1 && echo yes)
 
-.PHONY: all static shared test sanitize bench m4 m4-report fuzz gen-check clean
+.PHONY: all static shared test sanitize bench m4 m4-report m4-nodouble fuzz gen-check clean
 
 all: static shared
 
@@ -143,16 +145,38 @@ ifeq ($(HAVE_ARM),yes)
 	@echo "== stack usage per function (bytes, -fstack-usage) =="
 	@cat $(B)/m4/*.su | sed 's/^.*src\///' | sort -t'	' -k2 -n -r
 	@printf 'max frame: '; cat $(B)/m4/*.su | awk -F'\t' '{ if ($$2+0 > m) { m = $$2+0; f = $$1 } } END { print m " bytes (" f ")" }'
-	@echo "worst call chain auv_step -> auv_guidance_eval -> auv_path_frame -> derivs (+ libm):"
-	@cat $(B)/m4/*.su | awk -F'\t' '/:auv_step\t/ {a=$$2} /:auv_guidance_eval\t/ {b=$$2} /:auv_path_frame\t/ {c=$$2} /:auv_sinusoid_derivs\t/ {d=$$2} /:auv_basis_memberships\t/ {e=$$2} END { g = a+b+c+d; f = a+e; printf "  guidance chain %d bytes, fuzzy chain %d bytes, worst %d bytes (excluding libm)\n", g, f, (g>f?g:f) }'
+	@echo "worst call chain auv_step -> auv_step_dt -> auv_guidance_eval -> auv_path_frame -> derivs (+ libm):"
+	@cat $(B)/m4/*.su | awk -F'\t' '/:auv_step\t/ {a0=$$2} /:auv_step_dt\t/ {a=a0+$$2} /:auv_guidance_eval\t/ {b=$$2} /:auv_path_frame\t/ {c=$$2} /:auv_sinusoid_derivs\t/ {d=$$2} /:auv_basis_memberships\t/ {e=$$2} END { g = a+b+c+d; f = a+e; printf "  guidance chain %d bytes, fuzzy chain %d bytes, worst %d bytes (excluding libm)\n", g, f, (g>f?g:f) }'
 	@$(ARM_CC) $(WARN) $(FPFLAGS) $(M4FLAGS) -Iinclude -Isrc tests/m4_main.c $(M4SRCS) -specs=nano.specs -specs=nosys.specs -nostartfiles -Wl,--gc-sections -Wl,-e,main -o $(B)/m4/auv_m4.elf -lm
 	@echo "== linked image: core + newlib libm + a minimal main (config + state in .bss) =="
 	@$(ARM_SIZE) $(B)/m4/auv_m4.elf
 	@echo "  flash = text + data; static RAM = data + bss (the core itself has none: the .bss is main's config and state)"
+	@$(ARM_CC) $(WARN) $(FPFLAGS) $(M4FLAGS) -Iinclude -Isrc tests/m4_can_main.c $(M4SRCS) -specs=nano.specs -specs=nosys.specs -nostartfiles -Wl,--gc-sections -Wl,-e,main -o $(B)/m4/auv_m4_can.elf -lm
+	@echo "== linked image with the CAN codec: core + servo_codec + servo_units + libm + main =="
+	@$(ARM_SIZE) $(B)/m4/auv_m4_can.elf
+	@printf '  soft-double routines linked (__aeabi_d*): %s\n' "$$($(ARM_NM) $(B)/m4/auv_m4_can.elf | grep -c ' __aeabi_d' || true)"
+	@$(MAKE) --no-print-directory m4-nodouble
 	@echo "sizeof on the target (float):"
 	@$(ARM_CC) $(WARN) $(M4FLAGS) -Iinclude -Isrc -S tests/m4_sizes.c -o $(B)/m4/m4_sizes.s && grep -E 'auv_sizeof_[a-z]+:|\.word' $(B)/m4/m4_sizes.s | paste - - | awk '{print "  " $$1 " " $$3 " bytes"}'
 else
 	@echo "SKIP make m4-report: $(ARM_CC) not found (apt-get install -y --no-install-recommends gcc-arm-none-eabi libnewlib-arm-none-eabi, or run ./setup.sh)"
+endif
+
+# The integer servo codec and the float unit conversion must not reference a soft-double
+# routine (__aeabi_dadd, __aeabi_dmul, __aeabi_d2iz, ...) on the single-precision FPU.
+M4_NODOUBLE := $(B)/m4/servo_codec.o $(B)/m4/servo_units.o
+m4-nodouble:
+ifeq ($(HAVE_ARM),yes)
+	@$(MAKE) --no-print-directory -s $(M4_NODOUBLE)
+	@echo "== soft-double references (arm-none-eabi-nm -u, __aeabi_d*) =="
+	@for o in $(M4_NODOUBLE); do \
+	  if $(ARM_NM) -u $$o | grep -q '__aeabi_d'; then \
+	    echo "FAIL $$o references soft-double:"; $(ARM_NM) -u $$o | grep '__aeabi_d'; exit 1; \
+	  fi; \
+	  echo "  $$o: none (undefined symbols: $$($(ARM_NM) -u $$o | awk '{print $$2}' | tr '\n' ' '))"; \
+	done
+else
+	@echo "SKIP make m4-nodouble: $(ARM_CC) not found (run ./setup.sh)"
 endif
 
 # ---- libFuzzer --------------------------------------------------------------------------

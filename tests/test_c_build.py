@@ -1,6 +1,7 @@
 """The C reference's own build targets, run from pytest so the one test command covers them:
-cmocka unit tests (plain and under ASan + UBSan) and the Cortex-M4F report with its size goals.
-Each skips with the reason when its tool is absent (firmware_c/setup.sh installs them)."""
+cmocka unit tests (plain and under ASan + UBSan), the Cortex-M4F report with its size goals, and
+the Cortex-M4F servo codec free of soft-double. Each skips with the reason when its tool is absent
+(firmware_c/setup.sh installs them)."""
 
 from __future__ import annotations
 
@@ -47,3 +48,50 @@ def test_cortex_m4f_build_meets_the_size_goals() -> None:
     print(f"M4F: flash {flash} B (goal < 16384), RAM {ram} B incl. worst stack chain {chain} B "
           f"(goal < 4096)")
     assert flash < 16 * 1024 and ram < 4 * 1024
+
+
+def _nm(*args: str) -> str:
+    r = subprocess.run(["arm-none-eabi-nm", *args], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    return r.stdout
+
+
+def test_cortex_m4f_servo_codec_has_no_soft_double() -> None:
+    """The integer servo codec (and the float unit conversion) reference no __aeabi_d* routine
+    on the single-precision FPU, and a linked image with the core, the codec and the conversion
+    contains none: the codec costs no soft-double library."""
+    need("arm-none-eabi-gcc", "arm-none-eabi-gcc (gcc-arm-none-eabi)")
+    need("arm-none-eabi-nm", "arm-none-eabi-nm (binutils-arm-none-eabi)")
+    out = make("m4-report")
+    codec = FW / "build" / "m4" / "servo_codec.o"
+    units = FW / "build" / "m4" / "servo_units.o"
+    for obj in (codec, units):
+        undefined = _nm("-u", str(obj))
+        assert "__aeabi_d" not in undefined, f"{obj.name} calls soft-double:\n{undefined}"
+        defined = _nm(str(obj))
+        assert "servo_" in defined  # the right object, not an empty one
+    assert _nm("-u", str(codec)).split() == []  # freestanding: no libc, no libm, no libgcc
+    elf = FW / "build" / "m4" / "auv_m4_can.elf"
+    syms = _nm(str(elf))
+    assert "servo_encode_cmd" in syms and "servo_units_rad_to_raw" in syms
+    assert " __aeabi_d" not in syms, [ln for ln in syms.splitlines() if "__aeabi_d" in ln]
+    m = re.search(r"^\s*(\d+)\s+(\d+)\s+(\d+)\s+\d+\s+[0-9a-f]+\s+\S*auv_m4_can\.elf", out, re.M)
+    assert m, out[-2000:]
+    text, data, _ = map(int, m.groups())
+    print(f"M4F with the CAN codec: flash {text + data} B (goal < 16384)")
+    assert text + data < 16 * 1024
+
+
+def test_nm_check_would_see_soft_double(tmp_path) -> None:
+    """The check above can fail: a float build of a double multiplication references
+    __aeabi_dmul."""
+    need("arm-none-eabi-gcc", "arm-none-eabi-gcc (gcc-arm-none-eabi)")
+    need("arm-none-eabi-nm", "arm-none-eabi-nm (binutils-arm-none-eabi)")
+    src = tmp_path / "d.c"
+    src.write_text("double f(double x);\ndouble f(double x) { return x * 0.01; }\n")
+    obj = tmp_path / "d.o"
+    r = subprocess.run(["arm-none-eabi-gcc", "-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16",
+                        "-mfloat-abi=hard", "-Os", "-c", str(src), "-o", str(obj)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "__aeabi_dmul" in _nm("-u", str(obj))

@@ -131,7 +131,7 @@ def generate_shared(shared_toml: Path = SHARED_TOML) -> str:
     w("#ifndef AUV_SHARED_GEN_H")
     w("#define AUV_SHARED_GEN_H")
     w("")
-    w("/* ---- error codes ------------------------------------------------------------------- */")
+    w("/* ---- error codes ------------------------------------------------------------- */")
     w("/* One convention for the whole library (auv_core.h, servo_codec.h, servo_units.h), that of")
     w(" * libcanard: a function that can fail returns int8_t, >= 0 on success and -AUV_E_<NAME> on")
     w(" * failure. The codes are positive and unique across the library, and are the numbers of")
@@ -144,7 +144,7 @@ def generate_shared(shared_toml: Path = SHARED_TOML) -> str:
     w("/** The largest error code. */")
     w(f"#define AUV_E__MAX {max(e.code for e in t.errors.values())}")
     w("")
-    w("/* ---- step status -------------------------------------------------------------------- */")
+    w("/* ---- step status ------------------------------------------------------------- */")
     w("/** Step status (autopilot.core.STATUS_*): what auv_step returns when it ran (>= 0). */")
     w("typedef enum {")
     items = list(t.status.items())
@@ -153,7 +153,7 @@ def generate_shared(shared_toml: Path = SHARED_TOML) -> str:
         w(f"    AUV_STATUS_{n} = {v}{sep} /**< {comment(t.descs['status.' + n])} */")
     w("} auv_status;")
     w("")
-    w("/* ---- fixed sizes -------------------------------------------------------------------- */")
+    w("/* ---- fixed sizes ------------------------------------------------------------- */")
     for n, v in t.limits.items():
         w(f"/** {comment(t.descs['limit.' + n])} [{comment(t.units['limit.' + n])}] */")
         if n in t.limit_override:
@@ -168,18 +168,18 @@ def generate_shared(shared_toml: Path = SHARED_TOML) -> str:
         else:
             w(f"#define AUV_{n} {v}")
     w("")
-    w("/* ---- numerical guards (auv_real) ----------------------------------------------------- */")
+    w("/* ---- numerical guards (auv_real) ---------------------------------------------- */")
     for n, v in t.consts.items():
         w(f"/** {comment(t.descs['const.' + n])} [{comment(t.units['const.' + n])}] */")
         w(f"#define AUV_{n} {lit(v)}")
     w("")
-    w("/* ---- the paper's path (40): x_d = a s, z_d = z0 + b sin(omega s) --------------------- */")
+    w("/* ---- the paper's path (40): x_d = a s, z_d = z0 + b sin(omega s) -------------- */")
     for k, v in t.sinusoid.items():
         key = f"path.sinusoid.{k}"
         w(f"#define AUV_PATH_SINUSOID_{k.upper()} {lit(v)} /**< [{comment(t.units[key])}] "
           f"{comment(t.descs[key])} */")
     w("")
-    w("/* ---- vehicle model: the fields of auv_vehicle, in order (auv_real, SI, rad) ---------- */")
+    w("/* ---- vehicle model: the fields of auv_vehicle, in order (auv_real, SI, rad) --- */")
     w(f"#define AUV_N_VEHICLE_FIELDS {len(t.vehicle_fields)}")
     w("/* X(field) [unit] */")
     w("#define AUV_VEHICLE_FIELDS(X) \\")

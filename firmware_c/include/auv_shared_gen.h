@@ -7,7 +7,7 @@
 #ifndef AUV_SHARED_GEN_H
 #define AUV_SHARED_GEN_H
 
-/* ---- error codes ------------------------------------------------------------------- */
+/* ---- error codes ------------------------------------------------------------- */
 /* One convention for the whole library (auv_core.h, servo_codec.h, servo_units.h), that of
  * libcanard: a function that can fail returns int8_t, >= 0 on success and -AUV_E_<NAME> on
  * failure. The codes are positive and unique across the library, and are the numbers of
@@ -36,7 +36,7 @@
 /** The largest error code. */
 #define AUV_E__MAX 19
 
-/* ---- step status -------------------------------------------------------------------- */
+/* ---- step status ------------------------------------------------------------- */
 /** Step status (autopilot.core.STATUS_*): what auv_step returns when it ran (>= 0). */
 typedef enum {
     AUV_STATUS_OK = 0, /**< State updated, new command. */
@@ -44,7 +44,7 @@ typedef enum {
     AUV_STATUS_NONFINITE_UPDATE = 2 /**< The update produced a non-finite command, s, E_hat or estimate: nothing committed but the nonfinite counter, the previous command held. */
 } auv_status;
 
-/* ---- fixed sizes -------------------------------------------------------------------- */
+/* ---- fixed sizes ------------------------------------------------------------- */
 /** Maximum number of fuzzy rules FZ_N_MF ** popcount(FZ_IN_MASK) (Params refuses more). The Cortex-M4F build uses -DAUV_MAX_RULES=64 (>= the default 27). [rules] */
 #ifndef AUV_MAX_RULES
 #define AUV_MAX_RULES 256
@@ -61,19 +61,19 @@ typedef enum {
 /** Rows of the estimate matrix W: w0_hat, w1_hat, w2_hat. [rows] */
 #define AUV_N_W 3
 
-/* ---- numerical guards (auv_real) ----------------------------------------------------- */
+/* ---- numerical guards (auv_real) ---------------------------------------------- */
 /** Fuzzy inputs are clipped this many sigmas beyond the outer centres (autopilot.fuzzy.CLIP_SIGMAS): past it the basis no longer changes in double precision. [sigma] */
 #define AUV_CLIP_SIGMAS AUV_R(1000.0)
 /** |p_d'| is floored at this value where it divides (autopilot.path.PATH_EPS). [m per unit s] */
 #define AUV_PATH_EPS AUV_R(1e-09)
 
-/* ---- the paper's path (40): x_d = a s, z_d = z0 + b sin(omega s) --------------------- */
+/* ---- the paper's path (40): x_d = a s, z_d = z0 + b sin(omega s) -------------- */
 #define AUV_PATH_SINUSOID_A AUV_R(1.5) /**< [m per unit s] along-track slope of x_d(s) */
 #define AUV_PATH_SINUSOID_Z0 AUV_R(20.0) /**< [m] mean depth of the path (z down) */
 #define AUV_PATH_SINUSOID_B AUV_R(1.5) /**< [m] depth amplitude */
 #define AUV_PATH_SINUSOID_OMEGA AUV_R(0.1) /**< [rad per unit s] angular frequency in s */
 
-/* ---- vehicle model: the fields of auv_vehicle, in order (auv_real, SI, rad) ---------- */
+/* ---- vehicle model: the fields of auv_vehicle, in order (auv_real, SI, rad) --- */
 #define AUV_N_VEHICLE_FIELDS 25
 /* X(field) [unit] */
 #define AUV_VEHICLE_FIELDS(X) \

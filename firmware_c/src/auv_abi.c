@@ -108,15 +108,15 @@ static const auv_abi_entry auv_abi_table[] = {
     AUV_ABI_F(auv_output, diag)
 
     AUV_ABI_T(servo_cmd_t)
-    AUV_ABI_F(servo_cmd_t, angle_deg)
+    AUV_ABI_F(servo_cmd_t, angle_cdeg)
     AUV_ABI_F(servo_cmd_t, enable)
     AUV_ABI_F(servo_cmd_t, lockstep)
     AUV_ABI_F(servo_cmd_t, counter)
     AUV_ABI_F(servo_cmd_t, step)
 
     AUV_ABI_T(servo_status_t)
-    AUV_ABI_F(servo_status_t, meas_deg)
-    AUV_ABI_F(servo_status_t, tracked_deg)
+    AUV_ABI_F(servo_status_t, meas_cdeg)
+    AUV_ABI_F(servo_status_t, tracked_cdeg)
     AUV_ABI_F(servo_status_t, state)
     AUV_ABI_F(servo_status_t, faults)
     AUV_ABI_F(servo_status_t, counter)
@@ -124,9 +124,9 @@ static const auv_abi_entry auv_abi_table[] = {
 
     AUV_ABI_T(servo_heartbeat_t)
     AUV_ABI_F(servo_heartbeat_t, uptime_s)
-    AUV_ABI_F(servo_heartbeat_t, current_a)
+    AUV_ABI_F(servo_heartbeat_t, current_raw)
     AUV_ABI_F(servo_heartbeat_t, temperature_c)
-    AUV_ABI_F(servo_heartbeat_t, voltage_v)
+    AUV_ABI_F(servo_heartbeat_t, voltage_raw)
     AUV_ABI_F(servo_heartbeat_t, fw_version)
     AUV_ABI_F(servo_heartbeat_t, counter)
 

@@ -19,6 +19,7 @@
 #define R_FLOOR floorf
 #define R_COPYSIGN copysignf
 #define R_HYPOT hypotf
+#define R_NEARBYINT nearbyintf
 #else
 #define R_SIN sin
 #define R_COS cos
@@ -29,6 +30,7 @@
 #define R_FMOD fmod
 #define R_FLOOR floor
 #define R_COPYSIGN copysign
+#define R_NEARBYINT nearbyint
 #endif
 
 /* math.pi (the double nearest pi; in the float build the float nearest it). */

@@ -13,16 +13,19 @@ void auv_vehicle_default(auv_vehicle *v)
 
 int8_t auv_vehicle_check(const auv_vehicle *v)
 {
-    int finite = 1;
+    /* offsetof every field, in the order of shared.toml [vehicle] (all auv_real, < 256) */
+#define AUV_VOFFSET(F) (uint8_t)offsetof(auv_vehicle, F),
+    static const uint8_t off[AUV_N_VEHICLE_FIELDS] = {AUV_VEHICLE_FIELDS(AUV_VOFFSET)};
+#undef AUV_VOFFSET
+    size_t i;
     if (v == NULL) {
         return -AUV_E_ARG;
     }
-    /* every field, in the order of shared.toml [vehicle] */
-#define AUV_VFINITE(F) finite = finite && auv_isfinite(v->F);
-    AUV_VEHICLE_FIELDS(AUV_VFINITE)
-#undef AUV_VFINITE
-    if (!finite) {
-        return -AUV_E_VEHICLE;
+    for (i = 0; i < AUV_N_VEHICLE_FIELDS; i++) {
+        const auv_real *f = (const auv_real *)(const void *)((const unsigned char *)v + off[i]);
+        if (!auv_isfinite(*f)) {
+            return -AUV_E_VEHICLE;
+        }
     }
     if (v->m - v->Z_wdot <= AUV_R(0.0) || v->I_yy - v->M_qdot <= AUV_R(0.0)) {
         return -AUV_E_VEHICLE;
@@ -37,6 +40,7 @@ int8_t auv_vehicle_check(const auv_vehicle *v)
 }
 AUV_STATIC_ASSERT(sizeof(auv_vehicle) == AUV_N_VEHICLE_FIELDS * sizeof(auv_real),
                   vehicle_all_reals);
+AUV_STATIC_ASSERT(sizeof(auv_vehicle) <= 256, vehicle_offsets_fit_a_byte);
 
 auv_real auv_vehicle_d(const auv_vehicle *v, auv_real t)
 {

@@ -1,12 +1,6 @@
-/* Fin-servo CAN protocol codec: see include/servo_codec.h. C99, no heap, no globals. */
+/* Fin-servo CAN protocol codec: see include/servo_codec.h. C99, no heap, no globals, integers
+ * only (raw units of the DBC): no float or double, so no soft-float on a single-precision FPU. */
 #include "servo_codec.h"
-
-#include <math.h>
-
-#define RES_ANGLE 0.01
-#define RES_CURRENT 0.05
-#define RES_VOLTAGE 0.1
-#define RAW_ANGLE_MAX 18000L
 
 uint8_t servo_crc8(const uint8_t *data, size_t len)
 {
@@ -38,30 +32,23 @@ uint8_t servo_frame_crc(uint32_t id, const uint8_t data[8])
     return servo_crc8(buf, sizeof buf);
 }
 
-/* value / res rounded to nearest, ties to even; range-checked on the physical value. */
-static int8_t scaled(double v, double lo, double hi, double res, long *raw)
+static int angle_ok(int16_t raw)
 {
-    if (!isfinite(v)) {
-        return -AUV_E_NONFINITE;
-    }
-    if (v < lo || v > hi) {
-        return -AUV_E_OUT_OF_RANGE;
-    }
-    *raw = (long)nearbyint(v / res);
-    return AUV_OK;
+    return raw >= -SERVO_ANGLE_RAW_MAX && raw <= SERVO_ANGLE_RAW_MAX;
 }
 
-static void put_i16(uint8_t *p, long raw)
+static void put_i16(uint8_t *p, int16_t raw)
 {
-    uint16_t u = (uint16_t)(int16_t)raw;
+    const uint16_t u = (uint16_t)raw; /* two's complement, as the DBC's signed signal */
     p[0] = (uint8_t)(u & 0xFFu);
     p[1] = (uint8_t)(u >> 8);
 }
 
-static long get_i16(const uint8_t *p)
+static int16_t get_i16(const uint8_t *p)
 {
-    uint16_t u = (uint16_t)((uint16_t)p[0] | (uint16_t)((uint16_t)p[1] << 8));
-    return (long)(int16_t)u;
+    const uint16_t u = (uint16_t)((uint16_t)p[0] | (uint16_t)((uint16_t)p[1] << 8));
+    /* two's complement without an implementation-defined conversion of u > INT16_MAX */
+    return (u & 0x8000u) ? (int16_t)(-(int16_t)(uint16_t)(~u & 0x7FFFu) - 1) : (int16_t)u;
 }
 
 static void zero8(uint8_t out[8])
@@ -74,16 +61,15 @@ static void zero8(uint8_t out[8])
 
 int8_t servo_encode_cmd(const servo_cmd_t *cmd, uint8_t out[8])
 {
-    long raw;
-    int8_t r = scaled(cmd->angle_deg, -SERVO_ANGLE_MAX_DEG, SERVO_ANGLE_MAX_DEG, RES_ANGLE, &raw);
-    if (r != AUV_OK) {
-        return r;
+    if (cmd == NULL || out == NULL) {
+        return -AUV_E_ARG;
     }
-    if (cmd->enable > 1u || cmd->lockstep > 1u || cmd->counter > 15u) {
+    if (!angle_ok(cmd->angle_cdeg) || cmd->enable > 1u || cmd->lockstep > 1u ||
+        cmd->counter > 15u) {
         return -AUV_E_OUT_OF_RANGE;
     }
     zero8(out);
-    put_i16(out, raw);
+    put_i16(out, cmd->angle_cdeg);
     out[2] = (uint8_t)(cmd->enable | (uint8_t)(cmd->lockstep << 1) |
                        (uint8_t)(cmd->counter << 4));
     out[3] = (uint8_t)(cmd->step & 0xFFu);
@@ -96,26 +82,21 @@ int8_t servo_encode_cmd(const servo_cmd_t *cmd, uint8_t out[8])
 
 int8_t servo_encode_status(const servo_status_t *st, uint8_t out[8])
 {
-    long meas;
-    long trk;
-    uint8_t faults = st->faults;
-    int8_t r = scaled(st->meas_deg, -SERVO_ANGLE_MAX_DEG, SERVO_ANGLE_MAX_DEG, RES_ANGLE, &meas);
-    if (r != AUV_OK) {
-        return r;
+    uint8_t faults;
+    if (st == NULL || out == NULL) {
+        return -AUV_E_ARG;
     }
-    r = scaled(st->tracked_deg, -SERVO_ANGLE_MAX_DEG, SERVO_ANGLE_MAX_DEG, RES_ANGLE, &trk);
-    if (r != AUV_OK) {
-        return r;
-    }
-    if (st->state > 3u || st->counter > 15u || (faults & 0x70u) != 0u) {
+    faults = st->faults;
+    if (!angle_ok(st->meas_cdeg) || !angle_ok(st->tracked_cdeg) || st->state > 3u ||
+        st->counter > 15u || (faults & 0x70u) != 0u) {
         return -AUV_E_OUT_OF_RANGE;
     }
     if ((faults & 0x0Fu) != 0u) {
         faults = (uint8_t)(faults | SERVO_FAULT_ANY);
     }
     zero8(out);
-    put_i16(out, meas);
-    put_i16(out + 2, trk);
+    put_i16(out, st->meas_cdeg);
+    put_i16(out + 2, st->tracked_cdeg);
     out[4] = (uint8_t)(st->state | (uint8_t)(st->counter << 4));
     out[5] = faults;
     out[6] = st->step_lsb;
@@ -125,25 +106,20 @@ int8_t servo_encode_status(const servo_status_t *st, uint8_t out[8])
 
 int8_t servo_encode_heartbeat(const servo_heartbeat_t *hb, uint8_t out[8])
 {
-    long cur;
-    long volt;
-    int8_t r = scaled(hb->current_a, 0.0, 12.75, RES_CURRENT, &cur);
-    if (r != AUV_OK) {
-        return r;
+    if (hb == NULL || out == NULL) {
+        return -AUV_E_ARG;
     }
-    r = scaled(hb->voltage_v, 0.0, 25.5, RES_VOLTAGE, &volt);
-    if (r != AUV_OK) {
-        return r;
-    }
-    if (hb->temperature_c < -40 || hb->temperature_c > 125 || hb->counter > 15u) {
+    /* every raw current (0..255 = 0..12.75 A) and voltage (0..25.5 V) is in the DBC range */
+    if (hb->temperature_c < SERVO_TEMPERATURE_MIN_C ||
+        hb->temperature_c > SERVO_TEMPERATURE_MAX_C || hb->counter > 15u) {
         return -AUV_E_OUT_OF_RANGE;
     }
     zero8(out);
     out[0] = (uint8_t)(hb->uptime_s & 0xFFu);
     out[1] = (uint8_t)(hb->uptime_s >> 8);
-    out[2] = (uint8_t)cur;
+    out[2] = hb->current_raw;
     out[3] = (uint8_t)hb->temperature_c;
-    out[4] = (uint8_t)volt;
+    out[4] = hb->voltage_raw;
     out[5] = hb->fw_version;
     out[6] = (uint8_t)(hb->counter << 4);
     out[7] = servo_frame_crc(SERVO_HEARTBEAT_ID, out);
@@ -176,16 +152,20 @@ static int8_t check_frame(uint32_t want, uint32_t id, int extended, const uint8_
 int8_t servo_decode_cmd(uint32_t id, int extended, const uint8_t *data, size_t len,
                         servo_cmd_t *out)
 {
-    long raw;
-    int8_t r = check_frame(SERVO_CMD_ID, id, extended, data, len, 0x0Cu, 0u, 0u, 0u);
+    int16_t raw;
+    int8_t r;
+    if (data == NULL || out == NULL) {
+        return -AUV_E_ARG;
+    }
+    r = check_frame(SERVO_CMD_ID, id, extended, data, len, 0x0Cu, 0u, 0u, 0u);
     if (r != AUV_OK) {
         return r;
     }
     raw = get_i16(data);
-    if (raw < -RAW_ANGLE_MAX || raw > RAW_ANGLE_MAX) {
+    if (!angle_ok(raw)) {
         return -AUV_E_OUT_OF_RANGE;
     }
-    out->angle_deg = (double)raw * RES_ANGLE;
+    out->angle_cdeg = raw;
     out->enable = (uint8_t)(data[2] & 1u);
     out->lockstep = (uint8_t)((data[2] >> 1) & 1u);
     out->counter = (uint8_t)(data[2] >> 4);
@@ -197,20 +177,23 @@ int8_t servo_decode_cmd(uint32_t id, int extended, const uint8_t *data, size_t l
 int8_t servo_decode_status(uint32_t id, int extended, const uint8_t *data, size_t len,
                            servo_status_t *out)
 {
-    long meas;
-    long trk;
-    int8_t r = check_frame(SERVO_STATUS_ID, id, extended, data, len, 0u, 0x0Cu, 0x70u, 0u);
+    int16_t meas;
+    int16_t trk;
+    int8_t r;
+    if (data == NULL || out == NULL) {
+        return -AUV_E_ARG;
+    }
+    r = check_frame(SERVO_STATUS_ID, id, extended, data, len, 0u, 0x0Cu, 0x70u, 0u);
     if (r != AUV_OK) {
         return r;
     }
     meas = get_i16(data);
     trk = get_i16(data + 2);
-    if (meas < -RAW_ANGLE_MAX || meas > RAW_ANGLE_MAX || trk < -RAW_ANGLE_MAX ||
-        trk > RAW_ANGLE_MAX) {
+    if (!angle_ok(meas) || !angle_ok(trk)) {
         return -AUV_E_OUT_OF_RANGE;
     }
-    out->meas_deg = (double)meas * RES_ANGLE;
-    out->tracked_deg = (double)trk * RES_ANGLE;
+    out->meas_cdeg = meas;
+    out->tracked_cdeg = trk;
     out->state = (uint8_t)(data[4] & 3u);
     out->counter = (uint8_t)(data[4] >> 4);
     out->faults = data[5];
@@ -222,18 +205,24 @@ int8_t servo_decode_heartbeat(uint32_t id, int extended, const uint8_t *data, si
                               servo_heartbeat_t *out)
 {
     int8_t temp;
-    int8_t r = check_frame(SERVO_HEARTBEAT_ID, id, extended, data, len, 0u, 0u, 0u, 0x0Fu);
+    int8_t r;
+    if (data == NULL || out == NULL) {
+        return -AUV_E_ARG;
+    }
+    r = check_frame(SERVO_HEARTBEAT_ID, id, extended, data, len, 0u, 0u, 0u, 0x0Fu);
     if (r != AUV_OK) {
         return r;
     }
-    temp = (int8_t)data[3];
-    if (temp < -40 || temp > 125) {
+    /* int8 two's complement of byte 3 */
+    temp = (data[3] & 0x80u) ? (int8_t)(-(int8_t)(uint8_t)(~data[3] & 0x7Fu) - 1)
+                             : (int8_t)data[3];
+    if (temp < SERVO_TEMPERATURE_MIN_C || temp > SERVO_TEMPERATURE_MAX_C) {
         return -AUV_E_OUT_OF_RANGE;
     }
     out->uptime_s = (uint16_t)((uint16_t)data[0] | (uint16_t)((uint16_t)data[1] << 8));
-    out->current_a = (double)data[2] * RES_CURRENT;
+    out->current_raw = data[2];
     out->temperature_c = temp;
-    out->voltage_v = (double)data[4] * RES_VOLTAGE;
+    out->voltage_raw = data[4];
     out->fw_version = data[5];
     out->counter = (uint8_t)(data[6] >> 4);
     return AUV_OK;
@@ -241,6 +230,9 @@ int8_t servo_decode_heartbeat(uint32_t id, int extended, const uint8_t *data, si
 
 void servo_counter_reset(servo_counter_t *t)
 {
+    if (t == NULL) {
+        return;
+    }
     t->valid = 0;
     t->last = 0;
     t->stale_run = 0;
@@ -249,6 +241,9 @@ void servo_counter_reset(servo_counter_t *t)
 int8_t servo_counter_check(servo_counter_t *t, uint8_t counter)
 {
     uint8_t d;
+    if (t == NULL) {
+        return -AUV_E_ARG;
+    }
     counter = (uint8_t)(counter & 0x0Fu);
     if (!t->valid) {
         t->valid = 1;

@@ -11,6 +11,8 @@
 #include <stdlib.h>
 #include <string.h>
 #include "auv_core.h"
+#include "servo_codec.h"
+#include "servo_units.h"
 #include "vectors.h"
 
 #define R(x) AUV_R(x)
@@ -340,6 +342,166 @@ static void test_abi_layout(void **unused)
     assert_int_equal(t[0].size, sizeof(auv_params));
 }
 
+/* ---- fin-servo codec against tests/vectors/can_frames.txt ---------------------------- */
+static const char *kv(const char *line, const char *key)
+{
+    char pat[40];
+    const char *p;
+    snprintf(pat, sizeof pat, " %s=", key);
+    p = strstr(line, pat);
+    return p == NULL ? NULL : p + strlen(pat);
+}
+
+static size_t hex_bytes(const char *p, uint8_t *out, size_t max)
+{
+    size_t n = 0;
+    unsigned v;
+    while (p != NULL && n < max && sscanf(p, "%2x", &v) == 1) {
+        out[n++] = (uint8_t)v;
+        p += 2;
+    }
+    return n;
+}
+
+static long kv_long(const char *line, const char *key)
+{
+    const char *p = kv(line, key);
+    assert_non_null(p);
+    return strtol(p, NULL, 10);
+}
+
+/* servo_units of a physical value agrees with the raw value cantools encoded: exactly in the
+ * double build, within one LSB in the float build */
+static void assert_raw_close(long conv, long dec)
+{
+    if (AUV_REAL_IS_FLOAT) {
+        assert_true(labs(conv - dec) <= 1);
+    } else {
+        assert_int_equal(conv, dec);
+    }
+}
+
+static void check_angle(const char *line, const char *key, int16_t dec)
+{
+    int16_t raw = 0;
+    const char *p = kv(line, key);
+    assert_non_null(p);
+    assert_int_equal(servo_units_angle_to_raw((auv_real)strtod(p, NULL), &raw), AUV_OK);
+    assert_raw_close(raw, dec);
+}
+
+static void test_servo_codec_vectors(void **unused)
+{
+    static const struct {
+        const char *reason;
+        int code;
+    } reasons[] = {{"extended_id", AUV_E_CAN_EXTENDED_ID}, {"unknown_id", AUV_E_CAN_UNKNOWN_ID},
+                   {"wrong_length", AUV_E_CAN_WRONG_LENGTH}, {"bad_crc", AUV_E_CAN_BAD_CRC},
+                   {"reserved_bits", AUV_E_CAN_RESERVED_BITS},
+                   {"out_of_range", AUV_E_OUT_OF_RANGE}};
+    const char *dir = getenv("AUV_VECTORS");
+    char path[512], line[512];
+    FILE *fp;
+    int n_enc = 0, n_rej = 0;
+    (void)unused;
+    if (dir == NULL) {
+        skip();
+    }
+    snprintf(path, sizeof path, "%s/can_frames.txt", dir);
+    fp = fopen(path, "r");
+    assert_non_null(fp);
+    while (fgets(line, sizeof line, fp) != NULL) {
+        uint8_t data[16], again[8];
+        size_t len = hex_bytes(kv(line, "data"), data, sizeof data);
+        if (strncmp(line, "encode FIN_CMD ", 15) == 0) {
+            servo_cmd_t c;
+            assert_int_equal(len, 8);
+            assert_int_equal(servo_decode_cmd(SERVO_CMD_ID, 0, data, len, &c), AUV_OK);
+            assert_int_equal(servo_encode_cmd(&c, again), AUV_OK);
+            assert_memory_equal(again, data, 8);
+            check_angle(line, "angle_deg", c.angle_cdeg);
+            assert_int_equal(c.counter, kv_long(line, "counter"));
+            assert_int_equal((long)c.step, kv_long(line, "step"));
+            n_enc++;
+        } else if (strncmp(line, "encode FIN_STATUS ", 18) == 0) {
+            servo_status_t st;
+            assert_int_equal(servo_decode_status(SERVO_STATUS_ID, 0, data, len, &st), AUV_OK);
+            assert_int_equal(servo_encode_status(&st, again), AUV_OK);
+            assert_memory_equal(again, data, 8);
+            check_angle(line, "meas_deg", st.meas_cdeg);
+            check_angle(line, "tracked_deg", st.tracked_cdeg);
+            assert_int_equal(st.state, kv_long(line, "state"));
+            n_enc++;
+        } else if (strncmp(line, "encode FIN_HEARTBEAT ", 21) == 0) {
+            servo_heartbeat_t hb;
+            uint8_t cur = 0, volt = 0;
+            assert_int_equal(servo_decode_heartbeat(SERVO_HEARTBEAT_ID, 0, data, len, &hb), AUV_OK);
+            assert_int_equal(servo_encode_heartbeat(&hb, again), AUV_OK);
+            assert_memory_equal(again, data, 8);
+            assert_int_equal(servo_units_current_to_raw(
+                                 (auv_real)strtod(kv(line, "current_a"), NULL), &cur), AUV_OK);
+            assert_int_equal(servo_units_voltage_to_raw(
+                                 (auv_real)strtod(kv(line, "voltage_v"), NULL), &volt), AUV_OK);
+            assert_raw_close(cur, hb.current_raw);
+            assert_raw_close(volt, hb.voltage_raw);
+            assert_int_equal(hb.temperature_c, kv_long(line, "temperature_c"));
+            n_enc++;
+        } else if (strncmp(line, "reject ", 7) == 0) {
+            unsigned id = 0;
+            const char *reason = kv(line, "reason");
+            int want = 0, got;
+            size_t i;
+            servo_cmd_t c;
+            servo_status_t st;
+            servo_heartbeat_t hb;
+            assert_int_equal(sscanf(line + 7, "%x", &id), 1);
+            for (i = 0; i < sizeof reasons / sizeof reasons[0]; i++) {
+                if (strncmp(reason, reasons[i].reason, strlen(reasons[i].reason)) == 0) {
+                    want = -reasons[i].code;
+                }
+            }
+            assert_true(want < 0);
+            if (id == SERVO_STATUS_ID) {
+                got = servo_decode_status(id, (int)kv_long(line, "ext"), data, len, &st);
+            } else if (id == SERVO_HEARTBEAT_ID) {
+                got = servo_decode_heartbeat(id, (int)kv_long(line, "ext"), data, len, &hb);
+            } else {
+                got = servo_decode_cmd(id, (int)kv_long(line, "ext"), data, len, &c);
+            }
+            assert_int_equal(got, want);
+            n_rej++;
+        }
+    }
+    fclose(fp);
+    print_message("%d frames re-encoded byte for byte, %d rejections (%s build)\n", n_enc, n_rej,
+                  AUV_REAL_IS_FLOAT ? "float" : "double");
+    assert_true(n_enc >= 25 && n_rej >= 10);
+}
+
+static void test_servo_units_refusals(void **unused)
+{
+    int16_t a = 7;
+    uint8_t u = 7;
+    (void)unused;
+    assert_int_equal(servo_units_angle_to_raw((auv_real)NAN, &a), -AUV_E_NONFINITE);
+    assert_int_equal(servo_units_angle_to_raw(R(180.5), &a), -AUV_E_OUT_OF_RANGE);
+    assert_int_equal(servo_units_rad_to_raw(R(3.2), &a), -AUV_E_OUT_OF_RANGE);
+    assert_int_equal(servo_units_current_to_raw(-R(0.01), &u), -AUV_E_OUT_OF_RANGE);
+    assert_int_equal(servo_units_voltage_to_raw((auv_real)INFINITY, &u), -AUV_E_NONFINITE);
+    assert_int_equal(a, 7); /* untouched on error */
+    assert_int_equal(u, 7);
+    assert_int_equal(servo_units_angle_to_raw(R(0.0), NULL), -AUV_E_ARG);
+    assert_int_equal(servo_units_angle_to_raw(-R(180.0), &a), AUV_OK);
+    assert_int_equal(a, -SERVO_ANGLE_RAW_MAX);
+    /* ties to even, on the quotient as rounded in the build's real type (as cantools: v / 0.01) */
+    assert_int_equal(servo_units_angle_to_raw(R(0.025), &a), AUV_OK); /* 2.5 -> 2 */
+    assert_int_equal(a, 2);
+    assert_int_equal(servo_units_angle_to_raw(R(0.145), &a), AUV_OK); /* double 14.4999.. */
+    assert_int_equal(a, 14);                                           /* float 14.5 -> 14 */
+    assert_int_equal(servo_units_angle_to_raw(R(0.045), &a), AUV_OK); /* double 4.5 -> 4 */
+    assert_int_equal(a, AUV_REAL_IS_FLOAT ? 5 : 4);                   /* float 4.5000005 */
+}
+
 static int close_enough(double a, double b)
 {
     if (isnan(a) && isnan(b)) return 1;
@@ -443,6 +605,8 @@ int main(void)
         cmocka_unit_test(test_step_dt_refuses_bad_periods),
         cmocka_unit_test(test_error_codes_unique),
         cmocka_unit_test(test_abi_layout),
+        cmocka_unit_test(test_servo_codec_vectors),
+        cmocka_unit_test(test_servo_units_refusals),
         cmocka_unit_test(test_vectors),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
