@@ -1,12 +1,83 @@
-"""Shared test helpers."""
+"""Shared test helpers, and the CI switch: under ``AUV_CI_STRICT=1`` (set by ``.ci/run``) a
+test that skips for a missing tool FAILS with the same reason (tests/_require.py)."""
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
+import _require
 import pytest
 
 from autopilot import Params, core
+
+_COLLECTED = pytest.StashKey[set]()
+_TOOL_SKIPS = pytest.StashKey[list]()
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line(
+        "markers", "auv_covered_by(path, reason): the resource is missing here but the test "
+        "file `path` runs this one elsewhere (tests/_require.py: covered_by)")
+    config.stash[_TOOL_SKIPS] = []
+
+
+def _strict(rep: pytest.TestReport | pytest.CollectReport, excinfo, config) -> None:
+    """A skip for a missing tool: a failure with the same reason under AUV_CI_STRICT=1, noted
+    for the summary otherwise. Deliberate skips (_require.NotMissing) and xfails stay."""
+    if not rep.skipped or hasattr(rep, "wasxfail"):
+        return
+    if excinfo is not None and excinfo.errisinstance(_require.NotMissing):
+        return
+    lr = rep.longrepr
+    reason = lr[2] if isinstance(lr, tuple) else str(lr)
+    reason = reason.removeprefix("Skipped: ")
+    if _require.STRICT:
+        rep.outcome = "failed"
+        rep.longrepr = _require.STRICT_PREFIX + reason
+    else:
+        config.stash.get(_TOOL_SKIPS, []).append(reason)
+
+
+@pytest.hookimpl(wrapper=True, tryfirst=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):
+    rep = yield
+    _strict(rep, call.excinfo, item.config)
+    return rep
+
+
+@pytest.hookimpl(wrapper=True, tryfirst=True)
+def pytest_make_collect_report(collector: pytest.Collector):
+    rep = yield
+    call = getattr(rep, "call", None)
+    _strict(rep, call.excinfo if call is not None else None, collector.config)
+    return rep
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    session.config.stash[_COLLECTED] = {Path(i.path).resolve() for i in session.items}
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    m = item.get_closest_marker("auv_covered_by")
+    if m is None:
+        return
+    path, reason = m.kwargs["path"], m.kwargs["reason"]
+    if (Path(__file__).resolve().parents[1] / path) in item.config.stash.get(_COLLECTED, set()):
+        raise _require.NotMissing(f"{reason}; covered by {path}, which runs this file elsewhere",
+                                  _use_item_location=True)
+    raise pytest.skip.Exception(
+        f"{reason} (and {path}, which would run it elsewhere, is not in this run)",
+        _use_item_location=True)
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config: pytest.Config) -> None:
+    skips = config.stash.get(_TOOL_SKIPS, [])
+    if skips and not _require.STRICT:
+        terminalreporter.write_line(
+            f"{len(skips)} skipped for a missing tool (reasons: -rs); AUV_CI_STRICT=1 (CI: "
+            ".ci/run) makes them fail", yellow=True)
 
 
 @pytest.fixture

@@ -2,42 +2,32 @@
 kernel has none: through
 tools/with-vcan (a User-Mode Linux guest with vcan0, see ../shared/notes/vcan-uml.md).
 
-Skipped when vcan0 exists here (then test_can_vcan.py runs natively in this same session), when
-already inside the guest, or when no guest can be had (not root and no linux.uml), with the
-reason. ``AUV_CAN_UML=0`` skips it too.
+Skipped, deliberately (a skip that stays one under AUV_CI_STRICT=1), when vcan0 exists here
+(then those files run natively in this same session), when already inside the guest, or with
+``AUV_CAN_UML=0`` (then, without native vcan0, the two files skip for a missing vcan0 and fail
+under AUV_CI_STRICT=1). Skipped for a missing tool (a failure under AUV_CI_STRICT=1) when no
+guest can be had (not root and no linux.uml, or tools/with-vcan exits 125), with the reason.
 """
 
 from __future__ import annotations
 
-import os
-import shutil
+import re
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-import pytest
+from _require import missing, not_missing, uml_unavailable
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _skip_reason() -> str | None:
-    if os.environ.get("AUV_CAN_UML") == "0":
-        return "AUV_CAN_UML=0"
-    if os.environ.get("WITH_VCAN_GUEST"):
-        return "already inside the tools/with-vcan guest"
-    if os.path.exists("/sys/class/net/vcan0"):
-        return "vcan0 exists on this kernel: tests/test_can_vcan.py runs natively"
-    if shutil.which("linux.uml") is None and (os.geteuid() != 0 or shutil.which("apt-get") is None):
-        return "no vcan0, no linux.uml and cannot install user-mode-linux (not root)"
-    return None
-
-
 def test_vcan_integration_suite_through_with_vcan() -> None:
-    reason = _skip_reason()
-    if reason:
+    why = uml_unavailable()
+    if why:
+        kind, reason = why
         print(f"tests/test_can_uml.py skipped: {reason}")
-        pytest.skip(reason)
+        (not_missing if kind == "not_missing" else missing)(reason)
     t0 = time.monotonic()
     r = subprocess.run(
         [str(ROOT / "tools" / "with-vcan"), "--timeout", "400", "--", sys.executable, "-m",
@@ -46,6 +36,14 @@ def test_vcan_integration_suite_through_with_vcan() -> None:
         cwd=ROOT, capture_output=True, text=True, timeout=460)
     dt = time.monotonic() - t0
     print(r.stdout[-3000:], r.stderr[-2000:], f"({dt:.1f} s)")
-    assert "mode=" in r.stderr
+    if r.returncode == 125:  # tools/with-vcan: no vcan0 can be had here (reason on stderr)
+        missing(f"tools/with-vcan found no way to a vcan0: {r.stderr.strip()[-500:]}")
+    if "with-vcan: mode=native" in r.stderr:  # root on a kernel with vcan: it made vcan0
+        assert "with-vcan: native vcan0" in r.stderr, r.stderr
+    else:
+        assert "with-vcan: mode=uml" in r.stderr, r.stderr
+        boot = re.search(r"^with-vcan: UML guest booted in (\d+\.\d) s \(vcan0 up\)$",
+                         r.stderr, re.M)
+        assert boot and 0.0 < float(boot.group(1)) < dt, r.stderr
     assert r.returncode == 0, f"with-vcan status {r.returncode}\n{r.stdout}\n{r.stderr}"
     assert "passed" in r.stdout and "skipped" not in r.stdout, r.stdout

@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
+from _require import native_vcan_mark
 
 CHANNEL = os.environ.get("AUV_CAN_CHANNEL", "vcan0")
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,7 +44,7 @@ def vcan_missing() -> str | None:
 REASON = vcan_missing()
 if REASON:
     print(f"\ntests/test_can_vcan.py skipped: {REASON}")
-pytestmark = pytest.mark.skipif(REASON is not None, reason=str(REASON))
+pytestmark = native_vcan_mark(REASON)  # without vcan0: run by tests/test_can_uml.py in UML
 
 if REASON is None:
     import can

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _require import native_vcan_mark
 
 from sim_plant.closed_loop import Scenario, run
 from sim_plant.link import link_scenario
@@ -26,7 +27,7 @@ HAVE_VCAN = os.path.exists("/sys/class/net/vcan0")
 REASON = "no vcan0 (tests/test_can_uml.py runs this file through tools/with-vcan)"
 if not HAVE_VCAN:
     print(f"\ntests/test_sil_can_vcan.py skipped: {REASON}")
-pytestmark = pytest.mark.skipif(not HAVE_VCAN, reason=REASON)
+pytestmark = native_vcan_mark(None if HAVE_VCAN else REASON)  # else run by test_can_uml.py
 PY = sys.executable
 H = 1.0 / 200.0
 
