@@ -177,7 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
 def add_plant_fault_args(p: argparse.ArgumentParser) -> None:
     """Fault injection of the plant (docs/faults.md): link faults at its sender, sensor faults,
     and the state file that lets a killed plant be restarted."""
-    from autopilot.runtime.faults import add_link_fault_args
+    from .harness.faults import add_link_fault_args
 
     add_link_fault_args(p, can_faults=False)
     g = p.add_argument_group("plant faults")
@@ -265,10 +265,13 @@ class PlantNode:
 
     # --- fault injection (docs/faults.md) ---------------------------------------------------
     def _init_faults(self, a) -> None:
-        from autopilot.runtime.faults import install_udp_faults, parse_window, udp_config_from_args
+        from .harness.faults import FaultyEndpoint, parse_window, udp_config_from_args
 
-        self.udp_faults = install_udp_faults(self.ep, udp_config_from_args(a),
-                                             lambda: self.k * self.h)
+        # UDP faults by composition: the endpoint wrapped (it also sends the delayed datagrams)
+        self.udp_faults = None
+        udp = udp_config_from_args(a)
+        if udp.active:
+            self.ep = self.udp_faults = FaultyEndpoint(self.ep, udp, lambda: self.k * self.h)
         self.freeze = self.nan = None
         self.frozen = None
         if a.sensor_freeze:
@@ -416,7 +419,6 @@ class PlantNode:
         ep.send(self.heartbeat(mavlink.MAV_STATE_ACTIVE), target)
         t0 = mono()
         k0 = self.k0
-        pump = self.udp_faults.pump if self.udp_faults is not None else None
         state_fd = self.state_fd
         kill_k = (int(math.ceil(a.kill_at / h - 1e-9)) if a.kill_at is not None else None)
         for k in range(k0, self.n):
@@ -448,8 +450,6 @@ class PlantNode:
                 if got is not None and take(got[0], tu):
                     dec_t += pc() - d0
                     break
-                if pump is not None:
-                    pump()
                 dec_t += pc() - d0
                 now = mono()
                 if now >= stall_at:
@@ -492,7 +492,6 @@ class PlantNode:
         last_cmd_wall = start
         self.late = []
         k0 = self.k0
-        pump = self.udp_faults.pump if self.udp_faults is not None else None
         for k in range(k0, self.n):
             self.k = k
             deadline = start + (k - k0) * h
@@ -503,8 +502,6 @@ class PlantNode:
                     for msgs, _addr in ep.recv():
                         if self._take(msgs, None):
                             last_cmd_wall = time.monotonic()
-                if pump is not None:
-                    pump()
                 if time.monotonic() >= deadline:
                     break
             now = time.monotonic()

@@ -1,5 +1,6 @@
-"""Fin-servo CAN protocol: codec back to back, bad frames, counters, the servo model, the
-monitor, and the servo node against the autopilot's link on python-can's ``virtual`` bus."""
+"""Fin-servo CAN protocol: codec back to back, bad frames, counters, the servo model, and the
+servo node against the autopilot's link on python-can's ``virtual`` bus (the servo's failsafes
+are the supervisor's: tests/test_supervisor.py)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import can
 import pytest
 
 from autopilot.runtime import servo_codec as sc
-from autopilot.runtime.servo_link import MonitorConfig, ServoLink, ServoMonitor
+from autopilot.runtime.servo_link import ServoLink
 from sim_plant.servo_node import (
     ServoConfig,
     ServoModel,
@@ -232,51 +233,6 @@ def test_cli_bad_usage(capsys) -> None:
     assert main(["--safe-angle", "40"]) == 2
 
 
-# --- monitor ----------------------------------------------------------------------------------
-
-def test_monitor_silent_and_not_following() -> None:
-    mon = ServoMonitor(MonitorConfig(silent_timeout_s=0.2, follow_threshold_deg=5,
-                                     follow_time_s=0.5))
-    assert not mon.update(0.0).failsafe  # nothing sent yet: nothing expected
-    mon.on_command(0.0, 10.0)
-    assert not mon.update(0.2).silent
-    assert mon.update(0.21).silent
-    t = 0.21
-    mon.on_status(t, sc.Status(9.0, 10.0, 1))
-    assert not mon.update(t).failsafe  # back: non-latching
-    # not following: 8 deg off from t = 0.3 on
-    for k in range(30, 100):
-        t = k / 100
-        mon.on_command(t, 10.0)
-        mon.on_status(t, sc.Status(2.0, 10.0, 1))
-        f = mon.update(t)
-        if t <= 0.8 + 1e-9:
-            assert not f.not_following, t
-    assert f.not_following and f.failsafe and "deg" in f.reasons[0]
-    assert [e[1:3] for e in mon.events] == [("silent", True), ("silent", False),
-                                            ("not_following", True)]
-    # the fin limit: a 50 deg command with the fin at 30 deg is following
-    mon2 = ServoMonitor()
-    for k in range(200):
-        mon2.on_command(k / 100, 50.0)
-        mon2.on_status(k / 100, sc.Status(30.0, 30.0, 1))
-        assert not mon2.update(k / 100).failsafe
-    # servo-reported conditions
-    mon2.on_status(2.0, sc.Status(30.0, 30.0, 3, sc.FAULT_STUCK | sc.FAULT_ANY))
-    f = mon2.update(2.0)
-    assert f.servo_fault and f.servo_timeout and not f.silent
-
-
-def test_monitor_latch() -> None:
-    mon = ServoMonitor(MonitorConfig(silent_timeout_s=0.1, latch=True))
-    mon.on_command(0.0, 0.0)
-    assert mon.update(0.2).silent
-    mon.on_status(0.3, sc.Status(0.0, 0.0, 1))
-    assert mon.update(0.3).silent
-    mon.clear()
-    assert not mon.update(0.3).silent
-
-
 # --- node and link on the virtual bus ---------------------------------------------------------
 
 @pytest.fixture
@@ -309,7 +265,9 @@ def test_lockstep_node_follows_the_exact_model(vbus) -> None:
         ref.advance(t + h)
         assert st is not None and st.step_lsb == (k + 1) & 0xFF
         assert st.meas_deg == round(ref.x, 2), k
-        assert not link.update(t + h).failsafe
+        assert st.state == sc.STATE_ENABLED and not st.faults
+        assert link.status == st and link.t_status == t + h
+        assert link.fin_angle_rad == pytest.approx(math.radians(st.meas_deg))
     th.join(2.0)
     assert not th.is_alive()
     assert node.decoder.counters["ok"] == 50 and node.decoder.refused() == 0
@@ -357,7 +315,7 @@ def test_realtime_node_timeout_on_virtual_bus(vbus) -> None:
                      period_s=0.01, lockstep=False)
     th = threading.Thread(target=node.run_realtime, args=(1.2,), daemon=True)
     th.start()
-    link = ServoLink(vbus[0], ServoMonitor(MonitorConfig(silent_timeout_s=0.1)))
+    link = ServoLink(vbus[0])
     t0 = time.monotonic()
     states = []
     while time.monotonic() - t0 < 1.0:

@@ -49,9 +49,22 @@ pytestmark = native_vcan_mark(REASON)  # without vcan0: run by tests/test_can_um
 if REASON is None:
     import can
 
+    from autopilot.params import Params
     from autopilot.runtime import servo_codec as sc
-    from autopilot.runtime.servo_link import MonitorConfig, ServoLink, ServoMonitor, open_bus
+    from autopilot.runtime.servo_link import ServoLink, open_bus
+    from autopilot.supervisor import (
+        SupervisorInput,
+        SupervisorState,
+        Trigger,
+        fin_reference,
+        supervise,
+    )
     from sim_plant.servo_node import ServoConfig, ServoModel
+
+    #: the supervisor's servo triggers and the servo's reported states, by the names used here
+    TRIGGERS = {Trigger.SERVO_SILENT: "silent", Trigger.SERVO_FOLLOW: "not_following",
+                Trigger.SERVO_FAULT: "servo_fault"}
+    STATES = {sc.STATE_TIMEOUT: "servo_timeout", sc.STATE_SAFE: "servo_safe"}
 
 
 class Servo:
@@ -105,26 +118,48 @@ def bus():
     b.shutdown()
 
 
-def drive(link: ServoLink, duration: float, cmd_fn, period: float = 0.005, hook=None):
-    """Real-time autopilot loop: command at 1/period Hz, poll, monitor. Returns the statuses
-    (t, Status) and the first time each monitor flag went up."""
+def drive(link: ServoLink, duration: float, cmd_fn, period: float = 0.005, hook=None,
+          params=None):
+    """Real-time autopilot loop: command at 1/period Hz, poll, and the failsafe supervisor fed
+    as the runtime feeds it (the expected fin angle: the commands through the nominal lag).
+    Returns the statuses (t, Status), the first time each servo trigger went up or the servo
+    first reported TIMEOUT / SAFE (names in TRIGGERS, STATES), and the supervisor's events."""
+    p = params or Params()
+    lim = math.radians(p.fin_dc_max_deg)
+    s = SupervisorState()
     t0 = time.monotonic()
     got: list[tuple[float, object]] = []
     first: dict[str, float] = {}
+    events: list[str] = []
     k = 0
+    ref = cmd = 0.0
+    last = 0.0
     while True:
         now = time.monotonic() - t0
         if now >= duration:
-            return got, first
+            return got, first, events
         if hook is not None:
             hook(now)
+        ref = fin_reference(ref, cmd, now - last, p.fin_lambda_s, lim)
+        last = now
         c = cmd_fn(now)
         if c is not None:
-            link.send_command(math.radians(c), now, step=k)
-        got.extend((now, st) for st in link.poll(now))
-        f = link.update(now)
-        for name in ("silent", "not_following", "servo_fault", "servo_timeout", "servo_safe"):
-            if getattr(f, name) and name not in first:
+            cmd = math.radians(c)
+            link.send_command(cmd, now, step=k)
+        new = link.poll(now)
+        got.extend((now, st) for st in new)
+        for st in new:
+            name = STATES.get(st.state)
+            if name is not None and name not in first:
+                first[name] = now
+        stt = link.status
+        s, d = supervise(p, s, SupervisorInput(
+            now, True, now, servo_link=True, servo_t=link.t_status, servo_cmd=ref,
+            servo_meas=link.fin_angle_rad or 0.0, servo_fault=bool(stt is not None and stt.faults)))
+        events.extend(d.events)
+        for trig in d.active:
+            name = TRIGGERS.get(trig)
+            if name is not None and name not in first:
                 first[name] = now
         k += 1
         delay = t0 + k * period - time.monotonic()
@@ -170,8 +205,9 @@ def test_realtime_lag_rate_limit_timeout_and_safe_angle(servos, bus) -> None:
     servos("--period", "0.005", "--rate-limit", "100", "--timeout", "0.15",
            "--safe-angle", "-4")
     # silent only after 0.5 s without status: a loaded machine may pause a process for 0.1 s
-    link = ServoLink(bus, ServoMonitor(MonitorConfig(silent_timeout_s=0.5)))
-    got, first = drive(link, 1.4, lambda t: 25.0 if t < 0.6 else None)
+    link = ServoLink(bus)
+    got, first, _ = drive(link, 1.4, lambda t: 25.0 if t < 0.6 else None,
+                          params=Params().replace(fs_srv_tmo_s=0.5))
     on = [(t, s) for t, s in got if s.state == sc.STATE_ENABLED]
     assert len(on) > 50
     # the response follows the lag with the ramp: compare with the model at t -+ 25 ms
@@ -197,23 +233,25 @@ def test_realtime_lag_rate_limit_timeout_and_safe_angle(servos, bus) -> None:
     assert "silent" not in first
 
 
-def test_stuck_fault_is_found_by_the_monitor(servos, bus) -> None:
+def test_stuck_fault_is_found_by_the_supervisor(servos, bus) -> None:
     servos("--period", "0.005", "--fault", "stuck@0.3")
-    cfg = MonitorConfig(follow_threshold_deg=5.0, follow_time_s=0.3)
-    link = ServoLink(bus, ServoMonitor(cfg))
-    got, first = drive(link, 1.3, lambda t: 0.0 if t < 0.5 else 20.0)
-    # the fin froze at 0 deg at 0.3 s; the command moves away at 0.5 s; the error exceeds
-    # 5 deg at once and the monitor raises not_following once that lasts 0.3 s
+    p = Params().replace(fs_srv_err_deg=5.0, fs_srv_err_s=0.3)
+    link = ServoLink(bus)
+    got, first, _ = drive(link, 1.3, lambda t: 0.0 if t < 0.5 else 20.0, params=p)
+    # the fin froze at 0 deg at 0.3 s; the command steps to 20 deg at 0.5 s; the expected
+    # (lagged) angle leaves the 5 deg band after lambda ln(20 / 15) and the supervisor raises
+    # SERVO_FOLLOW once that lasts 0.3 s
+    t_err = 0.5 + p.fin_lambda_s * math.log(20.0 / 15.0)
     assert "not_following" in first, first
-    assert 0.5 + 0.3 - 0.01 <= first["not_following"] <= 0.5 + 0.3 + SLACK, first
+    assert t_err + 0.3 - 0.01 <= first["not_following"] <= t_err + 0.3 + SLACK, first
     assert all(abs(s.meas_deg) < 0.01 for t, s in got if t > 0.35)
     assert "servo_fault" not in first and "silent" not in first  # a hidden fault
 
 
 def test_reported_stuck_fault_and_self_protection(servos, bus) -> None:
     servos("--period", "0.005", "--fault", "stuck@0.2", "--report-faults")
-    link = ServoLink(bus, ServoMonitor())
-    got, first = drive(link, 1.2, lambda t: 0.0 if t < 0.3 else 15.0)
+    link = ServoLink(bus)
+    got, first, _ = drive(link, 1.2, lambda t: 0.0 if t < 0.3 else 15.0)
     assert 0.2 - 0.01 <= first["servo_fault"] <= 0.2 + SLACK, first
     faults = [s.faults for t, s in got if t > 0.35]
     assert all(f & sc.FAULT_STUCK and f & sc.FAULT_ANY for f in faults)
@@ -222,17 +260,17 @@ def test_reported_stuck_fault_and_self_protection(servos, bus) -> None:
     assert 0.8 - 0.02 <= first["servo_safe"] <= 0.8 + SLACK, first
 
 
-def test_silent_fault_is_found_by_the_monitor(servos, bus) -> None:
+def test_silent_fault_is_found_by_the_supervisor(servos, bus) -> None:
     servos("--period", "0.005", "--fault", "silent@0.4")
-    link = ServoLink(bus, ServoMonitor(MonitorConfig(silent_timeout_s=0.1)))
-    got, first = drive(link, 0.8, lambda t: 10.0)
+    link = ServoLink(bus)
+    got, first, _ = drive(link, 0.8, lambda t: 10.0, params=Params().replace(fs_srv_tmo_s=0.1))
     assert got and max(t for t, _ in got) < 0.4 + SLACK
     assert 0.4 + 0.1 - 0.01 <= first["silent"] <= 0.4 + 0.1 + SLACK, first
 
 
 def test_killing_the_servo_raises_the_silent_failsafe(servos, bus) -> None:
     srv = servos("--period", "0.005")
-    link = ServoLink(bus, ServoMonitor(MonitorConfig(silent_timeout_s=0.1)))
+    link = ServoLink(bus)
     killed: list[float] = []
 
     def hook(now: float) -> None:
@@ -241,12 +279,13 @@ def test_killing_the_servo_raises_the_silent_failsafe(servos, bus) -> None:
             srv.proc.wait(5)
             killed.append(now)
 
-    got, first = drive(link, 0.8, lambda t: 5.0, hook=hook)
+    got, first, events = drive(link, 0.8, lambda t: 5.0, hook=hook,
+                               params=Params().replace(fs_srv_tmo_s=0.1))
     assert killed and got
     assert "silent" in first and "not_following" not in first
     assert killed[0] + 0.1 - 0.01 <= first["silent"] <= killed[0] + 0.1 + SLACK, (killed, first)
-    f = link.update(0.8)
-    assert f.failsafe and f.silent and "no valid status" in f.reasons[0]
+    assert any(e.startswith("FAILSAFE SERVO_SILENT") for e in events), events
+    assert not any(e.startswith("RECOVERED SERVO_SILENT") for e in events), events
 
 
 def test_bad_frames_on_the_wire_are_counted_by_the_servo(servos, bus) -> None:

@@ -138,3 +138,70 @@ def test_docs_table_names_every_failsafe_parameter_and_trigger() -> None:
             assert f"`{name}`" in doc and f"{d.default:g}" in doc, name
     for trig in Trigger:
         assert f"| {trig.name} |" in doc, trig
+
+
+# --- the servo, end to end: decoded FIN_STATUS frames -> supervisor (the one servo monitor) ----
+
+def test_servo_never_heard_counts_from_start_and_silence_recovers() -> None:
+    ins = [nominal(k * H, servo_t=None if k * H < 1.0 else k * H) for k in range(1000)]
+    _, out = fly(ins)
+    assert first(out, Trigger.SERVO_SILENT) == pytest.approx(P.fs_srv_tmo_s, abs=2 * H)
+    rec = [t for t, d in out if any("RECOVERED SERVO_SILENT" in e for e in d.events)]
+    assert rec and rec[0] == pytest.approx(1.0 + P.fs_recover_s, abs=2 * H)
+    assert Trigger.SERVO_SILENT not in out[-1][1].active  # not latched
+
+
+def _servo_path(meas_deg, cmd_deg, faults=lambda t: 0, n=1200, p=P):
+    """The runtime's servo path at 200 Hz: the command through fin_reference (lag and limit),
+    FIN_STATUS frames (meas_deg(t), faults(t)) encoded and decoded by a ServoLink, the
+    supervisor fed from the link. Returns the decisions."""
+    import can
+
+    from autopilot.runtime import servo_codec as sc
+    from autopilot.runtime.servo_link import ServoLink
+    from autopilot.supervisor import fin_reference
+
+    link = ServoLink(None, lockstep=True)
+    s, out, ref = SupervisorState(), [], 0.0
+    lim = math.radians(p.fin_dc_max_deg)
+    for k in range(n):
+        t = k * H
+        st = sc.Status(round(meas_deg(t, ref), 2), 0.0, sc.STATE_ENABLED, faults(t), k & 0x0F,
+                       k & 0xFF)
+        frame = sc.encode_status(st)
+        link.handle(can.Message(arbitration_id=sc.STATUS_ID, data=frame, is_extended_id=False), t)
+        stt = link.status
+        s, d = supervise(p, s, nominal(t, servo_t=link.t_status, servo_cmd=ref,
+                                       servo_meas=link.fin_angle_rad or 0.0,
+                                       servo_fault=bool(stt is not None and stt.faults)))
+        out.append((t, d))
+        ref = fin_reference(ref, math.radians(cmd_deg(t)), H, p.fin_lambda_s, lim)
+    assert link.decoder.refused() == 0
+    return out
+
+
+def test_servo_following_is_judged_against_the_lagged_clipped_command() -> None:
+    # a healthy servo: the fin at the lagged command, clipped to FIN_DC_MAX_DEG; a 50 deg
+    # command with the fin at 30 deg is following
+    out = _servo_path(lambda t, ref: math.degrees(ref), lambda t: 50.0 if t < 3 else -50.0)
+    assert not any(d.active for _, d in out)
+    # the fin stuck at 0 from the start, the command steps to 20 deg at 1 s: the reference
+    # leaves the 5 deg band once the lag allows it, SERVO_FOLLOW FS_SRV_ERR_S later, latched
+    out = _servo_path(lambda t, ref: 0.0, lambda t: 20.0 if t >= 1.0 else 0.0)
+    lam, thr = P.fin_lambda_s, P.fs_srv_err_deg
+    t_cross = 1.0 + lam * math.log(20.0 / (20.0 - thr))  # ref = 20 (1 - e^(-(t - 1) / lam))
+    t = first(out, Trigger.SERVO_FOLLOW)
+    assert t == pytest.approx(t_cross + P.fs_srv_err_s, abs=2 * H)
+    assert dict(out)[t].action == Action.SURFACE
+    assert all(Trigger.SERVO_FOLLOW in d.active for tt, d in out if tt >= t)
+
+
+def test_servo_fault_bit_of_a_decoded_status_raises_servo_fault() -> None:
+    from autopilot.runtime import servo_codec as sc
+
+    out = _servo_path(lambda t, ref: math.degrees(ref), lambda t: 10.0,
+                      faults=lambda t: sc.FAULT_STUCK if t >= 2.0 else 0, n=600)
+    t = first(out, Trigger.SERVO_FAULT)
+    assert t == pytest.approx(2.0, abs=1e-9)
+    assert any("FAILSAFE SERVO_FAULT" in e for e in dict(out)[t].events)
+    assert first(out, Trigger.SERVO_SILENT) is None and first(out, Trigger.SERVO_FOLLOW) is None

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Fuzz the CAN input paths: the autopilot's servo link (FIN_STATUS / FIN_HEARTBEAT decoding,
-counters, monitor), and the servo's command path (FIN_CMD decoding into the servo model).
+counters, and the failsafe supervisor fed from it), and the servo's command path (FIN_CMD decoding into the servo model).
 
 Inputs: frames with random ids (the protocol's and others), lengths, flags (extended, remote,
 error, FD) and bytes; and *valid* frames (right id, length and CRC-8, random signal bits and
@@ -22,8 +22,10 @@ import time
 
 import can
 
+from autopilot.params import Params
 from autopilot.runtime import servo_codec as sc
 from autopilot.runtime.servo_link import ServoLink
+from autopilot.supervisor import SupervisorInput, SupervisorState, supervise
 from sim_plant.servo_node import ServoConfig, ServoModel
 
 IDS = (sc.CMD_ID, sc.STATUS_ID, sc.HEARTBEAT_ID)
@@ -49,6 +51,7 @@ def run(n: int, seed: int = 1) -> dict:
     link = ServoLink(None, lockstep=False)
     servo_rx = sc.Decoder(accept=(sc.CMD_ID,))
     model = ServoModel(ServoConfig(rate_limit_dps=120.0))
+    params, sup = Params(), SupervisorState()
     accepted = 0
     t = 0.0
     for _ in range(n):
@@ -59,8 +62,11 @@ def run(n: int, seed: int = 1) -> dict:
             accepted += 1
             assert math.isfinite(obj.meas_deg) and abs(obj.meas_deg) <= 180.0, obj
             assert math.isfinite(link.fin_angle_rad)
-        flags = link.update(t)
-        assert isinstance(flags.failsafe, bool)
+        stt = link.status
+        sup, dec = supervise(params, sup, SupervisorInput(
+            t, True, t, servo_link=True, servo_t=link.t_status, servo_cmd=0.0,
+            servo_meas=link.fin_angle_rad or 0.0, servo_fault=bool(stt is not None and stt.faults)))
+        assert dec.fin_override is None or math.isfinite(dec.fin_override), dec
         cmd = servo_rx.decode(m)
         if cmd is not None:
             accepted += 1
