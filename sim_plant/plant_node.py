@@ -46,9 +46,10 @@ from pathlib import Path as FsPath
 from autopilot.core import Measurement
 from autopilot.params import ParamError, Params
 from autopilot.runtime.mavlink_codec import command_from_value
+from autopilot.scenario import Scenario, add_scenario_args
 from autopilot.vehicle import VehicleError, load_vehicle
 
-from .cli import UsageError, add_scenario_args, scenario_from_args
+from .cli import UsageError, scenario_from_args
 from .link import (
     PLANT_COMPID,
     PLANT_SYSID,
@@ -80,38 +81,15 @@ def _on_signal(signum, _frame):
     raise Stop(signal.Signals(signum).name)
 
 
-def add_scenario_file_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--scenario", default=None, metavar="FILE",
-        help="TOML file with scenario keys (controller, initial = [x, z, theta], duration, rate, "
-        "vehicle, disturbance, fin_limit, [params]); command-line options given explicitly win",
-    )
-
-
 def apply_scenario_file(a: argparse.Namespace, argv: Sequence[str]) -> None:
-    """Fill ``a`` from ``a.scenario`` (TOML) for the options not given on the command line."""
+    """Set the fault options from the ``[faults]`` table of the ``--scenario`` file (those not
+    given on the command line). The scenario itself is read by ``scenario_from_args``."""
     if not getattr(a, "scenario", None):
         return
-    import tomllib
-
-    try:
-        raw = tomllib.loads(FsPath(a.scenario).read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise UsageError(f"cannot read scenario file {a.scenario}: {exc}") from exc
-    given = {s.split("=")[0] for s in argv if s.startswith("--")}
-    simple = {"controller": "controller", "duration": "duration", "rate": "rate",
-              "vehicle": "vehicle", "disturbance": "disturbance"}
-    for key, dest in simple.items():
-        if key in raw and f"--{key}" not in given:
-            setattr(a, dest, raw[key])
-    if "initial" in raw and "--initial" not in given:
-        a.initial = ",".join(str(float(v)) for v in raw["initial"])
-    if "fin_limit" in raw and "--no-fin-limit" not in given:
-        a.no_fin_limit = not bool(raw["fin_limit"])
-    params = [f"{k}={v}" for k, v in raw.get("params", {}).items()]
-    a.param = params + list(a.param)
-    if "faults" in raw:
-        apply_fault_table(a, raw["faults"], given)
+    sc = Scenario.load(a.scenario)
+    if sc.faults:
+        given = {s.split("=")[0] for s in argv if s.startswith("--")}
+        apply_fault_table(a, dict(sc.faults), given)
 
 
 #: keys of a scenario file's [faults] table (docs/faults.md); each sets the option of the same
@@ -151,7 +129,6 @@ def apply_fault_table(a: argparse.Namespace, faults: dict, given: set) -> None:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="auv-plant", description=__doc__.split("\n\n")[0])
     add_scenario_args(p)
-    add_scenario_file_arg(p)
     p.add_argument("--autopilot", required=True, metavar="HOST:PORT",
                    help="the autopilot's plant port")
     p.add_argument("--port", type=int, default=0, help="own UDP port (0: any free port)")
@@ -233,7 +210,7 @@ class PlantNode:
         self.servo = None
         self.servo_missed = 0
         self.servo_waiting = True
-        if getattr(a, "servo", False):
+        if sc.servo is not None:  # the scenario says the fin is the CAN servo
             from autopilot.runtime.servo_link import ServoLink, open_bus
 
             self.servo = ServoLink(open_bus(a.can_interface, a.can_channel),

@@ -21,9 +21,9 @@ from _sil_util import CASE_I, PY, Procs, wait_file
 from pymavlink import mavutil
 
 from autopilot.params import Params
+from autopilot.record import read_log_csv as read_csv
 from sim_plant.closed_loop import LOG_COLUMNS, Scenario, run
 from sim_plant.link import link_scenario
-from autopilot.record import read_log_csv as read_csv
 
 M = mavutil.mavlink
 H = 1.0 / 200.0

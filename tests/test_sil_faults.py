@@ -15,11 +15,11 @@ import pytest
 from _sil_util import CASE_I, PY, Peer, Procs, autopilot_argv, wait_file
 from pymavlink import mavutil
 
+from autopilot.record import read_log_csv as read_csv
 from autopilot.runtime import mavlink_codec as codec
 from autopilot.runtime.mavlink_codec import mavlink as M
 from sim_plant.closed_loop import Scenario, run
 from sim_plant.link import link_scenario
-from sim_plant.sil import read_csv
 
 H = 1.0 / 200.0
 
