@@ -16,11 +16,11 @@ from collections.abc import Sequence
 
 from autopilot import Params, core
 
-from .closed_loop import Scenario, run
+from .closed_loop import RunSpec, run
 
 
 def _measurements(n: int) -> list[core.Measurement]:
-    res = run(Scenario(controller="saturated", duration_s=n / 200.0))
+    res = run(RunSpec(controller="saturated", duration_s=n / 200.0))
     c = res.columns
     idx = [c.index(k) for k in ("t", "x", "z", "theta", "u", "w", "q")]
     return [core.Measurement(*(float(r[i]) for i in idx)) for r in res.data]
@@ -45,7 +45,7 @@ def rtf(rate_hz: float, duration_s: float, repeats: int) -> list[float]:
     out = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        run(Scenario(controller="saturated", duration_s=duration_s,
+        run(RunSpec(controller="saturated", duration_s=duration_s,
                      params={"CTRL_RATE_HZ": rate_hz}))
         out.append(duration_s / (time.perf_counter() - t0))
     return out

@@ -34,7 +34,7 @@ import numpy as np
 
 from autopilot.vehicle import load_vehicle
 
-from .closed_loop import Scenario, run, write_outputs
+from .closed_loop import RunSpec, run, write_outputs
 from .paper import BOUNDED
 from .sensors import SensorModel
 
@@ -75,13 +75,13 @@ def draw(seed: int, index: int) -> Draw:
     )
 
 
-def scenario_of(d: Draw, variant: str, duration_s: float = DURATION_S) -> Scenario:
+def scenario_of(d: Draw, variant: str, duration_s: float = DURATION_S) -> RunSpec:
     base = load_vehicle()
     veh = base.scaled(d.factors)
     from dataclasses import replace
 
     veh = replace(veh, lambda_s=d.lag_s)
-    return Scenario(
+    return RunSpec(
         controller="saturated",
         initial=(d.x0, d.z0, d.theta0),
         duration_s=duration_s,
@@ -129,7 +129,7 @@ def fly_one(args: tuple[int, int, str, float]) -> dict:
 def fly_grid_point(args: tuple[float, float, str, float]) -> dict:
     """Nominal vehicle (Table I, disturbance (39), no noise) from x0 = -4 m, z0, theta0."""
     z0, th0, variant, duration = args
-    res = run(Scenario(controller="saturated", initial=(-4.0, z0, th0), duration_s=duration,
+    res = run(RunSpec(controller="saturated", initial=(-4.0, z0, th0), duration_s=duration,
                        params=dict(VARIANTS[variant])))
     s = res.summary
     return {"z0": z0, "theta0": th0, "variant": variant, "settle_s": s["settle_time_s"],

@@ -33,7 +33,7 @@ from .plant import Plant, PlantState
 from .sensors import SensorModel
 from .servo_node import ServoConfig
 
-__all__ = ["RunSpec", "Scenario", "RunResult", "run", "write_outputs"]
+__all__ = ["RunSpec", "RunResult", "run", "write_outputs"]
 
 
 @dataclass
@@ -69,25 +69,21 @@ class RunSpec:
     encode_cmd: Callable[[float], float] | None = None
 
 
-#: the former name (tests, studies)
-Scenario = RunSpec
-
-
 @dataclass
 class RunResult:
-    scenario: Scenario
+    scenario: RunSpec
     columns: tuple[str, ...]
     data: np.ndarray  # (steps, len(columns))
     summary: dict
 
 
-def _params_for(sc: Scenario) -> Params:
+def _params_for(sc: RunSpec) -> Params:
     over = dict(sc.params)
     over["CTRL_TYPE"] = core.controller_id(sc.controller)
     return Params(over)
 
 
-def run(sc: Scenario) -> RunResult:
+def run(sc: RunSpec) -> RunResult:
     """Fly the scenario. Raises ValueError (ParamError, PlantError, VehicleError) on bad input."""
     params = _params_for(sc)
     vehicle = sc.vehicle or load_vehicle()

@@ -4,7 +4,7 @@ The wire format (message choices, float32 fields, datagram decoding, tlog) lives
 :mod:`autopilot.runtime.mavlink_codec` (the socket in :mod:`autopilot.runtime.udp`, the tlog in
 :mod:`autopilot.runtime.tlog`), shared by both ends; this module re-exports what the plant and the
 in-process closed loop need. ``float32_measurement`` / ``float32_command`` are the ``encode`` /
-``encode_cmd`` hooks of :class:`sim_plant.closed_loop.Scenario` that reproduce the link exactly.
+``encode_cmd`` hooks of :class:`sim_plant.closed_loop.RunSpec` that reproduce the link exactly.
 """
 
 from __future__ import annotations

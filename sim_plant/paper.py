@@ -16,7 +16,7 @@ import numpy as np
 from autopilot.params import Params
 from autopilot.path import SinusoidPath
 
-from .closed_loop import RunResult, Scenario, run, write_outputs
+from .closed_loop import RunResult, RunSpec, run, write_outputs
 
 __all__ = ["reproduce", "CASE_II_STATES", "BOUNDED", "reversals", "fin_time_constant_s", "excursions"]
 
@@ -122,7 +122,7 @@ def reproduce(out: FsPath, rate_hz: float | None = None) -> FsPath:
     def fly(key: str, label: str, **kw) -> Run:
         params = dict(base)
         params.update(kw.pop("params", {}))
-        res = run(Scenario(params=params, duration_s=60.0, **kw))
+        res = run(RunSpec(params=params, duration_s=60.0, **kw))
         write_outputs(res, out / "runs" / key)
         runs[key] = Run(key, label, res)
         return runs[key]

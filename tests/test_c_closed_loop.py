@@ -1,5 +1,5 @@
 """The C core flying the paper's Case I and Case II through the Python plant
-(sim_plant.closed_loop.run with Scenario.step_fn = autopilot.ccore.make_c_step), 60 s at the
+(sim_plant.closed_loop.run with RunSpec.step_fn = autopilot.ccore.make_c_step), 60 s at the
 default 200 Hz, compared with the Python core.
 
 Double build, tolerance |c - py| <= 1e-9 max(1, |py|) on every logged column at every step
@@ -29,7 +29,7 @@ from functools import partial
 import numpy as np
 import pytest
 
-from sim_plant.closed_loop import Scenario, run
+from sim_plant.closed_loop import RunSpec, run
 
 if shutil.which("make") is None or (shutil.which("cc") is None and shutil.which("gcc") is None):
     pytest.skip("no C compiler / make: the C core cannot be built", allow_module_level=True)
@@ -50,12 +50,12 @@ _py_runs: dict = {}
 def py_run(ctrl, init):
     key = (ctrl, init)
     if key not in _py_runs:
-        _py_runs[key] = run(Scenario(controller=ctrl, initial=init))
+        _py_runs[key] = run(RunSpec(controller=ctrl, initial=init))
     return _py_runs[key]
 
 
 def c_run(ctrl, init, real="double"):
-    return run(Scenario(controller=ctrl, initial=init,
+    return run(RunSpec(controller=ctrl, initial=init,
                         step_fn=partial(ccore.make_c_step, real=real)))
 
 
@@ -97,10 +97,10 @@ def _summary_close(sp, sc, settle_tol, peak_rtol, iae_rtol):
 
 def test_python_core_itself_is_ulp_sensitive():
     """Why both cores must round alike: the Python core against itself with the fin command
-    nudged by one ulp (Scenario.encode_cmd) departs by more than 1e-3 rad in the fin angle."""
+    nudged by one ulp (RunSpec.encode_cmd) departs by more than 1e-3 rad in the fin angle."""
     ctrl, init = CASE_II_CHAOTIC[0]
     rp = py_run(ctrl, init)
-    rq = run(Scenario(controller=ctrl, initial=init,
+    rq = run(RunSpec(controller=ctrl, initial=init,
                       encode_cmd=lambda c: math.nextafter(c, math.inf)))
     j = rp.columns.index("delta")
     dev = float(np.max(np.abs(rp.data[:, j] - rq.data[:, j])))

@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from autopilot import core
+from autopilot.record import LOG_COLUMNS
 from autopilot.vehicle import load_vehicle
-from sim_plant.closed_loop import LOG_COLUMNS, Scenario, run
+from sim_plant.closed_loop import RunSpec, run
 from sim_plant.paper import CASE_II_STATES, excursions, fin_time_constant_s, reversals
 from sim_plant.plant import Plant, PlantError
 
@@ -45,7 +46,7 @@ def test_plant_refuses_bad_initial_state(bad) -> None:
 
 @pytest.mark.parametrize("state", CASE_II_STATES)
 def test_case_ii_converges(state) -> None:
-    res = run(Scenario(controller="saturated", initial=state, duration_s=60.0))
+    res = run(RunSpec(controller="saturated", initial=state, duration_s=60.0))
     s = res.summary
     assert s["finite"] and s["steps"] == 12000
     assert s["settle_time_s"] is not None and s["settle_time_s"] < 25.0

@@ -8,7 +8,7 @@ import math
 import pytest
 
 from autopilot.supervisor import fin_reference
-from sim_plant.closed_loop import Scenario, run
+from sim_plant.closed_loop import RunSpec, run
 from sim_plant.servo_chain import ServoChain
 from sim_plant.servo_node import Fault, ServoConfig
 
@@ -31,8 +31,8 @@ def test_fin_reference_is_the_exact_lag() -> None:
 
 
 def test_in_process_servo_flies_case_i_like_the_plant_lag() -> None:
-    a = run(Scenario(duration_s=60.0)).summary
-    b = run(Scenario(duration_s=60.0, servo=ServoConfig())).summary
+    a = run(RunSpec(duration_s=60.0)).summary
+    b = run(RunSpec(duration_s=60.0, servo=ServoConfig())).summary
     assert b["finite"] and abs(b["settle_time_s"] - a["settle_time_s"]) < 0.1
     assert abs(b["final_z_e"]) < 0.01
 
@@ -42,7 +42,7 @@ def test_in_process_servo_flies_case_i_like_the_plant_lag() -> None:
                                               ("slow", "SERVO_FOLLOW", 1.5)])
 def test_servo_faults_raise_their_failsafe_in_time(kind, trig, latest) -> None:
     t0 = 30.0
-    r = run(Scenario(duration_s=40.0, servo=ServoConfig(), servo_faults=(Fault(kind, None if kind != "slow" else 5.0, t0),),
+    r = run(RunSpec(duration_s=40.0, servo=ServoConfig(), servo_faults=(Fault(kind, None if kind != "slow" else 5.0, t0),),
                      supervise=True))
     ev = [e for e in r.summary["failsafe_events"] if f"FAILSAFE {trig}" in e]
     assert ev, r.summary["failsafe_events"]
@@ -51,5 +51,5 @@ def test_servo_faults_raise_their_failsafe_in_time(kind, trig, latest) -> None:
 
 
 def test_healthy_servo_raises_nothing_even_when_the_command_chatters() -> None:
-    r = run(Scenario(duration_s=60.0, servo=ServoConfig(), supervise=True))
+    r = run(RunSpec(duration_s=60.0, servo=ServoConfig(), supervise=True))
     assert r.summary["failsafe_events"] == []

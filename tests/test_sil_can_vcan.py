@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from _require import native_vcan_mark
 
-from sim_plant.closed_loop import Scenario, run
+from sim_plant.closed_loop import RunSpec, run
 from sim_plant.link import link_scenario
 from sim_plant.servo_node import ServoConfig
 
@@ -51,7 +51,7 @@ def test_chain_equals_in_process_and_is_byte_identical(tmp_path) -> None:
     assert a == (tmp_path / "b" / "log.csv").read_bytes()
     for f in ("autopilot/can.log", "servo/can.log", "autopilot/autopilot.tlog"):
         assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes(), f
-    ref = run(link_scenario(Scenario(controller="saturated", initial=(-4.0, 15.0, 0.0),
+    ref = run(link_scenario(RunSpec(controller="saturated", initial=(-4.0, 15.0, 0.0),
                                      duration_s=10.0, servo=ServoConfig())))
     data = read(tmp_path / "a" / "log.csv")
     assert data.shape == ref.data.shape

@@ -21,8 +21,9 @@ from _sil_util import CASE_I, PY, Procs, wait_file
 from pymavlink import mavutil
 
 from autopilot.params import Params
+from autopilot.record import LOG_COLUMNS
 from autopilot.record import read_log_csv as read_csv
-from sim_plant.closed_loop import LOG_COLUMNS, Scenario, run
+from sim_plant.closed_loop import RunSpec, run
 from sim_plant.link import link_scenario
 
 M = mavutil.mavlink
@@ -93,7 +94,7 @@ def test_udp_faults_only_delay_the_lockstep_run(tmp_path):
     assert s["bad_input"]["autopilot_plant_port"]["bad_crc"] > 0
     assert s["link"]["autopilot"]["plant"]["repeated_samples"] > 0
     assert s["failsafe"]["events"] == []
-    ref = run(link_scenario(Scenario(controller="saturated", initial=(-4.0, 15.0, 0.0),
+    ref = run(link_scenario(RunSpec(controller="saturated", initial=(-4.0, 15.0, 0.0),
                                      duration_s=5.0)))
     assert np.array_equal(rows(tmp_path / "o"), ref.data, equal_nan=True)
 

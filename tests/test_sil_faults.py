@@ -18,7 +18,7 @@ from pymavlink import mavutil
 from autopilot.record import read_log_csv as read_csv
 from autopilot.runtime import mavlink_codec as codec
 from autopilot.runtime.mavlink_codec import mavlink as M
-from sim_plant.closed_loop import Scenario, run
+from sim_plant.closed_loop import RunSpec, run
 from sim_plant.link import link_scenario
 
 H = 1.0 / 200.0
@@ -178,7 +178,7 @@ def test_fuzzed_sil_still_reproduces_the_reference(tmp_path, procs):
     assert rc == 0, sil.communicate()
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["bad_input"]["total"] > 100 and sent[0] > 100
-    ref = run(link_scenario(Scenario(controller="saturated", initial=(-4.0, 15.0, 0.0),
+    ref = run(link_scenario(RunSpec(controller="saturated", initial=(-4.0, 15.0, 0.0),
                                      duration_s=20.0)))
     _, data = read_csv(tmp_path / "log.csv")
     assert np.array_equal(data, ref.data, equal_nan=True)

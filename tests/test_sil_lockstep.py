@@ -11,8 +11,9 @@ import pytest
 from _sil_util import CASE_I, PY
 from pymavlink import mavutil
 
+from autopilot.record import LOG_COLUMNS
 from autopilot.record import read_log_csv as read_csv
-from sim_plant.closed_loop import LOG_COLUMNS, Scenario, run
+from sim_plant.closed_loop import RunSpec, run
 from sim_plant.link import link_scenario
 
 SIL = [PY, "-m", "sim_plant.sil", *CASE_I, "--duration=60"]
@@ -33,7 +34,7 @@ def two_runs(tmp_path_factory):
 
 def test_sil_equals_in_process_run(two_runs):
     out, stdout = two_runs[0]
-    ref = run(link_scenario(Scenario(controller="saturated", initial=(-4.0, 15.0, 0.0),
+    ref = run(link_scenario(RunSpec(controller="saturated", initial=(-4.0, 15.0, 0.0),
                                      duration_s=60.0)))
     cols, data = read_csv(out / "log.csv")
     assert tuple(cols) == LOG_COLUMNS
@@ -89,7 +90,7 @@ def test_sil_with_the_c_core_equals_the_in_process_c_run(tmp_path):
                         "--no-plots", "--quiet", f"--out={out}"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
-    sc = link_scenario(Scenario(controller="saturated", initial=(-4.0, 15.0, 0.0),
+    sc = link_scenario(RunSpec(controller="saturated", initial=(-4.0, 15.0, 0.0),
                                 duration_s=5.0))
     sc.step_fn = make_c_step
     ref = run(sc)

@@ -6,13 +6,13 @@ import math
 
 import numpy as np
 
-from sim_plant.closed_loop import Scenario, run
+from sim_plant.closed_loop import RunSpec, run
 from sim_plant.paper import BOUNDED
 from sim_plant.sensors import SensorModel
 
 
 def test_one_hour_with_noise_and_bounded_adaptation() -> None:
-    res = run(Scenario(controller="saturated", duration_s=3600.0, params=dict(BOUNDED),
+    res = run(RunSpec(controller="saturated", duration_s=3600.0, params=dict(BOUNDED),
                        sensors=SensorModel(noise_scale=1.0, seed=42), supervise=True))
     s = res.summary
     c = res.columns
@@ -39,5 +39,5 @@ def test_one_hour_with_noise_and_bounded_adaptation() -> None:
 
 def test_supervisor_in_the_loop_is_quiet_in_case_i() -> None:
     # sanity: with the paper's law in Case I the supervisor stays quiet too
-    res = run(Scenario(controller="saturated", duration_s=60.0, supervise=True))
+    res = run(RunSpec(controller="saturated", duration_s=60.0, supervise=True))
     assert res.summary["failsafe_events"] == []

@@ -139,12 +139,12 @@ def main(argv: list[str] | None = None) -> int:
 
         from bench_sil import udp_floor
 
-        from sim_plant.closed_loop import Scenario, run
+        from sim_plant.closed_loop import RunSpec, run
         from sim_plant.link import link_scenario
         from sim_plant.servo_node import ServoConfig
 
         u = udp_floor(2000)
-        sc = link_scenario(Scenario(duration_s=a.sil_duration, servo=ServoConfig(),
+        sc = link_scenario(RunSpec(duration_s=a.sil_duration, servo=ServoConfig(),
                                     params={"CTRL_RATE_HZ": 100.0}))
         t0 = time.perf_counter()
         res = run(sc)

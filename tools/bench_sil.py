@@ -69,10 +69,10 @@ def udp_floor(n: int = 5000) -> dict:
 
 
 def in_process(rate: float, duration: float) -> float:
-    from sim_plant.closed_loop import Scenario, run
+    from sim_plant.closed_loop import RunSpec, run
     from sim_plant.link import link_scenario
 
-    sc = link_scenario(Scenario(controller="saturated", initial=(-4.0, 15.0, 0.0),
+    sc = link_scenario(RunSpec(controller="saturated", initial=(-4.0, 15.0, 0.0),
                                 duration_s=duration, params={"CTRL_RATE_HZ": rate}))
     t = time.perf_counter()
     res = run(sc)
