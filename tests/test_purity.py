@@ -98,7 +98,8 @@ def test_autopilot_flies_without_the_simulator(tmp_path: pathlib.Path) -> None:
     """auv-autopilot with sim_plant and matplotlib unimportable in its process flies a lockstep
     run against auv-plant (a separate process) to the end."""
     import json
-    import time
+
+    from _sil_util import wait_file
 
     ready = tmp_path / "ready.json"
     code = _BLOCKER + (
@@ -108,12 +109,7 @@ def test_autopilot_flies_without_the_simulator(tmp_path: pathlib.Path) -> None:
     )
     ap = subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True)
     try:
-        t0 = time.monotonic()
-        while not ready.exists():
-            assert ap.poll() is None, ap.stderr.read()
-            assert time.monotonic() - t0 < 60
-            time.sleep(0.02)
-        port = json.loads(ready.read_text())["plant_port"]
+        port = wait_file(ready, 60.0, ap)["plant_port"]
         pl = subprocess.run([sys.executable, "-m", "sim_plant.plant_node", "--duration=1",
                              f"--autopilot=127.0.0.1:{port}", f"--out={tmp_path / 'pl'}"],
                             capture_output=True, text=True, timeout=120)

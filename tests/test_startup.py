@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+from _sil_util import wait_file
 
 from autopilot.runtime.loop import DT_MAX, DT_MIN, measured_period
 
@@ -26,14 +27,9 @@ def test_autopilot_waits_for_a_slow_plant_then_applies_its_timeouts(tmp_path: Pa
                            "--sensor-timeout=0.3", f"--ready-file={ready}",
                            f"--out={tmp_path / 'ap'}"], stderr=subprocess.PIPE, text=True)
     try:
-        t0 = time.monotonic()
-        while not ready.exists():
-            assert ap.poll() is None, ap.stderr.read()
-            assert time.monotonic() - t0 < 60
-            time.sleep(0.02)
+        port = wait_file(ready, 60.0, ap)["plant_port"]
         time.sleep(4.0)  # a plant that takes 4 s to start (the UML guest)
         assert ap.poll() is None, "the autopilot gave up before the plant was heard"
-        port = json.loads(ready.read_text())["plant_port"]
         pl = subprocess.run([PY, "-m", "sim_plant.plant_node", "--duration=2",
                              f"--autopilot=127.0.0.1:{port}", f"--out={tmp_path / 'pl'}"],
                             capture_output=True, text=True, timeout=120)
@@ -61,11 +57,7 @@ def test_stall_applies_once_data_has_flowed(tmp_path: Path) -> None:
                            f"--ready-file={ready}", f"--out={tmp_path / 'ap'}"],
                           stderr=subprocess.PIPE, text=True)
     try:
-        t0 = time.monotonic()
-        while not ready.exists():
-            assert ap.poll() is None and time.monotonic() - t0 < 60
-            time.sleep(0.02)
-        port = json.loads(ready.read_text())["plant_port"]
+        port = wait_file(ready, 60.0, ap)["plant_port"]
         pl = subprocess.Popen([PY, "-m", "sim_plant.plant_node", "--duration=60", "--speed=5",
                                f"--autopilot=127.0.0.1:{port}"], stderr=subprocess.DEVNULL)
         time.sleep(3.0)
