@@ -28,6 +28,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
+
 from . import core
 from .record import LogRow
 from .supervisor import (
@@ -50,7 +52,12 @@ STATUS_SUPERVISOR = 12  # the failsafe supervisor overrides the command (neutral
 _NAN = math.nan
 _NAN4 = (_NAN,) * 4
 _NAN15 = (_NAN,) * 15
+_ZERO3 = (0.0, 0.0, 0.0)
 _NO_DECISION = Decision(Action.NONE, None, (), frozenset())
+#: the hot path builds its NamedTuples with tuple.__new__ (the generated __new__ is a Python
+#: function: ~1 us for 29 fields); the fields are the same, in the same order
+_tnew = tuple.__new__
+_sqrt, _abs, _add_reduce, _max_reduce = np.sqrt, np.abs, np.add.reduce, np.maximum.reduce
 
 
 @dataclass(frozen=True)
@@ -159,7 +166,8 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
     dec = _NO_DECISION
     disarm = False
     if cc.supervise:
-        est = float(abs(st.W).max()) if st.W.size else 0.0
+        W = st.W
+        est = float(_max_reduce(_abs(W), None)) if W.size else 0.0
         srv = inp.servo
         sup, dec = supervise(cfg.params, sup, SupervisorInput(
             t, inp.armed, sensor_t,
@@ -181,18 +189,23 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
             status = STATUS_SUPERVISOR
         elif not inp.armed:
             cmd = 0.0
-    fin_ref = fin_reference(cs.fin_ref, cmd, cfg.h, cfg.params.fin_lambda_s, cfg.dc_max)
+    fin_ref = cs.fin_ref
+    if cc.supervise:  # the expected fin angle feeds the supervisor's servo monitor only
+        fin_ref = fin_reference(fin_ref, cmd, cfg.h, cfg.params.fin_lambda_s, cfg.dc_max)
     row = None
     if m is not None:
         d = last_diag
         if d is None:
-            row = LogRow(m.t, m.x, m.z, m.theta, m.w, m.q, inp.fin_meas, cmd, *_NAN4, s_logged,
-                         *_NAN15, float(status))
+            row = _tnew(LogRow, (m.t, m.x, m.z, m.theta, m.w, m.q, inp.fin_meas, cmd, *_NAN4,
+                                 s_logged, *_NAN15, float(status)))
         else:
             g = d.g
-            row = LogRow(m.t, m.x, m.z, m.theta, m.w, m.q, inp.fin_meas, cmd,
-                         g.x_e, g.z_e, g.v_e, g.q_e, s_logged, m.u, g.v_v, g.q_d, g.s_dot,
-                         d.A, d.delta_0, d.delta_1A, d.E_sgn, d.comp, d.delta_ca,
-                         float(d.saturated), d.E_hat, *d.w_norms, float(status))
-    new = CycleState(st, sup, last_diag, sensor_t, prev_vals, fin_ref)
-    return new, CycleOutput(cmd, status, dec, row, out, disarm, nan_blocked)
+            W = d.W
+            # |w_i_hat| as Diagnostics.w_norms computes them (the same numpy reduction)
+            norms = _ZERO3 if W is None else _sqrt(_add_reduce(W * W, 1)).tolist()
+            row = _tnew(LogRow, (m.t, m.x, m.z, m.theta, m.w, m.q, inp.fin_meas, cmd,
+                                 g.x_e, g.z_e, g.v_e, g.q_e, s_logged, m.u, g.v_v, g.q_d, g.s_dot,
+                                 d.A, d.delta_0, d.delta_1A, d.E_sgn, d.comp, d.delta_ca,
+                                 float(d.saturated), d.E_hat, *norms, float(status)))
+    new = _tnew(CycleState, (st, sup, last_diag, sensor_t, prev_vals, fin_ref))
+    return new, _tnew(CycleOutput, (cmd, status, dec, row, out, disarm, nan_blocked))

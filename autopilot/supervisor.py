@@ -164,12 +164,25 @@ def _conditions(p: Params, s: SupervisorState, i: SupervisorInput, start: float)
     return c
 
 
+#: the decisions of a quiet step (no trigger on or pending), armed and disarmed
+_QUIET_ARMED = Decision(Action.NONE, None, (), frozenset())
+_QUIET_DISARMED = Decision(Action.NONE, 0.0, (), frozenset())
+
+
 def supervise(
     p: Params, s: SupervisorState, i: SupervisorInput
 ) -> tuple[SupervisorState, Decision]:
     """One supervisor step at time i.t [s]. Pure; never raises on odd inputs."""
     start = i.t if s.start_t is None else s.start_t
     cond = _conditions(p, s, i, start)
+    if not (s.active or s.cond_since or s.clear_since):
+        for on, _ in cond.values():
+            if on:
+                break
+        else:  # all quiet, nothing pending: the state stays as it is (the common case)
+            if s.start_t is None:
+                s = SupervisorState(s.active, s.cond_since, s.clear_since, start, s.transitions)
+            return s, (_QUIET_ARMED if i.armed else _QUIET_DISARMED)
     active = set(s.active)
     cond_since = dict(s.cond_since)
     clear_since = dict(s.clear_since)

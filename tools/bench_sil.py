@@ -1,7 +1,8 @@
 """Benchmark of the SIL link: lockstep real-time factor, time per hop, the UDP floor, and a
 real-time run's overruns and jitter.
 
-    python tools/bench_sil.py [--rate 100] [--duration 60] [--runs 3] [--realtime 60] [--out DIR]
+    python tools/bench_sil.py [--rate 100] [--duration 60] [--runs 3] [--realtime 60]
+                              [--realtime-rate 100] [--out DIR]
 
 1. a lockstep ``auv-sil`` run (Case I, saturated) at ``--rate`` Hz: real-time factor of the
    plant's loop (and of the whole run with process start-up), CPU time per step of each hop
@@ -12,7 +13,7 @@ real-time run's overruns and jitter.
 2. the floor: a raw UDP round trip between two Python processes on 127.0.0.1 (one lockstep
    step needs exactly one round trip: sample -> command), and the in-process step (core +
    plant + float32 encoding, ``closed_loop.run``);
-3. a real-time run of ``--realtime`` s at the default rate: overruns and the wake-up lateness /
+3. a real-time run of ``--realtime`` s at ``--realtime-rate`` Hz (100): overruns and the wake-up lateness /
    period jitter percentiles of the autopilot's loop (0 skips it).
 """
 
@@ -118,6 +119,8 @@ def main(argv=None) -> int:
     p.add_argument("--rate", type=float, default=100.0)
     p.add_argument("--duration", type=float, default=60.0)
     p.add_argument("--realtime", type=float, default=60.0, help="s of real-time run (0: skip)")
+    p.add_argument("--realtime-rate", type=float, default=100.0,
+                   help="control rate of the real-time run [Hz]")
     p.add_argument("--runs", type=int, default=3,
                    help="lockstep runs; the run of median real-time factor is detailed")
     p.add_argument("--out", default=None)
@@ -178,7 +181,8 @@ def main(argv=None) -> int:
               "runs": [{"rtf_loop": r[0], "step_wall_us": r[1]["timing_us_per_step"]["plant"]
                         ["step_wall"]} for r in runs]}
     if a.realtime > 0:
-        r, _ = sil(base / "realtime", f"--duration={a.realtime}", "--clock=realtime")
+        r, _ = sil(base / "realtime", f"--duration={a.realtime}", "--clock=realtime",
+                   f"--param=CTRL_RATE_HZ={a.realtime_rate:g}")
         rt = r["realtime"]
         lat, jit = rt["wake_lateness_us"], rt["period_jitter_us"]
         print(f"real-time SIL, {a.realtime:g} s at {r['rate_hz']:g} Hz: {rt['ticks']} ticks, "

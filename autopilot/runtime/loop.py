@@ -475,6 +475,8 @@ class Autopilot:
         mono = time.monotonic
         pc = time.thread_time
         self._announce_wait()
+        gc.collect()
+        gc.freeze()  # the start-up heap (modules, tables) is never scanned again
         self.last_valid_wall = mono()
         tick = min(0.1, self.rc.sensor_timeout / 4)
         ep = self.plant_ep
