@@ -94,6 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--core", choices=("python", "c"), default="python",
                    help="the core auv-autopilot flies (python, or the C99 mirror)")
+    p.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                   help="real time: auv-autopilot's loop at SCHED_FIFO priority N (0: off)")
     p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
     p.add_argument("--speed", type=float, default=0.0,
                    help="lockstep: pace the plant at this many simulated s per wall s (0: max)")
@@ -423,6 +425,8 @@ def run_sil(a: argparse.Namespace, scen: Scenario, spec) -> tuple[int, dict]:
                f"--telemetry-hz={a.telemetry_hz!r}", f"--out={ap_dir}",
                f"--ready-file={out / 'autopilot_ready.json'}",
                f"--progress-file={progress_file}", f"--core={a.core}"]
+    if a.rt_priority:
+        ap_argv.append(f"--rt-priority={a.rt_priority}")
     ap_argv += [f"--gcs-target={t}" for t in a.gcs_target]
     if not a.no_arm:
         ap_argv.append("--arm")

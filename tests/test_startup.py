@@ -101,3 +101,31 @@ def test_core_integrates_over_the_given_period(ctrl: int) -> None:
         b, ob = core.step(c100, b, m)
         assert oa.delta_c == ob.delta_c and a.s == b.s and a.E_hat == b.E_hat
         assert np.array_equal(a.W, b.W)
+
+
+def test_bad_runtime_options_give_one_line_and_status_2(tmp_path: Path) -> None:
+    for bad in (["--rt-priority=200"], ["--timeout=nan"], ["--scenario", str(tmp_path / "none")],
+                ["--param", "FOO=1"], ["--core=c", "--vehicle", str(tmp_path / "nope.toml")]):
+        r = subprocess.run([PY, "-m", "autopilot.runtime.main", "--plant-port=0", "--gcs-port=0",
+                            *bad], capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2, (bad, r.stderr)
+        lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+        assert len(lines) == 1 and lines[0].startswith("auv-autopilot: error:"), (bad, r.stderr)
+
+
+def test_scenario_file_round_trip_and_bad_files(tmp_path: Path) -> None:
+    from autopilot.scenario import Scenario, ScenarioError
+
+    sc = Scenario(controller="unsaturated", initial=(-2.0, 18.0, 0.1), duration_s=12.5,
+                  params={"guid_k1": 2.0}, disturbance=0.5, fin_limit=False, sensor_noise=1.0,
+                  sensor_seed=7, fin_rate_limit_deg_s=60.0, servo=True,
+                  faults={"udp_drop": 0.1, "kill": [{"process": "plant", "at_s": 5.0}]})
+    f = sc.save(tmp_path / "s.toml")
+    assert Scenario.load(f) == sc
+    for text, why in (("controller = 3", "controller"), ("initial = [1, 2]", "initial"),
+                      ("duration = 'long'", "duration"), ("bogus = 1", "unknown key"),
+                      ("[params]\nGUID_K1 = 1e9", "GUID_K1"), ("initial = [nan, 1, 2]", "finite"),
+                      ("not toml ===", "cannot read")):
+        (tmp_path / "bad.toml").write_text(text + "\n")
+        with pytest.raises(ScenarioError, match=why):
+            Scenario.load(tmp_path / "bad.toml")

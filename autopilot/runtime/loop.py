@@ -36,6 +36,7 @@ import gc
 import json
 import os
 import select
+import sys
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -115,6 +116,7 @@ class RuntimeConfig:
     can_interface: str | None = None  # python-can interface (None: its config, else socketcan)
     can_channel: str | None = None  # (None: python-can's config, else vcan0)
     core_impl: str = "python"  # "python" or "c" (the C core through autopilot.ccore)
+    rt_priority: int = 0  # real time: SCHED_FIFO priority of the process (0: the default policy)
 
 
 class Autopilot:
@@ -533,6 +535,21 @@ class Autopilot:
             else:
                 self._service(0.0)
 
+    def _set_rt_priority(self) -> int:
+        """SCHED_FIFO at ``rt_priority`` (as an autopilot runs on its vehicle); 0 when not asked
+        or refused (the refusal is an event and one line on stderr, the loop still runs)."""
+        prio = self.rc.rt_priority
+        if prio <= 0:
+            return 0
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+        except (OSError, AttributeError) as exc:
+            text = f"real-time priority {prio} refused ({exc}); running at the default policy"
+            print(f"auv-autopilot: warning: {text}", file=sys.stderr, flush=True)
+            self.event(mavlink.MAV_SEVERITY_WARNING, text)
+            return 0
+        return prio
+
     def run_realtime(self) -> None:
         h = self.h
         self.pending = None
@@ -540,10 +557,12 @@ class Autopilot:
         lateness: list[float] = []
         periods: list[float] = []
         overruns = 0
+        overrun_at: list[float] = []  # wall s since the loop started (the first 20)
         skipped = 0
         held = 0
         n_limit = int(round(self.rc.duration_s / h)) if self.rc.duration_s > 0 else None
         self._announce_wait()
+        rt_prio = self._set_rt_priority()
         gc.collect()
         gc.freeze()  # what exists now is never scanned again
         gc_was = gc.isenabled()
@@ -585,6 +604,8 @@ class Autopilot:
                 if end > nxt:  # the work of this tick ran past the next deadline
                     missed = int((end - nxt) / h) + 1
                     overruns += 1
+                    if len(overrun_at) < 20:
+                        overrun_at.append(round(end - start, 4))
                     skipped += missed - 1
                     nxt += (missed - 1) * h
         finally:
@@ -599,8 +620,10 @@ class Autopilot:
             "ticks": ticks,
             "overruns": overruns,
             "ticks_skipped": skipped,
+            "overrun_at_wall_s": overrun_at,
             "ticks_without_new_sample": held,
             "dt_clamped": self.dt_clamped,
+            "sched_fifo_priority": rt_prio,
             "wake_lateness_us": pct(lat),
             "period_us": pct(per),
             "period_jitter_us": pct(np.abs(per - h * 1e6)) if len(per) else {},

@@ -77,6 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ready-file", default=None, help="write the bound ports here (JSON)")
     p.add_argument("--progress-file", default=None,
                    help="rewrite {t, steps, wall} here twice a second (auv-sil's progress line)")
+    p.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                   help="real time: run the loop at SCHED_FIFO priority N (1-99; 0: default "
+                   "policy); needs CAP_SYS_NICE")
     p.add_argument("--out", default=None, help="output folder")
     return p
 
@@ -89,6 +92,8 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
         v = getattr(a, name)
         if not (math.isfinite(v) and v >= 0) or (name != "timeout" and v <= 0):
             raise ScenarioError(f"--{name.replace('_', '-')} must be positive, got {v}")
+    if not 0 <= a.rt_priority <= 99:
+        raise ScenarioError(f"--rt-priority must be in [0, 99], got {a.rt_priority}")
     key = load_signing_key(a.signing_key) if a.signing_key else None
     veh = sc.load_vehicle()
     return RuntimeConfig(
@@ -98,7 +103,7 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
         sensor_timeout=a.sensor_timeout, stall_timeout=a.timeout, telemetry_hz=a.telemetry_hz,
         out=a.out, ready_file=a.ready_file, progress_file=a.progress_file, signing_key=key,
         servo=sc.servo, can_interface=a.can_interface, can_channel=a.can_channel,
-        core_impl=a.core,
+        core_impl=a.core, rt_priority=a.rt_priority,
         scenario_info={
             "controller": sc.controller, "duration_s": sc.duration_s,
             "disturbance": sc.disturbance, "params": dict(sc.params), "vehicle": veh.name,
