@@ -146,7 +146,7 @@ ifeq ($(HAVE_ARM),yes)
 	@cat $(B)/m4/*.su | sed 's/^.*src\///' | sort -t'	' -k2 -n -r
 	@printf 'max frame: '; cat $(B)/m4/*.su | awk -F'\t' '{ if ($$2+0 > m) { m = $$2+0; f = $$1 } } END { print m " bytes (" f ")" }'
 	@echo "worst call chain auv_step -> auv_step_dt -> auv_guidance_eval -> auv_path_frame -> derivs (+ libm):"
-	@cat $(B)/m4/*.su | awk -F'\t' '/:auv_step\t/ {a0=$$2} /:auv_step_dt\t/ {a=a0+$$2} /:auv_guidance_eval\t/ {b=$$2} /:auv_path_frame\t/ {c=$$2} /:auv_sinusoid_derivs\t/ {d=$$2} /:auv_basis_memberships\t/ {e=$$2} END { g = a+b+c+d; f = a+e; printf "  guidance chain %d bytes, fuzzy chain %d bytes, worst %d bytes (excluding libm)\n", g, f, (g>f?g:f) }'
+	@cat $(B)/m4/*.su | awk -F'\t' '/:auv_step\t/ {a0=$$2} /:auv_step_dt\t/ {a1=$$2} /:auv_guidance_eval\t/ {b=$$2} /:auv_path_frame\t/ {c=$$2} /:auv_sinusoid_derivs\t/ {d=$$2} /:auv_basis_memberships\t/ {e=$$2} END { a = a0+a1; g = a+b+c+d; f = a+e; printf "  guidance chain %d bytes, fuzzy chain %d bytes, worst %d bytes (excluding libm)\n", g, f, (g>f?g:f) }'
 	@$(ARM_CC) $(WARN) $(FPFLAGS) $(M4FLAGS) -Iinclude -Isrc tests/m4_main.c $(M4SRCS) -specs=nano.specs -specs=nosys.specs -nostartfiles -Wl,--gc-sections -Wl,-e,main -o $(B)/m4/auv_m4.elf -lm
 	@echo "== linked image: core + newlib libm + a minimal main (config + state in .bss) =="
 	@$(ARM_SIZE) $(B)/m4/auv_m4.elf
