@@ -181,6 +181,9 @@ def initial_state(cfg: CoreConfig, s0: float = 0.0) -> CoreState:
     )
 
 
+_tnew = tuple.__new__
+
+
 def _finite_meas(m: Measurement) -> bool:
     for v in m:
         if not math.isfinite(v):
@@ -194,13 +197,15 @@ def step(
     """One control period: guidance, the selected fin law, the adaptive updates.
 
     ``dt`` [s] is the period to integrate over (the real-time runtime passes the measured
-    period, clamped to [0.5 h, 2 h]); None: the nominal ``cfg.h`` (lockstep, in-process).
+    period, clamped to [0.5 h, 2 h]); None: the nominal ``cfg.h`` (lockstep, in-process). A dt
+    that is not a positive finite number is rejected like a non-finite measurement.
 
     Never raises on bad data: a measurement with a non-finite field returns ``st`` with only
     ``rejected`` incremented and the previous command (status STATUS_REJECTED_INPUT); a
     non-finite result is not committed (STATUS_NONFINITE_UPDATE).
     """
-    if not _finite_meas(m):
+    if not _finite_meas(m) or (dt is not None and not (0.0 < dt < math.inf)):
+        # a non-finite measurement, or a period that is not a positive finite number
         return st._replace(rejected=st.rejected + 1), StepOutput(
             st.delta_c, STATUS_REJECTED_INPUT, None
         )
@@ -319,14 +324,10 @@ def step(
         return st._replace(nonfinite=st.nonfinite + 1), StepOutput(
             st.delta_c, STATUS_NONFINITE_UPDATE, None
         )
-    diag = Diagnostics(
-        g=g, A=A, delta_0=delta_0, delta_1A=delta_1A, E_sgn=E_sgn, comp=comp,
-        delta_ca=delta_ca, saturated=saturated, E_hat=E_hat,
-        W=W if xi is not None else None,
-    )
-    new = CoreState(
-        s=s_new, W=W_new, E_hat=E_new, hist=hist_new, delta_c=delta_c,
-        steps=st.steps + 1, rejected=st.rejected, nonfinite=st.nonfinite,
-    )
-    return new, StepOutput(delta_c, STATUS_OK, diag)
+    # the NamedTuples by tuple.__new__ (their generated __new__ is a Python call), in field order
+    diag = _tnew(Diagnostics, (g, A, delta_0, delta_1A, E_sgn, comp, delta_ca, saturated, E_hat,
+                               W if xi is not None else None))
+    new = _tnew(CoreState, (s_new, W_new, E_new, hist_new, delta_c, st.steps + 1, st.rejected,
+                            st.nonfinite))
+    return new, _tnew(StepOutput, (delta_c, STATUS_OK, diag))
 

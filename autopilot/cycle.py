@@ -132,80 +132,77 @@ def _finite(vals: tuple) -> bool:
 def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState, CycleOutput]:
     """One control cycle (see the module doc). Never raises on odd inputs; the command is
     always finite."""
+    # (the NamedTuples are unpacked once: a field read by name costs as much as an unpack)
     cfg = cc.core
-    m = inp.meas
-    st = cs.core
+    m, fin_meas, armed, nav_ok, dt, srv, gcs_link, gcs_t, held_cmd, t_in = inp
+    st, sup, last_diag, sensor_t, prev_vals, fin_ref = cs
     s_logged = st.s
     out = None
-    last_diag = cs.last_diag
-    sensor_t, prev_vals = cs.sensor_t, cs.prev_vals
     if m is None:
-        t = inp.t
-        cmd = inp.held_cmd
+        t = t_in
+        cmd = held_cmd
         status = core.STATUS_OK
     else:
         t = m.t
-        if inp.armed and inp.nav_ok:
-            if inp.dt is None:
+        if armed and nav_ok:
+            if dt is None:
                 st, out = cc.step(cfg, st, m)
             else:
-                st, out = cc.step(cfg, st, m, inp.dt)
-            cmd, status = out.delta_c, out.status
-            if out.diag is not None:
-                last_diag = out.diag
+                st, out = cc.step(cfg, st, m, dt)
+            cmd, status, diag = out
+            if diag is not None:
+                last_diag = diag
         else:
-            cmd, status = 0.0, STATUS_DISARMED if not inp.armed else STATUS_NAV_LOST
-        vals = (m.x, m.z, m.theta, m.u, m.w, m.q)
+            cmd, status = 0.0, STATUS_DISARMED if not armed else STATUS_NAV_LOST
+        vals = m[1:]  # x, z, theta, u, w, q
         if vals != prev_vals and _finite(vals):  # bit-identical to the last: a frozen sensor
             sensor_t = t
         prev_vals = vals
     nan_blocked = not math.isfinite(cmd)
     if nan_blocked:  # the core guarantees a finite command; checked again here
         cmd = 0.0
-    sup = cs.sup
     dec = _NO_DECISION
     disarm = False
     if cc.supervise:
         W = st.W
         est = float(_max_reduce(_abs(W), None)) if W.size else 0.0
-        srv = inp.servo
-        sup, dec = supervise(cfg.params, sup, SupervisorInput(
-            t, inp.armed, sensor_t,
-            m.theta if m is not None else 0.0, m.z if m is not None else 0.0,
-            last_diag.g.z_e if last_diag is not None else 0.0,
-            out.status if out is not None else 0,
+        sup, dec = supervise(cfg.params, sup, _tnew(SupervisorInput, (
+            t, armed, sensor_t,
+            m[3] if m is not None else 0.0, m[2] if m is not None else 0.0,  # theta, z
+            last_diag[0][8] if last_diag is not None else 0.0,  # g.z_e
+            out[1] if out is not None else 0,  # the core's status
             max(est, abs(st.E_hat)),
             srv is not None,
-            srv.t_status if srv is not None else None,
-            cs.fin_ref,
-            srv.angle_rad if srv is not None else 0.0,
-            srv.fault if srv is not None else False,
-            inp.gcs_link, inp.gcs_t))
-        if dec.action == Action.DISARM and inp.armed:
+            srv[0] if srv is not None else None,
+            fin_ref,
+            srv[1] if srv is not None else 0.0,
+            srv[2] if srv is not None else False,
+            gcs_link, gcs_t)))
+        action, override = dec[0], dec[1]
+        if action == Action.DISARM and armed:
             disarm = True
             cmd = 0.0
-        elif inp.armed and dec.fin_override is not None:
-            cmd = dec.fin_override
+        elif armed and override is not None:
+            cmd = override
             status = STATUS_SUPERVISOR
-        elif not inp.armed:
+        elif not armed:
             cmd = 0.0
-    fin_ref = cs.fin_ref
-    if cc.supervise:  # the expected fin angle feeds the supervisor's servo monitor only
+        # the expected fin angle feeds the supervisor's servo monitor only
         fin_ref = fin_reference(fin_ref, cmd, cfg.h, cfg.params.fin_lambda_s, cfg.dc_max)
     row = None
     if m is not None:
-        d = last_diag
-        if d is None:
-            row = _tnew(LogRow, (m.t, m.x, m.z, m.theta, m.w, m.q, inp.fin_meas, cmd, *_NAN4,
-                                 s_logged, *_NAN15, float(status)))
+        mt, mx, mz, mth, mu, mw, mq = m
+        if last_diag is None:
+            row = _tnew(LogRow, (mt, mx, mz, mth, mw, mq, fin_meas, cmd, *_NAN4, s_logged,
+                                 *_NAN15, float(status)))
         else:
-            g = d.g
-            W = d.W
+            g, A, d0, d1A, e_sgn, comp, dca, sat, e_hat, W = last_diag
             # |w_i_hat| as Diagnostics.w_norms computes them (the same numpy reduction)
             norms = _ZERO3 if W is None else _sqrt(_add_reduce(W * W, 1)).tolist()
-            row = _tnew(LogRow, (m.t, m.x, m.z, m.theta, m.w, m.q, inp.fin_meas, cmd,
-                                 g.x_e, g.z_e, g.v_e, g.q_e, s_logged, m.u, g.v_v, g.q_d, g.s_dot,
-                                 d.A, d.delta_0, d.delta_1A, d.E_sgn, d.comp, d.delta_ca,
-                                 float(d.saturated), d.E_hat, *norms, float(status)))
+            # g: x_e 7, z_e 8, v_e 9, s_dot 10, v_v 11, q_d 16, q_e 17 (autopilot.guidance)
+            row = _tnew(LogRow, (mt, mx, mz, mth, mw, mq, fin_meas, cmd,
+                                 g[7], g[8], g[9], g[17], s_logged, mu, g[11], g[16], g[10],
+                                 A, d0, d1A, e_sgn, comp, dca, float(sat), e_hat, *norms,
+                                 float(status)))
     new = _tnew(CycleState, (st, sup, last_diag, sensor_t, prev_vals, fin_ref))
     return new, _tnew(CycleOutput, (cmd, status, dec, row, out, disarm, nan_blocked))

@@ -51,6 +51,9 @@ class Guidance(NamedTuple):
     q_e: float  # rad/s, pitch-rate error (12)
 
 
+_tnew = tuple.__new__  # builds the Guidance NamedTuple without its Python-level __new__
+
+
 def guidance(
     path: Path,
     s: float,
@@ -99,7 +102,7 @@ def guidance(
     sinc_term = z_e * U * math.cos(0.5 * (v_e + v_v)) * sinc(0.5 * dv)
     q_d = v_v_dot + sinc_term - k2 * dv + alpha_dot + pp.kappa * sp  # (11)
     q_e = q - q_d  # (12)
-    return Guidance(
+    return _tnew(Guidance, (
         pp.x_d, pp.z_d, pp.v_d, pp.kappa, pp.norm_dp, U, alpha, x_e, z_e, v_e, s_dot, v_v,
         z_e_dot, v_v_dot, alpha_dot, sinc_term, q_d, q_e,
-    )
+    ))

@@ -20,6 +20,11 @@ PATH_EPS: float = SHARED.consts["PATH_EPS"]
 _P40 = SHARED.sinusoid  # the defaults of (40), shared.toml [path.sinusoid]
 
 
+#: NamedTuples of the hot path are built with tuple.__new__ (the generated __new__ is a Python
+#: function call); same fields, same order
+_tnew = tuple.__new__
+
+
 class PathPoint(NamedTuple):
     """Geometry at one s: the point [m], its tangent angle v_d (5) [rad], curvature kappa [1/m]
     such that v_d_dot = kappa * s_dot * |p_d'| (6), and |p_d'| [m per unit s]."""
@@ -89,4 +94,4 @@ def path_frame(path: Path, s: float) -> PathPoint:
         norm = PATH_EPS
     v_d = -math.atan2(dz, dx)  # (5)
     kappa = -(dx * ddz - dz * ddx) / (norm * norm * norm)  # (6)
-    return PathPoint(x_d, z_d, v_d, kappa, norm)
+    return _tnew(PathPoint, (x_d, z_d, v_d, kappa, norm))

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Iterable, Mapping, Sequence
+from itertools import chain
 from pathlib import Path as FsPath
 from typing import NamedTuple
 
@@ -80,7 +81,9 @@ def with_truth(row: LogRow, x: float, z: float, theta: float, u: float, w: float
 
 def rows_array(rows: Sequence[Sequence[float]]) -> np.ndarray:
     """(steps, len(LOG_COLUMNS)) float array of the rows."""
-    return np.array(rows, dtype=float).reshape(-1, len(LOG_COLUMNS))
+    n = len(LOG_COLUMNS)
+    return np.fromiter(chain.from_iterable(rows), dtype=float,
+                       count=len(rows) * n).reshape(-1, n)
 
 
 def summarise(rows: np.ndarray, h: float, rejected: int | None = None,

@@ -105,12 +105,14 @@ def run(sc: RunSpec) -> RunResult:
     h = cfg.h
     n = int(round(sc.duration_s / h))
     rows: list[LogRow] = []
+    _tnew = tuple.__new__  # the hot loop's NamedTuples without their Python-level __new__
+    Measurement = core.Measurement
     enc = sc.encode
     enc_cmd = sc.encode_cmd
     fs_events: list[str] = []
     servo = None
     for k in range(n):
-        m = core.Measurement(k * h, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q)
+        m = _tnew(Measurement, (k * h, *ps[:6]))  # x, z, theta, u, w, q
         if sense is not None:
             m = sense(m)
         if enc is not None:
@@ -120,7 +122,7 @@ def run(sc: RunSpec) -> RunResult:
             servo = ServoReport(lk.t_status, lk.fin_angle_rad or 0.0,
                                 bool(lk.status is not None and lk.status.faults))
         cs, o = cycle(cc, cs, CycleInput(m, ps.delta, servo=servo))
-        rows.append(with_truth(o.row, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q, ps.delta))
+        rows.append(with_truth(o.row, *ps))
         if o.decision.events:
             fs_events.extend(o.decision.events)
         cmd = o.command

@@ -152,7 +152,10 @@ class Plant:
             y = y[:6] + (fin_end,)
         elif self.vehicle.lambda_s <= 0:
             y = y[:6] + (cmd,)
-        return PlantState(*y)
+        return _tnew(PlantState, y)  # tuple.__new__: the NamedTuple without its Python __new__
+
+
+_tnew = tuple.__new__
 
 
 def _make_rhs(veh: Vehicle, scale: float, rate_limit: float = math.inf):

@@ -129,3 +129,14 @@ def test_scenario_file_round_trip_and_bad_files(tmp_path: Path) -> None:
         (tmp_path / "bad.toml").write_text(text + "\n")
         with pytest.raises(ScenarioError, match=why):
             Scenario.load(tmp_path / "bad.toml")
+
+
+@pytest.mark.parametrize("dt", [0.0, -0.01, float("nan"), float("inf")])
+def test_core_rejects_a_bad_period(dt: float) -> None:
+    from autopilot import core
+
+    cfg = core.make_config()
+    st = core.initial_state(cfg)
+    st2, out = core.step(cfg, st, core.Measurement(0.0, -4.0, 15.0, 0.0, 1.25, 0.0, 0.0), dt)
+    assert out.status == core.STATUS_REJECTED_INPUT and out.delta_c == 0.0
+    assert st2.rejected == 1 and st2.s == st.s
