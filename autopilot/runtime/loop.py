@@ -46,7 +46,7 @@ import numpy as np
 from autopilot import core
 from autopilot.cycle import CycleConfig, CycleInput, ServoReport, cycle, initial_cycle_state
 from autopilot.params import PARAM_TABLE, ParamError, Params
-from autopilot.supervisor import Action, clear_latched
+from autopilot.supervisor import clear_latched
 from autopilot.vehicle import Vehicle
 
 from .gcs_port import GcsCommands, GcsPort, GcsStatus
@@ -92,6 +92,26 @@ class Stalled(RuntimeError):
     """No plant data for longer than the stall timeout."""
 
 
+def _timing() -> dict[str, float]:
+    return {"decode": 0.0, "core": 0.0, "send": 0.0, "log_telemetry": 0.0}
+
+
+@dataclass
+class LoopStats:
+    """The loop's counters and CPU timing (summary.json: runtime, timing_us_per_step, link)."""
+
+    steps: int = 0  # cycles run on a sample
+    busy_s: float = 0.0  # CPU s of decode + cycle + send + log (the load)
+    timing: dict[str, float] = field(default_factory=_timing)  # CPU s by part
+    answered_invalid: int = 0  # lockstep: invalid samples of the plant answered
+    nan_blocked: int = 0  # non-finite commands replaced by 0 (never expected)
+    time_gaps: int = 0  # lockstep: samples more than 1.5 h after the previous one
+    nav_failsafes: int = 0  # times the sensor failsafe engaged
+    dt_clamped: int = 0  # real time: measured periods clamped to [0.5 h, 2 h]
+    sup_events: list[str] = field(default_factory=list)  # the supervisor's event texts
+    realtime: dict = field(default_factory=dict)  # real-time loop figures
+
+
 @dataclass
 class RuntimeConfig:
     params: Mapping[str, float] = field(default_factory=dict)  # includes CTRL_TYPE
@@ -123,7 +143,6 @@ class Autopilot:
     def __init__(self, rc: RuntimeConfig, wrap_links: LinkWrapper | None = None) -> None:
         self.rc = rc
         self.params = Params(dict(rc.params))
-        self.vehicle = rc.vehicle
         self.lockstep = rc.clock == "lockstep"
         self._make_step = None
         if rc.core_impl == "c":
@@ -136,15 +155,15 @@ class Autopilot:
         self.cs = initial_cycle_state(self.cfg)
         self.h = self.cfg.h
         self.rec = Recorder(rc.out)
-        self.out = self.rec.out
+        out = self.rec.out
         self.t_usec = 0  # tlog / telemetry clock in lockstep: time of the last sample
         self.wall0 = time.monotonic()
-        self.tlog = Tlog(self.out / "autopilot.tlog" if self.out else None)
+        self.tlog = Tlog(out / "autopilot.tlog" if out else None)
         clock = self._tlog_clock
         plant_ep = UdpEndpoint(rc.host, rc.plant_port, AUTOPILOT_SYSID, AUTOPILOT_COMPID,
                                self.tlog, clock)
-        self.gcs_ep = UdpEndpoint(rc.host, rc.gcs_port, AUTOPILOT_SYSID, AUTOPILOT_COMPID,
-                                  self.tlog, clock)
+        gcs_ep = UdpEndpoint(rc.host, rc.gcs_port, AUTOPILOT_SYSID, AUTOPILOT_COMPID,
+                             self.tlog, clock)
         bus = None
         self.can_log = None
         if rc.servo:
@@ -152,12 +171,11 @@ class Autopilot:
 
             from .servo_link import open_bus
 
-            if self.out:
-                self.can_log = can.Logger(str(self.out / "can.log"))
+            if out:
+                self.can_log = can.Logger(str(out / "can.log"))
             bus = open_bus(rc.can_interface, rc.can_channel)
         if wrap_links is not None:
             plant_ep, bus = wrap_links(plant_ep, bus, lambda: self.t_usec * 1e-6)
-        self.plant_ep = plant_ep
         self.servo = None
         if rc.servo:
             from .servo_link import ServoLink
@@ -166,37 +184,26 @@ class Autopilot:
         self.plant = PlantPort(plant_ep, lockstep=self.lockstep, on_sample=self._on_sample,
                                on_invalid=self._on_invalid, on_repeat=self._on_repeat,
                                warn=self._warn)
-        self.gcs = GcsPort(self.gcs_ep, self._gcs_status, GcsCommands(
+        self.gcs = GcsPort(gcs_ep, self._gcs_status, GcsCommands(
             arm=self.arm, disarm=self.disarm, set_param=self.set_param,
             get_param=lambda n: self.params[n], heard=self._gcs_heard,
             event=lambda sev, text: self.rec.event(self.t_usec * 1e-6, sev, text)),
             rc.gcs_targets, rc.telemetry_hz, rc.signing_key)
+        self.stats = LoopStats()
         self.armed = False
         self.nav_lost = False  # the runtime's sensor failsafe
-        self.failsafe_events = 0
         self.last_sample: Sample | None = None
         self.last_valid_wall = time.monotonic()
         self.contact_wall: float | None = None  # wall time the plant was first heard
         self.last_answer = 0.0
         self.cmd = 0.0
-        self.answered_invalid = 0
-        self.nan_guard = 0
-        self.gaps = 0
         self.done = False
         self.done_reason = ""
-        self.busy = 0.0
-        self.timing = {"decode": 0.0, "core": 0.0, "send": 0.0, "log_telemetry": 0.0}
-        self.timed_steps = 0
-        self.rt: dict = {}
         self._fs_sched: dict[str, int] = {}
         self.pending: Sample | None = None
         self.sup_active: frozenset = frozenset()
-        self.sup_action = Action.NONE
-        self.sup_events: list[str] = []
         self.gcs_t: float | None = None
         self.step_k = 0
-        self.dt: float | None = None  # real time: the measured period of the next step [s]
-        self.dt_clamped = 0
         self._progress_next = 0.0
         if rc.arm:
             self.armed = True
@@ -206,7 +213,7 @@ class Autopilot:
                    f"{self.params.ctrl_rate_hz:g} Hz, {rc.clock}, {rc.core_impl} core")
 
     def _configure(self, params: Params) -> None:
-        self.cfg = core.make_config(params, None, self.vehicle, self.rc.disturbance)
+        self.cfg = core.make_config(params, None, self.rc.vehicle, self.rc.disturbance)
         step = core.step if self._make_step is None else self._make_step(self.cfg)
         self.cc = CycleConfig(self.cfg, step, supervise=True)
 
@@ -227,7 +234,7 @@ class Autopilot:
 
     def load(self) -> float:
         el = time.monotonic() - self.wall0
-        return self.busy / el if el > 0 else 0.0
+        return self.stats.busy_s / el if el > 0 else 0.0
 
     def _gcs_heard(self) -> None:
         self.gcs_t = self._now()
@@ -244,7 +251,7 @@ class Autopilot:
         """The ready file (``{plant_port, gcs_port, pid}``), once both ports are bound."""
         if not self.rc.ready_file:
             return
-        info = {"plant_port": self.plant_ep.port, "gcs_port": self.gcs_ep.port,
+        info = {"plant_port": self.plant.ep.port, "gcs_port": self.gcs.ep.port,
                 "pid": os.getpid()}
         tmp = self.rc.ready_file + ".tmp"
         with open(tmp, "w") as f:
@@ -258,7 +265,7 @@ class Autopilot:
         self._progress_next = now + 0.5
         tmp = self.rc.progress_file + ".tmp"
         with open(tmp, "w") as f:
-            json.dump({"t": self.t_usec * 1e-6, "steps": self.timed_steps,
+            json.dump({"t": self.t_usec * 1e-6, "steps": self.stats.steps,
                        "wall": now - self.wall0}, f)
         os.replace(tmp, self.rc.progress_file)
 
@@ -317,7 +324,7 @@ class Autopilot:
     def _on_invalid(self, tu: int, addr) -> None:
         """An invalid sample from the plant itself (lockstep): the cycle runs without a sample
         (the supervisor on the held command) and the answer keeps the protocol going."""
-        self.answered_invalid += 1
+        self.stats.answered_invalid += 1
         k = int(round(tu / (self.h * 1e6)))
         o = self._cycle(CycleInput(None, armed=self.armed, nav_ok=not self.nav_lost,
                                    servo=self._servo_report(k * self.h),
@@ -347,17 +354,17 @@ class Autopilot:
         if dec.active != self.sup_active:
             self.sup_active = dec.active
             self.gcs.send(self.gcs.heartbeat())
-        self.sup_action = dec.action
         if o.disarm:
             self.disarm("failsafe: " + ", ".join(sorted(tr.name for tr in dec.active)))
         if o.nan_blocked:
-            self.nan_guard += 1
+            self.stats.nan_blocked += 1
         if self.servo is not None:
             self.servo.send_command(o.command, t, step=k, enable=True)
         self.step_k = k + 1
         return o
 
-    def step(self, smp: Sample) -> None:
+    def step(self, smp: Sample, dt: float | None = None) -> None:
+        """One cycle on a valid sample; ``dt`` [s]: the measured period (real time) or None."""
         pc = time.thread_time  # CPU time: excludes the time the peer preempts this process
         c0 = pc()
         h = self.h
@@ -367,7 +374,7 @@ class Autopilot:
             k = int(round(tu / (h * 1e6)))
             t = k * h
             if port.last_time_usec >= 0 and tu - port.last_time_usec > 1.5 * h * 1e6:
-                self.gaps += 1
+                self.stats.time_gaps += 1
         else:
             t = tu * 1e-6
             k = self.step_k
@@ -375,7 +382,7 @@ class Autopilot:
         self.t_usec = tu
         self.last_sample = smp
         m = core.Measurement(t, smp.x, smp.z, smp.theta, smp.u, smp.w, smp.q)
-        o = self._cycle(CycleInput(m, port.fin_angle, self.armed, not self.nav_lost, self.dt,
+        o = self._cycle(CycleInput(m, port.fin_angle, self.armed, not self.nav_lost, dt,
                                    self._servo_report(t), self.gcs.targets_known(), self.gcs_t),
                         t, k)
         c1 = pc()
@@ -387,18 +394,18 @@ class Autopilot:
         self.rec.row(o.row)
         self.gcs.telemetry(self.t_usec if self.lockstep else self._wall_us())
         c3 = pc()
-        tm = self.timing
+        tm = self.stats.timing
         tm["core"] += c1 - c0
         tm["send"] += c2 - c1
         tm["log_telemetry"] += c3 - c2
-        self.timed_steps += 1
-        self.busy += c3 - c0
+        self.stats.steps += 1
+        self.stats.busy_s += c3 - c0
 
     def _now(self) -> float:
         return self.t_usec * 1e-6 if self.lockstep else time.monotonic() - self.wall0
 
     def _sup_event(self, text: str) -> None:
-        self.sup_events.append(text)
+        self.stats.sup_events.append(text)
         sev = (mavlink.MAV_SEVERITY_CRITICAL if text.startswith("FAILSAFE")
                else mavlink.MAV_SEVERITY_NOTICE)
         self.say(sev, text[:100])
@@ -417,7 +424,7 @@ class Autopilot:
         age = time.monotonic() - self.last_valid_wall
         if not self.nav_lost and age > self.rc.sensor_timeout:
             self.nav_lost = True
-            self.failsafe_events += 1
+            self.stats.nav_failsafes += 1
             self.cmd = 0.0
             self.plant.release()  # a restarted plant may lock on again
             what = "no valid sensor data" if self.last_sample is not None else "no sensor data yet"
@@ -432,42 +439,42 @@ class Autopilot:
             lt = self.plant.last_time_usec
             last = f"last sample t = {lt * 1e-6:.3f} s" if lt >= 0 else "no sample ever received"
             raise Stalled(
-                f"no valid data from the plant on UDP port {self.plant_ep.port} for {age:.1f} s "
+                f"no valid data from the plant on UDP port {self.plant.ep.port} for {age:.1f} s "
                 f"({last}); is auv-plant running?"
             )
 
     def _service(self, timeout: float) -> None:
         """Wait up to ``timeout`` s for input on either port and handle what came."""
-        socks = (self.plant_ep.sock, self.gcs_ep.sock)
+        socks = (self.plant.ep.sock, self.gcs.ep.sock)
         r, _, _ = select.select(socks, [], [], max(0.0, timeout))
         if not r:
             return
         pc = time.thread_time
         for s in r:
-            if s is self.plant_ep.sock:
+            if s is self.plant.ep.sock:
                 c0 = pc()
-                b0 = self.busy
-                for msgs, addr in self.plant_ep.recv():
+                b0 = self.stats.busy_s
+                for msgs, addr in self.plant.ep.recv():
                     self.plant.messages(msgs, addr)
-                own = (pc() - c0) - (self.busy - b0)  # receive + decode + checks, not the step
-                self.timing["decode"] += own
-                self.busy += own
+                own = (pc() - c0) - (self.stats.busy_s - b0)  # receive + decode + checks, not the step
+                self.stats.timing["decode"] += own
+                self.stats.busy_s += own
             else:
                 self._service_gcs()
 
     def _service_gcs(self) -> None:
         """Handle what waits on the GCS port (non-blocking)."""
-        for msgs, addr in self.gcs_ep.recv():
+        for msgs, addr in self.gcs.ep.recv():
             if msgs:
                 self.gcs.handle(msgs, addr)
-            elif self.gcs_ep.decoder.last_error:
+            elif self.gcs.ep.decoder.last_error:
                 self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING,
-                                    f"GCS link: {self.gcs_ep.decoder.last_error}"[:100],
+                                    f"GCS link: {self.gcs.ep.decoder.last_error}"[:100],
                                     key="gcs", min_interval=1.0)
 
     def _announce_wait(self) -> None:
         self.event(mavlink.MAV_SEVERITY_INFO,
-                   f"waiting for the plant on UDP port {self.plant_ep.port}")
+                   f"waiting for the plant on UDP port {self.plant.ep.port}")
 
     # --- loops -----------------------------------------------------------------------------
     def run_lockstep(self) -> None:
@@ -481,27 +488,27 @@ class Autopilot:
         gc.freeze()  # the start-up heap (modules, tables) is never scanned again
         self.last_valid_wall = mono()
         tick = min(0.1, self.rc.sensor_timeout / 4)
-        ep = self.plant_ep
+        ep = self.plant.ep
         ep.set_recv_timeout(min(tick, LOCKSTEP_WAIT_S))
         recv_wait = ep.recv_wait_raw
         handle = self.plant.datagram
         port = self.plant
-        timing = self.timing
+        timing = self.stats.timing
         n_steps = int(round(self.rc.duration_s / self.h)) if self.rc.duration_s > 0 else None
         next_poll = 0.0
         while not self.done:
             c0 = pc()
-            b0 = self.busy
+            b0 = self.stats.busy_s
             got = recv_wait()
             if got is not None:
                 handle(got[0], got[1])
-                own = (pc() - c0) - (self.busy - b0)  # receive + decode + checks, not the step
+                own = (pc() - c0) - (self.stats.busy_s - b0)  # receive + decode + checks, not the step
                 timing["decode"] += own
-                self.busy += own
+                self.stats.busy_s += own
                 if port.done:
                     self.done = True
                     self.done_reason = "plant finished the scenario"
-            if n_steps is not None and self.timed_steps >= n_steps:
+            if n_steps is not None and self.stats.steps >= n_steps:
                 self.done = True
                 self.done_reason = "scenario duration reached"
                 break
@@ -586,10 +593,10 @@ class Autopilot:
                 smp = self.pending
                 if smp is not None and smp.time_usec != last_used and not self.nav_lost:
                     last_used = smp.time_usec
-                    self.dt, clamped = measured_period(wake, last_step_wake, h)
-                    self.dt_clamped += clamped
+                    dt, clamped = measured_period(wake, last_step_wake, h)
+                    self.stats.dt_clamped += clamped
                     last_step_wake = wake
-                    self.step(smp)
+                    self.step(smp, dt)
                 else:
                     held += 1
                     if self.nav_lost:
@@ -616,13 +623,13 @@ class Autopilot:
         per = np.array(periods) * 1e6
         pct = lambda a: ({"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),  # noqa: E731
                           "max": float(a.max())} if len(a) else {})
-        self.rt = {
+        self.stats.realtime = {
             "ticks": ticks,
             "overruns": overruns,
             "ticks_skipped": skipped,
             "overrun_at_wall_s": overrun_at,
             "ticks_without_new_sample": held,
-            "dt_clamped": self.dt_clamped,
+            "dt_clamped": self.stats.dt_clamped,
             "sched_fifo_priority": rt_prio,
             "wake_lateness_us": pct(lat),
             "period_us": pct(per),
@@ -634,36 +641,36 @@ class Autopilot:
     def summary(self, wall: float, exit_reason: str) -> dict:
         st = self.cs.core
         out = self.rec.summary(self.h, st.rejected, st.nonfinite)
-        n = self.timed_steps
+        n = self.stats.steps
         out["runtime"] = {
             "clock": self.rc.clock,
             "core": self.rc.core_impl,
             "wall_s": wall,
             "rtf": (n * self.h / wall) if (wall > 0 and self.lockstep) else None,
             "armed_at_end": self.armed,
-            "failsafe_events": self.failsafe_events,
+            "failsafe_events": self.stats.nav_failsafes,
             "failsafe_at_end": self.nav_lost,
-            "nan_commands_blocked": self.nan_guard,
+            "nan_commands_blocked": self.stats.nan_blocked,
             "exit_reason": exit_reason,
-            "plant_port": self.plant_ep.port,
-            "gcs_port": self.gcs_ep.port,
+            "plant_port": self.plant.ep.port,
+            "gcs_port": self.gcs.ep.port,
             "signing": self.gcs.signing,
         }
         if n:
-            out["timing_us_per_step"] = {k: v / n * 1e6 for k, v in self.timing.items()}
-        if self.rt:
-            out["realtime"] = self.rt
-        dg = self.gcs_ep.decoder
+            out["timing_us_per_step"] = {k: v / n * 1e6 for k, v in self.stats.timing.items()}
+        if self.stats.realtime:
+            out["realtime"] = self.stats.realtime
+        dg = self.gcs.ep.decoder
         plant = self.plant.stats()
-        plant.update(invalid_samples_answered=self.answered_invalid, time_gaps=self.gaps)
+        plant.update(invalid_samples_answered=self.stats.answered_invalid, time_gaps=self.stats.time_gaps)
         out["link"] = {
             "plant": plant,
             "gcs": {"datagrams": dg.datagrams, "packets": dg.packets, "bad": dict(dg.counts),
                     "bad_total": dg.bad_total, "received_messages": self.gcs.received,
                     "sent": dict(sorted(self.gcs.sent_counts.items())),
-                    "send_errors": self.gcs_ep.send_errors, "last_error": dg.last_error},
+                    "send_errors": self.gcs.ep.send_errors, "last_error": dg.last_error},
         }
-        out["failsafe"] = {"events": self.sup_events[-200:],
+        out["failsafe"] = {"events": self.stats.sup_events[-200:],
                            "active_at_end": sorted(tr.name for tr in self.sup_active),
                            "transitions": self.cs.sup.transitions}
         if self.servo is not None:
@@ -675,7 +682,7 @@ class Autopilot:
         """Close the tlog, write log.csv and summary.json (the log first: a failure while
         summarising loses no row)."""
         self.tlog.close()
-        if not self.out:
+        if not self.rec.out:
             return
         try:
             summ = self.summary(wall, exit_reason)
@@ -685,8 +692,8 @@ class Autopilot:
         self.rec.write(summ)
 
     def close(self) -> None:
-        self.plant_ep.close()
-        self.gcs_ep.close()
+        self.plant.ep.close()
+        self.gcs.ep.close()
         if self.servo is not None:
             self.servo.close()
         if self.can_log is not None:

@@ -131,8 +131,8 @@ def main(argv: Sequence[str] | None = None, *, wrap_links: LinkWrapper | None = 
     reason = ""
     try:
         ap.write_ready()
-        print(f"auv-autopilot: listening: plant UDP port {ap.plant_ep.port}, GCS UDP port "
-              f"{ap.gcs_ep.port} ({rc.clock}, {rc.core_impl} core)", file=sys.stderr, flush=True)
+        print(f"auv-autopilot: listening: plant UDP port {ap.plant.ep.port}, GCS UDP port "
+              f"{ap.gcs.ep.port} ({rc.clock}, {rc.core_impl} core)", file=sys.stderr, flush=True)
         if ap.lockstep:
             ap.run_lockstep()
         else:
@@ -144,7 +144,7 @@ def main(argv: Sequence[str] | None = None, *, wrap_links: LinkWrapper | None = 
         status = EXIT_STALL
     except Stop as exc:
         reason = f"stopped by {exc}"
-        print(f"auv-autopilot: stopped by {exc} after {ap.timed_steps} steps", file=sys.stderr)
+        print(f"auv-autopilot: stopped by {exc} after {ap.stats.steps} steps", file=sys.stderr)
         status = 1
     finally:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
