@@ -154,10 +154,11 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
                 last_diag = diag
         else:
             cmd, status = 0.0, STATUS_DISARMED if not armed else STATUS_NAV_LOST
-        vals = m[1:]  # x, z, theta, u, w, q
-        if vals != prev_vals and _finite(vals):  # bit-identical to the last: a frozen sensor
-            sensor_t = t
-        prev_vals = vals
+        if cc.supervise:  # navigation freshness, for the supervisor's SENSOR trigger
+            vals = m[1:]  # x, z, theta, u, w, q
+            if vals != prev_vals and _finite(vals):  # bit-identical to the last: frozen
+                sensor_t = t
+            prev_vals = vals
     nan_blocked = not math.isfinite(cmd)
     if nan_blocked:  # the core guarantees a finite command; checked again here
         cmd = 0.0
