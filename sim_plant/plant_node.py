@@ -100,6 +100,32 @@ FAULT_KEYS = ("udp_drop", "udp_dup", "udp_corrupt", "udp_delay_ms", "udp_delay_s
               "servo_report_faults", "kill")
 
 
+def _fault_value(dest: str, val, current):
+    """The option value of one [faults] entry. Raises TypeError, ValueError."""
+    if dest in ("udp_window", "can_window", "nan_window", "sensor_freeze"):
+        vals = val if isinstance(val, (list, tuple)) else [val]
+        return ",".join(repr(float(v)) for v in vals)
+    if dest == "servo_fault":
+        if isinstance(val, str):
+            return list(current) + [val]
+        if not all(isinstance(v, str) for v in val):
+            raise TypeError(val)
+        return list(current) + list(val)
+    if dest == "kill":
+        return list(current) + (list(val) if isinstance(val, list) else [val])
+    if dest == "servo_report_faults":
+        if not isinstance(val, bool):
+            raise TypeError(val)
+        return val
+    if isinstance(val, bool):
+        raise TypeError(val)
+    if dest == "fault_seed":
+        if isinstance(val, float) and not val.is_integer():
+            raise ValueError(val)
+        return int(val)
+    return float(val)
+
+
 def apply_fault_table(a: argparse.Namespace, faults: dict, given: set) -> None:
     if not isinstance(faults, dict):
         raise UsageError("scenario file: [faults] must be a table")
@@ -110,19 +136,10 @@ def apply_fault_table(a: argparse.Namespace, faults: dict, given: set) -> None:
         dest = "fault_seed" if key == "seed" else key
         if not hasattr(a, dest) or f"--{dest.replace('_', '-')}" in given:
             continue  # not an option of this process, or given explicitly
-        if dest in ("udp_window", "can_window", "nan_window", "sensor_freeze"):
-            vals = val if isinstance(val, (list, tuple)) else [val]
-            val = ",".join(repr(float(v)) for v in vals)
-        elif dest == "servo_fault":
-            val = list(getattr(a, dest)) + ([val] if isinstance(val, str) else list(val))
-        elif dest == "kill":
-            val = list(getattr(a, dest)) + (list(val) if isinstance(val, list) else [val])
-        elif dest == "servo_report_faults":
-            val = bool(val)
-        elif dest == "fault_seed":
-            val = int(val)
-        else:
-            val = float(val)
+        try:
+            val = _fault_value(dest, val, getattr(a, dest))
+        except (TypeError, ValueError):
+            raise UsageError(f"scenario file: faults.{key} has a bad value {val!r}") from None
         setattr(a, dest, val)
 
 

@@ -140,3 +140,17 @@ def test_core_rejects_a_bad_period(dt: float) -> None:
     st2, out = core.step(cfg, st, core.Measurement(0.0, -4.0, 15.0, 0.0, 1.25, 0.0, 0.0), dt)
     assert out.status == core.STATUS_REJECTED_INPUT and out.delta_c == 0.0
     assert st2.rejected == 1 and st2.s == st.s
+
+
+@pytest.mark.parametrize("table, key", [("udp_drop = 'lots'", "udp_drop"),
+                                        ("servo_report_faults = 'yes'", "servo_report_faults"),
+                                        ("seed = 1.5", "seed"), ("nan_window = ['a', 2]", "nan_window")])
+def test_bad_fault_table_values_are_one_line(tmp_path: Path, table: str, key: str) -> None:
+    f = tmp_path / "s.toml"
+    f.write_text(f"duration = 1.0\n[faults]\n{table}\n")
+    r = subprocess.run([PY, "-m", "sim_plant.sil", f"--scenario={f}", "--no-plots",
+                        f"--out={tmp_path / 'o'}"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith(f"auv-sil: error: scenario file: faults.{key} has a bad value")
