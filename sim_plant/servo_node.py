@@ -37,7 +37,8 @@ Clocks:
   plant -> MAVLink -> autopilot -> CAN -> servo -> CAN -> plant is deterministic when the
   autopilot sends the command of step k and the plant waits for the status of step k + 1 before
   integrating [t_k, t_{k+1}] (ServoLink.wait_step). A repeated frame (same counter, same bytes)
-  is a retransmission and re-sends the last status. With no frame for ``--stall-timeout`` s of
+  is a retransmission and re-sends the last status. Before the first command frame it waits
+  without a timeout (its peers may still be starting). With no frame for ``--stall-timeout`` s of
   wall time the node exits with status 3 instead of hanging. Fault times T are simulated times.
 
 ``--log FILE`` records every frame sent and received (python-can Logger; ``.log`` is candump's
@@ -358,12 +359,15 @@ class ServoNode:
         sc = self.sc
         h = self.period
         last_frame_wall = time.monotonic()
-        first = True  # before the first frame the peers may still be starting: wait longer
+        # the start-up handshake: before the first command frame the autopilot (and the plant
+        # that drives it) may still be starting, so there is no stall timeout; the harness bounds
+        # the start-up (auv-sil). From the first frame on, stall_timeout applies.
+        first = True
         while True:
             msg = self.bus.recv(timeout=0.1)
             now_w = time.monotonic()
             if msg is None:
-                if now_w - last_frame_wall > (max(60.0, stall_timeout) if first else stall_timeout):
+                if not first and now_w - last_frame_wall > stall_timeout:
                     print(f"auv-servo: no frame for {stall_timeout:g} s in lockstep: stalled",
                           file=sys.stderr)
                     return 3
