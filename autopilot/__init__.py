@@ -1,8 +1,11 @@
-"""Bottom-following autopilot core for flight-style AUVs (Yu, Xiang, Wilson, Zhang).
+"""The flight software of a bottom-following autopilot for flight-style AUVs (Yu, Xiang, Wilson,
+Zhang). It imports nothing of the simulator (``sim_plant``) or its dependencies.
 
 The core (every module here but the I/O edge ``autopilot.runtime`` and the C binding
 ``autopilot.ccore``) is pure: it imports no socket, pymavlink or python-can (tests/test_purity.py
-checks). See :mod:`autopilot.core`.
+checks). :mod:`autopilot.core` is the control law, :mod:`autopilot.cycle` the one control cycle
+every runner calls (core, supervisor, log row), :mod:`autopilot.record` the log row and the
+summary, :mod:`autopilot.scenario` the scenario file. The layout: docs/architecture.md.
 """
 
 from .core import (
