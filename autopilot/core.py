@@ -49,6 +49,7 @@ __all__ = [
     "initial_state",
     "make_config",
     "step",
+    "w_norms",
 ]
 
 #: Controller names, index = CTRL_TYPE.
@@ -130,10 +131,7 @@ class Diagnostics(NamedTuple):
     @property
     def w_norms(self) -> tuple[float, float, float]:
         """Euclidean norms of w0_hat, w1_hat, w2_hat (zeros for backstepping)."""
-        if self.W is None:
-            return (0.0, 0.0, 0.0)
-        n = np.sqrt((self.W * self.W).sum(axis=1))
-        return float(n[0]), float(n[1]), float(n[2])
+        return w_norms(self.W)
 
 
 class StepOutput(NamedTuple):
@@ -182,6 +180,15 @@ def initial_state(cfg: CoreConfig, s0: float = 0.0) -> CoreState:
 
 
 _tnew = tuple.__new__
+_sqrt, _add_reduce = np.sqrt, np.add.reduce
+
+
+def w_norms(W: np.ndarray | None) -> tuple[float, float, float]:
+    """Euclidean norms of the rows w0_hat, w1_hat, w2_hat of W (zeros for None: backstepping).
+    The log's w*_norm columns; one numpy reduction per row (the same rounding everywhere)."""
+    if W is None:
+        return (0.0, 0.0, 0.0)
+    return tuple(_sqrt(_add_reduce(W * W, 1)).tolist())
 
 
 def _finite_meas(m: Measurement) -> bool:

@@ -52,12 +52,11 @@ STATUS_SUPERVISOR = 12  # the failsafe supervisor overrides the command (neutral
 _NAN = math.nan
 _NAN4 = (_NAN,) * 4
 _NAN15 = (_NAN,) * 15
-_ZERO3 = (0.0, 0.0, 0.0)
 _NO_DECISION = Decision(Action.NONE, None, (), frozenset())
 #: the hot path builds its NamedTuples with tuple.__new__ (the generated __new__ is a Python
 #: function: ~1 us for 29 fields); the fields are the same, in the same order
 _tnew = tuple.__new__
-_sqrt, _abs, _add_reduce, _max_reduce = np.sqrt, np.abs, np.add.reduce, np.maximum.reduce
+_abs, _max_reduce, _w_norms = np.abs, np.maximum.reduce, core.w_norms
 
 
 @dataclass(frozen=True)
@@ -112,7 +111,6 @@ class CycleOutput(NamedTuple):
     status: int  # the row's status
     decision: Decision  # the supervisor's (events, active triggers, action)
     row: LogRow | None  # None when inp.meas is None
-    core_out: core.StepOutput | None  # the core's own output (None: not stepped)
     disarm: bool  # the supervisor's action is DISARM: the runtime disarms
     nan_blocked: bool  # the command was non-finite and was replaced by 0 (never expected)
 
@@ -198,12 +196,11 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
                                  *_NAN15, float(status)))
         else:
             g, A, d0, d1A, e_sgn, comp, dca, sat, e_hat, W = last_diag
-            # |w_i_hat| as Diagnostics.w_norms computes them (the same numpy reduction)
-            norms = _ZERO3 if W is None else _sqrt(_add_reduce(W * W, 1)).tolist()
+            norms = _w_norms(W)
             # g: x_e 7, z_e 8, v_e 9, s_dot 10, v_v 11, q_d 16, q_e 17 (autopilot.guidance)
             row = _tnew(LogRow, (mt, mx, mz, mth, mw, mq, fin_meas, cmd,
                                  g[7], g[8], g[9], g[17], s_logged, mu, g[11], g[16], g[10],
                                  A, d0, d1A, e_sgn, comp, dca, float(sat), e_hat, *norms,
                                  float(status)))
     new = _tnew(CycleState, (st, sup, last_diag, sensor_t, prev_vals, fin_ref))
-    return new, _tnew(CycleOutput, (cmd, status, dec, row, out, disarm, nan_blocked))
+    return new, _tnew(CycleOutput, (cmd, status, dec, row, disarm, nan_blocked))

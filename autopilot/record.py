@@ -22,7 +22,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["LogRow", "LOG_COLUMNS", "TRUTH_COLUMNS", "SETTLE_Z_M", "SETTLE_V_RAD", "with_truth",
+__all__ = ["LogRow", "LOG_COLUMNS", "SETTLE_Z_M", "SETTLE_V_RAD", "with_truth",
            "rows_array", "summarise", "write_log_csv", "read_log_csv", "write_summary"]
 
 
@@ -62,8 +62,6 @@ class LogRow(NamedTuple):
 
 #: Columns of log.csv, in order.
 LOG_COLUMNS: tuple[str, ...] = LogRow._fields
-#: The state columns that :func:`with_truth` replaces (plus ``u`` where the row has a law).
-TRUTH_COLUMNS = ("x", "z", "theta", "w", "q", "delta")
 
 #: Settle band: |z_e| < SETTLE_Z_M and |v_e| < SETTLE_V_RAD to the end of the run.
 SETTLE_Z_M = 0.05

@@ -29,8 +29,8 @@ from __future__ import annotations
 import argparse
 import math
 import tomllib
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, fields, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 from pathlib import Path as FsPath
 from types import MappingProxyType
 from typing import Any
@@ -175,8 +175,9 @@ class Scenario:
         """From a file's tables. Unknown keys are refused. A relative vehicle path is taken
         relative to ``base_dir`` (the scenario file's folder). Raises ScenarioError."""
         kw: dict[str, Any] = {}
-        params = dict(raw.get("params", {}) if isinstance(raw.get("params", {}), Mapping)
-                      else _bad("params must be a table"))
+        if not isinstance(raw.get("params", {}), Mapping):
+            raise ScenarioError("params must be a table")
+        params = dict(raw.get("params", {}))
         for key, val in raw.items():
             if key == "rate":
                 params["CTRL_RATE_HZ"] = val
@@ -206,10 +207,6 @@ class Scenario:
             raise ScenarioError(f"scenario file {p}: {exc}") from None
         except TypeError as exc:
             raise ScenarioError(f"scenario file {p}: {exc}") from None
-
-
-def _bad(text: str):
-    raise ScenarioError(text)
 
 
 def _plain(v: Any) -> Any:
@@ -298,6 +295,3 @@ def scenario_from_args(a: argparse.Namespace, base: Scenario | None = None) -> S
     ch["params"] = params
     return sc.replace(**ch)
 
-
-def scenario_fields() -> Sequence[str]:
-    return [f.name for f in fields(Scenario)]

@@ -71,6 +71,14 @@ from autopilot.vehicle import VehicleError
 
 from .cli import UsageError, spec_from_scenario
 from .closed_loop import RunResult, write_outputs
+from .harness.faults import (
+    CAN_OPTS,
+    UDP_OPTS,
+    add_link_fault_args,
+    can_config_from_args,
+    parse_window,
+    udp_config_from_args,
+)
 from .plant import PlantError
 from .plant_node import apply_scenario_file
 
@@ -123,8 +131,6 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --servo: the servo's own command timeout [s] (then its safe angle)")
     p.add_argument("--servo-report-faults", action="store_true",
                    help="with --servo: the servo reports its faults (auv-servo --report-faults)")
-    from .harness.faults import add_link_fault_args
-
     add_link_fault_args(p)
     g = p.add_argument_group("more faults (docs/faults.md)")
     g.add_argument("--resend", type=float, default=None,
@@ -177,16 +183,11 @@ def parse_kill(spec) -> dict:
     return out
 
 
-#: link fault options of auv-sil that make the SIL put the autopilot's links in fault wrappers
-UDP_FAULTS = ("udp_drop", "udp_dup", "udp_corrupt", "udp_delay_ms", "udp_delay_share")
-CAN_FAULTS = ("can_drop", "can_dup", "can_corrupt")
-
-
 def faults_table(a: argparse.Namespace) -> dict:
     """The ``[faults]`` table of the run's scenario file from auv-sil's fault options (after
     the ``--scenario`` file's own table was applied to them): what the children read."""
     t: dict = {}
-    for n in (*UDP_FAULTS, *CAN_FAULTS):
+    for n in (*UDP_OPTS, *CAN_OPTS):
         if getattr(a, n):
             t[n] = float(getattr(a, n))
     for n in ("udp_window", "can_window", "nan_window", "sensor_freeze"):
@@ -413,8 +414,8 @@ def run_sil(a: argparse.Namespace, scen: Scenario, spec) -> tuple[int, dict]:
     scen_file = scen.save(out / "scenario.toml")
     py = sys.executable
     dur = scen.duration_s
-    udp_faults = any(getattr(a, n) for n in UDP_FAULTS)
-    can_faults = bool(scen.servo) and any(getattr(a, n) for n in CAN_FAULTS)
+    udp_faults = any(getattr(a, n) for n in UDP_OPTS)
+    can_faults = bool(scen.servo) and any(getattr(a, n) for n in CAN_OPTS)
     ap_mod = "sim_plant.harness.autopilot_node" if (udp_faults or can_faults) else \
         "autopilot.runtime.main"
     progress_file = out / "autopilot_progress.json"
@@ -690,8 +691,6 @@ def main(argv: Sequence[str] | None = None) -> int:
                 raise UsageError(f"--{name.replace('_', '-')} must be positive")
         if not (math.isfinite(a.speed) and a.speed >= 0):
             raise UsageError("--speed must be >= 0")
-        from .harness.faults import can_config_from_args, parse_window, udp_config_from_args
-
         udp_config_from_args(a)
         can_config_from_args(a)
         for w in (a.nan_window, a.sensor_freeze if a.sensor_freeze and "," in a.sensor_freeze

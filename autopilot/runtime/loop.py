@@ -157,7 +157,7 @@ class Autopilot:
         self.rec = Recorder(rc.out)
         out = self.rec.out
         self.t_usec = 0  # tlog / telemetry clock in lockstep: time of the last sample
-        self.wall0 = time.monotonic()
+        self.wall0 = self.rec.wall0  # the loop's and the events' wall clock
         self.tlog = Tlog(out / "autopilot.tlog" if out else None)
         clock = self._tlog_clock
         plant_ep = UdpEndpoint(rc.host, rc.plant_port, AUTOPILOT_SYSID, AUTOPILOT_COMPID,
