@@ -77,6 +77,7 @@ class ServoReport(NamedTuple):
     t_status: float | None
     angle_rad: float
     fault: bool
+    conflict: bool = False  # the link saw two senders of one frame id (latched by the link)
 
 
 class CycleInput(NamedTuple):
@@ -176,6 +177,7 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
             fin_ref,
             srv[1] if srv is not None else 0.0,
             srv[2] if srv is not None else False,
+            srv[3] if srv is not None else False,
             gcs_link, gcs_t)))
         action, override = dec[0], dec[1]
         if action == Action.DISARM and armed:

@@ -16,6 +16,7 @@ triggers, and reports every transition as an event text (for STATUSTEXT and the 
 | DEPTH | z > FS_DEPTH_MAX_M | FS_DEPTH_MAX_M | FS_ACT_ENV | latched |
 | HEIGHT | -z_e > FS_HEIGHT_M (too far above the path) | FS_HEIGHT_M | FS_ACT_ENV | latched |
 | GCS | armed, no GCS heartbeat for FS_GCS_TMO_S (0 = off) | FS_GCS_TMO_S | FS_ACT_GCS = surface | auto |
+| SERVO_CONFLICT | a second sender of one servo frame id (spoofer or misconfigured node) | - | FS_ACT_SRV | latched |
 
 "Expected" is the fin angle a healthy servo would have: the commands passed through the nominal
 lag FIN_LAMBDA_S and limit FIN_DC_MAX_DEG (:func:`fin_reference`). Comparing the measured angle
@@ -51,6 +52,7 @@ class Trigger(IntEnum):
     DEPTH = 6
     HEIGHT = 7
     GCS = 8
+    SERVO_CONFLICT = 9  # two sources on the servo link (commands or statuses): a spoofer
 
 
 class Action(IntEnum):
@@ -81,6 +83,7 @@ class SupervisorInput(NamedTuple):
     servo_cmd: float = 0.0  # rad, expected fin angle (fin_reference of the commands)
     servo_meas: float = 0.0  # rad, angle it reports
     servo_fault: bool = False
+    servo_conflict: bool = False  # the servo link saw a second sender of one frame id
     gcs_link: bool = False
     gcs_t: float | None = None
 
@@ -111,6 +114,7 @@ _ACTION_PARAM = {
     Trigger.DEPTH: "fs_act_env",
     Trigger.HEIGHT: "fs_act_env",
     Trigger.GCS: "fs_act_gcs",
+    Trigger.SERVO_CONFLICT: "fs_act_srv",
 }
 
 
@@ -134,9 +138,10 @@ def _age(t: float, since: float | None, start: float) -> float:
 
 
 # the members as module constants (an enum class attribute lookup costs ~0.1 us)
-_SENSOR, _SERVO_SILENT, _SERVO_FOLLOW, _SERVO_FAULT, _CORE, _PITCH, _DEPTH, _HEIGHT, _GCS = (
+(_SENSOR, _SERVO_SILENT, _SERVO_FOLLOW, _SERVO_FAULT, _CORE, _PITCH, _DEPTH, _HEIGHT, _GCS,
+ _SERVO_CONFLICT) = (
     Trigger.SENSOR, Trigger.SERVO_SILENT, Trigger.SERVO_FOLLOW, Trigger.SERVO_FAULT, Trigger.CORE,
-    Trigger.PITCH, Trigger.DEPTH, Trigger.HEIGHT, Trigger.GCS)
+    Trigger.PITCH, Trigger.DEPTH, Trigger.HEIGHT, Trigger.GCS, Trigger.SERVO_CONFLICT)
 _NONE, _NEUTRAL, _SURFACE, _DISARM = Action.NONE, Action.NEUTRAL, Action.SURFACE, Action.DISARM
 
 
@@ -152,6 +157,7 @@ def _conditions(p: Params, s: SupervisorState, i: SupervisorInput, start: float)
             not math.isfinite(err) or err > math.radians(p.fs_srv_err_deg), p.fs_srv_err_s
         )
         c[_SERVO_FAULT] = (bool(i.servo_fault), 0.0)
+        c[_SERVO_CONFLICT] = (bool(i.servo_conflict), 0.0)
     c[_CORE] = (
         i.core_status == 2 or not math.isfinite(i.est_max) or i.est_max > p.fs_est_max, 0.0
     )

@@ -120,7 +120,7 @@ def run(sc: RunSpec) -> RunResult:
         if chain is not None:
             lk = chain.autopilot
             servo = ServoReport(lk.t_status, lk.fin_angle_rad or 0.0,
-                                bool(lk.status is not None and lk.status.faults))
+                                bool(lk.status is not None and lk.status.faults), lk.conflict)
         cs, o = cycle(cc, cs, CycleInput(m, ps.delta, servo=servo))
         rows.append(with_truth(o.row, *ps))
         if o.decision.events:

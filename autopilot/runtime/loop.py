@@ -343,7 +343,7 @@ class Autopilot:
         servo.poll(t)
         stt = servo.status
         return ServoReport(servo.t_status, servo.fin_angle_rad or 0.0,
-                           bool(stt is not None and stt.faults))
+                           bool(stt is not None and stt.faults), servo.conflict)
 
     def _cycle(self, inp: CycleInput, t: float, k: int):
         """Run the cycle and publish what it decided (events, disarm, the servo command)."""

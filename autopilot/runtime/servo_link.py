@@ -80,6 +80,8 @@ class ServoLink:
         self.status: sc.Status | None = None
         self.heartbeat: sc.Heartbeat | None = None
         self.t_status: float | None = None
+        #: a second sender of one frame id was seen (latched; the supervisor's SERVO_CONFLICT)
+        self.conflict = False
 
     @property
     def fin_angle_rad(self) -> float | None:
