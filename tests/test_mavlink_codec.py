@@ -374,3 +374,22 @@ def test_sample_from_odometry_overflowing_sum_of_finite_fields():
     assert not math.isfinite(m.y + m.vy)
     smp, why = codec.sample_from_odometry(m)
     assert smp is not None and why == ""
+
+
+@pytest.mark.parametrize("deg", [-179.0, -172.0, -120.0, -91.0, -45.0, 0.0, 8.0, 89.0, 91.0,
+                                 120.0, 172.0, 179.0])
+def test_pitch_does_not_fold_at_90_deg(deg):
+    """The quaternion of a pure pitch beyond 90 deg reads back as that pitch (asin of the
+    quaternion read 8 deg at a true 172 deg: a loop the supervisor could not see), on both the
+    message path and the decoder's fast path, through float32 as on the wire."""
+    from autopilot.core import Measurement
+    from autopilot.runtime.mavlink_codec import sample_from_fields
+
+    th = math.radians(deg)
+    q = [codec.f32(v) for v in codec.theta_to_quat(th)]
+    assert codec.quat_to_theta(q) == pytest.approx(th, abs=1e-6)
+    smp, why = sample_from_fields(1, 0.0, 0.0, 5.0, *q, 1.5, 0.0, 0.0, 0.0, 0.0, 0.0,
+                                  mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD)
+    assert why == "" and smp.theta == pytest.approx(th, abs=1e-6)
+    m = codec.float32_measurement(Measurement(0.0, 1.0, 2.0, th, 1.5, 0.0, 0.0))
+    assert m.theta == pytest.approx(th, abs=1e-6)

@@ -109,11 +109,15 @@ def theta_to_quat(theta: float) -> list[float]:
 
 
 def quat_to_theta(q) -> float:
-    """Pitch [rad] of a quaternion [w, x, y, z]: the Euler (ZYX) pitch, asin(2(wy - xz)/|q|^2)."""
+    """Pitch [rad] in (-pi, pi] of a quaternion [w, x, y, z]: the angle of the body x axis in
+    the vertical x-z plane of the path, atan2(-R31, R11) = atan2(2(wy - xz), w^2 + x^2 - y^2 - z^2).
+
+    The full circle: the Euler (ZYX) pitch asin(-R31) folds at +-90 deg (a vehicle at 172 deg
+    nose-up, upside down, reads 8 deg), which hides a loop from the supervisor. The x axis of
+    LOCAL_NED is along the path (a vertical-plane autopilot), so R11 < 0 is a vehicle pointing
+    backwards: past the vertical, not yawed."""
     w, x, y, z = q
-    n2 = w * w + x * x + y * y + z * z
-    s = 2.0 * (w * y - x * z) / n2
-    return math.asin(1.0 if s > 1.0 else (-1.0 if s < -1.0 else s))
+    return math.atan2(2.0 * (w * y - x * z), w * w + x * x - y * y - z * z)
 
 
 def float32_measurement(m: Measurement) -> Measurement:
@@ -381,9 +385,8 @@ def sample_from_fields(time_usec, x, y, z, qw, qx, qy, qz, vx, vy, vz, rs, qr, y
     n2 = qw * qw + qx * qx + qy * qy + qz * qz
     if abs(n2 - 1.0) > 1e-3:
         return None, f"quaternion norm^2 {n2:.4g} is not 1"
-    # quat_to_theta(msg.q), inlined
-    s = 2.0 * (qw * qy - qx * qz) / n2
-    th = math.asin(1.0 if s > 1.0 else (-1.0 if s < -1.0 else s))
+    # quat_to_theta(msg.q), inlined: the full-circle pitch in the path's vertical plane
+    th = _atan2(2.0 * (qw * qy - qx * qz), qw * qw + qx * qx - qy * qy - qz * qz)
     return Sample(int(time_usec), x, z, th, vx, vz, qr), ""
 
 
@@ -391,6 +394,7 @@ _LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED
 _BODY_FRD = mavlink.MAV_FRAME_BODY_FRD
 _POS_LIMIT, _VEL_LIMIT, _RATE_LIMIT = _LIMITS["pos"], _LIMITS["vel"], _LIMITS["rate"]
 _isfinite = math.isfinite
+_atan2 = math.atan2
 
 
 def command_from_actuator(msg) -> tuple[float | None, str]:
