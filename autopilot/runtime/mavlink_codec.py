@@ -30,6 +30,14 @@ Message choices of the plant link (the SIL "simulator interface"):
 * plant -> autopilot: ``HEARTBEAT`` at start (MAV_STATE_ACTIVE) and at the end of the scenario
   (MAV_STATE_POWEROFF), so a runtime started without ``--duration`` knows the run is over.
 
+Signing (optional, ``auv-autopilot --plant-signing-key FILE``, ``auv-plant --signing-key FILE``):
+:class:`LinkSigning` signs every outgoing frame and verifies every incoming one per the MAVLink 2
+signing spec (SHA-256 of key + frame, truncated to 48 bits; a timestamp in 10 us units since
+2015-01-01 strictly increasing per stream (link id, sysid, compid)), on the hot path too
+(:meth:`DatagramDecoder.decode_sample_signed`, :meth:`FastCodec.frame_signed`). Unsigned,
+badly signed and replayed frames are refused (counted as ``bad_signature``, by reason in
+:attr:`LinkSigning.counts`).
+
 Every datagram is decoded on its own (:class:`DatagramDecoder`), never as a byte stream: a
 truncated packet cannot swallow the next datagram. Bad input is counted by kind and dropped.
 
@@ -40,8 +48,10 @@ processes use (``sim_plant.link`` re-exports them).
 
 from __future__ import annotations
 
+import hashlib
 import math
 import struct
+import time
 from operator import itemgetter
 from typing import NamedTuple
 
@@ -59,6 +69,7 @@ __all__ = [
     "FastCodec", "FAST_CODECS", "ODOMETRY_CODEC", "FIN_STATUS_CODEC", "ACTUATOR_CODEC",
     "x25crc16", "encode_message", "encode_odometry", "encode_fin_status", "encode_actuator",
     "odometry_payload", "fin_status_payload", "actuator_payload",
+    "LinkSigning", "SIGNING_EPOCH_S", "SIGNATURE_LEN",
 ]
 
 AUTOPILOT_SYSID = 1
@@ -233,6 +244,16 @@ class FastCodec:
                                self._id_hi) + p
         return body + _CRC16.pack(x25crc16(body[1:] + self._extra))
 
+    def frame_signed(self, payload: bytes, seq: int, sysid: int, compid: int,
+                     signing: LinkSigning) -> bytes:
+        """:meth:`frame` signed by ``signing`` (incompat flag MAVLINK_IFLAG_SIGNED, then the
+        13-byte signature block): the bytes pymavlink's ``pack`` gives with the same key,
+        link id and timestamp."""
+        p = payload.rstrip(b"\0") or payload[:1]
+        body = _V2_HEADER.pack(0xFD, len(p), 1, 0, seq, sysid, compid, self._id_lo,
+                               self._id_hi) + p
+        return signing.sign(body + _CRC16.pack(x25crc16(body[1:] + self._extra)))
+
     def pack_fields(self, msg) -> bytes:
         """The full-size payload of a pymavlink message object of this type."""
         args = []
@@ -272,6 +293,138 @@ class FastCodec:
         m = _new(self.cls)
         m.__dict__ = d
         return m, ""
+
+
+#: MAVLink signing timestamps count 10 us units from this Unix time [s] (2015-01-01 00:00 UTC)
+SIGNING_EPOCH_S = 1420070400
+#: link id (1 byte) + timestamp (6 bytes) + signature (6 bytes)
+SIGNATURE_LEN = 13
+#: a new stream may start at most this far behind the link's own timestamp [10 us] (1 min, as
+#: pymavlink and the MAVLink spec's suggestion)
+_NEW_STREAM_SLACK = 6_000_000
+
+
+def _crc_extra(msgid: int) -> int | None:
+    cls = mavlink.mavlink_map.get(msgid)
+    return None if cls is None else cls.crc_extra
+
+
+class LinkSigning:
+    """MAVLink 2 signing of one link (the plant link; the GCS link uses pymavlink's own).
+
+    Outgoing: :meth:`sign` appends link id, timestamp and the 48-bit signature
+    sha256(key + frame + link id + timestamp)[:6] to a frame whose incompat flags carry
+    MAVLINK_IFLAG_SIGNED. The timestamp is the wall clock in 10 us units since 2015-01-01,
+    and at least one more than the last one used (strictly increasing).
+
+    Incoming: :meth:`check` verifies the signature first, then the timestamp: it must exceed the
+    last one accepted on its stream (link id, sysid, compid), or, for a stream not seen before,
+    be at most one minute behind this link's timestamp. Only a frame that passes both updates
+    the stream (unlike pymavlink, which records the timestamp of a frame before checking its
+    signature: a forged frame with a future timestamp would lock the genuine stream out).
+    Refusals are counted by reason in :attr:`counts` (``unsigned``, ``bad_signature``,
+    ``replayed``); the port counts them as :attr:`BadInput.BAD_SIGNATURE` too.
+    Raises ValueError for a key that is not 32 bytes."""
+
+    __slots__ = ("link_id", "timestamp", "streams", "counts", "_h0", "_clock")
+
+    def __init__(self, key: bytes, link_id: int = 0, clock=time.time) -> None:
+        if len(key) != 32:
+            raise ValueError(f"a MAVLink signing key has 32 bytes, got {len(key)}")
+        if not 0 <= link_id <= 255:
+            raise ValueError(f"link id {link_id} not in [0, 255]")
+        self._h0 = hashlib.sha256(bytes(key))
+        self._clock = clock
+        self.link_id = link_id
+        self.timestamp = int((clock() - SIGNING_EPOCH_S) * 1e5)
+        self.streams: dict[tuple[int, int, int], int] = {}
+        self.counts = {"signed_ok": 0, "unsigned": 0, "bad_signature": 0, "replayed": 0}
+
+    def _next_timestamp(self) -> int:
+        ts = int((self._clock() - SIGNING_EPOCH_S) * 1e5)
+        if ts <= self.timestamp:
+            ts = self.timestamp + 1
+        self.timestamp = ts
+        return ts
+
+    def sign(self, frame: bytes) -> bytes:
+        """``frame`` (a MAVLink 2 frame with the signed flag set and its CRC) + the signature
+        block, with the next timestamp."""
+        ts = self._next_timestamp()
+        tail = bytes((self.link_id,)) + ts.to_bytes(6, "little")
+        h = self._h0.copy()
+        h.update(frame)
+        h.update(tail)
+        return frame + tail + h.digest()[:6]
+
+    def sign_frame(self, frame: bytes) -> bytes:
+        """An unsigned MAVLink 2 frame (pymavlink's ``pack``) signed: flag set, CRC recomputed,
+        signature appended. A MAVLink 1 frame or an unknown id raises ValueError."""
+        if frame[0] != 0xFD:
+            raise ValueError("MAVLink 1 frames cannot be signed")
+        extra = _crc_extra(frame[7] | (frame[8] << 8) | (frame[9] << 16))
+        if extra is None:
+            raise ValueError("unknown message id: no CRC_EXTRA")
+        body = bytearray(frame[:-2])
+        body[2] |= 1
+        return self.sign(bytes(body) + _CRC16.pack(x25crc16(bytes(body[1:]) + bytes((extra,)))))
+
+    def resign(self, data: bytes) -> bytes:
+        """A datagram of signed frames re-signed with new timestamps (a lockstep re-send: the
+        same bytes again would be refused as a replay). Frames that are not signed MAVLink 2
+        frames are left as they are."""
+        out = []
+        i, n = 0, len(data)
+        while i < n:
+            if data[i] != 0xFD or n - i < 12:
+                out.append(data[i:])
+                break
+            length = 12 + data[i + 1] + (SIGNATURE_LEN if data[i + 2] & 1 else 0)
+            f = data[i:i + length]
+            out.append(self.sign(f[:-SIGNATURE_LEN]) if f[2] & 1 and len(f) == length else f)
+            i += length
+        return b"".join(out)
+
+    def _mac_ok(self, frame) -> bool:
+        h = self._h0.copy()
+        h.update(frame[:-6])
+        return h.digest()[:6] == bytes(frame[-6:])
+
+    def check(self, frame) -> str:
+        """Verify one whole signed frame: "" (accepted, stream updated) or the reason
+        (``bad_signature``, ``replayed``), counted."""
+        return self.check_frames((frame,))
+
+    def check_frames(self, frames, count: bool = True) -> str:
+        """:meth:`check` of several frames of one datagram, all or none: the streams are
+        updated only when every frame passes (refusals counted only with ``count``)."""
+        for f in frames:
+            if not self._mac_ok(f):
+                if count:
+                    self.counts["bad_signature"] += 1
+                return "bad_signature"
+        pending: dict[tuple[int, int, int], int] = {}
+        streams = self.streams
+        for f in frames:
+            key = (f[-13], f[5], f[6])
+            ts = int.from_bytes(f[-12:-6], "little")
+            last = pending.get(key, streams.get(key))
+            if (ts + _NEW_STREAM_SLACK < self.timestamp) if last is None else ts <= last:
+                if count:
+                    self.counts["replayed"] += 1
+                return "replayed"
+            pending[key] = ts
+        streams.update(pending)
+        top = max(pending.values())
+        if top > self.timestamp:
+            self.timestamp = top
+        self.counts["signed_ok"] += len(frames)
+        return ""
+
+    def unsigned(self) -> str:
+        """Count an unsigned frame on the signed link; its reason."""
+        self.counts["unsigned"] += 1
+        return "unsigned"
 
 
 ODOMETRY_CODEC = FastCodec(mavlink.MAVLink_odometry_message)
@@ -456,6 +609,9 @@ class DatagramDecoder:
         #: hot-path message ids decoded by :class:`FastCodec` (unsigned frames, while the
         #: MAVLink object has no signing key); everything else goes to pymavlink
         self.fast = FAST_CODECS if fast else {}
+        #: this module's signing of the link (the plant link), or None: every frame must then be
+        #: signed and is verified by it (:meth:`decode`, :meth:`decode_sample_signed`)
+        self.signing: LinkSigning | None = None
         self.counts: dict[str, int] = {k: 0 for k in BadInput.ALL}
         self.packets = 0  # good frames
         self.datagrams = 0
@@ -480,7 +636,7 @@ class DatagramDecoder:
         la = 12 + data[1]
         if n < la + 12 or data[la] != 0xFD or data[la + 2] & 1 or \
                 data[la + 7:la + 10] != _ODO_ID3 or la + 12 + data[la + 1] != n or \
-                self.mav.signing.secret_key is not None:
+                self.mav.signing.secret_key is not None or self.signing is not None:
             return None
         if (data[la - 2] | (data[la - 1] << 8)) != x25crc16(data[1:la - 2] + _FIN_EXTRA) or \
                 (data[n - 2] | (data[n - 1] << 8)) != x25crc16(data[la + 1:n - 2] + _ODO_EXTRA):
@@ -507,7 +663,7 @@ class DatagramDecoder:
         n = len(data)
         if n < 12 or data[0] != 0xFD or data[2] & 1 or data[7:10] != _ACT_ID3 or \
                 12 + data[1] != n or self.mav.signing.secret_key is not None or \
-                (data[n - 2] | (data[n - 1] << 8)) != x25crc16(data[1:n - 2] + _ACT_EXTRA):
+                self.signing is not None or (data[n - 2] | (data[n - 1] << 8)) != x25crc16(data[1:n - 2] + _ACT_EXTRA):
             return None
         ml = data[1]
         if ml >= 20:
@@ -517,6 +673,78 @@ class DatagramDecoder:
         self.datagrams += 1
         self.packets += 1
         return data, tu, v
+
+    def decode_sample_signed(self, data: bytes):
+        """:meth:`decode_sample` of a signed sample datagram (both frames signed, valid CRCs,
+        good signatures, fresh timestamps: :meth:`LinkSigning.check_frames`). None for
+        anything else, nothing counted and no stream updated: then :meth:`decode` it (which
+        counts the refusal)."""
+        n = len(data)
+        if n < 48 or data[0] != 0xFD or not data[2] & 1 or data[7:10] != _FIN_ID3:
+            return None
+        la = 25 + data[1]
+        if n < la + 25 or data[la] != 0xFD or not data[la + 2] & 1 or \
+                data[la + 7:la + 10] != _ODO_ID3 or la + 25 + data[la + 1] != n:
+            return None
+        ca, co = la - 13, n - 13  # the CRCs end where the signature blocks begin
+        if (data[ca - 2] | (data[ca - 1] << 8)) != x25crc16(data[1:ca - 2] + _FIN_EXTRA) or \
+                (data[co - 2] | (data[co - 1] << 8)) != x25crc16(data[la + 1:co - 2] + _ODO_EXTRA):
+            return None
+        fin, odo = data[:la], data[la:]
+        if self.signing.check_frames((fin, odo), False):
+            return None
+        fl = data[1]
+        if fl >= 16:
+            ftu, _active, v = _FIN_HEAD.unpack_from(data, 10)
+        else:
+            ftu, _active, v = _FIN_HEAD.unpack_from(data[10:10 + fl] + _ZERO16[fl:])
+        ol = data[la + 1]
+        if ol >= 230:
+            o = _ODO_HEAD.unpack_from(data, la + 10) + _ODO_FRAMES.unpack_from(data, la + 238)
+        else:
+            pl = data[la + 10:la + 10 + ol] + _ZERO230[ol:]
+            o = _ODO_HEAD.unpack_from(pl) + _ODO_FRAMES.unpack_from(pl, 228)
+        self.datagrams += 1
+        self.packets += 2
+        return fin, ftu, v, odo, o
+
+    def decode_command_signed(self, data: bytes):
+        """:meth:`decode_command` of a signed HIL_ACTUATOR_CONTROLS datagram (as
+        :meth:`decode_sample_signed`)."""
+        n = len(data)
+        if n < 25 or data[0] != 0xFD or not data[2] & 1 or data[7:10] != _ACT_ID3 or \
+                25 + data[1] != n or \
+                (data[n - 15] | (data[n - 14] << 8)) != x25crc16(data[1:n - 15] + _ACT_EXTRA):
+            return None
+        if self.signing.check_frames((data,), False):
+            return None
+        ml = data[1]
+        if ml >= 20:
+            tu, _flags, v = _ACT_HEAD.unpack_from(data, 10)
+        else:
+            tu, _flags, v = _ACT_HEAD.unpack_from(data[10:10 + ml] + _ZERO20[ml:])
+        self.datagrams += 1
+        self.packets += 1
+        return data, tu, v
+
+    def _signed_frame(self, data: bytes, i: int, length: int) -> str:
+        """The signing verdict on the frame data[i:i + length] of a signed link: "" or the
+        bad-input kind (bad CRC before the signature, so noise is told from forgery)."""
+        sg = self.signing
+        if data[i] != 0xFD or not data[i + 2] & 1:
+            self.bad(BadInput.BAD_SIGNATURE, sg.unsigned())
+            return BadInput.BAD_SIGNATURE
+        frame = data[i:i + length]
+        extra = _crc_extra(frame[7] | (frame[8] << 8) | (frame[9] << 16))
+        if extra is not None and (frame[-15] | (frame[-14] << 8)) != \
+                x25crc16(frame[1:-15] + bytes((extra,))):
+            self.bad(BadInput.BAD_CRC, f"invalid MAVLink CRC in msgID {frame[7]}")
+            return BadInput.BAD_CRC
+        why = sg.check(frame)
+        if why:
+            self.bad(BadInput.BAD_SIGNATURE, why)
+            return BadInput.BAD_SIGNATURE
+        return ""
 
     def decode(self, data: bytes) -> list:
         self.datagrams += 1
@@ -546,7 +774,22 @@ class DatagramDecoder:
             if n - i < length:
                 self.bad(BadInput.TRUNCATED, f"{n - i} of {length} bytes")
                 break
-            if b == 0xFD and not data[i + 2] & 1:
+            if self.signing is not None:
+                if self._signed_frame(data, i, length):
+                    break
+                codec = fast.get(data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16))
+                if codec is not None:  # verified: the frame without its signature block
+                    msg, why = codec.decode(data[i:i + length - SIGNATURE_LEN])
+                    if msg is None:
+                        self.bad(BadInput.BAD_CRC, why[:60])
+                        break
+                    msg._msgbuf = bytearray(data[i:i + length])
+                    msg._signed = True
+                    i += length
+                    self.packets += 1
+                    out.append(msg)
+                    continue
+            elif b == 0xFD and not data[i + 2] & 1:
                 codec = fast.get(data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16))
                 if codec is not None and self.mav.signing.secret_key is None:
                     msg, why = codec.decode(data[i:i + length])

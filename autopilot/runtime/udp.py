@@ -14,6 +14,7 @@ from .mavlink_codec import (
     ODOMETRY_CODEC,
     DatagramDecoder,
     FastCodec,
+    LinkSigning,
     actuator_message,
     actuator_payload,
     fin_status_message,
@@ -46,7 +47,11 @@ def parse_hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int
 
 @dataclass
 class UdpEndpoint:
-    """A non-blocking UDP socket with a MAVLink encoder/decoder and a tlog tap."""
+    """A non-blocking UDP socket with a MAVLink encoder/decoder and a tlog tap.
+
+    Optional MAVLink 2 signing of everything it sends and receives: :meth:`enable_signing`
+    (:class:`autopilot.runtime.mavlink_codec.LinkSigning`; the GCS port uses pymavlink's own
+    signing instead). Raises OSError with the address when the socket cannot be bound."""
 
     host: str
     port: int
@@ -59,11 +64,19 @@ class UdpEndpoint:
     decoder: DatagramDecoder = field(init=False)
     sent: int = 0
     send_errors: int = 0
+    signing: LinkSigning | None = None
 
     def __post_init__(self) -> None:
+        if not 0 <= self.port <= 65535:
+            raise OSError(f"UDP port {self.port} out of range [0, 65535]")
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-        self.sock.bind((self.host, self.port))
+        try:
+            self.sock.bind((self.host, self.port))
+        except (OSError, OverflowError) as exc:
+            self.sock.close()
+            why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            raise OSError(f"cannot bind UDP {self.host}:{self.port}: {why}") from None
         # Blocking in the kernel with a receive timeout (SO_RCVTIMEO, :meth:`recv_wait`: one
         # system call per datagram in lockstep, no select), every other call non-blocking by
         # MSG_DONTWAIT. Without MSG_DONTWAIT (not Linux/BSD): a plain non-blocking socket.
@@ -75,12 +88,21 @@ class UdpEndpoint:
         self.mav.robust_parsing = True
         self.decoder = DatagramDecoder(self.mav)
 
+    def enable_signing(self, key: bytes, link_id: int = 0) -> LinkSigning:
+        """Sign every frame sent from now on and refuse every received frame that is not
+        signed with ``key`` (32 bytes; ValueError otherwise) or is replayed."""
+        self.signing = LinkSigning(key, link_id)
+        self.decoder.signing = self.signing
+        return self.signing
+
     def now_usec(self) -> int:
         return int(self.clock()) if self.clock is not None else 0
 
     def pack(self, msg) -> bytes:
         buf = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
+        if self.signing is not None:
+            buf = self.signing.sign_frame(buf)
         self.tlog.write(self.now_usec(), buf)
         return buf
 
@@ -89,7 +111,10 @@ class UdpEndpoint:
         the same message (same sequence number, tlog entry)."""
         mav = self.mav
         seq = mav.seq
-        buf = codec.frame(payload, seq, mav.srcSystem, mav.srcComponent)
+        if self.signing is None:
+            buf = codec.frame(payload, seq, mav.srcSystem, mav.srcComponent)
+        else:
+            buf = codec.frame_signed(payload, seq, mav.srcSystem, mav.srcComponent, self.signing)
         mav.seq = (seq + 1) % 256
         self.tlog.write(self.now_usec(), buf)
         return buf
