@@ -21,13 +21,19 @@ file's keys::
     [faults]                          # the SIL harness's fault injection (docs/faults.md)
 
 On the command line, the options of :func:`add_scenario_args` override the file's values.
-Bad values raise :class:`ScenarioError` (a ValueError) with one clear line.
+Bad values raise :class:`ScenarioError` (a ValueError) with one clear line naming the key: an
+unknown key (top level, ``[params]``, ``[faults]`` and its ``kill`` tables), a value of the wrong
+type (a string for a number, a number for a flag, a table for a list, ...) or out of its bounds.
+``duration`` is 0 (the autopilot: until the plant stops) or at least one control period
+(1 / ``rate``), at most 86400 s. The ``[faults]`` values are checked for their type here and for
+their range by the SIL harness that applies them (``sim_plant.harness``).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import numbers
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -47,10 +53,89 @@ _KEYS = {"controller": "controller", "initial": "initial", "duration": "duration
          "sensor_noise": "sensor_noise", "sensor_seed": "sensor_seed",
          "fin_rate_limit": "fin_rate_limit_deg_s", "servo": "servo", "params": "params",
          "faults": "faults"}
+#: The fields that are plain numbers.
+_NUMBERS = ("duration_s", "disturbance", "sensor_noise", "fin_rate_limit_deg_s")
+
+
+#: Longest duration of a run [s] (one day of simulated time).
+MAX_DURATION_S = 86400.0
+
+#: Keys of the ``[faults]`` table (docs/faults.md) and the type each takes: "number", "window"
+#: (a list of 2 numbers T0, T1 [s]), "freeze" (a number or a list of 1-2 numbers), "int",
+#: "bool", "strings" (a string or a list of strings), "kills" (a table or a list of tables of
+#: :data:`KILL_KEYS`). The same names as ``sim_plant.plant_node.FAULT_KEYS`` (a test checks).
+FAULT_TYPES: Mapping[str, str] = MappingProxyType({
+    "udp_drop": "number", "udp_dup": "number", "udp_corrupt": "number",
+    "udp_delay_ms": "number", "udp_delay_share": "number", "udp_window": "window",
+    "can_drop": "number", "can_dup": "number", "can_corrupt": "number", "can_window": "window",
+    "fault_seed": "int", "seed": "int", "resend": "number", "sensor_freeze": "freeze",
+    "nan_window": "window", "servo_fault": "strings", "servo_report_faults": "bool",
+    "kill": "kills"})
+
+#: Keys of one ``kill`` table of ``[faults]`` and their types.
+KILL_KEYS: Mapping[str, str] = MappingProxyType({
+    "process": "string", "at_s": "number", "at_wall_s": "number", "restart_after_s": "number"})
+
+_EXPECTED = {"number": "a number", "window": "a list of 2 numbers T0, T1 [s]",
+             "freeze": "a number T0 or a list of 1-2 numbers T0, T1 [s]",
+             "int": "an integer", "bool": "true or false",
+             "strings": "a string or a list of strings", "string": "a string",
+             "kills": "a table or a list of tables"}
 
 
 class ScenarioError(ValueError):
     """A scenario value or file is invalid (one line, fit for ``prog: error: ...``)."""
+
+
+def _is_number(v: Any) -> bool:
+    """A real number that is not a bool (TOML ``true`` is not 1) nor a string."""
+    return isinstance(v, numbers.Real) and not isinstance(v, bool)
+
+
+def _type_ok(kind: str, v: Any) -> bool:
+    if kind == "number":
+        return _is_number(v)
+    if kind == "int":
+        return _is_number(v) and math.isfinite(v) and float(v).is_integer()
+    if kind == "bool":
+        return isinstance(v, bool)
+    if kind == "string":
+        return isinstance(v, str)
+    if kind == "strings":
+        return isinstance(v, str) or (isinstance(v, (list, tuple))
+                                      and all(isinstance(x, str) for x in v))
+    if kind == "window":
+        return isinstance(v, (list, tuple)) and len(v) == 2 and all(_is_number(x) for x in v)
+    if kind == "freeze":
+        return _is_number(v) or (isinstance(v, (list, tuple)) and 1 <= len(v) <= 2
+                                 and all(_is_number(x) for x in v))
+    raise AssertionError(kind)
+
+
+def check_faults(faults: Mapping[str, Any]) -> None:
+    """Check the keys and the value types of a ``[faults]`` table (the ranges are the harness's
+    to check). Raises ScenarioError naming the key (``faults.KEY``, ``faults.kill[i].KEY``)."""
+    for key, val in faults.items():
+        kind = FAULT_TYPES.get(key)
+        if kind is None:
+            raise ScenarioError(f"unknown key faults.{key} (one of {', '.join(FAULT_TYPES)})")
+        if kind != "kills":
+            if not _type_ok(kind, val):
+                raise ScenarioError(f"faults.{key} has a bad value {val!r}: expected "
+                                    f"{_EXPECTED[kind]}")
+            continue
+        tables = val if isinstance(val, (list, tuple)) else [val]
+        for i, t in enumerate(tables):
+            if not isinstance(t, Mapping):
+                raise ScenarioError(f"faults.{key} has a bad value {val!r}: expected "
+                                    f"{_EXPECTED[kind]}")
+            for k, v in t.items():
+                if k not in KILL_KEYS:
+                    raise ScenarioError(f"unknown key faults.kill[{i}].{k} (one of "
+                                        f"{', '.join(KILL_KEYS)})")
+                if not _type_ok(KILL_KEYS[k], v):
+                    raise ScenarioError(f"faults.kill[{i}].{k} has a bad value {v!r}: expected "
+                                        f"{_EXPECTED[KILL_KEYS[k]]}")
 
 
 def _freeze(m: Mapping | None) -> Mapping:
@@ -79,44 +164,56 @@ class Scenario:
         if self.controller not in CONTROLLERS:
             raise ScenarioError(f"unknown controller {self.controller!r}; choose one of "
                                 f"{', '.join(CONTROLLERS)}")
-        try:
-            init = tuple(float(v) for v in self.initial)
-        except (TypeError, ValueError):
-            raise ScenarioError(f"initial must be 3 numbers x, z, theta, got {self.initial!r}") \
-                from None
+        if not (isinstance(self.initial, (list, tuple)) and all(_is_number(v)
+                                                                for v in self.initial)):
+            raise ScenarioError(f"initial must be 3 numbers x, z, theta, got {self.initial!r}")
+        init = tuple(float(v) for v in self.initial)
         if len(init) != 3 or not all(math.isfinite(v) for v in init):
             raise ScenarioError(f"initial must be 3 finite numbers x, z, theta, got "
                                 f"{self.initial!r}")
         set_(self, "initial", init)
-        num = {"duration_s": self.duration_s, "disturbance": self.disturbance,
-               "sensor_noise": self.sensor_noise, "fin_rate_limit_deg_s": self.fin_rate_limit_deg_s}
-        for k, v in num.items():
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ScenarioError(f"{k} must be a number, got {v!r}")
-            set_(self, k, float(v))
-        if not (math.isfinite(self.duration_s) and 0 <= self.duration_s <= 86400):
-            raise ScenarioError(f"duration must be in [0, 86400] s, got {self.duration_s}")
+        for key, attr in _KEYS.items():  # named by the file's key (duration, not duration_s)
+            v = getattr(self, attr)
+            if attr in _NUMBERS:
+                if not _is_number(v):
+                    raise ScenarioError(f"{key} must be a number, got {v!r}")
+                set_(self, attr, float(v))
+        if not (math.isfinite(self.duration_s) and 0 <= self.duration_s <= MAX_DURATION_S):
+            raise ScenarioError(f"duration must be 0 or in [one control period, "
+                                f"{MAX_DURATION_S:g}] s, got {self.duration_s}")
         if not (math.isfinite(self.disturbance) and 0 <= self.disturbance <= 100):
             raise ScenarioError(f"disturbance must be in [0, 100], got {self.disturbance}")
         if not (math.isfinite(self.sensor_noise) and 0 <= self.sensor_noise <= 100):
             raise ScenarioError(f"sensor_noise must be in [0, 100], got {self.sensor_noise}")
-        if not self.fin_rate_limit_deg_s > 0:
+        if not (self.fin_rate_limit_deg_s > 0):  # inf: no limit; nan refused
             raise ScenarioError(f"fin_rate_limit must be positive [deg/s], got "
                                 f"{self.fin_rate_limit_deg_s}")
         if isinstance(self.sensor_seed, bool) or not isinstance(self.sensor_seed, int):
             raise ScenarioError(f"sensor_seed must be an integer, got {self.sensor_seed!r}")
+        if not 0 <= self.sensor_seed < 2**63:
+            raise ScenarioError(f"sensor_seed must be in [0, 2**63), got {self.sensor_seed}")
         for k in ("fin_limit", "servo"):
             if not isinstance(getattr(self, k), bool):
                 raise ScenarioError(f"{k} must be true or false, got {getattr(self, k)!r}")
         if self.vehicle is not None and not isinstance(self.vehicle, str):
             raise ScenarioError(f"vehicle must be a file name, got {self.vehicle!r}")
-        if not isinstance(self.params, Mapping) or not isinstance(self.faults, Mapping):
-            raise ScenarioError("params and faults must be tables")
+        for key in ("params", "faults"):
+            if not isinstance(getattr(self, key), Mapping):
+                raise ScenarioError(f"{key} must be a table, got {getattr(self, key)!r}")
+        for k, v in self.params.items():
+            if not _is_number(v):  # Params would take "2" or true as 2.0 / 1
+                raise ScenarioError(f"params.{k} must be a number, got {v!r}")
         try:
             p = Params(dict(self.params))  # names, types and bounds from the table
         except (ParamError, TypeError) as exc:
             raise ScenarioError(str(exc)) from None
         set_(self, "params", _freeze({k.upper(): p[k.upper()] for k in self.params}))
+        h = 1.0 / float(p.ctrl_rate_hz)
+        if 0 < self.duration_s < h:
+            raise ScenarioError(f"duration must be 0 or at least one control period "
+                                f"(1 / rate = {h:g} s), at most {MAX_DURATION_S:g} s, got "
+                                f"{self.duration_s:g}")
+        check_faults(self.faults)
         set_(self, "faults", _freeze(self.faults))
 
     def __reduce__(self):  # picklable (a mapping proxy is not): rebuilt from its tables
@@ -180,6 +277,8 @@ class Scenario:
         params = dict(raw.get("params", {}))
         for key, val in raw.items():
             if key == "rate":
+                if not _is_number(val):
+                    raise ScenarioError(f"rate must be a number [Hz], got {val!r}")
                 params["CTRL_RATE_HZ"] = val
                 continue
             if key not in _KEYS:
@@ -195,18 +294,18 @@ class Scenario:
 
     @classmethod
     def load(cls, path: str | FsPath) -> Scenario:
-        """Read a scenario file. Raises ScenarioError (unreadable, not TOML, bad values)."""
+        """Read a scenario file. Raises ScenarioError (unreadable, not TOML, an unknown key, a
+        value of the wrong type or out of bounds): ``scenario file: <key's problem> (in FILE)``."""
         p = FsPath(path)
         try:
             raw = tomllib.loads(p.read_text())
         except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-            raise ScenarioError(f"cannot read scenario file {p}: {exc}") from None
+            why = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
+            raise ScenarioError(f"cannot read scenario file {p}: {why}") from None
         try:
             return cls.from_dict(raw, p.parent)
-        except ScenarioError as exc:
-            raise ScenarioError(f"scenario file {p}: {exc}") from None
-        except TypeError as exc:
-            raise ScenarioError(f"scenario file {p}: {exc}") from None
+        except (ScenarioError, TypeError) as exc:
+            raise ScenarioError(f"scenario file: {exc} (in {p})") from None
 
 
 def _plain(v: Any) -> Any:
