@@ -20,9 +20,22 @@ __all__ = ["Vehicle", "VehicleError", "load_vehicle", "DEFAULT_VEHICLE_FILE"]
 
 DEFAULT_VEHICLE_FILE = "remus100.toml"
 
+#: The keys of one coefficient entry of a vehicle file (``unit`` and ``desc`` are informative).
+_ENTRY_KEYS = {"value", "unit", "desc"}
+
 
 class VehicleError(ValueError):
-    """A coefficient file is missing, malformed, or gives a physically invalid vehicle."""
+    """A coefficient file is missing, malformed, or gives a physically invalid vehicle.
+
+    ``field``: the Vehicle field at fault (None when it is not one field's)."""
+
+    def __init__(self, message: str, field: str | None = None) -> None:
+        super().__init__(message)
+        self.field = field
+
+
+#: Largest mechanical fin limit [rad]: 90 deg (a fin beyond it lifts the other way).
+FIN_MAX_LIMIT_RAD = math.pi / 2
 
 
 @dataclass(frozen=True)
@@ -57,17 +70,42 @@ class Vehicle:
     d_omega: float  # rad/s
 
     def __post_init__(self) -> None:
+        """Check the physical bounds. Raises VehicleError naming the field (``.field``): a
+        non-finite coefficient; m, W, B, I_yy or u0 not positive; lambda_s, d_amp or d_omega
+        negative; fin_max_rad outside (0, pi/2]; m - Z_wdot or I_yy - M_qdot (the masses of (3)
+        with the added mass) not positive; g_q not negative (Assumption 2)."""
+        if not isinstance(self.name, str):
+            raise VehicleError(f"name must be a string, got {self.name!r}", "name")
         for f in fields(self):
-            if f.name != "name" and not math.isfinite(getattr(self, f.name)):
-                raise VehicleError(f"vehicle coefficient {f.name} is not finite")
-        if self.m - self.Z_wdot <= 0 or self.I_yy - self.M_qdot <= 0:
-            raise VehicleError("m - Z_wdot and I_yy - M_qdot must be positive")
-        if self.fin_max_rad <= 0 or self.lambda_s < 0 or self.u0 <= 0:
-            raise VehicleError("fin_max_deg and u0 must be positive, lambda_s non-negative")
+            v = getattr(self, f.name)
+            if f.name != "name" and (isinstance(v, bool) or not isinstance(v, (int, float))
+                                     or not math.isfinite(v)):
+                raise VehicleError(f"{f.name} = {v!r} is not a finite number", f.name)
+
+        def bad(name: str, why: str) -> VehicleError:
+            return VehicleError(f"{name} = {getattr(self, name)!r}: {why}", name)
+
+        for name, what in (("m", "the mass [kg]"), ("W", "the weight [N]"),
+                           ("B", "the buoyancy [N]"), ("I_yy", "the pitch inertia [kg m^2]"),
+                           ("u0", "the surge speed [m/s]")):
+            if not getattr(self, name) > 0:
+                raise bad(name, f"{what} must be positive")
+        for name, what in (("lambda_s", "the fin time constant [s]"),
+                           ("d_amp", "the disturbance amplitude [-]"),
+                           ("d_omega", "the disturbance frequency [rad/s]")):
+            if getattr(self, name) < 0:
+                raise bad(name, f"{what} must not be negative")
+        if not 0 < self.fin_max_rad <= FIN_MAX_LIMIT_RAD + 1e-12:
+            raise bad("fin_max_rad", "the fin limit must be in (0, 90] deg")
+        if self.m - self.Z_wdot <= 0:
+            raise bad("Z_wdot", f"m - Z_wdot = {self.m - self.Z_wdot:g} kg (the heave mass with "
+                      "the added mass) must be positive")
+        if self.I_yy - self.M_qdot <= 0:
+            raise bad("M_qdot", f"I_yy - M_qdot = {self.I_yy - self.M_qdot:g} kg m^2 (the pitch "
+                      "inertia with the added inertia) must be positive")
         if self.g_q(self.u0) >= 0:
-            raise VehicleError(
-                "g_q = M_uudelta u^2 / (I_yy - M_qdot) must be negative (Assumption 2)"
-            )
+            raise bad("M_uudelta", "g_q = M_uudelta u0^2 / (I_yy - M_qdot) must be negative "
+                      "(Assumption 2: the fin's lift moment)")
 
     # --- (3) -------------------------------------------------------------------------------
     def d(self, t: float) -> float:
@@ -134,8 +172,9 @@ def load_vehicle(path: str | FsPath | None = None) -> Vehicle:
         path: file to read; None reads the packaged REMUS 100 file (Table I).
 
     Raises:
-        VehicleError: the file is missing, unreadable, malformed, lacks a key, or gives an
-            invalid vehicle.
+        VehicleError: the file is missing, unreadable, malformed, lacks a key, has an unknown
+            key, or gives a physically invalid vehicle (:meth:`Vehicle.__post_init__`); the
+            message names the file's ``[section] key = value``.
     """
     try:
         if path is None:
@@ -151,13 +190,36 @@ def load_vehicle(path: str | FsPath | None = None) -> Vehicle:
     except tomllib.TOMLDecodeError as exc:
         raise VehicleError(f"vehicle file {where} is not valid TOML: {exc}") from exc
 
+    if not isinstance(raw.get("name", ""), str):
+        raise VehicleError(f"vehicle file {where}: name must be a string, got {raw['name']!r}")
+    where_of = {f.name: f for f in SHARED.vehicle_fields}
+    sections: dict[str, set[str]] = {}
+    for f in SHARED.vehicle_fields:
+        sections.setdefault(f.section, set()).add(f.key)
+    for sec, body in raw.items():  # a typo is refused, not ignored
+        if sec == "name":
+            continue
+        if sec not in sections:
+            raise VehicleError(f"vehicle file {where}: unknown key {sec!r} (one of name, "
+                               f"{', '.join(sections)})")
+        if not isinstance(body, dict):
+            raise VehicleError(f"vehicle file {where}: [{sec}] must be a table")
+        for key, entry in body.items():
+            if key not in sections[sec]:
+                raise VehicleError(f"vehicle file {where}: unknown key [{sec}] {key} (one of "
+                                   f"{', '.join(sorted(sections[sec]))})")
+            extra = set(entry) - _ENTRY_KEYS if isinstance(entry, dict) else set()
+            if extra:
+                raise VehicleError(f"vehicle file {where}: [{sec}] {key}: unknown key "
+                                   f"{sorted(extra)[0]!r} (one of value, unit, desc)")
+
     def val(section: str, key: str) -> float:
         try:
             v = raw[section][key]["value"]
         except (KeyError, TypeError) as exc:
             raise VehicleError(f"vehicle file {where}: missing [{section}] {key}.value") from exc
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise VehicleError(f"vehicle file {where}: [{section}] {key} is not a number")
+            raise VehicleError(f"vehicle file {where}: [{section}] {key} = {v!r} is not a number")
         return float(v)
 
     # where each field is in the file, and its conversion: shared.toml [vehicle]
@@ -165,4 +227,12 @@ def load_vehicle(path: str | FsPath | None = None) -> Vehicle:
     for f in SHARED.vehicle_fields:
         v = val(f.section, f.key)
         kw[f.name] = math.radians(v) if f.convert == "radians" else v
-    return Vehicle(name=str(raw.get("name", where)), **kw)
+    try:
+        return Vehicle(name=str(raw.get("name", where)), **kw)
+    except VehicleError as exc:
+        f = where_of.get(exc.field or "")
+        if f is None:
+            raise VehicleError(f"vehicle file {where}: {exc}", exc.field) from None
+        why = str(exc).split(": ", 1)[-1]
+        raise VehicleError(f"vehicle file {where}: [{f.section}] {f.key} = "
+                           f"{raw[f.section][f.key]['value']!r}: {why}", exc.field) from None
