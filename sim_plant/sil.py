@@ -7,7 +7,15 @@ The children run in their own process groups; their stderr goes to ``DIR/autopil
 ``DIR/plant.log``. Ports are chosen by the autopilot binding port 0 (``--plant-port`` /
 ``--gcs-port`` to fix them) and written to ``DIR/ports.json`` together with the children's pids.
 If a child dies or stalls, the other is stopped (SIGTERM, then SIGKILL after 3 s) and auv-sil
-exits 1 with the reason; a bad scenario exits 2; SIGINT/SIGTERM stops both children.
+exits 1 with the reason; SIGINT/SIGTERM stops both children, and if auv-sil itself dies (even by
+SIGKILL) the kernel sends them SIGTERM (PR_SET_PDEATHSIG). Bad input (an option, the scenario or
+vehicle file, an unusable ``--out``, an unreadable key file) is one line and exit 2, and so is an
+``--out`` folder in use: a run holds ``fcntl.flock`` on ``DIR/.auv-sil.lock`` (it holds the pid)
+from its start to its end, a second run on it exits 2 with ``DIR is in use by auv-sil pid N``.
+The output files are written to a temporary file and renamed; if one cannot be written (a full
+disk) one line names it, the children's exits and the summary are printed anyway, exit 1.
+A completed run prints its summary line and ``failsafe: TRIGGER at T s -> ACTION; RECOVERED
+TRIGGER at T s`` (or ``failsafe: none``), even with ``--quiet``; exit 0.
 
 In ``DIR``: ``log.csv`` (the columns of ``auv-sim run``: the plant's true state from
 ``plant/plant.csv``, everything else from the autopilot's ``autopilot/log.csv``; in lockstep it
@@ -52,21 +60,32 @@ merged log keeps the autopilot's measured state for the rows of the killed life.
 from __future__ import annotations
 
 import argparse
+import errno
+import fcntl
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path as FsPath
 
 import numpy as np
 
 from autopilot.params import ParamError, Params
-from autopilot.record import LOG_COLUMNS, LogRow, read_log_csv, rows_array, summarise, with_truth
-from autopilot.scenario import Scenario, add_scenario_args, scenario_from_args
+from autopilot.record import (
+    LOG_COLUMNS,
+    LogRow,
+    read_log_csv,
+    rows_array,
+    summarise,
+    with_truth,
+    write_summary,
+)
+from autopilot.scenario import MAX_DURATION_S, Scenario, add_scenario_args, scenario_from_args
 from autopilot.vehicle import VehicleError
 
 from .cli import UsageError, spec_from_scenario
@@ -82,7 +101,12 @@ from .harness.faults import (
 from .plant import PlantError
 from .plant_node import apply_scenario_file
 
-__all__ = ["main", "build_parser", "merge_logs", "plot_run"]
+__all__ = ["main", "build_parser", "merge_logs", "plot_run", "lock_out", "failsafe_line",
+           "autopilot_argv", "plant_argv", "servo_argv"]
+
+#: The lock file auv-sil holds (fcntl.flock, exclusive) in its output folder for a whole run;
+#: it contains the pid of the run that holds it.
+LOCK_NAME = ".auv-sil.lock"
 
 class SilError(RuntimeError):
     """A child died, stalled or could not start."""
@@ -117,7 +141,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="s a child may wait for its peer before giving up")
     p.add_argument("--sensor-timeout", type=float, default=0.5)
     p.add_argument("--telemetry-hz", type=float, default=10.0)
-    p.add_argument("--signing-key", default=None, metavar="FILE")
+    p.add_argument("--signing-key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing of the autopilot's GCS link (auv-autopilot --signing-key)")
+    p.add_argument("--plant-signing-key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing of the plant link: auv-autopilot --plant-signing-key "
+                   "and auv-plant --signing-key")
+    p.add_argument("--can-key", default=None, metavar="FILE",
+                   help="the CAN link's key: auv-autopilot --can-key (and auv-servo --can-key "
+                   "with --servo)")
     p.add_argument("--wall-timeout", type=float, default=None,
                    help="abort after this many wall seconds (default: from duration and speed)")
     p.add_argument("--quiet", action="store_true", help="print only the one-line summary")
@@ -245,13 +276,43 @@ def merge_logs(ap_csv: FsPath, plant_csv, keep_unmatched: bool = False) -> np.nd
     return rows_array(out)
 
 
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_parent(sig: int = signal.SIGTERM) -> Callable[[], None] | None:
+    """A ``preexec_fn`` that makes the child get ``sig`` when auv-sil dies, even by SIGKILL
+    (Linux ``prctl(PR_SET_PDEATHSIG)``; kept across exec). It exits at once if auv-sil already
+    died between the fork and the prctl (then ``getppid()`` is no longer auv-sil's pid). None
+    where prctl does not exist. The children's SIGTERM handlers stop them cleanly."""
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
+
+    prctl = ctypes.CDLL(None, use_errno=True).prctl  # looked up before the fork
+    parent = os.getpid()
+
+    def preexec() -> None:
+        if prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0) != 0 or os.getppid() != parent:
+            os._exit(1)
+
+    return preexec
+
+
 class Child:
+    """One child process (its own session, so it can be stopped as a group), its stdout and
+    stderr in ``log``; it gets SIGTERM if auv-sil dies (:func:`die_with_parent`). Raises
+    OSError (the log cannot be created, the program cannot be started)."""
+
     def __init__(self, name: str, argv: list[str], log: FsPath) -> None:
         self.name = name
         self.log_path = log
         self._log = open(log, "w")  # noqa: SIM115
-        self.proc = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT,
-                                     start_new_session=True)
+        try:
+            self.proc = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT,
+                                         start_new_session=True, preexec_fn=die_with_parent())
+        except BaseException:
+            self._log.close()
+            raise
 
     @property
     def pid(self) -> int:
@@ -269,6 +330,8 @@ class Child:
 
     def describe_exit(self) -> str:
         rc = self.proc.returncode
+        if rc is None:
+            return f"{self.name} is still running"
         how = f"was killed by {signal.Signals(-rc).name}" if rc < 0 else f"exited with status {rc}"
         t = self.tail()
         return f"{self.name} {how}" + (f": {t}" if t else "")
@@ -403,38 +466,73 @@ class Progress:
             sys.stderr.flush()
 
 
+def autopilot_argv(a: argparse.Namespace, scen_file: FsPath, out: FsPath,
+                   faults: bool) -> list[str]:
+    """auv-autopilot's command line (through the fault harness's launcher if ``faults``)."""
+    mod = "sim_plant.harness.autopilot_node" if faults else "autopilot.runtime.main"
+    argv = [sys.executable, "-m", mod, f"--scenario={scen_file}", f"--clock={a.clock}",
+            f"--plant-port={a.plant_port}", f"--gcs-port={a.gcs_port}",
+            f"--timeout={a.timeout!r}", f"--sensor-timeout={a.sensor_timeout!r}",
+            f"--telemetry-hz={a.telemetry_hz!r}", f"--out={out / 'autopilot'}",
+            f"--ready-file={out / 'autopilot_ready.json'}",
+            f"--progress-file={out / 'autopilot_progress.json'}", f"--core={a.core}"]
+    if a.rt_priority:
+        argv.append(f"--rt-priority={a.rt_priority}")
+    argv += [f"--gcs-target={t}" for t in a.gcs_target]
+    if not a.no_arm:
+        argv.append("--arm")
+    if a.signing_key:
+        argv.append(f"--signing-key={os.path.abspath(a.signing_key)}")
+    if a.plant_signing_key:
+        argv.append(f"--plant-signing-key={os.path.abspath(a.plant_signing_key)}")
+    if a.can_key:
+        argv.append(f"--can-key={os.path.abspath(a.can_key)}")
+    return argv + _can_argv(a)
+
+
+def plant_argv(a: argparse.Namespace, scen_file: FsPath, out: FsPath, plant_port: int) -> list[str]:
+    """auv-plant's command line (without the fault options: ``pl_extra`` of :func:`run_sil`)."""
+    argv = [sys.executable, "-m", "sim_plant.plant_node", f"--scenario={scen_file}",
+            f"--clock={a.clock}", f"--autopilot=127.0.0.1:{plant_port}",
+            f"--speed={a.speed!r}", f"--timeout={a.timeout!r}", f"--out={out / 'plant'}",
+            *_can_argv(a)]
+    if a.plant_signing_key:
+        argv.append(f"--signing-key={os.path.abspath(a.plant_signing_key)}")
+    return argv
+
+
+def servo_argv(a: argparse.Namespace, scen: Scenario, out: FsPath) -> list[str]:
+    """auv-servo's command line (with ``--servo``): the vehicle's fin lag and limit, the
+    scenario's slew limit. Raises VehicleError."""
+    h = 1.0 / scen.rate_hz()
+    veh = scen.load_vehicle()
+    sv_dir = out / "servo"
+    argv = [sys.executable, "-m", "sim_plant.servo_node", f"--clock={a.clock}",
+            f"--period={h!r}", f"--lambda={veh.lambda_s!r}",
+            f"--limit={math.degrees(veh.fin_max_rad)!r}",
+            f"--rate-limit={scen.fin_rate_limit_deg_s!r}", f"--timeout={a.servo_timeout!r}",
+            f"--duration={scen.duration_s!r}", f"--stall-timeout={a.timeout!r}",
+            f"--log={sv_dir / 'can.log'}", f"--summary={sv_dir / 'summary.json'}",
+            f"--ready-file={sv_dir / 'ready.json'}", *_can_argv(a, "--")]
+    argv += [f"--fault={f}" for f in a.servo_fault]
+    if a.servo_report_faults:
+        argv.append("--report-faults")
+    if a.can_key:
+        argv.append(f"--can-key={os.path.abspath(a.can_key)}")
+    return argv
+
+
 def run_sil(a: argparse.Namespace, scen: Scenario, spec) -> tuple[int, dict]:
+    """Start the children, watch them to the end of the run, stop them. The output folder is
+    made and locked by :func:`lock_out` before. Returns (status: 0 done, 1 a child died,
+    stalled or could not start, or a file could not be written; info for the summary, with
+    ``children``: each child's exit). Raises nothing but KeyboardInterrupt-like BaseExceptions."""
     out = FsPath(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    ap_dir, pl_dir = out / "autopilot", out / "plant"
     ready = out / "ports.json"
-    for f in (ready, out / "log.csv", out / "summary.json"):
-        f.unlink(missing_ok=True)
-    # the scenario goes to every child as one file, not re-encoded into argv
-    scen_file = scen.save(out / "scenario.toml")
-    py = sys.executable
+    progress_file = out / "autopilot_progress.json"
     dur = scen.duration_s
     udp_faults = any(getattr(a, n) for n in UDP_OPTS)
     can_faults = bool(scen.servo) and any(getattr(a, n) for n in CAN_OPTS)
-    ap_mod = "sim_plant.harness.autopilot_node" if (udp_faults or can_faults) else \
-        "autopilot.runtime.main"
-    progress_file = out / "autopilot_progress.json"
-    progress_file.unlink(missing_ok=True)
-    ap_argv = [py, "-m", ap_mod, f"--scenario={scen_file}", f"--clock={a.clock}",
-               f"--plant-port={a.plant_port}", f"--gcs-port={a.gcs_port}",
-               f"--timeout={a.timeout!r}", f"--sensor-timeout={a.sensor_timeout!r}",
-               f"--telemetry-hz={a.telemetry_hz!r}", f"--out={ap_dir}",
-               f"--ready-file={out / 'autopilot_ready.json'}",
-               f"--progress-file={progress_file}", f"--core={a.core}"]
-    if a.rt_priority:
-        ap_argv.append(f"--rt-priority={a.rt_priority}")
-    ap_argv += [f"--gcs-target={t}" for t in a.gcs_target]
-    if not a.no_arm:
-        ap_argv.append("--arm")
-    if a.signing_key:
-        ap_argv.append(f"--signing-key={os.path.abspath(a.signing_key)}")
-    (out / "autopilot_ready.json").unlink(missing_ok=True)
-    ap_argv += _can_argv(a)
     kills = [parse_kill(k) for k in a.kill]
     pl_extra = []
     resend = a.resend if a.resend is not None else (0.002 if udp_faults else None)
@@ -444,7 +542,6 @@ def run_sil(a: argparse.Namespace, scen: Scenario, spec) -> tuple[int, dict]:
         pl_extra.append("--servo-wait=0.02")
     state_file = out / "plant_state.bin"
     if kills:
-        state_file.unlink(missing_ok=True)
         pl_extra.append(f"--state-file={state_file}")
         if kills[0]["at_s"] is not None:
             pl_extra.append(f"--kill-at={kills[0]['at_s']!r}")
@@ -456,24 +553,19 @@ def run_sil(a: argparse.Namespace, scen: Scenario, spec) -> tuple[int, dict]:
     ports: dict = {}
     progress = None
     try:
+        for f in (ready, out / "log.csv", out / "summary.json", progress_file,
+                  out / "autopilot_ready.json"):
+            f.unlink(missing_ok=True)
+        if kills:
+            state_file.unlink(missing_ok=True)
+        # the scenario goes to every child as one file, not re-encoded into argv
+        scen_file = scen.save(out / "scenario.toml")
+        ap_argv = autopilot_argv(a, scen_file, out, udp_faults or can_faults)
         if scen.servo:  # the fin servo on CAN, first, so it listens before the first command
-            h = 1.0 / scen.rate_hz()
-            veh = scen.load_vehicle()
             sv_dir = out / "servo"
             sv_dir.mkdir(exist_ok=True)
             (sv_dir / "ready.json").unlink(missing_ok=True)
-            sv_argv = [py, "-m", "sim_plant.servo_node", f"--clock={a.clock}",
-                       f"--period={h!r}", f"--lambda={veh.lambda_s!r}",
-                       f"--limit={math.degrees(veh.fin_max_rad)!r}",
-                       f"--rate-limit={scen.fin_rate_limit_deg_s!r}",
-                       f"--timeout={a.servo_timeout!r}",
-                       f"--duration={dur!r}", f"--stall-timeout={a.timeout!r}",
-                       f"--log={sv_dir / 'can.log'}", f"--summary={sv_dir / 'summary.json'}",
-                       f"--ready-file={sv_dir / 'ready.json'}", *_can_argv(a, "--")]
-            sv_argv += [f"--fault={f}" for f in a.servo_fault]
-            if a.servo_report_faults:
-                sv_argv.append("--report-faults")
-            sv = Child("auv-servo", sv_argv, out / "servo.log")
+            sv = Child("auv-servo", servo_argv(a, scen, out), out / "servo.log")
             children.append(sv)
             _say(a, f"started auv-servo (pid {sv.pid}) on CAN")
             _wait_ready(sv, sv_dir / "ready.json", "come up on the bus")
@@ -486,10 +578,7 @@ def run_sil(a: argparse.Namespace, scen: Scenario, spec) -> tuple[int, dict]:
         _say(a, f"auv-autopilot ready: plant UDP port {ports.get('plant_port')}, GCS UDP port "
                 f"{ports.get('gcs_port')} (a GCS can connect: udpout:127.0.0.1:"
                 f"{ports.get('gcs_port')})")
-        pl_argv = [py, "-m", "sim_plant.plant_node", f"--scenario={scen_file}",
-                   f"--clock={a.clock}", f"--autopilot=127.0.0.1:{ports['plant_port']}",
-                   f"--speed={a.speed!r}", f"--timeout={a.timeout!r}", f"--out={pl_dir}",
-                   *_can_argv(a)]
+        pl_argv = plant_argv(a, scen_file, out, ports["plant_port"])
         pl = Child("auv-plant", pl_argv + pl_extra, out / "plant.log")
         children.append(pl)
         _say(a, f"started auv-plant (pid {pl.pid}): {dur:g} s of simulated time, {a.clock}")
@@ -561,6 +650,8 @@ def run_sil(a: argparse.Namespace, scen: Scenario, spec) -> tuple[int, dict]:
         status, reason = 1, str(exc)
     except Stop as exc:
         status, reason = 1, f"auv-sil stopped by {exc}"
+    except OSError as exc:  # a file of the run (full disk, ...) or a child that cannot start
+        status, reason = 1, f"{exc.filename or 'auv-sil'}: {exc.strerror or exc}"
     finally:
         if progress is not None:
             progress.end()
@@ -568,13 +659,15 @@ def run_sil(a: argparse.Namespace, scen: Scenario, spec) -> tuple[int, dict]:
             c.stop()
     wall = time.monotonic() - t0
     info = {"ok": status == 0, "reason": reason, "wall_s": wall, "clock": a.clock,
-            "ports": ports}
+            "ports": ports, "children": {c.name: c.describe_exit() for c in children + dead}}
     if a.kill:
         info["kills"] = kill_log
     return status, info
 
 
-def finish(a, sc, info: dict) -> tuple[dict | None, list]:
+def collect(a, sc, info: dict) -> tuple[dict | None, np.ndarray]:
+    """The run's summary and merged rows from the children's outputs (nothing is written).
+    (None, empty) when the children left no usable logs (``info["logs"]`` says why)."""
     out = FsPath(a.out)
     ap_sum = _load_json(out / "autopilot" / "summary.json")
     pl_dirs = [out / "plant"] + sorted((d for d in out.glob("plant_r*") if d.is_dir()),
@@ -582,13 +675,18 @@ def finish(a, sc, info: dict) -> tuple[dict | None, list]:
     pl_dirs = [d for d in pl_dirs if (d / "plant.csv").exists()]
     pl_sum = _load_json((pl_dirs[-1] if pl_dirs else out / "plant") / "plant_summary.json")
     apc = out / "autopilot" / "log.csv"
+    empty = np.empty((0, len(LOG_COLUMNS)))
     if not (apc.exists() and pl_dirs):
-        (out / "summary.json").write_text(json.dumps({"sil": info}, indent=2) + "\n")
-        return None, []
-    if a.kill:
-        rows = merge_logs(apc, [d / "plant.csv" for d in pl_dirs], keep_unmatched=True)
-    else:
-        rows = merge_logs(apc, pl_dirs[0] / "plant.csv")
+        info["logs"] = "the children wrote no logs"
+        return None, empty
+    try:
+        if a.kill:
+            rows = merge_logs(apc, [d / "plant.csv" for d in pl_dirs], keep_unmatched=True)
+        else:
+            rows = merge_logs(apc, pl_dirs[0] / "plant.csv")
+    except (OSError, ValueError, SilError) as exc:  # a log cut short (a full disk, a kill)
+        info["logs"] = f"the children's logs cannot be merged: {exc}"
+        return None, empty
     h = 1.0 / Params(dict(sc.params)).ctrl_rate_hz
     if len(rows):
         summ = summarise(rows, h)
@@ -625,24 +723,89 @@ def finish(a, sc, info: dict) -> tuple[dict | None, list]:
         summ["servo"] = {"autopilot_link": ap_sum.get("servo", {}),
                          "plant_link": pl_sum.get("servo", {}),
                          "node": _load_json(out / "servo" / "summary.json")}
-    write_outputs(RunResult(sc, LOG_COLUMNS, rows, summ), out)
-    files = []
+    summ["failsafe_summary"] = failsafe_line(summ)
+    return summ, rows
+
+
+def write_run(a, sc, summ: dict | None, rows: np.ndarray, info: dict) -> list[FsPath]:
+    """``log.csv``, ``summary.json`` (each written to a temporary file, then renamed: a full disk
+    never leaves a truncated or empty file in their place), then the plots. Without a summary
+    (no usable logs) ``summary.json`` has only ``{"sil": info}``. Returns the plot files.
+    Raises OSError (a full disk, ...): what was written before stays."""
+    out = FsPath(a.out)
+    if summ is None:
+        write_summary(out / "summary.json", {"sil": info})
+        return []
+    log_csv = out / "log.csv"  # removed at the start of the run (run_sil)
+    try:
+        write_outputs(RunResult(sc, LOG_COLUMNS, rows, summ), out)
+    except OSError as exc:  # log.csv first, then summary.json (closed_loop.write_outputs)
+        failed = summ_file = out / "summary.json"
+        if not log_csv.exists():  # the log failed: the summary alone, if it can be written
+            failed = log_csv
+            try:
+                write_summary(summ_file, dict(summ, outputs_error=f"{log_csv}: {exc}"))
+            except OSError:
+                pass
+        raise OSError(exc.errno, exc.strerror, str(exc.filename or failed)) from None
     if not a.no_plots and len(rows):
-        files = plot_run(rows, out, sc.path, title=f"{sc.controller} SIL:")
-    return summ, files
+        try:
+            return plot_run(rows, out, sc.path, title=f"{sc.controller} SIL:")
+        except OSError as exc:
+            raise OSError(exc.errno, exc.strerror, str(exc.filename or out / "*.png")) from None
+    return []
+
+
+def failsafe_line(summ: dict) -> str:
+    """``failsafe: PITCH at 3.905 s -> SURFACE; RECOVERED SENSOR at 6.500 s`` or
+    ``failsafe: none``: every event of the supervisor (its triggers, recoveries and operator
+    clears, ``summ["failsafe"]["events"]``) and of the runtime's sensor-loss failsafe (the
+    ``sensor failsafe`` / ``sensor data back`` events), in time order [s of control time]."""
+    evs: list[tuple[float, str]] = []
+    for e in summ.get("failsafe", {}).get("events", []):
+        m = _SUP_EVENT.match(e)
+        if not m:
+            evs.append((math.inf, e))
+            continue
+        kind, trig, by, t, act = m.groups()
+        t_s = float(t)
+        if kind == "FAILSAFE":
+            evs.append((t_s, f"{trig} at {t_s:.3f} s -> {act}"))
+        else:
+            evs.append((t_s, f"{kind} {trig}{by or ''} at {t_s:.3f} s"))
+    for e in summ.get("events", []):
+        text, t_s = str(e.get("text", "")), float(e.get("t", math.nan))
+        if text.startswith("sensor failsafe"):
+            evs.append((t_s, f"SENSOR LOSS (runtime) at {t_s:.3f} s -> NEUTRAL"))
+        elif text.startswith("sensor data back"):
+            evs.append((t_s, f"RECOVERED SENSOR LOSS (runtime) at {t_s:.3f} s"))
+    evs.sort(key=lambda x: x[0] if math.isfinite(x[0]) else math.inf)
+    return "failsafe: " + ("; ".join(t for _, t in evs) if evs else "none")
+
+
+#: ``FAILSAFE PITCH at t=3.905s: action SURFACE``, ``RECOVERED SENSOR at t=6.500s``,
+#: ``CLEARED HEIGHT by operator at t=9.000s`` (autopilot.supervisor)
+_SUP_EVENT = re.compile(r"^(FAILSAFE|RECOVERED|CLEARED) (\S+)( by operator)? at t=([-0-9.e+]+)s"
+                        r"(?:: action (\S+))?")
 
 
 def _print_summary(a, sc, summ: dict, files, info) -> None:
     st = summ.get("settle_time_s")
     settle = "never" if st is None else f"{st:.2f} s"
     bad = summ["bad_input"]
-    line = (
-        f"{sc.controller} SIL ({info['clock']}): {summ['steps']} steps at {summ['rate_hz']:g} Hz "
-        f"in {info['wall_s']:.2f} s wall (x{info.get('rtf') or 0:.1f} real time), settle {settle}, "
-        f"max |delta_c| {summ['max_abs_delta_c_deg']:.4g} deg, IAE(z_e) {summ['iae_z_e']:.3f} m s, "
-        f"final z_e {summ['final_z_e']:.2e} m, bad input {bad['total']} -> {a.out}"
-    )
+    if summ.get("steps"):
+        line = (
+            f"{sc.controller} SIL ({info['clock']}): {summ['steps']} steps at "
+            f"{summ['rate_hz']:g} Hz in {info['wall_s']:.2f} s wall (x{info.get('rtf') or 0:.1f} "
+            f"real time), settle {settle}, max |delta_c| {summ['max_abs_delta_c_deg']:.4g} deg, "
+            f"IAE(z_e) {summ['iae_z_e']:.3f} m s, final z_e {summ['final_z_e']:.2e} m, bad input "
+            f"{bad['total']} -> {a.out}"
+        )
+    else:
+        line = (f"{sc.controller} SIL ({info['clock']}): 0 steps in {info['wall_s']:.2f} s wall, "
+                f"bad input {bad['total']} -> {a.out}")
     print(line)
+    print(summ["failsafe_summary"])  # even with --quiet: the run's failsafe events, or none
     if a.quiet:
         return
     rt = summ.get("runtime", {})
@@ -675,52 +838,146 @@ def _print_summary(a, sc, summ: dict, files, info) -> None:
         print("  plots: " + ", ".join(f.name for f in files))
 
 
+def _readable_file(path: str, opt: str) -> None:
+    """Raises UsageError unless ``path`` is a file auv-sil can open for reading."""
+    p = FsPath(path)
+    if p.is_dir():
+        raise UsageError(f"{opt} {path}: is a folder, not a key file")
+    try:
+        with open(p, "rb") as f:
+            f.read(1)
+    except OSError as exc:
+        raise UsageError(f"{opt} {path}: cannot read it: {exc.strerror or exc}") from None
+
+
+def lock_out(out: FsPath) -> int:
+    """Make the output folder and lock it for this run: ``fcntl.flock`` (exclusive, not
+    waiting) on ``out/.auv-sil.lock``, which then holds this process's pid. Returns the lock's
+    file descriptor: the lock lasts while it is open (it is not inherited by the children, and
+    the kernel drops it when auv-sil dies). Raises UsageError: ``out`` is not a folder, cannot
+    be made or written (a read-only folder, /proc, a full disk), or ``DIR is in use by auv-sil
+    pid N`` (another run holds the lock)."""
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot make the folder: {exc.strerror or exc}") from None
+    try:
+        fd = os.open(out / LOCK_NAME, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot write in the folder: {exc.strerror or exc}") \
+            from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as exc:
+        pid = ""
+        if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+            for _ in range(50):  # the holder writes its pid just after locking
+                pid = os.pread(fd, 32, 0).decode(errors="replace").strip()
+                if pid:
+                    break
+                time.sleep(0.01)
+        os.close(fd)
+        if pid or exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
+            raise UsageError(f"{out} is in use by auv-sil pid {pid or '?'}") from None
+        raise UsageError(f"--out {out}: cannot lock the folder: {exc.strerror or exc}") from None
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    except OSError as exc:
+        os.close(fd)
+        raise UsageError(f"--out {out}: cannot write in the folder: {exc.strerror or exc}") \
+            from None
+    return fd
+
+
+def check_args(a: argparse.Namespace, argv: Sequence[str]) -> tuple[Scenario, object]:
+    """The run's scenario and in-process spec from the command line, every option checked.
+    Raises UsageError, ScenarioError (a ValueError), ParamError, VehicleError, PlantError,
+    ValueError, OSError."""
+    apply_scenario_file(a, argv)  # the file's [faults] table onto the fault options
+    scen = scenario_from_args(a)
+    scen = scen.replace(faults=faults_table(a))
+    if not scen.duration_s > 0:  # the scenario refused nan, inf, < one period and > a day
+        raise UsageError(f"--duration must be at least one control period "
+                         f"({1.0 / scen.rate_hz():g} s) and at most {MAX_DURATION_S:g} s, got "
+                         f"{scen.duration_s:g}")
+    sc = spec_from_scenario(scen)
+    for name in ("timeout", "sensor_timeout", "telemetry_hz"):
+        v = getattr(a, name)
+        if not (math.isfinite(v) and v > 0):
+            raise UsageError(f"--{name.replace('_', '-')} must be positive")
+    if not (math.isfinite(a.speed) and a.speed >= 0):
+        raise UsageError("--speed must be >= 0")
+    if a.wall_timeout is not None and not (math.isfinite(a.wall_timeout) and a.wall_timeout > 0):
+        raise UsageError(f"--wall-timeout must be positive [s], got {a.wall_timeout}")
+    for opt in ("signing_key", "plant_signing_key", "can_key"):
+        if getattr(a, opt):
+            _readable_file(getattr(a, opt), f"--{opt.replace('_', '-')}")
+    udp_config_from_args(a)
+    can_config_from_args(a)
+    for w in (a.nan_window, a.sensor_freeze if a.sensor_freeze and "," in a.sensor_freeze
+              else None):
+        if w:
+            parse_window(w)
+    kills = [parse_kill(k) for k in a.kill]
+    if len(kills) > 1 and any(k["at_s"] is None for k in kills):
+        raise UsageError("kill: several kills need simulated times (at_s)")
+    for k in kills:
+        if k["restart_after_s"] is not None and k["restart_after_s"] <= a.sensor_timeout:
+            raise UsageError("kill: restart_after_s must exceed --sensor-timeout (the "
+                             "autopilot takes a new plant only after its sensor failsafe)")
+    return scen, sc
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """auv-sil. Exit status: 0 the run completed (its summary printed, failsafe events
+    included); 1 a child died or stalled, the run was stopped, or its outputs could not be
+    written (a full disk: one line names the file, the children's exits are printed anyway);
+    2 bad input (an option, the scenario or vehicle file, the ``--out`` folder, a key file) or
+    the ``--out`` folder is in use by another auv-sil."""
     argv = list(sys.argv[1:] if argv is None else argv)
     a = build_parser().parse_args(argv)
     try:
-        apply_scenario_file(a, argv)  # the file's [faults] table onto the fault options
-        scen = scenario_from_args(a)
-        scen = scen.replace(faults=faults_table(a))
-        if scen.duration_s <= 0:
-            raise UsageError(f"--duration must be in (0, 86400] s, got {scen.duration_s}")
-        sc = spec_from_scenario(scen)
-        for name in ("timeout", "sensor_timeout", "telemetry_hz"):
-            v = getattr(a, name)
-            if not (math.isfinite(v) and v > 0):
-                raise UsageError(f"--{name.replace('_', '-')} must be positive")
-        if not (math.isfinite(a.speed) and a.speed >= 0):
-            raise UsageError("--speed must be >= 0")
-        udp_config_from_args(a)
-        can_config_from_args(a)
-        for w in (a.nan_window, a.sensor_freeze if a.sensor_freeze and "," in a.sensor_freeze
-                  else None):
-            if w:
-                parse_window(w)
-        kills = [parse_kill(k) for k in a.kill]
-        if len(kills) > 1 and any(k["at_s"] is None for k in kills):
-            raise UsageError("kill: several kills need simulated times (at_s)")
-        for k in kills:
-            if k["restart_after_s"] is not None and k["restart_after_s"] <= a.sensor_timeout:
-                raise UsageError("kill: restart_after_s must exceed --sensor-timeout (the "
-                                 "autopilot takes a new plant only after its sensor failsafe)")
+        scen, sc = check_args(a, argv)
+        lock = lock_out(FsPath(a.out))
     except (UsageError, ParamError, VehicleError, PlantError, ValueError, OSError) as exc:
         print(f"auv-sil: error: {exc}", file=sys.stderr)
         return 2
+    try:
+        return _run(a, scen, sc)
+    finally:
+        os.close(lock)
+
+
+def _run(a: argparse.Namespace, scen: Scenario, sc) -> int:
     old = (signal.signal(signal.SIGTERM, _on_signal), signal.signal(signal.SIGINT, _on_signal))
     try:
         status, info = run_sil(a, scen, sc)
     finally:
         signal.signal(signal.SIGTERM, old[0])
         signal.signal(signal.SIGINT, old[1])
-    summ, files = finish(a, sc, info)
-    if status != 0:
-        print(f"auv-sil: error: {info['reason']}", file=sys.stderr)
+    if status != 0:  # first, so that nothing after can lose it
+        print(f"auv-sil: error: {info['reason']}", file=sys.stderr, flush=True)
+    summ, rows = collect(a, sc, info)
+    try:
+        files = write_run(a, sc, summ, rows, info)
+    except OSError as exc:
+        where = exc.filename or a.out
+        print(f"auv-sil: error: cannot write the run's outputs: {where}: "
+              f"{exc.strerror or exc} (exit 1; what was written before stays)", file=sys.stderr)
+        print("auv-sil: children: " + "; ".join(info["children"].values()), file=sys.stderr)
         if summ is not None:
+            _print_summary(a, sc, summ, [], info)
+        return 1
+    if status != 0:
+        if summ is not None:
+            print(summ["failsafe_summary"], file=sys.stderr)
             print(f"auv-sil: partial logs in {a.out}", file=sys.stderr)
         return status
     if summ is None:
-        print("auv-sil: error: the children wrote no logs", file=sys.stderr)
+        print(f"auv-sil: error: {info.get('logs', 'the children wrote no logs')}", file=sys.stderr)
         return 1
     _print_summary(a, sc, summ, files, info)
     return 0
