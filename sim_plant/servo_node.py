@@ -4,7 +4,7 @@
               [--period 0.005] [--lambda 0.1] [--limit 30] [--rate-limit DEG_PER_S]
               [--timeout 0.2] [--safe-angle 0] [--fault KIND[=VALUE][@T]]... [--report-faults]
               [--log FILE.log] [--summary FILE.json] [--ready-file FILE] [--duration S]
-              [--stall-timeout 5]
+              [--stall-timeout 5] [--can-key FILE] [--step-window 16]
 
 The fin: delta_dot = clip((c - delta) / lambda, -R, R), c the command clipped to +-limit, R the
 rate limit (none by default, as the plant's fin), integrated exactly (a linear ramp at R, then the
@@ -279,6 +279,136 @@ def status_of(m: ServoModel, counter: int, step_lsb: int):
                      m.state, m.fault_bits(), counter & 0x0F, step_lsb & 0xFF)
 
 
+# --- command acceptance ----------------------------------------------------------------------
+
+
+class CommandGuard:
+    """Which FIN_CMD frames the servo acts on: one command stream, which a single forged frame
+    (or a few) cannot capture or lock out (docs/can-security.md).
+
+    The sequence number s of a frame is its STEP (both clocks: +1 per command; modulus
+    M = 2**32, window W = ``window``, default 16); the 4-bit COUNTER is not used for it (16
+    values: one forged frame could push it anywhere in its range). L is the sequence number
+    of the last accepted frame, d = (s - L) mod M. The rule, in this order:
+
+    * the first frame is accepted whatever s (the start-up handshake);
+    * d = 0: the same sequence number again. A byte-identical frame is a retransmission
+      (``retransmission``; lockstep re-sends its last status); the same command and step with
+      another counter is a re-send (``resent``); anything else is a second command for the
+      same step: refused, a conflict (``same_seq``);
+    * 1 <= d <= W: accepted (d - 1 frames or steps skipped);
+    * d > W (far ahead, or behind): refused (``far_step`` when s is ahead, d < M / 2,
+      ``old_step`` when behind), and a conflict while the stream is live. Such a frame is
+      *adopted* (accepted, L = s) only
+
+      - after a quiet period: no frame accepted for ``quiet_s`` [s of the ``now`` clock; the
+        servo's command timeout] (the sender restarted or re-based its steps; no conflict
+        counted; ``last_adoption`` = "quiet"), or
+      - as the last of a run of ``confirm`` + 1 out-of-window frames, each 1..W after the one
+        before it in the run, with no frame accepted in between (the current stream has
+        gone silent while a consistent new one goes on; ``last_adoption`` = "run").
+
+    So a forged frame outside the window is never acted upon while the genuine sender is
+    alive, and when forged frames did get in (inside the window, or a run of ``confirm`` + 1
+    sent back to back between two genuine commands) the genuine sender's frames are accepted
+    again after at most ``confirm`` + 1 of them. Frames of the servo's own ids (FIN_STATUS,
+    FIN_HEARTBEAT, FIN_ALERT, FIN_SRV_AUTH: the servo never receives its own) are a second
+    source of those (:meth:`foreign_status`). ``counts`` counts every verdict and
+    ``conflicts`` every frame counted as conflicting; ``cmd_conflict`` / ``status_conflict``
+    latch.
+
+    Raises ValueError for a window outside [1, M / 2), ``confirm`` < 1 or a negative or
+    non-finite ``quiet_s``.
+    """
+
+    def __init__(self, *, window: int | None = None, confirm: int = 3,
+                 quiet_s: float = 0.2) -> None:
+        self.mod = 1 << 32
+        self.window = 16 if window is None else int(window)
+        if not 1 <= self.window < self.mod // 2:
+            raise ValueError(f"step window must be in [1, {self.mod // 2 - 1}]")
+        if int(confirm) < 1:
+            raise ValueError("confirm must be >= 1")
+        if not (math.isfinite(quiet_s) and quiet_s >= 0):
+            raise ValueError("quiet time must be finite and >= 0")
+        self.confirm = int(confirm)
+        self.quiet_s = float(quiet_s)
+        self.last: int | None = None
+        self.last_data: bytes | None = None
+        self.last_cmd: tuple[float, bool] | None = None
+        self.t_accept = -math.inf
+        self.run_seq: int | None = None
+        self.run_len = 0
+        self.cmd_conflict = False
+        self.status_conflict = False
+        self.last_adoption: str | None = None
+        self.counts: Counter[str] = Counter({k: 0 for k in (
+            "accepted", "adopted", "retransmission", "resent", "same_seq", "far_step",
+            "old_step", "conflicts", "foreign_status")})
+
+    def seq(self, cmd) -> int:
+        return int(cmd.step)
+
+    def _conflict(self) -> None:
+        self.counts["conflicts"] += 1
+        self.cmd_conflict = True
+
+    def foreign_status(self) -> None:
+        """A frame of one of the servo's own ids came in: another node sends them."""
+        self.counts["foreign_status"] += 1
+        self.counts["conflicts"] += 1
+        self.status_conflict = True
+
+    def _accept(self, s: int, data: bytes, cmd, now: float, verdict: str) -> str:
+        self.last = s
+        self.last_data = data
+        self.last_cmd = (float(cmd.angle_deg), bool(cmd.enable))
+        self.t_accept = now
+        self.run_seq = None
+        self.run_len = 0
+        self.counts["accepted"] += 1
+        if verdict == "adopted":
+            self.counts["adopted"] += 1
+        return verdict
+
+    def check(self, cmd, data: bytes, now: float) -> str:
+        """The verdict on a valid FIN_CMD (a :class:`servo_codec.Command` and its 8 bytes)
+        received at ``now`` [s]: "ok" or "adopted" (act on it); "retransmission", "resent",
+        "same_seq", "far_step", "old_step" (refused)."""
+        s = self.seq(cmd)
+        data = bytes(data)
+        if self.last is None:
+            return self._accept(s, data, cmd, now, "ok")
+        d = (s - self.last) % self.mod
+        if d == 0:
+            if data == self.last_data:
+                self.counts["retransmission"] += 1
+                return "retransmission"
+            if self.last_cmd == (float(cmd.angle_deg), bool(cmd.enable)):
+                self.counts["resent"] += 1
+                return "resent"
+            self.counts["same_seq"] += 1
+            self._conflict()
+            return "same_seq"
+        if d <= self.window:
+            return self._accept(s, data, cmd, now, "ok")
+        if now - self.t_accept >= self.quiet_s:
+            self.last_adoption = "quiet"
+            return self._accept(s, data, cmd, now, "adopted")
+        verdict = "far_step" if d < self.mod // 2 else "old_step"
+        self.counts[verdict] += 1
+        self._conflict()
+        if self.run_seq is not None and 1 <= (s - self.run_seq) % self.mod <= self.window:
+            self.run_len += 1
+        else:
+            self.run_len = 1
+        self.run_seq = s
+        if self.run_len >= self.confirm + 1:
+            self.last_adoption = "run"
+            return self._accept(s, data, cmd, now, "adopted")
+        return verdict
+
+
 # --- the node --------------------------------------------------------------------------------
 
 
@@ -291,10 +421,20 @@ def _on_signal(signum, _frame):
 
 
 class ServoNode:
-    """The servo model on a python-can bus (see the module docstring for both clocks)."""
+    """The servo model on a python-can bus (see the module docstring for both clocks).
+
+    Args:
+        bus: a python-can bus (anything with ``send(msg)``, ``recv(timeout)``).
+        model: the servo model it drives.
+        period_s: the status period in real time, the control period h in lockstep [s].
+        lockstep: step on the commands' STEP (module docstring) instead of a clock.
+        log: an optional python-can Listener given every frame sent and received.
+        key: the authentication key file's bytes (docs/can-security.md), or None (off).
+        step_window: the acceptance window of :class:`CommandGuard` (None: its default).
+    """
 
     def __init__(self, bus, model: ServoModel, *, period_s: float, lockstep: bool,
-                 log=None) -> None:
+                 log=None, key: bytes | None = None, step_window: int | None = None) -> None:
         from autopilot.runtime import servo_codec as sc
 
         self.sc = sc
@@ -303,15 +443,22 @@ class ServoNode:
         self.period = period_s
         self.lockstep = lockstep
         self.log = log
-        self.decoder = sc.Decoder(accept=(sc.CMD_ID,))
+        # the counter is checked by the guard (which commits it only for accepted frames)
+        self.decoder = sc.Decoder(accept=(sc.CMD_ID,), check_counter=False)
+        self.guard = CommandGuard(window=step_window, quiet_s=model.cfg.cmd_timeout_s)
+        self.signer = sc.Signer(key, sc.SRV_AUTH_ID) if key is not None else None
+        self.verifier = sc.Verifier(key) if key is not None else None
         self.status_counter = 0
         self.hb_counter = 0
+        self.alert_counter = 0
+        self.alert_sent: tuple | None = None
         self.stats: Counter[str] = Counter()
         self.last_cmd_data: bytes | None = None
         self.last_status: bytes | None = None
         self.t_hb_next = 0.0
         self.t_first: float | None = None  # real time: monotonic of the first valid command
         self.t_origin = time.monotonic()
+        self.step_offset = 0  # lockstep: model time of step s is (s + step_offset) * h
 
     # frames
     def _send(self, fid: int, data: bytes, stamp: float) -> None:
@@ -326,6 +473,8 @@ class ServoNode:
         if self.log is not None:
             msg.is_rx = False
             self.log(msg)
+        if self.signer is not None and fid != self.sc.SRV_AUTH_ID:
+            self._send(self.sc.SRV_AUTH_ID, self.signer.sign(fid, data), stamp)
 
     def _publish_status(self, stamp: float, step_lsb: int = 0) -> None:
         m = self.model
@@ -334,8 +483,31 @@ class ServoNode:
         if m.fault("silent") is not None:
             self.stats["tx_suppressed"] += 1
             return
+        self._publish_alert(stamp)
         self.status_counter = (self.status_counter + 1) & 0x0F
         self._send(self.sc.STATUS_ID, data, stamp)
+
+    def alert(self):
+        """The FIN_ALERT content now (a servo_codec.Alert, counter excluded)."""
+        g = self.guard
+        fails = self.verifier.refused() if self.verifier is not None else 0
+        return self.sc.Alert(g.counts["conflicts"], fails, g.cmd_conflict, g.status_conflict,
+                             self.verifier is not None, g.counts["adopted"], 0)
+
+    def _publish_alert(self, stamp: float, again: bool = False) -> None:
+        """FIN_ALERT when its content changed (``again``: also when unchanged but non-zero,
+        with the heartbeat); never on a link without conflicts or refusals."""
+        a = self.alert()
+        key = (a.conflicts, a.auth_fails, a.cmd_conflict, a.status_conflict, a.adoptions)
+        if key == self.alert_sent or (self.alert_sent is None and not any(key)):
+            if not (again and any(key)):
+                return
+        self.alert_sent = key
+        data = self.sc.encode_alert(self.sc.Alert(*key[:4], a.auth_on, key[4],
+                                                  self.alert_counter))
+        self.alert_counter = (self.alert_counter + 1) & 0x0F
+        self.stats["alerts"] += 1
+        self._send(self.sc.ALERT_ID, data, stamp)
 
     def _publish_heartbeat(self, stamp: float) -> None:
         m = self.model
@@ -345,19 +517,104 @@ class ServoNode:
                                self.hb_counter)
         self.hb_counter = (self.hb_counter + 1) & 0x0F
         self._send(self.sc.HEARTBEAT_ID, self.sc.encode_heartbeat(hb), stamp)
+        self._publish_alert(stamp, again=True)
 
-    def _receive(self, msg, stamp: float):
-        """Decode a received frame, log it; the Command or None."""
+    def _receive(self, msg, stamp: float, now: float):
+        """Decode a received frame, log it; the accepted (Command, data, verdict) or None.
+
+        ``now`` is the guard's clock [s] (wall time: its quiet period). Refusals are counted:
+        by reason in ``decoder.counters`` (the codec's checks; and ``repeated_counter`` for a
+        repeated step, ``stale_counter`` for a real-time frame out of the window), by verdict in ``guard.counts``, ``verifier.counts`` with a key.
+        """
+        sc = self.sc
         if self.log is not None:
             msg.timestamp = stamp
             self.log(msg)
         self.stats["rx"] += 1
-        return self.decoder.decode(msg)
+        fid = int(getattr(msg, "arbitration_id", -1))
+        plain = not (getattr(msg, "is_extended_id", False) or getattr(msg, "is_error_frame", False)
+                     or getattr(msg, "is_remote_frame", False))
+        if plain and fid in (sc.STATUS_ID, sc.HEARTBEAT_ID, sc.ALERT_ID, sc.SRV_AUTH_ID):
+            self.guard.foreign_status()
+            return None
+        if plain and fid == sc.CMD_AUTH_ID:
+            if self.verifier is None:
+                self.stats["auth_unused"] += 1
+                return None
+            got = self.verifier.check(bytes(msg.data))
+            if got is None:
+                if self.verifier.counts["auth_replay"] > self.stats["auth_replay_seen"]:
+                    self.stats["auth_replay_seen"] = self.verifier.counts["auth_replay"]
+                    self.guard._conflict()  # a recorded command sent again: a second sender
+                return None
+            _fid, data, cmd = got
+            return self._judge(cmd, data, now)
+        cmd = self.decoder.validate(msg)
+        if cmd is None:
+            return None
+        if self.verifier is not None:
+            self.verifier.hold(fid, bytes(msg.data), cmd)
+            return None
+        return self._judge(cmd, bytes(msg.data), now)
+
+    def _judge(self, cmd, data: bytes, now: float):
+        if self.lockstep and not cmd.lockstep:
+            self.stats["not_lockstep"] += 1
+            return None
+        verdict = self.guard.check(cmd, data, now)
+        if verdict in ("ok", "adopted"):
+            self.decoder.finish(self.sc.CMD_ID, cmd)
+            return cmd, data, verdict
+        if verdict in ("retransmission", "resent", "same_seq"):
+            self.decoder.counters["repeated_counter"] += 1
+        elif not self.lockstep:
+            self.decoder.counters["stale_counter"] += 1
+        else:
+            self.stats[verdict] += 1  # old_step / far_step
+        self.decoder.last_reason = verdict
+        if verdict == "retransmission" and self.lockstep and self.last_status is not None \
+                and self.model.fault("silent") is None:
+            self.stats["retransmissions"] += 1
+            self._send(self.sc.STATUS_ID, self.last_status, self.model.t)
+        return None
+
+    def handle_lockstep(self, msg, now: float) -> bool:
+        """One received frame in lockstep (``now``: the guard's clock [s]); True when a
+        command was accepted and answered (heartbeat, alert, FIN_STATUS of step + 1)."""
+        h = self.period
+        got = self._receive(msg, self.model.t, now)
+        if got is None:
+            self._publish_alert_between(self.model.t)
+            return False
+        cmd, data, verdict = got
+        s = cmd.step
+        if verdict == "adopted":
+            # a new stream: its steps map to the model time now (forward after a quiet
+            # period: the gap is integrated as any gap; a confirmed run makes up no time)
+            t_new = (s + self.step_offset) * h
+            if t_new < self.model.t - 1e-9 or self.guard.last_adoption == "run":
+                self.step_offset = int(round(self.model.t / h)) - s
+        t_k = (s + self.step_offset) * h
+        self.last_cmd_data = data
+        self.model.command(t_k, cmd.angle_deg, cmd.enable)
+        self.model.advance(t_k + h)
+        self.stats["steps"] += 1
+        # heartbeat first: when a peer has the status of step k + 1 it has this frame too,
+        # so every node sees the same frames at the same step (deterministic logs)
+        if self.model.t >= self.t_hb_next - 1e-9:
+            self._publish_heartbeat(self.model.t)
+            self.t_hb_next = (math.floor(self.model.t / HEARTBEAT_PERIOD_S + 1e-9) + 1) \
+                * HEARTBEAT_PERIOD_S
+        self._publish_status(self.model.t, s + 1)
+        return True
+
+    def _publish_alert_between(self, stamp: float) -> None:
+        """A refusal between commands: tell the autopilot at once (it may be waiting)."""
+        if self.model.fault("silent") is None:
+            self._publish_alert(stamp)
 
     # clocks
     def run_lockstep(self, duration: float | None, stall_timeout: float) -> int:
-        sc = self.sc
-        h = self.period
         last_frame_wall = time.monotonic()
         # the start-up handshake: before the first command frame the autopilot (and the plant
         # that drives it) may still be starting, so there is no stall timeout; the harness bounds
@@ -374,33 +631,8 @@ class ServoNode:
                 continue
             last_frame_wall = now_w
             first = False
-            cmd = self._receive(msg, self.model.t)
-            if cmd is None:
-                if (self.decoder.last_reason == "repeated_counter"
-                        and bytes(msg.data) == self.last_cmd_data
-                        and self.last_status is not None
-                        and self.model.fault("silent") is None):
-                    self.stats["retransmissions"] += 1
-                    self._send(sc.STATUS_ID, self.last_status, self.model.t)
+            if not self.handle_lockstep(msg, now_w):
                 continue
-            if not cmd.lockstep:
-                self.stats["not_lockstep"] += 1
-                continue
-            t_k = cmd.step * h
-            if t_k < self.model.t - 1e-9:
-                self.stats["old_step"] += 1
-                continue
-            self.last_cmd_data = bytes(msg.data)
-            self.model.command(t_k, cmd.angle_deg, cmd.enable)
-            self.model.advance((cmd.step + 1) * h)
-            self.stats["steps"] += 1
-            # heartbeat first: when a peer has the status of step k + 1 it has this frame too,
-            # so every node sees the same frames at the same step (deterministic logs)
-            if self.model.t >= self.t_hb_next - 1e-9:
-                self._publish_heartbeat(self.model.t)
-                self.t_hb_next = (math.floor(self.model.t / HEARTBEAT_PERIOD_S + 1e-9) + 1) \
-                    * HEARTBEAT_PERIOD_S
-            self._publish_status(self.model.t, cmd.step + 1)
             if duration is not None and self.model.t >= duration - 1e-9:
                 return 0
 
@@ -431,9 +663,10 @@ class ServoNode:
             if msg is None:
                 continue
             now = time.monotonic()
-            cmd = self._receive(msg, msg.timestamp or time.time())
-            if cmd is None:
+            got = self._receive(msg, msg.timestamp or time.time(), now)
+            if got is None:
                 continue
+            cmd = got[0]
             if cmd.lockstep:
                 self.stats["lockstep_in_realtime"] += 1
             tm = self._model_time(now)
@@ -444,14 +677,26 @@ class ServoNode:
 
     def summary(self) -> dict:
         m = self.model
-        return {
+        out = {
             "state": m.state, "angle_deg": m.x, "t": m.t,
             "rx_counters": dict(self.decoder.counters), "stats": dict(self.stats),
+            "guard": dict(self.guard.counts),
+            "conflict": {"cmd": self.guard.cmd_conflict, "status": self.guard.status_conflict},
         }
+        if self.verifier is not None:
+            out["auth"] = dict(self.verifier.counts)
+        return out
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its usage errors on one line (``auv-servo: error: ...``) and status 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="auv-servo", description=__doc__.split("\n\n")[0],
+    p = _Parser(prog="auv-servo", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--interface", default=None, help="python-can interface (default socketcan)")
     p.add_argument("--channel", default=None, help="python-can channel (default vcan0)")
@@ -473,6 +718,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ready-file", default=None, help="written with {pid} once on the bus")
     p.add_argument("--duration", type=float, default=None,
                    help="stop after this time [s] (simulated in lockstep)")
+    p.add_argument("--can-key", default=None, metavar="FILE",
+                   help="authenticate the CAN frames with this key (32 bytes, 64 hex digits or "
+                        "a passphrase; docs/can-security.md); off by default")
+    p.add_argument("--step-window", type=int, default=None, metavar="N",
+                   help="accept a FIN_CMD STEP at most N ahead of the last accepted (default "
+                        "16; farther only after a quiet period or a confirmed run)")
     p.add_argument("--stall-timeout", type=float, default=5.0,
                    help="lockstep: exit 3 after this long without a frame [s, wall]")
     return p
@@ -486,12 +737,43 @@ def _open_log(path: str, channel: str | None):
     return can.Logger(path)
 
 
+def _check_writable(what: str, path: str) -> None:
+    """Raise ValueError (one line) unless a file can be written at ``path`` (tried at start,
+    so a bad --log / --summary / --ready-file path fails before the node joins the bus; the
+    file is left as it was, or removed when the test created it)."""
+    if os.path.isdir(path):
+        raise ValueError(f"{what} {path}: is a directory")
+    existed = os.path.exists(path)
+    try:
+        with open(path, "a"):
+            pass
+    except OSError as exc:
+        raise ValueError(f"{what} {path}: {exc.strerror or exc}") from None
+    if not existed:
+        try:
+            os.unlink(path)
+        except OSError:
+            pass
+
+
+def _positive(name: str, v: float | None, allow_inf: bool = False) -> None:
+    if v is None:
+        return
+    if not (v > 0 and (allow_inf or math.isfinite(v))):
+        raise ValueError(f"{name} must be a positive number of seconds, got {v}")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """auv-servo's entry point; the exit status (module docstring). Bad usage (an unknown
+    option, a NaN, negative or out-of-range number, a path that cannot be written, a bus that
+    cannot be opened, an unreadable key file) gives one line ``auv-servo: error: ...`` on
+    stderr and 2."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
+    key = None
     try:
         faults = tuple(parse_fault(f) for f in args.fault)
         cfg = ServoConfig(args.lambda_s, args.limit, args.rate_limit, args.timeout,
@@ -500,6 +782,29 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError("period must be in [0.0001, 1] s")
         if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
             raise ValueError("duration must be positive")
+        _positive("--stall-timeout", args.stall_timeout)
+        if args.bitrate is not None and not 0 < args.bitrate <= 10_000_000:
+            raise ValueError(f"--bitrate must be in (0, 10000000] bit/s, got {args.bitrate}")
+        CommandGuard(window=args.step_window)  # range check
+        for what, path in (("--log", args.log), ("--summary", args.summary),
+                           ("--ready-file", args.ready_file)):
+            if path is not None:
+                _check_writable(what, path)
+        if args.ready_file is not None:
+            _check_writable("--ready-file", args.ready_file + ".tmp")
+        if args.log is not None and not args.log.endswith(".log"):
+            from can.io.logger import MESSAGE_WRITERS
+
+            if pathlib_suffix(args.log) not in MESSAGE_WRITERS:
+                raise ValueError(f"--log {args.log}: unknown log format (use one of "
+                                 f"{', '.join(sorted(MESSAGE_WRITERS))})")
+        if args.can_key is not None:
+            from autopilot.runtime.servo_link import load_can_key
+
+            try:
+                key = load_can_key(args.can_key)
+            except OSError as exc:
+                raise ValueError(f"--can-key {args.can_key}: {exc.strerror or exc}") from None
     except ValueError as exc:
         print(f"auv-servo: error: {exc}", file=sys.stderr)
         return 2
@@ -509,35 +814,62 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         bus = open_bus(args.interface, args.channel, bitrate=args.bitrate)
     except Exception as exc:  # python-can raises many kinds (OSError, CanError, ImportError)
-        print(f"auv-servo: error: cannot open the CAN bus: {exc}", file=sys.stderr)
-        return 1
-    log = _open_log(args.log, args.channel) if args.log else None
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"auv-servo: error: cannot open the CAN bus: {text}", file=sys.stderr)
+        return 2
+    try:
+        log = _open_log(args.log, args.channel) if args.log else None
+    except (OSError, ValueError) as exc:
+        bus.shutdown()
+        print(f"auv-servo: error: --log {args.log}: {exc}", file=sys.stderr)
+        return 2
     node = ServoNode(bus, ServoModel(cfg, faults), period_s=args.period,
-                     lockstep=args.clock == "lockstep", log=log)
+                     lockstep=args.clock == "lockstep", log=log, key=key,
+                     step_window=args.step_window)
     old = {s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
-    if args.ready_file:
-        tmp = args.ready_file + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump({"pid": os.getpid(), "clock": args.clock}, f)
-        os.replace(tmp, args.ready_file)
     rc = 1
     try:
+        if args.ready_file:
+            tmp = args.ready_file + ".tmp"
+            try:
+                with open(tmp, "w") as f:
+                    json.dump({"pid": os.getpid(), "clock": args.clock}, f)
+                os.replace(tmp, args.ready_file)
+            except OSError as exc:
+                print(f"auv-servo: error: --ready-file {args.ready_file}: {exc}",
+                      file=sys.stderr)
+                rc = 2
+                raise _Stop("ready file") from None
         if node.lockstep:
             rc = node.run_lockstep(args.duration, args.stall_timeout)
         else:
             rc = node.run_realtime(args.duration)
     except _Stop:
-        rc = 0
+        rc = 0 if rc != 2 else 2
     finally:
         for s, h in old.items():
             signal.signal(s, h)
         if log is not None:
             log.stop()
         if args.summary:
-            with open(args.summary, "w") as f:
-                json.dump(node.summary(), f, indent=2, sort_keys=True)
+            try:
+                with open(args.summary, "w") as f:
+                    json.dump(node.summary(), f, indent=2, sort_keys=True)
+            except OSError as exc:
+                print(f"auv-servo: error: --summary {args.summary}: {exc}", file=sys.stderr)
+                rc = rc or 1
         bus.shutdown()
     return rc
+
+
+def pathlib_suffix(path: str) -> str:
+    """The suffix python-can's Logger picks the format by (``.gz`` looks at the one before)."""
+    import pathlib
+
+    suf = pathlib.Path(path).suffixes
+    if suf and suf[-1].lower() == ".gz":
+        suf = suf[:-1]
+    return suf[-1].lower() if suf else ""
 
 
 if __name__ == "__main__":

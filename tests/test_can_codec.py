@@ -31,9 +31,14 @@ def frame(fid, data, **kw) -> can.Message:
 def test_dbc_layout() -> None:
     db = sc.database()
     assert {m.frame_id: m.name for m in db.messages} == {
-        0x201: "FIN_CMD", 0x181: "FIN_STATUS", 0x701: "FIN_HEARTBEAT"}
+        0x201: "FIN_CMD", 0x181: "FIN_STATUS", 0x701: "FIN_HEARTBEAT", 0x281: "FIN_ALERT",
+        0x301: "FIN_CMD_AUTH", 0x381: "FIN_SRV_AUTH"}
     for m in db.messages:
         assert m.length == 8 and not m.is_extended_frame
+        if m.frame_id in sc.AUTH_IDS:  # FRESHNESS + MAC: the MAC is the integrity check
+            assert [(g.name, g.start, g.length) for g in m.signals] == [
+                ("FRESHNESS", 0, 32), ("MAC", 32, 32)]
+            continue
         assert m.get_signal_by_name("CRC").start == 56
         assert m.get_signal_by_name("COUNTER").length == 4
     a = db.get_message_by_name("FIN_CMD").get_signal_by_name("CMD_ANGLE")
@@ -282,7 +287,12 @@ def test_lockstep_gap_applies_the_timeout_in_sim_time(vbus) -> None:
     link.send_command(math.radians(20.0), 0.0, step=0)
     assert link.wait_step(1, h, 2.0).state == sc.STATE_ENABLED
     # next command only at step 100 (1 s later): the servo went to TIMEOUT at 0.2 s and moved
-    # to its safe angle; the new command resumes tracking
+    # to its safe angle; the new command resumes tracking. A jump of 100 steps is beyond the
+    # servo's acceptance window (16): it is taken only after a quiet period of the command
+    # timeout in wall time (the sender paused: a restart), never at once (a forged frame)
+    import time
+
+    time.sleep(0.25)
     link.send_command(math.radians(20.0), 1.0, step=100, enable=True)
     st = link.wait_step(101, 1.0 + h, 2.0)
     assert st.state == sc.STATE_ENABLED
@@ -294,6 +304,23 @@ def test_lockstep_gap_applies_the_timeout_in_sim_time(vbus) -> None:
     assert ref.x < 10.0  # it had gone back towards 3 deg
     th.join(2.0)
     assert not th.is_alive()
+
+
+def test_lockstep_gap_inside_the_window_is_integrated_at_once(vbus) -> None:
+    h = 0.02
+    _, th = _run_lockstep(vbus[1], ServoModel(ServoConfig(cmd_timeout_s=0.2, safe_angle_deg=3.0)),
+                          h, 0.32 + h)
+    link = ServoLink(vbus[0], lockstep=True)
+    link.send_command(math.radians(20.0), 0.0, step=0)
+    assert link.wait_step(1, h, 2.0).state == sc.STATE_ENABLED
+    link.send_command(math.radians(20.0), 0.32, step=16)  # 16 steps: the edge of the window
+    st = link.wait_step(17, 0.32 + h, 2.0)
+    ref = ServoModel(ServoConfig(cmd_timeout_s=0.2, safe_angle_deg=3.0))
+    ref.command(0.0, 20.0, True)
+    ref.command(0.32, 20.0, True)
+    ref.advance(0.34)
+    assert st is not None and st.meas_deg == round(ref.x, 2)
+    th.join(2.0)
 
 
 def test_link_clips_and_handles_nonfinite(vbus) -> None:

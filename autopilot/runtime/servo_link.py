@@ -14,9 +14,29 @@ What the runtime calls (times are the runtime's clock: simulation time in lockst
 
 ``link.status`` / ``link.t_status`` are the last valid FIN_STATUS and the time it was received,
 ``link.fin_angle_rad`` the last measured fin angle, ``link.stats()`` the counters (sent,
-clipped, refused frames by reason, lost frames) for summary.json / SYS_STATUS. Watching the
-servo (silent, not following, fault bits) is the failsafe supervisor's job
-(:mod:`autopilot.supervisor`), fed from these.
+clipped, refused frames by reason, lost frames, conflicts, authentication) for summary.json /
+SYS_STATUS. Watching the servo (silent, not following, fault bits) is the failsafe supervisor's
+job (:mod:`autopilot.supervisor`), fed from these.
+
+``link.conflict`` (latched; the supervisor's SERVO_CONFLICT) says a second sender of one of the
+link's frame ids was seen (docs/can-security.md), counted by reason in ``stats()``:
+
+* ``conflict_foreign_cmd``: a FIN_CMD or FIN_CMD_AUTH frame this link did not send (the bus
+  does not echo a node's own frames; python-can's default) once the link has sent a command
+  (a reader that never commands, as the plant's link, owns no command id);
+* ``conflict_status_counter``: a FIN_STATUS / FIN_HEARTBEAT / FIN_ALERT with the counter of the
+  last accepted frame of its id but other bytes (two sources with one counter; a byte-identical
+  repeat is a retransmission);
+* ``conflict_status_stale``: a frame of those ids with a stale counter (behind, or more than
+  7 ahead) less than ``live_s`` after the last accepted one (the servo's own stream cannot jump
+  so: a second source interleaved with it; a servo that restarts is silent for longer);
+* ``conflict_servo_reported``: the servo's FIN_ALERT says it saw conflicting commands or a
+  foreign status source (``servo_conflicts``, ``servo_auth_fails``: its counts);
+* ``conflict_auth_replay``: with a key, a validly authenticated but replayed frame.
+
+Authentication (``key``, off by default): every FIN_CMD is followed by its FIN_CMD_AUTH;
+servo frames are acted upon only once their FIN_SRV_AUTH verifies (``auth_*`` in stats();
+refused frames are counted and dropped). :func:`load_can_key` reads the key file.
 """
 
 from __future__ import annotations
@@ -29,7 +49,21 @@ import can
 
 from . import servo_codec as sc
 
-__all__ = ["open_bus", "ServoLink"]
+__all__ = ["open_bus", "ServoLink", "load_can_key"]
+
+
+def load_can_key(path: str) -> bytes:
+    """The CAN authentication key from a key file, MAVLink signing's convention
+    (:func:`autopilot.runtime.gcs_port.load_signing_key`): 32 raw bytes, 64 hex digits, or a
+    passphrase (its SHA-256). Raises OSError if the file cannot be read, ValueError if it is
+    empty. (The CAN key is derived from these bytes, servo_codec.derive_can_key, so one file
+    may serve both links without them sharing a key.)"""
+    from .gcs_port import load_signing_key
+
+    try:
+        return load_signing_key(path)
+    except ValueError as exc:
+        raise ValueError(str(exc).replace("signing key", "CAN key")) from None
 
 
 def open_bus(interface: str | None = None, channel: str | None = None, **kwargs: Any) -> can.BusABC:
@@ -62,14 +96,27 @@ class ServoLink:
         lockstep: set the LOCKSTEP bit and expect one status per command (step k -> k + 1).
         log: an optional python-can Listener (e.g. ``can.Logger("x.log")``) given every frame
             sent and received.
+        key: the authentication key (:func:`load_can_key`), or None: no authentication.
+        live_s: a stale status counter within this long [s, of the ``now`` clock] after the
+            last accepted frame of its id is a second source (module docstring).
     """
 
     def __init__(self, bus: can.BusABC | None, *, lockstep: bool = False,
-                 log: can.Listener | None = None) -> None:
+                 log: can.Listener | None = None, key: bytes | None = None,
+                 live_s: float = 0.05) -> None:
         self.bus = bus
         self.lockstep = lockstep
         self.log = log
-        self.decoder = sc.Decoder(accept=(sc.STATUS_ID, sc.HEARTBEAT_ID))
+        self.live_s = float(live_s)
+        self.decoder = sc.Decoder(accept=(sc.STATUS_ID, sc.HEARTBEAT_ID, sc.ALERT_ID))
+        self.signer = sc.Signer(key, sc.CMD_AUTH_ID) if key is not None else None
+        self.verifier = sc.Verifier(key) if key is not None else None
+        self.next_step = 0
+        self.alert: sc.Alert | None = None
+        self.conflicts: dict[str, int] = {k: 0 for k in (
+            "foreign_cmd", "status_counter", "status_stale", "servo_reported", "auth_replay")}
+        self._last_ok: dict[int, tuple[bytes, float]] = {}
+        self._replays = 0
         self.counter = 0
         self.sent = 0
         self.clipped = 0
@@ -88,13 +135,19 @@ class ServoLink:
         """The last measured fin angle [rad] (None before the first status)."""
         return None if self.status is None else math.radians(self.status.meas_deg)
 
-    def send_command(self, angle_rad: float, now: float, *, step: int = 0,
+    def send_command(self, angle_rad: float, now: float, *, step: int | None = None,
                      enable: bool = True) -> sc.Command:
-        """Send FIN_CMD for the control step ``step`` at time ``now``.
+        """Send FIN_CMD for the control step ``step`` at time ``now`` (with a key, then its
+        FIN_CMD_AUTH).
 
-        The angle is clipped to the protocol range (+-180 deg, counted in ``clipped``); a
-        non-finite angle is replaced by the last one sent (counted in ``nonfinite``).
+        ``step`` None: one more than the last step sent (the servo accepts steps that go up,
+        in both clocks: sim_plant.servo_node.CommandGuard). The angle is clipped to the
+        protocol range (+-180 deg, counted in ``clipped``); a non-finite angle is replaced by
+        the last one sent (counted in ``nonfinite``).
         """
+        if step is None:
+            step = self.next_step
+        self.next_step = (int(step) + 1) & 0xFFFFFFFF
         if isinstance(angle_rad, (int, float)) and math.isfinite(angle_rad):
             deg = math.degrees(angle_rad)
             if abs(deg) > sc.ANGLE_MAX_DEG:
@@ -109,6 +162,20 @@ class ServoLink:
         msg = can.Message(arbitration_id=sc.CMD_ID, data=data, is_extended_id=False,
                           timestamp=now)
         self.last_frame = msg
+        self._send(msg)
+        if self.signer is not None:
+            self.last_auth_frame = can.Message(
+                arbitration_id=sc.CMD_AUTH_ID, data=self.signer.sign(sc.CMD_ID, data),
+                is_extended_id=False, timestamp=now)
+            self._send(self.last_auth_frame)
+        self.counter = (self.counter + 1) & 0x0F
+        self.sent += 1
+        self.last_cmd_deg = cmd.angle_deg
+        return cmd
+
+    last_auth_frame: can.Message | None = None
+
+    def _send(self, msg: can.Message) -> None:
         if self.bus is not None:
             try:
                 self.bus.send(msg)
@@ -116,25 +183,80 @@ class ServoLink:
                 self.send_errors += 1
         if self.log is not None:
             self.log(msg)
-        self.counter = (self.counter + 1) & 0x0F
-        self.sent += 1
-        self.last_cmd_deg = cmd.angle_deg
-        return cmd
 
-    def handle(self, msg: can.Message, now: float) -> sc.Status | sc.Heartbeat | None:
+    def _conflict(self, reason: str) -> None:
+        self.conflicts[reason] += 1
+        self.conflict = True
+
+    def handle(self, msg: can.Message, now: float) -> sc.Status | sc.Heartbeat | sc.Alert | None:
         """Decode one received frame (for a caller that reads the bus); ``now`` is the time
-        of reception (``t_status`` of a valid status, the log's timestamp in lockstep)."""
+        of reception [s] (``t_status`` of a valid status, the log's timestamp in lockstep).
+        The frame object acted upon, or None (refused, counted; or held for its
+        authenticator)."""
         if self.log is not None:
             if self.lockstep:  # stamp with the simulation time: a run logs the same every time
                 msg.timestamp = now
             self.log(msg)
-        obj = self.decoder.decode(msg)
-        if isinstance(obj, sc.Status):
-            self.status = obj
+        fid = int(msg.arbitration_id)
+        plain = not (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame)
+        if plain and fid in (sc.CMD_ID, sc.CMD_AUTH_ID) and self.sent > 0:
+            self._conflict("foreign_cmd")  # our command ids: someone else sends them
+            return None
+        if plain and fid == sc.SRV_AUTH_ID:
+            if self.verifier is None:
+                self.decoder.counters["auth_unused"] += 1
+                return None
+            got = self.verifier.check(bytes(msg.data))
+            if self.verifier.counts["auth_replay"] > self._replays:
+                self._replays = self.verifier.counts["auth_replay"]
+                self._conflict("auth_replay")
+            if got is None:
+                return None
+            fid, data, obj = got
+            return self._finish(fid, data, obj, now)
+        obj = self.decoder.validate(msg)
+        if obj is None:
+            return None
+        if self.verifier is not None:
+            self.verifier.hold(fid, bytes(msg.data), obj)
+            return None
+        return self._finish(fid, bytes(msg.data), obj, now)
+
+    def _finish(self, fid: int, data: bytes, obj, now: float):
+        """The counter check of a validated (and authenticated) frame; the conflict checks."""
+        last = self._last_ok.get(fid)
+        dec = self.decoder
+        got = dec.finish(fid, obj)
+        if got is None:
+            reason = dec.last_reason
+            if reason == "repeated_counter" and last is not None and last[0] != data:
+                self._conflict("status_counter")
+            elif reason == "stale_counter" and last is not None and now - last[1] < self.live_s:
+                self._conflict("status_stale")
+            else:
+                return None
+            # a second source: the frame that continues the stream followed before the last
+            # accepted one (the interleaved forged frame took the counter) is the servo's own
+            # stream going on: follow it, so one forged frame costs no genuine status
+            tracker = dec.trackers[fid]
+            if not tracker.continues_prev(int(obj.counter)):
+                return None
+            tracker.follow(int(obj.counter))
+            dec.counters[reason] -= 1
+            dec.counters["ok"] += 1
+            dec.last_reason = "ok"
+            got = obj
+        self._last_ok[fid] = (data, now)
+        if isinstance(got, sc.Status):
+            self.status = got
             self.t_status = now
-        elif isinstance(obj, sc.Heartbeat):
-            self.heartbeat = obj
-        return obj
+        elif isinstance(got, sc.Heartbeat):
+            self.heartbeat = got
+        elif isinstance(got, sc.Alert):
+            self.alert = got
+            if got.conflict and not self.conflicts["servo_reported"]:
+                self._conflict("servo_reported")
+        return got
 
     def poll(self, now: float) -> list[sc.Status]:
         """Drain every frame waiting on the bus without blocking; the valid statuses in order."""
@@ -174,6 +296,13 @@ class ServoLink:
         d: dict[str, Any] = {"sent": self.sent, "clipped": self.clipped,
                              "nonfinite": self.nonfinite, "send_errors": self.send_errors}
         d.update({f"rx_{k}": v for k, v in self.decoder.counters.items()})
+        d["conflict"] = self.conflict
+        d.update({f"conflict_{k}": v for k, v in self.conflicts.items()})
+        a = self.alert
+        d["servo_conflicts"] = a.conflicts if a is not None else 0
+        d["servo_auth_fails"] = a.auth_fails if a is not None else 0
+        if self.verifier is not None:
+            d.update(self.verifier.counts)
         return d
 
     def close(self) -> None:

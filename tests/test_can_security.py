@@ -1,0 +1,236 @@
+"""The fin-servo CAN link cannot be hijacked (docs/can-security.md): forged FIN_CMD frames do not
+lock out the genuine sender, a second sender of a frame id is detected on both ends
+(``ServoLink.conflict`` -> the supervisor's SERVO_CONFLICT), optional SecOC-style
+authentication, and auv-servo's bad command-line input.
+
+The node runs in a thread on python-can's ``virtual`` bus (no vcan needed); a third bus object
+on the same channel plays the attacker (its frames reach both the servo and the autopilot's
+link, as on a real bus)."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import can
+import pytest
+
+from autopilot.runtime import servo_codec as sc
+from autopilot.runtime.servo_link import ServoLink
+from sim_plant.servo_node import ServoConfig, ServoModel, ServoNode, main
+
+
+@pytest.fixture
+def vbus():
+    name = f"sec{threading.get_ident()}-{id(object())}"
+    buses = [can.Bus(interface="virtual", channel=name) for _ in range(3)]
+    yield buses  # autopilot, servo, attacker
+    for b in buses:
+        b.shutdown()
+
+
+def forged_cmd(angle_deg: float, counter: int, step: int, lockstep: bool = True) -> can.Message:
+    data = sc.encode_command(sc.Command(angle_deg, True, counter & 0x0F, step % 2**32, lockstep))
+    return can.Message(arbitration_id=sc.CMD_ID, data=data, is_extended_id=False)
+
+
+def forged_status(meas: float, counter: int, step_lsb: int, faults: int = 0) -> can.Message:
+    data = sc.encode_status(sc.Status(meas, meas, sc.STATE_ENABLED, faults, counter & 0x0F,
+                                      step_lsb & 0xFF))
+    return can.Message(arbitration_id=sc.STATUS_ID, data=data, is_extended_id=False)
+
+
+def _lockstep_node(bus, h: float, duration: float, **kw) -> tuple[ServoNode, threading.Thread]:
+    node = ServoNode(bus, ServoModel(ServoConfig()), period_s=h, lockstep=True, **kw)
+    th = threading.Thread(target=node.run_lockstep, args=(duration, 2.0), daemon=True)
+    th.start()
+    return node, th
+
+
+# --- item 1: one forged frame must never lock out the genuine sender ------------------------
+
+@pytest.mark.parametrize("far", [10**6, 2**32 - 1, 2**32 - 5, 17, 40])
+def test_one_far_step_frame_does_not_lock_out_the_lockstep_servo(vbus, far) -> None:
+    """The probe's case: one spoofed FIN_CMD with a far-ahead STEP (and the counter the genuine
+    sender uses next) mid-run. Every genuine command must still be answered, the fin must
+    follow the genuine commands exactly, and the forged frame must be counted."""
+    ap, srv, evil = vbus
+    h = 0.005
+    node, th = _lockstep_node(srv, h, 100 * h)
+    link = ServoLink(ap, lockstep=True)
+    ref = ServoModel(ServoConfig())
+    for k in range(100):
+        t = k * h
+        if k == 40:  # the forged frame, just before the genuine command of step 40
+            evil.send(forged_cmd(30.0, link.counter, k + far))
+            time.sleep(0.01)
+        cmd = 10.0 * math.sin(0.1 * k)
+        link.send_command(math.radians(cmd), t, step=k)
+        st = link.wait_step(k + 1, t + h, wall_timeout_s=2.0)
+        ref.command(t, round(cmd, 2), True)
+        ref.advance(t + h)
+        assert st is not None, f"no status for step {k + 1}: the genuine sender is locked out"
+        assert st.meas_deg == round(ref.x, 2), (k, st.meas_deg, ref.x)
+    th.join(2.0)
+    assert not th.is_alive()
+    assert node.stats["steps"] == 100
+    g = node.guard.counts  # 2**32 - 1 ahead is the last step again, 2**32 - 5 an old one
+    assert g["far_step"] + g["old_step"] + g["same_seq"] == 1 and g["conflicts"] == 1
+    assert g["adopted"] == 0 and g["accepted"] == 100
+    # both ends report the second sender: the autopilot saw a FIN_CMD it did not send, and the
+    # servo told it (FIN_ALERT) that it refused a conflicting command
+    assert link.conflict
+    s = link.stats()
+    assert s["conflict_foreign_cmd"] == 1 and s["servo_conflicts"] >= 1, s
+
+
+def test_a_few_forged_frames_are_refused_and_the_genuine_sender_keeps_the_servo(vbus) -> None:
+    """A burst of forged frames with consistent far steps, one forged frame before each genuine
+    command (interleaved): never adopted, the genuine stream is accepted every time."""
+    ap, srv, evil = vbus
+    h = 0.005
+    node, th = _lockstep_node(srv, h, 60 * h)
+    link = ServoLink(ap, lockstep=True)
+    for k in range(60):
+        if 20 <= k < 30:
+            evil.send(forged_cmd(-30.0, link.counter + 3, 5000 + k))
+            time.sleep(0.002)
+        link.send_command(math.radians(5.0), k * h, step=k)
+        st = link.wait_step(k + 1, (k + 1) * h, wall_timeout_s=2.0)
+        assert st is not None and st.tracked_deg == 5.0, (k, st)
+    th.join(2.0)
+    assert node.guard.counts["far_step"] == 10 and node.guard.counts["adopted"] == 0
+    assert node.guard.counts["conflicts"] == 10 and link.conflict
+
+
+def test_forged_far_step_is_never_applied_by_the_realtime_servo(vbus) -> None:
+    """Real time: the forged frame (counter 7 ahead of the genuine sender's: the most a counter
+    check accepts) with a far STEP. Before: acted upon at once (the fin went to the forged
+    angle) and the genuine sender's next frames were refused as stale."""
+    ap, srv, evil = vbus
+    node = ServoNode(srv, ServoModel(ServoConfig(cmd_timeout_s=0.5)), period_s=0.005,
+                     lockstep=False)
+    th = threading.Thread(target=node.run_realtime, args=(1.0,), daemon=True)
+    th.start()
+    link = ServoLink(ap)
+    seen: list[tuple[float, sc.Status]] = []
+    t0 = time.monotonic()
+    k = 0
+    forged_at = None
+    while time.monotonic() - t0 < 0.8:
+        now = time.monotonic() - t0
+        if forged_at is None and now > 0.3:
+            evil.send(forged_cmd(-25.0, link.counter + 6, 10**6 + k, lockstep=False))
+            forged_at = now
+            time.sleep(0.05)  # the genuine sender is quiet a moment: would the servo follow?
+        link.send_command(math.radians(10.0), now, step=k)
+        k += 1
+        seen.extend((now, st) for st in link.poll(now))
+        time.sleep(0.005)
+    th.join(2.0)
+    assert forged_at is not None and seen
+    assert all(st.tracked_deg != -25.0 for _, st in seen), "the forged command was applied"
+    late = [st for t, st in seen if t > forged_at + 0.1]
+    assert late and all(st.tracked_deg == 10.0 and st.state == sc.STATE_ENABLED for st in late)
+    assert node.guard.counts["conflicts"] >= 1
+    assert link.conflict and link.stats()["conflict_foreign_cmd"] == 1
+
+
+# --- items 2 and 3: a second sender of FIN_STATUS is detected --------------------------------
+
+def _status_frame(counter: int, meas: float = 1.0, step_lsb: int = 0, faults: int = 0):
+    return forged_status(meas, counter, step_lsb, faults)
+
+
+def test_link_flags_a_foreign_fin_cmd_only_once_it_sends_commands() -> None:
+    link = ServoLink(None)
+    other = forged_cmd(3.0, 0, 0, lockstep=False)
+    link.handle(other, 0.0)  # a reader that never commands (the plant) does not own FIN_CMD
+    assert not link.conflict
+    link.send_command(0.0, 0.0)
+    link.handle(forged_cmd(3.0, 5, 7, lockstep=False), 0.01)
+    assert link.conflict and link.stats()["conflict_foreign_cmd"] == 1
+
+
+def test_spoofed_status_with_a_fault_bit_is_detected_as_a_second_source() -> None:
+    """A forged FIN_STATUS with the counter the servo uses next and FAULT_STUCK: the genuine
+    frame with the same counter (different bytes) then arrives -> conflict."""
+    link = ServoLink(None)
+    t = 0.0
+    for c in range(5):
+        t += 0.005
+        link.handle(_status_frame(c), t)
+    link.handle(_status_frame(5, 1.0, 0, sc.FAULT_STUCK | sc.FAULT_ANY), t + 0.001)
+    assert not link.conflict  # one frame alone is indistinguishable from the servo's
+    link.handle(_status_frame(5), t + 0.005)  # the genuine one
+    assert link.conflict and link.stats()["conflict_status_counter"] == 1
+
+
+def test_interleaved_status_streams_are_a_conflict_but_a_lone_retransmission_is_not() -> None:
+    link = ServoLink(None)
+    frames = [_status_frame(c) for c in range(4)]
+    for i, f in enumerate(frames):
+        link.handle(f, 0.005 * i)
+    link.handle(frames[-1], 0.02)  # the same bytes again: a retransmission, not a conflict
+    assert not link.conflict
+    link.handle(_status_frame(12, 7.0), 0.021)  # behind the stream: a second source
+    link.handle(_status_frame(4), 0.025)
+    assert link.conflict and link.stats()["conflict_status_stale"] >= 1
+
+
+def test_servo_counts_a_foreign_status_source(vbus) -> None:
+    """A second node sending FIN_STATUS (the servo never receives its own frames): the servo
+    reports it in FIN_ALERT and the autopilot's link latches the conflict."""
+    ap, srv, evil = vbus
+    h = 0.005
+    node, th = _lockstep_node(srv, h, 20 * h)
+    link = ServoLink(ap, lockstep=True)
+    for k in range(20):
+        if k == 5:
+            evil.send(_status_frame(9, 2.0, 3))
+            time.sleep(0.01)
+        link.send_command(0.0, k * h, step=k)
+        assert link.wait_step(k + 1, (k + 1) * h, 2.0) is not None
+    th.join(2.0)
+    assert node.guard.counts["foreign_status"] == 1
+    assert link.conflict
+
+
+# --- item 6: auv-servo's bad input: one line, exit 2, no hang --------------------------------
+
+@pytest.mark.parametrize("argv", [
+    ["--stall-timeout", "nan"], ["--stall-timeout", "-1"], ["--stall-timeout", "inf"],
+    ["--period", "nan"], ["--duration", "nan"], ["--duration", "-3"], ["--lambda", "nan"],
+    ["--timeout", "-1"], ["--rate-limit", "nan"], ["--bitrate", "-5"],
+    ["--log", "/proc/x/can.log"], ["--summary", "/proc/nonexistent/s.json"],
+    ["--ready-file", "/proc/x"], ["--interface", "nosuchbus"],
+])
+def test_bad_servo_options_give_one_line_and_exit_2(argv, capsys, tmp_path) -> None:
+    t0 = time.monotonic()
+    rc = main(["--clock", "lockstep", "--interface", "virtual", "--channel",
+               f"bad{id(argv)}", *argv])
+    err = capsys.readouterr().err
+    assert rc == 2, (argv, rc, err)
+    assert time.monotonic() - t0 < 5.0
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("auv-servo: error: "), err
+    assert "Traceback" not in err
+
+
+def test_bad_output_paths_directory_read_only_and_unknown_format(capsys, tmp_path) -> None:
+    """A directory, a read-only file system (/proc, /sys: refused even to root, which this
+    machine's tests run as, so a chmod'ed directory would not do), a log format python-can
+    does not know: one line, exit 2, before joining the bus."""
+    for opt, val in (("--log", str(tmp_path)), ("--summary", str(tmp_path)),
+                     ("--ready-file", str(tmp_path)), ("--log", "/sys/x.log"),
+                     ("--summary", "/proc/version"), ("--ready-file", "/sys/ready"),
+                     ("--log", str(tmp_path / "x.nosuchformat")),
+                     ("--can-key", str(tmp_path / "missing.key")),
+                     ("--step-window", "0"), ("--step-window", "x")):
+        rc = main(["--interface", "virtual", "--channel", "badpath", opt, val,
+                   "--duration", "0.01"])
+        err = capsys.readouterr().err
+        assert rc == 2, (opt, val, rc, err)
+        assert err.count("\n") == 1 and err.startswith("auv-servo: error: "), err
+    assert list(tmp_path.iterdir()) == []  # nothing left behind
