@@ -9,8 +9,9 @@
   computed exactly as the in-process loop does), answered at once with HIL_ACTUATOR_CONTROLS
   echoing the sample's time_usec. Deterministic and as fast as the round trip allows.
 * **real time** (:meth:`Autopilot.run_realtime`): a monotonic-clock loop at CTRL_RATE_HZ that
-  runs the cycle on the newest sample received since the last tick (none new: the command is
-  held). The core integrates over the **measured** period since its last step, clamped to
+  runs the cycle on the newest sample received since the last tick; a tick with none new runs
+  the cycle without a sample (the supervisor on the held command: its SENSOR trigger sees
+  *missing* data too). The core integrates over the **measured** period since its last step, clamped to
   [0.5 h, 2 h] (as PX4's rate controllers do; clamps are counted), so a skipped tick does not
   slow the adaptation down. Overruns (work that ends after the next deadline, or ticks
   skipped), the wake-up lateness and the period are reported as percentiles (p50, p99, max).
@@ -25,6 +26,18 @@ the sensor failsafe (no valid sample for ``sensor_timeout`` wall seconds: fin ne
 STATUSTEXT, HEARTBEAT CRITICAL) and, in lockstep, the stall exit (none for ``stall_timeout``:
 :class:`Stalled`, exit status 3 with a one-line reason) apply. The harness (``auv-sil``) bounds
 the start-up of its children itself.
+
+Clocks (docs/failsafes.md, "Clocks"): every time the supervisor compares (navigation age, servo
+status age, the GCS heartbeat's age, debounces) is on **one** clock, the control clock: in
+lockstep the simulation time t = k h of the samples (k from time_usec, less the offset a
+confirmed time jump leaves, :mod:`.plant_port`), in real time the autopilot's own monotonic clock
+(s since the process started), never the peer's time stamp. In real time the log's ``t`` column
+stays the sample's time stamp (what the SIL merge matches with the plant's rows); the cycle's
+own time is the control clock. After a resynchronisation the first step integrates over the
+nominal period h, not the jump.
+
+Log rows go to disk as they are made (:mod:`.recorder`: buffered, flushed at least every
+``FLUSH_S`` of wall time), so a SIGKILL loses at most the last second.
 
 Arming: the fin is held at neutral (0 rad) until armed (``--arm`` or the GCS), and whenever the
 sensor failsafe is on. ``status`` >= 10 in the log are runtime states (:mod:`autopilot.cycle`).
@@ -50,7 +63,15 @@ from autopilot.supervisor import clear_latched
 from autopilot.vehicle import Vehicle
 
 from .gcs_port import GcsCommands, GcsPort, GcsStatus
-from .mavlink_codec import AUTOPILOT_COMPID, AUTOPILOT_SYSID, Sample, mavlink
+from .mavlink_codec import (
+    AUTOPILOT_COMPID,
+    AUTOPILOT_SYSID,
+    PLANT_COMPID,
+    PLANT_SYSID,
+    Sample,
+    mavlink,
+    time_usec_of,
+)
 from .plant_port import PlantPort
 from .recorder import Recorder
 from .tlog import Tlog
@@ -105,7 +126,6 @@ class LoopStats:
     timing: dict[str, float] = field(default_factory=_timing)  # CPU s by part
     answered_invalid: int = 0  # lockstep: invalid samples of the plant answered
     nan_blocked: int = 0  # non-finite commands replaced by 0 (never expected)
-    time_gaps: int = 0  # lockstep: samples more than 1.5 h after the previous one
     nav_failsafes: int = 0  # times the sensor failsafe engaged
     dt_clamped: int = 0  # real time: measured periods clamped to [0.5 h, 2 h]
     sup_events: list[str] = field(default_factory=list)  # the supervisor's event texts
@@ -122,6 +142,9 @@ class RuntimeConfig:
     host: str = "127.0.0.1"
     plant_port: int = 14560
     gcs_port: int = 14550
+    plant_sysid: int = PLANT_SYSID  # the plant's MAVLink ids (plant_port: the binding)
+    plant_compid: int = PLANT_COMPID
+    plant_signing_key: bytes | None = None  # MAVLink 2 signing of the plant link
     gcs_targets: tuple = ()
     arm: bool = False
     sensor_timeout: float = 0.5  # s of wall time without a valid sample -> failsafe
@@ -156,14 +179,26 @@ class Autopilot:
         self.h = self.cfg.h
         self.rec = Recorder(rc.out)
         out = self.rec.out
-        self.t_usec = 0  # tlog / telemetry clock in lockstep: time of the last sample
+        self.t_usec = 0  # lockstep: control time [us] of the last sample (tlog, telemetry clock);
+        # real time: the last sample's time stamp (the fault window's clock)
+        self.t_off_usec = 0  # lockstep: time_usec - control time, set by a confirmed time jump
+        self._resynced = False  # real time: the next step integrates over h (after a resync)
         self.wall0 = self.rec.wall0  # the loop's and the events' wall clock
         self.tlog = Tlog(out / "autopilot.tlog" if out else None)
         clock = self._tlog_clock
-        plant_ep = UdpEndpoint(rc.host, rc.plant_port, AUTOPILOT_SYSID, AUTOPILOT_COMPID,
-                               self.tlog, clock)
-        gcs_ep = UdpEndpoint(rc.host, rc.gcs_port, AUTOPILOT_SYSID, AUTOPILOT_COMPID,
-                             self.tlog, clock)
+        try:
+            plant_ep = UdpEndpoint(rc.host, rc.plant_port, AUTOPILOT_SYSID, AUTOPILOT_COMPID,
+                                   self.tlog, clock)
+        except OSError as exc:
+            raise OSError(f"plant port: {exc}") from None
+        try:
+            gcs_ep = UdpEndpoint(rc.host, rc.gcs_port, AUTOPILOT_SYSID, AUTOPILOT_COMPID,
+                                 self.tlog, clock)
+        except OSError as exc:
+            plant_ep.close()
+            raise OSError(f"GCS port: {exc}") from None
+        if rc.plant_signing_key is not None:
+            plant_ep.enable_signing(rc.plant_signing_key)
         bus = None
         self.can_log = None
         if rc.servo:
@@ -183,11 +218,12 @@ class Autopilot:
             self.servo = ServoLink(bus, lockstep=self.lockstep, log=self.can_log)
         self.plant = PlantPort(plant_ep, lockstep=self.lockstep, on_sample=self._on_sample,
                                on_invalid=self._on_invalid, on_repeat=self._on_repeat,
-                               warn=self._warn)
+                               warn=self._warn, on_resync=self._on_resync,
+                               sysid=rc.plant_sysid, compid=rc.plant_compid, h=self.h)
         self.gcs = GcsPort(gcs_ep, self._gcs_status, GcsCommands(
             arm=self.arm, disarm=self.disarm, set_param=self.set_param,
             get_param=lambda n: self.params[n], heard=self._gcs_heard,
-            event=lambda sev, text: self.rec.event(self.t_usec * 1e-6, sev, text)),
+            event=lambda sev, text: self.rec.event(self._now(), sev, text)),
             rc.gcs_targets, rc.telemetry_hz, rc.signing_key)
         self.stats = LoopStats()
         self.armed = False
@@ -224,7 +260,7 @@ class Autopilot:
         return int(time.time() * 1e6)
 
     def event(self, severity: int, text: str) -> None:
-        self.rec.event(self.t_usec * 1e-6, severity, text)
+        self.rec.event(self._now(), severity, text)
 
     def say(self, severity: int, text: str, key: str | None = None, interval: float = 0.0):
         self.gcs.statustext(severity, text, key, interval)
@@ -325,7 +361,7 @@ class Autopilot:
         """An invalid sample from the plant itself (lockstep): the cycle runs without a sample
         (the supervisor on the held command) and the answer keeps the protocol going."""
         self.stats.answered_invalid += 1
-        k = int(round(tu / (self.h * 1e6)))
+        k = int(round((tu - self.t_off_usec) / (self.h * 1e6)))
         o = self._cycle(CycleInput(None, armed=self.armed, nav_ok=not self.nav_lost,
                                    servo=self._servo_report(k * self.h),
                                    gcs_link=self.gcs.targets_known(), gcs_t=self.gcs_t,
@@ -334,6 +370,14 @@ class Autopilot:
 
     def _on_repeat(self, tu: int, addr) -> None:
         self.plant.answer(tu, self.last_answer, self.armed, addr)
+
+    def _on_resync(self, old_usec: int, new_usec: int) -> None:
+        """A time jump confirmed by the plant port: the sample of ``new_usec`` is the new time
+        base. Lockstep: the control time goes on by one period (t = k h stays continuous, the
+        supervisor's ages are unchanged); real time: the next step integrates over h."""
+        if self.lockstep:
+            self.t_off_usec = new_usec - (self.t_usec + time_usec_of(1, self.h))
+        self._resynced = True
 
     # --- one control step ------------------------------------------------------------------
     def _servo_report(self, t: float) -> ServoReport | None:
@@ -363,23 +407,25 @@ class Autopilot:
         self.step_k = k + 1
         return o
 
-    def step(self, smp: Sample, dt: float | None = None) -> None:
-        """One cycle on a valid sample; ``dt`` [s]: the measured period (real time) or None."""
+    def step(self, smp: Sample, dt: float | None = None, now: float | None = None) -> None:
+        """One cycle on a valid sample; ``dt`` [s]: the measured period (real time) or None;
+        ``now`` [s]: real time, the control clock at this tick (None: read it)."""
         pc = time.thread_time  # CPU time: excludes the time the peer preempts this process
         c0 = pc()
         h = self.h
         tu = smp.time_usec
         port = self.plant
         if self.lockstep:
-            k = int(round(tu / (h * 1e6)))
+            tc = tu - self.t_off_usec
+            k = int(round(tc / (h * 1e6)))
             t = k * h
-            if port.last_time_usec >= 0 and tu - port.last_time_usec > 1.5 * h * 1e6:
-                self.stats.time_gaps += 1
+            self.t_usec = tc
         else:
-            t = tu * 1e-6
+            t = self._now() if now is None else now
             k = self.step_k
-        port.last_time_usec = tu
-        self.t_usec = tu
+            self.t_usec = tu
+            if self._resynced:
+                dt, self._resynced = None, False
         self.last_sample = smp
         m = core.Measurement(t, smp.x, smp.z, smp.theta, smp.u, smp.w, smp.q)
         o = self._cycle(CycleInput(m, port.fin_angle, self.armed, not self.nav_lost, dt,
@@ -391,7 +437,10 @@ class Autopilot:
         self.last_answer = cmd
         port.answer(tu, cmd, self.armed)
         c2 = pc()
-        self.rec.row(o.row)
+        row = o.row
+        if not self.lockstep:  # the log's t: the sample's time stamp (module doc, "Clocks")
+            row = row._replace(t=tu * 1e-6)
+        self.rec.row(row)
         self.gcs.telemetry(self.t_usec if self.lockstep else self._wall_us())
         c3 = pc()
         tm = self.stats.timing
@@ -401,7 +450,18 @@ class Autopilot:
         self.stats.steps += 1
         self.stats.busy_s += c3 - c0
 
+    def _supervise_only(self, t: float) -> None:
+        """Real time, a tick without a new sample: the cycle without a sample at control time
+        ``t`` [s] (the supervisor on the held command; no row)."""
+        o = self._cycle(CycleInput(None, armed=self.armed, nav_ok=not self.nav_lost,
+                                   servo=self._servo_report(t),
+                                   gcs_link=self.gcs.targets_known(), gcs_t=self.gcs_t,
+                                   held_cmd=self.cmd, t=t), t, self.step_k)
+        self.cmd = o.command
+
     def _now(self) -> float:
+        """The control clock [s]: lockstep, the control time of the last sample (t = k h);
+        real time, the autopilot's monotonic clock since it started."""
         return self.t_usec * 1e-6 if self.lockstep else time.monotonic() - self.wall0
 
     def _sup_event(self, text: str) -> None:
@@ -415,6 +475,9 @@ class Autopilot:
 
     # --- failsafe / stall ------------------------------------------------------------------
     def check_sensors(self) -> None:
+        """The runtime's wall-clock sensor watchdog and the lockstep stall; also flushes the
+        log (at least every FLUSH_S). Raises :class:`Stalled`."""
+        self.rec.maybe_flush()
         if self.contact_wall is None:
             if not self.plant.heard:
                 return  # waiting for the plant: no failsafe and no stall before first contact
@@ -428,6 +491,7 @@ class Autopilot:
             self.cmd = 0.0
             self.plant.release()  # a restarted plant may lock on again
             what = "no valid sensor data" if self.last_sample is not None else "no sensor data yet"
+            # (the address only: the plant's ids stay bound, plant_port)
             self.say(mavlink.MAV_SEVERITY_CRITICAL,
                      f"sensor failsafe: {what} for {age:.2f} s; fin neutral")
             self.gcs.send(self.gcs.heartbeat())
@@ -567,6 +631,7 @@ class Autopilot:
         overrun_at: list[float] = []  # wall s since the loop started (the first 20)
         skipped = 0
         held = 0
+        unsampled = 0  # ticks the supervisor ran without a sample
         n_limit = int(round(self.rc.duration_s / h)) if self.rc.duration_s > 0 else None
         self._announce_wait()
         rt_prio = self._set_rt_priority()
@@ -591,16 +656,20 @@ class Autopilot:
                 ticks += 1
                 self.check_sensors()
                 smp = self.pending
+                now = wake - self.wall0  # the control clock
                 if smp is not None and smp.time_usec != last_used and not self.nav_lost:
                     last_used = smp.time_usec
                     dt, clamped = measured_period(wake, last_step_wake, h)
                     self.stats.dt_clamped += clamped
                     last_step_wake = wake
-                    self.step(smp, dt)
+                    self.step(smp, dt, now)
                 else:
                     held += 1
                     if self.nav_lost:
                         self.cmd = 0.0
+                    if self.contact_wall is not None:  # after first contact: supervise
+                        unsampled += 1
+                        self._supervise_only(now)
                     self.gcs.telemetry(self._wall_us())
                 if self.plant.done:
                     self.done = True
@@ -629,6 +698,7 @@ class Autopilot:
             "ticks_skipped": skipped,
             "overrun_at_wall_s": overrun_at,
             "ticks_without_new_sample": held,
+            "supervised_without_sample": unsampled,
             "dt_clamped": self.stats.dt_clamped,
             "sched_fifo_priority": rt_prio,
             "wake_lateness_us": pct(lat),
@@ -655,6 +725,7 @@ class Autopilot:
             "plant_port": self.plant.ep.port,
             "gcs_port": self.gcs.ep.port,
             "signing": self.gcs.signing,
+            "plant_signing": self.plant.decoder.signing is not None,
         }
         if n:
             out["timing_us_per_step"] = {k: v / n * 1e6 for k, v in self.stats.timing.items()}
@@ -662,7 +733,7 @@ class Autopilot:
             out["realtime"] = self.stats.realtime
         dg = self.gcs.ep.decoder
         plant = self.plant.stats()
-        plant.update(invalid_samples_answered=self.stats.answered_invalid, time_gaps=self.stats.time_gaps)
+        plant.update(invalid_samples_answered=self.stats.answered_invalid)
         out["link"] = {
             "plant": plant,
             "gcs": {"datagrams": dg.datagrams, "packets": dg.packets, "bad": dict(dg.counts),
@@ -692,6 +763,7 @@ class Autopilot:
         self.rec.write(summ)
 
     def close(self) -> None:
+        self.rec.close()
         self.plant.ep.close()
         self.gcs.ep.close()
         if self.servo is not None:
