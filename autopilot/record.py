@@ -1,4 +1,4 @@
-"""The record of a run: the log row, the summary figures and the files, written once.
+"""The record of a run: the log row, the summary figures and the files.
 
 :class:`LogRow` is one row of ``log.csv`` per control step; its fields *are* the columns (SI
 units, rad). Every runner (the in-process loop ``auv-sim run``, the autopilot process, the SIL
@@ -22,8 +22,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["LogRow", "LOG_COLUMNS", "SETTLE_Z_M", "SETTLE_V_RAD", "with_truth",
-           "rows_array", "summarise", "write_log_csv", "read_log_csv", "write_summary"]
+__all__ = ["LogRow", "LOG_COLUMNS", "LOG_HEADER", "SETTLE_Z_M", "SETTLE_V_RAD", "with_truth",
+           "rows_array", "summarise", "format_log_rows", "write_log_csv", "read_log_csv",
+           "write_summary"]
 
 
 class LogRow(NamedTuple):
@@ -62,6 +63,8 @@ class LogRow(NamedTuple):
 
 #: Columns of log.csv, in order.
 LOG_COLUMNS: tuple[str, ...] = LogRow._fields
+#: The first line of log.csv.
+LOG_HEADER = ",".join(LOG_COLUMNS) + "\n"
 
 #: Settle band: |z_e| < SETTLE_Z_M and |v_e| < SETTLE_V_RAD to the end of the run.
 SETTLE_Z_M = 0.05
@@ -126,24 +129,34 @@ def summarise(rows: np.ndarray, h: float, rejected: int | None = None,
     return out
 
 
+def format_log_rows(rows: Iterable[Sequence[float]]) -> str:
+    """The lines of ``log.csv`` for ``rows``: floats by ``repr`` (shortest round trip), comma
+    separated, each line ending in a newline (the one formatting of every log writer)."""
+    return "".join([",".join(map(repr, map(float, r))) + "\n" for r in rows])
+
+
 def write_log_csv(path: str | FsPath, rows: Iterable[Sequence[float]]) -> None:
-    """``log.csv``: the header, then one line per row, floats by ``repr`` (shortest round trip),
-    so the same run gives a byte-identical file. Written to ``path.tmp`` then renamed: a crash
-    mid-write never leaves a truncated log in place of the last good one."""
+    """``log.csv``: the header, then one line per row (:func:`format_log_rows`), so the same
+    run gives a byte-identical file. Written to ``path.tmp`` then renamed: a crash mid-write
+    never leaves a truncated log in place of the last good one. (The autopilot process
+    streams its log instead: :class:`autopilot.runtime.recorder.Recorder`, same bytes.)"""
     p = FsPath(path)
     tmp = p.with_name(p.name + ".tmp")
     with open(tmp, "w", newline="\n") as f:
-        f.write(",".join(LOG_COLUMNS) + "\n")
+        f.write(LOG_HEADER)
         for r in rows:
             f.write(",".join(map(repr, map(float, r))) + "\n")
     tmp.replace(p)
 
 
 def read_log_csv(path: str | FsPath) -> tuple[list[str], np.ndarray]:
-    """(header, rows) of a CSV log of floats. Raises OSError, ValueError on a malformed file."""
+    """(header, rows) of a CSV log of floats. A last line without its newline (a log cut by a
+    kill while it was being written) is ignored. Raises OSError, ValueError on a malformed
+    file."""
     with open(path) as f:
         header = f.readline().strip().split(",")
-        rows = [[float(v) for v in line.split(",")] for line in f if line.strip()]
+        rows = [[float(v) for v in line.split(",")] for line in f
+                if line.strip() and line.endswith("\n")]
     return header, np.array(rows, dtype=float).reshape(-1, len(header))
 
 
