@@ -19,13 +19,23 @@ Clocks:
 * ``realtime``: the plant integrates on the monotonic clock at the control rate with the latest
   command received (zero-order hold), never waiting; no command for ``--timeout`` s: exit 3.
 
+Signing (``--signing-key FILE``, the key of ``auv-autopilot --plant-signing-key``): MAVLink 2
+signing of the plant link (:class:`autopilot.runtime.mavlink_codec.LinkSigning`): every frame
+sent is signed, every unsigned, badly signed or replayed frame received is refused and counted
+(``link.bad.bad_signature``, by reason in ``link.signing``). A lockstep re-send is re-signed (a
+new timestamp: the same bytes again would be a replay). With signing the tlogs carry wall-clock
+signing timestamps, so they are no longer identical from run to run (log.csv and plant.csv are).
+
 Outputs in ``--out DIR``: ``plant.csv`` (the true state of every step, float64 repr),
 ``plant_summary.json`` (link counters, timing), ``plant.tlog`` (every message sent and received;
 the simulation time is the tlog timestamp in lockstep, so two runs give identical logs).
 
 Bad input on the plant's port (garbage, bad CRC, truncated frames, unknown ids, non-finite
 commands, answers for another sample) is counted by kind in plant_summary.json and dropped.
-Exit status: 0 done, 2 bad usage, 3 peer stalled, 1 other error.
+Bad usage (an unknown option, a port that is not an integer in [0, 65535] or is in use, an
+output path that is not a writable directory, a state file that is a directory, an unreadable
+key) gives one line ``auv-plant: error: ...`` on stderr. Exit status: 0 done, 2 bad usage,
+3 peer stalled, 1 other error.
 """
 
 from __future__ import annotations
@@ -45,7 +55,10 @@ from pathlib import Path as FsPath
 
 from autopilot.core import Measurement
 from autopilot.params import ParamError, Params
+from autopilot.runtime.gcs_port import load_signing_key
+from autopilot.runtime.main import OneLineParser
 from autopilot.runtime.mavlink_codec import command_from_value
+from autopilot.runtime.recorder import check_output_dir
 from autopilot.scenario import Scenario, add_scenario_args
 from autopilot.vehicle import VehicleError, load_vehicle
 
@@ -144,7 +157,7 @@ def apply_fault_table(a: argparse.Namespace, faults: dict, given: set) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="auv-plant", description=__doc__.split("\n\n")[0])
+    p = OneLineParser(prog="auv-plant", description=__doc__.split("\n\n")[0])
     add_scenario_args(p)
     p.add_argument("--autopilot", required=True, metavar="HOST:PORT",
                    help="the autopilot's plant port")
@@ -157,6 +170,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resend", type=float, default=0.25,
                    help="lockstep: re-send an unanswered sample after this many seconds")
     p.add_argument("--out", default=None, help="output folder (plant.csv, plant.tlog, summary)")
+    p.add_argument("--signing-key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing of the plant link (auv-autopilot --plant-signing-key "
+                   "with the same key)")
     p.add_argument("--can-interface", default=None,
                    help="with --servo: python-can interface (default: python-can's config, "
                    "else socketcan)")
@@ -235,15 +251,20 @@ class PlantNode:
         self.sc = sc
         self.a = a
         self.target = parse_hostport(a.autopilot)
-        self.out = FsPath(a.out) if a.out else None
-        if self.out:
-            self.out.mkdir(parents=True, exist_ok=True)
+        self.out = check_output_dir(a.out, "--out") if a.out else None
         self.t_usec = 0
         self.wall_start = time.monotonic()
         self.lockstep = a.clock == "lockstep"
         tlog = Tlog(self.out / "plant.tlog" if self.out else None)
         clock = (lambda: self.t_usec) if self.lockstep else (lambda: int(time.time() * 1e6))
         self.ep = UdpEndpoint("127.0.0.1", a.port, PLANT_SYSID, PLANT_COMPID, tlog, clock)
+        self.signing = None
+        if a.signing_key:
+            try:
+                key = load_signing_key(a.signing_key)
+            except OSError as exc:
+                raise UsageError(f"--signing-key {a.signing_key}: {exc.strerror or exc}") from None
+            self.signing = self.ep.enable_signing(key)
         self.rows: list[tuple] = []
         self.k = 0
         self.resends = 0
@@ -285,7 +306,10 @@ class PlantNode:
             self.ps, self.k0, self.k = ps, k0, k0
             self.resumed_from = kc
         if a.state_file:
-            self.state_fd = os.open(a.state_file, os.O_WRONLY | os.O_CREAT, 0o644)
+            try:
+                self.state_fd = os.open(a.state_file, os.O_WRONLY | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise UsageError(f"--state-file {a.state_file}: {exc.strerror or exc}") from None
 
     def _sensor_faults(self, t: float, ps):
         """The frozen-window and NaN-window faults on the navigation fields."""
@@ -384,7 +408,8 @@ class PlantNode:
         """:meth:`_take` of one received datagram (decoded, logged): the command datagram by
         the decoder's fast path (no message object)."""
         ep = self.ep
-        hot = ep.decoder.decode_command(data)
+        dec = ep.decoder
+        hot = dec.decode_command(data) if dec.signing is None else dec.decode_command_signed(data)
         if hot is None:
             return self._take(ep.decode_logged(data), want_usec)
         frame, tu, v = hot
@@ -454,6 +479,8 @@ class PlantNode:
                     )
                 if now >= next_resend:
                     self.resends += 1
+                    if self.signing is not None:  # the same bytes again would be a replay
+                        dgram = self.signing.resign(dgram)
                     ep.tlog.write(tu, dgram)
                     sendto(dgram, target)
                     next_resend = now + a.resend
@@ -545,6 +572,8 @@ class PlantNode:
         }
         if self.udp_faults is not None:
             out["faults"] = {"udp_sent": dict(self.udp_faults.counts)}
+        if self.signing is not None:
+            out["link"]["signing"] = dict(self.signing.counts)
         if self.k0:
             out["resumed"] = {"from_step": self.resumed_from, "at_step": self.k0}
         if self.servo is not None:

@@ -3,6 +3,7 @@
     auv-autopilot [scenario options] [--clock lockstep|realtime] [--arm]
                   [--plant-port 14560] [--gcs-port 14550] [--gcs-target HOST:PORT]
                   [--sensor-timeout 0.5] [--timeout 5] [--out DIR] [--signing-key FILE]
+                  [--plant-signing-key FILE] [--plant-sysid 1] [--plant-compid 25]
                   [--core python|c] [--scenario FILE]
 
 The scenario options are those of ``auv-sim run`` (``--controller``, ``--param NAME=VALUE``,
@@ -14,6 +15,16 @@ failsafe, and :mod:`autopilot.runtime.gcs_port` for the ground-station messages.
 file (``--scenario``, :mod:`autopilot.scenario`) is the one ``auv-sil`` hands every process.
 Fault injection is not part of the flight software: the SIL harness wraps the links
 (``sim_plant.harness``).
+
+The plant is bound by its MAVLink ids (``--plant-sysid``, ``--plant-compid``: defaults those
+``auv-plant`` sends) and address (:mod:`autopilot.runtime.plant_port`); ``--plant-signing-key``
+signs the plant link (MAVLink 2 signing, as ``--signing-key`` the GCS link; ``auv-plant
+--signing-key`` with the same key on the other side).
+
+Bad usage (an unknown option, a port that is not an integer in [0, 65535] or is in use, an
+output path that is a directory where a file is expected, not a directory where one is, or not
+writable, an unreadable key) gives one line ``auv-autopilot: error: ...`` on stderr and exit
+status 2, before anything runs.
 
 Outputs in ``--out DIR``: ``log.csv`` and ``summary.json`` (as ``auv-sim run``, from the
 autopilot's view, plus link counters, timing, events), ``autopilot.tlog`` (every message sent
@@ -35,9 +46,18 @@ from autopilot.vehicle import VehicleError
 
 from .gcs_port import load_signing_key
 from .loop import EXIT_STALL, Autopilot, LinkWrapper, RuntimeConfig, Stalled
+from .mavlink_codec import PLANT_COMPID, PLANT_SYSID
+from .recorder import check_output_dir, check_output_file
 from .udp import parse_hostport
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "OneLineParser"]
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line ``PROG: error: ...`` (exit 2)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 class Stop(Exception):
@@ -49,7 +69,7 @@ def _on_signal(signum, _frame):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="auv-autopilot", description=__doc__.split("\n\n")[0])
+    p = OneLineParser(prog="auv-autopilot", description=__doc__.split("\n\n")[0])
     add_scenario_args(p)
     p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
     p.add_argument("--core", choices=("python", "c"), default="python",
@@ -69,6 +89,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rate of ATTITUDE, LOCAL_POSITION_NED, FIN_*, guidance errors")
     p.add_argument("--signing-key", default=None, metavar="FILE",
                    help="MAVLink 2 signing on the GCS link (unsigned commands refused)")
+    p.add_argument("--plant-signing-key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing on the plant link (unsigned, badly signed or replayed "
+                   "samples refused; auv-plant --signing-key with the same key)")
+    p.add_argument("--plant-sysid", type=int, default=PLANT_SYSID,
+                   help="MAVLink system id of the plant / navigation source (1-255)")
+    p.add_argument("--plant-compid", type=int, default=PLANT_COMPID,
+                   help="MAVLink component id of the plant / navigation source (1-255)")
     p.add_argument("--can-interface", default=None,
                    help="python-can interface (default: python-can's environment/config, "
                    "else socketcan)")
@@ -84,6 +111,16 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _key(path: str | None, option: str) -> bytes | None:
+    """The signing key of ``option`` (None without one). Raises ValueError."""
+    if not path:
+        return None
+    try:
+        return load_signing_key(path)
+    except OSError as exc:
+        raise ValueError(f"{option} {path}: {exc.strerror or exc}") from None
+
+
 def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
     """The runtime configuration of the command line. Raises ScenarioError, ValueError,
     VehicleError, OSError."""
@@ -94,7 +131,21 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
             raise ScenarioError(f"--{name.replace('_', '-')} must be positive, got {v}")
     if not 0 <= a.rt_priority <= 99:
         raise ScenarioError(f"--rt-priority must be in [0, 99], got {a.rt_priority}")
-    key = load_signing_key(a.signing_key) if a.signing_key else None
+    for name in ("plant_port", "gcs_port"):
+        v = getattr(a, name)
+        if not 0 <= v <= 65535:
+            raise ScenarioError(f"--{name.replace('_', '-')} must be in [0, 65535], got {v}")
+    for name in ("plant_sysid", "plant_compid"):
+        v = getattr(a, name)
+        if not 1 <= v <= 255:
+            raise ScenarioError(f"--{name.replace('_', '-')} must be in [1, 255], got {v}")
+    if a.out:
+        check_output_dir(a.out, "--out")
+    for name in ("ready_file", "progress_file"):
+        if getattr(a, name):
+            check_output_file(getattr(a, name), f"--{name.replace('_', '-')}")
+    key = _key(a.signing_key, "--signing-key")
+    plant_key = _key(a.plant_signing_key, "--plant-signing-key")
     veh = sc.load_vehicle()
     return RuntimeConfig(
         params=sc.core_params(), vehicle=veh, disturbance=sc.disturbance,
@@ -102,6 +153,7 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
         gcs_targets=tuple(parse_hostport(t) for t in a.gcs_target), arm=a.arm,
         sensor_timeout=a.sensor_timeout, stall_timeout=a.timeout, telemetry_hz=a.telemetry_hz,
         out=a.out, ready_file=a.ready_file, progress_file=a.progress_file, signing_key=key,
+        plant_signing_key=plant_key, plant_sysid=a.plant_sysid, plant_compid=a.plant_compid,
         servo=sc.servo, can_interface=a.can_interface, can_channel=a.can_channel,
         core_impl=a.core, rt_priority=a.rt_priority,
         scenario_info={
@@ -131,6 +183,12 @@ def main(argv: Sequence[str] | None = None, *, wrap_links: LinkWrapper | None = 
     reason = ""
     try:
         ap.write_ready()
+    except OSError as exc:  # checked at start; the folder may have gone since
+        print(f"auv-autopilot: error: --ready-file {rc.ready_file}: {exc.strerror or exc}",
+              file=sys.stderr)
+        ap.close()
+        return 2
+    try:
         print(f"auv-autopilot: listening: plant UDP port {ap.plant.ep.port}, GCS UDP port "
               f"{ap.gcs.ep.port} ({rc.clock}, {rc.core_impl} core)", file=sys.stderr, flush=True)
         if ap.lockstep:
