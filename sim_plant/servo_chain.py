@@ -2,8 +2,14 @@
 exchange over CAN in lockstep, encoded and decoded by the same codec, without a bus.
 
 ``auv-sim run --servo`` uses it so the in-process simulator applies the same quantisation
-(0.01 deg) and the same servo model (``sim_plant.servo_node.ServoModel``) as the chain
-plant -> MAVLink -> autopilot -> CAN -> servo -> CAN -> plant, step for step.
+(0.01 deg), the same servo model (``sim_plant.servo_node.ServoModel``) and the same command
+acceptance (``sim_plant.servo_node.CommandGuard``, through ``ServoNode.handle_lockstep``) as
+the chain plant -> MAVLink -> autopilot -> CAN -> servo -> CAN -> plant, step for step.
+
+Bus faults by composition: ``faults`` may hold, beside the servo's own
+:class:`~sim_plant.servo_node.Fault` items, :class:`~sim_plant.harness.faults.CanSpoof` items
+(``RunSpec.servo_faults`` passes them through): forged frames put on the in-process bus at a
+given step, seen by the servo and by the autopilot's link as a second sender's frames.
 """
 
 from __future__ import annotations
@@ -15,37 +21,80 @@ import can
 from autopilot.runtime import servo_codec as sc
 from autopilot.runtime.servo_link import ServoLink
 
-from .servo_node import Fault, ServoConfig, ServoModel, status_of
+from .servo_node import Fault, ServoConfig, ServoModel, ServoNode
 
 __all__ = ["ServoChain"]
 
 
-class ServoChain:
-    """Autopilot's ServoLink -> FIN_CMD -> servo model -> FIN_STATUS -> plant's ServoLink."""
+class _Wire:
+    """The in-process bus: what the servo node sends is collected for the links."""
 
-    def __init__(self, cfg: ServoConfig, period_s: float, faults: tuple[Fault, ...] = ()) -> None:
+    def __init__(self) -> None:
+        self.sent: list[can.Message] = []
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self.sent.append(msg)
+
+
+class ServoChain:
+    """Autopilot's ServoLink -> FIN_CMD -> servo node -> FIN_STATUS -> plant's ServoLink.
+
+    Args:
+        cfg: the servo's configuration.
+        period_s: the control period h [s].
+        faults: servo faults (:class:`Fault`) and bus spoofing (objects with a
+            ``frames(k, link, h, sent) -> list[can.Message]`` method, e.g.
+            :class:`sim_plant.harness.faults.CanSpoof`), in any order.
+        key: the CAN authentication key (docs/can-security.md), or None.
+    """
+
+    def __init__(self, cfg: ServoConfig, period_s: float, faults: tuple = (),
+                 key: bytes | None = None) -> None:
         self.h = period_s
-        self.autopilot = ServoLink(None, lockstep=True)  # encodes, no bus
-        self.servo_rx = sc.Decoder(accept=(sc.CMD_ID,))
-        self.model = ServoModel(cfg, faults)
-        self.plant = ServoLink(None, lockstep=True)  # decodes what the servo sends
-        self.counter = 0
+        servo_faults = tuple(f for f in faults if isinstance(f, Fault))
+        self.spoofs = tuple(f for f in faults if not isinstance(f, Fault))
+        for f in self.spoofs:
+            if not callable(getattr(f, "frames", None)):
+                raise TypeError(f"not a servo fault or a CAN spoof: {f!r}")
+        self.autopilot = ServoLink(None, lockstep=True, key=key)  # encodes, no bus
+        self.wire = _Wire()
+        self.model = ServoModel(cfg, servo_faults)
+        self.node = ServoNode(self.wire, self.model, period_s=period_s, lockstep=True, key=key)
+        self.plant = ServoLink(None, lockstep=True, key=key)  # decodes what the servo sends
+        self.forged = 0
+        self.sent: dict[int, bytes] = {}  # the genuine FIN_CMD bytes of the last 64 steps
+
+    @property
+    def servo_rx(self) -> sc.Decoder:
+        """The servo's decoder (its refusal counters)."""
+        return self.node.decoder
+
+    def _to_servo(self, msg: can.Message, t: float) -> None:
+        self.node.handle_lockstep(msg, t)
 
     def step(self, k: int, delta_c_rad: float) -> float | None:
         """The command of step k goes out; the fin angle at t_{k+1} [rad] as the plant reads it
-        (None if the servo's status was refused or suppressed, as a silent servo's is)."""
-        self.autopilot.send_command(delta_c_rad, k * self.h, step=k)
-        cmd = self.servo_rx.decode(self.autopilot.last_frame)
-        if cmd is None:  # pragma: no cover - our own frames are valid
-            raise RuntimeError(f"servo refused a command: {self.servo_rx.last_reason}")
-        self.model.command(cmd.step * self.h, cmd.angle_deg, cmd.enable)
-        self.model.advance((cmd.step + 1) * self.h)
-        st = status_of(self.model, self.counter, cmd.step + 1)
-        if self.model.fault("silent") is not None:
-            return None
-        self.counter = (self.counter + 1) & 0x0F
-        frame = can.Message(arbitration_id=sc.STATUS_ID, data=sc.encode_status(st),
-                            is_extended_id=False)
-        got = self.plant.handle(frame, (k + 1) * self.h)
-        self.autopilot.handle(frame, (k + 1) * self.h)  # the autopilot reads the bus too
-        return None if not isinstance(got, sc.Status) else math.radians(got.meas_deg)
+        (None if the servo's status was refused or suppressed, as a silent servo's is, or did
+        not come: the genuine command refused)."""
+        t = k * self.h
+        self.wire.sent.clear()
+        for m in (m for s in self.spoofs for m in s.frames(k, self.autopilot, self.h,
+                                                            self.sent)):
+            self.forged += 1  # a second sender's frame: the servo and the autopilot see it
+            self._to_servo(m, t)
+            self.autopilot.handle(m, t)
+        self.autopilot.send_command(delta_c_rad, t, step=k)
+        self.sent[k] = bytes(self.autopilot.last_frame.data)
+        self.sent.pop(k - 64, None)
+        self._to_servo(self.autopilot.last_frame, t)
+        if self.autopilot.last_auth_frame is not None:
+            self._to_servo(self.autopilot.last_auth_frame, t)
+        got = None
+        want = (k + 1) & 0xFF
+        t1 = (k + 1) * self.h
+        for frame in self.wire.sent:
+            obj = self.plant.handle(frame, t1)
+            self.autopilot.handle(frame, t1)  # the autopilot reads the bus too
+            if isinstance(obj, sc.Status) and obj.step_lsb == want:
+                got = obj
+        return None if got is None else math.radians(got.meas_deg)

@@ -53,3 +53,59 @@ def test_servo_faults_raise_their_failsafe_in_time(kind, trig, latest) -> None:
 def test_healthy_servo_raises_nothing_even_when_the_command_chatters() -> None:
     r = run(RunSpec(duration_s=60.0, servo=ServoConfig(), supervise=True))
     assert r.summary["failsafe_events"] == []
+
+
+# --- a second sender on the servo bus (docs/can-security.md) -----------------------------------
+
+def _z(r):
+    return r.data[:, r.columns.index("z")]
+
+
+@pytest.mark.parametrize("kind", ["far_step", "replay"])
+def test_one_spoofed_far_step_command_mid_run_leaves_the_vehicle_on_its_path(kind) -> None:
+    """The probe's case at vehicle level: one forged FIN_CMD (STEP 10**6 ahead, +30 deg, the
+    genuine sender's next counter; or a replay of the genuine command of 5 steps before) at
+    15 s of Case I. The servo refuses it, the fin keeps following the genuine commands: z(t)
+    is the unspoofed run's, bit for bit. Supervised, SERVO_CONFLICT fires at the next step.
+    (Before: the servo took STEP 10**6 and refused every genuine command after it, the fin at
+    +30 deg: the vehicle dove.)"""
+    from sim_plant.harness.faults import CanSpoof
+
+    base = run(RunSpec(duration_s=30.0, servo=ServoConfig()))
+    spoof = CanSpoof(kind, at_s=15.0)
+    r = run(RunSpec(duration_s=30.0, servo=ServoConfig(), servo_faults=(spoof,)))
+    assert (_z(r) == _z(base)).all()
+    assert (r.data[:, r.columns.index("delta")] == base.data[:, base.columns.index("delta")]).all()
+    s = run(RunSpec(duration_s=16.0, servo=ServoConfig(), servo_faults=(spoof,), supervise=True))
+    ev = [e for e in s.summary["failsafe_events"] if "FAILSAFE SERVO_CONFLICT" in e]
+    assert ev, s.summary["failsafe_events"]
+    t = float(ev[0].split("t=")[1].split("s")[0])
+    assert 15.0 <= t <= 15.0 + 0.0051, ev
+
+
+def test_chain_counts_the_forged_frames_and_recovers_from_a_same_step_forgery() -> None:
+    """Directly on the chain: a burst of 3 forged far-step frames, then 3 same-step forgeries
+    (each wins its one step: unauthenticated, indistinguishable), then a forged status with
+    a fault bit. Every genuine command after them is accepted again; every forgery counted."""
+    from sim_plant.harness.faults import CanSpoof
+
+    h = 0.005
+    spoofs = (CanSpoof("far_step", at_s=0.5, count=3), CanSpoof("same_step", at_s=1.0, count=3,
+                                                                 angle_deg=-20.0),
+              CanSpoof("status_fault", at_s=1.5))
+    ch = ServoChain(ServoConfig(), h, spoofs)
+    angles = []
+    for k in range(400):
+        a = ch.step(k, math.radians(5.0))
+        assert a is not None, k
+        angles.append(math.degrees(a))
+    g = ch.node.guard.counts
+    assert ch.forged == 7
+    assert g["far_step"] == 3 and g["same_seq"] == 3 and g["foreign_status"] == 1
+    assert g["conflicts"] == 7 and g["adopted"] == 0
+    assert ch.autopilot.conflict
+    st = ch.autopilot.stats()
+    assert st["conflict_foreign_cmd"] == 6 and st["conflict_status_counter"] == 1, st
+    # the same-step forgeries moved the fin for 3 steps at most; it is back on 5 deg after
+    assert max(abs(x - 5.0) for x in angles[300:]) < 0.05
+    assert ch.node.summary()["stats"]["steps"] == 400

@@ -10,6 +10,11 @@ uses them, and the process sees an endpoint and a bus as usual.
 * :class:`FaultyBus` (python-can's own pattern: a :class:`can.BusABC` around a real bus) drops,
   duplicates or corrupts a share of the CAN frames sent on it (a corrupted FIN_CMD fails the
   protocol's CRC at the servo).
+* :class:`CanSpoof`: forged frames of a second sender (a far-step, same-step or replayed
+  FIN_CMD, a FIN_STATUS with a fault bit) put on the bus at a simulated time: on the
+  in-process servo chain (``RunSpec.servo_faults``, sim_plant.servo_chain) and, as
+  ``--can-spoof-at T`` (one far-step FIN_CMD), by :class:`FaultyBus` in front of the
+  autopilot's bus (docs/can-security.md).
 * :func:`make_link_wrapper` builds, from the two configurations, the ``wrap_links(plant_ep, bus,
   clock)`` hook that :func:`autopilot.runtime.main.main` calls once with its links, and the
   ``counts()`` of what was injected.
@@ -18,8 +23,8 @@ Options (auv-plant and the harness's auv-autopilot, :mod:`sim_plant.harness.auto
 auv-sil passes them on, and the ``[faults]`` table of a ``--scenario`` file sets the same names
 without the ``--`` and with ``_``): ``--udp-drop P``, ``--udp-dup P``, ``--udp-corrupt P``,
 ``--udp-delay-ms MS`` with ``--udp-delay-share P``, ``--udp-window T0,T1``, ``--can-drop P``,
-``--can-dup P``, ``--can-corrupt P``, ``--can-window T0,T1``, ``--fault-seed N``. See
-docs/faults.md.
+``--can-dup P``, ``--can-corrupt P``, ``--can-window T0,T1``, ``--can-spoof-at T``,
+``--fault-seed N``. See docs/faults.md.
 """
 
 from __future__ import annotations
@@ -36,7 +41,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from ._bus import FaultyBus
 
-__all__ = ["UdpFaultConfig", "CanFaultConfig", "FaultyEndpoint", "FaultyBus",
+__all__ = ["UdpFaultConfig", "CanFaultConfig", "CanSpoof", "FaultyEndpoint", "FaultyBus",
            "make_link_wrapper", "add_link_fault_args", "udp_config_from_args",
            "can_config_from_args", "parse_window"]
 
@@ -85,19 +90,91 @@ class UdpFaultConfig:
 
 @dataclass(frozen=True)
 class CanFaultConfig:
+    """CAN faults of the frames one process sends (shares in [0, 1]; ``window`` [s];
+    ``spoof_at`` [s, simulated]: one forged far-step FIN_CMD before the first command sent at
+    or after it, None: none)."""
+
     drop: float = 0.0
     dup: float = 0.0
     corrupt: float = 0.0
     window: tuple[float, float] = (0.0, math.inf)
     seed: int = 0
+    spoof_at: float | None = None
 
     def __post_init__(self) -> None:
         for n in ("drop", "dup", "corrupt"):
             _share(f"can {n}", getattr(self, n))
+        if self.spoof_at is not None and not (math.isfinite(self.spoof_at)
+                                              and self.spoof_at >= 0):
+            raise ValueError(f"can spoof time must be >= 0 s, got {self.spoof_at}")
 
     @property
     def active(self) -> bool:
-        return bool(self.drop or self.dup or self.corrupt)
+        return bool(self.drop or self.dup or self.corrupt or self.spoof_at is not None)
+
+
+#: what :class:`CanSpoof` forges
+SPOOF_KINDS = ("far_step", "same_step", "replay", "status_fault")
+
+
+@dataclass(frozen=True)
+class CanSpoof:
+    """A second sender on the servo bus: ``count`` forged frames, one per control step from
+    the first step at or after ``at_s`` [s, simulated time], each sent just before the
+    genuine FIN_CMD of that step.
+
+    Kinds: ``far_step`` a FIN_CMD ``offset`` steps ahead of the genuine one (the probe's case:
+    default 10**6) with ``angle_deg``, and the counter the genuine sender uses next;
+    ``same_step`` a FIN_CMD of the very step the genuine sender is about to send, with
+    ``angle_deg`` (it wins that one step: without authentication it is indistinguishable);
+    ``replay`` the genuine FIN_CMD of ``offset`` steps before (default 5), byte for byte;
+    ``status_fault`` a FIN_STATUS with FAULT_STUCK and the counter after the last one the
+    autopilot accepted (seen by the servo as a foreign status source). For
+    :class:`sim_plant.servo_chain.ServoChain` (``RunSpec.servo_faults``). Raises ValueError
+    for an unknown kind, a negative or non-finite time, a count below 1.
+    """
+
+    kind: str = "far_step"
+    at_s: float = 0.0
+    count: int = 1
+    offset: int | None = None
+    angle_deg: float = 30.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in SPOOF_KINDS:
+            raise ValueError(f"unknown spoof {self.kind!r} ({', '.join(SPOOF_KINDS)})")
+        if not (math.isfinite(self.at_s) and self.at_s >= 0):
+            raise ValueError(f"spoof time must be >= 0 s, got {self.at_s}")
+        if int(self.count) < 1:
+            raise ValueError("spoof count must be >= 1")
+
+    def frames(self, k: int, link, h: float, sent: dict[int, bytes]) -> list:
+        """The forged frames to put on the bus before the genuine command of step ``k``
+        (stateless): ``link`` is the genuine sender's ServoLink (its next counter, its
+        decoder), ``h`` the control period [s], ``sent`` the genuine FIN_CMD bytes by step."""
+        import can
+
+        from autopilot.runtime import servo_codec as sc
+
+        first = math.ceil(self.at_s / h - 1e-9)
+        if not first <= k < first + int(self.count):
+            return []
+        if self.kind == "replay":
+            old = sent.get(k - (self.offset or 5))
+            if old is None:
+                return []
+            return [can.Message(arbitration_id=sc.CMD_ID, data=old, is_extended_id=False)]
+        if self.kind == "status_fault":
+            tr = link.decoder.trackers.get(sc.STATUS_ID)
+            c = 0 if tr is None or tr.last is None else (tr.last + 1) & 0x0F
+            st = sc.Status(0.0, 0.0, sc.STATE_ENABLED, sc.FAULT_STUCK, c, (k + 1) & 0xFF)
+            return [can.Message(arbitration_id=sc.STATUS_ID, data=sc.encode_status(st),
+                                is_extended_id=False)]
+        step = k + (self.offset if self.offset is not None else 10**6) \
+            if self.kind == "far_step" else k
+        cmd = sc.Command(self.angle_deg, True, link.counter, step % (1 << 32), True)
+        return [can.Message(arbitration_id=sc.CMD_ID, data=sc.encode_command(cmd),
+                            is_extended_id=False)]
 
 
 # --- UDP ---------------------------------------------------------------------------------------
@@ -288,6 +365,9 @@ def add_link_fault_args(p: argparse.ArgumentParser, can_faults: bool = True) -> 
                        help="... with one bit flipped (refused by the servo's CRC)")
         g.add_argument("--can-window", default=None, metavar="T0,T1",
                        help="CAN faults only in this simulated-time window [s]")
+        g.add_argument("--can-spoof-at", type=float, default=None, metavar="T",
+                       help="one forged far-step FIN_CMD before the first command at or "
+                            "after T [s, simulated] (docs/can-security.md)")
     g.add_argument("--fault-seed", type=int, default=0, help="seed of the fault decisions")
 
 
@@ -300,4 +380,5 @@ def udp_config_from_args(a: argparse.Namespace, seed_offset: int = 0) -> UdpFaul
 def can_config_from_args(a: argparse.Namespace) -> CanFaultConfig:
     win = parse_window(a.can_window) if getattr(a, "can_window", None) else (0.0, math.inf)
     return CanFaultConfig(getattr(a, "can_drop", 0.0), getattr(a, "can_dup", 0.0),
-                          getattr(a, "can_corrupt", 0.0), win, int(a.fault_seed))
+                          getattr(a, "can_corrupt", 0.0), win, int(a.fault_seed),
+                          getattr(a, "can_spoof_at", None))
