@@ -41,9 +41,10 @@ def forged_status(meas: float, counter: int, step_lsb: int, faults: int = 0) -> 
     return can.Message(arbitration_id=sc.STATUS_ID, data=data, is_extended_id=False)
 
 
-def _lockstep_node(bus, h: float, duration: float, **kw) -> tuple[ServoNode, threading.Thread]:
+def _lockstep_node(bus, h: float, duration: float, stall: float = 2.0,
+                   **kw) -> tuple[ServoNode, threading.Thread]:
     node = ServoNode(bus, ServoModel(ServoConfig()), period_s=h, lockstep=True, **kw)
-    th = threading.Thread(target=node.run_lockstep, args=(duration, 2.0), daemon=True)
+    th = threading.Thread(target=node.run_lockstep, args=(duration, stall), daemon=True)
     th.start()
     return node, th
 
@@ -234,3 +235,132 @@ def test_bad_output_paths_directory_read_only_and_unknown_format(capsys, tmp_pat
         assert rc == 2, (opt, val, rc, err)
         assert err.count("\n") == 1 and err.startswith("auv-servo: error: "), err
     assert list(tmp_path.iterdir()) == []  # nothing left behind
+
+
+# --- fault injection by composition: FaultyBus --can-spoof-at ---------------------------------
+
+def test_faulty_bus_spoof_is_refused_and_reported_back_by_the_servo(vbus) -> None:
+    from sim_plant.harness._bus import FaultyBus
+    from sim_plant.harness.faults import CanFaultConfig
+
+    ap, srv, _ = vbus
+    h = 0.005
+    node, th = _lockstep_node(srv, h, 60 * h)
+    fb = FaultyBus(ap, CanFaultConfig(spoof_at=0.1))
+    link = ServoLink(fb, lockstep=True)
+    for k in range(60):
+        link.send_command(math.radians(3.0), k * h, step=k)
+        st = link.wait_step(k + 1, (k + 1) * h, 2.0)
+        assert st is not None and st.tracked_deg == 3.0, k
+    th.join(2.0)
+    assert fb.counts["spoofed"] == 1 and node.guard.counts["far_step"] == 1
+    # the forged frame left on the autopilot's own socket (no echo): the servo's FIN_ALERT
+    # told the link
+    s = link.stats()
+    assert link.conflict and s["conflict_servo_reported"] == 1 and s["conflict_foreign_cmd"] == 0
+    assert s["servo_conflicts"] == 1
+
+
+# --- item 4: authentication (SecOC style) ------------------------------------------------------
+
+KEY = bytes(range(32))
+
+
+def _auth_pair(key: bytes, fv: int, cmd: sc.Command) -> list[can.Message]:
+    data = sc.encode_command(cmd)
+    signer = sc.Signer(key, sc.CMD_AUTH_ID, fv0=fv - 1)
+    return [can.Message(arbitration_id=sc.CMD_ID, data=data, is_extended_id=False),
+            can.Message(arbitration_id=sc.CMD_AUTH_ID, data=signer.sign(sc.CMD_ID, data),
+                        is_extended_id=False)]
+
+
+def test_authenticated_lockstep_link_refuses_forged_replayed_and_badly_signed_frames(vbus):
+    ap, srv, evil = vbus
+    h = 0.005
+    node, th = _lockstep_node(srv, h, 80 * h, key=KEY)
+    link = ServoLink(ap, lockstep=True, key=KEY)
+    ref = ServoModel(ServoConfig())
+    recorded: list[can.Message] = []
+    for k in range(80):
+        t = k * h
+        if k == 20:  # unauthenticated, at the very step the genuine sender sends next
+            evil.send(forged_cmd(-30.0, link.counter, k))
+        if k == 30:  # a replay of the genuine pair of step 10
+            for m in recorded:
+                evil.send(m)
+        if k == 40:  # the right layout, the wrong key
+            for m in _auth_pair(b"x" * 32, 10**4, sc.Command(-30.0, True, 0, k, True)):
+                evil.send(m)
+        if k == 50:  # a forged status with a fault bit and no authenticator
+            evil.send(forged_status(0.0, 9, k + 1, sc.FAULT_STUCK | sc.FAULT_ANY))
+        time.sleep(0.002)
+        cmd = 8.0 if k < 40 else -4.0
+        link.send_command(math.radians(cmd), t, step=k)
+        if k == 10:
+            recorded = [link.last_frame, link.last_auth_frame]
+        st = link.wait_step(k + 1, t + h, wall_timeout_s=2.0)
+        ref.command(t, cmd, True)
+        ref.advance(t + h)
+        assert st is not None, k
+        assert st.meas_deg == round(ref.x, 2) and not st.faults, (k, st)
+    th.join(2.0)
+    a = node.verifier.counts
+    assert a["auth_ok"] == 80 and a["auth_replay"] == 1 and a["auth_bad_mac"] == 1
+    assert a["auth_missing"] >= 1  # the unauthenticated forged command
+    assert node.guard.counts["accepted"] == 80 and node.guard.counts["same_seq"] == 0
+    la = link.verifier.counts
+    assert la["auth_ok"] >= 80 and la["auth_missing"] >= 1  # the forged status never used
+    assert link.status.faults == 0
+    assert link.conflict  # the replayed and forged FIN_CMD frames it did not send
+
+
+def test_unauthenticated_peer_gets_nothing_done(vbus) -> None:
+    """A servo with a key ignores an autopilot without one (and says so in FIN_ALERT)."""
+    ap, srv, _ = vbus
+    h = 0.005
+    node, th = _lockstep_node(srv, h, 10 * h, stall=0.3, key=KEY)
+    link = ServoLink(ap, lockstep=True)
+    for k in range(5):
+        link.send_command(0.1, k * h, step=k)
+        assert link.wait_step(k + 1, (k + 1) * h, 0.2) is None
+    th.join(3.0)  # the servo stalls (exit 3) with no command it could act on
+    assert not th.is_alive()
+    assert node.guard.counts["accepted"] == 0 and node.verifier.counts["auth_missing"] >= 1
+    link.poll(1.0)
+    assert link.alert is not None and link.alert.auth_on and link.alert.auth_fails >= 1
+
+
+def test_freshness_is_reconstructed_across_the_32_bit_wrap() -> None:
+    signer = sc.Signer(KEY, sc.CMD_AUTH_ID, fv0=2**32 - 3)
+    ver = sc.Verifier(KEY)
+    for i in range(6):
+        data = sc.encode_command(sc.Command(1.0, True, i, i, True))
+        ver.hold(sc.CMD_ID, data, i)
+        got = ver.check(signer.sign(sc.CMD_ID, data))
+        assert got is not None and got[2] == i
+    assert ver.last_fv == 2**32 + 3 and ver.counts["auth_ok"] == 6
+    # the authenticator of a frame that was never held, garbage, a duplicate
+    assert ver.check(bytes(8)) is None and ver.counts["auth_bad_mac"] == 1
+    assert ver.check(b"\x01") is None and ver.counts["auth_bad_mac"] == 2
+    data = sc.encode_command(sc.Command(1.0, True, 0, 7, True))
+    ver.hold(sc.CMD_ID, data, 7)
+    auth = signer.sign(sc.CMD_ID, data)
+    assert ver.check(auth) is not None and ver.check(auth) is None
+    assert ver.counts["auth_duplicate"] == 1
+
+
+def test_can_key_file_convention(tmp_path) -> None:
+    from autopilot.runtime.servo_link import load_can_key
+
+    (tmp_path / "raw").write_bytes(KEY)
+    (tmp_path / "hex").write_text(KEY.hex() + "\n")
+    (tmp_path / "pass").write_text("correct horse\n")
+    (tmp_path / "empty").write_text("  \n")
+    assert load_can_key(str(tmp_path / "raw")) == KEY == load_can_key(str(tmp_path / "hex"))
+    assert len(load_can_key(str(tmp_path / "pass"))) == 32
+    with pytest.raises(ValueError, match="CAN key"):
+        load_can_key(str(tmp_path / "empty"))
+    with pytest.raises(OSError):
+        load_can_key(str(tmp_path / "missing"))
+    with pytest.raises(ValueError):
+        sc.derive_can_key(b"short")

@@ -28,6 +28,13 @@ class FaultyBus(can.BusABC):
     and one bit index from ``random.Random(cfg.seed + 7919)`` (not the UDP stream of the same
     seed), in this order: drop; else corrupt (one bit flipped, refused by the servo's CRC-8);
     then duplicate (sent twice). Counted in ``counts``.
+
+    ``cfg.spoof_at`` (not None): a second sender, once: just before the first FIN_CMD sent at
+    or after that time [s], a forged FIN_CMD with the same counter, STEP 10**6 ahead and
+    +30 deg (the hostile-user probe's frame; docs/can-security.md), counted ``spoofed``.
+    The forged frame goes out on this process's socket, so the servo gets it but this
+    process's own link does not (no echo): the autopilot learns of it from the servo's
+    FIN_ALERT.
     """
 
     def __init__(self, inner: can.BusABC, cfg: CanFaultConfig,
@@ -36,7 +43,8 @@ class FaultyBus(can.BusABC):
         self.cfg = cfg
         self.clock = clock
         self.rng = random.Random(cfg.seed + 7919)
-        self.counts = {"seen": 0, "dropped": 0, "corrupted": 0, "duplicated": 0}
+        self.counts = {"seen": 0, "dropped": 0, "corrupted": 0, "duplicated": 0, "spoofed": 0}
+        self._spoofed = cfg.spoof_at is None
         self._can_protocol = getattr(inner, "protocol", can.CanProtocol.CAN_20)
         channel = getattr(inner, "channel", None)
         if channel is None:
@@ -48,6 +56,8 @@ class FaultyBus(can.BusABC):
         c = self.cfg
         t = self.clock() if self.clock is not None else float(msg.timestamp)
         raw = self.inner.send
+        if not self._spoofed and t >= c.spoof_at - 1e-12:  # type: ignore[operator]
+            self._spoof(msg, timeout)
         if not (c.window[0] <= t <= c.window[1]):
             raw(msg, timeout)
             return
@@ -69,6 +79,21 @@ class FaultyBus(can.BusABC):
         if u_dup < c.dup:
             counts["duplicated"] += 1
             raw(msg, timeout)
+
+    def _spoof(self, msg: can.Message, timeout: float | None) -> None:
+        from autopilot.runtime import servo_codec as sc
+
+        if msg.arbitration_id != sc.CMD_ID or msg.is_extended_id or len(msg.data) != 8:
+            return
+        cmd = sc.Decoder(accept=(sc.CMD_ID,), check_counter=False).decode(msg)
+        if cmd is None:
+            return
+        forged = sc.Command(30.0, True, cmd.counter, (cmd.step + 10**6) % (1 << 32),
+                            cmd.lockstep)
+        self.inner.send(can.Message(arbitration_id=sc.CMD_ID, data=sc.encode_command(forged),
+                                    is_extended_id=False, timestamp=msg.timestamp), timeout)
+        self._spoofed = True
+        self.counts["spoofed"] += 1
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         return self.inner.recv(timeout=timeout), False
