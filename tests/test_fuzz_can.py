@@ -22,3 +22,14 @@ def test_fuzzed_can_frames_never_crash_or_nan() -> None:
         assert reasons.get(k, 0) > 0, (k, reasons)
     assert reasons.get("out_of_range", 0) + reasons.get("stale_counter", 0) \
         + reasons.get("repeated_counter", 0) + reasons.get("reserved_bits", 0) > 0
+
+
+def test_spoofed_streams_never_lock_out_the_genuine_sender() -> None:
+    """Random bursts of forged FIN_CMD / FIN_STATUS frames interleaved with the genuine lockstep
+    stream (tools/fuzz_can.py run_spoof): after each burst at most 4 genuine commands go
+    unanswered, then all are; every burst that is not a harmless copy is reported."""
+    r = fuzz_can.run_spoof(150, seed=5)
+    print(r)
+    assert r["bursts"] >= 150 and r["forged_frames"] > 300
+    assert r["bursts_reported"] > 0.8 * r["bursts"]
+    assert r["worst_unanswered_after_burst"] <= fuzz_can.MAX_LOCKOUT

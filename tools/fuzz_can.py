@@ -9,6 +9,17 @@ frame: nothing raised, every accepted angle is finite and within +-180 deg, the 
 state is finite, and the command the autopilot would send is finite.
 
     python tools/fuzz_can.py --n 1000000       # the longer run; CI runs 20000
+    python tools/fuzz_can.py --spoof 2000      # spoofing runs (CI runs 150)
+
+Spoofing (:func:`run_spoof`, docs/can-security.md): the in-process lockstep chain
+(sim_plant.servo_chain: the servo node's acceptance, the autopilot's and the plant's links)
+with random bursts of a second sender's frames interleaved with the genuine stream: FIN_CMD
+far ahead or behind, inside the window, at the same step, replays of genuine frames, random
+counters; FIN_STATUS with random counters and fault bits. Asserted per burst: no exception,
+no NaN; the genuine sender is never locked out (after a burst, at most CONFIRM + 1 = 4 genuine
+commands go unanswered, then every one is answered again); a burst with a frame that is not a
+harmless copy (a retransmission) is counted as a conflict by the servo and latches the
+autopilot link's ``conflict``.
 """
 
 from __future__ import annotations
@@ -82,13 +93,107 @@ def run(n: int, seed: int = 1) -> dict:
             "reasons_servo": {k: v for k, v in servo_rx.counters.items() if v}}
 
 
+#: the most genuine commands a burst may leave unanswered (CommandGuard.confirm + 1)
+MAX_LOCKOUT = 4
+
+
+class _RandomSpoofer:
+    """Random forged frames (see run_spoof) for ServoChain; ``plan[k]``: frames before k."""
+
+    def __init__(self, rnd: random.Random) -> None:
+        self.rnd = rnd
+        self.plan: dict[int, list[can.Message]] = {}
+
+    def frames(self, k: int, link, h: float, sent: dict[int, bytes]) -> list[can.Message]:
+        return self.plan.pop(k, [])
+
+    def burst(self, k: int, link, sent: dict[int, bytes]) -> list[can.Message]:
+        r = self.rnd
+        out = []
+        for _ in range(r.randint(1, 6)):
+            kind = r.choice(("far", "behind", "window", "same", "replay", "status", "status"))
+            if kind == "replay" and sent:
+                data = sent[r.choice(sorted(sent))]
+                out.append(can.Message(arbitration_id=sc.CMD_ID, data=data,
+                                       is_extended_id=False))
+                continue
+            if kind in ("status", "replay"):
+                st = sc.Status(r.uniform(-30, 30), r.uniform(-30, 30), r.randrange(4),
+                               r.choice((0, sc.FAULT_STUCK, sc.FAULT_SLOW | sc.FAULT_ANY)),
+                               r.randrange(16), r.randrange(256))
+                out.append(can.Message(arbitration_id=sc.STATUS_ID, data=sc.encode_status(st),
+                                       is_extended_id=False))
+                continue
+            step = {"far": k + r.randint(17, 2**31), "behind": k - r.randint(1, 10**6),
+                    "window": k + r.randint(1, 16), "same": k}[kind]
+            cmd = sc.Command(round(r.uniform(-30, 30), 2), r.random() < 0.9, r.randrange(16),
+                             step % (1 << 32), True)
+            out.append(can.Message(arbitration_id=sc.CMD_ID, data=sc.encode_command(cmd),
+                                   is_extended_id=False))
+        return out
+
+
+def run_spoof(n_runs: int, seed: int = 1, steps: int = 300) -> dict:
+    """``n_runs`` lockstep runs of ``steps`` control steps (h = 5 ms), each with 1-4 bursts
+    at random steps; raises AssertionError on a lockout, an unreported conflict, a NaN."""
+    from sim_plant.servo_chain import ServoChain
+
+    rnd = random.Random(seed)
+    worst = 0
+    bursts = conflicts = forged = 0
+    for _ in range(n_runs):
+        spoofer = _RandomSpoofer(rnd)
+        ch = ServoChain(ServoConfig(), 0.005, (spoofer,))
+        starts = sorted(rnd.sample(range(20, steps - 40), rnd.randint(1, 4)))
+        k_burst = None
+        missed = 0
+        for k in range(steps):
+            if starts and k == starts[0]:
+                starts.pop(0)
+                g = ch.node.guard
+                before = (g.counts["conflicts"], g.counts["retransmission"] + g.counts["resent"])
+                spoofer.plan[k] = spoofer.burst(k, ch.autopilot, ch.sent)
+                n_forged = len(spoofer.plan[k])
+                k_burst, missed = k, 0
+            cmd = math.radians(10.0 * math.sin(0.03 * k))
+            a = ch.step(k, cmd)
+            if a is not None:
+                assert math.isfinite(a) and abs(a) <= math.radians(30.0) + 1e-9, a
+            assert math.isfinite(ch.model.x)
+            if k_burst is not None:
+                if k == k_burst:
+                    bursts += 1
+                    forged += n_forged
+                    g = ch.node.guard
+                    harmless = g.counts["retransmission"] + g.counts["resent"] - before[1]
+                    if n_forged > harmless:
+                        # a forged frame was refused as a conflict, or got in and the genuine
+                        # command was then refused as one; the link saw a FIN_CMD or a status
+                        # it did not expect
+                        assert g.counts["conflicts"] > before[0] or a is None, g.counts
+                        assert ch.autopilot.conflict
+                        conflicts += 1
+                if a is None:
+                    missed += 1
+                    assert missed <= MAX_LOCKOUT, (k, k_burst, dict(ch.node.guard.counts))
+                elif k > k_burst:
+                    worst = max(worst, missed)
+                    k_burst = None
+        # after the last burst, every genuine command answered again
+        assert k_burst is None, "still locked out at the end of the run"
+    return {"runs": n_runs, "bursts": bursts, "forged_frames": forged,
+            "bursts_reported": conflicts, "worst_unanswered_after_burst": worst}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=1_000_000)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--spoof", type=int, default=0, metavar="RUNS",
+                    help="spoofing runs instead (run_spoof)")
     a = ap.parse_args()
     t0 = time.perf_counter()
-    r = run(a.n, a.seed)
+    r = run_spoof(a.spoof, a.seed) if a.spoof else run(a.n, a.seed)
     r["wall_s"] = round(time.perf_counter() - t0, 1)
     print(json.dumps(r, indent=2))
     return 0
