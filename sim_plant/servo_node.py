@@ -37,7 +37,15 @@ Clocks:
   plant -> MAVLink -> autopilot -> CAN -> servo -> CAN -> plant is deterministic when the
   autopilot sends the command of step k and the plant waits for the status of step k + 1 before
   integrating [t_k, t_{k+1}] (ServoLink.wait_step). A repeated frame (same counter, same bytes)
-  is a retransmission and re-sends the last status. Before the first command frame it waits
+  is a retransmission and re-sends the last status.
+
+Command acceptance, both clocks (:class:`CommandGuard`, docs/can-security.md): a FIN_CMD is
+acted upon when its STEP is 1..``--step-window`` (16) ahead of the last accepted one; a STEP
+farther ahead or behind (a forged or replayed frame) is refused and counted as a conflict unless
+the sender was quiet for the command timeout (a restart) or a consistent run of 4 such frames
+came with no accepted command in between. Conflicts and foreign FIN_STATUS frames (a second
+servo) go to the autopilot in FIN_ALERT. ``--can-key FILE``: commands are acted upon only once
+their FIN_CMD_AUTH verifies, and every frame sent is followed by its FIN_SRV_AUTH. Before the first command frame it waits
   without a timeout (its peers may still be starting). With no frame for ``--stall-timeout`` s of
   wall time the node exits with status 3 instead of hanging. Fault times T are simulated times.
 
