@@ -34,7 +34,7 @@ class FaultyBus(can.BusABC):
     +30 deg (the hostile-user probe's frame; docs/can-security.md), counted ``spoofed``.
     The forged frame goes out on this process's socket, so the servo gets it but this
     process's own link does not (no echo): the autopilot learns of it from the servo's
-    FIN_ALERT.
+    FIN_ALERT. (``spoofed`` is in ``counts`` only when ``spoof_at`` is set.)
     """
 
     def __init__(self, inner: can.BusABC, cfg: CanFaultConfig,
@@ -43,7 +43,9 @@ class FaultyBus(can.BusABC):
         self.cfg = cfg
         self.clock = clock
         self.rng = random.Random(cfg.seed + 7919)
-        self.counts = {"seen": 0, "dropped": 0, "corrupted": 0, "duplicated": 0, "spoofed": 0}
+        self.counts = {"seen": 0, "dropped": 0, "corrupted": 0, "duplicated": 0}
+        if cfg.spoof_at is not None:
+            self.counts["spoofed"] = 0  # only then: the counts of other runs stay as they were
         self._spoofed = cfg.spoof_at is None
         self._can_protocol = getattr(inner, "protocol", can.CanProtocol.CAN_20)
         channel = getattr(inner, "channel", None)
