@@ -96,11 +96,28 @@ def codec_us(n: int = 20000) -> dict:
             f()
         return (time.perf_counter() - t0) / n * 1e6
 
-    return {"pack_sample_fast": t(lambda: codec.encode_fin_status(0, 1, 1, 10, 0.01)
-                                  + codec.encode_odometry(1, 1, 1, *args)),
+    # MAVLink 2 signing of the plant link (--plant-signing-key): each decode needs a fresh
+    # datagram (the same one again is a replay), so a pool is signed beforehand
+    sg = codec.LinkSigning(bytes(range(32)))
+    sdec = codec.DatagramDecoder(codec.mavlink.MAVLink(None, 2, 1))
+    sdec.signing = codec.LinkSigning(bytes(range(32)))
+    fin_p, odo_p = codec.fin_status_payload(10, 0.01), codec.odometry_payload(*args)
+
+    def signed():
+        return (codec.FIN_STATUS_CODEC.frame_signed(fin_p, 0, 1, 1, sg)
+                + codec.ODOMETRY_CODEC.frame_signed(odo_p, 1, 1, 1, sg))
+
+    pool = iter([signed() for _ in range(n)])
+    out = {"pack_sample_signed_fast": t(signed),
+           "decode_sample_signed_fast": t(lambda: sdec.decode_sample_signed(next(pool)))}
+    if sdec.bad_total or sdec.signing.counts["signed_ok"] != 2 * n:
+        raise RuntimeError("bench: signed decode refused a genuine datagram")
+    return {**out, "pack_sample_fast": t(lambda: codec.encode_fin_status(0, 1, 1, 10, 0.01)
+                                         + codec.encode_odometry(1, 1, 1, *args)),
             "pack_sample_pymavlink": t(lambda: codec.fin_status_message(10, 0.01).pack(mav)
                                        + codec.odometry_message(*args).pack(mav)),
             "decode_sample_fast": t(lambda: dec.decode(dgram)),
+            "decode_sample_hot": t(lambda: dec.decode_sample(dgram)),
             "decode_sample_pymavlink": t(lambda: slow.decode(dgram))}
 
 
@@ -169,7 +186,10 @@ def main(argv=None) -> int:
     cod = codec_us()
     print(f"  codec per sample datagram (ACTUATOR_OUTPUT_STATUS + ODOMETRY) [us]: pack "
           f"{cod['pack_sample_fast']:.1f} (pymavlink {cod['pack_sample_pymavlink']:.1f}), decode "
-          f"{cod['decode_sample_fast']:.1f} (pymavlink {cod['decode_sample_pymavlink']:.1f})")
+          f"{cod['decode_sample_fast']:.1f} (pymavlink {cod['decode_sample_pymavlink']:.1f}); "
+          f"hot-path decode {cod['decode_sample_hot']:.1f}, signed: pack "
+          f"{cod['pack_sample_signed_fast']:.1f}, hot-path decode "
+          f"{cod['decode_sample_signed_fast']:.1f}")
     print(f"  step / (round trip + in-process step) = "
           f"{step_wall / (floor['mean_us'] + inproc):.2f}; transport share / round trip = "
           f"{transport / floor['mean_us']:.2f}")
