@@ -794,11 +794,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.bitrate is not None and not 0 < args.bitrate <= 10_000_000:
             raise ValueError(f"--bitrate must be in (0, 10000000] bit/s, got {args.bitrate}")
         CommandGuard(window=args.step_window)  # range check
-        for what, path in (("--log", args.log), ("--summary", args.summary),
-                           ("--ready-file", args.ready_file)):
+        for what, path in (("--log", args.log), ("--summary", args.summary)):
             if path is not None:
                 _check_writable(what, path)
         if args.ready_file is not None:
+            # never the ready file itself: its existence says "on the bus" to whoever waits
+            if os.path.isdir(args.ready_file):
+                raise ValueError(f"--ready-file {args.ready_file}: is a directory")
             _check_writable("--ready-file", args.ready_file + ".tmp")
         if args.log is not None and not args.log.endswith(".log"):
             from can.io.logger import MESSAGE_WRITERS

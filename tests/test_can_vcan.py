@@ -313,3 +313,53 @@ def test_bad_frames_on_the_wire_are_counted_by_the_servo(servos, bus) -> None:
     assert c["ok"] == 1
     assert (c["wrong_length"], c["extended_id"], c["repeated_counter"], c["bad_crc"],
             c["unknown_id"], c["remote_frame"]) == (1, 1, 1, 1, 1, 1)
+
+
+def test_one_spoofed_far_step_frame_on_the_wire_locks_nothing_out(servos, bus, tmp_path) -> None:
+    """docs/can-security.md on real SocketCAN: auv-servo in lockstep, a second socket forges
+    one FIN_CMD 10**6 steps ahead mid-run; every genuine command is answered exactly, the servo
+    counts the conflict and the autopilot's link learns of it twice (the foreign FIN_CMD it
+    receives, the servo's FIN_ALERT)."""
+    h = 0.005
+    srv = servos("--clock", "lockstep", "--period", str(h), "--duration", str(60 * h))
+    link = ServoLink(bus, lockstep=True)
+    ref = ServoModel(ServoConfig())
+    evil = open_bus("socketcan", CHANNEL)
+    try:
+        for k in range(60):
+            t = k * h
+            if k == 30:
+                data = sc.encode_command(sc.Command(30.0, True, link.counter, k + 10**6, True))
+                evil.send(can.Message(arbitration_id=sc.CMD_ID, data=data, is_extended_id=False))
+                time.sleep(0.01)
+            link.send_command(math.radians(6.0), t, step=k)
+            st = link.wait_step(k + 1, t + h, wall_timeout_s=5.0)
+            ref.command(t, 6.0, True)
+            ref.advance(t + h)
+            assert st is not None and st.meas_deg == round(ref.x, 2), (k, st)
+    finally:
+        evil.shutdown()
+    assert srv.proc.wait(10) == 0
+    summary = json.loads(srv.summary.read_text())
+    assert summary["guard"]["far_step"] == 1 and summary["guard"]["conflicts"] == 1
+    assert summary["conflict"]["cmd"] is True
+    s = link.stats()
+    assert link.conflict and s["conflict_foreign_cmd"] == 1 and s["conflict_servo_reported"] == 1
+
+
+def test_authenticated_lockstep_over_vcan(servos, bus, tmp_path) -> None:
+    key = tmp_path / "can.key"
+    key.write_text("a passphrase for the fin servo\n")
+    h = 0.005
+    srv = servos("--clock", "lockstep", "--period", str(h), "--duration", str(40 * h),
+                 "--can-key", str(key))
+    from autopilot.runtime.servo_link import load_can_key
+
+    link = ServoLink(bus, lockstep=True, key=load_can_key(str(key)))
+    for k in range(40):
+        link.send_command(math.radians(4.0), k * h, step=k)
+        assert link.wait_step(k + 1, (k + 1) * h, wall_timeout_s=5.0) is not None, k
+    assert srv.proc.wait(10) == 0
+    summary = json.loads(srv.summary.read_text())
+    assert summary["auth"]["auth_ok"] == 40 and summary["auth"]["auth_bad_mac"] == 0
+    assert link.verifier.counts["auth_ok"] >= 40 and not link.conflict
