@@ -25,12 +25,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 
 from . import core
+from .fallback import trim_update
 from .record import LogRow
 from .supervisor import (
     Action,
@@ -52,6 +53,7 @@ STATUS_SUPERVISOR = 12  # the failsafe supervisor overrides the command (neutral
 _NAN = math.nan
 _NAN4 = (_NAN,) * 4
 _NAN15 = (_NAN,) * 15
+_ZERO6 = (0.0,) * 6
 _NO_DECISION = Decision(Action.NONE, None, (), frozenset())
 #: the hot path builds its NamedTuples with tuple.__new__ (the generated __new__ is a Python
 #: function: ~1 us for 29 fields); the fields are the same, in the same order
@@ -68,6 +70,12 @@ class CycleConfig:
     core: core.CoreConfig
     step: Callable = core.step
     supervise: bool = True
+
+    #: sign of a nose-up fin, -sgn(g_q) of (3): -1 with Table I (M_uu_delta < 0); derived
+    fin_up: float = field(init=False, default=-1.0)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "fin_up", 1.0 if self.core.vehicle.M_uudelta > 0 else -1.0)
 
 
 class ServoReport(NamedTuple):
@@ -105,6 +113,7 @@ class CycleState(NamedTuple):
     sensor_t: float | None  # control time of the last fresh valid sample [s]
     prev_vals: tuple | None  # (x, z, theta, u, w, q) of the last sample (frozen-sensor check)
     fin_ref: float  # expected fin angle of a healthy servo [rad]
+    fin_trim: float = 0.0  # rad, low-passed fin_ref of normal flight (autopilot.fallback)
 
 
 class CycleOutput(NamedTuple):
@@ -118,7 +127,7 @@ class CycleOutput(NamedTuple):
 
 def initial_cycle_state(cfg: core.CoreConfig, s0: float = 0.0) -> CycleState:
     """Zero estimates, s = s0, a fresh supervisor, neutral expected fin."""
-    return CycleState(core.initial_state(cfg, s0), SupervisorState(), None, None, None, 0.0)
+    return CycleState(core.initial_state(cfg, s0), SupervisorState(), None, None, None, 0.0, 0.0)
 
 
 def _finite(vals: tuple) -> bool:
@@ -134,7 +143,7 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
     # (the NamedTuples are unpacked once: a field read by name costs as much as an unpack)
     cfg = cc.core
     m, fin_meas, armed, nav_ok, dt, srv, gcs_link, gcs_t, held_cmd, t_in = inp
-    st, sup, last_diag, sensor_t, prev_vals, fin_ref = cs
+    st, sup, last_diag, sensor_t, prev_vals, fin_ref, fin_trim = cs
     s_logged = st.s
     out = None
     if m is None:
@@ -166,9 +175,10 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
     if cc.supervise:
         W = st.W
         est = float(_max_reduce(_abs(W), None)) if W.size else 0.0
+        # the state the supervisor sees: this sample's, or the last valid one's (m None)
+        sv = m[1:] if m is not None else (prev_vals or _ZERO6)  # x, z, theta, u, w, q
         sup, dec = supervise(cfg.params, sup, _tnew(SupervisorInput, (
-            t, armed, sensor_t,
-            m[3] if m is not None else 0.0, m[2] if m is not None else 0.0,  # theta, z
+            t, armed, sensor_t, sv[2], sv[1],  # theta, z
             last_diag[0][8] if last_diag is not None else 0.0,  # g.z_e
             out[1] if out is not None else 0,  # the core's status
             max(est, abs(st.E_hat)),
@@ -178,7 +188,9 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
             srv[1] if srv is not None else 0.0,
             srv[2] if srv is not None else False,
             srv[3] if srv is not None else False,
-            gcs_link, gcs_t)))
+            gcs_link, gcs_t,
+            sv[5],  # q
+            cc.fin_up, fin_trim)))
         action, override = dec[0], dec[1]
         if action == Action.DISARM and armed:
             disarm = True
@@ -188,8 +200,12 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
             status = STATUS_SUPERVISOR
         elif not armed:
             cmd = 0.0
-        # the expected fin angle feeds the supervisor's servo monitor only
+        # the expected fin angle feeds the supervisor's servo monitor, and its mean while the
+        # fin is under closed-loop control (armed, fresh navigation: the core's law or the
+        # fallback's pitch loop) the trim the fallback holds without navigation
         fin_ref = fin_reference(fin_ref, cmd, cfg.h, cfg.params.fin_lambda_s, cfg.dc_max)
+        if armed and sensor_t == t:
+            fin_trim = trim_update(cfg.params, fin_trim, fin_ref, cfg.h)
     row = None
     if m is not None:
         mt, mx, mz, mth, mu, mw, mq = m
@@ -204,5 +220,5 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
                                  g[7], g[8], g[9], g[17], s_logged, mu, g[11], g[16], g[10],
                                  A, d0, d1A, e_sgn, comp, dca, float(sat), e_hat, *norms,
                                  float(status)))
-    new = _tnew(CycleState, (st, sup, last_diag, sensor_t, prev_vals, fin_ref))
+    new = _tnew(CycleState, (st, sup, last_diag, sensor_t, prev_vals, fin_ref, fin_trim))
     return new, _tnew(CycleOutput, (cmd, status, dec, row, disarm, nan_blocked))

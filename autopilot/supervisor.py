@@ -23,9 +23,12 @@ lag FIN_LAMBDA_S and limit FIN_DC_MAX_DEG (:func:`fin_reference`). Comparing the
 with the raw command instead would flag a healthy servo whenever the command moves faster than
 the lag allows (the paper's saturated law switches between the limits after convergence).
 
-Actions by severity: NONE (report only) < NEUTRAL (fin 0) < SURFACE (fin FS_SURF_FIN_DEG)
-< DISARM (fin 0, the runtime disarms; re-arm needed). Times are the runtime's clock in s
-(simulation time in lockstep, monotonic time in real time); nothing here reads a clock.
+Actions by severity: NONE (report only) < NEUTRAL (hold level pitch) < SURFACE (climb at
+FS_SURF_PTCH_DEG, level off at the surface; ``SURFACED at t=...`` once z <= FS_SURF_Z_M)
+< DISARM (fin 0, the runtime disarms; re-arm needed). NEUTRAL and SURFACE are closed loops on
+the measured pitch, pitch rate and depth (:mod:`autopilot.fallback`); without fresh navigation
+they hold the fin at its trim (the low-passed fin of normal flight). Times are the runtime's clock in s (simulation time in lockstep,
+monotonic time in real time); nothing here reads a clock.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from enum import IntEnum
 from types import MappingProxyType
 from typing import NamedTuple
 
+from .fallback import neutral_fin, surface_fin
 from .params import Params
 
 __all__ = ["Trigger", "Action", "SupervisorInput", "SupervisorState", "Decision", "supervise",
@@ -86,6 +90,9 @@ class SupervisorInput(NamedTuple):
     servo_conflict: bool = False  # the servo link saw a second sender of one frame id
     gcs_link: bool = False
     gcs_t: float | None = None
+    q: float = 0.0  # rad/s, pitch rate of the last valid sample (the fallback pitch loop)
+    fin_up: float = -1.0  # sign of a nose-up fin, -sgn(g_q) of (3) (-1 with Table I)
+    fin_trim: float = 0.0  # rad, the fin's trim in normal flight (held without navigation)
 
 
 class SupervisorState(NamedTuple):
@@ -95,6 +102,7 @@ class SupervisorState(NamedTuple):
     clear_since: Mapping[Trigger, float] = MappingProxyType({})
     start_t: float | None = None  # first call: ages of never-received data count from here
     transitions: int = 0
+    surfaced: bool = False  # the surface action reached z <= FS_SURF_Z_M (reported once)
 
 
 class Decision(NamedTuple):
@@ -145,6 +153,11 @@ def _age(t: float, since: float | None, start: float) -> float:
 _NONE, _NEUTRAL, _SURFACE, _DISARM = Action.NONE, Action.NEUTRAL, Action.SURFACE, Action.DISARM
 
 
+def _fresh(p: Params, i: SupervisorInput, start: float) -> bool:
+    """Navigation is fresh: a valid, changing sample within FS_SENS_TMO_S."""
+    return i.sensor_t is not None and _age(i.t, i.sensor_t, start) <= p.fs_sens_tmo_s
+
+
 def _conditions(p: Params, s: SupervisorState, i: SupervisorInput, start: float) -> dict:
     """Raw condition of each trigger now, and the time it must have held (debounce) [s]."""
     c: dict[Trigger, tuple[bool, float]] = {}
@@ -161,7 +174,7 @@ def _conditions(p: Params, s: SupervisorState, i: SupervisorInput, start: float)
     c[_CORE] = (
         i.core_status == 2 or not math.isfinite(i.est_max) or i.est_max > p.fs_est_max, 0.0
     )
-    fresh = i.sensor_t is not None and _age(t, i.sensor_t, start) <= p.fs_sens_tmo_s
+    fresh = _fresh(p, i, start)
     c[_PITCH] = (fresh and abs(i.theta) > math.radians(p.fs_pitch_deg), 0.0)
     c[_DEPTH] = (fresh and i.z > p.fs_depth_max_m, 0.0)
     c[_HEIGHT] = (fresh and -i.z_e > p.fs_height_m, 0.0)
@@ -187,7 +200,8 @@ def supervise(
                 break
         else:  # all quiet, nothing pending: the state stays as it is (the common case)
             if s.start_t is None:
-                s = SupervisorState(s.active, s.cond_since, s.clear_since, start, s.transitions)
+                s = SupervisorState(s.active, s.cond_since, s.clear_since, start, s.transitions,
+                                    s.surfaced)
             return s, (_QUIET_ARMED if i.armed else _QUIET_DISARMED)
     active = set(s.active)
     cond_since = dict(s.cond_since)
@@ -213,16 +227,24 @@ def supervise(
     act = _NONE
     for trig in active:
         act = max(act, action_of(p, trig))
+    surfaced = s.surfaced
     if not i.armed:
         fin = 0.0
     elif act == _SURFACE:
-        fin = math.radians(p.fs_surf_fin_deg)
-    elif act in (_NEUTRAL, _DISARM):
+        fresh = _fresh(p, i, start)
+        fin = surface_fin(p, fresh, i.theta, i.q, i.z, i.fin_up, i.fin_trim)
+        if fresh and not surfaced and i.z <= p.fs_surf_z_m:
+            surfaced = True
+            events.append(f"SURFACED at t={i.t:.3f}s: z = {i.z:.2f} m")
+    elif act == _NEUTRAL:
+        fin = neutral_fin(p, _fresh(p, i, start), i.theta, i.q, i.fin_up, i.fin_trim)
+    elif act == _DISARM:
         fin = 0.0
     else:
         fin = None
     fa = frozenset(active)
-    new = SupervisorState(fa, cond_since, clear_since, start, s.transitions + len(events))
+    new = SupervisorState(fa, cond_since, clear_since, start, s.transitions + len(events),
+                          surfaced)
     return new, Decision(act, fin, tuple(events), fa)
 
 
@@ -235,4 +257,4 @@ def clear_latched(s: SupervisorState, t: float) -> tuple[SupervisorState, tuple[
     keep = frozenset(tr for tr in s.active if tr in RECOVERABLE)
     cs = {k: v for k, v in s.cond_since.items() if k in keep}
     return SupervisorState(keep, cs, dict(s.clear_since), s.start_t,
-                           s.transitions + len(ev)), ev
+                           s.transitions + len(ev), False), ev

@@ -9,14 +9,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path as FsPath
 
 import numpy as np
 
 from autopilot import core
 from autopilot.cycle import CycleConfig, CycleInput, ServoReport, cycle, initial_cycle_state
-from autopilot.params import Params
+from autopilot.params import PARAM_TABLE, Params
 from autopilot.path import Path, SinusoidPath
 from autopilot.record import (
     LOG_COLUMNS,
@@ -67,6 +67,12 @@ class RunSpec:
     supervise: bool = False
     #: applied to every fin command before the plant sees it (e.g. a link's quantisation)
     encode_cmd: Callable[[float], float] | None = None
+    #: (time [s], {NAME: value}) pairs: parameters set during the run, as a ground station's
+    #: PARAM_SET would (non-structural ones only: the core's state is kept)
+    param_changes: tuple[tuple[float, Mapping[str, float]], ...] = ()
+    #: a ground-station link whose heartbeats (one per control step) stop at this time [s];
+    #: None: no ground-station link
+    gcs_until_s: float | None = None
 
 
 @dataclass
@@ -111,7 +117,18 @@ def run(sc: RunSpec) -> RunResult:
     enc_cmd = sc.encode_cmd
     fs_events: list[str] = []
     servo = None
+    changes = sorted(sc.param_changes, key=lambda c: c[0])
+    over = params.as_dict() if changes else {}
+    gcs_until = sc.gcs_until_s
     for k in range(n):
+        while changes and k * h >= changes[0][0] - 1e-12:
+            over.update(changes.pop(0)[1])
+            new_p = Params(over)
+            if any(new_p[k_] != params[k_] for k_, d_ in PARAM_TABLE.items() if d_.reset):
+                raise ValueError("param_changes: structural parameters cannot change mid-run")
+            params = new_p
+            cfg = replace(cfg, params=params)
+            cc = CycleConfig(cfg, cc.step, cc.supervise)
         m = _tnew(Measurement, (k * h, *ps[:6]))  # x, z, theta, u, w, q
         if sense is not None:
             m = sense(m)
@@ -121,7 +138,11 @@ def run(sc: RunSpec) -> RunResult:
             lk = chain.autopilot
             servo = ServoReport(lk.t_status, lk.fin_angle_rad or 0.0,
                                 bool(lk.status is not None and lk.status.faults), lk.conflict)
-        cs, o = cycle(cc, cs, CycleInput(m, ps.delta, servo=servo))
+        if gcs_until is None:
+            cs, o = cycle(cc, cs, CycleInput(m, ps.delta, servo=servo))
+        else:
+            cs, o = cycle(cc, cs, CycleInput(m, ps.delta, servo=servo, gcs_link=True,
+                                             gcs_t=min(k * h, gcs_until)))
         rows.append(with_truth(o.row, *ps))
         if o.decision.events:
             fs_events.extend(o.decision.events)

@@ -1,6 +1,11 @@
 """The simulated vehicle: the paper's vertical-plane REMUS model (1)-(3), fin lag, fin limit,
 constant surge (Assumption 2) and the disturbances (39), integrated with classical RK4 while the
 fin command is held over each control period (zero-order hold).
+
+The water surface is at z = 0 (z down): the vehicle cannot fly above it. A step that would take
+z above 0 ends at z = 0 (an inelastic surface: the vehicle broaches and is held there while its
+kinematics push it up; pitch, velocities and the fin go on as the model says). An initial depth
+above the surface is refused.
 """
 
 from __future__ import annotations
@@ -33,7 +38,7 @@ class PlantState(NamedTuple):
 #: Bounds on an initial state that a user may give (beyond them the scenario is refused).
 INITIAL_BOUNDS = {
     "x": (-1e5, 1e5),
-    "z": (-1e4, 1e4),
+    "z": (0.0, 1e4),  # z = 0 is the water surface (z down)
     "theta": (-math.pi / 2 + 1e-3, math.pi / 2 - 1e-3),
     "w": (-5.0, 5.0),
     "q": (-5.0, 5.0),
@@ -147,6 +152,8 @@ class Plant:
             y4 += h6 * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
             y5 += h6 * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
             y6 += h6 * (a6 + 2.0 * b6 + 2.0 * c6 + d6)
+            if y1 < 0.0:  # the water surface: the vehicle broaches and stays at z = 0
+                y1 = 0.0
         y = (y0, y1, y2, y3, y4, y5, y6)
         if fin_end is not None:
             y = y[:6] + (fin_end,)

@@ -115,3 +115,50 @@ class Peer:
 
     def close(self) -> None:
         self.sock.close()
+
+
+def fallback_fin(ap_rows, action: str):
+    """The fin [rad] the supervisor's fallback law (autopilot.fallback) commands on each row of
+    the autopilot's own log (its measured theta, q, z): ``action`` "surface" or "neutral"."""
+    import numpy as np
+
+    from autopilot.fallback import neutral_fin, surface_fin
+    from autopilot.params import Params
+    from autopilot.record import LOG_COLUMNS
+
+    p = Params({})
+    c = {n: i for i, n in enumerate(LOG_COLUMNS)}
+    th, q, z = ap_rows[:, c["theta"]], ap_rows[:, c["q"]], ap_rows[:, c["z"]]
+    if action == "surface":
+        return np.array([surface_fin(p, True, a, b, d) for a, b, d in zip(th, q, z, strict=True)])
+    return np.array([neutral_fin(p, True, a, b) for a, b in zip(th, q, strict=True)])
+
+
+def held_trim(ap_rows, t_fire: float, h: float = 1.0 / 200.0) -> float:
+    """The trim [rad] the fallback holds without navigation from t_fire [s]: the cycle's
+    low-pass (autopilot.fallback.trim_update) of the expected fin angle over the rows of the
+    autopilot's log before t_fire, fresh rows only (a row equal to the last is a frozen
+    sample). Exact when no row is missing (no refused samples)."""
+    import math
+
+    from autopilot.fallback import trim_update
+    from autopilot.params import Params
+    from autopilot.record import LOG_COLUMNS
+    from autopilot.supervisor import fin_reference
+
+    p = Params({})
+    c = {n: i for i, n in enumerate(LOG_COLUMNS)}
+    cols = [c[n] for n in ("x", "z", "theta", "u", "w", "q")]
+    lim = math.radians(p.fin_dc_max_deg)
+    fin_ref = trim = 0.0
+    prev = None
+    for r in ap_rows:
+        if r[c["t"]] >= t_fire - 1e-9:
+            break
+        vals = tuple(r[cols])
+        fresh = vals != prev
+        prev = vals
+        fin_ref = fin_reference(fin_ref, r[c["delta_c"]], h, p.fin_lambda_s, lim)
+        if fresh and r[c["status"]] != 10:
+            trim = trim_update(p, trim, fin_ref, h)
+    return trim

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _require import native_vcan_mark
+from _sil_util import fallback_fin
 
 from sim_plant.closed_loop import RunSpec, run
 from sim_plant.link import link_scenario
@@ -80,11 +81,12 @@ def test_servo_fault_raises_the_failsafe_in_time(tmp_path, fault, t0, trig, with
     t = _first(s["failsafe"]["events"], trig)
     assert t is not None, s["failsafe"]
     assert t0 < t <= t0 + within
-    # the stated action (surface: fin to FS_SURF_FIN_DEG = -15 deg) is in the fin command
-    data = read(tmp_path / "log.csv")
+    # the stated action (surface: the closed-loop climb of autopilot.fallback, on the
+    # autopilot's measured theta, q, z) is in the fin command
+    data = read(tmp_path / "autopilot" / "log.csv")
     k = int(round(t / H))
-    dc = np.degrees(data[k + 1:, 7])
-    assert np.allclose(dc, -15.0, atol=1e-9), dc[:5]
+    dc = data[k + 1:, 7]
+    assert np.allclose(dc, fallback_fin(data[k + 1:], "surface"), atol=1e-12), dc[:5]
     assert (data[k + 1:, -1] == 12).all()  # status: supervisor override
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _sil_util import CASE_I, PY, Procs, wait_file
+from _sil_util import CASE_I, PY, Procs, fallback_fin, held_trim, wait_file
 from pymavlink import mavutil
 
 from autopilot.params import Params
@@ -30,7 +30,7 @@ M = mavutil.mavlink
 H = 1.0 / 200.0
 P = Params({})
 C = {c: i for i, c in enumerate(LOG_COLUMNS)}
-SURF = math.radians(P.fs_surf_fin_deg)  # -15 deg
+SURF, NEUTRAL = "surface", "neutral"  # closed-loop actions (autopilot.fallback)
 EPS = 1e-9
 
 
@@ -66,10 +66,14 @@ def between(d: np.ndarray, t0: float, t1: float = math.inf) -> np.ndarray:
     return d[(t >= t0 - EPS) & (t < t1 - EPS)]
 
 
-def assert_action(d: np.ndarray, fin: float) -> None:
+def assert_action(d: np.ndarray, fin) -> None:
+    """Every row under the supervisor's override (status 12) with the stated fin: a number
+    [rad], or "surface"/"neutral": the fallback law on the row's measured theta, q, z (``d``
+    must then be the autopilot's own log)."""
     assert len(d), "no rows in the failsafe window"
     assert (d[:, C["status"]] == 12).all(), np.unique(d[:, C["status"]])
-    assert np.allclose(d[:, C["delta_c"]], fin, atol=1e-12), d[:3, C["delta_c"]]
+    want = fallback_fin(d, fin) if isinstance(fin, str) else fin
+    assert np.allclose(d[:, C["delta_c"]], want, atol=1e-12), (d[:3, C["delta_c"]], want)
 
 
 # --- link faults -----------------------------------------------------------------------------
@@ -111,7 +115,11 @@ def test_sensor_stale_freeze_window_then_recovery(tmp_path):
     tr = ev_time(s, "RECOVERED", "SENSOR")
     assert tr is not None and abs(tr - (4.5 + P.fs_recover_s)) <= H + EPS
     d = rows(tmp_path)
-    assert_action(between(d, t, tr), 0.0)
+    ap = rows(tmp_path, "autopilot/log.csv")
+    # no navigation: the fin holds the trim of the closed-loop flight before (autopilot.fallback);
+    # navigation back (4.5 s) but SENSOR not yet recovered: NEUTRAL's level-pitch loop
+    assert_action(between(d, t, 4.5), held_trim(ap, t))
+    assert_action(between(ap, 4.5, tr), NEUTRAL)
     assert (between(d, tr + H)[:, C["status"]] < 10).all()
     assert s["failsafe"]["active_at_end"] == []
 
@@ -124,7 +132,8 @@ def test_sensor_stale_freeze_from_scenario_file_stays(tmp_path):
     t = ev_time(s, "FAILSAFE", "SENSOR")
     assert t is not None and 2.5 < t <= 2.5 + H + EPS
     assert s["failsafe"]["active_at_end"] == ["SENSOR"]
-    assert_action(between(rows(tmp_path / "o"), t), 0.0)
+    trim = held_trim(rows(tmp_path / "o", "autopilot/log.csv"), t)
+    assert_action(between(rows(tmp_path / "o"), t), trim)
 
 
 def test_sensor_invalid_nan_window_then_recovery(tmp_path):
@@ -140,12 +149,17 @@ def test_sensor_invalid_nan_window_then_recovery(tmp_path):
     assert ap["bad"]["invalid"] == 200 and ap["invalid_samples_answered"] == 200
     d = rows(tmp_path)
     assert len(between(d, 3.0, 4.0)) == 0  # the core never saw them
-    assert_action(between(d, 4.0, tr), 0.0)
+    # navigation back at 4.0 s, SENSOR not yet recovered: NEUTRAL's level-pitch loop
+    assert_action(between(rows(tmp_path, "autopilot/log.csv"), 4.0, tr), NEUTRAL)
     assert (between(d, tr + H)[:, C["status"]] < 10).all()
-    # the fin the plant applied during the window is neutral too (the answers to NaN samples)
+    # no navigation in between: the answers to the NaN samples carry the held trim (the same
+    # value at every step; float32 on the link). The refused samples have no rows, so the trim
+    # recomputed from the log misses the fin_reference steps they added: within 0.01 rad
     pl = rows(tmp_path, "plant/plant.csv")
     tp = pl[:, 0]
-    assert np.all(pl[(tp >= t - EPS) & (tp < 4.0), 8] == 0.0)
+    held = pl[(tp >= t + H - EPS) & (tp < 4.0), 8]
+    assert len(held) and np.ptp(held) == 0.0, held
+    assert abs(held[0] - held_trim(rows(tmp_path, "autopilot/log.csv"), t)) < 1e-2
 
 
 def test_sensor_missing_kill_and_restart_the_plant(tmp_path):
@@ -181,7 +195,7 @@ def _first_t(d: np.ndarray, cond) -> float:
 
 
 @pytest.mark.parametrize("trig,param,fin,cond", [
-    ("CORE", "FS_EST_MAX=50", 0.0, None),  # the first update (w1 jumps by ~150) exceeds 50
+    ("CORE", "FS_EST_MAX=50", NEUTRAL, None),  # the first update (w1 jumps by ~150) exceeds 50
     ("HEIGHT", "FS_HEIGHT_M=2", SURF, lambda d: -d[:, C["z_e"]] > 2.0),
     ("PITCH", "FS_PITCH_DEG=5", SURF, lambda d: np.abs(d[:, C["theta"]]) > math.radians(5)),
     ("DEPTH", "FS_DEPTH_MAX_M=16", SURF, lambda d: d[:, C["z"]] > 16.0),
@@ -195,7 +209,7 @@ def test_latched_trigger(tmp_path, trig, param, fin, cond):
     ap = rows(tmp_path, "autopilot/log.csv")  # what the autopilot measured
     stated = 0.0 if cond is None else _first_t(ap, cond)
     assert abs(t - stated) <= EPS, (t, stated)
-    assert_action(between(rows(tmp_path), t), fin)
+    assert_action(between(ap, t), fin)
     assert ev_time(s, "RECOVERED", trig) is None and trig in s["failsafe"]["active_at_end"]
 
 
@@ -239,7 +253,7 @@ def test_gcs_lost_and_back(tmp_path, procs):
     assert 1.0 - 1e-3 <= t - last <= 1.0 + H + 1e-3, (t, last)
     back = hb[hb > t].min()
     assert back + P.fs_recover_s - 1e-3 <= tr <= back + P.fs_recover_s + 2 * H + 1e-3
-    assert_action(between(rows(tmp_path), t, tr), SURF)
+    assert_action(between(rows(tmp_path, "autopilot/log.csv"), t, tr), SURF)
     assert (between(rows(tmp_path), tr + H)[:, C["status"]] < 10).all()
 
 
@@ -283,10 +297,11 @@ def test_rearm_clears_a_latched_failsafe(tmp_path, procs):
     assert t is not None and t < 2.0 and t < tc
     assert ev_time(s, "RECOVERED", "CORE") is None  # latched: only the operator clears it
     d = rows(tmp_path)
-    before = between(d, t, tc)
+    before = between(rows(tmp_path, "autopilot/log.csv"), t, tc)
     st = before[:, C["status"]]
     assert set(np.unique(st)) <= {10.0, 12.0} and (st == 12).any()  # overridden, then disarmed
-    assert np.all(before[st == 12, C["delta_c"]] == 0.0)
+    assert_action(before[st == 12], NEUTRAL)  # CORE's action: hold level pitch
+    assert np.all(before[st == 10, C["delta_c"]] == 0.0)  # disarmed: fin 0
     after = between(d, tc + H)
     assert len(after) and (after[:, C["status"]] < 10).all()  # the law's command again
     assert "CORE" not in s["failsafe"]["active_at_end"]

@@ -65,12 +65,48 @@ def test_sensor_never_received_counts_from_start() -> None:
 
 
 def test_servo_silent_surfaces() -> None:
-    _, out = fly(nominal(k * H, servo_t=min(k * H, 0.5)) for k in range(400))
+    """SURFACE is the closed-loop climb of autopilot.fallback: at 20 m, pitch 0.3 rad nose-up
+    and q = 0.1 rad/s, fin = KP (theta - FS_SURF_PTCH_DEG) + KD q (Table I: g_q < 0)."""
+    _, out = fly(nominal(k * H, servo_t=min(k * H, 0.5), z=20.0, theta=0.3, q=0.1)
+                 for k in range(400))
     t = first(out, Trigger.SERVO_SILENT)
     assert t == pytest.approx(0.5 + P.fs_srv_tmo_s, abs=2 * H)
     d = dict(out)[t]
     assert d.action == Action.SURFACE
-    assert d.fin_override == pytest.approx(math.radians(P.fs_surf_fin_deg))
+    want = P.fs_pitch_kp * (0.3 - math.radians(P.fs_surf_ptch_deg)) + P.fs_pitch_kd * 0.1
+    assert d.fin_override == pytest.approx(want, rel=1e-12)
+
+
+def test_surface_never_dives_and_levels_at_the_surface() -> None:
+    """Across depths and pitches, SURFACE commands nose-up (negative fin) whenever the vehicle
+    is below its climb pitch and at rest in pitch; at the surface it holds level; the fin is
+    within the command limit; SURFACED is said once."""
+    lim = math.radians(P.fin_dc_max_deg)
+    for z in (0.2, 1.0, 2.0, 5.0, 50.0, 500.0):
+        for th_deg in (-120.0, -60.0, -10.0, 0.0, 4.0):
+            _, out = fly([nominal(k * H, servo_t=min(k * H, 0.1), z=z,
+                                  theta=math.radians(th_deg)) for k in range(100)])
+            fins = [d.fin_override for _, d in out if d.action == Action.SURFACE]
+            assert fins and all(abs(f) <= lim + 1e-12 for f in fins)
+            if z > P.fs_surf_z_m:
+                assert all(f < 0 for f in fins), (z, th_deg, fins[0])
+            else:
+                level = P.fs_pitch_kp * math.radians(th_deg)  # theta_set = 0, q = 0
+                assert fins[-1] == pytest.approx(max(-lim, min(lim, level)))
+            surfaced = [e for _, d in out for e in d.events if e.startswith("SURFACED")]
+            assert len(surfaced) == (1 if z <= P.fs_surf_z_m else 0), surfaced
+
+
+def test_no_navigation_holds_the_trim() -> None:
+    """SURFACE or NEUTRAL without fresh navigation: the fin is the trim given, clipped."""
+    p = P.replace(FS_ACT_SENS=2)
+    for trim in (-0.2, 0.05, 3.0):
+        _, out = fly([nominal(k * H, sensor_t=0.0, fin_trim=trim, z=30.0) for k in range(200)],
+                     p=p)
+        d = out[-1][1]
+        assert d.action == Action.SURFACE
+        assert d.fin_override == max(-math.radians(P.fin_dc_max_deg),
+                                     min(math.radians(P.fin_dc_max_deg), trim))
 
 
 def test_servo_not_following_after_its_time_and_latches() -> None:

@@ -5,7 +5,7 @@
 #ifndef AUV_PARAMS_GEN_H
 #define AUV_PARAMS_GEN_H
 
-#define AUV_N_PARAMS 39
+#define AUV_N_PARAMS 44
 
 /** Parameter indices, in table order. */
 enum auv_param_id {
@@ -42,12 +42,17 @@ enum auv_param_id {
     AUV_P_FS_HEIGHT_M = 30, /**< float [m] Envelope failsafe: height above the path (-z_e) beyond this. */
     AUV_P_FS_GCS_TMO_S = 31, /**< float [s] Ground-station-lost failsafe while armed after this long without a GCS heartbeat; 0 = off (an AUV is out of radio contact when submerged). */
     AUV_P_FS_RECOVER_S = 32, /**< float [s] A recoverable trigger clears after its condition has been absent this long. */
-    AUV_P_FS_SURF_FIN_DEG = 33, /**< float [deg] Fin angle of the surfacing action. Negative is nose-up with Table I (g_q < 0). */
-    AUV_P_FS_ACT_SENS = 34, /**< int [enum] Action on the sensor failsafe (default fin to neutral). */
-    AUV_P_FS_ACT_SRV = 35, /**< int [enum] Action on servo silent / faulted / not following (default surface). */
-    AUV_P_FS_ACT_CORE = 36, /**< int [enum] Action on a non-finite or runaway estimate (default fin to neutral). */
-    AUV_P_FS_ACT_ENV = 37, /**< int [enum] Action on leaving the envelope: pitch, depth, height (default surface). */
-    AUV_P_FS_ACT_GCS = 38, /**< int [enum] Action on ground-station link lost while armed (default surface). */
+    AUV_P_FS_SURF_PTCH_DEG = 33, /**< float [deg] Surface action: the nose-up pitch held while climbing (positive: it cannot be set to dive). Table I at 1.25 m/s with the nominal disturbance (39): the fin holds 20 deg at +6 deg, climbing 0.36 m/s; without disturbance the fin saturates nose-up at 5-10 deg pitch (docs/failsafes.md). */
+    AUV_P_FS_SURF_BLEND_M = 34, /**< float [m] Surface action: over the last this many metres of depth the set pitch goes linearly to 0, so the vehicle levels off as it reaches the surface. */
+    AUV_P_FS_SURF_Z_M = 35, /**< float [m] Surfaced: the surface action's goal is a depth at or above this (reported once: SURFACED at t=...). */
+    AUV_P_FS_TRIM_TAU_S = 36, /**< float [s] Time constant of the trim, the low-passed fin angle of normal flight: the fin that the neutral and surface actions hold when navigation is lost. */
+    AUV_P_FS_PITCH_KP = 37, /**< float [rad/rad] Pitch loop of the neutral and surface actions: fin = -sgn(g_q) (KP (theta - theta_set) + KD q), limited to FIN_DC_MAX_DEG. */
+    AUV_P_FS_PITCH_KD = 38, /**< float [s] Pitch-rate damping of the neutral and surface actions' pitch loop (see FS_PITCH_KP). */
+    AUV_P_FS_ACT_SENS = 39, /**< int [enum] Action on the sensor failsafe (default neutral; without navigation both neutral and surface set the fin to 0). */
+    AUV_P_FS_ACT_SRV = 40, /**< int [enum] Action on servo silent / faulted / not following (default surface). */
+    AUV_P_FS_ACT_CORE = 41, /**< int [enum] Action on a non-finite or runaway estimate (default neutral: level pitch). */
+    AUV_P_FS_ACT_ENV = 42, /**< int [enum] Action on leaving the envelope: pitch, depth, height (default surface). */
+    AUV_P_FS_ACT_GCS = 43, /**< int [enum] Action on ground-station link lost while armed (default surface). */
     AUV_P__COUNT
 };
 
@@ -86,7 +91,12 @@ enum auv_param_id {
     X(FS_HEIGHT_M, 0, AUV_R(10.0), AUV_R(0.1), AUV_R(1000.0), "m", 0) \
     X(FS_GCS_TMO_S, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(3600.0), "s", 0) \
     X(FS_RECOVER_S, 0, AUV_R(2.0), AUV_R(0.0), AUV_R(600.0), "s", 0) \
-    X(FS_SURF_FIN_DEG, 0, AUV_R(-15.0), AUV_R(-30.0), AUV_R(30.0), "deg", 0) \
+    X(FS_SURF_PTCH_DEG, 0, AUV_R(20.0), AUV_R(5.0), AUV_R(30.0), "deg", 0) \
+    X(FS_SURF_BLEND_M, 0, AUV_R(3.0), AUV_R(0.5), AUV_R(50.0), "m", 0) \
+    X(FS_SURF_Z_M, 0, AUV_R(0.5), AUV_R(0.1), AUV_R(10.0), "m", 0) \
+    X(FS_TRIM_TAU_S, 0, AUV_R(5.0), AUV_R(0.5), AUV_R(600.0), "s", 0) \
+    X(FS_PITCH_KP, 0, AUV_R(4.0), AUV_R(0.1), AUV_R(20.0), "rad/rad", 0) \
+    X(FS_PITCH_KD, 0, AUV_R(2.0), AUV_R(0.0), AUV_R(20.0), "s", 0) \
     X(FS_ACT_SENS, 1, AUV_R(1.0), AUV_R(0.0), AUV_R(3.0), "enum", 0) \
     X(FS_ACT_SRV, 1, AUV_R(2.0), AUV_R(0.0), AUV_R(3.0), "enum", 0) \
     X(FS_ACT_CORE, 1, AUV_R(1.0), AUV_R(0.0), AUV_R(3.0), "enum", 0) \
