@@ -161,3 +161,19 @@ def test_ten_percent_of_can_commands_dropped_in_lockstep(tmp_path) -> None:
     assert s["servo"]["plant_link"]["missed_status"] >= c["dropped"] * 0.9
     print("CAN drop 10 %:", c, s["failsafe"]["events"])
     assert not any(e.startswith("FAILSAFE SERVO_SILENT") for e in s["failsafe"]["events"])
+
+
+def test_authenticated_can_link_end_to_end(tmp_path) -> None:
+    """auv-sil --servo --can-key KEY (the key to auv-autopilot and auv-servo): every servo
+    status the autopilot acts on is authenticated (auth_ok), none refused, and the control is
+    the unauthenticated run's, byte for byte (the authenticators are companion frames)."""
+    key = tmp_path / "can.key"
+    key.write_text("a passphrase for the fin servo\n")
+    s = sil(tmp_path / "k", f"--can-key={key}", duration=3.0)
+    sil(tmp_path / "p", duration=3.0)
+    ap = s["servo"]["autopilot_link"]
+    assert ap["auth_ok"] >= 590, ap
+    assert ap["auth_missing"] == ap["auth_bad_mac"] == ap["auth_replay"] == 0, ap
+    assert ap["servo_auth_fails"] == 0 and not ap["conflict"], ap
+    assert ((tmp_path / "k" / "log.csv").read_bytes()
+            == (tmp_path / "p" / "log.csv").read_bytes())

@@ -158,6 +158,7 @@ class RuntimeConfig:
     servo: bool = False  # the fin is a CAN servo (autopilot.runtime.servo_link)
     can_interface: str | None = None  # python-can interface (None: its config, else socketcan)
     can_channel: str | None = None  # (None: python-can's config, else vcan0)
+    can_key: bytes | None = None  # CAN authentication key (docs/can-security.md); None: off
     core_impl: str = "python"  # "python" or "c" (the C core through autopilot.ccore)
     rt_priority: int = 0  # real time: SCHED_FIFO priority of the process (0: the default policy)
 
@@ -215,7 +216,8 @@ class Autopilot:
         if rc.servo:
             from .servo_link import ServoLink
 
-            self.servo = ServoLink(bus, lockstep=self.lockstep, log=self.can_log)
+            self.servo = ServoLink(bus, lockstep=self.lockstep, log=self.can_log,
+                                   key=rc.can_key)
         self.plant = PlantPort(plant_ep, lockstep=self.lockstep, on_sample=self._on_sample,
                                on_invalid=self._on_invalid, on_repeat=self._on_repeat,
                                warn=self._warn, on_resync=self._on_resync,

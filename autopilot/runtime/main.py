@@ -4,6 +4,7 @@
                   [--plant-port 14560] [--gcs-port 14550] [--gcs-target HOST:PORT]
                   [--sensor-timeout 0.5] [--timeout 5] [--out DIR] [--signing-key FILE]
                   [--plant-signing-key FILE] [--plant-sysid 1] [--plant-compid 25]
+                  [--can-key FILE]
                   [--core python|c] [--scenario FILE]
 
 The scenario options are those of ``auv-sim run`` (``--controller``, ``--param NAME=VALUE``,
@@ -96,6 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="MAVLink system id of the plant / navigation source (1-255)")
     p.add_argument("--plant-compid", type=int, default=PLANT_COMPID,
                    help="MAVLink component id of the plant / navigation source (1-255)")
+    p.add_argument("--can-key", default=None, metavar="FILE",
+                   help="authenticate the CAN servo link (truncated HMAC + freshness, "
+                   "docs/can-security.md; auv-servo --can-key with the same key)")
     p.add_argument("--can-interface", default=None,
                    help="python-can interface (default: python-can's environment/config, "
                    "else socketcan)")
@@ -146,6 +150,16 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
             check_output_file(getattr(a, name), f"--{name.replace('_', '-')}")
     key = _key(a.signing_key, "--signing-key")
     plant_key = _key(a.plant_signing_key, "--plant-signing-key")
+    can_key = None
+    if a.can_key:
+        from .servo_link import load_can_key
+
+        try:
+            can_key = load_can_key(a.can_key)
+        except OSError as exc:
+            raise ValueError(f"--can-key {a.can_key}: {exc.strerror or exc}") from None
+        except ValueError as exc:
+            raise ValueError(f"--can-key {a.can_key}: {exc}") from None
     veh = sc.load_vehicle()
     return RuntimeConfig(
         params=sc.core_params(), vehicle=veh, disturbance=sc.disturbance,
@@ -155,6 +169,7 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
         out=a.out, ready_file=a.ready_file, progress_file=a.progress_file, signing_key=key,
         plant_signing_key=plant_key, plant_sysid=a.plant_sysid, plant_compid=a.plant_compid,
         servo=sc.servo, can_interface=a.can_interface, can_channel=a.can_channel,
+        can_key=can_key,
         core_impl=a.core, rt_priority=a.rt_priority,
         scenario_info={
             "controller": sc.controller, "duration_s": sc.duration_s,
