@@ -92,3 +92,14 @@ def cfg_factory():
 
 def close(a: float, b: float, rel: float = 1e-12, abs_: float = 1e-12) -> bool:
     return math.isclose(a, b, rel_tol=rel, abs_tol=abs_)
+
+
+@pytest.fixture
+def procs():
+    """Child processes started in their own process groups, all killed at the end of the test
+    (``_sil_util.Procs``)."""
+    from _sil_util import Procs
+
+    p = Procs()
+    yield p
+    p.close()

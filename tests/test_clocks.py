@@ -14,8 +14,7 @@ import threading
 import time
 
 import numpy as np
-import pytest
-from _sil_util import Peer, Procs, autopilot_argv, wait_file
+from _sil_util import Peer, autopilot_argv, wait_file
 
 from autopilot.record import LOG_COLUMNS, read_log_csv
 from autopilot.runtime import mavlink_codec as codec
@@ -24,12 +23,6 @@ M = codec.mavlink
 C = {c: i for i, c in enumerate(LOG_COLUMNS)}
 RATE = 100.0
 
-
-@pytest.fixture
-def procs():
-    p = Procs()
-    yield p
-    p.close()
 
 
 def feeder(addr, stop: threading.Event, until: float | None = None, stamp=time.time):

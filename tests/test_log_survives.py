@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 import pytest
-from _sil_util import Peer, Procs, autopilot_argv, wait_file
+from _sil_util import Peer, autopilot_argv, wait_file
 
 from autopilot.record import LOG_COLUMNS, LogRow, read_log_csv, write_log_csv
 from autopilot.runtime import mavlink_codec as codec
@@ -21,12 +21,6 @@ from autopilot.runtime.recorder import FLUSH_S, Recorder
 
 H = 1.0 / 200.0
 
-
-@pytest.fixture
-def procs():
-    p = Procs()
-    yield p
-    p.close()
 
 
 def test_rows_are_on_disk_within_a_second_of_a_kill(tmp_path, procs):

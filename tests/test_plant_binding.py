@@ -14,20 +14,13 @@ import os
 import signal
 import time
 
-import pytest
-from _sil_util import Peer, Procs, autopilot_argv, wait_file
+from _sil_util import Peer, autopilot_argv, wait_file
 
 from autopilot.runtime import mavlink_codec as codec
 
 M = codec.mavlink
 H = 1.0 / 200.0
 
-
-@pytest.fixture
-def procs():
-    p = Procs()
-    yield p
-    p.close()
 
 
 def sample(mav, k: int) -> bytes:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _sil_util import CASE_I, PY, Procs, fallback_fin, held_trim, wait_file
+from _sil_util import CASE_I, PY, fallback_fin, held_trim, wait_file
 from pymavlink import mavutil
 
 from autopilot.params import Params
@@ -33,12 +33,6 @@ C = {c: i for i, c in enumerate(LOG_COLUMNS)}
 SURF, NEUTRAL = "surface", "neutral"  # closed-loop actions (autopilot.fallback)
 EPS = 1e-9
 
-
-@pytest.fixture
-def procs():
-    p = Procs()
-    yield p
-    p.close()
 
 
 def sil(out: Path, *extra: str, duration: float = 6.0, timeout: float = 120) -> dict:

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 import pytest
-from _sil_util import CASE_I, PY, Peer, Procs, autopilot_argv, wait_file
+from _sil_util import CASE_I, PY, Peer, autopilot_argv, wait_file
 from pymavlink import mavutil
 
 from autopilot.record import read_log_csv as read_csv
@@ -23,12 +23,6 @@ from sim_plant.link import link_scenario
 
 H = 1.0 / 200.0
 
-
-@pytest.fixture
-def procs():
-    p = Procs()
-    yield p
-    p.close()
 
 
 def _junk(mav):

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
-from _sil_util import CASE_I, PY, Peer, Procs, autopilot_argv, wait_file
+from _sil_util import CASE_I, PY, Peer, autopilot_argv, wait_file
 
 from autopilot.runtime import mavlink_codec as codec
 
@@ -27,12 +27,6 @@ M = codec.mavlink
 KEY = bytes(range(32))
 H = 1.0 / 200.0
 
-
-@pytest.fixture
-def procs():
-    p = Procs()
-    yield p
-    p.close()
 
 
 def _client(key: bytes | None, sysid: int) -> Peer:

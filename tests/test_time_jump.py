@@ -16,7 +16,7 @@ import signal
 
 import numpy as np
 import pytest
-from _sil_util import Peer, Procs, autopilot_argv, wait_file
+from _sil_util import Peer, autopilot_argv, wait_file
 
 from autopilot.record import LOG_COLUMNS, read_log_csv
 from autopilot.runtime import mavlink_codec as codec
@@ -27,12 +27,6 @@ H = 1.0 / 200.0
 HOUR_US = 3_600_000_000
 C = {c: i for i, c in enumerate(LOG_COLUMNS)}
 
-
-@pytest.fixture
-def procs():
-    p = Procs()
-    yield p
-    p.close()
 
 
 def send(peer: Peer, addr, tu: int) -> None:

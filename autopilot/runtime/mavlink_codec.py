@@ -641,6 +641,24 @@ class DatagramDecoder:
         if (data[la - 2] | (data[la - 1] << 8)) != x25crc16(data[1:la - 2] + _FIN_EXTRA) or \
                 (data[n - 2] | (data[n - 1] << 8)) != x25crc16(data[la + 1:n - 2] + _ODO_EXTRA):
             return None
+        ftu, v, o = self._sample_fields(data, la)
+        return data[:la], ftu, v, data[la:], o
+
+    def decode_command(self, data: bytes):
+        """The autopilot's HIL_ACTUATOR_CONTROLS datagram (one unsigned frame, valid CRC)
+        without a message object: (frame, time_usec, controls[0]), counted as :meth:`decode`
+        counts it. None for anything else, nothing counted: then :meth:`decode` it."""
+        n = len(data)
+        if n < 12 or data[0] != 0xFD or data[2] & 1 or data[7:10] != _ACT_ID3 or \
+                12 + data[1] != n or self.mav.signing.secret_key is not None or \
+                self.signing is not None or (data[n - 2] | (data[n - 1] << 8)) != x25crc16(data[1:n - 2] + _ACT_EXTRA):
+            return None
+        return self._command_fields(data)
+
+    def _sample_fields(self, data: bytes, la: int):
+        """(fin time_usec, actuator[0], ODOMETRY fields) of a checked sample datagram whose
+        ODOMETRY frame starts at ``la`` (MAVLink 2 zero-truncated payloads padded back);
+        counted as one datagram of two packets."""
         fl = data[1]
         if fl >= 16:
             ftu, _active, v = _FIN_HEAD.unpack_from(data, 10)
@@ -654,17 +672,11 @@ class DatagramDecoder:
             o = _ODO_HEAD.unpack_from(pl) + _ODO_FRAMES.unpack_from(pl, 228)
         self.datagrams += 1
         self.packets += 2
-        return data[:la], ftu, v, data[la:], o
+        return ftu, v, o
 
-    def decode_command(self, data: bytes):
-        """The autopilot's HIL_ACTUATOR_CONTROLS datagram (one unsigned frame, valid CRC)
-        without a message object: (frame, time_usec, controls[0]), counted as :meth:`decode`
-        counts it. None for anything else, nothing counted: then :meth:`decode` it."""
-        n = len(data)
-        if n < 12 or data[0] != 0xFD or data[2] & 1 or data[7:10] != _ACT_ID3 or \
-                12 + data[1] != n or self.mav.signing.secret_key is not None or \
-                self.signing is not None or (data[n - 2] | (data[n - 1] << 8)) != x25crc16(data[1:n - 2] + _ACT_EXTRA):
-            return None
+    def _command_fields(self, data: bytes):
+        """(frame, time_usec, controls[0]) of a checked HIL_ACTUATOR_CONTROLS datagram;
+        counted as one datagram of one packet."""
         ml = data[1]
         if ml >= 20:
             tu, _flags, v = _ACT_HEAD.unpack_from(data, 10)
@@ -693,19 +705,7 @@ class DatagramDecoder:
         fin, odo = data[:la], data[la:]
         if self.signing.check_frames((fin, odo), False):
             return None
-        fl = data[1]
-        if fl >= 16:
-            ftu, _active, v = _FIN_HEAD.unpack_from(data, 10)
-        else:
-            ftu, _active, v = _FIN_HEAD.unpack_from(data[10:10 + fl] + _ZERO16[fl:])
-        ol = data[la + 1]
-        if ol >= 230:
-            o = _ODO_HEAD.unpack_from(data, la + 10) + _ODO_FRAMES.unpack_from(data, la + 238)
-        else:
-            pl = data[la + 10:la + 10 + ol] + _ZERO230[ol:]
-            o = _ODO_HEAD.unpack_from(pl) + _ODO_FRAMES.unpack_from(pl, 228)
-        self.datagrams += 1
-        self.packets += 2
+        ftu, v, o = self._sample_fields(data, la)
         return fin, ftu, v, odo, o
 
     def decode_command_signed(self, data: bytes):
@@ -718,14 +718,7 @@ class DatagramDecoder:
             return None
         if self.signing.check_frames((data,), False):
             return None
-        ml = data[1]
-        if ml >= 20:
-            tu, _flags, v = _ACT_HEAD.unpack_from(data, 10)
-        else:
-            tu, _flags, v = _ACT_HEAD.unpack_from(data[10:10 + ml] + _ZERO20[ml:])
-        self.datagrams += 1
-        self.packets += 1
-        return data, tu, v
+        return self._command_fields(data)
 
     def _signed_frame(self, data: bytes, i: int, length: int) -> str:
         """The signing verdict on the frame data[i:i + length] of a signed link: "" or the
