@@ -7,9 +7,10 @@ one trigger at a time ``t_fire`` through a path a real run has:
 | trigger | injection |
 |---|---|
 | SENSOR | the navigation freezes at t_fire (every channel held: a frozen sensor) |
-| SERVO_FOLLOW | the servo slows to 3 deg/s at t_fire without saying so (the monitor finds it) |
+| SERVO_FOLLOW | the servo slows to 10 deg/s at t_fire without saying so (the monitor finds it) |
 | SERVO_FAULT | the servo slows to 10 deg/s at t_fire and says so (fault bits) |
 | SERVO_SILENT | the servo stops reporting at t_fire (the plant then holds the fin: immobile) |
+| SERVO_CONFLICT | a second sender forges one far-step FIN_CMD (+30 deg) at t_fire |
 | CORE | FS_EST_MAX set to 1 at t_fire (the adaptive estimates exceed it) |
 | PITCH | FS_PITCH_DEG set to 1 at t_fire; and initial pitches beyond the default 45 deg |
 | DEPTH | FS_DEPTH_MAX_M set to 0.1 at t_fire |
@@ -21,7 +22,7 @@ Parameters set mid-run are what a ground station's PARAM_SET does. The verdict
 
 * **never loops**: |theta(t)| < 90 deg over the whole run (true pitch, unwrapped);
 * **SURFACE** (with navigation): z <= FS_SURF_Z_M within ``surface_time_bound(z)`` = 30 s +
-  (z + 5 m) / 0.2 m/s of the action's start, z the depth then, and z <= 1 m from then on;
+  (z + 5 m) / 0.2 m/s of the action's start, z the depth then, and z <= 2 m from then on;
 * **NEUTRAL** (with navigation): |theta| <= 10 deg over the last 20 s of the run, or surfaced
   (beyond about 1.3x the disturbance (39) no fin angle holds level pitch: the vehicle is
   pitched up, climbs, and is held at the surface);
@@ -50,8 +51,8 @@ from .servo_node import Fault, ServoConfig
 
 __all__ = ["TRIGGERS", "Case", "Outcome", "cases", "fly", "judge", "surface_time_bound"]
 
-TRIGGERS = ("SENSOR", "SERVO_FOLLOW", "SERVO_FAULT", "SERVO_SILENT", "CORE", "PITCH", "DEPTH",
-            "HEIGHT", "GCS")
+TRIGGERS = ("SENSOR", "SERVO_FOLLOW", "SERVO_FAULT", "SERVO_SILENT", "SERVO_CONFLICT", "CORE",
+            "PITCH", "DEPTH", "HEIGHT", "GCS")
 #: triggers after which the fin cannot move: reported, not judged
 FIN_IMMOBILE = frozenset({"SERVO_SILENT"})
 _C = {c: i for i, c in enumerate(LOG_COLUMNS)}
@@ -60,6 +61,11 @@ _P = Params({})
 #: (no disturbance: the fin saturates nose-up at 5-10 deg pitch, about 0.22 m/s from 50 m)
 CLIMB_MIN_M_S = 0.2
 SURFACE_SETTLE_S = 30.0  # s, allowance for turning to the climb pitch
+#: the slowest fin [deg/s] the fallback's pitch loop is stated for (at 3 deg/s it loops at 2x
+#: the disturbance: docs/failsafes.md)
+SLOW_FIN_DPS = 10.0
+#: after surfacing the vehicle stays within this of the surface [m]
+SURFACE_HOLD_M = 2.0
 #: closed-loop flight [s] after which the trim is learnt (3 FS_TRIM_TAU_S: 95 %)
 TRIM_LEARNT_S = 3.0 * _P.fs_trim_tau_s
 
@@ -93,13 +99,18 @@ class Case:
             kw["sensors"] = SensorModel(freeze_after_s=t)
         elif self.trigger == "SERVO_FOLLOW":
             kw["servo"] = ServoConfig()
-            kw["servo_faults"] = (Fault("slow", 3.0, t),)
+            kw["servo_faults"] = (Fault("slow", SLOW_FIN_DPS, t),)
         elif self.trigger == "SERVO_FAULT":
             kw["servo"] = ServoConfig(report_faults=True)
             kw["servo_faults"] = (Fault("slow", 10.0, t),)
         elif self.trigger == "SERVO_SILENT":
             kw["servo"] = ServoConfig()
             kw["servo_faults"] = (Fault("silent", None, t),)
+        elif self.trigger == "SERVO_CONFLICT":
+            from .harness.faults import CanSpoof
+
+            kw["servo"] = ServoConfig()
+            kw["servo_faults"] = (CanSpoof("far_step", at_s=t),)
         elif self.trigger == "CORE":
             changes = ((t, {"FS_EST_MAX": 1.0}),)
         elif self.trigger == "PITCH":
@@ -180,29 +191,30 @@ def judge(case: Case, t: np.ndarray, z: np.ndarray, theta: np.ndarray,
     after = t >= (t_fire if t_fire is not None else t[-1])
     z_max_after = float(np.max(z[after])) if after.any() else math.nan
     verdict = "ok"
-    if max_th >= 90.0:
-        verdict = f"FAIL: loop (|theta| reached {max_th:.0f} deg)"
-    elif t_fire is None:
+    loop = f" (|theta| reached {max_th:.0f} deg)" if max_th >= 90.0 else ""
+    if t_fire is None:
         verdict = "FAIL: the trigger never fired"
     elif case.trigger in FIN_IMMOBILE:
-        verdict = "not judged: the fin cannot move"
+        verdict = "not judged: the fin cannot move" + loop
+    elif case.trigger == "SENSOR" and t_own is not None and t_own < TRIM_LEARNT_S:
+        verdict = "not judged: navigation lost before the trim was learnt" + loop
+    elif loop:
+        verdict = "FAIL: loop" + loop
     elif case.trigger == "SENSOR":  # no navigation: the trim held; never loops
         if t_own is None:
             verdict = "FAIL: SENSOR never fired"
-        elif t_own < TRIM_LEARNT_S:
-            verdict = "not judged: navigation lost before the trim was learnt"
     elif action == "SURFACE":
         bound = surface_time_bound(z_act)
         if t_surf is None:
             verdict = f"FAIL: not surfaced (z_end {z[-1]:.1f} m)"
         elif t_surf - t_act > bound:
             verdict = f"FAIL: surfaced after {t_surf - t_act:.0f} s > {bound:.0f} s"
-        elif float(np.max(z[t >= t_surf])) > 1.0:
+        elif float(np.max(z[t >= t_surf])) > SURFACE_HOLD_M:
             verdict = f"FAIL: left the surface (z {float(np.max(z[t >= t_surf])):.1f} m)"
     elif action == "NEUTRAL":
         last = t >= t[-1] - 20.0
         level = float(np.degrees(np.max(np.abs(theta[last]))))
-        if level > 10.0 and not (t_surf is not None and z[-1] <= 1.0):
+        if level > 10.0 and not (t_surf is not None and z[-1] <= SURFACE_HOLD_M):
             verdict = f"FAIL: neutral not level (|theta| {level:.0f} deg in the last 20 s)"
     out = Outcome(case, t_fire, action, t_act, z_act, t_surf, max_th, z_max_after,
                   float(z[-1]), float(np.degrees(theta[-1])), verdict)

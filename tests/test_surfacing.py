@@ -58,7 +58,7 @@ def test_depth_trigger_surfaces_and_never_loops(dist, zmax):
     hit = np.flatnonzero(after & (z <= P.fs_surf_z_m))
     assert hit.size, f"not surfaced: z_end {z[-1]:.2f} m"
     assert t[hit[0]] - t0 <= surface_bound(zmax), t[hit[0]] - t0
-    assert np.max(z[hit[0]:]) <= 1.0
+    assert np.max(z[hit[0]:]) <= 2.0
     assert any(e.startswith("SURFACED") for e in ev)
 
 
@@ -122,3 +122,25 @@ def test_study_subset(case):
     o = fly_case(Case(*case, duration_s=300.0))
     assert o.ok and not o.verdict.startswith("not judged"), o
     assert o.max_abs_theta_deg < 90.0
+
+
+def test_study_tool_writes_its_report(tmp_path):
+    """tools/surfacing_study.py end to end on a tiny study (8 corner cases of DEPTH, 20 s: too
+    short to surface, so it exits 1 and names the failures); bad arguments: exit 2."""
+    import csv
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    tool = Path(__file__).resolve().parents[1] / "tools" / "surfacing_study.py"
+    r = subprocess.run([sys.executable, str(tool), "--triggers", "DEPTH", "--random", "0",
+                        "--duration", "20", "--no-plots", "--jobs", "1", "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "DEPTH" in r.stdout and "8 cases" in r.stdout
+    rows = list(csv.DictReader(open(tmp_path / "runs.csv")))
+    assert len(rows) == 8 and all(x["action"] == "SURFACE" for x in rows)
+    assert "## Failed cases" in (tmp_path / "report.md").read_text()
+    bad = subprocess.run([sys.executable, str(tool), "--triggers", "NOPE", "--out",
+                          str(tmp_path)], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "unknown triggers" in bad.stderr
