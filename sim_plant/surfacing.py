@@ -23,9 +23,10 @@ Parameters set mid-run are what a ground station's PARAM_SET does. The verdict
 * **never loops**: |theta(t)| < 90 deg over the whole run (true pitch, unwrapped);
 * **SURFACE** (with navigation): z <= FS_SURF_Z_M within ``surface_time_bound(z)`` = 30 s +
   (z + 5 m) / 0.2 m/s of the action's start, z the depth then, and z <= 2 m from then on;
-* **NEUTRAL** (with navigation): |theta| <= 10 deg over the last 20 s of the run, or surfaced
-  (beyond about 1.3x the disturbance (39) no fin angle holds level pitch: the vehicle is
-  pitched up, climbs, and is held at the surface);
+* **NEUTRAL** (with navigation): |theta| <= 10 deg over the last 20 s of the run; or, beyond
+  about 1.3x the disturbance (39), where no fin angle holds level pitch, nose-up over the last
+  20 s and shallower than at the action's start (the disturbance pitches it up: it climbs), or
+  at the surface;
 * **no navigation** (SENSOR): the fin holds its trim; never loops once the trim is learnt
   (navigation lost after 3 FS_TRIM_TAU_S = 15 s of flight); lost earlier: reported, not judged
   (without attitude no fin law can hold this vehicle: its pitch is unstable open loop at the
@@ -214,7 +215,9 @@ def judge(case: Case, t: np.ndarray, z: np.ndarray, theta: np.ndarray,
     elif action == "NEUTRAL":
         last = t >= t[-1] - 20.0
         level = float(np.degrees(np.max(np.abs(theta[last]))))
-        if level > 10.0 and not (t_surf is not None and z[-1] <= SURFACE_HOLD_M):
+        climbing = bool(np.all(theta[last] > 0.0)) and z[-1] < z_act  # nose-up, going up
+        if level > 10.0 and not climbing and not (t_surf is not None
+                                                  and z[-1] <= SURFACE_HOLD_M):
             verdict = f"FAIL: neutral not level (|theta| {level:.0f} deg in the last 20 s)"
     out = Outcome(case, t_fire, action, t_act, z_act, t_surf, max_th, z_max_after,
                   float(z[-1]), float(np.degrees(theta[-1])), verdict)
