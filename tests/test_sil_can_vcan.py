@@ -137,15 +137,16 @@ def test_killing_the_servo_raises_servo_silent(tmp_path) -> None:
 def test_servo_reporting_its_fault_raises_servo_fault(tmp_path) -> None:
     """auv-servo --report-faults: the stuck fin sets FAULT_STUCK in FIN_STATUS from t = 2 s; the
     SERVO_FAULT trigger is due on the first status after the onset (measured: the step at 2.0 s
-    itself; at most two steps), action surface, latched."""
+    itself; at most two steps), action surface (the climb loop: the command is the law's on
+    the measured state), latched."""
     s = sil(tmp_path, "--servo-fault=stuck@2", "--servo-report-faults", duration=4.0)
     t = _first(s["failsafe"]["events"], "SERVO_FAULT")
     assert t is not None, s["failsafe"]
     assert 2.0 - 1e-9 <= t <= 2.0 + 2 * H + 1e-9
     assert "SERVO_FAULT" in s["failsafe"]["active_at_end"]
-    data = read(tmp_path / "log.csv")
+    data = read(tmp_path / "autopilot" / "log.csv")  # the autopilot's measured state
     k = int(round(t / H))
-    assert np.allclose(np.degrees(data[k:, 7]), -15.0, atol=1e-9)
+    assert np.allclose(data[k:, 7], fallback_fin(data[k:], "surface"), atol=1e-12)
     assert (data[k:, -1] == 12).all()
 
 
