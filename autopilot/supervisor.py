@@ -10,7 +10,7 @@ triggers, and reports every transition as an event text (for STATUSTEXT and the 
 | SENSOR | no valid navigation sample for FS_SENS_TMO_S | FS_SENS_TMO_S | FS_ACT_SENS = neutral | auto, after FS_RECOVER_S of valid data |
 | SERVO_SILENT | no valid servo status for FS_SRV_TMO_S | FS_SRV_TMO_S | FS_ACT_SRV = surface | auto, after FS_RECOVER_S of status |
 | SERVO_FOLLOW | abs(expected - measured fin angle) > FS_SRV_ERR_DEG for FS_SRV_ERR_S | FS_SRV_ERR_DEG, FS_SRV_ERR_S | FS_ACT_SRV | latched: operator clear |
-| SERVO_FAULT | the servo reports a fault bit | - | FS_ACT_SRV | latched |
+| SERVO_FAULT | the servo reports a fault bit (two consecutive statuses) | - | FS_ACT_SRV | latched |
 | CORE | non-finite update, or an estimate beyond FS_EST_MAX | FS_EST_MAX | FS_ACT_CORE = neutral | latched |
 | PITCH | abs(theta) > FS_PITCH_DEG | FS_PITCH_DEG | FS_ACT_ENV = surface | latched |
 | DEPTH | z > FS_DEPTH_MAX_M | FS_DEPTH_MAX_M | FS_ACT_ENV | latched |
@@ -151,6 +151,8 @@ def _age(t: float, since: float | None, start: float) -> float:
     Trigger.SENSOR, Trigger.SERVO_SILENT, Trigger.SERVO_FOLLOW, Trigger.SERVO_FAULT, Trigger.CORE,
     Trigger.PITCH, Trigger.DEPTH, Trigger.HEIGHT, Trigger.GCS, Trigger.SERVO_CONFLICT)
 _NONE, _NEUTRAL, _SURFACE, _DISARM = Action.NONE, Action.NEUTRAL, Action.SURFACE, Action.DISARM
+#: a debounce that any later step meets: the condition must hold on two consecutive steps [s]
+_NEXT_STEP = 1e-9
 
 
 def _fresh(p: Params, i: SupervisorInput, start: float) -> bool:
@@ -169,7 +171,9 @@ def _conditions(p: Params, s: SupervisorState, i: SupervisorInput, start: float)
         c[_SERVO_FOLLOW] = (
             not math.isfinite(err) or err > math.radians(p.fs_srv_err_deg), p.fs_srv_err_s
         )
-        c[_SERVO_FAULT] = (bool(i.servo_fault), 0.0)
+        # a fault bit on two consecutive steps (one forged status between genuine ones, a
+        # spoofer's, does not latch it; the forger is SERVO_CONFLICT's)
+        c[_SERVO_FAULT] = (bool(i.servo_fault), _NEXT_STEP)
         c[_SERVO_CONFLICT] = (bool(i.servo_conflict), 0.0)
     c[_CORE] = (
         i.core_status == 2 or not math.isfinite(i.est_max) or i.est_max > p.fs_est_max, 0.0

@@ -136,8 +136,8 @@ def test_killing_the_servo_raises_servo_silent(tmp_path) -> None:
 
 def test_servo_reporting_its_fault_raises_servo_fault(tmp_path) -> None:
     """auv-servo --report-faults: the stuck fin sets FAULT_STUCK in FIN_STATUS from t = 2 s; the
-    SERVO_FAULT trigger is due on the first status after the onset (measured: the step at 2.0 s
-    itself; at most two steps), action surface (the climb loop: the command is the law's on
+    SERVO_FAULT trigger is due on the second consecutive faulted status after the onset
+    (measured: 2.005 s; at most two steps), action surface (the climb loop: the command is the law's on
     the measured state), latched."""
     s = sil(tmp_path, "--servo-fault=stuck@2", "--servo-report-faults", duration=4.0)
     t = _first(s["failsafe"]["events"], "SERVO_FAULT")

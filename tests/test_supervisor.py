@@ -128,7 +128,6 @@ def test_servo_not_following_after_its_time_and_latches() -> None:
 @pytest.mark.parametrize(
     "kw,trig,act",
     [
-        ({"servo_fault": True}, Trigger.SERVO_FAULT, Action.SURFACE),
         ({"core_status": 2}, Trigger.CORE, Action.NEUTRAL),
         ({"est_max": 1e7}, Trigger.CORE, Action.NEUTRAL),
         ({"est_max": math.nan}, Trigger.CORE, Action.NEUTRAL),
@@ -238,6 +237,33 @@ def test_servo_fault_bit_of_a_decoded_status_raises_servo_fault() -> None:
     out = _servo_path(lambda t, ref: math.degrees(ref), lambda t: 10.0,
                       faults=lambda t: sc.FAULT_STUCK if t >= 2.0 else 0, n=600)
     t = first(out, Trigger.SERVO_FAULT)
-    assert t == pytest.approx(2.0, abs=1e-9)
+    assert t == pytest.approx(2.0 + H, abs=1e-9)  # the second faulted status
     assert any("FAILSAFE SERVO_FAULT" in e for e in dict(out)[t].events)
     assert first(out, Trigger.SERVO_SILENT) is None and first(out, Trigger.SERVO_FOLLOW) is None
+
+
+def test_one_forged_fault_status_does_not_latch_servo_fault() -> None:
+    """A fault bit in one status only (a spoofed FIN_STATUS between genuine ones) does not
+    latch SERVO_FAULT; the same bit on two consecutive statuses (a real fault) does, one
+    control step later."""
+    one = [nominal(k * H, servo_fault=(k == 100)) for k in range(300)]
+    _, out = fly(one)
+    assert first(out, Trigger.SERVO_FAULT) is None
+    two = [nominal(k * H, servo_fault=(k >= 100)) for k in range(300)]
+    _, out = fly(two)
+    assert first(out, Trigger.SERVO_FAULT) == pytest.approx(101 * H)
+
+
+def test_a_spoofed_fault_status_on_the_chain_is_a_conflict_not_a_fault() -> None:
+    """In process, the servo chain with one forged FIN_STATUS carrying FAULT_STUCK at 3 s:
+    SERVO_CONFLICT (a second status source), no SERVO_FAULT, and the vehicle's z(t) is the
+    unspoofed run's until the conflict's surface action."""
+    from sim_plant.closed_loop import RunSpec, run
+    from sim_plant.harness.faults import CanSpoof
+    from sim_plant.servo_node import ServoConfig
+
+    res = run(RunSpec(initial=(-4.0, 15.0, 0.0), duration_s=4.0, supervise=True,
+                      servo=ServoConfig(), servo_faults=(CanSpoof("status_fault", at_s=3.0),)))
+    ev = res.summary["failsafe_events"]
+    assert any(e.startswith("FAILSAFE SERVO_CONFLICT") for e in ev), ev
+    assert not any("SERVO_FAULT" in e for e in ev), ev
