@@ -87,13 +87,60 @@ def rows_array(rows: Sequence[Sequence[float]]) -> np.ndarray:
                        count=len(rows) * n).reshape(-1, n)
 
 
+#: a command reversal counts when the command turns back by more than this [deg]
+REVERSAL_DEG = 5.0
+
+
+def fin_metrics(t: np.ndarray, dc: np.ndarray, delta: np.ndarray, h: float, t_from: float,
+                limit_deg: float) -> dict:
+    """How hard the fin works from ``t_from`` [s] on (after the approach): command reversals
+    of more than REVERSAL_DEG per second, command and fin travel [deg/s], the peak fin rate
+    [deg/s] (between two rows, h [s] apart) and the share of rows with the command at its
+    limit ``limit_deg`` [deg] (within 0.01 deg). Non-finite values are left out. An empty
+    window gives None figures."""
+    sel = t >= t_from - 1e-9
+    c = np.degrees(dc[sel])
+    f = np.degrees(delta[sel])
+    c, f = c[np.isfinite(c)], f[np.isfinite(f)]
+    span = len(c) * h
+    if len(c) < 2 or span <= 0:
+        return {"from_s": float(t_from), "window_s": 0.0, "cmd_reversals_per_s": None,
+                "cmd_travel_deg_s": None, "fin_travel_deg_s": None, "peak_fin_rate_deg_s": None,
+                "cmd_at_limit_share": None}
+    # reversals with hysteresis: a turn back by more than REVERSAL_DEG from the last extreme
+    # (the first direction taken is not a reversal)
+    rev, sgn = 0, 0
+    hi = lo = float(c[0])
+    r = REVERSAL_DEG
+    for v in c[1:].tolist():
+        if v > hi:
+            hi = v
+        if v < lo:
+            lo = v
+        if sgn >= 0 and hi - v > r:  # turned down from a maximum
+            rev += sgn > 0
+            sgn, lo = -1, v
+        elif sgn <= 0 and v - lo > r:  # turned up from a minimum
+            rev += sgn < 0
+            sgn, hi = 1, v
+    df = np.abs(np.diff(f)) if len(f) > 1 else np.zeros(1)
+    return {"from_s": float(t_from), "window_s": float(span),
+            "cmd_reversals_per_s": rev / span,
+            "cmd_travel_deg_s": float(np.sum(np.abs(np.diff(c)))) / span,
+            "fin_travel_deg_s": float(np.sum(df)) / span,
+            "peak_fin_rate_deg_s": float(np.max(df)) / h,
+            "cmd_at_limit_share": float(np.mean(np.abs(c) >= limit_deg - 0.01))}
+
+
 def summarise(rows: np.ndarray, h: float, rejected: int | None = None,
-              nonfinite: int | None = None) -> dict:
+              nonfinite: int | None = None, fin_limit_deg: float = 30.0) -> dict:
     """The ``summary.json`` figures of a log (rows as :func:`rows_array`; h [s] the period).
 
     settle_time_s: the first time after which |z_e| < 0.05 m and |v_e| < 1 deg hold to the end
     (None if never); iae_z_e [m s]; max_abs_delta_c_deg, max_abs_delta_deg; final errors;
-    finite (no NaN or Inf anywhere). ``rejected`` / ``nonfinite``: the core's counters."""
+    finite (no NaN or Inf anywhere). ``rejected`` / ``nonfinite``: the core's counters.
+    ``fin``: :func:`fin_metrics` after the approach (from the settle time; not settled: over
+    the second half of the run), with the command limit ``fin_limit_deg`` [deg]."""
     col = {c: i for i, c in enumerate(LOG_COLUMNS)}
     if len(rows) == 0:
         return {"steps": 0, "duration_s": 0.0, "rate_hz": float(1.0 / h), "settle_time_s": None,
@@ -121,6 +168,9 @@ def summarise(rows: np.ndarray, h: float, rejected: int | None = None,
         "final_z_e": float(z_e[-1]),
         "final_v_e": float(v_e[-1]),
         "finite": finite,
+        "fin": fin_metrics(t, dc, rows[:, col["delta"]], h,
+                           settle if settle is not None else float(t[0] + 0.5 * len(t) * h),
+                           fin_limit_deg),
     }
     if rejected is not None:
         out["rejected_inputs"] = int(rejected)

@@ -156,7 +156,8 @@ def run(sc: RunSpec) -> RunResult:
             cmd = enc_cmd(cmd)
         ps = plant.advance(k * h, ps, cmd, h, fin_end)
     data = rows_array(rows)
-    summ = summarise(data, h, cs.core.rejected, cs.core.nonfinite)
+    summ = summarise(data, h, cs.core.rejected, cs.core.nonfinite,
+                     fin_limit_deg=params.fin_dc_max_deg)
     if sc.supervise:
         summ["failsafe_events"] = fs_events
     return RunResult(sc, LOG_COLUMNS, data, summ)

@@ -687,9 +687,10 @@ def collect(a, sc, info: dict) -> tuple[dict | None, np.ndarray]:
     except (OSError, ValueError, SilError) as exc:  # a log cut short (a full disk, a kill)
         info["logs"] = f"the children's logs cannot be merged: {exc}"
         return None, empty
-    h = 1.0 / Params(dict(sc.params)).ctrl_rate_hz
+    pp = Params(dict(sc.params))
+    h = 1.0 / pp.ctrl_rate_hz
     if len(rows):
-        summ = summarise(rows, h)
+        summ = summarise(rows, h, fin_limit_deg=pp.fin_dc_max_deg)
     else:
         summ = {"steps": 0}
     for k in ("rejected_inputs", "nonfinite_updates"):
@@ -814,6 +815,13 @@ def _print_summary(a, sc, summ: dict, files, info) -> None:
           f"{rt.get('failsafe_events', 0)}, supervisor events {len(fs.get('events', []))}"
           f"{' ' + str(fs['events'][:3]) if fs.get('events') else ''}, armed at end "
           f"{rt.get('armed_at_end')}")
+    fm = summ.get("fin") or {}
+    if fm.get("cmd_reversals_per_s") is not None:
+        print(f"  fin after the approach (from {fm['from_s']:.2f} s): "
+              f"{fm['cmd_reversals_per_s']:.1f} command reversals/s, command travel "
+              f"{fm['cmd_travel_deg_s']:.0f} deg/s, fin travel {fm['fin_travel_deg_s']:.0f} "
+              f"deg/s, peak fin rate {fm['peak_fin_rate_deg_s']:.0f} deg/s, at the limit "
+              f"{100 * fm['cmd_at_limit_share']:.0f} % of the time")
     if "servo" in summ:
         sv = summ["servo"]["autopilot_link"]
         print(f"  CAN servo: {sv.get('sent', 0)} commands sent, {sv.get('rx_ok', 0)} frames "

@@ -712,7 +712,8 @@ class Autopilot:
     # --- outputs ---------------------------------------------------------------------------
     def summary(self, wall: float, exit_reason: str) -> dict:
         st = self.cs.core
-        out = self.rec.summary(self.h, st.rejected, st.nonfinite)
+        out = self.rec.summary(self.h, st.rejected, st.nonfinite,
+                               self.cfg.params.fin_dc_max_deg)
         n = self.stats.steps
         out["runtime"] = {
             "clock": self.rc.clock,

@@ -134,14 +134,15 @@ class Recorder:
         self.events.append({"t": t, "wall": round(time.monotonic() - self.wall0, 6),
                             "severity": int(severity), "text": text})
 
-    def summary(self, h: float, rejected: int, nonfinite: int) -> dict:
+    def summary(self, h: float, rejected: int, nonfinite: int,
+                fin_limit_deg: float = 30.0) -> dict:
         """The figures of :func:`autopilot.record.summarise` of the rows so far (with an output
         folder: of the log on disk, read back; the floats round-trip exactly)."""
         if not self.out:
-            return summarise(rows_array(self.rows), h, rejected, nonfinite)
+            return summarise(rows_array(self.rows), h, rejected, nonfinite, fin_limit_deg)
         self.flush()
         _, rows = read_log_csv(self.log_path)
-        return summarise(rows, h, rejected, nonfinite)
+        return summarise(rows, h, rejected, nonfinite, fin_limit_deg)
 
     def close(self) -> None:
         """Write the buffered rows and close the log (idempotent)."""
