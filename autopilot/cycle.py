@@ -175,8 +175,9 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
     if cc.supervise:
         W = st.W
         est = float(_max_reduce(_abs(W), None)) if W.size else 0.0
-        # the state the supervisor sees: this sample's, or the last valid one's (m None)
-        sv = m[1:] if m is not None else (prev_vals or _ZERO6)  # x, z, theta, u, w, q
+        # the state the supervisor sees: this sample's (prev_vals was just set to it), or the
+        # last valid one's (m None)
+        sv = prev_vals or _ZERO6  # x, z, theta, u, w, q
         sup, dec = supervise(cfg.params, sup, _tnew(SupervisorInput, (
             t, armed, sensor_t, sv[2], sv[1],  # theta, z
             last_diag[0][8] if last_diag is not None else 0.0,  # g.z_e

@@ -160,7 +160,8 @@ def _fresh(p: Params, i: SupervisorInput, start: float) -> bool:
     return i.sensor_t is not None and _age(i.t, i.sensor_t, start) <= p.fs_sens_tmo_s
 
 
-def _conditions(p: Params, s: SupervisorState, i: SupervisorInput, start: float) -> dict:
+def _conditions(p: Params, s: SupervisorState, i: SupervisorInput, start: float,
+                fresh: bool) -> dict:
     """Raw condition of each trigger now, and the time it must have held (debounce) [s]."""
     c: dict[Trigger, tuple[bool, float]] = {}
     t = i.t
@@ -178,7 +179,6 @@ def _conditions(p: Params, s: SupervisorState, i: SupervisorInput, start: float)
     c[_CORE] = (
         i.core_status == 2 or not math.isfinite(i.est_max) or i.est_max > p.fs_est_max, 0.0
     )
-    fresh = _fresh(p, i, start)
     c[_PITCH] = (fresh and abs(i.theta) > math.radians(p.fs_pitch_deg), 0.0)
     c[_DEPTH] = (fresh and i.z > p.fs_depth_max_m, 0.0)
     c[_HEIGHT] = (fresh and -i.z_e > p.fs_height_m, 0.0)
@@ -197,7 +197,8 @@ def supervise(
 ) -> tuple[SupervisorState, Decision]:
     """One supervisor step at time i.t [s]. Pure; never raises on odd inputs."""
     start = i.t if s.start_t is None else s.start_t
-    cond = _conditions(p, s, i, start)
+    fresh = _fresh(p, i, start)
+    cond = _conditions(p, s, i, start, fresh)
     if not (s.active or s.cond_since or s.clear_since):
         for on, _ in cond.values():
             if on:
@@ -235,13 +236,12 @@ def supervise(
     if not i.armed:
         fin = 0.0
     elif act == _SURFACE:
-        fresh = _fresh(p, i, start)
         fin = surface_fin(p, fresh, i.theta, i.q, i.z, i.fin_up, i.fin_trim)
         if fresh and not surfaced and i.z <= p.fs_surf_z_m:
             surfaced = True
             events.append(f"SURFACED at t={i.t:.3f}s: z = {i.z:.2f} m")
     elif act == _NEUTRAL:
-        fin = neutral_fin(p, _fresh(p, i, start), i.theta, i.q, i.fin_up, i.fin_trim)
+        fin = neutral_fin(p, fresh, i.theta, i.q, i.fin_up, i.fin_trim)
     elif act == _DISARM:
         fin = 0.0
     else:

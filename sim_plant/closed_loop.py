@@ -138,11 +138,9 @@ def run(sc: RunSpec) -> RunResult:
             lk = chain.autopilot
             servo = ServoReport(lk.t_status, lk.fin_angle_rad or 0.0,
                                 bool(lk.status is not None and lk.status.faults), lk.conflict)
-        if gcs_until is None:
-            cs, o = cycle(cc, cs, CycleInput(m, ps.delta, servo=servo))
-        else:
-            cs, o = cycle(cc, cs, CycleInput(m, ps.delta, servo=servo, gcs_link=True,
-                                             gcs_t=min(k * h, gcs_until)))
+        cs, o = cycle(cc, cs, CycleInput(
+            m, ps.delta, servo=servo, gcs_link=gcs_until is not None,
+            gcs_t=None if gcs_until is None else min(k * h, gcs_until)))
         rows.append(with_truth(o.row, *ps))
         if o.decision.events:
             fs_events.extend(o.decision.events)
