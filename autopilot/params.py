@@ -25,7 +25,7 @@ from typing import Any, NamedTuple
 __all__ = [
     "ParamDef", "ParamError", "PARAM_TABLE", "Params", "parse_assignment",
     "ErrorDef", "VehicleField", "SharedTable", "SHARED", "parse_shared", "MAX_RULES",
-    "N_FUZZY_INPUTS",
+    "N_FUZZY_INPUTS", "PRESETS", "DEFAULT_PRESET", "preset_values",
 ]
 
 _MAX_NAME = 16  # MAVLink param_id length
@@ -71,8 +71,13 @@ class ParamDef:
         return float(int(v)) if self.type == "int" else v
 
 
-def _load_table() -> dict[str, ParamDef]:
+_ROW_KEYS = frozenset(("type", "default", "min", "max", "unit", "desc", "reset"))
+
+
+def _load_table() -> tuple[dict[str, ParamDef], dict[str, str], dict[str, dict[str, float]]]:
     raw = tomllib.loads(resources.files("autopilot").joinpath("data/params.toml").read_text())
+    presets = {str(k): str(v) for k, v in dict(raw.pop("presets", {})).items()}
+    values: dict[str, dict[str, float]] = {k: {} for k in presets}
     table: dict[str, ParamDef] = {}
     for name, row in raw.items():
         if len(name) > _MAX_NAME:
@@ -89,10 +94,35 @@ def _load_table() -> dict[str, ParamDef]:
         )
         d.check(d.default)
         table[name] = d
-    return table
+        for key, v in row.items():
+            if key in _ROW_KEYS:
+                continue
+            if key not in presets:
+                raise RuntimeError(f"params.toml: [{name}] {key!r} is neither a field nor a preset")
+            values[key][name] = d.check(v)
+    return table, presets, values
 
 
-PARAM_TABLE: Mapping[str, ParamDef] = _load_table()
+_TABLE, _PRESET_DESCS, _PRESET_VALUES = _load_table()
+PARAM_TABLE: Mapping[str, ParamDef] = _TABLE
+#: Named presets of the table (name -> what it is for). A preset is the defaults with the
+#: values its rows give (``paper = ...`` in a row); ``field`` is the defaults themselves.
+PRESETS: Mapping[str, str] = MappingProxyType(_PRESET_DESCS)
+#: The preset the products fly when none is named.
+DEFAULT_PRESET = "field"
+
+
+def preset_values(name: str) -> dict[str, float]:
+    """The values preset ``name`` sets (name -> value; only where it differs from the default).
+
+    Raises:
+        ParamError: ``name`` is not a preset of the table.
+    """
+    try:
+        return dict(_PRESET_VALUES[name])
+    except KeyError:
+        raise ParamError(
+            f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}") from None
 
 
 class Params:

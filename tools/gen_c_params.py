@@ -62,6 +62,7 @@ def generate(params_toml: Path = PARAMS_TOML, vehicle_toml: Path = VEHICLE_TOML,
              shared_toml: Path = SHARED_TOML) -> str:
     """The text of auv_params_gen.h (the default vehicle in the field order of shared.toml)."""
     raw = tomllib.loads(params_toml.read_text())
+    presets = dict(raw.pop("presets", {}))
     veh = tomllib.loads(vehicle_toml.read_text())
     shared = load_shared(shared_toml)
     out: list[str] = []
@@ -97,6 +98,15 @@ def generate(params_toml: Path = PARAMS_TOML, vehicle_toml: Path = VEHICLE_TOML,
           f"{lit(row['max'])}, {c_string(row['unit'])}, {reset}) \\")
     w("    /* end */")
     w("")
+    for pname, pdesc in presets.items():
+        w(f"/* Preset {c_string(pname)}: {comment(str(pdesc))}")
+        w(" * X(NAME, value) for every row it sets (the other rows keep their defaults). */")
+        w(f"#define AUV_PRESET_{pname.upper()}(X) \\")
+        for name, row in raw.items():
+            if pname in row:
+                w(f"    X({name}, {lit(row[pname])}) \\")
+        w("    /* end */")
+        w("")
     n_mf_max = int(raw["FZ_N_MF"]["max"])
     w("/** Upper bound of FZ_N_MF: the membership-function table size. */")
     w(f"#define AUV_PARAM_FZ_N_MF_MAX {n_mf_max}")

@@ -104,6 +104,16 @@ enum auv_param_id {
     X(FS_ACT_GCS, 1, AUV_R(2.0), AUV_R(0.0), AUV_R(3.0), "enum", 0) \
     /* end */
 
+/* Preset "paper": Section IV of the paper as specified: no boundary layer, projection, leakage, filtering or anti-windup.
+ * X(NAME, value) for every row it sets (the other rows keep their defaults). */
+#define AUV_PRESET_PAPER(X) \
+    /* end */
+
+/* Preset "field": The defaults: the paper's law made flyable on a real fin and real sensors (docs/fin-command.md).
+ * X(NAME, value) for every row it sets (the other rows keep their defaults). */
+#define AUV_PRESET_FIELD(X) \
+    /* end */
+
 /** Upper bound of FZ_N_MF: the membership-function table size. */
 #define AUV_PARAM_FZ_N_MF_MAX 7
 
