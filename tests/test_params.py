@@ -13,11 +13,24 @@ from autopilot.params import PARAM_TABLE, ParamError, Params, parse_assignment
 
 def test_table_rows_are_complete_and_defaults_inside_bounds() -> None:
     raw = tomllib.loads(resources.files("autopilot").joinpath("data/params.toml").read_text())
-    assert set(raw) == set(PARAM_TABLE)
+    assert set(raw) - {"presets"} == set(PARAM_TABLE)
     for name, d in PARAM_TABLE.items():
         assert len(name) <= 16 and d.unit and d.desc
         assert d.min <= d.default <= d.max
         assert d.type in ("float", "int")
+
+
+def test_presets_are_named_and_checked() -> None:
+    from autopilot.params import DEFAULT_PRESET, PRESETS, preset_values
+
+    assert {"paper", "field"} <= set(PRESETS) and DEFAULT_PRESET in PRESETS
+    assert preset_values("field") == {}  # the field preset is the defaults
+    for name in PRESETS:
+        vals = preset_values(name)
+        Params(vals)  # every preset value is inside its row's bounds
+        assert all(vals[k] != PARAM_TABLE[k].default for k in vals)
+    with pytest.raises(ParamError, match="unknown preset"):
+        preset_values("nope")
 
 
 def test_bounds_and_types_are_enforced() -> None:
