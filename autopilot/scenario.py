@@ -14,6 +14,7 @@ file's keys::
     disturbance = 1.0                 # scale of (39); 0 = off
     fin_limit = true                  # false: the ideal fin (no mechanical limit)
     sensor_noise = 0.0                # scale of the typical navigation noise; sensor_seed = 0
+    sensor_noise_model = "gauss-markov"   # or "white" (sim_plant.sensors)
     fin_rate_limit = inf              # servo slew limit [deg/s]
     servo = false                     # the fin is the CAN servo
     [params]                          # any row of autopilot/data/params.toml
@@ -45,17 +46,22 @@ from .core import CONTROLLERS, controller_id
 from .params import ParamError, Params, parse_assignment
 
 __all__ = ["Scenario", "ScenarioError", "add_scenario_args", "scenario_from_args",
-           "parse_initial"]
+           "parse_initial", "SENSOR_NOISE_MODELS"]
 
 #: Keys of a scenario file and the dataclass field each sets.
 _KEYS = {"controller": "controller", "initial": "initial", "duration": "duration_s",
          "vehicle": "vehicle", "disturbance": "disturbance", "fin_limit": "fin_limit",
          "sensor_noise": "sensor_noise", "sensor_seed": "sensor_seed",
+         "sensor_noise_model": "sensor_noise_model",
          "fin_rate_limit": "fin_rate_limit_deg_s", "servo": "servo", "params": "params",
          "faults": "faults"}
 #: The fields that are plain numbers.
 _NUMBERS = ("duration_s", "disturbance", "sensor_noise", "fin_rate_limit_deg_s")
 
+
+#: The sensor noise models of the simulated plant (sim_plant.sensors): first-order Gauss-Markov
+#: (band-limited, the default) or white.
+SENSOR_NOISE_MODELS = ("gauss-markov", "white")
 
 #: Longest duration of a run [s] (one day of simulated time).
 MAX_DURATION_S = 86400.0
@@ -155,6 +161,7 @@ class Scenario:
     fin_limit: bool = True
     sensor_noise: float = 0.0
     sensor_seed: int = 0
+    sensor_noise_model: str = "gauss-markov"  # SENSOR_NOISE_MODELS
     fin_rate_limit_deg_s: float = math.inf
     servo: bool = False
     faults: Mapping[str, Any] = field(default_factory=lambda: _freeze({}))
@@ -192,6 +199,11 @@ class Scenario:
             raise ScenarioError(f"sensor_seed must be an integer, got {self.sensor_seed!r}")
         if not 0 <= self.sensor_seed < 2**63:
             raise ScenarioError(f"sensor_seed must be in [0, 2**63), got {self.sensor_seed}")
+        if not (isinstance(self.sensor_noise_model, str)
+                and self.sensor_noise_model in SENSOR_NOISE_MODELS):
+            raise ScenarioError(f"sensor_noise_model must be one of "
+                                f"{', '.join(SENSOR_NOISE_MODELS)}, got "
+                                f"{self.sensor_noise_model!r}")
         for k in ("fin_limit", "servo"):
             if not isinstance(getattr(self, k), bool):
                 raise ScenarioError(f"{k} must be true or false, got {getattr(self, k)!r}")
@@ -349,6 +361,10 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sensor-noise", type=float, default=None,
                    help="scale of the typical navigation noise (sim_plant.sensors); 0 = exact")
     p.add_argument("--sensor-seed", type=int, default=None, help="seed of the sensor noise")
+    p.add_argument("--sensor-noise-model", default=None,
+                   metavar="{" + ",".join(SENSOR_NOISE_MODELS) + "}",
+                   help="sensor noise model: band-limited first-order Gauss-Markov per channel "
+                   "(default) or white (sim_plant.sensors)")
     p.add_argument("--fin-rate-limit", type=float, default=None,
                    help="servo slew limit [deg/s] (default: none)")
     p.add_argument("--servo", action="store_true", default=None,
@@ -377,7 +393,8 @@ def scenario_from_args(a: argparse.Namespace, base: Scenario | None = None) -> S
     if a.vehicle is not None:
         ch["vehicle"] = str(FsPath(a.vehicle).resolve())
     for opt, attr in (("disturbance", "disturbance"), ("sensor_noise", "sensor_noise"),
-                      ("sensor_seed", "sensor_seed"), ("fin_rate_limit", "fin_rate_limit_deg_s")):
+                      ("sensor_seed", "sensor_seed"), ("sensor_noise_model", "sensor_noise_model"),
+                      ("fin_rate_limit", "fin_rate_limit_deg_s")):
         if getattr(a, opt, None) is not None:
             ch[attr] = getattr(a, opt)
     if getattr(a, "servo", None):

@@ -41,7 +41,8 @@ def spec_from_scenario(sc: Scenario) -> RunSpec:
     vehicle = sc.load_vehicle() if sc.vehicle else None
     sensors = None
     if sc.sensor_noise != 0.0 or sc.sensor_seed != 0:
-        sensors = SensorModel(noise_scale=sc.sensor_noise, seed=sc.sensor_seed)
+        sensors = SensorModel(noise_scale=sc.sensor_noise, seed=sc.sensor_seed,
+                              kind=sc.sensor_noise_model)
     spec = RunSpec(
         controller=sc.controller,
         initial=sc.initial,

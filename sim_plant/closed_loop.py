@@ -98,7 +98,7 @@ def run(sc: RunSpec) -> RunResult:
     cfg = core.make_config(params, sc.path, vehicle, disturbance_scale=sc.disturbance)
     plant = Plant(vehicle, disturbance_scale=sc.disturbance, fin_limit=sc.fin_limit,
                   fin_rate_limit=sc.fin_rate_limit)
-    sense = sc.sensors.stream() if sc.sensors is not None else None
+    sense = sc.sensors.stream(cfg.h) if sc.sensors is not None else None
     chain = None
     if sc.servo is not None:
         from .servo_chain import ServoChain

@@ -236,7 +236,8 @@ class PlantNode:
         self.plant = Plant(vehicle, disturbance_scale=sc.disturbance, fin_limit=sc.fin_limit,
                            fin_rate_limit=sc.fin_rate_limit)
         self.ps = self.plant.initial(*sc.initial)
-        self.sense = sc.sensors.stream() if sc.sensors is not None else None
+        # the sensor model of the scenario (its noise model included), sampled every period h
+        self.sense = sc.sensors.stream(self.h) if sc.sensors is not None else None
         # --servo: the fin angle comes from the CAN servo's FIN_STATUS frames (a real servo can
         # stand in): in lockstep the plant waits for the status of step k + 1 and moves the fin
         # linearly to it over [t_k, t_k+1]; in real time it moves it to the newest status.
