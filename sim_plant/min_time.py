@@ -75,13 +75,16 @@ from .plant import Plant, PlantState
 __all__ = [
     "Band", "Guess", "Verification", "MinTimeResult", "casadi_rhs", "casadi_band",
     "band_errors", "law_guess", "guess_from_result", "min_time_approach", "verify",
-    "geometric_settle_time", "load_bounds", "DEFAULT_BOUND_FILE", "CONTROL_DT_S",
+    "geometric_settle_time", "per_state_bounds", "line_guess", "load_bounds",
+    "DEFAULT_BOUND_FILE", "DEFAULT_GRIDS", "CONTROL_DT_S",
 ]
 
 log = logging.getLogger(__name__)
 
 #: The product's control period [s] (200 Hz, CTRL_RATE_HZ's default): the verification's step.
 CONTROL_DT_S = 0.005
+#: The approach grids N of the grid study, coarse to fine.
+DEFAULT_GRIDS = (25, 50, 100, 200)
 #: Where tools/min_time_bound.py writes the per-state bounds.
 DEFAULT_BOUND_FILE = FsPath(__file__).resolve().parent.parent / "docs" / "min_time" / "bound.json"
 
@@ -276,6 +279,22 @@ def law_guess(initial: Sequence[float], duration_s: float = 60.0, controller: st
     cmd = d[:-1, col["delta_c"]]
     settle = res.summary.get("settle_time_s")
     return Guess(t, y, cmd, float(settle) if settle is not None else 20.0, controller), res
+
+
+def line_guess(initial: Sequence[float], T: float, path: Path | None = None,
+               u0: float = 1.25) -> Guess:
+    """A guess that knows nothing of the dynamics: x = x0 + u0 t, z straight to the path's depth
+    at T, on the path after it, level pitch, fin 0 (to test that an optimum is not the law's
+    guess's)."""
+    p = _sinusoid(path or SinusoidPath())
+    x0, z0, _ = (float(v) for v in initial)
+    t = np.linspace(0.0, T + 15.0, 400)
+    x = x0 + u0 * t
+    zp = p.z0 + p.b * np.sin(p.omega * x / p.a)
+    z = np.where(t < T, z0 + (np.interp(T, t, zp) - z0) * t / T, zp)
+    zero = np.zeros_like(t)
+    return Guess(t, np.stack([x, z, zero, zero, zero, zero], axis=1), zero[:-1], T,
+                 f"straight line T={T:g} s")
 
 
 def guess_from_result(r: MinTimeResult) -> Guess:
@@ -563,6 +582,63 @@ def verify(res: MinTimeResult, vehicle: Vehicle | None = None, path: Path | None
         max_abs_v_e_deg=float(np.degrees(np.max(np.abs(v_e[win])))),
         max_violation=float(np.max(viol[win])), max_state_gap=gap,
         t=t_arr, states=st, cmd=np.array(cmds), z_e=z_e, v_e=v_e)
+
+
+def per_state_bounds(states: Sequence[Sequence[float]] | None = None,
+                     grids: Sequence[int] = DEFAULT_GRIDS, *, hold_s: float = 5.0,
+                     margin: float = 0.01) -> dict[int, dict]:
+    """The minimum-time bound of each initial state, by state number (1, 2, ...).
+
+    states: (x, z, theta) [m, m, rad] (default: Case II, ``sim_plant.paper.CASE_II_STATES``).
+    For each: the paper's saturated law flown 60 s (its settle time; the initial guess), then
+    the NLP on every grid of ``grids`` (the first from the law's trajectory, each finer one
+    warm-started from the coarser solution, each verified on the plant) and the finest grid once
+    more from the law's trajectory. Each value: "initial", "T_min_s" (finest grid),
+    "verified_entry_s" (200 Hz replay), "verified_grid_entry_s", "verified" (held on the plant,
+    both replays, and IPOPT converged), "law_settle_s" (the product's rule),
+    "law_settle_geometric_s" (:func:`geometric_settle_time`), "ratio" (law / T_min),
+    "T_finest_from_law_guess_s" and its status, plus "results" (a :class:`MinTimeResult` per
+    grid) and "law" (the law's run).
+    """
+    if states is None:
+        from .paper import CASE_II_STATES
+
+        states = CASE_II_STATES
+    veh = load_vehicle()
+    path = SinusoidPath()
+    out: dict[int, dict] = {}
+    for i, st in enumerate(states, 1):
+        g, law = law_guess(st)
+        col = {c: j for j, c in enumerate(law.columns)}
+        d = law.data
+        law_geo = geometric_settle_time(path, d[:, col["t"]],
+                                        d[:, [col[k] for k in ("x", "z", "theta", "w")]],
+                                        veh.u0)
+        results: list[MinTimeResult] = []
+        for n in grids:
+            results.append(min_time_approach(
+                st, n_intervals=n, hold_s=hold_s, margin=margin,
+                guess=g if not results else guess_from_result(results[-1])))
+        cold = min_time_approach(st, n_intervals=grids[-1], hold_s=hold_s, margin=margin,
+                                 guess=g, verify_plant=False)
+        best = results[-1]
+        v = best.verification
+        law_settle = law.summary["settle_time_s"]
+        out[i] = {
+            "initial": [float(c) for c in st],
+            "T_min_s": best.T,
+            "verified_entry_s": v["200Hz"].entry_time_s,
+            "verified_grid_entry_s": v["grid"].entry_time_s,
+            "verified": bool(v["grid"].held and v["200Hz"].held and best.success),
+            "law_settle_s": law_settle,
+            "law_settle_geometric_s": law_geo,
+            "ratio": (law_settle / best.T) if law_settle is not None else None,
+            "T_finest_from_law_guess_s": cold.T,
+            "finest_from_law_guess_status": cold.status,
+            "results": results,
+            "law": law,
+        }
+    return out
 
 
 def load_bounds(path: str | FsPath | None = None) -> dict[int, dict]:
