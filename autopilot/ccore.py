@@ -504,7 +504,7 @@ def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
         )
         new = CoreState(
             s=cst.s, W=np.array(Wview[:, :n], dtype=np.float64), E_hat=cst.E_hat,
-            hist=tuple(hist_arr), delta_c=cst.delta_c,
+            hist=tuple(hist_arr), delta_c=cst.delta_c, flt=st.flt,
             steps=st.steps + ((cst.steps - s0) & mask32), rejected=st.rejected,
             nonfinite=st.nonfinite,
         )

@@ -112,6 +112,8 @@ class CoreState(NamedTuple):
     steps: int  # steps taken (accepted measurements)
     rejected: int  # measurements rejected as non-finite
     nonfinite: int  # updates refused as non-finite
+    flt: tuple[float, ...] = ()  # input filter outputs (z [m], theta [rad], w [m/s], q [rad/s])
+    # of the last accepted step; empty before the first step
 
 
 class Diagnostics(NamedTuple):
@@ -166,10 +168,15 @@ def make_config(
 
 
 def initial_state(cfg: CoreConfig, s0: float = 0.0) -> CoreState:
-    """Zero estimates, s = s0 (the paper: s(0) = 0), neutral fin."""
+    """Zero estimates (or, with ADAP_W1_PRIOR, w1_hat = 1/g_q of the model at u0 in every
+    rule), s = s0 (the paper: s(0) = 0), neutral fin."""
+    W = np.zeros((3, cfg.basis.n_rules))
+    if cfg.ctrl != 0 and int(cfg.params.adap_w1_prior):
+        veh = cfg.vehicle
+        W[1, :] = 1.0 / veh.g_q(veh.u0)
     return CoreState(
         s=s0,
-        W=np.zeros((3, cfg.basis.n_rules)),
+        W=W,
         E_hat=0.0,
         hist=(),
         delta_c=0.0,
@@ -221,13 +228,32 @@ def step(
     veh = cfg.vehicle
     ctrl = cfg.ctrl
     hist = st.hist
-    u, w, q = m.u, m.w, m.q
+    u = m.u
+    # Input filters (beyond the paper): first-order low-pass y += a (x - y), a = h / (T + h)
+    # (backward Euler of T y' + y = x), per channel, T = 0 passes the sample; the first sample
+    # initialises them. The law sees the filtered z, theta, w, q.
+    fl = st.flt
+    z_f, th_f, w, q = m.z, m.theta, m.w, m.q
+    if fl:
+        T = p.flt_z_s
+        if T > 0.0:
+            z_f = fl[0] + (h / (T + h)) * (z_f - fl[0])
+        T = p.flt_th_s
+        if T > 0.0:
+            th_f = fl[1] + (h / (T + h)) * (th_f - fl[1])
+        T = p.flt_w_s
+        if T > 0.0:
+            w = fl[2] + (h / (T + h)) * (w - fl[2])
+        T = p.flt_q_s
+        if T > 0.0:
+            q = fl[3] + (h / (T + h)) * (q - fl[3])
+    fl = (z_f, th_f, w, q)
 
     if ctrl == 0:
         # Model-based: accelerations from the model (u constant).
         dist_w, dist_q = veh.disturbance(m.t, cfg.disturbance_scale)
         u_dot = 0.0
-        w_dot = veh.f_w(u, w, q, m.theta, dist_w)
+        w_dot = veh.f_w(u, w, q, th_f, dist_w)
     elif p.guid_acc_est == 0 and hist:
         u_dot = (u - hist[0]) / h
         w_dot = (w - hist[1]) / h
@@ -236,11 +262,20 @@ def step(
         w_dot = 0.0
 
     g = guidance(
-        cfg.path, st.s, m.x, m.z, m.theta, u, w, q, u_dot, w_dot,
+        cfg.path, st.s, m.x, z_f, th_f, u, w, q, u_dot, w_dot,
         p.guid_k1, p.guid_k2, p.guid_k_los, p.guid_u_min,
     )
+    k3 = p.ctrl_k3
+    gs = p.gs_ze_m
+    if gs > 0.0 and ctrl != 0:
+        # gain schedule (beyond the paper): k2, k3 fall to GS_K_FRAC of their values near the path
+        f = min(1.0, abs(g.z_e) / gs)
+        kf = p.gs_k_frac + (1.0 - p.gs_k_frac) * f
+        q_d = g.q_d + (1.0 - kf) * p.guid_k2 * (g.v_e - g.v_v)
+        g = g._replace(q_d=q_d, q_e=q - q_d)
+        k3 = kf * k3
     q_e = g.q_e
-    A = -p.ctrl_k3 * q_e - g.v_e + g.v_v  # (18)
+    A = -k3 * q_e - g.v_e + g.v_v  # (18)
     W = st.W
     E_hat = st.E_hat
     comp = 0.0
@@ -254,7 +289,7 @@ def step(
             return st._replace(nonfinite=st.nonfinite + 1), StepOutput(
                 st.delta_c, STATUS_NONFINITE_UPDATE, None
             )
-        f_q = veh.f_q(u, w, q, m.theta, dist_q)
+        f_q = veh.f_q(u, w, q, th_f, dist_q)
         lam = p.fin_lambda_s
         # Backward differences over h (zero until enough history exists).
         q_ddot = f_q_dot = q_d_dot = 0.0
@@ -302,9 +337,17 @@ def step(
             return st._replace(nonfinite=st.nonfinite + 1), StepOutput(
                 st.delta_c, STATUS_NONFINITE_UPDATE, None
             )
-        rates = np.array((q_e / p.adap_eta0, r1, -q_e / p.adap_eta3 if ctrl == 2 else 0.0))
+        r0 = q_e / p.adap_eta0
+        r2 = -q_e / p.adap_eta3 if ctrl == 2 else 0.0
+        aw = int(p.rob_aw)
+        if saturated and aw:
+            # anti-windup (beyond the paper): conditional integration while (30) clips
+            r0 = r1 = 0.0
+            if aw >= 2:
+                r2 = 0.0
+        rates = np.array((r0, r1, r2))
         W_new = W + h * np.multiply.outer(rates, xi)
-        E_new = E_hat + h * abs(q_e) / p.adap_eta2
+        E_new = E_hat + (0.0 if (saturated and aw) else h * abs(q_e) / p.adap_eta2)
         sigma = p.rob_leak
         if sigma > 0.0:
             W_new = W_new - (h * sigma) * W
@@ -334,7 +377,7 @@ def step(
     # the NamedTuples by tuple.__new__ (their generated __new__ is a Python call), in field order
     diag = _tnew(Diagnostics, (g, A, delta_0, delta_1A, E_sgn, comp, delta_ca, saturated, E_hat,
                                W if xi is not None else None))
-    new = _tnew(CoreState, (s_new, W_new, E_new, hist_new, delta_c, st.steps + 1, st.rejected,
-                            st.nonfinite))
+    new = _tnew(CoreState, (s_new, W_new, E_new, hist_new, delta_c, st.steps + 1,
+                            st.rejected, st.nonfinite, fl))
     return new, _tnew(StepOutput, (delta_c, STATUS_OK, diag))
 

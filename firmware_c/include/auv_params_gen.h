@@ -5,7 +5,7 @@
 #ifndef AUV_PARAMS_GEN_H
 #define AUV_PARAMS_GEN_H
 
-#define AUV_N_PARAMS 44
+#define AUV_N_PARAMS 52
 
 /** Parameter indices, in table order. */
 enum auv_param_id {
@@ -32,27 +32,35 @@ enum auv_param_id {
     AUV_P_ROB_PROJ_W = 20, /**< float [rad] Robustness (beyond the paper, off at 0): projection of every element of w0, w1, w2 onto [-bound, +bound] after each update (Ioannou & Sun 1996, sec. 8.5). */
     AUV_P_ROB_PROJ_E = 21, /**< float [rad] Robustness (beyond the paper, off at 0): E_hat projected onto [0, bound] after each update. */
     AUV_P_ROB_LEAK = 22, /**< float [1/s] Robustness (beyond the paper, off at 0): sigma-modification leakage, every adaptive law gets -sigma * estimate (Ioannou & Kokotovic 1983). */
-    AUV_P_FS_SENS_TMO_S = 23, /**< float [s] Sensor failsafe: no valid navigation sample for this long (missing, stale or invalid data). */
-    AUV_P_FS_SRV_TMO_S = 24, /**< float [s] Servo-silent failsafe: no valid servo status frame for this long. */
-    AUV_P_FS_SRV_ERR_DEG = 25, /**< float [deg] Servo-not-following failsafe: |commanded - measured fin angle| above this ... */
-    AUV_P_FS_SRV_ERR_S = 26, /**< float [s] ... for longer than this (as DUNE's servo monitor). */
-    AUV_P_FS_EST_MAX = 27, /**< float [rad] Core failsafe: any adaptive estimate beyond this magnitude (runaway), or a non-finite update. The paper's law reaches about 1e5 in Case I. */
-    AUV_P_FS_PITCH_DEG = 28, /**< float [deg] Envelope failsafe: |pitch| beyond this. */
-    AUV_P_FS_DEPTH_MAX_M = 29, /**< float [m] Envelope failsafe: depth z beyond this (REMUS 100 is rated to 100 m). */
-    AUV_P_FS_HEIGHT_M = 30, /**< float [m] Envelope failsafe: height above the path (-z_e) beyond this. */
-    AUV_P_FS_GCS_TMO_S = 31, /**< float [s] Ground-station-lost failsafe while armed after this long without a GCS heartbeat; 0 = off (an AUV is out of radio contact when submerged). */
-    AUV_P_FS_RECOVER_S = 32, /**< float [s] A recoverable trigger clears after its condition has been absent this long. */
-    AUV_P_FS_SURF_PTCH_DEG = 33, /**< float [deg] Surface action: the nose-up pitch held while climbing (positive: it cannot be set to dive). Table I at 1.25 m/s with the nominal disturbance (39): the fin holds 20 deg at +6 deg, climbing 0.36 m/s; without disturbance the fin saturates nose-up at 5-10 deg pitch (docs/failsafes.md). */
-    AUV_P_FS_SURF_BLEND_M = 34, /**< float [m] Surface action: over the last this many metres of depth the set pitch goes linearly to 0, so the vehicle levels off as it reaches the surface. */
-    AUV_P_FS_SURF_Z_M = 35, /**< float [m] Surfaced: the surface action's goal is a depth at or above this (reported once: SURFACED at t=...). */
-    AUV_P_FS_TRIM_TAU_S = 36, /**< float [s] Time constant of the trim, the low-passed fin angle of normal flight: the fin that the neutral and surface actions hold when navigation is lost. */
-    AUV_P_FS_PITCH_KP = 37, /**< float [rad/rad] Pitch loop of the neutral and surface actions: fin = -sgn(g_q) (KP (theta - theta_set) + KD q), limited to FIN_DC_MAX_DEG. */
-    AUV_P_FS_PITCH_KD = 38, /**< float [s] Pitch-rate damping of the neutral and surface actions' pitch loop (see FS_PITCH_KP). */
-    AUV_P_FS_ACT_SENS = 39, /**< int [enum] Action on the sensor failsafe (default neutral; without navigation both neutral and surface set the fin to 0). */
-    AUV_P_FS_ACT_SRV = 40, /**< int [enum] Action on servo silent / faulted / not following (default surface). */
-    AUV_P_FS_ACT_CORE = 41, /**< int [enum] Action on a non-finite or runaway estimate (default neutral: level pitch). */
-    AUV_P_FS_ACT_ENV = 42, /**< int [enum] Action on leaving the envelope: pitch, depth, height (default surface). */
-    AUV_P_FS_ACT_GCS = 43, /**< int [enum] Action on ground-station link lost while armed (default surface). */
+    AUV_P_ROB_AW = 23, /**< int [enum] Anti-windup (beyond the paper, off at 0): while the saturation (30) clips the command, 1 = the adaptive laws of w0, w1 and E_hat stop (conditional integration); 2 = w2 of (34) stops too. */
+    AUV_P_ADAP_W1_PRIOR = 24, /**< int [enum] Initial weights (left open by the paper): 0 = all zero; 1 = w1_hat starts at 1/g_q of the vehicle model at u0 in every rule (the fin effectiveness of (3); the basis sums to 1, so w1_hat^T xi1 = 1/g_q), w0 and w2 at zero. */
+    AUV_P_GS_ZE_M = 25, /**< float [m] Gain schedule (beyond the paper, off at 0): within this |z_e| of the path the gains k2 of (11) and k3 of (18) fall linearly to GS_K_FRAC of their values (at z_e = 0). */
+    AUV_P_GS_K_FRAC = 26, /**< float [-] Gain schedule: the fraction of k2 and k3 kept on the path (see GS_ZE_M). */
+    AUV_P_FLT_Z_S = 27, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured depth z before guidance and the law. */
+    AUV_P_FLT_TH_S = 28, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured pitch theta before guidance and the law. */
+    AUV_P_FLT_W_S = 29, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured heave w before guidance and the law. */
+    AUV_P_FLT_Q_S = 30, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured pitch rate q before guidance and the law. */
+    AUV_P_FS_SENS_TMO_S = 31, /**< float [s] Sensor failsafe: no valid navigation sample for this long (missing, stale or invalid data). */
+    AUV_P_FS_SRV_TMO_S = 32, /**< float [s] Servo-silent failsafe: no valid servo status frame for this long. */
+    AUV_P_FS_SRV_ERR_DEG = 33, /**< float [deg] Servo-not-following failsafe: |commanded - measured fin angle| above this ... */
+    AUV_P_FS_SRV_ERR_S = 34, /**< float [s] ... for longer than this (as DUNE's servo monitor). */
+    AUV_P_FS_EST_MAX = 35, /**< float [rad] Core failsafe: any adaptive estimate beyond this magnitude (runaway), or a non-finite update. The paper's law reaches about 1e5 in Case I. */
+    AUV_P_FS_PITCH_DEG = 36, /**< float [deg] Envelope failsafe: |pitch| beyond this. */
+    AUV_P_FS_DEPTH_MAX_M = 37, /**< float [m] Envelope failsafe: depth z beyond this (REMUS 100 is rated to 100 m). */
+    AUV_P_FS_HEIGHT_M = 38, /**< float [m] Envelope failsafe: height above the path (-z_e) beyond this. */
+    AUV_P_FS_GCS_TMO_S = 39, /**< float [s] Ground-station-lost failsafe while armed after this long without a GCS heartbeat; 0 = off (an AUV is out of radio contact when submerged). */
+    AUV_P_FS_RECOVER_S = 40, /**< float [s] A recoverable trigger clears after its condition has been absent this long. */
+    AUV_P_FS_SURF_PTCH_DEG = 41, /**< float [deg] Surface action: the nose-up pitch held while climbing (positive: it cannot be set to dive). Table I at 1.25 m/s with the nominal disturbance (39): the fin holds 20 deg at +6 deg, climbing 0.36 m/s; without disturbance the fin saturates nose-up at 5-10 deg pitch (docs/failsafes.md). */
+    AUV_P_FS_SURF_BLEND_M = 42, /**< float [m] Surface action: over the last this many metres of depth the set pitch goes linearly to 0, so the vehicle levels off as it reaches the surface. */
+    AUV_P_FS_SURF_Z_M = 43, /**< float [m] Surfaced: the surface action's goal is a depth at or above this (reported once: SURFACED at t=...). */
+    AUV_P_FS_TRIM_TAU_S = 44, /**< float [s] Time constant of the trim, the low-passed fin angle of normal flight: the fin that the neutral and surface actions hold when navigation is lost. */
+    AUV_P_FS_PITCH_KP = 45, /**< float [rad/rad] Pitch loop of the neutral and surface actions: fin = -sgn(g_q) (KP (theta - theta_set) + KD q), limited to FIN_DC_MAX_DEG. */
+    AUV_P_FS_PITCH_KD = 46, /**< float [s] Pitch-rate damping of the neutral and surface actions' pitch loop (see FS_PITCH_KP). */
+    AUV_P_FS_ACT_SENS = 47, /**< int [enum] Action on the sensor failsafe (default neutral; without navigation both neutral and surface set the fin to 0). */
+    AUV_P_FS_ACT_SRV = 48, /**< int [enum] Action on servo silent / faulted / not following (default surface). */
+    AUV_P_FS_ACT_CORE = 49, /**< int [enum] Action on a non-finite or runaway estimate (default neutral: level pitch). */
+    AUV_P_FS_ACT_ENV = 50, /**< int [enum] Action on leaving the envelope: pitch, depth, height (default surface). */
+    AUV_P_FS_ACT_GCS = 51, /**< int [enum] Action on ground-station link lost while armed (default surface). */
     AUV_P__COUNT
 };
 
@@ -81,6 +89,14 @@ enum auv_param_id {
     X(ROB_PROJ_W, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(1000000.0), "rad", 0) \
     X(ROB_PROJ_E, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(1000000.0), "rad", 0) \
     X(ROB_LEAK, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(100.0), "1/s", 0) \
+    X(ROB_AW, 1, AUV_R(0.0), AUV_R(0.0), AUV_R(2.0), "enum", 0) \
+    X(ADAP_W1_PRIOR, 1, AUV_R(0.0), AUV_R(0.0), AUV_R(1.0), "enum", 1) \
+    X(GS_ZE_M, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(100.0), "m", 0) \
+    X(GS_K_FRAC, 0, AUV_R(1.0), AUV_R(0.01), AUV_R(1.0), "-", 0) \
+    X(FLT_Z_S, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \
+    X(FLT_TH_S, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \
+    X(FLT_W_S, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \
+    X(FLT_Q_S, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \
     X(FS_SENS_TMO_S, 0, AUV_R(0.5), AUV_R(0.01), AUV_R(60.0), "s", 0) \
     X(FS_SRV_TMO_S, 0, AUV_R(0.2), AUV_R(0.01), AUV_R(60.0), "s", 0) \
     X(FS_SRV_ERR_DEG, 0, AUV_R(5.0), AUV_R(0.1), AUV_R(60.0), "deg", 0) \
