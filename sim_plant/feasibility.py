@@ -17,17 +17,21 @@ with V = sqrt(u^2 + w^2) = s_dot |p_d'|, and u is the constant surge (Assumption
   delta_c = delta + lambda delta_dot, which is what the mechanical limit bounds.
 
 Choice of solution: *quasi-steady in d, exact along the path*. The disturbance (39) is
-tau = a (1 + d_amp sin(d_omega t)); its factor d(t) is frozen at each value of a grid over
+tau = S a (1 + d_amp sin(d_omega t)); its factor d(t) is frozen at each value of a grid over
 [1 - d_amp, 1 + d_amp] (0.9-1.1 for Table I), and for each frozen d the periodic flight along
-one period of the path is solved exactly, its path-derivative terms (w_dot, alpha_dot, q_dot,
-delta_dot along s) included, by a fixed-point iteration on a periodic grid. The trim is the
-worst case over both: path phase and d phase are incommensurate (a path period is about 75 s,
-d's 25 s), so a long flight meets every combination. What is neglected is the rate of d itself
-(d_dot <= d_amp d_omega = 0.025 1/s): the heave settles in about 1.3 s (m - Z_wdot over the
-Z_uw u + 2 Z_ww |w| damping), short against d's 25 s period. A boundary-value or long
-closed-loop solution would carry that term but would be specific to one time-phasing of path
-and disturbance, and cost a simulation per scenario; the check against the closed loop
-(tests/test_feasibility.py, docs/campaign/report.md) shows what it is worth: about 1 deg.
+one period of the path is solved exactly: holding the path leaves the heave equation as a
+first-order ODE in w along s (the zero dynamics, stable: Z_uw and Z_ww damp it in about a
+second), integrated with RK4 until periodic; its path-derivative terms (w_dot, alpha_dot,
+q_dot, delta_dot along s) are all kept. The trim is the worst case over both axes: path phase
+and d phase are incommensurate (a path period is about 75 s, d's 25 s), so a long flight meets
+every combination. What is neglected is the rate of d itself (d_dot <= d_amp d_omega =
+0.025 1/s), slow against the heave's second. A boundary-value or long closed-loop solution
+would carry that term but would belong to one time-phasing of path and disturbance and cost a
+simulation per scenario; the check against the closed loop (:func:`check_against_closed_loop`,
+tests/test_feasibility.py, docs/campaign/report.md) shows what it is worth: the saturated law's
+settled fin (1 s mean) is the trim within 0.5 deg rms, 1.1 deg at most, on the nominal vehicle;
+with the fin limit lifted to 89 deg it holds the computed trim of 34-50 deg at 2x (39) within
+0.6 deg rms, 1.8 deg at most.
 
 Everything here is vectorised with numpy over the (d, s) grid; the terms of f_w and f_q are the
 same as :meth:`Vehicle.f_w` / :meth:`Vehicle.f_q` (a test holds them equal).
