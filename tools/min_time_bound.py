@@ -143,6 +143,17 @@ def follows_until(b: dict, tol_deg: float = 0.5) -> float:
     return float(v.t[off[0]]) if len(off) else float(v.t[-1])
 
 
+def _aitken(ts: list[float]) -> float | None:
+    """Aitken's delta^2 limit of the last three values of a monotone sequence (None if not)."""
+    if len(ts) < 3:
+        return None
+    a, b, c = ts[-3:]
+    d1, d2 = b - a, c - b
+    if d1 == 0 or d2 / d1 <= 0 or abs(d2) >= abs(d1):
+        return None
+    return c - d2 * d2 / (d2 - d1)
+
+
 def _fmt(v, nd: int = 2) -> str:
     return "-" if v is None else f"{v:.{nd}f}"
 
@@ -164,7 +175,8 @@ def main(argv: list[str] | None = None) -> int:
     bounds_all = per_state_bounds([CASE_II_STATES[i - 1] for i in idx], grids,
                                   hold_s=a.hold, margin=a.margin)
     bounds = {i: bounds_all[k] for k, i in enumerate(idx, 1)}
-    sens = [] if a.no_sensitivity else _sensitivity(a.hold, a.margin, grids[-1] // 2 or 1)
+    n_sens = max(grids[-1] // 2, grids[0])
+    sens = [] if a.no_sensitivity else _sensitivity(a.hold, a.margin, n_sens)
     a.out.mkdir(parents=True, exist_ok=True)
     _figure(a.out, bounds)
     wall = time.perf_counter() - t0
@@ -203,6 +215,7 @@ def main(argv: list[str] | None = None) -> int:
             "finest": b["results"][-1].summary(),
         } for i, b in bounds.items()],
         "sensitivity_state1": sens,
+        "sensitivity_n_intervals": n_sens,
         "wall_s": round(wall, 1),
     }
     (a.out / "bound.json").write_text(json.dumps(doc, indent=1) + "\n")
@@ -248,12 +261,18 @@ def _report(doc: dict, bounds: dict[int, dict], grids: tuple[int, ...]) -> str:
           "(negative: inside).", "", "## Convergence with the grid", "",
           "T [s] of the NLP for N approach intervals (each grid warm-started from the coarser "
           "one; the last column: the finest grid solved again from the law's trajectory).", "",
-          "| state | " + " | ".join(f"N = {n}" for n in grids) + " | finest, from the law |",
-          "|---|" + "---|" * (len(grids) + 1)]
+          "| state | " + " | ".join(f"N = {n}" for n in grids)
+          + " | finest, from the law | N -> inf (Aitken) |",
+          "|---|" + "---|" * (len(grids) + 2)]
     for i, b in bounds.items():
         L.append(f"| {i} | " + " | ".join(f"{r.T:.4f}" for r in b["results"])
-                 + f" | {b['T_finest_from_law_guess_s']:.4f} |")
-    L += ["", "Verified entry [s] on the plant (grid-held / 200 Hz) per grid:", "",
+                 + f" | {b['T_finest_from_law_guess_s']:.4f} | "
+                 + _fmt(_aitken([r.T for r in b["results"]]), 4) + " |")
+    L += ["", "Aitken's extrapolation of the last three grids (when they converge monotonically): "
+          "the continuous-time limit the grid T approaches from above (a piecewise-constant "
+          "command on a finite grid can only be slower)."]
+    L += ["", "Verified entry [s] on the plant (grid-held / 200 Hz) per grid (the band is judged "
+          "every 5 ms: an entry is the first sample inside, up to 5 ms after T):", "",
           "| state | " + " | ".join(f"N = {n}" for n in grids) + " |",
           "|---|" + "---|" * len(grids)]
     for i, b in bounds.items():
@@ -267,7 +286,8 @@ def _report(doc: dict, bounds: dict[int, dict], grids: tuple[int, ...]) -> str:
           + "; ".join(f"state {i}: {f['max_abs_theta_deg']:.1f}, {f['max_abs_alpha_deg']:.1f}, "
                       f"{f['max_abs_cmd_deg']:.1f} deg" for i, f in fin.items()) + "."]
     if doc["sensitivity_state1"]:
-        L += ["", "## What the figure depends on (state 1, one change at a time)", "",
+        L += ["", "## What the figure depends on (state 1, one change at a time, N = "
+              f"{doc['sensitivity_n_intervals']})", "",
               "| case | T [s] | status |", "|---|---|---|"]
         L += [f"| {r['case']} | {r['T_s']:.3f} | {r['status']} |"
               for r in doc["sensitivity_state1"]]
