@@ -487,7 +487,7 @@ def write_report(rows: list[dict], out: FsPath, seed: int, n: int,
     by = {v: [r for r in rows if r["preset"] == v] for v in presets}
     scen = {r["index"]: r for r in rows}  # one row per scenario for its draw and feasibility
     infeasible = [r for r in scen.values() if not r["feasible"]]
-    lim = 30.0
+    lim = math.degrees(_base_vehicle().fin_max_rad)  # the mechanical limit of Table I
     allowed = (1.0 - FIN_MARGIN_FRAC) * lim
     errors = sorted({r["errors"] for r in rows})
     para = __doc__.split("\n\n")
