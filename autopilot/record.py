@@ -5,10 +5,19 @@ units, rad). Every runner (the in-process loop ``auv-sim run``, the autopilot pr
 merge) gets its rows from :func:`autopilot.cycle.cycle` and writes them with
 :func:`write_log_csv`; :func:`summarise` computes the ``summary.json`` figures from them.
 
-What a row holds is what the autopilot knows: the measured state, the fin angle the fin reports,
-the command sent to the fin (after the supervisor) and every term of the law. Where the truth is
-known (the simulator), :func:`with_truth` replaces the state columns by the true state: that is
-how ``auv-sim run`` and the SIL's merged log are made, in one place.
+What :func:`autopilot.cycle.cycle` fills (the first :data:`N_CYCLE_COLUMNS` fields) is what the
+autopilot knows: the measured state, the fin angle the fin reports, the command sent to the fin
+(after the supervisor) and every term of the law. The last fields are filled by the runner:
+the measured state again (``x_meas`` ... ``q_meas``) and the guidance errors (7) of the *true*
+state (``z_e_true``, ``v_e_true``) at the row's virtual target s. Where the truth is known (the
+simulator), :func:`with_truth` replaces the state columns by the true state and computes the
+true errors: that is how ``auv-sim run`` and the SIL's merged log are made, in one place. Where
+it is not (the autopilot process's own log), :func:`measured_row` completes the row with NaN
+true errors.
+
+The summary's error figures (settle time, IAE, final errors, the fin window) are computed on the
+true errors where the log has them (``error_basis``), since with noisy sensors the measured
+errors alone leave the settle band; the measured settle time is reported beside it.
 """
 
 from __future__ import annotations
@@ -22,13 +31,19 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["LogRow", "LOG_COLUMNS", "LOG_HEADER", "SETTLE_Z_M", "SETTLE_V_RAD", "with_truth",
-           "rows_array", "summarise", "format_log_rows", "write_log_csv", "read_log_csv",
-           "write_summary"]
+from .guidance import guidance
+from .path import Path
+
+__all__ = ["LogRow", "LOG_COLUMNS", "LOG_HEADER", "N_CYCLE_COLUMNS", "SETTLE_Z_M",
+           "SETTLE_V_RAD", "SETTLE_HOLD_S", "with_truth", "measured_row", "true_errors",
+           "rows_array", "settle_time", "summarise", "format_log_rows", "write_log_csv",
+           "read_log_csv", "write_summary"]
+
+_NAN = math.nan
 
 
-class LogRow(NamedTuple):
-    """One control step. The first 13 fields are the state and the guidance errors (5)-(8)."""
+class _LogFields(NamedTuple):
+    """The fields of :class:`LogRow`: the columns of log.csv, in order."""
 
     t: float  # s, control time of the step
     x: float  # m
@@ -59,6 +74,30 @@ class LogRow(NamedTuple):
     w1_norm: float  # |w1_hat|
     w2_norm: float  # |w2_hat|
     status: float  # autopilot.core STATUS_* (0-2), or a runtime state (autopilot.cycle, >= 10)
+    x_meas: float = _NAN  # m, the measured state the autopilot was given
+    z_meas: float = _NAN  # m
+    theta_meas: float = _NAN  # rad
+    w_meas: float = _NAN  # m/s
+    q_meas: float = _NAN  # rad/s
+    z_e_true: float = _NAN  # m, (7) of the true state at the row's s; NaN: truth not known
+    v_e_true: float = _NAN  # rad, (7) of the true state at the row's s; NaN: truth not known
+
+
+class LogRow(_LogFields):
+    """One control step. The first 13 fields are the state and the guidance errors (5)-(8)
+    (the state: the true one where known, see the module doc). :func:`autopilot.cycle.cycle`
+    fills the fields up to ``status`` (its row is that long), the runner the last seven
+    (:func:`with_truth`, :func:`measured_row`); ``_make`` and ``_replace`` complete a cycle's
+    row as :func:`measured_row` does."""
+
+    __slots__ = ()
+
+    @classmethod
+    def _make(cls, iterable: Iterable[float]) -> LogRow:
+        vals = tuple(iterable)
+        if len(vals) == N_CYCLE_COLUMNS:  # a cycle's row (e.g. through _replace)
+            vals = (*vals, vals[1], vals[2], vals[3], vals[4], vals[5], _NAN, _NAN)
+        return super()._make(vals)
 
 
 #: Columns of log.csv, in order.
@@ -66,18 +105,53 @@ LOG_COLUMNS: tuple[str, ...] = LogRow._fields
 #: The first line of log.csv.
 LOG_HEADER = ",".join(LOG_COLUMNS) + "\n"
 
-#: Settle band: |z_e| < SETTLE_Z_M and |v_e| < SETTLE_V_RAD to the end of the run.
+#: The fields :func:`autopilot.cycle.cycle` fills (t ... status); the rest are the runner's.
+N_CYCLE_COLUMNS = LOG_COLUMNS.index("x_meas")
+_I_TRUE = LOG_COLUMNS.index("z_e_true")
+
+#: Settle band: |z_e| < SETTLE_Z_M and |v_e| < SETTLE_V_RAD to the end of the run ...
 SETTLE_Z_M = 0.05
 SETTLE_V_RAD = math.radians(1.0)
+#: ... and held for at least SETTLE_HOLD_S [s] before the end (else the run is not settled)
+SETTLE_HOLD_S = 5.0
+
+_tnew = tuple.__new__
 
 
-def with_truth(row: LogRow, x: float, z: float, theta: float, u: float, w: float, q: float,
-               delta: float) -> LogRow:
-    """The row with the true state [m, rad, m/s, rad/s] in place of the measured one. ``u`` is
-    replaced only in a row with the law's terms (before the first step it stays NaN)."""
+def true_errors(path: Path, s: float, x: float, z: float, theta: float, u: float,
+                w: float) -> tuple[float, float]:
+    """(z_e [m], v_e [rad]) of (7) for the state (x, z [m], theta [rad], u, w [m/s]) relative
+    to the virtual target ``s`` on ``path``: :func:`autopilot.guidance.guidance`'s own
+    figures (they depend on neither the gains nor q, u_dot, w_dot, given here as 0 and 1)."""
+    try:
+        g = guidance(path, s, x, z, theta, u, w, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1e-3)
+    except (ValueError, OverflowError):  # a non-finite s (math.sin(inf)): not known
+        return _NAN, _NAN
+    return g[8], g[9]
+
+
+def measured_row(row: Sequence[float]) -> LogRow:
+    """The autopilot's row of a cycle completed where the truth is not known (the autopilot
+    process): the measured state copied into ``x_meas`` ... ``q_meas``, the true errors NaN. A
+    row already complete is returned as it is."""
+    if len(row) == len(LOG_COLUMNS):
+        return row if type(row) is LogRow else _tnew(LogRow, row)
+    return _tnew(LogRow, (*row[:N_CYCLE_COLUMNS], row[1], row[2], row[3], row[4], row[5],
+                          _NAN, _NAN))
+
+
+def with_truth(row: Sequence[float], x: float, z: float, theta: float, u: float, w: float,
+               q: float, delta: float, *, path: Path) -> LogRow:
+    """The row with the true state [m, rad, m/s, rad/s] in place of the measured one, the
+    measured state kept in ``x_meas`` ... ``q_meas``, and the true errors ``z_e_true``,
+    ``v_e_true`` (:func:`true_errors` at the row's s on ``path``, the run's path). ``row``: a
+    cycle's row, or an autopilot log's complete row (its state columns are the measured ones).
+    ``u`` is replaced only in a row with the law's terms (before the first step it stays NaN)."""
     has_law = row[14] == row[14]  # v_v is NaN only in a row without a law term
-    return tuple.__new__(LogRow, (row[0], x, z, theta, w, q, delta, *row[7:13],
-                                  u if has_law else row[13], *row[14:]))
+    ze, ve = true_errors(path, row[12], x, z, theta, u, w)
+    return _tnew(LogRow, (row[0], x, z, theta, w, q, delta, *row[7:13],
+                          u if has_law else row[13], *row[14:N_CYCLE_COLUMNS],
+                          row[1], row[2], row[3], row[4], row[5], ze, ve))
 
 
 def rows_array(rows: Sequence[Sequence[float]]) -> np.ndarray:
@@ -132,36 +206,70 @@ def fin_metrics(t: np.ndarray, dc: np.ndarray, delta: np.ndarray, h: float, t_fr
             "cmd_at_limit_share": float(np.mean(np.abs(c) >= limit_deg - 0.01))}
 
 
+def settle_time(t: np.ndarray, z_e: np.ndarray, v_e: np.ndarray, h: float) -> float | None:
+    """The first time t [s] after which |z_e| < SETTLE_Z_M [m] and |v_e| < SETTLE_V_RAD [rad]
+    hold to the end of the run (the last row's t + h), if they hold there for at least
+    SETTLE_HOLD_S [s]; else None (never inside at the end, or entered too late to tell: a run
+    that enters the band in its last 0.03 s has not settled). NaN errors are outside."""
+    if not len(t):
+        return None
+    inside = (np.abs(z_e) < SETTLE_Z_M) & (np.abs(v_e) < SETTLE_V_RAD)
+    if not inside[-1]:
+        return None
+    bad = np.nonzero(~inside)[0]
+    idx = 0 if len(bad) == 0 else int(bad[-1]) + 1
+    if float(t[-1]) + h - float(t[idx]) < SETTLE_HOLD_S - 1e-9:
+        return None
+    return float(t[idx])
+
+
 def summarise(rows: np.ndarray, h: float, rejected: int | None = None,
               nonfinite: int | None = None, fin_limit_deg: float = 30.0) -> dict:
     """The ``summary.json`` figures of a log (rows as :func:`rows_array`; h [s] the period).
 
-    settle_time_s: the first time after which |z_e| < 0.05 m and |v_e| < 1 deg hold to the end
-    (None if never); iae_z_e [m s]; max_abs_delta_c_deg, max_abs_delta_deg; final errors;
-    finite (no NaN or Inf anywhere). ``rejected`` / ``nonfinite``: the core's counters.
-    ``fin``: :func:`fin_metrics` after the approach (from the settle time; not settled: over
-    the second half of the run), with the command limit ``fin_limit_deg`` [deg]."""
+    The error figures are on the true errors (``z_e_true``, ``v_e_true``) where the log has
+    them, else on the measured ones (``z_e``, ``v_e``): ``error_basis`` says which, "true",
+    "measured" (the autopilot process's own log) or "mixed" (a SIL run whose plant was killed:
+    the rows of a life without a plant log have no truth).
+
+    settle_time_s: :func:`settle_time` on that basis (the first time after which |z_e| < 0.05 m
+    and |v_e| < 1 deg hold to the end, held for at least SETTLE_HOLD_S = 5 s; None if not);
+    settle_time_measured_s: the same on the measured errors; iae_z_e [m s], final_z_e [m],
+    final_v_e [rad] on the basis; max_abs_delta_c_deg, max_abs_delta_deg; finite (no NaN or
+    Inf anywhere; NaN true errors mean "truth not known" and do not count). ``rejected`` /
+    ``nonfinite``: the core's counters. ``fin``: :func:`fin_metrics` after the approach (from
+    the settle time of the basis; not settled: over the second half of the run), with the
+    command limit ``fin_limit_deg`` [deg]."""
     col = {c: i for i, c in enumerate(LOG_COLUMNS)}
     if len(rows) == 0:
         return {"steps": 0, "duration_s": 0.0, "rate_hz": float(1.0 / h), "settle_time_s": None,
-                "finite": True}
+                "settle_time_measured_s": None, "error_basis": "measured", "finite": True}
     t = rows[:, col["t"]]
-    z_e = rows[:, col["z_e"]]
-    v_e = rows[:, col["v_e"]]
+    z_m = rows[:, col["z_e"]]
+    v_m = rows[:, col["v_e"]]
+    z_t = rows[:, col["z_e_true"]]
+    v_t = rows[:, col["v_e_true"]]
     dc = rows[:, col["delta_c"]]
-    finite = bool(np.isfinite(rows).all())
-    inside = (np.abs(z_e) < SETTLE_Z_M) & (np.abs(v_e) < SETTLE_V_RAD)
-    settle = None
-    if len(inside) and inside[-1]:
-        bad = np.nonzero(~inside)[0]
-        idx = 0 if len(bad) == 0 else int(bad[-1]) + 1
-        settle = float(t[idx])
+    known = ~(np.isnan(z_t) & np.isnan(v_t))
+    if known.all():
+        basis, z_e, v_e = "true", z_t, v_t
+    elif not known.any():
+        basis, z_e, v_e = "measured", z_m, v_m
+    else:
+        basis = "mixed"
+        z_e, v_e = np.where(known, z_t, z_m), np.where(known, v_t, v_m)
+    # the true errors' NaN is "not known"; an Inf there, or a NaN anywhere else, is not finite
+    finite = bool(np.isfinite(rows[:, :_I_TRUE]).all()
+                  and not np.isinf(rows[:, _I_TRUE:]).any())
+    settle = settle_time(t, z_e, v_e, h)
     out = {
         "steps": int(len(rows)),
         "duration_s": float(len(rows) * h),
         "rate_hz": float(1.0 / h),
+        "error_basis": basis,
         "settle_time_s": settle,
-        "settle_tolerance": {"z_e_m": SETTLE_Z_M, "v_e_deg": 1.0},
+        "settle_time_measured_s": settle if basis == "measured" else settle_time(t, z_m, v_m, h),
+        "settle_tolerance": {"z_e_m": SETTLE_Z_M, "v_e_deg": 1.0, "hold_s": SETTLE_HOLD_S},
         "max_abs_delta_c_deg": float(np.degrees(np.nanmax(np.abs(dc)))) if len(dc) else 0.0,
         "max_abs_delta_deg": float(np.degrees(np.nanmax(np.abs(rows[:, col["delta"]])))),
         "iae_z_e": float(np.nansum(np.abs(z_e)) * h),

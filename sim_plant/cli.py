@@ -25,7 +25,7 @@ from .closed_loop import RunSpec, run, write_outputs
 from .plant import PlantError
 from .sensors import SensorModel
 
-__all__ = ["main", "scenario_from_args", "spec_from_scenario", "UsageError"]
+__all__ = ["main", "scenario_from_args", "spec_from_scenario", "settle_text", "UsageError"]
 
 log = logging.getLogger("auv-sim")
 
@@ -74,6 +74,19 @@ def scenario_from_args(a: argparse.Namespace) -> RunSpec:
     return spec_from_scenario(sc)
 
 
+def settle_text(s: dict) -> str:
+    """The settle time of a summary as printed: "18.85 s", "never", and the measured one beside
+    it when the figures are on the true state and the two differ."""
+    def fmt(v: float | None) -> str:
+        return "never" if v is None else f"{v:.2f} s"
+
+    out = fmt(s.get("settle_time_s"))
+    if s.get("error_basis", "measured") != "measured" and \
+            s.get("settle_time_measured_s") != s.get("settle_time_s"):
+        out += f" (true state; measured {fmt(s.get('settle_time_measured_s'))})"
+    return out
+
+
 def _cmd_run(a: argparse.Namespace) -> int:
     sc = scenario_from_args(a)
     if a.core == "c":
@@ -88,7 +101,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
     res = run(sc)
     d = write_outputs(res, a.out)
     s = res.summary
-    settle = "never" if s["settle_time_s"] is None else f"{s['settle_time_s']:.2f} s"
+    settle = settle_text(s)
     print(
         f"{sc.controller}: {s['steps']} steps at {s['rate_hz']:g} Hz, settle {settle}, "
         f"max |delta_c| {s['max_abs_delta_c_deg']:.4g} deg, IAE(z_e) {s['iae_z_e']:.3f} m s, "

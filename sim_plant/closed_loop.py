@@ -2,7 +2,9 @@
 
 At each control instant t_k = k h the plant state is measured (exactly, or through an encoding
 such as the float32 fields of a link), the core computes the fin command, and the plant is
-integrated over [t_k, t_k + h] with the command held. One log row per control step.
+integrated over [t_k, t_k + h] with the command held. One log row per control step: the
+autopilot's row with the true state overlaid and the true guidance errors beside the measured
+ones (:func:`autopilot.record.with_truth`).
 """
 
 from __future__ import annotations
@@ -113,6 +115,7 @@ def run(sc: RunSpec) -> RunResult:
     rows: list[LogRow] = []
     _tnew = tuple.__new__  # the hot loop's NamedTuples without their Python-level __new__
     Measurement = core.Measurement
+    path = sc.path
     enc = sc.encode
     enc_cmd = sc.encode_cmd
     fs_events: list[str] = []
@@ -141,7 +144,7 @@ def run(sc: RunSpec) -> RunResult:
         cs, o = cycle(cc, cs, CycleInput(
             m, ps.delta, servo=servo, gcs_link=gcs_until is not None,
             gcs_t=None if gcs_until is None else min(k * h, gcs_until)))
-        rows.append(with_truth(o.row, *ps))
+        rows.append(with_truth(o.row, *ps, path=path))
         if o.decision.events:
             fs_events.extend(o.decision.events)
         cmd = o.command

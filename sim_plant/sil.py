@@ -76,6 +76,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from autopilot.params import ParamError, Params
+from autopilot.path import Path, SinusoidPath
 from autopilot.record import (
     LOG_COLUMNS,
     LogRow,
@@ -88,7 +89,7 @@ from autopilot.record import (
 from autopilot.scenario import MAX_DURATION_S, Scenario, add_scenario_args, scenario_from_args
 from autopilot.vehicle import VehicleError
 
-from .cli import UsageError, spec_from_scenario
+from .cli import UsageError, settle_text, spec_from_scenario
 from .closed_loop import RunResult, write_outputs
 from .harness.faults import (
     CAN_OPTS,
@@ -243,13 +244,16 @@ def _can_argv(a: argparse.Namespace, prefix: str = "--can-") -> list[str]:
     return out
 
 
-def merge_logs(ap_csv: FsPath, plant_csv, keep_unmatched: bool = False) -> np.ndarray:
-    """LOG_COLUMNS rows: the autopilot's rows with the plant's true state at the same t
+def merge_logs(ap_csv: FsPath, plant_csv, keep_unmatched: bool = False,
+               path: Path | None = None) -> np.ndarray:
+    """LOG_COLUMNS rows: the autopilot's rows with the plant's true state at the same t and the
+    true guidance errors on ``path``, the run's path (default: the paper's (40))
     (:func:`autopilot.record.with_truth`, as the in-process loop makes its rows).
 
     ``plant_csv``: one plant.csv or a list (a killed and restarted plant: one per life). Rows
     without a plant row are dropped, or with ``keep_unmatched`` kept with the autopilot's
-    measured state (the rows of a killed plant's life: it had no time to write its log)."""
+    measured state and NaN true errors (the rows of a killed plant's life: it had no time to
+    write its log)."""
     ah, arows = read_log_csv(ap_csv)
     if isinstance(plant_csv, (list, tuple)):
         parts = [read_log_csv(p) for p in plant_csv]
@@ -263,6 +267,7 @@ def merge_logs(ap_csv: FsPath, plant_csv, keep_unmatched: bool = False) -> np.nd
     # matched on the integer microsecond of the sample (time_usec): in real time the autopilot's
     # t = time_usec * 1e-6 and the plant's t = k * h differ in the last bit
     it = ph.index("t")
+    path = path if path is not None else SinusoidPath()
     by_t = {round(r[it] * 1e6): r for r in prows.tolist()}
     out = []
     for r in arows.tolist():
@@ -272,7 +277,7 @@ def merge_logs(ap_csv: FsPath, plant_csv, keep_unmatched: bool = False) -> np.nd
             if keep_unmatched:
                 out.append(row)
             continue
-        out.append(with_truth(row, *(p[i] for i in pi)))
+        out.append(with_truth(row, *(p[i] for i in pi), path=path))
     return rows_array(out)
 
 
@@ -354,13 +359,12 @@ class Child:
 
 
 def plot_run(rows: np.ndarray, out: FsPath, path=None, title: str = "") -> list[FsPath]:
-    """path.png (path vs desired path), errors.png (z_e, v_e), fin.png (delta_c, delta)."""
+    """path.png (path vs desired path), errors.png (z_e, v_e: measured, and true where the log
+    has them), fin.png (delta_c, delta)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from autopilot.path import SinusoidPath
 
     path = path or SinusoidPath()
     c = {n: i for i, n in enumerate(LOG_COLUMNS)}
@@ -383,10 +387,17 @@ def plot_run(rows: np.ndarray, out: FsPath, path=None, title: str = "") -> list[
     fig.savefig(files[-1], dpi=110)
     plt.close(fig)
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-    a1.plot(t, rows[:, c["z_e"]])
+    z_t, v_t = rows[:, c["z_e_true"]], rows[:, c["v_e_true"]]
+    has_true = bool(np.isfinite(z_t).any())
+    a1.plot(t, rows[:, c["z_e"]], color="tab:blue", alpha=0.5 if has_true else 1.0,
+            label="measured (the autopilot's)")
+    a2.plot(t, np.degrees(rows[:, c["v_e"]]), color="tab:blue", alpha=0.5 if has_true else 1.0)
+    if has_true:
+        a1.plot(t, z_t, color="k", lw=1.0, label="true state")
+        a2.plot(t, np.degrees(v_t), color="k", lw=1.0)
+        a1.legend(loc="upper right")
     a1.set_ylabel("z_e [m]")
     a1.grid(True)
-    a2.plot(t, np.degrees(rows[:, c["v_e"]]))
     a2.set_ylabel("v_e [deg]")
     a2.set_xlabel("t [s]")
     a2.grid(True)
@@ -681,9 +692,10 @@ def collect(a, sc, info: dict) -> tuple[dict | None, np.ndarray]:
         return None, empty
     try:
         if a.kill:
-            rows = merge_logs(apc, [d / "plant.csv" for d in pl_dirs], keep_unmatched=True)
+            rows = merge_logs(apc, [d / "plant.csv" for d in pl_dirs], keep_unmatched=True,
+                              path=sc.path)
         else:
-            rows = merge_logs(apc, pl_dirs[0] / "plant.csv")
+            rows = merge_logs(apc, pl_dirs[0] / "plant.csv", path=sc.path)
     except (OSError, ValueError, SilError) as exc:  # a log cut short (a full disk, a kill)
         info["logs"] = f"the children's logs cannot be merged: {exc}"
         return None, empty
@@ -791,8 +803,7 @@ _SUP_EVENT = re.compile(r"^(FAILSAFE|RECOVERED|CLEARED) (\S+)( by operator)? at 
 
 
 def _print_summary(a, sc, summ: dict, files, info) -> None:
-    st = summ.get("settle_time_s")
-    settle = "never" if st is None else f"{st:.2f} s"
+    settle = settle_text(summ)
     bad = summ["bad_input"]
     if summ.get("steps"):
         line = (

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from autopilot.cycle import STATUS_SUPERVISOR
+from autopilot.path import SinusoidPath
 from autopilot.record import LOG_COLUMNS, LogRow, with_truth
 from autopilot.runtime.loop import Autopilot, RuntimeConfig
 from autopilot.runtime.mavlink_codec import Sample, f32, float32_command, float32_measurement
@@ -55,7 +56,8 @@ def _compare(rows: list[LogRow], ref: np.ndarray) -> None:
     assert len(rows) == len(ref) > 0
     for k, (row, want) in enumerate(zip(rows, ref, strict=True)):
         assert type(row) is LogRow
-        got = with_truth(row, *(want[C[c]] for c in ("x", "z", "theta", "u", "w", "q", "delta")))
+        got = with_truth(row, *(want[C[c]] for c in ("x", "z", "theta", "u", "w", "q", "delta")),
+                         path=SinusoidPath())
         for name, a, b in zip(LOG_COLUMNS, got, want, strict=True):
             assert _same(a, float(b)), f"step {k}: {name} runtime {a!r} in-process {b!r}"
 

@@ -6,7 +6,8 @@ and autopilot -> plant commands), one run per drop rate; prints a Markdown table
     .venv/bin/python tools/loss_sweep.py [--drops 0,0.1,0.3,0.5] [--duration 60] [--out DIR]
                                          [--seed 1] [--servo]
 
-Converged = the run settles (summary settle_time_s: |z_e| < 0.05 m and |v_e| < 1 deg to the end).
+Converged = the run settles (summary settle_time_s: |z_e| < 0.05 m and |v_e| < 1 deg to the end,
+held for at least 5 s).
 The runs are sequential (each is real time: about ``duration`` s of wall time apiece).
 """
 

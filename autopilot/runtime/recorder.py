@@ -1,6 +1,9 @@
 """The autopilot process's recorder: its log rows, its events, and its output files.
 
-Rows are the :class:`autopilot.record.LogRow` of every cycle. With an output folder they are
+Rows are the :class:`autopilot.record.LogRow` of every cycle, completed by
+:func:`autopilot.record.measured_row` (the measured state in the ``*_meas`` columns, the true
+errors NaN: the process does not know the truth; its summary's figures are on the measured
+errors, ``error_basis = "measured"``). With an output folder they are
 written to ``log.csv`` as the run goes: kept in a buffer and written (whole lines, one
 ``os.write`` per batch, so a kill cannot leave half a line) at least every :data:`FLUSH_S` of
 wall time (:meth:`Recorder.maybe_flush`, called by the loop's periodic service) and every
@@ -25,6 +28,7 @@ from autopilot.record import (
     LOG_HEADER,
     LogRow,
     format_log_rows,
+    measured_row,
     read_log_csv,
     rows_array,
     summarise,
@@ -105,6 +109,8 @@ class Recorder:
             view = view[n:]
 
     def row(self, row: LogRow) -> None:
+        """Record one cycle's row (completed by :func:`autopilot.record.measured_row`)."""
+        row = measured_row(row)
         self.n_rows += 1
         if self._fd is None:
             self.rows.append(row)
