@@ -235,18 +235,24 @@ def step(
     fl = st.flt
     z_f, th_f, w, q = m.z, m.theta, m.w, m.q
     if fl:
-        T = p.flt_z_s
-        if T > 0.0:
-            z_f = fl[0] + (h / (T + h)) * (z_f - fl[0])
-        T = p.flt_th_s
-        if T > 0.0:
-            th_f = fl[1] + (h / (T + h)) * (th_f - fl[1])
-        T = p.flt_w_s
-        if T > 0.0:
-            w = fl[2] + (h / (T + h)) * (w - fl[2])
         T = p.flt_q_s
         if T > 0.0:
             q = fl[3] + (h / (T + h)) * (q - fl[3])
+        T = p.flt_th_s
+        if T > 0.0:
+            # complementary: predicted by the kinematics (1), theta_dot = q (the filtered
+            # gyro rate), corrected towards the sample
+            th_p = fl[1] + h * q
+            th_f = th_p + (h / (T + h)) * (th_f - th_p)
+        T = p.flt_w_s
+        if T > 0.0:
+            w = fl[2] + (h / (T + h)) * (w - fl[2])
+        T = p.flt_z_s
+        if T > 0.0:
+            # complementary: predicted by the depth rate of the kinematics (1),
+            # z_dot = -u sin(theta) + w cos(theta), corrected towards the sample
+            z_p = fl[0] + h * (w * math.cos(th_f) - u * math.sin(th_f))
+            z_f = z_p + (h / (T + h)) * (z_f - z_p)
     fl = (z_f, th_f, w, q)
 
     if ctrl == 0:

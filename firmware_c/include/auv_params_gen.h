@@ -36,10 +36,10 @@ enum auv_param_id {
     AUV_P_ADAP_W1_PRIOR = 24, /**< int [enum] Initial weights (left open by the paper): 0 = all zero; 1 = w1_hat starts at 1/g_q of the vehicle model at u0 in every rule (the fin effectiveness of (3); the basis sums to 1, so w1_hat^T xi1 = 1/g_q), w0 and w2 at zero. */
     AUV_P_GS_ZE_M = 25, /**< float [m] Gain schedule (beyond the paper, off at 0): within this |z_e| of the path the gains k2 of (11) and k3 of (18) fall linearly to GS_K_FRAC of their values (at z_e = 0). */
     AUV_P_GS_K_FRAC = 26, /**< float [-] Gain schedule: the fraction of k2 and k3 kept on the path (see GS_ZE_M). */
-    AUV_P_FLT_Z_S = 27, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured depth z before guidance and the law. */
-    AUV_P_FLT_TH_S = 28, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured pitch theta before guidance and the law. */
-    AUV_P_FLT_W_S = 29, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured heave w before guidance and the law. */
-    AUV_P_FLT_Q_S = 30, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured pitch rate q before guidance and the law. */
+    AUV_P_FLT_Z_S = 27, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the complementary filter of the depth z: predicted by the kinematics (1), z_dot = -u sin(theta) + w cos(theta) (filtered theta, w), and pulled towards the measured z with this time constant. Used by guidance (7)-(13). */
+    AUV_P_FLT_TH_S = 28, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the complementary filter of the pitch theta: predicted by theta_dot = q of (1) (the filtered rate), pulled towards the measured theta with this time constant. */
+    AUV_P_FLT_W_S = 29, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured heave w (angle of attack of (7), fuzzy input). */
+    AUV_P_FLT_Q_S = 30, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured pitch rate q (the gyro), before (12) and the theta filter. */
     AUV_P_FS_SENS_TMO_S = 31, /**< float [s] Sensor failsafe: no valid navigation sample for this long (missing, stale or invalid data). */
     AUV_P_FS_SRV_TMO_S = 32, /**< float [s] Servo-silent failsafe: no valid servo status frame for this long. */
     AUV_P_FS_SRV_ERR_DEG = 33, /**< float [deg] Servo-not-following failsafe: |commanded - measured fin angle| above this ... */
