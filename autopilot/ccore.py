@@ -52,6 +52,8 @@ AUV_MAX_RULES: int = SHARED.limits["MAX_RULES"]
 N_FUZZY_INPUTS: int = SHARED.limits["N_FUZZY_INPUTS"]
 HIST_LEN: int = SHARED.limits["HIST_LEN"]
 N_W: int = SHARED.limits["N_W"]
+#: Input filters of CoreState.flt (z, theta, w, q): AUV_N_FLT of auv_core.h.
+N_FLT = 4
 N_PARAMS = len(PARAM_TABLE)
 MAX_MF = int(PARAM_TABLE["FZ_N_MF"].max)
 
@@ -191,7 +193,7 @@ def _structs(real_t):
     class State_(ct.Structure):
         _fields_ = [
             ("s", real_t), ("E_hat", real_t), ("delta_c", real_t),
-            ("hist", real_t * HIST_LEN),
+            ("hist", real_t * HIST_LEN), ("flt", real_t * N_FLT),
             ("has_hist", ct.c_uint32), ("steps", ct.c_uint32), ("rejected", ct.c_uint32),
             ("nonfinite", ct.c_uint32),
             ("W", (real_t * AUV_MAX_RULES) * N_W),
@@ -429,8 +431,10 @@ def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
     The returned callable takes ``(cfg, state, meas, dt=None)`` like the Python one (``cfg``
     must be the configuration given here; ``dt`` [s] the measured period of this step, None for
     ``cfg.h``: ``auv_step`` or ``auv_step_dt``) and returns ``(CoreState, StepOutput)`` with
-    every field filled from the C state and diagnostics (W as a (3, n_rules) float64 array). The
-    callable raises ValueError when C refuses dt (not finite and positive).
+    every field filled from the C state and diagnostics (W as a (3, n_rules) float64 array, hist
+    and flt as tuples). The callable raises ValueError when C refuses dt (not finite and
+    positive), and for a state whose ``hist`` and ``flt`` are not both empty or both full (the C
+    state has one flag for both: :func:`autopilot.core.step` always sets them together).
 
     Raises:
         NotImplementedError: a path type other than SinusoidPath / StraightPath.
@@ -447,6 +451,7 @@ def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
     co = L.S["Output"]()
     Wview = np.ctypeslib.as_array(cst.W)  # (3, AUV_MAX_RULES) view on the C state
     hist_arr = cst.hist
+    flt_arr = cst.flt
     p_cfg, p_st, p_m, p_o = ct.byref(cc), ct.byref(cst), ct.byref(cm), ct.byref(co)
     c_step = lib.auv_step
     c_step_dt = lib.auv_step_dt
@@ -464,12 +469,21 @@ def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
         cst.s = st.s
         cst.E_hat = st.E_hat
         cst.delta_c = st.delta_c
-        hist = st.hist
+        hist, flt = st.hist, st.flt
         if hist:
+            # one C flag for both: core.step sets hist and flt together, initial_state clears both
+            if len(hist) != HIST_LEN or len(flt) != N_FLT:
+                raise ValueError(f"state hist / flt have lengths {len(hist)} / {len(flt)}, "
+                                 f"expected {HIST_LEN} / {N_FLT} (or both empty)")
             for i in range(HIST_LEN):
                 hist_arr[i] = hist[i]
+            for i in range(N_FLT):
+                flt_arr[i] = flt[i]
             cst.has_hist = 1
         else:
+            if flt:
+                raise ValueError("state has filter outputs (flt) but no history (hist): the "
+                                 "core sets both on every accepted step")
             cst.has_hist = 0
         s0, r0, n0 = st.steps & mask32, st.rejected & mask32, st.nonfinite & mask32
         cst.steps, cst.rejected, cst.nonfinite = s0, r0, n0
@@ -504,7 +518,7 @@ def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
         )
         new = CoreState(
             s=cst.s, W=np.array(Wview[:, :n], dtype=np.float64), E_hat=cst.E_hat,
-            hist=tuple(hist_arr), delta_c=cst.delta_c, flt=st.flt,
+            hist=tuple(hist_arr), delta_c=cst.delta_c, flt=tuple(flt_arr),
             steps=st.steps + ((cst.steps - s0) & mask32), rejected=st.rejected,
             nonfinite=st.nonfinite,
         )

@@ -122,6 +122,9 @@ M4FLAGS := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os -DAUV_
 # The ABI table (src/auv_abi.c) is for the host binding only: not in the firmware image.
 M4SRCS := $(filter-out src/auv_abi.c,$(SRCS))
 M4OBJ := $(patsubst src/%.c,$(B)/m4/%.o,$(M4SRCS))
+# the library's own stack figures (not those of the images linked below, which would be stale
+# while the report runs)
+M4SU := $(patsubst %.o,%.su,$(M4OBJ))
 $(B)/m4/%.o: src/%.c $(HDRS)
 	@mkdir -p $(@D)
 	$(ARM_CC) $(WARN) $(FPFLAGS) $(M4FLAGS) -Iinclude -Isrc -c $< -o $@
@@ -143,10 +146,10 @@ ifeq ($(HAVE_ARM),yes)
 	@echo "== core object (relocatable, libm not linked) =="
 	@$(ARM_SIZE) $(B)/m4/auvcore_m4.o
 	@echo "== stack usage per function (bytes, -fstack-usage) =="
-	@cat $(B)/m4/*.su | sed 's/^.*src\///' | sort -t'	' -k2 -n -r
-	@printf 'max frame: '; cat $(B)/m4/*.su | awk -F'\t' '{ if ($$2+0 > m) { m = $$2+0; f = $$1 } } END { print m " bytes (" f ")" }'
-	@echo "worst call chain auv_step -> auv_step_dt -> auv_guidance_eval -> auv_path_frame -> derivs (+ libm):"
-	@cat $(B)/m4/*.su | awk -F'\t' '/:auv_step\t/ {a0=$$2} /:auv_step_dt\t/ {a1=$$2} /:auv_guidance_eval\t/ {b=$$2} /:auv_path_frame\t/ {c=$$2} /:auv_sinusoid_derivs\t/ {d=$$2} /:auv_basis_memberships\t/ {e=$$2} END { a = a0+a1; g = a+b+c+d; f = a+e; printf "  guidance chain %d bytes, fuzzy chain %d bytes, worst %d bytes (excluding libm)\n", g, f, (g>f?g:f) }'
+	@cat $(M4SU) | sed 's/^.*src\///' | sort -t'	' -k2 -n -r
+	@printf 'max frame: '; cat $(M4SU) | awk -F'\t' '{ if ($$2+0 > m) { m = $$2+0; f = $$1 } } END { print m " bytes (" f ")" }'
+	@echo "worst call chain auv_step -> auv_step_dt -> auv_guidance_eval -> auv_path_frame -> derivs (+ libm); fuzzy: auv_step_dt -> auv_basis_memberships or auv_w_all_finite:"
+	@cat $(M4SU) | awk -F'\t' '/:auv_step\t/ {a0=$$2} /:auv_step_dt\t/ {a1=$$2} /:auv_guidance_eval\t/ {b=$$2} /:auv_path_frame\t/ {c=$$2} /:auv_sinusoid_derivs\t/ {d=$$2} /:auv_basis_memberships\t/ {e=$$2} /:auv_w_all_finite\t/ {wp=$$2} END { a = a0+a1; g = a+b+c+d; f = a+(e>wp?e:wp); printf "  guidance chain %d bytes, fuzzy chain %d bytes, worst %d bytes (excluding libm)\n", g, f, (g>f?g:f) }'
 	@$(ARM_CC) $(WARN) $(FPFLAGS) $(M4FLAGS) -Iinclude -Isrc tests/m4_main.c $(M4SRCS) -specs=nano.specs -specs=nosys.specs -nostartfiles -Wl,--gc-sections -Wl,-e,main -o $(B)/m4/auv_m4.elf -lm
 	@echo "== linked image: core + newlib libm + a minimal main (config + state in .bss) =="
 	@$(ARM_SIZE) $(B)/m4/auv_m4.elf

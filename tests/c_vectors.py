@@ -50,10 +50,11 @@ def _state(tk: _Tok) -> core.CoreState:
     has = tk.n()
     steps, rej, nonf = tk.n(), tk.n(), tk.n()
     hist = tuple(tk.f() for _ in range(7))
+    flt = tuple(tk.f() for _ in range(4))
     nr = tk.n()
     W = np.array([tk.f() for _ in range(3 * nr)]).reshape(3, nr)
     return core.CoreState(s=s, W=W, E_hat=E, hist=hist if has else (), delta_c=dc,
-                          steps=steps, rejected=rej, nonfinite=nonf)
+                          flt=flt if has else (), steps=steps, rejected=rej, nonfinite=nonf)
 
 
 def read_steps(path: Path = VEC_DIR / "step.txt") -> list[StepCase]:
@@ -93,10 +94,13 @@ def flat_diag(d: core.Diagnostics) -> tuple:
 
 
 def flat_state(st: core.CoreState) -> np.ndarray:
+    """s, E_hat, delta_c, has_hist, counters, hist(7), has_flt, flt(4), W: the whole state."""
     hist = st.hist if st.hist else (0.0,) * 7
+    flt = st.flt if st.flt else (0.0,) * 4
     return np.concatenate([
         [st.s, st.E_hat, st.delta_c, 1.0 if st.hist else 0.0, st.steps, st.rejected,
-         st.nonfinite], hist, np.asarray(st.W, dtype=float).reshape(-1)])
+         st.nonfinite], hist, [1.0 if st.flt else 0.0], flt,
+        np.asarray(st.W, dtype=float).reshape(-1)])
 
 
 def worst(a, b, atol: float, rtol: float):

@@ -18,6 +18,11 @@ has 24 bits (6e-8 relative), the chattering loop amplifies this to O(1) differen
 angle after a few seconds, so the float build is held to the run's figures instead of the
 trajectory: settling time within 0.05 s (10 control steps) of the double build, peak |delta_c|
 within 1e-4 relative, IAE of z_e within 2 %, every value finite, nothing rejected.
+
+The terms beyond the paper, all four on (input filters, gain schedule, anti-windup, prior of
+w1; TERMS): the same Case I and Case II state 2 runs give byte-identical log.csv lines (the one
+formatting of every log writer, record.format_log_rows) from the Python and the C double core;
+the float build is held to the run's figures as above.
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ from functools import partial
 import numpy as np
 import pytest
 
+from autopilot.record import format_log_rows
 from sim_plant.closed_loop import RunSpec, run
 
 if shutil.which("make") is None or (shutil.which("cc") is None and shutil.which("gcc") is None):
@@ -43,19 +49,23 @@ CASE_I = [("saturated", (-4.0, 15.0, 0.0)), ("unsaturated", (-4.0, 15.0, 0.0)),
 CASE_II_CHAOTIC = [("saturated", (-12.0, 16.0, 0.15)), ("saturated", (8.0, 17.0, 0.0)),
                    ("saturated", (6.0, 18.0, -0.15))]
 ALL = CASE_I + CASE_II_CHAOTIC
+#: the four terms beyond the paper on: anti-windup, prior of w1, gain schedule, input filters
+TERMS = {"ROB_AW": 1, "ADAP_W1_PRIOR": 1, "ADAP_ETA1": 1.0, "GS_ZE_M": 1.0, "GS_K_FRAC": 0.3,
+         "FLT_Z_S": 0.3, "FLT_W_S": 0.3, "FLT_TH_S": 0.1, "FLT_Q_S": 0.05}
+TERMS_CASES = CASE_I + CASE_II_CHAOTIC[:1]
 
 _py_runs: dict = {}
 
 
-def py_run(ctrl, init):
-    key = (ctrl, init)
+def py_run(ctrl, init, params=None):
+    key = (ctrl, init, tuple(sorted((params or {}).items())))
     if key not in _py_runs:
-        _py_runs[key] = run(RunSpec(controller=ctrl, initial=init))
+        _py_runs[key] = run(RunSpec(controller=ctrl, initial=init, params=params or {}))
     return _py_runs[key]
 
 
-def c_run(ctrl, init, real="double"):
-    return run(RunSpec(controller=ctrl, initial=init,
+def c_run(ctrl, init, real="double", params=None):
+    return run(RunSpec(controller=ctrl, initial=init, params=params or {},
                         step_fn=partial(ccore.make_c_step, real=real)))
 
 
@@ -119,5 +129,31 @@ def test_float_build(ctrl, init):
           f"{sf['max_abs_delta_c_deg']:.6g} vs {sp['max_abs_delta_c_deg']:.6g} deg, IAE "
           f"{sf['iae_z_e']:.5g} vs {sp['iae_z_e']:.5g}; max |d| z,theta,q,delta = "
           + ", ".join(f"{v:.2e}" for v in dz))
+    _summary_close(sp, sf, 0.05, 1e-4, 0.02)
+    assert abs(sf["final_z_e"]) < 0.05
+
+
+@pytest.mark.parametrize("ctrl,init", TERMS_CASES, ids=[f"{c}{i}" for c, i in TERMS_CASES])
+def test_terms_beyond_the_paper_byte_identical_logs(ctrl, init):
+    rp = py_run(ctrl, init, TERMS)
+    rc = c_run(ctrl, init, params=TERMS)
+    assert rc.data.shape == rp.data.shape == (12000, len(rp.columns))
+    lp, lc = format_log_rows(rp.data), format_log_rows(rc.data)
+    if lp != lc:
+        d = excess(rc.data, rp.data)
+        raise AssertionError("log.csv lines differ: " + _fmt(rp, rc, d))
+    assert rp.summary["nonfinite_updates"] == rc.summary["nonfinite_updates"] == 0
+    print(f"\n{ctrl} {init} with {TERMS}: {len(lp)} bytes of log.csv identical, settle "
+          f"{rp.summary['settle_time_s']} s")
+
+
+@pytest.mark.parametrize("ctrl,init", TERMS_CASES, ids=[f"{c}{i}" for c, i in TERMS_CASES])
+def test_terms_beyond_the_paper_float_build(ctrl, init):
+    rp = py_run(ctrl, init, TERMS)
+    rf = c_run(ctrl, init, real="float", params=TERMS)
+    sp, sf = rp.summary, rf.summary
+    print(f"\nfloat {ctrl}{init} with the four terms: settle {sf['settle_time_s']} vs "
+          f"{sp['settle_time_s']} s, peak {sf['max_abs_delta_c_deg']:.6g} vs "
+          f"{sp['max_abs_delta_c_deg']:.6g} deg, IAE {sf['iae_z_e']:.5g} vs {sp['iae_z_e']:.5g}")
     _summary_close(sp, sf, 0.05, 1e-4, 0.02)
     assert abs(sf["final_z_e"]) < 0.05

@@ -9,12 +9,16 @@ order of operations, CPython's own hypot algorithm).
 
 from __future__ import annotations
 
+import ctypes as ct
+import dataclasses
 import math
 import shutil
 
 import numpy as np
 import pytest
 from c_vectors import VEC_DIR, flat_diag, flat_state, read_steps, worst
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as hs
 
 from autopilot import core
 from autopilot.fuzzy import FuzzyBasis
@@ -78,6 +82,48 @@ def test_vectors_cover_the_delicate_points():
     for c in CASES:
         if c.name.endswith(("vev0", "vevv0", "vevv1")) and c.diag is not None:
             assert c.diag[9] == c.diag[11], "v_e == v_v exactly"
+
+
+def _on(c, name):
+    return c.over.get(name, 0.0) > 0.0
+
+
+def test_vectors_cover_the_terms_beyond_the_paper():
+    """Filters (first sample and recurrence, every channel, the backstepping law too), the gain
+    schedule inside and outside GS_ZE_M, the anti-windup freezing while (30) clips (and the
+    overflowing w1 update it freezes), and the prior of w1 in the initial state."""
+    flt = [c for c in CASES if any(_on(c, f"FLT_{k}_S") for k in ("Z", "TH", "W", "Q"))]
+    assert {int(c.over["CTRL_TYPE"]) for c in flt} == {0, 1, 2}
+    assert any(not c.st_in.flt and c.status == 0 for c in flt), "first sample"
+    assert any(c.st_in.flt and c.status == 0 and c.st_out.flt != (c.meas.z, c.meas.theta,
+                                                                   c.meas.w, c.meas.q)
+               for c in flt), "recurrence"
+    for k in ("Z", "TH", "W", "Q"):
+        assert any(_on(c, f"FLT_{k}_S") for c in flt), k
+    gs = [c for c in CASES if _on(c, "GS_ZE_M") and c.over["CTRL_TYPE"] != 0 and c.diag]
+    assert any(abs(c.diag[8]) < c.over["GS_ZE_M"] for c in gs), "schedule active"
+    assert any(abs(c.diag[8]) >= c.over["GS_ZE_M"] for c in gs), "schedule at full gain"
+    assert any(_on(c, "GS_ZE_M") and c.over["CTRL_TYPE"] == 0 for c in CASES)
+    for aw in (1, 2):
+        frozen = [c for c in CASES if c.over.get("ROB_AW") == aw and c.status == 0
+                  and c.diag[24] == 1.0]
+        assert frozen, f"ROB_AW={aw} while clipping"
+    for c in CASES:
+        if c.over.get("ROB_AW", 0) >= 1 and c.status == 0 and c.diag[24] == 1.0 and not (
+                _on(c, "ROB_LEAK") or _on(c, "ROB_PROJ_W") or _on(c, "ROB_PROJ_E")):
+            assert np.array_equal(c.st_out.W[:2], c.st_in.W[:2]), c.name
+            assert c.st_out.E_hat == c.st_in.E_hat, c.name
+            if c.over["ROB_AW"] == 2:
+                assert np.array_equal(c.st_out.W[2], c.st_in.W[2]), c.name
+    byname = {c.name: c for c in CASES}
+    assert byname["sat:W1aw"].status == core.STATUS_NONFINITE_UPDATE
+    assert byname["sat_aw1:W1aw"].status == core.STATUS_OK
+    prior = [c for c in CASES if c.over.get("ADAP_W1_PRIOR") == 1 and c.st_in.steps == 0]
+    assert {int(c.over["CTRL_TYPE"]) for c in prior} == {0, 1, 2}
+    g_q = load_vehicle().g_q(load_vehicle().u0)
+    for c in prior:
+        want = 0.0 if c.over["CTRL_TYPE"] == 0 else 1.0 / g_q
+        assert (c.st_in.W[1] == want).all() and not c.st_in.W[[0, 2]].any(), c.name
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
@@ -213,3 +259,82 @@ def test_vectors_still_match_the_python_core():
                 continue
         assert out.status == case.status, case.name
         _check(f"py {case.name}", flat_state(st), flat_state(case.st_out), 0.0, 0.0)
+
+
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_initial_state_matches_python(real):
+    """auv_config_init + auv_state_init give core.initial_state (the prior of w1 included):
+    the state the runtime re-initialises on a reset parameter (autopilot/runtime/loop.py
+    set_param: initial_state of the new configuration, s kept), bit for bit in double."""
+    L = ccore.load(real)
+    veh_b = dataclasses.replace(load_vehicle(), u0=1.6, M_uudelta=-40.0)
+    checked = 0
+    for veh in (load_vehicle(), veh_b):
+        for ctrl in (0, 1, 2):
+            for prior in (0, 1):
+                for grid in ({}, {"FZ_N_MF": 2, "FZ_IN_MASK": 63}):
+                    cfg = core.make_config(Params({"CTRL_TYPE": ctrl, "ADAP_W1_PRIOR": prior,
+                                                   **grid}), vehicle=veh)
+                    cc = L.config(cfg)
+                    cst = L.S["State"]()
+                    ct.memset(ct.byref(cst), 0x55, ct.sizeof(cst))
+                    L.lib.auv_state_init(ct.byref(cc), ct.byref(cst), 3.25)
+                    py = core.initial_state(cfg, s0=3.25)
+                    n = cfg.basis.n_rules
+                    W = np.ctypeslib.as_array(cst.W).astype(np.float64)
+                    if real == "double":
+                        assert np.array_equal(W[:, :n], py.W), (ctrl, prior)
+                    else:
+                        assert np.allclose(W[:, :n], py.W, rtol=1e-6, atol=0.0), (ctrl, prior)
+                    assert not W[:, n:].any()
+                    assert (ctrl != 0 and prior == 1) == bool(W[1, :n].all())
+                    assert cst.has_hist == 0 and not any(cst.flt) and not any(cst.hist)
+                    assert (cst.s, cst.E_hat, cst.delta_c) == (3.25, 0.0, 0.0)
+                    assert (cst.steps, cst.rejected, cst.nonfinite) == (0, 0, 0)
+                    assert py.hist == () and py.flt == ()
+                    checked += 1
+    assert checked == 24
+
+
+_t = hs.one_of(hs.just(0.0), hs.floats(0.0, 10.0))
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(ctrl=hs.sampled_from([0, 1, 2]), flt=hs.tuples(_t, _t, _t, _t),
+       gs=hs.one_of(hs.just(0.0), hs.floats(0.0, 100.0)), frac=hs.floats(0.01, 1.0),
+       aw=hs.sampled_from([0, 1, 2]), prior=hs.sampled_from([0, 1]),
+       eta1=hs.sampled_from([0.01, 1.0]), jitter=hs.booleans(),
+       init=hs.tuples(hs.floats(-10.0, 10.0), hs.floats(14.0, 26.0), hs.floats(-0.2, 0.2)),
+       seed=hs.integers(0, 2**16))
+def test_random_terms_bit_identical_along_a_loop(ctrl, flt, gs, frac, aw, prior, eta1, jitter,
+                                                 init, seed):
+    """Random values of the four terms (filters, schedule, anti-windup, prior), 150 steps of a
+    closed loop (the plant driven by the Python command), nominal or jittered periods: the C
+    double build equals the Python core bit for bit at every step (the logged norms of W
+    aside: numpy's pairwise sum)."""
+    from sim_plant.plant import Plant
+
+    over = {"CTRL_TYPE": ctrl, "FLT_Z_S": flt[0], "FLT_TH_S": flt[1], "FLT_W_S": flt[2],
+            "FLT_Q_S": flt[3], "GS_ZE_M": gs, "GS_K_FRAC": frac, "ROB_AW": aw,
+            "ADAP_W1_PRIOR": prior, "ADAP_ETA1": eta1}
+    cfg = core.make_config(Params(over))
+    c_step = ccore.make_c_step(cfg)
+    plant = Plant(cfg.vehicle)
+    ps = plant.initial(*init)
+    rng = np.random.default_rng(seed)
+    sp = sc = core.initial_state(cfg)
+    t = 0.0
+    for k in range(150):
+        dt = float(cfg.h * rng.uniform(0.5, 2.0)) if jitter else None
+        m = core.Measurement(t, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q)
+        sp, op = core.step(cfg, sp, m, dt)
+        sc, oc = c_step(cfg, sc, m, dt)
+        assert oc.status == op.status, k
+        assert oc.delta_c == op.delta_c, (k, oc.delta_c, op.delta_c)
+        assert np.array_equal(flat_state(sc), flat_state(sp)), k
+        assert sc.flt == sp.flt and sc.hist == sp.hist, k
+        if op.diag is not None:
+            assert flat_diag(oc.diag)[:-3] == flat_diag(op.diag)[:-3], k
+        h = cfg.h if dt is None else dt
+        ps = plant.advance(t, ps, op.delta_c, h)
+        t += h

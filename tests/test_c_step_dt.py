@@ -113,6 +113,24 @@ def test_jittered_dt_matches_python_bit_for_bit(ctrl: int) -> None:
     assert moved > 5.0  # the virtual target really travelled (s integrated over dt)
 
 
+#: the four terms beyond the paper on (input filters, gain schedule, anti-windup, prior of w1)
+TERMS = {"ROB_AW": 1, "ADAP_W1_PRIOR": 1, "ADAP_ETA1": 1.0, "GS_ZE_M": 1.0, "GS_K_FRAC": 0.3,
+         "FLT_Z_S": 0.3, "FLT_W_S": 0.3, "FLT_TH_S": 0.1, "FLT_Q_S": 0.05}
+
+
+@pytest.mark.parametrize("ctrl", CTRLS)
+def test_jittered_dt_with_the_terms_beyond_the_paper(ctrl: int) -> None:
+    """The filters (whose gain h / (T + h) and predictions use the step's period), the
+    schedule, the anti-windup and the prior over jittered periods: bit for bit."""
+    cfg = core.make_config(Params({"CTRL_TYPE": ctrl, **TERMS}))
+    c_step = ccore.make_c_step(cfg)
+    rng = random.Random(10 + ctrl)
+    dts = [cfg.h * rng.uniform(0.5, 2.0) for _ in range(1500)]
+    for k, (rc, rp) in enumerate(_fly(cfg, dts, c_step)):
+        _assert_same(rc, rp, f"ctrl {ctrl} step {k} dt {dts[k]!r}")
+        assert rc[0].flt == rp[0].flt
+
+
 @pytest.mark.parametrize("ctrl", CTRLS)
 def test_dt_2h_is_a_config_of_period_2h(ctrl: int) -> None:
     """C with dt = 2h on the 200 Hz configuration == Python on the 100 Hz one (h = 2h)."""

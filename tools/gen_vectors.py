@@ -7,13 +7,16 @@
 step.txt: one step of autopilot.core.step per line, every float as float.hex():
     name npar (PNAME value)*npar path p0 p1 p2 p3 dist
     STATE_IN meas(7) status delta_c STATE_OUT has_diag [DIAG]
-  STATE = s E_hat delta_c has_hist steps rejected nonfinite hist(7) n_rules W(3*n_rules)
+  STATE = s E_hat delta_c has_hist steps rejected nonfinite hist(7) flt(4) n_rules W(3*n_rules)
+    (has_hist covers hist and flt: core.step sets both on every accepted step)
   DIAG  = Guidance(18) A delta_0 delta_1A E_sgn comp delta_ca saturated E_hat w_norms(3)
   path is "sin" (a z0 b omega) or "line" (x0 z0 gamma 0).
 prims.txt: "fn args... -> result" lines for wrap_pi, sinc, hypot, memberships.
 
-Cases: the three controllers, saturation on and off, the robustness options, several fuzzy
-grids and paths, sampled along closed-loop runs (plant of sim_plant), plus crafted edge cases:
+Cases: the three controllers, saturation on and off, the robustness options, the terms beyond
+the paper (input filters FLT_*, gain schedule GS_*, anti-windup ROB_AW, prior ADAP_W1_PRIOR),
+several fuzzy grids and paths, sampled along closed-loop runs (plant of sim_plant), plus crafted
+edge cases:
 z_e = 1e3, v_e near +-pi, v_e == v_v exactly (0/0 in the sinc), U < u_min and U = 0, huge
 inputs (1e300) and non-finite measurement fields.
 """
@@ -44,10 +47,13 @@ def hx(v: float) -> str:
 
 
 def state_tokens(st: core.CoreState) -> list[str]:
+    assert bool(st.hist) == bool(st.flt), "hist and flt are set together"
     hist = st.hist if st.hist else (0.0,) * 7
+    flt = st.flt if st.flt else (0.0,) * 4
     toks = [hx(st.s), hx(st.E_hat), hx(st.delta_c), "1" if st.hist else "0", str(st.steps),
             str(st.rejected), str(st.nonfinite)]
     toks += [hx(v) for v in hist]
+    toks += [hx(v) for v in flt]
     W = st.W
     toks.append(str(W.shape[1]))
     toks += [hx(v) for v in W.reshape(-1)]
@@ -106,7 +112,34 @@ CONFIGS = [
      SinusoidPath(1.2, 25.0, 2.0, 0.15), 1.0, (-4.0, 30.0, 0.1), 800, 6),
     ("bs_line", {"CTRL_TYPE": 0, "FIN_LAMBDA_S": 0.0}, StraightPath(0.0, 20.0, -0.2), 0.0,
      (-4.0, 15.0, 0.0), 800, 6),
+    # the terms beyond the paper: input filters, gain schedule, anti-windup, prior of w1
+    ("sat_flt", {"CTRL_TYPE": 2, "FLT_Z_S": 0.3, "FLT_TH_S": 0.1, "FLT_W_S": 0.3,
+                 "FLT_Q_S": 0.05}, SinusoidPath(), 1.0, (-4.0, 15.0, 0.0), 1600, 10),
+    ("sat_gs", {"CTRL_TYPE": 2, "GS_ZE_M": 1.0, "GS_K_FRAC": 0.3}, SinusoidPath(), 1.0,
+     (-4.0, 15.0, 0.0), 2400, 12),
+    ("sat_aw1", {"CTRL_TYPE": 2, "ROB_AW": 1}, SinusoidPath(), 1.0, (-4.0, 15.0, 0.0), 1600,
+     12),
+    ("sat_aw2", {"CTRL_TYPE": 2, "ROB_AW": 2, "ROB_LEAK": 0.5, "ROB_PROJ_W": 0.5,
+                 "ROB_PROJ_E": 0.004, "ROB_SGN_BL": 0.05}, SinusoidPath(), 1.0,
+     (-12.0, 16.0, 0.15), 1600, 12),
+    ("unsat_prior", {"CTRL_TYPE": 1, "ADAP_W1_PRIOR": 1, "GS_ZE_M": 2.0, "GS_K_FRAC": 0.5,
+                     "FLT_W_S": 0.2, "FLT_Q_S": 0.02, "ROB_AW": 2}, SinusoidPath(), 1.0,
+     (-4.0, 15.0, 0.0), 1600, 10),
+    ("bs_flt", {"CTRL_TYPE": 0, "FLT_Z_S": 0.2, "FLT_TH_S": 0.05, "FLT_W_S": 0.1,
+                "FLT_Q_S": 0.02, "GS_ZE_M": 1.0, "GS_K_FRAC": 0.3, "ADAP_W1_PRIOR": 1},
+     SinusoidPath(), 1.0, (-4.0, 15.0, 0.0), 1600, 10),
+    ("sat_all", {"CTRL_TYPE": 2, "ROB_AW": 1, "ADAP_W1_PRIOR": 1, "ADAP_ETA1": 1.0,
+                 "GS_ZE_M": 1.0, "GS_K_FRAC": 0.3, "FLT_Z_S": 0.3, "FLT_W_S": 0.3,
+                 "FLT_TH_S": 0.1, "FLT_Q_S": 0.05}, SinusoidPath(), 1.0, (-4.0, 15.0, 0.0),
+     2400, 14),
+    ("sat_all_line", {"CTRL_TYPE": 2, "ROB_AW": 2, "ADAP_W1_PRIOR": 1, "GS_ZE_M": 3.0,
+                      "GS_K_FRAC": 0.01, "FLT_Z_S": 10.0, "FLT_TH_S": 0.5, "FLT_Q_S": 0.005,
+                      "CTRL_RATE_HZ": 100.0, "FIN_DC_MAX_DEG": 10.0},
+     StraightPath(0.0, 20.0, 0.1), 0.5, (6.0, 18.0, -0.15), 1200, 10),
 ]
+
+#: Configurations that also get the crafted edge cases.
+EDGE_CONFIGS = ("sat", "unsat", "bs", "sat_rob", "sat_1", "sat_aw1", "sat_all", "bs_flt")
 
 
 def fly(over, path, dist, initial, n):
@@ -129,6 +162,8 @@ def edge_measurements(cfg, st, m):
     """Crafted measurements around a state: large errors, delicate points, bad values."""
     pp = path_frame(cfg.path, st.s)
     out = []
+    # the filters move z and theta off the crafted values: the exact v_e == v_v cases need raw ones
+    filtered = any(cfg.params[n] > 0.0 for n in ("FLT_Z_S", "FLT_TH_S", "FLT_W_S", "FLT_Q_S"))
     out.append(("ze1e3", m._replace(z=pp.z_d + 1e3, x=pp.x_d)))
     out.append(("ze-1e3", m._replace(z=pp.z_d - 1e3, x=pp.x_d)))
     alpha = math.atan2(m.w, m.u)
@@ -136,10 +171,11 @@ def edge_measurements(cfg, st, m):
                     ("ve3pi", 3 * math.pi + 0.3)):
         out.append((tag, m._replace(theta=pp.v_d + alpha + dv)))
     # v_e == v_v == 0 exactly: on the path, aligned with the tangent, w = 0
-    out.append(("vev0", m._replace(x=pp.x_d, z=pp.z_d, theta=pp.v_d, w=0.0)))
+    if not filtered:
+        out.append(("vev0", m._replace(x=pp.x_d, z=pp.z_d, theta=pp.v_d, w=0.0)))
     # v_e == v_v != 0 exactly: search a z offset that makes them equal to the last bit
     found = 0
-    for j in range(1, 4000):
+    for j in range(1, 4000 if not filtered else 1):
         zo = 0.37 * j / 4000.0 * 5.0
         g0 = _g(cfg, st, m._replace(x=pp.x_d, z=pp.z_d + zo, w=0.0, theta=0.0))
         th = g0.v_v + pp.v_d
@@ -150,7 +186,7 @@ def edge_measurements(cfg, st, m):
             found += 1
             if found == 2:
                 break
-    if found == 0:
+    if found == 0 and not filtered:
         raise RuntimeError("no exact v_e == v_v case found")
     out.append(("Ulow", m._replace(u=0.01, w=-0.02)))
     out.append(("U0", m._replace(u=0.0, w=0.0)))
@@ -185,7 +221,7 @@ def gen_step() -> list[str]:
         for k in idx:
             st, m = seq[k]
             lines.append(line(f"{name}@{k}", over, path, dist, cfg, st, m))
-        if name in ("sat", "unsat", "bs", "sat_rob", "sat_1"):
+        if name in EDGE_CONFIGS:
             st, m = seq[n // 2]
             for tag, mm in edge_measurements(cfg, st, m):
                 lines.append(line(f"{name}:{tag}", over, path, dist, cfg, st, mm))
@@ -196,6 +232,12 @@ def gen_step() -> list[str]:
                 lines.append(line(f"{name}:Wmax", over, path, dist, cfg, st._replace(W=W), m))
                 lines.append(line(f"{name}:Einf", over, path, dist, cfg,
                                   st._replace(E_hat=1.7e308), m._replace(q=1e10)))
+                # w1 at -DBL_MAX and q_e A huge but finite: the w1 update overflows (refused),
+                # unless the anti-windup freezes it while (30) clips (accepted)
+                W = st.W.copy()
+                W[1, :] = -sys.float_info.max
+                lines.append(line(f"{name}:W1aw", over, path, dist, cfg, st._replace(W=W),
+                                  m._replace(q=1e150)))
             lines.append(line(f"{name}:s1e300", over, path, dist, cfg, st._replace(s=1e300), m))
     return lines
 

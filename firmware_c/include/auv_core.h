@@ -5,7 +5,10 @@
  * fuzzy.py, path.py, vehicle.py, params.py): line-of-sight guidance (5)-(13), the fuzzy basis
  * of Lemma 1, the three fin controllers (backstepping (9), unsaturated (21)-(22), saturated
  * (30)-(34)) with their adaptive laws, the vehicle model f_w, f_q, g_q of (3) and the
- * disturbance (39) of Yu, Xiang, Wilson, Zhang.
+ * disturbance (39) of Yu, Xiang, Wilson, Zhang; and the terms beyond the paper, each off at its
+ * default: robustness (ROB_SGN_BL, ROB_PROJ_W, ROB_PROJ_E, ROB_LEAK), input filters (FLT_*_S),
+ * gain schedule of k2 (11) and k3 (18) (GS_ZE_M, GS_K_FRAC), anti-windup of the adaptive laws
+ * while (30) clips (ROB_AW) and the prior of w1 (ADAP_W1_PRIOR).
  *
  * Contract
  * --------
@@ -228,13 +231,21 @@ typedef struct {
     auv_real q;     /**< rad/s */
 } auv_measurement;
 
+/** Number of input filters: z, theta, w, q (CoreState.flt). */
+#define AUV_N_FLT 4
+
 /** State carried between steps (autopilot.core.CoreState). Counters wrap modulo 2^32. */
 typedef struct {
     auv_real s;      /**< path parameter of the virtual target */
     auv_real E_hat;  /**< estimate of the approximation-error bound */
     auv_real delta_c;/**< rad, last command sent */
-    auv_real hist[AUV_HIST_LEN]; /**< (u, w, q, q earlier, q_d, f_q, n_past) of the last step */
-    uint32_t has_hist;  /**< 0 before the first accepted step (Python: hist == ()) */
+    auv_real hist[AUV_HIST_LEN]; /**< (u, w, q, q earlier, q_d, f_q, n_past) of the last step
+                                      (w, q filtered) */
+    auv_real flt[AUV_N_FLT]; /**< input filter outputs (z [m], theta [rad], w [m/s], q [rad/s])
+                                  of the last accepted step */
+    uint32_t has_hist;  /**< 0 before the first accepted step: hist and flt unset (Python:
+                             hist == () and flt == (); core.step sets both on every accepted
+                             step and initial_state clears both, so one flag serves both) */
     uint32_t steps;     /**< accepted measurements */
     uint32_t rejected;  /**< measurements rejected as non-finite */
     uint32_t nonfinite; /**< updates refused as non-finite */
@@ -269,7 +280,9 @@ typedef struct {
  *  then). Beyond Python: a non-finite disturbance_scale is refused (-AUV_E_ARG). */
 int8_t auv_config_init(auv_config *cfg, const auv_params *params, const auv_path *path,
                        const auv_vehicle *vehicle, auv_real disturbance_scale);
-/** initial_state: zero estimates, s = s0, no history, neutral fin, counters 0. */
+/** initial_state: zero estimates, s = s0, no history, no filter state, neutral fin, counters
+ *  0; with ADAP_W1_PRIOR = 1 and a fuzzy controller (CTRL_TYPE != 0) every w1 weight of the
+ *  n_rules is 1 / g_q(u0) of cfg's vehicle (beyond the paper). cfg NULL: all estimates zero. */
 void auv_state_init(const auv_config *cfg, auv_state *st, auv_real s0);
 /**
  * One control period of the nominal length cfg->h (autopilot.core.step), updating *st in place:
@@ -277,8 +290,11 @@ void auv_state_init(const auv_config *cfg, auv_state *st, auv_real s0);
  *   status AUV_STATUS_REJECTED_INPUT;
  * - a non-finite command, s, E_hat or estimate: only st->nonfinite += 1; previous command;
  *   status AUV_STATUS_NONFINITE_UPDATE;
- * - otherwise the command, the estimates (explicit Euler, leakage, projection) and s are
- *   committed; status AUV_STATUS_OK.
+ * - otherwise the command, the estimates (explicit Euler, leakage, projection; w0, w1, E_hat
+ *   and with ROB_AW = 2 w2 frozen while (30) clips and ROB_AW >= 1), s, the history and the
+ *   input filter outputs are committed; status AUV_STATUS_OK.
+ * The law sees the filtered z, theta, w, q (FLT_*_S; the first accepted sample initialises the
+ * filters); x and u are used raw.
  * Returns out->status (>= 0), or -AUV_E_ARG for a NULL pointer (nothing touched).
  * Cost: O(n_rules); stack use is independent of AUV_MAX_RULES. Same as auv_step_dt(cfg, st,
  * m, cfg->h, out), bit for bit.

@@ -84,6 +84,7 @@ static const auv_abi_entry auv_abi_table[] = {
     AUV_ABI_F(auv_state, E_hat)
     AUV_ABI_F(auv_state, delta_c)
     AUV_ABI_F(auv_state, hist)
+    AUV_ABI_F(auv_state, flt)
     AUV_ABI_F(auv_state, has_hist)
     AUV_ABI_F(auv_state, steps)
     AUV_ABI_F(auv_state, rejected)

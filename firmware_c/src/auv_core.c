@@ -63,7 +63,6 @@ int8_t auv_config_init(auv_config *cfg, const auv_params *params, const auv_path
 void auv_state_init(const auv_config *cfg, auv_state *st, auv_real s0)
 {
     int i, r;
-    (void)cfg;
     if (st == NULL) {
         return;
     }
@@ -73,6 +72,9 @@ void auv_state_init(const auv_config *cfg, auv_state *st, auv_real s0)
     for (i = 0; i < AUV_HIST_LEN; i++) {
         st->hist[i] = AUV_R(0.0);
     }
+    for (i = 0; i < AUV_N_FLT; i++) {
+        st->flt[i] = AUV_R(0.0);
+    }
     st->has_hist = 0u;
     st->steps = 0u;
     st->rejected = 0u;
@@ -80,6 +82,14 @@ void auv_state_init(const auv_config *cfg, auv_state *st, auv_real s0)
     for (i = 0; i < AUV_N_W; i++) {
         for (r = 0; r < AUV_MAX_RULES; r++) {
             st->W[i][r] = AUV_R(0.0);
+        }
+    }
+    if (cfg != NULL && cfg->ctrl != 0 && (int)cfg->params.v[AUV_P_ADAP_W1_PRIOR] != 0) {
+        /* prior of w1 (beyond the paper): 1 / g_q(u0) of (3) in every rule; the basis sums to
+         * 1, so w1^T xi = 1 / g_q, the model's inverse fin effectiveness in (21) / (33) */
+        const auv_real w1 = AUV_R(1.0) / auv_vehicle_g_q(&cfg->vehicle, cfg->vehicle.u0);
+        for (r = 0; r < cfg->basis.n_rules; r++) {
+            st->W[1][r] = w1;
         }
     }
 }
@@ -126,6 +136,14 @@ static int auv_finite_meas(const auv_measurement *m)
         && auv_isfinite(m->q);
 }
 
+/* The correction of an input filter (beyond the paper): y + h / (T + h) (x - y) for T > 0, the
+ * backward Euler step of T y' + y = x over the period h from y (the last output, or the
+ * prediction of a complementary filter) towards the sample x. */
+static auv_real auv_filter(auv_real y, auv_real x, auv_real T, auv_real h)
+{
+    return y + (h / (T + h)) * (x - y);
+}
+
 /* One element of the adaptive update (22) / (34): W + h (rate xi), leakage, projection; h is
  * the period of the step (cfg->h or the measured dt). */
 static auv_real auv_w_update(auv_real w_old, auv_real h, auv_real rate, auv_real xi,
@@ -146,6 +164,29 @@ static auv_real auv_w_update(auv_real w_old, auv_real h, auv_real rate, auv_real
     return wn;
 }
 
+/* Whether every updated estimate (auv_w_update with these rates) of the n_rules is finite
+ * (Python: np.isfinite(W_new).all()): the check again when the anti-windup changed the rates
+ * after pass 1 of the fuzzy step had checked the law's. */
+static int auv_w_all_finite(const auv_basis *b, const auv_state *st,
+                            const auv_real mf[AUV_N_FUZZY_INPUTS][AUV_MAX_MF],
+                            const auv_real rate[AUV_N_W], auv_real h, auv_real hs, int leak,
+                            auv_real proj)
+{
+    auv_rule_iter it;
+    int r, i;
+    auv_rule_first(&it, b, mf);
+    for (r = 0; r < b->n_rules; r++) {
+        const auv_real xr = it.p[it.n_in];
+        for (i = 0; i < AUV_N_W; i++) {
+            if (!auv_isfinite(auv_w_update(st->W[i][r], h, rate[i], xr, hs, leak, proj))) {
+                return 0;
+            }
+        }
+        auv_rule_next(&it, mf);
+    }
+    return 1;
+}
+
 int8_t auv_step(const auv_config *cfg, auv_state *st, const auv_measurement *m,
                 auv_output *out)
 {
@@ -161,8 +202,8 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
 {
     const auv_real *p;
     const auv_vehicle *veh;
-    auv_real h, u, w, q, u_dot, w_dot, dist_w = AUV_R(0.0), dist_q = AUV_R(0.0);
-    auv_real q_e, A, E_hat, comp, f_q, delta_0, delta_1A, E_sgn, delta_ca, delta_c;
+    auv_real h, u, z_f, th_f, w, q, T, u_dot, w_dot, dist_w = AUV_R(0.0), dist_q = AUV_R(0.0);
+    auv_real q_e, k3, gs, A, E_hat, comp, f_q, delta_0, delta_1A, E_sgn, delta_ca, delta_c;
     auv_real E_new, s_new;
     auv_guidance g;
     int ctrl, saturated, has_hist, ok, fuzzy;
@@ -184,14 +225,43 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
     ctrl = cfg->ctrl;
     has_hist = st->has_hist != 0u;
     u = m->u;
+    /* Input filters (beyond the paper), in this order, each off (the raw sample) at T = 0; the
+     * first accepted sample initialises them (has_hist covers flt too):
+     *   q:     low-pass;
+     *   theta: complementary, predicted by the kinematics (1), theta_dot = q (filtered);
+     *   w:     low-pass;
+     *   z:     complementary, predicted by (1), z_dot = w cos(theta) - u sin(theta) (filtered
+     *          w, theta; raw u).
+     * The law (guidance (5)-(13), the model terms of (9), the fuzzy inputs) sees the filtered
+     * z, theta, w, q; x and u stay raw. */
+    z_f = m->z;
+    th_f = m->theta;
     w = m->w;
     q = m->q;
+    if (has_hist) {
+        T = p[AUV_P_FLT_Q_S];
+        if (T > AUV_R(0.0)) {
+            q = auv_filter(st->flt[3], q, T, h);
+        }
+        T = p[AUV_P_FLT_TH_S];
+        if (T > AUV_R(0.0)) {
+            th_f = auv_filter(st->flt[1] + h * q, th_f, T, h);
+        }
+        T = p[AUV_P_FLT_W_S];
+        if (T > AUV_R(0.0)) {
+            w = auv_filter(st->flt[2], w, T, h);
+        }
+        T = p[AUV_P_FLT_Z_S];
+        if (T > AUV_R(0.0)) {
+            z_f = auv_filter(st->flt[0] + h * (w * R_COS(th_f) - u * R_SIN(th_f)), z_f, T, h);
+        }
+    }
 
     if (ctrl == 0) {
         /* model-based: accelerations from the model (u constant) */
         auv_vehicle_disturbance(veh, m->t, cfg->disturbance_scale, &dist_w, &dist_q);
         u_dot = AUV_R(0.0);
-        w_dot = auv_vehicle_f_w(veh, u, w, q, m->theta, dist_w);
+        w_dot = auv_vehicle_f_w(veh, u, w, q, th_f, dist_w);
     } else if (cfg->acc_est == 0 && has_hist) {
         u_dot = (u - st->hist[0]) / h;
         w_dot = (w - st->hist[1]) / h;
@@ -200,24 +270,36 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
         w_dot = AUV_R(0.0);
     }
 
-    auv_guidance_eval(&cfg->path, st->s, m->x, m->z, m->theta, u, w, q, u_dot, w_dot,
+    auv_guidance_eval(&cfg->path, st->s, m->x, z_f, th_f, u, w, q, u_dot, w_dot,
                       p[AUV_P_GUID_K1], p[AUV_P_GUID_K2], p[AUV_P_GUID_K_LOS],
                       p[AUV_P_GUID_U_MIN], &g);
+    k3 = p[AUV_P_CTRL_K3];
+    gs = p[AUV_P_GS_ZE_M];
+    fuzzy = ctrl != 0;
+    if (gs > AUV_R(0.0) && fuzzy) {
+        /* gain schedule (beyond the paper): k2 of (11) and k3 of (18) fall linearly to
+         * GS_K_FRAC of their values within |z_e| < GS_ZE_M; q_d, q_e (12) follow */
+        const auv_real t = R_FABS(g.z_e) / gs;
+        const auv_real f = t < AUV_R(1.0) ? t : AUV_R(1.0); /* min(1.0, t) */
+        const auv_real kf = p[AUV_P_GS_K_FRAC] + (AUV_R(1.0) - p[AUV_P_GS_K_FRAC]) * f;
+        g.q_d = g.q_d + (AUV_R(1.0) - kf) * p[AUV_P_GUID_K2] * (g.v_e - g.v_v);
+        g.q_e = q - g.q_d;
+        k3 = kf * k3;
+    }
     q_e = g.q_e;
-    A = -p[AUV_P_CTRL_K3] * q_e - g.v_e + g.v_v; /* (18) */
+    A = -k3 * q_e - g.v_e + g.v_v; /* (18) */
     E_hat = st->E_hat;
     comp = AUV_R(0.0);
     saturated = 0;
     f_q = AUV_R(0.0);
     dg = &out->diag;
-    fuzzy = ctrl != 0;
 
     if (!fuzzy) {
         /* (9): delta_c = (lambda q_ddot - lambda f_q_dot - f_q + q_d_dot)/g_q + A/g_q */
         const auv_real g_q = auv_vehicle_g_q(veh, u);
         const auv_real lam = p[AUV_P_FIN_LAMBDA_S];
         auv_real q_ddot = AUV_R(0.0), f_q_dot = AUV_R(0.0), q_d_dot = AUV_R(0.0);
-        f_q = auv_vehicle_f_q(veh, u, w, q, m->theta, dist_q);
+        f_q = auv_vehicle_f_q(veh, u, w, q, th_f, dist_q);
         if (has_hist) {
             f_q_dot = (f_q - st->hist[5]) / h;
             q_d_dot = (g.q_d - st->hist[4]) / h;
@@ -231,7 +313,8 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
         delta_ca = delta_0 + delta_1A;
         delta_c = delta_ca;
         E_new = E_hat;
-        ok = 1;
+        s_new = st->s + h * g.s_dot; /* explicit Euler of (10) over the period */
+        ok = auv_isfinite(delta_c) && auv_isfinite(s_new) && auv_isfinite(E_new);
         dg->w_norm[0] = dg->w_norm[1] = dg->w_norm[2] = AUV_R(0.0);
     } else {
         const auv_basis *b = &cfg->basis;
@@ -239,9 +322,9 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
         auv_real mf[AUV_N_FUZZY_INPUTS][AUV_MAX_MF];
         auv_real y0 = AUV_R(0.0), y1 = AUV_R(0.0), y2 = AUV_R(0.0);
         auv_real n0 = AUV_R(0.0), n1 = AUV_R(0.0), n2 = AUV_R(0.0);
-        auv_real rate0, rate1, rate2, sg, hs, proj_w, phi, sigma;
+        auv_real rate[AUV_N_W], sg, hs, proj_w, phi, sigma;
         auv_rule_iter it;
-        int k, r, leak;
+        int k, r, leak, aw, frozen, ok_w;
         const int nr = b->n_rules;
 
         sig[0] = g.z_e;
@@ -253,17 +336,19 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
         for (k = 0; k < b->n_in; k++) {
             auv_basis_memberships(b, k, sig[b->input[k]], mf[k]);
         }
+
         /* rates of the adaptive laws (22) / (34); they do not depend on y */
-        rate0 = q_e / p[AUV_P_ADAP_ETA0];
-        rate1 = q_e * A / p[AUV_P_ADAP_ETA1];
-        rate2 = ctrl == 2 ? -q_e / p[AUV_P_ADAP_ETA3] : AUV_R(0.0);
+        rate[0] = q_e / p[AUV_P_ADAP_ETA0];
+        rate[1] = q_e * A / p[AUV_P_ADAP_ETA1];
+        rate[2] = ctrl == 2 ? -q_e / p[AUV_P_ADAP_ETA3] : AUV_R(0.0);
         sigma = p[AUV_P_ROB_LEAK];
         leak = sigma > AUV_R(0.0);
         hs = h * sigma;
         proj_w = p[AUV_P_ROB_PROJ_W];
 
-        /* pass 1: y = W xi, the norms of W, and whether every updated estimate is finite */
-        ok = 1;
+        /* pass 1: y = W xi, the norms of W, and whether every estimate updated at these rates
+         * is finite (ok_w) */
+        ok_w = 1;
         auv_rule_first(&it, b, (const auv_real(*)[AUV_MAX_MF])mf);
         for (r = 0; r < nr; r++) {
             const auv_real xr = it.p[it.n_in];
@@ -274,10 +359,10 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
             n0 += w0 * w0;
             n1 += w1 * w1;
             n2 += w2 * w2;
-            if (!auv_isfinite(auv_w_update(w0, h, rate0, xr, hs, leak, proj_w))
-                || !auv_isfinite(auv_w_update(w1, h, rate1, xr, hs, leak, proj_w))
-                || !auv_isfinite(auv_w_update(w2, h, rate2, xr, hs, leak, proj_w))) {
-                ok = 0;
+            if (!auv_isfinite(auv_w_update(w0, h, rate[0], xr, hs, leak, proj_w))
+                || !auv_isfinite(auv_w_update(w1, h, rate[1], xr, hs, leak, proj_w))
+                || !auv_isfinite(auv_w_update(w2, h, rate[2], xr, hs, leak, proj_w))) {
+                ok_w = 0;
             }
             auv_rule_next(&it, (const auv_real(*)[AUV_MAX_MF])mf);
         }
@@ -313,7 +398,23 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
             delta_ca = delta_0 + delta_1A + E_sgn; /* (21) */
             delta_c = delta_ca;
         }
-        E_new = E_hat + h * R_FABS(q_e) / p[AUV_P_ADAP_ETA2]; /* (22) / (34), Euler */
+        /* anti-windup (beyond the paper): conditional integration while (30) clips: ROB_AW >= 1
+         * stops w0, w1 and E_hat, ROB_AW = 2 also w2 of (34). Pass 1 checked the law's rates:
+         * then pass 2 checks the effective ones. A non-finite w1 rate (q_e A overflowed) is
+         * refused whatever the anti-windup or the projection would make of it, as in Python. */
+        ok = auv_isfinite(rate[1]);
+        aw = (int)p[AUV_P_ROB_AW];
+        frozen = saturated && aw != 0;
+        if (frozen) {
+            rate[0] = rate[1] = AUV_R(0.0);
+            if (aw >= 2) {
+                rate[2] = AUV_R(0.0);
+            }
+            ok_w = auv_w_all_finite(b, st, (const auv_real(*)[AUV_MAX_MF])mf, rate, h, hs, leak,
+                                    proj_w);
+        }
+        /* (22) / (34), Euler; E_hat + 0.0 while frozen */
+        E_new = E_hat + (frozen ? AUV_R(0.0) : h * R_FABS(q_e) / p[AUV_P_ADAP_ETA2]);
         if (leak) {
             E_new = E_new - h * sigma * E_hat;
         }
@@ -323,22 +424,18 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
             E_new = pe < mx ? pe : mx;                                    /* min(., pe) */
         }
         s_new = st->s + h * g.s_dot; /* explicit Euler of (10) over the period */
-        ok = ok && auv_isfinite(delta_c) && auv_isfinite(s_new) && auv_isfinite(E_new);
+        ok = ok && ok_w && auv_isfinite(delta_c) && auv_isfinite(s_new) && auv_isfinite(E_new);
         if (ok) {
-            /* pass 2: commit the estimates (same operations as pass 1) */
+            /* pass 3: commit the estimates (same operations as the check) */
             auv_rule_first(&it, b, (const auv_real(*)[AUV_MAX_MF])mf);
             for (r = 0; r < nr; r++) {
                 const auv_real xr = it.p[it.n_in];
-                st->W[0][r] = auv_w_update(st->W[0][r], h, rate0, xr, hs, leak, proj_w);
-                st->W[1][r] = auv_w_update(st->W[1][r], h, rate1, xr, hs, leak, proj_w);
-                st->W[2][r] = auv_w_update(st->W[2][r], h, rate2, xr, hs, leak, proj_w);
+                st->W[0][r] = auv_w_update(st->W[0][r], h, rate[0], xr, hs, leak, proj_w);
+                st->W[1][r] = auv_w_update(st->W[1][r], h, rate[1], xr, hs, leak, proj_w);
+                st->W[2][r] = auv_w_update(st->W[2][r], h, rate[2], xr, hs, leak, proj_w);
                 auv_rule_next(&it, (const auv_real(*)[AUV_MAX_MF])mf);
             }
         }
-    }
-    if (!fuzzy) {
-        s_new = st->s + h * g.s_dot; /* explicit Euler of (10) over the period */
-        ok = auv_isfinite(delta_c) && auv_isfinite(s_new) && auv_isfinite(E_new);
     }
 
     dg->g = g;
@@ -356,7 +453,8 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
         out->status = AUV_STATUS_NONFINITE_UPDATE;
         return AUV_STATUS_NONFINITE_UPDATE;
     }
-    /* hist = (u, w, q, q of the step before, q_d, f_q, number of past steps, at most 2) */
+    /* hist = (u, w, q, q of the step before, q_d, f_q, number of past steps, at most 2), with
+     * the filtered w, q; flt = the filter outputs */
     st->hist[3] = has_hist ? st->hist[2] : q;
     st->hist[0] = u;
     st->hist[1] = w;
@@ -364,6 +462,10 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
     st->hist[4] = g.q_d;
     st->hist[5] = f_q;
     st->hist[6] = has_hist ? AUV_R(2.0) : AUV_R(1.0);
+    st->flt[0] = z_f;
+    st->flt[1] = th_f;
+    st->flt[2] = w;
+    st->flt[3] = q;
     st->has_hist = 1u;
     st->s = s_new;
     st->E_hat = E_new;

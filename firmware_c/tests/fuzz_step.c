@@ -1,6 +1,6 @@
 /* libFuzzer target (make fuzz): arbitrary bytes -> parameters, state and a measurement
  * sequence. Invariants: no crash / sanitizer report, the command always finite, a committed
- * state always finite, statuses in range. */
+ * state (estimates, filter outputs) always finite, statuses in range. */
 #include <stdint.h>
 #include <stddef.h>
 #include <string.h>
@@ -34,6 +34,20 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     if (data[1] & 2) p.v[AUV_P_ROB_PROJ_W] = AUV_R(1.0);
     if (data[1] & 4) p.v[AUV_P_ROB_LEAK] = AUV_R(0.5);
     if (data[1] & 8) p.v[AUV_P_GUID_ACC_EST] = AUV_R(1.0);
+    /* the terms beyond the paper: anti-windup, input filters, gain schedule, prior of w1 */
+    if (data[1] & 16) p.v[AUV_P_ROB_AW] = AUV_R(1.0);
+    if (data[1] & 32) p.v[AUV_P_ROB_AW] = AUV_R(2.0);
+    if (data[1] & 64) {
+        p.v[AUV_P_FLT_Z_S] = AUV_R(0.3);
+        p.v[AUV_P_FLT_TH_S] = AUV_R(0.1);
+        p.v[AUV_P_FLT_W_S] = AUV_R(0.3);
+        p.v[AUV_P_FLT_Q_S] = AUV_R(0.05);
+    }
+    if (data[1] & 128) {
+        p.v[AUV_P_GS_ZE_M] = AUV_R(1.0);
+        p.v[AUV_P_GS_K_FRAC] = AUV_R(0.3);
+        p.v[AUV_P_ADAP_W1_PRIOR] = AUV_R(1.0);
+    }
     data += 2;
     size -= 2;
     if (auv_config_init(&cfg, &p, NULL, NULL, AUV_R(1.0)) != AUV_OK) abort();
@@ -47,6 +61,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         if (s < 0 || s > 2) abort();
         if (!isfinite(out.delta_c)) abort();
         if (!isfinite(st.s) || !isfinite(st.E_hat)) abort();
+        for (i = 0; i < AUV_N_FLT; i++) {
+            if (st.has_hist && !isfinite(st.flt[i])) abort();
+        }
         for (i = 0; i < cfg.basis.n_rules; i++) {
             if (!isfinite(st.W[0][i]) || !isfinite(st.W[1][i]) || !isfinite(st.W[2][i])) abort();
         }

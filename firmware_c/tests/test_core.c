@@ -16,6 +16,13 @@
 #include "vectors.h"
 
 #define R(x) AUV_R(x)
+#ifdef AUV_REAL_FLOAT
+#define COS_R cosf
+#define SIN_R sinf
+#else
+#define COS_R cos
+#define SIN_R sin
+#endif
 
 static void test_params_defaults_valid(void **unused)
 {
@@ -295,6 +302,259 @@ static void test_step_dt_refuses_bad_periods(void **unused)
     assert_int_equal(auv_step_dt(&cfg, &st, &m, R(0.5) * cfg.h, &out), AUV_STATUS_OK);
 }
 
+/* ---- the terms beyond the paper: input filters, gain schedule, anti-windup, prior of w1 ---- */
+static void cfg_with(auv_config *cfg, int ctrl, const int *idx, const auv_real *val, int n)
+{
+    auv_params p;
+    int i;
+    auv_params_default(&p);
+    assert_int_equal(auv_params_set(&p, AUV_P_CTRL_TYPE, (auv_real)ctrl), AUV_OK);
+    for (i = 0; i < n; i++) {
+        assert_int_equal(auv_params_set(&p, idx[i], val[i]), AUV_OK);
+    }
+    assert_int_equal(auv_config_init(cfg, &p, NULL, NULL, R(1.0)), AUV_OK);
+}
+
+static void test_filters_first_sample_and_recurrence(void **unused)
+{
+    /* first accepted step: flt = the raw (z, theta, w, q) and the step is the unfiltered one;
+     * then, over dt too, q: y + h / (T + h) (x - y) (here T = 0: the raw sample); theta: the
+     * same from the prediction y + h q; w: low-pass; z: from the prediction
+     * y + h (w cos(theta) - u sin(theta)); and the law sees the filtered values: the same step
+     * as an unfiltered configuration given them */
+    static auv_config cf, c0;
+    static auv_state a, b;
+    auv_output oa, ob;
+    auv_measurement m, mf;
+    const int idx[] = {AUV_P_FLT_Z_S, AUV_P_FLT_TH_S, AUV_P_FLT_W_S, AUV_P_FLT_Q_S};
+    auv_real T[] = {R(0.3), R(0.1), R(0.2), R(0.0)};
+    auv_real y[AUV_N_FLT], x[AUV_N_FLT], a_f;
+    int ctrl, k, i, variant;
+    (void)unused;
+    for (variant = 0; variant < 6; variant++) {
+        ctrl = variant % 3;
+        if (variant >= 3) { /* the other way round: q filtered, theta and z raw */
+            T[0] = R(0.0); T[1] = R(0.0); T[2] = R(0.5); T[3] = R(0.05);
+        }
+        cfg_with(&cf, ctrl, idx, T, 4);
+        default_cfg(&c0, ctrl);
+        auv_state_init(&cf, &a, R(0.0));
+        auv_state_init(&c0, &b, R(0.0));
+        assert_int_equal(a.has_hist, 0u);
+        dt_meas(0, R(0.0), &m);
+        assert_int_equal(auv_step(&cf, &a, &m, &oa), AUV_STATUS_OK);
+        assert_int_equal(auv_step(&c0, &b, &m, &ob), AUV_STATUS_OK);
+        assert_memory_equal(&oa.delta_c, &ob.delta_c, sizeof oa.delta_c);
+        assert_same_diag(&oa.diag, &ob.diag);
+        assert_memory_equal(&a.flt[0], &m.z, sizeof m.z);
+        assert_memory_equal(&a.flt[1], &m.theta, sizeof m.theta);
+        assert_memory_equal(&a.flt[2], &m.w, sizeof m.w);
+        assert_memory_equal(&a.flt[3], &m.q, sizeof m.q);
+        for (k = 1; k < 40; k++) {
+            const auv_real dt = (k % 3 == 0) ? R(1.5) * cf.h : cf.h;
+            dt_meas(k, (auv_real)k * cf.h, &m);
+            for (i = 0; i < AUV_N_FLT; i++) y[i] = a.flt[i];
+            x[0] = m.z; x[1] = m.theta; x[2] = m.w; x[3] = m.q;
+            /* the unfiltered configuration, same state, given the filter outputs */
+            b = a;
+            mf = m;
+            /* q, theta, w, z in this order (theta uses the filtered q; z the filtered w, theta) */
+            if (T[3] > R(0.0)) mf.q = y[3] + (dt / (T[3] + dt)) * (x[3] - y[3]);
+            if (T[1] > R(0.0)) {
+                a_f = y[1] + dt * mf.q;
+                mf.theta = a_f + (dt / (T[1] + dt)) * (x[1] - a_f);
+            }
+            if (T[2] > R(0.0)) mf.w = y[2] + (dt / (T[2] + dt)) * (x[2] - y[2]);
+            if (T[0] > R(0.0)) {
+                a_f = y[0] + dt * (mf.w * COS_R(mf.theta) - m.u * SIN_R(mf.theta));
+                mf.z = a_f + (dt / (T[0] + dt)) * (x[0] - a_f);
+            }
+            assert_int_equal(auv_step_dt(&cf, &a, &m, dt, &oa), AUV_STATUS_OK);
+            assert_int_equal(auv_step_dt(&c0, &b, &mf, dt, &ob), AUV_STATUS_OK);
+            assert_memory_equal(&a.flt[0], &mf.z, sizeof mf.z);
+            assert_memory_equal(&a.flt[1], &mf.theta, sizeof mf.theta);
+            assert_memory_equal(&a.flt[2], &mf.w, sizeof mf.w);
+            assert_memory_equal(&a.flt[3], &mf.q, sizeof mf.q);
+            if (T[3] <= R(0.0)) assert_memory_equal(&a.flt[3], &m.q, sizeof m.q); /* raw */
+            if (T[0] <= R(0.0)) assert_memory_equal(&a.flt[0], &m.z, sizeof m.z);
+            assert_memory_equal(&oa.delta_c, &ob.delta_c, sizeof oa.delta_c);
+            assert_same_diag(&oa.diag, &ob.diag);
+            assert_memory_equal(a.hist, b.hist, sizeof a.hist); /* the filtered w, q */
+            assert_memory_equal(a.W, b.W, sizeof a.W);
+            /* really filtered */
+            assert_true(k < 2 || memcmp(T[0] > R(0.0) ? &a.flt[0] : &a.flt[3],
+                                        T[0] > R(0.0) ? &m.z : &m.q, sizeof m.z) != 0);
+        }
+    }
+}
+
+static void test_gain_schedule(void **unused)
+{
+    /* |z_e| >= GS_ZE_M: kf = 1, the unscheduled step; z_e = 0 exactly (on the path at s = 0):
+     * kf = GS_K_FRAC, q_d + (1 - kf) k2 (v_e - v_v), q_e = q - q_d, A with kf k3 (18); the
+     * backstepping law (9) is not scheduled */
+    static auv_config cs, c0;
+    static auv_state a, b;
+    auv_output oa, ob;
+    const int idx[] = {AUV_P_GS_ZE_M, AUV_P_GS_K_FRAC};
+    const auv_real val[] = {R(1.0), R(0.3)};
+    auv_measurement far = {R(0.0), -R(4.0), R(15.0), R(0.0), R(1.25), R(0.01), R(0.02)};
+    auv_measurement on = {R(0.0), R(0.0), R(20.0), R(0.1), R(1.25), R(0.01), R(0.02)};
+    auv_real kf, q_d, q_e, A;
+    int ctrl;
+    (void)unused;
+    for (ctrl = 0; ctrl < 3; ctrl++) {
+        cfg_with(&cs, ctrl, idx, val, 2);
+        default_cfg(&c0, ctrl);
+        auv_state_init(&cs, &a, R(0.0));
+        auv_state_init(&c0, &b, R(0.0));
+        assert_int_equal(auv_step(&cs, &a, &far, &oa), AUV_STATUS_OK);
+        assert_int_equal(auv_step(&c0, &b, &far, &ob), AUV_STATUS_OK);
+        assert_true(fabs((double)oa.diag.g.z_e) >= 1.0);
+        assert_memory_equal(&oa.delta_c, &ob.delta_c, sizeof oa.delta_c);
+        assert_same_diag(&oa.diag, &ob.diag);
+        assert_memory_equal(&a, &b, sizeof a);
+
+        auv_state_init(&cs, &a, R(0.0));
+        auv_state_init(&c0, &b, R(0.0));
+        assert_int_equal(auv_step(&cs, &a, &on, &oa), AUV_STATUS_OK);
+        assert_int_equal(auv_step(&c0, &b, &on, &ob), AUV_STATUS_OK);
+        assert_true(oa.diag.g.z_e >= R(0.0) && oa.diag.g.z_e <= R(0.0));
+        if (ctrl == 0) {
+            assert_memory_equal(&oa.delta_c, &ob.delta_c, sizeof oa.delta_c);
+            assert_same_diag(&oa.diag, &ob.diag);
+            continue;
+        }
+        kf = val[1] + (R(1.0) - val[1]) * R(0.0);
+        q_d = ob.diag.g.q_d + (R(1.0) - kf) * c0.params.v[AUV_P_GUID_K2]
+              * (ob.diag.g.v_e - ob.diag.g.v_v);
+        q_e = on.q - q_d;
+        A = -(kf * c0.params.v[AUV_P_CTRL_K3]) * q_e - ob.diag.g.v_e + ob.diag.g.v_v;
+        assert_memory_equal(&oa.diag.g.q_d, &q_d, sizeof q_d);
+        assert_memory_equal(&oa.diag.g.q_e, &q_e, sizeof q_e);
+        assert_memory_equal(&oa.diag.A, &A, sizeof A);
+        assert_true(fabs((double)(q_d - ob.diag.g.q_d)) > 0.0);
+        assert_memory_equal(&a.hist[4], &q_d, sizeof q_d); /* hist keeps the scheduled q_d */
+    }
+}
+
+static void test_anti_windup(void **unused)
+{
+    /* the saturated controller from Case I clips from the second step: with ROB_AW = 1 w0, w1
+     * and E_hat stay (w2 moves), with 2 all of W; off, they all move */
+    static auv_config c[3];
+    static auv_state st[3], before;
+    auv_output out;
+    auv_measurement m = {R(0.0), -R(4.0), R(15.0), R(0.0), R(1.25), R(0.0), R(0.0)};
+    const int idx[] = {AUV_P_ROB_AW};
+    int aw, k, clipped = 0;
+    (void)unused;
+    for (aw = 0; aw < 3; aw++) {
+        const auv_real v = (auv_real)aw;
+        cfg_with(&c[aw], 2, idx, &v, 1);
+        auv_state_init(&c[aw], &st[aw], R(0.0));
+    }
+    for (k = 0; k < 30; k++) {
+        m.t = (auv_real)k * c[0].h;
+        m.q = R(0.001) * (auv_real)k;
+        for (aw = 0; aw < 3; aw++) {
+            before = st[aw];
+            assert_int_equal(auv_step(&c[aw], &st[aw], &m, &out), AUV_STATUS_OK);
+            if (!out.diag.saturated) {
+                assert_true(aw == 0 || memcmp(st[aw].W, before.W, sizeof before.W) != 0);
+                continue;
+            }
+            clipped += aw == 2;
+            if (aw == 0) {
+                assert_true(memcmp(st[aw].W[0], before.W[0], sizeof before.W[0]) != 0);
+                assert_true(memcmp(st[aw].W[1], before.W[1], sizeof before.W[1]) != 0);
+                assert_true(st[aw].E_hat > before.E_hat);
+            } else {
+                assert_memory_equal(st[aw].W[0], before.W[0], sizeof before.W[0]);
+                assert_memory_equal(st[aw].W[1], before.W[1], sizeof before.W[1]);
+                assert_memory_equal(&st[aw].E_hat, &before.E_hat, sizeof before.E_hat);
+            }
+            if (aw == 2) {
+                assert_memory_equal(st[aw].W[2], before.W[2], sizeof before.W[2]);
+            } else {
+                assert_true(memcmp(st[aw].W[2], before.W[2], sizeof before.W[2]) != 0);
+            }
+        }
+    }
+    assert_true(clipped > 20);
+    /* w1 at the most negative real and q_e A huge but finite: the w1 update overflows and the
+     * step is refused; frozen while (30) clips, it is finite and accepted (finiteness is
+     * checked with the effective rates, as Python checks W_new) */
+    for (aw = 0; aw < 2; aw++) {
+        int r;
+        auv_state_init(&c[aw], &st[aw], R(0.0));
+        for (r = 0; r < c[aw].basis.n_rules; r++) {
+            st[aw].W[1][r] = (auv_real)(AUV_REAL_IS_FLOAT ? -3.4028234663852886e38
+                                                          : -1.7976931348623157e308);
+        }
+        m.q = (auv_real)(AUV_REAL_IS_FLOAT ? 1e16 : 1e150);
+        before = st[aw];
+        k = auv_step(&c[aw], &st[aw], &m, &out);
+        if (aw == 0) {
+            assert_int_equal(k, AUV_STATUS_NONFINITE_UPDATE);
+        } else {
+            assert_int_equal(k, AUV_STATUS_OK);
+            assert_int_equal(out.diag.saturated, 1);
+            assert_memory_equal(st[aw].W[1], before.W[1], sizeof before.W[1]);
+        }
+    }
+}
+
+static void test_prior_of_w1_in_init(void **unused)
+{
+    /* ADAP_W1_PRIOR = 1: every w1 weight of the n_rules is 1 / g_q(u0) of the config's vehicle,
+     * the rest zero; not for backstepping; 0 or a NULL config: all zero */
+    static auv_config cfg;
+    static auv_state st;
+    auv_params p;
+    auv_vehicle veh;
+    const int idx[] = {AUV_P_ADAP_W1_PRIOR};
+    const auv_real one = R(1.0);
+    auv_real want;
+    int ctrl, i, r, prior;
+    (void)unused;
+    for (prior = 0; prior < 2; prior++) {
+        for (ctrl = 0; ctrl < 3; ctrl++) {
+            const auv_real v = (auv_real)prior;
+            cfg_with(&cfg, ctrl, idx, &v, 1);
+            memset(&st, 0x55, sizeof st);
+            auv_state_init(&cfg, &st, R(2.5));
+            want = AUV_R(1.0) / auv_vehicle_g_q(&cfg.vehicle, cfg.vehicle.u0);
+            assert_true(want < R(0.0));
+            for (i = 0; i < AUV_N_W; i++) {
+                for (r = 0; r < AUV_MAX_RULES; r++) {
+                    if (i == 1 && r < cfg.basis.n_rules && prior && ctrl != 0) {
+                        assert_memory_equal(&st.W[i][r], &want, sizeof want);
+                    } else {
+                        assert_true(st.W[i][r] >= R(0.0) && st.W[i][r] <= R(0.0));
+                    }
+                }
+            }
+            assert_int_equal(st.has_hist, 0u);
+            for (i = 0; i < AUV_N_FLT; i++) assert_true(st.flt[i] >= R(0.0) && st.flt[i] <= R(0.0));
+            assert_true(st.s >= R(2.5) && st.s <= R(2.5));
+        }
+    }
+    /* the config's vehicle, not Table I */
+    auv_params_default(&p);
+    assert_int_equal(auv_params_set(&p, AUV_P_CTRL_TYPE, R(2.0)), AUV_OK);
+    assert_int_equal(auv_params_set(&p, AUV_P_ADAP_W1_PRIOR, one), AUV_OK);
+    auv_vehicle_default(&veh);
+    veh.u0 = R(1.5);
+    assert_int_equal(auv_config_init(&cfg, &p, NULL, &veh, R(1.0)), AUV_OK);
+    auv_state_init(&cfg, &st, R(0.0));
+    want = AUV_R(1.0) / auv_vehicle_g_q(&veh, R(1.5));
+    assert_memory_equal(&st.W[1][0], &want, sizeof want);
+    memset(&st, 0x55, sizeof st);
+    auv_state_init(NULL, &st, R(0.0));
+    for (r = 0; r < AUV_MAX_RULES; r++) assert_true(st.W[1][r] >= R(0.0) && st.W[1][r] <= R(0.0));
+}
+
 static void test_error_codes_unique(void **unused)
 {
     /* the generated codes: positive, distinct, <= AUV_E__MAX, and -code fits an int8_t */
@@ -552,18 +812,21 @@ static void test_vectors(void **unused)
             fail_msg("%s: delta_c %a expected %a", c.name, (double)out.delta_c, c.delta_c);
         nr = c.n_rules;
         {
-            double got[3 + 7];
+            double got[3 + 7 + AUV_N_FLT];
             got[0] = (double)st.s; got[1] = (double)st.E_hat; got[2] = (double)st.delta_c;
             for (i = 0; i < 7; i++) got[3 + i] = (double)st.hist[i];
+            for (i = 0; i < AUV_N_FLT; i++) got[10 + i] = (double)st.flt[i];
             for (i = 0; i < 3; i++) if (!close_enough(got[i], c.exp_state[i])) fail_msg("%s: state[%d] %a vs %a", c.name, i, got[i], c.exp_state[i]);
             for (i = 0; i < 7; i++) if (!close_enough(got[3 + i], c.exp_state[7 + i])) fail_msg("%s: hist[%d]", c.name, i);
+            for (i = 0; i < AUV_N_FLT; i++) if (!close_enough(got[10 + i], c.exp_state[14 + i])) fail_msg("%s: flt[%d] %a vs %a", c.name, i, got[10 + i], c.exp_state[14 + i]);
         }
+        assert_int_equal(st.has_hist, c.out.has_hist);
         assert_int_equal(st.steps, c.out.steps);
         assert_int_equal(st.rejected, c.out.rejected);
         assert_int_equal(st.nonfinite, c.out.nonfinite);
         for (i = 0; i < 3; i++) {
             for (r = 0; r < nr; r++) {
-                double e = c.exp_state[14 + i * nr + r];
+                double e = c.exp_state[AUV_VEC_W0 + i * nr + r];
                 if (!close_enough((double)st.W[i][r], e)) fail_msg("%s: W[%d][%d] %a vs %a", c.name, i, r, (double)st.W[i][r], e);
             }
         }
@@ -603,6 +866,10 @@ int main(void)
         cmocka_unit_test(test_step_dt_equals_h_is_auv_step),
         cmocka_unit_test(test_step_dt_is_a_config_of_that_period),
         cmocka_unit_test(test_step_dt_refuses_bad_periods),
+        cmocka_unit_test(test_filters_first_sample_and_recurrence),
+        cmocka_unit_test(test_gain_schedule),
+        cmocka_unit_test(test_anti_windup),
+        cmocka_unit_test(test_prior_of_w1_in_init),
         cmocka_unit_test(test_error_codes_unique),
         cmocka_unit_test(test_abi_layout),
         cmocka_unit_test(test_servo_codec_vectors),

@@ -29,6 +29,7 @@ static int state(tk_t *t, auv_state *st, double *flat, int *nr)
     st->nonfinite = (uint32_t)n(t);
     flat[3] = st->has_hist; flat[4] = st->steps; flat[5] = st->rejected; flat[6] = st->nonfinite;
     for (i = 0; i < 7; i++) st->hist[i] = (auv_real)(flat[7 + i] = f(t));
+    for (i = 0; i < AUV_N_FLT; i++) st->flt[i] = (auv_real)(flat[14 + i] = f(t));
     *nr = (int)n(t);
     if (*nr < 1 || *nr > AUV_MAX_RULES) return -1;
     for (i = 0; i < 3; i++) {
@@ -36,7 +37,7 @@ static int state(tk_t *t, auv_state *st, double *flat, int *nr)
         for (r = 0; r < *nr; r++) {
             v = f(t);
             st->W[i][r] = (auv_real)v;
-            flat[14 + i * *nr + r] = v;
+            flat[AUV_VEC_W0 + i * *nr + r] = v;
         }
     }
     return 0;

@@ -3,6 +3,9 @@
 #define AUV_TEST_VECTORS_H
 #include "auv_core.h"
 
+/* exp_state: s, E_hat, delta_c, has_hist, steps, rejected, nonfinite, hist(7), flt(4), W */
+#define AUV_VEC_W0 (3 + 4 + 7 + AUV_N_FLT)
+
 typedef struct {
     char name[64];
     auv_config cfg;
@@ -13,7 +16,7 @@ typedef struct {
     int has_diag;
     double diag[29];
     int n_rules;
-    double exp_state[3 + 4 + 7 + 3 * AUV_MAX_RULES]; /* the expected state in double */
+    double exp_state[AUV_VEC_W0 + 3 * AUV_MAX_RULES]; /* the expected state in double */
 } auv_vec_case;
 
 /* Parse one line; 1 on success, 0 at end, -1 on a malformed line. */
