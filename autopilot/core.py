@@ -250,8 +250,9 @@ def step(
         T = p.flt_z_s
         if T > 0.0:
             # complementary: predicted by the depth rate of the kinematics (1),
-            # z_dot = -u sin(theta) + w cos(theta), corrected towards the sample
-            z_p = fl[0] + h * (w * math.cos(th_f) - u * math.sin(th_f))
+            # z_dot = -u sin(theta) + w cos(theta) (the filtered theta, the measured w: its
+            # low-pass would lag the prediction), corrected towards the sample
+            z_p = fl[0] + h * (m.w * math.cos(th_f) - u * math.sin(th_f))
             z_f = z_p + (h / (T + h)) * (z_f - z_p)
     fl = (z_f, th_f, w, q)
 
@@ -372,6 +373,7 @@ def step(
 
     ok = (
         math.isfinite(delta_c)
+        and math.isfinite(z_f) and math.isfinite(th_f) and math.isfinite(w) and math.isfinite(q)
         and math.isfinite(s_new)
         and math.isfinite(E_new)
         and (xi is None or bool(np.isfinite(W_new).all()))

@@ -69,11 +69,11 @@ enum auv_param_id {
     X(CTRL_TYPE, 1, AUV_R(2.0), AUV_R(0.0), AUV_R(2.0), "enum", 1) \
     X(CTRL_RATE_HZ, 0, AUV_R(200.0), AUV_R(10.0), AUV_R(1000.0), "Hz", 1) \
     X(GUID_K1, 0, AUV_R(1.5), AUV_R(0.001), AUV_R(100.0), "1/s", 0) \
-    X(GUID_K2, 0, AUV_R(5.0), AUV_R(0.001), AUV_R(100.0), "1/s", 0) \
-    X(CTRL_K3, 0, AUV_R(12.5), AUV_R(0.001), AUV_R(1000.0), "1/s", 0) \
+    X(GUID_K2, 0, AUV_R(2.5), AUV_R(0.001), AUV_R(100.0), "1/s", 0) \
+    X(CTRL_K3, 0, AUV_R(5.0), AUV_R(0.001), AUV_R(1000.0), "1/s", 0) \
     X(GUID_K_LOS, 0, AUV_R(13.5), AUV_R(0.01), AUV_R(1000.0), "s", 0) \
     X(ADAP_ETA0, 0, AUV_R(110.0), AUV_R(1e-06), AUV_R(1000000000.0), "-", 0) \
-    X(ADAP_ETA1, 0, AUV_R(0.01), AUV_R(1e-06), AUV_R(1000000000.0), "-", 0) \
+    X(ADAP_ETA1, 0, AUV_R(1.0), AUV_R(1e-06), AUV_R(1000000000.0), "-", 0) \
     X(ADAP_ETA2, 0, AUV_R(1000.0), AUV_R(1e-06), AUV_R(1000000000.0), "-", 0) \
     X(ADAP_ETA3, 0, AUV_R(10.75), AUV_R(1e-06), AUV_R(1000000000.0), "-", 0) \
     X(FIN_DC_MAX_DEG, 0, AUV_R(30.0), AUV_R(0.1), AUV_R(90.0), "deg", 0) \
@@ -85,18 +85,18 @@ enum auv_param_id {
     X(FZ_R_ZE, 0, AUV_R(5.0), AUV_R(0.001), AUV_R(10000.0), "m", 0) \
     X(FZ_R_VE, 0, AUV_R(0.5), AUV_R(0.0001), AUV_R(3.2), "rad", 0) \
     X(FZ_R_QE, 0, AUV_R(0.5), AUV_R(0.0001), AUV_R(100.0), "rad/s", 0) \
-    X(ROB_SGN_BL, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(10.0), "rad/s", 0) \
-    X(ROB_PROJ_W, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(1000000.0), "rad", 0) \
-    X(ROB_PROJ_E, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(1000000.0), "rad", 0) \
+    X(ROB_SGN_BL, 0, AUV_R(0.05), AUV_R(0.0), AUV_R(10.0), "rad/s", 0) \
+    X(ROB_PROJ_W, 0, AUV_R(5.0), AUV_R(0.0), AUV_R(1000000.0), "rad", 0) \
+    X(ROB_PROJ_E, 0, AUV_R(0.5), AUV_R(0.0), AUV_R(1000000.0), "rad", 0) \
     X(ROB_LEAK, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(100.0), "1/s", 0) \
-    X(ROB_AW, 1, AUV_R(0.0), AUV_R(0.0), AUV_R(2.0), "enum", 0) \
-    X(ADAP_W1_PRIOR, 1, AUV_R(0.0), AUV_R(0.0), AUV_R(1.0), "enum", 1) \
+    X(ROB_AW, 1, AUV_R(1.0), AUV_R(0.0), AUV_R(2.0), "enum", 0) \
+    X(ADAP_W1_PRIOR, 1, AUV_R(1.0), AUV_R(0.0), AUV_R(1.0), "enum", 1) \
     X(GS_ZE_M, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(100.0), "m", 0) \
     X(GS_K_FRAC, 0, AUV_R(1.0), AUV_R(0.01), AUV_R(1.0), "-", 0) \
-    X(FLT_Z_S, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \
-    X(FLT_TH_S, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \
-    X(FLT_W_S, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \
-    X(FLT_Q_S, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \
+    X(FLT_Z_S, 0, AUV_R(5.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \
+    X(FLT_TH_S, 0, AUV_R(2.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \
+    X(FLT_W_S, 0, AUV_R(2.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \
+    X(FLT_Q_S, 0, AUV_R(0.05), AUV_R(0.0), AUV_R(10.0), "s", 0) \
     X(FS_SENS_TMO_S, 0, AUV_R(0.5), AUV_R(0.01), AUV_R(60.0), "s", 0) \
     X(FS_SRV_TMO_S, 0, AUV_R(0.2), AUV_R(0.01), AUV_R(60.0), "s", 0) \
     X(FS_SRV_ERR_DEG, 0, AUV_R(5.0), AUV_R(0.1), AUV_R(60.0), "deg", 0) \
@@ -123,6 +123,18 @@ enum auv_param_id {
 /* Preset "paper": Section IV of the paper as specified: no boundary layer, projection, leakage, filtering or anti-windup.
  * X(NAME, value) for every row it sets (the other rows keep their defaults). */
 #define AUV_PRESET_PAPER(X) \
+    X(GUID_K2, AUV_R(5.0)) \
+    X(CTRL_K3, AUV_R(12.5)) \
+    X(ADAP_ETA1, AUV_R(0.01)) \
+    X(ROB_SGN_BL, AUV_R(0.0)) \
+    X(ROB_PROJ_W, AUV_R(0.0)) \
+    X(ROB_PROJ_E, AUV_R(0.0)) \
+    X(ROB_AW, AUV_R(0.0)) \
+    X(ADAP_W1_PRIOR, AUV_R(0.0)) \
+    X(FLT_Z_S, AUV_R(0.0)) \
+    X(FLT_TH_S, AUV_R(0.0)) \
+    X(FLT_W_S, AUV_R(0.0)) \
+    X(FLT_Q_S, AUV_R(0.0)) \
     /* end */
 
 /* Preset "field": The defaults: the paper's law made flyable on a real fin and real sensors (docs/fin-command.md).

@@ -206,7 +206,7 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
     auv_real q_e, k3, gs, A, E_hat, comp, f_q, delta_0, delta_1A, E_sgn, delta_ca, delta_c;
     auv_real E_new, s_new;
     auv_guidance g;
-    int ctrl, saturated, has_hist, ok, fuzzy;
+    int ctrl, saturated, has_hist, ok, ok_f, fuzzy;
     auv_diag *dg;
 
     if (cfg == NULL || st == NULL || m == NULL || out == NULL || !(dt > AUV_R(0.0))
@@ -253,9 +253,11 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
         }
         T = p[AUV_P_FLT_Z_S];
         if (T > AUV_R(0.0)) {
-            z_f = auv_filter(st->flt[0] + h * (w * R_COS(th_f) - u * R_SIN(th_f)), z_f, T, h);
+            z_f = auv_filter(st->flt[0] + h * (m->w * R_COS(th_f) - u * R_SIN(th_f)), z_f, T, h);
         }
     }
+    /* a non-finite filter output is never committed (every later step would use it) */
+    ok_f = auv_isfinite(z_f) && auv_isfinite(th_f) && auv_isfinite(w) && auv_isfinite(q);
 
     if (ctrl == 0) {
         /* model-based: accelerations from the model (u constant) */
@@ -314,7 +316,7 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
         delta_c = delta_ca;
         E_new = E_hat;
         s_new = st->s + h * g.s_dot; /* explicit Euler of (10) over the period */
-        ok = auv_isfinite(delta_c) && auv_isfinite(s_new) && auv_isfinite(E_new);
+        ok = ok_f && auv_isfinite(delta_c) && auv_isfinite(s_new) && auv_isfinite(E_new);
         dg->w_norm[0] = dg->w_norm[1] = dg->w_norm[2] = AUV_R(0.0);
     } else {
         const auv_basis *b = &cfg->basis;
@@ -424,7 +426,8 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
             E_new = pe < mx ? pe : mx;                                    /* min(., pe) */
         }
         s_new = st->s + h * g.s_dot; /* explicit Euler of (10) over the period */
-        ok = ok && ok_w && auv_isfinite(delta_c) && auv_isfinite(s_new) && auv_isfinite(E_new);
+        ok = ok && ok_w && ok_f && auv_isfinite(delta_c) && auv_isfinite(s_new)
+             && auv_isfinite(E_new);
         if (ok) {
             /* pass 3: commit the estimates (same operations as the check) */
             auv_rule_first(&it, b, (const auv_real(*)[AUV_MAX_MF])mf);

@@ -109,10 +109,19 @@ static void test_basis_sums_to_one(void **unused)
     }
 }
 
+/* The paper's law as specified: the defaults with the table's `paper` preset (generated list) */
+static void paper_params(auv_params *p)
+{
+    auv_params_default(p);
+#define SET_PAPER(NAME, VALUE) assert_int_equal(auv_params_set(p, AUV_P_##NAME, VALUE), AUV_OK);
+    AUV_PRESET_PAPER(SET_PAPER)
+#undef SET_PAPER
+}
+
 static void default_cfg(auv_config *cfg, int ctrl)
 {
     auv_params p;
-    auv_params_default(&p);
+    paper_params(&p);
     assert_int_equal(auv_params_set(&p, AUV_P_CTRL_TYPE, (auv_real)ctrl), AUV_OK);
     assert_int_equal(auv_config_init(cfg, &p, NULL, NULL, R(1.0)), AUV_OK);
 }
@@ -307,7 +316,7 @@ static void cfg_with(auv_config *cfg, int ctrl, const int *idx, const auv_real *
 {
     auv_params p;
     int i;
-    auv_params_default(&p);
+    paper_params(&p);
     assert_int_equal(auv_params_set(&p, AUV_P_CTRL_TYPE, (auv_real)ctrl), AUV_OK);
     for (i = 0; i < n; i++) {
         assert_int_equal(auv_params_set(&p, idx[i], val[i]), AUV_OK);
@@ -366,7 +375,7 @@ static void test_filters_first_sample_and_recurrence(void **unused)
             }
             if (T[2] > R(0.0)) mf.w = y[2] + (dt / (T[2] + dt)) * (x[2] - y[2]);
             if (T[0] > R(0.0)) {
-                a_f = y[0] + dt * (mf.w * COS_R(mf.theta) - m.u * SIN_R(mf.theta));
+                a_f = y[0] + dt * (m.w * COS_R(mf.theta) - m.u * SIN_R(mf.theta));
                 mf.z = a_f + (dt / (T[0] + dt)) * (x[0] - a_f);
             }
             assert_int_equal(auv_step_dt(&cf, &a, &m, dt, &oa), AUV_STATUS_OK);
