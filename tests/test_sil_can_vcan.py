@@ -20,6 +20,7 @@ import pytest
 from _require import native_vcan_mark
 from _sil_util import fallback_fin
 
+from autopilot.record import LOG_COLUMNS
 from sim_plant.closed_loop import RunSpec, run
 from sim_plant.link import link_scenario
 from sim_plant.servo_node import ServoConfig
@@ -31,6 +32,7 @@ if not HAVE_VCAN:
 pytestmark = native_vcan_mark(None if HAVE_VCAN else REASON)  # else run by test_can_uml.py
 PY = sys.executable
 H = 1.0 / 200.0
+STATUS = LOG_COLUMNS.index("status")  # the log's status column
 
 
 def sil(out: Path, *extra: str, duration: float = 10.0) -> dict:
@@ -87,7 +89,7 @@ def test_servo_fault_raises_the_failsafe_in_time(tmp_path, fault, t0, trig, with
     k = int(round(t / H))
     dc = data[k + 1:, 7]
     assert np.allclose(dc, fallback_fin(data[k + 1:], "surface"), atol=1e-12), dc[:5]
-    assert (data[k + 1:, -1] == 12).all()  # status: supervisor override
+    assert (data[k + 1:, STATUS] == 12).all()  # status: supervisor override
 
 
 def test_killing_the_servo_raises_servo_silent(tmp_path) -> None:
@@ -147,7 +149,7 @@ def test_servo_reporting_its_fault_raises_servo_fault(tmp_path) -> None:
     data = read(tmp_path / "autopilot" / "log.csv")  # the autopilot's measured state
     k = int(round(t / H))
     assert np.allclose(data[k:, 7], fallback_fin(data[k:], "surface"), atol=1e-12)
-    assert (data[k:, -1] == 12).all()
+    assert (data[k:, STATUS] == 12).all()
 
 
 def test_ten_percent_of_can_commands_dropped_in_lockstep(tmp_path) -> None:
