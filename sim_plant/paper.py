@@ -13,8 +13,9 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-from autopilot.params import Params
+from autopilot.params import Params, preset_values
 from autopilot.path import SinusoidPath
+from autopilot.record import SETTLE_HOLD_S
 
 from .closed_loop import RunResult, RunSpec, run, write_outputs
 
@@ -86,12 +87,14 @@ def fin_time_constant_s(t: np.ndarray, delta_c: np.ndarray, delta: np.ndarray,
 
 
 def _settle(r: Run, z_tol: float, v_tol_deg: float) -> float | None:
-    t, z, v = r.col("t"), r.col("z_e"), r.col("v_e")
+    """Settle time [s] with another band (true errors), held SETTLE_HOLD_S as the summary's."""
+    t, z, v = r.col("t"), r.col("z_e_true"), r.col("v_e_true")
     inside = (np.abs(z) < z_tol) & (np.abs(v) < math.radians(v_tol_deg))
     if not inside[-1]:
         return None
     bad = np.nonzero(~inside)[0]
-    return float(t[0 if len(bad) == 0 else bad[-1] + 1])
+    t0 = float(t[0 if len(bad) == 0 else bad[-1] + 1])
+    return t0 if float(t[-1]) + (t[1] - t[0]) - t0 >= SETTLE_HOLD_S - 1e-9 else None
 
 
 def _tail_chatter(r: Run, t0: float = 30.0) -> float:
@@ -114,13 +117,19 @@ def _fmt(v: float | None, nd: int = 2) -> str:
 def reproduce(out: FsPath, rate_hz: float | None = None) -> FsPath:
     """Run Case I and Case II, write per-run logs, figures and ``out/report.md``."""
     out.mkdir(parents=True, exist_ok=True)
-    base = {} if rate_hz is None else {"CTRL_RATE_HZ": rate_hz}
+    # the paper's law as specified: the table's `paper` preset under every run but the field ones
+    paper = preset_values("paper")
+    base = dict(paper)
+    if rate_hz is not None:
+        base["CTRL_RATE_HZ"] = rate_hz
     rate = Params(base).ctrl_rate_hz
     base["CTRL_RATE_HZ"] = rate
     runs: dict[str, Run] = {}
 
     def fly(key: str, label: str, **kw) -> Run:
         params = dict(base)
+        if kw.pop("field", False):  # the product's default law: the table's defaults
+            params = {"CTRL_RATE_HZ": rate}
         params.update(kw.pop("params", {}))
         res = run(RunSpec(params=params, duration_s=60.0, **kw))
         write_outputs(res, out / "runs" / key)
@@ -136,6 +145,8 @@ def reproduce(out: FsPath, rate_hz: float | None = None) -> FsPath:
         fly(f"case2_state{i}", f"Case II state {i}", controller="saturated", initial=s)
         fly(f"case2_state{i}_bounded", f"Case II state {i}, bounded adaptation",
             controller="saturated", initial=s, params=BOUNDED)
+        fly(f"case2_state{i}_field", f"Case II state {i}, field preset", controller="saturated",
+            initial=s, field=True)
 
     figs = _figures(out, runs)
     return _report(out, runs, figs, rate)
@@ -207,7 +218,8 @@ def _figures(out: FsPath, runs: dict[str, Run]) -> dict[str, str]:
         axs[0].legend(fontsize=8)
         save(fig, f"fig09_case1_fin_commands{suffix}.png", f"fig9{suffix}")
 
-    for suffix, title in (("", "paper's law"), ("_bounded", "bounded adaptation")):
+    for suffix, title in (("", "paper's law"), ("_bounded", "bounded adaptation"),
+                          ("_field", "field preset")):
         fig, ax = plt.subplots(figsize=(8, 3.6))
         sx = np.linspace(-10, 60, 400)
         ax.plot(path.a * sx, [path.derivs(s)[1] for s in sx], "r--", label="desired path (40)")
@@ -249,13 +261,50 @@ def _figures(out: FsPath, runs: dict[str, Run]) -> dict[str, str]:
 
 
 # ---------------------------------------------------------------------------------- report
+def _limit_section(runs: dict[str, Run]) -> list[str]:
+    """The report's rows of the minimum-time bound (docs/min_time/bound.json, written by
+    tools/min_time_bound.py) against the settle times of the paper's law, the bounded variant
+    and the field preset."""
+    from .min_time import load_bounds
+
+    lines = ["## The physical limit: the minimum-time approach", ""]
+    try:
+        bounds = load_bounds()
+    except (OSError, ValueError, KeyError) as exc:
+        return lines + [f"(no bound: {exc}; run `python tools/min_time_bound.py`)", ""]
+    lines += [
+        "The fastest approach any fin command can fly from each state into the settle band, "
+        f"held {SETTLE_HOLD_S:g} s: the true model with (39), the +-30 deg fin and its 0.1 s "
+        "lag, by multiple shooting (CasADi + IPOPT), each optimum replayed on the plant "
+        "(`python tools/min_time_bound.py`, docs/min_time/report.md).", "",
+        "| state | bound [s] | paper's law [s] | bounded [s] | field preset [s] | "
+        "field / bound |", "|---|---|---|---|---|---|"]
+    for i in range(1, 5):
+        b = bounds.get(i, {}).get("T_min_s")
+        st = [runs[f"case2_state{i}{k}"].res.summary["settle_time_s"]
+              for k in ("", "_bounded", "_field")]
+        ratio = f"{st[2] / b:.2f}" if b and st[2] is not None else "-"
+        lines.append(f"| {i} | {_fmt(b)} | {_fmt(st[0])} | {_fmt(st[1])} | {_fmt(st[2])} | "
+                     f"{ratio} |")
+    b1 = bounds.get(1, {}).get("T_min_s")
+    if b1:
+        lines += ["", f"The paper's {PAPER_SETTLE_S} s from state 1 is "
+                  + ("below" if PAPER_SETTLE_S < b1 else "above")
+                  + f" the bound ({b1:.2f} s) of this model, band and fin."]
+    return lines + [""]
+
+
 def _report(out: FsPath, runs: dict[str, Run], figs: dict[str, str], rate: float) -> FsPath:
+    paper_p = Params(preset_values("paper"))
     lines = ["# Section IV reproduction", ""]
     lines += [
         f"Control rate {rate:g} Hz, plant RK4 with the command held over each period, "
         "disturbances (39) on, Table I coefficients, path (40), s(0) = 0, u = 1.25 m/s. "
         "Settle time: first time after which |z_e| < 0.05 m and |v_e| < 1 deg hold to the "
-        "end of the 60 s run. 'mechanical limit' runs clip the command at the fin to +-30 deg "
+        f"end of the 60 s run, and hold for at least {SETTLE_HOLD_S:g} s (else 'never'), on the "
+        "true state. Every run flies the table's `paper` preset (the law as specified) except "
+        "the 'field preset' runs, which fly the product's default law (the table's defaults: "
+        "docs/fin-command.md). 'mechanical limit' runs clip the command at the fin to +-30 deg "
         "(a real fin); 'ideal fin' runs apply the benchmarks' commands as computed, as the "
         f"paper's figures imply, at {IDEAL_FIN_RATE_HZ:g} Hz (the unsaturated law with an "
         "unlimited fin diverges at 200 Hz). 'bounded adaptation' adds, beyond the paper, "
@@ -308,9 +357,11 @@ def _report(out: FsPath, runs: dict[str, Run], figs: dict[str, str], rate: float
                "fig6, fig7"))
     ch = _tail_chatter(runs["case1_saturated"])
     chb = _tail_chatter(runs["case2_state1_bounded"])
+    chf = max(_tail_chatter(runs[f"case2_state{i}_field"]) for i in range(1, 5))
     cl.append(("The saturated command settles without shaking (paper's law as specified)",
                ch < 0.1, f"{ch:.2f} reversals > 5 deg per second after 30 s "
-               f"(bounded adaptation: {chb:.2f}/s)", "fig12, fig12_bounded"))
+               f"(bounded adaptation: {chb:.2f}/s; field preset, worst state: {chf:.2f}/s)",
+               "fig12, fig12_bounded, fig12_field"))
     s1 = runs["case2_state1"].res.summary["settle_time_s"]
     cl.append(("State 1 settles at 14.8 s (paper)", s1 is not None and abs(s1 - PAPER_SETTLE_S)
                <= 1.0, f"{_fmt(s1)} s here, {(s1 or math.nan) - PAPER_SETTLE_S:+.2f} s from the "
@@ -340,37 +391,64 @@ def _report(out: FsPath, runs: dict[str, Run], figs: dict[str, str], rate: float
         )
     lines.append("")
 
-    # ---- differences, honestly
+    # ---- the physical limit
+    lines += _limit_section(runs)
+
+    # ---- differences, honestly (every number from the logs of this run)
     r1 = runs["case2_state1"]
     loose = {tol: _settle(r1, *tol) for tol in ((0.05, 1.0), (0.1, 2.0), (0.25, 5.0), (0.5, 5.0))}
+    c1 = {c: runs[f"case1_{c}"].res.summary["settle_time_s"]
+          for c in ("backstepping", "unsaturated", "saturated")}
+    c1_ok = [v for v in c1.values() if v is not None]
+    q_max = max(float(np.max(np.abs(runs[f"case1_{c}"].col("q")))) for c in c1)
+    un = runs["case1_unsaturated"]
+    A0, qd0 = float(un.col("A")[0]), float(un.col("q_d")[0])
+    un_peaks = [float(np.max(np.abs(np.degrees(runs[k].col("delta_c")))))
+                for k in ("case1_unsaturated", "case1_unsaturated_idealfin")]
+    d_settle, fz = [], []
+    for i in range(1, 5):
+        a = runs[f"case2_state{i}"].res.summary
+        b = runs[f"case2_state{i}_bounded"].res.summary
+        fz.append(abs(b["final_z_e"]) * 1e3)
+        if a["settle_time_s"] is not None and b["settle_time_s"] is not None:
+            d_settle.append(b["settle_time_s"] - a["settle_time_s"])
+    cost = (f"{min(d_settle):+.2f} to {max(d_settle):+.2f} s of settle time" if d_settle
+            else "settle time: not comparable (a run did not settle)")
     lines += [
         "## Where this differs from the paper, and why", "",
         f"- **Settle time, state 1**: {_fmt(s1)} s here against 14.8 s in the paper "
         f"({(s1 or math.nan) - PAPER_SETTLE_S:+.2f} s). The paper states no tolerance. With "
         "looser tolerances the same run gives "
         + ", ".join(f"{_fmt(v)} s (|z_e| < {z} m, |v_e| < {d} deg)" for (z, d), v in loose.items())
-        + ". With the REMUS pitch damping (M_q|q| = -188) and g_q = -1.15 1/s^2, a +-30 deg fin "
-        "gives at most about 0.15 rad/s of pitch rate, so the approach from 5 m above the path "
-        "is limited by the fin, not by the law: all three controllers, fin-limited, settle within "
-        "a few tenths of a second of each other.",
+        + ". The minimum-time bound above says what any fin command can do: the +-30 deg fin's "
+        "authority against the restoring, Munk and disturbance moments limits the dive. In "
+        "Case I (mechanical limit) the three controllers settle at "
+        + ", ".join(f"{c} {_fmt(v)} s" for c, v in c1.items())
+        + (f" (spread {max(c1_ok) - min(c1_ok):.2f} s)" if len(c1_ok) > 1 else "")
+        + f"; the largest |q| of the three is {q_max:.3f} rad/s.",
         "- **Magnitude of the benchmarks' commands**: the unsaturated law's w1 adapts with "
-        "1/eta1 = 100 on q_e A, and A = -k3 q_e - v_e + v_v is large (about -24 rad/s at t = 0: "
-        "q_d of (11) asks for about -1.9 rad/s). Its command therefore reaches thousands of "
-        "degrees, not the modest excursions of the paper's Fig. 9; the paper's fuzzy design "
-        "(inputs, membership functions, initial weights) is not given, and the magnitude depends "
-        "on it. With the ideal fin the unsaturated loop flies Case I only at 400 Hz and above "
-        "(at 200 Hz it diverges after about 20 s from states 1 and 3).",
+        f"1/eta1 = {1.0 / paper_p.adap_eta1:g} on q_e A, and A = -k3 q_e - v_e + v_v is large at "
+        f"the start (A(0) = {A0:.1f} rad/s: q_d of (11) asks for q_d(0) = {qd0:.2f} rad/s). Its "
+        f"command therefore reaches {un_peaks[0]:.2g} deg with the mechanical limit and "
+        f"{un_peaks[1]:.2g} deg with the ideal fin, not the modest excursions of the paper's "
+        "Fig. 9; the paper's fuzzy design (inputs, membership functions, initial weights) is not "
+        "given, and the magnitude depends on it. With the ideal fin the unsaturated loop flies "
+        "Case I only at 400 Hz and above (at 200 Hz it diverges after about 20 s from states 1 "
+        "and 3).",
         "- **Backstepping shaking**: (9) uses q_ddot from a backward second difference of q; "
         "with the fin lag this closes a lightly damped loop (natural frequency "
         "1/sqrt(lambda h), damping sqrt(h/lambda)/2: about 0.1 at 200 Hz). With the ideal fin it shakes from the start and keeps shaking (it does not "
         "die out after 5 s as in the paper); with the mechanical limit the saturated fin opens "
         "that loop and the command decreases smoothly while far beyond +-30 deg.",
-        "- **Saturated command after convergence**: with the paper's law, w1 keeps growing "
-        "while the fin is saturated (the laws have no leakage or projection), so after "
-        "convergence the effective gain on q_e is huge and the command switches between the "
-        "limits every few steps; the fin lag filters it and the errors still go to zero. The "
-        "bounded-adaptation variant keeps every estimate in a box and removes it (see the "
-        "table) at a cost of a few tenths of a second of settle time.",
+        "- **Saturated command after convergence**: with the paper's law, w1 winds up while the "
+        "fin is saturated (no anti-windup, leakage or projection), so after convergence the "
+        "effective gain on A is huge and the command switches between the limits every few "
+        "steps (the chatter column of the table); the fin lag filters it and the errors still "
+        "go to zero. The bounded-adaptation variant keeps every estimate in a box and removes "
+        f"the chatter at a cost of {cost}, and leaves a final |z_e| of "
+        f"{min(fz):.0f}-{max(fz):.0f} mm. The field preset (anti-windup, w1 started at the "
+        "model's 1/g_q, lower inner gains and input filters) removes it without that cost: see "
+        "the physical limit above and docs/fin-command.md.",
         "",
     ]
     lines += ["## Figures", ""] + [f"- `{v}`" for v in figs.values()] + [""]

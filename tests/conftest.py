@@ -10,6 +10,7 @@ import _require
 import pytest
 
 from autopilot import Params, core
+from autopilot.params import preset_values
 
 _COLLECTED = pytest.StashKey[set]()
 _TOOL_SKIPS = pytest.StashKey[list]()
@@ -82,8 +83,11 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config: pytest.Config)
 
 @pytest.fixture
 def cfg_factory():
-    def make(ctrl: str = "saturated", **over: float) -> core.CoreConfig:
-        p = {"CTRL_TYPE": core.controller_id(ctrl)}
+    def make(ctrl: str = "saturated", preset: str = "paper", **over: float) -> core.CoreConfig:
+        """A config of the controller ``ctrl`` with the table's ``preset`` (the paper's law by
+        default: these tests check its equations) and the overrides ``over``."""
+        p = preset_values(preset)
+        p["CTRL_TYPE"] = core.controller_id(ctrl)
         p.update(over)
         return core.make_config(Params(p))
 

@@ -34,8 +34,10 @@ from functools import partial
 import numpy as np
 import pytest
 
+from autopilot.params import preset_values
 from autopilot.record import format_log_rows
 from sim_plant.closed_loop import RunSpec, run
+from sim_plant.paper import CASE_II_STATES
 
 if shutil.which("make") is None or (shutil.which("cc") is None and shutil.which("gcc") is None):
     pytest.skip("no C compiler / make: the C core cannot be built", allow_module_level=True)
@@ -50,23 +52,29 @@ CASE_II_CHAOTIC = [("saturated", (-12.0, 16.0, 0.15)), ("saturated", (8.0, 17.0,
                    ("saturated", (6.0, 18.0, -0.15))]
 ALL = CASE_I + CASE_II_CHAOTIC
 #: the four terms beyond the paper on: anti-windup, prior of w1, gain schedule, input filters
-TERMS = {"ROB_AW": 1, "ADAP_W1_PRIOR": 1, "ADAP_ETA1": 1.0, "GS_ZE_M": 1.0, "GS_K_FRAC": 0.3,
-         "FLT_Z_S": 0.3, "FLT_W_S": 0.3, "FLT_TH_S": 0.1, "FLT_Q_S": 0.05}
+#: the paper's law (the table's paper preset): the runs below fly it unless told otherwise
+PAPER = preset_values("paper")
+TERMS = {**PAPER, "ROB_AW": 1, "ADAP_W1_PRIOR": 1, "ADAP_ETA1": 1.0, "GS_ZE_M": 1.0,
+         "GS_K_FRAC": 0.3, "FLT_Z_S": 0.3, "FLT_W_S": 0.3, "FLT_TH_S": 0.1, "FLT_Q_S": 0.05}
+#: the product's default law (the field preset: the table's defaults)
+FIELD: dict = {}
 TERMS_CASES = CASE_I + CASE_II_CHAOTIC[:1]
 
 _py_runs: dict = {}
 
 
 def py_run(ctrl, init, params=None):
-    key = (ctrl, init, tuple(sorted((params or {}).items())))
+    params = PAPER if params is None else params
+    key = (ctrl, init, tuple(sorted(params.items())))
     if key not in _py_runs:
-        _py_runs[key] = run(RunSpec(controller=ctrl, initial=init, params=params or {}))
+        _py_runs[key] = run(RunSpec(controller=ctrl, initial=init, params=params))
     return _py_runs[key]
 
 
 def c_run(ctrl, init, real="double", params=None):
-    return run(RunSpec(controller=ctrl, initial=init, params=params or {},
-                        step_fn=partial(ccore.make_c_step, real=real)))
+    return run(RunSpec(controller=ctrl, initial=init,
+                       params=PAPER if params is None else params,
+                       step_fn=partial(ccore.make_c_step, real=real)))
 
 
 def excess(c, p):
@@ -110,7 +118,7 @@ def test_python_core_itself_is_ulp_sensitive():
     nudged by one ulp (RunSpec.encode_cmd) departs by more than 1e-3 rad in the fin angle."""
     ctrl, init = CASE_II_CHAOTIC[0]
     rp = py_run(ctrl, init)
-    rq = run(RunSpec(controller=ctrl, initial=init,
+    rq = run(RunSpec(controller=ctrl, initial=init, params=PAPER,
                       encode_cmd=lambda c: math.nextafter(c, math.inf)))
     j = rp.columns.index("delta")
     dev = float(np.max(np.abs(rp.data[:, j] - rq.data[:, j])))
@@ -157,3 +165,15 @@ def test_terms_beyond_the_paper_float_build(ctrl, init):
           f"{sp['max_abs_delta_c_deg']:.6g} deg, IAE {sf['iae_z_e']:.5g} vs {sp['iae_z_e']:.5g}")
     _summary_close(sp, sf, 0.05, 1e-4, 0.02)
     assert abs(sf["final_z_e"]) < 0.05
+
+
+@pytest.mark.parametrize("init", CASE_II_STATES, ids=[f"state{i}" for i in range(1, 5)])
+def test_field_preset_is_byte_identical(init):
+    """The product's default law (field preset), Python against the C double build: the same
+    log.csv bytes from each Case II state."""
+    rp = py_run("saturated", init, FIELD)
+    rc = c_run("saturated", init, params=FIELD)
+    lp, lc = format_log_rows(rp.data), format_log_rows(rc.data)
+    if lp != lc:
+        raise AssertionError("log.csv lines differ: " + _fmt(rp, rc, excess(rc.data, rp.data)))
+    assert rp.summary["settle_time_s"] is not None

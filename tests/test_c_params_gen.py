@@ -24,7 +24,7 @@ def test_committed_header_is_up_to_date():
 
 def test_check_fails_when_table_and_header_differ(tmp_path):
     toml = (ROOT / "autopilot" / "data" / "params.toml").read_text()
-    changed = toml.replace("default = 12.5", "default = 12.75", 1)
+    changed = toml.replace("default = 13.5", "default = 13.75", 1)
     assert changed != toml
     p = tmp_path / "params.toml"
     p.write_text(changed)
@@ -33,7 +33,7 @@ def test_check_fails_when_table_and_header_differ(tmp_path):
     assert r.returncode == 1 and "out of date" in r.stderr
     # and a stale header is detected against the real table
     h = tmp_path / "auv_params_gen.h"
-    h.write_text(HEADER.read_text().replace("AUV_R(12.5)", "AUV_R(12.75)"))
+    h.write_text(HEADER.read_text().replace("AUV_R(13.5)", "AUV_R(13.75)"))
     r = subprocess.run([sys.executable, str(GEN), "--check", "--header", str(h)],
                        capture_output=True, text=True)
     assert r.returncode == 1

@@ -202,8 +202,12 @@ def test_robustness_options(cfg_factory) -> None:
     np.testing.assert_allclose(st1.W - st0.W, -cl.h * 2.0 * W, rtol=1e-12)
 
 
-def test_params_defaults_are_section_iv() -> None:
-    p = Params()
+def test_paper_preset_is_section_iv() -> None:
+    from autopilot.params import preset_values
+
+    p = Params(preset_values("paper"))
+    assert p.rob_aw == p.adap_w1_prior == 0 and p.gs_ze_m == 0.0
+    assert p.flt_z_s == p.flt_th_s == p.flt_w_s == p.flt_q_s == 0.0
     assert (p.guid_k1, p.guid_k2, p.ctrl_k3, p.guid_k_los) == (1.5, 5.0, 12.5, 13.5)
     assert (p.adap_eta0, p.adap_eta1, p.adap_eta2, p.adap_eta3) == (110, 0.01, 1000, 10.75)
     assert (p.fin_dc_max_deg, p.fin_lambda_s) == (30.0, 0.1)

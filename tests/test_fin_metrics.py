@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 
+from autopilot.params import preset_values
 from autopilot.record import REVERSAL_DEG, fin_metrics
 from sim_plant.closed_loop import RunSpec, run
 
@@ -59,7 +60,8 @@ def test_case_i_summary_has_the_fin_figures_of_the_chattering_law():
     """The paper's saturated law on Case I (60 s): settled, and after the settle time its
     command chatters between the limits (the defect issue 11 asks to remove): many reversals,
     hundreds of deg/s of travel. The summary is JSON-serialisable."""
-    res = run(RunSpec(controller="saturated", initial=(-4.0, 15.0, 0.0), duration_s=60.0))
+    res = run(RunSpec(controller="saturated", initial=(-4.0, 15.0, 0.0), duration_s=60.0,
+                      params=preset_values("paper")))
     s = res.summary
     f = s["fin"]
     assert s["settle_time_s"] is not None and f["from_s"] == s["settle_time_s"]

@@ -7,6 +7,7 @@ import math
 
 import pytest
 
+from autopilot.params import preset_values
 from autopilot.supervisor import fin_reference
 from sim_plant.closed_loop import RunSpec, run
 from sim_plant.servo_chain import ServoChain
@@ -34,16 +35,19 @@ def test_in_process_servo_flies_case_i_like_the_plant_lag() -> None:
     a = run(RunSpec(duration_s=60.0)).summary
     b = run(RunSpec(duration_s=60.0, servo=ServoConfig())).summary
     assert b["finite"] and abs(b["settle_time_s"] - a["settle_time_s"]) < 0.1
-    assert abs(b["final_z_e"]) < 0.01
+    assert abs(b["final_z_e"] - a["final_z_e"]) < 0.002 and abs(b["final_z_e"]) < 0.03
 
 
 @pytest.mark.parametrize("kind,trig,latest", [("stuck", "SERVO_FOLLOW", 1.5),
                                               ("silent", "SERVO_SILENT", 0.25),
                                               ("slow", "SERVO_FOLLOW", 1.5)])
 def test_servo_faults_raise_their_failsafe_in_time(kind, trig, latest) -> None:
+    """The supervisor's latency once the command disagrees with the fin: the paper's law,
+    whose command moves at once (a smooth law's command may agree with a fin stuck near the
+    trim for a while: test_stuck_fin_is_found_before_the_vehicle_strays)."""
     t0 = 30.0
     r = run(RunSpec(duration_s=40.0, servo=ServoConfig(), servo_faults=(Fault(kind, None if kind != "slow" else 5.0, t0),),
-                     supervise=True))
+                     supervise=True, params=preset_values("paper")))
     ev = [e for e in r.summary["failsafe_events"] if f"FAILSAFE {trig}" in e]
     assert ev, r.summary["failsafe_events"]
     t = float(ev[0].split("t=")[1].split("s")[0])
@@ -109,3 +113,19 @@ def test_chain_counts_the_forged_frames_and_recovers_from_a_same_step_forgery() 
     # the same-step forgeries moved the fin for 3 steps at most; it is back on 5 deg after
     assert max(abs(x - 5.0) for x in angles[300:]) < 0.05
     assert ch.node.summary()["stats"]["steps"] == 400
+
+
+def test_stuck_fin_is_found_before_the_vehicle_strays() -> None:
+    """The field law (smooth command): a fin stuck at t0 holds the trim of that instant; once the
+    path turns, the command leaves the stuck fin and SERVO_FOLLOW latches (surface action)
+    while the vehicle is still within 1 m of the path (true errors)."""
+    t0 = 30.0
+    r = run(RunSpec(duration_s=120.0, servo=ServoConfig(), supervise=True,
+                    servo_faults=(Fault("stuck", None, t0),)))
+    ev = [e for e in r.summary["failsafe_events"] if "FAILSAFE SERVO_FOLLOW" in e]
+    assert ev, r.summary["failsafe_events"]
+    t = float(ev[0].split("t=")[1].split("s")[0])
+    cols = list(r.columns)
+    d = r.data
+    k = int(round(t / (d[1, 0] - d[0, 0])))
+    assert t > t0 and abs(d[k, cols.index("z_e_true")]) < 1.0, (t, d[k, cols.index("z_e_true")])

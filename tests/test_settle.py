@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from autopilot.params import preset_values
 from autopilot.path import SinusoidPath
 from autopilot.record import (
     LOG_COLUMNS,
@@ -111,8 +112,9 @@ def test_rows_are_completed_the_same_way_by_every_runner() -> None:
 
 def test_exact_sensors_true_errors_are_the_measured_ones() -> None:
     """Without noise the true errors are the autopilot's own, bit for bit (the same function
-    of guidance.py on the same state and s): both settle times agree (Case I: 18.85 s)."""
-    r = run(RunSpec(duration_s=30.0))
+    of guidance.py on the same state and s): both settle times agree (Case I: 18.85 s). The
+    paper's law: it has no input filters (the field preset's law sees filtered z and theta)."""
+    r = run(RunSpec(duration_s=30.0, params=preset_values("paper")))
     d, s = r.data, r.summary
     assert np.array_equal(d[:, C["z_e"]], d[:, C["z_e_true"]])
     assert np.array_equal(d[:, C["v_e"]], d[:, C["v_e_true"]])
@@ -124,8 +126,10 @@ def test_exact_sensors_true_errors_are_the_measured_ones() -> None:
 def test_noisy_run_settles_on_the_truth_not_on_the_measurement() -> None:
     """Case I, typical noise drawn white (seed 0): the measured z_e keeps leaving the 0.05 m band
     (noise of 0.02 m sigma in z, 0.05 m in x), so the measured basis never settles; the true
-    state settles, and settle_time_s is the true one, with the measured (None) beside it."""
-    r = run(RunSpec(sensors=SensorModel(noise_scale=1.0, seed=0, kind="white")))
+    state settles, and settle_time_s is the true one, with the measured (None) beside it. The
+    paper's law, which sees the raw measurement (no input filters)."""
+    r = run(RunSpec(sensors=SensorModel(noise_scale=1.0, seed=0, kind="white"),
+                    params=preset_values("paper")))
     d, s = r.data, r.summary
     late = d[:, C["t"]] > 30.0
     assert np.abs(d[late, C["z_e"]]).max() > 0.05  # the measurement leaves the band ...

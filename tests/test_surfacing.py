@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 
-from autopilot.params import Params
+from autopilot.params import Params, preset_values
 from autopilot.record import LOG_COLUMNS
 from sim_plant.closed_loop import RunSpec, run
 
@@ -91,12 +91,13 @@ def test_plant_refuses_a_start_above_the_surface():
 
 
 def test_neutral_holds_level_pitch():
-    """CORE (FS_EST_MAX = 1: the first updates exceed it) -> NEUTRAL at the nominal
+    """CORE (FS_EST_MAX = 1: the paper's law's first updates exceed it) -> NEUTRAL at the nominal
     disturbance: the vehicle levels off (|theta| <= 10 deg after 20 s: the stated level; the
     pitch loop has no integrator, its steady error is the trim fin over FS_PITCH_KP) and never
     loops."""
     t, z, th, ev = fly(60.0, initial=(-4.0, 15.0, 0.3), disturbance=1.0,
-                       params={"FS_EST_MAX": 1.0, "FS_HEIGHT_M": 1000.0})
+                       params={**preset_values("paper"), "FS_EST_MAX": 1.0,
+                               "FS_HEIGHT_M": 1000.0})
     assert t_event(ev, "FAILSAFE CORE") < 1.0
     assert np.max(np.abs(th[t >= 20.0])) < math.radians(10.0), np.degrees(np.abs(th[-1]))
 

@@ -34,7 +34,7 @@ sys.path.insert(0, str(ROOT))
 from autopilot import core  # noqa: E402
 from autopilot.fuzzy import FuzzyBasis  # noqa: E402
 from autopilot.guidance import sinc, wrap_pi  # noqa: E402
-from autopilot.params import Params  # noqa: E402
+from autopilot.params import Params, preset_values  # noqa: E402
 from autopilot.path import SinusoidPath, StraightPath, path_frame  # noqa: E402
 from autopilot.vehicle import load_vehicle  # noqa: E402
 from sim_plant.plant import Plant  # noqa: E402
@@ -132,6 +132,10 @@ CONFIGS = [
                  "GS_ZE_M": 1.0, "GS_K_FRAC": 0.3, "FLT_Z_S": 0.3, "FLT_W_S": 0.3,
                  "FLT_TH_S": 0.1, "FLT_Q_S": 0.05}, SinusoidPath(), 1.0, (-4.0, 15.0, 0.0),
      2400, 14),
+    # the product's default law (the field preset: the table's defaults)
+    ("field", {"CTRL_TYPE": 2}, SinusoidPath(), 1.0, (-4.0, 15.0, 0.0), 2400, 14),
+    ("field_line", {"CTRL_TYPE": 2, "CTRL_RATE_HZ": 100.0}, StraightPath(0.0, 20.0, 0.1), 0.5,
+     (6.0, 18.0, -0.15), 1200, 10),
     ("sat_all_line", {"CTRL_TYPE": 2, "ROB_AW": 2, "ADAP_W1_PRIOR": 1, "GS_ZE_M": 3.0,
                       "GS_K_FRAC": 0.01, "FLT_Z_S": 10.0, "FLT_TH_S": 0.5, "FLT_Q_S": 0.005,
                       "CTRL_RATE_HZ": 100.0, "FIN_DC_MAX_DEG": 10.0},
@@ -139,7 +143,8 @@ CONFIGS = [
 ]
 
 #: Configurations that also get the crafted edge cases.
-EDGE_CONFIGS = ("sat", "unsat", "bs", "sat_rob", "sat_1", "sat_aw1", "sat_all", "bs_flt")
+EDGE_CONFIGS = ("sat", "unsat", "bs", "sat_rob", "sat_1", "sat_aw1", "sat_all", "bs_flt",
+                "field")
 
 
 def fly(over, path, dist, initial, n):
@@ -216,6 +221,10 @@ def _g(cfg, st, m):
 def gen_step() -> list[str]:
     lines = []
     for name, over, path, dist, initial, n, samples in CONFIGS:
+        # every configuration is relative to the paper's law (its values are written into the
+        # vector, so the C side sees them whatever its defaults), but the field ones
+        if not name.startswith("field"):
+            over = {**preset_values("paper"), **over}
         cfg, seq = fly(over, path, dist, initial, n)
         idx = sorted(set([0, 1, 2, 3] + [int(i * (n - 1) / (samples - 1)) for i in range(samples)]))
         for k in idx:
