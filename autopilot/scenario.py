@@ -7,6 +7,7 @@ plant: the initial state, disturbance, sensors, fin; the harness: the ``[faults]
 file's keys::
 
     controller = "saturated"          # backstepping | unsaturated | saturated
+    preset = "field"                  # a preset of the parameter table: field (default), paper
     initial = [-4.0, 15.0, 0.0]       # x [m], z [m, down], theta [rad]
     duration = 60.0                   # s of simulated time (0: until the plant stops; autopilot)
     rate = 100.0                      # optional: CTRL_RATE_HZ (also settable in [params])
@@ -17,7 +18,7 @@ file's keys::
     sensor_noise_model = "gauss-markov"   # or "white" (sim_plant.sensors)
     fin_rate_limit = inf              # servo slew limit [deg/s]
     servo = false                     # the fin is the CAN servo
-    [params]                          # any row of autopilot/data/params.toml
+    [params]                          # any row of autopilot/data/params.toml (over the preset)
     GUID_K1 = 2.0
     [faults]                          # the SIL harness's fault injection (docs/faults.md)
 
@@ -43,13 +44,13 @@ from types import MappingProxyType
 from typing import Any
 
 from .core import CONTROLLERS, controller_id
-from .params import ParamError, Params, parse_assignment
+from .params import DEFAULT_PRESET, PRESETS, ParamError, Params, parse_assignment, preset_values
 
 __all__ = ["Scenario", "ScenarioError", "add_scenario_args", "scenario_from_args",
            "parse_initial", "SENSOR_NOISE_MODELS"]
 
 #: Keys of a scenario file and the dataclass field each sets.
-_KEYS = {"controller": "controller", "initial": "initial", "duration": "duration_s",
+_KEYS = {"controller": "controller", "preset": "preset", "initial": "initial", "duration": "duration_s",
          "vehicle": "vehicle", "disturbance": "disturbance", "fin_limit": "fin_limit",
          "sensor_noise": "sensor_noise", "sensor_seed": "sensor_seed",
          "sensor_noise_model": "sensor_noise_model",
@@ -153,6 +154,7 @@ class Scenario:
     """One run. Units: m, rad, s, deg/s for the slew limit. Validated on construction."""
 
     controller: str = "saturated"
+    preset: str = DEFAULT_PRESET  # a preset of the parameter table (PRESETS); params go on top
     initial: tuple[float, float, float] = (-4.0, 15.0, 0.0)  # x, z, theta: Case I
     duration_s: float = 60.0
     params: Mapping[str, float] = field(default_factory=lambda: _freeze({}))
@@ -171,6 +173,9 @@ class Scenario:
         if self.controller not in CONTROLLERS:
             raise ScenarioError(f"unknown controller {self.controller!r}; choose one of "
                                 f"{', '.join(CONTROLLERS)}")
+        if not (isinstance(self.preset, str) and self.preset in PRESETS):
+            raise ScenarioError(f"unknown preset {self.preset!r}; choose one of "
+                                f"{', '.join(PRESETS)}")
         if not (isinstance(self.initial, (list, tuple)) and all(_is_number(v)
                                                                 for v in self.initial)):
             raise ScenarioError(f"initial must be 3 numbers x, z, theta, got {self.initial!r}")
@@ -216,7 +221,7 @@ class Scenario:
             if not _is_number(v):  # Params would take "2" or true as 2.0 / 1
                 raise ScenarioError(f"params.{k} must be a number, got {v!r}")
         try:
-            p = Params(dict(self.params))  # names, types and bounds from the table
+            p = Params({**preset_values(self.preset), **self.params})  # the table's bounds
         except (ParamError, TypeError) as exc:
             raise ScenarioError(str(exc)) from None
         set_(self, "params", _freeze({k.upper(): p[k.upper()] for k in self.params}))
@@ -233,8 +238,10 @@ class Scenario:
 
     # --- what the processes take ----------------------------------------------------------
     def core_params(self) -> dict[str, float]:
-        """The parameter overrides with CTRL_TYPE set from the controller."""
-        out = dict(self.params)
+        """The parameter overrides: the preset's values, the scenario's ``params`` over them,
+        CTRL_TYPE set from the controller."""
+        out = preset_values(self.preset)
+        out.update(self.params)
         out["CTRL_TYPE"] = controller_id(self.controller)
         return out
 
@@ -349,6 +356,9 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", default=None, metavar="FILE",
                    help="TOML scenario file (autopilot.scenario); options given explicitly win")
     p.add_argument("--controller", default=None, help=f"one of {', '.join(CONTROLLERS)}")
+    p.add_argument("--preset", default=None,
+                   help=f"parameter preset, one of {', '.join(PRESETS)} (default "
+                        f"{DEFAULT_PRESET}; --param values go on top)")
     p.add_argument("--initial", default=None, help="x,z,theta [m,m,rad]; Case I: -4,15,0")
     p.add_argument("--duration", type=float, default=None, help="simulated seconds (60)")
     p.add_argument("--rate", type=float, default=None, help="control rate [Hz] (CTRL_RATE_HZ)")
@@ -386,6 +396,8 @@ def scenario_from_args(a: argparse.Namespace, base: Scenario | None = None) -> S
     ch: dict[str, Any] = {}
     if a.controller is not None:
         ch["controller"] = a.controller
+    if getattr(a, "preset", None) is not None:
+        ch["preset"] = a.preset
     if a.initial is not None:
         ch["initial"] = parse_initial(a.initial)
     if a.duration is not None:

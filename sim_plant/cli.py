@@ -47,7 +47,7 @@ def spec_from_scenario(sc: Scenario) -> RunSpec:
         controller=sc.controller,
         initial=sc.initial,
         duration_s=sc.duration_s,
-        params=dict(sc.params),
+        params=sc.core_params(),
         vehicle=vehicle,
         disturbance=sc.disturbance,
         fin_limit=sc.fin_limit,

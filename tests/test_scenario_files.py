@@ -139,3 +139,32 @@ def test_fault_keys_are_the_harness_keys() -> None:
     from sim_plant.plant_node import FAULT_KEYS
 
     assert set(FAULT_TYPES) == set(FAULT_KEYS)
+
+
+def test_preset_key_selects_the_table_preset_and_params_go_on_top(tmp_path) -> None:
+    from autopilot.params import Params, preset_values
+    from autopilot.scenario import Scenario, ScenarioError
+
+    sc = Scenario()
+    assert sc.preset == "field" and Params(sc.core_params()) == Params({"CTRL_TYPE": 2})
+    f = tmp_path / "s.toml"
+    f.write_text('preset = "paper"\n[params]\nGUID_K1 = 2.0\n')
+    sc = Scenario.load(f)
+    p = Params(sc.core_params())
+    assert p == Params({**preset_values("paper"), "GUID_K1": 2.0, "CTRL_TYPE": 2})
+    assert p.ctrl_k3 == 12.5 and p.rob_aw == 0
+    assert Scenario.from_dict(sc.to_dict()) == sc  # written back with its preset
+    for bad in ('preset = "fast"\n', "preset = 3\n"):
+        f.write_text(bad)
+        with pytest.raises(ScenarioError, match="preset"):
+            Scenario.load(f)
+
+
+def test_preset_option_on_the_command_line(tmp_path) -> None:
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "sim_plant.cli", "run", "--preset", "nope",
+                        "--out", str(tmp_path / "o")], capture_output=True, text=True)
+    assert r.returncode == 2 and "unknown preset 'nope'" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1

@@ -173,7 +173,8 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
         core_impl=a.core, rt_priority=a.rt_priority,
         scenario_info={
             "controller": sc.controller, "duration_s": sc.duration_s,
-            "disturbance": sc.disturbance, "params": dict(sc.params), "vehicle": veh.name,
+            "disturbance": sc.disturbance, "preset": sc.preset, "params": dict(sc.params),
+            "vehicle": veh.name,
             "clock": a.clock, "core": a.core,
         },
     )
