@@ -52,8 +52,8 @@ AUV_MAX_RULES: int = SHARED.limits["MAX_RULES"]
 N_FUZZY_INPUTS: int = SHARED.limits["N_FUZZY_INPUTS"]
 HIST_LEN: int = SHARED.limits["HIST_LEN"]
 N_W: int = SHARED.limits["N_W"]
-#: Input filters of CoreState.flt (z, theta, w, q): AUV_N_FLT of auv_core.h.
-N_FLT = 4
+#: Input filters of CoreState.flt (z, theta, w, q, x): AUV_N_FLT of auv_core.h.
+N_FLT = 5
 N_PARAMS = len(PARAM_TABLE)
 MAX_MF = int(PARAM_TABLE["FZ_N_MF"].max)
 

@@ -112,8 +112,8 @@ class CoreState(NamedTuple):
     steps: int  # steps taken (accepted measurements)
     rejected: int  # measurements rejected as non-finite
     nonfinite: int  # updates refused as non-finite
-    flt: tuple[float, ...] = ()  # input filter outputs (z [m], theta [rad], w [m/s], q [rad/s])
-    # of the last accepted step; empty before the first step
+    flt: tuple[float, ...] = ()  # input filter outputs (z [m], theta [rad], w [m/s], q [rad/s],
+    # x [m]) of the last accepted step; empty before the first step
 
 
 class Diagnostics(NamedTuple):
@@ -233,7 +233,7 @@ def step(
     # (backward Euler of T y' + y = x), per channel, T = 0 passes the sample; the first sample
     # initialises them. The law sees the filtered z, theta, w, q.
     fl = st.flt
-    z_f, th_f, w, q = m.z, m.theta, m.w, m.q
+    x_f, z_f, th_f, w, q = m.x, m.z, m.theta, m.w, m.q
     if fl:
         T = p.flt_q_s
         if T > 0.0:
@@ -254,7 +254,12 @@ def step(
             # low-pass would lag the prediction), corrected towards the sample
             z_p = fl[0] + h * (m.w * math.cos(th_f) - u * math.sin(th_f))
             z_f = z_p + (h / (T + h)) * (z_f - z_p)
-    fl = (z_f, th_f, w, q)
+        T = p.flt_x_s
+        if T > 0.0:
+            # complementary as z: x_dot = u cos(theta) + w sin(theta) of (1)
+            x_p = fl[4] + h * (u * math.cos(th_f) + m.w * math.sin(th_f))
+            x_f = x_p + (h / (T + h)) * (x_f - x_p)
+    fl = (z_f, th_f, w, q, x_f)
 
     if ctrl == 0:
         # Model-based: accelerations from the model (u constant).
@@ -269,7 +274,7 @@ def step(
         w_dot = 0.0
 
     g = guidance(
-        cfg.path, st.s, m.x, z_f, th_f, u, w, q, u_dot, w_dot,
+        cfg.path, st.s, x_f, z_f, th_f, u, w, q, u_dot, w_dot,
         p.guid_k1, p.guid_k2, p.guid_k_los, p.guid_u_min,
     )
     k3 = p.ctrl_k3
@@ -373,7 +378,8 @@ def step(
 
     ok = (
         math.isfinite(delta_c)
-        and math.isfinite(z_f) and math.isfinite(th_f) and math.isfinite(w) and math.isfinite(q)
+        and math.isfinite(x_f) and math.isfinite(z_f) and math.isfinite(th_f)
+        and math.isfinite(w) and math.isfinite(q)
         and math.isfinite(s_new)
         and math.isfinite(E_new)
         and (xi is None or bool(np.isfinite(W_new).all()))

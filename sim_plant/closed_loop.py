@@ -75,6 +75,8 @@ class RunSpec:
     #: a ground-station link whose heartbeats (one per control step) stop at this time [s];
     #: None: no ground-station link
     gcs_until_s: float | None = None
+    #: the vehicle model the autopilot is configured with (None: the plant's ``vehicle``)
+    model: Vehicle | None = None
 
 
 @dataclass
@@ -97,7 +99,10 @@ def run(sc: RunSpec) -> RunResult:
     vehicle = sc.vehicle or load_vehicle()
     if not (math.isfinite(sc.duration_s) and 0 < sc.duration_s <= 86400.0):
         raise ValueError(f"duration {sc.duration_s} s is not in (0, 86400]")
-    cfg = core.make_config(params, sc.path, vehicle, disturbance_scale=sc.disturbance)
+    # the autopilot's model of the vehicle (its w1 prior, fin sign, backstepping model): the
+    # plant's own unless the spec gives another (a perturbed plant, a nominal model)
+    cfg = core.make_config(params, sc.path, sc.model or vehicle,
+                           disturbance_scale=sc.disturbance)
     plant = Plant(vehicle, disturbance_scale=sc.disturbance, fin_limit=sc.fin_limit,
                   fin_rate_limit=sc.fin_rate_limit)
     sense = sc.sensors.stream(cfg.h) if sc.sensors is not None else None

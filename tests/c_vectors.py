@@ -50,7 +50,7 @@ def _state(tk: _Tok) -> core.CoreState:
     has = tk.n()
     steps, rej, nonf = tk.n(), tk.n(), tk.n()
     hist = tuple(tk.f() for _ in range(7))
-    flt = tuple(tk.f() for _ in range(4))
+    flt = tuple(tk.f() for _ in range(5))
     nr = tk.n()
     W = np.array([tk.f() for _ in range(3 * nr)]).reshape(3, nr)
     return core.CoreState(s=s, W=W, E_hat=E, hist=hist if has else (), delta_c=dc,
@@ -94,9 +94,9 @@ def flat_diag(d: core.Diagnostics) -> tuple:
 
 
 def flat_state(st: core.CoreState) -> np.ndarray:
-    """s, E_hat, delta_c, has_hist, counters, hist(7), has_flt, flt(4), W: the whole state."""
+    """s, E_hat, delta_c, has_hist, counters, hist(7), has_flt, flt(5), W: the whole state."""
     hist = st.hist if st.hist else (0.0,) * 7
-    flt = st.flt if st.flt else (0.0,) * 4
+    flt = st.flt if st.flt else (0.0,) * 5
     return np.concatenate([
         [st.s, st.E_hat, st.delta_c, 1.0 if st.hist else 0.0, st.steps, st.rejected,
          st.nonfinite], hist, [1.0 if st.flt else 0.0], flt,

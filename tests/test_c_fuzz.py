@@ -47,7 +47,7 @@ def test_fuzz_never_nan(ctrl, meas, s, E, dc, wscale, hist, real):
     n = cfg.basis.n_rules
     W = np.full((3, n), wscale) * np.linspace(-1, 1, n)
     h = (1.25, 0.0, 0.01, 0.0, 0.1, -0.2, 2.0) if hist else ()
-    fl = (15.0, 0.0, 0.0, 0.01) if hist else ()
+    fl = (15.0, 0.0, 0.0, 0.01, -4.0) if hist else ()
     st = core.CoreState(s=s, W=W, E_hat=E, hist=h, delta_c=dc, flt=fl, steps=3, rejected=0,
                         nonfinite=0)
     m = core.Measurement(*meas)
@@ -80,6 +80,7 @@ terms = hs.fixed_dictionaries({
     "FLT_TH_S": hs.one_of(hs.just(0.0), hs.floats(0.0, 10.0)),
     "FLT_W_S": hs.one_of(hs.just(0.0), hs.floats(0.0, 10.0)),
     "FLT_Q_S": hs.one_of(hs.just(0.0), hs.floats(0.0, 10.0)),
+    "FLT_X_S": hs.one_of(hs.just(0.0), hs.floats(0.0, 10.0)),
     "GS_ZE_M": hs.one_of(hs.just(0.0), hs.floats(0.0, 100.0)),
     "GS_K_FRAC": hs.floats(0.01, 1.0),
     "ROB_AW": hs.sampled_from([0, 1, 2]),
@@ -89,7 +90,7 @@ terms = hs.fixed_dictionaries({
 
 @settings(max_examples=500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(ctrl=hs.sampled_from([0, 1, 2]), over=terms, meas=hs.tuples(*[anyf] * 7),
-       flt=hs.tuples(*[hs.one_of(sane, anyf)] * 4), hist=hs.booleans(),
+       flt=hs.tuples(*[hs.one_of(sane, anyf)] * 5), hist=hs.booleans(),
        wscale=hs.one_of(hs.just(0.0), sane), E=hs.one_of(hs.just(0.0), sane),
        dt=hs.one_of(hs.none(), hs.floats(0.0025, 0.01)), real=hs.sampled_from(["double", "float"]))
 def test_fuzz_terms_never_nan(ctrl, over, meas, flt, hist, wscale, E, dt, real):
@@ -110,7 +111,7 @@ def test_fuzz_terms_never_nan(ctrl, over, meas, flt, hist, wscale, E, dt, real):
     assert math.isfinite(out.delta_c)
     if out.status == 0:
         assert math.isfinite(st2.s) and math.isfinite(st2.E_hat) and np.isfinite(st2.W).all()
-        assert len(st2.flt) == 4 and len(st2.hist) == 7
+        assert len(st2.flt) == 5 and len(st2.hist) == 7
     if real == "double" and all(math.isfinite(v) for v in st.flt):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -127,7 +128,7 @@ def test_inconsistent_hist_flt_refused():
     st = core.initial_state(cfg)
     m = core.Measurement(0.0, -4.0, 15.0, 0.0, 1.25, 0.0, 0.0)
     with pytest.raises(ValueError, match="flt"):
-        STEPS[2](cfg, st._replace(flt=(15.0, 0.0, 0.0, 0.0)), m)
+        STEPS[2](cfg, st._replace(flt=(15.0, 0.0, 0.0, 0.0, -4.0)), m)
     with pytest.raises(ValueError, match="flt"):
         STEPS[2](cfg, st._replace(hist=(1.25, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)), m)
 

@@ -7,7 +7,7 @@
 step.txt: one step of autopilot.core.step per line, every float as float.hex():
     name npar (PNAME value)*npar path p0 p1 p2 p3 dist
     STATE_IN meas(7) status delta_c STATE_OUT has_diag [DIAG]
-  STATE = s E_hat delta_c has_hist steps rejected nonfinite hist(7) flt(4) n_rules W(3*n_rules)
+  STATE = s E_hat delta_c has_hist steps rejected nonfinite hist(7) flt(5) n_rules W(3*n_rules)
     (has_hist covers hist and flt: core.step sets both on every accepted step)
   DIAG  = Guidance(18) A delta_0 delta_1A E_sgn comp delta_ca saturated E_hat w_norms(3)
   path is "sin" (a z0 b omega) or "line" (x0 z0 gamma 0).
@@ -49,7 +49,7 @@ def hx(v: float) -> str:
 def state_tokens(st: core.CoreState) -> list[str]:
     assert bool(st.hist) == bool(st.flt), "hist and flt are set together"
     hist = st.hist if st.hist else (0.0,) * 7
-    flt = st.flt if st.flt else (0.0,) * 4
+    flt = st.flt if st.flt else (0.0,) * 5
     toks = [hx(st.s), hx(st.E_hat), hx(st.delta_c), "1" if st.hist else "0", str(st.steps),
             str(st.rejected), str(st.nonfinite)]
     toks += [hx(v) for v in hist]

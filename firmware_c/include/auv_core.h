@@ -82,10 +82,10 @@ typedef struct {
 /** One row of the parameter table (generated from params.toml). */
 typedef struct {
     const char *name;  /**< upper case, at most 16 characters */
-    int is_int;        /**< 1 for "int" parameters */
     auv_real def, min, max; /**< default, inclusive bounds */
     const char *unit;
-    int reset;         /**< structural: changing it re-initialises the estimates */
+    uint8_t is_int;    /**< 1 for "int" parameters */
+    uint8_t reset;     /**< structural: changing it re-initialises the estimates */
 } auv_param_def;
 
 /** The table row of parameter idx, NULL when idx is out of range. */
@@ -232,7 +232,7 @@ typedef struct {
 } auv_measurement;
 
 /** Number of input filters: z, theta, w, q (CoreState.flt). */
-#define AUV_N_FLT 4
+#define AUV_N_FLT 5
 
 /** State carried between steps (autopilot.core.CoreState). Counters wrap modulo 2^32. */
 typedef struct {
@@ -241,7 +241,7 @@ typedef struct {
     auv_real delta_c;/**< rad, last command sent */
     auv_real hist[AUV_HIST_LEN]; /**< (u, w, q, q earlier, q_d, f_q, n_past) of the last step
                                       (w, q filtered) */
-    auv_real flt[AUV_N_FLT]; /**< input filter outputs (z [m], theta [rad], w [m/s], q [rad/s])
+    auv_real flt[AUV_N_FLT]; /**< input filter outputs (z [m], theta [rad], w [m/s], q [rad/s], x [m])
                                   of the last accepted step */
     uint32_t has_hist;  /**< 0 before the first accepted step: hist and flt unset (Python:
                              hist == () and flt == (); core.step sets both on every accepted

@@ -5,7 +5,7 @@
 #ifndef AUV_PARAMS_GEN_H
 #define AUV_PARAMS_GEN_H
 
-#define AUV_N_PARAMS 52
+#define AUV_N_PARAMS 53
 
 /** Parameter indices, in table order. */
 enum auv_param_id {
@@ -37,30 +37,31 @@ enum auv_param_id {
     AUV_P_GS_ZE_M = 25, /**< float [m] Gain schedule (beyond the paper, off at 0): within this |z_e| of the path the gains k2 of (11) and k3 of (18) fall linearly to GS_K_FRAC of their values (at z_e = 0). */
     AUV_P_GS_K_FRAC = 26, /**< float [-] Gain schedule: the fraction of k2 and k3 kept on the path (see GS_ZE_M). */
     AUV_P_FLT_Z_S = 27, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the complementary filter of the depth z: predicted by the kinematics (1), z_dot = -u sin(theta) + w cos(theta) (filtered theta, w), and pulled towards the measured z with this time constant. Used by guidance (7)-(13). */
-    AUV_P_FLT_TH_S = 28, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the complementary filter of the pitch theta: predicted by theta_dot = q of (1) (the filtered rate), pulled towards the measured theta with this time constant. */
-    AUV_P_FLT_W_S = 29, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured heave w (angle of attack of (7), fuzzy input). */
-    AUV_P_FLT_Q_S = 30, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured pitch rate q (the gyro), before (12) and the theta filter. */
-    AUV_P_FS_SENS_TMO_S = 31, /**< float [s] Sensor failsafe: no valid navigation sample for this long (missing, stale or invalid data). */
-    AUV_P_FS_SRV_TMO_S = 32, /**< float [s] Servo-silent failsafe: no valid servo status frame for this long. */
-    AUV_P_FS_SRV_ERR_DEG = 33, /**< float [deg] Servo-not-following failsafe: |commanded - measured fin angle| above this ... */
-    AUV_P_FS_SRV_ERR_S = 34, /**< float [s] ... for longer than this (as DUNE's servo monitor). */
-    AUV_P_FS_EST_MAX = 35, /**< float [rad] Core failsafe: any adaptive estimate beyond this magnitude (runaway), or a non-finite update. The paper's law reaches about 1e5 in Case I. */
-    AUV_P_FS_PITCH_DEG = 36, /**< float [deg] Envelope failsafe: |pitch| beyond this. */
-    AUV_P_FS_DEPTH_MAX_M = 37, /**< float [m] Envelope failsafe: depth z beyond this (REMUS 100 is rated to 100 m). */
-    AUV_P_FS_HEIGHT_M = 38, /**< float [m] Envelope failsafe: height above the path (-z_e) beyond this. */
-    AUV_P_FS_GCS_TMO_S = 39, /**< float [s] Ground-station-lost failsafe while armed after this long without a GCS heartbeat; 0 = off (an AUV is out of radio contact when submerged). */
-    AUV_P_FS_RECOVER_S = 40, /**< float [s] A recoverable trigger clears after its condition has been absent this long. */
-    AUV_P_FS_SURF_PTCH_DEG = 41, /**< float [deg] Surface action: the nose-up pitch held while climbing (positive: it cannot be set to dive). Table I at 1.25 m/s with the nominal disturbance (39): the fin holds 20 deg at +6 deg, climbing 0.36 m/s; without disturbance the fin saturates nose-up at 5-10 deg pitch (docs/failsafes.md). */
-    AUV_P_FS_SURF_BLEND_M = 42, /**< float [m] Surface action: over the last this many metres of depth the set pitch goes linearly to 0, so the vehicle levels off as it reaches the surface. */
-    AUV_P_FS_SURF_Z_M = 43, /**< float [m] Surfaced: the surface action's goal is a depth at or above this (reported once: SURFACED at t=...). */
-    AUV_P_FS_TRIM_TAU_S = 44, /**< float [s] Time constant of the trim, the low-passed fin angle of normal flight: the fin that the neutral and surface actions hold when navigation is lost. */
-    AUV_P_FS_PITCH_KP = 45, /**< float [rad/rad] Pitch loop of the neutral and surface actions: fin = -sgn(g_q) (KP (theta - theta_set) + KD q), limited to FIN_DC_MAX_DEG. */
-    AUV_P_FS_PITCH_KD = 46, /**< float [s] Pitch-rate damping of the neutral and surface actions' pitch loop (see FS_PITCH_KP). */
-    AUV_P_FS_ACT_SENS = 47, /**< int [enum] Action on the sensor failsafe (default neutral; without navigation both neutral and surface set the fin to 0). */
-    AUV_P_FS_ACT_SRV = 48, /**< int [enum] Action on servo silent / faulted / not following (default surface). */
-    AUV_P_FS_ACT_CORE = 49, /**< int [enum] Action on a non-finite or runaway estimate (default neutral: level pitch). */
-    AUV_P_FS_ACT_ENV = 50, /**< int [enum] Action on leaving the envelope: pitch, depth, height (default surface). */
-    AUV_P_FS_ACT_GCS = 51, /**< int [enum] Action on ground-station link lost while armed (default surface). */
+    AUV_P_FLT_X_S = 28, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the complementary filter of the along-track position x: predicted by the kinematics (1), x_dot = u cos(theta) + w sin(theta) (filtered theta, measured u, w), pulled towards the measured x. Used by guidance (7)-(13). */
+    AUV_P_FLT_TH_S = 29, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the complementary filter of the pitch theta: predicted by theta_dot = q of (1) (the filtered rate), pulled towards the measured theta with this time constant. */
+    AUV_P_FLT_W_S = 30, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured heave w (angle of attack of (7), fuzzy input). */
+    AUV_P_FLT_Q_S = 31, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured pitch rate q (the gyro), before (12) and the theta filter. */
+    AUV_P_FS_SENS_TMO_S = 32, /**< float [s] Sensor failsafe: no valid navigation sample for this long (missing, stale or invalid data). */
+    AUV_P_FS_SRV_TMO_S = 33, /**< float [s] Servo-silent failsafe: no valid servo status frame for this long. */
+    AUV_P_FS_SRV_ERR_DEG = 34, /**< float [deg] Servo-not-following failsafe: |commanded - measured fin angle| above this ... */
+    AUV_P_FS_SRV_ERR_S = 35, /**< float [s] ... for longer than this (as DUNE's servo monitor). */
+    AUV_P_FS_EST_MAX = 36, /**< float [rad] Core failsafe: any adaptive estimate beyond this magnitude (runaway), or a non-finite update. The paper's law reaches about 1e5 in Case I. */
+    AUV_P_FS_PITCH_DEG = 37, /**< float [deg] Envelope failsafe: |pitch| beyond this. */
+    AUV_P_FS_DEPTH_MAX_M = 38, /**< float [m] Envelope failsafe: depth z beyond this (REMUS 100 is rated to 100 m). */
+    AUV_P_FS_HEIGHT_M = 39, /**< float [m] Envelope failsafe: height above the path (-z_e) beyond this. */
+    AUV_P_FS_GCS_TMO_S = 40, /**< float [s] Ground-station-lost failsafe while armed after this long without a GCS heartbeat; 0 = off (an AUV is out of radio contact when submerged). */
+    AUV_P_FS_RECOVER_S = 41, /**< float [s] A recoverable trigger clears after its condition has been absent this long. */
+    AUV_P_FS_SURF_PTCH_DEG = 42, /**< float [deg] Surface action: the nose-up pitch held while climbing (positive: it cannot be set to dive). Table I at 1.25 m/s with the nominal disturbance (39): the fin holds 20 deg at +6 deg, climbing 0.36 m/s; without disturbance the fin saturates nose-up at 5-10 deg pitch (docs/failsafes.md). */
+    AUV_P_FS_SURF_BLEND_M = 43, /**< float [m] Surface action: over the last this many metres of depth the set pitch goes linearly to 0, so the vehicle levels off as it reaches the surface. */
+    AUV_P_FS_SURF_Z_M = 44, /**< float [m] Surfaced: the surface action's goal is a depth at or above this (reported once: SURFACED at t=...). */
+    AUV_P_FS_TRIM_TAU_S = 45, /**< float [s] Time constant of the trim, the low-passed fin angle of normal flight: the fin that the neutral and surface actions hold when navigation is lost. */
+    AUV_P_FS_PITCH_KP = 46, /**< float [rad/rad] Pitch loop of the neutral and surface actions: fin = -sgn(g_q) (KP (theta - theta_set) + KD q), limited to FIN_DC_MAX_DEG. */
+    AUV_P_FS_PITCH_KD = 47, /**< float [s] Pitch-rate damping of the neutral and surface actions' pitch loop (see FS_PITCH_KP). */
+    AUV_P_FS_ACT_SENS = 48, /**< int [enum] Action on the sensor failsafe (default neutral; without navigation both neutral and surface set the fin to 0). */
+    AUV_P_FS_ACT_SRV = 49, /**< int [enum] Action on servo silent / faulted / not following (default surface). */
+    AUV_P_FS_ACT_CORE = 50, /**< int [enum] Action on a non-finite or runaway estimate (default neutral: level pitch). */
+    AUV_P_FS_ACT_ENV = 51, /**< int [enum] Action on leaving the envelope: pitch, depth, height (default surface). */
+    AUV_P_FS_ACT_GCS = 52, /**< int [enum] Action on ground-station link lost while armed (default surface). */
     AUV_P__COUNT
 };
 
@@ -69,10 +70,10 @@ enum auv_param_id {
     X(CTRL_TYPE, 1, AUV_R(2.0), AUV_R(0.0), AUV_R(2.0), "enum", 1) \
     X(CTRL_RATE_HZ, 0, AUV_R(200.0), AUV_R(10.0), AUV_R(1000.0), "Hz", 1) \
     X(GUID_K1, 0, AUV_R(1.5), AUV_R(0.001), AUV_R(100.0), "1/s", 0) \
-    X(GUID_K2, 0, AUV_R(2.5), AUV_R(0.001), AUV_R(100.0), "1/s", 0) \
-    X(CTRL_K3, 0, AUV_R(5.0), AUV_R(0.001), AUV_R(1000.0), "1/s", 0) \
+    X(GUID_K2, 0, AUV_R(4.0), AUV_R(0.001), AUV_R(100.0), "1/s", 0) \
+    X(CTRL_K3, 0, AUV_R(7.0), AUV_R(0.001), AUV_R(1000.0), "1/s", 0) \
     X(GUID_K_LOS, 0, AUV_R(13.5), AUV_R(0.01), AUV_R(1000.0), "s", 0) \
-    X(ADAP_ETA0, 0, AUV_R(110.0), AUV_R(1e-06), AUV_R(1000000000.0), "-", 0) \
+    X(ADAP_ETA0, 0, AUV_R(0.12), AUV_R(1e-06), AUV_R(1000000000.0), "-", 0) \
     X(ADAP_ETA1, 0, AUV_R(1.0), AUV_R(1e-06), AUV_R(1000000000.0), "-", 0) \
     X(ADAP_ETA2, 0, AUV_R(1000.0), AUV_R(1e-06), AUV_R(1000000000.0), "-", 0) \
     X(ADAP_ETA3, 0, AUV_R(10.75), AUV_R(1e-06), AUV_R(1000000000.0), "-", 0) \
@@ -91,12 +92,13 @@ enum auv_param_id {
     X(ROB_LEAK, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(100.0), "1/s", 0) \
     X(ROB_AW, 1, AUV_R(1.0), AUV_R(0.0), AUV_R(2.0), "enum", 0) \
     X(ADAP_W1_PRIOR, 1, AUV_R(1.0), AUV_R(0.0), AUV_R(1.0), "enum", 1) \
-    X(GS_ZE_M, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(100.0), "m", 0) \
-    X(GS_K_FRAC, 0, AUV_R(1.0), AUV_R(0.01), AUV_R(1.0), "-", 0) \
+    X(GS_ZE_M, 0, AUV_R(0.5), AUV_R(0.0), AUV_R(100.0), "m", 0) \
+    X(GS_K_FRAC, 0, AUV_R(0.4), AUV_R(0.01), AUV_R(1.0), "-", 0) \
     X(FLT_Z_S, 0, AUV_R(5.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \
+    X(FLT_X_S, 0, AUV_R(5.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \
     X(FLT_TH_S, 0, AUV_R(2.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \
-    X(FLT_W_S, 0, AUV_R(2.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \
-    X(FLT_Q_S, 0, AUV_R(0.05), AUV_R(0.0), AUV_R(10.0), "s", 0) \
+    X(FLT_W_S, 0, AUV_R(1.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \
+    X(FLT_Q_S, 0, AUV_R(0.04), AUV_R(0.0), AUV_R(10.0), "s", 0) \
     X(FS_SENS_TMO_S, 0, AUV_R(0.5), AUV_R(0.01), AUV_R(60.0), "s", 0) \
     X(FS_SRV_TMO_S, 0, AUV_R(0.2), AUV_R(0.01), AUV_R(60.0), "s", 0) \
     X(FS_SRV_ERR_DEG, 0, AUV_R(5.0), AUV_R(0.1), AUV_R(60.0), "deg", 0) \
@@ -125,13 +127,17 @@ enum auv_param_id {
 #define AUV_PRESET_PAPER(X) \
     X(GUID_K2, AUV_R(5.0)) \
     X(CTRL_K3, AUV_R(12.5)) \
+    X(ADAP_ETA0, AUV_R(110.0)) \
     X(ADAP_ETA1, AUV_R(0.01)) \
     X(ROB_SGN_BL, AUV_R(0.0)) \
     X(ROB_PROJ_W, AUV_R(0.0)) \
     X(ROB_PROJ_E, AUV_R(0.0)) \
     X(ROB_AW, AUV_R(0.0)) \
     X(ADAP_W1_PRIOR, AUV_R(0.0)) \
+    X(GS_ZE_M, AUV_R(0.0)) \
+    X(GS_K_FRAC, AUV_R(1.0)) \
     X(FLT_Z_S, AUV_R(0.0)) \
+    X(FLT_X_S, AUV_R(0.0)) \
     X(FLT_TH_S, AUV_R(0.0)) \
     X(FLT_W_S, AUV_R(0.0)) \
     X(FLT_Q_S, AUV_R(0.0)) \

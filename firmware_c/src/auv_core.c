@@ -202,7 +202,7 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
 {
     const auv_real *p;
     const auv_vehicle *veh;
-    auv_real h, u, z_f, th_f, w, q, T, u_dot, w_dot, dist_w = AUV_R(0.0), dist_q = AUV_R(0.0);
+    auv_real h, u, x_f, z_f, th_f, w, q, T, T_x, u_dot, w_dot, dist_w = AUV_R(0.0), dist_q = AUV_R(0.0);
     auv_real q_e, k3, gs, A, E_hat, comp, f_q, delta_0, delta_1A, E_sgn, delta_ca, delta_c;
     auv_real E_new, s_new;
     auv_guidance g;
@@ -231,9 +231,11 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
      *   theta: complementary, predicted by the kinematics (1), theta_dot = q (filtered);
      *   w:     low-pass;
      *   z:     complementary, predicted by (1), z_dot = w cos(theta) - u sin(theta) (filtered
-     *          w, theta; raw u).
+     *          theta; raw w and u: the low-passed w would lag the prediction);
+     *   x:     complementary, predicted by (1), x_dot = u cos(theta) + w sin(theta) (the same).
      * The law (guidance (5)-(13), the model terms of (9), the fuzzy inputs) sees the filtered
-     * z, theta, w, q; x and u stay raw. */
+     * x, z, theta, w, q; u stays raw. */
+    x_f = m->x;
     z_f = m->z;
     th_f = m->theta;
     w = m->w;
@@ -252,12 +254,20 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
             w = auv_filter(st->flt[2], w, T, h);
         }
         T = p[AUV_P_FLT_Z_S];
-        if (T > AUV_R(0.0)) {
-            z_f = auv_filter(st->flt[0] + h * (m->w * R_COS(th_f) - u * R_SIN(th_f)), z_f, T, h);
+        T_x = p[AUV_P_FLT_X_S];
+        if (T > AUV_R(0.0) || T_x > AUV_R(0.0)) {
+            const auv_real ct = R_COS(th_f), sn = R_SIN(th_f);
+            if (T > AUV_R(0.0)) {
+                z_f = auv_filter(st->flt[0] + h * (m->w * ct - u * sn), z_f, T, h);
+            }
+            if (T_x > AUV_R(0.0)) { /* as z: x_dot = u cos(theta) + w sin(theta) of (1) */
+                x_f = auv_filter(st->flt[4] + h * (u * ct + m->w * sn), x_f, T_x, h);
+            }
         }
     }
     /* a non-finite filter output is never committed (every later step would use it) */
-    ok_f = auv_isfinite(z_f) && auv_isfinite(th_f) && auv_isfinite(w) && auv_isfinite(q);
+    ok_f = auv_isfinite(x_f) && auv_isfinite(z_f) && auv_isfinite(th_f) && auv_isfinite(w)
+           && auv_isfinite(q);
 
     if (ctrl == 0) {
         /* model-based: accelerations from the model (u constant) */
@@ -272,7 +282,7 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
         w_dot = AUV_R(0.0);
     }
 
-    auv_guidance_eval(&cfg->path, st->s, m->x, z_f, th_f, u, w, q, u_dot, w_dot,
+    auv_guidance_eval(&cfg->path, st->s, x_f, z_f, th_f, u, w, q, u_dot, w_dot,
                       p[AUV_P_GUID_K1], p[AUV_P_GUID_K2], p[AUV_P_GUID_K_LOS],
                       p[AUV_P_GUID_U_MIN], &g);
     k3 = p[AUV_P_CTRL_K3];
@@ -466,6 +476,7 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
     st->hist[5] = f_q;
     st->hist[6] = has_hist ? AUV_R(2.0) : AUV_R(1.0);
     st->flt[0] = z_f;
+    st->flt[4] = x_f;
     st->flt[1] = th_f;
     st->flt[2] = w;
     st->flt[3] = q;

@@ -1,7 +1,7 @@
 /* The parameter table and its validation (autopilot/params.py: ParamDef.check, Params). */
 #include "auv_internal.h"
 
-#define AUV_ROW(NAME, IS_INT, DEF, MIN, MAX, UNIT, RESET) {#NAME, IS_INT, DEF, MIN, MAX, UNIT, RESET},
+#define AUV_ROW(NAME, IS_INT, DEF, MIN, MAX, UNIT, RESET) {#NAME, DEF, MIN, MAX, UNIT, IS_INT, RESET},
 static const auv_param_def auv_table[AUV_N_PARAMS] = {AUV_PARAM_TABLE(AUV_ROW)};
 #undef AUV_ROW
 

@@ -335,17 +335,18 @@ static void test_filters_first_sample_and_recurrence(void **unused)
     static auv_state a, b;
     auv_output oa, ob;
     auv_measurement m, mf;
-    const int idx[] = {AUV_P_FLT_Z_S, AUV_P_FLT_TH_S, AUV_P_FLT_W_S, AUV_P_FLT_Q_S};
-    auv_real T[] = {R(0.3), R(0.1), R(0.2), R(0.0)};
+    const int idx[] = {AUV_P_FLT_Z_S, AUV_P_FLT_TH_S, AUV_P_FLT_W_S, AUV_P_FLT_Q_S,
+                       AUV_P_FLT_X_S};
+    auv_real T[] = {R(0.3), R(0.1), R(0.2), R(0.0), R(0.4)};
     auv_real y[AUV_N_FLT], x[AUV_N_FLT], a_f;
     int ctrl, k, i, variant;
     (void)unused;
     for (variant = 0; variant < 6; variant++) {
         ctrl = variant % 3;
         if (variant >= 3) { /* the other way round: q filtered, theta and z raw */
-            T[0] = R(0.0); T[1] = R(0.0); T[2] = R(0.5); T[3] = R(0.05);
+            T[0] = R(0.0); T[1] = R(0.0); T[2] = R(0.5); T[3] = R(0.05); T[4] = R(0.0);
         }
-        cfg_with(&cf, ctrl, idx, T, 4);
+        cfg_with(&cf, ctrl, idx, T, 5);
         default_cfg(&c0, ctrl);
         auv_state_init(&cf, &a, R(0.0));
         auv_state_init(&c0, &b, R(0.0));
@@ -359,11 +360,12 @@ static void test_filters_first_sample_and_recurrence(void **unused)
         assert_memory_equal(&a.flt[1], &m.theta, sizeof m.theta);
         assert_memory_equal(&a.flt[2], &m.w, sizeof m.w);
         assert_memory_equal(&a.flt[3], &m.q, sizeof m.q);
+        assert_memory_equal(&a.flt[4], &m.x, sizeof m.x);
         for (k = 1; k < 40; k++) {
             const auv_real dt = (k % 3 == 0) ? R(1.5) * cf.h : cf.h;
             dt_meas(k, (auv_real)k * cf.h, &m);
             for (i = 0; i < AUV_N_FLT; i++) y[i] = a.flt[i];
-            x[0] = m.z; x[1] = m.theta; x[2] = m.w; x[3] = m.q;
+            x[0] = m.z; x[1] = m.theta; x[2] = m.w; x[3] = m.q; x[4] = m.x;
             /* the unfiltered configuration, same state, given the filter outputs */
             b = a;
             mf = m;
@@ -378,12 +380,17 @@ static void test_filters_first_sample_and_recurrence(void **unused)
                 a_f = y[0] + dt * (m.w * COS_R(mf.theta) - m.u * SIN_R(mf.theta));
                 mf.z = a_f + (dt / (T[0] + dt)) * (x[0] - a_f);
             }
+            if (T[4] > R(0.0)) {
+                a_f = y[4] + dt * (m.u * COS_R(mf.theta) + m.w * SIN_R(mf.theta));
+                mf.x = a_f + (dt / (T[4] + dt)) * (x[4] - a_f);
+            }
             assert_int_equal(auv_step_dt(&cf, &a, &m, dt, &oa), AUV_STATUS_OK);
             assert_int_equal(auv_step_dt(&c0, &b, &mf, dt, &ob), AUV_STATUS_OK);
             assert_memory_equal(&a.flt[0], &mf.z, sizeof mf.z);
             assert_memory_equal(&a.flt[1], &mf.theta, sizeof mf.theta);
             assert_memory_equal(&a.flt[2], &mf.w, sizeof mf.w);
             assert_memory_equal(&a.flt[3], &mf.q, sizeof mf.q);
+            assert_memory_equal(&a.flt[4], &mf.x, sizeof mf.x);
             if (T[3] <= R(0.0)) assert_memory_equal(&a.flt[3], &m.q, sizeof m.q); /* raw */
             if (T[0] <= R(0.0)) assert_memory_equal(&a.flt[0], &m.z, sizeof m.z);
             assert_memory_equal(&oa.delta_c, &ob.delta_c, sizeof oa.delta_c);
