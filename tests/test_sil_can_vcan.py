@@ -73,13 +73,16 @@ def _first(events: list[str], trig: str) -> float | None:
     return None
 
 
-# A stuck fin shows only once the command moves away from where it stuck: at 14 s the command
-# chatters, so the error exceeds FS_SRV_ERR_DEG at once and the failsafe is due FS_SRV_ERR_S
-# (1 s) later. A silent servo is due FS_SRV_TMO_S (0.2 s) after its last status.
+# A stuck fin shows only once the command moves away from where it stuck: at 14 s the paper's
+# law's command chatters (--preset paper), so the error exceeds FS_SRV_ERR_DEG at once and the
+# failsafe is due FS_SRV_ERR_S (1 s) later: the supervisor's latency. (Under the smooth field
+# law a fin stuck near the trim is found once the command leaves it:
+# tests/test_servo_chain.py::test_stuck_fin_is_found_before_the_vehicle_strays.) A silent servo
+# is due FS_SRV_TMO_S (0.2 s) after its last status.
 @pytest.mark.parametrize("fault,t0,trig,within", [("stuck", 14.0, "SERVO_FOLLOW", 1.0 + 0.1),
                                                   ("silent", 5.0, "SERVO_SILENT", 0.2 + 0.02)])
 def test_servo_fault_raises_the_failsafe_in_time(tmp_path, fault, t0, trig, within) -> None:
-    s = sil(tmp_path, f"--servo-fault={fault}@{t0}", duration=t0 + 3.0)
+    s = sil(tmp_path, f"--servo-fault={fault}@{t0}", "--preset", "paper", duration=t0 + 3.0)
     t = _first(s["failsafe"]["events"], trig)
     assert t is not None, s["failsafe"]
     assert t0 < t <= t0 + within
