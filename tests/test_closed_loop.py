@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from autopilot import core
+from autopilot.params import preset_values
 from autopilot.record import LOG_COLUMNS
 from autopilot.vehicle import load_vehicle
 from sim_plant.closed_loop import RunSpec, run
@@ -44,13 +45,17 @@ def test_plant_refuses_bad_initial_state(bad) -> None:
         Plant(load_vehicle()).initial(*bad)
 
 
+@pytest.mark.parametrize("preset,z_tol", [("paper", 0.01), ("field", 0.03)])
 @pytest.mark.parametrize("state", CASE_II_STATES)
-def test_case_ii_converges(state) -> None:
-    res = run(RunSpec(controller="saturated", initial=state, duration_s=60.0))
+def test_case_ii_converges(state, preset, z_tol) -> None:
+    """Both presets from the four states: settled, on the path (the field preset's lower gains
+    near the path track it within 2-3 cm, the paper's high-gain law within 1 cm)."""
+    res = run(RunSpec(controller="saturated", initial=state, duration_s=60.0,
+                      params=preset_values(preset)))
     s = res.summary
     assert s["finite"] and s["steps"] == 12000
     assert s["settle_time_s"] is not None and s["settle_time_s"] < 25.0
-    assert abs(s["final_z_e"]) < 0.01 and abs(s["final_v_e"]) < math.radians(0.5)
+    assert abs(s["final_z_e"]) < z_tol and abs(s["final_v_e"]) < math.radians(0.5)
     assert s["max_abs_delta_c_deg"] <= 30.0 + 1e-9
 
 
@@ -130,7 +135,8 @@ def test_cli_options_rate_param_disturbance_vehicle(tmp_path) -> None:
     assert r.returncode == 0, r.stderr
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert s["steps"] == 100 and s["rate_hz"] == 50.0
-    assert s["scenario"]["params"] == {"GUID_K1": 2.0, "CTRL_K3": 10.0, "CTRL_RATE_HZ": 50.0}
+    assert s["scenario"]["params"] == {"GUID_K1": 2.0, "CTRL_K3": 10.0, "CTRL_RATE_HZ": 50.0,
+                                       "CTRL_TYPE": 2}
     u = np.loadtxt(tmp_path / "o" / "log.csv", delimiter=",", skiprows=1)[:, LOG_COLUMNS.index("u")]
     assert (u == 1.5).all()
 

@@ -37,4 +37,18 @@ def test_figures_and_run_logs_exist(paper) -> None:
         assert figs, n
         assert all(f.stat().st_size > 10_000 for f in figs)
     runs = sorted(p.name for p in (out / "runs").iterdir())
-    assert len(runs) == 14 and all((out / "runs" / r / "log.csv").exists() for r in runs)
+    assert len(runs) == 18 and all((out / "runs" / r / "log.csv").exists() for r in runs)
+
+
+def test_report_numbers_come_from_the_logs(paper) -> None:
+    """Issue 11: the text's figures are computed from this run's logs, and the minimum-time
+    bound is a row of the report beside the three laws."""
+    out, text = paper
+    assert "## The physical limit" in text
+    assert re.search(r"\| 1 \| 15\.5\d \| 18\.85 \|", text), "bound and paper law, state 1"
+    assert "A(0) = -94.1 rad/s" in text and "q_d(0) = -7.50 rad/s" in text
+    m = re.search(r"reaches (\S+) deg with the mechanical limit and (\S+) deg with the ideal", text)
+    assert m and float(m.group(1)) > 1e4 and float(m.group(2)) > 1e4
+    m = re.search(r"at a cost of ([+-]\d+\.\d+) to ([+-]\d+\.\d+) s of settle time", text)
+    assert m and 0.0 < float(m.group(1)) <= float(m.group(2)) < 2.0
+    assert "thousands" not in text and "about 0.3 s" not in text

@@ -189,7 +189,9 @@ def _first_t(d: np.ndarray, cond) -> float:
 
 
 @pytest.mark.parametrize("trig,param,fin,cond", [
-    ("CORE", "FS_EST_MAX=50", NEUTRAL, None),  # the first update (w1 jumps by ~150) exceeds 50
+    # the paper's law: its first update (w1 jumps by ~150) exceeds 50 (the field preset's
+    # projection keeps every estimate within 5)
+    ("CORE", "FS_EST_MAX=50 --preset paper", NEUTRAL, None),
     ("HEIGHT", "FS_HEIGHT_M=2", SURF, lambda d: -d[:, C["z_e"]] > 2.0),
     ("PITCH", "FS_PITCH_DEG=5", SURF, lambda d: np.abs(d[:, C["theta"]]) > math.radians(5)),
     ("DEPTH", "FS_DEPTH_MAX_M=16", SURF, lambda d: d[:, C["z"]] > 16.0),
@@ -197,7 +199,8 @@ def _first_t(d: np.ndarray, cond) -> float:
 def test_latched_trigger(tmp_path, trig, param, fin, cond):
     """At the first step whose (measured) value crosses the bound, the stated action from that
     step to the end (latched: no RECOVERED, still active at the end)."""
-    s = sil(tmp_path, f"--param={param}", duration=5.0)
+    name, *more = param.split()
+    s = sil(tmp_path, f"--param={name}", *more, duration=5.0)
     t = ev_time(s, "FAILSAFE", trig)
     assert t is not None, s["failsafe"]
     ap = rows(tmp_path, "autopilot/log.csv")  # what the autopilot measured
@@ -252,11 +255,12 @@ def test_gcs_lost_and_back(tmp_path, procs):
 
 
 def test_rearm_clears_a_latched_failsafe(tmp_path, procs):
-    """CORE latched (FS_EST_MAX = 20000, exceeded at 1.18 s): raising FS_EST_MAX does
+    """CORE latched (the paper's law, FS_EST_MAX = 20000, exceeded at 1.18 s): raising FS_EST_MAX does
     not clear it (latched); disarm + arm by COMMAND_LONG does: CLEARED CORE by operator, and the
     law flies again."""
     p = procs.start([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=6", "--speed=2",
-                     "--no-plots", "--quiet", "--param=FS_EST_MAX=20000", f"--out={tmp_path}"])
+                     "--no-plots", "--quiet", "--param=FS_EST_MAX=20000", "--preset=paper",
+                     f"--out={tmp_path}"])
     ports = wait_file(tmp_path / "ports.json", proc=p)
     gcs = _gcs(ports["gcs_port"])
 

@@ -15,6 +15,7 @@ import pytest
 from _sil_util import CASE_I, PY, Peer, autopilot_argv, wait_file
 from pymavlink import mavutil
 
+from autopilot.params import PARAM_TABLE
 from autopilot.record import read_log_csv as read_csv
 from autopilot.runtime import mavlink_codec as codec
 from autopilot.runtime.mavlink_codec import mavlink as M
@@ -91,7 +92,7 @@ def test_bad_input_on_autopilot_ports_counted_and_dropped(tmp_path, procs):
     gcs.send(M.MAVLink_param_set_message(1, 1, b"GUID_K2", math.nan, M.MAV_PARAM_TYPE_REAL32),
              gcs_addr)
     pv, seen = gcs.wait_for(lambda m: m.get_type() == "PARAM_VALUE", 2.0)
-    assert pv is not None and pv.param_value == 5.0
+    assert pv is not None and pv.param_value == PARAM_TABLE["GUID_K2"].default  # unchanged
     st, seen = gcs.wait_for(lambda m: m.get_type() == "SYS_STATUS" and m.errors_count4 > 0, 3.0)
     assert st is not None, "SYS_STATUS must show the bad input"
     assert st.errors_count1 > 0 and st.errors_count2 > 0 and st.errors_count3 > 0

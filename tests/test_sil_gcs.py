@@ -78,7 +78,7 @@ def test_gcs_session(sil):
     # read one, set within and outside the bounds
     gcs.mav.param_request_read_send(1, 1, b"ADAP_ETA1", -1)
     m = _recv(gcs, "PARAM_VALUE", cond=lambda m: m.param_id == "ADAP_ETA1")
-    assert m.param_value == pytest.approx(0.01)
+    assert m.param_value == pytest.approx(PARAM_TABLE["ADAP_ETA1"].default)
     assert _set(gcs, "GUID_K1", 2.0).param_value == pytest.approx(2.0)
     m = _set(gcs, "GUID_K1", 1000.0)  # max is 100
     assert m.param_value == pytest.approx(2.0)

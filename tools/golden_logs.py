@@ -29,6 +29,8 @@ BIN = Path(sys.executable).parent
 SCENARIOS: dict[str, tuple[str, list[str], list[str], bool]] = {
     "sim_case1": ("auv-sim", ["run", "--controller", "saturated", "--initial=-4,15,0",
                               "--duration", "8"], ["log.csv"], False),
+    "sim_case1_paper": ("auv-sim", ["run", "--preset", "paper", "--controller", "saturated",
+                                    "--initial=-4,15,0", "--duration", "8"], ["log.csv"], False),
     "sim_noise_servo_f32": ("auv-sim", ["run", "--initial=-2,18,0.3", "--duration", "6",
                                         "--sensor-noise", "1", "--sensor-seed", "3", "--servo",
                                         "--link-encoding", "float32"], ["log.csv"], False),
