@@ -265,13 +265,16 @@ class Guess:
 
 def law_guess(initial: Sequence[float], duration_s: float = 60.0, controller: str = "saturated",
               vehicle: Vehicle | None = None, disturbance_scale: float = 1.0):
-    """The paper's law flown in process (``sim_plant.closed_loop.run``) as a :class:`Guess`,
-    with T = its settle time (the product's rule; 20 s if it never settles), and the run's
-    result (for its summary and log)."""
+    """The paper's law (the table's ``paper`` preset) flown in process
+    (``sim_plant.closed_loop.run``) as a :class:`Guess`, with T = its settle time (the product's
+    rule; 20 s if it never settles), and the run's result (for its summary and log)."""
+    from autopilot.params import preset_values
+
     from .closed_loop import RunSpec, run
 
     res = run(RunSpec(controller=controller, initial=tuple(initial), duration_s=duration_s,
-                      vehicle=vehicle, disturbance=disturbance_scale))
+                      vehicle=vehicle, disturbance=disturbance_scale,
+                      params=preset_values("paper")))
     col = {c: i for i, c in enumerate(res.columns)}
     d = res.data
     t = d[:, col["t"]]
@@ -584,12 +587,12 @@ def verify(res: MinTimeResult, vehicle: Vehicle | None = None, path: Path | None
         t=t_arr, states=st, cmd=np.array(cmds), z_e=z_e, v_e=v_e)
 
 
-def per_state_bounds(states: Sequence[Sequence[float]] | None = None,
+def per_state_bounds(states: Sequence[Sequence[float]],
                      grids: Sequence[int] = DEFAULT_GRIDS, *, hold_s: float = 5.0,
                      margin: float = 0.01) -> dict[int, dict]:
     """The minimum-time bound of each initial state, by state number (1, 2, ...).
 
-    states: (x, z, theta) [m, m, rad] (default: Case II, ``sim_plant.paper.CASE_II_STATES``).
+    states: (x, z, theta) [m, m, rad] (tools/min_time_bound.py: Case II, Table II).
     For each: the paper's saturated law flown 60 s (its settle time; the initial guess), then
     the NLP on every grid of ``grids`` (the first from the law's trajectory, each finer one
     warm-started from the coarser solution, each verified on the plant) and the finest grid once
@@ -600,10 +603,6 @@ def per_state_bounds(states: Sequence[Sequence[float]] | None = None,
     "T_finest_from_law_guess_s" and its status, plus "results" (a :class:`MinTimeResult` per
     grid) and "law" (the law's run).
     """
-    if states is None:
-        from .paper import CASE_II_STATES
-
-        states = CASE_II_STATES
     veh = load_vehicle()
     path = SinusoidPath()
     out: dict[int, dict] = {}
