@@ -188,6 +188,7 @@ def initial_state(cfg: CoreConfig, s0: float = 0.0) -> CoreState:
 
 _tnew = tuple.__new__
 _sqrt, _add_reduce = np.sqrt, np.add.reduce
+_minimum, _maximum, _f64 = np.minimum, np.maximum, np.float64
 
 
 def w_norms(W: np.ndarray | None) -> tuple[float, float, float]:
@@ -284,7 +285,7 @@ def step(
         f = min(1.0, abs(g.z_e) / gs)
         kf = p.gs_k_frac + (1.0 - p.gs_k_frac) * f
         q_d = g.q_d + (1.0 - kf) * p.guid_k2 * (g.v_e - g.v_v)
-        g = g._replace(q_d=q_d, q_e=q - q_d)
+        g = _tnew(Guidance, (*g[:16], q_d, q - q_d))  # g._replace(q_d=..., q_e=...)
         k3 = kf * k3
     q_e = g.q_e
     A = -k3 * q_e - g.v_e + g.v_v  # (18)
@@ -365,7 +366,9 @@ def step(
             W_new = W_new - (h * sigma) * W
             E_new = E_new - h * sigma * E_hat
         if p.rob_proj_w > 0.0:
-            W_new = np.clip(W_new, -p.rob_proj_w, p.rob_proj_w)
+            # np.clip(W_new, -b, b) by its two ufuncs in place (the same values, less overhead)
+            b = _f64(p.rob_proj_w)
+            _minimum(_maximum(W_new, -b, out=W_new), b, out=W_new)
         if p.rob_proj_e > 0.0:
             E_new = min(max(E_new, 0.0), p.rob_proj_e)
 
