@@ -57,7 +57,7 @@ enum auv_param_id {
     AUV_P_FS_TRIM_TAU_S = 45, /**< float [s] Time constant of the trim, the low-passed fin angle of normal flight: the fin that the neutral and surface actions hold when navigation is lost. */
     AUV_P_FS_PITCH_KP = 46, /**< float [rad/rad] Pitch loop of the neutral and surface actions: fin = -sgn(g_q) (KP (theta - theta_set) + KD q), limited to FIN_DC_MAX_DEG. */
     AUV_P_FS_PITCH_KD = 47, /**< float [s] Pitch-rate damping of the neutral and surface actions' pitch loop (see FS_PITCH_KP). */
-    AUV_P_FS_ACT_SENS = 48, /**< int [enum] Action on the sensor failsafe (default neutral; without navigation both neutral and surface set the fin to 0). */
+    AUV_P_FS_ACT_SENS = 48, /**< int [enum] Action on the sensor failsafe (default neutral; without navigation both neutral and surface hold the fin at the learnt trim, FS_TRIM_TAU_S). */
     AUV_P_FS_ACT_SRV = 49, /**< int [enum] Action on servo silent / faulted / not following (default surface). */
     AUV_P_FS_ACT_CORE = 50, /**< int [enum] Action on a non-finite or runaway estimate (default neutral: level pitch). */
     AUV_P_FS_ACT_ENV = 51, /**< int [enum] Action on leaving the envelope: pitch, depth, height (default surface). */
