@@ -230,9 +230,10 @@ def step(
     ctrl = cfg.ctrl
     hist = st.hist
     u = m.u
-    # Input filters (beyond the paper): first-order low-pass y += a (x - y), a = h / (T + h)
-    # (backward Euler of T y' + y = x), per channel, T = 0 passes the sample; the first sample
-    # initialises them. The law sees the filtered z, theta, w, q.
+    # Input filters (beyond the paper), each y = y_p + a (x - y_p), a = h / (T + h) (backward
+    # Euler of T y' + y = x), T = 0 passes the sample, the first sample initialises them; in
+    # this order: q, w low-pass (y_p = y); theta, z, x complementary (y_p = y + h * rate of the
+    # kinematics (1)). The law sees the filtered x, z, theta, w, q; u stays raw.
     fl = st.flt
     x_f, z_f, th_f, w, q = m.x, m.z, m.theta, m.w, m.q
     if fl:
@@ -248,18 +249,18 @@ def step(
         T = p.flt_w_s
         if T > 0.0:
             w = fl[2] + (h / (T + h)) * (w - fl[2])
-        T = p.flt_z_s
-        if T > 0.0:
-            # complementary: predicted by the depth rate of the kinematics (1),
-            # z_dot = -u sin(theta) + w cos(theta) (the filtered theta, the measured w: its
-            # low-pass would lag the prediction), corrected towards the sample
-            z_p = fl[0] + h * (m.w * math.cos(th_f) - u * math.sin(th_f))
-            z_f = z_p + (h / (T + h)) * (z_f - z_p)
-        T = p.flt_x_s
-        if T > 0.0:
-            # complementary as z: x_dot = u cos(theta) + w sin(theta) of (1)
-            x_p = fl[4] + h * (u * math.cos(th_f) + m.w * math.sin(th_f))
-            x_f = x_p + (h / (T + h)) * (x_f - x_p)
+        T, T_x = p.flt_z_s, p.flt_x_s
+        if T > 0.0 or T_x > 0.0:
+            # the rates of (1), z_dot = -u sin(theta) + w cos(theta), x_dot = u cos(theta) +
+            # w sin(theta), on the filtered theta and the measured w (its low-pass would lag
+            # the prediction)
+            ct, sn = math.cos(th_f), math.sin(th_f)
+            if T > 0.0:
+                z_p = fl[0] + h * (m.w * ct - u * sn)
+                z_f = z_p + (h / (T + h)) * (z_f - z_p)
+            if T_x > 0.0:
+                x_p = fl[4] + h * (u * ct + m.w * sn)
+                x_f = x_p + (h / (T_x + h)) * (x_f - x_p)
     fl = (z_f, th_f, w, q, x_f)
 
     if ctrl == 0:

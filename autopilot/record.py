@@ -206,14 +206,16 @@ def fin_metrics(t: np.ndarray, dc: np.ndarray, delta: np.ndarray, h: float, t_fr
             "cmd_at_limit_share": float(np.mean(np.abs(c) >= limit_deg - 0.01))}
 
 
-def settle_time(t: np.ndarray, z_e: np.ndarray, v_e: np.ndarray, h: float) -> float | None:
-    """The first time t [s] after which |z_e| < SETTLE_Z_M [m] and |v_e| < SETTLE_V_RAD [rad]
-    hold to the end of the run (the last row's t + h), if they hold there for at least
-    SETTLE_HOLD_S [s]; else None (never inside at the end, or entered too late to tell: a run
-    that enters the band in its last 0.03 s has not settled). NaN errors are outside."""
+def settle_time(t: np.ndarray, z_e: np.ndarray, v_e: np.ndarray, h: float,
+                z_tol: float = SETTLE_Z_M, v_tol: float = SETTLE_V_RAD) -> float | None:
+    """The first time t [s] after which |z_e| < z_tol [m] and |v_e| < v_tol [rad] (the settle
+    band by default) hold to the end of the run (the last row's t + h), if they hold there for
+    at least SETTLE_HOLD_S [s]; else None (never inside at the end, or entered too late to
+    tell: a run that enters the band in its last 0.03 s has not settled). NaN errors are
+    outside."""
     if not len(t):
         return None
-    inside = (np.abs(z_e) < SETTLE_Z_M) & (np.abs(v_e) < SETTLE_V_RAD)
+    inside = (np.abs(z_e) < z_tol) & (np.abs(v_e) < v_tol)
     if not inside[-1]:
         return None
     bad = np.nonzero(~inside)[0]

@@ -15,7 +15,7 @@ import numpy as np
 
 from autopilot.params import Params, preset_values
 from autopilot.path import SinusoidPath
-from autopilot.record import SETTLE_HOLD_S
+from autopilot.record import SETTLE_HOLD_S, settle_time
 
 from .closed_loop import RunResult, RunSpec, run, write_outputs
 
@@ -88,13 +88,9 @@ def fin_time_constant_s(t: np.ndarray, delta_c: np.ndarray, delta: np.ndarray,
 
 def _settle(r: Run, z_tol: float, v_tol_deg: float) -> float | None:
     """Settle time [s] with another band (true errors), held SETTLE_HOLD_S as the summary's."""
-    t, z, v = r.col("t"), r.col("z_e_true"), r.col("v_e_true")
-    inside = (np.abs(z) < z_tol) & (np.abs(v) < math.radians(v_tol_deg))
-    if not inside[-1]:
-        return None
-    bad = np.nonzero(~inside)[0]
-    t0 = float(t[0 if len(bad) == 0 else bad[-1] + 1])
-    return t0 if float(t[-1]) + (t[1] - t[0]) - t0 >= SETTLE_HOLD_S - 1e-9 else None
+    t = r.col("t")
+    return settle_time(t, r.col("z_e_true"), r.col("v_e_true"), float(t[1] - t[0]), z_tol,
+                       math.radians(v_tol_deg))
 
 
 def _tail_chatter(r: Run, t0: float = 30.0) -> float:

@@ -109,7 +109,10 @@ def _vehicles() -> list[tuple[str, object]]:
     return out
 
 
-@pytest.mark.parametrize("name,veh", _vehicles(), ids=[n for n, _ in _vehicles()])
+VEHICLES = _vehicles()
+
+
+@pytest.mark.parametrize("name,veh", VEHICLES, ids=[n for n, _ in VEHICLES])
 def test_perturbed_vehicles_settle(name, veh) -> None:
     """The autopilot keeps its nominal model (w1 prior from Table I): only the plant changes."""
     feas = assess(veh, 1.0)
