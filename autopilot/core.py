@@ -29,6 +29,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import seabed as _sb
 from .fuzzy import FuzzyBasis
 from .guidance import Guidance, guidance
 from .params import SHARED, Params
@@ -114,6 +115,8 @@ class CoreState(NamedTuple):
     nonfinite: int  # updates refused as non-finite
     flt: tuple[float, ...] = ()  # input filter outputs (z [m], theta [rad], w [m/s], q [rad/s],
     # x [m]) of the last accepted step; empty before the first step
+    sb: _sb.SeabedState | tuple = ()  # the seabed estimator and online path (SB_ENABLE);
+    # empty before the first step and when the path is the configured one
 
 
 class Diagnostics(NamedTuple):
@@ -129,6 +132,7 @@ class Diagnostics(NamedTuple):
     saturated: bool  # |delta_ca| > delta_c,max and the saturated controller clipped it
     E_hat: float
     W: np.ndarray | None  # (3, n_rules) estimates used at this step, None for backstepping
+    sb: _sb.SeabedTerms | None = None  # the seabed estimator's terms (SB_ENABLE), else None
 
     @property
     def w_norms(self) -> tuple[float, float, float]:
@@ -207,9 +211,15 @@ def _finite_meas(m: Measurement) -> bool:
 
 
 def step(
-    cfg: CoreConfig, st: CoreState, m: Measurement, dt: float | None = None
+    cfg: CoreConfig, st: CoreState, m: Measurement, dt: float | None = None,
+    rng: _sb.RangeInput | None = None,
 ) -> tuple[CoreState, StepOutput]:
     """One control period: guidance, the selected fin law, the adaptive updates.
+
+    With ``SB_ENABLE`` the path is the online one (:mod:`autopilot.seabed`): ``rng`` brings
+    the range readings delivered at this step and the supervisor's bottom-following mode
+    (None: no reading, the mode of the last step); the first step puts the virtual target at
+    the vehicle's x and starts the path level at its depth.
 
     ``dt`` [s] is the period to integrate over (the real-time runtime passes the measured
     period, clamped to [0.5 h, 2 h]); None: the nominal ``cfg.h`` (lockstep, in-process). A dt
@@ -263,6 +273,21 @@ def step(
                 x_f = x_p + (h / (T_x + h)) * (x_f - x_p)
     fl = (z_f, th_f, w, q, x_f)
 
+    s_cur = st.s
+    sb = st.sb
+    sbt = None
+    if p.sb_enable:
+        # the online path (autopilot.seabed): readings into the grid, then this step's path
+        if not sb:
+            sb = _sb.initial(z_f)
+            s_cur = x_f
+        if rng is not None:
+            sb = _sb.update(p, sb, rng, m.t, x_f, z_f, th_f, u, w, q)
+        sb, sbt, path = _sb.generator_target(p, sb, sb.mode if rng is None else rng.mode,
+                                             s_cur, x_f, z_f)
+    else:
+        path = cfg.path
+
     if ctrl == 0:
         # Model-based: accelerations from the model (u constant).
         dist_w, dist_q = veh.disturbance(m.t, cfg.disturbance_scale)
@@ -276,7 +301,7 @@ def step(
         w_dot = 0.0
 
     g = guidance(
-        cfg.path, st.s, x_f, z_f, th_f, u, w, q, u_dot, w_dot,
+        path, s_cur, x_f, z_f, th_f, u, w, q, u_dot, w_dot,
         p.guid_k1, p.guid_k2, p.guid_k_los, p.guid_u_min,
     )
     k3 = p.ctrl_k3
@@ -373,7 +398,10 @@ def step(
         if p.rob_proj_e > 0.0:
             E_new = min(max(E_new, 0.0), p.rob_proj_e)
 
-    s_new = st.s + h * g.s_dot
+    ds = h * g.s_dot
+    s_new = s_cur + ds
+    if sbt is not None:
+        sb = _sb.advance(p, sb, sbt.z2, ds)
     # hist = (u, w, q, q of the step before, q_d, f_q, number of past steps, at most 2)
     if hist:
         hist_new = (u, w, q, hist[2], g.q_d, f_q, 2.0)
@@ -385,6 +413,7 @@ def step(
         and math.isfinite(x_f) and math.isfinite(z_f) and math.isfinite(th_f)
         and math.isfinite(w) and math.isfinite(q)
         and math.isfinite(s_new)
+        and (sbt is None or (math.isfinite(sb.z0) and math.isfinite(sb.z1)))
         and math.isfinite(E_new)
         and (xi is None or bool(np.isfinite(W_new).all()))
     )
@@ -394,8 +423,8 @@ def step(
         )
     # the NamedTuples by tuple.__new__ (their generated __new__ is a Python call), in field order
     diag = _tnew(Diagnostics, (g, A, delta_0, delta_1A, E_sgn, comp, delta_ca, saturated, E_hat,
-                               W if xi is not None else None))
+                               W if xi is not None else None, sbt))
     new = _tnew(CoreState, (s_new, W_new, E_new, hist_new, delta_c, st.steps + 1,
-                            st.rejected, st.nonfinite, fl))
+                            st.rejected, st.nonfinite, fl, sb))
     return new, _tnew(StepOutput, (delta_c, STATUS_OK, diag))
 

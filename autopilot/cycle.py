@@ -31,6 +31,8 @@ from typing import NamedTuple
 import numpy as np
 
 from . import core
+from . import seabed as _sb
+from .bottom import CLOSE, BottomState, bottom_mode, close_fin
 from .fallback import trim_update
 from .record import LogRow
 from .supervisor import (
@@ -54,6 +56,8 @@ _NAN = math.nan
 _NAN4 = (_NAN,) * 4
 _NAN15 = (_NAN,) * 15
 _ZERO6 = (0.0,) * 6
+_NAN_BEAMS = (_NAN,) * _sb.N_BEAMS
+_ZERO_BEAMS = (0.0,) * _sb.N_BEAMS
 _NO_DECISION = Decision(Action.NONE, None, (), frozenset())
 #: the hot path builds its NamedTuples with tuple.__new__ (the generated __new__ is a Python
 #: function: ~1 us for 29 fields); the fields are the same, in the same order
@@ -104,6 +108,9 @@ class CycleInput(NamedTuple):
     gcs_t: float | None = None
     held_cmd: float = 0.0  # rad, the command held when meas is None
     t: float = 0.0
+    #: the range readings delivered at this tick: (r, age), each a tuple of SB_N_BEAMS floats
+    #: (r [m]: NaN no reading, <= 0 no return; age [s]), as autopilot.seabed.RangeInput
+    ranges: tuple | None = None
 
 
 class CycleState(NamedTuple):
@@ -114,6 +121,7 @@ class CycleState(NamedTuple):
     prev_vals: tuple | None  # (x, z, theta, u, w, q) of the last sample (frozen-sensor check)
     fin_ref: float  # expected fin angle of a healthy servo [rad]
     fin_trim: float = 0.0  # rad, low-passed fin_ref of normal flight (autopilot.fallback)
+    bf: BottomState = BottomState()  # the bottom-following mode machine (SB_ENABLE)
 
 
 class CycleOutput(NamedTuple):
@@ -123,11 +131,19 @@ class CycleOutput(NamedTuple):
     row: LogRow | None  # None when inp.meas is None
     disarm: bool  # the supervisor's action is DISARM: the runtime disarms
     nan_blocked: bool  # the command was non-finite and was replaced by 0 (never expected)
+    bottom_events: tuple[str, ...] = ()  # the bottom-following mode's transitions (SB_ENABLE)
 
 
 def initial_cycle_state(cfg: core.CoreConfig, s0: float = 0.0) -> CycleState:
     """Zero estimates, s = s0, a fresh supervisor, neutral expected fin."""
     return CycleState(core.initial_state(cfg, s0), SupervisorState(), None, None, None, 0.0, 0.0)
+
+
+def _sb_cols(t: _sb.SeabedTerms | None) -> tuple[float, float, float]:
+    """The log's alt_hat, b_hat, sb_rejected of the estimator's terms (NaN: off)."""
+    if t is None:
+        return (_NAN, _NAN, _NAN)
+    return (t[1], t[0], float(sum(t[8])))
 
 
 def _finite(vals: tuple) -> bool:
@@ -142,18 +158,29 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
     always finite."""
     # (the NamedTuples are unpacked once: a field read by name costs as much as an unpack)
     cfg = cc.core
-    m, fin_meas, armed, nav_ok, dt, srv, gcs_link, gcs_t, held_cmd, t_in = inp
-    st, sup, last_diag, sensor_t, prev_vals, fin_ref, fin_trim = cs
+    m, fin_meas, armed, nav_ok, dt, srv, gcs_link, gcs_t, held_cmd, t_in, ranges = inp
+    st, sup, last_diag, sensor_t, prev_vals, fin_ref, fin_trim, bf = cs
     s_logged = st.s
     out = None
+    sb_on = cfg.params.sb_enable
+    mode = _NAN
+    bev: tuple[str, ...] = ()
     if m is None:
         t = t_in
         cmd = held_cmd
         status = core.STATUS_OK
     else:
         t = m.t
+        if sb_on:
+            # the bottom-following mode from the estimator's terms of the last step
+            bf, mode, bev = bottom_mode(cfg.params, bf, t,
+                                        last_diag[10] if last_diag is not None else None)
         if armed and nav_ok:
-            if dt is None:
+            if sb_on:
+                rng = (_tnew(_sb.RangeInput, (mode, *ranges)) if ranges is not None
+                       else _sb.RangeInput(mode, _NAN_BEAMS, _ZERO_BEAMS))
+                st, out = cc.step(cfg, st, m, dt, rng)
+            elif dt is None:
                 st, out = cc.step(cfg, st, m)
             else:
                 st, out = cc.step(cfg, st, m, dt)
@@ -167,6 +194,10 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
             if vals != prev_vals and _finite(vals):  # bit-identical to the last: frozen
                 sensor_t = t
             prev_vals = vals
+    if mode == CLOSE and armed and nav_ok:
+        # the bottom is too close: climb at SB_CLIMB_DEG (the supervisor may override it)
+        cmd = close_fin(cfg.params, m.theta, m.q, cc.fin_up)
+        status = STATUS_SUPERVISOR
     nan_blocked = not math.isfinite(cmd)
     if nan_blocked:  # the core guarantees a finite command; checked again here
         cmd = 0.0
@@ -212,14 +243,16 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
         mt, mx, mz, mth, mu, mw, mq = m
         if last_diag is None:
             row = _tnew(LogRow, (mt, mx, mz, mth, mw, mq, fin_meas, cmd, *_NAN4, s_logged,
-                                 *_NAN15, float(status)))
+                                 *_NAN15, float(status), _NAN, _NAN, _NAN, float(mode),
+                                 _NAN, _NAN, _NAN))
         else:
-            g, A, d0, d1A, e_sgn, comp, dca, sat, e_hat, W = last_diag
+            g, A, d0, d1A, e_sgn, comp, dca, sat, e_hat, W = last_diag[:10]
             norms = _w_norms(W)
             # g: x_e 7, z_e 8, v_e 9, s_dot 10, v_v 11, q_d 16, q_e 17 (autopilot.guidance)
             row = _tnew(LogRow, (mt, mx, mz, mth, mw, mq, fin_meas, cmd,
                                  g[7], g[8], g[9], g[17], s_logged, mu, g[11], g[16], g[10],
                                  A, d0, d1A, e_sgn, comp, dca, float(sat), e_hat, *norms,
-                                 float(status)))
-    new = _tnew(CycleState, (st, sup, last_diag, sensor_t, prev_vals, fin_ref, fin_trim))
-    return new, _tnew(CycleOutput, (cmd, status, dec, row, disarm, nan_blocked))
+                                 float(status), g[0], g[1], g[2], float(mode),
+                                 *_sb_cols(last_diag[10])))
+    new = _tnew(CycleState, (st, sup, last_diag, sensor_t, prev_vals, fin_ref, fin_trim, bf))
+    return new, _tnew(CycleOutput, (cmd, status, dec, row, disarm, nan_blocked, bev))

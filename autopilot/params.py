@@ -204,6 +204,8 @@ class SharedTable:
     limits: Mapping[str, int]  # fixed sizes
     limit_override: frozenset[str]  # limits a C build may lower with -D
     consts: Mapping[str, float]  # numerical guards
+    sb_reject: Mapping[str, int]  # seabed reading rejection reason -> counter index
+    bf_mode: Mapping[str, int]  # bottom-following mode -> value
     sinusoid: Mapping[str, float]  # defaults of the path (40): a, z0, b, omega
     vehicle_fields: tuple[VehicleField, ...]
     units: Mapping[str, str]  # "section.NAME" -> unit, for documentation
@@ -268,6 +270,14 @@ def parse_shared(raw: Mapping[str, Any]) -> SharedTable:
             raise RuntimeError("shared.toml: limits must be positive")
         override = frozenset(n for n, r in lim_rows.items() if r.get("override", False))
         consts = {n: _num(f"const.{n}", r["value"], float) for n, r in named("const").items()}
+        enums = {}
+        for sec in ("sb_reject", "bf_mode"):
+            e = {n: _num(f"{sec}.{n}", r["value"], int) for n, r in named(sec).items()}
+            if sorted(e.values()) != list(range(len(e))):
+                raise RuntimeError(f"shared.toml: [{sec}] values must be 0..n-1")
+            enums[sec] = e
+        if len(enums["sb_reject"]) != limits.get("SB_N_REJECT"):
+            raise RuntimeError("shared.toml: limit.SB_N_REJECT must count [sb_reject]")
         sin_rows = dict(raw["path"]["sinusoid"])
         if tuple(sin_rows) != _SINUSOID_KEYS:
             raise RuntimeError(f"shared.toml: [path.sinusoid] must give {_SINUSOID_KEYS} in order")
@@ -287,7 +297,8 @@ def parse_shared(raw: Mapping[str, Any]) -> SharedTable:
     ro = MappingProxyType
     return SharedTable(
         status=ro(status), errors=ro(errors), can_reject=ro(can_reject), limits=ro(limits),
-        limit_override=override, consts=ro(consts), sinusoid=ro(sinusoid),
+        limit_override=override, consts=ro(consts), sb_reject=ro(enums["sb_reject"]),
+        bf_mode=ro(enums["bf_mode"]), sinusoid=ro(sinusoid),
         vehicle_fields=tuple(vf), units=ro(units), descs=ro(descs),
     )
 

@@ -24,20 +24,20 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from itertools import chain
 from pathlib import Path as FsPath
 from typing import NamedTuple
 
 import numpy as np
 
-from .guidance import guidance
+from .guidance import guidance, wrap_pi
 from .path import Path
 
 __all__ = ["LogRow", "LOG_COLUMNS", "LOG_HEADER", "N_CYCLE_COLUMNS", "SETTLE_Z_M",
            "SETTLE_V_RAD", "SETTLE_HOLD_S", "with_truth", "measured_row", "true_errors",
            "rows_array", "settle_time", "summarise", "format_log_rows", "write_log_csv",
-           "read_log_csv", "write_summary"]
+           "read_log_csv", "write_summary", "bottom_summary"]
 
 _NAN = math.nan
 
@@ -74,6 +74,13 @@ class _LogFields(NamedTuple):
     w1_norm: float  # |w1_hat|
     w2_norm: float  # |w2_hat|
     status: float  # autopilot.core STATUS_* (0-2), or a runtime state (autopilot.cycle, >= 10)
+    x_d: float  # m, the path point at s (the online path's with SB_ENABLE); NaN before a step
+    z_d: float  # m
+    v_d: float  # rad, the path's tangent angle (5) at s
+    bf_mode: float  # bottom-following mode (SHARED.bf_mode; autopilot.bottom); NaN: SB_ENABLE 0
+    alt_hat: float  # m, estimated altitude above the seabed (NaN: no estimate, or off)
+    b_hat: float  # m, estimated seabed depth under the vehicle (NaN: no estimate, or off)
+    sb_rejected: float  # range readings rejected so far, all reasons (NaN: off)
     x_meas: float = _NAN  # m, the measured state the autopilot was given
     z_meas: float = _NAN  # m
     theta_meas: float = _NAN  # rad
@@ -81,12 +88,14 @@ class _LogFields(NamedTuple):
     q_meas: float = _NAN  # rad/s
     z_e_true: float = _NAN  # m, (7) of the true state at the row's s; NaN: truth not known
     v_e_true: float = _NAN  # rad, (7) of the true state at the row's s; NaN: truth not known
+    b_true: float = _NAN  # m, the true seabed depth under the vehicle; NaN: not known / none
+    alt_true: float = _NAN  # m, the true altitude b_true - z; NaN: not known / no seabed
 
 
 class LogRow(_LogFields):
     """One control step. The first 13 fields are the state and the guidance errors (5)-(8)
     (the state: the true one where known, see the module doc). :func:`autopilot.cycle.cycle`
-    fills the fields up to ``status`` (its row is that long), the runner the last seven
+    fills the fields up to ``sb_rejected`` (its row is that long), the runner the last nine
     (:func:`with_truth`, :func:`measured_row`); ``_make`` and ``_replace`` complete a cycle's
     row as :func:`measured_row` does."""
 
@@ -96,7 +105,7 @@ class LogRow(_LogFields):
     def _make(cls, iterable: Iterable[float]) -> LogRow:
         vals = tuple(iterable)
         if len(vals) == N_CYCLE_COLUMNS:  # a cycle's row (e.g. through _replace)
-            vals = (*vals, vals[1], vals[2], vals[3], vals[4], vals[5], _NAN, _NAN)
+            vals = (*vals, vals[1], vals[2], vals[3], vals[4], vals[5], _NAN, _NAN, _NAN, _NAN)
         return super()._make(vals)
 
 
@@ -108,6 +117,7 @@ LOG_HEADER = ",".join(LOG_COLUMNS) + "\n"
 #: The fields :func:`autopilot.cycle.cycle` fills (t ... status); the rest are the runner's.
 N_CYCLE_COLUMNS = LOG_COLUMNS.index("x_meas")
 _I_TRUE = LOG_COLUMNS.index("z_e_true")
+_I_XD = LOG_COLUMNS.index("x_d")
 
 #: Settle band: |z_e| < SETTLE_Z_M and |v_e| < SETTLE_V_RAD to the end of the run ...
 SETTLE_Z_M = 0.05
@@ -137,21 +147,45 @@ def measured_row(row: Sequence[float]) -> LogRow:
     if len(row) == len(LOG_COLUMNS):
         return row if type(row) is LogRow else _tnew(LogRow, row)
     return _tnew(LogRow, (*row[:N_CYCLE_COLUMNS], row[1], row[2], row[3], row[4], row[5],
-                          _NAN, _NAN))
+                          _NAN, _NAN, _NAN, _NAN))
 
 
 def with_truth(row: Sequence[float], x: float, z: float, theta: float, u: float, w: float,
-               q: float, delta: float, *, path: Path) -> LogRow:
+               q: float, delta: float, *, path: Path | None,
+               seabed: Callable[[float], float] | None = None) -> LogRow:
     """The row with the true state [m, rad, m/s, rad/s] in place of the measured one, the
     measured state kept in ``x_meas`` ... ``q_meas``, and the true errors ``z_e_true``,
     ``v_e_true`` (:func:`true_errors` at the row's s on ``path``, the run's path). ``row``: a
     cycle's row, or an autopilot log's complete row (its state columns are the measured ones).
-    ``u`` is replaced only in a row with the law's terms (before the first step it stays NaN)."""
+    ``u`` is replaced only in a row with the law's terms (before the first step it stays NaN).
+    ``path`` None (the online path of bottom following, known only to the autopilot): the
+    errors (7) from the row's own path point (x_d, z_d, v_d), NaN before the first step.
+    ``seabed``: b(x) [m] of the simulated seabed, for ``b_true`` and ``alt_true``."""
     has_law = row[14] == row[14]  # v_v is NaN only in a row without a law term
-    ze, ve = true_errors(path, row[12], x, z, theta, u, w)
+    if path is not None:
+        ze, ve = true_errors(path, row[12], x, z, theta, u, w)
+    else:
+        ze, ve = _errors_at(row[_I_XD], row[_I_XD + 1], row[_I_XD + 2], x, z, theta, u, w)
+    if seabed is None:
+        bt = at = _NAN
+    else:
+        bt = seabed(x)
+        at = bt - z
     return _tnew(LogRow, (row[0], x, z, theta, w, q, delta, *row[7:13],
                           u if has_law else row[13], *row[14:N_CYCLE_COLUMNS],
-                          row[1], row[2], row[3], row[4], row[5], ze, ve))
+                          row[1], row[2], row[3], row[4], row[5], ze, ve, bt, at))
+
+
+def _errors_at(x_d: float, z_d: float, v_d: float, x: float, z: float, theta: float, u: float,
+               w: float) -> tuple[float, float]:
+    """(z_e, v_e) of (7) at the path point (x_d, z_d) with tangent angle v_d, as
+    :func:`autopilot.guidance.guidance` computes them (NaN point: NaN errors)."""
+    if not (x_d == x_d and z_d == z_d and v_d == v_d):
+        return _NAN, _NAN
+    alpha = math.atan2(w, u)
+    cd, sd = math.cos(v_d), math.sin(v_d)
+    ze = (x - x_d) * sd + (z - z_d) * cd
+    return ze, wrap_pi(theta - alpha - v_d)
 
 
 def rows_array(rows: Sequence[Sequence[float]]) -> np.ndarray:
@@ -287,6 +321,65 @@ def summarise(rows: np.ndarray, h: float, rejected: int | None = None,
     if nonfinite is not None:
         out["nonfinite_updates"] = int(nonfinite)
     return out
+
+
+#: bottom following: the approach ends when the altitude error first enters +-APPROACH_ALT_M [m]
+APPROACH_ALT_M = 0.5
+#: ... and the altitude error's settle band [m] (held to the end, at least SETTLE_HOLD_S)
+SETTLE_ALT_M = 0.25
+
+
+def bottom_summary(rows: np.ndarray, h: float, params: object, sb_state: object,
+                   events: Sequence[str] = (), collision_t: float | None = None) -> dict:
+    """The bottom-following figures of a log: on the true altitude (``alt_true``) where the log
+    has it, else the estimated one (``altitude_basis``); the set-point SB_ALT_M of ``params``.
+
+    altitude_error_rms_m / altitude_error_max_m (max |error|) and min_altitude_m from the end
+    of the approach (``approach_end_s``: the first time |altitude error| <= APPROACH_ALT_M;
+    None: never, and the figures are over the whole run); min_altitude_all_m over the whole run;
+    altitude_settle_s: the first time after which |error| < SETTLE_ALT_M holds to the end (at
+    least SETTLE_HOLD_S); collisions (0 or 1: contact ends the run) and collision_t_s;
+    mode_time_s per mode (the log's bf_mode); outliers_rejected per reason and
+    readings_accepted (the core's counters, ``sb_state`` its SeabedState); bottom_events."""
+    from .seabed import MODE_NAMES, REJECT
+
+    col = {c: i for i, c in enumerate(LOG_COLUMNS)}
+    t = rows[:, col["t"]] if len(rows) else np.zeros(0)
+    alt_t = rows[:, col["alt_true"]] if len(rows) else np.zeros(0)
+    known = bool(len(alt_t)) and bool(np.isfinite(alt_t).all())
+    alt = alt_t if known else (rows[:, col["alt_hat"]] if len(rows) else np.zeros(0))
+    alt_set = float(params.sb_alt_m)
+    err = alt - alt_set
+    inside = np.abs(err) <= APPROACH_ALT_M
+    t_app = float(t[int(np.argmax(inside))]) if inside.any() else None
+    after = (t >= t_app - 1e-9) if t_app is not None else np.ones(len(t), bool)
+    ea = err[after]
+    ea = ea[np.isfinite(ea)]
+    aa = alt[after]
+    aa = aa[np.isfinite(aa)]
+    fin_alt = alt[np.isfinite(alt)]
+    mode = rows[:, col["bf_mode"]] if len(rows) else np.zeros(0)
+    modes = {}
+    for v, name in enumerate(MODE_NAMES):
+        modes[name] = float(np.count_nonzero(mode == v) * h)
+    rej = tuple(getattr(sb_state, "rejected", ()) or (0,) * len(REJECT))
+    return {
+        "altitude_basis": "true" if known else "estimated",
+        "altitude_setpoint_m": alt_set,
+        "approach_end_s": t_app,
+        "altitude_error_rms_m": float(np.sqrt(np.mean(ea * ea))) if len(ea) else None,
+        "altitude_error_max_m": float(np.max(np.abs(ea))) if len(ea) else None,
+        "min_altitude_m": float(np.min(aa)) if len(aa) else None,
+        "min_altitude_all_m": float(np.min(fin_alt)) if len(fin_alt) else None,
+        "altitude_settle_s": settle_time(t, np.where(np.isfinite(err), err, np.inf),
+                                         np.zeros(len(t)), h, SETTLE_ALT_M, math.inf),
+        "collisions": 0 if collision_t is None else 1,
+        "collision_t_s": collision_t,
+        "mode_time_s": modes,
+        "outliers_rejected": {name: int(rej[i]) for name, i in REJECT.items()},
+        "readings_accepted": int(getattr(sb_state, "accepted", 0) or 0),
+        "bottom_events": list(events),
+    }
 
 
 def format_log_rows(rows: Iterable[Sequence[float]]) -> str:

@@ -19,10 +19,12 @@ import numpy as np
 from autopilot import core
 from autopilot.cycle import CycleConfig, CycleInput, ServoReport, cycle, initial_cycle_state
 from autopilot.params import PARAM_TABLE, Params
+from autopilot.ranges import RangeCollector, decode, encode
 from autopilot.path import Path, SinusoidPath
 from autopilot.record import (
     LOG_COLUMNS,
     LogRow,
+    bottom_summary,
     rows_array,
     summarise,
     with_truth,
@@ -77,6 +79,12 @@ class RunSpec:
     gcs_until_s: float | None = None
     #: the vehicle model the autopilot is configured with (None: the plant's ``vehicle``)
     model: Vehicle | None = None
+    #: the seabed (sim_plant.seabed.Seabed: depth(x) [m]); contact with it ends the run as a
+    #: collision. None: no seabed (open water)
+    seabed: object | None = None
+    #: the down-looking range sensors over the seabed (sim_plant.rangers.RangeSensorModel);
+    #: their readings reach the autopilot as the link's DISTANCE_SENSOR would carry them
+    rangers: object | None = None
 
 
 @dataclass
@@ -128,6 +136,16 @@ def run(sc: RunSpec) -> RunResult:
     changes = sorted(sc.param_changes, key=lambda c: c[0])
     over = params.as_dict() if changes else {}
     gcs_until = sc.gcs_until_s
+    seabed = sc.seabed
+    depth_fn = seabed.depth if seabed is not None else None
+    rstream = (sc.rangers.stream(seabed, h)
+               if sc.rangers is not None and seabed is not None else None)
+    collector = RangeCollector()
+    truth_path = None if params.sb_enable else path
+    bottom_events: list[str] = []
+    collision_t = None
+    if seabed is not None:
+        from .seabed import contact
     for k in range(n):
         while changes and k * h >= changes[0][0] - 1e-12:
             over.update(changes.pop(0)[1])
@@ -146,12 +164,24 @@ def run(sc: RunSpec) -> RunResult:
             lk = chain.autopilot
             servo = ServoReport(lk.t_status, lk.fin_angle_rad or 0.0,
                                 bool(lk.status is not None and lk.status.faults), lk.conflict)
+        ranges = None
+        if rstream is not None:
+            tk = k * h
+            for rd in rstream(tk, ps.x, ps.z, ps.theta):
+                # through the link's encoding (DISTANCE_SENSOR: cm, ms), as auv-plant sends it
+                d = decode(encode(rd.ident, rd.t_meas, rd.range_m, rd.r_min_m, rd.r_max_m,
+                                  rd.noise_sd_m), tk)
+                if d is not None:
+                    collector.add(*d)
+            ranges = collector.take()
         cs, o = cycle(cc, cs, CycleInput(
             m, ps.delta, servo=servo, gcs_link=gcs_until is not None,
-            gcs_t=None if gcs_until is None else min(k * h, gcs_until)))
-        rows.append(with_truth(o.row, *ps, path=path))
+            gcs_t=None if gcs_until is None else min(k * h, gcs_until), ranges=ranges))
+        rows.append(with_truth(o.row, *ps, path=truth_path, seabed=depth_fn))
         if o.decision.events:
             fs_events.extend(o.decision.events)
+        if o.bottom_events:
+            bottom_events.extend(o.bottom_events)
         cmd = o.command
         fin_end = None
         if chain is not None:
@@ -161,11 +191,18 @@ def run(sc: RunSpec) -> RunResult:
         if enc_cmd is not None:
             cmd = enc_cmd(cmd)
         ps = plant.advance(k * h, ps, cmd, h, fin_end)
+        if seabed is not None and contact(seabed, ps.x, ps.z):
+            collision_t = (k + 1) * h
+            bottom_events.append(f"COLLISION at t={collision_t:.3f}s: x = {ps.x:.2f} m, "
+                                 f"z = {ps.z:.2f} m, seabed {seabed.depth(ps.x):.2f} m")
+            break
     data = rows_array(rows)
     summ = summarise(data, h, cs.core.rejected, cs.core.nonfinite,
                      fin_limit_deg=params.fin_dc_max_deg)
     if sc.supervise:
         summ["failsafe_events"] = fs_events
+    if seabed is not None or params.sb_enable:
+        summ.update(bottom_summary(data, h, params, cs.core.sb, bottom_events, collision_t))
     return RunResult(sc, LOG_COLUMNS, data, summ)
 
 

@@ -5,7 +5,7 @@
 #ifndef AUV_PARAMS_GEN_H
 #define AUV_PARAMS_GEN_H
 
-#define AUV_N_PARAMS 53
+#define AUV_N_PARAMS 73
 
 /** Parameter indices, in table order. */
 enum auv_param_id {
@@ -62,6 +62,26 @@ enum auv_param_id {
     AUV_P_FS_ACT_CORE = 50, /**< int [enum] Action on a non-finite or runaway estimate (default neutral: level pitch). */
     AUV_P_FS_ACT_ENV = 51, /**< int [enum] Action on leaving the envelope: pitch, depth, height (default surface). */
     AUV_P_FS_ACT_GCS = 52, /**< int [enum] Action on ground-station link lost while armed (default surface). */
+    AUV_P_SB_ENABLE = 53, /**< int [bool] Path source: 0 = the configured path (the paper's (40) unless told otherwise), 1 = follow the seabed: the path z_d(x) = b_hat(x) - SB_ALT_M is built online from the down-looking ranges (altimeter, DVL beams). */
+    AUV_P_SB_ALT_M = 54, /**< float [m] Altitude set-point above the estimated seabed. */
+    AUV_P_SB_CELL_M = 55, /**< float [m] Along-track size of a cell of the seabed estimate's grid (SB_N_CELLS cells move with the vehicle). */
+    AUV_P_SB_FORGET_N = 56, /**< int [readings] A cell's bottom depth is the running mean of its readings up to this many, then an exponential mean of weight 1/SB_FORGET_N per reading (it forgets with that memory). */
+    AUV_P_SB_GATE_M = 57, /**< float [m] Outlier gate: a bottom point further than this from the estimate at its x is rejected (reason GATE). */
+    AUV_P_SB_GATE_N = 58, /**< int [readings] A beam's consecutive gated readings that agree with each other within SB_GATE_M are a real change of the seabed (a step), not outliers: the last is accepted and restarts its cell. */
+    AUV_P_SB_MAX_AGE_S = 59, /**< float [s] Readings older than this (control time - measurement time) are rejected (STALE); younger ones are placed with the vehicle's pose at their measurement time, extrapolated back with the kinematics (1). */
+    AUV_P_SB_R_MIN_M = 60, /**< float [m] Shortest range accepted from any beam. */
+    AUV_P_SB_R_MAX_M = 61, /**< float [m] Longest range accepted from any beam (the DVL's bottom-lock range). */
+    AUV_P_SB_DVL_TILT_DEG = 62, /**< float [deg] Janus angle of the DVL beams 1-4 from the vehicle's down axis (azimuths 0, 90, 180, 270 deg: fore, starboard, aft, port). */
+    AUV_P_SB_LOOK_M = 63, /**< float [m] The path generator aims at the estimated bottom this far ahead of the virtual target (then the nearest filled cell behind it): it cancels the generator's lag of 2/SB_WN on a ramp. */
+    AUV_P_SB_WN = 64, /**< float [1/m] Natural spatial frequency of the critically damped path generator z_d'' = SB_WN^2 (target - z_d) - 2 SB_WN z_d' (in the path parameter s, metres along x). */
+    AUV_P_SB_SLOPE_DEG = 65, /**< float [deg] Steepest slope of the generated path (what the vehicle can fly with its fin): |z_d'| <= tan(SB_SLOPE_DEG). */
+    AUV_P_SB_CURV = 66, /**< float [1/m] Largest |z_d''| of the generated path (its curvature bound, so the pitch rate U kappa stays within the fin's authority). */
+    AUV_P_SB_LOST_S = 67, /**< float [s] Bottom lost: no accepted reading for this long: mode HOLD (hold the path's depth). */
+    AUV_P_SB_HOLD_S = 68, /**< float [s] Bottom lost for SB_LOST_S + SB_HOLD_S: mode CLIMB (the path climbs at SB_SLOPE_DEG until a reading is accepted again). */
+    AUV_P_SB_CLOSE_FRAC = 69, /**< float [-] Too close: estimated altitude below SB_CLOSE_FRAC x SB_ALT_M: mode CLOSE (the fin climbs at SB_CLIMB_DEG). */
+    AUV_P_SB_CLOSE_EXIT = 70, /**< float [-] CLOSE ends when the estimated altitude exceeds SB_CLOSE_EXIT x SB_ALT_M (>= SB_CLOSE_FRAC: a hysteresis). */
+    AUV_P_SB_CLIMB_DEG = 71, /**< float [deg] Pitch of the CLOSE climb (the pitch loop of autopilot.fallback, nose-up). */
+    AUV_P_SB_STEEP_DEG = 72, /**< float [deg] Terrain rising steeper than this over SB_LOOK_M ahead (estimated) is beyond the fin: mode STEEP, the path climbs at SB_SLOPE_DEG at once (climb early). */
     AUV_P__COUNT
 };
 
@@ -120,6 +140,26 @@ enum auv_param_id {
     X(FS_ACT_CORE, 1, AUV_R(1.0), AUV_R(0.0), AUV_R(3.0), "enum", 0) \
     X(FS_ACT_ENV, 1, AUV_R(2.0), AUV_R(0.0), AUV_R(3.0), "enum", 0) \
     X(FS_ACT_GCS, 1, AUV_R(2.0), AUV_R(0.0), AUV_R(3.0), "enum", 0) \
+    X(SB_ENABLE, 1, AUV_R(0.0), AUV_R(0.0), AUV_R(1.0), "bool", 1) \
+    X(SB_ALT_M, 0, AUV_R(5.0), AUV_R(1.0), AUV_R(50.0), "m", 0) \
+    X(SB_CELL_M, 0, AUV_R(0.5), AUV_R(0.05), AUV_R(5.0), "m", 1) \
+    X(SB_FORGET_N, 1, AUV_R(8.0), AUV_R(1.0), AUV_R(1000.0), "readings", 0) \
+    X(SB_GATE_M, 0, AUV_R(1.0), AUV_R(0.05), AUV_R(50.0), "m", 0) \
+    X(SB_GATE_N, 1, AUV_R(3.0), AUV_R(1.0), AUV_R(50.0), "readings", 0) \
+    X(SB_MAX_AGE_S, 0, AUV_R(0.5), AUV_R(0.0), AUV_R(5.0), "s", 0) \
+    X(SB_R_MIN_M, 0, AUV_R(0.3), AUV_R(0.0), AUV_R(10.0), "m", 0) \
+    X(SB_R_MAX_M, 0, AUV_R(50.0), AUV_R(1.0), AUV_R(1000.0), "m", 0) \
+    X(SB_DVL_TILT_DEG, 0, AUV_R(30.0), AUV_R(0.0), AUV_R(60.0), "deg", 0) \
+    X(SB_LOOK_M, 0, AUV_R(3.0), AUV_R(0.0), AUV_R(50.0), "m", 0) \
+    X(SB_WN, 0, AUV_R(0.6), AUV_R(0.01), AUV_R(10.0), "1/m", 0) \
+    X(SB_SLOPE_DEG, 0, AUV_R(15.0), AUV_R(1.0), AUV_R(45.0), "deg", 0) \
+    X(SB_CURV, 0, AUV_R(0.05), AUV_R(0.001), AUV_R(2.0), "1/m", 0) \
+    X(SB_LOST_S, 0, AUV_R(1.0), AUV_R(0.1), AUV_R(60.0), "s", 0) \
+    X(SB_HOLD_S, 0, AUV_R(5.0), AUV_R(0.0), AUV_R(600.0), "s", 0) \
+    X(SB_CLOSE_FRAC, 0, AUV_R(0.6), AUV_R(0.1), AUV_R(1.0), "-", 0) \
+    X(SB_CLOSE_EXIT, 0, AUV_R(0.8), AUV_R(0.1), AUV_R(2.0), "-", 0) \
+    X(SB_CLIMB_DEG, 0, AUV_R(20.0), AUV_R(5.0), AUV_R(40.0), "deg", 0) \
+    X(SB_STEEP_DEG, 0, AUV_R(13.0), AUV_R(1.0), AUV_R(45.0), "deg", 0) \
     /* end */
 
 /* Preset "paper": Section IV of the paper as specified: no boundary layer, projection, leakage, filtering or anti-windup.

@@ -60,6 +60,14 @@ typedef enum {
 #define AUV_HIST_LEN 7
 /** Rows of the estimate matrix W: w0_hat, w1_hat, w2_hat. [rows] */
 #define AUV_N_W 3
+/** Down-looking range beams of the seabed estimator (autopilot.seabed): 0 the altimeter, 1-4 the DVL's Janus beams at azimuths 0, 90, 180, 270 deg (fore, starboard, aft, port). [beams] */
+#define AUV_SB_N_BEAMS 5
+/** Cells of the seabed estimator's along-track grid (a ring of SB_N_CELLS x SB_CELL_M metres that moves with the vehicle). [cells] */
+#define AUV_SB_N_CELLS 64
+/** A grid query falls back to the nearest filled cell at most this many cells behind the queried one (then: no estimate). [cells] */
+#define AUV_SB_LOOKBACK 16
+/** Number of seabed-reading rejection reasons ([sb_reject]). [reasons] */
+#define AUV_SB_N_REJECT 5
 
 /* ---- numerical guards (auv_real) ---------------------------------------------- */
 /** Fuzzy inputs are clipped this many sigmas beyond the outer centres (autopilot.fuzzy.CLIP_SIGMAS): past it the basis no longer changes in double precision. [sigma] */

@@ -1,0 +1,123 @@
+"""Range readings as the link carries them: MAVLink ``DISTANCE_SENSOR`` fields (cm, ms) to the
+core's seabed input (:class:`autopilot.seabed.RangeInput`), and back for a simulated sensor.
+
+One reading per message: ``id`` is the beam (0 the altimeter, 1-4 the DVL beams fore,
+starboard, aft, port), ``orientation`` MAV_SENSOR_ROTATION_PITCH_270 (25, down) for the
+altimeter and MAV_SENSOR_ROTATION_CUSTOM (100, the direction in ``quaternion``) for a DVL
+beam, ``current_distance`` [cm] within [``min_distance``, ``max_distance``] and
+``signal_quality`` 0 (unknown) or 2-100 for a return; a reading outside its own min/max, or of
+signal quality 1 (invalid), is "no return" (ArduPilot's and PX4's reading of the field).
+``time_boot_ms`` is the measurement time on the autopilot's clock (the plant's simulated time in
+lockstep); its age at the control tick is what the core uses to place the reading.
+
+Pure functions: the in-process simulator encodes its readings with :func:`encode` and decodes
+them with :func:`decode`, exactly as ``auv-plant`` and the autopilot's plant port do, so the
+two runs see the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from .seabed import N_BEAMS
+
+__all__ = ["LinkReading", "encode", "decode", "RangeCollector", "ORIENT_DOWN", "ORIENT_CUSTOM",
+           "QUALITY_INVALID", "beam_orientation"]
+
+#: MAV_SENSOR_ORIENTATION values
+ORIENT_DOWN = 25  # MAV_SENSOR_ROTATION_PITCH_270
+ORIENT_CUSTOM = 100  # MAV_SENSOR_ROTATION_CUSTOM
+#: signal_quality of an invalid reading (no return)
+QUALITY_INVALID = 1
+_U16 = 65535
+
+
+class LinkReading(NamedTuple):
+    """The DISTANCE_SENSOR fields of one reading (units as the message: ms, cm, cm^2)."""
+
+    time_boot_ms: int
+    min_distance: int  # cm
+    max_distance: int  # cm
+    current_distance: int  # cm
+    ident: int  # beam 0-4
+    orientation: int
+    covariance: int  # cm^2, 255 unknown
+    signal_quality: int  # 0 unknown, 1 invalid, 100 perfect
+
+
+def beam_orientation(ident: int) -> int:
+    """The orientation field of beam ``ident``."""
+    return ORIENT_DOWN if ident == 0 else ORIENT_CUSTOM
+
+
+def _cm(v: float) -> int:
+    c = int(round(v * 100.0))
+    return 0 if c < 0 else (_U16 if c > _U16 else c)
+
+
+def encode(ident: int, t_meas: float, range_m: float | None, r_min_m: float, r_max_m: float,
+           noise_sd_m: float = 0.0) -> LinkReading:
+    """The message fields of a reading measured at t_meas [s] (None range: no return, sent as
+    max_distance + 1 cm with signal quality 1)."""
+    mn, mx = _cm(r_min_m), _cm(r_max_m)
+    if range_m is None or not math.isfinite(range_m):
+        cur, qual = min(mx + 1, _U16), QUALITY_INVALID
+    else:
+        cur, qual = _cm(range_m), 100
+    cov = min(254, int(round((noise_sd_m * 100.0) ** 2))) if noise_sd_m > 0 else 255
+    ms = int(round(t_meas * 1000.0)) & 0xFFFFFFFF
+    return LinkReading(ms, mn, mx, cur, ident, beam_orientation(ident), cov, qual)
+
+
+def decode(msg: LinkReading | object, t_ctrl: float) -> tuple[int, float, float] | None:
+    """(beam, range [m] (0: no return), age [s]) of a DISTANCE_SENSOR at control time t_ctrl
+    [s]; None when the message is not one of ours (beam id out of range, or an orientation that
+    is not the beam's): the caller counts and drops it. Works on a :class:`LinkReading` or a
+    pymavlink message (same field names)."""
+    try:
+        ident = int(msg.id if hasattr(msg, "id") else msg.ident)
+        cur = int(msg.current_distance)
+        mn = int(msg.min_distance)
+        mx = int(msg.max_distance)
+        qual = int(msg.signal_quality) if hasattr(msg, "signal_quality") else 0
+        orient = int(msg.orientation)
+        ms = int(msg.time_boot_ms)
+    except (AttributeError, TypeError, ValueError):
+        return None
+    if not 0 <= ident < N_BEAMS or orient != beam_orientation(ident):
+        return None
+    age = t_ctrl - ms / 1000.0
+    if qual == QUALITY_INVALID or cur < mn or cur > mx:
+        return ident, 0.0, age
+    return ident, cur / 100.0, age
+
+
+class RangeCollector:
+    """The readings of one control tick, per beam (the newest wins; an older one replaced is
+    counted in ``superseded``): ``take()`` returns the tick's (r, age) tuples and clears."""
+
+    __slots__ = ("_r", "_a", "_any", "superseded")
+
+    def __init__(self) -> None:
+        self._r = [math.nan] * N_BEAMS
+        self._a = [0.0] * N_BEAMS
+        self._any = False
+        self.superseded = 0
+
+    def add(self, ident: int, r: float, age: float) -> None:
+        if self._r[ident] == self._r[ident]:
+            self.superseded += 1
+        self._r[ident] = r
+        self._a[ident] = age
+        self._any = True
+
+    def take(self) -> tuple[tuple[float, ...], tuple[float, ...]] | None:
+        """(r, age) of the tick, or None when no reading came."""
+        if not self._any:
+            return None
+        out = (tuple(self._r), tuple(self._a))
+        self._r = [math.nan] * N_BEAMS
+        self._a = [0.0] * N_BEAMS
+        self._any = False
+        return out

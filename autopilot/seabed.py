@@ -1,0 +1,320 @@
+"""The seabed estimator and the online path (beyond the paper): bottom following from the
+vehicle's own down-looking ranges. Pure; part of the core (:func:`autopilot.core.step` calls
+:func:`update` and :func:`generator_target`, :func:`advance`; the C mirror is
+``firmware_c/src/auv_seabed.c``). Docs: ``docs/bottom-following.md``.
+
+**What is estimated.** The bottom depth b(x) [m, down] along track, on a ring of
+``SB_N_CELLS`` cells of ``SB_CELL_M`` metres that moves with the vehicle (a cell is recycled
+when a reading lands ``SB_N_CELLS x SB_CELL_M`` ahead of it). Each range reading of beam j
+(0 the altimeter, 1-4 the DVL's Janus beams, tilt ``SB_DVL_TILT_DEG``, azimuths 0, 90, 180,
+270 deg) becomes one bottom point from the pose at its measurement time (the filtered state
+extrapolated back over its age with the kinematics (1)): with the beam's direction in the
+vertical plane (roll 0, the seabed uniform across track)
+
+    dx = cos(theta) sin(b) cos(a) + sin(theta) cos(b),  dz = -sin(theta) sin(b) cos(a) + cos(theta) cos(b)
+    x_hit = x + r dx,  b_hit = z + r dz.
+
+The fore beam sees ``altitude x tan(30 deg)`` ahead, the aft beam as far behind.
+
+**Rejection, with a reason** (``SHARED.sb_reject``, counted per reason): no return, stale,
+out of range, grazing geometry, and the gate: a point further than ``SB_GATE_M`` from the
+estimate at its x (its cell, else the nearest filled cell behind) is an outlier, unless it is
+the ``SB_GATE_N``-th consecutive gated reading of its beam and they agree with each other (a
+step in the seabed): then it restarts its cell.
+
+**How fast it forgets.** A cell is the running mean of its first ``SB_FORGET_N`` readings,
+then an exponential mean of weight ``1/SB_FORGET_N`` per reading; cells are forgotten when
+recycled. Nothing forgets with time alone: a stopped sensor leaves the last estimate, and the
+supervisor's mode machine (:mod:`autopilot.bottom`) reads the age of the last accepted reading.
+
+**The online path** is a :class:`LocalPath`: x_d(s) = s (s in metres along x), z_d(s) a C1
+curve with bounded, piecewise-constant second derivative, generated along s by the critically
+damped second-order law
+
+    z_d'' = clip(SB_WN^2 (z_t - z_d) - 2 SB_WN z_d', +-SB_CURV),  |z_d'| <= tan(SB_SLOPE_DEG),
+
+integrated over ds = h s_dot (10) after each step. The target z_t depends on the mode: TRACK
+``b_hat(s + SB_LOOK_M) - SB_ALT_M`` (the look-ahead cancels the generator's lag 2/SB_WN on a
+ramp; no estimate: hold), HOLD the depth held when the mode began, CLIMB / STEEP / CLOSE far
+above (the path climbs at its slope limit). What the guidance (5)-(13) may assume: p_d is C1,
+|p_d'| = sqrt(1 + z_d'^2) in [1, 1/cos(SB_SLOPE_DEG)], the curvature (6) is bounded by
+SB_CURV and piecewise constant over a step (so q_d of (11) has no kappa-dot term), and the path
+is only known at the virtual target (its Taylor expansion elsewhere).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from .params import SHARED, Params
+
+__all__ = [
+    "N_BEAMS", "N_CELLS", "LOOKBACK", "REJECT", "N_REJECT", "MODE", "MODE_NAMES",
+    "RangeInput", "SeabedState", "SeabedTerms", "LocalPath", "beam_dirs", "initial",
+    "update", "lookup", "generator_target", "advance", "NO_RANGES",
+]
+
+N_BEAMS: int = SHARED.limits["SB_N_BEAMS"]
+N_CELLS: int = SHARED.limits["SB_N_CELLS"]
+LOOKBACK: int = SHARED.limits["SB_LOOKBACK"]
+#: rejection reason -> index of SeabedState.rejected
+REJECT = SHARED.sb_reject
+N_REJECT: int = SHARED.limits["SB_N_REJECT"]
+#: bottom-following mode name -> value (the supervisor's; autopilot.bottom)
+MODE = SHARED.bf_mode
+MODE_NAMES: tuple[str, ...] = tuple(sorted(MODE, key=MODE.get))
+_TRACK, _HOLD = MODE["TRACK"], MODE["HOLD"]
+_R_NO_RETURN, _R_STALE, _R_RANGE, _R_GEOM, _R_GATE = (
+    REJECT[k] for k in ("NO_RETURN", "STALE", "RANGE", "GEOMETRY", "GATE"))
+#: a beam whose direction has dz below this (less than 5.7 deg below the horizontal) is grazing
+_DZ_MIN = 0.1
+#: the climbing modes aim this far above the path (the slope limit then sets the climb)
+_CLIMB_AIM_M = 1000.0
+_NAN = math.nan
+_floor = math.floor
+
+
+class RangeInput(NamedTuple):
+    """The seabed inputs of one step: the supervisor's bottom-following ``mode``
+    (``SHARED.bf_mode``) and, per beam, the range of a reading delivered at this step ``r``
+    [m] (NaN: no reading at this step; 0 or below: the sensor reported no return) and its
+    ``age`` [s] (control time - measurement time)."""
+
+    mode: int
+    r: tuple[float, ...]
+    age: tuple[float, ...]
+
+
+#: no reading at this step, mode TRACK
+NO_RANGES = RangeInput(_TRACK, (_NAN,) * N_BEAMS, (0.0,) * N_BEAMS)
+
+
+class SeabedState(NamedTuple):
+    """The estimator's grid and the path generator's state (m, s)."""
+
+    cell_i: tuple[float, ...]  # N_CELLS: absolute cell index floor(x / SB_CELL_M) held
+    cell_b: tuple[float, ...]  # N_CELLS: bottom depth estimate [m]
+    cell_n: tuple[float, ...]  # N_CELLS: readings averaged (0: empty), at most SB_FORGET_N
+    z0: float  # m, the path's depth z_d at the core's s
+    z1: float  # the path's slope dz_d/ds at s
+    z_hold: float  # m, the depth HOLD holds (set when HOLD begins)
+    mode: int  # the mode of the last step
+    t_valid: float  # s, control time of the last accepted reading (valid when accepted > 0)
+    accepted: int  # readings accepted
+    rejected: tuple[int, ...]  # N_REJECT: readings rejected, per reason
+    pend_b: tuple[float, ...]  # N_BEAMS: bottom depth of the beam's last gated reading [m]
+    pend_n: tuple[int, ...]  # N_BEAMS: consecutive agreeing gated readings of the beam
+
+
+class SeabedTerms(NamedTuple):
+    """The estimator's and generator's terms at one step, for the log and the supervisor."""
+
+    b_under: float  # m, estimated bottom depth under the vehicle (NaN: no estimate)
+    alt_hat: float  # m, estimated altitude b_under - z (NaN: no estimate)
+    b_ahead: float  # m, estimated bottom at s + SB_LOOK_M (NaN: none)
+    rise: float  # terrain rise ahead, -(b(x + L) - b(x)) / L (positive: shallower ahead); 0: unknown
+    z_t: float  # m, the generator's target
+    z2: float  # 1/m, z_d'' used at this step
+    t_valid: float  # s, time of the last accepted reading (NaN: none yet)
+    accepted: int
+    rejected: tuple[int, ...]
+
+
+class LocalPath(NamedTuple):
+    """The online path around the virtual target s0: x_d = s, z_d = z0 + z1 d + z2 d^2 / 2,
+    d = s - s0 (a :class:`autopilot.path.Path`)."""
+
+    s0: float
+    z0: float
+    z1: float
+    z2: float
+
+    def derivs(self, s: float) -> tuple[float, float, float, float, float, float]:
+        d = s - self.s0
+        return (s, self.z0 + self.z1 * d + 0.5 * self.z2 * d * d, 1.0, self.z1 + self.z2 * d,
+                0.0, self.z2)
+
+
+def beam_dirs(p: Params) -> tuple[tuple[float, float], ...]:
+    """Per beam (sin(tilt) cos(azimuth), cos(tilt)): the body-frame forward and down parts of
+    its direction (the altimeter straight down, the DVL beams fore, starboard, aft, port)."""
+    b = math.radians(p.sb_dvl_tilt_deg)
+    sb, cb = math.sin(b), math.cos(b)
+    return ((0.0, 1.0), (sb, cb), (0.0, cb), (-sb, cb), (0.0, cb))
+
+
+def initial(z: float) -> SeabedState:
+    """An empty grid; the path starts level at the vehicle's depth z [m]."""
+    return SeabedState((0.0,) * N_CELLS, (0.0,) * N_CELLS, (0.0,) * N_CELLS, z, 0.0, z, _TRACK,
+                       0.0, 0, (0,) * N_REJECT, (0.0,) * N_BEAMS, (0,) * N_BEAMS)
+
+
+def _slot(i: float) -> int:
+    return int(i - N_CELLS * _floor(i / N_CELLS))
+
+
+def lookup(sb: SeabedState, x: float, cell: float) -> float:
+    """The bottom estimate at x [m]: its cell's, else the nearest filled cell at most
+    LOOKBACK cells behind; NaN when there is none."""
+    if not math.isfinite(x):
+        return _NAN
+    i = float(_floor(x / cell))
+    ci, cb, cn = sb.cell_i, sb.cell_b, sb.cell_n
+    for k in range(LOOKBACK + 1):
+        j = i - k
+        sl = _slot(j)
+        if ci[sl] == j and cn[sl] > 0.0:
+            return cb[sl]
+    return _NAN
+
+
+def update(p: Params, sb: SeabedState, rng: RangeInput, t: float, x: float, z: float,
+           theta: float, u: float, w: float, q: float) -> SeabedState:
+    """Fold the step's readings into the grid (module doc). The pose (x, z [m], theta [rad])
+    and rates (u, w [m/s], q [rad/s]) are the core's filtered ones at control time t [s]."""
+    r_in, a_in = rng.r, rng.age
+    new = None
+    for j in range(N_BEAMS):
+        r = r_in[j]
+        if r != r:  # NaN: no reading of this beam at this step
+            continue
+        if new is None:
+            new = [list(sb.cell_i), list(sb.cell_b), list(sb.cell_n), list(sb.rejected),
+                   list(sb.pend_b), list(sb.pend_n), sb.accepted, sb.t_valid]
+        rej = new[3]
+        if r <= 0.0:
+            rej[_R_NO_RETURN] += 1
+            continue
+        a = a_in[j]
+        if not (0.0 <= a <= p.sb_max_age_s):
+            rej[_R_STALE] += 1
+            continue
+        if not (p.sb_r_min_m <= r <= p.sb_r_max_m):
+            rej[_R_RANGE] += 1
+            continue
+        # the pose at the measurement time: back along the kinematics (1) over the age a
+        th = theta - a * q
+        ct, st = math.cos(theta), math.sin(theta)
+        xm = x - a * (u * ct + w * st)
+        zm = z - a * (w * ct - u * st)
+        ct, st = math.cos(th), math.sin(th)
+        hx, hz = _dirs(p)[j]
+        dz = hz * ct - hx * st
+        if dz < _DZ_MIN:
+            rej[_R_GEOM] += 1
+            continue
+        dx = hx * ct + hz * st
+        xh = xm + r * dx
+        bh = zm + r * dz
+        ci, cb, cn = new[0], new[1], new[2]
+        cell = p.sb_cell_m
+        i = float(_floor(xh / cell))
+        sl = _slot(i)
+        fresh = not (ci[sl] == i and cn[sl] > 0.0)
+        # the prediction: the cell's estimate, else the nearest filled cell behind
+        pred = _NAN
+        for k in range(LOOKBACK + 1):
+            jj = i - k
+            s2 = _slot(jj)
+            if ci[s2] == jj and cn[s2] > 0.0:
+                pred = cb[s2]
+                break
+        pb, pn = new[4], new[5]
+        if pred == pred and abs(bh - pred) > p.sb_gate_m:
+            # gated: an outlier, unless SB_GATE_N consecutive readings of the beam agree
+            if pn[j] > 0 and abs(bh - pb[j]) <= p.sb_gate_m:
+                pn[j] += 1
+            else:
+                pn[j] = 1
+            pb[j] = bh
+            if pn[j] < p.sb_gate_n:
+                rej[_R_GATE] += 1
+                continue
+            fresh = True  # a real change of the seabed: the cell restarts from this reading
+        pn[j] = 0
+        if fresh:
+            ci[sl], cb[sl], cn[sl] = i, bh, 1.0
+        else:
+            n = cn[sl] + 1.0
+            if n > p.sb_forget_n:
+                n = p.sb_forget_n
+            cn[sl] = n
+            cb[sl] = cb[sl] + (bh - cb[sl]) / n
+        new[6] += 1
+        new[7] = t
+    if new is None:
+        return sb
+    return sb._replace(cell_i=tuple(new[0]), cell_b=tuple(new[1]), cell_n=tuple(new[2]),
+                       rejected=tuple(new[3]), pend_b=tuple(new[4]), pend_n=tuple(new[5]),
+                       accepted=new[6], t_valid=new[7])
+
+
+_dirs_memo: dict[float, tuple[tuple[float, float], ...]] = {}
+
+
+def _dirs(p: Params) -> tuple[tuple[float, float], ...]:
+    d = _dirs_memo.get(p.sb_dvl_tilt_deg)
+    if d is None:
+        d = _dirs_memo[p.sb_dvl_tilt_deg] = beam_dirs(p)
+    return d
+
+
+def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, z: float
+                     ) -> tuple[SeabedState, SeabedTerms, LocalPath]:
+    """The path of this step at the virtual target s [m] and the estimator's terms at the
+    vehicle (x, z [m], filtered). ``mode``: the supervisor's bottom-following mode."""
+    cell = p.sb_cell_m
+    look = p.sb_look_m
+    b_under = lookup(sb, x, cell)
+    b_ahead = lookup(sb, s + look, cell)
+    rise = 0.0
+    if look > 0.0:
+        b_fwd = lookup(sb, x + look, cell)
+        if b_fwd == b_fwd and b_under == b_under:
+            rise = (b_under - b_fwd) / look
+    z0, z1 = sb.z0, sb.z1
+    z_hold = sb.z_hold
+    if mode == _TRACK:
+        z_t = b_ahead - p.sb_alt_m if b_ahead == b_ahead else z0
+    elif mode == _HOLD:
+        if sb.mode != _HOLD:
+            z_hold = z0
+        z_t = z_hold
+    else:  # CLIMB, STEEP, CLOSE (and an unknown mode): climb at the slope limit
+        z_t = z0 - _CLIMB_AIM_M
+    wn = p.sb_wn
+    z2 = wn * wn * (z_t - z0) - 2.0 * wn * z1
+    c = p.sb_curv
+    if z2 > c:
+        z2 = c
+    elif z2 < -c:
+        z2 = -c
+    if z_hold != sb.z_hold or mode != sb.mode:
+        sb = sb._replace(z_hold=z_hold, mode=mode)
+    terms = SeabedTerms(b_under, b_under - z, b_ahead, rise, z_t, z2,
+                        sb.t_valid if sb.accepted > 0 else _NAN, sb.accepted, sb.rejected)
+    return sb, terms, LocalPath(s, z0, z1, z2)
+
+
+def advance(p: Params, sb: SeabedState, z2: float, ds: float) -> SeabedState:
+    """The path's depth and slope after the virtual target moved ds [m] with z_d'' = z2, the
+    slope held within +-tan(SB_SLOPE_DEG)."""
+    m = _tan_deg(p.sb_slope_deg)
+    z1 = sb.z1
+    z1n = z1 + z2 * ds
+    if z1n > m:
+        z1n = m
+    elif z1n < -m:
+        z1n = -m
+    return sb._replace(z0=sb.z0 + 0.5 * (z1 + z1n) * ds, z1=z1n)
+
+
+_tan_memo: dict[float, float] = {}
+
+
+def _tan_deg(deg: float) -> float:
+    v = _tan_memo.get(deg)
+    if v is None:
+        v = _tan_memo[deg] = math.tan(math.radians(deg))
+    return v
