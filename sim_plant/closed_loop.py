@@ -19,8 +19,8 @@ import numpy as np
 from autopilot import core
 from autopilot.cycle import CycleConfig, CycleInput, ServoReport, cycle, initial_cycle_state
 from autopilot.params import PARAM_TABLE, Params
-from autopilot.ranges import RangeCollector, decode, encode
 from autopilot.path import Path, SinusoidPath
+from autopilot.ranges import RangeCollector, decode, encode
 from autopilot.record import (
     LOG_COLUMNS,
     LogRow,
