@@ -52,7 +52,7 @@ from .params import SHARED, Params
 __all__ = [
     "N_BEAMS", "N_CELLS", "LOOKBACK", "REJECT", "N_REJECT", "MODE", "MODE_NAMES",
     "RangeInput", "SeabedState", "SeabedTerms", "LocalPath", "beam_dirs", "initial",
-    "update", "lookup", "generator_target", "advance", "NO_RANGES",
+    "update", "lookup", "lookup_cell", "generator_target", "advance", "NO_RANGES",
 ]
 
 N_BEAMS: int = SHARED.limits["SB_N_BEAMS"]
@@ -113,7 +113,8 @@ class SeabedTerms(NamedTuple):
     b_under: float  # m, estimated bottom depth under the vehicle (NaN: no estimate)
     alt_hat: float  # m, estimated altitude b_under - z (NaN: no estimate)
     b_ahead: float  # m, estimated bottom at s + SB_LOOK_M (NaN: none)
-    rise: float  # terrain rise ahead, -(b(x + L) - b(x)) / L (positive: shallower ahead); 0: unknown
+    rise: float  # terrain rise ahead: (b(x) - b(x + L)) / (their cells' distance), positive
+    # shallower ahead, from the cells the two estimates come from; 0: unknown or < 2 cells apart
     z_t: float  # m, the generator's target
     z2: float  # 1/m, z_d'' used at this step
     t_valid: float  # s, time of the last accepted reading (NaN: none yet)
@@ -157,16 +158,22 @@ def _slot(i: float) -> int:
 def lookup(sb: SeabedState, x: float, cell: float) -> float:
     """The bottom estimate at x [m]: its cell's, else the nearest filled cell at most
     LOOKBACK cells behind; NaN when there is none."""
+    return lookup_cell(sb, x, cell)[0]
+
+
+def lookup_cell(sb: SeabedState, x: float, cell: float) -> tuple[float, float]:
+    """(bottom estimate [m], index of the cell it comes from) at x [m], as :func:`lookup`;
+    (NaN, NaN) when there is none."""
     if not math.isfinite(x):
-        return _NAN
+        return _NAN, _NAN
     i = float(_floor(x / cell))
     ci, cb, cn = sb.cell_i, sb.cell_b, sb.cell_n
     for k in range(LOOKBACK + 1):
         j = i - k
         sl = _slot(j)
         if ci[sl] == j and cn[sl] > 0.0:
-            return cb[sl]
-    return _NAN
+            return cb[sl], j
+    return _NAN, _NAN
 
 
 def update(p: Params, sb: SeabedState, rng: RangeInput, t: float, x: float, z: float,
@@ -266,13 +273,13 @@ def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, 
     vehicle (x, z [m], filtered). ``mode``: the supervisor's bottom-following mode."""
     cell = p.sb_cell_m
     look = p.sb_look_m
-    b_under = lookup(sb, x, cell)
+    b_under, i_u = lookup_cell(sb, x, cell)
     b_ahead = lookup(sb, s + look, cell)
+    # the terrain's rise between the cells the estimates come from (at least 2 cells apart)
     rise = 0.0
-    if look > 0.0:
-        b_fwd = lookup(sb, x + look, cell)
-        if b_fwd == b_fwd and b_under == b_under:
-            rise = (b_under - b_fwd) / look
+    b_f, i_f = lookup_cell(sb, x + look, cell)
+    if b_f == b_f and b_under == b_under and i_f - i_u >= 2.0:
+        rise = (b_under - b_f) / ((i_f - i_u) * cell)
     z0, z1 = sb.z0, sb.z1
     z_hold = sb.z_hold
     if mode == _TRACK:
