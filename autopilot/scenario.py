@@ -18,8 +18,29 @@ file's keys::
     sensor_noise_model = "gauss-markov"   # or "white" (sim_plant.sensors)
     fin_rate_limit = inf              # servo slew limit [deg/s]
     servo = false                     # the fin is the CAN servo
+    seabed = "paper"                  # the simulated seabed: paper, flat, slopeN (N deg), ridge,
+                                      #   step, rough, or a CSV file "x,depth" (sim_plant.seabed);
+                                      #   the plant's collisions and range sensors
+    seabed_seed = 0                   # the seed of "rough"
+    altitude = 5.0                    # bottom following at this altitude [m]: SB_ENABLE = 1,
+                                      #   SB_ALT_M = altitude (without it, a seabed is flown
+                                      #   on the known path: today's mode, for comparison)
     [params]                          # any row of autopilot/data/params.toml (over the preset)
     GUID_K1 = 2.0
+    [ranges]                          # the simulated range sensors (sim_plant.rangers)
+    model = "ardusub"                 # ideal (default: exact), ardusub (0.1 m noise, 0.2
+                                      #   outliers/s of N(5, 2) m), altimeter (0.1 m noise);
+                                      #   the keys below go on top of the model's values
+    noise = 0.1                       # m, Gaussian noise sd of every range
+    outliers = 0.2                    # Hz, Poisson rate of additive outliers per beam ...
+    outlier_mean = 5.0                #   ... of N(outlier_mean, outlier_sd) m
+    outlier_sd = 2.0
+    dropout = 0.0                     # probability of no return
+    latency = 0.0                     # s from measurement to delivery
+    rate_alt = 10.0                   # Hz, the altimeter (at most the control rate)
+    rate_dvl = 5.0                    # Hz, the 4 DVL beams
+    seed = 0                          # of the sensors' noise
+    lost = [[20.0, 25.0]]             # windows [t0, t1) [s] without any return
     [faults]                          # the SIL harness's fault injection (docs/faults.md)
 
 On the command line, the options of :func:`add_scenario_args` override the file's values.
@@ -27,7 +48,10 @@ Bad values raise :class:`ScenarioError` (a ValueError) with one clear line namin
 unknown key (top level, ``[params]``, ``[faults]`` and its ``kill`` tables), a value of the wrong
 type (a string for a number, a number for a flag, a table for a list, ...) or out of its bounds.
 ``duration`` is 0 (the autopilot: until the plant stops) or at least one control period
-(1 / ``rate``), at most 86400 s. The ``[faults]`` values are checked for their type here and for
+(1 / ``rate``), at most 86400 s. ``altitude`` contradicting ``params.SB_ENABLE = 0`` or another
+``params.SB_ALT_M`` is refused; the seabed's name or file is checked by the simulator that
+makes it (``sim_plant.cli.spec_from_scenario``: the autopilot process needs no seabed, the real
+vehicle has one), and so is a seabed missing where the simulated sensors need one. The ``[faults]`` values are checked for their type here and for
 their range by the SIL harness that applies them (``sim_plant.harness``).
 """
 
@@ -44,10 +68,18 @@ from types import MappingProxyType
 from typing import Any
 
 from .core import CONTROLLERS, controller_id
-from .params import DEFAULT_PRESET, PRESETS, ParamError, Params, parse_assignment, preset_values
+from .params import (
+    DEFAULT_PRESET,
+    PARAM_TABLE,
+    PRESETS,
+    ParamError,
+    Params,
+    parse_assignment,
+    preset_values,
+)
 
 __all__ = ["Scenario", "ScenarioError", "add_scenario_args", "scenario_from_args",
-           "parse_initial", "SENSOR_NOISE_MODELS"]
+           "parse_initial", "SENSOR_NOISE_MODELS", "RANGE_KEYS", "RANGE_MODELS", "parse_window"]
 
 #: Keys of a scenario file and the dataclass field each sets.
 _KEYS = {"controller": "controller", "preset": "preset", "initial": "initial", "duration": "duration_s",
@@ -55,7 +87,8 @@ _KEYS = {"controller": "controller", "preset": "preset", "initial": "initial", "
          "sensor_noise": "sensor_noise", "sensor_seed": "sensor_seed",
          "sensor_noise_model": "sensor_noise_model",
          "fin_rate_limit": "fin_rate_limit_deg_s", "servo": "servo", "params": "params",
-         "faults": "faults"}
+         "faults": "faults", "seabed": "seabed", "seabed_seed": "seabed_seed",
+         "altitude": "altitude_m", "ranges": "ranges"}
 #: The fields that are plain numbers.
 _NUMBERS = ("duration_s", "disturbance", "sensor_noise", "fin_rate_limit_deg_s")
 
@@ -88,6 +121,78 @@ _EXPECTED = {"number": "a number", "window": "a list of 2 numbers T0, T1 [s]",
              "int": "an integer", "bool": "true or false",
              "strings": "a string or a list of strings", "string": "a string",
              "kills": "a table or a list of tables"}
+
+
+#: The range sensor models (presets of sim_plant.rangers.RangeSensorModel): ideal (exact
+#: ranges, the model's defaults), ardusub (ARDUSUB_OUTLIERS), altimeter (ALTIMETER_NOISE).
+RANGE_MODELS = ("ideal", "ardusub", "altimeter")
+
+#: Keys of the ``[ranges]`` table: (type, check, the option, what it is). Types as FAULT_TYPES
+#: plus "windows" (a list of [t0, t1] pairs) and "model" (one of RANGE_MODELS).
+RANGE_KEYS: Mapping[str, tuple[str, str, str]] = MappingProxyType({
+    "model": ("model", "", "--range-model"),
+    "noise": ("number", ">=0", "--range-noise"),
+    "outliers": ("number", ">=0", "--range-outliers"),
+    "outlier_mean": ("number", "finite", "--range-outlier-mean"),
+    "outlier_sd": ("number", ">=0", "--range-outlier-sd"),
+    "dropout": ("number", "[0,1]", "--range-dropout"),
+    "latency": ("number", ">=0", "--range-latency"),
+    "rate_alt": ("number", ">0", "--range-rate-alt"),
+    "rate_dvl": ("number", ">0", "--range-rate-dvl"),
+    "seed": ("int", ">=0", "--range-seed"),
+    "lost": ("windows", "", "--range-lost"),
+})
+#: The largest value of a [ranges] number (m, Hz, s): beyond it is a typo, not a sensor.
+_RANGE_MAX = 1e4
+
+
+def _check_ranges(ranges: Mapping[str, Any], rate_hz: float) -> dict[str, Any]:
+    """The ``[ranges]`` table checked (keys, types, bounds; the sensor rates at most the
+    control rate ``rate_hz``), as plain values. Raises ScenarioError naming ``ranges.KEY``."""
+    out: dict[str, Any] = {}
+    for key, val in ranges.items():
+        spec = RANGE_KEYS.get(key)
+        if spec is None:
+            raise ScenarioError(f"unknown key ranges.{key} (one of {', '.join(RANGE_KEYS)})")
+        kind, bound, opt = spec
+        name = f"ranges.{key} ({opt})"
+        if kind == "model":
+            if not (isinstance(val, str) and val in RANGE_MODELS):
+                raise ScenarioError(f"{name} must be one of {', '.join(RANGE_MODELS)}, got "
+                                    f"{val!r}")
+            out[key] = val
+        elif kind == "windows":
+            if not isinstance(val, (list, tuple)):
+                raise ScenarioError(f"{name} must be a list of windows [t0, t1] [s], got {val!r}")
+            wins = []
+            for w in val:
+                if not (isinstance(w, (list, tuple)) and len(w) == 2
+                        and all(_is_number(x) for x in w)):
+                    raise ScenarioError(f"{name} has a bad window {w!r}: expected [t0, t1] [s]")
+                t0, t1 = float(w[0]), float(w[1])
+                if not (math.isfinite(t0) and math.isfinite(t1) and 0.0 <= t0 < t1):
+                    raise ScenarioError(f"{name} window {w!r} needs finite 0 <= t0 < t1 [s]")
+                wins.append([t0, t1])
+            out[key] = wins
+        elif kind == "int":
+            if not (_type_ok("int", val) and 0 <= val < 2**63):
+                raise ScenarioError(f"{name} must be an integer in [0, 2**63), got {val!r}")
+            out[key] = int(val)
+        else:
+            if not _is_number(val):
+                raise ScenarioError(f"{name} must be a number, got {val!r}")
+            v = float(val)
+            ok = math.isfinite(v) and abs(v) <= _RANGE_MAX and {
+                ">=0": v >= 0, ">0": v > 0, "[0,1]": 0 <= v <= 1, "finite": True}[bound]
+            if not ok:
+                what = {">=0": f"in [0, {_RANGE_MAX:g}]", ">0": f"in (0, {_RANGE_MAX:g}]",
+                        "[0,1]": "a probability in [0, 1]",
+                        "finite": f"in [-{_RANGE_MAX:g}, {_RANGE_MAX:g}]"}[bound]
+                raise ScenarioError(f"{name} must be {what}, got {val!r}")
+            if key in ("rate_alt", "rate_dvl") and v > rate_hz * (1 + 1e-9):
+                raise ScenarioError(f"{name} = {v:g} Hz is above the control rate {rate_hz:g} Hz")
+            out[key] = v
+    return out
 
 
 class ScenarioError(ValueError):
@@ -167,6 +272,13 @@ class Scenario:
     fin_rate_limit_deg_s: float = math.inf
     servo: bool = False
     faults: Mapping[str, Any] = field(default_factory=lambda: _freeze({}))
+    #: the simulated seabed (sim_plant.seabed.make_seabed: a name or a CSV file); None: none
+    seabed: str | None = None
+    seabed_seed: int = 0  # the seed of the "rough" seabed
+    #: bottom following at this altitude [m] (SB_ENABLE = 1, SB_ALT_M); None: off (the path)
+    altitude_m: float | None = None
+    #: the simulated range sensors (RANGE_KEYS; sim_plant.cli makes the model)
+    ranges: Mapping[str, Any] = field(default_factory=lambda: _freeze({}))
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -214,7 +326,23 @@ class Scenario:
                 raise ScenarioError(f"{k} must be true or false, got {getattr(self, k)!r}")
         if self.vehicle is not None and not isinstance(self.vehicle, str):
             raise ScenarioError(f"vehicle must be a file name, got {self.vehicle!r}")
-        for key in ("params", "faults"):
+        if self.seabed is not None and not (isinstance(self.seabed, str) and self.seabed.strip()):
+            raise ScenarioError(f"seabed must be a seabed name or a CSV file name, got "
+                                f"{self.seabed!r}")
+        if isinstance(self.seabed_seed, bool) or not isinstance(self.seabed_seed, int) or \
+                not 0 <= self.seabed_seed < 2**63:
+            raise ScenarioError(f"seabed_seed must be an integer in [0, 2**63), got "
+                                f"{self.seabed_seed!r}")
+        if self.altitude_m is not None:
+            if not _is_number(self.altitude_m):
+                raise ScenarioError(f"altitude must be a number [m], got {self.altitude_m!r}")
+            d = PARAM_TABLE["SB_ALT_M"]
+            alt = float(self.altitude_m)
+            if not (math.isfinite(alt) and d.min <= alt <= d.max):
+                raise ScenarioError(f"altitude must be in [{d.min:g}, {d.max:g}] m (SB_ALT_M), "
+                                    f"got {self.altitude_m!r}")
+            set_(self, "altitude_m", alt)
+        for key in ("params", "faults", "ranges"):
             if not isinstance(getattr(self, key), Mapping):
                 raise ScenarioError(f"{key} must be a table, got {getattr(self, key)!r}")
         for k, v in self.params.items():
@@ -225,6 +353,13 @@ class Scenario:
         except (ParamError, TypeError) as exc:
             raise ScenarioError(str(exc)) from None
         set_(self, "params", _freeze({k.upper(): p[k.upper()] for k in self.params}))
+        if self.altitude_m is not None:
+            if self.params.get("SB_ENABLE", 1) != 1:
+                raise ScenarioError(f"altitude {self.altitude_m:g} m turns bottom following on: "
+                                    "params.SB_ENABLE = 0 contradicts it")
+            if self.params.get("SB_ALT_M", self.altitude_m) != self.altitude_m:
+                raise ScenarioError(f"altitude {self.altitude_m:g} m contradicts params.SB_ALT_M"
+                                    f" = {self.params['SB_ALT_M']:g}")
         h = 1.0 / float(p.ctrl_rate_hz)
         if 0 < self.duration_s < h:
             raise ScenarioError(f"duration must be 0 or at least one control period "
@@ -232,6 +367,7 @@ class Scenario:
                                 f"{self.duration_s:g}")
         check_faults(self.faults)
         set_(self, "faults", _freeze(self.faults))
+        set_(self, "ranges", _freeze(_check_ranges(self.ranges, float(p.ctrl_rate_hz))))
 
     def __reduce__(self):  # picklable (a mapping proxy is not): rebuilt from its tables
         return (Scenario.from_dict, (self.to_dict(),))
@@ -243,7 +379,15 @@ class Scenario:
         out = preset_values(self.preset)
         out.update(self.params)
         out["CTRL_TYPE"] = controller_id(self.controller)
+        if self.altitude_m is not None:  # bottom following (SB_ENABLE), at this altitude
+            out["SB_ENABLE"] = 1
+            out["SB_ALT_M"] = self.altitude_m
         return out
+
+    def bottom_following(self) -> bool:
+        """True when the core follows the seabed (SB_ENABLE = 1: ``altitude``, or the
+        parameter itself)."""
+        return bool(Params(self.core_params()).sb_enable)
 
     def rate_hz(self) -> float:
         return float(Params(self.core_params()).ctrl_rate_hz)
@@ -262,7 +406,7 @@ class Scenario:
         out: dict[str, Any] = {}
         for key, attr in _KEYS.items():
             v = getattr(self, attr)
-            if v is None:
+            if v is None or (key == "seabed_seed" and v == 0):
                 continue
             if isinstance(v, Mapping):
                 if not v:
@@ -309,6 +453,10 @@ class Scenario:
         v = kw.get("vehicle")
         if isinstance(v, str) and base_dir is not None and not FsPath(v).is_absolute():
             kw["vehicle"] = str((base_dir / v).resolve())
+        v = kw.get("seabed")  # a CSV file next to the scenario file (a name stays a name)
+        if isinstance(v, str) and base_dir is not None and not FsPath(v).is_absolute() and \
+                (base_dir / v).is_file():
+            kw["seabed"] = str((base_dir / v).resolve())
         return cls(**kw)
 
     @classmethod
@@ -350,6 +498,22 @@ def parse_initial(text: str) -> tuple[float, float, float]:
     return vals  # type: ignore[return-value]
 
 
+def parse_window(text: str, option: str = "--range-lost") -> list[float]:
+    """Parse ``T0,T1`` [s] (finite, 0 <= T0 < T1). Raises ScenarioError."""
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        vals = []
+    if len(vals) != 2 or not all(math.isfinite(v) for v in vals) or not 0 <= vals[0] < vals[1]:
+        raise ScenarioError(f"{option} expects T0,T1 [s] with 0 <= T0 < T1, got {text!r}")
+    return vals
+
+
+#: the [ranges] options of add_scenario_args: (dest, key)
+_RANGE_OPTS = tuple((opt[2:].replace("-", "_"), key) for key, (_k, _b, opt) in RANGE_KEYS.items())
+
+
 def add_scenario_args(p: argparse.ArgumentParser) -> None:
     """The options that define a scenario (auv-sim, auv-autopilot, auv-plant, auv-sil). Each
     defaults to the scenario file's value (``--scenario``), else the Scenario default."""
@@ -384,6 +548,41 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
         "--no-fin-limit", action="store_true", default=None,
         help="apply commands beyond the mechanical fin limit (ideal fin, as the paper's benchmarks)",
     )
+    g = p.add_argument_group("seabed and bottom following (scenario keys seabed, altitude, "
+                             "[ranges])")
+    g.add_argument("--seabed", default=None, metavar="NAME|FILE",
+                   help="the simulated seabed: paper, flat, slopeN (N deg, e.g. slope10), "
+                   "ridge, step, rough, or a CSV file 'x,depth' [m] (sim_plant.seabed); the "
+                   "plant's collisions and range sensors")
+    g.add_argument("--seabed-seed", type=int, default=None, metavar="N",
+                   help="the seed of the rough seabed (0)")
+    g.add_argument("--altitude", type=float, default=None, metavar="M",
+                   help="follow the seabed at this altitude [m] (SB_ENABLE=1, SB_ALT_M=M); "
+                   "without it a seabed is flown on the known path")
+    g.add_argument("--range-model", default=None, metavar="{" + ",".join(RANGE_MODELS) + "}",
+                   help="range sensor preset: ideal (exact; default), ardusub (0.1 m noise, "
+                   "0.2 outliers/s of N(5, 2) m added, as ArduSub's synthetic seafloor), "
+                   "altimeter (0.1 m noise); the --range-* values go on top")
+    g.add_argument("--range-noise", type=float, default=None, metavar="M",
+                   help="Gaussian noise sd of every range [m]")
+    g.add_argument("--range-outliers", type=float, default=None, metavar="RATE_HZ",
+                   help="Poisson rate of additive outliers per beam [1/s]")
+    g.add_argument("--range-outlier-mean", type=float, default=None, metavar="M",
+                   help="mean of an outlier [m] (5)")
+    g.add_argument("--range-outlier-sd", type=float, default=None, metavar="M",
+                   help="sd of an outlier [m] (2)")
+    g.add_argument("--range-dropout", type=float, default=None, metavar="P",
+                   help="probability that a reading has no return")
+    g.add_argument("--range-latency", type=float, default=None, metavar="S",
+                   help="delay from measurement to delivery [s]")
+    g.add_argument("--range-rate-alt", type=float, default=None, metavar="HZ",
+                   help="altimeter rate [Hz] (10; at most the control rate)")
+    g.add_argument("--range-rate-dvl", type=float, default=None, metavar="HZ",
+                   help="DVL beams' rate [Hz] (5)")
+    g.add_argument("--range-seed", type=int, default=None, metavar="N",
+                   help="seed of the range sensors' noise (0)")
+    g.add_argument("--range-lost", action="append", default=None, metavar="T0,T1",
+                   help="no return from any beam for T0 <= t < T1 [s] (repeatable)")
 
 
 def scenario_from_args(a: argparse.Namespace, base: Scenario | None = None) -> Scenario:
@@ -413,6 +612,21 @@ def scenario_from_args(a: argparse.Namespace, base: Scenario | None = None) -> S
         ch["servo"] = True
     if getattr(a, "no_fin_limit", None):
         ch["fin_limit"] = False
+    if getattr(a, "seabed", None) is not None:
+        sb = a.seabed
+        ch["seabed"] = str(FsPath(sb).resolve()) if FsPath(sb).is_file() else sb
+    if getattr(a, "seabed_seed", None) is not None:
+        ch["seabed_seed"] = a.seabed_seed
+    if getattr(a, "altitude", None) is not None:
+        ch["altitude_m"] = a.altitude
+    ranges = dict(sc.ranges)
+    for dest, key in _RANGE_OPTS:
+        v = getattr(a, dest, None)
+        if v is None:
+            continue
+        ranges[key] = [parse_window(w) for w in v] if key == "lost" else v
+    if ranges != dict(sc.ranges):
+        ch["ranges"] = ranges
     params = dict(sc.params)
     try:
         params.update(parse_assignment(list(a.param)))

@@ -1,7 +1,13 @@
 """``auv-sim``: the in-process closed-loop simulator (core + plant in one process).
 
     auv-sim run --controller saturated --initial=-4,15,0 --duration 60 --out DIR
+    auv-sim run --seabed paper --altitude 5 --range-model ardusub --out DIR
     auv-sim paper --out DIR
+
+With ``--seabed`` the plant flies over a seabed (contact ends the run as a collision) with the
+down-looking range sensors (``--range-*``, :mod:`sim_plant.rangers`); ``--altitude M`` turns
+bottom following on (without it the known path is flown over the seabed, for comparison) and
+needs ``--seabed``: the simulated sensors need one.
 
 Bad input (unknown controller, a non-finite or out-of-range initial state or parameter, a
 missing vehicle file) gives a one-line error on stderr and exit status 2, never a traceback.
@@ -25,7 +31,8 @@ from .closed_loop import RunSpec, run, write_outputs
 from .plant import PlantError
 from .sensors import SensorModel
 
-__all__ = ["main", "scenario_from_args", "spec_from_scenario", "settle_text", "UsageError"]
+__all__ = ["main", "scenario_from_args", "spec_from_scenario", "settle_text", "UsageError",
+           "seabed_of", "rangers_of", "bottom_text"]
 
 log = logging.getLogger("auv-sim")
 
@@ -34,10 +41,70 @@ class UsageError(ValueError):
     """A command-line value is invalid."""
 
 
+def seabed_of(sc: Scenario):
+    """The scenario's seabed (:func:`sim_plant.seabed.make_seabed`), or None. Raises
+    ScenarioError with one line: an unknown name that is no file, a CSV file that does not
+    parse (its first problem, and how many more)."""
+    if sc.seabed is None:
+        return None
+    from .seabed import SEABED_NAMES, SeabedError, make_seabed
+
+    name = sc.seabed.strip()
+    is_name = name in SEABED_NAMES or name.startswith("slope")
+    if not is_name and not FsPath(name).exists():
+        raise scenario.ScenarioError(
+            f"seabed {sc.seabed!r} is neither a seabed name ("
+            f"{', '.join(n for n in SEABED_NAMES if not n.startswith('slope'))}, slopeN with N "
+            "in (0, 45] deg) nor a file")
+    try:
+        return make_seabed(name, seed=sc.seabed_seed)
+    except SeabedError as exc:
+        lines = str(exc).splitlines() or ["invalid"]
+        more = f" (and {len(lines) - 1} more problems)" if len(lines) > 1 else ""
+        raise scenario.ScenarioError(f"seabed: {lines[0]}{more}") from None
+
+
+#: [ranges] keys -> RangeSensorModel fields
+_RANGE_FIELDS = {"noise": "noise_sd_m", "outliers": "outlier_rate_hz",
+                 "outlier_mean": "outlier_mean_m", "outlier_sd": "outlier_sd_m",
+                 "dropout": "dropout_p", "latency": "latency_s", "rate_alt": "rate_hz_alt",
+                 "rate_dvl": "rate_hz_dvl", "seed": "seed", "lost": "lost"}
+
+
+def rangers_of(sc: Scenario):
+    """The range sensor model of the scenario's ``[ranges]`` (the model's preset, the keys on
+    top: :class:`sim_plant.rangers.RangeSensorModel`). Raises ScenarioError."""
+    import dataclasses
+
+    from . import rangers
+
+    base = {"ideal": rangers.RangeSensorModel(), "ardusub": rangers.ARDUSUB_OUTLIERS,
+            "altimeter": rangers.ALTIMETER_NOISE}[sc.ranges.get("model", "ideal")]
+    kw = {}
+    for k, v in sc.ranges.items():
+        if k == "lost":
+            kw["lost"] = tuple(tuple(w) for w in v)
+        elif k != "model":
+            kw[_RANGE_FIELDS[k]] = v
+    try:
+        return dataclasses.replace(base, **kw)
+    except ValueError as exc:
+        raise scenario.ScenarioError(f"ranges: {exc}") from None
+
+
 def spec_from_scenario(sc: Scenario) -> RunSpec:
-    """The in-process run of a scenario (sensor model, servo model, the vehicle loaded), with
-    the initial state checked against the plant's bounds. Raises ScenarioError, ParamError,
-    VehicleError, PlantError."""
+    """The in-process run of a scenario (sensor model, servo model, the seabed and the range
+    sensors, the vehicle loaded), with the initial state checked against the plant's bounds.
+    Bottom following (``altitude``, SB_ENABLE) and a ``[ranges]`` table need a seabed: the
+    simulated sensors see one. Raises ScenarioError, ParamError, VehicleError, PlantError."""
+    seabed = seabed_of(sc)
+    if seabed is None and sc.bottom_following():
+        raise scenario.ScenarioError(
+            ("--altitude" if sc.altitude_m is not None else "SB_ENABLE = 1")
+            + " needs --seabed (scenario key seabed): the simulated range sensors need a seabed")
+    if seabed is None and sc.ranges:
+        raise scenario.ScenarioError("the range sensor options ([ranges]) need --seabed "
+                                     "(scenario key seabed)")
     vehicle = sc.load_vehicle() if sc.vehicle else None
     sensors = None
     if sc.sensor_noise != 0.0 or sc.sensor_seed != 0:
@@ -53,6 +120,8 @@ def spec_from_scenario(sc: Scenario) -> RunSpec:
         fin_limit=sc.fin_limit,
         sensors=sensors,
         fin_rate_limit=math.radians(sc.fin_rate_limit_deg_s),
+        seabed=seabed,
+        rangers=rangers_of(sc) if seabed is not None else None,
     )
     if sc.servo:
         from .servo_node import ServoConfig
@@ -63,7 +132,37 @@ def spec_from_scenario(sc: Scenario) -> RunSpec:
     from .plant import Plant
 
     Plant(vehicle or load_vehicle(), disturbance_scale=sc.disturbance).initial(*sc.initial)
+    if seabed is not None:
+        from .seabed import contact
+
+        x0, z0 = sc.initial[0], sc.initial[1]
+        if contact(seabed, x0, z0):
+            raise scenario.ScenarioError(
+                f"the initial state (x = {x0:g} m, z = {z0:g} m) is on or below the seabed "
+                f"{seabed.name} ({seabed.depth(x0):.2f} m there)")
     return spec
+
+
+def bottom_text(s: dict) -> str | None:
+    """The bottom-following figures of a summary as printed (None without them)."""
+    if "altitude_error_rms_m" not in s:
+        return None
+
+    def f(v, unit="m", fmt=".3f"):
+        return "n/a" if v is None else f"{v:{fmt}} {unit}"
+
+    modes = ", ".join(f"{k} {v:.2f} s" for k, v in (s.get("mode_time_s") or {}).items() if v)
+    rej = s.get("outliers_rejected") or {}
+    coll = s.get("collisions", 0)
+    ct = s.get("collision_t_s")
+    return (f"bottom ({s.get('altitude_basis', '?')} altitude, set-point "
+            f"{s.get('altitude_setpoint_m', math.nan):g} m): altitude error RMS "
+            f"{f(s.get('altitude_error_rms_m'))}, max {f(s.get('altitude_error_max_m'))} (from "
+            f"{f(s.get('approach_end_s'), 's', '.2f')}), min altitude "
+            f"{f(s.get('min_altitude_m'))} (whole run {f(s.get('min_altitude_all_m'))}), "
+            f"collisions {coll}{f' at {ct:.3f} s' if ct is not None else ''}; modes "
+            f"{modes or 'none'}; readings accepted {s.get('readings_accepted', 0)}, rejected "
+            f"{sum(rej.values())} ({', '.join(f'{k} {v}' for k, v in rej.items() if v) or 'none'})")
 
 
 def scenario_from_args(a: argparse.Namespace) -> RunSpec:
@@ -107,6 +206,9 @@ def _cmd_run(a: argparse.Namespace) -> int:
         f"max |delta_c| {s['max_abs_delta_c_deg']:.4g} deg, IAE(z_e) {s['iae_z_e']:.3f} m s, "
         f"final z_e {s['final_z_e']:.2e} m, finite {s['finite']} -> {d}"
     )
+    bt = bottom_text(s)
+    if bt:
+        print(bt)
     return 0
 
 
