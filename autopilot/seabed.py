@@ -35,7 +35,8 @@ damped second-order law
 
 integrated over ds = h s_dot (10) after each step. The target z_t depends on the mode: TRACK
 ``b_hat(s + SB_LOOK_M) - SB_ALT_M`` (the look-ahead cancels the generator's lag 2/SB_WN on a
-ramp; no estimate: hold), HOLD the depth held when the mode began, CLIMB / STEEP / CLOSE far
+ramp; beyond the last estimate a rising terrain is extrapolated with its measured rise, a
+falling one is not; no estimate: hold), HOLD the depth held when the mode began, CLIMB / STEEP / CLOSE far
 above (the path climbs at its slope limit). What the guidance (5)-(13) may assume: p_d is C1,
 |p_d'| = sqrt(1 + z_d'^2) in [1, 1/cos(SB_SLOPE_DEG)], the curvature (6) is bounded by
 SB_CURV and piecewise constant over a step (so q_d of (11) has no kappa-dot term), and the path
@@ -112,7 +113,8 @@ class SeabedTerms(NamedTuple):
 
     b_under: float  # m, estimated bottom depth under the vehicle (NaN: no estimate)
     alt_hat: float  # m, estimated altitude b_under - z (NaN: no estimate)
-    b_ahead: float  # m, estimated bottom at s + SB_LOOK_M (NaN: none)
+    b_ahead: float  # m, estimated bottom at s + SB_LOOK_M (a rising terrain extrapolated
+    # beyond the last estimate; NaN: none)
     rise: float  # terrain rise ahead: (b(x) - b(x + L)) / (their cells' distance), positive
     # shallower ahead, from the cells the two estimates come from; 0: unknown or < 2 cells apart
     z_t: float  # m, the generator's target
@@ -274,12 +276,20 @@ def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, 
     cell = p.sb_cell_m
     look = p.sb_look_m
     b_under, i_u = lookup_cell(sb, x, cell)
-    b_ahead = lookup(sb, s + look, cell)
     # the terrain's rise between the cells the estimates come from (at least 2 cells apart)
     rise = 0.0
     b_f, i_f = lookup_cell(sb, x + look, cell)
     if b_f == b_f and b_under == b_under and i_f - i_u >= 2.0:
         rise = (b_under - b_f) / ((i_f - i_u) * cell)
+    # the bottom at the look-ahead point; beyond the last estimate (the fore beam sees
+    # altitude x tan(tilt) ahead) a rising terrain is extrapolated with its rise (a falling
+    # one is not: descending before seeing the bottom is not safe)
+    xa = s + look
+    b_ahead, i_a = lookup_cell(sb, xa, cell)
+    if rise > 0.0 and b_ahead == b_ahead:
+        gap = xa - (i_a + 0.5) * cell
+        if gap > 0.0:
+            b_ahead = b_ahead - rise * gap
     z0, z1 = sb.z0, sb.z1
     z_hold = sb.z_hold
     if mode == _TRACK:

@@ -159,7 +159,7 @@ enum auv_param_id {
     X(SB_CLOSE_FRAC, 0, AUV_R(0.6), AUV_R(0.1), AUV_R(1.0), "-", 0) \
     X(SB_CLOSE_EXIT, 0, AUV_R(0.8), AUV_R(0.1), AUV_R(2.0), "-", 0) \
     X(SB_CLIMB_DEG, 0, AUV_R(20.0), AUV_R(5.0), AUV_R(40.0), "deg", 0) \
-    X(SB_STEEP_DEG, 0, AUV_R(13.0), AUV_R(1.0), AUV_R(45.0), "deg", 0) \
+    X(SB_STEEP_DEG, 0, AUV_R(18.0), AUV_R(1.0), AUV_R(45.0), "deg", 0) \
     /* end */
 
 /* Preset "paper": Section IV of the paper as specified: no boundary layer, projection, leakage, filtering or anti-windup.
