@@ -1,0 +1,271 @@
+"""Bottom following over a seabed the autopilot has never seen (issue 12), checked on what the
+vehicle does: its altitude above the true seabed, collisions, z(t) in each mode.
+
+The in-process loop (``sim_plant.closed_loop``) flies the Python core with the supervisor, the
+simulated altimeter and DVL (``sim_plant.rangers``) and the readings through the link's
+DISTANCE_SENSOR encoding. The SIL equality and the C equality are in test_sil_seabed.py and
+test_c_seabed.py.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from autopilot import bottom, seabed
+from autopilot.params import Params
+from autopilot.record import LOG_COLUMNS
+from sim_plant.closed_loop import RunSpec, run
+from sim_plant.rangers import ARDUSUB_OUTLIERS, RangeSensorModel
+from sim_plant.seabed import make_seabed
+
+C = {n: i for i, n in enumerate(LOG_COLUMNS)}
+NOISE = RangeSensorModel(noise_sd_m=0.1)
+
+
+def fly(family: str, *, alt: float = 5.0, online: bool = True, rangers=NOISE,
+        duration: float = 120.0, z_above: float = 5.0, params: dict | None = None):
+    sb = make_seabed(family)
+    prm = {"SB_ENABLE": 1, "SB_ALT_M": alt} if online else {}
+    prm.update(params or {})
+    z0 = max(1.0, sb.depth(-4.0) - alt - z_above)
+    return run(RunSpec(initial=(-4.0, z0, 0.0), duration_s=duration, params=prm, seabed=sb,
+                       rangers=rangers, supervise=True))
+
+
+@pytest.fixture(scope="module")
+def paper_runs():
+    return fly("paper", online=True), fly("paper", online=False)
+
+
+def test_paper_seabed_unknown_path_settles_within_band(paper_runs):
+    """The issue's first claim: over the paper's seabed, path not given, 5 m set-point, 0.1 m
+    altimeter noise: the altitude error settles within +-0.25 m and the altitude stays above
+    2.5 m after the approach; beside the same run with the path known."""
+    on, known = paper_runs
+    s, k = on.summary, known.summary
+    assert s["collisions"] == 0 and k["collisions"] == 0
+    assert s["altitude_basis"] == "true"
+    assert s["altitude_settle_s"] is not None and s["altitude_settle_s"] < 40.0
+    assert s["min_altitude_m"] > 2.5
+    assert s["altitude_error_rms_m"] < 0.12
+    # the known path (40) over the same seabed is a 5 m altitude too: both settle, and the
+    # online path is not far behind it
+    assert k["altitude_settle_s"] is not None
+    assert s["altitude_error_rms_m"] < k["altitude_error_rms_m"] + 0.1
+    # and the online path was really flown: modes, readings, the path is not (40)
+    assert s["readings_accepted"] > 1000 and s["mode_time_s"]["TRACK"] == pytest.approx(120.0)
+    d = on.data
+    tail = d[d[:, C["t"]] > 40.0]
+    err = tail[:, C["alt_true"]] - 5.0
+    assert np.max(np.abs(err)) < 0.25
+    # the estimate of the seabed under the vehicle follows the true one
+    assert np.max(np.abs(tail[:, C["b_hat"]] - tail[:, C["b_true"]])) < 0.3
+
+
+@pytest.mark.parametrize("family", ["slope5", "slope10", "slope15", "step"])
+def test_slopes_and_step_no_collision_above_half_setpoint(family):
+    r = fly(family)
+    s = r.summary
+    assert s["collisions"] == 0
+    assert s["min_altitude_all_m"] >= 2.5, s["min_altitude_all_m"]
+    assert np.all(np.isfinite(r.data[:, C["delta_c"]]))
+
+
+def test_too_steep_climbs_early_instead_of_hitting():
+    """slope20 rises faster than the path's 15 deg limit: the vehicle climbs early (STEEP, and
+    CLOSE at the minimum altitude) and does not hit it."""
+    r = fly("slope20")
+    s = r.summary
+    assert s["collisions"] == 0
+    assert s["mode_time_s"]["STEEP"] > 1.0
+    assert s["min_altitude_all_m"] > 0.5 * 5.0
+    assert any("TRACK -> STEEP" in e for e in s["bottom_events"])
+    # it climbs on the ramp's foot already: the first STEEP is before the ramp's top (x < 60)
+    d = r.data
+    first = d[d[:, C["bf_mode"]] == bottom.STEEP][0]
+    assert first[C["x"]] < 40.0
+
+
+def test_ardusub_outliers_move_the_vehicle_less_than_half_a_metre():
+    """ArduSub's synthetic-seafloor outliers (0.2/s, mean 5 m, sd 2 m, on 0.1 m noise): no
+    reaction more than 0.5 m larger than the noise-free run's; they are rejected by the gate."""
+    for family in ("paper", "step"):
+        clean = fly(family, rangers=RangeSensorModel(), duration=90.0)
+        noisy = fly(family, rangers=ARDUSUB_OUTLIERS, duration=90.0)
+        assert noisy.summary["collisions"] == 0
+        dz = np.abs(noisy.data[:, C["z"]] - clean.data[:, C["z"]])
+        assert np.max(dz) <= 0.5, (family, float(np.max(dz)))
+        assert noisy.summary["outliers_rejected"]["GATE"] >= 50
+
+
+def test_bottom_lost_holds_depth_then_climbs():
+    """The bottom lost for 10 s (t = 40-50 s): HOLD after SB_LOST_S, the depth held; CLIMB after
+    SB_HOLD_S more, the vehicle climbs; TRACK again when a return comes."""
+    p = Params()
+    r = fly("paper", duration=80.0,
+            rangers=RangeSensorModel(noise_sd_m=0.1, lost=((40.0, 50.0),)))
+    s = r.summary
+    ev = s["bottom_events"]
+    assert [e.split(" at ")[0] for e in ev] == ["BOTTOM TRACK -> HOLD", "BOTTOM HOLD -> CLIMB",
+                                                "BOTTOM CLIMB -> TRACK"]
+    d = r.data
+    t, z, mode = d[:, C["t"]], d[:, C["z"]], d[:, C["bf_mode"]]
+    hold = mode == bottom.HOLD
+    climb = mode == bottom.CLIMB
+    t_hold, t_climb = t[hold][0], t[climb][0]
+    # the last return before the loss is at about 40 s (10 Hz altimeter)
+    assert t_hold == pytest.approx(40.0 + p.sb_lost_s, abs=0.15)
+    assert t_climb == pytest.approx(t_hold + p.sb_hold_s, abs=0.05)
+    z_entry = z[hold][0]
+    assert np.max(np.abs(z[hold] - z_entry)) < 0.3  # holds depth
+    zc = z[climb]
+    assert zc[-1] < zc[0] - 0.4  # climbs
+    assert np.all(np.diff(zc[len(zc) // 2:]) < 0.0)
+    assert t[climb][-1] < 50.2  # tracking again right after the return
+    assert s["collisions"] == 0 and s["min_altitude_all_m"] > 4.0
+
+
+def test_too_close_climbs_at_the_pitch_limit():
+    """Starting 1.5 m above the seabed with a 5 m set-point: CLOSE, the fin climbs at
+    SB_CLIMB_DEG pitch until the altitude is back above SB_CLOSE_EXIT x 5 m; no collision."""
+    r = fly("flat", duration=40.0, z_above=-3.5)
+    s = r.summary
+    d = r.data
+    mode, alt, th = d[:, C["bf_mode"]], d[:, C["alt_true"]], d[:, C["theta"]]
+    close = mode == bottom.CLOSE
+    assert close[1:100].all()  # from the second step on (the first has no estimate yet)
+    assert s["collisions"] == 0
+    assert np.max(np.degrees(th[close])) > 12.0  # nose up towards SB_CLIMB_DEG
+    assert alt[close][-1] > 0.8 * 5.0 - 0.2
+    assert np.min(alt) > 1.3
+    assert any("CLOSE -> TRACK" in e for e in s["bottom_events"])
+
+
+def test_bottom_following_is_deterministic():
+    a = fly("rough", rangers=ARDUSUB_OUTLIERS, duration=30.0)
+    b = fly("rough", rangers=ARDUSUB_OUTLIERS, duration=30.0)
+    assert a.data.tobytes() == b.data.tobytes()
+
+
+# --- the estimator and the generator ----------------------------------------------------------
+
+P = Params({"SB_ENABLE": 1})
+NAN5 = (math.nan,) * 5
+ZERO5 = (0.0,) * 5
+
+
+def _rng(r0=math.nan, age=0.0, j=0, mode=bottom.TRACK):
+    r = list(NAN5)
+    a = list(ZERO5)
+    r[j], a[j] = r0, age
+    return seabed.RangeInput(mode, tuple(r), tuple(a))
+
+
+def _feed(sb, r, t=0.0, x=0.0, z=20.0, j=0, age=0.0, theta=0.0):
+    return seabed.update(P, sb, _rng(r, age, j), t, x, z, theta, 1.5, 0.0, 0.0)
+
+
+def test_rejection_reasons():
+    sb = seabed.initial(20.0)
+    R = seabed.REJECT
+    sb = _feed(sb, 0.0)  # no return
+    sb = _feed(sb, 5.0, age=-0.1)  # from the future
+    sb = _feed(sb, 5.0, age=math.nan)
+    sb = _feed(sb, 5.0, age=P.sb_max_age_s + 0.01)  # stale
+    sb = _feed(sb, P.sb_r_max_m + 1.0)  # beyond the range gate
+    sb = _feed(sb, math.inf)
+    sb = _feed(sb, 0.1)  # below SB_R_MIN_M
+    sb = _feed(sb, 5.0, j=1, theta=math.radians(75.0))  # the fore beam near horizontal
+    assert sb.rejected[R["NO_RETURN"]] == 1
+    assert sb.rejected[R["STALE"]] == 3
+    assert sb.rejected[R["RANGE"]] == 3
+    assert sb.rejected[R["GEOMETRY"]] == 1
+    assert sb.accepted == 0
+    sb = _feed(sb, 5.0)
+    assert sb.accepted == 1 and seabed.lookup(sb, 0.0, P.sb_cell_m) == 25.0
+
+
+def test_gate_rejects_an_outlier_and_accepts_a_step():
+    sb = seabed.initial(20.0)
+    for k in range(8):
+        sb = _feed(sb, 5.0, t=0.1 * k)
+    sb = _feed(sb, 10.0, t=1.0)  # one outlier: rejected
+    assert sb.rejected[seabed.REJECT["GATE"]] == 1
+    assert seabed.lookup(sb, 0.0, P.sb_cell_m) == 25.0
+    sb = _feed(sb, 5.0, t=1.1)  # a good one resets the beam's run
+    # a real step: SB_GATE_N consecutive agreeing readings of one beam -> accepted
+    for k in range(int(P.sb_gate_n)):
+        sb = _feed(sb, 3.0, t=1.2 + 0.1 * k)
+    assert sb.rejected[seabed.REJECT["GATE"]] == 1 + int(P.sb_gate_n) - 1
+    assert seabed.lookup(sb, 0.0, P.sb_cell_m) == 23.0
+
+
+def test_latency_places_the_reading_where_it_was_measured():
+    """A fore-beam reading of age 0.4 s taken 0.6 m back along track lands 0.6 m behind."""
+    sb = seabed.initial(20.0)
+    sb = _feed(sb, 5.0 / math.cos(math.radians(30.0)), x=10.0, j=1, age=0.4)
+    cell = P.sb_cell_m
+    x_hit = 10.0 - 0.4 * 1.5 + 5.0 * math.tan(math.radians(30.0))
+    assert seabed.lookup_cell(sb, x_hit, cell)[1] == math.floor(x_hit / cell)
+    assert seabed.lookup(sb, x_hit, cell) == pytest.approx(25.0)
+
+
+def test_generator_respects_slope_and_curvature_limits():
+    """Over a random walk of targets and modes the path's slope stays within
+    tan(SB_SLOPE_DEG) and its second derivative within SB_CURV; LocalPath gives them."""
+    rs = np.random.default_rng(1)
+    sb = seabed.initial(20.0)
+    s = 0.0
+    m = math.tan(math.radians(P.sb_slope_deg))
+    for k in range(4000):
+        if k % 7 == 0:
+            sb = _feed(sb, float(rs.uniform(0.5, 30.0)), t=k * 0.005, x=s, z=sb.z0,
+                       j=int(rs.integers(0, 5)))
+        mode = int(rs.integers(0, 5)) if k % 500 == 0 else sb.mode
+        sb, terms, path = seabed.generator_target(P, sb, mode, s, s, sb.z0)
+        assert abs(terms.z2) <= P.sb_curv
+        x_d, z_d, dx, dz, ddx, ddz = path.derivs(s)
+        assert (x_d, z_d, dx, dz, ddz) == (s, sb.z0, 1.0, sb.z1, terms.z2)
+        ds = float(rs.uniform(-0.001, 0.02))
+        sb = seabed.advance(P, sb, terms.z2, ds)
+        s += ds
+        assert abs(sb.z1) <= m + 1e-15
+        assert math.isfinite(sb.z0)
+
+
+def test_mode_machine_transitions_and_texts():
+    p = Params({"SB_ENABLE": 1})
+    T = seabed.SeabedTerms
+    bs = bottom.BottomState()
+    ok = T(25.0, 5.0, 25.0, 0.0, 20.0, 0.0, 0.0, 1, (0,) * 5)
+    bs, mode, ev = bottom.bottom_mode(p, bs, 0.0, ok)
+    assert mode == bottom.TRACK and ev == ()
+    bs, mode, ev = bottom.bottom_mode(p, bs, p.sb_lost_s + 0.01, ok)  # no reading since t = 0
+    assert mode == bottom.HOLD and ev[0].startswith("BOTTOM TRACK -> HOLD at t=")
+    bs, mode, ev = bottom.bottom_mode(p, bs, p.sb_lost_s + p.sb_hold_s + 0.02, ok)
+    assert mode == bottom.CLIMB
+    fresh = ok._replace(t_valid=10.0)
+    bs, mode, ev = bottom.bottom_mode(p, bs, 10.0, fresh)
+    assert mode == bottom.TRACK and "return found" in ev[0]
+    steep = fresh._replace(rise=math.tan(math.radians(p.sb_steep_deg + 1.0)))
+    bs, mode, ev = bottom.bottom_mode(p, bs, 10.0, steep)
+    assert mode == bottom.STEEP
+    # the rise over but still below the set-point: stays STEEP; at the set-point: TRACK
+    bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, fresh._replace(alt_hat=4.0))
+    assert mode == bottom.STEEP
+    bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, fresh._replace(alt_hat=5.0))
+    assert mode == bottom.TRACK
+    close = fresh._replace(alt_hat=0.5 * 5.0)
+    bs, mode, ev = bottom.bottom_mode(p, bs, 10.0, close)
+    assert mode == bottom.CLOSE and "altitude 2.50 m < 3.00 m" in ev[0]
+    bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, fresh._replace(alt_hat=3.5))  # hysteresis
+    assert mode == bottom.CLOSE
+    bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, fresh._replace(alt_hat=4.1))
+    assert mode == bottom.TRACK
+    # odd inputs: NaN terms are unknown, never an exception
+    bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, T(*(math.nan,) * 8, (0,) * 5))
+    assert mode in (bottom.HOLD, bottom.CLIMB, bottom.TRACK)
+    assert bs.transitions >= 6
