@@ -19,6 +19,17 @@ Clocks:
 * ``realtime``: the plant integrates on the monotonic clock at the control rate with the latest
   command received (zero-order hold), never waiting; no command for ``--timeout`` s: exit 3.
 
+With a seabed (``--seabed``, :mod:`sim_plant.seabed`) the plant also carries the down-looking
+range sensors (:mod:`sim_plant.rangers`, the scenario's ``[ranges]``): every reading delivered
+at period k goes out as one DISTANCE_SENSOR (:func:`autopilot.ranges.encode`'s fields, the DVL
+beams' direction in ``quaternion``: :mod:`autopilot.runtime.mavlink_codec`) in the sample's
+datagram, before ACTUATOR_OUTPUT_STATUS and ODOMETRY, in both clocks; the range sensors see the
+true state. Contact of the hull with the seabed (:func:`sim_plant.seabed.contact`, after the
+integration over [t_k, t_k + h]) ends the run as a collision: ``collisions`` = 1 and
+``collision`` {t_s, x_m, z_m, seabed_m} in plant_summary.json, the end-of-run heartbeat, exit
+status 0 (the run ended; auv-sil reports the collision); plant.csv then ends with the row of
+step k. plant.csv has a last column ``seabed`` (the true seabed depth under the vehicle [m]).
+
 Signing (``--signing-key FILE``, the key of ``auv-autopilot --plant-signing-key``): MAVLink 2
 signing of the plant link (:class:`autopilot.runtime.mavlink_codec.LinkSigning`): every frame
 sent is signed, every unsigned, badly signed or replayed frame received is refused and counted
@@ -55,9 +66,14 @@ from pathlib import Path as FsPath
 
 from autopilot.core import Measurement
 from autopilot.params import ParamError, Params
+from autopilot.ranges import encode as encode_range
 from autopilot.runtime.gcs_port import load_signing_key
 from autopilot.runtime.main import OneLineParser
-from autopilot.runtime.mavlink_codec import command_from_value
+from autopilot.runtime.mavlink_codec import (
+    beam_quaternion,
+    command_from_value,
+    distance_sensor_message,
+)
 from autopilot.runtime.recorder import check_output_dir
 from autopilot.scenario import Scenario, add_scenario_args
 from autopilot.vehicle import VehicleError, load_vehicle
@@ -236,6 +252,16 @@ class PlantNode:
         self.plant = Plant(vehicle, disturbance_scale=sc.disturbance, fin_limit=sc.fin_limit,
                            fin_rate_limit=sc.fin_rate_limit)
         self.ps = self.plant.initial(*sc.initial)
+        # the seabed: collisions, and the range sensors over it (DISTANCE_SENSOR)
+        self.seabed = sc.seabed
+        self.rstream = None
+        self.beam_q: dict[int, tuple] = {}
+        self.ranges_sent = 0
+        self.collision: dict | None = None
+        if sc.seabed is not None and sc.rangers is not None:
+            self.rstream = sc.rangers.stream(sc.seabed, self.h)
+            self.beam_q = {b.ident: (beam_quaternion(b.tilt_rad, b.azimuth_rad) if b.ident else
+                                     (0.0, 0.0, 0.0, 0.0)) for b in sc.rangers.beams}
         # the sensor model of the scenario (its noise model included), sampled every period h
         self.sense = sc.sensors.stream(self.h) if sc.sensors is not None else None
         # --servo: the fin angle comes from the CAN servo's FIN_STATUS frames (a real servo can
@@ -349,10 +375,45 @@ class PlantNode:
         ang = sv.fin_angle_rad
         return self.ps.delta if ang is None else ang
 
+    def range_frames(self) -> bytes:
+        """The DISTANCE_SENSOR frames of the range readings delivered at this step (the true
+        state; b"" without a seabed). Called once per step, in order."""
+        if self.rstream is None:
+            return b""
+        ps = self.ps
+        out = []
+        ep = self.ep
+        for rd in self.rstream(self.k * self.h, ps.x, ps.z, ps.theta):
+            lr = encode_range(rd.ident, rd.t_meas, rd.range_m, rd.r_min_m, rd.r_max_m,
+                              rd.noise_sd_m)
+            out.append(ep.pack(distance_sensor_message(lr, self.beam_q[rd.ident])))
+        self.ranges_sent += len(out)
+        return b"".join(out)
+
+    def _collided(self, k: int) -> bool:
+        """True when the hull touches the seabed after step k (the run ends as a collision)."""
+        sb = self.seabed
+        if sb is None:
+            return False
+        from .seabed import contact
+
+        ps = self.ps
+        if not contact(sb, ps.x, ps.z):
+            return False
+        t = (k + 1) * self.h
+        self.collision = {"t_s": t, "x_m": ps.x, "z_m": ps.z, "seabed_m": sb.depth(ps.x)}
+        return True
+
+    def _row(self, t: float, ps) -> tuple:
+        row = (t, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q, ps.delta,
+               self.plant.clamp_command(self.cmd), float(self.cmd_usec))
+        return row if self.seabed is None else row + (self.seabed.depth(ps.x),)
+
     def sample_datagram(self, tu: int) -> bytes:
-        """ACTUATOR_OUTPUT_STATUS + ODOMETRY (the fast codec: the bytes of
-        ``fin_status_message`` / ``odometry_message`` packed by pymavlink); the navigation
-        fields through the scenario's sensor model."""
+        """DISTANCE_SENSOR readings (with a seabed), then ACTUATOR_OUTPUT_STATUS + ODOMETRY
+        (the fast codec: the bytes of ``fin_status_message`` / ``odometry_message`` packed by
+        pymavlink); the navigation fields through the scenario's sensor model."""
+        ranges = self.range_frames()
         ps = self.ps
         if self.sense is not None:
             m = self.sense(Measurement(self.k * self.h, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q))
@@ -360,7 +421,7 @@ class PlantNode:
         if self.freeze is not None or self.nan is not None:
             ps = self._sensor_faults(self.k * self.h, ps)
         ep = self.ep
-        return (ep.pack_fin_status(tu, ps.delta)
+        return (ranges + ep.pack_fin_status(tu, ps.delta)
                 + ep.pack_odometry(tu, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q))
 
     def _take(self, msgs, want_usec: int | None) -> bool:
@@ -436,6 +497,7 @@ class PlantNode:
         advance = self.plant.advance
         clamp = self.plant.clamp_command
         rows_append = self.rows.append
+        row_of = self._row if self.seabed is not None else None  # (the hot path without one)
         ep.send(self.heartbeat(mavlink.MAV_STATE_ACTIVE), target)
         t0 = mono()
         k0 = self.k0
@@ -492,15 +554,20 @@ class PlantNode:
                 self.max_wait = w
             ps = self.ps
             cmd = self.cmd
-            rows_append((t, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q, ps.delta, clamp(cmd),
-                         float(self.cmd_usec)))
+            if row_of is None:
+                rows_append((t, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q, ps.delta, clamp(cmd),
+                             float(self.cmd_usec)))
+            else:
+                rows_append(row_of(t, ps))
             self.ps = advance(t, ps, cmd, h, self._fin_end(k, t + h))
             c3 = pc()
             tm["integrate"] += c3 - c2
             tm["step_wall"] += wc() - w0
             tm["cpu_other"] += (c3 - c0) - (c1 - c0) - dec_t - (c3 - c2)
-        self.k = self.n
-        self.t_usec = time_usec_of(self.n, h)
+            if row_of is not None and self._collided(k):
+                break
+        self.k = self.n if self.collision is None else len(self.rows) + self.k0
+        self.t_usec = time_usec_of(self.k, h)
         ep.send(self.heartbeat(mavlink.MAV_STATE_POWEROFF), target)
 
     # --- real time ---------------------------------------------------------------------
@@ -537,11 +604,13 @@ class PlantNode:
             tu = time_usec_of(k, h)
             self.t_usec = tu
             ps = self.ps
-            self.rows.append((t, ps.x, ps.z, ps.theta, ps.u, ps.w, ps.q, ps.delta,
-                              self.plant.clamp_command(self.cmd), float(self.cmd_usec)))
+            self.rows.append(self._row(t, ps))
             ep.sendto(self.sample_datagram(tu), self.target)
             self.ps = self.plant.advance(t, ps, self.cmd, h, self._fin_end(k, t + h))
-        self.t_usec = time_usec_of(self.n, h)
+            if self._collided(k):
+                self.k = k + 1
+                break
+        self.t_usec = time_usec_of(self.k if self.collision is not None else self.n, h)
         ep.send(self.heartbeat(mavlink.MAV_STATE_POWEROFF), self.target)
 
     # --- outputs -----------------------------------------------------------------------
@@ -571,6 +640,11 @@ class PlantNode:
             },
             "exit_reason": self.reason,
         }
+        if self.seabed is not None:
+            out["seabed"] = self.seabed.name
+            out["collisions"] = 0 if self.collision is None else 1
+            out["collision"] = self.collision
+            out["link"]["distance_sensor_sent"] = self.ranges_sent
         if self.udp_faults is not None:
             out["faults"] = {"udp_sent": dict(self.udp_faults.counts)}
         if self.signing is not None:
@@ -597,7 +671,8 @@ class PlantNode:
         if not self.out:
             return
         with open(self.out / "plant.csv", "w", newline="\n") as f:
-            f.write(",".join(PLANT_COLUMNS) + "\n")
+            cols = PLANT_COLUMNS if self.seabed is None else (*PLANT_COLUMNS, "seabed")
+            f.write(",".join(cols) + "\n")
             for r in self.rows:
                 f.write(",".join(map(repr, r)) + "\n")
         (self.out / "plant_summary.json").write_text(
@@ -647,7 +722,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             node.run_lockstep()
         else:
             node.run_realtime()
-        node.reason = "done"
+        c = node.collision
+        node.reason = "done" if c is None else (
+            f"collision with the seabed at t = {c['t_s']:.3f} s: x = {c['x_m']:.2f} m, "
+            f"z = {c['z_m']:.2f} m, seabed {c['seabed_m']:.2f} m")
+        if c is not None:
+            print(f"auv-plant: {node.reason}", file=sys.stderr)
     except Stalled as exc:
         node.reason = str(exc)
         print(f"auv-plant: error: {exc}", file=sys.stderr)

@@ -24,6 +24,16 @@ figures of ``auv-sim run`` plus the link counters of both processes, timing, rea
 statistics, the reason of the end), ``path.png``, ``errors.png``, ``fin.png``, and the children's
 own outputs and .tlog files in ``autopilot/`` and ``plant/``.
 
+Bottom following: ``--seabed NAME|FILE`` gives the plant a seabed (collisions, the range
+sensors of ``--range-*`` as DISTANCE_SENSOR to the autopilot), ``--altitude M`` turns the
+autopilot's bottom following on (both through the scenario file). The merged log then has the
+true seabed and altitude (``b_true``, ``alt_true``; with bottom following the true errors are
+taken from the log's own online path point), the summary the bottom figures (altitude error,
+minimum altitude, mode times, readings accepted and rejected, ``collisions`` from the plant: a
+contact ends the run, both children exit 0), the text summary a ``bottom`` line and the range
+readings' counters, and ``seabed.png`` the true seabed, the estimate, the path and the vehicle
+against x and the altitude against t.
+
 Fault injection (all off by default; details and measured failsafe times in docs/faults.md),
 as options or as a ``[faults]`` table of the ``--scenario`` file (same names, ``_`` for ``-``)::
 
@@ -89,7 +99,7 @@ from autopilot.record import (
 from autopilot.scenario import MAX_DURATION_S, Scenario, add_scenario_args, scenario_from_args
 from autopilot.vehicle import VehicleError
 
-from .cli import UsageError, settle_text, spec_from_scenario
+from .cli import UsageError, bottom_text, settle_text, spec_from_scenario
 from .closed_loop import RunResult, write_outputs
 from .harness.faults import (
     CAN_OPTS,
@@ -245,10 +255,14 @@ def _can_argv(a: argparse.Namespace, prefix: str = "--can-") -> list[str]:
 
 
 def merge_logs(ap_csv: FsPath, plant_csv, keep_unmatched: bool = False,
-               path: Path | None = None) -> np.ndarray:
+               path: Path | None = None, online_path: bool = False,
+               seabed: Callable[[float], float] | None = None) -> np.ndarray:
     """LOG_COLUMNS rows: the autopilot's rows with the plant's true state at the same t and the
     true guidance errors on ``path``, the run's path (default: the paper's (40))
-    (:func:`autopilot.record.with_truth`, as the in-process loop makes its rows).
+    (:func:`autopilot.record.with_truth`, as the in-process loop makes its rows); with
+    ``online_path`` (bottom following: the path is the autopilot's own) the true errors from
+    the row's path point. ``b_true`` / ``alt_true``: from the plant.csv ``seabed`` column where
+    it has one, else from ``seabed`` (b(x) [m]), else NaN.
 
     ``plant_csv``: one plant.csv or a list (a killed and restarted plant: one per life). Rows
     without a plant row are dropped, or with ``keep_unmatched`` kept with the autopilot's
@@ -267,7 +281,8 @@ def merge_logs(ap_csv: FsPath, plant_csv, keep_unmatched: bool = False,
     # matched on the integer microsecond of the sample (time_usec): in real time the autopilot's
     # t = time_usec * 1e-6 and the plant's t = k * h differ in the last bit
     it = ph.index("t")
-    path = path if path is not None else SinusoidPath()
+    ib = ph.index("seabed") if "seabed" in ph else None
+    path = None if online_path else (path if path is not None else SinusoidPath())
     by_t = {round(r[it] * 1e6): r for r in prows.tolist()}
     out = []
     for r in arows.tolist():
@@ -277,7 +292,8 @@ def merge_logs(ap_csv: FsPath, plant_csv, keep_unmatched: bool = False,
             if keep_unmatched:
                 out.append(row)
             continue
-        out.append(with_truth(row, *(p[i] for i in pi), path=path))
+        sb = seabed if ib is None else (lambda _x, b=p[ib]: b)
+        out.append(with_truth(row, *(p[i] for i in pi), path=path, seabed=sb))
     return rows_array(out)
 
 
@@ -358,9 +374,12 @@ class Child:
         self._log.close()
 
 
-def plot_run(rows: np.ndarray, out: FsPath, path=None, title: str = "") -> list[FsPath]:
-    """path.png (path vs desired path), errors.png (z_e, v_e: measured, and true where the log
-    has them), fin.png (delta_c, delta)."""
+def plot_run(rows: np.ndarray, out: FsPath, path=None, title: str = "",
+             alt_set: float | None = None) -> list[FsPath]:
+    """path.png (path vs desired path: the log's own x_d, z_d with bottom following),
+    errors.png (z_e, v_e: measured, and true where the log has them), fin.png (delta_c, delta),
+    and seabed.png where the log has a seabed (:func:`plot_seabed`; ``alt_set`` [m] the
+    altitude set-point)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -370,8 +389,11 @@ def plot_run(rows: np.ndarray, out: FsPath, path=None, title: str = "") -> list[
     c = {n: i for i, n in enumerate(LOG_COLUMNS)}
     t = rows[:, c["t"]]
     s = rows[:, c["s"]]
-    xd = np.array([path.derivs(v)[0] for v in s])
-    zd = np.array([path.derivs(v)[1] for v in s])
+    if np.isfinite(rows[:, c["bf_mode"]]).any():  # bottom following: the online path
+        xd, zd = rows[:, c["x_d"]], rows[:, c["z_d"]]
+    else:
+        xd = np.array([path.derivs(v)[0] for v in s])
+        zd = np.array([path.derivs(v)[1] for v in s])
     files = []
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(xd, zd, "k--", label="desired path p_d(s)")
@@ -418,7 +440,54 @@ def plot_run(rows: np.ndarray, out: FsPath, path=None, title: str = "") -> list[
     fig.tight_layout()
     fig.savefig(files[-1], dpi=110)
     plt.close(fig)
+    if np.isfinite(rows[:, c["b_true"]]).any() or np.isfinite(rows[:, c["b_hat"]]).any():
+        files.append(plot_seabed(rows, out / "seabed.png", title, alt_set))
     return files
+
+
+def plot_seabed(rows: np.ndarray, file: FsPath, title: str = "",
+                alt_set: float | None = None) -> FsPath:
+    """seabed.png: above, against x (depth axis down), the true seabed (b_true), its estimate
+    (b_hat), the path (z_d) and the vehicle (z); below, against t, the altitude, true
+    (alt_true) and estimated (alt_hat), with the set-point ``alt_set`` [m]."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    c = {n: i for i, n in enumerate(LOG_COLUMNS)}
+    col = lambda n: rows[:, c[n]]  # noqa: E731
+    x, t = col("x"), col("t")
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6.5))
+    for name, style, label in (("b_true", dict(color="saddlebrown", lw=2.0), "true seabed"),
+                               ("b_hat", dict(color="tab:orange", lw=1.0), "estimated seabed"),
+                               ("z_d", dict(color="k", ls="--", lw=1.0), "path z_d"),
+                               ("z", dict(color="tab:blue", lw=1.2), "vehicle z")):
+        v = col(name)
+        if np.isfinite(v).any():
+            a1.plot(x, v, label=label, **style)
+    a1.invert_yaxis()
+    a1.set_xlabel("x [m]")
+    a1.set_ylabel("depth [m]")
+    a1.set_title(f"{title} seabed and path")
+    a1.legend(loc="best", fontsize="small")
+    a1.grid(True)
+    for name, style, label in (("alt_true", dict(color="k", lw=1.2), "true altitude"),
+                               ("alt_hat", dict(color="tab:orange", lw=1.0),
+                                "estimated altitude")):
+        v = col(name)
+        if np.isfinite(v).any():
+            a2.plot(t, v, label=label, **style)
+    if alt_set is not None:
+        a2.axhline(alt_set, color="tab:green", ls=":", label=f"set-point {alt_set:g} m")
+    a2.set_xlabel("t [s]")
+    a2.set_ylabel("altitude [m]")
+    a2.legend(loc="best", fontsize="small")
+    a2.grid(True)
+    fig.tight_layout()
+    fig.savefig(file, dpi=110)
+    plt.close(fig)
+    return file
 
 
 def _load_json(p: FsPath) -> dict:
@@ -690,16 +759,19 @@ def collect(a, sc, info: dict) -> tuple[dict | None, np.ndarray]:
     if not (apc.exists() and pl_dirs):
         info["logs"] = "the children wrote no logs"
         return None, empty
+    pp = Params(dict(sc.params))
+    online = bool(pp.sb_enable)
+    depth = sc.seabed.depth if sc.seabed is not None else None
     try:
         if a.kill:
             rows = merge_logs(apc, [d / "plant.csv" for d in pl_dirs], keep_unmatched=True,
-                              path=sc.path)
+                              path=sc.path, online_path=online, seabed=depth)
         else:
-            rows = merge_logs(apc, pl_dirs[0] / "plant.csv", path=sc.path)
+            rows = merge_logs(apc, pl_dirs[0] / "plant.csv", path=sc.path, online_path=online,
+                              seabed=depth)
     except (OSError, ValueError, SilError) as exc:  # a log cut short (a full disk, a kill)
         info["logs"] = f"the children's logs cannot be merged: {exc}"
         return None, empty
-    pp = Params(dict(sc.params))
     h = 1.0 / pp.ctrl_rate_hz
     if len(rows):
         summ = summarise(rows, h, fin_limit_deg=pp.fin_dc_max_deg)
@@ -736,8 +808,37 @@ def collect(a, sc, info: dict) -> tuple[dict | None, np.ndarray]:
         summ["servo"] = {"autopilot_link": ap_sum.get("servo", {}),
                          "plant_link": pl_sum.get("servo", {}),
                          "node": _load_json(out / "servo" / "summary.json")}
+    if sc.seabed is not None or online:
+        summ.update(_bottom(rows, h, pp, ap_sum, pl_sum))
     summ["failsafe_summary"] = failsafe_line(summ)
     return summ, rows
+
+
+def _bottom(rows: np.ndarray, h: float, pp: Params, ap_sum: dict, pl_sum: dict) -> dict:
+    """The bottom figures of the merged log (:func:`autopilot.record.bottom_summary`, on the
+    true altitude): the estimator's counters and the mode's events from the autopilot's
+    summary, the collision from the plant's (with the in-process loop's event text)."""
+    from types import SimpleNamespace
+
+    from autopilot.record import bottom_summary
+    from autopilot.seabed import N_REJECT, REJECT
+
+    rej = [0] * N_REJECT
+    for name, n in (ap_sum.get("outliers_rejected") or {}).items():
+        if name in REJECT:
+            rej[REJECT[name]] = int(n)
+    sb = SimpleNamespace(rejected=tuple(rej), accepted=int(ap_sum.get("readings_accepted", 0)))
+    events = list(ap_sum.get("bottom_events", []))
+    col = pl_sum.get("collision")
+    t_col = None
+    if col:
+        t_col = float(col["t_s"])
+        events.append(f"COLLISION at t={t_col:.3f}s: x = {col['x_m']:.2f} m, z = "
+                      f"{col['z_m']:.2f} m, seabed {col['seabed_m']:.2f} m")
+    out = bottom_summary(rows, h, pp, sb, events, t_col)
+    out["range_readings"] = {"sent_by_plant": pl_sum.get("link", {}).get("distance_sensor_sent"),
+                             "autopilot": ap_sum.get("link", {}).get("plant", {}).get("ranges")}
+    return out
 
 
 def write_run(a, sc, summ: dict | None, rows: np.ndarray, info: dict) -> list[FsPath]:
@@ -763,7 +864,8 @@ def write_run(a, sc, summ: dict | None, rows: np.ndarray, info: dict) -> list[Fs
         raise OSError(exc.errno, exc.strerror, str(exc.filename or failed)) from None
     if not a.no_plots and len(rows):
         try:
-            return plot_run(rows, out, sc.path, title=f"{sc.controller} SIL:")
+            alt = Params(dict(sc.params)).sb_alt_m if "altitude_error_rms_m" in summ else None
+            return plot_run(rows, out, sc.path, title=f"{sc.controller} SIL:", alt_set=alt)
         except OSError as exc:
             raise OSError(exc.errno, exc.strerror, str(exc.filename or out / "*.png")) from None
     return []
@@ -818,8 +920,19 @@ def _print_summary(a, sc, summ: dict, files, info) -> None:
                 f"bad input {bad['total']} -> {a.out}")
     print(line)
     print(summ["failsafe_summary"])  # even with --quiet: the run's failsafe events, or none
+    bt = bottom_text(summ)
+    if bt:
+        print(bt)  # even with --quiet: collisions are the run's outcome
     if a.quiet:
         return
+    rr = summ.get("range_readings")
+    if rr is not None:
+        ar = rr.get("autopilot") or {}
+        refused = {k: v for k, v in ar.items() if v and k not in ("received", "used",
+                                                                    "superseded")}
+        print(f"  range readings: {rr.get('sent_by_plant')} DISTANCE_SENSOR sent by the plant, "
+              f"{ar.get('received', 0)} received and {ar.get('used', 0)} used by the autopilot, "
+              f"refused or dropped {refused or 'none'}")
     rt = summ.get("runtime", {})
     fs = summ.get("failsafe", {})
     print(f"  autopilot: {rt.get('exit_reason', '?')}; sensor-loss failsafes "

@@ -39,6 +39,15 @@ nominal period h, not the jump.
 Log rows go to disk as they are made (:mod:`.recorder`: buffered, flushed at least every
 ``FLUSH_S`` of wall time), so a SIGKILL loses at most the last second.
 
+Bottom following (SB_ENABLE): the plant port collects the DISTANCE_SENSOR readings that come
+with a sample (:mod:`.plant_port`); the step decodes them at the sample's time on the plant's
+clock (lockstep: t = k h, exactly as the in-process loop does; real time: the sample's time
+stamp, so a reading's age is counted from the sample it came with) into a
+:class:`autopilot.ranges.RangeCollector` and hands the tick's (r, age) to the cycle. The
+mode machine's transitions (``CycleOutput.bottom_events``) go out as STATUSTEXT and into the
+events; the summary gets :func:`autopilot.record.bottom_summary` of the process's own log
+(``altitude_basis`` "estimated": the process knows no true seabed).
+
 Arming: the fin is held at neutral (0 rad) until armed (``--arm`` or the GCS), and whenever the
 sensor failsafe is on. ``status`` >= 10 in the log are runtime states (:mod:`autopilot.cycle`).
 """
@@ -47,6 +56,7 @@ from __future__ import annotations
 
 import gc
 import json
+import math
 import os
 import select
 import sys
@@ -59,6 +69,7 @@ import numpy as np
 from autopilot import core
 from autopilot.cycle import CycleConfig, CycleInput, ServoReport, cycle, initial_cycle_state
 from autopilot.params import PARAM_TABLE, ParamError, Params
+from autopilot.ranges import RangeCollector
 from autopilot.supervisor import clear_latched
 from autopilot.vehicle import Vehicle
 
@@ -129,6 +140,7 @@ class LoopStats:
     nav_failsafes: int = 0  # times the sensor failsafe engaged
     dt_clamped: int = 0  # real time: measured periods clamped to [0.5 h, 2 h]
     sup_events: list[str] = field(default_factory=list)  # the supervisor's event texts
+    bottom_events: list[str] = field(default_factory=list)  # the bottom-following mode's
     realtime: dict = field(default_factory=dict)  # real-time loop figures
 
 
@@ -222,6 +234,8 @@ class Autopilot:
                                on_invalid=self._on_invalid, on_repeat=self._on_repeat,
                                warn=self._warn, on_resync=self._on_resync,
                                sysid=rc.plant_sysid, compid=rc.plant_compid, h=self.h)
+        self.plant.set_beam_tilt(math.radians(self.params.sb_dvl_tilt_deg))
+        self.ranges = RangeCollector()  # the range readings of a step (bottom following)
         self.gcs = GcsPort(gcs_ep, self._gcs_status, GcsCommands(
             arm=self.arm, disarm=self.disarm, set_param=self.set_param,
             get_param=lambda n: self.params[n], heard=self._gcs_heard,
@@ -254,6 +268,8 @@ class Autopilot:
         self.cfg = core.make_config(params, None, self.rc.vehicle, self.rc.disturbance)
         step = core.step if self._make_step is None else self._make_step(self.cfg)
         self.cc = CycleConfig(self.cfg, step, supervise=True)
+        if getattr(self, "plant", None) is not None:  # the DVL beams' geometry it checks
+            self.plant.set_beam_tilt(math.radians(params.sb_dvl_tilt_deg))
 
     # --- bookkeeping -------------------------------------------------------------------
     def _tlog_clock(self) -> int:
@@ -397,6 +413,8 @@ class Autopilot:
         dec = o.decision
         for e in dec.events:
             self._sup_event(e)
+        for e in o.bottom_events:
+            self._bottom_event(e)
         if dec.active != self.sup_active:
             self.sup_active = dec.active
             self.gcs.send(self.gcs.heartbeat())
@@ -430,9 +448,18 @@ class Autopilot:
                 dt, self._resynced = None, False
         self.last_sample = smp
         m = core.Measurement(t, smp.x, smp.z, smp.theta, smp.u, smp.w, smp.q)
+        rng = None
+        if port.range_msgs:  # the readings that came with this sample, on the plant's clock
+            if not self.lockstep:
+                t_ref = tu * 1e-6
+            elif self.t_off_usec == 0:
+                t_ref = t
+            else:
+                t_ref = round(tu / (h * 1e6)) * h
+            rng = port.take_ranges(t_ref, self.ranges)
         o = self._cycle(CycleInput(m, port.fin_angle, self.armed, not self.nav_lost, dt,
-                                   self._servo_report(t), self.gcs.targets_known(), self.gcs_t),
-                        t, k)
+                                   self._servo_report(t), self.gcs.targets_known(), self.gcs_t,
+                                   ranges=rng), t, k)
         c1 = pc()
         cmd = o.command
         self.cmd = cmd
@@ -470,6 +497,12 @@ class Autopilot:
         self.stats.sup_events.append(text)
         sev = (mavlink.MAV_SEVERITY_CRITICAL if text.startswith("FAILSAFE")
                else mavlink.MAV_SEVERITY_NOTICE)
+        self.say(sev, text[:100])
+
+    def _bottom_event(self, text: str) -> None:
+        self.stats.bottom_events.append(text)
+        sev = (mavlink.MAV_SEVERITY_NOTICE if " -> TRACK " in text
+               else mavlink.MAV_SEVERITY_WARNING)
         self.say(sev, text[:100])
 
     def _wall_us(self) -> int:
@@ -712,8 +745,10 @@ class Autopilot:
     # --- outputs ---------------------------------------------------------------------------
     def summary(self, wall: float, exit_reason: str) -> dict:
         st = self.cs.core
-        out = self.rec.summary(self.h, st.rejected, st.nonfinite,
-                               self.cfg.params.fin_dc_max_deg)
+        p = self.cfg.params
+        bottom = (p, st.sb, self.stats.bottom_events) if p.sb_enable else None
+        out = self.rec.summary(self.h, st.rejected, st.nonfinite, p.fin_dc_max_deg,
+                               bottom=bottom)
         n = self.stats.steps
         out["runtime"] = {
             "clock": self.rc.clock,

@@ -9,7 +9,10 @@
 
 The scenario options are those of ``auv-sim run`` (``--controller``, ``--param NAME=VALUE``,
 ``--rate``, ``--vehicle``, ``--disturbance``, ``--duration``; the initial state belongs to the
-plant and is ignored here). Ports 0 bind any free port; ``--ready-file`` receives
+plant and is ignored here, and so are the seabed and the range sensor options: the plant's).
+``--altitude M`` turns bottom following on (SB_ENABLE = 1, SB_ALT_M = M) without a
+``--seabed``: the vehicle's seabed is the real one, its ranges come in DISTANCE_SENSOR from the
+navigation source (:mod:`autopilot.runtime.plant_port`). Ports 0 bind any free port; ``--ready-file`` receives
 ``{"plant_port", "gcs_port", "pid"}`` once both are bound (what ``auv-sil`` waits for).
 See :mod:`autopilot.runtime.loop` for the clocks, arming, the start-up handshake and the
 failsafe, and :mod:`autopilot.runtime.gcs_port` for the ground-station messages. The scenario
@@ -176,6 +179,8 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
             "disturbance": sc.disturbance, "preset": sc.preset, "params": dict(sc.params),
             "vehicle": veh.name,
             "clock": a.clock, "core": a.core,
+            **({"altitude_m": sc.altitude_m} if sc.altitude_m is not None else {}),
+            **({"seabed": sc.seabed} if sc.seabed is not None else {}),
         },
     )
 

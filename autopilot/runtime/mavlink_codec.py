@@ -27,6 +27,18 @@ Message choices of the plant link (the SIL "simulator interface"):
   (lockstep: the plant integrates only once the answer to its sample is in), ``mode`` has
   MAV_MODE_FLAG_SAFETY_ARMED when armed, ``flags`` HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP in lockstep.
 
+* plant -> autopilot, with a seabed (bottom following): one ``DISTANCE_SENSOR`` per range
+  reading delivered at that period, in the sample's datagram BEFORE the ACTUATOR_OUTPUT_STATUS
+  and the ODOMETRY (so the autopilot has them when the sample triggers its cycle). The fields
+  are :func:`autopilot.ranges.encode`'s (``id`` the beam: 0 the altimeter, 1-4 the DVL's
+  fore, starboard, aft, port beams; ``time_boot_ms`` the measurement time on the plant's
+  clock; cm; ``signal_quality`` 1 for no return), ``type`` MAV_DISTANCE_SENSOR_ULTRASOUND
+  (acoustic), ``horizontal_fov`` = ``vertical_fov`` = :data:`RANGE_FOV_RAD` (3 deg beams),
+  ``orientation`` MAV_SENSOR_ROTATION_PITCH_270 (down) for the altimeter with a zero
+  quaternion, MAV_SENSOR_ROTATION_CUSTOM for a DVL beam with ``quaternion``
+  = :func:`beam_quaternion` (w, x, y, z: the rotation of the sensor's forward axis onto the
+  beam's direction in the body frame FRD).
+
 * plant -> autopilot: ``HEARTBEAT`` at start (MAV_STATE_ACTIVE) and at the end of the scenario
   (MAV_STATE_POWEROFF), so a runtime started without ``--duration`` knows the run is over.
 
@@ -70,6 +82,7 @@ __all__ = [
     "x25crc16", "encode_message", "encode_odometry", "encode_fin_status", "encode_actuator",
     "odometry_payload", "fin_status_payload", "actuator_payload",
     "LinkSigning", "SIGNING_EPOCH_S", "SIGNATURE_LEN",
+    "RANGE_FOV_RAD", "beam_quaternion", "quaternion_forward", "distance_sensor_message",
 ]
 
 AUTOPILOT_SYSID = 1
@@ -433,6 +446,9 @@ ACTUATOR_CODEC = FastCodec(mavlink.MAVLink_hil_actuator_controls_message)
 #: message id -> codec of the hot-path messages (decoded without pymavlink)
 FAST_CODECS = {c.msgid: c for c in (ODOMETRY_CODEC, FIN_STATUS_CODEC, ACTUATOR_CODEC)}
 
+#: the beam width sent as horizontal_fov and vertical_fov [rad] (acoustic beams of 2-4 deg)
+RANGE_FOV_RAD = math.radians(3.0)
+
 # The hand-written packers below list the fields in pymavlink's wire order: check it.
 assert [n for n, _ in ODOMETRY_CODEC._pack_order] == [
     "time_usec", "x", "y", "z", "q", "vx", "vy", "vz", "rollspeed", "pitchspeed", "yawspeed",
@@ -474,6 +490,44 @@ def actuator_payload(time_usec: int, delta_c: float, armed: bool, lockstep: bool
     """The payload of :func:`actuator_message` (full size)."""
     return _ACT_PACK(time_usec, _FLAG_LOCKSTEP if lockstep else 0, delta_c, *_ZEROS15,
                      _MODE_ARMED if armed else _MODE_DISARMED)
+
+
+_DS_TYPE = mavlink.MAV_DISTANCE_SENSOR_ULTRASOUND
+_Q_ZERO = (0.0, 0.0, 0.0, 0.0)
+
+
+def beam_quaternion(tilt_rad: float, azimuth_rad: float) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of the rotation that takes the body's forward axis onto a beam of tilt b
+    from the body's down axis and azimuth a about it (0 forward, pi/2 starboard), whose
+    direction in the body frame FRD is (sin b cos a, sin b sin a, cos b): yaw a, then pitch
+    b - pi/2 (ZYX Euler angles, roll 0)."""
+    hp, hy = 0.5 * (tilt_rad - 0.5 * math.pi), 0.5 * azimuth_rad
+    cp, sp, cy, sy = _cos(hp), _sin(hp), _cos(hy), _sin(hy)
+    return (cp * cy, -sp * sy, sp * cy, cp * sy)
+
+
+def quaternion_forward(q) -> tuple[float, float, float]:
+    """The body-frame direction of the sensor's forward axis under the rotation q = (w, x, y,
+    z) (normalised; the first column of its rotation matrix). A zero or non-finite q gives
+    NaNs."""
+    w, x, y, z = (float(v) for v in q)
+    n = w * w + x * x + y * y + z * z
+    if not (n > 0.0 and math.isfinite(n)):
+        return (_NAN, _NAN, _NAN)
+    return ((w * w + x * x - y * y - z * z) / n, 2.0 * (x * y + w * z) / n,
+            2.0 * (x * z - w * y) / n)
+
+
+def distance_sensor_message(reading, quaternion=_Q_ZERO):
+    """The DISTANCE_SENSOR of an :class:`autopilot.ranges.LinkReading` with the beam's
+    ``quaternion`` (zeros for a non-custom orientation). Not a hot-path message (a few per
+    second): packed and decoded by pymavlink (its ``id`` is an instance field, which
+    :class:`FastCodec` does not do)."""
+    r = reading
+    return mavlink.MAVLink_distance_sensor_message(
+        r.time_boot_ms, r.min_distance, r.max_distance, r.current_distance, _DS_TYPE, r.ident,
+        r.orientation, r.covariance, RANGE_FOV_RAD, RANGE_FOV_RAD, list(quaternion),
+        r.signal_quality)
 
 
 def encode_odometry(seq: int, sysid: int, compid: int, *args) -> bytes:

@@ -34,6 +34,21 @@ is flown. In lockstep a candidate is answered with the held command (``on_repeat
 second of its run on, or when re-sent (the plant waits for it), so a plant whose clock jumped can
 go on until the jump is confirmed; a lone outlier is not answered.
 
+**Range readings** (bottom following): DISTANCE_SENSOR from the plant (the same ids, address
+and signing rules as the samples: a foreign one is refused and counted as ``foreign``) are
+checked (:meth:`PlantPort._range`: the beam ``id`` 0-4, the beam's ``orientation``
+(:func:`autopilot.ranges.beam_orientation`), for a DVL beam a ``quaternion`` either zero
+(unknown: the configured geometry is assumed) or within :data:`RANGE_DIR_TOL_DEG` of the
+configured beam direction (:meth:`PlantPort.set_beam_tilt`, SB_DVL_TILT_DEG), min_distance <=
+max_distance, at most :data:`MAX_RANGES` waiting) and kept until a sample takes them
+(:meth:`PlantPort.take_ranges`, decoded at that sample's time). In lockstep only the sample of
+their own datagram takes them (they come before its ODOMETRY): readings of a datagram whose
+sample is not flown (a re-sent, stale or invalid sample) are dropped uncounted as bad input
+(``ranges.with_sample_not_flown``), readings after the ODOMETRY or without one are
+``orphan``. In real time they wait for the next step. Each refusal is counted by kind in
+``ranges`` (stats) and as bad input (``invalid``, ``unexpected``) with a rate-limited
+STATUSTEXT.
+
 In lockstep an invalid sample from the plant itself, on the timeline, is handed to
 ``on_invalid`` (the loop answers it with the held command, so the protocol does not deadlock),
 but the core never sees it. The port knows nothing of the core, the supervisor or the ground
@@ -46,20 +61,26 @@ import math
 import time
 from collections.abc import Callable
 
+from autopilot.ranges import RangeCollector, beam_orientation, decode
+from autopilot.seabed import N_BEAMS
+
 from .mavlink_codec import (
     PLANT_COMPID,
     PLANT_SYSID,
     BadInput,
     Sample,
     mavlink,
+    quaternion_forward,
     sample_from_fields,
     sample_from_odometry,
 )
 from .udp import UdpEndpoint
 
-__all__ = ["PlantPort", "TIME_JUMP_S", "TIME_RESYNC_N", "MAX_FOREIGN_REPORTS"]
+__all__ = ["PlantPort", "TIME_JUMP_S", "TIME_RESYNC_N", "MAX_FOREIGN_REPORTS", "MAX_RANGES",
+           "RANGE_DIR_TOL_DEG", "RANGE_KINDS"]
 
 _ODOMETRY = mavlink.MAVLINK_MSG_ID_ODOMETRY
+_DISTANCE_SENSOR = mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR
 _FIN_STATUS = mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS
 _HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
 
@@ -71,6 +92,15 @@ TIME_RESYNC_N = 5
 #: refused senders reported one by one (then one line every 10 s); senders remembered
 MAX_FOREIGN_REPORTS = 8
 MAX_FOREIGN_SENDERS = 256
+#: range readings waiting for a sample, at most (a lockstep datagram carries at most one per
+#: beam; more is a flood: counted and dropped)
+MAX_RANGES = 4 * N_BEAMS
+#: deg: a DVL beam's quaternion further than this from the configured beam direction is refused
+RANGE_DIR_TOL_DEG = 5.0
+#: the counters of the range readings (stats()["ranges"])
+RANGE_KINDS = ("received", "used", "superseded", "with_sample_not_flown", "orphan", "bad_beam",
+               "bad_orientation", "invalid", "foreign", "flood")
+_COS_TOL = math.cos(math.radians(RANGE_DIR_TOL_DEG))
 
 
 class PlantPort:
@@ -121,12 +151,25 @@ class PlantPort:
         self._cand_tu = -1
         self._cand_wall = 0.0
         self._cand_event = False  # the run was reported as a jump at its start
+        # range readings (DISTANCE_SENSOR) waiting for a sample: (message, addr)
+        self.range_msgs: list[tuple] = []
+        self.range_counts = dict.fromkeys(RANGE_KINDS, 0)
+        self._beam_dirs: tuple = ()
+        self.set_beam_tilt(math.radians(30.0))
         self.done = False  # the plant said it finished the scenario (HEARTBEAT POWEROFF)
         self.heard = False  # anything at all arrived from a plant (the start-up handshake)
 
     @property
     def decoder(self):
         return self.ep.decoder
+
+    def set_beam_tilt(self, tilt_rad: float) -> None:
+        """The configured tilt [rad] of the DVL beams 1-4 from the body's down axis (SB_DVL_TILT_DEG;
+        azimuths 0, 90, 180, 270 deg): what a DVL beam's quaternion is checked against."""
+        sb, cb = math.sin(tilt_rad), math.cos(tilt_rad)
+        self._beam_dirs = ((0.0, 0.0, 1.0),) + tuple(
+            (sb * math.cos(a), sb * math.sin(a), cb)
+            for a in (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi))
 
     def release(self) -> None:
         """Release the lock on the plant's address (a restarted plant may lock on again; the
@@ -200,9 +243,16 @@ class PlantPort:
             mid = m.get_msgId()
             if m.get_srcSystem() != sysid or m.get_srcComponent() != compid:
                 self._foreign(addr, m.get_srcSystem(), m.get_srcComponent(), m.get_type())
+                if mid == _DISTANCE_SENSOR:
+                    self.range_counts["foreign"] += 1
+            elif mid == _DISTANCE_SENSOR:
+                self._range(m, addr)
             elif mid == _ODOMETRY:
                 smp, why = sample_from_odometry(m)
                 self._sample(smp, why, m.time_usec, addr)
+                if self.lockstep and self.range_msgs:  # this datagram's: its sample not flown
+                    self.range_counts["with_sample_not_flown"] += len(self.range_msgs)
+                    self.range_msgs.clear()
             elif mid == _FIN_STATUS:
                 self._fin_status(m.actuator[0], m.time_usec, addr)
             elif mid == _HEARTBEAT:
@@ -213,6 +263,84 @@ class PlantPort:
         if not msgs and dec.bad_total > before:
             self.dropped += 1
             self.warn("decode", f"plant link: {dec.last_error}"[:100])
+        if self.lockstep and self.range_msgs:  # after the ODOMETRY, or no sample at all
+            n = len(self.range_msgs)
+            self.range_msgs.clear()
+            self.range_counts["orphan"] += n
+            self._range_bad(BadInput.UNEXPECTED, "orphan",
+                            f"{n} DISTANCE_SENSOR without a sample after them in the datagram",
+                            count=False)
+
+    # --- range readings ---------------------------------------------------------------------
+    def _range_bad(self, kind: str, what: str, why: str, count: bool = True) -> None:
+        if count:
+            self.range_counts[what] += 1
+        self.ep.decoder.bad(kind, why)
+        self.dropped += 1
+        self.warn(f"range {what}", f"plant link: range reading refused: {why}"[:100])
+
+    def _range(self, m, addr) -> None:
+        """One DISTANCE_SENSOR from the plant's ids: checked, then kept for the next sample."""
+        rc = self.range_counts
+        rc["received"] += 1
+        if self.plant_addr is not None and addr != self.plant_addr:
+            self._foreign(addr, self.sysid, self.compid, "DISTANCE_SENSOR (another address)")
+            rc["foreign"] += 1
+            return
+        ident, orient = m.id, m.orientation
+        if not 0 <= ident < N_BEAMS:
+            self._range_bad(BadInput.INVALID, "bad_beam", f"beam id {ident} (0-{N_BEAMS - 1})")
+            return
+        if orient != beam_orientation(ident):
+            self._range_bad(BadInput.INVALID, "bad_orientation",
+                            f"beam {ident} orientation {orient} (not {beam_orientation(ident)})")
+            return
+        if ident:
+            q = m.quaternion
+            if any(v != 0.0 for v in q):  # zero: unknown, the configured geometry holds
+                d = quaternion_forward(q)
+                c = sum(a * b for a, b in zip(d, self._beam_dirs[ident], strict=True))
+                if not c >= _COS_TOL:  # (NaN too)
+                    self._range_bad(BadInput.INVALID, "bad_orientation",
+                                    f"beam {ident} quaternion {[round(v, 3) for v in q]} is not "
+                                    f"the configured beam direction")
+                    return
+        if m.min_distance > m.max_distance:
+            self._range_bad(BadInput.INVALID, "invalid",
+                            f"beam {ident} min_distance {m.min_distance} > max_distance "
+                            f"{m.max_distance} cm")
+            return
+        if len(self.range_msgs) >= MAX_RANGES:
+            self._range_bad(BadInput.INVALID, "flood",
+                            f"more than {MAX_RANGES} DISTANCE_SENSOR before a sample")
+            return
+        self.range_msgs.append((m, addr))
+
+    def take_ranges(self, t_ref: float, collector: RangeCollector):
+        """The waiting range readings decoded at ``t_ref`` [s] (the taking sample's time, on
+        the plant's clock: the readings' time_boot_ms is on it) into ``collector``; returns its
+        (r, age) tuples (None: no reading). Readings from an address other than the bound
+        plant's (real time: they waited across datagrams) are refused as foreign."""
+        msgs = self.range_msgs
+        if not msgs:
+            return None
+        rc = self.range_counts
+        bound = self.plant_addr
+        sup0 = collector.superseded
+        for m, addr in msgs:
+            if addr != bound:
+                self._foreign(addr, self.sysid, self.compid, "DISTANCE_SENSOR (another address)")
+                rc["foreign"] += 1
+                continue
+            d = decode(m, t_ref)
+            if d is None:  # (checked on receipt)
+                self._range_bad(BadInput.INVALID, "invalid", f"beam {m.id}: not decodable")
+                continue
+            collector.add(*d)
+            rc["used"] += 1
+        msgs.clear()
+        rc["superseded"] += collector.superseded - sup0
+        return collector.take()
 
     def _fin_status(self, v: float, time_usec: int, addr) -> None:
         if addr != self.plant_addr and self.plant_addr is not None:
@@ -319,6 +447,8 @@ class PlantPort:
                "plant_ids": [self.sysid, self.compid], "foreign": self.foreign,
                "foreign_senders": len(self.foreign_senders),
                "time_jumps": dict(self.tj), "time_gaps": self.time_gaps}
+        if self.range_counts["received"] or self.range_counts["foreign"]:
+            out["ranges"] = dict(self.range_counts)
         if dp.signing is not None:
             out["signing"] = dict(dp.signing.counts)
         return out

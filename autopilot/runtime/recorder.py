@@ -27,6 +27,7 @@ from pathlib import Path as FsPath
 from autopilot.record import (
     LOG_HEADER,
     LogRow,
+    bottom_summary,
     format_log_rows,
     measured_row,
     read_log_csv,
@@ -141,14 +142,20 @@ class Recorder:
                             "severity": int(severity), "text": text})
 
     def summary(self, h: float, rejected: int, nonfinite: int,
-                fin_limit_deg: float = 30.0) -> dict:
+                fin_limit_deg: float = 30.0, bottom: tuple | None = None) -> dict:
         """The figures of :func:`autopilot.record.summarise` of the rows so far (with an output
-        folder: of the log on disk, read back; the floats round-trip exactly)."""
+        folder: of the log on disk, read back; the floats round-trip exactly); with ``bottom``
+        = (params, the core's SeabedState, the bottom events) also those of
+        :func:`autopilot.record.bottom_summary` (on the estimated altitude: no truth here)."""
         if not self.out:
-            return summarise(rows_array(self.rows), h, rejected, nonfinite, fin_limit_deg)
-        self.flush()
-        _, rows = read_log_csv(self.log_path)
-        return summarise(rows, h, rejected, nonfinite, fin_limit_deg)
+            rows = rows_array(self.rows)
+        else:
+            self.flush()
+            _, rows = read_log_csv(self.log_path)
+        out = summarise(rows, h, rejected, nonfinite, fin_limit_deg)
+        if bottom is not None:
+            out.update(bottom_summary(rows, h, *bottom))
+        return out
 
     def close(self) -> None:
         """Write the buffered rows and close the log (idempotent)."""
