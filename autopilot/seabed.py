@@ -168,13 +168,14 @@ def lookup_cell(sb: SeabedState, x: float, cell: float) -> tuple[float, float]:
     (NaN, NaN) when there is none."""
     if not math.isfinite(x):
         return _NAN, _NAN
-    i = float(_floor(x / cell))
+    j = float(_floor(x / cell))
+    sl = _slot(j)
     ci, cb, cn = sb.cell_i, sb.cell_b, sb.cell_n
-    for k in range(LOOKBACK + 1):
-        j = i - k
-        sl = _slot(j)
+    for _ in range(LOOKBACK + 1):  # the cell, then the ones behind it (the ring's slots down)
         if ci[sl] == j and cn[sl] > 0.0:
             return cb[sl], j
+        j -= 1.0
+        sl = sl - 1 if sl else N_CELLS - 1
     return _NAN, _NAN
 
 
@@ -223,12 +224,13 @@ def update(p: Params, sb: SeabedState, rng: RangeInput, t: float, x: float, z: f
         fresh = not (ci[sl] == i and cn[sl] > 0.0)
         # the prediction: the cell's estimate, else the nearest filled cell behind
         pred = _NAN
-        for k in range(LOOKBACK + 1):
-            jj = i - k
-            s2 = _slot(jj)
+        jj, s2 = i, sl
+        for _ in range(LOOKBACK + 1):
             if ci[s2] == jj and cn[s2] > 0.0:
                 pred = cb[s2]
                 break
+            jj -= 1.0
+            s2 = s2 - 1 if s2 else N_CELLS - 1
         pb, pn = new[4], new[5]
         if pred == pred and abs(bh - pred) > p.sb_gate_m:
             # gated: an outlier, unless SB_GATE_N consecutive readings of the beam agree
