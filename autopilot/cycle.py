@@ -172,6 +172,8 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
     else:
         t = m.t
         if sb_on:
+            if not st.sb and armed and nav_ok:
+                s_logged = m.x  # the online path's first step puts s at the vehicle's x
             # the bottom-following mode from the estimator's terms of the last step
             bf, mode, bev = bottom_mode(cfg.params, bf, t,
                                         last_diag[10] if last_diag is not None else None)
