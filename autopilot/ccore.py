@@ -29,7 +29,10 @@ from .core import CoreConfig, CoreState, Diagnostics, Measurement, StepOutput
 from .guidance import Guidance
 from .params import PARAM_TABLE, SHARED, Params
 from .path import SinusoidPath, StraightPath
+from .seabed import LocalPath, RangeInput, SeabedState, SeabedTerms
 from .vehicle import Vehicle
+
+_tnew = tuple.__new__  # a NamedTuple without its Python-level __new__ (same fields, in order)
 
 __all__ = [
     "FIRMWARE_DIR",
@@ -56,6 +59,10 @@ N_W: int = SHARED.limits["N_W"]
 N_FLT = 5
 N_PARAMS = len(PARAM_TABLE)
 MAX_MF = int(PARAM_TABLE["FZ_N_MF"].max)
+#: Seabed estimator sizes (shared.toml [limit]: AUV_SB_N_BEAMS, AUV_SB_N_CELLS, AUV_SB_N_REJECT).
+SB_N_BEAMS: int = SHARED.limits["SB_N_BEAMS"]
+SB_N_CELLS: int = SHARED.limits["SB_N_CELLS"]
+SB_N_REJECT: int = SHARED.limits["SB_N_REJECT"]
 
 #: Error code -> message (shared.toml [error]); a failing C function returns -code, >= 0 is
 #: success (0 for the configuration functions, the step status for auv_step).
@@ -72,7 +79,8 @@ C_STRUCT_NAMES = {
     "Params": "auv_params", "Path": "auv_path", "Vehicle": "auv_vehicle", "Basis": "auv_basis",
     "Config": "auv_config", "Meas": "auv_measurement", "State": "auv_state",
     "Guid": "auv_guidance", "Diag": "auv_diag", "Output": "auv_output",
-    "PathPoint": "auv_path_point", "ServoCmd": "servo_cmd_t", "ServoStatus": "servo_status_t",
+    "PathPoint": "auv_path_point", "Ranges": "auv_ranges", "SbState": "auv_sb_state",
+    "SbTerms": "auv_sb_terms", "ServoCmd": "servo_cmd_t", "ServoStatus": "servo_status_t",
     "ServoHeartbeat": "servo_heartbeat_t", "ServoCounter": "servo_counter_t",
 }
 
@@ -89,7 +97,8 @@ class StepFn(Protocol):
     the configuration's h)."""
 
     def __call__(self, cfg: CoreConfig, st: CoreState, m: Measurement,
-                 dt: float | None = None) -> tuple[CoreState, StepOutput]: ...
+                 dt: float | None = None, rng: RangeInput | None = None
+                 ) -> tuple[CoreState, StepOutput]: ...
 
 
 def lib_path(real: str = "double") -> FsPath:
@@ -185,17 +194,35 @@ def _structs(real_t):
             ("params", Params_), ("path", Path_), ("vehicle", Vehicle_), ("basis", Basis_),
             ("h", real_t), ("dc_max", real_t), ("disturbance_scale", real_t),
             ("ctrl", ct.c_int), ("acc_est", ct.c_int),
+            ("sb_dir", (real_t * 2) * SB_N_BEAMS), ("sb_slope", real_t),
         ]
 
     class Meas_(ct.Structure):
         _fields_ = [(n, real_t) for n in Measurement._fields]
+
+    class Ranges_(ct.Structure):
+        _fields_ = [("mode", ct.c_int32), ("r", real_t * SB_N_BEAMS),
+                    ("age", real_t * SB_N_BEAMS)]
+
+    class SbState_(ct.Structure):
+        _fields_ = [
+            ("cell_i", real_t * SB_N_CELLS), ("cell_b", real_t * SB_N_CELLS),
+            ("cell_n", real_t * SB_N_CELLS), ("z0", real_t), ("z1", real_t),
+            ("z_hold", real_t), ("t_valid", real_t), ("pend_b", real_t * SB_N_BEAMS),
+            ("mode", ct.c_int32), ("accepted", ct.c_uint32),
+            ("rejected", ct.c_uint32 * SB_N_REJECT), ("pend_n", ct.c_uint32 * SB_N_BEAMS),
+        ]
+
+    class SbTerms_(ct.Structure):
+        _fields_ = [(n, real_t) for n in SeabedTerms._fields[:7]] + [
+            ("accepted", ct.c_uint32), ("rejected", ct.c_uint32 * SB_N_REJECT)]
 
     class State_(ct.Structure):
         _fields_ = [
             ("s", real_t), ("E_hat", real_t), ("delta_c", real_t),
             ("hist", real_t * HIST_LEN), ("flt", real_t * N_FLT),
             ("has_hist", ct.c_uint32), ("steps", ct.c_uint32), ("rejected", ct.c_uint32),
-            ("nonfinite", ct.c_uint32),
+            ("nonfinite", ct.c_uint32), ("has_sb", ct.c_uint32), ("sb", SbState_),
             ("W", (real_t * AUV_MAX_RULES) * N_W),
         ]
 
@@ -206,7 +233,8 @@ def _structs(real_t):
         _fields_ = [
             ("g", Guid_), ("A", real_t), ("delta_0", real_t), ("delta_1A", real_t),
             ("E_sgn", real_t), ("comp", real_t), ("delta_ca", real_t), ("saturated", ct.c_int),
-            ("E_hat", real_t), ("w_norm", real_t * N_W),
+            ("E_hat", real_t), ("w_norm", real_t * N_W), ("has_sb", ct.c_int),
+            ("sb", SbTerms_),
         ]
 
     class Output_(ct.Structure):
@@ -218,6 +246,7 @@ def _structs(real_t):
     return dict(
         Params=Params_, Path=Path_, Vehicle=Vehicle_, Basis=Basis_, Config=Config_,
         Meas=Meas_, State=State_, Guid=Guid_, Diag=Diag_, Output=Output_, PathPoint=PathPoint_,
+        Ranges=Ranges_, SbState=SbState_, SbTerms=SbTerms_,
         **SERVO_STRUCTS,
     )
 
@@ -340,6 +369,7 @@ class CLib:
         sig("auv_path_sinusoid", None, P(S["Path"]), r, r, r, r)
         sig("auv_path_sinusoid_default", None, P(S["Path"]))
         sig("auv_path_straight", None, P(S["Path"]), r, r, r)
+        sig("auv_path_local", None, P(S["Path"]), r, r, r, r)
         sig("auv_path_frame", None, P(S["Path"]), r, P(S["PathPoint"]))
         sig("auv_wrap_pi", r, r)
         sig("auv_sinc", r, r)
@@ -353,6 +383,8 @@ class CLib:
         sig("auv_state_init", None, P(S["Config"]), P(S["State"]), r)
         sig("auv_step", i8, P(S["Config"]), P(S["State"]), P(S["Meas"]), P(S["Output"]))
         sig("auv_step_dt", i8, P(S["Config"]), P(S["State"]), P(S["Meas"]), r, P(S["Output"]))
+        sig("auv_step_rng", i8, P(S["Config"]), P(S["State"]), P(S["Meas"]), r,
+            P(S["Ranges"]), P(S["Output"]))
 
     def _check_abi(self) -> None:
         """Every mirrored struct: sizeof and each field's offset and size as in C."""
@@ -384,9 +416,12 @@ class CLib:
             self.lib.auv_path_sinusoid(ct.byref(cpath), path.a, path.z0, path.b, path.omega)
         elif isinstance(path, StraightPath):
             self.lib.auv_path_straight(ct.byref(cpath), path.x0, path.z0, path.gamma)
+        elif isinstance(path, LocalPath):
+            self.lib.auv_path_local(ct.byref(cpath), path.s0, path.z0, path.z1, path.z2)
         else:
             raise NotImplementedError(
-                f"the C core supports SinusoidPath and StraightPath, not {type(path).__name__}"
+                "the C core supports SinusoidPath, StraightPath and LocalPath, not "
+                f"{type(path).__name__}"
             )
         return cpath
 
@@ -428,16 +463,23 @@ def load(real: str = "double") -> CLib:
 def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
     """A drop-in replacement of :func:`autopilot.core.step` for ``cfg`` running the C core.
 
-    The returned callable takes ``(cfg, state, meas, dt=None)`` like the Python one (``cfg``
-    must be the configuration given here; ``dt`` [s] the measured period of this step, None for
-    ``cfg.h``: ``auv_step`` or ``auv_step_dt``) and returns ``(CoreState, StepOutput)`` with
-    every field filled from the C state and diagnostics (W as a (3, n_rules) float64 array, hist
-    and flt as tuples). The callable raises ValueError when C refuses dt (not finite and
-    positive), and for a state whose ``hist`` and ``flt`` are not both empty or both full (the C
-    state has one flag for both: :func:`autopilot.core.step` always sets them together).
+    The returned callable takes ``(cfg, state, meas, dt=None, rng=None)`` like the Python one
+    (``cfg`` must be the configuration given here; ``dt`` [s] the measured period of this step,
+    None for ``cfg.h``; ``rng`` the seabed inputs of the step, an
+    :class:`autopilot.seabed.RangeInput`, used with SB_ENABLE = 1: ``auv_step``,
+    ``auv_step_dt`` or ``auv_step_rng``) and returns ``(CoreState, StepOutput)`` with every
+    field filled from the C state and diagnostics (W as a (3, n_rules) float64 array, hist and
+    flt as tuples; with SB_ENABLE = 1 ``sb`` a :class:`~autopilot.seabed.SeabedState` and
+    ``Diagnostics.sb`` a :class:`~autopilot.seabed.SeabedTerms`, with Python's types: floats,
+    ints, tuples; the counters unbounded as Python's). The seabed grid is copied into the C
+    state only when ``state.sb`` is not the object this callable returned last (a closed loop
+    passes it back: no copy). The callable raises ValueError when C refuses dt (not finite and
+    positive), for a state whose ``hist`` and ``flt`` are not both empty or both full (the C
+    state has one flag for both: :func:`autopilot.core.step` always sets them together), and
+    for a malformed ``rng`` or ``state.sb``.
 
     Raises:
-        NotImplementedError: a path type other than SinusoidPath / StraightPath.
+        NotImplementedError: a path type other than SinusoidPath / StraightPath / LocalPath.
         ValueError: the C core refuses the configuration.
         RuntimeError: the C library cannot be built or loaded.
     """
@@ -449,18 +491,79 @@ def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
     cst = L.S["State"]()
     cm = L.S["Meas"]()
     co = L.S["Output"]()
+    crng = L.S["Ranges"]()
     Wview = np.ctypeslib.as_array(cst.W)  # (3, AUV_MAX_RULES) view on the C state
     hist_arr = cst.hist
     flt_arr = cst.flt
-    p_cfg, p_st, p_m, p_o = ct.byref(cc), ct.byref(cst), ct.byref(cm), ct.byref(co)
+    p_cfg, p_st, p_m, p_o, p_rng = (ct.byref(cc), ct.byref(cst), ct.byref(cm), ct.byref(co),
+                                    ct.byref(crng))
     c_step = lib.auv_step
     c_step_dt = lib.auv_step_dt
+    c_step_rng = lib.auv_step_rng
+    h_c = cc.h  # the C configuration's period (float32 in the float build): dt None
     mask32 = 0xFFFFFFFF
     is_double = L.real == "double"
     s_ok, s_rejected, s_nonfinite = (SHARED.status[k] for k in ("OK", "REJECTED_INPUT",
                                                                  "NONFINITE_UPDATE"))
+    sb_on = bool(cfg.params.sb_enable)
+    csb = cst.sb
+    # numpy views on the C grid and counters (reads by .tolist(), writes by slice)
+    v_ci, v_cb, v_cn = (np.ctypeslib.as_array(a) for a in (csb.cell_i, csb.cell_b, csb.cell_n))
+    v_pb = np.ctypeslib.as_array(csb.pend_b)
+    v_rej = np.ctypeslib.as_array(csb.rejected)
+    v_pn = np.ctypeslib.as_array(csb.pend_n)
+    dsb = co.diag.sb
+    nan = float("nan")
+    # the SeabedState the C state holds (None: unknown, copy in), and whether its grid tuples
+    # are those of the C grid
+    cache: list = [None]
 
-    def c_step_fn(cfg_: CoreConfig, st: CoreState, m: Measurement, dt: float | None = None):
+    def sb_in(sb) -> None:
+        """Copy a SeabedState into the C state (the counters modulo 2^32)."""
+        cache[0] = None
+        try:
+            ci, cb, cn, z0, z1, zh, mode, tv, acc, rej, pb, pn = sb
+            if not (len(ci) == len(cb) == len(cn) == SB_N_CELLS and len(rej) == SB_N_REJECT
+                    and len(pb) == len(pn) == SB_N_BEAMS):
+                raise ValueError
+            v_ci[:] = ci
+            v_cb[:] = cb
+            v_cn[:] = cn
+            v_pb[:] = pb
+            v_rej[:] = [int(k) & mask32 for k in rej]
+            v_pn[:] = [int(k) & mask32 for k in pn]
+            csb.z0, csb.z1, csb.z_hold, csb.t_valid = z0, z1, zh, tv
+            csb.mode = mode
+            csb.accepted = acc & mask32
+        except (TypeError, ValueError, OverflowError):
+            raise ValueError("state sb is not a SeabedState (autopilot.seabed): "
+                             f"{type(sb).__name__}") from None
+        cst.has_sb = 1
+
+    def sb_out(sb0, same_grid: bool):
+        """The SeabedState of the C state after a step from sb0 (() or a SeabedState);
+        same_grid: the C grid held exactly sb0's values before the step."""
+        if sb0:
+            acc0, rej0 = sb0[8], sb0[9]
+        else:
+            acc0, rej0 = 0, (0,) * SB_N_REJECT
+        acc_c = csb.accepted
+        acc = acc0 + ((acc_c - (acc0 & mask32)) & mask32)
+        rc = v_rej.tolist()
+        rej = tuple(r0 + ((c - (r0 & mask32)) & mask32) for r0, c in zip(rej0, rc, strict=True))
+        if same_grid and acc == acc0:
+            # no reading accepted: the grid is sb0's (copied in or the cached one)
+            ci, cb, cn = sb0[0], sb0[1], sb0[2]
+        else:
+            ci, cb, cn = tuple(v_ci.tolist()), tuple(v_cb.tolist()), tuple(v_cn.tolist())
+        if sb0 and rej == rej0:
+            rej = rej0
+        return _tnew(SeabedState, (ci, cb, cn, csb.z0, csb.z1, csb.z_hold, csb.mode,
+                                   csb.t_valid, acc, rej, tuple(v_pb.tolist()),
+                                   tuple(v_pn.tolist()))), acc, rej
+
+    def c_step_fn(cfg_: CoreConfig, st: CoreState, m: Measurement, dt: float | None = None,
+                  rng: RangeInput | None = None):
         if cfg_ is not cfg and cfg_ != cfg:
             raise ValueError("this C step was made for another CoreConfig")
         W_in = np.asarray(st.W, dtype=np.float64)
@@ -494,16 +597,43 @@ def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
             W_used = W_in if is_double else W_in.astype(np.float32).astype(np.float64)
         else:
             W_used = None
-        if dt is None:
+        sb0 = st.sb
+        same_grid = False
+        if sb_on:
+            if not sb0:
+                cst.has_sb = 0
+            elif sb0 is not cache[0]:
+                sb_in(sb0)
+                same_grid = is_double  # the float build rounds the grid on the way in
+            else:
+                same_grid = True
+            if rng is not None:
+                mode, r, age = rng
+                try:
+                    crng.mode = mode
+                    crng.r[:] = r
+                    crng.age[:] = age
+                except (TypeError, ValueError) as exc:
+                    raise ValueError(f"rng is not a RangeInput of {SB_N_BEAMS} beams: "
+                                     f"{exc}") from None
+            cache[0] = None  # until the step returns
+            status = c_step_rng(p_cfg, p_st, p_m, h_c if dt is None else dt,
+                                None if rng is None else p_rng, p_o)
+        elif dt is None:
             status = c_step(p_cfg, p_st, p_m, p_o)
         else:
             status = c_step_dt(p_cfg, p_st, p_m, dt, p_o)
         if status < 0:
+            if sb_on and sb0:
+                cache[0] = sb0  # nothing touched
             raise ValueError(f"C core refused the step (dt = {dt!r}): {ERRORS.get(-status)}")
-        if status == s_rejected:
-            return st._replace(rejected=st.rejected + ((cst.rejected - r0) & mask32)), StepOutput(
-                float(co.delta_c), status, None)
-        if status == s_nonfinite:
+        if status == s_rejected or status == s_nonfinite:
+            if sb_on and sb0:
+                cache[0] = sb0  # the C state's sb is sb0 again (a refused step restores it)
+            if status == s_rejected:
+                return st._replace(
+                    rejected=st.rejected + ((cst.rejected - r0) & mask32)), StepOutput(
+                    float(co.delta_c), status, None)
             return st._replace(
                 nonfinite=st.nonfinite + ((cst.nonfinite - n0) & mask32)
             ), StepOutput(float(co.delta_c), status, None)
@@ -512,15 +642,24 @@ def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
         d = co.diag
         gd = d.g
         g = Guidance(*(getattr(gd, f) for f in GUIDANCE_FIELDS))
+        if sb_on:
+            sb_new, acc, rej = sb_out(sb0, same_grid)
+            cache[0] = sb_new
+            terms = _tnew(SeabedTerms, (dsb.b_under, dsb.alt_hat, dsb.b_ahead, dsb.rise,
+                                        dsb.z_t, dsb.z2, csb.t_valid if acc > 0 else nan,
+                                        acc, rej))
+        else:
+            sb_new, terms = sb0, None
         diag = Diagnostics(
             g=g, A=d.A, delta_0=d.delta_0, delta_1A=d.delta_1A, E_sgn=d.E_sgn, comp=d.comp,
             delta_ca=d.delta_ca, saturated=bool(d.saturated), E_hat=d.E_hat, W=W_used,
+            sb=terms,
         )
         new = CoreState(
             s=cst.s, W=np.array(Wview[:, :n], dtype=np.float64), E_hat=cst.E_hat,
             hist=tuple(hist_arr), delta_c=cst.delta_c, flt=tuple(flt_arr),
             steps=st.steps + ((cst.steps - s0) & mask32), rejected=st.rejected,
-            nonfinite=st.nonfinite,
+            nonfinite=st.nonfinite, sb=sb_new,
         )
         return new, StepOutput(float(co.delta_c), s_ok, diag)
 

@@ -178,6 +178,26 @@ def generate_shared(shared_toml: Path = SHARED_TOML) -> str:
         else:
             w(f"#define AUV_{n} {v}")
     w("")
+    enums = (
+        ("sb_reject", "AUV_SB_REJECT_", "auv_sb_reject", "seabed reading rejection reasons",
+         "Why a range reading was not used (autopilot.seabed.REJECT): the index of its counter "
+         "in auv_sb_state.rejected; in check order, the first that applies is counted."),
+        ("bf_mode", "AUV_BF_", "auv_bf_mode", "bottom-following modes",
+         "Bottom-following mode (autopilot.bottom, the supervisor's; auv_ranges.mode): what "
+         "the core's path generator flies."),
+    )
+    for sec, prefix, tname, title, doc in enums:
+        w(f"/* ---- {title} ([{sec}]) {'-' * max(3, 70 - len(title) - len(sec))} */")
+        w(f"/** {comment(doc)} */")
+        w("typedef enum {")
+        items = sorted(getattr(t, sec).items(), key=lambda kv: kv[1])
+        for i, (n, v) in enumerate(items):
+            sep = "," if i + 1 < len(items) else ""
+            w(f"    {prefix}{n} = {v}{sep} /**< {comment(t.descs[sec + '.' + n])} */")
+        w(f"}} {tname};")
+        w(f"/** Number of {title}. */")
+        w(f"#define {prefix}COUNT {len(items)}")
+        w("")
     w("/* ---- numerical guards (auv_real) ---------------------------------------------- */")
     for n, v in t.consts.items():
         w(f"/** {comment(t.descs['const.' + n])} [{comment(t.units['const.' + n])}] */")

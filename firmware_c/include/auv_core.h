@@ -159,6 +159,9 @@ void auv_path_sinusoid(auv_path *p, auv_real a, auv_real z0, auv_real b, auv_rea
 void auv_path_sinusoid_default(auv_path *p);
 /** Straight line through (x0, z0), direction (cos gamma, -sin gamma); gamma > 0 climbs. */
 void auv_path_straight(auv_path *p, auv_real x0, auv_real z0, auv_real gamma);
+/** The online path of bottom following around the virtual target s0 (autopilot.seabed.
+ *  LocalPath): x_d = s, z_d = z0 + z1 d + z2 d^2 / 2, d = s - s0; prm = (s0, z0, z1, z2). */
+void auv_path_local(auv_path *p, auv_real s0, auv_real z0, auv_real z1, auv_real z2);
 
 /** path.PathPoint: point [m], tangent angle (5) [rad], curvature (6) [1/m], |p_d'|. */
 typedef struct {
@@ -220,6 +223,9 @@ typedef struct {
     auv_real disturbance_scale; /**< scale of (39) in the backstepping model */
     int ctrl;                   /**< CTRL_TYPE: 0 backstepping, 1 unsaturated, 2 saturated */
     int acc_est;                /**< GUID_ACC_EST */
+    auv_real sb_dir[AUV_SB_N_BEAMS][2]; /**< per beam (sin(tilt) cos(azimuth), cos(tilt)) of
+                                             SB_DVL_TILT_DEG (autopilot.seabed.beam_dirs) */
+    auv_real sb_slope;          /**< tan(radians(SB_SLOPE_DEG)), the path's slope bound */
 } auv_config;
 
 /** Navigation data at one control instant (autopilot.core.Measurement). */
@@ -233,6 +239,48 @@ typedef struct {
 
 /** Number of input filters: z, theta, w, q (CoreState.flt). */
 #define AUV_N_FLT 5
+
+/* ---- bottom following (autopilot.seabed; beyond the paper) ------------------------------ */
+/** The seabed inputs of one step (autopilot.seabed.RangeInput): the supervisor's
+ *  bottom-following mode (auv_bf_mode; another value climbs like CLIMB) and, per beam (0 the
+ *  altimeter, 1-4 the DVL's beams fore, starboard, aft, port), the range of a reading
+ *  delivered at this step r [m] (NaN: no reading of the beam at this step; <= 0: the sensor
+ *  reported no return) and its age [s] (control time - measurement time). */
+typedef struct {
+    int32_t mode;
+    auv_real r[AUV_SB_N_BEAMS];
+    auv_real age[AUV_SB_N_BEAMS];
+} auv_ranges;
+
+/** The seabed estimator's grid and the path generator's state (autopilot.seabed.SeabedState,
+ *  the same fields; reals first). Counters wrap modulo 2^32. */
+typedef struct {
+    auv_real cell_i[AUV_SB_N_CELLS]; /**< absolute cell index floor(x / SB_CELL_M) held */
+    auv_real cell_b[AUV_SB_N_CELLS]; /**< m, bottom depth estimate of the cell */
+    auv_real cell_n[AUV_SB_N_CELLS]; /**< readings averaged (0: empty), at most SB_FORGET_N */
+    auv_real z0;      /**< m, the path's depth z_d at the core's s */
+    auv_real z1;      /**< the path's slope dz_d/ds at s */
+    auv_real z_hold;  /**< m, the depth HOLD holds (set when HOLD begins) */
+    auv_real t_valid; /**< s, control time of the last accepted reading (valid when accepted > 0) */
+    auv_real pend_b[AUV_SB_N_BEAMS]; /**< m, bottom depth of the beam's last gated reading */
+    int32_t mode;                    /**< the mode of the last step (auv_bf_mode) */
+    uint32_t accepted;               /**< readings accepted */
+    uint32_t rejected[AUV_SB_N_REJECT]; /**< readings rejected, per reason (auv_sb_reject) */
+    uint32_t pend_n[AUV_SB_N_BEAMS]; /**< consecutive agreeing gated readings of the beam */
+} auv_sb_state;
+
+/** The estimator's and generator's terms at one step (autopilot.seabed.SeabedTerms). */
+typedef struct {
+    auv_real b_under; /**< m, estimated bottom depth under the vehicle (NaN: no estimate) */
+    auv_real alt_hat; /**< m, estimated altitude b_under - z (NaN: no estimate) */
+    auv_real b_ahead; /**< m, estimated bottom at s + SB_LOOK_M (NaN: none) */
+    auv_real rise;    /**< terrain rise ahead -(b(x + L) - b(x)) / L; 0: unknown */
+    auv_real z_t;     /**< m, the generator's target */
+    auv_real z2;      /**< 1/m, z_d'' used at this step */
+    auv_real t_valid; /**< s, time of the last accepted reading (NaN: none yet) */
+    uint32_t accepted;
+    uint32_t rejected[AUV_SB_N_REJECT];
+} auv_sb_terms;
 
 /** State carried between steps (autopilot.core.CoreState). Counters wrap modulo 2^32. */
 typedef struct {
@@ -249,6 +297,10 @@ typedef struct {
     uint32_t steps;     /**< accepted measurements */
     uint32_t rejected;  /**< measurements rejected as non-finite */
     uint32_t nonfinite; /**< updates refused as non-finite */
+    uint32_t has_sb;    /**< 0 before the first accepted step with SB_ENABLE = 1: sb unset
+                             (Python: sb == ()); the step then starts the grid empty, the
+                             virtual target at the vehicle's x and the path level at its depth */
+    auv_sb_state sb;    /**< the seabed estimator and online path (SB_ENABLE = 1) */
     auv_real W[AUV_N_W][AUV_MAX_RULES]; /**< rows w0, w1, w2; the first n_rules are used */
 } auv_state;
 
@@ -264,6 +316,9 @@ typedef struct {
     int saturated;     /**< the saturated controller clipped the command */
     auv_real E_hat;    /**< estimate used at this step */
     auv_real w_norm[AUV_N_W]; /**< Euclidean norms of the estimates used (0 for backstepping) */
+    int has_sb;        /**< SB_ENABLE = 1: sb holds the seabed terms (Python: Diagnostics.sb is
+                            not None) */
+    auv_sb_terms sb;   /**< the seabed estimator's terms (when has_sb) */
 } auv_diag;
 
 /** Result of one step. diag is written only when status is OK or NONFINITE_UPDATE (then it
@@ -311,6 +366,23 @@ int8_t auv_step(const auv_config *cfg, auv_state *st, const auv_measurement *m,
  */
 int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *m, auv_real dt,
                    auv_output *out);
+/**
+ * auv_step_dt with the seabed inputs of the step (autopilot.core.step(cfg, st, m, dt, rng)):
+ * with SB_ENABLE = 1 the path is the online one of bottom following (autopilot.seabed): the
+ * readings of rng are folded into the grid (each accepted or counted under its rejection reason
+ * in st->sb.rejected), then this step's path is built from the grid and rng->mode, and the
+ * generator advances with the virtual target; rng NULL: no reading at this step, the mode of the
+ * last step (core.step's rng=None). The first accepted step (st->has_sb == 0) starts an empty
+ * grid, puts the virtual target at the vehicle's (filtered) x and the path level at its depth.
+ * out->diag.has_sb and out->diag.sb carry the estimator's terms. A refused step (status
+ * NONFINITE_UPDATE) leaves st->sb as it was, like everything else. With SB_ENABLE = 0 rng is
+ * ignored and st->sb untouched: auv_step_rng(cfg, st, m, dt, NULL or any, out) is
+ * auv_step_dt(cfg, st, m, dt, out), bit for bit. For the nominal period pass dt = cfg->h (that is
+ * auv_step). -AUV_E_ARG (nothing touched) for a NULL cfg, st, m or out, or a dt that is not
+ * finite and positive. No heap; stack independent of AUV_MAX_RULES and of the grid size.
+ */
+int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement *m,
+                    auv_real dt, const auv_ranges *rng, auv_output *out);
 
 /* ---- ABI of the public structs (for bindings) ----------------------------------------- */
 /** One row of the layout table: a member of a struct, or the struct itself (field ""). */

@@ -69,6 +69,30 @@ typedef enum {
 /** Number of seabed-reading rejection reasons ([sb_reject]). [reasons] */
 #define AUV_SB_N_REJECT 5
 
+/* ---- seabed reading rejection reasons ([sb_reject]) ----------------------------- */
+/** Why a range reading was not used (autopilot.seabed.REJECT): the index of its counter in auv_sb_state.rejected; in check order, the first that applies is counted. */
+typedef enum {
+    AUV_SB_REJECT_NO_RETURN = 0, /**< The sensor reports no return (a dropout: signal quality invalid, or a range outside its own min/max). */
+    AUV_SB_REJECT_STALE = 1, /**< The reading's age is not finite, negative or above SB_MAX_AGE_S. */
+    AUV_SB_REJECT_RANGE = 2, /**< The range is outside [SB_R_MIN_M, SB_R_MAX_M], or not finite. */
+    AUV_SB_REJECT_GEOMETRY = 3, /**< The beam points less than 5.7 deg below the horizontal at this pitch (cos of its depression < 0.1): its hit point is ill-conditioned. */
+    AUV_SB_REJECT_GATE = 4 /**< Its bottom point is more than SB_GATE_M from the estimate there (an outlier), and fewer than SB_GATE_N consecutive readings of the beam agree with it (a real step would). */
+} auv_sb_reject;
+/** Number of seabed reading rejection reasons. */
+#define AUV_SB_REJECT_COUNT 5
+
+/* ---- bottom-following modes ([bf_mode]) ----------------------------------------- */
+/** Bottom-following mode (autopilot.bottom, the supervisor's; auv_ranges.mode): what the core's path generator flies. */
+typedef enum {
+    AUV_BF_TRACK = 0, /**< Follow the estimated bottom at SB_ALT_M. */
+    AUV_BF_HOLD = 1, /**< Bottom lost (no valid return for SB_LOST_S): hold the path's depth. */
+    AUV_BF_CLIMB = 2, /**< Bottom lost for SB_LOST_S + SB_HOLD_S: the path climbs at SB_SLOPE_DEG until a return comes back. */
+    AUV_BF_STEEP = 3, /**< The terrain ahead rises steeper than SB_STEEP_DEG (beyond what the fin can follow): the path climbs at SB_SLOPE_DEG at once (climb early, as DUNE's depth limiting), until the rise ends and the altitude is back to SB_ALT_M. */
+    AUV_BF_CLOSE = 4 /**< Altitude below SB_CLOSE_FRAC x SB_ALT_M: the fin climbs at SB_CLIMB_DEG pitch (autopilot.fallback.pitch_loop) until the altitude exceeds SB_CLOSE_EXIT x SB_ALT_M; the path climbs too. */
+} auv_bf_mode;
+/** Number of bottom-following modes. */
+#define AUV_BF_COUNT 5
+
 /* ---- numerical guards (auv_real) ---------------------------------------------- */
 /** Fuzzy inputs are clipped this many sigmas beyond the outer centres (autopilot.fuzzy.CLIP_SIGMAS): past it the basis no longer changes in double precision. [sigma] */
 #define AUV_CLIP_SIGMAS AUV_R(1000.0)

@@ -57,6 +57,7 @@ int8_t auv_config_init(auv_config *cfg, const auv_params *params, const auv_path
     cfg->disturbance_scale = disturbance_scale;
     cfg->ctrl = (int)v[AUV_P_CTRL_TYPE];
     cfg->acc_est = (int)v[AUV_P_GUID_ACC_EST];
+    auv_sb_config(cfg);
     return AUV_OK;
 }
 
@@ -79,6 +80,8 @@ void auv_state_init(const auv_config *cfg, auv_state *st, auv_real s0)
     st->steps = 0u;
     st->rejected = 0u;
     st->nonfinite = 0u;
+    st->has_sb = 0u; /* CoreState.sb == (): set up by the first step with SB_ENABLE */
+    auv_sb_init(&st->sb, AUV_R(0.0));
     for (i = 0; i < AUV_N_W; i++) {
         for (r = 0; r < AUV_MAX_RULES; r++) {
             st->W[i][r] = AUV_R(0.0);
@@ -196,18 +199,28 @@ int8_t auv_step(const auv_config *cfg, auv_state *st, const auv_measurement *m,
     return auv_step_dt(cfg, st, m, cfg->h, out);
 }
 
-/* The step with the period h = dt: every h of the nominal step is this argument. */
 int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *m, auv_real dt,
                    auv_output *out)
+{
+    return auv_step_rng(cfg, st, m, dt, NULL, out);
+}
+
+/* The step with the period h = dt (every h of the nominal step is this argument) and the seabed
+ * inputs rng (SB_ENABLE). */
+int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement *m,
+                    auv_real dt, const auv_ranges *rng, auv_output *out)
 {
     const auv_real *p;
     const auv_vehicle *veh;
     auv_real h, u, x_f, z_f, th_f, w, q, T, T_x, u_dot, w_dot, dist_w = AUV_R(0.0), dist_q = AUV_R(0.0);
     auv_real q_e, k3, gs, A, E_hat, comp, f_q, delta_0, delta_1A, E_sgn, delta_ca, delta_c;
-    auv_real E_new, s_new;
+    auv_real E_new, s_new, s_cur, ds;
     auv_guidance g;
-    int ctrl, saturated, has_hist, ok, ok_f, fuzzy;
+    int ctrl, saturated, has_hist, ok, ok_f, ok_s, fuzzy, sb_on, sb_first = 0;
     auv_diag *dg;
+    auv_path lpath;
+    const auv_path *path;
+    auv_sb_undo undo;
 
     if (cfg == NULL || st == NULL || m == NULL || out == NULL || !(dt > AUV_R(0.0))
         || !auv_isfinite(dt)) {
@@ -268,6 +281,30 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
     /* a non-finite filter output is never committed (every later step would use it) */
     ok_f = auv_isfinite(x_f) && auv_isfinite(z_f) && auv_isfinite(th_f) && auv_isfinite(w)
            && auv_isfinite(q);
+    dg = &out->diag;
+
+    /* the online path of bottom following (SB_ENABLE; auv_seabed.c): the readings into the
+     * grid, then this step's path; what it changes in st->sb is saved for a refused step */
+    s_cur = st->s;
+    sb_on = (int)p[AUV_P_SB_ENABLE] != 0;
+    path = &cfg->path;
+    dg->has_sb = sb_on;
+    if (sb_on) {
+        auv_sb_state *sb = &st->sb;
+        sb_first = st->has_sb == 0u;
+        if (sb_first) {
+            auv_sb_init(sb, z_f);
+            s_cur = x_f;
+        } else {
+            auv_sb_save(&undo, sb);
+        }
+        if (rng != NULL) {
+            auv_sb_update(cfg, sb, rng, m->t, x_f, z_f, th_f, u, w, q, sb_first ? NULL : &undo);
+        }
+        auv_sb_target(cfg, sb, rng != NULL ? rng->mode : sb->mode, s_cur, x_f, z_f, &dg->sb,
+                      &lpath);
+        path = &lpath;
+    }
 
     if (ctrl == 0) {
         /* model-based: accelerations from the model (u constant) */
@@ -282,7 +319,7 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
         w_dot = AUV_R(0.0);
     }
 
-    auv_guidance_eval(&cfg->path, st->s, x_f, z_f, th_f, u, w, q, u_dot, w_dot,
+    auv_guidance_eval(path, s_cur, x_f, z_f, th_f, u, w, q, u_dot, w_dot,
                       p[AUV_P_GUID_K1], p[AUV_P_GUID_K2], p[AUV_P_GUID_K_LOS],
                       p[AUV_P_GUID_U_MIN], &g);
     k3 = p[AUV_P_CTRL_K3];
@@ -300,11 +337,19 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
     }
     q_e = g.q_e;
     A = -k3 * q_e - g.v_e + g.v_v; /* (18) */
+    /* the virtual target, explicit Euler of (10) over the period, and the online path's
+     * generator with it (Python does this after the law; nothing below depends on it) */
+    ds = h * g.s_dot;
+    s_new = s_cur + ds;
+    if (sb_on) {
+        auv_sb_advance(cfg, &st->sb, dg->sb.z2, ds);
+    }
+    ok_s = auv_isfinite(s_new)
+           && (!sb_on || (auv_isfinite(st->sb.z0) && auv_isfinite(st->sb.z1)));
     E_hat = st->E_hat;
     comp = AUV_R(0.0);
     saturated = 0;
     f_q = AUV_R(0.0);
-    dg = &out->diag;
 
     if (!fuzzy) {
         /* (9): delta_c = (lambda q_ddot - lambda f_q_dot - f_q + q_d_dot)/g_q + A/g_q */
@@ -325,8 +370,7 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
         delta_ca = delta_0 + delta_1A;
         delta_c = delta_ca;
         E_new = E_hat;
-        s_new = st->s + h * g.s_dot; /* explicit Euler of (10) over the period */
-        ok = ok_f && auv_isfinite(delta_c) && auv_isfinite(s_new) && auv_isfinite(E_new);
+        ok = ok_f && auv_isfinite(delta_c) && ok_s && auv_isfinite(E_new);
         dg->w_norm[0] = dg->w_norm[1] = dg->w_norm[2] = AUV_R(0.0);
     } else {
         const auv_basis *b = &cfg->basis;
@@ -435,9 +479,7 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
             const auv_real mx = AUV_R(0.0) > E_new ? AUV_R(0.0) : E_new; /* max(E_new, 0.0) */
             E_new = pe < mx ? pe : mx;                                    /* min(., pe) */
         }
-        s_new = st->s + h * g.s_dot; /* explicit Euler of (10) over the period */
-        ok = ok && ok_w && ok_f && auv_isfinite(delta_c) && auv_isfinite(s_new)
-             && auv_isfinite(E_new);
+        ok = ok && ok_w && ok_f && auv_isfinite(delta_c) && ok_s && auv_isfinite(E_new);
         if (ok) {
             /* pass 3: commit the estimates (same operations as the check) */
             auv_rule_first(&it, b, (const auv_real(*)[AUV_MAX_MF])mf);
@@ -461,6 +503,9 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
     dg->saturated = saturated;
     dg->E_hat = E_hat;
     if (!ok) {
+        if (sb_on && !sb_first) {
+            auv_sb_restore(&undo, &st->sb); /* as it was (first step: has_sb stays 0) */
+        }
         st->nonfinite++;
         out->delta_c = st->delta_c;
         out->status = AUV_STATUS_NONFINITE_UPDATE;
@@ -481,6 +526,9 @@ int8_t auv_step_dt(const auv_config *cfg, auv_state *st, const auv_measurement *
     st->flt[2] = w;
     st->flt[3] = q;
     st->has_hist = 1u;
+    if (sb_on) {
+        st->has_sb = 1u;
+    }
     st->s = s_new;
     st->E_hat = E_new;
     st->delta_c = delta_c;

@@ -3,6 +3,7 @@
 #define AUV_INTERNAL_H
 
 #include <math.h>
+#include <stddef.h>
 #include "auv_core.h"
 
 /* C99 compile-time assertion (typedef of an array whose size is negative when false). */
@@ -20,6 +21,7 @@
 #define R_COPYSIGN copysignf
 #define R_HYPOT hypotf
 #define R_NEARBYINT nearbyintf
+#define R_TAN tanf
 #else
 #define R_SIN sin
 #define R_COS cos
@@ -31,11 +33,47 @@
 #define R_FLOOR floor
 #define R_COPYSIGN copysign
 #define R_NEARBYINT nearbyint
+#define R_TAN tan
 #endif
 
 /* math.pi (the double nearest pi; in the float build the float nearest it). */
 #define AUV_PI AUV_R(3.141592653589793)
 
 static inline int auv_isfinite(auv_real x) { return isfinite(x) ? 1 : 0; }
+
+/* ---- the seabed estimator and the online path (auv_seabed.c; autopilot/seabed.py) ------- */
+/** What auv_sb_update changes, saved so that a refused step can put it back
+ *  (auv_sb_save / auv_sb_restore): the scalars, and the cells written (one per beam at most). */
+typedef struct {
+    unsigned char tail[sizeof(auv_sb_state) - offsetof(auv_sb_state, z0)]; /**< z0 ... pend_n */
+    int n_cells;                      /**< cells saved */
+    int slot[AUV_SB_N_BEAMS];
+    auv_real ci[AUV_SB_N_BEAMS], cb[AUV_SB_N_BEAMS], cn[AUV_SB_N_BEAMS];
+} auv_sb_undo;
+
+/** seabed.initial: an empty grid, the path level at depth z. */
+void auv_sb_init(auv_sb_state *sb, auv_real z);
+/** Save what a step may change (before auv_sb_update). */
+void auv_sb_save(auv_sb_undo *u, const auv_sb_state *sb);
+/** Put back what was saved and the cells auv_sb_update recorded in u. */
+void auv_sb_restore(const auv_sb_undo *u, auv_sb_state *sb);
+/** seabed.lookup: the bottom estimate at x (its cell's, else the nearest filled cell at most
+ *  AUV_SB_LOOKBACK behind), NaN when none (or when floor(x / cell) is not finite). */
+auv_real auv_sb_lookup(const auv_sb_state *sb, auv_real x, auv_real cell);
+/** seabed.lookup_cell: auv_sb_lookup and the index of the cell the estimate comes from in
+ *  *from (NaN when none). */
+auv_real auv_sb_lookup_cell(const auv_sb_state *sb, auv_real x, auv_real cell, auv_real *from);
+/** seabed.update: the step's readings into the grid; u (NULL: not recorded) gets the cells
+ *  written. */
+void auv_sb_update(const auv_config *cfg, auv_sb_state *sb, const auv_ranges *rng, auv_real t,
+                   auv_real x, auv_real z, auv_real theta, auv_real u, auv_real w, auv_real q,
+                   auv_sb_undo *undo);
+/** seabed.generator_target: the terms and the path of this step at the virtual target s. */
+void auv_sb_target(const auv_config *cfg, auv_sb_state *sb, int32_t mode, auv_real s,
+                   auv_real x, auv_real z, auv_sb_terms *terms, auv_path *path);
+/** seabed.advance: the path's depth and slope after the virtual target moved ds. */
+void auv_sb_advance(const auv_config *cfg, auv_sb_state *sb, auv_real z2, auv_real ds);
+/** seabed.beam_dirs and the slope bound into cfg (auv_config_init). */
+void auv_sb_config(auv_config *cfg);
 
 #endif

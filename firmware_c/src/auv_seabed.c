@@ -1,0 +1,332 @@
+/* The seabed estimator and the online path of bottom following (autopilot/seabed.py),
+ * statement by statement in the order of operations of the Python reference: the grid of
+ * bottom points from the down-looking ranges with its outlier gate, the LocalPath and the
+ * slope- and curvature-limited path generator. Called by auv_step_rng (auv_core.c). */
+#include <string.h>
+
+#include "auv_internal.h"
+
+/* The ring slot i - N floor(i / N) is exact in floating point for a power-of-two N (the
+ * division and the product only scale by 2^k): then it is the same value as Python's
+ * int(i - N * floor(i / N)) (exact integer product) for every finite i, and in [0, N). */
+AUV_STATIC_ASSERT((AUV_SB_N_CELLS & (AUV_SB_N_CELLS - 1)) == 0, sb_n_cells_power_of_two);
+AUV_STATIC_ASSERT(AUV_SB_N_BEAMS == 5, five_beams);
+AUV_STATIC_ASSERT(AUV_SB_REJECT_COUNT == AUV_SB_N_REJECT, one_counter_per_reason);
+
+/* a beam whose direction has dz below this (5.7 deg below the horizontal) is grazing */
+#define AUV_SB_DZ_MIN AUV_R(0.1)
+/* the climbing modes aim this far above the path (the slope limit then sets the climb) */
+#define AUV_SB_CLIMB_AIM_M AUV_R(1000.0)
+#define AUV_SB_N AUV_R(64.0)
+AUV_STATIC_ASSERT(AUV_SB_N_CELLS == 64, sb_n_real);
+
+/* a == b without == (-Wfloat-equal): false when either is NaN, as in Python */
+static int auv_req(auv_real a, auv_real b) { return a <= b && a >= b; }
+
+static int auv_slot(auv_real i)
+{
+    return (int)(i - AUV_SB_N * R_FLOOR(i / AUV_SB_N));
+}
+
+static void auv_local_derivs(const auv_path *p, auv_real s, auv_real d[6])
+{
+    const auv_real z0 = p->prm[1], z1 = p->prm[2], z2 = p->prm[3];
+    const auv_real dd = s - p->prm[0];
+    d[0] = s;
+    d[1] = z0 + z1 * dd + AUV_R(0.5) * z2 * dd * dd;
+    d[2] = AUV_R(1.0);
+    d[3] = z1 + z2 * dd;
+    d[4] = AUV_R(0.0);
+    d[5] = z2;
+}
+
+void auv_path_local(auv_path *p, auv_real s0, auv_real z0, auv_real z1, auv_real z2)
+{
+    p->derivs = auv_local_derivs;
+    p->prm[0] = s0;
+    p->prm[1] = z0;
+    p->prm[2] = z1;
+    p->prm[3] = z2;
+    p->user = NULL;
+}
+
+void auv_sb_config(auv_config *cfg)
+{
+    const auv_real *v = cfg->params.v;
+    /* math.radians: x * (pi / 180) */
+    const auv_real b = v[AUV_P_SB_DVL_TILT_DEG] * (AUV_PI / AUV_R(180.0));
+    const auv_real sb = R_SIN(b), cb = R_COS(b);
+    int j;
+    /* beam_dirs: the altimeter straight down, the DVL beams fore, starboard, aft, port */
+    for (j = 0; j < AUV_SB_N_BEAMS; j++) {
+        cfg->sb_dir[j][0] = AUV_R(0.0);
+        cfg->sb_dir[j][1] = cb;
+    }
+    cfg->sb_dir[0][1] = AUV_R(1.0);
+    cfg->sb_dir[1][0] = sb;
+    cfg->sb_dir[3][0] = -sb;
+#ifdef AUV_REAL_FLOAT
+    {
+        /* sin / cos, within an ulp or two of tanf, saves libm's tanf in the firmware image */
+        const auv_real a = v[AUV_P_SB_SLOPE_DEG] * (AUV_PI / AUV_R(180.0));
+        cfg->sb_slope = R_SIN(a) / R_COS(a);
+    }
+#else
+    cfg->sb_slope = R_TAN(v[AUV_P_SB_SLOPE_DEG] * (AUV_PI / AUV_R(180.0))); /* _tan_deg */
+#endif
+}
+
+void auv_sb_init(auv_sb_state *sb, auv_real z)
+{
+    int i;
+    for (i = 0; i < AUV_SB_N_CELLS; i++) {
+        sb->cell_i[i] = AUV_R(0.0);
+        sb->cell_b[i] = AUV_R(0.0);
+        sb->cell_n[i] = AUV_R(0.0);
+    }
+    sb->z0 = z;
+    sb->z1 = AUV_R(0.0);
+    sb->z_hold = z;
+    sb->t_valid = AUV_R(0.0);
+    sb->mode = AUV_BF_TRACK;
+    sb->accepted = 0u;
+    for (i = 0; i < AUV_SB_N_REJECT; i++) {
+        sb->rejected[i] = 0u;
+    }
+    for (i = 0; i < AUV_SB_N_BEAMS; i++) {
+        sb->pend_b[i] = AUV_R(0.0);
+        sb->pend_n[i] = 0u;
+    }
+}
+
+/* everything of auv_sb_state after the grid: z0 ... pend_n */
+#define AUV_SB_TAIL offsetof(auv_sb_state, z0)
+AUV_STATIC_ASSERT(sizeof(((auv_sb_undo *)0)->tail) == sizeof(auv_sb_state) - AUV_SB_TAIL,
+                  undo_holds_the_tail);
+
+void auv_sb_save(auv_sb_undo *u, const auv_sb_state *sb)
+{
+    memcpy(u->tail, (const unsigned char *)sb + AUV_SB_TAIL, sizeof u->tail);
+    u->n_cells = 0;
+}
+
+void auv_sb_restore(const auv_sb_undo *u, auv_sb_state *sb)
+{
+    int i;
+    for (i = u->n_cells - 1; i >= 0; i--) { /* last written first: a slot may repeat */
+        const int sl = u->slot[i];
+        sb->cell_i[sl] = u->ci[i];
+        sb->cell_b[sl] = u->cb[i];
+        sb->cell_n[sl] = u->cn[i];
+    }
+    memcpy((unsigned char *)sb + AUV_SB_TAIL, u->tail, sizeof u->tail);
+}
+
+/* The estimate of cell i (an integral value): its own, else the nearest filled cell at most
+ * LOOKBACK behind, and the index of the cell it comes from in *from; NaN (and NaN) when none. */
+static auv_real auv_sb_find(const auv_sb_state *sb, auv_real i, auv_real *from)
+{
+    int k;
+    for (k = 0; k <= AUV_SB_LOOKBACK; k++) {
+        const auv_real j = i - (auv_real)k;
+        const int sl = auv_slot(j);
+        if (auv_req(sb->cell_i[sl], j) && sb->cell_n[sl] > AUV_R(0.0)) {
+            *from = j;
+            return sb->cell_b[sl];
+        }
+    }
+    *from = (auv_real)NAN;
+    return (auv_real)NAN;
+}
+
+auv_real auv_sb_lookup_cell(const auv_sb_state *sb, auv_real x, auv_real cell, auv_real *from)
+{
+    auv_real i;
+    if (!auv_isfinite(x)) {
+        *from = (auv_real)NAN;
+        return (auv_real)NAN;
+    }
+    i = R_FLOOR(x / cell) + AUV_R(0.0); /* float(math.floor(.)) is never -0.0 */
+    if (!auv_isfinite(i)) {
+        /* x / cell overflowed (Python: math.floor raises OverflowError): no estimate */
+        *from = (auv_real)NAN;
+        return (auv_real)NAN;
+    }
+    return auv_sb_find(sb, i, from);
+}
+
+auv_real auv_sb_lookup(const auv_sb_state *sb, auv_real x, auv_real cell)
+{
+    auv_real from;
+    return auv_sb_lookup_cell(sb, x, cell, &from);
+}
+
+void auv_sb_update(const auv_config *cfg, auv_sb_state *sb, const auv_ranges *rng, auv_real t,
+                   auv_real x, auv_real z, auv_real theta, auv_real u, auv_real w, auv_real q,
+                   auv_sb_undo *undo)
+{
+    const auv_real *p = cfg->params.v;
+    const auv_real max_age = p[AUV_P_SB_MAX_AGE_S];
+    const auv_real r_min = p[AUV_P_SB_R_MIN_M], r_max = p[AUV_P_SB_R_MAX_M];
+    const auv_real cell = p[AUV_P_SB_CELL_M], gate = p[AUV_P_SB_GATE_M];
+    const auv_real gate_n = p[AUV_P_SB_GATE_N], forget_n = p[AUV_P_SB_FORGET_N];
+    const auv_real ct0 = R_COS(theta), st0 = R_SIN(theta);
+    int j;
+    for (j = 0; j < AUV_SB_N_BEAMS; j++) {
+        const auv_real r = rng->r[j];
+        auv_real a, th, xm, zm, ct, st, hx, hz, dz, dx, xh, bh, i, pred, from;
+        int sl, fresh;
+        if (isnan(r)) { /* no reading of this beam at this step */
+            continue;
+        }
+        if (r <= AUV_R(0.0)) {
+            sb->rejected[AUV_SB_REJECT_NO_RETURN]++;
+            continue;
+        }
+        a = rng->age[j];
+        if (!(AUV_R(0.0) <= a && a <= max_age)) {
+            sb->rejected[AUV_SB_REJECT_STALE]++;
+            continue;
+        }
+        if (!(r_min <= r && r <= r_max)) {
+            sb->rejected[AUV_SB_REJECT_RANGE]++;
+            continue;
+        }
+        /* the pose at the measurement time: back along the kinematics (1) over the age a */
+        th = theta - a * q;
+        xm = x - a * (u * ct0 + w * st0);
+        zm = z - a * (w * ct0 - u * st0);
+        ct = R_COS(th);
+        st = R_SIN(th);
+        hx = cfg->sb_dir[j][0];
+        hz = cfg->sb_dir[j][1];
+        dz = hz * ct - hx * st;
+        if (dz < AUV_SB_DZ_MIN) {
+            sb->rejected[AUV_SB_REJECT_GEOMETRY]++;
+            continue;
+        }
+        dx = hx * ct + hz * st;
+        xh = xm + r * dx;
+        bh = zm + r * dz;
+        i = R_FLOOR(xh / cell) + AUV_R(0.0); /* float(math.floor(.)) is never -0.0 */
+        if (!auv_isfinite(i)) {
+            /* the hit point's x is not finite or xh / cell overflowed: Python's math.floor
+             * raises here (OverflowError, ValueError); C counts it as ill-conditioned */
+            sb->rejected[AUV_SB_REJECT_GEOMETRY]++;
+            continue;
+        }
+        sl = auv_slot(i);
+        fresh = !(auv_req(sb->cell_i[sl], i) && sb->cell_n[sl] > AUV_R(0.0));
+        /* the prediction: the cell's estimate, else the nearest filled cell behind */
+        pred = auv_sb_find(sb, i, &from);
+        if (!isnan(pred) && R_FABS(bh - pred) > gate) {
+            /* gated: an outlier, unless SB_GATE_N consecutive readings of the beam agree */
+            if (sb->pend_n[j] > 0u && R_FABS(bh - sb->pend_b[j]) <= gate) {
+                sb->pend_n[j]++;
+            } else {
+                sb->pend_n[j] = 1u;
+            }
+            sb->pend_b[j] = bh;
+            if ((auv_real)sb->pend_n[j] < gate_n) {
+                sb->rejected[AUV_SB_REJECT_GATE]++;
+                continue;
+            }
+            fresh = 1; /* a real change of the seabed: the cell restarts from this reading */
+        }
+        sb->pend_n[j] = 0u;
+        if (undo != NULL) {
+            const int k = undo->n_cells++;
+            undo->slot[k] = sl;
+            undo->ci[k] = sb->cell_i[sl];
+            undo->cb[k] = sb->cell_b[sl];
+            undo->cn[k] = sb->cell_n[sl];
+        }
+        if (fresh) {
+            sb->cell_i[sl] = i;
+            sb->cell_b[sl] = bh;
+            sb->cell_n[sl] = AUV_R(1.0);
+        } else {
+            auv_real n = sb->cell_n[sl] + AUV_R(1.0);
+            if (n > forget_n) {
+                n = forget_n;
+            }
+            sb->cell_n[sl] = n;
+            sb->cell_b[sl] = sb->cell_b[sl] + (bh - sb->cell_b[sl]) / n;
+        }
+        sb->accepted++;
+        sb->t_valid = t;
+    }
+}
+
+void auv_sb_target(const auv_config *cfg, auv_sb_state *sb, int32_t mode, auv_real s,
+                   auv_real x, auv_real z, auv_sb_terms *terms, auv_path *path)
+{
+    const auv_real *p = cfg->params.v;
+    const auv_real cell = p[AUV_P_SB_CELL_M];
+    const auv_real look = p[AUV_P_SB_LOOK_M];
+    const auv_real z0 = sb->z0, z1 = sb->z1;
+    const auv_real wn = p[AUV_P_SB_WN], c = p[AUV_P_SB_CURV];
+    auv_real b_under, i_u, b_f, i_f, xa, b_ahead, i_a;
+    auv_real rise = AUV_R(0.0), z_hold = sb->z_hold, z_t, z2;
+    int i;
+    b_under = auv_sb_lookup_cell(sb, x, cell, &i_u);
+    /* the terrain's rise between the cells the estimates come from (at least 2 cells apart) */
+    b_f = auv_sb_lookup_cell(sb, x + look, cell, &i_f);
+    if (!isnan(b_f) && !isnan(b_under) && i_f - i_u >= AUV_R(2.0)) {
+        rise = (b_under - b_f) / ((i_f - i_u) * cell);
+    }
+    /* the bottom at the look-ahead point; beyond the last estimate a rising terrain is
+     * extrapolated with its rise (a falling one is not) */
+    xa = s + look;
+    b_ahead = auv_sb_lookup_cell(sb, xa, cell, &i_a);
+    if (rise > AUV_R(0.0) && !isnan(b_ahead)) {
+        const auv_real gap = xa - (i_a + AUV_R(0.5)) * cell;
+        if (gap > AUV_R(0.0)) {
+            b_ahead = b_ahead - rise * gap;
+        }
+    }
+    if (mode == AUV_BF_TRACK) {
+        z_t = !isnan(b_ahead) ? b_ahead - p[AUV_P_SB_ALT_M] : z0;
+    } else if (mode == AUV_BF_HOLD) {
+        if (sb->mode != AUV_BF_HOLD) {
+            z_hold = z0;
+        }
+        z_t = z_hold;
+    } else { /* CLIMB, STEEP, CLOSE (and an unknown mode): climb at the slope limit */
+        z_t = z0 - AUV_SB_CLIMB_AIM_M;
+    }
+    z2 = wn * wn * (z_t - z0) - AUV_R(2.0) * wn * z1;
+    if (z2 > c) {
+        z2 = c;
+    } else if (z2 < -c) {
+        z2 = -c;
+    }
+    sb->z_hold = z_hold;
+    sb->mode = mode;
+    terms->b_under = b_under;
+    terms->alt_hat = b_under - z;
+    terms->b_ahead = b_ahead;
+    terms->rise = rise;
+    terms->z_t = z_t;
+    terms->z2 = z2;
+    terms->t_valid = sb->accepted > 0u ? sb->t_valid : (auv_real)NAN;
+    terms->accepted = sb->accepted;
+    for (i = 0; i < AUV_SB_N_REJECT; i++) {
+        terms->rejected[i] = sb->rejected[i];
+    }
+    auv_path_local(path, s, z0, z1, z2);
+}
+
+void auv_sb_advance(const auv_config *cfg, auv_sb_state *sb, auv_real z2, auv_real ds)
+{
+    const auv_real m = cfg->sb_slope;
+    const auv_real z1 = sb->z1;
+    auv_real z1n = z1 + z2 * ds;
+    if (z1n > m) {
+        z1n = m;
+    } else if (z1n < -m) {
+        z1n = -m;
+    }
+    sb->z0 = sb->z0 + AUV_R(0.5) * (z1 + z1n) * ds;
+    sb->z1 = z1n;
+}
