@@ -60,7 +60,8 @@ def seabed_of(sc: Scenario):
         return make_seabed(name, seed=sc.seabed_seed)
     except SeabedError as exc:
         lines = str(exc).splitlines() or ["invalid"]
-        more = f" (and {len(lines) - 1} more problems)" if len(lines) > 1 else ""
+        n = len(lines) - 1
+        more = f" (and {n} more problem{'s' if n > 1 else ''})" if n else ""
         raise scenario.ScenarioError(f"seabed: {lines[0]}{more}") from None
 
 
