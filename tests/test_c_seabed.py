@@ -1,0 +1,422 @@
+"""The C core's bottom following (firmware_c/src/auv_seabed.c, auv_step_rng) against the Python
+core (autopilot/seabed.py, core.step with SB_ENABLE=1): closed loops over simulated seabeds
+with the simulated range sensors, byte for byte on every log column (double build); step by
+step on crafted readings (every rejection reason, non-finite and huge values), state and
+diagnostics bit for bit; the binding's copy of the grid in and out; the float build within a
+stated tolerance."""
+
+from __future__ import annotations
+
+import math
+import shutil
+import struct
+
+import numpy as np
+import pytest
+
+if shutil.which("make") is None or (shutil.which("cc") is None and shutil.which("gcc") is None):
+    pytest.skip("no C compiler / make: the C core cannot be built", allow_module_level=True)
+
+from autopilot import ccore, core, seabed  # noqa: E402
+from autopilot.params import Params  # noqa: E402
+from sim_plant.closed_loop import RunSpec, run  # noqa: E402
+from sim_plant.rangers import ARDUSUB_OUTLIERS, RangeSensorModel  # noqa: E402
+from sim_plant.seabed import make_seabed  # noqa: E402
+
+REJECT = seabed.REJECT
+NO_READING = (math.nan,) * seabed.N_BEAMS
+AGE0 = (0.0,) * seabed.N_BEAMS
+SB_ON = {"SB_ENABLE": 1}
+NO_FILTERS = {"FLT_Z_S": 0.0, "FLT_X_S": 0.0, "FLT_TH_S": 0.0, "FLT_W_S": 0.0, "FLT_Q_S": 0.0}
+#: the float build against the double one on the paper seabed: altitude error RMS [m]
+FLOAT_ALT_RMS_TOL_M = 0.02
+
+
+def c_double(cfg):
+    return ccore.make_c_step(cfg, "double")
+
+
+def c_float(cfg):
+    return ccore.make_c_step(cfg, "float")
+
+
+def spec(name: str, rangers: RangeSensorModel, duration: float, step_fn=None,
+         initial=(0.0, 20.0, 0.0), params=None) -> RunSpec:
+    return RunSpec(duration_s=duration, params=SB_ON if params is None else params,
+                   seabed=make_seabed(name), rangers=rangers, supervise=True,
+                   step_fn=step_fn, initial=initial)
+
+
+# ---- closed loops, byte for byte --------------------------------------------------------
+CASES = {
+    # name: (seabed, range sensors, duration [s])
+    "paper_noise": ("paper", RangeSensorModel(noise_sd_m=0.1), 30.0),
+    "paper_ardusub": ("paper", ARDUSUB_OUTLIERS, 30.0),
+    "paper_lost": ("paper", RangeSensorModel(noise_sd_m=0.05, lost=((10.0, 20.0),)), 30.0),
+    "step": ("step", RangeSensorModel(noise_sd_m=0.05), 80.0),
+}
+_runs: dict = {}
+
+
+def runs(case: str):
+    """(Python run, C double run) of a case, flown once per session."""
+    if case not in _runs:
+        name, rg, dur = CASES[case]
+        _runs[case] = (run(spec(name, rg, dur)), run(spec(name, rg, dur, c_double)))
+    return _runs[case]
+
+
+def _first_difference(a: np.ndarray, b: np.ndarray, columns) -> str:
+    if a.shape != b.shape:
+        return f"shapes {a.shape} vs {b.shape}"
+    same = (a.view(np.uint64) == b.view(np.uint64))
+    r, c = np.argwhere(~same)[0]
+    return f"row {r} column {columns[c]}: Python {a[r, c]!r}, C {b[r, c]!r}"
+
+
+BOTTOM_KEYS = ("collisions", "collision_t_s", "approach_end_s", "altitude_error_rms_m",
+               "altitude_error_max_m", "min_altitude_m", "altitude_settle_s", "mode_time_s",
+               "outliers_rejected", "readings_accepted", "bottom_events")
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_closed_loop_is_byte_identical(case: str) -> None:
+    rp, rc = runs(case)
+    assert rp.columns == rc.columns
+    assert rp.data.shape == rc.data.shape and rp.data.dtype == rc.data.dtype == np.float64
+    assert rp.data.tobytes() == rc.data.tobytes(), _first_difference(rp.data, rc.data,
+                                                                     rp.columns)
+    # the summaries (the final SeabedState's counters among them) agree too
+    for k in BOTTOM_KEYS:
+        assert rp.summary[k] == rc.summary[k], k
+
+
+def test_the_cases_fly_what_they_are_for() -> None:
+    """Each case exercises its part: readings accepted everywhere, the outliers gated, HOLD
+    then CLIMB while the bottom is lost and TRACK again after, the step of the seabed
+    re-accepted (its cells restarted from the gated readings, the estimate follows it)."""
+    col = {c: i for i, c in enumerate(runs("paper_noise")[0].columns)}
+    for case in CASES:
+        s = runs(case)[0].summary
+        assert s["readings_accepted"] > 300 and s["collisions"] == 0, (case, s)
+    s = runs("paper_noise")[0].summary
+    assert sum(s["outliers_rejected"].values()) == 0
+    assert s["mode_time_s"]["TRACK"] == pytest.approx(30.0)
+    s = runs("paper_ardusub")[0].summary
+    assert s["outliers_rejected"]["GATE"] >= 10
+    s = runs("paper_lost")[0].summary
+    assert s["mode_time_s"]["HOLD"] > 1.0 and s["mode_time_s"]["CLIMB"] > 1.0
+    assert s["outliers_rejected"]["NO_RETURN"] > 50
+    d = runs("paper_lost")[0].data
+    assert d[-1, col["bf_mode"]] == seabed.MODE["TRACK"]
+    rp = runs("step")[0]
+    s = rp.summary
+    assert s["outliers_rejected"]["GATE"] >= 1
+    # over the raised part of the step (x in [60, 110] m, 2 m shallower) the estimate is there
+    x, b_hat, b_true = (rp.data[:, col[k]] for k in ("x", "b_hat", "b_true"))
+    on = (x > 60.0) & (x < 110.0)
+    assert on.sum() > 1000
+    assert np.nanmax(np.abs(b_hat[on] - b_true[on])) < 0.5
+
+
+def test_the_comparison_sees_one_ulp() -> None:
+    """The byte comparison can fail: one ulp on the path's depth at one step changes the log."""
+    name, rg, _ = CASES["paper_noise"]
+
+    def nudged(cfg):
+        c = c_double(cfg)
+
+        def f(cfg_, st, m, dt=None, rng=None):
+            if st.steps == 400 and st.sb:
+                st = st._replace(sb=st.sb._replace(z0=math.nextafter(st.sb.z0, math.inf)))
+            return c(cfg_, st, m, dt, rng)
+        return f
+
+    ref = runs("paper_noise")[1]
+    rn = run(spec(name, rg, 30.0, nudged))
+    assert ref.data.tobytes() != rn.data.tobytes()
+
+
+def test_grid_copied_in_when_the_state_is_not_the_last_returned() -> None:
+    """The binding copies st.sb into C unless it is the object it returned last: a loop that
+    hands it a fresh copy of the state every step (copy in each time) flies the same bytes."""
+    name, rg, _ = CASES["paper_ardusub"]
+
+    def copying(cfg):
+        c = c_double(cfg)
+
+        def f(cfg_, st, m, dt=None, rng=None):
+            if st.sb:
+                sb = st.sb
+                st = st._replace(sb=seabed.SeabedState(
+                    tuple(sb.cell_i), tuple(sb.cell_b), tuple(sb.cell_n), sb.z0, sb.z1,
+                    sb.z_hold, sb.mode, sb.t_valid, sb.accepted, tuple(sb.rejected),
+                    tuple(sb.pend_b), tuple(sb.pend_n)))
+            return c(cfg_, st, m, dt, rng)
+        return f
+
+    rp = runs("paper_ardusub")[0]
+    rc = run(spec(name, rg, 30.0, copying))
+    assert rp.data.tobytes() == rc.data.tobytes(), _first_difference(rp.data, rc.data,
+                                                                     rp.columns)
+
+
+def test_float_build_flies_the_paper_seabed() -> None:
+    """The Cortex-M4F build (float) against the double build on the paper seabed (0.1 m range
+    noise, 60 s): altitude error RMS within FLOAT_ALT_RMS_TOL_M, no collision, a finite
+    command at every step, the same readings accepted or rejected within 1 %."""
+    rg = RangeSensorModel(noise_sd_m=0.1)
+    rd = run(spec("paper", rg, 60.0, c_double))
+    rf = run(spec("paper", rg, 60.0, c_float))
+    sd, sf = rd.summary, rf.summary
+    col = rd.columns.index("delta_c")
+    assert np.isfinite(rf.data[:, col]).all()
+    assert sd["collisions"] == sf["collisions"] == 0
+    assert sf["approach_end_s"] is not None
+    assert abs(sf["altitude_error_rms_m"] - sd["altitude_error_rms_m"]) <= FLOAT_ALT_RMS_TOL_M
+    assert sf["altitude_error_rms_m"] < 0.3
+    assert abs(sf["readings_accepted"] - sd["readings_accepted"]) <= 0.01 * sd["readings_accepted"]
+    print(f"\nfloat vs double, paper seabed 60 s: altitude error RMS {sf['altitude_error_rms_m']:.4f}"
+          f" vs {sd['altitude_error_rms_m']:.4f} m")
+
+
+# ---- step by step -------------------------------------------------------------------------
+def _bits(v):
+    """A value with every float as its 8 bytes (NaN payloads and -0.0 included)."""
+    if isinstance(v, float):
+        return struct.pack("<d", v)
+    if isinstance(v, np.ndarray):
+        return (v.dtype.str, v.shape, v.tobytes())
+    if isinstance(v, tuple):
+        return tuple(_bits(x) for x in v)
+    return (type(v).__name__, v)
+
+
+def assert_same(a, b, what=""):
+    """Python core output a against C b, state and diagnostics, bit for bit, same types."""
+    (sa, oa), (sb_, ob) = a, b
+    assert oa.status == ob.status, what
+    assert _bits(oa.delta_c) == _bits(ob.delta_c), what
+    for f in core.CoreState._fields:
+        x, y = getattr(sa, f), getattr(sb_, f)
+        if f == "W":
+            assert np.array_equal(x, y), (what, f)
+        else:
+            assert _bits(x) == _bits(y), (what, f, x, y)
+    if oa.diag is None:
+        assert ob.diag is None, what
+        return
+    for f in core.Diagnostics._fields:
+        if f in ("W",):
+            continue
+        assert _bits(getattr(oa.diag, f)) == _bits(getattr(ob.diag, f)), (what, f)
+
+
+class Pair:
+    """The Python and the C step on the same configuration."""
+
+    def __init__(self, over=None, real="double"):
+        self.cfg = core.make_config(Params({**SB_ON, **(over or {})}))
+        self.c = ccore.make_c_step(self.cfg, real)
+
+    def both(self, st, m, rng, dt=None, what=""):
+        a = core.step(self.cfg, st, m, dt, rng)
+        b = self.c(self.cfg, st, m, dt, rng)
+        assert_same(a, b, what)
+        return a
+
+
+def meas(t, x, z=20.0, theta=0.0, u=1.5, w=0.0, q=0.0):
+    return core.Measurement(t, x, z, theta, u, w, q)
+
+
+def flat_state(pair: Pair, n: int = 40, alt: float = 5.0):
+    """The state after n steps over a flat bottom at 25 m, every beam read every 4th step."""
+    tilt = math.radians(30.0)
+    st = core.initial_state(pair.cfg)
+    for k in range(n):
+        t = k * pair.cfg.h
+        r = (alt, alt / math.cos(tilt), alt / math.cos(tilt), alt / math.cos(tilt),
+             alt / math.cos(tilt)) if k % 4 == 0 else NO_READING
+        st, out = pair.both(st, meas(t, 1.5 * t), seabed.RangeInput(0, r, AGE0), what=f"@{k}")
+        assert out.status == core.STATUS_OK
+    return st
+
+
+def one_beam(j: int, r: float, age: float = 0.0, mode: int = 0) -> seabed.RangeInput:
+    rr = list(NO_READING)
+    aa = list(AGE0)
+    rr[j] = r
+    aa[j] = age
+    return seabed.RangeInput(mode, tuple(rr), tuple(aa))
+
+
+@pytest.mark.parametrize("real", ["double", "float"])
+@pytest.mark.parametrize("r,age,reason", [
+    (math.nan, 0.0, None),           # no reading of the beam
+    (0.0, 0.0, "NO_RETURN"),
+    (-1.0, 0.0, "NO_RETURN"),
+    (-math.inf, 0.0, "NO_RETURN"),
+    (5.0, math.nan, "STALE"),
+    (5.0, math.inf, "STALE"),
+    (5.0, -math.inf, "STALE"),
+    (5.0, -0.01, "STALE"),
+    (5.0, 0.51, "STALE"),
+    (math.inf, 0.0, "RANGE"),
+    (1e300, 0.0, "RANGE"),
+    (1.7976931348623157e308, 0.1, "RANGE"),
+    (0.2, 0.0, "RANGE"),
+    (50.5, 0.0, "RANGE"),
+    (10.0, 0.0, "GATE"),             # 5 m deeper than the estimate
+    (5.0, -0.0, "accepted"),
+    (5.2, 0.3, "accepted"),
+])
+def test_reading_rejected_with_its_reason(real, r, age, reason) -> None:
+    """One altimeter reading on a built grid: the reason counted (the first that applies), or
+    accepted, and a finite command, in C as in Python (double: bit for bit)."""
+    pair = Pair(real=real)
+    if real == "double":
+        st = flat_state(pair)
+    else:
+        st = flat_state(Pair())  # the grid built by the Python core, copied in
+    m = meas(40 * pair.cfg.h, 1.5 * 40 * pair.cfg.h)
+    rng = one_beam(0, r, age)
+    if real == "double":
+        st2, out = pair.both(st, m, rng)
+    else:
+        st2, out = pair.c(pair.cfg, st, m, None, rng)
+        ref, _ = core.step(pair.cfg, st, m, None, rng)
+        assert st2.sb.rejected == ref.sb.rejected and st2.sb.accepted == ref.sb.accepted
+    assert out.status == core.STATUS_OK and math.isfinite(out.delta_c)
+    rej0, rej1 = st.sb.rejected, st2.sb.rejected
+    if reason in (None, "accepted"):
+        assert rej1 == rej0
+        assert st2.sb.accepted == st.sb.accepted + (reason == "accepted")
+    else:
+        want = list(rej0)
+        want[REJECT[reason]] += 1
+        assert rej1 == tuple(want) and st2.sb.accepted == st.sb.accepted
+    assert out.diag.sb.rejected == rej1 and out.diag.sb.accepted == st2.sb.accepted
+
+
+def test_grazing_beams_and_the_gate_re_acceptance() -> None:
+    """Pitched 86 deg nose-up (filters off: the law sees it) the altimeter and the fore,
+    starboard and port beams graze (GEOMETRY), the aft one does not; SB_GATE_N consecutive
+    agreeing gated readings of a beam are a step of the seabed: the last is accepted and
+    restarts its cell."""
+    pair = Pair(NO_FILTERS)
+    st = flat_state(pair)
+    t0 = 40 * pair.cfg.h
+    st2, out = pair.both(st, meas(t0, 1.5 * t0, theta=1.5),
+                         seabed.RangeInput(0, (5.0,) * 5, AGE0), what="grazing")
+    assert st2.sb.rejected[REJECT["GEOMETRY"]] - st.sb.rejected[REJECT["GEOMETRY"]] == 4
+    gate_n = int(pair.cfg.params.sb_gate_n)
+    s = st
+    for k in range(gate_n):
+        t = t0 + k * pair.cfg.h
+        s2, out = pair.both(s, meas(t, 1.5 * t0), one_beam(0, 7.0), what=f"gated {k}")
+        gated = s2.sb.rejected[REJECT["GATE"]] - s.sb.rejected[REJECT["GATE"]]
+        assert gated == (1 if k < gate_n - 1 else 0)
+        assert s2.sb.pend_n[0] == (k + 1 if k < gate_n - 1 else 0)
+        s = s2
+    assert s.sb.accepted == st.sb.accepted + 1
+    i = math.floor(1.5 * t0 / pair.cfg.params.sb_cell_m)
+    sl = i % seabed.N_CELLS
+    assert s.sb.cell_n[sl] == 1.0 and s.sb.cell_b[sl] == pytest.approx(27.0)
+
+
+def test_modes_first_step_and_all_beams() -> None:
+    """The first step puts s at x and the path level at z; HOLD holds the depth it began at,
+    CLIMB and an unknown mode climb at the slope limit, rng None keeps the last mode; readings
+    of every beam with ages and rates (the pose extrapolated back)."""
+    pair = Pair(NO_FILTERS)
+    st = core.initial_state(pair.cfg, 7.0)
+    st, out = pair.both(st, meas(0.0, 3.0, z=18.0, theta=0.05, w=0.1, q=0.02),
+                        seabed.RangeInput(0, (5.0, 5.9, 5.8, 5.6, 5.8), (0.0, 0.1, 0.2, 0.3, 0.4)))
+    assert st.sb.accepted == 5 and out.diag.sb.t_valid == 0.0
+    assert out.diag.g.x_d == 3.0  # the virtual target at the vehicle's x
+    t = 0.0
+    for mode in (1, 1, 2, 3, 4, 7, None, 0, 1):
+        for _ in range(3):
+            t += pair.cfg.h
+            rng = None if mode is None else seabed.RangeInput(mode, NO_READING, AGE0)
+            st, out = pair.both(st, meas(t, 3.0 + 1.5 * t, theta=0.05, w=0.1, q=-0.01), rng,
+                                what=f"mode {mode}")
+            assert out.status == core.STATUS_OK
+
+
+def test_empty_grid_dt_and_refused_steps() -> None:
+    """No reading yet (NaN terms, t_valid NaN), a measured dt, a refused step (non-finite
+    update) that leaves the grid as it was, a rejected measurement, a non-finite reading state
+    from the binding: C as Python."""
+    pair = Pair()
+    st = core.initial_state(pair.cfg)
+    st, out = pair.both(st, meas(0.0, 0.0), seabed.NO_RANGES)
+    assert math.isnan(out.diag.sb.b_under) and math.isnan(out.diag.sb.t_valid)
+    st = flat_state(pair)
+    t = 40 * pair.cfg.h
+    st2, out = pair.both(st, meas(t, 1.5 * t), one_beam(1, 5.8), dt=0.007)
+    # a NaN virtual target: the step is refused after the reading was folded in
+    bad = st2._replace(s=math.nan)
+    st3, out = pair.both(bad, meas(t + 0.005, 1.5 * t), one_beam(0, 5.1))
+    assert out.status == core.STATUS_NONFINITE_UPDATE
+    assert st3.sb is bad.sb
+    # the C state put the grid back: stepping on from the refused step's state agrees
+    st4, out = pair.both(st3._replace(s=st2.s), meas(t + 0.01, 1.5 * t), one_beam(0, 5.1))
+    assert out.status == core.STATUS_OK
+    st5, out = pair.both(st4, meas(t + 0.015, math.nan), one_beam(0, 5.1))
+    assert out.status == core.STATUS_REJECTED_INPUT and st5.sb is st4.sb
+    pair.both(st5, meas(t + 0.02, 1.5 * t), one_beam(2, 5.7))
+
+
+def test_hit_point_beyond_the_float_range() -> None:
+    """x = 1.7e308: the hit point's cell index overflows. The Python core raises
+    (math.floor(inf): OverflowError, reported); C counts the readings as GEOMETRY and returns a
+    finite command. Should Python stop raising, it must agree with C."""
+    pair = Pair()
+    st = core.initial_state(pair.cfg)
+    m = meas(0.0, 1.7e308)
+    rng = seabed.RangeInput(0, (5.0,) * 5, AGE0)
+    st_c, out_c = pair.c(pair.cfg, st, m, None, rng)
+    assert math.isfinite(out_c.delta_c)
+    if out_c.status == core.STATUS_OK:
+        assert st_c.sb.rejected[REJECT["GEOMETRY"]] == 5
+    try:
+        ref = core.step(pair.cfg, st, m, None, rng)
+    except (OverflowError, ValueError):
+        return
+    assert_same(ref, (st_c, out_c))
+
+
+def test_binding_refuses_malformed_inputs() -> None:
+    pair = Pair()
+    st = core.initial_state(pair.cfg)
+    m = meas(0.0, 0.0)
+    with pytest.raises(ValueError, match="RangeInput"):
+        pair.c(pair.cfg, st, m, None, seabed.RangeInput(0, (5.0,) * 4, (0.0,) * 4))
+    st1, _ = pair.c(pair.cfg, st, m, None, seabed.NO_RANGES)
+    with pytest.raises(ValueError, match="SeabedState"):
+        pair.c(pair.cfg, st1._replace(sb=st1.sb._replace(cell_b=(0.0,) * 3)), m, None, None)
+    # SB_ENABLE = 0: rng is ignored and st.sb passed through, as in Python
+    off = core.make_config(Params())
+    c_off = ccore.make_c_step(off, "double")
+    st0 = core.initial_state(off)
+    a = core.step(off, st0, m, None, one_beam(0, 5.0))
+    b = c_off(off, st0, m, None, one_beam(0, 5.0))
+    assert_same(a, b)
+    assert b[0].sb == () and b[1].diag.sb is None
+
+
+def test_local_path_in_c() -> None:
+    """auv_path_local: the derivs of seabed.LocalPath (through auv_path_frame)."""
+    from autopilot.path import path_frame
+
+    lib = ccore.load("double")
+    pp = lib.S["PathPoint"]()
+    for lp in (seabed.LocalPath(3.0, 20.0, 0.1, -0.05), seabed.LocalPath(-1e3, 5.0, -0.27, 0.05),
+               seabed.LocalPath(0.0, 0.0, 0.0, 0.0)):
+        cp = lib.path(lp)
+        for s in (lp.s0, lp.s0 + 0.37, lp.s0 - 12.5, 1e6):
+            lib.lib.auv_path_frame(cp, s, pp)
+            ref = path_frame(lp, s)
+            assert _bits(tuple(getattr(pp, f) for f in ref._fields)) == _bits(tuple(ref))
