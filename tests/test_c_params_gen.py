@@ -124,6 +124,18 @@ def test_shared_header_has_the_python_values():
     assert tuple(order) == tuple(f.name for f in dataclasses.fields(Vehicle))[1:]
     assert tuple(order) == ccore.VEHICLE_FIELDS
     assert int(d["AUV_N_VEHICLE_FIELDS"]) == len(order) == 25
+    # the seabed estimator's sizes and enums (autopilot.seabed)
+    from autopilot import seabed
+
+    assert int(d["AUV_SB_N_BEAMS"]) == seabed.N_BEAMS == ccore.SB_N_BEAMS
+    assert int(d["AUV_SB_N_CELLS"]) == seabed.N_CELLS == ccore.SB_N_CELLS
+    assert int(d["AUV_SB_LOOKBACK"]) == seabed.LOOKBACK
+    assert int(d["AUV_SB_N_REJECT"]) == seabed.N_REJECT == int(d["AUV_SB_REJECT_COUNT"])
+    for name, v in seabed.REJECT.items():
+        assert int(d[f"AUV_SB_REJECT_{name}"]) == v, name
+    for name, v in seabed.MODE.items():
+        assert int(d[f"AUV_BF_{name}"]) == v, name
+    assert int(d["AUV_BF_COUNT"]) == len(seabed.MODE)
 
 
 def test_shared_table_is_validated():
