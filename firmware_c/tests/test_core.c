@@ -614,8 +614,210 @@ static void test_abi_layout(void **unused)
         assert_true(t[i].offset + t[i].size <= size);
         end = t[i].offset + t[i].size;
     }
-    assert_true(structs >= 15);
+    assert_true(structs >= 18);
     assert_int_equal(t[0].size, sizeof(auv_params));
+}
+
+/* ---- bottom following (SB_ENABLE = 1, auv_step_rng) ---------------------------------- */
+static void sb_cfg(auv_config *cfg)
+{
+    const int idx[] = {AUV_P_SB_ENABLE};
+    const auv_real val[] = {R(1.0)};
+    cfg_with(cfg, 2, idx, val, 1);
+}
+
+static void sb_meas(int k, auv_measurement *m)
+{
+    const auv_real t = (auv_real)k * R(0.005);
+    m->t = t;
+    m->x = R(1.5) * t;
+    m->z = R(20.0);
+    m->theta = R(0.0);
+    m->u = R(1.5);
+    m->w = R(0.0);
+    m->q = R(0.0);
+}
+
+static void sb_one(auv_ranges *rng, int beam, auv_real r, auv_real age)
+{
+    int j;
+    rng->mode = AUV_BF_TRACK;
+    for (j = 0; j < AUV_SB_N_BEAMS; j++) {
+        rng->r[j] = (auv_real)NAN;
+        rng->age[j] = R(0.0);
+    }
+    if (beam >= 0) {
+        rng->r[beam] = r;
+        rng->age[beam] = age;
+    }
+}
+
+static void test_seabed_off_is_auv_step_dt(void **unused)
+{
+    /* SB_ENABLE = 0: auv_step_rng with ranges is auv_step_dt, and st->sb is not touched */
+    static auv_config cfg;
+    static auv_state a, b;
+    auv_output oa, ob;
+    auv_measurement m;
+    auv_ranges rng;
+    int k;
+    (void)unused;
+    default_cfg(&cfg, 2);
+    auv_state_init(&cfg, &a, R(0.0));
+    b = a;
+    sb_one(&rng, 0, R(5.0), R(0.0));
+    for (k = 0; k < 50; k++) {
+        sb_meas(k, &m);
+        assert_int_equal(auv_step_dt(&cfg, &a, &m, cfg.h, &oa), AUV_STATUS_OK);
+        assert_int_equal(auv_step_rng(&cfg, &b, &m, cfg.h, &rng, &ob), AUV_STATUS_OK);
+        assert_memory_equal(&a, &b, sizeof a);
+        assert_memory_equal(&oa.delta_c, &ob.delta_c, sizeof oa.delta_c);
+        assert_int_equal(ob.diag.has_sb, 0);
+    }
+    assert_int_equal(b.has_sb, 0u);
+    assert_int_equal(auv_step_rng(&cfg, &b, &m, R(0.0), &rng, &ob), -AUV_E_ARG);
+    assert_int_equal(auv_step_rng(&cfg, &b, &m, (auv_real)NAN, NULL, &ob), -AUV_E_ARG);
+}
+
+static void test_seabed_reject_reasons(void **unused)
+{
+    /* a grid over a flat bottom 5 m below, then one altimeter reading each: the reason it is
+     * counted under (the first that applies), or accepted; the command always finite */
+    static auv_config cfg;
+    static auv_state st, before;
+    auv_output out;
+    auv_measurement m;
+    auv_ranges rng;
+    const struct { auv_real r, age; int reason; } cases[] = {
+        {(auv_real)NAN, R(0.0), -2},                      /* no reading */
+        {R(0.0), R(0.0), AUV_SB_REJECT_NO_RETURN},
+        {-(auv_real)INFINITY, R(0.0), AUV_SB_REJECT_NO_RETURN},
+        {R(5.0), (auv_real)NAN, AUV_SB_REJECT_STALE},
+        {R(5.0), (auv_real)INFINITY, AUV_SB_REJECT_STALE},
+        {R(5.0), -R(0.01), AUV_SB_REJECT_STALE},
+        {R(5.0), R(0.6), AUV_SB_REJECT_STALE},
+        {(auv_real)INFINITY, R(0.0), AUV_SB_REJECT_RANGE},
+        {R(1e30), R(0.0), AUV_SB_REJECT_RANGE},
+        {R(0.1), R(0.0), AUV_SB_REJECT_RANGE},
+        {R(12.0), R(0.0), AUV_SB_REJECT_GATE},
+        {R(5.1), -R(0.0), -1},                            /* accepted */
+    };
+    size_t i;
+    int k, j;
+    (void)unused;
+    sb_cfg(&cfg);
+    auv_state_init(&cfg, &st, R(0.0));
+    assert_int_equal(st.has_sb, 0u);
+    for (k = 0; k < 40; k++) {
+        sb_meas(k, &m);
+        sb_one(&rng, k % 4 == 0 ? 0 : -1, R(5.0), R(0.0));
+        assert_int_equal(auv_step_rng(&cfg, &st, &m, cfg.h, &rng, &out), AUV_STATUS_OK);
+        if (k == 0) {
+            /* the first step: the virtual target at x, the path level at z */
+            assert_true(out.diag.g.x_d >= m.x && out.diag.g.x_d <= m.x);
+            assert_int_equal(st.has_sb, 1u);
+        }
+        assert_int_equal(out.diag.has_sb, 1);
+    }
+    assert_int_equal(st.sb.accepted, 10u);
+    assert_true(fabs((double)out.diag.sb.alt_hat - 5.0) < 1e-4);
+    assert_true(isfinite(out.diag.sb.t_valid));
+    sb_meas(40, &m);
+    for (i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        before = st;
+        sb_one(&rng, 0, cases[i].r, cases[i].age);
+        assert_int_equal(auv_step_rng(&cfg, &st, &m, cfg.h, &rng, &out), AUV_STATUS_OK);
+        assert_true(isfinite(out.delta_c));
+        for (j = 0; j < AUV_SB_N_REJECT; j++) {
+            assert_int_equal(st.sb.rejected[j],
+                             before.sb.rejected[j] + (j == cases[i].reason ? 1u : 0u));
+            assert_int_equal(out.diag.sb.rejected[j], st.sb.rejected[j]);
+        }
+        assert_int_equal(st.sb.accepted, before.sb.accepted + (cases[i].reason == -1 ? 1u : 0u));
+        st = before;
+    }
+    /* grazing: pitched 86 deg the altimeter and the fore, starboard, port beams (GEOMETRY) */
+    before = st;
+    m.theta = R(1.5);
+    sb_one(&rng, -1, R(0.0), R(0.0));
+    for (j = 0; j < AUV_SB_N_BEAMS; j++) {
+        rng.r[j] = R(5.0);
+    }
+    assert_int_equal(auv_step_rng(&cfg, &st, &m, cfg.h, &rng, &out), AUV_STATUS_OK);
+    /* the field preset filters theta: not yet that far pitched, so check the sum only */
+    assert_int_equal(st.sb.accepted + st.sb.rejected[AUV_SB_REJECT_GEOMETRY]
+                     + st.sb.rejected[AUV_SB_REJECT_GATE],
+                     before.sb.accepted + before.sb.rejected[AUV_SB_REJECT_GEOMETRY]
+                     + before.sb.rejected[AUV_SB_REJECT_GATE] + 5u);
+}
+
+static void test_seabed_refused_step_restores_the_grid(void **unused)
+{
+    /* a step refused after its readings went into the grid (a NaN virtual target) leaves st as
+     * it was but the nonfinite counter; NULL ranges: no reading, the last mode */
+    static auv_config cfg;
+    static auv_state st, before;
+    auv_output out;
+    auv_measurement m;
+    auv_ranges rng;
+    int k, j;
+    (void)unused;
+    sb_cfg(&cfg);
+    auv_state_init(&cfg, &st, R(0.0));
+    for (k = 0; k < 20; k++) {
+        sb_meas(k, &m);
+        sb_one(&rng, k % 2 == 0 ? k % 5 : -1, R(5.0), R(0.0));
+        assert_int_equal(auv_step_rng(&cfg, &st, &m, cfg.h, &rng, &out), AUV_STATUS_OK);
+    }
+    sb_meas(20, &m);
+    sb_one(&rng, -1, R(0.0), R(0.0));
+    for (j = 0; j < AUV_SB_N_BEAMS; j++) {
+        rng.r[j] = R(5.3);
+    }
+    rng.r[2] = R(20.0); /* gated: pend_n, pend_b, rejected change */
+    rng.mode = AUV_BF_HOLD; /* z_hold and mode change */
+    st.s = (auv_real)NAN;
+    before = st;
+    assert_int_equal(auv_step_rng(&cfg, &st, &m, cfg.h, &rng, &out), AUV_STATUS_NONFINITE_UPDATE);
+    assert_int_equal(st.nonfinite, before.nonfinite + 1u);
+    st.nonfinite = before.nonfinite;
+    assert_memory_equal(&st, &before, sizeof st);
+    /* the same step accepted changes them */
+    st.s = R(0.15);
+    before = st;
+    assert_int_equal(auv_step_rng(&cfg, &st, &m, cfg.h, &rng, &out), AUV_STATUS_OK);
+    assert_int_equal(st.sb.accepted, before.sb.accepted + 4u);
+    assert_int_equal(st.sb.rejected[AUV_SB_REJECT_GATE], before.sb.rejected[AUV_SB_REJECT_GATE] + 1u);
+    assert_int_equal(st.sb.pend_n[2], 1u);
+    assert_int_equal(st.sb.mode, AUV_BF_HOLD);
+    /* NULL ranges: the mode held, nothing read */
+    before = st;
+    sb_meas(21, &m);
+    assert_int_equal(auv_step_rng(&cfg, &st, &m, cfg.h, NULL, &out), AUV_STATUS_OK);
+    assert_int_equal(st.sb.mode, AUV_BF_HOLD);
+    assert_int_equal(st.sb.accepted, before.sb.accepted);
+    assert_memory_equal(st.sb.cell_b, before.sb.cell_b, sizeof st.sb.cell_b);
+    /* an unknown mode climbs like CLIMB: the path's slope falls (z down) */
+    sb_one(&rng, -1, R(0.0), R(0.0));
+    rng.mode = 99;
+    for (k = 22; k < 200; k++) {
+        sb_meas(k, &m);
+        assert_int_equal(auv_step_rng(&cfg, &st, &m, cfg.h, &rng, &out), AUV_STATUS_OK);
+    }
+    assert_true(st.sb.z1 < R(0.0) && out.diag.sb.z2 <= R(0.0));
+}
+
+static void test_local_path(void **unused)
+{
+    auv_path p;
+    auv_path_point pp;
+    (void)unused;
+    auv_path_local(&p, R(2.0), R(20.0), R(0.1), R(0.04));
+    auv_path_frame(&p, R(4.0), &pp);
+    /* x_d = s, z_d = 20 + 0.1 * 2 + 0.5 * 0.04 * 4 = 20.28, slope 0.18 */
+    assert_true(fabs((double)pp.x_d - 4.0) < 1e-6 && fabs((double)pp.z_d - 20.28) < 1e-5);
+    assert_true(fabs((double)pp.v_d + atan(0.18)) < 1e-6);
+    assert_true(fabs((double)pp.kappa + 0.04 / pow(1.0 + 0.18 * 0.18, 1.5)) < 1e-6);
 }
 
 /* ---- fin-servo codec against tests/vectors/can_frames.txt ---------------------------- */
@@ -888,6 +1090,10 @@ int main(void)
         cmocka_unit_test(test_prior_of_w1_in_init),
         cmocka_unit_test(test_error_codes_unique),
         cmocka_unit_test(test_abi_layout),
+        cmocka_unit_test(test_seabed_off_is_auv_step_dt),
+        cmocka_unit_test(test_seabed_reject_reasons),
+        cmocka_unit_test(test_seabed_refused_step_restores_the_grid),
+        cmocka_unit_test(test_local_path),
         cmocka_unit_test(test_servo_codec_vectors),
         cmocka_unit_test(test_servo_units_refusals),
         cmocka_unit_test(test_vectors),
