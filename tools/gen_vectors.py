@@ -12,6 +12,17 @@ step.txt: one step of autopilot.core.step per line, every float as float.hex():
   DIAG  = Guidance(18) A delta_0 delta_1A E_sgn comp delta_ca saturated E_hat w_norms(3)
   path is "sin" (a z0 b omega) or "line" (x0 z0 gamma 0).
 prims.txt: "fn args... -> result" lines for wrap_pi, sinc, hypot, memberships.
+seabed.txt: steps of core.step(cfg, st, m, dt=None, rng) with SB_ENABLE=1 (bottom following,
+autopilot.seabed), the path of the configuration being (40) with the paper's values:
+    name npar (PNAME value)*npar STATE_IN SB_IN meas(7) RNG status delta_c STATE_OUT SB_OUT
+    has_diag [DIAG TERMS]
+  SB    = has_sb [cell_i(64) cell_b(64) cell_n(64) z0 z1 z_hold t_valid pend_b(5) mode accepted
+          rejected(5) pend_n(5)]  (has_sb 0: CoreState.sb == ())
+  RNG   = has_rng [mode r(5) age(5)]  (has_rng 0: rng None)
+  TERMS = b_under alt_hat b_ahead rise z_t z2 t_valid accepted rejected(5)
+  sampled along closed loops over simulated seabeds (sim_plant.seabed, sim_plant.rangers: the
+  first steps, readings gated and lost, mode changes) plus crafted readings (every rejection
+  reason, non-finite and huge values) and a refused step.
 
 Cases: the three controllers, saturation on and off, the robustness options, the terms beyond
 the paper (input filters FLT_*, gain schedule GS_*, anti-windup ROB_AW, prior ADAP_W1_PRIOR),
@@ -26,6 +37,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from functools import partial
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -279,6 +291,119 @@ def gen_prims() -> list[str]:
     return lines
 
 
+def sb_tokens(sb) -> list[str]:
+    if not sb:
+        return ["0"]
+    toks = ["1"] + [hx(v) for v in (*sb.cell_i, *sb.cell_b, *sb.cell_n)]
+    toks += [hx(sb.z0), hx(sb.z1), hx(sb.z_hold), hx(sb.t_valid)] + [hx(v) for v in sb.pend_b]
+    toks += [str(sb.mode), str(sb.accepted)] + [str(v) for v in sb.rejected]
+    toks += [str(v) for v in sb.pend_n]
+    return toks
+
+
+def sb_line(name: str, over: dict, cfg, st, m, rng) -> str:
+    st2, out = core.step(cfg, st, m, None, rng)
+    toks = [name, str(len(over))]
+    for k, v in over.items():
+        toks += [k, hx(v)]
+    toks += state_tokens(st) + sb_tokens(st.sb) + [hx(v) for v in m]
+    toks += ["0"] if rng is None else (["1", str(rng.mode)] + [hx(v) for v in (*rng.r, *rng.age)])
+    toks += [str(out.status), hx(out.delta_c)] + state_tokens(st2) + sb_tokens(st2.sb)
+    toks += diag_tokens(out.diag)
+    if out.diag is not None:
+        t = out.diag.sb
+        toks += [hx(v) for v in t[:7]] + [str(t.accepted)] + [str(v) for v in t.rejected]
+    return " ".join(toks)
+
+
+#: bottom-following closed loops: name, overrides, seabed, range sensor model kwargs, duration
+SB_CONFIGS = [
+    ("sb_paper", {"SB_ENABLE": 1}, "paper", {"noise_sd_m": 0.1}, 20.0),
+    ("sb_ardusub", {"SB_ENABLE": 1}, "paper",
+     {"noise_sd_m": 0.1, "outlier_rate_hz": 0.2, "outlier_mean_m": 5.0, "outlier_sd_m": 2.0},
+     20.0),
+    ("sb_lost", {"SB_ENABLE": 1, "SB_FORGET_N": 3, "SB_LOOK_M": 0.0}, "paper",
+     {"noise_sd_m": 0.05, "lost": ((5.0, 14.0),), "latency_s": 0.05}, 20.0),
+    ("sb_step", {"SB_ENABLE": 1, "CTRL_TYPE": 1, "SB_CELL_M": 0.3}, "step",
+     {"noise_sd_m": 0.05}, 70.0),
+]
+
+
+def _recorder(seq: list, cfg):
+    """A step_fn (sim_plant RunSpec) running the Python core and recording every step's inputs
+    and its new state in seq."""
+    def f(cfg_, st, m, dt=None, rng=None):
+        st2, out = core.step(cfg_, st, m, dt, rng)
+        seq.append((cfg_, st, m, rng, st2))
+        return st2, out
+    return f
+
+
+def gen_seabed() -> list[str]:
+    from autopilot import seabed
+    from sim_plant.closed_loop import RunSpec, run
+    from sim_plant.rangers import RangeSensorModel
+    from sim_plant.seabed import make_seabed
+
+    lines = []
+    for name, over, bed, rkw, dur in SB_CONFIGS:
+        seq: list = []
+        run(RunSpec(controller=core.CONTROLLERS[int(over.get("CTRL_TYPE", 2))],
+                    duration_s=dur, params=over, seabed=make_seabed(bed),
+                    rangers=RangeSensorModel(**rkw), supervise=True,
+                    step_fn=partial(_recorder, seq), initial=(0.0, 20.0, 0.0)))
+        cfg = seq[0][0]
+        assert cfg.params == Params(over)  # what the vector line gives the C side
+        pick = {0, 1, 2, 3}
+        pick |= {int(i * (len(seq) - 1) / 11) for i in range(12)}
+        gated = lost = changed = 0
+        for k, (_, st, _m, _rng, st2) in enumerate(seq):
+            if not st.sb or not st2.sb:
+                continue
+            d = [b - a for a, b in zip(st.sb.rejected, st2.sb.rejected, strict=True)]
+            if d[seabed.REJECT["GATE"]] and gated < 6:
+                pick.add(k)
+                gated += 1
+            if d[seabed.REJECT["NO_RETURN"]] and lost < 3:
+                pick.add(k)
+                lost += 1
+            if st.sb.mode != st2.sb.mode and changed < 6:
+                pick.add(k)
+                changed += 1
+        for k in sorted(pick):
+            _, st, m, rng, _ = seq[k]
+            lines.append(sb_line(f"{name}@{k}", over, cfg, st, m, rng))
+        if name != "sb_paper":
+            continue
+        # crafted readings of one beam on a grid built in flight
+        _, st, m, _, _ = seq[len(seq) // 2]
+        nan5 = (math.nan,) * seabed.N_BEAMS
+        for tag, j, r, age in (("nan", 0, math.nan, 0.0), ("zero", 0, 0.0, 0.0),
+                               ("-inf", 1, -math.inf, 0.0), ("agenan", 2, 5.0, math.nan),
+                               ("ageinf", 3, 5.0, math.inf), ("ageneg", 4, 5.0, -0.01),
+                               ("age-0", 0, 5.0, -0.0), ("old", 0, 5.0, 0.51),
+                               ("rinf", 1, math.inf, 0.0), ("r1e300", 0, 1e300, 0.0),
+                               ("rmax", 0, sys.float_info.max, 0.1), ("short", 0, 0.2, 0.0),
+                               ("gate", 0, 12.0, 0.0), ("ok", 3, 5.9, 0.3)):
+            rr, aa = list(nan5), [0.0] * seabed.N_BEAMS
+            rr[j], aa[j] = r, age
+            rng = seabed.RangeInput(seabed.MODE["TRACK"], tuple(rr), tuple(aa))
+            lines.append(sb_line(f"{name}:{tag}", over, cfg, st, m, rng))
+        all5 = seabed.RangeInput(seabed.MODE["TRACK"], (5.0, 5.8, 5.8, 5.8, 5.8),
+                                 (0.0, 0.1, 0.2, 0.3, 0.4))
+        lines.append(sb_line(f"{name}:graze", over, cfg, st, m._replace(theta=1.5), all5))
+        for mode in seabed.MODE.values():
+            lines.append(sb_line(f"{name}:mode{mode}", over, cfg, st, m,
+                                 seabed.RangeInput(mode, nan5, (0.0,) * seabed.N_BEAMS)))
+        lines.append(sb_line(f"{name}:mode99", over, cfg, st, m,
+                             seabed.RangeInput(99, nan5, (0.0,) * seabed.N_BEAMS)))
+        lines.append(sb_line(f"{name}:norng", over, cfg, st, m, None))
+        lines.append(sb_line(f"{name}:refused", over, cfg, st._replace(s=math.nan), m, all5))
+        lines.append(sb_line(f"{name}:first", over, cfg, st._replace(sb=(), s=-3.0), m, all5))
+        lines.append(sb_line(f"{name}:xnan", over, cfg, st, m._replace(x=math.nan), all5))
+    return lines
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="generate tests/vectors from the Python core")
     ap.add_argument("--check", action="store_true")
@@ -286,6 +411,7 @@ def main(argv=None) -> int:
     files = {
         "step.txt": "\n".join(gen_step()) + "\n",
         "prims.txt": "\n".join(gen_prims()) + "\n",
+        "seabed.txt": "\n".join(gen_seabed()) + "\n",
     }
     if a.check:
         bad = [n for n, t in files.items() if not (OUT / n).exists() or (OUT / n).read_text() != t]

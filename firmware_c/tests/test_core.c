@@ -1071,6 +1071,89 @@ static void test_vectors(void **unused)
     assert_true(n > 100);
 }
 
+/* a double the same to the last bit (NaN payloads and -0.0 included) */
+static int same_bits(double a, double b) { return memcmp(&a, &b, sizeof a) == 0; }
+
+static void test_seabed_vectors(void **unused)
+{
+    /* tests/vectors/seabed.txt (SB_ENABLE = 1): double build bit for bit (the state, the grid,
+     * the command, the law's terms, the seabed terms; the logged norms of W within 1e-12);
+     * float build: the status and a finite command */
+    const char *dir = getenv("AUV_VECTORS");
+    char path[512];
+    static char line[1 << 16];
+    static auv_vec_sb_case sc;
+    static auv_state st;
+    FILE *fp;
+    int n = 0, rc, i, r, ok_steps = 0;
+    (void)unused;
+    if (dir == NULL) {
+        print_message("AUV_VECTORS not set: seabed vectors skipped\n");
+        skip();
+    }
+    snprintf(path, sizeof path, "%s/seabed.txt", dir);
+    fp = fopen(path, "r");
+    assert_non_null(fp);
+    while (fgets(line, sizeof line, fp) != NULL) {
+        const auv_vec_case *c = &sc.c;
+        auv_output out;
+        rc = auv_vec_parse_sb(line, &sc);
+        if (rc == 0) continue;
+        assert_int_equal(rc, 1);
+        st = c->in;
+        auv_step_rng(&c->cfg, &st, &c->m, c->cfg.h, sc.has_rng ? &sc.rng : NULL, &out);
+        n++;
+        if (out.status != c->status) fail_msg("%s: status %d, expected %d", c->name, out.status, c->status);
+        assert_true(isfinite(out.delta_c));
+        if (out.status == AUV_STATUS_OK) ok_steps++;
+        if (AUV_REAL_IS_FLOAT) continue;
+        if (!same_bits((double)out.delta_c, c->delta_c))
+            fail_msg("%s: delta_c %a expected %a", c->name, (double)out.delta_c, c->delta_c);
+        if (!same_bits(st.s, (double)c->out.s) || !same_bits(st.E_hat, (double)c->out.E_hat) || !same_bits(st.delta_c, (double)c->out.delta_c))
+            fail_msg("%s: s / E_hat / delta_c", c->name);
+        for (i = 0; i < AUV_HIST_LEN; i++) if (!same_bits(st.hist[i], (double)c->out.hist[i])) fail_msg("%s: hist[%d]", c->name, i);
+        for (i = 0; i < AUV_N_FLT; i++) if (!same_bits(st.flt[i], (double)c->out.flt[i])) fail_msg("%s: flt[%d]", c->name, i);
+        assert_int_equal(st.has_hist, c->out.has_hist);
+        assert_int_equal(st.steps, c->out.steps);
+        assert_int_equal(st.rejected, c->out.rejected);
+        assert_int_equal(st.nonfinite, c->out.nonfinite);
+        for (i = 0; i < 3; i++)
+            for (r = 0; r < c->n_rules; r++)
+                if (!same_bits(st.W[i][r], (double)c->out.W[i][r])) fail_msg("%s: W[%d][%d] %a vs %a", c->name, i, r, (double)st.W[i][r], (double)c->out.W[i][r]);
+        assert_int_equal(st.has_sb, c->out.has_sb);
+        if (c->out.has_sb && memcmp(&st.sb, &c->out.sb, sizeof st.sb) != 0) {
+            for (i = 0; i < AUV_SB_N_CELLS; i++)
+                if (!same_bits(st.sb.cell_b[i], (double)c->out.sb.cell_b[i]) || !same_bits(st.sb.cell_n[i], (double)c->out.sb.cell_n[i])
+                    || !same_bits(st.sb.cell_i[i], (double)c->out.sb.cell_i[i]))
+                    fail_msg("%s: sb cell %d: %a %a %a vs %a %a %a", c->name, i, (double)st.sb.cell_i[i], (double)st.sb.cell_b[i],
+                             (double)st.sb.cell_n[i], (double)c->out.sb.cell_i[i], (double)c->out.sb.cell_b[i], (double)c->out.sb.cell_n[i]);
+            fail_msg("%s: sb (z0 %a vs %a, z1 %a vs %a, accepted %u vs %u)", c->name, (double)st.sb.z0, (double)c->out.sb.z0,
+                     (double)st.sb.z1, (double)c->out.sb.z1, (unsigned)st.sb.accepted, (unsigned)c->out.sb.accepted);
+        }
+        if (c->has_diag) {
+            const auv_real *g = &out.diag.g.x_d;
+            double d[26];
+            assert_int_equal(out.diag.has_sb, 1);
+            for (i = 0; i < 18; i++) d[i] = g[i];
+            d[18] = out.diag.A; d[19] = out.diag.delta_0; d[20] = out.diag.delta_1A;
+            d[21] = out.diag.E_sgn; d[22] = out.diag.comp; d[23] = out.diag.delta_ca;
+            d[24] = out.diag.saturated; d[25] = out.diag.E_hat;
+            for (i = 0; i < 26; i++)
+                if (!same_bits(d[i], c->diag[i])) fail_msg("%s: diag[%d] %a vs %a", c->name, i, d[i], c->diag[i]);
+            for (i = 0; i < 3; i++)
+                if (!close_enough((double)out.diag.w_norm[i], c->diag[26 + i])) fail_msg("%s: w_norm[%d]", c->name, i);
+            if (memcmp(&out.diag.sb, &sc.terms, sizeof sc.terms) != 0)
+                fail_msg("%s: seabed terms (b_under %a vs %a, b_ahead %a vs %a, rise %a vs %a, z2 %a vs %a)", c->name,
+                         (double)out.diag.sb.b_under, (double)sc.terms.b_under, (double)out.diag.sb.b_ahead, (double)sc.terms.b_ahead,
+                         (double)out.diag.sb.rise, (double)sc.terms.rise, (double)out.diag.sb.z2, (double)sc.terms.z2);
+        }
+    }
+    fclose(fp);
+    print_message("%d seabed step vectors (%s build), %d accepted steps\n", n,
+                  AUV_REAL_IS_FLOAT ? "float" : "double", ok_steps);
+    assert_true(n > 50 && ok_steps > 40);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -1097,6 +1180,7 @@ int main(void)
         cmocka_unit_test(test_servo_codec_vectors),
         cmocka_unit_test(test_servo_units_refusals),
         cmocka_unit_test(test_vectors),
+        cmocka_unit_test(test_seabed_vectors),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -91,3 +91,75 @@ int auv_vec_parse(const char *line, auv_vec_case *c)
     }
     return t.err ? -1 : 1;
 }
+
+static void sb_state(tk_t *t, auv_state *st)
+{
+    int i;
+    st->has_sb = (uint32_t)n(t);
+    if (!st->has_sb) return;
+    for (i = 0; i < AUV_SB_N_CELLS; i++) st->sb.cell_i[i] = (auv_real)f(t);
+    for (i = 0; i < AUV_SB_N_CELLS; i++) st->sb.cell_b[i] = (auv_real)f(t);
+    for (i = 0; i < AUV_SB_N_CELLS; i++) st->sb.cell_n[i] = (auv_real)f(t);
+    st->sb.z0 = (auv_real)f(t);
+    st->sb.z1 = (auv_real)f(t);
+    st->sb.z_hold = (auv_real)f(t);
+    st->sb.t_valid = (auv_real)f(t);
+    for (i = 0; i < AUV_SB_N_BEAMS; i++) st->sb.pend_b[i] = (auv_real)f(t);
+    st->sb.mode = (int32_t)n(t);
+    st->sb.accepted = (uint32_t)n(t);
+    for (i = 0; i < AUV_SB_N_REJECT; i++) st->sb.rejected[i] = (uint32_t)n(t);
+    for (i = 0; i < AUV_SB_N_BEAMS; i++) st->sb.pend_n[i] = (uint32_t)n(t);
+}
+
+int auv_vec_parse_sb(const char *line, auv_vec_sb_case *sc)
+{
+    tk_t t;
+    char b[64];
+    auv_params p;
+    auv_vec_case *c = &sc->c;
+    int npar, i, nr;
+    t.p = line;
+    t.err = 0;
+    if (line[0] == '\0' || line[0] == '\n') return 0;
+    memset(sc, 0, sizeof *sc);
+    tok(&t, c->name, sizeof c->name);
+    auv_params_default(&p);
+    npar = (int)n(&t);
+    for (i = 0; i < npar; i++) {
+        int idx = auv_param_index(tok(&t, b, sizeof b));
+        double v = f(&t);
+        if (idx < 0) return -1;
+        if (auv_params_set(&p, idx, (auv_real)v) != AUV_OK) p.v[idx] = (auv_real)v;
+    }
+    if (auv_config_init(&c->cfg, &p, NULL, NULL, (auv_real)1.0) != AUV_OK) return -1;
+    if (state(&t, &c->in, c->exp_state, &nr) != 0) return -1;
+    sb_state(&t, &c->in);
+    c->m.t = (auv_real)f(&t); c->m.x = (auv_real)f(&t); c->m.z = (auv_real)f(&t);
+    c->m.theta = (auv_real)f(&t); c->m.u = (auv_real)f(&t); c->m.w = (auv_real)f(&t);
+    c->m.q = (auv_real)f(&t);
+    sc->has_rng = (int)n(&t);
+    if (sc->has_rng) {
+        sc->rng.mode = (int32_t)n(&t);
+        for (i = 0; i < AUV_SB_N_BEAMS; i++) sc->rng.r[i] = (auv_real)f(&t);
+        for (i = 0; i < AUV_SB_N_BEAMS; i++) sc->rng.age[i] = (auv_real)f(&t);
+    }
+    c->status = (int)n(&t);
+    c->delta_c = f(&t);
+    if (state(&t, &c->out, c->exp_state, &nr) != 0) return -1;
+    sb_state(&t, &c->out);
+    c->n_rules = nr;
+    c->has_diag = (int)n(&t);
+    if (c->has_diag) {
+        for (i = 0; i < 29; i++) c->diag[i] = f(&t);
+        sc->terms.b_under = (auv_real)f(&t);
+        sc->terms.alt_hat = (auv_real)f(&t);
+        sc->terms.b_ahead = (auv_real)f(&t);
+        sc->terms.rise = (auv_real)f(&t);
+        sc->terms.z_t = (auv_real)f(&t);
+        sc->terms.z2 = (auv_real)f(&t);
+        sc->terms.t_valid = (auv_real)f(&t);
+        sc->terms.accepted = (uint32_t)n(&t);
+        for (i = 0; i < AUV_SB_N_REJECT; i++) sc->terms.rejected[i] = (uint32_t)n(&t);
+    }
+    return t.err ? -1 : 1;
+}

@@ -21,4 +21,17 @@ typedef struct {
 
 /* Parse one line; 1 on success, 0 at end, -1 on a malformed line. */
 int auv_vec_parse(const char *line, auv_vec_case *c);
+
+/* A line of tests/vectors/seabed.txt (SB_ENABLE = 1): the step case (c.in / c.out carry has_sb
+ * and sb, c.out's expected; the path is (40) with the paper's values, dist 1), the ranges, and
+ * the expected seabed terms when c.has_diag. */
+typedef struct {
+    auv_vec_case c;
+    int has_rng;
+    auv_ranges rng;
+    auv_sb_terms terms;
+} auv_vec_sb_case;
+
+/* Parse one line of seabed.txt; 1 on success, 0 at end, -1 on a malformed line. */
+int auv_vec_parse_sb(const char *line, auv_vec_sb_case *c);
 #endif
