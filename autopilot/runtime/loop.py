@@ -42,7 +42,8 @@ Log rows go to disk as they are made (:mod:`.recorder`: buffered, flushed at lea
 Bottom following (SB_ENABLE): the plant port collects the DISTANCE_SENSOR readings that come
 with a sample (:mod:`.plant_port`); the step decodes them at the sample's time on the plant's
 clock (lockstep: t = k h, exactly as the in-process loop does; real time: the sample's time
-stamp, so a reading's age is counted from the sample it came with) into a
+stamp, so a reading's age is counted from the sample it came with, an age within the 1 ms
+step of time_boot_ms below 0 taken as 0) into a
 :class:`autopilot.ranges.RangeCollector` and hands the tick's (r, age) to the cycle. The
 mode machine's transitions (``CycleOutput.bottom_events``) go out as STATUSTEXT and into the
 events; the summary gets :func:`autopilot.record.bottom_summary` of the process's own log
@@ -456,7 +457,7 @@ class Autopilot:
                 t_ref = t
             else:
                 t_ref = round(tu / (h * 1e6)) * h
-            rng = port.take_ranges(t_ref, self.ranges)
+            rng = port.take_ranges(t_ref, self.ranges, ms_slack=not self.lockstep)
         o = self._cycle(CycleInput(m, port.fin_angle, self.armed, not self.nav_lost, dt,
                                    self._servo_report(t), self.gcs.targets_known(), self.gcs_t,
                                    ranges=rng), t, k)

@@ -316,11 +316,14 @@ class PlantPort:
             return
         self.range_msgs.append((m, addr))
 
-    def take_ranges(self, t_ref: float, collector: RangeCollector):
+    def take_ranges(self, t_ref: float, collector: RangeCollector, ms_slack: bool = False):
         """The waiting range readings decoded at ``t_ref`` [s] (the taking sample's time, on
         the plant's clock: the readings' time_boot_ms is on it) into ``collector``; returns its
         (r, age) tuples (None: no reading). Readings from an address other than the bound
-        plant's (real time: they waited across datagrams) are refused as foreign."""
+        plant's (real time: they waited across datagrams) are refused as foreign. With
+        ``ms_slack`` (real time) an age in (-1 ms, 0) is taken as 0: time_boot_ms has 1 ms
+        steps, so a reading measured with its sample can look up to 0.5 ms (and a rounding
+        bit) younger than it."""
         msgs = self.range_msgs
         if not msgs:
             return None
@@ -336,6 +339,8 @@ class PlantPort:
             if d is None:  # (checked on receipt)
                 self._range_bad(BadInput.INVALID, "invalid", f"beam {m.id}: not decodable")
                 continue
+            if ms_slack and -1e-3 < d[2] < 0.0:
+                d = (d[0], d[1], 0.0)
             collector.add(*d)
             rc["used"] += 1
         msgs.clear()
