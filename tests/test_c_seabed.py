@@ -369,6 +369,20 @@ def test_empty_grid_dt_and_refused_steps() -> None:
     pair.both(st5, meas(t + 0.02, 1.5 * t), one_beam(2, 5.7))
 
 
+@pytest.mark.parametrize("x0", [1e16, -3.3e17, 2.0**60])
+def test_far_along_track(x0) -> None:
+    """Beyond 2^53 cells the cell indices are no longer consecutive floats (i - 1 == i): the
+    grid walk (j -= 1, slot - 1) is mirrored as Python does it, not recomputed."""
+    pair = Pair(NO_FILTERS)
+    st = core.initial_state(pair.cfg)
+    for k in range(12):
+        t = k * pair.cfg.h
+        r = (5.0 + 0.01 * k, 5.8, 5.7, 5.9, 5.8) if k % 2 == 0 else NO_READING
+        st, out = pair.both(st, meas(t, x0 + 0.6 * k), seabed.RangeInput(0, r, AGE0),
+                            what=f"x0 {x0} @{k}")
+        assert math.isfinite(out.delta_c)
+
+
 def test_hit_point_beyond_the_float_range() -> None:
     """x = 1.7e308: the hit point's cell index overflows. The Python core raises
     (math.floor(inf): OverflowError, reported); C counts the readings as GEOMETRY and returns a

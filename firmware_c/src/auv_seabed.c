@@ -122,18 +122,21 @@ void auv_sb_restore(const auv_sb_undo *u, auv_sb_state *sb)
     memcpy((unsigned char *)sb + AUV_SB_TAIL, u->tail, sizeof u->tail);
 }
 
-/* The estimate of cell i (an integral value): its own, else the nearest filled cell at most
- * LOOKBACK behind, and the index of the cell it comes from in *from; NaN (and NaN) when none. */
-static auv_real auv_sb_find(const auv_sb_state *sb, auv_real i, auv_real *from)
+/* The estimate of cell i (an integral value, in ring slot sl): its own, else the nearest
+ * filled cell at most LOOKBACK behind (the ring's slots walked down: j -= 1, sl - 1 with wrap,
+ * as seabed.py does), and the index of the cell it comes from in *from; NaN (and NaN) when
+ * none. */
+static auv_real auv_sb_find(const auv_sb_state *sb, auv_real i, int sl, auv_real *from)
 {
+    auv_real j = i;
     int k;
     for (k = 0; k <= AUV_SB_LOOKBACK; k++) {
-        const auv_real j = i - (auv_real)k;
-        const int sl = auv_slot(j);
         if (auv_req(sb->cell_i[sl], j) && sb->cell_n[sl] > AUV_R(0.0)) {
             *from = j;
             return sb->cell_b[sl];
         }
+        j -= AUV_R(1.0);
+        sl = sl != 0 ? sl - 1 : AUV_SB_N_CELLS - 1;
     }
     *from = (auv_real)NAN;
     return (auv_real)NAN;
@@ -152,7 +155,7 @@ auv_real auv_sb_lookup_cell(const auv_sb_state *sb, auv_real x, auv_real cell, a
         *from = (auv_real)NAN;
         return (auv_real)NAN;
     }
-    return auv_sb_find(sb, i, from);
+    return auv_sb_find(sb, i, auv_slot(i), from);
 }
 
 auv_real auv_sb_lookup(const auv_sb_state *sb, auv_real x, auv_real cell)
@@ -218,7 +221,7 @@ void auv_sb_update(const auv_config *cfg, auv_sb_state *sb, const auv_ranges *rn
         sl = auv_slot(i);
         fresh = !(auv_req(sb->cell_i[sl], i) && sb->cell_n[sl] > AUV_R(0.0));
         /* the prediction: the cell's estimate, else the nearest filled cell behind */
-        pred = auv_sb_find(sb, i, &from);
+        pred = auv_sb_find(sb, i, sl, &from);
         if (!isnan(pred) && R_FABS(bh - pred) > gate) {
             /* gated: an outlier, unless SB_GATE_N consecutive readings of the beam agree */
             if (sb->pend_n[j] > 0u && R_FABS(bh - sb->pend_b[j]) <= gate) {
