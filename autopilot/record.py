@@ -295,7 +295,11 @@ def summarise(rows: np.ndarray, h: float, rejected: int | None = None,
         basis = "mixed"
         z_e, v_e = np.where(known, z_t, z_m), np.where(known, v_t, v_m)
     # the true errors' NaN is "not known"; an Inf there, or a NaN anywhere else, is not finite
-    finite = bool(np.isfinite(rows[:, :_I_TRUE]).all()
+    # so is the NaN of the path point before the first step and of the bottom-following
+    # columns when they are off (or have no estimate yet)
+    finite = bool(np.isfinite(rows[:, :_I_XD]).all()
+                  and np.isfinite(rows[:, N_CYCLE_COLUMNS:_I_TRUE]).all()
+                  and not np.isinf(rows[:, _I_XD:N_CYCLE_COLUMNS]).any()
                   and not np.isinf(rows[:, _I_TRUE:]).any())
     settle = settle_time(t, z_e, v_e, h)
     out = {

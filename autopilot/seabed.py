@@ -69,9 +69,12 @@ _TRACK, _HOLD = MODE["TRACK"], MODE["HOLD"]
 _R_NO_RETURN, _R_STALE, _R_RANGE, _R_GEOM, _R_GATE = (
     REJECT[k] for k in ("NO_RETURN", "STALE", "RANGE", "GEOMETRY", "GATE"))
 #: a beam whose direction has dz below this (less than 5.7 deg below the horizontal) is grazing
-_DZ_MIN = 0.1
+_DZ_MIN = SHARED.consts["SB_DZ_MIN"]
+#: an age down to -1 ms is the link's time resolution (DISTANCE_SENSOR's time_boot_ms), not a
+#: reading from the future
+_AGE_TOL_S = SHARED.consts["SB_AGE_TOL_S"]
 #: the climbing modes aim this far above the path (the slope limit then sets the climb)
-_CLIMB_AIM_M = 1000.0
+_CLIMB_AIM_M = SHARED.consts["SB_CLIMB_AIM_M"]
 _NAN = math.nan
 _floor = math.floor
 
@@ -197,9 +200,11 @@ def update(p: Params, sb: SeabedState, rng: RangeInput, t: float, x: float, z: f
             rej[_R_NO_RETURN] += 1
             continue
         a = a_in[j]
-        if not (0.0 <= a <= p.sb_max_age_s):
+        if not (-_AGE_TOL_S <= a <= p.sb_max_age_s):
             rej[_R_STALE] += 1
             continue
+        if a < 0.0:  # within the link's 1 ms time resolution: now
+            a = 0.0
         if not (p.sb_r_min_m <= r <= p.sb_r_max_m):
             rej[_R_RANGE] += 1
             continue

@@ -186,6 +186,23 @@ def test_rejection_reasons():
     assert sb.accepted == 0
     sb = _feed(sb, 5.0)
     assert sb.accepted == 1 and seabed.lookup(sb, 0.0, P.sb_cell_m) == 25.0
+    # the link's time stamps are whole ms: an age down to -1 ms is now, not the future
+    sb = _feed(sb, 5.0, age=-0.0009)
+    assert sb.accepted == 2 and sb.rejected[R["STALE"]] == 3
+    sb = _feed(sb, 5.0, age=-0.0011)
+    assert sb.rejected[R["STALE"]] == 4
+
+
+def test_no_reading_is_lost_to_the_links_ms_rounding():
+    """At a control rate whose period is not a whole number of ms (128 Hz), the readings'
+    time_boot_ms rounds to the nearest ms: none of them may be refused as STALE."""
+    sb = make_seabed("flat")
+    r = run(RunSpec(initial=(-4.0, 19.0, 0.0), duration_s=10.0,
+                    params={"SB_ENABLE": 1, "CTRL_RATE_HZ": 128.0}, seabed=sb,
+                    rangers=RangeSensorModel(), supervise=True))
+    s = r.summary
+    assert sum(s["outliers_rejected"].values()) == 0
+    assert s["readings_accepted"] == 10 * (10 + 4 * 5)
 
 
 def test_gate_rejects_an_outlier_and_accepts_a_step():

@@ -93,7 +93,8 @@ def test_rows_are_completed_the_same_way_by_every_runner() -> None:
     (auv-sim, the SIL merge); the old columns keep their places and values."""
     cyc = tuple.__new__(LogRow, tuple(float(i) for i in range(N_CYCLE_COLUMNS)))
     assert LOG_COLUMNS[N_CYCLE_COLUMNS:] == ("x_meas", "z_meas", "theta_meas", "w_meas",
-                                             "q_meas", "z_e_true", "v_e_true")
+                                             "q_meas", "z_e_true", "v_e_true", "b_true",
+                                             "alt_true")
     m = measured_row(cyc)
     assert type(m) is LogRow and m[:N_CYCLE_COLUMNS] == cyc
     assert (m.x_meas, m.z_meas, m.theta_meas, m.w_meas, m.q_meas) == (1.0, 2.0, 3.0, 4.0, 5.0)

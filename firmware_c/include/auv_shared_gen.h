@@ -73,7 +73,7 @@ typedef enum {
 /** Why a range reading was not used (autopilot.seabed.REJECT): the index of its counter in auv_sb_state.rejected; in check order, the first that applies is counted. */
 typedef enum {
     AUV_SB_REJECT_NO_RETURN = 0, /**< The sensor reports no return (a dropout: signal quality invalid, or a range outside its own min/max). */
-    AUV_SB_REJECT_STALE = 1, /**< The reading's age is not finite, negative or above SB_MAX_AGE_S. */
+    AUV_SB_REJECT_STALE = 1, /**< The reading's age is not finite, below -SB_AGE_TOL_S (from the future beyond the link's time resolution) or above SB_MAX_AGE_S. */
     AUV_SB_REJECT_RANGE = 2, /**< The range is outside [SB_R_MIN_M, SB_R_MAX_M], or not finite. */
     AUV_SB_REJECT_GEOMETRY = 3, /**< The beam points less than 5.7 deg below the horizontal at this pitch (cos of its depression < 0.1): its hit point is ill-conditioned. */
     AUV_SB_REJECT_GATE = 4 /**< Its bottom point is more than SB_GATE_M from the estimate there (an outlier), and fewer than SB_GATE_N consecutive readings of the beam agree with it (a real step would). */
@@ -96,6 +96,12 @@ typedef enum {
 /* ---- numerical guards (auv_real) ---------------------------------------------- */
 /** Fuzzy inputs are clipped this many sigmas beyond the outer centres (autopilot.fuzzy.CLIP_SIGMAS): past it the basis no longer changes in double precision. [sigma] */
 #define AUV_CLIP_SIGMAS AUV_R(1000.0)
+/** Seabed estimator: a beam whose world direction has a down component below this (less than 5.7 deg below the horizontal) is rejected (GEOMETRY): its hit point is ill-conditioned. [-] */
+#define AUV_SB_DZ_MIN AUV_R(0.1)
+/** Seabed estimator: a reading's age down to -SB_AGE_TOL_S is taken as 0 (the link's time resolution: DISTANCE_SENSOR.time_boot_ms is in ms); below it the reading is STALE. [s] */
+#define AUV_SB_AGE_TOL_S AUV_R(0.001)
+/** The online path's target in the climbing modes (CLIMB, STEEP, CLOSE): this far above the path, so the slope limit sets the climb. [m] */
+#define AUV_SB_CLIMB_AIM_M AUV_R(1000.0)
 /** |p_d'| is floored at this value where it divides (autopilot.path.PATH_EPS). [m per unit s] */
 #define AUV_PATH_EPS AUV_R(1e-09)
 
