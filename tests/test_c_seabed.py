@@ -261,6 +261,9 @@ def one_beam(j: int, r: float, age: float = 0.0, mode: int = 0) -> seabed.RangeI
     (5.0, math.inf, "STALE"),
     (5.0, -math.inf, "STALE"),
     (5.0, -0.01, "STALE"),
+    (5.0, -0.0011, "STALE"),
+    (5.0, -0.0009, "accepted"),      # the link's 1 ms time resolution: now
+    (5.0, -0.001, "accepted"),
     (5.0, 0.51, "STALE"),
     (math.inf, 0.0, "RANGE"),
     (1e300, 0.0, "RANGE"),

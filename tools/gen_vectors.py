@@ -382,6 +382,7 @@ def gen_seabed() -> list[str]:
                                ("-inf", 1, -math.inf, 0.0), ("agenan", 2, 5.0, math.nan),
                                ("ageinf", 3, 5.0, math.inf), ("ageneg", 4, 5.0, -0.01),
                                ("age-0", 0, 5.0, -0.0), ("old", 0, 5.0, 0.51),
+                               ("age-1ms", 1, 5.8, -0.001), ("age-1.1ms", 1, 5.8, -0.0011),
                                ("rinf", 1, math.inf, 0.0), ("r1e300", 0, 1e300, 0.0),
                                ("rmax", 0, sys.float_info.max, 0.1), ("short", 0, 0.2, 0.0),
                                ("gate", 0, 12.0, 0.0), ("ok", 3, 5.9, 0.3)):

@@ -13,10 +13,9 @@ AUV_STATIC_ASSERT((AUV_SB_N_CELLS & (AUV_SB_N_CELLS - 1)) == 0, sb_n_cells_power
 AUV_STATIC_ASSERT(AUV_SB_N_BEAMS == 5, five_beams);
 AUV_STATIC_ASSERT(AUV_SB_REJECT_COUNT == AUV_SB_N_REJECT, one_counter_per_reason);
 
-/* a beam whose direction has dz below this (5.7 deg below the horizontal) is grazing */
-#define AUV_SB_DZ_MIN AUV_R(0.1)
-/* the climbing modes aim this far above the path (the slope limit then sets the climb) */
-#define AUV_SB_CLIMB_AIM_M AUV_R(1000.0)
+/* AUV_SB_DZ_MIN (a beam pointing less than 5.7 deg below the horizontal is grazing),
+ * AUV_SB_AGE_TOL_S (an age down to -1 ms is the link's time resolution: now) and
+ * AUV_SB_CLIMB_AIM_M (the climbing modes aim this far above the path) come from shared.toml. */
 #define AUV_SB_N AUV_R(64.0)
 AUV_STATIC_ASSERT(AUV_SB_N_CELLS == 64, sb_n_real);
 
@@ -187,9 +186,12 @@ void auv_sb_update(const auv_config *cfg, auv_sb_state *sb, const auv_ranges *rn
             continue;
         }
         a = rng->age[j];
-        if (!(AUV_R(0.0) <= a && a <= max_age)) {
+        if (!(-AUV_SB_AGE_TOL_S <= a && a <= max_age)) {
             sb->rejected[AUV_SB_REJECT_STALE]++;
             continue;
+        }
+        if (a < AUV_R(0.0)) { /* within the link's 1 ms time resolution: now */
+            a = AUV_R(0.0);
         }
         if (!(r_min <= r && r <= r_max)) {
             sb->rejected[AUV_SB_REJECT_RANGE]++;

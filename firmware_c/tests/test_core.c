@@ -695,6 +695,8 @@ static void test_seabed_reject_reasons(void **unused)
         {R(5.0), (auv_real)NAN, AUV_SB_REJECT_STALE},
         {R(5.0), (auv_real)INFINITY, AUV_SB_REJECT_STALE},
         {R(5.0), -R(0.01), AUV_SB_REJECT_STALE},
+        {R(5.0), -R(0.0011), AUV_SB_REJECT_STALE},
+        {R(5.0), -R(0.0009), -1},                         /* 1 ms resolution: now */
         {R(5.0), R(0.6), AUV_SB_REJECT_STALE},
         {(auv_real)INFINITY, R(0.0), AUV_SB_REJECT_RANGE},
         {R(1e30), R(0.0), AUV_SB_REJECT_RANGE},
