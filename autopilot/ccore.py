@@ -33,6 +33,11 @@ from .seabed import LocalPath, RangeInput, SeabedState, SeabedTerms
 from .vehicle import Vehicle
 
 _tnew = tuple.__new__  # a NamedTuple without its Python-level __new__ (same fields, in order)
+#: the fields of autopilot.seabed.SeabedState / SeabedTerms the C structs mirror (in this order)
+_SB_FIELDS = ("cell_i", "cell_b", "cell_n", "z0", "z1", "z_hold", "mode", "t_valid", "accepted",
+              "rejected", "pend_b", "pend_n")
+_SB_TERMS = ("b_under", "alt_hat", "b_ahead", "rise", "z_t", "z2", "t_valid", "accepted",
+             "rejected")
 
 __all__ = [
     "FIRMWARE_DIR",
@@ -506,6 +511,12 @@ def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
     s_ok, s_rejected, s_nonfinite = (SHARED.status[k] for k in ("OK", "REJECTED_INPUT",
                                                                  "NONFINITE_UPDATE"))
     sb_on = bool(cfg.params.sb_enable)
+    if sb_on and (SeabedState._fields != _SB_FIELDS or SeabedTerms._fields != _SB_TERMS):
+        # autopilot.seabed changed its state or terms: the C mirror (auv_sb_state,
+        # auv_sb_terms) and this binding must follow it first
+        raise NotImplementedError(
+            f"the C core mirrors SeabedState{_SB_FIELDS} and SeabedTerms{_SB_TERMS}, not "
+            f"{SeabedState._fields} / {SeabedTerms._fields}")
     csb = cst.sb
     # numpy views on the C grid and counters (reads by .tolist(), writes by slice)
     v_ci, v_cb, v_cn = (np.ctypeslib.as_array(a) for a in (csb.cell_i, csb.cell_b, csb.cell_n))
