@@ -401,7 +401,7 @@ def step(
     ds = h * g.s_dot
     s_new = s_cur + ds
     if sbt is not None:
-        sb = _sb.advance(p, sb, sbt.z2, ds)
+        sb = _sb.advance(p, sb, sbt.z2_cmd, ds)
     # hist = (u, w, q, q of the step before, q_d, f_q, number of past steps, at most 2)
     if hist:
         hist_new = (u, w, q, hist[2], g.q_d, f_q, 2.0)
@@ -413,7 +413,8 @@ def step(
         and math.isfinite(x_f) and math.isfinite(z_f) and math.isfinite(th_f)
         and math.isfinite(w) and math.isfinite(q)
         and math.isfinite(s_new)
-        and (sbt is None or (math.isfinite(sb.z0) and math.isfinite(sb.z1)))
+        and (sbt is None or (math.isfinite(sb.z0) and math.isfinite(sb.z1)
+                             and math.isfinite(sb.z2)))
         and math.isfinite(E_new)
         and (xi is None or bool(np.isfinite(W_new).all()))
     )

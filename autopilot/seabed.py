@@ -31,15 +31,18 @@ supervisor's mode machine (:mod:`autopilot.bottom`) reads the age of the last ac
 curve with bounded, piecewise-constant second derivative, generated along s by the critically
 damped second-order law
 
-    z_d'' = clip(SB_WN^2 (z_t - z_d) - 2 SB_WN z_d', +-SB_CURV),  |z_d'| <= tan(SB_SLOPE_DEG),
+    z_d''_cmd = clip(SB_WN^2 (z_t - z_d) - 2 SB_WN z_d', +-SB_CURV),  |z_d'| <= tan(SB_SLOPE_DEG),
 
-integrated over ds = h s_dot (10) after each step. The target z_t depends on the mode: TRACK
+integrated over ds = h s_dot (10) after each step, z_d'' following z_d''_cmd through a
+first-order low-pass along s of SB_CURV_TAU_M metres (so the curvature, and the pitch rate
+(11) asks, has no steps when the estimate moves). The target z_t depends on the mode: TRACK
 ``b_hat(s + SB_LOOK_M) - SB_ALT_M`` (the look-ahead cancels the generator's lag 2/SB_WN on a
 ramp; beyond the last estimate a rising terrain is extrapolated with its measured rise, a
 falling one is not; no estimate: hold), HOLD the depth held when the mode began, CLIMB / STEEP / CLOSE far
 above (the path climbs at its slope limit). What the guidance (5)-(13) may assume: p_d is C1,
 |p_d'| = sqrt(1 + z_d'^2) in [1, 1/cos(SB_SLOPE_DEG)], the curvature (6) is bounded by
-SB_CURV and piecewise constant over a step (so q_d of (11) has no kappa-dot term), and the path
+SB_CURV, piecewise constant over a step and changes by at most |ds|/(SB_CURV_TAU_M + |ds|) of
+its range per step (so q_d of (11) has no kappa-dot term and no steps), and the path
 is only known at the virtual target (its Taylor expansion elsewhere).
 """
 
@@ -109,6 +112,7 @@ class SeabedState(NamedTuple):
     rejected: tuple[int, ...]  # N_REJECT: readings rejected, per reason
     pend_b: tuple[float, ...]  # N_BEAMS: bottom depth of the beam's last gated reading [m]
     pend_n: tuple[int, ...]  # N_BEAMS: consecutive agreeing gated readings of the beam
+    z2: float = 0.0  # 1/m, the path's z_d'' at s: the generator's command low-passed along s
 
 
 class SeabedTerms(NamedTuple):
@@ -121,7 +125,8 @@ class SeabedTerms(NamedTuple):
     rise: float  # terrain rise ahead: (b(x) - b(x + L)) / (their cells' distance), positive
     # shallower ahead, from the cells the two estimates come from; 0: unknown or < 2 cells apart
     z_t: float  # m, the generator's target
-    z2: float  # 1/m, z_d'' used at this step
+    z2: float  # 1/m, the path's z_d'' at this step (SeabedState.z2)
+    z2_cmd: float  # 1/m, the generator's command (limited to +-SB_CURV) the path's z_d'' follows
     t_valid: float  # s, time of the last accepted reading (NaN: none yet)
     accepted: int
     rejected: tuple[int, ...]
@@ -153,7 +158,7 @@ def beam_dirs(p: Params) -> tuple[tuple[float, float], ...]:
 def initial(z: float) -> SeabedState:
     """An empty grid; the path starts level at the vehicle's depth z [m]."""
     return SeabedState((0.0,) * N_CELLS, (0.0,) * N_CELLS, (0.0,) * N_CELLS, z, 0.0, z, _TRACK,
-                       0.0, 0, (0,) * N_REJECT, (0.0,) * N_BEAMS, (0,) * N_BEAMS)
+                       0.0, 0, (0,) * N_REJECT, (0.0,) * N_BEAMS, (0,) * N_BEAMS, 0.0)
 
 
 def _slot(i: float) -> int:
@@ -169,9 +174,10 @@ def lookup(sb: SeabedState, x: float, cell: float) -> float:
 def lookup_cell(sb: SeabedState, x: float, cell: float) -> tuple[float, float]:
     """(bottom estimate [m], index of the cell it comes from) at x [m], as :func:`lookup`;
     (NaN, NaN) when there is none."""
-    if not math.isfinite(x):
+    qx = x / cell
+    if not math.isfinite(qx):
         return _NAN, _NAN
-    j = float(_floor(x / cell))
+    j = float(_floor(qx))
     sl = _slot(j)
     ci, cb, cn = sb.cell_i, sb.cell_b, sb.cell_n
     for _ in range(LOOKBACK + 1):  # the cell, then the ones behind it (the ring's slots down)
@@ -196,17 +202,21 @@ def update(p: Params, sb: SeabedState, rng: RangeInput, t: float, x: float, z: f
             new = [list(sb.cell_i), list(sb.cell_b), list(sb.cell_n), list(sb.rejected),
                    list(sb.pend_b), list(sb.pend_n), sb.accepted, sb.t_valid]
         rej = new[3]
+        pb, pn = new[4], new[5]
         if r <= 0.0:
             rej[_R_NO_RETURN] += 1
+            pn[j] = 0  # any outcome but the gate ends the beam's run of gated readings
             continue
         a = a_in[j]
         if not (-_AGE_TOL_S <= a <= p.sb_max_age_s):
             rej[_R_STALE] += 1
+            pn[j] = 0
             continue
         if a < 0.0:  # within the link's 1 ms time resolution: now
             a = 0.0
         if not (p.sb_r_min_m <= r <= p.sb_r_max_m):
             rej[_R_RANGE] += 1
+            pn[j] = 0
             continue
         # the pose at the measurement time: back along the kinematics (1) over the age a
         th = theta - a * q
@@ -216,15 +226,18 @@ def update(p: Params, sb: SeabedState, rng: RangeInput, t: float, x: float, z: f
         ct, st = math.cos(th), math.sin(th)
         hx, hz = _dirs(p)[j]
         dz = hz * ct - hx * st
-        if dz < _DZ_MIN:
-            rej[_R_GEOM] += 1
-            continue
         dx = hx * ct + hz * st
         xh = xm + r * dx
         bh = zm + r * dz
-        ci, cb, cn = new[0], new[1], new[2]
         cell = p.sb_cell_m
-        i = float(_floor(xh / cell))
+        qx = xh / cell
+        if not (dz >= _DZ_MIN and math.isfinite(qx) and math.isfinite(bh)):
+            # grazing, or a point that is not a place (absurd rates or positions)
+            rej[_R_GEOM] += 1
+            pn[j] = 0
+            continue
+        ci, cb, cn = new[0], new[1], new[2]
+        i = float(_floor(qx))
         sl = _slot(i)
         fresh = not (ci[sl] == i and cn[sl] > 0.0)
         # the prediction: the cell's estimate, else the nearest filled cell behind
@@ -236,14 +249,14 @@ def update(p: Params, sb: SeabedState, rng: RangeInput, t: float, x: float, z: f
                 break
             jj -= 1.0
             s2 = s2 - 1 if s2 else N_CELLS - 1
-        pb, pn = new[4], new[5]
         if pred == pred and abs(bh - pred) > p.sb_gate_m:
             # gated: an outlier, unless SB_GATE_N consecutive readings of the beam agree
+            # with the first of their run (a step in the seabed)
             if pn[j] > 0 and abs(bh - pb[j]) <= p.sb_gate_m:
                 pn[j] += 1
             else:
                 pn[j] = 1
-            pb[j] = bh
+                pb[j] = bh
             if pn[j] < p.sb_gate_n:
                 rej[_R_GATE] += 1
                 continue
@@ -257,8 +270,10 @@ def update(p: Params, sb: SeabedState, rng: RangeInput, t: float, x: float, z: f
                 n = p.sb_forget_n
             cn[sl] = n
             cb[sl] = cb[sl] + (bh - cb[sl]) / n
+        tm = t - a  # the newest accepted reading's measurement time
+        if new[6] == 0 or tm > new[7]:
+            new[7] = tm
         new[6] += 1
-        new[7] = t
     if new is None:
         return sb
     return sb._replace(cell_i=tuple(new[0]), cell_b=tuple(new[1]), cell_n=tuple(new[2]),
@@ -316,22 +331,32 @@ def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, 
         z2 = -c
     if z_hold != sb.z_hold or mode != sb.mode:
         sb = sb._replace(z_hold=z_hold, mode=mode)
-    terms = SeabedTerms(b_under, b_under - z, b_ahead, rise, z_t, z2,
+    z2p = sb.z2
+    terms = SeabedTerms(b_under, b_under - z, b_ahead, rise, z_t, z2p, z2,
                         sb.t_valid if sb.accepted > 0 else _NAN, sb.accepted, sb.rejected)
-    return sb, terms, LocalPath(s, z0, z1, z2)
+    return sb, terms, LocalPath(s, z0, z1, z2p)
 
 
-def advance(p: Params, sb: SeabedState, z2: float, ds: float) -> SeabedState:
-    """The path's depth and slope after the virtual target moved ds [m] with z_d'' = z2, the
-    slope held within +-tan(SB_SLOPE_DEG)."""
+def advance(p: Params, sb: SeabedState, z2_cmd: float, ds: float) -> SeabedState:
+    """The path's depth and slope after the virtual target moved ds [m] with its z_d''
+    (``sb.z2``), the slope held within +-tan(SB_SLOPE_DEG); then z_d'' moves towards the
+    generator's command z2_cmd [1/m] by a first-order low-pass along s of SB_CURV_TAU_M
+    metres (0: it is the command)."""
     m = _tan_deg(p.sb_slope_deg)
     z1 = sb.z1
+    z2 = sb.z2
     z1n = z1 + z2 * ds
     if z1n > m:
         z1n = m
     elif z1n < -m:
         z1n = -m
-    return sb._replace(z0=sb.z0 + 0.5 * (z1 + z1n) * ds, z1=z1n)
+    tau = p.sb_curv_tau_m
+    if tau > 0.0:
+        ads = abs(ds)
+        z2n = z2 + (ads / (tau + ads)) * (z2_cmd - z2)
+    else:
+        z2n = z2_cmd
+    return sb._replace(z0=sb.z0 + 0.5 * (z1 + z1n) * ds, z1=z1n, z2=z2n)
 
 
 _tan_memo: dict[float, float] = {}

@@ -96,6 +96,10 @@ def test_ardusub_outliers_move_the_vehicle_less_than_half_a_metre():
         clean = fly(family, rangers=RangeSensorModel(), duration=90.0)
         noisy = fly(family, rangers=ARDUSUB_OUTLIERS, duration=90.0)
         assert noisy.summary["collisions"] == 0
+        # the vehicle's largest altitude error is not 0.5 m worse than without them ...
+        assert (noisy.summary["altitude_error_max_m"]
+                <= clean.summary["altitude_error_max_m"] + 0.5)
+        # ... and, stricter, its depth never leaves the noise-free run's by more than 0.5 m
         dz = np.abs(noisy.data[:, C["z"]] - clean.data[:, C["z"]])
         assert np.max(dz) <= 0.5, (family, float(np.max(dz)))
         assert noisy.summary["outliers_rejected"]["GATE"] >= 50
@@ -243,13 +247,17 @@ def test_generator_respects_slope_and_curvature_limits():
                        j=int(rs.integers(0, 5)))
         mode = int(rs.integers(0, 5)) if k % 500 == 0 else sb.mode
         sb, terms, path = seabed.generator_target(P, sb, mode, s, s, sb.z0)
-        assert abs(terms.z2) <= P.sb_curv
+        assert abs(terms.z2) <= P.sb_curv and abs(terms.z2_cmd) <= P.sb_curv
         x_d, z_d, dx, dz, ddx, ddz = path.derivs(s)
         assert (x_d, z_d, dx, dz, ddz) == (s, sb.z0, 1.0, sb.z1, terms.z2)
+        z2_before = sb.z2
         ds = float(rs.uniform(-0.001, 0.02))
-        sb = seabed.advance(P, sb, terms.z2, ds)
+        sb = seabed.advance(P, sb, terms.z2_cmd, ds)
         s += ds
         assert abs(sb.z1) <= m + 1e-15
+        # the curvature moves towards its command by the low-pass's share of the step only
+        a = abs(ds) / (P.sb_curv_tau_m + abs(ds))
+        assert abs(sb.z2 - z2_before) <= a * abs(terms.z2_cmd - z2_before) + 1e-15
         assert math.isfinite(sb.z0)
 
 
@@ -257,7 +265,7 @@ def test_mode_machine_transitions_and_texts():
     p = Params({"SB_ENABLE": 1})
     T = seabed.SeabedTerms
     bs = bottom.BottomState()
-    ok = T(25.0, 5.0, 25.0, 0.0, 20.0, 0.0, 0.0, 1, (0,) * 5)
+    ok = T(25.0, 5.0, 25.0, 0.0, 20.0, 0.0, 0.0, 0.0, 1, (0,) * 5)
     bs, mode, ev = bottom.bottom_mode(p, bs, 0.0, ok)
     assert mode == bottom.TRACK and ev == ()
     bs, mode, ev = bottom.bottom_mode(p, bs, p.sb_lost_s + 0.01, ok)  # no reading since t = 0
@@ -270,10 +278,15 @@ def test_mode_machine_transitions_and_texts():
     steep = fresh._replace(rise=math.tan(math.radians(p.sb_steep_deg + 1.0)))
     bs, mode, ev = bottom.bottom_mode(p, bs, 10.0, steep)
     assert mode == bottom.STEEP
-    # the rise over but still below the set-point: stays STEEP; at the set-point: TRACK
-    bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, fresh._replace(alt_hat=4.0))
+    # the rise over but the altitude still below SB_CLOSE_EXIT x the set-point: stays STEEP;
+    # above it: TRACK (its generator levels off at the set-point)
+    bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, fresh._replace(alt_hat=3.9))
     assert mode == bottom.STEEP
-    bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, fresh._replace(alt_hat=5.0))
+    # ... or the terrain still steeper than the path's limit (hysteresis down to SB_SLOPE_DEG)
+    mid = math.tan(math.radians(0.5 * (p.sb_slope_deg + p.sb_steep_deg)))
+    bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, fresh._replace(alt_hat=4.1, rise=mid))
+    assert mode == bottom.STEEP
+    bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, fresh._replace(alt_hat=4.1))
     assert mode == bottom.TRACK
     close = fresh._replace(alt_hat=0.5 * 5.0)
     bs, mode, ev = bottom.bottom_mode(p, bs, 10.0, close)
@@ -283,6 +296,6 @@ def test_mode_machine_transitions_and_texts():
     bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, fresh._replace(alt_hat=4.1))
     assert mode == bottom.TRACK
     # odd inputs: NaN terms are unknown, never an exception
-    bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, T(*(math.nan,) * 8, (0,) * 5))
+    bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, T(*(math.nan,) * 9, (0,) * 5))
     assert mode in (bottom.HOLD, bottom.CLIMB, bottom.TRACK)
     assert bs.transitions >= 6

@@ -5,7 +5,7 @@
 #ifndef AUV_PARAMS_GEN_H
 #define AUV_PARAMS_GEN_H
 
-#define AUV_N_PARAMS 73
+#define AUV_N_PARAMS 74
 
 /** Parameter indices, in table order. */
 enum auv_param_id {
@@ -72,16 +72,17 @@ enum auv_param_id {
     AUV_P_SB_R_MIN_M = 60, /**< float [m] Shortest range accepted from any beam. */
     AUV_P_SB_R_MAX_M = 61, /**< float [m] Longest range accepted from any beam (the DVL's bottom-lock range). */
     AUV_P_SB_DVL_TILT_DEG = 62, /**< float [deg] Janus angle of the DVL beams 1-4 from the vehicle's down axis (azimuths 0, 90, 180, 270 deg: fore, starboard, aft, port). */
-    AUV_P_SB_LOOK_M = 63, /**< float [m] The path generator aims at the estimated bottom this far ahead of the virtual target (then the nearest filled cell behind it): it cancels the generator's lag of 2/SB_WN on a ramp. */
+    AUV_P_SB_LOOK_M = 63, /**< float [m] The path generator aims at the estimated bottom this far ahead of the virtual target (beyond the last estimate a rising terrain is extrapolated): about the generator's lag on a ramp, 2/SB_WN plus SB_CURV_TAU_M less what the approach tolerates. */
     AUV_P_SB_WN = 64, /**< float [1/m] Natural spatial frequency of the critically damped path generator z_d'' = SB_WN^2 (target - z_d) - 2 SB_WN z_d' (in the path parameter s, metres along x). */
     AUV_P_SB_SLOPE_DEG = 65, /**< float [deg] Steepest slope of the generated path (what the vehicle can fly with its fin): |z_d'| <= tan(SB_SLOPE_DEG). */
-    AUV_P_SB_CURV = 66, /**< float [1/m] Largest |z_d''| of the generated path (its curvature bound, so the pitch rate U kappa stays within the fin's authority). */
-    AUV_P_SB_LOST_S = 67, /**< float [s] Bottom lost: no accepted reading for this long: mode HOLD (hold the path's depth). */
-    AUV_P_SB_HOLD_S = 68, /**< float [s] Bottom lost for SB_LOST_S + SB_HOLD_S: mode CLIMB (the path climbs at SB_SLOPE_DEG until a reading is accepted again). */
-    AUV_P_SB_CLOSE_FRAC = 69, /**< float [-] Too close: estimated altitude below SB_CLOSE_FRAC x SB_ALT_M: mode CLOSE (the fin climbs at SB_CLIMB_DEG). */
-    AUV_P_SB_CLOSE_EXIT = 70, /**< float [-] CLOSE ends when the estimated altitude exceeds SB_CLOSE_EXIT x SB_ALT_M (>= SB_CLOSE_FRAC: a hysteresis). */
-    AUV_P_SB_CLIMB_DEG = 71, /**< float [deg] Pitch of the CLOSE climb (the pitch loop of autopilot.fallback, nose-up). */
-    AUV_P_SB_STEEP_DEG = 72, /**< float [deg] Terrain rising steeper than this over SB_LOOK_M ahead (estimated) is beyond the fin: mode STEEP, the path climbs at SB_SLOPE_DEG at once (climb early). */
+    AUV_P_SB_CURV_TAU_M = 66, /**< float [m] The path's z_d'' follows the generator's command through a first-order low-pass along s of this length (0: none): the curvature (6), and the pitch rate (11) asks, has no steps when the estimate moves (the fin's travel over a noisy seabed estimate falls by about 3x). */
+    AUV_P_SB_CURV = 67, /**< float [1/m] Largest |z_d''| of the generated path (its curvature bound, so the pitch rate U kappa stays within the fin's authority). */
+    AUV_P_SB_LOST_S = 68, /**< float [s] Bottom lost: no accepted reading for this long: mode HOLD (hold the path's depth). */
+    AUV_P_SB_HOLD_S = 69, /**< float [s] Bottom lost for SB_LOST_S + SB_HOLD_S: mode CLIMB (the path climbs at SB_SLOPE_DEG until a reading is accepted again). */
+    AUV_P_SB_CLOSE_FRAC = 70, /**< float [-] Too close: estimated altitude below SB_CLOSE_FRAC x SB_ALT_M: mode CLOSE (the fin climbs at SB_CLIMB_DEG). */
+    AUV_P_SB_CLOSE_EXIT = 71, /**< float [-] CLOSE ends when the estimated altitude exceeds SB_CLOSE_EXIT x SB_ALT_M (>= SB_CLOSE_FRAC: a hysteresis). */
+    AUV_P_SB_CLIMB_DEG = 72, /**< float [deg] Pitch of the CLOSE climb (the pitch loop of autopilot.fallback, nose-up). */
+    AUV_P_SB_STEEP_DEG = 73, /**< float [deg] Terrain rising steeper than this over SB_LOOK_M ahead (estimated) is beyond the fin: mode STEEP, the path climbs at SB_SLOPE_DEG at once (climb early). */
     AUV_P__COUNT
 };
 
@@ -150,9 +151,10 @@ enum auv_param_id {
     X(SB_R_MIN_M, 0, AUV_R(0.3), AUV_R(0.0), AUV_R(10.0), "m", 0) \
     X(SB_R_MAX_M, 0, AUV_R(50.0), AUV_R(1.0), AUV_R(1000.0), "m", 0) \
     X(SB_DVL_TILT_DEG, 0, AUV_R(30.0), AUV_R(0.0), AUV_R(60.0), "deg", 0) \
-    X(SB_LOOK_M, 0, AUV_R(3.0), AUV_R(0.0), AUV_R(50.0), "m", 0) \
+    X(SB_LOOK_M, 0, AUV_R(3.7), AUV_R(0.0), AUV_R(50.0), "m", 0) \
     X(SB_WN, 0, AUV_R(0.6), AUV_R(0.01), AUV_R(10.0), "1/m", 0) \
     X(SB_SLOPE_DEG, 0, AUV_R(15.0), AUV_R(1.0), AUV_R(45.0), "deg", 0) \
+    X(SB_CURV_TAU_M, 0, AUV_R(0.7), AUV_R(0.0), AUV_R(20.0), "m", 0) \
     X(SB_CURV, 0, AUV_R(0.05), AUV_R(0.001), AUV_R(2.0), "1/m", 0) \
     X(SB_LOST_S, 0, AUV_R(1.0), AUV_R(0.1), AUV_R(60.0), "s", 0) \
     X(SB_HOLD_S, 0, AUV_R(5.0), AUV_R(0.0), AUV_R(600.0), "s", 0) \

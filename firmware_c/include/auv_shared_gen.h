@@ -62,7 +62,7 @@ typedef enum {
 #define AUV_N_W 3
 /** Down-looking range beams of the seabed estimator (autopilot.seabed): 0 the altimeter, 1-4 the DVL's Janus beams at azimuths 0, 90, 180, 270 deg (fore, starboard, aft, port). [beams] */
 #define AUV_SB_N_BEAMS 5
-/** Cells of the seabed estimator's along-track grid (a ring of SB_N_CELLS x SB_CELL_M metres that moves with the vehicle). [cells] */
+/** Cells of the seabed estimator's along-track grid (a ring of SB_N_CELLS x SB_CELL_M metres that moves with the vehicle). A power of two (the C core asserts it: its slot index must equal Python's i - N floor(i / N)). [cells] */
 #define AUV_SB_N_CELLS 64
 /** A grid query falls back to the nearest filled cell at most this many cells behind the queried one (then: no estimate). [cells] */
 #define AUV_SB_LOOKBACK 16
