@@ -532,6 +532,25 @@ def _n(v: object, f: str = ".2f") -> str:
     return "-" if v is None else format(v, f)
 
 
+def _code_version() -> str:
+    """git HEAD of the tree this module is in, '+ uncommitted changes' when autopilot/ or
+    sim_plant/ differ from it; 'unknown' without git."""
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root,
+                              capture_output=True, text=True, timeout=10)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "autopilot", "sim_plant"],
+                               cwd=root, capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    if head.returncode != 0:
+        return "unknown"
+    return head.stdout.strip() + (" + uncommitted changes in autopilot/ or sim_plant/"
+                                  if dirty.stdout.strip() else "")
+
+
 def _coverage(fams: Sequence[str], x_end: float) -> str:
     """Which families' features (knots) lie beyond x_end [m]."""
     out = []
@@ -647,7 +666,7 @@ def _report(results: list[dict], a: argparse.Namespace, fams: Sequence[str],
               if a.quick or a.duration != 120.0 else ""))
     L = ["# Seabed study: bottom following from the vehicle's own ranges", "",
          f"Reproduce: {cmd}. {len(results)} runs of {a.duration:g} s, {wall:.0f} s wall with "
-         f"{a.workers} workers. Runs, conditions and verdicts: `sim_plant/seabed_study.py`; "
+         f"{a.workers} workers, on code {a.code_version}. Runs, conditions and verdicts: `sim_plant/seabed_study.py`; "
          "the table of every run: `runs.csv`. All altitudes are the TRUE altitude b(x) - z; "
          "the start is level at x = -4 m, 5 m above the set-point; 'after the approach' is from "
          "the first time |altitude error| <= 0.5 m (`autopilot.record.bottom_summary`).", "",
@@ -886,7 +905,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--altitudes", default=None, help="comma list [m] (default 2,5,10)")
     ap.add_argument("--conditions", default=None, help="comma list of " + ",".join(CONDITIONS))
     ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--code-version", default=None,
+                    help="the code the runs flew, for the report (default: git HEAD of this tree "
+                         "and whether autopilot/ or sim_plant/ have uncommitted changes)")
     a = ap.parse_args(argv)
+    if a.code_version is None:
+        a.code_version = _code_version()
     base = QUICK if a.quick else {"families": FAMILIES, "conditions": CONDITIONS,
                                   "altitudes": ALTITUDES, "duration": 120.0}
     fams = tuple(s.strip() for s in a.families.split(",")) if a.families else base["families"]
