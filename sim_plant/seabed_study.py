@@ -289,7 +289,9 @@ def _why(fam: str, alt: float, r: dict, slope_deg: float, clean: dict | None = N
     lim = _P.sb_slope_deg
     look = alt * _TAN30
     u0 = 1.25
-    ramp = math.tan(math.radians(lim)) / _P.sb_curv  # m of track to reach the slope limit
+    tau = float(getattr(_P, "sb_curv_tau_m", 0.0))  # the curvature's low-pass along s [m]
+    # m of track to reach the slope limit from level (about: the low-pass delays the ramp)
+    ramp = math.tan(math.radians(lim)) / _P.sb_curv + tau
     parts = []
     m = _SLOPE.match(fam)
     if m:
@@ -314,7 +316,9 @@ def _why(fam: str, alt: float, r: dict, slope_deg: float, clean: dict | None = N
         need = max(0.0, 2.0 + HULL_RADIUS_M - alt)
         parts.append(f"2 m cliff at {alt:g} m altitude: the fore beam sees it {look:.2f} m "
                      f"({look / u0:.1f} s) ahead; the path needs {ramp:.1f} m to reach its "
-                     f"{lim:g} deg slope (SB_CURV {_P.sb_curv:g}/m: {0.5 * _P.sb_curv * look ** 2:.2f}"
+                     f"{lim:g} deg slope (SB_CURV {_P.sb_curv:g}/m"
+                     + (f", SB_CURV_TAU_M {tau:g} m" if tau else "")
+                     + f": about {0.5 * _P.sb_curv * max(look - tau, 0.0) ** 2:.2f}"
                      f" m gained over {look:.2f} m) and {2.0 / math.tan(math.radians(lim)):.1f} m "
                      f"to climb 2 m at {lim:g} deg; it must climb {need:.2f} m before the cliff"
                      " to clear it")
@@ -589,9 +593,8 @@ def _observations(on: list[dict], get: dict) -> list[str]:
               f"x + SB_LOOK_M = {_P.sb_look_m:g} m, which is the furthest cell the fore beam has "
               f"reached ({2 * _TAN30:.2f} m ahead at 2 m, {5 * _TAN30:.2f} m at 5 m), at least 2 "
               f"cells ({2 * _P.sb_cell_m:g} m) apart: on a 1 m baseline a 0.1 m error of each "
-              "fresh cell is a rise error of about 0.14 m / 1 m = 8 deg (1 sd). STEEP then "
-              "holds until the altitude is back at the set-point, which on a slope the path can "
-              "only match (15 deg) does not happen before the top."]
+              "fresh cell is a rise error of about 0.14 m / 1 m = 8 deg (1 sd). How long STEEP "
+              "then lasts is its exit rule's (autopilot/bottom.py)."]
     # (b) CLOSE's climb vs the terrain
     cl = [r for r in on if r["mode_CLOSE_s"] > 0 and r["close_gamma_deg"] is not None]
     if cl:
@@ -748,7 +751,9 @@ def _report(results: list[dict], a: argparse.Namespace, fams: Sequence[str],
     L += ["", "Vehicle facts used above: the path's slope is limited to SB_SLOPE_DEG = "
           f"{_P.sb_slope_deg:g} deg and its curvature to SB_CURV = {_P.sb_curv:g}/m (level to "
           f"{_P.sb_slope_deg:g} deg takes {math.tan(math.radians(_P.sb_slope_deg)) / _P.sb_curv:.1f}"
-          " m of track); the steady fin trim of a straight path at u0 = 1.25 m/s under "
+          " m of track" + (f", plus the curvature's low-pass SB_CURV_TAU_M = "
+                           f"{getattr(_P, 'sb_curv_tau_m', 0.0):g} m"
+                           if getattr(_P, "sb_curv_tau_m", 0.0) else "") + "); the steady fin trim of a straight path at u0 = 1.25 m/s under "
           "0.9-1.1 x the disturbance (39) (fin limit 30 deg):", "",
           "| path slope [deg] | trim climbing [deg] | trim diving [deg] |", "|---|---|---|"]
     for g in (5.0, 10.0, 12.0, 15.0, 20.0):
@@ -853,13 +858,18 @@ def _report(results: list[dict], a: argparse.Namespace, fams: Sequence[str],
                          f"{_n(r['min_altitude_all_m'])} | {_n(r['reaction_m'])} | "
                          f"{r['verdict']} |")
         cs = [r["climb_s"] for r in on if r["condition"] == "lost" and r["climb_s"]]
+        rates = [r["climb_rate_m_s"] for r in on if r["condition"] == "lost"
+                 and r["climb_rate_m_s"] is not None] or [math.nan]
+        v_climb = 1.25 * math.sin(math.radians(_P.sb_slope_deg))
         if cs:
-            ramp = math.tan(math.radians(_P.sb_slope_deg)) / _P.sb_curv
+            ramp = (math.tan(math.radians(_P.sb_slope_deg)) / _P.sb_curv
+                    + float(getattr(_P, "sb_curv_tau_m", 0.0)))
             L += ["", f"CLIMB lasts {min(cs):.2f}-{max(cs):.2f} s here (until the return at "
                   f"{LOST_WINDOW_S[1]:g} s), less than the {ramp / 1.25:.1f} s ({ramp:.1f} m) the "
-                  f"path needs to reach its {_P.sb_slope_deg:g} deg slope from level at SB_CURV = "
-                  f"{_P.sb_curv:g}/m: the climb is still accelerating when the bottom returns, "
-                  "so its mean rate is about half of 0.32 m/s. The depth held in HOLD moves by "
+                  f"path needs to reach its {_P.sb_slope_deg:g} deg slope from level (SB_CURV = "
+                  f"{_P.sb_curv:g}/m, about): the climb is still accelerating when the bottom returns, "
+                  f"so its mean rate is {100 * float(np.median(rates)) / v_climb:.0f} % (median) of "
+                  f"{v_climb:.2f} m/s. The depth held in HOLD moves by "
                   "what the path generator (critically damped, 2/SB_WN = "
                   f"{2 / _P.sb_wn:.1f} m) needs to stop the slope the path had when the bottom "
                   "was lost (largest on the slopes and the ridge, which the vehicle was "
