@@ -35,9 +35,9 @@ from .vehicle import Vehicle
 _tnew = tuple.__new__  # a NamedTuple without its Python-level __new__ (same fields, in order)
 #: the fields of autopilot.seabed.SeabedState / SeabedTerms the C structs mirror (in this order)
 _SB_FIELDS = ("cell_i", "cell_b", "cell_n", "z0", "z1", "z_hold", "mode", "t_valid", "accepted",
-              "rejected", "pend_b", "pend_n")
-_SB_TERMS = ("b_under", "alt_hat", "b_ahead", "rise", "z_t", "z2", "t_valid", "accepted",
-             "rejected")
+              "rejected", "pend_b", "pend_n", "z2")
+_SB_TERMS = ("b_under", "alt_hat", "b_ahead", "rise", "z_t", "z2", "z2_cmd", "t_valid",
+             "accepted", "rejected")
 
 __all__ = [
     "FIRMWARE_DIR",
@@ -213,13 +213,14 @@ def _structs(real_t):
         _fields_ = [
             ("cell_i", real_t * SB_N_CELLS), ("cell_b", real_t * SB_N_CELLS),
             ("cell_n", real_t * SB_N_CELLS), ("z0", real_t), ("z1", real_t),
-            ("z_hold", real_t), ("t_valid", real_t), ("pend_b", real_t * SB_N_BEAMS),
+            ("z_hold", real_t), ("t_valid", real_t), ("z2", real_t),
+            ("pend_b", real_t * SB_N_BEAMS),
             ("mode", ct.c_int32), ("accepted", ct.c_uint32),
             ("rejected", ct.c_uint32 * SB_N_REJECT), ("pend_n", ct.c_uint32 * SB_N_BEAMS),
         ]
 
     class SbTerms_(ct.Structure):
-        _fields_ = [(n, real_t) for n in SeabedTerms._fields[:7]] + [
+        _fields_ = [(n, real_t) for n in _SB_TERMS[:8]] + [
             ("accepted", ct.c_uint32), ("rejected", ct.c_uint32 * SB_N_REJECT)]
 
     class State_(ct.Structure):
@@ -533,7 +534,7 @@ def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
         """Copy a SeabedState into the C state (the counters modulo 2^32)."""
         cache[0] = None
         try:
-            ci, cb, cn, z0, z1, zh, mode, tv, acc, rej, pb, pn = sb
+            ci, cb, cn, z0, z1, zh, mode, tv, acc, rej, pb, pn, z2 = sb
             if not (len(ci) == len(cb) == len(cn) == SB_N_CELLS and len(rej) == SB_N_REJECT
                     and len(pb) == len(pn) == SB_N_BEAMS):
                 raise ValueError
@@ -543,7 +544,7 @@ def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
             v_pb[:] = pb
             v_rej[:] = [int(k) & mask32 for k in rej]
             v_pn[:] = [int(k) & mask32 for k in pn]
-            csb.z0, csb.z1, csb.z_hold, csb.t_valid = z0, z1, zh, tv
+            csb.z0, csb.z1, csb.z_hold, csb.t_valid, csb.z2 = z0, z1, zh, tv, z2
             csb.mode = mode
             csb.accepted = acc & mask32
         except (TypeError, ValueError, OverflowError):
@@ -571,7 +572,7 @@ def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
             rej = rej0
         return _tnew(SeabedState, (ci, cb, cn, csb.z0, csb.z1, csb.z_hold, csb.mode,
                                    csb.t_valid, acc, rej, tuple(v_pb.tolist()),
-                                   tuple(v_pn.tolist()))), acc, rej
+                                   tuple(v_pn.tolist()), csb.z2)), acc, rej
 
     def c_step_fn(cfg_: CoreConfig, st: CoreState, m: Measurement, dt: float | None = None,
                   rng: RangeInput | None = None):
@@ -657,7 +658,8 @@ def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
             sb_new, acc, rej = sb_out(sb0, same_grid)
             cache[0] = sb_new
             terms = _tnew(SeabedTerms, (dsb.b_under, dsb.alt_hat, dsb.b_ahead, dsb.rise,
-                                        dsb.z_t, dsb.z2, csb.t_valid if acc > 0 else nan,
+                                        dsb.z_t, dsb.z2, dsb.z2_cmd,
+                                        csb.t_valid if acc > 0 else nan,
                                         acc, rej))
         else:
             sb_new, terms = sb0, None

@@ -151,7 +151,7 @@ def test_grid_copied_in_when_the_state_is_not_the_last_returned() -> None:
                 st = st._replace(sb=seabed.SeabedState(
                     tuple(sb.cell_i), tuple(sb.cell_b), tuple(sb.cell_n), sb.z0, sb.z1,
                     sb.z_hold, sb.mode, sb.t_valid, sb.accepted, tuple(sb.rejected),
-                    tuple(sb.pend_b), tuple(sb.pend_n)))
+                    tuple(sb.pend_b), tuple(sb.pend_n), sb.z2))
             return c(cfg_, st, m, dt, rng)
         return f
 
@@ -387,22 +387,118 @@ def test_far_along_track(x0) -> None:
 
 
 def test_hit_point_beyond_the_float_range() -> None:
-    """x = 1.7e308: the hit point's cell index overflows. The Python core raises
-    (math.floor(inf): OverflowError, reported); C counts the readings as GEOMETRY and returns a
-    finite command. Should Python stop raising, it must agree with C."""
-    pair = Pair()
-    st = core.initial_state(pair.cfg)
-    m = meas(0.0, 1.7e308)
+    """x = 1.7e308: x / SB_CELL_M overflows. Both cores take it as no place: the grid lookups
+    give no estimate (lookup_cell: x / cell not finite), the readings are GEOMETRY (the hit
+    point's x / cell or depth not finite); C as Python, bit for bit."""
+    pair = Pair(NO_FILTERS)
+    st = flat_state(pair)
+    t = 40 * pair.cfg.h
     rng = seabed.RangeInput(0, (5.0,) * 5, AGE0)
-    st_c, out_c = pair.c(pair.cfg, st, m, None, rng)
-    assert math.isfinite(out_c.delta_c)
-    if out_c.status == core.STATUS_OK:
-        assert st_c.sb.rejected[REJECT["GEOMETRY"]] == 5
-    try:
-        ref = core.step(pair.cfg, st, m, None, rng)
-    except (OverflowError, ValueError):
-        return
-    assert_same(ref, (st_c, out_c))
+    for m in (meas(0.0, 1.7e308), meas(t, 1.5 * t, z=1.7e308), meas(t, 1.5 * t, w=1e308),
+              meas(t, 1.7e308, u=-1e308)):
+        for s0 in (core.initial_state(pair.cfg), st):
+            a = core.step(pair.cfg, s0, m, None, rng)
+            assert_same(a, pair.c(pair.cfg, s0, m, None, rng), m)
+    # the refused updates above do not show the counts: the estimator on its own does
+    sb = seabed.update(pair.cfg.params, st.sb, rng, t, 1.7e308, 20.0, 0.0, 1.5, 0.0, 0.0)
+    assert sb.rejected[REJECT["GEOMETRY"]] - st.sb.rejected[REJECT["GEOMETRY"]] == 5
+    assert seabed.lookup_cell(st.sb, 1.7e308, pair.cfg.params.sb_cell_m) == (
+        pytest.approx(math.nan, nan_ok=True), pytest.approx(math.nan, nan_ok=True))
+    # a depth beyond the float range: finite x, infinite hit depth
+    sb = seabed.update(pair.cfg.params, st.sb, one_beam(2, 5.8, 0.4), t, 1.5 * t, 1.7e308,
+                       0.0, 1.5, -1e308, 0.0)
+    assert sb.rejected[REJECT["GEOMETRY"]] - st.sb.rejected[REJECT["GEOMETRY"]] == 1
+
+
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_gated_run_compares_with_its_first_reading(real) -> None:
+    """A beam's run of gated readings agrees with its FIRST reading (not the last: a slow
+    drift of outliers is no step of the seabed) and ends with any other outcome of the beam
+    (no return, stale, out of range, grazing, accepted); the gated readings of the other beams
+    do not touch it. C as Python (double: bit for bit; float: the counters and run lengths)."""
+    pair = Pair(NO_FILTERS, real=real)
+    ref = Pair(NO_FILTERS)
+    st0 = flat_state(ref)
+    h = pair.cfg.h
+    t0 = 40 * h
+
+    def fly(seq):
+        st = sc = st0
+        for k, (rng, theta) in enumerate(seq):
+            t = t0 + k * h
+            m = meas(t, 1.5 * t0, theta=theta)
+            if real == "double":
+                st, out = pair.both(st, m, rng, what=f"step {k}")
+            else:  # each core on its own state
+                st, _ = core.step(pair.cfg, st, m, None, rng)
+                sc, out = pair.c(pair.cfg, sc, m, None, rng)
+                assert (sc.sb.pend_n, sc.sb.rejected, sc.sb.accepted) == (
+                    st.sb.pend_n, st.sb.rejected, st.sb.accepted), k
+            assert out.status == core.STATUS_OK
+        return st
+
+    # drift: each reading within the gate of the one before, the third 1.3 m from the first
+    st = fly([(one_beam(0, r), 0.0) for r in (7.0, 7.6, 8.3)])
+    assert st.sb.pend_n[0] == 1 and st.sb.pend_b[0] == pytest.approx(28.3)
+    assert st.sb.accepted == st0.sb.accepted
+    # agreeing with the first: the third is accepted
+    st = fly([(one_beam(0, r), 0.0) for r in (7.0, 7.6, 7.9)])
+    assert st.sb.pend_n[0] == 0 and st.sb.accepted == st0.sb.accepted + 1
+    # any other outcome of the beam ends the run (the next gated reading starts a new one)
+    for other, theta in ((one_beam(0, 0.0), 0.0), (one_beam(0, 7.0, 0.7), 0.0),
+                         (one_beam(0, 0.1), 0.0), (one_beam(0, 7.0), 1.5),
+                         (one_beam(0, 5.0), 0.0)):
+        st = fly([(one_beam(0, 7.0), 0.0), (other, theta), (one_beam(0, 7.0), 0.0)])
+        assert st.sb.pend_n[0] == 1, other
+        assert st.sb.accepted == st0.sb.accepted + (other.r[0] == 5.0), other
+    # another beam's outcome does not end it
+    st = fly([(one_beam(0, 7.0), 0.0), (one_beam(2, 0.0), 0.0), (one_beam(0, 7.0), 0.0)])
+    assert st.sb.pend_n[0] == 2
+
+
+def test_t_valid_is_the_newest_measurement_time() -> None:
+    """t_valid is the measurement time t - age of the newest accepted reading: the maximum over
+    a step's readings whatever their beam order, never moved back by an older one later."""
+    pair = Pair(NO_FILTERS)
+    st = flat_state(pair)
+    h = pair.cfg.h
+    t = 40 * h
+    tilt = math.radians(30.0)
+    r5 = (5.0,) + (5.0 / math.cos(tilt),) * 4
+    st, out = pair.both(st, meas(t, 1.5 * t), seabed.RangeInput(0, r5, (0.4, 0.0, 0.3, 0.1, 0.2)))
+    assert st.sb.t_valid == t and out.diag.sb.t_valid == t
+    st, out = pair.both(st, meas(t + h, 1.5 * t), one_beam(0, 5.0, 0.3))
+    assert st.sb.t_valid == t and out.diag.sb.t_valid == t  # older: not moved back
+    st, out = pair.both(st, meas(t + 2 * h, 1.5 * t), one_beam(0, 5.0, -0.001))
+    assert st.sb.t_valid == t + 2 * h  # the link's 1 ms resolution: now
+    # the first accepted reading sets it, whatever t_valid held
+    st0 = core.initial_state(pair.cfg)
+    st1, out = pair.both(st0, meas(-5.0, 0.0), one_beam(0, 5.0, 0.25))
+    assert st1.sb.t_valid == -5.25
+
+
+@pytest.mark.parametrize("tau", [0.0, 0.7, 20.0])
+def test_curvature_low_pass(tau) -> None:
+    """The path's z_d'' follows the generator's command through the low-pass along s of
+    SB_CURV_TAU_M (0: it is the command): the path, the terms (z2 the path's, z2_cmd the
+    command) and the state's z2, C as Python bit for bit, into a CLIMB and back to TRACK."""
+    pair = Pair({**NO_FILTERS, "SB_CURV_TAU_M": tau})
+    st = flat_state(pair, alt=5.0)
+    h = pair.cfg.h
+    lagged = 0
+    for k in range(40, 240):
+        t = k * h
+        mode = seabed.MODE["CLIMB"] if k < 140 else seabed.MODE["TRACK"]
+        r = (5.0,) + NO_READING[1:] if k % 2 == 0 else NO_READING
+        st, out = pair.both(st, meas(t, 1.5 * t), seabed.RangeInput(mode, r, AGE0),
+                            what=f"tau {tau} @{k}")
+        assert out.status == core.STATUS_OK
+        d = out.diag.sb
+        assert abs(d.z2_cmd) <= pair.cfg.params.sb_curv and abs(d.z2) <= pair.cfg.params.sb_curv
+        if tau == 0.0:
+            assert st.sb.z2 == d.z2_cmd
+        lagged += st.sb.z2 != d.z2_cmd
+    assert (lagged == 0) == (tau == 0.0)
 
 
 def test_binding_refuses_malformed_inputs() -> None:

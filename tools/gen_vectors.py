@@ -16,13 +16,15 @@ seabed.txt: steps of core.step(cfg, st, m, dt=None, rng) with SB_ENABLE=1 (botto
 autopilot.seabed), the path of the configuration being (40) with the paper's values:
     name npar (PNAME value)*npar STATE_IN SB_IN meas(7) RNG status delta_c STATE_OUT SB_OUT
     has_diag [DIAG TERMS]
-  SB    = has_sb [cell_i(64) cell_b(64) cell_n(64) z0 z1 z_hold t_valid pend_b(5) mode accepted
-          rejected(5) pend_n(5)]  (has_sb 0: CoreState.sb == ())
+  SB    = has_sb [cell_i(64) cell_b(64) cell_n(64) z0 z1 z_hold t_valid z2 pend_b(5) mode
+          accepted rejected(5) pend_n(5)]  (has_sb 0: CoreState.sb == ())
   RNG   = has_rng [mode r(5) age(5)]  (has_rng 0: rng None)
-  TERMS = b_under alt_hat b_ahead rise z_t z2 t_valid accepted rejected(5)
+  TERMS = b_under alt_hat b_ahead rise z_t z2 z2_cmd t_valid accepted rejected(5)
   sampled along closed loops over simulated seabeds (sim_plant.seabed, sim_plant.rangers: the
   first steps, readings gated and lost, mode changes) plus crafted readings (every rejection
-  reason, non-finite and huge values) and a refused step.
+  reason, non-finite and huge values), a beam's run of gated readings (compared with its first
+  reading, ended by any other outcome), the newest measurement time, z_d'' without its
+  low-pass (SB_CURV_TAU_M = 0), a place beyond the float range and a refused step.
 
 Cases: the three controllers, saturation on and off, the robustness options, the terms beyond
 the paper (input filters FLT_*, gain schedule GS_*, anti-windup ROB_AW, prior ADAP_W1_PRIOR),
@@ -295,7 +297,8 @@ def sb_tokens(sb) -> list[str]:
     if not sb:
         return ["0"]
     toks = ["1"] + [hx(v) for v in (*sb.cell_i, *sb.cell_b, *sb.cell_n)]
-    toks += [hx(sb.z0), hx(sb.z1), hx(sb.z_hold), hx(sb.t_valid)] + [hx(v) for v in sb.pend_b]
+    toks += [hx(sb.z0), hx(sb.z1), hx(sb.z_hold), hx(sb.t_valid), hx(sb.z2)]
+    toks += [hx(v) for v in sb.pend_b]
     toks += [str(sb.mode), str(sb.accepted)] + [str(v) for v in sb.rejected]
     toks += [str(v) for v in sb.pend_n]
     return toks
@@ -312,7 +315,7 @@ def sb_line(name: str, over: dict, cfg, st, m, rng) -> str:
     toks += diag_tokens(out.diag)
     if out.diag is not None:
         t = out.diag.sb
-        toks += [hx(v) for v in t[:7]] + [str(t.accepted)] + [str(v) for v in t.rejected]
+        toks += [hx(v) for v in t[:8]] + [str(t.accepted)] + [str(v) for v in t.rejected]
     return " ".join(toks)
 
 
@@ -337,6 +340,12 @@ def _recorder(seq: list, cfg):
         seq.append((cfg_, st, m, rng, st2))
         return st2, out
     return f
+
+
+def _one_beam(seabed, j: int, r: float, age: float):
+    rr, aa = [math.nan] * seabed.N_BEAMS, [0.0] * seabed.N_BEAMS
+    rr[j], aa[j] = r, age
+    return seabed.RangeInput(seabed.MODE["TRACK"], tuple(rr), tuple(aa))
 
 
 def gen_seabed() -> list[str]:
@@ -402,6 +411,32 @@ def gen_seabed() -> list[str]:
         lines.append(sb_line(f"{name}:refused", over, cfg, st._replace(s=math.nan), m, all5))
         lines.append(sb_line(f"{name}:first", over, cfg, st._replace(sb=(), s=-3.0), m, all5))
         lines.append(sb_line(f"{name}:xnan", over, cfg, st, m._replace(x=math.nan), all5))
+        lines.append(sb_line(f"{name}:xhuge", over, cfg, st, m._replace(x=1.7e308), all5))
+        lines.append(sb_line(f"{name}:zhuge", over, cfg, st, m._replace(z=1.7e308), all5))
+        # ages out of order: t_valid is the newest measurement time, not the last one's
+        lines.append(sb_line(f"{name}:ages", over, cfg, st, m, seabed.RangeInput(
+            seabed.MODE["TRACK"], (5.0, 5.8, 5.8, 5.8, 5.8), (0.4, 0.0, 0.3, -0.001, 0.2))))
+        # a beam's run of gated readings: started by a gated reading (12 m, the bottom at
+        # about 5 m), compared with that first reading, ended by any other outcome
+        one = partial(_one_beam, seabed, 0)
+        st_g, _ = core.step(cfg, st, m, None, one(12.0, 0.0))
+        assert st_g.sb.pend_n[0] == 1
+        m2 = m._replace(t=m.t + cfg.h)
+        for tag, r, age in (("run-agree", 12.6, 0.0), ("run-drift", 13.2, 0.0),
+                            ("run-noret", 0.0, 0.0), ("run-stale", 12.0, 0.6),
+                            ("run-range", 0.1, 0.0), ("run-ok", 5.0, 0.0)):
+            lines.append(sb_line(f"{name}:{tag}", over, cfg, st_g, m2, one(r, age)))
+        st_g2, _ = core.step(cfg, st_g, m2, None, one(12.6, 0.0))
+        m3 = m2._replace(t=m2.t + cfg.h)
+        for tag, r in (("run3-agree", 12.9), ("run3-drift", 13.3)):
+            lines.append(sb_line(f"{name}:{tag}", over, cfg, st_g2, m3, one(r, 0.0)))
+        lines.append(sb_line(f"{name}:graze-run", over, cfg, st_g, m2._replace(theta=1.5),
+                             one(12.0, 0.0)))
+        # z_d'' without its low-pass, and a long one
+        for tau in (0.0, 20.0):
+            over2 = {**over, "SB_CURV_TAU_M": tau}
+            cfg2 = core.make_config(Params(over2))
+            lines.append(sb_line(f"{name}:tau{tau:g}", over2, cfg2, st, m, all5))
     return lines
 
 

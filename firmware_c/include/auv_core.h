@@ -261,12 +261,17 @@ typedef struct {
     auv_real z0;      /**< m, the path's depth z_d at the core's s */
     auv_real z1;      /**< the path's slope dz_d/ds at s */
     auv_real z_hold;  /**< m, the depth HOLD holds (set when HOLD begins) */
-    auv_real t_valid; /**< s, control time of the last accepted reading (valid when accepted > 0) */
-    auv_real pend_b[AUV_SB_N_BEAMS]; /**< m, bottom depth of the beam's last gated reading */
+    auv_real t_valid; /**< s, measurement time of the newest accepted reading (valid when
+                           accepted > 0) */
+    auv_real z2;      /**< 1/m, the path's z_d'' at s: the generator's command low-passed along
+                           s (SB_CURV_TAU_M) */
+    auv_real pend_b[AUV_SB_N_BEAMS]; /**< m, bottom depth of the first reading of the beam's
+                                          run of gated readings */
     int32_t mode;                    /**< the mode of the last step (auv_bf_mode) */
     uint32_t accepted;               /**< readings accepted */
     uint32_t rejected[AUV_SB_N_REJECT]; /**< readings rejected, per reason (auv_sb_reject) */
-    uint32_t pend_n[AUV_SB_N_BEAMS]; /**< consecutive agreeing gated readings of the beam */
+    uint32_t pend_n[AUV_SB_N_BEAMS]; /**< gated readings of the beam's run that agree with its
+                                          first (any other outcome of the beam ends the run) */
 } auv_sb_state;
 
 /** The estimator's and generator's terms at one step (autopilot.seabed.SeabedTerms). */
@@ -276,8 +281,9 @@ typedef struct {
     auv_real b_ahead; /**< m, estimated bottom at s + SB_LOOK_M (NaN: none) */
     auv_real rise;    /**< terrain rise ahead -(b(x + L) - b(x)) / L; 0: unknown */
     auv_real z_t;     /**< m, the generator's target */
-    auv_real z2;      /**< 1/m, z_d'' used at this step */
-    auv_real t_valid; /**< s, time of the last accepted reading (NaN: none yet) */
+    auv_real z2;      /**< 1/m, the path's z_d'' at this step (auv_sb_state.z2) */
+    auv_real z2_cmd;  /**< 1/m, the generator's command (limited to +-SB_CURV) z2 follows */
+    auv_real t_valid; /**< s, measurement time of the newest accepted reading (NaN: none yet) */
     uint32_t accepted;
     uint32_t rejected[AUV_SB_N_REJECT];
 } auv_sb_terms;

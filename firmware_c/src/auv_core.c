@@ -342,10 +342,11 @@ int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement 
     ds = h * g.s_dot;
     s_new = s_cur + ds;
     if (sb_on) {
-        auv_sb_advance(cfg, &st->sb, dg->sb.z2, ds);
+        auv_sb_advance(cfg, &st->sb, dg->sb.z2_cmd, ds);
     }
     ok_s = auv_isfinite(s_new)
-           && (!sb_on || (auv_isfinite(st->sb.z0) && auv_isfinite(st->sb.z1)));
+           && (!sb_on || (auv_isfinite(st->sb.z0) && auv_isfinite(st->sb.z1)
+                          && auv_isfinite(st->sb.z2)));
     E_hat = st->E_hat;
     comp = AUV_R(0.0);
     saturated = 0;

@@ -58,7 +58,7 @@ void auv_sb_save(auv_sb_undo *u, const auv_sb_state *sb);
 /** Put back what was saved and the cells auv_sb_update recorded in u. */
 void auv_sb_restore(const auv_sb_undo *u, auv_sb_state *sb);
 /** seabed.lookup: the bottom estimate at x (its cell's, else the nearest filled cell at most
- *  AUV_SB_LOOKBACK behind), NaN when none (or when floor(x / cell) is not finite). */
+ *  AUV_SB_LOOKBACK behind), NaN when none (or when x / cell is not finite). */
 auv_real auv_sb_lookup(const auv_sb_state *sb, auv_real x, auv_real cell);
 /** seabed.lookup_cell: auv_sb_lookup and the index of the cell the estimate comes from in
  *  *from (NaN when none). */
@@ -71,8 +71,9 @@ void auv_sb_update(const auv_config *cfg, auv_sb_state *sb, const auv_ranges *rn
 /** seabed.generator_target: the terms and the path of this step at the virtual target s. */
 void auv_sb_target(const auv_config *cfg, auv_sb_state *sb, int32_t mode, auv_real s,
                    auv_real x, auv_real z, auv_sb_terms *terms, auv_path *path);
-/** seabed.advance: the path's depth and slope after the virtual target moved ds. */
-void auv_sb_advance(const auv_config *cfg, auv_sb_state *sb, auv_real z2, auv_real ds);
+/** seabed.advance: the path's depth and slope after the virtual target moved ds with its z_d''
+ *  (sb->z2), then z_d'' moved towards the generator's command z2_cmd (SB_CURV_TAU_M). */
+void auv_sb_advance(const auv_config *cfg, auv_sb_state *sb, auv_real z2_cmd, auv_real ds);
 /** seabed.beam_dirs and the slope bound into cfg (auv_config_init). */
 void auv_sb_config(auv_config *cfg);
 

@@ -87,6 +87,7 @@ void auv_sb_init(auv_sb_state *sb, auv_real z)
     sb->z1 = AUV_R(0.0);
     sb->z_hold = z;
     sb->t_valid = AUV_R(0.0);
+    sb->z2 = AUV_R(0.0);
     sb->mode = AUV_BF_TRACK;
     sb->accepted = 0u;
     for (i = 0; i < AUV_SB_N_REJECT; i++) {
@@ -143,17 +144,13 @@ static auv_real auv_sb_find(const auv_sb_state *sb, auv_real i, int sl, auv_real
 
 auv_real auv_sb_lookup_cell(const auv_sb_state *sb, auv_real x, auv_real cell, auv_real *from)
 {
+    const auv_real qx = x / cell;
     auv_real i;
-    if (!auv_isfinite(x)) {
+    if (!auv_isfinite(qx)) {
         *from = (auv_real)NAN;
         return (auv_real)NAN;
     }
-    i = R_FLOOR(x / cell) + AUV_R(0.0); /* float(math.floor(.)) is never -0.0 */
-    if (!auv_isfinite(i)) {
-        /* x / cell overflowed (Python: math.floor raises OverflowError): no estimate */
-        *from = (auv_real)NAN;
-        return (auv_real)NAN;
-    }
+    i = R_FLOOR(qx) + AUV_R(0.0); /* float(math.floor(.)) is never -0.0 */
     return auv_sb_find(sb, i, auv_slot(i), from);
 }
 
@@ -176,62 +173,60 @@ void auv_sb_update(const auv_config *cfg, auv_sb_state *sb, const auv_ranges *rn
     int j;
     for (j = 0; j < AUV_SB_N_BEAMS; j++) {
         const auv_real r = rng->r[j];
-        auv_real a, th, xm, zm, ct, st, hx, hz, dz, dx, xh, bh, i, pred, from;
-        int sl, fresh;
+        auv_real a, th, xm, zm, ct, st, hx, hz, dz, dx, xh, bh, qx, i, pred, from, tm;
+        int sl, fresh, why;
         if (isnan(r)) { /* no reading of this beam at this step */
             continue;
         }
-        if (r <= AUV_R(0.0)) {
-            sb->rejected[AUV_SB_REJECT_NO_RETURN]++;
-            continue;
-        }
         a = rng->age[j];
-        if (!(-AUV_SB_AGE_TOL_S <= a && a <= max_age)) {
-            sb->rejected[AUV_SB_REJECT_STALE]++;
+        if (r <= AUV_R(0.0)) {
+            why = AUV_SB_REJECT_NO_RETURN;
+        } else if (!(-AUV_SB_AGE_TOL_S <= a && a <= max_age)) {
+            why = AUV_SB_REJECT_STALE;
+        } else {
+            if (a < AUV_R(0.0)) { /* within the link's 1 ms time resolution: now */
+                a = AUV_R(0.0);
+            }
+            why = (r_min <= r && r <= r_max) ? -1 : AUV_SB_REJECT_RANGE;
+        }
+        if (why < 0) {
+            /* the pose at the measurement time: back along the kinematics (1) over the age a */
+            th = theta - a * q;
+            xm = x - a * (u * ct0 + w * st0);
+            zm = z - a * (w * ct0 - u * st0);
+            ct = R_COS(th);
+            st = R_SIN(th);
+            hx = cfg->sb_dir[j][0];
+            hz = cfg->sb_dir[j][1];
+            dz = hz * ct - hx * st;
+            dx = hx * ct + hz * st;
+            xh = xm + r * dx;
+            bh = zm + r * dz;
+            qx = xh / cell;
+            if (!(dz >= AUV_SB_DZ_MIN && auv_isfinite(qx) && auv_isfinite(bh))) {
+                /* grazing, or a point that is not a place (absurd rates or positions) */
+                why = AUV_SB_REJECT_GEOMETRY;
+            }
+        }
+        if (why >= 0) {
+            sb->rejected[why]++;
+            sb->pend_n[j] = 0u; /* any outcome but the gate ends the beam's run of gated readings */
             continue;
         }
-        if (a < AUV_R(0.0)) { /* within the link's 1 ms time resolution: now */
-            a = AUV_R(0.0);
-        }
-        if (!(r_min <= r && r <= r_max)) {
-            sb->rejected[AUV_SB_REJECT_RANGE]++;
-            continue;
-        }
-        /* the pose at the measurement time: back along the kinematics (1) over the age a */
-        th = theta - a * q;
-        xm = x - a * (u * ct0 + w * st0);
-        zm = z - a * (w * ct0 - u * st0);
-        ct = R_COS(th);
-        st = R_SIN(th);
-        hx = cfg->sb_dir[j][0];
-        hz = cfg->sb_dir[j][1];
-        dz = hz * ct - hx * st;
-        if (dz < AUV_SB_DZ_MIN) {
-            sb->rejected[AUV_SB_REJECT_GEOMETRY]++;
-            continue;
-        }
-        dx = hx * ct + hz * st;
-        xh = xm + r * dx;
-        bh = zm + r * dz;
-        i = R_FLOOR(xh / cell) + AUV_R(0.0); /* float(math.floor(.)) is never -0.0 */
-        if (!auv_isfinite(i)) {
-            /* the hit point's x is not finite or xh / cell overflowed: Python's math.floor
-             * raises here (OverflowError, ValueError); C counts it as ill-conditioned */
-            sb->rejected[AUV_SB_REJECT_GEOMETRY]++;
-            continue;
-        }
+        i = R_FLOOR(qx) + AUV_R(0.0); /* float(math.floor(.)) is never -0.0 */
         sl = auv_slot(i);
         fresh = !(auv_req(sb->cell_i[sl], i) && sb->cell_n[sl] > AUV_R(0.0));
         /* the prediction: the cell's estimate, else the nearest filled cell behind */
         pred = auv_sb_find(sb, i, sl, &from);
         if (!isnan(pred) && R_FABS(bh - pred) > gate) {
-            /* gated: an outlier, unless SB_GATE_N consecutive readings of the beam agree */
+            /* gated: an outlier, unless SB_GATE_N consecutive readings of the beam agree
+             * with the first of their run (a step in the seabed) */
             if (sb->pend_n[j] > 0u && R_FABS(bh - sb->pend_b[j]) <= gate) {
                 sb->pend_n[j]++;
             } else {
                 sb->pend_n[j] = 1u;
+                sb->pend_b[j] = bh;
             }
-            sb->pend_b[j] = bh;
             if ((auv_real)sb->pend_n[j] < gate_n) {
                 sb->rejected[AUV_SB_REJECT_GATE]++;
                 continue;
@@ -258,8 +253,11 @@ void auv_sb_update(const auv_config *cfg, auv_sb_state *sb, const auv_ranges *rn
             sb->cell_n[sl] = n;
             sb->cell_b[sl] = sb->cell_b[sl] + (bh - sb->cell_b[sl]) / n;
         }
+        tm = t - a; /* the newest accepted reading's measurement time */
+        if (sb->accepted == 0u || tm > sb->t_valid) {
+            sb->t_valid = tm;
+        }
         sb->accepted++;
-        sb->t_valid = t;
     }
 }
 
@@ -272,7 +270,7 @@ void auv_sb_target(const auv_config *cfg, auv_sb_state *sb, int32_t mode, auv_re
     const auv_real z0 = sb->z0, z1 = sb->z1;
     const auv_real wn = p[AUV_P_SB_WN], c = p[AUV_P_SB_CURV];
     auv_real b_under, i_u, b_f, i_f, xa, b_ahead, i_a;
-    auv_real rise = AUV_R(0.0), z_hold = sb->z_hold, z_t, z2;
+    auv_real rise = AUV_R(0.0), z_hold = sb->z_hold, z_t, z2c;
     int i;
     b_under = auv_sb_lookup_cell(sb, x, cell, &i_u);
     /* the terrain's rise between the cells the estimates come from (at least 2 cells apart) */
@@ -300,11 +298,11 @@ void auv_sb_target(const auv_config *cfg, auv_sb_state *sb, int32_t mode, auv_re
     } else { /* CLIMB, STEEP, CLOSE (and an unknown mode): climb at the slope limit */
         z_t = z0 - AUV_SB_CLIMB_AIM_M;
     }
-    z2 = wn * wn * (z_t - z0) - AUV_R(2.0) * wn * z1;
-    if (z2 > c) {
-        z2 = c;
-    } else if (z2 < -c) {
-        z2 = -c;
+    z2c = wn * wn * (z_t - z0) - AUV_R(2.0) * wn * z1;
+    if (z2c > c) {
+        z2c = c;
+    } else if (z2c < -c) {
+        z2c = -c;
     }
     sb->z_hold = z_hold;
     sb->mode = mode;
@@ -313,24 +311,32 @@ void auv_sb_target(const auv_config *cfg, auv_sb_state *sb, int32_t mode, auv_re
     terms->b_ahead = b_ahead;
     terms->rise = rise;
     terms->z_t = z_t;
-    terms->z2 = z2;
+    terms->z2 = sb->z2;
+    terms->z2_cmd = z2c;
     terms->t_valid = sb->accepted > 0u ? sb->t_valid : (auv_real)NAN;
     terms->accepted = sb->accepted;
     for (i = 0; i < AUV_SB_N_REJECT; i++) {
         terms->rejected[i] = sb->rejected[i];
     }
-    auv_path_local(path, s, z0, z1, z2);
+    auv_path_local(path, s, z0, z1, sb->z2);
 }
 
-void auv_sb_advance(const auv_config *cfg, auv_sb_state *sb, auv_real z2, auv_real ds)
+void auv_sb_advance(const auv_config *cfg, auv_sb_state *sb, auv_real z2_cmd, auv_real ds)
 {
     const auv_real m = cfg->sb_slope;
-    const auv_real z1 = sb->z1;
+    const auv_real tau = cfg->params.v[AUV_P_SB_CURV_TAU_M];
+    const auv_real z1 = sb->z1, z2 = sb->z2;
     auv_real z1n = z1 + z2 * ds;
     if (z1n > m) {
         z1n = m;
     } else if (z1n < -m) {
         z1n = -m;
+    }
+    if (tau > AUV_R(0.0)) {
+        const auv_real ads = R_FABS(ds);
+        sb->z2 = z2 + (ads / (tau + ads)) * (z2_cmd - z2);
+    } else {
+        sb->z2 = z2_cmd;
     }
     sb->z0 = sb->z0 + AUV_R(0.5) * (z1 + z1n) * ds;
     sb->z1 = z1n;

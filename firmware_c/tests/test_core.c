@@ -1105,6 +1105,13 @@ static void test_seabed_vectors(void **unused)
         st = c->in;
         auv_step_rng(&c->cfg, &st, &c->m, c->cfg.h, sc.has_rng ? &sc.rng : NULL, &out);
         n++;
+        if (AUV_REAL_IS_FLOAT && c->status != AUV_STATUS_REJECTED_INPUT
+            && !(isfinite(c->m.t) && isfinite(c->m.x) && isfinite(c->m.z) && isfinite(c->m.theta)
+                 && isfinite(c->m.u) && isfinite(c->m.w) && isfinite(c->m.q))) {
+            /* a measurement beyond the float range (x = 1.7e308): float refuses it as input */
+            assert_int_equal(out.status, AUV_STATUS_REJECTED_INPUT);
+            continue;
+        }
         if (out.status != c->status) fail_msg("%s: status %d, expected %d", c->name, out.status, c->status);
         assert_true(isfinite(out.delta_c));
         if (out.status == AUV_STATUS_OK) ok_steps++;

@@ -104,6 +104,7 @@ static void sb_state(tk_t *t, auv_state *st)
     st->sb.z1 = (auv_real)f(t);
     st->sb.z_hold = (auv_real)f(t);
     st->sb.t_valid = (auv_real)f(t);
+    st->sb.z2 = (auv_real)f(t);
     for (i = 0; i < AUV_SB_N_BEAMS; i++) st->sb.pend_b[i] = (auv_real)f(t);
     st->sb.mode = (int32_t)n(t);
     st->sb.accepted = (uint32_t)n(t);
@@ -157,6 +158,7 @@ int auv_vec_parse_sb(const char *line, auv_vec_sb_case *sc)
         sc->terms.rise = (auv_real)f(&t);
         sc->terms.z_t = (auv_real)f(&t);
         sc->terms.z2 = (auv_real)f(&t);
+        sc->terms.z2_cmd = (auv_real)f(&t);
         sc->terms.t_valid = (auv_real)f(&t);
         sc->terms.accepted = (uint32_t)n(&t);
         for (i = 0; i < AUV_SB_N_REJECT; i++) sc->terms.rejected[i] = (uint32_t)n(&t);
