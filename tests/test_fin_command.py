@@ -140,4 +140,6 @@ def test_every_preset_is_finite_after_a_bad_first_sample() -> None:
         d = res.data
         assert res.summary["rejected_inputs"] == 1
         assert np.isfinite(d[:, C["delta_c"]]).all()
-        assert np.isfinite(d[1:, :C["z_e_true"]]).all()
+        # (the bottom-following columns are NaN: SB_ENABLE is 0)
+        assert np.isfinite(d[1:, :C["bf_mode"]]).all()
+        assert np.isfinite(d[1:, C["x_meas"]:C["z_e_true"]]).all()
