@@ -79,17 +79,22 @@ typedef struct {
     auv_real v[AUV_N_PARAMS];
 } auv_params;
 
-/** One row of the parameter table (generated from params.toml). */
+/** One row of the parameter table (generated from params.toml), as auv_param_def_get gives
+ *  it. The units are not in the library (nothing reads them at run time): they are in
+ *  params.toml and in the AUV_PARAM_TABLE rows and enum comments of auv_params_gen.h. */
 typedef struct {
-    const char *name;  /**< upper case, at most 16 characters */
+    const char *name;  /**< upper case, at most 16 characters (in the library's name table) */
     auv_real def, min, max; /**< default, inclusive bounds */
-    const char *unit;
     uint8_t is_int;    /**< 1 for "int" parameters */
     uint8_t reset;     /**< structural: changing it re-initialises the estimates */
 } auv_param_def;
 
-/** The table row of parameter idx, NULL when idx is out of range. */
-const auv_param_def *auv_param_def_get(int idx);
+/** The table row of parameter idx into *d: 0, -AUV_E_UNKNOWN_PARAM when idx is out of range,
+ *  -AUV_E_ARG for a NULL d (*d untouched on error). The table is stored packed (columns; the
+ *  names one string with 16-bit offsets): a row is assembled here, not pointed to. */
+int8_t auv_param_def_get(int idx, auv_param_def *d);
+/** The name of parameter idx (upper case), NULL when idx is out of range. */
+const char *auv_param_name(int idx);
 /** Index (>= 0) of a parameter by name (ASCII case-insensitive), -AUV_E_UNKNOWN_PARAM when
  *  unknown. */
 int auv_param_index(const char *name);

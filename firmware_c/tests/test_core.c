@@ -37,8 +37,29 @@ static void test_params_defaults_valid(void **unused)
     assert_int_equal(auv_param_index("Rob_Leak"), AUV_P_ROB_LEAK);
     assert_int_equal(auv_param_index("NOPE"), -AUV_E_UNKNOWN_PARAM);
     assert_int_equal(auv_param_index("CTRL_TYPEX"), -AUV_E_UNKNOWN_PARAM);
-    assert_null(auv_param_def_get(-1));
-    assert_null(auv_param_def_get(AUV_N_PARAMS));
+    {
+        auv_param_def d;
+        int i;
+        assert_int_equal(auv_param_def_get(-1, &d), -AUV_E_UNKNOWN_PARAM);
+        assert_int_equal(auv_param_def_get(AUV_N_PARAMS, &d), -AUV_E_UNKNOWN_PARAM);
+        assert_int_equal(auv_param_def_get(0, NULL), -AUV_E_ARG);
+        assert_null(auv_param_name(-1));
+        assert_null(auv_param_name(AUV_N_PARAMS));
+        assert_int_equal(auv_param_def_get(AUV_P_FZ_N_MF, &d), AUV_OK);
+        assert_string_equal(d.name, "FZ_N_MF");
+        assert_int_equal(d.is_int, 1);
+        assert_int_equal(d.reset, 1);
+        assert_int_equal(auv_param_def_get(AUV_P_SB_CURV_TAU_M, &d), AUV_OK);
+        assert_string_equal(d.name, "SB_CURV_TAU_M");
+        assert_true(d.def >= R(0.7) && d.def <= R(0.7) && d.min <= R(0.0) && d.max >= R(20.0));
+        assert_int_equal(d.is_int, 0);
+        for (i = 0; i < AUV_N_PARAMS; i++) { /* every name finds its own row */
+            assert_int_equal(auv_param_def_get(i, &d), AUV_OK);
+            assert_ptr_equal(d.name, auv_param_name(i));
+            assert_int_equal(auv_param_index(d.name), i);
+            assert_true(d.min <= d.def && d.def <= d.max);
+        }
+    }
 }
 
 static void test_param_check(void **unused)
