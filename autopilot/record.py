@@ -368,6 +368,7 @@ def bottom_summary(rows: np.ndarray, h: float, params: object, sb_state: object,
         modes[name] = float(np.count_nonzero(mode == v) * h)
     rej = tuple(getattr(sb_state, "rejected", ()) or (0,) * len(REJECT))
     return {
+        "sb_enable": bool(params.sb_enable),  # the path from the sensors (else the known one)
         "altitude_basis": "true" if known else "estimated",
         "altitude_setpoint_m": alt_set,
         "approach_end_s": t_app,

@@ -157,7 +157,8 @@ def bottom_text(s: dict) -> str | None:
     coll = s.get("collisions", 0)
     ct = s.get("collision_t_s")
     return (f"bottom ({s.get('altitude_basis', '?')} altitude, set-point "
-            f"{s.get('altitude_setpoint_m', math.nan):g} m): altitude error RMS "
+            f"{s.get('altitude_setpoint_m', math.nan):g} m): altitude error settled within "
+            f"+-0.25 m at {f(s.get('altitude_settle_s'), 's', '.2f').replace('n/a', 'never')}, RMS "
             f"{f(s.get('altitude_error_rms_m'))}, max {f(s.get('altitude_error_max_m'))} (from "
             f"{f(s.get('approach_end_s'), 's', '.2f')}), min altitude "
             f"{f(s.get('min_altitude_m'))} (whole run {f(s.get('min_altitude_all_m'))}), "
@@ -176,9 +177,14 @@ def scenario_from_args(a: argparse.Namespace) -> RunSpec:
 
 def settle_text(s: dict) -> str:
     """The settle time of a summary as printed: "18.85 s", "never", and the measured one beside
-    it when the figures are on the true state and the two differ."""
+    it when the figures are on the true state and the two differ. For bottom following (the
+    summary has the altitude figures) the altitude error's settle time (+-0.25 m): the path
+    errors (7) of an online path that moves with the estimate are not the run's figure."""
     def fmt(v: float | None) -> str:
         return "never" if v is None else f"{v:.2f} s"
+
+    if "altitude_settle_s" in s and s.get("sb_enable"):
+        return f"{fmt(s.get('altitude_settle_s'))} (altitude within +-0.25 m)"
 
     out = fmt(s.get("settle_time_s"))
     if s.get("error_basis", "measured") != "measured" and \
