@@ -118,8 +118,10 @@ $(B)/bench_float: tests/bench.c $(B)/libauvcore_float.a
 bench: $(B)/bench_double $(B)/bench_float
 
 # ---- Cortex-M4F -------------------------------------------------------------------------
+# -fno-math-errno: sqrtf is the FPU's vsqrt.f32 (the same IEEE result; the library never reads
+# errno), not a call into libm's wrapper that sets errno for a negative argument.
 M4FLAGS := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os -DAUV_MAX_RULES=64 -ffunction-sections \
-           -fdata-sections -fstack-usage -DAUV_REAL_FLOAT
+           -fdata-sections -fstack-usage -fno-math-errno -DAUV_REAL_FLOAT
 # The ABI table (src/auv_abi.c) is for the host binding only: not in the firmware image.
 M4SRCS := $(filter-out src/auv_abi.c,$(SRCS))
 M4OBJ := $(patsubst src/%.c,$(B)/m4/%.o,$(M4SRCS))

@@ -149,7 +149,7 @@ static auv_real auv_filter(auv_real y, auv_real x, auv_real T, auv_real h)
 
 /* One element of the adaptive update (22) / (34): W + h (rate xi), leakage, projection; h is
  * the period of the step (cfg->h or the measured dt). */
-static auv_real auv_w_update(auv_real w_old, auv_real h, auv_real rate, auv_real xi,
+static AUV_NOINLINE auv_real auv_w_update(auv_real w_old, auv_real h, auv_real rate, auv_real xi,
                              auv_real hs, int leak, auv_real proj)
 {
     auv_real wn = w_old + h * (rate * xi);
@@ -377,11 +377,11 @@ int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement 
         const auv_basis *b = &cfg->basis;
         auv_real sig[6];
         auv_real mf[AUV_N_FUZZY_INPUTS][AUV_MAX_MF];
-        auv_real y0 = AUV_R(0.0), y1 = AUV_R(0.0), y2 = AUV_R(0.0);
-        auv_real n0 = AUV_R(0.0), n1 = AUV_R(0.0), n2 = AUV_R(0.0);
+        auv_real y[AUV_N_W] = {AUV_R(0.0), AUV_R(0.0), AUV_R(0.0)};
+        auv_real nn[AUV_N_W] = {AUV_R(0.0), AUV_R(0.0), AUV_R(0.0)};
         auv_real rate[AUV_N_W], sg, hs, proj_w, phi, sigma;
         auv_rule_iter it;
-        int k, r, leak, aw, frozen, ok_w;
+        int k, r, i, leak, aw, frozen, ok_w;
         const int nr = b->n_rules;
 
         sig[0] = g.z_e;
@@ -404,31 +404,27 @@ int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement 
         proj_w = p[AUV_P_ROB_PROJ_W];
 
         /* pass 1: y = W xi, the norms of W, and whether every estimate updated at these rates
-         * is finite (ok_w) */
+         * is finite (ok_w); row by row, each sum in rule order */
         ok_w = 1;
         auv_rule_first(&it, b, (const auv_real(*)[AUV_MAX_MF])mf);
         for (r = 0; r < nr; r++) {
             const auv_real xr = it.p[it.n_in];
-            const auv_real w0 = st->W[0][r], w1 = st->W[1][r], w2 = st->W[2][r];
-            y0 += w0 * xr;
-            y1 += w1 * xr;
-            y2 += w2 * xr;
-            n0 += w0 * w0;
-            n1 += w1 * w1;
-            n2 += w2 * w2;
-            if (!auv_isfinite(auv_w_update(w0, h, rate[0], xr, hs, leak, proj_w))
-                || !auv_isfinite(auv_w_update(w1, h, rate[1], xr, hs, leak, proj_w))
-                || !auv_isfinite(auv_w_update(w2, h, rate[2], xr, hs, leak, proj_w))) {
-                ok_w = 0;
+            for (i = 0; i < AUV_N_W; i++) {
+                const auv_real wi = st->W[i][r];
+                y[i] += wi * xr;
+                nn[i] += wi * wi;
+                if (!auv_isfinite(auv_w_update(wi, h, rate[i], xr, hs, leak, proj_w))) {
+                    ok_w = 0;
+                }
             }
             auv_rule_next(&it, (const auv_real(*)[AUV_MAX_MF])mf);
         }
-        dg->w_norm[0] = R_SQRT(n0);
-        dg->w_norm[1] = R_SQRT(n1);
-        dg->w_norm[2] = R_SQRT(n2);
+        for (i = 0; i < AUV_N_W; i++) {
+            dg->w_norm[i] = R_SQRT(nn[i]);
+        }
 
-        delta_0 = y0;
-        delta_1A = y1 * A;
+        delta_0 = y[0];
+        delta_1A = y[1] * A;
         phi = p[AUV_P_ROB_SGN_BL];
         if (phi > AUV_R(0.0)) {
             const auv_real t = q_e / phi;
@@ -440,7 +436,7 @@ int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement 
         E_sgn = E_hat * sg;
         if (ctrl == 2) {
             const auv_real dmax = cfg->dc_max;
-            comp = -y2;
+            comp = -y[2];
             delta_ca = delta_0 + delta_1A + E_sgn + comp; /* argument of sat in (33) */
             if (delta_ca > dmax) {                        /* (30) */
                 delta_c = dmax;
@@ -486,9 +482,9 @@ int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement 
             auv_rule_first(&it, b, (const auv_real(*)[AUV_MAX_MF])mf);
             for (r = 0; r < nr; r++) {
                 const auv_real xr = it.p[it.n_in];
-                st->W[0][r] = auv_w_update(st->W[0][r], h, rate[0], xr, hs, leak, proj_w);
-                st->W[1][r] = auv_w_update(st->W[1][r], h, rate[1], xr, hs, leak, proj_w);
-                st->W[2][r] = auv_w_update(st->W[2][r], h, rate[2], xr, hs, leak, proj_w);
+                for (i = 0; i < AUV_N_W; i++) {
+                    st->W[i][r] = auv_w_update(st->W[i][r], h, rate[i], xr, hs, leak, proj_w);
+                }
                 auv_rule_next(&it, (const auv_real(*)[AUV_MAX_MF])mf);
             }
         }

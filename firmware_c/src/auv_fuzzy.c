@@ -30,6 +30,14 @@ int8_t auv_basis_init(auv_basis *b, int mask, int n_mf, const auv_real ranges[6]
     }
     b->n_mf = n_mf;
     b->n_rules = (int)rules;
+    /* every slot zero first (the unused inputs and membership functions stay so) */
+    for (i = 0; i < AUV_N_FUZZY_INPUTS; i++) {
+        b->input[i] = 0;
+        b->sigma[i] = b->lo[i] = b->hi[i] = AUV_R(0.0);
+        for (j = 0; j < AUV_MAX_MF; j++) {
+            b->centre[i][j] = AUV_R(0.0);
+        }
+    }
     for (i = 0; i < AUV_N_FUZZY_INPUTS; i++) {
         const auv_real r = ranges[i];
         auv_real sig;
@@ -39,16 +47,12 @@ int8_t auv_basis_init(auv_basis *b, int mask, int n_mf, const auv_real ranges[6]
         b->input[k] = i;
         /* centres(): evenly spread over [-r, r], sigma = spacing (r for one MF) */
         if (n_mf == 1) {
-            b->centre[k][0] = AUV_R(0.0);
-            sig = r;
+            sig = r; /* the one centre at 0 */
         } else {
             sig = AUV_R(2.0) * r / (auv_real)(n_mf - 1);
             for (j = 0; j < n_mf; j++) {
                 b->centre[k][j] = -r + (auv_real)j * sig;
             }
-        }
-        for (j = n_mf; j < AUV_MAX_MF; j++) {
-            b->centre[k][j] = AUV_R(0.0);
         }
         b->sigma[k] = sig;
         b->lo[k] = b->centre[k][0] - AUV_CLIP_SIGMAS * sig;
@@ -56,13 +60,6 @@ int8_t auv_basis_init(auv_basis *b, int mask, int n_mf, const auv_real ranges[6]
         k++;
     }
     b->n_in = k;
-    for (; k < AUV_N_FUZZY_INPUTS; k++) {
-        b->input[k] = 0;
-        b->sigma[k] = b->lo[k] = b->hi[k] = AUV_R(0.0);
-        for (j = 0; j < AUV_MAX_MF; j++) {
-            b->centre[k][j] = AUV_R(0.0);
-        }
-    }
     return AUV_OK;
 }
 

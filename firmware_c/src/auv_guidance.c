@@ -8,6 +8,63 @@
 /* Python's truth value of a float: nonzero or NaN (written without == for -Wfloat-equal). */
 static int auv_truthy(auv_real x) { return !(x >= AUV_R(0.0) && x <= AUV_R(0.0)); }
 
+#ifdef AUV_REAL_FLOAT
+/* fmodf(x, y) for a positive normal y (here 2 pi), exactly as libm's: the remainder is
+ * representable, so this is the same value for every x (NaN for an infinite or NaN x, the
+ * signed zero of x for an exact multiple), by the binary long division of the significands
+ * that fdlibm's __ieee754_fmodf does too; without libm's fmodf and its errno wrapper in the
+ * firmware image. */
+static float auv_fmodf(float x, float y)
+{
+    union {
+        float f;
+        uint32_t i;
+    } ux, uy;
+    uint32_t sx, mx, my;
+    int ex, ey;
+    ux.f = x;
+    uy.f = y;
+    sx = ux.i & 0x80000000u;
+    ux.i ^= sx; /* |x| */
+    if (ux.i >= 0x7f800000u) {
+        return (x * y) / (x * y); /* x infinite or NaN: NaN, as fdlibm */
+    }
+    if (ux.i < uy.i) {
+        return x; /* |x| < y (zeros and subnormals included) */
+    }
+    ex = (int)(ux.i >> 23); /* |x| >= y, both normal */
+    ey = (int)(uy.i >> 23);
+    mx = (ux.i & 0x007fffffu) | 0x00800000u;
+    my = (uy.i & 0x007fffffu) | 0x00800000u;
+    for (; ex > ey; ex--) { /* mx * 2^(ex - ey) mod my, one bit at a time */
+        if (mx >= my) {
+            mx -= my;
+        }
+        mx <<= 1;
+    }
+    if (mx >= my) {
+        mx -= my;
+    }
+    if (mx == 0u) {
+        ux.i = sx; /* the signed zero of x */
+        return ux.f;
+    }
+    while (mx < 0x00800000u) { /* normalise */
+        mx <<= 1;
+        ex--;
+    }
+    if (ex > 0) {
+        ux.i = ((uint32_t)ex << 23) | (mx & 0x007fffffu);
+    } else {
+        ux.i = mx >> (1 - ex); /* subnormal: the bits shifted out are zero */
+    }
+    ux.i |= sx;
+    return ux.f;
+}
+#undef R_FMOD
+#define R_FMOD auv_fmodf
+#endif
+
 auv_real auv_wrap_pi(auv_real a)
 {
     const auv_real wx = AUV_TWO_PI;

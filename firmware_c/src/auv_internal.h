@@ -20,8 +20,20 @@
 #define R_FLOOR floorf
 #define R_COPYSIGN copysignf
 #define R_HYPOT hypotf
-#define R_NEARBYINT nearbyintf
+#define R_NEARBYINT auv_nearbyintf
 #define R_TAN tanf
+/* nearbyintf (default rounding mode), exactly (every float: -0.0, inf and NaN included),
+ * without libm's nearbyintf / rintf in the firmware image: a float of magnitude 2^23 or more is
+ * integral; below, the sum with 2^23 is rounded by the FPU to an integer, ties to even, and the
+ * sign kept (nearbyintf(-0.4) is -0.0). (floorf stays libm's: its argument reduction of sinf /
+ * cosf links it anyway.) */
+static inline float auv_nearbyintf(float x)
+{
+    if (!(fabsf(x) < 8388608.0f)) {
+        return x;
+    }
+    return copysignf((fabsf(x) + 8388608.0f) - 8388608.0f, x);
+}
 #else
 #define R_SIN sin
 #define R_COS cos
@@ -34,6 +46,14 @@
 #define R_COPYSIGN copysign
 #define R_NEARBYINT nearbyint
 #define R_TAN tan
+#endif
+
+/* A helper kept out of line (one copy of its code for several call sites: flash on the
+ * Cortex-M4F); a plain static function for a compiler without the GNU attribute. */
+#if defined(__GNUC__)
+#define AUV_NOINLINE __attribute__((noinline))
+#else
+#define AUV_NOINLINE
 #endif
 
 /* math.pi (the double nearest pi; in the float build the float nearest it). */

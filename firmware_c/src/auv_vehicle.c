@@ -1,14 +1,17 @@
 /* Vehicle model (3) and disturbance (39): autopilot/vehicle.py, same operation order. */
 #include "auv_internal.h"
 
+/* Table I as data (one copy), not as a store per coefficient */
+#define AUV_VFIELD(F, VAL) .F = VAL,
+static const auv_vehicle auv_vehicle_table = {AUV_VEHICLE_DEFAULT(AUV_VFIELD)};
+#undef AUV_VFIELD
+
 void auv_vehicle_default(auv_vehicle *v)
 {
-#define AUV_VFIELD(F, VAL) v->F = VAL;
     if (v == NULL) {
         return;
     }
-    AUV_VEHICLE_DEFAULT(AUV_VFIELD)
-#undef AUV_VFIELD
+    *v = auv_vehicle_table;
 }
 
 int8_t auv_vehicle_check(const auv_vehicle *v)

@@ -11,6 +11,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include "auv_core.h"
+#include "auv_internal.h" /* auv_nearbyintf of the float build */
 #include "servo_codec.h"
 #include "servo_units.h"
 #include "vectors.h"
@@ -830,6 +831,76 @@ static void test_seabed_refused_step_restores_the_grid(void **unused)
     assert_true(st.sb.z1 < R(0.0) && out.diag.sb.z2 <= R(0.0));
 }
 
+#ifdef AUV_REAL_FLOAT
+/* guidance.wrap_pi with libm's fmodf: the reference of the library's own exact fmodf */
+static float ref_wrap_pi(float a)
+{
+    const float pi = AUV_R(3.141592653589793), wx = R(2.0) * pi;
+    float mod;
+    if (-pi <= a && a < pi) return a;
+    mod = fmodf(a + pi, wx);
+    if (!(mod >= R(0.0) && mod <= R(0.0))) {
+        if ((wx < R(0.0)) != (mod < R(0.0))) mod += wx;
+    } else {
+        mod = copysignf(R(0.0), wx);
+    }
+    return mod - pi;
+}
+
+static int same_fbits(float a, float b) { return memcmp(&a, &b, sizeof a) == 0; }
+
+static float f_of_bits(uint32_t u)
+{
+    float f;
+    memcpy(&f, &u, sizeof f);
+    return f;
+}
+#endif
+
+static void test_float_exact_replacements(void **unused)
+{
+    /* the float build's own fmodf (in auv_wrap_pi) and nearbyintf (servo_units) are libm's,
+     * value for value: a sweep over all bit patterns (NaN, inf, subnormals, huge values), the
+     * 64 floats from each multiple of pi up to 2048 pi (and from it + 1/2: the ties), every
+     * k / 1024 in [-8192, 8192) */
+#ifdef AUV_REAL_FLOAT
+    uint32_t u;
+    long n = 0;
+    int k;
+    (void)unused;
+    for (u = 0u; u < 0xFFFFFFFFu - 613u; u += 613u) { /* 7 million patterns of the 2^32 */
+        const float a = f_of_bits(u);
+        const float w = auv_wrap_pi(a), r = ref_wrap_pi(a);
+        if (!same_fbits(w, r) && !(isnan(w) && isnan(r)))
+            fail_msg("wrap_pi(%a): %a, with fmodf %a", (double)a, (double)w, (double)r);
+        if (!same_fbits(auv_nearbyintf(a), nearbyintf(a)) && !(isnan(a)))
+            fail_msg("nearbyintf(%a): %a vs %a", (double)a, (double)auv_nearbyintf(a), (double)nearbyintf(a));
+        n++;
+    }
+    for (k = -2048; k <= 2048; k++) { /* every float next to k pi and to k pi + 1/2 */
+        float a = (float)k * AUV_R(3.141592653589793);
+        int j;
+        for (j = 0; j < 64; j++) {
+            const float b = a, c = a + R(0.5);
+            if (!same_fbits(auv_wrap_pi(b), ref_wrap_pi(b))) fail_msg("wrap_pi(%a)", (double)b);
+            if (!same_fbits(auv_nearbyintf(c), nearbyintf(c))) fail_msg("nearbyintf(%a)", (double)c);
+            a = nextafterf(a, INFINITY);
+            n++;
+        }
+    }
+    for (u = 0u; u < (1u << 24); u++) { /* k / 1024 for every k in [-2^23, 2^23) */
+        const float a = (float)u * R(0.0009765625) - R(8192.0); /* k / 1024 in [-8192, 8192) */
+        if (!same_fbits(auv_wrap_pi(a), ref_wrap_pi(a))) fail_msg("wrap_pi(%a)", (double)a);
+        if (!same_fbits(auv_nearbyintf(a), nearbyintf(a))) fail_msg("nearbyintf(%a)", (double)a);
+        n++;
+    }
+    print_message("%ld floats: wrap_pi (own fmodf) and nearbyintf as libm's\n", n);
+#else
+    (void)unused;
+    skip(); /* the double build uses libm's fmod and nearbyint */
+#endif
+}
+
 static void test_local_path(void **unused)
 {
     auv_path p;
@@ -1207,6 +1278,7 @@ int main(void)
         cmocka_unit_test(test_seabed_reject_reasons),
         cmocka_unit_test(test_seabed_refused_step_restores_the_grid),
         cmocka_unit_test(test_local_path),
+        cmocka_unit_test(test_float_exact_replacements),
         cmocka_unit_test(test_servo_codec_vectors),
         cmocka_unit_test(test_servo_units_refusals),
         cmocka_unit_test(test_vectors),
