@@ -9,7 +9,7 @@ fin command by a climb at SB_CLIMB_DEG (:func:`close_fin`).
 | HOLD | no accepted reading for SB_LOST_S | holds the path's depth | a reading is accepted |
 | CLIMB | still none after SB_LOST_S + SB_HOLD_S | the path climbs at SB_SLOPE_DEG | a reading is accepted |
 | STEEP | the terrain ahead rises steeper than SB_STEEP_DEG | the path climbs at SB_SLOPE_DEG at once (climb early) | the rise is below SB_SLOPE_DEG (followable again) and the altitude is back above SB_CLOSE_EXIT x SB_ALT_M (TRACK's generator then levels off at the set-point without overshoot) |
-| CLOSE | estimated altitude < SB_CLOSE_FRAC x SB_ALT_M | the fin climbs at SB_CLIMB_DEG pitch | altitude > SB_CLOSE_EXIT x SB_ALT_M |
+| CLOSE | the smallest estimated altitude, under the vehicle or up to SB_LOOK_M ahead, < SB_CLOSE_FRAC x SB_ALT_M | the fin climbs at SB_CLIMB_DEG pitch; the path is anchored to the vehicle | that altitude > SB_CLOSE_EXIT x SB_ALT_M |
 
 Priority: CLOSE (a fresh estimate below the minimum) over lost (HOLD, CLIMB) over STEEP
 over TRACK. Every transition is an event text ``BOTTOM <old> -> <new> at t=...s: <why>``
@@ -45,21 +45,23 @@ def bottom_mode(p: Params, bs: BottomState, t: float, terms: SeabedTerms | None
     start = t if bs.start_t is None else bs.start_t
     alt_set = p.sb_alt_m
     if terms is None:
-        t_valid, alt, rise = math.nan, math.nan, 0.0
+        t_valid, alt, alt_min, rise = math.nan, math.nan, math.nan, 0.0
     else:
-        t_valid, alt, rise = terms.t_valid, terms.alt_hat, terms.rise
+        t_valid, alt, alt_min, rise = terms.t_valid, terms.alt_hat, terms.alt_min, terms.rise
     age = t - (t_valid if t_valid == t_valid else start)
     if not math.isfinite(age):
         age = math.inf
     lost = age > p.sb_lost_s
     alt_ok = math.isfinite(alt)
+    min_ok = math.isfinite(alt_min)  # the smallest altitude under and ahead (CLOSE's)
     steep = math.isfinite(rise) and rise > math.tan(math.radians(p.sb_steep_deg))
     old = bs.mode
     why = ""
-    if old == CLOSE and not lost and not (alt_ok and alt > p.sb_close_exit * alt_set):
+    if old == CLOSE and not lost and not (min_ok and alt_min > p.sb_close_exit * alt_set):
         new = CLOSE
-    elif not lost and alt_ok and alt < p.sb_close_frac * alt_set:
-        new, why = CLOSE, f"altitude {alt:.2f} m < {p.sb_close_frac * alt_set:.2f} m"
+    elif not lost and min_ok and alt_min < p.sb_close_frac * alt_set:
+        new, why = CLOSE, (f"altitude {alt_min:.2f} m < {p.sb_close_frac * alt_set:.2f} m"
+                           + (" ahead" if not (alt_ok and alt_min >= alt) else ""))
     elif lost:
         if old == CLIMB or age > p.sb_lost_s + p.sb_hold_s:
             new, why = CLIMB, f"no valid return for {age:.1f} s"
@@ -77,7 +79,7 @@ def bottom_mode(p: Params, bs: BottomState, t: float, terms: SeabedTerms | None
         if old in (HOLD, CLIMB):
             why = "return found"
         elif old == CLOSE:
-            why = f"altitude {alt:.2f} m"
+            why = f"altitude {alt_min:.2f} m"
         elif old == STEEP:
             why = "rise over" + (f", altitude {alt:.2f} m" if alt_ok else "")
     if new == old:

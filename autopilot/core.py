@@ -284,7 +284,7 @@ def step(
         if rng is not None:
             sb = _sb.update(p, sb, rng, m.t, x_f, z_f, th_f, u, w, q)
         sb, sbt, path = _sb.generator_target(p, sb, sb.mode if rng is None else rng.mode,
-                                             s_cur, x_f, z_f)
+                                             s_cur, x_f, z_f, th_f - math.atan2(w, u))
     else:
         path = cfg.path
 

@@ -143,7 +143,7 @@ def _sb_cols(t: _sb.SeabedTerms | None) -> tuple[float, float, float]:
     """The log's alt_hat, b_hat, sb_rejected of the estimator's terms (NaN: off)."""
     if t is None:
         return (_NAN, _NAN, _NAN)
-    return (t[1], t[0], float(sum(t[9])))  # alt_hat, b_under, rejected
+    return (t[1], t[0], float(sum(t[10])))  # alt_hat, b_under, rejected
 
 
 def _finite(vals: tuple) -> bool:

@@ -38,8 +38,9 @@ first-order low-pass along s of SB_CURV_TAU_M metres (so the curvature, and the 
 (11) asks, has no steps when the estimate moves). The target z_t depends on the mode: TRACK
 ``b_hat(s + SB_LOOK_M) - SB_ALT_M`` (the look-ahead cancels the generator's lag 2/SB_WN on a
 ramp; beyond the last estimate a rising terrain is extrapolated with its measured rise, a
-falling one is not; no estimate: hold), HOLD the depth held when the mode began, CLIMB / STEEP / CLOSE far
-above (the path climbs at its slope limit). What the guidance (5)-(13) may assume: p_d is C1,
+falling one is not; no estimate: hold), HOLD the depth held when the mode began, CLIMB / STEEP
+far above (the path climbs at its slope limit); in CLOSE (the fin climbs, overriding the law)
+the path is anchored to the vehicle (its depth, its flight-path slope, no curvature). What the guidance (5)-(13) may assume: p_d is C1,
 |p_d'| = sqrt(1 + z_d'^2) in [1, 1/cos(SB_SLOPE_DEG)], the curvature (6) is bounded by
 SB_CURV, piecewise constant over a step and changes by at most |ds|/(SB_CURV_TAU_M + |ds|) of
 its range per step (so q_d of (11) has no kappa-dot term and no steps), and the path
@@ -68,7 +69,7 @@ N_REJECT: int = SHARED.limits["SB_N_REJECT"]
 #: bottom-following mode name -> value (the supervisor's; autopilot.bottom)
 MODE = SHARED.bf_mode
 MODE_NAMES: tuple[str, ...] = tuple(sorted(MODE, key=MODE.get))
-_TRACK, _HOLD = MODE["TRACK"], MODE["HOLD"]
+_TRACK, _HOLD, _CLOSE = MODE["TRACK"], MODE["HOLD"], MODE["CLOSE"]
 _R_NO_RETURN, _R_STALE, _R_RANGE, _R_GEOM, _R_GATE = (
     REJECT[k] for k in ("NO_RETURN", "STALE", "RANGE", "GEOMETRY", "GATE"))
 #: a beam whose direction has dz below this (less than 5.7 deg below the horizontal) is grazing
@@ -120,6 +121,8 @@ class SeabedTerms(NamedTuple):
 
     b_under: float  # m, estimated bottom depth under the vehicle (NaN: no estimate)
     alt_hat: float  # m, estimated altitude b_under - z (NaN: no estimate)
+    alt_min: float  # m, the smallest estimated altitude from under the vehicle to SB_LOOK_M
+    # ahead (the nearest estimate behind x + SB_LOOK_M; NaN: no estimate under the vehicle)
     b_ahead: float  # m, estimated bottom at s + SB_LOOK_M (a rising terrain extrapolated
     # beyond the last estimate; NaN: none)
     rise: float  # terrain rise ahead: (b(x) - b(x + L)) / (their cells' distance), positive
@@ -291,10 +294,14 @@ def _dirs(p: Params) -> tuple[tuple[float, float], ...]:
     return d
 
 
-def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, z: float
-                     ) -> tuple[SeabedState, SeabedTerms, LocalPath]:
+def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, z: float,
+                     gamma: float = 0.0) -> tuple[SeabedState, SeabedTerms, LocalPath]:
     """The path of this step at the virtual target s [m] and the estimator's terms at the
-    vehicle (x, z [m], filtered). ``mode``: the supervisor's bottom-following mode."""
+    vehicle (x, z [m], filtered; gamma [rad] its flight-path angle theta - alpha, nose-up
+    positive). ``mode``: the supervisor's bottom-following mode. In CLOSE (the fin climbs,
+    overriding the law) the path is anchored to the vehicle: its depth, its slope -tan(gamma)
+    (within the slope limit), no curvature, so that the law takes over from where the vehicle
+    is when CLOSE ends."""
     cell = p.sb_cell_m
     look = p.sb_look_m
     b_under, i_u = lookup_cell(sb, x, cell)
@@ -313,6 +320,14 @@ def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, 
         if gap > 0.0:
             b_ahead = b_ahead - rise * gap
     z0, z1 = sb.z0, sb.z1
+    if mode == _CLOSE:
+        m = _tan_deg(p.sb_slope_deg)
+        z1 = -math.tan(gamma)
+        if not z1 == z1:
+            z1 = 0.0
+        z1 = m if z1 > m else (-m if z1 < -m else z1)
+        z0 = z
+        sb = sb._replace(z0=z0, z1=z1, z2=0.0)
     z_hold = sb.z_hold
     if mode == _TRACK:
         z_t = b_ahead - p.sb_alt_m if b_ahead == b_ahead else z0
@@ -320,19 +335,26 @@ def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, 
         if sb.mode != _HOLD:
             z_hold = z0
         z_t = z_hold
-    else:  # CLIMB, STEEP, CLOSE (and an unknown mode): climb at the slope limit
+    elif mode == _CLOSE:
+        z_t = z0
+    else:  # CLIMB, STEEP (and an unknown mode): climb at the slope limit
         z_t = z0 - _CLIMB_AIM_M
-    wn = p.sb_wn
-    z2 = wn * wn * (z_t - z0) - 2.0 * wn * z1
-    c = p.sb_curv
-    if z2 > c:
-        z2 = c
-    elif z2 < -c:
-        z2 = -c
+    if mode == _CLOSE:
+        z2 = 0.0
+    else:
+        wn = p.sb_wn
+        z2 = wn * wn * (z_t - z0) - 2.0 * wn * z1
+        c = p.sb_curv
+        if z2 > c:
+            z2 = c
+        elif z2 < -c:
+            z2 = -c
     if z_hold != sb.z_hold or mode != sb.mode:
         sb = sb._replace(z_hold=z_hold, mode=mode)
     z2p = sb.z2
-    terms = SeabedTerms(b_under, b_under - z, b_ahead, rise, z_t, z2p, z2,
+    # the smallest altitude over the estimate from under the vehicle to SB_LOOK_M ahead
+    b_min = b_f if (b_f == b_f and b_f < b_under) else b_under
+    terms = SeabedTerms(b_under, b_under - z, b_min - z, b_ahead, rise, z_t, z2p, z2,
                         sb.t_valid if sb.accepted > 0 else _NAN, sb.accepted, sb.rejected)
     return sb, terms, LocalPath(s, z0, z1, z2p)
 

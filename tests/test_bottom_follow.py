@@ -265,7 +265,7 @@ def test_mode_machine_transitions_and_texts():
     p = Params({"SB_ENABLE": 1})
     T = seabed.SeabedTerms
     bs = bottom.BottomState()
-    ok = T(25.0, 5.0, 25.0, 0.0, 20.0, 0.0, 0.0, 0.0, 1, (0,) * 5)
+    ok = T(25.0, 5.0, 5.0, 25.0, 0.0, 20.0, 0.0, 0.0, 0.0, 1, (0,) * 5)
     bs, mode, ev = bottom.bottom_mode(p, bs, 0.0, ok)
     assert mode == bottom.TRACK and ev == ()
     bs, mode, ev = bottom.bottom_mode(p, bs, p.sb_lost_s + 0.01, ok)  # no reading since t = 0
@@ -288,14 +288,18 @@ def test_mode_machine_transitions_and_texts():
     assert mode == bottom.STEEP
     bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, fresh._replace(alt_hat=4.1))
     assert mode == bottom.TRACK
-    close = fresh._replace(alt_hat=0.5 * 5.0)
+    close = fresh._replace(alt_hat=0.5 * 5.0, alt_min=0.5 * 5.0)
     bs, mode, ev = bottom.bottom_mode(p, bs, 10.0, close)
-    assert mode == bottom.CLOSE and "altitude 2.50 m < 3.00 m" in ev[0]
-    bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, fresh._replace(alt_hat=3.5))  # hysteresis
+    assert mode == bottom.CLOSE and ev[0].endswith("altitude 2.50 m < 3.00 m")
+    bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, fresh._replace(alt_min=3.5))  # hysteresis
     assert mode == bottom.CLOSE
-    bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, fresh._replace(alt_hat=4.1))
+    bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, fresh._replace(alt_min=4.1))
     assert mode == bottom.TRACK
+    # a cliff ahead: the altitude under the vehicle is fine, the one ahead is not
+    bs, mode, ev = bottom.bottom_mode(p, bs, 10.0, fresh._replace(alt_min=1.0))
+    assert mode == bottom.CLOSE and ev[0].endswith("altitude 1.00 m < 3.00 m ahead")
+    bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, fresh._replace(alt_min=4.1))
     # odd inputs: NaN terms are unknown, never an exception
-    bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, T(*(math.nan,) * 9, (0,) * 5))
+    bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, T(*(math.nan,) * 10, (0,) * 5))
     assert mode in (bottom.HOLD, bottom.CLIMB, bottom.TRACK)
     assert bs.transitions >= 6

@@ -79,9 +79,9 @@ enum auv_param_id {
     AUV_P_SB_CURV = 67, /**< float [1/m] Largest |z_d''| of the generated path (its curvature bound, so the pitch rate U kappa stays within the fin's authority). */
     AUV_P_SB_LOST_S = 68, /**< float [s] Bottom lost: no accepted reading for this long: mode HOLD (hold the path's depth). */
     AUV_P_SB_HOLD_S = 69, /**< float [s] Bottom lost for SB_LOST_S + SB_HOLD_S: mode CLIMB (the path climbs at SB_SLOPE_DEG until a reading is accepted again). */
-    AUV_P_SB_CLOSE_FRAC = 70, /**< float [-] Too close: estimated altitude below SB_CLOSE_FRAC x SB_ALT_M: mode CLOSE (the fin climbs at SB_CLIMB_DEG). */
+    AUV_P_SB_CLOSE_FRAC = 70, /**< float [-] Too close: the smallest estimated altitude, under the vehicle or up to SB_LOOK_M ahead, below SB_CLOSE_FRAC x SB_ALT_M: mode CLOSE (the fin climbs at SB_CLIMB_DEG). */
     AUV_P_SB_CLOSE_EXIT = 71, /**< float [-] CLOSE ends when the estimated altitude exceeds SB_CLOSE_EXIT x SB_ALT_M (>= SB_CLOSE_FRAC: a hysteresis). */
-    AUV_P_SB_CLIMB_DEG = 72, /**< float [deg] Pitch of the CLOSE climb (the pitch loop of autopilot.fallback, nose-up). */
+    AUV_P_SB_CLIMB_DEG = 72, /**< float [deg] Pitch of the CLOSE climb (the pitch loop of autopilot.fallback, nose-up): 25 deg climbs at about 22 deg (angle of attack about 3 deg), steeper than the 20 deg terrain the study flies. */
     AUV_P_SB_STEEP_DEG = 73, /**< float [deg] Terrain rising steeper than this over SB_LOOK_M ahead (estimated) is beyond the fin: mode STEEP, the path climbs at SB_SLOPE_DEG at once (climb early). */
     AUV_P__COUNT
 };
@@ -160,7 +160,7 @@ enum auv_param_id {
     X(SB_HOLD_S, 0, AUV_R(5.0), AUV_R(0.0), AUV_R(600.0), "s", 0) \
     X(SB_CLOSE_FRAC, 0, AUV_R(0.6), AUV_R(0.1), AUV_R(1.0), "-", 0) \
     X(SB_CLOSE_EXIT, 0, AUV_R(0.8), AUV_R(0.1), AUV_R(2.0), "-", 0) \
-    X(SB_CLIMB_DEG, 0, AUV_R(20.0), AUV_R(5.0), AUV_R(40.0), "deg", 0) \
+    X(SB_CLIMB_DEG, 0, AUV_R(25.0), AUV_R(5.0), AUV_R(40.0), "deg", 0) \
     X(SB_STEEP_DEG, 0, AUV_R(18.0), AUV_R(1.0), AUV_R(45.0), "deg", 0) \
     /* end */
 
