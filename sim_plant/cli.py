@@ -216,6 +216,14 @@ def _cmd_run(a: argparse.Namespace) -> int:
     bt = bottom_text(s)
     if bt:
         print(bt)
+    if a.plots:
+        from autopilot.params import Params
+
+        from .sil import plot_run
+
+        alt = Params(dict(sc.params)).sb_alt_m if "altitude_error_rms_m" in s else None
+        files = plot_run(res.data, d, sc.path, title=f"{sc.controller}:", alt_set=alt)
+        print("plots: " + ", ".join(f.name for f in files))
     return 0
 
 
@@ -235,6 +243,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_scenario_args(r)
     r.add_argument("--out", required=True, help="output folder")
     r.add_argument("--core", choices=("python", "c"), default="python", help="core to fly")
+    r.add_argument("--plots", action="store_true",
+                   help="also write path.png, errors.png, fin.png (and seabed.png over a seabed)")
     r.add_argument("--c-real", choices=("double", "float"), default="double")
     r.add_argument(
         "--link-encoding", choices=("none", "float32"), default="none",
@@ -246,12 +256,20 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--rate", type=float, default=None, help="control rate [Hz]")
     q.add_argument("--quiet", action="store_true", help="print only the claims section")
     q.set_defaults(func=_cmd_paper)
+    # (main() hands `auv-sim seabed ...` to the study's own parser; listed here for --help)
+    sub.add_parser("seabed", help="the bottom-following study over seabed families x sensor "
+                   "conditions x set-points (docs/seabed/report.md; auv-sim seabed --help)")
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (0 ok, 2 bad input)."""
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["seabed"]:  # the study has its own options (auv-sim seabed --help)
+        from .seabed_study import main as study_main
+
+        return int(study_main(argv[1:]))
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))

@@ -3,7 +3,7 @@ x range-sensor condition x altitude set-point, in process, judged on the true al
 
 Each run (:class:`Job`) flies ``sim_plant.closed_loop.run`` with the supervisor on over
 ``make_seabed(family)``, starting level at x = -4 m, 5 m above its set-point over the seabed
-(z = b(-4) - altitude - 5), for ``duration`` s (120 s: x from -4 m to about 145 m at 1.25 m/s).
+(z = b(-4) - altitude - 5), for ``duration`` s (210 s: x from -4 m to about 260 m at 1.25 m/s, every family's features).
 The sensor conditions (:func:`condition_model`, all seeded 0, so conditions share their draws):
 
 | condition | range sensors |
@@ -98,6 +98,10 @@ def condition_model(name: str) -> RangeSensorModel:
     if name == "lost":
         return RangeSensorModel(noise_sd_m=0.1, lost=(LOST_WINDOW_S,))
     raise ValueError(f"unknown condition {name!r} (one of {', '.join(CONDITIONS)})")
+
+
+#: the full study flies each run this long [s]: x to about 260 m, past every family's features
+FULL_DURATION_S = 210.0
 
 
 @dataclass(frozen=True)
@@ -666,7 +670,7 @@ def _report(results: list[dict], a: argparse.Namespace, fams: Sequence[str],
     cmd = (f"`.venv/bin/python tools/seabed_study.py --out {a.out}`"
            + (f" (here with --duration {a.duration:g}"
               + (", --quick" if a.quick else "") + ")"
-              if a.quick or a.duration != 120.0 else ""))
+              if a.quick or a.duration != FULL_DURATION_S else ""))
     L = ["# Seabed study: bottom following from the vehicle's own ranges", "",
          f"Reproduce: {cmd}. {len(results)} runs of {a.duration:g} s, {wall:.0f} s wall with "
          f"{a.workers} workers, on code {a.code_version}. Runs, conditions and verdicts: `sim_plant/seabed_study.py`; "
@@ -908,7 +912,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="docs/seabed")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--duration", type=float, default=None, help="each run [s] (default 120)")
+    ap.add_argument("--duration", type=float, default=None, help="each run [s] (default 210)")
     ap.add_argument("--quick", action="store_true",
                     help="small grid: paper, step x clean, ardusub x 5 m, 30 s")
     ap.add_argument("--families", default=None, help="comma list of " + ",".join(FAMILIES))
@@ -922,7 +926,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.code_version is None:
         a.code_version = _code_version()
     base = QUICK if a.quick else {"families": FAMILIES, "conditions": CONDITIONS,
-                                  "altitudes": ALTITUDES, "duration": 120.0}
+                                  "altitudes": ALTITUDES, "duration": FULL_DURATION_S}
     fams = tuple(s.strip() for s in a.families.split(",")) if a.families else base["families"]
     conds = (tuple(s.strip() for s in a.conditions.split(",")) if a.conditions
              else base["conditions"])

@@ -303,3 +303,17 @@ def test_mode_machine_transitions_and_texts():
     bs, mode, _ = bottom.bottom_mode(p, bs, 10.0, T(*(math.nan,) * 10, (0,) * 5))
     assert mode in (bottom.HOLD, bottom.CLIMB, bottom.TRACK)
     assert bs.transitions >= 6
+
+
+def test_auv_sim_run_plots_the_seabed_the_estimate_and_the_vehicle(tmp_path, capsys):
+    from sim_plant.cli import main
+
+    out = tmp_path / "bf"
+    assert main(["run", "--seabed", "step", "--altitude", "5", "--range-noise", "0.1",
+                 "--duration", "5", "--plots", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "altitude error settled" in printed and "seabed.png" in printed
+    assert (out / "seabed.png").stat().st_size > 10_000
+    with pytest.raises(SystemExit) as e:  # the study's own options behind auv-sim seabed
+        main(["seabed", "--help"])
+    assert e.value.code == 0
