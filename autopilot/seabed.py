@@ -108,10 +108,12 @@ class SeabedState(NamedTuple):
     z1: float  # the path's slope dz_d/ds at s
     z_hold: float  # m, the depth HOLD holds (set when HOLD begins)
     mode: int  # the mode of the last step
-    t_valid: float  # s, control time of the last accepted reading (valid when accepted > 0)
+    t_valid: float  # s, measurement time of the newest reading ever accepted (an older one
+    # accepted later does not move it back; valid when accepted > 0)
     accepted: int  # readings accepted
     rejected: tuple[int, ...]  # N_REJECT: readings rejected, per reason
-    pend_b: tuple[float, ...]  # N_BEAMS: bottom depth of the beam's last gated reading [m]
+    pend_b: tuple[float, ...]  # N_BEAMS: bottom depth of the first gated reading of the beam's
+    # current run [m] (meaningful while pend_n > 0)
     pend_n: tuple[int, ...]  # N_BEAMS: consecutive agreeing gated readings of the beam
     z2: float = 0.0  # 1/m, the path's z_d'' at s: the generator's command low-passed along s
 
@@ -130,7 +132,7 @@ class SeabedTerms(NamedTuple):
     z_t: float  # m, the generator's target
     z2: float  # 1/m, the path's z_d'' at this step (SeabedState.z2)
     z2_cmd: float  # 1/m, the generator's command (limited to +-SB_CURV) the path's z_d'' follows
-    t_valid: float  # s, time of the last accepted reading (NaN: none yet)
+    t_valid: float  # s, measurement time of the newest accepted reading (NaN: none yet)
     accepted: int
     rejected: tuple[int, ...]
 
