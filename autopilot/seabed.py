@@ -324,7 +324,9 @@ def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, 
     z0, z1 = sb.z0, sb.z1
     if mode == _CLOSE:
         m = _tan_deg(p.sb_slope_deg)
-        z1 = -math.tan(gamma)
+        # -tan(gamma) as -sin/cos (the sin and cos the core links anyway: no tan in the
+        # firmware image); NaN (a NaN gamma, cos 0) is 0
+        z1 = -math.sin(gamma) / math.cos(gamma) if math.isfinite(gamma) else 0.0
         if not z1 == z1:
             z1 = 0.0
         z1 = m if z1 > m else (-m if z1 < -m else z1)
