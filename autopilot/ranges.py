@@ -2,9 +2,9 @@
 core's seabed input (:class:`autopilot.seabed.RangeInput`), and back for a simulated sensor.
 
 One reading per message: ``id`` is the beam (0 the altimeter, 1-4 the DVL beams fore,
-starboard, aft, port), ``orientation`` MAV_SENSOR_ROTATION_PITCH_270 (25, down) for the
-altimeter and MAV_SENSOR_ROTATION_CUSTOM (100, the direction in ``quaternion``) for a DVL
-beam, ``current_distance`` [cm] within [``min_distance``, ``max_distance``] and
+starboard, aft, port, 5 the DVL's altitude: its shortest beam, vertical), ``orientation``
+MAV_SENSOR_ROTATION_PITCH_270 (25, down) for the altimeter and the DVL's altitude and
+MAV_SENSOR_ROTATION_CUSTOM (100, the direction in ``quaternion``) for a DVL beam, ``current_distance`` [cm] within [``min_distance``, ``max_distance``] and
 ``signal_quality`` 0 (unknown) or 2-100 for a return; a reading outside its own min/max, or of
 signal quality 1 (invalid), is "no return" (ArduPilot's and PX4's reading of the field).
 ``time_boot_ms`` is the measurement time on the autopilot's clock (the plant's simulated time in
@@ -22,8 +22,14 @@ from typing import NamedTuple
 
 from .seabed import N_BEAMS
 
+#: the DVL's own altitude (its shortest beam times cos(tilt)): a down-looking reading that
+#: stands in for the altimeter at a tick without an altimeter reading (a vehicle with a DVL
+#: only); with the altimeter it is counted and not used (it is made of beams 1-4, which the
+#: estimator has)
+DVL_ALTITUDE_ID = N_BEAMS
+
 __all__ = ["LinkReading", "encode", "decode", "RangeCollector", "ORIENT_DOWN", "ORIENT_CUSTOM",
-           "QUALITY_INVALID", "beam_orientation"]
+           "QUALITY_INVALID", "beam_orientation", "DVL_ALTITUDE_ID"]
 
 #: MAV_SENSOR_ORIENTATION values
 ORIENT_DOWN = 25  # MAV_SENSOR_ROTATION_PITCH_270
@@ -48,7 +54,7 @@ class LinkReading(NamedTuple):
 
 def beam_orientation(ident: int) -> int:
     """The orientation field of beam ``ident``."""
-    return ORIENT_DOWN if ident == 0 else ORIENT_CUSTOM
+    return ORIENT_DOWN if ident in (0, DVL_ALTITUDE_ID) else ORIENT_CUSTOM
 
 
 def _cm(v: float) -> int:
@@ -85,7 +91,7 @@ def decode(msg: LinkReading | object, t_ctrl: float) -> tuple[int, float, float]
         ms = int(msg.time_boot_ms)
     except (AttributeError, TypeError, ValueError):
         return None
-    if not 0 <= ident < N_BEAMS or orient != beam_orientation(ident):
+    if not 0 <= ident <= DVL_ALTITUDE_ID or orient != beam_orientation(ident):
         return None
     age = t_ctrl - ms / 1000.0
     if qual == QUALITY_INVALID or cur < mn or cur > mx:
@@ -95,17 +101,29 @@ def decode(msg: LinkReading | object, t_ctrl: float) -> tuple[int, float, float]
 
 class RangeCollector:
     """The readings of one control tick, per beam (the newest wins; an older one replaced is
-    counted in ``superseded``): ``take()`` returns the tick's (r, age) tuples and clears."""
+    counted in ``superseded``): ``take()`` returns the tick's (r, age) tuples and clears. The
+    DVL's altitude (:data:`DVL_ALTITUDE_ID`) goes in the altimeter's place when the tick has no
+    altimeter reading (``dvl_altitude_used``), else it is counted in ``dvl_altitude_unused``."""
 
-    __slots__ = ("_r", "_a", "_any", "superseded")
+    __slots__ = ("_r", "_a", "_any", "_dvl", "superseded", "dvl_altitude_used",
+                 "dvl_altitude_unused")
 
     def __init__(self) -> None:
         self._r = [math.nan] * N_BEAMS
         self._a = [0.0] * N_BEAMS
         self._any = False
+        self._dvl: tuple[float, float] | None = None
         self.superseded = 0
+        self.dvl_altitude_used = 0
+        self.dvl_altitude_unused = 0
 
     def add(self, ident: int, r: float, age: float) -> None:
+        if ident == DVL_ALTITUDE_ID:
+            if self._dvl is not None:
+                self.superseded += 1
+            self._dvl = (r, age)
+            self._any = True
+            return
         if self._r[ident] == self._r[ident]:
             self.superseded += 1
         self._r[ident] = r
@@ -116,6 +134,13 @@ class RangeCollector:
         """(r, age) of the tick, or None when no reading came."""
         if not self._any:
             return None
+        if self._dvl is not None:
+            if self._r[0] != self._r[0]:  # no altimeter reading at this tick
+                self._r[0], self._a[0] = self._dvl
+                self.dvl_altitude_used += 1
+            else:
+                self.dvl_altitude_unused += 1
+            self._dvl = None
         out = (tuple(self._r), tuple(self._a))
         self._r = [math.nan] * N_BEAMS
         self._a = [0.0] * N_BEAMS

@@ -141,6 +141,8 @@ RANGE_KEYS: Mapping[str, tuple[str, str, str]] = MappingProxyType({
     "rate_dvl": ("number", ">0", "--range-rate-dvl"),
     "seed": ("int", ">=0", "--range-seed"),
     "lost": ("windows", "", "--range-lost"),
+    "altimeter": ("bool", "", "--range-no-altimeter"),
+    "dvl_altitude": ("bool", "", "--range-no-dvl-altitude"),
 })
 #: The largest value of a [ranges] number (m, Hz, s): beyond it is a typo, not a sensor.
 _RANGE_MAX = 1e4
@@ -174,6 +176,10 @@ def _check_ranges(ranges: Mapping[str, Any], rate_hz: float) -> dict[str, Any]:
                     raise ScenarioError(f"{name} window {w!r} needs finite 0 <= t0 < t1 [s]")
                 wins.append([t0, t1])
             out[key] = wins
+        elif kind == "bool":
+            if not isinstance(val, bool):
+                raise ScenarioError(f"{name} must be true or false, got {val!r}")
+            out[key] = val
         elif kind == "int":
             if not (_type_ok("int", val) and 0 <= val < 2**63):
                 raise ScenarioError(f"{name} must be an integer in [0, 2**63), got {val!r}")
@@ -583,6 +589,12 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
                    help="seed of the range sensors' noise (0)")
     g.add_argument("--range-lost", action="append", default=None, metavar="T0,T1",
                    help="no return from any beam for T0 <= t < T1 [s] (repeatable)")
+    g.add_argument("--range-no-altimeter", action="store_const", const=False, default=None,
+                   help="a vehicle without the altimeter: the DVL's altitude (its shortest "
+                   "beam) stands in for it")
+    g.add_argument("--range-no-dvl-altitude", action="store_const", const=False, default=None,
+                   help="the DVL does not report its altitude (its shortest beam), only each "
+                   "beam's range")
 
 
 def scenario_from_args(a: argparse.Namespace, base: Scenario | None = None) -> Scenario:

@@ -69,7 +69,8 @@ def seabed_of(sc: Scenario):
 _RANGE_FIELDS = {"noise": "noise_sd_m", "outliers": "outlier_rate_hz",
                  "outlier_mean": "outlier_mean_m", "outlier_sd": "outlier_sd_m",
                  "dropout": "dropout_p", "latency": "latency_s", "rate_alt": "rate_hz_alt",
-                 "rate_dvl": "rate_hz_dvl", "seed": "seed", "lost": "lost"}
+                 "rate_dvl": "rate_hz_dvl", "seed": "seed", "lost": "lost",
+                 "altimeter": "altimeter", "dvl_altitude": "dvl_altitude"}
 
 
 def rangers_of(sc: Scenario):

@@ -96,6 +96,8 @@ __all__ = ["main", "build_parser", "PLANT_COLUMNS"]
 PLANT_COLUMNS = ("t", "x", "z", "theta", "u", "w", "q", "delta", "delta_c_applied",
                  "cmd_time_usec")
 EXIT_STALL = 3
+#: the quaternion of a down-looking reading (the altimeter, the DVL's altitude): unused
+_Q0 = (0.0, 0.0, 0.0, 0.0)
 
 
 class Stalled(RuntimeError):
@@ -386,7 +388,7 @@ class PlantNode:
         for rd in self.rstream(self.k * self.h, ps.x, ps.z, ps.theta):
             lr = encode_range(rd.ident, rd.t_meas, rd.range_m, rd.r_min_m, rd.r_max_m,
                               rd.noise_sd_m)
-            out.append(ep.pack(distance_sensor_message(lr, self.beam_q[rd.ident])))
+            out.append(ep.pack(distance_sensor_message(lr, self.beam_q.get(rd.ident, _Q0))))
         self.ranges_sent += len(out)
         return b"".join(out)
 

@@ -29,7 +29,7 @@ import numpy as np
 from sim_plant.seabed import Seabed
 
 __all__ = [
-    "ALTIMETER_ID", "ALTIMETER_NOISE", "ARDUSUB_OUTLIERS", "Beam", "DEFAULT_BEAMS",
+    "ALTIMETER_ID", "DVL_ALTITUDE_ID", "ALTIMETER_NOISE", "ARDUSUB_OUTLIERS", "Beam", "DEFAULT_BEAMS",
     "MARCH_STEP_M", "RangeSensorModel", "RangeStream", "Reading", "TOL_M", "beam_direction",
     "cast",
 ]
@@ -39,6 +39,9 @@ MARCH_STEP_M = 0.05
 TOL_M = 1e-4
 #: The beam id of the altimeter (it samples at ``rate_hz_alt``; every other beam is a DVL beam).
 ALTIMETER_ID = 0
+#: the DVL's own altitude: its shortest beam's range times cos(tilt), reported as one more
+#: down-looking DISTANCE_SENSOR (as a DVL driver gives ArduSub and PX4 their altitude)
+DVL_ALTITUDE_ID = 5
 _CHUNK = 256  # samples per march chunk
 
 
@@ -214,6 +217,10 @@ class RangeSensorModel:
     outlier_sd_m: float = 2.0
     seed: int = 0
     lost: tuple[tuple[float, float], ...] = ()
+    #: the altimeter fitted (False: a vehicle with the DVL only; its altitude stands in)
+    altimeter: bool = True
+    #: the DVL reports its altitude (the shortest beam) beside each beam's range
+    dvl_altitude: bool = True
 
     def __post_init__(self) -> None:
         beams = tuple(self.beams)
@@ -324,10 +331,31 @@ class RangeStream:
         if t < self._t_prev:
             raise ValueError(f"t = {t!r} s is earlier than the previous step's {self._t_prev!r} s")
         self._t_prev = t
+        m = self.model
+        shortest = None  # (vertical range [m], its beam) of this step's DVL readings
+        dvl_beams = 0
         for i, rate in enumerate(self._rate):
             if t + self._eps >= self._next_n[i] / rate:
-                self._pending.append(self._measure(i, t, x, z, theta))
+                beam = m.beams[i]
+                rd = self._measure(i, t, x, z, theta)
                 self._next_n[i] = math.floor((t + self._eps) * rate) + 1
+                if beam.ident == ALTIMETER_ID:
+                    if m.altimeter:
+                        self._pending.append(rd)
+                    continue
+                self._pending.append(rd)
+                dvl_beams += 1
+                if rd.range_m is not None:
+                    v = rd.range_m * math.cos(beam.tilt_rad)
+                    if shortest is None or v < shortest[0]:
+                        shortest = (v, beam)
+        if dvl_beams and m.dvl_altitude:
+            # the DVL's altitude: its shortest beam, vertical (no return: none of them)
+            dvl = [b for b in m.beams if b.ident != ALTIMETER_ID]
+            lo = min(b.r_min_m * math.cos(b.tilt_rad) for b in dvl)
+            hi = max(b.r_max_m * math.cos(b.tilt_rad) for b in dvl)
+            self._pending.append(Reading(DVL_ALTITUDE_ID, t, None if shortest is None
+                                         else shortest[0], lo, hi, m.noise_sd_m))
         out: list[Reading] = []
         lat = self.model.latency_s
         while self._pending and t + self._eps >= self._pending[0].t_meas + lat:

@@ -317,3 +317,31 @@ def test_auv_sim_run_plots_the_seabed_the_estimate_and_the_vehicle(tmp_path, cap
     with pytest.raises(SystemExit) as e:  # the study's own options behind auv-sim seabed
         main(["seabed", "--help"])
     assert e.value.code == 0
+
+
+def test_the_dvls_altitude_stands_in_for_a_missing_altimeter():
+    """The DVL reports its shortest beam as one more down-looking reading (id 5): unused beside
+    the altimeter, the altimeter's stand-in without one; a DVL-only vehicle follows too."""
+    from autopilot.ranges import DVL_ALTITUDE_ID, RangeCollector, decode, encode
+    from sim_plant.rangers import DVL_ALTITUDE_ID as SIM_ID
+
+    assert SIM_ID == DVL_ALTITUDE_ID
+    st = RangeSensorModel().stream(make_seabed("flat"), 0.005)
+    got = st(0.0, 0.0, 20.0, 0.0)
+    dvl = [rd for rd in got if rd.ident == DVL_ALTITUDE_ID]
+    assert len(dvl) == 1 and dvl[0].range_m == pytest.approx(5.0, abs=1e-3)
+    col = RangeCollector()
+    for rd in got:
+        col.add(*decode(encode(rd.ident, rd.t_meas, rd.range_m, rd.r_min_m, rd.r_max_m), 0.0))
+    r, _ = col.take()
+    assert r[0] == 5.0 and col.dvl_altitude_unused == 1  # the altimeter's own reading
+    col.add(DVL_ALTITUDE_ID, 4.5, 0.0)
+    r, _ = col.take()
+    assert r[0] == 4.5 and col.dvl_altitude_used == 1
+    with_alt = fly("paper", duration=60.0)
+    dvl_only = fly("paper", duration=60.0,
+                   rangers=RangeSensorModel(noise_sd_m=0.1, altimeter=False))
+    s = dvl_only.summary
+    assert s["collisions"] == 0 and s["altitude_settle_s"] is not None
+    assert s["min_altitude_m"] > 4.5
+    assert s["readings_accepted"] < with_alt.summary["readings_accepted"]

@@ -175,7 +175,7 @@ def test_readings_out_of_beam_range_are_no_return() -> None:
 # ---- the stream ---------------------------------------------------------------------------------
 
 def test_rates_on_the_control_grid() -> None:
-    out = _run(RangeSensorModel(), FLAT, 0.01, 200)  # 2 s
+    out = _run(RangeSensorModel(dvl_altitude=False), FLAT, 0.01, 200)  # 2 s
     counts = Counter(r.ident for _, r in out)
     assert counts == {0: 20, 1: 10, 2: 10, 3: 10, 4: 10}
     by = _by_beam(out)
@@ -269,7 +269,7 @@ def test_outliers_are_added_at_the_poisson_rate() -> None:
 
 
 def test_dropout_fraction() -> None:
-    out = _run(RangeSensorModel(dropout_p=0.3), FLAT, 0.1, 4000)
+    out = _run(RangeSensorModel(dropout_p=0.3, dvl_altitude=False), FLAT, 0.1, 4000)
     none = np.array([r.range_m is None for _, r in out])
     n = none.size
     assert abs(none.mean() - 0.3) < 4 * math.sqrt(0.3 * 0.7 / n)

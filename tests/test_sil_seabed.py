@@ -72,7 +72,8 @@ def test_sil_with_a_seabed_equals_the_in_process_run(two_runs):
     ap = json.loads((out / "autopilot" / "summary.json").read_text())
     rr = ap["link"]["plant"]["ranges"]
     sent = pl["link"]["distance_sensor_sent"]
-    assert sent == int(DUR * 10) + 4 * int(DUR * 5)  # altimeter 10 Hz, 4 DVL beams at 5 Hz
+    # altimeter 10 Hz; 4 DVL beams and the DVL's altitude (its shortest beam) at 5 Hz
+    assert sent == int(DUR * 10) + 5 * int(DUR * 5)
     assert rr["received"] == rr["used"] == sent, rr
     assert all(rr[k] == 0 for k in ("bad_beam", "bad_orientation", "invalid", "foreign",
                                     "flood", "orphan", "with_sample_not_flown")), rr
@@ -106,9 +107,10 @@ def test_the_tlog_has_the_distance_sensors_before_each_sample(two_runs):
         order.append(t)
         if t == "DISTANCE_SENSOR" and m.id not in seen:
             seen[m.id] = m
-    assert sorted(seen) == [0, 1, 2, 3, 4]
-    assert seen[0].orientation == M.MAV_SENSOR_ROTATION_PITCH_270
-    assert list(seen[0].quaternion) == [0.0, 0.0, 0.0, 0.0]
+    assert sorted(seen) == [0, 1, 2, 3, 4, 5]
+    for i in (0, 5):  # the altimeter, the DVL's altitude: down, no quaternion
+        assert seen[i].orientation == M.MAV_SENSOR_ROTATION_PITCH_270
+        assert list(seen[i].quaternion) == [0.0, 0.0, 0.0, 0.0]
     tilt = math.radians(30.0)
     for j, az in zip((1, 2, 3, 4), (0.0, 90.0, 180.0, 270.0), strict=True):
         assert seen[j].orientation == M.MAV_SENSOR_ROTATION_CUSTOM
@@ -119,7 +121,7 @@ def test_the_tlog_has_the_distance_sensors_before_each_sample(two_runs):
         assert abs(seen[j].horizontal_fov - math.radians(3.0)) < 1e-6
     # the first datagram: every beam measures at t = 0, then the sample
     i = order.index("ODOMETRY")
-    assert order[:i] == ["HEARTBEAT"] + ["DISTANCE_SENSOR"] * 5 + ["ACTUATOR_OUTPUT_STATUS"]
+    assert order[:i] == ["HEARTBEAT"] + ["DISTANCE_SENSOR"] * 6 + ["ACTUATOR_OUTPUT_STATUS"]
 
 
 # --- bad DISTANCE_SENSOR input between a real plant and a real autopilot ----------------------

@@ -61,7 +61,7 @@ import math
 import time
 from collections.abc import Callable
 
-from autopilot.ranges import RangeCollector, beam_orientation, decode
+from autopilot.ranges import DVL_ALTITUDE_ID, RangeCollector, beam_orientation, decode
 from autopilot.seabed import N_BEAMS
 
 from .mavlink_codec import (
@@ -99,7 +99,8 @@ MAX_RANGES = 4 * N_BEAMS
 RANGE_DIR_TOL_DEG = 5.0
 #: the counters of the range readings (stats()["ranges"])
 RANGE_KINDS = ("received", "used", "superseded", "with_sample_not_flown", "orphan", "bad_beam",
-               "bad_orientation", "invalid", "foreign", "flood")
+               "bad_orientation", "invalid", "foreign", "flood", "dvl_altitude_used",
+               "dvl_altitude_unused")
 _COS_TOL = math.cos(math.radians(RANGE_DIR_TOL_DEG))
 
 
@@ -288,14 +289,15 @@ class PlantPort:
             rc["foreign"] += 1
             return
         ident, orient = m.id, m.orientation
-        if not 0 <= ident < N_BEAMS:
-            self._range_bad(BadInput.INVALID, "bad_beam", f"beam id {ident} (0-{N_BEAMS - 1})")
+        if not 0 <= ident <= DVL_ALTITUDE_ID:
+            self._range_bad(BadInput.INVALID, "bad_beam",
+                            f"beam id {ident} (0-{DVL_ALTITUDE_ID})")
             return
         if orient != beam_orientation(ident):
             self._range_bad(BadInput.INVALID, "bad_orientation",
                             f"beam {ident} orientation {orient} (not {beam_orientation(ident)})")
             return
-        if ident:
+        if 0 < ident < N_BEAMS:  # a DVL beam: its direction, if the sender gives one
             q = m.quaternion
             if any(v != 0.0 for v in q):  # zero: unknown, the configured geometry holds
                 d = quaternion_forward(q)
@@ -330,6 +332,7 @@ class PlantPort:
         rc = self.range_counts
         bound = self.plant_addr
         sup0 = collector.superseded
+        du0, dn0 = collector.dvl_altitude_used, collector.dvl_altitude_unused
         for m, addr in msgs:
             if addr != bound:
                 self._foreign(addr, self.sysid, self.compid, "DISTANCE_SENSOR (another address)")
@@ -345,7 +348,10 @@ class PlantPort:
             rc["used"] += 1
         msgs.clear()
         rc["superseded"] += collector.superseded - sup0
-        return collector.take()
+        out = collector.take()
+        rc["dvl_altitude_used"] += collector.dvl_altitude_used - du0
+        rc["dvl_altitude_unused"] += collector.dvl_altitude_unused - dn0
+        return out
 
     def _fin_status(self, v: float, time_usec: int, addr) -> None:
         if addr != self.plant_addr and self.plant_addr is not None:
