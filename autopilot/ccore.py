@@ -36,8 +36,8 @@ _tnew = tuple.__new__  # a NamedTuple without its Python-level __new__ (same fie
 #: the fields of autopilot.seabed.SeabedState / SeabedTerms the C structs mirror (in this order)
 _SB_FIELDS = ("cell_i", "cell_b", "cell_n", "z0", "z1", "z_hold", "mode", "t_valid", "accepted",
               "rejected", "pend_b", "pend_n", "z2")
-_SB_TERMS = ("b_under", "alt_hat", "b_ahead", "rise", "z_t", "z2", "z2_cmd", "t_valid",
-             "accepted", "rejected")
+_SB_TERMS = ("b_under", "alt_hat", "alt_min", "b_ahead", "rise", "z_t", "z2", "z2_cmd",
+             "t_valid", "accepted", "rejected")
 
 __all__ = [
     "FIRMWARE_DIR",
@@ -220,7 +220,7 @@ def _structs(real_t):
         ]
 
     class SbTerms_(ct.Structure):
-        _fields_ = [(n, real_t) for n in _SB_TERMS[:8]] + [
+        _fields_ = [(n, real_t) for n in _SB_TERMS[:9]] + [
             ("accepted", ct.c_uint32), ("rejected", ct.c_uint32 * SB_N_REJECT)]
 
     class State_(ct.Structure):
@@ -657,8 +657,8 @@ def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
         if sb_on:
             sb_new, acc, rej = sb_out(sb0, same_grid)
             cache[0] = sb_new
-            terms = _tnew(SeabedTerms, (dsb.b_under, dsb.alt_hat, dsb.b_ahead, dsb.rise,
-                                        dsb.z_t, dsb.z2, dsb.z2_cmd,
+            terms = _tnew(SeabedTerms, (dsb.b_under, dsb.alt_hat, dsb.alt_min, dsb.b_ahead,
+                                        dsb.rise, dsb.z_t, dsb.z2, dsb.z2_cmd,
                                         csb.t_valid if acc > 0 else nan,
                                         acc, rej))
         else:

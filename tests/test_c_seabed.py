@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import shutil
 import struct
+import sys
 
 import numpy as np
 import pytest
@@ -54,6 +55,15 @@ CASES = {
     "paper_ardusub": ("paper", ARDUSUB_OUTLIERS, 30.0),
     "paper_lost": ("paper", RangeSensorModel(noise_sd_m=0.05, lost=((10.0, 20.0),)), 30.0),
     "step": ("step", RangeSensorModel(noise_sd_m=0.05), 80.0),
+    # CLOSE (the path anchored to the vehicle): started 1.5 m above the flat 25 m seabed, and
+    # the 20 deg slope (TRACK, STEEP, CLOSE, TRACK), both at a 5 m set-point
+    "flat_close": ("flat", RangeSensorModel(noise_sd_m=0.05), 30.0),
+    "slope20": ("slope20", RangeSensorModel(noise_sd_m=0.1), 60.0),
+}
+#: a case's initial (x, z, theta) and parameters, when not spec's defaults
+CASE_START = {
+    "flat_close": ((-4.0, 23.5, 0.0), {**SB_ON, "SB_ALT_M": 5.0}),
+    "slope20": ((-4.0, 15.0, 0.0), {**SB_ON, "SB_ALT_M": 5.0}),
 }
 _runs: dict = {}
 
@@ -62,7 +72,9 @@ def runs(case: str):
     """(Python run, C double run) of a case, flown once per session."""
     if case not in _runs:
         name, rg, dur = CASES[case]
-        _runs[case] = (run(spec(name, rg, dur)), run(spec(name, rg, dur, c_double)))
+        init, prm = CASE_START.get(case, ((0.0, 20.0, 0.0), None))
+        _runs[case] = tuple(run(spec(name, rg, dur, f, initial=init, params=prm))
+                            for f in (None, c_double))
     return _runs[case]
 
 
@@ -109,6 +121,15 @@ def test_the_cases_fly_what_they_are_for() -> None:
     assert s["outliers_rejected"]["NO_RETURN"] > 50
     d = runs("paper_lost")[0].data
     assert d[-1, col["bf_mode"]] == seabed.MODE["TRACK"]
+    # CLOSE: from the first steps over the flat seabed, after STEEP on the slope; TRACK again
+    # after; the path anchored at the vehicle's depth while in CLOSE
+    for case, t_close in (("flat_close", 5.0), ("slope20", 5.0)):
+        s = runs(case)[0].summary
+        assert s["mode_time_s"]["CLOSE"] > t_close, (case, s["mode_time_s"])
+        assert any("CLOSE -> TRACK" in e for e in s["bottom_events"]), case
+    assert any("STEEP -> CLOSE" in e for e in runs("slope20")[0].summary["bottom_events"])
+    d = runs("flat_close")[0].data
+    assert (d[1:100, col["bf_mode"]] == seabed.MODE["CLOSE"]).all()
     rp = runs("step")[0]
     s = rp.summary
     assert s["outliers_rejected"]["GATE"] >= 1
@@ -178,6 +199,22 @@ def test_float_build_flies_the_paper_seabed() -> None:
     assert abs(sf["readings_accepted"] - sd["readings_accepted"]) <= 0.01 * sd["readings_accepted"]
     print(f"\nfloat vs double, paper seabed 60 s: altitude error RMS {sf['altitude_error_rms_m']:.4f}"
           f" vs {sd['altitude_error_rms_m']:.4f} m")
+
+
+@pytest.mark.parametrize("case", ["flat_close", "slope20"])
+def test_float_build_flies_close(case) -> None:
+    """The float build through CLOSE (the anchored path): the same mode sequence as the double
+    build, CLOSE as long within 0.1 s, the lowest altitude within 0.05 m, no collision
+    (measured: 7.16 vs 7.165 s, 4.501 vs 4.501 m; 13.365 vs 13.355 s, 4.431 vs 4.439 m)."""
+    name, rg, dur = CASES[case]
+    init, prm = CASE_START[case]
+    sd = runs(case)[1].summary
+    sf = run(spec(name, rg, dur, c_float, initial=init, params=prm)).summary
+    assert sf["collisions"] == sd["collisions"] == 0
+    assert [e.split(" at ")[0] for e in sf["bottom_events"]] == [
+        e.split(" at ")[0] for e in sd["bottom_events"]]
+    assert abs(sf["mode_time_s"]["CLOSE"] - sd["mode_time_s"]["CLOSE"]) <= 0.1
+    assert abs(sf["min_altitude_m"] - sd["min_altitude_m"]) <= 0.05
 
 
 # ---- step by step -------------------------------------------------------------------------
@@ -499,6 +536,88 @@ def test_curvature_low_pass(tau) -> None:
             assert st.sb.z2 == d.z2_cmd
         lagged += st.sb.z2 != d.z2_cmd
     assert (lagged == 0) == (tau == 0.0)
+
+
+CLOSE = seabed.MODE["CLOSE"]
+
+
+@pytest.mark.parametrize("theta,u,w", [
+    (0.12, 1.5, 0.05), (-0.2, 1.5, -0.1), (1.2, 1.5, 0.0), (-1.4, 1.5, 0.0),
+    (math.pi / 2, 1.5, 0.0), (0.1, 0.0, 0.0), (0.1, -1.5, 0.2), (0.0, 1.5, 1e6),
+    (1e300, 1.5, 0.0), (0.0, 0.0, -0.0),
+])
+def test_close_anchors_the_path(theta, u, w) -> None:
+    """CLOSE: the path anchored to the vehicle, its depth z, its slope -tan(gamma) of
+    gamma = theta - atan2(w, u) within +-tan(SB_SLOPE_DEG), no curvature (z_t = z, the command
+    0); alt_min the smallest altitude under the vehicle or up to SB_LOOK_M ahead. C as Python
+    bit for bit."""
+    pair = Pair(NO_FILTERS)
+    st = flat_state(pair)
+    t = 40 * pair.cfg.h
+    m = meas(t, 1.5 * t, z=21.3, theta=theta, u=u, w=w)
+    st2, out = pair.both(st, m, one_beam(0, 3.7, mode=CLOSE), what=(theta, u, w))
+    assert out.status == core.STATUS_OK
+    d = out.diag.sb
+    bound = math.tan(math.radians(pair.cfg.params.sb_slope_deg))
+    slope = min(max(-math.sin(theta - math.atan2(w, u)) / math.cos(theta - math.atan2(w, u)),
+                    -bound), bound)
+    assert d.z_t == 21.3 and d.z2 == 0.0 and d.z2_cmd == 0.0
+    assert out.diag.g.z_d == 21.3  # the path's depth at s: the vehicle's
+    assert st2.sb.mode == CLOSE and st2.sb.z1 == slope and st2.sb.z2 == 0.0
+    assert d.alt_min <= d.alt_hat and d.alt_min == pytest.approx(3.7, abs=1e-9)
+
+
+def test_close_slope_bound_is_the_path_bound_in_both_builds() -> None:
+    """The slope CLOSE clips -tan(gamma) to is the number the path's slope is bounded by
+    (auv_sb_advance: cfg->sb_slope; the float build's sinf / cosf of the float radians): a
+    steep pitch in CLOSE and a long CLIMB end at the same slope, bit for bit in each build;
+    the float build's within 2 float ulps of the double's tan."""
+    bound = math.tan(math.radians(Params(SB_ON).sb_slope_deg))
+    for real in ("double", "float"):
+        pair = Pair(NO_FILTERS, real=real)
+        st = flat_state(Pair(NO_FILTERS))
+        h = pair.cfg.h
+        t = 40 * h
+        sc, _ = pair.c(pair.cfg, st, meas(t, 1.5 * t, theta=1.2), None,
+                       one_beam(0, 5.0, mode=CLOSE))
+        sd, _ = pair.c(pair.cfg, st, meas(t, 1.5 * t, theta=-1.4), None,
+                       one_beam(0, 5.0, mode=CLOSE))
+        assert sc.sb.z1 == -sd.sb.z1
+        s2 = st
+        for k in range(41, 2000):
+            s2, out = pair.c(pair.cfg, s2, meas(k * h, 1.5 * k * h), None,
+                             seabed.RangeInput(seabed.MODE["CLIMB"], NO_READING, AGE0))
+            if s2.sb.z1 == sc.sb.z1:
+                break
+        assert s2.sb.z1 == sc.sb.z1, (real, s2.sb.z1, sc.sb.z1)
+        if real == "double":
+            assert sc.sb.z1 == -bound
+        else:
+            f32 = struct.unpack("<f", struct.pack("<f", bound))[0]
+            assert abs(-sc.sb.z1 - f32) <= 2 * math.ulp(f32) * 2 ** 29, (sc.sb.z1, bound)
+
+
+def test_close_nan_gamma_and_the_mode_held() -> None:
+    """A NaN flight-path angle (the theta filter overflows: inf - inf) is no exception and the
+    step is refused; CLOSE held with no reading (rng None) keeps anchoring; TRACK after CLOSE
+    takes over from the anchored path. C as Python bit for bit."""
+    pair = Pair()
+    st = flat_state(pair)
+    h = pair.cfg.h
+    t = 40 * h
+    close = seabed.RangeInput(CLOSE, NO_READING, AGE0)
+    bad = st._replace(flt=(st.flt[0], sys.float_info.max, *st.flt[2:]))
+    st_b, out = pair.both(bad, meas(t, 1.5 * t, q=1e308), close, what="gamma NaN")
+    assert out.status == core.STATUS_NONFINITE_UPDATE and st_b.sb is bad.sb
+    s = st
+    for k, (rng, theta) in enumerate([(close, 0.2)] + [(None, 0.25)] * 5
+                                     + [(seabed.RangeInput(0, NO_READING, AGE0), 0.25)] * 20):
+        tk = t + k * h
+        s, out = pair.both(s, meas(tk, 1.5 * tk, z=20.0 - 0.3 * k * h, theta=theta, w=0.02),
+                           rng, what=f"held @{k}")
+        assert out.status == core.STATUS_OK
+        if k < 6:
+            assert s.sb.mode == CLOSE and out.diag.sb.z_t == out.diag.g.z_d
 
 
 def test_binding_refuses_malformed_inputs() -> None:

@@ -19,12 +19,16 @@ autopilot.seabed), the path of the configuration being (40) with the paper's val
   SB    = has_sb [cell_i(64) cell_b(64) cell_n(64) z0 z1 z_hold t_valid z2 pend_b(5) mode
           accepted rejected(5) pend_n(5)]  (has_sb 0: CoreState.sb == ())
   RNG   = has_rng [mode r(5) age(5)]  (has_rng 0: rng None)
-  TERMS = b_under alt_hat b_ahead rise z_t z2 z2_cmd t_valid accepted rejected(5)
+  TERMS = b_under alt_hat alt_min b_ahead rise z_t z2 z2_cmd t_valid accepted rejected(5)
   sampled along closed loops over simulated seabeds (sim_plant.seabed, sim_plant.rangers: the
   first steps, readings gated and lost, mode changes) plus crafted readings (every rejection
   reason, non-finite and huge values), a beam's run of gated readings (compared with its first
   reading, ended by any other outcome), the newest measurement time, z_d'' without its
-  low-pass (SB_CURV_TAU_M = 0), a place beyond the float range and a refused step.
+  low-pass (SB_CURV_TAU_M = 0), a place beyond the float range and a refused step; CLOSE
+  (the path anchored to the vehicle: its depth, its slope -tan(gamma) of the flight-path angle
+  gamma = theta - atan2(w, u) within the slope bound, no curvature) in a closed loop started
+  1.5 m above a flat seabed and on crafted steps (pitched up and down beyond the slope bound,
+  u <= 0, a huge theta, a NaN gamma in a refused step).
 
 Cases: the three controllers, saturation on and off, the robustness options, the terms beyond
 the paper (input filters FLT_*, gain schedule GS_*, anti-windup ROB_AW, prior ADAP_W1_PRIOR),
@@ -315,11 +319,12 @@ def sb_line(name: str, over: dict, cfg, st, m, rng) -> str:
     toks += diag_tokens(out.diag)
     if out.diag is not None:
         t = out.diag.sb
-        toks += [hx(v) for v in t[:8]] + [str(t.accepted)] + [str(v) for v in t.rejected]
+        toks += [hx(v) for v in t[:9]] + [str(t.accepted)] + [str(v) for v in t.rejected]
     return " ".join(toks)
 
 
 #: bottom-following closed loops: name, overrides, seabed, range sensor model kwargs, duration
+#: [, initial (x, z, theta)]
 SB_CONFIGS = [
     ("sb_paper", {"SB_ENABLE": 1}, "paper", {"noise_sd_m": 0.1}, 20.0),
     ("sb_ardusub", {"SB_ENABLE": 1}, "paper",
@@ -329,6 +334,9 @@ SB_CONFIGS = [
      {"noise_sd_m": 0.05, "lost": ((5.0, 14.0),), "latency_s": 0.05}, 20.0),
     ("sb_step", {"SB_ENABLE": 1, "CTRL_TYPE": 1, "SB_CELL_M": 0.3}, "step",
      {"noise_sd_m": 0.05}, 70.0),
+    # 1.5 m above the flat 25 m seabed with a 5 m set-point: CLOSE, then TRACK
+    ("sb_close", {"SB_ENABLE": 1, "SB_ALT_M": 5.0}, "flat", {"noise_sd_m": 0.05}, 20.0,
+     (-4.0, 23.5, 0.0)),
 ]
 
 
@@ -355,12 +363,13 @@ def gen_seabed() -> list[str]:
     from sim_plant.seabed import make_seabed
 
     lines = []
-    for name, over, bed, rkw, dur in SB_CONFIGS:
+    for name, over, bed, rkw, dur, *init in SB_CONFIGS:
         seq: list = []
         run(RunSpec(controller=core.CONTROLLERS[int(over.get("CTRL_TYPE", 2))],
                     duration_s=dur, params=over, seabed=make_seabed(bed),
                     rangers=RangeSensorModel(**rkw), supervise=True,
-                    step_fn=partial(_recorder, seq), initial=(0.0, 20.0, 0.0)))
+                    step_fn=partial(_recorder, seq),
+                    initial=init[0] if init else (0.0, 20.0, 0.0)))
         cfg = seq[0][0]
         assert cfg.params == Params(over)  # what the vector line gives the C side
         pick = {0, 1, 2, 3}
@@ -437,6 +446,37 @@ def gen_seabed() -> list[str]:
             over2 = {**over, "SB_CURV_TAU_M": tau}
             cfg2 = core.make_config(Params(over2))
             lines.append(sb_line(f"{name}:tau{tau:g}", over2, cfg2, st, m, all5))
+        # CLOSE: the path anchored to the vehicle (depth z, slope -tan(gamma) within the slope
+        # bound, z_d'' 0); gamma = theta - atan2(w, u) of the filtered theta and w, the raw u
+        close = seabed.MODE["CLOSE"]
+        nf = {**over, "FLT_Z_S": 0.0, "FLT_X_S": 0.0, "FLT_TH_S": 0.0, "FLT_W_S": 0.0,
+              "FLT_Q_S": 0.0}
+        cfg_nf = core.make_config(Params(nf))
+        for tag, mm in (("up", m._replace(theta=0.12, w=0.05)),
+                        ("down", m._replace(theta=-0.2, w=-0.1)),
+                        ("steep-up", m._replace(theta=1.2)), ("steep-down", m._replace(theta=-1.4)),
+                        ("half-pi", m._replace(theta=math.pi / 2, w=0.0)),
+                        ("u0", m._replace(theta=0.1, u=0.0, w=0.0)),
+                        ("u-neg", m._replace(theta=0.1, u=-1.5, w=0.2)),
+                        ("w-huge", m._replace(theta=0.0, w=1e300)),
+                        ("theta-huge", m._replace(theta=1e300))):
+            rc = seabed.RangeInput(close, all5.r, all5.age)
+            lines.append(sb_line(f"{name}:close-{tag}", nf, cfg_nf, st, mm, rc))
+        # with the filters on, and with no reading (the last mode: CLOSE held)
+        lines.append(sb_line(f"{name}:close-flt", over, cfg, st, m._replace(theta=0.3),
+                             seabed.RangeInput(close, nan5, (0.0,) * seabed.N_BEAMS)))
+        st_c, _ = core.step(cfg, st, m, None, seabed.RangeInput(close, nan5, all5.age))
+        assert st_c.sb.mode == close
+        lines.append(sb_line(f"{name}:close-norng", over, cfg, st_c,
+                             m._replace(t=m.t + cfg.h, theta=-0.1), None))
+        lines.append(sb_line(f"{name}:close-track", over, cfg, st_c, m._replace(t=m.t + cfg.h),
+                             all5))
+        # a NaN gamma (the theta filter overflows: inf - inf): no exception, the step refused
+        st_n = st._replace(flt=(*st.flt[:1], sys.float_info.max, *st.flt[2:]))
+        mn = m._replace(theta=0.0, q=1e308)
+        assert core.step(cfg, st_n, mn, None, None)[1].status == core.STATUS_NONFINITE_UPDATE
+        lines.append(sb_line(f"{name}:close-gamma-nan", over, cfg, st_n, mn,
+                             seabed.RangeInput(close, nan5, (0.0,) * seabed.N_BEAMS)))
     return lines
 
 

@@ -283,6 +283,9 @@ typedef struct {
 typedef struct {
     auv_real b_under; /**< m, estimated bottom depth under the vehicle (NaN: no estimate) */
     auv_real alt_hat; /**< m, estimated altitude b_under - z (NaN: no estimate) */
+    auv_real alt_min; /**< m, the smallest estimated altitude from under the vehicle to
+                           SB_LOOK_M ahead (the nearest estimate behind x + SB_LOOK_M; NaN:
+                           no estimate under the vehicle) */
     auv_real b_ahead; /**< m, estimated bottom at s + SB_LOOK_M (NaN: none) */
     auv_real rise;    /**< terrain rise ahead -(b(x + L) - b(x)) / L; 0: unknown */
     auv_real z_t;     /**< m, the generator's target */

@@ -118,6 +118,7 @@ static const auv_abi_entry auv_abi_table[] = {
     AUV_ABI_T(auv_sb_terms)
     AUV_ABI_F(auv_sb_terms, b_under)
     AUV_ABI_F(auv_sb_terms, alt_hat)
+    AUV_ABI_F(auv_sb_terms, alt_min)
     AUV_ABI_F(auv_sb_terms, b_ahead)
     AUV_ABI_F(auv_sb_terms, rise)
     AUV_ABI_F(auv_sb_terms, z_t)

@@ -301,8 +301,9 @@ int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement 
         if (rng != NULL) {
             auv_sb_update(cfg, sb, rng, m->t, x_f, z_f, th_f, u, w, q, sb_first ? NULL : &undo);
         }
-        auv_sb_target(cfg, sb, rng != NULL ? rng->mode : sb->mode, s_cur, x_f, z_f, &dg->sb,
-                      &lpath);
+        /* the flight-path angle: filtered theta, filtered w, raw u (core.step) */
+        auv_sb_target(cfg, sb, rng != NULL ? rng->mode : sb->mode, s_cur, x_f, z_f,
+                      th_f - R_ATAN2(w, u), &dg->sb, &lpath);
         path = &lpath;
     }
 

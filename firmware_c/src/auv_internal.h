@@ -88,9 +88,12 @@ auv_real auv_sb_lookup_cell(const auv_sb_state *sb, auv_real x, auv_real cell, a
 void auv_sb_update(const auv_config *cfg, auv_sb_state *sb, const auv_ranges *rng, auv_real t,
                    auv_real x, auv_real z, auv_real theta, auv_real u, auv_real w, auv_real q,
                    auv_sb_undo *undo);
-/** seabed.generator_target: the terms and the path of this step at the virtual target s. */
+/** seabed.generator_target: the terms and the path of this step at the virtual target s;
+ *  gamma [rad] the vehicle's flight-path angle theta - atan2(w, u) (CLOSE anchors the path to
+ *  the vehicle: its depth, its slope -tan(gamma) within the slope bound, no curvature). */
 void auv_sb_target(const auv_config *cfg, auv_sb_state *sb, int32_t mode, auv_real s,
-                   auv_real x, auv_real z, auv_sb_terms *terms, auv_path *path);
+                   auv_real x, auv_real z, auv_real gamma, auv_sb_terms *terms,
+                   auv_path *path);
 /** seabed.advance: the path's depth and slope after the virtual target moved ds with its z_d''
  *  (sb->z2), then z_d'' moved towards the generator's command z2_cmd (SB_CURV_TAU_M). */
 void auv_sb_advance(const auv_config *cfg, auv_sb_state *sb, auv_real z2_cmd, auv_real ds);

@@ -262,15 +262,16 @@ void auv_sb_update(const auv_config *cfg, auv_sb_state *sb, const auv_ranges *rn
 }
 
 void auv_sb_target(const auv_config *cfg, auv_sb_state *sb, int32_t mode, auv_real s,
-                   auv_real x, auv_real z, auv_sb_terms *terms, auv_path *path)
+                   auv_real x, auv_real z, auv_real gamma, auv_sb_terms *terms,
+                   auv_path *path)
 {
     const auv_real *p = cfg->params.v;
     const auv_real cell = p[AUV_P_SB_CELL_M];
     const auv_real look = p[AUV_P_SB_LOOK_M];
-    const auv_real z0 = sb->z0, z1 = sb->z1;
     const auv_real wn = p[AUV_P_SB_WN], c = p[AUV_P_SB_CURV];
-    auv_real b_under, i_u, b_f, i_f, xa, b_ahead, i_a;
-    auv_real rise = AUV_R(0.0), z_hold = sb->z_hold, z_t, z2c;
+    auv_real z0 = sb->z0, z1 = sb->z1;
+    auv_real b_under, i_u, b_f, i_f, xa, b_ahead, i_a, b_min;
+    auv_real rise = AUV_R(0.0), z_hold, z_t, z2c;
     int i;
     b_under = auv_sb_lookup_cell(sb, x, cell, &i_u);
     /* the terrain's rise between the cells the estimates come from (at least 2 cells apart) */
@@ -288,26 +289,50 @@ void auv_sb_target(const auv_config *cfg, auv_sb_state *sb, int32_t mode, auv_re
             b_ahead = b_ahead - rise * gap;
         }
     }
-    if (mode == AUV_BF_TRACK) {
-        z_t = !isnan(b_ahead) ? b_ahead - p[AUV_P_SB_ALT_M] : z0;
-    } else if (mode == AUV_BF_HOLD) {
-        if (sb->mode != AUV_BF_HOLD) {
-            z_hold = z0;
+    z_hold = sb->z_hold;
+    if (mode == AUV_BF_CLOSE) {
+        /* CLOSE (the fin climbs, overriding the law): the path anchored to the vehicle, its
+         * depth, its slope -tan(gamma) as -sin / cos (no tan in the image) within the slope
+         * bound cfg->sb_slope (the number auv_sb_advance bounds with), no curvature; the
+         * target its depth, the command 0. A gamma that is not finite gives 0 (seabed.py's
+         * isfinite test: sin of inf or NaN is NaN here, and a NaN is 0) */
+        const auv_real m = cfg->sb_slope;
+        z1 = -R_SIN(gamma) / R_COS(gamma);
+        if (isnan(z1)) {
+            z1 = AUV_R(0.0);
         }
-        z_t = z_hold;
-    } else { /* CLIMB, STEEP, CLOSE (and an unknown mode): climb at the slope limit */
-        z_t = z0 - AUV_SB_CLIMB_AIM_M;
-    }
-    z2c = wn * wn * (z_t - z0) - AUV_R(2.0) * wn * z1;
-    if (z2c > c) {
-        z2c = c;
-    } else if (z2c < -c) {
-        z2c = -c;
+        z1 = z1 > m ? m : (z1 < -m ? -m : z1);
+        z0 = z;
+        sb->z0 = z0;
+        sb->z1 = z1;
+        sb->z2 = AUV_R(0.0);
+        z_t = z0;
+        z2c = AUV_R(0.0);
+    } else {
+        if (mode == AUV_BF_TRACK) {
+            z_t = !isnan(b_ahead) ? b_ahead - p[AUV_P_SB_ALT_M] : z0;
+        } else if (mode == AUV_BF_HOLD) {
+            if (sb->mode != AUV_BF_HOLD) {
+                z_hold = z0;
+            }
+            z_t = z_hold;
+        } else { /* CLIMB, STEEP (and an unknown mode): climb at the slope limit */
+            z_t = z0 - AUV_SB_CLIMB_AIM_M;
+        }
+        z2c = wn * wn * (z_t - z0) - AUV_R(2.0) * wn * z1;
+        if (z2c > c) {
+            z2c = c;
+        } else if (z2c < -c) {
+            z2c = -c;
+        }
     }
     sb->z_hold = z_hold;
     sb->mode = mode;
+    /* the smallest altitude over the estimate from under the vehicle to SB_LOOK_M ahead */
+    b_min = (!isnan(b_f) && b_f < b_under) ? b_f : b_under;
     terms->b_under = b_under;
     terms->alt_hat = b_under - z;
+    terms->alt_min = b_min - z;
     terms->b_ahead = b_ahead;
     terms->rise = rise;
     terms->z_t = z_t;

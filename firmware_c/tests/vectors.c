@@ -154,6 +154,7 @@ int auv_vec_parse_sb(const char *line, auv_vec_sb_case *sc)
         for (i = 0; i < 29; i++) c->diag[i] = f(&t);
         sc->terms.b_under = (auv_real)f(&t);
         sc->terms.alt_hat = (auv_real)f(&t);
+        sc->terms.alt_min = (auv_real)f(&t);
         sc->terms.b_ahead = (auv_real)f(&t);
         sc->terms.rise = (auv_real)f(&t);
         sc->terms.z_t = (auv_real)f(&t);
