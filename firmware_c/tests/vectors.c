@@ -43,6 +43,23 @@ static int state(tk_t *t, auv_state *st, double *flat, int *nr)
     return 0;
 }
 
+/* The case's parameters (count, then name value pairs) over the defaults; -1 on an unknown
+ * name. A value the setter refuses is written raw: structural pairs may need it first (e.g.
+ * N_MF before the mask), and the validation at auv_config_init decides. */
+static int params_of(tk_t *t, auv_params *p)
+{
+    char b[64];
+    int npar = (int)n(t), i;
+    auv_params_default(p);
+    for (i = 0; i < npar; i++) {
+        int idx = auv_param_index(tok(t, b, sizeof b));
+        double v = f(t);
+        if (idx < 0) return -1;
+        if (auv_params_set(p, idx, (auv_real)v) != AUV_OK) p->v[idx] = (auv_real)v;
+    }
+    return 0;
+}
+
 int auv_vec_parse(const char *line, auv_vec_case *c)
 {
     tk_t t;
@@ -50,23 +67,13 @@ int auv_vec_parse(const char *line, auv_vec_case *c)
     auv_params p;
     auv_path path;
     double prm[4], dist;
-    int npar, i, nr;
+    int i, nr;
     t.p = line;
     t.err = 0;
     if (line[0] == '\0' || line[0] == '\n') return 0;
     memset(c, 0, sizeof *c);
     tok(&t, c->name, sizeof c->name);
-    auv_params_default(&p);
-    npar = (int)n(&t);
-    for (i = 0; i < npar; i++) {
-        int idx = auv_param_index(tok(&t, b, sizeof b));
-        double v = f(&t);
-        if (idx < 0 || auv_params_set(&p, idx, (auv_real)v) != AUV_OK) {
-            /* structural pairs may need the raw write first (e.g. N_MF before the mask) */
-            if (idx < 0) return -1;
-            p.v[idx] = (auv_real)v;
-        }
-    }
+    if (params_of(&t, &p) != 0) return -1;
     tok(&t, b, sizeof b);
     for (i = 0; i < 4; i++) prm[i] = f(&t);
     if (strcmp(b, "sin") == 0) {
@@ -115,23 +122,15 @@ static void sb_state(tk_t *t, auv_state *st)
 int auv_vec_parse_sb(const char *line, auv_vec_sb_case *sc)
 {
     tk_t t;
-    char b[64];
     auv_params p;
     auv_vec_case *c = &sc->c;
-    int npar, i, nr;
+    int i, nr;
     t.p = line;
     t.err = 0;
     if (line[0] == '\0' || line[0] == '\n') return 0;
     memset(sc, 0, sizeof *sc);
     tok(&t, c->name, sizeof c->name);
-    auv_params_default(&p);
-    npar = (int)n(&t);
-    for (i = 0; i < npar; i++) {
-        int idx = auv_param_index(tok(&t, b, sizeof b));
-        double v = f(&t);
-        if (idx < 0) return -1;
-        if (auv_params_set(&p, idx, (auv_real)v) != AUV_OK) p.v[idx] = (auv_real)v;
-    }
+    if (params_of(&t, &p) != 0) return -1;
     if (auv_config_init(&c->cfg, &p, NULL, NULL, (auv_real)1.0) != AUV_OK) return -1;
     if (state(&t, &c->in, c->exp_state, &nr) != 0) return -1;
     sb_state(&t, &c->in);
