@@ -146,6 +146,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--plant-port", type=int, default=0, help="autopilot's plant port (0: free)")
     p.add_argument("--gcs-port", type=int, default=0, help="autopilot's GCS port (0: free)")
+    p.add_argument("--gcs-bind", default="127.0.0.1", metavar="ADDR",
+                   help="IPv4 address of the autopilot's GCS socket (auv-autopilot --gcs-bind; "
+                   "0.0.0.0 for a GCS on another machine)")
     p.add_argument("--gcs-target", action="append", default=[], metavar="HOST:PORT",
                    help="push the autopilot's telemetry here too (e.g. 127.0.0.1:14550)")
     p.add_argument("--timeout", type=float, default=5.0,
@@ -552,6 +555,7 @@ def autopilot_argv(a: argparse.Namespace, scen_file: FsPath, out: FsPath,
     mod = "sim_plant.harness.autopilot_node" if faults else "autopilot.runtime.main"
     argv = [sys.executable, "-m", mod, f"--scenario={scen_file}", f"--clock={a.clock}",
             f"--plant-port={a.plant_port}", f"--gcs-port={a.gcs_port}",
+            f"--gcs-bind={a.gcs_bind}",
             f"--timeout={a.timeout!r}", f"--sensor-timeout={a.sensor_timeout!r}",
             f"--telemetry-hz={a.telemetry_hz!r}", f"--out={out / 'autopilot'}",
             f"--ready-file={out / 'autopilot_ready.json'}",
@@ -655,9 +659,11 @@ def run_sil(a: argparse.Namespace, scen: Scenario, spec) -> tuple[int, dict]:
         _say(a, f"started auv-autopilot (pid {ap.pid})")
         _wait_ready(ap, out / "autopilot_ready.json", "bind its ports")
         ports = _load_json(out / "autopilot_ready.json")
+        gcs_host = "127.0.0.1" if a.gcs_bind == "0.0.0.0" else a.gcs_bind
+        other = f", or udpout:<this host's address>:{ports.get('gcs_port')}" if a.gcs_bind == "0.0.0.0" else ""
         _say(a, f"auv-autopilot ready: plant UDP port {ports.get('plant_port')}, GCS UDP port "
-                f"{ports.get('gcs_port')} (a GCS can connect: udpout:127.0.0.1:"
-                f"{ports.get('gcs_port')})")
+                f"{ports.get('gcs_port')}, GCS listening on {a.gcs_bind}:{ports.get('gcs_port')} "
+                f"(a GCS can connect: udpout:{gcs_host}:{ports.get('gcs_port')}{other})")
         pl_argv = plant_argv(a, scen_file, out, ports["plant_port"])
         pl = Child("auv-plant", pl_argv + pl_extra, out / "plant.log")
         children.append(pl)

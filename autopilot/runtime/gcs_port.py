@@ -39,11 +39,16 @@ read as its shortest decimal (0.01f -> 0.01). A value outside the bounds, non-in
 integer parameter, or a change of CTRL_RATE_HZ at run time is refused: the reply is the unchanged
 current value and a STATUSTEXT says why.
 
-Commands (COMMAND_LONG, answered with COMMAND_ACK): MAV_CMD_COMPONENT_ARM_DISARM (arming is
+Commands (COMMAND_LONG or COMMAND_INT, the same set, answered with COMMAND_ACK; COMMAND_INT's
+x, y, z are taken as param5-7): MAV_CMD_COMPONENT_ARM_DISARM (arming is
 DENIED without fresh sensor data), MAV_CMD_DO_SET_MODE (param1 with CUSTOM_MODE_ENABLED, param2 =
 controller 0/1/2), MAV_CMD_REQUEST_MESSAGE / MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
 (AUTOPILOT_VERSION, HEARTBEAT, SYS_STATUS, PROTOCOL-free); anything else: UNSUPPORTED. SET_MODE
 is also taken.
+
+Missions: none are held. MISSION_REQUEST_LIST (any mission_type) gets MISSION_COUNT 0 with
+that mission_type, addressed to the requester; an upload (MISSION_COUNT) gets MISSION_ACK
+MAV_MISSION_UNSUPPORTED with its mission_type. So QGroundControl and MAVProxy do not retry.
 
 Signing (optional, ``--signing-key FILE``): outgoing packets are signed and every unsigned or
 badly signed packet is refused (counted as bad_signature) before it is looked at.
@@ -369,12 +374,26 @@ class GcsPort:
             if addr not in self.destinations():
                 self.send(self.param_value(name), [addr])
             return
-        if mid == M.MAVLINK_MSG_ID_COMMAND_LONG:
+        if mid in (M.MAVLINK_MSG_ID_COMMAND_LONG, M.MAVLINK_MSG_ID_COMMAND_INT):
             if self._for_us(m):
-                res = self.command(m.command, (m.param1, m.param2, m.param3, m.param4,
-                                               m.param5, m.param6, m.param7), addr)
+                if mid == M.MAVLINK_MSG_ID_COMMAND_LONG:
+                    p = (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7)
+                else:  # x, y: int32 (position commands: degE7); as floats for the rest
+                    p = (m.param1, m.param2, m.param3, m.param4, float(m.x), float(m.y), m.z)
+                res = self.command(m.command, p, addr)
                 self.send(M.MAVLink_command_ack_message(
                     m.command, res, 0, 0, m.get_srcSystem(), m.get_srcComponent()), [addr])
+            return
+        if mid == M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST:
+            if self._for_us(m):  # no missions of any type: the list is empty
+                self.send(M.MAVLink_mission_count_message(
+                    m.get_srcSystem(), m.get_srcComponent(), 0, m.mission_type), [addr])
+            return
+        if mid == M.MAVLINK_MSG_ID_MISSION_COUNT:
+            if self._for_us(m):  # an upload: refused at once (no GCS retries)
+                self.send(M.MAVLink_mission_ack_message(
+                    m.get_srcSystem(), m.get_srcComponent(), M.MAV_MISSION_UNSUPPORTED,
+                    m.mission_type), [addr])
             return
         if mid == M.MAVLINK_MSG_ID_SET_MODE:
             if m.target_system in (0, AUTOPILOT_SYSID):

@@ -1,7 +1,8 @@
 """``auv-autopilot``: the autopilot core behind MAVLink/UDP (plant link + ground-station link).
 
     auv-autopilot [scenario options] [--clock lockstep|realtime] [--arm]
-                  [--plant-port 14560] [--gcs-port 14550] [--gcs-target HOST:PORT]
+                  [--plant-port 14560] [--gcs-port 14550] [--gcs-bind 127.0.0.1]
+                  [--gcs-target HOST:PORT]
                   [--sensor-timeout 0.5] [--timeout 5] [--out DIR] [--signing-key FILE]
                   [--plant-signing-key FILE] [--plant-sysid 1] [--plant-compid 25]
                   [--can-key FILE]
@@ -14,6 +15,9 @@ plant and is ignored here, and so are the seabed and the range sensor options: t
 ``--seabed``: the vehicle's seabed is the real one, its ranges come in DISTANCE_SENSOR from the
 navigation source (:mod:`autopilot.runtime.plant_port`). Ports 0 bind any free port; ``--ready-file`` receives
 ``{"plant_port", "gcs_port", "pid"}`` once both are bound (what ``auv-sil`` waits for).
+The GCS socket is bound to ``--gcs-bind ADDR`` (default 127.0.0.1, this host only; 0.0.0.0 or
+one of the host's addresses for a ground station on another machine); once it listens, one
+line ``auv-autopilot: GCS listening on ADDR:PORT`` goes to stderr.
 See :mod:`autopilot.runtime.loop` for the clocks, arming, the start-up handshake and the
 failsafe, and :mod:`autopilot.runtime.gcs_port` for the ground-station messages. The scenario
 file (``--scenario``, :mod:`autopilot.scenario`) is the one ``auv-sil`` hands every process.
@@ -26,7 +30,8 @@ signs the plant link (MAVLink 2 signing, as ``--signing-key`` the GCS link; ``au
 --signing-key`` with the same key on the other side).
 
 Bad usage (an unknown option, a port that is not an integer in [0, 65535] or is in use, an
-output path that is a directory where a file is expected, not a directory where one is, or not
+output path that is a directory where a file is expected, a ``--gcs-bind`` that is not an
+IPv4 address of this host, not a directory where one is, or not
 writable, an unreadable key) gives one line ``auv-autopilot: error: ...`` on stderr and exit
 status 2, before anything runs.
 
@@ -52,7 +57,7 @@ from .gcs_port import load_signing_key
 from .loop import EXIT_STALL, Autopilot, LinkWrapper, RuntimeConfig, Stalled
 from .mavlink_codec import PLANT_COMPID, PLANT_SYSID
 from .recorder import check_output_dir, check_output_file
-from .udp import parse_hostport
+from .udp import check_bind_address, parse_hostport
 
 __all__ = ["main", "build_parser", "OneLineParser"]
 
@@ -82,6 +87,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plant-port", type=int, default=14560, help="UDP port for the plant (0: any)")
     p.add_argument("--gcs-port", type=int, default=14550,
                    help="UDP port for ground stations (0: any); telemetry goes to every peer")
+    p.add_argument("--gcs-bind", default="127.0.0.1", metavar="ADDR",
+                   help="IPv4 address the GCS socket is bound to (0.0.0.0: every interface, "
+                   "for a GCS on another machine; default 127.0.0.1: this host only)")
     p.add_argument("--gcs-target", action="append", default=[], metavar="HOST:PORT",
                    help="also push telemetry to this address (repeatable)")
     p.add_argument("--sensor-timeout", type=float, default=0.5,
@@ -146,6 +154,10 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
         v = getattr(a, name)
         if not 1 <= v <= 255:
             raise ScenarioError(f"--{name.replace('_', '-')} must be in [1, 255], got {v}")
+    try:
+        a.gcs_bind = check_bind_address(a.gcs_bind)
+    except ValueError as exc:
+        raise ValueError(f"--gcs-bind: {exc}") from None
     if a.out:
         check_output_dir(a.out, "--out")
     for name in ("ready_file", "progress_file"):
@@ -197,6 +209,14 @@ def main(argv: Sequence[str] | None = None, *, wrap_links: LinkWrapper | None = 
             RuntimeError) as exc:
         print(f"auv-autopilot: error: {exc}", file=sys.stderr)
         return 2
+    try:  # the runtime binds both ports to rc.host (127.0.0.1); the GCS one moves here
+        ap.gcs.ep.rebind(a.gcs_bind)
+    except OSError as exc:
+        print(f"auv-autopilot: error: --gcs-bind: GCS port: {exc}", file=sys.stderr)
+        ap.close()
+        return 2
+    print(f"auv-autopilot: GCS listening on {ap.gcs.ep.host}:{ap.gcs.ep.port}", file=sys.stderr,
+          flush=True)
     signal.signal(signal.SIGTERM, _on_signal)
     signal.signal(signal.SIGINT, _on_signal)
     w0 = time.monotonic()

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import errno
+import ipaddress
 import select
 import socket
 import struct
@@ -25,7 +27,7 @@ from .mavlink_codec import (
 )
 from .tlog import Tlog
 
-__all__ = ["UdpEndpoint", "parse_hostport"]
+__all__ = ["UdpEndpoint", "parse_hostport", "check_bind_address"]
 
 #: per-call non-blocking flag (0 where the platform has none: then sockets are non-blocking)
 _DONTWAIT = getattr(socket, "MSG_DONTWAIT", 0)
@@ -43,6 +45,25 @@ def parse_hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int
     if not 0 <= p <= 65535:
         raise ValueError(f"bad address {text!r}: port out of range")
     return host or default_host, p
+
+
+def check_bind_address(addr: str) -> str:
+    """``addr`` if a UDP socket can be bound to it: an IPv4 address in dotted form that is
+    this host's (or 0.0.0.0, every interface). Raises ValueError saying why not."""
+    try:
+        ip = ipaddress.IPv4Address(addr)
+    except ValueError:
+        raise ValueError(f"{addr!r} is not an IPv4 address (e.g. 127.0.0.1, 0.0.0.0)") from None
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind((str(ip), 0))
+    except OSError as exc:
+        if exc.errno == errno.EADDRNOTAVAIL:
+            raise ValueError(f"{addr} is not an address of this host") from None
+        raise ValueError(f"cannot bind to {addr}: {exc.strerror or exc}") from None
+    finally:
+        s.close()
+    return str(ip)
 
 
 @dataclass
@@ -69,6 +90,12 @@ class UdpEndpoint:
     def __post_init__(self) -> None:
         if not 0 <= self.port <= 65535:
             raise OSError(f"UDP port {self.port} out of range [0, 65535]")
+        self._open()
+        self.mav = mavlink.MAVLink(None, self.sysid, self.compid)
+        self.mav.robust_parsing = True
+        self.decoder = DatagramDecoder(self.mav)
+
+    def _open(self) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         try:
@@ -84,9 +111,16 @@ class UdpEndpoint:
         self.sock.setblocking(bool(_DONTWAIT))
         self._rcvtimeo = None
         self.port = self.sock.getsockname()[1]
-        self.mav = mavlink.MAVLink(None, self.sysid, self.compid)
-        self.mav.robust_parsing = True
-        self.decoder = DatagramDecoder(self.mav)
+
+    def rebind(self, host: str) -> None:
+        """Bind the socket to ``host`` instead, on the same port (before the loop runs: the
+        encoder, decoder and signing are kept). Raises OSError with the address; the endpoint
+        is closed then."""
+        if host == self.host:
+            return
+        self.sock.close()
+        self.host = host
+        self._open()
 
     def enable_signing(self, key: bytes, link_id: int = 0) -> LinkSigning:
         """Sign every frame sent from now on and refuse every received frame that is not
