@@ -152,7 +152,8 @@ class RuntimeConfig:
     disturbance: float = 1.0
     duration_s: float = 0.0  # 0: until the plant says it is done (or a signal)
     clock: str = "lockstep"
-    host: str = "127.0.0.1"
+    host: str = "127.0.0.1"  # the plant port's address
+    gcs_host: str = "127.0.0.1"  # the GCS port's (auv-autopilot --gcs-bind: another machine's GCS)
     plant_port: int = 14560
     gcs_port: int = 14550
     plant_sysid: int = PLANT_SYSID  # the plant's MAVLink ids (plant_port: the binding)
@@ -206,7 +207,7 @@ class Autopilot:
         except OSError as exc:
             raise OSError(f"plant port: {exc}") from None
         try:
-            gcs_ep = UdpEndpoint(rc.host, rc.gcs_port, AUTOPILOT_SYSID, AUTOPILOT_COMPID,
+            gcs_ep = UdpEndpoint(rc.gcs_host, rc.gcs_port, AUTOPILOT_SYSID, AUTOPILOT_COMPID,
                                  self.tlog, clock)
         except OSError as exc:
             plant_ep.close()

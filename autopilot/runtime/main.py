@@ -179,6 +179,7 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
     return RuntimeConfig(
         params=sc.core_params(), vehicle=veh, disturbance=sc.disturbance,
         duration_s=sc.duration_s, clock=a.clock, plant_port=a.plant_port, gcs_port=a.gcs_port,
+        gcs_host=a.gcs_bind,
         gcs_targets=tuple(parse_hostport(t) for t in a.gcs_target), arm=a.arm,
         sensor_timeout=a.sensor_timeout, stall_timeout=a.timeout, telemetry_hz=a.telemetry_hz,
         out=a.out, ready_file=a.ready_file, progress_file=a.progress_file, signing_key=key,
@@ -208,12 +209,6 @@ def main(argv: Sequence[str] | None = None, *, wrap_links: LinkWrapper | None = 
     except (ScenarioError, ParamError, VehicleError, ValueError, OSError,
             RuntimeError) as exc:
         print(f"auv-autopilot: error: {exc}", file=sys.stderr)
-        return 2
-    try:  # the runtime binds both ports to rc.host (127.0.0.1); the GCS one moves here
-        ap.gcs.ep.rebind(a.gcs_bind)
-    except OSError as exc:
-        print(f"auv-autopilot: error: --gcs-bind: GCS port: {exc}", file=sys.stderr)
-        ap.close()
         return 2
     print(f"auv-autopilot: GCS listening on {ap.gcs.ep.host}:{ap.gcs.ep.port}", file=sys.stderr,
           flush=True)

@@ -112,16 +112,6 @@ class UdpEndpoint:
         self._rcvtimeo = None
         self.port = self.sock.getsockname()[1]
 
-    def rebind(self, host: str) -> None:
-        """Bind the socket to ``host`` instead, on the same port (before the loop runs: the
-        encoder, decoder and signing are kept). Raises OSError with the address; the endpoint
-        is closed then."""
-        if host == self.host:
-            return
-        self.sock.close()
-        self.host = host
-        self._open()
-
     def enable_signing(self, key: bytes, link_id: int = 0) -> LinkSigning:
         """Sign every frame sent from now on and refuse every received frame that is not
         signed with ``key`` (32 bytes; ValueError otherwise) or is replayed."""
