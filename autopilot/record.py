@@ -33,6 +33,7 @@ import numpy as np
 
 from .guidance import guidance, wrap_pi
 from .path import Path
+from .seabed import MODE_NAMES, REJECT
 
 __all__ = ["LogRow", "LOG_COLUMNS", "LOG_HEADER", "N_CYCLE_COLUMNS", "SETTLE_Z_M",
            "SETTLE_V_RAD", "SETTLE_HOLD_S", "with_truth", "measured_row", "true_errors",
@@ -345,8 +346,6 @@ def bottom_summary(rows: np.ndarray, h: float, params: object, sb_state: object,
     least SETTLE_HOLD_S); collisions (0 or 1: contact ends the run) and collision_t_s;
     mode_time_s per mode (the log's bf_mode); outliers_rejected per reason and
     readings_accepted (the core's counters, ``sb_state`` its SeabedState); bottom_events."""
-    from .seabed import MODE_NAMES, REJECT
-
     col = {c: i for i, c in enumerate(LOG_COLUMNS)}
     t = rows[:, col["t"]] if len(rows) else np.zeros(0)
     alt_t = rows[:, col["alt_true"]] if len(rows) else np.zeros(0)

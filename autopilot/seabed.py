@@ -183,9 +183,13 @@ def lookup_cell(sb: SeabedState, x: float, cell: float) -> tuple[float, float]:
     if not math.isfinite(qx):
         return _NAN, _NAN
     j = float(_floor(qx))
-    sl = _slot(j)
-    ci, cb, cn = sb.cell_i, sb.cell_b, sb.cell_n
-    for _ in range(LOOKBACK + 1):  # the cell, then the ones behind it (the ring's slots down)
+    return _walk(sb.cell_i, sb.cell_b, sb.cell_n, j, _slot(j))
+
+
+def _walk(ci, cb, cn, j: float, sl: int) -> tuple[float, float]:
+    """(estimate, cell index) of the first filled cell from cell j (in slot sl) back over
+    LOOKBACK cells (the ring's slots down); (NaN, NaN) when there is none."""
+    for _ in range(LOOKBACK + 1):
         if ci[sl] == j and cn[sl] > 0.0:
             return cb[sl], j
         j -= 1.0
@@ -246,14 +250,7 @@ def update(p: Params, sb: SeabedState, rng: RangeInput, t: float, x: float, z: f
         sl = _slot(i)
         fresh = not (ci[sl] == i and cn[sl] > 0.0)
         # the prediction: the cell's estimate, else the nearest filled cell behind
-        pred = _NAN
-        jj, s2 = i, sl
-        for _ in range(LOOKBACK + 1):
-            if ci[s2] == jj and cn[s2] > 0.0:
-                pred = cb[s2]
-                break
-            jj -= 1.0
-            s2 = s2 - 1 if s2 else N_CELLS - 1
+        pred = _walk(ci, cb, cn, i, sl)[0]
         if pred == pred and abs(bh - pred) > p.sb_gate_m:
             # gated: an outlier, unless SB_GATE_N consecutive readings of the beam agree
             # with the first of their run (a step in the seabed)

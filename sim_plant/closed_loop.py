@@ -34,6 +34,7 @@ from autopilot.record import (
 from autopilot.vehicle import Vehicle, load_vehicle
 
 from .plant import Plant, PlantState
+from .seabed import contact
 from .sensors import SensorModel
 from .servo_node import ServoConfig
 
@@ -144,8 +145,6 @@ def run(sc: RunSpec) -> RunResult:
     truth_path = None if params.sb_enable else path
     bottom_events: list[str] = []
     collision_t = None
-    if seabed is not None:
-        from .seabed import contact
     for k in range(n):
         while changes and k * h >= changes[0][0] - 1e-12:
             over.update(changes.pop(0)[1])

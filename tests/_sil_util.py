@@ -162,3 +162,14 @@ def held_trim(ap_rows, t_fire: float, h: float = 1.0 / 200.0) -> float:
         if fresh and r[c["status"]] != 10:
             trim = trim_update(p, trim, fin_ref, h)
     return trim
+
+
+def recv_match(gcs, type_, timeout=3.0, cond=None):
+    """The first message of ``type_`` (and ``cond``) a pymavlink connection receives within
+    ``timeout`` [s], or None."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        m = gcs.recv_match(type=type_, blocking=True, timeout=0.2)
+        if m is not None and (cond is None or cond(m)):
+            return m
+    return None

@@ -7,11 +7,10 @@ import ipaddress
 import json
 import socket
 import subprocess
-import time
 
 import pytest
 from _require import missing
-from _sil_util import CASE_I, PY, Procs, autopilot_argv, wait_file
+from _sil_util import CASE_I, PY, Procs, autopilot_argv, recv_match, wait_file
 from pymavlink import mavutil
 
 M = mavutil.mavlink
@@ -53,13 +52,7 @@ def _host_address() -> str:
     return addrs[0]
 
 
-def _recv(gcs, type_, timeout=3.0, cond=None):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        m = gcs.recv_match(type=type_, blocking=True, timeout=0.2)
-        if m is not None and (cond is None or cond(m)):
-            return m
-    return None
+_recv = recv_match
 
 
 def _gcs(addr: str, port: int):

@@ -7,7 +7,7 @@ import json
 import time
 
 import pytest
-from _sil_util import CASE_I, PY, Procs, wait_file
+from _sil_util import CASE_I, PY, Procs, recv_match, wait_file
 from pymavlink import mavutil
 
 from autopilot.params import PARAM_TABLE
@@ -30,13 +30,7 @@ def sil(tmp_path_factory):
     procs.close()
 
 
-def _recv(gcs, type_, timeout=3.0, cond=None):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        m = gcs.recv_match(type=type_, blocking=True, timeout=0.2)
-        if m is not None and (cond is None or cond(m)):
-            return m
-    return None
+_recv = recv_match
 
 
 TEXTS: list[str] = []
