@@ -153,11 +153,11 @@ ifeq ($(HAVE_ARM),yes)
 	@printf 'max frame: '; cat $(M4SU) | awk -F'\t' '{ if ($$2+0 > m) { m = $$2+0; f = $$1 } } END { print m " bytes (" f ")" }'
 	@echo "worst call chain auv_step -> auv_step_dt -> auv_step_rng -> one of: auv_guidance_eval -> auv_path_frame -> derivs; auv_sb_update -> auv_sb_find; auv_sb_target -> auv_sb_lookup_cell -> auv_sb_find; auv_basis_memberships or auv_w_all_finite (+ libm):"
 	@cat $(M4SU) | awk -F'\t' 'function mx(a, b) { return a > b ? a : b } /:auv_step\t/ {a0=$$2} /:auv_step_dt\t/ {a1=$$2} /:auv_step_rng\t/ {a2=$$2} /:auv_guidance_eval\t/ {b=$$2} /:auv_path_frame\t/ {c=$$2} /_derivs\t/ {d=mx(d, $$2)} /:auv_basis_memberships\t/ {e=$$2} /:auv_w_all_finite\t/ {wp=$$2} /:auv_sb_update\t/ {su=$$2} /:auv_sb_find\t/ {sf=$$2} /:auv_sb_target\t/ {st=$$2} /:auv_sb_lookup_cell\t/ {sl=$$2} END { a = a0+a1+a2; g = a+b+c+d; f = a+mx(e, wp); s = a+mx(su+sf, st+sl+sf); w = mx(mx(g, f), s); printf "  guidance chain %d bytes, fuzzy chain %d bytes, seabed chain %d bytes, worst %d bytes (excluding libm)\n", g, f, s, w }'
-	@$(ARM_CC) $(WARN) $(FPFLAGS) $(M4FLAGS) -Iinclude -Isrc tests/m4_main.c $(M4SRCS) -specs=nano.specs -specs=nosys.specs -nostartfiles -Wl,--gc-sections -Wl,-e,main -o $(B)/m4/auv_m4.elf -lm
+	@$(ARM_CC) $(WARN) $(FPFLAGS) $(M4FLAGS) -Iinclude -Isrc tests/m4_main.c $(M4SRCS) -flto -specs=nano.specs -specs=nosys.specs -nostartfiles -Wl,--gc-sections -Wl,-e,main -o $(B)/m4/auv_m4.elf -lm
 	@echo "== linked image: core + newlib libm + a minimal main (config + state in .bss) =="
 	@$(ARM_SIZE) $(B)/m4/auv_m4.elf
 	@echo "  flash = text + data; static RAM = data + bss (the core itself has none: the .bss is main's config and state)"
-	@$(ARM_CC) $(WARN) $(FPFLAGS) $(M4FLAGS) -Iinclude -Isrc tests/m4_can_main.c $(M4SRCS) -specs=nano.specs -specs=nosys.specs -nostartfiles -Wl,--gc-sections -Wl,-e,main -o $(B)/m4/auv_m4_can.elf -lm
+	@$(ARM_CC) $(WARN) $(FPFLAGS) $(M4FLAGS) -Iinclude -Isrc tests/m4_can_main.c $(M4SRCS) -flto -specs=nano.specs -specs=nosys.specs -nostartfiles -Wl,--gc-sections -Wl,-e,main -o $(B)/m4/auv_m4_can.elf -lm
 	@echo "== linked image with the CAN codec: core + servo_codec + servo_units + libm + main =="
 	@$(ARM_SIZE) $(B)/m4/auv_m4_can.elf
 	@printf '  soft-double routines linked (__aeabi_d*): %s\n' "$$($(ARM_NM) $(B)/m4/auv_m4_can.elf | grep -c ' __aeabi_d' || true)"

@@ -50,10 +50,6 @@ def test_cortex_m4f_build_meets_the_size_goals() -> None:
     assert flash < 16 * 1024 and ram < 4 * 1024
 
 
-#: the CAN image's regression guard [B]: its measured 17148 B plus 2 %
-CAN_GUARD_B = 17500
-
-
 def _nm(*args: str) -> str:
     r = subprocess.run(["arm-none-eabi-nm", *args], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
@@ -77,18 +73,17 @@ def test_cortex_m4f_servo_codec_has_no_soft_double() -> None:
     assert _nm("-u", str(codec)).split() == []  # freestanding: no libc, no libm, no libgcc
     elf = FW / "build" / "m4" / "auv_m4_can.elf"
     syms = _nm(str(elf))
-    assert "servo_encode_cmd" in syms and "servo_units_rad_to_raw" in syms
+    # linked with -flto, the codec's entry points may be inlined into main: a codec symbol
+    # remains (the frame CRC) and the image is larger than the core's by the codec
+    assert re.search(r" [tT] servo_", syms), "no servo codec symbol in the CAN image"
     assert " __aeabi_d" not in syms, [ln for ln in syms.splitlines() if "__aeabi_d" in ln]
     m = re.search(r"^\s*(\d+)\s+(\d+)\s+(\d+)\s+\d+\s+[0-9a-f]+\s+\S*auv_m4_can\.elf", out, re.M)
     assert m, out[-2000:]
     text, data, _ = map(int, m.groups())
     flash = text + data
-    # The goal (< 16 KiB, as the core alone) is NOT met since bottom following: 17148 B, 764 B
-    # over (README's benchmarks, firmware_c/README.md). This guards the measured size against
-    # growth; it is not the goal.
-    print(f"M4F with the CAN codec: flash {flash} B (goal < 16384: "
-          f"{'met' if flash < 16384 else f'not met by {flash - 16384} B'}; guard < {CAN_GUARD_B})")
-    assert flash < CAN_GUARD_B
+    # The goal is the core's (< 16 KiB); met since the images are linked with -flto (14952 B).
+    print(f"M4F with the CAN codec: flash {flash} B (goal < 16384)")
+    assert flash < 16 * 1024
 
 
 def test_nm_check_would_see_soft_double(tmp_path) -> None:

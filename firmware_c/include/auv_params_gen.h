@@ -5,7 +5,7 @@
 #ifndef AUV_PARAMS_GEN_H
 #define AUV_PARAMS_GEN_H
 
-#define AUV_N_PARAMS 74
+#define AUV_N_PARAMS 78
 
 /** Parameter indices, in table order. */
 enum auv_param_id {
@@ -83,6 +83,10 @@ enum auv_param_id {
     AUV_P_SB_CLOSE_EXIT = 71, /**< float [-] CLOSE ends when the estimated altitude exceeds SB_CLOSE_EXIT x SB_ALT_M (>= SB_CLOSE_FRAC: a hysteresis). */
     AUV_P_SB_CLIMB_DEG = 72, /**< float [deg] Pitch of the CLOSE climb (the pitch loop of autopilot.fallback, nose-up): 25 deg climbs at about 22 deg (angle of attack about 3 deg), steeper than the 20 deg terrain the study flies. */
     AUV_P_SB_STEEP_DEG = 73, /**< float [deg] Terrain rising steeper than this over SB_LOOK_M ahead (estimated) is beyond the fin: mode STEEP, the path climbs at SB_SLOPE_DEG at once (climb early). */
+    AUV_P_DC_NODE_ID = 74, /**< int [id] DroneCAN node id of the autopilot (the source of its ArrayCommand and NodeStatus). */
+    AUV_P_DC_SRV_NODE_ID = 75, /**< int [id] DroneCAN node id of the fin servo: its Status and NodeStatus feed the SERVO_* failsafes; a Status for the fin's actuator from another node is a second sender (SERVO_CONFLICT). */
+    AUV_P_DC_ACT_ID = 76, /**< int [id] Actuator id of the fin in ArrayCommand and Status, 1-based as ArduPilot's (output n is actuator n; PX4 numbers from 0). */
+    AUV_P_DC_CMD_HZ = 77, /**< float [Hz] ArrayCommand rate; 0 = one command per control step. Lockstep needs one per step (0, or at least the control rate). */
     AUV_P__COUNT
 };
 
@@ -162,6 +166,10 @@ enum auv_param_id {
     X(SB_CLOSE_EXIT, 0, AUV_R(0.8), AUV_R(0.1), AUV_R(2.0), "-", 0) \
     X(SB_CLIMB_DEG, 0, AUV_R(25.0), AUV_R(5.0), AUV_R(40.0), "deg", 0) \
     X(SB_STEEP_DEG, 0, AUV_R(18.0), AUV_R(1.0), AUV_R(45.0), "deg", 0) \
+    X(DC_NODE_ID, 1, AUV_R(10.0), AUV_R(1.0), AUV_R(125.0), "id", 0) \
+    X(DC_SRV_NODE_ID, 1, AUV_R(20.0), AUV_R(1.0), AUV_R(125.0), "id", 0) \
+    X(DC_ACT_ID, 1, AUV_R(1.0), AUV_R(1.0), AUV_R(255.0), "id", 0) \
+    X(DC_CMD_HZ, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(1000.0), "Hz", 0) \
     /* end */
 
 /* Preset "paper": Section IV of the paper as specified: no boundary layer, projection, leakage, filtering or anti-windup.

@@ -2,6 +2,7 @@
  * step, the command encoded as FIN_CMD (servo_units_rad_to_raw + servo_encode_cmd) and a
  * FIN_STATUS decoded into the measured fin angle (servo_decode_status + servo_units_rad_from_raw).
  * Linked with newlib's libm, no startup code: sizes (and the absence of soft-double) only. */
+#include <string.h>
 #include "auv_core.h"
 #include "servo_codec.h"
 #include "servo_units.h"
@@ -21,6 +22,7 @@ int main(void)
     servo_status_t sst;
     uint8_t buf[8];
     int i;
+    memset(&out, 0, sizeof out); /* auv_step leaves it untouched on an error return */
     auv_params_default(&p);
     if (auv_config_init(&cfg, &p, 0, 0, AUV_R(1.0)) != AUV_OK) return 1;
     auv_state_init(&cfg, &st, AUV_R(0.0));

@@ -1,5 +1,6 @@
 /* Minimal Cortex-M4F image for the size report: one config, one state, steps from a buffer.
  * Linked with newlib's libm (-specs=nano.specs), no startup code: sizes only, never run. */
+#include <string.h>
 #include "auv_core.h"
 static auv_config cfg;
 static auv_state st;
@@ -11,6 +12,7 @@ int main(void)
     auv_params p;
     auv_output out;
     auv_measurement m;
+    memset(&out, 0, sizeof out); /* auv_step leaves it untouched on an error return */
     auv_params_default(&p);
     if (auv_config_init(&cfg, &p, 0, 0, AUV_R(1.0)) != AUV_OK) return 1;
     auv_state_init(&cfg, &st, AUV_R(0.0));
