@@ -5,6 +5,7 @@ exit 2 (pymavlink's mavgraph.py does not work with this project's matplotlib).""
 from __future__ import annotations
 
 import importlib.util
+import json
 import pathlib
 import subprocess
 
@@ -44,7 +45,8 @@ def test_depth_series_equals_the_plant_csv(sil_out):
     t, z = plot_tlog.series(str(tlog), "ODOMETRY.z")
     t_csv, z_csv = _plant_csv(sil_out)
     assert len(t) == len(t_csv) > 500  # 3 s at 200 Hz: one ODOMETRY per sample
-    # lockstep: the tlog stamp is simulation time, the sample's own time_usec the same
+    # lockstep: the tlog stamp is epoch + simulation time; the axis (the stamp less the epoch of
+    # plant_summary.json) is the simulation time, the sample's own time_usec the same
     np.testing.assert_allclose(t, t_csv, rtol=0, atol=1e-6)
     t_usec, z_usec = plot_tlog.series(str(tlog), "ODOMETRY.z", x="time_usec")
     np.testing.assert_allclose(t_usec, t_csv, rtol=0, atol=1e-6)
@@ -53,6 +55,21 @@ def test_depth_series_equals_the_plant_csv(sil_out):
     ulp = np.spacing(np.abs(z_csv).astype(np.float32)).astype(float)
     assert np.all(np.abs(z - z_csv) <= 0.5 * ulp + 1e-12), np.max(np.abs(z - z_csv))
     assert np.array_equal(z, z_csv.astype(np.float32).astype(float))
+
+
+def test_time_axis_without_the_summary_starts_at_the_first_message(sil_out, tmp_path):
+    """A tlog on its own (no summary beside it): time from its first message (stamped at
+    simulated time 0 in lockstep), not the absolute stamps (the run's date)."""
+    tlog = tmp_path / "plant.tlog"
+    tlog.write_bytes((sil_out / "plant" / "plant.tlog").read_bytes())
+    epoch = json.loads((sil_out / "plant" / "plant_summary.json").read_text())["tlog_epoch_s"]
+    assert isinstance(epoch, int) and plot_tlog.run_epoch(str(tlog)) is None
+    assert plot_tlog.run_epoch(str(sil_out / "plant" / "plant.tlog")) == epoch
+    t, _ = plot_tlog.series(str(tlog), "ODOMETRY.z")
+    t_csv, _ = _plant_csv(sil_out)
+    np.testing.assert_allclose(t, t_csv, rtol=0, atol=1e-6)
+    origin, what = plot_tlog.time_origin(str(tlog))
+    assert origin == pytest.approx(epoch, abs=1e-6) and "first message" in what
 
 
 def test_plot_depth_png(sil_out, tmp_path):

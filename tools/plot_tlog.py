@@ -11,7 +11,11 @@ pymavlink's own ``mavgraph.py`` does not work with the matplotlib this project i
 
 Each ``MSG.field`` (an array element as ``MSG.field[i]``, e.g. ``ACTUATOR_OUTPUT_STATUS.actuator[0]``)
 gets its own panel on a shared time axis: with ``--x time`` (default) the tlog's time stamp of each
-message, with ``--x time_usec`` the message's own ``time_usec`` (or ``time_boot_ms``). A depth
+message from the start of the run, with ``--x time_usec`` the message's own ``time_usec`` (or
+``time_boot_ms``). The start is the run's tlog epoch when the tlog's folder has the runner's summary
+(``summary.json`` / ``plant_summary.json`` with ``tlog_epoch_s``: a lockstep run, whose stamps are
+epoch + simulated time, so the axis is the simulated time), else the first message's stamp (a
+real-time run: wall-clock stamps). A depth
 (``ODOMETRY.z``, ``LOCAL_POSITION_NED.z``: NED, down positive) is drawn with the axis pointing down.
 ``--list`` prints every message type present with its count and fields.
 
@@ -22,9 +26,11 @@ messages in the file), reported in one line ``plot_tlog: error: ...``.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
 import sys
+import time
 from collections import Counter
 
 os.environ.setdefault("MAVLINK20", "1")  # the SIL tlogs are MAVLink 2
@@ -103,10 +109,39 @@ def parse_field(spec: str) -> tuple[str, str, int | None]:
     return name, field, None
 
 
+def run_epoch(path: str) -> int | None:
+    """The lockstep tlog epoch [s] of the run that wrote ``path``: ``tlog_epoch_s`` of the
+    runner's summary in the same folder (None: no summary, or a real-time run)."""
+    folder = os.path.dirname(os.path.abspath(path))
+    for name in ("summary.json", "plant_summary.json"):
+        try:
+            with open(os.path.join(folder, name)) as f:
+                ep = json.load(f).get("tlog_epoch_s")
+        except (OSError, ValueError, AttributeError):
+            continue
+        if isinstance(ep, int) and not isinstance(ep, bool) and ep >= 0:
+            return ep
+    return None
+
+
+def time_origin(path: str) -> tuple[float, str]:
+    """(start [s since 1970], what it is) of the ``--x time`` axis of ``path``: the run's tlog
+    epoch (:func:`run_epoch`: the axis is then the simulated time), else the first message's
+    stamp. Raises :class:`TlogError` on bad input."""
+    ep = run_epoch(path)
+    if ep is not None:
+        return float(ep), "simulated time [s] (tlog time - epoch)"
+    first = next(iter(_messages(path)), None)
+    if first is None:
+        raise TlogError(f"{path}: not a tlog (no MAVLink messages in it)")
+    return float(first._timestamp), "tlog time [s] from the first message"
+
+
 def series(path: str, spec: str, x: str = "time") -> tuple[np.ndarray, np.ndarray]:
     """(t [s], values) of the field ``spec`` (``MSG.field`` or ``MSG.field[i]``) in the tlog
-    ``path``; ``t`` is the tlog time stamp (``x='time'``) or the message's own ``time_usec`` /
-    ``time_boot_ms`` (``x='time_usec'``). Raises :class:`TlogError` on bad input."""
+    ``path``; ``t`` is the tlog time stamp from :func:`time_origin` (``x='time'``: in lockstep
+    the simulated time) or the message's own ``time_usec`` / ``time_boot_ms``
+    (``x='time_usec'``). Raises :class:`TlogError` on bad input."""
     if x not in ("time", "time_usec"):
         raise TlogError(f"bad --x {x!r} (time or time_usec)")
     name, field, idx = parse_field(spec)
@@ -127,7 +162,10 @@ def series(path: str, spec: str, x: str = "time") -> tuple[np.ndarray, np.ndarra
         if next(iter(_messages(path)), None) is None:
             raise TlogError(f"{path}: not a tlog (no MAVLink messages in it)")
         raise TlogError(f"no {name} messages in {path}")
-    return np.asarray(t, dtype=float), np.asarray(v, dtype=float)
+    t = np.asarray(t, dtype=float)
+    if x == "time":
+        t -= time_origin(path)[0]
+    return t, np.asarray(v, dtype=float)
 
 
 def list_tlog(path: str) -> str:
@@ -153,20 +191,20 @@ def plot(path: str, specs: list[str], out: str, x: str = "time") -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    t0 = min(float(t[0]) for _, t, _ in data)
-    shift = t0 if t0 > 1e6 else 0.0  # wall-clock stamps (real-time runs): time from the start
     fig, axes = plt.subplots(len(data), 1, sharex=True, squeeze=False,
                              figsize=(8, 2.2 + 1.8 * len(data)))
     for ax, (spec, t, v) in zip(axes[:, 0], data, strict=True):
-        ax.plot(t - shift, v, lw=1.0)
+        ax.plot(t, v, lw=1.0)
         base = spec.split("[")[0]
         ax.set_ylabel(f"{spec} [m], down" if base in DEPTH_FIELDS else spec)
         if base in DEPTH_FIELDS:
             ax.invert_yaxis()
         ax.grid(True, alpha=0.3)
-    xlabel = "tlog time [s]" if x == "time" else "message time_usec / time_boot_ms [s]"
-    if shift:
-        xlabel += f" from {shift:.3f}"
+    if x == "time":
+        origin, xlabel = time_origin(path)
+        xlabel += f", start {time.strftime('%Y-%m-%d %H:%M:%S', time.gmtime(origin))} UTC"
+    else:
+        xlabel = "message time_usec / time_boot_ms [s]"
     axes[-1, 0].set_xlabel(xlabel)
     axes[0, 0].set_title(os.path.basename(path))
     fig.tight_layout()
@@ -191,7 +229,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="a field to plot, e.g. ODOMETRY.z (repeatable)")
     p.add_argument("--out", help="the image to write, e.g. plot.png")
     p.add_argument("--x", choices=("time", "time_usec"), default="time",
-                   help="time axis: the tlog time stamp (default) or the message's own time")
+                   help="time axis: the tlog time stamp from the run's start (default; "
+                   "lockstep: the simulated time) or the message's own time")
     p.add_argument("--list", action="store_true", help="print the message types and fields present")
     a = p.parse_args(argv)
     try:
