@@ -27,8 +27,12 @@ B := build
 SRCS := src/auv_params.c src/auv_vehicle.c src/auv_guidance.c src/auv_fuzzy.c src/auv_core.c \
         src/auv_seabed.c \
         src/servo_codec.c src/servo_units.c src/auv_abi.c
+# The DroneCAN codec (integers only) and its float16 conversion: in the host libraries (.a, .so),
+# not in the Cortex-M4F size images (make m4-dronecan builds and checks their objects).
+DC_SRCS := src/dronecan_codec.c src/dronecan_f16.c
+SRCS += $(DC_SRCS)
 HDRS := include/auv_core.h include/auv_params_gen.h include/auv_shared_gen.h src/auv_internal.h \
-        include/servo_codec.h include/servo_units.h
+        include/servo_codec.h include/servo_units.h include/dronecan_codec.h include/dronecan_f16.h
 VECTORS := ../tests/vectors
 
 WARN   := -std=c99 -Wall -Wextra -Werror -pedantic -Wconversion -Wdouble-promotion \
@@ -45,7 +49,8 @@ HAVE_CMOCKA := $(shell { pkg-config --exists cmocka 2>/dev/null || test -f /usr/
 HAVE_ARM := $(shell command -v $(ARM_CC) >/dev/null 2>&1 && echo yes)
 HAVE_CLANG := $(shell echo 'int LLVMFuzzerTestOneInput(const char *d, unsigned long n) { (void)d; (void)n; return 0; }' | $(CLANG) -fsanitize=fuzzer -x c - -o /dev/null >/dev/null 2>&1 && echo yes)
 
-.PHONY: all static shared test sanitize bench m4 m4-report m4-nodouble fuzz gen-check clean
+.PHONY: all static shared test sanitize bench m4 m4-report m4-nodouble m4-dronecan fuzz gen-check \
+        clean
 
 all: static shared
 
@@ -84,11 +89,17 @@ $(B)/test_double: $(TEST_SRCS) $(TEST_HDRS) $(B)/libauvcore_double.a
 $(B)/test_float: $(TEST_SRCS) $(TEST_HDRS) $(B)/libauvcore_float.a
 	$(CC) $(ALLCFLAGS) -Wno-missing-prototypes -DAUV_REAL_FLOAT $(TEST_SRCS) $(B)/libauvcore_float.a -o $@ -lcmocka $(LDLIBS)
 
+# the DroneCAN codec's tests (tests/vectors/dronecan_frames.txt): integers and float, one build
+DC_TEST_SRCS := tests/test_dronecan.c
+$(B)/test_dronecan: $(DC_TEST_SRCS) $(B)/libauvcore_double.a
+	$(CC) $(ALLCFLAGS) -Wno-missing-prototypes $(DC_TEST_SRCS) $(B)/libauvcore_double.a -o $@ -lcmocka $(LDLIBS)
+
 test:
 ifeq ($(HAVE_CMOCKA),yes)
-	$(MAKE) $(B)/test_double $(B)/test_float
+	$(MAKE) $(B)/test_double $(B)/test_float $(B)/test_dronecan
 	AUV_VECTORS=$(VECTORS) ./$(B)/test_double
 	AUV_VECTORS=$(VECTORS) ./$(B)/test_float
+	AUV_VECTORS=$(VECTORS) ./$(B)/test_dronecan
 else
 	@echo "SKIP make test: cmocka not found (apt-get install -y --no-install-recommends libcmocka-dev, or run ./setup.sh)"
 endif
@@ -101,11 +112,16 @@ $(B)/test_san_float: $(TEST_SRCS) $(TEST_HDRS) $(SRCS) $(HDRS)
 	@mkdir -p $(B)
 	$(CC) $(WARN) -Wno-missing-prototypes $(FPFLAGS) $(SAN) -DAUV_REAL_FLOAT -Iinclude -Isrc $(TEST_SRCS) $(SRCS) -o $@ -lcmocka $(LDLIBS)
 
+$(B)/test_san_dronecan: $(DC_TEST_SRCS) $(DC_SRCS) $(HDRS)
+	@mkdir -p $(B)
+	$(CC) $(WARN) -Wno-missing-prototypes $(FPFLAGS) $(SAN) -Iinclude -Isrc $(DC_TEST_SRCS) $(DC_SRCS) -o $@ -lcmocka $(LDLIBS)
+
 sanitize:
 ifeq ($(HAVE_CMOCKA),yes)
-	$(MAKE) $(B)/test_san_double $(B)/test_san_float
+	$(MAKE) $(B)/test_san_double $(B)/test_san_float $(B)/test_san_dronecan
 	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 AUV_VECTORS=$(VECTORS) ./$(B)/test_san_double
 	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 AUV_VECTORS=$(VECTORS) ./$(B)/test_san_float
+	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 AUV_VECTORS=$(VECTORS) ./$(B)/test_san_dronecan
 else
 	@echo "SKIP make sanitize: cmocka not found (run ./setup.sh)"
 endif
@@ -122,8 +138,9 @@ bench: $(B)/bench_double $(B)/bench_float
 # errno), not a call into libm's wrapper that sets errno for a negative argument.
 M4FLAGS := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os -DAUV_MAX_RULES=64 -ffunction-sections \
            -fdata-sections -fstack-usage -fno-math-errno -DAUV_REAL_FLOAT
-# The ABI table (src/auv_abi.c) is for the host binding only: not in the firmware image.
-M4SRCS := $(filter-out src/auv_abi.c,$(SRCS))
+# The ABI table (src/auv_abi.c) is for the host binding only: not in the firmware image; nor is
+# the DroneCAN codec in the two size images (its objects: make m4-dronecan).
+M4SRCS := $(filter-out src/auv_abi.c $(DC_SRCS),$(SRCS))
 M4OBJ := $(patsubst src/%.c,$(B)/m4/%.o,$(M4SRCS))
 # the library's own stack figures (not those of the images linked below, which would be stale
 # while the report runs)
@@ -183,6 +200,28 @@ ifeq ($(HAVE_ARM),yes)
 	done
 else
 	@echo "SKIP make m4-nodouble: $(ARM_CC) not found (run ./setup.sh)"
+endif
+
+# The DroneCAN codec for the Cortex-M4F: no floating point at all in dronecan_codec.o (no VFP
+# instruction, no __aeabi_* float or double routine), and no soft-double in dronecan_f16.o (its
+# float arithmetic is the FPU's).
+M4_DC := $(B)/m4/dronecan_codec.o $(B)/m4/dronecan_f16.o
+ARM_OBJDUMP ?= arm-none-eabi-objdump
+m4-dronecan:
+ifeq ($(HAVE_ARM),yes)
+	@$(MAKE) --no-print-directory -s $(M4_DC)
+	@echo "== DroneCAN codec, Cortex-M4F ($(M4FLAGS)) =="
+	@$(ARM_SIZE) $(M4_DC)
+	@cat $(patsubst %.o,%.su,$(M4_DC)) | sed 's/^.*src\///' | sort -t'	' -k2 -n -r
+	@if $(ARM_NM) -u $(B)/m4/dronecan_codec.o | grep -q '__aeabi_[df]\|__aeabi_[ilu]*2[df]'; then \
+	  echo "FAIL dronecan_codec.o references a float routine"; exit 1; fi
+	@if $(ARM_OBJDUMP) -d $(B)/m4/dronecan_codec.o | grep -qE '\sv(add|sub|mul|div|mov|cvt|cmp|ldr|str|neg|abs|sqrt)'; then \
+	  echo "FAIL dronecan_codec.o has VFP instructions"; exit 1; fi
+	@if $(ARM_NM) -u $(B)/m4/dronecan_f16.o | grep -q '__aeabi_d'; then \
+	  echo "FAIL dronecan_f16.o references soft-double"; exit 1; fi
+	@echo "  dronecan_codec.o: no floating point; dronecan_f16.o: no soft-double (undefined: $$($(ARM_NM) -u $(M4_DC) | awk 'NF == 2 {print $$2}' | sort -u | tr '\n' ' '))"
+else
+	@echo "SKIP make m4-dronecan: $(ARM_CC) not found (run ./setup.sh)"
 endif
 
 # ---- libFuzzer --------------------------------------------------------------------------
