@@ -49,8 +49,8 @@ HAVE_CMOCKA := $(shell { pkg-config --exists cmocka 2>/dev/null || test -f /usr/
 HAVE_ARM := $(shell command -v $(ARM_CC) >/dev/null 2>&1 && echo yes)
 HAVE_CLANG := $(shell echo 'int LLVMFuzzerTestOneInput(const char *d, unsigned long n) { (void)d; (void)n; return 0; }' | $(CLANG) -fsanitize=fuzzer -x c - -o /dev/null >/dev/null 2>&1 && echo yes)
 
-.PHONY: all static shared test sanitize bench m4 m4-report m4-nodouble m4-dronecan fuzz gen-check \
-        clean
+.PHONY: all static shared test sanitize test-dronecan sanitize-dronecan bench m4 m4-report \
+        m4-nodouble m4-dronecan fuzz gen-check clean
 
 all: static shared
 
@@ -115,6 +115,22 @@ $(B)/test_san_float: $(TEST_SRCS) $(TEST_HDRS) $(SRCS) $(HDRS)
 $(B)/test_san_dronecan: $(DC_TEST_SRCS) $(DC_SRCS) $(HDRS)
 	@mkdir -p $(B)
 	$(CC) $(WARN) -Wno-missing-prototypes $(FPFLAGS) $(SAN) -Iinclude -Isrc $(DC_TEST_SRCS) $(DC_SRCS) -o $@ -lcmocka $(LDLIBS)
+
+# the DroneCAN tests alone (tests/test_dronecan_c.py)
+test-dronecan:
+ifeq ($(HAVE_CMOCKA),yes)
+	$(MAKE) $(B)/test_dronecan
+	AUV_VECTORS=$(VECTORS) ./$(B)/test_dronecan
+else
+	@echo "SKIP make test-dronecan: cmocka not found (run ./setup.sh)"
+endif
+sanitize-dronecan:
+ifeq ($(HAVE_CMOCKA),yes)
+	$(MAKE) $(B)/test_san_dronecan
+	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 AUV_VECTORS=$(VECTORS) ./$(B)/test_san_dronecan
+else
+	@echo "SKIP make sanitize-dronecan: cmocka not found (run ./setup.sh)"
+endif
 
 sanitize:
 ifeq ($(HAVE_CMOCKA),yes)
