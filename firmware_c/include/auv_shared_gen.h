@@ -33,20 +33,20 @@
 #define AUV_E_CAN_RESERVED_BITS     17 /**< A reserved bit of the frame is 1. */
 #define AUV_E_CAN_REPEATED_COUNTER  18 /**< The 4-bit rolling counter did not advance. */
 #define AUV_E_CAN_STALE_COUNTER     19 /**< The rolling counter stepped back (an old or reordered frame). */
-#define AUV_E_DC_NOT_EXTENDED       20 /**< DroneCAN: a standard 11-bit frame (DroneCAN uses 29-bit ids only). */
-#define AUV_E_DC_SERVICE_FRAME      21 /**< DroneCAN: a service (request / response) frame: the codec takes message frames only. */
-#define AUV_E_DC_ANONYMOUS_FRAME    22 /**< DroneCAN: an anonymous message frame (source node id 0). */
-#define AUV_E_DC_UNKNOWN_TYPE       23 /**< DroneCAN: a data type id other than ArrayCommand (1010), actuator Status (1011) and NodeStatus (341). */
-#define AUV_E_DC_BAD_LENGTH         24 /**< DroneCAN: a frame with no tail byte (length 0) or longer than 8 bytes, or a frame of a multi-frame transfer other than its last one shorter than 8 bytes. */
-#define AUV_E_DC_MISSED_START       25 /**< DroneCAN: a frame without start-of-transfer and no transfer in progress with its CAN id (a lost or reordered first frame). */
-#define AUV_E_DC_BAD_TOGGLE         26 /**< DroneCAN: the tail's toggle bit is not 0 on the first frame or does not alternate (a repeated or lost frame). */
-#define AUV_E_DC_TRANSFER_ID        27 /**< DroneCAN: the transfer id of a frame differs from that of the transfer in progress with its CAN id. */
-#define AUV_E_DC_BAD_CRC            28 /**< DroneCAN: the CRC-16-CCITT-FALSE of a multi-frame transfer (seeded with the data type signature) does not match. */
-#define AUV_E_DC_PAYLOAD_SHORT      29 /**< DroneCAN: fewer payload bytes than the type needs (Status 8, NodeStatus 7, ArrayCommand a multiple of 4). */
-#define AUV_E_DC_PAYLOAD_LONG       30 /**< DroneCAN: more payload bytes than the type has (Status 8, NodeStatus 7). */
-#define AUV_E_DC_ARRAY_LENGTH       31 /**< DroneCAN: an ArrayCommand with more than 15 commands (decode), or not 1 to 15 (encode). */
+#define AUV_E_DC_NOT_EXTENDED       32 /**< DroneCAN: a standard 11-bit frame (DroneCAN uses 29-bit ids only). */
+#define AUV_E_DC_SERVICE_FRAME      33 /**< DroneCAN: a service (request / response) frame: the codec takes message frames only. */
+#define AUV_E_DC_ANONYMOUS_FRAME    34 /**< DroneCAN: an anonymous message frame (source node id 0). */
+#define AUV_E_DC_UNKNOWN_TYPE       35 /**< DroneCAN: a data type id other than ArrayCommand (1010), actuator Status (1011) and NodeStatus (341). */
+#define AUV_E_DC_BAD_LENGTH         36 /**< DroneCAN: a frame with no tail byte (length 0) or longer than 8 bytes, or a frame of a multi-frame transfer other than its last one shorter than 8 bytes. */
+#define AUV_E_DC_MISSED_START       37 /**< DroneCAN: a frame without start-of-transfer and no transfer in progress with its CAN id (a lost or reordered first frame). */
+#define AUV_E_DC_BAD_TOGGLE         38 /**< DroneCAN: the tail's toggle bit is not 0 on the first frame or does not alternate (a repeated or lost frame). */
+#define AUV_E_DC_TRANSFER_ID        39 /**< DroneCAN: the transfer id of a frame differs from that of the transfer in progress with its CAN id. */
+#define AUV_E_DC_BAD_CRC            40 /**< DroneCAN: the CRC-16-CCITT-FALSE of a multi-frame transfer (seeded with the data type signature) does not match. */
+#define AUV_E_DC_PAYLOAD_SHORT      41 /**< DroneCAN: fewer payload bytes than the type needs (Status 8, NodeStatus 7, ArrayCommand a multiple of 4). */
+#define AUV_E_DC_PAYLOAD_LONG       42 /**< DroneCAN: more payload bytes than the type has (Status 8, NodeStatus 7). */
+#define AUV_E_DC_ARRAY_LENGTH       43 /**< DroneCAN: an ArrayCommand with more than 15 commands (decode), or not 1 to 15 (encode). */
 /** The largest error code. */
-#define AUV_E__MAX 31
+#define AUV_E__MAX 43
 
 /* ---- step status ------------------------------------------------------------- */
 /** Step status (autopilot.core.STATUS_*): what auv_step returns when it ran (>= 0). */
