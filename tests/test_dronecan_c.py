@@ -310,6 +310,112 @@ def test_f16_conversion_is_pydronecans(lib, x) -> None:
     assert same_float(lib.dc_f32_from_f16(h), dronecan.transport.f32_from_f16(h))
 
 
+def c_key(out: Transfer) -> tuple:
+    """A C transfer as comparable values (float16 as bits)."""
+    head = (out.data_type_id, out.priority, out.source_node_id, out.transfer_id)
+    if out.data_type_id == AC:
+        a = out.msg.array_command
+        return head + tuple((c.actuator_id, c.command_type, c.command_value_f16)
+                            for c in a.commands[: a.n])
+    if out.data_type_id == STATUS:
+        s = out.msg.actuator_status
+        return head + (s.actuator_id, s.position_f16, s.force_f16, s.speed_f16,
+                       s.power_rating_pct)
+    n = out.msg.node_status
+    return head + (n.uptime_sec, n.health, n.mode, n.sub_mode, n.vendor_specific_status_code)
+
+
+def py_key(t) -> tuple:
+    p = t.payload
+    head = (t.data_type_id, t.transfer_priority, t.source_node_id, t.transfer_id)
+    if t.data_type_id == AC:
+        return head + tuple((c.actuator_id, c.command_type, bits(c._fields["command_value"]))
+                            for c in p.commands)
+    if t.data_type_id == STATUS:
+        return head + (p.actuator_id, bits(p._fields["position"]), bits(p._fields["force"]),
+                       bits(p._fields["speed"]), p.power_rating_pct)
+    return head + (p.uptime_sec, p.health, p.mode, p.sub_mode, p.vendor_specific_status_code)
+
+
+def c_completed(lib, frames) -> list[tuple]:
+    rx = ctypes.create_string_buffer(RX_BYTES)
+    lib.dc_rx_init(rx)
+    got = []
+    for fid, data in frames:
+        out = Transfer()
+        arr = (u8 * 8).from_buffer_copy(data.ljust(8, b"\0"))
+        r = lib.dc_rx_frame(rx, fid, 1, arr, len(data), ctypes.byref(out))
+        assert r in (0, 1) or -r in [e.code for e in SHARED.errors.values()], r
+        if r == 1:
+            got.append(c_key(out))
+    return got
+
+
+def py_completed(frames) -> list[tuple]:
+    tm = dronecan.transport.TransferManager()
+    got = []
+    for fid, data in frames:
+        done = tm.receive_frame(dronecan.transport.Frame(fid, data))
+        if done is None:
+            continue
+        t = dronecan.transport.Transfer()
+        try:
+            t.from_frames(done)
+        except Exception:  # noqa: BLE001 - TransferError, ValueError (too few bits), ...
+            continue
+        got.append(py_key(t))
+    return got
+
+
+MUTATION = st.tuples(st.sampled_from(["drop", "dup", "swap", "data", "tail"]),
+                     st.integers(0, 63), st.integers(0, 63))
+
+
+@SETTINGS
+@given(n_cmds=st.integers(1, 15), order=st.lists(st.integers(0, 2), min_size=16, max_size=16),
+       mutations=st.lists(MUTATION, max_size=4), tids=st.tuples(*[st.integers(0, 31)] * 3))
+def test_receiver_takes_what_pydronecan_takes(lib, n_cmds, order, mutations, tids) -> None:
+    """Three transfers (an ArrayCommand of 1..15 commands, a Status, a NodeStatus) interleaved,
+    then frames dropped, repeated, swapped, a data bit or a tail flag (SOT, EOT, toggle) flipped:
+    the C receiver completes exactly the transfers pydronecan's TransferManager + from_frames
+    completes, with the same fields (the mutations keep the frames full-length and keep each
+    type's transfer id: where the C receiver is deliberately stricter, README)."""
+    C = dronecan.uavcan.equipment.actuator.Command
+    msgs = [
+        (dronecan.uavcan.equipment.actuator.ArrayCommand(
+            commands=[C(actuator_id=i + 1, command_type=1, command_value=0.1 * i)
+                      for i in range(n_cmds)]), 1, 10, tids[0]),
+        (dronecan.uavcan.equipment.actuator.Status(actuator_id=1, position=0.25, force=0.0,
+                                                   speed=-1.5, power_rating_pct=127),
+         16, 20, tids[1]),
+        (dronecan.uavcan.protocol.NodeStatus(uptime_sec=77, health=1, mode=0, sub_mode=0,
+                                             vendor_specific_status_code=0x0101), 20, 20,
+         tids[2]),
+    ]
+    queues = [py_frames(*m) for m in msgs]
+    frames = []
+    for k in order + [0, 1, 2] * 9:  # interleave, then the rest in turn
+        if queues[k]:
+            frames.append(queues[k].pop(0))
+    assert not any(queues)
+    for kind, i, j in mutations:
+        i %= len(frames)
+        fid, data = frames[i]
+        if kind == "drop" and len(frames) > 1:
+            del frames[i]
+        elif kind == "dup":
+            frames.insert(i, frames[i])
+        elif kind == "swap" and i + 1 < len(frames):
+            frames[i], frames[i + 1] = frames[i + 1], frames[i]
+        elif kind == "data" and len(data) > 1:
+            b = bytearray(data)
+            b[j % (len(data) - 1)] ^= 1 << (j % 8)
+            frames[i] = (fid, bytes(b))
+        elif kind == "tail":
+            frames[i] = (fid, data[:-1] + bytes([data[-1] ^ (0x20, 0x40, 0x80)[j % 3]]))
+    assert c_completed(lib, frames) == py_completed(frames)
+
+
 # ---- Cortex-M4F -----------------------------------------------------------------------------
 def _arm(tool: str, *args: str) -> str:
     r = subprocess.run([tool, *args], capture_output=True, text=True, timeout=60)

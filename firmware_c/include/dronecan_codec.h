@@ -170,7 +170,7 @@ uint16_t dc_signature_crc(uint64_t signature);
 /* ---- serialisation (payload bytes, without the transfer CRC) --------------------------- */
 /* Return the payload length (>= 0) or -AUV_E_ARG (NULL), -AUV_E_DC_ARRAY_LENGTH (n not 1..15),
  * -AUV_E_OUT_OF_RANGE (a field wider than its bits: power_rating_pct > 127, health > 3,
- * mode or sub_mode > 7). out has room for DC_ARRAY_COMMAND_MAX_BYTES / 8 / 7 bytes. */
+ * mode or sub_mode > 7). out has room for the type's longest payload (60 / 8 / 7 bytes). */
 int8_t dc_serialize_array_command(const dc_array_command_t *msg, uint8_t out[60]);
 int8_t dc_serialize_actuator_status(const dc_actuator_status_t *msg, uint8_t out[8]);
 int8_t dc_serialize_node_status(const dc_node_status_t *msg, uint8_t out[7]);
