@@ -17,12 +17,12 @@ Line kinds (space-separated key=value):
     encode msg=M [values=V,...] frames=F,...
         encoding message M gives exactly frames F (and decoding them, frame by frame, gives M
         back on the last one); values: the floats the float16 fields were set from (repr)
-    rx frames=F,... expect=R,... [msg=M] [pydronecan=same|accepts|refuses]
+    rx frames=F,... expect=R,... [msg=M] pydronecan=same|accepts
         frames fed one by one to a fresh receiver: R is each frame's result (PENDING, DONE or
         the error name of autopilot/data/shared.toml, without AUV_E_); msg is the transfer of
         the last DONE; pydronecan says what pydronecan's TransferManager + from_frames do with
-        the same frames: the same transfers (same), or it accepts / refuses one the C receiver
-        does not (the C receiver is stricter there, see firmware_c/README.md)
+        the same frames: the same transfers of the three types (same), or it accepts one the C
+        receiver refuses (accepts: the C receiver is stricter there, firmware_c/README.md)
 
 Messages M (hex fields are float16 bits):
     AC/prio/src/tid/actuator_id:command_type:F16,...      uavcan.equipment.actuator.ArrayCommand
@@ -167,8 +167,9 @@ def flip(f, i: int, mask: int = 0x01):
 
 # ---- pydronecan as a receiver -------------------------------------------------------------
 def pydronecan_receive(frames) -> list[str]:
-    """The transfers pydronecan's TransferManager + Transfer.from_frames take from the frames
-    (29-bit message frames only: pydronecan's frame object has no extended flag)."""
+    """The transfers of the three types pydronecan's TransferManager + Transfer.from_frames
+    take from the frames (29-bit message frames only: pydronecan's frame object has no
+    extended flag)."""
     dc = _dc()
     tm = dc.transport.TransferManager()
     got = []
@@ -183,12 +184,10 @@ def pydronecan_receive(frames) -> list[str]:
             t.from_frames(done)
         except Exception:  # noqa: BLE001 - pydronecan raises TransferError, ValueError, ...
             continue
-        if t.service_not_message or t.source_node_id == 0:
-            continue
-        try:
-            got.append(canonical(t))
-        except (AssertionError, AttributeError):
-            continue
+        if t.service_not_message or t.source_node_id == 0 or t.data_type_id not in (
+                1010, 1011, 341):
+            continue  # not one of the codec's three message types
+        got.append(canonical(t))
     return got
 
 
@@ -349,7 +348,7 @@ def generate() -> str:
         ([(n1[0] & ~0x7F, n1[1], True)], ["DC_ANONYMOUS_FRAME"], None, "same"),
         ([((a1[0] & ~0xFFFF00) | (1012 << 8), a1[1], True)], ["DC_UNKNOWN_TYPE"], None, "same"),
         ([((a1[0] & ~0xFFFF00) | (1030 << 8), a1[1], True)], ["DC_UNKNOWN_TYPE"], None,
-         "refuses"),
+         "same"),  # esc.RawCommand to pydronecan
         ([((a1[0] & ~0xFFFF00) | (0 << 8), a1[1], True)], ["DC_UNKNOWN_TYPE"], None, "same"),
         ([((a1[0] & ~0xFFFF00) | (0xFFFF << 8), a1[1], True)], ["DC_UNKNOWN_TYPE"], None,
          "same"),
@@ -384,7 +383,7 @@ def generate() -> str:
     cases.append((f16, [P] * 8 + ["DC_ARRAY_LENGTH", "DC_MISSED_START"], None, "accepts"))
     p62 = p16[:62]
     cases.append((raw_frames(AC, sig_crc[AC], p62, 1, 10, 6),
-                  [P] * 8 + ["DC_ARRAY_LENGTH", "DC_MISSED_START"], None, "refuses"))
+                  [P] * 8 + ["DC_ARRAY_LENGTH", "DC_MISSED_START"], None, "same"))
     p58 = p16[:58]
     cases.append((raw_frames(AC, sig_crc[AC], p58, 1, 10, 6), [P] * 8 + ["DC_PAYLOAD_SHORT"],
                   None, "same"))
@@ -415,10 +414,8 @@ def generate() -> str:
         want = msg.split(";") if msg else []
         if pyd == "same":
             assert py == want, (fmt_frames(frames), py, want)
-        elif pyd == "accepts":
-            assert py and not want, (fmt_frames(frames), py)
         else:
-            assert not py and not want, (fmt_frames(frames), py)
+            assert pyd == "accepts" and py and not want, (fmt_frames(frames), py)
         line = f"rx frames={fmt_frames(frames)} expect={','.join(expect)}"
         if msg:
             line += f" msg={want[-1]}"
