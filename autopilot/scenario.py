@@ -18,6 +18,8 @@ file's keys::
     sensor_noise_model = "gauss-markov"   # or "white" (sim_plant.sensors)
     fin_rate_limit = inf              # servo slew limit [deg/s]
     servo = false                     # the fin is the CAN servo
+    servo_protocol = "dbc"            # its protocol: dbc (fin_servo.dbc) or dronecan
+                                      #   (ArrayCommand / Status / NodeStatus, docs/dronecan.md)
     seabed = "paper"                  # the simulated seabed: paper, flat, slopeN (N deg), ridge,
                                       #   step, rough, or a CSV file "x,depth" (sim_plant.seabed);
                                       #   the plant's collisions and range sensors
@@ -79,19 +81,23 @@ from .params import (
 )
 
 __all__ = ["Scenario", "ScenarioError", "add_scenario_args", "scenario_from_args",
-           "parse_initial", "SENSOR_NOISE_MODELS", "RANGE_KEYS", "RANGE_MODELS", "parse_window"]
+           "parse_initial", "SENSOR_NOISE_MODELS", "SERVO_PROTOCOLS", "RANGE_KEYS", "RANGE_MODELS", "parse_window"]
 
 #: Keys of a scenario file and the dataclass field each sets.
 _KEYS = {"controller": "controller", "preset": "preset", "initial": "initial", "duration": "duration_s",
          "vehicle": "vehicle", "disturbance": "disturbance", "fin_limit": "fin_limit",
          "sensor_noise": "sensor_noise", "sensor_seed": "sensor_seed",
          "sensor_noise_model": "sensor_noise_model",
-         "fin_rate_limit": "fin_rate_limit_deg_s", "servo": "servo", "params": "params",
+         "fin_rate_limit": "fin_rate_limit_deg_s", "servo": "servo",
+         "servo_protocol": "servo_protocol", "params": "params",
          "faults": "faults", "seabed": "seabed", "seabed_seed": "seabed_seed",
          "altitude": "altitude_m", "ranges": "ranges"}
 #: The fields that are plain numbers.
 _NUMBERS = ("duration_s", "disturbance", "sensor_noise", "fin_rate_limit_deg_s")
 
+
+#: The fin servo's CAN protocols: the project's DBC frames, DroneCAN (docs/dronecan.md).
+SERVO_PROTOCOLS = ("dbc", "dronecan")
 
 #: The sensor noise models of the simulated plant (sim_plant.sensors): first-order Gauss-Markov
 #: (band-limited, the default) or white.
@@ -277,6 +283,7 @@ class Scenario:
     sensor_noise_model: str = "gauss-markov"  # SENSOR_NOISE_MODELS
     fin_rate_limit_deg_s: float = math.inf
     servo: bool = False
+    servo_protocol: str = "dbc"  # SERVO_PROTOCOLS
     faults: Mapping[str, Any] = field(default_factory=lambda: _freeze({}))
     #: the simulated seabed (sim_plant.seabed.make_seabed: a name or a CSV file); None: none
     seabed: str | None = None
@@ -330,6 +337,9 @@ class Scenario:
         for k in ("fin_limit", "servo"):
             if not isinstance(getattr(self, k), bool):
                 raise ScenarioError(f"{k} must be true or false, got {getattr(self, k)!r}")
+        if not (isinstance(self.servo_protocol, str) and self.servo_protocol in SERVO_PROTOCOLS):
+            raise ScenarioError(f"servo_protocol must be one of {', '.join(SERVO_PROTOCOLS)}, "
+                                f"got {self.servo_protocol!r}")
         if self.vehicle is not None and not isinstance(self.vehicle, str):
             raise ScenarioError(f"vehicle must be a file name, got {self.vehicle!r}")
         if self.seabed is not None and not (isinstance(self.seabed, str) and self.seabed.strip()):
@@ -550,6 +560,9 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--servo", action="store_true", default=None,
                    help="the fin is the CAN servo: its model and the protocol's 0.01 deg grid "
                    "(in process for auv-sim; auv-servo on CAN for auv-sil)")
+    p.add_argument("--servo-protocol", default=None, choices=SERVO_PROTOCOLS,
+                   help="with --servo: the servo's protocol, dbc (fin_servo.dbc, default) or "
+                   "dronecan (ArrayCommand / Status / NodeStatus, docs/dronecan.md)")
     p.add_argument(
         "--no-fin-limit", action="store_true", default=None,
         help="apply commands beyond the mechanical fin limit (ideal fin, as the paper's benchmarks)",
@@ -622,6 +635,8 @@ def scenario_from_args(a: argparse.Namespace, base: Scenario | None = None) -> S
             ch[attr] = getattr(a, opt)
     if getattr(a, "servo", None):
         ch["servo"] = True
+    if getattr(a, "servo_protocol", None) is not None:
+        ch["servo_protocol"] = a.servo_protocol
     if getattr(a, "no_fin_limit", None):
         ch["fin_limit"] = False
     if getattr(a, "seabed", None) is not None:

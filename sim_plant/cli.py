@@ -131,6 +131,7 @@ def spec_from_scenario(sc: Scenario) -> RunSpec:
         veh = vehicle or load_vehicle()
         spec.servo = ServoConfig(lambda_s=veh.lambda_s, limit_deg=math.degrees(veh.fin_max_rad),
                                  rate_limit_dps=sc.fin_rate_limit_deg_s)
+        spec.servo_protocol = sc.servo_protocol
     from .plant import Plant
 
     Plant(vehicle or load_vehicle(), disturbance_scale=sc.disturbance).initial(*sc.initial)

@@ -67,6 +67,8 @@ class RunSpec:
     #: quantisation replace the plant's own lag; None: the plant's lag model
     servo: ServoConfig | None = None
     servo_faults: tuple = ()
+    #: the servo's protocol: "dbc" (fin_servo.dbc) or "dronecan" (docs/dronecan.md)
+    servo_protocol: str = "dbc"
     #: run the failsafe supervisor (autopilot.supervisor) in the loop: its fin override goes to
     #: the plant and its events to summary["failsafe_events"]
     supervise: bool = False
@@ -117,9 +119,12 @@ def run(sc: RunSpec) -> RunResult:
     sense = sc.sensors.stream(cfg.h) if sc.sensors is not None else None
     chain = None
     if sc.servo is not None:
-        from .servo_chain import ServoChain
+        from .servo_chain import DronecanChain, ServoChain
 
-        chain = ServoChain(sc.servo, cfg.h, tuple(sc.servo_faults))
+        if sc.servo_protocol == "dronecan":
+            chain = DronecanChain(sc.servo, cfg.h, tuple(sc.servo_faults), params=params)
+        else:
+            chain = ServoChain(sc.servo, cfg.h, tuple(sc.servo_faults))
     x0, z0, th0 = sc.initial
     ps: PlantState = plant.initial(x0, z0, th0)
     cc = CycleConfig(cfg, core.step if sc.step_fn is None else sc.step_fn(cfg), sc.supervise)
@@ -161,8 +166,7 @@ def run(sc: RunSpec) -> RunResult:
             m = enc(m)
         if chain is not None:
             lk = chain.autopilot
-            servo = ServoReport(lk.t_status, lk.fin_angle_rad or 0.0,
-                                bool(lk.status is not None and lk.status.faults), lk.conflict)
+            servo = ServoReport(lk.t_status, lk.fin_angle_rad or 0.0, lk.fault, lk.conflict)
         ranges = None
         if rstream is not None:
             tk = k * h

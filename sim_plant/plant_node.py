@@ -39,13 +39,15 @@ signing timestamps, so they are no longer identical from run to run (log.csv and
 
 Outputs in ``--out DIR``: ``plant.csv`` (the true state of every step, float64 repr),
 ``plant_summary.json`` (link counters, timing), ``plant.tlog`` (every message sent and received;
-the simulation time is the tlog timestamp in lockstep, so two runs give identical logs).
+in lockstep the tlog timestamp is ``--tlog-epoch`` (default ``SOURCE_DATE_EPOCH``, else the
+start time, whole seconds; ``tlog_epoch_s`` in plant_summary.json) + the simulation time, so two
+runs with the same epoch give identical logs; in real time the wall clock).
 
 Bad input on the plant's port (garbage, bad CRC, truncated frames, unknown ids, non-finite
 commands, answers for another sample) is counted by kind in plant_summary.json and dropped.
 Bad usage (an unknown option, a port that is not an integer in [0, 65535] or is in use, an
 output path that is not a writable directory, a state file that is a directory, an unreadable
-key) gives one line ``auv-plant: error: ...`` on stderr. Exit status: 0 done, 2 bad usage,
+key, a ``--tlog-epoch`` or ``SOURCE_DATE_EPOCH`` that is not whole seconds >= 0) gives one line ``auv-plant: error: ...`` on stderr. Exit status: 0 done, 2 bad usage,
 3 peer stalled, 1 other error.
 """
 
@@ -75,6 +77,7 @@ from autopilot.runtime.mavlink_codec import (
     distance_sensor_message,
 )
 from autopilot.runtime.recorder import check_output_dir
+from autopilot.runtime.tlog import resolve_epoch
 from autopilot.scenario import Scenario, add_scenario_args
 from autopilot.vehicle import VehicleError, load_vehicle
 
@@ -198,6 +201,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --servo: python-can channel (default: python-can's config, else vcan0)")
     p.add_argument("--servo-wait", type=float, default=0.5,
                    help="with --servo, lockstep: wall s to wait for the servo's status of a step")
+    p.add_argument("--tlog-epoch", default=None, metavar="SECONDS|now",
+                   help="lockstep: the tlog's stamps are this epoch (whole s since 1970) + "
+                   "simulated time (default: $SOURCE_DATE_EPOCH if set, else the start time)")
     add_plant_fault_args(p)
     return p
 
@@ -272,7 +278,17 @@ class PlantNode:
         self.servo = None
         self.servo_missed = 0
         self.servo_waiting = True
-        if sc.servo is not None:  # the scenario says the fin is the CAN servo
+        if sc.servo is not None and sc.servo_protocol == "dronecan":  # docs/dronecan.md
+            from autopilot.runtime.dronecan_link import DronecanLink
+            from autopilot.runtime.servo_link import open_bus
+
+            p = self.params
+            self.servo = DronecanLink(open_bus(a.can_interface, a.can_channel),
+                                      lockstep=a.clock == "lockstep", reader=True,
+                                      node_id=int(p.dc_node_id),
+                                      servo_node_id=int(p.dc_srv_node_id),
+                                      actuator_id=int(p.dc_act_id))
+        elif sc.servo is not None:  # the scenario says the fin is the CAN servo
             from autopilot.runtime.servo_link import ServoLink, open_bus
 
             self.servo = ServoLink(open_bus(a.can_interface, a.can_channel),
@@ -284,7 +300,10 @@ class PlantNode:
         self.t_usec = 0
         self.wall_start = time.monotonic()
         self.lockstep = a.clock == "lockstep"
-        tlog = Tlog(self.out / "plant.tlog" if self.out else None)
+        # lockstep: stamps = epoch + simulated time; real time: the wall clock
+        self.tlog_epoch_s = resolve_epoch(a.tlog_epoch) if self.lockstep else None  # (checked)
+        tlog = Tlog(self.out / "plant.tlog" if self.out else None,
+                    (self.tlog_epoch_s or 0) * 1_000_000)
         clock = (lambda: self.t_usec) if self.lockstep else (lambda: int(time.time() * 1e6))
         self.ep = UdpEndpoint("127.0.0.1", a.port, PLANT_SYSID, PLANT_COMPID, tlog, clock)
         self.signing = None
@@ -372,7 +391,7 @@ class PlantNode:
             if st is None:
                 self.servo_missed += 1
                 return self.ps.delta
-            return math.radians(st.meas_deg)
+            return sv.fin_angle_rad  # the status just read (either profile)
         sv.poll(t_next)
         ang = sv.fin_angle_rad
         return self.ps.delta if ang is None else ang
@@ -641,6 +660,7 @@ class PlantNode:
                 "late_commands": self.late_answers,
             },
             "exit_reason": self.reason,
+            "tlog_epoch_s": self.tlog_epoch_s,  # lockstep; None: wall-clock stamps (real time)
         }
         if self.seabed is not None:
             out["seabed"] = self.seabed.name
@@ -710,6 +730,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise UsageError("--resend must be positive")
         if not (a.speed >= 0 and math.isfinite(a.speed)):
             raise UsageError("--speed must be >= 0")
+        a.tlog_epoch = resolve_epoch(a.tlog_epoch)  # ValueError: --tlog-epoch, SOURCE_DATE_EPOCH
         sc = _with_sensor_freeze(a, sc)
         node = PlantNode(a, sc)
     except (UsageError, ParamError, VehicleError, PlantError, ValueError, OSError) as exc:

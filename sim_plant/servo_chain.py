@@ -23,7 +23,7 @@ from autopilot.runtime.servo_link import ServoLink
 
 from .servo_node import Fault, ServoConfig, ServoModel, ServoNode
 
-__all__ = ["ServoChain"]
+__all__ = ["ServoChain", "DronecanChain"]
 
 
 class _Wire:
@@ -98,3 +98,56 @@ class ServoChain:
             if isinstance(obj, sc.Status) and obj.step_lsb == want:
                 got = obj
         return None if got is None else math.radians(got.meas_deg)
+
+
+class DronecanChain:
+    """The DroneCAN profile's chain in one process (docs/dronecan.md): the autopilot's
+    DronecanLink -> ArrayCommand -> DronecanServoNode -> NodeStatus, Status -> the plant's
+    reader link, with the float16 rounding of both directions and the lockstep transfer-id
+    convention, as ``auv-sil --servo --servo-protocol dronecan`` runs it over CAN.
+
+    Args:
+        cfg: the servo's configuration; period_s: the control period h [s].
+        faults: servo faults (:class:`Fault`); CAN spoofing is the DBC chain's.
+        params: the autopilot's parameters (DC_NODE_ID, DC_SRV_NODE_ID, DC_ACT_ID).
+    """
+
+    def __init__(self, cfg: ServoConfig, period_s: float, faults: tuple = (),
+                 params=None) -> None:
+        from autopilot.params import Params
+        from autopilot.runtime.dronecan_link import DronecanLink
+
+        from .servo_dronecan import DronecanServoNode
+
+        for f in faults:
+            if not isinstance(f, Fault):
+                raise TypeError(f"the DroneCAN chain takes servo faults only, not {f!r}")
+        p = params if params is not None else Params()
+        self.h = period_s
+        ids = dict(servo_node_id=int(p.dc_srv_node_id), actuator_id=int(p.dc_act_id))
+        self.autopilot = DronecanLink(None, lockstep=True, node_id=int(p.dc_node_id), **ids)
+        self.wire = _Wire()
+        self.model = ServoModel(cfg, tuple(faults))
+        self.node = DronecanServoNode(self.wire, self.model, period_s=period_s, lockstep=True,
+                                      node_id=ids["servo_node_id"],
+                                      actuator_id=ids["actuator_id"])
+        self.plant = DronecanLink(None, lockstep=True, reader=True, node_id=int(p.dc_node_id),
+                                  **ids)
+
+    def step(self, k: int, delta_c_rad: float) -> float | None:
+        """The command of step k goes out; the fin angle at t_{k+1} [rad] as the plant reads
+        it (None if the servo's Status did not come: a silent servo)."""
+        t = k * self.h
+        self.wire.sent.clear()
+        self.autopilot.send_command(delta_c_rad, t, step=k)
+        for m in self.autopilot.last_frames:
+            self.node.handle_lockstep(m, t)
+        got = None
+        want = (k + 1) % 32
+        t1 = (k + 1) * self.h
+        for frame in self.wire.sent:
+            obj = self.plant.handle(frame, t1)
+            self.autopilot.handle(frame, t1)  # the autopilot reads the bus too
+            if getattr(obj, "transfer_id", None) == want and hasattr(obj, "position"):
+                got = obj
+        return None if got is None else got.position

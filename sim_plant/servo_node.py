@@ -1,10 +1,12 @@
-"""``auv-servo``: the simulated fin servo as a CAN node (protocol: autopilot/data/fin_servo.dbc).
+"""``auv-servo``: the simulated fin servo as a CAN node (protocol: autopilot/data/fin_servo.dbc,
+or DroneCAN with ``--protocol dronecan``: sim_plant/servo_dronecan.py, docs/dronecan.md).
 
     auv-servo [--interface socketcan] [--channel vcan0] [--clock realtime|lockstep]
               [--period 0.005] [--lambda 0.1] [--limit 30] [--rate-limit DEG_PER_S]
               [--timeout 0.2] [--safe-angle 0] [--fault KIND[=VALUE][@T]]... [--report-faults]
               [--log FILE.log] [--summary FILE.json] [--ready-file FILE] [--duration S]
               [--stall-timeout 5] [--can-key FILE] [--step-window 16]
+              [--protocol dbc|dronecan] [--node-id 20] [--actuator-id 1]
 
 The fin: delta_dot = clip((c - delta) / lambda, -R, R), c the command clipped to +-limit, R the
 rate limit (none by default, as the plant's fin), integrated exactly (a linear ramp at R, then the
@@ -732,6 +734,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--step-window", type=int, default=None, metavar="N",
                    help="accept a FIN_CMD STEP at most N ahead of the last accepted (default "
                         "16; farther only after a quiet period or a confirmed run)")
+    p.add_argument("--protocol", choices=("dbc", "dronecan"), default="dbc",
+                   help="dbc: the project's own frames (fin_servo.dbc); dronecan: ArrayCommand / "
+                        "Status / NodeStatus (docs/dronecan.md)")
+    p.add_argument("--node-id", type=int, default=20,
+                   help="dronecan: this servo's node id (1-125, default 20)")
+    p.add_argument("--actuator-id", type=int, default=1,
+                   help="dronecan: the actuator id it answers for (default 1: ids are 1-based, "
+                        "as ArduPilot's)")
     p.add_argument("--stall-timeout", type=float, default=5.0,
                    help="lockstep: exit 3 after this long without a frame [s, wall]")
     return p
@@ -808,6 +818,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             if pathlib_suffix(args.log) not in MESSAGE_WRITERS:
                 raise ValueError(f"--log {args.log}: unknown log format (use one of "
                                  f"{', '.join(sorted(MESSAGE_WRITERS))})")
+        if args.protocol == "dronecan":
+            if args.can_key is not None:
+                raise ValueError("--can-key is the dbc profile's: DroneCAN v0 has no "
+                                 "authentication (docs/dronecan.md)")
+            if not 1 <= args.node_id <= 125:
+                raise ValueError(f"--node-id must be in [1, 125], got {args.node_id}")
+            if not 0 <= args.actuator_id <= 255:
+                raise ValueError(f"--actuator-id must be in [0, 255], got {args.actuator_id}")
         if args.can_key is not None:
             from autopilot.runtime.servo_link import load_can_key
 
@@ -833,9 +851,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         bus.shutdown()
         print(f"auv-servo: error: --log {args.log}: {exc}", file=sys.stderr)
         return 2
-    node = ServoNode(bus, ServoModel(cfg, faults), period_s=args.period,
-                     lockstep=args.clock == "lockstep", log=log, key=key,
-                     step_window=args.step_window)
+    if args.protocol == "dronecan":
+        from .servo_dronecan import DronecanServoNode
+
+        node: ServoNode | DronecanServoNode = DronecanServoNode(
+            bus, ServoModel(cfg, faults), period_s=args.period,
+            lockstep=args.clock == "lockstep", node_id=args.node_id,
+            actuator_id=args.actuator_id, log=log)
+    else:
+        node = ServoNode(bus, ServoModel(cfg, faults), period_s=args.period,
+                         lockstep=args.clock == "lockstep", log=log, key=key,
+                         step_window=args.step_window)
     old = {s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
     rc = 1
     try:
@@ -843,7 +869,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             tmp = args.ready_file + ".tmp"
             try:
                 with open(tmp, "w") as f:
-                    json.dump({"pid": os.getpid(), "clock": args.clock}, f)
+                    json.dump({"pid": os.getpid(), "clock": args.clock,
+                               "protocol": args.protocol}, f)
                 os.replace(tmp, args.ready_file)
             except OSError as exc:
                 print(f"auv-servo: error: --ready-file {args.ready_file}: {exc}",

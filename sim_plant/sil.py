@@ -22,7 +22,10 @@ In ``DIR``: ``log.csv`` (the columns of ``auv-sim run``: the plant's true state 
 equals the in-process run flown through the link's float32 encoding), ``summary.json`` (the
 figures of ``auv-sim run`` plus the link counters of both processes, timing, real-time loop
 statistics, the reason of the end), ``path.png``, ``errors.png``, ``fin.png``, and the children's
-own outputs and .tlog files in ``autopilot/`` and ``plant/``.
+own outputs and .tlog files in ``autopilot/`` and ``plant/``. In lockstep both tlogs are stamped
+with one epoch + simulated time: ``--tlog-epoch SECONDS|now``, else ``SOURCE_DATE_EPOCH``, else
+the run's start time (whole seconds; ``sil.tlog_epoch_s`` in summary.json); in real time with
+the wall clock. log.csv keeps simulated time.
 
 Bottom following: ``--seabed NAME|FILE`` gives the plant a seabed (collisions, the range
 sensors of ``--range-*`` as DISTANCE_SENSOR to the autopilot), ``--altitude M`` turns the
@@ -96,6 +99,7 @@ from autopilot.record import (
     with_truth,
     write_summary,
 )
+from autopilot.runtime.tlog import resolve_epoch
 from autopilot.scenario import MAX_DURATION_S, Scenario, add_scenario_args, scenario_from_args
 from autopilot.vehicle import VehicleError
 
@@ -142,6 +146,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
     p.add_argument("--speed", type=float, default=0.0,
                    help="lockstep: pace the plant at this many simulated s per wall s (0: max)")
+    p.add_argument("--tlog-epoch", default=None, metavar="SECONDS|now",
+                   help="lockstep: both tlogs are stamped this epoch (whole s since 1970) + "
+                   "simulated time (default: $SOURCE_DATE_EPOCH if set, else the start time)")
     p.add_argument("--no-arm", action="store_true", help="start disarmed (arm from a GCS)")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--plant-port", type=int, default=0, help="autopilot's plant port (0: free)")
@@ -560,6 +567,8 @@ def autopilot_argv(a: argparse.Namespace, scen_file: FsPath, out: FsPath,
             f"--telemetry-hz={a.telemetry_hz!r}", f"--out={out / 'autopilot'}",
             f"--ready-file={out / 'autopilot_ready.json'}",
             f"--progress-file={out / 'autopilot_progress.json'}", f"--core={a.core}"]
+    if getattr(a, "tlog_epoch", None) is not None:  # one epoch for both tlogs (check_args)
+        argv.append(f"--tlog-epoch={a.tlog_epoch}")
     if a.rt_priority:
         argv.append(f"--rt-priority={a.rt_priority}")
     argv += [f"--gcs-target={t}" for t in a.gcs_target]
@@ -582,6 +591,8 @@ def plant_argv(a: argparse.Namespace, scen_file: FsPath, out: FsPath, plant_port
             *_can_argv(a)]
     if a.plant_signing_key:
         argv.append(f"--signing-key={os.path.abspath(a.plant_signing_key)}")
+    if getattr(a, "tlog_epoch", None) is not None:  # the autopilot's epoch (check_args)
+        argv.append(f"--tlog-epoch={a.tlog_epoch}")
     return argv
 
 
@@ -603,6 +614,12 @@ def servo_argv(a: argparse.Namespace, scen: Scenario, out: FsPath) -> list[str]:
         argv.append("--report-faults")
     if a.can_key:
         argv.append(f"--can-key={os.path.abspath(a.can_key)}")
+    if scen.servo_protocol == "dronecan":  # the servo's ids: the autopilot's parameters
+        from autopilot.params import Params
+
+        p = Params(scen.core_params())
+        argv += ["--protocol=dronecan", f"--node-id={int(p.dc_srv_node_id)}",
+                 f"--actuator-id={int(p.dc_act_id)}"]
     return argv
 
 
@@ -745,6 +762,7 @@ def run_sil(a: argparse.Namespace, scen: Scenario, spec) -> tuple[int, dict]:
             c.stop()
     wall = time.monotonic() - t0
     info = {"ok": status == 0, "reason": reason, "wall_s": wall, "clock": a.clock,
+            "tlog_epoch_s": a.tlog_epoch if a.clock == "lockstep" else None,
             "ports": ports, "children": {c.name: c.describe_exit() for c in children + dead}}
     if a.kill:
         info["kills"] = kill_log
@@ -1048,6 +1066,7 @@ def check_args(a: argparse.Namespace, argv: Sequence[str]) -> tuple[Scenario, ob
             raise UsageError(f"--{name.replace('_', '-')} must be positive")
     if not (math.isfinite(a.speed) and a.speed >= 0):
         raise UsageError("--speed must be >= 0")
+    a.tlog_epoch = resolve_epoch(a.tlog_epoch)  # one epoch for both children's tlogs
     if a.wall_timeout is not None and not (math.isfinite(a.wall_timeout) and a.wall_timeout > 0):
         raise UsageError(f"--wall-timeout must be positive [s], got {a.wall_timeout}")
     for opt in ("signing_key", "plant_signing_key", "can_key"):

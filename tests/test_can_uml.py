@@ -1,4 +1,5 @@
-"""Run tests/test_can_vcan.py and tests/test_sil_can_vcan.py on real SocketCAN even when this
+"""Run tests/test_can_vcan.py, tests/test_sil_can_vcan.py and tests/test_dronecan_vcan.py on
+real SocketCAN even when this
 kernel has none: through
 tools/with-vcan (a User-Mode Linux guest with vcan0, see ../shared/notes/vcan-uml.md).
 
@@ -32,7 +33,7 @@ def test_vcan_integration_suite_through_with_vcan() -> None:
     r = subprocess.run(
         [str(ROOT / "tools" / "with-vcan"), "--timeout", "400", "--", sys.executable, "-m",
          "pytest", "-q", "-p", "no:cacheprovider", "-rs", "tests/test_can_vcan.py",
-         "tests/test_sil_can_vcan.py"],
+         "tests/test_sil_can_vcan.py", "tests/test_dronecan_vcan.py"],
         cwd=ROOT, capture_output=True, text=True, timeout=460)
     dt = time.monotonic() - t0
     print(r.stdout[-3000:], r.stderr[-2000:], f"({dt:.1f} s)")

@@ -48,8 +48,8 @@ def read(path: Path) -> np.ndarray:
 
 
 def test_chain_equals_in_process_and_is_byte_identical(tmp_path) -> None:
-    s1 = sil(tmp_path / "a")
-    sil(tmp_path / "b")
+    s1 = sil(tmp_path / "a", "--tlog-epoch=1767225600")  # one tlog epoch for both runs
+    sil(tmp_path / "b", "--tlog-epoch=1767225600")
     a = (tmp_path / "a" / "log.csv").read_bytes()
     assert a == (tmp_path / "b" / "log.csv").read_bytes()
     for f in ("autopilot/can.log", "servo/can.log", "autopilot/autopilot.tlog"):

@@ -240,10 +240,11 @@ def test_gcs_lost_and_back(tmp_path, procs):
     tr = ev_time(s, "RECOVERED", "GCS")
     assert t is not None and tr is not None, s["failsafe"]
     hb = []
+    epoch = s["sil"]["tlog_epoch_s"]  # lockstep tlog stamps: epoch + simulated time
     tl = mavutil.mavlink_connection(str(tmp_path / "autopilot" / "autopilot.tlog"))
     while (m := tl.recv_match(type="HEARTBEAT")) is not None:
         if m.get_srcSystem() == 255 and m.type == M.MAV_TYPE_GCS:
-            hb.append(m._timestamp)
+            hb.append(m._timestamp - epoch)
     hb = np.array(hb)
     last = hb[hb < t].max()
     # FS_GCS_TMO_S = 1 (event times are printed to the ms: allow that rounding)

@@ -4,6 +4,7 @@ is deterministic (byte-identical log.csv and autopilot.tlog)."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 
 import numpy as np
@@ -17,6 +18,7 @@ from sim_plant.closed_loop import RunSpec, run
 from sim_plant.link import link_scenario
 
 SIL = [PY, "-m", "sim_plant.sil", *CASE_I, "--duration=60"]
+EPOCH = 1767225600  # 2026-01-01 UTC: both runs' tlog epoch (the default is the start time)
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +28,7 @@ def two_runs(tmp_path_factory):
     for i, extra in enumerate((["--gcs-target=127.0.0.1:9"], ["--no-plots", "--gcs-target=127.0.0.1:9"])):
         out = d / f"run{i}"
         r = subprocess.run([*SIL, f"--out={out}", *extra], capture_output=True, text=True,
-                           timeout=120)
+                           timeout=120, env=dict(os.environ, SOURCE_DATE_EPOCH=str(EPOCH)))
         assert r.returncode == 0, r.stderr
         outs.append((out, r.stdout))
     return outs
@@ -56,7 +58,8 @@ def test_two_lockstep_runs_are_byte_identical(two_runs):
     (a, _), (b, _) = two_runs
     assert (a / "log.csv").read_bytes() == (b / "log.csv").read_bytes()
     assert (a / "autopilot" / "log.csv").read_bytes() == (b / "autopilot" / "log.csv").read_bytes()
-    # Simulation time stamps every tlog entry and telemetry is scheduled on it: identical tlogs.
+    # Epoch + simulation time stamps every tlog entry and telemetry is scheduled on simulation
+    # time: with the same epoch, identical tlogs.
     assert (a / "autopilot" / "autopilot.tlog").read_bytes() == \
         (b / "autopilot" / "autopilot.tlog").read_bytes()
     assert (a / "plant" / "plant.tlog").read_bytes() == (b / "plant" / "plant.tlog").read_bytes()
@@ -69,8 +72,8 @@ def test_tlog_read_back(two_runs):
     last_t = -1.0
     while (m := conn.recv_match()) is not None:
         counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
-        assert m._timestamp >= last_t
-        last_t = m._timestamp
+        assert m._timestamp - EPOCH >= last_t
+        last_t = m._timestamp - EPOCH  # stamps: epoch + simulation time
     assert counts["ODOMETRY"] == 12000 and counts["HIL_ACTUATOR_CONTROLS"] == 12000
     assert counts["ACTUATOR_OUTPUT_STATUS"] == 12000
     assert 59 <= counts["HEARTBEAT"] <= 63  # 1 Hz to the GCS target + the plant's two

@@ -42,8 +42,9 @@ def two_runs(tmp_path_factory):
     outs = []
     for i, extra in enumerate(([], ["--no-plots"])):
         out = d / f"run{i}"
-        r = subprocess.run([*SIL, f"--out={out}", *extra], capture_output=True, text=True,
-                           timeout=180)
+        # one tlog epoch for both runs (the default is each run's start time)
+        r = subprocess.run([*SIL, f"--out={out}", "--tlog-epoch=1767225600", *extra],
+                           capture_output=True, text=True, timeout=180)
         assert r.returncode == 0, r.stderr
         outs.append((out, r.stdout))
     return outs

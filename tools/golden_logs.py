@@ -65,7 +65,8 @@ def fly(name: str) -> dict[str, str]:
         argv = [str(BIN / cmd), *args, "--out", d]
         if vcan:
             argv = [str(ROOT / "tools" / "with-vcan"), *argv]
-        env = dict(os.environ, PYTHONHASHSEED="0")
+        # tlog epoch 0: the SIL tlogs stamped with the simulated time alone, as recorded
+        env = dict(os.environ, PYTHONHASHSEED="0", SOURCE_DATE_EPOCH="0")
         r = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=600)
         if r.returncode != 0:
             raise RuntimeError(f"{name}: {' '.join(argv)} exited {r.returncode}: "

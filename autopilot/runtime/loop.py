@@ -86,7 +86,7 @@ from .mavlink_codec import (
 )
 from .plant_port import PlantPort
 from .recorder import Recorder
-from .tlog import Tlog
+from .tlog import Tlog, resolve_epoch
 from .udp import UdpEndpoint
 
 __all__ = ["Autopilot", "RuntimeConfig", "Stalled", "EXIT_STALL", "LinkWrapper",
@@ -170,11 +170,14 @@ class RuntimeConfig:
     signing_key: bytes | None = None
     scenario_info: dict = field(default_factory=dict)
     servo: bool = False  # the fin is a CAN servo (autopilot.runtime.servo_link)
+    servo_protocol: str = "dbc"  # "dbc" (fin_servo.dbc) or "dronecan" (docs/dronecan.md)
     can_interface: str | None = None  # python-can interface (None: its config, else socketcan)
     can_channel: str | None = None  # (None: python-can's config, else vcan0)
     can_key: bytes | None = None  # CAN authentication key (docs/can-security.md); None: off
     core_impl: str = "python"  # "python" or "c" (the C core through autopilot.ccore)
     rt_priority: int = 0  # real time: SCHED_FIFO priority of the process (0: the default policy)
+    tlog_epoch_s: int | None = None  # lockstep: tlog stamp = epoch + simulated time (.tlog;
+    # None: SOURCE_DATE_EPOCH, else the start time); real time: the wall clock, this unused
 
 
 class Autopilot:
@@ -199,7 +202,10 @@ class Autopilot:
         self.t_off_usec = 0  # lockstep: time_usec - control time, set by a confirmed time jump
         self._resynced = False  # real time: the next step integrates over h (after a resync)
         self.wall0 = self.rec.wall0  # the loop's and the events' wall clock
-        self.tlog = Tlog(out / "autopilot.tlog" if out else None)
+        # lockstep: stamps = epoch + simulated time (_tlog_clock); real time: the wall clock
+        self.tlog_epoch_s = resolve_epoch(rc.tlog_epoch_s) if self.lockstep else None
+        self.tlog = Tlog(out / "autopilot.tlog" if out else None,
+                         (self.tlog_epoch_s or 0) * 1_000_000)
         clock = self._tlog_clock
         try:
             plant_ep = UdpEndpoint(rc.host, rc.plant_port, AUTOPILOT_SYSID, AUTOPILOT_COMPID,
@@ -227,7 +233,15 @@ class Autopilot:
         if wrap_links is not None:
             plant_ep, bus = wrap_links(plant_ep, bus, lambda: self.t_usec * 1e-6)
         self.servo = None
-        if rc.servo:
+        if rc.servo and rc.servo_protocol == "dronecan":
+            from .dronecan_link import DronecanLink
+
+            p = self.params
+            self.servo = DronecanLink(bus, lockstep=self.lockstep, log=self.can_log,
+                                      node_id=int(p.dc_node_id),
+                                      servo_node_id=int(p.dc_srv_node_id),
+                                      actuator_id=int(p.dc_act_id), cmd_hz=float(p.dc_cmd_hz))
+        elif rc.servo:
             from .servo_link import ServoLink
 
             self.servo = ServoLink(bus, lockstep=self.lockstep, log=self.can_log,
@@ -275,6 +289,7 @@ class Autopilot:
 
     # --- bookkeeping -------------------------------------------------------------------
     def _tlog_clock(self) -> int:
+        """Lockstep: the simulated time [us] (the tlog adds the epoch); real time: wall clock."""
         if self.lockstep:
             return self.t_usec
         return int(time.time() * 1e6)
@@ -405,9 +420,8 @@ class Autopilot:
         if servo is None:
             return None
         servo.poll(t)
-        stt = servo.status
-        return ServoReport(servo.t_status, servo.fin_angle_rad or 0.0,
-                           bool(stt is not None and stt.faults), servo.conflict)
+        return ServoReport(servo.t_status, servo.fin_angle_rad or 0.0, servo.fault,
+                           servo.conflict)
 
     def _cycle(self, inp: CycleInput, t: float, k: int):
         """Run the cycle and publish what it decided (events, disarm, the servo command)."""
@@ -787,6 +801,7 @@ class Autopilot:
         if self.servo is not None:
             out["servo"] = self.servo.stats()
         out["tlog_messages"] = self.tlog.count
+        out["tlog_epoch_s"] = self.tlog_epoch_s  # lockstep; None: wall-clock stamps (real time)
         return out
 
     def write(self, wall: float, exit_reason: str) -> None:

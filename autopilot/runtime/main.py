@@ -32,12 +32,15 @@ signs the plant link (MAVLink 2 signing, as ``--signing-key`` the GCS link; ``au
 Bad usage (an unknown option, a port that is not an integer in [0, 65535] or is in use, an
 output path that is a directory where a file is expected, a ``--gcs-bind`` that is not an
 IPv4 address of this host, not a directory where one is, or not
-writable, an unreadable key) gives one line ``auv-autopilot: error: ...`` on stderr and exit
+writable, an unreadable key, a ``--tlog-epoch`` or ``SOURCE_DATE_EPOCH`` that is not whole
+seconds >= 0) gives one line ``auv-autopilot: error: ...`` on stderr and exit
 status 2, before anything runs.
 
 Outputs in ``--out DIR``: ``log.csv`` and ``summary.json`` (as ``auv-sim run``, from the
 autopilot's view, plus link counters, timing, events), ``autopilot.tlog`` (every message sent
-and received on both ports). Exit status: 0 done, 2 bad usage, 3 plant stalled, 1 other.
+and received on both ports; stamped with the wall clock in real time, in lockstep with
+``--tlog-epoch`` (default ``SOURCE_DATE_EPOCH``, else the start time, whole seconds) + simulated
+time: ``tlog_epoch_s`` in summary.json, :mod:`autopilot.runtime.tlog`). Exit status: 0 done, 2 bad usage, 3 plant stalled, 1 other.
 """
 
 from __future__ import annotations
@@ -49,7 +52,7 @@ import sys
 import time
 from collections.abc import Sequence
 
-from autopilot.params import ParamError
+from autopilot.params import ParamError, Params
 from autopilot.scenario import Scenario, ScenarioError, add_scenario_args, scenario_from_args
 from autopilot.vehicle import VehicleError
 
@@ -57,6 +60,7 @@ from .gcs_port import load_signing_key
 from .loop import EXIT_STALL, Autopilot, LinkWrapper, RuntimeConfig, Stalled
 from .mavlink_codec import PLANT_COMPID, PLANT_SYSID
 from .recorder import check_output_dir, check_output_file
+from .tlog import resolve_epoch
 from .udp import check_bind_address, parse_hostport
 
 __all__ = ["main", "build_parser", "OneLineParser"]
@@ -122,6 +126,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rt-priority", type=int, default=0, metavar="N",
                    help="real time: run the loop at SCHED_FIFO priority N (1-99; 0: default "
                    "policy); needs CAP_SYS_NICE")
+    p.add_argument("--tlog-epoch", default=None, metavar="SECONDS|now",
+                   help="lockstep: the tlog's stamps are this epoch (whole s since 1970) + "
+                   "simulated time (default: $SOURCE_DATE_EPOCH if set, else the start time)")
     p.add_argument("--out", default=None, help="output folder")
     return p
 
@@ -163,6 +170,7 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
     for name in ("ready_file", "progress_file"):
         if getattr(a, name):
             check_output_file(getattr(a, name), f"--{name.replace('_', '-')}")
+    tlog_epoch = resolve_epoch(a.tlog_epoch)  # ValueError: --tlog-epoch / SOURCE_DATE_EPOCH
     key = _key(a.signing_key, "--signing-key")
     plant_key = _key(a.plant_signing_key, "--plant-signing-key")
     can_key = None
@@ -175,6 +183,18 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
             raise ValueError(f"--can-key {a.can_key}: {exc.strerror or exc}") from None
         except ValueError as exc:
             raise ValueError(f"--can-key {a.can_key}: {exc}") from None
+    if sc.servo and sc.servo_protocol == "dronecan":
+        if can_key is not None:
+            raise ValueError("--can-key is the dbc servo profile's: DroneCAN v0 has no "
+                             "authentication (docs/dronecan.md)")
+        cp = Params(sc.core_params())
+        if cp.dc_node_id == cp.dc_srv_node_id:
+            raise ValueError(f"DC_NODE_ID and DC_SRV_NODE_ID are both {cp.dc_node_id:g}: the "
+                             "autopilot and the servo need their own DroneCAN node ids")
+        if a.clock == "lockstep" and 0 < cp.dc_cmd_hz < cp.ctrl_rate_hz:
+            raise ValueError(f"DC_CMD_HZ = {cp.dc_cmd_hz:g} Hz: lockstep needs one ArrayCommand "
+                             f"per control step (0, or at least CTRL_RATE_HZ = "
+                             f"{cp.ctrl_rate_hz:g} Hz)")
     veh = sc.load_vehicle()
     return RuntimeConfig(
         params=sc.core_params(), vehicle=veh, disturbance=sc.disturbance,
@@ -184,9 +204,9 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
         sensor_timeout=a.sensor_timeout, stall_timeout=a.timeout, telemetry_hz=a.telemetry_hz,
         out=a.out, ready_file=a.ready_file, progress_file=a.progress_file, signing_key=key,
         plant_signing_key=plant_key, plant_sysid=a.plant_sysid, plant_compid=a.plant_compid,
-        servo=sc.servo, can_interface=a.can_interface, can_channel=a.can_channel,
-        can_key=can_key,
-        core_impl=a.core, rt_priority=a.rt_priority,
+        servo=sc.servo, servo_protocol=sc.servo_protocol, can_interface=a.can_interface,
+        can_channel=a.can_channel, can_key=can_key,
+        core_impl=a.core, rt_priority=a.rt_priority, tlog_epoch_s=tlog_epoch,
         scenario_info={
             "controller": sc.controller, "duration_s": sc.duration_s,
             "disturbance": sc.disturbance, "preset": sc.preset, "params": dict(sc.params),

@@ -131,6 +131,11 @@ class ServoLink:
         self.conflict = False
 
     @property
+    def fault(self) -> bool:
+        """The last valid FIN_STATUS carries a fault bit (the supervisor's SERVO_FAULT)."""
+        return self.status is not None and bool(self.status.faults)
+
+    @property
     def fin_angle_rad(self) -> float | None:
         """The last measured fin angle [rad] (None before the first status)."""
         return None if self.status is None else math.radians(self.status.meas_deg)

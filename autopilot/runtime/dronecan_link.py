@@ -1,0 +1,296 @@
+"""The autopilot's side of a DroneCAN fin servo (docs/dronecan.md): ArrayCommand out, Status
+and NodeStatus in. The same interface as :class:`autopilot.runtime.servo_link.ServoLink` (the
+DBC profile), so the runtime, the plant and the in-process chain use either:
+
+    link = DronecanLink(bus, lockstep=True, node_id=10, servo_node_id=20, actuator_id=1)
+    every control step k at time t:
+        link.poll(t)                              # drain Status / NodeStatus, never blocks
+        link.send_command(delta_c_rad, t, step=k) # ArrayCommand (and NodeStatus at 1 Hz)
+        st = link.wait_step(k + 1, t, 0.5)        # lockstep, the plant: the Status of step k + 1
+
+Times are the runtime's clock (simulation time in lockstep, ``time.monotonic()`` in real time);
+nothing here sleeps or reads a clock but :meth:`wait_step`'s wall-time bound.
+
+What the supervisor gets (:attr:`t_status`, :attr:`fin_angle_rad`, :attr:`fault`,
+:attr:`conflict`):
+
+* ``t_status``: the time of the last valid Status of the fin's actuator from the servo node
+  (``SERVO_SILENT``, ``SERVO_FOLLOW``);
+* ``fault``: the servo node is offline (no NodeStatus for 3 s, the specification's offline
+  timeout; counted from the first command before its first NodeStatus), or its health is ERROR
+  or CRITICAL, or its mode is neither OPERATIONAL nor INITIALIZATION (``SERVO_FAULT``);
+* ``conflict`` (latched, ``SERVO_CONFLICT``): a frame with this node's own id that it did not
+  send (another node configured with our id; the bus does not echo our own frames), an
+  ArrayCommand for our actuator from another node once we command, a Status for our actuator
+  from a node other than the servo's, or a NodeStatus from the servo's id whose uptime goes
+  back while it is online (a second node with the servo's id).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import can
+
+from . import dronecan_codec as dc
+
+__all__ = ["DronecanLink"]
+
+_ANGLE_MAX_RAD = math.pi
+
+
+class DronecanLink:
+    """Command sender and status reader of one DroneCAN fin servo on a python-can bus.
+
+    Args:
+        bus: a python-can Bus, or None to only encode (``last_frames``) and be fed
+            (:meth:`handle`).
+        lockstep: one ArrayCommand per control step with transfer id = step mod 32; the
+            servo's Status of step k + 1 has transfer id (k + 1) mod 32 (docs/dronecan.md).
+        log: a python-can Listener given every frame sent and received.
+        node_id: this node's id (DC_NODE_ID); servo_node_id: the servo's (DC_SRV_NODE_ID);
+            actuator_id: the fin's (DC_ACT_ID, 1-based).
+        cmd_hz: the command rate [Hz] in real time (0: every control step; DC_CMD_HZ). In
+            lockstep every step is commanded (the convention needs it).
+        reader: a node that never commands and never publishes (the plant's view of the bus).
+    """
+
+    def __init__(self, bus: can.BusABC | None, *, lockstep: bool = False,
+                 log: can.Listener | None = None, node_id: int = 10, servo_node_id: int = 20,
+                 actuator_id: int = 1, cmd_hz: float = 0.0, reader: bool = False) -> None:
+        for name, v, lo, hi in (("node id", node_id, 1, 125), ("servo node id", servo_node_id,
+                                                              1, 125),
+                                ("actuator id", actuator_id, 0, 255)):
+            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+                raise ValueError(f"DroneCAN {name} must be an integer in [{lo}, {hi}], got {v!r}")
+        if node_id == servo_node_id and not reader:
+            raise ValueError(f"the autopilot and the servo cannot share DroneCAN node id {node_id}")
+        if not (isinstance(cmd_hz, (int, float)) and math.isfinite(cmd_hz) and cmd_hz >= 0):
+            raise ValueError(f"DroneCAN command rate must be >= 0 Hz, got {cmd_hz!r}")
+        self.bus = bus
+        self.lockstep = lockstep
+        self.log = log
+        self.node_id = node_id
+        self.servo_node_id = servo_node_id
+        self.actuator_id = actuator_id
+        self.cmd_period = 1.0 / cmd_hz if cmd_hz > 0 else 0.0
+        self.reader = reader
+        self.rx = dc.Receiver(accept=(dc.ARRAY_COMMAND_ID, dc.STATUS_ID, dc.NODE_STATUS_ID))
+        self.tid_cmd = 0
+        self.tid_ns = 0
+        self.next_step = 0
+        self.sent = 0
+        self.skipped = 0  # real time: control steps not commanded (DC_CMD_HZ)
+        self.clipped = 0
+        self.nonfinite = 0
+        self.send_errors = 0
+        self.last_cmd_rad = 0.0
+        self.t_last_cmd: float | None = None
+        self.t0: float | None = None  # the first command's time (the uptime's origin)
+        self.t_ns_next = 0.0
+        self.last_frames: list[can.Message] = []
+        self.status: dc.ActuatorStatus | None = None
+        self.t_status: float | None = None
+        self.node: dc.NodeStatus | None = None  # the servo's last NodeStatus
+        self.t_node: float | None = None
+        self.t_seen0: float | None = None  # the first time this link ran (offline origin)
+        self.now = 0.0
+        self.counts: dict[str, int] = {k: 0 for k in (
+            "not_mine", "other_actuator", "conflict_own_id", "conflict_foreign_cmd",
+            "conflict_foreign_status", "conflict_uptime", "went_offline")}
+        self.conflict = False
+        self._offline_latched = False
+
+    # --- what the supervisor reads ------------------------------------------------------
+    @property
+    def fin_angle_rad(self) -> float | None:
+        """The last measured fin angle [rad] (None before the first Status)."""
+        return None if self.status is None else self.status.position
+
+    def offline(self, now: float | None = None) -> bool:
+        """The servo node published no NodeStatus for 3 s (before its first one: 3 s after
+        this link first ran)."""
+        now = self.now if now is None else now
+        ref = self.t_node if self.t_node is not None else self.t_seen0
+        return ref is not None and now - ref > dc.OFFLINE_TIMEOUT_S
+
+    @property
+    def fault(self) -> bool:
+        """The servo is offline, or reports health ERROR/CRITICAL or a mode other than
+        OPERATIONAL or INITIALIZATION (docs/dronecan.md)."""
+        if self.offline():
+            return True
+        n = self.node
+        return n is not None and (n.health >= dc.HEALTH_ERROR or n.mode not in (
+            dc.MODE_OPERATIONAL, dc.MODE_INITIALIZATION))
+
+    # --- sending ----------------------------------------------------------------------------
+    def _send(self, frames: list[can.Message]) -> None:
+        for msg in frames:
+            if self.bus is not None:
+                try:
+                    self.bus.send(msg)
+                except can.CanError:
+                    self.send_errors += 1
+            if self.log is not None:
+                msg.is_rx = False
+                self.log(msg)
+
+    def send_command(self, angle_rad: float, now: float, *, step: int | None = None,
+                     enable: bool = True) -> float | None:
+        """Command the fin to ``angle_rad`` [rad] for control step ``step`` at time ``now``;
+        the value sent (float16-rounded) [rad], or None when the command rate skipped this step.
+
+        Clipped to +-pi (counted in ``clipped``); a non-finite angle is replaced by the last
+        one sent (``nonfinite``). ``enable`` False sends nothing (DroneCAN has no enable: a
+        servo without commands times out to its safe position). NodeStatus goes out first
+        whenever a second of ``now`` is crossed."""
+        if self.reader:
+            raise RuntimeError("a reader link does not command")
+        self._seen(now)
+        if step is None:
+            step = self.next_step
+        self.next_step = int(step) + 1
+        if self.t0 is None:
+            self.t0 = now
+        self.last_frames = []
+        if now >= self.t_ns_next - 1e-9:
+            self._publish_node_status(now)
+        if not enable:
+            return None
+        if (not self.lockstep and self.cmd_period > 0 and self.t_last_cmd is not None
+                and now - self.t_last_cmd < self.cmd_period - 1e-9):
+            self.skipped += 1
+            return None
+        if isinstance(angle_rad, (int, float)) and math.isfinite(angle_rad):
+            a = float(angle_rad)
+            if abs(a) > _ANGLE_MAX_RAD:
+                a = math.copysign(_ANGLE_MAX_RAD, a)
+                self.clipped += 1
+        else:
+            a = self.last_cmd_rad
+            self.nonfinite += 1
+        tid = (int(step) % 32) if self.lockstep else self.tid_cmd
+        frames = dc.encode_array_command([(self.actuator_id, a)], self.node_id, tid, now)
+        self.tid_cmd = (tid + 1) % 32
+        self.last_frames += frames
+        self._send(frames)
+        self.sent += 1
+        self.t_last_cmd = now
+        self.last_cmd_rad = dc.f16(a)
+        return self.last_cmd_rad
+
+    def _publish_node_status(self, now: float) -> None:
+        up = max(0, int(math.floor(now - (self.t0 or 0.0) + 1e-9)))
+        frames = dc.encode_node_status(up, dc.HEALTH_OK, dc.MODE_OPERATIONAL, self.node_id,
+                                       self.tid_ns, now)
+        self.tid_ns = (self.tid_ns + 1) % 32
+        self.t_ns_next = (math.floor(now + 1e-9) + 1.0)
+        self.last_frames += frames
+        self._send(frames)
+
+    # --- receiving --------------------------------------------------------------------------
+    def _seen(self, now: float) -> None:
+        self.now = now
+        if self.t_seen0 is None:
+            self.t_seen0 = now
+        if self.offline(now) and not self._offline_latched:
+            self._offline_latched = True
+            self.counts["went_offline"] += 1
+
+    def _conflict(self, reason: str) -> None:
+        self.counts["conflict_" + reason] += 1
+        self.conflict = True
+
+    def handle(self, msg: can.Message, now: float) -> Any:
+        """Decode one received frame at time ``now`` [s]; the object acted upon (an
+        :class:`~autopilot.runtime.dronecan_codec.ActuatorStatus` of our actuator from the
+        servo, or a servo NodeStatus), else None (refused or counted)."""
+        if self.log is not None:
+            if self.lockstep:  # stamp with the simulation time: a run logs the same every time
+                msg.timestamp = now
+            self.log(msg)
+        self._seen(now)
+        ext = getattr(msg, "is_extended_id", False)
+        if ext and not self.reader and int(msg.arbitration_id) & 0x7F == self.node_id:
+            self._conflict("own_id")  # someone else sends with our node id
+            return None
+        obj = self.rx.feed(msg)
+        if obj is None:
+            return None
+        if isinstance(obj, dc.ArrayCommand):
+            if self.sent > 0 and any(c.actuator_id == self.actuator_id for c in obj.commands):
+                self._conflict("foreign_cmd")
+            return None
+        if isinstance(obj, dc.ActuatorStatus):
+            if obj.actuator_id != self.actuator_id:
+                self.counts["other_actuator"] += 1
+                return None
+            if obj.source != self.servo_node_id:
+                self._conflict("foreign_status")
+                return None
+            self.status = obj
+            self.t_status = now
+            return obj
+        if obj.source != self.servo_node_id:
+            self.counts["not_mine"] += 1
+            return None
+        if self.node is not None and not self.offline(now) and obj.uptime_sec < self.node.uptime_sec:
+            self._conflict("uptime")  # two nodes with the servo's id, or it restarted at once
+        self.node = obj
+        self.t_node = now
+        self._offline_latched = False
+        return obj
+
+    def poll(self, now: float) -> list[dc.ActuatorStatus]:
+        """Drain every frame waiting on the bus without blocking; the valid statuses in order."""
+        out: list[dc.ActuatorStatus] = []
+        self._seen(now)
+        if self.bus is None:
+            return out
+        while True:
+            msg = self.bus.recv(timeout=0.0)
+            if msg is None:
+                return out
+            obj = self.handle(msg, now)
+            if isinstance(obj, dc.ActuatorStatus):
+                out.append(obj)
+
+    def wait_step(self, step: int, now: float, wall_timeout_s: float) -> dc.ActuatorStatus | None:
+        """Lockstep: read until the servo's Status of ``step`` (transfer id = step mod 32)
+        arrives; at most ``wall_timeout_s`` of wall time; None if it did not come."""
+        if self.bus is None:
+            return None
+        want = step % 32
+        deadline = time.monotonic() + wall_timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            msg = self.bus.recv(timeout=max(0.0, left))
+            if msg is None:
+                return None
+            obj = self.handle(msg, now)
+            if isinstance(obj, dc.ActuatorStatus) and obj.transfer_id == want:
+                return obj
+            if left <= 0:
+                return None
+
+    def stats(self) -> dict[str, Any]:
+        """Counters for summary.json: sent, skipped, clipped, non-finite, send errors, the
+        receiver's refusals by reason (``rx_*``), the conflicts and the servo's health."""
+        d: dict[str, Any] = {"protocol": "dronecan", "sent": self.sent, "skipped": self.skipped,
+                             "clipped": self.clipped, "nonfinite": self.nonfinite,
+                             "send_errors": self.send_errors}
+        d.update({f"rx_{k}": v for k, v in self.rx.counters.items()})
+        d.update(self.counts)
+        d["conflict"] = self.conflict
+        n = self.node
+        d["servo_health"] = dc.HEALTH_NAMES[n.health] if n is not None else None
+        d["servo_mode"] = dc.MODE_NAMES.get(n.mode, str(n.mode)) if n is not None else None
+        d["servo_offline"] = self.offline()
+        return d
+
+    def close(self) -> None:
+        if self.bus is not None:
+            self.bus.shutdown()
