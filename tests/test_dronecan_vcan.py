@@ -242,3 +242,20 @@ def test_dronecan_servo_reporting_its_fault_raises_servo_fault(tmp_path) -> None
     assert s["finite"] and "SERVO_FAULT" in s["failsafe"]["active_at_end"]
     # ERROR (the stuck fault), then CRITICAL once the overcurrent protection latched (0.5 s)
     assert s["servo"]["autopilot_link"]["servo_health"] == "CRITICAL"
+
+
+def test_ten_percent_of_dronecan_commands_dropped_in_lockstep(tmp_path) -> None:
+    """The CAN faults work on this profile too: 10 % of the autopilot's frames dropped
+    (seeded): the servo integrates a lost step with the command it held and answers the next
+    transfer; the plant waits --servo-wait (0.02 s with CAN faults) for a missing Status and
+    keeps the fin; the run completes without a servo failsafe (a one-step gap is far below
+    FS_SRV_TMO_S)."""
+    s = _sil(tmp_path, "--can-drop=0.1", "--fault-seed=1", duration=4.0)
+    c = s["faults"]["autopilot"]["can_sent"]
+    assert 800 <= c["seen"] <= 806 and 40 < c["dropped"] < 130, c  # + NodeStatus at 1 Hz
+    assert s["steps"] == 800 and s["finite"]
+    sv = s["servo"]["node"]["stats"]
+    assert sv["steps"] + sv.get("stale", 0) <= 800
+    assert s["servo"]["plant_link"]["missed_status"] >= 0.8 * (c["dropped"] - 5)
+    assert not any(e.startswith("FAILSAFE SERVO") for e in s["failsafe"]["events"]), \
+        s["failsafe"]["events"]
