@@ -1,17 +1,23 @@
 """The ground-station link of the autopilot runtime (MAVProxy / QGroundControl usable).
 
+The protocol as a ground station sees it is described in docs/gcs.md; in short:
+
 Telemetry (to every GCS peer heard from in the last 30 s, as ``udpin``, and to ``--gcs-target``
 addresses, as PX4's ``udp remote 14550``), on the runtime's clock (simulation time in lockstep,
-so a lockstep run with a fixed target gives an identical tlog; wall time otherwise):
+so a lockstep run with a fixed target gives an identical tlog; wall time otherwise). With no
+destination at all the messages are still packed at their rates and written to the tlog (not
+sent): the tlog always holds the telemetry.
 
 ==========================  =====  ==============================================================
-message                     rate   content
+message (rate key)          rate   content
 ==========================  =====  ==============================================================
 HEARTBEAT                   1 Hz   MAV_TYPE_SUBMARINE, MAV_AUTOPILOT_GENERIC, base_mode
                                    CUSTOM_MODE_ENABLED | AUTO_ENABLED | SAFETY_ARMED (when armed),
-                                   custom_mode = CTRL_TYPE (0 backstepping, 1 unsaturated,
-                                   2 saturated), system_status STANDBY (disarmed) / ACTIVE (armed) /
-                                   CRITICAL (sensor failsafe)
+                                   custom_mode = what the vehicle does, in ArduSub's numbers
+                                   (:func:`vehicle_mode`: 2 ALT_HOLD = the configured depth path,
+                                   21 SURFTRAK = bottom following, 9 SURFACE = the surfacing
+                                   failsafe, 0 STABILIZE = the level-pitch failsafe), system_status
+                                   STANDBY (disarmed) / ACTIVE (armed) / CRITICAL (failsafe)
 SYS_STATUS                  1 Hz   load = busy fraction of the control loop (permille; 0 in
                                    lockstep, where the loop runs flat out and the tlog must
                                    not depend on the machine);
@@ -20,38 +26,63 @@ SYS_STATUS                  1 Hz   load = busy fraction of the control loop (per
                                    samples invalid (non-finite, out of range, wrong frame, foreign
                                    source), errors_count3 = plant-port samples with time repeated
                                    or going backwards, errors_count4 = bad input on the GCS port
-                                   (all kinds), errors_comm = their sum, drop_rate_comm = dropped /
-                                   received datagrams on the plant port [c%]
+                                   (all kinds, refused unsigned packets included), errors_comm =
+                                   their sum, drop_rate_comm = dropped / received datagrams on the
+                                   plant port [c%]
+NAMED_VALUE_INT SIG_REFUSE  1 Hz   (signing only) packets refused on the GCS port for a missing
+   (SIG_REFUSE)                    or bad signature, since start
 ATTITUDE                    10 Hz  pitch = theta, pitchspeed = q (roll = yaw = 0)
 LOCAL_POSITION_NED          10 Hz  x, z and the earth-frame velocity of (1) (y = 0)
-NAMED_VALUE_FLOAT FIN_CMD   10 Hz  fin command delta_c sent [rad]
-NAMED_VALUE_FLOAT FIN_ANG   10 Hz  fin angle delta reported by the plant [rad]
+NAMED_VALUE_FLOAT FIN_CMD,  10 Hz  fin command delta_c sent, fin angle delta reported [rad]
+  FIN_ANG (FIN)
 NAMED_VALUE_FLOAT Z_E, V_E  10 Hz  guidance errors z_e [m], v_e [rad]
+  (GUID)
 DEBUG_FLOAT_ARRAY GUID_ERR  10 Hz  array_id 1: x_e, z_e, v_e, q_e, s, v_v, q_d, E_hat
+  (GUID_ERR)
 STATUSTEXT                  event  arming, failsafe, parameter refusals, bad input (rate-limited)
 ==========================  =====  ==============================================================
+
+Rates, per message (for every GCS at once: the autopilot has one telemetry schedule):
+MAV_CMD_SET_MESSAGE_INTERVAL (param1 message id, param2 interval [us]: -1 stop, 0 default) and
+MAV_CMD_GET_MESSAGE_INTERVAL (answered with MESSAGE_INTERVAL: -1 stopped, 0 not sent by this
+autopilot); legacy REQUEST_DATA_STREAM by ArduPilot's stream ids (:data:`DATA_STREAMS`).
+NAMED_VALUE_FLOAT (251) sets FIN and GUID together. At most :func:`max_rate_hz` (50 Hz, and
+never above CTRL_RATE_HZ: telemetry goes out from the control step); a faster interval is
+DENIED, a faster data stream rate is cut to the bound (REQUEST_DATA_STREAM has no answer; a
+STATUSTEXT says so). HEARTBEAT cannot be stopped.
 
 Parameter protocol over :data:`autopilot.params.PARAM_TABLE` (PARAM_REQUEST_LIST,
 PARAM_REQUEST_READ, PARAM_SET -> PARAM_VALUE). Values are float32 on the wire; integer parameters
 are sent as MAV_PARAM_TYPE_INT32 with the value cast to float (C-cast encoding, as ArduPilot;
 AUTOPILOT_VERSION says MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST). A received float32 is
-read as its shortest decimal (0.01f -> 0.01). A value outside the bounds, non-integer for an
-integer parameter, or a change of CTRL_RATE_HZ at run time is refused: the reply is the unchanged
-current value and a STATUSTEXT says why.
+read as its shortest decimal (0.01f -> 0.01). A value outside the bounds or non-integer for an
+integer parameter (PARAM_ERROR VALUE_OUT_OF_RANGE), a change of CTRL_RATE_HZ at run time or of
+a ``reset = true`` parameter (CTRL_TYPE, SB_ENABLE, ...) while armed (PERMISSION_DENIED) is
+refused: the reply is PARAM_ERROR (common.xml id 345, work in progress there), then the
+unchanged current value in PARAM_VALUE, and a STATUSTEXT says why. An unknown name or index
+(PARAM_SET or PARAM_REQUEST_READ) gets PARAM_ERROR DOES_NOT_EXIST and a STATUSTEXT.
 
 Commands (COMMAND_LONG or COMMAND_INT, the same set, answered with COMMAND_ACK; COMMAND_INT's
-x, y, z are taken as param5-7): MAV_CMD_COMPONENT_ARM_DISARM (arming is
-DENIED without fresh sensor data), MAV_CMD_DO_SET_MODE (param1 with CUSTOM_MODE_ENABLED, param2 =
-controller 0/1/2), MAV_CMD_REQUEST_MESSAGE / MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
-(AUTOPILOT_VERSION, HEARTBEAT, SYS_STATUS, PROTOCOL-free); anything else: UNSUPPORTED. SET_MODE
-is also taken.
+x, y, z are taken as param5-7): MAV_CMD_COMPONENT_ARM_DISARM (arming is DENIED without fresh
+sensor data), MAV_CMD_DO_SET_MODE (and SET_MODE: :meth:`GcsPort.set_mode`), SET/GET_MESSAGE_
+INTERVAL, MAV_CMD_REQUEST_MESSAGE / MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES (AUTOPILOT_VERSION,
+HEARTBEAT, SYS_STATUS); anything else: UNSUPPORTED.
+
+Modes: the mode is what the vehicle does (above); the control law is the parameter CTRL_TYPE,
+not a mode. A mode the vehicle is in: ACCEPTED; ALT_HOLD <-> SURFTRAK sets SB_ENABLE (a reset
+parameter): DENIED while armed, ACCEPTED disarmed; every other mode UNSUPPORTED, with a
+STATUSTEXT.
 
 Missions: none are held. MISSION_REQUEST_LIST (any mission_type) gets MISSION_COUNT 0 with
 that mission_type, addressed to the requester; an upload (MISSION_COUNT) gets MISSION_ACK
 MAV_MISSION_UNSUPPORTED with its mission_type. So QGroundControl and MAVProxy do not retry.
 
 Signing (optional, ``--signing-key FILE``): outgoing packets are signed and every unsigned or
-badly signed packet is refused (counted as bad_signature) before it is looked at.
+badly signed packet is refused (counted as bad_signature, and per source: UDP address and the
+header's system/component) before it is looked at; its sender is not a peer and gets nothing.
+The count is in SYS_STATUS errors_count4, NAMED_VALUE_INT SIG_REFUSE and summary.json
+(``link.gcs.signing_refused``); a STATUSTEXT to the signed GCS at most every
+:data:`SIGNING_TEXT_S` s names the source.
 """
 
 from __future__ import annotations
@@ -65,18 +96,54 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from autopilot.params import PARAM_TABLE
+from autopilot.params import PARAM_TABLE, ParamError
 
 from .mavlink_codec import AUTOPILOT_SYSID, BadInput, mavlink
 from .udp import UdpEndpoint
 
-__all__ = ["GcsPort", "GcsStatus", "GcsCommands", "load_signing_key", "TELEMETRY"]
+__all__ = ["GcsPort", "GcsStatus", "GcsCommands", "load_signing_key", "TELEMETRY",
+           "MESSAGE_KEYS", "DATA_STREAMS", "SUB_MODES", "vehicle_mode", "max_rate_hz"]
 
 PEER_TIMEOUT_S = 30.0
 MAX_PEERS = 4
-#: name -> rate [Hz] (the fast group's rate is set by --telemetry-hz)
-TELEMETRY = {"HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "ATTITUDE": 10.0, "LOCAL_POSITION_NED": 10.0,
-             "FIN": 10.0, "GUID": 10.0}
+#: rate key -> default rate [Hz] (the fast group's rate is set by --telemetry-hz); SIG_REFUSE
+#: only with signing
+TELEMETRY = {"HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "SIG_REFUSE": 1.0, "ATTITUDE": 10.0,
+             "LOCAL_POSITION_NED": 10.0, "FIN": 10.0, "GUID": 10.0, "GUID_ERR": 10.0}
+FAST_KEYS = ("ATTITUDE", "LOCAL_POSITION_NED", "FIN", "GUID", "GUID_ERR")
+#: the telemetry rate bound [Hz] (also never above CTRL_RATE_HZ: :func:`max_rate_hz`)
+MAX_TELEMETRY_HZ = 50.0
+#: MAVLink message id -> the rate keys that send it (SET/GET_MESSAGE_INTERVAL)
+MESSAGE_KEYS = {
+    mavlink.MAVLINK_MSG_ID_HEARTBEAT: ("HEARTBEAT",),
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: ("SYS_STATUS",),
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: ("ATTITUDE",),
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: ("LOCAL_POSITION_NED",),
+    mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: ("FIN", "GUID"),
+    mavlink.MAVLINK_MSG_ID_NAMED_VALUE_INT: ("SIG_REFUSE",),
+    mavlink.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY: ("GUID_ERR",),
+}
+#: REQUEST_DATA_STREAM: ArduPilot's stream ids -> rate keys (HEARTBEAT is in no stream; the
+#: streams not listed hold nothing this autopilot sends). RAW_CONTROLLER: the controller's own
+#: values (fin command and angle, guidance errors).
+DATA_STREAMS = {
+    mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS", "SIG_REFUSE"),
+    mavlink.MAV_DATA_STREAM_POSITION: ("LOCAL_POSITION_NED",),
+    mavlink.MAV_DATA_STREAM_EXTRA1: ("ATTITUDE",),
+    mavlink.MAV_DATA_STREAM_RAW_CONTROLLER: ("FIN", "GUID", "GUID_ERR"),
+}
+DATA_STREAMS[mavlink.MAV_DATA_STREAM_ALL] = tuple(k for v in DATA_STREAMS.values() for k in v)
+
+#: ArduSub's custom modes this autopilot reports (pymavlink's mode_mapping_sub; SURFTRAK = 21
+#: is ArduSub 4.5's, unknown to pymavlink 2.4.50, which shows it as "Mode(21)")
+SUB_STABILIZE, SUB_ACRO, SUB_ALT_HOLD, SUB_SURFACE, SUB_MANUAL, SUB_SURFTRAK = 0, 1, 2, 9, 19, 21
+SUB_MODES = {0: "STABILIZE", 1: "ACRO", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 7: "CIRCLE",
+             9: "SURFACE", 16: "POSHOLD", 19: "MANUAL", 20: "MOTOR_DETECT", 21: "SURFTRAK"}
+#: the supervisor's actions (autopilot.supervisor.Action) that are a mode of their own
+_ACTION_NEUTRAL, _ACTION_SURFACE = 1, 2
+#: a STATUSTEXT on refused unsigned packets at most this often [s]
+SIGNING_TEXT_S = 5.0
+MAX_REFUSED_SOURCES = 16
 _NAMES = list(PARAM_TABLE)
 _INDEX = {n: i for i, n in enumerate(_NAMES)}
 
@@ -121,6 +188,32 @@ class GcsStatus(NamedTuple):
     fin_angle: float  # rad, fin angle reported
     diag: Any  # autopilot.core.Diagnostics of the last step or None
     s: float  # path parameter
+    sb_enable: int = 0  # SB_ENABLE: bottom following (the path source)
+    action: int = 0  # the supervisor's action of the active triggers (supervisor.Action)
+
+
+def vehicle_mode(ap: GcsStatus) -> int:
+    """The HEARTBEAT custom_mode: what the vehicle does, in ArduSub's mode numbers. Armed with a
+    failsafe action of its own: SURFACE (the supervisor climbs to the surface) or STABILIZE (it
+    holds level pitch); otherwise the path source: SURFTRAK (bottom following, SB_ENABLE = 1:
+    holding an altitude over the seabed, as ArduSub's surface tracking) or ALT_HOLD (the
+    configured depth path). Disarmed the mode stays the path source (as ArduSub keeps its mode
+    when disarmed); the armed flag and system_status STANDBY say the fin is neutral."""
+    if ap.armed and ap.action == _ACTION_SURFACE:
+        return SUB_SURFACE
+    if ap.armed and ap.action == _ACTION_NEUTRAL:
+        return SUB_STABILIZE
+    return SUB_SURFTRAK if ap.sb_enable else SUB_ALT_HOLD
+
+
+def mode_name(mode: int) -> str:
+    return SUB_MODES.get(int(mode), f"Mode({int(mode)})")
+
+
+def max_rate_hz(ctrl_rate_hz: float) -> float:
+    """The fastest telemetry rate [Hz]: MAX_TELEMETRY_HZ, never above the control rate (the
+    loop sends telemetry from its step)."""
+    return min(MAX_TELEMETRY_HZ, float(ctrl_rate_hz))
 
 
 class GcsCommands(NamedTuple):
@@ -147,8 +240,14 @@ class GcsPort:
         self.targets = list(targets)
         self.peers: dict[tuple, float] = {}
         self.rates = dict(TELEMETRY)
-        for k in ("ATTITUDE", "LOCAL_POSITION_NED", "FIN", "GUID"):
+        for k in FAST_KEYS:
             self.rates[k] = fast_hz
+        if signing_key is None:
+            del self.rates["SIG_REFUSE"]
+        self.default_rates = dict(self.rates)
+        self.logged_counts: dict[str, int] = {}  # packed into the tlog only (no destination)
+        #: refused packets (no or bad signature) by source "host:port sys S comp C"
+        self.signing_refused: dict[str, int] = {}
         self.due: dict[str, int] = {}
         self._next_due = -(1 << 62)  # earliest due time in self.due (telemetry's fast exit)
         self.sent_counts: dict[str, int] = {}
@@ -156,6 +255,7 @@ class GcsPort:
         self._text_last: dict[str, float] = {}
         self._text_id = 0
         self.signing = signing_key is not None
+        self._refused_seen = 0
         if signing_key is not None:
             s = ep.mav.signing
             s.secret_key = signing_key
@@ -176,15 +276,19 @@ class GcsPort:
             del self.peers[a]
         return self.targets + [a for a in self.peers if a not in self.targets]
 
-    def send(self, msgs, dests=None) -> None:
+    def send(self, msgs, dests=None, log_only: bool = False) -> None:
+        """Pack ``msgs`` (each into the tlog) and send them to ``dests`` (None: every
+        destination). With no destination nothing is packed, unless ``log_only`` (telemetry):
+        then the messages go into the tlog only."""
         dests = self.destinations() if dests is None else dests
-        if not dests:
+        if not dests and not log_only:
             return
         if not isinstance(msgs, (list, tuple)):
             msgs = (msgs,)
+        counts = self.sent_counts if dests else self.logged_counts
         for m in msgs:
             name = m.get_type()
-            self.sent_counts[name] = self.sent_counts.get(name, 0) + 1
+            counts[name] = counts.get(name, 0) + 1
         data = b"".join(self.ep.pack(m) for m in msgs)
         for d in dests:
             self.ep.sendto(data, d)
@@ -222,7 +326,7 @@ class GcsPort:
             status = mavlink.MAV_STATE_STANDBY
         return mavlink.MAVLink_heartbeat_message(
             mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_GENERIC, base,
-            int(ap.ctrl_type), status, 3,
+            vehicle_mode(ap), status, 3,
         )
 
     def sys_status(self, ap: GcsStatus | None = None):
@@ -268,33 +372,44 @@ class GcsPort:
             if d is None:
                 return []
             g = d.g
-            data = [g.x_e, g.z_e, g.v_e, g.q_e, ap.s, g.v_v, g.q_d, d.E_hat]
             return [
                 mavlink.MAVLink_named_value_float_message(ms, b"Z_E", g.z_e),
                 mavlink.MAVLink_named_value_float_message(ms, b"V_E", g.v_e),
-                mavlink.MAVLink_debug_float_array_message(
-                    ms * 1000, b"GUID_ERR", 1, data + [0.0] * (58 - len(data))),
             ]
+        if key == "GUID_ERR":
+            d = ap.diag
+            if d is None:
+                return []
+            g = d.g
+            data = [g.x_e, g.z_e, g.v_e, g.q_e, ap.s, g.v_v, g.q_d, d.E_hat]
+            return [mavlink.MAVLink_debug_float_array_message(
+                ms * 1000, b"GUID_ERR", 1, data + [0.0] * (58 - len(data)))]
+        if key == "SIG_REFUSE":
+            n = min(self.ep.decoder.counts[BadInput.BAD_SIGNATURE], 2**31 - 1)
+            return [mavlink.MAVLink_named_value_int_message(ms, b"SIG_REFUSE", n)]
         return []
 
     def telemetry(self, now_us: int, schedule: dict[str, int] | None = None,
                   keys=None) -> None:
         """Send what is due at ``now_us`` on the caller's clock (``schedule``: due times)."""
         own = schedule is None and keys is None
-        if own and (now_us < self._next_due or not (self.targets or self.peers)):
-            return  # nothing due yet / nobody to send to: what the full pass would conclude
-        dests = self.destinations()
-        if not dests:
-            return
+        if own and now_us < self._next_due:
+            return  # nothing due yet: what the full pass would conclude
+        dests = self.destinations()  # none: into the tlog only (the tlog holds the telemetry)
         due = self.due if schedule is None else schedule
         ms = int(now_us // 1000) & 0xFFFFFFFF
         out = []
         snap = None
-        for key in keys or self.rates:
+        rates = self.rates
+        for key in keys or rates:
+            rate = rates.get(key, 0.0)
+            if rate <= 0.0:  # stopped (SET_MESSAGE_INTERVAL -1, REQUEST_DATA_STREAM stop)
+                due.pop(key, None)
+                continue
             nxt = due.get(key)
             if nxt is not None and now_us < nxt:
                 continue
-            period = int(round(1e6 / self.rates[key]))
+            period = int(round(1e6 / rate))
             due[key] = now_us + period if nxt is None or now_us - nxt >= period else nxt + period
             if snap is None:
                 snap = self.status()
@@ -304,16 +419,115 @@ class GcsPort:
                 out.append(self.sys_status(snap))
             else:
                 out.extend(self.fast(key, ms, snap))
-        if own:  # every key has a due time now: the earliest one gates the next call
-            self._next_due = min(due.values())
-        if out:
-            self.send(out, dests)
+        if own:  # every running key has a due time now: the earliest one gates the next call
+            self._next_due = min(due.values(), default=now_us + 1_000_000)
+        if out:  # the own schedule (the runtime's clock) goes into the tlog even unsent; the
+            # wall-clock failsafe schedule does not (a lockstep tlog must not depend on it)
+            self.send(out, dests, log_only=schedule is None)
+
+    # --- telemetry rates ---------------------------------------------------------------
+    def max_rate(self) -> float:
+        return max_rate_hz(self.cmd.get_param("CTRL_RATE_HZ"))
+
+    def set_rate(self, keys, hz: float) -> None:
+        """Set the rate [Hz] of ``keys`` (0: stopped); they are due at once."""
+        for k in keys:
+            if k in self.rates:
+                self.rates[k] = float(hz)
+                self.due.pop(k, None)
+        self._next_due = -(1 << 62)
+
+    def set_message_interval(self, msg_id: int, interval_us: float) -> int:
+        M = mavlink
+        keys = [k for k in MESSAGE_KEYS.get(msg_id, ()) if k in self.rates]
+        if not keys:
+            self.statustext(M.MAV_SEVERITY_WARNING,
+                            f"message interval: message {msg_id} is not telemetry here")
+            return M.MAV_RESULT_DENIED
+        name = M.mavlink_map[msg_id].msgname
+        if interval_us == 0:
+            for k in keys:
+                self.set_rate((k,), self.default_rates[k])
+            return M.MAV_RESULT_ACCEPTED
+        if interval_us < 0:
+            if keys == ["HEARTBEAT"]:
+                self.statustext(M.MAV_SEVERITY_WARNING, "HEARTBEAT cannot be stopped")
+                return M.MAV_RESULT_DENIED
+            self.set_rate(keys, 0.0)
+            return M.MAV_RESULT_ACCEPTED
+        hz = 1e6 / interval_us
+        bound = self.max_rate()
+        if not math.isfinite(hz) or hz > bound * (1 + 1e-9):
+            self.statustext(M.MAV_SEVERITY_WARNING,
+                            f"{name} at {hz:.4g} Hz refused: at most {bound:g} Hz "
+                            f"(interval >= {int(math.ceil(1e6 / bound))} us)")
+            return M.MAV_RESULT_DENIED
+        self.set_rate(keys, hz)
+        return M.MAV_RESULT_ACCEPTED
+
+    def message_interval(self, msg_id: int):
+        """MESSAGE_INTERVAL of ``msg_id``: -1 stopped, 0 not telemetry of this autopilot."""
+        keys = [k for k in MESSAGE_KEYS.get(msg_id, ()) if k in self.rates]
+        if not keys:
+            us = 0
+        else:
+            hz = max(self.rates[k] for k in keys)
+            us = -1 if hz <= 0 else int(round(1e6 / hz))
+        return mavlink.MAVLink_message_interval_message(msg_id, us)
+
+    def request_data_stream(self, stream: int, rate_hz: int, start: int) -> None:
+        """Legacy REQUEST_DATA_STREAM (ArduPilot's streams, :data:`DATA_STREAMS`): start at
+        ``rate_hz`` (cut to the bound) or stop (start_stop 0 or rate 0, as ArduPilot)."""
+        keys = [k for k in DATA_STREAMS.get(stream, ()) if k in self.rates]
+        if not keys:
+            return  # a stream with nothing of this autopilot in it
+        hz = float(rate_hz) if start else 0.0
+        bound = self.max_rate()
+        if hz > bound:
+            self.statustext(mavlink.MAV_SEVERITY_WARNING,
+                            f"data stream {stream} at {hz:g} Hz: cut to {bound:g} Hz (the bound)",
+                            key="stream_bound", min_interval=5.0)
+            hz = bound
+        self.set_rate(keys, max(0.0, hz))
 
     # --- receiving ---------------------------------------------------------------------
+    def poll(self) -> None:
+        """Handle what waits on the GCS port (non-blocking): each datagram's messages, the bad
+        input (a rate-limited STATUSTEXT) and, with signing, the refused packets by source."""
+        dec = self.ep.decoder
+        for msgs, addr in self.ep.recv():
+            refused = dec.counts[BadInput.BAD_SIGNATURE]
+            if msgs:
+                self.handle(msgs, addr)
+            if self.signing and refused != self._refused_seen:
+                self._refused(refused - self._refused_seen, addr, dec.refused_src)
+                self._refused_seen = refused
+            elif not msgs and dec.last_error:
+                self.statustext(mavlink.MAV_SEVERITY_WARNING,
+                                f"GCS link: {dec.last_error}"[:100], key="gcs", min_interval=1.0)
+
+    def _refused(self, n: int, addr, src) -> None:
+        host = f"{addr[0]}:{addr[1]}" if isinstance(addr, tuple) else str(addr)
+        key = f"{host} sys {src[0]} comp {src[1]}" if src else host
+        if key not in self.signing_refused and len(self.signing_refused) >= MAX_REFUSED_SOURCES:
+            key = "other"
+        self.signing_refused[key] = self.signing_refused.get(key, 0) + n
+        total = self.ep.decoder.counts[BadInput.BAD_SIGNATURE]
+        self.statustext(mavlink.MAV_SEVERITY_WARNING,
+                        f"signing: {total} unsigned/bad-signature packets refused, "
+                        f"last from {key}", key="signing", min_interval=SIGNING_TEXT_S)
+
     def _for_us(self, m) -> bool:
         ts = getattr(m, "target_system", 0)
         tc = getattr(m, "target_component", 0)
         return ts in (0, AUTOPILOT_SYSID) and tc in (0, self.ep.mav.srcComponent)
+
+    def param_error(self, m, addr, error: int, name: str | None = None, index: int = -1) -> None:
+        """PARAM_ERROR (common.xml 345) to the sender of ``m``."""
+        pid = (name if name is not None else m.param_id)[:16]
+        self.send(mavlink.MAVLink_param_error_message(
+            m.get_srcSystem(), m.get_srcComponent(), pid.encode(), int(index), int(error)),
+            [addr])
 
     def param_value(self, name: str):
         d = PARAM_TABLE[name]
@@ -355,6 +569,8 @@ class GcsPort:
             if name in PARAM_TABLE:
                 self.send(self.param_value(name), [addr])
             else:
+                self.param_error(m, addr, M.MAV_PARAM_ERROR_DOES_NOT_EXIST, m.param_id,
+                                 max(-1, min(32767, m.param_index)))
                 self.statustext(M.MAV_SEVERITY_WARNING,
                                 f"unknown parameter {m.param_id!r} / index {m.param_index}")
             return
@@ -363,10 +579,18 @@ class GcsPort:
                 return
             name = m.param_id
             if name not in PARAM_TABLE:
+                self.param_error(m, addr, M.MAV_PARAM_ERROR_DOES_NOT_EXIST)
                 self.statustext(M.MAV_SEVERITY_WARNING, f"PARAM_SET: unknown parameter {name!r}")
                 return
-            ok, text = self.cmd.set_param(name, _f32_shortest(m.param_value))
+            value = _f32_shortest(m.param_value)
+            try:
+                PARAM_TABLE[name].check(value)
+                error = M.MAV_PARAM_ERROR_PERMISSION_DENIED  # if refused: not now (armed, ...)
+            except ParamError:
+                error = M.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE
+            ok, text = self.cmd.set_param(name, value)
             if not ok:
+                self.param_error(m, addr, error, name, _INDEX[name])
                 self.statustext(M.MAV_SEVERITY_WARNING, f"PARAM_SET refused: {text}")
             elif text:
                 self.statustext(M.MAV_SEVERITY_INFO, text)
@@ -402,18 +626,43 @@ class GcsPort:
                     M.MAVLINK_MSG_ID_SET_MODE, res, 0, 0, m.get_srcSystem(),
                     m.get_srcComponent()), [addr])
             return
-        # Everything else a GCS may send (REQUEST_DATA_STREAM, SYSTEM_TIME, ...) is ignored.
+        if mid == M.MAVLINK_MSG_ID_REQUEST_DATA_STREAM:
+            if self._for_us(m):
+                self.request_data_stream(m.req_stream_id, m.req_message_rate, m.start_stop)
+            return
+        # Everything else a GCS may send (SYSTEM_TIME, ...) is ignored.
 
     def set_mode(self, base_mode: float, custom: float) -> int:
+        """DO_SET_MODE / SET_MODE: the mode the vehicle is in is ACCEPTED; ALT_HOLD <->
+        SURFTRAK is SB_ENABLE (refused while armed: a reset parameter); anything else is
+        UNSUPPORTED. The control law is CTRL_TYPE, never a mode."""
         M = mavlink
         if not int(base_mode) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            self.statustext(M.MAV_SEVERITY_WARNING, "set mode: only custom modes 0/1/2")
+            self.statustext(M.MAV_SEVERITY_WARNING,
+                            "set mode: custom modes only (ALT_HOLD 2, SURFTRAK 21)")
             return M.MAV_RESULT_DENIED
-        ok, text = self.cmd.set_param("CTRL_TYPE", custom)
+        if not math.isfinite(custom) or custom != int(custom) or not 0 <= custom < 2**32:
+            self.statustext(M.MAV_SEVERITY_WARNING, f"set mode: bad custom mode {custom!r}")
+            return M.MAV_RESULT_DENIED
+        want = int(custom)
+        cur = vehicle_mode(self.status())
+        if want == cur:
+            return M.MAV_RESULT_ACCEPTED
+        if want not in (SUB_ALT_HOLD, SUB_SURFTRAK):
+            self.statustext(M.MAV_SEVERITY_WARNING,
+                            f"mode {mode_name(want)} unsupported (law: CTRL_TYPE)")
+            return M.MAV_RESULT_UNSUPPORTED
+        if cur not in (SUB_ALT_HOLD, SUB_SURFTRAK):  # a failsafe action flies the vehicle
+            self.statustext(M.MAV_SEVERITY_WARNING,
+                            f"mode {mode_name(want)} refused: failsafe {mode_name(cur)} active "
+                            f"(re-arming clears latched failsafes)")
+            return M.MAV_RESULT_DENIED
+        ok, text = self.cmd.set_param("SB_ENABLE", 1.0 if want == SUB_SURFTRAK else 0.0)
         if not ok:
-            self.statustext(M.MAV_SEVERITY_WARNING, f"set mode refused: {text}")
+            self.statustext(M.MAV_SEVERITY_WARNING, f"mode {mode_name(want)} refused: {text}")
             return M.MAV_RESULT_DENIED
-        self.send(self.param_value("CTRL_TYPE"))
+        self.send(self.param_value("SB_ENABLE"))
+        self.send(self.heartbeat())
         return M.MAV_RESULT_ACCEPTED
 
     def command(self, cmd: int, p, addr) -> int:
@@ -431,6 +680,11 @@ class GcsPort:
             return M.MAV_RESULT_DENIED
         if cmd == M.MAV_CMD_DO_SET_MODE:
             return self.set_mode(p[0], p[1])
+        if cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            return self.set_message_interval(int(p[0]), p[1])
+        if cmd == M.MAV_CMD_GET_MESSAGE_INTERVAL:
+            self.send(self.message_interval(int(p[0])), [addr])
+            return M.MAV_RESULT_ACCEPTED
         if cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES or (
             cmd == M.MAV_CMD_REQUEST_MESSAGE and int(p[0]) == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION
         ):

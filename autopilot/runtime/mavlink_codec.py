@@ -670,6 +670,8 @@ class DatagramDecoder:
         self.packets = 0  # good frames
         self.datagrams = 0
         self.last_error = ""
+        #: (sysid, compid) of the header of the last frame refused for its signature
+        self.refused_src: tuple[int, int] | None = None
 
     def bad(self, kind: str, detail: str = "") -> None:
         self.counts[kind] += 1
@@ -852,8 +854,11 @@ class DatagramDecoder:
                 msg = self.mav.decode(buf)
             except mavlink.MAVError as exc:
                 text = str(exc)
-                self.bad(BadInput.BAD_SIGNATURE if "signature" in text else BadInput.BAD_CRC,
-                         text[:60])
+                if "signature" in text:
+                    self.refused_src = (buf[5], buf[6]) if b == 0xFD else (buf[3], buf[4])
+                    self.bad(BadInput.BAD_SIGNATURE, text[:60])
+                else:
+                    self.bad(BadInput.BAD_CRC, text[:60])
                 break
             except Exception as exc:  # noqa: BLE001 - a decoder bug must not kill the loop
                 self.bad(BadInput.BAD_CRC, f"decode error {exc!r}"[:60])
