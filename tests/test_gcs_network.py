@@ -121,13 +121,15 @@ def test_command_int_arm_disarm(sil):
     assert (ack.target_system, ack.target_component) == (255, 190)
     assert _recv(gcs, "HEARTBEAT", cond=lambda m: m.base_mode & ARMED) is not None
     # the other commands of COMMAND_LONG: mode, request message, unknown
+    # (modes: docs/gcs.md; ACRO is no law switch, ALT_HOLD the mode it is in)
     gcs.mav.command_int_send(1, 1, 0, M.MAV_CMD_DO_SET_MODE, 0, 0,
                              M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 1, 0, 0, 0, 0, 0)
     ack = _recv(gcs, "COMMAND_ACK", cond=lambda m: m.command == M.MAV_CMD_DO_SET_MODE)
-    assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
-    assert _recv(gcs, "HEARTBEAT", cond=lambda m: m.custom_mode == 1) is not None
+    assert ack is not None and ack.result == M.MAV_RESULT_UNSUPPORTED
     gcs.mav.command_int_send(1, 1, 0, M.MAV_CMD_DO_SET_MODE, 0, 0,
                              M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 2, 0, 0, 0, 0, 0)
+    ack = _recv(gcs, "COMMAND_ACK", cond=lambda m: m.command == M.MAV_CMD_DO_SET_MODE)
+    assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
     assert _recv(gcs, "HEARTBEAT", cond=lambda m: m.custom_mode == 2) is not None
     gcs.mav.command_int_send(1, 1, 0, M.MAV_CMD_REQUEST_MESSAGE, 0, 0,
                              M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)

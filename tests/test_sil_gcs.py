@@ -107,18 +107,20 @@ def test_gcs_session(sil):
     for k in ("ATTITUDE", "LOCAL_POSITION_NED", "FIN_CMD", "FIN_ANG", "Z_E", "DEBUG_FLOAT_ARRAY"):
         assert 24 <= counts.get(k, 0) <= 36, (k, counts)
 
-    # controller selection by mode, unknown command
+    # modes are what the vehicle does (docs/gcs.md): ACRO (1) is not a law switch, ALT_HOLD (2,
+    # the depth path it follows) is accepted, SET_MODE message too; unknown command
     gcs.mav.command_long_send(1, 1, M.MAV_CMD_DO_SET_MODE, 0,
                               M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 1, 0, 0, 0, 0, 0)
     ack = _recv(gcs, "COMMAND_ACK", cond=lambda m: m.command == M.MAV_CMD_DO_SET_MODE)
-    assert ack.result == M.MAV_RESULT_ACCEPTED
-    assert _recv(gcs, "HEARTBEAT", cond=lambda m: m.custom_mode == 1) is not None
+    assert ack.result == M.MAV_RESULT_UNSUPPORTED
     gcs.mav.set_mode_send(1, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 2)  # SET_MODE message too
+    ack = _recv(gcs, "COMMAND_ACK", cond=lambda m: m.command == M.MAVLINK_MSG_ID_SET_MODE)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
     assert _recv(gcs, "HEARTBEAT", cond=lambda m: m.custom_mode == 2) is not None
     gcs.mav.command_long_send(1, 1, M.MAV_CMD_DO_SET_MODE, 0,
                               M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 7, 0, 0, 0, 0, 0)
     ack = _recv(gcs, "COMMAND_ACK", cond=lambda m: m.command == M.MAV_CMD_DO_SET_MODE)
-    assert ack.result == M.MAV_RESULT_DENIED
+    assert ack.result == M.MAV_RESULT_UNSUPPORTED
     gcs.mav.command_long_send(1, 1, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0, 0)
     ack = _recv(gcs, "COMMAND_ACK", cond=lambda m: m.command == M.MAV_CMD_NAV_TAKEOFF)
     assert ack.result == M.MAV_RESULT_UNSUPPORTED

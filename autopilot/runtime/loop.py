@@ -71,7 +71,7 @@ from autopilot import core
 from autopilot.cycle import CycleConfig, CycleInput, ServoReport, cycle, initial_cycle_state
 from autopilot.params import PARAM_TABLE, ParamError, Params
 from autopilot.ranges import RangeCollector
-from autopilot.supervisor import clear_latched
+from autopilot.supervisor import action_of, clear_latched
 from autopilot.vehicle import Vehicle
 
 from .gcs_port import GcsCommands, GcsPort, GcsStatus
@@ -312,11 +312,13 @@ class Autopilot:
 
     def _gcs_status(self) -> GcsStatus:
         d = self.cs.last_diag
+        p = self.params
+        action = max((int(action_of(p, tr)) for tr in self.sup_active), default=0)
         return GcsStatus(self.armed, self.nav_lost, self.nav_lost or bool(self.sup_active),
-                         int(self.params.ctrl_type), self.plant.decoder.counts,
+                         int(p.ctrl_type), self.plant.decoder.counts,
                          self.plant.decoder.datagrams, self.plant.dropped,
                          None if self.lockstep else self.load(), self.last_sample, self.cmd,
-                         self.plant.fin_angle, d, self.cs.core.s)
+                         self.plant.fin_angle, d, self.cs.core.s, int(p.sb_enable), action)
 
     def write_ready(self) -> None:
         """The ready file (``{plant_port, gcs_port, pid}``), once both ports are bound."""
@@ -368,6 +370,8 @@ class Autopilot:
             old = self.params[name]
             if name == "CTRL_RATE_HZ" and v != old:
                 return False, "CTRL_RATE_HZ is set at start only (the plant shares the period)"
+            if d.reset and v != old and self.armed:  # a mid-flight re-initialisation: no
+                return False, f"{name} re-initialises the adaptive state: disarm first"
             new = self.params.replace(**{name: v})
         except ParamError as exc:
             return False, str(exc)
@@ -579,13 +583,7 @@ class Autopilot:
 
     def _service_gcs(self) -> None:
         """Handle what waits on the GCS port (non-blocking)."""
-        for msgs, addr in self.gcs.ep.recv():
-            if msgs:
-                self.gcs.handle(msgs, addr)
-            elif self.gcs.ep.decoder.last_error:
-                self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING,
-                                    f"GCS link: {self.gcs.ep.decoder.last_error}"[:100],
-                                    key="gcs", min_interval=1.0)
+        self.gcs.poll()
 
     def _announce_wait(self) -> None:
         self.event(mavlink.MAV_SEVERITY_INFO,
@@ -793,6 +791,9 @@ class Autopilot:
             "gcs": {"datagrams": dg.datagrams, "packets": dg.packets, "bad": dict(dg.counts),
                     "bad_total": dg.bad_total, "received_messages": self.gcs.received,
                     "sent": dict(sorted(self.gcs.sent_counts.items())),
+                    "tlog_only": dict(sorted(self.gcs.logged_counts.items())),
+                    "telemetry_hz": dict(self.gcs.rates),
+                    "signing_refused": dict(self.gcs.signing_refused),
                     "send_errors": self.gcs.ep.send_errors, "last_error": dg.last_error},
         }
         out["failsafe"] = {"events": self.stats.sup_events[-200:],
