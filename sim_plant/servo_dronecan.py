@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections import Counter
+from collections import Counter, deque
 from typing import Any
 
 from autopilot.runtime import dronecan_codec as dc
@@ -102,6 +102,7 @@ class DronecanServoNode:
         self.t_first: float | None = None
         self.t_origin = time.monotonic()
         self.conflict = False
+        self._echo: deque[tuple[int, bytes]] = deque(maxlen=16)  # our latest frames (echoes)
 
     # --- frames -----------------------------------------------------------------------------
     def _send(self, frames: list) -> None:
@@ -116,6 +117,7 @@ class DronecanServoNode:
             if self.log is not None:
                 msg.is_rx = False
                 self.log(msg)
+            self._echo.append((int(msg.arbitration_id), bytes(msg.data)))
 
     def _status_frames(self, tid: int, stamp: float) -> list:
         m = self.model
@@ -157,7 +159,12 @@ class DronecanServoNode:
         self.stats["rx"] += 1
         if getattr(msg, "is_extended_id", False) and \
                 int(getattr(msg, "arbitration_id", 0)) & 0x7F == self.node_id:
-            self._conflict("own_id")  # a second node with this servo's id
+            key = (int(msg.arbitration_id), bytes(msg.data))
+            if key in self._echo:  # our own frame looped back by the interface
+                self._echo.remove(key)
+                self.stats["echo"] += 1
+            else:
+                self._conflict("own_id")  # a second node with this servo's id
             return None
         obj = self.rx.feed(msg)
         if obj is None:

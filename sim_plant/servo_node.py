@@ -68,7 +68,7 @@ import os
 import signal
 import sys
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -469,12 +469,16 @@ class ServoNode:
         self.t_first: float | None = None  # real time: monotonic of the first valid command
         self.t_origin = time.monotonic()
         self.step_offset = 0  # lockstep: model time of step s is (s + step_offset) * h
+        # our latest frames: one coming back byte for byte is an echo of the interface
+        # (udp_multicast, receive_own_messages), not a second servo
+        self._echo: deque[tuple[int, bytes]] = deque(maxlen=16)
 
     # frames
     def _send(self, fid: int, data: bytes, stamp: float) -> None:
         import can
 
         msg = can.Message(arbitration_id=fid, data=data, is_extended_id=False, timestamp=stamp)
+        self._echo.append((fid, bytes(data)))
         try:
             self.bus.send(msg)
             self.stats["tx"] += 1
@@ -545,6 +549,11 @@ class ServoNode:
         plain = not (getattr(msg, "is_extended_id", False) or getattr(msg, "is_error_frame", False)
                      or getattr(msg, "is_remote_frame", False))
         if plain and fid in (sc.STATUS_ID, sc.HEARTBEAT_ID, sc.ALERT_ID, sc.SRV_AUTH_ID):
+            key = (fid, bytes(msg.data))
+            if key in self._echo:  # our own frame looped back by the interface
+                self._echo.remove(key)
+                self.stats["echo"] += 1
+                return None
             self.guard.foreign_status()
             return None
         if plain and fid == sc.CMD_AUTH_ID:

@@ -289,3 +289,26 @@ def test_dronecan_bad_configuration_is_one_line_and_exit_2(tmp_path, bad, why) -
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert why in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("protocol", ["dbc", "dronecan"])
+def test_realtime_chain_on_an_echoing_bus_sees_no_second_sender(tmp_path, protocol) -> None:
+    """Real time, the three processes on python-can's udp_multicast bus (which loops every
+    node's frames back to it, unlike SocketCAN): a node's own frames coming back are counted
+    as echoes, not as a second sender, so no SERVO_CONFLICT; the servo answers (no
+    SERVO_SILENT before the run's last moments) on both profiles."""
+    group = f"239.74.163.{2 + (hash((protocol, str(tmp_path))) % 200)}"
+    r = subprocess.run([sys.executable, "-m", "sim_plant.sil", "--servo",
+                        f"--servo-protocol={protocol}", "--clock=realtime", "--duration=5",
+                        "--can-interface=udp_multicast", f"--can-channel={group}",
+                        "--no-plots", "--quiet", f"--out={tmp_path}"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    s = __import__("json").loads((tmp_path / "summary.json").read_text())
+    ev = s["failsafe"]["events"]
+    assert not [e for e in ev if "SERVO_CONFLICT" in e], ev
+    late = [e for e in ev if "SERVO_SILENT" in e and float(e.split("t=")[1].split("s")[0]) < 4.5]
+    assert not late, ev
+    ap = s["servo"]["autopilot_link"]
+    assert not ap["conflict"] and ap["sent"] > 500
+    assert ap.get("echo", ap.get("echoes", 0)) > 0  # the bus did loop our frames back

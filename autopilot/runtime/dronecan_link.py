@@ -20,7 +20,8 @@ What the supervisor gets (:attr:`t_status`, :attr:`fin_angle_rad`, :attr:`fault`
   timeout; counted from the first command before its first NodeStatus), or its health is ERROR
   or CRITICAL, or its mode is neither OPERATIONAL nor INITIALIZATION (``SERVO_FAULT``);
 * ``conflict`` (latched, ``SERVO_CONFLICT``): a frame with this node's own id that it did not
-  send (another node configured with our id; the bus does not echo our own frames), an
+  send (another node configured with our id; one of the last 16 frames we sent, byte for
+  byte, is our own echoed back by the interface and only counted as ``echo``), an
   ArrayCommand for our actuator from another node once we command, a Status for our actuator
   from a node other than the servo's, or a NodeStatus from the servo's id whose uptime goes
   back while it is online (a second node with the servo's id).
@@ -30,6 +31,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from typing import Any
 
 import can
@@ -39,6 +41,10 @@ from . import dronecan_codec as dc
 __all__ = ["DronecanLink"]
 
 _ANGLE_MAX_RAD = math.pi
+#: how many of its latest frames a node recognises as its own when the interface echoes them
+#: (python-can's udp_multicast, ``receive_own_messages``): such a frame is counted as ``echo``,
+#: not as a second node with our id
+_ECHO_N = 16
 
 
 class DronecanLink:
@@ -99,9 +105,10 @@ class DronecanLink:
         self.now = 0.0
         self.counts: dict[str, int] = {k: 0 for k in (
             "not_mine", "other_actuator", "conflict_own_id", "conflict_foreign_cmd",
-            "conflict_foreign_status", "conflict_uptime", "went_offline")}
+            "conflict_foreign_status", "conflict_uptime", "went_offline", "echo")}
         self.conflict = False
         self._offline_latched = False
+        self._echo: deque[tuple[int, bytes]] = deque(maxlen=_ECHO_N)  # frames we sent lately
 
     # --- what the supervisor reads ------------------------------------------------------
     @property
@@ -137,6 +144,7 @@ class DronecanLink:
             if self.log is not None:
                 msg.is_rx = False
                 self.log(msg)
+            self._echo.append((int(msg.arbitration_id), bytes(msg.data)))
 
     def send_command(self, angle_rad: float, now: float, *, step: int | None = None,
                      enable: bool = True) -> float | None:
@@ -215,7 +223,12 @@ class DronecanLink:
         self._seen(now)
         ext = getattr(msg, "is_extended_id", False)
         if ext and not self.reader and int(msg.arbitration_id) & 0x7F == self.node_id:
-            self._conflict("own_id")  # someone else sends with our node id
+            key = (int(msg.arbitration_id), bytes(msg.data))
+            if key in self._echo:  # our own frame looped back (an interface that echoes)
+                self._echo.remove(key)
+                self.counts["echo"] += 1
+            else:
+                self._conflict("own_id")  # someone else sends with our node id
             return None
         obj = self.rx.feed(msg)
         if obj is None:

@@ -21,8 +21,9 @@ job (:mod:`autopilot.supervisor`), fed from these.
 ``link.conflict`` (latched; the supervisor's SERVO_CONFLICT) says a second sender of one of the
 link's frame ids was seen (docs/can-security.md), counted by reason in ``stats()``:
 
-* ``conflict_foreign_cmd``: a FIN_CMD or FIN_CMD_AUTH frame this link did not send (the bus
-  does not echo a node's own frames; python-can's default) once the link has sent a command
+* ``conflict_foreign_cmd``: a FIN_CMD or FIN_CMD_AUTH frame this link did not send (one of
+  its last 16 frames coming back byte for byte is its own, echoed by an interface that loops
+  frames back, counted in ``echoes``) once the link has sent a command
   (a reader that never commands, as the plant's link, owns no command id);
 * ``conflict_status_counter``: a FIN_STATUS / FIN_HEARTBEAT / FIN_ALERT with the counter of the
   last accepted frame of its id but other bytes (two sources with one counter; a byte-identical
@@ -43,6 +44,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from typing import Any
 
 import can
@@ -129,6 +131,10 @@ class ServoLink:
         self.t_status: float | None = None
         #: a second sender of one frame id was seen (latched; the supervisor's SERVO_CONFLICT)
         self.conflict = False
+        #: the last frames sent: one coming back byte for byte is our own, echoed by the
+        #: interface (python-can's udp_multicast, receive_own_messages), not a second sender
+        self._echo: deque[tuple[int, bytes]] = deque(maxlen=16)
+        self.echoes = 0
 
     @property
     def fault(self) -> bool:
@@ -181,6 +187,7 @@ class ServoLink:
     last_auth_frame: can.Message | None = None
 
     def _send(self, msg: can.Message) -> None:
+        self._echo.append((int(msg.arbitration_id), bytes(msg.data)))
         if self.bus is not None:
             try:
                 self.bus.send(msg)
@@ -205,6 +212,11 @@ class ServoLink:
         fid = int(msg.arbitration_id)
         plain = not (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame)
         if plain and fid in (sc.CMD_ID, sc.CMD_AUTH_ID) and self.sent > 0:
+            key = (fid, bytes(msg.data))
+            if key in self._echo:  # our own frame looped back (an interface that echoes)
+                self._echo.remove(key)
+                self.echoes += 1
+                return None
             self._conflict("foreign_cmd")  # our command ids: someone else sends them
             return None
         if plain and fid == sc.SRV_AUTH_ID:
@@ -302,6 +314,7 @@ class ServoLink:
                              "nonfinite": self.nonfinite, "send_errors": self.send_errors}
         d.update({f"rx_{k}": v for k, v in self.decoder.counters.items()})
         d["conflict"] = self.conflict
+        d["echoes"] = self.echoes
         d.update({f"conflict_{k}": v for k, v in self.conflicts.items()})
         a = self.alert
         d["servo_conflicts"] = a.conflicts if a is not None else 0
