@@ -25,7 +25,6 @@ behind ArrayCommand / Status / NodeStatus.
 from __future__ import annotations
 
 import math
-import sys
 import time
 from collections import Counter, deque
 from typing import Any
@@ -38,12 +37,14 @@ from .servo_node import (
     STATE_SAFE,
     STATE_TIMEOUT,
     ServoModel,
+    run_lockstep_loop,
+    run_realtime_loop,
 )
 
 __all__ = ["DronecanServoNode", "health_of", "STEP_WINDOW"]
 
 #: the largest transfer-id step a lockstep command may make (a larger one is stale)
-STEP_WINDOW = 16
+STEP_WINDOW = dc.STEP_WINDOW
 
 
 def health_of(m: ServoModel) -> tuple[int, int, int]:
@@ -232,56 +233,20 @@ class DronecanServoNode:
 
     # --- clocks -----------------------------------------------------------------------------
     def run_lockstep(self, duration: float | None, stall_timeout: float) -> int:
-        last_frame_wall = time.monotonic()
-        first = True
-        while True:
-            msg = self.bus.recv(timeout=0.1)
-            now_w = time.monotonic()
-            if msg is None:
-                if not first and now_w - last_frame_wall > stall_timeout:
-                    print(f"auv-servo: no frame for {stall_timeout:g} s in lockstep: stalled",
-                          file=sys.stderr)
-                    return 3
-                continue
-            last_frame_wall = now_w
-            first = False
-            if not self.handle_lockstep(msg, now_w):
-                continue
-            if duration is not None and self.model.t >= duration - 1e-9:
-                return 0
+        return run_lockstep_loop(self, duration, stall_timeout)
 
     def run_realtime(self, duration: float | None) -> int:
-        h = self.period
-        t_next = time.monotonic()
-        ns_next = t_next
-        t_end = None if duration is None else t_next + duration
-        while True:
-            now = time.monotonic()
-            if t_end is not None and now >= t_end:
-                return 0
-            if now >= t_next:
-                self.model.advance(now - self.t_origin)
-                if now >= ns_next:
-                    self._publish_node_status(time.time())
-                    ns_next += HEARTBEAT_PERIOD_S
-                self._publish_status(time.time())
-                t_next += h
-                if t_next < now:
-                    self.stats["overruns"] += 1
-                    t_next = now + h
-                continue
-            msg = self.bus.recv(timeout=min(0.1, t_next - now))
-            if msg is None:
-                continue
-            now = time.monotonic()
-            got = self._receive(msg, msg.timestamp or time.time(), now)
-            if got is None:
-                continue
-            tm = now - self.t_origin
-            if self.t_first is None:
-                self.t_first = now
-                self.model.shift_faults(tm)
-            self.model.command(tm, math.degrees(got[0]), True)
+        return run_realtime_loop(self, duration)
+
+    def publish_period(self, stamp: float, node_status: bool) -> None:
+        """Real time, each period: NodeStatus when one is due (1 Hz), then Status."""
+        if node_status:
+            self._publish_node_status(stamp)
+        self._publish_status(stamp)
+
+    def take_command(self, got, t: float) -> None:
+        """Real time: an accepted position command [rad] acted upon at model time t [s]."""
+        self.model.command(t, math.degrees(got[0]), True)
 
     def summary(self) -> dict[str, Any]:
         m = self.model

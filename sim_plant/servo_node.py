@@ -634,65 +634,23 @@ class ServoNode:
 
     # clocks
     def run_lockstep(self, duration: float | None, stall_timeout: float) -> int:
-        last_frame_wall = time.monotonic()
-        # the start-up handshake: before the first command frame the autopilot (and the plant
-        # that drives it) may still be starting, so there is no stall timeout; the harness bounds
-        # the start-up (auv-sil). From the first frame on, stall_timeout applies.
-        first = True
-        while True:
-            msg = self.bus.recv(timeout=0.1)
-            now_w = time.monotonic()
-            if msg is None:
-                if not first and now_w - last_frame_wall > stall_timeout:
-                    print(f"auv-servo: no frame for {stall_timeout:g} s in lockstep: stalled",
-                          file=sys.stderr)
-                    return 3
-                continue
-            last_frame_wall = now_w
-            first = False
-            if not self.handle_lockstep(msg, now_w):
-                continue
-            if duration is not None and self.model.t >= duration - 1e-9:
-                return 0
-
-    def _model_time(self, mono: float) -> float:
-        return mono - self.t_origin
+        return run_lockstep_loop(self, duration, stall_timeout)
 
     def run_realtime(self, duration: float | None) -> int:
-        h = self.period
-        t_next = time.monotonic()
-        hb_next = t_next
-        t_end = None if duration is None else t_next + duration
-        while True:
-            now = time.monotonic()
-            if t_end is not None and now >= t_end:
-                return 0
-            if now >= t_next:
-                self.model.advance(self._model_time(now))
-                self._publish_status(time.time())
-                if now >= hb_next:
-                    self._publish_heartbeat(time.time())
-                    hb_next += HEARTBEAT_PERIOD_S
-                t_next += h
-                if t_next < now:  # fell behind: skip the missed periods
-                    self.stats["overruns"] += 1
-                    t_next = now + h
-                continue
-            msg = self.bus.recv(timeout=min(0.1, t_next - now))
-            if msg is None:
-                continue
-            now = time.monotonic()
-            got = self._receive(msg, msg.timestamp or time.time(), now)
-            if got is None:
-                continue
-            cmd = got[0]
-            if cmd.lockstep:
-                self.stats["lockstep_in_realtime"] += 1
-            tm = self._model_time(now)
-            if self.t_first is None:
-                self.t_first = now
-                self.model.shift_faults(tm)
-            self.model.command(tm, cmd.angle_deg, cmd.enable)
+        return run_realtime_loop(self, duration)
+
+    def publish_period(self, stamp: float, heartbeat: bool) -> None:
+        """Real time, each period: FIN_STATUS, and FIN_HEARTBEAT when one is due."""
+        self._publish_status(stamp)
+        if heartbeat:
+            self._publish_heartbeat(stamp)
+
+    def take_command(self, got, t: float) -> None:
+        """Real time: an accepted (Command, data, verdict) acted upon at model time t [s]."""
+        cmd = got[0]
+        if cmd.lockstep:
+            self.stats["lockstep_in_realtime"] += 1
+        self.model.command(t, cmd.angle_deg, cmd.enable)
 
     def summary(self) -> dict:
         m = self.model
@@ -705,6 +663,71 @@ class ServoNode:
         if self.verifier is not None:
             out["auth"] = dict(self.verifier.counts)
         return out
+
+
+def run_lockstep_loop(node, duration: float | None, stall_timeout: float) -> int:
+    """A lockstep servo node's receive loop (either profile: ``node.bus``,
+    ``node.handle_lockstep(msg, now)``, ``node.model``): 0 once ``duration`` of model time is
+    done, 3 after ``stall_timeout`` s of wall time without a frame (from the first frame on:
+    before it the autopilot and the plant may still be starting; the harness bounds the
+    start-up)."""
+    last_frame_wall = time.monotonic()
+    first = True
+    while True:
+        msg = node.bus.recv(timeout=0.1)
+        now_w = time.monotonic()
+        if msg is None:
+            if not first and now_w - last_frame_wall > stall_timeout:
+                print(f"auv-servo: no frame for {stall_timeout:g} s in lockstep: stalled",
+                      file=sys.stderr)
+                return 3
+            continue
+        last_frame_wall = now_w
+        first = False
+        if not node.handle_lockstep(msg, now_w):
+            continue
+        if duration is not None and node.model.t >= duration - 1e-9:
+            return 0
+
+
+def run_realtime_loop(node, duration: float | None) -> int:
+    """A real-time servo node's loop (either profile): every ``node.period`` the model is
+    advanced to the monotonic clock and ``node.publish_period(stamp, heartbeat_due)`` sends
+    its frames (the heartbeat / NodeStatus at 1 Hz); between periods the frames received go
+    through ``node._receive`` and an accepted command to ``node.take_command(got, t)``. The
+    servo's time counts from its first valid command (its faults are shifted there). 0 after
+    ``duration`` s."""
+    h = node.period
+    t_next = time.monotonic()
+    hb_next = t_next
+    t_end = None if duration is None else t_next + duration
+    while True:
+        now = time.monotonic()
+        if t_end is not None and now >= t_end:
+            return 0
+        if now >= t_next:
+            node.model.advance(now - node.t_origin)
+            due = now >= hb_next
+            node.publish_period(time.time(), due)
+            if due:
+                hb_next += HEARTBEAT_PERIOD_S
+            t_next += h
+            if t_next < now:  # fell behind: skip the missed periods
+                node.stats["overruns"] += 1
+                t_next = now + h
+            continue
+        msg = node.bus.recv(timeout=min(0.1, t_next - now))
+        if msg is None:
+            continue
+        now = time.monotonic()
+        got = node._receive(msg, msg.timestamp or time.time(), now)
+        if got is None:
+            continue
+        tm = now - node.t_origin
+        if node.t_first is None:
+            node.t_first = now
+            node.model.shift_faults(tm)
+        node.take_command(got, tm)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -198,6 +198,11 @@ def generate_shared(shared_toml: Path = SHARED_TOML) -> str:
         w(f"/** Number of {title}. */")
         w(f"#define {prefix}COUNT {len(items)}")
         w("")
+    w("/* ---- the DroneCAN servo profile ([dronecan], docs/dronecan.md) ---------------- */")
+    for n, v in t.dronecan.items():
+        w(f"/** {comment(t.descs['dronecan.' + n])} [{comment(t.units['dronecan.' + n])}] */")
+        w(f"#define AUV_DC_{n} {v}")
+    w("")
     w("/* ---- numerical guards (auv_real) ---------------------------------------------- */")
     for n, v in t.consts.items():
         w(f"/** {comment(t.descs['const.' + n])} [{comment(t.units['const.' + n])}] */")

@@ -35,12 +35,14 @@ import can
 import dronecan
 from dronecan import transport
 
+from ..params import SHARED
+
 __all__ = [
     "ARRAY_COMMAND_ID", "STATUS_ID", "NODE_STATUS_ID", "PRIO_COMMAND", "PRIO_STATUS",
     "PRIO_NODE_STATUS", "COMMAND_TYPE_POSITION", "POWER_UNKNOWN",
     "HEALTH_OK", "HEALTH_WARNING", "HEALTH_ERROR", "HEALTH_CRITICAL", "HEALTH_NAMES",
     "MODE_OPERATIONAL", "MODE_INITIALIZATION", "MODE_MAINTENANCE", "MODE_SOFTWARE_UPDATE",
-    "MODE_OFFLINE", "MODE_NAMES", "OFFLINE_TIMEOUT_S",
+    "MODE_OFFLINE", "MODE_NAMES", "OFFLINE_TIMEOUT_S", "STEP_WINDOW",
     "ActuatorCommand", "ArrayCommand", "ActuatorStatus", "NodeStatus",
     "encode_array_command", "encode_status", "encode_node_status", "Receiver", "REASONS",
     "f16",
@@ -49,14 +51,16 @@ __all__ = [
 _ACT = dronecan.uavcan.equipment.actuator
 _NS = dronecan.uavcan.protocol.NodeStatus
 
-ARRAY_COMMAND_ID = 1010
-STATUS_ID = 1011
-NODE_STATUS_ID = 341
+#: the profile's constants, shared with the C codec (autopilot/data/shared.toml [dronecan])
+_T = SHARED.dronecan
+ARRAY_COMMAND_ID: int = _T["ARRAY_COMMAND_ID"]  # 1010
+STATUS_ID: int = _T["STATUS_ID"]  # 1011
+NODE_STATUS_ID: int = _T["NODE_STATUS_ID"]  # 341
 #: transfer priorities (0 highest .. 31 lowest): ArduPilot's for actuator commands (one below
 #: the highest), libuavcan's default for Status, pydronecan's default for NodeStatus
-PRIO_COMMAND = 1
-PRIO_STATUS = 16
-PRIO_NODE_STATUS = 20
+PRIO_COMMAND: int = _T["PRIO_COMMAND"]
+PRIO_STATUS: int = _T["PRIO_STATUS"]
+PRIO_NODE_STATUS: int = _T["PRIO_NODE_STATUS"]
 COMMAND_TYPE_POSITION = 1
 POWER_UNKNOWN = 127
 HEALTH_OK, HEALTH_WARNING, HEALTH_ERROR, HEALTH_CRITICAL = 0, 1, 2, 3
@@ -67,7 +71,9 @@ MODE_NAMES = {0: "OPERATIONAL", 1: "INITIALIZATION", 2: "MAINTENANCE", 3: "SOFTW
               7: "OFFLINE"}
 #: a node silent (no NodeStatus) this long is offline [s] (the specification's
 #: OFFLINE_TIMEOUT_MS = 3000)
-OFFLINE_TIMEOUT_S = 3.0
+OFFLINE_TIMEOUT_S = _T["OFFLINE_TIMEOUT_MS"] / 1000.0
+#: lockstep: the largest transfer-id step of a command the servo integrates
+STEP_WINDOW: int = _T["STEP_WINDOW"]
 
 #: every reason a frame or transfer is refused (keys of Receiver.counters, with "ok")
 REASONS = ("error_frame", "remote_frame", "fd_frame", "standard_id", "service", "anonymous",
@@ -188,6 +194,9 @@ def encode_node_status(uptime_sec: int, health: int, mode: int, source: int, tra
 
 
 _USED = {ARRAY_COMMAND_ID, STATUS_ID, NODE_STATUS_ID}
+for _t, _id in ((_ACT.ArrayCommand, ARRAY_COMMAND_ID), (_ACT.Status, STATUS_ID), (_NS, NODE_STATUS_ID)):
+    if transport.get_dronecan_data_type(_t()).default_dtid != _id:  # the table against the DSDL
+        raise RuntimeError(f"shared.toml [dronecan]: {_t} is not data type {_id}")
 
 
 class Receiver:

@@ -30,13 +30,13 @@ What the supervisor gets (:attr:`t_status`, :attr:`fin_angle_rad`, :attr:`fault`
 from __future__ import annotations
 
 import math
-import time
 from collections import deque
 from typing import Any
 
 import can
 
 from . import dronecan_codec as dc
+from .servo_link import drain, wait_for
 
 __all__ = ["DronecanLink"]
 
@@ -259,35 +259,15 @@ class DronecanLink:
 
     def poll(self, now: float) -> list[dc.ActuatorStatus]:
         """Drain every frame waiting on the bus without blocking; the valid statuses in order."""
-        out: list[dc.ActuatorStatus] = []
         self._seen(now)
-        if self.bus is None:
-            return out
-        while True:
-            msg = self.bus.recv(timeout=0.0)
-            if msg is None:
-                return out
-            obj = self.handle(msg, now)
-            if isinstance(obj, dc.ActuatorStatus):
-                out.append(obj)
+        return drain(self.bus, self.handle, now, dc.ActuatorStatus)
 
     def wait_step(self, step: int, now: float, wall_timeout_s: float) -> dc.ActuatorStatus | None:
         """Lockstep: read until the servo's Status of ``step`` (transfer id = step mod 32)
         arrives; at most ``wall_timeout_s`` of wall time; None if it did not come."""
-        if self.bus is None:
-            return None
         want = step % 32
-        deadline = time.monotonic() + wall_timeout_s
-        while True:
-            left = deadline - time.monotonic()
-            msg = self.bus.recv(timeout=max(0.0, left))
-            if msg is None:
-                return None
-            obj = self.handle(msg, now)
-            if isinstance(obj, dc.ActuatorStatus) and obj.transfer_id == want:
-                return obj
-            if left <= 0:
-                return None
+        return wait_for(self.bus, self.handle, now, wall_timeout_s,
+                        lambda o: isinstance(o, dc.ActuatorStatus) and o.transfer_id == want)
 
     def stats(self) -> dict[str, Any]:
         """Counters for summary.json: sent, skipped, clipped, non-finite, send errors, the

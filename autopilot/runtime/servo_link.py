@@ -51,7 +51,41 @@ import can
 
 from . import servo_codec as sc
 
-__all__ = ["open_bus", "ServoLink", "load_can_key"]
+__all__ = ["open_bus", "ServoLink", "load_can_key", "drain", "wait_for"]
+
+
+def drain(bus: can.BusABC | None, handle, now: float, kind: type) -> list:
+    """Every frame waiting on ``bus`` through ``handle(msg, now)`` without blocking; the
+    results that are ``kind`` instances, in order (a link's poll; [] without a bus)."""
+    out: list = []
+    if bus is None:
+        return out
+    while True:
+        msg = bus.recv(timeout=0.0)
+        if msg is None:
+            return out
+        obj = handle(msg, now)
+        if isinstance(obj, kind):
+            out.append(obj)
+
+
+def wait_for(bus: can.BusABC | None, handle, now: float, wall_timeout_s: float, want):
+    """Frames through ``handle(msg, now)`` until a result ``want(obj)`` accepts; blocks on the
+    socket only, at most ``wall_timeout_s`` of wall time in all; None if none came (or no
+    bus)."""
+    if bus is None:
+        return None
+    deadline = time.monotonic() + wall_timeout_s
+    while True:
+        left = deadline - time.monotonic()
+        msg = bus.recv(timeout=max(0.0, left))
+        if msg is None:
+            return None
+        obj = handle(msg, now)
+        if want(obj):
+            return obj
+        if left <= 0:
+            return None
 
 
 def load_can_key(path: str) -> bytes:
@@ -277,16 +311,7 @@ class ServoLink:
 
     def poll(self, now: float) -> list[sc.Status]:
         """Drain every frame waiting on the bus without blocking; the valid statuses in order."""
-        out: list[sc.Status] = []
-        if self.bus is None:
-            return out
-        while True:
-            msg = self.bus.recv(timeout=0.0)
-            if msg is None:
-                return out
-            obj = self.handle(msg, now)
-            if isinstance(obj, sc.Status):
-                out.append(obj)
+        return drain(self.bus, self.handle, now, sc.Status)
 
     def wait_step(self, step: int, now: float, wall_timeout_s: float) -> sc.Status | None:
         """Lockstep: read until the status of ``step`` (STEP_LSB = step mod 256) arrives.
@@ -294,20 +319,9 @@ class ServoLink:
         Blocks on the socket only, at most ``wall_timeout_s`` of wall time in all; None if it
         did not come. ``now`` is the (simulation) time of reception of these frames.
         """
-        if self.bus is None:
-            return None
         want = step & 0xFF
-        deadline = time.monotonic() + wall_timeout_s
-        while True:
-            left = deadline - time.monotonic()
-            msg = self.bus.recv(timeout=max(0.0, left))
-            if msg is None:
-                return None
-            obj = self.handle(msg, now)
-            if isinstance(obj, sc.Status) and obj.step_lsb == want:
-                return obj
-            if left <= 0:
-                return None
+        return wait_for(self.bus, self.handle, now, wall_timeout_s,
+                        lambda o: isinstance(o, sc.Status) and o.step_lsb == want)
 
     def stats(self) -> dict[str, Any]:
         d: dict[str, Any] = {"sent": self.sent, "clipped": self.clipped,

@@ -105,6 +105,24 @@ typedef enum {
 /** Number of bottom-following modes. */
 #define AUV_BF_COUNT 5
 
+/* ---- the DroneCAN servo profile ([dronecan], docs/dronecan.md) ---------------- */
+/** Data type id of uavcan.equipment.actuator.ArrayCommand (the fin command). [id] */
+#define AUV_DC_ARRAY_COMMAND_ID 1010
+/** Data type id of uavcan.equipment.actuator.Status (the fin angle). [id] */
+#define AUV_DC_STATUS_ID 1011
+/** Data type id of uavcan.protocol.NodeStatus (uptime, health, mode; 1 Hz). [id] */
+#define AUV_DC_NODE_STATUS_ID 341
+/** Transfer priority of ArrayCommand (0 highest .. 31): one below the highest, as ArduPilot's actuator commands. [priority] */
+#define AUV_DC_PRIO_COMMAND 1
+/** Transfer priority of the servo's Status (libuavcan's default). [priority] */
+#define AUV_DC_PRIO_STATUS 16
+/** Transfer priority of NodeStatus (pydronecan's default). [priority] */
+#define AUV_DC_PRIO_NODE_STATUS 20
+/** A node without NodeStatus for this long is offline (the specification's OFFLINE_TIMEOUT_MS). [ms] */
+#define AUV_DC_OFFLINE_TIMEOUT_MS 3000
+/** Lockstep: the largest transfer-id step of a command the servo integrates (a larger one is stale). [transfers] */
+#define AUV_DC_STEP_WINDOW 16
+
 /* ---- numerical guards (auv_real) ---------------------------------------------- */
 /** Fuzzy inputs are clipped this many sigmas beyond the outer centres (autopilot.fuzzy.CLIP_SIGMAS): past it the basis no longer changes in double precision. [sigma] */
 #define AUV_CLIP_SIGMAS AUV_R(1000.0)

@@ -45,20 +45,20 @@ extern "C" {
 #endif
 
 /* ---- data types (pydronecan: default_dtid, get_data_type_signature(), base_crc) ---------- */
-#define DC_ARRAY_COMMAND_ID 1010u
+#define DC_ARRAY_COMMAND_ID ((unsigned)AUV_DC_ARRAY_COMMAND_ID) /* 1010 */
 #define DC_ARRAY_COMMAND_SIGNATURE 0xD8A7486238EC3AF3ull
 #define DC_ARRAY_COMMAND_CRC 0x5E37u /* CRC-16 of the signature: the transfer CRC's seed */
-#define DC_ACTUATOR_STATUS_ID 1011u
+#define DC_ACTUATOR_STATUS_ID ((unsigned)AUV_DC_STATUS_ID) /* 1011 */
 #define DC_ACTUATOR_STATUS_SIGNATURE 0x5E9BBA44FAF1EA04ull
 #define DC_ACTUATOR_STATUS_CRC 0x9A63u
-#define DC_NODE_STATUS_ID 341u
+#define DC_NODE_STATUS_ID ((unsigned)AUV_DC_NODE_STATUS_ID) /* 341 */
 #define DC_NODE_STATUS_SIGNATURE 0x0F0868D0C1A7C6F1ull
 #define DC_NODE_STATUS_CRC 0xBE5Fu
 
-/* ---- the profile's priorities (docs/dronecan.md) ---------------------------------------- */
-#define DC_PRIO_ARRAY_COMMAND 1u
-#define DC_PRIO_ACTUATOR_STATUS 16u
-#define DC_PRIO_NODE_STATUS 20u
+/* ---- the profile's priorities (docs/dronecan.md; generated from shared.toml [dronecan]) -- */
+#define DC_PRIO_ARRAY_COMMAND ((unsigned)AUV_DC_PRIO_COMMAND)
+#define DC_PRIO_ACTUATOR_STATUS ((unsigned)AUV_DC_PRIO_STATUS)
+#define DC_PRIO_NODE_STATUS ((unsigned)AUV_DC_PRIO_NODE_STATUS)
 #define DC_PRIO_MAX 31u
 
 /* ---- sizes ------------------------------------------------------------------------------ */
