@@ -6,7 +6,7 @@ or DroneCAN with ``--protocol dronecan``: sim_plant/servo_dronecan.py, docs/dron
               [--timeout 0.2] [--safe-angle 0] [--fault KIND[=VALUE][@T]]... [--report-faults]
               [--log FILE.log] [--summary FILE.json] [--ready-file FILE] [--duration S]
               [--stall-timeout 5] [--can-key FILE] [--step-window 16]
-              [--protocol dbc|dronecan] [--node-id 20] [--actuator-id 1]
+              [--protocol|--servo-protocol dbc|dronecan] [--node-id 20] [--actuator-id 1]
 
 The fin: delta_dot = clip((c - delta) / lambda, -R, R), c the command clipped to +-limit, R the
 rate limit (none by default, as the plant's fin), integrated exactly (a linear ramp at R, then the
@@ -766,7 +766,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--step-window", type=int, default=None, metavar="N",
                    help="accept a FIN_CMD STEP at most N ahead of the last accepted (default "
                         "16; farther only after a quiet period or a confirmed run)")
-    p.add_argument("--protocol", choices=("dbc", "dronecan"), default="dbc",
+    p.add_argument("--protocol", "--servo-protocol", dest="protocol", choices=("dbc", "dronecan"),
+                   default="dbc",
                    help="dbc: the project's own frames (fin_servo.dbc); dronecan: ArrayCommand / "
                         "Status / NodeStatus (docs/dronecan.md)")
     p.add_argument("--node-id", type=int, default=20,
