@@ -217,8 +217,8 @@ def test_chain_rounds_to_float16_and_lags() -> None:
 
 
 def test_dronecan_flies_case_i_as_the_dbc_servo() -> None:
-    a = run(RunSpec(duration_s=60.0, servo=ServoConfig())).summary
-    b = run(RunSpec(duration_s=60.0, servo=ServoConfig(), servo_protocol="dronecan")).summary
+    a = run(RunSpec(duration_s=30.0, servo=ServoConfig())).summary
+    b = run(RunSpec(duration_s=30.0, servo=ServoConfig(), servo_protocol="dronecan")).summary
     assert b["finite"] and abs(b["settle_time_s"] - a["settle_time_s"]) < 0.1
     assert abs(b["final_z_e"] - a["final_z_e"]) < 0.002
 

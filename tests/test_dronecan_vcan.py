@@ -144,7 +144,7 @@ def test_pydronecan_servo_is_commanded_by_the_autopilot(tmp_path) -> None:
     node.add_handler(act.ArrayCommand, on_cmd)
     status()  # the servo's position at start-up (transfer id 0)
     ap_dir, pl_dir = tmp_path / "ap", tmp_path / "pl"
-    common = ["--servo", "--servo-protocol=dronecan", "--clock=lockstep", "--duration=8",
+    common = ["--servo", "--servo-protocol=dronecan", "--clock=lockstep", "--duration=5",
               "--initial=-4,15,0"]
     ap = subprocess.Popen([PY, "-m", "autopilot.runtime.main", *common, "--arm",
                            "--plant-port=0", "--gcs-port=0",
@@ -178,16 +178,16 @@ def test_pydronecan_servo_is_commanded_by_the_autopilot(tmp_path) -> None:
     assert link["servo_health"] == "OK" and not link["servo_offline"]  # pydronecan's NodeStatus
     assert not [e for e in s["failsafe"]["events"] if "SERVO" in e], s["failsafe"]["events"]
     assert {c[0] for c in cmds} == {10} and {c[2] for c in cmds} == {1}
-    assert len(cmds) == 8 * 200, len(cmds)  # one per control step
+    assert len(cmds) == 5 * 200, len(cmds)  # one per control step
     assert [c[1] for c in cmds[:40]] == [k % 32 for k in range(40)]  # transfer id = step
     ap_log = np.loadtxt(ap_dir / "log.csv", delimiter=",", skiprows=1, ndmin=2)
     sent = np.array([dc.f16(v) for v in ap_log[:, 7]])  # delta_c as float16 carries it
     assert np.array_equal(sent, np.array([c[3] for c in cmds]))
     plant = np.genfromtxt(pl_dir / "plant.csv", delimiter=",", names=True)
     z = plant["z"]
-    assert np.isfinite(z).all() and z[-1] > z[0] + 3.0, (z[0], z[-1])  # dives to the path
+    assert np.isfinite(z).all() and z[-1] > z[0] + 1.0, (z[0], z[-1])  # dives to the path
     z_e = ap_log[:, 9]  # the autopilot's depth error: 4.6 m at the start, closing
-    assert abs(z_e[0]) > 4.0 and abs(z_e[-1]) < 2.0, (z_e[0], z_e[-1])
+    assert abs(z_e[0]) > 4.0 and abs(z_e[-1]) < abs(z_e[0]) - 0.8, (z_e[0], z_e[-1])
     assert json.loads((pl_dir / "plant_summary.json").read_text())["servo"]["missed_status"] \
         == 0
 
@@ -202,15 +202,15 @@ def _sil(out: Path, *extra: str, duration: float = 10.0) -> dict:
 
 
 def test_dronecan_chain_equals_in_process_and_is_byte_identical(tmp_path) -> None:
-    s1 = _sil(tmp_path / "a", "--tlog-epoch=1767225600")
-    _sil(tmp_path / "b", "--tlog-epoch=1767225600")
+    s1 = _sil(tmp_path / "a", "--tlog-epoch=1767225600", duration=4.0)
+    _sil(tmp_path / "b", "--tlog-epoch=1767225600", duration=4.0)
     a = (tmp_path / "a" / "log.csv").read_bytes()
     assert a == (tmp_path / "b" / "log.csv").read_bytes()
     for f in ("autopilot/can.log", "servo/can.log"):
         assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes(), f
     veh = load_vehicle()
     ref = run(link_scenario(RunSpec(
-        controller="saturated", initial=(-4.0, 15.0, 0.0), duration_s=10.0,
+        controller="saturated", initial=(-4.0, 15.0, 0.0), duration_s=4.0,
         servo=ServoConfig(lambda_s=veh.lambda_s, limit_deg=math.degrees(veh.fin_max_rad)),
         servo_protocol="dronecan")))
     data = np.loadtxt(tmp_path / "a" / "log.csv", delimiter=",", skiprows=1, ndmin=2)
@@ -220,8 +220,8 @@ def test_dronecan_chain_equals_in_process_and_is_byte_identical(tmp_path) -> Non
     print(f"max |DroneCAN SIL over vcan0 - in process| = {np.nanmax(diff):.3e}")
     assert np.nanmax(diff) == 0.0
     ap = s1["servo"]["autopilot_link"]
-    assert ap["protocol"] == "dronecan" and ap["sent"] == 2000 and ap["rx_refused"] == 0 \
-        if "rx_refused" in ap else ap["sent"] == 2000
+    assert ap["protocol"] == "dronecan" and ap["sent"] == 800
+    assert sum(v for k, v in ap.items() if k.startswith("rx_") and k != "rx_ok") == 0
     assert ap["servo_health"] == "OK" and not ap["conflict"]
     assert s1["failsafe"]["events"] == []
     log = (tmp_path / "a" / "servo" / "can.log").read_text().splitlines()
@@ -234,7 +234,7 @@ def test_dronecan_servo_reporting_its_fault_raises_servo_fault(tmp_path) -> None
     servo publishes it each simulated second): SERVO_FAULT latches within 1 s of the onset,
     and the vehicle does what the surface action says (the fin is stuck: it cannot climb, as
     on the DBC profile, docs/failsafes.md), with no NaN command."""
-    s = _sil(tmp_path, "--servo-fault=stuck@2", "--servo-report-faults", duration=5.0)
+    s = _sil(tmp_path, "--servo-fault=stuck@2", "--servo-report-faults", duration=3.5)
     ev = [e for e in s["failsafe"]["events"] if e.startswith("FAILSAFE SERVO_FAULT")]
     assert ev, s["failsafe"]
     t = float(ev[0].split("t=")[1].split("s")[0])

@@ -48,21 +48,21 @@ def read(path: Path) -> np.ndarray:
 
 
 def test_chain_equals_in_process_and_is_byte_identical(tmp_path) -> None:
-    s1 = sil(tmp_path / "a", "--tlog-epoch=1767225600")  # one tlog epoch for both runs
-    sil(tmp_path / "b", "--tlog-epoch=1767225600")
+    s1 = sil(tmp_path / "a", "--tlog-epoch=1767225600", duration=4.0)  # one tlog epoch
+    sil(tmp_path / "b", "--tlog-epoch=1767225600", duration=4.0)
     a = (tmp_path / "a" / "log.csv").read_bytes()
     assert a == (tmp_path / "b" / "log.csv").read_bytes()
     for f in ("autopilot/can.log", "servo/can.log", "autopilot/autopilot.tlog"):
         assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes(), f
     ref = run(link_scenario(RunSpec(controller="saturated", initial=(-4.0, 15.0, 0.0),
-                                     duration_s=10.0, servo=ServoConfig())))
+                                     duration_s=4.0, servo=ServoConfig())))
     data = read(tmp_path / "a" / "log.csv")
     assert data.shape == ref.data.shape
     diff = np.abs(data - ref.data)
     diff[np.isnan(data) & np.isnan(ref.data)] = 0.0
     print(f"max |SIL over vcan0 - in process| = {np.nanmax(diff):.3e}")
     assert np.nanmax(diff) <= 1e-6
-    assert s1["servo"]["autopilot_link"]["sent"] == 2000
+    assert s1["servo"]["autopilot_link"]["sent"] == 800
     assert s1["failsafe"]["events"] == []
 
 
@@ -175,10 +175,10 @@ def test_authenticated_can_link_end_to_end(tmp_path) -> None:
     the unauthenticated run's, byte for byte (the authenticators are companion frames)."""
     key = tmp_path / "can.key"
     key.write_text("a passphrase for the fin servo\n")
-    s = sil(tmp_path / "k", f"--can-key={key}", duration=3.0)
-    sil(tmp_path / "p", duration=3.0)
+    s = sil(tmp_path / "k", f"--can-key={key}", duration=2.0)
+    sil(tmp_path / "p", duration=2.0)
     ap = s["servo"]["autopilot_link"]
-    assert ap["auth_ok"] >= 590, ap
+    assert ap["auth_ok"] >= 390, ap
     assert ap["auth_missing"] == ap["auth_bad_mac"] == ap["auth_replay"] == 0, ap
     assert ap["servo_auth_fails"] == 0 and not ap["conflict"], ap
     assert ((tmp_path / "k" / "log.csv").read_bytes()
