@@ -37,6 +37,7 @@ from .servo_node import (
     STATE_SAFE,
     STATE_TIMEOUT,
     ServoModel,
+    put,
     run_lockstep_loop,
     run_realtime_loop,
 )
@@ -107,18 +108,8 @@ class DronecanServoNode:
 
     # --- frames -----------------------------------------------------------------------------
     def _send(self, frames: list) -> None:
-        import can
-
         for msg in frames:
-            try:
-                self.bus.send(msg)
-                self.stats["tx"] += 1
-            except can.CanError:
-                self.stats["tx_errors"] += 1
-            if self.log is not None:
-                msg.is_rx = False
-                self.log(msg)
-            self._echo.append((int(msg.arbitration_id), bytes(msg.data)))
+            put(self, msg)
 
     def _status_frames(self, tid: int, stamp: float) -> list:
         m = self.model

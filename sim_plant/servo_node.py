@@ -477,16 +477,8 @@ class ServoNode:
     def _send(self, fid: int, data: bytes, stamp: float) -> None:
         import can
 
-        msg = can.Message(arbitration_id=fid, data=data, is_extended_id=False, timestamp=stamp)
-        self._echo.append((fid, bytes(data)))
-        try:
-            self.bus.send(msg)
-            self.stats["tx"] += 1
-        except can.CanError:
-            self.stats["tx_errors"] += 1
-        if self.log is not None:
-            msg.is_rx = False
-            self.log(msg)
+        put(self, can.Message(arbitration_id=fid, data=data, is_extended_id=False,
+                              timestamp=stamp))
         if self.signer is not None and fid != self.sc.SRV_AUTH_ID:
             self._send(self.sc.SRV_AUTH_ID, self.signer.sign(fid, data), stamp)
 
@@ -663,6 +655,23 @@ class ServoNode:
         if self.verifier is not None:
             out["auth"] = dict(self.verifier.counts)
         return out
+
+
+def put(node, msg) -> None:
+    """One frame out on a servo node's bus (either profile): ``tx`` / ``tx_errors`` counted in
+    ``node.stats``, the frame logged (``node.log``) and kept among the node's latest frames
+    (``node._echo``: an interface that loops it back is not a second sender)."""
+    import can
+
+    node._echo.append((int(msg.arbitration_id), bytes(msg.data)))
+    try:
+        node.bus.send(msg)
+        node.stats["tx"] += 1
+    except can.CanError:
+        node.stats["tx_errors"] += 1
+    if node.log is not None:
+        msg.is_rx = False
+        node.log(msg)
 
 
 def run_lockstep_loop(node, duration: float | None, stall_timeout: float) -> int:
