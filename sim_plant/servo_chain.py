@@ -115,6 +115,7 @@ class DronecanChain:
     def __init__(self, cfg: ServoConfig, period_s: float, faults: tuple = (),
                  params=None) -> None:
         from autopilot.params import Params
+        from autopilot.runtime.dronecan_codec import ActuatorStatus
         from autopilot.runtime.dronecan_link import DronecanLink
 
         from .servo_dronecan import DronecanServoNode
@@ -133,6 +134,7 @@ class DronecanChain:
                                       actuator_id=ids["actuator_id"])
         self.plant = DronecanLink(None, lockstep=True, reader=True, node_id=int(p.dc_node_id),
                                   **ids)
+        self._status = ActuatorStatus  # (pydronecan imported only for this profile)
 
     def step(self, k: int, delta_c_rad: float) -> float | None:
         """The command of step k goes out; the fin angle at t_{k+1} [rad] as the plant reads
@@ -148,6 +150,6 @@ class DronecanChain:
         for frame in self.wire.sent:
             obj = self.plant.handle(frame, t1)
             self.autopilot.handle(frame, t1)  # the autopilot reads the bus too
-            if getattr(obj, "transfer_id", None) == want and hasattr(obj, "position"):
+            if isinstance(obj, self._status) and obj.transfer_id == want:
                 got = obj
         return None if got is None else got.position

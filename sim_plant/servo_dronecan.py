@@ -80,11 +80,8 @@ class DronecanServoNode:
 
     def __init__(self, bus, model: ServoModel, *, period_s: float, lockstep: bool,
                  node_id: int = 20, actuator_id: int = 1, log=None) -> None:
-        if isinstance(node_id, bool) or not isinstance(node_id, int) or not 1 <= node_id <= 125:
-            raise ValueError(f"node id must be an integer in [1, 125], got {node_id!r}")
-        if isinstance(actuator_id, bool) or not isinstance(actuator_id, int) \
-                or not 0 <= actuator_id <= 255:
-            raise ValueError(f"actuator id must be an integer in [0, 255], got {actuator_id!r}")
+        dc.check_int("node id", node_id, 1, 125)
+        dc.check_int("actuator id", actuator_id, 0, 255)
         self.bus = bus
         self.model = model
         self.period = period_s

@@ -45,7 +45,7 @@ __all__ = [
     "MODE_OFFLINE", "MODE_NAMES", "OFFLINE_TIMEOUT_S", "STEP_WINDOW",
     "ActuatorCommand", "ArrayCommand", "ActuatorStatus", "NodeStatus",
     "encode_array_command", "encode_status", "encode_node_status", "Receiver", "REASONS",
-    "f16",
+    "f16", "check_int",
 ]
 
 _ACT = dronecan.uavcan.equipment.actuator
@@ -133,7 +133,8 @@ def f16(x: float) -> float:
     return transport.f32_from_f16(transport.f16_from_f32(float(x)))
 
 
-def _int_in(name: str, v: Any, lo: int, hi: int) -> int:
+def check_int(name: str, v: Any, lo: int, hi: int) -> int:
+    """``v`` if it is an int (not a bool) in [lo, hi], else ValueError naming ``name``."""
     if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
         raise ValueError(f"{name} = {v!r} is not an integer in [{lo}, {hi}]")
     return v
@@ -147,9 +148,9 @@ def _finite(name: str, v: Any) -> float:
 
 def _frames(payload: Any, source: int, transfer_id: int, priority: int,
             timestamp: float) -> list[can.Message]:
-    _int_in("source node id", source, 1, 127)
-    _int_in("transfer id", transfer_id, 0, 31)
-    _int_in("priority", priority, 0, 31)
+    check_int("source node id", source, 1, 127)
+    check_int("transfer id", transfer_id, 0, 31)
+    check_int("priority", priority, 0, 31)
     tr = transport.Transfer(payload=payload, source_node_id=source, transfer_id=transfer_id,
                             transfer_priority=priority)
     return [can.Message(arbitration_id=f.message_id, data=bytes(f.bytes), is_extended_id=True,
@@ -163,8 +164,8 @@ def encode_array_command(commands: list[tuple[int, float]], source: int, transfe
     finite (COMMAND_TYPE_POSITION: rad). Raises ValueError on a bad id, count or value."""
     if not 1 <= len(commands) <= 15:
         raise ValueError(f"an ArrayCommand carries 1 to 15 commands, got {len(commands)}")
-    cmds = [_ACT.Command(actuator_id=_int_in("actuator id", a, 0, 255),
-                         command_type=_int_in("command type", command_type, 0, 255),
+    cmds = [_ACT.Command(actuator_id=check_int("actuator id", a, 0, 255),
+                         command_type=check_int("command type", command_type, 0, 255),
                          command_value=_finite("command value", v)) for a, v in commands]
     return _frames(_ACT.ArrayCommand(commands=cmds), source, transfer_id, PRIO_COMMAND,
                    timestamp)
@@ -175,10 +176,10 @@ def encode_status(actuator_id: int, position: float, speed: float, source: int,
                   power_rating_pct: int = POWER_UNKNOWN) -> list[can.Message]:
     """The two frames of an actuator Status (8 payload bytes: a multi-frame transfer with its
     CRC). ``position`` [rad], ``speed`` [rad/s], ``force`` [N m] finite. Raises ValueError."""
-    st = _ACT.Status(actuator_id=_int_in("actuator id", actuator_id, 0, 255),
+    st = _ACT.Status(actuator_id=check_int("actuator id", actuator_id, 0, 255),
                      position=_finite("position", position), force=_finite("force", force),
                      speed=_finite("speed", speed),
-                     power_rating_pct=_int_in("power_rating_pct", power_rating_pct, 0, 127))
+                     power_rating_pct=check_int("power_rating_pct", power_rating_pct, 0, 127))
     return _frames(st, source, transfer_id, PRIO_STATUS, timestamp)
 
 
@@ -186,10 +187,10 @@ def encode_node_status(uptime_sec: int, health: int, mode: int, source: int, tra
                        timestamp: float = 0.0, vendor_code: int = 0,
                        sub_mode: int = 0) -> list[can.Message]:
     """The frame of a NodeStatus. Raises ValueError on a field outside its DSDL range."""
-    ns = _NS(uptime_sec=_int_in("uptime_sec", uptime_sec, 0, 2**32 - 1),
-             health=_int_in("health", health, 0, 3), mode=_int_in("mode", mode, 0, 7),
-             sub_mode=_int_in("sub_mode", sub_mode, 0, 7),
-             vendor_specific_status_code=_int_in("vendor code", vendor_code, 0, 0xFFFF))
+    ns = _NS(uptime_sec=check_int("uptime_sec", uptime_sec, 0, 2**32 - 1),
+             health=check_int("health", health, 0, 3), mode=check_int("mode", mode, 0, 7),
+             sub_mode=check_int("sub_mode", sub_mode, 0, 7),
+             vendor_specific_status_code=check_int("vendor code", vendor_code, 0, 0xFFFF))
     return _frames(ns, source, transfer_id, PRIO_NODE_STATUS, timestamp)
 
 

@@ -66,11 +66,9 @@ class DronecanLink:
     def __init__(self, bus: can.BusABC | None, *, lockstep: bool = False,
                  log: can.Listener | None = None, node_id: int = 10, servo_node_id: int = 20,
                  actuator_id: int = 1, cmd_hz: float = 0.0, reader: bool = False) -> None:
-        for name, v, lo, hi in (("node id", node_id, 1, 125), ("servo node id", servo_node_id,
-                                                              1, 125),
-                                ("actuator id", actuator_id, 0, 255)):
-            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-                raise ValueError(f"DroneCAN {name} must be an integer in [{lo}, {hi}], got {v!r}")
+        dc.check_int("DroneCAN node id", node_id, 1, 125)
+        dc.check_int("DroneCAN servo node id", servo_node_id, 1, 125)
+        dc.check_int("DroneCAN actuator id", actuator_id, 0, 255)
         if node_id == servo_node_id and not reader:
             raise ValueError(f"the autopilot and the servo cannot share DroneCAN node id {node_id}")
         if not (isinstance(cmd_hz, (int, float)) and math.isfinite(cmd_hz) and cmd_hz >= 0):
