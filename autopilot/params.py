@@ -207,6 +207,7 @@ class SharedTable:
     sb_reject: Mapping[str, int]  # seabed reading rejection reason -> counter index
     bf_mode: Mapping[str, int]  # bottom-following mode -> value
     dronecan: Mapping[str, int]  # the DroneCAN profile's ids, priorities, timeouts
+    link: Mapping[str, float]  # the plant link's sample limits (mavlink_codec.sample_from_fields)
     sinusoid: Mapping[str, float]  # defaults of the path (40): a, z0, b, omega
     vehicle_fields: tuple[VehicleField, ...]
     units: Mapping[str, str]  # "section.NAME" -> unit, for documentation
@@ -281,6 +282,7 @@ def parse_shared(raw: Mapping[str, Any]) -> SharedTable:
             raise RuntimeError("shared.toml: limit.SB_N_REJECT must count [sb_reject]")
         dronecan = {n: _num(f"dronecan.{n}", r["value"], int)
                     for n, r in named("dronecan").items()}
+        link = {n: _num(f"link.{n}", r["value"], float) for n, r in named("link").items()}
         sin_rows = dict(raw["path"]["sinusoid"])
         if tuple(sin_rows) != _SINUSOID_KEYS:
             raise RuntimeError(f"shared.toml: [path.sinusoid] must give {_SINUSOID_KEYS} in order")
@@ -301,7 +303,7 @@ def parse_shared(raw: Mapping[str, Any]) -> SharedTable:
     return SharedTable(
         status=ro(status), errors=ro(errors), can_reject=ro(can_reject), limits=ro(limits),
         limit_override=override, consts=ro(consts), sb_reject=ro(enums["sb_reject"]),
-        bf_mode=ro(enums["bf_mode"]), dronecan=ro(dronecan), sinusoid=ro(sinusoid),
+        bf_mode=ro(enums["bf_mode"]), dronecan=ro(dronecan), link=ro(link), sinusoid=ro(sinusoid),
         vehicle_fields=tuple(vf), units=ro(units), descs=ro(descs),
     )
 

@@ -203,6 +203,13 @@ def generate_shared(shared_toml: Path = SHARED_TOML) -> str:
         w(f"/** {comment(t.descs['dronecan.' + n])} [{comment(t.units['dronecan.' + n])}] */")
         w(f"#define AUV_DC_{n} {v}")
     w("")
+    w("/* ---- the plant link's sample limits ([link]; double constants) ----------------- */")
+    w("/* What a navigation sample (ODOMETRY) must satisfy (autopilot.runtime.mavlink_codec.")
+    w(" * sample_from_fields; the mps2-an386 firmware checks it in double, as Python does). */")
+    for n, v in t.link.items():
+        w(f"/** {comment(t.descs['link.' + n])} [{comment(t.units['link.' + n])}] */")
+        w(f"#define AUV_LINK_{n} {float(v)!r}")
+    w("")
     w("/* ---- numerical guards (auv_real) ---------------------------------------------- */")
     for n, v in t.consts.items():
         w(f"/** {comment(t.descs['const.' + n])} [{comment(t.units['const.' + n])}] */")

@@ -70,6 +70,7 @@ from typing import NamedTuple
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.core import Measurement
+from autopilot.params import SHARED
 
 __all__ = [
     "mavlink",
@@ -562,8 +563,12 @@ class Sample(NamedTuple):
     q: float
 
 
-#: Limits beyond which a field is refused as implausible (a sensor gone mad).
-_LIMITS = {"pos": 1e7, "vel": 100.0, "rate": 100.0}
+#: Limits beyond which a field is refused as implausible (a sensor gone mad): shared.toml [link]
+#: (the firmware on mps2-an386 checks the same numbers, auv_shared_gen.h AUV_LINK_*).
+_LIMITS = {"pos": SHARED.link["POS_MAX"], "vel": SHARED.link["VEL_MAX"],
+           "rate": SHARED.link["RATE_MAX"]}
+#: Largest |norm^2 - 1| of the attitude quaternion (shared.toml link.QUAT_NORM2_TOL).
+_QUAT_NORM2_TOL = SHARED.link["QUAT_NORM2_TOL"]
 
 
 def sample_from_odometry(msg) -> tuple[Sample | None, str]:
@@ -590,7 +595,7 @@ def sample_from_fields(time_usec, x, y, z, qw, qx, qy, qz, vx, vy, vz, rs, qr, y
     if max(abs(vx), abs(vz)) > _VEL_LIMIT or abs(qr) > _RATE_LIMIT:
         return None, "velocity or rate out of range"
     n2 = qw * qw + qx * qx + qy * qy + qz * qz
-    if abs(n2 - 1.0) > 1e-3:
+    if abs(n2 - 1.0) > _QUAT_NORM2_TOL:
         return None, f"quaternion norm^2 {n2:.4g} is not 1"
     # quat_to_theta(msg.q), inlined: the full-circle pitch in the path's vertical plane
     th = _atan2(2.0 * (qw * qy - qx * qz), qw * qw + qx * qx - qy * qy - qz * qz)

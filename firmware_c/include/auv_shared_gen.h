@@ -123,6 +123,18 @@ typedef enum {
 /** Lockstep: the largest transfer-id step of a command the servo integrates (a larger one is stale). [transfers] */
 #define AUV_DC_STEP_WINDOW 16
 
+/* ---- the plant link's sample limits ([link]; double constants) ----------------- */
+/* What a navigation sample (ODOMETRY) must satisfy (autopilot.runtime.mavlink_codec.
+ * sample_from_fields; the mps2-an386 firmware checks it in double, as Python does). */
+/** Largest |x| and |z| of a navigation sample. [m] */
+#define AUV_LINK_POS_MAX 10000000.0
+/** Largest max(|vx|, |vz|) (body velocities u, w) of a navigation sample. [m/s] */
+#define AUV_LINK_VEL_MAX 100.0
+/** Largest |pitchspeed| (q) of a navigation sample. [rad/s] */
+#define AUV_LINK_RATE_MAX 100.0
+/** Largest |qw^2 + qx^2 + qy^2 + qz^2 - 1| of a navigation sample's attitude quaternion (float32 fields, summed in double). [-] */
+#define AUV_LINK_QUAT_NORM2_TOL 0.001
+
 /* ---- numerical guards (auv_real) ---------------------------------------------- */
 /** Fuzzy inputs are clipped this many sigmas beyond the outer centres (autopilot.fuzzy.CLIP_SIGMAS): past it the basis no longer changes in double precision. [sigma] */
 #define AUV_CLIP_SIGMAS AUV_R(1000.0)
