@@ -3,6 +3,8 @@
 #   libcmocka-dev      C unit-test runner
 #   gcc-arm-none-eabi  Cortex-M4F cross build (make m4-report) + libnewlib for its libm
 #   valgrind           callgrind instruction counts (tools/bench_c.py)
+#   qemu-system-arm    the firmware on an emulated Cortex-M4F board (mps2-an386): make pil,
+#                      auv-sil --autopilot pil, tools/bench_pil.py
 # Set AUV_SETUP_CLANG=1 to add clang and its libFuzzer runtime (target `make fuzz`).
 # Does nothing when everything is already present; never removes anything.
 set -eu
@@ -10,6 +12,7 @@ need=""
 [ -f /usr/include/cmocka.h ] || need="$need libcmocka-dev"
 command -v arm-none-eabi-gcc >/dev/null 2>&1 || need="$need gcc-arm-none-eabi libnewlib-arm-none-eabi"
 command -v valgrind >/dev/null 2>&1 || need="$need valgrind"
+command -v qemu-system-arm >/dev/null 2>&1 || need="$need qemu-system-arm"
 command -v make >/dev/null 2>&1 || need="$need make"
 command -v gcc >/dev/null 2>&1 || need="$need gcc libc6-dev"
 if [ "${AUV_SETUP_CLANG:-0}" = "1" ]; then

@@ -139,6 +139,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="auv-sil", description=__doc__.split("\n\n")[0])
     add_scenario_args(p)
     p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--autopilot", choices=("runtime", "pil"), default="runtime",
+                   help="runtime: auv-autopilot (Python); pil: the C core as firmware on an "
+                        "emulated Cortex-M4F (QEMU mps2-an386, sim_plant.pil)")
     p.add_argument("--core", choices=("python", "c"), default="python",
                    help="the core auv-autopilot flies (python, or the C99 mirror)")
     p.add_argument("--rt-priority", type=int, default=0, metavar="N",
@@ -583,6 +586,41 @@ def autopilot_argv(a: argparse.Namespace, scen_file: FsPath, out: FsPath,
     return argv + _can_argv(a)
 
 
+def pil_argv(a: argparse.Namespace, scen_file: FsPath, out: FsPath) -> list[str]:
+    """The firmware bridge's command line (``--autopilot pil``: :mod:`sim_plant.pil`), the
+    same ready, progress and output files as auv-autopilot's."""
+    argv = [sys.executable, "-m", "sim_plant.pil", f"--scenario={scen_file}",
+            f"--plant-port={a.plant_port}", f"--timeout={a.timeout!r}",
+            f"--out={out / 'autopilot'}", f"--ready-file={out / 'autopilot_ready.json'}",
+            f"--progress-file={out / 'autopilot_progress.json'}"]
+    if getattr(a, "tlog_epoch", None) is not None:
+        argv.append(f"--tlog-epoch={a.tlog_epoch}")
+    return argv
+
+
+def check_pil_args(a: argparse.Namespace, scen: Scenario) -> None:
+    """``--autopilot pil`` flies what the firmware has (:mod:`sim_plant.pil`): lockstep, the
+    parameter table's defaults, no CAN servo, no signing, no ground station, no fault
+    injection. Raises UsageError with one line naming what is not in the firmware."""
+    from .pil import check_pil_params
+
+    if a.clock != "lockstep":
+        raise UsageError("--autopilot pil flies lockstep only (--clock lockstep)")
+    opts = {"signing_key": "--signing-key", "plant_signing_key": "--plant-signing-key",
+            "can_key": "--can-key", "gcs_target": "--gcs-target", "no_arm": "--no-arm",
+            "kill": "--kill", "servo_fault": "--servo-fault", "nan_window": "--nan-window",
+            "sensor_freeze": "--sensor-freeze", "rt_priority": "--rt-priority"}
+    opts.update({n: "--" + n.replace("_", "-") for n in UDP_OPTS + CAN_OPTS})
+    given = [flag for name, flag in opts.items() if getattr(a, name, None)]
+    if given:
+        raise UsageError(f"--autopilot pil: the firmware has no {', '.join(given)} (not in "
+                         "the firmware: see firmware_c/targets/mps2-an386/README.md)")
+    try:
+        check_pil_params(scen)
+    except ValueError as exc:
+        raise UsageError(f"--autopilot pil: {exc}") from None
+
+
 def plant_argv(a: argparse.Namespace, scen_file: FsPath, out: FsPath, plant_port: int) -> list[str]:
     """auv-plant's command line (without the fault options: ``pl_extra`` of :func:`run_sil`)."""
     argv = [sys.executable, "-m", "sim_plant.plant_node", f"--scenario={scen_file}",
@@ -661,7 +699,8 @@ def run_sil(a: argparse.Namespace, scen: Scenario, spec) -> tuple[int, dict]:
             state_file.unlink(missing_ok=True)
         # the scenario goes to every child as one file, not re-encoded into argv
         scen_file = scen.save(out / "scenario.toml")
-        ap_argv = autopilot_argv(a, scen_file, out, udp_faults or can_faults)
+        ap_argv = (pil_argv(a, scen_file, out) if a.autopilot == "pil"
+                   else autopilot_argv(a, scen_file, out, udp_faults or can_faults))
         if scen.servo:  # the fin servo on CAN, first, so it listens before the first command
             sv_dir = out / "servo"
             sv_dir.mkdir(exist_ok=True)
@@ -671,16 +710,25 @@ def run_sil(a: argparse.Namespace, scen: Scenario, spec) -> tuple[int, dict]:
             _say(a, f"started auv-servo (pid {sv.pid}) on CAN")
             _wait_ready(sv, sv_dir / "ready.json", "come up on the bus")
             _say(a, "auv-servo ready")
-        ap = Child("auv-autopilot", ap_argv, out / "autopilot.log")
+        ap_name = "auv-pil" if a.autopilot == "pil" else "auv-autopilot"
+        ap = Child(ap_name, ap_argv, out / "autopilot.log")
         children.append(ap)
-        _say(a, f"started auv-autopilot (pid {ap.pid})")
-        _wait_ready(ap, out / "autopilot_ready.json", "bind its ports")
+        _say(a, f"started {ap_name} (pid {ap.pid})" + (
+            ": the firmware in QEMU mps2-an386" if a.autopilot == "pil" else ""))
+        _wait_ready(ap, out / "autopilot_ready.json",
+                    "boot the firmware" if a.autopilot == "pil" else "bind its ports")
         ports = _load_json(out / "autopilot_ready.json")
-        gcs_host = "127.0.0.1" if a.gcs_bind == "0.0.0.0" else a.gcs_bind
-        other = f", or udpout:<this host's address>:{ports.get('gcs_port')}" if a.gcs_bind == "0.0.0.0" else ""
-        _say(a, f"auv-autopilot ready: plant UDP port {ports.get('plant_port')}, GCS UDP port "
-                f"{ports.get('gcs_port')}, GCS listening on {a.gcs_bind}:{ports.get('gcs_port')} "
-                f"(a GCS can connect: udpout:{gcs_host}:{ports.get('gcs_port')}{other})")
+        if a.autopilot == "pil":
+            _say(a, f"firmware up (QEMU pid {ports.get('qemu_pid')}): plant UDP port "
+                    f"{ports.get('plant_port')} bridged to its UART")
+        else:
+            gcs_host = "127.0.0.1" if a.gcs_bind == "0.0.0.0" else a.gcs_bind
+            other = (f", or udpout:<this host's address>:{ports.get('gcs_port')}"
+                     if a.gcs_bind == "0.0.0.0" else "")
+            _say(a, f"auv-autopilot ready: plant UDP port {ports.get('plant_port')}, GCS UDP "
+                    f"port {ports.get('gcs_port')}, GCS listening on {a.gcs_bind}:"
+                    f"{ports.get('gcs_port')} (a GCS can connect: udpout:{gcs_host}:"
+                    f"{ports.get('gcs_port')}{other})")
         pl_argv = plant_argv(a, scen_file, out, ports["plant_port"])
         pl = Child("auv-plant", pl_argv + pl_extra, out / "plant.log")
         children.append(pl)
@@ -762,6 +810,7 @@ def run_sil(a: argparse.Namespace, scen: Scenario, spec) -> tuple[int, dict]:
             c.stop()
     wall = time.monotonic() - t0
     info = {"ok": status == 0, "reason": reason, "wall_s": wall, "clock": a.clock,
+            "autopilot": a.autopilot,
             "tlog_epoch_s": a.tlog_epoch if a.clock == "lockstep" else None,
             "ports": ports, "children": {c.name: c.describe_exit() for c in children + dead}}
     if a.kill:
@@ -825,6 +874,9 @@ def collect(a, sc, info: dict) -> tuple[dict | None, np.ndarray]:
         summ["plant_tick_lateness_us"] = pl_sum["tick_lateness_us"]
     summ["events"] = ap_sum.get("events", [])
     summ["failsafe"] = ap_sum.get("failsafe", {})
+    if ap_sum.get("autopilot") == "pil":  # the firmware's own figures (sim_plant.pil)
+        summ["firmware"] = ap_sum.get("firmware", {})
+        summ["bridge"] = ap_sum.get("bridge", {})
     ap_faults = _load_json(out / "autopilot" / "faults.json")  # the harness's wrappers
     if ap_faults or "faults" in pl_sum:
         summ["faults"] = {"autopilot": ap_faults or None, "plant": pl_sum.get("faults")}
@@ -931,16 +983,17 @@ _SUP_EVENT = re.compile(r"^(FAILSAFE|RECOVERED|CLEARED) (\S+)( by operator)? at 
 def _print_summary(a, sc, summ: dict, files, info) -> None:
     settle = settle_text(summ)
     bad = summ["bad_input"]
+    il = "PIL" if info.get("autopilot") == "pil" else "SIL"
     if summ.get("steps"):
         line = (
-            f"{sc.controller} SIL ({info['clock']}): {summ['steps']} steps at "
+            f"{sc.controller} {il} ({info['clock']}): {summ['steps']} steps at "
             f"{summ['rate_hz']:g} Hz in {info['wall_s']:.2f} s wall (x{info.get('rtf') or 0:.1f} "
             f"real time), settle {settle}, max |delta_c| {summ['max_abs_delta_c_deg']:.4g} deg, "
             f"IAE(z_e) {summ['iae_z_e']:.3f} m s, final z_e {summ['final_z_e']:.2e} m, bad input "
             f"{bad['total']} -> {a.out}"
         )
     else:
-        line = (f"{sc.controller} SIL ({info['clock']}): 0 steps in {info['wall_s']:.2f} s wall, "
+        line = (f"{sc.controller} {il} ({info['clock']}): 0 steps in {info['wall_s']:.2f} s wall, "
                 f"bad input {bad['total']} -> {a.out}")
     print(line)
     print(summ["failsafe_summary"])  # even with --quiet: the run's failsafe events, or none
@@ -957,6 +1010,15 @@ def _print_summary(a, sc, summ: dict, files, info) -> None:
         print(f"  range readings: {rr.get('sent_by_plant')} DISTANCE_SENSOR sent by the plant, "
               f"{ar.get('received', 0)} received and {ar.get('used', 0)} used by the autopilot, "
               f"refused or dropped {refused or 'none'}")
+    fw = summ.get("firmware")
+    if fw is not None:
+        c = fw.get("counters", {})
+        mean = fw.get("step_ticks_mean")
+        print(f"  firmware (QEMU mps2-an386): {c.get('RX_SAMPLE', 0)} samples stepped, "
+              f"repeats {c.get('RX_REPEAT', 0)}, watchdog trips {c.get('WDG_TRIPS', 0)}, "
+              f"stack high-water {fw.get('stack_max_bytes')} B, auv_step "
+              f"{'?' if mean is None else f'{mean:.0f}'} SysTick ticks mean (max "
+              f"{fw.get('step_ticks_max')}; instructions: tools/bench_pil.py)")
     rt = summ.get("runtime", {})
     fs = summ.get("failsafe", {})
     print(f"  autopilot: {rt.get('exit_reason', '?')}; sensor-loss failsafes "
@@ -1085,6 +1147,8 @@ def check_args(a: argparse.Namespace, argv: Sequence[str]) -> tuple[Scenario, ob
         if k["restart_after_s"] is not None and k["restart_after_s"] <= a.sensor_timeout:
             raise UsageError("kill: restart_after_s must exceed --sensor-timeout (the "
                              "autopilot takes a new plant only after its sensor failsafe)")
+    if a.autopilot == "pil":
+        check_pil_args(a, scen)
     return scen, sc
 
 
