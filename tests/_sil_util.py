@@ -103,11 +103,17 @@ class Peer:
                 return out
 
     def wait_for(self, pred, timeout: float):
-        """All messages received until ``pred(msg)`` holds for one (returned last) or timeout."""
+        """All messages received until ``pred(msg)`` holds for one (returned last) or timeout.
+        Returns as soon as it holds: the datagrams after it stay in the socket."""
         seen = []
         end = time.monotonic() + timeout
         while time.monotonic() < end:
-            for m in self.recv(0.02):
+            try:
+                data, addr = self.sock.recvfrom(65535)  # blocks up to the socket's 0.05 s
+            except (TimeoutError, BlockingIOError):
+                continue
+            self.last_addr = addr
+            for m in self.dec.decode(data):
                 seen.append(m)
                 if pred(m):
                     return m, seen

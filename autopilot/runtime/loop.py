@@ -484,17 +484,19 @@ class Autopilot:
         cmd = o.command
         self.cmd = cmd
         self.last_answer = cmd
-        port.answer(tu, cmd, self.armed)
-        c2 = pc()
         row = o.row
         if not self.lockstep:  # the log's t: the sample's time stamp (module doc, "Clocks")
             row = row._replace(t=tu * 1e-6)
+        # the row first: a stop (SIGTERM) between the two never leaves a command sent without
+        # its row in the log
         self.rec.row(row)
+        port.answer(tu, cmd, self.armed)
+        c2 = pc()
         self.gcs.telemetry(self.t_usec if self.lockstep else self._wall_us())
         c3 = pc()
         tm = self.stats.timing
         tm["core"] += c1 - c0
-        tm["send"] += c2 - c1
+        tm["send"] += c2 - c1  # the row (buffered) and the answer
         tm["log_telemetry"] += c3 - c2
         self.stats.steps += 1
         self.stats.busy_s += c3 - c0
