@@ -50,7 +50,7 @@ HAVE_ARM := $(shell command -v $(ARM_CC) >/dev/null 2>&1 && echo yes)
 HAVE_CLANG := $(shell echo 'int LLVMFuzzerTestOneInput(const char *d, unsigned long n) { (void)d; (void)n; return 0; }' | $(CLANG) -fsanitize=fuzzer -x c - -o /dev/null >/dev/null 2>&1 && echo yes)
 
 .PHONY: all static shared test sanitize test-dronecan sanitize-dronecan bench m4 m4-report \
-        m4-nodouble m4-dronecan fuzz gen-check clean
+        m4-nodouble m4-dronecan fuzz gen-check clean pil pil-report pil-bench
 
 all: static shared
 
@@ -250,6 +250,97 @@ ifeq ($(HAVE_CLANG),yes)
 	./$(B)/fuzz_step -max_total_time=$(FUZZ_SECONDS) -max_len=512
 else
 	@echo "SKIP make fuzz: $(CLANG) with the libFuzzer runtime not found (AUV_SETUP_CLANG=1 ./setup.sh: clang libclang-rt-dev)"
+endif
+
+# ---- firmware on QEMU mps2-an386 (processor in the loop) --------------------------------
+# targets/mps2-an386/README.md. The core's Cortex-M4F objects (build/m4/, M4FLAGS, no servo
+# codec) + startup, board and main of the target + the mavgen C library (generated into
+# build/pil/mavlink/ from pymavlink's common.xml at build time, never committed) + newlib-nano's
+# libm. Not -flto: the -fstack-usage / -fcallgraph-info figures of the objects are those of the
+# image (pil-report's static stack chain). No heap: the link fails on a _sbrk / malloc reference.
+#   make pil          build/pil/auv_pil.elf (and auv_pil_bench.elf: the step timed right after a
+#                     SysTick interrupt, for tools/bench_pil.py under -icount)
+#   make pil-report   sizes, heap check, -fstack-usage, the static worst stack chain
+#   make pil-bench    tools/bench_pil.py: instructions per step under QEMU -icount, CPU share
+QEMU_ARM ?= qemu-system-arm
+PIL_DIR := targets/mps2-an386
+PB := $(B)/pil
+PIL_SRCS := $(PIL_DIR)/startup.c $(PIL_DIR)/board.c $(PIL_DIR)/main.c
+PIL_HDRS := $(PIL_DIR)/board.h $(HDRS)
+# the core's float sources (M4SRCS without the servo codec), compiled again here with the call
+# graph (-fcallgraph-info=su) for the static stack chain; the same M4FLAGS, the same code
+PIL_CORE_SRCS := $(filter-out src/servo_codec.c src/servo_units.c,$(M4SRCS))
+PIL_CORE := $(patsubst src/%.c,$(PB)/core/%.o,$(PIL_CORE_SRCS))
+PIL_OBJ := $(patsubst $(PIL_DIR)/%.c,$(PB)/%.o,$(PIL_SRCS))
+PIL_BENCH_OBJ := $(PB)/startup.o $(PB)/board.o $(PB)/main_bench.o
+PIL_MAVLINK := $(PB)/mavlink/common/mavlink.h
+PIL_CFLAGS := $(WARN) $(FPFLAGS) $(M4FLAGS) -fcallgraph-info=su -Iinclude -Isrc -I$(PIL_DIR) \
+              -isystem $(PB)/mavlink
+PIL_LDFLAGS := $(M4FLAGS) -specs=nano.specs -nostartfiles -Wl,--gc-sections -T $(PIL_DIR)/link.ld
+HAVE_PYMAVLINK = $(shell $(PYTHON) -c 'import pymavlink' >/dev/null 2>&1 && echo yes)
+HAVE_QEMU_ARM := $(shell command -v $(QEMU_ARM) >/dev/null 2>&1 && echo yes)
+# pymavlink's common.xml, found from the package (deferred: only when the library is generated)
+MAVLINK_XML = $(shell $(PYTHON) -c 'import os, pymavlink; print(os.path.join(os.path.dirname(pymavlink.__file__), "dialects", "v20", "common.xml"))')
+
+$(PIL_MAVLINK):
+	@rm -rf $(PB)/mavlink
+	@mkdir -p $(PB)
+	$(PYTHON) -m pymavlink.tools.mavgen --lang C --wire-protocol 2.0 --output $(PB)/mavlink $(MAVLINK_XML) >/dev/null
+	@test -f $@
+
+$(PB)/%.o: $(PIL_DIR)/%.c $(PIL_HDRS) $(PIL_MAVLINK)
+	@mkdir -p $(@D)
+	$(ARM_CC) $(PIL_CFLAGS) -c $< -o $@
+$(PB)/core/%.o: src/%.c $(HDRS)
+	@mkdir -p $(@D)
+	$(ARM_CC) $(WARN) $(FPFLAGS) $(M4FLAGS) -fcallgraph-info=su -Iinclude -Isrc -c $< -o $@
+$(PB)/main_bench.o: $(PIL_DIR)/main.c $(PIL_HDRS) $(PIL_MAVLINK)
+	@mkdir -p $(@D)
+	$(ARM_CC) $(PIL_CFLAGS) -DAUV_PIL_TICK_SYNC -c $< -o $@
+
+# link, then refuse an image with a heap (malloc, _sbrk) or a call into the semihosting console
+$(PB)/auv_pil.elf: $(PIL_OBJ) $(PIL_CORE) $(PIL_DIR)/link.ld
+	$(ARM_CC) $(PIL_LDFLAGS) -Wl,-Map=$(PB)/auv_pil.map $(PIL_OBJ) $(PIL_CORE) -o $@ -lm
+	@if $(ARM_NM) $@ | grep -qwE '_sbrk|_sbrk_r|malloc|_malloc_r|free|_free_r|realloc'; then \
+	  echo "FAIL $@ links a heap:"; $(ARM_NM) $@ | grep -wE '_sbrk|_sbrk_r|malloc|_malloc_r|free|_free_r|realloc'; rm -f $@; exit 1; fi
+$(PB)/auv_pil_bench.elf: $(PIL_BENCH_OBJ) $(PIL_CORE) $(PIL_DIR)/link.ld
+	$(ARM_CC) $(PIL_LDFLAGS) $(PIL_BENCH_OBJ) $(PIL_CORE) -o $@ -lm
+	@if $(ARM_NM) $@ | grep -qwE '_sbrk|_sbrk_r|malloc|_malloc_r|free|_free_r|realloc'; then \
+	  echo "FAIL $@ links a heap"; rm -f $@; exit 1; fi
+
+pil:
+ifeq ($(HAVE_ARM),yes)
+ifeq ($(HAVE_PYMAVLINK),yes)
+	@$(MAKE) --no-print-directory $(PB)/auv_pil.elf $(PB)/auv_pil_bench.elf
+else
+	@echo "SKIP make pil: pymavlink not importable by $(PYTHON) (its mavgen generates the MAVLink C library; ./tools/setup)"
+endif
+else
+	@echo "SKIP make pil: $(ARM_CC) not found (apt-get install -y --no-install-recommends gcc-arm-none-eabi libnewlib-arm-none-eabi, or run ./setup.sh)"
+endif
+
+pil-report:
+ifeq ($(HAVE_ARM),yes)
+ifeq ($(HAVE_PYMAVLINK),yes)
+	@$(MAKE) --no-print-directory $(PB)/auv_pil.elf
+	$(PYTHON) ../tools/bench_pil.py --static
+else
+	@echo "SKIP make pil-report: pymavlink not importable by $(PYTHON) (./tools/setup)"
+endif
+else
+	@echo "SKIP make pil-report: $(ARM_CC) not found (run ./setup.sh)"
+endif
+
+pil-bench:
+ifeq ($(HAVE_ARM)$(HAVE_QEMU_ARM),yesyes)
+ifeq ($(HAVE_PYMAVLINK),yes)
+	@$(MAKE) --no-print-directory $(PB)/auv_pil.elf $(PB)/auv_pil_bench.elf
+	$(PYTHON) ../tools/bench_pil.py
+else
+	@echo "SKIP make pil-bench: pymavlink not importable by $(PYTHON) (./tools/setup)"
+endif
+else
+	@echo "SKIP make pil-bench: $(ARM_CC) or $(QEMU_ARM) not found (run ./setup.sh)"
 endif
 
 gen-check:
