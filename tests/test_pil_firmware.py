@@ -185,7 +185,7 @@ def test_boot_step_repeat_stale_invalid_and_poweroff(image: Path) -> None:
     assert rep["RX_INVALID"] == 3
     assert set(rep) >= {"RX_SAMPLE", "RX_REPEAT", "RX_STALE", "RX_INVALID", "RX_FOREIGN",
                         "RX_UNEXP", "RX_BADCRC", "RX_UNSUPP", "RX_FINSTAT", "WDG_TRIPS",
-                        "STACK_MAX", "TICKS_MAX"}
+                        "STACK_MAX", "STEP_TICKS"}
 
 
 def _bad_quat(tu: int):
@@ -198,7 +198,7 @@ def _bad_quat(tu: int):
 def test_bad_input_is_counted_and_the_next_sample_answered(image: Path) -> None:
     """Bad CRC, random garbage (with start bytes 0xFD in it) between frames, a foreign sysid,
     MAVLink 1, another message id, DISTANCE_SENSOR, fin status: counted, never answered; the
-    next valid sample is answered. Bytes 0x00 0x01 0x03 0x0A 0x0D 0x11 0x13 0x1A 0xFD go through
+    next valid sample is answered, also one swallowed by a false frame start. Bytes 0x00 0x01 0x03 0x0A 0x0D 0x11 0x13 0x1A 0xFD go through
     -serial stdio unchanged both ways (time_usec is echoed)."""
     rnd = random.Random(7)
     with PilQemu(image, timeout_s=30.0) as fw:
@@ -226,9 +226,16 @@ def test_bad_input_is_counted_and_the_next_sample_answered(image: Path) -> None:
         assert _answers(fw, 0.3) == []
         cmd, row = _step(fw, _odo(tu + 5000), wait=3.0)  # after the garbage's 0xFD frame
         assert math.isfinite(cmd.controls[0]) and row is not None
+        # a start byte with the longest length right before a sample swallows it: the frame,
+        # left incomplete, is given up after 200 ms of silence and the sample found again
+        t0 = time.monotonic()
+        fw.send(b"\xfd\xff\x00\x00")
+        cmd, row = _step(fw, _odo(tu + 10000), wait=3.0)
+        print(f"sample behind a false start byte answered after {time.monotonic() - t0:.3f} s")
+        assert row is not None and time.monotonic() - t0 >= 0.2
         rep = _report(fw)
     print(rep)
-    assert rep["RX_SAMPLE"] == 2 and rep["RX_BADCRC"] >= 1 and rep["RX_FOREIGN"] == 2
+    assert rep["RX_SAMPLE"] == 3 and rep["RX_BADCRC"] >= 1 and rep["RX_FOREIGN"] == 2
     assert rep["RX_UNEXP"] >= 2 and rep["RX_UNSUPP"] == 1 and rep["RX_FINSTAT"] == 1
     assert rep["RX_HBEAT"] == 1 and rep["RX_UNEXP"] == 2 and rep["RX_GARBAGE"] >= 200 and rep["RX_INVALID"] == 0
 

@@ -425,6 +425,24 @@ def fly_case1(duration_s: float = 60.0, elf: Path = BENCH_ELF, icount: bool = Tr
     return Flight(ticks, vticks, stack, cmds, z_e, time.monotonic() - t_wall, report)
 
 
+def host_reference(duration_s: float) -> float | None:
+    """Final z_e [m] of the same Case I closed loop in process with the host's float build of
+    the core (autopilot.ccore, float) through the link's float32 encodings; None when the host
+    library cannot be built."""
+    try:
+        from autopilot.ccore import make_c_step
+        from autopilot.record import LOG_COLUMNS
+        from autopilot.runtime.mavlink_codec import float32_command, float32_measurement
+        from sim_plant.closed_loop import RunSpec, run
+
+        r = run(RunSpec(duration_s=duration_s, step_fn=lambda cfg: make_c_step(cfg, "float"),
+                        encode=float32_measurement, encode_cmd=float32_command))
+    except (RuntimeError, OSError) as exc:
+        print(f"  (host float reference not run: {exc})")
+        return None
+    return float(r.data[-1, LOG_COLUMNS.index("z_e")])
+
+
 def percentile(v: Iterable[float], q: float) -> float:
     """The q-quantile (0..1) of v, nearest rank (an element of v: repeatable)."""
     s = sorted(v)
@@ -470,13 +488,17 @@ def print_flight(f: Flight, fig: ImageFigures) -> bool:
     period = TARGET_HZ / 200.0  # cycles per 5 ms
     print(f"== Case I lockstep flight: {len(insn)} steps ({len(insn) / 200:.1f} s at 200 Hz) in "
           f"{f.wall_s:.1f} s wall, QEMU -icount shift=0,sleep=off ==")
-    print(f"  final |z_e| {abs(f.z_e[-1]):.4f} m, peak |delta_c| {max(map(abs, f.commands)):.4f} "
-          "rad")
+    ref = host_reference(len(f.z_e) / 200.0)
+    ref_s = f", the host's float build in process: {abs(ref):.4f} m" if ref is not None else ""
+    print(f"  final |z_e| {abs(f.z_e[-1]):.4f} m{ref_s}; peak |delta_c| "
+          f"{max(map(abs, f.commands)):.4f} rad")
     print(f"instructions per auv_step (SysTick counts x {INSN_PER_TICK}, resolution "
-          f"{INSN_PER_TICK}): median {med:.0f}, p99 {p99:.0f}, max {mx:.0f}, first step "
-          f"{insn[0]} (the first step's extra work: filters / history initialised)")
-    print(f"  of which SysTick interrupts during the step: at most 1 per "
-          f"{SYSCLK_HZ // 1000} counts (1 kHz)")
+          f"{INSN_PER_TICK}): median {med:.0f}, p99 {p99:.0f}, max {mx:.0f}, min {min(insn)}, "
+          f"first step {insn[0]}")
+    top = sorted({v: insn.count(v) for v in set(insn)}.items(), key=lambda kv: -kv[1])[:4]
+    print("  most frequent counts: " + ", ".join(f"{v} ({100 * c / len(insn):.1f} %)"
+                                                 for v, c in top)
+          + " (the bench image starts each step right after a SysTick interrupt: none inside)")
     print(f"sample validation in double (newlib soft double, atan2, round; outside auv_step): "
           f"median {statistics.median(vinsn):.0f}, max {max(vinsn)} instructions")
     ok = True
@@ -515,8 +537,13 @@ def main(argv: list[str] | None = None) -> int:
     flights = [fly_case1(a.duration) for _ in range(max(1, a.repeat))]
     ok = print_flight(flights[0], fig) and ok
     if len(flights) > 1:
-        same = all(f.step_ticks == flights[0].step_ticks and f.val_ticks == flights[0].val_ticks
-                   and f.commands == flights[0].commands for f in flights[1:])
+        f0 = flights[0]
+        same = all(f.step_ticks == f0.step_ticks and f.val_ticks == f0.val_ticks
+                   and f.commands == f0.commands for f in flights[1:])
+        for f in flights[1:]:
+            print(f"  steps with another count: {sum(a != b for a, b in zip(f.step_ticks, f0.step_ticks, strict=True))}, "
+                  f"validations: {sum(a != b for a, b in zip(f.val_ticks, f0.val_ticks, strict=True))}, "
+                  f"commands: {sum(a != b for a, b in zip(f.commands, f0.commands, strict=True))}")
         print(f"repeatable: {len(flights)} flights, identical step counts and commands: "
               f"{_pf(same)}")
         ok = ok and same

@@ -62,8 +62,11 @@
 #define STATUSTEXT_WINDOW_MS 1000u
 /** A frame the parser is inside of with no byte for this long is given up [ms] and its bytes
  *  after the start byte are parsed again (a start byte in garbage must not swallow the next
- *  real frame while the plant waits for an answer). */
-#define RX_FRAME_TIMEOUT_MS 50u
+ *  real frame while the plant waits for an answer). A real frame's bytes come back to back
+ *  (about 50 us apart under QEMU); one given up by a longer stall of the host is lost like a
+ *  dropped datagram (the plant's lockstep retransmission answers it). Well below the watchdog's
+ *  FS_SENS_TMO_S. */
+#define RX_FRAME_TIMEOUT_MS 200u
 
 /** DEBUG_FLOAT_ARRAY "AUV_ROW" layout (data[i]); README.md of this directory. */
 enum {
@@ -217,7 +220,7 @@ static void send_report(void)
     send_int("WDG_TRIPS", g_n.wdg_trips);
     send_int("TX_TXTDROP", g_n.text_dropped);
     send_int("STACK_MAX", board_stack_used());
-    send_int("TICKS_MAX", g_n.step_ticks_max);
+    send_int("STEP_TICKS", g_n.step_ticks_max); /* STEP_TICKS_MAX cut to the 10-char field */
 }
 
 /* ---- a navigation sample ------------------------------------------------------------------ */
@@ -337,6 +340,9 @@ static void on_odometry(const mavlink_message_t *msg)
         send_command(g_last_usec, g_last_cmd, 1);
         return;
     }
+#ifdef AUV_PIL_TICK_SYNC
+    board_wait_tick(); /* bench image: the validation's count repeatable too (below) */
+#endif
     t0 = board_ticks();
     ok = sample_from_odometry(&o, &m);
     val_ticks = board_ticks() - t0;
