@@ -323,7 +323,7 @@ pil-report:
 ifeq ($(HAVE_ARM),yes)
 ifeq ($(HAVE_PYMAVLINK),yes)
 	@$(MAKE) --no-print-directory $(PB)/auv_pil.elf
-	$(PYTHON) ../tools/bench_pil.py --static
+	$(PYTHON) ../tools/bench_pil.py --static --no-build
 else
 	@echo "SKIP make pil-report: pymavlink not importable by $(PYTHON) (./tools/setup)"
 endif
