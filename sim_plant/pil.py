@@ -23,8 +23,10 @@ the same way:
   kind, watchdog trips, stack high-water mark, the largest step in SysTick ticks), its
   events (STATUSTEXT), the watchdog's trips with the wall time from the last sample forwarded
   to the first neutral command, and the bridge's own counters;
-* ``uart.tlog``: every frame both ways (the plant's datagrams and the firmware's frames),
-  stamped as the runtime's lockstep tlogs are (the run's epoch + the sample time).
+* ``uart.tlog``: every frame both ways (the plant's and the firmware's; not bytes that do not
+  parse), stamped as the runtime's lockstep tlogs are (the run's epoch + the sample time). The
+  firmware's heartbeats and counters carry its own clock (SysTick on host time), so only the
+  frames that answer samples repeat byte for byte from run to run.
 
 Only what the firmware has is flown: the core's law with the parameter table's defaults
 (the generated header), lockstep, no failsafe supervisor (its watchdog only), no ground
@@ -83,16 +85,18 @@ EXIT_TIMEOUT_S = 5.0
 ROW_FIELDS = ("delta_c", "status", "s", "x_e", "z_e", "v_e", "q_e", "v_v", "q_d", "s_dot", "A",
               "delta_0", "delta_1A", "E_sgn", "comp", "delta_ca", "saturated", "E_hat",
               "w0_norm", "w1_norm", "w2_norm", "x_d", "z_d", "v_d", "has_diag", "step_ticks",
-              "stack_max")
+              "stack_max", "validate_ticks")
 _RI = {n: i for i, n in enumerate(ROW_FIELDS)}
 ROW_ARRAY_ID = 1
 ROW_NAME = "AUV_ROW"
 #: the firmware's counters (NAMED_VALUE_INT), in the order of the report
 COUNTERS = ("RX_SAMPLE", "RX_REPEAT", "RX_STALE", "RX_INVALID", "RX_FOREIGN", "RX_UNEXP",
-            "RX_BADCRC", "RX_UNSUPP", "RX_FINSTAT", "WDG_TRIPS", "STACK_MAX", "STEP_TICKS_MAX")
+            "RX_BADCRC", "RX_UNSUPP", "RX_FINSTAT", "RX_HBEAT", "RX_GARBAGE", "WDG_TRIPS",
+            "STACK_MAX", "STEP_TICKS", "TX_TXTDROP")
 #: the firmware's refusal counters as the runtime's bad-input kinds (link.plant.bad)
 _BAD_KINDS = {"RX_STALE": "time", "RX_INVALID": "invalid", "RX_FOREIGN": "foreign",
-              "RX_UNEXP": "unexpected", "RX_BADCRC": "bad_crc", "RX_UNSUPP": "unsupported"}
+              "RX_UNEXP": "unexpected", "RX_BADCRC": "bad_crc", "RX_UNSUPP": "unsupported",
+              "RX_GARBAGE": "garbage"}
 #: SysTick of the board (QEMU mps2-an386: 25 MHz processor clock)
 SYSTICK_HZ = 25e6
 
@@ -109,7 +113,7 @@ def qemu_argv(image: str | os.PathLike = IMAGE, icount_shift: int | None = None,
     monitor, semihosting for the firmware's exit code; with ``icount_shift`` a deterministic
     instruction counter (1 instruction = 2**shift ns of virtual time)."""
     argv = [qemu, "-M", "mps2-an386", "-cpu", "cortex-m4", "-kernel", str(image),
-            "-display", "none", "-monitor", "none", "-serial", "stdio",
+            "-display", "none", "-monitor", "none", "-serial", "stdio", "-nic", "none",
             "-semihosting-config", "enable=on,target=native"]
     if icount_shift is not None:
         argv += ["-icount", f"shift={int(icount_shift)}"]
@@ -190,8 +194,9 @@ class Bridge:
                       "neutral_commands": 0, "rows": 0, "rows_without_sample": 0,
                       "firmware_bad_frames": 0, "plant_samples_invalid_here": 0}
         self.watchdog: list[dict] = []
-        self.t_us = 0  # the newest sample time forwarded [us]
+        self.t_us = -1  # the newest sample time forwarded [us] (-1: none yet)
         self.last_dgram_wall: float | None = None
+        self.last_sample_wall: float | None = None
         self.wall0 = time.monotonic()
         self.end_reason = ""
         self.ended = False
@@ -235,7 +240,7 @@ class Bridge:
         st = self.stats
         st["frames_from_firmware"] += 1
         raw = bytes(m.get_msgbuf())
-        self.tlog.write(self.epoch_us + self.t_us, raw)
+        self.tlog.write(self.epoch_us + max(self.t_us, 0), raw)
         if mid == mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
             st["commands"] += 1
             if not (m.flags & mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP):
@@ -255,7 +260,8 @@ class Bridge:
             self.fw_status = int(m.system_status)
 
     def _t(self) -> float:
-        return int(round(self.t_us / (self.h * 1e6))) * self.h
+        """The control time [s] of the newest sample forwarded (0 before the first)."""
+        return int(round(max(self.t_us, 0) / (self.h * 1e6))) * self.h
 
     def _event(self, text: str) -> None:
         """A firmware STATUSTEXT as an event; the watchdog's under the runtime's names of the
@@ -268,13 +274,14 @@ class Bridge:
         self.rec.event(self._t(), mavlink.MAV_SEVERITY_INFO, text)
 
     def _neutral(self, m) -> None:
-        """A watchdog command (not lockstep): its value and the wall time since the last
-        datagram forwarded; the first of each trip is kept."""
+        """A watchdog command (not lockstep): its value and the wall time since the last new
+        valid sample was forwarded; one entry per trip (a trip ends with the next step the
+        firmware reports)."""
         now = time.monotonic()
         if self.watchdog and self.watchdog[-1]["open"]:
             self.watchdog[-1]["commands"] += 1
             return
-        since = now - self.last_dgram_wall if self.last_dgram_wall is not None else None
+        since = now - self.last_sample_wall if self.last_sample_wall is not None else None
         self.watchdog.append({"open": True, "t_s": self._t(), "value_rad": float(m.controls[0]),
                               "wall_s_after_last_sample": since, "commands": 1})
 
@@ -288,6 +295,8 @@ class Bridge:
         for k in [k for k in self.pending if k < tu]:
             del self.pending[k]
         sample, fin = got
+        if self.watchdog and self.watchdog[-1]["open"]:  # stepping again: the trip is over
+            self.watchdog[-1]["open"] = False
         data = list(m.data)
         self.rec.row(row_from_report(tu, self.h, sample, fin, data))
         self.stats["rows"] += 1
@@ -313,10 +322,7 @@ class Bridge:
                 continue
             self.stats["datagrams_in"] += 1
             self.last_dgram_wall = time.monotonic()
-            if self.watchdog and self.watchdog[-1]["open"]:
-                self.watchdog[-1]["open"] = False
             self._note(data)
-            self.tlog.write(self.epoch_us + self.t_us, data)
             self._to_uart(data)
 
     def _note(self, data: bytes) -> None:
@@ -325,6 +331,8 @@ class Bridge:
         fin = _NAN
         for m in self.pl.parse_buffer(data) or []:
             mid = m.get_msgId()
+            if mid >= 0:  # one tlog record per frame (the runtime's tlogs); garbage: none
+                self.tlog.write(self.epoch_us + max(self.t_us, 0), bytes(m.get_msgbuf()))
             if mid == mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS:
                 fin = float(m.actuator[0])
             elif mid == mavlink.MAVLINK_MSG_ID_ODOMETRY:
@@ -332,8 +340,9 @@ class Bridge:
                 tu = int(m.time_usec)
                 if smp is None:
                     self.stats["plant_samples_invalid_here"] += 1
-                else:
+                elif tu > self.t_us:  # a new valid sample: what feeds the firmware's watchdog
                     self.pending[tu] = (smp, fin)
+                    self.last_sample_wall = self.last_dgram_wall
                 if tu > self.t_us:
                     self.t_us = tu
             elif (mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT
@@ -417,7 +426,7 @@ class Bridge:
         self._progress_next = now + 0.5
         tmp = self.progress_file + ".tmp"
         with open(tmp, "w") as f:
-            json.dump({"t": self.t_us * 1e-6, "steps": self.stats["rows"],
+            json.dump({"t": max(self.t_us, 0) * 1e-6, "steps": self.stats["rows"],
                        "wall": now - self.wall0}, f)
         os.replace(tmp, self.progress_file)
 
@@ -436,7 +445,7 @@ class Bridge:
                 "status_at_end": self.fw_status,
                 "stack_max_bytes": c.get("STACK_MAX"),
                 "step_ticks_mean": self.step_ticks_sum / rows if rows else None,
-                "step_ticks_max": c.get("STEP_TICKS_MAX"),
+                "step_ticks_max": c.get("STEP_TICKS"),
                 "systick_hz": SYSTICK_HZ,
             },
             "bridge": dict(self.stats),

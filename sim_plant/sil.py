@@ -742,6 +742,8 @@ def run_sil(a: argparse.Namespace, scen: Scenario, spec) -> tuple[int, dict]:
             pace = dur / a.speed if a.speed > 0 else 0.0
             real = dur if a.clock == "realtime" else 0.0
             wall_limit = STARTUP_S + 2.0 * max(pace, real) + dur
+            if a.autopilot == "pil":  # QEMU's UART: about x0.3 real time (docs/pil.md)
+                wall_limit = STARTUP_S + 2.0 * max(pace, real) + 10.0 * dur
         finished_at = {}
         restart_at = None
         pl_t0 = time.monotonic()
