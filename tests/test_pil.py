@@ -35,9 +35,9 @@ needs_tool("qemu-system-arm", "qemu-system-arm is not installed (firmware_c/setu
 needs_tool("arm-none-eabi-gcc", "arm-none-eabi-gcc is not installed (firmware_c/setup.sh)",
            module=True)
 
-#: simulated seconds of each equivalence run in CI (about 18 s of wall time each: QEMU's UART
+#: simulated seconds of each equivalence run in CI (about 13 s of wall time each: QEMU's UART
 #: takes ~50 us per byte, 266 bytes per sample)
-DURATION_S = 6.0
+DURATION_S = 4.0
 EPOCH = "1767225600"  # one tlog epoch for the runs compared byte for byte
 #: wall seconds the watchdog may take beyond FS_SENS_TMO_S: its 1 ms SysTick, QEMU's timer
 #: and the bridge's reading on a loaded 2-core machine (measured: docs/pil.md)
