@@ -208,6 +208,8 @@ class SharedTable:
     bf_mode: Mapping[str, int]  # bottom-following mode -> value
     dronecan: Mapping[str, int]  # the DroneCAN profile's ids, priorities, timeouts
     link: Mapping[str, float]  # the plant link's sample limits (mavlink_codec.sample_from_fields)
+    pil_row: Mapping[str, int]  # the firmware's AUV_ROW report: value name -> index in data[]
+    pil_counter: Mapping[str, int]  # the firmware's counters (NAMED_VALUE_INT) -> report order
     sinusoid: Mapping[str, float]  # defaults of the path (40): a, z0, b, omega
     vehicle_fields: tuple[VehicleField, ...]
     units: Mapping[str, str]  # "section.NAME" -> unit, for documentation
@@ -273,13 +275,17 @@ def parse_shared(raw: Mapping[str, Any]) -> SharedTable:
         override = frozenset(n for n, r in lim_rows.items() if r.get("override", False))
         consts = {n: _num(f"const.{n}", r["value"], float) for n, r in named("const").items()}
         enums = {}
-        for sec in ("sb_reject", "bf_mode"):
+        for sec in ("sb_reject", "bf_mode", "pil_row", "pil_counter"):
             e = {n: _num(f"{sec}.{n}", r["value"], int) for n, r in named(sec).items()}
             if sorted(e.values()) != list(range(len(e))):
                 raise RuntimeError(f"shared.toml: [{sec}] values must be 0..n-1")
             enums[sec] = e
         if len(enums["sb_reject"]) != limits.get("SB_N_REJECT"):
             raise RuntimeError("shared.toml: limit.SB_N_REJECT must count [sb_reject]")
+        if len(enums["pil_row"]) > 58:  # DEBUG_FLOAT_ARRAY.data
+            raise RuntimeError("shared.toml: [pil_row] has more than 58 values")
+        if any(len(n) > 10 for n in enums["pil_counter"]):  # NAMED_VALUE_INT.name
+            raise RuntimeError("shared.toml: a [pil_counter] name is longer than 10 characters")
         dronecan = {n: _num(f"dronecan.{n}", r["value"], int)
                     for n, r in named("dronecan").items()}
         link = {n: _num(f"link.{n}", r["value"], float) for n, r in named("link").items()}
@@ -303,7 +309,8 @@ def parse_shared(raw: Mapping[str, Any]) -> SharedTable:
     return SharedTable(
         status=ro(status), errors=ro(errors), can_reject=ro(can_reject), limits=ro(limits),
         limit_override=override, consts=ro(consts), sb_reject=ro(enums["sb_reject"]),
-        bf_mode=ro(enums["bf_mode"]), dronecan=ro(dronecan), link=ro(link), sinusoid=ro(sinusoid),
+        bf_mode=ro(enums["bf_mode"]), dronecan=ro(dronecan), link=ro(link),
+        pil_row=ro(enums["pil_row"]), pil_counter=ro(enums["pil_counter"]), sinusoid=ro(sinusoid),
         vehicle_fields=tuple(vf), units=ro(units), descs=ro(descs),
     )
 

@@ -53,7 +53,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path as FsPath
 
-from autopilot.params import ParamError, Params
+from autopilot.params import SHARED, ParamError, Params
 from autopilot.record import LogRow
 from autopilot.runtime.mavlink_codec import (
     AUTOPILOT_COMPID,
@@ -81,18 +81,14 @@ BOOT_TIMEOUT_S = 10.0
 #: s of wall time the firmware has to exit after the plant's end-of-run heartbeat
 EXIT_TIMEOUT_S = 5.0
 
-#: data[] of the AUV_ROW report (DEBUG_FLOAT_ARRAY array_id 1), in order (the UART protocol)
-ROW_FIELDS = ("delta_c", "status", "s", "x_e", "z_e", "v_e", "q_e", "v_v", "q_d", "s_dot", "A",
-              "delta_0", "delta_1A", "E_sgn", "comp", "delta_ca", "saturated", "E_hat",
-              "w0_norm", "w1_norm", "w2_norm", "x_d", "z_d", "v_d", "has_diag", "step_ticks",
-              "stack_max", "validate_ticks")
-_RI = {n: i for i, n in enumerate(ROW_FIELDS)}
+#: data[] of the AUV_ROW report (DEBUG_FLOAT_ARRAY array_id 1): value name -> index, and the
+#: firmware's counters (NAMED_VALUE_INT) in report order: both from autopilot/data/shared.toml,
+#: the table the firmware's generated header (auv_shared_gen.h) has too
+ROW_FIELDS: tuple[str, ...] = tuple(sorted(SHARED.pil_row, key=SHARED.pil_row.__getitem__))
+_RI = SHARED.pil_row
 ROW_ARRAY_ID = 1
 ROW_NAME = "AUV_ROW"
-#: the firmware's counters (NAMED_VALUE_INT), in the order of the report
-COUNTERS = ("RX_SAMPLE", "RX_REPEAT", "RX_STALE", "RX_INVALID", "RX_FOREIGN", "RX_UNEXP",
-            "RX_BADCRC", "RX_UNSUPP", "RX_FINSTAT", "RX_HBEAT", "RX_GARBAGE", "WDG_TRIPS",
-            "STACK_MAX", "STEP_TICKS", "TX_TXTDROP")
+COUNTERS: tuple[str, ...] = tuple(sorted(SHARED.pil_counter, key=SHARED.pil_counter.__getitem__))
 #: the firmware's refusal counters as the runtime's bad-input kinds (link.plant.bad)
 _BAD_KINDS = {"RX_STALE": "time", "RX_INVALID": "invalid", "RX_FOREIGN": "foreign",
               "RX_UNEXP": "unexpected", "RX_BADCRC": "bad_crc", "RX_UNSUPP": "unsupported",
@@ -155,16 +151,19 @@ def row_from_report(tu: int, h: float, sample, fin_meas: float, data: Sequence[f
     lockstep runtime's, t = k h with k = round(time_usec / (h 1e6)). The columns and their
     rules are those of :func:`autopilot.cycle.cycle` (no supervisor, no bottom following)."""
     t = int(round(tu / (h * 1e6))) * h
-    cmd, status, s = data[0], data[1], data[2]
+    r = _RI
+    cmd, status, s = data[r["DELTA_C"]], data[r["STATUS"]], data[r["S"]]
     head = (t, sample.x, sample.z, sample.theta, sample.w, sample.q, fin_meas, cmd)
-    if data[_RI["has_diag"]] != 1.0:  # no valid step yet: the cycle's row without a diag
+    if data[r["HAS_DIAG"]] != 1.0:  # no valid step yet: the cycle's row without a diag
         vals = (*head, _NAN, _NAN, _NAN, _NAN, s, *(_NAN,) * 15, status, _NAN, _NAN, _NAN,
                 _NAN, _NAN, _NAN, _NAN)
     else:
-        g = data
-        vals = (*head, g[3], g[4], g[5], g[6], s, sample.u, g[7], g[8], g[9], g[10], g[11],
-                g[12], g[13], g[14], g[15], g[16], g[17], g[18], g[19], g[20], status,
-                g[21], g[22], g[23], _NAN, _NAN, _NAN, _NAN)
+        law = tuple(data[r[n]] for n in (
+            "V_V", "Q_D", "S_DOT", "A", "DELTA_0", "DELTA_1A", "E_SGN", "COMP", "DELTA_CA",
+            "SATURATED", "E_HAT", "W0_NORM", "W1_NORM", "W2_NORM"))
+        vals = (*head, data[r["X_E"]], data[r["Z_E"]], data[r["V_E"]], data[r["Q_E"]], s,
+                sample.u, *law, status, data[r["X_D"]], data[r["Z_D"]], data[r["V_D"]],
+                _NAN, _NAN, _NAN, _NAN)
     return LogRow._make(vals)
 
 
@@ -300,7 +299,7 @@ class Bridge:
         data = list(m.data)
         self.rec.row(row_from_report(tu, self.h, sample, fin, data))
         self.stats["rows"] += 1
-        self.step_ticks_sum += data[_RI["step_ticks"]]
+        self.step_ticks_sum += data[_RI["STEP_TICKS"]]
 
     # --- plant side ------------------------------------------------------------------------
     def _send_plant(self, raw: bytes) -> None:

@@ -20,6 +20,7 @@ import pytest
 from _require import needs_module, needs_tool
 
 from autopilot import Params, core
+from autopilot.params import SHARED
 from autopilot.runtime import mavlink_codec as mc
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -31,6 +32,7 @@ sys.modules.setdefault("bench_pil", bench_pil)  # (dataclasses look their module
 _spec.loader.exec_module(bench_pil)
 PilQemu = bench_pil.PilQemu
 
+R = SHARED.pil_row  # the AUV_ROW layout (shared.toml [pil_row])
 H = 1.0 / Params().ctrl_rate_hz
 TMO_S = Params().fs_sens_tmo_s
 #: the first neutral command may come this much after FS_SENS_TMO_S of host wall time: QEMU's
@@ -152,7 +154,7 @@ def test_boot_step_repeat_stale_invalid_and_poweroff(image: Path) -> None:
                                 | fw.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             c = cmd.controls[0]
             assert math.isfinite(c) and all(v == 0.0 for v in cmd.controls[1:])
-            assert row.data[0] == c and row.data[1] == 0.0 and row.data[24] == 1.0
+            assert row.data[R['DELTA_C']] == c and row.data[R['STATUS']] == 0.0 and row.data[R['HAS_DIAG']] == 1.0
             assert abs(c - host[i]) <= CMD_RTOL * max(1.0, abs(host[i])), (c, host[i])
             got.append(c)
 
@@ -183,6 +185,7 @@ def test_boot_step_repeat_stale_invalid_and_poweroff(image: Path) -> None:
         rep = _report(fw)
     assert rep["RX_SAMPLE"] == 7 and rep["RX_REPEAT"] == 1 and rep["RX_STALE"] == 1
     assert rep["RX_INVALID"] == 3
+    assert tuple(rep) == tuple(sorted(SHARED.pil_counter, key=SHARED.pil_counter.get))  # order
     assert set(rep) >= {"RX_SAMPLE", "RX_REPEAT", "RX_STALE", "RX_INVALID", "RX_FOREIGN",
                         "RX_UNEXP", "RX_BADCRC", "RX_UNSUPP", "RX_FINSTAT", "WDG_TRIPS",
                         "STACK_MAX", "STEP_TICKS"}
@@ -288,7 +291,7 @@ def test_watchdog_trips_sends_neutral_at_10hz_and_clears(image: Path) -> None:
                               and m.flags == 1, 2.0)
         assert held is not None and held.controls[0] == 0.0 and held.time_usec == tu + 5000
         cmd, row = _step(fw, _odo(tu + 10000))
-        assert math.isfinite(cmd.controls[0]) and row is not None and row.data[1] == 0.0
+        assert math.isfinite(cmd.controls[0]) and row is not None and row.data[R['STATUS']] == 0.0
         after = fw.collect(0.4)
         assert [m.text for _, m in after if m.get_type() == "STATUSTEXT"] == [
             "watchdog: valid sample, stepping again"]
@@ -314,7 +317,7 @@ def test_image_goals(image: Path) -> None:
         _boot(fw)
         for k in range(3):  # through the core's first step and steady steps
             _, row = _step(fw, _odo(5000 * (k + 1), -4.0, 15.0))
-        used = int(row.data[26])
+        used = int(row.data[R['STACK_MAX']])
         rep = _report(fw)
     print(f"stack high-water mark {used} B (final report {rep['STACK_MAX']} B)")
     assert 0 < used <= rep["STACK_MAX"] < fig.stack_reserve

@@ -60,8 +60,11 @@ TARGET_HZ = 168e6
 #: 168 MHz, partly hidden by the prefetch / ART cache), soft-double calls and FPU stalls
 CPI_BEST, CPI_FLASH = 1.0, 1.5
 
-#: AUV_ROW data[] indices (the firmware's README)
-ROW_TICKS, ROW_STACK, ROW_VAL_TICKS, ROW_HAS_DIAG = 25, 26, 27, 24
+#: AUV_ROW data[] indices (shared.toml [pil_row], the firmware's generated header)
+from autopilot.params import SHARED  # noqa: E402
+
+ROW_TICKS, ROW_STACK, ROW_VAL_TICKS, ROW_HAS_DIAG = (
+    SHARED.pil_row[n] for n in ("STEP_TICKS", "STACK_MAX", "VALIDATE_TICKS", "HAS_DIAG"))
 
 HEAP_SYMBOLS = ("_sbrk", "_sbrk_r", "malloc", "_malloc_r", "free", "_free_r", "realloc", "calloc")
 

@@ -185,6 +185,12 @@ def generate_shared(shared_toml: Path = SHARED_TOML) -> str:
         ("bf_mode", "AUV_BF_", "auv_bf_mode", "bottom-following modes",
          "Bottom-following mode (autopilot.bottom, the supervisor's; auv_ranges.mode): what "
          "the core's path generator flies."),
+        ("pil_row", "AUV_PIL_ROW_", "auv_pil_row", "the firmware's AUV_ROW report",
+         "Index of each value in the data[] of the DEBUG_FLOAT_ARRAY AUV_ROW the mps2-an386 "
+         "firmware sends for every step (sim_plant/pil.py reads it)."),
+        ("pil_counter", "AUV_PIL_COUNTER_", "auv_pil_counter", "the firmware's counters",
+         "The mps2-an386 firmware's counters, sent as NAMED_VALUE_INT in this order (names: "
+         "AUV_PIL_COUNTERS)."),
     )
     for sec, prefix, tname, title, doc in enums:
         w(f"/* ---- {title} ([{sec}]) {'-' * max(3, 70 - len(title) - len(sec))} */")
@@ -198,6 +204,12 @@ def generate_shared(shared_toml: Path = SHARED_TOML) -> str:
         w(f"/** Number of {title}. */")
         w(f"#define {prefix}COUNT {len(items)}")
         w("")
+    w("/** The counters' names (the NAMED_VALUE_INT names), X(NAME) in report order. */")
+    w("#define AUV_PIL_COUNTERS(X) \\")
+    for n, _ in sorted(t.pil_counter.items(), key=lambda kv: kv[1]):
+        w(f"    X({n}) \\")
+    w("    /* end */")
+    w("")
     w("/* ---- the DroneCAN servo profile ([dronecan], docs/dronecan.md) ---------------- */")
     for n, v in t.dronecan.items():
         w(f"/** {comment(t.descs['dronecan.' + n])} [{comment(t.units['dronecan.' + n])}] */")

@@ -105,6 +105,82 @@ typedef enum {
 /** Number of bottom-following modes. */
 #define AUV_BF_COUNT 5
 
+/* ---- the firmware's AUV_ROW report ([pil_row]) ---------------------------------- */
+/** Index of each value in the data[] of the DEBUG_FLOAT_ARRAY AUV_ROW the mps2-an386 firmware sends for every step (sim_plant/pil.py reads it). */
+typedef enum {
+    AUV_PIL_ROW_DELTA_C = 0, /**< The fin command sent (the held one when the step was refused). */
+    AUV_PIL_ROW_STATUS = 1, /**< auv_output.status of the step (autopilot.core STATUS_*). */
+    AUV_PIL_ROW_S = 2, /**< The path parameter before the step (the log's s). */
+    AUV_PIL_ROW_X_E = 3, /**< Along-path error (5). */
+    AUV_PIL_ROW_Z_E = 4, /**< Cross-path error (5). */
+    AUV_PIL_ROW_V_E = 5, /**< Angle error (6). */
+    AUV_PIL_ROW_Q_E = 6, /**< Pitch-rate error (8). */
+    AUV_PIL_ROW_V_V = 7, /**< LOS angle (7). */
+    AUV_PIL_ROW_Q_D = 8, /**< Virtual control (11). */
+    AUV_PIL_ROW_S_DOT = 9, /**< Virtual target's speed (10). */
+    AUV_PIL_ROW_A = 10, /**< -k3 q_e - v_e + v_v (18). */
+    AUV_PIL_ROW_DELTA_0 = 11, /**< w0^T xi (21) / the model term of (9). */
+    AUV_PIL_ROW_DELTA_1A = 12, /**< (w1^T xi) A (21) / A / g_q for backstepping. */
+    AUV_PIL_ROW_E_SGN = 13, /**< E_hat sgn(q_e) (21), (33). */
+    AUV_PIL_ROW_COMP = 14, /**< Truncation compensator -w2^T xi (33). */
+    AUV_PIL_ROW_DELTA_CA = 15, /**< Unsaturated command (31). */
+    AUV_PIL_ROW_SATURATED = 16, /**< 1 when (30) clipped the command, else 0. */
+    AUV_PIL_ROW_E_HAT = 17, /**< Estimate of the bound E (22), (34). */
+    AUV_PIL_ROW_W0_NORM = 18, /**< Euclidean norm of w0_hat. */
+    AUV_PIL_ROW_W1_NORM = 19, /**< Euclidean norm of w1_hat. */
+    AUV_PIL_ROW_W2_NORM = 20, /**< Euclidean norm of w2_hat. */
+    AUV_PIL_ROW_X_D = 21, /**< The path point at s. */
+    AUV_PIL_ROW_Z_D = 22, /**< The path point at s (depth). */
+    AUV_PIL_ROW_V_D = 23, /**< The path's tangent angle (5) at s. */
+    AUV_PIL_ROW_HAS_DIAG = 24, /**< 1: X_E..V_D are this or the last OK step's terms (autopilot.cycle's last_diag); 0: no OK step yet (the host logs NaN). */
+    AUV_PIL_ROW_STEP_TICKS = 25, /**< SysTick counts (25 MHz under QEMU: 40 instructions each with -icount shift=0) of auv_step. */
+    AUV_PIL_ROW_STACK_MAX = 26, /**< Painted stack high-water mark so far. */
+    AUV_PIL_ROW_VALIDATE_TICKS = 27 /**< SysTick counts of the sample's validation and time conversion (double). */
+} auv_pil_row;
+/** Number of the firmware's AUV_ROW report. */
+#define AUV_PIL_ROW_COUNT 28
+
+/* ---- the firmware's counters ([pil_counter]) ------------------------------------ */
+/** The mps2-an386 firmware's counters, sent as NAMED_VALUE_INT in this order (names: AUV_PIL_COUNTERS). */
+typedef enum {
+    AUV_PIL_COUNTER_RX_SAMPLE = 0, /**< New valid samples stepped. */
+    AUV_PIL_COUNTER_RX_REPEAT = 1, /**< Re-sent samples (the plant's lockstep retransmission): answered again, not stepped. */
+    AUV_PIL_COUNTER_RX_STALE = 2, /**< Samples older than the last answered one: dropped. */
+    AUV_PIL_COUNTER_RX_INVALID = 3, /**< New samples refused by the validation: answered with the held command, not stepped. */
+    AUV_PIL_COUNTER_RX_FOREIGN = 4, /**< Frames from another sysid / compid than the plant's. */
+    AUV_PIL_COUNTER_RX_UNEXP = 5, /**< Other message ids, MAVLink 1 frames, signed frames. */
+    AUV_PIL_COUNTER_RX_BADCRC = 6, /**< Frames with a bad CRC (or a message id the dialect does not know). */
+    AUV_PIL_COUNTER_RX_UNSUPP = 7, /**< DISTANCE_SENSOR (no bottom following in the firmware). */
+    AUV_PIL_COUNTER_RX_FINSTAT = 8, /**< ACTUATOR_OUTPUT_STATUS taken (not used by the core). */
+    AUV_PIL_COUNTER_RX_HBEAT = 9, /**< Plant heartbeats other than POWEROFF. */
+    AUV_PIL_COUNTER_RX_GARBAGE = 10, /**< Bytes dropped outside a frame (and the start bytes of frames given up). */
+    AUV_PIL_COUNTER_WDG_TRIPS = 11, /**< Watchdog trips (no valid sample for FS_SENS_TMO_S). */
+    AUV_PIL_COUNTER_TX_TXTDROP = 12, /**< STATUSTEXTs not sent (at most 4 per second). */
+    AUV_PIL_COUNTER_STACK_MAX = 13, /**< Painted stack high-water mark [bytes]. */
+    AUV_PIL_COUNTER_STEP_TICKS = 14 /**< The largest auv_step in SysTick counts. */
+} auv_pil_counter;
+/** Number of the firmware's counters. */
+#define AUV_PIL_COUNTER_COUNT 15
+
+/** The counters' names (the NAMED_VALUE_INT names), X(NAME) in report order. */
+#define AUV_PIL_COUNTERS(X) \
+    X(RX_SAMPLE) \
+    X(RX_REPEAT) \
+    X(RX_STALE) \
+    X(RX_INVALID) \
+    X(RX_FOREIGN) \
+    X(RX_UNEXP) \
+    X(RX_BADCRC) \
+    X(RX_UNSUPP) \
+    X(RX_FINSTAT) \
+    X(RX_HBEAT) \
+    X(RX_GARBAGE) \
+    X(WDG_TRIPS) \
+    X(TX_TXTDROP) \
+    X(STACK_MAX) \
+    X(STEP_TICKS) \
+    /* end */
+
 /* ---- the DroneCAN servo profile ([dronecan], docs/dronecan.md) ---------------- */
 /** Data type id of uavcan.equipment.actuator.ArrayCommand (the fin command). [id] */
 #define AUV_DC_ARRAY_COMMAND_ID 1010

@@ -68,37 +68,17 @@
  *  FS_SENS_TMO_S. */
 #define RX_FRAME_TIMEOUT_MS 200u
 
-/** DEBUG_FLOAT_ARRAY "AUV_ROW" layout (data[i]); README.md of this directory. */
-enum {
-    ROW_DELTA_C = 0,   /* rad, command sent */
-    ROW_STATUS = 1,    /* auv_output.status */
-    ROW_S = 2,         /* path parameter before the step */
-    ROW_TERMS = 3,     /* 3..23: the last OK step's terms (ROW_N_TERMS of them) */
-    ROW_N_TERMS = 21,
-    ROW_HAS_DIAG = 24, /* 1: 3..23 valid, 0: no OK step yet */
-    ROW_TICKS = 25,    /* SysTick counts (40 ns) of auv_step */
-    ROW_STACK = 26,    /* bytes, painted stack high-water mark so far */
-    ROW_VAL_TICKS = 27,/* SysTick counts of the sample's validation and conversion (double) */
-    ROW_N = 28
-};
-
-/** Counters of the link (the NAMED_VALUE_INT report). */
-typedef struct {
-    uint32_t sample;      /* new valid samples stepped */
-    uint32_t repeat;      /* re-sent samples (re-answered) */
-    uint32_t stale;       /* samples older than the last answered one (dropped) */
-    uint32_t invalid;     /* new samples refused by the validation (answered, held command) */
-    uint32_t foreign;     /* frames from another sysid / compid than the plant's */
-    uint32_t unexpected;  /* other message ids, MAVLink 1 frames, signed frames */
-    uint32_t bad_crc;     /* frames with a bad CRC (or a message id the dialect does not know) */
-    uint32_t unsupported; /* DISTANCE_SENSOR (no bottom following in this firmware) */
-    uint32_t fin_status;  /* ACTUATOR_OUTPUT_STATUS taken */
-    uint32_t heartbeat;   /* plant heartbeats other than POWEROFF */
-    uint32_t garbage;     /* bytes dropped outside a frame (or the start byte of a bad one) */
-    uint32_t wdg_trips;   /* watchdog trips */
-    uint32_t text_dropped;/* STATUSTEXT not sent (rate limit) */
-    uint32_t step_ticks_max;
-} pil_counts;
+/* The AUV_ROW layout (AUV_PIL_ROW_*) and the counters (AUV_PIL_COUNTER_*, their names
+ * AUV_PIL_COUNTERS) are generated from autopilot/data/shared.toml into auv_shared_gen.h, the
+ * same table sim_plant/pil.py reads. */
+#define PIL_NAME(n) #n,
+static const char *const k_counter_names[AUV_PIL_COUNTER_COUNT] = {AUV_PIL_COUNTERS(PIL_NAME)};
+#undef PIL_NAME
+/* the row's terms of an OK step: X_E .. V_D, contiguous */
+#define ROW_TERMS_FIRST AUV_PIL_ROW_X_E
+#define ROW_TERMS_N (AUV_PIL_ROW_V_D - AUV_PIL_ROW_X_E + 1)
+/* the row fits the message's array (C99: a negative array size fails the build) */
+extern char pil_row_fits[(AUV_PIL_ROW_COUNT <= MAVLINK_MSG_DEBUG_FLOAT_ARRAY_FIELD_DATA_LEN) ? 1 : -1];
 
 /* ---- static state ------------------------------------------------------------------------- */
 static auv_config g_cfg;
@@ -119,7 +99,7 @@ static uint8_t g_replay[MAVLINK_MAX_PACKET_LEN];
 static uint16_t g_replay_pos, g_replay_len;
 static uint32_t g_rx_last_ms;
 
-static pil_counts g_n;
+static uint32_t g_n[AUV_PIL_COUNTER_COUNT]; /* the link's counters (AUV_PIL_COUNTER_*) */
 static double g_h;           /* s, control period 1 / CTRL_RATE_HZ in double (loop.py's h) */
 static uint32_t g_tmo_ms;    /* ms, FS_SENS_TMO_S */
 static float g_cmd;          /* rad, the held command (the last one sent; 0 while tripped) */
@@ -132,7 +112,7 @@ static int g_tripped;
 static uint32_t g_wdg_next_ms, g_hb_next_ms;
 static uint32_t g_text_window_ms, g_text_n;
 static int g_has_diag;
-static float g_terms[ROW_N_TERMS]; /* the last OK step's terms (row 3..23) */
+static float g_terms[ROW_TERMS_N]; /* the last OK step's terms (row X_E .. V_D) */
 static int g_done;
 
 /* ---- transmit ------------------------------------------------------------------------------ */
@@ -172,7 +152,7 @@ static void send_text(uint8_t severity, const char *text)
         g_text_n = 0;
     }
     if (g_text_n >= STATUSTEXT_MAX) {
-        g_n.text_dropped++;
+        g_n[AUV_PIL_COUNTER_TX_TXTDROP]++;
         return;
     }
     g_text_n++;
@@ -206,21 +186,11 @@ static void send_int(const char *name, uint32_t value)
 
 static void send_report(void)
 {
-    send_int("RX_SAMPLE", g_n.sample);
-    send_int("RX_REPEAT", g_n.repeat);
-    send_int("RX_STALE", g_n.stale);
-    send_int("RX_INVALID", g_n.invalid);
-    send_int("RX_FOREIGN", g_n.foreign);
-    send_int("RX_UNEXP", g_n.unexpected);
-    send_int("RX_BADCRC", g_n.bad_crc);
-    send_int("RX_UNSUPP", g_n.unsupported);
-    send_int("RX_FINSTAT", g_n.fin_status);
-    send_int("RX_HBEAT", g_n.heartbeat);
-    send_int("RX_GARBAGE", g_n.garbage);
-    send_int("WDG_TRIPS", g_n.wdg_trips);
-    send_int("TX_TXTDROP", g_n.text_dropped);
-    send_int("STACK_MAX", board_stack_used());
-    send_int("STEP_TICKS", g_n.step_ticks_max); /* STEP_TICKS_MAX cut to the 10-char field */
+    int i;
+    g_n[AUV_PIL_COUNTER_STACK_MAX] = board_stack_used();
+    for (i = 0; i < AUV_PIL_COUNTER_COUNT; ++i) {
+        send_int(k_counter_names[i], g_n[i]);
+    }
 }
 
 /* ---- a navigation sample ------------------------------------------------------------------ */
@@ -274,33 +244,33 @@ static int sample_from_odometry(const mavlink_odometry_t *o, auv_measurement *m)
     return 1;
 }
 
-/** The last OK step's terms in row order 3..23 (autopilot/cycle.py's row: x_e, z_e, v_e, q_e,
- *  v_v, q_d, s_dot, A, delta_0, delta_1A, E_sgn, comp, delta_ca, saturated, E_hat, |w0|, |w1|,
- *  |w2|, x_d, z_d, v_d). */
+/** The last OK step's terms at their AUV_PIL_ROW_* places (autopilot/cycle.py's row: x_e, z_e,
+ *  v_e, q_e, v_v, q_d, s_dot, A, delta_0, delta_1A, E_sgn, comp, delta_ca, saturated, E_hat,
+ *  |w0|, |w1|, |w2|, x_d, z_d, v_d). */
 static void keep_terms(const auv_diag *d)
 {
     float *r = g_terms;
-    r[0] = d->g.x_e;
-    r[1] = d->g.z_e;
-    r[2] = d->g.v_e;
-    r[3] = d->g.q_e;
-    r[4] = d->g.v_v;
-    r[5] = d->g.q_d;
-    r[6] = d->g.s_dot;
-    r[7] = d->A;
-    r[8] = d->delta_0;
-    r[9] = d->delta_1A;
-    r[10] = d->E_sgn;
-    r[11] = d->comp;
-    r[12] = d->delta_ca;
-    r[13] = d->saturated ? 1.0f : 0.0f;
-    r[14] = d->E_hat;
-    r[15] = d->w_norm[0];
-    r[16] = d->w_norm[1];
-    r[17] = d->w_norm[2];
-    r[18] = d->g.x_d;
-    r[19] = d->g.z_d;
-    r[20] = d->g.v_d;
+    r[AUV_PIL_ROW_X_E - ROW_TERMS_FIRST] = d->g.x_e;
+    r[AUV_PIL_ROW_Z_E - ROW_TERMS_FIRST] = d->g.z_e;
+    r[AUV_PIL_ROW_V_E - ROW_TERMS_FIRST] = d->g.v_e;
+    r[AUV_PIL_ROW_Q_E - ROW_TERMS_FIRST] = d->g.q_e;
+    r[AUV_PIL_ROW_V_V - ROW_TERMS_FIRST] = d->g.v_v;
+    r[AUV_PIL_ROW_Q_D - ROW_TERMS_FIRST] = d->g.q_d;
+    r[AUV_PIL_ROW_S_DOT - ROW_TERMS_FIRST] = d->g.s_dot;
+    r[AUV_PIL_ROW_A - ROW_TERMS_FIRST] = d->A;
+    r[AUV_PIL_ROW_DELTA_0 - ROW_TERMS_FIRST] = d->delta_0;
+    r[AUV_PIL_ROW_DELTA_1A - ROW_TERMS_FIRST] = d->delta_1A;
+    r[AUV_PIL_ROW_E_SGN - ROW_TERMS_FIRST] = d->E_sgn;
+    r[AUV_PIL_ROW_COMP - ROW_TERMS_FIRST] = d->comp;
+    r[AUV_PIL_ROW_DELTA_CA - ROW_TERMS_FIRST] = d->delta_ca;
+    r[AUV_PIL_ROW_SATURATED - ROW_TERMS_FIRST] = d->saturated ? 1.0f : 0.0f;
+    r[AUV_PIL_ROW_E_HAT - ROW_TERMS_FIRST] = d->E_hat;
+    r[AUV_PIL_ROW_W0_NORM - ROW_TERMS_FIRST] = d->w_norm[0];
+    r[AUV_PIL_ROW_W1_NORM - ROW_TERMS_FIRST] = d->w_norm[1];
+    r[AUV_PIL_ROW_W2_NORM - ROW_TERMS_FIRST] = d->w_norm[2];
+    r[AUV_PIL_ROW_X_D - ROW_TERMS_FIRST] = d->g.x_d;
+    r[AUV_PIL_ROW_Z_D - ROW_TERMS_FIRST] = d->g.z_d;
+    r[AUV_PIL_ROW_V_D - ROW_TERMS_FIRST] = d->g.v_d;
 }
 
 static void send_row(uint64_t time_usec, float cmd, int status, float s_before, uint32_t ticks,
@@ -309,16 +279,16 @@ static void send_row(uint64_t time_usec, float cmd, int status, float s_before, 
     static const char name[MAVLINK_MSG_DEBUG_FLOAT_ARRAY_FIELD_NAME_LEN] = "AUV_ROW";
     float data[MAVLINK_MSG_DEBUG_FLOAT_ARRAY_FIELD_DATA_LEN];
     memset(data, 0, sizeof data);
-    data[ROW_DELTA_C] = cmd;
-    data[ROW_STATUS] = (float)status;
-    data[ROW_S] = s_before;
+    data[AUV_PIL_ROW_DELTA_C] = cmd;
+    data[AUV_PIL_ROW_STATUS] = (float)status;
+    data[AUV_PIL_ROW_S] = s_before;
     if (g_has_diag) {
-        memcpy(&data[ROW_TERMS], g_terms, sizeof g_terms);
+        memcpy(&data[ROW_TERMS_FIRST], g_terms, sizeof g_terms);
     }
-    data[ROW_HAS_DIAG] = g_has_diag ? 1.0f : 0.0f;
-    data[ROW_TICKS] = (float)ticks;
-    data[ROW_STACK] = (float)board_stack_used();
-    data[ROW_VAL_TICKS] = (float)val_ticks;
+    data[AUV_PIL_ROW_HAS_DIAG] = g_has_diag ? 1.0f : 0.0f;
+    data[AUV_PIL_ROW_STEP_TICKS] = (float)ticks;
+    data[AUV_PIL_ROW_STACK_MAX] = (float)board_stack_used();
+    data[AUV_PIL_ROW_VALIDATE_TICKS] = (float)val_ticks;
     mavlink_msg_debug_float_array_pack(FW_SYSID, FW_COMPID, &g_tx_msg, time_usec, name, 1u, data);
     tx_send();
 }
@@ -332,11 +302,11 @@ static void on_odometry(const mavlink_message_t *msg)
     int ok, status;
     mavlink_msg_odometry_decode(msg, &o);
     if (g_has_last && o.time_usec < g_last_usec) {
-        g_n.stale++;
+        g_n[AUV_PIL_COUNTER_RX_STALE]++;
         return;
     }
     if (g_has_last && o.time_usec == g_last_usec) {
-        g_n.repeat++; /* the plant re-sent it (lockstep retransmission): the same answer */
+        g_n[AUV_PIL_COUNTER_RX_REPEAT]++; /* the plant re-sent it (lockstep retransmission): the same answer */
         send_command(g_last_usec, g_last_cmd, 1);
         return;
     }
@@ -349,7 +319,7 @@ static void on_odometry(const mavlink_message_t *msg)
     g_has_last = 1;
     g_last_usec = o.time_usec;
     if (!ok) {
-        g_n.invalid++; /* answered with the held command so that lockstep goes on */
+        g_n[AUV_PIL_COUNTER_RX_INVALID]++; /* answered with the held command so that lockstep goes on */
         g_last_cmd = g_cmd;
         send_command(g_last_usec, g_cmd, 1);
         return;
@@ -378,9 +348,9 @@ static void on_odometry(const mavlink_message_t *msg)
     }
     g_cmd = cmd;
     g_last_cmd = cmd;
-    g_n.sample++;
-    if (ticks > g_n.step_ticks_max) {
-        g_n.step_ticks_max = ticks;
+    g_n[AUV_PIL_COUNTER_RX_SAMPLE]++;
+    if (ticks > g_n[AUV_PIL_COUNTER_STEP_TICKS]) {
+        g_n[AUV_PIL_COUNTER_STEP_TICKS] = ticks;
     }
     g_has_valid = 1;
     g_valid_ms = board_ms();
@@ -391,7 +361,7 @@ static void on_odometry(const mavlink_message_t *msg)
         send_text(MAV_SEVERITY_NOTICE, "watchdog: valid sample, stepping again");
         send_heartbeat();
     }
-    if (g_n.sample % REPORT_EVERY == 0u) {
+    if (g_n[AUV_PIL_COUNTER_RX_SAMPLE] % REPORT_EVERY == 0u) {
         send_report();
     }
 }
@@ -400,11 +370,11 @@ static void on_odometry(const mavlink_message_t *msg)
 static void rx_message(const mavlink_message_t *msg)
 {
     if (msg->sysid != PLANT_SYSID || msg->compid != PLANT_COMPID) {
-        g_n.foreign++;
+        g_n[AUV_PIL_COUNTER_RX_FOREIGN]++;
         return;
     }
     if (msg->magic != MAVLINK_STX || (msg->incompat_flags & MAVLINK_IFLAG_SIGNED) != 0u) {
-        g_n.unexpected++; /* MAVLink 1, or signed (the link is unsigned) */
+        g_n[AUV_PIL_COUNTER_RX_UNEXP]++; /* MAVLink 1, or signed (the link is unsigned) */
         return;
     }
     switch (msg->msgid) {
@@ -412,20 +382,20 @@ static void rx_message(const mavlink_message_t *msg)
         on_odometry(msg);
         break;
     case MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS:
-        g_n.fin_status++;
+        g_n[AUV_PIL_COUNTER_RX_FINSTAT]++;
         break;
     case MAVLINK_MSG_ID_HEARTBEAT:
         if (mavlink_msg_heartbeat_get_system_status(msg) == MAV_STATE_POWEROFF) {
             g_done = 1;
         } else {
-            g_n.heartbeat++;
+            g_n[AUV_PIL_COUNTER_RX_HBEAT]++;
         }
         break;
     case MAVLINK_MSG_ID_DISTANCE_SENSOR:
-        g_n.unsupported++;
+        g_n[AUV_PIL_COUNTER_RX_UNSUPP]++;
         break;
     default:
-        g_n.unexpected++;
+        g_n[AUV_PIL_COUNTER_RX_UNEXP]++;
         break;
     }
 }
@@ -435,7 +405,7 @@ static void rx_resync(void)
 {
     uint16_t rem = (uint16_t)(g_replay_len - g_replay_pos);
     uint16_t n = g_cur_n > 0u ? (uint16_t)(g_cur_n - 1u) : 0u;
-    g_n.garbage++; /* the frame's start byte */
+    g_n[AUV_PIL_COUNTER_RX_GARBAGE]++; /* the frame's start byte */
     /* cur and the bytes still to replay are disjoint parts of at most one frame's worth of
      * bytes: n + rem <= MAVLINK_MAX_PACKET_LEN */
     if ((uint32_t)n + rem > sizeof g_replay) {
@@ -462,11 +432,11 @@ static void rx_parse(uint8_t c)
         g_cur_n = 0;
         rx_message(&g_rx_msg);
     } else if (r == MAVLINK_FRAMING_BAD_CRC || r == MAVLINK_FRAMING_BAD_SIGNATURE) {
-        g_n.bad_crc++;
+        g_n[AUV_PIL_COUNTER_RX_BADCRC]++;
         rx_resync();
     } else if (g_rx_status.parse_state <= MAVLINK_PARSE_STATE_IDLE) {
         if (g_cur_n <= 1u) {
-            g_n.garbage++; /* a byte outside a frame */
+            g_n[AUV_PIL_COUNTER_RX_GARBAGE]++; /* a byte outside a frame */
             g_cur_n = 0;
         } else {
             rx_resync(); /* the parser gave the frame up (bad length or flags) */
@@ -502,7 +472,7 @@ static void periodic(void)
         size_t i = 0;
         const char *head = "watchdog: no valid sample for ", *tail = " ms, fin neutral";
         g_tripped = 1;
-        g_n.wdg_trips++;
+        g_n[AUV_PIL_COUNTER_WDG_TRIPS]++;
         g_cmd = 0.0f; /* neutral fin */
         g_wdg_next_ms = now;
         while (*head) {
