@@ -4,6 +4,7 @@ test that skips for a missing tool FAILS with the same reason (tests/_require.py
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import _require
@@ -57,6 +58,31 @@ def pytest_make_collect_report(collector: pytest.Collector):
 
 def pytest_collection_finish(session: pytest.Session) -> None:
     session.config.stash[_COLLECTED] = {Path(i.path).resolve() for i in session.items}
+
+
+_UML_TEST = "test_can_uml.py::test_vcan_integration_suite_through_with_vcan"
+
+
+def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config,
+                                  items: list[pytest.Item]) -> None:
+    """tests/test_can_uml.py's guest suite (about 6 minutes in a User-Mode Linux guest, mostly
+    one core) starts now, in the background, and its test runs last and waits for it: the
+    rest of the suite runs meanwhile on the other core. ``AUV_UML_BACKGROUND=0``: it runs in
+    its place, in the foreground."""
+    uml = [i for i in items if i.nodeid.endswith(_UML_TEST)]
+    if not uml or len(items) == 1 or os.environ.get("AUV_UML_BACKGROUND") == "0":
+        return
+    if _require.uml_unavailable() is not None:
+        return
+    items[:] = [i for i in items if i not in uml] + uml
+    mod = uml[0].module
+    config._auv_uml_run = mod.GuestRun()  # type: ignore[attr-defined]
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    run = getattr(config, "_auv_uml_run", None)
+    if run is not None:  # an interrupted session: no guest left behind
+        run.stop()
 
 
 @pytest.hookimpl(tryfirst=True)

@@ -82,11 +82,10 @@ def test_firmware_flies_within_tolerance_of_the_host_float_build(flights, name):
     assert tuple(cols) == LOG_COLUMNS
     s = json.loads((out / "summary.json").read_text())
     c = eq.compare(s, data, ref)
-    # the vehicle: it closes on the path as the host's float build does, within the tolerance
-    # (peak command and IAE 1 %, depth 0.02 m all along; not settled yet after DURATION_S)
+    # the vehicle: its true depth follows the host float build's within 0.02 m at every step,
+    # peak command and IAE(z_e) within 1 %, neither settled yet after DURATION_S
     assert c["ok"], c
-    iz = LOG_COLUMNS.index("z_e")
-    assert abs(data[-1, iz]) < 0.8 * abs(data[0, iz])
+    assert c["max_dz_m"] <= 0.02 and c["settle_s"] == (None, None)
     # the firmware stepped every sample and refused nothing; its stack stayed in its region
     fw = s["firmware"]
     assert fw["counters"]["RX_SAMPLE"] == data.shape[0]
@@ -94,15 +93,16 @@ def test_firmware_flies_within_tolerance_of_the_host_float_build(flights, name):
     assert 0 < fw["stack_max_bytes"] < 16384
 
 
-def test_two_pil_runs_are_byte_identical(flights, tmp_path):
-    out0, _ = flights["case1"]
-    r = pil(tmp_path / "again", "-4,15,0")
-    assert r.returncode == 0, r.stderr
+def test_two_pil_runs_are_byte_identical(flights):
+    """Case II's state 1 is Case I's initial state (sim_plant.paper): the fixture flew the same
+    run twice."""
+    assert STATES["case1"] == STATES["case2_state1"]
+    a, b = flights["case1"][0], flights["case2_state1"][0]
     for f in ("log.csv", "autopilot/log.csv"):
-        assert (tmp_path / "again" / f).read_bytes() == (out0 / f).read_bytes(), f
+        assert (a / f).read_bytes() == (b / f).read_bytes(), f
     # and what the firmware sent: every command and row (not its clock: the heartbeats, the
     # counters' time stamps, the rows' SysTick counts and the sequence numbers move with it)
-    assert firmware_answers(tmp_path / "again") == firmware_answers(out0)
+    assert firmware_answers(a) == firmware_answers(b)
 
 
 def firmware_answers(out) -> list[tuple]:
