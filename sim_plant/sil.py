@@ -1019,8 +1019,9 @@ def _print_summary(a, sc, summ: dict, files, info) -> None:
         print(f"  firmware (QEMU mps2-an386): {c.get('RX_SAMPLE', 0)} samples stepped, "
               f"repeats {c.get('RX_REPEAT', 0)}, watchdog trips {c.get('WDG_TRIPS', 0)}, "
               f"stack high-water {fw.get('stack_max_bytes')} B, auv_step "
-              f"{'?' if mean is None else f'{mean:.0f}'} SysTick ticks mean (max "
-              f"{fw.get('step_ticks_max')}; instructions: tools/bench_pil.py)")
+              f"{'?' if mean is None else f'{mean:.0f}'} SysTick ticks mean, max "
+              f"{fw.get('step_ticks_max')} (QEMU on host time: not the target's; its "
+              "instructions: tools/bench_pil.py)")
     rt = summ.get("runtime", {})
     fs = summ.get("failsafe", {})
     print(f"  autopilot: {rt.get('exit_reason', '?')}; sensor-loss failsafes "

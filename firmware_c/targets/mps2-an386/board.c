@@ -97,9 +97,11 @@ uint32_t board_ms(void)
     return g_ms;
 }
 
+static uint32_t s_last_ticks; /* the last value board_ticks returned */
+
 uint32_t board_ticks(void)
 {
-    uint32_t ms, cvr;
+    uint32_t ms, cvr, t;
     for (;;) {
         ms = g_ms;
         cvr = SYST_CVR;
@@ -111,7 +113,15 @@ uint32_t board_ticks(void)
     /* The counter runs RVR (24999), ..., 1, 0: the interrupt (ms + 1) comes as it reaches 0,
      * which it holds for one count before the reload. So 0 is the first count of the new
      * millisecond and RVR its second: elapsed = (RVR + 1 - cvr) mod (RVR + 1). */
-    return ms * BOARD_TICKS_PER_MS + (cvr == 0u ? 0u : BOARD_TICKS_PER_MS - cvr);
+    t = ms * BOARD_TICKS_PER_MS + (cvr == 0u ? 0u : BOARD_TICKS_PER_MS - cvr);
+    /* Never backwards: under QEMU on host time (no -icount) the counter can be read already
+     * reloaded before the timer has made the interrupt pending, which would read up to 1 ms
+     * early and make a difference of two readings wrap. Then the last reading is held. */
+    if ((int32_t)(t - s_last_ticks) < 0) {
+        t = s_last_ticks;
+    }
+    s_last_ticks = t;
+    return t;
 }
 
 uint32_t board_stack_used(void)
