@@ -106,13 +106,15 @@ class PilError(RuntimeError):
 def qemu_argv(image: str | os.PathLike = IMAGE, icount_shift: int | None = None,
               qemu: str = QEMU) -> list[str]:
     """QEMU's command line for the firmware: the UART on stdin/stdout (binary), no display, no
-    monitor, semihosting for the firmware's exit code; with ``icount_shift`` a deterministic
-    instruction counter (1 instruction = 2**shift ns of virtual time)."""
+    monitor, no network, semihosting for the firmware's exit code; with ``icount_shift`` a
+    deterministic instruction counter (1 instruction = 2**shift ns of virtual time; ``sleep=off``:
+    an idle WFI jumps to the next timer at once, so the counts repeat exactly; the firmware's
+    watchdog then runs on virtual time, tools/bench_pil.py)."""
     argv = [qemu, "-M", "mps2-an386", "-cpu", "cortex-m4", "-kernel", str(image),
-            "-display", "none", "-monitor", "none", "-serial", "stdio", "-nic", "none",
-            "-semihosting-config", "enable=on,target=native"]
+            "-display", "none", "-monitor", "none", "-serial", "stdio", "-nodefaults",
+            "-nic", "none", "-semihosting-config", "enable=on,target=native"]
     if icount_shift is not None:
-        argv += ["-icount", f"shift={int(icount_shift)}"]
+        argv += ["-icount", f"shift={int(icount_shift)},sleep=off"]
     return argv
 
 
@@ -203,6 +205,7 @@ class Bridge:
         self.fw_heartbeat = False
         self.fw_status = None
         self.step_ticks_sum = 0.0
+        self._usel: selectors.BaseSelector | None = None
 
     # --- firmware side ---------------------------------------------------------------------
     def wait_boot(self, timeout_s: float = BOOT_TIMEOUT_S) -> None:
@@ -213,11 +216,7 @@ class Bridge:
             left = deadline - time.monotonic()
             if left <= 0:
                 raise PilError(f"the firmware sent no heartbeat within {timeout_s:g} s of boot")
-            sel = selectors.DefaultSelector()
-            sel.register(fd, selectors.EVENT_READ)
-            ready = sel.select(min(left, 0.2))
-            sel.close()
-            if ready and not self._from_uart(fd):
+            if self._uart_readable(min(left, 0.2)) and not self._from_uart(fd):
                 raise PilError("QEMU exited during boot: " + self.describe_exit())
 
     def _from_uart(self, fd: int) -> bool:
@@ -361,12 +360,17 @@ class Bridge:
             view = view[n:]
         self.stats["bytes_to_uart"] += len(data)
 
+    def _uart_readable(self, wait_s: float) -> bool:
+        """Whether the UART has bytes within ``wait_s`` seconds (the bridge's one UART
+        selector, made once)."""
+        if self._usel is None:
+            self._usel = selectors.DefaultSelector()
+            self._usel.register(self.proc.stdout.fileno(), selectors.EVENT_READ)
+        return bool(self._usel.select(wait_s))
+
     def _pump_uart(self, wait_s: float) -> None:
-        sel = selectors.DefaultSelector()
-        sel.register(self.proc.stdout.fileno(), selectors.EVENT_READ)
-        if sel.select(wait_s):
+        if self._uart_readable(wait_s):
             self._from_uart(self.proc.stdout.fileno())
-        sel.close()
 
     # --- the run ---------------------------------------------------------------------------
     def run(self) -> int:

@@ -41,8 +41,10 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 FW = ROOT / "firmware_c"
-PIL_BUILD = FW / "build" / "pil"
-ELF = PIL_BUILD / "auv_pil.elf"
+from sim_plant.pil import IMAGE as ELF  # noqa: E402  (the flight image, the bridge's)
+from sim_plant.pil import build_image, qemu_argv  # noqa: E402
+
+PIL_BUILD = ELF.parent
 BENCH_ELF = PIL_BUILD / "auv_pil_bench.elf"
 PIL_OBJECTS = ("startup", "board", "main")
 
@@ -71,14 +73,9 @@ HEAP_SYMBOLS = ("_sbrk", "_sbrk_r", "malloc", "_malloc_r", "free", "_free_r", "r
 
 # ---- QEMU -----------------------------------------------------------------------------------
 def qemu_command(elf: Path = ELF, icount: bool = False) -> list[str]:
-    """The QEMU command line of the contract (the host bridge's), with ``-icount shift=0,
-    sleep=off`` for instruction counts."""
-    cmd = ["qemu-system-arm", "-M", "mps2-an386", "-cpu", "cortex-m4", "-kernel", str(elf),
-           "-display", "none", "-monitor", "none", "-serial", "stdio", "-nodefaults",
-           "-semihosting-config", "enable=on,target=native"]
-    if icount:
-        cmd += ["-icount", "shift=0,sleep=off"]
-    return cmd
+    """The bridge's QEMU command line (:func:`sim_plant.pil.qemu_argv`), with ``-icount
+    shift=0,sleep=off`` for instruction counts."""
+    return qemu_argv(elf, icount_shift=0 if icount else None)
 
 
 class PilQemu:
@@ -211,11 +208,9 @@ class PilQemu:
 
 # ---- the image ------------------------------------------------------------------------------
 def build() -> None:
-    """make -C firmware_c pil (raises on failure; a SKIP line means a missing tool)."""
-    r = subprocess.run(["make", "-C", str(FW), "pil"], capture_output=True, text=True,
-                       timeout=600)
-    if r.returncode != 0 or "SKIP" in r.stdout:
-        raise RuntimeError(f"make pil failed:\n{r.stdout[-3000:]}{r.stderr[-3000:]}")
+    """make -C firmware_c pil (:func:`sim_plant.pil.build_image`; raises PilError, a
+    RuntimeError, on failure or a missing tool)."""
+    build_image()
 
 
 @dataclass
