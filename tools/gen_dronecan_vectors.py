@@ -244,6 +244,11 @@ def generate() -> str:
         vals = ",".join(repr(c[2]) for c in cmds)
         lines.append(f"encode msg={canonical(tr)} values={vals} frames={fmt_frames(frames_of(tr))}")
         tid += 1
+    # COMMAND_TYPE_UNITLESS (DC_CMD_TYPE = 0): [-1, 1] and its edges (no random draw here:
+    # the vectors after these are unchanged)
+    for i, v in enumerate((1.0, -1.0, 0.5, -0.5, 0.0, 10.0 / 30.0, 2.0 ** -11, 1.0 - 2.0 ** -11)):
+        tr = ac_msg(1, 10, i, [(1, 0, v)])
+        lines.append(f"encode msg={canonical(tr)} values={v!r} frames={fmt_frames(frames_of(tr))}")
     for t in range(32):  # every transfer id: the tail byte
         v = rng.uniform(-0.5236, 0.5236)
         tr = ac_msg(1, 10, t, [(1, 1, v)])

@@ -15,9 +15,15 @@ uavcan.equipment.actuator.Status          1011  16        servo -> autopilot: th
 uavcan.protocol.NodeStatus                341   20        both, 1 Hz: uptime, health, mode
 ========================================  ====  ========  ==========================================
 
+Services (:mod:`.dronecan_node` answers them): ``uavcan.protocol.GetNodeInfo`` (1) and
+``RestartNode`` (5) requests addressed to the node (a :class:`Receiver` given ``node_id`` and
+``services`` returns them as :class:`ServiceRequest`); :func:`encode_service` frames the
+response (or, for tests and tools, a request).
+
 Decoding (:class:`Receiver`) refuses, each counted by reason in ``Receiver.counters``: error,
-remote and CAN FD frames, 11-bit frames (the DBC profile's, or anything else), service and
-anonymous frames, data types this profile does not use, frames without data, transfers that
+remote and CAN FD frames, 11-bit frames (the DBC profile's, or anything else), service frames
+but the requests to this node of the services it answers (``service``; a request of another
+service to it: ``unknown_type``), anonymous frames, data types this profile does not use, frames without data, transfers that
 pydronecan's reassembly refuses (tail byte, toggle, transfer id, CRC), payloads that do not
 deserialise, and values that are not finite where a number is needed (a NaN position or
 command). A partial transfer whose end never comes is forgotten after ``max_partial`` newer
@@ -39,7 +45,8 @@ from ..params import SHARED
 
 __all__ = [
     "ARRAY_COMMAND_ID", "STATUS_ID", "NODE_STATUS_ID", "PRIO_COMMAND", "PRIO_STATUS",
-    "PRIO_NODE_STATUS", "COMMAND_TYPE_POSITION", "POWER_UNKNOWN",
+    "PRIO_NODE_STATUS", "COMMAND_TYPE_UNITLESS", "COMMAND_TYPE_POSITION", "COMMAND_TYPES",
+    "POWER_UNKNOWN", "GET_NODE_INFO_ID", "RESTART_NODE_ID", "ServiceRequest", "encode_service",
     "HEALTH_OK", "HEALTH_WARNING", "HEALTH_ERROR", "HEALTH_CRITICAL", "HEALTH_NAMES",
     "MODE_OPERATIONAL", "MODE_INITIALIZATION", "MODE_MAINTENANCE", "MODE_SOFTWARE_UPDATE",
     "MODE_OFFLINE", "MODE_NAMES", "OFFLINE_TIMEOUT_S", "STEP_WINDOW",
@@ -61,7 +68,15 @@ NODE_STATUS_ID: int = _T["NODE_STATUS_ID"]  # 341
 PRIO_COMMAND: int = _T["PRIO_COMMAND"]
 PRIO_STATUS: int = _T["PRIO_STATUS"]
 PRIO_NODE_STATUS: int = _T["PRIO_NODE_STATUS"]
+#: uavcan.equipment.actuator.Command's COMMAND_TYPE_* this profile sends (DC_CMD_TYPE): UNITLESS
+#: [-1, 1] (ArduPilot's and PX4's outputs, scaled by DC_CMD_SCALE_DEG), POSITION [rad]
+COMMAND_TYPE_UNITLESS = 0
 COMMAND_TYPE_POSITION = 1
+COMMAND_TYPES = {COMMAND_TYPE_UNITLESS: "UNITLESS", COMMAND_TYPE_POSITION: "POSITION"}
+#: the services both nodes answer (uavcan.protocol.GetNodeInfo, RestartNode; Python only, the
+#: C codec has no services)
+GET_NODE_INFO_ID = 1
+RESTART_NODE_ID = 5
 POWER_UNKNOWN = 127
 HEALTH_OK, HEALTH_WARNING, HEALTH_ERROR, HEALTH_CRITICAL = 0, 1, 2, 3
 HEALTH_NAMES = ("OK", "WARNING", "ERROR", "CRITICAL")
@@ -114,6 +129,19 @@ class ActuatorStatus:
 
 
 @dataclass(frozen=True)
+class ServiceRequest:
+    """A received service request addressed to this node: the service's data type id, the
+    request payload (pydronecan's object), the requesting node, the transfer id and priority
+    the response must carry."""
+
+    service_id: int
+    payload: Any
+    source: int
+    transfer_id: int
+    priority: int
+
+
+@dataclass(frozen=True)
 class NodeStatus:
     """A received ``uavcan.protocol.NodeStatus``: uptime [s], health, mode, sub mode, the
     vendor-specific status code."""
@@ -157,11 +185,35 @@ def _frames(payload: Any, source: int, transfer_id: int, priority: int,
                         timestamp=timestamp) for f in tr.to_frames()]
 
 
+def encode_service(payload: Any, source: int, dest: int, transfer_id: int, priority: int,
+                   timestamp: float = 0.0) -> list[can.Message]:
+    """The frames of a service transfer (pydronecan's framing: a multi-frame one with its
+    CRC): ``payload`` a pydronecan ``Request`` or ``Response`` object (its kind sets the
+    request bit), from node ``source`` to node ``dest`` (1-127). Raises ValueError on a bad
+    id, transfer id or priority, or a payload that is not a service's."""
+    check_int("source node id", source, 1, 127)
+    check_int("destination node id", dest, 1, 127)
+    check_int("transfer id", transfer_id, 0, 31)
+    check_int("priority", priority, 0, 31)
+    if dronecan.is_request(payload):
+        request = True
+    elif dronecan.is_response(payload):
+        request = False
+    else:
+        raise ValueError(f"not a service request or response: {type(payload).__name__}")
+    tr = transport.Transfer(payload=payload, source_node_id=source, dest_node_id=dest,
+                            transfer_id=transfer_id, transfer_priority=priority,
+                            service_not_message=True, request_not_response=request)
+    return [can.Message(arbitration_id=f.message_id, data=bytes(f.bytes), is_extended_id=True,
+                        timestamp=timestamp) for f in tr.to_frames()]
+
+
 def encode_array_command(commands: list[tuple[int, float]], source: int, transfer_id: int,
                          timestamp: float = 0.0,
                          command_type: int = COMMAND_TYPE_POSITION) -> list[can.Message]:
     """The frames of an ArrayCommand: ``commands`` = [(actuator_id, value)], 1 to 15, value
-    finite (COMMAND_TYPE_POSITION: rad). Raises ValueError on a bad id, count or value."""
+    finite (COMMAND_TYPE_POSITION: rad; COMMAND_TYPE_UNITLESS: [-1, 1], as given). Raises
+    ValueError on a bad id, count, command type (0-255) or value."""
     if not 1 <= len(commands) <= 15:
         raise ValueError(f"an ArrayCommand carries 1 to 15 commands, got {len(commands)}")
     cmds = [_ACT.Command(actuator_id=check_int("actuator id", a, 0, 255),
@@ -195,9 +247,14 @@ def encode_node_status(uptime_sec: int, health: int, mode: int, source: int, tra
 
 
 _USED = {ARRAY_COMMAND_ID, STATUS_ID, NODE_STATUS_ID}
-for _t, _id in ((_ACT.ArrayCommand, ARRAY_COMMAND_ID), (_ACT.Status, STATUS_ID), (_NS, NODE_STATUS_ID)):
+for _t, _id in ((_ACT.ArrayCommand, ARRAY_COMMAND_ID), (_ACT.Status, STATUS_ID), (_NS, NODE_STATUS_ID),
+                (dronecan.uavcan.protocol.GetNodeInfo.Request, GET_NODE_INFO_ID),
+                (dronecan.uavcan.protocol.RestartNode.Request, RESTART_NODE_ID)):
     if transport.get_dronecan_data_type(_t()).default_dtid != _id:  # the table against the DSDL
         raise RuntimeError(f"shared.toml [dronecan]: {_t} is not data type {_id}")
+for _v, _n in ((COMMAND_TYPE_UNITLESS, "UNITLESS"), (COMMAND_TYPE_POSITION, "POSITION")):
+    if getattr(_ACT.Command(), "COMMAND_TYPE_" + _n) != _v:
+        raise RuntimeError(f"COMMAND_TYPE_{_n} is not {_v} in the DSDL")
 
 
 class Receiver:
@@ -208,11 +265,19 @@ class Receiver:
     :class:`NodeStatus` when ``msg`` completes a valid transfer, else None (an intermediate
     frame of a multi-frame transfer, or a refusal counted by reason in ``counters``).
     ``accept``: the data type ids this node consumes (others: ``unknown_type``).
+    ``node_id`` and ``services``: a request of one of ``services`` (GET_NODE_INFO_ID,
+    RESTART_NODE_ID) addressed to ``node_id`` completes as a :class:`ServiceRequest`; a request
+    of another service to ``node_id`` is ``unknown_type``, every other service frame
+    ``service`` (requests to other nodes, responses: this node asks nothing).
     """
 
     def __init__(self, accept: tuple[int, ...] = (STATUS_ID, NODE_STATUS_ID),
-                 max_partial: int = 16) -> None:
+                 max_partial: int = 16, node_id: int | None = None,
+                 services: tuple[int, ...] = ()) -> None:
         self.accept = frozenset(accept) & _USED
+        self.node_id = node_id
+        self.services = frozenset(services) & {GET_NODE_INFO_ID, RESTART_NODE_ID} \
+            if node_id is not None else frozenset()
         self.counters: Counter[str] = Counter({r: 0 for r in (*REASONS, "ok")})
         self.max_partial = max_partial
         self._partial: OrderedDict[tuple, list[transport.Frame]] = OrderedDict()
@@ -223,7 +288,7 @@ class Receiver:
     def _refuse(self, reason: str) -> None:
         self.counters[reason] += 1
 
-    def feed(self, msg: Any) -> ArrayCommand | ActuatorStatus | NodeStatus | None:
+    def feed(self, msg: Any) -> ArrayCommand | ActuatorStatus | NodeStatus | ServiceRequest | None:
         if getattr(msg, "is_error_frame", False):
             return self._refuse("error_frame")
         if getattr(msg, "is_remote_frame", False):
@@ -235,10 +300,14 @@ class Receiver:
         mid = int(msg.arbitration_id) & 0x1FFFFFFF
         data = bytes(msg.data)
         if mid & 0x80:
-            return self._refuse("service")
-        if mid & 0x7F == 0:
+            if not (mid & 0x8000 and (mid >> 8) & 0x7F == self.node_id
+                    and self.node_id is not None):
+                return self._refuse("service")  # a response, or a request to another node
+            if (mid >> 16) & 0xFF not in self.services:
+                return self._refuse("unknown_type")
+        elif mid & 0x7F == 0:
             return self._refuse("anonymous")
-        if (mid >> 8) & 0xFFFF not in self.accept:
+        elif (mid >> 8) & 0xFFFF not in self.accept:
             return self._refuse("unknown_type")
         if not data:
             return self._refuse("empty")
@@ -273,6 +342,11 @@ class Receiver:
     def _to_obj(self, tr: transport.Transfer):
         p = tr.payload
         src, tid = int(tr.source_node_id), int(tr.transfer_id)
+        if tr.service_not_message:
+            if not src:
+                return self._refuse("anonymous")
+            self.counters["ok"] += 1
+            return ServiceRequest(int(tr.data_type_id), p, src, tid, int(tr.transfer_priority))
         try:
             if tr.data_type_id == ARRAY_COMMAND_ID:
                 cmds = tuple(ActuatorCommand(int(c.actuator_id), int(c.command_type),

@@ -50,6 +50,7 @@ from typing import Any
 import can
 
 from . import servo_codec as sc
+from .canlog import log_frame, stamp_of
 
 __all__ = ["open_bus", "ServoLink", "load_can_key", "drain", "wait_for"]
 
@@ -135,14 +136,17 @@ class ServoLink:
         key: the authentication key (:func:`load_can_key`), or None: no authentication.
         live_s: a stale status counter within this long [s, of the ``now`` clock] after the
             last accepted frame of its id is a second source (module docstring).
+        log_epoch_s: lockstep: the CAN log's stamps are this epoch [s] + simulated time (the
+            tlogs'; :mod:`.canlog`); real time logs on the wall clock.
     """
 
     def __init__(self, bus: can.BusABC | None, *, lockstep: bool = False,
                  log: can.Listener | None = None, key: bytes | None = None,
-                 live_s: float = 0.05) -> None:
+                 live_s: float = 0.05, log_epoch_s: float | None = None) -> None:
         self.bus = bus
         self.lockstep = lockstep
         self.log = log
+        self.log_epoch_s = log_epoch_s
         self.live_s = float(live_s)
         self.decoder = sc.Decoder(accept=(sc.STATUS_ID, sc.HEARTBEAT_ID, sc.ALERT_ID))
         self.signer = sc.Signer(key, sc.CMD_AUTH_ID) if key is not None else None
@@ -207,12 +211,12 @@ class ServoLink:
         msg = can.Message(arbitration_id=sc.CMD_ID, data=data, is_extended_id=False,
                           timestamp=now)
         self.last_frame = msg
-        self._send(msg)
+        self._send(msg, now)
         if self.signer is not None:
             self.last_auth_frame = can.Message(
                 arbitration_id=sc.CMD_AUTH_ID, data=self.signer.sign(sc.CMD_ID, data),
                 is_extended_id=False, timestamp=now)
-            self._send(self.last_auth_frame)
+            self._send(self.last_auth_frame, now)
         self.counter = (self.counter + 1) & 0x0F
         self.sent += 1
         self.last_cmd_deg = cmd.angle_deg
@@ -220,15 +224,16 @@ class ServoLink:
 
     last_auth_frame: can.Message | None = None
 
-    def _send(self, msg: can.Message) -> None:
+    def _send(self, msg: can.Message, now: float | None = None) -> None:
+        if now is None:  # the time the frame was made for
+            now = float(msg.timestamp)
         self._echo.append((int(msg.arbitration_id), bytes(msg.data)))
         if self.bus is not None:
             try:
                 self.bus.send(msg)
             except can.CanError:
                 self.send_errors += 1
-        if self.log is not None:
-            self.log(msg)
+        log_frame(self.log, msg, rx=False, stamp=stamp_of(self.lockstep, now, self.log_epoch_s))
 
     def _conflict(self, reason: str) -> None:
         self.conflicts[reason] += 1
@@ -239,10 +244,8 @@ class ServoLink:
         of reception [s] (``t_status`` of a valid status, the log's timestamp in lockstep).
         The frame object acted upon, or None (refused, counted; or held for its
         authenticator)."""
-        if self.log is not None:
-            if self.lockstep:  # stamp with the simulation time: a run logs the same every time
-                msg.timestamp = now
-            self.log(msg)
+        log_frame(self.log, msg, rx=True,
+                  stamp=stamp_of(self.lockstep, now, self.log_epoch_s, msg))
         fid = int(msg.arbitration_id)
         plain = not (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame)
         if plain and fid in (sc.CMD_ID, sc.CMD_AUTH_ID) and self.sent > 0:
