@@ -77,6 +77,7 @@ from autopilot.runtime.mavlink_codec import (
     distance_sensor_message,
 )
 from autopilot.runtime.recorder import check_output_dir
+from autopilot.runtime.safe_io import SafeText, safe_write_text  # a full disk: counted
 from autopilot.runtime.tlog import resolve_epoch
 from autopilot.scenario import Scenario, add_scenario_args
 from autopilot.vehicle import VehicleError, load_vehicle
@@ -250,6 +251,64 @@ def read_state(path: str):
     return k, PlantState(*vals)
 
 
+class ServoFollower:
+    """The plant's lockstep with the CAN servo (either profile's link: ``wait_step``,
+    ``status``, ``fin_angle_rad``): before integrating [t_k, t_{k+1}] the plant waits for the
+    servo's Status of step k + 1 and moves the fin to its angle.
+
+    A Status that does not come within ``wait_s`` [s, wall] (lost on the bus, or late) is a
+    *missed* step: counted, and the fin held where it is for that step only. The next step
+    waits again and takes its own Status by its step (STEP_LSB / transfer id), skipping a
+    late one of an older step: that is the resync (``resyncs``: times a Status was applied
+    after misses). Only when ``lost_after`` steps in a row brought no valid Status at all
+    (of any step: the servo is silent or gone) does it stop waiting ``wait_s`` a step: it then
+    polls for ``poll_s`` [s] a step, and the first valid Status restores the full wait. So a
+    dead servo costs little wall time and a live one is never given up on.
+
+    Raises ValueError for a non-positive ``wait_s`` or ``poll_s`` or ``lost_after`` < 1.
+    """
+
+    def __init__(self, link, wait_s: float, lost_after: int = 5, poll_s: float = 0.002) -> None:
+        if not (math.isfinite(wait_s) and wait_s > 0 and math.isfinite(poll_s) and poll_s > 0):
+            raise ValueError("--servo-wait must be a positive number of seconds")
+        if int(lost_after) < 1:
+            raise ValueError("lost_after must be >= 1")
+        self.link = link
+        self.wait_s = float(wait_s)
+        self.poll_s = min(float(poll_s), self.wait_s)
+        self.lost_after = int(lost_after)
+        self.missed = 0  # steps integrated without their Status (the fin held)
+        self.resyncs = 0
+        self.run = 0  # consecutive missed steps
+        self.silent_run = 0  # consecutive steps that brought no valid Status at all
+        self.longest = 0
+
+    def fin_end(self, k: int, t_next: float, held: float) -> float:
+        """The fin angle [rad] at t_{k+1}: the servo's Status of step k + 1, or ``held`` (the
+        angle now) if it did not come (counted)."""
+        lk = self.link
+        before = lk.status
+        wait = self.wait_s if self.silent_run < self.lost_after else self.poll_s
+        st = lk.wait_step(k + 1, t_next, wait)
+        if st is not None:
+            if self.run:
+                self.resyncs += 1
+            self.run = self.silent_run = 0
+            return lk.fin_angle_rad
+        self.missed += 1
+        self.run += 1
+        self.longest = max(self.longest, self.run)
+        # a Status of another step came (late): the servo is alive, keep waiting for it
+        self.silent_run = 0 if lk.status is not before else self.silent_run + 1
+        return held
+
+    def counts(self) -> dict:
+        """For plant_summary.json's ``servo``: ``missed_status`` (steps without their Status),
+        ``resyncs``, ``longest_miss_steps``."""
+        return {"missed_status": self.missed, "resyncs": self.resyncs,
+                "longest_miss_steps": self.longest}
+
+
 class PlantNode:
     def __init__(self, a: argparse.Namespace, sc) -> None:
         over = dict(sc.params)
@@ -276,8 +335,7 @@ class PlantNode:
         # stand in): in lockstep the plant waits for the status of step k + 1 and moves the fin
         # linearly to it over [t_k, t_k+1]; in real time it moves it to the newest status.
         self.servo = None
-        self.servo_missed = 0
-        self.servo_waiting = True
+        self.follow: ServoFollower | None = None
         if sc.servo is not None and sc.servo_protocol == "dronecan":  # docs/dronecan.md
             from autopilot.runtime.dronecan_link import DronecanLink
             from autopilot.runtime.servo_link import open_bus
@@ -293,6 +351,8 @@ class PlantNode:
 
             self.servo = ServoLink(open_bus(a.can_interface, a.can_channel),
                                    lockstep=a.clock == "lockstep")
+        if self.servo is not None:
+            self.follow = ServoFollower(self.servo, a.servo_wait)
         self.sc = sc
         self.a = a
         self.target = parse_hostport(a.autopilot)
@@ -380,18 +440,14 @@ class PlantNode:
         )
 
     def _fin_end(self, k: int, t_next: float) -> float | None:
-        """The servo's angle for the end of step k [rad] (None: no servo; the last angle if
-        its status did not come: the fin stays)."""
+        """The servo's angle for the end of step k [rad] (None: no servo). Lockstep: the angle
+        of its Status of step k + 1 (:class:`ServoFollower`: a Status that did not come is
+        counted and the fin held for that step only; the next Status resyncs)."""
         sv = self.servo
         if sv is None:
             return None
         if self.lockstep:
-            st = sv.wait_step(k + 1, t_next, self.a.servo_wait if self.servo_waiting else 0.0)
-            self.servo_waiting = st is not None  # do not wait step after step for a dead servo
-            if st is None:
-                self.servo_missed += 1
-                return self.ps.delta
-            return sv.fin_angle_rad  # the status just read (either profile)
+            return self.follow.fin_end(k, t_next, self.ps.delta)
         sv.poll(t_next)
         ang = sv.fin_angle_rad
         return self.ps.delta if ang is None else ang
@@ -674,7 +730,7 @@ class PlantNode:
         if self.k0:
             out["resumed"] = {"from_step": self.resumed_from, "at_step": self.k0}
         if self.servo is not None:
-            out["servo"] = dict(self.servo.stats(), missed_status=self.servo_missed)
+            out["servo"] = dict(self.servo.stats(), **self.follow.counts())
         if self.lockstep and steps:
             out["timing_us_per_step"] = {k: v / steps * 1e6 for k, v in self.timing.items()}
             out["timing_us_per_step"]["max_step_wall"] = self.max_wait * 1e6
@@ -692,12 +748,12 @@ class PlantNode:
         self.ep.tlog.close()
         if not self.out:
             return
-        with open(self.out / "plant.csv", "w", newline="\n") as f:
+        with SafeText(self.out / "plant.csv") as f:  # a full disk: said once, counted
             cols = PLANT_COLUMNS if self.seabed is None else (*PLANT_COLUMNS, "seabed")
             f.write(",".join(cols) + "\n")
             for r in self.rows:
                 f.write(",".join(map(repr, r)) + "\n")
-        (self.out / "plant_summary.json").write_text(
+        safe_write_text(self.out / "plant_summary.json",
             json.dumps(self.summary(wall), indent=2, sort_keys=True) + "\n"
         )
 
@@ -751,7 +807,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"z = {c['z_m']:.2f} m, seabed {c['seabed_m']:.2f} m")
         if c is not None:
             print(f"auv-plant: {node.reason}", file=sys.stderr)
-    except Stalled as exc:
+    except (Stalled, PlantError) as exc:  # PlantError: the state diverged (one line)
         node.reason = str(exc)
         print(f"auv-plant: error: {exc}", file=sys.stderr)
         status = EXIT_STALL

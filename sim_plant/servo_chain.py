@@ -108,30 +108,46 @@ class DronecanChain:
 
     Args:
         cfg: the servo's configuration; period_s: the control period h [s].
-        faults: servo faults (:class:`Fault`); CAN spoofing is the DBC chain's.
-        params: the autopilot's parameters (DC_NODE_ID, DC_SRV_NODE_ID, DC_ACT_ID).
+        faults: servo faults (:class:`Fault`) and bus spoofing (objects with a
+            ``frames(k, link, h, sent) -> list[can.Message]`` method, e.g.
+            :class:`sim_plant.harness.faults.DronecanSpoof`): forged frames put on the bus
+            before the genuine ArrayCommand of a step, seen by the servo and the autopilot's
+            link (not by the plant: the plant is the fin itself, which only the servo moves).
+        params: the autopilot's parameters (DC_NODE_ID, DC_SRV_NODE_ID, DC_ACT_ID,
+            DC_CMD_TYPE, DC_CMD_SCALE_DEG).
+        servo_command_type, servo_unitless_deg: the command type and UNITLESS scale [deg] the
+            servo is configured for (None: the autopilot's, as auv-sil configures auv-servo;
+            another value: a mismatched servo).
     """
 
     def __init__(self, cfg: ServoConfig, period_s: float, faults: tuple = (),
-                 params=None) -> None:
+                 params=None, servo_command_type: int | None = None,
+                 servo_unitless_deg: float | None = None) -> None:
         from autopilot.params import Params
         from autopilot.runtime.dronecan_codec import ActuatorStatus
         from autopilot.runtime.dronecan_link import DronecanLink
 
         from .servo_dronecan import DronecanServoNode
 
-        for f in faults:
-            if not isinstance(f, Fault):
-                raise TypeError(f"the DroneCAN chain takes servo faults only, not {f!r}")
+        servo_faults = tuple(f for f in faults if isinstance(f, Fault))
+        self.spoofs = tuple(f for f in faults if not isinstance(f, Fault))
+        for f in self.spoofs:
+            if not callable(getattr(f, "frames", None)):
+                raise TypeError(f"not a servo fault or a CAN spoof: {f!r}")
+        self.forged = 0
         p = params if params is not None else Params()
         self.h = period_s
         ids = dict(servo_node_id=int(p.dc_srv_node_id), actuator_id=int(p.dc_act_id))
-        self.autopilot = DronecanLink(None, lockstep=True, node_id=int(p.dc_node_id), **ids)
+        typ, scale = int(p.dc_cmd_type), float(p.dc_cmd_scale_deg)
+        self.autopilot = DronecanLink(None, lockstep=True, node_id=int(p.dc_node_id),
+                                      command_type=typ, unitless_deg=scale, **ids)
         self.wire = _Wire()
-        self.model = ServoModel(cfg, tuple(faults))
-        self.node = DronecanServoNode(self.wire, self.model, period_s=period_s, lockstep=True,
-                                      node_id=ids["servo_node_id"],
-                                      actuator_id=ids["actuator_id"])
+        self.model = ServoModel(cfg, servo_faults)
+        self.node = DronecanServoNode(
+            self.wire, self.model, period_s=period_s, lockstep=True,
+            node_id=ids["servo_node_id"], actuator_id=ids["actuator_id"],
+            command_type=typ if servo_command_type is None else servo_command_type,
+            unitless_deg=scale if servo_unitless_deg is None else servo_unitless_deg)
         self.plant = DronecanLink(None, lockstep=True, reader=True, node_id=int(p.dc_node_id),
                                   **ids)
         self._status = ActuatorStatus  # (pydronecan imported only for this profile)
@@ -141,6 +157,10 @@ class DronecanChain:
         it (None if the servo's Status did not come: a silent servo)."""
         t = k * self.h
         self.wire.sent.clear()
+        for m in (m for s in self.spoofs for m in s.frames(k, self.autopilot, self.h, {})):
+            self.forged += 1  # a second sender's frame: the servo and the autopilot see it
+            self.node.handle_lockstep(m, t)
+            self.autopilot.handle(m, t)
         self.autopilot.send_command(delta_c_rad, t, step=k)
         for m in self.autopilot.last_frames:
             self.node.handle_lockstep(m, t)

@@ -46,14 +46,18 @@ acted upon when its STEP is 1..``--step-window`` (16) ahead of the last accepted
 farther ahead or behind (a forged or replayed frame) is refused and counted as a conflict unless
 the sender was quiet for the command timeout (a restart) or a consistent run of 4 such frames
 came with no accepted command in between. Conflicts and foreign FIN_STATUS frames (a second
-servo) go to the autopilot in FIN_ALERT. ``--can-key FILE``: commands are acted upon only once
+servo) go to the autopilot in FIN_ALERT. A conflicting command once armed (a command with
+ENABLE = 1 taken) latches SAFE (``--on-conflict safe``, the default): every command ignored, the
+fin driven to ``--conflict-angle`` (+5 deg), STATE = SAFE, until a power cycle; in lockstep the
+frames still clock the model (:class:`SafeClock`), so the plant keeps its status per step. ``--can-key FILE``: commands are acted upon only once
 their FIN_CMD_AUTH verifies, and every frame sent is followed by its FIN_SRV_AUTH. Before the first command frame it waits
   without a timeout (its peers may still be starting). With no frame for ``--stall-timeout`` s of
   wall time the node exits with status 3 instead of hanging. Fault times T are simulated times.
 
-``--log FILE`` records every frame sent and received (python-can Logger; ``.log`` is candump's
-format through can.CanutilsLogWriter; lockstep stamps frames with the simulated time, so a run
-gives the same log every time). The bus is chosen the python-can way: ``--interface`` /
+``--log FILE`` records every frame sent (``T``) and received (``R``) (python-can Logger; ``.log``
+is candump's format through can.CanutilsLogWriter; lockstep stamps frames with ``--tlog-epoch``
+(the tlogs' epoch: default SOURCE_DATE_EPOCH, else the start time) + the simulated time, so a
+run with one epoch gives the same log every time; real time with the wall clock). The bus is chosen the python-can way: ``--interface`` /
 ``--channel`` / ``--bitrate``, else python-can's environment variables (CAN_INTERFACE,
 CAN_CHANNEL, ...) and configuration files, else socketcan on vcan0. Exit status: 0 done
 (``--duration`` reached or SIGTERM/SIGINT), 2 bad usage, 3 stalled (lockstep), 1 other.
@@ -63,6 +67,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import os
 import signal
@@ -75,6 +80,9 @@ from dataclasses import dataclass, field
 __all__ = ["Fault", "ServoConfig", "ServoModel", "parse_fault", "main", "build_parser", "status_of"]
 
 STATE_DISABLED, STATE_ENABLED, STATE_SAFE, STATE_TIMEOUT = 0, 1, 2, 3
+#: the command guard's verdicts that say a second command stream is on the bus (SAFE latch)
+_STREAM_CONFLICTS = frozenset(("same_seq", "far_step", "old_step"))
+_log = logging.getLogger(__name__)
 FAULT_KINDS = {"stuck": None, "offset": 5.0, "slow": 5.0, "silent": None}
 _BITS = {"stuck": 0x01, "offset": 0x02, "slow": 0x08}
 OVERCURRENT_BIT = 0x04
@@ -120,6 +128,14 @@ class ServoConfig:
     cmd_timeout_s: float = 0.2
     safe_angle_deg: float = 0.0
     report_faults: bool = False
+    #: the fin angle of the SAFE state latched on a second commander [deg] (``--conflict-angle``;
+    #: +5 deg: with it held and no control the vehicle climbs to the surface from the Case I and
+    #: Case II starts without looping, docs/can-security.md)
+    conflict_angle_deg: float = 5.0
+    #: what a second commander does (``--on-conflict``): "safe" latches the SAFE state (every
+    #: command ignored, the fin to ``conflict_angle_deg``, until a power cycle); "refuse" only
+    #: refuses the conflicting frames (the command guard alone; a bench servo)
+    on_conflict: str = "safe"
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.lambda_s) and self.lambda_s >= 0):
@@ -132,6 +148,11 @@ class ServoConfig:
             raise ValueError("command timeout must be positive")
         if not (math.isfinite(self.safe_angle_deg) and abs(self.safe_angle_deg) <= self.limit_deg):
             raise ValueError("safe angle must be within the limit")
+        if not (math.isfinite(self.conflict_angle_deg)
+                and abs(self.conflict_angle_deg) <= self.limit_deg):
+            raise ValueError("conflict angle must be within the limit")
+        if self.on_conflict not in ("safe", "refuse"):
+            raise ValueError(f"on-conflict must be safe or refuse, got {self.on_conflict!r}")
 
 
 def _move(x: float, c: float, dt: float, lam: float, rate: float) -> float:
@@ -169,6 +190,9 @@ class ServoModel:
         self.disabled_since_safe = False
         self.oc_since: float | None = None
         self.speed = 0.0  # |mean rate| over the last segment [deg/s]
+        self.armed = False  # a command with ENABLE = 1 was taken (ownership binds from here)
+        #: SAFE latched on a second commander: (model time [s], reason) or None
+        self.conflict_safe: tuple[float, str] | None = None
 
     def shift_faults(self, dt: float) -> None:
         self.faults = tuple(Fault(f.kind, f.value, f.t_on + dt) for f in self.faults)
@@ -186,7 +210,9 @@ class ServoModel:
 
     def target(self) -> float | None:
         """The angle the drive is steering to (None: drive off)."""
-        if self.state == STATE_ENABLED:
+        if self.conflict_safe is not None:
+            base = self.cfg.conflict_angle_deg
+        elif self.state == STATE_ENABLED:
             base = self.cmd
         elif self.state == STATE_TIMEOUT:
             base = self.cfg.safe_angle_deg
@@ -197,6 +223,8 @@ class ServoModel:
 
     def tracked(self) -> float:
         """TRACKED_CMD: what the servo believes it tracks (its offset fault is unknown to it)."""
+        if self.conflict_safe is not None:
+            return self.cfg.conflict_angle_deg
         if self.state == STATE_ENABLED:
             return self._clip(self.cmd)
         if self.state == STATE_TIMEOUT:
@@ -269,8 +297,13 @@ class ServoModel:
         self._events()
 
     def command(self, t: float, angle_deg: float, enable: bool) -> None:
-        """A valid command received at time t (>= self.t)."""
+        """A valid command received at time t (>= self.t); ignored (the model only advanced)
+        once SAFE is latched on a conflict."""
         self.advance(t)
+        if self.conflict_safe is not None:
+            return
+        if enable:
+            self.armed = True
         if not enable:
             self.state = STATE_DISABLED
             self.disabled_since_safe = True
@@ -279,6 +312,20 @@ class ServoModel:
         self.cmd = self._clip(angle_deg)
         self.t_cmd = t
         self.oc_since = None if self.state != STATE_ENABLED else self.oc_since
+
+
+    def latch_conflict(self, t: float, reason: str) -> bool:
+        """A second commander at time t [s]: latch SAFE (STATE_SAFE, the fin driven to the
+        conflict angle, every later command ignored; only a power cycle, a new model, clears
+        it). Only once armed (an ENABLE = 1 command taken) and with ``on_conflict`` "safe";
+        True when it latched now."""
+        if self.conflict_safe is not None or not self.armed or self.cfg.on_conflict != "safe":
+            return False
+        self.advance(max(t, self.t))
+        self.conflict_safe = (self.t, reason)
+        self.state = STATE_SAFE
+        self.oc_since = None
+        return True
 
 
 def status_of(m: ServoModel, counter: int, step_lsb: int):
@@ -419,6 +466,54 @@ class CommandGuard:
         return verdict
 
 
+class SafeClock:
+    """Lockstep in the SAFE state (either profile): which command frames still clock the
+    servo's model, so that the plant, waiting for the Status of step k + 1 after the genuine
+    command of step k, stays in lockstep while every command's *value* is ignored.
+
+    ``seq`` is a frame's sequence number (DBC: STEP, modulus 2**32; DroneCAN: the transfer id,
+    modulus 32). L is the last sequence number that advanced the model, d = (seq - L) mod M:
+
+    * seq equal to the last answered one: nothing (a second frame for a step already answered:
+      the spoofer's or the genuine one);
+    * d = 1, or 2 <= d <= W as the 4th of a run of frames each one after the frame before
+      it with no d = 1 frame in between (a consistent stream that lost frames; CONFIRM = 3
+      as the command guard's): the model advances d steps and the frame is answered;
+    * anything else (d = 0, a jump such as a forged transfer id 16 ahead, d > W): ignored
+      (not answered: a Status out of the stream's order would itself look like a second
+      source to the readers).
+
+    The fin's target is constant in SAFE, so a spoofer's frames can at most stretch or freeze
+    the model's time, never move the fin."""
+
+    def __init__(self, mod: int, window: int, last: int) -> None:
+        self.mod = int(mod)
+        self.window = int(window)
+        self.last = int(last) % self.mod
+        self.prev = self.last
+        self.answered = self.last
+        self.run = 0  # frames in a row, each one after the one before, none in cadence
+
+    def take(self, seq: int) -> int | None:
+        """None: not answered; else the number of steps (1..W) to advance the model before
+        answering."""
+        seq = int(seq) % self.mod
+        prev, self.prev = self.prev, seq
+        if seq == self.answered:
+            return None
+        d = (seq - self.last) % self.mod
+        if d == 0 or d > self.window:
+            self.run = 0
+            return None
+        if d != 1:
+            self.run = self.run + 1 if (seq - prev) % self.mod == 1 else 0
+            if self.run < 3:
+                return None
+        self.run = 0
+        self.last = self.answered = seq
+        return d
+
+
 # --- the node --------------------------------------------------------------------------------
 
 
@@ -453,6 +548,7 @@ class ServoNode:
         self.period = period_s
         self.lockstep = lockstep
         self.log = log
+        self.log_epoch_s: float | None = None  # lockstep: the CAN log's epoch (log_stamp)
         # the counter is checked by the guard (which commits it only for accepted frames)
         self.decoder = sc.Decoder(accept=(sc.CMD_ID,), check_counter=False)
         self.guard = CommandGuard(window=step_window, quiet_s=model.cfg.cmd_timeout_s)
@@ -469,6 +565,8 @@ class ServoNode:
         self.t_first: float | None = None  # real time: monotonic of the first valid command
         self.t_origin = time.monotonic()
         self.step_offset = 0  # lockstep: model time of step s is (s + step_offset) * h
+        self.safe_clock: SafeClock | None = None  # lockstep in SAFE (a second commander)
+        self.seq_cadence: int | None = None  # the last STEP accepted in cadence (d = 1)
         # our latest frames: one coming back byte for byte is an echo of the interface
         # (udp_multicast, receive_own_messages), not a second servo
         self._echo: deque[tuple[int, bytes]] = deque(maxlen=16)
@@ -534,8 +632,9 @@ class ServoNode:
         """
         sc = self.sc
         if self.log is not None:
-            msg.timestamp = stamp
-            self.log(msg)
+            from autopilot.runtime.canlog import log_frame
+
+            log_frame(self.log, msg, rx=True, stamp=log_stamp(self, stamp))
         self.stats["rx"] += 1
         fid = int(getattr(msg, "arbitration_id", -1))
         plain = not (getattr(msg, "is_extended_id", False) or getattr(msg, "is_error_frame", False)
@@ -572,7 +671,19 @@ class ServoNode:
         if self.lockstep and not cmd.lockstep:
             self.stats["not_lockstep"] += 1
             return None
+        before = self.guard.last
         verdict = self.guard.check(cmd, data, now)
+        if verdict == "adopted" or (verdict == "ok" and (
+                before is None or (int(cmd.step) - before) % self.guard.mod == 1)):
+            self.seq_cadence = int(cmd.step)  # the last step that came in cadence (d = 1)
+        if verdict in _STREAM_CONFLICTS and self.model.latch_conflict(self.model.t, verdict):
+            self._latched_safe(verdict)
+        if self.model.conflict_safe is not None and verdict not in ("retransmission", "resent"):
+            # SAFE: no command is acted upon; in lockstep the frame may still clock the model
+            if verdict in ("ok", "adopted"):
+                self.decoder.finish(self.sc.CMD_ID, cmd)
+            self.stats["safe_ignored"] += 1
+            return cmd, data, "safe"
         if verdict in ("ok", "adopted"):
             self.decoder.finish(self.sc.CMD_ID, cmd)
             return cmd, data, verdict
@@ -589,9 +700,32 @@ class ServoNode:
             self._send(self.sc.STATUS_ID, self.last_status, self.model.t)
         return None
 
+    def _latched_safe(self, reason: str) -> None:
+        """SAFE was latched now (a second commander): the lockstep clock of the SAFE state
+        starts at the last step accepted in cadence (d = 1: a forged frame a few steps ahead
+        does not move it); FIN_ALERT reports the conflict before the next FIN_STATUS (which
+        says STATE SAFE)."""
+        last = self.seq_cadence if self.seq_cadence is not None else (self.guard.last or 0)
+        self.safe_clock = SafeClock(self.guard.mod, self.guard.window, last)
+        _log.warning("second commander on the bus (%s): SAFE latched at t = %.3f s, fin to "
+                     "%.1f deg", reason, self.model.t, self.model.cfg.conflict_angle_deg)
+
+    def _answer(self, s: int) -> None:
+        """Lockstep: after the model reached t_{k+1}: the heartbeat when a second was crossed,
+        then FIN_STATUS with STEP_LSB = s + 1."""
+        # heartbeat first: when a peer has the status of step k + 1 it has this frame too,
+        # so every node sees the same frames at the same step (deterministic logs)
+        if self.model.t >= self.t_hb_next - 1e-9:
+            self._publish_heartbeat(self.model.t)
+            self.t_hb_next = (math.floor(self.model.t / HEARTBEAT_PERIOD_S + 1e-9) + 1) \
+                * HEARTBEAT_PERIOD_S
+        self._publish_status(self.model.t, s + 1)
+
     def handle_lockstep(self, msg, now: float) -> bool:
         """One received frame in lockstep (``now``: the guard's clock [s]); True when a
-        command was accepted and answered (heartbeat, alert, FIN_STATUS of step + 1)."""
+        command was accepted and answered (heartbeat, alert, FIN_STATUS of step + 1). In SAFE
+        the frames that :class:`SafeClock` takes advance the model (the fin to the conflict
+        angle) and are answered the same way."""
         h = self.period
         got = self._receive(msg, self.model.t, now)
         if got is None:
@@ -599,6 +733,16 @@ class ServoNode:
             return False
         cmd, data, verdict = got
         s = cmd.step
+        if verdict == "safe":
+            n = self.safe_clock.take(s)
+            if n is None:
+                self._publish_alert_between(self.model.t)
+                return False
+            self.model.advance(self.model.t + n * h)
+            self.stats["steps"] += 1
+            self.stats["safe_steps"] += 1
+            self._answer(s)
+            return True
         if verdict == "adopted":
             # a new stream: its steps map to the model time now (forward after a quiet
             # period: the gap is integrated as any gap; a confirmed run makes up no time)
@@ -610,13 +754,7 @@ class ServoNode:
         self.model.command(t_k, cmd.angle_deg, cmd.enable)
         self.model.advance(t_k + h)
         self.stats["steps"] += 1
-        # heartbeat first: when a peer has the status of step k + 1 it has this frame too,
-        # so every node sees the same frames at the same step (deterministic logs)
-        if self.model.t >= self.t_hb_next - 1e-9:
-            self._publish_heartbeat(self.model.t)
-            self.t_hb_next = (math.floor(self.model.t / HEARTBEAT_PERIOD_S + 1e-9) + 1) \
-                * HEARTBEAT_PERIOD_S
-        self._publish_status(self.model.t, s + 1)
+        self._answer(s)
         return True
 
     def _publish_alert_between(self, stamp: float) -> None:
@@ -651,10 +789,29 @@ class ServoNode:
             "rx_counters": dict(self.decoder.counters), "stats": dict(self.stats),
             "guard": dict(self.guard.counts),
             "conflict": {"cmd": self.guard.cmd_conflict, "status": self.guard.status_conflict},
+            "safe": safe_summary(m),
         }
         if self.verifier is not None:
             out["auth"] = dict(self.verifier.counts)
         return out
+
+
+def log_stamp(node, t: float) -> float:
+    """A servo node's CAN log stamp [s] of a frame at its time ``t`` (lockstep: model time,
+    real time: the wall clock): lockstep adds ``node.log_epoch_s`` (auv-servo --tlog-epoch,
+    the tlogs' epoch; :mod:`autopilot.runtime.canlog`)."""
+    if node.lockstep:
+        return t + (getattr(node, "log_epoch_s", None) or 0)
+    return t
+
+
+def safe_summary(m: ServoModel) -> dict:
+    """The SAFE latch in a servo's summary (either profile): ``latched``, ``t_s`` (model time
+    it latched [s]) and ``reason`` (the conflict: far_step, old_step, same_seq; DroneCAN:
+    foreign_cmd, same_tid, stale)."""
+    cs = m.conflict_safe
+    return {"latched": cs is not None, "t_s": None if cs is None else cs[0],
+            "reason": None if cs is None else cs[1]}
 
 
 def put(node, msg) -> None:
@@ -670,8 +827,9 @@ def put(node, msg) -> None:
     except can.CanError:
         node.stats["tx_errors"] += 1
     if node.log is not None:
-        msg.is_rx = False
-        node.log(msg)
+        from autopilot.runtime.canlog import log_frame
+
+        log_frame(node.log, msg, rx=False, stamp=log_stamp(node, float(msg.timestamp)))
 
 
 def run_lockstep_loop(node, duration: float | None, stall_timeout: float) -> int:
@@ -759,7 +917,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--limit", type=float, default=30.0, help="mechanical limit [deg]")
     p.add_argument("--rate-limit", type=float, default=math.inf, help="[deg/s] (default none)")
     p.add_argument("--timeout", type=float, default=0.2, help="command timeout [s]")
-    p.add_argument("--safe-angle", type=float, default=0.0, help="[deg]")
+    p.add_argument("--safe-angle", type=float, default=0.0,
+                   help="the fin on a command timeout [deg]")
+    p.add_argument("--conflict-angle", type=float, default=5.0, metavar="DEG",
+                   help="the fin of the SAFE state latched on a second commander [deg] "
+                        "(default +5: the vehicle climbs without looping; docs/can-security.md)")
+    p.add_argument("--on-conflict", choices=("safe", "refuse"), default="safe",
+                   help="a second commander: latch SAFE (default) or only refuse its frames")
     p.add_argument("--fault", action="append", default=[], metavar="KIND[=VALUE][@T]",
                    help="stuck, offset[=DEG], slow[=DEG_PER_S], silent; repeatable")
     p.add_argument("--report-faults", action="store_true",
@@ -784,6 +948,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--actuator-id", type=int, default=1,
                    help="dronecan: the actuator id it answers for (default 1: ids are 1-based, "
                         "as ArduPilot's)")
+    p.add_argument("--command-type", choices=("position", "unitless"), default="position",
+                   help="dronecan: the ArrayCommand command type this servo takes, as a real "
+                        "servo is configured (another type is refused and counted): position "
+                        "[rad] (default) or unitless [-1, 1]; the autopilot's DC_CMD_TYPE")
+    p.add_argument("--unitless-deg", type=float, default=30.0,
+                   help="dronecan, unitless: the fin angle +1 means [deg] (DC_CMD_SCALE_DEG)")
+    p.add_argument("--tlog-epoch", default=None, metavar="SECONDS|now",
+                   help="lockstep: the CAN log's stamps are this epoch (whole s since 1970) + "
+                        "simulated time, the tlogs' (default: $SOURCE_DATE_EPOCH if set, else "
+                        "the start time)")
     p.add_argument("--stall-timeout", type=float, default=5.0,
                    help="lockstep: exit 3 after this long without a frame [s, wall]")
     return p
@@ -837,7 +1011,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         faults = tuple(parse_fault(f) for f in args.fault)
         cfg = ServoConfig(args.lambda_s, args.limit, args.rate_limit, args.timeout,
-                          args.safe_angle, args.report_faults)
+                          args.safe_angle, args.report_faults, args.conflict_angle,
+                          args.on_conflict)
         if not (math.isfinite(args.period) and 1e-4 <= args.period <= 1.0):
             raise ValueError("period must be in [0.0001, 1] s")
         if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
@@ -868,6 +1043,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 raise ValueError(f"--node-id must be in [1, 125], got {args.node_id}")
             if not 0 <= args.actuator_id <= 255:
                 raise ValueError(f"--actuator-id must be in [0, 255], got {args.actuator_id}")
+            if not (math.isfinite(args.unitless_deg) and 0 < args.unitless_deg <= 180):
+                raise ValueError(f"--unitless-deg must be in (0, 180] deg, got {args.unitless_deg}")
+        from autopilot.runtime.tlog import resolve_epoch
+
+        log_epoch = resolve_epoch(args.tlog_epoch) if args.clock == "lockstep" else None
         if args.can_key is not None:
             from autopilot.runtime.servo_link import load_can_key
 
@@ -887,8 +1067,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         text = " ".join(str(exc).split()) or type(exc).__name__
         print(f"auv-servo: error: cannot open the CAN bus: {text}", file=sys.stderr)
         return 2
+    from autopilot.runtime.safe_io import safe_listener  # a full disk: frames counted
+
     try:
-        log = _open_log(args.log, args.channel) if args.log else None
+        log = safe_listener(lambda f: _open_log(f, args.channel), args.log) if args.log else None
     except (OSError, ValueError) as exc:
         bus.shutdown()
         print(f"auv-servo: error: --log {args.log}: {exc}", file=sys.stderr)
@@ -899,11 +1081,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         node: ServoNode | DronecanServoNode = DronecanServoNode(
             bus, ServoModel(cfg, faults), period_s=args.period,
             lockstep=args.clock == "lockstep", node_id=args.node_id,
-            actuator_id=args.actuator_id, log=log)
+            actuator_id=args.actuator_id, log=log,
+            command_type=0 if args.command_type == "unitless" else 1,
+            unitless_deg=args.unitless_deg)
     else:
         node = ServoNode(bus, ServoModel(cfg, faults), period_s=args.period,
                          lockstep=args.clock == "lockstep", log=log, key=key,
                          step_window=args.step_window)
+    node.log_epoch_s = log_epoch  # lockstep: the CAN log's epoch (the tlogs')
     old = {s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
     rc = 1
     try:

@@ -41,9 +41,14 @@ def forged_status(meas: float, counter: int, step_lsb: int, faults: int = 0) -> 
     return can.Message(arbitration_id=sc.STATUS_ID, data=data, is_extended_id=False)
 
 
+#: the command guard alone (``--on-conflict refuse``): what these tests check is the guard's
+#: acceptance; the default latches SAFE on a second commander (tests/test_can_takeover.py)
+REFUSE = ServoConfig(on_conflict="refuse")
+
+
 def _lockstep_node(bus, h: float, duration: float, stall: float = 2.0,
-                   **kw) -> tuple[ServoNode, threading.Thread]:
-    node = ServoNode(bus, ServoModel(ServoConfig()), period_s=h, lockstep=True, **kw)
+                   cfg: ServoConfig | None = None, **kw) -> tuple[ServoNode, threading.Thread]:
+    node = ServoNode(bus, ServoModel(cfg or ServoConfig()), period_s=h, lockstep=True, **kw)
     th = threading.Thread(target=node.run_lockstep, args=(duration, stall), daemon=True)
     th.start()
     return node, th
@@ -58,7 +63,7 @@ def test_one_far_step_frame_does_not_lock_out_the_lockstep_servo(vbus, far) -> N
     follow the genuine commands exactly, and the forged frame must be counted."""
     ap, srv, evil = vbus
     h = 0.005
-    node, th = _lockstep_node(srv, h, 100 * h)
+    node, th = _lockstep_node(srv, h, 100 * h, cfg=REFUSE)
     link = ServoLink(ap, lockstep=True)
     ref = ServoModel(ServoConfig())
     for k in range(100):
@@ -91,7 +96,7 @@ def test_a_few_forged_frames_are_refused_and_the_genuine_sender_keeps_the_servo(
     command (interleaved): never adopted, the genuine stream is accepted every time."""
     ap, srv, evil = vbus
     h = 0.005
-    node, th = _lockstep_node(srv, h, 60 * h)
+    node, th = _lockstep_node(srv, h, 60 * h, cfg=REFUSE)
     link = ServoLink(ap, lockstep=True)
     for k in range(60):
         if 20 <= k < 30:
@@ -110,8 +115,8 @@ def test_forged_far_step_is_never_applied_by_the_realtime_servo(vbus) -> None:
     check accepts) with a far STEP. Before: acted upon at once (the fin went to the forged
     angle) and the genuine sender's next frames were refused as stale."""
     ap, srv, evil = vbus
-    node = ServoNode(srv, ServoModel(ServoConfig(cmd_timeout_s=0.5)), period_s=0.005,
-                     lockstep=False)
+    node = ServoNode(srv, ServoModel(ServoConfig(cmd_timeout_s=0.5, on_conflict="refuse")),
+                     period_s=0.005, lockstep=False)
     th = threading.Thread(target=node.run_realtime, args=(1.0,), daemon=True)
     th.start()
     link = ServoLink(ap)
@@ -240,6 +245,9 @@ def test_bad_output_paths_directory_read_only_and_unknown_format(capsys, tmp_pat
 # --- fault injection by composition: FaultyBus --can-spoof-at ---------------------------------
 
 def test_faulty_bus_spoof_is_refused_and_reported_back_by_the_servo(vbus) -> None:
+    """--can-spoof-at: the forged far-step frame is refused, the servo latches SAFE (STATE 2,
+    the fin to its +5 deg conflict angle, the genuine commands ignored but still answered in
+    lockstep) and reports the conflict in FIN_ALERT."""
     from sim_plant.harness._bus import FaultyBus
     from sim_plant.harness.faults import CanFaultConfig
 
@@ -251,9 +259,14 @@ def test_faulty_bus_spoof_is_refused_and_reported_back_by_the_servo(vbus) -> Non
     for k in range(60):
         link.send_command(math.radians(3.0), k * h, step=k)
         st = link.wait_step(k + 1, (k + 1) * h, 2.0)
-        assert st is not None and st.tracked_deg == 3.0, k
+        assert st is not None, k
+        if k < 20:
+            assert st.tracked_deg == 3.0 and st.state == sc.STATE_ENABLED, k
+        else:
+            assert st.tracked_deg == 5.0 and st.state == sc.STATE_SAFE, k
     th.join(2.0)
     assert fb.counts["spoofed"] == 1 and node.guard.counts["far_step"] == 1
+    assert node.summary()["safe"]["latched"] and abs(node.model.x - 5.0) < 0.5
     # the forged frame left on the autopilot's own socket (no echo): the servo's FIN_ALERT
     # told the link
     s = link.stats()

@@ -172,7 +172,7 @@ def test_lockstep_over_vcan_is_exact_and_deterministic(servos, bus, tmp_path) ->
     logs = []
     for run in range(2):
         srv = servos("--clock", "lockstep", "--period", str(h), "--rate-limit", "80",
-                     "--duration", "0.6", name=f"ls{run}")
+                     "--duration", "0.6", "--tlog-epoch", "1767225600", name=f"ls{run}")
         link = ServoLink(bus, lockstep=True)
         ref = ServoModel(ServoConfig(rate_limit_dps=80.0))
         for k in range(120):
@@ -319,9 +319,11 @@ def test_one_spoofed_far_step_frame_on_the_wire_locks_nothing_out(servos, bus, t
     """docs/can-security.md on real SocketCAN: auv-servo in lockstep, a second socket forges
     one FIN_CMD 10**6 steps ahead mid-run; every genuine command is answered exactly, the servo
     counts the conflict and the autopilot's link learns of it twice (the foreign FIN_CMD it
-    receives, the servo's FIN_ALERT)."""
+    receives, the servo's FIN_ALERT). (``--on-conflict refuse``: the command guard alone; the
+    default SAFE latch on a second commander is tests/test_can_takeover.py's.)"""
     h = 0.005
-    srv = servos("--clock", "lockstep", "--period", str(h), "--duration", str(60 * h))
+    srv = servos("--clock", "lockstep", "--period", str(h), "--duration", str(60 * h),
+                 "--on-conflict", "refuse")
     link = ServoLink(bus, lockstep=True)
     ref = ServoModel(ServoConfig())
     evil = open_bus("socketcan", CHANNEL)

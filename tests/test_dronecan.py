@@ -198,10 +198,15 @@ def test_lockstep_servo_answers_each_transfer_and_resends_a_repeat() -> None:
     assert len(w.sent) == n + 2 and node.stats["retransmissions"] == 1
     assert not node.handle_lockstep(dc.encode_array_command([(1, 0.1)], 10, 30)[0], 0.0)
     assert node.stats["stale"] == 1  # 25 transfers ahead: refused
+    # ... and, 0 s after the owner's last command, a second node using its id: SAFE latched
+    assert node.stats["conflict_stale"] == 1 and node.summary()["safe"]["latched"]
     assert not node.handle_lockstep(dc.encode_array_command([(2, 0.1)], 10, 6)[0], 0.0)
     assert node.stats["not_mine"] == 1
-    assert not node.handle_lockstep(dc.encode_array_command([(1, 0.1)], 11, 6)[0], 0.001)
+    # another node: a conflict; in SAFE its transfer (the next in cadence) still clocks the
+    # lockstep model, the command itself ignored
+    assert node.handle_lockstep(dc.encode_array_command([(1, 0.1)], 11, 6)[0], 0.001)
     assert node.conflict and node.stats["conflict_foreign_cmd"] == 1
+    assert node.model.tracked() == 5.0
 
 
 def test_chain_rounds_to_float16_and_lags() -> None:

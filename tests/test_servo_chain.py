@@ -75,9 +75,12 @@ def test_one_spoofed_far_step_command_mid_run_leaves_the_vehicle_on_its_path(kin
     +30 deg: the vehicle dove.)"""
     from sim_plant.harness.faults import CanSpoof
 
-    base = run(RunSpec(duration_s=30.0, servo=ServoConfig()))
+    # the command guard alone (--on-conflict refuse); the default SAFE latch on a second
+    # commander is tests/test_can_takeover.py's
+    refuse = ServoConfig(on_conflict="refuse")
+    base = run(RunSpec(duration_s=30.0, servo=refuse))
     spoof = CanSpoof(kind, at_s=15.0)
-    r = run(RunSpec(duration_s=30.0, servo=ServoConfig(), servo_faults=(spoof,)))
+    r = run(RunSpec(duration_s=30.0, servo=refuse, servo_faults=(spoof,)))
     assert (_z(r) == _z(base)).all()
     assert (r.data[:, r.columns.index("delta")] == base.data[:, base.columns.index("delta")]).all()
     s = run(RunSpec(duration_s=16.0, servo=ServoConfig(), servo_faults=(spoof,), supervise=True))
@@ -97,7 +100,7 @@ def test_chain_counts_the_forged_frames_and_recovers_from_a_same_step_forgery() 
     spoofs = (CanSpoof("far_step", at_s=0.5, count=3), CanSpoof("same_step", at_s=1.0, count=3,
                                                                  angle_deg=-20.0),
               CanSpoof("status_fault", at_s=1.5))
-    ch = ServoChain(ServoConfig(), h, spoofs)
+    ch = ServoChain(ServoConfig(on_conflict="refuse"), h, spoofs)  # the guard alone
     angles = []
     for k in range(400):
         a = ch.step(k, math.radians(5.0))

@@ -31,11 +31,14 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from typing import Any
 
 import can
 
 from . import dronecan_codec as dc
+from . import dronecan_node as dn
+from .canlog import log_frame, stamp_of
 from .servo_link import drain, wait_for
 
 __all__ = ["DronecanLink"]
@@ -45,6 +48,9 @@ _ANGLE_MAX_RAD = math.pi
 #: (python-can's udp_multicast, ``receive_own_messages``): such a frame is counted as ``echo``,
 #: not as a second node with our id
 _ECHO_N = 16
+#: NodeStatus vendor code of the servo: bit 2 = SAFE latched on a second commander (with
+#: STATE = 2 in bits 0-1; docs/dronecan.md)
+SERVO_VENDOR_SAFE = 0x04
 
 
 class DronecanLink:
@@ -61,11 +67,23 @@ class DronecanLink:
         cmd_hz: the command rate [Hz] in real time (0: every control step; DC_CMD_HZ). In
             lockstep every step is commanded (the convention needs it).
         reader: a node that never commands and never publishes (the plant's view of the bus).
+        command_type: the ArrayCommand's command type (DC_CMD_TYPE): COMMAND_TYPE_POSITION
+            (value in rad) or COMMAND_TYPE_UNITLESS (value = angle / ``unitless_deg``, clipped
+            to [-1, 1]); unitless_deg: the fin angle [deg] UNITLESS +1 means
+            (DC_CMD_SCALE_DEG, > 0).
+        log_epoch_s: lockstep: the CAN log's stamps are this epoch [s] + simulated time (the
+            tlogs'; :mod:`.canlog`); real time logs on the wall clock.
+        armed: returns whether the vehicle is armed: a RestartNode request is refused while
+            it is (None: always refused).
+    Raises ValueError on an id, rate, command type or scale out of range.
     """
 
     def __init__(self, bus: can.BusABC | None, *, lockstep: bool = False,
                  log: can.Listener | None = None, node_id: int = 10, servo_node_id: int = 20,
-                 actuator_id: int = 1, cmd_hz: float = 0.0, reader: bool = False) -> None:
+                 actuator_id: int = 1, cmd_hz: float = 0.0, reader: bool = False,
+                 command_type: int = dc.COMMAND_TYPE_POSITION, unitless_deg: float = 30.0,
+                 log_epoch_s: float | None = None,
+                 armed: Callable[[], bool] | None = None) -> None:
         dc.check_int("DroneCAN node id", node_id, 1, 125)
         dc.check_int("DroneCAN servo node id", servo_node_id, 1, 125)
         dc.check_int("DroneCAN actuator id", actuator_id, 0, 255)
@@ -81,7 +99,24 @@ class DronecanLink:
         self.actuator_id = actuator_id
         self.cmd_period = 1.0 / cmd_hz if cmd_hz > 0 else 0.0
         self.reader = reader
-        self.rx = dc.Receiver(accept=(dc.ARRAY_COMMAND_ID, dc.STATUS_ID, dc.NODE_STATUS_ID))
+        if command_type not in dc.COMMAND_TYPES:
+            raise ValueError(f"DroneCAN command type {command_type!r}: 0 (UNITLESS) or 1 (POSITION)")
+        if not (isinstance(unitless_deg, (int, float)) and math.isfinite(unitless_deg)
+                and unitless_deg > 0):
+            raise ValueError(f"DroneCAN UNITLESS scale must be > 0 deg, got {unitless_deg!r}")
+        self.command_type = int(command_type)
+        self.unitless_rad = math.radians(float(unitless_deg))
+        self.log_epoch_s = log_epoch_s
+        self.armed = armed
+        self.restarts = 0
+        self.rx = dc.Receiver(accept=(dc.ARRAY_COMMAND_ID, dc.STATUS_ID, dc.NODE_STATUS_ID),
+                              node_id=None if reader else node_id, services=dn.SERVICES)
+        name = "org.auv.autopilot"
+        self.services = None if reader else dn.NodeServices(
+            dn.NodeInfo(name, dn.unique_id(name, node_id)), node_id,
+            lambda: (self._uptime(self.now), dc.HEALTH_OK, dc.MODE_OPERATIONAL, 0),
+            restart=lambda: self.armed is not None and not self.armed(),
+            after_restart=self._restart)
         self.tid_cmd = 0
         self.tid_ns = 0
         self.next_step = 0
@@ -103,10 +138,14 @@ class DronecanLink:
         self.now = 0.0
         self.counts: dict[str, int] = {k: 0 for k in (
             "not_mine", "other_actuator", "conflict_own_id", "conflict_foreign_cmd",
-            "conflict_foreign_status", "conflict_uptime", "went_offline", "echo")}
+            "conflict_foreign_status", "conflict_uptime", "went_offline", "echo",
+            "conflict_status_tid", "conflict_servo_safe")}
         self.conflict = False
         self._offline_latched = False
         self._echo: deque[tuple[int, bytes]] = deque(maxlen=_ECHO_N)  # frames we sent lately
+        #: the servo's last Status: (transfer id, content, time) (a second source with its id)
+        self._st_last: tuple[int, tuple, float] | None = None
+        self.live_s = 0.05
 
     # --- what the supervisor reads ------------------------------------------------------
     @property
@@ -139,9 +178,8 @@ class DronecanLink:
                     self.bus.send(msg)
                 except can.CanError:
                     self.send_errors += 1
-            if self.log is not None:
-                msg.is_rx = False
-                self.log(msg)
+            log_frame(self.log, msg, rx=False,
+                      stamp=stamp_of(self.lockstep, self.now, self.log_epoch_s))
             self._echo.append((int(msg.arbitration_id), bytes(msg.data)))
 
     def send_command(self, angle_rad: float, now: float, *, step: int | None = None,
@@ -170,26 +208,47 @@ class DronecanLink:
                 and now - self.t_last_cmd < self.cmd_period - 1e-9):
             self.skipped += 1
             return None
+        lim = _ANGLE_MAX_RAD if self.command_type == dc.COMMAND_TYPE_POSITION \
+            else self.unitless_rad
         if isinstance(angle_rad, (int, float)) and math.isfinite(angle_rad):
             a = float(angle_rad)
-            if abs(a) > _ANGLE_MAX_RAD:
-                a = math.copysign(_ANGLE_MAX_RAD, a)
+            if abs(a) > lim:
+                a = math.copysign(lim, a)
                 self.clipped += 1
         else:
             a = self.last_cmd_rad
             self.nonfinite += 1
         tid = (int(step) % 32) if self.lockstep else self.tid_cmd
-        frames = dc.encode_array_command([(self.actuator_id, a)], self.node_id, tid, now)
+        if self.command_type == dc.COMMAND_TYPE_UNITLESS:  # [-1, 1] of the scale
+            value = max(-1.0, min(1.0, a / self.unitless_rad))
+            sent = dc.f16(value) * self.unitless_rad
+        else:
+            value = a
+            sent = dc.f16(a)
+        frames = dc.encode_array_command([(self.actuator_id, value)], self.node_id, tid, now,
+                                         command_type=self.command_type)
         self.tid_cmd = (tid + 1) % 32
         self.last_frames += frames
         self._send(frames)
         self.sent += 1
         self.t_last_cmd = now
-        self.last_cmd_rad = dc.f16(a)
+        self.last_cmd_rad = sent
         return self.last_cmd_rad
 
+    def _uptime(self, now: float) -> int:
+        """Whole seconds since the first command (or the last restart) [s]."""
+        return max(0, int(math.floor(now - (self.t0 if self.t0 is not None else now) + 1e-9)))
+
+    def _restart(self) -> None:
+        """RestartNode accepted (disarmed): the node's DroneCAN state starts again (uptime 0,
+        NodeStatus at once); the flight software itself goes on (nothing to restart while
+        disarmed but the node)."""
+        self.restarts += 1
+        self.t0 = self.now
+        self.t_ns_next = self.now
+
     def _publish_node_status(self, now: float) -> None:
-        up = max(0, int(math.floor(now - (self.t0 or 0.0) + 1e-9)))
+        up = self._uptime(now)
         frames = dc.encode_node_status(up, dc.HEALTH_OK, dc.MODE_OPERATIONAL, self.node_id,
                                        self.tid_ns, now)
         self.tid_ns = (self.tid_ns + 1) % 32
@@ -214,10 +273,8 @@ class DronecanLink:
         """Decode one received frame at time ``now`` [s]; the object acted upon (an
         :class:`~autopilot.runtime.dronecan_codec.ActuatorStatus` of our actuator from the
         servo, or a servo NodeStatus), else None (refused or counted)."""
-        if self.log is not None:
-            if self.lockstep:  # stamp with the simulation time: a run logs the same every time
-                msg.timestamp = now
-            self.log(msg)
+        log_frame(self.log, msg, rx=True,
+                  stamp=stamp_of(self.lockstep, now, self.log_epoch_s, msg))
         self._seen(now)
         ext = getattr(msg, "is_extended_id", False)
         if ext and not self.reader and int(msg.arbitration_id) & 0x7F == self.node_id:
@@ -231,6 +288,10 @@ class DronecanLink:
         obj = self.rx.feed(msg)
         if obj is None:
             return None
+        if isinstance(obj, dc.ServiceRequest):  # GetNodeInfo, RestartNode to us: answered
+            if self.services is not None:
+                self._send(self.services.answer(obj, now))
+            return None
         if isinstance(obj, dc.ArrayCommand):
             if self.sent > 0 and any(c.actuator_id == self.actuator_id for c in obj.commands):
                 self._conflict("foreign_cmd")
@@ -242,6 +303,8 @@ class DronecanLink:
             if obj.source != self.servo_node_id:
                 self._conflict("foreign_status")
                 return None
+            if self._status_conflict(obj, now):
+                return None
             self.status = obj
             self.t_status = now
             return obj
@@ -250,10 +313,31 @@ class DronecanLink:
             return None
         if self.node is not None and not self.offline(now) and obj.uptime_sec < self.node.uptime_sec:
             self._conflict("uptime")  # two nodes with the servo's id, or it restarted at once
+        if obj.vendor_code & SERVO_VENDOR_SAFE and obj.vendor_code & 0x03 == 2 \
+                and not self.counts["conflict_servo_safe"]:
+            self._conflict("servo_safe")  # the servo latched SAFE on a second commander
         self.node = obj
         self.t_node = now
         self._offline_latched = False
         return obj
+
+    def _status_conflict(self, st: dc.ActuatorStatus, now: float) -> bool:
+        """A Status from the servo's node id that does not continue the servo's stream is a
+        second node with the servo's id (``conflict_status_tid``): the transfer id of the last
+        one with other content (two Statuses of one step: refused, True; the first is kept),
+        or more than STEP_WINDOW behind within ``live_s`` [s] of it (taken: the stream goes on
+        from it, so one out-of-order Status cannot make the link refuse the servo's own)."""
+        key = (st.position, st.force, st.speed, st.power_rating_pct)
+        last = self._st_last
+        if last is not None:
+            d = (st.transfer_id - last[0]) % 32
+            if d == 0 and key != last[1]:
+                self._conflict("status_tid")
+                return True
+            if d > dc.STEP_WINDOW and now - last[2] < self.live_s:
+                self._conflict("status_tid")
+        self._st_last = (st.transfer_id, key, now)
+        return False
 
     def poll(self, now: float) -> list[dc.ActuatorStatus]:
         """Drain every frame waiting on the bus without blocking; the valid statuses in order."""
@@ -275,6 +359,9 @@ class DronecanLink:
                              "send_errors": self.send_errors}
         d.update({f"rx_{k}": v for k, v in self.rx.counters.items()})
         d.update(self.counts)
+        if self.services is not None:
+            d.update({f"svc_{k}": v for k, v in self.services.counts.items()})
+        d["command_type"] = dc.COMMAND_TYPES[self.command_type]
         d["conflict"] = self.conflict
         n = self.node
         d["servo_health"] = dc.HEALTH_NAMES[n.health] if n is not None else None

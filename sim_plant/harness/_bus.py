@@ -34,7 +34,8 @@ class FaultyBus(can.BusABC):
     +30 deg (the hostile-user probe's frame; docs/can-security.md), counted ``spoofed``.
     The forged frame goes out on this process's socket, so the servo gets it but this
     process's own link does not (no echo): the autopilot learns of it from the servo's
-    FIN_ALERT. (``spoofed`` is in ``counts`` only when ``spoof_at`` is set.)
+    FIN_ALERT; the servo, a second commander seen, latches SAFE (docs/can-security.md).
+    (``spoofed`` is in ``counts`` only when ``spoof_at`` is set.)
     """
 
     def __init__(self, inner: can.BusABC, cfg: CanFaultConfig,

@@ -14,7 +14,9 @@ uses them, and the process sees an endpoint and a bus as usual.
   FIN_CMD, a FIN_STATUS with a fault bit) put on the bus at a simulated time: on the
   in-process servo chain (``RunSpec.servo_faults``, sim_plant.servo_chain) and, as
   ``--can-spoof-at T`` (one far-step FIN_CMD), by :class:`FaultyBus` in front of the
-  autopilot's bus (docs/can-security.md).
+  autopilot's bus (docs/can-security.md). :class:`DronecanSpoof`: the DroneCAN profile's
+  second senders (our node id with a transfer-id jump, a foreign node first, a forged servo
+  Status) on the in-process DroneCAN chain (docs/dronecan.md).
 * :func:`make_link_wrapper` builds, from the two configurations, the ``wrap_links(plant_ep, bus,
   clock)`` hook that :func:`autopilot.runtime.main.main` calls once with its links, and the
   ``counts()`` of what was injected.
@@ -41,7 +43,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from ._bus import FaultyBus
 
-__all__ = ["UdpFaultConfig", "CanFaultConfig", "CanSpoof", "FaultyEndpoint", "FaultyBus",
+__all__ = ["UdpFaultConfig", "CanFaultConfig", "CanSpoof", "DronecanSpoof", "FaultyEndpoint", "FaultyBus",
            "make_link_wrapper", "add_link_fault_args", "udp_config_from_args",
            "can_config_from_args", "parse_window"]
 
@@ -175,6 +177,68 @@ class CanSpoof:
         cmd = sc.Command(self.angle_deg, True, link.counter, step % (1 << 32), True)
         return [can.Message(arbitration_id=sc.CMD_ID, data=sc.encode_command(cmd),
                             is_extended_id=False)]
+
+
+#: what :class:`DronecanSpoof` forges
+DRONECAN_SPOOF_KINDS = ("own_id", "foreign_first", "status")
+
+
+@dataclass(frozen=True)
+class DronecanSpoof:
+    """A second sender on a DroneCAN servo bus (docs/dronecan.md), for
+    :class:`sim_plant.servo_chain.DronecanChain` (``RunSpec.servo_faults``): ``count`` steps
+    from the first step at or after ``at_s`` [s, simulated], frames put on the bus just before
+    the genuine ArrayCommand of each step (seen by the servo and the autopilot's link).
+
+    Kinds (issue #22 item 5):
+
+    * ``own_id``: an ArrayCommand for the fin's actuator with the *autopilot's* node id and
+      transfer id = the last one on the bus + ``tid_jump`` (default 16), ``angle_deg``;
+    * ``foreign_first``: an ArrayCommand from node ``node_id`` (default 30) with the genuine
+      step's transfer id (with ``at_s`` = 0 it speaks before the autopilot's first command);
+    * ``status``: an actuator Status from the *servo's* node id with the transfer id of the
+      genuine Status that will answer this step (k + 1) and position ``angle_deg``.
+
+    Raises ValueError for an unknown kind, a negative or non-finite time, a count below 1, a
+    node id outside 1..125 or a transfer-id jump outside 1..31.
+    """
+
+    kind: str = "own_id"
+    at_s: float = 0.0
+    count: int = 1
+    angle_deg: float = 28.0
+    node_id: int = 30
+    tid_jump: int = 16
+
+    def __post_init__(self) -> None:
+        if self.kind not in DRONECAN_SPOOF_KINDS:
+            raise ValueError(f"unknown DroneCAN spoof {self.kind!r} "
+                             f"({', '.join(DRONECAN_SPOOF_KINDS)})")
+        if not (math.isfinite(self.at_s) and self.at_s >= 0):
+            raise ValueError(f"spoof time must be >= 0 s, got {self.at_s}")
+        if int(self.count) < 1:
+            raise ValueError("spoof count must be >= 1")
+        if not 1 <= int(self.node_id) <= 125:
+            raise ValueError(f"spoof node id must be in [1, 125], got {self.node_id}")
+        if not 1 <= int(self.tid_jump) <= 31:
+            raise ValueError(f"transfer-id jump must be in [1, 31], got {self.tid_jump}")
+
+    def frames(self, k: int, link, h: float, sent: dict) -> list:
+        """The forged frames before the genuine command of step ``k`` (stateless): ``link`` is
+        the autopilot's :class:`~autopilot.runtime.dronecan_link.DronecanLink` (its node id,
+        the servo's, the actuator id), ``h`` the control period [s]; ``sent`` unused."""
+        from autopilot.runtime import dronecan_codec as dc
+
+        first = math.ceil(self.at_s / h - 1e-9)
+        if not first <= k < first + int(self.count):
+            return []
+        rad = math.radians(self.angle_deg)
+        if self.kind == "own_id":  # the genuine command of step k - 1 was the last on the bus
+            tid = (k - 1 + int(self.tid_jump)) % 32
+            return dc.encode_array_command([(link.actuator_id, rad)], link.node_id, tid)
+        if self.kind == "foreign_first":
+            return dc.encode_array_command([(link.actuator_id, rad)], int(self.node_id), k % 32)
+        return dc.encode_status(link.actuator_id, rad, 0.0, link.servo_node_id, (k + 1) % 32)
 
 
 # --- UDP ---------------------------------------------------------------------------------------
