@@ -417,9 +417,25 @@ def read_log_csv(path: str | FsPath) -> tuple[list[str], np.ndarray]:
     return header, np.array(rows, dtype=float).reshape(-1, len(header))
 
 
+def summary_text(summary: Mapping) -> str:
+    """The text of ``summary.json``: sorted keys, 2-space indent, a final newline. Raises
+    ValueError / TypeError on a summary JSON cannot hold."""
+    return json.dumps(summary, indent=2, sort_keys=True) + "\n"
+
+
 def write_summary(path: str | FsPath, summary: Mapping) -> None:
-    """``summary.json`` (sorted keys, 2-space indent), written atomically as the log."""
+    """``summary.json`` (sorted keys, 2-space indent), written atomically as the log. Raises
+    OSError (a full disk, ...): the temporary file is removed first (no 0-byte ``.tmp`` is
+    left), an old ``path`` stays; ValueError on a summary JSON cannot hold."""
     p = FsPath(path)
     tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
-    tmp.replace(p)
+    text = summary_text(summary)
+    try:
+        tmp.write_text(text)
+        tmp.replace(p)
+    except OSError:
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+        raise

@@ -485,10 +485,23 @@ class Scenario:
         except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
             why = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
             raise ScenarioError(f"cannot read scenario file {p}: {why}") from None
+        except (RecursionError, MemoryError, ValueError, OverflowError) as exc:  # hostile input
+            raise ScenarioError(f"cannot read scenario file {p}: {toml_failure(exc)}") from None
         try:
             return cls.from_dict(raw, p.parent)
         except (ScenarioError, TypeError) as exc:
             raise ScenarioError(f"scenario file: {exc} (in {p})") from None
+
+
+def toml_failure(exc: BaseException) -> str:
+    """One line for an exception ``tomllib.loads`` raised on hostile input (issue #22 item 9):
+    a RecursionError (arrays or inline tables nested thousands deep), a MemoryError, a
+    ValueError or OverflowError of a value."""
+    if isinstance(exc, RecursionError):
+        return "not valid TOML: nested too deeply (arrays or tables within each other)"
+    if isinstance(exc, MemoryError):
+        return "not valid TOML: too large to parse"
+    return f"not valid TOML: {type(exc).__name__}: {exc}"
 
 
 def _plain(v: Any) -> Any:

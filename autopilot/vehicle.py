@@ -16,7 +16,7 @@ from pathlib import Path as FsPath
 
 from .params import SHARED
 
-__all__ = ["Vehicle", "VehicleError", "load_vehicle", "DEFAULT_VEHICLE_FILE"]
+__all__ = ["Vehicle", "VehicleError", "load_vehicle", "DEFAULT_VEHICLE_FILE", "MASS_MIN_SHARE"]
 
 DEFAULT_VEHICLE_FILE = "remus100.toml"
 
@@ -33,6 +33,15 @@ class VehicleError(ValueError):
         super().__init__(message)
         self.field = field
 
+
+#: Near-singular mass matrix [-]: m - Z_wdot and I_yy - M_qdot must be at least this share of m
+#: and I_yy, and the determinant of the heave-pitch mass matrix at least this share of the
+#: product of its diagonal. A real hull's added mass is positive (the added-mass matrix is
+#: positive semi-definite: it is the kinetic energy of the fluid moved), so both terms exceed
+#: the rigid body's (Table I: 66 kg against 30.5 kg, 8.3 against 3.45 kg m^2; determinant 0.99
+#: of the diagonal product): 0.1 leaves room for identification error, and bounds the
+#: amplification of the forces by (3)'s division to 10 x the rigid body's.
+MASS_MIN_SHARE = 0.1
 
 #: Largest mechanical fin limit [rad]: 90 deg (a fin beyond it lifts the other way).
 FIN_MAX_LIMIT_RAD = math.pi / 2
@@ -73,7 +82,9 @@ class Vehicle:
         """Check the physical bounds. Raises VehicleError naming the field (``.field``): a
         non-finite coefficient; m, W, B, I_yy or u0 not positive; lambda_s, d_amp or d_omega
         negative; fin_max_rad outside (0, pi/2]; m - Z_wdot or I_yy - M_qdot (the masses of (3)
-        with the added mass) not positive; g_q not negative (Assumption 2)."""
+        with the added mass) not positive, or near-singular: below MASS_MIN_SHARE of m, I_yy,
+        or the heave-pitch mass matrix's determinant below MASS_MIN_SHARE of its diagonal's
+        product; g_q not negative (Assumption 2)."""
         if not isinstance(self.name, str):
             raise VehicleError(f"name must be a string, got {self.name!r}", "name")
         for f in fields(self):
@@ -103,6 +114,25 @@ class Vehicle:
         if self.I_yy - self.M_qdot <= 0:
             raise bad("M_qdot", f"I_yy - M_qdot = {self.I_yy - self.M_qdot:g} kg m^2 (the pitch "
                       "inertia with the added inertia) must be positive")
+        # near-singular (issue #22 item 9): (3) divides by these terms, so a term near zero
+        # multiplies every force by its inverse (I_yy - M_qdot = 1e-7: accelerations of 1e7
+        # times the physical ones, a state beyond float range within a second)
+        lo = MASS_MIN_SHARE
+        if self.m - self.Z_wdot < lo * self.m:
+            raise bad("Z_wdot", f"m - Z_wdot = {self.m - self.Z_wdot:.6g} kg is near-singular: "
+                      f"the heave mass with the added mass must be at least {lo:g} m "
+                      f"({lo * self.m:.4g} kg; a real hull's added mass makes it more than m)")
+        if self.I_yy - self.M_qdot < lo * self.I_yy:
+            raise bad("M_qdot", f"I_yy - M_qdot = {self.I_yy - self.M_qdot:.6g} kg m^2 is "
+                      f"near-singular: the pitch inertia with the added inertia must be at "
+                      f"least {lo:g} I_yy ({lo * self.I_yy:.4g} kg m^2)")
+        diag = (self.m - self.Z_wdot) * (self.I_yy - self.M_qdot)
+        det = diag - (self.m * self.x_G + self.M_wdot) ** 2
+        if det < lo * diag:
+            raise bad("x_G", f"the heave-pitch mass matrix [[m - Z_wdot, -(m x_G + M_wdot)], "
+                      f"[-(m x_G + M_wdot), I_yy - M_qdot]] is near-singular: its determinant "
+                      f"{det:.6g} kg^2 m^2 is below {lo:g} of the product of its diagonal "
+                      f"({diag:.6g}): check x_G and M_wdot")
         if self.g_q(self.u0) >= 0:
             raise bad("M_uudelta", "g_q = M_uudelta u0^2 / (I_yy - M_qdot) must be negative "
                       "(Assumption 2: the fin's lift moment)")
@@ -183,12 +213,17 @@ def load_vehicle(path: str | FsPath | None = None) -> Vehicle:
         else:
             text = FsPath(path).read_text()
             where = str(path)
-    except OSError as exc:
-        raise VehicleError(f"cannot read vehicle file {path}: {exc.strerror or exc}") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
+        raise VehicleError(f"cannot read vehicle file {path}: {why}") from None
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise VehicleError(f"vehicle file {where} is not valid TOML: {exc}") from exc
+    except (RecursionError, MemoryError, ValueError, OverflowError) as exc:  # hostile input
+        why = ("nested too deeply (arrays or tables within each other)"
+               if isinstance(exc, RecursionError) else f"{type(exc).__name__}: {exc}")
+        raise VehicleError(f"vehicle file {where} is not valid TOML: {why}") from None
 
     if not isinstance(raw.get("name", ""), str):
         raise VehicleError(f"vehicle file {where}: name must be a string, got {raw['name']!r}")

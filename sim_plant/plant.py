@@ -16,11 +16,17 @@ from typing import NamedTuple
 
 from autopilot.vehicle import Vehicle
 
-__all__ = ["PlantState", "Plant", "PlantError"]
+__all__ = ["PlantState", "Plant", "PlantError", "STATE_MAX"]
+
+#: |state| beyond this (any component, SI units: m, rad, m/s, rad/s) is not a vehicle any more:
+#: the integration diverged (a near-singular or absurd model). Far above anything physical and
+#: far below float32's 3.4e38, so the MAVLink link's float32 fields can always carry a state.
+STATE_MAX = 1e30
 
 
 class PlantError(ValueError):
-    """An initial state or plant option is invalid (non-finite, out of range)."""
+    """An initial state or plant option is invalid (non-finite, out of range), or the
+    integration diverged (:meth:`Plant.advance`: a state not finite or beyond STATE_MAX)."""
 
 
 class PlantState(NamedTuple):
@@ -115,7 +121,26 @@ class Plant:
         ``fin_end`` [rad]: the fin is driven by an external servo (CAN) that reported this
         angle at t + dt: the fin then goes linearly from s.delta to it, and delta_c, the lag
         and the limit of this model are not used.
+
+        Raises PlantError (one line, never OverflowError or a math domain error) when the
+        state leaves the finite range: a component not finite or beyond STATE_MAX.
         """
+        try:
+            y = self._advance(t, s, delta_c, dt, fin_end)
+        except (OverflowError, ValueError) as exc:  # cos(inf): the state had diverged
+            raise PlantError(f"the vehicle's state diverged at t = {t:.3f} s ({exc}): the "
+                             "model is numerically unstable (check the vehicle file)") from None
+        lim = STATE_MAX
+        for v in y:
+            if not -lim <= v <= lim:
+                raise PlantError(f"the vehicle's state diverged at t = {t + dt:.3f} s (x, z, "
+                                 f"theta, u, w, q, delta = {', '.join(f'{c:.3g}' for c in y)}): "
+                                 "the model is numerically unstable (check the vehicle file)")
+        return y
+
+    def _advance(self, t: float, s: PlantState, delta_c: float, dt: float,
+                 fin_end: float | None) -> PlantState:
+        """:meth:`advance` without the divergence check."""
         cmd = self.clamp_command(delta_c)
         rhs = self._rhs
         if fin_end is not None:

@@ -43,7 +43,8 @@ import numpy as np
 from autopilot.params import SHARED
 
 __all__ = [
-    "AnalyticProfile", "CLIFF_DX_M", "DEFAULT_DEPTH_M", "HULL_RADIUS_M", "PAPER_ALTITUDE_M",
+    "AnalyticProfile", "CLIFF_DX_M", "DEFAULT_DEPTH_M", "HULL_RADIUS_M", "MAX_DEPTH_M",
+    "PAPER_ALTITUDE_M",
     "ROUGH_N_COMPONENTS", "ROUGH_REF_X_M", "ROUGH_RMS_M", "SEABED_NAMES", "Seabed",
     "SeabedError", "Sinusoid", "SpectralSum", "contact", "load_seabed_csv", "make_seabed", "rough_profile",
 ]
@@ -54,6 +55,10 @@ PAPER_ALTITUDE_M = 5.0
 DEFAULT_DEPTH_M = 25.0
 #: Horizontal width [m] of a vertical cliff (two knots this far apart).
 CLIFF_DX_M = 1e-3
+#: Deepest seabed depth taken [m]: the deepest ocean (Challenger Deep, about 10,935 m) with a
+#: margin. A deeper knot is an error of the file (1e308 m was flown: the range sensors and the
+#: altitude figures then overflow), not a seabed.
+MAX_DEPTH_M = 11_000.0
 #: Hull radius [m]: REMUS 100, diameter 0.19 m.
 HULL_RADIUS_M = 0.095
 #: Roughness: number of sinusoids, RMS [m], and the window [m] the RMS (and the reported max
@@ -150,7 +155,8 @@ class Seabed:
 
     Raises:
         SeabedError: neither or both of knots and ``func``; knots of unequal lengths, fewer
-            than 2, not finite, x not strictly increasing, or a depth <= 0.
+            than 2, not finite, x not strictly increasing, or a depth <= 0 or beyond
+            MAX_DEPTH_M.
     """
 
     name: str
@@ -181,6 +187,9 @@ class Seabed:
                 raise SeabedError(f"seabed {n!r}: knot {i} ({x!r}, {d!r}) is not finite")
             if d <= 0.0:
                 raise SeabedError(f"seabed {n!r}: knot {i} depth {d:g} m is not > 0")
+            if d > MAX_DEPTH_M:
+                raise SeabedError(f"seabed {n!r}: knot {i} depth {d:g} m is deeper than the "
+                                  f"deepest ocean ({MAX_DEPTH_M:.0f} m)")
             if i and x <= xs[i - 1]:
                 raise SeabedError(f"seabed {n!r}: knot {i} x = {x:g} m is not > {xs[i - 1]:g} m")
         object.__setattr__(self, "xs", xs)
@@ -370,6 +379,10 @@ def load_seabed_csv(path: str | Path) -> Seabed:
             continue
         if d <= 0.0:
             problems.append(f"{p}:{lineno}: depth {d:g} m is not > 0 (depth is positive down)")
+            continue
+        if d > MAX_DEPTH_M:
+            problems.append(f"{p}:{lineno}: depth {d:g} m is deeper than the deepest ocean "
+                            f"({MAX_DEPTH_M:.0f} m)")
             continue
         if xs and x <= xs[-1]:
             problems.append(f"{p}:{lineno}: x = {x:g} m is not greater than the previous "

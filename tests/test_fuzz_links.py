@@ -28,7 +28,9 @@ def test_fuzzed_mavlink_inputs_never_crash_hang_or_nan(tmp_path) -> None:
     assert sp["foreign_ids"] > 50 and sp["time_jump"] > 30 and sp["replay"] > 30, sp
     assert r["foreign_refused"] >= sp["foreign_ids"]
     tj = r["time_jumps"]
-    assert tj["resyncs"] == 0 and tj["candidates_dropped"] >= sp["time_jump"] + sp["replay"], tj
+    # (a replay less than TIME_JUMP_S behind is stale, not a candidate: issue #22 item 10)
+    assert tj["resyncs"] == 0 and (tj["candidates_dropped"] + tj["stale_dropped"]
+                                   >= sp["time_jump"] + sp["replay"]), tj
     assert tj["detected"] >= sp["time_jump"]
 
 

@@ -75,11 +75,13 @@ def test_bad_input_on_autopilot_ports_counted_and_dropped(tmp_path, procs):
         a = _answers(plant, sample(k, **kw))
         assert a is not None and math.isfinite(a.controls[0])
         assert a.controls[0] == cmds[-1]
-    # time repeated (re-answered with the same command) and going backwards (dropped)
+    # time repeated (re-answered with the same command) and going backwards by less than
+    # TIME_JUMP_S (stale: dropped, not stepped; answered with the held command, so a plant a
+    # little behind is not left waiting: docs/failsafes.md, Time jumps)
     a = _answers(plant, sample(59))
     assert a is not None and a.controls[0] == cmds[-1]
-    tu = sample(30)
-    assert _answers(plant, tu, timeout=0.3) is None
+    a = _answers(plant, sample(30), timeout=1.0)
+    assert a is not None and a.controls[0] == cmds[-1]
     for k in range(63, 80):
         a = _answers(plant, sample(k))
         assert a is not None and math.isfinite(a.controls[0])

@@ -23,9 +23,12 @@ not authentication: a sender that forges the plant's ids is stopped by signing o
 timeline: a NaN sample still carries the plant's time). A new sample is on it when
 it is later, by at most TIME_JUMP_S beyond the time elapsed on the autopilot's own monotonic
 clock since that sample (a plant restart, a lossy link: the gap matches the silence). Otherwise
-it is a *candidate*: a **time jump** when it is ahead beyond that bound or behind by more than
-TIME_JUMP_S (an event at once: STATUSTEXT, summary events, ``time_jumps.detected``), else a stale
-sample (reordered or replayed: counted as time, no event). Candidates are dropped (counted as
+it is **stale** when it is behind the timeline by at most TIME_JUMP_S (reordered or replayed:
+dropped, counted as time and ``time_jumps.stale_dropped``, no event, answered in lockstep with
+the held command; it never counts towards a resynchronisation, so the time base never moves
+backwards by less than the bound), else a *candidate*: a **time jump**, ahead beyond that bound
+or behind by more than TIME_JUMP_S (an event at once: STATUSTEXT, summary events,
+``time_jumps.detected``). Candidates are dropped (counted as
 time); a genuine sample on the timeline ends the run (``outliers_dropped``). A run of
 :data:`TIME_RESYNC_N` consecutive consistent candidates (each later than the one before, by at
 most TIME_JUMP_S beyond the autopilot's clock between them) is a confirmed clock change: its last
@@ -147,7 +150,8 @@ class PlantPort:
         self.foreign = 0  # refused for their ids or address
         self.foreign_senders: dict[tuple, int] = {}  # (host, port, sysid, compid) -> refusals
         self._foreign_more_at = -1e9
-        self.tj = {"detected": 0, "resyncs": 0, "outliers_dropped": 0, "candidates_dropped": 0}
+        self.tj = {"detected": 0, "resyncs": 0, "outliers_dropped": 0, "candidates_dropped": 0,
+                   "stale_dropped": 0}
         self._cand_n = 0  # candidates in the current run
         self._cand_tu = -1
         self._cand_wall = 0.0
@@ -407,6 +411,15 @@ class PlantPort:
         """A valid sample off the timeline: True when it is dropped, False when it confirms a
         clock change (the caller resynchronises and flies it)."""
         d_s = (tu - self._line_usec) * 1e-6
+        if -self._jump_us <= tu - self._line_usec <= 0:
+            # behind by at most TIME_JUMP_S: stale (reordered, replayed), never a candidate, so
+            # the time base never moves backwards by less than the bound (issue #22 item 10)
+            self.tj["stale_dropped"] += 1
+            self.ep.decoder.bad(BadInput.TIME, f"stale sample {d_s:+.3f} s behind the timeline")
+            self.dropped += 1
+            if self.lockstep:  # the held command, so a plant behind by a little is not stuck
+                self.on_repeat(tu, addr)
+            return True
         if self._cand_n and tu == self._cand_tu:  # the candidate re-sent: the plant waits on it
             self._drop(BadInput.TIME, f"time jump candidate {tu} us re-sent")
             if self.lockstep:

@@ -16,12 +16,22 @@ the end from the log read back (the process keeps no row in memory).
 Events are the STATUSTEXT texts with their control and wall times. :meth:`Recorder.write`
 completes the log first and writes the summary second (atomically), so a failure while
 summarising loses no log row.
+
+A full disk (issue #22 item 7) does not stop the process: ``log.csv`` is written through
+:class:`autopilot.runtime.safe_io.SafeAppend` (on ENOSPC, EFBIG or EIO it is cut back to its last
+whole row and closed, the rows dropped from then on are counted, the loss is said once on stderr
+and as an event of the run), the summary is then of the rows on disk, and ``summary.json`` is
+written last, best effort: it carries ``logging`` = {``dropped``: {file: what was dropped, for
+every file of the output folder that failed: log.csv, autopilot.tlog, can.log}, ``rows_flown``:
+the rows the control loop made}; if it cannot be written either, one line says so on stderr,
+no ``summary.json.tmp`` is left, and nothing raises.
 """
 
 from __future__ import annotations
 
 import os
 import time
+from collections import deque
 from pathlib import Path as FsPath
 
 from autopilot.record import (
@@ -33,10 +43,13 @@ from autopilot.record import (
     read_log_csv,
     rows_array,
     summarise,
-    write_summary,
+    summary_text,
 )
 
-__all__ = ["Recorder", "FLUSH_S", "FLUSH_ROWS", "check_output_dir", "check_output_file"]
+from . import safe_io
+
+__all__ = ["Recorder", "FLUSH_S", "FLUSH_ROWS", "check_output_dir", "check_output_file",
+           "check_not_source"]
 
 #: at most this many events are kept in summary.json (all of them go to the tlog as STATUSTEXT)
 MAX_EVENTS = 200
@@ -56,9 +69,50 @@ def _probe(path: FsPath, what: str) -> None:
         raise ValueError(f"{what}: cannot write {path}: {exc.strerror or exc}") from None
 
 
+#: the flight software's package folder (``autopilot/``) and, in a source checkout, the
+#: repository it is in (the folder with pyproject.toml)
+_PKG_DIR = FsPath(__file__).resolve().parents[1]
+_REPO_DIR = _PKG_DIR.parent if (_PKG_DIR.parent / "pyproject.toml").is_file() else None
+
+
+def _inside(p: FsPath, d: FsPath) -> bool:
+    return p == d or d in p.parents
+
+
+def check_not_source(path: str | os.PathLike, option: str,
+                     extra: tuple[str | os.PathLike, ...] = ()) -> FsPath:
+    """``path`` as an output folder: not empty, not the repository (a source checkout) and not
+    in one of its package folders (a folder with ``__init__.py`` at its top: ``autopilot/``,
+    ``sim_plant/``) or ``.git``, nor in the installed ``autopilot`` package or the ``extra``
+    folders (a runner's own package). Returns the resolved path. Raises ValueError with one
+    line (an empty ``--out`` would write into the current folder: the source tree, if run
+    there)."""
+    if not str(path).strip():
+        raise ValueError(f"{option} is empty: give an output folder (an empty one would write "
+                         "into the current folder)")
+    p = FsPath(os.path.realpath(path))
+    pkgs = [_PKG_DIR, *(FsPath(os.path.realpath(e)) for e in extra)]
+    if _REPO_DIR is not None:
+        if p == _REPO_DIR:
+            raise ValueError(f"{option} {path}: is the source tree ({_REPO_DIR}): give an output "
+                             "folder of its own (e.g. out/run)")
+        pkgs += [_REPO_DIR / ".git"]
+        try:
+            pkgs += [d for d in _REPO_DIR.iterdir() if (d / "__init__.py").is_file()]
+        except OSError:
+            pass
+    for d in pkgs:
+        if _inside(p, d):
+            raise ValueError(f"{option} {path}: is in the source package {d}: give an output "
+                             "folder outside the source tree's packages (e.g. out/run)")
+    return p
+
+
 def check_output_dir(path: str | os.PathLike, option: str) -> FsPath:
     """The output folder of ``option`` made (parents too) and checked writable. Raises
-    ValueError with a one-line reason (not a directory, cannot be made, read-only)."""
+    ValueError with a one-line reason (empty, the source tree: :func:`check_not_source`; not a
+    directory, cannot be made, read-only)."""
+    check_not_source(path, option)
     p = FsPath(path)
     if p.exists() and not p.is_dir():
         raise ValueError(f"{option} {p}: exists and is not a directory")
@@ -91,29 +145,38 @@ class Recorder:
     def __init__(self, out: str | FsPath | None) -> None:
         self.out = FsPath(out) if out else None
         self.rows: list[LogRow] = []  # without an output folder only
-        self.events: list[dict] = []
+        #: the last MAX_EVENTS events (bounded: a long flight or a chatty link cannot grow the
+        #: process's memory); every event is counted in events_total
+        self.events: deque[dict] = deque(maxlen=MAX_EVENTS)
+        self.events_total = 0
         self.wall0 = time.monotonic()
         self.n_rows = 0
         self._buf: list[LogRow] = []
-        self._fd: int | None = None
+        self._log: safe_io.SafeAppend | None = None
         self._next_flush = self.wall0 + FLUSH_S
+        self._last_t = 0.0  # control time of the last row [s] (the time of a disk event)
         if self.out:
             self.out.mkdir(parents=True, exist_ok=True)
             self.log_path = self.out / "log.csv"
-            self._fd = os.open(self.log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
-            self._write(LOG_HEADER.encode())
+            safe_io.set_notifier(self._disk_event)
+            # room for the summary, kept from the start: a disk the logs fill still takes it
+            self._summary_room = safe_io.ReservedFile(self.out / "summary.json")
+            self._log = safe_io.SafeAppend(self.log_path, "rows")
+            self._log.write(LOG_HEADER.encode(), 0)
 
-    def _write(self, data: bytes) -> None:
-        view = memoryview(data)
-        while view:
-            n = os.write(self._fd, view)
-            view = view[n:]
+    def _disk_event(self, path: str, text: str) -> None:
+        """A file of the output folder stopped on a write error (safe_io's notifier): an event
+        of the run at the last row's control time."""
+        if self.out is not None and os.path.abspath(path).startswith(
+                os.path.abspath(self.out) + os.sep):
+            self.event(self._last_t, 4, text[:200])  # MAV_SEVERITY_WARNING
 
     def row(self, row: LogRow) -> None:
         """Record one cycle's row (completed by :func:`autopilot.record.measured_row`)."""
         row = measured_row(row)
         self.n_rows += 1
-        if self._fd is None:
+        self._last_t = row.t
+        if self._log is None:
             self.rows.append(row)
             return
         buf = self._buf
@@ -131,15 +194,15 @@ class Recorder:
     def flush(self, now: float | None = None) -> None:
         """Write the buffered rows now (whole lines, one system call)."""
         self._next_flush = (time.monotonic() if now is None else now) + FLUSH_S
-        if self._buf and self._fd is not None:
-            data = format_log_rows(self._buf).encode()
+        if self._buf and self._log is not None:
+            self._log.write(format_log_rows(self._buf).encode(), len(self._buf))
             self._buf = []
-            self._write(data)
 
     def event(self, t: float, severity: int, text: str) -> None:
         """An event at control time t [s] (wall time since start recorded beside it)."""
         self.events.append({"t": t, "wall": round(time.monotonic() - self.wall0, 6),
                             "severity": int(severity), "text": text})
+        self.events_total += 1
 
     def summary(self, h: float, rejected: int, nonfinite: int,
                 fin_limit_deg: float = 30.0, bottom: tuple | None = None) -> dict:
@@ -151,20 +214,42 @@ class Recorder:
             rows = rows_array(self.rows)
         else:
             self.flush()
-            _, rows = read_log_csv(self.log_path)
+            rows = self._read_back()
         out = summarise(rows, h, rejected, nonfinite, fin_limit_deg)
         if bottom is not None:
             out.update(bottom_summary(rows, h, *bottom))
         return out
 
+    def _read_back(self):
+        """The rows on disk: the whole batches written (a log stopped by a full disk is cut
+        back to its last whole row; only that many bytes are read)."""
+        lg = self._log
+        if lg is None or lg.guard.written == 0:
+            return rows_array([])
+        if not lg.failed:
+            return read_log_csv(self.log_path)[1]
+        try:
+            with open(self.log_path, "rb") as f:
+                data = f.read(lg.size)
+        except OSError:
+            return rows_array([])
+        lines = data.decode().splitlines()[1:]
+        return rows_array([[float(v) for v in ln.split(",")] for ln in lines if ln])
+
+    def dropped(self) -> dict:
+        """``logging`` of the summary: what the process's files under the output folder dropped
+        (safe_io), and the rows the loop made."""
+        return {"dropped": safe_io.dropped_report(self.out) if self.out else {},
+                "rows_flown": self.n_rows}
+
     def close(self) -> None:
-        """Write the buffered rows and close the log (idempotent)."""
-        if self._fd is not None:
+        """Write the buffered rows and close the log (idempotent; never raises on a full
+        disk)."""
+        if self._log is not None:
             try:
                 self.flush()
             finally:
-                os.close(self._fd)
-                self._fd = None
+                self._log.close()
 
     def write(self, summary: dict) -> None:
         """Complete ``log.csv``, then write ``summary.json`` into the output folder (nothing
@@ -173,5 +258,12 @@ class Recorder:
             return
         self.close()
         summary = dict(summary)
-        summary["events"] = self.events[-MAX_EVENTS:]
-        write_summary(self.out / "summary.json", summary)
+        summary["logging"] = self.dropped()
+        summary["events"] = list(self.events)
+        summary["events_total"] = self.events_total
+        try:
+            self._summary_room.write(summary_text(summary))
+        except (OSError, ValueError, TypeError) as exc:  # best effort, last: the log is whole
+            why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            safe_io.say(f"{safe_io.prog_name()}: warning: {self.out / 'summary.json'}: not "
+                        f"written: {why} (log.csv is complete up to what the disk took)")

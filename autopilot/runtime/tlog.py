@@ -17,12 +17,16 @@ import struct
 import time
 from collections.abc import Callable, Mapping
 
-__all__ = ["Tlog", "resolve_epoch", "EPOCH_ENV", "MAX_EPOCH_S"]
+from .safe_io import SafeAppend
+
+__all__ = ["Tlog", "resolve_epoch", "EPOCH_ENV", "MAX_EPOCH_S", "BUFFER_BYTES"]
 
 #: the environment variable that fixes the lockstep tlog epoch (reproducible-builds.org)
 EPOCH_ENV = "SOURCE_DATE_EPOCH"
 #: the largest epoch taken [s]: 9999-12-31 23:59:59 UTC (what datetime, i.e. the tools, can show)
 MAX_EPOCH_S = 253402300799
+#: bytes of entries batched before one write (as the old file buffer)
+BUFFER_BYTES = 1 << 16
 _DIGITS = re.compile(r"[0-9]+")
 
 
@@ -58,20 +62,44 @@ class Tlog:
     """A pymavlink-format telemetry log: an 8-byte big-endian microsecond timestamp before each
     raw packet (readable by ``mavutil.mavlink_connection('x.tlog')``). ``offset_usec`` is added
     to every stamp written (lockstep: the epoch, the clock giving simulated time; 0 when the
-    clock is the wall clock already)."""
+    clock is the wall clock already).
+
+    Entries are batched (up to :data:`BUFFER_BYTES`) and written whole through
+    :class:`autopilot.runtime.safe_io.SafeAppend`: a full disk (ENOSPC, EFBIG, EIO) stops the
+    log at its last whole entry, the messages dropped from then on are counted
+    (:attr:`guard`: ``dropped`` messages, ``dropped_bytes``), said once, and nothing raises:
+    the port that logs goes on. ``count`` is the messages handed to the log."""
 
     def __init__(self, path: str | os.PathLike | None, offset_usec: int = 0) -> None:
-        self._f = open(path, "wb", buffering=1 << 16) if path else None  # noqa: SIM115
+        self._out = SafeAppend(path, "messages", sep=None) if path else None
+        self.guard = self._out.guard if self._out is not None else None
+        self._buf = bytearray()
+        self._n = 0  # entries in the buffer
         self._q = struct.Struct(">Q")
         self.offset_usec = int(offset_usec)
         self.count = 0
 
     def write(self, t_usec: int, raw: bytes) -> None:
-        if self._f is not None:
-            self._f.write(self._q.pack(max(0, int(t_usec) + self.offset_usec)) + raw)
+        """Log one raw packet stamped ``t_usec`` [us] (+ the offset); never raises."""
+        if self._out is not None:
+            buf = self._buf
+            buf += self._q.pack(max(0, int(t_usec) + self.offset_usec))
+            buf += raw
+            self._n += 1
             self.count += 1
+            if len(buf) >= BUFFER_BYTES:
+                self.flush()
+
+    def flush(self) -> None:
+        """Write the batched entries (whole entries, one system call)."""
+        if self._out is not None and self._n:
+            self._out.write(bytes(self._buf), self._n)
+            self._buf.clear()
+            self._n = 0
 
     def close(self) -> None:
-        if self._f is not None:
-            self._f.close()
-            self._f = None
+        """Write what is batched and close the file (idempotent; never raises)."""
+        if self._out is not None:
+            self.flush()
+            self._out.close()
+            self._out = None
