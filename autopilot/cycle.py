@@ -10,8 +10,11 @@ and the firmware's reports all go through it, so they cannot drift apart. One cy
    row's status says why (``STATUS_DISARMED``, ``STATUS_NAV_LOST``);
 2. the failsafe supervisor (``autopilot.supervisor``) on what the autopilot knows: the
    freshness of navigation (a sample bit-identical to the previous one is a frozen sensor, not
-   a fresh one), the servo's report, the core's health, the envelope, the ground-station link;
-   its override replaces the command (status ``STATUS_SUPERVISOR``);
+   a fresh one; so is each of its groups, the position x, the depth z, the pitch theta,
+   bit-identical while the sample's own rates say it moved: the navigation is fresh only while
+   all three are, and the actions fly on the groups still fresh), the servo's report, the core's health, the
+   envelope, the ground-station link; its override replaces the command (status
+   ``STATUS_SUPERVISOR``);
 3. the expected fin angle of a healthy servo under this command (:func:`fin_reference`, for
    the servo monitor of the next cycle);
 4. the log row (:class:`autopilot.record.LogRow`): the measured state, the fin angle the fin
@@ -122,6 +125,12 @@ class CycleState(NamedTuple):
     fin_ref: float  # expected fin angle of a healthy servo [rad]
     fin_trim: float = 0.0  # rad, low-passed fin_ref of normal flight (autopilot.fallback)
     bf: BottomState = BottomState()  # the bottom-following mode machine (SB_ENABLE)
+    #: control time [s] of the last sample in which the position x / the depth z / the pitch
+    #: theta was not frozen (changed, or its rate says it did not move; None: never);
+    #: sensor_t is the oldest of the three
+    pos_t: float | None = None
+    depth_t: float | None = None
+    att_t: float | None = None
 
 
 class CycleOutput(NamedTuple):
@@ -146,6 +155,27 @@ def _sb_cols(t: _sb.SeabedTerms | None) -> tuple[float, float, float]:
     return (t[1], t[0], float(sum(t[10])))  # alt_hat, b_under, rejected
 
 
+#: the smallest change over one period that a sample's own rates must predict before an
+#: unchanged position or depth [m] / pitch [rad] counts as frozen: above the float32 link's
+#: resolution (7.6e-6 m at 100 m, 2.4e-7 rad at pi), so a vehicle at rest in a noise-free
+#: simulation (its pitch converged bit for bit) is not taken for a frozen sensor. At 200 Hz:
+#: 4 mm/s of depth rate, 0.01 deg/s of pitch rate
+_MOVE_M = 2e-5
+_MOVE_RAD = 1e-6
+
+
+def _moved(vals: tuple, group: int, h: float) -> bool:
+    """The sample (x, z, theta, u, w, q) says its group 0 (x), 1 (z) or 2 (theta) moved over the
+    period h [s] by more than _MOVE_M / _MOVE_RAD: by the kinematics (1),
+    x_dot = u cos(theta) + w sin(theta), z_dot = -u sin(theta) + w cos(theta), theta_dot = q."""
+    _, _, th, u, w, q = vals
+    if group == 2:
+        return abs(q) * h > _MOVE_RAD
+    c, s = math.cos(th), math.sin(th)
+    rate = u * c + w * s if group == 0 else -u * s + w * c
+    return abs(rate) * h > _MOVE_M
+
+
 def _finite(vals: tuple) -> bool:
     for v in vals:
         if not math.isfinite(v):
@@ -159,7 +189,7 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
     # (the NamedTuples are unpacked once: a field read by name costs as much as an unpack)
     cfg = cc.core
     m, fin_meas, armed, nav_ok, dt, srv, gcs_link, gcs_t, held_cmd, t_in, ranges = inp
-    st, sup, last_diag, sensor_t, prev_vals, fin_ref, fin_trim, bf = cs
+    st, sup, last_diag, sensor_t, prev_vals, fin_ref, fin_trim, bf, pos_t, depth_t, att_t = cs
     s_logged = st.s
     out = None
     sb_on = cfg.params.sb_enable
@@ -194,7 +224,21 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
         if cc.supervise:  # navigation freshness, for the supervisor's SENSOR trigger
             vals = m[1:]  # x, z, theta, u, w, q
             if vals != prev_vals and _finite(vals):  # bit-identical to the last: frozen
-                sensor_t = t
+                # per group (position x, depth z, attitude theta): a group bit-identical to the
+                # last sample while the others move is frozen if the sample's own rates say it
+                # moved (_moved); a depth at or above the water surface (z <= 0) counts as
+                # fresh (the surface holds it there)
+                if pos_t is None or depth_t is None or att_t is None:  # the first valid one
+                    pos_t = depth_t = att_t = t
+                else:
+                    h = cfg.h
+                    if vals[0] != prev_vals[0] or not _moved(vals, 0, h):
+                        pos_t = t
+                    if vals[1] != prev_vals[1] or vals[1] <= 0.0 or not _moved(vals, 1, h):
+                        depth_t = t
+                    if vals[2] != prev_vals[2] or not _moved(vals, 2, h):
+                        att_t = t
+                sensor_t = min(pos_t, depth_t, att_t)
             prev_vals = vals
     if mode == CLOSE and armed and nav_ok:
         # the bottom is too close: climb at SB_CLIMB_DEG (the supervisor may override it)
@@ -224,7 +268,7 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
             srv[3] if srv is not None else False,
             gcs_link, gcs_t,
             sv[5],  # q
-            cc.fin_up, fin_trim)))
+            cc.fin_up, fin_trim, att_t, depth_t)))
         action, override = dec[0], dec[1]
         if action == Action.DISARM and armed:
             disarm = True
@@ -256,5 +300,6 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
                                  A, d0, d1A, e_sgn, comp, dca, float(sat), e_hat, *norms,
                                  float(status), g[0], g[1], g[2], float(mode),
                                  *_sb_cols(last_diag[10])))
-    new = _tnew(CycleState, (st, sup, last_diag, sensor_t, prev_vals, fin_ref, fin_trim, bf))
+    new = _tnew(CycleState, (st, sup, last_diag, sensor_t, prev_vals, fin_ref, fin_trim, bf,
+                             pos_t, depth_t, att_t))
     return new, _tnew(CycleOutput, (cmd, status, dec, row, disarm, nan_blocked, bev))

@@ -27,7 +27,12 @@ Actions by severity: NONE (report only) < NEUTRAL (hold level pitch) < SURFACE (
 FS_SURF_PTCH_DEG, level off at the surface; ``SURFACED at t=...`` once z <= FS_SURF_Z_M)
 < DISARM (fin 0, the runtime disarms; re-arm needed). NEUTRAL and SURFACE are closed loops on
 the measured pitch, pitch rate and depth (:mod:`autopilot.fallback`); without fresh navigation
-they hold the fin at its trim (the low-passed fin of normal flight). Times are the runtime's clock in s (simulation time in lockstep,
+they fly on what is still fresh (the attitude ``att_t``, the depth ``depth_t``: the pitch loop on
+the attitude, else the fin's trim, the low-passed fin of normal flight, SURFACE adding the
+nose-up margin FS_SURF_TRIM_DEG), and SURFACE says what it flies on once it is not the whole
+navigation (``SURFACE BASIS at t=...s: ...``, :func:`autopilot.fallback.surface_basis`;
+``SupervisorState.surface_basis``). FS_PITCH_DEG (70 deg) is set from the vehicle's envelope
+(docs/failsafes.md). Times are the runtime's clock in s (simulation time in lockstep,
 monotonic time in real time); nothing here reads a clock.
 """
 
@@ -39,7 +44,7 @@ from enum import IntEnum
 from types import MappingProxyType
 from typing import NamedTuple
 
-from .fallback import neutral_fin, surface_fin
+from .fallback import BASIS_NAV, neutral_fin, surface_basis, surface_fin
 from .params import Params
 
 __all__ = ["Trigger", "Action", "SupervisorInput", "SupervisorState", "Decision", "supervise",
@@ -93,6 +98,12 @@ class SupervisorInput(NamedTuple):
     q: float = 0.0  # rad/s, pitch rate of the last valid sample (the fallback pitch loop)
     fin_up: float = -1.0  # sign of a nose-up fin, -sgn(g_q) of (3) (-1 with Table I)
     fin_trim: float = 0.0  # rad, the fin's trim in normal flight (held without navigation)
+    #: time [s] of the last sample whose attitude (theta) / depth (z) was not frozen
+    #: (autopilot.cycle): what the actions still fly on when the navigation as a whole is
+    #: stale (autopilot.fallback).
+    #: NaN: not told apart (as sensor_t); None: never
+    att_t: float | None = math.nan
+    depth_t: float | None = math.nan
 
 
 class SupervisorState(NamedTuple):
@@ -103,6 +114,8 @@ class SupervisorState(NamedTuple):
     start_t: float | None = None  # first call: ages of never-received data count from here
     transitions: int = 0
     surfaced: bool = False  # the surface action reached z <= FS_SURF_Z_M (reported once)
+    #: what the surface action flies on now (autopilot.fallback.surface_basis; "" not yet)
+    surface_basis: str = ""
 
 
 class Decision(NamedTuple):
@@ -160,6 +173,14 @@ def _fresh(p: Params, i: SupervisorInput, start: float) -> bool:
     return i.sensor_t is not None and _age(i.t, i.sensor_t, start) <= p.fs_sens_tmo_s
 
 
+def _chan_fresh(p: Params, t: float, chan_t: float | None, sensor_t: float | None) -> bool:
+    """One channel group (attitude, depth) is fresh at t [s]: it changed within FS_SENS_TMO_S
+    (``chan_t`` NaN: the group is not told apart, it goes with the navigation's sensor_t)."""
+    if chan_t is not None and chan_t != chan_t:  # NaN
+        chan_t = sensor_t
+    return chan_t is not None and t - chan_t <= p.fs_sens_tmo_s
+
+
 def _conditions(p: Params, s: SupervisorState, i: SupervisorInput, start: float,
                 fresh: bool) -> dict:
     """Raw condition of each trigger now, and the time it must have held (debounce) [s]."""
@@ -206,7 +227,7 @@ def supervise(
         else:  # all quiet, nothing pending: the state stays as it is (the common case)
             if s.start_t is None:
                 s = SupervisorState(s.active, s.cond_since, s.clear_since, start, s.transitions,
-                                    s.surfaced)
+                                    s.surfaced, s.surface_basis)
             return s, (_QUIET_ARMED if i.armed else _QUIET_DISARMED)
     active = set(s.active)
     cond_since = dict(s.cond_since)
@@ -233,22 +254,31 @@ def supervise(
     for trig in active:
         act = max(act, action_of(p, trig))
     surfaced = s.surfaced
+    basis = s.surface_basis
+    # what is still fresh when the navigation as a whole is not (the attitude, the depth)
+    att = fresh or _chan_fresh(p, i.t, i.att_t, i.sensor_t)
+    depth = fresh or _chan_fresh(p, i.t, i.depth_t, i.sensor_t)
     if not i.armed:
         fin = 0.0
     elif act == _SURFACE:
-        fin = surface_fin(p, fresh, i.theta, i.q, i.z, i.fin_up, i.fin_trim)
-        if fresh and not surfaced and i.z <= p.fs_surf_z_m:
+        fin = surface_fin(p, fresh, i.theta, i.q, i.z, i.fin_up, i.fin_trim, att, depth)
+        new_basis = surface_basis(fresh, att, depth)
+        if new_basis != basis:  # said when it degrades, and when it comes back
+            if basis or new_basis != BASIS_NAV:
+                events.append(f"SURFACE BASIS at t={i.t:.3f}s: {new_basis}")
+            basis = new_basis
+        if depth and not surfaced and i.z <= p.fs_surf_z_m:
             surfaced = True
             events.append(f"SURFACED at t={i.t:.3f}s: z = {i.z:.2f} m")
     elif act == _NEUTRAL:
-        fin = neutral_fin(p, fresh, i.theta, i.q, i.fin_up, i.fin_trim)
+        fin = neutral_fin(p, fresh, i.theta, i.q, i.fin_up, i.fin_trim, att)
     elif act == _DISARM:
         fin = 0.0
     else:
         fin = None
     fa = frozenset(active)
     new = SupervisorState(fa, cond_since, clear_since, start, s.transitions + len(events),
-                          surfaced)
+                          surfaced, basis)
     return new, Decision(act, fin, tuple(events), fa)
 
 
@@ -261,4 +291,4 @@ def clear_latched(s: SupervisorState, t: float) -> tuple[SupervisorState, tuple[
     keep = frozenset(tr for tr in s.active if tr in RECOVERABLE)
     cs = {k: v for k, v in s.cond_since.items() if k in keep}
     return SupervisorState(keep, cs, dict(s.clear_since), s.start_t,
-                           s.transitions + len(ev), False), ev
+                           s.transitions + len(ev), False, s.surface_basis), ev

@@ -146,6 +146,35 @@ def spec_from_scenario(sc: Scenario) -> RunSpec:
     return spec
 
 
+def scenario_warnings(sc: Scenario) -> list[str]:
+    """The scenario's doubtful settings that still fly (issue #22 item 9), one line each: a
+    range latency (``--range-latency``) at or beyond SB_MAX_AGE_S (every reading arrives STALE
+    and is rejected: bottom following flies without a reading), an altitude set-point (SB_ALT_M)
+    deeper than the water at the start (the path would be above the surface). Raises
+    ScenarioError as :func:`spec_from_scenario` (a bad seabed or range table)."""
+    out: list[str] = []
+    if not sc.bottom_following():
+        return out
+    from autopilot.params import Params
+
+    p = Params(dict(sc.core_params()))
+    seabed = seabed_of(sc)
+    if seabed is None:
+        return out
+    lat = rangers_of(sc).latency_s
+    if lat >= p.sb_max_age_s:
+        out.append(f"--range-latency {lat:g} s >= SB_MAX_AGE_S {p.sb_max_age_s:g} s: every "
+                   "range reading arrives STALE and is rejected (bottom following flies on no "
+                   "reading)")
+    x0 = sc.initial[0]
+    b0 = seabed.depth(x0)
+    if p.sb_alt_m > b0:
+        out.append(f"the altitude set-point {p.sb_alt_m:g} m (SB_ALT_M) is deeper than the "
+                   f"water: the seabed {seabed.name} is {b0:.2f} m deep at the start (x = "
+                   f"{x0:g} m), so the path is above the surface there")
+    return out
+
+
 def bottom_text(s: dict) -> str | None:
     """The bottom-following figures of a summary as printed (None without them)."""
     if "altitude_error_rms_m" not in s:
@@ -196,7 +225,13 @@ def settle_text(s: dict) -> str:
 
 
 def _cmd_run(a: argparse.Namespace) -> int:
+    from autopilot.runtime.recorder import check_not_source
+
+    check_not_source(a.out, "--out", extra=(FsPath(__file__).resolve().parent,))  # ValueError
+    for w in scenario_warnings(scenario.scenario_from_args(a)):
+        print(f"auv-sim: warning: {w}", file=sys.stderr)
     sc = scenario_from_args(a)
+    sc.supervise = not a.no_supervisor  # the product flies with its failsafe supervisor
     if a.core == "c":
         from autopilot.ccore import make_c_step
 
@@ -215,16 +250,24 @@ def _cmd_run(a: argparse.Namespace) -> int:
         f"max |delta_c| {s['max_abs_delta_c_deg']:.4g} deg, IAE(z_e) {s['iae_z_e']:.3f} m s, "
         f"final z_e {s['final_z_e']:.2e} m, finite {s['finite']} -> {d}"
     )
+    if sc.supervise:  # as auv-sil prints it: every trigger and recovery, or none
+        from .sil import failsafe_line
+
+        print(failsafe_line({"failsafe": {"events": s.get("failsafe_events", [])}}))
     bt = bottom_text(s)
     if bt:
         print(bt)
     if a.plots:
         from autopilot.params import Params
 
-        from .sil import plot_run
+        from .sil import PLOTS_NEED_SIM, plot_run
 
         alt = Params(dict(sc.params)).sb_alt_m if "altitude_error_rms_m" in s else None
-        files = plot_run(res.data, d, sc.path, title=f"{sc.controller}:", alt_set=alt)
+        try:
+            files = plot_run(res.data, d, sc.path, title=f"{sc.controller}:", alt_set=alt)
+        except ImportError:  # a flight-only install (no sim extra): the run is written already
+            print(f"auv-sim: {PLOTS_NEED_SIM}", file=sys.stderr)
+            return 0
         print("plots: " + ", ".join(f.name for f in files))
     return 0
 
@@ -248,6 +291,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--plots", action="store_true",
                    help="also write path.png, errors.png, fin.png (and seabed.png over a seabed)")
     r.add_argument("--c-real", choices=("double", "float"), default="double")
+    r.add_argument("--no-supervisor", action="store_true",
+                   help="fly the bare law, without the failsafe supervisor (the paper's "
+                        "benchmarks; the product, auv-sil and auv-autopilot, always supervise)")
     r.add_argument(
         "--link-encoding", choices=("none", "float32"), default="none",
         help="pass measurements and commands through the MAVLink link's float32 fields",
@@ -280,6 +326,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except OSError as exc:
         print(f"auv-sim: error: {exc}", file=sys.stderr)
+        return 2
+    except ImportError as exc:  # auv-sim paper's figures in a flight-only install
+        if "matplotlib" not in str(exc):
+            raise
+        from .sil import PLOTS_NEED_SIM
+
+        print(f"auv-sim: error: {args.cmd}: {PLOTS_NEED_SIM.split(';')[0]} ({exc})",
+              file=sys.stderr)
         return 2
 
 

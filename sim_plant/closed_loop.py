@@ -149,6 +149,7 @@ def run(sc: RunSpec) -> RunResult:
     collector = RangeCollector()
     truth_path = None if params.sb_enable else path
     bottom_events: list[str] = []
+    bases: list[str] = []  # what the surface action flew on, in order (supervisor)
     collision_t = None
     for k in range(n):
         while changes and k * h >= changes[0][0] - 1e-12:
@@ -183,6 +184,9 @@ def run(sc: RunSpec) -> RunResult:
         rows.append(with_truth(o.row, *ps, path=truth_path, seabed=depth_fn))
         if o.decision.events:
             fs_events.extend(o.decision.events)
+            b = cs.sup.surface_basis
+            if b and b not in bases:
+                bases.append(b)
         if o.bottom_events:
             bottom_events.extend(o.bottom_events)
         cmd = o.command
@@ -204,6 +208,9 @@ def run(sc: RunSpec) -> RunResult:
                      fin_limit_deg=params.fin_dc_max_deg)
     if sc.supervise:
         summ["failsafe_events"] = fs_events
+        # what SURFACE flew on (autopilot.fallback.surface_basis), each once in order; None: no
+        # surface action
+        summ["failsafe_surface_basis"] = "; ".join(bases) if bases else None
     if seabed is not None or params.sb_enable:
         summ.update(bottom_summary(data, h, params, cs.core.sb, bottom_events, collision_t))
     return RunResult(sc, LOG_COLUMNS, data, summ)

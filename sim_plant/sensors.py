@@ -66,7 +66,10 @@ from autopilot.core import Measurement
 from autopilot.scenario import SENSOR_NOISE_MODELS
 
 __all__ = ["SensorModel", "TYPICAL_NOISE_STD", "TYPICAL_NOISE_TAU_S", "NOISE_MODELS",
-           "SensorStream"]
+           "SensorStream", "CHANNELS"]
+
+#: the measurement channels after t, in Measurement order (names of freeze_channels)
+CHANNELS = ("x", "z", "theta", "u", "w", "q")
 
 #: One-sigma noise of a REMUS-class navigation suite (INS/DVL position, pressure depth, AHRS
 #: pitch, DVL velocities, gyro rate): x 0.05 m, z 0.02 m, theta 0.1 deg, u, w 0.01 m/s,
@@ -84,13 +87,16 @@ class SensorModel:
     """noise_scale multiplies TYPICAL_NOISE_STD (0 = exact); ``kind`` is the noise model
     ("gauss-markov": first-order Gauss-Markov with TYPICAL_NOISE_TAU_S, the default; "white":
     independent samples); bias is added per channel; freeze_after_s [s] freezes every channel
-    at its last value from that time (a sensor fault)."""
+    at its last value from that time (a sensor fault), or only the channels named in
+    ``freeze_channels`` (of :data:`CHANNELS`: e.g. ``("x",)`` the INS/DVL position alone,
+    ``("theta", "q")`` the attitude sensor alone); the others stay live."""
 
     noise_scale: float = 0.0
     bias: tuple[float, float, float, float, float, float] = (0.0,) * 6
     seed: int = 0
     freeze_after_s: float | None = None
     kind: str = "gauss-markov"
+    freeze_channels: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.noise_scale) and 0 <= self.noise_scale <= 1000):
@@ -100,6 +106,10 @@ class SensorModel:
         if self.kind not in NOISE_MODELS:
             raise ValueError(f"sensor noise model {self.kind!r}: one of "
                              f"{', '.join(NOISE_MODELS)}")
+        if self.freeze_channels is not None and (
+                not self.freeze_channels or not set(self.freeze_channels) <= set(CHANNELS)):
+            raise ValueError(f"freeze_channels {self.freeze_channels!r}: a non-empty subset of "
+                             f"{', '.join(CHANNELS)}")
 
     def stream(self, h: float | None = None) -> SensorStream:
         """A fresh, seeded measurement stream (call once per run). ``h`` [s]: the period of
@@ -132,7 +142,8 @@ class SensorStream:
 
     def __call__(self, m: Measurement) -> Measurement:
         mod = self.model
-        if mod.freeze_after_s is not None and m.t >= mod.freeze_after_s:
+        if (mod.freeze_after_s is not None and m.t >= mod.freeze_after_s
+                and mod.freeze_channels is None):
             if self.frozen is None:
                 self.frozen = m
             return self.frozen._replace(t=m.t)
@@ -147,4 +158,9 @@ class SensorStream:
         elif mod.noise_scale > 0:
             vals = vals + self.std * self.rng.standard_normal(6)
         out = Measurement(m.t, *map(float, vals))
+        if mod.freeze_after_s is not None and m.t >= mod.freeze_after_s:  # some channels only
+            if self.frozen is None:
+                self.frozen = out
+            held = self.frozen
+            out = out._replace(**{c: getattr(held, c) for c in mod.freeze_channels})
         return out

@@ -12,7 +12,7 @@ one trigger at a time ``t_fire`` through a path a real run has:
 | SERVO_SILENT | the servo stops reporting at t_fire (the plant then holds the fin: immobile) |
 | SERVO_CONFLICT | a second sender forges one far-step FIN_CMD (+30 deg) at t_fire |
 | CORE | FS_EST_MAX set to 1 at t_fire (the adaptive estimates exceed it) |
-| PITCH | FS_PITCH_DEG set to 1 at t_fire; and initial pitches beyond the default 45 deg |
+| PITCH | FS_PITCH_DEG set to 1 at t_fire (starts up to 1.2 rad = 69 deg: inside the default 70) |
 | DEPTH | FS_DEPTH_MAX_M set to 0.1 at t_fire |
 | HEIGHT | FS_HEIGHT_M set to 0.1 at t_fire (fires once the vehicle is above the path) |
 | GCS | the ground station's heartbeats stop at t_fire, FS_GCS_TMO_S = 1 s |
@@ -27,7 +27,8 @@ Parameters set mid-run are what a ground station's PARAM_SET does. The verdict
   about 1.3x the disturbance (39), where no fin angle holds level pitch, nose-up over the last
   20 s and shallower than at the action's start (the disturbance pitches it up: it climbs), or
   at the surface;
-* **no navigation** (SENSOR): the fin holds its trim; never loops once the trim is learnt
+* **no navigation** (SENSOR, default action NEUTRAL): the fin holds its trim (SURFACE: the trim
+  plus FS_SURF_TRIM_DEG nose-up, docs/failsafes.md); never loops once the trim is learnt
   (navigation lost after 3 FS_TRIM_TAU_S = 15 s of flight); lost earlier: reported, not judged
   (without attitude no fin law can hold this vehicle: its pitch is unstable open loop at the
   nominal disturbance; a real vehicle aborts by hardware: drop weight, propulsion off);

@@ -130,6 +130,22 @@ def test_sensor_stale_freeze_from_scenario_file_stays(tmp_path):
     assert_action(between(rows(tmp_path / "o"), t), trim)
 
 
+def test_sensor_freeze_surface_goes_up_open_loop(tmp_path):
+    """Issue 22 item 4, the issue's run: ``--sensor-freeze 20 --param FS_ACT_SENS=2``, 60 s,
+    disturbance 1. SENSOR at 20.505 s -> SURFACE on the trim plus the nose-up margin (nothing
+    is fresh: open loop); the vehicle goes up (before: 21.4 m -> 27.3 m), never loops, and the
+    summary's events say the basis and the hardware abort it needs."""
+    s = sil(tmp_path, "--sensor-freeze=20", "--param=FS_ACT_SENS=2", duration=60.0)
+    t0 = ev_time(s, "FAILSAFE", "SENSOR")
+    assert t0 is not None and abs(t0 - (20.0 + P.fs_sens_tmo_s + H)) <= EPS
+    basis = [e for e in s["failsafe"]["events"] if e.startswith("SURFACE BASIS")]
+    assert basis and "open-loop trim+margin" in basis[0] and "drop weight" in basis[0], basis
+    d = between(rows(tmp_path), t0)
+    z, th = d[:, C["z"]], d[:, C["theta"]]
+    assert np.max(z) < z[0] + 0.5 and z[-1] < z[0] - 4.0, (z[0], np.max(z), z[-1])
+    assert np.max(np.abs(th)) < math.radians(60.0)
+
+
 def test_sensor_invalid_nan_window_then_recovery(tmp_path):
     """NaN navigation fields for [3, 4) s: refused (answered with the held command), SENSOR
     FS_SENS_TMO_S after the last valid sample (2.995 + 0.5 -> 3.5), RECOVERED FS_RECOVER_S
@@ -261,6 +277,7 @@ def test_rearm_clears_a_latched_failsafe(tmp_path, procs):
     law flies again."""
     p = procs.start([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=6", "--speed=2",
                      "--no-plots", "--quiet", "--param=FS_EST_MAX=20000", "--preset=paper",
+                     "--param=GCS_ARMED_EDIT=1",  # FS_EST_MAX is raised while armed
                      f"--out={tmp_path}"])
     ports = wait_file(tmp_path / "ports.json", proc=p)
     gcs = _gcs(ports["gcs_port"])

@@ -98,15 +98,52 @@ def test_surface_never_dives_and_levels_at_the_surface() -> None:
 
 
 def test_no_navigation_holds_the_trim() -> None:
-    """SURFACE or NEUTRAL without fresh navigation: the fin is the trim given, clipped."""
+    """Without fresh navigation (nothing told apart: no attitude, no depth): NEUTRAL holds the
+    trim given, clipped; SURFACE the trim plus the nose-up margin FS_SURF_TRIM_DEG (the fin's
+    nose-up sign is -1 with Table I), clipped, the margin scaled by the pitch the vehicle lacked
+    of the climb pitch at its last attitude (whole at level, half at half the climb pitch, none
+    at the climb pitch or beyond). Before issue 22 SURFACE held the trim alone (and dove)."""
+    lim = math.radians(P.fin_dc_max_deg)
+    m = math.radians(P.fs_surf_trim_deg)
+    th_c = math.radians(P.fs_surf_ptch_deg)
+    for act, p in ((Action.NEUTRAL, P), (Action.SURFACE, P.replace(FS_ACT_SENS=2))):
+        for trim in (-0.2, 0.05, 3.0):
+            for theta, share in ((0.0, 1.0), (-0.5, 1.0), (th_c / 2, 0.5), (th_c, 0.0),
+                                 (0.8, 0.0)):
+                _, out = fly([nominal(k * H, sensor_t=0.0, fin_trim=trim, z=30.0, theta=theta)
+                              for k in range(200)], p=p)
+                d = out[-1][1]
+                assert d.action == act
+                want = trim if act == Action.NEUTRAL else trim - share * m
+                assert d.fin_override == pytest.approx(max(-lim, min(lim, want)), abs=1e-15)
+
+
+def test_no_navigation_what_is_still_fresh() -> None:
+    """Navigation stale as a whole, but the attitude fresh (att_t): SURFACE's pitch loop on it
+    (set pitch from the depth when the depth is fresh, else the full climb pitch), NEUTRAL's
+    level loop; the attitude stale but the depth fresh: the margin goes to 0 at the surface.
+    Each change of basis is said once (SURFACE BASIS ...)."""
+    from autopilot.fallback import pitch_loop, pitch_set
+
     p = P.replace(FS_ACT_SENS=2)
-    for trim in (-0.2, 0.05, 3.0):
-        _, out = fly([nominal(k * H, sensor_t=0.0, fin_trim=trim, z=30.0) for k in range(200)],
-                     p=p)
-        d = out[-1][1]
-        assert d.action == Action.SURFACE
-        assert d.fin_override == max(-math.radians(P.fin_dc_max_deg),
-                                     min(math.radians(P.fin_dc_max_deg), trim))
+    th_c = math.radians(P.fs_surf_ptch_deg)
+    for z, depth_t in ((30.0, None), (2.0, "t"), (2.0, None)):
+        ins = [nominal(k * H, sensor_t=0.0, att_t=k * H, theta=0.1, q=0.02, z=z,
+                       depth_t=k * H if depth_t else 0.0) for k in range(200)]
+        _, out = fly(ins, p=p)
+        th_set = pitch_set(P, z) if depth_t else th_c
+        assert out[-1][1].fin_override == pitch_loop(P, 0.1, 0.02, th_set, -1.0)
+        said = [e for _, d in out for e in d.events if e.startswith("SURFACE BASIS")]
+        assert len(said) == 1 and "attitude pitch loop" in said[0], said
+    _, out = fly([nominal(k * H, sensor_t=0.0, att_t=k * H, theta=0.1, q=0.02)
+                  for k in range(200)])
+    assert out[-1][1].action == Action.NEUTRAL
+    assert out[-1][1].fin_override == pitch_loop(P, 0.1, 0.02, 0.0, -1.0)
+    # attitude stale, depth fresh at the surface: the trim alone (level off)
+    _, out = fly([nominal(k * H, sensor_t=0.0, att_t=0.0, depth_t=k * H, z=0.3, fin_trim=0.1)
+                  for k in range(200)], p=p)
+    assert out[-1][1].fin_override == 0.1
+    assert any("SURFACED" in e for _, d in out for e in d.events)
 
 
 def test_servo_not_following_after_its_time_and_latches() -> None:
@@ -131,7 +168,7 @@ def test_servo_not_following_after_its_time_and_latches() -> None:
         ({"core_status": 2}, Trigger.CORE, Action.NEUTRAL),
         ({"est_max": 1e7}, Trigger.CORE, Action.NEUTRAL),
         ({"est_max": math.nan}, Trigger.CORE, Action.NEUTRAL),
-        ({"theta": math.radians(50)}, Trigger.PITCH, Action.SURFACE),
+        ({"theta": math.radians(P.fs_pitch_deg + 1.0)}, Trigger.PITCH, Action.SURFACE),
         ({"z": 101.0}, Trigger.DEPTH, Action.SURFACE),
         ({"z_e": -11.0}, Trigger.HEIGHT, Action.SURFACE),
     ],

@@ -63,9 +63,11 @@ def test_depth_trigger_surfaces_and_never_loops(dist, zmax):
 
 
 def test_pitch_trigger_on_a_nose_up_excursion_pitches_down():
-    """Initial pitch 51.6 deg nose-up (beyond FS_PITCH_DEG = 45): PITCH at once; the surface
-    action brings the nose down to its climb pitch, never further up."""
-    t, z, th, ev = fly(60.0, initial=(-4.0, 15.0, 0.9), disturbance=1.0)
+    """Initial pitch 51.6 deg nose-up, beyond FS_PITCH_DEG = 45 (the default before issue 22;
+    now 70 deg, set from the envelope): PITCH at once; the surface action brings the nose down
+    to its climb pitch, never further up."""
+    t, z, th, ev = fly(60.0, initial=(-4.0, 15.0, 0.9), disturbance=1.0,
+                       params={"FS_PITCH_DEG": 45.0})
     assert t_event(ev, "FAILSAFE PITCH") == 0.0
     assert np.max(th) <= 0.9 + math.radians(2.0), np.degrees(np.max(th))
     late = t >= 20.0

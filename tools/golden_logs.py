@@ -35,7 +35,8 @@ SCENARIOS: dict[str, tuple[str, list[str], list[str], bool]] = {
                                         "--sensor-noise", "1", "--sensor-seed", "3", "--servo",
                                         "--link-encoding", "float32"], ["log.csv"], False),
     "sim_unsat_rate": ("auv-sim", ["run", "--controller", "unsaturated", "--rate", "400",
-                                   "--initial=-4,15,0", "--duration", "4", "--no-fin-limit"],
+                                   "--initial=-4,15,0", "--duration", "4", "--no-fin-limit",
+                                   "--no-supervisor"],  # the paper's benchmark: the bare law
                        ["log.csv"], False),
     "sim_backstepping": ("auv-sim", ["run", "--controller", "backstepping", "--initial=-4,15,0",
                                      "--duration", "4"], ["log.csv"], False),
