@@ -48,6 +48,10 @@ class ParamDef:
     unit: str
     desc: str
     reset: bool = False
+    #: a safety parameter (failsafe thresholds and actions, the fin limit, the altitude
+    #: set-point's bounds, the GCS link's own safety switches): a ground station cannot change it
+    #: while armed unless GCS_ARMED_EDIT = 1 (docs/gcs.md, "Parameters")
+    armed_lock: bool = False
 
     def check(self, value: float) -> float:
         """Return ``value`` converted to the row's type.
@@ -71,7 +75,7 @@ class ParamDef:
         return float(int(v)) if self.type == "int" else v
 
 
-_ROW_KEYS = frozenset(("type", "default", "min", "max", "unit", "desc", "reset"))
+_ROW_KEYS = frozenset(("type", "default", "min", "max", "unit", "desc", "reset", "armed_lock"))
 
 
 def _load_table() -> tuple[dict[str, ParamDef], dict[str, str], dict[str, dict[str, float]]]:
@@ -91,6 +95,7 @@ def _load_table() -> tuple[dict[str, ParamDef], dict[str, str], dict[str, dict[s
             unit=row["unit"],
             desc=row["desc"],
             reset=bool(row.get("reset", False)),
+            armed_lock=bool(row.get("armed_lock", False)),
         )
         d.check(d.default)
         table[name] = d

@@ -11,11 +11,22 @@ exits 1 with the reason; SIGINT/SIGTERM stops both children, and if auv-sil itse
 SIGKILL) the kernel sends them SIGTERM (PR_SET_PDEATHSIG). Bad input (an option, the scenario or
 vehicle file, an unusable ``--out``, an unreadable key file) is one line and exit 2, and so is an
 ``--out`` folder in use: a run holds ``fcntl.flock`` on ``DIR/.auv-sil.lock`` (it holds the pid)
-from its start to its end, a second run on it exits 2 with ``DIR is in use by auv-sil pid N``.
+from its start to its end and lists DIR in the user's registry of running runs
+(``$TMPDIR/auv-sil-runs-UID``); a second run on DIR, inside it (a lock up the tree) or
+containing it (the registry) exits 2 with ``DIR is in use by auv-sil pid N`` (``... is inside /
+contains D, which is in use ...``), and so does an empty ``--out`` (it would write into the
+current folder), the repository itself, or a folder in one of its packages or ``.git``
+(:func:`autopilot.runtime.recorder.check_not_source`, shared with auv-sim and auv-autopilot).
 The output files are written to a temporary file and renamed; if one cannot be written (a full
-disk) one line names it, the children's exits and the summary are printed anyway, exit 1.
+disk) one line names it (no ``.tmp`` is left), the children's exits and the summary are printed
+anyway, exit 1. A full disk under the children does not stop the flight
+(:mod:`autopilot.runtime.safe_io`): the summary's ``logging`` says what the autopilot dropped per
+file, and a ``logging: ...`` line is printed, even with ``--quiet``. Without matplotlib (a
+flight-only install) the plots are skipped with one line, ``plots need the sim extra``.
 A completed run prints its summary line and ``failsafe: TRIGGER at T s -> ACTION; RECOVERED
-TRIGGER at T s`` (or ``failsafe: none``), even with ``--quiet``; exit 0.
+TRIGGER at T s`` (or ``failsafe: none``), even with ``--quiet``; exit 0. Doubtful scenarios that
+still fly (a range latency making every reading STALE, an altitude set-point deeper than the
+water) get one ``auv-sil: warning: ...`` line each.
 
 In ``DIR``: ``log.csv`` (the columns of ``auv-sim run``: the plant's true state from
 ``plant/plant.csv``, everything else from the autopilot's ``autopilot/log.csv``; in lockstep it
@@ -99,11 +110,12 @@ from autopilot.record import (
     with_truth,
     write_summary,
 )
+from autopilot.runtime.recorder import check_not_source
 from autopilot.runtime.tlog import resolve_epoch
 from autopilot.scenario import MAX_DURATION_S, Scenario, add_scenario_args, scenario_from_args
 from autopilot.vehicle import VehicleError
 
-from .cli import UsageError, bottom_text, settle_text, spec_from_scenario
+from .cli import UsageError, bottom_text, scenario_warnings, settle_text, spec_from_scenario
 from .closed_loop import RunResult, write_outputs
 from .harness.faults import (
     CAN_OPTS,
@@ -118,6 +130,9 @@ from .plant_node import apply_scenario_file
 
 __all__ = ["main", "build_parser", "merge_logs", "plot_run", "lock_out", "failsafe_line",
            "autopilot_argv", "plant_argv", "servo_argv"]
+
+#: said once (stderr) when matplotlib is missing: a flight-only install, ``pip install .``
+PLOTS_NEED_SIM = "plots need the sim extra (pip install '.[sim]'); the run goes on without them"
 
 #: The lock file auv-sil holds (fcntl.flock, exclusive) in its output folder for a whole run;
 #: it contains the pid of the run that holds it.
@@ -167,6 +182,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--telemetry-hz", type=float, default=10.0)
     p.add_argument("--signing-key", default=None, metavar="FILE",
                    help="MAVLink 2 signing of the autopilot's GCS link (auv-autopilot --signing-key)")
+    p.add_argument("--gcs-require-signing", action="store_true",
+                   help="refuse every unsigned GCS command (auv-autopilot --gcs-require-signing; "
+                   "needs --signing-key)")
     p.add_argument("--plant-signing-key", default=None, metavar="FILE",
                    help="MAVLink 2 signing of the plant link: auv-autopilot --plant-signing-key "
                    "and auv-plant --signing-key")
@@ -288,8 +306,14 @@ def merge_logs(ap_csv: FsPath, plant_csv, keep_unmatched: bool = False,
         prows = np.vstack([r for _, r in parts])
     else:
         ph, prows = read_log_csv(plant_csv)
+    if ah == [""]:
+        raise SilError(f"{ap_csv}: empty (the autopilot could write none of it: a full disk? "
+                       "see autopilot.log)")
     if tuple(ah) != LOG_COLUMNS:
         raise SilError(f"{ap_csv}: unexpected columns")
+    if not {"t", "x", "z", "theta", "u", "w", "q", "delta"} <= set(ph):
+        raise SilError(f"{plant_csv}: empty or cut short (the plant could not write it: a full "
+                       "disk? see plant.log)")
     pi = [ph.index(c) for c in ("x", "z", "theta", "u", "w", "q", "delta")]
     # matched on the integer microsecond of the sample (time_usec): in real time the autopilot's
     # t = time_usec * 1e-6 and the plant's t = k * h differ in the last bit
@@ -579,6 +603,8 @@ def autopilot_argv(a: argparse.Namespace, scen_file: FsPath, out: FsPath,
         argv.append("--arm")
     if a.signing_key:
         argv.append(f"--signing-key={os.path.abspath(a.signing_key)}")
+    if getattr(a, "gcs_require_signing", False):
+        argv.append("--gcs-require-signing")
     if a.plant_signing_key:
         argv.append(f"--plant-signing-key={os.path.abspath(a.plant_signing_key)}")
     if a.can_key:
@@ -607,7 +633,7 @@ def check_pil_args(a: argparse.Namespace, scen: Scenario) -> None:
     if a.clock != "lockstep":
         raise UsageError("--autopilot pil flies lockstep only (--clock lockstep)")
     opts = {"signing_key": "--signing-key", "plant_signing_key": "--plant-signing-key",
-            "can_key": "--can-key", "gcs_target": "--gcs-target", "no_arm": "--no-arm",
+            "gcs_require_signing": "--gcs-require-signing", "can_key": "--can-key", "gcs_target": "--gcs-target", "no_arm": "--no-arm",
             "kill": "--kill", "servo_fault": "--servo-fault", "nan_window": "--nan-window",
             "sensor_freeze": "--sensor-freeze", "rt_priority": "--rt-priority"}
     opts.update({n: "--" + n.replace("_", "-") for n in UDP_OPTS + CAN_OPTS})
@@ -652,12 +678,16 @@ def servo_argv(a: argparse.Namespace, scen: Scenario, out: FsPath) -> list[str]:
         argv.append("--report-faults")
     if a.can_key:
         argv.append(f"--can-key={os.path.abspath(a.can_key)}")
-    if scen.servo_protocol == "dronecan":  # the servo's ids: the autopilot's parameters
-        from autopilot.params import Params
+    if a.clock == "lockstep" and getattr(a, "tlog_epoch", None) is not None:
+        argv.append(f"--tlog-epoch={a.tlog_epoch}")  # the CAN log's stamps: the tlogs' epoch
+    if scen.servo_protocol == "dronecan":  # the servo's ids and command type: the autopilot's
+        from autopilot.params import Params  # parameters (a real servo is configured to match)
 
         p = Params(scen.core_params())
         argv += ["--protocol=dronecan", f"--node-id={int(p.dc_srv_node_id)}",
-                 f"--actuator-id={int(p.dc_act_id)}"]
+                 f"--actuator-id={int(p.dc_act_id)}",
+                 f"--command-type={'unitless' if int(p.dc_cmd_type) == 0 else 'position'}",
+                 f"--unitless-deg={float(p.dc_cmd_scale_deg)!r}"]
     return argv
 
 
@@ -876,6 +906,10 @@ def collect(a, sc, info: dict) -> tuple[dict | None, np.ndarray]:
         summ["plant_tick_lateness_us"] = pl_sum["tick_lateness_us"]
     summ["events"] = ap_sum.get("events", [])
     summ["failsafe"] = ap_sum.get("failsafe", {})
+    summ["logging"] = _logging_of(out, ap_sum, pl_sum)
+    if "param_changes" in ap_sum:  # every run-time parameter change, accepted or refused
+        summ["param_changes"] = ap_sum["param_changes"]
+        summ["param_changes_total"] = ap_sum.get("param_changes_total", {})
     if ap_sum.get("autopilot") == "pil":  # the firmware's own figures (sim_plant.pil)
         summ["firmware"] = ap_sum.get("firmware", {})
         summ["bridge"] = ap_sum.get("bridge", {})
@@ -890,6 +924,35 @@ def collect(a, sc, info: dict) -> tuple[dict | None, np.ndarray]:
         summ.update(_bottom(rows, h, pp, ap_sum, pl_sum))
     summ["failsafe_summary"] = failsafe_line(summ)
     return summ, rows
+
+
+def _logging_of(out: FsPath, ap_sum: dict, pl_sum: dict) -> dict:
+    """``logging`` of the run's summary (issue #22 item 7): what the autopilot's files dropped on
+    a full disk (its summary's ``logging.dropped``, per file), the rows its loop made
+    (``autopilot_rows_flown``), the steps the plant flew, and whether the autopilot's
+    summary.json could be written at all."""
+    ap = ap_sum.get("logging") or {}
+    return {"autopilot": ap.get("dropped", {}), "autopilot_rows_flown": ap.get("rows_flown"),
+            "plant_steps": pl_sum.get("steps"),
+            "autopilot_summary_written": (out / "autopilot" / "summary.json").exists()}
+
+
+def logging_line(summ: dict) -> str | None:
+    """``logging: the autopilot's disk was full: log.csv stopped after 74 of 400 rows (File too
+    large (EFBIG)), ...; the plant flew 400 steps`` or None when nothing was dropped."""
+    lg = summ.get("logging") or {}
+    parts = []
+    for name, d in sorted((lg.get("autopilot") or {}).items()):
+        unit = next((k[8:] for k in d if k.startswith("written_")), "records")
+        parts.append(f"{name} stopped after {d.get('written_' + unit)} {unit}, "
+                     f"{d.get('dropped_' + unit)} dropped ({d.get('error')})")
+    if not lg.get("autopilot_summary_written", True):
+        parts.append("its summary.json could not be written (see autopilot.log)")
+    if not parts:
+        return None
+    return (f"logging: the autopilot's disk was full: {'; '.join(parts)}; the autopilot made "
+            f"{lg.get('autopilot_rows_flown', '?')} rows, the plant flew "
+            f"{lg.get('plant_steps', '?')} steps")
 
 
 def _bottom(rows: np.ndarray, h: float, pp: Params, ap_sum: dict, pl_sum: dict) -> dict:
@@ -932,6 +995,10 @@ def write_run(a, sc, summ: dict | None, rows: np.ndarray, info: dict) -> list[Fs
     try:
         write_outputs(RunResult(sc, LOG_COLUMNS, rows, summ), out)
     except OSError as exc:  # log.csv first, then summary.json (closed_loop.write_outputs)
+        try:  # a merged log cut short by the full disk is no log: no .tmp is left
+            (out / "log.csv.tmp").unlink(missing_ok=True)
+        except OSError:
+            pass
         failed = summ_file = out / "summary.json"
         if not log_csv.exists():  # the log failed: the summary alone, if it can be written
             failed = log_csv
@@ -944,9 +1011,31 @@ def write_run(a, sc, summ: dict | None, rows: np.ndarray, info: dict) -> list[Fs
         try:
             alt = Params(dict(sc.params)).sb_alt_m if "altitude_error_rms_m" in summ else None
             return plot_run(rows, out, sc.path, title=f"{sc.controller} SIL:", alt_set=alt)
+        except ImportError:  # a flight-only install (no sim extra): the run goes on
+            print(f"auv-sil: {PLOTS_NEED_SIM}", file=sys.stderr)
         except OSError as exc:
             raise OSError(exc.errno, exc.strerror, str(exc.filename or out / "*.png")) from None
     return []
+
+
+def param_changes_text(summ: dict, show: int = 8) -> str:
+    """``parameter changes: 1 accepted, 6 refused: FS_PITCH_DEG 45 -> 30 at 0.000 s from
+    127.0.0.1:40000 sys 255 comp 190; ...`` (the first ``show`` of them), or "" when the run had
+    none (or its autopilot does not record them)."""
+    tot = summ.get("param_changes_total")
+    if not tot or not (tot.get("accepted") or tot.get("refused")):
+        return ""
+    items = []
+    for c in summ.get("param_changes", [])[:show]:
+        verdict = "" if c.get("accepted") else " REFUSED"
+        new = c.get("new")
+        new = f"{new:g}" if isinstance(new, (int, float)) else str(new)
+        items.append(f"{c.get('name')} {c.get('old', math.nan):g} -> {new}{verdict} at "
+                     f"{c.get('t', math.nan):.3f} s from {c.get('source')}")
+    more = len(summ.get("param_changes", [])) - show
+    tail = f"; ... {more} more in summary.json" if more > 0 else ""
+    return (f"parameter changes: {tot.get('accepted', 0)} accepted, {tot.get('refused', 0)} "
+            f"refused: " + "; ".join(items) + tail)
 
 
 def failsafe_line(summ: dict) -> str:
@@ -958,7 +1047,9 @@ def failsafe_line(summ: dict) -> str:
     for e in summ.get("failsafe", {}).get("events", []):
         m = _SUP_EVENT.match(e)
         if not m:
-            evs.append((math.inf, e))
+            b = _BASIS_EVENT.match(e)  # SURFACE BASIS at t=...s: what the action flies on
+            evs.append((float(b.group(1)), f"SURFACE on {b.group(2)} at {float(b.group(1)):.3f} s")
+                       if b else (math.inf, e))
             continue
         kind, trig, by, t, act = m.groups()
         t_s = float(t)
@@ -980,6 +1071,8 @@ def failsafe_line(summ: dict) -> str:
 #: ``CLEARED HEIGHT by operator at t=9.000s`` (autopilot.supervisor)
 _SUP_EVENT = re.compile(r"^(FAILSAFE|RECOVERED|CLEARED) (\S+)( by operator)? at t=([-0-9.e+]+)s"
                         r"(?:: action (\S+))?")
+#: ``SURFACE BASIS at t=20.005s: open-loop trim+margin, ...`` (autopilot.supervisor)
+_BASIS_EVENT = re.compile(r"^SURFACE BASIS at t=([-0-9.e+]+)s: (.*)$")
 
 
 def _print_summary(a, sc, summ: dict, files, info) -> None:
@@ -999,9 +1092,15 @@ def _print_summary(a, sc, summ: dict, files, info) -> None:
                 f"bad input {bad['total']} -> {a.out}")
     print(line)
     print(summ["failsafe_summary"])  # even with --quiet: the run's failsafe events, or none
+    ll = logging_line(summ)
+    if ll:
+        print(ll)  # even with --quiet: the run's log is not whole
     bt = bottom_text(summ)
     if bt:
         print(bt)  # even with --quiet: collisions are the run's outcome
+    pt = param_changes_text(summ)
+    if pt:
+        print(pt)  # even with --quiet: a parameter changed in flight is the run's story too
     if a.quiet:
         return
     rr = summ.get("range_readings")
@@ -1071,13 +1170,105 @@ def _readable_file(path: str, opt: str) -> None:
         raise UsageError(f"{opt} {path}: cannot read it: {exc.strerror or exc}") from None
 
 
-def lock_out(out: FsPath) -> int:
-    """Make the output folder and lock it for this run: ``fcntl.flock`` (exclusive, not
-    waiting) on ``out/.auv-sil.lock``, which then holds this process's pid. Returns the lock's
-    file descriptor: the lock lasts while it is open (it is not inherited by the children, and
-    the kernel drops it when auv-sil dies). Raises UsageError: ``out`` is not a folder, cannot
-    be made or written (a read-only folder, /proc, a full disk), or ``DIR is in use by auv-sil
-    pid N`` (another run holds the lock)."""
+def _registry() -> FsPath:
+    """The folder where running runs list their output folders (one file per run; per user)."""
+    import tempfile
+
+    return FsPath(tempfile.gettempdir()) / f"auv-sil-runs-{os.getuid()}"
+
+
+def _holder(lock: FsPath) -> str | None:
+    """The pid in ``lock`` (a run's lock file) if a running run holds it, else None."""
+    try:
+        fd = os.open(lock, os.O_RDONLY | os.O_CLOEXEC)
+    except OSError:
+        return None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError as exc:
+            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
+                return os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+            return None
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return None
+    finally:
+        os.close(fd)
+
+
+def _running_runs() -> list[tuple[FsPath, str]]:
+    """(output folder, pid) of every running run of this user (:func:`_registry`); entries of
+    runs that have ended are removed."""
+    runs = []
+    try:
+        entries = list(_registry().glob("*.run"))
+    except OSError:
+        return runs
+    for e in entries:
+        try:
+            d = FsPath(e.read_text().strip())
+        except OSError:
+            continue
+        pid = _holder(d / LOCK_NAME)
+        if pid is None:
+            try:  # the run ended (or died): its entry is stale
+                e.unlink(missing_ok=True)
+            except OSError:
+                pass
+            continue
+        runs.append((d, pid))
+    return runs
+
+
+def _nested_in_use(out: FsPath) -> str | None:
+    """Why ``out`` (resolved) cannot be used because it is inside or contains another running
+    run's folder (None: it can). Its own folder (equal) is the flock's job."""
+    for d in out.parents:  # a run's lock up the tree (any user's, any registry)
+        pid = _holder(d / LOCK_NAME)
+        if pid is not None:
+            return f"{out} is inside {d}, which is in use by auv-sil pid {pid}"
+    for d, pid in _running_runs():
+        if out in d.parents:
+            return f"{out} contains {d}, which is in use by auv-sil pid {pid}"
+    return None
+
+
+def _register(out: FsPath) -> FsPath | None:
+    """List ``out`` as a running run's folder (best effort: None if the registry cannot be
+    written; the lock up the tree still protects the folders inside it)."""
+    import hashlib
+
+    reg = _registry()
+    try:
+        reg.mkdir(mode=0o700, exist_ok=True)
+        name = hashlib.sha1(str(out).encode()).hexdigest()
+        tmp = reg / f"{name}.{os.getpid()}.tmp"
+        tmp.write_text(f"{out}\n")
+        entry = reg / f"{name}.run"
+        os.replace(tmp, entry)
+        return entry
+    except OSError:
+        return None
+
+
+def lock_out(out: str | FsPath) -> int:
+    """Check, make and lock the output folder for this run: ``fcntl.flock`` (exclusive, not
+    waiting) on ``out/.auv-sil.lock``, which then holds this process's pid; the folder is
+    listed in the user's registry of running runs (:func:`_registry`) for as long. Returns the
+    lock's file descriptor: the lock lasts while it is open (it is not inherited by the
+    children, and the kernel drops it when auv-sil dies). Raises UsageError: ``out`` is empty,
+    the source tree or in one of its packages (:func:`autopilot.runtime.recorder.
+    check_not_source`), not a folder, cannot be made or written (a read-only folder, /proc, a
+    full disk), or in use: ``DIR is in use by auv-sil pid N`` (another run holds it), or it is
+    inside or contains a folder another running run holds (nothing is made then)."""
+    try:
+        real = check_not_source(out, "--out", extra=(FsPath(__file__).resolve().parent,))
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    out = FsPath(out)
+    why = _nested_in_use(real)
+    if why:
+        raise UsageError(why)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: not a folder")
     try:
@@ -1110,6 +1301,13 @@ def lock_out(out: FsPath) -> int:
         os.close(fd)
         raise UsageError(f"--out {out}: cannot write in the folder: {exc.strerror or exc}") \
             from None
+    entry = _register(real)
+    why = _nested_in_use(real)  # again, now listed: two runs starting at once, nested
+    if why:
+        if entry is not None:
+            entry.unlink(missing_ok=True)
+        os.close(fd)
+        raise UsageError(why)
     return fd
 
 
@@ -1137,6 +1335,8 @@ def check_args(a: argparse.Namespace, argv: Sequence[str]) -> tuple[Scenario, ob
     for opt in ("signing_key", "plant_signing_key", "can_key"):
         if getattr(a, opt):
             _readable_file(getattr(a, opt), f"--{opt.replace('_', '-')}")
+    if a.gcs_require_signing and not a.signing_key:
+        raise UsageError("--gcs-require-signing needs --signing-key FILE")
     udp_config_from_args(a)
     can_config_from_args(a)
     for w in (a.nan_window, a.sensor_freeze if a.sensor_freeze and "," in a.sensor_freeze
@@ -1165,10 +1365,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
     try:
         scen, sc = check_args(a, argv)
-        lock = lock_out(FsPath(a.out))
+        warnings = scenario_warnings(scen)  # doubtful but flyable: one line each, below
+        lock = lock_out(a.out)  # (an empty --out is refused, not taken as ".")
     except (UsageError, ParamError, VehicleError, PlantError, ValueError, OSError) as exc:
         print(f"auv-sil: error: {exc}", file=sys.stderr)
         return 2
+    for w in warnings:
+        print(f"auv-sil: warning: {w}", file=sys.stderr)
     try:
         return _run(a, scen, sc)
     finally:

@@ -28,8 +28,9 @@ TEXTS: list[str] = []
 def gcs(tmp_path_factory):
     out = tmp_path_factory.mktemp("modes")
     procs = Procs()
+    # GCS_ARMED_EDIT = 1: the failsafe modes' test changes FS_* rows while armed
     p = procs.start([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=30", "--speed=1",
-                     "--no-arm", "--no-plots", f"--out={out}"])
+                     "--no-arm", "--no-plots", "--param=GCS_ARMED_EDIT=1", f"--out={out}"])
     ports = wait_file(out / "ports.json", proc=p)
     g = mavutil.mavlink_connection(f"udpout:127.0.0.1:{ports['gcs_port']}",
                                    source_system=255, source_component=190)
@@ -179,7 +180,7 @@ def test_failsafe_modes(gcs):
     """A failsafe action is a mode of its own: SURFACE (the default envelope action), or
     STABILIZE (level pitch: FS_ACT_ENV = 1); while it flies, ALT_HOLD is refused."""
     g = gcs
-    e, _pv = _set(g, "FS_PITCH_DEG", 1.0)  # not a reset parameter: taken armed
+    e, _pv = _set(g, "FS_PITCH_DEG", 1.0)  # a safety row, taken armed: GCS_ARMED_EDIT = 1
     assert e is None
     hb = _hb(g, lambda m: m.custom_mode == SURFACE, timeout=5.0)
     assert hb is not None and hb.base_mode & ARMED

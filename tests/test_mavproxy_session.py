@@ -1,6 +1,10 @@
 """A real MAVProxy session against a real-time ``auv-sil`` on the network (issue 13): MAVProxy
-(``.venv/bin/mavproxy.py``, non-interactive on a pipe, no map or console) connects through a
-non-loopback address of this machine (``--gcs-bind``), fetches every parameter, arms, sets a
+(``.venv/bin/mavproxy.py``, non-interactive on a pipe, no map or console, with its default
+module set: ftp, fence, wp, arm, ... as an operator gets it) connects through a non-loopback
+address of this machine (``--gcs-bind``), loads every parameter (by MAVLink FTP, the
+``@PARAM/param.pck`` file, in under 2 s from detecting the vehicle; issue 22), announces no
+"fence breach" and no "Arming checks disabled", stops polling GET_HOME_POSITION once answered,
+fetches every parameter again, arms, sets a
 parameter, has a law change refused while armed, lists the (empty) mission, is refused
 ``mode ACRO`` (the law is CTRL_TYPE, not a mode), disarms and arms by COMMAND_INT (MAVProxy's
 ``command_int``) and shows the mode the autopilot flies (ALT_HOLD: the depth path). Asserted on
@@ -35,12 +39,19 @@ class Session:
                                   stderr=subprocess.STDOUT, text=True, bufsize=1,
                                   start_new_session=True)
         self.lines: list[str] = []
+        self.times: list[float] = []  # time.monotonic() each line was read [s]
         self.t = threading.Thread(target=self._read, daemon=True)
         self.t.start()
 
     def _read(self) -> None:
         for line in self.p.stdout:
+            self.times.append(time.monotonic())
             self.lines.append(line.rstrip("\n"))
+
+    def when(self, pattern: str) -> float:
+        """The time [s, monotonic] of the first output line matching ``pattern``."""
+        rx = re.compile(pattern)
+        return next(t for t, ln in zip(self.times, self.lines, strict=False) if rx.search(ln))
 
     def send(self, cmd: str) -> int:
         """Send a command; the index of the output from which its answer is looked for."""
@@ -91,13 +102,16 @@ def test_mavproxy_session(tmp_path):
         port = wait_file(out / "ports.json", proc=sil)["gcs_port"]
         mp = Session([PY, MAVPROXY, f"--master=udpout:{host}:{port}",
                       f"--state-basedir={tmp_path / 'mavproxy'}", "--aircraft=auv",
-                      "--default-modules=link,param,arm,mode,wp,cmdlong,misc",
-                      "--source-system=255"])
+                      "--source-system=255"])  # MAVProxy's default modules (ftp included)
         # connect: the vehicle and the mode it flies
         mp.expect(r"Detected vehicle 1:1")
         mp.expect(r"\bMode ALT_HOLD\b")
+        # MAVProxy loads the parameters on connecting: by FTP (param.pck), at once
+        n = int(mp.expect(r"Received (\d+) parameters \(ftp\)").group(1))
+        assert n == len(PARAM_TABLE), (n, len(PARAM_TABLE))
+        load_s = mp.when(r"Received \d+ parameters") - mp.when(r"Detected vehicle 1:1")
+        assert load_s < 2.0, f"parameters loaded {load_s:.2f} s after detecting the vehicle"
         # param fetch: every parameter of the table
-        mp.expect(r"Received \d+ parameters")  # MAVProxy fetches once on connecting
         i = mp.send("param fetch")
         n = int(mp.expect(r"Received (\d+) parameters", i).group(1))
         assert n == len(PARAM_TABLE), (n, len(PARAM_TABLE))
@@ -138,6 +152,9 @@ def test_mavproxy_session(tmp_path):
         modes = re.findall(r"\bMode ([A-Z_]+|Mode\(\d+\))", "\n".join(mp.lines))
         assert modes and set(modes) == {"ALT_HOLD"}, modes
         assert not any("Mode ACRO" in ln for ln in mp.lines)
+        # no false alarms (no fence: SYS_STATUS's geofence bit healthy; ARMING_CHECK = 1)
+        assert not any(re.search(r"fence breach|Arming checks disabled|FTP: request timed out",
+                                 ln) for ln in mp.lines), mp.lines
         mp.close()
         session_s = time.monotonic() - t_start
         assert sil.wait(60) == 0, sil.communicate()
@@ -146,7 +163,8 @@ def test_mavproxy_session(tmp_path):
             mp.close()
         procs.close()
     total_s = time.monotonic() - t_start
-    print(f"MAVProxy session {session_s:.1f} s, test {total_s:.1f} s")
+    print(f"MAVProxy session {session_s:.1f} s, test {total_s:.1f} s, parameters loaded "
+          f"{load_s:.2f} s after detecting the vehicle")
     assert total_s < 90
 
     # the autopilot's side: summary, events, tlog
@@ -163,6 +181,13 @@ def test_mavproxy_session(tmp_path):
     while (m := conn.recv_match()) is not None:
         seen.setdefault(m.get_type(), []).append(m)
     assert {m.command for m in seen["COMMAND_INT"]} == {400}
+    # GET_HOME_POSITION answered (HOME_POSITION): MAVProxy's wp module stops its 2 s polling
+    homes = [m for m in seen["COMMAND_LONG"]
+             if m.command == mavutil.mavlink.MAV_CMD_GET_HOME_POSITION]
+    assert 1 <= len(homes) <= 2, len(homes)
+    assert "HOME_POSITION" in seen
+    # the parameters came by FTP: MAVProxy did not fall back to PARAM_REQUEST_LIST on connect
+    assert "FILE_TRANSFER_PROTOCOL" in seen
     assert {m.param_value for m in seen["PARAM_VALUE"] if m.param_id == "CTRL_TYPE"} == {2.0}
     assert {m.custom_mode for m in seen["HEARTBEAT"] if m.get_srcComponent() == 1} == {2}
     assert any(m.param_id == "GUID_K1" and m.param_value == 2.0 for m in seen["PARAM_VALUE"])

@@ -57,7 +57,8 @@ are sent as MAV_PARAM_TYPE_INT32 with the value cast to float (C-cast encoding, 
 AUTOPILOT_VERSION says MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST). A received float32 is
 read as its shortest decimal (0.01f -> 0.01). A value outside the bounds or non-integer for an
 integer parameter (PARAM_ERROR VALUE_OUT_OF_RANGE), a change of CTRL_RATE_HZ at run time or of
-a ``reset = true`` parameter (CTRL_TYPE, SB_ENABLE, ...) while armed (PERMISSION_DENIED) is
+a ``reset = true`` parameter (CTRL_TYPE, SB_ENABLE, ...) or, unless GCS_ARMED_EDIT = 1, of an
+``armed_lock = true`` one (FS_*, FIN_DC_MAX_DEG, SB_ALT_M, ...) while armed (PERMISSION_DENIED) is
 refused: the reply is PARAM_ERROR (common.xml id 345, work in progress there), then the
 unchanged current value in PARAM_VALUE, and a STATUSTEXT says why. An unknown name or index
 (PARAM_SET or PARAM_REQUEST_READ) gets PARAM_ERROR DOES_NOT_EXIST and a STATUSTEXT.
@@ -65,31 +66,52 @@ unchanged current value in PARAM_VALUE, and a STATUSTEXT says why. An unknown na
 Commands (COMMAND_LONG or COMMAND_INT, the same set, answered with COMMAND_ACK; COMMAND_INT's
 x, y, z are taken as param5-7): MAV_CMD_COMPONENT_ARM_DISARM (arming is DENIED without fresh
 sensor data), MAV_CMD_DO_SET_MODE (and SET_MODE: :meth:`GcsPort.set_mode`), SET/GET_MESSAGE_
-INTERVAL, MAV_CMD_REQUEST_MESSAGE / MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES (AUTOPILOT_VERSION,
-HEARTBEAT, SYS_STATUS); anything else: UNSUPPORTED.
+INTERVAL, MAV_CMD_REQUEST_MESSAGE / MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES (AUTOPILOT_VERSION:
+MAVLINK2, COMMAND_INT, FTP, MISSION_INT, PARAM_FLOAT, PARAM_ENCODE_C_CAST; HEARTBEAT,
+SYS_STATUS; and, by :mod:`.gcs_services`, SYSTEM_TIME, HOME_POSITION, AVAILABLE_MODES,
+CURRENT_MODE), MAV_CMD_GET_HOME_POSITION (HOME_POSITION: the local origin, no GNSS); anything
+else: UNSUPPORTED.
+
+SYS_STATUS has no geofence: MAV_SYS_STATUS_GEOFENCE is not present, not enabled and healthy
+(MAVProxy reads a clear health bit as "fence breach").
 
 Modes: the mode is what the vehicle does (above); the control law is the parameter CTRL_TYPE,
 not a mode. A mode the vehicle is in: ACCEPTED; ALT_HOLD <-> SURFTRAK sets SB_ENABLE (a reset
 parameter): DENIED while armed, ACCEPTED disarmed; every other mode UNSUPPORTED, with a
-STATUSTEXT.
+STATUSTEXT. AVAILABLE_MODES / CURRENT_MODE on request (:data:`.gcs_services.MODES`).
 
-Missions: none are held. MISSION_REQUEST_LIST (any mission_type) gets MISSION_COUNT 0 with
-that mission_type, addressed to the requester; an upload (MISSION_COUNT) gets MISSION_ACK
-MAV_MISSION_UNSUPPORTED with its mission_type. So QGroundControl and MAVProxy do not retry.
+The small services, by :mod:`.gcs_services` (:attr:`GcsPort.services`): MAVLink FTP of the
+parameter file ``@PARAM/param.pck`` (:mod:`.mavftp`), TIMESYNC, SYSTEM_TIME, and the missions:
+none are held (MISSION_REQUEST_LIST: MISSION_COUNT 0 of its mission_type; an upload: MISSION_ACK
+UNSUPPORTED; MISSION_CLEAR_ALL: ACCEPTED; MISSION_SET_CURRENT: MISSION_CURRENT with no mission;
+MISSION_REQUEST_INT: INVALID_SEQUENCE). So QGroundControl and MAVProxy do not retry.
 
 Signing (optional, ``--signing-key FILE``): outgoing packets are signed and every unsigned or
 badly signed packet is refused (counted as bad_signature, and per source: UDP address and the
 header's system/component) before it is looked at; its sender is not a peer and gets nothing.
 The count is in SYS_STATUS errors_count4, NAMED_VALUE_INT SIG_REFUSE and summary.json
 (``link.gcs.signing_refused``); a STATUSTEXT to the signed GCS at most every
-:data:`SIGNING_TEXT_S` s names the source.
+:data:`SIGNING_TEXT_S` s names the source. GCS_REQ_SIGN = 1 refuses every unsigned command
+(PARAM_SET, COMMAND_LONG/INT, SET_MODE, mission writes: :data:`COMMAND_IDS`) with a refusal
+reply; without a key that makes the link read-only.
+
+Flooding (docs/gcs.md, "Flooding and limits"): the port's work per control tick is bounded. The
+loop calls :meth:`GcsPort.tick` once per tick: it sends at most a few PARAM_VALUE of the
+parameter stream (:mod:`.param_stream`: one stream per requester, repeated requests coalesce)
+and opens a new receive budget: :data:`RX_PACKETS_PER_TICK` MAVLink packets (a datagram counts
+at least one) and :data:`RX_BYTES_PER_TICK` bytes (the part of a datagram beyond it is dropped
+and counted), of which at most :data:`HEAVY_PER_TICK` are handled messages other than the cheap
+ones of :data:`LIGHT_IDS` (a PARAM_SET re-configures the core: about 0.4 ms); decoded messages
+over that wait for the next tick, and no datagram is read meanwhile (it waits in the socket).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import time
+from collections import deque
 from collections.abc import Callable, Mapping
 from pathlib import Path as FsPath
 from typing import Any, NamedTuple
@@ -99,6 +121,7 @@ import numpy as np
 from autopilot.params import PARAM_TABLE, ParamError
 
 from .mavlink_codec import AUTOPILOT_SYSID, BadInput, mavlink
+from .param_stream import ParamStream, per_tick_for
 from .udp import UdpEndpoint
 
 __all__ = ["GcsPort", "GcsStatus", "GcsCommands", "load_signing_key", "TELEMETRY",
@@ -146,6 +169,34 @@ SIGNING_TEXT_S = 5.0
 MAX_REFUSED_SOURCES = 16
 _NAMES = list(PARAM_TABLE)
 _INDEX = {n: i for i, n in enumerate(_NAMES)}
+#: the receive budget of one control tick: MAVLink packets (a datagram counts at least one) ...
+RX_PACKETS_PER_TICK = 16
+#: ... and bytes (the rest of a datagram beyond it is dropped and counted)
+RX_BYTES_PER_TICK = 4096
+#: messages other than LIGHT_IDS handled per tick (PARAM_SET, COMMAND_*, SET_MODE, ...)
+HEAVY_PER_TICK = 2
+#: cheap messages: handled without a reply, or queued (the parameter stream)
+LIGHT_IDS = frozenset((
+    mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_LIST,
+    mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_READ, mavlink.MAVLINK_MSG_ID_REQUEST_DATA_STREAM,
+    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, mavlink.MAVLINK_MSG_ID_RADIO_STATUS,
+    mavlink.MAVLINK_MSG_ID_TIMESYNC))
+#: the commands GCS_REQ_SIGN = 1 refuses unsigned (everything that changes the vehicle)
+COMMAND_IDS = frozenset(getattr(mavlink, f"MAVLINK_MSG_ID_{n}") for n in (
+    "PARAM_SET", "COMMAND_LONG", "COMMAND_INT", "SET_MODE", "MISSION_COUNT", "MISSION_ITEM",
+    "MISSION_ITEM_INT", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT",
+    "MISSION_WRITE_PARTIAL_LIST", "SETUP_SIGNING", "PARAM_MAP_RC")
+    if hasattr(mavlink, f"MAVLINK_MSG_ID_{n}"))
+#: a STATUSTEXT on over-budget input / unsigned commands refused at most this often [s]
+LIMIT_TEXT_S = 1.0
+
+
+def source_of(addr, m=None) -> str:
+    """``HOST:PORT`` of a UDP address, with the MAVLink header's ``sys S comp C`` of ``m``."""
+    host = f"{addr[0]}:{addr[1]}" if isinstance(addr, tuple) else str(addr)
+    if m is None:
+        return host
+    return f"{host} sys {m.get_srcSystem()} comp {m.get_srcComponent()}"
 
 
 def load_signing_key(path: str) -> bytes:
@@ -221,7 +272,9 @@ class GcsCommands(NamedTuple):
 
     arm: Callable[[bool], tuple[bool, str]]  # (force) -> (ok, why not)
     disarm: Callable[[str], None]  # (reason)
-    set_param: Callable[[str, float], tuple[bool, str]]  # (name, value) -> (ok, text)
+    #: (name, value[, source, deny]) -> (ok, text); ``source``: who asks (recorded in the
+    #: parameter changes), ``deny``: a reason to refuse it whatever the value (recorded too)
+    set_param: Callable[..., tuple[bool, str]]
     get_param: Callable[[str], float]
     heard: Callable[[], None]  # a GCS HEARTBEAT arrived (the GCS-lost failsafe's clock)
     event: Callable[[int, str], None]  # (severity, text): every STATUSTEXT is also logged
@@ -256,6 +309,18 @@ class GcsPort:
         self._text_id = 0
         self.signing = signing_key is not None
         self._refused_seen = 0
+        #: the parameter stream (PARAM_VALUE paced per tick, :meth:`tick`)
+        self.params_out = ParamStream(_NAMES, per_tick_for(len(_NAMES),
+                                                           commands.get_param("CTRL_RATE_HZ")))
+        self._inbox: deque = deque()  # (message, addr) decoded, waiting for the heavy budget
+        self._rx_packets = self._rx_bytes = self._rx_heavy = 0  # this tick's
+        self._rx_limited = False  # this tick's budget ran out (counted once)
+        self._last_refusal: tuple | None = None  # (name, value) of the last PARAM_SET refused
+        #: what the receive budget left out (summary.json ``link.gcs.rx_limit``)
+        self.rx_limit = {"packets_per_tick": RX_PACKETS_PER_TICK,
+                         "bytes_per_tick": RX_BYTES_PER_TICK, "heavy_per_tick": HEAVY_PER_TICK,
+                         "ticks_at_limit": 0, "datagrams_cut": 0, "bytes_dropped": 0,
+                         "messages_deferred": 0, "unsigned_refused": 0}
         if signing_key is not None:
             s = ep.mav.signing
             s.secret_key = signing_key
@@ -330,6 +395,7 @@ class GcsPort:
         )
 
     def sys_status(self, ap: GcsStatus | None = None):
+        """SYS_STATUS (module docstring's table; the geofence: not present, healthy)."""
         ap = ap or self.status()
         c = ap.plant_bad
         e1 = c[BadInput.GARBAGE] + c[BadInput.TRUNCATED] + c[BadInput.BAD_CRC] + \
@@ -343,6 +409,9 @@ class GcsPort:
         if ap.nav_lost:
             health &= ~(mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_AHRS)
         enabled = sensors if ap.armed else (sensors & ~mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
+        # no geofence: not present, not enabled, and healthy (not breached): MAVProxy's fence
+        # module reads a clear health bit as "fence breach" whatever the other two say
+        health |= mavlink.MAV_SYS_STATUS_GEOFENCE
         dg = max(1, ap.plant_datagrams)
         drop = min(10000, int(10000 * ap.plant_dropped / dg))
         sat = lambda v: min(int(v), 65535)  # noqa: E731
@@ -491,11 +560,64 @@ class GcsPort:
         self.set_rate(keys, max(0.0, hz))
 
     # --- receiving ---------------------------------------------------------------------
+    def tick(self) -> None:
+        """Once per control tick (the loop): send this tick's share of the parameter stream (at
+        most ``params_out.per_tick`` PARAM_VALUE, one datagram per requester) and open a new
+        receive budget for :meth:`poll`."""
+        if self.params_out.pending:
+            by_addr: dict = {}
+            for addr, name in self.params_out.take():
+                by_addr.setdefault(addr, []).append(self.param_value(name))
+            for addr, msgs in by_addr.items():
+                self.send(msgs, [addr])
+        self._rx_packets = self._rx_bytes = self._rx_heavy = 0
+        self._rx_limited = False
+        if self._inbox:  # deferred last tick: handled now, not when the next datagram comes
+            self._drain()
+
+    @property
+    def rx_open(self) -> bool:
+        """This tick's receive budget is not spent: :meth:`poll` would read the socket (the
+        loop leaves the socket out of its wait otherwise, so a flood cannot make it spin)."""
+        if self._inbox:
+            return self._rx_heavy < HEAVY_PER_TICK
+        return self._rx_packets < RX_PACKETS_PER_TICK and self._rx_bytes < RX_BYTES_PER_TICK
+
+    def _at_limit(self) -> None:
+        if not self._rx_limited:
+            self._rx_limited = True
+            self.rx_limit["ticks_at_limit"] += 1
+
     def poll(self) -> None:
-        """Handle what waits on the GCS port (non-blocking): each datagram's messages, the bad
-        input (a rate-limited STATUSTEXT) and, with signing, the refused packets by source."""
-        dec = self.ep.decoder
-        for msgs, addr in self.ep.recv():
+        """Handle what waits on the GCS port (non-blocking) within this tick's budget (module
+        doc, "Flooding"): each datagram's messages, the bad input (a rate-limited STATUSTEXT)
+        and, with signing, the refused packets by source. What is over the budget waits in the
+        socket (whole datagrams) or in the inbox (decoded messages), or, the rest of a datagram
+        beyond the byte or packet budget, is dropped and counted (``rx_limit``)."""
+        self._drain()
+        ep = self.ep
+        dec = ep.decoder
+        while not self._inbox:
+            if self._rx_packets >= RX_PACKETS_PER_TICK or self._rx_bytes >= RX_BYTES_PER_TICK:
+                self._at_limit()
+                return
+            got = ep.recv_limited(RX_PACKETS_PER_TICK - self._rx_packets,
+                                  RX_BYTES_PER_TICK - self._rx_bytes)
+            if got is None:
+                return
+            msgs, addr, used, dropped = got
+            self._rx_packets += max(1, len(msgs))
+            self._rx_bytes += used
+            if dropped:
+                self._at_limit()
+                self.rx_limit["datagrams_cut"] += 1
+                self.rx_limit["bytes_dropped"] += dropped
+                self.statustext(mavlink.MAV_SEVERITY_WARNING,
+                                f"GCS link: over the per-tick budget, {dropped} bytes of a "
+                                f"datagram from {source_of(addr)} dropped", key="rx_limit",
+                                min_interval=LIMIT_TEXT_S)
+            if addr is None:
+                continue
             refused = dec.counts[BadInput.BAD_SIGNATURE]
             if msgs:
                 self.handle(msgs, addr)
@@ -536,30 +658,84 @@ class GcsPort:
             name.encode(), float(self.cmd.get_param(name)), ptype, len(_NAMES), _INDEX[name])
 
     def handle(self, msgs, addr) -> None:
+        """The messages of one datagram from ``addr``: the sender becomes a peer, the messages
+        are handled in order within this tick's budget (the rest wait for the next tick)."""
         if addr not in self.targets:
             if addr not in self.peers and len(self.peers) >= MAX_PEERS:
                 oldest = min(self.peers, key=self.peers.get)
                 del self.peers[oldest]
             self.peers[addr] = time.monotonic()
-        for m in msgs:
+        self._inbox.extend((m, addr) for m in msgs)
+        self._drain()
+
+    def _drain(self) -> None:
+        """Handle the decoded messages waiting, until the tick's heavy budget is spent."""
+        inbox = self._inbox
+        while inbox:
+            m, addr = inbox[0]
+            if m.get_msgId() not in LIGHT_IDS:
+                if self._rx_heavy >= HEAVY_PER_TICK:
+                    self._at_limit()
+                    self.rx_limit["messages_deferred"] += 1
+                    return
+                self._rx_heavy += 1
+            inbox.popleft()
             self.received += 1
             try:
                 self._handle(m, addr)
             except Exception as exc:  # noqa: BLE001 - never let a GCS message kill the loop
                 self.ep.decoder.bad(BadInput.INVALID, f"{m.get_type()}: {exc!r}")
 
+    def _unsigned_refused(self, m, addr) -> bool:
+        """GCS_REQ_SIGN = 1 and ``m`` is an unsigned command (:data:`COMMAND_IDS`): refused
+        with its refusal reply (PARAM_ERROR PERMISSION_DENIED and the unchanged PARAM_VALUE,
+        COMMAND_ACK DENIED, MISSION_ACK DENIED), a rate-limited STATUSTEXT, counted; a refused
+        PARAM_SET is recorded as a parameter change refused. True if refused."""
+        M = mavlink
+        mid = m.get_msgId()
+        if mid not in COMMAND_IDS or getattr(m, "_signed", False) or \
+                not self.cmd.get_param("GCS_REQ_SIGN"):
+            return False
+        self.rx_limit["unsigned_refused"] += 1
+        src = source_of(addr, m)
+        self.statustext(M.MAV_SEVERITY_WARNING,
+                        f"unsigned {m.get_type()} from {src} refused: GCS_REQ_SIGN = 1"[:100],
+                        key="unsigned", min_interval=LIMIT_TEXT_S)
+        ss, sc = m.get_srcSystem(), m.get_srcComponent()
+        if mid == M.MAVLINK_MSG_ID_PARAM_SET:
+            name = m.param_id
+            if name in PARAM_TABLE:
+                self.cmd.set_param(name, _f32_shortest(m.param_value), src,
+                                   "unsigned: GCS_REQ_SIGN = 1")
+                self.param_error(m, addr, M.MAV_PARAM_ERROR_PERMISSION_DENIED, name,
+                                 _INDEX[name])
+                self.send(self.param_value(name), [addr])
+            else:
+                self.param_error(m, addr, M.MAV_PARAM_ERROR_PERMISSION_DENIED)
+        elif mid in (M.MAVLINK_MSG_ID_COMMAND_LONG, M.MAVLINK_MSG_ID_COMMAND_INT):
+            self.send(M.MAVLink_command_ack_message(m.command, M.MAV_RESULT_DENIED, 0, 0, ss, sc),
+                      [addr])
+        elif mid == M.MAVLINK_MSG_ID_SET_MODE:
+            self.send(M.MAVLink_command_ack_message(M.MAVLINK_MSG_ID_SET_MODE,
+                                                    M.MAV_RESULT_DENIED, 0, 0, ss, sc), [addr])
+        elif mid != M.MAVLINK_MSG_ID_SETUP_SIGNING:  # mission writes
+            self.send(M.MAVLink_mission_ack_message(ss, sc, M.MAV_MISSION_DENIED,
+                                                    getattr(m, "mission_type", 0)), [addr])
+        return True
+
     def _handle(self, m, addr) -> None:
         mid = m.get_msgId()
         M = mavlink
+        if mid in COMMAND_IDS and self._unsigned_refused(m, addr):
+            return
         if mid == M.MAVLINK_MSG_ID_HEARTBEAT:
             if m.type == M.MAV_TYPE_GCS:  # a ground station is there (FS_GCS_TMO_S)
                 self.heard_any = True
                 self.cmd.heard()
             return
         if mid == M.MAVLINK_MSG_ID_PARAM_REQUEST_LIST:
-            if self._for_us(m):
-                for n in _NAMES:
-                    self.send(self.param_value(n), [addr])
+            if self._for_us(m):  # the requester's one stream (re)starts: paced by tick()
+                self.params_out.request_list(addr)
             return
         if mid == M.MAVLINK_MSG_ID_PARAM_REQUEST_READ:
             if not self._for_us(m):
@@ -567,12 +743,13 @@ class GcsPort:
             name = _NAMES[m.param_index] if 0 <= m.param_index < len(_NAMES) else (
                 m.param_id if m.param_index < 0 else None)
             if name in PARAM_TABLE:
-                self.send(self.param_value(name), [addr])
+                self.params_out.request_read(addr, name)  # answered by tick()
             else:
                 self.param_error(m, addr, M.MAV_PARAM_ERROR_DOES_NOT_EXIST, m.param_id,
                                  max(-1, min(32767, m.param_index)))
                 self.statustext(M.MAV_SEVERITY_WARNING,
-                                f"unknown parameter {m.param_id!r} / index {m.param_index}")
+                                f"unknown parameter {m.param_id!r} / index {m.param_index}",
+                                key="param_unknown", min_interval=LIMIT_TEXT_S)
             return
         if mid == M.MAVLINK_MSG_ID_PARAM_SET:
             if not self._for_us(m):
@@ -580,7 +757,8 @@ class GcsPort:
             name = m.param_id
             if name not in PARAM_TABLE:
                 self.param_error(m, addr, M.MAV_PARAM_ERROR_DOES_NOT_EXIST)
-                self.statustext(M.MAV_SEVERITY_WARNING, f"PARAM_SET: unknown parameter {name!r}")
+                self.statustext(M.MAV_SEVERITY_WARNING, f"PARAM_SET: unknown parameter {name!r}",
+                                key="param_unknown", min_interval=LIMIT_TEXT_S)
                 return
             value = _f32_shortest(m.param_value)
             try:
@@ -588,10 +766,16 @@ class GcsPort:
                 error = M.MAV_PARAM_ERROR_PERMISSION_DENIED  # if refused: not now (armed, ...)
             except ParamError:
                 error = M.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE
-            ok, text = self.cmd.set_param(name, value)
+            ok, text = self.cmd.set_param(name, value, source_of(addr, m))
             if not ok:
                 self.param_error(m, addr, error, name, _INDEX[name])
-                self.statustext(M.MAV_SEVERITY_WARNING, f"PARAM_SET refused: {text}")
+                # the same refusal repeated (a flood, a station's retries) is said once per
+                # LIMIT_TEXT_S; every one is recorded by set_param
+                self.statustext(M.MAV_SEVERITY_WARNING, f"PARAM_SET refused: {text}",
+                                key="refused_repeat"
+                                if self._last_refusal == (name, value) else None,
+                                min_interval=LIMIT_TEXT_S)
+                self._last_refusal = (name, value)
             elif text:
                 self.statustext(M.MAV_SEVERITY_INFO, text)
             self.send(self.param_value(name))  # to every GCS (all keep their tables in sync)
@@ -608,17 +792,6 @@ class GcsPort:
                 self.send(M.MAVLink_command_ack_message(
                     m.command, res, 0, 0, m.get_srcSystem(), m.get_srcComponent()), [addr])
             return
-        if mid == M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST:
-            if self._for_us(m):  # no missions of any type: the list is empty
-                self.send(M.MAVLink_mission_count_message(
-                    m.get_srcSystem(), m.get_srcComponent(), 0, m.mission_type), [addr])
-            return
-        if mid == M.MAVLINK_MSG_ID_MISSION_COUNT:
-            if self._for_us(m):  # an upload: refused at once (no GCS retries)
-                self.send(M.MAVLink_mission_ack_message(
-                    m.get_srcSystem(), m.get_srcComponent(), M.MAV_MISSION_UNSUPPORTED,
-                    m.mission_type), [addr])
-            return
         if mid == M.MAVLINK_MSG_ID_SET_MODE:
             if m.target_system in (0, AUTOPILOT_SYSID):
                 res = self.set_mode(m.base_mode, m.custom_mode)
@@ -630,7 +803,9 @@ class GcsPort:
             if self._for_us(m):
                 self.request_data_stream(m.req_stream_id, m.req_message_rate, m.start_stop)
             return
-        # Everything else a GCS may send (SYSTEM_TIME, ...) is ignored.
+        if self.services.handle(m, addr):  # FTP, TIMESYNC, SYSTEM_TIME, missions
+            return
+        # Everything else a GCS may send is ignored.
 
     def set_mode(self, base_mode: float, custom: float) -> int:
         """DO_SET_MODE / SET_MODE: the mode the vehicle is in is ACCEPTED; ALT_HOLD <->
@@ -690,6 +865,9 @@ class GcsPort:
         ):
             self.send(self.autopilot_version(), [addr])
             return M.MAV_RESULT_ACCEPTED
+        res = self.services.command(cmd, p, addr)  # home, time, modes (gcs_services)
+        if res is not None:
+            return res
         if cmd == M.MAV_CMD_REQUEST_MESSAGE:
             want = int(p[0])
             if want == M.MAVLINK_MSG_ID_HEARTBEAT:
@@ -702,8 +880,20 @@ class GcsPort:
         return M.MAV_RESULT_UNSUPPORTED
 
     def autopilot_version(self):
+        """AUTOPILOT_VERSION: the capabilities that are true (MAVLink 2, COMMAND_INT, FTP: the
+        parameter file, MISSION_INT: the mission answers, float parameters, C-cast)."""
         M = mavlink
         caps = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-                | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
+                | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+                | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | M.MAV_PROTOCOL_CAPABILITY_FTP
+                | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
         return M.MAVLink_autopilot_version_message(
             caps, 0x00010000, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0, [0] * 18)
+
+    @functools.cached_property
+    def services(self):
+        """The small services (:class:`.gcs_services.GcsServices`: FTP, TIMESYNC,
+        SYSTEM_TIME, HOME_POSITION, missions, AVAILABLE_MODES), made on first use."""
+        from .gcs_services import GcsServices  # it imports this module
+
+        return GcsServices(self)

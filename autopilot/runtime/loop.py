@@ -49,6 +49,15 @@ mode machine's transitions (``CycleOutput.bottom_events``) go out as STATUSTEXT 
 events; the summary gets :func:`autopilot.record.bottom_summary` of the process's own log
 (``altitude_basis`` "estimated": the process knows no true seabed).
 
+Ground station (docs/gcs.md, "Flooding and limits"): :meth:`GcsPort.tick` once per control
+tick (real time: after the step; lockstep: at each service of the GCS port, at most every
+``LOCKSTEP_POLL_S``) sends that tick's share of the parameter stream and opens a new receive
+budget in packets and bytes; once it is spent the GCS socket is left out of the wait until the
+next tick, so no GCS input can lengthen a tick or make the wait spin. Parameter changes asked at
+run time are checked (``reset`` and ``armed_lock`` rows while armed, GCS_ARMED_EDIT) and every
+one, accepted or refused, is recorded (:meth:`Autopilot.set_param`; summary.json
+``param_changes``).
+
 Arming: the fin is held at neutral (0 rad) until armed (``--arm`` or the GCS), and whenever the
 sensor failsafe is on. ``status`` >= 10 in the log are runtime states (:mod:`autopilot.cycle`).
 """
@@ -62,6 +71,7 @@ import os
 import select
 import sys
 import time
+from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
@@ -86,11 +96,12 @@ from .mavlink_codec import (
 )
 from .plant_port import PlantPort
 from .recorder import Recorder
+from .safe_io import safe_write_quiet
 from .tlog import Tlog, resolve_epoch
-from .udp import UdpEndpoint
+from .udp import UdpEndpoint, is_loopback
 
 __all__ = ["Autopilot", "RuntimeConfig", "Stalled", "EXIT_STALL", "LinkWrapper",
-           "measured_period"]
+           "measured_period", "gcs_bind_warning"]
 
 EXIT_STALL = 3
 #: lockstep: longest block on the plant port [s]; GCS port / sensor checks at least this often
@@ -100,6 +111,10 @@ LOCKSTEP_POLL_S = 0.001
 SPIN_S = 0.0015
 #: the measured period given to the core is clamped to [DT_MIN, DT_MAX] x h
 DT_MIN, DT_MAX = 0.5, 2.0
+#: parameter changes kept for summary.json (the first half and the last half of them)
+MAX_PARAM_CHANGES = 200
+#: parameter changes logged as events, at most (all are counted)
+MAX_PARAM_EVENTS = 1000
 
 #: ``wrap_links(plant_endpoint, can_bus_or_None, clock) -> (endpoint, bus)``: composition hook
 #: of a harness (fault injection in the SIL); ``clock()`` is the autopilot's time [s].
@@ -119,6 +134,15 @@ def measured_period(now: float, last: float | None, h: float) -> tuple[float | N
     if dt > hi:
         return hi, True
     return dt, False
+
+
+def gcs_bind_warning(host: str, signed: bool) -> str:
+    """The warning of a GCS socket other hosts can reach without signing ("" otherwise): bound
+    to an address that is not loopback (0.0.0.0 or an interface's) and no signing key."""
+    if signed or is_loopback(host):
+        return ""
+    return (f"GCS port bound to {host} without --signing-key: any host that reaches it can "
+            f"command the vehicle (use --signing-key FILE, --gcs-require-signing)")
 
 
 class Stalled(RuntimeError):
@@ -225,10 +249,11 @@ class Autopilot:
         if rc.servo:
             import can
 
+            from .safe_io import safe_listener
             from .servo_link import open_bus
 
             if out:
-                self.can_log = can.Logger(str(out / "can.log"))
+                self.can_log = safe_listener(can.Logger, out / "can.log")  # full disk: counted
             bus = open_bus(rc.can_interface, rc.can_channel)
         if wrap_links is not None:
             plant_ep, bus = wrap_links(plant_ep, bus, lambda: self.t_usec * 1e-6)
@@ -240,12 +265,15 @@ class Autopilot:
             self.servo = DronecanLink(bus, lockstep=self.lockstep, log=self.can_log,
                                       node_id=int(p.dc_node_id),
                                       servo_node_id=int(p.dc_srv_node_id),
-                                      actuator_id=int(p.dc_act_id), cmd_hz=float(p.dc_cmd_hz))
+                                      actuator_id=int(p.dc_act_id), cmd_hz=float(p.dc_cmd_hz),
+                                      command_type=int(p.dc_cmd_type),
+                                      unitless_deg=float(p.dc_cmd_scale_deg),
+                                      log_epoch_s=self.tlog_epoch_s, armed=lambda: self.armed)
         elif rc.servo:
             from .servo_link import ServoLink
 
             self.servo = ServoLink(bus, lockstep=self.lockstep, log=self.can_log,
-                                   key=rc.can_key)
+                                   key=rc.can_key, log_epoch_s=self.tlog_epoch_s)
         self.plant = PlantPort(plant_ep, lockstep=self.lockstep, on_sample=self._on_sample,
                                on_invalid=self._on_invalid, on_repeat=self._on_repeat,
                                warn=self._warn, on_resync=self._on_resync,
@@ -258,6 +286,10 @@ class Autopilot:
             event=lambda sev, text: self.rec.event(self._now(), sev, text)),
             rc.gcs_targets, rc.telemetry_hz, rc.signing_key)
         self.stats = LoopStats()
+        self.surface_bases: list[str] = []  # summary.json failsafe.surface_basis
+        #: the parameter changes asked at run time (:meth:`set_param`)
+        self.param_changes: dict = {"accepted": 0, "refused": 0, "first": [],
+                                    "last": deque(maxlen=MAX_PARAM_CHANGES // 2)}
         self.armed = False
         self.nav_lost = False  # the runtime's sensor failsafe
         self.last_sample: Sample | None = None
@@ -272,7 +304,11 @@ class Autopilot:
         self.sup_active: frozenset = frozenset()
         self.gcs_t: float | None = None
         self.step_k = 0
+        self._gcs_served = False  # real time: the GCS port was serviced in this tick's wait
         self._progress_next = 0.0
+        warn = gcs_bind_warning(rc.gcs_host, rc.signing_key is not None)
+        if warn:
+            self.event(mavlink.MAV_SEVERITY_WARNING, warn)
         if rc.arm:
             self.armed = True
             self.event(mavlink.MAV_SEVERITY_INFO, "armed at start (--arm)")
@@ -336,11 +372,9 @@ class Autopilot:
         if now < self._progress_next or not self.rc.progress_file:
             return
         self._progress_next = now + 0.5
-        tmp = self.rc.progress_file + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump({"t": self.t_usec * 1e-6, "steps": self.stats.steps,
-                       "wall": now - self.wall0}, f)
-        os.replace(tmp, self.rc.progress_file)
+        text = json.dumps({"t": self.t_usec * 1e-6, "steps": self.stats.steps,
+                           "wall": now - self.wall0})
+        safe_write_quiet(self.rc.progress_file, text)  # display only: a full disk skips it
 
     # --- arming, parameters --------------------------------------------------------------
     def arm(self, force: bool = False) -> tuple[bool, str]:
@@ -361,17 +395,66 @@ class Autopilot:
             self.armed = False
             self.say(mavlink.MAV_SEVERITY_NOTICE, f"disarmed ({why}): fin neutral")
 
-    def set_param(self, name: str, value: float) -> tuple[bool, str]:
+    def set_param(self, name: str, value: float, source: str = "",
+                  deny: str | None = None) -> tuple[bool, str]:
+        """A parameter change asked at run time (a ground station: ``source`` its address and
+        MAVLink ids; a mode change: the mode). Returns (accepted, text). Refused: an unknown
+        name, a value the table refuses, CTRL_RATE_HZ, a ``reset`` row while armed, an
+        ``armed_lock`` row while armed unless GCS_ARMED_EDIT = 1 (docs/gcs.md, "Parameters"),
+        or ``deny`` (a reason given by the port, e.g. an unsigned PARAM_SET under
+        GCS_REQ_SIGN). Every change, accepted or refused, is recorded (:meth:`_param_change`)."""
         d = PARAM_TABLE.get(name)
         if d is None:
             return False, f"unknown parameter {name!r}"
+        old = self.params[name]
+        ok, text = self._try_set(d, name, value, old, deny)
+        self._param_change(name, old, value, source, ok, "" if ok else text)
+        return ok, text
+
+    def _param_change(self, name: str, old: float, new: float, source: str, ok: bool,
+                      why: str) -> None:
+        """Record one parameter change (the event log and summary.json ``param_changes``:
+        the first and the last MAX_PARAM_CHANGES / 2 of them, and the totals)."""
+        try:
+            new_v = float(new)
+        except (TypeError, ValueError):
+            new_v = math.nan
+        if old == new_v and ok:
+            return  # setting the value it has (a GCS re-sending its table): no change
+        rec = {"t": self._now(), "name": name, "old": old,
+               "new": new_v if math.isfinite(new_v) else repr(new_v),
+               "source": source or "runtime", "accepted": ok}
+        if not ok:
+            rec["reason"] = why
+        pc = self.param_changes
+        pc["accepted" if ok else "refused"] += 1
+        if len(pc["first"]) < MAX_PARAM_CHANGES // 2:
+            pc["first"].append(rec)
+        else:
+            pc["last"].append(rec)
+        if pc["accepted"] + pc["refused"] <= MAX_PARAM_EVENTS:
+            verdict = "set" if ok else f"refused ({why})"
+            self.event(mavlink.MAV_SEVERITY_INFO if ok else mavlink.MAV_SEVERITY_WARNING,
+                       f"param {name} {old:g} -> {new_v:g} {verdict} from "
+                       f"{rec['source']}"[:200])
+
+    def param_change_list(self) -> list[dict]:
+        """The recorded parameter changes, in order (summary.json ``param_changes``)."""
+        return self.param_changes["first"] + list(self.param_changes["last"])
+
+    def _try_set(self, d, name: str, value: float, old: float,
+                 deny: str | None) -> tuple[bool, str]:
         try:
             v = d.check(value)
-            old = self.params[name]
+            if deny:
+                return False, f"{name}: {deny}"
             if name == "CTRL_RATE_HZ" and v != old:
                 return False, "CTRL_RATE_HZ is set at start only (the plant shares the period)"
             if d.reset and v != old and self.armed:  # a mid-flight re-initialisation: no
                 return False, f"{name} re-initialises the adaptive state: disarm first"
+            if d.armed_lock and v != old and self.armed and not self.params.gcs_armed_edit:
+                return False, (f"{name} is a safety parameter: disarm first "
+                               f"(or GCS_ARMED_EDIT = 1 before arming)")
             new = self.params.replace(**{name: v})
         except ParamError as exc:
             return False, str(exc)
@@ -433,6 +516,10 @@ class Autopilot:
         dec = o.decision
         for e in dec.events:
             self._sup_event(e)
+        if dec.events:  # what SURFACE flies on (autopilot.fallback.surface_basis), each once
+            b = self.cs.sup.surface_basis
+            if b and b not in self.surface_bases:
+                self.surface_bases.append(b)
         for e in o.bottom_events:
             self._bottom_event(e)
         if dec.active != self.sup_active:
@@ -564,9 +651,12 @@ class Autopilot:
                 f"({last}); is auv-plant running?"
             )
 
-    def _service(self, timeout: float) -> None:
-        """Wait up to ``timeout`` s for input on either port and handle what came."""
-        socks = (self.plant.ep.sock, self.gcs.ep.sock)
+    def _service(self, timeout: float, gcs: bool = True) -> None:
+        """Wait up to ``timeout`` s for input on either port (the plant's only without ``gcs``)
+        and handle what came."""
+        # the GCS socket only while its tick's budget lasts (a flood cannot make the wait spin)
+        socks = (self.plant.ep.sock, self.gcs.ep.sock) if gcs and self.gcs.rx_open else \
+            (self.plant.ep.sock,)
         r, _, _ = select.select(socks, [], [], max(0.0, timeout))
         if not r:
             return
@@ -585,6 +675,7 @@ class Autopilot:
 
     def _service_gcs(self) -> None:
         """Handle what waits on the GCS port (non-blocking)."""
+        self._gcs_served = True
         self.gcs.poll()
 
     def _announce_wait(self) -> None:
@@ -630,6 +721,7 @@ class Autopilot:
             now = mono()
             if got is None or now >= next_poll:
                 next_poll = now + LOCKSTEP_POLL_S
+                self.gcs.tick()  # lockstep: a GCS tick per poll (at most every LOCKSTEP_POLL_S)
                 self._service_gcs()
                 self.check_sensors()
                 self._progress()
@@ -641,6 +733,7 @@ class Autopilot:
         end = time.monotonic() + seconds
         self.plant.done = False
         while not self.plant.done and time.monotonic() < end:
+            self.gcs.tick()
             self._service(0.02)
         self.done = True
 
@@ -654,8 +747,9 @@ class Autopilot:
                 return
             if left > SPIN_S:
                 self._service(left - SPIN_S)
-            else:
-                self._service(0.0)
+            else:  # the spin before the deadline: no GCS work there (it could make the step
+                # late) unless the tick had no other chance (a period shorter than SPIN_S)
+                self._service(0.0, gcs=not self._gcs_served)
 
     def _set_rt_priority(self) -> int:
         """SCHED_FIFO at ``rt_priority`` (as an autopilot runs on its vehicle); 0 when not asked
@@ -725,6 +819,8 @@ class Autopilot:
                 if self.plant.done:
                     self.done = True
                     self.done_reason = "plant finished the scenario"
+                self.gcs.tick()  # this tick's parameter stream share; a new receive budget
+                self._gcs_served = False
                 self._progress()
                 nxt += h
                 end = time.monotonic()
@@ -796,11 +892,21 @@ class Autopilot:
                     "tlog_only": dict(sorted(self.gcs.logged_counts.items())),
                     "telemetry_hz": dict(self.gcs.rates),
                     "signing_refused": dict(self.gcs.signing_refused),
-                    "send_errors": self.gcs.ep.send_errors, "last_error": dg.last_error},
+                    "send_errors": self.gcs.ep.send_errors, "last_error": dg.last_error,
+                    "rx_limit": dict(self.gcs.rx_limit),
+                    "param_stream": self.gcs.params_out.stats(),
+                    "ftp": {**self.gcs.services.ftp.counts,
+                            "dropped_rate": self.gcs.services.ftp_dropped}},
         }
+        out["param_changes"] = self.param_change_list()
+        out["param_changes_total"] = {"accepted": self.param_changes["accepted"],
+                                      "refused": self.param_changes["refused"]}
         out["failsafe"] = {"events": self.stats.sup_events[-200:],
                            "active_at_end": sorted(tr.name for tr in self.sup_active),
-                           "transitions": self.cs.sup.transitions}
+                           "transitions": self.cs.sup.transitions,
+                           # what SURFACE flew on, in order (None: no surface action); a basis
+                           # other than navigation names the hardware abort it needs
+                           "surface_basis": "; ".join(self.surface_bases) or None}
         if self.servo is not None:
             out["servo"] = self.servo.stats()
         out["tlog_messages"] = self.tlog.count

@@ -2,7 +2,7 @@
 
     auv-autopilot [scenario options] [--clock lockstep|realtime] [--arm]
                   [--plant-port 14560] [--gcs-port 14550] [--gcs-bind 127.0.0.1]
-                  [--gcs-target HOST:PORT]
+                  [--gcs-target HOST:PORT] [--gcs-require-signing]
                   [--sensor-timeout 0.5] [--timeout 5] [--out DIR] [--signing-key FILE]
                   [--plant-signing-key FILE] [--plant-sysid 1] [--plant-compid 25]
                   [--can-key FILE]
@@ -17,7 +17,11 @@ navigation source (:mod:`autopilot.runtime.plant_port`). Ports 0 bind any free p
 ``{"plant_port", "gcs_port", "pid"}`` once both are bound (what ``auv-sil`` waits for).
 The GCS socket is bound to ``--gcs-bind ADDR`` (default 127.0.0.1, this host only; 0.0.0.0 or
 one of the host's addresses for a ground station on another machine); once it listens, one
-line ``auv-autopilot: GCS listening on ADDR:PORT`` goes to stderr.
+line ``auv-autopilot: GCS listening on ADDR:PORT`` goes to stderr. A ``--gcs-bind`` that is
+not a loopback address without ``--signing-key`` is allowed but warned about: one line
+``auv-autopilot: warning: GCS port bound to ADDR without --signing-key: ...`` on stderr (and an
+event). ``--gcs-require-signing`` (or ``--param GCS_REQ_SIGN=1``) refuses every unsigned
+command and needs ``--signing-key`` (without one: exit 2); docs/gcs.md, "Signing".
 See :mod:`autopilot.runtime.loop` for the clocks, arming, the start-up handshake and the
 failsafe, and :mod:`autopilot.runtime.gcs_port` for the ground-station messages. The scenario
 file (``--scenario``, :mod:`autopilot.scenario`) is the one ``auv-sil`` hands every process.
@@ -57,7 +61,7 @@ from autopilot.scenario import Scenario, ScenarioError, add_scenario_args, scena
 from autopilot.vehicle import VehicleError
 
 from .gcs_port import load_signing_key
-from .loop import EXIT_STALL, Autopilot, LinkWrapper, RuntimeConfig, Stalled
+from .loop import EXIT_STALL, Autopilot, LinkWrapper, RuntimeConfig, Stalled, gcs_bind_warning
 from .mavlink_codec import PLANT_COMPID, PLANT_SYSID
 from .recorder import check_output_dir, check_output_file
 from .tlog import resolve_epoch
@@ -105,6 +109,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rate of ATTITUDE, LOCAL_POSITION_NED, FIN_*, guidance errors")
     p.add_argument("--signing-key", default=None, metavar="FILE",
                    help="MAVLink 2 signing on the GCS link (unsigned commands refused)")
+    p.add_argument("--gcs-require-signing", action="store_true",
+                   help="refuse every unsigned GCS command (GCS_REQ_SIGN = 1); needs "
+                   "--signing-key")
     p.add_argument("--plant-signing-key", default=None, metavar="FILE",
                    help="MAVLink 2 signing on the plant link (unsigned, badly signed or replayed "
                    "samples refused; auv-plant --signing-key with the same key)")
@@ -173,6 +180,13 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
     tlog_epoch = resolve_epoch(a.tlog_epoch)  # ValueError: --tlog-epoch / SOURCE_DATE_EPOCH
     key = _key(a.signing_key, "--signing-key")
     plant_key = _key(a.plant_signing_key, "--plant-signing-key")
+    params = sc.core_params()
+    if a.gcs_require_signing:
+        params["GCS_REQ_SIGN"] = 1.0
+    if params.get("GCS_REQ_SIGN") and key is None:
+        why = "--gcs-require-signing" if a.gcs_require_signing else "GCS_REQ_SIGN = 1"
+        raise ValueError(f"{why} needs --signing-key FILE (without a key no command could "
+                         "ever be accepted)")
     can_key = None
     if a.can_key:
         from .servo_link import load_can_key
@@ -197,7 +211,7 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
                              f"{cp.ctrl_rate_hz:g} Hz)")
     veh = sc.load_vehicle()
     return RuntimeConfig(
-        params=sc.core_params(), vehicle=veh, disturbance=sc.disturbance,
+        params=params, vehicle=veh, disturbance=sc.disturbance,
         duration_s=sc.duration_s, clock=a.clock, plant_port=a.plant_port, gcs_port=a.gcs_port,
         gcs_host=a.gcs_bind,
         gcs_targets=tuple(parse_hostport(t) for t in a.gcs_target), arm=a.arm,
@@ -230,6 +244,9 @@ def main(argv: Sequence[str] | None = None, *, wrap_links: LinkWrapper | None = 
             RuntimeError) as exc:
         print(f"auv-autopilot: error: {exc}", file=sys.stderr)
         return 2
+    warn = gcs_bind_warning(rc.gcs_host, rc.signing_key is not None)
+    if warn:
+        print(f"auv-autopilot: warning: {warn}", file=sys.stderr, flush=True)
     print(f"auv-autopilot: GCS listening on {ap.gcs.ep.host}:{ap.gcs.ep.port}", file=sys.stderr,
           flush=True)
     signal.signal(signal.SIGTERM, _on_signal)

@@ -27,7 +27,8 @@ from .mavlink_codec import (
 )
 from .tlog import Tlog
 
-__all__ = ["UdpEndpoint", "parse_hostport", "check_bind_address"]
+__all__ = ["UdpEndpoint", "parse_hostport", "check_bind_address", "frames_within",
+           "is_loopback"]
 
 #: per-call non-blocking flag (0 where the platform has none: then sockets are non-blocking)
 _DONTWAIT = getattr(socket, "MSG_DONTWAIT", 0)
@@ -45,6 +46,47 @@ def parse_hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int
     if not 0 <= p <= 65535:
         raise ValueError(f"bad address {text!r}: port out of range")
     return host or default_host, p
+
+
+def is_loopback(addr: str) -> bool:
+    """``addr`` (an IPv4 address in dotted form) is a loopback address (127.0.0.0/8): only
+    processes of this host can reach a socket bound to it. False for anything else."""
+    try:
+        return ipaddress.IPv4Address(addr).is_loopback
+    except ValueError:
+        return False
+
+
+def frames_within(data: bytes, max_packets: int, max_bytes: int) -> tuple[int, int]:
+    """(end, frames): the first ``end`` bytes of the datagram ``data`` hold ``frames`` whole
+    MAVLink frames (v1 or v2, by their headers' lengths; garbage between them is kept for the
+    decoder to count), at most ``max_packets`` of them and at most ``max_bytes`` bytes (the
+    first frame is kept even if longer: a frame is at most 280 bytes). The rest of the datagram
+    is over the budget. Cost: one step per frame kept (garbage is skipped by ``bytes.find``)."""
+    n = len(data)
+    i = frames = 0
+    while i < n:
+        b = data[i]
+        if b == 0xFD:
+            if n - i < 3:
+                return n, frames
+            length = 12 + data[i + 1] + (13 if data[i + 2] & 1 else 0)
+        elif b == 0xFE:
+            if n - i < 2:
+                return n, frames
+            length = 8 + data[i + 1]
+        else:  # garbage up to the next start byte
+            j1, j2 = data.find(b"\xfd", i), data.find(b"\xfe", i)
+            j = min(j for j in (j1, j2, n) if j >= 0)
+            if j > max_bytes:
+                return max_bytes, frames
+            i = j
+            continue
+        if frames >= max_packets or (frames and i + length > max_bytes):
+            return i, frames
+        frames += 1
+        i += length
+    return min(i, n), frames
 
 
 def check_bind_address(addr: str) -> str:
@@ -213,6 +255,22 @@ class UdpEndpoint:
         if not isinstance(msgs, (list, tuple)):
             msgs = (msgs,)
         return self.sendto(b"".join(self.pack(m) for m in msgs), addr)
+
+    def recv_limited(self, max_packets: int, max_bytes: int):
+        """One waiting datagram, decoded only as far as the budget goes: (messages, addr,
+        bytes used, bytes dropped) or None if none waits. Its first frames within
+        ``max_packets`` and ``max_bytes`` (:func:`frames_within`) are decoded (and written to
+        the tlog); the rest of it is dropped (the caller counts it). The GCS port's per-tick
+        receive budget (docs/gcs.md, "Flooding and limits"); the plant port does not use it."""
+        try:
+            data, addr = self.sock.recvfrom(65535, self._nb)
+        except (BlockingIOError, InterruptedError):
+            return None
+        except OSError:  # ICMP port unreachable of an earlier send: nothing to decode
+            return [], None, 0, 0
+        end, _frames = frames_within(data, max_packets, max_bytes)
+        msgs = self.decode_logged(data[:end] if end < len(data) else data)
+        return msgs, addr, end, len(data) - end
 
     def recv(self, max_datagrams: int = 64):
         """Yield (messages, addr) for the datagrams waiting (at most max_datagrams)."""
