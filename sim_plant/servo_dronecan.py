@@ -196,7 +196,9 @@ class DronecanServoNode:
 
     def _restart(self) -> None:
         """RestartNode accepted: its state as after a power cycle (no command, no owner, the
-        SAFE latch cleared, uptime 0); the fin stays where it is."""
+        command timeout's SAFE cleared, uptime 0); the fin stays where it is. The SAFE latched
+        on a second commander (``model.conflict_safe``) is kept: a frame on the bus must not
+        clear it, only a real power cycle (a new process) does."""
         m = self.model
         m.state, m.cmd, m.t_cmd, m.oc_since = STATE_DISABLED, 0.0, None, None
         m.disabled_since_safe = False

@@ -8,6 +8,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -179,3 +180,22 @@ def recv_match(gcs, type_, timeout=3.0, cond=None):
         if m is not None and (cond is None or cond(m)):
             return m
     return None
+
+
+def sil_under_attack(sil_args, out: Path, attack, timeout: float = 60.0):
+    """Run ``python -m sim_plant.sil *sil_args --out=out`` and, once its GCS port is known,
+    ``attack((host, gcs_port), stop, sink)`` in a thread until the run ends (``stop`` set).
+    Returns (returncode, stdout, stderr, sink: the list the attack filled)."""
+    procs = Procs()
+    p = procs.start([sys.executable, "-m", "sim_plant.sil", *sil_args, f"--out={out}"])
+    stop = threading.Event()
+    sink: list = []
+    try:
+        ports = wait_file(out / "ports.json", proc=p, timeout=timeout)
+        threading.Thread(target=attack, args=(("127.0.0.1", ports["gcs_port"]), stop, sink),
+                         daemon=True).start()
+        stdout, stderr = p.communicate(timeout=timeout)
+    finally:
+        stop.set()
+        procs.close()
+    return p.returncode, stdout, stderr, sink

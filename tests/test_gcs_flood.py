@@ -15,7 +15,7 @@ import threading
 import time
 
 import numpy as np
-from _sil_util import CASE_I, PY, Peer, Procs, autopilot_argv, wait_file
+from _sil_util import CASE_I, Peer, Procs, autopilot_argv, sil_under_attack, wait_file
 
 from autopilot.params import PARAM_TABLE
 from autopilot.record import read_log_csv
@@ -174,21 +174,9 @@ def test_flood_leaves_the_lockstep_flight_unchanged(tmp_path):
     datagrams of PARAM_REQUEST_LIST, 3.9 KB ones and PARAM_REQUEST_READ storms: log.csv is
     byte for byte the in-process run's, no failsafe (before: the sensor failsafe fired and the
     autopilot stalled)."""
-    procs = Procs()
-    p = procs.start([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=3", "--speed=1",
-                     "--no-plots", "--quiet", f"--out={tmp_path}"])
-    stop = threading.Event()
-    sent: list[int] = []
-    try:
-        ports = wait_file(tmp_path / "ports.json", proc=p, timeout=60)
-        th = threading.Thread(target=_flood, args=(("127.0.0.1", ports["gcs_port"]), stop, sent),
-                              daemon=True)
-        th.start()
-        stdout, stderr = p.communicate(timeout=60)
-    finally:
-        stop.set()
-        procs.close()
-    assert p.returncode == 0, stderr
+    rc, stdout, stderr, sent = sil_under_attack(
+        [*CASE_I, "--duration=3", "--speed=1", "--no-plots", "--quiet"], tmp_path, _flood)
+    assert rc == 0, stderr
     assert "failsafe: none" in stdout, stdout
     assert sum(sent) > 1_000_000  # the flood really ran: > 1 MB
     ref = run(link_scenario(RunSpec(controller="saturated", initial=(-4.0, 15.0, 0.0),
@@ -205,21 +193,9 @@ def test_flood_in_real_time_causes_no_failsafe(tmp_path):
     and the GCS port's receive budget did the dropping (before: no command to the plant for
     seconds, a SENSOR failsafe, the autopilot killed). The overrun count against the same run
     without the attack is measured by tools/attacks/gcs.py (machine noise is too large here)."""
-    procs = Procs()
-    p = procs.start([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=3", "--clock=realtime",
-                     "--no-plots", "--quiet", f"--out={tmp_path}"])
-    stop = threading.Event()
-    sent: list[int] = []
-    try:
-        ports = wait_file(tmp_path / "ports.json", proc=p, timeout=60)
-        th = threading.Thread(target=_flood, args=(("127.0.0.1", ports["gcs_port"]), stop, sent),
-                              daemon=True)
-        th.start()
-        stdout, stderr = p.communicate(timeout=60)
-    finally:
-        stop.set()
-        procs.close()
-    assert p.returncode == 0, stderr
+    rc, stdout, stderr, sent = sil_under_attack(
+        [*CASE_I, "--duration=3", "--clock=realtime", "--no-plots", "--quiet"], tmp_path, _flood)
+    assert rc == 0, stderr
     assert "failsafe: none" in stdout, stdout
     assert sum(sent) > 1_000_000
     s = json.loads((tmp_path / "autopilot" / "summary.json").read_text())

@@ -16,7 +16,7 @@ import threading
 import time
 
 import numpy as np
-from _sil_util import CASE_I, PY, Peer, Procs, autopilot_argv, wait_file
+from _sil_util import CASE_I, Peer, Procs, autopilot_argv, sil_under_attack, wait_file
 
 from autopilot.params import PARAM_TABLE
 from autopilot.record import read_log_csv
@@ -195,21 +195,9 @@ def test_tampering_while_armed_changes_no_flight(tmp_path):
     over and over from the start: the flight is byte for byte the in-process run's (before:
     FIN_DC_MAX_DEG = 0.1 was taken and the fin went slack), every attempt was refused with
     PERMISSION_DENIED and is listed in the summary with its source."""
-    procs = Procs()
-    p = procs.start([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=3", "--speed=1",
-                     "--no-plots", f"--out={tmp_path}"])
-    stop = threading.Event()
-    answers: list = []
-    try:
-        ports = wait_file(tmp_path / "ports.json", proc=p, timeout=60)
-        th = threading.Thread(target=_tamper, args=(("127.0.0.1", ports["gcs_port"]), stop,
-                                                    answers), daemon=True)
-        th.start()
-        stdout, stderr = p.communicate(timeout=60)
-    finally:
-        stop.set()
-        procs.close()
-    assert p.returncode == 0, stderr
+    rc, stdout, stderr, answers = sil_under_attack(
+        [*CASE_I, "--duration=3", "--speed=1", "--no-plots"], tmp_path, _tamper)
+    assert rc == 0, stderr
     ref = run(link_scenario(RunSpec(controller="saturated", initial=(-4.0, 15.0, 0.0),
                                     duration_s=3.0)))
     _cols, data = read_log_csv(tmp_path / "log.csv")
