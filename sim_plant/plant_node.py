@@ -82,7 +82,6 @@ from autopilot.runtime.tlog import resolve_epoch
 from autopilot.scenario import Scenario, add_scenario_args
 from autopilot.vehicle import VehicleError, load_vehicle
 
-from .cli import UsageError, scenario_from_args
 from .link import (
     PLANT_COMPID,
     PLANT_SYSID,
@@ -94,6 +93,7 @@ from .link import (
     time_usec_of,
 )
 from .plant import Plant, PlantError, PlantState
+from .run_spec import UsageError, scenario_from_args
 
 __all__ = ["main", "build_parser", "PLANT_COLUMNS"]
 

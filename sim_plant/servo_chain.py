@@ -2,12 +2,12 @@
 exchange over CAN in lockstep, encoded and decoded by the same codec, without a bus.
 
 ``auv-sim run --servo`` uses it so the in-process simulator applies the same quantisation
-(0.01 deg), the same servo model (``sim_plant.servo_node.ServoModel``) and the same command
+(0.01 deg), the same servo model (``sim_plant.servo_model.ServoModel``) and the same command
 acceptance (``sim_plant.servo_node.CommandGuard``, through ``ServoNode.handle_lockstep``) as
 the chain plant -> MAVLink -> autopilot -> CAN -> servo -> CAN -> plant, step for step.
 
 Bus faults by composition: ``faults`` may hold, beside the servo's own
-:class:`~sim_plant.servo_node.Fault` items, :class:`~sim_plant.harness.faults.CanSpoof` items
+:class:`~sim_plant.servo_model.Fault` items, :class:`~sim_plant.harness.faults.CanSpoof` items
 (``RunSpec.servo_faults`` passes them through): forged frames put on the in-process bus at a
 given step, seen by the servo and by the autopilot's link as a second sender's frames.
 """
@@ -21,7 +21,8 @@ import can
 from autopilot.runtime import servo_codec as sc
 from autopilot.runtime.servo_link import ServoLink
 
-from .servo_node import Fault, ServoConfig, ServoModel, ServoNode
+from .servo_model import Fault, ServoConfig, ServoModel
+from .servo_node import ServoNode
 
 __all__ = ["ServoChain", "DronecanChain"]
 

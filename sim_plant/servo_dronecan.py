@@ -1,5 +1,5 @@
 """The simulated fin servo as a DroneCAN node (``auv-servo --protocol dronecan``;
-docs/dronecan.md): the same :class:`~sim_plant.servo_node.ServoModel` as the DBC profile,
+docs/dronecan.md): the same :class:`~sim_plant.servo_model.ServoModel` as the DBC profile,
 behind ArrayCommand / Status / NodeStatus.
 
 * It acts on the ArrayCommand entries for its actuator id of the command type it is configured
@@ -42,19 +42,16 @@ from typing import Any
 from autopilot.runtime import dronecan_codec as dc
 from autopilot.runtime import dronecan_node as dn
 
-from .servo_node import (
+from .servo_base import (
     HEARTBEAT_PERIOD_S,
-    STATE_DISABLED,
-    STATE_SAFE,
-    STATE_TIMEOUT,
     SafeClock,
-    ServoModel,
     log_stamp,
     put,
     run_lockstep_loop,
     run_realtime_loop,
     safe_summary,
 )
+from .servo_model import STATE_DISABLED, STATE_SAFE, STATE_TIMEOUT, ServoModel
 
 __all__ = ["DronecanServoNode", "health_of", "STEP_WINDOW", "VENDOR_CONFLICT_SAFE"]
 
@@ -369,7 +366,7 @@ class DronecanServoNode:
 
     def _safe_step(self, tid: int) -> bool:
         """Lockstep in SAFE: the frame of transfer id ``tid`` clocks the model if
-        :class:`~sim_plant.servo_node.SafeClock` takes it (then answered as any step)."""
+        :class:`~sim_plant.servo_base.SafeClock` takes it (then answered as any step)."""
         n = self.safe_clock.take(tid) if self.safe_clock is not None else None
         if n is None:
             return False

@@ -75,257 +75,37 @@ import sys
 import time
 from collections import Counter, deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+
+from .servo_base import (  # noqa: F401 (re-exported: the names both nodes share live there)
+    HEARTBEAT_PERIOD_S,
+    SafeClock,
+    log_stamp,
+    put,
+    run_lockstep_loop,
+    run_realtime_loop,
+    safe_summary,
+)
+from .servo_model import (  # noqa: F401 (re-exported: the servo model lives there)
+    _BITS,
+    FAULT_KINDS,
+    OVERCURRENT_BIT,
+    PROTECT_TIME_S,
+    STATE_DISABLED,
+    STATE_ENABLED,
+    STATE_SAFE,
+    STATE_TIMEOUT,
+    Fault,
+    ServoConfig,
+    ServoModel,
+    _move,
+    parse_fault,
+)
 
 __all__ = ["Fault", "ServoConfig", "ServoModel", "parse_fault", "main", "build_parser", "status_of"]
 
-STATE_DISABLED, STATE_ENABLED, STATE_SAFE, STATE_TIMEOUT = 0, 1, 2, 3
 #: the command guard's verdicts that say a second command stream is on the bus (SAFE latch)
 _STREAM_CONFLICTS = frozenset(("same_seq", "far_step", "old_step"))
 _log = logging.getLogger(__name__)
-FAULT_KINDS = {"stuck": None, "offset": 5.0, "slow": 5.0, "silent": None}
-_BITS = {"stuck": 0x01, "offset": 0x02, "slow": 0x08}
-OVERCURRENT_BIT = 0x04
-PROTECT_TIME_S = 0.5
-HEARTBEAT_PERIOD_S = 1.0
-
-
-@dataclass(frozen=True)
-class Fault:
-    kind: str
-    value: float | None = None
-    t_on: float = 0.0
-
-
-def parse_fault(text: str) -> Fault:
-    """``KIND[=VALUE][@T]`` -> Fault. Raises ValueError."""
-    spec, _, at = text.partition("@")
-    kind, _, val = spec.partition("=")
-    kind = kind.strip().lower()
-    if kind not in FAULT_KINDS:
-        raise ValueError(f"unknown fault {kind!r} (stuck, offset[=DEG], slow[=DEG_PER_S], silent)")
-    value = FAULT_KINDS[kind]
-    if val:
-        if value is None:
-            raise ValueError(f"fault {kind} takes no value")
-        value = float(val)
-    t_on = float(at) if at else 0.0
-    for name, v in (("value", value), ("time", t_on)):
-        if v is not None and not math.isfinite(v):
-            raise ValueError(f"fault {kind}: {name} {v} is not finite")
-    if t_on < 0:
-        raise ValueError(f"fault {kind}: time {t_on} is negative")
-    if kind == "slow" and not value > 0:  # type: ignore[operator]
-        raise ValueError("fault slow: the rate must be positive")
-    return Fault(kind, value, t_on)
-
-
-@dataclass(frozen=True)
-class ServoConfig:
-    lambda_s: float = 0.1
-    limit_deg: float = 30.0
-    rate_limit_dps: float = math.inf
-    cmd_timeout_s: float = 0.2
-    safe_angle_deg: float = 0.0
-    report_faults: bool = False
-    #: the fin angle of the SAFE state latched on a second commander [deg] (``--conflict-angle``;
-    #: +5 deg: with it held and no control the vehicle climbs to the surface from the Case I and
-    #: Case II starts without looping, docs/can-security.md)
-    conflict_angle_deg: float = 5.0
-    #: what a second commander does (``--on-conflict``): "safe" latches the SAFE state (every
-    #: command ignored, the fin to ``conflict_angle_deg``, until a power cycle); "refuse" only
-    #: refuses the conflicting frames (the command guard alone; a bench servo)
-    on_conflict: str = "safe"
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.lambda_s) and self.lambda_s >= 0):
-            raise ValueError("lambda must be finite and >= 0")
-        if not (math.isfinite(self.limit_deg) and 0 < self.limit_deg <= 180):
-            raise ValueError("limit must be in (0, 180] deg")
-        if not self.rate_limit_dps > 0:
-            raise ValueError("rate limit must be positive")
-        if not (math.isfinite(self.cmd_timeout_s) and self.cmd_timeout_s > 0):
-            raise ValueError("command timeout must be positive")
-        if not (math.isfinite(self.safe_angle_deg) and abs(self.safe_angle_deg) <= self.limit_deg):
-            raise ValueError("safe angle must be within the limit")
-        if not (math.isfinite(self.conflict_angle_deg)
-                and abs(self.conflict_angle_deg) <= self.limit_deg):
-            raise ValueError("conflict angle must be within the limit")
-        if self.on_conflict not in ("safe", "refuse"):
-            raise ValueError(f"on-conflict must be safe or refuse, got {self.on_conflict!r}")
-
-
-def _move(x: float, c: float, dt: float, lam: float, rate: float) -> float:
-    """Exact solution of x_dot = clip((c - x) / lam, -rate, rate) over dt from x."""
-    e = c - x
-    if e == 0.0 or dt <= 0.0:
-        return x
-    s = 1.0 if e > 0 else -1.0
-    if lam <= 0.0:
-        if math.isinf(rate):
-            return c
-        return c if abs(e) <= rate * dt else x + s * rate * dt
-    if not math.isinf(rate) and abs(e) > rate * lam:
-        t1 = (abs(e) - rate * lam) / rate
-        if dt <= t1:
-            return x + s * rate * dt
-        dt -= t1
-        e = s * rate * lam
-    return c - e * math.exp(-dt / lam)
-
-
-@dataclass
-class ServoModel:
-    """The servo's fin and state machine, advanced on the time it is given (pure)."""
-
-    cfg: ServoConfig = field(default_factory=ServoConfig)
-    faults: tuple[Fault, ...] = ()
-
-    def __post_init__(self) -> None:
-        self.t = 0.0
-        self.x = 0.0  # fin angle [deg]
-        self.state = STATE_DISABLED
-        self.cmd = 0.0  # last valid command, clipped [deg]
-        self.t_cmd: float | None = None
-        self.disabled_since_safe = False
-        self.oc_since: float | None = None
-        self.speed = 0.0  # |mean rate| over the last segment [deg/s]
-        self.armed = False  # a command with ENABLE = 1 was taken (ownership binds from here)
-        #: SAFE latched on a second commander: (model time [s], reason) or None
-        self.conflict_safe: tuple[float, str] | None = None
-
-    def shift_faults(self, dt: float) -> None:
-        self.faults = tuple(Fault(f.kind, f.value, f.t_on + dt) for f in self.faults)
-
-    def fault(self, kind: str, t: float | None = None) -> Fault | None:
-        t = self.t if t is None else t
-        for f in self.faults:
-            if f.kind == kind and f.t_on <= t + 1e-12:
-                return f
-        return None
-
-    def _clip(self, v: float) -> float:
-        lim = self.cfg.limit_deg
-        return lim if v > lim else (-lim if v < -lim else v)
-
-    def target(self) -> float | None:
-        """The angle the drive is steering to (None: drive off)."""
-        if self.conflict_safe is not None:
-            base = self.cfg.conflict_angle_deg
-        elif self.state == STATE_ENABLED:
-            base = self.cmd
-        elif self.state == STATE_TIMEOUT:
-            base = self.cfg.safe_angle_deg
-        else:
-            return None
-        off = self.fault("offset")
-        return self._clip(base + (off.value if off else 0.0))  # type: ignore[operator]
-
-    def tracked(self) -> float:
-        """TRACKED_CMD: what the servo believes it tracks (its offset fault is unknown to it)."""
-        if self.conflict_safe is not None:
-            return self.cfg.conflict_angle_deg
-        if self.state == STATE_ENABLED:
-            return self._clip(self.cmd)
-        if self.state == STATE_TIMEOUT:
-            return self.cfg.safe_angle_deg
-        return self.x
-
-    def overcurrent(self) -> bool:
-        c = self.target()
-        return self.fault("stuck") is not None and c is not None and abs(c - self.x) > 1.0
-
-    def fault_bits(self) -> int:
-        if not self.cfg.report_faults:
-            return 0
-        bits = 0
-        for kind, bit in _BITS.items():
-            if self.fault(kind):
-                bits |= bit
-        if self.overcurrent():
-            bits |= OVERCURRENT_BIT
-        return bits | (0x80 if bits else 0)
-
-    def current_a(self) -> float:
-        if self.overcurrent():
-            return 8.0
-        return min(12.75, 0.3 + 0.02 * self.speed)
-
-    def _segment(self, t_to: float) -> None:
-        dt = t_to - self.t
-        c = self.target()
-        if c is not None and self.fault("stuck") is None:
-            rate = self.cfg.rate_limit_dps
-            slow = self.fault("slow")
-            if slow is not None:
-                rate = min(rate, slow.value)  # type: ignore[type-var]
-            x1 = _move(self.x, c, dt, self.cfg.lambda_s, rate)
-            self.speed = abs(x1 - self.x) / dt if dt > 0 else 0.0
-            self.x = x1
-        else:
-            self.speed = 0.0
-        self.t = t_to
-
-    def _events(self) -> None:
-        if (self.state == STATE_ENABLED and self.t_cmd is not None
-                and self.t >= self.t_cmd + self.cfg.cmd_timeout_s - 1e-12):
-            self.state = STATE_TIMEOUT
-        if self.cfg.report_faults and self.state in (STATE_ENABLED, STATE_TIMEOUT):
-            if self.overcurrent():
-                if self.oc_since is None:
-                    self.oc_since = self.t
-                elif self.t - self.oc_since >= PROTECT_TIME_S - 1e-12:
-                    self.state = STATE_SAFE
-                    self.disabled_since_safe = False
-                    self.oc_since = None
-            else:
-                self.oc_since = None
-
-    def advance(self, t_to: float) -> None:
-        """Integrate to t_to, splitting at the command timeout and at fault onsets."""
-        while self.t < t_to - 1e-12:
-            t_next = t_to
-            if self.state == STATE_ENABLED and self.t_cmd is not None:
-                te = self.t_cmd + self.cfg.cmd_timeout_s
-                if self.t < te < t_next:
-                    t_next = te
-            for f in self.faults:
-                if self.t < f.t_on < t_next:
-                    t_next = f.t_on
-            self._segment(t_next)
-            self._events()
-        self._events()
-
-    def command(self, t: float, angle_deg: float, enable: bool) -> None:
-        """A valid command received at time t (>= self.t); ignored (the model only advanced)
-        once SAFE is latched on a conflict."""
-        self.advance(t)
-        if self.conflict_safe is not None:
-            return
-        if enable:
-            self.armed = True
-        if not enable:
-            self.state = STATE_DISABLED
-            self.disabled_since_safe = True
-        elif self.state != STATE_SAFE or self.disabled_since_safe:
-            self.state = STATE_ENABLED
-        self.cmd = self._clip(angle_deg)
-        self.t_cmd = t
-        self.oc_since = None if self.state != STATE_ENABLED else self.oc_since
-
-
-    def latch_conflict(self, t: float, reason: str) -> bool:
-        """A second commander at time t [s]: latch SAFE (STATE_SAFE, the fin driven to the
-        conflict angle, every later command ignored; only a power cycle, a new model, clears
-        it). Only once armed (an ENABLE = 1 command taken) and with ``on_conflict`` "safe";
-        True when it latched now."""
-        if self.conflict_safe is not None or not self.armed or self.cfg.on_conflict != "safe":
-            return False
-        self.advance(max(t, self.t))
-        self.conflict_safe = (self.t, reason)
-        self.state = STATE_SAFE
-        self.oc_since = None
-        return True
 
 
 def status_of(m: ServoModel, counter: int, step_lsb: int):
@@ -464,54 +244,6 @@ class CommandGuard:
             self.last_adoption = "run"
             return self._accept(s, data, cmd, now, "adopted")
         return verdict
-
-
-class SafeClock:
-    """Lockstep in the SAFE state (either profile): which command frames still clock the
-    servo's model, so that the plant, waiting for the Status of step k + 1 after the genuine
-    command of step k, stays in lockstep while every command's *value* is ignored.
-
-    ``seq`` is a frame's sequence number (DBC: STEP, modulus 2**32; DroneCAN: the transfer id,
-    modulus 32). L is the last sequence number that advanced the model, d = (seq - L) mod M:
-
-    * seq equal to the last answered one: nothing (a second frame for a step already answered:
-      the spoofer's or the genuine one);
-    * d = 1, or 2 <= d <= W as the 4th of a run of frames each one after the frame before
-      it with no d = 1 frame in between (a consistent stream that lost frames; CONFIRM = 3
-      as the command guard's): the model advances d steps and the frame is answered;
-    * anything else (d = 0, a jump such as a forged transfer id 16 ahead, d > W): ignored
-      (not answered: a Status out of the stream's order would itself look like a second
-      source to the readers).
-
-    The fin's target is constant in SAFE, so a spoofer's frames can at most stretch or freeze
-    the model's time, never move the fin."""
-
-    def __init__(self, mod: int, window: int, last: int) -> None:
-        self.mod = int(mod)
-        self.window = int(window)
-        self.last = int(last) % self.mod
-        self.prev = self.last
-        self.answered = self.last
-        self.run = 0  # frames in a row, each one after the one before, none in cadence
-
-    def take(self, seq: int) -> int | None:
-        """None: not answered; else the number of steps (1..W) to advance the model before
-        answering."""
-        seq = int(seq) % self.mod
-        prev, self.prev = self.prev, seq
-        if seq == self.answered:
-            return None
-        d = (seq - self.last) % self.mod
-        if d == 0 or d > self.window:
-            self.run = 0
-            return None
-        if d != 1:
-            self.run = self.run + 1 if (seq - prev) % self.mod == 1 else 0
-            if self.run < 3:
-                return None
-        self.run = 0
-        self.last = self.answered = seq
-        return d
 
 
 # --- the node --------------------------------------------------------------------------------
@@ -794,107 +526,6 @@ class ServoNode:
         if self.verifier is not None:
             out["auth"] = dict(self.verifier.counts)
         return out
-
-
-def log_stamp(node, t: float) -> float:
-    """A servo node's CAN log stamp [s] of a frame at its time ``t`` (lockstep: model time,
-    real time: the wall clock): lockstep adds ``node.log_epoch_s`` (auv-servo --tlog-epoch,
-    the tlogs' epoch; :mod:`autopilot.runtime.canlog`)."""
-    if node.lockstep:
-        return t + (getattr(node, "log_epoch_s", None) or 0)
-    return t
-
-
-def safe_summary(m: ServoModel) -> dict:
-    """The SAFE latch in a servo's summary (either profile): ``latched``, ``t_s`` (model time
-    it latched [s]) and ``reason`` (the conflict: far_step, old_step, same_seq; DroneCAN:
-    foreign_cmd, same_tid, stale)."""
-    cs = m.conflict_safe
-    return {"latched": cs is not None, "t_s": None if cs is None else cs[0],
-            "reason": None if cs is None else cs[1]}
-
-
-def put(node, msg) -> None:
-    """One frame out on a servo node's bus (either profile): ``tx`` / ``tx_errors`` counted in
-    ``node.stats``, the frame logged (``node.log``) and kept among the node's latest frames
-    (``node._echo``: an interface that loops it back is not a second sender)."""
-    import can
-
-    node._echo.append((int(msg.arbitration_id), bytes(msg.data)))
-    try:
-        node.bus.send(msg)
-        node.stats["tx"] += 1
-    except can.CanError:
-        node.stats["tx_errors"] += 1
-    if node.log is not None:
-        from autopilot.runtime.canlog import log_frame
-
-        log_frame(node.log, msg, rx=False, stamp=log_stamp(node, float(msg.timestamp)))
-
-
-def run_lockstep_loop(node, duration: float | None, stall_timeout: float) -> int:
-    """A lockstep servo node's receive loop (either profile: ``node.bus``,
-    ``node.handle_lockstep(msg, now)``, ``node.model``): 0 once ``duration`` of model time is
-    done, 3 after ``stall_timeout`` s of wall time without a frame (from the first frame on:
-    before it the autopilot and the plant may still be starting; the harness bounds the
-    start-up)."""
-    last_frame_wall = time.monotonic()
-    first = True
-    while True:
-        msg = node.bus.recv(timeout=0.1)
-        now_w = time.monotonic()
-        if msg is None:
-            if not first and now_w - last_frame_wall > stall_timeout:
-                print(f"auv-servo: no frame for {stall_timeout:g} s in lockstep: stalled",
-                      file=sys.stderr)
-                return 3
-            continue
-        last_frame_wall = now_w
-        first = False
-        if not node.handle_lockstep(msg, now_w):
-            continue
-        if duration is not None and node.model.t >= duration - 1e-9:
-            return 0
-
-
-def run_realtime_loop(node, duration: float | None) -> int:
-    """A real-time servo node's loop (either profile): every ``node.period`` the model is
-    advanced to the monotonic clock and ``node.publish_period(stamp, heartbeat_due)`` sends
-    its frames (the heartbeat / NodeStatus at 1 Hz); between periods the frames received go
-    through ``node._receive`` and an accepted command to ``node.take_command(got, t)``. The
-    servo's time counts from its first valid command (its faults are shifted there). 0 after
-    ``duration`` s."""
-    h = node.period
-    t_next = time.monotonic()
-    hb_next = t_next
-    t_end = None if duration is None else t_next + duration
-    while True:
-        now = time.monotonic()
-        if t_end is not None and now >= t_end:
-            return 0
-        if now >= t_next:
-            node.model.advance(now - node.t_origin)
-            due = now >= hb_next
-            node.publish_period(time.time(), due)
-            if due:
-                hb_next += HEARTBEAT_PERIOD_S
-            t_next += h
-            if t_next < now:  # fell behind: skip the missed periods
-                node.stats["overruns"] += 1
-                t_next = now + h
-            continue
-        msg = node.bus.recv(timeout=min(0.1, t_next - now))
-        if msg is None:
-            continue
-        now = time.monotonic()
-        got = node._receive(msg, msg.timestamp or time.time(), now)
-        if got is None:
-            continue
-        tm = now - node.t_origin
-        if node.t_first is None:
-            node.t_first = now
-            node.model.shift_faults(tm)
-        node.take_command(got, tm)
 
 
 class _Parser(argparse.ArgumentParser):

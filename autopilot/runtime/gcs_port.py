@@ -123,6 +123,17 @@ from autopilot.params import PARAM_TABLE, ParamError
 from .mavlink_codec import AUTOPILOT_SYSID, BadInput, mavlink
 from .param_stream import ParamStream, per_tick_for
 from .udp import UdpEndpoint
+from .vehicle_modes import (  # noqa: F401 (re-exported: the modes live there, gcs_services reads them too)
+    SUB_ACRO,
+    SUB_ALT_HOLD,
+    SUB_MANUAL,
+    SUB_MODES,
+    SUB_STABILIZE,
+    SUB_SURFACE,
+    SUB_SURFTRAK,
+    mode_name,
+    vehicle_mode,
+)
 
 __all__ = ["GcsPort", "GcsStatus", "GcsCommands", "load_signing_key", "TELEMETRY",
            "MESSAGE_KEYS", "DATA_STREAMS", "SUB_MODES", "vehicle_mode", "max_rate_hz"]
@@ -157,13 +168,6 @@ DATA_STREAMS = {
 }
 DATA_STREAMS[mavlink.MAV_DATA_STREAM_ALL] = tuple(k for v in DATA_STREAMS.values() for k in v)
 
-#: ArduSub's custom modes this autopilot reports (pymavlink's mode_mapping_sub; SURFTRAK = 21
-#: is ArduSub 4.5's, unknown to pymavlink 2.4.50, which shows it as "Mode(21)")
-SUB_STABILIZE, SUB_ACRO, SUB_ALT_HOLD, SUB_SURFACE, SUB_MANUAL, SUB_SURFTRAK = 0, 1, 2, 9, 19, 21
-SUB_MODES = {0: "STABILIZE", 1: "ACRO", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 7: "CIRCLE",
-             9: "SURFACE", 16: "POSHOLD", 19: "MANUAL", 20: "MOTOR_DETECT", 21: "SURFTRAK"}
-#: the supervisor's actions (autopilot.supervisor.Action) that are a mode of their own
-_ACTION_NEUTRAL, _ACTION_SURFACE = 1, 2
 #: a STATUSTEXT on refused unsigned packets at most this often [s]
 SIGNING_TEXT_S = 5.0
 MAX_REFUSED_SOURCES = 16
@@ -241,24 +245,6 @@ class GcsStatus(NamedTuple):
     s: float  # path parameter
     sb_enable: int = 0  # SB_ENABLE: bottom following (the path source)
     action: int = 0  # the supervisor's action of the active triggers (supervisor.Action)
-
-
-def vehicle_mode(ap: GcsStatus) -> int:
-    """The HEARTBEAT custom_mode: what the vehicle does, in ArduSub's mode numbers. Armed with a
-    failsafe action of its own: SURFACE (the supervisor climbs to the surface) or STABILIZE (it
-    holds level pitch); otherwise the path source: SURFTRAK (bottom following, SB_ENABLE = 1:
-    holding an altitude over the seabed, as ArduSub's surface tracking) or ALT_HOLD (the
-    configured depth path). Disarmed the mode stays the path source (as ArduSub keeps its mode
-    when disarmed); the armed flag and system_status STANDBY say the fin is neutral."""
-    if ap.armed and ap.action == _ACTION_SURFACE:
-        return SUB_SURFACE
-    if ap.armed and ap.action == _ACTION_NEUTRAL:
-        return SUB_STABILIZE
-    return SUB_SURFTRAK if ap.sb_enable else SUB_ALT_HOLD
-
-
-def mode_name(mode: int) -> str:
-    return SUB_MODES.get(int(mode), f"Mode({int(mode)})")
 
 
 def max_rate_hz(ctrl_rate_hz: float) -> float:
@@ -894,6 +880,6 @@ class GcsPort:
     def services(self):
         """The small services (:class:`.gcs_services.GcsServices`: FTP, TIMESYNC,
         SYSTEM_TIME, HOME_POSITION, missions, AVAILABLE_MODES), made on first use."""
-        from .gcs_services import GcsServices  # it imports this module
+        from .gcs_services import GcsServices  # on first use: the FTP server, the modes table
 
         return GcsServices(self)

@@ -48,15 +48,18 @@ import math
 import os
 import time
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from pymavlink.dialects.v20 import development as dev
 
 from autopilot.params import PARAM_TABLE
 
-from .gcs_port import SUB_ALT_HOLD, SUB_STABILIZE, SUB_SURFACE, SUB_SURFTRAK, GcsPort, vehicle_mode
 from .mavftp import PARAM_FILE, FtpServer, encode_param_pck
 from .mavlink_codec import AUTOPILOT_SYSID, BadInput, mavlink
+from .vehicle_modes import SUB_ALT_HOLD, SUB_STABILIZE, SUB_SURFACE, SUB_SURFTRAK, vehicle_mode
+
+if TYPE_CHECKING:  # the port hands itself over at run time: no import circle
+    from .gcs_port import GcsPort
 
 __all__ = ["GcsServices", "Missions", "ModeInfo", "MODES", "SERVICE_IDS", "boot_us",
            "FTP_BYTES_PER_S"]
