@@ -7,19 +7,34 @@ runs the C core, so the in-process simulator can fly either (``Scenario(step_fn=
 What both sides share comes from ``autopilot/data/shared.toml`` (:data:`autopilot.params.SHARED`):
 the fixed sizes mirrored here, the vehicle field order, the error codes (:data:`ERRORS`; a C
 function returns ``-code``). Every ctypes mirror is checked field by field against the C
-library's ``offsetof`` table (``auv_abi_layout``) when a build is loaded (:func:`abi_mismatches`).
+library's ``offsetof`` table (``auv_abi_layout``) when a build is loaded (:func:`abi_mismatches`),
+and the library's compiled-in parameter table (``auv_param_def_get``: names, defaults, bounds,
+types) against :data:`autopilot.params.PARAM_TABLE` (:func:`param_table_mismatches`).
 
-The shared libraries ``firmware_c/build/libauvcore_{double,float}.so`` are built on demand with
-``make -C firmware_c shared`` (:func:`ensure_built`). The double build reproduces the Python core
-to the last bit except for the fuzzy dot products; the float build is the one that runs on the
-Cortex-M4F (values are rounded to float32 on the way in).
+This module only finds and loads a built library: it never builds one and reads nothing outside
+the package but the library (and, for the repository's build output, the modification times of
+the C sources). The shared libraries ``libauvcore_{double,float}.so`` are built by
+``make -C firmware_c shared`` (``./tools/setup`` runs it; the test suite runs it once per
+session). Where they are looked for (:func:`lib_path`):
+
+* ``$AUV_CORE_LIB`` (the double build) and ``$AUV_CORE_LIB_FLOAT`` (the float build): the path
+  of the library file, or of a directory holding ``libauvcore_<real>.so``;
+* else ``firmware_c/build/libauvcore_<real>.so`` next to the package (an editable install, a
+  checkout, CI). That one must also be newer than every C source and header of ``firmware_c``
+  (``src/*.[ch]``, ``include/*.h``).
+
+A library that is missing, stale, not loadable, or built from another ABI or parameter table
+raises :class:`CCoreUnavailable` (an ``OSError``: the command-line tools report it as one line,
+exit 2). The double build reproduces the Python core to the last bit except for the fuzzy dot
+products; the float build is the one that runs on the Cortex-M4F (values are rounded to float32
+on the way in).
 """
 
 from __future__ import annotations
 
 import ctypes as ct
-import subprocess
-import threading
+import os
+from collections.abc import Mapping
 from pathlib import Path as FsPath
 from typing import Protocol
 
@@ -27,7 +42,7 @@ import numpy as np
 
 from .core import CoreConfig, CoreState, Diagnostics, Measurement, StepOutput
 from .guidance import Guidance
-from .params import PARAM_TABLE, SHARED, Params
+from .params import PARAM_TABLE, SHARED, ParamDef, Params
 from .path import SinusoidPath, StraightPath
 from .seabed import LocalPath, RangeInput, SeabedState, SeabedTerms
 from .vehicle import Vehicle
@@ -41,20 +56,28 @@ _SB_TERMS = ("b_under", "alt_hat", "alt_min", "b_ahead", "rise", "z_t", "z2", "z
 
 __all__ = [
     "FIRMWARE_DIR",
+    "LIB_ENV",
+    "BUILD_HINT",
     "AUV_MAX_RULES",
     "ERRORS",
     "ERROR_CODES",
     "C_STRUCT_NAMES",
+    "CCoreUnavailable",
     "CLib",
     "StepFn",
     "abi_mismatches",
-    "ensure_built",
     "lib_path",
     "load",
     "make_c_step",
+    "param_table_mismatches",
 ]
 
 FIRMWARE_DIR = FsPath(__file__).resolve().parent.parent / "firmware_c"
+#: The environment variable naming each build's library (a file, or a directory holding
+#: libauvcore_<real>.so); unset: FIRMWARE_DIR/build.
+LIB_ENV: dict[str, str] = {"double": "AUV_CORE_LIB", "float": "AUV_CORE_LIB_FLOAT"}
+#: What to do about a missing or stale library (in every CCoreUnavailable message).
+BUILD_HINT = "run `make -C firmware_c shared` (./tools/setup does)"
 #: Sizes of the host build (shared.toml [limit]; the C side gets them from auv_shared_gen.h).
 AUV_MAX_RULES: int = SHARED.limits["MAX_RULES"]
 N_FUZZY_INPUTS: int = SHARED.limits["N_FUZZY_INPUTS"]
@@ -90,6 +113,12 @@ C_STRUCT_NAMES = {
 }
 
 
+class CCoreUnavailable(OSError):
+    """The C core's shared library cannot be used: not built, older than its sources, not a
+    loadable library, or built from another ABI or parameter table than this package's. The
+    message is one line and says what to do (:data:`BUILD_HINT`)."""
+
+
 class AbiEntry(ct.Structure):
     """auv_abi_entry: one member (or, with field "", the struct itself) of a public struct."""
 
@@ -106,70 +135,51 @@ class StepFn(Protocol):
                  ) -> tuple[CoreState, StepOutput]: ...
 
 
-def lib_path(real: str = "double") -> FsPath:
-    """Path of the shared library of a build (``real`` is "double" or "float")."""
+def _check_real(real: str) -> None:
     if real not in ("double", "float"):
         raise ValueError(f"real must be 'double' or 'float', not {real!r}")
-    return FIRMWARE_DIR / "build" / f"libauvcore_{real}.so"
+
+
+def lib_path(real: str = "double") -> FsPath:
+    """Path of the shared library of a build (``real`` is "double" or "float"): from
+    ``$AUV_CORE_LIB`` / ``$AUV_CORE_LIB_FLOAT`` (:data:`LIB_ENV`; a file, or a directory
+    holding ``libauvcore_<real>.so``), else the repository's ``firmware_c/build``. Whether it
+    exists is not checked here."""
+    _check_real(real)
+    name = f"libauvcore_{real}.so"
+    env = os.environ.get(LIB_ENV[real])
+    if env:
+        p = FsPath(env).expanduser()
+        return p / name if p.is_dir() else p
+    return FIRMWARE_DIR / "build" / name
 
 
 def _sources() -> list[FsPath]:
+    """The C sources and headers of the repository's build: the prerequisites of the .so
+    rules of firmware_c/Makefile (not the Makefile itself, which make does not track: a
+    library older than it would stay "stale" after ``make shared``)."""
     return (
         sorted((FIRMWARE_DIR / "src").glob("*.[ch]"))
         + sorted((FIRMWARE_DIR / "include").glob("*.h"))
-        + [FIRMWARE_DIR / "Makefile"]
     )
 
 
-_build_lock = threading.Lock()
-
-
-def _check_generated_header() -> None:
-    """The generated headers must match params.toml and shared.toml (else the ABI differs)."""
-    import importlib.util
-
-    gen = FIRMWARE_DIR.parent / "tools" / "gen_c_params.py"
-    if not gen.exists():
-        return
-    spec = importlib.util.spec_from_file_location("_auv_gen_c_params", gen)
-    mod = importlib.util.module_from_spec(spec)
-    assert spec.loader is not None
-    spec.loader.exec_module(mod)
-    for name, text, src in (("auv_params_gen.h", mod.generate(), "params.toml"),
-                            ("auv_shared_gen.h", mod.generate_shared(), "shared.toml")):
-        header = FIRMWARE_DIR / "include" / name
-        if not header.exists() or header.read_text() != text:
-            raise RuntimeError(
-                f"{header} is out of date with autopilot/data/{src}: "
-                "run python tools/gen_c_params.py"
-            )
-
-
-def ensure_built(real: str = "double") -> FsPath:
-    """Build the shared library with ``make -C firmware_c shared`` if it is missing or older
-    than any source. Returns its path.
-
-    Raises:
-        RuntimeError: make is missing or the build fails (its output is in the message).
-    """
+def _find(real: str) -> FsPath:
+    """The library file of build ``real``; CCoreUnavailable when it is missing or (the
+    repository's build output) older than a source."""
     so = lib_path(real)
-    _check_generated_header()
-    with _build_lock:
-        newest = max((p.stat().st_mtime for p in _sources() if p.exists()), default=0.0)
-        if so.exists() and so.stat().st_mtime >= newest:
-            return so
-        try:
-            r = subprocess.run(
-                ["make", "-C", str(FIRMWARE_DIR), "shared"],
-                capture_output=True, text=True, timeout=300,
-            )
-        except (OSError, subprocess.TimeoutExpired) as exc:
-            raise RuntimeError(f"cannot build the C core (make -C {FIRMWARE_DIR} shared): {exc}") from exc
-        if r.returncode != 0 or not so.exists():
-            raise RuntimeError(
-                f"building the C core failed (make -C {FIRMWARE_DIR} shared, exit "
-                f"{r.returncode}):\n{r.stdout}\n{r.stderr}"
-            )
+    var = LIB_ENV[real]
+    explicit = bool(os.environ.get(var))
+    if not so.is_file():
+        where = f"${var} = {os.environ[var]}: {so} not found" if explicit else f"{so} not found"
+        raise CCoreUnavailable(f"the C core is not built ({where}): {BUILD_HINT}")
+    if not explicit:  # the repository's build: stale when a source is newer
+        t = so.stat().st_mtime
+        newer = [p for p in _sources() if p.exists() and p.stat().st_mtime > t]
+        if newer:
+            raise CCoreUnavailable(
+                f"the C core is stale ({so} is older than {newer[0].relative_to(FIRMWARE_DIR)}"
+                f"{f' and {len(newer) - 1} more' if len(newer) > 1 else ''}): {BUILD_HINT}")
     return so
 
 
@@ -336,18 +346,83 @@ def abi_mismatches(structs: dict[str, type[ct.Structure]],
     return bad
 
 
+def _param_def_struct(real_t) -> type[ct.Structure]:
+    """auv_param_def (auv_core.h) for one real type (cached: ctypes pointer types compare by
+    identity)."""
+    cls = _PARAM_DEF.get(real_t)
+    if cls is None:
+        cls = type("ParamDef_", (ct.Structure,), {"_fields_": [
+            ("name", ct.c_char_p), ("def_", real_t), ("min", real_t), ("max", real_t),
+            ("is_int", ct.c_uint8), ("reset", ct.c_uint8)]})
+        _PARAM_DEF[real_t] = cls
+    return cls
+
+
+_PARAM_DEF: dict[type, type[ct.Structure]] = {}
+
+
+def param_table_mismatches(lib: ct.CDLL, real: str = "double",
+                           table: Mapping[str, ParamDef] | None = None) -> list[str]:
+    """Every difference between a library's compiled-in parameter table (``auv_param_def_get``,
+    generated from params.toml into auv_params_gen.h) and ``table`` (default
+    :data:`autopilot.params.PARAM_TABLE`): order, names, defaults, bounds (rounded to float32
+    for the float build), type, the reset flag, the number of rows. Empty when they agree."""
+    _check_real(real)
+    table = PARAM_TABLE if table is None else table
+    real_t = ct.c_double if real == "double" else ct.c_float
+    cls = _param_def_struct(real_t)
+    get = lib.auv_param_def_get
+    get.restype = ct.c_int8
+    get.argtypes = [ct.c_int, ct.POINTER(cls)]
+    rnd = float if real == "double" else (lambda v: float(np.float32(v)))
+    bad: list[str] = []
+    d = cls()
+    for i, (name, pd) in enumerate(table.items()):
+        if get(i, ct.byref(d)) != 0:
+            bad.append(f"{name}: no row {i} in the C table")
+            break
+        cname = (d.name or b"").decode(errors="replace")
+        if cname != name:
+            bad.append(f"row {i}: C {cname}, Python {name}")
+            continue
+        for what, c, py in (("default", d.def_, rnd(pd.default)), ("min", d.min, rnd(pd.min)),
+                            ("max", d.max, rnd(pd.max)), ("int", bool(d.is_int),
+                                                          pd.type == "int"),
+                            ("reset", bool(d.reset), bool(pd.reset))):
+            if c != py:
+                bad.append(f"{name} {what}: C {c!r}, params.toml {py!r}")
+    else:
+        if get(len(table), ct.byref(d)) == 0:
+            bad.append(f"the C table has more than {len(table)} rows "
+                       f"({(d.name or b'').decode(errors='replace')})")
+    return bad
+
+
 class CLib:
     """One loaded build of the C core with typed entry points and struct mirrors."""
 
     def __init__(self, real: str = "double", path: FsPath | None = None) -> None:
+        """Load build ``real`` from ``path`` (default: :func:`lib_path`, checked for staleness
+        there) and check it. Raises :class:`CCoreUnavailable` (never builds)."""
+        _check_real(real)
         self.real = real
         self.real_t = ct.c_double if real == "double" else ct.c_float
         self.np_t = np.float64 if real == "double" else np.float32
-        self.so = path or ensure_built(real)
-        self.lib = ct.CDLL(str(self.so))
+        self.so = FsPath(path) if path is not None else _find(real)
+        try:
+            self.lib = ct.CDLL(str(self.so))
+        except OSError as exc:
+            raise CCoreUnavailable(
+                f"the C core library {self.so} cannot be loaded ({exc}): {BUILD_HINT}") from None
         self.S = _structs(self.real_t)
-        self._declare()
+        try:
+            self._declare()
+        except AttributeError as exc:  # a symbol of this binding missing: another version
+            raise CCoreUnavailable(
+                f"the C core library {self.so} is of another version ({exc}): "
+                f"{BUILD_HINT}") from None
         self._check_abi()
+        self._check_params()
 
     def _declare(self) -> None:
         L, S, r = self.lib, self.S, self.real_t
@@ -360,6 +435,8 @@ class CLib:
 
         i8 = ct.c_int8  # the library's result type: >= 0 success, -AUV_E_* failure
         sig("auv_param_index", ct.c_int, ct.c_char_p)
+        sig("auv_param_def_get", i8, ct.c_int, P(_param_def_struct(r)))
+        sig("auv_abi_layout", P(AbiEntry), P(ct.c_size_t))
         sig("auv_param_check", i8, ct.c_int, r, P(r))
         sig("auv_params_default", None, P(S["Params"]))
         sig("auv_params_set", i8, P(S["Params"]), ct.c_int, r)
@@ -397,10 +474,20 @@ class CLib:
         self.layout = c_layout(self.lib)
         bad = abi_mismatches(self.S, self.layout)
         if bad:
-            raise RuntimeError(
-                f"C core ABI mismatch ({self.so}): " + "; ".join(bad)
-                + "; rebuild firmware_c or update autopilot/ccore.py"
-            )
+            raise CCoreUnavailable(
+                f"the C core library {self.so} has another ABI than autopilot/ccore.py "
+                f"({len(bad)} differences: {'; '.join(bad[:3])}{'; ...' if len(bad) > 3 else ''})"
+                f": {BUILD_HINT}, or update autopilot/ccore.py")
+
+    def _check_params(self) -> None:
+        """The library's compiled-in parameter table is autopilot/data/params.toml's."""
+        bad = param_table_mismatches(self.lib, self.real)
+        if bad:
+            raise CCoreUnavailable(
+                f"the C core library {self.so} was built from another parameter table than "
+                f"autopilot/data/params.toml ({len(bad)} differences: {'; '.join(bad[:3])}"
+                f"{'; ...' if len(bad) > 3 else ''}): regenerate the headers (python "
+                f"tools/gen_c_params.py) and {BUILD_HINT.removeprefix('run ')}")
 
     # --- conversions -------------------------------------------------------------------
     def params(self, p: Params | dict | None = None, raw: bool = True):
@@ -458,10 +545,15 @@ _libs: dict[str, CLib] = {}
 
 
 def load(real: str = "double") -> CLib:
-    """The (cached) loaded build ``real``; builds it first if needed."""
+    """The (cached) loaded build ``real`` (found by :func:`lib_path`).
+
+    Raises:
+        CCoreUnavailable: the library is missing, stale or does not match this package (one
+            line: what to run). Nothing is built here.
+    """
     lib = _libs.get(real)
     if lib is None:
-        lib_path(real)  # validates real
+        _check_real(real)
         lib = _libs[real] = CLib(real)
     return lib
 
@@ -487,7 +579,7 @@ def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
     Raises:
         NotImplementedError: a path type other than SinusoidPath / StraightPath / LocalPath.
         ValueError: the C core refuses the configuration.
-        RuntimeError: the C library cannot be built or loaded.
+        CCoreUnavailable: the C library is not built, stale or does not match (:func:`load`).
     """
     L = load(real)
     lib = L.lib

@@ -89,7 +89,6 @@ import fcntl
 import json
 import math
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -115,7 +114,6 @@ from autopilot.runtime.tlog import resolve_epoch
 from autopilot.scenario import MAX_DURATION_S, Scenario, add_scenario_args, scenario_from_args
 from autopilot.vehicle import VehicleError
 
-from .cli import UsageError, bottom_text, scenario_warnings, settle_text, spec_from_scenario
 from .closed_loop import RunResult, write_outputs
 from .harness.faults import (
     CAN_OPTS,
@@ -127,6 +125,8 @@ from .harness.faults import (
 )
 from .plant import PlantError
 from .plant_node import apply_scenario_file
+from .run_spec import UsageError, scenario_warnings, spec_from_scenario
+from .summary_text import bottom_text, failsafe_line, settle_text
 
 __all__ = ["main", "build_parser", "merge_logs", "plot_run", "lock_out", "failsafe_line",
            "autopilot_argv", "plant_argv", "servo_argv"]
@@ -1038,43 +1038,6 @@ def param_changes_text(summ: dict, show: int = 8) -> str:
             f"refused: " + "; ".join(items) + tail)
 
 
-def failsafe_line(summ: dict) -> str:
-    """``failsafe: PITCH at 3.905 s -> SURFACE; RECOVERED SENSOR at 6.500 s`` or
-    ``failsafe: none``: every event of the supervisor (its triggers, recoveries and operator
-    clears, ``summ["failsafe"]["events"]``) and of the runtime's sensor-loss failsafe (the
-    ``sensor failsafe`` / ``sensor data back`` events), in time order [s of control time]."""
-    evs: list[tuple[float, str]] = []
-    for e in summ.get("failsafe", {}).get("events", []):
-        m = _SUP_EVENT.match(e)
-        if not m:
-            b = _BASIS_EVENT.match(e)  # SURFACE BASIS at t=...s: what the action flies on
-            evs.append((float(b.group(1)), f"SURFACE on {b.group(2)} at {float(b.group(1)):.3f} s")
-                       if b else (math.inf, e))
-            continue
-        kind, trig, by, t, act = m.groups()
-        t_s = float(t)
-        if kind == "FAILSAFE":
-            evs.append((t_s, f"{trig} at {t_s:.3f} s -> {act}"))
-        else:
-            evs.append((t_s, f"{kind} {trig}{by or ''} at {t_s:.3f} s"))
-    for e in summ.get("events", []):
-        text, t_s = str(e.get("text", "")), float(e.get("t", math.nan))
-        if text.startswith("sensor failsafe"):
-            evs.append((t_s, f"SENSOR LOSS (runtime) at {t_s:.3f} s -> NEUTRAL"))
-        elif text.startswith("sensor data back"):
-            evs.append((t_s, f"RECOVERED SENSOR LOSS (runtime) at {t_s:.3f} s"))
-    evs.sort(key=lambda x: x[0] if math.isfinite(x[0]) else math.inf)
-    return "failsafe: " + ("; ".join(t for _, t in evs) if evs else "none")
-
-
-#: ``FAILSAFE PITCH at t=3.905s: action SURFACE``, ``RECOVERED SENSOR at t=6.500s``,
-#: ``CLEARED HEIGHT by operator at t=9.000s`` (autopilot.supervisor)
-_SUP_EVENT = re.compile(r"^(FAILSAFE|RECOVERED|CLEARED) (\S+)( by operator)? at t=([-0-9.e+]+)s"
-                        r"(?:: action (\S+))?")
-#: ``SURFACE BASIS at t=20.005s: open-loop trim+margin, ...`` (autopilot.supervisor)
-_BASIS_EVENT = re.compile(r"^SURFACE BASIS at t=([-0-9.e+]+)s: (.*)$")
-
-
 def _print_summary(a, sc, summ: dict, files, info) -> None:
     settle = settle_text(summ)
     bad = summ["bad_input"]
@@ -1365,6 +1328,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
     try:
         scen, sc = check_args(a, argv)
+        if a.core == "c" and a.autopilot == "runtime":  # the child's C core, before it starts
+            from autopilot.ccore import load
+
+            load()  # CCoreUnavailable (an OSError): not built or stale, one line, exit 2
         warnings = scenario_warnings(scen)  # doubtful but flyable: one line each, below
         lock = lock_out(a.out)  # (an empty --out is refused, not taken as ".")
     except (UsageError, ParamError, VehicleError, PlantError, ValueError, OSError) as exc:

@@ -7,6 +7,7 @@ import math
 import os
 from pathlib import Path
 
+import _cbuild
 import _require
 import pytest
 
@@ -105,6 +106,14 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config: pytest.Config)
         terminalreporter.write_line(
             f"{len(skips)} skipped for a missing tool (reasons: -rs); AUV_CI_STRICT=1 (CI: "
             ".ci/run) makes them fail", yellow=True)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _c_core_built() -> None:
+    """``make -C firmware_c shared`` once per session (tests/_cbuild.py): autopilot.ccore only
+    loads the library, never builds it. A missing tool or a failed build fails or skips only
+    the tests that load the library (their CCoreUnavailable, or _cbuild.require_c_core)."""
+    _cbuild.build()
 
 
 @pytest.fixture

@@ -6,12 +6,11 @@ members swapped, or padding moved."""
 from __future__ import annotations
 
 import ctypes as ct
-import shutil
 
 import pytest
+from _cbuild import require_c_core
 
-if shutil.which("make") is None or (shutil.which("cc") is None and shutil.which("gcc") is None):
-    pytest.skip("no C compiler / make: the C core cannot be built", allow_module_level=True)
+require_c_core()  # make -C firmware_c shared, once per process (autopilot.ccore only loads)
 
 from autopilot import ccore  # noqa: E402
 
@@ -22,7 +21,7 @@ BUILDS = ["double", "float"]
 def lib(request) -> ccore.CLib:
     try:
         return ccore.load(request.param)
-    except RuntimeError as exc:  # pragma: no cover - build environment broken
+    except ccore.CCoreUnavailable as exc:  # pragma: no cover - build environment broken
         pytest.fail(str(exc))
 
 

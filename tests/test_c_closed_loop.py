@@ -28,19 +28,18 @@ the float build is held to the run's figures as above.
 from __future__ import annotations
 
 import math
-import shutil
 from functools import partial
 
 import numpy as np
 import pytest
+from _cbuild import require_c_core
 
 from autopilot.params import preset_values
 from autopilot.record import format_log_rows
 from sim_plant.closed_loop import RunSpec, run
 from sim_plant.paper import CASE_II_STATES
 
-if shutil.which("make") is None or (shutil.which("cc") is None and shutil.which("gcc") is None):
-    pytest.skip("no C compiler / make: the C core cannot be built", allow_module_level=True)
+require_c_core()  # make -C firmware_c shared, once per process (autopilot.ccore only loads)
 
 from autopilot import ccore  # noqa: E402
 

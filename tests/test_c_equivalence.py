@@ -12,10 +12,10 @@ from __future__ import annotations
 import ctypes as ct
 import dataclasses
 import math
-import shutil
 
 import numpy as np
 import pytest
+from _cbuild import require_c_core
 from c_vectors import VEC_DIR, flat_diag, flat_state, read_steps, worst
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as hs
@@ -25,8 +25,7 @@ from autopilot.fuzzy import FuzzyBasis
 from autopilot.params import Params
 from autopilot.vehicle import load_vehicle
 
-if shutil.which("make") is None or (shutil.which("cc") is None and shutil.which("gcc") is None):
-    pytest.skip("no C compiler / make: the C core cannot be built", allow_module_level=True)
+require_c_core()  # make -C firmware_c shared, once per process (autopilot.ccore only loads)
 
 from autopilot import ccore  # noqa: E402
 
@@ -39,7 +38,7 @@ STATS: dict[str, float] = {"max_rel": 0.0, "bit_identical_fields": 0, "fields": 
 def lib():
     try:
         return ccore.load("double")
-    except RuntimeError as exc:  # pragma: no cover - build environment broken
+    except ccore.CCoreUnavailable as exc:  # pragma: no cover - build environment broken
         pytest.fail(str(exc))
 
 

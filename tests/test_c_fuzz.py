@@ -13,19 +13,18 @@
 from __future__ import annotations
 
 import math
-import shutil
 import warnings
 
 import numpy as np
 import pytest
+from _cbuild import require_c_core
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as hs
 
 from autopilot import core
 from autopilot.params import PARAM_TABLE, ParamError, Params
 
-if shutil.which("make") is None or (shutil.which("cc") is None and shutil.which("gcc") is None):
-    pytest.skip("no C compiler / make: the C core cannot be built", allow_module_level=True)
+require_c_core()  # make -C firmware_c shared, once per process (autopilot.ccore only loads)
 
 from autopilot import ccore  # noqa: E402
 

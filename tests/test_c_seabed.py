@@ -8,15 +8,14 @@ stated tolerance."""
 from __future__ import annotations
 
 import math
-import shutil
 import struct
 import sys
 
 import numpy as np
 import pytest
+from _cbuild import require_c_core
 
-if shutil.which("make") is None or (shutil.which("cc") is None and shutil.which("gcc") is None):
-    pytest.skip("no C compiler / make: the C core cannot be built", allow_module_level=True)
+require_c_core()  # make -C firmware_c shared, once per process (autopilot.ccore only loads)
 
 from autopilot import ccore, core, seabed  # noqa: E402
 from autopilot.params import Params  # noqa: E402

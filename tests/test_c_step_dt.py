@@ -16,18 +16,17 @@ from __future__ import annotations
 
 import math
 import random
-import shutil
 
 import numpy as np
 import pytest
+from _cbuild import require_c_core
 from c_vectors import flat_diag, flat_state
 
 from autopilot import core
 from autopilot.params import Params
 from autopilot.vehicle import load_vehicle
 
-if shutil.which("make") is None or (shutil.which("cc") is None and shutil.which("gcc") is None):
-    pytest.skip("no C compiler / make: the C core cannot be built", allow_module_level=True)
+require_c_core()  # make -C firmware_c shared, once per process (autopilot.ccore only loads)
 
 from autopilot import ccore  # noqa: E402
 

@@ -145,7 +145,7 @@ def lib():
     needs_tool("make", "make is not installed (firmware_c/setup.sh)")
     from autopilot import ccore
 
-    so = ccore.ensure_built("double")
+    so = ccore.load("double").so  # built by tests/conftest.py (autopilot.ccore only loads)
     lib = ctypes.CDLL(str(so))
     i8, P, sz = ctypes.c_int8, ctypes.POINTER, ctypes.c_size_t
     for name, cls in (("array_command", ArrayCommand), ("actuator_status", ActuatorStatus),
