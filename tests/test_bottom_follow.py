@@ -345,3 +345,141 @@ def test_the_dvls_altitude_stands_in_for_a_missing_altimeter():
     assert s["collisions"] == 0 and s["altitude_settle_s"] is not None
     assert s["min_altitude_m"] > 4.5
     assert s["readings_accepted"] < with_alt.summary["readings_accepted"]
+
+
+# --- issue 23 item 8: the gate at its width, the cells' memory ----------------------------------
+
+def test_outliers_inside_twice_the_gate_do_not_move_the_vehicle():
+    """Outliers that shift the bottom point by 1.4-1.6 m (range + 1.6 m: beyond SB_GATE_M = 1 m,
+    within twice it), 0.5/s per beam over a flat seabed: every one is rejected (GATE), and the
+    vehicle's depth (its altitude: the seabed is flat) stays within 0.1 m of the same run
+    without them. (The ArduSub outliers, 5 +- 2 m, lie beyond twice the gate: that test cannot
+    tell a gate of 1 m from one of 2 m; with the gate doubled these move the vehicle 0.48 m.)"""
+    assert P.sb_gate_m == 1.0
+    clean = fly("flat", rangers=RangeSensorModel(noise_sd_m=0.05), duration=30.0, z_above=0.0)
+    noisy = fly("flat", rangers=RangeSensorModel(noise_sd_m=0.05, outlier_rate_hz=0.5,
+                                                 outlier_mean_m=1.6, outlier_sd_m=0.03),
+                duration=30.0, z_above=0.0)
+    gated = noisy.summary["outliers_rejected"]["GATE"]
+    assert gated >= 50
+    assert clean.summary["readings_accepted"] - noisy.summary["readings_accepted"] == gated
+    dz = np.abs(noisy.data[:, C["z"]] - clean.data[:, C["z"]])
+    assert np.max(dz) <= 0.1, float(np.max(dz))
+
+
+def test_a_lone_reading_within_twice_the_gate_is_rejected_and_the_altitude_stays():
+    """In the estimator: after a filled cell, single readings 1.05 to 1.95 gates off (each
+    followed by a good one, so no run of SB_GATE_N forms) are each rejected; the estimated
+    altitude under the vehicle does not move by a bit."""
+    sb = seabed.initial(20.0)
+    for k in range(8):
+        sb = _feed(sb, 5.0, t=0.1 * k)
+    _, t0, _ = seabed.generator_target(P, sb, bottom.TRACK, 0.0, 0.0, 20.0)
+    assert t0.alt_hat == 5.0
+    n = 0
+    for f in (1.05, 1.3, 1.6, 1.95, -1.05, -1.5, -1.95):
+        sb = _feed(sb, 5.0 + f * P.sb_gate_m, t=1.0 + 0.2 * n)
+        sb = _feed(sb, 5.0, t=1.1 + 0.2 * n)
+        n += 1
+        assert sb.rejected[seabed.REJECT["GATE"]] == n, f
+        _, terms, _ = seabed.generator_target(P, sb, bottom.TRACK, 0.0, 0.0, 20.0)
+        assert terms.alt_hat == 5.0, f
+    # exactly at the gate, and just inside it, is taken (the gate is no narrower than SB_GATE_M)
+    assert P.sb_gate_m == 1.0  # (6.0 m: exactly 1 m off, no rounding)
+    sb_at = _feed(sb, 6.0, t=5.0)
+    assert sb_at.rejected[seabed.REJECT["GATE"]] == n and sb_at.accepted == sb.accepted + 1
+    sb = _feed(sb, 5.0 + 0.95 * P.sb_gate_m, t=5.0)
+    assert sb.rejected[seabed.REJECT["GATE"]] == n
+    assert seabed.lookup(sb, 0.0, P.sb_cell_m) > 25.0
+    # a negative range is no return, as 0
+    sb = _feed(sb, -1.0, t=5.1)
+    assert sb.rejected[seabed.REJECT["NO_RETURN"]] == 1
+
+
+@pytest.mark.parametrize("forget_n", [1, 4, 8, 20])
+def test_the_estimate_follows_a_seabed_that_moves_after_its_cells_were_filled(forget_n):
+    """A cell filled with 60 altimeter readings (6 s at 10 Hz) of a bottom at 25 m; then the
+    seabed under the vehicle rises by 0.8 m (within the gate: not a step). The estimated
+    altitude follows with the memory SB_FORGET_N: after k readings the estimate is
+    25.8 - 0.8 (1 - 1/N)^k, so it is within 10 % of the change after
+    ceil(ln 0.1 / ln(1 - 1/N)) readings (N = 8: 18 readings, 1.8 s at 10 Hz) - not the
+    60 + k of a running mean that never forgets (still 0.62 m off after 18)."""
+    p = P.replace(SB_FORGET_N=forget_n)
+    z = 20.0
+    sb = seabed.initial(z)
+    t = 0.0
+    for _ in range(60):
+        sb = seabed.update(p, sb, _rng(5.0), t, 0.0, z, 0.0, 1.5, 0.0, 0.0)
+        t += 0.1
+    n90 = 1 if forget_n == 1 else math.ceil(math.log(0.1) / math.log(1.0 - 1.0 / forget_n))
+    alt = []
+    for _ in range(n90):
+        sb = seabed.update(p, sb, _rng(4.2), t, 0.0, z, 0.0, 1.5, 0.0, 0.0)
+        t += 0.1
+        alt.append(seabed.generator_target(p, sb, bottom.TRACK, 0.0, 0.0, z)[1].alt_hat)
+    want = [4.2 + 0.8 * (1.0 - 1.0 / forget_n) ** k for k in range(1, n90 + 1)]
+    np.testing.assert_allclose(alt, want, rtol=0, atol=1e-9)
+    assert abs(alt[-1] - 4.2) <= 0.08 + 1e-9
+    assert sb.rejected[seabed.REJECT["GATE"]] == 0
+
+
+@pytest.mark.parametrize("mode", [bottom.CLIMB, bottom.STEEP])
+def test_the_climbing_modes_aim_above_the_path(mode):
+    """CLIMB and STEEP aim SB_CLIMB_AIM_M above the path's depth (shared.toml), so the
+    generator climbs at its curvature limit towards the slope limit, whatever the estimate."""
+    from autopilot.params import SHARED
+
+    aim = SHARED.consts["SB_CLIMB_AIM_M"]
+    sb = seabed.initial(20.0)
+    for k in range(8):
+        sb = _feed(sb, 5.0, t=0.1 * k)
+    for z0 in (20.0, 7.25, 0.5):
+        sb1 = sb._replace(z0=z0, z1=0.0, z2=0.0)
+        _, terms, _ = seabed.generator_target(P, sb1, mode, 0.0, 0.0, z0)
+        assert terms.z_t == z0 - aim
+        assert terms.z2_cmd == -P.sb_curv  # nose up, at the limit
+
+
+def test_first_readings_are_a_running_mean_and_a_gated_beam_leaves_the_others():
+    """A cell's first SB_FORGET_N readings are averaged exactly (running mean); in one step, a
+    gated outlier on one beam does not stop the other beams' readings of that step."""
+    sb = seabed.initial(20.0)
+    for k, r in enumerate((5.0, 5.2, 5.6)):
+        sb = _feed(sb, r, t=0.1 * k)
+    assert seabed.lookup(sb, 0.0, P.sb_cell_m) == pytest.approx(20.0 + (5.0 + 5.2 + 5.6) / 3,
+                                                                 abs=1e-12)
+    assert sb.cell_n[seabed._slot(0.0)] == 3.0
+    # beam 0 an outlier (3 m off), beam 2 (starboard, 30 deg tilt) a good reading, one step
+    r = list(NAN5)
+    r[0], r[2] = 8.0, 5.27 / math.cos(math.radians(30.0))
+    sb2 = seabed.update(P, sb, seabed.RangeInput(bottom.TRACK, tuple(r), ZERO5), 1.0, 0.0, 20.0,
+                        0.0, 1.5, 0.0, 0.0)
+    assert sb2.rejected[seabed.REJECT["GATE"]] == 1 and sb2.accepted == sb.accepted + 1
+    assert sb2.cell_n[seabed._slot(0.0)] == 4.0
+
+
+def test_generator_command_inside_its_limit_by_hand():
+    """TRACK near the target: z2_cmd = SB_WN^2 (z_t - z0) - 2 SB_WN z1, not clipped."""
+    sb = seabed.initial(20.0)
+    for k in range(8):
+        sb = _feed(sb, 5.0, t=0.1 * k)
+    sb1 = sb._replace(z0=19.98, z1=0.001, z2=0.0)
+    _, terms, _ = seabed.generator_target(P, sb1, bottom.TRACK, 0.0, 0.0, 19.98)
+    assert terms.z_t == 20.0
+    want = P.sb_wn ** 2 * (20.0 - 19.98) - 2.0 * P.sb_wn * 0.001
+    assert abs(want) < P.sb_curv
+    assert terms.z2_cmd == pytest.approx(want, rel=1e-12)
+
+
+def test_latency_places_the_reading_with_heave_and_pitch():
+    """An altimeter reading of age a from a pitched vehicle with heave: the pose at measurement
+    time is back along (1): x_m = x - a (u cos th + w sin th), z_m = z - a (w cos th - u sin th),
+    then the beam (straight down the body) from there."""
+    a, th, u, w, r = 0.4, 0.1, 1.5, 0.2, 5.0
+    sb = seabed.update(P, seabed.initial(20.0), _rng(r, a), 1.0, 10.0, 20.0, th, u, w, 0.0)
+    xm = 10.0 - a * (u * math.cos(th) + w * math.sin(th))
+    zm = 20.0 - a * (w * math.cos(th) - u * math.sin(th))
+    xh, bh = xm + r * math.sin(th), zm + r * math.cos(th)
+    cell = P.sb_cell_m
+    assert seabed.lookup_cell(sb, xh, cell) == (pytest.approx(bh, abs=1e-12),
+                                                math.floor(xh / cell))

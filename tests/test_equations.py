@@ -212,3 +212,165 @@ def test_paper_preset_is_section_iv() -> None:
     assert (p.adap_eta0, p.adap_eta1, p.adap_eta2, p.adap_eta3) == (110, 0.01, 1000, 10.75)
     assert (p.fin_dc_max_deg, p.fin_lambda_s) == (30.0, 0.1)
     assert p.rob_sgn_bl == p.rob_proj_w == p.rob_proj_e == p.rob_leak == 0.0
+
+
+@pytest.mark.parametrize("aw", [0, 1, 2])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_anti_windup_conditional_integration_by_hand(cfg_factory, aw, sign) -> None:
+    """ROB_AW (beyond the paper, issue 23 item 8: inverted, only the committed vectors noticed):
+    while (30) clips, 1 stops the laws of w0, w1 (22) and E_hat, 2 stops w2 (34) too, 0 stops
+    nothing; while it does not clip every law integrates by (22)/(34), Euler over h. Worked from
+    the step's own guidance terms, not from stored vectors."""
+    cfg = cfg_factory("saturated", ROB_AW=aw)
+    h = cfg.h
+    st0 = core.initial_state(cfg)
+    for big in (True, False):
+        W = np.zeros_like(st0.W)
+        W[0, :] = sign * (10.0 if big else 1e-3)  # w0 . xi = 10 rad (clips) or 1 mrad
+        st = st0._replace(W=W, E_hat=0.01)
+        st1, out = core.step(cfg, st, M0)
+        d = out.diag
+        assert d.saturated is big and abs(out.delta_c) <= math.radians(30.0)
+        xi = cfg.basis((d.g.z_e, d.g.v_e - d.g.v_v, d.g.q_e, d.g.x_e, 0.0, 0.0))
+        qe, A = d.g.q_e, d.A
+        assert qe != 0.0 and A != 0.0
+        stop01 = big and aw >= 1
+        stop2 = big and aw >= 2
+        w0 = W[0] + (0.0 if stop01 else h * qe / 110.0) * xi
+        w1 = W[1] + (0.0 if stop01 else h * qe * A / 0.01) * xi
+        w2 = W[2] + (0.0 if stop2 else -h * qe / 10.75) * xi
+        np.testing.assert_allclose(st1.W[0], w0, rtol=1e-13, atol=1e-300)
+        np.testing.assert_allclose(st1.W[1], w1, rtol=1e-13, atol=1e-300)
+        np.testing.assert_allclose(st1.W[2], w2, rtol=1e-13, atol=1e-300)
+        e = 0.01 + (0.0 if stop01 else h * abs(qe) / 1000.0)
+        assert st1.E_hat == pytest.approx(e, rel=1e-14)
+        # the frozen laws are frozen exactly, the others moved
+        assert (st1.W[0] == W[0]).all() == stop01 and (st1.E_hat == 0.01) == stop01
+        assert (st1.W[2] == W[2]).all() == stop2
+
+
+# --- what the mutation run (tools/mutation.py) found untested in the core ----------------------
+
+def test_a_zero_or_negative_period_is_rejected(cfg_factory) -> None:
+    """dt must be a positive finite number: 0 is rejected like a non-finite measurement."""
+    cfg = cfg_factory("saturated")
+    st = core.initial_state(cfg)
+    for dt in (0.0, -cfg.h, math.inf, math.nan):
+        st1, out = core.step(cfg, st, M0, dt=dt)
+        assert out.status == core.STATUS_REJECTED_INPUT and st1.rejected == st.rejected + 1
+    st1, out = core.step(cfg, st, M0, dt=1e-6)
+    assert out.status == core.STATUS_OK
+
+
+def test_leakage_pulls_e_hat_by_sigma_h(cfg_factory) -> None:
+    """ROB_LEAK sigma: E_hat loses h sigma E_hat per step on top of its law (22)/(34)."""
+    st0 = core.initial_state(cfg_factory("saturated"))._replace(E_hat=0.2)
+    lk = cfg_factory("saturated", ROB_LEAK=2.0)
+    e1 = core.step(lk, st0, M0)[0].E_hat
+    e0 = core.step(cfg_factory("saturated"), st0, M0)[0].E_hat
+    assert e1 - e0 == pytest.approx(-lk.h * 2.0 * 0.2, rel=1e-12)
+
+
+def test_depth_filter_complementary_by_hand(cfg_factory) -> None:
+    """FLT_Z_S = T: z_f = z_p + h / (T + h) (z - z_p), z_p = z_f' + h (w cos theta - u sin theta)
+    (the kinematics (1)); the first sample passes."""
+    T = 0.4
+    cfg = cfg_factory("saturated", FLT_Z_S=T)
+    h = cfg.h
+    st1, _ = core.step(cfg, core.initial_state(cfg), M0._replace(theta=0.1))
+    assert st1.flt[0] == 15.0
+    st2, _ = core.step(cfg, st1, M0._replace(t=h, z=15.5, w=0.1, theta=0.1))
+    z_p = 15.0 + h * (0.1 * math.cos(0.1) - 1.25 * math.sin(0.1))
+    assert st2.flt[0] == pytest.approx(z_p + h / (T + h) * (15.5 - z_p), rel=1e-14)
+
+
+@pytest.mark.parametrize("acc_est", [0, 1])
+def test_guidance_acceleration_estimate_switch(cfg_factory, acc_est) -> None:
+    """GUID_ACC_EST 0: U_dot, alpha_dot of (11) from backward differences of u, w; 1: zero.
+    Checked on q_d against guidance() called with those accelerations."""
+    cfg = cfg_factory("saturated", GUID_ACC_EST=acc_est)
+    h = cfg.h
+    st1, out1 = core.step(cfg, core.initial_state(cfg), M0)
+    m1 = M0._replace(t=h, u=1.3, w=0.05)
+    _, out2 = core.step(cfg, st1, m1)
+    u_dot, w_dot = ((1.3 - 1.25) / h, 0.05 / h) if acc_est == 0 else (0.0, 0.0)
+    p = cfg.params
+    g = guidance(cfg.path, st1.s, m1.x, m1.z, m1.theta, 1.3, 0.05, 0.0, u_dot, w_dot,
+                 p.guid_k1, p.guid_k2, p.guid_k_los, p.guid_u_min)
+    assert out2.diag.g.q_d == pytest.approx(g.q_d, rel=1e-12)
+    other = guidance(cfg.path, st1.s, m1.x, m1.z, m1.theta, 1.3, 0.05, 0.0, 0.0, 0.0,
+                     p.guid_k1, p.guid_k2, p.guid_k_los, p.guid_u_min)
+    assert (out2.diag.g.q_d == pytest.approx(other.q_d, rel=1e-12)) == (acc_est == 1)
+
+
+def test_backstepping_9_third_step_uses_q_ddot(cfg_factory) -> None:
+    """From the third step (9) has q_ddot = (q_k - 2 q_k-1 + q_k-2) / h^2 (third and fourth
+    steps checked: the history shifts)."""
+    cfg = cfg_factory("backstepping")
+    h = cfg.h
+    v = cfg.vehicle
+    qs = (0.0, -0.01, -0.015, -0.012)
+    st = core.initial_state(cfg)
+    outs = []
+    for k, q in enumerate(qs):
+        st, out = core.step(cfg, st, M0._replace(t=k * h, q=q, w=0.02 * k))
+        outs.append(out)
+    for k in (2, 3):
+        da, db = outs[k - 1].diag, outs[k].diag
+        f_a = v.f_q(1.25, 0.02 * (k - 1), qs[k - 1], 0.0, 0.1 * v.d((k - 1) * h))
+        f_b = v.f_q(1.25, 0.02 * k, qs[k], 0.0, 0.1 * v.d(k * h))
+        q_ddot = (qs[k] - 2.0 * qs[k - 1] + qs[k - 2]) / (h * h)
+        expect = (0.1 * q_ddot - 0.1 * (f_b - f_a) / h - f_b
+                  + (db.g.q_d - da.g.q_d) / h + db.A) / v.g_q(1.25)
+        assert outs[k].delta_c == pytest.approx(expect, rel=1e-12), k
+
+
+def test_nonfinite_updates_are_counted_one_by_one(cfg_factory) -> None:
+    """A step whose update is not finite is not committed and counts once in ``nonfinite``."""
+    cfg = cfg_factory("saturated")
+    st = core.initial_state(cfg)._replace(E_hat=math.inf)
+    for n in (1, 2, 3):
+        st, out = core.step(cfg, st, M0)
+        assert out.status == core.STATUS_NONFINITE_UPDATE and st.nonfinite == n
+
+
+def test_along_track_filter_alone_by_hand(cfg_factory) -> None:
+    """FLT_X_S = T alone (FLT_Z_S = 0): x_f = x_p + h / (T + h) (x - x_p),
+    x_p = x_f' + h (u cos theta + w sin theta)."""
+    T = 0.5
+    cfg = cfg_factory("saturated", FLT_X_S=T)
+    h = cfg.h
+    st1, _ = core.step(cfg, core.initial_state(cfg), M0)
+    st2, _ = core.step(cfg, st1, M0._replace(t=h, x=-3.9, w=0.1, theta=0.1))
+    x_p = -4.0 + h * (1.25 * math.cos(0.1) + 0.1 * math.sin(0.1))
+    assert st2.flt[4] == pytest.approx(x_p + h / (T + h) * (-3.9 - x_p), rel=1e-14)
+    assert st2.flt[0] == 15.0  # z passes unfiltered
+
+
+def test_steps_are_counted(cfg_factory) -> None:
+    cfg = cfg_factory("saturated")
+    st = core.initial_state(cfg)
+    for k in range(1, 4):
+        st, _ = core.step(cfg, st, M0._replace(t=(k - 1) * cfg.h))
+        assert st.steps == k
+
+
+@pytest.mark.parametrize("ctrl", ["saturated", "backstepping"])
+def test_gain_schedule_on_q_d_by_hand(cfg_factory, ctrl) -> None:
+    """GS_ZE_M, GS_K_FRAC (beyond the paper, model-free laws only): kf = frac + (1 - frac)
+    min(1, |z_e| / GS_ZE_M); q_d = q_d(11) + (1 - kf) k2 (v_e - v_v). The backstepping law is
+    not scheduled."""
+    cfg = cfg_factory(ctrl, GS_ZE_M=20.0, GS_K_FRAC=0.3)
+    m = M0._replace(w=0.1)
+    _, out = core.step(cfg, core.initial_state(cfg), m)
+    p = cfg.params
+    g = guidance(cfg.path, 0.0, m.x, m.z, m.theta, m.u, m.w, m.q, 0.0, 0.0,
+                 p.guid_k1, p.guid_k2, p.guid_k_los, p.guid_u_min)
+    kf = 0.3 + 0.7 * min(1.0, abs(g.z_e) / 20.0)
+    assert 0.3 < kf < 1.0 and g.v_e != g.v_v
+    if ctrl == "saturated":
+        want = g.q_d + (1.0 - kf) * p.guid_k2 * (g.v_e - g.v_v)
+    else:  # (its guidance has the model's accelerations): as without the schedule
+        plain = cfg_factory(ctrl)
+        want = core.step(plain, core.initial_state(plain), m)[1].diag.g.q_d
+    assert out.diag.g.q_d == pytest.approx(want, rel=1e-12)

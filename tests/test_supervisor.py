@@ -304,3 +304,133 @@ def test_a_spoofed_fault_status_on_the_chain_is_a_conflict_not_a_fault() -> None
     ev = res.summary["failsafe_events"]
     assert any(e.startswith("FAILSAFE SERVO_CONFLICT") for e in ev), ev
     assert not any("SERVO_FAULT" in e for e in ev), ev
+
+
+# --- exact timing (issue 23 item 8): a timeout fires on the first step strictly past it -------
+# The tests above accept +-2 steps; these pin the step. Dyadic times and timeouts (exact in
+# binary) so that "age == timeout" is exactly representable, plus the defaults with the data's
+# last time at 0 (age = t exactly).
+
+#: a step of 1/256 s: every multiple is exact
+HD = 1.0 / 256.0
+
+
+def _edge(p: Params, t0: float, tmo: float, field: str, n_after: int = 3):
+    """Inputs at t0 + tmo - HD, t0 + tmo (age == timeout), then n_after steps past, with the
+    ``field`` (sensor_t or servo_t) stuck at t0; the run starts at 0 with fresh data."""
+    ts = [k * HD for k in range(int(t0 / HD) + 1)]
+    edge = t0 + tmo
+    ts += [edge - HD, edge] + [edge + k * HD for k in range(1, n_after + 1)]
+    ins = []
+    for t in ts:
+        kw = {field: min(t, t0)}
+        ins.append(nominal(t, z=20.0, **kw))  # deep: SURFACE climbs, no SURFACED
+    _, out = fly(ins, p=p)
+    return out, edge
+
+
+@pytest.mark.parametrize("field,trig,tmo_name,act", [
+    ("sensor_t", Trigger.SENSOR, "FS_SENS_TMO_S", Action.NEUTRAL),
+    ("servo_t", Trigger.SERVO_SILENT, "FS_SRV_TMO_S", Action.SURFACE),
+])
+@pytest.mark.parametrize("t0,tmo", [(0.0, None), (1.0, 0.25), (2.5, 0.5), (0.5, 1.0)])
+def test_timeouts_fire_on_the_first_step_strictly_past_them(field, trig, tmo_name, act, t0,
+                                                           tmo) -> None:
+    """SENSOR / SERVO_SILENT: at age == timeout the vehicle still flies the core's command
+    (no override, no event); on the next step (age > timeout) the action takes the fin, and the
+    FAILSAFE text says that step's time. ``tmo`` None: the default timeout, data last at 0."""
+    p = P if tmo is None else P.replace(**{tmo_name: tmo})
+    tmo_v = getattr(p, tmo_name.lower())
+    out, edge = _edge(p, t0, tmo_v, field)
+    assert edge - t0 == tmo_v  # the constructed age is exactly the timeout
+    at = dict(out)
+    assert at[edge].action == Action.NONE and at[edge].fin_override is None
+    assert not at[edge].events and trig not in at[edge].active
+    past = edge + HD
+    d = at[past]
+    assert trig in d.active and d.action == act and d.fin_override is not None
+    assert d.events == (f"FAILSAFE {trig.name} at t={past:.3f}s: action {act.name}",)
+    assert first(out, trig) == past
+
+
+def test_recovery_is_exact_too() -> None:
+    """RECOVERED after exactly FS_RECOVER_S of fresh data (>=): not one step earlier."""
+    p = P.replace(FS_SENS_TMO_S=0.25, FS_RECOVER_S=1.0)
+    ts = [k * HD for k in range(int(3.0 / HD))]
+    # data stops at 0.5, comes back at 1.0 (SENSOR active since 0.75 + HD)
+    ins = [nominal(t, sensor_t=t if (t <= 0.5 or t >= 1.0) else 0.5) for t in ts]
+    _, out = fly(ins, p=p)
+    rec = [t for t, d in out if any(e.startswith("RECOVERED SENSOR") for e in d.events)]
+    assert rec == [2.0]
+    at = dict(out)
+    assert at[2.0 - HD].action == Action.NEUTRAL and at[2.0].action == Action.NONE
+    assert at[2.0].fin_override is None
+
+
+def test_navigation_is_fresh_up_to_its_timeout_inclusive() -> None:
+    """The envelope triggers act on fresh navigation; a sample exactly FS_SENS_TMO_S old is
+    still fresh (SENSOR fires only past it): a pitch beyond FS_PITCH_DEG in it fires PITCH."""
+    p = P.replace(FS_SENS_TMO_S=0.25)
+    th = math.radians(P.fs_pitch_deg + 5.0)
+    ins = [nominal(k * HD, z=20.0) for k in range(64)]
+    t0 = 64 * HD
+    # the sample at t0 is the last; at t0 + 0.25 its age is the timeout exactly
+    ins.append(nominal(t0 + 0.25, sensor_t=t0, theta=th, z=20.0))
+    _, out = fly(ins, p=p)
+    d = out[-1][1]
+    assert Trigger.PITCH in d.active and Trigger.SENSOR not in d.active
+    # one step older: not fresh, so the (stale) pitch is not judged
+    ins[-1] = nominal(t0 + 0.25 + HD, sensor_t=t0, theta=th, z=20.0)
+    _, out = fly(ins, p=p)
+    assert Trigger.PITCH not in out[-1][1].active and Trigger.SENSOR in out[-1][1].active
+
+
+def test_a_debounce_restarts_after_the_condition_clears() -> None:
+    """SERVO_FOLLOW: an excursion shorter than FS_SRV_ERR_S leaves nothing pending; a second
+    one fires FS_SRV_ERR_S after ITS onset (within a step), not at once."""
+    err = math.radians(P.fs_srv_err_deg) * 1.5
+    tmo = P.fs_srv_err_s
+
+    def bad(t: float) -> bool:
+        return 1.0 <= t < 1.0 + tmo / 2 or 3.0 <= t < 3.0 + 2 * tmo
+
+    ins = [nominal(k * H, servo_cmd=0.2, servo_meas=0.2 - (err if bad(k * H) else 0.0))
+           for k in range(int((4.0 + 2 * tmo) / H))]
+    _, out = fly(ins)
+    t = first(out, Trigger.SERVO_FOLLOW)
+    assert t is not None and 3.0 + tmo - 1e-9 <= t <= 3.0 + tmo + H + 1e-9, t
+
+
+def test_transitions_count_every_event() -> None:
+    """SupervisorState.transitions is the number of event texts said so far."""
+    ins = [nominal(k * H, sensor_t=min(k * H, 1.0) if k * H < 3 else k * H, z=20.0)
+           for k in range(1600)]
+    s = SupervisorState()
+    n = 0
+    for inp in ins:
+        s, d = supervise(P, s, inp)
+        n += len(d.events)
+        assert s.transitions == n
+    assert n == 2  # FAILSAFE SENSOR, RECOVERED SENSOR
+
+
+def test_fin_reference_clips_the_command_both_ways() -> None:
+    """fin_reference: the expected fin follows clip(cmd, +-limit) through the lag (3)."""
+    from autopilot.supervisor import fin_reference
+
+    lim, lam, dt = 0.5, 0.1, 0.05
+    a = math.exp(-dt / lam)
+    for cmd, c in ((0.9, 0.5), (0.5, 0.5), (0.2, 0.2), (-0.9, -0.5), (-0.5, -0.5)):
+        assert fin_reference(0.1, cmd, dt, lam, lim) == pytest.approx(c + (0.1 - c) * a,
+                                                                     rel=1e-14)
+    assert fin_reference(0.1, 0.9, dt, 0.0, lim) == 0.5  # no lag: the clipped command
+    assert fin_reference(0.1, math.nan, dt, lam, lim) == 0.1  # held
+
+
+def test_servo_following_error_at_its_threshold_is_not_a_fault() -> None:
+    """SERVO_FOLLOW is |expected - measured| > FS_SRV_ERR_DEG: exactly at it, never."""
+    e = math.radians(P.fs_srv_err_deg)
+    _, out = fly(nominal(k * H, servo_cmd=e, servo_meas=0.0) for k in range(600))
+    assert first(out, Trigger.SERVO_FOLLOW) is None
+    _, out = fly(nominal(k * H, servo_cmd=e * (1 + 1e-9), servo_meas=0.0) for k in range(600))
+    assert first(out, Trigger.SERVO_FOLLOW) is not None

@@ -104,6 +104,27 @@ def test_neutral_holds_level_pitch():
     assert np.max(np.abs(th[t >= 20.0])) < math.radians(10.0), np.degrees(np.abs(th[-1]))
 
 
+@pytest.mark.parametrize("dist,overshoot_deg", [(0.5, 1.0), (1.0, 5.0)])
+def test_surface_climb_is_damped_from_a_nose_down_start(dist, overshoot_deg):
+    """The surface action's damping term FS_PITCH_KD (issue 23 item 8: without it only a formula
+    test noticed). From 34 deg nose-down at 60 m (DEPTH fires at t = 0), under the disturbance:
+    the true pitch overshoots the climb pitch FS_SURF_PTCH_DEG by at most ``overshoot_deg``
+    (measured 0.3 / 4.2 deg; without the term 2.5 / 6.4 deg), and once the climb is established
+    (t > 10 s) the pitch rate stays below 0.5 deg/s (measured 0.12 / 0.22 deg/s; without the
+    term the pitch loop rings at 1.6-2.1 deg/s)."""
+    res = run(RunSpec(duration_s=30.0, supervise=True, controller="saturated",
+                      initial=(-4.0, 60.0, -0.6), disturbance=dist,
+                      params={"FS_DEPTH_MAX_M": 20.0}))
+    d = res.data
+    t, th, q = d[:, C["t"]], d[:, C["theta"]], d[:, C["q"]]
+    assert t_event(res.summary["failsafe_events"], "FAILSAFE DEPTH") == 0.0
+    assert np.min(d[:, C["z"]]) > P.fs_surf_blend_m  # the whole run at the full climb pitch
+    over = np.degrees(np.max(th)) - P.fs_surf_ptch_deg
+    assert over <= overshoot_deg, over
+    q_tail = np.degrees(np.max(np.abs(q[t > 10.0])))
+    assert q_tail < 0.5, q_tail
+
+
 # --- a subset of the study (the whole: python tools/surfacing_study.py) ----------------------
 SUBSET = [
     # trigger, x0, z0, theta0, disturbance, t_fire
