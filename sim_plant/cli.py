@@ -31,6 +31,7 @@ from .plant import PlantError
 from .run_spec import (  # re-exported: auv-sil and auv-plant read scenarios the same way
     UsageError,
     rangers_of,
+    run_spec_of,
     scenario_from_args,
     scenario_warnings,
     seabed_of,
@@ -48,9 +49,10 @@ def _cmd_run(a: argparse.Namespace) -> int:
     from autopilot.runtime.recorder import check_not_source
 
     check_not_source(a.out, "--out", extra=(FsPath(__file__).resolve().parent,))  # ValueError
-    for w in scenario_warnings(scenario.scenario_from_args(a)):
+    scen = scenario.scenario_from_args(a)  # read once: warned about, then flown
+    for w in scenario_warnings(scen):
         print(f"auv-sim: warning: {w}", file=sys.stderr)
-    sc = scenario_from_args(a)
+    sc = run_spec_of(scen)
     sc.supervise = not a.no_supervisor  # the product flies with its failsafe supervisor
     if a.core == "c":
         from autopilot.ccore import make_c_step
@@ -130,6 +132,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (0 ok, 2 bad input)."""
+    from autopilot.runtime.safe_io import set_prog
+
+    set_prog("auv-sim")
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["seabed"]:  # the study has its own options (auv-sim seabed --help)

@@ -77,7 +77,11 @@ from autopilot.runtime.mavlink_codec import (
     distance_sensor_message,
 )
 from autopilot.runtime.recorder import check_output_dir
-from autopilot.runtime.safe_io import SafeText, safe_write_text  # a full disk: counted
+from autopilot.runtime.safe_io import (  # a full disk: counted
+    SafeText,
+    safe_write_text,
+    set_prog,
+)
 from autopilot.runtime.tlog import resolve_epoch
 from autopilot.scenario import Scenario, add_scenario_args
 from autopilot.vehicle import VehicleError, load_vehicle
@@ -775,6 +779,7 @@ def _with_sensor_freeze(a, sc):
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    set_prog("auv-plant")
     argv = list(sys.argv[1:] if argv is None else argv)
     a = build_parser().parse_args(argv)
     try:

@@ -21,6 +21,7 @@ from .closed_loop import RunSpec
 from .sensors import SensorModel
 
 __all__ = ["UsageError", "seabed_of", "rangers_of", "spec_from_scenario", "scenario_warnings",
+           "run_spec_of",
            "scenario_from_args"]
 
 
@@ -164,7 +165,12 @@ def scenario_warnings(sc: Scenario) -> list[str]:
 
 def scenario_from_args(a: argparse.Namespace) -> RunSpec:
     """The in-process run of the command line's scenario (see :func:`spec_from_scenario`)."""
-    sc = scenario.scenario_from_args(a)
+    return run_spec_of(scenario.scenario_from_args(a))
+
+
+def run_spec_of(sc: scenario.Scenario) -> RunSpec:
+    """The in-process run of a scenario read from the command line (its duration checked, then
+    :func:`spec_from_scenario`). Raises UsageError and what spec_from_scenario raises."""
     if sc.duration_s <= 0:
         raise UsageError(f"--duration must be in (0, 86400] s, got {sc.duration_s}")
     return spec_from_scenario(sc)

@@ -106,13 +106,7 @@ class DronecanServoNode:
                  unitless_deg: float = 30.0) -> None:
         dc.check_int("node id", node_id, 1, 125)
         dc.check_int("actuator id", actuator_id, 0, 255)
-        if command_type not in dc.COMMAND_TYPES:
-            raise ValueError(f"command type {command_type!r}: 0 (UNITLESS) or 1 (POSITION)")
-        if not (isinstance(unitless_deg, (int, float)) and math.isfinite(unitless_deg)
-                and unitless_deg > 0):
-            raise ValueError(f"UNITLESS scale must be > 0 deg, got {unitless_deg!r}")
-        self.command_type = int(command_type)
-        self.unitless_deg = float(unitless_deg)
+        self.command_type, self.unitless_deg = dc.check_command_type(command_type, unitless_deg)
         self.t_wrong_type: float | None = None  # model time of the last wrong-type command
         self.t_up0 = 0.0  # model time of the (re)start: uptime's origin
         self.log_epoch_s: float | None = None  # lockstep: the CAN log's epoch
@@ -357,12 +351,7 @@ class DronecanServoNode:
         if value is not None:  # (None: a command of another type, not acted upon)
             m.command(t_k, math.degrees(value), True)
         m.advance(t_k + h)
-        self.stats["steps"] += 1
-        if m.t >= self.t_ns_next - 1e-9:
-            self._publish_node_status(m.t)
-            self.t_ns_next = (math.floor(m.t / HEARTBEAT_PERIOD_S + 1e-9) + 1) * HEARTBEAT_PERIOD_S
-        self._publish_status(m.t, (tid + 1) % 32)
-        return True
+        return self._answer_step(tid)
 
     def _safe_step(self, tid: int) -> bool:
         """Lockstep in SAFE: the frame of transfer id ``tid`` clocks the model if
@@ -372,8 +361,14 @@ class DronecanServoNode:
             return False
         m = self.model
         m.advance(m.t + n * self.period)
-        self.stats["steps"] += 1
         self.stats["safe_steps"] += 1
+        return self._answer_step(tid)
+
+    def _answer_step(self, tid: int) -> bool:
+        """A lockstep step of transfer id ``tid`` was taken: counted, NodeStatus when its
+        second is due, and the Status answering it (transfer id ``tid`` + 1)."""
+        m = self.model
+        self.stats["steps"] += 1
         if m.t >= self.t_ns_next - 1e-9:
             self._publish_node_status(m.t)
             self.t_ns_next = (math.floor(m.t / HEARTBEAT_PERIOD_S + 1e-9) + 1) * HEARTBEAT_PERIOD_S

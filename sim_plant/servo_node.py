@@ -633,6 +633,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     option, a NaN, negative or out-of-range number, a path that cannot be written, a bus that
     cannot be opened, an unreadable key file) gives one line ``auv-servo: error: ...`` on
     stderr and 2."""
+    from autopilot.runtime.safe_io import set_prog
+
+    set_prog("auv-servo")
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

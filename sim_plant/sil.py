@@ -1324,6 +1324,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     written (a full disk: one line names the file, the children's exits are printed anyway);
     2 bad input (an option, the scenario or vehicle file, the ``--out`` folder, a key file) or
     the ``--out`` folder is in use by another auv-sil."""
+    from autopilot.runtime.safe_io import set_prog
+
+    set_prog("auv-sil")
     argv = list(sys.argv[1:] if argv is None else argv)
     a = build_parser().parse_args(argv)
     try:

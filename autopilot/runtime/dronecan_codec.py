@@ -46,6 +46,7 @@ from ..params import SHARED
 __all__ = [
     "ARRAY_COMMAND_ID", "STATUS_ID", "NODE_STATUS_ID", "PRIO_COMMAND", "PRIO_STATUS",
     "PRIO_NODE_STATUS", "COMMAND_TYPE_UNITLESS", "COMMAND_TYPE_POSITION", "COMMAND_TYPES",
+    "check_command_type",
     "POWER_UNKNOWN", "GET_NODE_INFO_ID", "RESTART_NODE_ID", "ServiceRequest", "encode_service",
     "HEALTH_OK", "HEALTH_WARNING", "HEALTH_ERROR", "HEALTH_CRITICAL", "HEALTH_NAMES",
     "MODE_OPERATIONAL", "MODE_INITIALIZATION", "MODE_MAINTENANCE", "MODE_SOFTWARE_UPDATE",
@@ -166,6 +167,18 @@ def check_int(name: str, v: Any, lo: int, hi: int) -> int:
     if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
         raise ValueError(f"{name} = {v!r} is not an integer in [{lo}, {hi}]")
     return v
+
+
+def check_command_type(command_type: Any, unitless_deg: Any) -> tuple[int, float]:
+    """An ArrayCommand type (COMMAND_TYPES) and the fin angle [deg] that UNITLESS +1 means
+    (finite, > 0), as (type, deg); else ValueError. The link and the servo node check the same
+    settings (DC_CMD_TYPE, DC_CMD_SCALE_DEG; auv-servo --command-type, --unitless-deg)."""
+    if command_type not in COMMAND_TYPES:
+        raise ValueError(f"DroneCAN command type {command_type!r}: 0 (UNITLESS) or 1 (POSITION)")
+    if isinstance(unitless_deg, bool) or not isinstance(unitless_deg, (int, float)) \
+            or not math.isfinite(unitless_deg) or unitless_deg <= 0:
+        raise ValueError(f"DroneCAN UNITLESS scale must be > 0 deg, got {unitless_deg!r}")
+    return int(command_type), float(unitless_deg)
 
 
 def _finite(name: str, v: Any) -> float:

@@ -99,13 +99,8 @@ class DronecanLink:
         self.actuator_id = actuator_id
         self.cmd_period = 1.0 / cmd_hz if cmd_hz > 0 else 0.0
         self.reader = reader
-        if command_type not in dc.COMMAND_TYPES:
-            raise ValueError(f"DroneCAN command type {command_type!r}: 0 (UNITLESS) or 1 (POSITION)")
-        if not (isinstance(unitless_deg, (int, float)) and math.isfinite(unitless_deg)
-                and unitless_deg > 0):
-            raise ValueError(f"DroneCAN UNITLESS scale must be > 0 deg, got {unitless_deg!r}")
-        self.command_type = int(command_type)
-        self.unitless_rad = math.radians(float(unitless_deg))
+        self.command_type, deg = dc.check_command_type(command_type, unitless_deg)
+        self.unitless_rad = math.radians(deg)
         self.log_epoch_s = log_epoch_s
         self.armed = armed
         self.restarts = 0

@@ -235,6 +235,9 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
 def main(argv: Sequence[str] | None = None, *, wrap_links: LinkWrapper | None = None) -> int:
     """Run the autopilot. ``wrap_links``: a harness's composition hook (see
     :data:`autopilot.runtime.loop.LinkWrapper`). Returns the exit status."""
+    from . import safe_io
+
+    safe_io.set_prog("auv-autopilot")
     argv = list(sys.argv[1:] if argv is None else argv)
     a = build_parser().parse_args(argv)
     try:

@@ -33,7 +33,7 @@ from pathlib import Path as FsPath
 from typing import Any
 
 __all__ = ["WriteGuard", "SafeAppend", "SafeText", "GuardedListener", "safe_listener",
-           "ReservedFile", "RESERVE_BYTES", "safe_write_quiet",
+           "ReservedFile", "RESERVE_BYTES", "safe_write_quiet", "set_prog",
            "safe_write_text", "dropped_report", "set_notifier", "prog_name", "say"]
 
 log = logging.getLogger(__name__)
@@ -45,18 +45,15 @@ _MAX_GUARDS = 1000
 #: recorder event)
 _notifier: Callable[[str, str], None] | None = None
 
-#: console-script names of the processes started as ``python -m MODULE``
-_PROGS = {"autopilot.runtime.main": "auv-autopilot", "sim_plant.harness.autopilot_node":
-          "auv-autopilot", "sim_plant.plant_node": "auv-plant", "sim_plant.servo_node":
-          "auv-servo", "sim_plant.sil": "auv-sil", "sim_plant.cli": "auv-sim"}
+#: the program's name its messages start with, as its entry point set it (:func:`set_prog`)
+_prog: str | None = None
 
 
 def prog_name() -> str:
-    """The running program's name as its messages start (``auv-autopilot``, ...)."""
-    main = sys.modules.get("__main__")
-    spec = getattr(main, "__spec__", None)
-    if spec is not None and spec.name in _PROGS:
-        return _PROGS[spec.name]
+    """The running program's name as its messages start (``auv-autopilot``, ...): the one its
+    entry point set (:func:`set_prog`), else the console script's name, else ``auv``."""
+    if _prog:
+        return _prog
     name = os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else ""
     return name if name.startswith("auv-") else "auv"
 
@@ -67,6 +64,13 @@ def say(text: str) -> None:
         print(text, file=sys.stderr, flush=True)
     except (OSError, ValueError):
         log.debug("stderr not writable: %s", text)
+
+
+def set_prog(name: str) -> None:
+    """Name the running program (its entry point calls this: ``auv-plant``, ...) for the lines
+    said here."""
+    global _prog
+    _prog = name
 
 
 def set_notifier(fn: Callable[[str, str], None] | None) -> None:
