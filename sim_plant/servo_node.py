@@ -681,7 +681,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 raise ValueError(f"--unitless-deg must be in (0, 180] deg, got {args.unitless_deg}")
         from autopilot.runtime.tlog import resolve_epoch
 
-        log_epoch = resolve_epoch(args.tlog_epoch) if args.clock == "lockstep" else None
+        # checked on either clock (a bad value is bad input), used in lockstep only
+        epoch = resolve_epoch(args.tlog_epoch) \
+            if args.tlog_epoch is not None or args.clock == "lockstep" else None
+        log_epoch = epoch if args.clock == "lockstep" else None
         if args.can_key is not None:
             from autopilot.runtime.servo_link import load_can_key
 

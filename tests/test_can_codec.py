@@ -236,6 +236,17 @@ def test_cli_bad_usage(capsys) -> None:
     assert "auv-servo: error" in capsys.readouterr().err
     assert main(["--period", "0"]) == 2
     assert main(["--safe-angle", "40"]) == 2
+    capsys.readouterr()
+    # the options issue 22 added: one line naming the option, exit 2, before any bus is opened
+    for bad, says in ((["--tlog-epoch", "abc"], "--tlog-epoch"),
+                      (["--tlog-epoch", "-1"], "--tlog-epoch"),
+                      (["--protocol", "dronecan", "--unitless-deg", "nan"], "--unitless-deg"),
+                      (["--conflict-angle", "nan"], "conflict angle"),
+                      (["--conflict-angle", "400"], "conflict angle")):
+        assert main(bad) == 2, bad
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("auv-servo: error: ") and says in err, \
+            (bad, err)
 
 
 # --- node and link on the virtual bus ---------------------------------------------------------
