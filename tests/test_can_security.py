@@ -377,3 +377,23 @@ def test_can_key_file_convention(tmp_path) -> None:
         load_can_key(str(tmp_path / "missing"))
     with pytest.raises(ValueError):
         sc.derive_can_key(b"short")
+
+
+@pytest.mark.parametrize("gap_s, conflict", [(0.118, False), (0.001, True)])
+def test_a_gap_the_queue_dropped_is_not_a_second_source(gap_s, conflict) -> None:
+    """Real time, the link's socket queue overflowed while the node could not read: 24
+    FIN_STATUS were dropped (counter 3 -> 12: stale to the tracker), the next one is read right
+    after the last queued one. Stamped by the interface 118 ms after it: the servo's stream
+    going on, no conflict; stamped 1 ms after it: a second source."""
+    link = ServoLink(None)
+    t_bus = 100.0
+    for c in range(4):
+        t_bus += 0.005
+        f = _status_frame(c)
+        f.timestamp = t_bus
+        link.handle(f, 0.005 * c)
+    f = _status_frame(12)
+    f.timestamp = t_bus + gap_s
+    link.handle(f, 0.02)  # processed one tick later on the node's own clock
+    assert link.conflict is conflict
+    assert link.stats()["conflict_status_stale"] == int(conflict)

@@ -4,7 +4,10 @@ the failsafes on what the vehicle does, the same on both profiles."""
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import socket
 import subprocess
 import sys
 
@@ -302,14 +305,20 @@ def test_realtime_chain_on_an_echoing_bus_sees_no_second_sender(tmp_path, protoc
     node's frames back to it, unlike SocketCAN): a node's own frames coming back are counted
     as echoes, not as a second sender, so no SERVO_CONFLICT; the servo answers (no
     SERVO_SILENT before the run's last moments) on both profiles."""
-    group = f"239.74.163.{2 + (hash((protocol, str(tmp_path))) % 200)}"
+    # a group alone does not keep other runs out: python-can's socket binds the port on every
+    # address, and Linux then hands it every joined group's datagrams on that port; a port of
+    # its own (python-can's CAN_CONFIG) does
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("", 0))
+        port = s.getsockname()[1]
+    env = {**os.environ, "CAN_CONFIG": json.dumps({"port": port})}
     r = subprocess.run([sys.executable, "-m", "sim_plant.sil", "--servo",
                         f"--servo-protocol={protocol}", "--clock=realtime", "--duration=5",
-                        "--can-interface=udp_multicast", f"--can-channel={group}",
+                        "--can-interface=udp_multicast", "--can-channel=239.74.163.2",
                         "--no-plots", "--quiet", f"--out={tmp_path}"],
-                       capture_output=True, text=True, timeout=120)
+                       capture_output=True, text=True, timeout=120, env=env)
     assert r.returncode == 0, r.stdout + r.stderr
-    s = __import__("json").loads((tmp_path / "summary.json").read_text())
+    s = json.loads((tmp_path / "summary.json").read_text())
     ev = s["failsafe"]["events"]
     assert not [e for e in ev if "SERVO_CONFLICT" in e], ev
     late = [e for e in ev if "SERVO_SILENT" in e and float(e.split("t=")[1].split("s")[0]) < 4.5]
@@ -317,3 +326,21 @@ def test_realtime_chain_on_an_echoing_bus_sees_no_second_sender(tmp_path, protoc
     ap = s["servo"]["autopilot_link"]
     assert not ap["conflict"] and ap["sent"] > 500
     assert ap.get("echo", ap.get("echoes", 0)) > 0  # the bus did loop our frames back
+
+
+@pytest.mark.parametrize("gap_s, conflict", [(0.118, False), (0.001, True)])
+def test_a_gap_the_queue_dropped_is_not_a_second_servo(gap_s, conflict) -> None:
+    """Real time, the link's socket queue overflowed while the node could not read (start-up,
+    a CPU stall: what failed CI on a loaded machine): 22 Statuses were dropped, the link reads
+    the next one right after the last queued one, 23 transfer ids on. The interface stamped
+    it 118 ms after the last (the servo's stream went on): no conflict. The same jump stamped
+    1 ms after the last is a second node with the servo's id."""
+    lk = DronecanLink(None)
+    t_bus = 100.0
+    for tid in range(6):
+        t_bus += 0.005
+        for m in dc.encode_status(1, 0.1, 0.0, source=20, transfer_id=tid, timestamp=t_bus):
+            lk.handle(m, 0.005 * tid)
+    for m in dc.encode_status(1, 0.1, 0.0, source=20, transfer_id=28, timestamp=t_bus + gap_s):
+        lk.handle(m, 0.03)  # processed one tick later on the node's own clock
+    assert lk.conflict is conflict and lk.stats()["conflict_status_tid"] == int(conflict)

@@ -22,7 +22,7 @@ from typing import Any
 
 import can
 
-__all__ = ["log_frame", "stamp_of"]
+__all__ = ["log_frame", "rx_time", "stamp_of"]
 
 
 def stamp_of(lockstep: bool, now: float, epoch_s: float | None,
@@ -35,6 +35,18 @@ def stamp_of(lockstep: bool, now: float, epoch_s: float | None,
     if received is not None and received.timestamp:
         return float(received.timestamp)
     return time.time()
+
+
+def rx_time(lockstep: bool, now: float, received: can.Message) -> float:
+    """The time [s] a frame came off the bus, to judge how far apart two frames of a stream
+    were: lockstep ``now`` (the step's clock); real time the interface's receive stamp when it
+    has one (SocketCAN, udp_multicast: the kernel's), else ``now``. A node that could not read
+    for a while (start-up, a CPU stall) then reads frames queued long apart in one burst, and
+    frames the full queue dropped leave a gap in the sequence: on its own clock the gap would
+    look like a second sender's frames arriving together (issue 22's CI run)."""
+    if not lockstep and received.timestamp:
+        return float(received.timestamp)
+    return now
 
 
 def log_frame(log: Any, msg: can.Message, *, rx: bool, stamp: float) -> None:

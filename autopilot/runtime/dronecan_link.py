@@ -38,7 +38,7 @@ import can
 
 from . import dronecan_codec as dc
 from . import dronecan_node as dn
-from .canlog import log_frame, stamp_of
+from .canlog import log_frame, rx_time, stamp_of
 from .servo_link import drain, wait_for
 
 __all__ = ["DronecanLink"]
@@ -298,7 +298,7 @@ class DronecanLink:
             if obj.source != self.servo_node_id:
                 self._conflict("foreign_status")
                 return None
-            if self._status_conflict(obj, now):
+            if self._status_conflict(obj, rx_time(self.lockstep, now, msg)):
                 return None
             self.status = obj
             self.t_status = now
@@ -321,7 +321,10 @@ class DronecanLink:
         second node with the servo's id (``conflict_status_tid``): the transfer id of the last
         one with other content (two Statuses of one step: refused, True; the first is kept),
         or more than STEP_WINDOW behind within ``live_s`` [s] of it (taken: the stream goes on
-        from it, so one out-of-order Status cannot make the link refuse the servo's own)."""
+        from it, so one out-of-order Status cannot make the link refuse the servo's own).
+        ``now`` is when the frame came off the bus (:func:`~.canlog.rx_time`): a gap of
+        frames the interface's queue dropped is the servo's stream going on, not a second
+        node."""
         key = (st.position, st.force, st.speed, st.power_rating_pct)
         last = self._st_last
         if last is not None:

@@ -50,7 +50,7 @@ from typing import Any
 import can
 
 from . import servo_codec as sc
-from .canlog import log_frame, stamp_of
+from .canlog import log_frame, rx_time, stamp_of
 
 __all__ = ["open_bus", "ServoLink", "load_can_key", "drain", "wait_for"]
 
@@ -267,17 +267,21 @@ class ServoLink:
             if got is None:
                 return None
             fid, data, obj = got
-            return self._finish(fid, data, obj, now)
+            return self._finish(fid, data, obj, now, rx_time(self.lockstep, now, msg))
         obj = self.decoder.validate(msg)
         if obj is None:
             return None
         if self.verifier is not None:
             self.verifier.hold(fid, bytes(msg.data), obj)
             return None
-        return self._finish(fid, bytes(msg.data), obj, now)
+        return self._finish(fid, bytes(msg.data), obj, now,
+                            rx_time(self.lockstep, now, msg))
 
-    def _finish(self, fid: int, data: bytes, obj, now: float):
-        """The counter check of a validated (and authenticated) frame; the conflict checks."""
+    def _finish(self, fid: int, data: bytes, obj, now: float, t_rx: float):
+        """The counter check of a validated (and authenticated) frame; the conflict checks.
+        ``t_rx`` [s]: when the frame came off the bus (:func:`~.canlog.rx_time`), to judge a
+        stale counter's distance from the last frame (a gap the interface's full queue left
+        is the servo's stream going on, not a second source)."""
         last = self._last_ok.get(fid)
         dec = self.decoder
         got = dec.finish(fid, obj)
@@ -285,7 +289,7 @@ class ServoLink:
             reason = dec.last_reason
             if reason == "repeated_counter" and last is not None and last[0] != data:
                 self._conflict("status_counter")
-            elif reason == "stale_counter" and last is not None and now - last[1] < self.live_s:
+            elif reason == "stale_counter" and last is not None and t_rx - last[1] < self.live_s:
                 self._conflict("status_stale")
             else:
                 return None
@@ -300,7 +304,7 @@ class ServoLink:
             dec.counters["ok"] += 1
             dec.last_reason = "ok"
             got = obj
-        self._last_ok[fid] = (data, now)
+        self._last_ok[fid] = (data, t_rx)
         if isinstance(got, sc.Status):
             self.status = got
             self.t_status = now
