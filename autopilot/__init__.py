@@ -5,7 +5,8 @@ The core (every module here but the I/O edge ``autopilot.runtime`` and the C bin
 ``autopilot.ccore``) is pure: it imports no socket, pymavlink or python-can (tests/test_purity.py
 checks). :mod:`autopilot.core` is the control law, :mod:`autopilot.cycle` the one control cycle
 every runner calls (core, supervisor, log row), :mod:`autopilot.record` the log row and the
-summary, :mod:`autopilot.scenario` the scenario file. The layout: docs/architecture.md.
+summary, :mod:`autopilot.flight_config` the flight configuration file (the simulation scenario
+that extends it is sim_plant.scenario's). The layout: docs/architecture.md.
 """
 
 from .core import (

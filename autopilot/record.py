@@ -9,35 +9,31 @@ What :func:`autopilot.cycle.cycle` fills (the first :data:`N_CYCLE_COLUMNS` fiel
 autopilot knows: the measured state, the fin angle the fin reports, the command sent to the fin
 (after the supervisor) and every term of the law. The last fields are filled by the runner:
 the measured state again (``x_meas`` ... ``q_meas``) and the guidance errors (7) of the *true*
-state (``z_e_true``, ``v_e_true``) at the row's virtual target s. Where the truth is known (the
-simulator), :func:`with_truth` replaces the state columns by the true state and computes the
-true errors: that is how ``auv-sim run`` and the SIL's merged log are made, in one place. Where
-it is not (the autopilot process's own log), :func:`measured_row` completes the row with NaN
-true errors.
+state (``z_e_true``, ``v_e_true``) at the row's virtual target s. The autopilot knows no truth:
+:func:`measured_row` completes its rows with NaN true errors. (Where the truth is known, the
+simulator overlays it: :func:`sim_plant.analysis.with_truth`.)
 
 The summary's error figures (settle time, IAE, final errors, the fin window) are computed on the
-true errors where the log has them (``error_basis``), since with noisy sensors the measured
-errors alone leave the settle band; the measured settle time is reported beside it.
+measured errors (``error_basis``); the simulator's summary puts them on the true errors where
+its log has them (:func:`sim_plant.analysis.summarise`).
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from itertools import chain
 from pathlib import Path as FsPath
 from typing import NamedTuple
 
 import numpy as np
 
-from .guidance import guidance, wrap_pi
-from .path import Path
 from .seabed import MODE_NAMES, REJECT
 
 __all__ = ["LogRow", "LOG_COLUMNS", "LOG_HEADER", "N_CYCLE_COLUMNS", "SETTLE_Z_M",
-           "SETTLE_V_RAD", "SETTLE_HOLD_S", "with_truth", "measured_row", "true_errors",
-           "rows_array", "settle_time", "summarise", "format_log_rows", "write_log_csv",
+           "SETTLE_V_RAD", "SETTLE_HOLD_S", "measured_row", "rows_array", "settle_time",
+           "summarise", "format_log_rows", "write_log_csv",
            "read_log_csv", "write_summary", "bottom_summary"]
 
 _NAN = math.nan
@@ -97,8 +93,8 @@ class LogRow(_LogFields):
     """One control step. The first 13 fields are the state and the guidance errors (5)-(8)
     (the state: the true one where known, see the module doc). :func:`autopilot.cycle.cycle`
     fills the fields up to ``sb_rejected`` (its row is that long), the runner the last nine
-    (:func:`with_truth`, :func:`measured_row`); ``_make`` and ``_replace`` complete a cycle's
-    row as :func:`measured_row` does."""
+    (:func:`measured_row`; the simulator's ``with_truth``); ``_make`` and ``_replace`` complete
+    a cycle's row as :func:`measured_row` does."""
 
     __slots__ = ()
 
@@ -129,18 +125,6 @@ SETTLE_HOLD_S = 5.0
 _tnew = tuple.__new__
 
 
-def true_errors(path: Path, s: float, x: float, z: float, theta: float, u: float,
-                w: float) -> tuple[float, float]:
-    """(z_e [m], v_e [rad]) of (7) for the state (x, z [m], theta [rad], u, w [m/s]) relative
-    to the virtual target ``s`` on ``path``: :func:`autopilot.guidance.guidance`'s own
-    figures (they depend on neither the gains nor q, u_dot, w_dot, given here as 0 and 1)."""
-    try:
-        g = guidance(path, s, x, z, theta, u, w, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1e-3)
-    except (ValueError, OverflowError):  # a non-finite s (math.sin(inf)): not known
-        return _NAN, _NAN
-    return g[8], g[9]
-
-
 def measured_row(row: Sequence[float]) -> LogRow:
     """The autopilot's row of a cycle completed where the truth is not known (the autopilot
     process): the measured state copied into ``x_meas`` ... ``q_meas``, the true errors NaN. A
@@ -149,44 +133,6 @@ def measured_row(row: Sequence[float]) -> LogRow:
         return row if type(row) is LogRow else _tnew(LogRow, row)
     return _tnew(LogRow, (*row[:N_CYCLE_COLUMNS], row[1], row[2], row[3], row[4], row[5],
                           _NAN, _NAN, _NAN, _NAN))
-
-
-def with_truth(row: Sequence[float], x: float, z: float, theta: float, u: float, w: float,
-               q: float, delta: float, *, path: Path | None,
-               seabed: Callable[[float], float] | None = None) -> LogRow:
-    """The row with the true state [m, rad, m/s, rad/s] in place of the measured one, the
-    measured state kept in ``x_meas`` ... ``q_meas``, and the true errors ``z_e_true``,
-    ``v_e_true`` (:func:`true_errors` at the row's s on ``path``, the run's path). ``row``: a
-    cycle's row, or an autopilot log's complete row (its state columns are the measured ones).
-    ``u`` is replaced only in a row with the law's terms (before the first step it stays NaN).
-    ``path`` None (the online path of bottom following, known only to the autopilot): the
-    errors (7) from the row's own path point (x_d, z_d, v_d), NaN before the first step.
-    ``seabed``: b(x) [m] of the simulated seabed, for ``b_true`` and ``alt_true``."""
-    has_law = row[14] == row[14]  # v_v is NaN only in a row without a law term
-    if path is not None:
-        ze, ve = true_errors(path, row[12], x, z, theta, u, w)
-    else:
-        ze, ve = _errors_at(row[_I_XD], row[_I_XD + 1], row[_I_XD + 2], x, z, theta, u, w)
-    if seabed is None:
-        bt = at = _NAN
-    else:
-        bt = seabed(x)
-        at = bt - z
-    return _tnew(LogRow, (row[0], x, z, theta, w, q, delta, *row[7:13],
-                          u if has_law else row[13], *row[14:N_CYCLE_COLUMNS],
-                          row[1], row[2], row[3], row[4], row[5], ze, ve, bt, at))
-
-
-def _errors_at(x_d: float, z_d: float, v_d: float, x: float, z: float, theta: float, u: float,
-               w: float) -> tuple[float, float]:
-    """(z_e, v_e) of (7) at the path point (x_d, z_d) with tangent angle v_d, as
-    :func:`autopilot.guidance.guidance` computes them (NaN point: NaN errors)."""
-    if not (x_d == x_d and z_d == z_d and v_d == v_d):
-        return _NAN, _NAN
-    alpha = math.atan2(w, u)
-    cd, sd = math.cos(v_d), math.sin(v_d)
-    ze = (x - x_d) * sd + (z - z_d) * cd
-    return ze, wrap_pi(theta - alpha - v_d)
 
 
 def rows_array(rows: Sequence[Sequence[float]]) -> np.ndarray:
@@ -261,13 +207,13 @@ def settle_time(t: np.ndarray, z_e: np.ndarray, v_e: np.ndarray, h: float,
 
 
 def summarise(rows: np.ndarray, h: float, rejected: int | None = None,
-              nonfinite: int | None = None, fin_limit_deg: float = 30.0) -> dict:
+              nonfinite: int | None = None, fin_limit_deg: float = 30.0,
+              errors: tuple[str, np.ndarray, np.ndarray] | None = None) -> dict:
     """The ``summary.json`` figures of a log (rows as :func:`rows_array`; h [s] the period).
 
-    The error figures are on the true errors (``z_e_true``, ``v_e_true``) where the log has
-    them, else on the measured ones (``z_e``, ``v_e``): ``error_basis`` says which, "true",
-    "measured" (the autopilot process's own log) or "mixed" (a SIL run whose plant was killed:
-    the rows of a life without a plant log have no truth).
+    The error figures are on the measured errors (``z_e``, ``v_e``: what the autopilot knows),
+    or on ``errors`` = (basis, z_e, v_e) where the caller knows better (the simulator's true
+    errors: :func:`sim_plant.analysis.summarise`); ``error_basis`` names the basis.
 
     settle_time_s: :func:`settle_time` on that basis (the first time after which |z_e| < 0.05 m
     and |v_e| < 1 deg hold to the end, held for at least SETTLE_HOLD_S = 5 s; None if not);
@@ -284,17 +230,8 @@ def summarise(rows: np.ndarray, h: float, rejected: int | None = None,
     t = rows[:, col["t"]]
     z_m = rows[:, col["z_e"]]
     v_m = rows[:, col["v_e"]]
-    z_t = rows[:, col["z_e_true"]]
-    v_t = rows[:, col["v_e_true"]]
     dc = rows[:, col["delta_c"]]
-    known = ~(np.isnan(z_t) & np.isnan(v_t))
-    if known.all():
-        basis, z_e, v_e = "true", z_t, v_t
-    elif not known.any():
-        basis, z_e, v_e = "measured", z_m, v_m
-    else:
-        basis = "mixed"
-        z_e, v_e = np.where(known, z_t, z_m), np.where(known, v_t, v_m)
+    basis, z_e, v_e = ("measured", z_m, v_m) if errors is None else errors
     # the true errors' NaN is "not known"; an Inf there, or a NaN anywhere else, is not finite
     # so is the NaN of the path point before the first step and of the bottom-following
     # columns when they are off (or have no estimate yet)

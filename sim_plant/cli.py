@@ -5,7 +5,7 @@
     auv-sim paper --out DIR
 
 With ``--seabed`` the plant flies over a seabed (contact ends the run as a collision) with the
-down-looking range sensors (``--range-*``, :mod:`sim_plant.rangers`); ``--altitude M`` turns
+down-looking range sensors (``--range-*``, :mod:`sim_plant.models.rangers`); ``--altitude M`` turns
 bottom following on (without it the known path is flown over the seabed, for comparison) and
 needs ``--seabed``: the simulated sensors need one.
 
@@ -21,13 +21,12 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path as FsPath
 
-from autopilot import scenario
 from autopilot.params import ParamError
-from autopilot.scenario import add_scenario_args
 from autopilot.vehicle import VehicleError
 
+from . import scenario
 from .closed_loop import run, write_outputs
-from .plant import PlantError
+from .models.plant import PlantError
 from .run_spec import (  # re-exported: auv-sil and auv-plant read scenarios the same way
     UsageError,
     rangers_of,
@@ -37,6 +36,7 @@ from .run_spec import (  # re-exported: auv-sil and auv-plant read scenarios the
     seabed_of,
     spec_from_scenario,
 )
+from .scenario import add_scenario_args
 from .summary_text import bottom_text, failsafe_line, settle_text
 
 __all__ = ["main", "scenario_from_args", "spec_from_scenario", "settle_text", "UsageError",
@@ -80,7 +80,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
     if a.plots:
         from autopilot.params import Params
 
-        from .sil import PLOTS_NEED_SIM, plot_run
+        from .plots import PLOTS_NEED_SIM, plot_run
 
         alt = Params(dict(sc.params)).sb_alt_m if "altitude_error_rms_m" in s else None
         try:
@@ -93,7 +93,7 @@ def _cmd_run(a: argparse.Namespace) -> int:
 
 
 def _cmd_paper(a: argparse.Namespace) -> int:
-    from .paper import reproduce
+    from .studies.paper import reproduce
 
     report = reproduce(FsPath(a.out), rate_hz=a.rate)
     print(report.read_text().split("\n## ")[1].strip() if a.quiet else report.read_text())
@@ -138,7 +138,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["seabed"]:  # the study has its own options (auv-sim seabed --help)
-        from .seabed_study import main as study_main
+        from .studies.seabed_study import main as study_main
 
         return int(study_main(argv[1:]))
     args = build_parser().parse_args(argv)
@@ -153,7 +153,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ImportError as exc:  # auv-sim paper's figures in a flight-only install
         if "matplotlib" not in str(exc):
             raise
-        from .sil import PLOTS_NEED_SIM
+        from .plots import PLOTS_NEED_SIM
 
         print(f"auv-sim: error: {args.cmd}: {PLOTS_NEED_SIM.split(';')[0]} ({exc})",
               file=sys.stderr)

@@ -4,7 +4,7 @@ At each control instant t_k = k h the plant state is measured (exactly, or throu
 such as the float32 fields of a link), the core computes the fin command, and the plant is
 integrated over [t_k, t_k + h] with the command held. One log row per control step: the
 autopilot's row with the true state overlaid and the true guidance errors beside the measured
-ones (:func:`autopilot.record.with_truth`).
+ones (:func:`sim_plant.analysis.with_truth`).
 """
 
 from __future__ import annotations
@@ -26,24 +26,23 @@ from autopilot.record import (
     LogRow,
     bottom_summary,
     rows_array,
-    summarise,
-    with_truth,
     write_log_csv,
     write_summary,
 )
 from autopilot.vehicle import Vehicle, load_vehicle
 
-from .plant import Plant, PlantState
-from .seabed import contact
-from .sensors import SensorModel
-from .servo_node import ServoConfig
+from .analysis import summarise, with_truth
+from .models.plant import Plant, PlantState
+from .models.seabed import contact
+from .models.sensors import SensorModel
+from .models.servo_model import ServoConfig
 
 __all__ = ["RunSpec", "RunResult", "run", "write_outputs"]
 
 
 @dataclass
 class RunSpec:
-    """One in-process closed-loop run (the data of an :class:`autopilot.scenario.Scenario` made
+    """One in-process closed-loop run (the data of an :class:`sim_plant.scenario.Scenario` made
     into objects, plus the in-process hooks). Units: m, rad, s, Hz."""
 
     controller: str = "saturated"
@@ -63,7 +62,7 @@ class RunSpec:
     #: factory: CoreConfig -> step callable with the signature of autopilot.core.step
     #: (None: the Python core). Used to fly the C core (autopilot.ccore.make_c_step).
     step_fn: Callable[[core.CoreConfig], Callable] | None = None
-    #: the fin is a CAN servo (sim_plant.servo_chain): its model and the protocol's 0.01 deg
+    #: the fin is a CAN servo (sim_plant.models.servo_chain): its model and the protocol's 0.01 deg
     #: quantisation replace the plant's own lag; None: the plant's lag model
     servo: ServoConfig | None = None
     servo_faults: tuple = ()
@@ -82,10 +81,10 @@ class RunSpec:
     gcs_until_s: float | None = None
     #: the vehicle model the autopilot is configured with (None: the plant's ``vehicle``)
     model: Vehicle | None = None
-    #: the seabed (sim_plant.seabed.Seabed: depth(x) [m]); contact with it ends the run as a
+    #: the seabed (sim_plant.models.seabed.Seabed: depth(x) [m]); contact with it ends the run as a
     #: collision. None: no seabed (open water)
     seabed: object | None = None
-    #: the down-looking range sensors over the seabed (sim_plant.rangers.RangeSensorModel);
+    #: the down-looking range sensors over the seabed (sim_plant.models.rangers.RangeSensorModel);
     #: their readings reach the autopilot as the link's DISTANCE_SENSOR would carry them
     rangers: object | None = None
 
@@ -119,7 +118,7 @@ def run(sc: RunSpec) -> RunResult:
     sense = sc.sensors.stream(cfg.h) if sc.sensors is not None else None
     chain = None
     if sc.servo is not None:
-        from .servo_chain import DronecanChain, ServoChain
+        from .models.servo_chain import DronecanChain, ServoChain
 
         if sc.servo_protocol == "dronecan":
             chain = DronecanChain(sc.servo, cfg.h, tuple(sc.servo_faults), params=params)

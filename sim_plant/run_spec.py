@@ -1,6 +1,6 @@
 """The in-process run of a scenario: what only the simulator needs (a sensor-model object, a
 servo model, the seabed and the range sensors) made from the plain-data scenario
-(:mod:`autopilot.scenario`), and the command-line error of the three commands that read one
+(:mod:`sim_plant.scenario`), and the command-line error of the three commands that read one
 (``auv-sim``, ``auv-sil``, ``auv-plant``).
 
 A module of its own so that the three commands share it without importing each other (no
@@ -13,12 +13,12 @@ import argparse
 import math
 from pathlib import Path as FsPath
 
-from autopilot import scenario
-from autopilot.scenario import Scenario
 from autopilot.vehicle import load_vehicle
 
+from . import scenario
 from .closed_loop import RunSpec
-from .sensors import SensorModel
+from .models.sensors import SensorModel
+from .scenario import Scenario
 
 __all__ = ["UsageError", "seabed_of", "rangers_of", "spec_from_scenario", "scenario_warnings",
            "run_spec_of",
@@ -30,12 +30,12 @@ class UsageError(ValueError):
 
 
 def seabed_of(sc: Scenario):
-    """The scenario's seabed (:func:`sim_plant.seabed.make_seabed`), or None. Raises
+    """The scenario's seabed (:func:`sim_plant.models.seabed.make_seabed`), or None. Raises
     ScenarioError with one line: an unknown name that is no file, a CSV file that does not
     parse (its first problem, and how many more)."""
     if sc.seabed is None:
         return None
-    from .seabed import SEABED_NAMES, SeabedError, make_seabed
+    from .models.seabed import SEABED_NAMES, SeabedError, make_seabed
 
     name = sc.seabed.strip()
     is_name = name in SEABED_NAMES or name.startswith("slope")
@@ -63,10 +63,10 @@ _RANGE_FIELDS = {"noise": "noise_sd_m", "outliers": "outlier_rate_hz",
 
 def rangers_of(sc: Scenario):
     """The range sensor model of the scenario's ``[ranges]`` (the model's preset, the keys on
-    top: :class:`sim_plant.rangers.RangeSensorModel`). Raises ScenarioError."""
+    top: :class:`sim_plant.models.rangers.RangeSensorModel`). Raises ScenarioError."""
     import dataclasses
 
-    from . import rangers
+    from .models import rangers
 
     base = {"ideal": rangers.RangeSensorModel(), "ardusub": rangers.ARDUSUB_OUTLIERS,
             "altimeter": rangers.ALTIMETER_NOISE}[sc.ranges.get("model", "ideal")]
@@ -114,17 +114,17 @@ def spec_from_scenario(sc: Scenario) -> RunSpec:
         rangers=rangers_of(sc) if seabed is not None else None,
     )
     if sc.servo:
-        from .servo_model import ServoConfig
+        from .models.servo_model import ServoConfig
 
         veh = vehicle or load_vehicle()
         spec.servo = ServoConfig(lambda_s=veh.lambda_s, limit_deg=math.degrees(veh.fin_max_rad),
                                  rate_limit_dps=sc.fin_rate_limit_deg_s)
         spec.servo_protocol = sc.servo_protocol
-    from .plant import Plant
+    from .models.plant import Plant
 
     Plant(vehicle or load_vehicle(), disturbance_scale=sc.disturbance).initial(*sc.initial)
     if seabed is not None:
-        from .seabed import contact
+        from .models.seabed import contact
 
         x0, z0 = sc.initial[0], sc.initial[1]
         if contact(seabed, x0, z0):

@@ -183,11 +183,11 @@ def recv_match(gcs, type_, timeout=3.0, cond=None):
 
 
 def sil_under_attack(sil_args, out: Path, attack, timeout: float = 60.0):
-    """Run ``python -m sim_plant.sil *sil_args --out=out`` and, once its GCS port is known,
+    """Run ``python -m sim_plant.processes.sil *sil_args --out=out`` and, once its GCS port is known,
     ``attack((host, gcs_port), stop, sink)`` in a thread until the run ends (``stop`` set).
     Returns (returncode, stdout, stderr, sink: the list the attack filled)."""
     procs = Procs()
-    p = procs.start([sys.executable, "-m", "sim_plant.sil", *sil_args, f"--out={out}"])
+    p = procs.start([sys.executable, "-m", "sim_plant.processes.sil", *sil_args, f"--out={out}"])
     stop = threading.Event()
     sink: list = []
     try:

@@ -2,7 +2,7 @@
 vehicle does: its altitude above the true seabed, collisions, z(t) in each mode.
 
 The in-process loop (``sim_plant.closed_loop``) flies the Python core with the supervisor, the
-simulated altimeter and DVL (``sim_plant.rangers``) and the readings through the link's
+simulated altimeter and DVL (``sim_plant.models.rangers``) and the readings through the link's
 DISTANCE_SENSOR encoding. The SIL equality and the C equality are in test_sil_seabed.py and
 test_c_seabed.py.
 """
@@ -18,8 +18,8 @@ from autopilot import bottom, seabed
 from autopilot.params import Params
 from autopilot.record import LOG_COLUMNS
 from sim_plant.closed_loop import RunSpec, run
-from sim_plant.rangers import ARDUSUB_OUTLIERS, RangeSensorModel
-from sim_plant.seabed import make_seabed
+from sim_plant.models.rangers import ARDUSUB_OUTLIERS, RangeSensorModel
+from sim_plant.models.seabed import make_seabed
 
 C = {n: i for i, n in enumerate(LOG_COLUMNS)}
 NOISE = RangeSensorModel(noise_sd_m=0.1)
@@ -323,7 +323,7 @@ def test_the_dvls_altitude_stands_in_for_a_missing_altimeter():
     """The DVL reports its shortest beam as one more down-looking reading (id 5): unused beside
     the altimeter, the altimeter's stand-in without one; a DVL-only vehicle follows too."""
     from autopilot.ranges import DVL_ALTITUDE_ID, RangeCollector, decode, encode
-    from sim_plant.rangers import DVL_ALTITUDE_ID as SIM_ID
+    from sim_plant.models.rangers import DVL_ALTITUDE_ID as SIM_ID
 
     assert SIM_ID == DVL_ALTITUDE_ID
     st = RangeSensorModel().stream(make_seabed("flat"), 0.005)

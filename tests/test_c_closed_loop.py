@@ -37,7 +37,7 @@ from _cbuild import require_c_core
 from autopilot.params import preset_values
 from autopilot.record import format_log_rows
 from sim_plant.closed_loop import RunSpec, run
-from sim_plant.paper import CASE_II_STATES
+from sim_plant.studies.paper import CASE_II_STATES
 
 require_c_core()  # make -C firmware_c shared, once per process (autopilot.ccore only loads)
 

@@ -311,7 +311,7 @@ def test_random_terms_bit_identical_along_a_loop(ctrl, flt, gs, frac, aw, prior,
     closed loop (the plant driven by the Python command), nominal or jittered periods: the C
     double build equals the Python core bit for bit at every step (the logged norms of W
     aside: numpy's pairwise sum)."""
-    from sim_plant.plant import Plant
+    from sim_plant.models.plant import Plant
 
     over = {"CTRL_TYPE": ctrl, "FLT_Z_S": flt[0], "FLT_TH_S": flt[1], "FLT_W_S": flt[2],
             "FLT_Q_S": flt[3], "GS_ZE_M": gs, "GS_K_FRAC": frac, "ROB_AW": aw,

@@ -20,8 +20,8 @@ require_c_core()  # make -C firmware_c shared, once per process (autopilot.ccore
 from autopilot import ccore, core, seabed  # noqa: E402
 from autopilot.params import Params  # noqa: E402
 from sim_plant.closed_loop import RunSpec, run  # noqa: E402
-from sim_plant.rangers import ARDUSUB_OUTLIERS, RangeSensorModel  # noqa: E402
-from sim_plant.seabed import make_seabed  # noqa: E402
+from sim_plant.models.rangers import ARDUSUB_OUTLIERS, RangeSensorModel  # noqa: E402
+from sim_plant.models.seabed import make_seabed  # noqa: E402
 
 REJECT = seabed.REJECT
 NO_READING = (math.nan,) * seabed.N_BEAMS

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from autopilot.params import PRESETS
-from sim_plant import campaign
-from sim_plant.campaign import (
+from sim_plant.studies import campaign
+from sim_plant.studies.campaign import (
     COEFFS,
     draw,
     error_columns,
@@ -140,7 +140,7 @@ def test_failure_reasons() -> None:
 
 
 def test_replay_command_reproduces_the_row(tmp_path) -> None:
-    r = subprocess.run([sys.executable, "-m", "sim_plant.campaign", "replay", "--seed", "3",
+    r = subprocess.run([sys.executable, "-m", "sim_plant.studies.campaign", "replay", "--seed", "3",
                         "--index", "1", "--preset", "field", "--duration", "20",
                         "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
@@ -164,7 +164,7 @@ def test_dask_local_cluster_gives_the_same_rows() -> None:
 
 
 def test_region_grid_and_report(tmp_path) -> None:
-    from sim_plant.campaign import region_study, write_region
+    from sim_plant.studies.campaign import region_study, write_region
 
     rows = region_study(2, 2, workers=2, duration=15.0)
     assert len(rows) == 4 and all(r["finite"] for r in rows)

@@ -12,7 +12,7 @@ import pytest
 
 from autopilot.runtime import servo_codec as sc
 from autopilot.runtime.servo_link import ServoLink
-from sim_plant.servo_node import (
+from sim_plant.processes.servo_node import (
     ServoConfig,
     ServoModel,
     ServoNode,

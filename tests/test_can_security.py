@@ -18,7 +18,7 @@ import pytest
 
 from autopilot.runtime import servo_codec as sc
 from autopilot.runtime.servo_link import ServoLink
-from sim_plant.servo_node import ServoConfig, ServoModel, ServoNode, main
+from sim_plant.processes.servo_node import ServoConfig, ServoModel, ServoNode, main
 
 
 @pytest.fixture
@@ -248,8 +248,8 @@ def test_faulty_bus_spoof_is_refused_and_reported_back_by_the_servo(vbus) -> Non
     """--can-spoof-at: the forged far-step frame is refused, the servo latches SAFE (STATE 2,
     the fin to its +5 deg conflict angle, the genuine commands ignored but still answered in
     lockstep) and reports the conflict in FIN_ALERT."""
-    from sim_plant.harness._bus import FaultyBus
-    from sim_plant.harness.faults import CanFaultConfig
+    from sim_plant.processes.harness._bus import FaultyBus
+    from sim_plant.processes.harness.faults import CanFaultConfig
 
     ap, srv, _ = vbus
     h = 0.005

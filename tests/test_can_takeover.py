@@ -4,7 +4,7 @@ A second commander on the bus latches the servo's SAFE state (it ignores every c
 drives the fin to its conflict angle, ``--conflict-angle``, default +5 deg); the autopilot
 raises SERVO_CONFLICT (its own id used by another node, a forged servo Status) and surfaces.
 Checked on the vehicle: the fin the plant applies (``delta``), z(t), theta(t), flown on the
-in-process lockstep chains with the spoofers of :mod:`sim_plant.harness.faults` (the attack
+in-process lockstep chains with the spoofers of :mod:`sim_plant.processes.harness.faults` (the attack
 suite's measurements, tools/attacks/can.py)."""
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ import sys
 
 import pytest
 
-from sim_plant.harness.faults import CanSpoof, DronecanSpoof
-from sim_plant.servo_chain import DronecanChain, ServoChain
-from sim_plant.servo_node import ServoConfig
+from sim_plant.models.servo_chain import DronecanChain, ServoChain
+from sim_plant.processes.harness.faults import CanSpoof, DronecanSpoof
+from sim_plant.processes.servo_node import ServoConfig
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 if str(ROOT / "tools") not in sys.path:  # tools/attacks is a package (the attack suite's)

@@ -59,7 +59,7 @@ if REASON is None:
         fin_reference,
         supervise,
     )
-    from sim_plant.servo_node import ServoConfig, ServoModel
+    from sim_plant.processes.servo_node import ServoConfig, ServoModel
 
     #: the supervisor's servo triggers and the servo's reported states, by the names used here
     TRIGGERS = {Trigger.SERVO_SILENT: "silent", Trigger.SERVO_FOLLOW: "not_following",
@@ -74,7 +74,7 @@ class Servo:
         self.ready = tmp / f"{name}.ready"
         self.log = tmp / f"{name}.log"
         self.summary = tmp / f"{name}.json"
-        cmd = [sys.executable, "-m", "sim_plant.servo_node", "--interface", "socketcan",
+        cmd = [sys.executable, "-m", "sim_plant.processes.servo_node", "--interface", "socketcan",
                "--channel", CHANNEL, "--ready-file", str(self.ready), "--log", str(self.log),
                "--summary", str(self.summary), *args]
         self.proc = subprocess.Popen(cmd, cwd=ROOT, stderr=subprocess.PIPE, text=True)

@@ -20,10 +20,10 @@ from autopilot.runtime import dronecan_node as dn
 from autopilot.runtime import servo_codec as sc
 from autopilot.runtime.dronecan_link import DronecanLink
 from autopilot.runtime.servo_link import ServoLink
-from sim_plant.servo_chain import _Wire
-from sim_plant.servo_dronecan import DronecanServoNode
-from sim_plant.servo_node import ServoConfig, ServoModel, ServoNode
-from sim_plant.servo_node import main as servo_main
+from sim_plant.models.servo_chain import _Wire
+from sim_plant.processes.servo_dronecan import DronecanServoNode
+from sim_plant.processes.servo_node import ServoConfig, ServoModel, ServoNode
+from sim_plant.processes.servo_node import main as servo_main
 
 ROOT = Path(__file__).resolve().parents[1]
 H = 0.005

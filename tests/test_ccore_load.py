@@ -87,7 +87,7 @@ def test_import_and_load_run_no_make_and_read_nothing_of_tools(tmp_path: Path) -
     assert "make -C firmware_c shared" in out["err"] and "\n" not in out["err"]
 
 
-@pytest.mark.parametrize("cmd", [["sim_plant.cli", "run"], ["sim_plant.sil"]],
+@pytest.mark.parametrize("cmd", [["sim_plant.cli", "run"], ["sim_plant.processes.sil"]],
                          ids=["auv-sim-run", "auv-sil"])
 def test_cli_core_c_without_library_is_one_line_exit_2(tmp_path: Path, cmd: list[str]) -> None:
     """$AUV_CORE_LIB names a missing file: one line on stderr naming it and what to run, exit 2,

@@ -13,7 +13,7 @@ import pytest
 
 PY = sys.executable
 AP = [PY, "-m", "autopilot.runtime.main", "--plant-port=0", "--gcs-port=0"]
-PLANT = [PY, "-m", "sim_plant.plant_node", "--autopilot=127.0.0.1:9", "--duration=0.1"]
+PLANT = [PY, "-m", "sim_plant.processes.plant_node", "--autopilot=127.0.0.1:9", "--duration=0.1"]
 
 
 @pytest.fixture(scope="module")

@@ -15,8 +15,8 @@ from autopilot.params import preset_values
 from autopilot.record import LOG_COLUMNS
 from autopilot.vehicle import load_vehicle
 from sim_plant.closed_loop import RunSpec, run
-from sim_plant.paper import CASE_II_STATES, excursions, fin_time_constant_s, reversals
-from sim_plant.plant import Plant, PlantError
+from sim_plant.models.plant import Plant, PlantError
+from sim_plant.studies.paper import CASE_II_STATES, excursions, fin_time_constant_s, reversals
 
 AUV_SIM = [sys.executable, "-m", "sim_plant.cli"]
 

@@ -15,9 +15,10 @@ import pytest
 
 from autopilot.cycle import STATUS_SUPERVISOR
 from autopilot.path import SinusoidPath
-from autopilot.record import LOG_COLUMNS, LogRow, with_truth
+from autopilot.record import LOG_COLUMNS, LogRow
 from autopilot.runtime.loop import Autopilot, RuntimeConfig
 from autopilot.runtime.mavlink_codec import Sample, f32, float32_command, float32_measurement
+from sim_plant.analysis import with_truth
 from sim_plant.closed_loop import RunSpec, run
 
 C = {c: i for i, c in enumerate(LOG_COLUMNS)}
@@ -45,7 +46,7 @@ def _fly_both(spec: RunSpec, params: dict) -> tuple[list[LogRow], np.ndarray]:
         h = ap.h
         for k, m in enumerate(fed):
             # the fin angle the plant reports with the sample (float32 on the link)
-            ap.plant.fin_angle = f32(ref.data[k, C["delta"]])
+            ap.nav.fin_angle = f32(ref.data[k, C["delta"]])
             ap.step(Sample(int(round(k * h * 1e6)), m.x, m.z, m.theta, m.u, m.w, m.q))
     finally:
         ap.close()

@@ -21,9 +21,9 @@ from autopilot.params import Params, preset_values
 from autopilot.runtime import dronecan_codec as dc
 from autopilot.runtime.dronecan_link import DronecanLink
 from sim_plant.closed_loop import RunSpec, run
-from sim_plant.servo_chain import DronecanChain
-from sim_plant.servo_dronecan import DronecanServoNode, health_of
-from sim_plant.servo_node import Fault, ServoConfig, ServoModel
+from sim_plant.models.servo_chain import DronecanChain
+from sim_plant.processes.servo_dronecan import DronecanServoNode, health_of
+from sim_plant.processes.servo_node import Fault, ServoConfig, ServoModel
 
 ACT = dronecan.uavcan.equipment.actuator
 
@@ -312,7 +312,7 @@ def test_realtime_chain_on_an_echoing_bus_sees_no_second_sender(tmp_path, protoc
         s.bind(("", 0))
         port = s.getsockname()[1]
     env = {**os.environ, "CAN_CONFIG": json.dumps({"port": port})}
-    r = subprocess.run([sys.executable, "-m", "sim_plant.sil", "--servo",
+    r = subprocess.run([sys.executable, "-m", "sim_plant.processes.sil", "--servo",
                         f"--servo-protocol={protocol}", "--clock=realtime", "--duration=5",
                         "--can-interface=udp_multicast", "--can-channel=239.74.163.2",
                         "--no-plots", "--quiet", f"--out={tmp_path}"],

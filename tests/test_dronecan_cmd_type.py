@@ -14,10 +14,10 @@ from dronecan import transport
 from autopilot.params import Params
 from autopilot.runtime import dronecan_codec as dc
 from autopilot.runtime.dronecan_link import DronecanLink
-from sim_plant import servo_chain
 from sim_plant.closed_loop import RunSpec, run
-from sim_plant.servo_chain import DronecanChain
-from sim_plant.servo_node import ServoConfig
+from sim_plant.models import servo_chain
+from sim_plant.models.servo_chain import DronecanChain
+from sim_plant.processes.servo_node import ServoConfig
 
 H = 0.005
 ACT = dronecan.uavcan.equipment.actuator.Command()

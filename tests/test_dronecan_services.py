@@ -17,8 +17,8 @@ from dronecan.driver.common import AbstractDriver, CANFrame
 from autopilot.runtime import dronecan_codec as dc
 from autopilot.runtime import dronecan_node as dn
 from autopilot.runtime.dronecan_link import DronecanLink
-from sim_plant.servo_dronecan import DronecanServoNode
-from sim_plant.servo_node import ServoConfig, ServoModel
+from sim_plant.processes.servo_dronecan import DronecanServoNode
+from sim_plant.processes.servo_node import ServoConfig, ServoModel
 
 PROTO = dronecan.uavcan.protocol
 MAGIC = PROTO.RestartNode.Request().MAGIC_NUMBER

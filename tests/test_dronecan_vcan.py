@@ -31,7 +31,7 @@ from autopilot.runtime import dronecan_codec as dc
 from autopilot.vehicle import load_vehicle
 from sim_plant.closed_loop import RunSpec, run
 from sim_plant.link import link_scenario
-from sim_plant.servo_node import ServoConfig
+from sim_plant.processes.servo_node import ServoConfig
 
 HAVE_VCAN = os.path.exists("/sys/class/net/vcan0")
 REASON = "no vcan0 (tests/test_can_uml.py runs this file through tools/with-vcan)"
@@ -70,7 +70,7 @@ def test_pydronecan_node_commands_auv_servo_and_reads_its_status(tmp_path) -> No
     import dronecan
 
     act = dronecan.uavcan.equipment.actuator
-    sv = subprocess.Popen([PY, "-m", "sim_plant.servo_node", "--protocol=dronecan",
+    sv = subprocess.Popen([PY, "-m", "sim_plant.processes.servo_node", "--protocol=dronecan",
                            "--clock=realtime", "--period=0.01", "--duration=6",
                            f"--ready-file={tmp_path / 'ready.json'}",
                            f"--summary={tmp_path / 'summary.json'}"])
@@ -158,7 +158,7 @@ def test_pydronecan_servo_is_commanded_by_the_autopilot(tmp_path) -> None:
             if (tmp_path / "ap.json").exists():
                 port = json.loads((tmp_path / "ap.json").read_text())["plant_port"]
             assert time.monotonic() < end and ap.poll() is None
-        pl = subprocess.Popen([PY, "-m", "sim_plant.plant_node", *common,
+        pl = subprocess.Popen([PY, "-m", "sim_plant.processes.plant_node", *common,
                                f"--autopilot=127.0.0.1:{port}", f"--out={pl_dir}"])
         end = time.monotonic() + 120
         while pl.poll() is None:
@@ -193,7 +193,7 @@ def test_pydronecan_servo_is_commanded_by_the_autopilot(tmp_path) -> None:
 
 
 def _sil(out: Path, *extra: str, duration: float = 10.0) -> dict:
-    r = subprocess.run([PY, "-m", "sim_plant.sil", "--servo", "--servo-protocol=dronecan",
+    r = subprocess.run([PY, "-m", "sim_plant.processes.sil", "--servo", "--servo-protocol=dronecan",
                         "--controller=saturated", "--initial=-4,15,0", f"--duration={duration}",
                         "--no-plots", "--quiet", f"--out={out}", *extra],
                        capture_output=True, text=True, timeout=180)

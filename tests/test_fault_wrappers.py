@@ -1,4 +1,4 @@
-"""Link fault injection by composition (sim_plant/harness): FaultyEndpoint around a real
+"""Link fault injection by composition (sim_plant/processes/harness): FaultyEndpoint around a real
 UdpEndpoint pair on 127.0.0.1, FaultyBus over python-can's ``virtual`` interface, the harness's
 autopilot node with a stand-in runtime, and the rule that the flight software has none of it."""
 
@@ -18,8 +18,8 @@ from autopilot.runtime.mavlink_codec import odometry_message
 from autopilot.runtime.servo_link import ServoLink
 from autopilot.runtime.tlog import Tlog
 from autopilot.runtime.udp import UdpEndpoint
-from sim_plant.harness import autopilot_node
-from sim_plant.harness.faults import (
+from sim_plant.processes.harness import autopilot_node
+from sim_plant.processes.harness.faults import (
     CanFaultConfig,
     FaultyBus,
     FaultyEndpoint,
@@ -374,7 +374,7 @@ def test_autopilot_node_reads_the_scenario_faults_and_refuses_bad_ones(tmp_path,
         cfgs["argv"] = argv
         return 0
 
-    import sim_plant.harness.faults as hf
+    import sim_plant.processes.harness.faults as hf
 
     assert autopilot_node.main([f"--scenario={scen}", "--udp-dup", "0.2"], run=fake_main) == 0
     assert cfgs["argv"] == [f"--scenario={scen}"]  # the runtime reads the scenario as well

@@ -1,4 +1,4 @@
-"""sim_plant.feasibility: the trim fin that holds path (40), against hand-worked values and the
+"""sim_plant.studies.feasibility: the trim fin that holds path (40), against hand-worked values and the
 closed loop."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 
 from autopilot.path import SinusoidPath
 from autopilot.vehicle import load_vehicle
-from sim_plant.feasibility import (
+from sim_plant.studies.feasibility import (
     FIN_MARGIN_FRAC,
     assess,
     check_against_closed_loop,

@@ -10,7 +10,7 @@ The product's default law (the table's ``field`` preset) against the paper's (``
 * the four Case II states settle within 20 s (true state, band held 5 s) with the command
   within +-30 deg: on the nominal vehicle and with a 60 deg/s servo;
 * on vehicles with every hydrodynamic coefficient +-20 % and fin effectiveness 0.7-1.3 that
-  can be trimmed within the fin limit (sim_plant.feasibility) they settle too, within +-30 deg;
+  can be trimmed within the fin limit (sim_plant.studies.feasibility) they settle too, within +-30 deg;
   within 20 s unless the vehicle's trim is within NEAR_MARGIN_DEG of the feasibility margin,
   where the fin has little authority left for the approach: there within SLOW_MAX_S
   (docs/fin-command.md: 121 of 140 random-draw runs within 20 s, the rest 20.3-24.3 s, 1.08-1.97 times
@@ -29,10 +29,10 @@ from autopilot.params import preset_values
 from autopilot.record import LOG_COLUMNS, fin_metrics
 from autopilot.vehicle import load_vehicle
 from sim_plant.closed_loop import RunSpec, run
-from sim_plant.feasibility import assess
-from sim_plant.paper import CASE_II_STATES
-from sim_plant.sensors import SensorModel
-from sim_plant.servo_node import ServoConfig
+from sim_plant.models.sensors import SensorModel
+from sim_plant.processes.servo_node import ServoConfig
+from sim_plant.studies.feasibility import assess
+from sim_plant.studies.paper import CASE_II_STATES
 
 C = {n: i for i, n in enumerate(LOG_COLUMNS)}
 CASE_I = (-4.0, 15.0, 0.0)

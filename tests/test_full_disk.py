@@ -195,7 +195,7 @@ def _fly(tmp_path, limit: int):
         ap = procs.start(autopilot_argv(out, "--arm", "--timeout=10"),
                          preexec_fn=_limit_fsize(limit))
         port = wait_file(out / "ready.json", 60.0, ap)["plant_port"]
-        pl = procs.start([PY, "-m", "sim_plant.plant_node", "--controller=saturated",
+        pl = procs.start([PY, "-m", "sim_plant.processes.plant_node", "--controller=saturated",
                           "--initial=-4,15,0", f"--duration={STEPS * H!r}", "--clock=lockstep",
                           f"--autopilot=127.0.0.1:{port}", f"--out={tmp_path / 'plant'}"])
         pl_out, pl_err = pl.communicate(timeout=60)

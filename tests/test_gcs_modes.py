@@ -29,7 +29,7 @@ def gcs(tmp_path_factory):
     out = tmp_path_factory.mktemp("modes")
     procs = Procs()
     # GCS_ARMED_EDIT = 1: the failsafe modes' test changes FS_* rows while armed
-    p = procs.start([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=30", "--speed=1",
+    p = procs.start([PY, "-m", "sim_plant.processes.sil", *CASE_I, "--duration=30", "--speed=1",
                      "--no-arm", "--no-plots", "--param=GCS_ARMED_EDIT=1", f"--out={out}"])
     ports = wait_file(out / "ports.json", proc=p)
     g = mavutil.mavlink_connection(f"udpout:127.0.0.1:{ports['gcs_port']}",

@@ -68,7 +68,7 @@ def sil(tmp_path_factory):
     host = _host_address()
     out = tmp_path_factory.mktemp("gcsnet")
     procs = Procs()
-    p = procs.start([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=8", "--speed=1",
+    p = procs.start([PY, "-m", "sim_plant.processes.sil", *CASE_I, "--duration=8", "--speed=1",
                      "--no-arm", "--no-plots", "--gcs-bind=0.0.0.0", f"--out={out}"])
     ports = wait_file(out / "ports.json", proc=p)
     gcs = _gcs("127.0.0.1", ports["gcs_port"])

@@ -23,7 +23,7 @@ ATT = M.MAVLINK_MSG_ID_ATTITUDE
 def sil(tmp_path_factory):
     out = tmp_path_factory.mktemp("rates")
     procs = Procs()
-    p = procs.start([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=30", "--speed=1",
+    p = procs.start([PY, "-m", "sim_plant.processes.sil", *CASE_I, "--duration=30", "--speed=1",
                      "--no-plots", f"--out={out}"])
     ports = wait_file(out / "ports.json", proc=p)
     gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{ports['gcs_port']}",
@@ -185,7 +185,7 @@ def test_tlog_without_gcs(tmp_path):
     out = tmp_path / "sil"
     procs = Procs()
     try:
-        p = procs.start([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=5", "--no-plots",
+        p = procs.start([PY, "-m", "sim_plant.processes.sil", *CASE_I, "--duration=5", "--no-plots",
                          f"--out={out}"])
         assert p.wait(120) == 0, p.communicate()
     finally:

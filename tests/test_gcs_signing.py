@@ -61,7 +61,7 @@ def test_signing_refusals(tmp_path):
     procs = Procs()
     clients = []
     try:
-        p = procs.start([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=14", "--speed=1",
+        p = procs.start([PY, "-m", "sim_plant.processes.sil", *CASE_I, "--duration=14", "--speed=1",
                          "--no-plots", f"--signing-key={keyfile}",
                          f"--gcs-target=127.0.0.1:{tport}", f"--out={out}"])
         gport = wait_file(out / "ports.json", proc=p)["gcs_port"]

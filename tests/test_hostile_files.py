@@ -6,7 +6,7 @@ near-singular vehicle (I_yy - M_qdot = 1e-7) flew until the plant raised Overflo
 exception of the parser into ScenarioError / VehicleError; the vehicle's heave-pitch mass matrix
 must be well conditioned (autopilot.vehicle.MASS_MIN_SHARE); the plant stops on a state beyond
 any physical one (PlantError, never OverflowError); seabed depths are bounded by the deepest
-ocean (sim_plant.seabed.MAX_DEPTH_M). Two warnings (one line each, the run goes on): a range
+ocean (sim_plant.models.seabed.MAX_DEPTH_M). Two warnings (one line each, the run goes on): a range
 latency that makes every reading STALE, an altitude set-point deeper than the water."""
 
 from __future__ import annotations
@@ -17,12 +17,12 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.scenario import Scenario, ScenarioError
 from autopilot.vehicle import DEFAULT_VEHICLE_FILE, VehicleError, load_vehicle
-from sim_plant import sil
 from sim_plant.cli import main as sim_main
-from sim_plant.plant import Plant, PlantError, PlantState
-from sim_plant.seabed import Seabed, SeabedError, load_seabed_csv
+from sim_plant.models.plant import Plant, PlantError, PlantState
+from sim_plant.models.seabed import Seabed, SeabedError, load_seabed_csv
+from sim_plant.processes import sil
+from sim_plant.scenario import Scenario, ScenarioError
 
 DATA = Path(__file__).resolve().parents[1] / "autopilot" / "data"
 

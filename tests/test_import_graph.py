@@ -223,7 +223,7 @@ def test_the_graph_is_the_whole_project() -> None:
     assert len(graph) >= 60, sorted(graph)
     # a module-level import, a function-level one, a relative one
     assert "autopilot.cycle" in graph["sim_plant.closed_loop"]
-    assert "autopilot.runtime.servo_codec" in graph["sim_plant.harness._bus"]
+    assert "autopilot.runtime.servo_codec" in graph["sim_plant.processes.harness._bus"]
     assert "autopilot.core" in graph["autopilot"]
     assert sum(len(v) for v in graph.values()) >= 200
 

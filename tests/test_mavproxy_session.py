@@ -97,7 +97,7 @@ def test_mavproxy_session(tmp_path):
     procs = Procs()
     mp = None
     try:
-        sil = procs.start([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=22", "--speed=1",
+        sil = procs.start([PY, "-m", "sim_plant.processes.sil", *CASE_I, "--duration=22", "--speed=1",
                            "--no-arm", "--no-plots", f"--gcs-bind={host}", f"--out={out}"])
         port = wait_file(out / "ports.json", proc=sil)["gcs_port"]
         mp = Session([PY, MAVPROXY, f"--master=udpout:{host}:{port}",

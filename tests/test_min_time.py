@@ -1,4 +1,4 @@
-"""The minimum-time approach (sim_plant/min_time.py, issue 11, item 3): the CasADi model is the
+"""The minimum-time approach (sim_plant/studies/min_time.py, issue 11, item 3): the CasADi model is the
 plant's, the band at the closest point is the product's (7) at x_e = 0, and on a coarse grid
 state 1 of Case II converges below the law's settle time and is verified on the plant."""
 
@@ -13,7 +13,8 @@ from _require import needs_module
 
 from autopilot.path import SinusoidPath
 from autopilot.vehicle import load_vehicle
-from sim_plant.min_time import (
+from sim_plant.models.plant import Plant
+from sim_plant.studies.min_time import (
     Band,
     band_errors,
     geometric_settle_time,
@@ -21,13 +22,12 @@ from sim_plant.min_time import (
     load_bounds,
     min_time_approach,
 )
-from sim_plant.paper import CASE_II_STATES
-from sim_plant.plant import Plant
+from sim_plant.studies.paper import CASE_II_STATES
 
 ca = needs_module("casadi", "casadi not installed (pip install '.[study]' or '.[test]')",
                   module=True)
 
-from sim_plant.min_time import casadi_band, casadi_rhs  # noqa: E402
+from sim_plant.studies.min_time import casadi_band, casadi_rhs  # noqa: E402
 
 VEH = load_vehicle()
 PATH = SinusoidPath()

@@ -55,7 +55,7 @@ def test_the_blocker_blocks(tmp_path):
 
 def test_auv_sil_without_matplotlib_flies_and_says_one_line(tmp_path):
     out = tmp_path / "sil"
-    r = _run([sys.executable, "-m", "sim_plant.sil", "--duration=0.5", f"--out={out}"],
+    r = _run([sys.executable, "-m", "sim_plant.processes.sil", "--duration=0.5", f"--out={out}"],
              _env(tmp_path / "e"))
     assert r.returncode == 0, r.stderr
     assert r.stderr.count(LINE) == 1, r.stderr

@@ -21,9 +21,9 @@ from autopilot.params import Params
 from autopilot.record import LOG_COLUMNS
 from autopilot.vehicle import load_vehicle
 from sim_plant.closed_loop import RunSpec, run
-from sim_plant.feasibility import assess
-from sim_plant.paper import CASE_II_STATES
-from sim_plant.servo_node import Fault, ServoConfig
+from sim_plant.processes.servo_node import Fault, ServoConfig
+from sim_plant.studies.feasibility import assess
+from sim_plant.studies.paper import CASE_II_STATES
 
 C = {c: i for i, c in enumerate(LOG_COLUMNS)}
 P = Params({})
@@ -53,7 +53,7 @@ def test_nominal_approach_trips_nothing_and_settles(state, dist):
 @pytest.mark.parametrize("state", CASE_II_STATES, ids=[f"state{i}" for i in range(1, 5)])
 def test_twice_the_disturbance_no_pitch_trip_height_surfaces(state):
     """Disturbance 2: no law can hold path (40) with this fin (the trim fin is 34-50 deg, beyond
-    the 30 deg limit: sim_plant.feasibility), so the run cannot settle; the disturbance pitches
+    the 30 deg limit: sim_plant.studies.feasibility), so the run cannot settle; the disturbance pitches
     the vehicle up with the fin at its nose-down limit and it rises above the path. PITCH must
     not trip on that (the pitch stays MARGIN_DEG inside the limit); HEIGHT does (the vehicle is
     FS_HEIGHT_M above the path), and SURFACE brings it up without a loop."""

@@ -17,8 +17,8 @@ import pytest
 
 from autopilot.runtime.main import main as autopilot_main
 from autopilot.runtime.recorder import check_not_source, check_output_dir
-from sim_plant import sil
 from sim_plant.cli import main as sim_main
+from sim_plant.processes import sil
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -54,7 +54,7 @@ def test_empty_out_is_refused_and_nothing_is_written(tmp_path, monkeypatch, caps
 
 
 @pytest.mark.parametrize("rel", [".", "autopilot", "autopilot/runtime", "sim_plant",
-                                 "sim_plant/harness", ".git"])
+                                 "sim_plant/processes/harness", ".git"])
 def test_the_source_tree_is_refused(rel, monkeypatch, capsys):
     monkeypatch.chdir(REPO)
     before = sorted(p.name for p in (REPO / rel).iterdir()) if (REPO / rel).is_dir() else None

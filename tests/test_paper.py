@@ -6,7 +6,7 @@ import re
 
 import pytest
 
-from sim_plant.paper import reproduce
+from sim_plant.studies.paper import reproduce
 
 
 @pytest.fixture(scope="module")

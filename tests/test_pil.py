@@ -51,7 +51,7 @@ _spec.loader.exec_module(eq)  # the comparison of tools/pil_equivalence.py, one 
 
 
 def pil(out, initial, duration=DURATION_S, *extra, timeout=300) -> subprocess.CompletedProcess:
-    r = subprocess.run([PY, "-m", "sim_plant.sil", "--autopilot=pil", "--controller=saturated",
+    r = subprocess.run([PY, "-m", "sim_plant.processes.sil", "--autopilot=pil", "--controller=saturated",
                         f"--initial={initial}", f"--duration={duration}", f"--out={out}",
                         "--no-plots", *extra], capture_output=True, text=True, timeout=timeout,
                        env=dict(os.environ, SOURCE_DATE_EPOCH=EPOCH))
@@ -94,7 +94,7 @@ def test_firmware_flies_within_tolerance_of_the_host_float_build(flights, name):
 
 
 def test_two_pil_runs_are_byte_identical(flights):
-    """Case II's state 1 is Case I's initial state (sim_plant.paper): the fixture flew the same
+    """Case II's state 1 is Case I's initial state (sim_plant.studies.paper): the fixture flew the same
     run twice."""
     assert STATES["case1"] == STATES["case2_state1"]
     a, b = flights["case1"][0], flights["case2_state1"][0]
@@ -126,7 +126,7 @@ def test_the_watchdog_puts_the_fin_neutral_when_the_plant_stops(tmp_path):
     goes to 0 within FS_SENS_TMO_S + WATCHDOG_MARGIN_S of the last sample, is repeated while the
     plant is silent, and the run goes on to its end when the plant resumes."""
     out = tmp_path / "wd"
-    p = subprocess.Popen([PY, "-m", "sim_plant.sil", "--autopilot=pil", "--controller=saturated",
+    p = subprocess.Popen([PY, "-m", "sim_plant.processes.sil", "--autopilot=pil", "--controller=saturated",
                           "--initial=-4,15,0", "--duration=3", f"--out={out}", "--no-plots"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          start_new_session=True)

@@ -1,5 +1,5 @@
 """The autopilot firmware on QEMU mps2-an386 (firmware_c/targets/mps2-an386): the UART protocol
-(the contract with the host bridge sim_plant/pil.py), the watchdog, the end of a run and the
+(the contract with the host bridge sim_plant/processes/pil.py), the watchdog, the end of a run and the
 image's goals. QEMU is driven directly over pipes with pymavlink-encoded frames
 (tools/bench_pil.py's :class:`PilQemu`), always with a wall-time limit and always killed.
 

@@ -130,9 +130,9 @@ class _ManualClock:
 
 
 def _port_rig():
-    """A PlantPort on a real UDP endpoint; what it flies (on_sample: time, x) and answers
+    """A NavPort on a real UDP endpoint; what it flies (on_sample: time, x) and answers
     (on_repeat / on_invalid) is recorded."""
-    from autopilot.runtime.plant_port import PlantPort
+    from autopilot.runtime.nav_port import NavPort
     from autopilot.runtime.tlog import Tlog
     from autopilot.runtime.udp import UdpEndpoint
 
@@ -140,7 +140,7 @@ def _port_rig():
     ep = UdpEndpoint("127.0.0.1", 0, codec.AUTOPILOT_SYSID, codec.AUTOPILOT_COMPID, Tlog(None),
                      lambda: 0)
     rec: dict[str, list] = {"flown": [], "answered": []}
-    port = PlantPort(ep, lockstep=True, h=H, clock=clock,
+    port = NavPort(ep, lockstep=True, h=H, clock=clock,
                      on_sample=lambda s: rec["flown"].append((s.time_usec, s.x)),
                      on_invalid=lambda tu, a: rec["answered"].append(("invalid", tu)),
                      on_repeat=lambda tu, a: rec["answered"].append(("repeat", tu)),
@@ -149,7 +149,7 @@ def _port_rig():
 
 
 def _odometry_only(mav, k: int, x: float, fin: float = 0.0) -> bytes:
-    """An ODOMETRY alone (not the hot sample pair: pymavlink's path in PlantPort.messages)."""
+    """An ODOMETRY alone (not the hot sample pair: pymavlink's path in NavPort.messages)."""
     tu = codec.time_usec_of(k, H)
     b = codec.odometry_message(tu, x, 15.0, 0.0, 1.25, 0.0, 0.0).pack(mav)
     mav.seq = (mav.seq + 1) % 256
@@ -298,7 +298,7 @@ def test_range_readings_through_the_port_in_lockstep():
         rc = port.stats()["ranges"]
         assert rc["orphan"] == 1 and taken[-1] is None and port.range_msgs == []
         # more than MAX_RANGES before a sample: the rest is refused as a flood
-        from autopilot.runtime.plant_port import MAX_RANGES
+        from autopilot.runtime.nav_port import MAX_RANGES
 
         clock.t += H
         port.datagram(b"".join(ds(0, 4, 5.0) for _ in range(MAX_RANGES + 2))
@@ -384,7 +384,7 @@ def test_a_time_jump_is_answered_from_the_second_candidate_and_flown_when_confir
     """Lockstep: a jump 10 s ahead is reported once; its first sample is not answered (a lone
     outlier), the next ones are (the held command, so the plant goes on), and the
     TIME_RESYNC_N-th consistent one is flown."""
-    from autopilot.runtime.plant_port import TIME_RESYNC_N
+    from autopilot.runtime.nav_port import TIME_RESYNC_N
 
     ep, port, clock, rec = _port_rig()
     addr = ("127.0.0.1", 40009)

@@ -9,8 +9,8 @@ what it missed (``missed_status``, ``resyncs`` in plant_summary.json's ``servo``
 the fin only for the steps whose Status did not come.
 
 The servo node runs in a thread on python-can's ``virtual`` bus; its bus is wrapped (by
-composition, :class:`sim_plant.harness._bus.FaultyBus`) so that 30 % of what it sends is lost;
-the real :class:`sim_plant.plant_node.PlantNode` reads the bus and integrates the vehicle.
+composition, :class:`sim_plant.processes.harness._bus.FaultyBus`) so that 30 % of what it sends is lost;
+the real :class:`sim_plant.processes.plant_node.PlantNode` reads the bus and integrates the vehicle.
 """
 
 from __future__ import annotations
@@ -23,10 +23,10 @@ import can
 from autopilot.runtime import servo_codec as sc
 from autopilot.runtime.servo_link import ServoLink
 from sim_plant.cli import scenario_from_args
-from sim_plant.harness._bus import FaultyBus
-from sim_plant.harness.faults import CanFaultConfig
-from sim_plant.plant_node import PlantNode, build_parser
-from sim_plant.servo_node import ServoConfig, ServoModel, ServoNode
+from sim_plant.processes.harness._bus import FaultyBus
+from sim_plant.processes.harness.faults import CanFaultConfig
+from sim_plant.processes.plant_node import PlantNode, build_parser
+from sim_plant.processes.servo_node import ServoConfig, ServoModel, ServoNode
 
 
 class Delivered(can.BusABC):
@@ -122,7 +122,7 @@ def test_a_silent_servo_costs_little_wall_time_and_is_taken_back_at_once() -> No
     """5 steps without any Status: the plant then polls 2 ms a step instead of waiting the
     full --servo-wait (a dead servo must not stall the run), holds the fin and counts every
     step; the first Status restores the full wait and is applied."""
-    from sim_plant.plant_node import ServoFollower
+    from sim_plant.processes.plant_node import ServoFollower
 
     lk = _SilentThenBack(silent=40)
     f = ServoFollower(lk, 0.5)

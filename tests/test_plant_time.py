@@ -4,7 +4,7 @@ item 10).
 Before: ten plant samples 0.5 s behind the timeline were taken as a run of time-jump candidates
 and the fifth resynchronised the time base *backwards*, against docs/failsafes.md ("behind by
 less [than 1 s]: a stale sample, counted as time, no event"): a backwards resync lets replayed
-samples in. Now (autopilot/runtime/plant_port.py, docs/failsafes.md "Clocks"): behind by at most
+samples in. Now (autopilot/runtime/nav_port.py, docs/failsafes.md "Clocks"): behind by at most
 TIME_JUMP_S is stale: dropped, counted (``time``, ``time_jumps.stale_dropped``), no event,
 never part of a resync run; behind by more is a time jump (event; TIME_RESYNC_N consistent
 samples resynchronise); ahead beyond the bound, the same. In process, on a real UDP endpoint."""
@@ -12,7 +12,7 @@ samples resynchronise); ahead beyond the bound, the same. In process, on a real 
 from __future__ import annotations
 
 from autopilot.runtime import mavlink_codec as codec
-from autopilot.runtime.plant_port import TIME_JUMP_S, TIME_RESYNC_N, PlantPort
+from autopilot.runtime.nav_port import TIME_JUMP_S, TIME_RESYNC_N, NavPort
 from autopilot.runtime.tlog import Tlog
 from autopilot.runtime.udp import UdpEndpoint
 
@@ -38,7 +38,7 @@ class _Rig:
         self.flown: list[int] = []
         self.resyncs: list[tuple[int, int]] = []
         self.warned: list[str] = []
-        self.port = PlantPort(self.ep, lockstep=lockstep, h=H, clock=self.clock,
+        self.port = NavPort(self.ep, lockstep=lockstep, h=H, clock=self.clock,
                               on_sample=lambda s: self.flown.append(s.time_usec),
                               on_invalid=lambda tu, a: None, on_repeat=lambda tu, a: None,
                               warn=lambda k, t: self.warned.append(t),

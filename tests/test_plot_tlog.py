@@ -23,7 +23,7 @@ spec.loader.exec_module(plot_tlog)
 @pytest.fixture(scope="module")
 def sil_out(tmp_path_factory):
     out = tmp_path_factory.mktemp("plot_tlog") / "sil"
-    r = subprocess.run([PY, "-m", "sim_plant.sil", "--duration", "3", "--no-plots", "--quiet",
+    r = subprocess.run([PY, "-m", "sim_plant.processes.sil", "--duration", "3", "--no-plots", "--quiet",
                         "--out", str(out)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     return out

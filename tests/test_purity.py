@@ -110,7 +110,7 @@ def test_autopilot_flies_without_the_simulator(tmp_path: pathlib.Path) -> None:
     ap = subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True)
     try:
         port = wait_file(ready, 60.0, ap)["plant_port"]
-        pl = subprocess.run([sys.executable, "-m", "sim_plant.plant_node", "--duration=1",
+        pl = subprocess.run([sys.executable, "-m", "sim_plant.processes.plant_node", "--duration=1",
                              f"--autopilot=127.0.0.1:{port}", f"--out={tmp_path / 'pl'}"],
                             capture_output=True, text=True, timeout=120)
         assert pl.returncode == 0, pl.stderr

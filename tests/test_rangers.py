@@ -1,4 +1,4 @@
-"""The simulated altimeter and 4-beam DVL (sim_plant/rangers.py): ray casting over the seabed
+"""The simulated altimeter and 4-beam DVL (sim_plant/models/rangers.py): ray casting over the seabed
 families (geometry and pitch sign, cliffs, range limits), and the reading stream's rates,
 latency, noise, ArduSub-style outliers, dropouts, "bottom lost" windows and determinism."""
 
@@ -10,7 +10,7 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from sim_plant.rangers import (
+from sim_plant.models.rangers import (
     ALTIMETER_NOISE,
     ARDUSUB_OUTLIERS,
     DEFAULT_BEAMS,
@@ -20,7 +20,7 @@ from sim_plant.rangers import (
     beam_direction,
     cast,
 )
-from sim_plant.seabed import Seabed, make_seabed
+from sim_plant.models.seabed import Seabed, make_seabed
 
 FLAT = make_seabed("flat")
 ALT, FORE, STBD, AFT, PORT = DEFAULT_BEAMS

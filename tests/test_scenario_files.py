@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.scenario import Scenario, ScenarioError
+from sim_plant.scenario import Scenario, ScenarioError
 
 PY = sys.executable
 
@@ -82,7 +82,8 @@ def test_scenario_load_names_the_key(tmp_path: Path, text: str, key: str) -> Non
 
 @pytest.mark.parametrize("text, key", BAD)
 def test_auv_sil_and_auv_sim_refuse_the_file(tmp_path: Path, text: str, key: str, capsys) -> None:
-    from sim_plant import cli, sil
+    from sim_plant import cli
+    from sim_plant.processes import sil
 
     f = _file(tmp_path, text)
     rc = sil.main([f"--scenario={f}", "--no-plots", "--quiet", f"--out={tmp_path / 'sil'}"])
@@ -102,7 +103,7 @@ def test_auv_sil_and_auv_sim_refuse_the_file(tmp_path: Path, text: str, key: str
     ('[faults]\nkill = [{process = "plant", at = 5.0}]', "faults.kill[0].at"),
 ])
 @pytest.mark.parametrize("prog, argv", [
-    ("auv-plant", ["-m", "sim_plant.plant_node", "--autopilot=127.0.0.1:9", "--timeout=1"]),
+    ("auv-plant", ["-m", "sim_plant.processes.plant_node", "--autopilot=127.0.0.1:9", "--timeout=1"]),
     ("auv-autopilot", ["-m", "autopilot.runtime.main", "--plant-port=0", "--gcs-port=0"]),
 ])
 def test_the_children_refuse_the_file(tmp_path: Path, text: str, key: str, prog: str,
@@ -135,15 +136,15 @@ def test_good_files_still_load(tmp_path: Path) -> None:
 
 
 def test_fault_keys_are_the_harness_keys() -> None:
-    from autopilot.scenario import FAULT_TYPES
-    from sim_plant.plant_node import FAULT_KEYS
+    from sim_plant.processes.harness.fault_table import FAULT_KEYS
+    from sim_plant.scenario import FAULT_TYPES
 
     assert set(FAULT_TYPES) == set(FAULT_KEYS)
 
 
 def test_preset_key_selects_the_table_preset_and_params_go_on_top(tmp_path) -> None:
     from autopilot.params import Params, preset_values
-    from autopilot.scenario import Scenario, ScenarioError
+    from sim_plant.scenario import Scenario, ScenarioError
 
     sc = Scenario()
     assert sc.preset == "field" and Params(sc.core_params()) == Params({"CTRL_TYPE": 2})

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.scenario import Scenario, ScenarioError
+from sim_plant.scenario import Scenario, ScenarioError
 
 PY = sys.executable
 
@@ -63,7 +63,8 @@ BAD_OPTIONS = [
 
 @pytest.mark.parametrize("opts, words", BAD_OPTIONS)
 def test_auv_sim_and_auv_sil_refuse_bad_options(tmp_path: Path, opts, words, capsys) -> None:
-    from sim_plant import cli, sil
+    from sim_plant import cli
+    from sim_plant.processes import sil
 
     rc = cli.main(["run", "--duration=1", *opts, f"--out={tmp_path / 'sim'}"])
     _one_line(capsys.readouterr().err, "auv-sim", *words)
@@ -87,7 +88,7 @@ def test_a_seabed_file_that_does_not_parse_is_one_line(tmp_path: Path, capsys) -
 
 
 @pytest.mark.parametrize("prog, argv", [
-    ("auv-plant", ["-m", "sim_plant.plant_node", "--autopilot=127.0.0.1:9", "--timeout=1"]),
+    ("auv-plant", ["-m", "sim_plant.processes.plant_node", "--autopilot=127.0.0.1:9", "--timeout=1"]),
     ("auv-autopilot", ["-m", "autopilot.runtime.main", "--plant-port=0", "--gcs-port=0"]),
 ])
 @pytest.mark.parametrize("opts, words", [
@@ -103,7 +104,7 @@ def test_the_children_refuse_bad_options(tmp_path: Path, prog, argv, opts, words
 
 
 def test_auv_plant_needs_a_seabed_for_bottom_following_and_parses_the_file(tmp_path) -> None:
-    base = [PY, "-m", "sim_plant.plant_node", "--autopilot=127.0.0.1:9", "--timeout=1",
+    base = [PY, "-m", "sim_plant.processes.plant_node", "--autopilot=127.0.0.1:9", "--timeout=1",
             "--duration=1", f"--out={tmp_path / 'o'}"]
     r = subprocess.run([*base, "--altitude=5"], capture_output=True, text=True, timeout=60)
     _one_line(r.stderr, "auv-plant", "--altitude needs --seabed")
@@ -169,7 +170,7 @@ def test_bad_scenario_keys_name_the_key(tmp_path: Path, text: str, key: str, cap
 
 def test_the_ranges_table_round_trips_and_equals_the_options(tmp_path: Path) -> None:
     from sim_plant import cli
-    from sim_plant.rangers import ARDUSUB_OUTLIERS
+    from sim_plant.models.rangers import ARDUSUB_OUTLIERS
 
     csv = tmp_path / "bottom.csv"
     csv.write_text("x,depth\n0,25\n100,20\n")
@@ -191,7 +192,7 @@ def test_the_ranges_table_round_trips_and_equals_the_options(tmp_path: Path) -> 
         "--range-model=ardusub", "--range-noise=0.2", "--range-dropout=0.1",
         "--range-latency=0.05", "--range-rate-alt=20", "--range-rate-dvl=10", "--range-seed=4",
         "--range-lost=1,1.5", "--range-lost=3,4", "--range-outlier-mean=3"])
-    from autopilot import scenario
+    from sim_plant import scenario
 
     assert scenario.scenario_from_args(a) == sc
     # options given explicitly win over the file

@@ -1,4 +1,4 @@
-"""The seabed profiles of the simulated plant (sim_plant/seabed.py): the named families' depths
+"""The seabed profiles of the simulated plant (sim_plant/models/seabed.py): the named families' depths
 and slopes, the CSV loader and its errors (file and line in every message), the seeded rough
 profile (deterministic, 0.5 m RMS) and hull contact."""
 
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from autopilot.params import SHARED
-from sim_plant.seabed import (
+from sim_plant.models.seabed import (
     HULL_RADIUS_M,
     PAPER_ALTITUDE_M,
     ROUGH_REF_X_M,

@@ -1,4 +1,4 @@
-"""The seabed study (sim_plant/seabed_study.py, tools/seabed_study.py): the --quick grid (paper,
+"""The seabed study (sim_plant/studies/seabed_study.py, tools/seabed_study.py): the --quick grid (paper,
 step x clean, ardusub x 5 m, 30 s, plus the paper's known-path comparison) runs, writes runs.csv
 and report.md with the expected columns and sections, and is deterministic: the same CSV twice,
 and with 1 or 2 workers."""
@@ -13,7 +13,7 @@ import pytest
 pytest.importorskip("matplotlib")
 pytest.importorskip("scipy")
 
-from sim_plant import seabed_study as st  # noqa: E402
+from sim_plant.studies import seabed_study as st  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from autopilot.core import Measurement
-from autopilot.scenario import Scenario, ScenarioError
-from sim_plant.sensors import TYPICAL_NOISE_STD, TYPICAL_NOISE_TAU_S, SensorModel
+from sim_plant.models.sensors import TYPICAL_NOISE_STD, TYPICAL_NOISE_TAU_S, SensorModel
+from sim_plant.scenario import Scenario, ScenarioError
 
 H = 0.005  # s, the default control period (200 Hz)
 ZERO = (0.0,) * 6

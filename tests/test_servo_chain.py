@@ -1,4 +1,4 @@
-"""The CAN servo path in process (sim_plant.servo_chain): quantisation, servo model, and the
+"""The CAN servo path in process (sim_plant.models.servo_chain): quantisation, servo model, and the
 servo failsafes seen by the supervisor with the expected-angle monitor."""
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ import pytest
 from autopilot.params import preset_values
 from autopilot.supervisor import fin_reference
 from sim_plant.closed_loop import RunSpec, run
-from sim_plant.servo_chain import ServoChain
-from sim_plant.servo_node import Fault, ServoConfig
+from sim_plant.models.servo_chain import ServoChain
+from sim_plant.processes.servo_node import Fault, ServoConfig
 
 
 def test_chain_quantises_to_the_protocol_grid_and_lags() -> None:
@@ -73,7 +73,7 @@ def test_one_spoofed_far_step_command_mid_run_leaves_the_vehicle_on_its_path(kin
     is the unspoofed run's, bit for bit. Supervised, SERVO_CONFLICT fires at the next step.
     (Before: the servo took STEP 10**6 and refused every genuine command after it, the fin at
     +30 deg: the vehicle dove.)"""
-    from sim_plant.harness.faults import CanSpoof
+    from sim_plant.processes.harness.faults import CanSpoof
 
     # the command guard alone (--on-conflict refuse); the default SAFE latch on a second
     # commander is tests/test_can_takeover.py's
@@ -94,7 +94,7 @@ def test_chain_counts_the_forged_frames_and_recovers_from_a_same_step_forgery() 
     """Directly on the chain: a burst of 3 forged far-step frames, then 3 same-step forgeries
     (each wins its one step: unauthenticated, indistinguishable), then a forged status with
     a fault bit. Every genuine command after them is accepted again; every forgery counted."""
-    from sim_plant.harness.faults import CanSpoof
+    from sim_plant.processes.harness.faults import CanSpoof
 
     h = 0.005
     spoofs = (CanSpoof("far_step", at_s=0.5, count=3), CanSpoof("same_step", at_s=1.0, count=3,

@@ -23,13 +23,11 @@ from autopilot.record import (
     LogRow,
     measured_row,
     read_log_csv,
-    summarise,
-    true_errors,
-    with_truth,
 )
+from sim_plant.analysis import summarise, true_errors, with_truth
 from sim_plant.closed_loop import RunSpec, run
-from sim_plant.sensors import SensorModel
-from sim_plant.sil import merge_logs
+from sim_plant.models.sensors import SensorModel
+from sim_plant.processes.sil_merge import merge_logs
 
 C = {c: i for i, c in enumerate(LOG_COLUMNS)}
 H = 0.01
@@ -149,7 +147,7 @@ def test_sil_merged_log_has_the_true_errors(tmp_path: Path) -> None:
     and its summary is on the measured errors, still finite. A plant log missing for part of
     the run (a killed plant) gives the "mixed" basis."""
     out = tmp_path / "o"
-    r = subprocess.run([sys.executable, "-m", "sim_plant.sil", "--initial=-4,15,0",
+    r = subprocess.run([sys.executable, "-m", "sim_plant.processes.sil", "--initial=-4,15,0",
                         "--duration=3", "--sensor-noise=1", "--no-plots", "--quiet",
                         f"--out={out}"], capture_output=True, text=True, timeout=180)
     assert r.returncode == 0, r.stderr

@@ -23,7 +23,7 @@ from _sil_util import fallback_fin
 from autopilot.record import LOG_COLUMNS
 from sim_plant.closed_loop import RunSpec, run
 from sim_plant.link import link_scenario
-from sim_plant.servo_node import ServoConfig
+from sim_plant.processes.servo_node import ServoConfig
 
 HAVE_VCAN = os.path.exists("/sys/class/net/vcan0")
 REASON = "no vcan0 (tests/test_can_uml.py runs this file through tools/with-vcan)"
@@ -36,7 +36,7 @@ STATUS = LOG_COLUMNS.index("status")  # the log's status column
 
 
 def sil(out: Path, *extra: str, duration: float = 10.0) -> dict:
-    r = subprocess.run([PY, "-m", "sim_plant.sil", "--servo", "--controller=saturated",
+    r = subprocess.run([PY, "-m", "sim_plant.processes.sil", "--servo", "--controller=saturated",
                         "--initial=-4,15,0", f"--duration={duration}", "--no-plots", "--quiet",
                         f"--out={out}", *extra], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -101,7 +101,7 @@ def test_killing_the_servo_raises_servo_silent(tmp_path) -> None:
     ap_dir, pl_dir = tmp_path / "ap", tmp_path / "pl"
     procs = []
     try:
-        sv = subprocess.Popen([PY, "-m", "sim_plant.servo_node", "--clock=lockstep",
+        sv = subprocess.Popen([PY, "-m", "sim_plant.processes.servo_node", "--clock=lockstep",
                                f"--period={H!r}", f"--ready-file={tmp_path / 'sv.json'}"],
                               start_new_session=True)
         procs.append(sv)
@@ -116,7 +116,7 @@ def test_killing_the_servo_raises_servo_silent(tmp_path) -> None:
                 assert time.monotonic() < end, f
                 time.sleep(0.02)
         port = json.loads((tmp_path / "ap.json").read_text())["plant_port"]
-        pl = subprocess.Popen([PY, "-m", "sim_plant.plant_node", "--servo", "--duration=8",
+        pl = subprocess.Popen([PY, "-m", "sim_plant.processes.plant_node", "--servo", "--duration=8",
                                "--speed=4", f"--autopilot=127.0.0.1:{port}", f"--out={pl_dir}",
                                "--servo-wait=0.2"], start_new_session=True)
         procs.append(pl)

@@ -36,7 +36,7 @@ EPS = 1e-9
 
 
 def sil(out: Path, *extra: str, duration: float = 6.0, timeout: float = 120) -> dict:
-    r = subprocess.run([PY, "-m", "sim_plant.sil", *CASE_I, f"--duration={duration}",
+    r = subprocess.run([PY, "-m", "sim_plant.processes.sil", *CASE_I, f"--duration={duration}",
                         "--no-plots", "--quiet", f"--out={out}", *extra],
                        capture_output=True, text=True, timeout=timeout)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -79,7 +79,7 @@ def test_udp_faults_only_delay_the_lockstep_run(tmp_path):
     scen.write_text('controller = "saturated"\ninitial = [-4.0, 15.0, 0.0]\nduration = 5.0\n\n'
                     "[faults]\nseed = 3\nudp_drop = 0.1\nudp_dup = 0.02\nudp_corrupt = 0.02\n"
                     "udp_delay_ms = 20\nudp_delay_share = 0.05\n")
-    r = subprocess.run([PY, "-m", "sim_plant.sil", f"--scenario={scen}", "--no-plots", "--quiet",
+    r = subprocess.run([PY, "-m", "sim_plant.processes.sil", f"--scenario={scen}", "--no-plots", "--quiet",
                         f"--out={tmp_path / 'o'}"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
@@ -237,7 +237,7 @@ def test_gcs_lost_and_back(tmp_path, procs):
     last one (simulated time = the autopilot's GCS clock in lockstep; --speed=1 keeps it close
     to wall time), fin -15 deg; they resume -> RECOVERED FS_RECOVER_S later. The heartbeat times
     are read back from the autopilot's tlog (stamped with the same clock)."""
-    p = procs.start([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=8", "--speed=1",
+    p = procs.start([PY, "-m", "sim_plant.processes.sil", *CASE_I, "--duration=8", "--speed=1",
                      "--no-plots", "--quiet", "--param=FS_GCS_TMO_S=1", f"--out={tmp_path}"])
     ports = wait_file(tmp_path / "ports.json", proc=p)
     gcs = _gcs(ports["gcs_port"])
@@ -275,7 +275,7 @@ def test_rearm_clears_a_latched_failsafe(tmp_path, procs):
     """CORE latched (the paper's law, FS_EST_MAX = 20000, exceeded at 1.18 s): raising FS_EST_MAX does
     not clear it (latched); disarm + arm by COMMAND_LONG does: CLEARED CORE by operator, and the
     law flies again."""
-    p = procs.start([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=6", "--speed=2",
+    p = procs.start([PY, "-m", "sim_plant.processes.sil", *CASE_I, "--duration=6", "--speed=2",
                      "--no-plots", "--quiet", "--param=FS_EST_MAX=20000", "--preset=paper",
                      "--param=GCS_ARMED_EDIT=1",  # FS_EST_MAX is raised while armed
                      f"--out={tmp_path}"])

@@ -117,7 +117,7 @@ def test_bad_input_on_autopilot_ports_counted_and_dropped(tmp_path, procs):
 
 def test_bad_input_on_plant_port(tmp_path, procs):
     auto = Peer(1, 1)
-    pl = procs.start([PY, "-m", "sim_plant.plant_node", *CASE_I, "--duration=0.2",
+    pl = procs.start([PY, "-m", "sim_plant.processes.plant_node", *CASE_I, "--duration=0.2",
                       f"--autopilot=127.0.0.1:{auto.port}", f"--out={tmp_path}", "--timeout=3"])
     k = 0
     while k < 40:
@@ -145,7 +145,7 @@ def test_fuzzed_sil_still_reproduces_the_reference(tmp_path, procs):
     nothing: every frame is counted and dropped and log.csv equals the in-process run.
     (The fuzzer starts once the plant is locked on: the first valid sample's source is the
     plant, a documented limitation of the unauthenticated plant link.)"""
-    sil = procs.start([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=20", "--no-plots",
+    sil = procs.start([PY, "-m", "sim_plant.processes.sil", *CASE_I, "--duration=20", "--no-plots",
                        "--speed=10", f"--out={tmp_path}"])
     ports = wait_file(tmp_path / "ports.json", proc=sil)
     time.sleep(0.5)
@@ -186,7 +186,7 @@ def test_killing_the_plant_engages_the_sensor_failsafe(tmp_path, procs):
     ap = procs.start(autopilot_argv(tmp_path / "ap", "--arm", "--timeout=3",
                                     "--sensor-timeout=0.3", f"--gcs-target=127.0.0.1:{gcs.port}"))
     ports = wait_file(tmp_path / "ap" / "ready.json", proc=ap)
-    pl = procs.start([PY, "-m", "sim_plant.plant_node", *CASE_I, "--duration=60", "--speed=1",
+    pl = procs.start([PY, "-m", "sim_plant.processes.plant_node", *CASE_I, "--duration=60", "--speed=1",
                       f"--autopilot=127.0.0.1:{ports['plant_port']}"])
     m, _ = gcs.wait_for(lambda m: m.get_type() == "HEARTBEAT" and m.system_status ==
                         M.MAV_STATE_ACTIVE, 10.0)
@@ -217,7 +217,7 @@ def test_killing_the_plant_engages_the_sensor_failsafe(tmp_path, procs):
 def test_killing_the_autopilot_stops_the_plant(tmp_path, procs):
     ap = procs.start(autopilot_argv(tmp_path / "ap", "--arm", "--timeout=30"))
     ports = wait_file(tmp_path / "ap" / "ready.json", proc=ap)
-    pl = procs.start([PY, "-m", "sim_plant.plant_node", *CASE_I, "--duration=60", "--speed=2",
+    pl = procs.start([PY, "-m", "sim_plant.processes.plant_node", *CASE_I, "--duration=60", "--speed=2",
                       "--timeout=1.5", f"--autopilot=127.0.0.1:{ports['plant_port']}",
                       f"--out={tmp_path / 'pl'}"])
     time.sleep(1.5)
@@ -232,7 +232,7 @@ def test_killing_the_autopilot_stops_the_plant(tmp_path, procs):
 
 
 def test_sil_exits_when_a_child_is_killed(tmp_path, procs):
-    sil = procs.start([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=60", "--speed=1",
+    sil = procs.start([PY, "-m", "sim_plant.processes.sil", *CASE_I, "--duration=60", "--speed=1",
                        "--no-plots", f"--out={tmp_path}"])
     ports = wait_file(tmp_path / "ports.json", proc=sil)
     time.sleep(1.0)

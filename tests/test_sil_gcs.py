@@ -19,7 +19,7 @@ M = mavutil.mavlink
 def sil(tmp_path_factory):
     out = tmp_path_factory.mktemp("gcs")
     procs = Procs()
-    p = procs.start([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=12", "--speed=1",
+    p = procs.start([PY, "-m", "sim_plant.processes.sil", *CASE_I, "--duration=12", "--speed=1",
                      "--no-plots", f"--out={out}"])
     ports = wait_file(out / "ports.json", proc=p)
     gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{ports['gcs_port']}",

@@ -17,7 +17,7 @@ from autopilot.record import read_log_csv as read_csv
 from sim_plant.closed_loop import RunSpec, run
 from sim_plant.link import link_scenario
 
-SIL = [PY, "-m", "sim_plant.sil", *CASE_I, "--duration=60"]
+SIL = [PY, "-m", "sim_plant.processes.sil", *CASE_I, "--duration=60"]
 EPOCH = 1767225600  # 2026-01-01 UTC: both runs' tlog epoch (the default is the start time)
 
 
@@ -86,10 +86,10 @@ def test_sil_with_the_c_core_equals_the_in_process_c_run(tmp_path):
     --core c through the link's encoding, bit for bit, and the scenario file handed to the
     children is the run's."""
     from autopilot.ccore import make_c_step
-    from autopilot.scenario import Scenario as ScenarioFile
+    from sim_plant.scenario import Scenario as ScenarioFile
 
     out = tmp_path / "c"
-    r = subprocess.run([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=5", "--core=c",
+    r = subprocess.run([PY, "-m", "sim_plant.processes.sil", *CASE_I, "--duration=5", "--core=c",
                         "--no-plots", "--quiet", f"--out={out}"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr

@@ -14,7 +14,7 @@ from pathlib import Path
 
 def test_sil_prints_starts_ports_and_progress_on_a_terminal(tmp_path: Path) -> None:
     master, slave = pty.openpty()
-    p = subprocess.Popen([sys.executable, "-m", "sim_plant.sil", "--duration=6", "--speed=3",
+    p = subprocess.Popen([sys.executable, "-m", "sim_plant.processes.sil", "--duration=6", "--speed=3",
                           "--no-plots", f"--out={tmp_path / 'o'}"], stdin=subprocess.DEVNULL,
                          stdout=subprocess.PIPE, stderr=slave)
     os.close(slave)
@@ -43,7 +43,7 @@ def test_sil_prints_starts_ports_and_progress_on_a_terminal(tmp_path: Path) -> N
 
 
 def test_sil_is_quiet_without_a_terminal(tmp_path: Path) -> None:
-    r = subprocess.run([sys.executable, "-m", "sim_plant.sil", "--duration=1", "--no-plots",
+    r = subprocess.run([sys.executable, "-m", "sim_plant.processes.sil", "--duration=1", "--no-plots",
                         f"--out={tmp_path / 'o'}"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "started auv-plant" in r.stderr and "GCS UDP port" in r.stderr

@@ -9,7 +9,7 @@ from _sil_util import CASE_I, PY
 
 
 def test_realtime_run_reports_loop_statistics(tmp_path):
-    r = subprocess.run([PY, "-m", "sim_plant.sil", *CASE_I, "--duration=3", "--clock=realtime",
+    r = subprocess.run([PY, "-m", "sim_plant.processes.sil", *CASE_I, "--duration=3", "--clock=realtime",
                         "--no-plots", f"--out={tmp_path}"], capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 0, r.stderr

@@ -21,7 +21,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def _in_process(argv: list[str], capsys) -> tuple[int, list[str]]:
-    from sim_plant import sil
+    from sim_plant.processes import sil
 
     rc = sil.main(argv)
     err = capsys.readouterr().err
@@ -70,7 +70,7 @@ def test_read_only_out_is_one_line(tmp_path: Path) -> None:
         assert setpriv, "running as root: setpriv (util-linux) is needed to drop DAC override"
         pre = [setpriv, "--bounding-set=-dac_override,-dac_read_search"]
     try:
-        r = subprocess.run([*pre, PY, "-m", "sim_plant.sil", "--duration=1", "--no-plots",
+        r = subprocess.run([*pre, PY, "-m", "sim_plant.processes.sil", "--duration=1", "--no-plots",
                             f"--out={ro}"], capture_output=True, text=True, timeout=60, cwd=REPO)
         lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
         _one_line(r.returncode, lines, str(ro), "Permission denied")
@@ -94,7 +94,7 @@ def test_absurd_duration_is_one_line(tmp_path: Path, dur: str, capsys) -> None:
 # --- 5. the lock -------------------------------------------------------------------------------
 def test_a_second_run_on_the_same_out_is_refused(tmp_path: Path) -> None:
     out = tmp_path / "o"
-    a = subprocess.Popen([PY, "-m", "sim_plant.sil", "--duration=4", "--speed=2", "--no-plots",
+    a = subprocess.Popen([PY, "-m", "sim_plant.processes.sil", "--duration=4", "--speed=2", "--no-plots",
                           "--quiet", f"--out={out}"], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, cwd=REPO)
     try:
@@ -102,7 +102,7 @@ def test_a_second_run_on_the_same_out_is_refused(tmp_path: Path) -> None:
         while not (out / "ports.json").exists():  # run A is flying
             assert a.poll() is None and time.monotonic() < end, a.communicate()
             time.sleep(0.05)
-        b = subprocess.run([PY, "-m", "sim_plant.sil", "--duration=1", "--no-plots",
+        b = subprocess.run([PY, "-m", "sim_plant.processes.sil", "--duration=1", "--no-plots",
                             f"--out={out}"], capture_output=True, text=True, timeout=60, cwd=REPO)
         lines = [ln for ln in b.stderr.splitlines() if ln.strip()]
         _one_line(b.returncode, lines, f"{out} is in use by auv-sil pid {a.pid}")
@@ -116,14 +116,14 @@ def test_a_second_run_on_the_same_out_is_refused(tmp_path: Path) -> None:
     s = json.loads((out / "summary.json").read_text())
     assert s["steps"] == 800 and s["sil"]["ok"] is True
     # the lock went with run A: the folder is free again
-    c = subprocess.run([PY, "-m", "sim_plant.sil", "--duration=0.5", "--no-plots", "--quiet",
+    c = subprocess.run([PY, "-m", "sim_plant.processes.sil", "--duration=0.5", "--no-plots", "--quiet",
                         f"--out={out}"], capture_output=True, text=True, timeout=60, cwd=REPO)
     assert c.returncode == 0, c.stderr
 
 
 def test_lock_out_in_process(tmp_path: Path) -> None:
     from sim_plant.cli import UsageError
-    from sim_plant.sil import LOCK_NAME, lock_out
+    from sim_plant.processes.sil import LOCK_NAME, lock_out
 
     fd = lock_out(tmp_path / "o")
     try:
@@ -138,7 +138,7 @@ def test_lock_out_in_process(tmp_path: Path) -> None:
 # --- 6. kill -9 auv-sil ------------------------------------------------------------------------
 def test_children_die_with_a_killed_auv_sil(tmp_path: Path) -> None:
     out = tmp_path / "o"
-    p = subprocess.Popen([PY, "-m", "sim_plant.sil", "--duration=60", "--speed=1", "--no-plots",
+    p = subprocess.Popen([PY, "-m", "sim_plant.processes.sil", "--duration=60", "--speed=1", "--no-plots",
                           f"--out={out}"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                          cwd=REPO)
     pids: list[int] = []
@@ -172,7 +172,7 @@ def test_children_die_with_a_killed_auv_sil(tmp_path: Path) -> None:
 
 def test_die_with_parent_preexec_sets_the_death_signal() -> None:
     """The child's PR_GET_PDEATHSIG is SIGTERM (what the servo child gets too: same Child)."""
-    from sim_plant.sil import die_with_parent
+    from sim_plant.processes.sil_supervise import die_with_parent
 
     code = ("import ctypes, signal; s = ctypes.c_int(); "
             "ctypes.CDLL(None).prctl(2, ctypes.byref(s), 0, 0, 0); print(s.value)")
@@ -189,7 +189,7 @@ def test_full_disk_in_the_finish_step(tmp_path: Path) -> None:
     out = tmp_path / "o"
     out.mkdir()
     (out / "summary.json.tmp").symlink_to("/dev/full")
-    r = subprocess.run([PY, "-m", "sim_plant.sil", "--duration=1", "--no-plots", "--quiet",
+    r = subprocess.run([PY, "-m", "sim_plant.processes.sil", "--duration=1", "--no-plots", "--quiet",
                         f"--out={out}"], capture_output=True, text=True, timeout=120, cwd=REPO)
     assert r.returncode == 1, r.stderr
     assert "Traceback" not in r.stderr
@@ -208,7 +208,7 @@ def test_full_disk_for_the_log_still_writes_the_summary(tmp_path: Path) -> None:
     out = tmp_path / "o"
     out.mkdir()
     (out / "log.csv.tmp").symlink_to("/dev/full")
-    r = subprocess.run([PY, "-m", "sim_plant.sil", "--duration=1", "--no-plots", "--quiet",
+    r = subprocess.run([PY, "-m", "sim_plant.processes.sil", "--duration=1", "--no-plots", "--quiet",
                         f"--out={out}"], capture_output=True, text=True, timeout=120, cwd=REPO)
     assert r.returncode == 1 and "log.csv" in r.stderr and "Traceback" not in r.stderr, r.stderr
     s = json.loads((out / "summary.json").read_text())
@@ -222,7 +222,7 @@ def test_the_summary_line_names_every_failsafe_event(tmp_path: Path) -> None:
     [3, 4.5) s (SENSOR at 3.5 s, RECOVERED at 6.5 s): one line names them in time order, exit 0,
     and the events are in summary.json as well."""
     out = tmp_path / "o"
-    r = subprocess.run([PY, "-m", "sim_plant.sil", "--controller=saturated",
+    r = subprocess.run([PY, "-m", "sim_plant.processes.sil", "--controller=saturated",
                         "--initial=-4,15,0", "--duration=7", "--no-plots", "--quiet",
                         "--param=FS_PITCH_DEG=5", "--sensor-freeze=3,4.5", f"--out={out}"],
                        capture_output=True, text=True, timeout=180, cwd=REPO)
@@ -243,7 +243,7 @@ def test_the_summary_line_names_every_failsafe_event(tmp_path: Path) -> None:
 
 
 def test_failsafe_line_formats_runtime_and_operator_events() -> None:
-    from sim_plant.sil import failsafe_line
+    from sim_plant.summary_text import failsafe_line
 
     assert failsafe_line({}) == "failsafe: none"
     s = {"failsafe": {"events": ["FAILSAFE HEIGHT at t=2.000s: action SURFACE",
@@ -258,8 +258,9 @@ def test_failsafe_line_formats_runtime_and_operator_events() -> None:
 
 # --- 9. the key pass-through options ---------------------------------------------------------
 def test_key_options_reach_the_right_children(tmp_path: Path) -> None:
-    from autopilot.scenario import Scenario
-    from sim_plant.sil import autopilot_argv, build_parser, plant_argv, servo_argv
+    from sim_plant.processes.sil import build_parser
+    from sim_plant.processes.sil_supervise import autopilot_argv, plant_argv, servo_argv
+    from sim_plant.scenario import Scenario
 
     pk, ck = tmp_path / "plant.key", tmp_path / "can.key"
     pk.write_bytes(b"\x01" * 32)

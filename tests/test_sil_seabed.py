@@ -20,14 +20,14 @@ from _sil_util import CASE_I, PY, Procs, wait_file
 from autopilot.record import LOG_COLUMNS, read_log_csv
 from autopilot.runtime import mavlink_codec as codec
 from autopilot.runtime.mavlink_codec import mavlink as M
-from autopilot.scenario import Scenario
 from sim_plant.cli import spec_from_scenario
 from sim_plant.closed_loop import run
 from sim_plant.link import link_scenario
+from sim_plant.scenario import Scenario
 
 DUR = 20.0
 BF = ["--seabed=paper", "--altitude=5", "--range-noise=0.1"]
-SIL = [PY, "-m", "sim_plant.sil", *CASE_I, *BF, f"--duration={DUR:g}"]
+SIL = [PY, "-m", "sim_plant.processes.sil", *CASE_I, *BF, f"--duration={DUR:g}"]
 
 
 def _ref(**kw) -> object:
@@ -225,7 +225,7 @@ def _fly_through_proxy(tmp: Path, scen: Path, inject: bool) -> tuple[Path, dict]
                           f"--ready-file={tmp / 'ready.json'}", f"--out={tmp / 'autopilot'}"])
         ports = wait_file(tmp / "ready.json", 60, ap)
         proxy = Proxy(ports["plant_port"], inject)
-        pl = procs.start([PY, "-m", "sim_plant.plant_node", f"--scenario={scen}",
+        pl = procs.start([PY, "-m", "sim_plant.processes.plant_node", f"--scenario={scen}",
                           "--clock=lockstep", f"--autopilot=127.0.0.1:{proxy.port}",
                           f"--out={tmp / 'plant'}"])
         assert pl.wait(120) == 0, pl.communicate()
@@ -272,7 +272,7 @@ def test_a_contact_with_the_seabed_ends_the_run_as_a_collision(tmp_path):
     the plant ends the run at the contact, both children exit 0, the SIL reports one collision,
     and the merged log is still the in-process run's."""
     out = tmp_path / "c"
-    r = subprocess.run([PY, "-m", "sim_plant.sil", *CASE_I, "--seabed=slope45", "--duration=40",
+    r = subprocess.run([PY, "-m", "sim_plant.processes.sil", *CASE_I, "--seabed=slope45", "--duration=40",
                         "--no-plots", "--quiet", f"--out={out}"],
                        capture_output=True, text=True, timeout=180)
     assert r.returncode == 0, r.stderr

@@ -136,7 +136,7 @@ def _fly(tmp_path, name: str, key: Path | None) -> Path:
                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         port = wait_file(out / "ap" / "ready.json", 60.0, ap)["plant_port"]
-        pl = subprocess.run([PY, "-m", "sim_plant.plant_node", *CASE_I, "--duration=1.5",
+        pl = subprocess.run([PY, "-m", "sim_plant.processes.plant_node", *CASE_I, "--duration=1.5",
                              f"--autopilot=127.0.0.1:{port}", f"--out={out / 'pl'}", *pl_extra],
                             capture_output=True, text=True, timeout=120)
         assert pl.returncode == 0, pl.stderr
@@ -228,7 +228,7 @@ def test_signed_plant_refuses_unsigned_commands(tmp_path):
     keyfile = tmp_path / "plant.key"
     keyfile.write_bytes(KEY)
     auto = Peer(1, 1)  # an autopilot that does not sign
-    pl = subprocess.Popen([PY, "-m", "sim_plant.plant_node", *CASE_I, "--duration=0.2",
+    pl = subprocess.Popen([PY, "-m", "sim_plant.processes.plant_node", *CASE_I, "--duration=0.2",
                            f"--autopilot=127.0.0.1:{auto.port}", f"--out={tmp_path}",
                            "--timeout=1.5", f"--signing-key={keyfile}"],
                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)

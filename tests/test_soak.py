@@ -7,8 +7,8 @@ import math
 import numpy as np
 
 from sim_plant.closed_loop import RunSpec, run
-from sim_plant.paper import BOUNDED
-from sim_plant.sensors import SensorModel
+from sim_plant.models.sensors import SensorModel
+from sim_plant.studies.paper import BOUNDED
 
 
 def test_one_hour_with_noise_and_bounded_adaptation() -> None:

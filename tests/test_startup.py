@@ -30,7 +30,7 @@ def test_autopilot_waits_for_a_slow_plant_then_applies_its_timeouts(tmp_path: Pa
         port = wait_file(ready, 60.0, ap)["plant_port"]
         time.sleep(4.0)  # a plant that takes 4 s to start (the UML guest)
         assert ap.poll() is None, "the autopilot gave up before the plant was heard"
-        pl = subprocess.run([PY, "-m", "sim_plant.plant_node", "--duration=2",
+        pl = subprocess.run([PY, "-m", "sim_plant.processes.plant_node", "--duration=2",
                              f"--autopilot=127.0.0.1:{port}", f"--out={tmp_path / 'pl'}"],
                             capture_output=True, text=True, timeout=120)
         assert pl.returncode == 0, pl.stderr
@@ -58,7 +58,7 @@ def test_stall_applies_once_data_has_flowed(tmp_path: Path) -> None:
                           stderr=subprocess.PIPE, text=True)
     try:
         port = wait_file(ready, 60.0, ap)["plant_port"]
-        pl = subprocess.Popen([PY, "-m", "sim_plant.plant_node", "--duration=60", "--speed=5",
+        pl = subprocess.Popen([PY, "-m", "sim_plant.processes.plant_node", "--duration=60", "--speed=5",
                                f"--autopilot=127.0.0.1:{port}"], stderr=subprocess.DEVNULL)
         time.sleep(3.0)
         pl.kill()
@@ -114,7 +114,7 @@ def test_bad_runtime_options_give_one_line_and_status_2(tmp_path: Path) -> None:
 
 
 def test_scenario_file_round_trip_and_bad_files(tmp_path: Path) -> None:
-    from autopilot.scenario import Scenario, ScenarioError
+    from sim_plant.scenario import Scenario, ScenarioError
 
     sc = Scenario(controller="unsaturated", initial=(-2.0, 18.0, 0.1), duration_s=12.5,
                   params={"guid_k1": 2.0}, disturbance=0.5, fin_limit=False, sensor_noise=1.0,
@@ -148,7 +148,7 @@ def test_core_rejects_a_bad_period(dt: float) -> None:
 def test_bad_fault_table_values_are_one_line(tmp_path: Path, table: str, key: str) -> None:
     f = tmp_path / "s.toml"
     f.write_text(f"duration = 1.0\n[faults]\n{table}\n")
-    r = subprocess.run([PY, "-m", "sim_plant.sil", f"--scenario={f}", "--no-plots",
+    r = subprocess.run([PY, "-m", "sim_plant.processes.sil", f"--scenario={f}", "--no-plots",
                         f"--out={tmp_path / 'o'}"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()

@@ -296,8 +296,8 @@ def test_a_spoofed_fault_status_on_the_chain_is_a_conflict_not_a_fault() -> None
     SERVO_CONFLICT (a second status source), no SERVO_FAULT, and the vehicle's z(t) is the
     unspoofed run's until the conflict's surface action."""
     from sim_plant.closed_loop import RunSpec, run
-    from sim_plant.harness.faults import CanSpoof
-    from sim_plant.servo_node import ServoConfig
+    from sim_plant.processes.harness.faults import CanSpoof
+    from sim_plant.processes.servo_node import ServoConfig
 
     res = run(RunSpec(initial=(-4.0, 15.0, 0.0), duration_s=4.0, supervise=True,
                       servo=ServoConfig(), servo_faults=(CanSpoof("status_fault", at_s=3.0),)))

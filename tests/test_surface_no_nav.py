@@ -24,7 +24,7 @@ import pytest
 from autopilot.params import Params
 from autopilot.record import LOG_COLUMNS
 from sim_plant.closed_loop import RunSpec, run
-from sim_plant.sensors import SensorModel
+from sim_plant.models.sensors import SensorModel
 
 C = {c: i for i, c in enumerate(LOG_COLUMNS)}
 P = Params({})

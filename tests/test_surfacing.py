@@ -86,7 +86,7 @@ def test_the_vehicle_cannot_fly_above_the_water():
 
 def test_plant_refuses_a_start_above_the_surface():
     from autopilot.vehicle import load_vehicle
-    from sim_plant.plant import Plant, PlantError
+    from sim_plant.models.plant import Plant, PlantError
 
     with pytest.raises(PlantError, match="initial z"):
         Plant(load_vehicle()).initial(0.0, -1.0, 0.0)
@@ -140,8 +140,8 @@ SUBSET = [
 
 @pytest.mark.parametrize("case", SUBSET, ids=[c[0] for c in SUBSET])
 def test_study_subset(case):
-    from sim_plant.surfacing import Case
-    from sim_plant.surfacing import fly as fly_case
+    from sim_plant.studies.surfacing import Case
+    from sim_plant.studies.surfacing import fly as fly_case
 
     o = fly_case(Case(*case, duration_s=300.0))
     assert o.ok and not o.verdict.startswith("not judged"), o

@@ -2,7 +2,7 @@
 
 Before: time had to be strictly increasing, so one sample stamped 1 h ahead made every later
 genuine sample "a step back" and blinded the autopilot for the rest of the run, with no event.
-Now (autopilot/runtime/plant_port.py, docs/failsafes.md "Clocks"): a sample more than
+Now (autopilot/runtime/nav_port.py, docs/failsafes.md "Clocks"): a sample more than
 TIME_JUMP_S ahead of the timeline (beyond the time elapsed on the autopilot's own clock) or
 behind it is a candidate; a lone one is dropped (counted) and the genuine timeline goes on; one
 confirmed by TIME_RESYNC_N consecutive consistent samples becomes the new time base, and in
@@ -20,7 +20,7 @@ from _sil_util import Peer, autopilot_argv, wait_file
 
 from autopilot.record import LOG_COLUMNS, read_log_csv
 from autopilot.runtime import mavlink_codec as codec
-from autopilot.runtime.plant_port import TIME_JUMP_S, TIME_RESYNC_N
+from autopilot.runtime.nav_port import TIME_JUMP_S, TIME_RESYNC_N
 
 M = codec.mavlink
 H = 1.0 / 200.0

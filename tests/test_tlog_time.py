@@ -21,7 +21,7 @@ from pymavlink import mavutil
 from autopilot.runtime.tlog import EPOCH_ENV, MAX_EPOCH_S, Tlog, resolve_epoch
 
 E1 = 1767225600  # 2026-01-01 00:00:00 UTC
-SIL = [PY, "-m", "sim_plant.sil", "--duration=3", "--no-plots", "--quiet"]
+SIL = [PY, "-m", "sim_plant.processes.sil", "--duration=3", "--no-plots", "--quiet"]
 TLOGS = ("autopilot/autopilot.tlog", "plant/plant.tlog")
 MAVLOGDUMP = Path(PY).parent / "mavlogdump.py"
 
@@ -165,8 +165,8 @@ def test_realtime_tlogs_carry_the_wall_clock(tmp_path) -> None:
 
 # --- bad input --------------------------------------------------------------------------------
 AP = ["-m", "autopilot.runtime.main", "--plant-port=0", "--gcs-port=0", "--duration=0.1"]
-PL = ["-m", "sim_plant.plant_node", "--autopilot=127.0.0.1:9", "--duration=0.1"]
-SL = ["-m", "sim_plant.sil", "--duration=0.1"]
+PL = ["-m", "sim_plant.processes.plant_node", "--autopilot=127.0.0.1:9", "--duration=0.1"]
+SL = ["-m", "sim_plant.processes.sil", "--duration=0.1"]
 
 
 @pytest.mark.parametrize("prog, argv, env, word", [

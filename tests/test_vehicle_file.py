@@ -82,7 +82,8 @@ def test_the_packaged_vehicle_and_legal_edges_load(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("prog", ["auv-sil", "auv-sim"])
 def test_the_commands_refuse_a_negative_mass(tmp_path: Path, prog: str, capsys) -> None:
-    from sim_plant import cli, sil
+    from sim_plant import cli
+    from sim_plant.processes import sil
 
     f = tmp_path / "v.toml"
     f.write_text(_with("m", "-30.48"))

@@ -8,7 +8,7 @@ import argparse
 import os
 import time
 
-from sim_plant.campaign import run_study
+from sim_plant.studies.campaign import run_study
 
 
 def rate(n: int, **kw) -> float:

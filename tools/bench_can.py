@@ -85,7 +85,7 @@ def servo(channel: str, n: int) -> list[float]:
     from autopilot.runtime.servo_link import ServoLink, open_bus
 
     ready = pathlib.Path(f"/tmp/bench_can_servo_{os.getpid()}.ready")
-    proc = subprocess.Popen([sys.executable, "-m", "sim_plant.servo_node", "--clock", "lockstep",
+    proc = subprocess.Popen([sys.executable, "-m", "sim_plant.processes.servo_node", "--clock", "lockstep",
                              "--channel", channel, "--ready-file", str(ready)], cwd=ROOT)
     while not ready.exists():
         assert proc.poll() is None, "auv-servo exited"
@@ -141,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
 
         from sim_plant.closed_loop import RunSpec, run
         from sim_plant.link import link_scenario
-        from sim_plant.servo_node import ServoConfig
+        from sim_plant.processes.servo_node import ServoConfig
 
         u = udp_floor(2000)
         sc = link_scenario(RunSpec(duration_s=a.sil_duration, servo=ServoConfig(),
@@ -152,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory() as d:
             out = pathlib.Path(d)
             w0 = time.perf_counter()
-            r = subprocess.run([sys.executable, "-m", "sim_plant.sil", "--servo", "--quiet",
+            r = subprocess.run([sys.executable, "-m", "sim_plant.processes.sil", "--servo", "--quiet",
                                 "--no-plots", "--param=CTRL_RATE_HZ=100",
                                 f"--duration={a.sil_duration}", f"--out={out}"],
                                capture_output=True, text=True, timeout=600)

@@ -7,7 +7,7 @@ step, CPU share, flash, RAM and stack (firmware_c/targets/mps2-an386/README.md).
     python tools/bench_pil.py --repeat 2  # fly twice and check the instruction figures agree
 
 The flight: Case I (saturated controller, x, z, theta = -4 m, 15 m, 0) in lockstep, the plant
-(sim_plant.plant.Plant, Table I, disturbance (39)) integrated here in Python with the
+(sim_plant.models.plant.Plant, Table I, disturbance (39)) integrated here in Python with the
 firmware's command, each sample sent as the plant sends it (ACTUATOR_OUTPUT_STATUS, then
 ODOMETRY) through the UART. QEMU runs the bench image (auv_pil_bench.elf: each step starts right
 after a SysTick interrupt) with ``-icount shift=0,sleep=off``: one instruction is 1 ns of virtual
@@ -41,8 +41,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 FW = ROOT / "firmware_c"
-from sim_plant.pil import IMAGE as ELF  # noqa: E402  (the flight image, the bridge's)
-from sim_plant.pil import build_image, qemu_argv  # noqa: E402
+from sim_plant.processes.pil import IMAGE as ELF  # noqa: E402  (the flight image, the bridge's)
+from sim_plant.processes.pil import build_image, qemu_argv  # noqa: E402
 
 PIL_BUILD = ELF.parent
 BENCH_ELF = PIL_BUILD / "auv_pil_bench.elf"
@@ -73,7 +73,7 @@ HEAP_SYMBOLS = ("_sbrk", "_sbrk_r", "malloc", "_malloc_r", "free", "_free_r", "r
 
 # ---- QEMU -----------------------------------------------------------------------------------
 def qemu_command(elf: Path = ELF, icount: bool = False) -> list[str]:
-    """The bridge's QEMU command line (:func:`sim_plant.pil.qemu_argv`), with ``-icount
+    """The bridge's QEMU command line (:func:`sim_plant.processes.pil.qemu_argv`), with ``-icount
     shift=0,sleep=off`` for instruction counts."""
     return qemu_argv(elf, icount_shift=0 if icount else None)
 
@@ -208,7 +208,7 @@ class PilQemu:
 
 # ---- the image ------------------------------------------------------------------------------
 def build() -> None:
-    """make -C firmware_c pil (:func:`sim_plant.pil.build_image`; raises PilError, a
+    """make -C firmware_c pil (:func:`sim_plant.processes.pil.build_image`; raises PilError, a
     RuntimeError, on failure or a missing tool)."""
     build_image()
 
@@ -362,7 +362,7 @@ def fly_case1(duration_s: float = 60.0, elf: Path = BENCH_ELF, icount: bool = Tr
     from autopilot import Params
     from autopilot.runtime import mavlink_codec as mc
     from autopilot.vehicle import load_vehicle
-    from sim_plant.plant import Plant
+    from sim_plant.models.plant import Plant
 
     p = Params()
     h = 1.0 / p.ctrl_rate_hz

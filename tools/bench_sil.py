@@ -123,7 +123,7 @@ def codec_us(n: int = 20000) -> dict:
 
 def sil(out: Path, *extra) -> tuple[dict, float]:
     t = time.perf_counter()
-    r = subprocess.run([PY, "-m", "sim_plant.sil", *CASE_I, "--no-plots", "--quiet",
+    r = subprocess.run([PY, "-m", "sim_plant.processes.sil", *CASE_I, "--no-plots", "--quiet",
                         f"--out={out}", *extra], capture_output=True, text=True, timeout=900)
     wall = time.perf_counter() - t
     if r.returncode != 0:

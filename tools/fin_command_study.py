@@ -28,10 +28,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from autopilot.params import PRESETS, preset_values  # noqa: E402
 from autopilot.record import LOG_COLUMNS, fin_metrics  # noqa: E402
 from sim_plant.closed_loop import RunSpec, run  # noqa: E402
-from sim_plant.min_time import load_bounds  # noqa: E402
-from sim_plant.paper import CASE_II_STATES  # noqa: E402
-from sim_plant.sensors import SensorModel  # noqa: E402
-from sim_plant.servo_node import ServoConfig  # noqa: E402
+from sim_plant.models.sensors import SensorModel  # noqa: E402
+from sim_plant.processes.servo_node import ServoConfig  # noqa: E402
+from sim_plant.studies.min_time import load_bounds  # noqa: E402
+from sim_plant.studies.paper import CASE_II_STATES  # noqa: E402
 
 C = {n: i for i, n in enumerate(LOG_COLUMNS)}
 CASE_I = (-4.0, 15.0, 0.0)

@@ -12,7 +12,7 @@ state is finite, and the command the autopilot would send is finite.
     python tools/fuzz_can.py --spoof 2000      # spoofing runs (CI runs 150)
 
 Spoofing (:func:`run_spoof`, docs/can-security.md): the in-process lockstep chain
-(sim_plant.servo_chain: the servo node's acceptance, the autopilot's and the plant's links)
+(sim_plant.models.servo_chain: the servo node's acceptance, the autopilot's and the plant's links)
 with random bursts of a second sender's frames interleaved with the genuine stream: FIN_CMD
 far ahead or behind, inside the window, at the same step, replays of genuine frames, random
 counters; FIN_STATUS with random counters and fault bits. Asserted per burst: no exception,
@@ -37,7 +37,7 @@ from autopilot.params import Params
 from autopilot.runtime import servo_codec as sc
 from autopilot.runtime.servo_link import ServoLink
 from autopilot.supervisor import SupervisorInput, SupervisorState, supervise
-from sim_plant.servo_node import ServoConfig, ServoModel
+from sim_plant.processes.servo_node import ServoConfig, ServoModel
 
 IDS = (sc.CMD_ID, sc.STATUS_ID, sc.HEARTBEAT_ID)
 
@@ -136,7 +136,7 @@ class _RandomSpoofer:
 def run_spoof(n_runs: int, seed: int = 1, steps: int = 300) -> dict:
     """``n_runs`` lockstep runs of ``steps`` control steps (h = 5 ms), each with 1-4 bursts
     at random steps; raises AssertionError on a lockout, an unreported conflict, a NaN."""
-    from sim_plant.servo_chain import ServoChain
+    from sim_plant.models.servo_chain import ServoChain
 
     rnd = random.Random(seed)
     worst = 0

@@ -187,7 +187,7 @@ def generate_shared(shared_toml: Path = SHARED_TOML) -> str:
          "the core's path generator flies."),
         ("pil_row", "AUV_PIL_ROW_", "auv_pil_row", "the firmware's AUV_ROW report",
          "Index of each value in the data[] of the DEBUG_FLOAT_ARRAY AUV_ROW the mps2-an386 "
-         "firmware sends for every step (sim_plant/pil.py reads it)."),
+         "firmware sends for every step (sim_plant/processes/pil.py reads it)."),
         ("pil_counter", "AUV_PIL_COUNTER_", "auv_pil_counter", "the firmware's counters",
          "The mps2-an386 firmware's counters, sent as NAMED_VALUE_INT in this order (names: "
          "AUV_PIL_COUNTERS)."),

@@ -20,7 +20,7 @@ autopilot.seabed), the path of the configuration being (40) with the paper's val
           accepted rejected(5) pend_n(5)]  (has_sb 0: CoreState.sb == ())
   RNG   = has_rng [mode r(5) age(5)]  (has_rng 0: rng None)
   TERMS = b_under alt_hat alt_min b_ahead rise z_t z2 z2_cmd t_valid accepted rejected(5)
-  sampled along closed loops over simulated seabeds (sim_plant.seabed, sim_plant.rangers: the
+  sampled along closed loops over simulated seabeds (sim_plant.models.seabed, sim_plant.models.rangers: the
   first steps, readings gated and lost, mode changes) plus crafted readings (every rejection
   reason, non-finite and huge values), a beam's run of gated readings (compared with its first
   reading, ended by any other outcome), the newest measurement time, z_d'' without its
@@ -55,7 +55,7 @@ from autopilot.guidance import sinc, wrap_pi  # noqa: E402
 from autopilot.params import Params, preset_values  # noqa: E402
 from autopilot.path import SinusoidPath, StraightPath, path_frame  # noqa: E402
 from autopilot.vehicle import load_vehicle  # noqa: E402
-from sim_plant.plant import Plant  # noqa: E402
+from sim_plant.models.plant import Plant  # noqa: E402
 
 OUT = ROOT / "tests" / "vectors"
 
@@ -359,8 +359,8 @@ def _one_beam(seabed, j: int, r: float, age: float):
 def gen_seabed() -> list[str]:
     from autopilot import seabed
     from sim_plant.closed_loop import RunSpec, run
-    from sim_plant.rangers import RangeSensorModel
-    from sim_plant.seabed import make_seabed
+    from sim_plant.models.rangers import RangeSensorModel
+    from sim_plant.models.seabed import make_seabed
 
     lines = []
     for name, over, bed, rkw, dur, *init in SB_CONFIGS:

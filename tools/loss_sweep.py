@@ -22,7 +22,7 @@ from pathlib import Path
 
 def run_one(drop: float, a: argparse.Namespace) -> dict:
     out = Path(a.out) / f"drop{int(round(drop * 100)):02d}"
-    argv = [sys.executable, "-m", "sim_plant.sil", "--controller=saturated", "--initial=-4,15,0",
+    argv = [sys.executable, "-m", "sim_plant.processes.sil", "--controller=saturated", "--initial=-4,15,0",
             f"--duration={a.duration}", "--clock=realtime", "--no-plots", "--quiet",
             f"--out={out}", f"--fault-seed={a.seed}"]
     if drop > 0:

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The physical limit of the approach (issue 11, item 3): the minimum-time approach from each of
 the four Case II initial states into the settle band, held 5 s, with the true model, the
-+-30 deg fin and its 0.1 s lag (sim_plant/min_time.py states the problem and the band).
++-30 deg fin and its 0.1 s lag (sim_plant/studies/min_time.py states the problem and the band).
 
     python tools/min_time_bound.py                         # the four states, grids 25-200
     python tools/min_time_bound.py --grids 25,50 --states 1 --no-sensitivity --out /tmp/mt
@@ -10,7 +10,7 @@ For every state: the paper's saturated law flown 60 s (closed_loop.run: its sett
 initial guess), then the NLP on each grid (the first from the law's trajectory, each finer one
 warm-started from the coarser solution; the finest once more from the law's trajectory, to see
 that it is the same optimum), each optimum flown open loop on the plant (grid and 200 Hz).
-Writes OUT/bound.json (read by sim_plant.min_time.load_bounds), OUT/report.md and
+Writes OUT/bound.json (read by sim_plant.studies.min_time.load_bounds), OUT/report.md and
 OUT/trajectories.png; prints the table. Exit status 1 if a finest-grid optimum is not verified.
 """
 
@@ -31,7 +31,7 @@ import numpy as np  # noqa: E402
 
 from autopilot.path import SinusoidPath  # noqa: E402
 from autopilot.vehicle import load_vehicle  # noqa: E402
-from sim_plant.min_time import (  # noqa: E402
+from sim_plant.studies.min_time import (  # noqa: E402
     DEFAULT_GRIDS,
     Band,
     MinTimeResult,
@@ -40,7 +40,7 @@ from sim_plant.min_time import (  # noqa: E402
     min_time_approach,
     per_state_bounds,
 )
-from sim_plant.paper import CASE_II_STATES, PAPER_SETTLE_S  # noqa: E402
+from sim_plant.studies.paper import CASE_II_STATES, PAPER_SETTLE_S  # noqa: E402
 
 
 def _sensitivity(hold_s: float, margin: float, n: int) -> list[dict]:
@@ -194,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
 
     doc = {
         "generated_by": "tools/min_time_bound.py",
-        "what": "minimum-time approach into the settle band held hold_s (sim_plant/min_time.py)",
+        "what": "minimum-time approach into the settle band held hold_s (sim_plant/studies/min_time.py)",
         "band": {"z_e_m": band.z_m, "v_e_deg": math.degrees(band.v_rad)},
         "hold_s": a.hold, "margin": a.margin, "grids": list(grids),
         "paper_state1_settle_s": PAPER_SETTLE_S,
@@ -228,7 +228,7 @@ def _report(doc: dict, bounds: dict[int, dict], grids: tuple[int, ...]) -> str:
     L = [
         "# The physical limit of the approach (issue 11, item 3)",
         "",
-        "`tools/min_time_bound.py` (problem and band: `sim_plant/min_time.py`). The **minimum-"
+        "`tools/min_time_bound.py` (problem and band: `sim_plant/studies/min_time.py`). The **minimum-"
         "time approach** from each Case II initial state into the settle band |z_e| < 0.05 m, "
         f"|v_e| < 1 deg, held over [T, T + {doc['hold_s']:g} s], with the true model (1), (3), "
         "the disturbances (39) at their true phase (d(t) = 1 + 0.1 sin(0.25 t), t from 0), the "
@@ -241,7 +241,7 @@ def _report(doc: dict, bounds: dict[int, dict], grids: tuple[int, ...]) -> str:
         f"{100 * doc['margin']:g} % (so that the optimum, which rides the band's edge, is "
         "strictly inside it on the plant).",
         "",
-        "**Verified** = the optimal commands flown open loop on `sim_plant.plant.Plant` (its own "
+        "**Verified** = the optimal commands flown open loop on `sim_plant.models.plant.Plant` (its own "
         "RK4, 0.01 s sub-steps), resampled at 200 Hz (the mean command of each 5 ms period), "
         "the band judged every 5 ms by the product's guidance (7): the time after which the "
         "band holds to T + H, and whether it holds on all of [T, T + H].",

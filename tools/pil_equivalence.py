@@ -30,7 +30,7 @@ from autopilot.ccore import make_c_step  # noqa: E402
 from autopilot.record import LOG_COLUMNS, read_log_csv  # noqa: E402
 from sim_plant.closed_loop import RunResult, RunSpec, run  # noqa: E402
 from sim_plant.link import link_scenario  # noqa: E402
-from sim_plant.paper import CASE_II_STATES  # noqa: E402
+from sim_plant.studies.paper import CASE_II_STATES  # noqa: E402
 
 STATES = {"case1": (-4.0, 15.0, 0.0),
           **{f"case2_state{i}": s for i, s in enumerate(CASE_II_STATES, 1)}}
@@ -50,7 +50,7 @@ def fly_pil(out: Path, initial, duration_s: float, epoch: str = "1767225600",
             timeout_s: float | None = None) -> subprocess.CompletedProcess:
     """``auv-sil --autopilot pil`` of one state into ``out``."""
     return subprocess.run(
-        [sys.executable, "-m", "sim_plant.sil", "--autopilot=pil", "--controller=saturated",
+        [sys.executable, "-m", "sim_plant.processes.sil", "--autopilot=pil", "--controller=saturated",
          "--initial=" + ",".join(repr(float(v)) for v in initial),
          f"--duration={duration_s!r}", f"--out={out}", "--no-plots", "--quiet"],
         capture_output=True, text=True,

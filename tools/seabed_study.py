@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The seabed study: bottom following (SB_ENABLE 1) over every seabed family x range-sensor
 condition x altitude set-point, and the paper's seabed with the path known vs unknown
-(sim_plant/seabed_study.py states the grid, the conditions and the verdicts).
+(sim_plant/studies/seabed_study.py states the grid, the conditions and the verdicts).
 
     .venv/bin/python tools/seabed_study.py --out docs/seabed          # the full grid, ~5 min
     .venv/bin/python tools/seabed_study.py --quick --out /tmp/seabed   # 2 x 2 x 1, 30 s runs
@@ -17,7 +17,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from sim_plant.seabed_study import main  # noqa: E402
+from sim_plant.studies.seabed_study import main  # noqa: E402
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """The surfacing study: every failsafe trigger x the campaign's initial-state range x
-disturbance 0-2x, judged on z(t) and theta(t) (sim_plant/surfacing.py states the injections,
+disturbance 0-2x, judged on z(t) and theta(t) (sim_plant/studies/surfacing.py states the injections,
 the verdict and the stated times).
 
     python tools/surfacing_study.py                         # 8 corners + 16 draws per trigger
@@ -24,7 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from sim_plant.surfacing import (  # noqa: E402
+from sim_plant.studies.surfacing import (  # noqa: E402
     FIN_IMMOBILE,
     TRIGGERS,
     Case,
@@ -120,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = ["# Surfacing study", "",
              f"`python tools/surfacing_study.py --random {a.random} --seed {a.seed} "
              f"--duration {a.duration:g}`: {len(outs)} runs, {wall:.0f} s wall with "
-             f"{a.jobs} jobs. Injections, verdict and stated times: `sim_plant/surfacing.py`; "
+             f"{a.jobs} jobs. Injections, verdict and stated times: `sim_plant/studies/surfacing.py`; "
              "the actions: `docs/failsafes.md`. Per trigger: the 8 corners of the range "
              "(z0 1/50 m, theta0 -1.2/+1.2 rad, disturbance 0/2x, fired at 4 s) and "
              f"{a.random} draws (x0 in [-30, 30] m, z0 in [1, 50] m, theta0 in [-1.2, 1.2] rad, "

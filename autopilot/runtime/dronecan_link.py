@@ -54,7 +54,8 @@ SERVO_VENDOR_SAFE = 0x04
 
 
 class DronecanLink:
-    """Command sender and status reader of one DroneCAN fin servo on a python-can bus.
+    """Command sender and status reader of one DroneCAN fin servo on a python-can bus (a
+    :class:`autopilot.runtime.fin_servo.FinServo`).
 
     Args:
         bus: a python-can Bus, or None to only encode (``last_frames``) and be fed

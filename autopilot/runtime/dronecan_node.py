@@ -1,6 +1,6 @@
 """The DroneCAN node services both of this project's nodes answer (docs/dronecan.md): the
 autopilot's :class:`~autopilot.runtime.dronecan_link.DronecanLink` and the simulated servo
-(``sim_plant.servo_dronecan``). Pure, no sockets: a request in (a
+(``sim_plant.processes.servo_dronecan``). Pure, no sockets: a request in (a
 :class:`~autopilot.runtime.dronecan_codec.ServiceRequest` from the node's Receiver), the
 response's frames out (pydronecan's DSDL types and transfer framing).
 

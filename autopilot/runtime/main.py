@@ -13,7 +13,7 @@ The scenario options are those of ``auv-sim run`` (``--controller``, ``--param N
 plant and is ignored here, and so are the seabed and the range sensor options: the plant's).
 ``--altitude M`` turns bottom following on (SB_ENABLE = 1, SB_ALT_M = M) without a
 ``--seabed``: the vehicle's seabed is the real one, its ranges come in DISTANCE_SENSOR from the
-navigation source (:mod:`autopilot.runtime.plant_port`). Ports 0 bind any free port; ``--ready-file`` receives
+navigation source (:mod:`autopilot.runtime.nav_port`). Ports 0 bind any free port; ``--ready-file`` receives
 ``{"plant_port", "gcs_port", "pid"}`` once both are bound (what ``auv-sil`` waits for).
 The GCS socket is bound to ``--gcs-bind ADDR`` (default 127.0.0.1, this host only; 0.0.0.0 or
 one of the host's addresses for a ground station on another machine); once it listens, one
@@ -24,14 +24,16 @@ event). ``--gcs-require-signing`` (or ``--param GCS_REQ_SIGN=1``) refuses every 
 command and needs ``--signing-key`` (without one: exit 2); docs/gcs.md, "Signing".
 See :mod:`autopilot.runtime.loop` for the clocks, arming, the start-up handshake and the
 failsafe, and :mod:`autopilot.runtime.gcs_port` for the ground-station messages. The scenario
-file (``--scenario``, :mod:`autopilot.scenario`) is the one ``auv-sil`` hands every process.
+file (``--scenario``, :mod:`autopilot.flight_config`) is the one ``auv-sil`` hands every process.
 Fault injection is not part of the flight software: the SIL harness wraps the links
-(``sim_plant.harness``).
+(``sim_plant.processes.harness``).
 
 The plant is bound by its MAVLink ids (``--plant-sysid``, ``--plant-compid``: defaults those
-``auv-plant`` sends) and address (:mod:`autopilot.runtime.plant_port`); ``--plant-signing-key``
+``auv-plant`` sends) and address (:mod:`autopilot.runtime.nav_port`); ``--plant-signing-key``
 signs the plant link (MAVLink 2 signing, as ``--signing-key`` the GCS link; ``auv-plant
---signing-key`` with the same key on the other side).
+--signing-key`` with the same key on the other side). On a vehicle the "plant" is the
+navigation source (the INS/DVL): ``--nav-port``, ``--nav-sysid``, ``--nav-compid`` and
+``--nav-signing-key`` are the same options as their ``--plant-*`` spellings.
 
 Bad usage (an unknown option, a port that is not an integer in [0, 65535] or is in use, an
 output path that is a directory where a file is expected, a ``--gcs-bind`` that is not an
@@ -56,13 +58,14 @@ import sys
 import time
 from collections.abc import Sequence
 
+from autopilot.flight_config import FlightConfig, ScenarioError, add_flight_args, flight_from_args
 from autopilot.params import ParamError, Params
-from autopilot.scenario import Scenario, ScenarioError, add_scenario_args, scenario_from_args
 from autopilot.vehicle import VehicleError
 
+from .config import EXIT_STALL, LinkWrapper, RuntimeConfig, Stalled, gcs_bind_warning
 from .gcs_port import load_signing_key
-from .loop import EXIT_STALL, Autopilot, LinkWrapper, RuntimeConfig, Stalled, gcs_bind_warning
-from .mavlink_codec import PLANT_COMPID, PLANT_SYSID
+from .loop import Autopilot
+from .nav_port import NAV_COMPID, NAV_SYSID
 from .recorder import check_output_dir, check_output_file
 from .tlog import resolve_epoch
 from .udp import check_bind_address, parse_hostport
@@ -87,12 +90,15 @@ def _on_signal(signum, _frame):
 
 def build_parser() -> argparse.ArgumentParser:
     p = OneLineParser(prog="auv-autopilot", description=__doc__.split("\n\n")[0])
-    add_scenario_args(p)
+    add_flight_args(p)
     p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
     p.add_argument("--core", choices=("python", "c"), default="python",
                    help="the core to fly: the Python one or the C99 mirror (autopilot.ccore)")
     p.add_argument("--arm", action="store_true", help="arm at start (SIL)")
-    p.add_argument("--plant-port", type=int, default=14560, help="UDP port for the plant (0: any)")
+    # the navigation source (the INS/DVL; auv-plant in the SIL): --plant-* and --nav-* are
+    # the same options (the --plant-* spellings are what the scripts use)
+    p.add_argument("--plant-port", "--nav-port", dest="plant_port", type=int, default=14560,
+                   help="UDP port for the plant / navigation source (0: any)")
     p.add_argument("--gcs-port", type=int, default=14550,
                    help="UDP port for ground stations (0: any); telemetry goes to every peer")
     p.add_argument("--gcs-bind", default="127.0.0.1", metavar="ADDR",
@@ -112,12 +118,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gcs-require-signing", action="store_true",
                    help="refuse every unsigned GCS command (GCS_REQ_SIGN = 1); needs "
                    "--signing-key")
-    p.add_argument("--plant-signing-key", default=None, metavar="FILE",
+    p.add_argument("--plant-signing-key", "--nav-signing-key", dest="plant_signing_key",
+                   default=None, metavar="FILE",
                    help="MAVLink 2 signing on the plant link (unsigned, badly signed or replayed "
                    "samples refused; auv-plant --signing-key with the same key)")
-    p.add_argument("--plant-sysid", type=int, default=PLANT_SYSID,
+    p.add_argument("--plant-sysid", "--nav-sysid", dest="plant_sysid", type=int,
+                   default=NAV_SYSID,
                    help="MAVLink system id of the plant / navigation source (1-255)")
-    p.add_argument("--plant-compid", type=int, default=PLANT_COMPID,
+    p.add_argument("--plant-compid", "--nav-compid", dest="plant_compid", type=int,
+                   default=NAV_COMPID,
                    help="MAVLink component id of the plant / navigation source (1-255)")
     p.add_argument("--can-key", default=None, metavar="FILE",
                    help="authenticate the CAN servo link (truncated HMAC + freshness, "
@@ -153,7 +162,7 @@ def _key(path: str | None, option: str) -> bytes | None:
 def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
     """The runtime configuration of the command line. Raises ScenarioError, ValueError,
     VehicleError, OSError."""
-    sc = scenario_from_args(a, Scenario(duration_s=0.0))
+    sc = flight_from_args(a, FlightConfig(duration_s=0.0))
     for name in ("sensor_timeout", "timeout", "telemetry_hz"):
         v = getattr(a, name)
         if not (math.isfinite(v) and v >= 0) or (name != "timeout" and v <= 0):
@@ -227,7 +236,6 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
             "vehicle": veh.name,
             "clock": a.clock, "core": a.core,
             **({"altitude_m": sc.altitude_m} if sc.altitude_m is not None else {}),
-            **({"seabed": sc.seabed} if sc.seabed is not None else {}),
         },
     )
 
@@ -265,7 +273,7 @@ def main(argv: Sequence[str] | None = None, *, wrap_links: LinkWrapper | None = 
         ap.close()
         return 2
     try:
-        print(f"auv-autopilot: listening: plant UDP port {ap.plant.ep.port}, GCS UDP port "
+        print(f"auv-autopilot: listening: plant UDP port {ap.nav.ep.port}, GCS UDP port "
               f"{ap.gcs.ep.port} ({rc.clock}, {rc.core_impl} core)", file=sys.stderr, flush=True)
         if ap.lockstep:
             ap.run_lockstep()

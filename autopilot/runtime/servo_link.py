@@ -125,7 +125,8 @@ def open_bus(interface: str | None = None, channel: str | None = None, **kwargs:
 
 
 class ServoLink:
-    """Command sender and status reader of one fin servo on a python-can bus.
+    """Command sender and status reader of one fin servo on a python-can bus (the DBC
+    profile; a :class:`autopilot.runtime.fin_servo.FinServo`).
 
     Args:
         bus: a python-can Bus (``open_bus()``, or any :class:`can.BusABC`), or None to only
@@ -190,7 +191,7 @@ class ServoLink:
         FIN_CMD_AUTH).
 
         ``step`` None: one more than the last step sent (the servo accepts steps that go up,
-        in both clocks: sim_plant.servo_node.CommandGuard). The angle is clipped to the
+        in both clocks: sim_plant.processes.servo_guard.CommandGuard). The angle is clipped to the
         protocol range (+-180 deg, counted in ``clipped``); a non-finite angle is replaced by
         the last one sent (counted in ``nonfinite``).
         """

@@ -106,7 +106,7 @@ typedef enum {
 #define AUV_BF_COUNT 5
 
 /* ---- the firmware's AUV_ROW report ([pil_row]) ---------------------------------- */
-/** Index of each value in the data[] of the DEBUG_FLOAT_ARRAY AUV_ROW the mps2-an386 firmware sends for every step (sim_plant/pil.py reads it). */
+/** Index of each value in the data[] of the DEBUG_FLOAT_ARRAY AUV_ROW the mps2-an386 firmware sends for every step (sim_plant/processes/pil.py reads it). */
 typedef enum {
     AUV_PIL_ROW_DELTA_C = 0, /**< The fin command sent (the held one when the step was refused). */
     AUV_PIL_ROW_STATUS = 1, /**< auv_output.status of the step (autopilot.core STATUS_*). */

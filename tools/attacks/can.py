@@ -1,9 +1,9 @@
 """The CAN attacks of issue #22 item 5 (and item 6's lost Status), against the product.
 
 Each attack flies Case I (x, z, theta = -4 m, 15 m, 0; the nominal disturbance) supervised,
-through the in-process lockstep servo chain (:mod:`sim_plant.servo_chain`: the same servo node,
+through the in-process lockstep servo chain (:mod:`sim_plant.models.servo_chain`: the same servo node,
 the same command acceptance and the same autopilot link as ``auv-sil --servo``, frame for
-frame), with a spoofer from :mod:`sim_plant.harness.faults` on the bus, and measures the
+frame), with a spoofer from :mod:`sim_plant.processes.harness.faults` on the bus, and measures the
 vehicle:
 
 * ``fin held by spoofer [s]``: while the autopilot's command was more than 2 deg from the
@@ -93,7 +93,7 @@ def fly(spoof, protocol: str = "dbc", duration_s: float = 60.0, **servo_kw):
     """Fly Case I supervised for ``duration_s`` [s] with ``spoof`` on the servo bus
     (``protocol`` "dbc" or "dronecan"); the :class:`RunResult` and the wall time [s]."""
     from sim_plant.closed_loop import RunSpec, run
-    from sim_plant.servo_node import ServoConfig
+    from sim_plant.processes.servo_node import ServoConfig
 
     t0 = time.monotonic()
     res = run(RunSpec(duration_s=duration_s, servo=ServoConfig(**servo_kw),
@@ -105,9 +105,9 @@ def key_attack(n_steps: int = 6000, t_spoof: float = 10.6):
     """The DBC tracking spoofer against an authenticated link (``--can-key``): the chain
     commanded -30 deg every step; (forged frames, refused by the authentication, steps the
     fin was within HELD_TOL_DEG of the spoofer's angle, the servo latched SAFE)."""
-    from sim_plant.harness.faults import CanSpoof
-    from sim_plant.servo_chain import ServoChain
-    from sim_plant.servo_node import ServoConfig
+    from sim_plant.models.servo_chain import ServoChain
+    from sim_plant.processes.harness.faults import CanSpoof
+    from sim_plant.processes.servo_node import ServoConfig
 
     h = 0.005
     spoof = CanSpoof("same_step", at_s=t_spoof, count=n_steps, angle_deg=28.0)
@@ -124,7 +124,7 @@ def key_attack(n_steps: int = 6000, t_spoof: float = 10.6):
 
 #: the attacks: (area, what, spoofer factory, protocol, spoofer angle [deg], t_spoof [s])
 def _cases():
-    from sim_plant.harness.faults import CanSpoof, DronecanSpoof
+    from sim_plant.processes.harness.faults import CanSpoof, DronecanSpoof
 
     n = 100_000
     return [

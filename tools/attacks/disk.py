@@ -70,7 +70,7 @@ def _fill(where: Path) -> int:
 
 
 def _sil(out: Path) -> subprocess.CompletedProcess:
-    argv = [PY, "-m", "sim_plant.sil", *CASE_I, f"--duration={FLIGHT_S!r}", f"--out={out}",
+    argv = [PY, "-m", "sim_plant.processes.sil", *CASE_I, f"--duration={FLIGHT_S!r}", f"--out={out}",
             "--no-plots", "--quiet"]
     return subprocess.run(argv, capture_output=True, text=True, timeout=120, cwd=ROOT)
 

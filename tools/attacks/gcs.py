@@ -149,7 +149,7 @@ def fly(out: Path, extra: list[str], attack=None) -> dict:
     known); returns its summary, stdout, exit status, log.csv bytes and the attack's figures."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "ports.json").unlink(missing_ok=True)  # a previous run's: not this flight's ports
-    argv = [PY, "-m", "sim_plant.sil", *CASE_I, f"--duration={FLIGHT_S:g}", "--no-plots",
+    argv = [PY, "-m", "sim_plant.processes.sil", *CASE_I, f"--duration={FLIGHT_S:g}", "--no-plots",
             f"--out={out}", *extra]
     p = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, start_new_session=True)

@@ -70,7 +70,7 @@
 
 /* The AUV_ROW layout (AUV_PIL_ROW_*) and the counters (AUV_PIL_COUNTER_*, their names
  * AUV_PIL_COUNTERS) are generated from autopilot/data/shared.toml into auv_shared_gen.h, the
- * same table sim_plant/pil.py reads. */
+ * same table sim_plant/processes/pil.py reads. */
 #define PIL_NAME(n) #n,
 static const char *const k_counter_names[AUV_PIL_COUNTER_COUNT] = {AUV_PIL_COUNTERS(PIL_NAME)};
 #undef PIL_NAME
