@@ -54,7 +54,7 @@ def bottom_mode(p: Params, bs: BottomState, t: float, terms: SeabedTerms | None
     lost = age > p.sb_lost_s
     alt_ok = math.isfinite(alt)
     min_ok = math.isfinite(alt_min)  # the smallest altitude under and ahead (CLOSE's)
-    steep = math.isfinite(rise) and rise > math.tan(math.radians(p.sb_steep_deg))
+    steep = math.isfinite(rise) and rise > p.derived.sb_steep_tan
     old = bs.mode
     why = ""
     if old == CLOSE and not lost and not (min_ok and alt_min > p.sb_close_exit * alt_set):
@@ -70,7 +70,7 @@ def bottom_mode(p: Params, bs: BottomState, t: float, terms: SeabedTerms | None
     elif steep:
         new, why = STEEP, f"terrain rises {math.degrees(math.atan(rise)):.1f} deg ahead"
     elif old == STEEP and ((alt_ok and alt < p.sb_close_exit * alt_set)
-                           or rise > math.tan(math.radians(p.sb_slope_deg))):
+                           or rise > p.derived.sb_slope_tan):
         # climbing back (TRACK's generator takes over before the set-point), or the terrain
         # still steeper than the path can fly (the hysteresis from SB_STEEP_DEG down)
         new = STEEP
@@ -93,4 +93,4 @@ def bottom_mode(p: Params, bs: BottomState, t: float, terms: SeabedTerms | None
 def close_fin(p: Params, theta: float, q: float, fin_up: float) -> float:
     """The CLOSE mode's fin [rad]: the pitch loop of :mod:`autopilot.fallback` to SB_CLIMB_DEG
     nose-up on the measured pitch theta [rad] and rate q [rad/s]."""
-    return pitch_loop(p, theta, q, math.radians(p.sb_climb_deg), fin_up)
+    return pitch_loop(p, theta, q, p.derived.sb_climb_rad, fin_up)

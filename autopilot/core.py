@@ -95,9 +95,9 @@ class CoreConfig:
     path: Path
     vehicle: Vehicle
     basis: FuzzyBasis
-    h: float  # s, control period
+    h: float  # s, control period 1 / CTRL_RATE_HZ (params.Derived.h)
     ctrl: int
-    dc_max: float  # rad
+    dc_max: float  # rad, delta_c,max of (30) (params.Derived.fin_dc_max_rad)
     disturbance_scale: float  # scale of (39) in the backstepping model
 
 
@@ -164,9 +164,9 @@ def make_config(
         path=path or SinusoidPath(),
         vehicle=vehicle or load_vehicle(),
         basis=basis,
-        h=1.0 / p.ctrl_rate_hz,
+        h=p.derived.h,
         ctrl=int(p.ctrl_type),
-        dc_max=math.radians(p.fin_dc_max_deg),
+        dc_max=p.derived.fin_dc_max_rad,
         disturbance_scale=disturbance_scale,
     )
 

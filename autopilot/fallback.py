@@ -71,7 +71,7 @@ _F_MIN = 0.25
 def pitch_set(p: Params, z: float) -> float:
     """The surface action's set pitch [rad, nose-up positive] at depth z [m, down]: the climb
     pitch FS_SURF_PTCH_DEG, going linearly to 0 over the last FS_SURF_BLEND_M of depth."""
-    th = math.radians(p.fs_surf_ptch_deg)
+    th = p.derived.fs_surf_ptch_rad
     blend = p.fs_surf_blend_m
     if not z < blend:  # also a non-finite z: climb
         return th
@@ -88,13 +88,13 @@ def pitch_loop(p: Params, theta: float, q: float, theta_set: float, fin_up: floa
     if not (math.isfinite(e) and math.isfinite(q)):
         return 0.0
     e = (e + _PI) % _TWO_PI - _PI  # wrap to [-pi, pi)
-    lim = math.radians(p.fin_dc_max_deg)
+    lim = p.derived.fin_dc_max_rad
     d = -fin_up * (p.fs_pitch_kp * e + p.fs_pitch_kd * q)
     return lim if d > lim else (-lim if d < -lim else d)
 
 
 def _held(p: Params, trim: float) -> float:
-    lim = math.radians(p.fin_dc_max_deg)
+    lim = p.derived.fin_dc_max_rad
     if not math.isfinite(trim):
         return 0.0
     return lim if trim > lim else (-lim if trim < -lim else trim)
@@ -124,16 +124,16 @@ def surface_fin(p: Params, fresh: bool, theta: float, q: float, z: float,
     att = fresh if att is None else att
     depth = fresh if depth is None else depth
     if att:
-        th_set = pitch_set(p, z) if depth else math.radians(p.fs_surf_ptch_deg)
+        th_set = pitch_set(p, z) if depth else p.derived.fs_surf_ptch_rad
         return pitch_loop(p, theta, q, th_set, fin_up)
     # the margin makes up the pitch the vehicle lacked of the climb pitch at its last fresh
     # attitude theta: whole at level or nose-down, none once it was climbing at the climb pitch
     # or beyond (the disturbance pitching it up against a nose-down trim: a nose-up margin on
     # top of that loops it at 2x (39))
-    th_c = math.radians(p.fs_surf_ptch_deg)
+    th_c = p.derived.fs_surf_ptch_rad
     lack = 1.0 - theta / th_c if math.isfinite(theta) else 1.0
-    margin = math.radians(p.fs_surf_trim_deg) * (1.0 if lack > 1.0 else (lack if lack > 0.0
-                                                                          else 0.0))
+    margin = p.derived.fs_surf_trim_rad * (1.0 if lack > 1.0 else (lack if lack > 0.0
+                                                                    else 0.0))
     if depth:  # level off on the trim near the surface (the same schedule as the set pitch)
         margin *= pitch_set(p, z) / th_c
     return _held(p, trim + fin_up * margin)

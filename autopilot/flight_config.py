@@ -194,7 +194,7 @@ class FlightConfig:
             if self.params.get("SB_ALT_M", self.altitude_m) != self.altitude_m:
                 raise ScenarioError(f"altitude {self.altitude_m:g} m contradicts params.SB_ALT_M"
                                     f" = {self.params['SB_ALT_M']:g}")
-        h = 1.0 / float(p.ctrl_rate_hz)
+        h = p.derived.h
         if 0 < self.duration_s < h:
             raise ScenarioError(f"duration must be 0 or at least one control period "
                                 f"(1 / rate = {h:g} s), at most {MAX_DURATION_S:g} s, got "

@@ -23,7 +23,7 @@ from types import MappingProxyType
 from typing import Any, NamedTuple
 
 __all__ = [
-    "ParamDef", "ParamError", "PARAM_TABLE", "Params", "parse_assignment",
+    "ParamDef", "ParamError", "PARAM_TABLE", "Params", "Derived", "derive", "parse_assignment",
     "ErrorDef", "VehicleField", "SharedTable", "SHARED", "parse_shared", "MAX_RULES",
     "N_FUZZY_INPUTS", "PRESETS", "DEFAULT_PRESET", "preset_values",
 ]
@@ -130,16 +130,70 @@ def preset_values(name: str) -> dict[str, float]:
             f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}") from None
 
 
+@dataclass(frozen=True, slots=True)
+class Derived:
+    """The quantities the core derives from the parameter table, computed once per parameter
+    set (issue 23 item 5): the control period, the angle limits in radians, the tangents of the
+    seabed slopes and the DVL's geometry. Built by :func:`derive` when a :class:`Params` is made
+    (``p.derived``); a parameter change at run time makes a new ``Params``
+    (:meth:`Params.replace`), so the derived values always follow the table. Each is the one
+    expression the core used to write at its use (``math.radians(x)``,
+    ``math.tan(math.radians(x))``, ``1.0 / rate``): the values are bit-identical."""
+
+    h: float  # s, control period 1 / CTRL_RATE_HZ (the Euler step of (10), (22), (34))
+    fin_dc_max_rad: float  # rad, delta_c,max of the saturation (30) (FIN_DC_MAX_DEG)
+    fs_pitch_rad: float  # rad, the PITCH trigger's limit on |theta| (FS_PITCH_DEG)
+    fs_srv_err_rad: float  # rad, the SERVO_FOLLOW trigger's error limit (FS_SRV_ERR_DEG)
+    fs_surf_ptch_rad: float  # rad, the SURFACE action's climb pitch (FS_SURF_PTCH_DEG)
+    fs_surf_trim_rad: float  # rad, SURFACE's open-loop nose-up margin (FS_SURF_TRIM_DEG)
+    sb_climb_rad: float  # rad, the CLOSE mode's climb pitch (SB_CLIMB_DEG)
+    sb_steep_tan: float  # -, tan(SB_STEEP_DEG): the rise that enters STEEP
+    sb_slope_tan: float  # -, tan(SB_SLOPE_DEG): the online path's slope limit |z_d'|
+    sb_dvl_tilt_rad: float  # rad, the DVL beams' tilt from the body's down axis (SB_DVL_TILT_DEG)
+    sb_dvl_sin: float  # -, sin of the DVL tilt
+    sb_dvl_cos: float  # -, cos of the DVL tilt
+    sb_dvl_tan: float  # -, tan of the DVL tilt: how far ahead the fore beam sees per metre of
+    # altitude
+    #: per beam (altimeter, DVL fore, starboard, aft, port): the body-frame (forward, down)
+    #: parts of its unit direction, (sin(tilt) cos(azimuth), cos(tilt))
+    beam_dirs: tuple[tuple[float, float], ...]
+
+
+def derive(values: Mapping[str, float]) -> Derived:
+    """The :class:`Derived` quantities of a parameter table (upper-case name -> value)."""
+    rad = math.radians
+    tilt = rad(values["SB_DVL_TILT_DEG"])
+    sb, cb = math.sin(tilt), math.cos(tilt)
+    return Derived(
+        h=1.0 / values["CTRL_RATE_HZ"],
+        fin_dc_max_rad=rad(values["FIN_DC_MAX_DEG"]),
+        fs_pitch_rad=rad(values["FS_PITCH_DEG"]),
+        fs_srv_err_rad=rad(values["FS_SRV_ERR_DEG"]),
+        fs_surf_ptch_rad=rad(values["FS_SURF_PTCH_DEG"]),
+        fs_surf_trim_rad=rad(values["FS_SURF_TRIM_DEG"]),
+        sb_climb_rad=rad(values["SB_CLIMB_DEG"]),
+        sb_steep_tan=math.tan(rad(values["SB_STEEP_DEG"])),
+        sb_slope_tan=math.tan(rad(values["SB_SLOPE_DEG"])),
+        sb_dvl_tilt_rad=tilt,
+        sb_dvl_sin=sb,
+        sb_dvl_cos=cb,
+        sb_dvl_tan=math.tan(tilt),
+        beam_dirs=((0.0, 1.0), (sb, cb), (0.0, cb), (-sb, cb), (0.0, cb)),
+    )
+
+
 class Params:
     """A validated, immutable set of parameter values (defaults unless overridden).
 
-    Attribute access by lower-case name is provided for the core, e.g. ``p.guid_k1``.
+    Attribute access by lower-case name is provided for the core, e.g. ``p.guid_k1``; the
+    quantities derived from them (radians, the period, the DVL geometry) are ``p.derived``
+    (:class:`Derived`, computed once here).
 
     Raises:
         ParamError: on any unknown name or invalid value in ``overrides``.
     """
 
-    __slots__ = ("_values",) + tuple(n.lower() for n in PARAM_TABLE)
+    __slots__ = ("_values", "derived") + tuple(n.lower() for n in PARAM_TABLE)
 
     def __init__(self, overrides: Mapping[str, float] | None = None) -> None:
         values = {n: d.default for n, d in PARAM_TABLE.items()}
@@ -152,6 +206,7 @@ class Params:
         object.__setattr__(self, "_values", values)
         for n, v in values.items():
             object.__setattr__(self, n.lower(), v)
+        object.__setattr__(self, "derived", derive(values))
 
     def __setattr__(self, name: str, value: object) -> None:
         raise AttributeError("Params is immutable; use replace()")

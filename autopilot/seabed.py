@@ -155,9 +155,7 @@ class LocalPath(NamedTuple):
 def beam_dirs(p: Params) -> tuple[tuple[float, float], ...]:
     """Per beam (sin(tilt) cos(azimuth), cos(tilt)): the body-frame forward and down parts of
     its direction (the altimeter straight down, the DVL beams fore, starboard, aft, port)."""
-    b = math.radians(p.sb_dvl_tilt_deg)
-    sb, cb = math.sin(b), math.cos(b)
-    return ((0.0, 1.0), (sb, cb), (0.0, cb), (-sb, cb), (0.0, cb))
+    return p.derived.beam_dirs  # computed once per parameter set (autopilot.params.derive)
 
 
 def initial(z: float) -> SeabedState:
@@ -202,6 +200,7 @@ def update(p: Params, sb: SeabedState, rng: RangeInput, t: float, x: float, z: f
     """Fold the step's readings into the grid (module doc). The pose (x, z [m], theta [rad])
     and rates (u, w [m/s], q [rad/s]) are the core's filtered ones at control time t [s]."""
     r_in, a_in = rng.r, rng.age
+    dirs = p.derived.beam_dirs
     new = None
     for j in range(N_BEAMS):
         r = r_in[j]
@@ -233,7 +232,7 @@ def update(p: Params, sb: SeabedState, rng: RangeInput, t: float, x: float, z: f
         xm = x - a * (u * ct + w * st)
         zm = z - a * (w * ct - u * st)
         ct, st = math.cos(th), math.sin(th)
-        hx, hz = _dirs(p)[j]
+        hx, hz = dirs[j]
         dz = hz * ct - hx * st
         dx = hx * ct + hz * st
         xh = xm + r * dx
@@ -283,16 +282,6 @@ def update(p: Params, sb: SeabedState, rng: RangeInput, t: float, x: float, z: f
                        accepted=new[6], t_valid=new[7])
 
 
-_dirs_memo: dict[float, tuple[tuple[float, float], ...]] = {}
-
-
-def _dirs(p: Params) -> tuple[tuple[float, float], ...]:
-    d = _dirs_memo.get(p.sb_dvl_tilt_deg)
-    if d is None:
-        d = _dirs_memo[p.sb_dvl_tilt_deg] = beam_dirs(p)
-    return d
-
-
 def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, z: float,
                      gamma: float = 0.0) -> tuple[SeabedState, SeabedTerms, LocalPath]:
     """The path of this step at the virtual target s [m] and the estimator's terms at the
@@ -320,7 +309,7 @@ def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, 
             b_ahead = b_ahead - rise * gap
     z0, z1 = sb.z0, sb.z1
     if mode == _CLOSE:
-        m = _tan_deg(p.sb_slope_deg)
+        m = p.derived.sb_slope_tan
         # -tan(gamma) as -sin/cos (the sin and cos the core links anyway: no tan in the
         # firmware image); NaN (a NaN gamma, cos 0) is 0
         z1 = -math.sin(gamma) / math.cos(gamma) if math.isfinite(gamma) else 0.0
@@ -365,7 +354,7 @@ def advance(p: Params, sb: SeabedState, z2_cmd: float, ds: float) -> SeabedState
     (``sb.z2``), the slope held within +-tan(SB_SLOPE_DEG); then z_d'' moves towards the
     generator's command z2_cmd [1/m] by a first-order low-pass along s of SB_CURV_TAU_M
     metres (0: it is the command)."""
-    m = _tan_deg(p.sb_slope_deg)
+    m = p.derived.sb_slope_tan
     z1 = sb.z1
     z2 = sb.z2
     z1n = z1 + z2 * ds
@@ -380,13 +369,3 @@ def advance(p: Params, sb: SeabedState, z2_cmd: float, ds: float) -> SeabedState
     else:
         z2n = z2_cmd
     return sb._replace(z0=sb.z0 + 0.5 * (z1 + z1n) * ds, z1=z1n, z2=z2n)
-
-
-_tan_memo: dict[float, float] = {}
-
-
-def _tan_deg(deg: float) -> float:
-    v = _tan_memo.get(deg)
-    if v is None:
-        v = _tan_memo[deg] = math.tan(math.radians(deg))
-    return v

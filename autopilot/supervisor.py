@@ -45,7 +45,7 @@ from types import MappingProxyType
 from typing import NamedTuple
 
 from .fallback import BASIS_NAV, neutral_fin, surface_basis, surface_fin
-from .params import Params
+from .params import SHARED, Params
 
 __all__ = ["Trigger", "Action", "SupervisorInput", "SupervisorState", "Decision", "supervise",
            "clear_latched", "RECOVERABLE", "fin_reference"]
@@ -141,7 +141,8 @@ _ACTION_PARAM = {
 
 def fin_reference(x: float, cmd: float, dt: float, lam: float, limit: float) -> float:
     """Expected fin angle [rad] after dt [s] from x, the command cmd [rad] held: the exact
-    solution of lam x_dot + x = clip(cmd, +-limit) (3)."""
+    solution of lam x_dot + x = clip(cmd, +-limit) (3); lam <= 0 [s] is no lag (the limited
+    command). A non-finite command leaves x."""
     c = limit if cmd > limit else (-limit if cmd < -limit else cmd)
     if not math.isfinite(c):
         return x
@@ -164,6 +165,8 @@ def _age(t: float, since: float | None, start: float) -> float:
     Trigger.SENSOR, Trigger.SERVO_SILENT, Trigger.SERVO_FOLLOW, Trigger.SERVO_FAULT, Trigger.CORE,
     Trigger.PITCH, Trigger.DEPTH, Trigger.HEIGHT, Trigger.GCS, Trigger.SERVO_CONFLICT)
 _NONE, _NEUTRAL, _SURFACE, _DISARM = Action.NONE, Action.NEUTRAL, Action.SURFACE, Action.DISARM
+#: the core's status of a refused non-finite update (autopilot.core, shared.toml)
+_NONFINITE_UPDATE = SHARED.status["NONFINITE_UPDATE"]
 #: a debounce that any later step meets: the condition must hold on two consecutive steps [s]
 _NEXT_STEP = 1e-9
 
@@ -173,11 +176,10 @@ def _fresh(p: Params, i: SupervisorInput, start: float) -> bool:
     return i.sensor_t is not None and _age(i.t, i.sensor_t, start) <= p.fs_sens_tmo_s
 
 
-def _chan_fresh(p: Params, t: float, chan_t: float | None, sensor_t: float | None) -> bool:
-    """One channel group (attitude, depth) is fresh at t [s]: it changed within FS_SENS_TMO_S
-    (``chan_t`` NaN: the group is not told apart, it goes with the navigation's sensor_t)."""
-    if chan_t is not None and chan_t != chan_t:  # NaN
-        chan_t = sensor_t
+def _chan_fresh(p: Params, t: float, chan_t: float | None) -> bool:
+    """One channel group (attitude, depth) is fresh at t [s]: it changed within FS_SENS_TMO_S.
+    ``chan_t`` None (never) or NaN (the group is not told apart: it goes with the navigation's
+    sensor_t, whose freshness the caller ORs in) is not fresh on its own."""
     return chan_t is not None and t - chan_t <= p.fs_sens_tmo_s
 
 
@@ -191,16 +193,17 @@ def _conditions(p: Params, s: SupervisorState, i: SupervisorInput, start: float,
         c[_SERVO_SILENT] = (_age(t, i.servo_t, start) > p.fs_srv_tmo_s, 0.0)
         err = abs(i.servo_cmd - i.servo_meas)
         c[_SERVO_FOLLOW] = (
-            not math.isfinite(err) or err > math.radians(p.fs_srv_err_deg), p.fs_srv_err_s
+            not math.isfinite(err) or err > p.derived.fs_srv_err_rad, p.fs_srv_err_s
         )
         # a fault bit on two consecutive steps (one forged status between genuine ones, a
         # spoofer's, does not latch it; the forger is SERVO_CONFLICT's)
         c[_SERVO_FAULT] = (bool(i.servo_fault), _NEXT_STEP)
         c[_SERVO_CONFLICT] = (bool(i.servo_conflict), 0.0)
     c[_CORE] = (
-        i.core_status == 2 or not math.isfinite(i.est_max) or i.est_max > p.fs_est_max, 0.0
+        i.core_status == _NONFINITE_UPDATE or not math.isfinite(i.est_max)
+        or i.est_max > p.fs_est_max, 0.0
     )
-    c[_PITCH] = (fresh and abs(i.theta) > math.radians(p.fs_pitch_deg), 0.0)
+    c[_PITCH] = (fresh and abs(i.theta) > p.derived.fs_pitch_rad, 0.0)
     c[_DEPTH] = (fresh and i.z > p.fs_depth_max_m, 0.0)
     c[_HEIGHT] = (fresh and -i.z_e > p.fs_height_m, 0.0)
     if i.gcs_link and p.fs_gcs_tmo_s > 0:
@@ -222,7 +225,7 @@ def supervise(
     cond = _conditions(p, s, i, start, fresh)
     if not (s.active or s.cond_since or s.clear_since):
         for on, _ in cond.values():
-            if on:
+            if on:  # a condition on: the full step
                 break
         else:  # all quiet, nothing pending: the state stays as it is (the common case)
             if s.start_t is None:
@@ -256,8 +259,8 @@ def supervise(
     surfaced = s.surfaced
     basis = s.surface_basis
     # what is still fresh when the navigation as a whole is not (the attitude, the depth)
-    att = fresh or _chan_fresh(p, i.t, i.att_t, i.sensor_t)
-    depth = fresh or _chan_fresh(p, i.t, i.depth_t, i.sensor_t)
+    att = fresh or _chan_fresh(p, i.t, i.att_t)
+    depth = fresh or _chan_fresh(p, i.t, i.depth_t)
     if not i.armed:
         fin = 0.0
     elif act == _SURFACE:

@@ -26,8 +26,6 @@ import traceback
 from pathlib import Path
 
 TOOLS = Path(__file__).resolve().parent
-if str(TOOLS) not in sys.path:
-    sys.path.insert(0, str(TOOLS))
 
 from attacks import Result  # noqa: E402
 

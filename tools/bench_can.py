@@ -81,7 +81,6 @@ def raw(channel: str, n: int) -> list[float]:
 
 
 def servo(channel: str, n: int) -> list[float]:
-    sys.path.insert(0, str(ROOT))
     from autopilot.runtime.servo_link import ServoLink, open_bus
 
     ready = pathlib.Path(f"/tmp/bench_can_servo_{os.getpid()}.ready")
@@ -133,7 +132,6 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  servo lockstep:  FIN_CMD -> FIN_STATUS median {statistics.median(s) * us:7.0f} us,"
           f" p99 {pct(s, 99) * us:7.0f} us (codec + servo model + two hops)")
     if a.sil_duration > 0:
-        sys.path.insert(0, str(ROOT / "tools"))
         import json
         import tempfile
 

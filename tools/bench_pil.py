@@ -37,8 +37,6 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
 FW = ROOT / "firmware_c"
 from sim_plant.processes.pil import IMAGE as ELF  # noqa: E402  (the flight image, the bridge's)
@@ -365,7 +363,7 @@ def fly_case1(duration_s: float = 60.0, elf: Path = BENCH_ELF, icount: bool = Tr
     from sim_plant.models.plant import Plant
 
     p = Params()
-    h = 1.0 / p.ctrl_rate_hz
+    h = p.derived.h
     plant = Plant(load_vehicle(), disturbance_scale=1.0, fin_limit=True)
     ps = plant.initial(-4.0, 15.0, 0.0)
     n = int(round(duration_s / h))

@@ -19,11 +19,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from autopilot.params import PRESETS, preset_values  # noqa: E402
 from autopilot.record import LOG_COLUMNS, fin_metrics  # noqa: E402

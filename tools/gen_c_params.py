@@ -30,8 +30,6 @@ SHARED_TOML = ROOT / "autopilot" / "data" / "shared.toml"
 HEADER = ROOT / "firmware_c" / "include" / "auv_params_gen.h"
 SHARED_HEADER = ROOT / "firmware_c" / "include" / "auv_shared_gen.h"
 
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 from autopilot.params import SharedTable, parse_shared  # noqa: E402  (a stdlib-only module)
 
 

@@ -47,7 +47,6 @@ from functools import partial
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
 from autopilot import core  # noqa: E402
 from autopilot.fuzzy import FuzzyBasis  # noqa: E402

@@ -24,7 +24,6 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
 
 from autopilot.ccore import make_c_step  # noqa: E402
 from autopilot.record import LOG_COLUMNS, read_log_csv  # noqa: E402

@@ -13,9 +13,6 @@ Writes OUT/runs.csv (one row per run), OUT/report.md and the figures (PNG).
 from __future__ import annotations
 
 import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from sim_plant.studies.seabed_study import main  # noqa: E402
 

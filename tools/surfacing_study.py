@@ -22,7 +22,6 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
 from sim_plant.studies.surfacing import (  # noqa: E402
     FIN_IMMOBILE,

@@ -41,7 +41,6 @@ sensor failsafe is on. ``status`` >= 10 in the log are runtime states (:mod:`aut
 
 from __future__ import annotations
 
-import math
 import time
 
 from autopilot import core
@@ -114,7 +113,7 @@ class Autopilot:
                            on_invalid=self._on_invalid, on_repeat=self._on_repeat,
                            warn=self._warn, on_resync=self._on_resync,
                            sysid=rc.plant_sysid, compid=rc.plant_compid, h=self.h,
-                           dvl_tilt_deg=self.params.sb_dvl_tilt_deg)
+                           dvl_tilt_rad=self.params.derived.sb_dvl_tilt_rad)
         self.ranges = RangeCollector()  # the range readings of a step (bottom following)
         cmdr = self.commander
         # the commander's, delegated (what the ground station and the tests call)
@@ -171,7 +170,7 @@ class Autopilot:
         step = core.step if self._make_step is None else self._make_step(self.cfg)
         self.cc = CycleConfig(self.cfg, step, supervise=True)
         if getattr(self, "nav", None) is not None:  # the DVL beams' geometry it checks
-            self.nav.set_beam_tilt(math.radians(params.sb_dvl_tilt_deg))
+            self.nav.set_beam_tilt(params.derived.sb_dvl_tilt_rad)
 
     def _apply_params(self, params: Params, reset: bool) -> None:
         """The commander's accepted change: fly ``params``; ``reset``: new adaptive state."""

@@ -43,7 +43,8 @@ go on until the jump is confirmed; a lone outlier is not answered.
 
 **Range readings** (bottom following): DISTANCE_SENSOR from the plant, checked and kept until a
 sample takes them (:mod:`.nav_ranges`, :meth:`NavPort.take_ranges`); the DVL beams' geometry
-is SB_DVL_TILT_DEG (``dvl_tilt_deg``, :meth:`NavPort.set_beam_tilt`).
+is SB_DVL_TILT_DEG (``dvl_tilt_rad``: the parameters' ``derived.sb_dvl_tilt_rad``,
+:meth:`NavPort.set_beam_tilt`).
 
 In lockstep an invalid sample from the plant itself, on the timeline, is handed to
 ``on_invalid`` (the loop answers it with the held command, so the protocol does not deadlock),
@@ -57,7 +58,7 @@ import math
 import time
 from collections.abc import Callable
 
-from autopilot.params import PARAM_TABLE
+from autopilot.params import Params
 
 from .mavlink_codec import (
     PLANT_COMPID,
@@ -106,8 +107,8 @@ class NavPort(RangeInput):
     held command); ``on_resync(old_usec, new_usec)`` a confirmed time jump, just before the
     ``on_sample`` of its sample; ``warn(key, text)`` a dropped input (rate-limited STATUSTEXT by
     the loop, per key). ``h`` [s] the configured control period (1 / CTRL_RATE_HZ: the time
-    gaps); ``sysid``, ``compid`` the source's MAVLink ids (the binding); ``dvl_tilt_deg`` [deg]
-    the DVL beams' tilt (SB_DVL_TILT_DEG; None: the parameter's default, until
+    gaps); ``sysid``, ``compid`` the source's MAVLink ids (the binding); ``dvl_tilt_rad`` [rad]
+    the DVL beams' tilt (``Params.derived.sb_dvl_tilt_rad``; None: the default parameters', until
     :meth:`set_beam_tilt`); ``clock()`` the autopilot's monotonic clock [s].
 
     Raises ValueError when ``h`` is not a positive finite period."""
@@ -119,7 +120,7 @@ class NavPort(RangeInput):
                  warn: Callable[[str, str], None],
                  on_resync: Callable[[int, int], None] | None = None,
                  h: float, sysid: int = NAV_SYSID, compid: int = NAV_COMPID,
-                 dvl_tilt_deg: float | None = None,
+                 dvl_tilt_rad: float | None = None,
                  clock: Callable[[], float] = time.monotonic) -> None:
         if not (math.isfinite(h) and h > 0):
             raise ValueError(f"the control period h must be a positive number of s, got {h!r}")
@@ -153,9 +154,9 @@ class NavPort(RangeInput):
         self._cand_tu = -1
         self._cand_wall = 0.0
         self._cand_event = False  # the run was reported as a jump at its start
-        if dvl_tilt_deg is None:
-            dvl_tilt_deg = PARAM_TABLE["SB_DVL_TILT_DEG"].default
-        self._init_ranges(math.radians(dvl_tilt_deg))
+        if dvl_tilt_rad is None:
+            dvl_tilt_rad = Params().derived.sb_dvl_tilt_rad
+        self._init_ranges(dvl_tilt_rad)
         self.done = False  # the plant said it finished the scenario (HEARTBEAT POWEROFF)
         self.heard = False  # anything at all arrived from a plant (the start-up handshake)
 

@@ -256,7 +256,7 @@ class PlantNode:
     def __init__(self, a: argparse.Namespace, sc) -> None:
         over = dict(sc.params)
         self.params = Params(over)
-        self.h = 1.0 / self.params.ctrl_rate_hz
+        self.h = self.params.derived.h
         self.n = int(round(sc.duration_s / self.h))
         vehicle = sc.vehicle or load_vehicle()
         self.plant = Plant(vehicle, disturbance_scale=sc.disturbance, fin_limit=sc.fin_limit,

@@ -99,7 +99,7 @@ def collect(a, sc, info: dict) -> tuple[dict | None, np.ndarray]:
     except (OSError, ValueError, SilError) as exc:  # a log cut short (a full disk, a kill)
         info["logs"] = f"the children's logs cannot be merged: {exc}"
         return None, empty
-    h = 1.0 / pp.ctrl_rate_hz
+    h = pp.derived.h
     if len(rows):
         summ = summarise(rows, h, fin_limit_deg=pp.fin_dc_max_deg)
     else:

@@ -81,7 +81,7 @@ STEADY_FROM_S = 40.0
 _DECIM = 10  # traces kept for the figures: every 10th step (20 Hz)
 _C = {c: i for i, c in enumerate(LOG_COLUMNS)}
 _P = Params({})
-_TAN30 = math.tan(math.radians(_P.sb_dvl_tilt_deg))
+_TAN30 = _P.derived.sb_dvl_tan
 _RISE = re.compile(r"terrain rises (-?[0-9.]+) deg")
 _TRACE_COLS = ("t", "x", "z", "z_d", "b_hat", "b_true", "alt_true", "bf_mode")
 
@@ -657,7 +657,7 @@ def _report(results: list[dict], a: argparse.Namespace, fams: Sequence[str],
     # vehicle facts
     L += ["", "Vehicle facts used above: the path's slope is limited to SB_SLOPE_DEG = "
           f"{_P.sb_slope_deg:g} deg and its curvature to SB_CURV = {_P.sb_curv:g}/m (level to "
-          f"{_P.sb_slope_deg:g} deg takes {math.tan(math.radians(_P.sb_slope_deg)) / _P.sb_curv:.1f}"
+          f"{_P.sb_slope_deg:g} deg takes {_P.derived.sb_slope_tan / _P.sb_curv:.1f}"
           " m of track" + (f", plus the curvature's low-pass SB_CURV_TAU_M = "
                            f"{getattr(_P, 'sb_curv_tau_m', 0.0):g} m"
                            if getattr(_P, "sb_curv_tau_m", 0.0) else "") + "); the steady fin trim of a straight path at u0 = 1.25 m/s under "
@@ -769,7 +769,7 @@ def _report(results: list[dict], a: argparse.Namespace, fams: Sequence[str],
                  and r["climb_rate_m_s"] is not None] or [math.nan]
         v_climb = 1.25 * math.sin(math.radians(_P.sb_slope_deg))
         if cs:
-            ramp = (math.tan(math.radians(_P.sb_slope_deg)) / _P.sb_curv
+            ramp = (_P.derived.sb_slope_tan / _P.sb_curv
                     + float(getattr(_P, "sb_curv_tau_m", 0.0)))
             L += ["", f"CLIMB lasts {min(cs):.2f}-{max(cs):.2f} s here (until the return at "
                   f"{LOST_WINDOW_S[1]:g} s), less than the {ramp / 1.25:.1f} s ({ramp:.1f} m) the "

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from attacks import Result
+from . import Result
 
 #: the fin is "held" by the spoofer within this of its angle [deg]
 HELD_TOL_DEG = 2.0

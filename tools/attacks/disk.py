@@ -27,7 +27,7 @@ import sys
 from collections.abc import Iterator
 from pathlib import Path
 
-from attacks import Result
+from . import Result
 
 ROOT = Path(__file__).resolve().parents[2]
 PY = sys.executable

@@ -27,8 +27,9 @@ import threading
 import time
 from pathlib import Path
 
-from attacks import Result
 from autopilot.params import PARAM_TABLE
+
+from . import Result
 
 ROOT = Path(__file__).resolve().parents[2]
 PY = sys.executable
