@@ -2,7 +2,7 @@
 Zhang). It imports nothing of the simulator (``sim_plant``) or its dependencies.
 
 The core (every module here but the I/O edge ``autopilot.runtime`` and the C binding
-``autopilot.ccore``) is pure: it imports no socket, pymavlink or python-can (tests/test_purity.py
+``autopilot.ccore``) is pure: it imports no socket, pymavlink or python-can (tests/house/test_purity.py
 checks). :mod:`autopilot.core` is the control law, :mod:`autopilot.cycle` the one control cycle
 every runner calls (core, supervisor, log row), :mod:`autopilot.record` the log row and the
 summary, :mod:`autopilot.flight_config` the flight configuration file (the simulation scenario

@@ -116,7 +116,7 @@ $(B)/test_san_dronecan: $(DC_TEST_SRCS) $(DC_SRCS) $(HDRS)
 	@mkdir -p $(B)
 	$(CC) $(WARN) -Wno-missing-prototypes $(FPFLAGS) $(SAN) -Iinclude -Isrc $(DC_TEST_SRCS) $(DC_SRCS) -o $@ -lcmocka $(LDLIBS)
 
-# the DroneCAN tests alone (tests/test_dronecan_c.py)
+# the DroneCAN tests alone (tests/c/test_dronecan_c.py)
 test-dronecan:
 ifeq ($(HAVE_CMOCKA),yes)
 	$(MAKE) $(B)/test_dronecan

@@ -4,7 +4,7 @@ servo model, the seabed and the range sensors) made from the plain-data scenario
 (``auv-sim``, ``auv-sil``, ``auv-plant``).
 
 A module of its own so that the three commands share it without importing each other (no
-import circle: tests/test_import_graph.py); :mod:`sim_plant.cli` re-exports every name.
+import circle: tests/house/test_import_graph.py); :mod:`sim_plant.cli` re-exports every name.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 bottom-following figures, the failsafe events, one line each.
 
 A module of its own so that both commands share it without importing each other (no import
-circle: tests/test_import_graph.py); :mod:`sim_plant.cli` and :mod:`sim_plant.processes.sil` re-export
+circle: tests/house/test_import_graph.py); :mod:`sim_plant.cli` and :mod:`sim_plant.processes.sil` re-export
 their names.
 """
 

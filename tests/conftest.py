@@ -1,5 +1,5 @@
 """Shared test helpers, and the CI switch: under ``AUV_CI_STRICT=1`` (set by ``.ci/run``) a
-test that skips for a missing tool FAILS with the same reason (tests/_require.py)."""
+test that skips for a missing tool FAILS with the same reason (tests/support/require.py)."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ import math
 import os
 from pathlib import Path
 
-import _cbuild
-import _require
 import pytest
 
 from autopilot import Params, core
 from autopilot.params import preset_values
+from tests.support import cbuild as _cbuild
+from tests.support import require as _require
 
 _COLLECTED = pytest.StashKey[set]()
 _TOOL_SKIPS = pytest.StashKey[list]()
@@ -21,7 +21,7 @@ _TOOL_SKIPS = pytest.StashKey[list]()
 def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line(
         "markers", "auv_covered_by(path, reason): the resource is missing here but the test "
-        "file `path` runs this one elsewhere (tests/_require.py: covered_by)")
+        "file `path` runs this one elsewhere (tests/support/require.py: covered_by)")
     config.stash[_TOOL_SKIPS] = []
 
 
@@ -66,7 +66,7 @@ _UML_TEST = "test_can_uml.py::test_vcan_integration_suite_through_with_vcan"
 
 def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config,
                                   items: list[pytest.Item]) -> None:
-    """tests/test_can_uml.py's guest suite (about 6 minutes in a User-Mode Linux guest, mostly
+    """tests/sil_can/test_can_uml.py's guest suite (about 6 minutes in a User-Mode Linux guest, mostly
     one core) starts now, in the background, and its test runs last and waits for it: the
     rest of the suite runs meanwhile on the other core. ``AUV_UML_BACKGROUND=0``: it runs in
     its place, in the foreground."""
@@ -110,7 +110,7 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config: pytest.Config)
 
 @pytest.fixture(scope="session", autouse=True)
 def _c_core_built() -> None:
-    """``make -C firmware_c shared`` once per session (tests/_cbuild.py): autopilot.ccore only
+    """``make -C firmware_c shared`` once per session (tests/support/cbuild.py): autopilot.ccore only
     loads the library, never builds it. A missing tool or a failed build fails or skips only
     the tests that load the library (their CCoreUnavailable, or _cbuild.require_c_core)."""
     _cbuild.build()
@@ -137,7 +137,7 @@ def close(a: float, b: float, rel: float = 1e-12, abs_: float = 1e-12) -> bool:
 def procs():
     """Child processes started in their own process groups, all killed at the end of the test
     (``_sil_util.Procs``)."""
-    from _sil_util import Procs
+    from tests.support.sil_util import Procs
 
     p = Procs()
     yield p

@@ -16,7 +16,7 @@ instructions, and a step that starts at the same phase of the tick always gives 
 (``sleep=off``: the idle WFI jumps to the interrupt exactly); the figures are repeatable.
 
 Also the driver of the firmware over its UART (:class:`PilQemu`), used by
-tests/test_pil_firmware.py.
+tests/c/test_pil_firmware.py.
 """
 
 from __future__ import annotations

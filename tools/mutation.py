@@ -45,17 +45,17 @@ ROOT = Path(__file__).resolve().parents[1]
 #: process (no SIL, no C build); a killed mutant stops at its first failure (-x).
 MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
     "core": ("autopilot/core.py", (
-        "tests/test_equations.py", "tests/test_properties.py", "tests/test_mutants_core.py",
-        "tests/test_closed_loop.py::test_case_ii_converges",
-        "tests/test_bottom_follow.py::test_too_close_climbs_at_the_pitch_limit")),
+        "tests/core/test_equations.py", "tests/core/test_properties.py", "tests/core/test_mutants_core.py",
+        "tests/sim/test_closed_loop.py::test_case_ii_converges",
+        "tests/core/test_bottom_follow.py::test_too_close_climbs_at_the_pitch_limit")),
     "supervisor": ("autopilot/supervisor.py", (
-        "tests/test_supervisor.py", "tests/test_mutants_supervisor.py")),
+        "tests/core/test_supervisor.py", "tests/core/test_mutants_supervisor.py")),
     "seabed": ("autopilot/seabed.py", (
-        "tests/test_mutants_seabed.py", "tests/test_bottom_follow.py", "-k",
+        "tests/core/test_mutants_seabed.py", "tests/core/test_bottom_follow.py", "-k",
         "not ardusub and not deterministic and not plots and not paper_seabed")),
     "nav_port": ("autopilot/runtime/nav_port.py", (
-        "tests/test_plant_time.py", "tests/test_plant_binding.py",
-        "tests/test_plant_resync.py")),
+        "tests/runtime/test_plant_time.py", "tests/runtime/test_plant_binding.py",
+        "tests/sil_can/test_plant_resync.py")),
 }
 
 #: seconds a mutant's tests may take before it counts as a timeout (killed)

@@ -9,7 +9,7 @@ link encoding (``auv-sim run --core c --c-real float --link-encoding float32``, 
 Prints one row per state: the settle times, peak commands and IAE(z_e) of both and their
 differences, the largest depth and command differences along the run, the first step at which
 the commands differ and the share of steps whose commands are bit-identical. The tolerance the
-tests hold (tests/test_pil.py, docs/pil.md): settle within 0.05 s, peak command and IAE within
+tests hold (tests/c/test_pil.py, docs/pil.md): settle within 0.05 s, peak command and IAE within
 1 %, depth within 0.02 m.
 """
 
@@ -33,7 +33,7 @@ from sim_plant.studies.paper import CASE_II_STATES  # noqa: E402
 
 STATES = {"case1": (-4.0, 15.0, 0.0),
           **{f"case2_state{i}": s for i, s in enumerate(CASE_II_STATES, 1)}}
-#: the tolerance (tests/test_pil.py): settle [s], peak command and IAE [share], depth [m]
+#: the tolerance (tests/c/test_pil.py): settle [s], peak command and IAE [share], depth [m]
 TOL = {"settle_s": 0.05, "peak_share": 0.01, "iae_share": 0.01, "depth_m": 0.02}
 _C = {n: i for i, n in enumerate(LOG_COLUMNS)}
 

@@ -3,7 +3,7 @@
 :class:`FinServo` is what :class:`autopilot.runtime.loop.Autopilot` calls on its servo link,
 whatever the CAN profile: the DBC one (:class:`autopilot.runtime.servo_link.ServoLink`,
 fin_servo.dbc) and DroneCAN (:class:`autopilot.runtime.dronecan_link.DronecanLink`,
-docs/dronecan.md) both satisfy it structurally (``tests/test_fin_servo_protocol.py``). Times
+docs/dronecan.md) both satisfy it structurally (``tests/runtime/test_fin_servo_protocol.py``). Times
 are the runtime's control clock [s] (simulation time in lockstep, the monotonic clock in real
 time); angles are in rad.
 

@@ -1,7 +1,7 @@
 """The hot-path MAVLink 2 codec of the plant link: the three messages of every lockstep step
 (ODOMETRY, ACTUATOR_OUTPUT_STATUS, HIL_ACTUATOR_CONTROLS) framed and parsed without
 pymavlink's generic code, and MAVLink's X.25 CRC at C speed (a part of
-:mod:`.mavlink_codec`; tests/test_mavlink_codec.py checks it against pymavlink).
+:mod:`.mavlink_codec`; tests/runtime/test_mavlink_codec.py checks it against pymavlink).
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ def x25crc16(buf: bytes) -> int:
 # at import time, MAVLink 2 framing with sequence numbers and payload zero-truncation, and the
 # X.25 CRC in one C call (:func:`x25crc16`). The bytes are those of ``msg.pack(mav)`` and the
 # decoded messages are instances of pymavlink's classes with the attributes its ``decode`` sets
-# (tests/test_mavlink_codec.py checks both). Everything else (HEARTBEAT, the GCS link, signed
+# (tests/runtime/test_mavlink_codec.py checks both). Everything else (HEARTBEAT, the GCS link, signed
 # frames) stays on pymavlink.
 
 _V2_HEADER = struct.Struct("<BBBBBBBHB")

@@ -2,7 +2,7 @@
 
 The DBC is the one definition of the protocol; frames are encoded and decoded with cantools
 from it. This module lives in the runtime, not in the core, because ``import cantools`` imports
-python-can (and with it ``socket``): the core must stay free of both (tests/test_purity.py).
+python-can (and with it ``socket``): the core must stay free of both (tests/house/test_purity.py).
 
 Frames (standard 11-bit ids, DLC 8, little-endian, reserved bits 0):
 

@@ -3,7 +3,7 @@ does (:func:`vehicle_mode`), shared by the ground-station port (:mod:`.gcs_port`
 DO_SET_MODE) and its small services (:mod:`.gcs_services`: AVAILABLE_MODES, CURRENT_MODE).
 
 A module of its own so that neither of the two imports the other's module for them (no import
-circle: tests/test_import_graph.py); :mod:`.gcs_port` re-exports every name.
+circle: tests/house/test_import_graph.py); :mod:`.gcs_port` re-exports every name.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ profile, and :mod:`sim_plant.processes.servo_dronecan`) and the in-process chain
 :mod:`sim_plant.processes.servo_node`'s docstring.
 
 A module of its own so that the two nodes share it without importing each other (no import
-circle: tests/test_import_graph.py); :mod:`sim_plant.processes.servo_node` re-exports every name.
+circle: tests/house/test_import_graph.py); :mod:`sim_plant.processes.servo_node` re-exports every name.
 """
 
 from __future__ import annotations

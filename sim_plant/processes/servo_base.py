@@ -4,7 +4,7 @@ clock, one frame out on the bus, the SAFE latch in the summary, and the two loop
 real time) that drive a node.
 
 A module of its own so that the two nodes share it without importing each other (no import
-circle: tests/test_import_graph.py); :mod:`sim_plant.processes.servo_node` re-exports every name.
+circle: tests/house/test_import_graph.py); :mod:`sim_plant.processes.servo_node` re-exports every name.
 """
 
 from __future__ import annotations

@@ -28,7 +28,7 @@ every combination. What is neglected is the rate of d itself (d_dot <= d_amp d_o
 0.025 1/s), slow against the heave's second. A boundary-value or long closed-loop solution
 would carry that term but would belong to one time-phasing of path and disturbance and cost a
 simulation per scenario; the check against the closed loop (:func:`check_against_closed_loop`,
-tests/test_feasibility.py, docs/campaign/report.md) shows what it is worth: the saturated law's
+tests/studies/test_feasibility.py, docs/campaign/report.md) shows what it is worth: the saturated law's
 settled fin (1 s mean) is the trim within 0.5 deg rms, 1.1 deg at most, on the nominal vehicle;
 with the fin limit lifted to 89 deg it holds the computed trim of 34-50 deg at 2x (39) within
 0.6 deg rms, 1.8 deg at most.

@@ -112,7 +112,7 @@ def casadi_rhs(vehicle: Vehicle, disturbance_scale: float = 1.0):
     dynamics (3) with f_w, f_q, g_q of :class:`autopilot.vehicle.Vehicle` (re-expressed here in
     CasADi symbols), the disturbances (39) scaled by ``disturbance_scale`` and the fin lag
     delta_dot = (delta_c - delta) / lambda_s; u_dot = 0 (Assumption 2). It is what
-    :meth:`sim_plant.models.plant.Plant.deriv` computes (tests/test_min_time.py holds them equal).
+    :meth:`sim_plant.models.plant.Plant.deriv` computes (tests/studies/test_min_time.py holds them equal).
     """
     import casadi as ca
 

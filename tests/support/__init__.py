@@ -1,0 +1,2 @@
+"""What the tests share: tool requirements, the C build, SIL processes, C vectors, the
+network."""
