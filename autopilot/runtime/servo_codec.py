@@ -4,19 +4,7 @@ The DBC is the one definition of the protocol; frames are encoded and decoded wi
 from it. This module lives in the runtime, not in the core, because ``import cantools`` imports
 python-can (and with it ``socket``): the core must stay free of both (tests/house/test_purity.py).
 
-Frames (standard 11-bit ids, DLC 8, little-endian, reserved bits 0):
-
-=============  =====  ==================  =====================================================
-frame          id     direction           signals
-=============  =====  ==================  =====================================================
-FIN_CMD        0x201  autopilot -> servo  CMD_ANGLE int16 0.01 deg [-180, 180], ENABLE,
-                                          LOCKSTEP, COUNTER 4 bit, STEP uint32, CRC
-FIN_STATUS     0x181  servo -> autopilot  MEAS_ANGLE, TRACKED_CMD int16 0.01 deg [-180, 180],
-                                          STATE 2 bit, COUNTER, FAULT_STUCK/OFFSET/
-                                          OVERCURRENT/SLOW/ANY, STEP_LSB, CRC
-FIN_HEARTBEAT  0x701  servo -> autopilot  UPTIME s, CURRENT 0.05 A, TEMPERATURE degC,
-                                          SUPPLY_VOLTAGE 0.1 V, FW_VERSION, COUNTER, CRC
-=============  =====  ==================  =====================================================
+The frames, their ids and signals: :mod:`.servo_frames` (the table there).
 
 Byte 7 of every frame is a CRC-8/SAE-J1850 (poly 0x1D, init 0xFF, xorout 0xFF) over the id
 (two bytes, low first) and bytes 0-6, so a frame copied onto another id fails its CRC too.

@@ -12,29 +12,14 @@ import pytest
 
 from autopilot.core import STATUS_NONFINITE_UPDATE, STATUS_REJECTED_INPUT
 from autopilot.fallback import BASIS_NAV, BASIS_OPEN_LOOP
-from autopilot.params import Params
 from autopilot.supervisor import (
     Action,
     SupervisorInput,
-    SupervisorState,
     Trigger,
     clear_latched,
     fin_reference,
-    supervise,
 )
-
-P = Params()
-H = 0.005
-
-
-def fly(inputs, p=P, s=None):
-    """The supervisor over the inputs: (final state, [(t, Decision)])."""
-    s = s or SupervisorState()
-    out = []
-    for inp in inputs:
-        s, d = supervise(p, s, inp)
-        out.append((inp.t, d))
-    return s, out
+from tests.support.supervision import H, P, fly
 
 
 def nominal(t, **kw):

@@ -15,23 +15,7 @@ from autopilot.supervisor import (
     clear_latched,
     supervise,
 )
-
-P = Params()
-H = 0.005
-
-
-def fly(inputs, p=P, s=None):
-    """Run the supervisor over (t, SupervisorInput) and return every decision."""
-    s = s or SupervisorState()
-    out = []
-    for inp in inputs:
-        s, d = supervise(p, s, inp)
-        out.append((inp.t, d))
-    return s, out
-
-
-def first(out, trig):
-    return next((t for t, d in out if trig in d.active), None)
+from tests.support.supervision import H, P, first, fly
 
 
 def nominal(t, **kw):
