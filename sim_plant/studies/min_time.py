@@ -66,6 +66,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from autopilot.guidance import guidance
+from autopilot.params import Params
 from autopilot.path import Path, SinusoidPath, path_frame
 from autopilot.record import SETTLE_V_RAD, SETTLE_Z_M
 from autopilot.vehicle import Vehicle, load_vehicle
@@ -81,8 +82,9 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: The product's control period [s] (200 Hz, CTRL_RATE_HZ's default): the verification's step.
-CONTROL_DT_S = 0.005
+#: The product's control period [s] (CTRL_RATE_HZ's default, 200 Hz: the parameter table's
+#: derived period): the verification's step.
+CONTROL_DT_S = Params().derived.h
 #: The approach grids N of the grid study, coarse to fine.
 DEFAULT_GRIDS = (25, 50, 100, 200)
 #: Where tools/min_time_bound.py writes the per-state bounds.
