@@ -15,13 +15,7 @@ This module is the link's one import path; the parts, one job each:
 * :mod:`.mavlink_decoder`: datagram decoding (:class:`DatagramDecoder`), bad input counted by
   kind (:class:`BadInput`).
 
-Signing (optional, ``auv-autopilot --plant-signing-key FILE``, ``auv-plant --signing-key FILE``):
-:class:`LinkSigning` signs every outgoing frame and verifies every incoming one per the MAVLink 2
-signing spec (SHA-256 of key + frame, truncated to 48 bits; a timestamp in 10 us units since
-2015-01-01 strictly increasing per stream (link id, sysid, compid)), on the hot path too
-(:meth:`DatagramDecoder.decode_sample_signed`, :meth:`FastCodec.frame_signed`). Unsigned,
-badly signed and replayed frames are refused (counted as ``bad_signature``, by reason in
-:attr:`LinkSigning.counts`).
+Signing (optional, ``--plant-signing-key FILE``): :mod:`.mavlink_signing` says how it works.
 
 Every datagram is decoded on its own (:class:`DatagramDecoder`), never as a byte stream: a
 truncated packet cannot swallow the next datagram. Bad input is counted by kind and dropped.
