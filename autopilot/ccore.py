@@ -41,9 +41,11 @@ from typing import Protocol
 import numpy as np
 
 from .core import CoreConfig, CoreState, Diagnostics, Measurement, StepOutput
+from .core3d import Core3Config, Core3State, Measurement3, Step3Output
 from .guidance import Guidance
 from .params import PARAM_TABLE, SHARED, ParamDef, Params
 from .path import SinusoidPath, StraightPath
+from .path3d import MAX_SEGMENTS, DepthProfile, HorizontalPath
 from .seabed import LocalPath, RangeInput, SeabedState, SeabedTerms
 from .vehicle import Vehicle
 
@@ -69,6 +71,7 @@ __all__ = [
     "lib_path",
     "load",
     "make_c_step",
+    "make_c_step3",
     "param_table_mismatches",
 ]
 
@@ -110,7 +113,11 @@ C_STRUCT_NAMES = {
     "PathPoint": "auv_path_point", "Ranges": "auv_ranges", "SbState": "auv_sb_state",
     "SbTerms": "auv_sb_terms", "ServoCmd": "servo_cmd_t", "ServoStatus": "servo_status_t",
     "ServoHeartbeat": "servo_heartbeat_t", "ServoCounter": "servo_counter_t",
+    "Segment": "auv_segment", "HPath": "auv_hpath", "Meas3": "auv_meas3",
+    "State3": "auv_state3", "Output3": "auv_output3",
 }
+#: the reals of autopilot.path3d.Segment the C auv_segment holds (then kind, label: int32)
+_SEG_REALS = ("s0", "length", "x0", "y0", "chi0", "cx", "cy", "radius", "turn")
 
 
 class CCoreUnavailable(OSError):
@@ -259,10 +266,31 @@ def _structs(real_t):
     class PathPoint_(ct.Structure):
         _fields_ = [(n, real_t) for n in ("x_d", "z_d", "v_d", "kappa", "norm_dp")]
 
+    class Segment_(ct.Structure):
+        _fields_ = [(n, real_t) for n in _SEG_REALS] + [("kind", ct.c_int32),
+                                                        ("label", ct.c_int32)]
+
+    class HPath_(ct.Structure):
+        _fields_ = [("seg", Segment_ * MAX_SEGMENTS), ("starts", real_t * MAX_SEGMENTS),
+                    ("n", ct.c_int32)]
+
+    class Meas3_(ct.Structure):
+        _fields_ = [(n, real_t) for n in ("t", "x", "y", "z", "phi", "theta", "psi", "u", "v",
+                                          "w", "p", "q", "r")]
+
+    class State3_(ct.Structure):
+        _fields_ = [("vert", State_), ("horiz", State_), ("psi_u", real_t), ("xi", real_t)]
+
+    class Output3_(ct.Structure):
+        _fields_ = [("elevator", real_t), ("rudder", real_t), ("xi", real_t),
+                    ("status", ct.c_int), ("status_h", ct.c_int), ("vert", Output_),
+                    ("horiz", Output_)]
+
     return dict(
         Params=Params_, Path=Path_, Vehicle=Vehicle_, Basis=Basis_, Config=Config_,
         Meas=Meas_, State=State_, Guid=Guid_, Diag=Diag_, Output=Output_, PathPoint=PathPoint_,
-        Ranges=Ranges_, SbState=SbState_, SbTerms=SbTerms_,
+        Ranges=Ranges_, SbState=SbState_, SbTerms=SbTerms_, Segment=Segment_, HPath=HPath_,
+        Meas3=Meas3_, State3=State3_, Output3=Output3_,
         **SERVO_STRUCTS,
     )
 
@@ -468,6 +496,19 @@ class CLib:
         sig("auv_step_dt", i8, P(S["Config"]), P(S["State"]), P(S["Meas"]), r, P(S["Output"]))
         sig("auv_step_rng", i8, P(S["Config"]), P(S["State"]), P(S["Meas"]), r,
             P(S["Ranges"]), P(S["Output"]))
+        # 3-D paths and core (auv_path3d.c, auv_core3d.c)
+        sig("auv_hpath_init", i8, P(S["HPath"]), P(S["Segment"]), ct.c_int)
+        sig("auv_hpath_locate", ct.c_int, P(S["HPath"]), r)
+        sig("auv_hpath_eval", None, P(S["HPath"]), r, P(r))
+        sig("auv_path_horizontal", None, P(S["Path"]), P(S["HPath"]))
+        sig("auv_path_profile", None, P(S["Path"]), r, r)
+        sig("auv_state3_init", None, P(S["Config"]), P(S["Config"]), P(S["State3"]), r, r)
+        sig("auv_unwrap", r, r, r)
+        sig("auv_along_track", r, P(S["HPath"]), r, r, r)
+        c3 = (P(S["Config"]), P(S["Config"]), P(S["HPath"]), P(S["State3"]), P(S["Meas3"]))
+        sig("auv_step3", i8, *c3, P(S["Output3"]))
+        sig("auv_step3_dt", i8, *c3, r, P(S["Output3"]))
+        sig("auv_step3_rng", i8, *c3, r, P(S["Ranges"]), P(S["Output3"]))
 
     def _check_abi(self) -> None:
         """Every mirrored struct: sizeof and each field's offset and size as in C."""
@@ -503,9 +544,41 @@ class CLib:
                 cp.v[idx] = v
         return cp
 
+    def hpath(self, hp: HorizontalPath):
+        """The C auv_hpath of a HorizontalPath. Raises ValueError when C refuses it (more than
+        MAX_SEGMENTS segments, a non-finite or impossible segment, starts not increasing) or
+        when its starts are not its segments' s0 (the C curve has no separate starts)."""
+        segs = tuple(hp.segments)
+        if tuple(hp.starts) != tuple(sg.s0 for sg in segs):
+            raise ValueError("HorizontalPath.starts are not its segments' s0")
+        n = len(segs)
+        arr = (self.S["Segment"] * max(n, 1))()
+        try:
+            for i, sg in enumerate(segs):
+                c = arr[i]
+                for f in _SEG_REALS:
+                    setattr(c, f, getattr(sg, f))
+                c.kind, c.label = sg.kind, sg.label
+        except (TypeError, AttributeError, ct.ArgumentError) as exc:
+            raise ValueError(f"not a path3d.Segment: {exc}") from None
+        chp = self.S["HPath"]()
+        e = self.lib.auv_hpath_init(ct.byref(chp), arr, n)
+        if e < 0:
+            raise ValueError(f"C core refused the horizontal path ({n} segments): "
+                             f"{ERRORS.get(-e, e)} ({e})")
+        return chp
+
     def path(self, path) -> object:
+        """The C auv_path of a path. For a HorizontalPath the returned object holds the C
+        auv_hpath its user pointer points to (attribute ``hpath``): keep it alive."""
         cpath = self.S["Path"]()
-        if isinstance(path, SinusoidPath):
+        if isinstance(path, HorizontalPath):
+            chp = self.hpath(path)
+            self.lib.auv_path_horizontal(ct.byref(cpath), ct.byref(chp))
+            cpath.hpath = chp  # the C path points into it
+        elif isinstance(path, DepthProfile):
+            self.lib.auv_path_profile(ct.byref(cpath), path.z0, path.slope)
+        elif isinstance(path, SinusoidPath):
             self.lib.auv_path_sinusoid(ct.byref(cpath), path.a, path.z0, path.b, path.omega)
         elif isinstance(path, StraightPath):
             self.lib.auv_path_straight(ct.byref(cpath), path.x0, path.z0, path.gamma)
@@ -513,7 +586,8 @@ class CLib:
             self.lib.auv_path_local(ct.byref(cpath), path.s0, path.z0, path.z1, path.z2)
         else:
             raise NotImplementedError(
-                "the C core supports SinusoidPath, StraightPath and LocalPath, not "
+                "the C core supports SinusoidPath, StraightPath, LocalPath, HorizontalPath "
+                "and DepthProfile, not "
                 f"{type(path).__name__}"
             )
         return cpath
@@ -534,6 +608,7 @@ class CLib:
                                      cfg.disturbance_scale)
         if e < 0:
             raise ValueError(f"C core refused the configuration: {ERRORS.get(-e, e)} ({e})")
+        cc.keep = cpath  # a HorizontalPath's auv_hpath, pointed to by cc.path.user
         if cc.ctrl != cfg.ctrl or cc.basis.n_rules != cfg.basis.n_rules:
             raise ValueError("CoreConfig is inconsistent with its params (ctrl / rules)")
         if self.real == "double" and (cc.h != cfg.h or cc.dc_max != cfg.dc_max):
@@ -558,6 +633,204 @@ def load(real: str = "double") -> CLib:
     return lib
 
 
+class _Plane:
+    """The conversions of one plane between a CoreState / StepOutput and the C auv_state /
+    auv_output ``cst`` / ``co`` (standalone, or the members of an auv_state3 / auv_output3):
+    :meth:`put` writes a state into C before a step, :meth:`get` reads the step's result."""
+
+    def __init__(self, L: CLib, cfg: CoreConfig, cst, co) -> None:
+        self.cfg = cfg
+        self.cst, self.co = cst, co
+        self.n = cfg.basis.n_rules
+        self.fuzzy = cfg.ctrl != 0
+        self.Wview = np.ctypeslib.as_array(cst.W)  # (3, AUV_MAX_RULES) view on the C state
+        self.is_double = L.real == "double"
+        self.sb_on = bool(cfg.params.sb_enable)
+        if self.sb_on and (SeabedState._fields != _SB_FIELDS or SeabedTerms._fields != _SB_TERMS):
+            # autopilot.seabed changed its state or terms: the C mirror (auv_sb_state,
+            # auv_sb_terms) and this binding must follow it first
+            raise NotImplementedError(
+                f"the C core mirrors SeabedState{_SB_FIELDS} and SeabedTerms{_SB_TERMS}, not "
+                f"{SeabedState._fields} / {SeabedTerms._fields}")
+        csb = self.csb = cst.sb
+        # numpy views on the C grid and counters (reads by .tolist(), writes by slice)
+        self.v_ci, self.v_cb, self.v_cn = (np.ctypeslib.as_array(a)
+                                           for a in (csb.cell_i, csb.cell_b, csb.cell_n))
+        self.v_pb = np.ctypeslib.as_array(csb.pend_b)
+        self.v_rej = np.ctypeslib.as_array(csb.rejected)
+        self.v_pn = np.ctypeslib.as_array(csb.pend_n)
+        # the SeabedState the C state holds (None: unknown, copy in), and before the last put
+        self.cache = None
+        self.prior = self.sb0 = None
+
+    def sb_in(self, sb) -> None:
+        """Copy a SeabedState into the C state (the counters modulo 2^32)."""
+        self.cache = None
+        csb = self.csb
+        try:
+            ci, cb, cn, z0, z1, zh, mode, tv, acc, rej, pb, pn, z2 = sb
+            if not (len(ci) == len(cb) == len(cn) == SB_N_CELLS and len(rej) == SB_N_REJECT
+                    and len(pb) == len(pn) == SB_N_BEAMS):
+                raise ValueError
+            self.v_ci[:] = ci
+            self.v_cb[:] = cb
+            self.v_cn[:] = cn
+            self.v_pb[:] = pb
+            self.v_rej[:] = [int(k) & _MASK32 for k in rej]
+            self.v_pn[:] = [int(k) & _MASK32 for k in pn]
+            csb.z0, csb.z1, csb.z_hold, csb.t_valid, csb.z2 = z0, z1, zh, tv, z2
+            csb.mode = mode
+            csb.accepted = acc & _MASK32
+        except (TypeError, ValueError, OverflowError):
+            raise ValueError("state sb is not a SeabedState (autopilot.seabed): "
+                             f"{type(sb).__name__}") from None
+        self.cst.has_sb = 1
+
+    def sb_out(self, sb0, same_grid: bool):
+        """The SeabedState of the C state after a step from sb0 (() or a SeabedState);
+        same_grid: the C grid held exactly sb0's values before the step."""
+        csb = self.csb
+        if sb0:
+            acc0, rej0 = sb0[8], sb0[9]
+        else:
+            acc0, rej0 = 0, (0,) * SB_N_REJECT
+        acc_c = csb.accepted
+        acc = acc0 + ((acc_c - (acc0 & _MASK32)) & _MASK32)
+        rc = self.v_rej.tolist()
+        rej = tuple(r0 + ((c - (r0 & _MASK32)) & _MASK32)
+                    for r0, c in zip(rej0, rc, strict=True))
+        if same_grid and acc == acc0:
+            # no reading accepted: the grid is sb0's (copied in or the cached one)
+            ci, cb, cn = sb0[0], sb0[1], sb0[2]
+        else:
+            ci, cb, cn = (tuple(self.v_ci.tolist()), tuple(self.v_cb.tolist()),
+                          tuple(self.v_cn.tolist()))
+        if sb0 and rej == rej0:
+            rej = rej0
+        return _tnew(SeabedState, (ci, cb, cn, csb.z0, csb.z1, csb.z_hold, csb.mode,
+                                   csb.t_valid, acc, rej, tuple(self.v_pb.tolist()),
+                                   tuple(self.v_pn.tolist()), csb.z2)), acc, rej
+
+    def put(self, st: CoreState):
+        """Write ``st`` into the C state; the bookkeeping :meth:`get` needs."""
+        cst, n = self.cst, self.n
+        W_in = np.asarray(st.W, dtype=np.float64)
+        if W_in.shape != (3, n):
+            raise ValueError(f"state W has shape {W_in.shape}, expected (3, {n})")
+        cst.s = st.s
+        cst.E_hat = st.E_hat
+        cst.delta_c = st.delta_c
+        hist, flt = st.hist, st.flt
+        if hist:
+            # one C flag for both: core.step sets hist and flt together, initial_state clears both
+            if len(hist) != HIST_LEN or len(flt) != N_FLT:
+                raise ValueError(f"state hist / flt have lengths {len(hist)} / {len(flt)}, "
+                                 f"expected {HIST_LEN} / {N_FLT} (or both empty)")
+            hist_arr, flt_arr = cst.hist, cst.flt
+            for i in range(HIST_LEN):
+                hist_arr[i] = hist[i]
+            for i in range(N_FLT):
+                flt_arr[i] = flt[i]
+            cst.has_hist = 1
+        else:
+            if flt:
+                raise ValueError("state has filter outputs (flt) but no history (hist): the "
+                                 "core sets both on every accepted step")
+            cst.has_hist = 0
+        s0, r0, n0 = st.steps & _MASK32, st.rejected & _MASK32, st.nonfinite & _MASK32
+        cst.steps, cst.rejected, cst.nonfinite = s0, r0, n0
+        self.Wview[:, :n] = W_in
+        if self.fuzzy:
+            # the estimates used at this step, as the C core sees them
+            W_used = W_in if self.is_double else W_in.astype(np.float32).astype(np.float64)
+        else:
+            W_used = None
+        sb0 = st.sb
+        same_grid = False
+        self.prior, self.sb0 = self.cache, sb0
+        if self.sb_on:
+            if not sb0:
+                cst.has_sb = 0
+            elif sb0 is not self.cache:
+                self.sb_in(sb0)
+                same_grid = self.is_double  # the float build rounds the grid on the way in
+            else:
+                same_grid = True
+            self.cache = None  # until the step returns
+        return (s0, r0, n0, W_used, sb0, same_grid)
+
+    def refused(self, ctx) -> None:
+        """The C step refused its arguments (nothing touched)."""
+        sb0 = ctx[4]
+        if self.sb_on and sb0:
+            self.cache = sb0
+
+    def unput(self) -> None:
+        """No step after :meth:`put` (a malformed argument): the C state's sb is what it was
+        or sb0 copied in (not marked as held)."""
+        if self.sb_on:
+            self.cache = self.prior if self.prior is self.sb0 else None
+
+    def get(self, st: CoreState, ctx, status: int) -> tuple[CoreState, StepOutput]:
+        """The new state and the output of a step of status ``status`` (>= 0) from ``st``."""
+        s0, r0, n0, W_used, sb0, same_grid = ctx
+        cst, co = self.cst, self.co
+        sb_on = self.sb_on
+        if status == _S_REJECTED or status == _S_NONFINITE:
+            if sb_on and sb0:
+                self.cache = sb0  # the C state's sb is sb0 again (a refused step restores it)
+            if status == _S_REJECTED:
+                return st._replace(
+                    rejected=st.rejected + ((cst.rejected - r0) & _MASK32)), StepOutput(
+                    float(co.delta_c), status, None)
+            return st._replace(
+                nonfinite=st.nonfinite + ((cst.nonfinite - n0) & _MASK32)
+            ), StepOutput(float(co.delta_c), status, None)
+        if status != _S_OK:
+            raise RuntimeError(f"C core step returned status {status}")
+        d = co.diag
+        gd = d.g
+        g = Guidance(*(getattr(gd, f) for f in GUIDANCE_FIELDS))
+        if sb_on:
+            sb_new, acc, rej = self.sb_out(sb0, same_grid)
+            self.cache = sb_new
+            dsb = d.sb
+            terms = _tnew(SeabedTerms, (dsb.b_under, dsb.alt_hat, dsb.alt_min, dsb.b_ahead,
+                                        dsb.rise, dsb.z_t, dsb.z2, dsb.z2_cmd,
+                                        self.csb.t_valid if acc > 0 else _NAN,
+                                        acc, rej))
+        else:
+            sb_new, terms = sb0, None
+        diag = Diagnostics(
+            g=g, A=d.A, delta_0=d.delta_0, delta_1A=d.delta_1A, E_sgn=d.E_sgn, comp=d.comp,
+            delta_ca=d.delta_ca, saturated=bool(d.saturated), E_hat=d.E_hat, W=W_used,
+            sb=terms,
+        )
+        new = CoreState(
+            s=cst.s, W=np.array(self.Wview[:, :self.n], dtype=np.float64), E_hat=cst.E_hat,
+            hist=tuple(cst.hist), delta_c=cst.delta_c, flt=tuple(cst.flt),
+            steps=st.steps + ((cst.steps - s0) & _MASK32), rejected=st.rejected,
+            nonfinite=st.nonfinite, sb=sb_new,
+        )
+        return new, StepOutput(float(co.delta_c), _S_OK, diag)
+
+
+_MASK32 = 0xFFFFFFFF
+_NAN = float("nan")
+_S_OK, _S_REJECTED, _S_NONFINITE = (SHARED.status[k] for k in ("OK", "REJECTED_INPUT",
+                                                              "NONFINITE_UPDATE"))
+
+
+def _put_ranges(crng, rng) -> None:
+    mode, r, age = rng
+    try:
+        crng.mode = mode
+        crng.r[:] = r
+        crng.age[:] = age
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"rng is not a RangeInput of {SB_N_BEAMS} beams: {exc}") from None
+
+
 def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
     """A drop-in replacement of :func:`autopilot.core.step` for ``cfg`` running the C core.
 
@@ -577,150 +850,41 @@ def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
     for a malformed ``rng`` or ``state.sb``.
 
     Raises:
-        NotImplementedError: a path type other than SinusoidPath / StraightPath / LocalPath.
+        NotImplementedError: a path type other than SinusoidPath / StraightPath / LocalPath /
+            HorizontalPath / DepthProfile.
         ValueError: the C core refuses the configuration.
         CCoreUnavailable: the C library is not built, stale or does not match (:func:`load`).
     """
     L = load(real)
     lib = L.lib
     cc = L.config(cfg)
-    n = cfg.basis.n_rules
-    fuzzy = cfg.ctrl != 0
     cst = L.S["State"]()
     cm = L.S["Meas"]()
     co = L.S["Output"]()
     crng = L.S["Ranges"]()
-    Wview = np.ctypeslib.as_array(cst.W)  # (3, AUV_MAX_RULES) view on the C state
-    hist_arr = cst.hist
-    flt_arr = cst.flt
+    plane = _Plane(L, cfg, cst, co)
     p_cfg, p_st, p_m, p_o, p_rng = (ct.byref(cc), ct.byref(cst), ct.byref(cm), ct.byref(co),
                                     ct.byref(crng))
     c_step = lib.auv_step
     c_step_dt = lib.auv_step_dt
     c_step_rng = lib.auv_step_rng
     h_c = cc.h  # the C configuration's period (float32 in the float build): dt None
-    mask32 = 0xFFFFFFFF
-    is_double = L.real == "double"
-    s_ok, s_rejected, s_nonfinite = (SHARED.status[k] for k in ("OK", "REJECTED_INPUT",
-                                                                 "NONFINITE_UPDATE"))
-    sb_on = bool(cfg.params.sb_enable)
-    if sb_on and (SeabedState._fields != _SB_FIELDS or SeabedTerms._fields != _SB_TERMS):
-        # autopilot.seabed changed its state or terms: the C mirror (auv_sb_state,
-        # auv_sb_terms) and this binding must follow it first
-        raise NotImplementedError(
-            f"the C core mirrors SeabedState{_SB_FIELDS} and SeabedTerms{_SB_TERMS}, not "
-            f"{SeabedState._fields} / {SeabedTerms._fields}")
-    csb = cst.sb
-    # numpy views on the C grid and counters (reads by .tolist(), writes by slice)
-    v_ci, v_cb, v_cn = (np.ctypeslib.as_array(a) for a in (csb.cell_i, csb.cell_b, csb.cell_n))
-    v_pb = np.ctypeslib.as_array(csb.pend_b)
-    v_rej = np.ctypeslib.as_array(csb.rejected)
-    v_pn = np.ctypeslib.as_array(csb.pend_n)
-    dsb = co.diag.sb
-    nan = float("nan")
-    # the SeabedState the C state holds (None: unknown, copy in), and whether its grid tuples
-    # are those of the C grid
-    cache: list = [None]
-
-    def sb_in(sb) -> None:
-        """Copy a SeabedState into the C state (the counters modulo 2^32)."""
-        cache[0] = None
-        try:
-            ci, cb, cn, z0, z1, zh, mode, tv, acc, rej, pb, pn, z2 = sb
-            if not (len(ci) == len(cb) == len(cn) == SB_N_CELLS and len(rej) == SB_N_REJECT
-                    and len(pb) == len(pn) == SB_N_BEAMS):
-                raise ValueError
-            v_ci[:] = ci
-            v_cb[:] = cb
-            v_cn[:] = cn
-            v_pb[:] = pb
-            v_rej[:] = [int(k) & mask32 for k in rej]
-            v_pn[:] = [int(k) & mask32 for k in pn]
-            csb.z0, csb.z1, csb.z_hold, csb.t_valid, csb.z2 = z0, z1, zh, tv, z2
-            csb.mode = mode
-            csb.accepted = acc & mask32
-        except (TypeError, ValueError, OverflowError):
-            raise ValueError("state sb is not a SeabedState (autopilot.seabed): "
-                             f"{type(sb).__name__}") from None
-        cst.has_sb = 1
-
-    def sb_out(sb0, same_grid: bool):
-        """The SeabedState of the C state after a step from sb0 (() or a SeabedState);
-        same_grid: the C grid held exactly sb0's values before the step."""
-        if sb0:
-            acc0, rej0 = sb0[8], sb0[9]
-        else:
-            acc0, rej0 = 0, (0,) * SB_N_REJECT
-        acc_c = csb.accepted
-        acc = acc0 + ((acc_c - (acc0 & mask32)) & mask32)
-        rc = v_rej.tolist()
-        rej = tuple(r0 + ((c - (r0 & mask32)) & mask32) for r0, c in zip(rej0, rc, strict=True))
-        if same_grid and acc == acc0:
-            # no reading accepted: the grid is sb0's (copied in or the cached one)
-            ci, cb, cn = sb0[0], sb0[1], sb0[2]
-        else:
-            ci, cb, cn = tuple(v_ci.tolist()), tuple(v_cb.tolist()), tuple(v_cn.tolist())
-        if sb0 and rej == rej0:
-            rej = rej0
-        return _tnew(SeabedState, (ci, cb, cn, csb.z0, csb.z1, csb.z_hold, csb.mode,
-                                   csb.t_valid, acc, rej, tuple(v_pb.tolist()),
-                                   tuple(v_pn.tolist()), csb.z2)), acc, rej
+    sb_on = plane.sb_on
+    put, get = plane.put, plane.get
 
     def c_step_fn(cfg_: CoreConfig, st: CoreState, m: Measurement, dt: float | None = None,
                   rng: RangeInput | None = None):
         if cfg_ is not cfg and cfg_ != cfg:
             raise ValueError("this C step was made for another CoreConfig")
-        W_in = np.asarray(st.W, dtype=np.float64)
-        if W_in.shape != (3, n):
-            raise ValueError(f"state W has shape {W_in.shape}, expected (3, {n})")
-        cst.s = st.s
-        cst.E_hat = st.E_hat
-        cst.delta_c = st.delta_c
-        hist, flt = st.hist, st.flt
-        if hist:
-            # one C flag for both: core.step sets hist and flt together, initial_state clears both
-            if len(hist) != HIST_LEN or len(flt) != N_FLT:
-                raise ValueError(f"state hist / flt have lengths {len(hist)} / {len(flt)}, "
-                                 f"expected {HIST_LEN} / {N_FLT} (or both empty)")
-            for i in range(HIST_LEN):
-                hist_arr[i] = hist[i]
-            for i in range(N_FLT):
-                flt_arr[i] = flt[i]
-            cst.has_hist = 1
-        else:
-            if flt:
-                raise ValueError("state has filter outputs (flt) but no history (hist): the "
-                                 "core sets both on every accepted step")
-            cst.has_hist = 0
-        s0, r0, n0 = st.steps & mask32, st.rejected & mask32, st.nonfinite & mask32
-        cst.steps, cst.rejected, cst.nonfinite = s0, r0, n0
-        Wview[:, :n] = W_in
+        ctx = put(st)
         cm.t, cm.x, cm.z, cm.theta, cm.u, cm.w, cm.q = m
-        if fuzzy:
-            # the estimates used at this step, as the C core sees them
-            W_used = W_in if is_double else W_in.astype(np.float32).astype(np.float64)
-        else:
-            W_used = None
-        sb0 = st.sb
-        same_grid = False
         if sb_on:
-            if not sb0:
-                cst.has_sb = 0
-            elif sb0 is not cache[0]:
-                sb_in(sb0)
-                same_grid = is_double  # the float build rounds the grid on the way in
-            else:
-                same_grid = True
             if rng is not None:
-                mode, r, age = rng
                 try:
-                    crng.mode = mode
-                    crng.r[:] = r
-                    crng.age[:] = age
-                except (TypeError, ValueError) as exc:
-                    raise ValueError(f"rng is not a RangeInput of {SB_N_BEAMS} beams: "
-                                     f"{exc}") from None
-            cache[0] = None  # until the step returns
+                    _put_ranges(crng, rng)
+                except ValueError:
+                    plane.unput()
+                    raise
             status = c_step_rng(p_cfg, p_st, p_m, h_c if dt is None else dt,
                                 None if rng is None else p_rng, p_o)
         elif dt is None:
@@ -728,46 +892,81 @@ def make_c_step(cfg: CoreConfig, real: str = "double") -> StepFn:
         else:
             status = c_step_dt(p_cfg, p_st, p_m, dt, p_o)
         if status < 0:
-            if sb_on and sb0:
-                cache[0] = sb0  # nothing touched
+            plane.refused(ctx)
             raise ValueError(f"C core refused the step (dt = {dt!r}): {ERRORS.get(-status)}")
-        if status == s_rejected or status == s_nonfinite:
-            if sb_on and sb0:
-                cache[0] = sb0  # the C state's sb is sb0 again (a refused step restores it)
-            if status == s_rejected:
-                return st._replace(
-                    rejected=st.rejected + ((cst.rejected - r0) & mask32)), StepOutput(
-                    float(co.delta_c), status, None)
-            return st._replace(
-                nonfinite=st.nonfinite + ((cst.nonfinite - n0) & mask32)
-            ), StepOutput(float(co.delta_c), status, None)
-        if status != s_ok:
-            raise RuntimeError(f"C core step returned status {status}")
-        d = co.diag
-        gd = d.g
-        g = Guidance(*(getattr(gd, f) for f in GUIDANCE_FIELDS))
-        if sb_on:
-            sb_new, acc, rej = sb_out(sb0, same_grid)
-            cache[0] = sb_new
-            terms = _tnew(SeabedTerms, (dsb.b_under, dsb.alt_hat, dsb.alt_min, dsb.b_ahead,
-                                        dsb.rise, dsb.z_t, dsb.z2, dsb.z2_cmd,
-                                        csb.t_valid if acc > 0 else nan,
-                                        acc, rej))
-        else:
-            sb_new, terms = sb0, None
-        diag = Diagnostics(
-            g=g, A=d.A, delta_0=d.delta_0, delta_1A=d.delta_1A, E_sgn=d.E_sgn, comp=d.comp,
-            delta_ca=d.delta_ca, saturated=bool(d.saturated), E_hat=d.E_hat, W=W_used,
-            sb=terms,
-        )
-        new = CoreState(
-            s=cst.s, W=np.array(Wview[:, :n], dtype=np.float64), E_hat=cst.E_hat,
-            hist=tuple(hist_arr), delta_c=cst.delta_c, flt=tuple(flt_arr),
-            steps=st.steps + ((cst.steps - s0) & mask32), rejected=st.rejected,
-            nonfinite=st.nonfinite, sb=sb_new,
-        )
-        return new, StepOutput(float(co.delta_c), s_ok, diag)
+        return get(st, ctx, status)
 
     c_step_fn.real = real  # type: ignore[attr-defined]
     c_step_fn.cconfig = cc  # type: ignore[attr-defined]
     return c_step_fn
+
+
+def make_c_step3(cfg3: Core3Config, real: str = "double"):
+    """A drop-in replacement of :func:`autopilot.core3d.step3` for ``cfg3`` running the C 3-D
+    core (``auv_step3``, ``auv_step3_dt`` or, with the vertical plane's SB_ENABLE = 1,
+    ``auv_step3_rng``): ``(cfg, state, meas, dt=None, rng=None) -> (Core3State, Step3Output)``,
+    each plane's state and diagnostics converted as :func:`make_c_step` does.
+
+    Raises:
+        ValueError: the C core refuses a configuration or the horizontal path.
+        CCoreUnavailable: the C library is not built, stale or does not match (:func:`load`).
+    """
+    L = load(real)
+    lib = L.lib
+    ccv = L.config(cfg3.vert)
+    cch = L.config(cfg3.horiz)
+    # the horizontal curve of along_track (core3d uses cfg.path there, cfg.horiz.path in the
+    # step): the configuration's own when they are the same path
+    hpk = getattr(cch.keep, "hpath", None)
+    chp = hpk if hpk is not None and cfg3.path == cfg3.horiz.path else L.hpath(cfg3.path)
+    st3 = L.S["State3"]()
+    m3 = L.S["Meas3"]()
+    o3 = L.S["Output3"]()
+    crng = L.S["Ranges"]()
+    pv = _Plane(L, cfg3.vert, st3.vert, o3.vert)
+    ph = _Plane(L, cfg3.horiz, st3.horiz, o3.horiz)
+    args = (ct.byref(ccv), ct.byref(cch), ct.byref(chp), ct.byref(st3), ct.byref(m3))
+    p_o, p_rng = ct.byref(o3), ct.byref(crng)
+    c3, c3_dt, c3_rng = lib.auv_step3, lib.auv_step3_dt, lib.auv_step3_rng
+    h_c = ccv.h
+    sb_on = pv.sb_on
+
+    def c_step3_fn(cfg_: Core3Config, st: Core3State, m: Measurement3,
+                   dt: float | None = None, rng: RangeInput | None = None):
+        if cfg_ is not cfg3 and cfg_ != cfg3:
+            raise ValueError("this C step was made for another Core3Config")
+        ctx_h = ph.put(st.horiz)
+        try:
+            ctx_v = pv.put(st.vert)
+        except ValueError:
+            ph.unput()
+            raise
+        st3.psi_u, st3.xi = st.psi_u, st.xi
+        (m3.t, m3.x, m3.y, m3.z, m3.phi, m3.theta, m3.psi, m3.u, m3.v, m3.w, m3.p, m3.q,
+         m3.r) = m
+        if sb_on:
+            if rng is not None:
+                try:
+                    _put_ranges(crng, rng)
+                except ValueError:
+                    pv.unput()
+                    raise
+            status = c3_rng(*args, h_c if dt is None else dt, None if rng is None else p_rng,
+                            p_o)
+        elif dt is None:
+            status = c3(*args, p_o)
+        else:
+            status = c3_dt(*args, dt, p_o)
+        if status < 0:
+            pv.refused(ctx_v)
+            raise ValueError(f"C core refused the step (dt = {dt!r}): {ERRORS.get(-status)}")
+        hst, oh = ph.get(st.horiz, ctx_h, o3.status_h)
+        vst, ov = pv.get(st.vert, ctx_v, o3.vert.status)
+        xi = st3.xi
+        new = _tnew(Core3State, (vst, hst, st3.psi_u, xi))
+        return new, _tnew(Step3Output, (ov[0], -oh[0], max(ov[1], oh[1]), ov[2], oh[2], xi,
+                                        oh[1]))
+
+    c_step3_fn.real = real  # type: ignore[attr-defined]
+    c_step3_fn.cconfig = (ccv, cch, chp)  # type: ignore[attr-defined]
+    return c_step3_fn

@@ -62,6 +62,8 @@ _ZERO6 = (0.0,) * 6
 _NAN_BEAMS = (_NAN,) * _sb.N_BEAMS
 _ZERO_BEAMS = (0.0,) * _sb.N_BEAMS
 _NO_DECISION = Decision(Action.NONE, None, (), frozenset())
+#: SupervisorInput's lateral fields of a 2-D vehicle (the 3-D triggers off)
+_NO_LATERAL = (False, 0.0, 0.0, False, None, 0.0, 0.0, False)
 #: the hot path builds its NamedTuples with tuple.__new__ (the generated __new__ is a Python
 #: function: ~1 us for 29 fields); the fields are the same, in the same order
 _tnew = tuple.__new__
@@ -114,6 +116,10 @@ class CycleInput(NamedTuple):
     #: the range readings delivered at this tick: (r, age), each a tuple of SB_N_BEAMS floats
     #: (r [m]: NaN no reading, <= 0 no return; age [s]), as autopilot.seabed.RangeInput
     ranges: tuple | None = None
+    #: the horizontal plane's view for the supervisor's 3-D triggers (autopilot.cycle3): the
+    #: tuple (True, phi [rad], y_e [m], rudder_link, rudder_t [s], rudder expected [rad],
+    #: rudder reported [rad], rudder fault) of SupervisorInput's last fields; None: a 2-D vehicle
+    lateral: tuple | None = None
 
 
 class CycleState(NamedTuple):
@@ -188,7 +194,7 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
     always finite."""
     # (the NamedTuples are unpacked once: a field read by name costs as much as an unpack)
     cfg = cc.core
-    m, fin_meas, armed, nav_ok, dt, srv, gcs_link, gcs_t, held_cmd, t_in, ranges = inp
+    m, fin_meas, armed, nav_ok, dt, srv, gcs_link, gcs_t, held_cmd, t_in, ranges, lat = inp
     st, sup, last_diag, sensor_t, prev_vals, fin_ref, fin_trim, bf, pos_t, depth_t, att_t = cs
     s_logged = st.s
     out = None
@@ -268,7 +274,7 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
             srv[3] if srv is not None else False,
             gcs_link, gcs_t,
             sv[5],  # q
-            cc.fin_up, fin_trim, att_t, depth_t)))
+            cc.fin_up, fin_trim, att_t, depth_t, *(lat or _NO_LATERAL))))
         action, override = dec[0], dec[1]
         if action == Action.DISARM and armed:
             disarm = True

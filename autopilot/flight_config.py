@@ -16,6 +16,10 @@ altitude. The file's keys::
                                       #   (ArrayCommand / Status / NodeStatus, docs/dronecan.md)
     altitude = 5.0                    # bottom following at this altitude [m]: SB_ENABLE = 1,
                                       #   SB_ALT_M = altitude
+    model = "6dof"                    # the 3-D autopilot (issue 24: both fin pairs, the 6-DOF
+                                      #   navigation); default "3dof", the vertical plane
+    path = "lawnmower:4,100,50,20"    # with 6dof: the 3-D path (autopilot.path3d), default
+                                      #   DEFAULT_PATH3D
     [params]                          # any row of autopilot/data/params.toml (over the preset)
     GUID_K1 = 2.0
 
@@ -57,7 +61,7 @@ from .params import (
 
 __all__ = ["FlightConfig", "ScenarioError", "add_flight_args", "flight_from_args",
            "config_class", "SERVO_PROTOCOLS", "MAX_DURATION_S", "EXTENSION_GROUP",
-           "is_number", "type_ok", "toml_failure"]
+           "is_number", "type_ok", "toml_failure", "MODELS", "DEFAULT_PATH3D"]
 
 #: The entry point group of the classes that extend FlightConfig (see the module doc).
 EXTENSION_GROUP = "autopilot.flight_config"
@@ -67,6 +71,12 @@ SERVO_PROTOCOLS = ("dbc", "dronecan")
 
 #: Longest duration of a run [s] (one day).
 MAX_DURATION_S = 86400.0
+
+#: What the vehicle flies (``model``): "3dof" the vertical plane (the paper's), "6dof" the 3-D
+#: autopilot of issue 24 (both planes, both fin pairs, a 3-D path); a simulation's plant too
+MODELS = ("3dof", "6dof")
+#: The path of a 6-DOF configuration without one: four 100 m lines 50 m apart, 20 m turns
+DEFAULT_PATH3D = "lawnmower:4,100,50,20"
 
 
 class ScenarioError(ValueError):
@@ -127,7 +137,8 @@ class FlightConfig:
     KEYS: ClassVar[Mapping[str, str]] = MappingProxyType({
         "controller": "controller", "preset": "preset", "duration": "duration_s",
         "vehicle": "vehicle", "disturbance": "disturbance", "servo": "servo",
-        "servo_protocol": "servo_protocol", "params": "params", "altitude": "altitude_m"})
+        "servo_protocol": "servo_protocol", "params": "params", "altitude": "altitude_m",
+        "model": "model", "path": "path"})
     #: The fields that are plain numbers.
     NUMBERS: ClassVar[tuple[str, ...]] = ("duration_s", "disturbance")
 
@@ -141,9 +152,15 @@ class FlightConfig:
     servo_protocol: str = "dbc"  # SERVO_PROTOCOLS
     #: bottom following at this altitude [m] (SB_ENABLE = 1, SB_ALT_M); None: off (the path)
     altitude_m: float | None = None
+    #: "3dof" (the vertical plane) or "6dof" (the 3-D autopilot: both planes, both fin pairs)
+    model: str = "3dof"
+    #: the 3-D path (autopilot.path3d.parse_path3d: lawnmower:LEGS,LENGTH_M,SPACING_M,RADIUS_M
+    #: or helix:RADIUS_M,TURNS[,GAMMA_DEG]); None with 6dof: DEFAULT_PATH3D
+    path: str | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
+        self._check_model()
         if self.controller not in CONTROLLERS:
             raise ScenarioError(f"unknown controller {self.controller!r}; choose one of "
                                 f"{', '.join(CONTROLLERS)}")
@@ -200,6 +217,32 @@ class FlightConfig:
                                 f"(1 / rate = {h:g} s), at most {MAX_DURATION_S:g} s, got "
                                 f"{self.duration_s:g}")
 
+    def _check_model(self) -> None:
+        """``model`` and ``path``. Raises ScenarioError with one line."""
+        if self.model not in MODELS:
+            raise ScenarioError(f"model must be one of {', '.join(MODELS)}, got {self.model!r}")
+        if self.path is not None:
+            if not isinstance(self.path, str):
+                raise ScenarioError(f"path must be a string, got {self.path!r}")
+            if self.model != "6dof":
+                raise ScenarioError(f"path {self.path!r} needs model = \"6dof\" (--model "
+                                    "6dof): the 3-DOF plant flies the vertical plane only")
+            from .path3d import Path3DError, parse_path3d
+
+            try:
+                parse_path3d(self.path)
+            except Path3DError as exc:
+                raise ScenarioError(str(exc)) from None
+
+    def path3d(self):
+        """The 3-D path of a 6-DOF configuration (autopilot.path3d), its depth the paper's
+        z0; None for a 3-DOF one."""
+        if self.model != "6dof":
+            return None
+        from .path3d import parse_path3d
+
+        return parse_path3d(self.path or DEFAULT_PATH3D)
+
     def __reduce__(self):  # picklable (a mapping proxy is not): rebuilt from its tables
         return (type(self).from_dict, (self.to_dict(),))
 
@@ -246,6 +289,8 @@ class FlightConfig:
             elif isinstance(v, tuple):
                 v = list(v)
             out[key] = v
+        if self.model == "3dof":  # a 2-D configuration's file is as before
+            out.pop("model", None)
         return out
 
     def to_toml(self) -> str:
@@ -340,6 +385,15 @@ class FlightConfig:
         p.add_argument("--altitude", type=float, default=None, metavar="M",
                        help="follow the seabed at this altitude [m] (SB_ENABLE=1, SB_ALT_M=M); "
                        "without it the known path is flown")
+        g3 = p.add_argument_group("3-D (keys model, path; issue 24)")
+        g3.add_argument("--model", default=None, choices=MODELS,
+                        help="3dof (the paper's vertical plane; default) or 6dof (the 3-D "
+                        "autopilot: both planes, rudder and elevator pairs)")
+        g3.add_argument("--path", default=None, metavar="lawnmower:LEGS,LENGTH_M,SPACING_M,"
+                        "RADIUS_M", help="the 3-D path (6dof): the first leg along +x from the "
+                        "origin, the next alternating, joined by turns of that radius; or "
+                        "helix:RADIUS_M,TURNS[,GAMMA_DEG]. Default " + DEFAULT_PATH3D)
+        cls._add_3d_args(g3)
 
     @classmethod
     def _add_state_args(cls, p: argparse.ArgumentParser) -> None:
@@ -352,6 +406,10 @@ class FlightConfig:
     @classmethod
     def _add_more_args(cls, p: argparse.ArgumentParser) -> None:
         """Options an extension adds after --servo-protocol."""
+
+    @classmethod
+    def _add_3d_args(cls, g) -> None:
+        """Options an extension adds to the 3-D group (after --path)."""
 
     @classmethod
     def _changes(cls, a: argparse.Namespace, base) -> dict[str, Any]:
@@ -373,6 +431,9 @@ class FlightConfig:
             ch["servo_protocol"] = a.servo_protocol
         if getattr(a, "altitude", None) is not None:
             ch["altitude_m"] = a.altitude
+        for opt in ("model", "path"):
+            if getattr(a, opt, None) is not None:
+                ch[opt] = getattr(a, opt)
         params = dict(base.params)
         try:
             params.update(parse_assignment(list(a.param)))

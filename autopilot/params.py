@@ -143,6 +143,7 @@ class Derived:
     h: float  # s, control period 1 / CTRL_RATE_HZ (the Euler step of (10), (22), (34))
     fin_dc_max_rad: float  # rad, delta_c,max of the saturation (30) (FIN_DC_MAX_DEG)
     fs_pitch_rad: float  # rad, the PITCH trigger's limit on |theta| (FS_PITCH_DEG)
+    fs_roll_rad: float  # rad, the 3-D ROLL trigger's limit on |phi| (FS_ROLL_DEG)
     fs_srv_err_rad: float  # rad, the SERVO_FOLLOW trigger's error limit (FS_SRV_ERR_DEG)
     fs_surf_ptch_rad: float  # rad, the SURFACE action's climb pitch (FS_SURF_PTCH_DEG)
     fs_surf_trim_rad: float  # rad, SURFACE's open-loop nose-up margin (FS_SURF_TRIM_DEG)
@@ -168,6 +169,7 @@ def derive(values: Mapping[str, float]) -> Derived:
         h=1.0 / values["CTRL_RATE_HZ"],
         fin_dc_max_rad=rad(values["FIN_DC_MAX_DEG"]),
         fs_pitch_rad=rad(values["FS_PITCH_DEG"]),
+        fs_roll_rad=rad(values["FS_ROLL_DEG"]),
         fs_srv_err_rad=rad(values["FS_SRV_ERR_DEG"]),
         fs_surf_ptch_rad=rad(values["FS_SURF_PTCH_DEG"]),
         fs_surf_trim_rad=rad(values["FS_SURF_TRIM_DEG"]),

@@ -329,15 +329,16 @@ def format_log_rows(rows: Iterable[Sequence[float]]) -> str:
     return "".join([",".join(map(repr, map(float, r))) + "\n" for r in rows])
 
 
-def write_log_csv(path: str | FsPath, rows: Iterable[Sequence[float]]) -> None:
-    """``log.csv``: the header, then one line per row (:func:`format_log_rows`), so the same
-    run gives a byte-identical file. Written to ``path.tmp`` then renamed: a crash mid-write
+def write_log_csv(path: str | FsPath, rows: Iterable[Sequence[float]],
+                  columns: Sequence[str] | None = None) -> None:
+    """``log.csv``: the header (``columns``; None: LOG_COLUMNS, a 2-D log), then one line per
+    row (:func:`format_log_rows`), so the same run gives a byte-identical file. Written to ``path.tmp`` then renamed: a crash mid-write
     never leaves a truncated log in place of the last good one. (The autopilot process
     streams its log instead: :class:`autopilot.runtime.recorder.Recorder`, same bytes.)"""
     p = FsPath(path)
     tmp = p.with_name(p.name + ".tmp")
     with open(tmp, "w", newline="\n") as f:
-        f.write(LOG_HEADER)
+        f.write(LOG_HEADER if columns is None else ",".join(columns) + "\n")
         for r in rows:
             f.write(",".join(map(repr, map(float, r))) + "\n")
     tmp.replace(p)

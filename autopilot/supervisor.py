@@ -17,6 +17,14 @@ triggers, and reports every transition as an event text (for STATUSTEXT and the 
 | HEIGHT | -z_e > FS_HEIGHT_M (too far above the path) | FS_HEIGHT_M | FS_ACT_ENV | latched |
 | GCS | armed, no GCS heartbeat for FS_GCS_TMO_S (0 = off) | FS_GCS_TMO_S | FS_ACT_GCS = surface | auto |
 | SERVO_CONFLICT | a second sender of one servo frame id (spoofer or misconfigured node) | - | FS_ACT_SRV | latched |
+| ROLL | 3-D: abs(phi) > FS_ROLL_DEG | FS_ROLL_DEG | FS_ACT_ENV | latched |
+| XTRACK | 3-D: abs(y_e) > FS_XTRACK_M (off the survey line) | FS_XTRACK_M | FS_ACT_ENV | latched |
+| RUDDER_SILENT | 3-D: no valid rudder status for FS_SRV_TMO_S | FS_SRV_TMO_S | FS_ACT_SRV | auto |
+| RUDDER_FOLLOW | 3-D: the rudder off its expected angle by FS_SRV_ERR_DEG for FS_SRV_ERR_S | FS_SRV_ERR_DEG, FS_SRV_ERR_S | FS_ACT_SRV | latched |
+| RUDDER_FAULT | 3-D: the rudder servo reports a fault bit (two consecutive statuses) | - | FS_ACT_SRV | latched |
+
+The five 3-D triggers watch the horizontal plane (autopilot.cycle3); their actions are the
+vertical plane's (the elevator flies NEUTRAL or SURFACE; the rudder goes neutral).
 
 "Expected" is the fin angle a healthy servo would have: the commands passed through the nominal
 lag FIN_LAMBDA_S and limit FIN_DC_MAX_DEG (:func:`fin_reference`). Comparing the measured angle
@@ -62,6 +70,11 @@ class Trigger(IntEnum):
     HEIGHT = 7
     GCS = 8
     SERVO_CONFLICT = 9  # two sources on the servo link (commands or statuses): a spoofer
+    ROLL = 10  # 3-D: the roll envelope
+    XTRACK = 11  # 3-D: off the survey line
+    RUDDER_SILENT = 12  # 3-D: the rudder servo's status stopped
+    RUDDER_FOLLOW = 13  # 3-D: the rudder does not follow its command
+    RUDDER_FAULT = 14  # 3-D: the rudder servo reports a fault
 
 
 class Action(IntEnum):
@@ -72,7 +85,8 @@ class Action(IntEnum):
 
 
 #: Triggers that clear by themselves once their condition is gone for FS_RECOVER_S.
-RECOVERABLE = frozenset({Trigger.SENSOR, Trigger.SERVO_SILENT, Trigger.GCS})
+RECOVERABLE = frozenset({Trigger.SENSOR, Trigger.SERVO_SILENT, Trigger.GCS,
+                         Trigger.RUDDER_SILENT})
 
 
 class SupervisorInput(NamedTuple):
@@ -104,6 +118,16 @@ class SupervisorInput(NamedTuple):
     #: NaN: not told apart (as sensor_t); None: never
     att_t: float | None = math.nan
     depth_t: float | None = math.nan
+    #: the horizontal plane of the 3-D autopilot (autopilot.cycle3); False: a 2-D vehicle, the
+    #: five 3-D triggers are off
+    lateral: bool = False
+    phi: float = 0.0  # rad, roll of the last valid sample
+    y_e: float = 0.0  # m, cross-track error (7) of the horizontal plane
+    rudder_link: bool = False  # a rudder servo reports (its triggers are on)
+    rudder_t: float | None = None  # time of the last valid rudder status
+    rudder_cmd: float = 0.0  # rad, the rudder's expected angle (fin_reference of its commands)
+    rudder_meas: float = 0.0  # rad, the angle it reports
+    rudder_fault: bool = False
 
 
 class SupervisorState(NamedTuple):
@@ -136,6 +160,11 @@ _ACTION_PARAM = {
     Trigger.HEIGHT: "fs_act_env",
     Trigger.GCS: "fs_act_gcs",
     Trigger.SERVO_CONFLICT: "fs_act_srv",
+    Trigger.ROLL: "fs_act_env",
+    Trigger.XTRACK: "fs_act_env",
+    Trigger.RUDDER_SILENT: "fs_act_srv",
+    Trigger.RUDDER_FOLLOW: "fs_act_srv",
+    Trigger.RUDDER_FAULT: "fs_act_srv",
 }
 
 
@@ -164,6 +193,9 @@ def _age(t: float, since: float | None, start: float) -> float:
  _SERVO_CONFLICT) = (
     Trigger.SENSOR, Trigger.SERVO_SILENT, Trigger.SERVO_FOLLOW, Trigger.SERVO_FAULT, Trigger.CORE,
     Trigger.PITCH, Trigger.DEPTH, Trigger.HEIGHT, Trigger.GCS, Trigger.SERVO_CONFLICT)
+_ROLL, _XTRACK, _RUDDER_SILENT, _RUDDER_FOLLOW, _RUDDER_FAULT = (
+    Trigger.ROLL, Trigger.XTRACK, Trigger.RUDDER_SILENT, Trigger.RUDDER_FOLLOW,
+    Trigger.RUDDER_FAULT)
 _NONE, _NEUTRAL, _SURFACE, _DISARM = Action.NONE, Action.NEUTRAL, Action.SURFACE, Action.DISARM
 #: the core's status of a refused non-finite update (autopilot.core, shared.toml)
 _NONFINITE_UPDATE = SHARED.status["NONFINITE_UPDATE"]
@@ -208,6 +240,15 @@ def _conditions(p: Params, s: SupervisorState, i: SupervisorInput, start: float,
     c[_HEIGHT] = (fresh and -i.z_e > p.fs_height_m, 0.0)
     if i.gcs_link and p.fs_gcs_tmo_s > 0:
         c[_GCS] = (i.armed and _age(t, i.gcs_t, start) > p.fs_gcs_tmo_s, 0.0)
+    if i.lateral:  # the horizontal plane of the 3-D autopilot
+        c[_ROLL] = (fresh and abs(i.phi) > p.derived.fs_roll_rad, 0.0)
+        c[_XTRACK] = (fresh and abs(i.y_e) > p.fs_xtrack_m, 0.0)
+        if i.rudder_link:
+            c[_RUDDER_SILENT] = (_age(t, i.rudder_t, start) > p.fs_srv_tmo_s, 0.0)
+            err = abs(i.rudder_cmd - i.rudder_meas)
+            c[_RUDDER_FOLLOW] = (
+                not math.isfinite(err) or err > p.derived.fs_srv_err_rad, p.fs_srv_err_s)
+            c[_RUDDER_FAULT] = (bool(i.rudder_fault), _NEXT_STEP)
     return c
 
 

@@ -50,6 +50,8 @@ def _cmd_run(a: argparse.Namespace) -> int:
 
     check_not_source(a.out, "--out", extra=(FsPath(__file__).resolve().parent,))  # ValueError
     scen = scenario.scenario_from_args(a)  # read once: warned about, then flown
+    if scen.model == "6dof":
+        return _run3(a, scen)
     for w in scenario_warnings(scen):
         print(f"auv-sim: warning: {w}", file=sys.stderr)
     sc = run_spec_of(scen)
@@ -89,6 +91,45 @@ def _cmd_run(a: argparse.Namespace) -> int:
             print(f"auv-sim: {PLOTS_NEED_SIM}", file=sys.stderr)
             return 0
         print("plots: " + ", ".join(f.name for f in files))
+    return 0
+
+
+def _run3(a: argparse.Namespace, scen: scenario.Scenario) -> int:
+    """``auv-sim run --model 6dof``: the 3-D closed loop (sim_plant.closed_loop3)."""
+    from .closed_loop3 import run3, write_outputs3
+    from .run_spec import spec3_from_scenario
+    from .summary_text import lateral_text
+
+    if a.link_encoding != "none":
+        raise UsageError("--link-encoding is 2-D only (the 3-D link is the SIL's ODOMETRY)")
+    sc = spec3_from_scenario(scen)
+    sc.supervise = not a.no_supervisor
+    if a.core == "c":
+        from autopilot.ccore import make_c_step
+
+        sc.step_fn = lambda cfg: make_c_step(cfg, real=a.c_real)
+    res = run3(sc)
+    s = res.summary
+    plots_ok = True
+    try:
+        d = write_outputs3(res, a.out, plots=a.plots)
+    except ImportError:  # a flight-only install: write the run without the figures
+        from .plots import PLOTS_NEED_SIM
+
+        d = write_outputs3(res, a.out)
+        print(f"auv-sim: {PLOTS_NEED_SIM}", file=sys.stderr)
+        plots_ok = False
+    print(f"{sc.controller} 6dof: {s['steps']} steps at {s['rate_hz']:g} Hz over "
+          f"{s['path_length_m']:.1f} m of path, settle {settle_text(s)}, "
+          f"finite {s['finite']} -> {d}")
+    print(lateral_text(s))
+    if sc.supervise:
+        print(failsafe_line({"failsafe": {"events": s.get("failsafe_events", [])}}))
+    bt = bottom_text(s)
+    if bt:
+        print(bt)
+    if a.plots and plots_ok:
+        print("plots: map.png, view3d.png, altitude_along_track.png, fins3d.png")
     return 0
 
 

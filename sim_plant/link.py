@@ -18,7 +18,9 @@ from autopilot.runtime.mavlink_codec import (
     f32,
     fin_status_message,
     float32_command,
+    float32_commands,
     float32_measurement,
+    float32_measurement3,
     mavlink,
     odometry_message,
     time_usec_of,
@@ -30,7 +32,7 @@ __all__ = [
     "PLANT_COMPID", "PLANT_SYSID", "BadInput", "DatagramDecoder", "Tlog", "UdpEndpoint",
     "command_from_actuator", "f32", "fin_status_message", "float32_command",
     "float32_measurement", "mavlink", "odometry_message", "parse_hostport", "time_usec_of",
-    "link_scenario",
+    "link_scenario", "link_scenario3", "float32_measurement3", "float32_commands",
 ]
 
 
@@ -38,4 +40,13 @@ def link_scenario(sc):
     """``sc`` with the link's encoders set (the in-process reference of a SIL run)."""
     sc.encode = float32_measurement
     sc.encode_cmd = float32_command
+    return sc
+
+
+def link_scenario3(sc):
+    """A 3-D run (:class:`sim_plant.closed_loop3.RunSpec3`) with the 6-DOF link's encoders set
+    (the float32 ODOMETRY fields and quaternion, both float32 commands: the in-process
+    reference of a 3-D SIL run)."""
+    sc.encode = float32_measurement3
+    sc.encode_cmd = float32_commands
     return sc

@@ -21,6 +21,7 @@ from .models.sensors import SensorModel
 from .scenario import Scenario
 
 __all__ = ["UsageError", "seabed_of", "rangers_of", "spec_from_scenario", "scenario_warnings",
+           "spec3_from_scenario",
            "run_spec_of",
            "scenario_from_args"]
 
@@ -174,3 +175,75 @@ def run_spec_of(sc: scenario.Scenario) -> RunSpec:
     if sc.duration_s <= 0:
         raise UsageError(f"--duration must be in (0, 86400] s, got {sc.duration_s}")
     return spec_from_scenario(sc)
+
+
+#: the default Case I start (scenario.Scenario.initial): a 6-DOF scenario that keeps it starts
+#: at its path's first point instead (issue 24: 3 m above the set-point, on the first leg)
+_CASE_I = (-4.0, 15.0, 0.0)
+
+
+def spec3_from_scenario(sc: Scenario):
+    """The in-process 3-D run of a ``model = "6dof"`` scenario (sim_plant.closed_loop3): the
+    path (``path``, default scenario.DEFAULT_PATH3D), the seabed b(x, y)
+    (sim_plant.models.seabed2d.make_seabed2d: a 1-D family extruded across, flat2d, rough2d,
+    a grid CSV ``x,y,depth``), the 3-D range beams, the current. Without ``--initial`` the
+    run starts at the path's first point (closed_loop3.start_state); ``--initial=x,z,theta``
+    starts on the first leg's line at (x, 0, z), pitch theta, on its course. With ``servo``
+    both fin pairs are CAN servos (``RunSpec3.servo``: the vehicle's fin lag and limit, the
+    scenario's slew limit, for the elevator and the rudder alike; ``servo_protocol``). Raises
+    ScenarioError, ParamError, VehicleError, PlantError."""
+    from autopilot.vehicle6 import load_vehicle6
+
+    from .closed_loop3 import RunSpec3, start_state
+    from .models.current import Current
+    from .models.seabed import SeabedError
+
+    if sc.sensor_noise != 0.0:
+        raise scenario.ScenarioError("--model 6dof flies exact navigation: --sensor-noise is "
+                                     "2-D only today")
+    seabed = None
+    if sc.seabed is not None:
+        from .models.seabed2d import make_seabed2d
+
+        try:
+            seabed = make_seabed2d(sc.seabed.strip(), seed=sc.seabed_seed)
+        except SeabedError as exc:
+            lines = str(exc).splitlines() or ["invalid"]
+            raise scenario.ScenarioError(f"seabed: {lines[0]}") from None
+    if seabed is None and sc.bottom_following():
+        raise scenario.ScenarioError("--altitude needs --seabed (scenario key seabed)")
+    if seabed is None and sc.ranges:
+        raise scenario.ScenarioError("the range sensor options ([ranges]) need --seabed")
+    v6 = load_vehicle6(vertical=sc.vehicle) if sc.vehicle else load_vehicle6()
+    initial = None
+    if tuple(sc.initial) != _CASE_I:
+        x, z, th = sc.initial
+        initial = (x, 0.0, z, th, 0.0)
+    cur = None if sc.current is None else Current(sc.current[0], sc.current[1])
+    spec = RunSpec3(
+        path=sc.path3d(), controller=sc.controller, initial=initial,
+        duration_s=sc.duration_s if sc.duration_s != 60.0 else None,
+        params=sc.core_params(), vehicle6=v6, disturbance=sc.disturbance,
+        fin_limit=sc.fin_limit, fin_rate_limit=math.radians(sc.fin_rate_limit_deg_s),
+        current=cur, seabed=seabed, rangers=rangers_of(sc) if seabed is not None else None)
+    if sc.servo:  # both fin pairs behind CAN servos: the rudder's model the elevator's
+        from .models.servo_model import ServoConfig
+
+        spec.servo = ServoConfig(lambda_s=v6.vertical.lambda_s,
+                                 limit_deg=math.degrees(v6.vertical.fin_max_rad),
+                                 rate_limit_dps=sc.fin_rate_limit_deg_s)
+        spec.servo_protocol = sc.servo_protocol
+    from autopilot.params import Params
+
+    x0, y0, z0, th0, psi0 = start_state(spec, Params(dict(spec.params)))
+    from .models.plant6 import Plant6
+
+    Plant6(v6).initial(x0, y0, z0, th0, psi0)
+    if seabed is not None:
+        from .models.seabed2d import contact2d
+
+        if contact2d(seabed, x0, y0, z0):
+            raise scenario.ScenarioError(
+                f"the initial state (x = {x0:g}, y = {y0:g}, z = {z0:g} m) is on or below the "
+                f"seabed {seabed.name} ({seabed.depth(x0, y0):.2f} m there)")
+    return spec

@@ -59,6 +59,8 @@ from pathlib import Path as FsPath
 from types import MappingProxyType
 from typing import Any, ClassVar
 
+from autopilot.flight_config import DEFAULT_PATH3D as _FC_DEFAULT_PATH3D
+from autopilot.flight_config import MODELS as _FC_MODELS
 from autopilot.flight_config import FlightConfig, ScenarioError, freeze, is_number, type_ok
 
 __all__ = ["Scenario", "ScenarioError", "add_scenario_args", "scenario_from_args",
@@ -213,6 +215,13 @@ def check_faults(faults: Mapping[str, Any]) -> None:
 
 
 
+#: The plants a scenario may fly (--model) and the 6-DOF default path: the flight
+#: configuration's (autopilot.flight_config: the vehicle flies the path, so it knows it
+#: without the simulator)
+MODELS = _FC_MODELS
+DEFAULT_PATH3D = _FC_DEFAULT_PATH3D
+
+
 @dataclass(frozen=True)
 class Scenario(FlightConfig):
     """One simulated run: the flight configuration and the simulation's own fields. Units: m,
@@ -226,7 +235,8 @@ class Scenario(FlightConfig):
         "sensor_noise_model": "sensor_noise_model", "fin_rate_limit": "fin_rate_limit_deg_s",
         "servo": "servo", "servo_protocol": "servo_protocol", "params": "params",
         "faults": "faults", "seabed": "seabed", "seabed_seed": "seabed_seed",
-        "altitude": "altitude_m", "ranges": "ranges"})
+        "altitude": "altitude_m", "ranges": "ranges", "model": "model", "path": "path",
+        "current": "current"})
     #: The fields that are plain numbers.
     NUMBERS: ClassVar[tuple[str, ...]] = ("duration_s", "disturbance", "sensor_noise",
                                           "fin_rate_limit_deg_s")
@@ -243,6 +253,10 @@ class Scenario(FlightConfig):
     seabed_seed: int = 0  # the seed of the "rough" seabed
     #: the simulated range sensors (RANGE_KEYS; sim_plant.run_spec makes the model)
     ranges: Mapping[str, Any] = field(default_factory=lambda: freeze({}))
+    # model ("3dof" / "6dof": the plant, and the autopilot it flies) and path (the 3-D path)
+    # are the flight configuration's fields (autopilot.flight_config.FlightConfig)
+    #: the ocean current (speed [m/s], direction it flows to [deg clockwise from +x]); None
+    current: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -274,6 +288,7 @@ class Scenario(FlightConfig):
         if self.seabed is not None and not (isinstance(self.seabed, str) and self.seabed.strip()):
             raise ScenarioError(f"seabed must be a seabed name or a CSV file name, got "
                                 f"{self.seabed!r}")
+        self._check_3d()
         if isinstance(self.seabed_seed, bool) or not isinstance(self.seabed_seed, int) or \
                 not 0 <= self.seabed_seed < 2**63:
             raise ScenarioError(f"seabed_seed must be an integer in [0, 2**63), got "
@@ -284,6 +299,23 @@ class Scenario(FlightConfig):
         check_faults(self.faults)
         set_(self, "faults", freeze(self.faults))
         set_(self, "ranges", freeze(_check_ranges(self.ranges, self.rate_hz())))
+
+    def _check_3d(self) -> None:
+        """The simulation's 3-D key (current; model and path: FlightConfig's). Raises
+        ScenarioError with one line."""
+        if self.current is not None:
+            cur = self.current
+            if not (isinstance(cur, (list, tuple)) and len(cur) == 2
+                    and all(is_number(v) and math.isfinite(v) for v in cur)):
+                raise ScenarioError(f"current must be 2 finite numbers SPEED_M_S,DIRECTION_DEG, "
+                                    f"got {cur!r}")
+            if not 0.0 <= float(cur[0]) <= 5.0:
+                raise ScenarioError(f"current speed {cur[0]!r} m/s is outside [0, 5]")
+            if self.model != "6dof":
+                raise ScenarioError("current needs model = \"6dof\" (--model 6dof)")
+            object.__setattr__(self, "current", (float(cur[0]), float(cur[1])))
+
+    # path3d(): FlightConfig's (the 3-D path of a 6-DOF scenario, None for a 3-DOF one)
 
     def flight(self) -> FlightConfig:
         """The flight configuration alone (what the vehicle is configured with)."""
@@ -344,6 +376,12 @@ class Scenario(FlightConfig):
         _add_range_args(g)
 
     @classmethod
+    def _add_3d_args(cls, g3) -> None:
+        g3.add_argument("--current", default=None, metavar="SPEED_M_S,DIRECTION_DEG",
+                        help="an ocean current (6dof): the direction it flows to, clockwise "
+                        "from +x")
+
+    @classmethod
     def _changes(cls, a: argparse.Namespace, base) -> dict[str, Any]:
         ch = super()._changes(a, base)
         if getattr(a, "initial", None) is not None:
@@ -360,6 +398,8 @@ class Scenario(FlightConfig):
             ch["seabed"] = str(FsPath(sb).resolve()) if FsPath(sb).is_file() else sb
         if getattr(a, "seabed_seed", None) is not None:
             ch["seabed_seed"] = a.seabed_seed
+        if getattr(a, "current", None) is not None:
+            ch["current"] = parse_current(a.current)
         ranges = dict(base.ranges)
         for dest, key in _RANGE_OPTS:
             v = getattr(a, dest, None)
@@ -383,6 +423,20 @@ def parse_initial(text: str) -> tuple[float, float, float]:
         raise ScenarioError(f"--initial expects numbers, got {text!r}") from None
     if not all(math.isfinite(v) for v in vals):
         raise ScenarioError(f"--initial values must be finite, got {text!r}")
+    return vals  # type: ignore[return-value]
+
+
+def parse_current(text: str) -> tuple[float, float]:
+    """Parse ``SPEED_M_S,DIRECTION_DEG``. Raises ScenarioError on anything but two finite
+    numbers."""
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        vals = tuple(float(p) for p in parts)
+    except ValueError:
+        vals = ()
+    if len(vals) != 2 or not all(math.isfinite(v) for v in vals):
+        raise ScenarioError(f"--current expects SPEED_M_S,DIRECTION_DEG (2 finite numbers), "
+                            f"got {text!r}")
     return vals  # type: ignore[return-value]
 
 

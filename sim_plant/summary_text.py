@@ -90,3 +90,20 @@ _SUP_EVENT = re.compile(r"^(FAILSAFE|RECOVERED|CLEARED) (\S+)( by operator)? at 
                         r"(?:: action (\S+))?")
 #: ``SURFACE BASIS at t=20.005s: open-loop trim+margin, ...`` (autopilot.supervisor)
 _BASIS_EVENT = re.compile(r"^SURFACE BASIS at t=([-0-9.e+]+)s: (.*)$")
+
+
+def lateral_text(s: dict) -> str:
+    """The horizontal plane's line of a 3-D run's summary (cross-track error after the
+    approach, legs and turns, the roll, the rudder's work)."""
+
+    def f(k: str, fmt: str = ".3f") -> str:
+        v = s.get(k)
+        return "n/a" if v is None else format(v, fmt)
+
+    rd = s.get("rudder") or {}
+    rev, trav = rd.get("cmd_reversals_per_s"), rd.get("fin_travel_deg_s")
+    rud = ("n/a" if rev is None else f"{rev:.2f} reversals/s, travel {trav:.2f} deg/s")
+    return (f"cross-track error RMS {f('cross_track_error_rms_m')} m, max "
+            f"{f('cross_track_error_max_m')} m (legs max {f('cross_track_error_legs_max_m')}, "
+            f"turns max {f('cross_track_error_turns_max_m')}); max |roll| "
+            f"{f('max_abs_roll_deg', '.1f')} deg; rudder {rud}")

@@ -44,6 +44,11 @@ from sim_plant.processes.pil import build_image, qemu_argv  # noqa: E402
 
 PIL_BUILD = ELF.parent
 BENCH_ELF = PIL_BUILD / "auv_pil_bench.elf"
+#: the 3-D images (-DAUV_PIL_3D: auv_step3 on the 6-DOF ODOMETRY; make pil)
+ELF3 = PIL_BUILD / "auv_pil3.elf"
+BENCH3_ELF = PIL_BUILD / "auv_pil3_bench.elf"
+#: the 3-D flight of the figures: the issue-24 SIL's lawnmower
+PATH3 = "lawnmower:2,40,25,10"
 PIL_OBJECTS = ("startup", "board", "main")
 
 #: SysTick's clock on mps2-an386 in QEMU (SYSCLK_FRQ) [Hz]
@@ -421,6 +426,103 @@ def fly_case1(duration_s: float = 60.0, elf: Path = BENCH_ELF, icount: bool = Tr
     return Flight(ticks, vticks, stack, cmds, z_e, time.monotonic() - t_wall, report)
 
 
+def fly_3d(duration_s: float = 20.0, elf: Path = BENCH3_ELF, icount: bool = True,
+           path: str = PATH3, timeout_s: float = 900.0) -> Flight:
+    """The 3-D lockstep flight through the 3-D image (the 6-DOF plant, sim_plant.models.plant6,
+    integrated here with both commands; the path message first; each sample as auv-plant
+    --model 6dof sends it: ACTUATOR_OUTPUT_STATUS with both angles, then the 6-DOF ODOMETRY).
+    The Flight's step counts are auv_step3's. Raises RuntimeError as :func:`fly_case1`."""
+    from autopilot import Params
+    from autopilot.runtime import mavlink3d as m3
+    from autopilot.runtime import mavlink_codec as mc
+    from autopilot.vehicle6 import load_vehicle6
+    from sim_plant.closed_loop3 import start_state
+    from sim_plant.models.plant6 import Plant6
+    from sim_plant.processes.pil import PATH_ARRAY_ID, path_numbers
+    from sim_plant.run_spec import spec3_from_scenario
+    from sim_plant.scenario import Scenario
+
+    scen = Scenario(model="6dof", path=path, duration_s=duration_s)
+    spec = spec3_from_scenario(scen)
+    p = Params()
+    h = p.derived.h
+    plant = Plant6(load_vehicle6(), disturbance_scale=1.0, fin_limit=True)
+    ps = plant.initial(*start_state(spec, p))
+    n = int(round(duration_s / h))
+    ticks: list[int] = []
+    vticks: list[int] = []
+    cmds: list[float] = []
+    z_e: list[float] = []
+    stack = 0
+    t_wall = time.monotonic()
+    with PilQemu(elf, icount=icount, timeout_s=timeout_s) as fw:
+        hb, _ = fw.wait_for(lambda m: m.get_type() == "HEARTBEAT", 20.0)
+        if hb is None:
+            raise RuntimeError("no boot heartbeat from the firmware")
+        nums = list(path_numbers(scen))
+        fw.send(fw.pack(fw.mavlink.MAVLink_debug_float_array_message(
+            0, b"AUV_PATH", PATH_ARRAY_ID, nums + [0.0] * (58 - len(nums)))))
+        ans, _ = fw.wait_for(lambda m: m.get_type() == "NAMED_VALUE_INT"
+                             and m.name == "PATH_SEGS", 10.0)
+        if ans is None or ans.value < 1:
+            raise RuntimeError(f"the 3-D image did not take the path ({ans})")
+        for k in range(n):
+            tu = mc.time_usec_of(k, h)
+            tk = k * h
+            ug, vg, wg = plant.ground_velocity(tk, ps)
+            fw.send(fw.pack(m3.fin_status2_message(tu, ps.de, ps.dr))
+                    + fw.pack(m3.odometry6_message(tu, ps.x, ps.y, ps.z, ps.phi, ps.theta,
+                                                   ps.psi, ug, vg, wg, ps.p, ps.q, ps.r)))
+            cmd = row = None
+            end = time.monotonic() + 5.0
+            while row is None:
+                r = fw.recv(end - time.monotonic())
+                if r is None:
+                    raise RuntimeError(f"no answer to the sample at k = {k}")
+                m = r[1]
+                if m.get_type() == "HIL_ACTUATOR_CONTROLS" and m.time_usec == tu and m.flags:
+                    cmd = (m.controls[0], m.controls[1])
+                elif m.get_type() == "DEBUG_FLOAT_ARRAY" and m.time_usec == tu:
+                    row = m.data
+            if cmd is None:
+                raise RuntimeError(f"the row came before the command at k = {k}")
+            ticks.append(int(row[ROW_TICKS]))
+            vticks.append(int(row[ROW_VAL_TICKS]))
+            stack = max(stack, int(row[ROW_STACK]))
+            cmds.append(cmd[0])
+            z_e.append(row[4])
+            ps = plant.advance(tk, ps, cmd, h)
+        fw.send(fw.pack(fw.mavlink.MAVLink_heartbeat_message(
+            fw.mavlink.MAV_TYPE_SUBMARINE, fw.mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+            fw.mavlink.MAV_STATE_POWEROFF, 3)))
+        rc = fw.wait_exit(20.0)
+        if rc != 0:
+            raise RuntimeError(f"QEMU ended with status {rc}")
+    return Flight(ticks, vticks, stack, cmds, z_e, time.monotonic() - t_wall, {})
+
+
+def print_flight3(f: Flight, fig: ImageFigures) -> bool:
+    """The 3-D flight's figures (auv_step3); True when the CPU goal and the stack bound hold."""
+    insn = [t * INSN_PER_TICK for t in f.step_ticks]
+    vinsn = [t * INSN_PER_TICK for t in f.val_ticks]
+    med, p99, mx = statistics.median(insn), percentile(insn, 0.99), max(insn)
+    period = TARGET_HZ / 200.0
+    print(f"== 3-D lockstep flight ({PATH3}): {len(insn)} steps in {f.wall_s:.1f} s wall, QEMU "
+          f"-icount shift=0,sleep=off, {BENCH3_ELF.name} ==")
+    print(f"instructions per auv_step3: median {med:.0f}, p99 {p99:.0f}, max {mx:.0f}")
+    print(f"6-DOF sample validation in double (quat_to_euler: asin, 2 atan2): median "
+          f"{statistics.median(vinsn):.0f}, max {max(vinsn)} instructions")
+    ok = True
+    for cpi in (CPI_BEST, CPI_FLASH):
+        shares = [v * cpi / period for v in (med, p99, mx)]
+        ok = ok and (shares[2] < CPU_GOAL or cpi != CPI_FLASH)
+        print(f"CPU share at CPI {cpi}: median {100 * shares[0]:.2f} %, p99 "
+              f"{100 * shares[1]:.2f} %, max {100 * shares[2]:.2f} %   goal max < 5 %: "
+              f"{_pf(shares[2] < CPU_GOAL)}; + validation max {100 * max(vinsn) * cpi / period:.2f} %")
+    print(f"stack high-water mark: {f.stack_max} B of {fig.stack_reserve} B")
+    return ok and f.stack_max < fig.stack_reserve
+
+
 def host_reference(duration_s: float) -> float | None:
     """Final z_e [m] of the same Case I closed loop in process with the host's float build of
     the core (autopilot.ccore, float) through the link's float32 encodings; None when the host
@@ -523,7 +625,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=60.0, help="flight time [s] (Case I: 60)")
     ap.add_argument("--repeat", type=int, default=1, help="fly this many times, compare counts")
     ap.add_argument("--no-build", action="store_true", help="do not run make pil first")
+    ap.add_argument("--3d", dest="three_d", action="store_true",
+                    help="the 3-D image: its sizes and the lawnmower flight (auv_step3)")
     a = ap.parse_args(argv)
+    if a.three_d:
+        if not a.no_build:
+            build()
+        fig = image_figures(ELF3)
+        s = fig.sections
+        ok = fig.flash < FLASH_GOAL and not fig.heap_symbols
+        print(f"== 3-D image {ELF3.relative_to(ROOT)} ==")
+        print(f"flash (text + data, with the MAVLink library): {fig.flash} B = "
+              f"{fig.flash / 1024:.1f} KiB   goal < 64 KiB: {_pf(fig.flash < FLASH_GOAL)}")
+        print(f"static RAM (data {s.get('.data', 0)} + bss {s.get('.bss', 0)} + stack reserve "
+              f"{fig.stack_reserve} B): {fig.ram} B = {fig.ram / 1024:.1f} KiB (the 2-D "
+              f"image's goal < 16 KiB: {_pf(fig.ram < RAM_GOAL)})")
+        print(f"heap: {'none' if not fig.heap_symbols else fig.heap_symbols}")
+        if a.static:
+            return 0 if ok else 1
+        ok = print_flight3(fly_3d(a.duration if a.duration != 60.0 else 20.0), fig) and ok
+        return 0 if ok else 1
     if not a.no_build:
         build()
     fig = image_figures(ELF)

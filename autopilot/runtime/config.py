@@ -75,3 +75,6 @@ class RuntimeConfig:
     rt_priority: int = 0  # real time: SCHED_FIFO priority of the process (0: the default policy)
     tlog_epoch_s: int | None = None  # lockstep: tlog stamp = epoch + simulated time (.tlog;
     # None: SOURCE_DATE_EPOCH, else the start time); real time: the wall clock, this unused
+    model: str = "3dof"  # "6dof": the 3-D autopilot (autopilot.runtime.loop3, cycle3)
+    path3d: object | None = None  # with 6dof: the 3-D path (autopilot.path3d)
+    vehicle6: object | None = None  # with 6dof: the 6-DOF model (autopilot.vehicle6.Vehicle6)

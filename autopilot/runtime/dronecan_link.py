@@ -25,6 +25,13 @@ What the supervisor gets (:attr:`t_status`, :attr:`fin_angle_rad`, :attr:`fault`
   ArrayCommand for our actuator from another node once we command, a Status for our actuator
   from a node other than the servo's, or a NodeStatus from the servo's id whose uptime goes
   back while it is online (a second node with the servo's id).
+
+A 3-D vehicle's link (``rudder_actuator_id``, DC_ACT_ID_R; issue 24) puts the rudder pair in
+the same ArrayCommand (:meth:`DronecanLink.send_pair`: [elevator, rudder]) and reads its Status
+(:meth:`DronecanLink.rudder_report`, its conflicts ``rudder_conflict_*``, latching ``conflict``
+too). The node's health is one for both actuators: a fault is the rudder's when the servo's
+vendor code names the rudder's fault bits alone (bits 12-15), the elevator's when it names the
+elevator's alone (bits 8-11), both pairs' otherwise (offline, or health without bits).
 """
 
 from __future__ import annotations
@@ -38,8 +45,9 @@ import can
 
 from . import dronecan_codec as dc
 from . import dronecan_node as dn
+from .can_bus import drain, wait_for
 from .canlog import log_frame, rx_time, stamp_of
-from .servo_link import drain, wait_for
+from .dronecan_pair import PairSide
 
 __all__ = ["DronecanLink"]
 
@@ -53,7 +61,7 @@ _ECHO_N = 16
 SERVO_VENDOR_SAFE = 0x04
 
 
-class DronecanLink:
+class DronecanLink(PairSide):
     """Command sender and status reader of one DroneCAN fin servo on a python-can bus (a
     :class:`autopilot.runtime.fin_servo.FinServo`).
 
@@ -76,6 +84,8 @@ class DronecanLink:
             tlogs'; :mod:`.canlog`); real time logs on the wall clock.
         armed: returns whether the vehicle is armed: a RestartNode request is refused while
             it is (None: always refused).
+        rudder_actuator_id: a 3-D vehicle: the rudder pair's actuator id (DC_ACT_ID_R, not
+            ``actuator_id``) on the same servo node; None: a one-pair link.
     Raises ValueError on an id, rate, command type or scale out of range.
     """
 
@@ -84,8 +94,19 @@ class DronecanLink:
                  actuator_id: int = 1, cmd_hz: float = 0.0, reader: bool = False,
                  command_type: int = dc.COMMAND_TYPE_POSITION, unitless_deg: float = 30.0,
                  log_epoch_s: float | None = None,
-                 armed: Callable[[], bool] | None = None) -> None:
+                 armed: Callable[[], bool] | None = None,
+                 rudder_actuator_id: int | None = None) -> None:
         dc.check_int("DroneCAN node id", node_id, 1, 125)
+        if rudder_actuator_id is not None and dc.check_int(
+                "DroneCAN rudder actuator id", rudder_actuator_id, 0, 255) == actuator_id:
+            raise ValueError(f"the elevator and the rudder cannot share actuator id {actuator_id}")
+        self.rudder_actuator_id = rudder_actuator_id
+        self.rudder_status: dc.ActuatorStatus | None = None
+        self.rudder_t_status: float | None = None
+        self.rudder_last_cmd_rad = 0.0
+        self.rudder_unsent = 0  # send_pair on a one-pair link
+        self.rudder_conflicts = {"foreign_status": 0, "status_tid": 0}
+        self._st_last_r: tuple[int, tuple, float] | None = None  # the rudder's _st_last
         dc.check_int("DroneCAN servo node id", servo_node_id, 1, 125)
         dc.check_int("DroneCAN actuator id", actuator_id, 0, 255)
         if node_id == servo_node_id and not reader:
@@ -159,12 +180,8 @@ class DronecanLink:
     @property
     def fault(self) -> bool:
         """The servo is offline, or reports health ERROR/CRITICAL or a mode other than
-        OPERATIONAL or INITIALIZATION (docs/dronecan.md)."""
-        if self.offline():
-            return True
-        n = self.node
-        return n is not None and (n.health >= dc.HEALTH_ERROR or n.mode not in (
-            dc.MODE_OPERATIONAL, dc.MODE_INITIALIZATION))
+        OPERATIONAL or INITIALIZATION (docs/dronecan.md); a 3-D link: not the rudder's alone."""
+        return self._pair_fault(8)
 
     # --- sending ----------------------------------------------------------------------------
     def _send(self, frames: list[can.Message]) -> None:
@@ -187,6 +204,11 @@ class DronecanLink:
         one sent (``nonfinite``). ``enable`` False sends nothing (DroneCAN has no enable: a
         servo without commands times out to its safe position). NodeStatus goes out first
         whenever a second of ``now`` is crossed."""
+        return self._command(angle_rad, None, now, step, enable)
+
+    def _command(self, angle_rad: float, rudder_rad: float | None, now: float,
+                 step: int | None, enable: bool) -> float | None:
+        """The ArrayCommand of one step: the elevator's entry, and the rudder's unless None."""
         if self.reader:
             raise RuntimeError("a reader link does not command")
         self._seen(now)
@@ -206,22 +228,24 @@ class DronecanLink:
             return None
         lim = _ANGLE_MAX_RAD if self.command_type == dc.COMMAND_TYPE_POSITION \
             else self.unitless_rad
-        if isinstance(angle_rad, (int, float)) and math.isfinite(angle_rad):
-            a = float(angle_rad)
-            if abs(a) > lim:
-                a = math.copysign(lim, a)
-                self.clipped += 1
-        else:
-            a = self.last_cmd_rad
-            self.nonfinite += 1
+        pairs = [(self.actuator_id, self._limit(angle_rad, self.last_cmd_rad, lim))]
+        if rudder_rad is not None and self.rudder_actuator_id is not None:
+            pairs.append((self.rudder_actuator_id,
+                          self._limit(rudder_rad, self.rudder_last_cmd_rad, lim)))
         tid = (int(step) % 32) if self.lockstep else self.tid_cmd
-        if self.command_type == dc.COMMAND_TYPE_UNITLESS:  # [-1, 1] of the scale
-            value = max(-1.0, min(1.0, a / self.unitless_rad))
-            sent = dc.f16(value) * self.unitless_rad
-        else:
-            value = a
-            sent = dc.f16(a)
-        frames = dc.encode_array_command([(self.actuator_id, value)], self.node_id, tid, now,
+        cmds, sent_all = [], []
+        for act, a in pairs:
+            if self.command_type == dc.COMMAND_TYPE_UNITLESS:  # [-1, 1] of the scale
+                value = max(-1.0, min(1.0, a / self.unitless_rad))
+                sent_all.append(dc.f16(value) * self.unitless_rad)
+            else:
+                value = a
+                sent_all.append(dc.f16(a))
+            cmds.append((act, value))
+        sent = sent_all[0]
+        if len(sent_all) > 1:
+            self.rudder_last_cmd_rad = sent_all[1]
+        frames = dc.encode_array_command(cmds, self.node_id, tid, now,
                                          command_type=self.command_type)
         self.tid_cmd = (tid + 1) % 32
         self.last_frames += frames
@@ -261,8 +285,11 @@ class DronecanLink:
             self._offline_latched = True
             self.counts["went_offline"] += 1
 
-    def _conflict(self, reason: str) -> None:
-        self.counts["conflict_" + reason] += 1
+    def _conflict(self, reason: str, rudder: bool = False) -> None:
+        if rudder:
+            self.rudder_conflicts[reason] += 1
+        else:
+            self.counts["conflict_" + reason] += 1
         self.conflict = True
 
     def handle(self, msg: can.Message, now: float) -> Any:
@@ -289,18 +316,23 @@ class DronecanLink:
                 self._send(self.services.answer(obj, now))
             return None
         if isinstance(obj, dc.ArrayCommand):
-            if self.sent > 0 and any(c.actuator_id == self.actuator_id for c in obj.commands):
+            if self.sent > 0 and any(c.actuator_id in (self.actuator_id, self.rudder_actuator_id)
+                                     for c in obj.commands):
                 self._conflict("foreign_cmd")
             return None
         if isinstance(obj, dc.ActuatorStatus):
-            if obj.actuator_id != self.actuator_id:
+            rud = obj.actuator_id == self.rudder_actuator_id
+            if obj.actuator_id != self.actuator_id and not rud:
                 self.counts["other_actuator"] += 1
                 return None
             if obj.source != self.servo_node_id:
-                self._conflict("foreign_status")
+                self._conflict("foreign_status", rud)
                 return None
-            if self._status_conflict(obj, rx_time(self.lockstep, now, msg)):
+            if self._status_conflict(obj, rx_time(self.lockstep, now, msg), rud):
                 return None
+            if rud:
+                self.rudder_status, self.rudder_t_status = obj, now
+                return obj
             self.status = obj
             self.t_status = now
             return obj
@@ -317,27 +349,6 @@ class DronecanLink:
         self._offline_latched = False
         return obj
 
-    def _status_conflict(self, st: dc.ActuatorStatus, now: float) -> bool:
-        """A Status from the servo's node id that does not continue the servo's stream is a
-        second node with the servo's id (``conflict_status_tid``): the transfer id of the last
-        one with other content (two Statuses of one step: refused, True; the first is kept),
-        or more than STEP_WINDOW behind within ``live_s`` [s] of it (taken: the stream goes on
-        from it, so one out-of-order Status cannot make the link refuse the servo's own).
-        ``now`` is when the frame came off the bus (:func:`~.canlog.rx_time`): a gap of
-        frames the interface's queue dropped is the servo's stream going on, not a second
-        node."""
-        key = (st.position, st.force, st.speed, st.power_rating_pct)
-        last = self._st_last
-        if last is not None:
-            d = (st.transfer_id - last[0]) % 32
-            if d == 0 and key != last[1]:
-                self._conflict("status_tid")
-                return True
-            if d > dc.STEP_WINDOW and now - last[2] < self.live_s:
-                self._conflict("status_tid")
-        self._st_last = (st.transfer_id, key, now)
-        return False
-
     def poll(self, now: float) -> list[dc.ActuatorStatus]:
         """Drain every frame waiting on the bus without blocking; the valid statuses in order."""
         self._seen(now)
@@ -348,7 +359,8 @@ class DronecanLink:
         arrives; at most ``wall_timeout_s`` of wall time; None if it did not come."""
         want = step % 32
         return wait_for(self.bus, self.handle, now, wall_timeout_s,
-                        lambda o: isinstance(o, dc.ActuatorStatus) and o.transfer_id == want)
+                        lambda o: isinstance(o, dc.ActuatorStatus) and o.transfer_id == want
+                        and o.actuator_id == self.actuator_id)
 
     def stats(self) -> dict[str, Any]:
         """Counters for summary.json: sent, skipped, clipped, non-finite, send errors, the
@@ -366,6 +378,10 @@ class DronecanLink:
         d["servo_health"] = dc.HEALTH_NAMES[n.health] if n is not None else None
         d["servo_mode"] = dc.MODE_NAMES.get(n.mode, str(n.mode)) if n is not None else None
         d["servo_offline"] = self.offline()
+        if self.rudder_actuator_id is not None:  # a 3-D link (a 2-D link's summary as it was)
+            d.update({f"rudder_conflict_{k}": v for k, v in self.rudder_conflicts.items()})
+        if self.rudder_unsent:
+            d["rudder_unsent"] = self.rudder_unsent
         return d
 
     def close(self) -> None:

@@ -11,6 +11,13 @@ time); angles are in rad.
 :data:`autopilot.flight_config.SERVO_PROTOCOLS`) to the constructor of its link;
 :func:`make_fin_servo` builds one. A new profile is a new row, not a branch in the loop. The
 link modules are imported when a link is built (they import python-can).
+
+A 3-D vehicle (issue 24) has a second fin pair, the rudder, on the same link: built with
+``pairs=2`` (the DBC profile's RUD_CMD / RUD_STATUS frames; DroneCAN's ArrayCommand with a
+second entry, actuator id DC_ACT_ID_R), it is commanded with :meth:`FinServo.send_pair` and
+its rudder reported by :meth:`FinServo.rudder_report`; :func:`servo_reports` gives the loop
+both :class:`autopilot.cycle.ServoReport` s. A one-pair link (a 2-D vehicle) sends and
+reports exactly what it did before (its ``rudder_report()`` is None).
 """
 
 from __future__ import annotations
@@ -20,9 +27,16 @@ from collections.abc import Callable, Mapping
 from types import MappingProxyType
 from typing import Any, Protocol, runtime_checkable
 
+from autopilot.cycle import ServoReport
 from autopilot.params import Params
 
-__all__ = ["FinServo", "FinServoFactory", "FIN_SERVO_LINKS", "make_fin_servo"]
+from .fin_report import FinReport
+
+__all__ = ["FinServo", "FinServoFactory", "FIN_SERVO_LINKS", "make_fin_servo", "FinReport",
+           "servo_reports", "PAIRS"]
+
+#: the fin pairs a link can carry: 1 (the elevator pair: a 2-D vehicle) or 2 (and the rudder)
+PAIRS = (1, 2)
 
 log = logging.getLogger(__name__)
 
@@ -54,6 +68,24 @@ class FinServo(Protocol):
         one sent. Returns what was sent (the profile's command, or None when nothing was)."""
         ...
 
+    def send_pair(self, elev_rad: float, rudder_rad: float, now: float, *,
+                  step: int | None = None, enable: bool = True) -> object:
+        """A two-pair vehicle's command of control step ``step`` at ``now`` [s]: the elevator
+        pair to ``elev_rad``, the rudder pair to ``rudder_rad`` [rad] (each non-finite angle
+        replaced by that pair's last one). A one-pair link sends the elevator alone and counts
+        ``rudder_unsent``. Returns what was sent."""
+        ...
+
+    def rudder_report(self) -> FinReport | None:
+        """The rudder pair's servo (None: a one-pair link)."""
+        ...
+
+    def wait_pair(self, step: int, now: float, wall_timeout_s: float) -> tuple:
+        """Lockstep: read until the statuses of ``step`` of every pair the link carries arrive,
+        at most ``wall_timeout_s`` of wall time; (elevator's, rudder's), None for one that did
+        not come (the rudder's always None on a one-pair link)."""
+        ...
+
     def poll(self, now: float) -> list:
         """Drain every frame waiting on the bus without blocking, received at ``now`` [s]; the
         valid statuses in order."""
@@ -73,36 +105,60 @@ class FinServo(Protocol):
         ...
 
 
-#: ``factory(bus, *, lockstep, log, params, key, log_epoch_s, armed) -> FinServo``: ``bus`` a
+#: ``factory(bus, *, lockstep, log, params, key, log_epoch_s, armed, pairs=1) -> FinServo``: ``bus`` a
 #: python-can bus (or None: encode only), ``log`` a python-can Listener (or None), ``params``
 #: the parameters (the DroneCAN ids and rates), ``key`` the CAN authentication key (the dbc
 #: profile's; None: off), ``log_epoch_s`` the CAN log's epoch in lockstep, ``armed()`` whether
-#: the vehicle is armed. Raises ValueError on a setting the profile refuses.
+#: the vehicle is armed, ``pairs`` the fin pairs it commands (1, or 2: a 3-D vehicle's elevator
+#: and rudder). Raises ValueError on a setting the profile refuses.
 FinServoFactory = Callable[..., FinServo]
 
 
+def servo_reports(link: FinServo) -> tuple[ServoReport, ServoReport | None]:
+    """The loop's view of a link for :func:`autopilot.cycle3.cycle3`: the elevator pair's
+    :class:`ServoReport` (``Cycle3Input.servo``) and the rudder pair's
+    (``Cycle3Input.rudder_servo``; None on a one-pair link: the RUDDER_* triggers stay off).
+    An angle not yet reported is 0.0 rad, as the 2-D loop gives it."""
+    elev = ServoReport(link.t_status, link.fin_angle_rad or 0.0, link.fault, link.conflict)
+    r = link.rudder_report()
+    if r is None:
+        return elev, None
+    return elev, ServoReport(r.t_status, r.fin_angle_rad or 0.0, r.fault, r.conflict)
+
+
+def _check_pairs(pairs: object) -> int:
+    if pairs not in PAIRS or isinstance(pairs, bool):
+        raise ValueError(f"a servo link carries 1 or 2 fin pairs, got {pairs!r}")
+    return int(pairs)  # type: ignore[call-overload]
+
+
 def _dbc_link(bus: object, *, lockstep: bool, log: object, params: Params, key: bytes | None,
-              log_epoch_s: float | None, armed: Callable[[], bool]) -> FinServo:
-    """The DBC profile's link (fin_servo.dbc; authenticated with ``key``)."""
+              log_epoch_s: float | None, armed: Callable[[], bool],
+              pairs: int = 1) -> FinServo:
+    """The DBC profile's link (fin_servo.dbc; authenticated with ``key``; ``pairs`` 2: the
+    rudder on RUD_CMD / RUD_STATUS)."""
     from .servo_link import ServoLink
 
-    return ServoLink(bus, lockstep=lockstep, log=log, key=key, log_epoch_s=log_epoch_s)
+    return ServoLink(bus, lockstep=lockstep, log=log, key=key, log_epoch_s=log_epoch_s,
+                     rudder=_check_pairs(pairs) == 2)
 
 
 def _dronecan_link(bus: object, *, lockstep: bool, log: object, params: Params,
                    key: bytes | None, log_epoch_s: float | None,
-                   armed: Callable[[], bool]) -> FinServo:
+                   armed: Callable[[], bool], pairs: int = 1) -> FinServo:
     """The DroneCAN profile's link (ids, rate, command type from the DC_* parameters; no
-    authentication: ``key`` is refused at start by auv-autopilot). Raises ValueError on an id,
-    rate, command type or scale out of range."""
+    authentication: ``key`` is refused at start by auv-autopilot; ``pairs`` 2: the rudder is
+    actuator DC_ACT_ID_R of the same servo node). Raises ValueError on an id, rate, command
+    type or scale out of range."""
     from .dronecan_link import DronecanLink
 
     p = params
+    rud = int(p.dc_act_id_r) if _check_pairs(pairs) == 2 else None
     return DronecanLink(bus, lockstep=lockstep, log=log, node_id=int(p.dc_node_id),
                         servo_node_id=int(p.dc_srv_node_id), actuator_id=int(p.dc_act_id),
                         cmd_hz=float(p.dc_cmd_hz), command_type=int(p.dc_cmd_type),
                         unitless_deg=float(p.dc_cmd_scale_deg), log_epoch_s=log_epoch_s,
-                        armed=armed)
+                        armed=armed, rudder_actuator_id=rud)
 
 
 #: the servo's CAN profile (``RuntimeConfig.servo_protocol``) -> its link's constructor

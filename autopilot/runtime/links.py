@@ -1,5 +1,6 @@
 """The autopilot process's links, opened in order: the navigation and GCS endpoints (UDP), the
-CAN bus and its log, a harness's wrappers, the fin servo's link (:mod:`.fin_servo`).
+CAN bus and its log, a harness's wrappers, the fin servo's link (:mod:`.fin_servo`; a 3-D
+vehicle's, ``model = "6dof"``, carries both fin pairs: ``make_fin_servo(..., pairs=2)``).
 """
 
 from __future__ import annotations
@@ -66,7 +67,9 @@ def open_links(rc: RuntimeConfig, *, tlog: Tlog, clock: Callable[[], int], out: 
         nav_ep, bus = wrap_links(nav_ep, bus, t_clock)
     servo = None
     if rc.servo:
+        # a 3-D vehicle (issue 24): both fin pairs on the one link (fin_servo, pairs=2)
+        pairs = {"pairs": 2} if rc.model == "6dof" else {}
         servo = make_fin_servo(rc.servo_protocol, bus, lockstep=lockstep, log=can_log,
                                params=params, key=rc.can_key, log_epoch_s=log_epoch_s,
-                               armed=armed)
+                               armed=armed, **pairs)
     return Links(nav_ep, gcs_ep, servo, can_log)

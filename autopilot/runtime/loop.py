@@ -90,7 +90,7 @@ class Autopilot:
         self._configure(params)
         self.cs = initial_cycle_state(self.cfg)
         self.h = self.cfg.h
-        self.rec = Recorder(rc.out)
+        self.rec = Recorder(rc.out, three_d=rc.model == "6dof")
         out = self.rec.out
         self.t_usec = 0  # lockstep: control time [us] of the last sample (tlog, telemetry clock);
         # real time: the last sample's time stamp (the fault window's clock)
@@ -113,7 +113,8 @@ class Autopilot:
                            on_invalid=self._on_invalid, on_repeat=self._on_repeat,
                            warn=self._warn, on_resync=self._on_resync,
                            sysid=rc.plant_sysid, compid=rc.plant_compid, h=self.h,
-                           dvl_tilt_rad=self.params.derived.sb_dvl_tilt_rad)
+                           dvl_tilt_rad=self.params.derived.sb_dvl_tilt_rad,
+                           three_d=rc.model == "6dof")
         self.ranges = RangeCollector()  # the range readings of a step (bottom following)
         cmdr = self.commander
         # the commander's, delegated (what the ground station and the tests call)
@@ -246,8 +247,12 @@ class Autopilot:
                            servo.conflict)
 
     def _cycle(self, inp: CycleInput, t: float, k: int):
-        """Run the cycle and publish what it decided (events, disarm, the servo command)."""
+        """Run the cycle and publish what it decided (:meth:`_publish`)."""
         self.cs, o = cycle(self.cc, self.cs, inp)
+        return self._publish(o, t, k)
+
+    def _publish(self, o, t: float, k: int):
+        """What a cycle's output ``o`` decided: events, disarm, the servo command."""
         dec = o.decision
         for e in dec.events:
             self._sup_event(e)
@@ -265,9 +270,13 @@ class Autopilot:
         if o.nan_blocked:
             self.stats.nan_blocked += 1
         if self.servo is not None:
-            self.servo.send_command(o.command, t, step=k, enable=True)
+            self._send_servo(o, t, k)
         self.step_k = k + 1
         return o
+
+    def _send_servo(self, o, t: float, k: int) -> None:
+        """The CAN servo's command of step ``k`` at ``t`` [s]: the elevator pair's."""
+        self.servo.send_command(o.command, t, step=k, enable=True)
 
     def step(self, smp: Sample, dt: float | None = None, now: float | None = None) -> None:
         """One cycle on a valid sample; ``dt`` [s]: the measured period (real time) or None;
@@ -289,7 +298,6 @@ class Autopilot:
             if self._resynced:
                 dt, self._resynced = None, False
         self.last_sample = smp
-        m = core.Measurement(t, smp.x, smp.z, smp.theta, smp.u, smp.w, smp.q)
         rng = None
         if port.range_msgs:  # the readings that came with this sample, on the source's clock
             if not self.lockstep:
@@ -299,16 +307,14 @@ class Autopilot:
             else:
                 t_ref = round(tu / (h * 1e6)) * h
             rng = port.take_ranges(t_ref, self.ranges, ms_slack=not self.lockstep)
-        o = self._cycle(CycleInput(m, port.fin_angle, self.armed, not self.nav_lost, dt,
-                                   self._servo_report(t), self.gcs.targets_known(), self.gcs_t,
-                                   ranges=rng), t, k)
+        o = self._cycle(self._sample_input(smp, t, dt, rng), t, k)
         c1 = pc()
         cmd = o.command
         self.cmd = cmd
         self.last_answer = cmd
         row = o.row
         if not self.lockstep:  # the log's t: the sample's time stamp (module doc, "Clocks")
-            row = row._replace(t=tu * 1e-6)
+            row = (tu * 1e-6, *row[1:]) if type(row) is tuple else row._replace(t=tu * 1e-6)
         # the row first: a stop (SIGTERM) between the two never leaves a command sent without
         # its row in the log
         self.rec.row(row)
@@ -322,6 +328,13 @@ class Autopilot:
         tm["log_telemetry"] += c3 - c2
         self.stats.steps += 1
         self.stats.busy_s += c3 - c0
+
+    def _sample_input(self, smp: Sample, t: float, dt: float | None, rng) -> CycleInput:
+        """The cycle's input of a valid sample at control time ``t`` [s]."""
+        m = core.Measurement(t, smp.x, smp.z, smp.theta, smp.u, smp.w, smp.q)
+        return CycleInput(m, self.nav.fin_angle, self.armed, not self.nav_lost, dt,
+                          self._servo_report(t), self.gcs.targets_known(), self.gcs_t,
+                          ranges=rng)
 
     def idle_tick(self, now: float) -> bool:
         """Real time, a tick without a new sample at control time ``now`` [s]: the held

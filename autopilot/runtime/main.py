@@ -219,9 +219,16 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
                              f"per control step (0, or at least CTRL_RATE_HZ = "
                              f"{cp.ctrl_rate_hz:g} Hz)")
     veh = sc.load_vehicle()
+    three = _three_d(sc)
+    duration = sc.duration_s
+    if sc.model == "6dof" and duration == 60.0:
+        # the default duration of a 6-DOF configuration flies the whole path: the plant's
+        # duration (its path's length at u0, plus 10 %), so the autopilot runs until the
+        # navigation source says it is done
+        duration = 0.0
     return RuntimeConfig(
         params=params, vehicle=veh, disturbance=sc.disturbance,
-        duration_s=sc.duration_s, clock=a.clock, plant_port=a.plant_port, gcs_port=a.gcs_port,
+        duration_s=duration, clock=a.clock, plant_port=a.plant_port, gcs_port=a.gcs_port,
         gcs_host=a.gcs_bind,
         gcs_targets=tuple(parse_hostport(t) for t in a.gcs_target), arm=a.arm,
         sensor_timeout=a.sensor_timeout, stall_timeout=a.timeout, telemetry_hz=a.telemetry_hz,
@@ -230,14 +237,28 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
         servo=sc.servo, servo_protocol=sc.servo_protocol, can_interface=a.can_interface,
         can_channel=a.can_channel, can_key=can_key,
         core_impl=a.core, rt_priority=a.rt_priority, tlog_epoch_s=tlog_epoch,
+        model=sc.model, **three,
         scenario_info={
             "controller": sc.controller, "duration_s": sc.duration_s,
             "disturbance": sc.disturbance, "preset": sc.preset, "params": dict(sc.params),
             "vehicle": veh.name,
             "clock": a.clock, "core": a.core,
             **({"altitude_m": sc.altitude_m} if sc.altitude_m is not None else {}),
+            **({"model": sc.model, "path": sc.path} if sc.model == "6dof" else {}),
         },
     )
+
+
+def _three_d(sc: FlightConfig) -> dict:
+    """The 3-D autopilot's part of the runtime configuration (``model = "6dof"``): its path
+    and 6-DOF model; {} for the vertical plane (a CAN servo carries both fin pairs then:
+    :mod:`.links`). Raises VehicleError."""
+    if sc.model != "6dof":
+        return {}
+    from autopilot.vehicle6 import load_vehicle6
+
+    v6 = load_vehicle6(vertical=sc.vehicle) if sc.vehicle else load_vehicle6()
+    return {"path3d": sc.path3d(), "vehicle6": v6}
 
 
 def main(argv: Sequence[str] | None = None, *, wrap_links: LinkWrapper | None = None) -> int:
@@ -250,7 +271,12 @@ def main(argv: Sequence[str] | None = None, *, wrap_links: LinkWrapper | None = 
     a = build_parser().parse_args(argv)
     try:
         rc = config_from_args(a)
-        ap = Autopilot(rc, wrap_links)
+        if rc.model == "6dof":  # the 3-D autopilot (issue 24)
+            from .loop3 import Autopilot3
+
+            ap = Autopilot3(rc, wrap_links)
+        else:
+            ap = Autopilot(rc, wrap_links)
     except (ScenarioError, ParamError, VehicleError, ValueError, OSError,
             RuntimeError) as exc:
         print(f"auv-autopilot: error: {exc}", file=sys.stderr)

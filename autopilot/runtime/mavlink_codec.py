@@ -11,6 +11,9 @@ This module is the link's one import path; the parts, one job each:
 * :mod:`.mavlink_hotpath`: the hot-path codec (:class:`FastCodec`: ODOMETRY,
   ACTUATOR_OUTPUT_STATUS, HIL_ACTUATOR_CONTROLS framed and parsed without pymavlink's generic
   code) and MAVLink's X.25 CRC at C speed (:func:`x25crc16`, the ``fastcrc`` package);
+* :mod:`.mavlink3d`: the 6-DOF plant's fields of the same messages (the full pose and body
+  velocities in ODOMETRY, both fin pairs in ACTUATOR_OUTPUT_STATUS and HIL_ACTUATOR_CONTROLS),
+  the quaternion <-> Euler conversion, the 6-DOF validation and float32 rounding;
 * :mod:`.mavlink_signing`: MAVLink 2 signing of the plant link (:class:`LinkSigning`);
 * :mod:`.mavlink_decoder`: datagram decoding (:class:`DatagramDecoder`), bad input counted by
   kind (:class:`BadInput`).
@@ -27,6 +30,23 @@ processes use (``sim_plant.link`` re-exports them).
 
 from __future__ import annotations
 
+from .mavlink3d import (
+    Sample3,
+    actuator2_message,
+    actuator2_payload,
+    euler_to_quat,
+    fin_status2_message,
+    fin_status2_payload,
+    float32_commands,
+    float32_measurement3,
+    odometry6_message,
+    odometry6_payload,
+    quat_to_euler,
+    sample3_from_fields,
+    sample3_from_odometry,
+    second_actuator,
+    second_control,
+)
 from .mavlink_decoder import BadInput, DatagramDecoder
 from .mavlink_hotpath import (
     ACTUATOR_CODEC,
@@ -84,4 +104,8 @@ __all__ = [
     "LinkSigning", "SIGNING_EPOCH_S", "SIGNATURE_LEN",
     "RANGE_FOV_RAD", "beam_quaternion", "quaternion_forward", "distance_sensor_message",
     "F32_MAX",
+    "Sample3", "euler_to_quat", "quat_to_euler", "float32_measurement3", "float32_commands",
+    "sample3_from_fields", "sample3_from_odometry", "odometry6_payload", "odometry6_message",
+    "fin_status2_payload", "fin_status2_message", "actuator2_payload", "actuator2_message",
+    "second_actuator", "second_control",
 ]

@@ -66,8 +66,11 @@ from .mavlink_codec import (
     BadInput,
     Sample,
     mavlink,
+    sample3_from_fields,
+    sample3_from_odometry,
     sample_from_fields,
     sample_from_odometry,
+    second_actuator,
 )
 from .nav_ranges import MAX_RANGES, RANGE_DIR_TOL_DEG, RANGE_KINDS, RangeInput
 from .udp import UdpEndpoint
@@ -109,7 +112,10 @@ class NavPort(RangeInput):
     the loop, per key). ``h`` [s] the configured control period (1 / CTRL_RATE_HZ: the time
     gaps); ``sysid``, ``compid`` the source's MAVLink ids (the binding); ``dvl_tilt_rad`` [rad]
     the DVL beams' tilt (``Params.derived.sb_dvl_tilt_rad``; None: the default parameters', until
-    :meth:`set_beam_tilt`); ``clock()`` the autopilot's monotonic clock [s].
+    :meth:`set_beam_tilt`); ``clock()`` the autopilot's monotonic clock [s]. ``three_d``: a
+    6-DOF source (:mod:`.mavlink3d`: samples are :class:`Sample3`, the fin status has the
+    rudder pair's angle in ``actuator[1]``, the answer both commands, the rudder's
+    :attr:`rudder_cmd`).
 
     Raises ValueError when ``h`` is not a positive finite period."""
 
@@ -121,7 +127,7 @@ class NavPort(RangeInput):
                  on_resync: Callable[[int, int], None] | None = None,
                  h: float, sysid: int = NAV_SYSID, compid: int = NAV_COMPID,
                  dvl_tilt_rad: float | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, three_d: bool = False) -> None:
         if not (math.isfinite(h) and h > 0):
             raise ValueError(f"the control period h must be a positive number of s, got {h!r}")
         self.ep = ep
@@ -142,6 +148,11 @@ class NavPort(RangeInput):
         self._line_wall = 0.0  # the autopilot's clock when it was set [s]
         self.fin_angle = 0.0  # rad, the fin angle the plant reports
         self.fin_usec = -1
+        self.three_d = three_d
+        self._fields = sample3_from_fields if three_d else sample_from_fields
+        self._odometry = sample3_from_odometry if three_d else sample_from_odometry
+        self.rudder_angle = 0.0  # rad, the rudder pair's angle the plant reports (3-D)
+        self.rudder_cmd = 0.0  # rad, the rudder command every answer carries (3-D)
         self.dropped = 0
         self.repeats = 0
         self.time_gaps = 0  # lockstep: accepted samples more than 1.5 h after the previous one
@@ -222,8 +233,8 @@ class NavPort(RangeInput):
         if fin_frame[5] != sysid or fin_frame[6] != compid:
             self._foreign(addr, fin_frame[5], fin_frame[6], "fin status")
         else:
-            self._fin_status(v, ftu, addr)
-        smp, why = sample_from_fields(*o)
+            self._fin_status(v, ftu, addr, second_actuator(fin_frame) if self.three_d else None)
+        smp, why = self._fields(*o)
         self._sample(smp, why, o[0], addr)
 
     def messages(self, msgs, addr) -> None:
@@ -241,13 +252,14 @@ class NavPort(RangeInput):
             elif mid == _DISTANCE_SENSOR:
                 self._range(m, addr)
             elif mid == _ODOMETRY:
-                smp, why = sample_from_odometry(m)
+                smp, why = self._odometry(m)
                 self._sample(smp, why, m.time_usec, addr)
                 if self.lockstep and self.range_msgs:  # this datagram's: its sample not flown
                     self.range_counts["with_sample_not_flown"] += len(self.range_msgs)
                     self.range_msgs.clear()
             elif mid == _FIN_STATUS:
-                self._fin_status(m.actuator[0], m.time_usec, addr)
+                self._fin_status(m.actuator[0], m.time_usec, addr,
+                                 m.actuator[1] if self.three_d else None)
             elif mid == _HEARTBEAT:
                 if m.system_status == mavlink.MAV_STATE_POWEROFF and addr == self.last_plant_addr:
                     self.done = True
@@ -265,13 +277,17 @@ class NavPort(RangeInput):
                             count=False)
 
     # --- fin status, samples and the timeline (range readings: nav_ranges) -----------------
-    def _fin_status(self, v: float, time_usec: int, addr) -> None:
+    def _fin_status(self, v: float, time_usec: int, addr, rudder: float | None = None) -> None:
+        """The fin angles [rad] reported (``rudder``: the 3-D rudder pair's, or None)."""
         if addr != self.plant_addr and self.plant_addr is not None:
             self._foreign(addr, self.sysid, self.compid, "fin status (another address)")
-        elif not math.isfinite(v) or abs(v) > math.pi:
+        elif not math.isfinite(v) or abs(v) > math.pi or (
+                rudder is not None and not (math.isfinite(rudder) and abs(rudder) <= math.pi)):
             self._drop(BadInput.INVALID, "fin angle non-finite or out of range")
         elif time_usec >= self.fin_usec:
             self.fin_angle, self.fin_usec = v, int(time_usec)
+            if rudder is not None:
+                self.rudder_angle = rudder
 
     def _sample(self, smp: Sample | None, why: str, tu: int, addr) -> None:
         tu = int(tu)
@@ -363,12 +379,16 @@ class NavPort(RangeInput):
 
     # --- output -----------------------------------------------------------------------------
     def answer(self, time_usec: int, cmd: float, armed: bool, addr=None) -> None:
-        """HIL_ACTUATOR_CONTROLS echoing ``time_usec`` with the command [rad], to the bound
-        plant (or ``addr`` when none is bound)."""
+        """HIL_ACTUATOR_CONTROLS echoing ``time_usec`` with the command [rad] (3-D: and
+        :attr:`rudder_cmd`), to the bound plant (or ``addr`` when none is bound)."""
         to = self.plant_addr if self.plant_addr is not None else addr
         if to is not None:
             ep = self.ep
-            ep.sendto(ep.pack_actuator(time_usec, cmd, armed, self.lockstep), to)
+            if self.three_d:
+                ep.sendto(ep.pack_actuator2(time_usec, cmd, self.rudder_cmd, armed,
+                                            self.lockstep), to)
+            else:
+                ep.sendto(ep.pack_actuator(time_usec, cmd, armed, self.lockstep), to)
 
     def stats(self) -> dict:
         dp = self.ep.decoder

@@ -13,6 +13,10 @@ is the same bytes as :func:`autopilot.record.write_log_csv` writes for the same 
 kept in :attr:`Recorder.rows` (the in-process users: tests). The summary figures are computed at
 the end from the log read back (the process keeps no row in memory).
 
+A 3-D autopilot's recorder (``three_d``) writes the 3-D row (:func:`autopilot.record3.
+measured_row3`, the header :data:`autopilot.record3.LOG3_COLUMNS`) and its summary adds the
+horizontal plane's figures (:func:`autopilot.record3.lateral_summary`, on the measured errors).
+
 Events are the STATUSTEXT texts with their control and wall times. :meth:`Recorder.write`
 completes the log first and writes the summary second (atomically), so a failure while
 summarising loses no log row.
@@ -35,6 +39,7 @@ from collections import deque
 from pathlib import Path as FsPath
 
 from autopilot.record import (
+    LOG_COLUMNS,
     LOG_HEADER,
     LogRow,
     bottom_summary,
@@ -45,6 +50,7 @@ from autopilot.record import (
     summarise,
     summary_text,
 )
+from autopilot.record3 import LOG3_COLUMNS, lateral_summary, measured_row3
 
 from . import safe_io
 
@@ -142,8 +148,11 @@ class Recorder:
     """Rows, events and output files of one autopilot process (see the module doc).
     Raises OSError when the output folder or its log cannot be made."""
 
-    def __init__(self, out: str | FsPath | None) -> None:
+    def __init__(self, out: str | FsPath | None, three_d: bool = False) -> None:
         self.out = FsPath(out) if out else None
+        self.three_d = three_d
+        self._complete = measured_row3 if three_d else measured_row
+        self._width = len(LOG3_COLUMNS) if three_d else None  # None: rows_array's (2-D)
         self.rows: list[LogRow] = []  # without an output folder only
         #: the last MAX_EVENTS events (bounded: a long flight or a chatty link cannot grow the
         #: process's memory); every event is counted in events_total
@@ -162,7 +171,8 @@ class Recorder:
             # room for the summary, kept from the start: a disk the logs fill still takes it
             self._summary_room = safe_io.ReservedFile(self.out / "summary.json")
             self._log = safe_io.SafeAppend(self.log_path, "rows")
-            self._log.write(LOG_HEADER.encode(), 0)
+            header = ",".join(LOG3_COLUMNS) + "\n" if three_d else LOG_HEADER
+            self._log.write(header.encode(), 0)
 
     def _disk_event(self, path: str, text: str) -> None:
         """A file of the output folder stopped on a write error (safe_io's notifier): an event
@@ -172,10 +182,11 @@ class Recorder:
             self.event(self._last_t, 4, text[:200])  # MAV_SEVERITY_WARNING
 
     def row(self, row: LogRow) -> None:
-        """Record one cycle's row (completed by :func:`autopilot.record.measured_row`)."""
-        row = measured_row(row)
+        """Record one cycle's row (completed by :func:`autopilot.record.measured_row`, 3-D
+        :func:`autopilot.record3.measured_row3`)."""
+        row = self._complete(row)
         self.n_rows += 1
-        self._last_t = row.t
+        self._last_t = row[0]
         if self._log is None:
             self.rows.append(row)
             return
@@ -204,20 +215,34 @@ class Recorder:
                             "severity": int(severity), "text": text})
         self.events_total += 1
 
+    def _array(self, rows):
+        """The rows as an (n, columns) array."""
+        if self._width is None:
+            return rows_array(rows)
+        import numpy as np
+
+        return np.array(rows, dtype=float).reshape(-1, self._width)
+
     def summary(self, h: float, rejected: int, nonfinite: int,
-                fin_limit_deg: float = 30.0, bottom: tuple | None = None) -> dict:
+                fin_limit_deg: float = 30.0, bottom: tuple | None = None,
+                lateral: tuple | None = None) -> dict:
         """The figures of :func:`autopilot.record.summarise` of the rows so far (with an output
         folder: of the log on disk, read back; the floats round-trip exactly); with ``bottom``
         = (params, the core's SeabedState, the bottom events) also those of
-        :func:`autopilot.record.bottom_summary` (on the estimated altitude: no truth here)."""
+        :func:`autopilot.record.bottom_summary` (on the estimated altitude: no truth here);
+        3-D with ``lateral`` = (rudder limit [deg], altitude set-point [m] or None) those of
+        :func:`autopilot.record3.lateral_summary`."""
         if not self.out:
-            rows = rows_array(self.rows)
+            rows = self._array(self.rows)
         else:
             self.flush()
             rows = self._read_back()
-        out = summarise(rows, h, rejected, nonfinite, fin_limit_deg)
+        rows2 = rows[:, :len(LOG_COLUMNS)] if self.three_d else rows
+        out = summarise(rows2, h, rejected, nonfinite, fin_limit_deg)
         if bottom is not None:
-            out.update(bottom_summary(rows, h, *bottom))
+            out.update(bottom_summary(rows2, h, *bottom))
+        if lateral is not None and self.three_d:
+            out.update(lateral_summary(rows, h, *lateral))
         return out
 
     def _read_back(self):
@@ -225,16 +250,16 @@ class Recorder:
         back to its last whole row; only that many bytes are read)."""
         lg = self._log
         if lg is None or lg.guard.written == 0:
-            return rows_array([])
+            return self._array([])
         if not lg.failed:
             return read_log_csv(self.log_path)[1]
         try:
             with open(self.log_path, "rb") as f:
                 data = f.read(lg.size)
         except OSError:
-            return rows_array([])
+            return self._array([])
         lines = data.decode().splitlines()[1:]
-        return rows_array([[float(v) for v in ln.split(",")] for ln in lines if ln])
+        return self._array([[float(v) for v in ln.split(",")] for ln in lines if ln])
 
     def dropped(self) -> dict:
         """``logging`` of the summary: what the process's files under the output folder dropped

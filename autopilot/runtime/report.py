@@ -73,7 +73,15 @@ def summary(ap: Autopilot, wall: float, exit_reason: str) -> dict:
     p = ap.cfg.params
     stats = ap.stats
     bottom = (p, st.sb, stats.bottom_events) if p.sb_enable else None
-    out = ap.rec.summary(ap.h, st.rejected, st.nonfinite, p.fin_dc_max_deg, bottom=bottom)
+    rej, nonf, lateral = st.rejected, st.nonfinite, None
+    cs3 = getattr(ap, "cs3", None)
+    if cs3 is not None:  # the 3-D autopilot (loop3): both planes' counts, the lateral figures
+        rej, nonf = rej + cs3.horiz.rejected, nonf + cs3.horiz.nonfinite
+        lateral = (p.h_fin_dc_max_deg, p.sb_alt_m if p.sb_enable else None)
+    out = ap.rec.summary(ap.h, rej, nonf, p.fin_dc_max_deg, bottom=bottom, lateral=lateral)
+    if cs3 is not None:
+        out["model"] = "6dof"
+        out["path_length_m"] = ap.rc.path3d.length
     n = stats.steps
     out["runtime"] = {
         "clock": ap.rc.clock,

@@ -26,6 +26,9 @@ FIN_CMD_AUTH   0x301  autopilot -> servo  FRESHNESS uint32, MAC uint32 (optional
 FIN_SRV_AUTH   0x381  servo -> autopilot  FRESHNESS uint32, MAC uint32 (optional, a key)
 =============  =====  ==================  =====================================================
 
+A 3-D vehicle's rudder pair (issue 24) has RUD_CMD 0x202 and RUD_STATUS 0x182: FIN_CMD's and
+FIN_STATUS's layouts on ids of their own (own counters; the CRC's data id tells them apart).
+
 Authentication (off by default, AUTOSAR SecOC style): with a key each protected frame is
 followed by an authenticator frame: FRESHNESS = the low 32 bits of the sender's 64-bit
 freshness value (+1 per authenticated frame), MAC = the first 4 bytes of HMAC-SHA256(k,
@@ -51,6 +54,7 @@ from .servo_frames import (
     AUTH_IDS,
     CMD_AUTH_ID,
     CMD_ID,
+    CMD_IDS,
     DLC,
     FAULT_ANY,
     FAULT_OFFSET,
@@ -60,6 +64,8 @@ from .servo_frames import (
     HEARTBEAT_ID,
     REASON_CODES,
     REJECT_REASONS,
+    RUD_CMD_ID,
+    RUD_STATUS_ID,
     SRV_AUTH_ID,
     STATE_DISABLED,
     STATE_ENABLED,
@@ -67,9 +73,12 @@ from .servo_frames import (
     STATE_SAFE,
     STATE_TIMEOUT,
     STATUS_ID,
+    STATUS_IDS,
     Alert,
     Command,
     Heartbeat,
+    RudderCommand,
+    RudderStatus,
     Status,
     _crc_of,  # noqa: F401 (re-exported: tools/fuzz_can.py, tests use it)
     crc8,
@@ -91,5 +100,6 @@ __all__ = [
     "CounterTracker", "Decoder", "REJECT_REASONS", "REASON_CODES",
     "ALERT_ID", "CMD_AUTH_ID", "SRV_AUTH_ID", "AUTH_IDS", "Alert", "encode_alert",
     "AUTH_REASONS", "can_mac", "derive_can_key", "Signer", "Verifier",
-    "MAC_BYTES",
+    "MAC_BYTES", "RUD_CMD_ID", "RUD_STATUS_ID", "CMD_IDS", "STATUS_IDS",
+    "RudderCommand", "RudderStatus",
 ]

@@ -21,10 +21,14 @@ from .servo_frames import (
     DLC,
     HEARTBEAT_ID,
     REJECT_REASONS,
+    RUD_CMD_ID,
+    RUD_STATUS_ID,
     STATUS_ID,
     Alert,
     Command,
     Heartbeat,
+    RudderCommand,
+    RudderStatus,
     Status,
     _crc_of,
     database,
@@ -181,15 +185,15 @@ def _angle(v: float) -> float:
 
 
 def _to_obj(fid: int, s: dict[str, Any]) -> Command | Status | Heartbeat | Alert:
-    if fid == CMD_ID:
-        return Command(_angle(s["CMD_ANGLE"]), bool(s["ENABLE"]), int(s["COUNTER"]),
+    if fid in (CMD_ID, RUD_CMD_ID):
+        return (Command if fid == CMD_ID else RudderCommand)(_angle(s["CMD_ANGLE"]), bool(s["ENABLE"]), int(s["COUNTER"]),
                        int(s["STEP"]), bool(s["LOCKSTEP"]))
-    if fid == STATUS_ID:
+    if fid in (STATUS_ID, RUD_STATUS_ID):
         faults = 0
         for name, bit in _FAULT_SIGNALS:
             if s[name]:
                 faults |= bit
-        return Status(_angle(s["MEAS_ANGLE"]), _angle(s["TRACKED_CMD"]), int(s["STATE"]),
+        return (Status if fid == STATUS_ID else RudderStatus)(_angle(s["MEAS_ANGLE"]), _angle(s["TRACKED_CMD"]), int(s["STATE"]),
                       faults, int(s["COUNTER"]), int(s["STEP_LSB"]))
     if fid == ALERT_ID:
         return Alert(int(s["CONFLICTS"]), int(s["AUTH_FAILS"]), bool(s["CMD_CONFLICT"]),

@@ -15,6 +15,8 @@ FIN_HEARTBEAT  0x701  servo -> autopilot  UPTIME s, CURRENT 0.05 A, TEMPERATURE 
                                           SUPPLY_VOLTAGE 0.1 V, FW_VERSION, COUNTER, CRC
 FIN_ALERT      0x281  servo -> autopilot  CONFLICTS, AUTH_FAILS uint16, CMD_CONFLICT,
                                           STATUS_CONFLICT, AUTH_ON, ADOPTIONS, COUNTER, CRC
+RUD_CMD        0x202  autopilot -> servo  3-D: the rudder pair's command, FIN_CMD's layout
+RUD_STATUS     0x182  servo -> autopilot  3-D: the rudder pair's status, FIN_STATUS's layout
 =============  =====  ==================  =====================================================
 
 (the authenticator frames FIN_CMD_AUTH 0x301 and FIN_SRV_AUTH 0x381: :mod:`.servo_auth`.)
@@ -48,6 +50,7 @@ __all__ = [
     "encode_command", "encode_status", "encode_heartbeat", "encode",
     "REJECT_REASONS", "REASON_CODES",
     "ALERT_ID", "CMD_AUTH_ID", "SRV_AUTH_ID", "AUTH_IDS", "Alert", "encode_alert",
+    "RUD_CMD_ID", "RUD_STATUS_ID", "CMD_IDS", "STATUS_IDS", "RudderCommand", "RudderStatus",
 ]
 
 CMD_ID = 0x201
@@ -58,6 +61,12 @@ CMD_AUTH_ID = 0x301
 SRV_AUTH_ID = 0x381
 #: the authenticator frame of each direction
 AUTH_IDS = (CMD_AUTH_ID, SRV_AUTH_ID)
+#: 3-D vehicle (issue 24): the rudder pair's command and status (FIN_CMD's, FIN_STATUS's layout)
+RUD_CMD_ID = 0x202
+RUD_STATUS_ID = 0x182
+#: the command and the status id of each fin pair: (elevator, rudder)
+CMD_IDS = (CMD_ID, RUD_CMD_ID)
+STATUS_IDS = (STATUS_ID, RUD_STATUS_ID)
 DLC = 8
 ANGLE_RES_DEG = 0.01
 ANGLE_MAX_DEG = 180.0
@@ -90,6 +99,8 @@ _RESERVED = {
     HEARTBEAT_ID: 0x0F << 48,  # byte 6 bits 0-3
     ALERT_ID: (0xF8 << 32) | (0x0F << 48),  # byte 4 bits 3-7, byte 6 bits 0-3
 }
+_RESERVED[RUD_CMD_ID] = _RESERVED[CMD_ID]
+_RESERVED[RUD_STATUS_ID] = _RESERVED[STATUS_ID]
 
 
 def dbc_path():
@@ -143,6 +154,16 @@ class Status:
     @property
     def state_name(self) -> str:
         return STATE_NAMES[self.state]
+
+
+@dataclass(frozen=True)
+class RudderCommand(Command):
+    """RUD_CMD (3-D): the rudder pair's command, FIN_CMD's fields."""
+
+
+@dataclass(frozen=True)
+class RudderStatus(Status):
+    """RUD_STATUS (3-D): the rudder pair's status, FIN_STATUS's fields."""
 
 
 @dataclass(frozen=True)
@@ -216,16 +237,22 @@ def _encode(frame_id: int, signals: dict[str, Any]) -> bytes:
     return bytes(data)
 
 
-def encode_command(c: Command) -> bytes:
-    """The 8 data bytes of FIN_CMD. Raises ValueError on a value outside the DBC."""
-    return _encode(CMD_ID, {
+def encode_command(c: Command, frame_id: int = CMD_ID) -> bytes:
+    """The 8 data bytes of FIN_CMD (``frame_id`` RUD_CMD_ID: of RUD_CMD, the rudder pair's).
+    Raises ValueError on a value outside the DBC or an id that is not a command's."""
+    if frame_id not in CMD_IDS:
+        raise ValueError(f"{frame_id:#x} is not a command id")
+    return _encode(frame_id, {
         "CMD_ANGLE": c.angle_deg, "ENABLE": int(bool(c.enable)),
         "LOCKSTEP": int(bool(c.lockstep)), "COUNTER": c.counter, "STEP": c.step,
     })
 
 
-def encode_status(s: Status) -> bytes:
-    """The 8 data bytes of FIN_STATUS (FAULT_ANY is set whenever another fault bit is)."""
+def encode_status(s: Status, frame_id: int = STATUS_ID) -> bytes:
+    """The 8 data bytes of FIN_STATUS (``frame_id`` RUD_STATUS_ID: of RUD_STATUS, the rudder
+    pair's); FAULT_ANY is set whenever another fault bit is. Raises ValueError."""
+    if frame_id not in STATUS_IDS:
+        raise ValueError(f"{frame_id:#x} is not a status id")
     faults = _int_in("faults", s.faults, 0, 0xFF)
     if faults & ~(FAULT_STUCK | FAULT_OFFSET | FAULT_OVERCURRENT | FAULT_SLOW | FAULT_ANY):
         raise ValueError(f"faults = {faults:#x} has undefined bits")
@@ -237,7 +264,7 @@ def encode_status(s: Status) -> bytes:
     }
     for name, bit in _FAULT_SIGNALS:
         sig[name] = 1 if faults & bit else 0
-    return _encode(STATUS_ID, sig)
+    return _encode(frame_id, sig)
 
 
 def encode_heartbeat(h: Heartbeat) -> bytes:
@@ -261,9 +288,13 @@ def encode_alert(a: Alert) -> bytes:
 
 
 def encode(obj: Command | Status | Heartbeat | Alert) -> tuple[int, bytes]:
-    """(arbitration id, data) of a frame object."""
+    """(arbitration id, data) of a frame object (RudderCommand / RudderStatus: RUD_*)."""
+    if isinstance(obj, RudderCommand):
+        return RUD_CMD_ID, encode_command(obj, RUD_CMD_ID)
     if isinstance(obj, Command):
         return CMD_ID, encode_command(obj)
+    if isinstance(obj, RudderStatus):
+        return RUD_STATUS_ID, encode_status(obj, RUD_STATUS_ID)
     if isinstance(obj, Status):
         return STATUS_ID, encode_status(obj)
     if isinstance(obj, Heartbeat):

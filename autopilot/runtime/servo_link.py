@@ -35,6 +35,11 @@ link's frame ids was seen (docs/can-security.md), counted by reason in ``stats()
   foreign status source (``servo_conflicts``, ``servo_auth_fails``: its counts);
 * ``conflict_auth_replay``: with a key, a validly authenticated but replayed frame.
 
+A 3-D vehicle's link (``rudder=True``, issue 24) also sends RUD_CMD (after the FIN_CMD of the
+same step: :meth:`ServoLink.send_pair`) and reads RUD_STATUS (:meth:`ServoLink.rudder_report`):
+its own counter, its conflicts (``rudder_conflict_*``; they latch ``conflict`` too: a second
+sender on the bus). A one-pair link knows neither id (a RUD_* frame is ``rx_unknown_id``).
+
 Authentication (``key``, off by default): every FIN_CMD is followed by its FIN_CMD_AUTH;
 servo frames are acted upon only once their FIN_SRV_AUTH verifies (``auth_*`` in stats();
 refused frames are counted and dropped). :func:`load_can_key` reads the key file.
@@ -43,85 +48,17 @@ refused frames are counted and dropped). :func:`load_can_key` reads the key file
 from __future__ import annotations
 
 import math
-import time
 from collections import deque
 from typing import Any
 
 import can
 
 from . import servo_codec as sc
+from .can_bus import drain, load_can_key, open_bus, wait_for  # re-exported: their old home
 from .canlog import log_frame, rx_time, stamp_of
+from .fin_report import FinReport
 
 __all__ = ["open_bus", "ServoLink", "load_can_key", "drain", "wait_for"]
-
-
-def drain(bus: can.BusABC | None, handle, now: float, kind: type) -> list:
-    """Every frame waiting on ``bus`` through ``handle(msg, now)`` without blocking; the
-    results that are ``kind`` instances, in order (a link's poll; [] without a bus)."""
-    out: list = []
-    if bus is None:
-        return out
-    while True:
-        msg = bus.recv(timeout=0.0)
-        if msg is None:
-            return out
-        obj = handle(msg, now)
-        if isinstance(obj, kind):
-            out.append(obj)
-
-
-def wait_for(bus: can.BusABC | None, handle, now: float, wall_timeout_s: float, want):
-    """Frames through ``handle(msg, now)`` until a result ``want(obj)`` accepts; blocks on the
-    socket only, at most ``wall_timeout_s`` of wall time in all; None if none came (or no
-    bus)."""
-    if bus is None:
-        return None
-    deadline = time.monotonic() + wall_timeout_s
-    while True:
-        left = deadline - time.monotonic()
-        msg = bus.recv(timeout=max(0.0, left))
-        if msg is None:
-            return None
-        obj = handle(msg, now)
-        if want(obj):
-            return obj
-        if left <= 0:
-            return None
-
-
-def load_can_key(path: str) -> bytes:
-    """The CAN authentication key from a key file, MAVLink signing's convention
-    (:func:`autopilot.runtime.gcs_port.load_signing_key`): 32 raw bytes, 64 hex digits, or a
-    passphrase (its SHA-256). Raises OSError if the file cannot be read, ValueError if it is
-    empty. (The CAN key is derived from these bytes, servo_codec.derive_can_key, so one file
-    may serve both links without them sharing a key.)"""
-    from .gcs_port import load_signing_key
-
-    try:
-        return load_signing_key(path)
-    except ValueError as exc:
-        raise ValueError(str(exc).replace("signing key", "CAN key")) from None
-
-
-def open_bus(interface: str | None = None, channel: str | None = None, **kwargs: Any) -> can.BusABC:
-    """A python-can Bus chosen the python-can way.
-
-    Explicit arguments first, then python-can's configuration (CAN_INTERFACE, CAN_CHANNEL,
-    CAN_BITRATE, CAN_CONFIG environment variables, ~/.canrc, can.ini, ...); with neither,
-    ``socketcan`` on ``vcan0``.
-    """
-    given = {k: v for k, v in dict(interface=interface, channel=channel, **kwargs).items()
-             if v is not None}
-    try:
-        cfg = can.util.load_config(config=dict(given))
-    except can.CanInterfaceNotImplementedError:
-        if "interface" in given:
-            raise
-        cfg = {"interface": "socketcan"}
-        given["interface"] = "socketcan"
-    if cfg.get("interface") == "socketcan" and cfg.get("channel") is None:
-        given["channel"] = "vcan0"
-    return can.Bus(**given)
 
 
 class ServoLink:
@@ -139,17 +76,32 @@ class ServoLink:
             last accepted frame of its id is a second source (module docstring).
         log_epoch_s: lockstep: the CAN log's stamps are this epoch [s] + simulated time (the
             tlogs'; :mod:`.canlog`); real time logs on the wall clock.
+        rudder: a 3-D vehicle's link: the rudder pair on RUD_CMD / RUD_STATUS too.
     """
 
     def __init__(self, bus: can.BusABC | None, *, lockstep: bool = False,
                  log: can.Listener | None = None, key: bytes | None = None,
-                 live_s: float = 0.05, log_epoch_s: float | None = None) -> None:
+                 live_s: float = 0.05, log_epoch_s: float | None = None,
+                 rudder: bool = False) -> None:
         self.bus = bus
         self.lockstep = lockstep
         self.log = log
         self.log_epoch_s = log_epoch_s
         self.live_s = float(live_s)
-        self.decoder = sc.Decoder(accept=(sc.STATUS_ID, sc.HEARTBEAT_ID, sc.ALERT_ID))
+        self.rudder = bool(rudder)
+        self.decoder = sc.Decoder(accept=(sc.STATUS_ID, sc.HEARTBEAT_ID, sc.ALERT_ID)
+                                  + ((sc.RUD_STATUS_ID,) if rudder else ()))
+        self._cmd_ids = (sc.CMD_ID, sc.CMD_AUTH_ID) + ((sc.RUD_CMD_ID,) if rudder else ())
+        #: the rudder pair's side: its counter, last angle sent [deg], frames, status, conflicts
+        self.rudder_counter = 0
+        self.rudder_last_cmd_deg = 0.0
+        self.rudder_unsent = 0  # send_pair on a one-pair link: rudder commands not sent
+        self.last_rudder_frame: can.Message | None = None
+        self.last_rudder_auth_frame: can.Message | None = None
+        self.rudder_status: sc.RudderStatus | None = None
+        self.rudder_t_status: float | None = None
+        self.rudder_conflicts: dict[str, int] = {k: 0 for k in (
+            "foreign_cmd", "status_counter", "status_stale")}
         self.signer = sc.Signer(key, sc.CMD_AUTH_ID) if key is not None else None
         self.verifier = sc.Verifier(key) if key is not None else None
         self.next_step = 0
@@ -198,32 +150,68 @@ class ServoLink:
         if step is None:
             step = self.next_step
         self.next_step = (int(step) + 1) & 0xFFFFFFFF
+        return self._command(sc.CMD_ID, angle_rad, now, int(step), enable)
+
+    def send_pair(self, elev_rad: float, rudder_rad: float, now: float, *,
+                  step: int | None = None,
+                  enable: bool = True) -> tuple[sc.Command, sc.RudderCommand | None]:
+        """A 3-D vehicle's step: FIN_CMD (the elevator pair, ``elev_rad``), then RUD_CMD (the
+        rudder pair, ``rudder_rad`` [rad]), both of control step ``step`` (as
+        :meth:`send_command`: clipped, a non-finite angle that pair's last one). On a one-pair
+        link the rudder is not sent (``rudder_unsent``; its command None)."""
+        cmd = self.send_command(elev_rad, now, step=step, enable=enable)
+        if not self.rudder:
+            self.rudder_unsent += 1
+            return cmd, None
+        return cmd, self._command(sc.RUD_CMD_ID, rudder_rad, now, cmd.step, enable)
+
+    def _command(self, fid: int, angle_rad: float, now: float, step: int, enable: bool):
+        """One command frame (FIN_CMD or RUD_CMD) of ``step`` and, with a key, its
+        authenticator; the pair's counter and last angle move on."""
+        rud = fid == sc.RUD_CMD_ID
+        last = self.rudder_last_cmd_deg if rud else self.last_cmd_deg
         if isinstance(angle_rad, (int, float)) and math.isfinite(angle_rad):
             deg = math.degrees(angle_rad)
             if abs(deg) > sc.ANGLE_MAX_DEG:
                 deg = math.copysign(sc.ANGLE_MAX_DEG, deg)
                 self.clipped += 1
         else:
-            deg = self.last_cmd_deg
+            deg = last
             self.nonfinite += 1
-        cmd = sc.Command(round(deg, 2), enable, self.counter, int(step) & 0xFFFFFFFF,
-                         self.lockstep)
-        data = sc.encode_command(cmd)
-        msg = can.Message(arbitration_id=sc.CMD_ID, data=data, is_extended_id=False,
-                          timestamp=now)
-        self.last_frame = msg
+        cmd = (sc.RudderCommand if rud else sc.Command)(
+            round(deg, 2), enable, self.rudder_counter if rud else self.counter,
+            step & 0xFFFFFFFF, self.lockstep)
+        data = sc.encode_command(cmd, fid)
+        msg = can.Message(arbitration_id=fid, data=data, is_extended_id=False, timestamp=now)
         self._send(msg, now)
+        auth = None
         if self.signer is not None:
-            self.last_auth_frame = can.Message(
-                arbitration_id=sc.CMD_AUTH_ID, data=self.signer.sign(sc.CMD_ID, data),
-                is_extended_id=False, timestamp=now)
-            self._send(self.last_auth_frame, now)
-        self.counter = (self.counter + 1) & 0x0F
-        self.sent += 1
-        self.last_cmd_deg = cmd.angle_deg
+            auth = can.Message(arbitration_id=sc.CMD_AUTH_ID, data=self.signer.sign(fid, data),
+                               is_extended_id=False, timestamp=now)
+            self._send(auth, now)
+        if rud:
+            self.last_rudder_frame, self.last_rudder_auth_frame = msg, auth
+            self.rudder_counter = (self.rudder_counter + 1) & 0x0F
+            self.rudder_last_cmd_deg = cmd.angle_deg
+        else:
+            self.last_frame = msg
+            if auth is not None:
+                self.last_auth_frame = auth
+            self.counter = (self.counter + 1) & 0x0F
+            self.sent += 1
+            self.last_cmd_deg = cmd.angle_deg
         return cmd
 
     last_auth_frame: can.Message | None = None
+
+    def rudder_report(self) -> FinReport | None:
+        """The rudder pair's servo (RUD_STATUS; None on a one-pair link)."""
+        if not self.rudder:
+            return None
+        st = self.rudder_status
+        return FinReport(self.rudder_t_status,
+                         None if st is None else math.radians(st.meas_deg),
+                         st is not None and bool(st.faults), any(self.rudder_conflicts.values()))
 
     def _send(self, msg: can.Message, now: float | None = None) -> None:
         if now is None:  # the time the frame was made for
@@ -236,8 +224,11 @@ class ServoLink:
                 self.send_errors += 1
         log_frame(self.log, msg, rx=False, stamp=stamp_of(self.lockstep, now, self.log_epoch_s))
 
-    def _conflict(self, reason: str) -> None:
-        self.conflicts[reason] += 1
+    def _conflict(self, reason: str, fid: int = 0) -> None:
+        if fid in (sc.RUD_CMD_ID, sc.RUD_STATUS_ID):
+            self.rudder_conflicts[reason] += 1
+        else:
+            self.conflicts[reason] += 1
         self.conflict = True
 
     def handle(self, msg: can.Message, now: float) -> sc.Status | sc.Heartbeat | sc.Alert | None:
@@ -249,13 +240,13 @@ class ServoLink:
                   stamp=stamp_of(self.lockstep, now, self.log_epoch_s, msg))
         fid = int(msg.arbitration_id)
         plain = not (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame)
-        if plain and fid in (sc.CMD_ID, sc.CMD_AUTH_ID) and self.sent > 0:
+        if plain and fid in self._cmd_ids and self.sent > 0:
             key = (fid, bytes(msg.data))
             if key in self._echo:  # our own frame looped back (an interface that echoes)
                 self._echo.remove(key)
                 self.echoes += 1
                 return None
-            self._conflict("foreign_cmd")  # our command ids: someone else sends them
+            self._conflict("foreign_cmd", fid)  # our command ids: someone else sends them
             return None
         if plain and fid == sc.SRV_AUTH_ID:
             if self.verifier is None:
@@ -289,9 +280,9 @@ class ServoLink:
         if got is None:
             reason = dec.last_reason
             if reason == "repeated_counter" and last is not None and last[0] != data:
-                self._conflict("status_counter")
+                self._conflict("status_counter", fid)
             elif reason == "stale_counter" and last is not None and t_rx - last[1] < self.live_s:
-                self._conflict("status_stale")
+                self._conflict("status_stale", fid)
             else:
                 return None
             # a second source: the frame that continues the stream followed before the last
@@ -306,7 +297,10 @@ class ServoLink:
             dec.last_reason = "ok"
             got = obj
         self._last_ok[fid] = (data, t_rx)
-        if isinstance(got, sc.Status):
+        if isinstance(got, sc.RudderStatus):
+            self.rudder_status = got
+            self.rudder_t_status = now
+        elif isinstance(got, sc.Status):
             self.status = got
             self.t_status = now
         elif isinstance(got, sc.Heartbeat):
@@ -329,7 +323,23 @@ class ServoLink:
         """
         want = step & 0xFF
         return wait_for(self.bus, self.handle, now, wall_timeout_s,
-                        lambda o: isinstance(o, sc.Status) and o.step_lsb == want)
+                        lambda o: type(o) is sc.Status and o.step_lsb == want)
+
+    def wait_pair(self, step: int, now: float, wall_timeout_s: float
+                  ) -> tuple[sc.Status | None, sc.RudderStatus | None]:
+        """Lockstep: read until FIN_STATUS and (a 3-D link) RUD_STATUS of ``step`` arrive, at
+        most ``wall_timeout_s`` of wall time in all; (elevator's, rudder's), None for one that
+        did not come."""
+        want = step & 0xFF
+        got: dict[type, sc.Status] = {}
+
+        def take(o: object) -> bool:
+            if isinstance(o, sc.Status) and o.step_lsb == want:
+                got[type(o)] = o
+            return sc.Status in got and (not self.rudder or sc.RudderStatus in got)
+
+        wait_for(self.bus, self.handle, now, wall_timeout_s, take)
+        return got.get(sc.Status), got.get(sc.RudderStatus)  # type: ignore[return-value]
 
     def stats(self) -> dict[str, Any]:
         d: dict[str, Any] = {"sent": self.sent, "clipped": self.clipped,
@@ -343,6 +353,11 @@ class ServoLink:
         d["servo_auth_fails"] = a.auth_fails if a is not None else 0
         if self.verifier is not None:
             d.update(self.verifier.counts)
+        if self.rudder:  # a 3-D link's rudder pair (a 2-D link's summary is as it was)
+            d.update({f"rudder_conflict_{k}": v for k, v in self.rudder_conflicts.items()})
+            d["rudder_counter"] = self.rudder_counter
+        if self.rudder_unsent:
+            d["rudder_unsent"] = self.rudder_unsent
         return d
 
     def close(self) -> None:

@@ -17,11 +17,17 @@ from .mavlink_codec import (
     DatagramDecoder,
     FastCodec,
     LinkSigning,
+    actuator2_message,
+    actuator2_payload,
     actuator_message,
     actuator_payload,
+    fin_status2_message,
+    fin_status2_payload,
     fin_status_message,
     fin_status_payload,
     mavlink,
+    odometry6_message,
+    odometry6_payload,
     odometry_message,
     odometry_payload,
 )
@@ -199,6 +205,27 @@ class UdpEndpoint:
         if self.mav.signing.sign_outgoing:
             return self.pack(actuator_message(time_usec, delta_c, armed, lockstep))
         return self.pack_fast(ACTUATOR_CODEC, actuator_payload(time_usec, delta_c, armed, lockstep))
+
+    def pack_odometry6(self, time_usec: int, *state: float) -> bytes:
+        """ODOMETRY of a 6-DOF state (x, y, z, phi, theta, psi, u, v, w, p, q, r;
+        :mod:`.mavlink3d`)."""
+        if self.mav.signing.sign_outgoing:
+            return self.pack(odometry6_message(time_usec, *state))
+        return self.pack_fast(ODOMETRY_CODEC, odometry6_payload(time_usec, *state))
+
+    def pack_fin_status2(self, time_usec: int, de: float, dr: float) -> bytes:
+        """ACTUATOR_OUTPUT_STATUS of both fin pairs [rad]."""
+        if self.mav.signing.sign_outgoing:
+            return self.pack(fin_status2_message(time_usec, de, dr))
+        return self.pack_fast(FIN_STATUS_CODEC, fin_status2_payload(time_usec, de, dr))
+
+    def pack_actuator2(self, time_usec: int, de_c: float, dr_c: float, armed: bool,
+                       lockstep: bool) -> bytes:
+        """HIL_ACTUATOR_CONTROLS of both fin pairs' commands [rad]."""
+        if self.mav.signing.sign_outgoing:
+            return self.pack(actuator2_message(time_usec, de_c, dr_c, armed, lockstep))
+        return self.pack_fast(ACTUATOR_CODEC, actuator2_payload(time_usec, de_c, dr_c, armed,
+                                                                lockstep))
 
     def sendto(self, data: bytes, addr) -> bool:
         try:

@@ -412,6 +412,106 @@ typedef struct {
  *  of the firmware image (src/auv_abi.c is left out of the Cortex-M4F build). */
 const auv_abi_entry *auv_abi_layout(size_t *n);
 
+/* ---- 3-D paths (autopilot.path3d; issue 24) --------------------------------------------- */
+/** One piece of a 3-D path's horizontal curve (autopilot.path3d.Segment), from arc length s0
+ *  [m] over length [m]. kind 0, a straight: from (x0, y0) [m] on course chi0 [rad] (clockwise
+ *  from +x, NED). kind 1, an arc: from (x0, y0) on course chi0 about the centre (cx, cy) [m],
+ *  radius [m], turn +1 clockwise seen from above (a starboard turn) or -1. label: the leg
+ *  (even) or turn (odd) it belongs to (not used by the core). Reals first. */
+typedef struct {
+    auv_real s0, length, x0, y0, chi0, cx, cy, radius, turn;
+    int32_t kind;
+    int32_t label;
+} auv_segment;
+
+/** The horizontal curve (autopilot.path3d.HorizontalPath): a fixed array of at most
+ *  AUV_P3_MAX_SEG segments (caller-owned, no heap), their start arc lengths (starts[i] =
+ *  seg[i].s0) and their number n. Build with auv_hpath_init. */
+typedef struct {
+    auv_segment seg[AUV_P3_MAX_SEG];
+    auv_real starts[AUV_P3_MAX_SEG];
+    int32_t n;
+} auv_hpath;
+
+/** Copy n segments into *hp: 0, or -AUV_E_ARG (hp unchanged) for a NULL pointer, n outside
+ *  [1, AUV_P3_MAX_SEG], a non-finite real, a length that is not > 0, a kind other than 0 / 1,
+ *  an arc whose radius is not > 0 or whose turn is 0 (or turn / radius not finite), or starts
+ *  s0 that do not increase strictly. Contiguity (s0 + length = the next s0) is not checked. */
+int8_t auv_hpath_init(auv_hpath *hp, const auv_segment *segs, int n);
+/** HorizontalPath.locate: the index of the segment holding arc length s, bisect_right(starts,
+ *  s) - 1 clamped at 0 (the first before 0, the last beyond the end and for a NaN s). */
+int auv_hpath_locate(const auv_hpath *hp, auv_real s);
+/** HorizontalPath.derivs: d = (x_d, y_d, x_d', y_d', x_d'', y_d'') at s [m]; straight along
+ *  the end tangents beyond either end. */
+void auv_hpath_eval(const auv_hpath *hp, auv_real s, auv_real d[6]);
+/** The horizontal curve as an auv_path in (x, y) (the horizontal plane's path in the mirror of
+ *  autopilot.core3d): derivs = auv_hpath_eval's, user = hp (which must outlive *p and every
+ *  auv_config built from it), prm zero. */
+void auv_path_horizontal(auv_path *p, const auv_hpath *hp);
+/** DepthProfile: x_d = s, z_d = z0 + slope s (slope = tan of the flight-path angle, > 0
+ *  descends); prm = (z0, slope, 0, 0). */
+void auv_path_profile(auv_path *p, auv_real z0, auv_real slope);
+
+/* ---- the 3-D core (autopilot.core3d; issue 24) ------------------------------------------ */
+/** Navigation at one control instant (autopilot.core3d.Measurement3): t [s]; x, y, z [m] NED;
+ *  phi, theta, psi [rad]; u, v, w [m/s] body velocity over ground; p, q, r [rad/s]. */
+typedef struct {
+    auv_real t, x, y, z, phi, theta, psi, u, v, w, p, q, r;
+} auv_meas3;
+
+/** The state of both planes (autopilot.core3d.Core3State). */
+typedef struct {
+    auv_state vert;  /**< the vertical plane (depth profile, or the seabed's online path) */
+    auv_state horiz; /**< the horizontal plane (the mirror: z' = y, theta' = -psi) */
+    auv_real psi_u;  /**< rad, the unwrapped heading of the last accepted step (NaN: none) */
+    auv_real xi;     /**< m, the along-track distance of the last step (NaN: none) */
+} auv_state3;
+
+/** Result of one 3-D step (autopilot.core3d.Step3Output; vert / horiz are each plane's
+ *  auv_output: the diagnostics as auv_step documents them). */
+typedef struct {
+    auv_real elevator; /**< rad, the elevator pair's command (vert.delta_c) */
+    auv_real rudder;   /**< rad, the rudder pair's command (-horiz.delta_c) */
+    auv_real xi;       /**< m, the along-track distance the vertical plane flew on */
+    int status;        /**< the larger of the two planes' status */
+    int status_h;      /**< the horizontal plane's status */
+    auv_output vert;
+    auv_output horiz;
+} auv_output3;
+
+/** initial_state3: each plane's auv_state_init (the horizontal target at s_h0, the vertical at
+ *  s_v0: pass s_h0 for core3d's default), psi_u and xi NaN. */
+void auv_state3_init(const auv_config *vert, const auv_config *horiz, auv_state3 *st,
+                     auv_real s_h0, auv_real s_v0);
+/** core3d.unwrap: psi next to psi_prev (psi_prev NaN: psi). */
+auv_real auv_unwrap(auv_real psi_prev, auv_real psi);
+/** core3d.along_track: s + x_e (7) of (x, y) at the arc length s of the horizontal curve. */
+auv_real auv_along_track(const auv_hpath *hp, auv_real s, auv_real x, auv_real y);
+/**
+ * core3d.step3 over the nominal periods (vert->h, horiz->h), no seabed readings: the
+ * horizontal plane's auv_step on the mirror (t, x, y, -psi_u, u, v, -r) of the heading
+ * unwrapped next to st->psi_u (a non-finite psi goes to the step as it is: rejected; the
+ * unwrapped heading is kept only from an OK step), then xi = auv_along_track of the measured
+ * (x, y) at the horizontal target before the step (x or y not finite: the last xi), then the
+ * vertical plane's step on (t, xi, z, theta, u, w, q). vert and horiz are built with
+ * auv_config_init (horiz with the auv_path_horizontal of hp and SB_ENABLE = 0; vert with
+ * auv_path_profile, or any path with SB_ENABLE = 1). *st is updated in place, *out written.
+ * Returns out->status (>= 0), or -AUV_E_ARG for a NULL pointer or an empty hp (nothing
+ * touched).
+ */
+int8_t auv_step3(const auv_config *vert, const auv_config *horiz, const auv_hpath *hp,
+                 auv_state3 *st, const auv_meas3 *m, auv_output3 *out);
+/** auv_step3 over a measured period dt [s] of both planes (step3(..., dt)); -AUV_E_ARG
+ *  (nothing touched) for a dt that is not finite and positive. */
+int8_t auv_step3_dt(const auv_config *vert, const auv_config *horiz, const auv_hpath *hp,
+                    auv_state3 *st, const auv_meas3 *m, auv_real dt, auv_output3 *out);
+/** auv_step3_dt with the vertical plane's seabed inputs (step3(..., dt, rng); auv_step_rng:
+ *  rng NULL for no reading at this step; ignored with SB_ENABLE = 0). For the nominal period
+ *  pass dt = vert->h. */
+int8_t auv_step3_rng(const auv_config *vert, const auv_config *horiz, const auv_hpath *hp,
+                     auv_state3 *st, const auv_meas3 *m, auv_real dt, const auv_ranges *rng,
+                     auv_output3 *out);
+
 #ifdef __cplusplus
 }
 #endif

@@ -5,7 +5,7 @@
 #ifndef AUV_PARAMS_GEN_H
 #define AUV_PARAMS_GEN_H
 
-#define AUV_N_PARAMS 84
+#define AUV_N_PARAMS 93
 
 /** Parameter indices, in table order. */
 enum auv_param_id {
@@ -41,58 +41,67 @@ enum auv_param_id {
     AUV_P_FLT_TH_S = 29, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the complementary filter of the pitch theta: predicted by theta_dot = q of (1) (the filtered rate), pulled towards the measured theta with this time constant. */
     AUV_P_FLT_W_S = 30, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured heave w (angle of attack of (7), fuzzy input). */
     AUV_P_FLT_Q_S = 31, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured pitch rate q (the gyro), before (12) and the theta filter. */
-    AUV_P_FS_SENS_TMO_S = 32, /**< float [s] Sensor failsafe: no valid navigation sample for this long (missing, stale or invalid data). */
-    AUV_P_FS_SRV_TMO_S = 33, /**< float [s] Servo-silent failsafe: no valid servo status frame for this long. */
-    AUV_P_FS_SRV_ERR_DEG = 34, /**< float [deg] Servo-not-following failsafe: |commanded - measured fin angle| above this ... */
-    AUV_P_FS_SRV_ERR_S = 35, /**< float [s] ... for longer than this (as DUNE's servo monitor). */
-    AUV_P_FS_EST_MAX = 36, /**< float [rad] Core failsafe: any adaptive estimate beyond this magnitude (runaway), or a non-finite update. The paper's law reaches about 1e5 in Case I. */
-    AUV_P_FS_PITCH_DEG = 37, /**< float [deg] Envelope failsafe: |pitch| beyond this. Set from the vehicle's envelope: the nominal approach of the field law from the Case II states at 0-2x (39) reaches 61.6 deg (nose-down, no disturbance), the surface action recovers from 89 deg at rest (docs/failsafes.md). */
-    AUV_P_FS_DEPTH_MAX_M = 38, /**< float [m] Envelope failsafe: depth z beyond this (REMUS 100 is rated to 100 m). */
-    AUV_P_FS_HEIGHT_M = 39, /**< float [m] Envelope failsafe: height above the path (-z_e) beyond this. */
-    AUV_P_FS_GCS_TMO_S = 40, /**< float [s] Ground-station-lost failsafe while armed after this long without a GCS heartbeat; 0 = off (an AUV is out of radio contact when submerged). */
-    AUV_P_FS_RECOVER_S = 41, /**< float [s] A recoverable trigger clears after its condition has been absent this long. */
-    AUV_P_FS_SURF_PTCH_DEG = 42, /**< float [deg] Surface action: the nose-up pitch held while climbing (positive: it cannot be set to dive). Table I at 1.25 m/s with the nominal disturbance (39): the fin holds 20 deg at +6 deg, climbing 0.36 m/s; without disturbance the fin saturates nose-up at 5-10 deg pitch (docs/failsafes.md). */
-    AUV_P_FS_SURF_BLEND_M = 43, /**< float [m] Surface action: over the last this many metres of depth the set pitch goes linearly to 0, so the vehicle levels off as it reaches the surface. */
-    AUV_P_FS_SURF_Z_M = 44, /**< float [m] Surfaced: the surface action's goal is a depth at or above this (reported once: SURFACED at t=...). */
-    AUV_P_FS_TRIM_TAU_S = 45, /**< float [s] Time constant of the trim, the low-passed fin angle of normal flight: the fin that the neutral and surface actions hold when navigation is lost. */
-    AUV_P_FS_SURF_TRIM_DEG = 46, /**< float [deg] Surface action without a fresh attitude: the nose-up fin margin added to the held trim (open loop; 0 = the trim alone), scaled by the pitch lacking of FS_SURF_PTCH_DEG at the last fresh attitude, going to 0 over the last FS_SURF_BLEND_M of depth when the depth is fresh. Table I at 0-2x (39): 8-12 deg climb without a loop, 5 too slowly, 15 loops at 0.5x (docs/failsafes.md). */
-    AUV_P_FS_PITCH_KP = 47, /**< float [rad/rad] Pitch loop of the neutral and surface actions: fin = -sgn(g_q) (KP (theta - theta_set) + KD q), limited to FIN_DC_MAX_DEG. */
-    AUV_P_FS_PITCH_KD = 48, /**< float [s] Pitch-rate damping of the neutral and surface actions' pitch loop (see FS_PITCH_KP). */
-    AUV_P_FS_ACT_SENS = 49, /**< int [enum] Action on the sensor failsafe (default neutral). Without the whole navigation both fly on what is still fresh: the attitude's pitch loop, else the learnt trim (FS_TRIM_TAU_S), surface adding FS_SURF_TRIM_DEG nose-up (docs/failsafes.md). */
-    AUV_P_FS_ACT_SRV = 50, /**< int [enum] Action on servo silent / faulted / not following (default surface). */
-    AUV_P_FS_ACT_CORE = 51, /**< int [enum] Action on a non-finite or runaway estimate (default neutral: level pitch). */
-    AUV_P_FS_ACT_ENV = 52, /**< int [enum] Action on leaving the envelope: pitch, depth, height (default surface). */
-    AUV_P_FS_ACT_GCS = 53, /**< int [enum] Action on ground-station link lost while armed (default surface). */
-    AUV_P_ARMING_CHECK = 54, /**< int [bitmask] Pre-arm checks, ArduPilot's bitmask: 1 = all. This autopilot has one, fresh navigation (a valid sample, no sensor failsafe), and it cannot be switched off: 0 is refused. Force-arming (COMPONENT_ARM_DISARM param2 = 21196) is the one-shot override. So MAVProxy does not say 'Arming checks disabled'. */
-    AUV_P_GCS_REQ_SIGN = 55, /**< int [bool] 1 = refuse every unsigned command from a ground station (PARAM_SET, COMMAND_LONG/INT, SET_MODE, mission writes); telemetry and reads still answered. auv-autopilot --gcs-require-signing sets it and needs --signing-key; set to 1 without a key the link is read-only until restart. */
-    AUV_P_GCS_ARMED_EDIT = 56, /**< int [bool] 1 = the armed_lock parameters (FS_*, FIN_DC_MAX_DEG, SB_ALT_M and its bounds, GCS_REQ_SIGN) may be changed while armed; 0 = refused (PERMISSION_DENIED) until disarmed, as PX4's safety parameters. Itself locked while armed. */
-    AUV_P_SB_ENABLE = 57, /**< int [bool] Path source: 0 = the configured path (the paper's (40) unless told otherwise), 1 = follow the seabed: the path z_d(x) = b_hat(x) - SB_ALT_M is built online from the down-looking ranges (altimeter, DVL beams). */
-    AUV_P_SB_ALT_M = 58, /**< float [m] Altitude set-point above the estimated seabed. */
-    AUV_P_SB_CELL_M = 59, /**< float [m] Along-track size of a cell of the seabed estimate's grid (SB_N_CELLS cells move with the vehicle). */
-    AUV_P_SB_FORGET_N = 60, /**< int [readings] A cell's bottom depth is the running mean of its readings up to this many, then an exponential mean of weight 1/SB_FORGET_N per reading (it forgets with that memory). */
-    AUV_P_SB_GATE_M = 61, /**< float [m] Outlier gate: a bottom point further than this from the estimate at its x is rejected (reason GATE). */
-    AUV_P_SB_GATE_N = 62, /**< int [readings] A beam's consecutive gated readings that agree with each other within SB_GATE_M are a real change of the seabed (a step), not outliers: the last is accepted and restarts its cell. */
-    AUV_P_SB_MAX_AGE_S = 63, /**< float [s] Readings older than this (control time - measurement time) are rejected (STALE); younger ones are placed with the vehicle's pose at their measurement time, extrapolated back with the kinematics (1). */
-    AUV_P_SB_R_MIN_M = 64, /**< float [m] Shortest range accepted from any beam. */
-    AUV_P_SB_R_MAX_M = 65, /**< float [m] Longest range accepted from any beam (the DVL's bottom-lock range). */
-    AUV_P_SB_DVL_TILT_DEG = 66, /**< float [deg] Janus angle of the DVL beams 1-4 from the vehicle's down axis (azimuths 0, 90, 180, 270 deg: fore, starboard, aft, port). */
-    AUV_P_SB_LOOK_M = 67, /**< float [m] The path generator aims at the estimated bottom this far ahead of the virtual target (beyond the last estimate a rising terrain is extrapolated): about the generator's lag on a ramp, 2/SB_WN plus SB_CURV_TAU_M less what the approach tolerates. */
-    AUV_P_SB_WN = 68, /**< float [1/m] Natural spatial frequency of the critically damped path generator z_d'' = SB_WN^2 (target - z_d) - 2 SB_WN z_d' (in the path parameter s, metres along x). */
-    AUV_P_SB_SLOPE_DEG = 69, /**< float [deg] Steepest slope of the generated path (what the vehicle can fly with its fin): |z_d'| <= tan(SB_SLOPE_DEG). */
-    AUV_P_SB_CURV_TAU_M = 70, /**< float [m] The path's z_d'' follows the generator's command through a first-order low-pass along s of this length (0: none): the curvature (6), and the pitch rate (11) asks, has no steps when the estimate moves (the fin's travel over a noisy seabed estimate falls by about 3x). */
-    AUV_P_SB_CURV = 71, /**< float [1/m] Largest |z_d''| of the generated path (its curvature bound, so the pitch rate U kappa stays within the fin's authority). */
-    AUV_P_SB_LOST_S = 72, /**< float [s] Bottom lost: no accepted reading for this long: mode HOLD (hold the path's depth). */
-    AUV_P_SB_HOLD_S = 73, /**< float [s] Bottom lost for SB_LOST_S + SB_HOLD_S: mode CLIMB (the path climbs at SB_SLOPE_DEG until a reading is accepted again). */
-    AUV_P_SB_CLOSE_FRAC = 74, /**< float [-] Too close: the smallest estimated altitude, under the vehicle or up to SB_LOOK_M ahead, below SB_CLOSE_FRAC x SB_ALT_M: mode CLOSE (the fin climbs at SB_CLIMB_DEG). */
-    AUV_P_SB_CLOSE_EXIT = 75, /**< float [-] CLOSE ends when the estimated altitude exceeds SB_CLOSE_EXIT x SB_ALT_M (>= SB_CLOSE_FRAC: a hysteresis). */
-    AUV_P_SB_CLIMB_DEG = 76, /**< float [deg] Pitch of the CLOSE climb (the pitch loop of autopilot.fallback, nose-up): 25 deg climbs at about 22 deg (angle of attack about 3 deg), steeper than the 20 deg terrain the study flies. */
-    AUV_P_SB_STEEP_DEG = 77, /**< float [deg] Terrain rising steeper than this over SB_LOOK_M ahead (estimated) is beyond the fin: mode STEEP, the path climbs at SB_SLOPE_DEG at once (climb early). */
-    AUV_P_DC_NODE_ID = 78, /**< int [id] DroneCAN node id of the autopilot (the source of its ArrayCommand and NodeStatus). */
-    AUV_P_DC_SRV_NODE_ID = 79, /**< int [id] DroneCAN node id of the fin servo: its Status and NodeStatus feed the SERVO_* failsafes; a Status for the fin's actuator from another node is a second sender (SERVO_CONFLICT). */
-    AUV_P_DC_ACT_ID = 80, /**< int [id] Actuator id of the fin in ArrayCommand and Status, 1-based as ArduPilot's (output n is actuator n; PX4 numbers from 0). */
-    AUV_P_DC_CMD_HZ = 81, /**< float [Hz] ArrayCommand rate; 0 = one command per control step. Lockstep needs one per step (0, or at least the control rate). */
-    AUV_P_DC_CMD_TYPE = 82, /**< int [enum] ArrayCommand command_type (uavcan.equipment.actuator.Command COMMAND_TYPE_*): 0 = UNITLESS, value = fin angle / DC_CMD_SCALE_DEG in [-1, 1] (ArduPilot's and PX4's servo outputs); 1 = POSITION [rad]. The servo must be configured for the same type (it refuses another: SERVO_FOLLOW). Read at start. */
-    AUV_P_DC_CMD_SCALE_DEG = 83, /**< float [deg] UNITLESS commands: the fin angle that +1 means (-1: its negative; ArduPilot's SERVOn_MIN/MAX about TRIM, symmetric); default the mechanical limit. Angles beyond it are sent as +-1 (counted as clipped). Read at start. */
+    AUV_P_H_GUID_K1 = 32, /**< float [1/s] Horizontal plane: k1 of the virtual-target law (10) along the horizontal path. */
+    AUV_P_H_GUID_K2 = 33, /**< float [1/s] Horizontal plane: k2 of the guidance yaw rate (11) mirrored. */
+    AUV_P_H_CTRL_K3 = 34, /**< float [1/s] Horizontal plane: k3 of the yaw-rate error feedback A = -k3 r_e - chi_e + chi_los (18) mirrored. The paper's 12.5, not the field preset's pitch value 7: the rudder's own sway force (Y_uudr, absent from the law's model (3)) makes the turns ring at 7 (rudder travel 5.0 deg/s on the issue-24 survey, 3.1 at 12). */
+    AUV_P_H_GUID_K_LOS = 35, /**< float [s] Horizontal plane: k of the LOS course (13), chi_los = -atan(y_e / (k U)); k U is the look-ahead distance in m (10 m at 1.25 m/s: half a 20 m turn radius). */
+    AUV_P_H_FLT_W_S = 36, /**< float [s] Horizontal plane: the low-pass on the measured sway v (the drift angle of the course (7), mirrored), 8 s against the vertical plane's 1 s. The rudder's own sway force (Y_uudr, at the stern: the course first moves the wrong way) reaches the course through v at once; the law must see the slow crab angle of the current, not that transient. At 1 s, 20 of 95 feasible perturbed vehicles of the issue-24 campaign rang the rudder between its limits; at 8 s those replayed fly (docs/3d.md). */
+    AUV_P_H_FIN_DC_MAX_DEG = 37, /**< float [deg] Horizontal plane: the rudder command limit of the saturation (30). */
+    AUV_P_FS_SENS_TMO_S = 38, /**< float [s] Sensor failsafe: no valid navigation sample for this long (missing, stale or invalid data). */
+    AUV_P_FS_SRV_TMO_S = 39, /**< float [s] Servo-silent failsafe: no valid servo status frame for this long. */
+    AUV_P_FS_SRV_ERR_DEG = 40, /**< float [deg] Servo-not-following failsafe: |commanded - measured fin angle| above this ... */
+    AUV_P_FS_SRV_ERR_S = 41, /**< float [s] ... for longer than this (as DUNE's servo monitor). */
+    AUV_P_FS_EST_MAX = 42, /**< float [rad] Core failsafe: any adaptive estimate beyond this magnitude (runaway), or a non-finite update. The paper's law reaches about 1e5 in Case I. */
+    AUV_P_FS_PITCH_DEG = 43, /**< float [deg] Envelope failsafe: |pitch| beyond this. Set from the vehicle's envelope: the nominal approach of the field law from the Case II states at 0-2x (39) reaches 61.6 deg (nose-down, no disturbance), the surface action recovers from 89 deg at rest (docs/failsafes.md). */
+    AUV_P_FS_DEPTH_MAX_M = 44, /**< float [m] Envelope failsafe: depth z beyond this (REMUS 100 is rated to 100 m). */
+    AUV_P_FS_HEIGHT_M = 45, /**< float [m] Envelope failsafe: height above the path (-z_e) beyond this. */
+    AUV_P_FS_ROLL_DEG = 46, /**< float [deg] Envelope failsafe of the 3-D autopilot: |roll| beyond this. A REMUS 100 heels about 5 deg in a 20 m turn and under its propeller torque. */
+    AUV_P_FS_XTRACK_M = 47, /**< float [m] Envelope failsafe of the 3-D autopilot: cross-track error |y_e| beyond this (the vehicle left its survey line: a rudder fault, a current it cannot stem). */
+    AUV_P_FS_GCS_TMO_S = 48, /**< float [s] Ground-station-lost failsafe while armed after this long without a GCS heartbeat; 0 = off (an AUV is out of radio contact when submerged). */
+    AUV_P_FS_RECOVER_S = 49, /**< float [s] A recoverable trigger clears after its condition has been absent this long. */
+    AUV_P_FS_SURF_PTCH_DEG = 50, /**< float [deg] Surface action: the nose-up pitch held while climbing (positive: it cannot be set to dive). Table I at 1.25 m/s with the nominal disturbance (39): the fin holds 20 deg at +6 deg, climbing 0.36 m/s; without disturbance the fin saturates nose-up at 5-10 deg pitch (docs/failsafes.md). */
+    AUV_P_FS_SURF_BLEND_M = 51, /**< float [m] Surface action: over the last this many metres of depth the set pitch goes linearly to 0, so the vehicle levels off as it reaches the surface. */
+    AUV_P_FS_SURF_Z_M = 52, /**< float [m] Surfaced: the surface action's goal is a depth at or above this (reported once: SURFACED at t=...). */
+    AUV_P_FS_TRIM_TAU_S = 53, /**< float [s] Time constant of the trim, the low-passed fin angle of normal flight: the fin that the neutral and surface actions hold when navigation is lost. */
+    AUV_P_FS_SURF_TRIM_DEG = 54, /**< float [deg] Surface action without a fresh attitude: the nose-up fin margin added to the held trim (open loop; 0 = the trim alone), scaled by the pitch lacking of FS_SURF_PTCH_DEG at the last fresh attitude, going to 0 over the last FS_SURF_BLEND_M of depth when the depth is fresh. Table I at 0-2x (39): 8-12 deg climb without a loop, 5 too slowly, 15 loops at 0.5x (docs/failsafes.md). */
+    AUV_P_FS_PITCH_KP = 55, /**< float [rad/rad] Pitch loop of the neutral and surface actions: fin = -sgn(g_q) (KP (theta - theta_set) + KD q), limited to FIN_DC_MAX_DEG. */
+    AUV_P_FS_PITCH_KD = 56, /**< float [s] Pitch-rate damping of the neutral and surface actions' pitch loop (see FS_PITCH_KP). */
+    AUV_P_FS_ACT_SENS = 57, /**< int [enum] Action on the sensor failsafe (default neutral). Without the whole navigation both fly on what is still fresh: the attitude's pitch loop, else the learnt trim (FS_TRIM_TAU_S), surface adding FS_SURF_TRIM_DEG nose-up (docs/failsafes.md). */
+    AUV_P_FS_ACT_SRV = 58, /**< int [enum] Action on servo silent / faulted / not following (default surface). */
+    AUV_P_FS_ACT_CORE = 59, /**< int [enum] Action on a non-finite or runaway estimate (default neutral: level pitch). */
+    AUV_P_FS_ACT_ENV = 60, /**< int [enum] Action on leaving the envelope: pitch, depth, height (default surface). */
+    AUV_P_FS_ACT_GCS = 61, /**< int [enum] Action on ground-station link lost while armed (default surface). */
+    AUV_P_ARMING_CHECK = 62, /**< int [bitmask] Pre-arm checks, ArduPilot's bitmask: 1 = all. This autopilot has one, fresh navigation (a valid sample, no sensor failsafe), and it cannot be switched off: 0 is refused. Force-arming (COMPONENT_ARM_DISARM param2 = 21196) is the one-shot override. So MAVProxy does not say 'Arming checks disabled'. */
+    AUV_P_GCS_REQ_SIGN = 63, /**< int [bool] 1 = refuse every unsigned command from a ground station (PARAM_SET, COMMAND_LONG/INT, SET_MODE, mission writes); telemetry and reads still answered. auv-autopilot --gcs-require-signing sets it and needs --signing-key; set to 1 without a key the link is read-only until restart. */
+    AUV_P_GCS_ARMED_EDIT = 64, /**< int [bool] 1 = the armed_lock parameters (FS_*, FIN_DC_MAX_DEG, SB_ALT_M and its bounds, GCS_REQ_SIGN) may be changed while armed; 0 = refused (PERMISSION_DENIED) until disarmed, as PX4's safety parameters. Itself locked while armed. */
+    AUV_P_SB_ENABLE = 65, /**< int [bool] Path source: 0 = the configured path (the paper's (40) unless told otherwise), 1 = follow the seabed: the path z_d(x) = b_hat(x) - SB_ALT_M is built online from the down-looking ranges (altimeter, DVL beams). */
+    AUV_P_SB_ALT_M = 66, /**< float [m] Altitude set-point above the estimated seabed. */
+    AUV_P_SB_CELL_M = 67, /**< float [m] Along-track size of a cell of the seabed estimate's grid (SB_N_CELLS cells move with the vehicle). */
+    AUV_P_SB_FORGET_N = 68, /**< int [readings] A cell's bottom depth is the running mean of its readings up to this many, then an exponential mean of weight 1/SB_FORGET_N per reading (it forgets with that memory). */
+    AUV_P_SB_GATE_M = 69, /**< float [m] Outlier gate: a bottom point further than this from the estimate at its x is rejected (reason GATE). */
+    AUV_P_SB_GATE_N = 70, /**< int [readings] A beam's consecutive gated readings that agree with each other within SB_GATE_M are a real change of the seabed (a step), not outliers: the last is accepted and restarts its cell. */
+    AUV_P_SB_MAX_AGE_S = 71, /**< float [s] Readings older than this (control time - measurement time) are rejected (STALE); younger ones are placed with the vehicle's pose at their measurement time, extrapolated back with the kinematics (1). */
+    AUV_P_SB_R_MIN_M = 72, /**< float [m] Shortest range accepted from any beam. */
+    AUV_P_SB_R_MAX_M = 73, /**< float [m] Longest range accepted from any beam (the DVL's bottom-lock range). */
+    AUV_P_SB_DVL_TILT_DEG = 74, /**< float [deg] Janus angle of the DVL beams 1-4 from the vehicle's down axis (azimuths 0, 90, 180, 270 deg: fore, starboard, aft, port). */
+    AUV_P_SB_LOOK_M = 75, /**< float [m] The path generator aims at the estimated bottom this far ahead of the virtual target (beyond the last estimate a rising terrain is extrapolated): about the generator's lag on a ramp, 2/SB_WN plus SB_CURV_TAU_M less what the approach tolerates. */
+    AUV_P_SB_WN = 76, /**< float [1/m] Natural spatial frequency of the critically damped path generator z_d'' = SB_WN^2 (target - z_d) - 2 SB_WN z_d' (in the path parameter s, metres along x). */
+    AUV_P_SB_SLOPE_DEG = 77, /**< float [deg] Steepest slope of the generated path (what the vehicle can fly with its fin): |z_d'| <= tan(SB_SLOPE_DEG). */
+    AUV_P_SB_CURV_TAU_M = 78, /**< float [m] The path's z_d'' follows the generator's command through a first-order low-pass along s of this length (0: none): the curvature (6), and the pitch rate (11) asks, has no steps when the estimate moves (the fin's travel over a noisy seabed estimate falls by about 3x). */
+    AUV_P_SB_CURV = 79, /**< float [1/m] Largest |z_d''| of the generated path (its curvature bound, so the pitch rate U kappa stays within the fin's authority). */
+    AUV_P_SB_LOST_S = 80, /**< float [s] Bottom lost: no accepted reading for this long: mode HOLD (hold the path's depth). */
+    AUV_P_SB_HOLD_S = 81, /**< float [s] Bottom lost for SB_LOST_S + SB_HOLD_S: mode CLIMB (the path climbs at SB_SLOPE_DEG until a reading is accepted again). */
+    AUV_P_SB_CLOSE_FRAC = 82, /**< float [-] Too close: the smallest estimated altitude, under the vehicle or up to SB_LOOK_M ahead, below SB_CLOSE_FRAC x SB_ALT_M: mode CLOSE (the fin climbs at SB_CLIMB_DEG). */
+    AUV_P_SB_CLOSE_EXIT = 83, /**< float [-] CLOSE ends when the estimated altitude exceeds SB_CLOSE_EXIT x SB_ALT_M (>= SB_CLOSE_FRAC: a hysteresis). */
+    AUV_P_SB_CLIMB_DEG = 84, /**< float [deg] Pitch of the CLOSE climb (the pitch loop of autopilot.fallback, nose-up): 25 deg climbs at about 22 deg (angle of attack about 3 deg), steeper than the 20 deg terrain the study flies. */
+    AUV_P_SB_STEEP_DEG = 85, /**< float [deg] Terrain rising steeper than this over SB_LOOK_M ahead (estimated) is beyond the fin: mode STEEP, the path climbs at SB_SLOPE_DEG at once (climb early). */
+    AUV_P_DC_NODE_ID = 86, /**< int [id] DroneCAN node id of the autopilot (the source of its ArrayCommand and NodeStatus). */
+    AUV_P_DC_SRV_NODE_ID = 87, /**< int [id] DroneCAN node id of the fin servo: its Status and NodeStatus feed the SERVO_* failsafes; a Status for the fin's actuator from another node is a second sender (SERVO_CONFLICT). */
+    AUV_P_DC_ACT_ID = 88, /**< int [id] Actuator id of the fin in ArrayCommand and Status, 1-based as ArduPilot's (output n is actuator n; PX4 numbers from 0). */
+    AUV_P_DC_ACT_ID_R = 89, /**< int [id] 3-D vehicle (issue 24): actuator id of the rudder pair in ArrayCommand and Status, on the same servo node as DC_ACT_ID (must differ from it); a 2-D vehicle never commands it. */
+    AUV_P_DC_CMD_HZ = 90, /**< float [Hz] ArrayCommand rate; 0 = one command per control step. Lockstep needs one per step (0, or at least the control rate). */
+    AUV_P_DC_CMD_TYPE = 91, /**< int [enum] ArrayCommand command_type (uavcan.equipment.actuator.Command COMMAND_TYPE_*): 0 = UNITLESS, value = fin angle / DC_CMD_SCALE_DEG in [-1, 1] (ArduPilot's and PX4's servo outputs); 1 = POSITION [rad]. The servo must be configured for the same type (it refuses another: SERVO_FOLLOW). Read at start. */
+    AUV_P_DC_CMD_SCALE_DEG = 92, /**< float [deg] UNITLESS commands: the fin angle that +1 means (-1: its negative; ArduPilot's SERVOn_MIN/MAX about TRIM, symmetric); default the mechanical limit. Angles beyond it are sent as +-1 (counted as clipped). Read at start. */
     AUV_P__COUNT
 };
 
@@ -130,6 +139,12 @@ enum auv_param_id {
     X(FLT_TH_S, 0, AUV_R(2.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \
     X(FLT_W_S, 0, AUV_R(1.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \
     X(FLT_Q_S, 0, AUV_R(0.04), AUV_R(0.0), AUV_R(10.0), "s", 0) \
+    X(H_GUID_K1, 0, AUV_R(1.5), AUV_R(0.001), AUV_R(100.0), "1/s", 0) \
+    X(H_GUID_K2, 0, AUV_R(4.0), AUV_R(0.001), AUV_R(100.0), "1/s", 0) \
+    X(H_CTRL_K3, 0, AUV_R(12.5), AUV_R(0.001), AUV_R(1000.0), "1/s", 0) \
+    X(H_GUID_K_LOS, 0, AUV_R(8.0), AUV_R(0.01), AUV_R(1000.0), "s", 0) \
+    X(H_FLT_W_S, 0, AUV_R(8.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \
+    X(H_FIN_DC_MAX_DEG, 0, AUV_R(30.0), AUV_R(0.1), AUV_R(90.0), "deg", 0) \
     X(FS_SENS_TMO_S, 0, AUV_R(0.5), AUV_R(0.01), AUV_R(60.0), "s", 0) \
     X(FS_SRV_TMO_S, 0, AUV_R(0.2), AUV_R(0.01), AUV_R(60.0), "s", 0) \
     X(FS_SRV_ERR_DEG, 0, AUV_R(5.0), AUV_R(0.1), AUV_R(60.0), "deg", 0) \
@@ -138,6 +153,8 @@ enum auv_param_id {
     X(FS_PITCH_DEG, 0, AUV_R(70.0), AUV_R(1.0), AUV_R(90.0), "deg", 0) \
     X(FS_DEPTH_MAX_M, 0, AUV_R(100.0), AUV_R(0.1), AUV_R(10000.0), "m", 0) \
     X(FS_HEIGHT_M, 0, AUV_R(10.0), AUV_R(0.1), AUV_R(1000.0), "m", 0) \
+    X(FS_ROLL_DEG, 0, AUV_R(45.0), AUV_R(1.0), AUV_R(90.0), "deg", 0) \
+    X(FS_XTRACK_M, 0, AUV_R(50.0), AUV_R(0.1), AUV_R(10000.0), "m", 0) \
     X(FS_GCS_TMO_S, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(3600.0), "s", 0) \
     X(FS_RECOVER_S, 0, AUV_R(2.0), AUV_R(0.0), AUV_R(600.0), "s", 0) \
     X(FS_SURF_PTCH_DEG, 0, AUV_R(20.0), AUV_R(5.0), AUV_R(30.0), "deg", 0) \
@@ -179,6 +196,7 @@ enum auv_param_id {
     X(DC_NODE_ID, 1, AUV_R(10.0), AUV_R(1.0), AUV_R(125.0), "id", 0) \
     X(DC_SRV_NODE_ID, 1, AUV_R(20.0), AUV_R(1.0), AUV_R(125.0), "id", 0) \
     X(DC_ACT_ID, 1, AUV_R(1.0), AUV_R(1.0), AUV_R(255.0), "id", 0) \
+    X(DC_ACT_ID_R, 1, AUV_R(2.0), AUV_R(1.0), AUV_R(255.0), "id", 0) \
     X(DC_CMD_HZ, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(1000.0), "Hz", 0) \
     X(DC_CMD_TYPE, 1, AUV_R(1.0), AUV_R(0.0), AUV_R(1.0), "enum", 0) \
     X(DC_CMD_SCALE_DEG, 0, AUV_R(30.0), AUV_R(1.0), AUV_R(180.0), "deg", 0) \

@@ -80,6 +80,8 @@ typedef enum {
 #define AUV_SB_LOOKBACK 16
 /** Number of seabed-reading rejection reasons ([sb_reject]). [reasons] */
 #define AUV_SB_N_REJECT 5
+/** Most segments (straights and arcs) of a 3-D path's horizontal curve (autopilot.path3d): the C mirror's fixed array, no heap. A lawnmower uses 4 per leg (a leg and its turn's arc, straight, arc): 16 legs. [segments] */
+#define AUV_P3_MAX_SEG 64
 
 /* ---- seabed reading rejection reasons ([sb_reject]) ----------------------------- */
 /** Why a range reading was not used (autopilot.seabed.REJECT): the index of its counter in auv_sb_state.rejected; in check order, the first that applies is counted. */
@@ -135,10 +137,26 @@ typedef enum {
     AUV_PIL_ROW_HAS_DIAG = 24, /**< 1: X_E..V_D are this or the last OK step's terms (autopilot.cycle's last_diag); 0: no OK step yet (the host logs NaN). */
     AUV_PIL_ROW_STEP_TICKS = 25, /**< SysTick counts (25 MHz under QEMU: 40 instructions each with -icount shift=0) of auv_step. */
     AUV_PIL_ROW_STACK_MAX = 26, /**< Painted stack high-water mark so far. */
-    AUV_PIL_ROW_VALIDATE_TICKS = 27 /**< SysTick counts of the sample's validation and time conversion (double). */
+    AUV_PIL_ROW_VALIDATE_TICKS = 27, /**< SysTick counts of the sample's validation and time conversion (double). */
+    AUV_PIL_ROW_RUDDER_C = 28, /**< 3-D image: the rudder pair's command sent (-auv_output3.horiz.delta_c; the held one when refused). */
+    AUV_PIL_ROW_H_STATUS = 29, /**< 3-D image: the horizontal plane's status (auv_output3.status_h). */
+    AUV_PIL_ROW_S_H = 30, /**< 3-D image: the horizontal virtual target's arc length before the step. */
+    AUV_PIL_ROW_PSI_U = 31, /**< 3-D image: the unwrapped heading after the step (auv_state3.psi_u; NaN: none yet). */
+    AUV_PIL_ROW_XI = 32, /**< 3-D image: the along-track distance the vertical plane flew on (auv_output3.xi). */
+    AUV_PIL_ROW_H_HAS_DIAG = 33, /**< 3-D image: 1 = 34..43 are this or the last OK horizontal step's terms, 0 = none yet. */
+    AUV_PIL_ROW_H_X_D = 34, /**< 3-D image: the horizontal target's x_d (its auv_guidance.x_d). */
+    AUV_PIL_ROW_H_Z_D = 35, /**< 3-D image: the horizontal target's y_d (the mirror's z_d). */
+    AUV_PIL_ROW_H_Z_E = 36, /**< 3-D image: the horizontal plane's z_e (the cross-track error y_e). */
+    AUV_PIL_ROW_H_V_E = 37, /**< 3-D image: the horizontal plane's v_e (minus the course error). */
+    AUV_PIL_ROW_H_Q_D = 38, /**< 3-D image: the horizontal plane's q_d (minus the guidance yaw rate). */
+    AUV_PIL_ROW_H_Q_E = 39, /**< 3-D image: the horizontal plane's q_e (minus the yaw-rate error). */
+    AUV_PIL_ROW_H_SATURATED = 40, /**< 3-D image: the rudder law's saturation (30) clipped (0/1). */
+    AUV_PIL_ROW_H_DELTA_CA = 41, /**< 3-D image: the horizontal law's unsaturated command (31), the mirror's sign. */
+    AUV_PIL_ROW_H_E_HAT = 42, /**< 3-D image: the horizontal law's bound estimate (34). */
+    AUV_PIL_ROW_H_W1_NORM = 43 /**< 3-D image: |w1_hat| of the horizontal law. */
 } auv_pil_row;
 /** Number of the firmware's AUV_ROW report. */
-#define AUV_PIL_ROW_COUNT 28
+#define AUV_PIL_ROW_COUNT 44
 
 /* ---- the firmware's counters ([pil_counter]) ------------------------------------ */
 /** The mps2-an386 firmware's counters, sent as NAMED_VALUE_INT in this order (names: AUV_PIL_COUNTERS). */

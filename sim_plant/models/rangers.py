@@ -307,6 +307,11 @@ class RangeStream:
     def _lost(self, t: float) -> bool:
         return any(t0 <= t < t1 for t0, t1 in self.model.lost)
 
+    def _true_range(self, beam: Beam, x: float, z: float, theta: float) -> float | None:
+        """The true slant range [m] of ``beam`` from the pose (:func:`cast`; a 3-D stream,
+        sim_plant.models.rangers3, overrides it)."""
+        return cast(self.seabed, x, z, theta, beam)
+
     def _measure(self, i: int, t: float, x: float, z: float, theta: float) -> Reading:
         m, beam = self.model, self.model.beams[i]
         rng = self._rng[i]
@@ -314,7 +319,7 @@ class RangeStream:
         u_drop, u_out = rng.random(2)
         dt = 1.0 / self._rate[i] if self._t_last[i] is None else t - self._t_last[i]
         self._t_last[i] = t
-        r = cast(self.seabed, x, z, theta, beam)
+        r = self._true_range(beam, x, z, theta)
         if r is not None and (self._lost(t) or u_drop < m.dropout_p):
             r = None
         if r is not None:

@@ -14,29 +14,57 @@ import math
 from dataclasses import dataclass, field
 
 __all__ = ["Fault", "ServoConfig", "ServoModel", "parse_fault", "FAULT_KINDS", "STATE_DISABLED",
-           "STATE_ENABLED", "STATE_SAFE", "STATE_TIMEOUT", "OVERCURRENT_BIT", "PROTECT_TIME_S"]
+           "STATE_ENABLED", "STATE_SAFE", "STATE_TIMEOUT", "OVERCURRENT_BIT", "PROTECT_TIME_S",
+           "PAIRS", "faults_of"]
 
 STATE_DISABLED, STATE_ENABLED, STATE_SAFE, STATE_TIMEOUT = 0, 1, 2, 3
-FAULT_KINDS = {"stuck": None, "offset": 5.0, "slow": 5.0, "silent": None}
-_BITS = {"stuck": 0x01, "offset": 0x02, "slow": 0x08}
+FAULT_KINDS = {"stuck": None, "offset": 5.0, "slow": 5.0, "silent": None, "jam": 20.0}
+#: the fault bit each kind reports (``jam``: a stuck fin, FAULT_STUCK)
+_BITS = {"stuck": 0x01, "jam": 0x01, "offset": 0x02, "slow": 0x08}
+#: the fin pairs a fault can hit (``Fault.pair``): the elevator pair (a 2-D vehicle's only one)
+#: and the rudder pair of a 3-D vehicle (issue 24)
+PAIRS = ("elevator", "rudder")
 OVERCURRENT_BIT = 0x04
 PROTECT_TIME_S = 0.5
 
 
 @dataclass(frozen=True)
 class Fault:
+    """One servo fault: ``kind`` (FAULT_KINDS), its ``value`` (offset, jam [deg]; slow
+    [deg/s]), its onset ``t_on`` [s, the servo's time] and the fin ``pair`` it hits (PAIRS;
+    a 2-D vehicle has the elevator pair only)."""
+
     kind: str
     value: float | None = None
     t_on: float = 0.0
+    pair: str = "elevator"
+
+    def __post_init__(self) -> None:
+        if self.pair not in PAIRS:
+            raise ValueError(f"fault {self.kind}: pair {self.pair!r} is not one of "
+                             f"{', '.join(PAIRS)}")
+
+
+def faults_of(faults: tuple, pair: str) -> tuple[Fault, ...]:
+    """The :class:`Fault` items of ``faults`` that hit ``pair`` (other objects skipped)."""
+    return tuple(f for f in faults if isinstance(f, Fault) and f.pair == pair)
 
 
 def parse_fault(text: str) -> Fault:
-    """``KIND[=VALUE][@T]`` -> Fault. Raises ValueError."""
+    """``[PAIR:]KIND[=VALUE][@T]`` -> Fault (PAIR elevator, the default, or rudder). Raises
+    ValueError."""
+    pair = "elevator"
+    head, colon, rest = text.partition(":")
+    if colon:
+        pair, text = head.strip().lower(), rest
+        if pair not in PAIRS:
+            raise ValueError(f"unknown fin pair {pair!r} ({', '.join(PAIRS)})")
     spec, _, at = text.partition("@")
     kind, _, val = spec.partition("=")
     kind = kind.strip().lower()
     if kind not in FAULT_KINDS:
-        raise ValueError(f"unknown fault {kind!r} (stuck, offset[=DEG], slow[=DEG_PER_S], silent)")
+        raise ValueError(f"unknown fault {kind!r} (stuck, offset[=DEG], slow[=DEG_PER_S], "
+                         "silent, jam[=DEG])")
     value = FAULT_KINDS[kind]
     if val:
         if value is None:
@@ -50,7 +78,9 @@ def parse_fault(text: str) -> Fault:
         raise ValueError(f"fault {kind}: time {t_on} is negative")
     if kind == "slow" and not value > 0:  # type: ignore[operator]
         raise ValueError("fault slow: the rate must be positive")
-    return Fault(kind, value, t_on)
+    if kind == "jam" and not abs(value) <= 180.0:  # type: ignore[arg-type]
+        raise ValueError("fault jam: the angle must be within +-180 deg")
+    return Fault(kind, value, t_on, pair)
 
 
 @dataclass(frozen=True)
@@ -128,7 +158,7 @@ class ServoModel:
         self.conflict_safe: tuple[float, str] | None = None
 
     def shift_faults(self, dt: float) -> None:
-        self.faults = tuple(Fault(f.kind, f.value, f.t_on + dt) for f in self.faults)
+        self.faults = tuple(Fault(f.kind, f.value, f.t_on + dt, f.pair) for f in self.faults)
 
     def fault(self, kind: str, t: float | None = None) -> Fault | None:
         t = self.t if t is None else t
@@ -164,9 +194,13 @@ class ServoModel:
             return self.cfg.safe_angle_deg
         return self.x
 
+    def _stuck(self) -> bool:
+        """The fin does not follow its drive (``stuck``, or ``jam`` once the fin is there)."""
+        return self.fault("stuck") is not None or self.fault("jam") is not None
+
     def overcurrent(self) -> bool:
         c = self.target()
-        return self.fault("stuck") is not None and c is not None and abs(c - self.x) > 1.0
+        return self._stuck() and c is not None and abs(c - self.x) > 1.0
 
     def fault_bits(self) -> int:
         if not self.cfg.report_faults:
@@ -187,7 +221,13 @@ class ServoModel:
     def _segment(self, t_to: float) -> None:
         dt = t_to - self.t
         c = self.target()
-        if c is not None and self.fault("stuck") is None:
+        jam = self.fault("jam")
+        if jam is not None:  # a runaway to the jam angle (the servo's own lag), held there
+            x1 = _move(self.x, self._clip(float(jam.value or 0.0)), dt, self.cfg.lambda_s,
+                       self.cfg.rate_limit_dps)
+            self.speed = abs(x1 - self.x) / dt if dt > 0 else 0.0
+            self.x = x1
+        elif c is not None and self.fault("stuck") is None:
             rate = self.cfg.rate_limit_dps
             slow = self.fault("slow")
             if slow is not None:

@@ -55,6 +55,7 @@ from pathlib import Path as FsPath
 
 from autopilot.params import SHARED, ParamError, Params
 from autopilot.record import LogRow
+from autopilot.runtime.mavlink3d import sample3_from_odometry
 from autopilot.runtime.mavlink_codec import (
     AUTOPILOT_COMPID,
     AUTOPILOT_SYSID,
@@ -76,6 +77,13 @@ log = logging.getLogger("auv-pil")
 FIRMWARE_DIR = FsPath(__file__).resolve().parents[2] / "firmware_c"
 #: the firmware image (``make -C firmware_c pil``)
 IMAGE = FIRMWARE_DIR / "build" / "pil" / "auv_pil.elf"
+#: the 3-D image (``-DAUV_PIL_3D``, the same make target): a ``model = "6dof"`` scenario
+IMAGE3 = FIRMWARE_DIR / "build" / "pil" / "auv_pil3.elf"
+#: s of wall time the 3-D image has to answer the path message
+PATH_TIMEOUT_S = 5.0
+#: the path message (the 3-D image's README): DEBUG_FLOAT_ARRAY "AUV_PATH", array_id 2
+PATH_ARRAY_ID = 2
+PATH_KIND_LAWNMOWER = 1.0
 QEMU = "qemu-system-arm"
 #: s of wall time the firmware has to send its boot heartbeat
 BOOT_TIMEOUT_S = 10.0
@@ -119,7 +127,7 @@ def qemu_argv(image: str | os.PathLike = IMAGE, icount_shift: int | None = None,
     return argv
 
 
-def build_image(make: str = "make") -> FsPath:
+def build_image(three_d: bool = False, make: str = "make") -> FsPath:
     """``make -C firmware_c pil`` (make rebuilds what is stale) and the image's path. Raises
     PilError with the build's last lines when it fails or leaves no image (a missing cross
     compiler: ``firmware_c/setup.sh`` installs it)."""
@@ -127,10 +135,39 @@ def build_image(make: str = "make") -> FsPath:
         raise PilError(f"{make} not found (firmware_c/setup.sh installs the C tools)")
     r = subprocess.run([make, "-s", "-C", str(FIRMWARE_DIR), "pil"], capture_output=True,
                        text=True)
-    if r.returncode != 0 or not IMAGE.exists() or "SKIP" in r.stdout:
+    img = IMAGE3 if three_d else IMAGE
+    if r.returncode != 0 or not img.exists() or "SKIP" in r.stdout:
         tail = " | ".join((r.stdout + r.stderr).strip().splitlines()[-3:])
         raise PilError(f"cannot build the firmware (make -C firmware_c pil): {tail}")
-    return IMAGE
+    return img
+
+
+def path_numbers(scen: Scenario) -> tuple[float, ...]:
+    """The 3-D image's path message data (kind 1, LEGS, LENGTH_M, SPACING_M, RADIUS_M, the depth
+    [m]) of a ``model = "6dof"`` scenario. The message carries float32: the firmware builds the
+    lawnmower from them in double as autopilot/path3d.py does, so a number that float32 does
+    not hold exactly is refused (ValueError, one line), as is a helix (not in the firmware)."""
+    from autopilot.path3d import Lawnmower
+
+    from ..run_spec import spec3_from_scenario
+
+    path = spec3_from_scenario(scen).path
+    if not isinstance(path, Lawnmower):
+        raise ValueError(f"the 3-D firmware flies lawnmower paths only, not {scen.path!r}")
+    vals = (PATH_KIND_LAWNMOWER, float(path.legs), path.leg_m, path.spacing_m, path.radius_m,
+            path.depth_m)
+    for name, v in zip(("LEGS", "LENGTH_M", "SPACING_M", "RADIUS_M", "depth"), vals[1:],
+                       strict=True):
+        if _f32(v) != v:
+            raise ValueError(f"the 3-D firmware takes the path's numbers as float32: {name} = "
+                             f"{v!r} is not one (e.g. {_f32(v)!r})")
+    return vals
+
+
+def _f32(v: float) -> float:
+    import struct
+
+    return struct.unpack("<f", struct.pack("<f", v))[0]
 
 
 def check_pil_params(scen: Scenario) -> None:
@@ -139,6 +176,8 @@ def check_pil_params(scen: Scenario) -> None:
     refused. Raises ValueError with one line."""
     if scen.servo:
         raise ValueError("the firmware has no CAN servo link: drop --servo")
+    if scen.model == "6dof":
+        path_numbers(scen)
     p = Params(scen.core_params()).as_dict()
     d = Params({}).as_dict()
     diff = [f"{k}={p[k]:g} (firmware {d[k]:g})" for k in d if p[k] != d[k]]
@@ -170,18 +209,47 @@ def row_from_report(tu: int, h: float, sample, fin_meas: float, data: Sequence[f
     return LogRow._make(vals)
 
 
+def row3_from_report(tu: int, h: float, smp, fin: tuple[float, float], data: Sequence[float],
+                     path) -> tuple:
+    """The 3-D cycle's row (:func:`autopilot.cycle3.cycle3`'s: the 2-D cycle's columns with x
+    the north position, then :data:`autopilot.record3.LATERAL_COLUMNS`) of one control step of
+    the 3-D image: ``smp`` the :class:`autopilot.runtime.mavlink3d.Sample3` answered, ``fin``
+    the (elevator, rudder) angles reported with it [rad], ``data`` the AUV_ROW, ``path`` the
+    run's horizontal curve (the segment label at s_h, as cycle3 reads it)."""
+    from autopilot.record import N_CYCLE_COLUMNS
+
+    r = _RI
+    r2 = row_from_report(tu, h, smp, fin[0], data)[:N_CYCLE_COLUMNS]
+    s_h = data[r["S_H"]]
+    if data[r["H_HAS_DIAG"]] == 1.0:
+        seg = path.segments[path.locate(s_h)].label
+        lat = (data[r["H_Z_E"]], -data[r["H_V_E"]], -data[r["H_Q_D"]], -data[r["H_Q_E"]], s_h,
+               data[r["H_X_D"]], data[r["H_Z_D"]], float(seg), data[r["H_SATURATED"]],
+               data[r["H_STATUS"]], -data[r["H_DELTA_CA"]], data[r["H_E_HAT"]],
+               data[r["H_W1_NORM"]])
+    else:
+        lat = (_NAN,) * 13
+    psi_u = data[r["PSI_U"]]
+    return (*r2, smp.y, smp.phi, psi_u if psi_u == psi_u else smp.psi, smp.v, smp.p, smp.r,
+            fin[1], data[r["RUDDER_C"]], data[r["XI"]], *lat)
+
+
 class Bridge:
     """The UART <-> UDP bridge and the firmware's recorder (see the module doc). ``proc``: the
     QEMU process (stdin/stdout pipes); ``sock``: the bound plant socket."""
 
     def __init__(self, proc: subprocess.Popen, sock: socket.socket, h: float, out: FsPath,
-                 timeout_s: float, progress_file: str | None, tlog_epoch_s: int) -> None:
+                 timeout_s: float, progress_file: str | None, tlog_epoch_s: int,
+                 path3=None) -> None:
         self.proc = proc
+        #: the 3-D run's horizontal curve (None: a 2-D run)
+        self.path3 = path3
+        self.path_answer: int | None = None
         self.sock = sock
         self.h = h
         self.timeout_s = timeout_s
         self.progress_file = progress_file
-        self.rec = Recorder(out)
+        self.rec = Recorder(out, three_d=path3 is not None)
         self.tlog = Tlog(out / "uart.tlog")
         self.epoch_us = int(tlog_epoch_s) * 1_000_000
         self.fw = mavlink.MAVLink(None, AUTOPILOT_SYSID, AUTOPILOT_COMPID)
@@ -220,6 +288,27 @@ class Bridge:
             if self._uart_readable(min(left, 0.2)) and not self._from_uart(fd):
                 raise PilError("QEMU exited during boot: " + self.describe_exit())
 
+    def send_path(self, numbers: Sequence[float], timeout_s: float = PATH_TIMEOUT_S) -> int:
+        """The 3-D image's path message, and its answer (the number of segments). Raises
+        PilError when the firmware refuses it or does not answer (not the 3-D image)."""
+        msg = mavlink.MAVLink_debug_float_array_message(
+            0, b"AUV_PATH", PATH_ARRAY_ID, list(numbers) + [0.0] * (58 - len(numbers)))
+        raw = msg.pack(self.pl)
+        self.tlog.write(self.epoch_us, raw)
+        self._to_uart(raw)
+        deadline = time.monotonic() + timeout_s
+        fd = self.proc.stdout.fileno()
+        while self.path_answer is None:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise PilError(f"the firmware did not answer the 3-D path within {timeout_s:g} s "
+                               f"(is {IMAGE3.name} the image?)")
+            if self._uart_readable(min(left, 0.2)) and not self._from_uart(fd):
+                raise PilError("QEMU exited on the path message: " + self.describe_exit())
+        if self.path_answer < 1:
+            raise PilError(f"the firmware refused the 3-D path {list(numbers)}")
+        return self.path_answer
+
     def _from_uart(self, fd: int) -> bool:
         """Read what the UART sent; False at end of file (QEMU exited)."""
         data = os.read(fd, 65536)
@@ -251,7 +340,10 @@ class Bridge:
             if m.array_id == ROW_ARRAY_ID:
                 self._row(m)
         elif mid == mavlink.MAVLINK_MSG_ID_NAMED_VALUE_INT:
-            self.counters[m.name] = int(m.value)
+            if m.name == "PATH_SEGS":
+                self.path_answer = int(m.value)
+            else:
+                self.counters[m.name] = int(m.value)
         elif mid == mavlink.MAVLINK_MSG_ID_STATUSTEXT:
             self._event(m.text)
         elif mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
@@ -297,7 +389,10 @@ class Bridge:
         if self.watchdog and self.watchdog[-1]["open"]:  # stepping again: the trip is over
             self.watchdog[-1]["open"] = False
         data = list(m.data)
-        self.rec.row(row_from_report(tu, self.h, sample, fin, data))
+        if self.path3 is not None:
+            self.rec.row(row3_from_report(tu, self.h, sample, fin, data, self.path3))
+        else:
+            self.rec.row(row_from_report(tu, self.h, sample, fin, data))
         self.stats["rows"] += 1
         self.step_ticks_sum += data[_RI["STEP_TICKS"]]
 
@@ -333,9 +428,15 @@ class Bridge:
             if mid >= 0:  # one tlog record per frame (the runtime's tlogs); garbage: none
                 self.tlog.write(self.epoch_us + max(self.t_us, 0), bytes(m.get_msgbuf()))
             if mid == mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS:
-                fin = float(m.actuator[0])
+                fin = ((float(m.actuator[0]), float(m.actuator[1])) if self.path3 is not None
+                       else float(m.actuator[0]))
             elif mid == mavlink.MAVLINK_MSG_ID_ODOMETRY:
-                smp, _why = sample_from_odometry(m)
+                if self.path3 is not None:
+                    smp, _why = sample3_from_odometry(m)
+                    if not isinstance(fin, tuple):  # no fin status before it: NaN angles
+                        fin = (_NAN, _NAN)
+                else:
+                    smp, _why = sample_from_odometry(m)
                 tu = int(m.time_usec)
                 if smp is None:
                     self.stats["plant_samples_invalid_here"] += 1
@@ -445,7 +546,7 @@ class Bridge:
         return {
             "autopilot": "pil",
             "firmware": {
-                "image": str(IMAGE), "counters": dict(c), "watchdog_trips": trips,
+                "image": str(IMAGE3 if self.path3 is not None else IMAGE), "counters": dict(c), "watchdog_trips": trips,
                 "status_at_end": self.fw_status,
                 "stack_max_bytes": c.get("STACK_MAX"),
                 "step_ticks_mean": self.step_ticks_sum / rows if rows else None,
@@ -499,6 +600,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError(f"--plant-port {a.plant_port} out of range [0, 65535]")
         scen = Scenario.load(a.scenario)
         check_pil_params(scen)
+        three_d = scen.model == "6dof"
+        numbers = path_numbers(scen) if three_d else None
         h = 1.0 / scen.rate_hz()
         out = check_output_dir(a.out, "--out")
         epoch = resolve_epoch(a.tlog_epoch)
@@ -508,7 +611,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"auv-pil: error: {exc}", file=sys.stderr)
         return 2
     try:
-        image = FsPath(a.image) if a.image else build_image()
+        image = FsPath(a.image) if a.image else build_image(three_d)
         if not image.is_file():
             raise PilError(f"--image {image}: no such file")
     except PilError as exc:
@@ -525,11 +628,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     qlog = open(out / "qemu.log", "wb")
     proc = subprocess.Popen(qemu_argv(image, qemu=a.qemu), stdin=subprocess.PIPE,
                             stdout=subprocess.PIPE, stderr=qlog)  # in this process group
-    br = Bridge(proc, sock, h, out, a.timeout, a.progress_file, epoch)
+    path3 = None
+    if three_d:
+        from ..run_spec import spec3_from_scenario
+
+        path3 = spec3_from_scenario(scen).path.horizontal()
+    br = Bridge(proc, sock, h, out, a.timeout, a.progress_file, epoch, path3)
     status = 1
     signal.signal(signal.SIGTERM, _on_signal)
     try:
         br.wait_boot()
+        if numbers is not None:
+            br.send_path(numbers)
         if a.ready_file:
             tmp = a.ready_file + ".tmp"
             with open(tmp, "w") as f:

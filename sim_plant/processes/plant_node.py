@@ -85,6 +85,7 @@ from autopilot.runtime.safe_io import (  # a full disk: counted
 from autopilot.runtime.tlog import resolve_epoch
 from autopilot.vehicle import VehicleError, load_vehicle
 
+from .. import scenario
 from ..link import (
     PLANT_COMPID,
     PLANT_SYSID,
@@ -96,11 +97,12 @@ from ..link import (
     time_usec_of,
 )
 from ..models.plant import Plant, PlantError, PlantState
-from ..run_spec import UsageError, scenario_from_args
+from ..run_spec import UsageError, run_spec_of, spec3_from_scenario
 from ..scenario import add_scenario_args
 from .harness.fault_table import apply_scenario_file
+from .plant_node6 import PLANT6_COLUMNS, Plant6Parts
 
-__all__ = ["main", "build_parser", "PLANT_COLUMNS"]
+__all__ = ["main", "build_parser", "PLANT_COLUMNS", "PLANT6_COLUMNS", "PlantNode6"]
 
 PLANT_COLUMNS = ("t", "x", "z", "theta", "u", "w", "q", "delta", "delta_c_applied",
                  "cmd_time_usec")
@@ -253,7 +255,18 @@ class ServoFollower:
 
 
 class PlantNode:
+    """The 3-DOF plant behind the link (:class:`sim_plant.models.plant.Plant`; the 6-DOF
+    one: :class:`sim_plant.processes.plant_node6.PlantNode6`, built on this)."""
+
+    #: the lockstep loop's rows without a seabed come from its inline tuple (2-D), else _row
+    FAST_ROW = True
+
     def __init__(self, a: argparse.Namespace, sc) -> None:
+        self._init_plant(a, sc)
+        self._init_link(a, sc)
+
+    def _init_plant(self, a: argparse.Namespace, sc) -> None:
+        """The plant, the seabed and range sensors, the sensor model, the CAN servo."""
         over = dict(sc.params)
         self.params = Params(over)
         self.h = self.params.derived.h
@@ -296,6 +309,9 @@ class PlantNode:
                                    lockstep=a.clock == "lockstep")
         if self.servo is not None:
             self.follow = ServoFollower(self.servo, a.servo_wait)
+
+    def _init_link(self, a: argparse.Namespace, sc) -> None:
+        """The UDP endpoint, its tlog and signing, the counters, the fault injection."""
         self.sc = sc
         self.a = a
         self.target = parse_hostport(a.autopilot)
@@ -451,17 +467,29 @@ class PlantNode:
         for m in msgs:
             mid = m.get_msgId()
             if mid == mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
-                got = self._command(m.controls[0], m.time_usec, want_usec, got)
+                got = self._command(self._controls_of(m), m.time_usec, want_usec, got)
             elif mid in (mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_STATUSTEXT):
                 pass
             else:
                 dec.bad(BadInput.UNEXPECTED, m.get_type())
         return got
 
+    def _controls_of(self, m):
+        """The command of a HIL_ACTUATOR_CONTROLS message: controls[0] [rad]."""
+        return m.controls[0]
+
+    def _hot_controls(self, frame: bytes, v: float):
+        """The command of a fast-decoded HIL_ACTUATOR_CONTROLS frame (controls[0] = v)."""
+        return v
+
+    def _checked(self, v):
+        """(the command, "") or (None, why) (:func:`command_from_value`)."""
+        return command_from_value(v)
+
     def _command(self, v: float, tu: int, want_usec: int | None, got: bool) -> bool:
         """One HIL_ACTUATOR_CONTROLS (controls[0] = v, time_usec = tu); ``got`` as
         :meth:`_take` keeps it."""
-        v, why = command_from_value(v)
+        v, why = self._checked(v)
         if v is None:
             self.ep.decoder.bad(BadInput.INVALID, why)
             return got
@@ -496,7 +524,7 @@ class PlantNode:
             return self._take(ep.decode_logged(data), want_usec)
         frame, tu, v = hot
         ep.tlog.write(ep.now_usec(), frame)
-        return self._command(v, tu, want_usec, False)
+        return self._command(self._hot_controls(frame, v), tu, want_usec, False)
 
     # --- lockstep ----------------------------------------------------------------------
     def run_lockstep(self) -> None:
@@ -517,7 +545,8 @@ class PlantNode:
         advance = self.plant.advance
         clamp = self.plant.clamp_command
         rows_append = self.rows.append
-        row_of = self._row if self.seabed is not None else None  # (the hot path without one)
+        # (the hot path without a seabed: the inline tuple below)
+        row_of = self._row if self.seabed is not None or not self.FAST_ROW else None
         ep.send(self.heartbeat(mavlink.MAV_STATE_ACTIVE), target)
         t0 = mono()
         k0 = self.k0
@@ -687,18 +716,26 @@ class PlantNode:
             }
         return out
 
+    def _columns(self) -> tuple[str, ...]:
+        """plant.csv's header."""
+        return PLANT_COLUMNS if self.seabed is None else (*PLANT_COLUMNS, "seabed")
+
     def write(self, wall: float) -> None:
         self.ep.tlog.close()
         if not self.out:
             return
         with SafeText(self.out / "plant.csv") as f:  # a full disk: said once, counted
-            cols = PLANT_COLUMNS if self.seabed is None else (*PLANT_COLUMNS, "seabed")
-            f.write(",".join(cols) + "\n")
+            f.write(",".join(self._columns()) + "\n")
             for r in self.rows:
                 f.write(",".join(map(repr, r)) + "\n")
         safe_write_text(self.out / "plant_summary.json",
             json.dumps(self.summary(wall), indent=2, sort_keys=True) + "\n"
         )
+
+
+class PlantNode6(Plant6Parts, PlantNode):
+    """``auv-plant --model 6dof``: the 6-DOF plant behind the same link
+    (:mod:`sim_plant.processes.plant_node6`)."""
 
 
 def _with_sensor_freeze(a, sc):
@@ -723,7 +760,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
     try:
         apply_scenario_file(a, argv)
-        sc = scenario_from_args(a)
+        scen = scenario.scenario_from_args(a)
+        six = scen.model == "6dof"  # the 6-DOF plant (plant_node6)
+        sc = spec3_from_scenario(scen) if six else run_spec_of(scen)
         if not (a.timeout > 0 and math.isfinite(a.timeout)):
             raise UsageError("--timeout must be positive")
         if not (a.resend > 0 and math.isfinite(a.resend)):
@@ -731,8 +770,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not (a.speed >= 0 and math.isfinite(a.speed)):
             raise UsageError("--speed must be >= 0")
         a.tlog_epoch = resolve_epoch(a.tlog_epoch)  # ValueError: --tlog-epoch, SOURCE_DATE_EPOCH
-        sc = _with_sensor_freeze(a, sc)
-        node = PlantNode(a, sc)
+        if six:
+            node = PlantNode6(a, sc)
+        else:
+            sc = _with_sensor_freeze(a, sc)
+            node = PlantNode(a, sc)
     except (UsageError, ParamError, VehicleError, PlantError, ValueError, OSError) as exc:
         print(f"auv-plant: error: {exc}", file=sys.stderr)
         return 2

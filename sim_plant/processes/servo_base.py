@@ -109,7 +109,9 @@ def run_lockstep_loop(node, duration: float | None, stall_timeout: float) -> int
     ``node.handle_lockstep(msg, now)``, ``node.model``): 0 once ``duration`` of model time is
     done, 3 after ``stall_timeout`` s of wall time without a frame (from the first frame on:
     before it the autopilot and the plant may still be starting; the harness bounds the
-    start-up)."""
+    start-up). A two-pair node (``node.rudder_model``) is done once both pairs' models are
+    (the rudder's command of the last step comes after the elevator's; a rudder never
+    commanded does not hold the node)."""
     last_frame_wall = time.monotonic()
     first = True
     while True:
@@ -126,7 +128,9 @@ def run_lockstep_loop(node, duration: float | None, stall_timeout: float) -> int
         if not node.handle_lockstep(msg, now_w):
             continue
         if duration is not None and node.model.t >= duration - 1e-9:
-            return 0
+            rm = getattr(node, "rudder_model", None)
+            if rm is None or rm.t_cmd is None or rm.t >= duration - 1e-9:
+                return 0
 
 
 def run_realtime_loop(node, duration: float | None) -> int:
@@ -166,4 +170,6 @@ def run_realtime_loop(node, duration: float | None) -> int:
         if node.t_first is None:
             node.t_first = now
             node.model.shift_faults(tm)
+            if getattr(node, "rudder_model", None) is not None:  # a two-pair node (3-D)
+                node.rudder_model.shift_faults(tm)
         node.take_command(got, tm)

@@ -29,6 +29,14 @@ behind ArrayCommand / Status / NodeStatus.
 * Faults as the DBC profile (``--fault``): ``silent`` stops every frame (Status and
   NodeStatus), the others act on the fin; reported (``--report-faults``) as health ERROR /
   CRITICAL instead of fault bits.
+* A 3-D vehicle's servo (``rudder_actuator_id`` and ``rudder_model``, issue 24): the rudder
+  pair is a second actuator of the same node with its own model and faults, commanded by the
+  ArrayCommand's entry for its id (the elevator's entry clocks the node, as before). Each
+  actuator has its Status (the rudder's after the elevator's; lockstep: the same transfer id
+  (k + 1) mod 32, the step's, told apart by actuator id; real time: the next transfer id). One
+  NodeStatus: health the worse of the two, vendor code = elevator STATE | SAFE bit |
+  elevator fault bits (low nibble) << 8 | rudder fault bits << 12. A rudder ``silent`` fault
+  stops the rudder's Status only; a second commander latches SAFE on both.
 """
 
 from __future__ import annotations
@@ -97,15 +105,26 @@ class DronecanServoNode:
         log: a python-can Listener given every frame sent and received.
         command_type: the command type it takes (COMMAND_TYPE_POSITION or _UNITLESS);
             unitless_deg: the fin angle [deg] UNITLESS +1 means (> 0).
+        rudder_actuator_id, rudder_model: a 3-D vehicle's rudder pair (module docstring);
+            both or neither.
     Raises ValueError on an id, command type or scale out of range.
     """
 
     def __init__(self, bus, model: ServoModel, *, period_s: float, lockstep: bool,
                  node_id: int = 20, actuator_id: int = 1, log=None,
                  command_type: int = dc.COMMAND_TYPE_POSITION,
-                 unitless_deg: float = 30.0) -> None:
+                 unitless_deg: float = 30.0, rudder_actuator_id: int | None = None,
+                 rudder_model: ServoModel | None = None) -> None:
         dc.check_int("node id", node_id, 1, 125)
         dc.check_int("actuator id", actuator_id, 0, 255)
+        if (rudder_actuator_id is None) != (rudder_model is None):
+            raise ValueError("a rudder needs both its actuator id and its model")
+        if rudder_actuator_id is not None and dc.check_int(
+                "rudder actuator id", rudder_actuator_id, 0, 255) == actuator_id:
+            raise ValueError(f"the elevator and the rudder cannot share actuator id {actuator_id}")
+        self.rudder_actuator_id = rudder_actuator_id
+        self.rudder_model = rudder_model
+        self._rudder_value: float | None = None  # rad, the rudder's entry of the last command
         self.command_type, self.unitless_deg = dc.check_command_type(command_type, unitless_deg)
         self.t_wrong_type: float | None = None  # model time of the last wrong-type command
         self.t_up0 = 0.0  # model time of the (re)start: uptime's origin
@@ -159,6 +178,7 @@ class DronecanServoNode:
                                 power_rating_pct=pct)
 
     def _publish_status(self, stamp: float, tid: int | None = None) -> None:
+        lock = tid is not None
         if tid is None:
             tid = self.tid_status
         frames = self._status_frames(tid, stamp)
@@ -166,8 +186,24 @@ class DronecanServoNode:
         self.last_status = frames
         if self.model.fault("silent") is not None:
             self.stats["tx_suppressed"] += 1
-            return
-        self._send(frames)
+            frames = []
+        rm = self.rudder_model
+        if rm is not None:  # the rudder's Status: the step's transfer id in lockstep
+            rtid = tid if lock else self.tid_status
+            if not lock:
+                self.tid_status = (rtid + 1) % 32
+            pos = math.radians(max(-180.0, min(180.0, rm.x)))
+            pct = max(0, min(100, int(round(100.0 * rm.current_a() / 8.0))))
+            rframes = dc.encode_status(int(self.rudder_actuator_id or 0), pos,
+                                       math.radians(rm.speed), self.node_id, rtid, stamp,
+                                       power_rating_pct=pct)
+            if rm.fault("silent") is not None:
+                self.stats["rudder_tx_suppressed"] += 1
+            else:
+                frames = frames + rframes
+            self.last_status = frames
+        if frames:
+            self._send(frames)
 
     def _status_fields(self) -> tuple[int, int, int, int]:
         """(uptime [s], health, mode, vendor code) now: health_of the model, WARNING while
@@ -175,6 +211,12 @@ class DronecanServoNode:
         command timeout of the last one)."""
         m = self.model
         health, mode, vendor = health_of(m)
+        rm = self.rudder_model
+        if rm is not None:  # one node, two actuators: the worse health, both pairs' bits
+            rh, _rmode, _rv = health_of(rm)
+            health = max(health, rh)
+            vendor = (vendor & 0x07) | ((m.fault_bits() & 0x0F) << 8) \
+                | ((rm.fault_bits() & 0x0F) << 12)
         if (self.t_wrong_type is not None and m.t - self.t_wrong_type
                 <= HEARTBEAT_PERIOD_S + m.cfg.cmd_timeout_s + 1e-9):
             health = max(health, dc.HEALTH_WARNING)
@@ -236,7 +278,7 @@ class DronecanServoNode:
                 self._send(self.services.answer(obj, stamp))
             return None
         if isinstance(obj, dc.ActuatorStatus):
-            if obj.actuator_id == self.actuator_id:
+            if obj.actuator_id in (self.actuator_id, self.rudder_actuator_id):
                 self._conflict("foreign_status")  # another node reports this actuator
             return None
         if isinstance(obj, dc.NodeStatus):
@@ -246,6 +288,14 @@ class DronecanServoNode:
             self.stats["not_mine"] += 1
             return None
         c = mine[0]
+        rmine = [r for r in obj.commands if r.actuator_id == self.rudder_actuator_id]
+        self._rudder_value = None
+        if rmine and rmine[0].command_type == self.command_type:
+            rv = rmine[0].value
+            self._rudder_value = math.radians(max(-1.0, min(1.0, rv)) * self.unitless_deg) \
+                if rv is not None and self.command_type == dc.COMMAND_TYPE_UNITLESS else rv
+        elif rmine:
+            self.stats["rudder_wrong_command_type"] += 1
         if self.owner is not None and obj.source != self.owner:
             quiet = self.t_owner is None or now - self.t_owner > self.model.cfg.cmd_timeout_s
             if not quiet:
@@ -277,6 +327,8 @@ class DronecanServoNode:
         (once armed, ``on_conflict`` "safe"); the frame then only clocks the lockstep model
         ((SAFE, transfer id)); None when SAFE is not latched (the frame refused)."""
         m = self.model
+        if self.rudder_model is not None:
+            self.rudder_model.latch_conflict(m.t, reason)  # one node: both actuators SAFE
         if m.latch_conflict(m.t, reason):
             # anchored at the last transfer that came in cadence (d = 1): a forged jump
             # (transfer id + 16 with our node id) does not move the anchor
@@ -351,6 +403,7 @@ class DronecanServoNode:
         if value is not None:  # (None: a command of another type, not acted upon)
             m.command(t_k, math.degrees(value), True)
         m.advance(t_k + h)
+        self._step_rudder(t_k, t_k + h)
         return self._answer_step(tid)
 
     def _safe_step(self, tid: int) -> bool:
@@ -361,8 +414,20 @@ class DronecanServoNode:
             return False
         m = self.model
         m.advance(m.t + n * self.period)
+        if self.rudder_model is not None:
+            self.rudder_model.advance(m.t)
         self.stats["safe_steps"] += 1
         return self._answer_step(tid)
+
+    def _step_rudder(self, t_k: float, t_end: float) -> None:
+        """The rudder's model over [t_k, t_end] [s] with the command's rudder entry (none:
+        it holds its last, and times out to its safe angle as the elevator would)."""
+        rm = self.rudder_model
+        if rm is None:
+            return
+        if self._rudder_value is not None and rm.conflict_safe is None:
+            rm.command(max(t_k, rm.t), math.degrees(self._rudder_value), True)
+        rm.advance(max(t_end, rm.t))
 
     def _answer_step(self, tid: int) -> bool:
         """A lockstep step of transfer id ``tid`` was taken: counted, NodeStatus when its
@@ -384,6 +449,8 @@ class DronecanServoNode:
 
     def publish_period(self, stamp: float, node_status: bool) -> None:
         """Real time, each period: NodeStatus when one is due (1 Hz), then Status."""
+        if self.rudder_model is not None:
+            self.rudder_model.advance(max(self.model.t, self.rudder_model.t))
         if node_status:
             self._publish_node_status(stamp)
         self._publish_status(stamp)
@@ -393,8 +460,11 @@ class DronecanServoNode:
         (in SAFE the model only advances)."""
         if got[0] is SAFE or got[0] is None:
             self.model.advance(max(t, self.model.t))
+            if self.rudder_model is not None:
+                self.rudder_model.advance(max(t, self.rudder_model.t))
             return
         self.model.command(t, math.degrees(got[0]), True)
+        self._step_rudder(t, t)
 
     def summary(self) -> dict[str, Any]:
         m = self.model
@@ -407,5 +477,8 @@ class DronecanServoNode:
             "unitless_deg": self.unitless_deg, "services": dict(self.services.counts),
             "rx_counters": dict(self.rx.counters), "stats": dict(self.stats),
             "conflict": self.conflict, "safe": safe_summary(m),
+            **({} if self.rudder_model is None else {"rudder": {
+                "actuator_id": self.rudder_actuator_id, "state": self.rudder_model.state,
+                "angle_deg": self.rudder_model.x, "safe": safe_summary(self.rudder_model)}}),
         }
 

@@ -7,6 +7,7 @@ or DroneCAN with ``--protocol dronecan``: sim_plant/processes/servo_dronecan.py,
               [--log FILE.log] [--summary FILE.json] [--ready-file FILE] [--duration S]
               [--stall-timeout 5] [--can-key FILE] [--step-window 16]
               [--protocol|--servo-protocol dbc|dronecan] [--node-id 20] [--actuator-id 1]
+              [--pairs 1|2] [--rudder-actuator-id 2]
 
 The fin: delta_dot = clip((c - delta) / lambda, -R, R), c the command clipped to +-limit, R the
 rate limit (none by default, as the plant's fin), integrated exactly (a linear ramp at R, then the
@@ -23,6 +24,14 @@ coupling: the sensor reads the fin); ``slow=DEG_PER_S`` (default 5) the rate lim
 ``silent`` it stops transmitting (status and heartbeat) but still acts on commands. Without
 ``--report-faults`` a fault is hidden (a servo without diagnostics: the autopilot's monitor has
 to find it); with it the FAULT_* bits say which.
+
+Fin pairs (``--pairs``, issue 24): 1 (default) the elevator pair alone (a 2-D vehicle); 2 a 3-D
+vehicle's elevator and rudder pairs on this one node, each with its own model of the same
+configuration (lag, limit, rate limit, timeout, safe angle): the DBC profile answers RUD_CMD
+with RUD_STATUS, the DroneCAN one takes the ArrayCommand's second entry (actuator
+``--rudder-actuator-id``, default 2: the autopilot's DC_ACT_ID_R) and answers its Status. A
+fault names its pair, ``--fault rudder:jam=20@30`` (``elevator:`` is the default; a rudder fault
+needs ``--pairs 2``).
 
 Clocks:
 
@@ -89,6 +98,7 @@ from ..models.servo_model import (  # noqa: F401 (re-exported: the servo model l
     ServoConfig,
     ServoModel,
     _move,
+    faults_of,
     parse_fault,
 )
 from .servo_base import (  # noqa: F401 (re-exported: the names both nodes share live there)
@@ -139,13 +149,22 @@ class ServoNode:
         log: an optional python-can Listener given every frame sent and received.
         key: the authentication key file's bytes (docs/can-security.md), or None (off).
         step_window: the acceptance window of :class:`CommandGuard` (None: its default).
+        rudder_model: a 3-D vehicle's servo (issue 24): the rudder pair's model too, answering
+            RUD_CMD with RUD_STATUS (its own guard, counters and SAFE latch: :attr:`rudder`, a
+            channel of this node; the node's FIN_HEARTBEAT, FIN_ALERT and authenticators
+            cover both). None: the elevator pair alone, as before.
     """
 
     def __init__(self, bus, model: ServoModel, *, period_s: float, lockstep: bool,
-                 log=None, key: bytes | None = None, step_window: int | None = None) -> None:
+                 log=None, key: bytes | None = None, step_window: int | None = None,
+                 rudder_model: ServoModel | None = None, _ids: tuple[int, int] | None = None
+                 ) -> None:
         from autopilot.runtime import servo_codec as sc
 
         self.sc = sc
+        self.cmd_id, self.status_id = _ids if _ids is not None else (sc.CMD_ID, sc.STATUS_ID)
+        self.parent: ServoNode | None = None
+        self._route: ServoNode = self  # the channel the frame being handled is for
         self.bus = bus
         self.model = model
         self.period = period_s
@@ -153,7 +172,7 @@ class ServoNode:
         self.log = log
         self.log_epoch_s: float | None = None  # lockstep: the CAN log's epoch (log_stamp)
         # the counter is checked by the guard (which commits it only for accepted frames)
-        self.decoder = sc.Decoder(accept=(sc.CMD_ID,), check_counter=False)
+        self.decoder = sc.Decoder(accept=(self.cmd_id,), check_counter=False)
         self.guard = CommandGuard(window=step_window, quiet_s=model.cfg.cmd_timeout_s)
         self.signer = sc.Signer(key, sc.SRV_AUTH_ID) if key is not None else None
         self.verifier = sc.Verifier(key) if key is not None else None
@@ -173,6 +192,15 @@ class ServoNode:
         # our latest frames: one coming back byte for byte is an echo of the interface
         # (udp_multicast, receive_own_messages), not a second servo
         self._echo: deque[tuple[int, bytes]] = deque(maxlen=16)
+        self.rudder: ServoNode | None = None
+        self.rudder_model = rudder_model
+        if rudder_model is not None:
+            r = ServoNode(bus, rudder_model, period_s=period_s, lockstep=lockstep, log=log,
+                          step_window=step_window, _ids=(sc.RUD_CMD_ID, sc.RUD_STATUS_ID))
+            r.parent, r.signer, r.verifier, r._echo = self, self.signer, self.verifier, self._echo
+            r.stats = self.stats  # one node: its frame counts are the node's
+            r.t_hb_next = math.inf  # the node's heartbeat is the elevator channel's
+            self.rudder = r
 
     # frames
     def _send(self, fid: int, data: bytes, stamp: float) -> None:
@@ -185,25 +213,29 @@ class ServoNode:
 
     def _publish_status(self, stamp: float, step_lsb: int = 0) -> None:
         m = self.model
-        data = self.sc.encode_status(status_of(m, self.status_counter, step_lsb))
+        data = self.sc.encode_status(status_of(m, self.status_counter, step_lsb), self.status_id)
         self.last_status = data
         if m.fault("silent") is not None:
             self.stats["tx_suppressed"] += 1
             return
         self._publish_alert(stamp)
         self.status_counter = (self.status_counter + 1) & 0x0F
-        self._send(self.sc.STATUS_ID, data, stamp)
+        self._send(self.status_id, data, stamp)
 
     def alert(self):
         """The FIN_ALERT content now (a servo_codec.Alert, counter excluded)."""
-        g = self.guard
+        gs = [self.guard] + ([self.rudder.guard] if self.rudder is not None else [])
         fails = self.verifier.refused() if self.verifier is not None else 0
-        return self.sc.Alert(g.counts["conflicts"], fails, g.cmd_conflict, g.status_conflict,
-                             self.verifier is not None, g.counts["adopted"], 0)
+        return self.sc.Alert(sum(g.counts["conflicts"] for g in gs), fails,
+                             any(g.cmd_conflict for g in gs), any(g.status_conflict for g in gs),
+                             self.verifier is not None, sum(g.counts["adopted"] for g in gs), 0)
 
     def _publish_alert(self, stamp: float, again: bool = False) -> None:
         """FIN_ALERT when its content changed (``again``: also when unchanged but non-zero,
-        with the heartbeat); never on a link without conflicts or refusals."""
+        with the heartbeat); never on a link without conflicts or refusals. (The rudder
+        channel's: its node's.)"""
+        if self.parent is not None:
+            return self.parent._publish_alert(stamp, again)
         a = self.alert()
         key = (a.conflicts, a.auth_fails, a.cmd_conflict, a.status_conflict, a.adoptions)
         if key == self.alert_sent or (self.alert_sent is None and not any(key)):
@@ -234,15 +266,20 @@ class ServoNode:
         repeated step, ``stale_counter`` for a real-time frame out of the window), by verdict in ``guard.counts``, ``verifier.counts`` with a key.
         """
         sc = self.sc
+        self._route = self
+        fid = int(getattr(msg, "arbitration_id", -1))
+        plain = not (getattr(msg, "is_extended_id", False) or getattr(msg, "is_error_frame", False)
+                     or getattr(msg, "is_remote_frame", False))
+        if plain and fid == sc.RUD_CMD_ID and self.rudder is not None:
+            self._route = self.rudder  # the rudder channel's command (it logs and counts it)
+            return self.rudder._receive(msg, stamp, now)
         if self.log is not None:
             from autopilot.runtime.canlog import log_frame
 
             log_frame(self.log, msg, rx=True, stamp=log_stamp(self, stamp))
         self.stats["rx"] += 1
-        fid = int(getattr(msg, "arbitration_id", -1))
-        plain = not (getattr(msg, "is_extended_id", False) or getattr(msg, "is_error_frame", False)
-                     or getattr(msg, "is_remote_frame", False))
-        if plain and fid in (sc.STATUS_ID, sc.HEARTBEAT_ID, sc.ALERT_ID, sc.SRV_AUTH_ID):
+        if plain and (fid in (sc.STATUS_ID, sc.HEARTBEAT_ID, sc.ALERT_ID, sc.SRV_AUTH_ID) or (
+                fid == sc.RUD_STATUS_ID and self.rudder is not None)):
             key = (fid, bytes(msg.data))
             if key in self._echo:  # our own frame looped back by the interface
                 self._echo.remove(key)
@@ -261,6 +298,9 @@ class ServoNode:
                     self.guard._conflict()  # a recorded command sent again: a second sender
                 return None
             _fid, data, cmd = got
+            if _fid == sc.RUD_CMD_ID and self.rudder is not None:
+                self._route = self.rudder
+                return self.rudder._judge(cmd, data, now)
             return self._judge(cmd, data, now)
         cmd = self.decoder.validate(msg)
         if cmd is None:
@@ -284,11 +324,11 @@ class ServoNode:
         if self.model.conflict_safe is not None and verdict not in ("retransmission", "resent"):
             # SAFE: no command is acted upon; in lockstep the frame may still clock the model
             if verdict in ("ok", "adopted"):
-                self.decoder.finish(self.sc.CMD_ID, cmd)
+                self.decoder.finish(self.cmd_id, cmd)
             self.stats["safe_ignored"] += 1
             return cmd, data, "safe"
         if verdict in ("ok", "adopted"):
-            self.decoder.finish(self.sc.CMD_ID, cmd)
+            self.decoder.finish(self.cmd_id, cmd)
             return cmd, data, verdict
         if verdict in ("retransmission", "resent", "same_seq"):
             self.decoder.counters["repeated_counter"] += 1
@@ -300,7 +340,7 @@ class ServoNode:
         if verdict == "retransmission" and self.lockstep and self.last_status is not None \
                 and self.model.fault("silent") is None:
             self.stats["retransmissions"] += 1
-            self._send(self.sc.STATUS_ID, self.last_status, self.model.t)
+            self._send(self.status_id, self.last_status, self.model.t)
         return None
 
     def _latched_safe(self, reason: str) -> None:
@@ -329,11 +369,15 @@ class ServoNode:
         command was accepted and answered (heartbeat, alert, FIN_STATUS of step + 1). In SAFE
         the frames that :class:`SafeClock` takes advance the model (the fin to the conflict
         angle) and are answered the same way."""
-        h = self.period
         got = self._receive(msg, self.model.t, now)
         if got is None:
             self._publish_alert_between(self.model.t)
             return False
+        return self._route._take_lockstep(got)
+
+    def _take_lockstep(self, got) -> bool:
+        """Lockstep: an accepted (Command, data, verdict) of this channel acted upon."""
+        h = self.period
         cmd, data, verdict = got
         s = cmd.step
         if verdict == "safe":
@@ -373,8 +417,12 @@ class ServoNode:
         return run_realtime_loop(self, duration)
 
     def publish_period(self, stamp: float, heartbeat: bool) -> None:
-        """Real time, each period: FIN_STATUS, and FIN_HEARTBEAT when one is due."""
+        """Real time, each period: FIN_STATUS (and RUD_STATUS), and FIN_HEARTBEAT when one is
+        due."""
         self._publish_status(stamp)
+        if self.rudder is not None:
+            self.rudder.model.advance(max(self.model.t, self.rudder.model.t))
+            self.rudder._publish_status(stamp)
         if heartbeat:
             self._publish_heartbeat(stamp)
 
@@ -383,7 +431,7 @@ class ServoNode:
         cmd = got[0]
         if cmd.lockstep:
             self.stats["lockstep_in_realtime"] += 1
-        self.model.command(t, cmd.angle_deg, cmd.enable)
+        self._route.model.command(t, cmd.angle_deg, cmd.enable)
 
     def summary(self) -> dict:
         m = self.model
@@ -396,6 +444,11 @@ class ServoNode:
         }
         if self.verifier is not None:
             out["auth"] = dict(self.verifier.counts)
+        if self.rudder is not None:
+            r = self.rudder
+            out["rudder"] = {"state": r.model.state, "angle_deg": r.model.x,
+                             "rx_counters": dict(r.decoder.counters), "guard": dict(r.guard.counts),
+                             "safe": safe_summary(r.model)}
         return out
 
 
@@ -456,6 +509,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "[rad] (default) or unitless [-1, 1]; the autopilot's DC_CMD_TYPE")
     p.add_argument("--unitless-deg", type=float, default=30.0,
                    help="dronecan, unitless: the fin angle +1 means [deg] (DC_CMD_SCALE_DEG)")
+    p.add_argument("--pairs", type=int, choices=(1, 2), default=1,
+                   help="fin pairs the node drives: 1 the elevator (default), 2 the elevator "
+                        "and the rudder (a 3-D vehicle; DBC RUD_CMD / RUD_STATUS, DroneCAN "
+                        "--rudder-actuator-id)")
+    p.add_argument("--rudder-actuator-id", type=int, default=2,
+                   help="dronecan, --pairs 2: the rudder pair's actuator id (default 2: "
+                        "DC_ACT_ID_R; not --actuator-id)")
     p.add_argument("--tlog-epoch", default=None, metavar="SECONDS|now",
                    help="lockstep: the CAN log's stamps are this epoch (whole s since 1970) + "
                         "simulated time, the tlogs' (default: $SOURCE_DATE_EPOCH if set, else "
@@ -515,6 +575,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     key = None
     try:
         faults = tuple(parse_fault(f) for f in args.fault)
+        if args.pairs == 1 and any(f.pair == "rudder" for f in faults):
+            raise ValueError("--fault rudder:...: the node drives the elevator pair alone "
+                             "(--pairs 2 for the rudder)")
         cfg = ServoConfig(args.lambda_s, args.limit, args.rate_limit, args.timeout,
                           args.safe_angle, args.report_faults, args.conflict_angle,
                           args.on_conflict)
@@ -550,6 +613,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                 raise ValueError(f"--actuator-id must be in [0, 255], got {args.actuator_id}")
             if not (math.isfinite(args.unitless_deg) and 0 < args.unitless_deg <= 180):
                 raise ValueError(f"--unitless-deg must be in (0, 180] deg, got {args.unitless_deg}")
+            if args.pairs == 2 and not 0 <= args.rudder_actuator_id <= 255:
+                raise ValueError(f"--rudder-actuator-id must be in [0, 255], got "
+                                 f"{args.rudder_actuator_id}")
+            if args.pairs == 2 and args.rudder_actuator_id == args.actuator_id:
+                raise ValueError(f"--rudder-actuator-id {args.rudder_actuator_id}: the "
+                                 "elevator and the rudder cannot share an actuator id")
         from autopilot.runtime.tlog import resolve_epoch
 
         # checked on either clock (a bad value is bad input), used in lockstep only
@@ -583,19 +652,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         bus.shutdown()
         print(f"auv-servo: error: --log {args.log}: {exc}", file=sys.stderr)
         return 2
+    elev, rud = _models(cfg, faults, args.pairs)
     if args.protocol == "dronecan":
         from .servo_dronecan import DronecanServoNode
 
         node: ServoNode | DronecanServoNode = DronecanServoNode(
-            bus, ServoModel(cfg, faults), period_s=args.period,
+            bus, elev, period_s=args.period,
             lockstep=args.clock == "lockstep", node_id=args.node_id,
             actuator_id=args.actuator_id, log=log,
             command_type=0 if args.command_type == "unitless" else 1,
-            unitless_deg=args.unitless_deg)
+            unitless_deg=args.unitless_deg,
+            rudder_actuator_id=args.rudder_actuator_id if rud is not None else None,
+            rudder_model=rud)
     else:
-        node = ServoNode(bus, ServoModel(cfg, faults), period_s=args.period,
+        node = ServoNode(bus, elev, period_s=args.period,
                          lockstep=args.clock == "lockstep", log=log, key=key,
-                         step_window=args.step_window)
+                         step_window=args.step_window, rudder_model=rud)
     node.log_epoch_s = log_epoch  # lockstep: the CAN log's epoch (the tlogs')
     old = {s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
     rc = 1
@@ -605,7 +677,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             try:
                 with open(tmp, "w") as f:
                     json.dump({"pid": os.getpid(), "clock": args.clock,
-                               "protocol": args.protocol}, f)
+                               "protocol": args.protocol,
+                               **({"pairs": 2} if args.pairs == 2 else {})}, f)
                 os.replace(tmp, args.ready_file)
             except OSError as exc:
                 print(f"auv-servo: error: --ready-file {args.ready_file}: {exc}",
@@ -632,6 +705,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                 rc = rc or 1
         bus.shutdown()
     return rc
+
+
+def _models(cfg: ServoConfig, faults: tuple, pairs: int
+            ) -> tuple[ServoModel, ServoModel | None]:
+    """The node's servo models: the elevator pair's (every fault of a one-pair node: they are
+    all the elevator's) and, with ``pairs`` 2, the rudder pair's (the same configuration, the
+    faults naming the rudder); None for a one-pair node."""
+    if pairs == 1:
+        return ServoModel(cfg, faults), None
+    return (ServoModel(cfg, faults_of(faults, "elevator")),
+            ServoModel(cfg, faults_of(faults, "rudder")))
 
 
 def pathlib_suffix(path: str) -> str:

@@ -67,7 +67,8 @@ as options or as a ``[faults]`` table of the ``--scenario`` file (same names, ``
     sensor_freeze = [3.0, 4.5]  # navigation fields frozen from 3 s (to 4.5 s; one number: for
                                 #   good, through SensorModel.freeze_after_s)
     nan_window = [3.0, 4.0]  # the plant sends NaN navigation fields in [3, 4) s
-    servo_fault = ["stuck@14"]   # with --servo: auv-servo --fault (also --servo-fault)
+    servo_fault = ["stuck@14"]   # with --servo: auv-servo --fault (also --servo-fault);
+                                 #   3-D: "rudder:jam=20@30" hits the rudder pair
     servo_report_faults = true   # auv-servo --report-faults (the FAULT_* bits)
     kill = [{process = "plant", at_s = 5.0, restart_after_s = 1.0}]  # or at_wall_s; --kill
 
@@ -101,7 +102,7 @@ from autopilot.runtime.tlog import resolve_epoch
 from autopilot.vehicle import VehicleError
 
 from ..models.plant import PlantError
-from ..run_spec import UsageError, scenario_warnings, spec_from_scenario
+from ..run_spec import UsageError, scenario_warnings, spec3_from_scenario, spec_from_scenario
 from ..scenario import Scenario, add_scenario_args, scenario_from_args
 from .harness.fault_table import apply_scenario_file
 from .harness.faults import (
@@ -392,6 +393,38 @@ def lock_out(out: str | FsPath) -> int:
     return fd
 
 
+def _check_3d_args(a: argparse.Namespace, scen: Scenario) -> None:
+    """``--model 6dof``: what the 3-D SIL does not fly yet, and the two-pair servo's ids.
+    Raises UsageError (one line)."""
+    if scen.servo and scen.servo_protocol == "dronecan":
+        from autopilot.params import Params
+
+        p = Params(scen.core_params())
+        if int(p.dc_act_id) == int(p.dc_act_id_r):
+            raise UsageError(f"DC_ACT_ID and DC_ACT_ID_R are both {int(p.dc_act_id)}: the "
+                             "elevator and the rudder pair need their own actuator ids")
+    opts = {"kill": "--kill", "sensor_freeze": "--sensor-freeze"}
+    given = [flag for name, flag in opts.items() if getattr(a, name, None)]
+    if given:
+        raise UsageError(f"--model 6dof: {', '.join(given)} not in the 3-D SIL yet")
+
+
+def _check_servo_faults(a: argparse.Namespace, scen: Scenario) -> None:
+    """The servo faults (``--servo-fault`` / ``[faults] servo_fault``: auv-servo ``--fault``,
+    ``[PAIR:]KIND[=VALUE][@T]``) as auv-servo takes them: a rudder fault needs the 3-D vehicle's
+    rudder pair. Raises UsageError (one line)."""
+    from ..models.servo_model import parse_fault
+
+    for f in a.servo_fault:
+        try:
+            fault = parse_fault(str(f))
+        except ValueError as exc:
+            raise UsageError(f"--servo-fault {f}: {exc}") from None
+        if fault.pair == "rudder" and scen.model != "6dof":
+            raise UsageError(f"--servo-fault {f}: a rudder fault needs the rudder pair "
+                             "(--model 6dof)")
+
+
 def check_args(a: argparse.Namespace, argv: Sequence[str]) -> tuple[Scenario, object]:
     """The run's scenario and in-process spec from the command line, every option checked.
     Raises UsageError, ScenarioError (a ValueError), ParamError, VehicleError, PlantError,
@@ -403,7 +436,12 @@ def check_args(a: argparse.Namespace, argv: Sequence[str]) -> tuple[Scenario, ob
         raise UsageError(f"--duration must be at least one control period "
                          f"({1.0 / scen.rate_hz():g} s) and at most {MAX_DURATION_S:g} s, got "
                          f"{scen.duration_s:g}")
-    sc = spec_from_scenario(scen)
+    if scen.model == "6dof":  # the 3-D autopilot against the 6-DOF plant (issue 24)
+        _check_3d_args(a, scen)
+        sc = spec3_from_scenario(scen)  # (--servo: both fin pairs on the CAN servo)
+    else:
+        sc = spec_from_scenario(scen)
+    _check_servo_faults(a, scen)
     for name in ("timeout", "sensor_timeout", "telemetry_hz"):
         v = getattr(a, name)
         if not (math.isfinite(v) and v > 0):
@@ -453,7 +491,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             from autopilot.ccore import load
 
             load()  # CCoreUnavailable (an OSError): not built or stale, one line, exit 2
-        warnings = scenario_warnings(scen)  # doubtful but flyable: one line each, below
+        # doubtful but flyable: one line each, below (the 2-D seabed's checks)
+        warnings = scenario_warnings(scen) if scen.model != "6dof" else []
         lock = lock_out(a.out)  # (an empty --out is refused, not taken as ".")
     except (UsageError, ParamError, VehicleError, PlantError, ValueError, OSError) as exc:
         print(f"auv-sil: error: {exc}", file=sys.stderr)

@@ -13,14 +13,23 @@ import numpy as np
 from autopilot.params import Params
 from autopilot.path import Path, SinusoidPath
 from autopilot.record import LOG_COLUMNS, LogRow, read_log_csv, rows_array, write_summary
+from autopilot.record3 import LOG3_COLUMNS
 
 from ..analysis import summarise, with_truth
 from ..closed_loop import RunResult, write_outputs
 from ..plots import PLOTS_NEED_SIM, plot_run
 from ..summary_text import failsafe_line
+from .sil_merge3 import figures3, merge_logs3, write_run3
 from .sil_supervise import SilError, load_json
 
 __all__ = ["merge_logs", "collect", "write_run"]
+
+
+def _is_3d(sc) -> bool:
+    """The run's spec is a 3-D one (sim_plant.closed_loop3.RunSpec3)."""
+    from ..closed_loop3 import RunSpec3
+
+    return isinstance(sc, RunSpec3)
 
 
 def merge_logs(ap_csv: FsPath, plant_csv, keep_unmatched: bool = False,
@@ -82,15 +91,18 @@ def collect(a, sc, info: dict) -> tuple[dict | None, np.ndarray]:
     pl_dirs = [d for d in pl_dirs if (d / "plant.csv").exists()]
     pl_sum = load_json((pl_dirs[-1] if pl_dirs else out / "plant") / "plant_summary.json")
     apc = out / "autopilot" / "log.csv"
-    empty = np.empty((0, len(LOG_COLUMNS)))
+    empty = np.empty((0, len(LOG3_COLUMNS) if _is_3d(sc) else len(LOG_COLUMNS)))
     if not (apc.exists() and pl_dirs):
         info["logs"] = "the children wrote no logs"
         return None, empty
     pp = Params(dict(sc.params))
     online = bool(pp.sb_enable)
     depth = sc.seabed.depth if sc.seabed is not None else None
+    six = _is_3d(sc)
     try:
-        if a.kill:
+        if six:  # the 3-D run (sil_merge3)
+            rows = merge_logs3(apc, pl_dirs[0] / "plant.csv", sc)
+        elif a.kill:
             rows = merge_logs(apc, [d / "plant.csv" for d in pl_dirs], keep_unmatched=True,
                               path=sc.path, online_path=online, seabed=depth)
         else:
@@ -100,7 +112,9 @@ def collect(a, sc, info: dict) -> tuple[dict | None, np.ndarray]:
         info["logs"] = f"the children's logs cannot be merged: {exc}"
         return None, empty
     h = pp.derived.h
-    if len(rows):
+    if six:
+        summ = figures3(rows, sc, ap_sum, pl_sum)
+    elif len(rows):
         summ = summarise(rows, h, fin_limit_deg=pp.fin_dc_max_deg)
     else:
         summ = {"steps": 0}
@@ -138,11 +152,11 @@ def collect(a, sc, info: dict) -> tuple[dict | None, np.ndarray]:
     ap_faults = load_json(out / "autopilot" / "faults.json")  # the harness's wrappers
     if ap_faults or "faults" in pl_sum:
         summ["faults"] = {"autopilot": ap_faults or None, "plant": pl_sum.get("faults")}
-    if sc.servo is not None:
+    if getattr(sc, "servo", None) is not None:
         summ["servo"] = {"autopilot_link": ap_sum.get("servo", {}),
                          "plant_link": pl_sum.get("servo", {}),
                          "node": load_json(out / "servo" / "summary.json")}
-    if sc.seabed is not None or online:
+    if (sc.seabed is not None or online) and not six:  # (3-D: figures3's)
         summ.update(_bottom(rows, h, pp, ap_sum, pl_sum))
     summ["failsafe_summary"] = failsafe_line(summ)
     return summ, rows
@@ -195,6 +209,8 @@ def write_run(a, sc, summ: dict | None, rows: np.ndarray, info: dict) -> list[Fs
     if summ is None:
         write_summary(out / "summary.json", {"sil": info})
         return []
+    if _is_3d(sc):
+        return write_run3(a, sc, summ, rows)
     log_csv = out / "log.csv"  # removed at the start of the run (run_sil)
     try:
         write_outputs(RunResult(sc, LOG_COLUMNS, rows, summ), out)

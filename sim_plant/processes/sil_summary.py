@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from ..summary_text import bottom_text, settle_text
+from ..summary_text import bottom_text, lateral_text, settle_text
 
 __all__ = ["print_summary", "logging_line", "param_changes_text"]
 
@@ -65,6 +65,8 @@ def print_summary(a, sc, summ: dict, files, info) -> None:
                 f"bad input {bad['total']} -> {a.out}")
     print(line)
     print(summ["failsafe_summary"])  # even with --quiet: the run's failsafe events, or none
+    if summ.get("model") == "6dof" and summ.get("steps"):
+        print(lateral_text(summ))  # even with --quiet: the horizontal plane's line of a 3-D run
     ll = logging_line(summ)
     if ll:
         print(ll)  # even with --quiet: the run's log is not whole

@@ -264,22 +264,30 @@ def plant_argv(a: argparse.Namespace, scen_file: FsPath, out: FsPath, plant_port
     return argv
 
 
-def servo_argv(a: argparse.Namespace, scen: Scenario, out: FsPath) -> list[str]:
+def servo_argv(a: argparse.Namespace, scen: Scenario, out: FsPath,
+               duration_s: float | None = None) -> list[str]:
     """auv-servo's command line (with ``--servo``): the vehicle's fin lag and limit, the
-    scenario's slew limit. Raises VehicleError."""
+    scenario's slew limit; a 3-D scenario (``model = "6dof"``) both fin pairs (``--pairs 2``,
+    the rudder's model the elevator's; DroneCAN: the rudder's actuator id DC_ACT_ID_R).
+    ``duration_s``: the run's simulated duration (None: the scenario's). Raises
+    VehicleError."""
     h = 1.0 / scen.rate_hz()
     veh = scen.load_vehicle()
+    dur_s = scen.duration_s if duration_s is None else duration_s
     sv_dir = out / "servo"
     argv = [sys.executable, "-m", "sim_plant.processes.servo_node", f"--clock={a.clock}",
             f"--period={h!r}", f"--lambda={veh.lambda_s!r}",
             f"--limit={math.degrees(veh.fin_max_rad)!r}",
             f"--rate-limit={scen.fin_rate_limit_deg_s!r}", f"--timeout={a.servo_timeout!r}",
-            f"--duration={scen.duration_s!r}", f"--stall-timeout={a.timeout!r}",
+            f"--duration={dur_s!r}", f"--stall-timeout={a.timeout!r}",
             f"--log={sv_dir / 'can.log'}", f"--summary={sv_dir / 'summary.json'}",
             f"--ready-file={sv_dir / 'ready.json'}", *_can_argv(a, "--")]
     argv += [f"--fault={f}" for f in a.servo_fault]
     if a.servo_report_faults:
         argv.append("--report-faults")
+    three_d = scen.model == "6dof"
+    if three_d:
+        argv.append("--pairs=2")
     if a.can_key:
         argv.append(f"--can-key={os.path.abspath(a.can_key)}")
     if a.clock == "lockstep" and getattr(a, "tlog_epoch", None) is not None:
@@ -292,6 +300,8 @@ def servo_argv(a: argparse.Namespace, scen: Scenario, out: FsPath) -> list[str]:
                  f"--actuator-id={int(p.dc_act_id)}",
                  f"--command-type={'unitless' if int(p.dc_cmd_type) == 0 else 'position'}",
                  f"--unitless-deg={float(p.dc_cmd_scale_deg)!r}"]
+        if three_d:
+            argv.append(f"--rudder-actuator-id={int(p.dc_act_id_r)}")
     return argv
 
 
@@ -304,6 +314,8 @@ def run_sil(a: argparse.Namespace, scen: Scenario, spec) -> tuple[int, dict]:
     ready = out / "ports.json"
     progress_file = out / "autopilot_progress.json"
     dur = scen.duration_s
+    if getattr(spec, "duration_s", 0.0) is None:  # a 6-DOF run flying its path (closed_loop3)
+        dur = 1.1 * spec.path.length / spec.vehicle6.vertical.u0
     udp_faults = any(getattr(a, n) for n in UDP_OPTS)
     can_faults = bool(scen.servo) and any(getattr(a, n) for n in CAN_OPTS)
     kills = [parse_kill(k) for k in a.kill]
@@ -339,7 +351,7 @@ def run_sil(a: argparse.Namespace, scen: Scenario, spec) -> tuple[int, dict]:
             sv_dir = out / "servo"
             sv_dir.mkdir(exist_ok=True)
             (sv_dir / "ready.json").unlink(missing_ok=True)
-            sv = Child("auv-servo", servo_argv(a, scen, out), out / "servo.log")
+            sv = Child("auv-servo", servo_argv(a, scen, out, dur), out / "servo.log")
             children.append(sv)
             _say(a, f"started auv-servo (pid {sv.pid}) on CAN")
             _wait_ready(sv, sv_dir / "ready.json", "come up on the bus")

@@ -32,7 +32,13 @@ def test_dbc_layout() -> None:
     db = sc.database()
     assert {m.frame_id: m.name for m in db.messages} == {
         0x201: "FIN_CMD", 0x181: "FIN_STATUS", 0x701: "FIN_HEARTBEAT", 0x281: "FIN_ALERT",
-        0x301: "FIN_CMD_AUTH", 0x381: "FIN_SRV_AUTH"}
+        0x301: "FIN_CMD_AUTH", 0x381: "FIN_SRV_AUTH",
+        0x202: "RUD_CMD", 0x182: "RUD_STATUS"}  # the 3-D rudder pair's (issue 24)
+    for rud, elev in (("RUD_CMD", "FIN_CMD"), ("RUD_STATUS", "FIN_STATUS")):  # same layouts
+        assert [(g.name, g.start, g.length, g.scale, g.is_signed) for g in
+                db.get_message_by_name(rud).signals] == [
+            (g.name, g.start, g.length, g.scale, g.is_signed) for g in
+            db.get_message_by_name(elev).signals]
     for m in db.messages:
         assert m.length == 8 and not m.is_extended_frame
         if m.frame_id in sc.AUTH_IDS:  # FRESHNESS + MAC: the MAC is the integrity check

@@ -33,6 +33,10 @@
 
 #include "auv_core.h"
 #include "board.h"
+#ifdef AUV_PIL_3D
+#include "auv_pil3_gen.h" /* the two planes' vehicles (tools/gen_pil3.py, generated at build time) */
+#include "lawnmower.h"
+#endif
 
 /* the mavgen library: one channel, no signing code (signed frames are refused, see rx_message),
  * its own parse buffers given by us (mavlink_frame_char_buffer) */
@@ -81,9 +85,11 @@ static const char *const k_counter_names[AUV_PIL_COUNTER_COUNT] = {AUV_PIL_COUNT
 extern char pil_row_fits[(AUV_PIL_ROW_COUNT <= MAVLINK_MSG_DEBUG_FLOAT_ARRAY_FIELD_DATA_LEN) ? 1 : -1];
 
 /* ---- static state ------------------------------------------------------------------------- */
-static auv_config g_cfg;
+static auv_config g_cfg; /* the 3-D image: the vertical plane's */
+#ifndef AUV_PIL_3D
 static auv_state g_st;
 static auv_output g_out;
+#endif
 
 static mavlink_message_t g_rx_buf;   /* the parser's frame in progress */
 static mavlink_status_t g_rx_status; /* the parser's state */
@@ -114,6 +120,29 @@ static uint32_t g_text_window_ms, g_text_n;
 static int g_has_diag;
 static float g_terms[ROW_TERMS_N]; /* the last OK step's terms (row X_E .. V_D) */
 static int g_done;
+
+#ifdef AUV_PIL_3D
+/* ---- the 3-D image (-DAUV_PIL_3D): both fin pairs, auv_step3 (README.md, "The 3-D image") --- */
+/** DEBUG_FLOAT_ARRAY array_id of the host's path message "AUV_PATH" (and of this image's answer
+ *  NAMED_VALUE_INT "PATH_SEGS"): data[0] kind (1 = lawnmower), data[1..5] LEGS, LENGTH_M,
+ *  SPACING_M, RADIUS_M, the depth [m] of autopilot/path3d.py Lawnmower. */
+#define PATH_ARRAY_ID 2u
+#define PATH_KIND_LAWNMOWER 1.0f
+/* the horizontal terms of the row, contiguous: H_X_D .. H_W1_NORM */
+#define ROW_H_FIRST AUV_PIL_ROW_H_X_D
+#define ROW_H_N (AUV_PIL_ROW_H_W1_NORM - AUV_PIL_ROW_H_X_D + 1)
+static auv_config g_cfg_h;  /* the horizontal plane (g_cfg: the vertical one) */
+static auv_hpath g_hp;      /* the path's horizontal curve */
+static auv_state3 g_st3;
+static auv_output3 g_out3;
+static int g_path_ok;       /* a path was received and both planes configured */
+static int g_started;       /* the state was set at the first valid sample (loop3.py) */
+static float g_rud;         /* rad, the held rudder command */
+static float g_last_rud;    /* the rudder command the last answered sample got */
+static float g_rud_tx;      /* the rudder command of the next HIL_ACTUATOR_CONTROLS */
+static int g_has_diag_h;
+static float g_terms_h[ROW_H_N]; /* the last OK horizontal step's terms (row H_X_D ..) */
+#endif
 
 /* ---- transmit ------------------------------------------------------------------------------ */
 static void tx_send(void)
@@ -168,6 +197,9 @@ static void send_command(uint64_t time_usec, float cmd, int lockstep)
     float controls[16];
     memset(controls, 0, sizeof controls);
     controls[0] = cmd;
+#ifdef AUV_PIL_3D
+    controls[1] = g_rud_tx; /* the rudder pair (mavlink3d.actuator2_message) */
+#endif
     mavlink_msg_hil_actuator_controls_pack(
         FW_SYSID, FW_COMPID, &g_tx_msg, time_usec, controls,
         MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV_MODE_FLAG_SAFETY_ARMED,
@@ -194,6 +226,7 @@ static void send_report(void)
 }
 
 /* ---- a navigation sample ------------------------------------------------------------------ */
+#ifndef AUV_PIL_3D
 /** sample_from_fields of mavlink_codec.py (in double, the same order of checks and operations)
  *  and the lockstep control time of loop.py; 1 and *m filled (float), or 0 (invalid). */
 static int sample_from_odometry(const mavlink_odometry_t *o, auv_measurement *m)
@@ -243,6 +276,7 @@ static int sample_from_odometry(const mavlink_odometry_t *o, auv_measurement *m)
     m->q = o->pitchspeed;
     return 1;
 }
+#endif /* !AUV_PIL_3D */
 
 /** The last OK step's terms at their AUV_PIL_ROW_* places (autopilot/cycle.py's row: x_e, z_e,
  *  v_e, q_e, v_v, q_d, s_dot, A, delta_0, delta_1A, E_sgn, comp, delta_ca, saturated, E_hat,
@@ -273,6 +307,7 @@ static void keep_terms(const auv_diag *d)
     r[AUV_PIL_ROW_V_D - ROW_TERMS_FIRST] = d->g.v_d;
 }
 
+#ifndef AUV_PIL_3D
 static void send_row(uint64_t time_usec, float cmd, int status, float s_before, uint32_t ticks,
                      uint32_t val_ticks)
 {
@@ -365,6 +400,10 @@ static void on_odometry(const mavlink_message_t *msg)
         send_report();
     }
 }
+#endif /* !AUV_PIL_3D */
+#ifdef AUV_PIL_3D
+#include "main3d.inc"
+#endif
 
 /* ---- receive -------------------------------------------------------------------------------- */
 static void rx_message(const mavlink_message_t *msg)
@@ -379,8 +418,17 @@ static void rx_message(const mavlink_message_t *msg)
     }
     switch (msg->msgid) {
     case MAVLINK_MSG_ID_ODOMETRY:
+#ifdef AUV_PIL_3D
+        on_odometry3(msg);
+#else
         on_odometry(msg);
+#endif
         break;
+#ifdef AUV_PIL_3D
+    case MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY:
+        on_path(msg);
+        break;
+#endif
     case MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS:
         g_n[AUV_PIL_COUNTER_RX_FINSTAT]++;
         break;
@@ -474,6 +522,9 @@ static void periodic(void)
         g_tripped = 1;
         g_n[AUV_PIL_COUNTER_WDG_TRIPS]++;
         g_cmd = 0.0f; /* neutral fin */
+#ifdef AUV_PIL_3D
+        g_rud = 0.0f; /* both pairs */
+#endif
         g_wdg_next_ms = now;
         while (*head) {
             text[i++] = *head++;
@@ -496,6 +547,9 @@ static void periodic(void)
         if ((int32_t)(now - g_wdg_next_ms) >= 0) {
             g_wdg_next_ms = now + WDG_SEND_MS; /* late (the host did not read): no burst */
         }
+#ifdef AUV_PIL_3D
+        g_rud_tx = 0.0f;
+#endif
         send_command(g_last_usec, 0.0f, 0);
     }
     if ((int32_t)(now - g_hb_next_ms) >= 0) {
@@ -512,12 +566,18 @@ static void periodic(void)
 static void __attribute__((noinline)) fw_init(void)
 {
     auv_params p;
+#ifdef AUV_PIL_3D
+    memset(&g_out3, 0, sizeof g_out3); /* (g_cfg: the path message configures both planes) */
+#else
     memset(&g_out, 0, sizeof g_out); /* auv_step leaves it untouched on an error return */
+#endif
     auv_params_default(&p);
     if (auv_config_init(&g_cfg, &p, NULL, NULL, AUV_R(1.0)) != AUV_OK) {
         board_exit(0); /* the generated defaults are valid: not reached */
     }
+#ifndef AUV_PIL_3D
     auv_state_init(&g_cfg, &g_st, AUV_R(0.0));
+#endif
     g_h = 1.0 / (double)p.v[AUV_P_CTRL_RATE_HZ];
     g_tmo_ms = (uint32_t)(p.v[AUV_P_FS_SENS_TMO_S] * 1000.0f + 0.5f);
     g_cmd = 0.0f;
@@ -532,7 +592,11 @@ int main(void)
     /* "firmware up": the first heartbeat, then the boot text */
     send_heartbeat();
     g_hb_next_ms = board_ms() + HEARTBEAT_MS;
+#ifdef AUV_PIL_3D
+    send_text(MAV_SEVERITY_INFO, "auv firmware " AUV_FW_VERSION " up (3-D)");
+#else
     send_text(MAV_SEVERITY_INFO, "auv firmware " AUV_FW_VERSION " up");
+#endif
     while (!g_done) {
         while (!g_done && uart_getc(&c)) {
             g_rx_last_ms = board_ms();
