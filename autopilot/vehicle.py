@@ -16,7 +16,8 @@ from pathlib import Path as FsPath
 
 from .params import SHARED
 
-__all__ = ["Vehicle", "VehicleError", "load_vehicle", "DEFAULT_VEHICLE_FILE", "MASS_MIN_SHARE"]
+__all__ = ["Vehicle", "VehicleError", "load_vehicle", "DEFAULT_VEHICLE_FILE", "MASS_MIN_SHARE",
+           "read_coefficient_file", "coefficient"]
 
 DEFAULT_VEHICLE_FILE = "remus100.toml"
 
@@ -195,21 +196,25 @@ if tuple(f.name for f in fields(Vehicle))[1:] != _FIELD_ORDER:
     )
 
 
-def load_vehicle(path: str | FsPath | None = None) -> Vehicle:
-    """Load a coefficient file (TOML, the layout of ``data/remus100.toml``).
+def read_coefficient_file(path: str | FsPath | None, default_file: str,
+                          sections: dict[str, set[str]]) -> tuple[dict, str]:
+    """Read and check a coefficient file's layout (the vehicle files of :func:`load_vehicle` and
+    :func:`autopilot.vehicle6.load_vehicle6`): ``(raw TOML table, the name it is quoted by)``.
 
     Args:
-        path: file to read; None reads the packaged REMUS 100 file (Table I).
+        path: the file; None reads the packaged ``default_file`` (autopilot/data).
+        sections: the keys the file may have, per section (a typo is refused, not ignored).
 
     Raises:
-        VehicleError: the file is missing, unreadable, malformed, lacks a key, has an unknown
-            key, or gives a physically invalid vehicle (:meth:`Vehicle.__post_init__`); the
-            message names the file's ``[section] key = value``.
+        VehicleError: one line: the file is missing or unreadable, not valid TOML (hostile
+            nesting included), its ``name`` is not a string, or it has an unknown section or
+            key, a section or entry that is not a table, an entry key other than value, unit,
+            desc.
     """
     try:
         if path is None:
-            text = resources.files("autopilot").joinpath("data", DEFAULT_VEHICLE_FILE).read_text()
-            where = DEFAULT_VEHICLE_FILE
+            text = resources.files("autopilot").joinpath("data", default_file).read_text()
+            where = default_file
         else:
             text = FsPath(path).read_text()
             where = str(path)
@@ -219,19 +224,15 @@ def load_vehicle(path: str | FsPath | None = None) -> Vehicle:
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise VehicleError(f"vehicle file {where} is not valid TOML: {exc}") from exc
+        why = str(exc).replace("\n", " ")
+        raise VehicleError(f"vehicle file {where} is not valid TOML: {why}") from None
     except (RecursionError, MemoryError, ValueError, OverflowError) as exc:  # hostile input
         why = ("nested too deeply (arrays or tables within each other)"
                if isinstance(exc, RecursionError) else f"{type(exc).__name__}: {exc}")
         raise VehicleError(f"vehicle file {where} is not valid TOML: {why}") from None
-
     if not isinstance(raw.get("name", ""), str):
         raise VehicleError(f"vehicle file {where}: name must be a string, got {raw['name']!r}")
-    where_of = {f.name: f for f in SHARED.vehicle_fields}
-    sections: dict[str, set[str]] = {}
-    for f in SHARED.vehicle_fields:
-        sections.setdefault(f.section, set()).add(f.key)
-    for sec, body in raw.items():  # a typo is refused, not ignored
+    for sec, body in raw.items():
         if sec == "name":
             continue
         if sec not in sections:
@@ -247,20 +248,42 @@ def load_vehicle(path: str | FsPath | None = None) -> Vehicle:
             if extra:
                 raise VehicleError(f"vehicle file {where}: [{sec}] {key}: unknown key "
                                    f"{sorted(extra)[0]!r} (one of value, unit, desc)")
+    return raw, where
 
-    def val(section: str, key: str) -> float:
-        try:
-            v = raw[section][key]["value"]
-        except (KeyError, TypeError) as exc:
-            raise VehicleError(f"vehicle file {where}: missing [{section}] {key}.value") from exc
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise VehicleError(f"vehicle file {where}: [{section}] {key} = {v!r} is not a number")
-        return float(v)
+
+def coefficient(raw: dict, where: str, section: str, key: str) -> float:
+    """``[section] key.value`` of a coefficient file read by :func:`read_coefficient_file`.
+    Raises VehicleError (one line): missing, or not a number."""
+    try:
+        v = raw[section][key]["value"]
+    except (KeyError, TypeError):
+        raise VehicleError(f"vehicle file {where}: missing [{section}] {key}.value") from None
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise VehicleError(f"vehicle file {where}: [{section}] {key} = {v!r} is not a number")
+    return float(v)
+
+
+def load_vehicle(path: str | FsPath | None = None) -> Vehicle:
+    """Load a coefficient file (TOML, the layout of ``data/remus100.toml``).
+
+    Args:
+        path: file to read; None reads the packaged REMUS 100 file (Table I).
+
+    Raises:
+        VehicleError: the file is missing, unreadable, malformed, lacks a key, has an unknown
+            key, or gives a physically invalid vehicle (:meth:`Vehicle.__post_init__`); the
+            message names the file's ``[section] key = value``.
+    """
+    where_of = {f.name: f for f in SHARED.vehicle_fields}
+    sections: dict[str, set[str]] = {}
+    for f in SHARED.vehicle_fields:
+        sections.setdefault(f.section, set()).add(f.key)
+    raw, where = read_coefficient_file(path, DEFAULT_VEHICLE_FILE, sections)
 
     # where each field is in the file, and its conversion: shared.toml [vehicle]
     kw = {}
     for f in SHARED.vehicle_fields:
-        v = val(f.section, f.key)
+        v = coefficient(raw, where, f.section, f.key)
         kw[f.name] = math.radians(v) if f.convert == "radians" else v
     try:
         return Vehicle(name=str(raw.get("name", where)), **kw)

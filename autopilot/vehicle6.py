@@ -15,12 +15,18 @@ yaw moment (N_uudr < 0), i.e. a turn to port (r < 0).
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, fields, replace
-from importlib import resources
 from pathlib import Path as FsPath
 
-from .vehicle import FIN_MAX_LIMIT_RAD, MASS_MIN_SHARE, Vehicle, VehicleError, load_vehicle
+from .vehicle import (
+    FIN_MAX_LIMIT_RAD,
+    MASS_MIN_SHARE,
+    Vehicle,
+    VehicleError,
+    coefficient,
+    load_vehicle,
+    read_coefficient_file,
+)
 
 __all__ = ["Vehicle6", "load_vehicle6", "yaw_plane_vehicle", "DEFAULT_VEHICLE6_FILE",
            "LATERAL_FILE_KEYS"]
@@ -28,7 +34,6 @@ __all__ = ["Vehicle6", "load_vehicle6", "yaw_plane_vehicle", "DEFAULT_VEHICLE6_F
 DEFAULT_VEHICLE6_FILE = "remus100_6dof.toml"
 
 #: The keys of one coefficient entry of a vehicle file (``unit`` and ``desc`` are informative).
-_ENTRY_KEYS = {"value", "unit", "desc"}
 
 #: Where each lateral field of :class:`Vehicle6` is in the 6-DOF file: field -> (section, key,
 #: conversion: "radians" converts the file's degrees).
@@ -233,63 +238,14 @@ def load_vehicle6(path: str | FsPath | None = None,
             (:meth:`Vehicle6.__post_init__`); one line naming the file's ``[section] key``.
     """
     vert = load_vehicle(vertical)
-    try:
-        if path is None:
-            text = resources.files("autopilot").joinpath("data", DEFAULT_VEHICLE6_FILE).read_text()
-            where = DEFAULT_VEHICLE6_FILE
-        else:
-            text = FsPath(path).read_text()
-            where = str(path)
-    except (OSError, UnicodeDecodeError) as exc:
-        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
-        raise VehicleError(f"cannot read vehicle file {path}: {why}") from None
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        why = str(exc).replace("\n", " ")
-        raise VehicleError(f"vehicle file {where} is not valid TOML: {why}") from None
-    except (RecursionError, MemoryError, ValueError, OverflowError) as exc:  # hostile input
-        why = ("nested too deeply (arrays or tables within each other)"
-               if isinstance(exc, RecursionError) else f"{type(exc).__name__}: {exc}")
-        raise VehicleError(f"vehicle file {where} is not valid TOML: {why}") from None
-
-    if not isinstance(raw.get("name", ""), str):
-        raise VehicleError(f"vehicle file {where}: name must be a string, got {raw['name']!r}")
     sections: dict[str, set[str]] = {}
     for sec, key, _ in LATERAL_FILE_KEYS.values():
         sections.setdefault(sec, set()).add(key)
-    for sec, body in raw.items():  # a typo is refused, not ignored
-        if sec == "name":
-            continue
-        if sec not in sections:
-            raise VehicleError(f"vehicle file {where}: unknown key {sec!r} (one of name, "
-                               f"{', '.join(sections)})")
-        if not isinstance(body, dict):
-            raise VehicleError(f"vehicle file {where}: [{sec}] must be a table")
-        for key, entry in body.items():
-            if key not in sections[sec]:
-                raise VehicleError(f"vehicle file {where}: unknown key [{sec}] {key} (one of "
-                                   f"{', '.join(sorted(sections[sec]))})")
-            if not isinstance(entry, dict):
-                raise VehicleError(f"vehicle file {where}: [{sec}] {key} must be a table "
-                                   "{ value = ..., unit = ..., desc = ... }")
-            extra = set(entry) - _ENTRY_KEYS
-            if extra:
-                raise VehicleError(f"vehicle file {where}: [{sec}] {key}: unknown key "
-                                   f"{sorted(extra)[0]!r} (one of value, unit, desc)")
-
-    def val(section: str, key: str) -> float:
-        try:
-            v = raw[section][key]["value"]
-        except (KeyError, TypeError):
-            raise VehicleError(f"vehicle file {where}: missing [{section}] {key}.value") from None
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise VehicleError(f"vehicle file {where}: [{section}] {key} = {v!r} is not a number")
-        return float(v)
+    raw, where = read_coefficient_file(path, DEFAULT_VEHICLE6_FILE, sections)
 
     kw: dict[str, float] = {}
     for name, (sec, key, conv) in LATERAL_FILE_KEYS.items():
-        v = val(sec, key)
+        v = coefficient(raw, where, sec, key)
         kw[name] = math.radians(v) if conv == "radians" else v
     try:
         return Vehicle6(vertical=vert, name=str(raw.get("name", where)), **kw)

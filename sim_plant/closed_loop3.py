@@ -77,6 +77,9 @@ class RunSpec3:
     supervise: bool = True
     couple: bool = True  # the 6-DOF coupling into the vertical plane (False: dropped)
     k_prop: bool = True  # the propeller torque
+    #: builds the plant from Plant6's arguments (None: Plant6); a study's variant of the plant
+    #: (e.g. sim_plant.studies.survey3d.DropPlant6, terms removed) by composition
+    plant_factory: Callable[..., Plant6] | None = None
     #: applied to every measurement before the cycle sees it (the link's float32 rounding:
     #: sim_plant.link.link_scenario3, the in-process reference of a SIL run)
     encode: Callable[[Measurement3], Measurement3] | None = None
@@ -166,7 +169,7 @@ def run3(sc: RunSpec3) -> RunResult3:
     step_v = core.step if sc.step_fn is None else sc.step_fn(c3.vert)
     step_h = core.step if sc.step_fn is None else sc.step_fn(c3.horiz)
     cc = Cycle3Config(c3, step_v, step_h, sc.supervise)
-    plant = Plant6(v6, disturbance_scale=sc.disturbance, fin_limit=sc.fin_limit,
+    plant = (sc.plant_factory or Plant6)(v6, disturbance_scale=sc.disturbance, fin_limit=sc.fin_limit,
                    fin_rate_limit=sc.fin_rate_limit, current=sc.current, couple=sc.couple,
                    k_prop=sc.k_prop)
     x0, y0, z0, th0, psi0 = start_state(sc, params)

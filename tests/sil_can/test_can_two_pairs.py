@@ -31,8 +31,9 @@ def _buses(n: int) -> list[can.BusABC]:
 
 
 def _serve(node, bus: can.BusABC, now: float) -> None:
-    """The servo node handles every frame waiting on its bus (lockstep)."""
-    while (msg := bus.recv(timeout=0.05)) is not None:
+    """The servo node handles every frame waiting on its bus (lockstep; python-can's virtual
+    bus delivers a frame into the other buses' queues within send(), so none is in flight)."""
+    while (msg := bus.recv(timeout=0.0)) is not None:
         node.handle_lockstep(msg, now)
 
 

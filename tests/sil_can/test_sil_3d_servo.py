@@ -35,6 +35,9 @@ from sim_plant.scenario import Scenario
 from tests.support.sil_util import PY
 
 PATH = "lawnmower:2,40,25,10"
+#: the equality runs: short lines, so that 20 s hold a leg, a turn and the next leg
+SHORT = "lawnmower:2,15,25,10"
+SHORT_S = 20.0
 BUS = ["--can-interface=udp_multicast", "--can-channel=239.74.163.2"]
 P = Params({})
 
@@ -47,8 +50,9 @@ def _env() -> dict:
     return {**os.environ, "CAN_CONFIG": json.dumps({"port": port})}
 
 
-def _sil(out, *extra: str, duration: float = 40.0) -> subprocess.CompletedProcess:
-    r = subprocess.run([PY, "-m", "sim_plant.processes.sil", "--model=6dof", f"--path={PATH}",
+def _sil(out, *extra: str, duration: float = 40.0, path: str = PATH
+         ) -> subprocess.CompletedProcess:
+    r = subprocess.run([PY, "-m", "sim_plant.processes.sil", "--model=6dof", f"--path={path}",
                         f"--duration={duration:g}", "--servo", "--no-plots", *BUS, *extra,
                         f"--out={out}"], capture_output=True, text=True, timeout=120,
                        env=_env())
@@ -66,19 +70,20 @@ def _servo_config() -> ServoConfig:
 def test_3d_sil_with_the_can_servo_equals_run3(tmp_path, protocol: str) -> None:
     out = tmp_path / "sil"
     t0 = time.monotonic()
-    r = _sil(out, f"--servo-protocol={protocol}", "--tlog-epoch=1767225600")
+    r = _sil(out, f"--servo-protocol={protocol}", "--tlog-epoch=1767225600", path=SHORT,
+             duration=SHORT_S)
     wall = time.monotonic() - t0
-    spec = spec3_from_scenario(Scenario(model="6dof", path=PATH, duration_s=40.0))
+    spec = spec3_from_scenario(Scenario(model="6dof", path=SHORT, duration_s=SHORT_S))
     assert spec.servo is None
     spec.servo, spec.servo_protocol = _servo_config(), protocol
     ref = run3(link_scenario3(spec))
     # the scenario's --servo is that same servo on both pairs
-    both = spec3_from_scenario(Scenario(model="6dof", path=PATH, duration_s=40.0, servo=True,
-                                        servo_protocol=protocol))
+    both = spec3_from_scenario(Scenario(model="6dof", path=SHORT, duration_s=SHORT_S,
+                                        servo=True, servo_protocol=protocol))
     assert both.servo == spec.servo and both.servo_rudder is None
     cols, data = read_log_csv(out / "log.csv")
     assert tuple(cols) == LOG3_COLUMNS
-    assert data.shape == ref.data.shape == (8000, len(LOG3_COLUMNS))
+    assert data.shape == ref.data.shape == (4000, len(LOG3_COLUMNS))
     assert np.array_equal(data, ref.data, equal_nan=True)  # bit for bit
     rud = data[:, cols.index("rudder")]
     assert np.ptp(rud) > math.radians(5.0)  # the rudder servo turned the vehicle
@@ -87,14 +92,14 @@ def test_3d_sil_with_the_can_servo_equals_run3(tmp_path, protocol: str) -> None:
     assert "failsafe: none" in r.stdout
     sv = s["servo"]
     ap, pl, node = sv["autopilot_link"], sv["plant_link"], sv["node"]
-    assert ap["sent"] == 8000 and not ap["conflict"]
+    assert ap["sent"] == 4000 and not ap["conflict"]
     assert pl["missed_status"] == 0 and pl["rudder_missed_status"] == 0, pl
     assert "rudder" in node and node["rudder"]["state"] != 0
     if protocol == "dbc":
         assert ap["rudder_conflict_foreign_cmd"] == 0 and ap["rudder_conflict_status_counter"] == 0
         sent = [ln for ln in (out / "servo" / "can.log").read_text().splitlines()
                 if " 182#" in ln and ln.endswith(" T")]
-        assert len(sent) == 8000  # the servo sent one RUD_STATUS a step
+        assert len(sent) == 4000  # the servo sent one RUD_STATUS a step
     else:
         assert ap["rudder_conflict_status_tid"] == 0 and node["rudder"]["actuator_id"] == 2
     print(f"3-D SIL with the {protocol} servo: {wall:.1f} s wall")

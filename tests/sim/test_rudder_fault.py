@@ -2,14 +2,14 @@
 fin pairs behind CAN servos (:mod:`sim_plant.models.servo_chain`, the DBC and the DroneCAN
 profile, one servo model per pair), a fault on the rudder pair only.
 
-* a rudder jammed at +20 deg from t = 30 s (a hidden fault: RUDDER_FOLLOW; with the servo's
+* a rudder jammed at +20 deg from t = 12 s (a hidden fault: RUDDER_FOLLOW; with the servo's
   fault bits reported: RUDDER_FAULT first). The supervisor's SURFACE action commands the rudder
   neutral, but a jammed rudder cannot be neutralised: the vehicle turns on at the jam's yaw rate
   while it climbs. What is asserted is what it does: it reaches the surface (z <= FS_SURF_Z_M)
   within a bounded time, its pitch stays within FS_PITCH_DEG, its roll within FS_ROLL_DEG, it
   never hits anything (open water, z >= 0), and it circles (the heading turns more than a full
   turn after the jam): the track is a climbing circle, not the survey line;
-* a rudder servo that stops reporting at t = 30 s (``silent``): RUDDER_SILENT, then the same
+* a rudder servo that stops reporting at t = 12 s (``silent``): RUDDER_SILENT, then the same
   surfacing (the rudder itself still obeys the neutral command).
 """
 
@@ -25,17 +25,19 @@ from autopilot.path3d import Lawnmower
 from sim_plant.closed_loop3 import RunSpec3, run3
 from sim_plant.models.servo_model import Fault, ServoConfig
 
-T_FAULT = 30.0
-#: the vehicle is at the surface within this long after the fault [s] (it flies from 20 m
-#: depth at the SURFACE action's climb; ~60 s measured)
-SURFACE_WITHIN_S = 90.0
+T_FAULT = 12.0
+#: the survey lines' depth [m]: shallow, so that the surfacing is short
+DEPTH_M = 10.0
+#: the vehicle is at the surface within this long after the fault [s] (it flies from 10 m
+#: depth at the SURFACE action's climb)
+SURFACE_WITHIN_S = 60.0
 P = Params({})
 
 
 def _fly(protocol: str, fault: Fault, report: bool = False):
-    res = run3(RunSpec3(Lawnmower(2, 60.0, 45.0, 20.0), servo=ServoConfig(report_faults=report),
-                        servo_faults=(fault,), servo_protocol=protocol,
-                        duration_s=T_FAULT + SURFACE_WITHIN_S + 10.0))
+    res = run3(RunSpec3(Lawnmower(2, 60.0, 45.0, 20.0, DEPTH_M),
+                        servo=ServoConfig(report_faults=report), servo_faults=(fault,),
+                        servo_protocol=protocol, duration_s=T_FAULT + SURFACE_WITHIN_S + 2.0))
     cols = list(res.columns)
     return res, {name: res.data[:, cols.index(name)] for name in
                  ("t", "z", "theta", "phi", "psi", "rudder", "rudder_c")}
