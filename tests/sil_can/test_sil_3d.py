@@ -35,10 +35,14 @@ def _reference(bottom: bool):
     return run3(link_scenario3(spec3_from_scenario(Scenario(**kw))))
 
 
-@pytest.mark.parametrize("bottom", [False, True], ids=["path", "rough2d-altitude5"])
-def test_3d_sil_equals_the_in_process_run3(tmp_path, bottom: bool) -> None:
+@pytest.mark.parametrize("bottom, core", [(False, "c"), (True, "python")],
+                         ids=["path-c-core", "rough2d-altitude5"])
+def test_3d_sil_equals_the_in_process_run3(tmp_path, bottom: bool, core: str) -> None:
+    """The SIL's merged log equals the in-process run3 (the Python core) byte for byte; on the
+    path alone auv-autopilot flies the C core (``--core c``): C equals Python in 3-D through the
+    whole chain."""
     out = tmp_path / "sil"
-    extra = BOTTOM if bottom else ["--no-plots"]
+    extra = [*(BOTTOM if bottom else ["--no-plots"]), f"--core={core}"]
     t0 = time.monotonic()
     r = subprocess.run([*SIL, *extra, f"--out={out}"], capture_output=True, text=True,
                        timeout=120)
