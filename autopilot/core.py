@@ -256,6 +256,12 @@ def step(
             # gyro rate), corrected towards the sample
             th_p = fl[1] + h * q
             th_f = th_p + (h / (T + h)) * (th_f - th_p)
+            if not math.isfinite(th_f):
+                # a finite sample of float range's size overflowed the prediction: the
+                # kinematics' cos/sin below would raise (math domain error); refused as a
+                # non-finite update, as the C core's NaN makes it (tests/c/test_c_fuzz.py)
+                return st._replace(nonfinite=st.nonfinite + 1), StepOutput(
+                    st.delta_c, STATUS_NONFINITE_UPDATE, None)
         T = p.flt_w_s
         if T > 0.0:
             w = fl[2] + (h / (T + h)) * (w - fl[2])

@@ -238,3 +238,19 @@ def test_unsupported_path_type():
     cfg = core.make_config(Params(), Circle())
     with pytest.raises(NotImplementedError):
         ccore.make_c_step(cfg)
+
+
+def test_a_pitch_sample_at_float_range_is_a_nonfinite_update_in_both_cores() -> None:
+    """Found by test_fuzz_never_nan on a fresh clone: theta = 1.8e308 with q = -1.8e295
+    overflows the theta filter's prediction to inf, and the Python core's cos(inf) raised a
+    math domain error (the C core's gives NaN, refused as a non-finite update). Both cores now
+    refuse it the same way, the previous command held."""
+    cfg = CFGS[0]
+    st = core.CoreState(s=0.0, W=np.zeros((3, cfg.basis.n_rules)), E_hat=0.0,
+                        hist=(1.25, 0.0, 0.01, 0.0, 0.1, -0.2, 2.0), delta_c=0.1,
+                        flt=(15.0, 0.0, 0.0, 0.01, -4.0), steps=3, rejected=0, nonfinite=0)
+    m = core.Measurement(0.0, 0.0, 0.0, 1.7976931348623157e308, 0.0, 0.0, -1.7962562785812476e295)
+    for step in (core.step, STEPS[0]):
+        st2, out = step(cfg, st, m)
+        assert out.status == core.STATUS_NONFINITE_UPDATE and out.delta_c == 0.1
+        assert (st2.rejected, st2.nonfinite) == (0, 1)
