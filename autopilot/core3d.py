@@ -139,8 +139,13 @@ def along_track(path: HorizontalPath, s: float, x: float, y: float) -> float:
     """xi = s + x_e [m]: the arc length s of the horizontal virtual target plus the along-path
     error (7) of (x, y) at it (the horizontal path has |p_d'| = 1)."""
     pp = path_frame(path, s)
-    cd, sd = math.cos(pp.v_d), math.sin(pp.v_d)
-    return s + ((x - pp.x_d) * cd - (y - pp.z_d) * sd)
+    return _along(s, pp.x_d, pp.z_d, pp.v_d, x, y)
+
+
+def _along(s: float, x_d: float, y_d: float, v_d: float, x: float, y: float) -> float:
+    """s + the along-path error (7) of (x, y) at the path point (x_d, y_d), tangent v_d [rad]."""
+    cd, sd = math.cos(v_d), math.sin(v_d)
+    return s + ((x - x_d) * cd - (y - y_d) * sd)
 
 
 def horizontal_step(cfg: Core3Config, st_h: core.CoreState, psi_prev: float, xi_prev: float,
@@ -161,8 +166,14 @@ def horizontal_step(cfg: Core3Config, st_h: core.CoreState, psi_prev: float, xi_
         hst, oh = step_h(cfg.horiz, st_h, mh, dt)
     if math.isfinite(m.x) and math.isfinite(m.y):
         # at the target of this step, on the measured position (the vertical plane's own
-        # filters then see it once, as they see x in 2-D)
-        xi = along_track(cfg.path, sh0, m.x, m.y)
+        # filters then see it once, as they see x in 2-D); a step taken has just evaluated the
+        # path's frame at s_h (its guidance's x_d, z_d, v_d): not evaluated again
+        d = oh[2]
+        if d is None:
+            xi = along_track(cfg.path, sh0, m.x, m.y)
+        else:
+            g = d[0]
+            xi = _along(sh0, g[0], g[1], g[2], m.x, m.y)
     else:
         xi = xi_prev
     return hst, oh, (psi_u if oh[1] == core.STATUS_OK else psi_prev), xi

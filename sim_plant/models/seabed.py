@@ -33,7 +33,7 @@ from __future__ import annotations
 import bisect
 import math
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol, runtime_checkable
@@ -335,6 +335,63 @@ def make_seabed(spec: str, *, seed: int = 0) -> Seabed:
     return load_seabed_csv(spec)
 
 
+_COUNT_WORDS = {2: "two", 3: "three"}
+
+
+class DepthRows:
+    """The data rows of a seabed CSV text (:func:`load_seabed_csv`, the grid's
+    ``seabed2d.load_grid_csv``), read as they are iterated: the header ``header`` (its last field
+    the depth [m]), then rows of that many numbers; blank lines and ``#`` comments skipped.
+    Iterating yields (line number, the row's values) of each good row; a row with a wrong field
+    count, a value that is not a finite number, or a depth not in (0, MAX_DEPTH_M] is left out,
+    its problem appended to ``problems`` (``<path>:<line>: <what>``) in line order with the
+    caller's own. After the iteration: ``header_seen``, ``last_line``."""
+
+    def __init__(self, text: str, p: Path, header: tuple[str, ...], problems: list[str]):
+        self.text, self.p, self.header, self.problems = text, p, header, problems
+        self.header_seen = False
+        self.last_line = 0
+
+    def __iter__(self) -> Iterator[tuple[int, tuple[float, ...]]]:
+        p, header, problems = self.p, self.header, self.problems
+        names = ",".join(header)
+        n = len(header)
+        for lineno, raw in enumerate(self.text.splitlines(), start=1):
+            self.last_line = lineno
+            line = raw.split("#", 1)[0].strip()
+            if not line:
+                continue
+            cells = [c.strip() for c in line.split(",")]
+            if not self.header_seen:
+                self.header_seen = True
+                if cells != list(header):
+                    problems.append(f"{p}:{lineno}: header is {line!r}; expected '{names}'")
+                continue
+            if len(cells) != n:
+                problems.append(f"{p}:{lineno}: {len(cells)} fields in {line!r}; expected "
+                                f"{names}")
+                continue
+            try:
+                vals = tuple(float(c) for c in cells)
+            except ValueError:
+                problems.append(f"{p}:{lineno}: {line!r} is not {_COUNT_WORDS.get(n, n)} "
+                                "numbers")
+                continue
+            if not all(math.isfinite(v) for v in vals):
+                problems.append(f"{p}:{lineno}: {line!r} is not finite")
+                continue
+            d = vals[-1]
+            if d <= 0.0:
+                problems.append(f"{p}:{lineno}: depth {d:g} m is not > 0 (depth is positive "
+                                "down)")
+                continue
+            if d > MAX_DEPTH_M:
+                problems.append(f"{p}:{lineno}: depth {d:g} m is deeper than the deepest ocean "
+                                f"({MAX_DEPTH_M:.0f} m)")
+                continue
+            yield lineno, vals
+
+
 def load_seabed_csv(path: str | Path) -> Seabed:
     """A knot seabed from a CSV file: header ``x,depth`` (whitespace tolerated), then rows
     ``x,depth`` in metres (depth positive down); blank lines and ``#`` comments (whole-line or
@@ -353,47 +410,18 @@ def load_seabed_csv(path: str | Path) -> Seabed:
     problems: list[str] = []
     xs: list[float] = []
     ds: list[float] = []
-    header_seen = False
-    last_line = 0
-    for lineno, raw in enumerate(text.splitlines(), start=1):
-        last_line = lineno
-        line = raw.split("#", 1)[0].strip()
-        if not line:
-            continue
-        cells = [c.strip() for c in line.split(",")]
-        if not header_seen:
-            header_seen = True
-            if cells != ["x", "depth"]:
-                problems.append(f"{p}:{lineno}: header is {line!r}; expected 'x,depth'")
-            continue
-        if len(cells) != 2:
-            problems.append(f"{p}:{lineno}: {len(cells)} fields in {line!r}; expected x,depth")
-            continue
-        try:
-            x, d = float(cells[0]), float(cells[1])
-        except ValueError:
-            problems.append(f"{p}:{lineno}: {line!r} is not two numbers")
-            continue
-        if not (math.isfinite(x) and math.isfinite(d)):
-            problems.append(f"{p}:{lineno}: {line!r} is not finite")
-            continue
-        if d <= 0.0:
-            problems.append(f"{p}:{lineno}: depth {d:g} m is not > 0 (depth is positive down)")
-            continue
-        if d > MAX_DEPTH_M:
-            problems.append(f"{p}:{lineno}: depth {d:g} m is deeper than the deepest ocean "
-                            f"({MAX_DEPTH_M:.0f} m)")
-            continue
+    rows = DepthRows(text, p, ("x", "depth"), problems)
+    for lineno, (x, d) in rows:
         if xs and x <= xs[-1]:
             problems.append(f"{p}:{lineno}: x = {x:g} m is not greater than the previous "
                             f"x = {xs[-1]:g} m (x must be strictly increasing)")
             continue
         xs.append(x)
         ds.append(d)
-    if not header_seen:
-        problems.append(f"{p}:{max(last_line, 1)}: no header; expected 'x,depth'")
+    if not rows.header_seen:
+        problems.append(f"{p}:{max(rows.last_line, 1)}: no header; expected 'x,depth'")
     elif len(xs) < 2 and not problems:
-        problems.append(f"{p}:{last_line}: {len(xs)} data row(s); at least 2 are needed")
+        problems.append(f"{p}:{rows.last_line}: {len(xs)} data row(s); at least 2 are needed")
     if problems:
         raise SeabedError("\n".join(problems))
     return Seabed(str(p), tuple(xs), tuple(ds))

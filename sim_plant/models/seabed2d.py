@@ -38,6 +38,7 @@ from sim_plant.models.seabed import (
     HULL_RADIUS_M,
     MAX_DEPTH_M,
     ROUGH_RMS_M,
+    DepthRows,
     Seabed,
     SeabedError,
     make_seabed,
@@ -404,37 +405,8 @@ def load_grid_csv(path: str | Path) -> Seabed2D:
     problems: list[str] = []
     seen: dict[tuple[float, float], int] = {}
     depth_of: dict[tuple[float, float], float] = {}
-    header_seen = False
-    last_line = 0
-    for lineno, raw in enumerate(text.splitlines(), start=1):
-        last_line = lineno
-        line = raw.split("#", 1)[0].strip()
-        if not line:
-            continue
-        cells = [c.strip() for c in line.split(",")]
-        if not header_seen:
-            header_seen = True
-            if cells != _GRID_HEADER:
-                problems.append(f"{p}:{lineno}: header is {line!r}; expected 'x,y,depth'")
-            continue
-        if len(cells) != 3:
-            problems.append(f"{p}:{lineno}: {len(cells)} fields in {line!r}; expected x,y,depth")
-            continue
-        try:
-            x, y, d = (float(c) for c in cells)
-        except ValueError:
-            problems.append(f"{p}:{lineno}: {line!r} is not three numbers")
-            continue
-        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(d)):
-            problems.append(f"{p}:{lineno}: {line!r} is not finite")
-            continue
-        if d <= 0.0:
-            problems.append(f"{p}:{lineno}: depth {d:g} m is not > 0 (depth is positive down)")
-            continue
-        if d > MAX_DEPTH_M:
-            problems.append(f"{p}:{lineno}: depth {d:g} m is deeper than the deepest ocean "
-                            f"({MAX_DEPTH_M:.0f} m)")
-            continue
+    rows = DepthRows(text, p, tuple(_GRID_HEADER), problems)
+    for lineno, (x, y, d) in rows:
         key = (x, y)
         if key in seen:
             problems.append(f"{p}:{lineno}: duplicate point x = {x:g}, y = {y:g} m "
@@ -442,14 +414,14 @@ def load_grid_csv(path: str | Path) -> Seabed2D:
             continue
         seen[key] = lineno
         depth_of[key] = d
-    if not header_seen:
-        problems.append(f"{p}:{max(last_line, 1)}: no header; expected 'x,y,depth'")
+    if not rows.header_seen:
+        problems.append(f"{p}:{max(rows.last_line, 1)}: no header; expected 'x,y,depth'")
         raise SeabedError("\n".join(problems))
     xs = sorted({k[0] for k in depth_of})
     ys = sorted({k[1] for k in depth_of})
     if len(xs) < 2 or len(ys) < 2:
         if not problems:
-            problems.append(f"{p}:{last_line}: {len(depth_of)} point(s) with {len(xs)} distinct "
+            problems.append(f"{p}:{rows.last_line}: {len(depth_of)} point(s) with {len(xs)} distinct "
                             f"x and {len(ys)} distinct y; a grid of at least 2 x 2 is needed")
         raise SeabedError("\n".join(problems))
     missing = [(x, y) for x in xs for y in ys if (x, y) not in depth_of]
