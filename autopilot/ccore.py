@@ -52,7 +52,7 @@ from .vehicle import Vehicle
 _tnew = tuple.__new__  # a NamedTuple without its Python-level __new__ (same fields, in order)
 #: the fields of autopilot.seabed.SeabedState / SeabedTerms the C structs mirror (in this order)
 _SB_FIELDS = ("cell_i", "cell_b", "cell_n", "z0", "z1", "z_hold", "mode", "t_valid", "accepted",
-              "rejected", "pend_b", "pend_n", "z2")
+              "rejected", "pend_b", "pend_n", "z2", "zt", "zt_s")
 _SB_TERMS = ("b_under", "alt_hat", "alt_min", "b_ahead", "rise", "z_t", "z2", "z2_cmd",
              "t_valid", "accepted", "rejected")
 
@@ -231,7 +231,7 @@ def _structs(real_t):
             ("cell_i", real_t * SB_N_CELLS), ("cell_b", real_t * SB_N_CELLS),
             ("cell_n", real_t * SB_N_CELLS), ("z0", real_t), ("z1", real_t),
             ("z_hold", real_t), ("t_valid", real_t), ("z2", real_t),
-            ("pend_b", real_t * SB_N_BEAMS),
+            ("zt", real_t), ("zt_s", real_t), ("pend_b", real_t * SB_N_BEAMS),
             ("mode", ct.c_int32), ("accepted", ct.c_uint32),
             ("rejected", ct.c_uint32 * SB_N_REJECT), ("pend_n", ct.c_uint32 * SB_N_BEAMS),
         ]
@@ -668,7 +668,7 @@ class _Plane:
         self.cache = None
         csb = self.csb
         try:
-            ci, cb, cn, z0, z1, zh, mode, tv, acc, rej, pb, pn, z2 = sb
+            ci, cb, cn, z0, z1, zh, mode, tv, acc, rej, pb, pn, z2, zt, zts = sb
             if not (len(ci) == len(cb) == len(cn) == SB_N_CELLS and len(rej) == SB_N_REJECT
                     and len(pb) == len(pn) == SB_N_BEAMS):
                 raise ValueError
@@ -679,6 +679,7 @@ class _Plane:
             self.v_rej[:] = [int(k) & _MASK32 for k in rej]
             self.v_pn[:] = [int(k) & _MASK32 for k in pn]
             csb.z0, csb.z1, csb.z_hold, csb.t_valid, csb.z2 = z0, z1, zh, tv, z2
+            csb.zt, csb.zt_s = zt, zts
             csb.mode = mode
             csb.accepted = acc & _MASK32
         except (TypeError, ValueError, OverflowError):
@@ -709,7 +710,8 @@ class _Plane:
             rej = rej0
         return _tnew(SeabedState, (ci, cb, cn, csb.z0, csb.z1, csb.z_hold, csb.mode,
                                    csb.t_valid, acc, rej, tuple(self.v_pb.tolist()),
-                                   tuple(self.v_pn.tolist()), csb.z2)), acc, rej
+                                   tuple(self.v_pn.tolist()), csb.z2, csb.zt,
+                                   csb.zt_s)), acc, rej
 
     def put(self, st: CoreState):
         """Write ``st`` into the C state; the bookkeeping :meth:`get` needs."""

@@ -285,8 +285,8 @@ def step(
     if p.sb_enable:
         # the online path (autopilot.seabed): readings into the grid, then this step's path
         if not sb:
-            sb = _sb.initial(z_f)
             s_cur = x_f
+            sb = _sb.initial(z_f, s_cur)
         if rng is not None:
             sb = _sb.update(p, sb, rng, m.t, x_f, z_f, th_f, u, w, q)
         sb, sbt, path = _sb.generator_target(p, sb, sb.mode if rng is None else rng.mode,
@@ -420,7 +420,7 @@ def step(
         and math.isfinite(w) and math.isfinite(q)
         and math.isfinite(s_new)
         and (sbt is None or (math.isfinite(sb.z0) and math.isfinite(sb.z1)
-                             and math.isfinite(sb.z2)))
+                             and math.isfinite(sb.z2) and math.isfinite(sb.zt)))
         and math.isfinite(E_new)
         and (xi is None or bool(np.isfinite(W_new).all()))
     )

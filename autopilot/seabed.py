@@ -38,7 +38,8 @@ first-order low-pass along s of SB_CURV_TAU_M metres (so the curvature, and the 
 (11) asks, has no steps when the estimate moves). The target z_t depends on the mode: TRACK
 ``b_hat(s + SB_LOOK_M) - SB_ALT_M`` (the look-ahead cancels the generator's lag 2/SB_WN on a
 ramp; beyond the last estimate a rising terrain is extrapolated with its measured rise, a
-falling one is not; no estimate: hold), HOLD the depth held when the mode began, CLIMB / STEEP
+falling one is not; no estimate: hold), low-passed along s over SB_TGT_TAU_M metres while
+TRACK lasts (the estimate's cell-to-cell noise stays out of the curvature), HOLD the depth held when the mode began, CLIMB / STEEP
 far above (the path climbs at its slope limit); in CLOSE (the fin climbs, overriding the law)
 the path is anchored to the vehicle (its depth, its flight-path slope, no curvature). What the guidance (5)-(13) may assume: p_d is C1,
 |p_d'| = sqrt(1 + z_d'^2) in [1, 1/cos(SB_SLOPE_DEG)], the curvature (6) is bounded by
@@ -116,6 +117,8 @@ class SeabedState(NamedTuple):
     # current run [m] (meaningful while pend_n > 0)
     pend_n: tuple[int, ...]  # N_BEAMS: consecutive agreeing gated readings of the beam
     z2: float = 0.0  # 1/m, the path's z_d'' at s: the generator's command low-passed along s
+    zt: float = 0.0  # m, the generator's target of the last step (TRACK: low-passed along s)
+    zt_s: float = 0.0  # m, the virtual target's s at that step
 
 
 class SeabedTerms(NamedTuple):
@@ -158,10 +161,11 @@ def beam_dirs(p: Params) -> tuple[tuple[float, float], ...]:
     return p.derived.beam_dirs  # computed once per parameter set (autopilot.params.derive)
 
 
-def initial(z: float) -> SeabedState:
-    """An empty grid; the path starts level at the vehicle's depth z [m]."""
+def initial(z: float, s: float = 0.0) -> SeabedState:
+    """An empty grid; the path starts level at the vehicle's depth z [m] at the virtual
+    target's s [m], and so does the generator's target."""
     return SeabedState((0.0,) * N_CELLS, (0.0,) * N_CELLS, (0.0,) * N_CELLS, z, 0.0, z, _TRACK,
-                       0.0, 0, (0,) * N_REJECT, (0.0,) * N_BEAMS, (0,) * N_BEAMS, 0.0)
+                       0.0, 0, (0,) * N_REJECT, (0.0,) * N_BEAMS, (0,) * N_BEAMS, 0.0, z, s)
 
 
 def _slot(i: float) -> int:
@@ -321,6 +325,16 @@ def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, 
     z_hold = sb.z_hold
     if mode == _TRACK:
         z_t = b_ahead - p.sb_alt_m if b_ahead == b_ahead else z0
+        tau = p.sb_tgt_tau_m
+        if sb.mode == _TRACK and tau > 0.0:
+            # the target low-passed along s (SB_TGT_TAU_M), outside the generator's loop: the
+            # estimate's cell-to-cell noise does not reach the curvature. Its input leads by
+            # tau along the terrain's rise, so that on a ramp it does not lag (a first-order
+            # low-pass of a ramp lags tau x slope). Entering TRACK it starts from the
+            # estimate itself
+            zt = sb.zt
+            a = abs(s - sb.zt_s)
+            z_t = zt + (a / (tau + a)) * (z_t - tau * rise - zt)
     elif mode == _HOLD:
         if sb.mode != _HOLD:
             z_hold = z0
@@ -339,8 +353,7 @@ def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, 
             z2 = c
         elif z2 < -c:
             z2 = -c
-    if z_hold != sb.z_hold or mode != sb.mode:
-        sb = sb._replace(z_hold=z_hold, mode=mode)
+    sb = sb._replace(z_hold=z_hold, mode=mode, zt=z_t, zt_s=s)
     z2p = sb.z2
     # the smallest altitude over the estimate from under the vehicle to SB_LOOK_M ahead
     b_min = b_f if (b_f == b_f and b_f < b_under) else b_under

@@ -69,8 +69,13 @@ def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config
     """tests/sil_can/test_can_uml.py's guest suite (about 6 minutes in a User-Mode Linux guest, mostly
     one core) starts now, in the background, and its test runs last and waits for it: the
     rest of the suite runs meanwhile on the other core. ``AUV_UML_BACKGROUND=0``: it runs in
-    its place, in the foreground."""
+    its place, in the foreground. Under pytest-xdist (``-n``: every worker collects the whole
+    suite, in the same order) it runs in the foreground of the worker it goes to, and goes
+    first, so that its six minutes start at once and the other workers share the rest."""
     uml = [i for i in items if i.nodeid.endswith(_UML_TEST)]
+    if uml and os.environ.get("PYTEST_XDIST_WORKER"):
+        items[:] = uml + [i for i in items if i not in uml]
+        return
     if not uml or len(items) == 1 or os.environ.get("AUV_UML_BACKGROUND") == "0":
         return
     if _require.uml_unavailable() is not None:

@@ -16,7 +16,7 @@ seabed.txt: steps of core.step(cfg, st, m, dt=None, rng) with SB_ENABLE=1 (botto
 autopilot.seabed), the path of the configuration being (40) with the paper's values:
     name npar (PNAME value)*npar STATE_IN SB_IN meas(7) RNG status delta_c STATE_OUT SB_OUT
     has_diag [DIAG TERMS]
-  SB    = has_sb [cell_i(64) cell_b(64) cell_n(64) z0 z1 z_hold t_valid z2 pend_b(5) mode
+  SB    = has_sb [cell_i(64) cell_b(64) cell_n(64) z0 z1 z_hold t_valid z2 zt zt_s pend_b(5) mode
           accepted rejected(5) pend_n(5)]  (has_sb 0: CoreState.sb == ())
   RNG   = has_rng [mode r(5) age(5)]  (has_rng 0: rng None)
   TERMS = b_under alt_hat alt_min b_ahead rise z_t z2 z2_cmd t_valid accepted rejected(5)
@@ -300,7 +300,8 @@ def sb_tokens(sb) -> list[str]:
     if not sb:
         return ["0"]
     toks = ["1"] + [hx(v) for v in (*sb.cell_i, *sb.cell_b, *sb.cell_n)]
-    toks += [hx(sb.z0), hx(sb.z1), hx(sb.z_hold), hx(sb.t_valid), hx(sb.z2)]
+    toks += [hx(sb.z0), hx(sb.z1), hx(sb.z_hold), hx(sb.t_valid), hx(sb.z2),
+             hx(sb.zt), hx(sb.zt_s)]
     toks += [hx(v) for v in sb.pend_b]
     toks += [str(sb.mode), str(sb.accepted)] + [str(v) for v in sb.rejected]
     toks += [str(v) for v in sb.pend_n]

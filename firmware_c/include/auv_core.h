@@ -270,6 +270,9 @@ typedef struct {
                            accepted > 0) */
     auv_real z2;      /**< 1/m, the path's z_d'' at s: the generator's command low-passed along
                            s (SB_CURV_TAU_M) */
+    auv_real zt;      /**< m, the generator's target of the last step (TRACK: low-passed along
+                           s, SB_TGT_TAU_M) */
+    auv_real zt_s;    /**< m, the virtual target's s at that step */
     auv_real pend_b[AUV_SB_N_BEAMS]; /**< m, bottom depth of the first reading of the beam's
                                           run of gated readings */
     int32_t mode;                    /**< the mode of the last step (auv_bf_mode) */

@@ -109,6 +109,8 @@ static const auv_abi_entry auv_abi_table[] = {
     AUV_ABI_F(auv_sb_state, z_hold)
     AUV_ABI_F(auv_sb_state, t_valid)
     AUV_ABI_F(auv_sb_state, z2)
+    AUV_ABI_F(auv_sb_state, zt)
+    AUV_ABI_F(auv_sb_state, zt_s)
     AUV_ABI_F(auv_sb_state, pend_b)
     AUV_ABI_F(auv_sb_state, mode)
     AUV_ABI_F(auv_sb_state, accepted)

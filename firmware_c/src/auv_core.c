@@ -81,7 +81,7 @@ void auv_state_init(const auv_config *cfg, auv_state *st, auv_real s0)
     st->rejected = 0u;
     st->nonfinite = 0u;
     st->has_sb = 0u; /* CoreState.sb == (): set up by the first step with SB_ENABLE */
-    auv_sb_init(&st->sb, AUV_R(0.0));
+    auv_sb_init(&st->sb, AUV_R(0.0), AUV_R(0.0));
     for (i = 0; i < AUV_N_W; i++) {
         for (r = 0; r < AUV_MAX_RULES; r++) {
             st->W[i][r] = AUV_R(0.0);
@@ -293,8 +293,8 @@ int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement 
         auv_sb_state *sb = &st->sb;
         sb_first = st->has_sb == 0u;
         if (sb_first) {
-            auv_sb_init(sb, z_f);
             s_cur = x_f;
+            auv_sb_init(sb, z_f, s_cur);
         } else {
             auv_sb_save(&undo, sb);
         }
@@ -347,7 +347,7 @@ int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement 
     }
     ok_s = auv_isfinite(s_new)
            && (!sb_on || (auv_isfinite(st->sb.z0) && auv_isfinite(st->sb.z1)
-                          && auv_isfinite(st->sb.z2)));
+                          && auv_isfinite(st->sb.z2) && auv_isfinite(st->sb.zt)));
     E_hat = st->E_hat;
     comp = AUV_R(0.0);
     saturated = 0;

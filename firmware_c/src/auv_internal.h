@@ -72,7 +72,7 @@ typedef struct {
 } auv_sb_undo;
 
 /** seabed.initial: an empty grid, the path level at depth z. */
-void auv_sb_init(auv_sb_state *sb, auv_real z);
+void auv_sb_init(auv_sb_state *sb, auv_real z, auv_real s);
 /** Save what a step may change (before auv_sb_update). */
 void auv_sb_save(auv_sb_undo *u, const auv_sb_state *sb);
 /** Put back what was saved and the cells auv_sb_update recorded in u. */

@@ -75,7 +75,7 @@ void auv_sb_config(auv_config *cfg)
 #endif
 }
 
-void auv_sb_init(auv_sb_state *sb, auv_real z)
+void auv_sb_init(auv_sb_state *sb, auv_real z, auv_real s)
 {
     int i;
     for (i = 0; i < AUV_SB_N_CELLS; i++) {
@@ -88,6 +88,8 @@ void auv_sb_init(auv_sb_state *sb, auv_real z)
     sb->z_hold = z;
     sb->t_valid = AUV_R(0.0);
     sb->z2 = AUV_R(0.0);
+    sb->zt = z;
+    sb->zt_s = s;
     sb->mode = AUV_BF_TRACK;
     sb->accepted = 0u;
     for (i = 0; i < AUV_SB_N_REJECT; i++) {
@@ -310,7 +312,15 @@ void auv_sb_target(const auv_config *cfg, auv_sb_state *sb, int32_t mode, auv_re
         z2c = AUV_R(0.0);
     } else {
         if (mode == AUV_BF_TRACK) {
+            const auv_real tau = p[AUV_P_SB_TGT_TAU_M];
             z_t = !isnan(b_ahead) ? b_ahead - p[AUV_P_SB_ALT_M] : z0;
+            if (sb->mode == AUV_BF_TRACK && tau > AUV_R(0.0)) {
+                /* the target low-passed along s (SB_TGT_TAU_M), outside the generator's
+                 * loop, its input leading by tau along the terrain's rise (no lag on a
+                 * ramp); entering TRACK it starts from the estimate itself */
+                const auv_real zt = sb->zt, a = R_FABS(s - sb->zt_s);
+                z_t = zt + (a / (tau + a)) * (z_t - tau * rise - zt);
+            }
         } else if (mode == AUV_BF_HOLD) {
             if (sb->mode != AUV_BF_HOLD) {
                 z_hold = z0;
@@ -328,6 +338,8 @@ void auv_sb_target(const auv_config *cfg, auv_sb_state *sb, int32_t mode, auv_re
     }
     sb->z_hold = z_hold;
     sb->mode = mode;
+    sb->zt = z_t;
+    sb->zt_s = s;
     /* the smallest altitude over the estimate from under the vehicle to SB_LOOK_M ahead */
     b_min = (!isnan(b_f) && b_f < b_under) ? b_f : b_under;
     terms->b_under = b_under;

@@ -112,6 +112,8 @@ static void sb_state(tk_t *t, auv_state *st)
     st->sb.z_hold = (auv_real)f(t);
     st->sb.t_valid = (auv_real)f(t);
     st->sb.z2 = (auv_real)f(t);
+    st->sb.zt = (auv_real)f(t);
+    st->sb.zt_s = (auv_real)f(t);
     for (i = 0; i < AUV_SB_N_BEAMS; i++) st->sb.pend_b[i] = (auv_real)f(t);
     st->sb.mode = (int32_t)n(t);
     st->sb.accepted = (uint32_t)n(t);

@@ -172,7 +172,7 @@ def test_grid_copied_in_when_the_state_is_not_the_last_returned() -> None:
                 st = st._replace(sb=seabed.SeabedState(
                     tuple(sb.cell_i), tuple(sb.cell_b), tuple(sb.cell_n), sb.z0, sb.z1,
                     sb.z_hold, sb.mode, sb.t_valid, sb.accepted, tuple(sb.rejected),
-                    tuple(sb.pend_b), tuple(sb.pend_n), sb.z2))
+                    tuple(sb.pend_b), tuple(sb.pend_n), sb.z2, sb.zt, sb.zt_s))
             return c(cfg_, st, m, dt, rng)
         return f
 

@@ -99,8 +99,43 @@ def test_beyond_the_last_estimate_a_rising_terrain_is_extrapolated():
     gap = x + P.sb_look_m - (i_f + 0.5) * cell
     assert gap > 0.0
     assert t.b_ahead == pytest.approx(b_f - 0.2 * gap) and t.b_ahead < b_f
-    # the target follows it: the set altitude above the extrapolated bottom
+    # the target follows it: the set altitude above the extrapolated bottom (entering TRACK,
+    # so that the target is not low-passed from an earlier one: SB_TGT_TAU_M)
+    _, t, _ = seabed.generator_target(P, sb._replace(mode=seabed.MODE["HOLD"]),
+                                      seabed.MODE["TRACK"], x, x, 20.0)
     assert t.z_t == pytest.approx(t.b_ahead - P.sb_alt_m)
+
+
+@pytest.mark.parametrize("slope", [0.0, 0.2, -0.2])
+@pytest.mark.parametrize("tau", [0.0, 1.0, 3.0])
+def test_the_target_is_low_passed_along_s_while_track_lasts(tau, slope):
+    """SB_TGT_TAU_M: in TRACK after TRACK the target moves |s - s_prev| / (tau + |s - s_prev|)
+    of the way from the last step's target to the estimate's led by tau along the terrain's
+    rise (estimate - tau x rise: no lag on a ramp); entering TRACK (and with tau 0) it is the
+    estimate's; every mode leaves its target and s in the state."""
+    p = Params({"SB_ENABLE": 1, "SB_TGT_TAU_M": tau})
+    sb = _terrain(slope)  # b(x) = 25 - slope x up to 5 m
+    x = 4.0
+    track, hold = seabed.MODE["TRACK"], seabed.MODE["HOLD"]
+    _, t0, _ = seabed.generator_target(p, sb._replace(mode=hold), track, x, x, 20.0)
+    raw = t0.b_ahead - p.sb_alt_m  # the estimate's own target (entering TRACK)
+    assert t0.z_t == raw and t0.rise == pytest.approx(slope, abs=1e-12)
+    prev = sb._replace(zt=17.0, zt_s=x - 0.5, mode=track)
+    sb1, t, _ = seabed.generator_target(p, prev, track, x, x, 20.0)
+    k = 0.5 / (tau + 0.5) if tau > 0.0 else 1.0
+    lead = tau * t0.rise if tau > 0.0 else 0.0
+    assert t.z_t == pytest.approx(17.0 + k * (raw - lead - 17.0), abs=1e-12)
+    assert (sb1.zt, sb1.zt_s) == (t.z_t, x)
+    # the same step entering TRACK from HOLD: the estimate's own target
+    _, t2, _ = seabed.generator_target(p, prev._replace(mode=hold), track, x, x, 20.0)
+    assert t2.z_t == pytest.approx(raw, abs=1e-12)
+    # HOLD keeps its held depth as target, and the state remembers it
+    sb3, t3, _ = seabed.generator_target(p, prev, hold, x, x, 20.0)
+    assert t3.z_t == sb3.z_hold == sb3.zt and sb3.zt_s == x
+    # a step that does not move (s - s_prev = 0) keeps the target where it was
+    if tau > 0.0 and slope == 0.0:
+        _, t4, _ = seabed.generator_target(p, prev._replace(zt_s=x), track, x, x, 20.0)
+        assert t4.z_t == 17.0
 
 
 def test_beyond_the_last_estimate_a_falling_terrain_is_not_extrapolated():

@@ -92,3 +92,24 @@ def test_without_the_rudder_law_the_propeller_torque_would_turn_it(short_run) ->
     assert psi_max > math.pi / 2  # it turned off its course: it circles
     legs = short_run.data[short_run.data[:, COL["seg"]] == 0.0]
     assert np.max(np.abs(legs[legs[:, COL["t"]] > 20.0, COL["y_e_true"]])) < 0.5
+
+
+def test_both_fins_are_quiet_following_a_rough_seabed_through_a_turn() -> None:
+    """Issue 24's fin goal on the survey's conditions (rough2d at 5 m, ArduSub's range model,
+    the 0.2 m/s cross current), two shorter legs and their turn: after the approach both pairs
+    make fewer than 0.5 command reversals per second and travel less than 5 deg/s (the elevator
+    made 0.72/s and 8.4 deg/s before the generator's target was low-passed, SB_TGT_TAU_M)."""
+    from autopilot.record import fin_metrics
+    from sim_plant.models.rangers import ARDUSUB_OUTLIERS
+    from sim_plant.models.seabed2d import make_seabed2d
+
+    res = run3(RunSpec3(SHORT, current=Current(0.2, 90.0), seabed=make_seabed2d("rough2d"),
+                        rangers=ARDUSUB_OUTLIERS, params={"SB_ENABLE": 1, "SB_ALT_M": 5.0}))
+    d, s = res.data, res.summary
+    assert s["collisions"] == 0 and s["min_altitude_m"] > 4.5
+    t = d[:, COL["t"]]
+    h = t[1] - t[0]
+    elev = fin_metrics(t, d[:, COL["delta_c"]], d[:, COL["delta"]], h, 20.0, 30.0)
+    assert elev["window_s"] > 80.0
+    assert elev["cmd_reversals_per_s"] < 0.5 and elev["fin_travel_deg_s"] < 5.0, elev
+    assert s["rudder"]["cmd_reversals_per_s"] < 0.5 and s["rudder"]["fin_travel_deg_s"] < 5.0
