@@ -28,7 +28,7 @@ from . import core
 from .core3d import Core3Config, Measurement3, along_track, horizontal_step
 from .cycle import CycleConfig, CycleInput, CycleOutput, CycleState, ServoReport, cycle
 from .cycle import initial_cycle_state as _initial_2d
-from .supervisor import Action, fin_reference
+from .supervisor import Action, Trigger, fin_reference
 
 __all__ = ["Cycle3Config", "Cycle3State", "Cycle3Input", "Cycle3Output", "cycle3",
            "initial_cycle3_state"]
@@ -37,6 +37,10 @@ _NAN = math.nan
 _tnew = tuple.__new__
 _Measurement = core.Measurement
 _NAN_LAT = (_NAN,) * 13  # chi_e ... h_w1_norm without a horizontal step
+
+
+#: the supervisor's active set when only the mission's end acts
+_ONLY_MISSION_END = frozenset({Trigger.MISSION_END})
 
 
 @dataclass(frozen=True)
@@ -48,6 +52,10 @@ class Cycle3Config:
     step_v: Callable = core.step
     step_h: Callable = core.step
     supervise: bool = True
+    #: the horizontal path parameter s_h [m] at which the mission ends the dive (its last item
+    #: NAV_LAND or NAV_RETURN_TO_LAUNCH: autopilot.mission.Plan.end_s); beyond it the
+    #: supervisor's MISSION_END (FS_ACT_MIS, the surface). inf: no such end (a path flown on)
+    end_s: float = math.inf
     vert: CycleConfig = field(init=False)
 
     def __post_init__(self) -> None:
@@ -132,12 +140,16 @@ def cycle3(cc: Cycle3Config, cs: Cycle3State, inp: Cycle3Input
     if cc.supervise:
         lat = (True, m.phi if m is not None else 0.0, g_h[8] if g_h is not None else 0.0,
                rsrv is not None, rsrv[0] if rsrv is not None else None, rudder_ref,
-               rsrv[1] if rsrv is not None else 0.0, rsrv[2] if rsrv is not None else False)
+               rsrv[1] if rsrv is not None else 0.0, rsrv[2] if rsrv is not None else False,
+               s_h >= cc.end_s)
     vcs, vo = cycle(cc.vert, vcs, CycleInput(mv, fin_meas, armed, nav_ok, dt, srv, gcs_link,
                                               gcs_t, held_cmd, t_in, ranges, lat))
     dec = vo.decision
-    if not armed or vo.disarm or dec[0] != Action.NONE:
-        rud = 0.0  # any supervisor action: the rudder neutral
+    if not armed or vo.disarm or (dec[0] != Action.NONE and dec[3] != _ONLY_MISSION_END):
+        # any supervisor action: the rudder neutral. The mission's end alone keeps the
+        # horizontal law on the path's straight beyond its end: the vehicle surfaces on the
+        # last leg's line (a neutral rudder under the heel of the propeller's torque circles)
+        rud = 0.0
     nan_blocked = vo.nan_blocked
     if not math.isfinite(rud):
         rud, nan_blocked = 0.0, True

@@ -138,7 +138,7 @@ class FlightConfig:
         "controller": "controller", "preset": "preset", "duration": "duration_s",
         "vehicle": "vehicle", "disturbance": "disturbance", "servo": "servo",
         "servo_protocol": "servo_protocol", "params": "params", "altitude": "altitude_m",
-        "model": "model", "path": "path"})
+        "model": "model", "path": "path", "mission": "mission", "origin": "origin"})
     #: The fields that are plain numbers.
     NUMBERS: ClassVar[tuple[str, ...]] = ("duration_s", "disturbance")
 
@@ -157,6 +157,12 @@ class FlightConfig:
     #: the 3-D path (autopilot.path3d.parse_path3d: lawnmower:LEGS,LENGTH_M,SPACING_M,RADIUS_M
     #: or helix:RADIUS_M,TURNS[,GAMMA_DEG]); None with 6dof: DEFAULT_PATH3D
     path: str | None = None
+    #: a mission file (QGC WPL 110 ``.waypoints``, or a QGroundControl ``.plan``) flown as the
+    #: 3-D path (autopilot.mission_flight; 6dof); None: ``path``
+    mission: str | None = None
+    #: the local frame's geodetic origin (latitude, longitude [deg][, ellipsoid height m]);
+    #: None: the mission's home (autopilot.mission_flight.mission_origin)
+    origin: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -211,6 +217,7 @@ class FlightConfig:
             if self.params.get("SB_ALT_M", self.altitude_m) != self.altitude_m:
                 raise ScenarioError(f"altitude {self.altitude_m:g} m contradicts params.SB_ALT_M"
                                     f" = {self.params['SB_ALT_M']:g}")
+        self._check_mission()
         h = p.derived.h
         if 0 < self.duration_s < h:
             raise ScenarioError(f"duration must be 0 or at least one control period "
@@ -234,14 +241,76 @@ class FlightConfig:
             except Path3DError as exc:
                 raise ScenarioError(str(exc)) from None
 
+    def _check_mission(self) -> None:
+        """``mission`` and ``origin``: the file is read and its flight built once here (every
+        refusal one line). Raises ScenarioError."""
+        set_ = object.__setattr__
+        org = None
+        if self.origin is not None:
+            from .geodetic import make_origin
+
+            v = self.origin
+            if isinstance(v, str):
+                v = v.split(",")
+            try:
+                nums = tuple(float(x) for x in v)
+                if not 2 <= len(nums) <= 3:
+                    raise ValueError(f"{len(nums)} numbers")
+                org = make_origin(*nums)
+            except (TypeError, ValueError) as exc:
+                raise ScenarioError(f"origin must be LAT,LON[,ALT] (deg, deg, m): {exc}"
+                                    ) from None
+            set_(self, "origin", tuple(org))
+        set_(self, "_mission_flight", None)
+        if self.mission is None:
+            return
+        if not isinstance(self.mission, str):
+            raise ScenarioError(f"mission must be a file name, got {self.mission!r}")
+        if self.model != "6dof":
+            raise ScenarioError("mission needs model = \"6dof\" (--model 6dof): a mission is "
+                                "flown by the 3-D autopilot")
+        if self.path is not None:
+            raise ScenarioError("mission and path both given: the mission is the path")
+        from .mission import MissionError
+        from .mission_files import MissionFileError
+        from .mission_flight import mission_flight, read_mission_file
+
+        try:
+            items = read_mission_file(self.mission)
+            mf = mission_flight(items, org, Params({**preset_values(self.preset),
+                                                     **self.params}))
+        except (MissionFileError, MissionError) as exc:
+            raise ScenarioError(f"mission {self.mission}: {exc}") from None
+        if mf.altitude_m is not None:
+            if self.altitude_m is not None and self.altitude_m != mf.altitude_m:
+                raise ScenarioError(f"altitude {self.altitude_m:g} m contradicts the "
+                                    f"mission's {mf.altitude_m:g} m above the seabed")
+            if self.params.get("SB_ENABLE", 1) != 1:
+                raise ScenarioError("the mission follows the seabed: params.SB_ENABLE = 0 "
+                                    "contradicts it")
+        elif self.altitude_m is not None:
+            raise ScenarioError("the mission flies depths: --altitude contradicts it")
+        set_(self, "_mission_flight", mf)
+
+    def mission_flight(self):
+        """The mission's flight (autopilot.mission_flight.MissionFlight), None without one."""
+        return self._mission_flight
+
     def path3d(self):
-        """The 3-D path of a 6-DOF configuration (autopilot.path3d), its depth the paper's
-        z0; None for a 3-DOF one."""
+        """The 3-D path of a 6-DOF configuration (autopilot.path3d; the mission's when there is
+        one), its depth the paper's z0; None for a 3-DOF one."""
         if self.model != "6dof":
             return None
+        if self._mission_flight is not None:
+            return self._mission_flight.path
         from .path3d import parse_path3d
 
         return parse_path3d(self.path or DEFAULT_PATH3D)
+
+    def mission_end_s(self) -> float:
+        """The horizontal path parameter where the mission ends the dive [m] (the supervisor's
+        MISSION_END); inf without a mission or when it does not end it."""
+        return math.inf if self._mission_flight is None else self._mission_flight.end_s
 
     def __reduce__(self):  # picklable (a mapping proxy is not): rebuilt from its tables
         return (type(self).from_dict, (self.to_dict(),))
@@ -253,9 +322,12 @@ class FlightConfig:
         out = preset_values(self.preset)
         out.update(self.params)
         out["CTRL_TYPE"] = controller_id(self.controller)
-        if self.altitude_m is not None:  # bottom following (SB_ENABLE), at this altitude
+        alt = self.altitude_m
+        if self._mission_flight is not None and self._mission_flight.altitude_m is not None:
+            alt = self._mission_flight.altitude_m
+        if alt is not None:  # bottom following (SB_ENABLE), at this altitude
             out["SB_ENABLE"] = 1
-            out["SB_ALT_M"] = self.altitude_m
+            out["SB_ALT_M"] = alt
         return out
 
     def bottom_following(self) -> bool:
@@ -309,9 +381,10 @@ class FlightConfig:
     @classmethod
     def _resolve_paths(cls, kw: dict[str, Any], base_dir: FsPath) -> None:
         """Make the file names of ``kw`` relative to ``base_dir`` (the file's folder)."""
-        v = kw.get("vehicle")
-        if isinstance(v, str) and not FsPath(v).is_absolute():
-            kw["vehicle"] = str((base_dir / v).resolve())
+        for key in ("vehicle", "mission"):
+            v = kw.get(key)
+            if isinstance(v, str) and not FsPath(v).is_absolute():
+                kw[key] = str((base_dir / v).resolve())
 
     @classmethod
     def from_dict(cls, raw: Mapping[str, Any], base_dir: FsPath | None = None):
@@ -393,6 +466,13 @@ class FlightConfig:
                         "RADIUS_M", help="the 3-D path (6dof): the first leg along +x from the "
                         "origin, the next alternating, joined by turns of that radius; or "
                         "helix:RADIUS_M,TURNS[,GAMMA_DEG]. Default " + DEFAULT_PATH3D)
+        g3.add_argument("--mission", default=None, metavar="FILE",
+                        help="fly a mission (6dof): a QGC WPL 110 .waypoints file (MAVProxy's "
+                        "wp save) or a QGroundControl .plan (tools/plan_to_wpl.py drops the "
+                        "items the autopilot does not fly); docs/missions.md")
+        g3.add_argument("--origin", default=None, metavar="LAT,LON[,ALT]",
+                        help="the local frame's geodetic origin [deg, deg, m] (default: the "
+                        "mission's home)")
         cls._add_3d_args(g3)
 
     @classmethod
@@ -431,9 +511,11 @@ class FlightConfig:
             ch["servo_protocol"] = a.servo_protocol
         if getattr(a, "altitude", None) is not None:
             ch["altitude_m"] = a.altitude
-        for opt in ("model", "path"):
+        for opt in ("model", "path", "origin"):
             if getattr(a, opt, None) is not None:
                 ch[opt] = getattr(a, opt)
+        if getattr(a, "mission", None) is not None:
+            ch["mission"] = str(FsPath(a.mission).resolve())
         params = dict(base.params)
         try:
             params.update(parse_assignment(list(a.param)))

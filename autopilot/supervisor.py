@@ -75,6 +75,7 @@ class Trigger(IntEnum):
     RUDDER_SILENT = 12  # 3-D: the rudder servo's status stopped
     RUDDER_FOLLOW = 13  # 3-D: the rudder does not follow its command
     RUDDER_FAULT = 14  # 3-D: the rudder servo reports a fault
+    MISSION_END = 15  # 3-D: the mission's last item flown, and it ends the dive (NAV_LAND, RTL)
 
 
 class Action(IntEnum):
@@ -128,6 +129,9 @@ class SupervisorInput(NamedTuple):
     rudder_cmd: float = 0.0  # rad, the rudder's expected angle (fin_reference of its commands)
     rudder_meas: float = 0.0  # rad, the angle it reports
     rudder_fault: bool = False
+    #: the mission's last item is flown and it ends the dive (autopilot.mission: NAV_LAND,
+    #: NAV_RETURN_TO_LAUNCH): MISSION_END, action FS_ACT_MIS (the surface by default)
+    mission_end: bool = False
 
 
 class SupervisorState(NamedTuple):
@@ -165,6 +169,7 @@ _ACTION_PARAM = {
     Trigger.RUDDER_SILENT: "fs_act_srv",
     Trigger.RUDDER_FOLLOW: "fs_act_srv",
     Trigger.RUDDER_FAULT: "fs_act_srv",
+    Trigger.MISSION_END: "fs_act_mis",
 }
 
 
@@ -193,9 +198,9 @@ def _age(t: float, since: float | None, start: float) -> float:
  _SERVO_CONFLICT) = (
     Trigger.SENSOR, Trigger.SERVO_SILENT, Trigger.SERVO_FOLLOW, Trigger.SERVO_FAULT, Trigger.CORE,
     Trigger.PITCH, Trigger.DEPTH, Trigger.HEIGHT, Trigger.GCS, Trigger.SERVO_CONFLICT)
-_ROLL, _XTRACK, _RUDDER_SILENT, _RUDDER_FOLLOW, _RUDDER_FAULT = (
+_ROLL, _XTRACK, _RUDDER_SILENT, _RUDDER_FOLLOW, _RUDDER_FAULT, _MISSION_END = (
     Trigger.ROLL, Trigger.XTRACK, Trigger.RUDDER_SILENT, Trigger.RUDDER_FOLLOW,
-    Trigger.RUDDER_FAULT)
+    Trigger.RUDDER_FAULT, Trigger.MISSION_END)
 _NONE, _NEUTRAL, _SURFACE, _DISARM = Action.NONE, Action.NEUTRAL, Action.SURFACE, Action.DISARM
 #: the core's status of a refused non-finite update (autopilot.core, shared.toml)
 _NONFINITE_UPDATE = SHARED.status["NONFINITE_UPDATE"]
@@ -237,18 +242,22 @@ def _conditions(p: Params, s: SupervisorState, i: SupervisorInput, start: float,
     )
     c[_PITCH] = (fresh and abs(i.theta) > p.derived.fs_pitch_rad, 0.0)
     c[_DEPTH] = (fresh and i.z > p.fs_depth_max_m, 0.0)
-    c[_HEIGHT] = (fresh and -i.z_e > p.fs_height_m, 0.0)
+    # the mission's end surfaces the vehicle off its path: the path's errors are no fault then
+    ended = _MISSION_END in s.active
+    c[_HEIGHT] = (fresh and not ended and -i.z_e > p.fs_height_m, 0.0)
     if i.gcs_link and p.fs_gcs_tmo_s > 0:
         c[_GCS] = (i.armed and _age(t, i.gcs_t, start) > p.fs_gcs_tmo_s, 0.0)
     if i.lateral:  # the horizontal plane of the 3-D autopilot
         c[_ROLL] = (fresh and abs(i.phi) > p.derived.fs_roll_rad, 0.0)
-        c[_XTRACK] = (fresh and abs(i.y_e) > p.fs_xtrack_m, 0.0)
+        c[_XTRACK] = (fresh and not ended and abs(i.y_e) > p.fs_xtrack_m, 0.0)
         if i.rudder_link:
             c[_RUDDER_SILENT] = (_age(t, i.rudder_t, start) > p.fs_srv_tmo_s, 0.0)
             err = abs(i.rudder_cmd - i.rudder_meas)
             c[_RUDDER_FOLLOW] = (
                 not math.isfinite(err) or err > p.derived.fs_srv_err_rad, p.fs_srv_err_s)
             c[_RUDDER_FAULT] = (bool(i.rudder_fault), _NEXT_STEP)
+        if i.mission_end:
+            c[_MISSION_END] = (i.armed, 0.0)
     return c
 
 
@@ -284,7 +293,10 @@ def supervise(
             if trig not in active and i.t - t0 >= debounce:
                 active.add(trig)
                 act = action_of(p, trig)
-                events.append(f"FAILSAFE {trig.name} at t={i.t:.3f}s: action {act.name}")
+                if trig == _MISSION_END:  # not a fault: the end of the dive the plan asked for
+                    events.append(f"MISSION END at t={i.t:.3f}s: action {act.name}")
+                else:
+                    events.append(f"FAILSAFE {trig.name} at t={i.t:.3f}s: action {act.name}")
         else:
             cond_since.pop(trig, None)
             if trig in active and trig in RECOVERABLE:

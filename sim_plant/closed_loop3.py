@@ -54,6 +54,10 @@ _I_XD = LOG_COLUMNS.index("x_d")
 START_ABOVE_M = 3.0
 
 
+#: a mission that ends the dive flies on this long by default [s]: the surfacing
+SURFACING_S = 90.0
+
+
 @dataclass
 class RunSpec3:
     """One in-process 3-D run. Units: m, rad, s."""
@@ -95,6 +99,12 @@ class RunSpec3:
     servo_faults: tuple = ()
     #: the servos' profile: "dbc" (fin_servo.dbc, RUD_CMD / RUD_STATUS) or "dronecan"
     servo_protocol: str = "dbc"
+    #: the horizontal path parameter [m] where a mission ends the dive (the supervisor's
+    #: MISSION_END: autopilot.mission_flight.MissionFlight.end_s); inf: it does not
+    end_s: float = math.inf
+    #: the mission flown (autopilot.mission_flight.MissionFlight; its path is ``path``, its
+    #: end ``end_s``): the summary's ``mission`` figures; None: no mission
+    mission: object | None = None
 
 
 @dataclass
@@ -103,6 +113,33 @@ class RunResult3:
     columns: tuple[str, ...]
     data: np.ndarray
     summary: dict
+
+
+def mission_figures(sc: RunSpec3, data: np.ndarray, params: Params, alt_set: float | None,
+                    summ: dict) -> np.ndarray:
+    """A mission run's own figures into ``summ`` (``mission``:
+    autopilot.mission_flight.mission_report) and the rows the path's figures are taken on:
+    up to the mission's end when it ended the dive (``path_figures_until_s``; the surfacing
+    after it leaves the path by design), else all of them. Every runner's summary (run3, the
+    SIL's merge) calls it."""
+    if sc.mission is None or len(data) == 0:
+        return data
+    from autopilot.mission_flight import mission_report
+
+    rep = mission_report(sc.mission, data, LOG3_COLUMNS, params.mis_acc_r_m, alt_set)
+    summ["mission"] = rep
+    if rep["end_t_s"] is None:
+        return data
+    summ["path_figures_until_s"] = rep["end_t_s"]
+    return data[data[:, 0] < rep["end_t_s"]]
+
+
+def run_duration_s(sc: RunSpec3, u0: float) -> float:
+    """A run's duration [s]: ``sc.duration_s``, else the path at u0 [m/s] and 10 %, and
+    SURFACING_S more when a mission ends the dive (every runner: run3, the SIL, its plant)."""
+    if sc.duration_s is not None:
+        return sc.duration_s
+    return 1.1 * sc.path.length / u0 + (SURFACING_S if sc.end_s < math.inf else 0.0)
 
 
 def start_state(sc: RunSpec3, params: Params) -> tuple[float, float, float, float, float]:
@@ -168,16 +205,14 @@ def run3(sc: RunSpec3) -> RunResult3:
     c3 = make_config3(params, sc.path, m6.vertical, yaw_plane_vehicle(m6), sc.disturbance)
     step_v = core.step if sc.step_fn is None else sc.step_fn(c3.vert)
     step_h = core.step if sc.step_fn is None else sc.step_fn(c3.horiz)
-    cc = Cycle3Config(c3, step_v, step_h, sc.supervise)
+    cc = Cycle3Config(c3, step_v, step_h, sc.supervise, sc.end_s)
     plant = (sc.plant_factory or Plant6)(v6, disturbance_scale=sc.disturbance, fin_limit=sc.fin_limit,
                    fin_rate_limit=sc.fin_rate_limit, current=sc.current, couple=sc.couple,
                    k_prop=sc.k_prop)
     x0, y0, z0, th0, psi0 = start_state(sc, params)
     ps = plant.initial(x0, y0, z0, th0, psi0)
     h = c3.vert.h
-    dur = sc.duration_s
-    if dur is None:
-        dur = 1.1 * sc.path.length / v6.vertical.u0
+    dur = run_duration_s(sc, v6.vertical.u0)
     if not (math.isfinite(dur) and 0 < dur <= 86400.0):
         raise ValueError(f"duration {dur} s is not in (0, 86400]")
     enc, enc_cmd = sc.encode, sc.encode_cmd
@@ -263,12 +298,12 @@ def run3(sc: RunSpec3) -> RunResult3:
     summ["model"] = "6dof"
     summ["path_length_m"] = sc.path.length
     summ["failsafe_events"] = fs_events
-    alt_set = None
-    if seabed is not None or params.sb_enable:
-        summ.update(bottom_summary(data[:, :_N2], h, params, st_v.sb, bottom_events,
+    alt_set = params.sb_alt_m if (seabed is not None or params.sb_enable) else None
+    mdata = mission_figures(sc, data, params, alt_set, summ)
+    if alt_set is not None:
+        summ.update(bottom_summary(mdata[:, :_N2], h, params, st_v.sb, bottom_events,
                                    collision_t))
-        alt_set = params.sb_alt_m
-    summ.update(lateral_summary(data, h, params.h_fin_dc_max_deg, alt_set))
+    summ.update(lateral_summary(mdata, h, params.h_fin_dc_max_deg, alt_set))
     return RunResult3(sc, LOG3_COLUMNS, data, summ)
 
 
@@ -284,6 +319,8 @@ def write_outputs3(res: RunResult3, out_dir: str | FsPath, plots: bool = False) 
                         "initial": None if sc.initial is None else list(sc.initial),
                         "params": dict(sc.params), "couple": sc.couple}
     write_summary(d / "summary.json", summ)
+    if sc.mission is not None:
+        write_track(d, res.data, res.columns, sc.mission)
     if plots:
         from .plots3d import plot_run3d
 
@@ -294,6 +331,36 @@ def write_outputs3(res: RunResult3, out_dir: str | FsPath, plots: bool = False) 
                    seabed_depth=(sb.depth_array if sb is not None else None),
                    path_xy=path_xy, set_point_m=alt)
     return d
+
+
+def write_track(d: FsPath, data: np.ndarray, columns, mf) -> None:
+    """A mission run's track for GIS tools (issue 25 item 5): ``track.geojson`` (RFC 7946,
+    lon/lat on WGS-84 through the mission's origin, elevation = -depth) and ``track.kml``, the
+    waypoints as points. The true state (x, y, z, alt_true) of the log."""
+    from autopilot.geodetic import degE7, ned_to_geodetic
+    from autopilot.mission import MissionItem
+    from autopilot.track_export import track_geojson, track_kml, write_geojson
+
+    col = {c: i for i, c in enumerate(columns)}
+    org = mf.origin
+    x, y, z = data[:, col["x"]], data[:, col["y"]], data[:, col["z"]]
+    lat = np.full(len(x), np.nan)
+    lon = np.full(len(x), np.nan)
+    for k in range(len(x)):
+        if math.isfinite(x[k]) and math.isfinite(y[k]):
+            lat[k], lon[k], _ = ned_to_geodetic(org, float(x[k]), float(y[k]), 0.0)
+    alt = data[:, col["alt_true"]] if "alt_true" in col else np.full(len(x), np.nan)
+    wps = []
+    for seq, (n, e) in zip(mf.plan.seqs, mf.plan.positions, strict=True):
+        la, lo, _ = ned_to_geodetic(org, n, e, 0.0)
+        wps.append(MissionItem(seq, 0, 16, 0, 1, 0.0, 0.0, 0.0, 0.0, degE7(la), degE7(lo),
+                               0.0, 0))
+    props = {"origin_lat_deg": org.lat_deg, "origin_lon_deg": org.lon_deg}
+    t = data[:, col["t"]]
+    write_geojson(d / "track.geojson", track_geojson(lat, lon, z, alt, t, waypoints=wps,
+                                                     properties=props))
+    (d / "track.kml").write_text(track_kml(lat, lon, z, alt, t, waypoints=wps,
+                                           properties=props))
 
 
 def sample_path(path, step_m: float = 1.0) -> np.ndarray:

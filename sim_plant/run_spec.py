@@ -225,7 +225,8 @@ def spec3_from_scenario(sc: Scenario):
         duration_s=sc.duration_s if sc.duration_s != 60.0 else None,
         params=sc.core_params(), vehicle6=v6, disturbance=sc.disturbance,
         fin_limit=sc.fin_limit, fin_rate_limit=math.radians(sc.fin_rate_limit_deg_s),
-        current=cur, seabed=seabed, rangers=rangers_of(sc) if seabed is not None else None)
+        current=cur, seabed=seabed, rangers=rangers_of(sc) if seabed is not None else None,
+        end_s=sc.mission_end_s(), mission=sc.mission_flight())
     if sc.servo:  # both fin pairs behind CAN servos: the rudder's model the elevator's
         from .models.servo_model import ServoConfig
 

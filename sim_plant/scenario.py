@@ -236,7 +236,7 @@ class Scenario(FlightConfig):
         "servo": "servo", "servo_protocol": "servo_protocol", "params": "params",
         "faults": "faults", "seabed": "seabed", "seabed_seed": "seabed_seed",
         "altitude": "altitude_m", "ranges": "ranges", "model": "model", "path": "path",
-        "current": "current"})
+        "current": "current", "mission": "mission", "origin": "origin"})
     #: The fields that are plain numbers.
     NUMBERS: ClassVar[tuple[str, ...]] = ("duration_s", "disturbance", "sensor_noise",
                                           "fin_rate_limit_deg_s")

@@ -42,6 +42,10 @@ DEPTH_FIELDS = frozenset({"ODOMETRY.z", "LOCAL_POSITION_NED.z", "GLOBAL_POSITION
 _SPEC = re.compile(r"^([A-Z0-9_]+)\.([a-z0-9_]+)(?:\[(\d+)\])?$")
 
 
+#: the MAVLink dialect tlogs are read with (ArduPilot's: common.xml and more)
+DIALECT = "ardupilotmega"
+
+
 class TlogError(Exception):
     """Bad input: reported as one line, exit 2."""
 
@@ -56,7 +60,9 @@ def _open(path: str):
     from pymavlink import mavutil
 
     try:
-        return mavutil.mavlink_connection(path, robust_parsing=True)
+        # the dialect named, not the process's current one (mavutil's is global: whoever
+        # set it last in this process would decide what this tlog holds)
+        return mavutil.mavlink_connection(path, robust_parsing=True, dialect=DIALECT)
     except Exception as e:  # pymavlink raises assorted types on unreadable files
         raise TlogError(f"{path}: cannot read as a tlog ({e})") from None
 
@@ -79,9 +85,10 @@ def _messages(path: str, type_: str | None = None):
 
 
 def _message_class(name: str):
-    from pymavlink import mavutil
+    import importlib
 
-    for cls in mavutil.mavlink.mavlink_map.values():
+    dialect = importlib.import_module(f"pymavlink.dialects.v20.{DIALECT}")
+    for cls in dialect.mavlink_map.values():
         if cls.msgname == name:
             return cls
     raise TlogError(f"unknown MAVLink message {name!r}")

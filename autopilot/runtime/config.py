@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
+from autopilot.geodetic import GeoOrigin
 from autopilot.vehicle import Vehicle
 
 from .nav_port import NAV_COMPID, NAV_SYSID
@@ -78,3 +79,13 @@ class RuntimeConfig:
     model: str = "3dof"  # "6dof": the 3-D autopilot (autopilot.runtime.loop3, cycle3)
     path3d: object | None = None  # with 6dof: the 3-D path (autopilot.path3d)
     vehicle6: object | None = None  # with 6dof: the 6-DOF model (autopilot.vehicle6.Vehicle6)
+    #: --mission-store FILE: the held mission kept on disk (its directory exists; gcs_mission)
+    mission_store: str | None = None
+    #: --mission FILE: a mission (autopilot.mission.MissionItem, checked) uploaded at start
+    mission_items: tuple = ()
+    #: --origin LAT,LON[,ALT]: the local frame's geodetic origin (None: none until a GCS sets it)
+    origin: GeoOrigin | None = None
+    #: with 6dof and --mission: the mission flown (autopilot.mission_flight.MissionFlight; its
+    #: path is path3d) and the horizontal path parameter [m] where it ends the dive (inf: never)
+    mission_flight: object | None = None
+    mission_end_s: float = float("inf")

@@ -29,10 +29,9 @@ disarmed; every other mode UNSUPPORTED, with a STATUSTEXT. AVAILABLE_MODES / CUR
 request (:data:`.gcs_services.MODES`).
 
 The small services, by :mod:`.gcs_services` (:attr:`GcsPort.services`): MAVLink FTP of the
-parameter file ``@PARAM/param.pck`` (:mod:`.mavftp`), TIMESYNC, SYSTEM_TIME, and the missions:
-none are held (MISSION_REQUEST_LIST: MISSION_COUNT 0 of its mission_type; an upload: MISSION_ACK
-UNSUPPORTED; MISSION_CLEAR_ALL: ACCEPTED; MISSION_SET_CURRENT: MISSION_CURRENT with no mission;
-MISSION_REQUEST_INT: INVALID_SEQUENCE). So QGroundControl and MAVProxy do not retry.
+parameter file ``@PARAM/param.pck`` (:mod:`.mavftp`), TIMESYNC, SYSTEM_TIME, and the mission
+protocol and the geodetic origin (:mod:`.gcs_mission`: one mission held, uploaded, downloaded,
+stored; SET_GPS_GLOBAL_ORIGIN, MAV_CMD_DO_SET_MISSION_CURRENT, REQUEST_MESSAGE 49).
 
 GCS_REQ_SIGN = 1 refuses every unsigned command (PARAM_SET, COMMAND_LONG/INT, SET_MODE,
 mission writes: :data:`COMMAND_IDS`) with a refusal reply (the signing: :mod:`.gcs_signing`).

@@ -4,7 +4,8 @@ The protocol as a ground station sees it is described in docs/gcs.md, and in the
 the parts of the port, one job each: telemetry (:mod:`.gcs_telemetry`: the messages, their
 schedule and rates), commands (:mod:`.gcs_commands`: the parameter protocol, the commands, the
 modes), the receive budget (:mod:`.gcs_receive`: flooding), signing (:mod:`.gcs_signing`) and
-the small services (:mod:`.gcs_services`). This module is the port itself (:class:`GcsPort`):
+the small services (:mod:`.gcs_services`; the mission and the origin: :mod:`.gcs_mission`).
+This module is the port itself (:class:`GcsPort`):
 its peers and destinations, sending, STATUSTEXT; and the one import path of the parts.
 
 Telemetry goes to every GCS peer heard from in the last 30 s (:data:`PEER_TIMEOUT_S`, as
@@ -18,7 +19,9 @@ from __future__ import annotations
 import functools
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+
+from autopilot.geodetic import GeoOrigin
 
 from .gcs_commands import _NAMES, COMMAND_IDS, GcsCommandHandler, GcsCommands
 from .gcs_receive import (
@@ -77,7 +80,12 @@ class GcsPort(GcsTelemetry, GcsReceive, GcsCommandHandler, GcsSigning):
     command protocols through :class:`GcsCommands`. It knows nothing else of the runtime."""
 
     def __init__(self, ep: UdpEndpoint, status: Callable[[], GcsStatus], commands: GcsCommands,
-                 targets=(), fast_hz: float = 10.0, signing_key: bytes | None = None) -> None:
+                 targets=(), fast_hz: float = 10.0, signing_key: bytes | None = None, *,
+                 mission_store: str | None = None, mission_items: Sequence = (),
+                 origin: GeoOrigin | None = None) -> None:
+        """``mission_store``, ``mission_items``, ``origin``: ``--mission-store``,
+        ``--mission``'s items, ``--origin`` (:mod:`.gcs_mission`). Raises ValueError when
+        ``mission_items`` are not held (refused by the check, or not stored)."""
         self.status = status
         self.cmd = commands
         self.heard_any = False
@@ -115,6 +123,10 @@ class GcsPort(GcsTelemetry, GcsReceive, GcsCommandHandler, GcsSigning):
                          "messages_deferred": 0, "unsigned_refused": 0}
         if signing_key is not None:
             sign_link(ep.mav, signing_key)
+        #: the mission service's configuration (:class:`.gcs_mission.GcsMission`)
+        self.mission_cfg = {"store_path": mission_store, "items": tuple(mission_items),
+                            "origin": origin}
+        self.services  # noqa: B018 - made now: the stored mission is loaded at start
 
     def targets_known(self) -> bool:
         """A ground station is configured or has spoken (the GCS-lost failsafe applies)."""
@@ -174,10 +186,26 @@ class GcsPort(GcsTelemetry, GcsReceive, GcsCommandHandler, GcsSigning):
         self._inbox.extend((m, addr) for m in msgs)
         self._drain()
 
+    def tick(self) -> None:
+        """Once per control tick (:meth:`.gcs_receive.GcsReceive.tick`: the parameter stream's
+        share, a new receive budget), and the mission protocol's clock
+        (:meth:`.gcs_mission.GcsMission.tick`: an upload's re-requests and timeout)."""
+        super().tick()
+        self.services.mission.tick()
+
+    @property
+    def mission(self):
+        """The mission and the geodetic origin (:class:`.gcs_mission.GcsMission`): what the
+        flight code reads (``mission.server.items``, ``.version``, ``.current``,
+        ``.resume_pending``, ``mission.origin``) and tells (``mission.set_current(seq)``,
+        ``mission.reached(seq)``)."""
+        return self.services.mission
+
     @functools.cached_property
     def services(self):
         """The small services (:class:`.gcs_services.GcsServices`: FTP, TIMESYNC,
-        SYSTEM_TIME, HOME_POSITION, missions, AVAILABLE_MODES), made on first use."""
+        SYSTEM_TIME, HOME_POSITION, missions and the origin, AVAILABLE_MODES), made with the
+        port."""
         from .gcs_services import GcsServices  # on first use: the FTP server, the modes table
 
         return GcsServices(self)

@@ -13,18 +13,18 @@ SYSTEM_TIME                    our SYSTEM_TIME: time_unix_usec 0 (no trusted UTC
                                under water), time_boot_ms (at most one answer per second)
 MAV_CMD_GET_HOME_POSITION,     HOME_POSITION: the local origin the vehicle started from
 REQUEST_MESSAGE 242            (x = y = z = 0 of LOCAL_POSITION_NED; latitude, longitude,
-                               altitude 0: unknown, there is no GNSS)
+                               altitude: the geodetic origin, 0 (unknown) without one)
 REQUEST_MESSAGE 2              SYSTEM_TIME
+REQUEST_MESSAGE 49             GPS_GLOBAL_ORIGIN (no origin: FAILED)
 REQUEST_MESSAGE 435            AVAILABLE_MODES, one per mode (param2 = 0) or the one asked
                                (param2 = its 1-based index; beyond: DENIED) (:data:`MODES`)
 REQUEST_MESSAGE 436            CURRENT_MODE
-MISSION_REQUEST_LIST           MISSION_COUNT 0 of its mission_type (no mission is held)
-MISSION_COUNT (an upload)      MISSION_ACK MAV_MISSION_UNSUPPORTED
-MISSION_CLEAR_ALL              MISSION_ACK MAV_MISSION_ACCEPTED (there is nothing to clear)
-MISSION_SET_CURRENT            MISSION_CURRENT seq 0, total UINT16_MAX (no mission),
-                               mission_state NO_MISSION, mission_mode 2 (not in mission mode)
-MISSION_REQUEST_INT /          MISSION_ACK MAV_MISSION_INVALID_SEQUENCE (no such item)
-MISSION_REQUEST
+MISSION_* (all types)          the mission protocol (:mod:`.gcs_mission`,
+                               :class:`.mission_server.MissionServer`): a mission is held,
+                               uploaded, downloaded, stored; fence and rally: none
+SET_GPS_GLOBAL_ORIGIN          the geodetic origin set (:mod:`.gcs_mission`): GPS_GLOBAL_ORIGIN
+                               and HOME_POSITION to every GCS
+MAV_CMD_DO_SET_MISSION_CURRENT the current item set: MISSION_CURRENT to every GCS
 =============================  ===============================================================
 
 Times are the monotonic clock since the autopilot process started (:func:`boot_us`): the
@@ -38,7 +38,7 @@ pymavlink 2.4.50's common.xml: they are built from its ``development`` dialect a
 GCS link like any other message (CRC extra of their own); a station with the common dialect
 only (MAVProxy's ardupilotmega) sees them as unknown and ignores them.
 
-Missions live here and only here (another mission service replaces :class:`Missions`).
+Missions and the origin are :mod:`.gcs_mission`'s (:attr:`GcsServices.mission`).
 """
 
 from __future__ import annotations
@@ -54,6 +54,7 @@ from pymavlink.dialects.v20 import development as dev
 
 from autopilot.params import PARAM_TABLE
 
+from .gcs_mission import GcsMission
 from .mavftp import PARAM_FILE, FtpServer, encode_param_pck
 from .mavlink_codec import AUTOPILOT_SYSID, BadInput, mavlink
 from .vehicle_modes import SUB_ALT_HOLD, SUB_STABILIZE, SUB_SURFACE, SUB_SURFTRAK, vehicle_mode
@@ -61,8 +62,7 @@ from .vehicle_modes import SUB_ALT_HOLD, SUB_STABILIZE, SUB_SURFACE, SUB_SURFTRA
 if TYPE_CHECKING:  # the port hands itself over at run time: no import circle
     from .gcs_port import GcsPort
 
-__all__ = ["GcsServices", "Missions", "ModeInfo", "MODES", "SERVICE_IDS", "boot_us",
-           "FTP_BYTES_PER_S"]
+__all__ = ["GcsServices", "ModeInfo", "MODES", "SERVICE_IDS", "boot_us", "FTP_BYTES_PER_S"]
 
 log = logging.getLogger(__name__)
 M = mavlink
@@ -123,44 +123,7 @@ MODES: tuple[ModeInfo, ...] = (
 #: the messages :meth:`GcsServices.handle` answers
 SERVICE_IDS = frozenset((
     M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL, M.MAVLINK_MSG_ID_TIMESYNC,
-    M.MAVLINK_MSG_ID_SYSTEM_TIME, M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST,
-    M.MAVLINK_MSG_ID_MISSION_COUNT, M.MAVLINK_MSG_ID_MISSION_CLEAR_ALL,
-    M.MAVLINK_MSG_ID_MISSION_SET_CURRENT, M.MAVLINK_MSG_ID_MISSION_REQUEST_INT,
-    M.MAVLINK_MSG_ID_MISSION_REQUEST))
-
-
-class Missions:
-    """The mission protocol with no mission held (all mission types: mission, fence, rally)."""
-
-    IDS = frozenset((
-        M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST, M.MAVLINK_MSG_ID_MISSION_COUNT,
-        M.MAVLINK_MSG_ID_MISSION_CLEAR_ALL, M.MAVLINK_MSG_ID_MISSION_SET_CURRENT,
-        M.MAVLINK_MSG_ID_MISSION_REQUEST_INT, M.MAVLINK_MSG_ID_MISSION_REQUEST))
-
-    def __init__(self, port: GcsPort) -> None:
-        self.port = port
-
-    def handle(self, m, addr) -> None:
-        """Answer a mission message addressed to us (others are ignored)."""
-        if not self.port._for_us(m):
-            return
-        mid = m.get_msgId()
-        to = (m.get_srcSystem(), m.get_srcComponent())
-        mtype = getattr(m, "mission_type", M.MAV_MISSION_TYPE_MISSION)
-        if mid == M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST:  # the list is empty
-            reply = M.MAVLink_mission_count_message(*to, 0, mtype)
-        elif mid == M.MAVLINK_MSG_ID_MISSION_COUNT:  # an upload: refused at once (no retries)
-            reply = M.MAVLink_mission_ack_message(*to, M.MAV_MISSION_UNSUPPORTED, mtype)
-        elif mid == M.MAVLINK_MSG_ID_MISSION_CLEAR_ALL:  # nothing to clear: done
-            reply = M.MAVLink_mission_ack_message(*to, M.MAV_MISSION_ACCEPTED, mtype)
-        elif mid == M.MAVLINK_MSG_ID_MISSION_SET_CURRENT:  # the spec: MISSION_CURRENT
-            reply = M.MAVLink_mission_current_message(0, 0xFFFF, M.MISSION_STATE_NO_MISSION, 2)
-            self.port.statustext(M.MAV_SEVERITY_WARNING,
-                                 f"no mission: MISSION_SET_CURRENT {m.seq} ignored",
-                                 key="mission_set_current", min_interval=1.0)
-        else:  # MISSION_REQUEST_INT / MISSION_REQUEST: no item of any sequence number
-            reply = M.MAVLink_mission_ack_message(*to, M.MAV_MISSION_INVALID_SEQUENCE, mtype)
-        self.port.send(reply, [addr])
+    M.MAVLINK_MSG_ID_SYSTEM_TIME)) | GcsMission.IDS
 
 
 class GcsServices:
@@ -168,7 +131,9 @@ class GcsServices:
 
     def __init__(self, port: GcsPort) -> None:
         self.port = port
-        self.missions = Missions(port)
+        #: the mission and the origin (the port's ``mission_cfg``: --mission-store, --mission,
+        #: --origin). Raises ValueError when --mission's items are not held
+        self.mission = GcsMission(port, **getattr(port, "mission_cfg", {}), time_us=boot_us)
         self.ftp = FtpServer({PARAM_FILE: self.param_file})
         self._ftp_tokens = FTP_BURST_BYTES
         self._ftp_t = time.monotonic()
@@ -181,8 +146,8 @@ class GcsServices:
         mid = m.get_msgId()
         if mid not in SERVICE_IDS:
             return False
-        if mid in Missions.IDS:
-            self.missions.handle(m, addr)
+        if mid in GcsMission.IDS:
+            self.mission.handle(m, addr)
         elif mid == M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL:
             self.file_transfer(m, addr)
         elif mid == M.MAVLINK_MSG_ID_TIMESYNC:
@@ -242,10 +207,15 @@ class GcsServices:
         if cmd == M.MAV_CMD_GET_HOME_POSITION:
             self.port.send(self.home_position(), [addr])
             return M.MAV_RESULT_ACCEPTED
+        if cmd == M.MAV_CMD_DO_SET_MISSION_CURRENT:
+            return self.mission.command(cmd, p, addr)
         if cmd != M.MAV_CMD_REQUEST_MESSAGE:
             return None
         if not all(math.isfinite(v) for v in p[:2]):
             return None  # not a message id this module knows (the port answers UNSUPPORTED)
+        res = self.mission.command(cmd, p, addr)  # GPS_GLOBAL_ORIGIN
+        if res is not None:
+            return res
         want = int(p[0])
         if want == M.MAVLINK_MSG_ID_HOME_POSITION:
             self.port.send(self.home_position(), [addr])
@@ -272,8 +242,12 @@ class GcsServices:
         return M.MAVLink_system_time_message(0, (boot_us() // 1000) & 0xFFFFFFFF)
 
     def home_position(self) -> Any:
-        """The local origin (LOCAL_POSITION_NED's 0, 0, 0): no GNSS, so no latitude or
-        longitude (0); q = identity (level, heading north); time_usec = now since boot."""
+        """The local origin (LOCAL_POSITION_NED's 0, 0, 0) at the geodetic origin; without one
+        (no GNSS) latitude, longitude and altitude 0; q = identity (level, heading north);
+        time_usec = now since boot."""
+        home = self.mission.home_position()
+        if home is not None:
+            return home
         return M.MAVLink_home_position_message(0, 0, 0, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
                                                0.0, 0.0, 0.0, boot_us())
 

@@ -30,8 +30,22 @@ SYS_STATUS                  1 Hz   load = busy fraction of the control loop (per
                                    plant port [c%]
 NAMED_VALUE_INT SIG_REFUSE  1 Hz   (signing only) packets refused on the GCS port for a missing
    (SIG_REFUSE)                    or bad signature, since start
-ATTITUDE                    10 Hz  pitch = theta, pitchspeed = q (roll = yaw = 0)
-LOCAL_POSITION_NED          10 Hz  x, z and the earth-frame velocity of (1) (y = 0)
+ATTITUDE                    10 Hz  roll, pitch, yaw and their rates: the 6-DOF sample's phi,
+                                   theta, psi, p, q, r (3-D loop); the vertical plane's theta, q
+                                   (roll = yaw = 0, their rates 0)
+LOCAL_POSITION_NED          10 Hz  x, y, z and the NED velocity (the body velocity u, v, w
+                                   rotated by phi, theta, psi; vertical plane: y = vy = 0, the
+                                   earth-frame velocity of (1))
+GLOBAL_POSITION_INT         3 Hz   (with a geodetic origin only) lat, lon of LOCAL_POSITION_NED's
+                                   x, y, z at the origin (:mod:`autopilot.geodetic`), alt, depth
+                                   as relative_alt, the NED velocity, hdg (:mod:`.gcs_geo`)
+VFR_HUD                     10 Hz  airspeed = u, groundspeed, heading = psi, throttle 0, alt = -z
+                                   (depth as a negative altitude, as ArduSub), climb = -vz
+DISTANCE_SENSOR             3 Hz   the estimated altitude above the seabed (the seabed terms'
+                                   alt_hat of the last step, bottom following only; none sent
+                                   while unknown), min / max = SB_R_MIN_M / SB_R_MAX_M
+MISSION_CURRENT             1 Hz   seq, total, mission_state, mission_mode of the held mission
+                                   (:mod:`.gcs_mission`)
 NAMED_VALUE_FLOAT FIN_CMD,  10 Hz  fin command delta_c sent, fin angle delta reported [rad]
   FIN_ANG (FIN)
 NAMED_VALUE_FLOAT Z_E, V_E  10 Hz  guidance errors z_e [m], v_e [rad]
@@ -60,16 +74,21 @@ import math
 from collections.abc import Mapping
 from typing import Any, NamedTuple
 
-from .mavlink_codec import BadInput, mavlink
+from . import gcs_geo
+from .gcs_geo import DISTANCE_MAX_CM, NavSnapshot
+from .mavlink_codec import BadInput, Sample3, mavlink
 from .vehicle_modes import vehicle_mode
 
 __all__ = ["GcsStatus", "GcsTelemetry", "TELEMETRY", "FAST_KEYS", "MAX_TELEMETRY_HZ",
-           "MESSAGE_KEYS", "DATA_STREAMS", "max_rate_hz"]
+           "MESSAGE_KEYS", "DATA_STREAMS", "max_rate_hz", "nav_snapshot"]
 
 #: rate key -> default rate [Hz] (the fast group's rate is set by --telemetry-hz); SIG_REFUSE
-#: only with signing
+#: only with signing. The map's messages at ArduSub's default stream rates (SRn_POSITION 3 Hz,
+#: SRn_EXTRA2 10 Hz, SRn_EXTRA3 3 Hz); MISSION_CURRENT with SYS_STATUS (EXTENDED_STATUS) at 1 Hz
 TELEMETRY = {"HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "SIG_REFUSE": 1.0, "ATTITUDE": 10.0,
-             "LOCAL_POSITION_NED": 10.0, "FIN": 10.0, "GUID": 10.0, "GUID_ERR": 10.0}
+             "LOCAL_POSITION_NED": 10.0, "FIN": 10.0, "GUID": 10.0, "GUID_ERR": 10.0,
+             "GLOBAL_POSITION_INT": 3.0, "VFR_HUD": 10.0, "DISTANCE_SENSOR": 3.0,
+             "MISSION_CURRENT": 1.0}
 FAST_KEYS = ("ATTITUDE", "LOCAL_POSITION_NED", "FIN", "GUID", "GUID_ERR")
 #: the telemetry rate bound [Hz] (also never above CTRL_RATE_HZ: :func:`max_rate_hz`)
 MAX_TELEMETRY_HZ = 50.0
@@ -82,17 +101,27 @@ MESSAGE_KEYS = {
     mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: ("FIN", "GUID"),
     mavlink.MAVLINK_MSG_ID_NAMED_VALUE_INT: ("SIG_REFUSE",),
     mavlink.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY: ("GUID_ERR",),
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: ("GLOBAL_POSITION_INT",),
+    mavlink.MAVLINK_MSG_ID_VFR_HUD: ("VFR_HUD",),
+    mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR: ("DISTANCE_SENSOR",),
+    mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: ("MISSION_CURRENT",),
 }
-#: REQUEST_DATA_STREAM: ArduPilot's stream ids -> rate keys (HEARTBEAT is in no stream; the
-#: streams not listed hold nothing this autopilot sends). RAW_CONTROLLER: the controller's own
-#: values (fin command and angle, guidance errors).
+#: REQUEST_DATA_STREAM: ArduPilot's stream ids -> rate keys, as ArduPilot's GCS_MAVLink stream
+#: tables put the messages (HEARTBEAT is in no stream; the streams not listed hold nothing this
+#: autopilot sends). RAW_CONTROLLER: the controller's own values (fin command and angle,
+#: guidance errors).
 DATA_STREAMS = {
-    mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS", "SIG_REFUSE"),
-    mavlink.MAV_DATA_STREAM_POSITION: ("LOCAL_POSITION_NED",),
+    mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS", "SIG_REFUSE", "MISSION_CURRENT"),
+    mavlink.MAV_DATA_STREAM_POSITION: ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT"),
     mavlink.MAV_DATA_STREAM_EXTRA1: ("ATTITUDE",),
+    mavlink.MAV_DATA_STREAM_EXTRA2: ("VFR_HUD",),
+    mavlink.MAV_DATA_STREAM_EXTRA3: ("DISTANCE_SENSOR",),
     mavlink.MAV_DATA_STREAM_RAW_CONTROLLER: ("FIN", "GUID", "GUID_ERR"),
 }
 DATA_STREAMS[mavlink.MAV_DATA_STREAM_ALL] = tuple(k for v in DATA_STREAMS.values() for k in v)
+#: the rate keys of the map's messages (:mod:`.gcs_geo`'s builders of a NavSnapshot)
+_MAP_KEYS = frozenset(("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "VFR_HUD",
+                       "DISTANCE_SENSOR"))
 
 
 class GcsStatus(NamedTuple):
@@ -113,6 +142,12 @@ class GcsStatus(NamedTuple):
     s: float  # path parameter
     sb_enable: int = 0  # SB_ENABLE: bottom following (the path source)
     action: int = 0  # the supervisor's action of the active triggers (supervisor.Action)
+    #: the flight code flies the held mission (AUTO): MISSION_CURRENT mission_mode 1 (else 2);
+    #: armed in AUTO, the mission cannot change (uploads, clear, the origin: refused)
+    auto_mode: bool = False
+    #: MISSION_STATE the flight code reports (ACTIVE, PAUSED, COMPLETE, ...); 0 (UNKNOWN): the
+    #: port's own: NO_MISSION without items, ACTIVE armed in AUTO, NOT_STARTED otherwise
+    mission_state: int = 0
 
 
 def max_rate_hz(ctrl_rate_hz: float) -> float:
@@ -121,10 +156,36 @@ def max_rate_hz(ctrl_rate_hz: float) -> float:
     return min(MAX_TELEMETRY_HZ, float(ctrl_rate_hz))
 
 
+def nav_snapshot(smp: Any, ms: int, diag: Any = None) -> NavSnapshot | None:
+    """The map's :class:`.gcs_geo.NavSnapshot` of a navigation sample at ``ms`` [ms since boot]
+    (None without a sample): a 6-DOF :class:`.mavlink_codec.Sample3` as it is (the NED velocity
+    is the body velocity rotated by phi, theta, psi), the vertical plane's sample with y = 0,
+    roll = yaw = 0. ``altitude_m``: the seabed terms' alt_hat of ``diag`` (NaN without)."""
+    if smp is None:
+        return None
+    sb = getattr(diag, "sb", None)
+    alt = math.nan if sb is None else sb.alt_hat
+    if isinstance(smp, Sample3):
+        cf, sf = math.cos(smp.phi), math.sin(smp.phi)
+        ct, st = math.cos(smp.theta), math.sin(smp.theta)
+        cp, sp = math.cos(smp.psi), math.sin(smp.psi)
+        u, v, w = smp.u, smp.v, smp.w  # R = Rz(psi) Ry(theta) Rx(phi), body -> NED
+        vx = ct * cp * u + (sf * st * cp - cf * sp) * v + (cf * st * cp + sf * sp) * w
+        vy = ct * sp * u + (sf * st * sp + cf * cp) * v + (cf * st * sp - sf * cp) * w
+        vz = -st * u + sf * ct * v + cf * ct * w
+        return NavSnapshot(ms, smp.x, smp.y, smp.z, vx, vy, vz, smp.phi, smp.theta, smp.psi,
+                           smp.p, smp.q, smp.r, u, alt)
+    ct, st = math.cos(smp.theta), math.sin(smp.theta)
+    return NavSnapshot(ms, smp.x, 0.0, smp.z, smp.u * ct + smp.w * st, 0.0,
+                       -smp.u * st + smp.w * ct, 0.0, smp.theta, 0.0, 0.0, smp.q, 0.0, smp.u, alt)
+
+
 class GcsTelemetry:
     """The telemetry of the ground-station port and its rates
     (a part of :class:`.gcs_port.GcsPort`, which holds the state these methods use: the
     endpoint ``ep``, the callbacks ``cmd``, ``status``, and the counters it sets up)."""
+
+    _nav_memo: tuple | None = None  # (snapshot, ms, its NavSnapshot): :meth:`_nav`
 
     # --- telemetry ---------------------------------------------------------------------
     def heartbeat(self, ap: GcsStatus | None = None):
@@ -170,18 +231,34 @@ class GcsTelemetry:
             drop, sat(e1 + e2 + e3 + e4), sat(e1), sat(e2), sat(e3), sat(e4), 0, 0, 0,
         )
 
+    def _nav(self, ms: int, ap: GcsStatus) -> NavSnapshot | None:
+        """The snapshot's :func:`nav_snapshot` (made once per snapshot and time)."""
+        memo = self._nav_memo
+        if memo is None or memo[0] is not ap or memo[1] != ms:
+            memo = self._nav_memo = (ap, ms, nav_snapshot(ap.sample, ms, ap.diag))
+        return memo[2]
+
     def fast(self, key: str, ms: int, ap: GcsStatus):
-        smp = ap.sample
-        if key == "ATTITUDE":
-            if smp is None:
+        if key == "MISSION_CURRENT":
+            return [self.services.mission.mission_current(ap)]
+        if key in _MAP_KEYS:
+            nav = self._nav(ms, ap)
+            if nav is None:
                 return []
-            return [mavlink.MAVLink_attitude_message(ms, 0.0, smp.theta, 0.0, 0.0, smp.q, 0.0)]
-        if key == "LOCAL_POSITION_NED":
-            if smp is None:
+            if key == "ATTITUDE":
+                return [gcs_geo.attitude(nav)]
+            if key == "LOCAL_POSITION_NED":
+                return [gcs_geo.local_position_ned(nav)]
+            if key == "VFR_HUD":
+                return [gcs_geo.vfr_hud(nav)]
+            if key == "GLOBAL_POSITION_INT":
+                origin = self.services.mission.origin
+                return [] if origin is None else [gcs_geo.global_position_int(origin, nav)]
+            if not math.isfinite(nav.altitude_m):  # DISTANCE_SENSOR: unknown, not sent
                 return []
-            ct, st = math.cos(smp.theta), math.sin(smp.theta)
-            return [mavlink.MAVLink_local_position_ned_message(
-                ms, smp.x, 0.0, smp.z, smp.u * ct + smp.w * st, 0.0, -smp.u * st + smp.w * ct)]
+            lo, hi = (min(DISTANCE_MAX_CM, max(0, round(self.cmd.get_param(n) * 100.0)))
+                      for n in ("SB_R_MIN_M", "SB_R_MAX_M"))
+            return [gcs_geo.distance_sensor_down(nav, min(lo, hi), hi)]
         if key == "FIN":
             return [mavlink.MAVLink_named_value_float_message(ms, b"FIN_CMD", ap.cmd),
                     mavlink.MAVLink_named_value_float_message(ms, b"FIN_ANG", ap.fin_angle)]
@@ -231,6 +308,7 @@ class GcsTelemetry:
             due[key] = now_us + period if nxt is None or now_us - nxt >= period else nxt + period
             if snap is None:
                 snap = self.status()
+                self.services.mission.observe(snap)  # armed in AUTO or not (the resume flag)
             if key == "HEARTBEAT":
                 out.append(self.heartbeat(snap))
             elif key == "SYS_STATUS":

@@ -124,7 +124,8 @@ class Autopilot:
             arm=cmdr.arm, disarm=cmdr.disarm, set_param=cmdr.set_param,
             get_param=lambda n: cmdr.params[n], heard=self._gcs_heard,
             event=lambda sev, text: self.rec.event(self._now(), sev, text)),
-            rc.gcs_targets, rc.telemetry_hz, rc.signing_key)
+            rc.gcs_targets, rc.telemetry_hz, rc.signing_key, mission_store=rc.mission_store,
+            mission_items=rc.mission_items, origin=rc.origin)
         self.stats = LoopStats()
         self.surface_bases: list[str] = []  # summary.json failsafe.surface_basis
         self.nav_lost = False  # the runtime's sensor failsafe

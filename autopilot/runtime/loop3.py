@@ -33,6 +33,8 @@ RUDDER_* triggers are on), and every cycle's commands go out as one pair
 
 from __future__ import annotations
 
+import math
+
 from autopilot import core
 from autopilot.core3d import Measurement3, along_track, make_config3
 from autopilot.cycle import CycleState, ServoReport
@@ -46,6 +48,9 @@ from .mavlink3d import Sample3
 
 __all__ = ["Autopilot3"]
 
+#: MAVLink's MISSION_STATE_COMPLETE (common.xml)
+_MISSION_STATE_COMPLETE = 5
+
 
 class Autopilot3(Autopilot):
     """The autopilot process flying the 3-D cycle (module doc). Raises ValueError without a
@@ -57,6 +62,9 @@ class Autopilot3(Autopilot):
         self.cs3: Cycle3State | None = None
         self._xi_set = False  # the vertical target placed at the first sample's xi
         self.rudder = 0.0  # rad, the last rudder command
+        self.auto_mode = False  # flying the held mission (armed with --mission): AUTO
+        self.mission_state = 0  # MISSION_STATE for MISSION_CURRENT (0: the port's own)
+        self._mission_seq = -1  # the item flown to, last told
         super().__init__(rc, wrap_links)
 
     # the vertical plane's cycle state: what the 2-D loop's bookkeeping reads and writes
@@ -79,7 +87,8 @@ class Autopilot3(Autopilot):
         self.cfg = self.c3.vert
         mk = self._make_step
         self.cc3 = Cycle3Config(self.c3, core.step if mk is None else mk(self.c3.vert),
-                                core.step if mk is None else mk(self.c3.horiz), True)
+                                core.step if mk is None else mk(self.c3.horiz), True,
+                                rc.mission_end_s)
         self.cc = self.cc3.vert
         if self.cs3 is None:
             self.cs3 = initial_cycle3_state(self.c3, 0.0, 0.0)
@@ -97,10 +106,33 @@ class Autopilot3(Autopilot):
     def _cycle(self, inp: Cycle3Input, t: float, k: int):
         """Run the 3-D cycle and publish what it decided; the rudder command goes with every
         answer of the navigation port."""
+        s0 = self.cs3.horiz.s
         self.cs3, o = cycle3(self.cc3, self.cs3, inp)
+        if self.rc.mission_flight is not None:
+            self._mission_progress(s0, self.cs3.horiz.s)
         self.rudder = o.rudder
         self.nav.rudder_cmd = o.rudder
         return self._publish(o, t, k)
+
+    def _mission_progress(self, s0: float, s1: float) -> None:
+        """The flown mission's progress to the ground stations (issue 25): armed, the vehicle
+        is in AUTO; each waypoint whose arc length s_wp the horizontal virtual target passed
+        (s0 -> s1 [m]) is MISSION_ITEM_REACHED, the item flown to MISSION_CURRENT; after the
+        end (the supervisor's MISSION_END) the mission is COMPLETE. Nothing here steers: the
+        path is the mission's (the shared cycle flies it)."""
+        plan = self.rc.mission_flight.plan
+        self.auto_mode = bool(self.armed)
+        if not (math.isfinite(s0) and math.isfinite(s1)):
+            return
+        mis = self.gcs.mission
+        for seq in plan.reached(s0, s1):
+            mis.reached(seq)
+        seq = plan.item_at(s1)
+        if seq != self._mission_seq:
+            self._mission_seq = seq
+            mis.set_current(seq)
+        if s1 >= self.rc.mission_end_s:
+            self.mission_state = _MISSION_STATE_COMPLETE
 
     def _send_servo(self, o, t: float, k: int) -> None:
         """Both fin pairs' commands of step ``k`` at ``t`` [s] on the CAN servo link."""

@@ -7,6 +7,7 @@
                   [--plant-signing-key FILE] [--plant-sysid 1] [--plant-compid 25]
                   [--can-key FILE]
                   [--core python|c] [--scenario FILE]
+                  [--mission-store FILE]
 
 The scenario options are those of ``auv-sim run`` (``--controller``, ``--param NAME=VALUE``,
 ``--rate``, ``--vehicle``, ``--disturbance``, ``--duration``; the initial state belongs to the
@@ -28,19 +29,24 @@ file (``--scenario``, :mod:`autopilot.flight_config`) is the one ``auv-sil`` han
 Fault injection is not part of the flight software: the SIL harness wraps the links
 (``sim_plant.processes.harness``).
 
-The plant is bound by its MAVLink ids (``--plant-sysid``, ``--plant-compid``: defaults those
-``auv-plant`` sends) and address (:mod:`autopilot.runtime.nav_port`); ``--plant-signing-key``
-signs the plant link (MAVLink 2 signing, as ``--signing-key`` the GCS link; ``auv-plant
---signing-key`` with the same key on the other side). On a vehicle the "plant" is the
-navigation source (the INS/DVL): ``--nav-port``, ``--nav-sysid``, ``--nav-compid`` and
-``--nav-signing-key`` are the same options as their ``--plant-*`` spellings.
+Missions (docs/gcs.md, "Missions"; :mod:`autopilot.runtime.gcs_mission`): the mission flown
+(``--mission FILE`` with ``--model 6dof``, :mod:`autopilot.mission_flight`) is also the one the
+ground station sees, held as if uploaded; the geodetic origin of telemetry and missions is
+``--origin LAT,LON[,ALT]`` (a negative latitude needs the ``=`` form,
+``--origin=-33.9,18.4``), else the mission's home, else none until a ground station sends
+SET_GPS_GLOBAL_ORIGIN. ``--mission-store FILE`` keeps the held mission (and its current item)
+on disk: a stored mission is held again at start (a corrupt file: one warning, no mission);
+``--mission`` replaces it (unless it is the same mission: then its current item is kept).
 
 Bad usage (an unknown option, a port that is not an integer in [0, 65535] or is in use, an
 output path that is a directory where a file is expected, a ``--gcs-bind`` that is not an
 IPv4 address of this host, not a directory where one is, or not
-writable, an unreadable key, a ``--tlog-epoch`` or ``SOURCE_DATE_EPOCH`` that is not whole
-seconds >= 0) gives one line ``auv-autopilot: error: ...`` on stderr and exit
-status 2, before anything runs.
+writable, an unreadable key, an ``--origin`` that is not LAT,LON[,ALT] within range
+(:func:`autopilot.geodetic.make_origin`), a ``--mission`` file that cannot be read, is not a
+mission file or holds a mission that is refused (:func:`autopilot.mission.check_mission`, the
+flight's checks), a ``--mission-store`` whose directory is missing or not writable, a
+``--tlog-epoch`` or ``SOURCE_DATE_EPOCH`` that is not whole seconds >= 0) gives one line
+``auv-autopilot: error: ...`` on stderr and exit status 2, before anything runs.
 
 Outputs in ``--out DIR``: ``log.csv`` and ``summary.json`` (as ``auv-sim run``, from the
 autopilot's view, plus link counters, timing, events), ``autopilot.tlog`` (every message sent
@@ -59,10 +65,12 @@ import time
 from collections.abc import Sequence
 
 from autopilot.flight_config import FlightConfig, ScenarioError, add_flight_args, flight_from_args
+from autopilot.geodetic import GeoOrigin
 from autopilot.params import ParamError, Params
 from autopilot.vehicle import VehicleError
 
 from .config import EXIT_STALL, LinkWrapper, RuntimeConfig, Stalled, gcs_bind_warning
+from .gcs_mission import read_mission_file
 from .gcs_port import load_signing_key
 from .loop import Autopilot
 from .nav_port import NAV_COMPID, NAV_SYSID
@@ -145,6 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tlog-epoch", default=None, metavar="SECONDS|now",
                    help="lockstep: the tlog's stamps are this epoch (whole s since 1970) + "
                    "simulated time (default: $SOURCE_DATE_EPOCH if set, else the start time)")
+    p.add_argument("--mission-store", default=None, metavar="FILE",
+                   help="keep the held mission (and its current item) in FILE; a stored "
+                   "mission is held again at start")
     p.add_argument("--out", default=None, help="output folder")
     return p
 
@@ -187,6 +198,19 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
         if getattr(a, name):
             check_output_file(getattr(a, name), f"--{name.replace('_', '-')}")
     tlog_epoch = resolve_epoch(a.tlog_epoch)  # ValueError: --tlog-epoch / SOURCE_DATE_EPOCH
+    # the mission and the origin are the flight configuration's (--mission, --origin; checked
+    # there): the ground station holds the mission flown, placed on the same origin (the one
+    # given, else the mission's home)
+    mf = sc.mission_flight()
+    origin = mf.origin if mf is not None else GeoOrigin(*sc.origin) if sc.origin else None
+    mission_items: tuple = ()
+    if sc.mission:
+        try:
+            mission_items = read_mission_file(sc.mission)
+        except ValueError as exc:
+            raise ValueError(f"--mission {exc}") from None
+    if a.mission_store:
+        check_output_file(a.mission_store, "--mission-store")
     key = _key(a.signing_key, "--signing-key")
     plant_key = _key(a.plant_signing_key, "--plant-signing-key")
     params = sc.core_params()
@@ -237,7 +261,8 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
         servo=sc.servo, servo_protocol=sc.servo_protocol, can_interface=a.can_interface,
         can_channel=a.can_channel, can_key=can_key,
         core_impl=a.core, rt_priority=a.rt_priority, tlog_epoch_s=tlog_epoch,
-        model=sc.model, **three,
+        model=sc.model, **three, mission_store=a.mission_store, mission_items=mission_items,
+        origin=origin,
         scenario_info={
             "controller": sc.controller, "duration_s": sc.duration_s,
             "disturbance": sc.disturbance, "preset": sc.preset, "params": dict(sc.params),
@@ -258,7 +283,9 @@ def _three_d(sc: FlightConfig) -> dict:
     from autopilot.vehicle6 import load_vehicle6
 
     v6 = load_vehicle6(vertical=sc.vehicle) if sc.vehicle else load_vehicle6()
-    return {"path3d": sc.path3d(), "vehicle6": v6}
+    mf = sc.mission_flight()
+    return {"path3d": sc.path3d(), "vehicle6": v6,
+            "mission_flight": mf, "mission_end_s": sc.mission_end_s()}
 
 
 def main(argv: Sequence[str] | None = None, *, wrap_links: LinkWrapper | None = None) -> int:

@@ -2,7 +2,8 @@
 
 :class:`LoopStats` are the counters and CPU timing the loop keeps; :func:`summary` is the
 process's summary.json (the recorder's figures of the log, then ``runtime``,
-``timing_us_per_step``, ``realtime``, ``link``, ``param_changes``, ``failsafe``, ``servo``, the
+``timing_us_per_step``, ``realtime``, ``link`` (``link.gcs.mission``: the held mission, the
+origin, the mission protocol's counters), ``param_changes``, ``failsafe``, ``servo``, the
 tlog's). The keys are read by scripts and the SIL's merge: they do not change with the code's
 names (the navigation link stays ``plant``). :func:`write` writes log.csv and summary.json at
 the end, :func:`write_ready` the ready file (``auv-sil`` waits for it), :func:`progress` the
@@ -56,7 +57,11 @@ def load(ap: Autopilot) -> float:
 
 
 def gcs_status(ap: Autopilot) -> GcsStatus:
-    """The snapshot the ground-station port reports from (HEARTBEAT, SYS_STATUS, ...)."""
+    """The snapshot the ground-station port reports from (HEARTBEAT, SYS_STATUS, ...).
+
+    The mission's part is the flight code's, set on the loop: ``ap.auto_mode`` (bool: the
+    held mission is flown, AUTO) and ``ap.mission_state`` (MISSION_STATE, 0: the port's own);
+    a loop without them is not in AUTO (:class:`.gcs_telemetry.GcsStatus`)."""
     d = ap.cs.last_diag
     p = ap.params
     action = max((int(action_of(p, tr)) for tr in ap.sup_active), default=0)
@@ -64,7 +69,9 @@ def gcs_status(ap: Autopilot) -> GcsStatus:
     return GcsStatus(ap.armed, ap.nav_lost, ap.nav_lost or bool(ap.sup_active),
                      int(p.ctrl_type), nav.decoder.counts, nav.decoder.datagrams,
                      nav.dropped, None if ap.lockstep else ap.load(), ap.last_sample,
-                     ap.cmd, nav.fin_angle, d, ap.cs.core.s, int(p.sb_enable), action)
+                     ap.cmd, nav.fin_angle, d, ap.cs.core.s, int(p.sb_enable), action,
+                     bool(getattr(ap, "auto_mode", False)),
+                     int(getattr(ap, "mission_state", 0)))
 
 
 def summary(ap: Autopilot, wall: float, exit_reason: str) -> dict:
@@ -118,7 +125,8 @@ def summary(ap: Autopilot, wall: float, exit_reason: str) -> dict:
                 "rx_limit": dict(gcs.rx_limit),
                 "param_stream": gcs.params_out.stats(),
                 "ftp": {**gcs.services.ftp.counts,
-                        "dropped_rate": gcs.services.ftp_dropped}},
+                        "dropped_rate": gcs.services.ftp_dropped},
+                "mission": gcs.mission.summary()},
     }
     cmdr = ap.commander
     out["param_changes"] = cmdr.param_change_list()

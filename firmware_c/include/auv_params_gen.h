@@ -5,7 +5,7 @@
 #ifndef AUV_PARAMS_GEN_H
 #define AUV_PARAMS_GEN_H
 
-#define AUV_N_PARAMS 94
+#define AUV_N_PARAMS 98
 
 /** Parameter indices, in table order. */
 enum auv_param_id {
@@ -70,39 +70,43 @@ enum auv_param_id {
     AUV_P_FS_ACT_SRV = 58, /**< int [enum] Action on servo silent / faulted / not following (default surface). */
     AUV_P_FS_ACT_CORE = 59, /**< int [enum] Action on a non-finite or runaway estimate (default neutral: level pitch). */
     AUV_P_FS_ACT_ENV = 60, /**< int [enum] Action on leaving the envelope: pitch, depth, height (default surface). */
-    AUV_P_FS_ACT_GCS = 61, /**< int [enum] Action on ground-station link lost while armed (default surface). */
-    AUV_P_ARMING_CHECK = 62, /**< int [bitmask] Pre-arm checks, ArduPilot's bitmask: 1 = all. This autopilot has one, fresh navigation (a valid sample, no sensor failsafe), and it cannot be switched off: 0 is refused. Force-arming (COMPONENT_ARM_DISARM param2 = 21196) is the one-shot override. So MAVProxy does not say 'Arming checks disabled'. */
-    AUV_P_GCS_REQ_SIGN = 63, /**< int [bool] 1 = refuse every unsigned command from a ground station (PARAM_SET, COMMAND_LONG/INT, SET_MODE, mission writes); telemetry and reads still answered. auv-autopilot --gcs-require-signing sets it and needs --signing-key; set to 1 without a key the link is read-only until restart. */
-    AUV_P_GCS_ARMED_EDIT = 64, /**< int [bool] 1 = the armed_lock parameters (FS_*, FIN_DC_MAX_DEG, SB_ALT_M and its bounds, GCS_REQ_SIGN) may be changed while armed; 0 = refused (PERMISSION_DENIED) until disarmed, as PX4's safety parameters. Itself locked while armed. */
-    AUV_P_SB_ENABLE = 65, /**< int [bool] Path source: 0 = the configured path (the paper's (40) unless told otherwise), 1 = follow the seabed: the path z_d(x) = b_hat(x) - SB_ALT_M is built online from the down-looking ranges (altimeter, DVL beams). */
-    AUV_P_SB_ALT_M = 66, /**< float [m] Altitude set-point above the estimated seabed. */
-    AUV_P_SB_CELL_M = 67, /**< float [m] Along-track size of a cell of the seabed estimate's grid (SB_N_CELLS cells move with the vehicle). */
-    AUV_P_SB_FORGET_N = 68, /**< int [readings] A cell's bottom depth is the running mean of its readings up to this many, then an exponential mean of weight 1/SB_FORGET_N per reading (it forgets with that memory). */
-    AUV_P_SB_GATE_M = 69, /**< float [m] Outlier gate: a bottom point further than this from the estimate at its x is rejected (reason GATE). */
-    AUV_P_SB_GATE_N = 70, /**< int [readings] A beam's consecutive gated readings that agree with each other within SB_GATE_M are a real change of the seabed (a step), not outliers: the last is accepted and restarts its cell. */
-    AUV_P_SB_MAX_AGE_S = 71, /**< float [s] Readings older than this (control time - measurement time) are rejected (STALE); younger ones are placed with the vehicle's pose at their measurement time, extrapolated back with the kinematics (1). */
-    AUV_P_SB_R_MIN_M = 72, /**< float [m] Shortest range accepted from any beam. */
-    AUV_P_SB_R_MAX_M = 73, /**< float [m] Longest range accepted from any beam (the DVL's bottom-lock range). */
-    AUV_P_SB_DVL_TILT_DEG = 74, /**< float [deg] Janus angle of the DVL beams 1-4 from the vehicle's down axis (azimuths 0, 90, 180, 270 deg: fore, starboard, aft, port). */
-    AUV_P_SB_LOOK_M = 75, /**< float [m] The path generator aims at the estimated bottom this far ahead of the virtual target (beyond the last estimate a rising terrain is extrapolated): about the generator's lag on a ramp, 2/SB_WN plus SB_CURV_TAU_M less what the approach tolerates. */
-    AUV_P_SB_WN = 76, /**< float [1/m] Natural spatial frequency of the critically damped path generator z_d'' = SB_WN^2 (target - z_d) - 2 SB_WN z_d' (in the path parameter s, metres along x). */
-    AUV_P_SB_SLOPE_DEG = 77, /**< float [deg] Steepest slope of the generated path (what the vehicle can fly with its fin): |z_d'| <= tan(SB_SLOPE_DEG). */
-    AUV_P_SB_CURV_TAU_M = 78, /**< float [m] The path's z_d'' follows the generator's command through a first-order low-pass along s of this length (0: none): the curvature (6), and the pitch rate (11) asks, has no steps when the estimate moves (the fin's travel over a noisy seabed estimate falls by about 3x). */
-    AUV_P_SB_TGT_TAU_M = 79, /**< float [m] In TRACK the generator's target z_t = b_hat(s + SB_LOOK_M) - SB_ALT_M goes through a first-order low-pass along s of this length (0: none), outside the generator's loop, its input led by this length along the terrain's estimated rise (no lag on a ramp): the estimate's cell-to-cell noise (0.1 m range noise) no longer reaches the curvature, and the generator's own dynamics (SB_WN, SB_CURV_TAU_M) are unchanged (the main job over ArduSub's range noise: 0.63 -> 0.20 elevator reversals/s, 7.1 -> 3.7 deg/s of fin travel; docs/bottom-following.md). */
-    AUV_P_SB_CURV = 80, /**< float [1/m] Largest |z_d''| of the generated path (its curvature bound, so the pitch rate U kappa stays within the fin's authority). */
-    AUV_P_SB_LOST_S = 81, /**< float [s] Bottom lost: no accepted reading for this long: mode HOLD (hold the path's depth). */
-    AUV_P_SB_HOLD_S = 82, /**< float [s] Bottom lost for SB_LOST_S + SB_HOLD_S: mode CLIMB (the path climbs at SB_SLOPE_DEG until a reading is accepted again). */
-    AUV_P_SB_CLOSE_FRAC = 83, /**< float [-] Too close: the smallest estimated altitude, under the vehicle or up to SB_LOOK_M ahead, below SB_CLOSE_FRAC x SB_ALT_M: mode CLOSE (the fin climbs at SB_CLIMB_DEG). */
-    AUV_P_SB_CLOSE_EXIT = 84, /**< float [-] CLOSE ends when the estimated altitude exceeds SB_CLOSE_EXIT x SB_ALT_M (>= SB_CLOSE_FRAC: a hysteresis). */
-    AUV_P_SB_CLIMB_DEG = 85, /**< float [deg] Pitch of the CLOSE climb (the pitch loop of autopilot.fallback, nose-up): 25 deg climbs at about 22 deg (angle of attack about 3 deg), steeper than the 20 deg terrain the study flies. */
-    AUV_P_SB_STEEP_DEG = 86, /**< float [deg] Terrain rising steeper than this over SB_LOOK_M ahead (estimated) is beyond the fin: mode STEEP, the path climbs at SB_SLOPE_DEG at once (climb early). */
-    AUV_P_DC_NODE_ID = 87, /**< int [id] DroneCAN node id of the autopilot (the source of its ArrayCommand and NodeStatus). */
-    AUV_P_DC_SRV_NODE_ID = 88, /**< int [id] DroneCAN node id of the fin servo: its Status and NodeStatus feed the SERVO_* failsafes; a Status for the fin's actuator from another node is a second sender (SERVO_CONFLICT). */
-    AUV_P_DC_ACT_ID = 89, /**< int [id] Actuator id of the fin in ArrayCommand and Status, 1-based as ArduPilot's (output n is actuator n; PX4 numbers from 0). */
-    AUV_P_DC_ACT_ID_R = 90, /**< int [id] 3-D vehicle (issue 24): actuator id of the rudder pair in ArrayCommand and Status, on the same servo node as DC_ACT_ID (must differ from it); a 2-D vehicle never commands it. */
-    AUV_P_DC_CMD_HZ = 91, /**< float [Hz] ArrayCommand rate; 0 = one command per control step. Lockstep needs one per step (0, or at least the control rate). */
-    AUV_P_DC_CMD_TYPE = 92, /**< int [enum] ArrayCommand command_type (uavcan.equipment.actuator.Command COMMAND_TYPE_*): 0 = UNITLESS, value = fin angle / DC_CMD_SCALE_DEG in [-1, 1] (ArduPilot's and PX4's servo outputs); 1 = POSITION [rad]. The servo must be configured for the same type (it refuses another: SERVO_FOLLOW). Read at start. */
-    AUV_P_DC_CMD_SCALE_DEG = 93, /**< float [deg] UNITLESS commands: the fin angle that +1 means (-1: its negative; ArduPilot's SERVOn_MIN/MAX about TRIM, symmetric); default the mechanical limit. Angles beyond it are sent as +-1 (counted as clipped). Read at start. */
+    AUV_P_FS_ACT_MIS = 61, /**< int [enum] Action when a mission ends the dive (its last item NAV_LAND or NAV_RETURN_TO_LAUNCH flown: the supervisor's MISSION_END): 2 surface (default), 1 neutral (level pitch, hold on). */
+    AUV_P_FS_ACT_GCS = 62, /**< int [enum] Action on ground-station link lost while armed (default surface). */
+    AUV_P_ARMING_CHECK = 63, /**< int [bitmask] Pre-arm checks, ArduPilot's bitmask: 1 = all. This autopilot has one, fresh navigation (a valid sample, no sensor failsafe), and it cannot be switched off: 0 is refused. Force-arming (COMPONENT_ARM_DISARM param2 = 21196) is the one-shot override. So MAVProxy does not say 'Arming checks disabled'. */
+    AUV_P_GCS_REQ_SIGN = 64, /**< int [bool] 1 = refuse every unsigned command from a ground station (PARAM_SET, COMMAND_LONG/INT, SET_MODE, mission writes); telemetry and reads still answered. auv-autopilot --gcs-require-signing sets it and needs --signing-key; set to 1 without a key the link is read-only until restart. */
+    AUV_P_GCS_ARMED_EDIT = 65, /**< int [bool] 1 = the armed_lock parameters (FS_*, FIN_DC_MAX_DEG, SB_ALT_M and its bounds, GCS_REQ_SIGN) may be changed while armed; 0 = refused (PERMISSION_DENIED) until disarmed, as PX4's safety parameters. Itself locked while armed. */
+    AUV_P_MIS_TURN_R_M = 66, /**< float [m] A mission's turns: the largest radius of the fillets that join its legs (autopilot.mission_flight). A corner whose acceptance radius the fillet would miss gets a tighter turn, at least MIS_TURN_MIN_M. */
+    AUV_P_MIS_TURN_MIN_M = 67, /**< float [m] A mission's tightest turn: a waypoint whose acceptance radius needs a tighter fillet than this is refused (the vehicle turns at 3.6 m radius with 27 deg of rudder, issue 24; a 90 deg corner with ArduSub's 2 m acceptance radius needs 4.83 m, which the survey test flies within 1.3 m of each waypoint). */
+    AUV_P_MIS_ACC_R_M = 68, /**< float [m] Acceptance radius of a waypoint whose param2 is 0: the waypoint counts as reached when the vehicle passes within it (MISSION_ITEM_REACHED). */
+    AUV_P_SB_ENABLE = 69, /**< int [bool] Path source: 0 = the configured path (the paper's (40) unless told otherwise), 1 = follow the seabed: the path z_d(x) = b_hat(x) - SB_ALT_M is built online from the down-looking ranges (altimeter, DVL beams). */
+    AUV_P_SB_ALT_M = 70, /**< float [m] Altitude set-point above the estimated seabed. */
+    AUV_P_SB_CELL_M = 71, /**< float [m] Along-track size of a cell of the seabed estimate's grid (SB_N_CELLS cells move with the vehicle). */
+    AUV_P_SB_FORGET_N = 72, /**< int [readings] A cell's bottom depth is the running mean of its readings up to this many, then an exponential mean of weight 1/SB_FORGET_N per reading (it forgets with that memory). */
+    AUV_P_SB_GATE_M = 73, /**< float [m] Outlier gate: a bottom point further than this from the estimate at its x is rejected (reason GATE). */
+    AUV_P_SB_GATE_N = 74, /**< int [readings] A beam's consecutive gated readings that agree with each other within SB_GATE_M are a real change of the seabed (a step), not outliers: the last is accepted and restarts its cell. */
+    AUV_P_SB_MAX_AGE_S = 75, /**< float [s] Readings older than this (control time - measurement time) are rejected (STALE); younger ones are placed with the vehicle's pose at their measurement time, extrapolated back with the kinematics (1). */
+    AUV_P_SB_R_MIN_M = 76, /**< float [m] Shortest range accepted from any beam. */
+    AUV_P_SB_R_MAX_M = 77, /**< float [m] Longest range accepted from any beam (the DVL's bottom-lock range). */
+    AUV_P_SB_DVL_TILT_DEG = 78, /**< float [deg] Janus angle of the DVL beams 1-4 from the vehicle's down axis (azimuths 0, 90, 180, 270 deg: fore, starboard, aft, port). */
+    AUV_P_SB_LOOK_M = 79, /**< float [m] The path generator aims at the estimated bottom this far ahead of the virtual target (beyond the last estimate a rising terrain is extrapolated): about the generator's lag on a ramp, 2/SB_WN plus SB_CURV_TAU_M less what the approach tolerates. */
+    AUV_P_SB_WN = 80, /**< float [1/m] Natural spatial frequency of the critically damped path generator z_d'' = SB_WN^2 (target - z_d) - 2 SB_WN z_d' (in the path parameter s, metres along x). */
+    AUV_P_SB_SLOPE_DEG = 81, /**< float [deg] Steepest slope of the generated path (what the vehicle can fly with its fin): |z_d'| <= tan(SB_SLOPE_DEG). */
+    AUV_P_SB_CURV_TAU_M = 82, /**< float [m] The path's z_d'' follows the generator's command through a first-order low-pass along s of this length (0: none): the curvature (6), and the pitch rate (11) asks, has no steps when the estimate moves (the fin's travel over a noisy seabed estimate falls by about 3x). */
+    AUV_P_SB_TGT_TAU_M = 83, /**< float [m] In TRACK the generator's target z_t = b_hat(s + SB_LOOK_M) - SB_ALT_M goes through a first-order low-pass along s of this length (0: none), outside the generator's loop, its input led by this length along the terrain's estimated rise (no lag on a ramp): the estimate's cell-to-cell noise (0.1 m range noise) no longer reaches the curvature, and the generator's own dynamics (SB_WN, SB_CURV_TAU_M) are unchanged (the main job over ArduSub's range noise: 0.63 -> 0.20 elevator reversals/s, 7.1 -> 3.7 deg/s of fin travel; docs/bottom-following.md). */
+    AUV_P_SB_CURV = 84, /**< float [1/m] Largest |z_d''| of the generated path (its curvature bound, so the pitch rate U kappa stays within the fin's authority). */
+    AUV_P_SB_LOST_S = 85, /**< float [s] Bottom lost: no accepted reading for this long: mode HOLD (hold the path's depth). */
+    AUV_P_SB_HOLD_S = 86, /**< float [s] Bottom lost for SB_LOST_S + SB_HOLD_S: mode CLIMB (the path climbs at SB_SLOPE_DEG until a reading is accepted again). */
+    AUV_P_SB_CLOSE_FRAC = 87, /**< float [-] Too close: the smallest estimated altitude, under the vehicle or up to SB_LOOK_M ahead, below SB_CLOSE_FRAC x SB_ALT_M: mode CLOSE (the fin climbs at SB_CLIMB_DEG). */
+    AUV_P_SB_CLOSE_EXIT = 88, /**< float [-] CLOSE ends when the estimated altitude exceeds SB_CLOSE_EXIT x SB_ALT_M (>= SB_CLOSE_FRAC: a hysteresis). */
+    AUV_P_SB_CLIMB_DEG = 89, /**< float [deg] Pitch of the CLOSE climb (the pitch loop of autopilot.fallback, nose-up): 25 deg climbs at about 22 deg (angle of attack about 3 deg), steeper than the 20 deg terrain the study flies. */
+    AUV_P_SB_STEEP_DEG = 90, /**< float [deg] Terrain rising steeper than this over SB_LOOK_M ahead (estimated) is beyond the fin: mode STEEP, the path climbs at SB_SLOPE_DEG at once (climb early). */
+    AUV_P_DC_NODE_ID = 91, /**< int [id] DroneCAN node id of the autopilot (the source of its ArrayCommand and NodeStatus). */
+    AUV_P_DC_SRV_NODE_ID = 92, /**< int [id] DroneCAN node id of the fin servo: its Status and NodeStatus feed the SERVO_* failsafes; a Status for the fin's actuator from another node is a second sender (SERVO_CONFLICT). */
+    AUV_P_DC_ACT_ID = 93, /**< int [id] Actuator id of the fin in ArrayCommand and Status, 1-based as ArduPilot's (output n is actuator n; PX4 numbers from 0). */
+    AUV_P_DC_ACT_ID_R = 94, /**< int [id] 3-D vehicle (issue 24): actuator id of the rudder pair in ArrayCommand and Status, on the same servo node as DC_ACT_ID (must differ from it); a 2-D vehicle never commands it. */
+    AUV_P_DC_CMD_HZ = 95, /**< float [Hz] ArrayCommand rate; 0 = one command per control step. Lockstep needs one per step (0, or at least the control rate). */
+    AUV_P_DC_CMD_TYPE = 96, /**< int [enum] ArrayCommand command_type (uavcan.equipment.actuator.Command COMMAND_TYPE_*): 0 = UNITLESS, value = fin angle / DC_CMD_SCALE_DEG in [-1, 1] (ArduPilot's and PX4's servo outputs); 1 = POSITION [rad]. The servo must be configured for the same type (it refuses another: SERVO_FOLLOW). Read at start. */
+    AUV_P_DC_CMD_SCALE_DEG = 97, /**< float [deg] UNITLESS commands: the fin angle that +1 means (-1: its negative; ArduPilot's SERVOn_MIN/MAX about TRIM, symmetric); default the mechanical limit. Angles beyond it are sent as +-1 (counted as clipped). Read at start. */
     AUV_P__COUNT
 };
 
@@ -169,10 +173,14 @@ enum auv_param_id {
     X(FS_ACT_SRV, 1, AUV_R(2.0), AUV_R(0.0), AUV_R(3.0), "enum", 0) \
     X(FS_ACT_CORE, 1, AUV_R(1.0), AUV_R(0.0), AUV_R(3.0), "enum", 0) \
     X(FS_ACT_ENV, 1, AUV_R(2.0), AUV_R(0.0), AUV_R(3.0), "enum", 0) \
+    X(FS_ACT_MIS, 1, AUV_R(2.0), AUV_R(1.0), AUV_R(2.0), "enum", 0) \
     X(FS_ACT_GCS, 1, AUV_R(2.0), AUV_R(0.0), AUV_R(3.0), "enum", 0) \
     X(ARMING_CHECK, 1, AUV_R(1.0), AUV_R(1.0), AUV_R(1.0), "bitmask", 0) \
     X(GCS_REQ_SIGN, 1, AUV_R(0.0), AUV_R(0.0), AUV_R(1.0), "bool", 0) \
     X(GCS_ARMED_EDIT, 1, AUV_R(0.0), AUV_R(0.0), AUV_R(1.0), "bool", 0) \
+    X(MIS_TURN_R_M, 0, AUV_R(10.0), AUV_R(3.0), AUV_R(200.0), "m", 0) \
+    X(MIS_TURN_MIN_M, 0, AUV_R(4.5), AUV_R(3.0), AUV_R(200.0), "m", 0) \
+    X(MIS_ACC_R_M, 0, AUV_R(5.0), AUV_R(0.5), AUV_R(100.0), "m", 0) \
     X(SB_ENABLE, 1, AUV_R(0.0), AUV_R(0.0), AUV_R(1.0), "bool", 1) \
     X(SB_ALT_M, 0, AUV_R(5.0), AUV_R(1.0), AUV_R(50.0), "m", 0) \
     X(SB_CELL_M, 0, AUV_R(0.5), AUV_R(0.05), AUV_R(5.0), "m", 1) \

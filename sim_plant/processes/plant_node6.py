@@ -155,7 +155,7 @@ class Plant6Parts:
     def _init_plant(self, a: argparse.Namespace, sc) -> None:
         from autopilot.vehicle6 import load_vehicle6
 
-        from ..closed_loop3 import start_state
+        from ..closed_loop3 import run_duration_s, start_state
         from ..models.plant6 import Plant6
 
         given = [flag for opt, flag in _NOT_IN_6DOF if getattr(a, opt, None) is not None]
@@ -166,8 +166,7 @@ class Plant6Parts:
         self.params = Params(over)
         self.h = self.params.derived.h
         v6 = sc.vehicle6 or load_vehicle6()
-        dur = sc.duration_s if sc.duration_s is not None else 1.1 * sc.path.length / \
-            v6.vertical.u0
+        dur = run_duration_s(sc, v6.vertical.u0)
         self.n = int(round(dur / self.h))
         self.plant = Plant6(v6, disturbance_scale=sc.disturbance, fin_limit=sc.fin_limit,
                             fin_rate_limit=sc.fin_rate_limit, current=sc.current,

@@ -92,8 +92,12 @@ def figures3(rows: np.ndarray, spec, ap_sum: dict, pl_sum: dict) -> dict:
     summ["model"] = "6dof"
     summ["path_length_m"] = spec.path.length
     summ["failsafe_events"] = list((ap_sum.get("failsafe") or {}).get("events", []))
-    alt_set = None
-    if spec.seabed is not None or params.sb_enable:
+    alt_set = params.sb_alt_m if (spec.seabed is not None or params.sb_enable) else None
+    from ..closed_loop3 import mission_figures
+
+    rows = mission_figures(spec, rows, params, alt_set, summ)
+    data2 = rows[:, :_N2]
+    if alt_set is not None:
         rej = [0] * N_REJECT
         for name, n in (ap_sum.get("outliers_rejected") or {}).items():
             if name in REJECT:
@@ -113,7 +117,6 @@ def figures3(rows: np.ndarray, spec, ap_sum: dict, pl_sum: dict) -> dict:
         summ["range_readings"] = {
             "sent_by_plant": pl_sum.get("link", {}).get("distance_sensor_sent"),
             "autopilot": ap_sum.get("link", {}).get("plant", {}).get("ranges")}
-        alt_set = params.sb_alt_m
     if len(rows):
         summ.update(lateral_summary(rows, h, params.h_fin_dc_max_deg, alt_set))
     return summ

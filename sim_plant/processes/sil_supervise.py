@@ -315,7 +315,9 @@ def run_sil(a: argparse.Namespace, scen: Scenario, spec) -> tuple[int, dict]:
     progress_file = out / "autopilot_progress.json"
     dur = scen.duration_s
     if getattr(spec, "duration_s", 0.0) is None:  # a 6-DOF run flying its path (closed_loop3)
-        dur = 1.1 * spec.path.length / spec.vehicle6.vertical.u0
+        from ..closed_loop3 import run_duration_s
+
+        dur = run_duration_s(spec, spec.vehicle6.vertical.u0)
     udp_faults = any(getattr(a, n) for n in UDP_OPTS)
     can_faults = bool(scen.servo) and any(getattr(a, n) for n in CAN_OPTS)
     kills = [parse_kill(k) for k in a.kill]

@@ -336,8 +336,9 @@ def test_timesync_and_system_time(rig):
 def test_missions(rig):
     """No mission is held: CLEAR_ALL is ACCEPTED (its mission_type), SET_CURRENT gets
     MISSION_CURRENT with no mission (total UINT16_MAX), REQUEST_INT / REQUEST get
-    INVALID_SEQUENCE (their mission_type); REQUEST_LIST COUNT 0 and an upload UNSUPPORTED as
-    before. Addressed to another system: nothing."""
+    INVALID_SEQUENCE (their mission_type); REQUEST_LIST COUNT 0; an upload (issue 25: missions
+    are held) starts with the request of item 0 (tests/runtime/test_gcs_mission.py has the
+    rest). Addressed to another system: nothing."""
     fence = M.MAV_MISSION_TYPE_FENCE
     (a,) = rig.ask(M.MAVLink_mission_clear_all_message(1, 1, fence), "MISSION_ACK")
     assert (a.type, a.mission_type, a.target_system, a.target_component) == (
@@ -350,8 +351,8 @@ def test_missions(rig):
         assert (a.type, a.mission_type) == (M.MAV_MISSION_INVALID_SEQUENCE, fence)
     (n,) = rig.ask(M.MAVLink_mission_request_list_message(1, 1, 2), "MISSION_COUNT")
     assert (n.count, n.mission_type) == (0, 2)
-    (a,) = rig.ask(M.MAVLink_mission_count_message(1, 1, 3, 0), "MISSION_ACK")
-    assert a.type == M.MAV_MISSION_UNSUPPORTED
+    (r,) = rig.ask(M.MAVLink_mission_count_message(1, 1, 3, 0), "MISSION_REQUEST_INT")
+    assert (r.seq, r.mission_type, r.target_system) == (0, 0, GCS_SYS)
     assert rig.ask(M.MAVLink_mission_clear_all_message(7, 1, 0), "MISSION_ACK",
                    timeout=0.3) == []
 

@@ -1,4 +1,4 @@
-"""A ground station on the network (issue 13): ``--gcs-bind``, the mission protocol's empty
+"""A ground station on the network (issue 13): ``--gcs-bind``, the mission protocol's
 answers, COMMAND_INT. A pymavlink GCS against a lockstep ``auv-sil`` paced at real time."""
 
 from __future__ import annotations
@@ -64,15 +64,21 @@ def test_mission_list_is_empty(sil):
         assert (m.target_system, m.target_component) == (255, 190)
 
 
-def test_mission_upload_unsupported(sil):
+def test_mission_upload_answers(sil):
+    """A mission upload is answered to the sender (issue 25: missions are held; the protocol
+    is tests/runtime/test_gcs_mission.py's): the request of item 0; a fence upload:
+    UNSUPPORTED, and nothing asks for its items."""
     gcs = sil[0]
-    for mtype in (M.MAV_MISSION_TYPE_MISSION, M.MAV_MISSION_TYPE_FENCE):
-        gcs.mav.mission_count_send(1, 1, 3, mtype)
-        m = _recv(gcs, "MISSION_ACK", cond=lambda m, t=mtype: m.mission_type == t)
-        assert m is not None, f"no MISSION_ACK for mission_type {mtype}"
-        assert m.type == M.MAV_MISSION_UNSUPPORTED
-        assert (m.target_system, m.target_component) == (255, 190)
-    # nothing asks for the items (no MISSION_REQUEST_INT follows the refusal)
+    gcs.mav.mission_count_send(1, 1, 3, M.MAV_MISSION_TYPE_MISSION)
+    m = _recv(gcs, "MISSION_REQUEST_INT", cond=lambda m: m.mission_type == 0)
+    assert m is not None and m.seq == 0 and (m.target_system, m.target_component) == (255, 190)
+    gcs.mav.mission_ack_send(1, 1, M.MAV_MISSION_OPERATION_CANCELLED, 0)  # the GCS cancels
+    gcs.mav.mission_count_send(1, 1, 3, M.MAV_MISSION_TYPE_FENCE)
+    m = _recv(gcs, "MISSION_ACK", cond=lambda m: m.mission_type == M.MAV_MISSION_TYPE_FENCE)
+    assert m is not None, "no MISSION_ACK for the fence"
+    assert m.type == M.MAV_MISSION_UNSUPPORTED
+    assert (m.target_system, m.target_component) == (255, 190)
+    # nothing asks for the fence's items (no MISSION_REQUEST_INT follows the refusal)
     assert _recv(gcs, ["MISSION_REQUEST_INT", "MISSION_REQUEST"], timeout=0.5) is None
 
 

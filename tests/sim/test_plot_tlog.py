@@ -127,3 +127,18 @@ def test_bad_input_one_line_exit_2(sil_out, tmp_path, case, args, words):
     assert words in lines[0], lines[0]
     assert "Traceback" not in r.stderr and r.stdout == ""
     assert not (tmp_path / "x.png").exists()
+
+
+def test_the_tlog_dialect_does_not_depend_on_the_process_current_one(sil_out) -> None:
+    """pymavlink's mavutil keeps one dialect per process: another module that set it (here
+    "minimal", which has no ODOMETRY) must not change what a tlog is read as (the failure a
+    parallel test run showed)."""
+    from pymavlink import mavutil
+
+    before = mavutil.current_dialect
+    try:
+        mavutil.set_dialect("minimal")
+        t, v = plot_tlog.series(str(sil_out / "plant" / "plant.tlog"), "ODOMETRY.z")
+        assert len(t) > 10
+    finally:
+        mavutil.set_dialect(before)
