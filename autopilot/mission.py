@@ -313,6 +313,19 @@ _CHECKS: dict[int, Callable[[MissionItem], tuple[int, str]]] = {
 }
 
 
+def _held_item(item) -> tuple[MissionItem | None, tuple[int, str]]:
+    """(the item as a MissionItem, ()) when it is one of the mission type held, else (None, its
+    refusal: MAV_MISSION_INVALID and the reason)."""
+    try:
+        it = MissionItem(*item)
+    except TypeError:
+        return None, (MAV_MISSION_INVALID, f"{item!r} is not a mission item of 13 fields")
+    if it.mission_type != MAV_MISSION_TYPE_MISSION:
+        return None, (MAV_MISSION_INVALID, f"mission_type {it.mission_type!r}: only "
+                      "MAV_MISSION_TYPE_MISSION (0) is held")
+    return it, (MAV_MISSION_ACCEPTED, "")
+
+
 def check_item(item: MissionItem) -> tuple[int, str]:
     """Check one mission item (not home: :func:`check_home`) against the module doc's meaning.
 
@@ -324,13 +337,9 @@ def check_item(item: MissionItem) -> tuple[int, str]:
         a parameter the command uses that is not finite or out of range:
         MAV_MISSION_INVALID_PARAM1 / PARAM2 / PARAM5_X / PARAM6_Y / PARAM7.
     """
-    try:
-        it = MissionItem(*item)
-    except TypeError:
-        return (MAV_MISSION_INVALID, f"{item!r} is not a mission item of 13 fields")
-    if it.mission_type != MAV_MISSION_TYPE_MISSION:
-        return (MAV_MISSION_INVALID,
-                f"mission_type {it.mission_type!r}: only MAV_MISSION_TYPE_MISSION (0) is held")
+    it, why = _held_item(item)
+    if it is None:
+        return why
     frames = COMMAND_FRAMES.get(it.command) if _int(it.command) else None
     if frames is None:
         return (MAV_MISSION_UNSUPPORTED, f"{_command_name(it.command)} is not supported")
@@ -345,13 +354,9 @@ def check_home(item: MissionItem) -> tuple[int, str]:
     (its z and params are not used). Returns as :func:`check_item`: MAV_MISSION_INVALID (not a
     mission item, a mission_type other than MISSION, or not a NAV_WAYPOINT),
     MAV_MISSION_UNSUPPORTED_FRAME, MAV_MISSION_INVALID_PARAM5_X / PARAM6_Y."""
-    try:
-        it = MissionItem(*item)
-    except TypeError:
-        return (MAV_MISSION_INVALID, f"{item!r} is not a mission item of 13 fields")
-    if it.mission_type != MAV_MISSION_TYPE_MISSION:
-        return (MAV_MISSION_INVALID,
-                f"mission_type {it.mission_type!r}: only MAV_MISSION_TYPE_MISSION (0) is held")
+    it, why = _held_item(item)
+    if it is None:
+        return why
     if it.command != _WP:
         return (MAV_MISSION_INVALID,
                 f"home (seq 0) is {_command_name(it.command)}: it must be a NAV_WAYPOINT")

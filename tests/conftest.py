@@ -73,7 +73,7 @@ def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config
     suite, in the same order) it runs in the foreground of the worker it goes to, and goes
     first, so that its six minutes start at once and the other workers share the rest."""
     uml = [i for i in items if i.nodeid.endswith(_UML_TEST)]
-    if uml and os.environ.get("PYTEST_XDIST_WORKER"):
+    if uml and hasattr(config, "workerinput"):  # a pytest-xdist worker
         items[:] = uml + [i for i in items if i not in uml]
         return
     if not uml or len(items) == 1 or os.environ.get("AUV_UML_BACKGROUND") == "0":

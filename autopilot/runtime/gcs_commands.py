@@ -49,7 +49,7 @@ from autopilot.params import PARAM_TABLE, ParamError
 
 from .gcs_receive import LIMIT_TEXT_S, source_of
 from .mavlink_codec import AUTOPILOT_SYSID, mavlink
-from .vehicle_modes import SUB_ALT_HOLD, SUB_SURFTRAK, mode_name, vehicle_mode
+from .vehicle_modes import SUB_ALT_HOLD, SUB_AUTO, SUB_SURFTRAK, mode_name, vehicle_mode
 
 __all__ = ["GcsCommands", "GcsCommandHandler", "COMMAND_IDS"]
 
@@ -243,6 +243,11 @@ class GcsCommandHandler:
         cur = vehicle_mode(self.status())
         if want == cur:
             return M.MAV_RESULT_ACCEPTED
+        if want == SUB_AUTO:  # the held mission is what the vehicle flies (docs/missions.md)
+            if not self.services.mission.server.items:
+                self.statustext(M.MAV_SEVERITY_WARNING, "mode AUTO refused: no mission held")
+                return M.MAV_RESULT_DENIED
+            return M.MAV_RESULT_ACCEPTED  # AUTO once armed (the HEARTBEAT says so)
         if want not in (SUB_ALT_HOLD, SUB_SURFTRAK):
             self.statustext(M.MAV_SEVERITY_WARNING,
                             f"mode {mode_name(want)} unsupported (law: CTRL_TYPE)")

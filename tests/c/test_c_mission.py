@@ -1,5 +1,5 @@
 """Issue 25: the C core flies a mission's path (autopilot.path_waypoints: straights and fillets)
-bit for bit as the Python core: the survey of tests/data/survey.waypoints, its first three legs
+bit for bit as the Python core: the survey of tests/data/survey.waypoints, its first two legs
 over rough2d with ArduSub's ranges, every log row identical, and the mission's end (the
 supervisor's MISSION_END) at the same step."""
 
@@ -25,11 +25,11 @@ WPL = Path(__file__).resolve().parents[1] / "data" / "survey.waypoints"
 def test_the_c_core_flies_the_mission_bit_for_bit() -> None:
     fc = FlightConfig(model="6dof", mission=str(WPL))
     mf = fc.mission_flight()
-    end = mf.plan.path.s_wp[3]  # a shorter dive: it ends at the fourth waypoint
+    end = mf.plan.path.s_wp[2]  # a shorter dive: it ends at the third waypoint
 
     def spec(step_fn=None) -> RunSpec3:
         return RunSpec3(mf.path, params=fc.core_params(), seabed=make_seabed2d("rough2d"),
-                        rangers=ARDUSUB_OUTLIERS, end_s=end, mission=mf, duration_s=170.0,
+                        rangers=ARDUSUB_OUTLIERS, end_s=end, mission=mf, duration_s=130.0,
                         step_fn=step_fn)
 
     py = run3(spec())

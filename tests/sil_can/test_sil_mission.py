@@ -10,30 +10,13 @@ import subprocess
 
 import numpy as np
 
-from autopilot.geodetic import degE7, make_origin, ned_to_geodetic
-from autopilot.mission import MissionItem
-from autopilot.mission_files import write_wpl
 from autopilot.record import read_log_csv
 from autopilot.record3 import LOG3_COLUMNS
 from sim_plant.link import link_scenario3
 from sim_plant.run_spec import spec3_from_scenario
 from sim_plant.scenario import Scenario
+from tests.support.missions import write_mission
 from tests.support.sil_util import PY
-
-ORIGIN = make_origin(59.0, 10.5)
-CORNERS = ((20.0, 0.0), (60.0, 0.0), (60.0, 20.0), (20.0, 20.0))
-
-
-def write_mission(path) -> None:
-    items = [MissionItem(0, 0, 16, 1, 1, 0.0, 0.0, 0.0, 0.0, degE7(ORIGIN.lat_deg),
-                         degE7(ORIGIN.lon_deg), 0.0, 0)]
-    for k, (n, e) in enumerate(CORNERS, start=1):
-        lat, lon, _ = ned_to_geodetic(ORIGIN, n, e, 0.0)
-        items.append(MissionItem(k, 10, 16, 0, 1, 0.0, 2.0, 0.0, 0.0, degE7(lat), degE7(lon),
-                                 5.0, 0))
-    lat, lon, _ = ned_to_geodetic(ORIGIN, *CORNERS[-1], 0.0)
-    items.append(MissionItem(5, 3, 21, 0, 1, 0.0, 0.0, 0.0, 0.0, degE7(lat), degE7(lon), 0.0, 0))
-    path.write_text(write_wpl(items))
 
 
 def test_a_mission_through_the_sil_equals_the_in_process_run(tmp_path) -> None:

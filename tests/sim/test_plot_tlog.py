@@ -135,10 +135,10 @@ def test_the_tlog_dialect_does_not_depend_on_the_process_current_one(sil_out) ->
     parallel test run showed)."""
     from pymavlink import mavutil
 
-    before = mavutil.current_dialect
+    saved = (mavutil.current_dialect, mavutil.mavlink)  # set_dialect's globals, as they were
     try:
         mavutil.set_dialect("minimal")
         t, v = plot_tlog.series(str(sil_out / "plant" / "plant.tlog"), "ODOMETRY.z")
         assert len(t) > 10
     finally:
-        mavutil.set_dialect(before)
+        mavutil.current_dialect, mavutil.mavlink = saved
