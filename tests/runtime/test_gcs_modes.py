@@ -134,9 +134,11 @@ def test_modes_disarmed(gcs):
     assert not hb.base_mode & ARMED and hb.base_mode & CUSTOM
     assert hb.custom_mode == ALT_HOLD  # the configured depth path, also while disarmed
     # the law is not a mode
-    for mode in (ACRO, STABILIZE, MANUAL, 3):
+    for mode in (ACRO, STABILIZE, MANUAL):
         assert _mode(g, mode) == M.MAV_RESULT_UNSUPPORTED, mode
         assert "unsupported" in _texts() and "CTRL_TYPE" in _texts(), TEXTS
+    # AUTO (3) flies the held mission: none is held here (docs/missions.md)
+    assert _mode(g, 3) == M.MAV_RESULT_DENIED
     assert _mode(g, ACRO, base=0) == M.MAV_RESULT_DENIED  # no custom mode flag
     g.mav.param_request_read_send(1, 1, b"CTRL_TYPE", -1)
     assert _recv(g, "PARAM_VALUE", lambda m: m.param_id == "CTRL_TYPE").param_value == 2
