@@ -279,8 +279,14 @@ PIL_CORE := $(patsubst src/%.c,$(PB)/core/%.o,$(PIL_CORE_SRCS))
 PIL_OBJ := $(patsubst $(PIL_DIR)/%.c,$(PB)/%.o,$(PIL_SRCS))
 PIL_BENCH_OBJ := $(PB)/startup.o $(PB)/board.o $(PB)/main_bench.o
 PIL_MAVLINK := $(PB)/mavlink/common/mavlink.h
-PIL_CFLAGS := $(WARN) $(FPFLAGS) $(M4FLAGS) -fcallgraph-info=su -Iinclude -Isrc -I$(PIL_DIR) \
-              -isystem $(PB)/mavlink
+# The firmware images are optimised for speed (-O2 after M4FLAGS' -Os: the last -O wins): the
+# 3-D step's worst case 28,200 -> 27,000 instructions, 4.82 % of the 5 ms period at CPI 1.5
+# instead of 5.04 %, for 3.7 KiB more flash (39.9 KiB, goal < 64 KiB). The size images
+# (build/m4: the core library, the CAN image) stay -Os. IEEE semantics are the same
+# (-ffp-contract=off, no fast-math): the PIL equivalence tests compare with the host build.
+PIL_OPT := -O2
+PIL_CFLAGS := $(WARN) $(FPFLAGS) $(M4FLAGS) $(PIL_OPT) -fcallgraph-info=su -Iinclude -Isrc \
+              -I$(PIL_DIR) -isystem $(PB)/mavlink
 PIL_LDFLAGS := $(M4FLAGS) -specs=nano.specs -nostartfiles -Wl,--gc-sections -T $(PIL_DIR)/link.ld
 HAVE_PYMAVLINK = $(shell $(PYTHON) -c 'import pymavlink' >/dev/null 2>&1 && echo yes)
 HAVE_QEMU_ARM := $(shell command -v $(QEMU_ARM) >/dev/null 2>&1 && echo yes)
