@@ -55,7 +55,8 @@ class MissionFlight(NamedTuple):
     """What a mission flies: ``plan`` (:class:`autopilot.mission.Plan`), its ``path``
     (the WaypointPath), ``altitude_m`` (bottom following at this altitude [m]; None: the
     path's depths), ``end_s`` [m] (the horizontal path parameter where the dive ends; inf:
-    it does not), ``origin`` (the local frame's) and ``notes`` (what is held but not flown)."""
+    it does not), ``origin`` (the local frame's), ``notes`` (what is held but not flown) and
+    ``items`` (the mission's items, checked: what the ground station holds of it)."""
 
     plan: Plan
     path: object
@@ -63,6 +64,7 @@ class MissionFlight(NamedTuple):
     end_s: float
     origin: GeoOrigin
     notes: tuple[str, ...]
+    items: tuple[MissionItem, ...] = ()
 
 
 def read_mission_file(path: str | os.PathLike) -> list[MissionItem]:
@@ -161,7 +163,8 @@ def mission_flight(items: Sequence[MissionItem], origin: GeoOrigin | None,
     if plan.terminal == "rtl":
         notes.append(f"item {plan.terminal_seq}: RETURN_TO_LAUNCH surfaces where the vehicle "
                      "is (the return at the surface is not flown)")
-    return MissionFlight(plan, plan.path, altitude, end_s, org, tuple(notes))
+    return MissionFlight(plan, plan.path, altitude, end_s, org, tuple(notes),
+                         tuple(MissionItem(*it) for it in items))
 
 
 def mission_report(mf: MissionFlight, rows, columns: Sequence[str], acc_default_m: float,

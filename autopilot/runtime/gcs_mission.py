@@ -15,8 +15,9 @@ the vehicle was armed in AUTO when the file was written (:class:`FlightStore`); 
 rewritten at every arming into or out of AUTO (seen in the telemetry's snapshots), so after a
 crash in flight the restarted autopilot holds the mission, the item it was flying and
 ``resume_pending`` True. A corrupt file: one warning, no mission (the store renames it
-``FILE.bad``). The mission flown (``--mission FILE``, :func:`read_mission_file`) is uploaded at
-start through the protocol itself, from an address that is no socket's: it replaces the stored
+``FILE.bad``). The mission flown (``--mission FILE``, read and checked once by the flight
+configuration: :attr:`autopilot.mission_flight.MissionFlight.items`) is uploaded at start
+through the protocol itself, from an address that is no socket's: it replaces the stored
 mission (current 0, no resume pending) and is stored; unless the store holds the same items
 already: then the stored mission is kept with its current item and resume flag (a restart
 with the same command line after a crash keeps the mission's progress).
@@ -43,10 +44,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from autopilot import mission_flight
 from autopilot.geodetic import GeoOrigin
 from autopilot.mission import MAX_ITEMS, MissionItem, check_mission
-from autopilot.mission_files import MissionFileError
 
 from .gcs_geo import gps_global_origin, home_position, parse_set_gps_global_origin
 from .gcs_receive import LIMIT_TEXT_S, source_of
@@ -58,7 +57,7 @@ if TYPE_CHECKING:  # the port hands itself over at run time: no import circle
     from .gcs_port import GcsPort
     from .gcs_telemetry import GcsStatus
 
-__all__ = ["GcsMission", "FlightStore", "read_mission_file", "RUNNING_TEXT"]
+__all__ = ["GcsMission", "FlightStore", "RUNNING_TEXT"]
 
 log = logging.getLogger(__name__)
 M = mavlink
@@ -89,25 +88,6 @@ def _same_mission(a: Sequence[MissionItem], b: Sequence[MissionItem]) -> bool:
             elif name != "current" and u != v:
                 return False
     return True
-
-
-def read_mission_file(path: str | Path) -> tuple[MissionItem, ...]:
-    """The mission of a QGC WPL 110 file (MAVProxy's ``wp save``) or a QGroundControl ``.plan``
-    (:func:`autopilot.mission_flight.read_mission_file`) that
-    :func:`autopilot.mission.check_mission` accepts, as the ground station would upload it.
-
-    Raises ValueError (one line naming ``path``): unreadable, not a mission file (its line /
-    JSON path), or a mission check_mission refuses (its reason and MAV_MISSION_RESULT)."""
-    try:
-        raw = mission_flight.read_mission_file(path)
-    except MissionFileError as exc:
-        text = str(exc)
-        raise ValueError(text if str(path) in text else f"{path}: {text}") from None
-    items = tuple(MissionItem(*it) for it in raw)
-    result, reason, _k = check_mission(items)
-    if result != M.MAV_MISSION_ACCEPTED:
-        raise ValueError(f"{path}: {reason} ({_result_name(result)})")
-    return items
 
 
 class FlightStore(MissionStore):

@@ -70,7 +70,6 @@ from autopilot.params import ParamError, Params
 from autopilot.vehicle import VehicleError
 
 from .config import EXIT_STALL, LinkWrapper, RuntimeConfig, Stalled, gcs_bind_warning
-from .gcs_mission import read_mission_file
 from .gcs_port import load_signing_key
 from .loop import Autopilot
 from .nav_port import NAV_COMPID, NAV_SYSID
@@ -203,12 +202,9 @@ def config_from_args(a: argparse.Namespace) -> RuntimeConfig:
     # given, else the mission's home)
     mf = sc.mission_flight()
     origin = mf.origin if mf is not None else GeoOrigin(*sc.origin) if sc.origin else None
-    mission_items: tuple = ()
-    if sc.mission:
-        try:
-            mission_items = read_mission_file(sc.mission)
-        except ValueError as exc:
-            raise ValueError(f"--mission {exc}") from None
+    # the items FlightConfig read and checked (check_mission through build_plan): the file is
+    # read once, and the mission held is the one flown
+    mission_items: tuple = mf.items if mf is not None else ()
     if a.mission_store:
         check_output_file(a.mission_store, "--mission-store")
     key = _key(a.signing_key, "--signing-key")
