@@ -30,10 +30,14 @@ Items are MISSION_ITEM_INT's fields (:class:`MissionItem`). The meaning follows 
   Frames: MAV_FRAME_MISSION (2) or a global one. It applies from the next leg on (ArduPilot
   runs a DO item once the navigation item before it is done).
 * **MAV_CMD_NAV_LOITER_TIME** (19): param1 seconds in [0, MAX_LOITER_S]; the vehicle holds the
-  depth (or altitude) in force for that long (how a torpedo loiters, e.g. circling, is the
-  executive's). Its position: x = y = 0 (ArduPilot's "here"): at the navigation item before it
-  (its waypoint); otherwise the loiter's own position, flown to as a waypoint first (on the
-  vertical mode in force: z is ignored). params 2-4 ignored.
+  depth (or altitude) in force for that long. A torpedo cannot stop: it flies N = ceil(param1 v
+  / (2 pi R)) full circles of the fillets' radius R (v: the speed in force, the default before
+  any DO_CHANGE_SPEED) once it has passed the loiter's position, then the mission goes on
+  (:class:`autopilot.path_waypoints.WaypointPath`'s loops). Its position: x = y = 0
+  (ArduPilot's "here"): at the navigation item before it (its waypoint); otherwise the loiter's
+  own position, flown to as a waypoint first (on the vertical mode in force: z is ignored).
+  params 2-4 ignored. As ArduPilot's: the loiter item is current during its circles and
+  reached when they end (:attr:`Plan.marks`).
 * **MAV_CMD_NAV_RETURN_TO_LAUNCH** (20): surface and return to home (``"rtl"``; the return is
   the executive's, :attr:`Plan.home_ned`). Frames: 2 or a global one.
 * **MAV_CMD_NAV_LAND** (21): surface (``"land"``), where the mission's last navigation item left
@@ -43,7 +47,9 @@ Items are MISSION_ITEM_INT's fields (:class:`MissionItem`). The meaning follows 
   straight) until the executive decides.
 
 Anything else is MAV_MISSION_UNSUPPORTED. ``current`` and ``autocontinue`` are ignored (as
-ArduPilot's missions do). :func:`build_plan` turns a checked list into a :class:`Plan`.
+ArduPilot's missions do). :func:`build_plan` turns a checked list into a :class:`Plan`; resumed
+at an item (``resume_seq``) from the vehicle's position (``start_ned``), the path's first vertex
+is the vehicle's position, not an item (its seq is :data:`START_SEQ`, never reported).
 """
 
 from __future__ import annotations
@@ -52,17 +58,18 @@ import bisect
 import math
 import numbers
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from .params import PARAM_TABLE
 from .path3d import DEFAULT_DEPTH_M, Path3DError
-from .path_waypoints import MIN_LEG_M, WaypointPath
+from .path_waypoints import MAX_COORD_M, MIN_LEG_M, WaypointError, WaypointPath
 
 __all__ = ["MissionItem", "MissionError", "Leg", "Loiter", "Plan", "check_item", "check_home",
            "check_mission", "build_plan", "item_from_message", "MAX_ITEMS", "MAX_DEPTH_M",
            "MAX_SPEED_M_S", "MAX_LOITER_S", "ALT_MIN_M", "ALT_MAX_M", "TERRAIN_FRAMES",
-           "SURFACE_FRAMES", "GLOBAL_FRAMES", "COMMAND_FRAMES", "SUPPORTED_COMMANDS"]
+           "SURFACE_FRAMES", "GLOBAL_FRAMES", "COMMAND_FRAMES", "SUPPORTED_COMMANDS",
+           "START_SEQ", "loiter_laps"]
 
 # --- MAVLink numbers (common.xml; pure core: no pymavlink here, tests/house/test_purity.py) ---
 # The values are fixed by MAVLink's common.xml; tests/core/test_mission.py checks each against
@@ -160,6 +167,12 @@ MAX_LOITER_S: float = 3600.0
 #: A terrain-frame waypoint's altitude bounds [m]: SB_ALT_M's in the parameter table.
 ALT_MIN_M: float = PARAM_TABLE["SB_ALT_M"].min
 ALT_MAX_M: float = PARAM_TABLE["SB_ALT_M"].max
+
+#: The seq of a plan's start vertex (the vehicle's position when a flight resumes): no item.
+START_SEQ: int = -1
+#: How far behind a resumed item a start vertex goes when the vehicle is on the item and the
+#: item is the last vertex (a path needs two) [m]: along the leg into the item, else north.
+_START_BACK_M: float = 1.0
 
 #: Frames whose z is the altitude above the seabed.
 TERRAIN_FRAMES = frozenset((MAV_FRAME_GLOBAL_TERRAIN_ALT, MAV_FRAME_GLOBAL_TERRAIN_ALT_INT))
@@ -415,7 +428,10 @@ def check_mission(items: Iterable[MissionItem]) -> tuple[int, str, int]:
 
 
 class Leg(NamedTuple):
-    """One leg of a plan: flown to the item ``seq`` over the arc lengths [s0, s1) [m].
+    """One leg of a plan: flown to the item ``seq`` over the arc lengths [s0, s1) [m]. s0 is
+    ``path.leg_starts`` of its start vertex: s_wp there, or the end of the loops there (a
+    NAV_LOITER_TIME's circles are flown on the leg that led to them, in its vertical mode);
+    s1 is the next leg's s0 (the last leg's: the path's length).
 
     ``mode``: "altitude" (``value_m`` above the seabed: SB_ENABLE = 1, SB_ALT_M = value_m) or
     "depth" (``value_m`` deep: the path's depth profile); ``speed_m_s`` [m/s] of
@@ -431,11 +447,22 @@ class Leg(NamedTuple):
 
 
 class Loiter(NamedTuple):
-    """A NAV_LOITER_TIME: item ``seq``, held at the arc length ``s`` [m] for ``duration_s``."""
+    """A NAV_LOITER_TIME: item ``seq``, held for ``duration_s`` [s] by ``laps`` full circles
+    (:func:`loiter_laps`) flown from the arc length ``s`` [m] (where the path leaves its vertex)
+    over ``length_m`` [m] (laps 2 pi R): it ends at s + length_m, where it began."""
 
     seq: int
     s: float
     duration_s: float
+    laps: int = 0
+    length_m: float = 0.0
+
+
+def loiter_laps(duration_s: float, speed_m_s: float, radius_m: float) -> int:
+    """The full circles of radius ``radius_m`` [m] that last at least ``duration_s`` [s] at
+    ``speed_m_s`` [m/s]: ceil(duration v / (2 pi R)) (0 for a duration of 0; a rounding of
+    1e-9 circle is not a circle more)."""
+    return max(0, math.ceil(duration_s * speed_m_s / (2.0 * math.pi * radius_m) - 1e-9))
 
 
 @dataclass(frozen=True)
@@ -443,12 +470,17 @@ class Plan:
     """What a mission flies (see :func:`build_plan`).
 
     ``path``: the :class:`WaypointPath` through the mission's positions after home (its
-    vertices: every NAV_WAYPOINT, and a NAV_LOITER_TIME / NAV_LAND with a position of its own);
+    vertices: every NAV_WAYPOINT, and a NAV_LOITER_TIME / NAV_LAND with a position of its own;
+    resumed from the vehicle's position: that first, seq :data:`START_SEQ`, not an item);
     ``seqs``, ``positions`` [(n, e) m], ``acceptance_m`` (param2, 0: the caller's default):
     per vertex. ``home_ned`` [m]: home's position (for RTL). ``approach``: the run-up to the
     first vertex (s < s_wp[0] = 0; the vehicle's start is not a waypoint); ``legs``: per leg k
     (vertex k to k + 1); ``loiters``; ``terminal``: "land", "rtl" or "end", and
-    ``terminal_seq``: its item (the last vertex's for "end").
+    ``terminal_seq``: its item (for "end": the last item flown, the last vertex's or a loiter's
+    there). ``marks``: ((s [m], seq), ...) in flight order, one per item flown (the start vertex
+    has none): item seq is current until the virtual target passes s, and reached then; a
+    vertex's s is its s_wp, a loiter's the end of its circles (ArduPilot: the loiter item is
+    current while it waits, and reached when the wait ends). Derived when not given.
     """
 
     path: WaypointPath
@@ -461,51 +493,72 @@ class Plan:
     loiters: tuple[Loiter, ...]
     terminal: str
     terminal_seq: int
+    marks: tuple[tuple[float, int], ...] = ()
+    _mark_s: tuple[float, ...] = field(init=False, repr=False, compare=False)
 
-    def _count_before(self, s: float) -> int:
+    def __post_init__(self) -> None:
+        if not self.marks:
+            object.__setattr__(self, "marks", _marks(self.seqs, self.path.s_wp, self.loiters))
+        object.__setattr__(self, "_mark_s", tuple(m[0] for m in self.marks))
+
+    @staticmethod
+    def _finite(s: float) -> float:
         if not math.isfinite(s):
             raise ValueError(f"arc length s = {s!r} is not finite")
-        return bisect.bisect_left(self.path.s_wp, s)
+        return s
 
     def item_at(self, s: float) -> int:
-        """The seq of the item being flown to at the arc length s [m]: the first vertex whose
-        s_wp is not yet passed (s <= s_wp), ``terminal_seq`` beyond the last. A loiter's wait
-        (time, not s) is the executive's. Raises ValueError: s not finite."""
-        j = self._count_before(s)
-        return self.seqs[j] if j < len(self.seqs) else self.terminal_seq
+        """The seq of the item current at the arc length s [m]: the first of :attr:`marks`
+        whose s is not yet passed (s <= its s; a loiter during its circles), ``terminal_seq``
+        beyond the last; never the start vertex. Raises ValueError: s not finite."""
+        j = bisect.bisect_left(self._mark_s, self._finite(s))
+        return self.marks[j][1] if j < len(self.marks) else self.terminal_seq
 
     def leg_at(self, s: float) -> Leg:
-        """The leg being flown at s [m] (the one ending at :meth:`item_at`): ``approach``
-        before the first vertex, the last leg beyond the end. Raises ValueError: s not
-        finite."""
-        j = self._count_before(s)
+        """The leg being flown at s [m] (s0 < s <= s1, the leg of the item flown to):
+        ``approach`` up to the first leg's s0, the last leg beyond the end. Raises ValueError:
+        s not finite."""
+        j = bisect.bisect_left(self.path.leg_starts, self._finite(s))
         if j == 0:
             return self.approach
         return self.legs[min(j, len(self.legs)) - 1]
 
     def reached(self, s_prev: float, s_new: float) -> list[int]:
-        """The seqs of the vertices passed from s_prev to s_new [m] (s_prev <= s_wp < s_new:
-        consecutive calls never report one twice), in order; [] when s does not advance. For
-        MISSION_ITEM_REACHED (the acceptance radius is the caller's: :meth:`within_radius`).
-        Raises ValueError: s not finite."""
-        a, b = self._count_before(s_prev), self._count_before(s_new)
+        """The seqs of the items reached from s_prev to s_new [m] (a mark's s with s_prev <= s
+        < s_new: consecutive calls never report one twice), in order; [] when s does not
+        advance; never the start vertex. For MISSION_ITEM_REACHED (the acceptance radius is
+        the caller's: :meth:`within_radius`). Raises ValueError: s not finite."""
+        a = bisect.bisect_left(self._mark_s, self._finite(s_prev))
+        b = bisect.bisect_left(self._mark_s, self._finite(s_new))
         if s_new <= s_prev:
             return []
-        return list(self.seqs[a:b])
+        return [q for _, q in self.marks[a:b]]
 
     def within_radius(self, seq: int, x: float, y: float, radius_m: float) -> bool:
         """Whether (x, y) [m, NED] is within ``radius_m`` [m] of the position of vertex item
-        ``seq``. Raises ValueError: seq is not a vertex of the path, or radius_m is not a
-        finite number >= 0."""
-        try:
-            k = self.seqs.index(seq)
-        except ValueError:
+        ``seq``. Raises ValueError: seq is not an item with a vertex of the path (the start
+        vertex is none), or radius_m is not a finite number >= 0."""
+        items = [q for q in self.seqs if q != START_SEQ]
+        if not _int(seq) or seq == START_SEQ or seq not in items:
             raise ValueError(f"item {seq!r} has no position on the path "
-                             f"(vertices: {list(self.seqs)})") from None
+                             f"(vertices: {items})")
+        k = self.seqs.index(seq)
         if not _real(radius_m) or radius_m < 0:
             raise ValueError(f"radius {radius_m!r} m is not a number >= 0")
         n, e = self.positions[k]
         return math.hypot(x - n, y - e) <= radius_m
+
+
+def _marks(seqs: Sequence[int], s_wp: Sequence[float], loiters: Sequence[Loiter]
+           ) -> tuple[tuple[float, int], ...]:
+    """The plan's marks (:class:`Plan`): per vertex item its s_wp, per loiter the end of its
+    circles (a located loiter's vertex has no mark of its own), in flight order (equal s: the
+    vertex before the loiter at it)."""
+    own = {lo.seq for lo in loiters}
+    out = [(float(s), q) for q, s in zip(seqs, s_wp, strict=True)
+           if q != START_SEQ and q not in own]
+    out += [(lo.s + lo.length_m, lo.seq) for lo in loiters]
+    return tuple(sorted(out, key=lambda m: m[0]))  # stable: a vertex before its loiters
 
 
 def _ned(to_ned: Callable[[float, float], tuple[float, float]], it: MissionItem
@@ -520,53 +573,24 @@ def _ned(to_ned: Callable[[float, float], tuple[float, float]], it: MissionItem
     return (float(n), float(e))
 
 
-def build_plan(items: Sequence[MissionItem],
-               to_ned: Callable[[float, float], tuple[float, float]],
-               turn_radius_m: float, default_speed_m_s: float) -> Plan:
-    """The plan of a mission (module doc for the items' meaning).
+class _Vertices(NamedTuple):
+    """Per vertex: seq, position (n, e) [m], acceptance radius [m], (mode, value) and (speed,
+    type) of the leg that ends at it; per loiter (seq, vertex index, duration [s], the speed in
+    force [m/s])."""
 
-    ``to_ned(lat_deg, lon_deg) -> (n_m, e_m)``: the caller's geodetic conversion to the local
-    NED frame; ``turn_radius_m`` [m]: the fillets' radius; ``default_speed_m_s`` [m/s]: the
-    speed before any DO_CHANGE_SPEED (through the water).
+    seqs: list[int]
+    pos: list[tuple[float, float]]
+    acc: list[float]
+    modes: list[tuple[str, float]]
+    speeds: list[tuple[float, int]]
+    loiters: list[tuple[int, int, float, float]]
 
-    Design: home (seq 0) is not flown. The path's vertices are the positions after home
-    (NAV_WAYPOINTs; a NAV_LOITER_TIME or NAV_LAND with a position of its own that is not the
-    vertex before it); the first must be a NAV_WAYPOINT; the vehicle's start is not one (the
-    path goes on straight before it: ``approach``). Leg k's vertical mode is its END item's
-    (the item flown to, as ArduPilot), a LOITER / LAND vertex carrying the mode in force; its
-    speed is the one in force when the leg starts (DO_CHANGE_SPEED applies from the next leg
-    on). The path's per-leg depths are the depth legs' (an altitude leg gets the nearest depth
-    leg's, before it, else after it, else DEFAULT_DEPTH_M: unused, the seabed path replaces
-    it); the depth before the first vertex is the first vertex's (the approach's). A loiter
-    with no position holds at the vertex before it.
 
-    Raises:
-        MissionError (one line, naming the item seq): the list fails :func:`check_mission`;
-            the default speed is not in (0, MAX_SPEED_M_S]; a position does not convert to
-            finite metres; a loiter or land position before the first NAV_WAYPOINT; the path
-            geometry is refused (the Path3DError's text: fewer than 2 vertices, coincident
-            vertices, a leg too short for its fillets, a turn over 150 deg, too many
-            segments, a depth change too steep for its leg).
-    """
-    items = list(items)
-    r, why, _ = check_mission(items)
-    if r != _OK:
-        name = _RESULT_NAMES.get(r, f"MAV_MISSION_RESULT {r}")
-        raise MissionError(f"mission refused ({name}): {why}")
-    if not _real(default_speed_m_s) or not 0.0 < default_speed_m_s <= MAX_SPEED_M_S:
-        raise MissionError(f"default speed {default_speed_m_s!r} m/s is not in "
-                           f"(0, {MAX_SPEED_M_S:g}]")
-    its = [MissionItem(*it) for it in items]
-    home = _ned(to_ned, its[0])
+def _vertices(its: list[MissionItem], to_ned: Callable[[float, float], tuple[float, float]],
+              default_speed_m_s: float) -> _Vertices:
+    """The vertices of a checked mission (build_plan's design)."""
     speed, stype = float(default_speed_m_s), int(SPEED_TYPE_AIRSPEED)
-    # per vertex: seq, position, acceptance radius, (mode, value), (speed, type) of the leg
-    # that ends at it
-    seqs: list[int] = []
-    pos: list[tuple[float, float]] = []
-    acc: list[float] = []
-    modes: list[tuple[str, float]] = []
-    speeds: list[tuple[float, int]] = []
-    loiters: list[tuple[int, int, float]] = []  # (seq, vertex index, duration)
+    v = _Vertices([], [], [], [], [], [])
     for it in its[1:]:
         c = it.command
         if c == _SPEED:
@@ -582,41 +606,188 @@ def build_plan(items: Sequence[MissionItem],
                     else ("depth", 0.0 - float(it.z)))
             p = _ned(to_ned, it)
         else:  # LOITER_TIME, LAND: at their own position, or at the vertex before
-            if not seqs:
+            if not v.seqs:
                 raise MissionError(f"item {it.seq}: {_command_name(c)} before the first "
                                    "NAV_WAYPOINT: its depth is not known")
-            mode = modes[-1]
-            p = _ned(to_ned, it) if _located(it) else pos[-1]
-            if math.hypot(p[0] - pos[-1][0], p[1] - pos[-1][1]) < MIN_LEG_M:
+            mode = v.modes[-1]
+            p = _ned(to_ned, it) if _located(it) else v.pos[-1]
+            if math.hypot(p[0] - v.pos[-1][0], p[1] - v.pos[-1][1]) < MIN_LEG_M:
                 # at the vertex before: a loiter there, a land at the mission's end
                 if c == _LOITER:
-                    loiters.append((it.seq, len(pos) - 1, float(it.param1)))
+                    v.loiters.append((it.seq, len(v.pos) - 1, float(it.param1), speed))
                 continue
-        seqs.append(it.seq)
-        pos.append(p)
-        acc.append(float(it.param2) if c == _WP else 0.0)
-        modes.append(mode)
-        speeds.append((speed, stype))
+        v.seqs.append(it.seq)
+        v.pos.append(p)
+        v.acc.append(float(it.param2) if c == _WP else 0.0)
+        v.modes.append(mode)
+        v.speeds.append((speed, stype))
         if c == _LOITER:
-            loiters.append((it.seq, len(pos) - 1, float(it.param1)))
-    depths = _leg_depths(modes)  # the approach's, then per leg
-    try:
-        path = WaypointPath(tuple(pos), turn_radius_m, depths[1:] if len(depths) > 1
-                            else DEFAULT_DEPTH_M, depths[0])
-    except Path3DError as exc:
-        k = getattr(exc, "index", -1)
-        where = f"item {seqs[k]}" if 0 <= k < len(seqs) else "mission"
-        raise MissionError(f"{where}: {exc}") from None
-    s_wp = path.s_wp
-    approach = Leg(seqs[0], modes[0][0], modes[0][1], speeds[0][0], speeds[0][1], -math.inf,
-                   0.0)
+            v.loiters.append((it.seq, len(v.pos) - 1, float(it.param1), speed))
+    return v
+
+
+def _resumed(v: _Vertices, k0: int, start: tuple[float, float] | None) -> _Vertices:
+    """The vertices from vertex k0 on (the loiters at them), after a start vertex at
+    ``start`` (seq START_SEQ, the mode and speed of the leg to vertex k0) when given, or, with
+    vertex k0 alone, one _START_BACK_M behind it (along the leg into it, else north): a path
+    needs two."""
+    out = _Vertices(v.seqs[k0:], v.pos[k0:], v.acc[k0:], v.modes[k0:], v.speeds[k0:],
+                    [(q, k - k0, d, sp) for q, k, d, sp in v.loiters if k >= k0])
+    if start is None and len(out.pos) > 1:
+        return out
+    if start is None:
+        (n1, e1) = v.pos[k0]
+        ux, uy = 1.0, 0.0
+        if k0 > 0:
+            n0, e0 = v.pos[k0 - 1]
+            d = math.hypot(n1 - n0, e1 - e0)
+            ux, uy = (n1 - n0) / d, (e1 - e0) / d
+        start = (n1 - _START_BACK_M * ux, e1 - _START_BACK_M * uy)
+    return _Vertices([START_SEQ, *out.seqs], [start, *out.pos], [0.0, *out.acc],
+                     [out.modes[0], *out.modes], [out.speeds[0], *out.speeds],
+                     [(q, k + 1, d, sp) for q, k, d, sp in out.loiters])
+
+
+def _waypoint_path(v: _Vertices, turn_radius_m: float) -> WaypointPath:
+    """The path of vertices ``v`` (build_plan's design). Raises WaypointError (a
+    Path3DError)."""
+    depths = _leg_depths(v.modes)  # the approach's, then per leg
+    r = turn_radius_m if _real(turn_radius_m) and turn_radius_m > 0 else 1.0
+    loops = tuple((k, loiter_laps(d, sp, r)) for _, k, d, sp in v.loiters)
+    return WaypointPath(tuple(v.pos), turn_radius_m, depths[1:] if len(depths) > 1
+                        else DEFAULT_DEPTH_M, depths[0], loops)
+
+
+def build_plan(items: Sequence[MissionItem],
+               to_ned: Callable[[float, float], tuple[float, float]],
+               turn_radius_m: float, default_speed_m_s: float,
+               resume_seq: int | None = None,
+               start_ned: tuple[float, float] | None = None) -> Plan:
+    """The plan of a mission (module doc for the items' meaning).
+
+    ``to_ned(lat_deg, lon_deg) -> (n_m, e_m)``: the caller's geodetic conversion to the local
+    NED frame; ``turn_radius_m`` [m]: the fillets' (and the loiter circles') radius;
+    ``default_speed_m_s`` [m/s]: the speed before any DO_CHANGE_SPEED (through the water).
+    ``resume_seq``: fly the mission from that item on (the first vertex whose seq is at least
+    it: an item with no position of its own resumes at the next one; the loiters before that
+    vertex are not flown, the DO_CHANGE_SPEEDs before it are in force); ``start_ned`` (n, e)
+    [m]: the vehicle's position, the path's first vertex (seq :data:`START_SEQ`, no item:
+    never current nor reached), its leg to the resumed item in that item's vertical mode and
+    speed. When the vehicle is too close to the item for that leg (the path's geometry refuses
+    it at the start or the item: coincident, a leg shorter than its fillet, a turn over 150
+    deg), the plan starts at the item itself, as without ``start_ned`` (the approach runs
+    straight before it). A start_ned without resume_seq resumes at the first item.
+
+    Design: home (seq 0) is not flown. The path's vertices are the positions after home
+    (NAV_WAYPOINTs; a NAV_LOITER_TIME or NAV_LAND with a position of its own that is not the
+    vertex before it); the first must be a NAV_WAYPOINT; the vehicle's start is not one (the
+    path goes on straight before it: ``approach``). Leg k's vertical mode is its END item's
+    (the item flown to, as ArduPilot), a LOITER / LAND vertex carrying the mode in force; its
+    speed is the one in force when the leg starts (DO_CHANGE_SPEED applies from the next leg
+    on). The path's per-leg depths are the depth legs' (an altitude leg gets the nearest depth
+    leg's, before it, else after it, else DEFAULT_DEPTH_M: unused, the seabed path replaces
+    it); the depth before the first vertex is the first vertex's (the approach's). A loiter
+    with no position holds at the vertex before it. Each loiter is :func:`loiter_laps` full
+    circles of ``turn_radius_m`` at the speed in force when it is reached, flown where the
+    path leaves its vertex (:class:`WaypointPath`'s loops); its vertex's later s_wp move on by
+    their length.
+
+    Raises:
+        MissionError (one line, naming the item seq): the list fails :func:`check_mission`;
+            the default speed is not in (0, MAX_SPEED_M_S]; a position does not convert to
+            finite metres; a loiter or land position before the first NAV_WAYPOINT; the path
+            geometry is refused (the Path3DError's text: fewer than 2 vertices, coincident
+            vertices, a leg too short for its fillets, a turn over 150 deg, too many
+            segments, a depth change too steep for its leg); ``resume_seq`` is not an item of
+            the mission (an integer in [0, len(items) - 1]) or there is no position from it
+            on; ``start_ned`` is not two finite numbers within MAX_COORD_M.
+    """
+    items = list(items)
+    r, why, _ = check_mission(items)
+    if r != _OK:
+        name = _RESULT_NAMES.get(r, f"MAV_MISSION_RESULT {r}")
+        raise MissionError(f"mission refused ({name}): {why}")
+    if not _real(default_speed_m_s) or not 0.0 < default_speed_m_s <= MAX_SPEED_M_S:
+        raise MissionError(f"default speed {default_speed_m_s!r} m/s is not in "
+                           f"(0, {MAX_SPEED_M_S:g}]")
+    its = [MissionItem(*it) for it in items]
+    home = _ned(to_ned, its[0])
+    v = _vertices(its, to_ned, default_speed_m_s)
+    if start_ned is not None:
+        try:
+            sn, se = start_ned
+        except (TypeError, ValueError):
+            sn = se = None
+        if not (_real(sn) and _real(se)):
+            raise MissionError(f"resume: the vehicle's position {start_ned!r} is not two finite "
+                               "numbers (north, east) [m]")
+        if max(abs(sn), abs(se)) > MAX_COORD_M:
+            raise MissionError(f"resume: the vehicle's position ({sn:g}, {se:g}) m is beyond "
+                               f"{MAX_COORD_M:g} m of the origin")
+        start_ned = (float(sn), float(se))
+        if resume_seq is None:
+            resume_seq = 0
+    if resume_seq is not None:
+        if not _int(resume_seq) or not 0 <= resume_seq < len(its):
+            raise MissionError(f"resume at item {resume_seq!r}: not an item of the mission "
+                               f"(0 to {len(its) - 1})")
+        k0 = next((k for k, q in enumerate(v.seqs) if q >= resume_seq), None)
+        if k0 is None:
+            raise MissionError(f"resume at item {resume_seq}: nothing to fly after it (no "
+                               "position from it on)")
+        v_try = _resumed(v, k0, start_ned)
+        try:
+            path = _waypoint_path(v_try, turn_radius_m)
+        except WaypointError as exc:
+            # the vehicle's own leg (leg 0) or its corner at the item: too close for it. Any
+            # other leg that no longer holds its fillets (the new corner at the item takes
+            # tangent length from the leg after it) is the radius's: raised, the caller
+            # lowers the radius (autopilot.mission_flight)
+            msg = str(exc)
+            own = " leg 0 " in msg or "shorter than its fillets" not in msg
+            if start_ned is None or exc.index not in (0, 1) or not own:
+                raise _path_error(exc, v_try.seqs) from None
+            # too close for a leg from the vehicle: start at the item itself
+            v_try = _resumed(v, k0, None)
+            try:
+                path = _waypoint_path(v_try, turn_radius_m)
+            except WaypointError as exc2:
+                raise _path_error(exc2, v_try.seqs) from None
+        v = v_try
+    else:
+        try:
+            path = _waypoint_path(v, turn_radius_m)
+        except WaypointError as exc:
+            raise _path_error(exc, v.seqs) from None
+    seqs, modes, speeds = v.seqs, v.modes, v.speeds
+    starts = path.leg_starts
+    ends = (*starts[1:], path.length)
+    first = next(q for q in seqs if q != START_SEQ)
+    approach = Leg(first, modes[0][0], modes[0][1], speeds[0][0], speeds[0][1], -math.inf,
+                   starts[0])
     legs = tuple(Leg(seqs[k + 1], modes[k + 1][0], modes[k + 1][1], speeds[k + 1][0],
-                     speeds[k + 1][1], s_wp[k], s_wp[k + 1]) for k in range(len(seqs) - 1))
+                     speeds[k + 1][1], starts[k], ends[k]) for k in range(len(seqs) - 1))
+    # each loop's length as the path's segment has it (so s + length_m is its span's end)
+    loiters = tuple(Loiter(q, a, d, laps, 2.0 * math.pi * path.radius_m * laps)
+                    for (q, _, d, _), (_, laps), (a, _) in
+                    zip(v.loiters, path.loops, path.loop_spans, strict=True))
+    marks = _marks(seqs, path.s_wp, loiters)
     last = its[-1]
     terminal = _TERMINAL.get(last.command, "end")
-    term_seq = last.seq if terminal != "end" else seqs[-1]
-    return Plan(path, home, tuple(seqs), tuple(pos), tuple(acc), approach, legs,
-                tuple(Loiter(q, s_wp[k], d) for q, k, d in loiters), terminal, term_seq)
+    term_seq = last.seq if terminal != "end" else marks[-1][1]
+    return Plan(path, home, tuple(seqs), tuple(v.pos), tuple(v.acc), approach, legs, loiters,
+                terminal, term_seq, marks)
+
+
+def _path_error(exc: Path3DError, seqs: Sequence[int]) -> MissionError:
+    """The MissionError of a path's refusal, naming the item of the vertex it names."""
+    k = getattr(exc, "index", -1)
+    if 0 <= k < len(seqs):
+        where = ("resume: the vehicle's position" if seqs[k] == START_SEQ
+                 else f"item {seqs[k]}")
+    else:
+        where = "mission"
+    return MissionError(f"{where}: {exc}")
 
 
 def _leg_depths(modes: list[tuple[str, float]]) -> tuple[float, ...]:

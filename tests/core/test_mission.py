@@ -398,14 +398,29 @@ def test_loiters_and_a_located_land() -> None:
     # "here" (0, 0) at the waypoint before; a located loiter is flown to first (a vertex, on
     # the depth in force); one at the waypoint before's position is at that waypoint
     assert plan.seqs == (1, 2, 4, 5, 7)
-    s_wp = plan.path.s_wp
-    assert plan.loiters == (Loiter(3, s_wp[1], 30.0), Loiter(4, s_wp[2], 45.0),
-                            Loiter(6, s_wp[3], 10.0))
+    p = plan.path
+    s_wp, spans = p.s_wp, p.loop_spans
+    # flown: ceil(t v / (2 pi R)) full circles at 1.25 m/s on R = 10 m, from where the path
+    # leaves the vertex (the fillet's end), each one segment of laps 2 pi R
+    lap = 2.0 * math.pi * 10.0
+    laps = [math.ceil(t * 1.25 / lap) for t in (30.0, 45.0, 10.0)]
+    assert laps == [1, 1, 1] and p.loops == ((1, 1), (2, 1), (3, 1))
+    assert plan.loiters == tuple(Loiter(q, a, t, n, n * lap) for q, t, n, (a, _) in
+                                 zip((3, 4, 6), (30.0, 45.0, 10.0), laps, spans, strict=True))
+    for lo, k in zip(plan.loiters, (1, 2, 3), strict=True):
+        assert s_wp[k] < lo.s < s_wp[k + 1] and lo.length_m == pytest.approx(lap)
     assert [(lg.seq, lg.mode, lg.value_m) for lg in plan.legs] == [
         (2, "depth", 10.0), (4, "depth", 10.0), (5, "depth", 12.0), (7, "depth", 12.0)]
+    # a leg begins where the loops at its first vertex end (they are flown on the leg before)
+    assert [lg.s0 for lg in plan.legs] == [0.0, spans[0][1], spans[1][1], spans[2][1]]
     assert plan.acceptance_m == (0.0, 0.0, 0.0, 1.5, 0.0)
     assert plan.terminal == "land" and plan.terminal_seq == 7
-    assert plan.reached(-1.0, plan.path.length + 1.0) == [1, 2, 4, 5, 7]
+    # a loiter is reached when its circles end; a located one (4) not before (ArduPilot's)
+    assert plan.reached(-1.0, plan.path.length + 1.0) == [1, 2, 3, 4, 5, 6, 7]
+    assert plan.marks == ((0.0, 1), (s_wp[1], 2), (spans[0][1], 3), (spans[1][1], 4),
+                          (s_wp[3], 5), (spans[2][1], 6), (s_wp[4], 7))
+    assert plan.item_at(s_wp[2]) == 4 and plan.item_at(spans[1][0] + 30.0) == 4
+    assert plan.item_at(spans[1][1] + 1e-6) == 5
     # a land "here" is not a vertex
     plan2 = build_plan(its[:6] + [land(6)], to_ned, 10.0, 1.25)
     assert plan2.seqs == (1, 2, 4, 5) and plan2.terminal_seq == 6

@@ -1,7 +1,8 @@
 """The waypoint path of issue 25 (autopilot.path_waypoints): straight legs through horizontal
 waypoints, filleted corners. Checked: C1 joins, arc lengths, curvature and turn sign, the
-waypoints' arc lengths, the depth profile and its blends, every refusal, and that the 3-D core
-takes it as it takes a Lawnmower."""
+waypoints' arc lengths, the depth profile and its blends, every refusal, the loops of a
+NAV_LOITER_TIME (full circles back to their start, the later s_wp moved on), and that the 3-D
+core takes it as it takes a Lawnmower."""
 
 from __future__ import annotations
 
@@ -17,10 +18,12 @@ from autopilot.path3d import MAX_SEGMENTS, DepthProfile, Lawnmower, Path3DError,
 from autopilot.path_waypoints import (
     MAX_DEPTH_CURV,
     MAX_DEPTH_SLOPE_DEG,
+    MAX_LOOPS,
     MAX_TURN_DEG,
     LegDepths,
     WaypointError,
     WaypointPath,
+    loop_turn,
     turn_angle,
 )
 from autopilot.vehicle6 import load_vehicle6, yaw_plane_vehicle
@@ -344,3 +347,108 @@ def test_it_offers_what_lawnmower_offers_and_the_3d_core_takes_it() -> None:
     st, out = step3(c3, st, m)
     assert out.status == core.STATUS_OK
     assert math.isfinite(out.elevator) and math.isfinite(out.rudder)
+
+
+# --- loops (NAV_LOITER_TIME flown) ------------------------------------------------------------
+
+def _at(p: WaypointPath, s: float) -> tuple[float, float, float]:
+    """(x, y, course) of p's curve at s."""
+    d = p.horizontal().derivs(s)
+    return d[0], d[1], math.atan2(d[3], d[2])
+
+
+@pytest.mark.parametrize("wps, R, loops", [
+    (SURVEY, 8.0, ((0, 2), (3, 1), (3, 2), (9, 3))),
+    (MIXED, 12.0, ((1, 1), (2, 4), (5, 1), (6, 1))),
+])
+def test_loops_are_full_circles_back_to_their_start_and_move_later_waypoints_on(
+        wps, R, loops) -> None:
+    bare = WaypointPath(wps, R)
+    p = WaypointPath(wps, R, loops=loops)
+    assert p.loops == loops and len(p.segments) == len(bare.segments) + len(loops)
+    assert _joints(p) < 1e-9  # C1 at every joint, the loops' included
+    lap = 2.0 * math.pi * R
+    assert p.length == pytest.approx(bare.length + lap * sum(n for _, n in loops), abs=1e-9)
+    for (i, n), (a, b) in zip(loops, p.loop_spans, strict=True):
+        sg = p.segments[p.horizontal().locate(0.5 * (a + b))]
+        assert sg.kind == 1 and sg.s0 == a and sg.length == pytest.approx(n * lap)
+        assert b == a + sg.length and sg.radius == R and sg.label == 2 * i - 1
+        # it starts where the curve leaves the waypoint: at the fillet's end (the waypoint
+        # itself at an end), on the outgoing leg's course (the last leg's at the last one)
+        j = min(i, len(wps) - 2)
+        chi_out = math.atan2(wps[j + 1][1] - wps[j][1], wps[j + 1][0] - wps[j][0])
+        tan = R * math.tan(0.5 * abs(p.turns[i]))
+        want = (wps[i][0] + tan * math.cos(chi_out), wps[i][1] + tan * math.sin(chi_out))
+        x0, y0, c0 = _at(p, a)
+        assert (x0, y0) == pytest.approx(want, abs=1e-9)
+        assert math.remainder(c0 - chi_out, 2 * math.pi) == pytest.approx(0.0, abs=1e-9)
+        # ... and comes back to that point on that course after n circles
+        x1, y1, c1 = _at(p, b)
+        assert (x1, y1) == pytest.approx((x0, y0), abs=1e-9)
+        assert math.remainder(c1 - c0, 2 * math.pi) == pytest.approx(0.0, abs=1e-9)
+        # it is a circle: every point R from its centre, its course turning by n 2 pi
+        for f in (0.1, 0.25, 0.5, 0.9):
+            x, y, _ = _at(p, a + f * (b - a))
+            assert math.hypot(x - sg.cx, y - sg.cy) == pytest.approx(R, abs=1e-9)
+        assert sg.turn * (b - a) / R == pytest.approx(sg.turn * n * 2.0 * math.pi)
+        # toward the next corner's side, starboard without one
+        nxt = [d for d in p.turns[i + 1:] if d != 0.0]
+        assert sg.turn == (math.copysign(1.0, nxt[0]) if nxt else 1.0) == loop_turn(p.turns, i)
+    # every waypoint's s_wp moves on by the loops before it (those at it come after it)
+    for i in range(len(wps)):
+        before = sum(n for k, n in loops if k < i) * lap
+        assert p.s_wp[i] == pytest.approx(bare.s_wp[i] + before, abs=1e-9)
+    # a leg's depth begins after the loops at its first waypoint
+    for k in range(len(wps) - 1):
+        at = [b for (i, _), (_, b) in zip(loops, p.loop_spans, strict=True) if i == k]
+        assert p.leg_starts[k] == (at[-1] if at else p.s_wp[k])
+        assert p.leg_at(p.leg_starts[k] + 1e-6) == k
+
+
+def test_a_loop_holds_the_depth_of_the_leg_that_led_to_it() -> None:
+    wps = [(0.0, 0.0), (100.0, 0.0), (200.0, 0.0), (300.0, 0.0)]
+    p = WaypointPath(wps, 10.0, (10.0, 14.0, 20.0), 10.0, loops=((1, 2), (2, 0)))
+    (a, b), (c, d) = p.loop_spans
+    assert c == d == p.s_wp[2]  # no circle: nothing flown, the span is empty
+    assert len(p.segments) == 4
+    for f in (0.0, 0.3, 0.99):
+        assert p.depth(a + f * (b - a)) == (10.0, 0.0, 0.0)
+    z, dz, _ = p.depth(b + 5.0)
+    assert 10.0 < z < 14.0 and dz > 0.0  # the blend to leg 1's depth starts after the loops
+    assert p.leg_starts == (0.0, b, p.s_wp[2]) and p.profile.starts == p.leg_starts
+
+
+def test_a_loop_at_a_collinear_waypoint_and_beyond_the_end() -> None:
+    p = WaypointPath([(0.0, 0.0), (50.0, 0.0), (100.0, 0.0), (100.0, -50.0)], 10.0,
+                     loops=((1, 1),))
+    a, b = p.loop_spans[0]
+    assert a == p.s_wp[1] == 50.0 and _at(p, a)[:2] == pytest.approx((50.0, 0.0))
+    # the next corner turns to port (north, then west): so does the loop
+    assert p.turns[2] < 0.0 and p.segments[1].turn == -1.0
+    # a loop at the end: the path still goes on straight beyond it, along the last leg
+    q = WaypointPath([(0.0, 0.0), (50.0, 0.0)], 5.0, loops=((1, 1),))
+    assert q.length == pytest.approx(50.0 + 10.0 * math.pi)
+    x, y, c = _at(q, q.length + 10.0)
+    assert (x, y, c) == pytest.approx((60.0, 0.0, 0.0), abs=1e-9)
+
+
+@pytest.mark.parametrize("loops, pattern", [
+    (((2, 1),), r"^loop \(2, 1\): not \(a waypoint index in \[0, 1\]"),
+    (((0, -1),), r"^loop \(0, -1\): not"),
+    (((0, MAX_LOOPS + 1),), r"^loop .*full circles in \[0, 10000\]"),
+    (((0, 1.0),), r"^loop \(0, 1.0\): not"),
+    (((1, 1), (0, 1)), r"^loop \(0, 1\) at waypoint 0 comes after one at waypoint 1"),
+    ((1, 2), r"^loops = \(1, 2\) is not a sequence"),
+])
+def test_bad_loops_are_refused(loops, pattern) -> None:
+    with pytest.raises(WaypointError, match=pattern):
+        WaypointPath([(0.0, 0.0), (50.0, 0.0)], 5.0, loops=loops)
+
+
+def test_loops_count_against_max_segments() -> None:
+    n_ok = (MAX_SEGMENTS + 3) // 2  # 2 n - 3 segments: one short of the limit at most
+    wps = _staircase(n_ok)
+    room = MAX_SEGMENTS - (2 * n_ok - 3)
+    WaypointPath(wps, 8.0, loops=tuple((1, 1) for _ in range(room)))
+    with pytest.raises(WaypointError, match=r"segments, more than"):
+        WaypointPath(wps, 8.0, loops=tuple((1, 1) for _ in range(room + 1)))

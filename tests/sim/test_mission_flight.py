@@ -91,10 +91,10 @@ def test_a_radius_the_fin_cannot_fly_is_refused_in_one_line() -> None:
     assert turn_radius(mf.plan, 50.0, 3.0, 5.0) == pytest.approx(2.0 / (math.sqrt(2) - 1), abs=1e-3)
 
 
-def test_one_altitude_per_mission_and_bad_files_get_one_line(tmp_path) -> None:
+def test_one_vertical_mode_per_mission_and_bad_files_get_one_line(tmp_path) -> None:
     items = read_mission_file(WPL)
-    mixed = [it._replace(z=8.0) if it.seq == 5 else it for it in items]
-    with pytest.raises(MissionError, match="different altitudes above the seabed"):
+    mixed = [it._replace(frame=6, z=-10.0) if it.seq == 5 else it for it in items]
+    with pytest.raises(MissionError, match="mixes altitude-above-seabed and depth legs"):
         mission_flight(mixed, None, Params({}))
     bad = tmp_path / "bad.waypoints"
     bad.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\tnan\t10.5\t0\t1\n")
