@@ -63,7 +63,7 @@ _NAN_BEAMS = (_NAN,) * _sb.N_BEAMS
 _ZERO_BEAMS = (0.0,) * _sb.N_BEAMS
 _NO_DECISION = Decision(Action.NONE, None, (), frozenset())
 #: SupervisorInput's lateral fields of a 2-D vehicle (the 3-D triggers off)
-_NO_LATERAL = (False, 0.0, 0.0, False, None, 0.0, 0.0, False, False)
+_NO_LATERAL = (False, 0.0, 0.0, False, None, 0.0, 0.0, False, False, False)
 #: the hot path builds its NamedTuples with tuple.__new__ (the generated __new__ is a Python
 #: function: ~1 us for 29 fields); the fields are the same, in the same order
 _tnew = tuple.__new__
@@ -118,8 +118,8 @@ class CycleInput(NamedTuple):
     ranges: tuple | None = None
     #: the horizontal plane's view for the supervisor's 3-D triggers (autopilot.cycle3): the
     #: tuple (True, phi [rad], y_e [m], rudder_link, rudder_t [s], rudder expected [rad],
-    #: rudder reported [rad], rudder fault, mission end) of SupervisorInput's last fields;
-    #: None: a 2-D vehicle
+    #: rudder reported [rad], rudder fault, mission end, mission hold) of SupervisorInput's
+    #: last fields; None: a 2-D vehicle
     lateral: tuple | None = None
 
 

@@ -15,11 +15,31 @@ along-track distance xi in place of x (:mod:`autopilot.core3d`). Around it:
    circle), the held one when the tick has no valid sample; always finite;
 4. the row: the 2-D cycle's columns (x the north position, xi in its own column) and
    :data:`autopilot.record3.LATERAL_COLUMNS`.
+
+**Per-leg altitudes** (issue 25, ``Cycle3Config.altitudes``): a mission's legs may follow the
+seabed at different altitudes. Each distinct altitude has its own vertical
+:class:`~autopilot.cycle.CycleConfig`, built once (``__post_init__``), whose parameters are the
+run's with ``SB_ALT_M`` that altitude (so everything that reads it reads the leg's: the online
+path's target ``b_hat(s + SB_LOOK_M) - SB_ALT_M``, the bottom-following modes' CLOSE and STEEP
+thresholds, the supervisor's HEIGHT on that path), and its step function (Python's, or the C
+core's made for it by ``make_step``). Each step flies the entry whose ``s_h0`` is at or before
+the horizontal virtual target's s (before the step): a bisection on a precomputed tuple. The
+vertical cycle's state (the seabed estimator, the online path's generator, the supervisor, the
+adaptive estimates) carries over the switch, so the change of altitude is flown by the
+generator's own limits (the target's low-pass SB_TGT_TAU_M, the curvature SB_CURV, the slope
+SB_SLOPE_DEG, :mod:`autopilot.seabed`). With no altitudes the step is today's, bit for bit.
+
+**A held mission** (``Cycle3Config.hold``): the supervisor's MISSION_HOLD acts at once while
+armed (FS_ACT_MIS, the surface by default) and the rudder is neutral: a paused vehicle surfaces
+and does not fly the path (the propeller's heel circles it near where it was: within about 6 m
+in tests/sil_can/test_mission_restart.py). It is not cleared by itself: the runner resumes
+with a new configuration (``hold=False``) and a fresh cycle state.
 """
 
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -46,7 +66,17 @@ _ONLY_MISSION_END = frozenset({Trigger.MISSION_END})
 @dataclass(frozen=True)
 class Cycle3Config:
     """The two planes' core configuration (:class:`autopilot.core3d.Core3Config`), their step
-    functions (Python's or the C core's) and whether the supervisor runs."""
+    functions (Python's or the C core's) and whether the supervisor runs; a mission's end, its
+    per-leg altitudes and whether it is held (the module doc).
+
+    Raises:
+        ValueError: ``altitudes`` malformed (not ((s_h0 [m], altitude [m]), ...) sorted by
+            s_h0 with the first s_h0 = -inf, or an altitude that is not finite), an altitude
+            outside SB_ALT_M's bounds (:class:`autopilot.params.ParamError`), an altitude
+            other than SB_ALT_M with a ``step_v`` other than :func:`autopilot.core.step` and
+            no ``make_step`` (the legs would fly another core than the rest), or ``hold``
+            without the supervisor (nothing would hold).
+    """
 
     core: Core3Config
     step_v: Callable = core.step
@@ -56,11 +86,70 @@ class Cycle3Config:
     #: NAV_LAND or NAV_RETURN_TO_LAUNCH: autopilot.mission.Plan.end_s); beyond it the
     #: supervisor's MISSION_END (FS_ACT_MIS, the surface). inf: no such end (a path flown on)
     end_s: float = math.inf
+    #: per-leg altitudes above the seabed: ((s_h0 [m], altitude [m]), ...) sorted by s_h0, the
+    #: first s_h0 = -inf; from s_h0 on (the horizontal virtual target's s) the vertical plane
+    #: follows the seabed at that altitude (autopilot.mission_flight.MissionFlight.altitudes).
+    #: Used with SB_ENABLE 1 only (with 0 the vertical plane flies the path's depths). ():
+    #: SB_ALT_M throughout
+    altitudes: tuple[tuple[float, float], ...] = ()
+    #: makes a vertical step function for a core configuration (the C core's factory, e.g.
+    #: ``lambda cfg: autopilot.ccore.make_c_step(cfg)``), for the altitudes other than
+    #: SB_ALT_M; None: :func:`autopilot.core.step`
+    make_step: Callable | None = None
+    #: the mission is held (paused): the supervisor's MISSION_HOLD at once while armed
+    #: (FS_ACT_MIS, the surface by default), the rudder neutral, HEIGHT and XTRACK off
+    hold: bool = False
     vert: CycleConfig = field(init=False)
+    #: the s_h0 [m] of the altitudes after the first (bisected each step); () without altitudes
+    alt_s: tuple[float, ...] = field(init=False, default=())
+    #: the vertical cycle configuration of each altitude entry (len(alt_s) + 1 of them)
+    alt_vert: tuple[CycleConfig, ...] = field(init=False, default=())
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "vert", CycleConfig(self.core.vert, self.step_v,
-                                                     self.supervise))
+        vert = CycleConfig(self.core.vert, self.step_v, self.supervise)
+        object.__setattr__(self, "vert", vert)
+        if self.hold and not self.supervise:
+            raise ValueError("a held mission needs the supervisor (supervise=True)")
+        alts = self.altitudes
+        if not alts or not self.core.vert.params.sb_enable:
+            return
+        _check_altitudes(alts)
+        base = self.core.vert
+        by_alt: dict[float, CycleConfig] = {float(base.params.sb_alt_m): vert}
+        cfgs = []
+        for _, alt in alts:
+            a = float(alt)
+            if a not in by_alt:
+                if self.make_step is None and self.step_v is not core.step:
+                    raise ValueError(f"altitude {a:g} m: a step_v other than core.step needs "
+                                     "make_step for the legs' configurations")
+                ccfg = core.make_config(base.params.replace(SB_ALT_M=a), base.path,
+                                        base.vehicle, base.disturbance_scale)
+                step = core.step if self.make_step is None else self.make_step(ccfg)
+                by_alt[a] = CycleConfig(ccfg, step, self.supervise)
+            cfgs.append(by_alt[a])
+        object.__setattr__(self, "alt_s", tuple(float(s0) for s0, _ in alts[1:]))
+        object.__setattr__(self, "alt_vert", tuple(cfgs))
+
+
+def _check_altitudes(alts: tuple) -> None:
+    """Raises ValueError unless ``alts`` is ((s_h0 [m], altitude [m]), ...), sorted by s_h0,
+    the first s_h0 -inf, the others finite, every altitude finite."""
+    prev = -math.inf
+    for k, e in enumerate(alts):
+        try:
+            s0, alt = (float(v) for v in e)
+        except (TypeError, ValueError):
+            raise ValueError(f"altitudes[{k}] is not (s_h0 [m], altitude [m]): {e!r}") from None
+        if k == 0:
+            if s0 != -math.inf:
+                raise ValueError(f"altitudes[0]: the first s_h0 must be -inf, not {s0!r}")
+        elif not (math.isfinite(s0) and s0 >= prev):
+            raise ValueError(f"altitudes[{k}]: s_h0 {s0!r} m is not finite and sorted "
+                             f"(after {prev!r})")
+        if not math.isfinite(alt):
+            raise ValueError(f"altitudes[{k}]: altitude {alt!r} m is not finite")
+        prev = s0
 
 
 class Cycle3State(NamedTuple):
@@ -141,14 +230,17 @@ def cycle3(cc: Cycle3Config, cs: Cycle3State, inp: Cycle3Input
         lat = (True, m.phi if m is not None else 0.0, g_h[8] if g_h is not None else 0.0,
                rsrv is not None, rsrv[0] if rsrv is not None else None, rudder_ref,
                rsrv[1] if rsrv is not None else 0.0, rsrv[2] if rsrv is not None else False,
-               s_h >= cc.end_s)
-    vcs, vo = cycle(cc.vert, vcs, CycleInput(mv, fin_meas, armed, nav_ok, dt, srv, gcs_link,
-                                              gcs_t, held_cmd, t_in, ranges, lat))
+               s_h >= cc.end_s, cc.hold)
+    alt_s = cc.alt_s  # per-leg altitudes: the entry of the virtual target's s (before the step)
+    vc = cc.vert if not alt_s else cc.alt_vert[bisect_right(alt_s, s_h)]
+    vcs, vo = cycle(vc, vcs, CycleInput(mv, fin_meas, armed, nav_ok, dt, srv, gcs_link, gcs_t,
+                                        held_cmd, t_in, ranges, lat))
     dec = vo.decision
     if not armed or vo.disarm or (dec[0] != Action.NONE and dec[3] != _ONLY_MISSION_END):
-        # any supervisor action: the rudder neutral. The mission's end alone keeps the
-        # horizontal law on the path's straight beyond its end: the vehicle surfaces on the
-        # last leg's line (a neutral rudder under the heel of the propeller's torque circles)
+        # any supervisor action: the rudder neutral (MISSION_HOLD's too: a held vehicle does
+        # not fly the path). The mission's end alone keeps the horizontal law on the path's
+        # straight beyond its end: the vehicle surfaces on the last leg's line (a neutral
+        # rudder under the heel of the propeller's torque circles)
         rud = 0.0
     nan_blocked = vo.nan_blocked
     if not math.isfinite(rud):

@@ -22,9 +22,17 @@ triggers, and reports every transition as an event text (for STATUSTEXT and the 
 | RUDDER_SILENT | 3-D: no valid rudder status for FS_SRV_TMO_S | FS_SRV_TMO_S | FS_ACT_SRV | auto |
 | RUDDER_FOLLOW | 3-D: the rudder off its expected angle by FS_SRV_ERR_DEG for FS_SRV_ERR_S | FS_SRV_ERR_DEG, FS_SRV_ERR_S | FS_ACT_SRV | latched |
 | RUDDER_FAULT | 3-D: the rudder servo reports a fault bit (two consecutive statuses) | - | FS_ACT_SRV | latched |
+| MISSION_END | 3-D: armed, the horizontal virtual target past the end of a mission that ends the dive (NAV_LAND, RTL) | - | FS_ACT_MIS = surface | latched |
+| MISSION_HOLD | 3-D: armed, the mission held (paused: autopilot.cycle3.Cycle3Config.hold) | - | FS_ACT_MIS | latched (the runner resumes with a new cycle state) |
 
 The five 3-D triggers watch the horizontal plane (autopilot.cycle3); their actions are the
 vertical plane's (the elevator flies NEUTRAL or SURFACE; the rudder goes neutral).
+
+The two mission triggers are no faults: their events say ``MISSION END at t=...s: action ...``
+and ``MISSION HOLD at t=...s: action ...`` (not FAILSAFE), and while either is active HEIGHT and
+XTRACK are off (the vehicle leaves its path by design). After MISSION_END alone the rudder keeps
+the horizontal law (the vehicle surfaces on the last leg's line); under MISSION_HOLD it is
+neutral, as under any other action (autopilot.cycle3).
 
 "Expected" is the fin angle a healthy servo would have: the commands passed through the nominal
 lag FIN_LAMBDA_S and limit FIN_DC_MAX_DEG (:func:`fin_reference`). Comparing the measured angle
@@ -76,6 +84,7 @@ class Trigger(IntEnum):
     RUDDER_FOLLOW = 13  # 3-D: the rudder does not follow its command
     RUDDER_FAULT = 14  # 3-D: the rudder servo reports a fault
     MISSION_END = 15  # 3-D: the mission's last item flown, and it ends the dive (NAV_LAND, RTL)
+    MISSION_HOLD = 16  # 3-D: the mission is held (paused): surface (FS_ACT_MIS), rudder neutral
 
 
 class Action(IntEnum):
@@ -132,6 +141,9 @@ class SupervisorInput(NamedTuple):
     #: the mission's last item is flown and it ends the dive (autopilot.mission: NAV_LAND,
     #: NAV_RETURN_TO_LAUNCH): MISSION_END, action FS_ACT_MIS (the surface by default)
     mission_end: bool = False
+    #: the mission is held (paused; autopilot.cycle3.Cycle3Config.hold): MISSION_HOLD at once
+    #: while armed, action FS_ACT_MIS (the surface by default)
+    mission_hold: bool = False
 
 
 class SupervisorState(NamedTuple):
@@ -170,6 +182,7 @@ _ACTION_PARAM = {
     Trigger.RUDDER_FOLLOW: "fs_act_srv",
     Trigger.RUDDER_FAULT: "fs_act_srv",
     Trigger.MISSION_END: "fs_act_mis",
+    Trigger.MISSION_HOLD: "fs_act_mis",
 }
 
 
@@ -198,9 +211,11 @@ def _age(t: float, since: float | None, start: float) -> float:
  _SERVO_CONFLICT) = (
     Trigger.SENSOR, Trigger.SERVO_SILENT, Trigger.SERVO_FOLLOW, Trigger.SERVO_FAULT, Trigger.CORE,
     Trigger.PITCH, Trigger.DEPTH, Trigger.HEIGHT, Trigger.GCS, Trigger.SERVO_CONFLICT)
-_ROLL, _XTRACK, _RUDDER_SILENT, _RUDDER_FOLLOW, _RUDDER_FAULT, _MISSION_END = (
+_ROLL, _XTRACK, _RUDDER_SILENT, _RUDDER_FOLLOW, _RUDDER_FAULT, _MISSION_END, _MISSION_HOLD = (
     Trigger.ROLL, Trigger.XTRACK, Trigger.RUDDER_SILENT, Trigger.RUDDER_FOLLOW,
-    Trigger.RUDDER_FAULT, Trigger.MISSION_END)
+    Trigger.RUDDER_FAULT, Trigger.MISSION_END, Trigger.MISSION_HOLD)
+#: the triggers that are the mission's own (no fault), with the word their event says
+_MISSION_WORDS = {_MISSION_END: "MISSION END", _MISSION_HOLD: "MISSION HOLD"}
 _NONE, _NEUTRAL, _SURFACE, _DISARM = Action.NONE, Action.NEUTRAL, Action.SURFACE, Action.DISARM
 #: the core's status of a refused non-finite update (autopilot.core, shared.toml)
 _NONFINITE_UPDATE = SHARED.status["NONFINITE_UPDATE"]
@@ -242,8 +257,10 @@ def _conditions(p: Params, s: SupervisorState, i: SupervisorInput, start: float,
     )
     c[_PITCH] = (fresh and abs(i.theta) > p.derived.fs_pitch_rad, 0.0)
     c[_DEPTH] = (fresh and i.z > p.fs_depth_max_m, 0.0)
-    # the mission's end surfaces the vehicle off its path: the path's errors are no fault then
-    ended = _MISSION_END in s.active
+    # the mission's end or hold surfaces the vehicle off its path: the path's errors are no
+    # fault then (a hold acts at once: off from its first step on)
+    ended = (_MISSION_END in s.active or _MISSION_HOLD in s.active
+             or (i.mission_hold and i.lateral and i.armed))
     c[_HEIGHT] = (fresh and not ended and -i.z_e > p.fs_height_m, 0.0)
     if i.gcs_link and p.fs_gcs_tmo_s > 0:
         c[_GCS] = (i.armed and _age(t, i.gcs_t, start) > p.fs_gcs_tmo_s, 0.0)
@@ -258,6 +275,8 @@ def _conditions(p: Params, s: SupervisorState, i: SupervisorInput, start: float,
             c[_RUDDER_FAULT] = (bool(i.rudder_fault), _NEXT_STEP)
         if i.mission_end:
             c[_MISSION_END] = (i.armed, 0.0)
+        if i.mission_hold:
+            c[_MISSION_HOLD] = (i.armed, 0.0)
     return c
 
 
@@ -293,8 +312,9 @@ def supervise(
             if trig not in active and i.t - t0 >= debounce:
                 active.add(trig)
                 act = action_of(p, trig)
-                if trig == _MISSION_END:  # not a fault: the end of the dive the plan asked for
-                    events.append(f"MISSION END at t={i.t:.3f}s: action {act.name}")
+                word = _MISSION_WORDS.get(trig)
+                if word is not None:  # not a fault: the end of the dive, or the hold, asked for
+                    events.append(f"{word} at t={i.t:.3f}s: action {act.name}")
                 else:
                     events.append(f"FAILSAFE {trig.name} at t={i.t:.3f}s: action {act.name}")
         else:

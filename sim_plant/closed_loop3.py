@@ -45,7 +45,8 @@ from .analysis import summarise, true_errors
 from .models.plant6 import Plant6, PlantState6
 from .models.servo_model import ServoConfig
 
-__all__ = ["RunSpec3", "RunResult3", "run3", "write_outputs3", "with_truth3", "start_state"]
+__all__ = ["RunSpec3", "RunResult3", "run3", "write_outputs3", "with_truth3", "start_state",
+           "run_altitudes"]
 
 _NAN = math.nan
 _N2 = len(LOG_COLUMNS)
@@ -103,8 +104,16 @@ class RunSpec3:
     #: MISSION_END: autopilot.mission_flight.MissionFlight.end_s); inf: it does not
     end_s: float = math.inf
     #: the mission flown (autopilot.mission_flight.MissionFlight; its path is ``path``, its
-    #: end ``end_s``): the summary's ``mission`` figures; None: no mission
+    #: end ``end_s``, its per-leg altitudes ``altitudes`` when it has them): the summary's
+    #: ``mission`` figures; None: no mission
     mission: object | None = None
+    #: per-leg altitudes above the seabed ((s_h0 [m], altitude [m]), ...; the first s_h0 -inf:
+    #: autopilot.cycle3.Cycle3Config.altitudes), flown with SB_ENABLE 1; None: the mission's
+    #: (``mission.altitudes``), else () (SB_ALT_M throughout)
+    altitudes: tuple[tuple[float, float], ...] | None = None
+    #: the mission is held from the start (autopilot.cycle3.Cycle3Config.hold: the
+    #: supervisor's MISSION_HOLD, the surface by default, the rudder neutral)
+    hold: bool = False
 
 
 @dataclass
@@ -142,14 +151,25 @@ def run_duration_s(sc: RunSpec3, u0: float) -> float:
     return 1.1 * sc.path.length / u0 + (SURFACING_S if sc.end_s < math.inf else 0.0)
 
 
+def run_altitudes(sc: RunSpec3) -> tuple[tuple[float, float], ...]:
+    """The per-leg altitudes a run flies (see RunSpec3.altitudes): ``sc.altitudes``, else the
+    mission's, else ()."""
+    if sc.altitudes is not None:
+        return tuple(sc.altitudes)
+    return tuple(getattr(sc.mission, "altitudes", None) or ())
+
+
 def start_state(sc: RunSpec3, params: Params) -> tuple[float, float, float, float, float]:
-    """The initial (x, y, z, theta, psi) of a run (see RunSpec3.initial)."""
+    """The initial (x, y, z, theta, psi) of a run (see RunSpec3.initial; with per-leg
+    altitudes the first one's set-point, the approach's)."""
     if sc.initial is not None:
         return sc.initial
     seg = sc.path.segments[0]
     x0, y0 = seg.x0, seg.y0
     if params.sb_enable and sc.seabed is not None:
-        z0 = sc.seabed.depth(x0, y0) - params.sb_alt_m - START_ABOVE_M
+        alts = run_altitudes(sc)
+        alt = alts[0][1] if alts else params.sb_alt_m
+        z0 = sc.seabed.depth(x0, y0) - alt - START_ABOVE_M
     else:
         z0 = sc.path.depth(0.0)[0] - START_ABOVE_M
     return (x0, y0, max(z0, 0.5), 0.0, seg.chi0)
@@ -205,7 +225,8 @@ def run3(sc: RunSpec3) -> RunResult3:
     c3 = make_config3(params, sc.path, m6.vertical, yaw_plane_vehicle(m6), sc.disturbance)
     step_v = core.step if sc.step_fn is None else sc.step_fn(c3.vert)
     step_h = core.step if sc.step_fn is None else sc.step_fn(c3.horiz)
-    cc = Cycle3Config(c3, step_v, step_h, sc.supervise, sc.end_s)
+    alts = run_altitudes(sc)
+    cc = Cycle3Config(c3, step_v, step_h, sc.supervise, sc.end_s, alts, sc.step_fn, sc.hold)
     plant = (sc.plant_factory or Plant6)(v6, disturbance_scale=sc.disturbance, fin_limit=sc.fin_limit,
                    fin_rate_limit=sc.fin_rate_limit, current=sc.current, couple=sc.couple,
                    k_prop=sc.k_prop)
@@ -299,7 +320,9 @@ def run3(sc: RunSpec3) -> RunResult3:
     summ["path_length_m"] = sc.path.length
     summ["failsafe_events"] = fs_events
     alt_set = params.sb_alt_m if (seabed is not None or params.sb_enable) else None
-    mdata = mission_figures(sc, data, params, alt_set, summ)
+    # per-leg altitudes: the mission's own figures take each leg's (a set-point of None)
+    varied = len({a for _, a in alts}) > 1 and bool(params.sb_enable)
+    mdata = mission_figures(sc, data, params, None if varied else alt_set, summ)
     if alt_set is not None:
         summ.update(bottom_summary(mdata[:, :_N2], h, params, st_v.sb, bottom_events,
                                    collision_t))
@@ -352,6 +375,8 @@ def write_track(d: FsPath, data: np.ndarray, columns, mf) -> None:
     alt = data[:, col["alt_true"]] if "alt_true" in col else np.full(len(x), np.nan)
     wps = []
     for seq, (n, e) in zip(mf.plan.seqs, mf.plan.positions, strict=True):
+        if seq < 0:  # a resumed flight's start vertex: no item
+            continue
         la, lo, _ = ned_to_geodetic(org, n, e, 0.0)
         wps.append(MissionItem(seq, 0, 16, 0, 1, 0.0, 0.0, 0.0, 0.0, degE7(la), degE7(lo),
                                0.0, 0))

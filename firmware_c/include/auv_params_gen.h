@@ -70,7 +70,7 @@ enum auv_param_id {
     AUV_P_FS_ACT_SRV = 58, /**< int [enum] Action on servo silent / faulted / not following (default surface). */
     AUV_P_FS_ACT_CORE = 59, /**< int [enum] Action on a non-finite or runaway estimate (default neutral: level pitch). */
     AUV_P_FS_ACT_ENV = 60, /**< int [enum] Action on leaving the envelope: pitch, depth, height (default surface). */
-    AUV_P_FS_ACT_MIS = 61, /**< int [enum] Action when a mission ends the dive (its last item NAV_LAND or NAV_RETURN_TO_LAUNCH flown: the supervisor's MISSION_END): 2 surface (default), 1 neutral (level pitch, hold on). */
+    AUV_P_FS_ACT_MIS = 61, /**< int [enum] Action when a mission ends the dive (its last item NAV_LAND or NAV_RETURN_TO_LAUNCH flown: the supervisor's MISSION_END) or is held (paused: MISSION_HOLD, the rudder neutral): 2 surface (default), 1 neutral (level pitch, hold on). */
     AUV_P_FS_ACT_GCS = 62, /**< int [enum] Action on ground-station link lost while armed (default surface). */
     AUV_P_ARMING_CHECK = 63, /**< int [bitmask] Pre-arm checks, ArduPilot's bitmask: 1 = all. This autopilot has one, fresh navigation (a valid sample, no sensor failsafe), and it cannot be switched off: 0 is refused. Force-arming (COMPONENT_ARM_DISARM param2 = 21196) is the one-shot override. So MAVProxy does not say 'Arming checks disabled'. */
     AUV_P_GCS_REQ_SIGN = 64, /**< int [bool] 1 = refuse every unsigned command from a ground station (PARAM_SET, COMMAND_LONG/INT, SET_MODE, mission writes); telemetry and reads still answered. auv-autopilot --gcs-require-signing sets it and needs --signing-key; set to 1 without a key the link is read-only until restart. */

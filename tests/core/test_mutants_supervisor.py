@@ -298,3 +298,20 @@ def test_the_tables_action_codes(code, action):
     assert (d.fin_override is None) == (code == 0)
     assert any(e.startswith("FAILSAFE CORE") and e.endswith(f"action {action.name}")
                for e in events(out))
+
+
+# --- MISSION_HOLD's boundaries (issue 25) ----------------------------------------------------
+
+def test_a_hold_turns_height_off_only_while_it_acts() -> None:
+    """HEIGHT is off from a hold's first step only when the hold acts (armed, a 3-D vehicle):
+    disarmed, or on a 2-D vehicle (no MISSION_HOLD there), far above the path is HEIGHT."""
+    far = -2.0 * P.fs_height_m
+    assert active_after_two(z_e=far, lateral=True, mission_hold=True) == frozenset(
+        {Trigger.MISSION_HOLD})
+    assert Trigger.HEIGHT in active_after_two(z_e=far, lateral=True, mission_hold=True,
+                                              armed=False)
+    assert active_after_two(z_e=far, mission_hold=True) == frozenset({Trigger.HEIGHT})
+    # the mission's end and a hold together: one event each, no FAILSAFE
+    _, out = fly([nominal(0.0, z=10.0, lateral=True, mission_hold=True, mission_end=True)])
+    assert sorted(out[0][1].events) == ["MISSION END at t=0.000s: action SURFACE",
+                                        "MISSION HOLD at t=0.000s: action SURFACE"]

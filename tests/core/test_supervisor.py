@@ -418,3 +418,56 @@ def test_servo_following_error_at_its_threshold_is_not_a_fault() -> None:
     assert first(out, Trigger.SERVO_FOLLOW) is None
     _, out = fly(nominal(k * H, servo_cmd=e * (1 + 1e-9), servo_meas=0.0) for k in range(600))
     assert first(out, Trigger.SERVO_FOLLOW) is not None
+
+
+# --- MISSION_HOLD (issue 25: a held mission; autopilot.cycle3.Cycle3Config.hold) -------------
+
+def _held(t, **kw):
+    return nominal(t, servo_link=False, lateral=True, mission_hold=True, **kw)
+
+
+def test_mission_hold_acts_at_once_while_armed_with_fs_act_mis() -> None:
+    _, out = fly([_held(k * H) for k in range(5)])
+    t0, d0 = out[0]
+    assert d0.active == frozenset({Trigger.MISSION_HOLD}) and d0.action == Action.SURFACE
+    assert d0.events[0] == "MISSION HOLD at t=0.000s: action SURFACE"  # no FAILSAFE text
+    assert not any(e.startswith("FAILSAFE") for _, d in out for e in d.events)
+    assert d0.fin_override is not None  # the surface action flies the fin
+    # FS_ACT_MIS = 1: neutral
+    _, out = fly([_held(0.0)], Params({"FS_ACT_MIS": 1}))
+    assert out[0][1].action == Action.NEUTRAL
+    assert out[0][1].events == ("MISSION HOLD at t=0.000s: action NEUTRAL",)
+
+
+def test_mission_hold_is_off_disarmed_and_on_a_2d_vehicle() -> None:
+    _, out = fly([_held(k * H, armed=False) for k in range(5)])
+    assert all(Trigger.MISSION_HOLD not in d.active and not d.events for _, d in out)
+    # the 3-D trigger needs the horizontal plane (lateral): a 2-D vehicle has no mission
+    _, out = fly([nominal(k * H, servo_link=False, mission_hold=True) for k in range(5)])
+    assert all(d.action == Action.NONE for _, d in out)
+    # armed later: on at the arming step
+    _, out = fly([_held(k * H, armed=k >= 3) for k in range(5)])
+    assert [Trigger.MISSION_HOLD in d.active for _, d in out] == [False] * 3 + [True] * 2
+
+
+def test_mission_hold_turns_height_and_xtrack_off_and_is_not_recoverable() -> None:
+    # far above the path and off the line from the first step: no HEIGHT, no XTRACK
+    _, out = fly([_held(k * H, z_e=-2 * P.fs_height_m, y_e=2 * P.fs_xtrack_m)
+                  for k in range(10)])
+    assert all(d.active == frozenset({Trigger.MISSION_HOLD}) for _, d in out)
+    # the hold released by the input alone is not a recovery: latched (the runner resumes
+    # with a fresh cycle state)
+    n = int(2 * P.fs_recover_s / H)
+    ins = [_held(k * H) if k < 5 else nominal(k * H, servo_link=False, lateral=True)
+           for k in range(n)]
+    _, out = fly(ins)
+    assert Trigger.MISSION_HOLD in out[-1][1].active
+    assert not any(e.startswith("RECOVERED") for _, d in out for e in d.events)
+
+
+def test_an_operator_clear_of_a_hold_still_held_reasserts_it() -> None:
+    st, out = fly([_held(k * H) for k in range(3)])
+    st, ev = clear_latched(st, 3 * H)
+    assert ev == (f"CLEARED MISSION_HOLD by operator at t={3 * H:.3f}s",)
+    st, d = supervise(P, st, _held(4 * H))
+    assert Trigger.MISSION_HOLD in d.active and d.events[0].startswith("MISSION HOLD at t=")
