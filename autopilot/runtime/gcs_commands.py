@@ -49,9 +49,9 @@ from autopilot.params import PARAM_TABLE, ParamError
 
 from .gcs_receive import LIMIT_TEXT_S, source_of
 from .mavlink_codec import AUTOPILOT_SYSID, mavlink
-from .vehicle_modes import SUB_ALT_HOLD, SUB_AUTO, SUB_SURFTRAK, mode_name, vehicle_mode
+from .vehicle_modes import SUB_ALT_HOLD, SUB_AUTO, SUB_GUIDED, SUB_SURFTRAK, mode_name, vehicle_mode
 
-__all__ = ["GcsCommands", "GcsCommandHandler", "COMMAND_IDS"]
+__all__ = ["GcsCommands", "GcsCommandHandler", "GuidedTarget", "COMMAND_IDS"]
 
 _NAMES = list(PARAM_TABLE)
 _INDEX = {n: i for i, n in enumerate(_NAMES)}
@@ -81,6 +81,21 @@ class GcsCommands(NamedTuple):
     get_param: Callable[[str], float]
     heard: Callable[[], None]  # a GCS HEARTBEAT arrived (the GCS-lost failsafe's clock)
     event: Callable[[int, str], None]  # (severity, text): every STATUSTEXT is also logged
+    #: the flight's modes (issue 25; the 3-D autopilot's, None: a vehicle without them):
+    #: ``fly(what, arg) -> (ok, why not)`` with what "auto" (DO_SET_MODE AUTO, arg None),
+    #: "start" (MAV_CMD_MISSION_START, arg (first, last)), "guided" (arg None: loiter where the
+    #: vehicle is; else :class:`GuidedTarget`)
+    fly: Callable[[str, object], tuple[bool, str]] | None = None
+
+
+class GuidedTarget(NamedTuple):
+    """A GUIDED target as a ground station sends it: latitude, longitude [deg] and the
+    altitude's frame (MAV_FRAME) and value z [m] (NaN: keep the vehicle's vertical mode)."""
+
+    lat_deg: float
+    lon_deg: float
+    frame: int
+    z_m: float
 
 
 class GcsCommandHandler:
@@ -206,9 +221,11 @@ class GcsCommandHandler:
             if self._for_us(m):
                 if mid == M.MAVLINK_MSG_ID_COMMAND_LONG:
                     p = (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7)
+                    frame = None
                 else:  # x, y: int32 (position commands: degE7); as floats for the rest
                     p = (m.param1, m.param2, m.param3, m.param4, float(m.x), float(m.y), m.z)
-                res = self.command(m.command, p, addr)
+                    frame = int(m.frame)
+                res = self.command(m.command, p, addr, frame)
                 self.send(M.MAVLink_command_ack_message(
                     m.command, res, 0, 0, m.get_srcSystem(), m.get_srcComponent()), [addr])
             return
@@ -243,11 +260,8 @@ class GcsCommandHandler:
         cur = vehicle_mode(self.status())
         if want == cur:
             return M.MAV_RESULT_ACCEPTED
-        if want == SUB_AUTO:  # the held mission is what the vehicle flies (docs/missions.md)
-            if not self.services.mission.server.items:
-                self.statustext(M.MAV_SEVERITY_WARNING, "mode AUTO refused: no mission held")
-                return M.MAV_RESULT_DENIED
-            return M.MAV_RESULT_ACCEPTED  # AUTO once armed (the HEARTBEAT says so)
+        if want in (SUB_AUTO, SUB_GUIDED):  # the flight's modes (docs/missions.md)
+            return self._fly("auto" if want == SUB_AUTO else "guided", None, mode_name(want))
         if want not in (SUB_ALT_HOLD, SUB_SURFTRAK):
             self.statustext(M.MAV_SEVERITY_WARNING,
                             f"mode {mode_name(want)} unsupported (law: CTRL_TYPE)")
@@ -265,8 +279,57 @@ class GcsCommandHandler:
         self.send(self.heartbeat())
         return M.MAV_RESULT_ACCEPTED
 
-    def command(self, cmd: int, p, addr) -> int:
+    def _fly(self, what: str, arg: object, name: str) -> int:
+        """A flight mode asked (:attr:`GcsCommands.fly`): ACCEPTED, else DENIED with a
+        STATUSTEXT naming why; UNSUPPORTED by a vehicle without them (the 2-D autopilot)."""
         M = mavlink
+        fly = getattr(self.cmd, "fly", None)
+        if fly is None:
+            self.statustext(M.MAV_SEVERITY_WARNING,
+                            f"{name} unsupported: a 3-D vehicle flies missions (--model 6dof)")
+            return M.MAV_RESULT_UNSUPPORTED
+        ok, why = fly(what, arg)
+        if not ok:
+            self.statustext(M.MAV_SEVERITY_WARNING, f"{name} refused: {why}"[:150])
+            return M.MAV_RESULT_DENIED
+        self.send(self.heartbeat())
+        return M.MAV_RESULT_ACCEPTED
+
+    def _reposition(self, p, frame: int | None) -> int:
+        """MAV_CMD_DO_REPOSITION (192): a GUIDED target (param5/6 latitude, longitude: degrees
+        in COMMAND_LONG, degE7 in COMMAND_INT; param7 the altitude in ``frame``, MAV_FRAME_GLOBAL
+        for COMMAND_LONG). Outside GUIDED it needs param2's CHANGE_MODE flag (ArduPilot's rule)."""
+        M = mavlink
+        flags = p[1]
+        in_guided = vehicle_mode(self.status()) == SUB_GUIDED
+        change = (math.isfinite(flags) and flags == int(flags)
+                  and int(flags) & M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE)
+        if not (in_guided or change):
+            self.statustext(M.MAV_SEVERITY_WARNING, "DO_REPOSITION refused: not in GUIDED and "
+                            "param2 has no CHANGE_MODE flag")
+            return M.MAV_RESULT_DENIED
+        lat, lon = p[4], p[5]
+        if frame is None:
+            frame = M.MAV_FRAME_GLOBAL
+        elif frame in (M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                       M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT, M.MAV_FRAME_GLOBAL,
+                       M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_TERRAIN_ALT):
+            lat, lon = lat * 1e-7, lon * 1e-7  # COMMAND_INT: degE7
+        else:
+            self.statustext(M.MAV_SEVERITY_WARNING, f"DO_REPOSITION refused: frame {frame} is "
+                            "not a global frame")
+            return M.MAV_RESULT_DENIED
+        return self._fly("guided", GuidedTarget(float(lat), float(lon), int(frame),
+                                                float(p[6])), "GUIDED")
+
+    def command(self, cmd: int, p, addr, frame: int | None = None) -> int:
+        """The MAV_RESULT of command ``cmd`` (params ``p``; ``frame``: COMMAND_INT's, None for
+        COMMAND_LONG), its answers sent."""
+        M = mavlink
+        if cmd == M.MAV_CMD_MISSION_START:
+            return self._fly("start", (p[0], p[1]), "MISSION_START")
+        if cmd == M.MAV_CMD_DO_REPOSITION:
+            return self._reposition(p, frame)
         if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
             if p[0] == 1.0:
                 ok, text = self.cmd.arm(p[1] == 21196.0)

@@ -173,11 +173,43 @@ class GcsMission:
 
     # --- messages, commands ----------------------------------------------------------------
     def handle(self, m: Any, addr: Any) -> None:
-        """A mission message or SET_GPS_GLOBAL_ORIGIN (:attr:`IDS`)."""
-        if m.get_msgId() == M.MAVLINK_MSG_ID_SET_GPS_GLOBAL_ORIGIN:
+        """A mission message or SET_GPS_GLOBAL_ORIGIN (:attr:`IDS`). A MISSION_ITEM(_INT) with
+        current = 2 is ArduPilot's GUIDED target (MAVProxy's ``guided LAT LON ALT``), not a
+        part of an upload: :meth:`_guided_item`."""
+        mid = m.get_msgId()
+        if mid == M.MAVLINK_MSG_ID_SET_GPS_GLOBAL_ORIGIN:
             self._set_origin(m, addr)
+        elif (mid in (M.MAVLINK_MSG_ID_MISSION_ITEM_INT, M.MAVLINK_MSG_ID_MISSION_ITEM)
+              and getattr(m, "current", 0) == 2
+              and getattr(m, "mission_type", 0) == M.MAV_MISSION_TYPE_MISSION):
+            self._guided_item(m, addr)
         else:
             self.server.handle(m, addr)
+
+    def _guided_item(self, m: Any, addr: Any) -> None:
+        """A GUIDED target in a MISSION_ITEM(_INT) with current = 2 (ArduPilot's convention):
+        a NAV_WAYPOINT's position (degE7 in MISSION_ITEM_INT, degrees in MISSION_ITEM) and
+        altitude in its frame to the flight (:attr:`.gcs_commands.GcsCommands.fly`); MISSION_ACK
+        ACCEPTED, else ERROR (UNSUPPORTED for another command) with a STATUSTEXT why."""
+        from .gcs_commands import GuidedTarget
+
+        port = self.port
+        if getattr(m, "target_system", 0) not in (0, AUTOPILOT_SYSID):
+            return
+        fly = getattr(port.cmd, "fly", None)
+        if m.command != M.MAV_CMD_NAV_WAYPOINT:
+            result, why = M.MAV_MISSION_UNSUPPORTED, "a guided item must be a NAV_WAYPOINT"
+        elif fly is None:
+            result, why = M.MAV_MISSION_UNSUPPORTED, "a 3-D vehicle flies GUIDED (--model 6dof)"
+        else:
+            scale = 1e-7 if m.get_msgId() == M.MAVLINK_MSG_ID_MISSION_ITEM_INT else 1.0
+            ok, why = fly("guided", GuidedTarget(float(m.x) * scale, float(m.y) * scale,
+                                                 int(m.frame), float(m.z)))
+            result = M.MAV_MISSION_ACCEPTED if ok else M.MAV_MISSION_ERROR
+        if result != M.MAV_MISSION_ACCEPTED:
+            port.statustext(M.MAV_SEVERITY_WARNING, f"GUIDED refused: {why}"[:150])
+        self.port.send(M.MAVLink_mission_ack_message(
+            m.get_srcSystem(), m.get_srcComponent(), result, M.MAV_MISSION_TYPE_MISSION), [addr])
 
     def command(self, cmd: int, p: Sequence[float], addr: Any) -> int | None:
         """The MAV_RESULT of REQUEST_MESSAGE GPS_GLOBAL_ORIGIN (49) or DO_SET_MISSION_CURRENT

@@ -57,12 +57,20 @@ from autopilot.params import PARAM_TABLE
 from .gcs_mission import GcsMission
 from .mavftp import PARAM_FILE, FtpServer, encode_param_pck
 from .mavlink_codec import AUTOPILOT_SYSID, BadInput, mavlink
-from .vehicle_modes import SUB_ALT_HOLD, SUB_STABILIZE, SUB_SURFACE, SUB_SURFTRAK, vehicle_mode
+from .vehicle_modes import (
+    SUB_ALT_HOLD,
+    SUB_AUTO,
+    SUB_GUIDED,
+    SUB_STABILIZE,
+    SUB_SURFACE,
+    SUB_SURFTRAK,
+    vehicle_mode,
+)
 
 if TYPE_CHECKING:  # the port hands itself over at run time: no import circle
     from .gcs_port import GcsPort
 
-__all__ = ["GcsServices", "ModeInfo", "MODES", "SERVICE_IDS", "boot_us", "FTP_BYTES_PER_S"]
+__all__ = ["GcsServices", "ModeInfo", "MODES", "MODES_3D", "SERVICE_IDS", "boot_us", "FTP_BYTES_PER_S"]
 
 log = logging.getLogger(__name__)
 M = mavlink
@@ -120,6 +128,13 @@ MODES: tuple[ModeInfo, ...] = (
     ModeInfo(SUB_STABILIZE, M.MAV_STANDARD_MODE_NON_STANDARD, _NOT_SELECTABLE, "STABILIZE"),
 )
 
+#: the 3-D vehicle's modes (a vehicle that flies missions and targets, issue 25): MODES, then
+#: AUTO (the held mission: MAV_STANDARD_MODE_MISSION) and GUIDED (a single target)
+MODES_3D: tuple[ModeInfo, ...] = MODES + (
+    ModeInfo(SUB_AUTO, M.MAV_STANDARD_MODE_MISSION, 0, "AUTO"),
+    ModeInfo(SUB_GUIDED, M.MAV_STANDARD_MODE_NON_STANDARD, 0, "GUIDED"),
+)
+
 #: the messages :meth:`GcsServices.handle` answers
 SERVICE_IDS = frozenset((
     M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL, M.MAVLINK_MSG_ID_TIMESYNC,
@@ -139,6 +154,12 @@ class GcsServices:
         self._ftp_t = time.monotonic()
         self.ftp_dropped = 0  # requests dropped over FTP_BYTES_PER_S
         self._system_time_t = -1e9
+
+    @property
+    def modes(self) -> tuple[ModeInfo, ...]:
+        """The vehicle's modes: :data:`MODES_3D` when the runtime flies missions and targets
+        (its commands have ``fly``: the 3-D autopilot), else :data:`MODES`."""
+        return MODES_3D if getattr(self.port.cmd, "fly", None) is not None else MODES
 
     # --- messages --------------------------------------------------------------------------
     def handle(self, m, addr) -> bool:
@@ -224,12 +245,13 @@ class GcsServices:
         elif want == dev.MAVLINK_MSG_ID_AVAILABLE_MODES:
             index = int(p[1]) if float(p[1]).is_integer() else -1
             if index == 0:
-                self.port.send([self.available_mode(i) for i in range(len(MODES))], [addr])
-            elif 1 <= index <= len(MODES):
+                self.port.send([self.available_mode(i) for i in range(len(self.modes))],
+                               [addr])
+            elif 1 <= index <= len(self.modes):
                 self.port.send(self.available_mode(index - 1), [addr])
             else:
                 self.port.statustext(M.MAV_SEVERITY_WARNING,
-                                     f"AVAILABLE_MODES: no mode {index} (1..{len(MODES)})")
+                                     f"AVAILABLE_MODES: no mode {index} (1..{len(self.modes)})")
                 return M.MAV_RESULT_DENIED
         elif want == dev.MAVLINK_MSG_ID_CURRENT_MODE:
             self.port.send(self.current_mode(), [addr])
@@ -252,9 +274,9 @@ class GcsServices:
                                                0.0, 0.0, 0.0, boot_us())
 
     def available_mode(self, i: int) -> Any:
-        """AVAILABLE_MODES of :data:`MODES` [i] (0-based; the message's index is 1-based)."""
-        mi = MODES[i]
-        return dev.MAVLink_available_modes_message(len(MODES), i + 1, mi.standard_mode,
+        """AVAILABLE_MODES of :attr:`modes` [i] (0-based; the message's index is 1-based)."""
+        mi = self.modes[i]
+        return dev.MAVLink_available_modes_message(len(self.modes), i + 1, mi.standard_mode,
                                                    mi.custom_mode, mi.properties,
                                                    mi.name.encode())
 
@@ -263,7 +285,7 @@ class GcsServices:
         a failsafe action is not asked for)."""
         ap = self.port.status()
         cur = vehicle_mode(ap)
-        std = next((mi.standard_mode for mi in MODES if mi.custom_mode == cur),
+        std = next((mi.standard_mode for mi in self.modes if mi.custom_mode == cur),
                    M.MAV_STANDARD_MODE_NON_STANDARD)
         intended = SUB_SURFTRAK if ap.sb_enable else SUB_ALT_HOLD
         return dev.MAVLink_current_mode_message(std, cur, intended)

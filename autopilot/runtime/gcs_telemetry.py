@@ -148,6 +148,8 @@ class GcsStatus(NamedTuple):
     #: MISSION_STATE the flight code reports (ACTIVE, PAUSED, COMPLETE, ...); 0 (UNKNOWN): the
     #: port's own: NO_MISSION without items, ACTIVE armed in AUTO, NOT_STARTED otherwise
     mission_state: int = 0
+    #: the flight code flies to a single target (GUIDED: HEARTBEAT custom_mode 4)
+    guided_mode: bool = False
 
 
 def max_rate_hz(ctrl_rate_hz: float) -> float:

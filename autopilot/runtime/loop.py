@@ -123,7 +123,8 @@ class Autopilot:
         self.gcs = GcsPort(gcs_ep, self._gcs_status, GcsCommands(
             arm=cmdr.arm, disarm=cmdr.disarm, set_param=cmdr.set_param,
             get_param=lambda n: cmdr.params[n], heard=self._gcs_heard,
-            event=lambda sev, text: self.rec.event(self._now(), sev, text)),
+            event=lambda sev, text: self.rec.event(self._now(), sev, text),
+            fly=getattr(self, "_fly", None)),
             rc.gcs_targets, rc.telemetry_hz, rc.signing_key, mission_store=rc.mission_store,
             mission_items=rc.mission_items, origin=rc.origin)
         self.stats = LoopStats()

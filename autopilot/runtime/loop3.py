@@ -33,8 +33,6 @@ RUDDER_* triggers are on), and every cycle's commands go out as one pair
 
 from __future__ import annotations
 
-import math
-
 from autopilot import core
 from autopilot.core3d import Measurement3, along_track, make_config3
 from autopilot.cycle import CycleState, ServoReport
@@ -45,26 +43,11 @@ from .config import LinkWrapper, RuntimeConfig
 from .fin_servo import servo_reports
 from .loop import Autopilot
 from .mavlink3d import Sample3
+from .mission_modes import MissionModes
 
 __all__ = ["Autopilot3"]
 
-#: MAVLink's MISSION_STATE_COMPLETE, MAV_SEVERITY_WARNING and INFO (common.xml)
-_MISSION_STATE_COMPLETE = 5
-_SEV_WARNING, _SEV_INFO = 4, 6
-
-
-def _same_items(a, b) -> bool:
-    """Two missions hold the same items (NaN params equal)."""
-    if len(a) != len(b):
-        return False
-    for x, y in zip(a, b, strict=True):
-        for u, v in zip(x, y, strict=True):
-            if not (u == v or (u != u and v != v)):
-                return False
-    return True
-
-
-class Autopilot3(Autopilot):
+class Autopilot3(MissionModes, Autopilot):
     """The autopilot process flying the 3-D cycle (module doc). Raises ValueError without a
     3-D path, and what :class:`.loop.Autopilot` raises."""
 
@@ -74,14 +57,9 @@ class Autopilot3(Autopilot):
         self.cs3: Cycle3State | None = None
         self._xi_set = False  # the vertical target placed at the first sample's xi
         self.rudder = 0.0  # rad, the last rudder command
-        self.auto_mode = False  # flying the held mission (armed with --mission): AUTO
-        self.mission_state = 0  # MISSION_STATE for MISSION_CURRENT (0: the port's own)
-        self._mission_seq = -1  # the item flown to, last told
-        self._flown_items: tuple = ()  # the items of the mission flown
         super().__init__(rc, wrap_links)
         self.gcs_mission_version = self._mission_version()  # the start's mission is rc's
-        if rc.mission_flight is not None:
-            self._flown_items = tuple(self.gcs.mission.server.items)
+        self._init_modes()
 
     # the vertical plane's cycle state: what the 2-D loop's bookkeeping reads and writes
     @property
@@ -102,9 +80,11 @@ class Autopilot3(Autopilot):
                                rc.disturbance)
         self.cfg = self.c3.vert
         mk = self._make_step
+        flight = getattr(self, "flight", None)  # the mission's or GUIDED's (mission_modes)
         self.cc3 = Cycle3Config(self.c3, core.step if mk is None else mk(self.c3.vert),
                                 core.step if mk is None else mk(self.c3.horiz), True,
-                                rc.mission_end_s)
+                                rc.mission_end_s, getattr(flight, "altitudes", ()), mk,
+                                getattr(self, "mission_hold", False))
         self.cc = self.cc3.vert
         if self.cs3 is None:
             self.cs3 = initial_cycle3_state(self.c3, 0.0, 0.0)
@@ -126,8 +106,7 @@ class Autopilot3(Autopilot):
             self._mission_sync()
         s0 = self.cs3.horiz.s
         self.cs3, o = cycle3(self.cc3, self.cs3, inp)
-        if self.rc.mission_flight is not None:
-            self._mission_progress(s0, self.cs3.horiz.s)
+        self._mission_cycle(s0, self.cs3.horiz.s, o.decision)
         self.rudder = o.rudder
         self.nav.rudder_cmd = o.rudder
         return self._publish(o, t, k)
@@ -137,66 +116,6 @@ class Autopilot3(Autopilot):
         ground-station port."""
         gcs = getattr(self, "gcs", None)
         return gcs.mission.server.version if gcs is not None else -1
-
-    def _mission_sync(self) -> None:
-        """The ground station changed the held mission (an upload, a clear): fly it from now
-        on. Uploads are refused while armed in AUTO (the port's rule), so this happens
-        disarmed or outside AUTO: the mission's path becomes the path, both planes' states
-        start again on it (the vertical one at the vehicle's along-track distance of the next
-        sample), and its end is the supervisor's MISSION_END. A mission that cannot be flown
-        (autopilot.mission_flight's refusals) is said in one STATUSTEXT and the path stays;
-        a cleared mission leaves the path flown as it is."""
-        from autopilot.mission import MissionError
-        from autopilot.mission_flight import mission_flight
-
-        mis = self.gcs.mission
-        self.gcs_mission_version = mis.server.version
-        items = list(mis.server.items)
-        if not items:
-            return
-        flown = self.rc.mission_flight
-        if flown is not None and tuple(flown.plan.seqs) and _same_items(items, self._flown_items):
-            return
-        try:
-            mf = mission_flight(items, mis.origin, self.params)
-        except MissionError as exc:
-            self.gcs.statustext(_SEV_WARNING, f"mission not flyable: {exc}"[:200])
-            return
-        self.rc.mission_flight, self.rc.mission_end_s, self.rc.path3d = mf, mf.end_s, mf.path
-        self._flown_items = tuple(items)
-        if mf.altitude_m is not None and (not self.params.sb_enable
-                                          or self.params.sb_alt_m != mf.altitude_m):
-            p = self.params
-            self.gcs.statustext(_SEV_WARNING, f"mission at {mf.altitude_m:g} m above the "
-                                f"seabed: set SB_ENABLE 1 and SB_ALT_M to fly it (now SB_ENABLE "
-                                f"{p.sb_enable:g}, SB_ALT_M {p.sb_alt_m:g})")
-        self._configure(self.params)
-        self.cs3 = initial_cycle3_state(self.c3, 0.0, 0.0)
-        self._xi_set = False
-        self._mission_seq = -1
-        self.mission_state = 0
-        self.gcs.statustext(_SEV_INFO, f"mission of {len(items)} items: path of "
-                            f"{mf.path.length:.0f} m, turns of {mf.path.radius_m:.1f} m")
-
-    def _mission_progress(self, s0: float, s1: float) -> None:
-        """The flown mission's progress to the ground stations (issue 25): armed, the vehicle
-        is in AUTO; each waypoint whose arc length s_wp the horizontal virtual target passed
-        (s0 -> s1 [m]) is MISSION_ITEM_REACHED, the item flown to MISSION_CURRENT; after the
-        end (the supervisor's MISSION_END) the mission is COMPLETE. Nothing here steers: the
-        path is the mission's (the shared cycle flies it)."""
-        plan = self.rc.mission_flight.plan
-        self.auto_mode = bool(self.armed)
-        if not (math.isfinite(s0) and math.isfinite(s1)):
-            return
-        mis = self.gcs.mission
-        for seq in plan.reached(s0, s1):
-            mis.reached(seq)
-        seq = plan.item_at(s1)
-        if seq != self._mission_seq:
-            self._mission_seq = seq
-            mis.set_current(seq)
-        if s1 >= self.rc.mission_end_s:
-            self.mission_state = _MISSION_STATE_COMPLETE
 
     def _send_servo(self, o, t: float, k: int) -> None:
         """Both fin pairs' commands of step ``k`` at ``t`` [s] on the CAN servo link."""

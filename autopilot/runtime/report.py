@@ -60,7 +60,8 @@ def gcs_status(ap: Autopilot) -> GcsStatus:
     """The snapshot the ground-station port reports from (HEARTBEAT, SYS_STATUS, ...).
 
     The mission's part is the flight code's, set on the loop: ``ap.auto_mode`` (bool: the
-    held mission is flown, AUTO) and ``ap.mission_state`` (MISSION_STATE, 0: the port's own);
+    held mission is flown, AUTO), ``ap.guided_mode`` (a single target, GUIDED) and
+    ``ap.mission_state`` (MISSION_STATE, 0: the port's own);
     a loop without them is not in AUTO (:class:`.gcs_telemetry.GcsStatus`)."""
     d = ap.cs.last_diag
     p = ap.params
@@ -71,7 +72,8 @@ def gcs_status(ap: Autopilot) -> GcsStatus:
                      nav.dropped, None if ap.lockstep else ap.load(), ap.last_sample,
                      ap.cmd, nav.fin_angle, d, ap.cs.core.s, int(p.sb_enable), action,
                      bool(getattr(ap, "auto_mode", False)),
-                     int(getattr(ap, "mission_state", 0)))
+                     int(getattr(ap, "mission_state", 0)),
+                     bool(getattr(ap, "guided_mode", False)))
 
 
 def summary(ap: Autopilot, wall: float, exit_reason: str) -> dict:

@@ -293,7 +293,7 @@ def test_current_item_survives_a_restart(vehicle):
 class Rig:
     """A :class:`GcsPort` with a settable status and a :class:`Gcs` peer."""
 
-    def __init__(self, **mission) -> None:
+    def __init__(self, fly=None, **mission) -> None:
         self.values = {n: float(d.default) for n, d in PARAM_TABLE.items()}
         self.events: list[str] = []
         self.ep = UdpEndpoint("127.0.0.1", 0, AUTOPILOT_SYSID, AUTOPILOT_COMPID, Tlog(None, 0),
@@ -303,7 +303,7 @@ class Rig:
         cmds = GcsCommands(arm=lambda force: (False, "test"), disarm=lambda why: None,
                            set_param=lambda *a, **k: (True, ""),
                            get_param=lambda n: self.values[n], heard=lambda: None,
-                           event=lambda sev, text: self.events.append(text))
+                           event=lambda sev, text: self.events.append(text), fly=fly)
         self.port = GcsPort(self.ep, lambda: self.status, cmds, **mission)
         self.gcs = Gcs(self.ep.port)
         self.gcs.poll = self._poll
@@ -544,23 +544,39 @@ def test_the_mission_flown_is_the_mission_held(tmp_path):
 
 
 
-def test_mode_auto_needs_a_mission_and_the_heartbeat_says_auto(tmp_path):
-    """DO_SET_MODE AUTO (ArduSub's 3): DENIED with no mission held, ACCEPTED with one; armed
-    with the mission flown the HEARTBEAT's custom_mode is AUTO."""
-    from autopilot.runtime.vehicle_modes import SUB_AUTO, vehicle_mode
+def test_mode_auto_goes_to_the_flight_and_the_heartbeat_says_auto(tmp_path):
+    """DO_SET_MODE AUTO / GUIDED (ArduSub's 3, 4) and MISSION_START go to the flight's modes
+    (GcsCommands.fly: the 3-D autopilot's, autopilot/runtime/mission_modes.py): ACCEPTED when
+    it takes them, DENIED with its reason in a STATUSTEXT when it refuses, UNSUPPORTED by a
+    vehicle without them. Armed in AUTO the HEARTBEAT's custom_mode is AUTO; a failsafe's (or
+    the mission end's) surfacing says SURFACE."""
+    from autopilot.runtime.vehicle_modes import SUB_AUTO, SUB_GUIDED, vehicle_mode
 
     flag = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     r = Rig()
     try:
-        assert r.port.set_mode(flag, SUB_AUTO) == M.MAV_RESULT_DENIED
+        assert r.port.set_mode(flag, SUB_AUTO) == M.MAV_RESULT_UNSUPPORTED
+        assert any("3-D vehicle" in e for e in r.events), r.events
     finally:
         r.close()
-    items = read_wpl(SURVEY.read_text())
-    r = Rig(mission_items=items)
+    asked: list = []
+
+    def fly(what, arg):
+        asked.append((what, arg))
+        return (what != "guided", "no position yet")
+
+    r = Rig(fly=fly, mission_items=read_wpl(SURVEY.read_text()))
     try:
         assert r.port.set_mode(flag, SUB_AUTO) == M.MAV_RESULT_ACCEPTED
+        assert r.port.set_mode(flag, SUB_GUIDED) == M.MAV_RESULT_DENIED
+        assert any(e == "GUIDED refused: no position yet" for e in r.events), r.events
+        assert r.port.command(M.MAV_CMD_MISSION_START, (2, 0, 0, 0, 0, 0, 0), None) == \
+            M.MAV_RESULT_ACCEPTED
+        assert asked == [("auto", None), ("guided", None), ("start", (2, 0))]
         r.set(armed=True, auto_mode=True)
         assert vehicle_mode(r.status) == SUB_AUTO
+        r.set(auto_mode=False, guided_mode=True)
+        assert vehicle_mode(r.status) == SUB_GUIDED
         r.set(action=2)  # a failsafe's surfacing (MISSION_END's too) says SURFACE
         assert vehicle_mode(r.status) == 9
     finally:

@@ -137,8 +137,10 @@ def test_modes_disarmed(gcs):
     for mode in (ACRO, STABILIZE, MANUAL):
         assert _mode(g, mode) == M.MAV_RESULT_UNSUPPORTED, mode
         assert "unsupported" in _texts() and "CTRL_TYPE" in _texts(), TEXTS
-    # AUTO (3) flies the held mission: none is held here (docs/missions.md)
-    assert _mode(g, 3) == M.MAV_RESULT_DENIED
+    # AUTO (3) and GUIDED (4) are the 3-D vehicle's (docs/missions.md): not this one's
+    assert _mode(g, 3) == M.MAV_RESULT_UNSUPPORTED
+    assert "3-D vehicle" in _texts(), TEXTS
+    assert _mode(g, 4) == M.MAV_RESULT_UNSUPPORTED
     assert _mode(g, ACRO, base=0) == M.MAV_RESULT_DENIED  # no custom mode flag
     g.mav.param_request_read_send(1, 1, b"CTRL_TYPE", -1)
     assert _recv(g, "PARAM_VALUE", lambda m: m.param_id == "CTRL_TYPE").param_value == 2

@@ -5,7 +5,8 @@ pymavlink GCS uploads the short survey of tests/support/missions.py (MISSION_COU
 MISSION_REQUEST_INT answered, MISSION_ACK ACCEPTED); then ``auv-plant`` flies in lockstep
 from the mission's first point over rough2d at 5 m. Checked on the vehicle: it passes every
 waypoint within its acceptance radius, the mission ends the dive (MISSION END, SURFACED), and
-the autopilot said it took the mission."""
+the autopilot said it took the mission. An upload alone does not start it (ArduSub's rule):
+the station sets mode AUTO."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import json
 import numpy as np
 
 from autopilot.mission_flight import read_mission_file
+from autopilot.runtime.mavlink_codec import mavlink as M
 from sim_plant.scenario import Scenario
 from tests.support.mission_gcs import Gcs, upload
 from tests.support.missions import CORNERS, write_mission
@@ -38,9 +40,14 @@ def test_an_uploaded_mission_is_flown_and_ends_the_dive(tmp_path) -> None:
         gcs = Gcs(ready["gcs_port"])
         try:
             ack, _, requested = upload(gcs, items)
+            assert ack is not None and ack.type == M_ACCEPTED and requested == list(range(6))
+            # held, not flown, until the station starts it (ArduSub's rule): mode AUTO
+            mode = gcs.ask(M.MAVLink_command_long_message(
+                1, 1, M.MAV_CMD_DO_SET_MODE, 0, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 3, 0, 0,
+                0, 0, 0), "COMMAND_ACK")
+            assert mode is not None and mode.result == M.MAV_RESULT_ACCEPTED
         finally:
             gcs.close()
-        assert ack is not None and ack.type == M_ACCEPTED and requested == list(range(6))
         pl = procs.start([PY, "-m", "sim_plant.processes.plant_node",
                           f"--scenario={plant_scen}", f"--autopilot=127.0.0.1:"
                           f"{ready['plant_port']}", f"--out={tmp_path / 'plant'}"])
