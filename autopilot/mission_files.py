@@ -47,10 +47,11 @@ MissionController::_loadJsonMissionFileV2): ``fileType`` "Plan", ``version`` 1, 
 
 * ``SimpleItem``: ``frame``, ``command``, ``autoContinue`` (bool), ``params`` [p1..p4, x, y, z]
   (7 values; the older 4 params + ``coordinate`` [lat, lon, alt] is read too), ``doJumpId``
-  (optional). QGC writes ``null`` for a NaN param ("unset", e.g. a waypoint's yaw): in params
-  1-4 null is read as 0.0 (a vehicle reading param4 = 0 as "yaw north" would differ from the
-  NaN "keep heading"); null latitude, longitude or altitude of a positioned item is refused,
-  null x / y / z of any other item is 0.
+  (optional). QGC writes ``null`` for a NaN param (JSON has no NaN; MAVLink's NaN is "unset",
+  e.g. a waypoint's yaw, "keep heading"): in params 1-4 null is read as NaN, what QGC itself
+  uploads (a param that must be a number, e.g. a waypoint's acceptance radius, is then refused
+  by the mission's check with its reason); null latitude, longitude or altitude of a
+  positioned item is refused, null x / y / z of any other item is 0.
 * ``ComplexItem`` of ``complexItemType`` ``"survey"`` or ``"CorridorScan"``
   (:data:`COMPLEX_ITEM_TYPES`): the SimpleItems QGC generated and stored in
   ``TransectStyleComplexItem.Items``, in order (the polygon is not re-planned). Other complex
@@ -465,7 +466,7 @@ def _plan_simple(obj: Any, path: str, top_level: bool) -> _Raw:
     if not isinstance(params, list) or len(params) != 7:
         n = len(params) if isinstance(params, list) else _jtype(params)
         raise MissionFileError(f"{path}.params: {n} where 7 values (p1..p4, x, y, z) are needed")
-    p = tuple(_jnum(params[i], ppath[i], null=0.0) for i in range(4))
+    p = tuple(_jnum(params[i], ppath[i], null=math.nan) for i in range(4))
     located = positioned(frame, command)
     names = ("latitude", "longitude", "altitude") if located else ("x", "y", "z")
     xyz = [_jnum(params[4 + i], ppath[4 + i], null=None if located else 0.0,

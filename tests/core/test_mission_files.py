@@ -62,8 +62,10 @@ def _same_as_loader(items: list[Item], loaded: list[Any], tol: int = 0) -> None:
     for it, w in zip(items, loaded, strict=True):
         assert (it.seq, it.frame, it.command, it.current, it.autocontinue) == \
             (w.seq, w.frame, w.command, w.current, w.autocontinue)
-        assert (it.param1, it.param2, it.param3, it.param4, it.z) == \
-            (w.param1, w.param2, w.param3, w.param4, w.z)
+        ours = (it.param1, it.param2, it.param3, it.param4, it.z)
+        theirs = (w.param1, w.param2, w.param3, w.param4, w.z)
+        assert all(a == b or (math.isnan(a) and math.isnan(b))  # NaN: "unset", both ways
+                   for a, b in zip(ours, theirs, strict=True)), (ours, theirs)
         if positioned(it.frame, it.command):
             assert abs(it.x - round(w.x * 1e7)) <= tol and abs(it.y - round(w.y * 1e7)) <= tol
         else:
@@ -385,7 +387,7 @@ def test_fixture_plan_expands_the_survey() -> None:
         assert it.frame == src["frame"]
         if it.command == 16:
             assert it.frame == 10 and it.z == 5.0
-            assert src["params"][3] is None and it.param4 == 0.0        # null yaw -> 0.0
+            assert src["params"][3] is None and math.isnan(it.param4)  # null yaw -> NaN
             assert (it.x, it.y) == (round(src["params"][4] * 1e7), round(src["params"][5] * 1e7))
         else:
             assert (it.frame, it.x, it.y) == (2, 0, 0)
@@ -486,9 +488,12 @@ def test_plan_nulls_that_are_read() -> None:
                   _simple(206, [25, 0, 1, 0, None, None, None], frame=2),
                   _simple(530, [0, 2, None, None, None, None, None], frame=2)])
     items = read_qgc_plan(json.dumps(plan))
-    assert (items[1].param1, items[1].param4) == (0.0, 0.0)
+    assert all(math.isnan(v) for v in items[1][5:9])  # null params: NaN, as QGC uploads them
     assert (items[2].x, items[2].y, items[2].z) == (0, 0, 0.0)
-    assert (items[3].param2, items[3].param3) == (2.0, 0.0)
+    assert items[3].param2 == 2.0 and math.isnan(items[3].param3)
+    # a null that must be a number is the mission check's refusal, with its reason
+    from autopilot.mission import check_item
+    assert "acceptance radius" in check_item(items[1])[1] or "hold time" in check_item(items[1])[1]
 
 
 def _mut(fn) -> str:
