@@ -59,6 +59,45 @@ class Session:
                                      + "\n".join(self.lines[-60:]))
             time.sleep(0.05)
 
+    def repeat(self, cmd: str, pattern: str, timeout: float = 10.0,
+               every: float = 0.5) -> tuple[re.Match, int]:
+        """Send ``cmd`` every ``every`` [s] until an output line after a send matches
+        ``pattern`` (a command whose effect comes later: MAVProxy's ``param set`` is queued and
+        prints nothing, ``param show`` shows it once the vehicle's PARAM_VALUE is in). Returns
+        (the match, the index of the line it is in). Raises AssertionError (the output's tail):
+        no match within ``timeout`` [s], or MAVProxy exited."""
+        rx = re.compile(pattern)
+        end = time.monotonic() + timeout
+        i = self.send(cmd)
+        first = i
+        nxt = time.monotonic() + every
+        while True:
+            while i < len(self.lines):
+                m = rx.search(self.lines[i])
+                if m:
+                    return m, i
+                i += 1
+            now = time.monotonic()
+            if now > end or self.p.poll() is not None:
+                raise AssertionError(f"MAVProxy never printed {pattern!r} after {cmd!r}; "
+                                     "output:\n" + "\n".join(self.lines[first - 5:][-60:]))
+            if now >= nxt:
+                self.send(cmd)
+                nxt = now + every
+            time.sleep(0.02)
+
+    def seq_lines(self, word: str, since: int = 0) -> list[tuple[int, float]]:
+        """(N, time [s, monotonic]) of every output line ``WORD N`` from line ``since`` on,
+        MAVProxy's prompt before it allowed: the wp module's ``waypoint N`` on each change of
+        MISSION_CURRENT.seq (MAVProxy/modules/mavproxy_wp.py, ``mavlink_packet``)."""
+        rx = re.compile(rf"(?:^|> ){re.escape(word)} (\d+)$")
+        out = []
+        for ln, t in zip(self.lines[since:], self.times[since:], strict=False):
+            m = rx.search(ln.rstrip())
+            if m:
+                out.append((int(m.group(1)), t))
+        return out
+
     def close(self) -> None:
         if self.p.poll() is None:
             try:
