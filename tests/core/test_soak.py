@@ -1,11 +1,13 @@
 """Soak: one simulated hour with sensor noise and bounded adaptation, supervisor in the loop.
 
-The hour is flown by the C core (the double build, autopilot.ccore): this test is about what an
-hour of noise does to the adaptation and the tracking, not about which implementation runs it,
-and the C core is the Python core bit for bit (tests/c/test_c_equivalence.py,
-tests/c/test_c_closed_loop.py), at a fraction of the time (issue 23, item 7: room in CI). What
-that costs: no hour-long run of the Python implementation itself; its long-run behaviour is
-held by that equality on every step of the shorter runs."""
+The hour is flown by the compiled closed loop (sim_plant.compiled: the C core and the plant in
+C, issue 26): this test is about what an hour of noise does to the adaptation and the tracking,
+not about which implementation runs it. The C core is the Python core bit for bit
+(tests/c/test_c_equivalence.py, tests/c/test_c_closed_loop.py) and the compiled loop is
+sim_plant.closed_loop.run with that core bit for bit (tests/sim/test_compiled_loop.py), at a
+fraction of the time (issue 26 item 4: room in CI; 33 s before in the full suite). What that
+costs: no hour-long run of the Python implementation itself; its long-run behaviour is held by
+those equalities on every step of the shorter runs."""
 
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ import numpy as np
 
 from autopilot import ccore
 from sim_plant.closed_loop import RunSpec, run
+from sim_plant.compiled.loop import run_compiled
 from sim_plant.models.sensors import SensorModel
 from sim_plant.studies.paper import BOUNDED
 from tests.support.cbuild import require_c_core
@@ -22,9 +25,9 @@ from tests.support.cbuild import require_c_core
 
 def test_one_hour_with_noise_and_bounded_adaptation() -> None:
     require_c_core(module=False)
-    res = run(RunSpec(controller="saturated", duration_s=3600.0, params=dict(BOUNDED),
-                       sensors=SensorModel(noise_scale=1.0, seed=42), supervise=True,
-                       step_fn=ccore.make_c_step))
+    res = run_compiled(RunSpec(controller="saturated", duration_s=3600.0, params=dict(BOUNDED),
+                               sensors=SensorModel(noise_scale=1.0, seed=42),
+                               supervise=True, step_fn=ccore.make_c_step))
     s = res.summary
     c = res.columns
     D = res.data
