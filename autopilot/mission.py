@@ -494,6 +494,9 @@ class Plan:
     terminal: str
     terminal_seq: int
     marks: tuple[tuple[float, int], ...] = ()
+    #: an RTL flown back home: the arc length [m] where the return starts (the dive's end);
+    #: inf: no return on the path (the vehicle surfaces where the mission ends)
+    return_s: float = math.inf
     _mark_s: tuple[float, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -648,6 +651,34 @@ def _resumed(v: _Vertices, k0: int, start: tuple[float, float] | None) -> _Verti
                      [(q, k + 1, d, sp) for q, k, d, sp in out.loiters])
 
 
+#: how long an RTL's vehicle circles home at the surface after its return [s]
+RTL_LOITER_S = 600.0
+
+
+def _with_return(v: _Vertices, home: tuple[float, float], seq: int,
+                 turn_radius_m: float) -> _Vertices:
+    """A NAV_RETURN_TO_LAUNCH flown (ArduSub's "surface and return"): home (n, e) [m] as the
+    last vertex, item ``seq`` (current while the vehicle returns), and circles there for
+    RTL_LOITER_S; the dive ends where the return starts (the caller's end_s, the supervisor's
+    MISSION_END: the vehicle surfaces on the way home). ``v`` unchanged when the return is not
+    a leg the path can fly (home within MIN_LEG_M of the last position, a turn to it sharper
+    than the path's limit, a leg too short for its fillets): the vehicle surfaces where it is,
+    as before."""
+    if not v.pos:
+        return v
+    n, e = v.pos[-1]
+    if math.hypot(home[0] - n, home[1] - e) < 2.0 * MIN_LEG_M + 2.0 * turn_radius_m:
+        return v
+    out = _Vertices([*v.seqs, seq], [*v.pos, home], [*v.acc, 0.0], [*v.modes, v.modes[-1]],
+                    [*v.speeds, v.speeds[-1]],
+                    [*v.loiters, (seq, len(v.pos), RTL_LOITER_S, v.speeds[-1][0])])
+    try:
+        _waypoint_path(out, turn_radius_m)
+    except WaypointError:
+        return v
+    return out
+
+
 def _waypoint_path(v: _Vertices, turn_radius_m: float) -> WaypointPath:
     """The path of vertices ``v`` (build_plan's design). Raises WaypointError (a
     Path3DError)."""
@@ -662,7 +693,8 @@ def build_plan(items: Sequence[MissionItem],
                to_ned: Callable[[float, float], tuple[float, float]],
                turn_radius_m: float, default_speed_m_s: float,
                resume_seq: int | None = None,
-               start_ned: tuple[float, float] | None = None) -> Plan:
+               start_ned: tuple[float, float] | None = None,
+               rtl_return: bool = True) -> Plan:
     """The plan of a mission (module doc for the items' meaning).
 
     ``to_ned(lat_deg, lon_deg) -> (n_m, e_m)``: the caller's geodetic conversion to the local
@@ -677,6 +709,9 @@ def build_plan(items: Sequence[MissionItem],
     it at the start or the item: coincident, a leg shorter than its fillet, a turn over 150
     deg), the plan starts at the item itself, as without ``start_ned`` (the approach runs
     straight before it). A start_ned without resume_seq resumes at the first item.
+    ``rtl_return``: a last NAV_RETURN_TO_LAUNCH flies back home (:func:`_with_return`: home a
+    vertex of item RTL's seq, then circles there; the plan's ``return_s`` the arc length where
+    the return starts); False: the vehicle surfaces where it is (the return not flown).
 
     Design: home (seq 0) is not flown. The path's vertices are the positions after home
     (NAV_WAYPOINTs; a NAV_LOITER_TIME or NAV_LAND with a position of its own that is not the
@@ -713,6 +748,8 @@ def build_plan(items: Sequence[MissionItem],
     its = [MissionItem(*it) for it in items]
     home = _ned(to_ned, its[0])
     v = _vertices(its, to_ned, default_speed_m_s)
+    if rtl_return and its[-1].command == _RTL:
+        v = _with_return(v, home, its[-1].seq, turn_radius_m)
     if start_ned is not None:
         try:
             sn, se = start_ned
@@ -775,8 +812,10 @@ def build_plan(items: Sequence[MissionItem],
     last = its[-1]
     terminal = _TERMINAL.get(last.command, "end")
     term_seq = last.seq if terminal != "end" else marks[-1][1]
+    return_s = (legs[-1].s0 if terminal == "rtl" and legs and seqs[-1] == last.seq
+                else math.inf)
     return Plan(path, home, tuple(seqs), tuple(v.pos), tuple(v.acc), approach, legs, loiters,
-                terminal, term_seq, marks)
+                terminal, term_seq, marks, return_s)
 
 
 def _path_error(exc: Path3DError, seqs: Sequence[int]) -> MissionError:

@@ -48,6 +48,7 @@ from .mission import (
     ALT_MAX_M,
     ALT_MIN_M,
     MAV_CMD_NAV_LOITER_TIME,
+    MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL,
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
@@ -183,8 +184,23 @@ def mission_flight(items: Sequence[MissionItem], origin: GeoOrigin | None, param
         n, e, _ = geodetic_to_ned(org, lat_deg, lon_deg, org.alt_m)
         return n, e
 
+    rtl_return = True
+
     def build(r_m: float, start_ned: tuple[float, float] | None) -> Plan:
-        return build_plan(items, to_ned, r_m, DEFAULT_SPEED_M_S, seq, start_ned)
+        return build_plan(items, to_ned, r_m, DEFAULT_SPEED_M_S, seq, start_ned, rtl_return)
+
+    try:
+        return _flight(items, org, params, build, start)
+    except MissionError:
+        if items[-1].command != MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            raise
+        rtl_return = False  # an RTL's return the radius rule cannot fly: surface where it is
+        return _flight(items, org, params, build, start)
+
+
+def _flight(items, org, params, build, start) -> MissionFlight:
+    """mission_flight's body: the plan by ``build(radius, start)``, its radius, its vertical
+    plane, its end (module doc)."""
 
     r_max = params.mis_turn_r_m
     try:
@@ -225,15 +241,20 @@ def mission_flight(items: Sequence[MissionItem], origin: GeoOrigin | None, param
     else:
         raise MissionError("the mission mixes altitude-above-seabed and depth legs: one "
                            "vertical mode per mission is flown")
-    end_s = plan.path.length if plan.terminal in ("land", "rtl") else math.inf
+    end_s = (plan.return_s if math.isfinite(plan.return_s)
+             else plan.path.length if plan.terminal in ("land", "rtl") else math.inf)
     notes = []
     for it in items[1:]:
         if it.command == _CMD_CHANGE_SPEED:
             notes.append(f"item {it.seq}: DO_CHANGE_SPEED held, not flown (the autopilot "
                          "commands the fins; the speed is the plant's)")
-    if plan.terminal == "rtl":
+    if plan.terminal == "rtl" and math.isfinite(plan.return_s):
+        notes.append(f"item {plan.terminal_seq}: RETURN_TO_LAUNCH surfaces and returns home at "
+                     f"the surface ({plan.path.length - plan.return_s:.0f} m with the circles "
+                     "there)")
+    elif plan.terminal == "rtl":
         notes.append(f"item {plan.terminal_seq}: RETURN_TO_LAUNCH surfaces where the vehicle "
-                     "is (the return at the surface is not flown)")
+                     "is (no return leg fits: home too close, or the turn to it too sharp)")
     return MissionFlight(plan, plan.path, altitude, end_s, org, tuple(notes),
                          tuple(MissionItem(*it) for it in items), altitudes)
 
@@ -355,8 +376,9 @@ def mission_report(mf: MissionFlight, rows, columns: Sequence[str], acc_default_
     k_end = int(done[0]) if len(done) else len(t)
     out["end_t_s"] = float(t[k_end]) if len(done) else None
     wps = []
+    home_seq = plan.terminal_seq if math.isfinite(plan.return_s) else None
     for seq, (n, e), acc in zip(plan.seqs, plan.positions, plan.acceptance_m, strict=True):
-        if seq == START_SEQ:
+        if seq == START_SEQ or seq == home_seq:  # an RTL's home: flown after the dive's end
             continue
         a = acc if acc > 0.0 else acc_default_m
         dist = np.hypot(x[:k_end] - n, y[:k_end] - e)

@@ -124,3 +124,46 @@ def test_mission_end_is_a_trigger_of_its_own() -> None:
     _, dec = supervise(Params({"FS_ACT_MIS": 1}), SupervisorState(),
                        SupervisorInput(**{**base, "mission_end": True}))
     assert dec.action == 1
+
+
+def test_rtl_surfaces_and_returns_home(tmp_path) -> None:
+    """NAV_RETURN_TO_LAUNCH is ArduSub's "surface and return": the dive ends where the return
+    starts (MISSION_END, the surface), the horizontal law flies the leg home at the surface,
+    then circles there (autopilot.mission RTL_LOITER_S). Checked on the vehicle: at the surface
+    on the way home, within the acceptance radius of home, then near it (the circles)."""
+    from autopilot import ccore
+    from autopilot.geodetic import degE7, ned_to_geodetic
+    from autopilot.mission import MissionItem
+    from sim_plant.models.seabed2d import make_seabed2d as seabed
+    from tests.support.cbuild import require_c_core
+    from tests.support.missions import ORIGIN
+
+    require_c_core(module=False)
+
+    def wp(seq: int, n: float, e: float) -> MissionItem:
+        lat, lon, _ = ned_to_geodetic(ORIGIN, n, e, 0.0)
+        return MissionItem(seq, 10, 16, 0, 1, 0.0, 0.0, 0.0, 0.0, degE7(lat), degE7(lon), 5.0, 0)
+
+    items = [MissionItem(0, 0, 16, 1, 1, 0.0, 0.0, 0.0, 0.0, degE7(ORIGIN.lat_deg),
+                         degE7(ORIGIN.lon_deg), 0.0, 0),
+             wp(1, 20.0, 0.0), wp(2, 60.0, 0.0), wp(3, 60.0, 40.0), wp(4, 20.0, 40.0),
+             MissionItem(5, 2, 20, 0, 1, 0.0, 0.0, 0.0, 0.0, 0, 0, 0.0, 0)]
+    p = Params({"SB_ENABLE": 1, "SB_ALT_M": 5.0})
+    mf = mission_flight(items, ORIGIN, p)
+    assert mf.plan.seqs[-1] == 5 and math.isfinite(mf.plan.return_s)
+    assert mf.end_s == mf.plan.return_s < mf.path.length
+    res = run3(RunSpec3(mf.path, params={"SB_ENABLE": 1, "SB_ALT_M": 5.0},
+                        seabed=seabed("rough2d"), rangers=ARDUSUB_OUTLIERS, end_s=mf.end_s, mission=mf,
+                        duration_s=215.0, step_fn=ccore.make_c_step))
+    d = res.data
+    t, x, y, z = (d[:, COL[k]] for k in ("t", "x", "y", "z"))
+    ev = res.summary["failsafe_events"]
+    assert any(e.startswith("MISSION END") for e in ev) and any(e.startswith("SURFACED")
+                                                                for e in ev), ev
+    home = np.hypot(x, y)
+    k = int(np.argmin(home))
+    assert home[k] <= p.mis_acc_r_m, home[k]  # home reached ...
+    assert z[k] <= p.fs_surf_z_m + 0.1, z[k]  # ... at the surface
+    after = t > t[k] + 5.0
+    assert after.any() and home[after].max() < 3.0 * mf.path.radius_m  # circling there
+    assert res.summary["mission"]["waypoints_reached"] == 4
