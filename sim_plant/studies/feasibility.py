@@ -35,13 +35,35 @@ with the fin limit lifted to 89 deg it holds the computed trim of 34-50 deg at 2
 
 Everything here is vectorised with numpy over the (d, s) grid; the terms of f_w and f_q are the
 same as :meth:`Vehicle.f_w` / :meth:`Vehicle.f_q` (a test holds them equal).
+
+Speed (issue 26: the campaign judges every scenario by :func:`assess`). The RK4 along s is
+sequential, 2 x 180 steps x 4 stages of a 3-step Newton solve on arrays of n_d = 5 values: in
+numpy that is about 1,440 x 30 ufunc calls on 5 elements, ~65 ms of interpreter overhead per
+draw. That loop (:func:`_integrate`, ``kernel``) runs in C by default
+(``feasibility_c/feas_kernel.c``, built on first use with the compiled loop's floating-point
+flags, loaded with ctypes), the same operations in the same order; the path's geometry is
+computed once per path (:func:`_geometry`), and the rest (the fin from the pitch equation, the
+central differences) stays the numpy code it was. What differs is one function: the C kernel's
+atan2 is libm's, and numpy's ``arctan2`` is its own AVX-512 (SVML) routine on a CPU that has
+AVX-512, libm's elsewhere; they differ by one ulp on about 4 % of arguments. So the C kernel
+equals the numpy one to the last bit on a CPU without AVX-512 and within about 1e-13 deg on the
+trim (relative 1e-14) on one with it, with the verdicts identical
+(tests/studies/test_feasibility_fast.py, ``tools/bench_feasibility.py``). No C compiler: the
+numpy kernel, the same results, at its old cost.
 """
 
 from __future__ import annotations
 
+import ctypes as ct
+import fcntl
+import functools
 import logging
 import math
+import os
+import shutil
+import subprocess
 from dataclasses import dataclass
+from pathlib import Path as FsPath
 
 import numpy as np
 
@@ -50,7 +72,7 @@ from autopilot.vehicle import Vehicle
 
 __all__ = ["Trim", "Feasibility", "trim_profile", "trim_at", "assess", "f_w", "f_q",
            "FIN_MARGIN_FRAC", "N_S", "N_D", "ALPHA_MAX_RAD",
-           "check_against_closed_loop"]
+           "check_against_closed_loop", "KERNELS", "kernel_available", "FeasKernelUnavailable"]
 
 log = logging.getLogger(__name__)
 
@@ -107,6 +129,82 @@ class Trim:
     period: float  # period of the grid in s [unit s]
 
 
+#: The integrators of the heave zero dynamics: "c" (feasibility_c/feas_kernel.c), "numpy" (the
+#: reference loop), "auto" (C when it builds and loads, else numpy).
+KERNELS = ("auto", "c", "numpy")
+_C_DIR = FsPath(__file__).resolve().parent / "feasibility_c"
+_C_SRC = _C_DIR / "feas_kernel.c"
+_C_LIB = _C_DIR / "build" / "libfeaskernel.so"
+_C_ABI = 1
+#: The compiled loop's floating-point flags (sim_plant/compiled/loop.py BUILD_FLAGS): no fused
+#: multiply-add, so that every operation rounds as numpy's does.
+_C_FLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off",
+            "-fno-builtin-sin", "-fno-builtin-cos", "-fPIC", "-shared")
+#: The coefficients passed to the kernel, in its order (enum in feas_kernel.c).
+_COEF_NAMES = ("u", "m", "z_G", "Z_uq", "Z_uw", "Z_ww", "Z_qq", "W-B", "Z_wdot")
+_DP = ct.POINTER(ct.c_double)
+_kernel_lib: list = []  # the loaded library, or the reason it is unavailable (a str)
+
+
+class FeasKernelUnavailable(RuntimeError):
+    """The C kernel cannot be built or loaded (no compiler, a failed build, a foreign ABI)."""
+
+
+def _build_kernel() -> FsPath:
+    """Build feasibility_c/build/libfeaskernel.so if missing or older than its source, under a
+    lock (several processes may start at once). Raises FeasKernelUnavailable."""
+    try:
+        _C_LIB.parent.mkdir(exist_ok=True)
+        with open(_C_LIB.parent / ".build.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if _C_LIB.is_file() and _C_LIB.stat().st_mtime >= _C_SRC.stat().st_mtime:
+                return _C_LIB
+            cc = next((c for c in (os.environ.get("CC"), "cc", "gcc") if c and shutil.which(c)),
+                      None)
+            if cc is None:
+                raise FeasKernelUnavailable("no C compiler ($CC, cc, gcc)")
+            tmp = _C_LIB.with_name(f".{_C_LIB.name}.{os.getpid()}")
+            r = subprocess.run([cc, *_C_FLAGS, str(_C_SRC), "-o", str(tmp), "-lm"],
+                               capture_output=True, text=True, timeout=120)
+            if r.returncode != 0:
+                tmp.unlink(missing_ok=True)
+                first = (r.stderr or r.stdout).strip().splitlines()[:1] or ["(no output)"]
+                raise FeasKernelUnavailable(f"{cc} failed (exit {r.returncode}): {first[0]}")
+            os.replace(tmp, _C_LIB)
+    except (OSError, subprocess.SubprocessError) as exc:
+        raise FeasKernelUnavailable(f"building {_C_LIB.name} failed: {exc}") from None
+    return _C_LIB
+
+
+def _kernel() -> ct.CDLL:
+    """The loaded C kernel (built first when needed). Raises FeasKernelUnavailable (once
+    unavailable in a process, it stays so)."""
+    if not _kernel_lib:
+        try:
+            lib = ct.CDLL(str(_build_kernel()))
+            if lib.feas_abi() != _C_ABI:
+                raise FeasKernelUnavailable(f"{_C_LIB} is of ABI {lib.feas_abi()}, not {_C_ABI}")
+            lib.feas_rk4.restype = ct.c_int
+            lib.feas_rk4.argtypes = (_DP, ct.c_int, _DP, ct.c_int, ct.c_int, ct.c_int,
+                                     ct.c_double, _DP, _DP, _DP, _DP)
+            _kernel_lib.append(lib)
+        except (FeasKernelUnavailable, OSError) as exc:
+            _kernel_lib.append(str(exc))
+            log.info("feasibility: C kernel unavailable (%s); the numpy kernel is used", exc)
+    if isinstance(_kernel_lib[0], str):
+        raise FeasKernelUnavailable(_kernel_lib[0])
+    return _kernel_lib[0]
+
+
+def kernel_available() -> bool:
+    """True when the C kernel builds and loads in this process."""
+    try:
+        _kernel()
+    except FeasKernelUnavailable:
+        return False
+    return True
+
+
 def _grid(path: Path, n_s: int) -> tuple[np.ndarray, float]:
     if not isinstance(path, SinusoidPath):
         raise ValueError("trim_profile needs a periodic path: SinusoidPath (40)")
@@ -143,8 +241,90 @@ def _w_dot(vehicle: Vehicle, u: float, w: np.ndarray, kappa: float, v_d: float,
     return wd, q0 + k_q * wd
 
 
+@functools.lru_cache(maxsize=16)
+def _geometry(path: SinusoidPath, n_s: int) -> tuple[np.ndarray, np.ndarray]:
+    """(v_d (5), kappa (6), |p_d'|) of ``path`` at s_i = i ds and at s_i + ds / 2, i < n_s:
+    two read-only (n_s, 3) arrays [rad, 1/m, m per unit s] (cached: the path is frozen)."""
+    _, period = _grid(path, n_s)
+    ds = period / n_s
+
+    def geom(si: float) -> tuple[float, float, float]:
+        _, _, dx, dz, ddx, ddz = path.derivs(si)
+        norm = max(math.hypot(dx, dz), PATH_EPS)
+        return -math.atan2(dz, dx), -(dx * ddz - dz * ddx) / norm ** 3, norm  # (5), (6)
+
+    full = np.array([geom(i * ds) for i in range(n_s)], dtype=float).reshape(n_s, 3)
+    half = np.array([geom((i + 0.5) * ds) for i in range(n_s)], dtype=float).reshape(n_s, 3)
+    full.setflags(write=False)
+    half.setflags(write=False)
+    return full, half
+
+
+def _integrate(vehicle: Vehicle, u: float, dist_w: np.ndarray, full: np.ndarray,
+               half: np.ndarray, n_s: int, periods: int, ds: float, kernel: str
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """RK4 in s of dw/ds = w_dot / s_dot from w = 0 over max(2, periods) periods, per value of
+    ``dist_w`` [m/s^2]: (w at the end [m/s], (n_d, n_s) w at the steps of period
+    ``periods - 1`` [m/s]). ``kernel`` as :func:`trim_profile`'s. Raises
+    FeasKernelUnavailable for ``kernel="c"`` without the C kernel."""
+    n_d = len(dist_w)
+    loops = max(2, periods)
+    if kernel != "numpy":
+        try:
+            lib = _kernel()
+        except FeasKernelUnavailable:
+            if kernel == "c":
+                raise
+        else:
+            coef = np.array([u, vehicle.m, vehicle.z_G, vehicle.Z_uq, vehicle.Z_uw,
+                             vehicle.Z_ww, vehicle.Z_qq, vehicle.W - vehicle.B,
+                             vehicle.Z_wdot], dtype=float)
+            dw = np.ascontiguousarray(dist_w, dtype=float)
+            ws = np.empty((n_d, n_s))
+            w = np.empty(n_d)
+            f = np.ascontiguousarray(full)
+            h = np.ascontiguousarray(half)
+            rc = lib.feas_rk4(coef.ctypes.data_as(_DP), n_d, dw.ctypes.data_as(_DP), n_s,
+                              loops, periods - 1, ds, f.ctypes.data_as(_DP),
+                              h.ctypes.data_as(_DP), ws.ctypes.data_as(_DP),
+                              w.ctypes.data_as(_DP))
+            if rc != 0:
+                raise ValueError(f"feas_rk4: bad sizes (n_d {n_d}, n_s {n_s})")
+            return w, ws
+    return _integrate_numpy(vehicle, u, dist_w, full, half, n_s, periods, ds)
+
+
+def _integrate_numpy(vehicle: Vehicle, u: float, dist_w: np.ndarray, full: np.ndarray,
+                     half: np.ndarray, n_s: int, periods: int, ds: float
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The reference of :func:`_integrate`: the numpy loop over s, vectorised over d (and over
+    any leading axes of ``dist_w``: elementwise, so each element's arithmetic is the same)."""
+    full_g = [tuple(map(float, g)) for g in full]
+    half_g = [tuple(map(float, g)) for g in half]
+
+    def dw_ds(w: np.ndarray, g: tuple[float, float, float]) -> np.ndarray:
+        v_d, kappa, norm = g
+        wd, _ = _w_dot(vehicle, u, w, kappa, v_d, dist_w)
+        return wd * norm / np.sqrt(u * u + w * w)  # / s_dot
+
+    w = np.zeros(np.shape(dist_w))
+    ws = np.empty((*np.shape(dist_w), n_s))
+    for p in range(max(2, periods)):
+        for i in range(n_s):
+            if p == periods - 1:
+                ws[..., i] = w
+            g0, gh, g1 = full_g[i], half_g[i], full_g[(i + 1) % n_s]
+            k1 = dw_ds(w, g0)
+            k2 = dw_ds(w + 0.5 * ds * k1, gh)
+            k3 = dw_ds(w + 0.5 * ds * k2, gh)
+            k4 = dw_ds(w + ds * k3, g1)
+            w = w + ds / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return w, ws
+
+
 def trim_profile(vehicle: Vehicle, disturbance_scale: float, path: Path | None = None,
-                 n_s: int = N_S, n_d: int = N_D, periods: int = 2) -> Trim:
+                 n_s: int = N_S, n_d: int = N_D, periods: int = 2, kernel: str = "auto"
+                 ) -> Trim:
     """The trim of ``vehicle`` along one period of ``path`` (default (40)) at u = vehicle.u0.
 
     For each frozen d the heave equation along the path is the first-order ODE
@@ -160,7 +340,15 @@ def trim_profile(vehicle: Vehicle, disturbance_scale: float, path: Path | None =
         path: a :class:`SinusoidPath`; None is (40) with the paper's values.
         n_s, n_d: grid sizes along s (one period) and over d in [1 - d_amp, 1 + d_amp].
         periods: periods integrated (>= 2; all but the last are the run-in).
+        kernel: the RK4's integrator, one of KERNELS (see the module doc: "numpy" is the
+            reference, "c" equals it within 1e-13 deg of trim, "auto" is "c" when available).
+
+    Raises:
+        ValueError: a path that is not a SinusoidPath, an unknown ``kernel``.
+        FeasKernelUnavailable: ``kernel="c"`` and the C kernel cannot be built or loaded.
     """
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel must be one of {', '.join(KERNELS)}, not {kernel!r}")
     path = path or SinusoidPath()
     s, period = _grid(path, n_s)
     ds = period / n_s
@@ -170,34 +358,9 @@ def trim_profile(vehicle: Vehicle, disturbance_scale: float, path: Path | None =
     dist_w = disturbance_scale * vehicle.a_w * d  # (39) / (m - Z_wdot)
     dist_q = (disturbance_scale * vehicle.a_q * d)[:, None]  # (39) / (I_yy - M_qdot)
 
-    def geom(si: float) -> tuple[float, float, float]:
-        _, _, dx, dz, ddx, ddz = path.derivs(si)
-        norm = max(math.hypot(dx, dz), PATH_EPS)
-        return -math.atan2(dz, dx), -(dx * ddz - dz * ddx) / norm ** 3, norm  # (5), (6)
-
-    half = [geom((i + 0.5) * ds) for i in range(n_s)]
-    full = [geom(i * ds) for i in range(n_s)]
-
-    def dw_ds(w: np.ndarray, g: tuple[float, float, float]) -> np.ndarray:
-        v_d, kappa, norm = g
-        wd, _ = _w_dot(vehicle, u, w, kappa, v_d, dist_w)
-        return wd * norm / np.sqrt(u * u + w * w)  # / s_dot
-
-    w = np.zeros(len(d))
-    ws = np.empty((len(d), n_s))
-    for p in range(max(2, periods)):
-        for i in range(n_s):
-            if p == periods - 1:
-                ws[:, i] = w
-            g0, gh, g1 = full[i], half[i], full[(i + 1) % n_s]
-            k1 = dw_ds(w, g0)
-            k2 = dw_ds(w + 0.5 * ds * k1, gh)
-            k3 = dw_ds(w + 0.5 * ds * k2, gh)
-            k4 = dw_ds(w + ds * k3, g1)
-            w = w + ds / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    v_d = np.array([g[0] for g in full])
-    kappa = np.array([g[1] for g in full])
-    norm = np.array([g[2] for g in full])
+    geo_full, geo_half = _geometry(path, n_s)
+    w, ws = _integrate(vehicle, u, dist_w, geo_full, geo_half, n_s, periods, ds, kernel)
+    v_d, kappa, norm = geo_full[:, 0], geo_full[:, 1], geo_full[:, 2]
     closure = float(np.max(np.abs(w - ws[:, 0])))  # periodic: the end meets the start
     if not closure < 1e-6:
         log.warning("trim_profile: the trim is not periodic (end - start of w: %.3g m/s)",
@@ -259,14 +422,15 @@ class Feasibility:
 
 
 def assess(vehicle: Vehicle, disturbance_scale: float, path: Path | None = None,
-           fin_rate_limit: float = math.inf, margin_frac: float = FIN_MARGIN_FRAC
-           ) -> Feasibility:
+           fin_rate_limit: float = math.inf, margin_frac: float = FIN_MARGIN_FRAC,
+           kernel: str = "auto") -> Feasibility:
     """Is the path holdable by ``vehicle`` at ``disturbance_scale`` of (39)?
 
     Feasible when a heave trim exists all along the path for every d in [1 - d_amp,
     1 + d_amp], max |trim command| <= (1 - margin_frac) fin_max, and the trim's fin rate is
-    within ``fin_rate_limit`` [rad/s] (the servo's slew)."""
-    tr = trim_profile(vehicle, disturbance_scale, path)
+    within ``fin_rate_limit`` [rad/s] (the servo's slew). ``kernel``: :func:`trim_profile`'s
+    (the same verdicts with every kernel). Raises as :func:`trim_profile`."""
+    tr = trim_profile(vehicle, disturbance_scale, path, kernel=kernel)
     lim = math.degrees(vehicle.fin_max_rad)
     allowed = (1.0 - margin_frac) * lim
     if not tr.ok.all():
