@@ -30,10 +30,16 @@ def test_the_c_core_flies_the_mission_bit_for_bit() -> None:
     mf = fc.mission_flight()
     end = mf.plan.path.s_wp[2]  # a shorter dive: it ends at the third waypoint
 
+    _both_cores_equal(fc, mf, end, 130.0)
+
+
+def _both_cores_equal(fc, mf, end: float, duration_s: float):
+    """Fly ``mf`` until its dive ends at ``end`` [m] with the Python and the C core: every log
+    row identical, MISSION END first among the same events. Returns the Python run."""
     def spec(step_fn=None) -> RunSpec3:
         return RunSpec3(mf.path, params=fc.core_params(), seabed=make_seabed2d("rough2d"),
-                        rangers=ARDUSUB_OUTLIERS, end_s=end, mission=mf, duration_s=130.0,
-                        step_fn=step_fn)
+                        rangers=ARDUSUB_OUTLIERS, end_s=end, mission=mf,
+                        duration_s=duration_s, step_fn=step_fn)
 
     py = run3(spec())
     c = run3(spec(ccore.make_c_step))
@@ -41,6 +47,7 @@ def test_the_c_core_flies_the_mission_bit_for_bit() -> None:
     assert np.array_equal(py.data, c.data, equal_nan=True)
     ev = py.summary["failsafe_events"]
     assert ev[0].startswith("MISSION END") and ev == c.summary["failsafe_events"]
+    return py
 
 
 def test_the_c_core_flies_a_loiter_s_circles_bit_for_bit() -> None:
@@ -62,17 +69,6 @@ def test_the_c_core_flies_a_loiter_s_circles_bit_for_bit() -> None:
     assert mf.path.segments[0] == mf.path.segments[0]._replace(kind=1, length=lo.length_m,
                                                                label=-1)
     end = lo.s + lo.length_m + 10.0
-
-    def spec(step_fn=None) -> RunSpec3:
-        return RunSpec3(mf.path, params=fc.core_params(), seabed=make_seabed2d("rough2d"),
-                        rangers=ARDUSUB_OUTLIERS, end_s=end, mission=mf, duration_s=45.0,
-                        step_fn=step_fn)
-
-    py = run3(spec())
-    c = run3(spec(ccore.make_c_step))
-    assert py.data.shape == c.data.shape
-    assert np.array_equal(py.data, c.data, equal_nan=True)
-    ev = py.summary["failsafe_events"]
-    assert ev[0].startswith("MISSION END") and ev == c.summary["failsafe_events"]
+    py = _both_cores_equal(fc, mf, end, 45.0)
     psi = py.data[:, LOG3_COLUMNS.index("psi")]
     assert abs(psi[-1] - psi[0]) > math.radians(330.0)

@@ -22,9 +22,9 @@ from autopilot.mission_flight import (
     mission_report,
 )
 from autopilot.params import Params
-from autopilot.path3d import _point
 from autopilot.path_waypoints import WaypointPath
 from autopilot.record3 import LOG3_COLUMNS
+from tests.core.test_path_waypoints import _joints
 
 ORG = make_origin(59.0, 10.5)
 TERRAIN, REL = 11, 6
@@ -60,12 +60,7 @@ def speed(seq: int, v: float) -> MissionItem:
 
 def joints(path: WaypointPath) -> float:
     """The largest jump of (x, y, x', y') over the joints of the path's segments."""
-    worst = 0.0
-    for a, b in zip(path.segments, path.segments[1:], strict=False):
-        assert b.s0 == pytest.approx(a.s0 + a.length, abs=1e-9)
-        e, s = _point(a, a.length), _point(b, 0.0)
-        worst = max(worst, *(abs(e[j] - s[j]) for j in range(4)))
-    return worst
+    return _joints(path)
 
 
 def at(path: WaypointPath, s: float) -> tuple[float, float, float]:

@@ -27,7 +27,7 @@ from autopilot.geodetic import degE7, from_degE7, geodetic_to_ned, ned_to_geodet
 from autopilot.params import Params
 from autopilot.runtime.mavlink_codec import mavlink as M
 from sim_plant.scenario import Scenario
-from tests.support.mission_gcs import Gcs
+from tests.support.mission_gcs import Gcs, listen_until_done
 from tests.support.missions import ORIGIN
 from tests.support.sil_util import PY, Procs, autopilot_argv, wait_file
 
@@ -104,9 +104,7 @@ def test_guided_flies_to_each_target_and_circles_it(tmp_path) -> None:
             mack = gcs.ask(item, "MISSION_ACK", timeout=5.0)
             assert mack is not None and mack.type == M.MAV_MISSION_ACCEPTED
             targets.append(b)
-            while pl.poll() is None:
-                gcs.tx(hb)
-                gcs.until(lambda m: False, 0.5)
+            listen_until_done(gcs, pl)
         finally:
             gcs.close()
         assert pl.wait(timeout=120) == 0

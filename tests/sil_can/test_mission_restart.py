@@ -29,7 +29,7 @@ import numpy as np
 from autopilot.params import Params
 from autopilot.runtime.mavlink_codec import mavlink as M
 from sim_plant.scenario import Scenario
-from tests.support.mission_gcs import Gcs
+from tests.support.mission_gcs import Gcs, listen_until_done
 from tests.support.missions import write_mission
 from tests.support.sil_util import PY, Procs, autopilot_argv, wait_file
 
@@ -103,10 +103,7 @@ def test_restart_mid_mission_holds_then_resumes(tmp_path) -> None:
                 1, 1, M.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0), "COMMAND_ACK",
                 cond=lambda m: m.command == M.MAV_CMD_MISSION_START, timeout=5.0, seen=seen)
             assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
-            t_start = time.monotonic()
-            while pl.poll() is None and time.monotonic() - t_start < 120.0:
-                gcs.tx(hb)
-                gcs.until(lambda m: False, 0.5)
+            listen_until_done(gcs, pl)
         finally:
             gcs.close()
         assert pl.wait(timeout=120) == 0

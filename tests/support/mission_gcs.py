@@ -131,3 +131,13 @@ def download(gcs: Gcs, mtype: int = MISSION) -> tuple[int, list[MissionItem]]:
     gcs.tx(M.MAVLink_mission_ack_message(AUTOPILOT_SYSID, AUTOPILOT_COMPID,
                                          M.MAV_MISSION_ACCEPTED, mtype))
     return c.count, items
+
+
+def listen_until_done(gcs: Gcs, proc, timeout: float = 120.0, seen: list | None = None) -> None:
+    """Keep ``gcs`` alive (a GCS heartbeat every 0.5 s, its messages read into ``seen``) until
+    ``proc`` (the SIL's plant) ends or ``timeout`` [s] of wall time passes."""
+    hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+    t0 = time.monotonic()
+    while proc.poll() is None and time.monotonic() - t0 < timeout:
+        gcs.tx(hb)
+        gcs.until(lambda m: False, 0.5, seen)
