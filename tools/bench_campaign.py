@@ -90,24 +90,25 @@ def rate_pool(engine: str, n: int, repeats: int, workers: int) -> float:
 
 
 def campaign_rates(n: int) -> None:
-    """The campaign itself (run_study, paper variant), as before the compiled engine."""
-    from sim_plant.studies.campaign import run_study
+    """The campaign itself (run_study, paper variant), with each engine, same sitting."""
+    from sim_plant.studies.campaign import ENGINES, run_study
 
-    def rate(**kw) -> float:
+    def rate(engine: str, **kw) -> float:
         t0 = time.perf_counter()
-        run_study(SEED, n, variants=("paper",), **kw)
+        run_study(SEED, n, variants=("paper",), engine=engine, **kw)
         return n / (time.perf_counter() - t0)
 
     cores = min(2, os.cpu_count() or 1)
-    one = rate(workers=1)
-    two = rate(workers=cores)
-    print(f"campaign (run_study), {n} scenarios of 60 s at 200 Hz:")
-    print(f"  1 process : {one:.2f} scenarios/s")
-    print(f"  {cores} processes: {two:.2f} scenarios/s (scaling {two / one:.2f}x)")
+    for engine in ENGINES:
+        one = rate(engine, workers=1)
+        two = rate(engine, workers=cores)
+        print(f"campaign (run_study, {engine} engine), {n} scenarios of 60 s at 200 Hz:")
+        print(f"  1 process : {one:.2f} scenarios/s")
+        print(f"  {cores} processes: {two:.2f} scenarios/s (scaling {two / one:.2f}x)")
     try:
         t0 = time.perf_counter()
-        dk = rate(workers=cores, dask_local=True)
-        print(f"  local Dask cluster ({cores} workers, start-up included): {dk:.2f} "
+        dk = rate("compiled", workers=cores, dask_local=True)
+        print(f"  compiled engine, local Dask cluster ({cores} workers, start-up included): {dk:.2f} "
               f"scenarios/s ({time.perf_counter() - t0:.1f} s)")
     except RuntimeError as exc:
         print(f"  Dask: skipped ({exc})")

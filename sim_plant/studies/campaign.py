@@ -25,7 +25,12 @@ are the true-state ones (log columns ``z_e_true``, ``v_e_true``) where the log h
 the autopilot's own (``z_e``, ``v_e``, from the measured state).
 
 Runs go to local processes (``--workers``, all cores by default; nothing to start) or to a Dask
-cluster (``--scheduler tcp://HOST:PORT``, or ``--dask-local`` for a local one).
+cluster (``--scheduler tcp://HOST:PORT``, or ``--dask-local`` for a local one), in batches of
+scenarios (at most BATCH_SIZE runs a task). Engines (``--engine``, ENGINES): ``compiled``
+(the default: sim_plant.compiled.loop.run_compiled, the whole closed loop in C) or ``python``
+(sim_plant.closed_loop.run with the Python core, the reference); the rows are the same bytes. A
+scenario the compiled engine refuses (NotCompiled) is flown by the Python engine and counted
+(``engine_fallbacks``).
 """
 
 from __future__ import annotations
@@ -51,12 +56,15 @@ from autopilot.record import LOG_COLUMNS
 from autopilot.vehicle import Vehicle, load_vehicle
 
 from .. import plots
-from ..closed_loop import RunSpec, run, write_outputs
+from ..closed_loop import RunResult, RunSpec, run, write_outputs
 from ..models.sensors import SensorModel
 from .feasibility import FIN_MARGIN_FRAC, Feasibility, assess, check_against_closed_loop
 from .paper import BOUNDED
+from .tails import QUANTILES, Metric, failure_rate, quantile_table, taxonomy, worst_runs
 
-__all__ = ["draw", "fly_one", "run_study", "main", "COEFFS", "EXTRA_VARIANTS", "variant_values",
+__all__ = ["ENGINES", "DEFAULT_ENGINE", "BATCH_SIZE", "check_engine", "fly", "fly_batch",
+           "build_parser", "replay_command", "TAIL_METRICS", "WORST_KEY",
+           "draw", "fly_one", "run_study", "main", "COEFFS", "EXTRA_VARIANTS", "variant_values",
            "variant_names", "feasibility_of", "vehicle_of", "failure_reason", "reason_kind",
            "error_columns", "write_report", "write_table", "read_table"]
 
@@ -80,6 +88,22 @@ ENVELOPE_THETA_DEG = 80.0
 #: Columns of a row that are text.
 _STR_COLUMNS = frozenset(("preset", "variant", "preset_values", "errors", "reason",
                           "infeasible_why"))
+#: The engines that fly a scenario: the compiled closed loop (C) and the Python reference.
+ENGINES: tuple[str, ...] = ("compiled", "python")
+DEFAULT_ENGINE = "compiled"
+#: At most this many runs (scenario x preset) per task given to a process or a Dask worker.
+BATCH_SIZE = 50
+#: The worst runs of the report are ranked by this key (higher is worse) ...
+WORST_KEY = "max |z_e| over the last 10 s (a non-finite run first)"
+#: ... and the tails are these columns of a row, over the feasible scenarios.
+TAIL_METRICS: tuple[Metric, ...] = (
+    Metric("min_alt_m", "min altitude [m]", "low"),
+    Metric("settle_s", "settle time [s] (never: +inf)", "high", missing=math.inf),
+    Metric("peak_fin_rate_dps", "peak fin rate, settled or 2nd half [deg/s]", "high"),
+    Metric("max_abs_alt_err_m", "max altitude error [m]", "high"),
+    Metric("max_abs_z_e_last10s", "depth error: max |z_e|, last 10 s [m] (non-finite: +inf)",
+           "high", missing=math.inf),
+)
 
 
 def variant_names() -> tuple[str, ...]:
@@ -243,12 +267,78 @@ def _none(x: float) -> float | None:
     return None if not math.isfinite(x) else x
 
 
-def fly_one(args: tuple[int, int, str, float]) -> dict:
-    """Fly one (seed, index, preset, duration) and return its table row."""
-    seed, index, variant, duration = args
+def check_engine(engine: str) -> str:
+    """``engine`` if it is one of ENGINES.
+
+    Raises:
+        ValueError: another name (one line naming the choices)."""
+    if engine not in ENGINES:
+        raise ValueError(f"unknown engine {engine!r}; choose from {', '.join(ENGINES)}")
+    return engine
+
+
+def fly(sc: RunSpec, engine: str = DEFAULT_ENGINE) -> tuple[RunResult, str]:
+    """Fly ``sc`` with ``engine`` and return (the result, the engine that flew it).
+
+    ``compiled``: :func:`sim_plant.compiled.loop.run_compiled` (imported here, on first use: it
+    builds its library); a spec it refuses (``NotCompiled``) is flown by the Python engine,
+    and the second item says ``python``. ``python``: :func:`sim_plant.closed_loop.run` as the
+    campaign always flew it (the Python core unless ``sc.step_fn`` names another). The two give
+    the same bytes (docs/compiled.md).
+
+    Raises:
+        ValueError: an unknown engine; what closed_loop.run raises (a bad spec, PlantError).
+        sim_plant.compiled.loop.CompiledUnavailable (an OSError): no C compiler or library."""
+    if check_engine(engine) == "compiled":
+        from ..compiled.loop import NotCompiled, run_compiled
+
+        try:
+            return run_compiled(sc), "compiled"
+        except NotCompiled as exc:
+            log.debug("compiled engine refused the scenario (%s); flying it in Python", exc)
+    return run(sc), "python"
+
+
+def _parse_task(args: Sequence) -> tuple[int, int, str, float, str]:
+    """(seed, index, preset, duration[, engine]) with the engine defaulted."""
+    if len(args) == 4:
+        return (*args, DEFAULT_ENGINE)  # type: ignore[return-value]
+    if len(args) == 5:
+        return tuple(args)  # type: ignore[return-value]
+    raise ValueError(f"a task is (seed, index, preset, duration[, engine]), not {args!r}")
+
+
+def _fly_row(args: Sequence) -> tuple[dict, bool]:
+    """The row of one task and whether the Python engine flew it in the compiled one's place."""
+    seed, index, variant, duration, engine = _parse_task(args)
     d = draw(seed, index)
     sc = scenario_of(d, variant, duration)
-    res = run(sc)
+    res, by = fly(sc, engine)
+    return _row_of(d, sc, res, variant, duration), by != engine
+
+
+def fly_one(args: Sequence) -> dict:
+    """Fly one (seed, index, preset, duration[, engine]) and return its table row (the engine
+    defaults to DEFAULT_ENGINE; the row does not depend on it).
+
+    Raises:
+        ValueError: a malformed task, an unknown preset or engine; as :func:`fly`."""
+    return _fly_row(args)[0]
+
+
+def fly_batch(tasks: Sequence[Sequence]) -> list[tuple[dict, bool]]:
+    """Fly a batch of tasks (one process or Dask task): per task, its row and whether the
+    compiled engine refused it (flown in Python instead)."""
+    return [_fly_row(t) for t in tasks]
+
+
+def _row_of(d: Draw, sc: RunSpec, res: RunResult, variant: str, duration: float) -> dict:
+    """The table row of draw ``d`` flown as ``sc`` with preset ``variant`` for ``duration``
+    [s]: the draw, the feasibility, success, settle time [s], the failure reason, the
+    integrated |z_e| [m s], max |z_e| over the last 10 s [m], max W1 norm, the peak fin rate
+    [deg/s] (between two rows) from the summary's settle time on, else over the second half of
+    the run (closed_loop's summary, autopilot.record.fin_metrics) and finiteness."""
+    seed, index = d.seed, d.index
     c = res.columns
     D = res.data
     zc, vc, errors = error_columns(c)
@@ -280,6 +370,8 @@ def fly_one(args: tuple[int, int, str, float]) -> dict:
         "max_abs_z_e_last10s": float(np.max(np.abs(z[t >= duration - 10.0]))) if finite else None,
         "max_w1_norm": float(np.nanmax(w)) if finite else None,
         "finite": finite,
+        "duration_s": float(duration),
+        "peak_fin_rate_dps": (res.summary.get("fin") or {}).get("peak_fin_rate_deg_s"),
     }
 
 
@@ -337,19 +429,39 @@ def write_region(rows: list[dict], out: FsPath, nz: int, nt: int) -> FsPath:
     return p
 
 
-def _tasks(seed: int, n: int, variants: Iterable[str], duration: float) -> list[tuple]:
-    return [(seed, i, v, duration) for i in range(n) for v in variants]
+def _tasks(seed: int, n: int, variants: Iterable[str], duration: float,
+           engine: str = DEFAULT_ENGINE) -> list[tuple]:
+    return [(seed, i, v, duration, engine) for i in range(n) for v in variants]
+
+
+def _batches(tasks: list[tuple], workers: int) -> list[list[tuple]]:
+    """Consecutive batches of at most BATCH_SIZE tasks, at least four per worker when the
+    tasks allow (a scenario's presets stay together where they can: its feasibility is cached
+    per process)."""
+    size = max(1, min(BATCH_SIZE, math.ceil(len(tasks) / (4 * max(1, workers)))))
+    return [tasks[i:i + size] for i in range(0, len(tasks), size)]
 
 
 def run_study(seed: int, n: int, variants: Sequence[str] | None = None,
               workers: int | None = None, scheduler: str | None = None,
-              dask_local: bool = False, duration: float = DURATION_S) -> list[dict]:
+              dask_local: bool = False, duration: float = DURATION_S,
+              engine: str = DEFAULT_ENGINE, stats: dict | None = None) -> list[dict]:
     """Fly the study, each scenario once per preset (``variants``; None: every preset of the
-    table, ``PRESETS``); rows in (index, preset) order whatever the executor."""
+    table, ``PRESETS``) with ``engine`` (ENGINES); rows in (index, preset) order whatever the
+    executor. The runs go in batches (:func:`fly_batch`, at most BATCH_SIZE runs each) to
+    ``workers`` local processes (None: the cores; 1: this process) or to a Dask cluster
+    (``scheduler`` address, or ``dask_local``). ``stats``, if given, is filled with
+    ``engine``, ``engine_fallbacks`` (runs the compiled engine refused, flown in Python),
+    ``batches`` and ``workers``.
+
+    Raises:
+        ValueError: an unknown preset or engine (before any run).
+        RuntimeError: Dask asked for and not installed."""
     variants = tuple(PRESETS) if variants is None else tuple(variants)
     for v in variants:
         variant_values(v)  # unknown names fail here, before any run
-    tasks = _tasks(seed, n, variants, duration)
+    check_engine(engine)
+    tasks = _tasks(seed, n, variants, duration, engine)
     if scheduler or dask_local:
         try:
             from dask.distributed import Client, LocalCluster
@@ -364,18 +476,27 @@ def run_study(seed: int, n: int, variants: Sequence[str] | None = None,
         else:
             client = Client(scheduler)
         try:
-            futs = client.map(fly_one, tasks, pure=False)
-            rows = client.gather(futs)
+            w = max(1, sum(client.nthreads().values()))
+            batches = _batches(tasks, w)
+            futs = client.map(fly_batch, batches, pure=False)
+            done = client.gather(futs)
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
-        return list(rows)
-    w = workers or os.cpu_count() or 1
-    if w == 1:
-        return [fly_one(t) for t in tasks]
-    with ProcessPoolExecutor(max_workers=w) as ex:
-        return list(ex.map(fly_one, tasks, chunksize=max(1, len(tasks) // (8 * w))))
+    else:
+        w = workers or os.cpu_count() or 1
+        batches = _batches(tasks, w)
+        if w == 1:
+            done = [fly_batch(b) for b in batches]
+        else:
+            with ProcessPoolExecutor(max_workers=w) as ex:
+                done = list(ex.map(fly_batch, batches))
+    flat = [x for b in done for x in b]
+    if stats is not None:
+        stats.update(engine=engine, engine_fallbacks=sum(fb for _, fb in flat),
+                     batches=len(batches), workers=w)
+    return [row for row, _ in flat]
 
 
 def write_table(rows: list[dict], path: FsPath) -> None:
@@ -458,11 +579,92 @@ def _fmt(x: float | None, spec: str) -> str:
     return "-" if x is None else format(x, spec)
 
 
+def replay_command(row: dict, out: str | None = None) -> str:
+    """The ``auv-campaign replay`` command that flies ``row``'s run alone (its seed, index,
+    preset, and its duration when not DURATION_S), its logs into ``out`` (default
+    ``replay/s{seed}_i{index}_{preset}``)."""
+    d = row.get("duration_s") or DURATION_S
+    out = out or f"replay/s{row['seed']}_i{row['index']}_{row['preset']}"
+    dur = "" if d == DURATION_S else f" --duration {d:g}"
+    return (f"auv-campaign replay --seed {row['seed']} --index {row['index']} "
+            f"--preset {row['preset']}{dur} --out {out}")
+
+
+def _worst_score(r: dict) -> float:
+    """WORST_KEY of a row (higher is worse): max |z_e| over the last 10 s [m], +inf when the
+    run is not finite."""
+    v = r.get("max_abs_z_e_last10s")
+    return math.inf if v is None or not r.get("finite", True) else float(v)
+
+
+def tails_section(rows: list[dict], presets: Sequence[str], k_worst: int = 10) -> list[str]:
+    """The report's "Tails" section (Markdown lines): per preset over the feasible scenarios,
+    the quantiles of TAIL_METRICS (sim_plant.studies.tails), the failure rate with its 95 %
+    Clopper-Pearson interval (feasible and all runs), the failure taxonomy (reason_kind), and
+    the ``k_worst`` worst feasible runs by WORST_KEY with their replay commands."""
+    feas = {v: [r for r in rows if r["preset"] == v and r["feasible"]] for v in presets}
+    every = {v: [r for r in rows if r["preset"] == v] for v in presets}
+    n_feas = sum(len(x) for x in feas.values())
+    lines = ["## Tails", "",
+             "Per preset over the feasible scenarios. Quantiles are empirical (numpy's "
+             "`inverted_cdf`: the value of one run; the p-figure of n runs is the "
+             "ceil(p n)-th best, so under 1,000 runs the p99.9 figure is the worst run's). "
+             "`worse`: which tail is the bad one; for a `low` metric the p-figure is the "
+             "value p of the runs stay at or above. A run that never settles counts as "
+             "`never` (+inf), a non-finite one as +inf depth error. (The campaign flies no "
+             "seabed: no min altitude, no altitude error.)", ""]
+    lines += quantile_table(feas, TAIL_METRICS, QUANTILES)
+    lines += ["", "Failure rate (failed runs / runs) with its two-sided 95 % Clopper-Pearson "
+              "interval:", "",
+              "| preset | feasible runs | failed | rate | 95 % interval | all runs | failed | "
+              "rate | 95 % interval |", "|---|---|---|---|---|---|---|---|---|"]
+
+    def _fr(rs: list[dict]) -> str:
+        if not rs:
+            return "0 | - | - | -"
+        fr = failure_rate(sum(not r["success"] for r in rs), len(rs))
+        return (f"{fr.n} | {fr.k} | {100 * fr.rate:.2f} % | "
+                f"[{100 * fr.lo:.2f}, {100 * fr.hi:.2f}] %")
+
+    for v in presets:
+        lines.append(f"| {v} | {_fr(feas[v])} | {_fr(every[v])} |")
+    kinds = {v: taxonomy((r["reason"] for r in feas[v] if not r["success"]), reason_kind)
+             for v in presets}
+    inf_kinds = taxonomy((r["reason"] for r in rows if not r["feasible"] and not r["success"]),
+                         reason_kind)
+    names = [k for k in (*REASON_KINDS, "other")
+             if any(k in kinds[v] for v in presets) or k in inf_kinds]
+    lines += ["", "Failure taxonomy (failed runs per kind of `failure_reason`):", ""]
+    if not names:
+        lines += ["No run failed.", ""]
+    else:
+        lines += ["| kind | " + " | ".join(f"{v} (feasible)" for v in presets)
+                  + " | infeasible (all presets) |", "|---|" + "---|" * (len(presets) + 1)]
+        for k in names:
+            lines.append(f"| {_cell(k)} | " + " | ".join(str(kinds[v].get(k, 0)) for v in presets)
+                         + f" | {inf_kinds.get(k, 0)} |")
+        lines.append("")
+    worst = worst_runs((r for v in presets for r in feas[v]), _worst_score, k_worst)
+    lines += [f"The {len(worst)} worst feasible runs (of {n_feas}) by {WORST_KEY}; each "
+              "replays alone (add `--engine python` for the reference engine):", "",
+              "| # | index | preset | max \\|z_e\\| last 10 s [m] | settle [s] | kind | "
+              "replay |", "|---|---|---|---|---|---|---|"]
+    for j, r in enumerate(worst, 1):
+        kind = "success" if r["success"] else reason_kind(r["reason"])
+        lines.append(f"| {j} | {r['index']} | {r['preset']} | "
+                     f"{_fmt(r['max_abs_z_e_last10s'], '.3f')} | {_fmt(r['settle_s'], '.1f')} | "
+                     f"{_cell(kind)} | `{replay_command(r)}` |")
+    lines.append("")
+    return lines
+
+
 def write_report(rows: list[dict], out: FsPath, seed: int, n: int,
                  check: bool = True) -> FsPath:
     """Write ``report.md`` and the figures ``region.png``, ``settle_hist.png``, ``trim.png``
     into ``out``: per preset the raw success rate and the success among feasible scenarios,
-    the infeasible ones, the failed feasible runs with their draws and reasons. ``check``:
+    the infeasible ones, the failed feasible runs with their draws and reasons, and the
+    tails (:func:`tails_section`: quantiles, failure rates with their Clopper-Pearson
+    intervals, the failure taxonomy, the worst runs and their replay commands). ``check``:
     fly the nominal closed loop once to compare its settled fin with the computed trim."""
     rows = _complete(rows)
     presets = list(dict.fromkeys(r["preset"] for r in rows))
@@ -593,8 +795,9 @@ def write_report(rows: list[dict], out: FsPath, seed: int, n: int,
                 parts.append(f"{100 * sum(r['success'] for r in rs) / max(1, len(rs)):.0f} %")
             cells.append(f"[{a:.3g}, {b:.3g}]: {' / '.join(parts)}")
         lines.append(f"| {k} | " + " | ".join(cells) + " |")
-    lines += ["", f"Replay any run: `auv-campaign replay --seed {seed} --index I --preset P "
-              "--out DIR`.", "",
+    lines += [""] + tails_section(rows, presets)
+    lines += [f"Replay any run: `auv-campaign replay --seed {seed} --index I --preset P "
+              "--out DIR` (`--engine compiled|python`).", "",
               "Figures: `region.png`, `settle_hist.png`, `trim.png`; table: `runs.csv`.", ""]
     plots.campaign_figures(by, out, allowed, lim)
     p = out / "report.md"
@@ -613,8 +816,8 @@ def _presets_arg(text: str) -> tuple[str, ...]:
     return names
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``auv-campaign run | region | report | replay``; exit status 2 on bad input."""
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``auv-campaign`` (run, region, report, replay)."""
     ap = argparse.ArgumentParser(prog="auv-campaign", description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="fly a study and write runs.csv, report.md and plots")
@@ -628,6 +831,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     r.add_argument("--scheduler", default=None, help="Dask scheduler address tcp://HOST:PORT")
     r.add_argument("--dask-local", action="store_true", help="start a local Dask cluster")
     r.add_argument("--duration", type=float, default=DURATION_S)
+    r.add_argument("--engine", choices=ENGINES, default=DEFAULT_ENGINE,
+                   help="compiled: the closed loop in C (default); python: the reference")
     rg = sub.add_parser("region", help="grid of initial states on the nominal vehicle")
     rg.add_argument("--out", required=True)
     rg.add_argument("--nz", type=int, default=15)
@@ -641,8 +846,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     q.add_argument("--preset", "--variant", dest="preset", choices=variant_names(),
                    default="paper")
     q.add_argument("--duration", type=float, default=DURATION_S)
+    q.add_argument("--engine", choices=ENGINES, default=DEFAULT_ENGINE,
+                   help="compiled (default) or python")
     q.add_argument("--out", required=True)
-    a = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``auv-campaign run | region | report | replay``; exit status 2 on bad input. ``run``
+    writes runs.csv, report.md (its last line: wall time, runs/s, the engine and its
+    fallbacks), summary.json (the same figures) and the figures into ``--out``."""
+    a = build_parser().parse_args(argv)
     try:
         if a.cmd == "region":
             if a.nz < 2 or a.nt < 2:
@@ -669,25 +883,35 @@ def main(argv: Sequence[str] | None = None) -> int:
         if a.cmd == "replay":
             if a.index < 0 or a.seed < 0:
                 raise ValueError("--seed and --index must be non-negative")
-            res = run(scenario_of(draw(a.seed, a.index), a.preset, a.duration))
+            d = draw(a.seed, a.index)
+            sc = scenario_of(d, a.preset, a.duration)
+            res, by = fly(sc, a.engine)
             write_outputs(res, a.out)
-            row = fly_one((a.seed, a.index, a.preset, a.duration))
+            row = _row_of(d, sc, res, a.preset, a.duration)
             (FsPath(a.out) / "campaign_row.json").write_text(json.dumps(row, indent=2) + "\n")
             print(json.dumps(row))
+            print(f"auv-campaign: flown by the {by} engine", file=sys.stderr)
             return 0
         if a.n < 1 or a.seed < 0:
             raise ValueError("--n must be >= 1 and --seed >= 0")
         out = FsPath(a.out)
         out.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
+        stats: dict = {}
         rows = run_study(a.seed, a.n, a.presets, workers=a.workers, scheduler=a.scheduler,
-                         dask_local=a.dask_local, duration=a.duration)
+                         dask_local=a.dask_local, duration=a.duration, engine=a.engine,
+                         stats=stats)
         wall = time.perf_counter() - t0
         write_table(rows, out / "runs.csv")
+        stats.update(runs=len(rows), scenarios=a.n, wall_s=wall, runs_per_s=len(rows) / wall,
+                     scenarios_per_s=a.n / wall)
+        (out / "summary.json").write_text(json.dumps(stats, indent=2) + "\n")
         rep = write_report(rows, out, a.seed, a.n)
         with open(rep, "a") as f:
             f.write(f"Wall time {wall:.0f} s for {len(rows)} runs "
-                    f"({len(rows) / wall:.2f} runs/s).\n")
+                    f"({len(rows) / wall:.2f} runs/s, {a.n / wall:.2f} scenarios/s), "
+                    f"{stats['engine']} engine, {stats['engine_fallbacks']} engine fallbacks, "
+                    f"{stats['batches']} batches on {stats['workers']} workers.\n")
         print(rep.read_text())
         return 0
     except (ValueError, RuntimeError, OSError) as exc:
