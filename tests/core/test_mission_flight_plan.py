@@ -24,7 +24,7 @@ from autopilot.mission_flight import (
 from autopilot.params import Params
 from autopilot.path_waypoints import WaypointPath
 from autopilot.record3 import LOG3_COLUMNS
-from tests.core.test_path_waypoints import _joints
+from tests.support.paths import joints as _joints
 
 ORG = make_origin(59.0, 10.5)
 TERRAIN, REL = 11, 6

@@ -27,6 +27,7 @@ from autopilot.path_waypoints import (
     turn_angle,
 )
 from autopilot.vehicle6 import load_vehicle6, yaw_plane_vehicle
+from tests.support.paths import joints as _joints
 
 #: QGroundControl's survey pattern: 100 m transects 20 m apart (5 transects, 10 waypoints)
 SURVEY = [(0.0, 0.0), (100.0, 0.0), (100.0, 20.0), (0.0, 20.0), (0.0, 40.0), (100.0, 40.0),
@@ -36,14 +37,6 @@ MIXED = [(0.0, 0.0), (80.0, 10.0), (120.0, 70.0), (100.0, 130.0), (40.0, 150.0),
          (-60.0, 120.0)]
 
 
-def _joints(p: WaypointPath) -> float:
-    """The largest jump of (x, y, x', y') over every joint of p's segments."""
-    worst = 0.0
-    for a, b in zip(p.segments, p.segments[1:], strict=False):
-        assert b.s0 == pytest.approx(a.s0 + a.length, abs=1e-9)
-        e, s = _point(a, a.length), _point(b, 0.0)
-        worst = max(worst, *(abs(e[j] - s[j]) for j in range(4)))
-    return worst
 
 
 # --- geometry ---------------------------------------------------------------------------------
