@@ -44,7 +44,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from autopilot.geodetic import GeoOrigin
+from autopilot.geodetic import GeoOrigin, make_origin
 from autopilot.mission import MAX_ITEMS, MissionItem, check_mission
 
 from .gcs_geo import gps_global_origin, home_position, parse_set_gps_global_origin
@@ -92,15 +92,30 @@ def _same_mission(a: Sequence[MissionItem], b: Sequence[MissionItem]) -> bool:
 
 class FlightStore(MissionStore):
     """A :class:`.mission_store.MissionStore` whose ``resume_pending`` is the vehicle's state
-    when the file is written: ``armed_auto()`` (armed in AUTO), whatever the caller passes."""
+    when the file is written: ``armed_auto()`` (armed in AUTO), whatever the caller passes, and
+    whose origin is the geodetic origin then (``origin()``: a GeoOrigin or None). What it loads
+    keeps the stored origin in :attr:`loaded_origin`."""
 
-    def __init__(self, path: Path | str, armed_auto: Callable[[], bool]) -> None:
+    def __init__(self, path: Path | str, armed_auto: Callable[[], bool],
+                 origin: Callable[[], GeoOrigin | None] = lambda: None) -> None:
         super().__init__(path)
         self._armed_auto = armed_auto
+        self._origin = origin
+        self.loaded_origin: tuple[float, float, float] | None = None
 
-    def save(self, items: Sequence[Sequence], current: int, resume_pending: bool) -> bool:
-        """:meth:`MissionStore.save` with resume_pending = armed in AUTO now."""
-        return super().save(items, current, self._armed_auto())
+    def save(self, items: Sequence[Sequence], current: int, resume_pending: bool,
+             origin: Sequence[float] | None = None) -> bool:
+        """:meth:`MissionStore.save` with resume_pending = armed in AUTO now and the origin
+        now."""
+        o = self._origin()
+        return super().save(items, current, self._armed_auto(),
+                            None if o is None else (o.lat_deg, o.lon_deg, o.alt_m))
+
+    def load(self):
+        """:meth:`MissionStore.load`, its origin kept in :attr:`loaded_origin`."""
+        got = super().load()
+        self.loaded_origin = None if got is None else got.origin
+        return got
 
 
 class GcsMission:
@@ -121,12 +136,22 @@ class GcsMission:
         self._building = True  # the loop is being built: not armed, no snapshot to read
         self._was_armed_auto = False
         self._local: list = []  # the start-up upload's answers
-        self.store = FlightStore(store_path, self.armed_auto) if store_path else None
+        self.store = (FlightStore(store_path, self.armed_auto, lambda: self.origin)
+                      if store_path else None)
         self.server = MissionServer(
             self._send, time.monotonic, check_mission, self.store, port.statustext,
             AUTOPILOT_SYSID, port.ep.mav.srcComponent, MAX_ITEMS, self.allow_upload,
             port._for_us)
         st = self.store
+        if st is not None and st.loaded_origin is not None and self.server.items:
+            stored = make_origin(*st.loaded_origin)
+            if self.origin is None:  # the mission stays where it was placed (a restart)
+                self.origin = stored
+                log.info("origin %.7f %.7f %g m from the mission store", *st.loaded_origin)
+            elif stored != self.origin:
+                port.cmd.event(M.MAV_SEVERITY_WARNING, "the mission store's origin "
+                               f"{stored.lat_deg:.7f} {stored.lon_deg:.7f} differs from "
+                               "--origin: the stored mission is placed on --origin")
         if st is not None and st.last_error:  # the store logged its one warning
             port.cmd.event(M.MAV_SEVERITY_WARNING,
                            f"mission store {st.path}: {st.last_error}: no mission held")
@@ -261,6 +286,8 @@ class GcsMission:
             port.statustext(M.MAV_SEVERITY_WARNING, f"origin not changed: {RUNNING_TEXT}")
             return
         self.origin = origin
+        if self.server.items:  # the stored mission is placed on it from now on
+            self.server.set_resume_pending(self.server.resume_pending)
         port.statustext(M.MAV_SEVERITY_INFO, f"origin {origin.lat_deg:.7f} {origin.lon_deg:.7f}"
                         f" {origin.alt_m:g} m set by {src}")
         t = self._time_us()

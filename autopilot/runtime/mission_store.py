@@ -4,13 +4,15 @@
 MAV_MISSION_TYPE_MISSION), the current item and whether a resume is pending, so that a
 restarted autopilot holds the same mission. The file::
 
-    {"version": 1, "current": 0, "resume_pending": false, "items": [
+    {"version": 1, "current": 0, "resume_pending": false, "origin": [59.0, 10.5, 0.0], "items": [
     [0, 3, 16, 0, 1, 0.0, 2.0, 0.0, null, 473977418, 85455939, 10.0, 0],
     ...]}
 
 Each item is the 13 fields of MISSION_ITEM_INT in :data:`ITEM_FIELDS` order (seq, frame,
 command, current, autocontinue, param1..param4, x, y, z, mission_type); a float field that is
 NaN (MAVLink's "unused / default" value) is written ``null``, so the file is strict JSON.
+``origin`` (optional; a file without it is read as before): the geodetic origin the mission's
+positions are placed on, so that a restart mid-mission places them where they were.
 
 Writing (:meth:`MissionStore.save`): ``path.tmp`` in the same directory, written, flushed,
 fsynced, renamed over ``path`` (``os.replace``), then the directory fsynced: a reader, or a
@@ -67,6 +69,9 @@ class StoredMission(NamedTuple):
     items: tuple[tuple, ...]
     current: int
     resume_pending: bool
+    #: the geodetic origin the mission was placed on: (lat [deg], lon [deg], alt [m]); None:
+    #: not stored (a file without one, as before)
+    origin: tuple[float, float, float] | None = None
 
 
 class FileOps:
@@ -141,14 +146,32 @@ def check_item(item: Any, index: int | None = None) -> str | None:
     return None
 
 
-def _encode(items: Sequence[Sequence], current: int, resume_pending: bool) -> bytes:
+def _origin_why(origin: object) -> str | None:
+    """Why ``origin`` is not (lat [-90, 90] deg, lon [-180, 180] deg, alt [m], finite, |alt| <=
+    1e5), None when it is."""
+    if not (isinstance(origin, (list, tuple)) and len(origin) == 3):
+        return f"origin is not [lat, lon, alt] ({short_repr(origin)})"
+    if any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
+           for v in origin):
+        return f"origin is not three finite numbers ({short_repr(origin)})"
+    lat, lon, alt = origin
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0 and abs(alt) <= 1e5):
+        return f"origin {short_repr(origin)} out of range"
+    return None
+
+
+def _encode(items: Sequence[Sequence], current: int, resume_pending: bool,
+            origin: Sequence[float] | None = None) -> bytes:
     rows = []
     for it in items:
         row = [(None if math.isnan(v) else float(v)) if name in FLOAT_FIELDS else v
                for name, v in zip(ITEM_FIELDS, it, strict=True)]
         rows.append(json.dumps(row, allow_nan=False, separators=(", ", ": ")))
-    head = json.dumps({"version": FORMAT_VERSION, "current": current,
-                       "resume_pending": resume_pending})[:-1]
+    doc: dict = {"version": FORMAT_VERSION, "current": current,
+                 "resume_pending": resume_pending}
+    if origin is not None:
+        doc["origin"] = [float(v) for v in origin]
+    head = json.dumps(doc)[:-1]
     body = "\n" + ",\n".join(rows) if rows else ""
     return f'{head}, "items": [{body}]}}\n'.encode()
 
@@ -169,7 +192,7 @@ def _decode(data: bytes) -> StoredMission | str:
         return f"not JSON ({short_repr(str(exc), 60)})"
     if not isinstance(doc, dict):
         return f"not a JSON object but {type(doc).__name__}"
-    extra = set(doc) - {"version", "items", "current", "resume_pending"}
+    extra = set(doc) - {"version", "items", "current", "resume_pending", "origin"}
     if extra:
         return f"unknown keys {short_repr(sorted(extra), 60)}"
     version = doc.get("version")
@@ -196,7 +219,13 @@ def _decode(data: bytes) -> StoredMission | str:
     resume = doc.get("resume_pending")
     if not isinstance(resume, bool):
         return f"resume_pending is not true or false ({short_repr(resume)})"
-    return StoredMission(tuple(out), current, resume)
+    origin = doc.get("origin")
+    if origin is not None:
+        why = _origin_why(origin)
+        if why is not None:
+            return why
+        origin = tuple(float(v) for v in origin)
+    return StoredMission(tuple(out), current, resume, origin)
 
 
 class MissionStore:
@@ -214,11 +243,13 @@ class MissionStore:
         self.last_error: str | None = None  # the last save's or load's problem
 
     # --- writing ---------------------------------------------------------------------------
-    def save(self, items: Sequence[Sequence], current: int, resume_pending: bool) -> bool:
+    def save(self, items: Sequence[Sequence], current: int, resume_pending: bool,
+             origin: Sequence[float] | None = None) -> bool:
         """Write the mission (atomically: the old file or the new one survives a crash).
 
         ``items``: tuples of :data:`ITEM_FIELDS` with seq = their index; ``current``: a seq
-        within them (0 when there are none). True when the new file is in place; False on an
+        within them (0 when there are none); ``origin``: (lat [deg], lon [deg], alt [m]) the
+        mission is placed on, or None. True when the new file is in place; False on an
         OS error (the old file is untouched, ``path.tmp`` removed, one warning logged). Raises
         ValueError (before touching the disk) for items or a current the file could not hold:
         a programming error, not an I/O one."""
@@ -230,7 +261,9 @@ class MissionStore:
         if isinstance(current, bool) or not isinstance(current, int) or not (
                 0 <= current < len(items) or current == 0):
             raise ValueError(f"current {current!r} beyond the {len(items)} items")
-        data = _encode(items, current, bool(resume_pending))
+        if origin is not None and _origin_why(list(origin)) is not None:
+            raise ValueError(_origin_why(list(origin)))
+        data = _encode(items, current, bool(resume_pending), origin)
         ops, tmp = self.ops, os.fspath(self.tmp)
         fd: int | None = None
         try:

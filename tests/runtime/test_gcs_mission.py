@@ -581,3 +581,37 @@ def test_mode_auto_goes_to_the_flight_and_the_heartbeat_says_auto(tmp_path):
         assert vehicle_mode(r.status) == 9
     finally:
         r.close()
+
+
+def test_the_origin_survives_a_restart_with_the_mission(tmp_path):
+    """SET_GPS_GLOBAL_ORIGIN is stored with the held mission (--mission-store), so that an
+    autopilot restarted mid-mission without --origin places the stored mission where it was
+    (not on its home); with --origin given, that one is used and a warning names the stored
+    one when they differ."""
+    from autopilot.geodetic import make_origin
+
+    store = tmp_path / "m.json"
+    r = Rig(mission_store=str(store), mission_items=ITEMS)
+    try:
+        assert r.port.mission.origin is None
+        t = r.gcs.ask(M.MAVLink_set_gps_global_origin_message(1, 590_010_000, 105_020_000,
+                                                              3_000),
+                      "STATUSTEXT", cond=lambda m: m.text.startswith("origin "))
+        assert t is not None
+    finally:
+        r.close()
+    assert json.loads(store.read_text())["origin"] == pytest.approx([59.001, 10.502, 3.0])
+    again = Rig(mission_store=str(store))
+    try:
+        o = again.port.mission.origin
+        assert o is not None and (o.lat_deg, o.lon_deg, o.alt_m) == pytest.approx(
+            (59.001, 10.502, 3.0))
+        assert len(again.port.mission.server.items) == 10
+    finally:
+        again.close()
+    other = Rig(mission_store=str(store), origin=make_origin(59.0, 10.5))
+    try:
+        assert other.port.mission.origin == make_origin(59.0, 10.5)
+        assert any("differs from --origin" in e for e in other.events), other.events
+    finally:
+        other.close()

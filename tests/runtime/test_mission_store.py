@@ -248,3 +248,27 @@ def test_an_unreadable_file_is_no_mission_and_stays(tmp_path, caplog):
     assert MissionStore(path).load() is None
     got = warnings(caplog)
     assert len(got) == 1 and "EISDIR" in got[0] and path.is_dir()
+
+
+# --- the origin the mission is placed on ----------------------------------------------------
+def test_the_origin_is_stored_with_the_mission(tmp_path, caplog):
+    """A restart mid-mission must place the mission where it was: the origin is kept in the
+    file (optional: a file without it loads as before, origin None); a bad origin is a corrupt
+    file (one warning, renamed .bad); save refuses one it could not load back."""
+    path = tmp_path / "mission.json"
+    store = MissionStore(path)
+    assert store.save(items(2), 1, True, (59.001, 10.502, 3.5))
+    assert store.load() == StoredMission(store.load().items, 1, True, (59.001, 10.502, 3.5))
+    assert json.loads(path.read_text())["origin"] == [59.001, 10.502, 3.5]
+    assert store.save(items(2), 1, True)
+    assert "origin" not in json.loads(path.read_text()) and store.load().origin is None
+    with pytest.raises(ValueError, match="out of range"):
+        store.save(items(2), 1, True, (91.0, 0.0, 0.0))
+    for bad in ([59.0, 10.5], [59.0, "x", 0.0], [59.0, 10.5, None], [95.0, 0.0, 0.0]):
+        doc = json.loads(path.read_text())
+        doc["origin"] = bad
+        path.write_text(json.dumps(doc))
+        caplog.clear()
+        assert store.load() is None, bad
+        assert len(warnings(caplog)) == 1 and "origin" in warnings(caplog)[0], bad
+        assert store.save(items(2), 1, True)
