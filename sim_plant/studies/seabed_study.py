@@ -30,21 +30,38 @@ Beside the grid, the paper's seabed at 5 m with 0.1 m noise is flown on the know
 
 Results do not depend on ``--workers`` (the runs are independent and deterministic; the table is
 written in grid order).
+
+Engines (``--engine``, ENGINES; issue 26): ``compiled`` (the default:
+sim_plant.compiled.loop.run_compiled, the whole closed loop in C) or ``python``
+(sim_plant.closed_loop.run, the reference); the rows are the same (runs.csv byte-equal; over a
+SpectralSum seabed the raw floats within 1e-12 m, docs/compiled.md). A job the compiled engine
+refuses (NotCompiled) is flown in Python and counted (``engine_fallbacks``).
+
+``--random N`` flies N random seabeds (sim_plant/models/seabed_random.py: draw i of
+``--random-seed`` for i from ``--random-start``) instead of the families, each under the
+conditions x set-points given (default: noise, 5 m, 120 s), in batches of seabeds, the rows
+streamed to runs.csv (FIELDS + RANDOM_FIELDS, no traces kept); report.md then states the goal
+(min true altitude >= half the set-point in >= 99.9 % of the feasible runs) with the
+Clopper-Pearson bound, the tail quantiles (sim_plant/studies/tails.py), the failures by verdict
+and the worst 10 runs, each with its replay command.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import io
+import json
 import math
 import multiprocessing as mp
 import re
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 
@@ -53,14 +70,19 @@ from autopilot.record import LOG_COLUMNS
 from autopilot.seabed import MODE, MODE_NAMES, REJECT
 
 from .. import plots
-from ..closed_loop import RunSpec, run
+from ..closed_loop import RunResult, RunSpec, run
 from ..models.rangers import ARDUSUB_OUTLIERS, RangeSensorModel
-from ..models.seabed import HULL_RADIUS_M, SEABED_NAMES, make_seabed
+from ..models.seabed import HULL_RADIUS_M, SEABED_NAMES, Seabed, make_seabed
+from ..models.seabed_random import draw_random, draw_seabed, random_name
 
-__all__ = ["FAMILIES", "CONDITIONS", "ALTITUDES", "FIELDS", "Job", "condition_model", "jobs",
-           "fly", "verdict", "trim_fin_deg", "study", "main"]
+__all__ = ["FAMILIES", "CONDITIONS", "ALTITUDES", "FIELDS", "ENGINES", "DEFAULT_ENGINE", "Job",
+           "RANDOM_FIELDS", "condition_model", "jobs", "random_jobs", "check_engine", "fly", "fly_job",
+           "fly_seabed", "random_study", "verdict", "trim_fin_deg", "study", "main"]
 
 FAMILIES: tuple[str, ...] = SEABED_NAMES
+#: The engines that fly a job: the compiled closed loop (C) and the Python reference.
+ENGINES: tuple[str, ...] = ("compiled", "python")
+DEFAULT_ENGINE = "compiled"
 CONDITIONS: tuple[str, ...] = ("clean", "noise", "ardusub", "dropouts", "lost")
 ALTITUDES: tuple[float, ...] = (2.0, 5.0, 10.0)
 #: the quick grid (tests): 2 families x 2 conditions x 1 altitude, 30 s
@@ -107,14 +129,25 @@ FULL_DURATION_S = 210.0
 
 @dataclass(frozen=True)
 class Job:
-    family: str
+    """One run: the seabed (a family of FAMILIES, or a random draw), the sensor condition, the
+    altitude set-point [m], the duration [s] and the path (online or known)."""
+
+    family: str  # a FAMILIES name, or the random draw's name (RandomSeabed.name)
     condition: str
     altitude: float  # m, SB_ALT_M
     duration_s: float = 120.0
     path: str = "online"  # "online": SB_ENABLE 1; "known": the paper's path (40), params {}
+    draw: tuple[int, int] | None = None  # (seed, index) of a random seabed (seabed_random)
+
+    def seabed(self) -> Seabed:
+        """The job's seabed: ``make_seabed(family)``, or draw ``index`` of ``seed``
+        (:func:`sim_plant.models.seabed_random.draw_seabed`)."""
+        if self.draw is not None:
+            return draw_seabed(*self.draw)[2]
+        return make_seabed(self.family)
 
     def spec(self) -> RunSpec:
-        sb = make_seabed(self.family)
+        sb = self.seabed()
         z0 = sb.depth(X0_M) - self.altitude - START_ABOVE_M
         params = ({"SB_ENABLE": 1, "SB_ALT_M": self.altitude} if self.path == "online" else {})
         return RunSpec(initial=(X0_M, z0, 0.0), duration_s=self.duration_s, params=params,
@@ -142,16 +175,53 @@ def _segments(mask: np.ndarray) -> list[tuple[int, int]]:
                     strict=True))
 
 
-def fly(job: Job) -> dict:
-    """Fly one job: its figures (a flat dict), the true z(t) (for the reaction) and, for the
-    noise condition and the known path, traces for the figures."""
-    res = run(job.spec())
+def check_engine(engine: str) -> str:
+    """``engine`` if it is one of ENGINES.
+
+    Raises:
+        ValueError: another name (one line naming the choices)."""
+    if engine not in ENGINES:
+        raise ValueError(f"unknown engine {engine!r}; choose from {', '.join(ENGINES)}")
+    return engine
+
+
+def fly(spec: RunSpec, engine: str = DEFAULT_ENGINE) -> tuple[RunResult, str]:
+    """Fly ``spec`` with ``engine``; returns (the result, the engine that flew it).
+
+    ``compiled``: :func:`sim_plant.compiled.loop.run_compiled` (the whole closed loop in C,
+    imported on first use: it builds its library); a spec it refuses (``NotCompiled``) is flown
+    by the Python engine and the second item says ``python``. ``python``:
+    :func:`sim_plant.closed_loop.run` as the study always flew it (the Python core). The two
+    give the same rows (docs/compiled.md; tests/studies/test_seabed_engine.py).
+
+    Raises:
+        ValueError: an unknown engine; what closed_loop.run raises (a bad spec, PlantError).
+        sim_plant.compiled.loop.CompiledUnavailable (an OSError): no C compiler or library."""
+    if check_engine(engine) == "compiled":
+        from ..compiled.loop import NotCompiled, run_compiled
+
+        try:
+            return run_compiled(spec), "compiled"
+        except NotCompiled:
+            pass
+    return run(spec), "python"
+
+
+def fly_job(job: Job, engine: str = DEFAULT_ENGINE) -> dict:
+    """Fly one job with ``engine`` (:func:`fly`): its figures (a flat dict; ``_engine`` the
+    engine that flew it), the true z(t) (for the reaction) and, for the noise condition and the
+    known path, traces for the figures.
+
+    Raises:
+        ValueError: an unknown engine; as :func:`fly`."""
+    res, by = fly(job.spec(), engine)
     d, s = res.data, res.summary
     t, x, z = d[:, _C["t"]], d[:, _C["x"]], d[:, _C["z"]]
     alt = d[:, _C["alt_true"]]
     mode = d[:, _C["bf_mode"]]
     i_min = int(np.nanargmin(alt))
     r: dict = {
+        "_engine": by,
         "family": job.family, "condition": job.condition, "altitude_m": job.altitude,
         "path": job.path, "duration_s": job.duration_s,
         "t_end_s": float(t[-1]), "x_end_m": float(x[-1]),
@@ -415,26 +485,214 @@ def _reactions(results: list[dict]) -> None:
         r["reaction_t_s"] = i * h
 
 
-def write_csv(path: Path, results: list[dict]) -> None:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(FIELDS)
+def write_csv_rows(stream: TextIO, results: Iterable[dict], header: bool = True,
+                   fields: Sequence[str] = FIELDS) -> None:
+    """Write the rows (``fields``, formatted as runs.csv) to a text stream, the header first
+    unless ``header`` is False."""
+    w = csv.writer(stream, lineterminator="\n")
+    if header:
+        w.writerow(fields)
     for r in results:
-        w.writerow([_fmt(r.get(f)) for f in FIELDS])
+        w.writerow([_fmt(r.get(f)) for f in fields])
+
+
+def write_csv(path: Path, results: list[dict]) -> None:
+    """runs.csv: the header and one row per run (:func:`write_csv_rows`)."""
+    buf = io.StringIO()
+    write_csv_rows(buf, results)
     path.write_text(buf.getvalue())
 
 
-def study(job_list: list[Job], workers: int) -> list[dict]:
-    """Fly the jobs (``workers`` processes; 1: in this process), in the list's order."""
+def study(job_list: list[Job], workers: int, engine: str = DEFAULT_ENGINE,
+          stats: dict | None = None) -> list[dict]:
+    """Fly the jobs with ``engine`` (``workers`` processes; 1: in this process), in the list's
+    order. ``stats`` (a dict) gets ``engine`` and ``engine_fallbacks`` (jobs the compiled
+    engine refused, flown in Python).
+
+    Raises:
+        ValueError: an unknown engine (before any run)."""
+    check_engine(engine)
+    f = functools.partial(fly_job, engine=engine)
     if workers <= 1:
-        results = [fly(j) for j in job_list]
+        results = [f(j) for j in job_list]
     else:
         with mp.get_context("fork").Pool(workers) as pool:
-            results = pool.map(fly, job_list, chunksize=1)
+            results = pool.map(f, job_list, chunksize=1)
     _reactions(results)
     for r in results:
         r["verdict"] = verdict(r)
+    if stats is not None:
+        stats.update(engine=engine,
+                     engine_fallbacks=sum(r["_engine"] != engine for r in results))
     return results
+
+
+# ---- random seabeds (--random N) ----------------------------------------------------------------
+
+#: The extra columns of runs.csv in random mode (``params``: the draw's parameters, JSON).
+RANDOM_FIELDS: tuple[str, ...] = ("seed", "index", "random_family", "feasible", "max_rise_deg",
+                                  "params")
+#: Random mode's defaults: the 0.1 m noise condition, 5 m, 120 s (x to about 146 m: every
+#: family's features start by x = 60 m; sim_plant/models/seabed_random.py).
+RANDOM_DEFAULTS = {"conditions": ("noise",), "altitudes": (5.0,), "duration": 120.0}
+#: The goal of issue 26: min true altitude >= GOAL_FRAC x the set-point in >= GOAL_OK of the
+#: feasible runs.
+GOAL_FRAC, GOAL_OK = 0.5, 0.999
+
+_random_draw = functools.lru_cache(maxsize=16)(draw_random)
+
+
+def random_jobs(n: int, seed: int, start: int, conditions: Sequence[str],
+                altitudes: Sequence[float], duration_s: float) -> list[list[Job]]:
+    """The jobs of random seabeds ``start`` .. ``start + n - 1`` of ``seed``, grouped per
+    seabed (its altitudes, then conditions, as :func:`jobs`); each job's family is the draw's
+    name (``r<seed>-<index>-<family>``).
+
+    Raises:
+        ValueError: n < 0, or seed or start negative."""
+    if n < 0:
+        raise ValueError(f"--random {n}: not >= 0")
+    return [[Job(random_name(seed, i), c, float(a), duration_s, "online", (seed, i))
+             for a in altitudes for c in conditions] for i in range(start, start + n)]
+
+
+def fly_seabed(group: Sequence[Job], engine: str = DEFAULT_ENGINE) -> list[dict]:
+    """Fly the jobs of one random seabed (:func:`random_jobs`) with ``engine``: their rows,
+    the reactions within the group (against its clean / noise runs when they are in it), the
+    verdicts and RANDOM_FIELDS; the traces and event texts dropped, so that a study of many
+    seabeds keeps rows only.
+
+    Raises:
+        ValueError: an unknown engine; as :func:`fly`."""
+    rows = [fly_job(j, engine) for j in group]
+    _reactions(rows)
+    for r, j in zip(rows, group, strict=True):
+        assert j.draw is not None
+        d = _random_draw(*j.draw)
+        r["verdict"] = verdict(r)
+        r.update(seed=d.seed, index=d.index, random_family=d.family, feasible=d.feasible,
+                 max_rise_deg=d.max_rise_deg,
+                 params=json.dumps({k: round(v, 6) for k, v in d.params.items()},
+                                   sort_keys=True))
+        for k in ("_z", "_trace", "_rvn", "events"):
+            r.pop(k, None)
+    return rows
+
+
+def random_study(groups: list[list[Job]], workers: int, engine: str = DEFAULT_ENGINE,
+                 stream: TextIO | None = None, stats: dict | None = None) -> list[dict]:
+    """Fly the random seabeds' groups (:func:`fly_seabed`; ``workers`` processes, batches of
+    seabeds) in order, each row written to ``stream`` (runs.csv: FIELDS + RANDOM_FIELDS, the
+    header first) as it comes. ``stats`` gets ``engine``, ``engine_fallbacks``, ``seabeds``.
+
+    Raises:
+        ValueError: an unknown engine (before any run)."""
+    check_engine(engine)
+    f = functools.partial(fly_seabed, engine=engine)
+    fields = FIELDS + RANDOM_FIELDS
+    if stream is not None:
+        write_csv_rows(stream, [], fields=fields)
+    rows: list[dict] = []
+
+    def take(it: Iterable[list[dict]]) -> None:
+        for g in it:
+            rows.extend(g)
+            if stream is not None:
+                write_csv_rows(stream, g, header=False, fields=fields)
+
+    if workers <= 1:
+        take(map(f, groups))
+    else:
+        chunk = max(1, min(32, len(groups) // (4 * workers)))
+        with mp.get_context("fork").Pool(workers) as pool:
+            take(pool.imap(f, groups, chunksize=chunk))
+    if stats is not None:
+        stats.update(engine=engine, seabeds=len(groups),
+                     engine_fallbacks=sum(r["_engine"] != engine for r in rows))
+    return rows
+
+
+def _goal_fail(r: dict) -> bool:
+    """The run breaks the goal: a collision, or min true altitude < GOAL_FRAC x the set-point
+    (no altitude at all counts as a failure)."""
+    m = r["min_altitude_all_m"]
+    return bool(r["collisions"]) or m is None or not m >= GOAL_FRAC * r["altitude_m"]
+
+
+def _replay(r: dict, duration: float) -> str:
+    return (f".venv/bin/python tools/seabed_study.py --random 1 --random-seed {r['seed']} "
+            f"--random-start {r['index']} --conditions {r['condition']} --altitudes "
+            f"{r['altitude_m']:g} --duration {duration:g} --engine python --out /tmp/replay")
+
+
+def _random_report(rows: list[dict], a: argparse.Namespace, wall: float, stats: dict) -> str:
+    """report.md of random mode: the families' verdicts, the goal over the feasible runs with
+    the Clopper-Pearson bound, the tail quantiles, the failure taxonomy and the worst runs."""
+    n_sb = stats["seabeds"]
+    L = ["# Bottom following over random seabeds", "",
+         f"Reproduce: `.venv/bin/python tools/seabed_study.py --random {a.random} --random-seed "
+         f"{a.random_seed} --random-start {a.random_start} --conditions {','.join(a._conds)} "
+         f"--altitudes {','.join(f'{x:g}' for x in a._alts)} --duration {a.duration:g} "
+         f"--engine {a.engine} --out {a.out}`. {n_sb} seabeds, {len(rows)} runs of "
+         f"{a.duration:g} s, {wall:.1f} s wall with {a.workers} workers ({a.engine} engine, "
+         f"{stats['engine_fallbacks']} runs flown in python instead; "
+         f"{n_sb / wall if wall > 0 else math.nan:.1f} seabeds/s), on code {a.code_version}.",
+         "", "Seabeds: sim_plant/models/seabed_random.py (families x parameters, draw i of seed "
+         "s from SeedSequence(s).spawn). Feasible: no rise steeper than the path's SB_SLOPE_DEG"
+         f" = {_P.sb_slope_deg:g} deg over the window flown. Verdicts as the fixed study's.", "",
+         "| family | runs | feasible | " + " | ".join(_SHORT) + " |",
+         "|---|---|---|" + "---|" * len(_SHORT)]
+    fams = sorted({r["random_family"] for r in rows})
+    for f in fams:
+        rs = [r for r in rows if r["random_family"] == f]
+        L.append(f"| {f} | {len(rs)} | {sum(bool(r['feasible']) for r in rs)} | "
+                 + " | ".join(str(sum(r["verdict"] == v for r in rs)) for v in _SHORT) + " |")
+    feas = [r for r in rows if r["feasible"]]
+    fails = [r for r in feas if _goal_fail(r)]
+    L += ["", "## The goal", "",
+          f"Min true altitude >= {GOAL_FRAC:g} x the set-point (and no collision) in at least "
+          f"{100 * GOAL_OK:g} % of the feasible runs."]
+    try:
+        from . import tails
+    except ImportError:  # the tails module is not there: the counts only
+        tails = None
+    if feas:
+        ok = 1.0 - len(fails) / len(feas)
+        line = (f"{len(feas) - len(fails)} of {len(feas)} feasible runs ({100 * ok:.3f} %): "
+                f"goal {'met' if ok >= GOAL_OK else '**not met**'}")
+        if tails is not None:
+            fr = tails.failure_rate(len(fails), len(feas))
+            line += (f"; failure rate {100 * fr.rate:.3f} %, 95 % Clopper-Pearson interval "
+                     f"[{100 * fr.lo:.3f}, {100 * fr.hi:.3f}] %")
+        L += ["", line + "."]
+    else:
+        L += ["", "No feasible run."]
+    if tails is not None and rows:
+        metrics = [tails.Metric("min_altitude_all_m", "min true altitude [m]", "low"),
+                   tails.Metric("altitude_settle_s", "altitude settle time [s]", "high",
+                                math.inf),
+                   tails.Metric("altitude_error_max_m", "max altitude error after the "
+                                "approach [m]", "high"),
+                   tails.Metric("steady_max_m", f"max altitude error from t = "
+                                f"{STEADY_FROM_S:g} s [m]", "high")]
+        L += ["", "## Tails", "", "Empirical quantiles oriented to the bad tail "
+              "(sim_plant/studies/tails.py); the fin rate is not in the study's rows.", ""]
+        L += tails.quantile_table({"feasible": feas, "all": rows}, metrics)
+        allfail = [r for r in rows if _goal_fail(r)]
+        tax = tails.taxonomy((f"{r['verdict']}, {'feasible' if r['feasible'] else 'infeasible'}"
+                              for r in allfail), lambda s_: s_)
+        L += ["", "Failures (goal broken) by verdict: "
+              + ("; ".join(f"{k}: {v}" for k, v in tax.items()) or "none") + ".", "",
+              "## The worst 10 runs (lowest min altitude / set-point)", "",
+              "| seabed | feasible | condition | set-point [m] | min altitude [m] | verdict | "
+              "params | replay |", "|---|---|---|---|---|---|---|---|"]
+        for r in tails.worst_runs(rows, lambda r: -(r["min_altitude_all_m"] / r["altitude_m"])
+                                  if r["min_altitude_all_m"] is not None else math.inf):
+            L.append(f"| {r['family']} | {int(bool(r['feasible']))} | {r['condition']} | "
+                     f"{r['altitude_m']:g} | {_n(r['min_altitude_all_m'])} | {r['verdict']} | "
+                     f"`{r['params']}` | `{_replay(r, a.duration)}` |")
+    L.append("")
+    return "\n".join(L)
 
 
 # ---- report -------------------------------------------------------------------------------------
@@ -811,6 +1069,27 @@ def _report(results: list[dict], a: argparse.Namespace, fams: Sequence[str],
     return "\n".join(L)
 
 
+def _main_random(a: argparse.Namespace, out: Path, conds: tuple[str, ...],
+                 alts: tuple[float, ...]) -> int:
+    """--random N: fly, stream runs.csv, write report.md (random mode), print one line."""
+    a._conds, a._alts = conds, alts
+    groups = random_jobs(a.random, a.random_seed, a.random_start, conds, alts, a.duration)
+    stats: dict = {}
+    t0 = time.monotonic()
+    with open(out / "runs.csv", "w") as fh:
+        rows = random_study(groups, a.workers, a.engine, fh, stats)
+    wall = time.monotonic() - t0
+    (out / "report.md").write_text(_random_report(rows, a, wall, stats))
+    feas = [r for r in rows if r["feasible"]]
+    n_fail = sum(_goal_fail(r) for r in feas)
+    print(f"{a.random} random seabeds, {len(rows)} runs in {wall:.1f} s ({a.workers} workers, "
+          f"{a.engine} engine, {stats['engine_fallbacks']} flown in python instead; "
+          f"{a.random / wall if wall > 0 else math.nan:.2f} seabeds/s); {n_fail} of "
+          f"{len(feas)} feasible runs below {GOAL_FRAC:g} x the set-point or hit; "
+          f"report: {out / 'report.md'}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="docs/seabed")
@@ -822,14 +1101,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--altitudes", default=None, help="comma list [m] (default 2,5,10)")
     ap.add_argument("--conditions", default=None, help="comma list of " + ",".join(CONDITIONS))
     ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--engine", choices=ENGINES, default=DEFAULT_ENGINE,
+                    help="compiled: the closed loop in C (sim_plant.compiled.loop, default); "
+                         "python: sim_plant.closed_loop.run, the reference (the same rows)")
     ap.add_argument("--code-version", default=None,
                     help="the code the runs flew, for the report (default: git HEAD of this tree "
                          "and whether autopilot/ or sim_plant/ have uncommitted changes)")
+    ap.add_argument("--random", type=int, default=None, metavar="N",
+                    help="fly N random seabeds (sim_plant/models/seabed_random.py) instead of "
+                         "the families (default then: noise, 5 m, 120 s; no figures)")
+    ap.add_argument("--random-seed", type=int, default=0, help="the random seabeds' seed")
+    ap.add_argument("--random-start", type=int, default=0,
+                    help="the first random seabed's index (a replay: --random 1 --random-start I)")
     a = ap.parse_args(argv)
+    if a.random is not None and (a.families or a.quick):
+        ap.error("--random N flies random seabeds: not with --families or --quick")
+    if a.random is not None and (a.random < 1 or a.random_seed < 0 or a.random_start < 0):
+        ap.error("--random >= 1, --random-seed >= 0, --random-start >= 0")
     if a.code_version is None:
         a.code_version = _code_version()
     base = QUICK if a.quick else {"families": FAMILIES, "conditions": CONDITIONS,
                                   "altitudes": ALTITUDES, "duration": FULL_DURATION_S}
+    if a.random is not None:
+        base = {"families": (), **RANDOM_DEFAULTS}
     fams = tuple(s.strip() for s in a.families.split(",")) if a.families else base["families"]
     conds = (tuple(s.strip() for s in a.conditions.split(",")) if a.conditions
              else base["conditions"])
@@ -855,9 +1149,12 @@ def main(argv: list[str] | None = None) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         ap.error(f"--out {out}: {e.strerror}")
+    if a.random is not None:
+        return _main_random(a, out, conds, alts)
     todo = jobs(fams, conds, alts, a.duration)
     t0 = time.monotonic()
-    results = study(todo, a.workers)
+    stats: dict = {}
+    results = study(todo, a.workers, a.engine, stats)
     wall = time.monotonic() - t0
     write_csv(out / "runs.csv", results)
     figs: set[str] = set()
@@ -882,7 +1179,8 @@ def main(argv: list[str] | None = None) -> int:
             figs.add("paper_known_vs_online.png")
     (out / "report.md").write_text(_report(results, a, fams, conds, alts, wall, figs))
     n_hit = sum(r["collisions"] for r in results)
-    print(f"{len(results)} runs in {wall:.0f} s ({a.workers} workers); {n_hit} collisions; "
+    print(f"{len(results)} runs in {wall:.0f} s ({a.workers} workers, {a.engine} engine, "
+          f"{stats['engine_fallbacks']} flown in python instead); {n_hit} collisions; "
           f"report: {out / 'report.md'}")
     return 0
 
