@@ -45,6 +45,11 @@ _spec.loader.exec_module(plan_to_wpl)
 def _mavwp():
     from pymavlink import mavutil, mavwp
 
+    # MAVWPLoader builds its items with mavutil's dialect module, MAVLink 2's when MAVLINK20 is
+    # set. Make the two agree: a module imported earlier in this process (tools/plot_tlog.py)
+    # may have set MAVLINK20 after mavutil chose MAVLink 1 (a fresh CI run's order did)
+    os.environ["MAVLINK20"] = "1"
+    mavutil.set_dialect(mavutil.current_dialect)
     return mavutil.mavlink, mavwp
 
 
