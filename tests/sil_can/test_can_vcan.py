@@ -221,10 +221,13 @@ def test_realtime_lag_rate_limit_timeout_and_safe_angle(servos, bus) -> None:
         hi.advance(t + 0.025)
         assert lo.x - 0.02 <= s.meas_deg <= hi.x + 0.02, (t, s.meas_deg, lo.x, hi.x)
     # ramp phase: never faster than 100 deg/s between consecutive statuses. t is when the
-    # link polled a status, not when the servo sent it: statuses read in one poll (a paused
-    # process) share a t, but each is at least one servo period (5 ms) after the one before
+    # link polled a status, not when the servo sent it: statuses read in one poll share a t,
+    # and a servo process paused by a loaded machine covers the missed periods in its next
+    # status (a CI run under UML: 1.36 deg in one status after a 13 ms pause). So each step is
+    # bounded by the ramp over the poll interval plus the 25 ms the envelope above allows; an
+    # unlimited servo (25 deg in one status) still fails
     for (t1, a), (t2, b) in zip(on, on[1:], strict=False):
-        assert b.meas_deg - a.meas_deg <= 100.0 * max(t2 - t1, 0.005) + 0.6
+        assert b.meas_deg - a.meas_deg <= 100.0 * (max(t2 - t1, 0.0) + 0.025) + 0.6
     assert max(s.meas_deg for _, s in on) > 24.0
     # after the last command (0.6 s) the servo times out at 0.75 s and goes to -4 deg
     late = [(t, s) for t, s in got if t > 0.6 + 0.15 + 0.05]
