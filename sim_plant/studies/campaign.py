@@ -58,6 +58,7 @@ from autopilot.vehicle import Vehicle, load_vehicle
 from .. import plots
 from ..closed_loop import RunResult, RunSpec, run, write_outputs
 from ..models.sensors import SensorModel
+from .engines import DEFAULT_ENGINE, ENGINES, check_engine, fly
 from .feasibility import FIN_MARGIN_FRAC, Feasibility, assess, check_against_closed_loop
 from .paper import BOUNDED
 from .tails import QUANTILES, Metric, failure_rate, quantile_table, taxonomy, worst_runs
@@ -89,8 +90,6 @@ ENVELOPE_THETA_DEG = 80.0
 _STR_COLUMNS = frozenset(("preset", "variant", "preset_values", "errors", "reason",
                           "infeasible_why"))
 #: The engines that fly a scenario: the compiled closed loop (C) and the Python reference.
-ENGINES: tuple[str, ...] = ("compiled", "python")
-DEFAULT_ENGINE = "compiled"
 #: At most this many runs (scenario x preset) per task given to a process or a Dask worker.
 BATCH_SIZE = 50
 #: The worst runs of the report are ranked by this key (higher is worse) ...
@@ -265,38 +264,6 @@ def reason_kind(reason: str) -> str:
 
 def _none(x: float) -> float | None:
     return None if not math.isfinite(x) else x
-
-
-def check_engine(engine: str) -> str:
-    """``engine`` if it is one of ENGINES.
-
-    Raises:
-        ValueError: another name (one line naming the choices)."""
-    if engine not in ENGINES:
-        raise ValueError(f"unknown engine {engine!r}; choose from {', '.join(ENGINES)}")
-    return engine
-
-
-def fly(sc: RunSpec, engine: str = DEFAULT_ENGINE) -> tuple[RunResult, str]:
-    """Fly ``sc`` with ``engine`` and return (the result, the engine that flew it).
-
-    ``compiled``: :func:`sim_plant.compiled.loop.run_compiled` (imported here, on first use: it
-    builds its library); a spec it refuses (``NotCompiled``) is flown by the Python engine,
-    and the second item says ``python``. ``python``: :func:`sim_plant.closed_loop.run` as the
-    campaign always flew it (the Python core unless ``sc.step_fn`` names another). The two give
-    the same bytes (docs/compiled.md).
-
-    Raises:
-        ValueError: an unknown engine; what closed_loop.run raises (a bad spec, PlantError).
-        sim_plant.compiled.loop.CompiledUnavailable (an OSError): no C compiler or library."""
-    if check_engine(engine) == "compiled":
-        from ..compiled.loop import NotCompiled, run_compiled
-
-        try:
-            return run_compiled(sc), "compiled"
-        except NotCompiled as exc:
-            log.debug("compiled engine refused the scenario (%s); flying it in Python", exc)
-    return run(sc), "python"
 
 
 def _parse_task(args: Sequence) -> tuple[int, int, str, float, str]:

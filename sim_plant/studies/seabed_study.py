@@ -70,10 +70,11 @@ from autopilot.record import LOG_COLUMNS
 from autopilot.seabed import MODE, MODE_NAMES, REJECT
 
 from .. import plots
-from ..closed_loop import RunResult, RunSpec, run
+from ..closed_loop import RunSpec
 from ..models.rangers import ARDUSUB_OUTLIERS, RangeSensorModel
 from ..models.seabed import HULL_RADIUS_M, SEABED_NAMES, Seabed, make_seabed
 from ..models.seabed_random import draw_random, draw_seabed, random_name
+from .engines import DEFAULT_ENGINE, ENGINES, check_engine, fly
 
 __all__ = ["FAMILIES", "CONDITIONS", "ALTITUDES", "FIELDS", "ENGINES", "DEFAULT_ENGINE", "Job",
            "RANDOM_FIELDS", "condition_model", "jobs", "random_jobs", "check_engine", "fly", "fly_job",
@@ -81,8 +82,6 @@ __all__ = ["FAMILIES", "CONDITIONS", "ALTITUDES", "FIELDS", "ENGINES", "DEFAULT_
 
 FAMILIES: tuple[str, ...] = SEABED_NAMES
 #: The engines that fly a job: the compiled closed loop (C) and the Python reference.
-ENGINES: tuple[str, ...] = ("compiled", "python")
-DEFAULT_ENGINE = "compiled"
 CONDITIONS: tuple[str, ...] = ("clean", "noise", "ardusub", "dropouts", "lost")
 ALTITUDES: tuple[float, ...] = (2.0, 5.0, 10.0)
 #: the quick grid (tests): 2 families x 2 conditions x 1 altitude, 30 s
@@ -173,38 +172,6 @@ def _segments(mask: np.ndarray) -> list[tuple[int, int]]:
     d = np.diff(m.astype(np.int8))
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(),
                     strict=True))
-
-
-def check_engine(engine: str) -> str:
-    """``engine`` if it is one of ENGINES.
-
-    Raises:
-        ValueError: another name (one line naming the choices)."""
-    if engine not in ENGINES:
-        raise ValueError(f"unknown engine {engine!r}; choose from {', '.join(ENGINES)}")
-    return engine
-
-
-def fly(spec: RunSpec, engine: str = DEFAULT_ENGINE) -> tuple[RunResult, str]:
-    """Fly ``spec`` with ``engine``; returns (the result, the engine that flew it).
-
-    ``compiled``: :func:`sim_plant.compiled.loop.run_compiled` (the whole closed loop in C,
-    imported on first use: it builds its library); a spec it refuses (``NotCompiled``) is flown
-    by the Python engine and the second item says ``python``. ``python``:
-    :func:`sim_plant.closed_loop.run` as the study always flew it (the Python core). The two
-    give the same rows (docs/compiled.md; tests/studies/test_seabed_engine.py).
-
-    Raises:
-        ValueError: an unknown engine; what closed_loop.run raises (a bad spec, PlantError).
-        sim_plant.compiled.loop.CompiledUnavailable (an OSError): no C compiler or library."""
-    if check_engine(engine) == "compiled":
-        from ..compiled.loop import NotCompiled, run_compiled
-
-        try:
-            return run_compiled(spec), "compiled"
-        except NotCompiled:
-            pass
-    return run(spec), "python"
 
 
 def fly_job(job: Job, engine: str = DEFAULT_ENGINE) -> dict:
