@@ -206,7 +206,13 @@ _LON_MAX = 1_800_000_000
 
 
 class MissionError(ValueError):
-    """A mission that cannot be built into a plan (one line, naming the item seq)."""
+    """A mission that cannot be built into a plan (one line, naming the item seq).
+    ``short_leg``: the path's leg too short for its fillets at the radius tried (a smaller
+    radius may fit it: :class:`autopilot.path_waypoints.WaypointError`), None otherwise."""
+
+    def __init__(self, message: str, short_leg: int | None = None) -> None:
+        super().__init__(message)
+        self.short_leg = short_leg
 
 
 class MissionItem(NamedTuple):
@@ -780,8 +786,7 @@ def build_plan(items: Sequence[MissionItem],
             # other leg that no longer holds its fillets (the new corner at the item takes
             # tangent length from the leg after it) is the radius's: raised, the caller
             # lowers the radius (autopilot.mission_flight)
-            msg = str(exc)
-            own = " leg 0 " in msg or "shorter than its fillets" not in msg
+            own = exc.short_leg in (None, 0)
             if start_ned is None or exc.index not in (0, 1) or not own:
                 raise _path_error(exc, v_try.seqs) from None
             # too close for a leg from the vehicle: start at the item itself
@@ -826,7 +831,7 @@ def _path_error(exc: Path3DError, seqs: Sequence[int]) -> MissionError:
                  else f"item {seqs[k]}")
     else:
         where = "mission"
-    return MissionError(f"{where}: {exc}")
+    return MissionError(f"{where}: {exc}", getattr(exc, "short_leg", None))
 
 
 def _leg_depths(modes: list[tuple[str, float]]) -> tuple[float, ...]:

@@ -206,7 +206,7 @@ def _flight(items, org, params, build, start) -> MissionFlight:
     try:
         plan = build(r_max, start)
     except MissionError as exc:
-        if "shorter than its fillets" not in str(exc):
+        if exc.short_leg is None:
             raise
         # a leg too short for two fillets of MIS_TURN_R_M: the largest radius every leg holds
         # (the turns do not depend on the radius; the smallest radius refuses what none fits)

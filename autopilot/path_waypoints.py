@@ -100,11 +100,13 @@ _MIN_PIECE_M: float = 1e-9
 
 class WaypointError(Path3DError):
     """A waypoint geometry the path refuses (one line); ``index``: the waypoint it names (-1:
-    none in particular)."""
+    none in particular); ``short_leg``: the leg k too short for its fillets at this radius (a
+    smaller radius may fit it), None for any other refusal."""
 
-    def __init__(self, message: str, index: int = -1) -> None:
+    def __init__(self, message: str, index: int = -1, short_leg: int | None = None) -> None:
         super().__init__(message)
         self.index = index
+        self.short_leg = short_leg
 
 
 def turn_angle(chi_in: float, chi_out: float) -> float:
@@ -255,7 +257,7 @@ class WaypointPath:
                 bad = k + 1 if tans[k + 1] >= tans[k] else k
                 raise WaypointError(f"waypoint {bad}: leg {k} (waypoints {k} to {k + 1}) is "
                                     f"{lens[k]:.3f} m, shorter than its fillets' {need:.3f} m "
-                                    f"at radius {R:g} m", bad)
+                                    f"at radius {R:g} m", bad, k)
         segs: list[Segment] = []
         s_wp = [0.0] * n
         starts = [0.0] * n  # per waypoint: where the curve leaves it (after its loops)
