@@ -75,6 +75,7 @@ from ..models.rangers import ARDUSUB_OUTLIERS, RangeSensorModel
 from ..models.seabed import HULL_RADIUS_M, SEABED_NAMES, Seabed, make_seabed
 from ..models.seabed_random import draw_random, draw_seabed, random_name
 from .engines import DEFAULT_ENGINE, ENGINES, check_engine, fly
+from .resources import Progress, peak_rss
 
 __all__ = ["FAMILIES", "CONDITIONS", "ALTITUDES", "FIELDS", "ENGINES", "DEFAULT_ENGINE", "Job",
            "RANDOM_FIELDS", "condition_model", "jobs", "random_jobs", "check_engine", "fly", "fly_job",
@@ -201,6 +202,8 @@ def fly_job(job: Job, engine: str = DEFAULT_ENGINE) -> dict:
         "altitude_settle_s": s["altitude_settle_s"],
         "collisions": s["collisions"], "collision_t_s": s["collision_t_s"],
         "collision_x_m": float(x[-1]) if s["collisions"] else None,
+        # the fin's peak rate [deg/s] (autopilot.record's fin metrics; random mode's column)
+        "peak_fin_rate_dps": (s.get("fin") or {}).get("peak_fin_rate_deg_s"),
     }
     for name in MODE_NAMES:
         r[f"mode_{name}_s"] = s["mode_time_s"][name]
@@ -498,7 +501,7 @@ def study(job_list: list[Job], workers: int, engine: str = DEFAULT_ENGINE,
 
 #: The extra columns of runs.csv in random mode (``params``: the draw's parameters, JSON).
 RANDOM_FIELDS: tuple[str, ...] = ("seed", "index", "random_family", "feasible", "max_rise_deg",
-                                  "params")
+                                  "params", "peak_fin_rate_dps")
 #: Random mode's defaults: the 0.1 m noise condition, 5 m, 120 s (x to about 146 m: every
 #: family's features start by x = 60 m; sim_plant/models/seabed_random.py).
 RANDOM_DEFAULTS = {"conditions": ("noise",), "altitudes": (5.0,), "duration": 120.0}
@@ -547,10 +550,12 @@ def fly_seabed(group: Sequence[Job], engine: str = DEFAULT_ENGINE) -> list[dict]
 
 
 def random_study(groups: list[list[Job]], workers: int, engine: str = DEFAULT_ENGINE,
-                 stream: TextIO | None = None, stats: dict | None = None) -> list[dict]:
+                 stream: TextIO | None = None, stats: dict | None = None,
+                 progress: Progress | None = None) -> list[dict]:
     """Fly the random seabeds' groups (:func:`fly_seabed`; ``workers`` processes, batches of
     seabeds) in order, each row written to ``stream`` (runs.csv: FIELDS + RANDOM_FIELDS, the
     header first) as it comes. ``stats`` gets ``engine``, ``engine_fallbacks``, ``seabeds``.
+    ``progress`` is told each seabed flown.
 
     Raises:
         ValueError: an unknown engine (before any run)."""
@@ -566,6 +571,8 @@ def random_study(groups: list[list[Job]], workers: int, engine: str = DEFAULT_EN
             rows.extend(g)
             if stream is not None:
                 write_csv_rows(stream, g, header=False, fields=fields)
+            if progress is not None:
+                progress.update(1)
 
     if workers <= 1:
         take(map(f, groups))
@@ -577,6 +584,31 @@ def random_study(groups: list[list[Job]], workers: int, engine: str = DEFAULT_EN
         stats.update(engine=engine, seabeds=len(groups),
                      engine_fallbacks=sum(r["_engine"] != engine for r in rows))
     return rows
+
+
+def _worst_key(r: dict) -> float:
+    """The worst-runs order (higher is worse): -(min true altitude / set-point); no altitude
+    at all is the worst."""
+    m = r["min_altitude_all_m"]
+    return -(m / r["altitude_m"]) if m is not None else math.inf
+
+
+def replay_worst(rows: list[dict], duration: float, k: int = 10,
+                 engine: str = "python") -> list[dict]:
+    """Fly the ``k`` worst runs of a random study again, alone, with ``engine`` (the Python
+    reference by default) and compare every runs.csv field (FIELDS + RANDOM_FIELDS, as
+    written): per run its ``row`` (the study's), ``replayed`` (the replay's row) and ``differ``
+    (the fields whose written values differ; [] when the replay gives the same figures)."""
+    from . import tails
+
+    out = []
+    for r in tails.worst_runs(rows, _worst_key, k):
+        job = Job(random_name(r["seed"], r["index"]), r["condition"], float(r["altitude_m"]),
+                  duration, "online", (r["seed"], r["index"]))
+        rr = fly_seabed([job], engine)[0]
+        differ = [f for f in FIELDS + RANDOM_FIELDS if _fmt(r.get(f)) != _fmt(rr.get(f))]
+        out.append({"row": r, "replayed": rr, "differ": differ})
+    return out
 
 
 def _goal_fail(r: dict) -> bool:
@@ -592,7 +624,8 @@ def _replay(r: dict, duration: float) -> str:
             f"{r['altitude_m']:g} --duration {duration:g} --engine python --out /tmp/replay")
 
 
-def _random_report(rows: list[dict], a: argparse.Namespace, wall: float, stats: dict) -> str:
+def _random_report(rows: list[dict], a: argparse.Namespace, wall: float, stats: dict,
+                   replays: list[dict] | None = None) -> str:
     """report.md of random mode: the families' verdicts, the goal over the feasible runs with
     the Clopper-Pearson bound, the tail quantiles, the failure taxonomy and the worst runs."""
     n_sb = stats["seabeds"]
@@ -641,9 +674,10 @@ def _random_report(rows: list[dict], a: argparse.Namespace, wall: float, stats: 
                    tails.Metric("altitude_error_max_m", "max altitude error after the "
                                 "approach [m]", "high"),
                    tails.Metric("steady_max_m", f"max altitude error from t = "
-                                f"{STEADY_FROM_S:g} s [m]", "high")]
+                                f"{STEADY_FROM_S:g} s [m]", "high"),
+                   tails.Metric("peak_fin_rate_dps", "peak fin rate [deg/s]", "high")]
         L += ["", "## Tails", "", "Empirical quantiles oriented to the bad tail "
-              "(sim_plant/studies/tails.py); the fin rate is not in the study's rows.", ""]
+              "(sim_plant/studies/tails.py).", ""]
         L += tails.quantile_table({"feasible": feas, "all": rows}, metrics)
         allfail = [r for r in rows if _goal_fail(r)]
         tax = tails.taxonomy((f"{r['verdict']}, {'feasible' if r['feasible'] else 'infeasible'}"
@@ -653,11 +687,30 @@ def _random_report(rows: list[dict], a: argparse.Namespace, wall: float, stats: 
               "## The worst 10 runs (lowest min altitude / set-point)", "",
               "| seabed | feasible | condition | set-point [m] | min altitude [m] | verdict | "
               "params | replay |", "|---|---|---|---|---|---|---|---|"]
-        for r in tails.worst_runs(rows, lambda r: -(r["min_altitude_all_m"] / r["altitude_m"])
-                                  if r["min_altitude_all_m"] is not None else math.inf):
+        for r in tails.worst_runs(rows, _worst_key):
             L.append(f"| {r['family']} | {int(bool(r['feasible']))} | {r['condition']} | "
                      f"{r['altitude_m']:g} | {_n(r['min_altitude_all_m'])} | {r['verdict']} | "
                      f"`{r['params']}` | `{_replay(r, a.duration)}` |")
+    if replays:
+        same = sum(not x["differ"] for x in replays)
+        L += ["", f"## The worst {len(replays)} runs replayed alone in the Python engine", "",
+              f"Each worst run flown again alone by `sim_plant.closed_loop.run` (the reference): "
+              f"{same} of {len(replays)} give the same figures in every runs.csv field "
+              f"({len(FIELDS + RANDOM_FIELDS)} fields, as written).", "",
+              "| seabed | min altitude [m], study | min altitude [m], replay | altitude error "
+              "max [m], study | replay | fields that differ |", "|---|---|---|---|---|---|"]
+        for x in replays:
+            r, rr = x["row"], x["replayed"]
+            L.append(f"| {r['family']} | {_n(r['min_altitude_all_m'], '.4f')} | "
+                     f"{_n(rr['min_altitude_all_m'], '.4f')} | "
+                     f"{_n(r['altitude_error_max_m'], '.4f')} | "
+                     f"{_n(rr['altitude_error_max_m'], '.4f')} | "
+                     f"{', '.join(x['differ']) or 'none'} |")
+    if "peak_rss_bound_mib" in stats:
+        L += ["", f"Memory: peak resident {stats['peak_rss_parent_mib']:.0f} MiB in the main "
+              f"process, {stats['peak_rss_worker_mib']:.0f} MiB in the largest worker; at most "
+              f"{stats['peak_rss_bound_mib']:.0f} MiB at once with {a.workers} workers (rows "
+              "streamed to runs.csv as they come)."]
     L.append("")
     return "\n".join(L)
 
@@ -1043,17 +1096,22 @@ def _main_random(a: argparse.Namespace, out: Path, conds: tuple[str, ...],
     groups = random_jobs(a.random, a.random_seed, a.random_start, conds, alts, a.duration)
     stats: dict = {}
     t0 = time.monotonic()
+    prog = Progress(len(groups), "seabeds", "seabed_study")
     with open(out / "runs.csv", "w") as fh:
-        rows = random_study(groups, a.workers, a.engine, fh, stats)
+        rows = random_study(groups, a.workers, a.engine, fh, stats, prog)
     wall = time.monotonic() - t0
-    (out / "report.md").write_text(_random_report(rows, a, wall, stats))
+    stats.update(peak_rss(a.workers))
+    replays = replay_worst(rows, a.duration, a.replay_worst) if a.replay_worst > 0 else []
+    (out / "report.md").write_text(_random_report(rows, a, wall, stats, replays))
     feas = [r for r in rows if r["feasible"]]
     n_fail = sum(_goal_fail(r) for r in feas)
     print(f"{a.random} random seabeds, {len(rows)} runs in {wall:.1f} s ({a.workers} workers, "
           f"{a.engine} engine, {stats['engine_fallbacks']} flown in python instead; "
           f"{a.random / wall if wall > 0 else math.nan:.2f} seabeds/s); {n_fail} of "
           f"{len(feas)} feasible runs below {GOAL_FRAC:g} x the set-point or hit; "
-          f"report: {out / 'report.md'}")
+          f"worst {len(replays)} replayed in python: "
+          f"{sum(not x['differ'] for x in replays)} with the same figures; peak memory <= "
+          f"{stats['peak_rss_bound_mib']:.0f} MiB; report: {out / 'report.md'}")
     return 0
 
 
@@ -1080,7 +1138,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--random-seed", type=int, default=0, help="the random seabeds' seed")
     ap.add_argument("--random-start", type=int, default=0,
                     help="the first random seabed's index (a replay: --random 1 --random-start I)")
+    ap.add_argument("--replay-worst", type=int, default=10, metavar="K",
+                    help="random mode: replay the K worst runs alone in the Python engine and "
+                         "compare their figures (default 10; 0: none)")
     a = ap.parse_args(argv)
+    if a.replay_worst < 0:
+        ap.error("--replay-worst >= 0")
     if a.random is not None and (a.families or a.quick):
         ap.error("--random N flies random seabeds: not with --families or --quick")
     if a.random is not None and (a.random < 1 or a.random_seed < 0 or a.random_start < 0):
