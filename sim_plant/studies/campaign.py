@@ -38,13 +38,14 @@ from __future__ import annotations
 import argparse
 import csv
 import functools
+import itertools
 import json
 import logging
 import math
 import os
 import sys
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path as FsPath
@@ -61,6 +62,7 @@ from ..models.sensors import SensorModel
 from .engines import DEFAULT_ENGINE, ENGINES, check_engine, fly
 from .feasibility import FIN_MARGIN_FRAC, Feasibility, assess, check_against_closed_loop
 from .paper import BOUNDED
+from .resources import Progress, peak_rss
 from .tails import QUANTILES, Metric, failure_rate, quantile_table, taxonomy, worst_runs
 
 __all__ = ["ENGINES", "DEFAULT_ENGINE", "BATCH_SIZE", "check_engine", "fly", "fly_batch",
@@ -409,21 +411,15 @@ def _batches(tasks: list[tuple], workers: int) -> list[list[tuple]]:
     return [tasks[i:i + size] for i in range(0, len(tasks), size)]
 
 
-def run_study(seed: int, n: int, variants: Sequence[str] | None = None,
-              workers: int | None = None, scheduler: str | None = None,
-              dask_local: bool = False, duration: float = DURATION_S,
-              engine: str = DEFAULT_ENGINE, stats: dict | None = None) -> list[dict]:
-    """Fly the study, each scenario once per preset (``variants``; None: every preset of the
-    table, ``PRESETS``) with ``engine`` (ENGINES); rows in (index, preset) order whatever the
-    executor. The runs go in batches (:func:`fly_batch`, at most BATCH_SIZE runs each) to
-    ``workers`` local processes (None: the cores; 1: this process) or to a Dask cluster
-    (``scheduler`` address, or ``dask_local``). ``stats``, if given, is filled with
-    ``engine``, ``engine_fallbacks`` (runs the compiled engine refused, flown in Python),
-    ``batches`` and ``workers``.
-
-    Raises:
-        ValueError: an unknown preset or engine (before any run).
-        RuntimeError: Dask asked for and not installed."""
+def iter_study(seed: int, n: int, variants: Sequence[str] | None = None,
+               workers: int | None = None, scheduler: str | None = None,
+               dask_local: bool = False, duration: float = DURATION_S,
+               engine: str = DEFAULT_ENGINE, stats: dict | None = None
+               ) -> Iterator[tuple[dict, bool]]:
+    """Fly the study and yield (row, fell back) per run as the batches come back, in (index,
+    preset) order whatever the executor (see :func:`run_study`): a study of 100,000 scenarios
+    holds a few batches at a time, not its results. ``stats`` is filled with ``batches`` and
+    ``workers`` before the first row. Raises as :func:`run_study`, before any run."""
     variants = tuple(PRESETS) if variants is None else tuple(variants)
     for v in variants:
         variant_values(v)  # unknown names fail here, before any run
@@ -431,7 +427,7 @@ def run_study(seed: int, n: int, variants: Sequence[str] | None = None,
     tasks = _tasks(seed, n, variants, duration, engine)
     if scheduler or dask_local:
         try:
-            from dask.distributed import Client, LocalCluster
+            from dask.distributed import Client, LocalCluster, as_completed
         except ImportError as exc:  # pragma: no cover - dask is a test extra
             raise RuntimeError("Dask is not installed: pip install 'dask[distributed]'") from exc
         cluster = None
@@ -445,25 +441,89 @@ def run_study(seed: int, n: int, variants: Sequence[str] | None = None,
         try:
             w = max(1, sum(client.nthreads().values()))
             batches = _batches(tasks, w)
-            futs = client.map(fly_batch, batches, pure=False)
-            done = client.gather(futs)
+            if stats is not None:
+                stats.update(batches=len(batches), workers=w)
+            # a bounded window of batches in flight; the results are released once yielded
+            window = 4 * w
+            futs = {}
+            order = iter(range(len(batches)))
+            pending = as_completed()
+            for i in itertools.islice(order, window):
+                f = client.submit(fly_batch, batches[i], pure=False)
+                futs[f.key] = i
+                pending.add(f)
+            ready: dict[int, list] = {}
+            nxt = 0
+            for f in pending:
+                ready[futs.pop(f.key)] = f.result()
+                f.release()
+                for i in itertools.islice(order, 1):
+                    g = client.submit(fly_batch, batches[i], pure=False)
+                    futs[g.key] = i
+                    pending.add(g)
+                while nxt in ready:
+                    yield from ready.pop(nxt)
+                    nxt += 1
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
-    else:
-        w = workers or os.cpu_count() or 1
-        batches = _batches(tasks, w)
-        if w == 1:
-            done = [fly_batch(b) for b in batches]
-        else:
-            with ProcessPoolExecutor(max_workers=w) as ex:
-                done = list(ex.map(fly_batch, batches))
-    flat = [x for b in done for x in b]
+        return
+    w = workers or os.cpu_count() or 1
+    batches = _batches(tasks, w)
     if stats is not None:
-        stats.update(engine=engine, engine_fallbacks=sum(fb for _, fb in flat),
-                     batches=len(batches), workers=w)
+        stats.update(batches=len(batches), workers=w)
+    if w == 1:
+        for b in batches:
+            yield from fly_batch(b)
+        return
+    with ProcessPoolExecutor(max_workers=w) as ex:
+        for done in ex.map(fly_batch, batches):
+            yield from done
+
+
+def run_study(seed: int, n: int, variants: Sequence[str] | None = None,
+              workers: int | None = None, scheduler: str | None = None,
+              dask_local: bool = False, duration: float = DURATION_S,
+              engine: str = DEFAULT_ENGINE, stats: dict | None = None) -> list[dict]:
+    """Fly the study, each scenario once per preset (``variants``; None: every preset of the
+    table, ``PRESETS``) with ``engine`` (ENGINES); rows in (index, preset) order whatever the
+    executor. The runs go in batches (:func:`fly_batch`, at most BATCH_SIZE runs each) to
+    ``workers`` local processes (None: the cores; 1: this process) or to a Dask cluster
+    (``scheduler`` address, or ``dask_local``). ``stats``, if given, is filled with
+    ``engine``, ``engine_fallbacks`` (runs the compiled engine refused, flown in Python),
+    ``batches`` and ``workers``. (:func:`iter_study` yields the rows as they come.)
+
+    Raises:
+        ValueError: an unknown preset or engine (before any run).
+        RuntimeError: Dask asked for and not installed."""
+    flat = list(iter_study(seed, n, variants, workers, scheduler, dask_local, duration,
+                           engine, stats))
+    if stats is not None:
+        stats.update(engine=engine, engine_fallbacks=sum(fb for _, fb in flat))
     return [row for row, _ in flat]
+
+
+class TableWriter:
+    """runs.csv written row by row (the format of :func:`write_table`: the first row's keys
+    as the header, floats as repr), flushed per batch of rows so that a study that is stopped
+    keeps what it flew."""
+
+    def __init__(self, path: FsPath) -> None:
+        self._f = open(path, "w", newline="")  # noqa: SIM115 - closed by close()
+        self._wr: csv.DictWriter | None = None
+
+    def write(self, row: dict) -> None:
+        if self._wr is None:
+            self._wr = csv.DictWriter(self._f, fieldnames=list(row.keys()), lineterminator="\n")
+            self._wr.writeheader()
+        self._wr.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in row.items()})
+
+    def flush(self) -> None:
+        self._f.flush()
+
+    def close(self) -> None:
+        self._f.close()
 
 
 def write_table(rows: list[dict], path: FsPath) -> None:
@@ -564,6 +624,39 @@ def _worst_score(r: dict) -> float:
     return math.inf if v is None or not r.get("finite", True) else float(v)
 
 
+def replay_worst(rows: list[dict], k: int = 10, engine: str = "python") -> list[dict]:
+    """Fly the ``k`` worst feasible runs (by WORST_KEY, as the report lists them) again alone
+    with ``engine`` (the Python reference by default) and compare every field of their rows:
+    per run its ``row``, ``replayed`` and ``differ`` (the keys whose values differ, by repr;
+    [] when the replay gives the same row)."""
+    out = []
+    for r in worst_runs((r for r in rows if r["feasible"]), _worst_score, k):
+        rr = fly_one((r["seed"], r["index"], r["preset"], r["duration_s"] or DURATION_S,
+                      engine))
+        differ = [key for key in rr if repr(rr[key]) != repr(r.get(key))]
+        out.append({"row": r, "replayed": rr, "differ": differ})
+    return out
+
+
+def replay_section(replays: list[dict]) -> list[str]:
+    """The report's lines on the worst runs replayed alone (:func:`replay_worst`)."""
+    if not replays:
+        return []
+    same = sum(not x["differ"] for x in replays)
+    lines = [f"The {len(replays)} worst feasible runs flown again alone by the Python engine "
+             f"(`sim_plant.closed_loop.run`, the reference): {same} of {len(replays)} give the "
+             f"same row, every one of its {len(replays[0]['replayed'])} fields.", "",
+             "| index | preset | max \\|z_e\\| last 10 s [m], study | replay | settle [s], "
+             "study | replay | fields that differ |", "|---|---|---|---|---|---|---|"]
+    for x in replays:
+        r, rr = x["row"], x["replayed"]
+        lines.append(f"| {r['index']} | {r['preset']} | "
+                     f"{_fmt(r['max_abs_z_e_last10s'], '.6f')} | "
+                     f"{_fmt(rr['max_abs_z_e_last10s'], '.6f')} | {_fmt(r['settle_s'], '.2f')} | "
+                     f"{_fmt(rr['settle_s'], '.2f')} | {', '.join(x['differ']) or 'none'} |")
+    return lines + [""]
+
+
 def tails_section(rows: list[dict], presets: Sequence[str], k_worst: int = 10) -> list[str]:
     """The report's "Tails" section (Markdown lines): per preset over the feasible scenarios,
     the quantiles of TAIL_METRICS (sim_plant.studies.tails), the failure rate with its 95 %
@@ -626,7 +719,7 @@ def tails_section(rows: list[dict], presets: Sequence[str], k_worst: int = 10) -
 
 
 def write_report(rows: list[dict], out: FsPath, seed: int, n: int,
-                 check: bool = True) -> FsPath:
+                 check: bool = True, replays: list[dict] | None = None) -> FsPath:
     """Write ``report.md`` and the figures ``region.png``, ``settle_hist.png``, ``trim.png``
     into ``out``: per preset the raw success rate and the success among feasible scenarios,
     the infeasible ones, the failed feasible runs with their draws and reasons, and the
@@ -762,7 +855,7 @@ def write_report(rows: list[dict], out: FsPath, seed: int, n: int,
                 parts.append(f"{100 * sum(r['success'] for r in rs) / max(1, len(rs)):.0f} %")
             cells.append(f"[{a:.3g}, {b:.3g}]: {' / '.join(parts)}")
         lines.append(f"| {k} | " + " | ".join(cells) + " |")
-    lines += [""] + tails_section(rows, presets)
+    lines += [""] + tails_section(rows, presets) + replay_section(replays or [])
     lines += [f"Replay any run: `auv-campaign replay --seed {seed} --index I --preset P "
               "--out DIR` (`--engine compiled|python`).", "",
               "Figures: `region.png`, `settle_hist.png`, `trim.png`; table: `runs.csv`.", ""]
@@ -800,6 +893,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--duration", type=float, default=DURATION_S)
     r.add_argument("--engine", choices=ENGINES, default=DEFAULT_ENGINE,
                    help="compiled: the closed loop in C (default); python: the reference")
+    r.add_argument("--replay-worst", type=int, default=10, metavar="K",
+                   help="replay the K worst feasible runs alone in the Python engine and compare "
+                        "their rows (default 10; 0: none)")
     rg = sub.add_parser("region", help="grid of initial states on the nominal vehicle")
     rg.add_argument("--out", required=True)
     rg.add_argument("--nz", type=int, default=15)
@@ -859,26 +955,53 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(json.dumps(row))
             print(f"auv-campaign: flown by the {by} engine", file=sys.stderr)
             return 0
-        if a.n < 1 or a.seed < 0:
-            raise ValueError("--n must be >= 1 and --seed >= 0")
+        if a.n < 1 or a.seed < 0 or a.replay_worst < 0:
+            raise ValueError("--n must be >= 1, --seed >= 0 and --replay-worst >= 0")
         out = FsPath(a.out)
         out.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
         stats: dict = {}
-        rows = run_study(a.seed, a.n, a.presets, workers=a.workers, scheduler=a.scheduler,
-                         dask_local=a.dask_local, duration=a.duration, engine=a.engine,
-                         stats=stats)
+        rows = []
+        fallbacks = 0
+        same: dict[str, str] = {}  # one string per preset's values: 100,000 rows share them
+        writer = TableWriter(out / "runs.csv")
+        try:
+            it = iter_study(a.seed, a.n, a.presets, workers=a.workers,
+                            scheduler=a.scheduler, dask_local=a.dask_local,
+                            duration=a.duration, engine=a.engine, stats=stats)
+            prog = None
+            for row, fb in it:
+                if prog is None:
+                    prog = Progress(a.n * len(a.presets or PRESETS), "runs", "auv-campaign")
+                writer.write(row)
+                row["preset_values"] = same.setdefault(row["preset_values"],
+                                                       row["preset_values"])
+                rows.append(row)
+                fallbacks += fb
+                prog.update(1)
+        finally:
+            writer.close()
         wall = time.perf_counter() - t0
-        write_table(rows, out / "runs.csv")
+        stats.update(engine=a.engine, engine_fallbacks=fallbacks)
         stats.update(runs=len(rows), scenarios=a.n, wall_s=wall, runs_per_s=len(rows) / wall,
                      scenarios_per_s=a.n / wall)
+        # our own children: the local processes, or a local Dask cluster's workers and their
+        # nannies; an outside scheduler's workers are not counted
+        kids = (0 if a.scheduler else 2 * stats["workers"] if a.dask_local else stats["workers"])
+        stats.update(peak_rss(kids))
+        replays = (replay_worst(rows, a.replay_worst) if a.replay_worst > 0 else [])
+        stats["worst_replayed"] = len(replays)
+        stats["worst_replayed_same"] = sum(not x["differ"] for x in replays)
         (out / "summary.json").write_text(json.dumps(stats, indent=2) + "\n")
-        rep = write_report(rows, out, a.seed, a.n)
+        rep = write_report(rows, out, a.seed, a.n, replays=replays)
         with open(rep, "a") as f:
             f.write(f"Wall time {wall:.0f} s for {len(rows)} runs "
                     f"({len(rows) / wall:.2f} runs/s, {a.n / wall:.2f} scenarios/s), "
                     f"{stats['engine']} engine, {stats['engine_fallbacks']} engine fallbacks, "
-                    f"{stats['batches']} batches on {stats['workers']} workers.\n")
+                    f"{stats['batches']} batches on {stats['workers']} workers; peak memory "
+                    f"{stats['peak_rss_parent_mib']:.0f} MiB in the main process, "
+                    f"{stats['peak_rss_worker_mib']:.0f} MiB in the largest worker, at most "
+                    f"{stats['peak_rss_bound_mib']:.0f} MiB at once.\n")
         print(rep.read_text())
         return 0
     except (ValueError, RuntimeError, OSError) as exc:
