@@ -15,10 +15,12 @@ from autopilot.params import PRESETS
 from sim_plant.studies import campaign
 from sim_plant.studies.campaign import (
     COEFFS,
+    TableWriter,
     draw,
     error_columns,
     failure_reason,
     fly_one,
+    iter_study,
     main,
     read_table,
     run_study,
@@ -75,6 +77,33 @@ def test_tiny_campaign_end_to_end_for_both_presets(tmp_path) -> None:
     assert "Check of the trim against the closed loop" in rep
     assert (tmp_path / "region.png").stat().st_size > 10_000
     assert (tmp_path / "trim.png").stat().st_size > 10_000
+    # the worst feasible runs replayed alone in the Python engine give the same rows
+    summ = json.loads((tmp_path / "summary.json").read_text())
+    n_feas = sum(r["feasible"] for r in rows)
+    assert summ["worst_replayed"] == min(10, n_feas) > 0
+    assert summ["worst_replayed_same"] == summ["worst_replayed"]
+    k = summ["worst_replayed"]
+    assert f"{k} of {k} give the same row" in rep
+    # the peak memory is stated: the main process holds the rows
+    assert 20 < summ["peak_rss_parent_mib"] <= summ["peak_rss_bound_mib"] < 2048
+    assert "peak memory" in rep
+
+
+def test_runs_csv_streamed_row_by_row_is_write_tables(tmp_path) -> None:
+    """TableWriter (the run's streamed runs.csv) writes write_table's bytes, and iter_study
+    yields the rows one by one in (index, preset) order as run_study returns them."""
+    stats: dict = {}
+    it = iter_study(1, 2, ("field",), workers=1, duration=10.0, stats=stats)
+    first = next(it)
+    assert stats["batches"] >= 1 and first[0]["index"] == 0
+    rows = [first[0]] + [r for r, _ in it]
+    assert rows == run_study(1, 2, ("field",), workers=1, duration=10.0)
+    write_table(rows, tmp_path / "a.csv")
+    w = TableWriter(tmp_path / "b.csv")
+    for r in rows:
+        w.write(r)
+    w.close()
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
 
 
 def _row(i: int, preset: str, feasible: bool, success: bool, reason: str = "") -> dict:
