@@ -125,7 +125,12 @@ def test_random_command(tmp_path):
     assert [r["family"] for r in rows] == [sr.random_name(0, i) for i in (5, 6, 7)]
     assert set(st.RANDOM_FIELDS) <= set(rows[0])
     rep = (tmp_path / "report.md").read_text()
-    for sec in ("## The goal", "Clopper-Pearson", "## The worst 10 runs", "--random-start 5"):
+    for sec in ("## The goal", "Clopper-Pearson", "## The worst 10 runs", "--random-start 5",
+                "peak fin rate [deg/s]", "Memory: peak resident"):
         assert sec in rep, sec
+    # the worst runs (all 3 here) flown again alone in the Python engine: the same figures
+    assert "3 of 3 give the same figures in every runs.csv field" in rep, rep
+    assert all(r["peak_fin_rate_dps"] not in ("", None) and float(r["peak_fin_rate_dps"]) > 0
+               for r in rows)
     with pytest.raises(SystemExit):
         st.main(["--random", "2", "--families", "step", "--out", str(tmp_path)])
