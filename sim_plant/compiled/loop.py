@@ -19,8 +19,9 @@ does not have (a CAN servo, encodings, parameter changes, a ground-station link,
 or step function) raises :class:`NotCompiled` rather than flying something else. The
 equalities with :func:`sim_plant.closed_loop.run` are in docs/compiled.md.
 
-The library is built on first use (:func:`library`) from ``src/*.c`` with the C compiler
-(``$CC``, else ``cc`` / ``gcc``) into ``sim_plant/compiled/build/``, rebuilt when a source or a
+The library is built on first use (:func:`library`) from ``src/auv_loop3.c`` (the one
+translation unit: it includes ``src/auv_loop.c``; the 3-D loop of :mod:`.loop3` beside it) with
+the C compiler (``$CC``, else ``cc`` / ``gcc``) into ``sim_plant/compiled/build/``, rebuilt when a source or a
 header (its own, firmware_c's) is newer, under a lock file (several processes may start at
 once). ``$AUV_LOOP_LIB`` names a prebuilt library instead. A missing compiler or a failed build
 raises :class:`CompiledUnavailable` with one line.
@@ -61,6 +62,9 @@ HERE = FsPath(__file__).resolve().parent
 SRC_DIR = HERE / "src"
 BUILD_DIR = HERE / "build"
 LIB_NAME = "libauvloop.so"
+#: The library's one translation unit: src/auv_loop3.c includes src/auv_loop.c (the 2-D loop),
+#: which includes the C core's sources (one library for both loops, sim_plant/compiled/loop3.py)
+UNIT = "auv_loop3.c"
 #: The environment variable naming a prebuilt library (a file).
 LIB_ENV = "AUV_LOOP_LIB"
 #: The firmware's headers the loop includes (auv_core.h and its generated headers).
@@ -199,7 +203,7 @@ def build(force: bool = False) -> FsPath:
             cc = _compiler()
             tmp = BUILD_DIR / f".{LIB_NAME}.{os.getpid()}"
             cmd = [cc, *BUILD_FLAGS, f"-I{FIRMWARE_INCLUDE}", f"-I{FIRMWARE_SRC}",
-                   f"-I{SRC_DIR}", *map(str, sorted(SRC_DIR.glob("*.c"))), "-o", str(tmp),
+                   f"-I{SRC_DIR}", str(SRC_DIR / UNIT), "-o", str(tmp),
                    "-lm"]
             r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
             if r.returncode != 0:
@@ -455,6 +459,9 @@ def _supervisor_into(spec: Spec, params, cfg: core.CoreConfig) -> None:
         setattr(spec, name, float(v))
 
 
+#: the mission's own triggers (3-D) and the word their event says (autopilot.supervisor)
+_MISSION_WORDS = {int(Trigger.MISSION_END): "MISSION END",
+                  int(Trigger.MISSION_HOLD): "MISSION HOLD"}
 #: the surface bases of the event records (auv_loop.h), as autopilot.fallback words them
 _BASES = {code: surface_basis(*flags) for code, flags in (
     (1, (True, True, True)), (2, (False, True, True)), (3, (False, True, False)),
@@ -473,8 +480,12 @@ def _events(ev: np.ndarray, h: float) -> tuple[list[str], list[str]]:
         k = int(k_)
         t = k * h
         if kind == _EV_FAILSAFE:
-            out.append(f"FAILSAFE {Trigger(int(code)).name} at t={t:.3f}s: action "
-                       f"{Action(int(act)).name}")
+            word = _MISSION_WORDS.get(int(code))
+            if word is not None:  # the 3-D loop's mission triggers: no fault (supervisor)
+                out.append(f"{word} at t={t:.3f}s: action {Action(int(act)).name}")
+            else:
+                out.append(f"FAILSAFE {Trigger(int(code)).name} at t={t:.3f}s: action "
+                           f"{Action(int(act)).name}")
         elif kind == _EV_RECOVERED:
             out.append(f"RECOVERED {Trigger(int(code)).name} at t={t:.3f}s")
         elif kind == _EV_BASIS:

@@ -317,10 +317,11 @@ static int moved(const double v[6], int group, double h)
 
 /* The supervisor's state and the cycle's freshness bookkeeping (CycleState, SupervisorState);
  * a time "none" is has_* = 0. Triggers in the order of supervisor._conditions: SENSOR, CORE,
- * PITCH, DEPTH, HEIGHT. */
+ * PITCH, DEPTH, HEIGHT, then the 3-D ones ROLL, XTRACK, MISSION_END, MISSION_HOLD. */
+#define AUVL_N_TRIG 9
 typedef struct {
-    int active[5], has_cond[5], has_clear[5];
-    double cond_since[5], clear_since[5];
+    int active[AUVL_N_TRIG], has_cond[AUVL_N_TRIG], has_clear[AUVL_N_TRIG];
+    double cond_since[AUVL_N_TRIG], clear_since[AUVL_N_TRIG];
     int has_start, surfaced, basis;
     double start;
     int has_prev, has_pos; /* prev_vals; pos_t, depth_t, att_t (set together first) */
@@ -330,8 +331,19 @@ typedef struct {
     double fin_ref, fin_trim;
 } sup_t;
 
-/* the Trigger value of each of the five (autopilot.supervisor.Trigger) */
-static const int SUP_TRIGGER[5] = {0, 4, 5, 6, 7};
+/* the Trigger value of each (autopilot.supervisor.Trigger) */
+static const int SUP_TRIGGER[AUVL_N_TRIG] = {0, 4, 5, 6, 7, 10, 11, 15, 16};
+
+/* The horizontal plane's view for the supervisor's 3-D triggers (autopilot.cycle3's lateral
+ * tuple of SupervisorInput, without a rudder servo link); NULL: a 2-D vehicle. */
+typedef struct {
+    double phi;        /* rad, roll of the sample */
+    double y_e;        /* m, the horizontal law's cross-track error (0: no step yet) */
+    int mission_end;   /* s_h >= end_s (MISSION_END) */
+    int mission_hold;  /* the mission is held (MISSION_HOLD) */
+    double fs_roll_rad, fs_xtrack_m;
+    int act_env, act_mis; /* FS_ACT_ENV (ROLL, XTRACK), FS_ACT_MIS (the mission's two) */
+} auvl_lat;
 
 static void add_event(const auvl_spec *p, auvl_result *res, int64_t k, int kind, int code,
                       int act, double z)
@@ -392,11 +404,14 @@ static void freshness(sup_t *s, const double vals[6], double t, double h)
 /* supervisor.supervise for a 2-D vehicle, armed, no servo or ground-station link. Returns the
  * action; *fin the override (when the action is not NONE). */
 static int supervise(const auvl_spec *p, sup_t *s, auvl_result *res, int64_t k, double t,
-                     int core_status, double est_max, double z_e, double *fin)
+                     int core_status, double est_max, double z_e, const auvl_lat *lat,
+                     double *fin)
 {
     const double *sv = s->prev; /* x, z, theta, u, w, q of this sample */
+    const int n_trig = lat ? AUVL_N_TRIG : 5;
     double start;
-    int fresh, on[5], i, act = 0, att, depth;
+    int fresh, on[AUVL_N_TRIG] = {0}, acts[AUVL_N_TRIG] = {0}, i, act = 0, att, depth;
+    int ended = 0;
     if (!s->has_start) {
         s->start = t;
         s->has_start = 1;
@@ -408,8 +423,21 @@ static int supervise(const auvl_spec *p, sup_t *s, auvl_result *res, int64_t k, 
             || est_max > p->fs_est_max;
     on[2] = fresh && fabs(sv[2]) > p->fs_pitch_rad;
     on[3] = fresh && sv[1] > p->fs_depth_max_m;
-    on[4] = fresh && -z_e > p->fs_height_m;
     for (i = 0; i < 5; i++) {
+        acts[i] = p->act[i];
+    }
+    if (lat) {
+        /* the mission's end or hold: HEIGHT and XTRACK off (armed, lateral) */
+        ended = s->active[7] || s->active[8] || lat->mission_hold;
+        on[5] = fresh && fabs(lat->phi) > lat->fs_roll_rad;
+        on[6] = fresh && !ended && fabs(lat->y_e) > lat->fs_xtrack_m;
+        on[7] = lat->mission_end != 0; /* armed */
+        on[8] = lat->mission_hold != 0;
+        acts[5] = acts[6] = lat->act_env;
+        acts[7] = acts[8] = lat->act_mis;
+    }
+    on[4] = fresh && !ended && -z_e > p->fs_height_m;
+    for (i = 0; i < n_trig; i++) {
         if (on[i]) {
             s->has_clear[i] = 0;
             if (!s->has_cond[i]) {
@@ -418,7 +446,7 @@ static int supervise(const auvl_spec *p, sup_t *s, auvl_result *res, int64_t k, 
             }
             if (!s->active[i] && t - s->cond_since[i] >= 0.0) {
                 s->active[i] = 1;
-                add_event(p, res, k, AUVL_EV_FAILSAFE, SUP_TRIGGER[i], p->act[i], 0.0);
+                add_event(p, res, k, AUVL_EV_FAILSAFE, SUP_TRIGGER[i], acts[i], 0.0);
             }
         } else {
             s->has_cond[i] = 0;
@@ -435,9 +463,9 @@ static int supervise(const auvl_spec *p, sup_t *s, auvl_result *res, int64_t k, 
             }
         }
     }
-    for (i = 0; i < 5; i++) {
-        if (s->active[i] && p->act[i] > act) {
-            act = p->act[i];
+    for (i = 0; i < n_trig; i++) {
+        if (s->active[i] && acts[i] > act) {
+            act = acts[i];
         }
     }
     att = fresh || (s->has_pos && t - s->att_t <= p->fs_sens_tmo_s);
@@ -861,6 +889,173 @@ static int bottom_mode(const auvl_spec *p, bf_t *bs, auvl_result *res, int64_t k
     return nw;
 }
 
+/* The vertical cycle's state across steps (autopilot.cycle.CycleState but the core's own):
+ * the law's terms of the last accepted step, the W norms of the estimates it used, the seabed
+ * terms' t_valid, the supervisor, the bottom-following mode. */
+typedef struct {
+    auv_diag last;
+    int has_last, mode;
+    double last_tv, norms[3], pre_norms[3];
+    sup_t sup;
+    bf_t bf;
+} vcyc_t;
+
+static void vcycle_init(vcyc_t *vc)
+{
+    memset(vc, 0, sizeof *vc);
+    vc->mode = -1;
+    vc->last_tv = NAN_;
+}
+
+/* autopilot.cycle.cycle, armed with valid navigation, on the measurement m: the bottom-following
+ * mode (SB_ENABLE: rng holds the readings delivered at this tick, its mode set here), the
+ * core's step, CLOSE's climb fin, the supervisor (lat: its 3-D inputs, NULL in 2-D), the fin
+ * reference and trim. Writes the cycle's row (the 36 columns of LogRow before the truth
+ * overlay: the measured state, fin_meas in column 6) into row; *cmd the command (finite),
+ * *act the supervisor's action (0 without it). Returns 0, or -1 when the core refused its
+ * arguments (a defect of the caller). */
+static int vcycle(const auvl_spec *p, const auv_config *cfg, auv_state *st, vcyc_t *vc,
+                  auvl_result *res, int64_t k, const auv_measurement *m, auv_ranges *rng,
+                  const auvl_lat *lat, double fin_meas, double *cmd_out, int *act_out,
+                  double *row)
+{
+    const double t = m->t, h = p->h;
+    const double vals[6] = {m->x, m->z, m->theta, m->u, m->w, m->q};
+    auv_output out;
+    double cmd, s_logged;
+    int status, j, c, act = 0;
+    s_logged = st->s;
+    if (p->sb_enable) {
+        if (!st->has_sb) {
+            s_logged = m->x; /* the online path's first step puts s at the vehicle's x */
+        }
+        vc->mode = bottom_mode(p, &vc->bf, res, k, t, vc->has_last, vc->last_tv,
+                               vc->last.sb.alt_hat, vc->last.sb.alt_min, vc->last.sb.rise);
+        rng->mode = (int32_t)vc->mode;
+    }
+    if (p->fuzzy) {
+        w_norms(st, p->n_rules, vc->pre_norms); /* Diagnostics.W: the estimates used */
+    }
+    status = p->sb_enable ? auv_step_rng(cfg, st, m, cfg->h, rng, &out)
+                          : auv_step(cfg, st, m, &out);
+    if (status < 0) {
+        return -1;
+    }
+    if (status == AUV_STATUS_OK) {
+        vc->last = out.diag;
+        memcpy(vc->norms, vc->pre_norms, sizeof vc->norms);
+        vc->has_last = 1;
+        /* SeabedTerms.t_valid: the state's, once a reading was accepted (ccore) */
+        vc->last_tv = st->sb.accepted > 0 ? st->sb.t_valid : NAN_;
+    }
+    cmd = out.delta_c;
+    if (p->sb_enable && vc->mode == BF_CLOSE) { /* bottom.close_fin: climb at SB_CLIMB_DEG */
+        cmd = pitch_loop(p, m->theta, m->q, p->sb_climb_rad);
+        status = 12; /* autopilot.cycle.STATUS_SUPERVISOR */
+    }
+    if (!isfinite(cmd)) {
+        cmd = 0.0;
+    }
+    if (p->supervise) {
+        sup_t *sup = &vc->sup;
+        double est = 0.0, fin = 0.0;
+        const int64_t ev0 = res->ev_count;
+        int64_t j64;
+        int i, r;
+        freshness(sup, vals, t, h);
+        if (p->n_rules > 0) { /* np.maximum.reduce(np.abs(W)): NaN propagates */
+            est = fabs(st->W[0][0]);
+            for (i = 0; i < 3; i++) {
+                for (r = 0; r < p->n_rules; r++) {
+                    const double a = fabs(st->W[i][r]);
+                    if (a > est || isnan(a)) {
+                        est = isnan(est) ? est : a;
+                    }
+                }
+            }
+        }
+        if (fabs(st->E_hat) > est) { /* max(est, abs(E_hat)) */
+            est = fabs(st->E_hat);
+        }
+        act = supervise(p, sup, res, k, t, status, est, vc->has_last ? vc->last.g.z_e : 0.0,
+                        lat, &fin);
+        if (act == 3) {
+            cmd = 0.0;
+        } else if (act != 0) {
+            cmd = fin;
+            status = 12; /* autopilot.cycle.STATUS_SUPERVISOR */
+        }
+        sup->fin_ref = fin_reference(sup->fin_ref, cmd, h, p->fin_lambda_s, p->dc_max);
+        if (sup->has_sensor && sup->sensor_t == t) {
+            sup->fin_trim = trim_update(p, sup->fin_trim, sup->fin_ref, h);
+        }
+        for (j64 = ev0; j64 < res->ev_count && j64 < p->ev_cap; j64++) {
+            p->events[j64 * AUVL_EV_COLS + 5] = (double)sup->basis; /* after the step */
+        }
+    }
+    /* the row (cycle's LogRow) */
+    row[0] = t;
+    row[1] = m->x;
+    row[2] = m->z;
+    row[3] = m->theta;
+    row[4] = m->w;
+    row[5] = m->q;
+    row[6] = fin_meas;
+    row[7] = cmd;
+    row[12] = s_logged;
+    if (vc->has_last) {
+        const auv_diag *d = &vc->last;
+        const auv_guidance *g = &d->g;
+        row[8] = g->x_e;
+        row[9] = g->z_e;
+        row[10] = g->v_e;
+        row[11] = g->q_e;
+        row[13] = m->u;
+        row[14] = g->v_v;
+        row[15] = g->q_d;
+        row[16] = g->s_dot;
+        row[17] = d->A;
+        row[18] = d->delta_0;
+        row[19] = d->delta_1A;
+        row[20] = d->E_sgn;
+        row[21] = d->comp;
+        row[22] = d->delta_ca;
+        row[23] = d->saturated ? 1.0 : 0.0;
+        row[24] = d->E_hat;
+        row[25] = vc->norms[0];
+        row[26] = vc->norms[1];
+        row[27] = vc->norms[2];
+        row[29] = g->x_d;
+        row[30] = g->z_d;
+        row[31] = g->v_d;
+    } else {
+        for (j = 8; j < 12; j++) {
+            row[j] = NAN_;
+        }
+        for (j = 13; j < 28; j++) {
+            row[j] = NAN_;
+        }
+        row[29] = row[30] = row[31] = NAN_;
+    }
+    row[28] = (double)status;
+    row[32] = row[33] = row[34] = row[35] = NAN_; /* bf_mode, alt_hat, b_hat, sb_rejected */
+    if (p->sb_enable) {
+        row[32] = (double)vc->mode;
+        if (vc->has_last) {
+            double rej = 0.0;
+            for (c = 0; c < AUV_SB_N_REJECT; c++) {
+                rej += (double)vc->last.sb.rejected[c];
+            }
+            row[33] = vc->last.sb.alt_hat;
+            row[34] = vc->last.sb.b_under;
+            row[35] = rej;
+        }
+    }
+    *cmd_out = cmd;
+    *act_out = act;
+    return 0;
+}
+
 AUVL_API int64_t auvl_abi(void)
 {
     return (int64_t)sizeof(auvl_spec) * 65536 + (int64_t)sizeof(auvl_result);
@@ -874,15 +1069,11 @@ AUVL_API int64_t auvl_core_abi(void)
 AUVL_API int32_t auvl_run(const auvl_spec *p, const auv_config *cfg, auv_state *st, double *log,
                           auvl_result *res)
 {
-    double y[7], frozen[7], norms[3] = {0.0, 0.0, 0.0}, pre_norms[3] = {0.0, 0.0, 0.0};
+    double y[7], frozen[7];
     double e[6];
     auv_measurement m;
-    auv_output out;
-    auv_diag last;
-    int has_last = 0, has_frozen = 0, has_e = 0, mode = -1;
-    double last_tv = NAN_;
-    sup_t sup;
-    bf_t bf;
+    int has_frozen = 0, has_e = 0, act;
+    vcyc_t vc;
     rng_t rs;
     auv_ranges rng;
     int64_t k, inoise = 0;
@@ -900,9 +1091,7 @@ AUVL_API int32_t auvl_run(const auvl_spec *p, const auv_config *cfg, auv_state *
         return AUVL_END_ARG;
     }
     memset(res, 0, sizeof *res);
-    memset(&last, 0, sizeof last);
-    memset(&sup, 0, sizeof sup);
-    memset(&bf, 0, sizeof bf);
+    vcycle_init(&vc);
     memset(&rs, 0, sizeof rs);
     memset(&rng, 0, sizeof rng);
     for (c = 0; c < AUV_SB_N_BEAMS; c++) {
@@ -915,7 +1104,6 @@ AUVL_API int32_t auvl_run(const auvl_spec *p, const auv_config *cfg, auv_state *
         double vals[6];
         double *row = log + k * AUVL_N_COLS;
         double cmd, s_logged, ze, ve, bt, at;
-        int status, j;
         /* the measurement (closed_loop.run, SensorStream.__call__) */
         if (p->has_sensors && p->freeze == 1 && t >= p->freeze_t) {
             if (!has_frozen) {
@@ -963,145 +1151,36 @@ AUVL_API int32_t auvl_run(const auvl_spec *p, const auv_config *cfg, auv_state *
         m.u = vals[3];
         m.w = vals[4];
         m.q = vals[5];
-        /* the cycle (autopilot.cycle.cycle without the supervisor and bottom following) */
-        s_logged = st->s;
-        if (p->sb_enable) {
-            if (!st->has_sb) {
-                s_logged = m.x; /* the online path's first step puts s at the vehicle's x */
+        /* the range readings of this tick (bottom following) */
+        if (p->sb_enable && p->has_rangers) {
+            if (ranges_step(p, &rs, t, y[0], y[1], y[2], &rng) < 0) {
+                res->end = AUVL_END_ARG;
+                res->rows = k;
+                return AUVL_END_ARG;
             }
-            mode = bottom_mode(p, &bf, res, k, t, has_last, last_tv, last.sb.alt_hat,
-                               last.sb.alt_min, last.sb.rise);
-            if (p->has_rangers) {
-                if (ranges_step(p, &rs, t, y[0], y[1], y[2], &rng) < 0) {
-                    res->end = AUVL_END_ARG;
-                    res->rows = k;
-                    return AUVL_END_ARG;
-                }
-            }
-            rng.mode = (int32_t)mode;
         }
-        if (p->fuzzy) {
-            w_norms(st, p->n_rules, pre_norms); /* Diagnostics.W: the estimates used */
-        }
-        status = p->sb_enable ? auv_step_rng(cfg, st, &m, cfg->h, &rng, &out)
-                              : auv_step(cfg, st, &m, &out);
-        if (status < 0) {
+        /* the cycle (autopilot.cycle.cycle) */
+        if (vcycle(p, cfg, st, &vc, res, k, &m, &rng, NULL, y[6], &cmd, &act, row) < 0) {
             res->end = AUVL_END_ARG;
             res->rows = k;
             return AUVL_END_ARG;
         }
-        if (status == AUV_STATUS_OK) {
-            last = out.diag;
-            memcpy(norms, pre_norms, sizeof norms);
-            has_last = 1;
-            /* SeabedTerms.t_valid: the state's, once a reading was accepted (ccore) */
-            last_tv = st->sb.accepted > 0 ? st->sb.t_valid : NAN_;
-        }
-        cmd = out.delta_c;
-        if (p->sb_enable && mode == BF_CLOSE) { /* bottom.close_fin: climb at SB_CLIMB_DEG */
-            cmd = pitch_loop(p, m.theta, m.q, p->sb_climb_rad);
-            status = 12; /* autopilot.cycle.STATUS_SUPERVISOR */
-        }
-        if (!isfinite(cmd)) {
-            cmd = 0.0;
-        }
-        if (p->supervise) {
-            double est = 0.0, fin = 0.0;
-            const int64_t ev0 = res->ev_count;
-            int64_t j64;
-            int act, i, r;
-            freshness(&sup, vals, t, h);
-            if (p->n_rules > 0) { /* np.maximum.reduce(np.abs(W)): NaN propagates */
-                est = fabs(st->W[0][0]);
-                for (i = 0; i < 3; i++) {
-                    for (r = 0; r < p->n_rules; r++) {
-                        const double a = fabs(st->W[i][r]);
-                        if (a > est || isnan(a)) {
-                            est = isnan(est) ? est : a;
-                        }
-                    }
-                }
-            }
-            if (fabs(st->E_hat) > est) { /* max(est, abs(E_hat)) */
-                est = fabs(st->E_hat);
-            }
-            act = supervise(p, &sup, res, k, t, status, est, has_last ? last.g.z_e : 0.0, &fin);
-            if (act == 3) {
-                cmd = 0.0;
-            } else if (act != 0) {
-                cmd = fin;
-                status = 12; /* autopilot.cycle.STATUS_SUPERVISOR */
-            }
-            sup.fin_ref = fin_reference(sup.fin_ref, cmd, h, p->fin_lambda_s, p->dc_max);
-            if (sup.has_sensor && sup.sensor_t == t) {
-                sup.fin_trim = trim_update(p, sup.fin_trim, sup.fin_ref, h);
-            }
-            for (j64 = ev0; j64 < res->ev_count && j64 < p->ev_cap; j64++) {
-                p->events[j64 * AUVL_EV_COLS + 5] = (double)sup.basis; /* after the step */
-            }
-        }
-        /* the row (cycle's LogRow, then analysis.with_truth) */
-        row[0] = t;
+        s_logged = row[12];
+        /* analysis.with_truth: the measured state into *_meas, the true one in its place */
+        row[36] = m.x;
+        row[37] = m.z;
+        row[38] = m.theta;
+        row[39] = m.w;
+        row[40] = m.q;
         row[1] = y[0];
         row[2] = y[1];
         row[3] = y[2];
         row[4] = y[4];
         row[5] = y[5];
         row[6] = y[6];
-        row[7] = cmd;
-        row[12] = s_logged;
-        if (has_last) {
-            const auv_guidance *g = &last.g;
-            row[8] = g->x_e;
-            row[9] = g->z_e;
-            row[10] = g->v_e;
-            row[11] = g->q_e;
+        if (vc.has_last) {
             row[13] = y[3];
-            row[14] = g->v_v;
-            row[15] = g->q_d;
-            row[16] = g->s_dot;
-            row[17] = last.A;
-            row[18] = last.delta_0;
-            row[19] = last.delta_1A;
-            row[20] = last.E_sgn;
-            row[21] = last.comp;
-            row[22] = last.delta_ca;
-            row[23] = last.saturated ? 1.0 : 0.0;
-            row[24] = last.E_hat;
-            row[25] = norms[0];
-            row[26] = norms[1];
-            row[27] = norms[2];
-            row[29] = g->x_d;
-            row[30] = g->z_d;
-            row[31] = g->v_d;
-        } else {
-            for (j = 8; j < 12; j++) {
-                row[j] = NAN_;
-            }
-            for (j = 13; j < 28; j++) {
-                row[j] = NAN_;
-            }
-            row[29] = row[30] = row[31] = NAN_;
         }
-        row[28] = (double)status;
-        row[32] = row[33] = row[34] = row[35] = NAN_; /* bf_mode, alt_hat, b_hat, sb_rejected */
-        if (p->sb_enable) {
-            row[32] = (double)mode;
-            if (has_last) {
-                double rej = 0.0;
-                for (c = 0; c < AUV_SB_N_REJECT; c++) {
-                    rej += (double)last.sb.rejected[c];
-                }
-                row[33] = last.sb.alt_hat;
-                row[34] = last.sb.b_under;
-                row[35] = rej;
-            }
-        }
-        row[36] = m.x;
-        row[37] = m.z;
-        row[38] = m.theta;
-        row[39] = m.w;
-        row[40] = m.q;
         if (p->truth_path) {
             auv_guidance gt;
             auv_guidance_eval(&cfg->path, s_logged, y[0], y[1], y[2], y[3], y[4], 0.0, 0.0,
