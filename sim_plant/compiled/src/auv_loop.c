@@ -566,6 +566,55 @@ static double refine(const auvl_spec *p, double x, double z, double dx, double d
     return lo + (hi - lo) * (-g_lo) / (g_hi - g_lo);
 }
 
+/* The march of rangers.cast over a SpectralSum seabed, with the same result as evaluating
+ * g(r) = z + dz r - b(x + dx r) at every grid point in turn, but skipping the points where g is
+ * certainly negative. b is mean + sum_i a_i sin(k_i x + p_i), so |b'| <= L = sum_i |a_i k_i| and
+ * dg/dr <= G = dz + |dx| L: from a point r0 with g(r0) = g0 < 0, g stays below -SLACK before
+ * r0 + (-g0 - 2 SLACK) / G. The computed g differs from the exact one by far less than SLACK
+ * (1e-9 m: 40 terms of at most a few metres round at 1e-14 m), so a skipped point's computed g
+ * would have been negative: the first point with g >= 0 is the same point, and the bracket's
+ * lower end (the point before it) is evaluated exactly as the full march evaluates it. */
+#define AUVL_MARCH_SLACK_M 1e-9
+static double march_spectral(const auvl_spec *p, double x, double z, double dx, double dz,
+                             const double *grid, int n, double g0)
+{
+    double lip = 0.0, gmax, r_safe;
+    int i, last = 0; /* the last grid index evaluated (0: r = 0, g0) */
+    double g_last = g0;
+    for (i = 0; i < p->sb_n; i++) {
+        lip += fabs(p->sb_d[i] * p->sb_x[i]);
+    }
+    gmax = (dz + fabs(dx) * lip) * (1.0 + 1e-12) + 1e-300;
+    r_safe = (-g0 - 2.0 * AUVL_MARCH_SLACK_M) / gmax;
+    for (i = 1; i < n; i++) {
+        const double r = grid[i];
+        double g;
+        if (r < r_safe) {
+            continue; /* g(r) < -SLACK: not a hit */
+        }
+        g = z + dz * r - depth_array1(p, x + dx * r);
+        if (g >= 0.0) {
+            /* the bracket's lower end: the point before this one (r = 0: g0, as the full
+             * march starts), evaluated now if it was skipped */
+            double r_lo = 0.0, g_lo = g0;
+            if (i - 1 == last) {
+                if (last > 0) {
+                    r_lo = grid[last];
+                    g_lo = g_last;
+                }
+            } else {
+                r_lo = grid[i - 1];
+                g_lo = z + dz * r_lo - depth_array1(p, x + dx * r_lo);
+            }
+            return refine(p, x, z, dx, dz, r_lo, g_lo, r, g);
+        }
+        last = i;
+        g_last = g;
+        r_safe = r + (-g - 2.0 * AUVL_MARCH_SLACK_M) / gmax;
+    }
+    return NAN_;
+}
+
 /* rangers.cast: the slant range [m] of beam b, NaN for None */
 static double cast(const auvl_spec *p, int b, double x, double z, double theta)
 {
@@ -623,6 +672,9 @@ static double cast(const auvl_spec *p, int b, double x, double z, double theta)
     }
     g_prev = z - b0;
     r_prev = 0.0;
+    if (p->seabed_kind == AUVL_SB_SPECTRAL) {
+        return march_spectral(p, x, z, dx, dz, grid, n, g_prev);
+    }
     for (i = 1; i < n; i++) {
         const double r = grid[i];
         const double g = z + dz * r - depth_array1(p, x + dx * r);
