@@ -17,6 +17,17 @@ summary. Compiled, in C:
   the vertical cycle (:func:`autopilot.cycle.cycle`: the same C code as the 2-D loop's,
   ``vcycle`` in src/auv_loop.c), the supervisor's 2-D triggers and the 3-D ones ROLL, XTRACK,
   MISSION_END (``end_s``) and MISSION_HOLD (``hold``), the rudder logic, the row;
+* per-leg altitudes (``Cycle3Config.altitudes``): one C core configuration per entry (SB_ALT_M
+  the entry's), chosen each step by bisection on the horizontal target's s before the step,
+  the vertical state carried over;
+* the seabed b(x, y) of :mod:`sim_plant.models.seabed2d`: a profile (knots, ``Sinusoid``,
+  ``SpectralSum``), a bilinear grid (``GridDepths``), the plane waves (``PlaneWaves``, rough2d);
+  ``b_true``, ``alt_true``, the contact check;
+* the range beams in 3-D (:func:`sim_plant.models.rangers3.stream3`): ``cast3`` at the whole
+  pose (the march with the knots' or the grid lines' crossings, the bisection), the draws per
+  beam made here before the loop in ``_measure``'s order, rates, latency, noise, dropouts,
+  outliers, lost windows, the DVL's altitude, the link's DISTANCE_SENSOR rounding and the
+  collector (the 2-D loop's code with the 3-D cast);
 * the truth overlay :func:`sim_plant.closed_loop3.with_truth3`.
 
 The summary is computed here from the rows, as run3 does (``summarise``, ``mission_figures``,
@@ -39,8 +50,10 @@ from autopilot.core3d import along_track, make_config3
 from autopilot.cycle3 import Cycle3Config
 from autopilot.params import Params
 from autopilot.path3d import Helix, Lawnmower
+from autopilot.path_waypoints import WaypointPath
 from autopilot.record import LOG_COLUMNS, bottom_summary
 from autopilot.record3 import LOG3_COLUMNS, lateral_summary
+from autopilot.seabed import N_BEAMS
 from autopilot.vehicle6 import Vehicle6, load_vehicle6, yaw_plane_vehicle
 
 from ..analysis import summarise
@@ -54,8 +67,9 @@ from ..closed_loop3 import (
 )
 from ..models.current import Current
 from ..models.plant6 import Plant6, _inverse3
+from ..models.rangers import RangeSensorModel, RangeStream
 from ..models.seabed import HULL_RADIUS_M, Seabed, Sinusoid, SpectralSum
-from ..models.seabed2d import Seabed2D
+from ..models.seabed2d import GridDepths, PlaneWaves, Seabed2D
 from . import loop as _loop
 from .loop import NotCompiled, Result, Spec
 
@@ -66,6 +80,7 @@ N_COLS3 = len(LOG3_COLUMNS)
 _N2 = len(LOG_COLUMNS)
 _END_DOMAIN, _END_ZERODIV = 3, 4
 _CUR_NONE, _CUR_CONSTANT, _CUR_WALK = 0, 1, 2
+_SB3_PROFILE, _SB3_GRID, _SB3_WAVES = 0, 1, 2
 _DP = ct.POINTER(ct.c_double)
 
 #: the plant's reals of auvl_spec3 before the inverse mass matrix, in order
@@ -91,6 +106,12 @@ class Spec3(ct.Structure):
         + [(n, ct.c_int32) for n in ("hold", "h_fuzzy", "h_n_rules", "act_env", "act_mis",
                                      "pad_")]
         + [("fs_roll_rad", ct.c_double), ("fs_xtrack_m", ct.c_double)]
+        + [(n, ct.c_int32) for n in ("sb3_kind", "sb3_nx", "sb3_ny", "sb3_n")]
+        + [(n, _DP) for n in ("sb3_xs", "sb3_ys", "sb3_d", "sb3_amp", "sb3_kx", "sb3_ky",
+                              "sb3_ph")]
+        + [("sb3_mean", ct.c_double), ("beam_stbd", ct.c_double * 5), ("march3", _DP),
+           ("march3_cap", ct.c_int64), ("n_alt", ct.c_int64), ("alt_s", _DP), ("alt_m", _DP),
+           ("alt_cfg", ct.POINTER(ct.c_void_p)), ("alt_k", ct.POINTER(ct.c_int32))]
     )
 
 
@@ -131,24 +152,31 @@ def unsupported3(sc: RunSpec3) -> list[str]:
             bad.append(f"{name} ({what})")
     if sc.servo_faults:
         bad.append("servo_faults")
-    if not isinstance(sc.path, (Lawnmower, Helix)):
-        bad.append(f"path {type(sc.path).__name__} (Lawnmower, Helix only)")
+    if not isinstance(sc.path, (Lawnmower, Helix, WaypointPath)):
+        bad.append(f"path {type(sc.path).__name__} (Lawnmower, Helix, WaypointPath only)")
     sb = sc.seabed
-    if sb is not None and not (isinstance(sb, Seabed2D) and sb.profile is not None
-                               and isinstance(sb.profile, Seabed)):
-        bad.append("seabed (a Seabed2D.from_profile only: not a grid or an analytic field)")
-    elif sb is not None and sb.profile.func is not None and not isinstance(
-            sb.profile.func, (Sinusoid, SpectralSum)):
+    if sb is not None and not isinstance(sb, Seabed2D):
+        bad.append("seabed (a sim_plant.models.seabed2d.Seabed2D only)")
+    elif sb is not None and sb.profile is not None and not isinstance(sb.profile, Seabed):
+        bad.append("seabed profile (a sim_plant.models.seabed.Seabed only)")
+    elif sb is not None and sb.profile is not None and sb.profile.func is not None and not \
+            isinstance(sb.profile.func, (Sinusoid, SpectralSum)):
         bad.append(f"seabed function {type(sb.profile.func).__name__}")
-    if sc.rangers is not None:
-        bad.append("rangers (the 3-D beams of rangers3.stream3: not compiled)")
+    elif sb is not None and sb.grid is not None and not isinstance(sb.grid, GridDepths):
+        bad.append("seabed grid (a GridDepths only)")
+    elif sb is not None and sb.func is not None and not isinstance(sb.func, PlaneWaves):
+        bad.append(f"seabed field {type(sb.func).__name__} (PlaneWaves only)")
+    rg = sc.rangers
+    if rg is not None and not isinstance(rg, RangeSensorModel):
+        bad.append("rangers (a sim_plant.models.rangers.RangeSensorModel only)")
+    elif rg is not None:
+        ids = sorted(b.ident for b in rg.beams)
+        if not set(ids) <= set(range(N_BEAMS)):
+            bad.append(f"range beams {ids} (ids 0-{N_BEAMS - 1})")
     if sc.current is not None and not isinstance(sc.current, Current):
         bad.append("current (a sim_plant.models.current.Current only)")
     if sc.vehicle6 is not None and not isinstance(sc.vehicle6, Vehicle6):
         bad.append("vehicle6 (a Vehicle6 only)")
-    alts = run_altitudes(sc)
-    if alts and len({float(a) for _, a in alts}) > 1:
-        bad.append("altitudes (per-leg altitudes: one vertical configuration only)")
     return bad
 
 
@@ -203,8 +231,17 @@ def _current_into(s3: Spec3, cur: Current | None, dur: float, keep: list) -> Non
     s3.cur_knots, s3.cur_n = knots.ctypes.data_as(_DP), len(knots)
 
 
+class _MarchRoom:
+    """What loop._bottom_into reads of a seabed (``len(xs)``: the march scratch's room for
+    the crossings, beside the beams' grids) for a seabed b(x, y) whose march has its own
+    scratch (a grid, the plane waves: auvl_spec3.march3)."""
+
+    xs: tuple = ()
+
+
 def _vertical_spec(params: Params, sc: RunSpec3, c3, h: float, n: int, keep: list) -> Spec:
-    """The 2-D loop's spec of the vertical cycle (its supervisor and bottom following)."""
+    """The 2-D loop's spec of the vertical cycle (its supervisor, bottom following and the
+    range beams' draws, grids and buffers)."""
     spec = Spec()
     cfg = c3.vert
     spec.h = h
@@ -215,12 +252,79 @@ def _vertical_spec(params: Params, sc: RunSpec3, c3, h: float, n: int, keep: lis
     spec.truth_path = 0 if params.sb_enable else 1
     _loop._supervisor_into(spec, params, cfg)
     spec.supervise = 1 if sc.supervise else 0
-    if sc.seabed is not None:
+    sb = sc.seabed
+    if sb is not None:
         spec.clearance = HULL_RADIUS_M  # seabed2d.contact2d's
-        _loop._seabed_into(spec, sc.seabed.profile, keep)
+        if sb.profile is not None:
+            _loop._seabed_into(spec, sb.profile, keep)
     if params.sb_enable:
-        _loop._bottom_into(spec, params, sc, None, h, n, keep)  # no seabed: no beams
+        room = None if sb is None else sb.profile if sb.profile is not None else _MarchRoom()
+        # RangeStream3's checks are RangeStream's (h, the rates): _bottom_into makes them
+        _loop._bottom_into(spec, params, sc, room, h, n, keep)
     return spec
+
+
+def _seabed3_into(s3: Spec3, sc: RunSpec3, spec: Spec, keep: list) -> None:
+    """A grid or a PlaneWaves seabed's fields (a profile is the vertical spec's), and the
+    beams' lateral direction components with the 3-D march's scratch."""
+    sb = sc.seabed
+    rg = sc.rangers
+    if rg is not None:
+        for i, beam in enumerate(rg.beams):  # rangers3.beam_direction3's stbd
+            s3.beam_stbd[i] = math.sin(beam.tilt_rad) * math.sin(beam.azimuth_rad)
+    if sb is None or sb.profile is not None:
+        s3.sb3_kind = _SB3_PROFILE
+        return
+    n_cross = 0
+    if sb.grid is not None:
+        g = sb.grid
+        xs, ys = (np.ascontiguousarray(a, dtype=float) for a in (g.xs, g.ys))
+        d = np.ascontiguousarray(g.depths, dtype=float)
+        keep += [xs, ys, d]
+        s3.sb3_kind, s3.sb3_nx, s3.sb3_ny = _SB3_GRID, len(xs), len(ys)
+        s3.sb3_xs, s3.sb3_ys, s3.sb3_d = (a.ctypes.data_as(_DP) for a in (xs, ys, d))
+        n_cross = len(xs) + len(ys)
+    else:
+        f = sb.func
+        am, kx, ky, ph = (np.array(v, dtype=float) for v in (f.amps, f.kxs, f.kys, f.phases))
+        keep += [am, kx, ky, ph]
+        s3.sb3_kind, s3.sb3_n, s3.sb3_mean = _SB3_WAVES, len(am), float(f.mean)
+        s3.sb3_amp, s3.sb3_kx, s3.sb3_ky, s3.sb3_ph = (a.ctypes.data_as(_DP)
+                                                       for a in (am, kx, ky, ph))
+    n_grid = max((spec.beam_ngrid[i] for i in range(spec.n_beams)), default=0)
+    march = np.zeros(n_grid + n_cross + 8)
+    keep.append(march)
+    s3.march3, s3.march3_cap = march.ctypes.data_as(_DP), len(march)
+
+
+def _altitudes_into(s3: Spec3, cc: Cycle3Config, params: Params, L, n: int,
+                    keep: list) -> tuple[list[Params], np.ndarray] | None:
+    """Per-leg altitudes (Cycle3Config.alt_s, alt_vert): each entry's SB_ALT_M and C core
+    configuration; the per-step entry array. Returns each entry's parameters and the array of
+    the entry flown per step (None: no altitudes flown). Raises NotCompiled when an entry differs from the run's in more than
+    SB_ALT_M (bottom following's other reals of the vertical spec)."""
+    if not cc.alt_s:
+        return None
+    ents = cc.alt_vert
+    base = [getattr(params.derived if d else params, nm) for nm, d in _loop._SB_PARAMS[1:]]
+    pars = []
+    for e in ents:
+        p_e = e.core.params
+        if [getattr(p_e.derived if d else p_e, nm) for nm, d in _loop._SB_PARAMS[1:]] != base:
+            raise NotCompiled("the compiled 3-D loop does not fly: altitudes whose entries "
+                              "differ in more than SB_ALT_M")
+        pars.append(p_e)
+    cfgs = [L.config(e.core) for e in ents]
+    ptrs = (ct.c_void_p * len(cfgs))(*[ct.addressof(c) for c in cfgs])
+    alt_s = np.array(cc.alt_s, dtype=float)
+    alt_m = np.array([float(p_e.sb_alt_m) for p_e in pars])
+    alt_k = np.zeros(n, dtype=np.int32)
+    keep += [cfgs, ptrs, alt_s, alt_m, alt_k]
+    s3.n_alt = len(ents)
+    s3.alt_s, s3.alt_m = alt_s.ctypes.data_as(_DP), alt_m.ctypes.data_as(_DP)
+    s3.alt_cfg = ct.cast(ptrs, ct.POINTER(ct.c_void_p))
+    s3.alt_k = alt_k.ctypes.data_as(ct.POINTER(ct.c_int32))
+    return pars, alt_k
 
 
 def run_compiled3(sc: RunSpec3) -> RunResult3:
@@ -229,8 +333,9 @@ def run_compiled3(sc: RunSpec3) -> RunResult3:
 
     Raises:
         NotCompiled: ``sc`` uses a feature the compiled 3-D loop does not fly
-            (:func:`unsupported3`).
-        ValueError: as run3: ParamError, PlantError (a bad option or initial state, or the
+            (:func:`unsupported3`), or per-leg altitudes whose entries differ from the run in
+            more than SB_ALT_M.
+        ValueError: as run3 (a range model's rate above the control rate included): ParamError, PlantError (a bad option or initial state, or the
             integration diverged: the same text), VehicleError, Path3DError, a bad duration.
         CompiledUnavailable, autopilot.ccore.CCoreUnavailable: a library is missing.
     """
@@ -244,7 +349,7 @@ def run_compiled3(sc: RunSpec3) -> RunResult3:
     m6 = sc.model6 or v6
     c3 = make_config3(params, sc.path, m6.vertical, yaw_plane_vehicle(m6), sc.disturbance)
     alts = run_altitudes(sc)
-    Cycle3Config(c3, core.step, core.step, sc.supervise, sc.end_s, alts, None, sc.hold)  # checks
+    cc3 = Cycle3Config(c3, core.step, core.step, sc.supervise, sc.end_s, alts, None, sc.hold)
     plant = Plant6(v6, disturbance_scale=sc.disturbance, fin_limit=sc.fin_limit,
                    fin_rate_limit=sc.fin_rate_limit, current=sc.current, couple=sc.couple,
                    k_prop=sc.k_prop)
@@ -272,7 +377,11 @@ def run_compiled3(sc: RunSpec3) -> RunResult3:
     s3.h_n_rules = c3.horiz.basis.n_rules
     s3.act_env, s3.act_mis = int(params.fs_act_env), int(params.fs_act_mis)
     s3.fs_roll_rad, s3.fs_xtrack_m = float(params.derived.fs_roll_rad), float(params.fs_xtrack_m)
+    if sc.rangers is not None and sc.seabed is not None:
+        RangeStream(sc.rangers, sc.seabed, h)  # run3's stream3: its checks (h, the rates)
     spec = _vertical_spec(params, sc, c3, h, n, keep)
+    _seabed3_into(s3, sc, spec, keep)
+    legs = _altitudes_into(s3, cc3, params, L, n, keep)
     # the vertical target at the along-track distance of the first measurement (run3's cs)
     s_v0 = along_track(c3.path, 0.0, ps.x, ps.y)
     data = np.empty((n, N_COLS3))
@@ -300,9 +409,11 @@ def run_compiled3(sc: RunSpec3) -> RunResult3:
     summ["path_length_m"] = sc.path.length
     summ["failsafe_events"] = _loop._events(evs, h)[0] if sc.supervise else []
     alt_set = params.sb_alt_m if (sc.seabed is not None or params.sb_enable) else None
-    mdata = mission_figures(sc, data, params, alt_set, summ)
+    # per-leg altitudes: the mission's own figures take each leg's (run3's rule)
+    varied = len({a for _, a in alts}) > 1 and bool(params.sb_enable)
+    mdata = mission_figures(sc, data, params, None if varied else alt_set, summ)
     if alt_set is not None:
-        bottom_events = _loop._bottom_events(evs, h, params)
+        bottom_events = _bottom_events3(evs, h, params, legs)
         collision_t = res.t_end if end == _loop.END_COLLISION else None
         if collision_t is not None:
             x, y, z = state3[0], state3[1], state3[2]
@@ -315,6 +426,20 @@ def run_compiled3(sc: RunSpec3) -> RunResult3:
                                    collision_t))
     summ.update(lateral_summary(mdata, h, params.h_fin_dc_max_deg, alt_set))
     return RunResult3(sc, LOG3_COLUMNS, data, summ)
+
+
+def _bottom_events3(evs: np.ndarray, h: float, params: Params,
+                    legs: tuple[list[Params], np.ndarray] | None) -> list[str]:
+    """The bottom-following mode's transitions worded as autopilot.bottom does, each with the
+    parameters of the leg it happened on (its SB_ALT_M: CLOSE's threshold)."""
+    if legs is None:
+        return _loop._bottom_events(evs, h, params)
+    alt_pars, alt_k = legs
+    out = []
+    for row in evs:
+        if int(row[1]) == _loop._EV_BOTTOM:
+            out += _loop._bottom_events(row[None, :], h, alt_pars[int(alt_k[int(row[0])])])
+    return out
 
 
 def _raise_end(end: int, res: Result, y: np.ndarray) -> None:

@@ -1,13 +1,14 @@
 """Issue 25: the 3-D cycle flies per-leg altitudes (autopilot.cycle3.Cycle3Config.altitudes).
 
-A WaypointPath of three 45 m legs (two 90 deg corners, 10 m fillets) flown by run3 with the
+A WaypointPath of three 45 m legs (two 90 deg corners, 10 m fillets) flown with the
 altitudes ((-inf, 5), (s_wp1, 8), (s_wp2, 4)) m above the seabed (``RunSpec3.altitudes``), over
 a flat and a rough seabed with ArduSub's ranges: on each leg's second half the true altitude is
 within 0.5 m of that leg's, the climb and the descent between the legs are flown within the
 online path's slope limit SB_SLOPE_DEG (the vehicle's flight-path angle a few degrees beyond it,
-the pitch far inside FS_PITCH_DEG, no failsafe), without overshoot, and without collision; the
-C core flies it bit for bit as Python. Plus the configuration's own rules (the altitude's
-configs, bad tables refused, no altitudes = today's cycle)."""
+the pitch far inside FS_PITCH_DEG, no failsafe), without overshoot, and without collision (flown
+by the compiled 3-D loop, sim_plant.compiled.loop3); Python flies it bit for bit as the C core.
+Plus the configuration's own rules (the altitude's configs, bad tables refused, no altitudes =
+today's cycle)."""
 
 from __future__ import annotations
 
@@ -26,6 +27,7 @@ from autopilot.vehicle6 import load_vehicle6, yaw_plane_vehicle
 from sim_plant.closed_loop3 import RunSpec3, run3
 from sim_plant.models.rangers import ARDUSUB_OUTLIERS
 from sim_plant.models.seabed2d import make_seabed2d
+from tests.support.compiled import run_compiled3
 
 COL = {c: i for i, c in enumerate(LOG3_COLUMNS)}
 PATH = WaypointPath(((0.0, 0.0), (45.0, 0.0), (45.0, 45.0), (0.0, 45.0)), 10.0)
@@ -35,14 +37,21 @@ PARAMS = {"SB_ENABLE": 1, "SB_ALT_M": 5.0}
 P = Params(PARAMS)
 
 
-def _spec(seabed: str, step_fn=None) -> RunSpec3:
+#: the bit-for-bit check's duration [s]: past both switches (s_wp[2] at about 67 s)
+BITS_S = 75.0
+
+
+def _spec(seabed: str, step_fn=None, duration_s: float | None = None) -> RunSpec3:
     return RunSpec3(PATH, params=PARAMS, seabed=make_seabed2d(seabed), rangers=ARDUSUB_OUTLIERS,
-                    altitudes=ALTS, step_fn=step_fn)
+                    altitudes=ALTS, step_fn=step_fn, duration_s=duration_s)
 
 
 @pytest.fixture(scope="module")
 def flown() -> dict:
-    return {sb: run3(_spec(sb)) for sb in ("flat2d", "rough2d")}
+    """The legs flown by the compiled 3-D loop (the vehicle is what the tests below check; the
+    Python cycle flies them in test_python_flies_the_legs_bit_for_bit_as_the_compiled_loop)."""
+    fly = run_compiled3()
+    return {sb: fly(_spec(sb)) for sb in ("flat2d", "rough2d")}
 
 
 @pytest.mark.parametrize("seabed", ["flat2d", "rough2d"])
@@ -82,14 +91,14 @@ def test_the_climb_and_descent_stay_within_the_pitch_limits(flown, seabed) -> No
     assert math.degrees(np.max(np.abs(theta))) < 30.0 < P.fs_pitch_deg
 
 
-def test_the_c_core_flies_the_legs_bit_for_bit(flown) -> None:
-    from tests.support.cbuild import require_c_core
-
-    require_c_core(module=False)
-    from autopilot import ccore
-
-    c = run3(_spec("rough2d", ccore.make_c_step))
-    py = flown["rough2d"]
+def test_python_flies_the_legs_bit_for_bit_as_the_compiled_loop() -> None:
+    """The Python cycle and core (run3, autopilot.core.step) fly the legs as the C core does:
+    the same rows as the compiled loop (itself byte-equal to run3 with the C core,
+    tests/sim/test_compiled_loop3.py), over rough2d, both switches included."""
+    c = run_compiled3()(_spec("rough2d", duration_s=BITS_S))
+    py = run3(_spec("rough2d", duration_s=BITS_S))
+    s = py.data[:, COL["s_h"]]
+    assert s[-1] > SW[2]  # both switches flown
     assert py.data.shape == c.data.shape
     assert np.array_equal(py.data, c.data, equal_nan=True)
 

@@ -1,6 +1,8 @@
 """The 3-D closed loop on the vehicle (issue 24): the 6-DOF plant flown by both planes' laws.
 Checked on what the vehicle does: its track, depth, roll, altitude; its reproduction of the
-vertical plane; byte-identical logs run after run."""
+vertical plane; byte-identical logs run after run. The vehicle is flown by the compiled loops
+(sim_plant.compiled: byte-equal to the Python loops with the C core, tests/sim/
+test_compiled_loop*.py); the byte-identical log is the Python loop's against the compiled one."""
 
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ from autopilot.params import Params
 from autopilot.path import StraightPath
 from autopilot.path3d import Lawnmower
 from autopilot.record3 import LOG3_COLUMNS
-from sim_plant.closed_loop import RunSpec, run
+from sim_plant.closed_loop import RunSpec
 from sim_plant.closed_loop3 import RunSpec3, run3, write_outputs3
 from sim_plant.models.current import Current
 
@@ -22,9 +24,27 @@ SHORT = Lawnmower(2, 60.0, 45.0, 20.0)  # the issue's 20 m turns, shorter lines
 COL = {c: i for i, c in enumerate(LOG3_COLUMNS)}
 
 
+def _compiled():
+    """sim_plant.compiled's loops (``loop``: 2-D, ``loop3``: 3-D; byte-equal to the Python
+    loops with the C core, tests/sim/test_compiled_loop*.py), their libraries built; a missing
+    compiler skips (fails in CI)."""
+    from tests.support import require
+    from tests.support.cbuild import require_c_core
+
+    require_c_core(module=False)
+    from sim_plant.compiled import loop, loop3
+
+    try:
+        loop3._lib()
+    except loop.CompiledUnavailable as exc:
+        require.missing(str(exc))
+    return loop, loop3
+
+
 @pytest.fixture(scope="module")
 def short_run():
-    return run3(RunSpec3(SHORT, current=Current(0.2, 90.0)))
+    """The survey flown by the compiled 3-D loop (the vehicle is what the tests check)."""
+    return _compiled()[1].run_compiled3(RunSpec3(SHORT, current=Current(0.2, 90.0)))
 
 
 def test_the_vehicle_flies_the_survey_lines_and_the_turn(short_run) -> None:
@@ -48,9 +68,12 @@ def test_the_vehicle_flies_the_survey_lines_and_the_turn(short_run) -> None:
     assert s["rudder"]["cmd_reversals_per_s"] < 0.5 and s["rudder"]["fin_travel_deg_s"] < 5.0
 
 
-def test_the_3d_log_is_byte_identical_run_after_run(short_run, tmp_path) -> None:
-    a = write_outputs3(short_run, tmp_path / "a") / "log.csv"
-    b = write_outputs3(run3(RunSpec3(SHORT, current=Current(0.2, 90.0))), tmp_path / "b")
+def test_the_3d_log_is_byte_identical_run_after_run(tmp_path) -> None:
+    """The Python 3-D loop (run3, the Python core) writes the same log.csv as the compiled one
+    (the C core), and so run after run: this file's run of the Python loop (20 s of it)."""
+    sc = RunSpec3(SHORT, current=Current(0.2, 90.0), duration_s=20.0)
+    a = write_outputs3(_compiled()[1].run_compiled3(sc), tmp_path / "a") / "log.csv"
+    b = write_outputs3(run3(sc), tmp_path / "b")
     assert a.read_bytes() == (b / "log.csv").read_bytes()
     assert a.read_text().splitlines()[0] == ",".join(LOG3_COLUMNS)
 
@@ -59,10 +82,12 @@ def test_the_vertical_plane_alone_reproduces_the_2d_run() -> None:
     """A straight +x leg, no lateral motion, no current, no propeller torque: the 6-DOF plant
     and the 3-D cycle fly Case I's depth approach as the 2-D loop does, to 1e-9 m (xi = s_h +
     (x - s_h) is x to rounding)."""
+    loop, loop3 = _compiled()  # both compiled loops (each byte-equal to its Python loop)
     p3 = Lawnmower(1, 200.0, 0.0, 10.0, 20.0)
-    r3 = run3(RunSpec3(p3, initial=(0.0, 0.0, 15.0, 0.0, 0.0), duration_s=60.0, k_prop=False))
-    r2 = run(RunSpec(initial=(0.0, 15.0, 0.0), duration_s=60.0, path=StraightPath(0.0, 20.0),
-                     supervise=True))
+    r3 = loop3.run_compiled3(RunSpec3(p3, initial=(0.0, 0.0, 15.0, 0.0, 0.0), duration_s=60.0,
+                                      k_prop=False))
+    r2 = loop.run_compiled(RunSpec(initial=(0.0, 15.0, 0.0), duration_s=60.0,
+                                   path=StraightPath(0.0, 20.0), supervise=True))
     d3, d2 = r3.data, r2.data
     for name in ("x", "z", "theta", "w", "q", "delta", "delta_c", "z_e"):
         i = COL[name]
@@ -103,8 +128,9 @@ def test_both_fins_are_quiet_following_a_rough_seabed_through_a_turn() -> None:
     from sim_plant.models.rangers import ARDUSUB_OUTLIERS
     from sim_plant.models.seabed2d import make_seabed2d
 
-    res = run3(RunSpec3(SHORT, current=Current(0.2, 90.0), seabed=make_seabed2d("rough2d"),
-                        rangers=ARDUSUB_OUTLIERS, params={"SB_ENABLE": 1, "SB_ALT_M": 5.0}))
+    res = _compiled()[1].run_compiled3(RunSpec3(
+        SHORT, current=Current(0.2, 90.0), seabed=make_seabed2d("rough2d"),
+        rangers=ARDUSUB_OUTLIERS, params={"SB_ENABLE": 1, "SB_ALT_M": 5.0}))
     d, s = res.data, res.summary
     assert s["collisions"] == 0 and s["min_altitude_m"] > 4.5
     t = d[:, COL["t"]]

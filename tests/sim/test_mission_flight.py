@@ -3,7 +3,9 @@
 The 10-item WPL survey (tests/data/survey.waypoints: home, 8 waypoints at 5 m above the seabed
 with ArduSub's 2 m acceptance radius, NAV_LAND) flown in lockstep over rough2d with ArduSub's
 range model and a 0.2 m/s cross current: every waypoint passed within its radius, the legs at
-their altitude, no collision, and at the end the dive ends: the vehicle surfaces."""
+their altitude, no collision, and at the end the dive ends: the vehicle surfaces. The survey is
+flown by the compiled 3-D loop (sim_plant.compiled.loop3, byte-equal to run3 with the C core:
+tests/sim/test_compiled_loop3.py), the RTL mission by the Python one."""
 
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ from sim_plant.closed_loop3 import RunSpec3, run3
 from sim_plant.models.current import Current
 from sim_plant.models.rangers import ARDUSUB_OUTLIERS
 from sim_plant.models.seabed2d import make_seabed2d
+from tests.support.compiled import run_compiled3
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 WPL = DATA / "survey.waypoints"
@@ -31,11 +34,13 @@ COL = {c: i for i, c in enumerate(LOG3_COLUMNS)}
 
 @pytest.fixture(scope="module")
 def flown():
+    """The survey flown by the compiled 3-D loop (the vehicle's figures are what this file
+    checks; the Python loop flies the RTL mission below)."""
     fc = FlightConfig(model="6dof", mission=str(WPL))
     mf = fc.mission_flight()
-    res = run3(RunSpec3(mf.path, params=fc.core_params(), seabed=make_seabed2d("rough2d"),
-                        rangers=ARDUSUB_OUTLIERS, current=Current(0.2, 90.0), end_s=mf.end_s,
-                        mission=mf))
+    res = run_compiled3()(RunSpec3(mf.path, params=fc.core_params(),
+                                    seabed=make_seabed2d("rough2d"), rangers=ARDUSUB_OUTLIERS,
+                                    current=Current(0.2, 90.0), end_s=mf.end_s, mission=mf))
     return mf, res
 
 
@@ -130,7 +135,9 @@ def test_rtl_surfaces_and_returns_home(tmp_path) -> None:
     """NAV_RETURN_TO_LAUNCH is ArduSub's "surface and return": the dive ends where the return
     starts (MISSION_END, the surface), the horizontal law flies the leg home at the surface,
     then circles there (autopilot.mission RTL_LOITER_S). Checked on the vehicle: at the surface
-    on the way home, within the acceptance radius of home, then near it (the circles)."""
+    on the way home, within the acceptance radius of home, then near it (the circles).
+    Flown by the Python 3-D loop (run3, the C core's step): this file's run of the Python
+    closed loop on a mission."""
     from autopilot import ccore
     from autopilot.geodetic import degE7, ned_to_geodetic
     from autopilot.mission import MissionItem

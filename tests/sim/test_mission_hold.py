@@ -2,8 +2,8 @@
 the supervisor's MISSION_HOLD, RunSpec3.hold).
 
 The 10-item survey of tests/data/survey.waypoints (5 m above rough2d, ArduSub's ranges) is
-flown for 30 s; then the same mission is flown on from that state, held (a second run3 from the
-first one's last state, hold=True): MISSION_HOLD at once (action FS_ACT_MIS, the surface),
+flown for 30 s; then the same mission is flown on from that state, held (a second run from the
+first one's last state, hold=True; both by the compiled 3-D loop, sim_plant.compiled.loop3): MISSION_HOLD at once (action FS_ACT_MIS, the surface),
 the rudder command 0 on every row (the vehicle does not fly the path: it circles under the
 propeller's heel), the vehicle climbing all the way from ~20 m to z <= FS_SURF_Z_M within 65 s
 (the SURFACE action's climb at FS_SURF_PTCH_DEG), no collision, no FAILSAFE."""
@@ -19,9 +19,10 @@ import pytest
 from autopilot.flight_config import FlightConfig
 from autopilot.params import Params
 from autopilot.record3 import LOG3_COLUMNS
-from sim_plant.closed_loop3 import RunSpec3, run3
+from sim_plant.closed_loop3 import RunSpec3
 from sim_plant.models.rangers import ARDUSUB_OUTLIERS
 from sim_plant.models.seabed2d import make_seabed2d
+from tests.support.compiled import run_compiled3
 
 WPL = Path(__file__).resolve().parents[1] / "data" / "survey.waypoints"
 COL = {c: i for i, c in enumerate(LOG3_COLUMNS)}
@@ -31,18 +32,21 @@ SURFACE_WITHIN_S = 65.0
 
 @pytest.fixture(scope="module")
 def held():
+    """Both flights by the compiled 3-D loop (what the vehicle does is what this file checks;
+    the Python cycle's hold is compared with it in tests/sim/test_compiled_loop3.py)."""
     fc = FlightConfig(model="6dof", mission=str(WPL))
     mf = fc.mission_flight()
     sb = make_seabed2d("rough2d")
+    fly = run_compiled3()
 
     def spec(**kw) -> RunSpec3:
         return RunSpec3(mf.path, params=fc.core_params(), seabed=sb, rangers=ARDUSUB_OUTLIERS,
                         end_s=mf.end_s, mission=mf, **kw)
 
-    before = run3(spec(duration_s=30.0))
+    before = fly(spec(duration_s=30.0))
     last = before.data[-1]
     init = tuple(float(last[COL[c]]) for c in ("x", "y", "z", "theta", "psi"))
-    after = run3(spec(duration_s=70.0, initial=init, hold=True))
+    after = fly(spec(duration_s=70.0, initial=init, hold=True))
     return Params(fc.core_params()), before, after
 
 

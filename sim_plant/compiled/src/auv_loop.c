@@ -615,22 +615,15 @@ static double march_spectral(const auvl_spec *p, double x, double z, double dx, 
     return NAN_;
 }
 
-/* rangers.cast: the slant range [m] of beam b, NaN for None */
-static double cast(const auvl_spec *p, int b, double x, double z, double theta)
+/* rangers.cast's march over the profile from (x, z), b0 = b(x) > z, along (dx, dz) (dz >= 0):
+ * the slant range [m] of beam b, NaN for None, -1 when the scratch is too small. The 3-D loop's
+ * casts over a profile seabed (rangers3.cast3) share it with their own direction. */
+static double cast_ray(const auvl_spec *p, int b, double x, double z, double b0, double dx,
+                       double dz)
 {
-    const double b0 = auvl_seabed_depth(p, x);
-    const double st_ = sin(theta), ct_ = cos(theta);
-    const double fwd = p->beam_fwd[b], cb = p->beam_cb[b];
-    const double dx = ct_ * fwd + st_ * cb, dz = -st_ * fwd + ct_ * cb;
     const double *grid = p->beam_grid[b];
     int n = p->beam_ngrid[b], i;
     double g_prev, r_prev;
-    if (z >= b0) {
-        return 0.0;
-    }
-    if (dz < 0.0) {
-        return NAN_;
-    }
     if (p->seabed_kind == AUVL_SB_KNOTS && dx != 0.0) {
         /* np.union1d(grid, (inside - x) / dx), inside: the knots strictly between x and the
          * ray's end: a merge of two sorted lists without repeats */
@@ -687,6 +680,36 @@ static double cast(const auvl_spec *p, int b, double x, double z, double theta)
     return NAN_;
 }
 
+/* rangers.cast: the slant range [m] of beam b, NaN for None */
+static double cast(const auvl_spec *p, int b, double x, double z, double theta)
+{
+    const double b0 = auvl_seabed_depth(p, x);
+    const double st_ = sin(theta), ct_ = cos(theta);
+    const double fwd = p->beam_fwd[b], cb = p->beam_cb[b];
+    const double dx = ct_ * fwd + st_ * cb, dz = -st_ * fwd + ct_ * cb;
+    if (z >= b0) {
+        return 0.0;
+    }
+    if (dz < 0.0) {
+        return NAN_;
+    }
+    return cast_ray(p, b, x, z, b0, dx, dz);
+}
+
+/* The true slant range [m] of beam b at the pose ctx points to (NaN: none; < 0: a scratch too
+ * small): the 2-D loop's cast2 (rangers.cast), the 3-D loop's cast3 (rangers3.cast3). */
+typedef double (*auvl_cast_fn)(const auvl_spec *p, int b, const void *ctx);
+
+typedef struct {
+    double x, z, theta;
+} pose2_t;
+
+static double cast2(const auvl_spec *p, int b, const void *ctx)
+{
+    const pose2_t *q = (const pose2_t *)ctx;
+    return cast(p, b, q->x, q->z, q->theta);
+}
+
 /* the range stream's state (RangeStream) and the link's collector (ranges.RangeCollector) */
 typedef struct {
     int64_t next_n[5], n_meas[5];
@@ -710,8 +733,8 @@ static int lost_at(const auvl_spec *p, double t)
 
 /* RangeStream._measure of beam b at t: the range [m], NaN for no return; 0: ok, -1: the draws
  * ran out (a defect of loop.py) */
-static int measure(const auvl_spec *p, rng_t *rs, int b, double t, double x, double z,
-                   double theta, double *out)
+static int measure(const auvl_spec *p, rng_t *rs, int b, double t, auvl_cast_fn cast_fn,
+                   const void *pose, double *out)
 {
     const double *d;
     double dt, r;
@@ -723,7 +746,7 @@ static int measure(const auvl_spec *p, rng_t *rs, int b, double t, double x, dou
     dt = rs->has_last[b] ? t - rs->t_last[b] : 1.0 / p->beam_rate[b];
     rs->t_last[b] = t;
     rs->has_last[b] = 1;
-    r = cast(p, b, x, z, theta);
+    r = cast_fn(p, b, pose);
     if (r < 0.0) {
         return -1; /* the march scratch was too small */
     }
@@ -797,10 +820,10 @@ static void deliver(rng_t *rs, const double *e, double t)
     rs->col_any = 1;
 }
 
-/* one control step of the stream at t with the true pose, delivered readings into rng
- * (RangeCollector.take; no reading: NaN ranges, ages 0). -1: a buffer ran out. */
-static int ranges_step(const auvl_spec *p, rng_t *rs, double t, double x, double z,
-                       double theta, auv_ranges *rng)
+/* one control step of the stream at t with the true pose (cast_fn's), delivered readings into
+ * rng (RangeCollector.take; no reading: NaN ranges, ages 0). -1: a buffer ran out. */
+static int ranges_step(const auvl_spec *p, rng_t *rs, double t, auvl_cast_fn cast_fn,
+                       const void *pose, auv_ranges *rng)
 {
     int b, dvl_beams = 0, has_short = 0;
     double shortest = 0.0;
@@ -813,7 +836,7 @@ static int ranges_step(const auvl_spec *p, rng_t *rs, double t, double x, double
     for (b = 0; b < p->n_beams; b++) {
         if (t + p->rg_eps >= (double)rs->next_n[b] / p->beam_rate[b]) {
             double r;
-            if (measure(p, rs, b, t, x, z, theta, &r) < 0) {
+            if (measure(p, rs, b, t, cast_fn, pose, &r) < 0) {
                 return -1;
             }
             rs->next_n[b] = (int64_t)floor((t + p->rg_eps) * p->beam_rate[b]) + 1;
@@ -1205,7 +1228,8 @@ AUVL_API int32_t auvl_run(const auvl_spec *p, const auv_config *cfg, auv_state *
         m.q = vals[5];
         /* the range readings of this tick (bottom following) */
         if (p->sb_enable && p->has_rangers) {
-            if (ranges_step(p, &rs, t, y[0], y[1], y[2], &rng) < 0) {
+            const pose2_t pose = {y[0], y[1], y[2]};
+            if (ranges_step(p, &rs, t, cast2, &pose, &rng) < 0) {
                 res->end = AUVL_END_ARG;
                 res->rows = k;
                 return AUVL_END_ARG;

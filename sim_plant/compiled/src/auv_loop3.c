@@ -229,6 +229,274 @@ static int ground_velocity(const auvl_spec3 *p, double t, const double s[14], do
     return 0;
 }
 
+/* ---- the seabed b(x, y) (sim_plant.models.seabed2d) ---- */
+
+/* bisect.bisect_right(a[0..n), x): the number of a[i] <= x (NaN: n, as Python's) */
+static int bisect_right_(const double *a, int n, double x)
+{
+    int lo = 0, hi = n;
+    while (lo < hi) {
+        const int mid = (lo + hi) / 2;
+        if (x < a[mid]) {
+            hi = mid;
+        } else {
+            lo = mid + 1;
+        }
+    }
+    return lo;
+}
+
+/* bisect.bisect_left(a[0..n), x): the number of a[i] < x */
+static int bisect_left_(const double *a, int n, double x)
+{
+    int lo = 0, hi = n;
+    while (lo < hi) {
+        const int mid = (lo + hi) / 2;
+        if (a[mid] < x) {
+            lo = mid + 1;
+        } else {
+            hi = mid;
+        }
+    }
+    return lo;
+}
+
+/* GridDepths.__call__: bilinear in the cell, constant beyond the edges (its .array at one point
+ * is the same operations: searchsorted "right" is bisect_right, np.clip is min(max())) */
+static double grid_depth(const auvl_spec3 *p, double x, double y)
+{
+    const double *xs = p->sb3_xs, *ys = p->sb3_ys, *r0, *r1;
+    const int nx = p->sb3_nx, ny = p->sb3_ny;
+    int i = bisect_right_(xs, nx, x) - 1, j = bisect_right_(ys, ny, y) - 1;
+    double tx, ty;
+    i = i < 0 ? 0 : i; /* min(max(i, 0), n - 2) */
+    i = i > nx - 2 ? nx - 2 : i;
+    j = j < 0 ? 0 : j;
+    j = j > ny - 2 ? ny - 2 : j;
+    tx = (x - xs[i]) / (xs[i + 1] - xs[i]);
+    tx = 0.0 > tx ? 0.0 : tx; /* min(max(tx, 0.0), 1.0), Python's max / min */
+    tx = 1.0 < tx ? 1.0 : tx;
+    ty = (y - ys[j]) / (ys[j + 1] - ys[j]);
+    ty = 0.0 > ty ? 0.0 : ty;
+    ty = 1.0 < ty ? 1.0 : ty;
+    r0 = p->sb3_d + (int64_t)i * ny;
+    r1 = r0 + ny;
+    return ((1.0 - tx) * ((1.0 - ty) * r0[j] + ty * r0[j + 1])
+            + tx * ((1.0 - ty) * r1[j] + ty * r1[j + 1]));
+}
+
+/* PlaneWaves.__call__ (its .array adds the components in the same order from the mean) */
+static double waves_depth(const auvl_spec3 *p, double x, double y)
+{
+    double s = p->sb3_mean;
+    int i;
+    for (i = 0; i < p->sb3_n; i++) {
+        s += p->sb3_amp[i] * sin(p->sb3_kx[i] * x + p->sb3_ky[i] * y + p->sb3_ph[i]);
+    }
+    return s;
+}
+
+/* Seabed2D.depth: b(x, y) [m] (a profile: the vertical spec's b(x); NaN: no seabed) */
+static double depth3(const auvl_spec3 *p, const auvl_spec *v, double x, double y)
+{
+    switch (p->sb3_kind) {
+    case AUVL3_SB_GRID:
+        return grid_depth(p, x, y);
+    case AUVL3_SB_WAVES:
+        return waves_depth(p, x, y);
+    default:
+        return auvl_seabed_depth(v, x);
+    }
+}
+
+static int has_seabed3(const auvl_spec3 *p, const auvl_spec *v)
+{
+    return p->sb3_kind != AUVL3_SB_PROFILE || v->seabed_kind != AUVL_SB_NONE;
+}
+
+/* ---- the range beams in 3-D (sim_plant.models.rangers3) ---- */
+
+typedef struct {
+    const auvl_spec3 *p3;
+    double x, y, z, phi, theta, psi;
+} pose3_t;
+
+/* rangers3._refine3 */
+static double refine3(const auvl_spec3 *p, const auvl_spec *v, double x, double y, double z,
+                      double dx, double dy, double dz, double lo, double g_lo, double hi,
+                      double g_hi)
+{
+    while (hi - lo > 1e-4) {
+        const double mid = 0.5 * (lo + hi);
+        const double g = z + dz * mid - depth3(p, v, x + dx * mid, y + dy * mid);
+        if (g >= 0.0) {
+            hi = mid;
+            g_hi = g;
+        } else {
+            lo = mid;
+            g_lo = g;
+        }
+    }
+    return lo + (hi - lo) * (-g_lo) / (g_hi - g_lo);
+}
+
+/* The crossings of one grid axis (rangers3._crossings): the axis values strictly between p0
+ * and p0 + d r_max, as ranges (a - p0) / d, increasing: (*i0, *nc) and the direction give
+ * them; *nc 0: none (or d == 0). */
+static void axis_crossings(const double *a, int n, double p0, double d, double r_max, int *i0,
+                           int *nc)
+{
+    double p_end, lo, hi;
+    int first, last;
+    *i0 = 0;
+    *nc = 0;
+    if (d == 0.0) {
+        return;
+    }
+    p_end = p0 + d * r_max;
+    lo = d > 0 ? p0 : p_end;
+    hi = d > 0 ? p_end : p0;
+    first = bisect_right_(a, n, lo); /* a > lo */
+    last = bisect_left_(a, n, hi);   /* a < hi: before it */
+    if (last > first) {
+        *i0 = first;
+        *nc = last - first;
+    }
+}
+
+/* the k-th crossing, in increasing range, of the axis a's (i0, nc) run */
+static double crossing_at(const double *a, int i0, int nc, int k, double p0, double d)
+{
+    const int kk = d > 0 ? i0 + k : i0 + nc - 1 - k;
+    return (a[kk] - p0) / d;
+}
+
+/* rangers3.cast3 over a grid or the plane waves: the march (its grid merged with the grid
+ * lines crossed, np.union1d), the first bracket refined (refine3). NaN for None, -1 when the
+ * scratch is too small. Over the plane waves the march skips the points where g is certainly
+ * negative, as the 2-D loop's march_spectral: |d b / d r| <= sum_i |a_i (kx_i dx + ky_i dy)|. */
+static double cast3_field(const auvl_spec3 *p, const auvl_spec *v, int b, double x, double y,
+                          double z, double b0, double dx, double dy, double dz)
+{
+    const double *grid = v->beam_grid[b];
+    int n = v->beam_ngrid[b], i;
+    double g_prev = z - b0, r_prev = 0.0;
+    if (p->sb3_kind == AUVL3_SB_GRID) {
+        const double r_max = v->beam_rmax[b];
+        int ix0, nxc, iy0, nyc;
+        axis_crossings(p->sb3_xs, p->sb3_nx, x, dx, r_max, &ix0, &nxc);
+        axis_crossings(p->sb3_ys, p->sb3_ny, y, dy, r_max, &iy0, &nyc);
+        if (nxc + nyc > 0) {
+            int ia = 0, ib = 0, ic = 0, m = 0;
+            double *out = p->march3;
+            if ((int64_t)n + nxc + nyc > p->march3_cap) {
+                return -1.0; /* a defect of loop3.py */
+            }
+            while (ia < n || ib < nxc || ic < nyc) {
+                const double va = ia < n ? grid[ia] : (double)INFINITY;
+                const double vb = ib < nxc ? crossing_at(p->sb3_xs, ix0, nxc, ib, x, dx)
+                                           : (double)INFINITY;
+                const double vc = ic < nyc ? crossing_at(p->sb3_ys, iy0, nyc, ic, y, dy)
+                                           : (double)INFINITY;
+                double w;
+                if (ia < n && va <= vb && va <= vc) {
+                    w = va;
+                    ia++;
+                } else if (ib < nxc && vb <= vc) {
+                    w = vb;
+                    ib++;
+                } else {
+                    w = vc;
+                    ic++;
+                }
+                if (m == 0 || w != out[m - 1]) {
+                    out[m++] = w;
+                }
+            }
+            grid = out;
+            n = m;
+        }
+        for (i = 1; i < n; i++) {
+            const double r = grid[i];
+            const double g = z + dz * r - grid_depth(p, x + dx * r, y + dy * r);
+            if (g >= 0.0) {
+                return refine3(p, v, x, y, z, dx, dy, dz, r_prev, g_prev, r, g);
+            }
+            r_prev = r;
+            g_prev = g;
+        }
+        return NAN_;
+    }
+    {
+        double lip = 0.0, gmax, r_safe, g_last = g_prev;
+        int last = 0;
+        for (i = 0; i < p->sb3_n; i++) {
+            lip += fabs(p->sb3_amp[i] * (p->sb3_kx[i] * dx + p->sb3_ky[i] * dy));
+        }
+        gmax = (dz + lip) * (1.0 + 1e-12) + 1e-300;
+        r_safe = (-g_prev - 2.0 * AUVL_MARCH_SLACK_M) / gmax;
+        for (i = 1; i < n; i++) {
+            const double r = grid[i];
+            double g;
+            if (r < r_safe) {
+                continue; /* g(r) < -SLACK: not a hit */
+            }
+            g = z + dz * r - waves_depth(p, x + dx * r, y + dy * r);
+            if (g >= 0.0) {
+                double r_lo = 0.0, g_lo = g_prev;
+                if (i - 1 == last) {
+                    if (last > 0) {
+                        r_lo = grid[last];
+                        g_lo = g_last;
+                    }
+                } else {
+                    r_lo = grid[i - 1];
+                    g_lo = z + dz * r_lo - waves_depth(p, x + dx * r_lo, y + dy * r_lo);
+                }
+                return refine3(p, v, x, y, z, dx, dy, dz, r_lo, g_lo, r, g);
+            }
+            last = i;
+            g_last = g;
+            r_safe = r + (-g - 2.0 * AUVL_MARCH_SLACK_M) / gmax;
+        }
+        return NAN_;
+    }
+}
+
+/* rangers3.cast3: the slant range [m] of beam b from the whole pose (NaN for None; < 0: a
+ * scratch too small), the direction of beam_direction3 (roll, then pitch, then yaw) */
+static double cast3(const auvl_spec *v, int b, const void *ctx)
+{
+    const pose3_t *q = (const pose3_t *)ctx;
+    const auvl_spec3 *p = q->p3;
+    const double x = q->x, y = q->y, z = q->z;
+    const double b0 = depth3(p, v, x, y);
+    const double fwd = v->beam_fwd[b], stbd = p->beam_stbd[b], cb = v->beam_cb[b];
+    double sf, cf, vy, vz, st, ct, vx, dz, sp, cp, dx, dy;
+    if (z >= b0) {
+        return 0.0;
+    }
+    sf = sin(q->phi);
+    cf = cos(q->phi);
+    vy = cf * stbd - sf * cb;
+    vz = sf * stbd + cf * cb;
+    st = sin(q->theta);
+    ct = cos(q->theta);
+    vx = ct * fwd + st * vz;
+    dz = -st * fwd + ct * vz;
+    sp = sin(q->psi);
+    cp = cos(q->psi);
+    dx = cp * vx - sp * vy;
+    dy = sp * vx + cp * vy;
+    if (dz < 0.0) {
+        return NAN_;
+    }
+    if (p->sb3_kind == AUVL3_SB_PROFILE) { /* b(x, y) = b(x): rangers.cast's march */
+        return cast_ray(v, b, x, z, b0, dx, dz);
+    }
+    return cast3_field(p, v, b, x, y, z, b0, dx, dy, dz);
+}
+
 AUVL_API int64_t auvl_abi3(void)
 {
     return (int64_t)sizeof(auvl_spec3);
@@ -241,8 +509,11 @@ AUVL_API int32_t auvl_run3(const auvl_spec3 *p, const auvl_spec *v, const auv_co
     double y[14], vg[3];
     double psi_u = NAN_, xi_st = NAN_, h_w1 = 0.0, pre_w[3] = {0.0, 0.0, 0.0};
     auv_diag lasth;
-    int has_h = 0, c;
+    int has_h = 0, c, has_sb;
+    double b_next = NAN_; /* b(x, y) after the last step (its contact check's) */
     vcyc_t vc;
+    rng_t rs;
+    auvl_spec vv; /* the vertical spec of the step (SB_ALT_M: its leg's) */
     auv_ranges rng;
     auvl_lat lat;
     const auv_hpath *hp;
@@ -250,7 +521,8 @@ AUVL_API int32_t auvl_run3(const auvl_spec3 *p, const auvl_spec *v, const auv_co
     const int64_t n = p ? p->n_steps : 0;
     const double h = p ? p->h : 0.0;
     if (!p || !v || !cfg_v || !st_v || !cfg_h || !st_h || !log || !state3 || !res
-        || p->n_sub < 1 || cfg_h->path.user == NULL) {
+        || p->n_sub < 1 || cfg_h->path.user == NULL || (p->n_alt > 0 && (!p->alt_s || !p->alt_m
+                                                                      || !p->alt_cfg))) {
         if (res) {
             res->end = AUVL_END_ARG;
         }
@@ -261,6 +533,9 @@ AUVL_API int32_t auvl_run3(const auvl_spec3 *p, const auvl_spec *v, const auv_co
     memset(&lasth, 0, sizeof lasth);
     memset(&lat, 0, sizeof lat);
     vcycle_init(&vc);
+    memset(&rs, 0, sizeof rs);
+    vv = *v;
+    has_sb = has_seabed3(p, v);
     memset(&rng, 0, sizeof rng);
     for (c = 0; c < AUV_SB_N_BEAMS; c++) {
         rng.r[c] = NAN_;
@@ -279,14 +554,33 @@ AUVL_API int32_t auvl_run3(const auvl_spec3 *p, const auvl_spec *v, const auv_co
         double s_h, psi_new, xi, rud, h_status, cmd, lat2, xi_t, ye_t, ze, ve;
         auv_measurement mh, mv;
         auv_output oh;
+        const auv_config *cfg_k = cfg_v;
         int sh, act, e, only_end, i;
         if (ground_velocity(p, t, y, vg) < 0) {
             res->end = AUVL_END_ARG;
             res->rows = k;
             return AUVL_END_ARG;
         }
+        /* the range readings of this tick (run3: rangers3.stream3 at the true pose, through
+         * the link's encoding into the collector) */
+        if (v->sb_enable && v->has_rangers) {
+            const pose3_t pose = {p, y[0], y[1], y[2], y[3], y[4], y[5]};
+            if (ranges_step(&vv, &rs, t, cast3, &pose, &rng) < 0) {
+                res->end = AUVL_END_ARG;
+                res->rows = k;
+                return AUVL_END_ARG;
+            }
+        }
         /* cycle3: the horizontal step (core3d.horizontal_step) */
         s_h = st_h->s;
+        if (p->n_alt > 0) { /* the leg of the virtual target's s before the step */
+            const int jj = bisect_right_(p->alt_s, (int)(p->n_alt - 1), s_h);
+            cfg_k = p->alt_cfg[jj];
+            vv.sb_alt_m = p->alt_m[jj];
+            if (p->alt_k) {
+                p->alt_k[k] = jj;
+            }
+        }
         psi_new = isfinite(mpsi) ? auv_unwrap(psi_u, mpsi) : mpsi;
         mh.t = t;
         mh.x = mx;
@@ -335,7 +629,7 @@ AUVL_API int32_t auvl_run3(const auvl_spec3 *p, const auvl_spec *v, const auv_co
         lat.phi = y[3];
         lat.y_e = has_h ? lasth.g.z_e : 0.0;
         lat.mission_end = s_h >= p->end_s;
-        if (vcycle(v, cfg_v, st_v, &vc, res, k, &mv, &rng, &lat, y[12], &cmd, &act, row) < 0) {
+        if (vcycle(&vv, cfg_k, st_v, &vc, res, k, &mv, &rng, &lat, y[12], &cmd, &act, row) < 0) {
             res->end = AUVL_END_ARG;
             res->rows = k;
             return AUVL_END_ARG;
@@ -429,8 +723,8 @@ AUVL_API int32_t auvl_run3(const auvl_spec3 *p, const auvl_spec *v, const auv_co
         }
         row[41] = ze;
         row[42] = ve;
-        if (v->seabed_kind != AUVL_SB_NONE) { /* a profile seabed: b(x, y) = b(x) */
-            row[43] = auvl_seabed_depth(v, y[0]);
+        if (has_sb) { /* Seabed2D.depth(x, y): the contact check's of the last step, same state */
+            row[43] = k > 0 ? b_next : depth3(p, v, y[0], y[1]);
             row[44] = row[43] - y[2];
         } else {
             row[43] = row[44] = NAN_;
@@ -457,8 +751,10 @@ AUVL_API int32_t auvl_run3(const auvl_spec3 *p, const auvl_spec *v, const auv_co
             res->t_end = t + h;
             break;
         }
-        if (v->seabed_kind != AUVL_SB_NONE
-            && y[2] + v->clearance >= auvl_seabed_depth(v, y[0])) { /* seabed2d.contact2d */
+        if (has_sb) {
+            b_next = depth3(p, v, y[0], y[1]);
+        }
+        if (has_sb && y[2] + v->clearance >= b_next) { /* seabed2d.contact2d */
             res->end = AUVL_END_COLLISION;
             res->t_end = (double)(k + 1) * h;
             break;

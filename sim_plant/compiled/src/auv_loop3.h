@@ -56,12 +56,39 @@ typedef struct {
     int32_t act_env, act_mis;      /**< FS_ACT_ENV, FS_ACT_MIS */
     int32_t pad_;
     double fs_roll_rad, fs_xtrack_m;
+    /* the seabed b(x, y) when it is not a profile (sim_plant.models.seabed2d.Seabed2D's grid or
+     * func; a profile is the vertical spec's seabed_kind, b(x, y) = b(x)) */
+    int32_t sb3_kind;              /**< AUVL3_SB_* */
+    int32_t sb3_nx, sb3_ny;        /**< the grid's axes (GridDepths.xs, ys) */
+    int32_t sb3_n;                 /**< the plane waves' components */
+    const double *sb3_xs, *sb3_ys; /**< m, strictly increasing */
+    const double *sb3_d;           /**< m, depths (nx, ny), row-major: d[i ny + j] = b(xs[i], ys[j]) */
+    const double *sb3_amp, *sb3_kx, *sb3_ky, *sb3_ph; /**< PlaneWaves' (m, rad/m, rad/m, rad) */
+    double sb3_mean;               /**< m, PlaneWaves.mean */
+    /* the range beams in 3-D (rangers3.beam_direction3): sin(tilt) sin(azimuth) per beam (the
+     * vertical spec holds sin(tilt) cos(azimuth), cos(tilt), the grids and the draws) */
+    double beam_stbd[5];
+    double *march3;                /**< scratch of the march: its grid with the lines crossed */
+    int64_t march3_cap;
+    /* per-leg altitudes (autopilot.cycle3.Cycle3Config.altitudes, alt_s, alt_vert): n_alt
+     * entries (0: none, the vertical spec and cfg_v throughout); the entry flown at a step is
+     * bisect_right(alt_s, s_h) on the horizontal target's s before the step */
+    int64_t n_alt;
+    const double *alt_s;           /**< m, (n_alt - 1) s_h0 after the first */
+    const double *alt_m;           /**< m, (n_alt) the entries' SB_ALT_M */
+    const auv_config *const *alt_cfg; /**< (n_alt) the entries' vertical core configuration */
+    int32_t *alt_k;                /**< (n_steps) the entry flown at each step (NULL: none) */
 } auvl_spec3;
+
+/** Seabed kinds beyond the profile (auvl_spec3.sb3_kind). */
+enum { AUVL3_SB_PROFILE = 0, AUVL3_SB_GRID = 1, AUVL3_SB_WAVES = 2 };
 
 /** Fly spec3->n_steps control steps from spec3->x0: the vertical cycle with v (its supervisor,
  *  bottom following, events; its plant and sensor fields are not used: a 3-D measurement is
  *  exact), the vertical core cfg_v / st_v, the horizontal core cfg_h / st_h (its path a
- *  horizontal curve: cfg_h->path.user is the auv_hpath). log: (n_steps, AUVL3_N_COLS) doubles,
+ *  horizontal curve: cfg_h->path.user is the auv_hpath; with per-leg altitudes each step flies
+ *  spec3->alt_cfg[entry] on st_v instead of cfg_v, and v's SB_ALT_M the entry's), the range
+ *  beams of v over the seabed b(x, y) in 3-D. log: (n_steps, AUVL3_N_COLS) doubles,
  *  res->rows of them written; res->state[0..6] the plant's (x, y, z, phi, theta, psi, u) and
  *  state3[14] the whole state at the end. Returns res->end (AUVL_END_*, AUVL3_END_*). */
 AUVL_API int32_t auvl_run3(const auvl_spec3 *spec3, const auvl_spec *v, const auv_config *cfg_v,
