@@ -41,7 +41,11 @@ WARN   := -std=c99 -Wall -Wextra -Werror -pedantic -Wconversion -Wdouble-promoti
 # sin/cos are not merged into sincos so that the same libm entry points as CPython are used.
 FPFLAGS := -ffp-contract=off -fno-builtin-sin -fno-builtin-cos -fno-builtin-sinf \
            -fno-builtin-cosf
-CFLAGS ?= -O2
+# The host builds (libraries, tests, bench) at -O3: the same IEEE operations as -O2 (no
+# -ffast-math, -ffp-contract=off above: GCC vectorises no floating-point reduction without
+# -fassociative-math), checked bit for bit by make test and tests/c/; the field preset's step
+# 7,900 -> 6,700 instructions (callgrind). The Cortex-M4F builds use M4FLAGS (-Os), not this.
+CFLAGS ?= -O3
 ALLCFLAGS := $(WARN) $(FPFLAGS) $(CFLAGS) -Iinclude -Isrc
 LDLIBS := -lm
 
@@ -184,8 +188,8 @@ ifeq ($(HAVE_ARM),yes)
 	@echo "== stack usage per function (bytes, -fstack-usage) =="
 	@cat $(M4SU) | sed 's/^.*src\///' | sort -t'	' -k2 -n -r
 	@printf 'max frame: '; cat $(M4SU) | awk -F'\t' '{ if ($$2+0 > m) { m = $$2+0; f = $$1 } } END { print m " bytes (" f ")" }'
-	@echo "worst call chain auv_step -> auv_step_dt -> auv_step_rng -> one of: auv_guidance_eval -> auv_path_frame -> derivs; auv_sb_update -> auv_sb_find; auv_sb_target -> auv_sb_lookup_cell -> auv_sb_find; auv_basis_memberships or auv_w_all_finite (+ libm):"
-	@cat $(M4SU) | awk -F'\t' 'function mx(a, b) { return a > b ? a : b } /:auv_step\t/ {a0=$$2} /:auv_step_dt\t/ {a1=$$2} /:auv_step_rng\t/ {a2=$$2} /:auv_guidance_eval\t/ {b=$$2} /:auv_path_frame\t/ {c=$$2} /_derivs\t/ {d=mx(d, $$2)} /:auv_basis_memberships\t/ {e=$$2} /:auv_w_all_finite\t/ {wp=$$2} /:auv_sb_update\t/ {su=$$2} /:auv_sb_find\t/ {sf=$$2} /:auv_sb_target\t/ {st=$$2} /:auv_sb_lookup_cell\t/ {sl=$$2} END { a = a0+a1+a2; g = a+b+c+d; f = a+mx(e, wp); s = a+mx(su+sf, st+sl+sf); w = mx(mx(g, f), s); printf "  guidance chain %d bytes, fuzzy chain %d bytes, seabed chain %d bytes, worst %d bytes (excluding libm)\n", g, f, s, w }'
+	@echo "worst call chain auv_step -> auv_step_dt -> auv_step_rng -> one of: auv_guidance_eval -> auv_path_frame -> derivs; auv_sb_update -> auv_sb_find; auv_sb_target -> auv_sb_lookup_cell -> auv_sb_find; auv_basis_memberships or auv_w_finite -> auv_w_all_finite (+ libm; 0 where inlined):"
+	@cat $(M4SU) | awk -F'\t' 'function mx(a, b) { return a > b ? a : b } /:auv_step\t/ {a0=$$2} /:auv_step_dt\t/ {a1=$$2} /:auv_step_rng\t/ {a2=$$2} /:auv_guidance_eval\t/ {b=$$2} /:auv_path_frame\t/ {c=$$2} /_derivs\t/ {d=mx(d, $$2)} /:auv_basis_memberships\t/ {e=$$2} /:auv_w_all_finite\t/ {wp=wp+$$2} /:auv_w_finite\t/ {wp=wp+$$2} /:auv_sb_update\t/ {su=$$2} /:auv_sb_find\t/ {sf=$$2} /:auv_sb_target\t/ {st=$$2} /:auv_sb_lookup_cell\t/ {sl=$$2} END { a = a0+a1+a2; g = a+b+c+d; f = a+mx(e, wp); s = a+mx(su+sf, st+sl+sf); w = mx(mx(g, f), s); printf "  guidance chain %d bytes, fuzzy chain %d bytes, seabed chain %d bytes, worst %d bytes (excluding libm)\n", g, f, s, w }'
 	@$(ARM_CC) $(WARN) $(FPFLAGS) $(M4FLAGS) -Iinclude -Isrc tests/m4_main.c $(M4SRCS) -flto -specs=nano.specs -specs=nosys.specs -nostartfiles -Wl,--gc-sections -Wl,-e,main -o $(B)/m4/auv_m4.elf -lm
 	@echo "== linked image: core + newlib libm + a minimal main (config + state in .bss) =="
 	@$(ARM_SIZE) $(B)/m4/auv_m4.elf

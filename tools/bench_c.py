@@ -1,14 +1,15 @@
 #!/usr/bin/env python3
 """Benchmark of the C core beside the Python core.
 
-Prints, for the saturated controller (default parameters, 27 rules):
+Prints, for the saturated controller (default parameters = the field preset, 27 rules):
   * ns per step of the C core on the host (firmware_c/build/bench_double, median of repeats),
   * us per step of the Python core in the same run (same synthetic inputs), and the ratio,
   * instructions per step of the C core from valgrind --tool=callgrind (difference of two run
     lengths, so start-up is excluded),
   * the Cortex-M4F figures of `make m4-report` (flash = text + data, static RAM = data + bss of
     a minimal image holding one config and one state, worst stack chain).
-Goals: < 1 us per step on the host; M4 under 16 KiB flash and 4 KiB RAM.
+Goals: < 1 us per step on the host and under 10,000 instructions per step (issue 26); M4 under
+16 KiB flash and 4 KiB RAM.
 
     python tools/bench_c.py [--steps 200000] [--repeats 7] [--json out.json]
 """
@@ -28,6 +29,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 FW = ROOT / "firmware_c"
+#: instructions per step of the field preset's saturated step (issue 26)
+INSTR_GOAL = 10_000
 
 
 def make(*targets: str) -> subprocess.CompletedProcess:
@@ -120,8 +123,9 @@ def main(argv=None) -> int:
         i1, i2 = callgrind_instr(n1), callgrind_instr(n2)
         if i1 is not None and i2 is not None:
             res["callgrind_instr_per_step"] = (i2 - i1) / (n2 - n1)
-            print(f"callgrind: {res['callgrind_instr_per_step']:.0f} instructions/step "
-                  f"(({i2} - {i1}) / {n2 - n1}, libm included)")
+            n = res["callgrind_instr_per_step"]
+            print(f"callgrind: {n:.0f} instructions/step (({i2} - {i1}) / {n2 - n1}, libm "
+                  f"included)  goal < {INSTR_GOAL}: {'met' if n < INSTR_GOAL else 'NOT met'}")
         else:
             print("callgrind: could not parse valgrind output")
     else:

@@ -1,5 +1,6 @@
 /* The autopilot core (autopilot/core.py): configuration, initial state and the step function,
  * statement by statement in the order of operations of the Python reference. */
+#include <float.h>
 #include "auv_internal.h"
 
 AUV_STATIC_ASSERT(AUV_HIST_LEN == 7, hist_len);
@@ -97,37 +98,43 @@ void auv_state_init(const auv_config *cfg, auv_state *st, auv_real s0)
     }
 }
 
-/* Rule-by-rule generation of xi without storing it: an odometer over the membership indices
- * (last input fastest) with prefix products p[k+1] = p[k] * m[k][d[k]], p[0] = 1.0, which
- * gives every xi_r with exactly the operations of fuzzy.py's Kronecker loop. */
+/* Rule-by-rule generation of xi without storing it. The rules come in blocks of n_mf, one rule
+ * per membership of the last input (the fastest): an odometer over the other inputs' indices
+ * with prefix products p[k+1] = p[k] * m[k][d[k]], p[0] = 1.0, is the block's prefix p[n_in - 1],
+ * and xi_r = p[n_in - 1] * m[n_in - 1][j] for the block's j-th rule: exactly the operations of
+ * fuzzy.py's Kronecker loop, with the odometer advanced once per block (not once per rule). */
 typedef struct {
-    int n_in, n_mf;
+    int n_odo, n_mf; /* n_odo = n_in - 1: the inputs the odometer runs over */
     int d[AUV_N_FUZZY_INPUTS];
-    auv_real p[AUV_N_FUZZY_INPUTS + 1];
+    auv_real p[AUV_N_FUZZY_INPUTS];
 } auv_rule_iter;
 
 static void auv_rule_first(auv_rule_iter *it, const auv_basis *b,
                            const auv_real m[AUV_N_FUZZY_INPUTS][AUV_MAX_MF])
 {
     int k;
-    it->n_in = b->n_in;
+    it->n_odo = b->n_in - 1;
     it->n_mf = b->n_mf;
     it->p[0] = AUV_R(1.0);
-    for (k = 0; k < it->n_in; k++) {
+    for (k = 0; k < it->n_odo; k++) {
         it->d[k] = 0;
         it->p[k + 1] = it->p[k] * m[k][0];
     }
 }
 
+/* The next block's prefix it->p[it->n_odo]. */
 static void auv_rule_next(auv_rule_iter *it, const auv_real m[AUV_N_FUZZY_INPUTS][AUV_MAX_MF])
 {
-    int k = it->n_in - 1;
+    int k = it->n_odo - 1;
+    if (k < 0) {
+        return; /* one input: one block */
+    }
     while (k > 0 && it->d[k] == it->n_mf - 1) {
         it->d[k] = 0;
         k--;
     }
-    it->d[k]++; /* past the last rule only d[0] overflows; never read then */
-    for (; k < it->n_in; k++) {
+    it->d[k]++; /* past the last block only d[0] overflows; never read then */
+    for (; k < it->n_odo; k++) {
         it->p[k + 1] = it->p[k] * m[k][it->d[k] < it->n_mf ? it->d[k] : 0];
     }
 }
@@ -168,26 +175,78 @@ static AUV_NOINLINE auv_real auv_w_update(auv_real w_old, auv_real h, auv_real r
 }
 
 /* Whether every updated estimate (auv_w_update with these rates) of the n_rules is finite
- * (Python: np.isfinite(W_new).all()): the check again when the anti-windup changed the rates
- * after pass 1 of the fuzzy step had checked the law's. */
+ * (Python: np.isfinite(W_new).all()), element by element. */
 static int auv_w_all_finite(const auv_basis *b, const auv_state *st,
                             const auv_real mf[AUV_N_FUZZY_INPUTS][AUV_MAX_MF],
                             const auv_real rate[AUV_N_W], auv_real h, auv_real hs, int leak,
                             auv_real proj)
 {
     auv_rule_iter it;
-    int r, i;
+    const auv_real *ml = mf[b->n_in - 1];
+    const int nm = b->n_mf;
+    int r, j, i;
     auv_rule_first(&it, b, mf);
-    for (r = 0; r < b->n_rules; r++) {
-        const auv_real xr = it.p[it.n_in];
-        for (i = 0; i < AUV_N_W; i++) {
-            if (!auv_isfinite(auv_w_update(st->W[i][r], h, rate[i], xr, hs, leak, proj))) {
-                return 0;
+    for (r = 0; r < b->n_rules; r += nm) {
+        const auv_real pb = it.p[it.n_odo];
+        for (j = 0; j < nm; j++) {
+            const auv_real xr = pb * ml[j];
+            for (i = 0; i < AUV_N_W; i++) {
+                if (!auv_isfinite(auv_w_update(st->W[i][r + j], h, rate[i], xr, hs, leak,
+                                               proj))) {
+                    return 0;
+                }
             }
         }
         auv_rule_next(&it, mf);
     }
     return 1;
+}
+
+/* Far below the largest real: the bound of auv_w_finite. */
+#ifdef AUV_REAL_FLOAT
+#define AUV_W_SAFE (FLT_MAX / 16.0f)
+#else
+#define AUV_W_SAFE (DBL_MAX / 16.0)
+#endif
+
+/* auv_w_all_finite, without the pass over the rules when a bound proves the answer (1).
+ * norm[i] is the computed |w_i| (sqrt of the computed sum of squares of row i, pass 1).
+ * Proof that 1 here means every update is finite, so the result is auv_w_all_finite's:
+ * - every membership checked in [0, 1] (a NaN fails the test): each xi_r is a product of such
+ *   numbers from 1.0, and a rounded product of two numbers in [0, 1] is in [0, 1] (rounding is
+ *   monotone and 0, 1 are representable), so 0 <= xi_r <= 1;
+ * - |w| <= max(1, 2 norm[i]) <= 2 norm[i] + 1 for every element w of row i: a sum of
+ *   non-negative rounded terms is at least each term (monotone rounding), a rounded w^2 >= 1 is
+ *   at least w^2 (1 - u), the rounded square root loses (1 - u) again, and (1 - u)^(-3/2) < 2
+ *   (u the unit roundoff); norm[i] not finite fails the bound below;
+ * - so with R = |rate[i]| and H = |hs| every exact intermediate of w + h (rate xi) [- hs w] is
+ *   at most W + h R + H W = W (1 + H) + h R with W = 2 norm[i] + 1, of which the computed bound
+ *   below is within a factor (1 + u)^4 (non-negative terms); the computed intermediates are
+ *   within (1 + u)^4 of their exact values; so each is below 2 * 2 * AUV_W_SAFE < the largest
+ *   real: no overflow, every operand finite, hence no inf and no NaN (no inf - inf, no 0 inf);
+ *   the projection clips a finite number to a finite one. A NaN or inf in rate, hs, h or the
+ *   norms makes the bound NaN or inf and fails the test (then the exact check decides). */
+static int auv_w_finite(const auv_basis *b, const auv_state *st,
+                        const auv_real mf[AUV_N_FUZZY_INPUTS][AUV_MAX_MF],
+                        const auv_real rate[AUV_N_W], auv_real h, auv_real hs, int leak,
+                        auv_real proj, const auv_real norm[AUV_N_W])
+{
+    const auv_real H = AUV_R(1.0) + R_FABS(hs);
+    int k, j, i, fast = 1;
+    for (k = 0; k < b->n_in; k++) {
+        for (j = 0; j < b->n_mf; j++) {
+            if (!(mf[k][j] >= AUV_R(0.0) && mf[k][j] <= AUV_R(1.0))) {
+                fast = 0;
+            }
+        }
+    }
+    for (i = 0; i < AUV_N_W; i++) {
+        const auv_real bound = (AUV_R(2.0) * norm[i] + AUV_R(1.0)) * H + h * R_FABS(rate[i]);
+        if (!(bound <= AUV_W_SAFE)) {
+            fast = 0;
+        }
+    }
+    return fast ? 1 : auv_w_all_finite(b, st, mf, rate, h, hs, leak, proj);
 }
 
 int8_t auv_step(const auv_config *cfg, auv_state *st, const auv_measurement *m,
@@ -382,8 +441,9 @@ int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement 
         auv_real nn[AUV_N_W] = {AUV_R(0.0), AUV_R(0.0), AUV_R(0.0)};
         auv_real rate[AUV_N_W], sg, hs, proj_w, phi, sigma;
         auv_rule_iter it;
-        int k, r, i, leak, aw, frozen, ok_w;
-        const int nr = b->n_rules;
+        int k, r, i, j, leak, aw, frozen, ok_w;
+        const int nr = b->n_rules, nm = b->n_mf;
+        const auv_real *ml = mf[b->n_in - 1]; /* the last input's memberships (auv_rule_iter) */
 
         sig[0] = g.z_e;
         sig[1] = g.v_e - g.v_v;
@@ -404,18 +464,16 @@ int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement 
         hs = h * sigma;
         proj_w = p[AUV_P_ROB_PROJ_W];
 
-        /* pass 1: y = W xi, the norms of W, and whether every estimate updated at these rates
-         * is finite (ok_w); row by row, each sum in rule order */
-        ok_w = 1;
+        /* pass 1: y = W xi and the norms of W; row by row, each sum in rule order */
         auv_rule_first(&it, b, (const auv_real(*)[AUV_MAX_MF])mf);
-        for (r = 0; r < nr; r++) {
-            const auv_real xr = it.p[it.n_in];
-            for (i = 0; i < AUV_N_W; i++) {
-                const auv_real wi = st->W[i][r];
-                y[i] += wi * xr;
-                nn[i] += wi * wi;
-                if (!auv_isfinite(auv_w_update(wi, h, rate[i], xr, hs, leak, proj_w))) {
-                    ok_w = 0;
+        for (r = 0; r < nr; r += nm) {
+            const auv_real pb = it.p[it.n_odo];
+            for (j = 0; j < nm; j++) {
+                const auv_real xr = pb * ml[j];
+                for (i = 0; i < AUV_N_W; i++) {
+                    const auv_real wi = st->W[i][r + j];
+                    y[i] += wi * xr;
+                    nn[i] += wi * wi;
                 }
             }
             auv_rule_next(&it, (const auv_real(*)[AUV_MAX_MF])mf);
@@ -453,9 +511,10 @@ int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement 
             delta_c = delta_ca;
         }
         /* anti-windup (beyond the paper): conditional integration while (30) clips: ROB_AW >= 1
-         * stops w0, w1 and E_hat, ROB_AW = 2 also w2 of (34). Pass 1 checked the law's rates:
-         * then pass 2 checks the effective ones. A non-finite w1 rate (q_e A overflowed) is
-         * refused whatever the anti-windup or the projection would make of it, as in Python. */
+         * stops w0, w1 and E_hat, ROB_AW = 2 also w2 of (34). Every estimate updated at the
+         * rates in effect must be finite (auv_w_finite: a bound, else element by element). A
+         * non-finite w1 rate (q_e A overflowed) is refused whatever the anti-windup or the
+         * projection would make of it, as in Python. */
         ok = auv_isfinite(rate[1]);
         aw = (int)p[AUV_P_ROB_AW];
         frozen = saturated && aw != 0;
@@ -464,9 +523,9 @@ int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement 
             if (aw >= 2) {
                 rate[2] = AUV_R(0.0);
             }
-            ok_w = auv_w_all_finite(b, st, (const auv_real(*)[AUV_MAX_MF])mf, rate, h, hs, leak,
-                                    proj_w);
         }
+        ok_w = auv_w_finite(b, st, (const auv_real(*)[AUV_MAX_MF])mf, rate, h, hs, leak, proj_w,
+                            dg->w_norm);
         /* (22) / (34), Euler; E_hat + 0.0 while frozen */
         E_new = E_hat + (frozen ? AUV_R(0.0) : h * R_FABS(q_e) / p[AUV_P_ADAP_ETA2]);
         if (leak) {
@@ -479,12 +538,16 @@ int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement 
         }
         ok = ok && ok_w && ok_f && auv_isfinite(delta_c) && ok_s && auv_isfinite(E_new);
         if (ok) {
-            /* pass 3: commit the estimates (same operations as the check) */
+            /* pass 2: commit the estimates (the operations of the check) */
             auv_rule_first(&it, b, (const auv_real(*)[AUV_MAX_MF])mf);
-            for (r = 0; r < nr; r++) {
-                const auv_real xr = it.p[it.n_in];
-                for (i = 0; i < AUV_N_W; i++) {
-                    st->W[i][r] = auv_w_update(st->W[i][r], h, rate[i], xr, hs, leak, proj_w);
+            for (r = 0; r < nr; r += nm) {
+                const auv_real pb = it.p[it.n_odo];
+                for (j = 0; j < nm; j++) {
+                    const auv_real xr = pb * ml[j];
+                    for (i = 0; i < AUV_N_W; i++) {
+                        st->W[i][r + j] = auv_w_update(st->W[i][r + j], h, rate[i], xr, hs,
+                                                       leak, proj_w);
+                    }
                 }
                 auv_rule_next(&it, (const auv_real(*)[AUV_MAX_MF])mf);
             }

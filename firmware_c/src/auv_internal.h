@@ -48,9 +48,11 @@ static inline float auv_nearbyintf(float x)
 #define R_TAN tan
 #endif
 
-/* A helper kept out of line (one copy of its code for several call sites: flash on the
- * Cortex-M4F); a plain static function for a compiler without the GNU attribute. */
-#if defined(__GNUC__)
+/* A helper kept out of line (one copy of its code for several call sites) where flash matters:
+ * the ARM (Cortex-M4F) builds. On the host it is a plain static function the compiler may
+ * inline (the same operations: no effect on any result; auv_w_update's calls cost about 500
+ * instructions a step of the field preset on x86-64 otherwise). */
+#if defined(__GNUC__) && defined(__arm__)
 #define AUV_NOINLINE __attribute__((noinline))
 #else
 #define AUV_NOINLINE
