@@ -65,7 +65,7 @@ from autopilot.vehicle import VehicleError
 from autopilot.vehicle6 import Vehicle6, load_vehicle6
 
 from .. import closed_loop3
-from ..closed_loop3 import RunSpec3, run3, write_outputs3
+from ..closed_loop3 import RunResult3, RunSpec3, run3, write_outputs3
 from ..models.current import Current
 from ..models.plant6 import Plant6
 from ..models.rangers import ARDUSUB_OUTLIERS
@@ -75,7 +75,7 @@ from .feasibility import FIN_MARGIN_FRAC, assess
 __all__ = ["MISSION_PATH", "ABLATIONS", "TERM_GROUPS", "LAT_COEFFS", "VERT_COEFFS",
            "FIN_COEFFS", "Draw", "DropPlant6", "mission_spec", "draw", "vehicle_of",
            "feasibility", "turn_rate_full", "scenario_spec", "figures", "judge",
-           "coupling_terms", "nominal", "campaign_stats", "report_text", "c_core_available", "Job", "fly", "run_study", "write_report", "replay", "main"]
+           "coupling_terms", "nominal", "campaign_stats", "report_text", "c_core_available", "Job", "fly", "run_study", "write_report", "replay", "main", "CORES", "DEFAULT_CORE", "fly3"]
 
 #: the mission's path: legs, leg length, spacing, turn radius [m]
 MISSION_PATH = (4, 100.0, 50.0, 20.0)
@@ -220,13 +220,37 @@ def nominal() -> Vehicle6:
     return load_vehicle6()
 
 
+#: The cores a run may fly: ``compiled`` (the default: the whole closed loop in C,
+#: sim_plant.compiled.loop3.run_compiled3, byte-equal to run3 with the C core; a run it refuses,
+#: such as an ablation's plant variant, is flown by run3 with the C core), ``c`` (run3 with the
+#: C core's step), ``python`` (run3 with the Python core, the reference)
+CORES: tuple[str, ...] = ("compiled", "c", "python")
+DEFAULT_CORE = "compiled"
+
+
 def _step_fn(core: str) -> Callable | None:
-    """The C core's factory for ``core == "c"`` (autopilot.ccore.make_c_step), else None."""
-    if core != "c":
+    """The C core's factory for ``core`` "c" or "compiled" (autopilot.ccore.make_c_step), else
+    None (the Python core)."""
+    if core not in ("c", "compiled"):
         return None
     from autopilot.ccore import make_c_step
 
     return lambda cfg: make_c_step(cfg)
+
+
+def fly3(spec: RunSpec3, core: str = DEFAULT_CORE) -> tuple[RunResult3, str]:
+    """Fly ``spec`` (built with ``core``'s step function) with ``core`` (CORES); returns the
+    result and what flew it ("compiled", or "run3" when the compiled loop refused the spec or
+    was not asked for)."""
+    if core == "compiled":
+        from ..compiled.loop import NotCompiled
+        from ..compiled.loop3 import run_compiled3
+
+        try:
+            return run_compiled3(spec), "compiled"
+        except NotCompiled:
+            pass
+    return run3(spec), "run3"
 
 
 def mission_spec(path: tuple = MISSION_PATH, *, core: str = "python",
@@ -483,7 +507,7 @@ class Job:
     name: str = ""
     index: int = -1
     seed: int = DEFAULT_SEED
-    core: str = "python"
+    core: str = DEFAULT_CORE
     quick: bool = False
     out: str | None = None
     plots: bool = False
@@ -518,10 +542,11 @@ def fly(job: Job) -> dict:
         terms = frozenset(t for g in groups for t in TERM_GROUPS[g][0])
     if terms:  # the plant with those terms removed (RunSpec3.plant_factory)
         spec.plant_factory = functools.partial(DropPlant6, drop=terms)
-    res = run3(spec)
+    res, by = fly3(spec, job.core)
     f = figures(res)
     ok, why = judge(f)
     row.update(f)
+    row["engine"] = by
     row.update(success=ok, why=why)
     if job.kind == "mission":
         row["terms"] = coupling_terms(res)
@@ -562,7 +587,7 @@ def c_core_available() -> tuple[bool, str]:
 
 
 def run_study(out: str | FsPath, campaign: int = 100, workers: int = 2, quick: bool = False,
-              core: str = "python", seed: int = DEFAULT_SEED, plots: bool = True) -> dict:
+              core: str = DEFAULT_CORE, seed: int = DEFAULT_SEED, plots: bool = True) -> dict:
     """Fly the mission, the ablations and ``campaign`` scenarios; write ``runs.csv``,
     ``results.json``, ``report.md`` and the figures into ``out``. Returns the results."""
     outp = FsPath(out)
@@ -699,7 +724,7 @@ def _cmd(res: dict, out: str) -> str:
     """The command that reproduces the study."""
     extra = "" if res["campaign"] == 100 else f" --campaign {res['campaign']}"
     extra += " --quick" if res["quick"] else ""
-    extra += " --core c" if res["core"] == "c" else ""
+    extra += "" if res["core"] == DEFAULT_CORE else f" --core {res['core']}"
     extra += "" if res["seed"] == DEFAULT_SEED else f" --seed {res['seed']}"
     return (f".venv/bin/python tools/survey3d_study.py --out {out} --workers "
             f"{res['workers']}{extra}")
@@ -1028,12 +1053,12 @@ def feasibility_need(current_m_s: float = CURRENT_M_S,
     return radius_m * u0 / (u0 + current_m_s)
 
 
-def replay(index: int, out: str | FsPath, seed: int = DEFAULT_SEED, core: str = "python",
+def replay(index: int, out: str | FsPath, seed: int = DEFAULT_SEED, core: str = DEFAULT_CORE,
            plots: bool = True) -> dict:
     """Fly scenario ``index`` of study ``seed`` alone and write its log, summary and plots into
     ``out``; returns its figures (the study's row)."""
     d = draw(seed, index)
-    res = run3(scenario_spec(d, core=core))
+    res, _ = fly3(scenario_spec(d, core=core), core)
     write_outputs3(res, out, plots=plots)
     f = figures(res)
     ok, why = judge(f)
@@ -1048,8 +1073,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2, help="processes (2)")
     ap.add_argument("--quick", action="store_true",
                     help="a short check: 2 legs of 30 m, one ablation, no run plots")
-    ap.add_argument("--core", choices=("python", "c"), default="python",
-                    help="the autopilot core: python (default) or c (autopilot.ccore)")
+    ap.add_argument("--core", choices=CORES, default=DEFAULT_CORE,
+                    help="compiled (default: the closed loop in C, sim_plant.compiled.loop3), "
+                         "c (the in-process loop with the C core's step) or python (the "
+                         "reference); the same rows")
     ap.add_argument("--seed", type=int, default=DEFAULT_SEED, help="the campaign's seed")
     ap.add_argument("--replay", type=int, default=None, metavar="K",
                     help="fly campaign scenario K alone into --out (log, summary, plots)")
@@ -1057,7 +1084,7 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if a.campaign < 0 or a.workers < 1:
         ap.error("--campaign must be >= 0 and --workers >= 1")
-    if a.core == "c":
+    if a.core in ("c", "compiled"):
         ok, why = c_core_available()
         if not ok:
             print(f"survey3d_study: --core c is not available: {why}", file=sys.stderr)
