@@ -235,7 +235,7 @@ def _step_fn(core: str) -> Callable | None:
         return None
     from autopilot.ccore import make_c_step
 
-    return lambda cfg: make_c_step(cfg)
+    return make_c_step  # itself: the compiled loop knows it (sim_plant.compiled.loop3)
 
 
 def fly3(spec: RunSpec3, core: str = DEFAULT_CORE) -> tuple[RunResult3, str]:
