@@ -24,9 +24,9 @@ def test_quick_study_writes_its_report_and_figures(quick: tuple) -> None:
     out, res = quick
     rows = res["rows"]
     assert [r["kind"] for r in rows] == ["mission", "ablation", "scenario", "scenario"]
-    # the compiled 3-D loop flies by default; the ablation's plant variant (plant_factory) is
-    # refused by it and flown by run3
-    assert [r["engine"] for r in rows] == ["compiled", "run3", "compiled", "compiled"]
+    # the compiled 3-D loop flies by default (the quick study's ablation is the uncoupled
+    # plant, couple=False, which it flies; a plant variant, plant_factory, would go to run3)
+    assert [r["engine"] for r in rows] == ["compiled"] * 4
     mis = rows[0]
     for key in ("xtrack_legs_rms_m", "xtrack_legs_max_m", "alt_rms_legs_m", "alt_max_legs_m",
                 "alt_rms_turns_m", "alt_max_turns_m", "min_alt_m", "max_roll_deg",
