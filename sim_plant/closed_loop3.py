@@ -20,11 +20,12 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
+from typing import NamedTuple
 
 import numpy as np
 
 from autopilot import core
-from autopilot.core3d import Measurement3, along_track, make_config3
+from autopilot.core3d import Core3Config, Measurement3, along_track, make_config3
 from autopilot.cycle import ServoReport
 from autopilot.cycle3 import Cycle3Config, Cycle3Input, cycle3, initial_cycle3_state
 from autopilot.guidance import wrap_pi
@@ -46,7 +47,7 @@ from .models.plant6 import Plant6, PlantState6
 from .models.servo_model import ServoConfig
 
 __all__ = ["RunSpec3", "RunResult3", "run3", "write_outputs3", "with_truth3", "start_state",
-           "run_altitudes"]
+           "run_altitudes", "params_of3", "prepare3", "Prepared3"]
 
 _NAN = math.nan
 _N2 = len(LOG_COLUMNS)
@@ -214,28 +215,58 @@ def with_truth3(row: tuple, ps: PlantState6, vg: tuple[float, float, float], *, 
     return (*vert, *lat_t, *lat[:6], ye_t, xi_t)
 
 
-def run3(sc: RunSpec3) -> RunResult3:
-    """Fly the 3-D scenario. Raises ValueError (ParamError, PlantError, VehicleError,
-    Path3DError) on bad input."""
+def params_of3(sc: RunSpec3) -> Params:
+    """The run's parameters: ``sc.params`` with CTRL_TYPE from ``sc.controller``. Raises
+    ParamError (a ValueError) on a bad name or value."""
     over = dict(sc.params)
     over["CTRL_TYPE"] = core.controller_id(sc.controller)
-    params = Params(over)
+    return Params(over)
+
+
+class Prepared3(NamedTuple):
+    """What every 3-D runner (run3, sim_plant.compiled.loop3) sets up from a spec."""
+
+    params: Params
+    vehicle6: Vehicle6  # the plant's vehicle
+    c3: Core3Config  # both planes' core configuration (on the autopilot's model, model6)
+    altitudes: tuple[tuple[float, float], ...]  # run_altitudes(sc)
+    plant: Plant6  # sc.plant_factory's, else Plant6
+    initial: PlantState6  # the plant's state at t = 0 (start_state)
+    h: float  # s, the control period
+    duration_s: float  # s, run_duration_s, in (0, 86400]
+
+
+def prepare3(sc: RunSpec3) -> Prepared3:
+    """The parameters, vehicles, configuration, altitudes, plant, initial state, period and
+    duration of ``sc``, as every 3-D runner flies them.
+
+    Raises:
+        ValueError: ParamError, PlantError (an option or initial state), VehicleError,
+            Path3DError, a duration not in (0, 86400] s."""
+    params = params_of3(sc)
     v6 = sc.vehicle6 or load_vehicle6()
     m6 = sc.model6 or v6
     c3 = make_config3(params, sc.path, m6.vertical, yaw_plane_vehicle(m6), sc.disturbance)
-    step_v = core.step if sc.step_fn is None else sc.step_fn(c3.vert)
-    step_h = core.step if sc.step_fn is None else sc.step_fn(c3.horiz)
-    alts = run_altitudes(sc)
-    cc = Cycle3Config(c3, step_v, step_h, sc.supervise, sc.end_s, alts, sc.step_fn, sc.hold)
-    plant = (sc.plant_factory or Plant6)(v6, disturbance_scale=sc.disturbance, fin_limit=sc.fin_limit,
-                   fin_rate_limit=sc.fin_rate_limit, current=sc.current, couple=sc.couple,
-                   k_prop=sc.k_prop)
+    plant = (sc.plant_factory or Plant6)(v6, disturbance_scale=sc.disturbance,
+                                         fin_limit=sc.fin_limit,
+                                         fin_rate_limit=sc.fin_rate_limit, current=sc.current,
+                                         couple=sc.couple, k_prop=sc.k_prop)
     x0, y0, z0, th0, psi0 = start_state(sc, params)
     ps = plant.initial(x0, y0, z0, th0, psi0)
-    h = c3.vert.h
     dur = run_duration_s(sc, v6.vertical.u0)
     if not (math.isfinite(dur) and 0 < dur <= 86400.0):
         raise ValueError(f"duration {dur} s is not in (0, 86400]")
+    return Prepared3(params, v6, c3, run_altitudes(sc), plant, ps, c3.vert.h, dur)
+
+
+def run3(sc: RunSpec3) -> RunResult3:
+    """Fly the 3-D scenario. Raises ValueError (ParamError, PlantError, VehicleError,
+    Path3DError) on bad input."""
+    params, v6, c3, alts, plant, ps, h, dur = prepare3(sc)
+    x0, y0 = ps.x, ps.y
+    step_v = core.step if sc.step_fn is None else sc.step_fn(c3.vert)
+    step_h = core.step if sc.step_fn is None else sc.step_fn(c3.horiz)
+    cc = Cycle3Config(c3, step_v, step_h, sc.supervise, sc.end_s, alts, sc.step_fn, sc.hold)
     enc, enc_cmd = sc.encode, sc.encode_cmd
     chain = None
     if sc.servo is not None:

@@ -46,7 +46,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from autopilot import core
-from autopilot.core3d import along_track, make_config3
+from autopilot.core3d import along_track
 from autopilot.cycle3 import Cycle3Config
 from autopilot.params import Params
 from autopilot.path3d import Helix, Lawnmower
@@ -54,16 +54,15 @@ from autopilot.path_waypoints import WaypointPath
 from autopilot.record import LOG_COLUMNS, bottom_summary
 from autopilot.record3 import LOG3_COLUMNS, lateral_summary
 from autopilot.seabed import N_BEAMS
-from autopilot.vehicle6 import Vehicle6, load_vehicle6, yaw_plane_vehicle
+from autopilot.vehicle6 import Vehicle6
 
 from ..analysis import summarise
 from ..closed_loop3 import (
     RunResult3,
     RunSpec3,
     mission_figures,
-    run_altitudes,
-    run_duration_s,
-    start_state,
+    params_of3,
+    prepare3,
 )
 from ..models.current import Current
 from ..models.plant6 import Plant6, _inverse3
@@ -340,25 +339,11 @@ def run_compiled3(sc: RunSpec3) -> RunResult3:
         CompiledUnavailable, autopilot.ccore.CCoreUnavailable: a library is missing.
     """
     bad = unsupported3(sc)
-    over = dict(sc.params)
-    over["CTRL_TYPE"] = core.controller_id(sc.controller)
-    params = Params(over)
     if bad:
+        params_of3(sc)  # a bad parameter is told first, as run3 tells it
         raise NotCompiled("the compiled 3-D loop does not fly: " + "; ".join(bad))
-    v6 = sc.vehicle6 or load_vehicle6()
-    m6 = sc.model6 or v6
-    c3 = make_config3(params, sc.path, m6.vertical, yaw_plane_vehicle(m6), sc.disturbance)
-    alts = run_altitudes(sc)
+    params, v6, c3, alts, plant, ps, h, dur = prepare3(sc)
     cc3 = Cycle3Config(c3, core.step, core.step, sc.supervise, sc.end_s, alts, None, sc.hold)
-    plant = Plant6(v6, disturbance_scale=sc.disturbance, fin_limit=sc.fin_limit,
-                   fin_rate_limit=sc.fin_rate_limit, current=sc.current, couple=sc.couple,
-                   k_prop=sc.k_prop)
-    x0, y0, z0, th0, psi0 = start_state(sc, params)
-    ps = plant.initial(x0, y0, z0, th0, psi0)
-    h = c3.vert.h
-    dur = run_duration_s(sc, v6.vertical.u0)
-    if not (math.isfinite(dur) and 0 < dur <= 86400.0):
-        raise ValueError(f"duration {dur} s is not in (0, 86400]")
     n = int(round(dur / h))
     lib = _lib()
     L = lib.core
