@@ -624,6 +624,10 @@ def _worst_score(r: dict) -> float:
     return math.inf if v is None or not r.get("finite", True) else float(v)
 
 
+#: The report lists at most this many failed feasible runs one by one (the rest: runs.csv)
+MAX_LISTED = 200
+
+
 def replay_worst(rows: list[dict], k: int = 10, engine: str = "python") -> list[dict]:
     """Fly the ``k`` worst feasible runs (by WORST_KEY, as the report lists them) again alone
     with ``engine`` (the Python reference by default) and compare every field of their rows:
@@ -816,13 +820,17 @@ def write_report(rows: list[dict], out: FsPath, seed: int, n: int,
                   "| index | preset | x0 [m] | z0 - 20 [m] | theta0 [rad] | dist | worst factors |"
                   " noise | lag [s] | slew [deg/s] | trim [deg] | reason |",
                   "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-        for r in sorted(ffails, key=lambda r: (r["index"], r["preset"])):
+        listed = sorted(ffails, key=lambda r: (r["index"], r["preset"]))[:MAX_LISTED]
+        for r in listed:
             lines.append(
                 f"| {r['index']} | {r['preset']} | {r['x0']:.1f} | {r['z0'] - 20:+.1f} | "
                 f"{r['theta0']:+.2f} | {r['disturbance']:.2f} | {_worst_factors(r)} | "
                 f"{r['noise']:.2f} | {r['lag_s']:.3f} | {r['rate_dps']:.0f} | "
                 f"{_fmt(r['trim_lo_deg'], '+.1f')}..{_fmt(r['trim_hi_deg'], '+.1f')} | "
                 f"{_cell(r['reason'])} |")
+        if len(ffails) > len(listed):
+            lines += ["", f"The first {len(listed)} of {len(ffails)} by index; every run is in "
+                      "`runs.csv` (`success` False, `feasible` True)."]
         lines.append("")
     # --- where and why, among the feasible ------------------------------------------------
     feas_by = {v: [r for r in rs if r["feasible"]] for v, rs in by.items()}
@@ -903,6 +911,9 @@ def build_parser() -> argparse.ArgumentParser:
     rg.add_argument("--workers", type=int, default=None)
     rp = sub.add_parser("report", help="rebuild report.md and the plots from DIR/runs.csv")
     rp.add_argument("--out", required=True)
+    rp.add_argument("--replay-worst", type=int, default=0, metavar="K",
+                    help="also replay the K worst feasible runs alone in the Python engine "
+                         "(default 0)")
     q = sub.add_parser("replay", help="fly one scenario of a study alone and write its logs")
     q.add_argument("--seed", type=int, required=True)
     q.add_argument("--index", type=int, required=True)
@@ -936,7 +947,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             seed = rows[0]["seed"] if rows else 0
             n = len({r["index"] for r in rows})
             old = (out / "report.md").read_text() if (out / "report.md").exists() else ""
-            rep = write_report(rows, out, seed, n)
+            if a.replay_worst < 0:
+                raise ValueError("--replay-worst must be >= 0")
+            replays = replay_worst(rows, a.replay_worst) if a.replay_worst else []
+            rep = write_report(rows, out, seed, n, replays=replays)
             wall = [ln for ln in old.splitlines() if ln.startswith("Wall time")]
             if wall:
                 with open(rep, "a") as f:
