@@ -89,20 +89,23 @@ def rate_pool(engine: str, n: int, repeats: int, workers: int) -> float:
     return statistics.median(rates)
 
 
-def campaign_rates(n: int) -> None:
-    """The campaign itself (run_study, paper variant), with each engine, same sitting."""
+def campaign_rates(n: int, n_python: int) -> None:
+    """The campaign itself (run_study, paper variant), with each engine, same sitting: n
+    scenarios with the compiled engine, n_python with the Python one."""
     from sim_plant.studies.campaign import ENGINES, run_study
 
     def rate(engine: str, **kw) -> float:
+        m = n if engine == "compiled" else n_python
         t0 = time.perf_counter()
-        run_study(SEED, n, variants=("paper",), engine=engine, **kw)
-        return n / (time.perf_counter() - t0)
+        run_study(SEED, m, variants=("paper",), engine=engine, **kw)
+        return m / (time.perf_counter() - t0)
 
     cores = min(2, os.cpu_count() or 1)
     for engine in ENGINES:
         one = rate(engine, workers=1)
         two = rate(engine, workers=cores)
-        print(f"campaign (run_study, {engine} engine), {n} scenarios of 60 s at 200 Hz:")
+        m = n if engine == "compiled" else n_python
+        print(f"campaign (run_study, {engine} engine), {m} scenarios of 60 s at 200 Hz:")
         print(f"  1 process : {one:.2f} scenarios/s")
         print(f"  {cores} processes: {two:.2f} scenarios/s (scaling {two / one:.2f}x)")
     try:
@@ -117,7 +120,9 @@ def campaign_rates(n: int) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--n", type=int, default=60, help="compiled scenarios per batch")
+    ap.add_argument("--n", type=int, default=240,
+                    help="compiled scenarios per batch (split over the processes: a batch of "
+                         "60 is too short for the two-process figure, 0.3 s a worker)")
     ap.add_argument("--n-python", type=int, default=4, help="Python scenarios per batch")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-pool", action="store_true", help="skip the two-process figures")
@@ -142,7 +147,7 @@ def main() -> None:
         print(f"python engine, {workers} processes: {p2:.2f} scenarios/s (scaling "
               f"{p2 / p1:.2f}x; warm pool, start-up excluded)")
     if a.campaign:
-        campaign_rates(12)
+        campaign_rates(400, 12)
 
 
 if __name__ == "__main__":
