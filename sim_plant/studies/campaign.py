@@ -983,10 +983,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             it = iter_study(a.seed, a.n, a.presets, workers=a.workers,
                             scheduler=a.scheduler, dask_local=a.dask_local,
                             duration=a.duration, engine=a.engine, stats=stats)
-            prog = None
+            prog = Progress(a.n * len(a.presets or PRESETS), "runs", "auv-campaign")
             for row, fb in it:
-                if prog is None:
-                    prog = Progress(a.n * len(a.presets or PRESETS), "runs", "auv-campaign")
                 writer.write(row)
                 row["preset_values"] = same.setdefault(row["preset_values"],
                                                        row["preset_values"])

@@ -566,53 +566,86 @@ static double refine(const auvl_spec *p, double x, double z, double dx, double d
     return lo + (hi - lo) * (-g_lo) / (g_hi - g_lo);
 }
 
-/* The march of rangers.cast over a SpectralSum seabed, with the same result as evaluating
- * g(r) = z + dz r - b(x + dx r) at every grid point in turn, but skipping the points where g is
- * certainly negative. b is mean + sum_i a_i sin(k_i x + p_i), so |b'| <= L = sum_i |a_i k_i| and
- * dg/dr <= G = dz + |dx| L: from a point r0 with g(r0) = g0 < 0, g stays below -SLACK before
- * r0 + (-g0 - 2 SLACK) / G. The computed g differs from the exact one by far less than SLACK
- * (1e-9 m: 40 terms of at most a few metres round at 1e-14 m), so a skipped point's computed g
- * would have been negative: the first point with g >= 0 is the same point, and the bracket's
- * lower end (the point before it) is evaluated exactly as the full march evaluates it. */
+/* The march of a ray over an analytic sum of sinusoids (rangers.cast over a SpectralSum,
+ * rangers3.cast3 over PlaneWaves), with the same result as evaluating g(r) = z + dz r - b(the
+ * ray's point at r) at every grid point in turn, but skipping the points where g is certainly
+ * negative. With a bound gmax >= dg/dr along the ray (dz + the sum of |a_i| times the ray's
+ * rate of phase of component i), from a point r0 with g(r0) = g0 < 0, g stays below -SLACK
+ * before r0 + (-g0 - 2 SLACK) / gmax. The computed g differs from the exact one by far less than
+ * SLACK (1e-9 m: 40 terms of at most a few metres round at 1e-14 m), so a skipped point's
+ * computed g would have been negative: the first point with g >= 0 is the same point, and the
+ * bracket's lower end (the point before it) is evaluated by the same g_at as the full march
+ * evaluates it. g_at(ray, r) computes g at r; g0 = g(0) < 0. Returns 1 and the bracket
+ * (br[0], br[1]) = (r_lo, g_lo), (br[2], br[3]) = (r_hi, g_hi) of the first hit, 0 for none. */
 #define AUVL_MARCH_SLACK_M 1e-9
-static double march_spectral(const auvl_spec *p, double x, double z, double dx, double dz,
-                             const double *grid, int n, double g0)
+typedef double (*auvl_ray_g)(const void *ray, double r);
+
+static int march_bounded(const double *grid, int n, double g0, double gmax, auvl_ray_g g_at,
+                         const void *ray, double br[4])
 {
-    double lip = 0.0, gmax, r_safe;
     int i, last = 0; /* the last grid index evaluated (0: r = 0, g0) */
     double g_last = g0;
-    for (i = 0; i < p->sb_n; i++) {
-        lip += fabs(p->sb_d[i] * p->sb_x[i]);
-    }
-    gmax = (dz + fabs(dx) * lip) * (1.0 + 1e-12) + 1e-300;
-    r_safe = (-g0 - 2.0 * AUVL_MARCH_SLACK_M) / gmax;
+    double r_safe = (-g0 - 2.0 * AUVL_MARCH_SLACK_M) / gmax;
     for (i = 1; i < n; i++) {
         const double r = grid[i];
         double g;
         if (r < r_safe) {
             continue; /* g(r) < -SLACK: not a hit */
         }
-        g = z + dz * r - depth_array1(p, x + dx * r);
+        g = g_at(ray, r);
         if (g >= 0.0) {
             /* the bracket's lower end: the point before this one (r = 0: g0, as the full
              * march starts), evaluated now if it was skipped */
-            double r_lo = 0.0, g_lo = g0;
+            br[0] = 0.0;
+            br[1] = g0;
             if (i - 1 == last) {
                 if (last > 0) {
-                    r_lo = grid[last];
-                    g_lo = g_last;
+                    br[0] = grid[last];
+                    br[1] = g_last;
                 }
             } else {
-                r_lo = grid[i - 1];
-                g_lo = z + dz * r_lo - depth_array1(p, x + dx * r_lo);
+                br[0] = grid[i - 1];
+                br[1] = g_at(ray, br[0]);
             }
-            return refine(p, x, z, dx, dz, r_lo, g_lo, r, g);
+            br[2] = r;
+            br[3] = g;
+            return 1;
         }
         last = i;
         g_last = g;
         r_safe = r + (-g - 2.0 * AUVL_MARCH_SLACK_M) / gmax;
     }
-    return NAN_;
+    return 0;
+}
+
+/* a ray of the 2-D march: from (x, z) along (dx, dz) */
+typedef struct {
+    const auvl_spec *p;
+    double x, z, dx, dz;
+} ray2_t;
+
+/* g(r) of a 2-D ray over the profile as the march evaluates it (depth_array1) */
+static double ray2_g(const void *ray, double r)
+{
+    const ray2_t *q = (const ray2_t *)ray;
+    return q->z + q->dz * r - depth_array1(q->p, q->x + q->dx * r);
+}
+
+/* rangers.cast's march over a SpectralSum (march_bounded): |b'| <= sum_i |a_i k_i| */
+static double march_spectral(const auvl_spec *p, double x, double z, double dx, double dz,
+                             const double *grid, int n, double g0)
+{
+    const ray2_t ray = {p, x, z, dx, dz};
+    double lip = 0.0, br[4];
+    int i;
+    for (i = 0; i < p->sb_n; i++) {
+        lip += fabs(p->sb_d[i] * p->sb_x[i]);
+    }
+    if (!march_bounded(grid, n, g0, (dz + fabs(dx) * lip) * (1.0 + 1e-12) + 1e-300, ray2_g,
+                       &ray, br)) {
+        return NAN_;
+    }
+    return refine(p, x, z, dx, dz, br[0], br[1], br[2], br[3]);
 }
 
 /* rangers.cast's march over the profile from (x, z), b0 = b(x) > z, along (dx, dz) (dz >= 0):

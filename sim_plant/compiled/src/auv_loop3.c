@@ -371,10 +371,23 @@ static double crossing_at(const double *a, int i0, int nc, int k, double p0, dou
     return (a[kk] - p0) / d;
 }
 
+/* a ray of the 3-D march over the plane waves: from (x, y, z) along (dx, dy, dz) */
+typedef struct {
+    const auvl_spec3 *p;
+    double x, y, z, dx, dy, dz;
+} ray3_t;
+
+/* g(r) of a 3-D ray over the plane waves */
+static double ray3_waves_g(const void *ray, double r)
+{
+    const ray3_t *q = (const ray3_t *)ray;
+    return q->z + q->dz * r - waves_depth(q->p, q->x + q->dx * r, q->y + q->dy * r);
+}
+
 /* rangers3.cast3 over a grid or the plane waves: the march (its grid merged with the grid
  * lines crossed, np.union1d), the first bracket refined (refine3). NaN for None, -1 when the
  * scratch is too small. Over the plane waves the march skips the points where g is certainly
- * negative, as the 2-D loop's march_spectral: |d b / d r| <= sum_i |a_i (kx_i dx + ky_i dy)|. */
+ * negative (march_bounded): |d b / d r| <= sum_i |a_i (kx_i dx + ky_i dy)|. */
 static double cast3_field(const auvl_spec3 *p, const auvl_spec *v, int b, double x, double y,
                           double z, double b0, double dx, double dy, double dz)
 {
@@ -428,38 +441,16 @@ static double cast3_field(const auvl_spec3 *p, const auvl_spec *v, int b, double
         return NAN_;
     }
     {
-        double lip = 0.0, gmax, r_safe, g_last = g_prev;
-        int last = 0;
+        const ray3_t ray = {p, x, y, z, dx, dy, dz};
+        double lip = 0.0, br[4];
         for (i = 0; i < p->sb3_n; i++) {
             lip += fabs(p->sb3_amp[i] * (p->sb3_kx[i] * dx + p->sb3_ky[i] * dy));
         }
-        gmax = (dz + lip) * (1.0 + 1e-12) + 1e-300;
-        r_safe = (-g_prev - 2.0 * AUVL_MARCH_SLACK_M) / gmax;
-        for (i = 1; i < n; i++) {
-            const double r = grid[i];
-            double g;
-            if (r < r_safe) {
-                continue; /* g(r) < -SLACK: not a hit */
-            }
-            g = z + dz * r - waves_depth(p, x + dx * r, y + dy * r);
-            if (g >= 0.0) {
-                double r_lo = 0.0, g_lo = g_prev;
-                if (i - 1 == last) {
-                    if (last > 0) {
-                        r_lo = grid[last];
-                        g_lo = g_last;
-                    }
-                } else {
-                    r_lo = grid[i - 1];
-                    g_lo = z + dz * r_lo - waves_depth(p, x + dx * r_lo, y + dy * r_lo);
-                }
-                return refine3(p, v, x, y, z, dx, dy, dz, r_lo, g_lo, r, g);
-            }
-            last = i;
-            g_last = g;
-            r_safe = r + (-g - 2.0 * AUVL_MARCH_SLACK_M) / gmax;
+        if (!march_bounded(grid, n, g_prev, (dz + lip) * (1.0 + 1e-12) + 1e-300, ray3_waves_g,
+                           &ray, br)) {
+            return NAN_;
         }
-        return NAN_;
+        return refine3(p, v, x, y, z, dx, dy, dz, br[0], br[1], br[2], br[3]);
     }
 }
 
