@@ -216,7 +216,7 @@ def _structs(real_t):
             ("params", Params_), ("path", Path_), ("vehicle", Vehicle_), ("basis", Basis_),
             ("h", real_t), ("dc_max", real_t), ("disturbance_scale", real_t),
             ("ctrl", ct.c_int), ("acc_est", ct.c_int),
-            ("sb_dir", (real_t * 2) * SB_N_BEAMS), ("sb_slope", real_t),
+            ("sb_dir", (real_t * 2) * SB_N_BEAMS), ("sb_slope", real_t), ("sb_desc", real_t),
         ]
 
     class Meas_(ct.Structure):

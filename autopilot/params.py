@@ -149,7 +149,8 @@ class Derived:
     fs_surf_trim_rad: float  # rad, SURFACE's open-loop nose-up margin (FS_SURF_TRIM_DEG)
     sb_climb_rad: float  # rad, the CLOSE mode's climb pitch (SB_CLIMB_DEG)
     sb_steep_tan: float  # -, tan(SB_STEEP_DEG): the rise that enters STEEP
-    sb_slope_tan: float  # -, tan(SB_SLOPE_DEG): the online path's slope limit |z_d'|
+    sb_slope_tan: float  # -, tan(SB_SLOPE_DEG): the online path's climb limit, z_d' >= -it
+    sb_desc_tan: float  # -, tan(SB_DESC_DEG): the online path's descent limit, z_d' <= it
     sb_dvl_tilt_rad: float  # rad, the DVL beams' tilt from the body's down axis (SB_DVL_TILT_DEG)
     sb_dvl_sin: float  # -, sin of the DVL tilt
     sb_dvl_cos: float  # -, cos of the DVL tilt
@@ -176,6 +177,7 @@ def derive(values: Mapping[str, float]) -> Derived:
         sb_climb_rad=rad(values["SB_CLIMB_DEG"]),
         sb_steep_tan=math.tan(rad(values["SB_STEEP_DEG"])),
         sb_slope_tan=math.tan(rad(values["SB_SLOPE_DEG"])),
+        sb_desc_tan=math.tan(rad(values["SB_DESC_DEG"])),
         sb_dvl_tilt_rad=tilt,
         sb_dvl_sin=sb,
         sb_dvl_cos=cb,

@@ -313,13 +313,13 @@ def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, 
             b_ahead = b_ahead - rise * gap
     z0, z1 = sb.z0, sb.z1
     if mode == _CLOSE:
-        m = p.derived.sb_slope_tan
+        m, md = p.derived.sb_slope_tan, p.derived.sb_desc_tan
         # -tan(gamma) as -sin/cos (the sin and cos the core links anyway: no tan in the
         # firmware image); NaN (a NaN gamma, cos 0) is 0
         z1 = -math.sin(gamma) / math.cos(gamma) if math.isfinite(gamma) else 0.0
         if not z1 == z1:
             z1 = 0.0
-        z1 = m if z1 > m else (-m if z1 < -m else z1)
+        z1 = md if z1 > md else (-m if z1 < -m else z1)
         z0 = z
         sb = sb._replace(z0=z0, z1=z1, z2=0.0)
     z_hold = sb.z_hold
@@ -364,15 +364,15 @@ def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, 
 
 def advance(p: Params, sb: SeabedState, z2_cmd: float, ds: float) -> SeabedState:
     """The path's depth and slope after the virtual target moved ds [m] with its z_d''
-    (``sb.z2``), the slope held within +-tan(SB_SLOPE_DEG); then z_d'' moves towards the
-    generator's command z2_cmd [1/m] by a first-order low-pass along s of SB_CURV_TAU_M
-    metres (0: it is the command)."""
-    m = p.derived.sb_slope_tan
+    (``sb.z2``), the slope held within [-tan(SB_SLOPE_DEG), tan(SB_DESC_DEG)] (the climb and
+    the descent limits; z down); then z_d'' moves towards the generator's command z2_cmd [1/m]
+    by a first-order low-pass along s of SB_CURV_TAU_M metres (0: it is the command)."""
+    m, md = p.derived.sb_slope_tan, p.derived.sb_desc_tan
     z1 = sb.z1
     z2 = sb.z2
     z1n = z1 + z2 * ds
-    if z1n > m:
-        z1n = m
+    if z1n > md:
+        z1n = md
     elif z1n < -m:
         z1n = -m
     tau = p.sb_curv_tau_m

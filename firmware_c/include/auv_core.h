@@ -230,7 +230,8 @@ typedef struct {
     int acc_est;                /**< GUID_ACC_EST */
     auv_real sb_dir[AUV_SB_N_BEAMS][2]; /**< per beam (sin(tilt) cos(azimuth), cos(tilt)) of
                                              SB_DVL_TILT_DEG (autopilot.seabed.beam_dirs) */
-    auv_real sb_slope;          /**< tan(radians(SB_SLOPE_DEG)), the path's slope bound */
+    auv_real sb_slope;          /**< tan(radians(SB_SLOPE_DEG)), the path's climb bound */
+    auv_real sb_desc;           /**< tan(radians(SB_DESC_DEG)), the path's descent bound */
 } auv_config;
 
 /** Navigation data at one control instant (autopilot.core.Measurement). */

@@ -71,6 +71,7 @@ static const auv_abi_entry auv_abi_table[] = {
     AUV_ABI_F(auv_config, acc_est)
     AUV_ABI_F(auv_config, sb_dir)
     AUV_ABI_F(auv_config, sb_slope)
+    AUV_ABI_F(auv_config, sb_desc)
 
     AUV_ABI_T(auv_measurement)
     AUV_ABI_F(auv_measurement, t)

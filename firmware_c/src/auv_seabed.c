@@ -68,10 +68,13 @@ void auv_sb_config(auv_config *cfg)
     {
         /* sin / cos, within an ulp or two of tanf, saves libm's tanf in the firmware image */
         const auv_real a = v[AUV_P_SB_SLOPE_DEG] * (AUV_PI / AUV_R(180.0));
+        const auv_real ad = v[AUV_P_SB_DESC_DEG] * (AUV_PI / AUV_R(180.0));
         cfg->sb_slope = R_SIN(a) / R_COS(a);
+        cfg->sb_desc = R_SIN(ad) / R_COS(ad);
     }
 #else
     cfg->sb_slope = R_TAN(v[AUV_P_SB_SLOPE_DEG] * (AUV_PI / AUV_R(180.0))); /* _tan_deg */
+    cfg->sb_desc = R_TAN(v[AUV_P_SB_DESC_DEG] * (AUV_PI / AUV_R(180.0)));
 #endif
 }
 
@@ -295,15 +298,16 @@ void auv_sb_target(const auv_config *cfg, auv_sb_state *sb, int32_t mode, auv_re
     if (mode == AUV_BF_CLOSE) {
         /* CLOSE (the fin climbs, overriding the law): the path anchored to the vehicle, its
          * depth, its slope -tan(gamma) as -sin / cos (no tan in the image) within the slope
-         * bound cfg->sb_slope (the number auv_sb_advance bounds with), no curvature; the
-         * target its depth, the command 0. A gamma that is not finite gives 0 (seabed.py's
-         * isfinite test: sin of inf or NaN is NaN here, and a NaN is 0) */
-        const auv_real m = cfg->sb_slope;
+         * bounds cfg->sb_slope (climb) and cfg->sb_desc (descent), the numbers auv_sb_advance
+         * bounds with, no curvature; the target its depth, the command 0. A gamma that is not
+         * finite gives 0 (seabed.py's isfinite test: sin of inf or NaN is NaN here, and a NaN
+         * is 0) */
+        const auv_real m = cfg->sb_slope, md = cfg->sb_desc;
         z1 = -R_SIN(gamma) / R_COS(gamma);
         if (isnan(z1)) {
             z1 = AUV_R(0.0);
         }
-        z1 = z1 > m ? m : (z1 < -m ? -m : z1);
+        z1 = z1 > md ? md : (z1 < -m ? -m : z1);
         z0 = z;
         sb->z0 = z0;
         sb->z1 = z1;
@@ -360,12 +364,12 @@ void auv_sb_target(const auv_config *cfg, auv_sb_state *sb, int32_t mode, auv_re
 
 void auv_sb_advance(const auv_config *cfg, auv_sb_state *sb, auv_real z2_cmd, auv_real ds)
 {
-    const auv_real m = cfg->sb_slope;
+    const auv_real m = cfg->sb_slope, md = cfg->sb_desc; /* climb, descent bounds (z down) */
     const auv_real tau = cfg->params.v[AUV_P_SB_CURV_TAU_M];
     const auv_real z1 = sb->z1, z2 = sb->z2;
     auv_real z1n = z1 + z2 * ds;
-    if (z1n > m) {
-        z1n = m;
+    if (z1n > md) {
+        z1n = md;
     } else if (z1n < -m) {
         z1n = -m;
     }

@@ -20,3 +20,19 @@ def run_compiled3() -> Callable:
     except loop.CompiledUnavailable as exc:
         require.missing(str(exc))
     return loop3.run_compiled3
+
+
+def run_compiled() -> Callable:
+    """sim_plant.compiled.loop.run_compiled (the compiled 2-D loop, byte-equal to
+    closed_loop.run with the C core: tests/sim/test_compiled_loop.py), its library built."""
+    from tests.support import require
+    from tests.support.cbuild import require_c_core
+
+    require_c_core(module=False)
+    from sim_plant.compiled import loop
+
+    try:
+        loop.library()
+    except loop.CompiledUnavailable as exc:
+        require.missing(str(exc))
+    return loop.run_compiled
