@@ -379,11 +379,10 @@ def advance(p: Params, sb: SeabedState, z2_cmd: float, ds: float) -> SeabedState
         # the braking curve: no steeper towards the target sb.zt than the curvature bound
         # SB_CURV can still level off before it, |z_d'| <= sqrt(2 SB_CURV |z_t - z_d|)
         dz = sb.zt - sb.z0
-        brake = math.sqrt(2.0 * p.sb_curv * abs(dz))
-        if dz >= 0.0 and z1n > brake:
-            z1n = brake
-        elif dz < 0.0 and z1n < -brake:
-            z1n = -brake
+        if dz >= 0.0:
+            brake = math.sqrt(2.0 * p.sb_curv * dz)
+            if z1n > brake:
+                z1n = brake
     tau = p.sb_curv_tau_m
     if tau > 0.0:
         ads = abs(ds)

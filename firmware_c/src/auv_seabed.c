@@ -376,11 +376,11 @@ void auv_sb_advance(const auv_config *cfg, auv_sb_state *sb, auv_real z2_cmd, au
     if (sb->mode != AUV_BF_CLOSE) {
         /* the braking curve (seabed.py): |z_d'| <= sqrt(2 SB_CURV |z_t - z_d|) towards z_t */
         const auv_real dz = sb->zt - sb->z0;
-        const auv_real brake = R_SQRT(AUV_R(2.0) * cfg->params.v[AUV_P_SB_CURV] * R_FABS(dz));
-        if (dz >= AUV_R(0.0) && z1n > brake) {
-            z1n = brake;
-        } else if (dz < AUV_R(0.0) && z1n < -brake) {
-            z1n = -brake;
+        if (dz >= AUV_R(0.0)) {
+            const auv_real brake = R_SQRT(AUV_R(2.0) * cfg->params.v[AUV_P_SB_CURV] * dz);
+            if (z1n > brake) {
+                z1n = brake;
+            }
         }
     }
     if (tau > AUV_R(0.0)) {

@@ -126,7 +126,10 @@ def test_the_cases_fly_what_they_are_for() -> None:
     for case, t_close in (("flat_close", 5.0), ("slope20", 5.0)):
         s = runs(case)[0].summary
         assert s["mode_time_s"]["CLOSE"] > t_close, (case, s["mode_time_s"])
-        assert any("CLOSE -> TRACK" in e for e in s["bottom_events"]), case
+        # CLOSE ends (to TRACK, or to STEEP on the slope and then TRACK) and TRACK flies on
+        assert any("CLOSE -> TRACK" in e or "CLOSE -> STEEP" in e
+                   for e in s["bottom_events"]), case
+        assert s["bottom_events"][-1].split(" at ")[0].endswith("-> TRACK"), case
     assert any("STEEP -> CLOSE" in e for e in runs("slope20")[0].summary["bottom_events"])
     d = runs("flat_close")[0].data
     assert (d[1:100, col["bf_mode"]] == seabed.MODE["CLOSE"]).all()

@@ -106,6 +106,7 @@ CHANGES = {
     "SB_CLIMB_DEG": ("sb_climb_rad", math.radians, 18.0),
     "SB_STEEP_DEG": ("sb_steep_tan", lambda v: math.tan(math.radians(v)), 25.0),
     "SB_SLOPE_DEG": ("sb_slope_tan", lambda v: math.tan(math.radians(v)), 8.0),
+    "SB_DESC_DEG": ("sb_desc_tan", lambda v: math.tan(math.radians(v)), 25.0),
     "SB_DVL_TILT_DEG": ("sb_dvl_tilt_rad", math.radians, 20.0),
 }
 
@@ -150,9 +151,14 @@ def test_a_change_reaches_the_laws() -> None:
     p3 = p.replace(SB_DVL_TILT_DEG=20.0)
     assert seabed.beam_dirs(p3)[1] == (math.sin(math.radians(20.0)),
                                        math.cos(math.radians(20.0)))
-    sb = seabed.initial(10.0)._replace(z1=0.0, z2=1.0)
+    # the climb limit SB_SLOPE_DEG (z_d' < 0: z down), the descent limit SB_DESC_DEG (the
+    # target far below, so that the braking curve does not bind)
+    sb = seabed.initial(10.0)._replace(z1=0.0, z2=-1.0)
     m = math.tan(math.radians(p.replace(SB_SLOPE_DEG=5.0).sb_slope_deg))
-    assert seabed.advance(p.replace(SB_SLOPE_DEG=5.0), sb, 1.0, 10.0).z1 == m
+    assert seabed.advance(p.replace(SB_SLOPE_DEG=5.0), sb, -1.0, 10.0).z1 == -m
+    sb = seabed.initial(10.0)._replace(z1=0.0, z2=1.0, zt=1000.0)
+    md = math.tan(math.radians(p.replace(SB_DESC_DEG=5.0).sb_desc_deg))
+    assert seabed.advance(p.replace(SB_DESC_DEG=5.0), sb, 1.0, 10.0).z1 == md
 
     theta = math.radians(12.0)  # 3 deg below the climb pitch: nose-up fin (negative), unclipped
     fin = bottom.close_fin(p.replace(SB_CLIMB_DEG=15.0), theta, 0.0, -1.0)
