@@ -224,7 +224,7 @@ def _structs(real_t):
 
     class Ranges_(ct.Structure):
         _fields_ = [("mode", ct.c_int32), ("r", real_t * SB_N_BEAMS),
-                    ("age", real_t * SB_N_BEAMS)]
+                    ("age", real_t * SB_N_BEAMS), ("fwd_r", real_t), ("fwd_age", real_t)]
 
     class SbState_(ct.Structure):
         _fields_ = [
@@ -824,11 +824,14 @@ _S_OK, _S_REJECTED, _S_NONFINITE = (SHARED.status[k] for k in ("OK", "REJECTED_I
 
 
 def _put_ranges(crng, rng) -> None:
-    mode, r, age = rng
+    mode, r, age = rng[0], rng[1], rng[2]
+    fwd_r, fwd_age = (rng[3], rng[4]) if len(rng) > 3 else (_NAN, 0.0)
     try:
         crng.mode = mode
         crng.r[:] = r
         crng.age[:] = age
+        crng.fwd_r = fwd_r
+        crng.fwd_age = fwd_age
     except (TypeError, ValueError) as exc:
         raise ValueError(f"rng is not a RangeInput of {SB_N_BEAMS} beams: {exc}") from None
 

@@ -88,11 +88,16 @@ class RangeInput(NamedTuple):
     """The seabed inputs of one step: the supervisor's bottom-following ``mode``
     (``SHARED.bf_mode``) and, per beam, the range of a reading delivered at this step ``r``
     [m] (NaN: no reading at this step; 0 or below: the sensor reported no return) and its
-    ``age`` [s] (control time - measurement time)."""
+    ``age`` [s] (control time - measurement time); and the forward-looking sonar's reading
+    ``fwd_r`` [m] (the first return in its beam along the body's x axis, MAVLink
+    ``MAV_SENSOR_ROTATION_NONE``; NaN: no reading at this step, <= 0: no return within its
+    range) and its ``fwd_age`` [s]. A vehicle without a forward sonar leaves them NaN."""
 
     mode: int
     r: tuple[float, ...]
     age: tuple[float, ...]
+    fwd_r: float = math.nan
+    fwd_age: float = 0.0
 
 
 #: no reading at this step, mode TRACK

@@ -251,11 +251,15 @@ typedef struct {
  *  bottom-following mode (auv_bf_mode; another value climbs like CLIMB) and, per beam (0 the
  *  altimeter, 1-4 the DVL's beams fore, starboard, aft, port), the range of a reading
  *  delivered at this step r [m] (NaN: no reading of the beam at this step; <= 0: the sensor
- *  reported no return) and its age [s] (control time - measurement time). */
+ *  reported no return) and its age [s] (control time - measurement time); and the forward
+ *  sonar's reading fwd_r [m] (first return along body x; NaN none at this step, <= 0 no
+ *  return) and its age fwd_age [s]. */
 typedef struct {
     int32_t mode;
     auv_real r[AUV_SB_N_BEAMS];
     auv_real age[AUV_SB_N_BEAMS];
+    auv_real fwd_r;
+    auv_real fwd_age;
 } auv_ranges;
 
 /** The seabed estimator's grid and the path generator's state (autopilot.seabed.SeabedState,

@@ -100,6 +100,8 @@ static const auv_abi_entry auv_abi_table[] = {
     AUV_ABI_F(auv_ranges, mode)
     AUV_ABI_F(auv_ranges, r)
     AUV_ABI_F(auv_ranges, age)
+    AUV_ABI_F(auv_ranges, fwd_r)
+    AUV_ABI_F(auv_ranges, fwd_age)
 
     AUV_ABI_T(auv_sb_state)
     AUV_ABI_F(auv_sb_state, cell_i)

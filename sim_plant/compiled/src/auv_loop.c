@@ -1205,6 +1205,7 @@ AUVL_API int32_t auvl_run(const auvl_spec *p, const auv_config *cfg, auv_state *
     for (c = 0; c < AUV_SB_N_BEAMS; c++) {
         rng.r[c] = NAN_;
     }
+    rng.fwd_r = NAN_;
     memcpy(y, p->x0, sizeof y);
     res->end = AUVL_END_DURATION;
     for (k = 0; k < n; k++) {

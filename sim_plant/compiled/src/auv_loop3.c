@@ -531,6 +531,7 @@ AUVL_API int32_t auvl_run3(const auvl_spec3 *p, const auvl_spec *v, const auv_co
     for (c = 0; c < AUV_SB_N_BEAMS; c++) {
         rng.r[c] = NAN_;
     }
+    rng.fwd_r = NAN_;
     lat.fs_roll_rad = p->fs_roll_rad;
     lat.fs_xtrack_m = p->fs_xtrack_m;
     lat.act_env = p->act_env;
