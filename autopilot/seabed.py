@@ -352,8 +352,20 @@ def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, 
         z2 = 0.0
     else:
         wn = p.sb_wn
-        z2 = wn * wn * (z_t - z0) - 2.0 * wn * z1
+        dzt = z_t - z0
+        z2 = wn * wn * dzt - 2.0 * wn * z1
         c = p.sb_curv
+        # the braking curve on a descent (the target below): the law above is the slope
+        # command z1_d = (wn / 2) dz, tracked with gain 2 wn; beyond dz = 4 c / wn^2 the slope
+        # from which the curvature c still levels off at the target is
+        # sqrt(2 c dz - 4 c^2 / wn^2) (continuous with (wn / 2) dz there), and the command
+        # is no steeper than that one's (ArduPilot's sqrt_controller shape). A climb is as
+        # before: its target moves with the terrain
+        lin = 4.0 * c / (wn * wn)
+        if dzt > lin:
+            zb = 2.0 * wn * (math.sqrt(2.0 * c * dzt - c * lin) - z1)
+            if zb < z2:
+                z2 = zb
         if z2 > c:
             z2 = c
         elif z2 < -c:
@@ -380,14 +392,6 @@ def advance(p: Params, sb: SeabedState, z2_cmd: float, ds: float) -> SeabedState
         z1n = md
     elif z1n < -m:
         z1n = -m
-    if sb.mode != _CLOSE:
-        # the braking curve: no steeper towards the target sb.zt than the curvature bound
-        # SB_CURV can still level off before it, |z_d'| <= sqrt(2 SB_CURV |z_t - z_d|)
-        dz = sb.zt - sb.z0
-        if dz >= 0.0:
-            brake = math.sqrt(2.0 * p.sb_curv * dz)
-            if z1n > brake:
-                z1n = brake
     tau = p.sb_curv_tau_m
     if tau > 0.0:
         ads = abs(ds)

@@ -333,7 +333,16 @@ void auv_sb_target(const auv_config *cfg, auv_sb_state *sb, int32_t mode, auv_re
         } else { /* CLIMB, STEEP (and an unknown mode): climb at the slope limit */
             z_t = z0 - AUV_SB_CLIMB_AIM_M;
         }
-        z2c = wn * wn * (z_t - z0) - AUV_R(2.0) * wn * z1;
+        const auv_real dzt = z_t - z0;
+        const auv_real lin = AUV_R(4.0) * c / (wn * wn);
+        z2c = wn * wn * dzt - AUV_R(2.0) * wn * z1;
+        /* the braking curve on a descent (seabed.py generator_target) */
+        if (dzt > lin) {
+            const auv_real zb = AUV_R(2.0) * wn * (R_SQRT(AUV_R(2.0) * c * dzt - c * lin) - z1);
+            if (zb < z2c) {
+                z2c = zb;
+            }
+        }
         if (z2c > c) {
             z2c = c;
         } else if (z2c < -c) {
@@ -372,16 +381,6 @@ void auv_sb_advance(const auv_config *cfg, auv_sb_state *sb, auv_real z2_cmd, au
         z1n = md;
     } else if (z1n < -m) {
         z1n = -m;
-    }
-    if (sb->mode != AUV_BF_CLOSE) {
-        /* the braking curve (seabed.py): |z_d'| <= sqrt(2 SB_CURV |z_t - z_d|) towards z_t */
-        const auv_real dz = sb->zt - sb->z0;
-        if (dz >= AUV_R(0.0)) {
-            const auv_real brake = R_SQRT(AUV_R(2.0) * cfg->params.v[AUV_P_SB_CURV] * dz);
-            if (z1n > brake) {
-                z1n = brake;
-            }
-        }
     }
     if (tau > AUV_R(0.0)) {
         const auv_real ads = R_FABS(ds);

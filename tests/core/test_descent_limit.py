@@ -2,10 +2,9 @@
 limit SB_SLOPE_DEG. Over a 10 m drop-off at a 5 m set-point, a steeper descent limit brings
 the vehicle back to its set-point sooner; the C core flies it bit for bit as Python.
 
-Not yet: the limits from the vehicle model, and a generator that levels off without
-undershooting at the steeper descent (at 35 deg the vehicle dips to about 2.8 m above the
-bottom: the curvature bound SB_CURV needs about 12 m of path to stop a 35 deg descent, which
-the critically damped generator does not anticipate)."""
+The generator brakes on a descent: its z2 command is no steeper than the sqrt braking curve
+(the slope the curvature bound SB_CURV can still level off from), so at 35 deg the vehicle
+levels off at 4.5 m above the bottom (2.8 m without the curve)."""
 
 from __future__ import annotations
 
@@ -47,6 +46,12 @@ def flown() -> dict:
 
 def test_a_steeper_descent_limit_recovers_sooner(flown) -> None:
     assert _back_x(flown[35.0]) < _back_x(flown[15.0]) - 8.0
+
+
+def test_the_braking_curve_levels_off_without_undershoot(flown) -> None:
+    d = flown[35.0].data
+    after = d[:, C["x"]] > 40.0
+    assert d[after, C["alt_true"]].min() > 4.25  # 2.8 m without the braking curve
     for res in flown.values():
         assert res.summary["collisions"] == 0
         assert not res.summary["failsafe_events"]
