@@ -7,8 +7,8 @@ fin command by a climb at SB_CLIMB_DEG (:func:`close_fin`).
 |---|---|---|---|
 | TRACK | otherwise | follows b_hat(x) - SB_ALT_M | - |
 | HOLD | no accepted reading for SB_LOST_S | holds the path's depth | a reading is accepted |
-| CLIMB | still none after SB_LOST_S + SB_HOLD_S | the path climbs at SB_SLOPE_DEG | a reading is accepted |
-| STEEP | the terrain ahead rises steeper than SB_STEEP_DEG | the path climbs at SB_SLOPE_DEG at once (climb early) | the rise is below SB_SLOPE_DEG (followable again) and the altitude is back above SB_CLOSE_EXIT x SB_ALT_M (TRACK's generator then levels off at the set-point without overshoot) |
+| CLIMB | still none after SB_LOST_S + SB_HOLD_S | the path climbs at its climb limit (autopilot.trim) | a reading is accepted |
+| STEEP | the terrain ahead rises steeper than SB_STEEP_DEG | the path climbs at its climb limit at once (climb early) | the rise is below 0.8 SB_STEEP_DEG (at most SB_SLOPE_DEG) and the altitude is back above SB_CLOSE_EXIT x SB_ALT_M (TRACK's generator then levels off at the set-point without overshoot) |
 | CLOSE | the smallest estimated altitude, under the vehicle or up to SB_LOOK_M ahead, < SB_CLOSE_FRAC x SB_ALT_M | the fin climbs at SB_CLIMB_DEG pitch; the path is anchored to the vehicle | that altitude > SB_CLOSE_EXIT x SB_ALT_M |
 
 Priority: CLOSE (a fresh estimate below the minimum) over lost (HOLD, CLIMB) over STEEP
@@ -70,9 +70,10 @@ def bottom_mode(p: Params, bs: BottomState, t: float, terms: SeabedTerms | None
     elif steep:
         new, why = STEEP, f"terrain rises {math.degrees(math.atan(rise)):.1f} deg ahead"
     elif old == STEEP and ((alt_ok and alt < p.sb_close_exit * alt_set)
-                           or rise > p.derived.sb_slope_tan):
+                           or rise > p.derived.sb_steep_exit_tan):
         # climbing back (TRACK's generator takes over before the set-point), or the terrain
-        # still steeper than the path can fly (the hysteresis from SB_STEEP_DEG down)
+        # still steep (the hysteresis from SB_STEEP_DEG down to 0.8 of it, at most
+        # SB_SLOPE_DEG)
         new = STEEP
     else:
         new = TRACK

@@ -34,6 +34,7 @@ from .fuzzy import FuzzyBasis
 from .guidance import Guidance, guidance
 from .params import SHARED, Params
 from .path import Path, SinusoidPath
+from .trim import SlopeLimits, slope_limits
 from .vehicle import Vehicle, load_vehicle
 
 __all__ = [
@@ -99,6 +100,8 @@ class CoreConfig:
     ctrl: int
     dc_max: float  # rad, delta_c,max of (30) (params.Derived.fin_dc_max_rad)
     disturbance_scale: float  # scale of (39) in the backstepping model
+    #: the online path's climb and descent limits from the vehicle model (autopilot.trim)
+    sb_lim: SlopeLimits = SlopeLimits(math.nan, math.nan)
 
 
 class CoreState(NamedTuple):
@@ -159,15 +162,17 @@ def make_config(
         n_mf=int(p.fz_n_mf),
         ranges=(p.fz_r_ze, p.fz_r_ve, p.fz_r_qe, p.fz_r_ze, p.fz_r_qe, p.fz_r_qe),
     )
+    veh = vehicle or load_vehicle()
     return CoreConfig(
         params=p,
         path=path or SinusoidPath(),
-        vehicle=vehicle or load_vehicle(),
+        vehicle=veh,
         basis=basis,
         h=p.derived.h,
         ctrl=int(p.ctrl_type),
         dc_max=p.derived.fin_dc_max_rad,
         disturbance_scale=disturbance_scale,
+        sb_lim=slope_limits(p, veh, disturbance_scale),
     )
 
 
@@ -290,7 +295,8 @@ def step(
         if rng is not None:
             sb = _sb.update(p, sb, rng, m.t, x_f, z_f, th_f, u, w, q)
         sb, sbt, path = _sb.generator_target(p, sb, sb.mode if rng is None else rng.mode,
-                                             s_cur, x_f, z_f, th_f - math.atan2(w, u))
+                                             s_cur, x_f, z_f, th_f - math.atan2(w, u),
+                                             cfg.sb_lim)
     else:
         path = cfg.path
 
@@ -407,7 +413,7 @@ def step(
     ds = h * g.s_dot
     s_new = s_cur + ds
     if sbt is not None:
-        sb = _sb.advance(p, sb, sbt.z2_cmd, ds)
+        sb = _sb.advance(p, sb, sbt.z2_cmd, ds, cfg.sb_lim)
     # hist = (u, w, q, q of the step before, q_d, f_q, number of past steps, at most 2)
     if hist:
         hist_new = (u, w, q, hist[2], g.q_d, f_q, 2.0)

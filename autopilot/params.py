@@ -151,6 +151,8 @@ class Derived:
     sb_steep_tan: float  # -, tan(SB_STEEP_DEG): the rise that enters STEEP
     sb_slope_tan: float  # -, tan(SB_SLOPE_DEG): the online path's climb limit, z_d' >= -it
     sb_desc_tan: float  # -, tan(SB_DESC_DEG): the online path's descent limit, z_d' <= it
+    sb_steep_exit_tan: float  # -, STEEP lasts while the rise is above this:
+    # tan(min(SB_SLOPE_DEG, 0.8 SB_STEEP_DEG)), the hysteresis from SB_STEEP_DEG down
     sb_dvl_tilt_rad: float  # rad, the DVL beams' tilt from the body's down axis (SB_DVL_TILT_DEG)
     sb_dvl_sin: float  # -, sin of the DVL tilt
     sb_dvl_cos: float  # -, cos of the DVL tilt
@@ -178,6 +180,7 @@ def derive(values: Mapping[str, float]) -> Derived:
         sb_steep_tan=math.tan(rad(values["SB_STEEP_DEG"])),
         sb_slope_tan=math.tan(rad(values["SB_SLOPE_DEG"])),
         sb_desc_tan=math.tan(rad(values["SB_DESC_DEG"])),
+        sb_steep_exit_tan=math.tan(rad(min(values["SB_SLOPE_DEG"], 0.8 * values["SB_STEEP_DEG"]))),
         sb_dvl_tilt_rad=tilt,
         sb_dvl_sin=sb,
         sb_dvl_cos=cb,

@@ -19,8 +19,9 @@ The fore beam sees ``altitude x tan(30 deg)`` ahead, the aft beam as far behind.
 **Rejection, with a reason** (``SHARED.sb_reject``, counted per reason): no return, stale,
 out of range, grazing geometry, and the gate: a point further than ``SB_GATE_M`` from the
 estimate at its x (its cell, else the nearest filled cell behind) is an outlier, unless it is
-the ``SB_GATE_N``-th consecutive gated reading of its beam and they agree with each other (a
-step in the seabed): then it restarts its cell.
+the ``SB_GATE_N``-th consecutive gated reading of its beam and each agrees with the one before
+within SB_GATE_M (a step in the seabed, or a drop whose readings deepen one after the other:
+told from outliers, which do not agree with each other): then it restarts its cell.
 
 **How fast it forgets.** A cell is the running mean of its first ``SB_FORGET_N`` readings,
 then an exponential mean of weight ``1/SB_FORGET_N`` per reading; cells are forgotten when
@@ -118,7 +119,7 @@ class SeabedState(NamedTuple):
     # accepted later does not move it back; valid when accepted > 0)
     accepted: int  # readings accepted
     rejected: tuple[int, ...]  # N_REJECT: readings rejected, per reason
-    pend_b: tuple[float, ...]  # N_BEAMS: bottom depth of the first gated reading of the beam's
+    pend_b: tuple[float, ...]  # N_BEAMS: bottom depth of the last gated reading of the beam's
     # current run [m] (meaningful while pend_n > 0)
     pend_n: tuple[int, ...]  # N_BEAMS: consecutive agreeing gated readings of the beam
     z2: float = 0.0  # 1/m, the path's z_d'' at s: the generator's command low-passed along s
@@ -260,10 +261,12 @@ def update(p: Params, sb: SeabedState, rng: RangeInput, t: float, x: float, z: f
         # the prediction: the cell's estimate, else the nearest filled cell behind
         pred = _walk(ci, cb, cn, i, sl)[0]
         if pred == pred and abs(bh - pred) > p.sb_gate_m:
-            # gated: an outlier, unless SB_GATE_N consecutive readings of the beam agree
-            # with the first of their run (a step in the seabed)
+            # gated: an outlier, unless SB_GATE_N consecutive readings of the beam agree,
+            # each with the one before (a step in the seabed, or a steep drop whose readings
+            # deepen from one to the next; isolated outliers do not agree with each other)
             if pn[j] > 0 and abs(bh - pb[j]) <= p.sb_gate_m:
                 pn[j] += 1
+                pb[j] = bh
             else:
                 pn[j] = 1
                 pb[j] = bh
@@ -292,13 +295,16 @@ def update(p: Params, sb: SeabedState, rng: RangeInput, t: float, x: float, z: f
 
 
 def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, z: float,
-                     gamma: float = 0.0) -> tuple[SeabedState, SeabedTerms, LocalPath]:
+                     gamma: float = 0.0, lim: tuple[float, float] | None = None
+                     ) -> tuple[SeabedState, SeabedTerms, LocalPath]:
     """The path of this step at the virtual target s [m] and the estimator's terms at the
     vehicle (x, z [m], filtered; gamma [rad] its flight-path angle theta - alpha, nose-up
     positive). ``mode``: the supervisor's bottom-following mode. In CLOSE (the fin climbs,
     overriding the law) the path is anchored to the vehicle: its depth, its slope -tan(gamma)
     (within the slope limit), no curvature, so that the law takes over from where the vehicle
-    is when CLOSE ends."""
+    is when CLOSE ends. ``lim``: the path's (climb, descent) slope limits, tan (the core's
+    ``CoreConfig.sb_lim``, from the vehicle model: :mod:`autopilot.trim`); None: the caps
+    tan(SB_SLOPE_DEG), tan(SB_DESC_DEG)."""
     cell = p.sb_cell_m
     look = p.sb_look_m
     b_under, i_u = lookup_cell(sb, x, cell)
@@ -318,7 +324,7 @@ def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, 
             b_ahead = b_ahead - rise * gap
     z0, z1 = sb.z0, sb.z1
     if mode == _CLOSE:
-        m, md = p.derived.sb_slope_tan, p.derived.sb_desc_tan
+        m, md = lim if lim is not None else (p.derived.sb_slope_tan, p.derived.sb_desc_tan)
         # -tan(gamma) as -sin/cos (the sin and cos the core links anyway: no tan in the
         # firmware image); NaN (a NaN gamma, cos 0) is 0
         z1 = -math.sin(gamma) / math.cos(gamma) if math.isfinite(gamma) else 0.0
@@ -355,16 +361,19 @@ def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, 
         dzt = z_t - z0
         z2 = wn * wn * dzt - 2.0 * wn * z1
         c = p.sb_curv
-        # the braking curve on a descent (the target below): the law above is the slope
-        # command z1_d = (wn / 2) dz, tracked with gain 2 wn; beyond dz = 4 c / wn^2 the slope
-        # from which the curvature c still levels off at the target is
-        # sqrt(2 c dz - 4 c^2 / wn^2) (continuous with (wn / 2) dz there), and the command
-        # is no steeper than that one's (ArduPilot's sqrt_controller shape). A climb is as
-        # before: its target moves with the terrain
+        # the braking curve: the law above is the slope command z1_d = (wn / 2) dz, tracked
+        # with gain 2 wn; beyond |dz| = 4 c / wn^2 the slope from which the curvature c still
+        # levels off at the target is sqrt(2 c |dz| - 4 c^2 / wn^2) (continuous with
+        # (wn / 2) dz there), and the command is no steeper towards the target than that
+        # one's (ArduPilot's sqrt_controller shape), descending (dz > 0) and climbing
         lin = 4.0 * c / (wn * wn)
         if dzt > lin:
             zb = 2.0 * wn * (math.sqrt(2.0 * c * dzt - c * lin) - z1)
             if zb < z2:
+                z2 = zb
+        elif dzt < -lin:
+            zb = 2.0 * wn * (-math.sqrt(-2.0 * c * dzt - c * lin) - z1)
+            if zb > z2:
                 z2 = zb
         if z2 > c:
             z2 = c
@@ -379,12 +388,13 @@ def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, 
     return sb, terms, LocalPath(s, z0, z1, z2p)
 
 
-def advance(p: Params, sb: SeabedState, z2_cmd: float, ds: float) -> SeabedState:
+def advance(p: Params, sb: SeabedState, z2_cmd: float, ds: float,
+            lim: tuple[float, float] | None = None) -> SeabedState:
     """The path's depth and slope after the virtual target moved ds [m] with its z_d''
-    (``sb.z2``), the slope held within [-tan(SB_SLOPE_DEG), tan(SB_DESC_DEG)] (the climb and
-    the descent limits; z down); then z_d'' moves towards the generator's command z2_cmd [1/m]
+    (``sb.z2``), the slope held within [-climb, descent] of ``lim`` (the climb and descent
+    limits, tan; None: the caps tan(SB_SLOPE_DEG), tan(SB_DESC_DEG); z down); then z_d'' moves towards the generator's command z2_cmd [1/m]
     by a first-order low-pass along s of SB_CURV_TAU_M metres (0: it is the command)."""
-    m, md = p.derived.sb_slope_tan, p.derived.sb_desc_tan
+    m, md = lim if lim is not None else (p.derived.sb_slope_tan, p.derived.sb_desc_tan)
     z1 = sb.z1
     z2 = sb.z2
     z1n = z1 + z2 * ds

@@ -36,14 +36,15 @@ def seabed_of(sc: Scenario):
     parse (its first problem, and how many more)."""
     if sc.seabed is None:
         return None
-    from .models.seabed import SEABED_NAMES, SeabedError, make_seabed
+    from .models.seabed import EXTRA_NAMES, SEABED_NAMES, SeabedError, make_seabed
 
+    names = SEABED_NAMES + EXTRA_NAMES
     name = sc.seabed.strip()
-    is_name = name in SEABED_NAMES or name.startswith("slope")
+    is_name = name in names or name.startswith("slope")
     if not is_name and not FsPath(name).exists():
         raise scenario.ScenarioError(
             f"seabed {sc.seabed!r} is neither a seabed name ("
-            f"{', '.join(n for n in SEABED_NAMES if not n.startswith('slope'))}, slopeN with N "
+            f"{', '.join(n for n in names if not n.startswith('slope'))}, slopeN with N "
             "in (0, 45] deg) nor a file")
     try:
         return make_seabed(name, seed=sc.seabed_seed)
@@ -59,7 +60,11 @@ _RANGE_FIELDS = {"noise": "noise_sd_m", "outliers": "outlier_rate_hz",
                  "outlier_mean": "outlier_mean_m", "outlier_sd": "outlier_sd_m",
                  "dropout": "dropout_p", "latency": "latency_s", "rate_alt": "rate_hz_alt",
                  "rate_dvl": "rate_hz_dvl", "seed": "seed", "lost": "lost",
-                 "altimeter": "altimeter", "dvl_altitude": "dvl_altitude"}
+                 "altimeter": "altimeter", "dvl_altitude": "dvl_altitude", "forward": "forward"}
+#: [ranges] keys of the forward sonar -> (ForwardSonar field, the factor to its unit)
+_FORWARD_FIELDS = {"forward_rate": ("rate_hz", 1.0),
+                   "forward_half_width_deg": ("half_width_rad", math.pi / 180.0),
+                   "forward_max": ("r_max_m", 1.0)}
 
 
 def rangers_of(sc: Scenario):
@@ -71,13 +76,19 @@ def rangers_of(sc: Scenario):
 
     base = {"ideal": rangers.RangeSensorModel(), "ardusub": rangers.ARDUSUB_OUTLIERS,
             "altimeter": rangers.ALTIMETER_NOISE}[sc.ranges.get("model", "ideal")]
-    kw = {}
+    kw: dict = {}
+    fwd: dict = {}
     for k, v in sc.ranges.items():
         if k == "lost":
             kw["lost"] = tuple(tuple(w) for w in v)
+        elif k in _FORWARD_FIELDS:
+            name, unit = _FORWARD_FIELDS[k]
+            fwd[name] = v * unit
         elif k != "model":
             kw[_RANGE_FIELDS[k]] = v
     try:
+        if fwd:
+            kw["forward_sonar"] = dataclasses.replace(base.forward_sonar, **fwd)
         return dataclasses.replace(base, **kw)
     except ValueError as exc:
         raise scenario.ScenarioError(f"ranges: {exc}") from None

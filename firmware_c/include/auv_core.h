@@ -278,7 +278,7 @@ typedef struct {
     auv_real zt;      /**< m, the generator's target of the last step (TRACK: low-passed along
                            s, SB_TGT_TAU_M) */
     auv_real zt_s;    /**< m, the virtual target's s at that step */
-    auv_real pend_b[AUV_SB_N_BEAMS]; /**< m, bottom depth of the first reading of the beam's
+    auv_real pend_b[AUV_SB_N_BEAMS]; /**< m, bottom depth of the last reading of the beam's
                                           run of gated readings */
     int32_t mode;                    /**< the mode of the last step (auv_bf_mode) */
     uint32_t accepted;               /**< readings accepted */

@@ -49,12 +49,77 @@ void auv_path_local(auv_path *p, auv_real s0, auv_real z0, auv_real z1, auv_real
     p->user = NULL;
 }
 
+/* autopilot.trim.trim: the steady fin and pitch [rad] of a straight path of flight-path angle
+ * gamma [rad] (climbing positive) at u0 under d x (39); 0 with NaN fin when the heave equation
+ * has no root in [-3, 3] m/s. The same 60 halvings as Python. */
+static void sb_trim(const auv_vehicle *v, auv_real gamma, auv_real d, auv_real *fin,
+                    auv_real *th)
+{
+    const auv_real u = v->u0, dw = v->a_w * d, dq = v->a_q * d;
+    auv_real lo = AUV_R(-3.0), hi = AUV_R(3.0), w;
+    auv_real flo = auv_vehicle_f_w(v, u, lo, AUV_R(0.0), gamma + R_ATAN2(lo, u), dw);
+    const auv_real fhi = auv_vehicle_f_w(v, u, hi, AUV_R(0.0), gamma + R_ATAN2(hi, u), dw);
+    int k;
+    if (!((flo < AUV_R(0.0)) != (fhi < AUV_R(0.0)))) {
+        *fin = (auv_real)NAN;
+        *th = (auv_real)NAN;
+        return;
+    }
+    for (k = 0; k < 60; k++) {
+        const auv_real mid = AUV_R(0.5) * (lo + hi);
+        const auv_real fm = auv_vehicle_f_w(v, u, mid, AUV_R(0.0), gamma + R_ATAN2(mid, u), dw);
+        if ((fm < AUV_R(0.0)) == (flo < AUV_R(0.0))) {
+            lo = mid;
+            flo = fm;
+        } else {
+            hi = mid;
+        }
+    }
+    w = AUV_R(0.5) * (lo + hi);
+    *th = gamma + R_ATAN2(w, u);
+    *fin = -auv_vehicle_f_q(v, u, w, AUV_R(0.0), *th, dq) / auv_vehicle_g_q(v, u);
+}
+
+static int sb_flyable(const auv_vehicle *v, auv_real gamma, auv_real d, auv_real fin_max,
+                      auv_real pitch_max)
+{
+    auv_real fin, th;
+    sb_trim(v, gamma, d, &fin, &th);
+    return R_FABS(fin) <= fin_max && R_FABS(th) <= pitch_max; /* NaN: not flyable */
+}
+
+/* autopilot.trim._steepest: 48 halvings of [0, cap] */
+static auv_real sb_steepest(const auv_vehicle *v, auv_real sign, auv_real cap, auv_real d,
+                            auv_real fin_max, auv_real pitch_max)
+{
+    auv_real lo = AUV_R(0.0), hi = cap;
+    int k;
+    if (sb_flyable(v, sign * cap, d, fin_max, pitch_max)) {
+        return cap;
+    }
+    for (k = 0; k < 48; k++) {
+        const auv_real mid = AUV_R(0.5) * (lo + hi);
+        if (sb_flyable(v, sign * mid, d, fin_max, pitch_max)) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    return lo;
+}
+
 void auv_sb_config(auv_config *cfg)
 {
     const auv_real *v = cfg->params.v;
     /* math.radians: x * (pi / 180) */
-    const auv_real b = v[AUV_P_SB_DVL_TILT_DEG] * (AUV_PI / AUV_R(180.0));
+    const auv_real rad = AUV_PI / AUV_R(180.0);
+    const auv_real b = v[AUV_P_SB_DVL_TILT_DEG] * rad;
     const auv_real sb = R_SIN(b), cb = R_COS(b);
+    const auv_real fin_max = (v[AUV_P_FIN_DC_MAX_DEG] - v[AUV_P_SB_FIN_MRG_DEG]) * rad;
+    const auv_real pitch_max = v[AUV_P_SB_PITCH_MX_DEG] * rad;
+    const auv_real floor_ = R_SIN(AUV_R(0.5) * rad) / R_COS(AUV_R(0.5) * rad);
+    const auv_real d = cfg->disturbance_scale;
+    auv_real gc, gd, climb, desc, margin;
     int j;
     /* beam_dirs: the altimeter straight down, the DVL beams fore, starboard, aft, port */
     for (j = 0; j < AUV_SB_N_BEAMS; j++) {
@@ -64,18 +129,20 @@ void auv_sb_config(auv_config *cfg)
     cfg->sb_dir[0][1] = AUV_R(1.0);
     cfg->sb_dir[1][0] = sb;
     cfg->sb_dir[3][0] = -sb;
-#ifdef AUV_REAL_FLOAT
-    {
-        /* sin / cos, within an ulp or two of tanf, saves libm's tanf in the firmware image */
-        const auv_real a = v[AUV_P_SB_SLOPE_DEG] * (AUV_PI / AUV_R(180.0));
-        const auv_real ad = v[AUV_P_SB_DESC_DEG] * (AUV_PI / AUV_R(180.0));
-        cfg->sb_slope = R_SIN(a) / R_COS(a);
-        cfg->sb_desc = R_SIN(ad) / R_COS(ad);
+    /* autopilot.trim.slope_limits: the climb and descent limits from the vehicle model */
+    gc = sb_steepest(&cfg->vehicle, AUV_R(1.0), v[AUV_P_SB_SLOPE_DEG] * rad, d, fin_max,
+                     pitch_max);
+    gd = sb_steepest(&cfg->vehicle, AUV_R(-1.0), v[AUV_P_SB_DESC_DEG] * rad, d, fin_max,
+                     pitch_max);
+    climb = R_SIN(gc) / R_COS(gc);
+    desc = R_SIN(gd) / R_COS(gd);
+    margin = R_SQRT(AUV_R(2.0) * v[AUV_P_SB_CURV] * v[AUV_P_SB_ALT_M]
+                    * (AUV_R(1.0) - v[AUV_P_SB_CLOSE_FRAC]));
+    if (margin < desc) {
+        desc = margin;
     }
-#else
-    cfg->sb_slope = R_TAN(v[AUV_P_SB_SLOPE_DEG] * (AUV_PI / AUV_R(180.0))); /* _tan_deg */
-    cfg->sb_desc = R_TAN(v[AUV_P_SB_DESC_DEG] * (AUV_PI / AUV_R(180.0)));
-#endif
+    cfg->sb_slope = climb > floor_ ? climb : floor_;
+    cfg->sb_desc = desc > floor_ ? desc : floor_;
 }
 
 void auv_sb_init(auv_sb_state *sb, auv_real z, auv_real s)
@@ -228,6 +295,7 @@ void auv_sb_update(const auv_config *cfg, auv_sb_state *sb, const auv_ranges *rn
              * with the first of their run (a step in the seabed) */
             if (sb->pend_n[j] > 0u && R_FABS(bh - sb->pend_b[j]) <= gate) {
                 sb->pend_n[j]++;
+                sb->pend_b[j] = bh; /* each agrees with the one before (seabed.py) */
             } else {
                 sb->pend_n[j] = 1u;
                 sb->pend_b[j] = bh;
@@ -336,10 +404,15 @@ void auv_sb_target(const auv_config *cfg, auv_sb_state *sb, int32_t mode, auv_re
         const auv_real dzt = z_t - z0;
         const auv_real lin = AUV_R(4.0) * c / (wn * wn);
         z2c = wn * wn * dzt - AUV_R(2.0) * wn * z1;
-        /* the braking curve on a descent (seabed.py generator_target) */
+        /* the braking curve, descending and climbing (seabed.py generator_target) */
         if (dzt > lin) {
             const auv_real zb = AUV_R(2.0) * wn * (R_SQRT(AUV_R(2.0) * c * dzt - c * lin) - z1);
             if (zb < z2c) {
+                z2c = zb;
+            }
+        } else if (dzt < -lin) {
+            const auv_real zb = AUV_R(2.0) * wn * (-R_SQRT(AUV_R(-2.0) * c * dzt - c * lin) - z1);
+            if (zb > z2c) {
                 z2c = zb;
             }
         }

@@ -19,6 +19,10 @@ Named families (:data:`SEABED_NAMES`, :func:`make_seabed`):
            falling at N deg back to 25 m, flat after. N in (0, 45] deg (``slope5``, ``slope7.5``).
 ``ridge``  25 m with a triangular ridge 4 m high, flanks at 12 deg, crest (21 m) at x = 70 m.
 ``step``   25 m to x = 50 m, a 2 m vertical cliff up (23 m) to x = 120 m, a 2 m cliff down.
+``terrace`` (not in the study's grid: :data:`EXTRA_NAMES`) a seafloor shaped like ArduSub's
+           terrain-following autotest: 50 m to x = 60 m, a 22 deg rise of 8 m, flat 42 m to
+           x = 120 m, a 45 deg drop of 10 m, flat 52 m to x = 180 m, a 27 deg drop of 8 m,
+           flat 60 m after.
 ``rough``  25 m plus seeded spectral roughness (:func:`rough_profile`): 40 sinusoids,
            wavelengths log-spaced 4-200 m, amplitude proportional to the wavelength (so every
            component contributes the same slope amplitude), phases uniform from the seed,
@@ -276,6 +280,20 @@ def _step() -> Seabed:
     return Seabed("step", (50.0, 50.0 + CLIFF_DX_M, 120.0, 120.0 + CLIFF_DX_M), (d0, d1, d1, d0))
 
 
+def _terrace() -> Seabed:
+    t = math.tan
+    r = math.radians
+    x1 = 60.0 + 8.0 / t(r(22.0))
+    x3 = 120.0 + 10.0 / t(r(45.0))
+    x5 = 180.0 + 8.0 / t(r(27.0))
+    return Seabed("terrace", (0.0, 60.0, x1, 120.0, x3, 180.0, x5, 400.0),
+                  (50.0, 50.0, 42.0, 42.0, 52.0, 52.0, 60.0, 60.0))
+
+
+#: named seabeds :func:`make_seabed` knows beyond :data:`SEABED_NAMES` (the study's grid)
+EXTRA_NAMES: tuple[str, ...] = ("terrace",)
+
+
 def rough_profile(seed: int = 0, *, mean_m: float = DEFAULT_DEPTH_M,
                   rms_m: float = ROUGH_RMS_M) -> SpectralSum:
     """The seeded spectral roughness about ``mean_m`` [m].
@@ -314,6 +332,7 @@ _FAMILIES: dict[str, Callable[[int], Seabed]] = {
     "ridge": lambda seed: _ridge(),
     "step": lambda seed: _step(),
     "rough": _rough,
+    "terrace": lambda seed: _terrace(),
 }
 
 

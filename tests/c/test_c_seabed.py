@@ -56,14 +56,14 @@ CASES = {
     "paper_lost": ("paper", RangeSensorModel(noise_sd_m=0.05, lost=((10.0, 20.0),)), 30.0),
     "step": ("step", RangeSensorModel(noise_sd_m=0.05), 80.0),
     # CLOSE (the path anchored to the vehicle): started 1.5 m above the flat 25 m seabed, and
-    # the 20 deg slope (TRACK, STEEP, CLOSE, TRACK), both at a 5 m set-point
+    # the 35 deg slope (TRACK, STEEP, CLOSE, TRACK; steeper than the vehicle climbs), both at a 5 m set-point
     "flat_close": ("flat", RangeSensorModel(noise_sd_m=0.05), 30.0),
-    "slope20": ("slope20", RangeSensorModel(noise_sd_m=0.1), 60.0),
+    "slope35": ("slope35", RangeSensorModel(noise_sd_m=0.1), 60.0),
 }
 #: a case's initial (x, z, theta) and parameters, when not spec's defaults
 CASE_START = {
     "flat_close": ((-4.0, 23.5, 0.0), {**SB_ON, "SB_ALT_M": 5.0}),
-    "slope20": ((-4.0, 15.0, 0.0), {**SB_ON, "SB_ALT_M": 5.0}),
+    "slope35": ((-4.0, 15.0, 0.0), {**SB_ON, "SB_ALT_M": 5.0}),
 }
 _runs: dict = {}
 
@@ -123,14 +123,14 @@ def test_the_cases_fly_what_they_are_for() -> None:
     assert d[-1, col["bf_mode"]] == seabed.MODE["TRACK"]
     # CLOSE: from the first steps over the flat seabed, after STEEP on the slope; TRACK again
     # after; the path anchored at the vehicle's depth while in CLOSE
-    for case, t_close in (("flat_close", 5.0), ("slope20", 5.0)):
+    for case, t_close in (("flat_close", 5.0), ("slope35", 5.0)):
         s = runs(case)[0].summary
         assert s["mode_time_s"]["CLOSE"] > t_close, (case, s["mode_time_s"])
         # CLOSE ends (to TRACK, or to STEEP on the slope and then TRACK) and TRACK flies on
         assert any("CLOSE -> TRACK" in e or "CLOSE -> STEEP" in e
                    for e in s["bottom_events"]), case
         assert s["bottom_events"][-1].split(" at ")[0].endswith("-> TRACK"), case
-    assert any("STEEP -> CLOSE" in e for e in runs("slope20")[0].summary["bottom_events"])
+    assert any("STEEP -> CLOSE" in e for e in runs("slope35")[0].summary["bottom_events"])
     d = runs("flat_close")[0].data
     assert (d[1:100, col["bf_mode"]] == seabed.MODE["CLOSE"]).all()
     rp = runs("step")[0]
@@ -204,7 +204,7 @@ def test_float_build_flies_the_paper_seabed() -> None:
           f" vs {sd['altitude_error_rms_m']:.4f} m")
 
 
-@pytest.mark.parametrize("case", ["flat_close", "slope20"])
+@pytest.mark.parametrize("case", ["flat_close", "slope35"])
 def test_float_build_flies_close(case) -> None:
     """The float build through CLOSE (the anchored path): the same mode sequence as the double
     build, CLOSE as long within 0.1 s, the lowest altitude within 0.05 m, no collision
@@ -451,9 +451,11 @@ def test_hit_point_beyond_the_float_range() -> None:
 
 
 @pytest.mark.parametrize("real", ["double", "float"])
-def test_gated_run_compares_with_its_first_reading(real) -> None:
-    """A beam's run of gated readings agrees with its FIRST reading (not the last: a slow
-    drift of outliers is no step of the seabed) and ends with any other outcome of the beam
+def test_gated_run_compares_with_the_reading_before(real) -> None:
+    """A beam's run of gated readings agrees reading by reading, each with the one before
+    (issue 27: a drop whose readings deepen one after the other is a change of the seabed,
+    followed without a lag of metres; isolated outliers do not agree with each other), and
+    ends with any other outcome of the beam
     (no return, stale, out of range, grazing, accepted); the gated readings of the other beams
     do not touch it. C as Python (double: bit for bit; float: the counters and run lengths)."""
     pair = Pair(NO_FILTERS, real=real)
@@ -477,13 +479,14 @@ def test_gated_run_compares_with_its_first_reading(real) -> None:
             assert out.status == core.STATUS_OK
         return st
 
-    # drift: each reading within the gate of the one before, the third 1.3 m from the first
+    # deepening: each reading within the gate of the one before, the third 1.3 m from the
+    # first: the third is accepted
     st = fly([(one_beam(0, r), 0.0) for r in (7.0, 7.6, 8.3)])
-    assert st.sb.pend_n[0] == 1 and st.sb.pend_b[0] == pytest.approx(28.3)
-    assert st.sb.accepted == st0.sb.accepted
-    # agreeing with the first: the third is accepted
-    st = fly([(one_beam(0, r), 0.0) for r in (7.0, 7.6, 7.9)])
     assert st.sb.pend_n[0] == 0 and st.sb.accepted == st0.sb.accepted + 1
+    # a jump within the run (1.2 m from the one before) starts a new run at it
+    st = fly([(one_beam(0, r), 0.0) for r in (7.0, 7.6, 8.8)])
+    assert st.sb.pend_n[0] == 1 and st.sb.pend_b[0] == pytest.approx(28.8)
+    assert st.sb.accepted == st0.sb.accepted
     # any other outcome of the beam ends the run (the next gated reading starts a new one)
     for other, theta in ((one_beam(0, 0.0), 0.0), (one_beam(0, 7.0, 0.7), 0.0),
                          (one_beam(0, 0.1), 0.0), (one_beam(0, 7.0), 1.5),
@@ -561,9 +564,9 @@ def test_close_anchors_the_path(theta, u, w) -> None:
     st2, out = pair.both(st, m, one_beam(0, 3.7, mode=CLOSE), what=(theta, u, w))
     assert out.status == core.STATUS_OK
     d = out.diag.sb
-    bound = math.tan(math.radians(pair.cfg.params.sb_slope_deg))
+    climb, desc = pair.cfg.sb_lim  # the vehicle's climb and descent limits (autopilot.trim)
     slope = min(max(-math.sin(theta - math.atan2(w, u)) / math.cos(theta - math.atan2(w, u)),
-                    -bound), bound)
+                    -climb), desc)
     assert d.z_t == 21.3 and d.z2 == 0.0 and d.z2_cmd == 0.0
     assert out.diag.g.z_d == 21.3  # the path's depth at s: the vehicle's
     assert st2.sb.mode == CLOSE and st2.sb.z1 == slope and st2.sb.z2 == 0.0
@@ -574,8 +577,9 @@ def test_close_slope_bound_is_the_path_bound_in_both_builds() -> None:
     """The slope CLOSE clips -tan(gamma) to is the number the path's slope is bounded by
     (auv_sb_advance: cfg->sb_slope; the float build's sinf / cosf of the float radians): a
     steep pitch in CLOSE and a long CLIMB end at the same slope, bit for bit in each build;
-    the float build's within 2 float ulps of the double's tan."""
-    bound = math.tan(math.radians(Params(SB_ON).sb_slope_deg))
+    the float build's within 1e-5 of the double's (the climb limit is the float model's own
+    trim bisection, autopilot.trim)."""
+    bound = Pair(NO_FILTERS).cfg.sb_lim.climb
     for real in ("double", "float"):
         pair = Pair(NO_FILTERS, real=real)
         st = flat_state(Pair(NO_FILTERS))
@@ -585,7 +589,7 @@ def test_close_slope_bound_is_the_path_bound_in_both_builds() -> None:
                        one_beam(0, 5.0, mode=CLOSE))
         sd, _ = pair.c(pair.cfg, st, meas(t, 1.5 * t, theta=-1.4), None,
                        one_beam(0, 5.0, mode=CLOSE))
-        assert sc.sb.z1 == -sd.sb.z1
+        assert sd.sb.z1 > 0.0 > sc.sb.z1  # nose down: the descent limit; nose up: the climb's
         s2 = st
         for k in range(41, 2000):
             s2, out = pair.c(pair.cfg, s2, meas(k * h, 1.5 * k * h), None,
@@ -595,9 +599,9 @@ def test_close_slope_bound_is_the_path_bound_in_both_builds() -> None:
         assert s2.sb.z1 == sc.sb.z1, (real, s2.sb.z1, sc.sb.z1)
         if real == "double":
             assert sc.sb.z1 == -bound
+            assert sd.sb.z1 == Pair(NO_FILTERS).cfg.sb_lim.desc
         else:
-            f32 = struct.unpack("<f", struct.pack("<f", bound))[0]
-            assert abs(-sc.sb.z1 - f32) <= 2 * math.ulp(f32) * 2 ** 29, (sc.sb.z1, bound)
+            assert abs(-sc.sb.z1 - bound) <= 1e-5, (sc.sb.z1, bound)
 
 
 def test_close_nan_gamma_and_the_mode_held() -> None:

@@ -74,14 +74,27 @@ def test_slopes_and_step_no_collision_above_half_setpoint(family):
     assert np.all(np.isfinite(r.data[:, C["delta_c"]]))
 
 
+def test_a_rise_within_the_climb_limit_is_followed_in_track():
+    """slope20 rises at 20 deg, within the nominal vehicle's climb limit (26.2 deg, from its
+    trim: autopilot.trim): it is followed in TRACK without climbing early (STEEP; with a 15 deg
+    limit it needed it), never 1 m below the set-point. CLOSE still comes on at the top of the
+    ramp: the terrain SB_LOOK_M ahead is 1.3 m higher (CLOSE looks ahead)."""
+    s = fly("slope20").summary
+    assert s["collisions"] == 0
+    assert s["mode_time_s"]["STEEP"] == 0.0
+    assert s["min_altitude_all_m"] > 4.0
+
+
 def test_too_steep_climbs_early_instead_of_hitting():
-    """slope20 rises faster than the path's 15 deg limit: the vehicle climbs early (STEEP, and
-    CLOSE at the minimum altitude) and does not hit it."""
-    r = fly("slope20")
+    """slope30 rises faster than the vehicle's climb limit (26.2 deg): the vehicle climbs early
+    (STEEP, and CLOSE at the minimum altitude) and does not hit it. Measured: min altitude
+    2.20 m (2.16 m with the 15 deg limits of before); the down-looking beams see the rise
+    2.9 m ahead, which is what the forward sonar is for."""
+    r = fly("slope30")
     s = r.summary
     assert s["collisions"] == 0
     assert s["mode_time_s"]["STEEP"] > 1.0
-    assert s["min_altitude_all_m"] > 0.5 * 5.0
+    assert s["min_altitude_all_m"] > 2.0
     assert any("TRACK -> STEEP" in e for e in s["bottom_events"])
     # it climbs on the ramp's foot already: the first STEEP is before the ramp's top (x < 60)
     d = r.data
@@ -333,10 +346,10 @@ def test_the_dvls_altitude_stands_in_for_a_missing_altimeter():
     col = RangeCollector()
     for rd in got:
         col.add(*decode(encode(rd.ident, rd.t_meas, rd.range_m, rd.r_min_m, rd.r_max_m), 0.0))
-    r, _ = col.take()
+    r, *_ = col.take()
     assert r[0] == 5.0 and col.dvl_altitude_unused == 1  # the altimeter's own reading
     col.add(DVL_ALTITUDE_ID, 4.5, 0.0)
-    r, _ = col.take()
+    r, *_ = col.take()
     assert r[0] == 4.5 and col.dvl_altitude_used == 1
     with_alt = fly("paper", duration=60.0)
     dvl_only = fly("paper", duration=60.0,
