@@ -109,7 +109,7 @@ _EV_FAILSAFE, _EV_RECOVERED, _EV_BASIS, _EV_SURFACED, _EV_BOTTOM = 0, 1, 2, 3, 4
 #: bottom following's reals of auvl_spec: (name, Params attribute, derived)
 _SB_PARAMS = (("sb_alt_m", False), ("sb_lost_s", False), ("sb_hold_s", False),
               ("sb_close_frac", False), ("sb_close_exit", False), ("sb_steep_tan", True),
-              ("sb_slope_tan", True), ("sb_climb_rad", True))
+              ("sb_steep_exit_tan", True), ("sb_climb_rad", True))
 _SB_REALS = tuple(n for n, _ in _SB_PARAMS)
 #: columns of a pending range reading (AUVL_PEND_COLS)
 _PEND_COLS = 5

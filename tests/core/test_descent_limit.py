@@ -1,10 +1,12 @@
-"""Issue 27 item 2 (started): the online path's descent limit SB_DESC_DEG apart from its climb
-limit SB_SLOPE_DEG. Over a 10 m drop-off at a 5 m set-point, a steeper descent limit brings
-the vehicle back to its set-point sooner; the C core flies it bit for bit as Python.
+"""Issue 27 item 2: the online path's descent limit apart from its climb limit. Over a 10 m
+drop-off at a 5 m set-point, with the whole fin given to the trim (SB_FIN_MRG_DEG = 0: the
+vehicle's own descent limit is then 23.2 deg, autopilot.trim), a 35 deg cap (the vehicle's
+limit applies) brings the vehicle back to its set-point sooner than a 15 deg cap; the C core
+flies it bit for bit as Python.
 
-The generator brakes on a descent: its z2 command is no steeper than the sqrt braking curve
-(the slope the curvature bound SB_CURV can still level off from), so at 35 deg the vehicle
-levels off at 4.5 m above the bottom (2.8 m without the curve)."""
+The generator brakes: its z2 command is no steeper than the sqrt braking curve (the slope the
+curvature bound SB_CURV can still level off from), so the vehicle levels off without
+undershooting (2.8 m above the bottom at 35 deg without the curve)."""
 
 from __future__ import annotations
 
@@ -24,7 +26,8 @@ DROP = Seabed(xs=(0.0, 40.0, 40.001, 200.0), depths=(30.0, 30.0, 40.0, 40.0), na
 
 def _spec(desc_deg: float) -> RunSpec:
     return RunSpec(initial=(-4.0, 23.0, 0.0), duration_s=110.0,
-                   params={"SB_ENABLE": 1, "SB_ALT_M": 5.0, "SB_DESC_DEG": desc_deg},
+                   params={"SB_ENABLE": 1, "SB_ALT_M": 5.0, "SB_DESC_DEG": desc_deg,
+                           "SB_FIN_MRG_DEG": 0.0},
                    seabed=DROP, rangers=condition_model("noise"), supervise=True)
 
 

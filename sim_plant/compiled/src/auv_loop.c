@@ -967,7 +967,7 @@ static int bottom_mode(const auvl_spec *p, bf_t *bs, auvl_result *res, int64_t k
         why = 3;
         v1 = rise;
     } else if (old == BF_STEEP && ((alt_ok && alt < p->sb_close_exit * alt_set)
-                                   || rise > p->sb_slope_tan)) {
+                                   || rise > p->sb_steep_exit_tan)) {
         nw = BF_STEEP;
     } else {
         nw = BF_TRACK;

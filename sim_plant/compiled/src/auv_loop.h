@@ -115,7 +115,7 @@ typedef struct {
     double *march;           /**< scratch: the march grid with the knot crossings */
     int64_t march_cap;
     double sb_alt_m, sb_lost_s, sb_hold_s, sb_close_frac, sb_close_exit, sb_steep_tan;
-    double sb_slope_tan, sb_climb_rad;
+    double sb_steep_exit_tan, sb_climb_rad;
 } auvl_spec;
 
 /** Columns of a pending reading: ident, t_meas [s], range [m] (NaN: no return), r_min,
