@@ -126,7 +126,7 @@ def report(out: Path, labels: list[str]) -> None:
             cells.append(f"{v:.2f}" if isinstance(v, float) else str(v))
         L.append(f"| {k} | " + " | ".join(cells) + " |")
     L += ["", "![altitude](altitude.png)", ""]
-    fig, ax = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    fig, ax = plt.subplots(2, 1, figsize=(10, 7))
     for lab, d in runs.items():
         ax[0].plot(d["t"], d["alt_true"], label=lab)
         ax[1].plot(d["x"], d["z"], label=f"z, {lab}")
