@@ -52,9 +52,10 @@ from .vehicle import Vehicle
 _tnew = tuple.__new__  # a NamedTuple without its Python-level __new__ (same fields, in order)
 #: the fields of autopilot.seabed.SeabedState / SeabedTerms the C structs mirror (in this order)
 _SB_FIELDS = ("cell_i", "cell_b", "cell_n", "z0", "z1", "z_hold", "mode", "t_valid", "accepted",
-              "rejected", "pend_b", "pend_n", "z2", "zt", "zt_s")
+              "rejected", "pend_b", "pend_n", "z2", "zt", "zt_s", "fwd_x", "fwd_b", "fwd_px",
+              "fwd_pb", "fwd_pn", "fwd_nr")
 _SB_TERMS = ("b_under", "alt_hat", "alt_min", "b_ahead", "rise", "z_t", "z2", "z2_cmd",
-             "t_valid", "accepted", "rejected")
+             "t_valid", "accepted", "rejected", "z_env")
 
 __all__ = [
     "FIRMWARE_DIR",
@@ -217,6 +218,7 @@ def _structs(real_t):
             ("h", real_t), ("dc_max", real_t), ("disturbance_scale", real_t),
             ("ctrl", ct.c_int), ("acc_est", ct.c_int),
             ("sb_dir", (real_t * 2) * SB_N_BEAMS), ("sb_slope", real_t), ("sb_desc", real_t),
+            ("sb_fwd_dir", real_t * 2),
         ]
 
     class Meas_(ct.Structure):
@@ -232,13 +234,16 @@ def _structs(real_t):
             ("cell_n", real_t * SB_N_CELLS), ("z0", real_t), ("z1", real_t),
             ("z_hold", real_t), ("t_valid", real_t), ("z2", real_t),
             ("zt", real_t), ("zt_s", real_t), ("pend_b", real_t * SB_N_BEAMS),
+            ("fwd_x", real_t), ("fwd_b", real_t), ("fwd_px", real_t), ("fwd_pb", real_t),
             ("mode", ct.c_int32), ("accepted", ct.c_uint32),
             ("rejected", ct.c_uint32 * SB_N_REJECT), ("pend_n", ct.c_uint32 * SB_N_BEAMS),
+            ("fwd_pn", ct.c_uint32), ("fwd_nr", ct.c_uint32),
         ]
 
     class SbTerms_(ct.Structure):
         _fields_ = [(n, real_t) for n in _SB_TERMS[:9]] + [
-            ("accepted", ct.c_uint32), ("rejected", ct.c_uint32 * SB_N_REJECT)]
+            ("accepted", ct.c_uint32), ("rejected", ct.c_uint32 * SB_N_REJECT),
+            ("z_env", real_t)]
 
     class State_(ct.Structure):
         _fields_ = [
@@ -668,7 +673,8 @@ class _Plane:
         self.cache = None
         csb = self.csb
         try:
-            ci, cb, cn, z0, z1, zh, mode, tv, acc, rej, pb, pn, z2, zt, zts = sb
+            (ci, cb, cn, z0, z1, zh, mode, tv, acc, rej, pb, pn, z2, zt, zts, fx, fb, fpx, fpb,
+             fpn, fnr) = sb
             if not (len(ci) == len(cb) == len(cn) == SB_N_CELLS and len(rej) == SB_N_REJECT
                     and len(pb) == len(pn) == SB_N_BEAMS):
                 raise ValueError
@@ -680,6 +686,8 @@ class _Plane:
             self.v_pn[:] = [int(k) & _MASK32 for k in pn]
             csb.z0, csb.z1, csb.z_hold, csb.t_valid, csb.z2 = z0, z1, zh, tv, z2
             csb.zt, csb.zt_s = zt, zts
+            csb.fwd_x, csb.fwd_b, csb.fwd_px, csb.fwd_pb = fx, fb, fpx, fpb
+            csb.fwd_pn, csb.fwd_nr = int(fpn) & _MASK32, int(fnr) & _MASK32
             csb.mode = mode
             csb.accepted = acc & _MASK32
         except (TypeError, ValueError, OverflowError):
@@ -711,7 +719,8 @@ class _Plane:
         return _tnew(SeabedState, (ci, cb, cn, csb.z0, csb.z1, csb.z_hold, csb.mode,
                                    csb.t_valid, acc, rej, tuple(self.v_pb.tolist()),
                                    tuple(self.v_pn.tolist()), csb.z2, csb.zt,
-                                   csb.zt_s)), acc, rej
+                                   csb.zt_s, csb.fwd_x, csb.fwd_b, csb.fwd_px, csb.fwd_pb,
+                                   csb.fwd_pn, csb.fwd_nr)), acc, rej
 
     def put(self, st: CoreState):
         """Write ``st`` into the C state; the bookkeeping :meth:`get` needs."""
@@ -800,7 +809,7 @@ class _Plane:
             terms = _tnew(SeabedTerms, (dsb.b_under, dsb.alt_hat, dsb.alt_min, dsb.b_ahead,
                                         dsb.rise, dsb.z_t, dsb.z2, dsb.z2_cmd,
                                         self.csb.t_valid if acc > 0 else _NAN,
-                                        acc, rej))
+                                        acc, rej, dsb.z_env))
         else:
             sb_new, terms = sb0, None
         diag = Diagnostics(

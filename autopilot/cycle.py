@@ -113,8 +113,10 @@ class CycleInput(NamedTuple):
     gcs_t: float | None = None
     held_cmd: float = 0.0  # rad, the command held when meas is None
     t: float = 0.0
-    #: the range readings delivered at this tick: (r, age), each a tuple of SB_N_BEAMS floats
-    #: (r [m]: NaN no reading, <= 0 no return; age [s]), as autopilot.seabed.RangeInput
+    #: the range readings delivered at this tick: (r, age, fwd_r, fwd_age), r and age each a
+    #: tuple of SB_N_BEAMS floats (r [m]: NaN no reading, <= 0 no return; age [s]), fwd_r [m],
+    #: fwd_age [s] the forward sonar's (NaN: none), as autopilot.seabed.RangeInput
+    #: (autopilot.ranges.RangeCollector.take); an (r, age) pair is taken as no forward reading
     ranges: tuple | None = None
     #: the horizontal plane's view for the supervisor's 3-D triggers (autopilot.cycle3): the
     #: tuple (True, phi [rad], y_e [m], rudder_link, rudder_t [s], rudder expected [rad],
@@ -216,8 +218,11 @@ def cycle(cc: CycleConfig, cs: CycleState, inp: CycleInput) -> tuple[CycleState,
                                         last_diag[10] if last_diag is not None else None)
         if armed and nav_ok:
             if sb_on:
-                rng = (_tnew(_sb.RangeInput, (mode, *ranges)) if ranges is not None
-                       else _sb.RangeInput(mode, _NAN_BEAMS, _ZERO_BEAMS))
+                # ranges: RangeCollector.take()'s (r, age, fwd_r, fwd_age); an (r, age) pair
+                # (no forward sonar) gets the RangeInput's defaults (fwd_r NaN, fwd_age 0)
+                rng = (_sb.RangeInput(mode, _NAN_BEAMS, _ZERO_BEAMS) if ranges is None
+                       else _tnew(_sb.RangeInput, (mode, *ranges)) if len(ranges) == 4
+                       else _sb.RangeInput(mode, *ranges))
                 st, out = cc.step(cfg, st, m, dt, rng)
             elif dt is None:
                 st, out = cc.step(cfg, st, m)

@@ -161,6 +161,9 @@ class Derived:
     #: per beam (altimeter, DVL fore, starboard, aft, port): the body-frame (forward, down)
     #: parts of its unit direction, (sin(tilt) cos(azimuth), cos(tilt))
     beam_dirs: tuple[tuple[float, float], ...]
+    #: the forward sonar's lower beam edge in the body frame (forward, down): (cos, sin) of
+    #: SB_FWD_HALF_DEG below the x axis
+    sb_fwd_dir: tuple[float, float]
 
 
 def derive(values: Mapping[str, float]) -> Derived:
@@ -186,6 +189,8 @@ def derive(values: Mapping[str, float]) -> Derived:
         sb_dvl_cos=cb,
         sb_dvl_tan=math.tan(tilt),
         beam_dirs=((0.0, 1.0), (sb, cb), (0.0, cb), (-sb, cb), (0.0, cb)),
+        sb_fwd_dir=(math.cos(rad(values["SB_FWD_HALF_DEG"])),
+                    math.sin(rad(values["SB_FWD_HALF_DEG"]))),
     )
 
 

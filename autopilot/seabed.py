@@ -81,6 +81,9 @@ _DZ_MIN = SHARED.consts["SB_DZ_MIN"]
 _AGE_TOL_S = SHARED.consts["SB_AGE_TOL_S"]
 #: the climbing modes aim this far above the path (the slope limit then sets the climb)
 _CLIMB_AIM_M = SHARED.consts["SB_CLIMB_AIM_M"]
+#: the forward envelope's slope, as a fraction of the climb limit: the generator follows a
+#: ramp with a lag, which it can only make up below its slope limit
+_ENV_FRAC = 0.6
 _NAN = math.nan
 _floor = math.floor
 
@@ -125,6 +128,13 @@ class SeabedState(NamedTuple):
     z2: float = 0.0  # 1/m, the path's z_d'' at s: the generator's command low-passed along s
     zt: float = 0.0  # m, the generator's target of the last step (TRACK: low-passed along s)
     zt_s: float = 0.0  # m, the virtual target's s at that step
+    # the forward sonar's obstacle: the newest accepted forward return (NaN: none)
+    fwd_x: float = _NAN  # m, its along-track x (on the beam's lower edge)
+    fwd_b: float = _NAN  # m, its depth
+    fwd_px: float = 0.0  # m, x of the last reading of the current run of unconfirmed returns
+    fwd_pb: float = 0.0  # m, its depth
+    fwd_pn: int = 0  # readings in that run, each agreeing with the one before
+    fwd_nr: int = 0  # consecutive forward readings without a return
 
 
 class SeabedTerms(NamedTuple):
@@ -144,6 +154,7 @@ class SeabedTerms(NamedTuple):
     t_valid: float  # s, measurement time of the newest accepted reading (NaN: none yet)
     accepted: int
     rejected: tuple[int, ...]
+    z_env: float = _NAN  # m, the forward obstacle's bound on the path's depth at s (NaN: none)
 
 
 class LocalPath(NamedTuple):
@@ -287,11 +298,75 @@ def update(p: Params, sb: SeabedState, rng: RangeInput, t: float, x: float, z: f
         if new[6] == 0 or tm > new[7]:
             new[7] = tm
         new[6] += 1
-    if new is None:
-        return sb
-    return sb._replace(cell_i=tuple(new[0]), cell_b=tuple(new[1]), cell_n=tuple(new[2]),
-                       rejected=tuple(new[3]), pend_b=tuple(new[4]), pend_n=tuple(new[5]),
-                       accepted=new[6], t_valid=new[7])
+    if new is not None:
+        sb = sb._replace(cell_i=tuple(new[0]), cell_b=tuple(new[1]), cell_n=tuple(new[2]),
+                         rejected=tuple(new[3]), pend_b=tuple(new[4]), pend_n=tuple(new[5]),
+                         accepted=new[6], t_valid=new[7])
+    fx = sb.fwd_x
+    if fx == fx and x >= fx:
+        sb = sb._replace(fwd_x=_NAN, fwd_b=_NAN)  # passed: the down-looking beams have it
+    if len(rng) > 3:
+        fr = rng[3]
+        if fr == fr:
+            sb = _forward(p, sb, fr, rng[4], x, z, theta, u, w, q)
+    return sb
+
+
+def _forward(p: Params, sb: SeabedState, r: float, a: float, x: float, z: float,
+             theta: float, u: float, w: float, q: float) -> SeabedState:
+    """Fold one forward-sonar reading (range r [m], age a [s]) into the obstacle (module doc):
+    a return is the bottom point on the beam's lower edge (SB_FWD_HALF_DEG below the body's
+    x axis) from the pose at its measurement time: the first return of a cone over a bottom
+    below it (exact on the floor; a wall is placed r sin(SB_FWD_HALF_DEG) too deep, which
+    shrinks as it comes near); it replaces the obstacle when it agrees
+    with it within SB_GATE_M (in x and depth), or when SB_GATE_N returns in a row agree, each
+    with the one before (so an isolated spurious return moves nothing); SB_GATE_N readings in
+    a row without a return forget it. Counted as the beams' readings (accepted, rejected)."""
+    rej = sb.rejected
+    if r <= 0.0:
+        nr = sb.fwd_nr + 1
+        rj = list(rej)
+        rj[_R_NO_RETURN] += 1
+        if nr >= p.sb_gate_n:
+            return sb._replace(fwd_x=_NAN, fwd_b=_NAN, fwd_pn=0, fwd_nr=nr, rejected=tuple(rj))
+        return sb._replace(fwd_pn=0, fwd_nr=nr, rejected=tuple(rj))
+    why = -1
+    if not (-_AGE_TOL_S <= a <= p.sb_max_age_s):
+        why = _R_STALE
+    elif not (p.sb_r_min_m <= r):
+        why = _R_RANGE
+    if why >= 0:
+        rj = list(rej)
+        rj[why] += 1
+        return sb._replace(fwd_pn=0, rejected=tuple(rj))
+    if a < 0.0:
+        a = 0.0
+    ct, st = math.cos(theta), math.sin(theta)
+    xm = x - a * (u * ct + w * st)
+    zm = z - a * (w * ct - u * st)
+    th = theta - a * q
+    ct, st = math.cos(th), math.sin(th)
+    hx, hz = p.derived.sb_fwd_dir
+    xh = xm + r * (hx * ct + hz * st)
+    bh = zm + r * (hz * ct - hx * st)
+    if not (math.isfinite(xh) and math.isfinite(bh)):
+        rj = list(rej)
+        rj[_R_GEOM] += 1
+        return sb._replace(fwd_pn=0, rejected=tuple(rj))
+    g = p.sb_gate_m
+    fx, fb = sb.fwd_x, sb.fwd_b
+    if fx == fx and abs(xh - fx) <= g and abs(bh - fb) <= g:
+        return sb._replace(fwd_x=xh, fwd_b=bh, fwd_pn=0, fwd_nr=0, accepted=sb.accepted + 1)
+    pn = sb.fwd_pn
+    if pn > 0 and abs(xh - sb.fwd_px) <= g and abs(bh - sb.fwd_pb) <= g:
+        pn += 1
+    else:
+        pn = 1
+    if pn >= p.sb_gate_n:  # a new track
+        return sb._replace(fwd_x=xh, fwd_b=bh, fwd_pn=0, fwd_nr=0, accepted=sb.accepted + 1)
+    rj = list(rej)
+    rj[_R_GATE] += 1
+    return sb._replace(fwd_px=xh, fwd_pb=bh, fwd_pn=pn, fwd_nr=0, rejected=tuple(rj))
 
 
 def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, z: float,
@@ -354,6 +429,18 @@ def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, 
         z_t = z0
     else:  # CLIMB, STEEP (and an unknown mode): climb at the slope limit
         z_t = z0 - _CLIMB_AIM_M
+    # the forward obstacle's envelope: the path must be SB_ALT_M above it when it gets there,
+    # climbing at m = _ENV_FRAC x the climb limit, after the curvature SB_CURV has turned it
+    # to that slope (m^2 / (2 SB_CURV) of depth), SB_LOOK_M early (the generator's lag):
+    # z_d(s) <= b_f - SB_ALT_M + m (x_f - s - SB_LOOK_M) - m^2 / (2 SB_CURV); TRACK's and
+    # HOLD's targets no deeper than that
+    z_env = _NAN
+    fx = sb.fwd_x
+    if fx == fx and mode != _CLOSE:
+        mc = _ENV_FRAC * (lim[0] if lim is not None else p.derived.sb_slope_tan)
+        z_env = sb.fwd_b - p.sb_alt_m + mc * (fx - s - look) - mc * mc / (2.0 * p.sb_curv)
+        if z_env < z_t and (mode == _TRACK or mode == _HOLD):
+            z_t = z_env
     if mode == _CLOSE:
         z2 = 0.0
     else:
@@ -384,7 +471,8 @@ def generator_target(p: Params, sb: SeabedState, mode: int, s: float, x: float, 
     # the smallest altitude over the estimate from under the vehicle to SB_LOOK_M ahead
     b_min = b_f if (b_f == b_f and b_f < b_under) else b_under
     terms = SeabedTerms(b_under, b_under - z, b_min - z, b_ahead, rise, z_t, z2p, z2,
-                        sb.t_valid if sb.accepted > 0 else _NAN, sb.accepted, sb.rejected)
+                        sb.t_valid if sb.accepted > 0 else _NAN, sb.accepted, sb.rejected,
+                        z_env)
     return sb, terms, LocalPath(s, z0, z1, z2p)
 
 

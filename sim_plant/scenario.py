@@ -34,6 +34,10 @@ file's keys are the flight configuration's and::
     rate_dvl = 5.0                    # Hz, the 4 DVL beams
     seed = 0                          # of the sensors' noise
     lost = [[20.0, 25.0]]             # windows [t0, t1) [s] without any return
+    forward = true                    # the forward-looking sonar (default false: none); with
+    forward_rate = 5.0                #   it: Hz (at most the control rate),
+    forward_half_width_deg = 3.0      #   the cone's vertical half-width (0, 45] deg,
+    forward_max = 30.0                #   its range limit [m] (> its 0.5 m minimum)
     [faults]                          # the SIL harness's fault injection (docs/faults.md)
 
 :class:`Scenario` is registered under the entry point group
@@ -114,14 +118,25 @@ RANGE_KEYS: Mapping[str, tuple[str, str, str]] = MappingProxyType({
     "lost": ("windows", "", "--range-lost"),
     "altimeter": ("bool", "", "--range-no-altimeter"),
     "dvl_altitude": ("bool", "", "--range-no-dvl-altitude"),
+    "forward": ("bool", "", "--range-forward"),
+    "forward_rate": ("number", ">0", "--range-forward-rate"),
+    "forward_half_width_deg": ("number", ">0", "--range-forward-half-width"),
+    "forward_max": ("number", ">0", "--range-forward-max"),
 })
+#: the forward sonar's own keys: they need ``forward = true``
+_FORWARD_KEYS = ("forward_rate", "forward_half_width_deg", "forward_max")
+#: the forward sonar's largest half-width [deg] and its minimum range [m]
+#: (sim_plant.models.rangers.ForwardSonar)
+_FORWARD_HALF_WIDTH_MAX_DEG, _FORWARD_R_MIN_M = 45.0, 0.5
 #: The largest value of a [ranges] number (m, Hz, s): beyond it is a typo, not a sensor.
 _RANGE_MAX = 1e4
 
 
 def _check_ranges(ranges: Mapping[str, Any], rate_hz: float) -> dict[str, Any]:
     """The ``[ranges]`` table checked (keys, types, bounds; the sensor rates at most the
-    control rate ``rate_hz``), as plain values. Raises ScenarioError naming ``ranges.KEY``."""
+    control rate ``rate_hz``; the forward sonar's keys only with ``forward = true``, its
+    half-width in (0, 45] deg, its range limit above its 0.5 m minimum), as plain values.
+    Raises ScenarioError naming ``ranges.KEY``."""
     out: dict[str, Any] = {}
     for key, val in ranges.items():
         spec = RANGE_KEYS.get(key)
@@ -166,9 +181,20 @@ def _check_ranges(ranges: Mapping[str, Any], rate_hz: float) -> dict[str, Any]:
                         "[0,1]": "a probability in [0, 1]",
                         "finite": f"in [-{_RANGE_MAX:g}, {_RANGE_MAX:g}]"}[bound]
                 raise ScenarioError(f"{name} must be {what}, got {val!r}")
-            if key in ("rate_alt", "rate_dvl") and v > rate_hz * (1 + 1e-9):
+            if key in ("rate_alt", "rate_dvl", "forward_rate") and v > rate_hz * (1 + 1e-9):
                 raise ScenarioError(f"{name} = {v:g} Hz is above the control rate {rate_hz:g} Hz")
+            if key == "forward_half_width_deg" and v > _FORWARD_HALF_WIDTH_MAX_DEG:
+                raise ScenarioError(f"{name} must be in (0, {_FORWARD_HALF_WIDTH_MAX_DEG:g}] "
+                                    f"deg, got {val!r}")
+            if key == "forward_max" and v <= _FORWARD_R_MIN_M:
+                raise ScenarioError(f"{name} must be above the forward sonar's minimum range "
+                                    f"{_FORWARD_R_MIN_M:g} m, got {val!r}")
             out[key] = v
+    if out.get("forward") is not True:
+        for key in _FORWARD_KEYS:
+            if key in out:
+                raise ScenarioError(f"ranges.{key} ({RANGE_KEYS[key][2]}) describes the forward "
+                                    "sonar: it needs ranges.forward = true (--range-forward)")
     return out
 
 
@@ -488,6 +514,15 @@ def _add_range_args(g) -> None:
     g.add_argument("--range-no-dvl-altitude", action="store_const", const=False, default=None,
                    help="the DVL does not report its altitude (its shortest beam), only each "
                    "beam's range")
+    g.add_argument("--range-forward", action="store_const", const=True, default=None,
+                   help="fit the forward-looking sonar (DISTANCE_SENSOR id 6, "
+                   "MAV_SENSOR_ROTATION_NONE; the other --range-* errors apply to it)")
+    g.add_argument("--range-forward-rate", type=float, default=None, metavar="HZ",
+                   help="the forward sonar's rate [Hz] (5; at most the control rate)")
+    g.add_argument("--range-forward-half-width", type=float, default=None, metavar="DEG",
+                   help="the forward sonar's vertical half-width [deg] (10: a 20 deg cone)")
+    g.add_argument("--range-forward-max", type=float, default=None, metavar="M",
+                   help="the forward sonar's range limit [m] (30)")
 
 
 def add_scenario_args(p: argparse.ArgumentParser) -> None:

@@ -6,8 +6,11 @@ condition x altitude set-point, and the paper's seabed with the path known vs un
     .venv/bin/python tools/seabed_study.py --out docs/seabed          # the full grid, ~5 min
     .venv/bin/python tools/seabed_study.py --quick --out /tmp/seabed   # 2 x 2 x 1, 30 s runs
     .venv/bin/python tools/seabed_study.py --families step,slope20 --altitudes 2 --out /tmp/s
+    .venv/bin/python tools/seabed_study.py --range-forward --out /tmp/seabed-fwd  # every job
+        # with the forward-looking sonar
 
-Writes OUT/runs.csv (one row per run), OUT/report.md and the figures (PNG).
+Writes OUT/runs.csv (one row per run; ``forward`` 1 with the sensor), OUT/report.md and the
+figures (PNG).
 """
 
 from __future__ import annotations

@@ -42,7 +42,8 @@ second of its run on, or when re-sent (the plant waits for it), so a plant whose
 go on until the jump is confirmed; a lone outlier is not answered.
 
 **Range readings** (bottom following): DISTANCE_SENSOR from the plant, checked and kept until a
-sample takes them (:mod:`.nav_ranges`, :meth:`NavPort.take_ranges`); the DVL beams' geometry
+sample takes them (:mod:`.nav_ranges`, :meth:`NavPort.take_ranges`; the forward-looking
+sonar's, id 6 orientation 0, kept apart as the core's ``fwd_r``, ``fwd_age``); the DVL beams' geometry
 is SB_DVL_TILT_DEG (``dvl_tilt_rad``: the parameters' ``derived.sb_dvl_tilt_rad``,
 :meth:`NavPort.set_beam_tilt`).
 

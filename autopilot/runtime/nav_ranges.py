@@ -2,7 +2,8 @@
 
 Bottom following: DISTANCE_SENSOR from the navigation source (the same ids, address and signing
 rules as the samples: a foreign one is refused and counted as ``foreign``) are checked
-(:meth:`RangeInput._range`: the beam ``id`` 0-4, the beam's ``orientation``
+(:meth:`RangeInput._range`: the beam ``id`` 0-6 (5 the DVL's altitude, 6 the forward-looking
+sonar, :data:`autopilot.ranges.FORWARD_ID`, orientation 0 MAV_SENSOR_ROTATION_NONE), the beam's ``orientation``
 (:func:`autopilot.ranges.beam_orientation`), for a DVL beam a ``quaternion`` either zero
 (unknown: the configured geometry is assumed) or within :data:`RANGE_DIR_TOL_DEG` of the
 configured beam direction (:meth:`RangeInput.set_beam_tilt`, SB_DVL_TILT_DEG), min_distance <=
@@ -22,7 +23,7 @@ import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from autopilot.ranges import DVL_ALTITUDE_ID, RangeCollector, beam_orientation, decode
+from autopilot.ranges import FORWARD_ID, RangeCollector, beam_orientation, decode
 from autopilot.seabed import N_BEAMS
 
 from .mavlink_codec import BadInput, quaternion_forward
@@ -33,14 +34,14 @@ if TYPE_CHECKING:
 __all__ = ["RangeInput", "MAX_RANGES", "RANGE_DIR_TOL_DEG", "RANGE_KINDS"]
 
 #: range readings waiting for a sample, at most (a lockstep datagram carries at most one per
-#: beam; more is a flood: counted and dropped)
+#: beam, the DVL's altitude and the forward sonar; more is a flood: counted and dropped)
 MAX_RANGES = 4 * N_BEAMS
 #: deg: a DVL beam's quaternion further than this from the configured beam direction is refused
 RANGE_DIR_TOL_DEG = 5.0
 #: the counters of the range readings (stats()["ranges"])
 RANGE_KINDS = ("received", "used", "superseded", "with_sample_not_flown", "orphan", "bad_beam",
                "bad_orientation", "invalid", "foreign", "flood", "dvl_altitude_used",
-               "dvl_altitude_unused")
+               "dvl_altitude_unused", "forward_used")
 _COS_TOL = math.cos(math.radians(RANGE_DIR_TOL_DEG))
 
 
@@ -89,9 +90,9 @@ class RangeInput:
             rc["foreign"] += 1
             return
         ident, orient = m.id, m.orientation
-        if not 0 <= ident <= DVL_ALTITUDE_ID:
+        if not 0 <= ident <= FORWARD_ID:
             self._range_bad(BadInput.INVALID, "bad_beam",
-                            f"beam id {ident} (0-{DVL_ALTITUDE_ID})")
+                            f"beam id {ident} (0-{FORWARD_ID})")
             return
         if orient != beam_orientation(ident):
             self._range_bad(BadInput.INVALID, "bad_orientation",
@@ -122,7 +123,9 @@ class RangeInput:
         """The waiting range readings decoded at ``t_ref`` [s] (the taking sample's time, on
         the plant's clock: the readings' time_boot_ms is on it) into ``collector``; returns its
         (r, age) tuples (None: no reading). Readings from an address other than the bound
-        plant's (real time: they waited across datagrams) are refused as foreign. With
+        plant's (real time: they waited across datagrams) are refused as foreign. The tuples
+        are :meth:`RangeCollector.take`'s (r, age, fwd_r, fwd_age); the forward sonar's
+        readings taken are counted in ``forward_used``. With
         ``ms_slack`` (real time) an age in (-1 ms, 0) is taken as 0: time_boot_ms has 1 ms
         steps, so a reading measured with its sample can look up to 0.5 ms (and a rounding
         bit) younger than it."""
@@ -133,6 +136,7 @@ class RangeInput:
         bound = self.plant_addr
         sup0 = collector.superseded
         du0, dn0 = collector.dvl_altitude_used, collector.dvl_altitude_unused
+        fw0 = collector.forward
         for m, addr in msgs:
             if addr != bound:
                 self._foreign(addr, self.sysid, self.compid, "DISTANCE_SENSOR (another address)")
@@ -151,4 +155,5 @@ class RangeInput:
         out = collector.take()
         rc["dvl_altitude_used"] += collector.dvl_altitude_used - du0
         rc["dvl_altitude_unused"] += collector.dvl_altitude_unused - dn0
+        rc["forward_used"] += collector.forward - fw0
         return out

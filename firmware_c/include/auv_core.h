@@ -230,8 +230,10 @@ typedef struct {
     int acc_est;                /**< GUID_ACC_EST */
     auv_real sb_dir[AUV_SB_N_BEAMS][2]; /**< per beam (sin(tilt) cos(azimuth), cos(tilt)) of
                                              SB_DVL_TILT_DEG (autopilot.seabed.beam_dirs) */
-    auv_real sb_slope;          /**< tan(radians(SB_SLOPE_DEG)), the path's climb bound */
-    auv_real sb_desc;           /**< tan(radians(SB_DESC_DEG)), the path's descent bound */
+    auv_real sb_slope;          /**< the path's climb bound (autopilot.trim: the vehicle's) */
+    auv_real sb_desc;           /**< the path's descent bound (autopilot.trim: the vehicle's) */
+    auv_real sb_fwd_dir[2];     /**< the forward sonar's lower beam edge (forward, down):
+                                     cos, sin of SB_FWD_HALF_DEG (params.Derived.sb_fwd_dir) */
 } auv_config;
 
 /** Navigation data at one control instant (autopilot.core.Measurement). */
@@ -280,11 +282,18 @@ typedef struct {
     auv_real zt_s;    /**< m, the virtual target's s at that step */
     auv_real pend_b[AUV_SB_N_BEAMS]; /**< m, bottom depth of the last reading of the beam's
                                           run of gated readings */
+    auv_real fwd_x;  /**< m, the forward sonar's obstacle: x of the newest accepted return
+                          (NaN: none) */
+    auv_real fwd_b;  /**< m, its depth (on the beam's lower edge) */
+    auv_real fwd_px; /**< m, x of the last reading of the run of unconfirmed returns */
+    auv_real fwd_pb; /**< m, its depth */
     int32_t mode;                    /**< the mode of the last step (auv_bf_mode) */
     uint32_t accepted;               /**< readings accepted */
     uint32_t rejected[AUV_SB_N_REJECT]; /**< readings rejected, per reason (auv_sb_reject) */
     uint32_t pend_n[AUV_SB_N_BEAMS]; /**< gated readings of the beam's run that agree with its
                                           first (any other outcome of the beam ends the run) */
+    uint32_t fwd_pn; /**< returns in the forward run, each agreeing with the one before */
+    uint32_t fwd_nr; /**< consecutive forward readings without a return */
 } auv_sb_state;
 
 /** The estimator's and generator's terms at one step (autopilot.seabed.SeabedTerms). */
@@ -302,6 +311,7 @@ typedef struct {
     auv_real t_valid; /**< s, measurement time of the newest accepted reading (NaN: none yet) */
     uint32_t accepted;
     uint32_t rejected[AUV_SB_N_REJECT];
+    auv_real z_env;   /**< m, the forward obstacle's bound on the path's depth at s (NaN: none) */
 } auv_sb_terms;
 
 /** State carried between steps (autopilot.core.CoreState). Counters wrap modulo 2^32. */

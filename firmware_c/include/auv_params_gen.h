@@ -5,7 +5,7 @@
 #ifndef AUV_PARAMS_GEN_H
 #define AUV_PARAMS_GEN_H
 
-#define AUV_N_PARAMS 101
+#define AUV_N_PARAMS 102
 
 /** Parameter indices, in table order. */
 enum auv_param_id {
@@ -94,22 +94,23 @@ enum auv_param_id {
     AUV_P_SB_DESC_DEG = 82, /**< float [deg] At most this descent of the generated path: z_d' <= tan(descent limit). The descent limit is the smallest of this, the steepest steady descent trimmed with SB_FIN_MRG_DEG of fin left, the one at SB_PITCH_MX_DEG of pitch, and the altitude margin: a descent the curvature SB_CURV levels off within (1 - SB_CLOSE_FRAC) x SB_ALT_M, tan^2 / (2 SB_CURV) (autopilot.trim.slope_limits). */
     AUV_P_SB_FIN_MRG_DEG = 83, /**< float [deg] Fin authority kept for control beyond the trim when the path's climb and descent limits are computed from the vehicle model: a steady slope is flyable while its trim fin is within FIN_DC_MAX_DEG - this. */
     AUV_P_SB_PITCH_MX_DEG = 84, /**< float [deg] Largest steady pitch of the generated path's climbs and descents (the trim's pitch, flight-path angle plus angle of attack). */
-    AUV_P_SB_CURV_TAU_M = 85, /**< float [m] The path's z_d'' follows the generator's command through a first-order low-pass along s of this length (0: none): the curvature (6), and the pitch rate (11) asks, has no steps when the estimate moves (the fin's travel over a noisy seabed estimate falls by about 3x). */
-    AUV_P_SB_TGT_TAU_M = 86, /**< float [m] In TRACK the generator's target z_t = b_hat(s + SB_LOOK_M) - SB_ALT_M goes through a first-order low-pass along s of this length (0: none), outside the generator's loop, its input led by this length along the terrain's estimated rise (no lag on a ramp): the estimate's cell-to-cell noise (0.1 m range noise) no longer reaches the curvature, and the generator's own dynamics (SB_WN, SB_CURV_TAU_M) are unchanged (the main job over ArduSub's range noise: 0.63 -> 0.20 elevator reversals/s, 7.1 -> 3.7 deg/s of fin travel; docs/bottom-following.md). */
-    AUV_P_SB_CURV = 87, /**< float [1/m] Largest |z_d''| of the generated path (its curvature bound, so the pitch rate U kappa stays within the fin's authority). */
-    AUV_P_SB_LOST_S = 88, /**< float [s] Bottom lost: no accepted reading for this long: mode HOLD (hold the path's depth). */
-    AUV_P_SB_HOLD_S = 89, /**< float [s] Bottom lost for SB_LOST_S + SB_HOLD_S: mode CLIMB (the path climbs at SB_SLOPE_DEG until a reading is accepted again). */
-    AUV_P_SB_CLOSE_FRAC = 90, /**< float [-] Too close: the smallest estimated altitude, under the vehicle or up to SB_LOOK_M ahead, below SB_CLOSE_FRAC x SB_ALT_M: mode CLOSE (the fin climbs at SB_CLIMB_DEG). */
-    AUV_P_SB_CLOSE_EXIT = 91, /**< float [-] CLOSE ends when the estimated altitude exceeds SB_CLOSE_EXIT x SB_ALT_M (>= SB_CLOSE_FRAC: a hysteresis). */
-    AUV_P_SB_CLIMB_DEG = 92, /**< float [deg] Pitch of the CLOSE climb (the pitch loop of autopilot.fallback, nose-up): 25 deg climbs at about 22 deg (angle of attack about 3 deg), steeper than the 20 deg terrain the study flies. */
-    AUV_P_SB_STEEP_DEG = 93, /**< float [deg] Terrain rising steeper than this over SB_LOOK_M ahead (estimated) is beyond what the path can follow: mode STEEP, the path climbs at its climb limit at once (climb early). Above the nominal vehicle's climb limit (26.2 deg, autopilot.trim): a rise the vehicle can fly is followed in TRACK. */
-    AUV_P_DC_NODE_ID = 94, /**< int [id] DroneCAN node id of the autopilot (the source of its ArrayCommand and NodeStatus). */
-    AUV_P_DC_SRV_NODE_ID = 95, /**< int [id] DroneCAN node id of the fin servo: its Status and NodeStatus feed the SERVO_* failsafes; a Status for the fin's actuator from another node is a second sender (SERVO_CONFLICT). */
-    AUV_P_DC_ACT_ID = 96, /**< int [id] Actuator id of the fin in ArrayCommand and Status, 1-based as ArduPilot's (output n is actuator n; PX4 numbers from 0). */
-    AUV_P_DC_ACT_ID_R = 97, /**< int [id] 3-D vehicle (issue 24): actuator id of the rudder pair in ArrayCommand and Status, on the same servo node as DC_ACT_ID (must differ from it); a 2-D vehicle never commands it. */
-    AUV_P_DC_CMD_HZ = 98, /**< float [Hz] ArrayCommand rate; 0 = one command per control step. Lockstep needs one per step (0, or at least the control rate). */
-    AUV_P_DC_CMD_TYPE = 99, /**< int [enum] ArrayCommand command_type (uavcan.equipment.actuator.Command COMMAND_TYPE_*): 0 = UNITLESS, value = fin angle / DC_CMD_SCALE_DEG in [-1, 1] (ArduPilot's and PX4's servo outputs); 1 = POSITION [rad]. The servo must be configured for the same type (it refuses another: SERVO_FOLLOW). Read at start. */
-    AUV_P_DC_CMD_SCALE_DEG = 100, /**< float [deg] UNITLESS commands: the fin angle that +1 means (-1: its negative; ArduPilot's SERVOn_MIN/MAX about TRIM, symmetric); default the mechanical limit. Angles beyond it are sent as +-1 (counted as clipped). Read at start. */
+    AUV_P_SB_FWD_HALF_DEG = 85, /**< float [deg] The forward-looking sonar's vertical half beam width: its first return is taken as a bottom point on the beam's lower edge, this far below the body's x axis (exact over a bottom below the beam; a wall is placed up to range x sin of it too low, which shrinks as it comes near). */
+    AUV_P_SB_CURV_TAU_M = 86, /**< float [m] The path's z_d'' follows the generator's command through a first-order low-pass along s of this length (0: none): the curvature (6), and the pitch rate (11) asks, has no steps when the estimate moves (the fin's travel over a noisy seabed estimate falls by about 3x). */
+    AUV_P_SB_TGT_TAU_M = 87, /**< float [m] In TRACK the generator's target z_t = b_hat(s + SB_LOOK_M) - SB_ALT_M goes through a first-order low-pass along s of this length (0: none), outside the generator's loop, its input led by this length along the terrain's estimated rise (no lag on a ramp): the estimate's cell-to-cell noise (0.1 m range noise) no longer reaches the curvature, and the generator's own dynamics (SB_WN, SB_CURV_TAU_M) are unchanged (the main job over ArduSub's range noise: 0.63 -> 0.20 elevator reversals/s, 7.1 -> 3.7 deg/s of fin travel; docs/bottom-following.md). */
+    AUV_P_SB_CURV = 88, /**< float [1/m] Largest |z_d''| of the generated path (its curvature bound, so the pitch rate U kappa stays within the fin's authority). */
+    AUV_P_SB_LOST_S = 89, /**< float [s] Bottom lost: no accepted reading for this long: mode HOLD (hold the path's depth). */
+    AUV_P_SB_HOLD_S = 90, /**< float [s] Bottom lost for SB_LOST_S + SB_HOLD_S: mode CLIMB (the path climbs at SB_SLOPE_DEG until a reading is accepted again). */
+    AUV_P_SB_CLOSE_FRAC = 91, /**< float [-] Too close: the smallest estimated altitude, under the vehicle or up to SB_LOOK_M ahead, below SB_CLOSE_FRAC x SB_ALT_M: mode CLOSE (the fin climbs at SB_CLIMB_DEG). */
+    AUV_P_SB_CLOSE_EXIT = 92, /**< float [-] CLOSE ends when the estimated altitude exceeds SB_CLOSE_EXIT x SB_ALT_M (>= SB_CLOSE_FRAC: a hysteresis). */
+    AUV_P_SB_CLIMB_DEG = 93, /**< float [deg] Pitch of the CLOSE climb (the pitch loop of autopilot.fallback, nose-up): 25 deg climbs at about 22 deg (angle of attack about 3 deg), steeper than the 20 deg terrain the study flies. */
+    AUV_P_SB_STEEP_DEG = 94, /**< float [deg] Terrain rising steeper than this over SB_LOOK_M ahead (estimated) is beyond what the path can follow: mode STEEP, the path climbs at its climb limit at once (climb early). Above the nominal vehicle's climb limit (26.2 deg, autopilot.trim): a rise the vehicle can fly is followed in TRACK. */
+    AUV_P_DC_NODE_ID = 95, /**< int [id] DroneCAN node id of the autopilot (the source of its ArrayCommand and NodeStatus). */
+    AUV_P_DC_SRV_NODE_ID = 96, /**< int [id] DroneCAN node id of the fin servo: its Status and NodeStatus feed the SERVO_* failsafes; a Status for the fin's actuator from another node is a second sender (SERVO_CONFLICT). */
+    AUV_P_DC_ACT_ID = 97, /**< int [id] Actuator id of the fin in ArrayCommand and Status, 1-based as ArduPilot's (output n is actuator n; PX4 numbers from 0). */
+    AUV_P_DC_ACT_ID_R = 98, /**< int [id] 3-D vehicle (issue 24): actuator id of the rudder pair in ArrayCommand and Status, on the same servo node as DC_ACT_ID (must differ from it); a 2-D vehicle never commands it. */
+    AUV_P_DC_CMD_HZ = 99, /**< float [Hz] ArrayCommand rate; 0 = one command per control step. Lockstep needs one per step (0, or at least the control rate). */
+    AUV_P_DC_CMD_TYPE = 100, /**< int [enum] ArrayCommand command_type (uavcan.equipment.actuator.Command COMMAND_TYPE_*): 0 = UNITLESS, value = fin angle / DC_CMD_SCALE_DEG in [-1, 1] (ArduPilot's and PX4's servo outputs); 1 = POSITION [rad]. The servo must be configured for the same type (it refuses another: SERVO_FOLLOW). Read at start. */
+    AUV_P_DC_CMD_SCALE_DEG = 101, /**< float [deg] UNITLESS commands: the fin angle that +1 means (-1: its negative; ArduPilot's SERVOn_MIN/MAX about TRIM, symmetric); default the mechanical limit. Angles beyond it are sent as +-1 (counted as clipped). Read at start. */
     AUV_P__COUNT
 };
 
@@ -200,6 +201,7 @@ enum auv_param_id {
     X(SB_DESC_DEG, 0, AUV_R(45.0), AUV_R(1.0), AUV_R(60.0), "deg", 0) \
     X(SB_FIN_MRG_DEG, 0, AUV_R(5.0), AUV_R(0.0), AUV_R(29.0), "deg", 0) \
     X(SB_PITCH_MX_DEG, 0, AUV_R(30.0), AUV_R(1.0), AUV_R(60.0), "deg", 0) \
+    X(SB_FWD_HALF_DEG, 0, AUV_R(10.0), AUV_R(0.0), AUV_R(20.0), "deg", 0) \
     X(SB_CURV_TAU_M, 0, AUV_R(0.7), AUV_R(0.0), AUV_R(20.0), "m", 0) \
     X(SB_TGT_TAU_M, 0, AUV_R(1.2), AUV_R(0.0), AUV_R(20.0), "m", 0) \
     X(SB_CURV, 0, AUV_R(0.06), AUV_R(0.001), AUV_R(2.0), "1/m", 0) \

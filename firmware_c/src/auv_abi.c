@@ -72,6 +72,7 @@ static const auv_abi_entry auv_abi_table[] = {
     AUV_ABI_F(auv_config, sb_dir)
     AUV_ABI_F(auv_config, sb_slope)
     AUV_ABI_F(auv_config, sb_desc)
+    AUV_ABI_F(auv_config, sb_fwd_dir)
 
     AUV_ABI_T(auv_measurement)
     AUV_ABI_F(auv_measurement, t)
@@ -115,10 +116,16 @@ static const auv_abi_entry auv_abi_table[] = {
     AUV_ABI_F(auv_sb_state, zt)
     AUV_ABI_F(auv_sb_state, zt_s)
     AUV_ABI_F(auv_sb_state, pend_b)
+    AUV_ABI_F(auv_sb_state, fwd_x)
+    AUV_ABI_F(auv_sb_state, fwd_b)
+    AUV_ABI_F(auv_sb_state, fwd_px)
+    AUV_ABI_F(auv_sb_state, fwd_pb)
     AUV_ABI_F(auv_sb_state, mode)
     AUV_ABI_F(auv_sb_state, accepted)
     AUV_ABI_F(auv_sb_state, rejected)
     AUV_ABI_F(auv_sb_state, pend_n)
+    AUV_ABI_F(auv_sb_state, fwd_pn)
+    AUV_ABI_F(auv_sb_state, fwd_nr)
 
     AUV_ABI_T(auv_sb_terms)
     AUV_ABI_F(auv_sb_terms, b_under)
@@ -132,6 +139,7 @@ static const auv_abi_entry auv_abi_table[] = {
     AUV_ABI_F(auv_sb_terms, t_valid)
     AUV_ABI_F(auv_sb_terms, accepted)
     AUV_ABI_F(auv_sb_terms, rejected)
+    AUV_ABI_F(auv_sb_terms, z_env)
 
     AUV_ABI_T(auv_diag)
     AUV_ABI_F(auv_diag, g)

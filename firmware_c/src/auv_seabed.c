@@ -49,25 +49,30 @@ void auv_path_local(auv_path *p, auv_real s0, auv_real z0, auv_real z1, auv_real
     p->user = NULL;
 }
 
-/* autopilot.trim.trim: the steady fin and pitch [rad] of a straight path of flight-path angle
- * gamma [rad] (climbing positive) at u0 under d x (39); 0 with NaN fin when the heave equation
- * has no root in [-3, 3] m/s. The same 60 halvings as Python. */
-static void sb_trim(const auv_vehicle *v, auv_real gamma, auv_real d, auv_real *fin,
-                    auv_real *th)
+/* f_w of (3) at u0 and q = 0 on a straight path of flight-path angle gamma, heave speed w
+ * (autopilot.trim.trim's heave residual; one call site: flash) */
+static AUV_NOINLINE auv_real sb_heave(const auv_vehicle *v, auv_real gamma, auv_real w,
+                                      auv_real dw)
 {
-    const auv_real u = v->u0, dw = v->a_w * d, dq = v->a_q * d;
-    auv_real lo = AUV_R(-3.0), hi = AUV_R(3.0), w;
-    auv_real flo = auv_vehicle_f_w(v, u, lo, AUV_R(0.0), gamma + R_ATAN2(lo, u), dw);
-    const auv_real fhi = auv_vehicle_f_w(v, u, hi, AUV_R(0.0), gamma + R_ATAN2(hi, u), dw);
+    return auv_vehicle_f_w(v, v->u0, w, AUV_R(0.0), gamma + R_ATAN2(w, v->u0), dw);
+}
+
+/* autopilot.trim: is the straight path of flight-path angle gamma [rad] (climbing positive)
+ * flyable at u0 under d x (39): its trim fin within fin_max and pitch within pitch_max (the
+ * heave speed by the same 60 halvings of [-3, 3] m/s as Python; no root: not flyable) */
+static AUV_NOINLINE int sb_flyable(const auv_vehicle *v, auv_real gamma, auv_real d,
+                                   auv_real fin_max, auv_real pitch_max)
+{
+    const auv_real u = v->u0, dw = v->a_w * d;
+    auv_real lo = AUV_R(-3.0), hi = AUV_R(3.0), w, th, fin;
+    auv_real flo = sb_heave(v, gamma, lo, dw);
     int k;
-    if (!((flo < AUV_R(0.0)) != (fhi < AUV_R(0.0)))) {
-        *fin = (auv_real)NAN;
-        *th = (auv_real)NAN;
-        return;
+    if (!((flo < AUV_R(0.0)) != (sb_heave(v, gamma, hi, dw) < AUV_R(0.0)))) {
+        return 0;
     }
     for (k = 0; k < 60; k++) {
         const auv_real mid = AUV_R(0.5) * (lo + hi);
-        const auv_real fm = auv_vehicle_f_w(v, u, mid, AUV_R(0.0), gamma + R_ATAN2(mid, u), dw);
+        const auv_real fm = sb_heave(v, gamma, mid, dw);
         if ((fm < AUV_R(0.0)) == (flo < AUV_R(0.0))) {
             lo = mid;
             flo = fm;
@@ -76,21 +81,14 @@ static void sb_trim(const auv_vehicle *v, auv_real gamma, auv_real d, auv_real *
         }
     }
     w = AUV_R(0.5) * (lo + hi);
-    *th = gamma + R_ATAN2(w, u);
-    *fin = -auv_vehicle_f_q(v, u, w, AUV_R(0.0), *th, dq) / auv_vehicle_g_q(v, u);
-}
-
-static int sb_flyable(const auv_vehicle *v, auv_real gamma, auv_real d, auv_real fin_max,
-                      auv_real pitch_max)
-{
-    auv_real fin, th;
-    sb_trim(v, gamma, d, &fin, &th);
+    th = gamma + R_ATAN2(w, u);
+    fin = -auv_vehicle_f_q(v, u, w, AUV_R(0.0), th, v->a_q * d) / auv_vehicle_g_q(v, u);
     return R_FABS(fin) <= fin_max && R_FABS(th) <= pitch_max; /* NaN: not flyable */
 }
 
 /* autopilot.trim._steepest: 48 halvings of [0, cap] */
-static auv_real sb_steepest(const auv_vehicle *v, auv_real sign, auv_real cap, auv_real d,
-                            auv_real fin_max, auv_real pitch_max)
+static AUV_NOINLINE auv_real sb_steepest(const auv_vehicle *v, auv_real sign, auv_real cap,
+                                         auv_real d, auv_real fin_max, auv_real pitch_max)
 {
     auv_real lo = AUV_R(0.0), hi = cap;
     int k;
@@ -129,6 +127,9 @@ void auv_sb_config(auv_config *cfg)
     cfg->sb_dir[0][1] = AUV_R(1.0);
     cfg->sb_dir[1][0] = sb;
     cfg->sb_dir[3][0] = -sb;
+    /* the forward sonar's lower beam edge (params.derive: sb_fwd_dir) */
+    cfg->sb_fwd_dir[0] = R_COS(v[AUV_P_SB_FWD_HALF_DEG] * rad);
+    cfg->sb_fwd_dir[1] = R_SIN(v[AUV_P_SB_FWD_HALF_DEG] * rad);
     /* autopilot.trim.slope_limits: the climb and descent limits from the vehicle model */
     gc = sb_steepest(&cfg->vehicle, AUV_R(1.0), v[AUV_P_SB_SLOPE_DEG] * rad, d, fin_max,
                      pitch_max);
@@ -169,6 +170,12 @@ void auv_sb_init(auv_sb_state *sb, auv_real z, auv_real s)
         sb->pend_b[i] = AUV_R(0.0);
         sb->pend_n[i] = 0u;
     }
+    sb->fwd_x = (auv_real)NAN;
+    sb->fwd_b = (auv_real)NAN;
+    sb->fwd_px = AUV_R(0.0);
+    sb->fwd_pb = AUV_R(0.0);
+    sb->fwd_pn = 0u;
+    sb->fwd_nr = 0u;
 }
 
 /* everything of auv_sb_state after the grid: z0 ... pend_n */
@@ -230,6 +237,80 @@ auv_real auv_sb_lookup(const auv_sb_state *sb, auv_real x, auv_real cell)
 {
     auv_real from;
     return auv_sb_lookup_cell(sb, x, cell, &from);
+}
+
+/* seabed._forward: one forward-sonar reading (range r, age a) into the obstacle */
+static void sb_forward(const auv_config *cfg, auv_sb_state *sb, auv_real r, auv_real a,
+                       auv_real x, auv_real z, auv_real theta, auv_real u, auv_real w,
+                       auv_real q)
+{
+    const auv_real *p = cfg->params.v;
+    const auv_real g = p[AUV_P_SB_GATE_M], gate_n = p[AUV_P_SB_GATE_N];
+    auv_real ct, st, xm, zm, th, xh, bh;
+    uint32_t pn;
+    if (r <= AUV_R(0.0)) {
+        sb->fwd_nr++;
+        sb->rejected[AUV_SB_REJECT_NO_RETURN]++;
+        sb->fwd_pn = 0u;
+        if ((auv_real)sb->fwd_nr >= gate_n) {
+            sb->fwd_x = (auv_real)NAN;
+            sb->fwd_b = (auv_real)NAN;
+        }
+        return;
+    }
+    if (!(-AUV_SB_AGE_TOL_S <= a && a <= p[AUV_P_SB_MAX_AGE_S])) {
+        sb->rejected[AUV_SB_REJECT_STALE]++;
+        sb->fwd_pn = 0u;
+        return;
+    }
+    if (!(p[AUV_P_SB_R_MIN_M] <= r)) {
+        sb->rejected[AUV_SB_REJECT_RANGE]++;
+        sb->fwd_pn = 0u;
+        return;
+    }
+    if (a < AUV_R(0.0)) {
+        a = AUV_R(0.0);
+    }
+    ct = R_COS(theta);
+    st = R_SIN(theta);
+    xm = x - a * (u * ct + w * st);
+    zm = z - a * (w * ct - u * st);
+    th = theta - a * q;
+    ct = R_COS(th);
+    st = R_SIN(th);
+    xh = xm + r * (cfg->sb_fwd_dir[0] * ct + cfg->sb_fwd_dir[1] * st);
+    bh = zm + r * (cfg->sb_fwd_dir[1] * ct - cfg->sb_fwd_dir[0] * st);
+    if (!(auv_isfinite(xh) && auv_isfinite(bh))) {
+        sb->rejected[AUV_SB_REJECT_GEOMETRY]++;
+        sb->fwd_pn = 0u;
+        return;
+    }
+    if (!isnan(sb->fwd_x) && R_FABS(xh - sb->fwd_x) <= g && R_FABS(bh - sb->fwd_b) <= g) {
+        sb->fwd_x = xh;
+        sb->fwd_b = bh;
+        sb->fwd_pn = 0u;
+        sb->fwd_nr = 0u;
+        sb->accepted++;
+        return;
+    }
+    pn = sb->fwd_pn;
+    if (pn > 0u && R_FABS(xh - sb->fwd_px) <= g && R_FABS(bh - sb->fwd_pb) <= g) {
+        pn++;
+    } else {
+        pn = 1u;
+    }
+    sb->fwd_nr = 0u;
+    if ((auv_real)pn >= gate_n) { /* a new track */
+        sb->fwd_x = xh;
+        sb->fwd_b = bh;
+        sb->fwd_pn = 0u;
+        sb->accepted++;
+        return;
+    }
+    sb->rejected[AUV_SB_REJECT_GATE]++;
+    sb->fwd_px = xh;
+    sb->fwd_pb = bh;
+    sb->fwd_pn = pn;
 }
 
 void auv_sb_update(const auv_config *cfg, auv_sb_state *sb, const auv_ranges *rng, auv_real t,
@@ -332,6 +413,13 @@ void auv_sb_update(const auv_config *cfg, auv_sb_state *sb, const auv_ranges *rn
         }
         sb->accepted++;
     }
+    if (!isnan(sb->fwd_x) && x >= sb->fwd_x) { /* passed: the down-looking beams have it */
+        sb->fwd_x = (auv_real)NAN;
+        sb->fwd_b = (auv_real)NAN;
+    }
+    if (!isnan(rng->fwd_r)) {
+        sb_forward(cfg, sb, rng->fwd_r, rng->fwd_age, x, z, theta, u, w, q);
+    }
 }
 
 void auv_sb_target(const auv_config *cfg, auv_sb_state *sb, int32_t mode, auv_real s,
@@ -343,6 +431,7 @@ void auv_sb_target(const auv_config *cfg, auv_sb_state *sb, int32_t mode, auv_re
     const auv_real look = p[AUV_P_SB_LOOK_M];
     const auv_real wn = p[AUV_P_SB_WN], c = p[AUV_P_SB_CURV];
     auv_real z0 = sb->z0, z1 = sb->z1;
+    auv_real z_env = (auv_real)NAN;
     auv_real b_under, i_u, b_f, i_f, xa, b_ahead, i_a, b_min;
     auv_real rise = AUV_R(0.0), z_hold, z_t, z2c;
     int i;
@@ -401,6 +490,15 @@ void auv_sb_target(const auv_config *cfg, auv_sb_state *sb, int32_t mode, auv_re
         } else { /* CLIMB, STEEP (and an unknown mode): climb at the slope limit */
             z_t = z0 - AUV_SB_CLIMB_AIM_M;
         }
+        /* the forward obstacle's envelope (seabed.py generator_target) */
+        if (!isnan(sb->fwd_x)) {
+            const auv_real mc = AUV_R(0.6) * cfg->sb_slope; /* seabed._ENV_FRAC */
+            z_env = sb->fwd_b - p[AUV_P_SB_ALT_M] + mc * (sb->fwd_x - s - look)
+                - mc * mc / (AUV_R(2.0) * c);
+            if (z_env < z_t && (mode == AUV_BF_TRACK || mode == AUV_BF_HOLD)) {
+                z_t = z_env;
+            }
+        }
         const auv_real dzt = z_t - z0;
         const auv_real lin = AUV_R(4.0) * c / (wn * wn);
         z2c = wn * wn * dzt - AUV_R(2.0) * wn * z1;
@@ -437,6 +535,7 @@ void auv_sb_target(const auv_config *cfg, auv_sb_state *sb, int32_t mode, auv_re
     terms->z2 = sb->z2;
     terms->z2_cmd = z2c;
     terms->t_valid = sb->accepted > 0u ? sb->t_valid : (auv_real)NAN;
+    terms->z_env = z_env;
     terms->accepted = sb->accepted;
     for (i = 0; i < AUV_SB_N_REJECT; i++) {
         terms->rejected[i] = sb->rejected[i];

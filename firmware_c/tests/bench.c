@@ -55,6 +55,8 @@ int main(int argc, char **argv)
             if (sb) {
                 const double alt = 25.0 - (double)m.z;
                 rng.mode = AUV_BF_TRACK;
+                rng.fwd_r = (auv_real)NAN; /* no forward sonar */
+                rng.fwd_age = AUV_R(0.0);
                 for (j = 0; j < AUV_SB_N_BEAMS; j++) {
                     const int read = j == 0 ? k % 20 == 0 : k % 40 == 0;
                     rng.r[j] = read ? (auv_real)(j == 0 ? alt : alt / 0.8660254037844387)

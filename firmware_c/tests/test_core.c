@@ -668,6 +668,8 @@ static void sb_one(auv_ranges *rng, int beam, auv_real r, auv_real age)
         rng->r[j] = (auv_real)NAN;
         rng->age[j] = R(0.0);
     }
+    rng->fwd_r = (auv_real)NAN; /* no forward sonar */
+    rng->fwd_age = R(0.0);
     if (beam >= 0) {
         rng->r[beam] = r;
         rng->age[beam] = age;

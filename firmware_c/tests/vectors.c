@@ -1,4 +1,6 @@
 #include "vectors.h"
+
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -119,6 +121,13 @@ static void sb_state(tk_t *t, auv_state *st)
     st->sb.accepted = (uint32_t)n(t);
     for (i = 0; i < AUV_SB_N_REJECT; i++) st->sb.rejected[i] = (uint32_t)n(t);
     for (i = 0; i < AUV_SB_N_BEAMS; i++) st->sb.pend_n[i] = (uint32_t)n(t);
+    /* the vectors carry no forward-sonar obstacle (none of their steps has a forward reading) */
+    st->sb.fwd_x = (auv_real)NAN;
+    st->sb.fwd_b = (auv_real)NAN;
+    st->sb.fwd_px = (auv_real)0.0;
+    st->sb.fwd_pb = (auv_real)0.0;
+    st->sb.fwd_pn = 0u;
+    st->sb.fwd_nr = 0u;
 }
 
 int auv_vec_parse_sb(const char *line, auv_vec_sb_case *sc)
@@ -145,6 +154,8 @@ int auv_vec_parse_sb(const char *line, auv_vec_sb_case *sc)
         for (i = 0; i < AUV_SB_N_BEAMS; i++) sc->rng.r[i] = (auv_real)f(&t);
         for (i = 0; i < AUV_SB_N_BEAMS; i++) sc->rng.age[i] = (auv_real)f(&t);
     }
+    sc->rng.fwd_r = (auv_real)NAN; /* no forward reading in the vectors */
+    sc->rng.fwd_age = (auv_real)0.0;
     c->status = (int)n(&t);
     c->delta_c = f(&t);
     if (state(&t, &c->out, c->exp_state, &nr) != 0) return -1;
@@ -164,6 +175,7 @@ int auv_vec_parse_sb(const char *line, auv_vec_sb_case *sc)
         sc->terms.t_valid = (auv_real)f(&t);
         sc->terms.accepted = (uint32_t)n(&t);
         for (i = 0; i < AUV_SB_N_REJECT; i++) sc->terms.rejected[i] = (uint32_t)n(&t);
+        sc->terms.z_env = (auv_real)NAN; /* no forward obstacle in the vectors */
     }
     return t.err ? -1 : 1;
 }

@@ -16,7 +16,11 @@ with the summary of :func:`sim_plant.closed_loop.run`.
 
 What the compiled loop flies is checked up front (:func:`unsupported`): a spec with a feature it
 does not have (a CAN servo, encodings, parameter changes, a ground-station link, another path
-or step function) raises :class:`NotCompiled` rather than flying something else. The
+or step function, a forward sonar of more than :data:`FWD_RAYS` rays) raises
+:class:`NotCompiled` rather than flying something else (the studies then fly the job in Python).
+The forward-looking sonar (``RangeSensorModel.forward``) is flown: its rays in the beam slots
+after the beams (auv_loop.h AUVL_SLOTS), its stream after theirs, its reading the core's
+``fwd_r``, ``fwd_age`` (:func:`run_compiled`'s ``check`` counts them). The
 equalities with :func:`sim_plant.closed_loop.run` are in docs/compiled.md.
 
 The library is built on first use (:func:`library`) from ``src/auv_loop3.c`` (the one
@@ -51,7 +55,7 @@ from autopilot.vehicle import Vehicle, load_vehicle
 from ..analysis import summarise
 from ..closed_loop import RunResult, RunSpec, _params_for
 from ..models.plant import Plant, PlantError
-from ..models.rangers import ALTIMETER_ID, MARCH_STEP_M, RangeSensorModel
+from ..models.rangers import ALTIMETER_ID, MARCH_STEP_M, RangeSensorModel, forward_rays
 from ..models.seabed import HULL_RADIUS_M, Seabed, Sinusoid, SpectralSum
 from ..models.sensors import CHANNELS, TYPICAL_NOISE_STD, TYPICAL_NOISE_TAU_S
 
@@ -113,6 +117,10 @@ _SB_PARAMS = (("sb_alt_m", False), ("sb_lost_s", False), ("sb_hold_s", False),
 _SB_REALS = tuple(n for n, _ in _SB_PARAMS)
 #: columns of a pending range reading (AUVL_PEND_COLS)
 _PEND_COLS = 5
+#: the forward sonar's rays at most (AUVL_FWD_RAYS), and the beam slots (AUVL_SLOTS): the
+#: beams, then the forward sonar's rays
+FWD_RAYS = 16
+SLOTS = 5 + FWD_RAYS
 
 
 class Spec(ct.Structure):
@@ -139,16 +147,19 @@ class Spec(ct.Structure):
         + [("events", _DP), ("ev_cap", ct.c_int64)]
         + [(n, ct.c_int32) for n in ("sb_enable", "has_rangers", "n_beams", "rg_altimeter",
                                      "rg_dvl_altitude")]
-        + [("beam_id", ct.c_int32 * 5), ("beam_ngrid", ct.c_int32 * 5), ("pad2_", ct.c_int32)]
-        + [(n, ct.c_double * 5) for n in ("beam_fwd", "beam_cb", "beam_costilt", "beam_rmin",
-                                          "beam_rmax", "beam_rate")]
-        + [("beam_grid", _DP * 5), ("beam_draws", _DP * 5), ("beam_ndraws", ct.c_int64 * 5)]
+        + [("beam_id", ct.c_int32 * SLOTS), ("beam_ngrid", ct.c_int32 * SLOTS),
+           ("pad2_", ct.c_int32)]
+        + [(n, ct.c_double * SLOTS) for n in ("beam_fwd", "beam_cb", "beam_costilt",
+                                              "beam_rmin", "beam_rmax", "beam_rate")]
+        + [("beam_grid", _DP * SLOTS), ("beam_draws", _DP * SLOTS),
+           ("beam_ndraws", ct.c_int64 * SLOTS)]
         + [(n, ct.c_double) for n in ("rg_noise_sd", "rg_dropout_p", "rg_out_rate",
                                       "rg_out_mean", "rg_out_sd", "rg_latency", "rg_eps")]
         + [("rg_lost", _DP), ("rg_nlost", ct.c_int64), ("dvl_lo", ct.c_double),
            ("dvl_hi", ct.c_double), ("pend", _DP), ("pend_cap", ct.c_int64), ("march", _DP),
            ("march_cap", ct.c_int64)]
         + [(n, ct.c_double) for n in _SB_REALS]
+        + [(n, ct.c_int32) for n in ("has_fwd", "fwd_slot", "fwd_nrays", "pad3_")]
     )
 
 
@@ -159,7 +170,8 @@ class Result(ct.Structure):
                 ("t_end", ct.c_double), ("state", ct.c_double * 7),
                 ("rejected", ct.c_uint32), ("nonfinite", ct.c_uint32),
                 ("noise_used", ct.c_int64), ("ev_count", ct.c_int64), ("has_sb", ct.c_int32),
-                ("sb_accepted", ct.c_uint32), ("sb_rejected", ct.c_uint32 * 5)]
+                ("sb_accepted", ct.c_uint32), ("sb_rejected", ct.c_uint32 * 5),
+                ("fwd_n", ct.c_int64), ("fwd_sum", ct.c_double), ("fwd_age_sum", ct.c_double)]
 
 
 def _sources() -> list[FsPath]:
@@ -300,6 +312,8 @@ def unsupported(sc: RunSpec) -> list[str]:
         ids = sorted(b.ident for b in rg.beams)
         if not set(ids) <= set(range(_N_BEAMS)) or len(ids) != len(set(ids)):
             bad.append(f"range beams {ids} (ids 0-{_N_BEAMS - 1}, each once)")
+        if rg.forward and rg.forward_sonar.rays > FWD_RAYS:
+            bad.append(f"a forward sonar of {rg.forward_sonar.rays} rays (at most {FWD_RAYS})")
     if sc.sensors is not None and sc.sensors.kind not in ("gauss-markov", "white"):
         bad.append(f"sensor model {sc.sensors.kind}")
     return bad
@@ -328,9 +342,12 @@ def _arr(a: np.ndarray):
     return a.ctypes.data_as(_DP)
 
 
-def run_compiled(sc: RunSpec) -> RunResult:
+def run_compiled(sc: RunSpec, check: dict | None = None) -> RunResult:
     """Fly ``sc`` in the compiled loop: the same rows (autopilot.record.LOG_COLUMNS) and summary
-    as :func:`sim_plant.closed_loop.run` with the C core (``step_fn=make_c_step``).
+    as :func:`sim_plant.closed_loop.run` with the C core (``step_fn=make_c_step``). ``check``
+    (a dict) gets ``forward``: (count, sum of fwd_r [m], sum of fwd_age [s]) of the forward
+    sonar's readings handed to the core, in step order (the Python loop's collector gives the
+    same; the rows do not show them while the estimator ignores them).
 
     Raises:
         NotCompiled: ``sc`` uses a feature the compiled loop does not fly (:func:`unsupported`).
@@ -439,6 +456,8 @@ def run_compiled(sc: RunSpec) -> RunResult:
         sb_state = SimpleNamespace(accepted=int(res.sb_accepted),
                                    rejected=tuple(res.sb_rejected)) if res.has_sb else ()
         summ.update(bottom_summary(data, h, params, sb_state, events, collision_t))
+    if check is not None:
+        check["forward"] = (int(res.fwd_n), float(res.fwd_sum), float(res.fwd_age_sum))
     return RunResult(sc, LOG_COLUMNS, data, summ)
 
 
@@ -515,11 +534,30 @@ def _bottom_into(spec: Spec, params, sc: RunSpec, sb: Seabed | None, h: float, n
     m.stream(sb, h)  # its checks (h, the rates)
     spec.has_rangers = 1
     spec.n_beams = len(m.beams)
+    # the stream's entries: the beams, then the forward sonar (RangeStream: its generator the
+    # SeedSequence's child len(beams)); its rays in the slots from fwd_slot on
+    entries = list(m.all_beams())
+    rays: tuple = ()
+    if m.forward:
+        rays = forward_rays(m.forward_sonar)
+        spec.has_fwd, spec.fwd_slot, spec.fwd_nrays = 1, len(m.beams), len(rays)
     spec.rg_altimeter = 1 if m.altimeter else 0
     spec.rg_dvl_altitude = 1 if m.dvl_altitude else 0
-    children = np.random.SeedSequence(int(m.seed)).spawn(len(m.beams))
+    children = np.random.SeedSequence(int(m.seed)).spawn(len(entries))
     n_grid_max = 0
-    for i, beam in enumerate(m.beams):
+    for i, ray in enumerate(rays):  # the forward sonar's rays (slot fwd_slot: ray 0 too)
+        j = len(m.beams) + i
+        sbt, cbt = math.sin(ray.tilt_rad), math.cos(ray.tilt_rad)
+        spec.beam_id[j] = ray.ident
+        spec.beam_fwd[j] = sbt * math.cos(ray.azimuth_rad)
+        spec.beam_cb[j] = cbt
+        spec.beam_costilt[j] = cbt
+        spec.beam_rmin[j], spec.beam_rmax[j] = ray.r_min_m, ray.r_max_m
+        grid = np.linspace(0.0, ray.r_max_m, max(1, math.ceil(ray.r_max_m / MARCH_STEP_M)) + 1)
+        n_grid_max = max(n_grid_max, len(grid))
+        spec.beam_grid[j], spec.beam_ngrid[j] = _arr(grid), len(grid)
+        keep.append(grid)
+    for i, beam in enumerate(entries):
         sbt, cbt = math.sin(beam.tilt_rad), math.cos(beam.tilt_rad)
         spec.beam_id[i] = beam.ident
         spec.beam_fwd[i] = sbt * math.cos(beam.azimuth_rad)  # rangers.beam_direction
@@ -556,7 +594,7 @@ def _bottom_into(spec: Spec, params, sc: RunSpec, sb: Seabed | None, h: float, n
     if dvl:
         spec.dvl_lo = min(b.r_min_m * math.cos(b.tilt_rad) for b in dvl)
         spec.dvl_hi = max(b.r_max_m * math.cos(b.tilt_rad) for b in dvl)
-    cap = (int(m.latency_s / h) + 4) * (len(m.beams) + 1)
+    cap = (int(m.latency_s / h) + 4) * (len(entries) + 1)
     pend = np.zeros((cap, _PEND_COLS))
     march = np.zeros(n_grid_max + len(sb.xs) + 8)
     spec.pend, spec.pend_cap, spec.march, spec.march_cap = _arr(pend), cap, _arr(march), \

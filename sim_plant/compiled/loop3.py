@@ -33,7 +33,9 @@ summary. Compiled, in C:
 The summary is computed here from the rows, as run3 does (``summarise``, ``mission_figures``,
 ``bottom_summary`` with SB_ENABLE, ``lateral_summary``). A spec with a feature the loop does not
 fly raises :class:`~sim_plant.compiled.loop.NotCompiled` (:func:`unsupported3`, one line per
-feature). The library is the 2-D loop's (:func:`sim_plant.compiled.loop.library`): one
+feature). The forward-looking sonar (``RangeSensorModel.forward``) is flown as in the 2-D
+loop: its rays in the slots after the beams, cast through the whole attitude (their lateral
+component 0 in the body, as rangers3's). The library is the 2-D loop's (:func:`sim_plant.compiled.loop.library`): one
 translation unit, built on first use. docs/compiled.md ("3-D") has the equality table.
 """
 
@@ -108,7 +110,7 @@ class Spec3(ct.Structure):
         + [(n, ct.c_int32) for n in ("sb3_kind", "sb3_nx", "sb3_ny", "sb3_n")]
         + [(n, _DP) for n in ("sb3_xs", "sb3_ys", "sb3_d", "sb3_amp", "sb3_kx", "sb3_ky",
                               "sb3_ph")]
-        + [("sb3_mean", ct.c_double), ("beam_stbd", ct.c_double * 5), ("march3", _DP),
+        + [("sb3_mean", ct.c_double), ("beam_stbd", ct.c_double * _loop.SLOTS), ("march3", _DP),
            ("march3_cap", ct.c_int64), ("n_alt", ct.c_int64), ("alt_s", _DP), ("alt_m", _DP),
            ("alt_cfg", ct.POINTER(ct.c_void_p)), ("alt_k", ct.POINTER(ct.c_int32))]
     )
@@ -172,6 +174,9 @@ def unsupported3(sc: RunSpec3) -> list[str]:
         ids = sorted(b.ident for b in rg.beams)
         if not set(ids) <= set(range(N_BEAMS)):
             bad.append(f"range beams {ids} (ids 0-{N_BEAMS - 1})")
+        if rg.forward and rg.forward_sonar.rays > _loop.FWD_RAYS:
+            bad.append(f"a forward sonar of {rg.forward_sonar.rays} rays (at most "
+                       f"{_loop.FWD_RAYS})")
     if sc.current is not None and not isinstance(sc.current, Current):
         bad.append("current (a sim_plant.models.current.Current only)")
     if sc.vehicle6 is not None and not isinstance(sc.vehicle6, Vehicle6):
@@ -290,7 +295,8 @@ def _seabed3_into(s3: Spec3, sc: RunSpec3, spec: Spec, keep: list) -> None:
         s3.sb3_kind, s3.sb3_n, s3.sb3_mean = _SB3_WAVES, len(am), float(f.mean)
         s3.sb3_amp, s3.sb3_kx, s3.sb3_ky, s3.sb3_ph = (a.ctypes.data_as(_DP)
                                                        for a in (am, kx, ky, ph))
-    n_grid = max((spec.beam_ngrid[i] for i in range(spec.n_beams)), default=0)
+    n_grid = max((spec.beam_ngrid[i] for i in range(spec.n_beams + spec.fwd_nrays)),
+                 default=0)
     march = np.zeros(n_grid + n_cross + 8)
     keep.append(march)
     s3.march3, s3.march3_cap = march.ctypes.data_as(_DP), len(march)
@@ -326,9 +332,10 @@ def _altitudes_into(s3: Spec3, cc: Cycle3Config, params: Params, L, n: int,
     return pars, alt_k
 
 
-def run_compiled3(sc: RunSpec3) -> RunResult3:
+def run_compiled3(sc: RunSpec3, check: dict | None = None) -> RunResult3:
     """Fly ``sc`` in the compiled 3-D loop: the rows (LOG3_COLUMNS) and the summary of
-    :func:`sim_plant.closed_loop3.run3` with the C core (``step_fn=make_c_step``).
+    :func:`sim_plant.closed_loop3.run3` with the C core (``step_fn=make_c_step``). ``check``
+    (a dict) gets ``forward`` as :func:`sim_plant.compiled.loop.run_compiled`'s.
 
     Raises:
         NotCompiled: ``sc`` uses a feature the compiled 3-D loop does not fly
@@ -410,6 +417,8 @@ def run_compiled3(sc: RunSpec3) -> RunResult3:
         summ.update(bottom_summary(mdata[:, :_N2], h, params, sb_state, bottom_events,
                                    collision_t))
     summ.update(lateral_summary(mdata, h, params.h_fin_dc_max_deg, alt_set))
+    if check is not None:
+        check["forward"] = (int(res.fwd_n), float(res.fwd_sum), float(res.fwd_age_sum))
     return RunResult3(sc, LOG3_COLUMNS, data, summ)
 
 

@@ -1,4 +1,5 @@
-"""The simulated down-looking range sensors: an altimeter and a 4-beam (Janus) DVL.
+"""The simulated range sensors: a down-looking altimeter, a 4-beam (Janus) DVL and, optionally, a
+forward-looking single-beam sonar (:class:`ForwardSonar`).
 
 Frames: x forward [m], z DOWN positive [m], pitch theta [rad] positive nose-up; body-to-world in
 the vertical plane: body x -> world (cos th, -sin th), body z (down) -> world (sin th, cos th).
@@ -15,6 +16,17 @@ at 5 m altitude) and the aft beam towards the vertical (5 / cos(30 - th)).
 
 :func:`cast` gives the true slant range; :class:`RangeSensorModel` turns it into timed readings
 with rate, latency, noise, dropouts, outliers and "bottom lost" windows (:class:`RangeStream`).
+
+The forward-looking sonar (issue 27 item 3; off by default: ``RangeSensorModel.forward``) looks
+along the body x axis (MAVLink ``MAV_SENSOR_ROTATION_NONE``, ``DISTANCE_SENSOR`` id
+:data:`FORWARD_ID` = 6). Its conical beam of vertical half-width w is modelled by its first
+return: the shortest of K rays at depressions e_k = w k / (K - 1), k = 0 .. K-1, below the body
+x axis (:func:`forward_rays`, :func:`cast_forward`). The rays above the axis are not cast: over a
+height-field seabed b(x) a ray at elevation +e lies above the axis ray at every x ahead, so it
+meets the bottom at a horizontal distance no shorter than the axis ray's and, level or nose-up,
+never returns first. (Nose-down, on a face steeper than the rays, its slant range can be shorter
+by the factor cos(theta) / cos(theta + w): 5 % at 10 deg nose-down with w = 10 deg; the
+model leaves that out.)
 """
 
 from __future__ import annotations
@@ -30,8 +42,8 @@ from sim_plant.models.seabed import Seabed
 
 __all__ = [
     "ALTIMETER_ID", "DVL_ALTITUDE_ID", "ALTIMETER_NOISE", "ARDUSUB_OUTLIERS", "Beam", "DEFAULT_BEAMS",
-    "MARCH_STEP_M", "RangeSensorModel", "RangeStream", "Reading", "TOL_M", "beam_direction",
-    "cast",
+    "FORWARD_ID", "ForwardSonar", "MARCH_STEP_M", "RangeSensorModel", "RangeStream", "Reading",
+    "TOL_M", "beam_direction", "cast", "cast_forward", "forward_rays",
 ]
 
 #: Largest step [m] of the ray march, and the bisection tolerance [m] of the hit.
@@ -42,6 +54,8 @@ ALTIMETER_ID = 0
 #: the DVL's own altitude: its shortest beam's range times cos(tilt), reported as one more
 #: down-looking DISTANCE_SENSOR (as a DVL driver gives ArduSub and PX4 their altitude)
 DVL_ALTITUDE_ID = 5
+#: the forward-looking sonar (body x axis, MAV_SENSOR_ROTATION_NONE): autopilot.ranges.FORWARD_ID
+FORWARD_ID = 6
 _CHUNK = 256  # samples per march chunk
 
 
@@ -147,6 +161,72 @@ def _refine(seabed: Seabed, x: float, z: float, dx: float, dz: float,
     return lo + (hi - lo) * (-g_lo) / (g_hi - g_lo)
 
 
+@dataclass(frozen=True)
+class ForwardSonar:
+    """The forward-looking single-beam sonar: ``half_width_rad`` [rad] the vertical half-width w
+    of its conical beam (default 10 deg: a 20 deg cone, an obstacle-avoidance sonar's; a 6 deg
+    cone on the body axis looks over a cliff at the vehicle's depth: the vehicle flies about
+    3.7 deg nose-up), ``rays`` K >= 2 the
+    rays its first return is the minimum of (:func:`forward_rays`), ``rate_hz`` [Hz] its ping
+    rate (on the control grid, as the other beams; its own schedule), valid ranges
+    [``r_min_m``, ``r_max_m``] [m] (0.5-30 m). Noise, dropouts, outliers, latency and lost windows
+    are the :class:`RangeSensorModel`'s, as for every other beam.
+
+    Raises:
+        ValueError: (one line) a value not finite; w not in (0, 45 deg]; K not an integer in
+            [2, 64]; a rate <= 0; r_min < 0 or r_max <= r_min.
+    """
+
+    half_width_rad: float = math.radians(10.0)
+    rays: int = 7
+    rate_hz: float = 5.0
+    r_min_m: float = 0.5
+    r_max_m: float = 30.0
+
+    def __post_init__(self) -> None:
+        for name in ("half_width_rad", "rate_hz", "r_min_m", "r_max_m"):
+            _finite(f"forward {name}", getattr(self, name))
+        if not 0.0 < self.half_width_rad <= math.pi / 4:
+            raise ValueError(f"forward half-width {math.degrees(self.half_width_rad):g} deg is "
+                             "not in (0, 45]")
+        if isinstance(self.rays, bool) or int(self.rays) != self.rays or not 2 <= self.rays <= 64:
+            raise ValueError(f"forward rays = {self.rays!r} is not an integer in [2, 64]")
+        if self.rate_hz <= 0.0:
+            raise ValueError(f"forward rate {self.rate_hz!r} Hz is not > 0")
+        if not 0.0 <= self.r_min_m < self.r_max_m:
+            raise ValueError(f"forward range [{self.r_min_m:g}, {self.r_max_m:g}] m needs "
+                             "0 <= r_min < r_max")
+
+    @property
+    def beam(self) -> Beam:
+        """The sensor as one :class:`Beam` (id :data:`FORWARD_ID`, along body x: tilt 90 deg,
+        azimuth 0; its valid ranges): what its readings carry."""
+        return Beam(FORWARD_ID, math.pi / 2, 0.0, self.r_min_m, self.r_max_m)
+
+
+def forward_rays(fwd: ForwardSonar) -> tuple[Beam, ...]:
+    """The K rays of the forward sonar's cone: depressions e_k = w k / (K - 1) below the body x
+    axis, k = 0 .. K-1, each a :class:`Beam` of tilt 90 deg - e_k [rad] from body z, azimuth 0,
+    id :data:`FORWARD_ID` and the sensor's valid ranges (cast as every other beam)."""
+    k1 = fwd.rays - 1
+    return tuple(Beam(FORWARD_ID, math.pi / 2 - fwd.half_width_rad * k / k1, 0.0, fwd.r_min_m,
+                      fwd.r_max_m) for k in range(fwd.rays))
+
+
+def cast_forward(seabed: Seabed, x: float, z: float, theta: float,
+                 rays: tuple[Beam, ...]) -> float | None:
+    """The forward sonar's true first return [m] from (x, z) [m] at pitch ``theta`` [rad]: the
+    shortest :func:`cast` of its ``rays`` (:func:`forward_rays`); None when no ray reaches the
+    bottom within its range (or every ray points upward: a nose-up pitch beyond w); 0.0 at or
+    below the bottom."""
+    best = None
+    for ray in rays:
+        r = cast(seabed, x, z, theta, ray)
+        if r is not None and (best is None or r < best):
+            best = r
+    return best
+
+
 class Reading(NamedTuple):
     """One delivered reading: beam ``ident``; ``t_meas`` [s] when it was measured;
     ``range_m`` [m] slant range, None for no return (dropout, out of range, lost window);
@@ -195,15 +275,24 @@ class RangeSensorModel:
     * A range below 0 after noise and outlier is clipped to 0; one outside [r_min, r_max] is no
       return. So is a beam that does not reach the bottom within r_max, and one measured with the
       vehicle at or below the bottom (range 0 < r_min).
+    * ``forward``: the forward-looking sonar (``forward_sonar``: :class:`ForwardSonar`, id
+      :data:`FORWARD_ID`) measures at its own ``forward_sonar.rate_hz`` with the same noise sd,
+      dropout probability, outliers (per beam), latency and lost windows as every beam; its
+      true range is :func:`cast_forward` (the first return of its K rays), no return beyond
+      its ``r_max_m`` (30 m) or below its ``r_min_m`` (0.5 m). It is not a DVL beam (the DVL's
+      altitude does not use it).
     * Determinism: one ``Generator(PCG64)`` per beam, spawned from ``SeedSequence(seed)``; each
       measurement of a beam draws the same four numbers in the same order (two standard
       normals: noise, outlier size; two uniforms: dropout, outlier arrival) whatever the settings, so streams are reproducible bit for
       bit, independent of latency, and models differing only in magnitudes share their draws.
+      The forward sonar's generator is child ``len(beams)`` of the same SeedSequence (spawned
+      after the beams'), so fitting it leaves every other beam's draws unchanged.
 
     Raises:
         ValueError: (one line) no beams or duplicate beam ids; a rate not finite and > 0; a
             latency, noise sd, outlier rate or outlier sd negative or not finite; a dropout
-            probability outside [0, 1]; a seed < 0; a lost window not finite with t0 < t1.
+            probability outside [0, 1]; a seed < 0; a lost window not finite with t0 < t1;
+            ``forward_sonar`` not a ForwardSonar, or with ``forward`` a beam of id FORWARD_ID.
     """
 
     beams: tuple[Beam, ...] = DEFAULT_BEAMS
@@ -221,6 +310,11 @@ class RangeSensorModel:
     altimeter: bool = True
     #: the DVL reports its altitude (the shortest beam) beside each beam's range
     dvl_altitude: bool = True
+    #: the forward-looking sonar fitted (False, the default: a vehicle without it, whose
+    #: streams are bit for bit those of before the sensor existed)
+    forward: bool = False
+    #: the forward sonar's beam, rate and ranges (used when ``forward``)
+    forward_sonar: ForwardSonar = ForwardSonar()
 
     def __post_init__(self) -> None:
         beams = tuple(self.beams)
@@ -251,10 +345,26 @@ class RangeSensorModel:
                 raise ValueError(f"lost window {w!r} needs finite t0 < t1 [s]")
             lost.append((t0, t1))
         object.__setattr__(self, "lost", tuple(lost))
+        if not isinstance(self.forward_sonar, ForwardSonar):
+            raise ValueError(f"forward_sonar = {self.forward_sonar!r} is not a ForwardSonar")
+        if not isinstance(self.forward, bool):
+            raise ValueError(f"forward = {self.forward!r} is not true or false")
+        if self.forward and FORWARD_ID in ids:
+            raise ValueError(f"RangeSensorModel: beam id {FORWARD_ID} is the forward sonar's")
 
     def rate_hz(self, beam: Beam) -> float:
-        """The sample rate [Hz] of ``beam``: ``rate_hz_alt`` for the altimeter, else the DVL's."""
-        return self.rate_hz_alt if beam.ident == ALTIMETER_ID else self.rate_hz_dvl
+        """The sample rate [Hz] of ``beam``: ``rate_hz_alt`` for the altimeter, the forward
+        sonar's for id :data:`FORWARD_ID` with ``forward``, else the DVL's."""
+        if beam.ident == ALTIMETER_ID:
+            return self.rate_hz_alt
+        if self.forward and beam.ident == FORWARD_ID:
+            return self.forward_sonar.rate_hz
+        return self.rate_hz_dvl
+
+    def all_beams(self) -> tuple[Beam, ...]:
+        """The beams measured, in stream order: ``beams``, then the forward sonar's
+        (:attr:`ForwardSonar.beam`) with ``forward``."""
+        return self.beams + ((self.forward_sonar.beam,) if self.forward else ())
 
     def stream(self, seabed: Seabed, h: float) -> RangeStream:
         """A reading stream over ``seabed`` for the control period ``h`` [s].
@@ -277,10 +387,12 @@ class RangeStream:
 
     ``stream(t, x, z, theta)`` with the TRUE state at control time t = k h [s] (x, z [m], theta
     [rad]), in order, returns the readings delivered at this step (possibly empty), sorted by
-    (t_meas, ident).
+    (t_meas, ident): the beams', the DVL's altitude (id 5), then the forward sonar's (id 6, with
+    ``model.forward``).
 
     Raises:
-        ValueError: at construction, h not finite and > 0 or a rate above 1 / h; at a call, t
+        ValueError: at construction, h not finite and > 0 or a rate above 1 / h (the forward
+            sonar's rate too); at a call, t
             not finite or earlier than the previous call's.
     """
 
@@ -288,19 +400,26 @@ class RangeStream:
         h = _finite("h", h)
         if h <= 0.0:
             raise ValueError(f"h = {h!r} s is not > 0")
-        for name in ("rate_hz_alt", "rate_hz_dvl"):
-            rate = getattr(model, name)
+        rates = [("rate_hz_alt", model.rate_hz_alt), ("rate_hz_dvl", model.rate_hz_dvl)]
+        if model.forward:
+            rates.append(("forward rate", model.forward_sonar.rate_hz))
+        for name, rate in rates:
             if rate * h > 1.0 + 1e-9:
                 raise ValueError(f"{name} = {rate:g} Hz is above the control rate {1.0 / h:g} Hz")
         self.model = model
         self.seabed = seabed
         self.h = h
         self._eps = 1e-6 * h
-        children = np.random.SeedSequence(int(model.seed)).spawn(len(model.beams))
+        beams = model.all_beams()
+        self._beams = beams
+        #: the index of the forward sonar in the stream's beams (-1: not fitted)
+        self._fwd_i = len(model.beams) if model.forward else -1
+        self._fwd_rays = forward_rays(model.forward_sonar) if model.forward else ()
+        children = np.random.SeedSequence(int(model.seed)).spawn(len(beams))
         self._rng = [np.random.Generator(np.random.PCG64(c)) for c in children]
-        self._rate = [model.rate_hz(b) for b in model.beams]
-        self._next_n = [0] * len(model.beams)
-        self._t_last: list[float | None] = [None] * len(model.beams)
+        self._rate = [model.rate_hz(b) for b in beams]
+        self._next_n = [0] * len(beams)
+        self._t_last: list[float | None] = [None] * len(beams)
         self._pending: deque[Reading] = deque()
         self._t_prev = -math.inf
 
@@ -312,14 +431,25 @@ class RangeStream:
         sim_plant.models.rangers3, overrides it)."""
         return cast(self.seabed, x, z, theta, beam)
 
+    def _forward_range(self, x: float, z: float, theta: float) -> float | None:
+        """The forward sonar's true first return [m]: the shortest :meth:`_true_range` of its
+        rays (:func:`cast_forward`; a 3-D stream's rays are cast through its whole pose)."""
+        best = None
+        for ray in self._fwd_rays:
+            r = self._true_range(ray, x, z, theta)
+            if r is not None and (best is None or r < best):
+                best = r
+        return best
+
     def _measure(self, i: int, t: float, x: float, z: float, theta: float) -> Reading:
-        m, beam = self.model, self.model.beams[i]
+        m, beam = self.model, self._beams[i]
         rng = self._rng[i]
         noise, out = rng.standard_normal(2)
         u_drop, u_out = rng.random(2)
         dt = 1.0 / self._rate[i] if self._t_last[i] is None else t - self._t_last[i]
         self._t_last[i] = t
-        r = self._true_range(beam, x, z, theta)
+        r = (self._forward_range(x, z, theta) if i == self._fwd_i
+             else self._true_range(beam, x, z, theta))
         if r is not None and (self._lost(t) or u_drop < m.dropout_p):
             r = None
         if r is not None:
@@ -339,14 +469,18 @@ class RangeStream:
         m = self.model
         shortest = None  # (vertical range [m], its beam) of this step's DVL readings
         dvl_beams = 0
+        fwd_rd = None  # the forward sonar's reading of this step
         for i, rate in enumerate(self._rate):
             if t + self._eps >= self._next_n[i] / rate:
-                beam = m.beams[i]
+                beam = self._beams[i]
                 rd = self._measure(i, t, x, z, theta)
                 self._next_n[i] = math.floor((t + self._eps) * rate) + 1
                 if beam.ident == ALTIMETER_ID:
                     if m.altimeter:
                         self._pending.append(rd)
+                    continue
+                if i == self._fwd_i:  # the forward sonar: after the DVL's altitude (below)
+                    fwd_rd = rd
                     continue
                 self._pending.append(rd)
                 dvl_beams += 1
@@ -361,6 +495,8 @@ class RangeStream:
             hi = max(b.r_max_m * math.cos(b.tilt_rad) for b in dvl)
             self._pending.append(Reading(DVL_ALTITUDE_ID, t, None if shortest is None
                                          else shortest[0], lo, hi, m.noise_sd_m))
+        if fwd_rd is not None:  # id 6: last, so the pending readings stay in (t_meas, ident)
+            self._pending.append(fwd_rd)
         out: list[Reading] = []
         lat = self.model.latency_s
         while self._pending and t + self._eps >= self._pending[0].t_meas + lat:

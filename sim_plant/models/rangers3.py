@@ -1,4 +1,7 @@
-"""The range sensors in 3-D: the altimeter and Janus DVL beams over a seabed b(x, y).
+"""The range sensors in 3-D: the altimeter and Janus DVL beams (and, with
+``RangeSensorModel.forward``, the forward-looking sonar's rays: the 2-D stream's
+:class:`~sim_plant.models.rangers.ForwardSonar`, cast here through the whole attitude, so its
+cone lies in the body's vertical plane and rolls with it) over a seabed b(x, y).
 
 Frames: NED, x north, y east, z DOWN positive [m]; roll phi, pitch theta (nose up positive), yaw
 psi [rad]. A beam of tilt b from body z and azimuth a (0 forward, pi/2 starboard) points along

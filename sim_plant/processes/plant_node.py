@@ -24,7 +24,9 @@ range sensors (:mod:`sim_plant.models.rangers`, the scenario's ``[ranges]``): ev
 at period k goes out as one DISTANCE_SENSOR (:func:`autopilot.ranges.encode`'s fields, the DVL
 beams' direction in ``quaternion``: :mod:`autopilot.runtime.mavlink_codec`) in the sample's
 datagram, before ACTUATOR_OUTPUT_STATUS and ODOMETRY, in both clocks; the range sensors see the
-true state. Contact of the hull with the seabed (:func:`sim_plant.models.seabed.contact`, after the
+true state. With ``[ranges] forward`` (``--range-forward``) the forward-looking sonar's readings
+go out the same way (id 6, orientation 0 MAV_SENSOR_ROTATION_NONE, ``vertical_fov`` and
+``horizontal_fov`` the cone's full width: :func:`autopilot.ranges.set_forward_fov`). Contact of the hull with the seabed (:func:`sim_plant.models.seabed.contact`, after the
 integration over [t_k, t_k + h]) ends the run as a collision: ``collisions`` = 1 and
 ``collision`` {t_s, x_m, z_m, seabed_m} in plant_summary.json, the end-of-run heartbeat, exit
 status 0 (the run ended; auv-sil reports the collision); plant.csv then ends with the row of
@@ -68,6 +70,7 @@ from pathlib import Path as FsPath
 
 from autopilot.core import Measurement
 from autopilot.params import ParamError, Params
+from autopilot.ranges import FORWARD_ID, set_forward_fov
 from autopilot.ranges import encode as encode_range
 from autopilot.runtime.gcs_port import load_signing_key
 from autopilot.runtime.main import OneLineParser
@@ -279,12 +282,14 @@ class PlantNode:
         self.seabed = sc.seabed
         self.rstream = None
         self.beam_q: dict[int, tuple] = {}
+        self.fwd_half_width = 0.0  # rad, the forward sonar's (with [ranges] forward)
         self.ranges_sent = 0
         self.collision: dict | None = None
         if sc.seabed is not None and sc.rangers is not None:
             self.rstream = sc.rangers.stream(sc.seabed, self.h)
             self.beam_q = {b.ident: (beam_quaternion(b.tilt_rad, b.azimuth_rad) if b.ident else
                                      (0.0, 0.0, 0.0, 0.0)) for b in sc.rangers.beams}
+            self.fwd_half_width = sc.rangers.forward_sonar.half_width_rad
         # the sensor model of the scenario (its noise model included), sampled every period h
         self.sense = sc.sensors.stream(self.h) if sc.sensors is not None else None
         # --servo: the fin angle comes from the CAN servo's FIN_STATUS frames (a real servo can
@@ -422,7 +427,10 @@ class PlantNode:
         for rd in self.rstream(self.k * self.h, ps.x, ps.z, ps.theta):
             lr = encode_range(rd.ident, rd.t_meas, rd.range_m, rd.r_min_m, rd.r_max_m,
                               rd.noise_sd_m)
-            out.append(ep.pack(distance_sensor_message(lr, self.beam_q.get(rd.ident, _Q0))))
+            msg = distance_sensor_message(lr, self.beam_q.get(rd.ident, _Q0))
+            if rd.ident == FORWARD_ID:  # the forward sonar: its cone's width in the FOV fields
+                set_forward_fov(msg, self.fwd_half_width)
+            out.append(ep.pack(msg))
         self.ranges_sent += len(out)
         return b"".join(out)
 

@@ -37,6 +37,7 @@ import math
 
 from autopilot.core import controller_id
 from autopilot.params import Params
+from autopilot.ranges import FORWARD_ID, set_forward_fov
 from autopilot.ranges import encode as encode_range
 from autopilot.runtime.mavlink_codec import (
     beam_quaternion,
@@ -176,6 +177,7 @@ class Plant6Parts:
         self.seabed = sc.seabed
         self.rstream = None
         self.beam_q: dict[int, tuple] = {}
+        self.fwd_half_width = 0.0  # rad, the forward sonar's (with [ranges] forward)
         self.ranges_sent = 0
         self.collision: dict | None = None
         if sc.seabed is not None and sc.rangers is not None:
@@ -184,6 +186,7 @@ class Plant6Parts:
             self.rstream = stream3(sc.rangers, sc.seabed, self.h)
             self.beam_q = {b.ident: (beam_quaternion(b.tilt_rad, b.azimuth_rad) if b.ident else
                                      _Q0) for b in sc.rangers.beams}
+            self.fwd_half_width = sc.rangers.forward_sonar.half_width_rad
         self.sense = None
         self.servo = None
         self.follow = None
@@ -251,7 +254,10 @@ class Plant6Parts:
         for rd in self.rstream(self.k * self.h, ps.x, ps.y, ps.z, ps.phi, ps.theta, ps.psi):
             lr = encode_range(rd.ident, rd.t_meas, rd.range_m, rd.r_min_m, rd.r_max_m,
                               rd.noise_sd_m)
-            out.append(ep.pack(distance_sensor_message(lr, self.beam_q.get(rd.ident, _Q0))))
+            msg = distance_sensor_message(lr, self.beam_q.get(rd.ident, _Q0))
+            if rd.ident == FORWARD_ID:  # the forward sonar: its cone's width in the FOV fields
+                set_forward_fov(msg, self.fwd_half_width)
+            out.append(ep.pack(msg))
         self.ranges_sent += len(out)
         return b"".join(out)
 

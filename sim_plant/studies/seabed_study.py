@@ -25,6 +25,12 @@ The verdict (:func:`verdict`) per family x altitude x condition: ``collision``; 
 else ``followed`` when the minimum true altitude over the run is at least half the set-point;
 else ``low`` (below half the set-point and CLOSE never engaged).
 
+``--range-forward`` flies every job with the forward-looking sonar fitted
+(``RangeSensorModel.forward``: sim_plant.models.rangers.ForwardSonar's defaults, 6 deg cone,
+5 Hz, 0.5-30 m, under the condition's noise, dropouts, latency, outliers and lost window);
+each row's ``forward`` says whether it was (1) or not (0). Both engines fly it (the compiled
+loop's forward readings are the Python loop's, bit for bit).
+
 Beside the grid, the paper's seabed at 5 m with 0.1 m noise is flown on the known path (40)
 (params {}: today's mode, the path known, ``path = known`` in runs.csv) next to the online path.
 
@@ -50,6 +56,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import functools
 import io
 import json
@@ -130,7 +137,8 @@ FULL_DURATION_S = 210.0
 @dataclass(frozen=True)
 class Job:
     """One run: the seabed (a family of FAMILIES, or a random draw), the sensor condition, the
-    altitude set-point [m], the duration [s] and the path (online or known)."""
+    altitude set-point [m], the duration [s], the path (online or known) and whether the
+    forward-looking sonar is fitted."""
 
     family: str  # a FAMILIES name, or the random draw's name (RandomSeabed.name)
     condition: str
@@ -138,6 +146,7 @@ class Job:
     duration_s: float = 120.0
     path: str = "online"  # "online": SB_ENABLE 1; "known": the paper's path (40), params {}
     draw: tuple[int, int] | None = None  # (seed, index) of a random seabed (seabed_random)
+    forward: bool = False  # the forward-looking sonar fitted (--range-forward)
 
     def seabed(self) -> Seabed:
         """The job's seabed: ``make_seabed(family)``, or draw ``index`` of ``seed``
@@ -150,18 +159,22 @@ class Job:
         sb = self.seabed()
         z0 = sb.depth(X0_M) - self.altitude - START_ABOVE_M
         params = ({"SB_ENABLE": 1, "SB_ALT_M": self.altitude} if self.path == "online" else {})
+        rg = condition_model(self.condition)
+        if self.forward:
+            rg = dataclasses.replace(rg, forward=True)
         return RunSpec(initial=(X0_M, z0, 0.0), duration_s=self.duration_s, params=params,
-                       seabed=sb, rangers=condition_model(self.condition), supervise=True)
+                       seabed=sb, rangers=rg, supervise=True)
 
 
 def jobs(families: Sequence[str], conditions: Sequence[str], altitudes: Sequence[float],
-         duration_s: float) -> list[Job]:
+         duration_s: float, forward: bool = False) -> list[Job]:
     """The grid in its order (family, then altitude, then condition), then the paper
-    comparison's runs not already in it (the online and the known path, 5 m, noise)."""
-    out = [Job(f, c, float(a), duration_s) for f in families for a in altitudes
-           for c in conditions]
+    comparison's runs not already in it (the online and the known path, 5 m, noise); every
+    job with the forward sonar when ``forward``."""
+    out = [Job(f, c, float(a), duration_s, forward=forward) for f in families
+           for a in altitudes for c in conditions]
     for path in ("online", "known"):
-        j = Job("paper", PAPER_COND, PAPER_ALT_M, duration_s, path)
+        j = Job("paper", PAPER_COND, PAPER_ALT_M, duration_s, path, forward=forward)
         if j not in out:
             out.append(j)
     return out
@@ -191,7 +204,7 @@ def fly_job(job: Job, engine: str = DEFAULT_ENGINE) -> dict:
     r: dict = {
         "_engine": by,
         "family": job.family, "condition": job.condition, "altitude_m": job.altitude,
-        "path": job.path, "duration_s": job.duration_s,
+        "path": job.path, "forward": job.forward, "duration_s": job.duration_s,
         "t_end_s": float(t[-1]), "x_end_m": float(x[-1]),
         "approach_end_s": s["approach_end_s"],
         "altitude_error_rms_m": s["altitude_error_rms_m"],
@@ -401,7 +414,7 @@ def _why(fam: str, alt: float, r: dict, slope_deg: float, clean: dict | None = N
 # ---- the study ----------------------------------------------------------------------------------
 
 FIELDS: tuple[str, ...] = (
-    "family", "condition", "altitude_m", "path", "duration_s", "t_end_s", "x_end_m",
+    "family", "condition", "altitude_m", "path", "forward", "duration_s", "t_end_s", "x_end_m",
     "approach_end_s", "altitude_error_rms_m", "altitude_error_max_m", "min_altitude_m",
     "min_altitude_all_m", "min_altitude_x_m", "min_altitude_t_s", "altitude_settle_s",
     "steady_rms_m", "steady_max_m", "collisions", "collision_t_s", "collision_x_m",
@@ -513,16 +526,17 @@ _random_draw = functools.lru_cache(maxsize=16)(draw_random)
 
 
 def random_jobs(n: int, seed: int, start: int, conditions: Sequence[str],
-                altitudes: Sequence[float], duration_s: float) -> list[list[Job]]:
+                altitudes: Sequence[float], duration_s: float,
+                forward: bool = False) -> list[list[Job]]:
     """The jobs of random seabeds ``start`` .. ``start + n - 1`` of ``seed``, grouped per
     seabed (its altitudes, then conditions, as :func:`jobs`); each job's family is the draw's
-    name (``r<seed>-<index>-<family>``).
+    name (``r<seed>-<index>-<family>``); with the forward sonar when ``forward``.
 
     Raises:
         ValueError: n < 0, or seed or start negative."""
     if n < 0:
         raise ValueError(f"--random {n}: not >= 0")
-    return [[Job(random_name(seed, i), c, float(a), duration_s, "online", (seed, i))
+    return [[Job(random_name(seed, i), c, float(a), duration_s, "online", (seed, i), forward)
              for a in altitudes for c in conditions] for i in range(start, start + n)]
 
 
@@ -604,7 +618,7 @@ def replay_worst(rows: list[dict], duration: float, k: int = 10,
     out = []
     for r in tails.worst_runs(rows, _worst_key, k):
         job = Job(random_name(r["seed"], r["index"]), r["condition"], float(r["altitude_m"]),
-                  duration, "online", (r["seed"], r["index"]))
+                  duration, "online", (r["seed"], r["index"]), bool(r.get("forward")))
         rr = fly_seabed([job], engine)[0]
         differ = [f for f in FIELDS + RANDOM_FIELDS if _fmt(r.get(f)) != _fmt(rr.get(f))]
         out.append({"row": r, "replayed": rr, "differ": differ})
@@ -621,7 +635,8 @@ def _goal_fail(r: dict) -> bool:
 def _replay(r: dict, duration: float) -> str:
     return (f".venv/bin/python tools/seabed_study.py --random 1 --random-seed {r['seed']} "
             f"--random-start {r['index']} --conditions {r['condition']} --altitudes "
-            f"{r['altitude_m']:g} --duration {duration:g} --engine python --out /tmp/replay")
+            f"{r['altitude_m']:g} --duration {duration:g} --engine python"
+            + (" --range-forward" if r.get("forward") else "") + " --out /tmp/replay")
 
 
 def _random_report(rows: list[dict], a: argparse.Namespace, wall: float, stats: dict,
@@ -848,7 +863,9 @@ def _report(results: list[dict], a: argparse.Namespace, fams: Sequence[str],
     alts = [float(x) for x in alts]
     x_end = max(r["x_end_m"] for r in on)
     get = {(r["family"], r["condition"], r["altitude_m"], r["path"]): r for r in results}
-    cmd = (f"`.venv/bin/python tools/seabed_study.py --out {a.out}`"
+    fwd = getattr(a, "range_forward", False)
+    cmd = ("`.venv/bin/python tools/seabed_study.py"
+           + (" --range-forward" if fwd else "") + f" --out {a.out}`"
            + (f" (here with --duration {a.duration:g}"
               + (", --quick" if a.quick else "") + ")"
               if a.quick or a.duration != FULL_DURATION_S else ""))
@@ -861,6 +878,9 @@ def _report(results: list[dict], a: argparse.Namespace, fams: Sequence[str],
          f"Families: {', '.join(fams)}. Conditions: {', '.join(conds)}. Set-points: "
          f"{', '.join(f'{x:g}' for x in alts)} m. In {a.duration:g} s the vehicle flies x = -4 "
          f"to about {x_end:.0f} m" + _coverage(fams, x_end) + ".", ""]
+    if fwd:
+        L += ["Every run carries the forward-looking sonar (`--range-forward`: a 6 deg cone, "
+              "5 Hz, 0.5-30 m, under each condition's errors).", ""]
     # ---- paper known vs unknown
     k = get.get(("paper", PAPER_COND, PAPER_ALT_M, "known"))
     o = get.get(("paper", PAPER_COND, PAPER_ALT_M, "online"))
@@ -1093,7 +1113,8 @@ def _main_random(a: argparse.Namespace, out: Path, conds: tuple[str, ...],
                  alts: tuple[float, ...]) -> int:
     """--random N: fly, stream runs.csv, write report.md (random mode), print one line."""
     a._conds, a._alts = conds, alts
-    groups = random_jobs(a.random, a.random_seed, a.random_start, conds, alts, a.duration)
+    groups = random_jobs(a.random, a.random_seed, a.random_start, conds, alts, a.duration,
+                         a.range_forward)
     stats: dict = {}
     t0 = time.monotonic()
     prog = Progress(len(groups), "seabeds", "seabed_study")
@@ -1138,6 +1159,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--random-seed", type=int, default=0, help="the random seabeds' seed")
     ap.add_argument("--random-start", type=int, default=0,
                     help="the first random seabed's index (a replay: --random 1 --random-start I)")
+    ap.add_argument("--range-forward", action="store_true",
+                    help="fly every job with the forward-looking sonar (6 deg cone, 5 Hz, "
+                    "0.5-30 m; each row's forward column)")
     ap.add_argument("--replay-worst", type=int, default=10, metavar="K",
                     help="random mode: replay the K worst runs alone in the Python engine and "
                          "compare their figures (default 10; 0: none)")
@@ -1181,7 +1205,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--out {out}: {e.strerror}")
     if a.random is not None:
         return _main_random(a, out, conds, alts)
-    todo = jobs(fams, conds, alts, a.duration)
+    todo = jobs(fams, conds, alts, a.duration, a.range_forward)
     t0 = time.monotonic()
     stats: dict = {}
     results = study(todo, a.workers, a.engine, stats)

@@ -82,8 +82,12 @@ def test_cortex_m4f_servo_codec_has_no_soft_double() -> None:
     text, data, _ = map(int, m.groups())
     flash = text + data
     # The goal is the core's (< 16 KiB); met since the images are linked with -flto (14952 B).
-    print(f"M4F with the CAN codec: flash {flash} B (goal < 16384)")
-    assert flash < 16 * 1024
+    # The goal was the core's (< 16 KiB) until issue 27: the path's slope limits from the
+    # vehicle's trim (auv_sb_config: two bisections through (3), run once at configuration)
+    # cost 692 B of flash, which took this image from 16.1 to 16.8 KiB (the core alone stays
+    # under 16 KiB). The CAN image's goal is now 17 KiB (docs/benchmarks.md).
+    print(f"M4F with the CAN codec: flash {flash} B (goal < 17408)")
+    assert flash < 17 * 1024
 
 
 def test_nm_check_would_see_soft_double(tmp_path) -> None:

@@ -206,12 +206,12 @@ def test_hold_holds_the_depth_it_began_at(first, z_then):
 @pytest.mark.parametrize("gamma", [0.1, -0.1, 0.0, 0.8, -0.8])
 def test_close_anchors_the_path_to_the_vehicles_flight_path(gamma):
     """CLOSE: the path starts at the vehicle's depth with its flight-path slope
-    dz/dx = -tan(gamma) (nose-up gamma > 0 climbs: z falls), limited to +-tan(SB_SLOPE_DEG),
-    and no curvature."""
+    dz/dx = -tan(gamma) (nose-up gamma > 0 climbs: z falls), within [-climb, descent] (no
+    limits given: the caps tan(SB_SLOPE_DEG), tan(SB_DESC_DEG)), and no curvature."""
     sb = _terrain(0.0)
     _, t, lp = seabed.generator_target(P, sb, seabed.MODE["CLOSE"], 2.0, 2.0, 19.0, gamma)
-    m = math.tan(math.radians(P.sb_slope_deg))
-    want = max(-m, min(m, -math.tan(gamma)))
+    m, md = math.tan(math.radians(P.sb_slope_deg)), math.tan(math.radians(P.sb_desc_deg))
+    want = max(-m, min(md, -math.tan(gamma)))
     assert (lp.z0, lp.z2) == (19.0, 0.0) and t.z_t == 19.0
     assert lp.z1 == pytest.approx(want, rel=1e-15, abs=0.0)
     if gamma > 0.0:

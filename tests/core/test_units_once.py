@@ -124,8 +124,14 @@ def test_derived_follow_a_change(name: str) -> None:
     assert getattr(new.derived, attr) == conv(v)
     assert getattr(new.derived, attr) != getattr(p.derived, attr)
     assert getattr(p.derived, attr) == conv(p[name])  # the old set is unchanged
+    # the climb cap and the STEEP threshold both set STEEP's exit, tan(min(SB_SLOPE_DEG,
+    # 0.8 SB_STEEP_DEG)) (issue 27)
+    also = {"sb_steep_exit_tan"} if name in ("SB_SLOPE_DEG", "SB_STEEP_DEG") else set()
+    if also:
+        want = math.tan(math.radians(min(new["SB_SLOPE_DEG"], 0.8 * new["SB_STEEP_DEG"])))
+        assert new.derived.sb_steep_exit_tan == want
     others = [f for f in Derived.__slots__ if f != attr and not f.startswith("sb_dvl")
-              and f != "beam_dirs"]
+              and f != "beam_dirs" and f not in also]
     for f in others:
         assert getattr(new.derived, f) == getattr(p.derived, f), f
 

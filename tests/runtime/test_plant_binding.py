@@ -275,7 +275,8 @@ def test_range_readings_through_the_port_in_lockstep():
         clock.t += H
         port.datagram(ds(0, 1, 5.0) + ds(ranges.DVL_ALTITUDE_ID, 1, 5.5) + _pair(plant, 1, -4.0),
                       addr)
-        r, age = taken[-1]
+        r, age, fwd_r, _ = taken[-1]
+        assert fwd_r != fwd_r  # NaN: no forward sonar reading
         assert r[0] == 5.0 and age[0] == 0.0
         rc = port.stats()["ranges"]
         assert (rc["received"], rc["used"], rc["dvl_altitude_used"],
@@ -322,7 +323,7 @@ def test_range_readings_refused_for_beam_orientation_and_direction():
     addr = ("127.0.0.1", 40007)
 
     def msg(ident: int, orient: int | None = None, q=(0.0, 0.0, 0.0, 0.0)) -> bytes:
-        lr = ranges.encode(max(0, min(ident, 5)), 0.0, 5.0, 0.3, 50.0)
+        lr = ranges.encode(max(0, min(ident, 6)), 0.0, 5.0, 0.3, 50.0)
         lr = lr._replace(ident=ident, orientation=lr.orientation if orient is None else orient)
         b = codec.distance_sensor_message(lr, q).pack(plant)
         plant.seq = (plant.seq + 1) % 256
@@ -334,7 +335,7 @@ def test_range_readings_refused_for_beam_orientation_and_direction():
         tilt = math.radians(30.0)
         good_q = codec.beam_quaternion(tilt, 0.0)  # beam 1: forward
         bad_q = codec.beam_quaternion(tilt + math.radians(8.0), 0.0)
-        for data in (msg(0), msg(6), msg(0, ranges.ORIENT_CUSTOM), msg(1, ranges.ORIENT_DOWN),
+        for data in (msg(0), msg(7), msg(0, ranges.ORIENT_CUSTOM), msg(1, ranges.ORIENT_DOWN),
                      msg(1, q=good_q), msg(1, q=bad_q), msg(3, q=good_q),
                      msg(2, q=codec.beam_quaternion(tilt, 0.5 * math.pi)),  # starboard
                      msg(4, q=codec.beam_quaternion(tilt, 1.5 * math.pi))):  # 4: port side

@@ -193,9 +193,10 @@ def test_what_it_does_not_fly_is_refused(change: dict) -> None:
 
 
 @pytest.mark.parametrize("family, condition, duration, events", [
-    ("step", "lost", 65.0, ["TRACK -> STEEP", "STEEP -> CLOSE", "CLOSE -> TRACK",
-                            "TRACK -> HOLD"]),
-    ("slope20", "dropouts", 46.0, ["TRACK -> STEEP", "STEEP -> CLOSE", "CLOSE -> TRACK"]),
+    # (STEEP only above SB_STEEP_DEG, 28 deg since issue 27: the step's cliff and the 20 deg
+    # slope are met in TRACK, then CLOSE)
+    ("step", "lost", 65.0, ["TRACK -> CLOSE", "CLOSE -> TRACK", "TRACK -> HOLD"]),
+    ("slope20", "dropouts", 46.0, ["TRACK -> CLOSE", "CLOSE -> TRACK"]),
     ("paper", "ardusub", 30.0, []),
 ])
 def test_bottom_following_is_byte_equal(family: str, condition: str, duration: float,

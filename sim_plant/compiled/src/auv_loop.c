@@ -745,11 +745,11 @@ static double cast2(const auvl_spec *p, int b, const void *ctx)
 
 /* the range stream's state (RangeStream) and the link's collector (ranges.RangeCollector) */
 typedef struct {
-    int64_t next_n[5], n_meas[5];
-    int has_last[5];
-    double t_last[5];
+    int64_t next_n[6], n_meas[6]; /* per stream entry: the beams, then the forward sonar */
+    int has_last[6];
+    double t_last[6];
     int64_t head, count; /* the pending ring */
-    double col_r[5], col_a[5], dvl_r, dvl_a;
+    double col_r[5], col_a[5], dvl_r, dvl_a, fwd_r, fwd_a;
     int col_any, has_dvl;
 } rng_t;
 
@@ -762,6 +762,27 @@ static int lost_at(const auvl_spec *p, double t)
         }
     }
     return 0;
+}
+
+/* The true range [m] of stream entry b (NaN: none; < 0: a scratch too small): cast_fn's of
+ * the beam, or for the forward sonar (RangeStream._forward_range) the shortest of its rays'. */
+static double true_range(const auvl_spec *p, int b, auvl_cast_fn cast_fn, const void *pose)
+{
+    double best = NAN_;
+    int k;
+    if (!(p->has_fwd && b == p->fwd_slot)) {
+        return cast_fn(p, b, pose);
+    }
+    for (k = 0; k < p->fwd_nrays; k++) {
+        const double r = cast_fn(p, p->fwd_slot + k, pose);
+        if (r < 0.0) {
+            return r;
+        }
+        if (!isnan(r) && (isnan(best) || r < best)) {
+            best = r;
+        }
+    }
+    return best;
 }
 
 /* RangeStream._measure of beam b at t: the range [m], NaN for no return; 0: ok, -1: the draws
@@ -779,7 +800,7 @@ static int measure(const auvl_spec *p, rng_t *rs, int b, double t, auvl_cast_fn 
     dt = rs->has_last[b] ? t - rs->t_last[b] : 1.0 / p->beam_rate[b];
     rs->t_last[b] = t;
     rs->has_last[b] = 1;
-    r = cast_fn(p, b, pose);
+    r = true_range(p, b, cast_fn, pose);
     if (r < 0.0) {
         return -1; /* the march scratch was too small */
     }
@@ -846,6 +867,9 @@ static void deliver(rng_t *rs, const double *e, double t)
         rs->dvl_r = r;
         rs->dvl_a = age;
         rs->has_dvl = 1;
+    } else if (ident == 6) { /* the forward sonar: kept apart */
+        rs->fwd_r = r;
+        rs->fwd_a = age;
     } else {
         rs->col_r[ident] = r;
         rs->col_a[ident] = age;
@@ -866,6 +890,8 @@ static int ranges_step(const auvl_spec *p, rng_t *rs, double t, auvl_cast_fn cas
     }
     rs->col_any = 0;
     rs->has_dvl = 0;
+    rs->fwd_r = NAN_;
+    rs->fwd_a = 0.0;
     for (b = 0; b < p->n_beams; b++) {
         if (t + p->rg_eps >= (double)rs->next_n[b] / p->beam_rate[b]) {
             double r;
@@ -898,6 +924,19 @@ static int ranges_step(const auvl_spec *p, rng_t *rs, double t, auvl_cast_fn cas
             return -1;
         }
     }
+    if (p->has_fwd) { /* the forward sonar (id 6), its own rate; after the DVL's altitude */
+        const int f = p->fwd_slot;
+        if (t + p->rg_eps >= (double)rs->next_n[f] / p->beam_rate[f]) {
+            double r;
+            if (measure(p, rs, f, t, cast_fn, pose, &r) < 0) {
+                return -1;
+            }
+            rs->next_n[f] = (int64_t)floor((t + p->rg_eps) * p->beam_rate[f]) + 1;
+            if (push(p, rs, 6.0, t, r, p->beam_rmin[f], p->beam_rmax[f]) < 0) {
+                return -1;
+            }
+        }
+    }
     while (rs->count > 0) {
         const double *e = p->pend + rs->head * AUVL_PEND_COLS;
         if (!(t + p->rg_eps >= e[1] + p->rg_latency)) {
@@ -915,7 +954,19 @@ static int ranges_step(const auvl_spec *p, rng_t *rs, double t, auvl_cast_fn cas
         rng->r[b] = rs->col_r[b];
         rng->age[b] = rs->col_a[b];
     }
+    rng->fwd_r = rs->fwd_r;
+    rng->fwd_age = rs->fwd_a;
     return 0;
+}
+
+/* the result's check of the forward readings handed to the core */
+static void count_fwd(auvl_result *res, const auv_ranges *rng)
+{
+    if (!isnan(rng->fwd_r)) {
+        res->fwd_n++;
+        res->fwd_sum += rng->fwd_r;
+        res->fwd_age_sum += rng->fwd_age;
+    }
 }
 
 /* ---- the bottom-following mode (autopilot.bottom) ---- */
@@ -1268,6 +1319,7 @@ AUVL_API int32_t auvl_run(const auvl_spec *p, const auv_config *cfg, auv_state *
                 res->rows = k;
                 return AUVL_END_ARG;
             }
+            count_fwd(res, &rng);
         }
         /* the cycle (autopilot.cycle.cycle) */
         if (vcycle(p, cfg, st, &vc, res, k, &m, &rng, NULL, y[6], &cmd, &act, row) < 0) {

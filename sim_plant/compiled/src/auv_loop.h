@@ -23,6 +23,10 @@
 
 /** Columns of a log row (autopilot.record.LOG_COLUMNS). */
 #define AUVL_N_COLS 45
+/** The forward-looking sonar's rays at most (sim_plant.models.rangers.ForwardSonar.rays), and
+ *  the beam slots: the beams (ids 0-4), then the forward sonar's rays. */
+#define AUVL_FWD_RAYS 16
+#define AUVL_SLOTS (5 + AUVL_FWD_RAYS)
 
 /** What ended the run (auvl_result.end). */
 enum {
@@ -99,13 +103,17 @@ typedef struct {
     int32_t n_beams;         /**< beams, ids 0 (the altimeter) .. 4 */
     int32_t rg_altimeter;    /**< the altimeter's readings are delivered */
     int32_t rg_dvl_altitude; /**< the DVL reports its altitude (id 5) */
-    int32_t beam_id[5];
-    int32_t beam_ngrid[5];   /**< points of the march grid */
+    /* slots 0 .. n_beams-1: the beams; with has_fwd, slot fwd_slot (= n_beams) is the forward
+     * sonar (id 6: its rate, ranges and draws) and slots fwd_slot .. fwd_slot + fwd_nrays - 1
+     * its rays (their directions, grids, r_max; rangers.forward_rays) */
+    int32_t beam_id[AUVL_SLOTS];
+    int32_t beam_ngrid[AUVL_SLOTS]; /**< points of the march grid */
     int32_t pad2_;
-    double beam_fwd[5], beam_cb[5], beam_costilt[5], beam_rmin[5], beam_rmax[5], beam_rate[5];
-    const double *beam_grid[5];  /**< np.linspace(0, r_max, n + 1) of rangers.cast */
-    const double *beam_draws[5]; /**< (beam_ndraws, 4): noise, outlier, u_drop, u_out */
-    int64_t beam_ndraws[5];
+    double beam_fwd[AUVL_SLOTS], beam_cb[AUVL_SLOTS], beam_costilt[AUVL_SLOTS];
+    double beam_rmin[AUVL_SLOTS], beam_rmax[AUVL_SLOTS], beam_rate[AUVL_SLOTS];
+    const double *beam_grid[AUVL_SLOTS];  /**< np.linspace(0, r_max, n + 1) of rangers.cast */
+    const double *beam_draws[AUVL_SLOTS]; /**< (beam_ndraws, 4): noise, outlier, u_drop, u_out */
+    int64_t beam_ndraws[AUVL_SLOTS];
     double rg_noise_sd, rg_dropout_p, rg_out_rate, rg_out_mean, rg_out_sd, rg_latency, rg_eps;
     const double *rg_lost;   /**< (rg_nlost, 2) lost windows [t0, t1) [s] */
     int64_t rg_nlost;
@@ -116,6 +124,8 @@ typedef struct {
     int64_t march_cap;
     double sb_alt_m, sb_lost_s, sb_hold_s, sb_close_frac, sb_close_exit, sb_steep_tan;
     double sb_steep_exit_tan, sb_climb_rad;
+    /* the forward-looking sonar (RangeSensorModel.forward; the slots above) */
+    int32_t has_fwd, fwd_slot, fwd_nrays, pad3_;
 } auvl_spec;
 
 /** Columns of a pending reading: ident, t_meas [s], range [m] (NaN: no return), r_min,
@@ -148,6 +158,10 @@ typedef struct {
     int32_t has_sb;     /**< the core's seabed state was started (st->has_sb) */
     uint32_t sb_accepted;
     uint32_t sb_rejected[AUV_SB_N_REJECT];
+    /* the forward sonar's readings handed to the core (auv_ranges.fwd_r finite): their count,
+     * and the sums of fwd_r [m] and fwd_age [s] in step order (a check of the stream) */
+    int64_t fwd_n;
+    double fwd_sum, fwd_age_sum;
 } auvl_result;
 
 /** The library's exported functions (it is built with -fvisibility=hidden: the C core's

@@ -562,6 +562,7 @@ AUVL_API int32_t auvl_run3(const auvl_spec3 *p, const auvl_spec *v, const auv_co
                 res->rows = k;
                 return AUVL_END_ARG;
             }
+            count_fwd(res, &rng);
         }
         /* cycle3: the horizontal step (core3d.horizontal_step) */
         s_h = st_h->s;

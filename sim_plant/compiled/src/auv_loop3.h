@@ -67,7 +67,7 @@ typedef struct {
     double sb3_mean;               /**< m, PlaneWaves.mean */
     /* the range beams in 3-D (rangers3.beam_direction3): sin(tilt) sin(azimuth) per beam (the
      * vertical spec holds sin(tilt) cos(azimuth), cos(tilt), the grids and the draws) */
-    double beam_stbd[5];
+    double beam_stbd[AUVL_SLOTS];  /**< the slots' lateral components (auv_loop.h) */
     double *march3;                /**< scratch of the march: its grid with the lines crossed */
     int64_t march3_cap;
     /* per-leg altitudes (autopilot.cycle3.Cycle3Config.altitudes, alt_s, alt_vert): n_alt
