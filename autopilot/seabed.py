@@ -84,6 +84,9 @@ _CLIMB_AIM_M = SHARED.consts["SB_CLIMB_AIM_M"]
 #: the forward envelope's slope, as a fraction of the climb limit: the generator follows a
 #: ramp with a lag, which it can only make up below its slope limit
 _ENV_FRAC = 0.6
+#: a forward return whose lower-edge point stands this fraction of SB_ALT_M above the bottom
+#: under the vehicle is from something standing up, not the floor: it goes on the beam's axis
+_FWD_UP = 0.25
 _NAN = math.nan
 _floor = math.floor
 
@@ -317,8 +320,8 @@ def _forward(p: Params, sb: SeabedState, r: float, a: float, x: float, z: float,
     """Fold one forward-sonar reading (range r [m], age a [s]) into the obstacle (module doc):
     a return is the bottom point on the beam's lower edge (SB_FWD_HALF_DEG below the body's
     x axis) from the pose at its measurement time: the first return of a cone over a bottom
-    below it (exact on the floor; a wall is placed r sin(SB_FWD_HALF_DEG) too deep, which
-    shrinks as it comes near); it replaces the obstacle when it agrees
+    below it; on its axis when that point stands more than _FWD_UP SB_ALT_M above the bottom
+    under the vehicle; it replaces the obstacle when it agrees
     with it within SB_GATE_M (in x and depth), or when SB_GATE_N returns in a row agree, each
     with the one before (so an isolated spurious return moves nothing); SB_GATE_N readings in
     a row without a return forget it. Counted as the beams' readings (accepted, rejected)."""
@@ -349,6 +352,15 @@ def _forward(p: Params, sb: SeabedState, r: float, a: float, x: float, z: float,
     hx, hz = p.derived.sb_fwd_dir
     xh = xm + r * (hx * ct + hz * st)
     bh = zm + r * (hz * ct - hx * st)
+    # a return from something that stands up from the bottom (its lower-edge point more than
+    # _FWD_UP SB_ALT_M above the bottom under the vehicle: a floor return is at it) did not
+    # come from the lower edge; it is put on the beam's axis, the body x axis, as high as the
+    # cone can say it is (climb early rather than late: a wall at the vehicle's depth is seen
+    # on the lower edge only r sin(SB_FWD_HALF_DEG) too deep)
+    b_u = lookup(sb, x, p.sb_cell_m)
+    if b_u == b_u and bh < b_u - _FWD_UP * p.sb_alt_m:
+        xh = xm + r * ct
+        bh = zm - r * st
     if not (math.isfinite(xh) and math.isfinite(bh)):
         rj = list(rej)
         rj[_R_GEOM] += 1

@@ -280,6 +280,14 @@ static void sb_forward(const auv_config *cfg, auv_sb_state *sb, auv_real r, auv_
     st = R_SIN(th);
     xh = xm + r * (cfg->sb_fwd_dir[0] * ct + cfg->sb_fwd_dir[1] * st);
     bh = zm + r * (cfg->sb_fwd_dir[1] * ct - cfg->sb_fwd_dir[0] * st);
+    {
+        /* standing up from the bottom: on the axis (seabed._forward, _FWD_UP) */
+        const auv_real b_u = auv_sb_lookup(sb, x, p[AUV_P_SB_CELL_M]);
+        if (!isnan(b_u) && bh < b_u - AUV_R(0.25) * p[AUV_P_SB_ALT_M]) {
+            xh = xm + r * ct;
+            bh = zm - r * st;
+        }
+    }
     if (!(auv_isfinite(xh) && auv_isfinite(bh))) {
         sb->rejected[AUV_SB_REJECT_GEOMETRY]++;
         sb->fwd_pn = 0u;

@@ -97,11 +97,10 @@ def test_a_wall_is_an_obstacle_after_three_agreeing_returns(pair) -> None:
     (s1, _), (s2, _), (s3, o3) = seq
     assert math.isnan(s1.sb.fwd_x) and math.isnan(s2.sb.fwd_x)  # one or two: not yet
     assert s1.sb.rejected[REJ["GATE"]] == st0.sb.rejected[REJ["GATE"]] + 1
-    # on the beam's lower edge, SB_FWD_HALF_DEG below the body x axis
+    # its lower-edge point (1.7 m below the vehicle) stands 3.3 m above the bottom under the
+    # vehicle, more than SB_ALT_M / 4: something stands up, so it goes on the beam's axis
     x0 = 1.5 * 40 / 200.0
-    w = math.radians(pair.cfg.params.sb_fwd_half_deg)
-    assert s3.sb.fwd_x == pytest.approx(x0 + 10.0 * math.cos(w))
-    assert s3.sb.fwd_b == pytest.approx(20.0 + 10.0 * math.sin(w))
+    assert s3.sb.fwd_x == pytest.approx(x0 + 10.0) and s3.sb.fwd_b == pytest.approx(20.0)
     # the envelope: 5 m above it at x + 10, climbing at 0.6 of the climb limit after the turn
     mc = 0.6 * pair.cfg.sb_lim.climb
     want = (s3.sb.fwd_b - 5.0 + mc * (s3.sb.fwd_x - x0 - pair.cfg.params.sb_look_m)

@@ -2,7 +2,7 @@
 2 m set-point, is hit in every sensor condition with the down-looking beams alone (they see it
 1.15 m ahead); with the forward-looking sonar (a 20 deg cone on the body x axis, 5 Hz, 30 m)
 the vehicle climbs before it in every condition: no collision (measured: it clears the edge by
-0.35-1.04 m; the dropouts condition is the tightest)."""
+0.85 m with dropouts, 1.14-1.97 m in the other conditions)."""
 
 from __future__ import annotations
 
@@ -38,7 +38,7 @@ def _fly(condition: str, forward: bool):
 def test_the_forward_sonar_climbs_before_the_cliff(condition) -> None:
     s = _fly(condition, True).summary
     assert s["collisions"] == 0, (condition, s["bottom_events"])
-    assert s["min_altitude_all_m"] > 0.25, condition
+    assert s["min_altitude_all_m"] > 0.5, condition
 
 
 def test_without_it_the_down_looking_beams_see_the_cliff_too_late() -> None:
