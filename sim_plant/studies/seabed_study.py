@@ -72,6 +72,7 @@ from typing import TextIO
 
 import numpy as np
 
+from autopilot import core
 from autopilot.params import Params
 from autopilot.record import LOG_COLUMNS
 from autopilot.seabed import MODE, MODE_NAMES, REJECT
@@ -110,6 +111,11 @@ STEADY_FROM_S = 40.0
 _DECIM = 10  # traces kept for the figures: every 10th step (20 Hz)
 _C = {c: i for i, c in enumerate(LOG_COLUMNS)}
 _P = Params({})
+#: the nominal vehicle's climb and descent limits of the path [deg] (autopilot.trim: from its
+#: trim; SB_SLOPE_DEG and SB_DESC_DEG are their caps)
+_SB_LIM = core.make_config(_P).sb_lim
+_CLIMB_DEG = math.degrees(math.atan(_SB_LIM.climb))
+_DESC_DEG = math.degrees(math.atan(_SB_LIM.desc))
 _TAN30 = _P.derived.sb_dvl_tan
 _RISE = re.compile(r"terrain rises (-?[0-9.]+) deg")
 _TRACE_COLS = ("t", "x", "z", "z_d", "b_hat", "b_true", "alt_true", "bf_mode")
@@ -344,7 +350,7 @@ def _foot_x(fam: str) -> float | None:
 
 def _why(fam: str, alt: float, r: dict, slope_deg: float, clean: dict | None = None) -> str:
     """The why of a verdict that is not simply 'followed', from the numbers."""
-    lim = _P.sb_slope_deg
+    lim = _CLIMB_DEG
     look = alt * _TAN30
     u0 = 1.25
     tau = float(getattr(_P, "sb_curv_tau_m", 0.0))  # the curvature's low-pass along s [m]
@@ -357,8 +363,8 @@ def _why(fam: str, alt: float, r: dict, slope_deg: float, clean: dict | None = N
         c_lo, c_hi = _trim_range(min(n, lim))
         if n > lim:
             gain = 8.0 * math.tan(math.radians(lim)) / math.tan(math.radians(n))
-            parts.append(f"terrain {n:g} deg > the path's {lim:g} deg limit: over the 8 m rise "
-                         f"({8.0 / math.tan(math.radians(n)):.1f} m of track) a {lim:g} deg path "
+            parts.append(f"terrain {n:g} deg > the path's {lim:.1f} deg limit: over the 8 m rise "
+                         f"({8.0 / math.tan(math.radians(n)):.1f} m of track) a {lim:.1f} deg path "
                          f"gains only {gain:.1f} m, {8.0 - gain:.1f} m short unless it climbs "
                          f"early; the fore beam sees {look:.2f} m ahead ({look / u0:.1f} s)")
             t_lo, t_hi = _trim_range(n)
@@ -367,21 +373,21 @@ def _why(fam: str, alt: float, r: dict, slope_deg: float, clean: dict | None = N
                          f"{_trim_range(-n)[0]:.0f}-{_trim_range(-n)[1]:.0f} deg of 30)")
         else:
             d_lo, d_hi = _trim_range(-n)
-            parts.append(f"terrain {n:g} deg <= the {lim:g} deg limit (trim {c_lo:.0f}-"
+            parts.append(f"terrain {n:g} deg <= the {lim:.1f} deg limit (trim {c_lo:.0f}-"
                          f"{c_hi:.0f} deg climbing, {d_lo:.0f}-{d_hi:.0f} deg diving, of 30); "
                          f"the path reaches its slope only after {ramp:.1f} m (SB_CURV)")
     elif fam == "step":
         need = max(0.0, 2.0 + HULL_RADIUS_M - alt)
         parts.append(f"2 m cliff at {alt:g} m altitude: the fore beam sees it {look:.2f} m "
                      f"({look / u0:.1f} s) ahead; the path needs {ramp:.1f} m to reach its "
-                     f"{lim:g} deg slope (SB_CURV {_P.sb_curv:g}/m"
+                     f"{lim:.1f} deg slope (SB_CURV {_P.sb_curv:g}/m"
                      + (f", SB_CURV_TAU_M {tau:g} m" if tau else "")
                      + f": about {0.5 * _P.sb_curv * max(look - tau, 0.0) ** 2:.2f}"
                      f" m gained over {look:.2f} m) and {2.0 / math.tan(math.radians(lim)):.1f} m "
-                     f"to climb 2 m at {lim:g} deg; it must climb {need:.2f} m before the cliff"
+                     f"to climb 2 m at {lim:.1f} deg; it must climb {need:.2f} m before the cliff"
                      " to clear it")
     elif fam == "ridge":
-        parts.append(f"12 deg flanks (<= {lim:g} deg), 4 m high")
+        parts.append(f"12 deg flanks (<= {lim:.1f} deg), 4 m high")
     else:
         parts.append(f"max slope {slope_deg:.1f} deg")
     mn = r["min_altitude_all_m"]
@@ -653,8 +659,9 @@ def _random_report(rows: list[dict], a: argparse.Namespace, wall: float, stats: 
          f"{stats['engine_fallbacks']} runs flown in python instead; "
          f"{n_sb / wall if wall > 0 else math.nan:.1f} seabeds/s), on code {a.code_version}.",
          "", "Seabeds: sim_plant/models/seabed_random.py (families x parameters, draw i of seed "
-         "s from SeedSequence(s).spawn). Feasible: no rise steeper than the path's SB_SLOPE_DEG"
-         f" = {_P.sb_slope_deg:g} deg over the window flown. Verdicts as the fixed study's.", "",
+         "s from SeedSequence(s).spawn). Feasible: no rise steeper than the random families'"
+         f" SLOPE_LIMIT_DEG over the window flown (the path's climb limit is now the "
+         f"vehicle's, {_CLIMB_DEG:.1f} deg). Verdicts as the fixed study's.", "",
          "| family | runs | feasible | " + " | ".join(_SHORT) + " |",
          "|---|---|---|" + "---|" * len(_SHORT)]
     fams = sorted({r["random_family"] for r in rows})
@@ -816,7 +823,7 @@ def _observations(on: list[dict], get: dict) -> list[str]:
         palt = [r["close_exit_path_alt_m"] for r in cl if r["close_exit_path_alt_m"] is not None]
         if gaps:
             L += [f"- **The path is left behind in CLOSE**: the path generator keeps climbing at "
-                  f"its {_P.sb_slope_deg:g} deg while the fin climbs the vehicle faster, so at "
+                  f"its {_CLIMB_DEG:.1f} deg while the fin climbs the vehicle faster, so at "
                   f"CLOSE's end the path is {min(gaps):.2f}-{max(gaps):.2f} m below the vehicle "
                   "(z_d - z) and TRACK resumes from that cross-track error, the path itself "
                   f"then {min(palt):.2f}-{max(palt):.2f} m above the seabed (b - z_d): the "
@@ -953,9 +960,11 @@ def _report(results: list[dict], a: argparse.Namespace, fams: Sequence[str],
                              f"{_SHORT[r['verdict']]} {_n(r['min_altitude_all_m'])}")
             L.append(f"| {f} | {alt:g} | " + " | ".join(cells) + " |")
     # vehicle facts
-    L += ["", "Vehicle facts used above: the path's slope is limited to SB_SLOPE_DEG = "
-          f"{_P.sb_slope_deg:g} deg and its curvature to SB_CURV = {_P.sb_curv:g}/m (level to "
-          f"{_P.sb_slope_deg:g} deg takes {_P.derived.sb_slope_tan / _P.sb_curv:.1f}"
+    L += ["", "Vehicle facts used above: the path's climb is limited to the vehicle's "
+          f"{_CLIMB_DEG:.1f} deg and its descent to {_DESC_DEG:.1f} deg (autopilot.trim: its "
+          f"trim with SB_FIN_MRG_DEG = {_P.sb_fin_mrg_deg:g} deg of fin left and SB_PITCH_MX_DEG"
+          f" = {_P.sb_pitch_mx_deg:g} deg), its curvature to SB_CURV = {_P.sb_curv:g}/m (level"
+          f" to {_CLIMB_DEG:.1f} deg takes {_SB_LIM.climb / _P.sb_curv:.1f}"
           " m of track" + (f", plus the curvature's low-pass SB_CURV_TAU_M = "
                            f"{getattr(_P, 'sb_curv_tau_m', 0.0):g} m"
                            if getattr(_P, "sb_curv_tau_m", 0.0) else "") + "); the steady fin trim of a straight path at u0 = 1.25 m/s under "
@@ -1044,8 +1053,8 @@ def _report(results: list[dict], a: argparse.Namespace, fams: Sequence[str],
               f" HOLD after SB_LOST_S = {_P.sb_lost_s:g} s, CLIMB after a further SB_HOLD_S = "
               f"{_P.sb_hold_s:g} s. Held depth: max |z - z at HOLD entry| over HOLD (and the "
               "path's own, max |z_d - z_d at entry|); the climb: -dz/dt over CLIMB (the path "
-              f"climbs at {_P.sb_slope_deg:g} deg: u0 sin(15 deg) = "
-              f"{1.25 * math.sin(math.radians(_P.sb_slope_deg)):.2f} m/s).", "",
+              f"climbs at {_CLIMB_DEG:.1f} deg: u0 sin({_CLIMB_DEG:.1f} deg) = "
+              f"{1.25 * math.sin(math.radians(_CLIMB_DEG)):.2f} m/s).", "",
               "| family | set-point [m] | HOLD at [s] | HOLD [s] | depth held to [m] | path "
               "held to [m] | CLIMB at [s] | CLIMB [s] | climb rate, mean / max [m/s] | "
               "min altitude [m] | reaction [m] | verdict |",
@@ -1065,13 +1074,13 @@ def _report(results: list[dict], a: argparse.Namespace, fams: Sequence[str],
         cs = [r["climb_s"] for r in on if r["condition"] == "lost" and r["climb_s"]]
         rates = [r["climb_rate_m_s"] for r in on if r["condition"] == "lost"
                  and r["climb_rate_m_s"] is not None] or [math.nan]
-        v_climb = 1.25 * math.sin(math.radians(_P.sb_slope_deg))
+        v_climb = 1.25 * math.sin(math.radians(_CLIMB_DEG))
         if cs:
-            ramp = (_P.derived.sb_slope_tan / _P.sb_curv
+            ramp = (_SB_LIM.climb / _P.sb_curv
                     + float(getattr(_P, "sb_curv_tau_m", 0.0)))
             L += ["", f"CLIMB lasts {min(cs):.2f}-{max(cs):.2f} s here (until the return at "
                   f"{LOST_WINDOW_S[1]:g} s), less than the {ramp / 1.25:.1f} s ({ramp:.1f} m) the "
-                  f"path needs to reach its {_P.sb_slope_deg:g} deg slope from level (SB_CURV = "
+                  f"path needs to reach its {_CLIMB_DEG:.1f} deg slope from level (SB_CURV = "
                   f"{_P.sb_curv:g}/m, about): the climb is still accelerating when the bottom returns, "
                   f"so its mean rate is {100 * float(np.median(rates)) / v_climb:.0f} % (median) of "
                   f"{v_climb:.2f} m/s. The depth held in HOLD moves by "
