@@ -218,7 +218,7 @@ def _structs(real_t):
             ("h", real_t), ("dc_max", real_t), ("disturbance_scale", real_t),
             ("ctrl", ct.c_int), ("acc_est", ct.c_int),
             ("sb_dir", (real_t * 2) * SB_N_BEAMS), ("sb_slope", real_t), ("sb_desc", real_t),
-            ("sb_fwd_dir", real_t * 2),
+            ("sb_fwd_dir", real_t * 2), ("w0_prior", real_t),
         ]
 
     class Meas_(ct.Structure):
@@ -247,7 +247,7 @@ def _structs(real_t):
 
     class State_(ct.Structure):
         _fields_ = [
-            ("s", real_t), ("E_hat", real_t), ("delta_c", real_t),
+            ("s", real_t), ("E_hat", real_t), ("delta_c", real_t), ("cap", real_t),
             ("hist", real_t * HIST_LEN), ("flt", real_t * N_FLT),
             ("has_hist", ct.c_uint32), ("steps", ct.c_uint32), ("rejected", ct.c_uint32),
             ("nonfinite", ct.c_uint32), ("has_sb", ct.c_uint32), ("sb", SbState_),
@@ -731,6 +731,7 @@ class _Plane:
         cst.s = st.s
         cst.E_hat = st.E_hat
         cst.delta_c = st.delta_c
+        cst.cap = st.cap
         hist, flt = st.hist, st.flt
         if hist:
             # one C flag for both: core.step sets hist and flt together, initial_state clears both
@@ -821,7 +822,7 @@ class _Plane:
             s=cst.s, W=np.array(self.Wview[:, :self.n], dtype=np.float64), E_hat=cst.E_hat,
             hist=tuple(cst.hist), delta_c=cst.delta_c, flt=tuple(cst.flt),
             steps=st.steps + ((cst.steps - s0) & _MASK32), rejected=st.rejected,
-            nonfinite=st.nonfinite, sb=sb_new,
+            nonfinite=st.nonfinite, sb=sb_new, cap=cst.cap,
         )
         return new, StepOutput(float(co.delta_c), _S_OK, diag)
 

@@ -34,7 +34,7 @@ from .fuzzy import FuzzyBasis
 from .guidance import Guidance, guidance
 from .params import SHARED, Params
 from .path import Path, SinusoidPath
-from .trim import SlopeLimits, slope_limits
+from .trim import SlopeLimits, level_fin, slope_limits
 from .vehicle import Vehicle, load_vehicle
 
 __all__ = [
@@ -102,6 +102,8 @@ class CoreConfig:
     disturbance_scale: float  # scale of (39) in the backstepping model
     #: the online path's climb and descent limits from the vehicle model (autopilot.trim)
     sb_lim: SlopeLimits = SlopeLimits(math.nan, math.nan)
+    #: rad, the level trim fin of the model (autopilot.trim.level_fin): w0_hat's ADAP_W0_PRIOR
+    w0_prior: float = 0.0
 
 
 class CoreState(NamedTuple):
@@ -120,6 +122,7 @@ class CoreState(NamedTuple):
     # x [m]) of the last accepted step; empty before the first step
     sb: _sb.SeabedState | tuple = ()  # the seabed estimator and online path (SB_ENABLE);
     # empty before the first step and when the path is the configured one
+    cap: float = 0.0  # the capture's weight (GUID_BRK_A > 0): 1 capturing, 0 tracking
 
 
 class Diagnostics(NamedTuple):
@@ -173,16 +176,21 @@ def make_config(
         dc_max=p.derived.fin_dc_max_rad,
         disturbance_scale=disturbance_scale,
         sb_lim=slope_limits(p, veh, disturbance_scale),
+        w0_prior=level_fin(veh, disturbance_scale, p.derived.fin_dc_max_rad),
     )
 
 
 def initial_state(cfg: CoreConfig, s0: float = 0.0) -> CoreState:
     """Zero estimates (or, with ADAP_W1_PRIOR, w1_hat = 1/g_q of the model at u0 in every
-    rule), s = s0 (the paper: s(0) = 0), neutral fin."""
+    rule; with ADAP_W0_PRIOR, w0_hat = the model's level trim fin, ``cfg.w0_prior``), s = s0
+    (the paper: s(0) = 0), neutral fin; the capture armed (cap = 1) when GUID_BRK_A > 0 on the
+    fuzzy laws (docs/fin-command.md, "The capture")."""
     W = np.zeros((3, cfg.basis.n_rules))
     if cfg.ctrl != 0 and int(cfg.params.adap_w1_prior):
         veh = cfg.vehicle
         W[1, :] = 1.0 / veh.g_q(veh.u0)
+    if cfg.ctrl != 0 and int(cfg.params.adap_w0_prior):
+        W[0, :] = cfg.w0_prior
     return CoreState(
         s=s0,
         W=W,
@@ -192,6 +200,7 @@ def initial_state(cfg: CoreConfig, s0: float = 0.0) -> CoreState:
         steps=0,
         rejected=0,
         nonfinite=0,
+        cap=1.0 if (cfg.ctrl != 0 and cfg.params.guid_brk_a > 0.0) else 0.0,
     )
 
 
@@ -206,6 +215,12 @@ def w_norms(W: np.ndarray | None) -> tuple[float, float, float]:
     if W is None:
         return (0.0, 0.0, 0.0)
     return tuple(_sqrt(_add_reduce(W * W, 1)).tolist())
+
+
+def _gs_frac(az: float, ze_m: float, frac: float) -> float:
+    """The gain schedule's factor: frac + (1 - frac) min(1, az / ze_m) (az = |z_e| [m], ze_m
+    > 0 [m])."""
+    return frac + (1.0 - frac) * min(1.0, az / ze_m)
 
 
 def _finite_meas(m: Measurement) -> bool:
@@ -315,13 +330,31 @@ def step(
     g = guidance(
         path, s_cur, x_f, z_f, th_f, u, w, q, u_dot, w_dot,
         p.guid_k1, p.guid_k2, p.guid_k_los, p.guid_u_min,
+        p.guid_brk_a, p.guid_brk_vmax, p.guid_brk_k_s, st.cap,
     )
     k3 = p.ctrl_k3
     gs = p.gs_ze_m
-    if gs > 0.0 and ctrl != 0:
+    cap = st.cap
+    if cap > 0.0 and ctrl != 0:
+        # the capture (beyond the paper; issue 27): the gains blend from the capture's (k2, k3
+        # scheduled by GS_CAP_ZE_M, GS_CAP_FRAC) to the tracking law's (GS_ZE_M, GS_K_FRAC)
+        az = abs(g.z_e)
+        k2t, k3t = p.guid_k2, k3
+        if gs > 0.0:
+            kf = _gs_frac(az, gs, p.gs_k_frac)
+            k2t, k3t = kf * k2t, kf * k3t
+        k2c, k3c = p.guid_cap_k2, p.ctrl_cap_k3
+        gc = p.gs_cap_ze_m
+        if gc > 0.0:
+            kf = _gs_frac(az, gc, p.gs_cap_frac)
+            k2c, k3c = kf * k2c, kf * k3c
+        k2e = k2t + cap * (k2c - k2t)
+        k3 = k3t + cap * (k3c - k3t)
+        q_d = g.q_d + (p.guid_k2 - k2e) * (g.v_e - g.v_v)
+        g = _tnew(Guidance, (*g[:16], q_d, q - q_d))
+    elif gs > 0.0 and ctrl != 0:
         # gain schedule (beyond the paper): k2, k3 fall to GS_K_FRAC of their values near the path
-        f = min(1.0, abs(g.z_e) / gs)
-        kf = p.gs_k_frac + (1.0 - p.gs_k_frac) * f
+        kf = _gs_frac(abs(g.z_e), gs, p.gs_k_frac)
         q_d = g.q_d + (1.0 - kf) * p.guid_k2 * (g.v_e - g.v_v)
         g = _tnew(Guidance, (*g[:16], q_d, q - q_d))  # g._replace(q_d=..., q_e=...)
         k3 = kf * k3
@@ -410,6 +443,16 @@ def step(
         if p.rob_proj_e > 0.0:
             E_new = min(max(E_new, 0.0), p.rob_proj_e)
 
+    if cap > 0.0 or (p.guid_brk_a > 0.0 and ctrl != 0):
+        # the capture's state: re-armed (1) beyond GUID_CAP_REARM_M of the path, run down to 0
+        # over GUID_CAP_BLEND_S while inside the band (GUID_CAP_BAND_M, GUID_CAP_BAND_DEG)
+        az = abs(g.z_e)
+        if az > p.guid_cap_rearm_m:
+            cap = 1.0
+        elif cap > 0.0 and az < p.guid_cap_bnd_m and abs(g.v_e) < p.derived.cap_bnd_rad:
+            cap = cap - h / p.guid_cap_blend_s
+            if cap < 0.0:
+                cap = 0.0
     ds = h * g.s_dot
     s_new = s_cur + ds
     if sbt is not None:
@@ -438,6 +481,6 @@ def step(
     diag = _tnew(Diagnostics, (g, A, delta_0, delta_1A, E_sgn, comp, delta_ca, saturated, E_hat,
                                W if xi is not None else None, sbt))
     new = _tnew(CoreState, (s_new, W_new, E_new, hist_new, delta_c, st.steps + 1,
-                            st.rejected, st.nonfinite, fl, sb))
+                            st.rejected, st.nonfinite, fl, sb, cap))
     return new, _tnew(StepOutput, (delta_c, STATUS_OK, diag))
 

@@ -101,11 +101,13 @@ class Step3Output(NamedTuple):
 
 def horizontal_params(p: Params) -> Params:
     """The horizontal plane's parameter set: the vertical one with every H_* row in place of
-    the row it stands for, and no seabed estimator (the seabed is the vertical plane's)."""
+    the row it stands for, no seabed estimator (the seabed is the vertical plane's) and no
+    capture (GUID_BRK_A: its rows are measured on the pitch model; issue 27)."""
     over = p.as_dict()
     for h, v in HORIZONTAL_ROWS.items():
         over[v] = over[h]
     over["SB_ENABLE"] = 0
+    over["GUID_BRK_A"] = 0.0
     return Params(over)
 
 

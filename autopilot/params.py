@@ -164,6 +164,7 @@ class Derived:
     #: the forward sonar's lower beam edge in the body frame (forward, down): (cos, sin) of
     #: SB_FWD_HALF_DEG below the x axis
     sb_fwd_dir: tuple[float, float]
+    cap_bnd_rad: float  # rad, the capture's band on |v_e| (GUID_CAP_BND_DEG)
 
 
 def derive(values: Mapping[str, float]) -> Derived:
@@ -191,6 +192,7 @@ def derive(values: Mapping[str, float]) -> Derived:
         beam_dirs=((0.0, 1.0), (sb, cb), (0.0, cb), (-sb, cb), (0.0, cb)),
         sb_fwd_dir=(math.cos(rad(values["SB_FWD_HALF_DEG"])),
                     math.sin(rad(values["SB_FWD_HALF_DEG"]))),
+        cap_bnd_rad=rad(values["GUID_CAP_BND_DEG"]),
     )
 
 

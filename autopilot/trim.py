@@ -28,7 +28,7 @@ from typing import NamedTuple
 from .params import Params
 from .vehicle import Vehicle
 
-__all__ = ["SlopeLimits", "trim", "slope_limits"]
+__all__ = ["SlopeLimits", "level_fin", "trim", "slope_limits"]
 
 _W_LO, _W_HI, _W_ITER = -3.0, 3.0, 60  # m/s, the heave-speed bracket and its halvings
 _G_ITER = 48  # halvings of the slope bracket
@@ -102,3 +102,12 @@ def slope_limits(p: Params, v: Vehicle, d: float = 1.0) -> SlopeLimits:
     if margin < desc:
         desc = margin
     return SlopeLimits(climb if climb > floor else floor, desc if desc > floor else floor)
+
+
+def level_fin(v: Vehicle, d: float, fin_max: float) -> float:
+    """The fin [rad] of steady level flight at u0 under d x (39) (:func:`trim` at gamma = 0),
+    clamped to +-fin_max [rad]; 0 when there is no trim (the heave equation has no root)."""
+    fin = trim(v, 0.0, d)[0]
+    if not math.isfinite(fin):
+        return 0.0
+    return fin_max if fin > fin_max else (-fin_max if fin < -fin_max else fin)

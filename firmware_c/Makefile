@@ -31,7 +31,7 @@ SRCS := src/auv_params.c src/auv_vehicle.c src/auv_guidance.c src/auv_fuzzy.c sr
 # not in the Cortex-M4F size images (make m4-dronecan builds and checks their objects).
 DC_SRCS := src/dronecan_codec.c src/dronecan_f16.c
 SRCS += $(DC_SRCS)
-HDRS := include/auv_core.h include/auv_params_gen.h include/auv_shared_gen.h src/auv_internal.h \
+HDRS := include/auv_core.h include/auv_params_gen.h include/auv_shared_gen.h src/auv_internal.h src/auv_brake.h \
         include/servo_codec.h include/servo_units.h include/dronecan_codec.h include/dronecan_f16.h
 VECTORS := ../tests/vectors
 

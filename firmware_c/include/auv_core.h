@@ -234,6 +234,8 @@ typedef struct {
     auv_real sb_desc;           /**< the path's descent bound (autopilot.trim: the vehicle's) */
     auv_real sb_fwd_dir[2];     /**< the forward sonar's lower beam edge (forward, down):
                                      cos, sin of SB_FWD_HALF_DEG (params.Derived.sb_fwd_dir) */
+    auv_real w0_prior;          /**< rad, the model's level trim fin (autopilot.trim.level_fin):
+                                     w0's start with ADAP_W0_PRIOR = 1 */
 } auv_config;
 
 /** Navigation data at one control instant (autopilot.core.Measurement). */
@@ -319,6 +321,8 @@ typedef struct {
     auv_real s;      /**< path parameter of the virtual target */
     auv_real E_hat;  /**< estimate of the approximation-error bound */
     auv_real delta_c;/**< rad, last command sent */
+    auv_real cap;    /**< the capture's weight (GUID_BRK_A > 0, fuzzy laws): 1 capturing, 0
+                          tracking (core.CoreState.cap) */
     auv_real hist[AUV_HIST_LEN]; /**< (u, w, q, q earlier, q_d, f_q, n_past) of the last step
                                       (w, q filtered) */
     auv_real flt[AUV_N_FLT]; /**< input filter outputs (z [m], theta [rad], w [m/s], q [rad/s], x [m])

@@ -5,7 +5,7 @@
 #ifndef AUV_PARAMS_GEN_H
 #define AUV_PARAMS_GEN_H
 
-#define AUV_N_PARAMS 102
+#define AUV_N_PARAMS 114
 
 /** Parameter indices, in table order. */
 enum auv_param_id {
@@ -15,102 +15,114 @@ enum auv_param_id {
     AUV_P_GUID_K2 = 3, /**< float [1/s] k2 of the guidance pitch rate (11). */
     AUV_P_CTRL_K3 = 4, /**< float [1/s] k3 of the pitch-rate error feedback A = -k3 q_e - v_e + v_v (9), (18). */
     AUV_P_GUID_K_LOS = 5, /**< float [s] k of the line-of-sight angle (13), v_v = atan(z_e / (k U)); k U is the look-ahead distance in m. */
-    AUV_P_ADAP_ETA0 = 6, /**< float [-] eta0: inverse adaptation gain of w0 in (22), (34). */
-    AUV_P_ADAP_ETA1 = 7, /**< float [-] eta1: inverse adaptation gain of w1 in (22), (34). */
-    AUV_P_ADAP_ETA2 = 8, /**< float [-] eta2: inverse adaptation gain of E_hat in (22), (34). */
-    AUV_P_ADAP_ETA3 = 9, /**< float [-] eta3: inverse adaptation gain of the truncation compensator w2 in (34). */
-    AUV_P_FIN_DC_MAX_DEG = 10, /**< float [deg] delta_c,max: fin command limit of the saturation (30) (the paper's delta_s,max is a typo for it). */
-    AUV_P_FIN_LAMBDA_S = 11, /**< float [s] lambda: fin time constant of delta_c = lambda delta_dot + delta (3); used by the backstepping law (9). */
-    AUV_P_GUID_U_MIN = 12, /**< float [m/s] Guard (beyond the paper): the resultant speed U is floored at this value where it divides (alpha_dot, U_dot). */
-    AUV_P_GUID_ACC_EST = 13, /**< int [enum] How the model-free controllers get alpha_dot and U_dot for (11): 0 = backward difference of the measured u, w over one control period (exact data only: it amplifies sensor noise by 1/h); 1 = taken as zero, the fuzzy approximator absorbs the remainder (default). Backstepping always uses the model. */
-    AUV_P_FZ_N_MF = 14, /**< int [count] Gaussian membership functions per fuzzy input, centres evenly spread over [-range, +range]; rules = FZ_N_MF ** (inputs in FZ_IN_MASK), at most 256. */
-    AUV_P_FZ_IN_MASK = 15, /**< int [bitmask] Fuzzy inputs (shared by xi0, xi1, xi2): bit0 z_e [m], bit1 v_e - v_v [rad], bit2 q_e [rad/s], bit3 x_e [m], bit4 w [m/s], bit5 q [rad/s]. */
-    AUV_P_FZ_R_ZE = 16, /**< float [m] Universe half-range of the z_e input (also used for x_e). */
-    AUV_P_FZ_R_VE = 17, /**< float [rad] Universe half-range of the v_e - v_v input. */
-    AUV_P_FZ_R_QE = 18, /**< float [rad/s] Universe half-range of the q_e input (also used for q, and for w in m/s). */
-    AUV_P_ROB_SGN_BL = 19, /**< float [rad/s] Robustness (beyond the paper, off at 0): boundary layer phi; sgn(q_e) becomes sat(q_e / phi) (Slotine & Li 1991, sec. 7.2). */
-    AUV_P_ROB_PROJ_W = 20, /**< float [rad] Robustness (beyond the paper, off at 0): projection of every element of w0, w1, w2 onto [-bound, +bound] after each update (Ioannou & Sun 1996, sec. 8.5). */
-    AUV_P_ROB_PROJ_E = 21, /**< float [rad] Robustness (beyond the paper, off at 0): E_hat projected onto [0, bound] after each update. */
-    AUV_P_ROB_LEAK = 22, /**< float [1/s] Robustness (beyond the paper, off at 0): sigma-modification leakage, every adaptive law gets -sigma * estimate (Ioannou & Kokotovic 1983). */
-    AUV_P_ROB_AW = 23, /**< int [enum] Anti-windup (beyond the paper, off at 0): while the saturation (30) clips the command, 1 = the adaptive laws of w0, w1 and E_hat stop (conditional integration); 2 = w2 of (34) stops too. */
-    AUV_P_ADAP_W1_PRIOR = 24, /**< int [enum] Initial weights (left open by the paper): 0 = all zero; 1 = w1_hat starts at 1/g_q of the vehicle model at u0 in every rule (the fin effectiveness of (3); the basis sums to 1, so w1_hat^T xi1 = 1/g_q), w0 and w2 at zero. */
-    AUV_P_GS_ZE_M = 25, /**< float [m] Gain schedule (beyond the paper, off at 0): within this |z_e| of the path the gains k2 of (11) and k3 of (18) fall linearly to GS_K_FRAC of their values (at z_e = 0). */
-    AUV_P_GS_K_FRAC = 26, /**< float [-] Gain schedule: the fraction of k2 and k3 kept on the path (see GS_ZE_M). */
-    AUV_P_FLT_Z_S = 27, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the complementary filter of the depth z: predicted by the kinematics (1), z_dot = -u sin(theta) + w cos(theta) (filtered theta, w), and pulled towards the measured z with this time constant. Used by guidance (7)-(13). */
-    AUV_P_FLT_X_S = 28, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the complementary filter of the along-track position x: predicted by the kinematics (1), x_dot = u cos(theta) + w sin(theta) (filtered theta, measured u, w), pulled towards the measured x. Used by guidance (7)-(13). */
-    AUV_P_FLT_TH_S = 29, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the complementary filter of the pitch theta: predicted by theta_dot = q of (1) (the filtered rate), pulled towards the measured theta with this time constant. */
-    AUV_P_FLT_W_S = 30, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured heave w (angle of attack of (7), fuzzy input). */
-    AUV_P_FLT_Q_S = 31, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured pitch rate q (the gyro), before (12) and the theta filter. */
-    AUV_P_H_GUID_K1 = 32, /**< float [1/s] Horizontal plane: k1 of the virtual-target law (10) along the horizontal path. */
-    AUV_P_H_GUID_K2 = 33, /**< float [1/s] Horizontal plane: k2 of the guidance yaw rate (11) mirrored. */
-    AUV_P_H_CTRL_K3 = 34, /**< float [1/s] Horizontal plane: k3 of the yaw-rate error feedback A = -k3 r_e - chi_e + chi_los (18) mirrored. The paper's 12.5, not the field preset's pitch value 7: the rudder's own sway force (Y_uudr, absent from the law's model (3)) makes the turns ring at 7 (rudder travel 5.0 deg/s on the issue-24 survey, 3.1 at 12). */
-    AUV_P_H_GUID_K_LOS = 35, /**< float [s] Horizontal plane: k of the LOS course (13), chi_los = -atan(y_e / (k U)); k U is the look-ahead distance in m (10 m at 1.25 m/s: half a 20 m turn radius). */
-    AUV_P_H_FLT_W_S = 36, /**< float [s] Horizontal plane: the low-pass on the measured sway v (the drift angle of the course (7), mirrored), 8 s against the vertical plane's 1 s. The rudder's own sway force (Y_uudr, at the stern: the course first moves the wrong way) reaches the course through v at once; the law must see the slow crab angle of the current, not that transient. At 1 s, 20 of 95 feasible perturbed vehicles of the issue-24 campaign rang the rudder between its limits; at 8 s those replayed fly (docs/3d.md). */
-    AUV_P_H_FIN_DC_MAX_DEG = 37, /**< float [deg] Horizontal plane: the rudder command limit of the saturation (30). */
-    AUV_P_FS_SENS_TMO_S = 38, /**< float [s] Sensor failsafe: no valid navigation sample for this long (missing, stale or invalid data). */
-    AUV_P_FS_SRV_TMO_S = 39, /**< float [s] Servo-silent failsafe: no valid servo status frame for this long. */
-    AUV_P_FS_SRV_ERR_DEG = 40, /**< float [deg] Servo-not-following failsafe: |commanded - measured fin angle| above this ... */
-    AUV_P_FS_SRV_ERR_S = 41, /**< float [s] ... for longer than this (as DUNE's servo monitor). */
-    AUV_P_FS_EST_MAX = 42, /**< float [rad] Core failsafe: any adaptive estimate beyond this magnitude (runaway), or a non-finite update. The paper's law reaches about 1e5 in Case I. */
-    AUV_P_FS_PITCH_DEG = 43, /**< float [deg] Envelope failsafe: |pitch| beyond this. Set from the vehicle's envelope: the nominal approach of the field law from the Case II states at 0-2x (39) reaches 61.6 deg (nose-down, no disturbance), the surface action recovers from 89 deg at rest (docs/failsafes.md). */
-    AUV_P_FS_DEPTH_MAX_M = 44, /**< float [m] Envelope failsafe: depth z beyond this (REMUS 100 is rated to 100 m). */
-    AUV_P_FS_HEIGHT_M = 45, /**< float [m] Envelope failsafe: height above the path (-z_e) beyond this. */
-    AUV_P_FS_ROLL_DEG = 46, /**< float [deg] Envelope failsafe of the 3-D autopilot: |roll| beyond this. A REMUS 100 heels about 5 deg in a 20 m turn and under its propeller torque. */
-    AUV_P_FS_XTRACK_M = 47, /**< float [m] Envelope failsafe of the 3-D autopilot: cross-track error |y_e| beyond this (the vehicle left its survey line: a rudder fault, a current it cannot stem). */
-    AUV_P_FS_GCS_TMO_S = 48, /**< float [s] Ground-station-lost failsafe while armed after this long without a GCS heartbeat; 0 = off (an AUV is out of radio contact when submerged). */
-    AUV_P_FS_RECOVER_S = 49, /**< float [s] A recoverable trigger clears after its condition has been absent this long. */
-    AUV_P_FS_SURF_PTCH_DEG = 50, /**< float [deg] Surface action: the nose-up pitch held while climbing (positive: it cannot be set to dive). Table I at 1.25 m/s with the nominal disturbance (39): the fin holds 20 deg at +6 deg, climbing 0.36 m/s; without disturbance the fin saturates nose-up at 5-10 deg pitch (docs/failsafes.md). */
-    AUV_P_FS_SURF_BLEND_M = 51, /**< float [m] Surface action: over the last this many metres of depth the set pitch goes linearly to 0, so the vehicle levels off as it reaches the surface. */
-    AUV_P_FS_SURF_Z_M = 52, /**< float [m] Surfaced: the surface action's goal is a depth at or above this (reported once: SURFACED at t=...). */
-    AUV_P_FS_TRIM_TAU_S = 53, /**< float [s] Time constant of the trim, the low-passed fin angle of normal flight: the fin that the neutral and surface actions hold when navigation is lost. */
-    AUV_P_FS_SURF_TRIM_DEG = 54, /**< float [deg] Surface action without a fresh attitude: the nose-up fin margin added to the held trim (open loop; 0 = the trim alone), scaled by the pitch lacking of FS_SURF_PTCH_DEG at the last fresh attitude, going to 0 over the last FS_SURF_BLEND_M of depth when the depth is fresh. Table I at 0-2x (39): 8-12 deg climb without a loop, 5 too slowly, 15 loops at 0.5x (docs/failsafes.md). */
-    AUV_P_FS_PITCH_KP = 55, /**< float [rad/rad] Pitch loop of the neutral and surface actions: fin = -sgn(g_q) (KP (theta - theta_set) + KD q), limited to FIN_DC_MAX_DEG. */
-    AUV_P_FS_PITCH_KD = 56, /**< float [s] Pitch-rate damping of the neutral and surface actions' pitch loop (see FS_PITCH_KP). */
-    AUV_P_FS_ACT_SENS = 57, /**< int [enum] Action on the sensor failsafe (default neutral). Without the whole navigation both fly on what is still fresh: the attitude's pitch loop, else the learnt trim (FS_TRIM_TAU_S), surface adding FS_SURF_TRIM_DEG nose-up (docs/failsafes.md). */
-    AUV_P_FS_ACT_SRV = 58, /**< int [enum] Action on servo silent / faulted / not following (default surface). */
-    AUV_P_FS_ACT_CORE = 59, /**< int [enum] Action on a non-finite or runaway estimate (default neutral: level pitch). */
-    AUV_P_FS_ACT_ENV = 60, /**< int [enum] Action on leaving the envelope: pitch, depth, height (default surface). */
-    AUV_P_FS_ACT_MIS = 61, /**< int [enum] Action when a mission ends the dive (its last item NAV_LAND or NAV_RETURN_TO_LAUNCH flown: the supervisor's MISSION_END) or is held (paused: MISSION_HOLD, the rudder neutral): 2 surface (default), 1 neutral (level pitch, hold on). */
-    AUV_P_FS_ACT_GCS = 62, /**< int [enum] Action on ground-station link lost while armed (default surface). */
-    AUV_P_ARMING_CHECK = 63, /**< int [bitmask] Pre-arm checks, ArduPilot's bitmask: 1 = all. This autopilot has one, fresh navigation (a valid sample, no sensor failsafe), and it cannot be switched off: 0 is refused. Force-arming (COMPONENT_ARM_DISARM param2 = 21196) is the one-shot override. So MAVProxy does not say 'Arming checks disabled'. */
-    AUV_P_GCS_REQ_SIGN = 64, /**< int [bool] 1 = refuse every unsigned command from a ground station (PARAM_SET, COMMAND_LONG/INT, SET_MODE, mission writes); telemetry and reads still answered. auv-autopilot --gcs-require-signing sets it and needs --signing-key; set to 1 without a key the link is read-only until restart. */
-    AUV_P_GCS_ARMED_EDIT = 65, /**< int [bool] 1 = the armed_lock parameters (FS_*, FIN_DC_MAX_DEG, SB_ALT_M and its bounds, GCS_REQ_SIGN) may be changed while armed; 0 = refused (PERMISSION_DENIED) until disarmed, as PX4's safety parameters. Itself locked while armed. */
-    AUV_P_MIS_TURN_R_M = 66, /**< float [m] A mission's turns: the largest radius of the fillets that join its legs (autopilot.mission_flight). A corner whose acceptance radius the fillet would miss gets a tighter turn, at least MIS_TURN_MIN_M. */
-    AUV_P_MIS_TURN_MIN_M = 67, /**< float [m] A mission's tightest turn: a waypoint whose acceptance radius needs a tighter fillet than this is refused (the vehicle turns at 3.6 m radius with 27 deg of rudder, issue 24; a 90 deg corner with ArduSub's 2 m acceptance radius needs 4.83 m, which the survey test flies within 1.3 m of each waypoint). */
-    AUV_P_MIS_ACC_R_M = 68, /**< float [m] Acceptance radius of a waypoint whose param2 is 0: the waypoint counts as reached when the vehicle passes within it (MISSION_ITEM_REACHED). */
-    AUV_P_SB_ENABLE = 69, /**< int [bool] Path source: 0 = the configured path (the paper's (40) unless told otherwise), 1 = follow the seabed: the path z_d(x) = b_hat(x) - SB_ALT_M is built online from the down-looking ranges (altimeter, DVL beams). */
-    AUV_P_SB_ALT_M = 70, /**< float [m] Altitude set-point above the estimated seabed. */
-    AUV_P_SB_CELL_M = 71, /**< float [m] Along-track size of a cell of the seabed estimate's grid (SB_N_CELLS cells move with the vehicle). */
-    AUV_P_SB_FORGET_N = 72, /**< int [readings] A cell's bottom depth is the running mean of its readings up to this many, then an exponential mean of weight 1/SB_FORGET_N per reading (it forgets with that memory). */
-    AUV_P_SB_GATE_M = 73, /**< float [m] Outlier gate: a bottom point further than this from the estimate at its x is rejected (reason GATE). */
-    AUV_P_SB_GATE_N = 74, /**< int [readings] A beam's consecutive gated readings that agree with each other within SB_GATE_M are a real change of the seabed (a step), not outliers: the last is accepted and restarts its cell. */
-    AUV_P_SB_MAX_AGE_S = 75, /**< float [s] Readings older than this (control time - measurement time) are rejected (STALE); younger ones are placed with the vehicle's pose at their measurement time, extrapolated back with the kinematics (1). */
-    AUV_P_SB_R_MIN_M = 76, /**< float [m] Shortest range accepted from any beam. */
-    AUV_P_SB_R_MAX_M = 77, /**< float [m] Longest range accepted from any beam (the DVL's bottom-lock range). */
-    AUV_P_SB_DVL_TILT_DEG = 78, /**< float [deg] Janus angle of the DVL beams 1-4 from the vehicle's down axis (azimuths 0, 90, 180, 270 deg: fore, starboard, aft, port). */
-    AUV_P_SB_LOOK_M = 79, /**< float [m] The path generator aims at the estimated bottom this far ahead of the virtual target (beyond the last estimate a rising terrain is extrapolated): about the generator's lag on a ramp, 2/SB_WN plus SB_CURV_TAU_M less what the approach tolerates. */
-    AUV_P_SB_WN = 80, /**< float [1/m] Natural spatial frequency of the critically damped path generator z_d'' = SB_WN^2 (target - z_d) - 2 SB_WN z_d' (in the path parameter s, metres along x). */
-    AUV_P_SB_SLOPE_DEG = 81, /**< float [deg] At most this climb of the generated path: z_d' >= -tan(climb limit). The climb limit is the smallest of this, the steepest steady climb the autopilot's vehicle model can trim with SB_FIN_MRG_DEG of fin left (at the model's disturbance (39)), and the one at SB_PITCH_MX_DEG of pitch (autopilot.trim.slope_limits). */
-    AUV_P_SB_DESC_DEG = 82, /**< float [deg] At most this descent of the generated path: z_d' <= tan(descent limit). The descent limit is the smallest of this, the steepest steady descent trimmed with SB_FIN_MRG_DEG of fin left, the one at SB_PITCH_MX_DEG of pitch, and the altitude margin: a descent the curvature SB_CURV levels off within (1 - SB_CLOSE_FRAC) x SB_ALT_M, tan^2 / (2 SB_CURV) (autopilot.trim.slope_limits). */
-    AUV_P_SB_FIN_MRG_DEG = 83, /**< float [deg] Fin authority kept for control beyond the trim when the path's climb and descent limits are computed from the vehicle model: a steady slope is flyable while its trim fin is within FIN_DC_MAX_DEG - this. */
-    AUV_P_SB_PITCH_MX_DEG = 84, /**< float [deg] Largest steady pitch of the generated path's climbs and descents (the trim's pitch, flight-path angle plus angle of attack). */
-    AUV_P_SB_FWD_HALF_DEG = 85, /**< float [deg] The forward-looking sonar's vertical half beam width: its first return is taken as a bottom point on the beam's lower edge, this far below the body's x axis (exact over a bottom below the beam; a wall is placed up to range x sin of it too low, which shrinks as it comes near). */
-    AUV_P_SB_CURV_TAU_M = 86, /**< float [m] The path's z_d'' follows the generator's command through a first-order low-pass along s of this length (0: none): the curvature (6), and the pitch rate (11) asks, has no steps when the estimate moves (the fin's travel over a noisy seabed estimate falls by about 3x). */
-    AUV_P_SB_TGT_TAU_M = 87, /**< float [m] In TRACK the generator's target z_t = b_hat(s + SB_LOOK_M) - SB_ALT_M goes through a first-order low-pass along s of this length (0: none), outside the generator's loop, its input led by this length along the terrain's estimated rise (no lag on a ramp): the estimate's cell-to-cell noise (0.1 m range noise) no longer reaches the curvature, and the generator's own dynamics (SB_WN, SB_CURV_TAU_M) are unchanged (the main job over ArduSub's range noise: 0.63 -> 0.20 elevator reversals/s, 7.1 -> 3.7 deg/s of fin travel; docs/bottom-following.md). */
-    AUV_P_SB_CURV = 88, /**< float [1/m] Largest |z_d''| of the generated path (its curvature bound, so the pitch rate U kappa stays within the fin's authority). */
-    AUV_P_SB_LOST_S = 89, /**< float [s] Bottom lost: no accepted reading for this long: mode HOLD (hold the path's depth). */
-    AUV_P_SB_HOLD_S = 90, /**< float [s] Bottom lost for SB_LOST_S + SB_HOLD_S: mode CLIMB (the path climbs at SB_SLOPE_DEG until a reading is accepted again). */
-    AUV_P_SB_CLOSE_FRAC = 91, /**< float [-] Too close: the smallest estimated altitude, under the vehicle or up to SB_LOOK_M ahead, below SB_CLOSE_FRAC x SB_ALT_M: mode CLOSE (the fin climbs at SB_CLIMB_DEG). */
-    AUV_P_SB_CLOSE_EXIT = 92, /**< float [-] CLOSE ends when the estimated altitude exceeds SB_CLOSE_EXIT x SB_ALT_M (>= SB_CLOSE_FRAC: a hysteresis). */
-    AUV_P_SB_CLIMB_DEG = 93, /**< float [deg] Pitch of the CLOSE climb (the pitch loop of autopilot.fallback, nose-up): 25 deg climbs at about 22 deg (angle of attack about 3 deg), steeper than the 20 deg terrain the study flies. */
-    AUV_P_SB_STEEP_DEG = 94, /**< float [deg] Terrain rising steeper than this over SB_LOOK_M ahead (estimated) is beyond what the path can follow: mode STEEP, the path climbs at its climb limit at once (climb early). Above the nominal vehicle's climb limit (26.2 deg, autopilot.trim): a rise the vehicle can fly is followed in TRACK. */
-    AUV_P_DC_NODE_ID = 95, /**< int [id] DroneCAN node id of the autopilot (the source of its ArrayCommand and NodeStatus). */
-    AUV_P_DC_SRV_NODE_ID = 96, /**< int [id] DroneCAN node id of the fin servo: its Status and NodeStatus feed the SERVO_* failsafes; a Status for the fin's actuator from another node is a second sender (SERVO_CONFLICT). */
-    AUV_P_DC_ACT_ID = 97, /**< int [id] Actuator id of the fin in ArrayCommand and Status, 1-based as ArduPilot's (output n is actuator n; PX4 numbers from 0). */
-    AUV_P_DC_ACT_ID_R = 98, /**< int [id] 3-D vehicle (issue 24): actuator id of the rudder pair in ArrayCommand and Status, on the same servo node as DC_ACT_ID (must differ from it); a 2-D vehicle never commands it. */
-    AUV_P_DC_CMD_HZ = 99, /**< float [Hz] ArrayCommand rate; 0 = one command per control step. Lockstep needs one per step (0, or at least the control rate). */
-    AUV_P_DC_CMD_TYPE = 100, /**< int [enum] ArrayCommand command_type (uavcan.equipment.actuator.Command COMMAND_TYPE_*): 0 = UNITLESS, value = fin angle / DC_CMD_SCALE_DEG in [-1, 1] (ArduPilot's and PX4's servo outputs); 1 = POSITION [rad]. The servo must be configured for the same type (it refuses another: SERVO_FOLLOW). Read at start. */
-    AUV_P_DC_CMD_SCALE_DEG = 101, /**< float [deg] UNITLESS commands: the fin angle that +1 means (-1: its negative; ArduPilot's SERVOn_MIN/MAX about TRIM, symmetric); default the mechanical limit. Angles beyond it are sent as +-1 (counted as clipped). Read at start. */
+    AUV_P_GUID_BRK_A = 6, /**< float [m/s^2] The capture (beyond the paper; issue 27 item 1, docs/fin-command.md), off at 0: the deceleration [m/s^2] of the braking-curve reference (13'): the reference closing rate is r = z_e / GUID_BRK_K_S within |z_e| < a GUID_BRK_K_S^2, sign(z_e) sqrt(2 a (|z_e| - a GUID_BRK_K_S^2 / 2)) outside, capped at U sin(GUID_BRK_VMAX); v_v = asin(r / U). Above 0 the fuzzy laws fly the capture: this reference with the gains GUID_CAP_K2, CTRL_CAP_K3 until the vehicle is in the band (GUID_CAP_BND_M, GUID_CAP_BND_DEG), then blend over GUID_CAP_BLEND_S into the LOS angle (13) and the tracking gains; re-armed beyond GUID_CAP_REARM_M. Measured: 0.046 with ADAP_W0_PRIOR = 1 and the other rows' defaults (Case II within 1.10 x the minimum-time bound). Off by default (the field preset's figures are today's); a default above 0 needs `paper = 0.0` so that the paper preset stays Section IV. */
+    AUV_P_GUID_BRK_VMAX = 7, /**< float [deg] Braking-curve reference: the largest reference flight-path angle |v_v| (the dive the fin can hold); only with GUID_BRK_A > 0. */
+    AUV_P_GUID_BRK_K_S = 8, /**< float [s] Braking-curve reference: the time constant of its linear part near the path, r = z_e / k (GUID_K_LOS gives today's LOS to first order); only with GUID_BRK_A > 0. */
+    AUV_P_GUID_CAP_K2 = 9, /**< float [1/s] Capture (beyond the paper; with GUID_BRK_A > 0): k2 of (11) while capturing (weight 1), blended into GUID_K2 (scheduled by GS_ZE_M) as the capture's weight runs down. */
+    AUV_P_CTRL_CAP_K3 = 10, /**< float [-] Capture: k3 of (18) while capturing, blended into CTRL_K3 (scheduled) as the capture's weight runs down. */
+    AUV_P_GS_CAP_ZE_M = 11, /**< float [m] Capture: within this |z_e| the capture's gains GUID_CAP_K2, CTRL_CAP_K3 fall linearly to GS_CAP_FRAC of their values (0 = off). */
+    AUV_P_GS_CAP_FRAC = 12, /**< float [-] Capture: the fraction of the capture's gains kept on the path (see GS_CAP_ZE_M). */
+    AUV_P_GUID_CAP_BND_M = 13, /**< float [m] Capture: the band the capture ends in, |z_e| below this (and |v_e| below GUID_CAP_BND_DEG); inside it the capture's weight runs down over GUID_CAP_BLEND_S. */
+    AUV_P_GUID_CAP_BND_DEG = 14, /**< float [deg] Capture: the band's |v_e| bound (see GUID_CAP_BND_M). */
+    AUV_P_GUID_CAP_BLEND_S = 15, /**< float [s] Capture: the time the capture's weight takes to run from 1 to 0 inside the band (the reference (13') and the gains blend into the LOS (13) and the tracking gains). */
+    AUV_P_GUID_CAP_REARM_M = 16, /**< float [m] Capture: beyond this |z_e| the capture is re-armed (weight 1): a new leg, a large disturbance. */
+    AUV_P_ADAP_ETA0 = 17, /**< float [-] eta0: inverse adaptation gain of w0 in (22), (34). */
+    AUV_P_ADAP_ETA1 = 18, /**< float [-] eta1: inverse adaptation gain of w1 in (22), (34). */
+    AUV_P_ADAP_ETA2 = 19, /**< float [-] eta2: inverse adaptation gain of E_hat in (22), (34). */
+    AUV_P_ADAP_ETA3 = 20, /**< float [-] eta3: inverse adaptation gain of the truncation compensator w2 in (34). */
+    AUV_P_FIN_DC_MAX_DEG = 21, /**< float [deg] delta_c,max: fin command limit of the saturation (30) (the paper's delta_s,max is a typo for it). */
+    AUV_P_FIN_LAMBDA_S = 22, /**< float [s] lambda: fin time constant of delta_c = lambda delta_dot + delta (3); used by the backstepping law (9). */
+    AUV_P_GUID_U_MIN = 23, /**< float [m/s] Guard (beyond the paper): the resultant speed U is floored at this value where it divides (alpha_dot, U_dot). */
+    AUV_P_GUID_ACC_EST = 24, /**< int [enum] How the model-free controllers get alpha_dot and U_dot for (11): 0 = backward difference of the measured u, w over one control period (exact data only: it amplifies sensor noise by 1/h); 1 = taken as zero, the fuzzy approximator absorbs the remainder (default). Backstepping always uses the model. */
+    AUV_P_FZ_N_MF = 25, /**< int [count] Gaussian membership functions per fuzzy input, centres evenly spread over [-range, +range]; rules = FZ_N_MF ** (inputs in FZ_IN_MASK), at most 256. */
+    AUV_P_FZ_IN_MASK = 26, /**< int [bitmask] Fuzzy inputs (shared by xi0, xi1, xi2): bit0 z_e [m], bit1 v_e - v_v [rad], bit2 q_e [rad/s], bit3 x_e [m], bit4 w [m/s], bit5 q [rad/s]. */
+    AUV_P_FZ_R_ZE = 27, /**< float [m] Universe half-range of the z_e input (also used for x_e). */
+    AUV_P_FZ_R_VE = 28, /**< float [rad] Universe half-range of the v_e - v_v input. */
+    AUV_P_FZ_R_QE = 29, /**< float [rad/s] Universe half-range of the q_e input (also used for q, and for w in m/s). */
+    AUV_P_ROB_SGN_BL = 30, /**< float [rad/s] Robustness (beyond the paper, off at 0): boundary layer phi; sgn(q_e) becomes sat(q_e / phi) (Slotine & Li 1991, sec. 7.2). */
+    AUV_P_ROB_PROJ_W = 31, /**< float [rad] Robustness (beyond the paper, off at 0): projection of every element of w0, w1, w2 onto [-bound, +bound] after each update (Ioannou & Sun 1996, sec. 8.5). */
+    AUV_P_ROB_PROJ_E = 32, /**< float [rad] Robustness (beyond the paper, off at 0): E_hat projected onto [0, bound] after each update. */
+    AUV_P_ROB_LEAK = 33, /**< float [1/s] Robustness (beyond the paper, off at 0): sigma-modification leakage, every adaptive law gets -sigma * estimate (Ioannou & Kokotovic 1983). */
+    AUV_P_ROB_AW = 34, /**< int [enum] Anti-windup (beyond the paper, off at 0): while the saturation (30) clips the command, 1 = the adaptive laws of w0, w1 and E_hat stop (conditional integration); 2 = w2 of (34) stops too. */
+    AUV_P_ADAP_W1_PRIOR = 35, /**< int [enum] Initial weights (left open by the paper): 0 = all zero; 1 = w1_hat starts at 1/g_q of the vehicle model at u0 in every rule (the fin effectiveness of (3); the basis sums to 1, so w1_hat^T xi1 = 1/g_q), w0 and w2 at zero. */
+    AUV_P_ADAP_W0_PRIOR = 36, /**< int [enum] Initial weights (left open by the paper): 0 = w0_hat starts at zero; 1 = w0_hat starts at the level trim fin of the vehicle model (3) at u0 under the disturbance (39) in every rule (autopilot.trim; the basis sums to 1, so w0_hat^T xi0 = the trim), clamped to FIN_DC_MAX_DEG. The anti-windup ROB_AW freezes w0 while the fin clips, so without it the capture after a saturated approach is flown with the whole trim error. */
+    AUV_P_GS_ZE_M = 37, /**< float [m] Gain schedule (beyond the paper, off at 0): within this |z_e| of the path the gains k2 of (11) and k3 of (18) fall linearly to GS_K_FRAC of their values (at z_e = 0). */
+    AUV_P_GS_K_FRAC = 38, /**< float [-] Gain schedule: the fraction of k2 and k3 kept on the path (see GS_ZE_M). */
+    AUV_P_FLT_Z_S = 39, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the complementary filter of the depth z: predicted by the kinematics (1), z_dot = -u sin(theta) + w cos(theta) (filtered theta, w), and pulled towards the measured z with this time constant. Used by guidance (7)-(13). */
+    AUV_P_FLT_X_S = 40, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the complementary filter of the along-track position x: predicted by the kinematics (1), x_dot = u cos(theta) + w sin(theta) (filtered theta, measured u, w), pulled towards the measured x. Used by guidance (7)-(13). */
+    AUV_P_FLT_TH_S = 41, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the complementary filter of the pitch theta: predicted by theta_dot = q of (1) (the filtered rate), pulled towards the measured theta with this time constant. */
+    AUV_P_FLT_W_S = 42, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured heave w (angle of attack of (7), fuzzy input). */
+    AUV_P_FLT_Q_S = 43, /**< float [s] Input filter (beyond the paper, off at 0): time constant of the first-order low-pass on the measured pitch rate q (the gyro), before (12) and the theta filter. */
+    AUV_P_H_GUID_K1 = 44, /**< float [1/s] Horizontal plane: k1 of the virtual-target law (10) along the horizontal path. */
+    AUV_P_H_GUID_K2 = 45, /**< float [1/s] Horizontal plane: k2 of the guidance yaw rate (11) mirrored. */
+    AUV_P_H_CTRL_K3 = 46, /**< float [1/s] Horizontal plane: k3 of the yaw-rate error feedback A = -k3 r_e - chi_e + chi_los (18) mirrored. The paper's 12.5, not the field preset's pitch value 7: the rudder's own sway force (Y_uudr, absent from the law's model (3)) makes the turns ring at 7 (rudder travel 5.0 deg/s on the issue-24 survey, 3.1 at 12). */
+    AUV_P_H_GUID_K_LOS = 47, /**< float [s] Horizontal plane: k of the LOS course (13), chi_los = -atan(y_e / (k U)); k U is the look-ahead distance in m (10 m at 1.25 m/s: half a 20 m turn radius). */
+    AUV_P_H_FLT_W_S = 48, /**< float [s] Horizontal plane: the low-pass on the measured sway v (the drift angle of the course (7), mirrored), 8 s against the vertical plane's 1 s. The rudder's own sway force (Y_uudr, at the stern: the course first moves the wrong way) reaches the course through v at once; the law must see the slow crab angle of the current, not that transient. At 1 s, 20 of 95 feasible perturbed vehicles of the issue-24 campaign rang the rudder between its limits; at 8 s those replayed fly (docs/3d.md). */
+    AUV_P_H_FIN_DC_MAX_DEG = 49, /**< float [deg] Horizontal plane: the rudder command limit of the saturation (30). */
+    AUV_P_FS_SENS_TMO_S = 50, /**< float [s] Sensor failsafe: no valid navigation sample for this long (missing, stale or invalid data). */
+    AUV_P_FS_SRV_TMO_S = 51, /**< float [s] Servo-silent failsafe: no valid servo status frame for this long. */
+    AUV_P_FS_SRV_ERR_DEG = 52, /**< float [deg] Servo-not-following failsafe: |commanded - measured fin angle| above this ... */
+    AUV_P_FS_SRV_ERR_S = 53, /**< float [s] ... for longer than this (as DUNE's servo monitor). */
+    AUV_P_FS_EST_MAX = 54, /**< float [rad] Core failsafe: any adaptive estimate beyond this magnitude (runaway), or a non-finite update. The paper's law reaches about 1e5 in Case I. */
+    AUV_P_FS_PITCH_DEG = 55, /**< float [deg] Envelope failsafe: |pitch| beyond this. Set from the vehicle's envelope: the nominal approach of the field law from the Case II states at 0-2x (39) reaches 61.6 deg (nose-down, no disturbance), the surface action recovers from 89 deg at rest (docs/failsafes.md). */
+    AUV_P_FS_DEPTH_MAX_M = 56, /**< float [m] Envelope failsafe: depth z beyond this (REMUS 100 is rated to 100 m). */
+    AUV_P_FS_HEIGHT_M = 57, /**< float [m] Envelope failsafe: height above the path (-z_e) beyond this. */
+    AUV_P_FS_ROLL_DEG = 58, /**< float [deg] Envelope failsafe of the 3-D autopilot: |roll| beyond this. A REMUS 100 heels about 5 deg in a 20 m turn and under its propeller torque. */
+    AUV_P_FS_XTRACK_M = 59, /**< float [m] Envelope failsafe of the 3-D autopilot: cross-track error |y_e| beyond this (the vehicle left its survey line: a rudder fault, a current it cannot stem). */
+    AUV_P_FS_GCS_TMO_S = 60, /**< float [s] Ground-station-lost failsafe while armed after this long without a GCS heartbeat; 0 = off (an AUV is out of radio contact when submerged). */
+    AUV_P_FS_RECOVER_S = 61, /**< float [s] A recoverable trigger clears after its condition has been absent this long. */
+    AUV_P_FS_SURF_PTCH_DEG = 62, /**< float [deg] Surface action: the nose-up pitch held while climbing (positive: it cannot be set to dive). Table I at 1.25 m/s with the nominal disturbance (39): the fin holds 20 deg at +6 deg, climbing 0.36 m/s; without disturbance the fin saturates nose-up at 5-10 deg pitch (docs/failsafes.md). */
+    AUV_P_FS_SURF_BLEND_M = 63, /**< float [m] Surface action: over the last this many metres of depth the set pitch goes linearly to 0, so the vehicle levels off as it reaches the surface. */
+    AUV_P_FS_SURF_Z_M = 64, /**< float [m] Surfaced: the surface action's goal is a depth at or above this (reported once: SURFACED at t=...). */
+    AUV_P_FS_TRIM_TAU_S = 65, /**< float [s] Time constant of the trim, the low-passed fin angle of normal flight: the fin that the neutral and surface actions hold when navigation is lost. */
+    AUV_P_FS_SURF_TRIM_DEG = 66, /**< float [deg] Surface action without a fresh attitude: the nose-up fin margin added to the held trim (open loop; 0 = the trim alone), scaled by the pitch lacking of FS_SURF_PTCH_DEG at the last fresh attitude, going to 0 over the last FS_SURF_BLEND_M of depth when the depth is fresh. Table I at 0-2x (39): 8-12 deg climb without a loop, 5 too slowly, 15 loops at 0.5x (docs/failsafes.md). */
+    AUV_P_FS_PITCH_KP = 67, /**< float [rad/rad] Pitch loop of the neutral and surface actions: fin = -sgn(g_q) (KP (theta - theta_set) + KD q), limited to FIN_DC_MAX_DEG. */
+    AUV_P_FS_PITCH_KD = 68, /**< float [s] Pitch-rate damping of the neutral and surface actions' pitch loop (see FS_PITCH_KP). */
+    AUV_P_FS_ACT_SENS = 69, /**< int [enum] Action on the sensor failsafe (default neutral). Without the whole navigation both fly on what is still fresh: the attitude's pitch loop, else the learnt trim (FS_TRIM_TAU_S), surface adding FS_SURF_TRIM_DEG nose-up (docs/failsafes.md). */
+    AUV_P_FS_ACT_SRV = 70, /**< int [enum] Action on servo silent / faulted / not following (default surface). */
+    AUV_P_FS_ACT_CORE = 71, /**< int [enum] Action on a non-finite or runaway estimate (default neutral: level pitch). */
+    AUV_P_FS_ACT_ENV = 72, /**< int [enum] Action on leaving the envelope: pitch, depth, height (default surface). */
+    AUV_P_FS_ACT_MIS = 73, /**< int [enum] Action when a mission ends the dive (its last item NAV_LAND or NAV_RETURN_TO_LAUNCH flown: the supervisor's MISSION_END) or is held (paused: MISSION_HOLD, the rudder neutral): 2 surface (default), 1 neutral (level pitch, hold on). */
+    AUV_P_FS_ACT_GCS = 74, /**< int [enum] Action on ground-station link lost while armed (default surface). */
+    AUV_P_ARMING_CHECK = 75, /**< int [bitmask] Pre-arm checks, ArduPilot's bitmask: 1 = all. This autopilot has one, fresh navigation (a valid sample, no sensor failsafe), and it cannot be switched off: 0 is refused. Force-arming (COMPONENT_ARM_DISARM param2 = 21196) is the one-shot override. So MAVProxy does not say 'Arming checks disabled'. */
+    AUV_P_GCS_REQ_SIGN = 76, /**< int [bool] 1 = refuse every unsigned command from a ground station (PARAM_SET, COMMAND_LONG/INT, SET_MODE, mission writes); telemetry and reads still answered. auv-autopilot --gcs-require-signing sets it and needs --signing-key; set to 1 without a key the link is read-only until restart. */
+    AUV_P_GCS_ARMED_EDIT = 77, /**< int [bool] 1 = the armed_lock parameters (FS_*, FIN_DC_MAX_DEG, SB_ALT_M and its bounds, GCS_REQ_SIGN) may be changed while armed; 0 = refused (PERMISSION_DENIED) until disarmed, as PX4's safety parameters. Itself locked while armed. */
+    AUV_P_MIS_TURN_R_M = 78, /**< float [m] A mission's turns: the largest radius of the fillets that join its legs (autopilot.mission_flight). A corner whose acceptance radius the fillet would miss gets a tighter turn, at least MIS_TURN_MIN_M. */
+    AUV_P_MIS_TURN_MIN_M = 79, /**< float [m] A mission's tightest turn: a waypoint whose acceptance radius needs a tighter fillet than this is refused (the vehicle turns at 3.6 m radius with 27 deg of rudder, issue 24; a 90 deg corner with ArduSub's 2 m acceptance radius needs 4.83 m, which the survey test flies within 1.3 m of each waypoint). */
+    AUV_P_MIS_ACC_R_M = 80, /**< float [m] Acceptance radius of a waypoint whose param2 is 0: the waypoint counts as reached when the vehicle passes within it (MISSION_ITEM_REACHED). */
+    AUV_P_SB_ENABLE = 81, /**< int [bool] Path source: 0 = the configured path (the paper's (40) unless told otherwise), 1 = follow the seabed: the path z_d(x) = b_hat(x) - SB_ALT_M is built online from the down-looking ranges (altimeter, DVL beams). */
+    AUV_P_SB_ALT_M = 82, /**< float [m] Altitude set-point above the estimated seabed. */
+    AUV_P_SB_CELL_M = 83, /**< float [m] Along-track size of a cell of the seabed estimate's grid (SB_N_CELLS cells move with the vehicle). */
+    AUV_P_SB_FORGET_N = 84, /**< int [readings] A cell's bottom depth is the running mean of its readings up to this many, then an exponential mean of weight 1/SB_FORGET_N per reading (it forgets with that memory). */
+    AUV_P_SB_GATE_M = 85, /**< float [m] Outlier gate: a bottom point further than this from the estimate at its x is rejected (reason GATE). */
+    AUV_P_SB_GATE_N = 86, /**< int [readings] A beam's consecutive gated readings that agree with each other within SB_GATE_M are a real change of the seabed (a step), not outliers: the last is accepted and restarts its cell. */
+    AUV_P_SB_MAX_AGE_S = 87, /**< float [s] Readings older than this (control time - measurement time) are rejected (STALE); younger ones are placed with the vehicle's pose at their measurement time, extrapolated back with the kinematics (1). */
+    AUV_P_SB_R_MIN_M = 88, /**< float [m] Shortest range accepted from any beam. */
+    AUV_P_SB_R_MAX_M = 89, /**< float [m] Longest range accepted from any beam (the DVL's bottom-lock range). */
+    AUV_P_SB_DVL_TILT_DEG = 90, /**< float [deg] Janus angle of the DVL beams 1-4 from the vehicle's down axis (azimuths 0, 90, 180, 270 deg: fore, starboard, aft, port). */
+    AUV_P_SB_LOOK_M = 91, /**< float [m] The path generator aims at the estimated bottom this far ahead of the virtual target (beyond the last estimate a rising terrain is extrapolated): about the generator's lag on a ramp, 2/SB_WN plus SB_CURV_TAU_M less what the approach tolerates. */
+    AUV_P_SB_WN = 92, /**< float [1/m] Natural spatial frequency of the critically damped path generator z_d'' = SB_WN^2 (target - z_d) - 2 SB_WN z_d' (in the path parameter s, metres along x). */
+    AUV_P_SB_SLOPE_DEG = 93, /**< float [deg] At most this climb of the generated path: z_d' >= -tan(climb limit). The climb limit is the smallest of this, the steepest steady climb the autopilot's vehicle model can trim with SB_FIN_MRG_DEG of fin left (at the model's disturbance (39)), and the one at SB_PITCH_MX_DEG of pitch (autopilot.trim.slope_limits). */
+    AUV_P_SB_DESC_DEG = 94, /**< float [deg] At most this descent of the generated path: z_d' <= tan(descent limit). The descent limit is the smallest of this, the steepest steady descent trimmed with SB_FIN_MRG_DEG of fin left, the one at SB_PITCH_MX_DEG of pitch, and the altitude margin: a descent the curvature SB_CURV levels off within (1 - SB_CLOSE_FRAC) x SB_ALT_M, tan^2 / (2 SB_CURV) (autopilot.trim.slope_limits). */
+    AUV_P_SB_FIN_MRG_DEG = 95, /**< float [deg] Fin authority kept for control beyond the trim when the path's climb and descent limits are computed from the vehicle model: a steady slope is flyable while its trim fin is within FIN_DC_MAX_DEG - this. */
+    AUV_P_SB_PITCH_MX_DEG = 96, /**< float [deg] Largest steady pitch of the generated path's climbs and descents (the trim's pitch, flight-path angle plus angle of attack). */
+    AUV_P_SB_FWD_HALF_DEG = 97, /**< float [deg] The forward-looking sonar's vertical half beam width: its first return is taken as a bottom point on the beam's lower edge, this far below the body's x axis (exact over a bottom below the beam; a wall is placed up to range x sin of it too low, which shrinks as it comes near). */
+    AUV_P_SB_CURV_TAU_M = 98, /**< float [m] The path's z_d'' follows the generator's command through a first-order low-pass along s of this length (0: none): the curvature (6), and the pitch rate (11) asks, has no steps when the estimate moves (the fin's travel over a noisy seabed estimate falls by about 3x). */
+    AUV_P_SB_TGT_TAU_M = 99, /**< float [m] In TRACK the generator's target z_t = b_hat(s + SB_LOOK_M) - SB_ALT_M goes through a first-order low-pass along s of this length (0: none), outside the generator's loop, its input led by this length along the terrain's estimated rise (no lag on a ramp): the estimate's cell-to-cell noise (0.1 m range noise) no longer reaches the curvature, and the generator's own dynamics (SB_WN, SB_CURV_TAU_M) are unchanged (the main job over ArduSub's range noise: 0.63 -> 0.20 elevator reversals/s, 7.1 -> 3.7 deg/s of fin travel; docs/bottom-following.md). */
+    AUV_P_SB_CURV = 100, /**< float [1/m] Largest |z_d''| of the generated path (its curvature bound, so the pitch rate U kappa stays within the fin's authority). */
+    AUV_P_SB_LOST_S = 101, /**< float [s] Bottom lost: no accepted reading for this long: mode HOLD (hold the path's depth). */
+    AUV_P_SB_HOLD_S = 102, /**< float [s] Bottom lost for SB_LOST_S + SB_HOLD_S: mode CLIMB (the path climbs at SB_SLOPE_DEG until a reading is accepted again). */
+    AUV_P_SB_CLOSE_FRAC = 103, /**< float [-] Too close: the smallest estimated altitude, under the vehicle or up to SB_LOOK_M ahead, below SB_CLOSE_FRAC x SB_ALT_M: mode CLOSE (the fin climbs at SB_CLIMB_DEG). */
+    AUV_P_SB_CLOSE_EXIT = 104, /**< float [-] CLOSE ends when the estimated altitude exceeds SB_CLOSE_EXIT x SB_ALT_M (>= SB_CLOSE_FRAC: a hysteresis). */
+    AUV_P_SB_CLIMB_DEG = 105, /**< float [deg] Pitch of the CLOSE climb (the pitch loop of autopilot.fallback, nose-up): 25 deg climbs at about 22 deg (angle of attack about 3 deg), steeper than the 20 deg terrain the study flies. */
+    AUV_P_SB_STEEP_DEG = 106, /**< float [deg] Terrain rising steeper than this over SB_LOOK_M ahead (estimated) is beyond what the path can follow: mode STEEP, the path climbs at its climb limit at once (climb early). Above the nominal vehicle's climb limit (26.2 deg, autopilot.trim): a rise the vehicle can fly is followed in TRACK. */
+    AUV_P_DC_NODE_ID = 107, /**< int [id] DroneCAN node id of the autopilot (the source of its ArrayCommand and NodeStatus). */
+    AUV_P_DC_SRV_NODE_ID = 108, /**< int [id] DroneCAN node id of the fin servo: its Status and NodeStatus feed the SERVO_* failsafes; a Status for the fin's actuator from another node is a second sender (SERVO_CONFLICT). */
+    AUV_P_DC_ACT_ID = 109, /**< int [id] Actuator id of the fin in ArrayCommand and Status, 1-based as ArduPilot's (output n is actuator n; PX4 numbers from 0). */
+    AUV_P_DC_ACT_ID_R = 110, /**< int [id] 3-D vehicle (issue 24): actuator id of the rudder pair in ArrayCommand and Status, on the same servo node as DC_ACT_ID (must differ from it); a 2-D vehicle never commands it. */
+    AUV_P_DC_CMD_HZ = 111, /**< float [Hz] ArrayCommand rate; 0 = one command per control step. Lockstep needs one per step (0, or at least the control rate). */
+    AUV_P_DC_CMD_TYPE = 112, /**< int [enum] ArrayCommand command_type (uavcan.equipment.actuator.Command COMMAND_TYPE_*): 0 = UNITLESS, value = fin angle / DC_CMD_SCALE_DEG in [-1, 1] (ArduPilot's and PX4's servo outputs); 1 = POSITION [rad]. The servo must be configured for the same type (it refuses another: SERVO_FOLLOW). Read at start. */
+    AUV_P_DC_CMD_SCALE_DEG = 113, /**< float [deg] UNITLESS commands: the fin angle that +1 means (-1: its negative; ArduPilot's SERVOn_MIN/MAX about TRIM, symmetric); default the mechanical limit. Angles beyond it are sent as +-1 (counted as clipped). Read at start. */
     AUV_P__COUNT
 };
 
@@ -122,6 +134,17 @@ enum auv_param_id {
     X(GUID_K2, 0, AUV_R(4.0), AUV_R(0.001), AUV_R(100.0), "1/s", 0) \
     X(CTRL_K3, 0, AUV_R(7.0), AUV_R(0.001), AUV_R(1000.0), "1/s", 0) \
     X(GUID_K_LOS, 0, AUV_R(13.5), AUV_R(0.01), AUV_R(1000.0), "s", 0) \
+    X(GUID_BRK_A, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(10.0), "m/s^2", 0) \
+    X(GUID_BRK_VMAX, 0, AUV_R(50.0), AUV_R(1.0), AUV_R(80.0), "deg", 0) \
+    X(GUID_BRK_K_S, 0, AUV_R(1.09), AUV_R(0.01), AUV_R(1000.0), "s", 0) \
+    X(GUID_CAP_K2, 0, AUV_R(10.9), AUV_R(0.0), AUV_R(1000.0), "1/s", 0) \
+    X(CTRL_CAP_K3, 0, AUV_R(13.7), AUV_R(0.0), AUV_R(1000.0), "-", 0) \
+    X(GS_CAP_ZE_M, 0, AUV_R(1.85), AUV_R(0.0), AUV_R(100.0), "m", 0) \
+    X(GS_CAP_FRAC, 0, AUV_R(0.39), AUV_R(0.01), AUV_R(1.0), "-", 0) \
+    X(GUID_CAP_BND_M, 0, AUV_R(0.06), AUV_R(0.0), AUV_R(100.0), "m", 0) \
+    X(GUID_CAP_BND_DEG, 0, AUV_R(1.0), AUV_R(0.0), AUV_R(90.0), "deg", 0) \
+    X(GUID_CAP_BLEND_S, 0, AUV_R(3.5), AUV_R(0.01), AUV_R(1000.0), "s", 0) \
+    X(GUID_CAP_REARM_M, 0, AUV_R(2.0), AUV_R(0.0), AUV_R(1000.0), "m", 0) \
     X(ADAP_ETA0, 0, AUV_R(0.12), AUV_R(1e-06), AUV_R(1000000000.0), "-", 0) \
     X(ADAP_ETA1, 0, AUV_R(1.0), AUV_R(1e-06), AUV_R(1000000000.0), "-", 0) \
     X(ADAP_ETA2, 0, AUV_R(1000.0), AUV_R(1e-06), AUV_R(1000000000.0), "-", 0) \
@@ -141,6 +164,7 @@ enum auv_param_id {
     X(ROB_LEAK, 0, AUV_R(0.0), AUV_R(0.0), AUV_R(100.0), "1/s", 0) \
     X(ROB_AW, 1, AUV_R(1.0), AUV_R(0.0), AUV_R(2.0), "enum", 0) \
     X(ADAP_W1_PRIOR, 1, AUV_R(1.0), AUV_R(0.0), AUV_R(1.0), "enum", 1) \
+    X(ADAP_W0_PRIOR, 1, AUV_R(0.0), AUV_R(0.0), AUV_R(1.0), "enum", 1) \
     X(GS_ZE_M, 0, AUV_R(0.5), AUV_R(0.0), AUV_R(100.0), "m", 0) \
     X(GS_K_FRAC, 0, AUV_R(0.4), AUV_R(0.01), AUV_R(1.0), "-", 0) \
     X(FLT_Z_S, 0, AUV_R(5.0), AUV_R(0.0), AUV_R(10.0), "s", 0) \

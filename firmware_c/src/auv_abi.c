@@ -73,6 +73,7 @@ static const auv_abi_entry auv_abi_table[] = {
     AUV_ABI_F(auv_config, sb_slope)
     AUV_ABI_F(auv_config, sb_desc)
     AUV_ABI_F(auv_config, sb_fwd_dir)
+    AUV_ABI_F(auv_config, w0_prior)
 
     AUV_ABI_T(auv_measurement)
     AUV_ABI_F(auv_measurement, t)
@@ -87,6 +88,7 @@ static const auv_abi_entry auv_abi_table[] = {
     AUV_ABI_F(auv_state, s)
     AUV_ABI_F(auv_state, E_hat)
     AUV_ABI_F(auv_state, delta_c)
+    AUV_ABI_F(auv_state, cap)
     AUV_ABI_F(auv_state, hist)
     AUV_ABI_F(auv_state, flt)
     AUV_ABI_F(auv_state, has_hist)

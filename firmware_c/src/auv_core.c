@@ -2,6 +2,7 @@
  * statement by statement in the order of operations of the Python reference. */
 #include <float.h>
 #include "auv_internal.h"
+#include "auv_brake.h"
 
 AUV_STATIC_ASSERT(AUV_HIST_LEN == 7, hist_len);
 AUV_STATIC_ASSERT(AUV_N_W == 3, three_estimate_rows);
@@ -71,6 +72,9 @@ void auv_state_init(const auv_config *cfg, auv_state *st, auv_real s0)
     st->s = s0;
     st->E_hat = AUV_R(0.0);
     st->delta_c = AUV_R(0.0);
+    /* the capture (core.initial_state): armed with GUID_BRK_A > 0 on the fuzzy laws */
+    st->cap = (cfg != NULL && cfg->ctrl != 0 && cfg->params.v[AUV_P_GUID_BRK_A] > AUV_R(0.0))
+                  ? AUV_R(1.0) : AUV_R(0.0);
     for (i = 0; i < AUV_HIST_LEN; i++) {
         st->hist[i] = AUV_R(0.0);
     }
@@ -96,6 +100,20 @@ void auv_state_init(const auv_config *cfg, auv_state *st, auv_real s0)
             st->W[1][r] = w1;
         }
     }
+    if (cfg != NULL && cfg->ctrl != 0 && (int)cfg->params.v[AUV_P_ADAP_W0_PRIOR] != 0) {
+        /* prior of w0 (beyond the paper): the model's level trim fin in every rule */
+        for (r = 0; r < cfg->basis.n_rules; r++) {
+            st->W[0][r] = cfg->w0_prior;
+        }
+    }
+}
+
+/* The gain schedule's factor (core.step): frac + (1 - frac) min(1, |z_e| / ze_m), ze_m > 0 */
+static auv_real auv_gs_frac(auv_real az, auv_real ze_m, auv_real frac)
+{
+    const auv_real t = az / ze_m;
+    const auv_real f = t < AUV_R(1.0) ? t : AUV_R(1.0); /* min(1.0, t) */
+    return frac + (AUV_R(1.0) - frac) * f;
 }
 
 /* Rule-by-rule generation of xi without storing it. The rules come in blocks of n_mf, one rule
@@ -272,7 +290,7 @@ int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement 
     const auv_real *p;
     const auv_vehicle *veh;
     auv_real h, u, x_f, z_f, th_f, w, q, T, T_x, u_dot, w_dot, dist_w = AUV_R(0.0), dist_q = AUV_R(0.0);
-    auv_real q_e, k3, gs, A, E_hat, comp, f_q, delta_0, delta_1A, E_sgn, delta_ca, delta_c;
+    auv_real q_e, k3, gs, cap, A, E_hat, comp, f_q, delta_0, delta_1A, E_sgn, delta_ca, delta_c;
     auv_real E_new, s_new, s_cur, ds;
     auv_guidance g;
     int ctrl, saturated, has_hist, ok, ok_f, ok_s, fuzzy, sb_on, sb_first = 0;
@@ -379,18 +397,39 @@ int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement 
         w_dot = AUV_R(0.0);
     }
 
-    auv_guidance_eval(path, s_cur, x_f, z_f, th_f, u, w, q, u_dot, w_dot,
-                      p[AUV_P_GUID_K1], p[AUV_P_GUID_K2], p[AUV_P_GUID_K_LOS],
-                      p[AUV_P_GUID_U_MIN], &g);
+    auv_guidance_eval_brk(path, s_cur, x_f, z_f, th_f, u, w, q, u_dot, w_dot,
+                          p[AUV_P_GUID_K1], p[AUV_P_GUID_K2], p[AUV_P_GUID_K_LOS],
+                          p[AUV_P_GUID_U_MIN], p[AUV_P_GUID_BRK_A], p[AUV_P_GUID_BRK_VMAX],
+                          p[AUV_P_GUID_BRK_K_S], st->cap, &g);
     k3 = p[AUV_P_CTRL_K3];
     gs = p[AUV_P_GS_ZE_M];
     fuzzy = ctrl != 0;
-    if (gs > AUV_R(0.0) && fuzzy) {
+    cap = st->cap;
+    if (cap > AUV_R(0.0) && fuzzy) {
+        /* the capture (beyond the paper; issue 27): the gains blend from the capture's (k2,
+         * k3 scheduled by GS_CAP_ZE_M, GS_CAP_FRAC) to the tracking law's (GS_ZE_M, GS_K_FRAC) */
+        const auv_real az = R_FABS(g.z_e);
+        const auv_real gc = p[AUV_P_GS_CAP_ZE_M];
+        auv_real k2t = p[AUV_P_GUID_K2], k3t = k3, k2c = p[AUV_P_GUID_CAP_K2];
+        auv_real k3c = p[AUV_P_CTRL_CAP_K3], k2e;
+        if (gs > AUV_R(0.0)) {
+            const auv_real kf = auv_gs_frac(az, gs, p[AUV_P_GS_K_FRAC]);
+            k2t = kf * k2t;
+            k3t = kf * k3t;
+        }
+        if (gc > AUV_R(0.0)) {
+            const auv_real kf = auv_gs_frac(az, gc, p[AUV_P_GS_CAP_FRAC]);
+            k2c = kf * k2c;
+            k3c = kf * k3c;
+        }
+        k2e = k2t + cap * (k2c - k2t);
+        k3 = k3t + cap * (k3c - k3t);
+        g.q_d = g.q_d + (p[AUV_P_GUID_K2] - k2e) * (g.v_e - g.v_v);
+        g.q_e = q - g.q_d;
+    } else if (gs > AUV_R(0.0) && fuzzy) {
         /* gain schedule (beyond the paper): k2 of (11) and k3 of (18) fall linearly to
          * GS_K_FRAC of their values within |z_e| < GS_ZE_M; q_d, q_e (12) follow */
-        const auv_real t = R_FABS(g.z_e) / gs;
-        const auv_real f = t < AUV_R(1.0) ? t : AUV_R(1.0); /* min(1.0, t) */
-        const auv_real kf = p[AUV_P_GS_K_FRAC] + (AUV_R(1.0) - p[AUV_P_GS_K_FRAC]) * f;
+        const auv_real kf = auv_gs_frac(R_FABS(g.z_e), gs, p[AUV_P_GS_K_FRAC]);
         g.q_d = g.q_d + (AUV_R(1.0) - kf) * p[AUV_P_GUID_K2] * (g.v_e - g.v_v);
         g.q_e = q - g.q_d;
         k3 = kf * k3;
@@ -399,6 +438,20 @@ int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement 
     A = -k3 * q_e - g.v_e + g.v_v; /* (18) */
     /* the virtual target, explicit Euler of (10) over the period, and the online path's
      * generator with it (Python does this after the law; nothing below depends on it) */
+    if (cap > AUV_R(0.0) || (p[AUV_P_GUID_BRK_A] > AUV_R(0.0) && fuzzy)) {
+        /* the capture's state (core.step): re-armed beyond GUID_CAP_REARM_M, run down to 0
+         * over GUID_CAP_BLEND_S inside the band (GUID_CAP_BND_M, GUID_CAP_BND_DEG) */
+        const auv_real az = R_FABS(g.z_e);
+        if (az > p[AUV_P_GUID_CAP_REARM_M]) {
+            cap = AUV_R(1.0);
+        } else if (cap > AUV_R(0.0) && az < p[AUV_P_GUID_CAP_BND_M]
+                   && R_FABS(g.v_e) < p[AUV_P_GUID_CAP_BND_DEG] * (AUV_PI / AUV_R(180.0))) {
+            cap = cap - h / p[AUV_P_GUID_CAP_BLEND_S];
+            if (cap < AUV_R(0.0)) {
+                cap = AUV_R(0.0);
+            }
+        }
+    }
     ds = h * g.s_dot;
     s_new = s_cur + ds;
     if (sb_on) {
@@ -593,6 +646,7 @@ int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement 
     st->s = s_new;
     st->E_hat = E_new;
     st->delta_c = delta_c;
+    st->cap = cap;
     st->steps++;
     out->delta_c = delta_c;
     out->status = AUV_STATUS_OK;

@@ -2,6 +2,7 @@
  * statement in the order of operations of the Python reference. */
 #include <float.h>
 #include "auv_internal.h"
+#include "auv_brake.h"
 
 #define AUV_TWO_PI (AUV_R(2.0) * AUV_PI) /* _TWO_PI = 2.0 * math.pi */
 
@@ -247,10 +248,59 @@ void auv_path_frame(const auv_path *path, auv_real s, auv_path_point *pp)
     pp->norm_dp = norm;
 }
 
+/* brake_reference (guidance.py), statement by statement */
+#define AUV_BRK_U_EPS AUV_R(1e-9) /* _BRK_U_EPS [m/s] */
+void auv_guidance_brake(auv_real z_e, auv_real z_e_dot, auv_real U, auv_real U_dot, auv_real a,
+                        auv_real v_max_deg, auv_real k, auv_real *v_v, auv_real *v_v_dot)
+{
+    const auv_real K = AUV_R(1.0) / k;
+    const auv_real zj = a * k * k; /* |z_e| where the linear part meets the sqrt curve */
+    const auv_real az = R_FABS(z_e);
+    auv_real r, drdz, drdU = AUV_R(0.0), sm, rmax, rho, c, r_dot;
+    if (U < AUV_BRK_U_EPS) {
+        U = AUV_BRK_U_EPS;
+    }
+    /* |r| and its slopes on |z_e|, then the sign of z_e */
+    if (az <= zj) {
+        r = K * az;
+        drdz = K;
+    } else {
+        r = R_SQRT(AUV_R(2.0) * a * (az - AUV_R(0.5) * zj));
+        drdz = a / r;
+    }
+    sm = R_SIN(v_max_deg * (AUV_PI / AUV_R(180.0)));
+    rmax = U * sm;
+    if (r > rmax) {
+        r = rmax;
+        drdz = AUV_R(0.0);
+        drdU = sm;
+    }
+    if (z_e < AUV_R(0.0)) {
+        r = -r;
+        drdU = -drdU;
+    }
+    rho = r / U;
+    /* cos(v_v); sqrt of a negative (|rho| > 1: v_max >= 90 deg, outside the table) is NaN */
+    c = R_SQRT(AUV_R(1.0) - rho * rho);
+    *v_v = R_ATAN2(rho, c); /* asin(rho) */
+    r_dot = drdz * z_e_dot + drdU * U_dot;
+    *v_v_dot = c > AUV_R(0.0) ? (r_dot - rho * U_dot) / (U * c) : AUV_R(0.0);
+}
+
 void auv_guidance_eval(const auv_path *path, auv_real s, auv_real x, auv_real z,
                        auv_real theta, auv_real u, auv_real w, auv_real q, auv_real u_dot,
                        auv_real w_dot, auv_real k1, auv_real k2, auv_real k_los,
                        auv_real u_min, auv_guidance *g)
+{
+    auv_guidance_eval_brk(path, s, x, z, theta, u, w, q, u_dot, w_dot, k1, k2, k_los, u_min,
+                          AUV_R(0.0), AUV_R(30.0), AUV_R(13.5), AUV_R(0.0), g);
+}
+
+void auv_guidance_eval_brk(const auv_path *path, auv_real s, auv_real x, auv_real z,
+                           auv_real theta, auv_real u, auv_real w, auv_real q, auv_real u_dot,
+                           auv_real w_dot, auv_real k1, auv_real k2, auv_real k_los,
+                           auv_real u_min, auv_real brk_a, auv_real brk_vmax_deg,
+                           auv_real brk_k, auv_real cap, auv_guidance *g)
 {
     auv_path_point pp;
     auv_real U, alpha, v, dx, dz, cd, sd, x_e, z_e, v_e, s_dot, kU, v_v, sp, z_e_dot, U_dot,
@@ -270,13 +320,24 @@ void auv_guidance_eval(const auv_path *path, auv_real s, auv_real x, auv_real z,
     z_e = dx * sd + dz * cd;                                   /* (7) */
     v_e = auv_wrap_pi(v - pp.v_d);                             /* (7) */
     s_dot = (k1 * x_e + U * R_COS(v_e)) / pp.norm_dp;          /* (10) */
-    kU = k_los * U;
-    v_v = R_ATAN2(z_e, kU);                                    /* (13) */
     sp = s_dot * pp.norm_dp;
     z_e_dot = pp.kappa * x_e * sp - U * R_SIN(v_e);            /* (8) */
     U_dot = (u * u_dot + w * w_dot) / U;
     alpha_dot = (u * w_dot - w * u_dot) / (U * U);
-    v_v_dot = k_los * (U * z_e_dot - z_e * U_dot) / (kU * kU + z_e * z_e);
+    if (brk_a > AUV_R(0.0) && cap >= AUV_R(1.0)) { /* (13'), the braking-curve reference */
+        auv_guidance_brake(z_e, z_e_dot, U, U_dot, brk_a, brk_vmax_deg, brk_k, &v_v, &v_v_dot);
+    } else {
+        kU = k_los * U;
+        v_v = R_ATAN2(z_e, kU); /* (13) */
+        v_v_dot = k_los * (U * z_e_dot - z_e * U_dot) / (kU * kU + z_e * z_e);
+        if (brk_a > AUV_R(0.0) && cap > AUV_R(0.0)) {
+            /* the capture's blend: cap x (13') + (1 - cap) x (13) */
+            auv_real vb, vbd;
+            auv_guidance_brake(z_e, z_e_dot, U, U_dot, brk_a, brk_vmax_deg, brk_k, &vb, &vbd);
+            v_v = v_v + cap * (vb - v_v);
+            v_v_dot = v_v_dot + cap * (vbd - v_v_dot);
+        }
+    }
     dv = v_e - v_v;
     sinc_term = z_e * U * R_COS(AUV_R(0.5) * (v_e + v_v)) * auv_sinc(AUV_R(0.5) * dv);
     q_d = v_v_dot + sinc_term - k2 * dv + alpha_dot + pp.kappa * sp; /* (11) */

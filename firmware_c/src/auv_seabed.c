@@ -60,11 +60,11 @@ static AUV_NOINLINE auv_real sb_heave(const auv_vehicle *v, auv_real gamma, auv_
 /* autopilot.trim: is the straight path of flight-path angle gamma [rad] (climbing positive)
  * flyable at u0 under d x (39): its trim fin within fin_max and pitch within pitch_max (the
  * heave speed by the same 60 halvings of [-3, 3] m/s as Python; no root: not flyable) */
-static AUV_NOINLINE int sb_flyable(const auv_vehicle *v, auv_real gamma, auv_real d,
-                                   auv_real fin_max, auv_real pitch_max)
+static AUV_NOINLINE int sb_trim(const auv_vehicle *v, auv_real gamma, auv_real d,
+                                auv_real *fin_out, auv_real *th_out)
 {
     const auv_real u = v->u0, dw = v->a_w * d;
-    auv_real lo = AUV_R(-3.0), hi = AUV_R(3.0), w, th, fin;
+    auv_real lo = AUV_R(-3.0), hi = AUV_R(3.0), w, th;
     auv_real flo = sb_heave(v, gamma, lo, dw);
     int k;
     if (!((flo < AUV_R(0.0)) != (sb_heave(v, gamma, hi, dw) < AUV_R(0.0)))) {
@@ -82,7 +82,18 @@ static AUV_NOINLINE int sb_flyable(const auv_vehicle *v, auv_real gamma, auv_rea
     }
     w = AUV_R(0.5) * (lo + hi);
     th = gamma + R_ATAN2(w, u);
-    fin = -auv_vehicle_f_q(v, u, w, AUV_R(0.0), th, v->a_q * d) / auv_vehicle_g_q(v, u);
+    *fin_out = -auv_vehicle_f_q(v, u, w, AUV_R(0.0), th, v->a_q * d) / auv_vehicle_g_q(v, u);
+    *th_out = th;
+    return 1;
+}
+
+static int sb_flyable(const auv_vehicle *v, auv_real gamma, auv_real d, auv_real fin_max,
+                      auv_real pitch_max)
+{
+    auv_real fin, th;
+    if (!sb_trim(v, gamma, d, &fin, &th)) {
+        return 0;
+    }
     return R_FABS(fin) <= fin_max && R_FABS(th) <= pitch_max; /* NaN: not flyable */
 }
 
@@ -144,6 +155,19 @@ void auv_sb_config(auv_config *cfg)
     }
     cfg->sb_slope = climb > floor_ ? climb : floor_;
     cfg->sb_desc = desc > floor_ ? desc : floor_;
+    /* autopilot.trim.level_fin: the level trim fin, clamped to +-dc_max; 0 without a trim */
+    {
+        auv_real fin, th;
+        const auv_real fm = cfg->dc_max;
+        if (!sb_trim(&cfg->vehicle, AUV_R(0.0), d, &fin, &th) || !auv_isfinite(fin)) {
+            fin = AUV_R(0.0);
+        } else if (fin > fm) {
+            fin = fm;
+        } else if (fin < -fm) {
+            fin = -fm;
+        }
+        cfg->w0_prior = fin;
+    }
 }
 
 void auv_sb_init(auv_sb_state *sb, auv_real z, auv_real s)

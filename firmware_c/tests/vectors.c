@@ -25,6 +25,7 @@ static int state(tk_t *t, auv_state *st, double *flat, int *nr)
     st->s = (auv_real)(flat[0] = f(t));
     st->E_hat = (auv_real)(flat[1] = f(t));
     st->delta_c = (auv_real)(flat[2] = f(t));
+    st->cap = (auv_real)0; /* not in the vectors: every case flies without the capture */
     st->has_hist = (uint32_t)n(t);
     st->steps = (uint32_t)n(t);
     st->rejected = (uint32_t)n(t);

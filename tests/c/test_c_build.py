@@ -45,9 +45,12 @@ def test_cortex_m4f_build_meets_the_size_goals() -> None:
     text, data, bss = map(int, m.groups())
     chain = int(re.search(r"worst (\d+) bytes", out).group(1))
     flash, ram = text + data, data + bss + chain
-    print(f"M4F: flash {flash} B (goal < 16384), RAM {ram} B incl. worst stack chain {chain} B "
+    # The flash goal was 16 KiB until issue 27 item 1: the capture (the braking-curve reference
+    # (13'), its blend and the capture's gains, the w0 prior from the trim) and its twelve
+    # parameter rows took the image from 16248 to about 17560 B (docs/benchmarks.md).
+    print(f"M4F: flash {flash} B (goal < 18432), RAM {ram} B incl. worst stack chain {chain} B "
           f"(goal < 4096)")
-    assert flash < 16 * 1024 and ram < 4 * 1024
+    assert flash < 18 * 1024 and ram < 4 * 1024
 
 
 def _nm(*args: str) -> str:
@@ -85,9 +88,10 @@ def test_cortex_m4f_servo_codec_has_no_soft_double() -> None:
     # The goal was the core's (< 16 KiB) until issue 27: the path's slope limits from the
     # vehicle's trim (auv_sb_config: two bisections through (3), run once at configuration)
     # cost 692 B of flash, which took this image from 16.1 to 16.8 KiB (the core alone stays
-    # under 16 KiB). The CAN image's goal is now 17 KiB (docs/benchmarks.md).
-    print(f"M4F with the CAN codec: flash {flash} B (goal < 17408)")
-    assert flash < 17 * 1024
+    # under 16 KiB). The CAN image's goal was then 17 KiB; with the capture of issue 27 item 1
+    # (about 1.3 KB) it is 18 KiB, the core's too (docs/benchmarks.md).
+    print(f"M4F with the CAN codec: flash {flash} B (goal < 18432)")
+    assert flash < 18 * 1024
 
 
 def test_nm_check_would_see_soft_double(tmp_path) -> None:

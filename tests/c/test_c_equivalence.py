@@ -262,19 +262,23 @@ def test_vectors_still_match_the_python_core():
 
 @pytest.mark.parametrize("real", ["double", "float"])
 def test_initial_state_matches_python(real):
-    """auv_config_init + auv_state_init give core.initial_state (the prior of w1 included):
-    the state the runtime re-initialises on a reset parameter (autopilot/runtime/loop.py
-    set_param: initial_state of the new configuration, s kept), bit for bit in double."""
+    """auv_config_init + auv_state_init give core.initial_state (the priors of w1 and w0 and
+    the capture's weight included): the state the runtime re-initialises on a reset parameter
+    (autopilot/runtime/loop.py set_param: initial_state of the new configuration, s kept), bit
+    for bit in double."""
     L = ccore.load(real)
     veh_b = dataclasses.replace(load_vehicle(), u0=1.6, M_uudelta=-40.0)
     checked = 0
     for veh in (load_vehicle(), veh_b):
         for ctrl in (0, 1, 2):
-            for prior in (0, 1):
+            for prior, w0p, brk in ((0, 0, 0.0), (1, 0, 0.0), (1, 1, 0.05), (0, 1, 0.0)):
                 for grid in ({}, {"FZ_N_MF": 2, "FZ_IN_MASK": 63}):
                     cfg = core.make_config(Params({"CTRL_TYPE": ctrl, "ADAP_W1_PRIOR": prior,
+                                                   "ADAP_W0_PRIOR": w0p, "GUID_BRK_A": brk,
                                                    **grid}), vehicle=veh)
                     cc = L.config(cfg)
+                    if real == "double":
+                        assert cc.w0_prior == cfg.w0_prior
                     cst = L.S["State"]()
                     ct.memset(ct.byref(cst), 0x55, ct.sizeof(cst))
                     L.lib.auv_state_init(ct.byref(cc), ct.byref(cst), 3.25)
@@ -287,12 +291,14 @@ def test_initial_state_matches_python(real):
                         assert np.allclose(W[:, :n], py.W, rtol=1e-6, atol=0.0), (ctrl, prior)
                     assert not W[:, n:].any()
                     assert (ctrl != 0 and prior == 1) == bool(W[1, :n].all())
+                    assert (ctrl != 0 and w0p == 1) == bool(W[0, :n].all())
+                    assert cst.cap == py.cap == (1.0 if ctrl != 0 and brk > 0.0 else 0.0)
                     assert cst.has_hist == 0 and not any(cst.flt) and not any(cst.hist)
                     assert (cst.s, cst.E_hat, cst.delta_c) == (3.25, 0.0, 0.0)
                     assert (cst.steps, cst.rejected, cst.nonfinite) == (0, 0, 0)
                     assert py.hist == () and py.flt == ()
                     checked += 1
-    assert checked == 24
+    assert checked == 48
 
 
 _t = hs.one_of(hs.just(0.0), hs.floats(0.0, 10.0))

@@ -107,7 +107,9 @@ def test_one_datagram_of_requests_gets_one_paced_table(tmp_path):
         assert len(values) == N_PARAMS, f"{len(values)} PARAM_VALUE for one datagram"
         assert sorted(m.param_index for m in values) == list(range(N_PARAMS))
         assert max(sizes) <= PER_TICK
-        assert out_bytes / len(data) < 1.0  # no amplification
+        # no amplification: one table (4218 B since issue 27's twelve rows) for 3900 B of
+        # requests, against 235x before; the table's size, not the requests', bounds it
+        assert out_bytes / len(data) < 1.25
         peer.raw(_requests(3000), addr)  # 39 KB
         peer.recv(0.5)
         p.send_signal(signal.SIGTERM)

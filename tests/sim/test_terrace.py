@@ -64,8 +64,12 @@ def test_after_each_drop_it_descends_at_the_limit_and_recovers(flown, x0, x1, x_
 def test_the_estimate_follows_the_drop_without_a_lag_of_metres(flown) -> None:
     d = flown.data
     x = d[:, C["x"]]
-    m = (x > 119.0) & (x < 132.0)
-    lag = d[m, C["b_true"]] - d[m, C["b_hat"]]
-    assert lag.max() < 2.6  # 4.5 m when the gate's run compared with its first reading
-    assert np.mean(np.abs(lag)) < 0.5
-    assert math.isfinite(float(lag.mean()))
+    for x0, x1, worst in ((119.0, 132.0, 1.0), (179.0, 197.0, 0.6)):
+        m = (x > x0) & (x < x1)
+        lag = d[m, C["b_true"]] - d[m, C["b_hat"]]
+        # measured 0.84 m and 0.37 m (the 45 and 27 deg drops; 4.5 m at the 45 deg drop when
+        # the gate's run compared with its first reading): under a metre, a step down is
+        # taken as a step, not held as a dropout
+        assert lag.max() < worst
+        assert np.mean(np.abs(lag)) < 0.3
+        assert math.isfinite(float(lag.mean()))
