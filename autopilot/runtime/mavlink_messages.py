@@ -31,7 +31,9 @@ Message choices of the plant link (the SIL "simulator interface"):
   reading delivered at that period, in the sample's datagram BEFORE the ACTUATOR_OUTPUT_STATUS
   and the ODOMETRY (so the autopilot has them when the sample triggers its cycle). The fields
   are :func:`autopilot.ranges.encode`'s (``id`` the beam: 0 the altimeter, 1-4 the DVL's
-  fore, starboard, aft, port beams; ``time_boot_ms`` the measurement time on the plant's
+  fore, starboard, aft, port beams, 5 the DVL's altitude, 6 the forward-looking sonar with
+  ``orientation`` MAV_SENSOR_ROTATION_NONE and its fan's ``vertical_fov``, issue 27;
+  ``time_boot_ms`` the measurement time on the plant's
   clock; cm; ``signal_quality`` 1 for no return), ``type`` MAV_DISTANCE_SENSOR_ULTRASOUND
   (acoustic), ``horizontal_fov`` = ``vertical_fov`` = :data:`RANGE_FOV_RAD` (3 deg beams),
   ``orientation`` MAV_SENSOR_ROTATION_PITCH_270 (down) for the altimeter with a zero
