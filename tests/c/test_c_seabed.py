@@ -8,7 +8,6 @@ stated tolerance."""
 from __future__ import annotations
 
 import math
-import struct
 import sys
 
 import numpy as np
@@ -23,6 +22,7 @@ from autopilot.params import Params  # noqa: E402
 from sim_plant.closed_loop import RunSpec, run  # noqa: E402
 from sim_plant.models.rangers import ARDUSUB_OUTLIERS, RangeSensorModel  # noqa: E402
 from sim_plant.models.seabed import make_seabed  # noqa: E402
+from tests.support.bits import bits as _bits  # noqa: E402
 
 REJECT = seabed.REJECT
 NO_READING = (math.nan,) * seabed.N_BEAMS
@@ -221,15 +221,6 @@ def test_float_build_flies_close(case) -> None:
 
 
 # ---- step by step -------------------------------------------------------------------------
-def _bits(v):
-    """A value with every float as its 8 bytes (NaN payloads and -0.0 included)."""
-    if isinstance(v, float):
-        return struct.pack("<d", v)
-    if isinstance(v, np.ndarray):
-        return (v.dtype.str, v.shape, v.tobytes())
-    if isinstance(v, tuple):
-        return tuple(_bits(x) for x in v)
-    return (type(v).__name__, v)
 
 
 def assert_same(a, b, what=""):

@@ -7,28 +7,19 @@ tests/sim/test_forward_cliff.py."""
 from __future__ import annotations
 
 import math
-import struct
 
 import numpy as np
 import pytest
 
 from autopilot import ccore, core, seabed
 from autopilot.params import Params
+from tests.support.bits import bits as _bits
 
 NO_READING = (math.nan,) * seabed.N_BEAMS
 AGE0 = (0.0,) * seabed.N_BEAMS
 NO_FILTERS = {"FLT_Z_S": 0.0, "FLT_X_S": 0.0, "FLT_TH_S": 0.0, "FLT_W_S": 0.0, "FLT_Q_S": 0.0}
 
 
-def _bits(v):
-    """A value with every float as its 8 bytes (NaN payloads and -0.0 included)."""
-    if isinstance(v, float):
-        return struct.pack("<d", v)
-    if isinstance(v, np.ndarray):
-        return (v.dtype.str, v.shape, v.tobytes())
-    if isinstance(v, tuple):
-        return tuple(_bits(x) for x in v)
-    return (type(v).__name__, v)
 
 
 class Pair:
