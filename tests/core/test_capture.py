@@ -330,3 +330,15 @@ def test_after_the_capture_the_law_is_the_field_law_bit_for_bit() -> None:
         assert np.array_equal(a_st.W, b_st.W) and a_st.E_hat == b_st.E_hat
         # near the path it stays tracking; beyond GUID_CAP_REARM_M it re-arms
         assert a_st.cap == (1.0 if abs(a.diag.g.z_e) > on.params.guid_cap_rearm_m else 0.0)
+
+
+def test_the_compiled_loop_flies_the_capture_as_the_in_process_run() -> None:
+    """The compiled closed loop (issue 26; the C core's own state init: the w0 prior and the
+    weight from auv_state_init) gives the in-process run's log byte for byte with the capture."""
+    require_c_core()
+    from tests.support.compiled import run_compiled
+
+    spec = RunSpec(initial=CASE_II_STATES[3], params=_field(True), duration_s=20.0)
+    a = run(spec).data
+    b = run_compiled()(spec).data
+    assert a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
