@@ -218,7 +218,7 @@ def _structs(real_t):
             ("h", real_t), ("dc_max", real_t), ("disturbance_scale", real_t),
             ("ctrl", ct.c_int), ("acc_est", ct.c_int),
             ("sb_dir", (real_t * 2) * SB_N_BEAMS), ("sb_slope", real_t), ("sb_desc", real_t),
-            ("sb_fwd_dir", real_t * 2), ("w0_prior", real_t),
+            ("sb_fwd_dir", real_t * 2), ("w0_prior", real_t), ("cap_bnd_rad", real_t),
         ]
 
     class Meas_(ct.Structure):

@@ -445,7 +445,7 @@ def step(
 
     if cap > 0.0 or (p.guid_brk_a > 0.0 and ctrl != 0):
         # the capture's state: re-armed (1) beyond GUID_CAP_REARM_M of the path, run down to 0
-        # over GUID_CAP_BLEND_S while inside the band (GUID_CAP_BAND_M, GUID_CAP_BAND_DEG)
+        # over GUID_CAP_BLEND_S while inside the band (GUID_CAP_BND_M, GUID_CAP_BND_DEG)
         az = abs(g.z_e)
         if az > p.guid_cap_rearm_m:
             cap = 1.0

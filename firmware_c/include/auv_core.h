@@ -236,6 +236,8 @@ typedef struct {
                                      cos, sin of SB_FWD_HALF_DEG (params.Derived.sb_fwd_dir) */
     auv_real w0_prior;          /**< rad, the model's level trim fin (autopilot.trim.level_fin):
                                      w0's start with ADAP_W0_PRIOR = 1 */
+    auv_real cap_bnd_rad;       /**< rad, the capture's band on |v_e| (GUID_CAP_BND_DEG;
+                                     params.Derived.cap_bnd_rad) */
 } auv_config;
 
 /** Navigation data at one control instant (autopilot.core.Measurement). */

@@ -74,6 +74,7 @@ static const auv_abi_entry auv_abi_table[] = {
     AUV_ABI_F(auv_config, sb_desc)
     AUV_ABI_F(auv_config, sb_fwd_dir)
     AUV_ABI_F(auv_config, w0_prior)
+    AUV_ABI_F(auv_config, cap_bnd_rad)
 
     AUV_ABI_T(auv_measurement)
     AUV_ABI_F(auv_measurement, t)

@@ -56,6 +56,7 @@ int8_t auv_config_init(auv_config *cfg, const auv_params *params, const auv_path
     cfg->h = AUV_R(1.0) / v[AUV_P_CTRL_RATE_HZ];
     /* math.radians: x * (pi / 180) */
     cfg->dc_max = v[AUV_P_FIN_DC_MAX_DEG] * (AUV_PI / AUV_R(180.0));
+    cfg->cap_bnd_rad = v[AUV_P_GUID_CAP_BND_DEG] * (AUV_PI / AUV_R(180.0));
     cfg->disturbance_scale = disturbance_scale;
     cfg->ctrl = (int)v[AUV_P_CTRL_TYPE];
     cfg->acc_est = (int)v[AUV_P_GUID_ACC_EST];
@@ -445,7 +446,7 @@ int8_t auv_step_rng(const auv_config *cfg, auv_state *st, const auv_measurement 
         if (az > p[AUV_P_GUID_CAP_REARM_M]) {
             cap = AUV_R(1.0);
         } else if (cap > AUV_R(0.0) && az < p[AUV_P_GUID_CAP_BND_M]
-                   && R_FABS(g.v_e) < p[AUV_P_GUID_CAP_BND_DEG] * (AUV_PI / AUV_R(180.0))) {
+                   && R_FABS(g.v_e) < cfg->cap_bnd_rad) {
             cap = cap - h / p[AUV_P_GUID_CAP_BLEND_S];
             if (cap < AUV_R(0.0)) {
                 cap = AUV_R(0.0);

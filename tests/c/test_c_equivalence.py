@@ -279,6 +279,7 @@ def test_initial_state_matches_python(real):
                     cc = L.config(cfg)
                     if real == "double":
                         assert cc.w0_prior == cfg.w0_prior
+                        assert cc.cap_bnd_rad == cfg.params.derived.cap_bnd_rad
                     cst = L.S["State"]()
                     ct.memset(ct.byref(cst), 0x55, ct.sizeof(cst))
                     L.lib.auv_state_init(ct.byref(cc), ct.byref(cst), 3.25)
